@@ -1,0 +1,228 @@
+"""Derive the unicycle's equations of motion with sympy and write them as C.
+
+Run from the repository root:  python csrc/gen/derive.py [--check]
+Writes csrc/gen/dynamics_gen.c (and with --check only compares).
+
+Method (docs/dynamics.md): Kane's equations for the 11-coordinate open tree
+(both five-bar loops cut at the knee), written in the wheel-plane frame
+R = Rz(alpha) Rx(gamma) so every leg/body vector is planar and short.
+For each body b with plane-frame centre-of-mass velocity v_b = Jv_b qd and
+body-frame angular velocity w_b = Jw_b qd:
+
+    M = sum_b  m_b Jv_b^T Jv_b + Jw_b^T I_b Jw_b
+    h = sum_b  Jv_b^T m_b (dv_b/dq qd + Omega x v_b + g (0, sin gamma, cos gamma))
+             + Jw_b^T (I_b dw_b/dq qd + w_b x I_b w_b)
+
+Omega is the plane frame's angular velocity in its own components; the
+Omega x v_b term turns rates of plane-frame components into plane-frame
+components of the world acceleration. Friction and constraints are added by
+hand in C (they are one line each).
+"""
+
+import argparse
+import pathlib
+import sys
+
+import sympy as sp
+
+NQ = 11
+NAMES = ["x0", "y0", "psi", "alpha", "gamma", "beta", "th1", "th2", "th3", "th4", "eta"]
+
+q = sp.symbols(" ".join(f"q_{n}" for n in NAMES))
+qd = sp.symbols(" ".join(f"qd_{n}" for n in NAMES))
+x0, y0, psi, alpha, gamma, beta, th1, th2, th3, th4, eta = q
+x0d, y0d, psid, alphad, gammad, betad, th1d, th2d, th3d, th4d, etad = qd
+
+P = {n: sp.Symbol(n) for n in
+     "m_w m_b m_1 m_2 m_t e1 e2 e3 e4 e5 e6 r_w g".split()}
+INERTIA = {}
+for body in ("I_w", "I_b", "I_1", "I_2", "I_t"):
+    INERTIA[body] = sp.symbols(f"{body}__0 {body}__1 {body}__2")
+
+
+def Ry(p):
+    return sp.Matrix([[sp.cos(p), 0, sp.sin(p)], [0, 1, 0], [-sp.sin(p), 0, sp.cos(p)]])
+
+
+def Rz(p):
+    return sp.Matrix([[sp.cos(p), -sp.sin(p), 0], [sp.sin(p), sp.cos(p), 0], [0, 0, 1]])
+
+
+def Rx(p):
+    return sp.Matrix([[1, 0, 0], [0, sp.cos(p), -sp.sin(p)], [0, sp.sin(p), sp.cos(p)]])
+
+
+def vec(x, z):
+    return sp.Matrix([x, 0, z])
+
+
+def timederiv(expr):
+    """d/dt of an expression in q only (rates qd)."""
+    return sum((sp.diff(expr, qi) * qdi for qi, qdi in zip(q, qd)), sp.S.Zero)
+
+
+def bodies():
+    """Each body: (mass, inertia triple, plane offset s from P0, body rotation
+    relative to the plane frame as a 3x3 matrix)."""
+    e1, e2, e3, e4, e5, e6, r = (P[k] for k in "e1 e2 e3 e4 e5 e6 r_w".split())
+    W = vec(0, r)
+    H = W + Ry(beta) * vec(0, e1)
+    PR = W + Ry(psi) * vec(e3, 0)
+    PL = W + Ry(psi) * vec(-e3, 0)
+    return [
+        ("wheel", P["m_w"], INERTIA["I_w"], W, Ry(psi)),
+        ("body", P["m_b"], INERTIA["I_b"], W + Ry(beta) * vec(0, e5), Ry(beta)),
+        ("link1", P["m_1"], INERTIA["I_1"], H + Ry(beta + th1) * vec(e2, 0), Ry(beta + th1)),
+        ("link2", P["m_2"], INERTIA["I_2"], PR + Ry(psi + th2) * vec(0, e4), Ry(psi + th2)),
+        ("link3", P["m_1"], INERTIA["I_1"], H + Ry(beta + th3) * vec(e2, 0), Ry(beta + th3)),
+        ("link4", P["m_2"], INERTIA["I_2"], PL + Ry(psi + th4) * vec(0, e4), Ry(psi + th4)),
+        ("turntable", P["m_t"], INERTIA["I_t"], W + Ry(beta) * vec(0, e6), Ry(beta) * Rz(eta)),
+    ]
+
+
+def plane_kinematics():
+    """Plane-frame angular velocity and the plane components of P0'."""
+    Omega = sp.Matrix([gammad, alphad * sp.sin(gamma), alphad * sp.cos(gamma)])
+    u = sp.cos(alpha) * x0d + sp.sin(alpha) * y0d
+    w = -sp.sin(alpha) * x0d + sp.cos(alpha) * y0d
+    P0d = sp.Matrix([u, sp.cos(gamma) * w, -sp.sin(gamma) * w])
+    return Omega, P0d
+
+
+def body_angular_velocity(Rb, Omega):
+    """Body-frame angular velocity: vee(Rb^T Omega^ Rb + Rb^T dRb/dt)."""
+    Rt = Rb.T
+    wskew = Rt * skew(Omega) * Rb + Rt * Rb.applyfunc(timederiv)
+    wskew = wskew.applyfunc(sp.simplify)
+    return sp.Matrix([wskew[2, 1], wskew[0, 2], wskew[1, 0]])
+
+
+def skew(v):
+    return sp.Matrix([[0, -v[2], v[1]], [v[2], 0, -v[0]], [-v[1], v[0], 0]])
+
+
+def derive():
+    Omega, P0d = plane_kinematics()
+    grav = P["g"] * sp.Matrix([0, sp.sin(gamma), sp.cos(gamma)])
+    qdv = sp.Matrix(qd)
+    M = sp.zeros(NQ, NQ)
+    h = sp.zeros(NQ, 1)
+    V = sp.S.Zero
+    for _name, m, Itrip, s, Rb in bodies():
+        v = P0d + Omega.cross(s) + s.applyfunc(timederiv)
+        Jv = v.jacobian(qdv)
+        a_bias = v.applyfunc(timederiv) + Omega.cross(v) + grav
+        w = body_angular_velocity(Rb, Omega)
+        Jw = w.jacobian(qdv)
+        wdot_bias = w.applyfunc(timederiv)
+        I = sp.diag(*Itrip)
+        M += m * Jv.T * Jv + Jw.T * I * Jw
+        h += m * Jv.T * a_bias + Jw.T * (I * wdot_bias + w.cross(I * w))
+        V += m * P["g"] * sp.cos(gamma) * s[2]
+    return M, h, V
+
+
+def loop_constraints():
+    e1, e2, e3, e4 = (P[k] for k in "e1 e2 e3 e4".split())
+    c = sp.Matrix([
+        e1 * sp.sin(beta) + 2 * e2 * sp.cos(th1 + beta) - e3 * sp.cos(psi) - 2 * e4 * sp.sin(psi + th2),
+        e1 * sp.cos(beta) - 2 * e2 * sp.sin(th1 + beta) + e3 * sp.sin(psi) - 2 * e4 * sp.cos(psi + th2),
+        e1 * sp.sin(beta) + 2 * e2 * sp.cos(th3 + beta) + e3 * sp.cos(psi) - 2 * e4 * sp.sin(psi + th4),
+        e1 * sp.cos(beta) - 2 * e2 * sp.sin(th3 + beta) - e3 * sp.sin(psi) - 2 * e4 * sp.cos(psi + th4),
+    ])
+    return c
+
+
+# ---------------------------------------------------------------- C printing
+
+def c_name(sym):
+    n = sym.name
+    if n.startswith("q_"):
+        return f"q[{NAMES.index(n[2:])}]"
+    if n.startswith("qd_"):
+        return f"qd[{NAMES.index(n[3:])}]"
+    if "__" in n:
+        base, k = n.split("__")
+        return f"p->{base}[{k}]"
+    return f"p->{n}"
+
+
+def emit(fname, signature, outputs, doc):
+    """outputs: list of (c lvalue, expr). Common subexpressions are shared."""
+    exprs = [e for _, e in outputs]
+    repl, reduced = sp.cse(exprs, symbols=sp.numbered_symbols("t"), optimizations="basic")
+    subs = {s: sp.Symbol(c_name(s)) for e in exprs for s in e.free_symbols}
+    lines = [f"/* {doc} */", f"void {fname}({signature})", "{"]
+    for sym, e in repl:
+        lines.append(f"  const double {sym} = {sp.ccode(e.xreplace(subs))};")
+    for (lhs, _), e in zip(outputs, reduced):
+        lines.append(f"  {lhs} = {sp.ccode(e.xreplace(subs))};")
+    lines.append("}")
+    nops = sum(sp.count_ops(e) for _, e in repl) + sum(sp.count_ops(e) for e in reduced)
+    return "\n".join(lines) + "\n", nops
+
+
+HEADER = """/* Generated by csrc/gen/derive.py -- do not edit; run
+ *   python csrc/gen/derive.py
+ * to regenerate. tests/test_generated.py checks this file is current. */
+#include "../internal.h"
+#include <math.h>
+
+"""
+
+
+def generate():
+    M, h, V = derive()
+    outs = [(f"M[{i * NQ + j}]", M[i, j]) for i in range(NQ) for j in range(i, NQ)
+            if M[i, j] != 0]
+    outs += [(f"h[{i}]", h[i]) for i in range(NQ)]
+    parts = []
+    sig_qqd = "const ucParams* p, const double* q, const double* qd"
+    body, n1 = emit("ucg_mass_bias", sig_qqd + ", double* M, double* h", outs,
+                    "upper triangle of M (row-major 11x11; zeros left untouched) and "
+                    "h = Coriolis + centrifugal + gravity, no friction")
+    parts.append(body)
+    body, n2 = emit("ucg_potential_terms", "const ucParams* p, const double* q, double* V",
+                    [("V[0]", V)], "potential energy")
+    parts.append(body)
+    c = loop_constraints()
+    loops = [0, 1, 2, 3]
+    qdv = sp.Matrix(qd)
+    J = c.jacobian(sp.Matrix(q))
+    cdot = J * qdv
+    cbias = cdot.jacobian(sp.Matrix(q)) * qdv
+    outs = [(f"c[{i}]", c[i]) for i in loops]
+    body, n3 = emit("ucg_loop", "const ucParams* p, const double* q, double* c", outs,
+                    "loop-closure residuals c1..c4")
+    parts.append(body)
+    outs = [(f"J[{i * NQ + j}]", J[i, j]) for i in loops for j in range(NQ) if J[i, j] != 0]
+    body, n4 = emit("ucg_loop_jacobian", "const ucParams* p, const double* q, double* J", outs,
+                    "dc/dq (row-major 4x11; zeros left untouched)")
+    parts.append(body)
+    outs = [(f"b[{i}]", cbias[i]) for i in loops]
+    body, n5 = emit("ucg_loop_bias", sig_qqd + ", double* b", outs,
+                    "d/dt(dc/dq) qd, the loop rows of Adot qd")
+    parts.append(body)
+    stats = dict(mass_bias=n1, potential=n2, loop=n3, loop_jacobian=n4, loop_bias=n5)
+    text = HEADER + "\n".join(parts)
+    return text, stats
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--check", action="store_true", help="compare, do not write")
+    ap.add_argument("--out", default=str(pathlib.Path(__file__).with_name("dynamics_gen.c")))
+    args = ap.parse_args(argv)
+    text, stats = generate()
+    out = pathlib.Path(args.out)
+    if args.check:
+        same = out.exists() and out.read_text() == text
+        print("up to date" if same else f"{out} is stale: run python csrc/gen/derive.py")
+        return 0 if same else 1
+    out.write_text(text)
+    print(f"wrote {out}; operation counts {stats}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

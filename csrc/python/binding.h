@@ -1,0 +1,39 @@
+/* binding.h -- helpers shared by the Python binding files (module.c and the
+ * objects it registers). Only csrc/python/ includes Python.h or NumPy. */
+#ifndef UNICYCLE_BINDING_H
+#define UNICYCLE_BINDING_H
+
+#define PY_SSIZE_T_CLEAN
+#include <Python.h>
+
+#define NPY_NO_DEPRECATED_API NPY_1_20_API_VERSION
+#ifndef UC_BINDING_MAIN
+#define NO_IMPORT_ARRAY
+#endif
+#define PY_ARRAY_UNIQUE_SYMBOL uc_ARRAY_API
+#include <numpy/arrayobject.h>
+
+#include "../unicycle.h"
+
+/* A float64, C-contiguous, aligned array of exactly `n` elements made from
+ * obj (a new reference), or NULL with TypeError (not real numbers) or
+ * ValueError (wrong shape, or non-finite when `finite`) naming `name`. */
+PyArrayObject* ucp_vector(PyObject* obj, npy_intp n, const char* name, int finite);
+
+/* The same for a 2-d array of shape (rows, cols); rows < 0 accepts any. */
+PyArrayObject* ucp_matrix(PyObject* obj, npy_intp rows, npy_intp cols, const char* name,
+                          int finite);
+
+/* A new 1-d float64 array of n zeros. */
+PyArrayObject* ucp_zeros(npy_intp n);
+
+/* Raises the Python exception for a status; returns NULL. */
+PyObject* ucp_raise(ucStatus st, const char* where);
+
+/* Builds a model from a 37-element parameter array; -1 with ValueError. */
+int ucp_model_from_params(PyObject* params, ucModel* m);
+
+/* The batch type, defined in batch_object.c; 0 on success. */
+int ucp_add_batch_type(PyObject* module);
+
+#endif

@@ -1,0 +1,143 @@
+/* unicycle.h -- the one public header of the unicycle C core.
+ *
+ * Sheng & Yamafuji's robot unicycle (JSME Int. J. C, 1995): wheel, body, two
+ * five-bar leg loops and a turntable, rolling without slip. Conventions are
+ * those of DESIGN.md; docs/dynamics.md derives the equations.
+ *
+ * Plain C11, no allocation after model setup, no globals: every function
+ * takes a const ucModel* and caller-owned arrays, so threads may share a
+ * model. Functions return a ucStatus; outputs are unspecified on failure.
+ */
+#ifndef UNICYCLE_H
+#define UNICYCLE_H
+
+#include <stddef.h>
+#include <stdint.h>
+
+#ifdef __cplusplus
+extern "C" {
+#endif
+
+/* sizes */
+enum {
+  UC_NQ = 11,      /* generalized coordinates (and velocities) */
+  UC_NLOOP = 4,    /* loop-closure constraints c1..c4 */
+  UC_NC = 6,       /* constraint rows: 4 loops, then x- and y-rolling */
+  UC_NX = 22,      /* state vector: q then qd */
+  UC_NFREE = 5,    /* velocity degrees of freedom: psi, alpha, gamma, beta, eta */
+  UC_NPARAM = 37   /* doubles in ucParams */
+};
+
+/* coordinate indices, the order used everywhere */
+enum {
+  UC_X0 = 0, UC_Y0, UC_PSI, UC_ALPHA, UC_GAMMA, UC_BETA,
+  UC_TH1, UC_TH2, UC_TH3, UC_TH4, UC_ETA
+};
+
+typedef enum ucStatus {
+  UC_OK = 0,
+  UC_ERR_NONFINITE = 1,   /* a state, force or result is NaN or infinite */
+  UC_ERR_SOLVE = 2,       /* the KKT system is not positive definite (singular M) */
+  UC_ERR_PROJECTION = 3,  /* loop closure could not be restored after a step */
+  UC_ERR_FALL = 4,        /* |gamma| or |beta| passed the configured limit */
+  UC_ERR_PARAM = 5,       /* parameters out of their physical range */
+  UC_ERR_ASSEMBLY = 6,    /* a leg loop cannot close for the given psi, beta */
+  UC_ERR_ARGUMENT = 7     /* bad size, time step or count */
+} ucStatus;
+
+/* physical parameters (Table 1 of the paper, SI); all doubles, in this order */
+typedef struct ucParams {
+  double m_w, m_b, m_1, m_2, m_t;          /* masses: wheel, body, links 1/3, links 2/4, turntable */
+  double e1, e2, e3, e4, e5, e6, r_w, r_t; /* lengths (r_t is the turntable radius, drawing only) */
+  double I_w[3], I_b[3], I_1[3], I_2[3], I_t[3]; /* principal inertias (x, y, z), body frames */
+  double f_psi, f_alpha, f_beta, f_th1, f_th2, f_th3, f_th4, f_eta; /* viscous friction */
+  double g;                                /* gravity along -z */
+} ucParams;
+
+/* the constant model: parameters and what is derived from them once */
+typedef struct ucModel {
+  ucParams p;
+  double friction[UC_NQ]; /* viscous coefficient per coordinate (0 for x0, y0, gamma) */
+  double rho0;            /* PATTERN 1 geometry angle, eq. (20) */
+  int proj_iter;          /* Newton iterations allowed when restoring loop closure */
+  double proj_tol;        /* loop residual accepted after projection, m */
+} ucModel;
+
+/* Table 1 of the paper (DESIGN.md sect. 1) */
+ucParams uc_default_params(void);
+
+/* Checks p and fills m. UC_ERR_PARAM for a non-finite or non-physical value
+ * (negative mass, inertia or friction, non-positive length or mass), and
+ * UC_ERR_ASSEMBLY when a leg loop cannot close, or closes only straight or
+ * folded, for some crank and pitch angle. */
+ucStatus uc_model_init(ucModel* m, const ucParams* p);
+
+/* ---- dynamics (dynamics.c) ---- */
+
+/* M(q), full symmetric 11x11 row-major */
+void uc_mass_matrix(const ucModel* m, const double* q, double* M);
+
+/* h(q, qd): Coriolis, centrifugal, gravity and viscous friction (11) */
+void uc_bias(const ucModel* m, const double* q, const double* qd, double* h);
+
+/* both at once, sharing the work: what the integrator calls */
+void uc_mass_bias(const ucModel* m, const double* q, const double* qd, double* M, double* h);
+
+/* kinetic plus potential energy */
+double uc_energy(const ucModel* m, const double* q, const double* qd);
+
+/* ---- constraints (constraint.c) ---- */
+
+/* loop residuals c1..c4 (4) */
+void uc_loop_residual(const ucModel* m, const double* q, double* c);
+
+/* constraint Jacobian A (6x11 row-major) and Adot qd (6) */
+void uc_constraint_jacobian(const ucModel* m, const double* q, double* A);
+void uc_constraint_bias(const ucModel* m, const double* q, const double* qd, double* b);
+
+/* closes both loops on the knee-in-front branch; writes q (11) */
+ucStatus uc_assemble(const ucModel* m, double psi, double beta, double alpha, double gamma,
+                     double eta, double x0, double y0, double* q);
+
+/* fills the dependent rates x0', y0', th1'..th4' of qd (11) from its
+ * independent ones psi', alpha', gamma', beta', eta' so that A(q) qd = 0 */
+ucStatus uc_complete_velocity(const ucModel* m, const double* q, double* qd);
+
+/* restores c(q) = 0 by Newton on th1..th4 and then A(q) qd = 0; x is the
+ * 22-state, changed in place */
+ucStatus uc_project(const ucModel* m, double* x);
+
+/* ---- forward dynamics (solve.c) ---- */
+
+/* solves M qdd + h = Q + A^T lam, A qdd = -Adot qd; lam (6) may be NULL */
+ucStatus uc_accelerations(const ucModel* m, const double* q, const double* qd,
+                          const double* Q, double* qdd, double* lam);
+
+/* ---- integration (integrate.c) ---- */
+
+/* time derivative of the 22-state under generalized force Q (11) */
+ucStatus uc_derivative(const ucModel* m, const double* x, const double* Q, double* xdot);
+
+/* advances x (22) by dt in `substeps` Runge-Kutta-Gill steps with Q held,
+ * each followed by uc_project; x is left unchanged on failure */
+ucStatus uc_step(const ucModel* m, double* x, const double* Q, double dt, int substeps);
+
+/* ---- actuators (actuator.c) ---- */
+
+typedef enum ucActuation {
+  UC_ACT_PATTERN1 = 0, /* u = (tau_th1, tau_th3, tau_eta) */
+  UC_ACT_PATTERN2 = 1, /* u = (tau_psi, tau_th2, tau_th4, tau_eta) */
+  UC_ACT_ALL = 2       /* u = (tau_psi, tau_th1, tau_th2, tau_th3, tau_th4, tau_eta) */
+} ucActuation;
+
+/* number of motor torques of an actuation pattern, 0 if unknown */
+int uc_actuation_size(ucActuation act);
+
+/* generalized forces Q (11) from motor torques u; the wheel motor acts
+ * between body and wheel: +tau_psi on psi, -tau_psi on beta */
+void uc_actuate(ucActuation act, const double* u, double* Q);
+
+#ifdef __cplusplus
+}
+#endif
+#endif /* UNICYCLE_H */

@@ -1,0 +1,82 @@
+"""Build of the unicycle C core as the extension unicycle._core.
+
+SuiteSparse (KLU, for the batch engine's sparse KKT path) is found through
+pkg-config, then in the Debian/Ubuntu header folder; when neither has it the
+build stops and names the package to install.
+"""
+
+import glob
+import os
+import shutil
+import subprocess
+
+import numpy
+from setuptools import Extension, setup
+
+SUITESPARSE_HINT = (
+    "SuiteSparse (KLU) was not found. Install it first:\n"
+    "  Debian/Ubuntu: apt-get install libsuitesparse-dev\n"
+    "  Fedora: dnf install suitesparse-devel    macOS: brew install suite-sparse\n"
+    "or point SUITESPARSE_INCLUDE_DIR / SUITESPARSE_LIBRARY_DIR at it."
+)
+
+
+def pkg_config(*names):
+    if not shutil.which("pkg-config"):
+        return None
+    try:
+        out = subprocess.run(["pkg-config", "--cflags", "--libs", *names], check=True,
+                             capture_output=True, text=True).stdout.split()
+    except subprocess.CalledProcessError:
+        return None
+    return ([f[2:] for f in out if f.startswith("-I")], [f[2:] for f in out if f.startswith("-L")],
+            [f[2:] for f in out if f.startswith("-l")])
+
+
+def suitesparse():
+    inc = os.environ.get("SUITESPARSE_INCLUDE_DIR")
+    lib = os.environ.get("SUITESPARSE_LIBRARY_DIR")
+    if inc:
+        return [inc], [lib] if lib else [], ["klu", "amd", "colamd", "btf", "suitesparseconfig"]
+    found = pkg_config("KLU")
+    if found:
+        return found
+    for folder in ("/usr/include/suitesparse", "/usr/local/include/suitesparse",
+                   "/opt/homebrew/include/suitesparse", "/usr/include"):
+        if os.path.exists(os.path.join(folder, "klu.h")):
+            return [folder], [], ["klu", "amd", "colamd", "btf", "suitesparseconfig"]
+    raise SystemExit(SUITESPARSE_HINT)
+
+
+inc, libdirs, libs = suitesparse()
+# The core is ISO C11 and pedantic-clean; the binding is not compiled with
+# -pedantic because NumPy's API macros cast data to function pointers.
+warnings = ["-Wall", "-Wextra", "-Wmissing-prototypes", "-Wno-unused-parameter"]
+if os.environ.get("UNICYCLE_STRICT"):
+    warnings.append("-Werror")
+common = ["-std=c11", "-O3", "-fno-math-errno", "-fPIC", *warnings]
+link = []
+if os.environ.get("UNICYCLE_NATIVE"):
+    common.append("-march=native")
+if os.environ.get("UNICYCLE_SANITIZE"):
+    common += ["-fsanitize=address,undefined", "-fno-omit-frame-pointer", "-g"]
+    link += ["-fsanitize=address,undefined"]
+
+core = ("unicycle_core", {
+    "sources": sorted(glob.glob("csrc/*.c")) + sorted(glob.glob("csrc/gen/*.c")),
+    "include_dirs": ["csrc", *inc],
+    "cflags": [*common, "-pedantic"],
+})
+
+ext = Extension(
+    "unicycle._core",
+    sources=sorted(glob.glob("csrc/python/*.c")),
+    include_dirs=[numpy.get_include(), "csrc", *inc],
+    library_dirs=libdirs,
+    libraries=["unicycle_core", *libs, "m", "pthread"],
+    extra_compile_args=common,
+    extra_link_args=link,
+    define_macros=[("NPY_TARGET_VERSION", "NPY_1_22_API_VERSION")],
+)
+
+setup(libraries=[core], ext_modules=[ext])

@@ -1,0 +1,82 @@
+"""The single-unicycle model: thin Python face of the C core's per-env functions."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from . import _core
+from .params import Params
+
+#: generalized coordinates, the order of every q / qd array
+COORDS = ("x0", "y0", "psi", "alpha", "gamma", "beta", "th1", "th2", "th3", "th4", "eta")
+#: the five velocity degrees of freedom (the rest follow from the constraints)
+FREE = ("psi", "alpha", "gamma", "beta", "eta")
+NQ = _core.NQ
+NC = _core.NC
+IDX = {name: i for i, name in enumerate(COORDS)}
+
+
+class Model(_core.Model):
+    """One unicycle: constant parameters plus the C core's functions on (q, qd).
+
+    Equations (docs/dynamics.md): ``M(q) qdd + h(q, qd) = Q + A(q)^T lam`` with
+    ``A(q) qdd = -Adot(q, qd) qd``; `A` stacks the 4 loop rows (c1..c4) and the
+    2 rolling rows (x, y). Arrays are float64 of length 11 in `COORDS` order.
+
+    Methods implemented in C (see their docstrings): ``accelerations(q, qd, Q)
+    -> (qdd, lam)``, ``step(q, qd, Q, dt, substeps=1) -> (q, qd)``, ``energy(q,
+    qd)``, ``mass_matrix(q)``, ``bias(q, qd)``, ``constraint_jacobian(q)``,
+    ``constraint_bias(q, qd)``, ``loop_residual(q)``, ``assemble(psi=0, beta=0,
+    alpha=0, gamma=0, eta=0, x0=0, y0=0)``, ``complete_velocity(q, qd)``,
+    ``project(q, qd)``.
+    """
+
+    def __init__(self, params: Params | None = None):
+        if params is None:
+            params = Params()
+        if not isinstance(params, Params):
+            raise TypeError(f"params: expected unicycle.Params or None, got {type(params).__name__}")
+        super().__init__(params.to_array())
+        self._params = params
+
+    @property
+    def params(self) -> Params:
+        return self._params
+
+    def __repr__(self):
+        return f"Model({self._params!r})"
+
+    def __reduce__(self):
+        return (Model, (self._params,))
+
+    def residuals(self, q, qd):
+        """(loop residuals c1..c4 in m, velocity residuals A(q) qd: 4 loop rows in m/s,
+        then x and y rolling in m/s)."""
+        A = self.constraint_jacobian(q)
+        return self.loop_residual(q), A @ np.asarray(qd, dtype=np.float64)
+
+    def consistent_velocity(self, q, psid=0.0, alphad=0.0, gammad=0.0, betad=0.0, etad=0.0):
+        """qd from the five free rates, the dependent ones solved so that A(q) qd = 0."""
+        qd = np.zeros(NQ)
+        for name, v in zip(FREE, (psid, alphad, gammad, betad, etad)):
+            qd[IDX[name]] = v
+        return self.complete_velocity(q, qd)
+
+    def actuate(self, u, actuation="pattern2"):
+        """Generalized forces Q (11) from motor torques `u` of an actuation pattern."""
+        return _core.actuate(actuation_code(actuation), u)
+
+
+ACTUATIONS = {"pattern1": _core.PATTERN1, "pattern2": _core.PATTERN2, "all": _core.ALL}
+#: motor torques of each pattern, the order of action vectors
+ACTUATORS = {
+    "pattern1": ("tau_th1", "tau_th3", "tau_eta"),
+    "pattern2": ("tau_psi", "tau_th2", "tau_th4", "tau_eta"),
+    "all": ("tau_psi", "tau_th1", "tau_th2", "tau_th3", "tau_th4", "tau_eta"),
+}
+
+
+def actuation_code(actuation) -> int:
+    if actuation not in ACTUATIONS:
+        raise ValueError(f"actuation: expected one of {sorted(ACTUATIONS)}, got {actuation!r}")
+    return ACTUATIONS[actuation]
