@@ -137,6 +137,39 @@ int uc_actuation_size(ucActuation act);
  * between body and wheel: +tau_psi on psi, -tau_psi on beta */
 void uc_actuate(ucActuation act, const double* u, double* Q);
 
+/* ---- the paper's controllers (control.c) ---- */
+
+typedef enum ucControlKind {
+  UC_CTRL_NONE = 0,     /* no torques */
+  UC_CTRL_PATTERN1 = 1, /* eq. (20) hips + eq. (21) turntable; actuation PATTERN1 */
+  UC_CTRL_PATTERN2 = 2, /* eqs. (22)-(23) wheel and ankles + eq. (21); actuation PATTERN2 */
+  UC_CTRL_LINEAR = 3    /* u = u0 - K (x - xref), any actuation (LQR) */
+} ucControlKind;
+
+typedef struct ucController {
+  ucControlKind kind;
+  ucActuation actuation;  /* the pattern whose torques u are */
+  double A, w;            /* drive A sin(2 pi w t): N m, Hz */
+  double kp1, ki1;        /* pitch gains of eqs. (20), (23) */
+  double kp2, ki2;        /* turntable gains of eq. (21) */
+  double u0[6];           /* UC_CTRL_LINEAR: feed-forward torques */
+  double K[6 * UC_NX];    /* UC_CTRL_LINEAR: gain, row-major (nu x 22) */
+  double xref[UC_NX];     /* UC_CTRL_LINEAR: reference state */
+} ucController;
+
+/* the paper's gains (section 5) for PATTERN1/PATTERN2; zeros otherwise */
+ucController uc_default_controller(ucControlKind kind);
+
+/* 1 when eq. (20) drives link 1 (right thigh), 0 when it drives link 3 */
+int uc_pattern1_right(const ucModel* m, double psi);
+
+/* motor torques u (uc_actuation_size(c->actuation)) at time t, state x (22) */
+ucStatus uc_control(const ucModel* m, const ucController* c, double t, const double* x,
+                    double* u);
+
+/* ---- the batch engine (batch.c) ---- */
+/* (declarations added by the batch engine) */
+
 #ifdef __cplusplus
 }
 #endif

@@ -33,7 +33,8 @@ PyObject* ucp_raise(ucStatus st, const char* where);
 /* Builds a model from a 37-element parameter array; -1 with ValueError. */
 int ucp_model_from_params(PyObject* params, ucModel* m);
 
-/* The batch type, defined in batch_object.c; 0 on success. */
-int ucp_add_batch_type(PyObject* module);
+/* Registration of the other binding files' objects; 0 on success. */
+int ucp_add_batch_type(PyObject* module);   /* batch_object.c */
+int ucp_add_control(PyObject* module);      /* control_binding.c */
 
 #endif
