@@ -37,4 +37,9 @@ int ucp_model_from_params(PyObject* params, ucModel* m);
 int ucp_add_batch_type(PyObject* module);   /* batch_object.c */
 int ucp_add_control(PyObject* module);      /* control_binding.c */
 
+/* Reads a controller from any object with the attributes of the classes in
+ * unicycle/control.py: kind, actuation_code, and the gains of its kind;
+ * -1 with TypeError/ValueError naming the attribute. */
+int ucp_controller_from_object(PyObject* obj, ucController* c);
+
 #endif
