@@ -12,6 +12,7 @@ import subprocess
 
 import numpy
 from setuptools import Extension, setup
+from setuptools.command.build_clib import build_clib
 
 SUITESPARSE_HINT = (
     "SuiteSparse (KLU) was not found. Install it first:\n"
@@ -79,4 +80,15 @@ ext = Extension(
     define_macros=[("NPY_TARGET_VERSION", "NPY_1_22_API_VERSION")],
 )
 
-setup(libraries=[core], ext_modules=[ext])
+
+
+class build_clib_always(build_clib):
+    """setuptools' build_clib does not notice edited headers or sources of a
+    library that exists; the core compiles in about a second, so rebuild it."""
+
+    def finalize_options(self):
+        super().finalize_options()
+        self.force = True
+
+
+setup(libraries=[core], ext_modules=[ext], cmdclass={"build_clib": build_clib_always})

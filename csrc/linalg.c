@@ -6,10 +6,11 @@
 int ucu_cholesky(double* a, int n)
 {
   for (int j = 0; j < n; j++) {
-    double d = a[j * n + j];
+    double ajj = a[j * n + j], d = ajj;
     for (int k = 0; k < j; k++) d -= a[j * n + k] * a[j * n + k];
-    /* also rejects NaN: !(d > 0) */
-    if (!(d > 0)) return 1;
+    /* a pivot lost to rounding means a numerically singular matrix (M at
+     * |gamma| = pi/2): refuse it rather than return noise; !(..) catches NaN */
+    if (!(d > 1e-12 * ajj)) return 1;
     d = sqrt(d);
     a[j * n + j] = d;
     double inv = 1.0 / d;
