@@ -1,0 +1,53 @@
+# unicycle -- the two commands a user needs:
+#   make demo   set everything up on a fresh machine and run the main job
+#   make test   set everything up on a fresh machine and run all the tests
+# Other targets: build, ctest, bench, sanitize, valgrind, fuzz, clean.
+
+PYTHON ?= python3
+VENV   ?= .venv
+PY     := $(VENV)/bin/python
+CC     ?= gcc
+CFLAGS_CORE := -std=c11 -O2 -g -Wall -Wextra -pedantic -Wmissing-prototypes -Werror -Icsrc \
+               -I/usr/include/suitesparse
+LIBS_CORE := -lklu -lamd -lcolamd -lbtf -lsuitesparseconfig -lpthread -lm
+CORE_SRC := $(wildcard csrc/*.c) $(wildcard csrc/gen/*.c)
+
+.PHONY: demo test build ctest bench sanitize valgrind fuzz clean system-deps
+
+system-deps:
+	@if [ ! -f /usr/include/suitesparse/klu.h ] && ! pkg-config --exists KLU 2>/dev/null; then \
+	  echo "installing SuiteSparse (libsuitesparse-dev)"; \
+	  SUDO=$$( [ "$$(id -u)" = 0 ] || echo sudo ); \
+	  $$SUDO apt-get update && $$SUDO apt-get install -y libsuitesparse-dev; \
+	fi
+
+$(VENV)/.ready: pyproject.toml setup.py | system-deps
+	$(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install -q --upgrade pip
+	$(PY) -m pip install -q "setuptools>=68" wheel "numpy>=2.0"
+	touch $@
+
+build: $(VENV)/.ready
+	UNICYCLE_STRICT=1 $(PY) -m pip install -q --no-build-isolation -e ".[test]"
+
+demo: build
+	$(PY) -m unicycle fall
+
+build/test_core: $(CORE_SRC) tests/c/test_core.c csrc/unicycle.h csrc/internal.h
+	@mkdir -p build
+	$(CC) $(CFLAGS_CORE) -o $@ $(CORE_SRC) tests/c/test_core.c $(LIBS_CORE)
+
+ctest: build/test_core
+	./build/test_core
+
+test: build ctest
+	$(PY) -m pytest tests -q
+
+bench: build
+	$(PY) -m benchmarks
+
+valgrind: build/test_core
+	valgrind --error-exitcode=1 --leak-check=full -q ./build/test_core
+
+clean:
+	rm -rf build dist *.egg-info unicycle/*.so

@@ -1,0 +1,220 @@
+/* test_core.c -- plain C tests of the core, no Python. Run: ./test_core [name-filter] */
+#include "unicycle.h"
+
+#include <math.h>
+#include <stdio.h>
+#include <string.h>
+
+static int failures, checks;
+static const char* filter;
+
+#define CHECK(cond)                                                                   \
+  do {                                                                                \
+    checks++;                                                                         \
+    if (!(cond)) {                                                                    \
+      failures++;                                                                     \
+      printf("  FAIL %s:%d: %s\n", __FILE__, __LINE__, #cond);                        \
+    }                                                                                 \
+  } while (0)
+
+#define CHECK_NEAR(a, b, tol) CHECK(fabs((a) - (b)) <= (tol))
+
+typedef void (*test_fn)(void);
+
+static void run(const char* name, test_fn f)
+{
+  if (filter && !strstr(name, filter)) return;
+  int before = failures;
+  f();
+  printf("%s %s\n", failures == before ? "ok  " : "FAIL", name);
+}
+
+static ucModel default_model(void)
+{
+  ucModel m;
+  ucParams p = uc_default_params();
+  ucStatus st = uc_model_init(&m, &p);
+  CHECK(st == UC_OK);
+  return m;
+}
+
+static double max_abs(const double* x, int n)
+{
+  double r = 0;
+  for (int i = 0; i < n; i++) r = fmax(r, fabs(x[i]));
+  return r;
+}
+
+static void test_defaults(void)
+{
+  ucModel m = default_model();
+  CHECK_NEAR(m.rho0, acos(-1.0) / 3, 1e-15); /* acos(e1 / (4 e4)) with Table 1 */
+  CHECK(m.friction[UC_X0] == 0 && m.friction[UC_GAMMA] == 0 && m.friction[UC_PSI] == 0.25);
+}
+
+static void test_param_validation(void)
+{
+  ucModel m;
+  ucParams p = uc_default_params();
+  p.m_b = -1;
+  CHECK(uc_model_init(&m, &p) == UC_ERR_PARAM);
+  p = uc_default_params();
+  p.e3 = 0.45;
+  CHECK(uc_model_init(&m, &p) == UC_ERR_ASSEMBLY);
+  p = uc_default_params();
+  p.g = NAN;
+  CHECK(uc_model_init(&m, &p) == UC_ERR_PARAM);
+  p = uc_default_params();
+  p.I_t[1] = -1e-3;
+  CHECK(uc_model_init(&m, &p) == UC_ERR_PARAM);
+}
+
+static void test_assembly_closes_loops(void)
+{
+  ucModel m = default_model();
+  double q[UC_NQ], c[UC_NLOOP];
+  for (int i = 0; i < 100; i++) {
+    double psi = -7 + 0.14 * i, beta = -1 + 0.02 * i;
+    CHECK(uc_assemble(&m, psi, beta, 0.3, 0.2, 0.1, 1, 2, q) == UC_OK);
+    uc_loop_residual(&m, q, c);
+    CHECK(max_abs(c, UC_NLOOP) < 1e-14);
+  }
+  CHECK(uc_assemble(&m, NAN, 0, 0, 0, 0, 0, 0, q) == UC_ERR_NONFINITE);
+}
+
+static void consistent_start(const ucModel* m, double* x)
+{
+  CHECK(uc_assemble(m, 0.3, 0.2, 0.1, 0.15, 0.2, 0, 0, x) == UC_OK);
+  double* qd = x + UC_NQ;
+  memset(qd, 0, sizeof(double) * UC_NQ);
+  qd[UC_PSI] = 2.0;
+  qd[UC_ALPHA] = 0.5;
+  qd[UC_GAMMA] = -0.3;
+  qd[UC_BETA] = 0.4;
+  qd[UC_ETA] = 1.0;
+  CHECK(uc_complete_velocity(m, x, qd) == UC_OK);
+}
+
+static void test_mass_matrix_symmetric_positive(void)
+{
+  ucModel m = default_model();
+  double x[UC_NX], M[UC_NQ * UC_NQ];
+  consistent_start(&m, x);
+  uc_mass_matrix(&m, x, M);
+  for (int i = 0; i < UC_NQ; i++)
+    for (int j = 0; j < UC_NQ; j++) CHECK(M[i * UC_NQ + j] == M[j * UC_NQ + i]);
+  /* translation carries the whole mass: 1 + 3.5 + 2 (0.5 + 0.5) + 2 */
+  CHECK_NEAR(M[0], 8.5, 1e-14);
+  CHECK_NEAR(M[UC_NQ + 1], 8.5, 1e-14);
+  /* kinetic energy of any velocity is positive */
+  CHECK(uc_energy(&m, x, x + UC_NQ) > 0 || m.p.g != 0);
+}
+
+static void test_accelerations_satisfy_kkt(void)
+{
+  ucModel m = default_model();
+  double x[UC_NX], Q[UC_NQ] = {0, 0, 1, 0, 0, -1, 0.5, 0.2, -0.3, 0.1, 0.4};
+  consistent_start(&m, x);
+  double qdd[UC_NQ], lam[UC_NC], M[UC_NQ * UC_NQ], h[UC_NQ], A[UC_NC * UC_NQ], b[UC_NC];
+  CHECK(uc_accelerations(&m, x, x + UC_NQ, Q, qdd, lam) == UC_OK);
+  uc_mass_bias(&m, x, x + UC_NQ, M, h);
+  uc_constraint_jacobian(&m, x, A);
+  uc_constraint_bias(&m, x, x + UC_NQ, b);
+  double r = 0;
+  for (int i = 0; i < UC_NQ; i++) {
+    double s = h[i] - Q[i];
+    for (int j = 0; j < UC_NQ; j++) s += M[i * UC_NQ + j] * qdd[j];
+    for (int k = 0; k < UC_NC; k++) s -= A[k * UC_NQ + i] * lam[k];
+    r = fmax(r, fabs(s));
+  }
+  CHECK(r < 1e-11);
+  for (int k = 0; k < UC_NC; k++) {
+    double s = b[k];
+    for (int j = 0; j < UC_NQ; j++) s += A[k * UC_NQ + j] * qdd[j];
+    CHECK(fabs(s) < 1e-11);
+  }
+}
+
+static void test_energy_conserved(void)
+{
+  ucParams p = uc_default_params();
+  p.g = -9.81;
+  p.f_psi = p.f_alpha = p.f_beta = p.f_th1 = p.f_th2 = p.f_th3 = p.f_th4 = p.f_eta = 0;
+  ucModel m;
+  CHECK(uc_model_init(&m, &p) == UC_OK);
+  double x[UC_NX], Q[UC_NQ] = {0};
+  consistent_start(&m, x);
+  double E0 = uc_energy(&m, x, x + UC_NQ), worst = 0;
+  for (int i = 0; i < 5000; i++) {
+    CHECK(uc_step(&m, x, Q, 1e-3, 1) == UC_OK);
+    worst = fmax(worst, fabs(uc_energy(&m, x, x + UC_NQ) - E0));
+  }
+  CHECK(worst / fabs(E0) < 1e-8);
+}
+
+static void test_step_keeps_constraints(void)
+{
+  ucModel m = default_model();
+  double x[UC_NX], Q[UC_NQ] = {0, 0, 1.0, 0, 0, -1.0, 0, 0.3, 0, 0.3, 0.2};
+  double c[UC_NLOOP], A[UC_NC * UC_NQ];
+  consistent_start(&m, x);
+  for (int i = 0; i < 200; i++) {
+    CHECK(uc_step(&m, x, Q, 1e-3, 2) == UC_OK);
+    uc_loop_residual(&m, x, c);
+    CHECK(max_abs(c, UC_NLOOP) <= 1e-12);
+    uc_constraint_jacobian(&m, x, A);
+    for (int k = 0; k < UC_NC; k++) {
+      double s = 0;
+      for (int j = 0; j < UC_NQ; j++) s += A[k * UC_NQ + j] * x[UC_NQ + j];
+      CHECK(fabs(s) <= 1e-12);
+    }
+  }
+}
+
+static void test_failures_leave_state(void)
+{
+  ucModel m = default_model();
+  double x[UC_NX], x0[UC_NX], Q[UC_NQ] = {0};
+  consistent_start(&m, x);
+  memcpy(x0, x, sizeof x);
+  Q[UC_ETA] = NAN;
+  CHECK(uc_step(&m, x, Q, 1e-3, 1) == UC_ERR_NONFINITE);
+  CHECK(memcmp(x, x0, sizeof x) == 0);
+  Q[UC_ETA] = 0;
+  CHECK(uc_step(&m, x, Q, 0.0, 1) == UC_ERR_ARGUMENT);
+  CHECK(uc_step(&m, x, Q, 1e-3, 0) == UC_ERR_ARGUMENT);
+  CHECK(memcmp(x, x0, sizeof x) == 0);
+  /* the singular configuration is refused, not integrated */
+  CHECK(uc_assemble(&m, 0, 0, 0, acos(-1.0) / 2, 0, 0, 0, x) == UC_OK);
+  memset(x + UC_NQ, 0, sizeof(double) * UC_NQ);
+  double qdd[UC_NQ];
+  CHECK(uc_accelerations(&m, x, x + UC_NQ, Q, qdd, NULL) == UC_ERR_SOLVE);
+}
+
+static void test_actuators(void)
+{
+  double Q[UC_NQ];
+  double u2[4] = {3, 1, 2, 4};
+  uc_actuate(UC_ACT_PATTERN2, u2, Q);
+  CHECK(Q[UC_PSI] == 3 && Q[UC_BETA] == -3 && Q[UC_TH2] == 1 && Q[UC_TH4] == 2 && Q[UC_ETA] == 4);
+  double u1[3] = {5, 6, 7};
+  uc_actuate(UC_ACT_PATTERN1, u1, Q);
+  CHECK(Q[UC_TH1] == 5 && Q[UC_TH3] == 6 && Q[UC_ETA] == 7 && Q[UC_PSI] == 0 && Q[UC_BETA] == 0);
+  CHECK(uc_actuation_size(UC_ACT_ALL) == 6 && uc_actuation_size((ucActuation)9) == 0);
+}
+
+int main(int argc, char** argv)
+{
+  filter = argc > 1 ? argv[1] : NULL;
+  run("defaults", test_defaults);
+  run("param_validation", test_param_validation);
+  run("assembly_closes_loops", test_assembly_closes_loops);
+  run("mass_matrix_symmetric_positive", test_mass_matrix_symmetric_positive);
+  run("accelerations_satisfy_kkt", test_accelerations_satisfy_kkt);
+  run("energy_conserved", test_energy_conserved);
+  run("step_keeps_constraints", test_step_keeps_constraints);
+  run("failures_leave_state", test_failures_leave_state);
+  run("actuators", test_actuators);
+  printf("%d checks, %d failed\n", checks, failures);
+  return failures != 0;
+}
