@@ -1,6 +1,7 @@
 /* control_binding.c -- Python face of the paper's controllers (control.c). */
 #include "binding.h"
 
+#include <math.h>
 #include <string.h>
 
 static int get_double(PyObject* obj, const char* name, double* out)
@@ -78,8 +79,220 @@ int ucp_controller_from_object(PyObject* obj, ucController* c)
   return 0;
 }
 
+/* ------------------------------------------------------------ functions */
+
+static int parse_model(PyObject* params, ucModel* m) { return ucp_model_from_params(params, m); }
+
+static PyObject* py_control(PyObject* self, PyObject* args, PyObject* kw)
+{
+  (void)self;
+  static char* kwlist[] = {"params", "controller", "t", "q", "qd", NULL};
+  PyObject *oparams, *octrl, *oq, *oqd, *res = NULL;
+  double t;
+  if (!PyArg_ParseTupleAndKeywords(args, kw, "OOdOO:control", kwlist, &oparams, &octrl, &t, &oq,
+                                   &oqd))
+    return NULL;
+  if (!isfinite(t)) {
+    PyErr_SetString(PyExc_ValueError, "t: expected a finite time");
+    return NULL;
+  }
+  ucModel m;
+  ucController c;
+  if (parse_model(oparams, &m) || ucp_controller_from_object(octrl, &c)) return NULL;
+  PyArrayObject *q = ucp_vector(oq, UC_NQ, "q", 1), *qd = NULL, *u = NULL;
+  if (!q) goto done;
+  qd = ucp_vector(oqd, UC_NQ, "qd", 1);
+  if (!qd) goto done;
+  u = ucp_zeros(uc_actuation_size(c.actuation));
+  if (!u) goto done;
+  double x[UC_NX];
+  memcpy(x, PyArray_DATA(q), sizeof(double) * UC_NQ);
+  memcpy(x + UC_NQ, PyArray_DATA(qd), sizeof(double) * UC_NQ);
+  ucStatus st = uc_control(&m, &c, t, x, PyArray_DATA(u));
+  if (st != UC_OK) {
+    ucp_raise(st, "control");
+    goto done;
+  }
+  res = (PyObject*)u;
+  u = NULL;
+done:
+  Py_XDECREF(q);
+  Py_XDECREF(qd);
+  Py_XDECREF(u);
+  return res;
+}
+
+static PyObject* py_pattern1_right(PyObject* self, PyObject* args)
+{
+  (void)self;
+  PyObject* oparams;
+  double psi;
+  if (!PyArg_ParseTuple(args, "Od:pattern1_right", &oparams, &psi)) return NULL;
+  if (!isfinite(psi)) {
+    PyErr_SetString(PyExc_ValueError, "psi: expected a finite angle");
+    return NULL;
+  }
+  ucModel m;
+  if (parse_model(oparams, &m)) return NULL;
+  return PyBool_FromLong(uc_pattern1_right(&m, psi));
+}
+
+static PyObject* py_default_controller(PyObject* self, PyObject* arg)
+{
+  (void)self;
+  long k = PyLong_AsLong(arg);
+  if (k == -1 && PyErr_Occurred()) return NULL;
+  if (k < UC_CTRL_NONE || k > UC_CTRL_LINEAR) {
+    PyErr_Format(PyExc_ValueError, "kind: expected 0..3 (ucControlKind), got %ld", k);
+    return NULL;
+  }
+  ucController c = uc_default_controller((ucControlKind)k);
+  return Py_BuildValue("{s:i,s:d,s:d,s:d,s:d,s:d,s:d}", "actuation", (int)c.actuation, "A", c.A,
+                       "w", c.w, "kp1", c.kp1, "ki1", c.ki1, "kp2", c.kp2, "ki2", c.ki2);
+}
+
+/* one closed-loop trajectory: the controller's torques are evaluated at the
+ * start of each step and held over it (zero-order hold), then uc_step */
+typedef struct {
+  double *t, *x, *u, *res, *energy;
+} Record;
+
+static void record_state(const ucModel* m, const double* x, double t, long k, Record* r)
+{
+  double c[UC_NLOOP], A[UC_NC * UC_NQ];
+  r->t[k] = t;
+  memcpy(r->x + k * UC_NX, x, sizeof(double) * UC_NX);
+  uc_loop_residual(m, x, c);
+  uc_constraint_jacobian(m, x, A);
+  double cmax = 0, vmax = 0;
+  for (int i = 0; i < UC_NLOOP; i++) cmax = fmax(cmax, fabs(c[i]));
+  for (int i = 0; i < UC_NC; i++) {
+    double s = 0;
+    for (int j = 0; j < UC_NQ; j++) s += A[i * UC_NQ + j] * x[UC_NQ + j];
+    vmax = fmax(vmax, fabs(s));
+  }
+  r->res[2 * k] = cmax;
+  r->res[2 * k + 1] = vmax;
+  r->energy[k] = uc_energy(m, x, x + UC_NQ);
+}
+
+static ucStatus run_rollout(const ucModel* m, const ucController* c, double* x, double t0,
+                            double dt, long steps, int substeps, double tilt, Record* r,
+                            long* done)
+{
+  int nu = uc_actuation_size(c->actuation);
+  double Q[UC_NQ];
+  ucStatus st = UC_OK;
+  long k = 0;
+  record_state(m, x, t0, 0, r);
+  for (; k < steps; k++) {
+    double t = t0 + (double)k * dt;
+    double* u = r->u + k * nu;
+    st = uc_control(m, c, t, x, u);
+    if (st != UC_OK) break;
+    uc_actuate(c->actuation, u, Q);
+    st = uc_step(m, x, Q, dt, substeps);
+    if (st != UC_OK) break;
+    record_state(m, x, t0 + (double)(k + 1) * dt, k + 1, r);
+    if (fabs(x[UC_GAMMA]) > tilt || fabs(x[UC_BETA]) > tilt) {
+      st = UC_ERR_FALL;
+      k++;
+      break;
+    }
+  }
+  *done = k;
+  return st;
+}
+
+static PyObject* py_rollout(PyObject* self, PyObject* args, PyObject* kw)
+{
+  (void)self;
+  static char* kwlist[] = {"params", "controller", "q", "qd", "dt", "steps", "substeps", "t0",
+                           "tilt_limit", NULL};
+  PyObject *oparams, *octrl, *oq, *oqd, *res = NULL;
+  double dt, t0 = 0.0, tilt = 1.0;
+  long steps, substeps = 1;
+  if (!PyArg_ParseTupleAndKeywords(args, kw, "OOOOdl|ldd:rollout", kwlist, &oparams, &octrl, &oq,
+                                   &oqd, &dt, &steps, &substeps, &t0, &tilt))
+    return NULL;
+  if (!(dt > 0) || !isfinite(dt)) {
+    PyErr_SetString(PyExc_ValueError, "dt: expected a finite time step > 0");
+    return NULL;
+  }
+  if (steps < 0 || steps > 100000000) {
+    PyErr_Format(PyExc_ValueError, "steps: expected 0 <= steps <= 1e8, got %ld", steps);
+    return NULL;
+  }
+  if (substeps < 1 || substeps > 1000000) {
+    PyErr_Format(PyExc_ValueError, "substeps: expected 1 <= substeps <= 1000000, got %ld",
+                 substeps);
+    return NULL;
+  }
+  if (!isfinite(t0)) {
+    PyErr_SetString(PyExc_ValueError, "t0: expected a finite time");
+    return NULL;
+  }
+  if (!(tilt > 0)) {
+    PyErr_SetString(PyExc_ValueError, "tilt_limit: expected an angle > 0 (rad)");
+    return NULL;
+  }
+  ucModel m;
+  ucController c;
+  if (parse_model(oparams, &m) || ucp_controller_from_object(octrl, &c)) return NULL;
+  int nu = uc_actuation_size(c.actuation);
+  PyArrayObject *q = NULL, *qd = NULL, *at = NULL, *ax = NULL, *au = NULL, *ares = NULL,
+                *ae = NULL;
+  q = ucp_vector(oq, UC_NQ, "q", 1);
+  if (!q) goto done;
+  qd = ucp_vector(oqd, UC_NQ, "qd", 1);
+  if (!qd) goto done;
+  npy_intp n1 = steps + 1, dx[2] = {n1, UC_NX}, du[2] = {steps, nu}, dr[2] = {n1, 2};
+  at = ucp_zeros(n1);
+  ae = ucp_zeros(n1);
+  ax = (PyArrayObject*)PyArray_ZEROS(2, dx, NPY_FLOAT64, 0);
+  au = (PyArrayObject*)PyArray_ZEROS(2, du, NPY_FLOAT64, 0);
+  ares = (PyArrayObject*)PyArray_ZEROS(2, dr, NPY_FLOAT64, 0);
+  if (!at || !ae || !ax || !au || !ares) goto done;
+  double x[UC_NX];
+  memcpy(x, PyArray_DATA(q), sizeof(double) * UC_NQ);
+  memcpy(x + UC_NQ, PyArray_DATA(qd), sizeof(double) * UC_NQ);
+  Record r = {PyArray_DATA(at), PyArray_DATA(ax), PyArray_DATA(au), PyArray_DATA(ares),
+              PyArray_DATA(ae)};
+  long n = 0;
+  ucStatus st;
+  Py_BEGIN_ALLOW_THREADS
+  st = run_rollout(&m, &c, x, t0, dt, steps, (int)substeps, tilt, &r, &n);
+  Py_END_ALLOW_THREADS
+  res = Py_BuildValue("{s:O,s:O,s:O,s:O,s:O,s:i,s:l}", "t", at, "x", ax, "u", au, "residual",
+                      ares, "energy", ae, "status", (int)st, "steps", n);
+done:
+  Py_XDECREF(q);
+  Py_XDECREF(qd);
+  Py_XDECREF(at);
+  Py_XDECREF(ax);
+  Py_XDECREF(au);
+  Py_XDECREF(ares);
+  Py_XDECREF(ae);
+  return res;
+}
+
+static PyMethodDef control_methods[] = {
+  {"control", (PyCFunction)(void (*)(void))py_control, METH_VARARGS | METH_KEYWORDS,
+   "control(params, controller, t, q, qd) -> u: the controller's motor torques (uc_control)."},
+  {"pattern1_right", py_pattern1_right, METH_VARARGS,
+   "pattern1_right(params, psi) -> True when eq. (20) drives link 1 (right thigh)."},
+  {"default_controller", py_default_controller, METH_O,
+   "default_controller(kind) -> dict of the C defaults (uc_default_controller)."},
+  {"rollout", (PyCFunction)(void (*)(void))py_rollout, METH_VARARGS | METH_KEYWORDS,
+   "rollout(params, controller, q, qd, dt, steps, substeps=1, t0=0, tilt_limit=1) -> dict\n"
+   "t (n+1), x (n+1, 22), u (n, nu) held over each step, residual (n+1, 2): max |c| and\n"
+   "max |A qd|, energy (n+1), status (ucStatus of the last step; 4 = fell past tilt_limit)\n"
+   "and steps (how many were taken). Rows past `steps` are zeros."},
+  {NULL, NULL, 0, NULL},
+};
+
 int ucp_add_control(PyObject* module)
 {
-  (void)module;
-  return 0;
+  if (PyModule_AddFunctions(module, control_methods) < 0) return -1;
+  return PyModule_AddIntConstant(module, "ERR_FALL", UC_ERR_FALL);
 }

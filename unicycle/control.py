@@ -1,0 +1,155 @@
+"""Controllers: the paper's PATTERN 1 / PATTERN 2 (section 4) and linear state feedback.
+
+A controller is anything callable as ``controller(t, q, qd) -> u`` returning the motor
+torques of its actuation pattern (`unicycle.model.ACTUATORS`), with an ``actuation``
+attribute ('pattern1', 'pattern2' or 'all'). The classes here are also read by the C
+core (``kind``, ``actuation_code`` and their gains), so `simulate` runs them in one C
+call instead of a Python loop; a user's own callable runs through `Model.step`.
+
+Torques are evaluated at the start of each time step and held over it (zero-order
+hold), as a digital controller with the simulation's sample time would.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from typing import Callable, Protocol, runtime_checkable
+
+import numpy as np
+
+from . import _core
+from .model import ACTUATORS, NQ, Model, actuation_code
+from .params import Params
+
+_KIND_CODE = {"none": 0, "pattern1": 1, "pattern2": 2, "linear": 3}
+
+
+@runtime_checkable
+class Controller(Protocol):
+    """The protocol `simulate` accepts: ``actuation`` and ``__call__(t, q, qd) -> u``."""
+
+    actuation: str
+
+    def __call__(self, t: float, q: np.ndarray, qd: np.ndarray) -> np.ndarray: ...
+
+
+class _CController:
+    """Common face of the controllers the C core evaluates (`uc_control`)."""
+
+    kind: str
+    actuation: str
+
+    @property
+    def actuation_code(self) -> int:
+        return actuation_code(self.actuation)
+
+    @property
+    def nu(self) -> int:
+        return len(ACTUATORS[self.actuation])
+
+    def control(self, model: Model, t: float, q, qd) -> np.ndarray:
+        """Motor torques at time `t` for the state (q, qd) of `model` (C, `uc_control`)."""
+        return _core.control(model.params.to_array(), self, t, q, qd)
+
+    def __call__(self, t: float, q, qd, params: Params | None = None) -> np.ndarray:
+        return _core.control((params or Params()).to_array(), self, t, q, qd)
+
+
+@dataclasses.dataclass
+class _Paper(_CController):
+    A: float = 10.0
+    w: float = 1.0
+    kp1: float = 0.0
+    ki1: float = 0.0
+    kp2: float = 1600.0
+    ki2: float = 50.0
+
+    def __post_init__(self):
+        for f in ("A", "w", "kp1", "ki1", "kp2", "ki2"):
+            v = getattr(self, f)
+            if not isinstance(v, (int, float, np.floating, np.integer)) or not math.isfinite(v):
+                raise ValueError(f"{f}: expected a finite number, got {v!r}")
+            setattr(self, f, float(v))
+
+
+@dataclasses.dataclass
+class Pattern1(_Paper):
+    """Eq. (20): hip torques alternating between link 1 and link 3 with the crank angle,
+    ``u = A sin(2 pi w t) + kp1 beta + ki1 beta'``, and eq. (21) on the turntable,
+    ``tau_eta = psi' (kp2 gamma + ki2 gamma')``. Torques (tau_th1, tau_th3, tau_eta)."""
+
+    kp1: float = 3000.0
+    ki1: float = 60.0
+    kind = "pattern1"
+    actuation = "pattern1"
+
+
+@dataclasses.dataclass
+class Pattern2(_Paper):
+    """Eqs. (22)-(23): wheel ``tau_psi = A sin(2 pi w t)``, ankles
+    ``tau_th2 = tau_th4 = -kp1 beta - ki1 beta'``, and eq. (21) on the turntable.
+    Torques (tau_psi, tau_th2, tau_th4, tau_eta)."""
+
+    kp1: float = 1500.0
+    ki1: float = 30.0
+    kind = "pattern2"
+    actuation = "pattern2"
+
+
+class Linear(_CController):
+    """State feedback ``u = u0 - K (x - xref)`` on the 22-state x = (q, qd)."""
+
+    kind = "linear"
+
+    def __init__(self, K, xref=None, u0=None, actuation: str = "all"):
+        actuation_code(actuation)
+        self.actuation = actuation
+        nu = len(ACTUATORS[actuation])
+        self.K = np.array(K, dtype=np.float64, copy=True)
+        if self.K.shape != (nu, 2 * NQ):
+            raise ValueError(f"K: expected shape ({nu}, {2 * NQ}) for actuation {actuation!r}, "
+                             f"got {self.K.shape}")
+        self.xref = np.zeros(2 * NQ) if xref is None else np.array(xref, dtype=np.float64)
+        if self.xref.shape != (2 * NQ,):
+            raise ValueError(f"xref: expected shape ({2 * NQ},), got {self.xref.shape}")
+        self.u0 = np.zeros(nu) if u0 is None else np.array(u0, dtype=np.float64)
+        if self.u0.shape != (nu,):
+            raise ValueError(f"u0: expected shape ({nu},), got {self.u0.shape}")
+        for name in ("K", "xref", "u0"):
+            if not np.all(np.isfinite(getattr(self, name))):
+                raise ValueError(f"{name}: expected finite values")
+
+    def __repr__(self):
+        return f"Linear(actuation={self.actuation!r}, |K|={np.linalg.norm(self.K):.4g})"
+
+
+class Callback:
+    """Wraps a plain function ``fn(t, q, qd) -> u`` with the actuation its torques are for."""
+
+    def __init__(self, fn: Callable, actuation: str = "all"):
+        if not callable(fn):
+            raise TypeError(f"fn: expected a callable (t, q, qd) -> u, got {type(fn).__name__}")
+        actuation_code(actuation)
+        self.fn = fn
+        self.actuation = actuation
+
+    def __call__(self, t, q, qd):
+        return self.fn(t, q, qd)
+
+
+def pattern1_right(psi: float, params: Params | None = None) -> bool:
+    """True when eq. (20) drives link 1 (right thigh) at crank angle `psi` (C core)."""
+    return _core.pattern1_right((params or Params()).to_array(), float(psi))
+
+
+def pattern1_windows(params: Params | None = None) -> tuple[float, float, float]:
+    """(rho0, rho1, rho2) of eq. (20) from the leg geometry."""
+    p = params or Params()
+    c = (4 * p.e4**2 + p.e1**2 - 4 * p.e2**2) / (4 * p.e1 * p.e4)
+    rho0 = math.acos(min(1.0, max(-1.0, c)))
+    return rho0, math.pi / 2 + rho0, 3 * math.pi / 2 + rho0
+
+
+def kind_code(kind: str) -> int:
+    return _KIND_CODE[kind]
