@@ -7,6 +7,10 @@
 
 from .model import ACTUATORS, COORDS, FREE, IDX, Model
 from .params import Params
+from .control import Callback, Linear, Pattern1, Pattern2
+from .simulate import simulate
+from .trajectory import Trajectory
 
-__all__ = ["ACTUATORS", "COORDS", "FREE", "IDX", "Model", "Params"]
+__all__ = ["ACTUATORS", "COORDS", "FREE", "IDX", "Model", "Params", "Callback", "Linear",
+           "Pattern1", "Pattern2", "Trajectory", "simulate"]
 __version__ = "0.1.0"

@@ -1,0 +1,168 @@
+"""Closed-loop simulation of one unicycle: `simulate(controller, ...) -> Trajectory`.
+
+The controller's torques are evaluated at the start of each step of length `dt` and
+held over it (zero-order hold); `substeps` Runge-Kutta-Gill steps integrate it. The
+C controllers (`Pattern1`, `Pattern2`, `Linear`) run entirely in C (`_core.rollout`,
+GIL released); any other callable ``(t, q, qd) -> u`` runs in a Python loop over
+`Model.step`. A run stops when |gamma| or |beta| passes `tilt_limit` (status 'fell'):
+nothing is integrated towards the coordinate singularity at |gamma| = pi/2.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from . import _core
+from .control import Callback, _CController
+from .model import ACTUATORS, IDX, NQ, Model, actuation_code
+from .params import Params
+from .trajectory import Trajectory
+
+#: the paper's initial state (section 5): alpha = beta = gamma = 0.01 rad, at rest
+PAPER_TILT = 0.01
+#: runs of at least this many steps show a progress bar when `progress` is None
+PROGRESS_STEPS = 50_000
+_STATUS = {0: "ok", 1: "nonfinite", 2: "solve", 3: "projection", 4: "fell", 5: "param",
+           6: "assembly", 7: "argument"}
+
+
+def paper_initial_state(model: Model, tilt: float = PAPER_TILT):
+    """(q0, qd0): alpha = beta = gamma = `tilt`, psi = eta = 0, knees assembled, at rest."""
+    return model.assemble(alpha=tilt, beta=tilt, gamma=tilt), np.zeros(NQ)
+
+
+def _progress_bar(total, progress, steps):
+    if progress is False or (progress is None and steps < PROGRESS_STEPS):
+        return None
+    try:
+        from tqdm.auto import tqdm
+    except ImportError:
+        if progress:
+            raise ImportError("progress=True needs tqdm (pip install tqdm)") from None
+        return None
+    return tqdm(total=total, unit="step", desc="simulate", leave=False)
+
+
+def simulate(controller, t_final: float = 10.0, dt: float = 1e-3, q0=None, qd0=None,
+             params: Params | None = None, substeps: int = 1, progress: bool | None = None,
+             tilt_limit: float = 1.0, actuation: str | None = None,
+             label: str | None = None) -> Trajectory:
+    """Runs `controller` from (q0, qd0) for `t_final` seconds.
+
+    controller: a `unicycle.control` controller, or any callable ``(t, q, qd) -> u``
+        (its ``actuation`` attribute, or the `actuation` argument, names the motors u
+        drives; default 'all'). None applies no torque.
+    q0, qd0: initial state (default: the paper's, `paper_initial_state`); projected
+        onto the constraints first.
+    progress: a tqdm bar; None shows one for runs of `PROGRESS_STEPS` steps or more.
+    tilt_limit: |gamma| or |beta| (rad) beyond which the run stops as a fall.
+    """
+    params = params or Params()
+    model = Model(params)
+    if not (isinstance(t_final, (int, float)) and math.isfinite(t_final) and t_final >= 0):
+        raise ValueError(f"t_final: expected a finite time >= 0, got {t_final!r}")
+    if not (isinstance(dt, (int, float)) and math.isfinite(dt) and dt > 0):
+        raise ValueError(f"dt: expected a finite time step > 0, got {dt!r}")
+    if not (isinstance(tilt_limit, (int, float)) and 0 < tilt_limit < math.pi / 2):
+        raise ValueError(f"tilt_limit: expected 0 < tilt_limit < pi/2 rad, got {tilt_limit!r}")
+    if controller is None:
+        controller = Callback(lambda t, q, qd: np.zeros(4), "pattern2")
+    elif not isinstance(controller, _CController):
+        act = actuation or getattr(controller, "actuation", "all")
+        if not isinstance(controller, Callback):
+            controller = Callback(controller, act)
+    steps = int(round(t_final / dt))
+    if q0 is None:
+        q0, qd_paper = paper_initial_state(model)
+        qd0 = qd_paper if qd0 is None else qd0
+    elif qd0 is None:
+        qd0 = np.zeros(NQ)
+    q0, qd0 = model.project(q0, qd0)
+    if isinstance(controller, _CController):
+        parts, status = _run_c(model, controller, q0, qd0, dt, steps, substeps, tilt_limit,
+                               progress)
+    else:
+        parts, status = _run_python(model, controller, q0, qd0, dt, steps, substeps, tilt_limit,
+                                    progress)
+    t, x, u, res, energy = parts
+    return Trajectory(t=t, q=x[:, :NQ].copy(), qd=x[:, NQ:].copy(), u=u, residual=res,
+                      energy=energy, actuation=controller.actuation, status=status,
+                      t_final=steps * dt, tilt_limit=tilt_limit,
+                      label=label or getattr(controller, "kind", "callable"), params=params)
+
+
+def _run_c(model, controller, q0, qd0, dt, steps, substeps, tilt_limit, progress):
+    p = model.params.to_array()
+    bar = _progress_bar(steps, progress, steps)
+    chunk = steps if bar is None else max(1000, steps // 100)
+    pieces, k, q, qd, status = [], 0, q0, qd0, 0
+    while True:
+        n = min(chunk, steps - k)
+        r = _core.rollout(p, controller, q, qd, dt, n, substeps, k * dt, tilt_limit)
+        m = r["steps"]
+        first = 0 if not pieces else 1  # each chunk repeats its start state
+        pieces.append((r["t"][first:m + 1], r["x"][first:m + 1], r["u"][:m],
+                       r["residual"][first:m + 1], r["energy"][first:m + 1]))
+        k += m
+        status = r["status"]
+        if bar is not None:
+            bar.update(m)
+        if status != 0 or k >= steps:
+            break
+        q, qd = r["x"][m, :NQ], r["x"][m, NQ:]
+    if bar is not None:
+        bar.close()
+    return tuple(np.concatenate(a) for a in zip(*pieces)), _STATUS.get(status, str(status))
+
+
+def _record(model, q, qd):
+    c, v = model.residuals(q, qd)
+    return (np.max(np.abs(c)), np.max(np.abs(v))), model.energy(q, qd)
+
+
+def _run_python(model, controller, q, qd, dt, steps, substeps, tilt_limit, progress):
+    nu = len(ACTUATORS[controller.actuation])
+    code = actuation_code(controller.actuation)
+    t = np.zeros(steps + 1)
+    x = np.zeros((steps + 1, 2 * NQ))
+    u = np.zeros((steps, nu))
+    res = np.zeros((steps + 1, 2))
+    energy = np.zeros(steps + 1)
+    x[0] = np.concatenate([q, qd])
+    res[0], energy[0] = _record(model, q, qd)
+    bar = _progress_bar(steps, progress, steps)
+    status, k = "ok", 0
+    ig, ib = IDX["gamma"], IDX["beta"]
+    try:
+        for k in range(steps):
+            tk = k * dt
+            uk = np.asarray(controller(tk, q.copy(), qd.copy()), dtype=np.float64)
+            if uk.shape != (nu,):
+                raise ValueError(f"controller returned shape {uk.shape}; actuation "
+                                 f"{controller.actuation!r} expects ({nu},)")
+            u[k] = uk
+            try:
+                q, qd = model.step(q, qd, _core.actuate(code, uk), dt, substeps)
+            except (FloatingPointError, RuntimeError) as e:
+                status = str(e)
+                break
+            t[k + 1] = tk + dt
+            x[k + 1] = np.concatenate([q, qd])
+            res[k + 1], energy[k + 1] = _record(model, q, qd)
+            if bar is not None:
+                bar.update(1)
+            if abs(q[ig]) > tilt_limit or abs(q[ib]) > tilt_limit:
+                status = "fell"
+                k += 1
+                break
+        else:
+            k = steps
+    finally:
+        if bar is not None:
+            bar.close()
+    if status not in ("ok", "fell"):
+        n = k  # the failed step recorded nothing
+        return (t[:n + 1], x[:n + 1], u[:n], res[:n + 1], energy[:n + 1]), status
+    return (t[:k + 1], x[:k + 1], u[:k], res[:k + 1], energy[:k + 1]), status
