@@ -1,0 +1,46 @@
+"""Command line: ``python -m unicycle reproduce | fall | compare | linearize``."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m unicycle",
+                                 description="Sheng & Yamafuji (1995) robot unicycle")
+    sub = ap.add_subparsers(dest="cmd", required=True)
+    r = sub.add_parser("reproduce", help="run the paper's Fig. 7 / Fig. 8 experiments, write "
+                                         "the figures and summary.json")
+    r.add_argument("--out", default="out", help="folder for the figures and summary.json")
+    r.add_argument("--t-final", type=float, default=10.0, help="simulated time (s)")
+    r.add_argument("--no-progress", action="store_true", help="no progress bar")
+    f = sub.add_parser("fall", help="the unforced robot from the paper's tilt until it falls")
+    f.add_argument("--t-final", type=float, default=10.0)
+    c = sub.add_parser("compare", help="PATTERN 1, PATTERN 2 and LQR on one table")
+    c.add_argument("--out", default=None, help="folder for compare.json and the LQR figure")
+    c.add_argument("--t-final", type=float, default=10.0)
+    sub.add_parser("linearize", help="eigenvalues and controllability about upright")
+    args = ap.parse_args(argv)
+
+    if args.cmd in ("reproduce", "compare"):
+        import matplotlib
+
+        matplotlib.use("Agg")  # files only; no display needed
+    from . import reproduce as rp
+
+    if args.cmd == "reproduce":
+        rows = rp.reproduce(args.out, args.t_final, progress=False if args.no_progress else None)
+        return 0 if all(r["upright"] for r in rows) else 1
+    if args.cmd == "fall":
+        rp.fall(args.t_final)
+        return 0
+    if args.cmd == "compare":
+        rp.compare(args.out, args.t_final)
+        return 0
+    rp.linear_report()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
