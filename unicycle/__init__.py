@@ -5,12 +5,12 @@
 >>> q = m.assemble(beta=0.01, gamma=0.01, alpha=0.01)
 """
 
+from .control import Callback, Linear, Pattern1, Pattern2
 from .model import ACTUATORS, COORDS, FREE, IDX, Model
 from .params import Params
-from .control import Callback, Linear, Pattern1, Pattern2
 from .simulate import simulate
 from .trajectory import Trajectory
 
-__all__ = ["ACTUATORS", "COORDS", "FREE", "IDX", "Model", "Params", "Callback", "Linear",
+__all__ = ["ACTUATORS", "COORDS", "FREE", "IDX", "Callback", "Linear", "Model", "Params",
            "Pattern1", "Pattern2", "Trajectory", "simulate"]
 __version__ = "0.1.0"

@@ -128,7 +128,7 @@ def compare(out: str | None = None, t_final: float = 10.0, echo=print):
     """PATTERN 1, PATTERN 2 and the LQR on the same table."""
     from .linearize import RIDE_SPEED, lqr_controller
 
-    lqr, lin, _ = lqr_controller(psid=RIDE_SPEED)
+    lqr = lqr_controller(psid=RIDE_SPEED)[0]
     ctrls = paper_controllers() | {f"lqr (pattern2 motors, {RIDE_SPEED:g} rad/s)": lqr}
     rows = []
     for name, c in ctrls.items():

@@ -73,7 +73,7 @@ def simulate(controller, t_final: float = 10.0, dt: float = 1e-3, q0=None, qd0=N
         act = actuation or getattr(controller, "actuation", "all")
         if not isinstance(controller, Callback):
             controller = Callback(controller, act)
-    steps = int(round(t_final / dt))
+    steps = round(t_final / dt)
     if q0 is None:
         q0, qd_paper = paper_initial_state(model)
         qd0 = qd_paper if qd0 is None else qd0

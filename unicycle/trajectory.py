@@ -144,7 +144,7 @@ class Trajectory:
                             params=self.params.to_array())
 
     @classmethod
-    def from_npz(cls, path) -> "Trajectory":
+    def from_npz(cls, path) -> Trajectory:
         d = np.load(path)
         return cls(t=d["t"], q=d["q"], qd=d["qd"], u=d["u"], residual=d["residual"],
                    energy=d["energy"], actuation=str(d["actuation"]), status=str(d["status"]),
