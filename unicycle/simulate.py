@@ -100,7 +100,7 @@ def _run_c(model, controller, q0, qd0, dt, steps, substeps, tilt_limit, progress
     pieces, k, q, qd, status = [], 0, q0, qd0, 0
     while True:
         n = min(chunk, steps - k)
-        r = _core.rollout(p, controller, q, qd, dt, n, substeps, k * dt, tilt_limit)
+        r = _core.rollout(p, controller, q, qd, dt, n, substeps, k, tilt_limit)
         m = r["steps"]
         first = 0 if not pieces else 1  # each chunk repeats its start state
         pieces.append((r["t"][first:m + 1], r["x"][first:m + 1], r["u"][:m],

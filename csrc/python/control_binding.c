@@ -176,7 +176,7 @@ static void record_state(const ucModel* m, const double* x, double t, long k, Re
   r->energy[k] = uc_energy(m, x, x + UC_NQ);
 }
 
-static ucStatus run_rollout(const ucModel* m, const ucController* c, double* x, double t0,
+static ucStatus run_rollout(const ucModel* m, const ucController* c, double* x, long k0,
                             double dt, long steps, int substeps, double tilt, Record* r,
                             long* done)
 {
@@ -184,16 +184,17 @@ static ucStatus run_rollout(const ucModel* m, const ucController* c, double* x, 
   double Q[UC_NQ];
   ucStatus st = UC_OK;
   long k = 0;
-  record_state(m, x, t0, 0, r);
+  /* t = (k0 + k) dt exactly, so a run split in chunks equals one call */
+  record_state(m, x, (double)k0 * dt, 0, r);
   for (; k < steps; k++) {
-    double t = t0 + (double)k * dt;
+    double t = (double)(k0 + k) * dt;
     double* u = r->u + k * nu;
     st = uc_control(m, c, t, x, u);
     if (st != UC_OK) break;
     uc_actuate(c->actuation, u, Q);
     st = uc_step(m, x, Q, dt, substeps);
     if (st != UC_OK) break;
-    record_state(m, x, t0 + (double)(k + 1) * dt, k + 1, r);
+    record_state(m, x, (double)(k0 + k + 1) * dt, k + 1, r);
     if (fabs(x[UC_GAMMA]) > tilt || fabs(x[UC_BETA]) > tilt) {
       st = UC_ERR_FALL;
       k++;
@@ -207,13 +208,13 @@ static ucStatus run_rollout(const ucModel* m, const ucController* c, double* x, 
 static PyObject* py_rollout(PyObject* self, PyObject* args, PyObject* kw)
 {
   (void)self;
-  static char* kwlist[] = {"params", "controller", "q", "qd", "dt", "steps", "substeps", "t0",
+  static char* kwlist[] = {"params", "controller", "q", "qd", "dt", "steps", "substeps", "k0",
                            "tilt_limit", NULL};
   PyObject *oparams, *octrl, *oq, *oqd, *res = NULL;
-  double dt, t0 = 0.0, tilt = 1.0;
-  long steps, substeps = 1;
-  if (!PyArg_ParseTupleAndKeywords(args, kw, "OOOOdl|ldd:rollout", kwlist, &oparams, &octrl, &oq,
-                                   &oqd, &dt, &steps, &substeps, &t0, &tilt))
+  double dt, tilt = 1.0;
+  long steps, substeps = 1, k0 = 0;
+  if (!PyArg_ParseTupleAndKeywords(args, kw, "OOOOdl|lld:rollout", kwlist, &oparams, &octrl, &oq,
+                                   &oqd, &dt, &steps, &substeps, &k0, &tilt))
     return NULL;
   if (!(dt > 0) || !isfinite(dt)) {
     PyErr_SetString(PyExc_ValueError, "dt: expected a finite time step > 0");
@@ -228,8 +229,8 @@ static PyObject* py_rollout(PyObject* self, PyObject* args, PyObject* kw)
                  substeps);
     return NULL;
   }
-  if (!isfinite(t0)) {
-    PyErr_SetString(PyExc_ValueError, "t0: expected a finite time");
+  if (k0 < 0) {
+    PyErr_SetString(PyExc_ValueError, "k0: expected a first step index >= 0");
     return NULL;
   }
   if (!(tilt > 0)) {
@@ -261,7 +262,7 @@ static PyObject* py_rollout(PyObject* self, PyObject* args, PyObject* kw)
   long n = 0;
   ucStatus st;
   Py_BEGIN_ALLOW_THREADS
-  st = run_rollout(&m, &c, x, t0, dt, steps, (int)substeps, tilt, &r, &n);
+  st = run_rollout(&m, &c, x, k0, dt, steps, (int)substeps, tilt, &r, &n);
   Py_END_ALLOW_THREADS
   res = Py_BuildValue("{s:O,s:O,s:O,s:O,s:O,s:i,s:l}", "t", at, "x", ax, "u", au, "residual",
                       ares, "energy", ae, "status", (int)st, "steps", n);
@@ -284,8 +285,8 @@ static PyMethodDef control_methods[] = {
   {"default_controller", py_default_controller, METH_O,
    "default_controller(kind) -> dict of the C defaults (uc_default_controller)."},
   {"rollout", (PyCFunction)(void (*)(void))py_rollout, METH_VARARGS | METH_KEYWORDS,
-   "rollout(params, controller, q, qd, dt, steps, substeps=1, t0=0, tilt_limit=1) -> dict\n"
-   "t (n+1), x (n+1, 22), u (n, nu) held over each step, residual (n+1, 2): max |c| and\n"
+   "rollout(params, controller, q, qd, dt, steps, substeps=1, k0=0, tilt_limit=1) -> dict\n"
+   "from time k0 dt: t (n+1), x (n+1, 22), u (n, nu) held over each step, residual (n+1, 2): max |c| and\n"
    "max |A qd|, energy (n+1), status (ucStatus of the last step; 4 = fell past tilt_limit)\n"
    "and steps (how many were taken). Rows past `steps` are zeros."},
   {NULL, NULL, 0, NULL},

@@ -1,0 +1,109 @@
+"""simulate(): the paper's experiments, the C and Python paths, outputs."""
+
+import csv
+
+import numpy as np
+import pytest
+
+import unicycle
+from unicycle import Pattern1, Pattern2, simulate
+from unicycle.trajectory import Trajectory
+
+
+@pytest.fixture(scope="module")
+def paper_runs():
+    return {"pattern1": simulate(Pattern1()), "pattern2": simulate(Pattern2())}
+
+
+@pytest.mark.parametrize("name", ["pattern1", "pattern2"])
+def test_paper_experiments_stay_upright_and_roll_settles(paper_runs, name):
+    tr = paper_runs[name]
+    assert tr.upright and tr.t[-1] == pytest.approx(10.0)
+    s = tr.summary()
+    assert s["roll_settle_s"] is not None and s["roll_settle_s"] < 1.0
+    assert abs(s["gamma_final"]) < 1e-5
+    assert s["beta_abs_max"] < 0.05                # pitch stays in a small range
+    assert abs(s["alpha_final"]) > 0.05             # yaw does not return to zero
+    assert s["residual_max"] < 1e-12
+
+
+def test_pattern2_smaller_pitch_range_and_leg_torque_than_pattern1(paper_runs):
+    s1, s2 = paper_runs["pattern1"].summary(), paper_runs["pattern2"].summary()
+    assert s2["beta_range"] < s1["beta_range"]
+    assert s2["tau_leg_peak"] < s1["tau_leg_peak"]
+
+
+def test_hip_torque_alternates_with_the_crank(paper_runs):
+    tr = paper_runs["pattern1"]
+    right = np.array([unicycle.control.pattern1_right(p) for p in tr.coord("psi")[:-1]])
+    assert np.all(tr.torque("tau_th3")[right] == 0)
+    assert np.all(tr.torque("tau_th1")[~right] == 0)
+    assert right.any() and (~right).any()
+
+
+def test_python_callable_path_matches_c_rollout():
+    c = Pattern2()
+    fast = simulate(c, t_final=0.5)
+    slow = simulate(lambda t, q, qd: c(t, q, qd), t_final=0.5, actuation="pattern2")
+    np.testing.assert_allclose(slow.q, fast.q, rtol=0, atol=1e-11)
+    np.testing.assert_allclose(slow.u, fast.u, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(slow.energy, fast.energy, rtol=1e-12)
+
+
+def test_chunked_progress_run_equals_one_call():
+    a = simulate(Pattern1(), t_final=2.5, progress=False)
+    b = simulate(Pattern1(), t_final=2.5, progress=True)
+    assert len(a) == len(b) == 2501
+    np.testing.assert_array_equal(a.q, b.q)
+    np.testing.assert_array_equal(a.u, b.u)
+
+
+def test_unforced_fall_stops_at_tilt_limit_and_balances_energy():
+    tr = simulate(None, t_final=5.0)
+    assert tr.status == "fell" and not tr.upright
+    assert 0.2 < tr.t[-1] < 2.0
+    assert max(abs(tr.coord("beta")[-1]), abs(tr.coord("gamma")[-1])) > 1.0
+    assert max(abs(tr.coord("beta")[-2]), abs(tr.coord("gamma")[-2])) <= 1.0
+    e = tr.energy_balance()
+    assert e["dissipated"] > 0.1
+    assert abs(e["defect"]) < 1e-4 * e["dissipated"]
+
+
+def test_energy_balance_with_motors(paper_runs):
+    e = paper_runs["pattern2"].energy_balance()
+    assert abs(e["defect"]) < 1e-3 * e["work_in"]
+
+
+def test_tilt_limit_and_bad_arguments():
+    tr = simulate(None, t_final=5.0, tilt_limit=0.2)
+    assert tr.status == "fell" and abs(tr.coord("beta")[-1]) > 0.2
+    with pytest.raises(ValueError, match="dt"):
+        simulate(Pattern2(), dt=0)
+    with pytest.raises(ValueError, match="tilt_limit"):
+        simulate(Pattern2(), tilt_limit=2.0)
+    with pytest.raises(ValueError, match="controller returned shape"):
+        simulate(lambda t, q, qd: np.zeros(3), t_final=0.01, actuation="all")
+
+
+def test_npz_and_csv_round_trip(tmp_path):
+    tr = simulate(Pattern2(), t_final=0.2)
+    tr.to_npz(tmp_path / "r.npz")
+    back = Trajectory.from_npz(tmp_path / "r.npz")
+    np.testing.assert_array_equal(back.q, tr.q)
+    assert back.summary() == tr.summary()
+    tr.to_csv(tmp_path / "r.csv")
+    with open(tmp_path / "r.csv") as f:
+        rows = list(csv.reader(f))
+    assert rows[0][:4] == ["t", "x0", "y0", "psi"] and "tau_eta" in rows[0]
+    assert len(rows) == len(tr) + 1
+    assert float(rows[-1][0]) == pytest.approx(0.2)
+
+
+def test_plot_writes_six_panels(tmp_path):
+    tr = simulate(Pattern1(), t_final=0.3)
+    fig = tr.plot(tmp_path / "f.png")
+    assert (tmp_path / "f.png").stat().st_size > 10_000
+    axes = fig.get_axes()
+    assert len(axes) == 6
+    assert [a.get_title()[:3] for a in axes] == ["(a)", "(b)", "(c)", "(d)", "(e)", "(f)"]
+    assert all(a.get_ylabel() for a in axes) and all(a.get_legend() for a in axes)
