@@ -31,7 +31,7 @@ build: $(VENV)/.ready
 	UNICYCLE_STRICT=1 $(PY) -m pip install -q --no-build-isolation -e ".[test]"
 
 demo: build
-	$(PY) -m unicycle fall
+	$(PY) -m unicycle reproduce --out out
 
 build/test_core: $(CORE_SRC) tests/c/test_core.c csrc/unicycle.h csrc/internal.h
 	@mkdir -p build
