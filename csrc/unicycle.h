@@ -168,7 +168,75 @@ ucStatus uc_control(const ucModel* m, const ucController* c, double t, const dou
                     double* u);
 
 /* ---- the batch engine (batch.c) ---- */
-/* (declarations added by the batch engine) */
+/* The batch owns n states and steps them together. Each env has its own
+ * model (or all share one), time and status; a failed env is frozen and
+ * never touches another. Results do not depend on the thread count: each
+ * env is stepped by the same code on its own data. */
+
+typedef enum ucSolver {
+  UC_SOLVER_DENSE = 0, /* Cholesky Schur complement per env (solve.c) */
+  UC_SOLVER_KLU = 1    /* SuiteSparse KLU on the 17x17 KKT, one symbolic analysis (solve_sparse.c) */
+} ucSolver;
+
+enum { UC_BATCH_MAX_THREADS = 256 };
+
+typedef struct ucSparse ucSparse; /* KLU workspace (solve_sparse.c) */
+
+typedef struct ucBatch {
+  size_t n;             /* environments */
+  size_t nmodels;       /* 1 (shared) or n (per-env parameters) */
+  ucModel* models;      /* nmodels constant models */
+  ucActuation actuation;
+  int nu;               /* torques per env: uc_actuation_size(actuation) */
+  double dt;            /* step length, s */
+  int substeps;         /* RKG substeps per step */
+  double gamma_max, beta_max; /* tilt limit, rad: past it an env gets UC_ERR_FALL */
+  ucSolver solver;
+  int threads;          /* workers used by uc_batch_step (1..max_threads) */
+  int max_threads;      /* workers the solver workspaces were made for */
+  double* x;            /* states (n x 22): q then qd; written by step and reset */
+  double* t;            /* time per env (n), s */
+  int32_t* status;      /* ucStatus per env (n); nonzero = frozen */
+  double* x_reset;      /* the states a reset mask puts envs back to (n x 22) */
+  double* u_last;       /* the torques applied by the last step (n x nu) */
+  const ucController* controller; /* NULL, or computes u when step gets none */
+  ucSparse* sparse;     /* KLU workspaces, NULL for the dense solver */
+} ucBatch;
+
+/* Allocates a batch of n envs. params holds nparams = 1 (shared) or n
+ * parameter sets; on UC_ERR_PARAM / UC_ERR_ASSEMBLY *bad (if not NULL) is
+ * the first offending index. States start at, and x_reset is, each env
+ * assembled upright at rest. threads <= 0 means the online CPU count. */
+ucStatus uc_batch_init(ucBatch* b, size_t n, const ucParams* params, size_t nparams,
+                       ucActuation act, double dt, int substeps, ucSolver solver, int threads,
+                       size_t* bad);
+
+/* frees what uc_batch_init allocated; b may be zero-filled */
+void uc_batch_free(ucBatch* b);
+
+/* Steps every healthy env once by dt. u: torques (n x nu), or NULL to have
+ * b->controller compute them (UC_ERR_ARGUMENT without one). reset: NULL or
+ * n flags; an env whose flag is set is not stepped but set to its x_reset
+ * row with time 0 and status 0. Envs with a nonzero status are skipped;
+ * an env whose step fails keeps its state and gets the failure's status;
+ * one that passes the tilt limit keeps the stepped state and gets
+ * UC_ERR_FALL. Returns UC_OK unless the arguments are bad. */
+ucStatus uc_batch_step(ucBatch* b, const double* u, const uint8_t* reset);
+
+/* Resets k envs: idx (k indices, NULL for envs 0..k-1) to states x
+ * (nx = k rows, or 1 row for all; NULL: each env assembled upright at
+ * rest), time 0 and status 0. UC_ERR_ARGUMENT for an index >= n. */
+ucStatus uc_batch_reset(ucBatch* b, const int64_t* idx, size_t k, const double* x, size_t nx);
+
+/* uc_step with the KKT solved by KLU (solve_sparse.c): worker `w`'s
+ * workspace, the same pivot sequence for every worker */
+ucStatus uc_step_klu(const ucModel* m, ucSparse* s, int w, double* x, const double* Q, double dt,
+                     int substeps);
+/* KLU accelerations of one env, through worker w's workspace */
+ucStatus uc_accelerations_klu(const ucModel* m, ucSparse* s, int w, const double* q,
+                              const double* qd, const double* Q, double* qdd, double* lam);
+ucSparse* uc_sparse_new(const ucModel* m, int workers);
+void uc_sparse_free(ucSparse* s);
 
 #ifdef __cplusplus
 }
