@@ -22,7 +22,15 @@ ucStatus uc_derivative(const ucModel* m, const double* x, const double* Q, doubl
   return uc_accelerations(m, x, x + UC_NQ, Q, xdot + UC_NQ, NULL);
 }
 
-static ucStatus rkg_step(const ucModel* m, double* x, const double* Q, double h)
+static ucStatus dense_accel(const ucModel* m, void* ctx, const double* q, const double* qd,
+                            const double* Q, double* qdd)
+{
+  (void)ctx;
+  return uc_accelerations(m, q, qd, Q, qdd, NULL);
+}
+
+static ucStatus rkg_step(const ucModel* m, double* x, const double* Q, double h,
+                         uci_accel_fn accel, void* ctx)
 {
   double k[4][UC_NX], y[UC_NX];
   for (int s = 0; s < 4; s++) {
@@ -32,7 +40,8 @@ static ucStatus rkg_step(const ucModel* m, double* x, const double* Q, double h)
       if (a != 0)
         for (int i = 0; i < UC_NX; i++) y[i] += a * k[j][i];
     }
-    ucStatus st = uc_derivative(m, y, Q, k[s]);
+    memcpy(k[s], y + UC_NQ, sizeof(double) * UC_NQ);
+    ucStatus st = accel(m, ctx, y, y + UC_NQ, Q, k[s] + UC_NQ);
     if (st != UC_OK) return st;
   }
   for (int i = 0; i < UC_NX; i++)
@@ -42,13 +51,19 @@ static ucStatus rkg_step(const ucModel* m, double* x, const double* Q, double h)
 
 ucStatus uc_step(const ucModel* m, double* x, const double* Q, double dt, int substeps)
 {
+  return uci_step(m, x, Q, dt, substeps, dense_accel, NULL);
+}
+
+ucStatus uci_step(const ucModel* m, double* x, const double* Q, double dt, int substeps,
+                  uci_accel_fn accel, void* ctx)
+{
   if (!(dt > 0) || substeps < 1) return UC_ERR_ARGUMENT;
   if (!ucu_all_finite(x, UC_NX) || !ucu_all_finite(Q, UC_NQ)) return UC_ERR_NONFINITE;
   double work[UC_NX];
   memcpy(work, x, sizeof work);
   double h = dt / substeps;
   for (int s = 0; s < substeps; s++) {
-    ucStatus st = rkg_step(m, work, Q, h);
+    ucStatus st = rkg_step(m, work, Q, h, accel, ctx);
     if (st == UC_OK) st = uc_project(m, work);
     if (st == UC_OK && !ucu_all_finite(work, UC_NX)) st = UC_ERR_NONFINITE;
     if (st != UC_OK) return st;

@@ -20,4 +20,11 @@ void ucu_forward(const double* L, int n, double* b);      /* b <- L^-1 b */
 void ucu_backward(const double* L, int n, double* b);     /* b <- L^-T b */
 int ucu_all_finite(const double* x, int n);
 
+/* the integrator with a pluggable KKT solve (integrate.c): uc_step is
+ * uci_step with the dense solve; the batch's KLU path passes its own */
+typedef ucStatus (*uci_accel_fn)(const ucModel* m, void* ctx, const double* q, const double* qd,
+                                 const double* Q, double* qdd);
+ucStatus uci_step(const ucModel* m, double* x, const double* Q, double dt, int substeps,
+                  uci_accel_fn accel, void* ctx);
+
 #endif
