@@ -5,8 +5,9 @@
 >>> q = m.assemble(beta=0.01, gamma=0.01, alpha=0.01)
 """
 
+from .batch import Batch
 from .model import ACTUATORS, COORDS, FREE, IDX, Model
 from .params import Params
 
-__all__ = ["ACTUATORS", "COORDS", "FREE", "IDX", "Model", "Params"]
+__all__ = ["ACTUATORS", "Batch", "COORDS", "FREE", "IDX", "Model", "Params"]
 __version__ = "0.1.0"
