@@ -1,0 +1,210 @@
+/* batch.c -- the batch loop: many envs stepped together, split over threads,
+ * each env with its own status so one failure never touches another. */
+#define _POSIX_C_SOURCE 200809L
+#include "internal.h"
+
+#include <math.h>
+#include <pthread.h>
+#include <stdlib.h>
+#include <string.h>
+#include <unistd.h>
+
+/* below this many envs per worker a thread costs more than it saves */
+enum { UC_BATCH_MIN_CHUNK = 32 };
+
+static void* alloc_zero(size_t count, size_t size)
+{
+  if (count == 0) count = 1;
+  return calloc(count, size);
+}
+
+static ucStatus assemble_rest(const ucModel* m, double* x)
+{
+  memset(x, 0, sizeof(double) * UC_NX);
+  return uc_assemble(m, 0, 0, 0, 0, 0, 0, 0, x);
+}
+
+static const ucModel* model_of(const ucBatch* b, size_t i)
+{
+  return b->models + (b->nmodels == 1 ? 0 : i);
+}
+
+ucStatus uc_batch_init(ucBatch* b, size_t n, const ucParams* params, size_t nparams,
+                       ucActuation act, double dt, int substeps, ucSolver solver, int threads,
+                       size_t* bad)
+{
+  memset(b, 0, sizeof *b);
+  if (n == 0 || !params || !(nparams == 1 || nparams == n) || !(dt > 0) || !isfinite(dt) ||
+      substeps < 1 || uc_actuation_size(act) == 0 ||
+      !(solver == UC_SOLVER_DENSE || solver == UC_SOLVER_KLU) || threads > UC_BATCH_MAX_THREADS)
+    return UC_ERR_ARGUMENT;
+  if (threads <= 0) {
+    long c = sysconf(_SC_NPROCESSORS_ONLN);
+    threads = c < 1 ? 1 : (c > UC_BATCH_MAX_THREADS ? UC_BATCH_MAX_THREADS : (int)c);
+  }
+  b->n = n;
+  b->nmodels = nparams;
+  b->actuation = act;
+  b->nu = uc_actuation_size(act);
+  b->dt = dt;
+  b->substeps = substeps;
+  b->gamma_max = b->beta_max = 1.0;
+  b->solver = solver;
+  b->threads = b->max_threads = threads;
+  b->models = alloc_zero(nparams, sizeof(ucModel));
+  b->x = alloc_zero(n * UC_NX, sizeof(double));
+  b->t = alloc_zero(n, sizeof(double));
+  b->status = alloc_zero(n, sizeof(int32_t));
+  b->x_reset = alloc_zero(n * UC_NX, sizeof(double));
+  b->u_last = alloc_zero(n * (size_t)b->nu, sizeof(double));
+  ucStatus st = UC_OK;
+  if (!b->models || !b->x || !b->t || !b->status || !b->x_reset || !b->u_last) {
+    st = UC_ERR_ARGUMENT;
+    goto fail;
+  }
+  for (size_t i = 0; i < nparams; i++) {
+    st = uc_model_init(&b->models[i], &params[i]);
+    if (st != UC_OK) {
+      if (bad) *bad = i;
+      goto fail;
+    }
+  }
+  for (size_t i = 0; i < n; i++) {
+    st = assemble_rest(model_of(b, i), b->x_reset + i * UC_NX);
+    if (st != UC_OK) {
+      if (bad) *bad = i;
+      goto fail;
+    }
+  }
+  memcpy(b->x, b->x_reset, sizeof(double) * n * UC_NX);
+  if (solver == UC_SOLVER_KLU) {
+    /* one symbolic analysis for the batch: every env's KKT has the pattern
+     * of env 0's (structural, parameter-independent) */
+    b->sparse = uc_sparse_new(&b->models[0], threads);
+    if (!b->sparse) {
+      st = UC_ERR_SOLVE;
+      goto fail;
+    }
+  }
+  return UC_OK;
+fail:
+  uc_batch_free(b);
+  return st;
+}
+
+void uc_batch_free(ucBatch* b)
+{
+  uc_sparse_free(b->sparse);
+  free(b->models);
+  free(b->x);
+  free(b->t);
+  free(b->status);
+  free(b->x_reset);
+  free(b->u_last);
+  memset(b, 0, sizeof *b);
+}
+
+/* one env's step; the state is written only on success */
+static void step_env(const ucBatch* b, size_t i, int worker, const double* u, const uint8_t* reset)
+{
+  double* x = b->x + i * UC_NX;
+  if (reset && reset[i]) {
+    memcpy(x, b->x_reset + i * UC_NX, sizeof(double) * UC_NX);
+    b->t[i] = 0;
+    b->status[i] = UC_OK;
+    return;
+  }
+  if (b->status[i] != UC_OK) return;
+  const ucModel* m = model_of(b, i);
+  double* ui = b->u_last + i * (size_t)b->nu;
+  ucStatus st = UC_OK;
+  if (u) {
+    memcpy(ui, u + i * (size_t)b->nu, sizeof(double) * (size_t)b->nu);
+  } else {
+#ifdef UC_HAVE_CONTROL
+    st = uc_control(m, b->controller, b->t[i], x, ui);
+#else
+    st = UC_ERR_ARGUMENT; /* unreachable: uc_batch_step refuses u == NULL */
+#endif
+  }
+  double Q[UC_NQ];
+  if (st == UC_OK) {
+    uc_actuate(b->actuation, ui, Q);
+    if (b->solver == UC_SOLVER_KLU)
+      st = uc_step_klu(m, b->sparse, worker, x, Q, b->dt, b->substeps);
+    else
+      st = uc_step(m, x, Q, b->dt, b->substeps);
+  }
+  if (st != UC_OK) {
+    b->status[i] = st;
+    return;
+  }
+  b->t[i] += b->dt;
+  if (!(fabs(x[UC_GAMMA]) <= b->gamma_max && fabs(x[UC_BETA]) <= b->beta_max))
+    b->status[i] = UC_ERR_FALL;
+}
+
+typedef struct {
+  const ucBatch* b;
+  const double* u;
+  const uint8_t* reset;
+  size_t lo, hi;
+  int worker;
+} chunk;
+
+static void* run_chunk(void* arg)
+{
+  const chunk* c = arg;
+  for (size_t i = c->lo; i < c->hi; i++) step_env(c->b, i, c->worker, c->u, c->reset);
+  return NULL;
+}
+
+ucStatus uc_batch_step(ucBatch* b, const double* u, const uint8_t* reset)
+{
+  if (!b || !b->x) return UC_ERR_ARGUMENT;
+#ifdef UC_HAVE_CONTROL
+  if (!u && !b->controller) return UC_ERR_ARGUMENT;
+#else
+  if (!u) return UC_ERR_ARGUMENT;
+#endif
+  int nw = b->threads < 1 ? 1 : (b->threads > b->max_threads ? b->max_threads : b->threads);
+  size_t by_size = (b->n + UC_BATCH_MIN_CHUNK - 1) / UC_BATCH_MIN_CHUNK;
+  if ((size_t)nw > by_size) nw = (int)by_size;
+  chunk chunks[UC_BATCH_MAX_THREADS];
+  pthread_t tid[UC_BATCH_MAX_THREADS];
+  int started[UC_BATCH_MAX_THREADS] = {0};
+  /* contiguous chunks; which worker runs an env changes nothing in it */
+  for (int w = 0; w < nw; w++) {
+    chunks[w] = (chunk){b, u, reset, b->n * (size_t)w / (size_t)nw,
+                        b->n * (size_t)(w + 1) / (size_t)nw, w};
+  }
+  for (int w = 1; w < nw; w++) started[w] = !pthread_create(&tid[w], NULL, run_chunk, &chunks[w]);
+  run_chunk(&chunks[0]);
+  for (int w = 1; w < nw; w++) {
+    if (started[w])
+      pthread_join(tid[w], NULL);
+    else
+      run_chunk(&chunks[w]); /* no thread to be had: do its share here */
+  }
+  return UC_OK;
+}
+
+ucStatus uc_batch_reset(ucBatch* b, const int64_t* idx, size_t k, const double* x, size_t nx)
+{
+  if (!b || !b->x || (x && !(nx == 1 || nx == k))) return UC_ERR_ARGUMENT;
+  for (size_t j = 0; j < k; j++) {
+    int64_t i = idx ? idx[j] : (int64_t)j;
+    if (i < 0 || (size_t)i >= b->n) return UC_ERR_ARGUMENT;
+  }
+  for (size_t j = 0; j < k; j++) {
+    size_t i = idx ? (size_t)idx[j] : j;
+    double* xi = b->x + i * UC_NX;
+    if (x)
+      memcpy(xi, x + (nx == 1 ? 0 : j) * UC_NX, sizeof(double) * UC_NX);
+    else if (assemble_rest(model_of(b, i), xi) != UC_OK)
+      return UC_ERR_ASSEMBLY; /* cannot happen: init assembled this model */
+    b->t[i] = 0;
+    b->status[i] = ucu_all_finite(xi, UC_NX) ? UC_OK : UC_ERR_NONFINITE;
+  }
+  return UC_OK;
+}
