@@ -6,49 +6,119 @@
  *   [M  -A^T] [qdd]   [Q - h    ]
  *   [A    0 ] [lam] = [-Adot qd ].
  * Both M (11) and S (6) are symmetric positive definite away from
- * |gamma| = pi/2, so no pivoting is needed. */
+ * |gamma| = pi/2, so no pivoting is needed.
+ *
+ * The sizes are compile-time constants so the loops unroll, and the seven
+ * right-hand sides (A^T and Q - h) are forward-substituted together, one
+ * row of L at a time, as rows of eight: the inner loop runs across the
+ * right-hand sides and vectorizes. This is the hot path of every step. */
 #include "internal.h"
 
+#include <math.h>
 #include <string.h>
+
+enum { N = UC_NQ, C = UC_NC, R = 8 }; /* R: A^T's six columns, Q - h, one pad */
+
+/* a = L L^T in place (lower triangle), dinv[j] = 1 / L[j][j]; 0 if SPD */
+static int cholesky11(double a[N][N], double dinv[N])
+{
+  for (int j = 0; j < N; j++) {
+    double d = a[j][j];
+    for (int k = 0; k < j; k++) d -= a[j][k] * a[j][k];
+    if (!(d > 0)) return 1; /* also rejects NaN */
+    d = sqrt(d);
+    a[j][j] = d;
+    double inv = 1.0 / d;
+    dinv[j] = inv;
+    for (int i = j + 1; i < N; i++) {
+      double s = a[i][j];
+      for (int k = 0; k < j; k++) s -= a[i][k] * a[j][k];
+      a[i][j] = s * inv;
+    }
+  }
+  return 0;
+}
+
+static int cholesky6(double a[C][C], double dinv[C])
+{
+  for (int j = 0; j < C; j++) {
+    double d = a[j][j];
+    for (int k = 0; k < j; k++) d -= a[j][k] * a[j][k];
+    if (!(d > 0)) return 1;
+    d = sqrt(d);
+    a[j][j] = d;
+    double inv = 1.0 / d;
+    dinv[j] = inv;
+    for (int i = j + 1; i < C; i++) {
+      double s = a[i][j];
+      for (int k = 0; k < j; k++) s -= a[i][k] * a[j][k];
+      a[i][j] = s * inv;
+    }
+  }
+  return 0;
+}
 
 ucStatus uc_accelerations(const ucModel* m, const double* q, const double* qd,
                           const double* Q, double* qdd, double* lam)
 {
-  enum { N = UC_NQ, C = UC_NC };
-  double M[N * N], h[N], A[C * N], b[C];
-  double Y[C * N]; /* row i is L^-1 (A^T)_i, i.e. Y^T stored row-major */
-  double S[C * C], z[N], l[C];
+  double M[N][N], h[N], A[C][N], b[C], dinv[N];
+  double Y[N][R]; /* L^-1 [A^T | Q - h | 0] */
+  double S[C][C], sinv[C], l[C], v[N];
 
-  uc_mass_bias(m, q, qd, M, h);
-  uc_constraint_jacobian(m, q, A);
+  uc_mass_bias(m, q, qd, &M[0][0], h);
+  uc_constraint_jacobian(m, q, &A[0][0]);
   uc_constraint_bias(m, q, qd, b);
-  if (ucu_cholesky(M, N)) return UC_ERR_SOLVE;
+  if (cholesky11(M, dinv)) return UC_ERR_SOLVE;
 
-  memcpy(Y, A, sizeof Y);
-  for (int i = 0; i < C; i++) ucu_forward(M, N, Y + i * N);
-  for (int i = 0; i < C; i++)
-    for (int j = 0; j <= i; j++) {
-      double s = 0;
-      for (int k = 0; k < N; k++) s += Y[i * N + k] * Y[j * N + k];
-      S[i * C + j] = s;
-    }
-  if (ucu_cholesky(S, C)) return UC_ERR_SOLVE;
-
-  for (int k = 0; k < N; k++) z[k] = Q[k] - h[k];
-  ucu_forward(M, N, z);
-  for (int i = 0; i < C; i++) {
-    double s = -b[i];
-    for (int k = 0; k < N; k++) s -= Y[i * N + k] * z[k];
-    l[i] = s;
-  }
-  ucu_forward(S, C, l);
-  ucu_backward(S, C, l);
   for (int k = 0; k < N; k++) {
-    double s = z[k];
-    for (int i = 0; i < C; i++) s += Y[i * N + k] * l[i];
-    qdd[k] = s;
+    for (int i = 0; i < C; i++) Y[k][i] = A[i][k];
+    Y[k][C] = Q[k] - h[k];
+    Y[k][C + 1] = 0;
   }
-  ucu_backward(M, N, qdd);
+  for (int k = 0; k < N; k++) {
+    double row[R];
+    for (int r = 0; r < R; r++) row[r] = Y[k][r];
+    for (int j = 0; j < k; j++) {
+      double Lkj = M[k][j];
+      for (int r = 0; r < R; r++) row[r] -= Lkj * Y[j][r];
+    }
+    for (int r = 0; r < R; r++) Y[k][r] = row[r] * dinv[k];
+  }
+  /* S = Y_A^T Y_A (lower) and its right-hand side -b - Y_A^T z */
+  double acc[C][R];
+  memset(acc, 0, sizeof acc);
+  for (int k = 0; k < N; k++)
+    for (int i = 0; i < C; i++) {
+      double yi = Y[k][i];
+      for (int r = 0; r < R; r++) acc[i][r] += yi * Y[k][r];
+    }
+  for (int i = 0; i < C; i++) {
+    for (int j = 0; j <= i; j++) S[i][j] = acc[i][j];
+    l[i] = -b[i] - acc[i][C];
+  }
+  if (cholesky6(S, sinv)) return UC_ERR_SOLVE;
+  for (int i = 0; i < C; i++) {
+    double s = l[i];
+    for (int k = 0; k < i; k++) s -= S[i][k] * l[k];
+    l[i] = s * sinv[i];
+  }
+  for (int i = C - 1; i >= 0; i--) {
+    double s = l[i];
+    for (int k = i + 1; k < C; k++) s -= S[k][i] * l[k];
+    l[i] = s * sinv[i];
+  }
+  /* qdd = L^-T (z + Y_A lam) */
+  for (int k = 0; k < N; k++) {
+    double s = Y[k][C];
+    for (int i = 0; i < C; i++) s += Y[k][i] * l[i];
+    v[k] = s;
+  }
+  for (int i = N - 1; i >= 0; i--) {
+    double s = v[i];
+    for (int k = i + 1; k < N; k++) s -= M[k][i] * v[k];
+    v[i] = s * dinv[i];
+  }
+  memcpy(qdd, v, sizeof v);
   if (lam) memcpy(lam, l, sizeof l);
   return ucu_all_finite(qdd, N) ? UC_OK : UC_ERR_NONFINITE;
 }

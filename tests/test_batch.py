@@ -110,8 +110,8 @@ def test_per_env_parameters_are_honoured(start):
     doubled = base.scaled(m_w=2, m_b=2, m_1=2, m_2=2, m_t=2)
     masses = {name: np.full(n, getattr(base, name)) for name in ("m_w", "m_b", "m_1", "m_2",
                                                                  "m_t")}
-    for name in masses:
-        masses[name][2] *= 2
+    for values in masses.values():
+        values[2] *= 2
     b = Batch(n, params=masses)
     assert b.params_array.shape == (n, 37)
     assert b.params_of(2) == doubled and b.params_of(0) == base
