@@ -130,7 +130,7 @@ def mujoco_results(quick):
     out = {"mj_step_us": us, "knee_gap_after_1s_m": gap}
     try:
         out["rollout_us"] = mujoco_peer.rollout_us(16 if quick else 64, 100 if quick else 500)
-    except Exception as e:  # rollout's API moves between MuJoCo versions
+    except Exception as e:  # noqa: BLE001 -- rollout's API moves between MuJoCo versions
         out["rollout_error"] = repr(e)
     import mujoco
     out["version"] = mujoco.__version__

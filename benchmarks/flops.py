@@ -16,7 +16,7 @@ N, C, R = 11, 6, 8
 
 
 def _body(source, name):
-    return re.search(r"void %s\([^)]*\)\n\{\n(.*?)\n\}" % name, source, re.S).group(1)
+    return re.search(r"void " + name + r"\([^)]*\)\n\{\n(.*?)\n\}", source, re.DOTALL).group(1)
 
 
 def generated(name):

@@ -111,7 +111,7 @@ def run(seconds=1.0, torque=(0.5, 0.0, 0.0, 0.2)):
     import mujoco
     model, data = make()
     data.ctrl[:] = torque
-    steps = int(round(seconds / model.opt.timestep))
+    steps = round(seconds / model.opt.timestep)
     t = time.perf_counter()
     for _ in range(steps):
         mujoco.mj_step(model, data)

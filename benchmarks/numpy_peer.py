@@ -29,7 +29,7 @@ RKG_B = (1 / 6, (2 - 2 * S) / 6, (2 + 2 * S) / 6, 1 / 6)
 
 def _translate(source: str, name: str) -> str:
     """The body of the generated C function `name` as a NumPy function."""
-    m = re.search(r"void %s\(([^)]*)\)\n\{\n(.*?)\n\}" % name, source, re.S)
+    m = re.search(r"void " + name + r"\(([^)]*)\)\n\{\n(.*?)\n\}", source, re.DOTALL)
     if not m:
         raise RuntimeError(f"{name} not found in {GEN}")
     args = [a.split("*")[-1].strip() for a in m.group(1).split(",")]
@@ -52,7 +52,8 @@ def _load():
     source = GEN.read_text()
     ns = {"_pow": np.power, "_cos": np.cos, "_sin": np.sin, "_sqrt": np.sqrt}
     for name in ("ucg_mass_bias", "ucg_loop", "ucg_loop_jacobian", "ucg_loop_bias"):
-        exec(compile(_translate(source, name), f"<numpy peer: {name}>", "exec"), ns)
+        exec(compile(  # noqa: S102 -- our own generated code
+            _translate(source, name), f"<numpy peer: {name}>", "exec"), ns)
     return ns
 
 
