@@ -41,7 +41,7 @@ def _translate(source: str, name: str) -> str:
         stmt = stmt.replace("const double ", "")
         stmt = re.sub(r"p->(\w+)(\[\d\])?", lambda g: f'p["{g.group(1)}{g.group(2) or ""}"]',
                       stmt)
-        stmt = re.sub(r"\b(q|qd)\[(\d+)\]", r"\1[:, \2]", stmt)
+        stmt = re.sub(r"\b(q|qd|sc)\[(\d+)\]", r"\1[:, \2]", stmt)
         stmt = re.sub(r"^(\w+)\[(\d+)\] =", r"\1[:, \2] =", stmt)
         stmt = re.sub(r"\b(pow|cos|sin|sqrt)\(", r"_\1(", stmt)
         lines.append("    " + stmt)
@@ -58,6 +58,17 @@ def _load():
 
 
 _GEN = _load()
+# the generator's nine angles (csrc/gen/derive.py ANGLES, csrc/dynamics.c uci_trig)
+_ANGLES = ((PSI,), (ALPHA,), (GAMMA,), (BETA,), (ETA,), (BETA, TH1), (PSI, TH2), (BETA, TH3),
+           (PSI, TH4))
+
+
+def _trig(q):
+    """sc[:, 2k], sc[:, 2k + 1] = sin, cos of the k-th angle."""
+    a = np.stack([q[:, i[0]] if len(i) == 1 else q[:, i[0]] + q[:, i[1]] for i in _ANGLES], 1)
+    sc = np.empty((len(q), 18))
+    sc[:, 0::2], sc[:, 1::2] = np.sin(a), np.cos(a)
+    return sc
 
 
 class NumpyBatch:
@@ -76,7 +87,7 @@ class NumpyBatch:
     def mass_bias(self, q, qd):
         n = len(q)
         M, h = np.zeros((n, NQ * NQ)), np.zeros((n, NQ))
-        _GEN["ucg_mass_bias"](self.p, q, qd, M, h)
+        _GEN["ucg_mass_bias"](self.p, _trig(q), qd, M, h)
         M = M.reshape(n, NQ, NQ)
         M = M + np.triu(M, 1).transpose(0, 2, 1)
         return M, h + self.friction * qd
@@ -84,7 +95,7 @@ class NumpyBatch:
     def constraint_jacobian(self, q):
         n = len(q)
         J = np.zeros((n, 4 * NQ))
-        _GEN["ucg_loop_jacobian"](self.p, q, J)
+        _GEN["ucg_loop_jacobian"](self.p, _trig(q), J)
         A = np.zeros((n, NC, NQ))
         A[:, :4] = J.reshape(n, 4, NQ)
         r = self.p["r_w"]
@@ -96,7 +107,7 @@ class NumpyBatch:
 
     def constraint_bias(self, q, qd):
         b = np.zeros((len(q), NC))
-        _GEN["ucg_loop_bias"](self.p, q, qd, b)
+        _GEN["ucg_loop_bias"](self.p, _trig(q), qd, b)
         w = self.p["r_w"] * qd[:, PSI] * qd[:, ALPHA]
         b[:, 4] = w * np.sin(q[:, ALPHA])
         b[:, 5] = -w * np.cos(q[:, ALPHA])
@@ -118,7 +129,7 @@ class NumpyBatch:
     # ------------------------------------------------------------- projection
     def _loop_blocks(self, q):
         J = np.zeros((len(q), 4 * NQ))
-        _GEN["ucg_loop_jacobian"](self.p, q, J)
+        _GEN["ucg_loop_jacobian"](self.p, _trig(q), J)
         return J.reshape(len(q), 4, NQ)
 
     @staticmethod
@@ -132,7 +143,7 @@ class NumpyBatch:
         q, qd = x[:, :NQ], x[:, NQ:]
         for _ in range(self.proj_iter + 1):
             c = np.zeros((len(q), 4))
-            _GEN["ucg_loop"](self.p, q, c)
+            _GEN["ucg_loop"](self.p, _trig(q), c)
             todo = np.max(np.abs(c), axis=1) > self.proj_tol
             if not todo.any():
                 break

@@ -7,13 +7,17 @@
 
 void uc_loop_residual(const ucModel* m, const double* q, double* c)
 {
-  ucg_loop(&m->p, q, c);
+  double sc[UC_NTRIG];
+  uci_trig(q, sc);
+  ucg_loop(&m->p, sc, c);
 }
 
 void uc_constraint_jacobian(const ucModel* m, const double* q, double* A)
 {
+  double sc[UC_NTRIG];
+  uci_trig(q, sc);
   memset(A, 0, sizeof(double) * UC_NC * UC_NQ);
-  ucg_loop_jacobian(&m->p, q, A);
+  ucg_loop_jacobian(&m->p, sc, A);
   /* rolling: x0' - r psi' cos(alpha) = 0, y0' - r psi' sin(alpha) = 0 */
   double r = m->p.r_w, ca = cos(q[UC_ALPHA]), sa = sin(q[UC_ALPHA]);
   A[4 * UC_NQ + UC_X0] = 1;
@@ -24,7 +28,9 @@ void uc_constraint_jacobian(const ucModel* m, const double* q, double* A)
 
 void uc_constraint_bias(const ucModel* m, const double* q, const double* qd, double* b)
 {
-  ucg_loop_bias(&m->p, q, qd, b);
+  double sc[UC_NTRIG];
+  uci_trig(q, sc);
+  ucg_loop_bias(&m->p, sc, qd, b);
   double r = m->p.r_w, ca = cos(q[UC_ALPHA]), sa = sin(q[UC_ALPHA]);
   double w = r * qd[UC_PSI] * qd[UC_ALPHA];
   b[4] = w * sa;
@@ -79,9 +85,7 @@ ucStatus uc_assemble(const ucModel* m, double psi, double beta, double alpha, do
   return UC_OK;
 }
 
-/* the 2x2 block of the loop Jacobian for loop k (0 right, 1 left) in its
- * dependent coordinates (thigh, shank) */
-static void loop_block(const double* J, int k, double* B)
+void uci_loop_block(const double* J, int k, double* B)
 {
   int r = 2 * k, a = k ? UC_TH3 : UC_TH1, b = k ? UC_TH4 : UC_TH2;
   B[0] = J[r * UC_NQ + a];
@@ -90,8 +94,7 @@ static void loop_block(const double* J, int k, double* B)
   B[3] = J[(r + 1) * UC_NQ + b];
 }
 
-/* x = B^-1 y for a 2x2 B; the knee is never straight, so det != 0 */
-static int solve2(const double* B, const double* y, double* x)
+int uci_solve2(const double* B, const double* y, double* x)
 {
   double det = B[0] * B[3] - B[1] * B[2];
   if (!(fabs(det) > 0)) return 1;
@@ -100,10 +103,11 @@ static int solve2(const double* B, const double* y, double* x)
   return 0;
 }
 
-ucStatus uc_complete_velocity(const ucModel* m, const double* q, double* qd)
+/* the dependent rates at q, whose sines and cosines sc are known */
+static ucStatus complete_velocity(const ucModel* m, const double* q, const double* sc, double* qd)
 {
   double J[UC_NLOOP * UC_NQ] = {0}, B[4];
-  ucg_loop_jacobian(&m->p, q, J);
+  ucg_loop_jacobian(&m->p, sc, J);
   double r = m->p.r_w;
   qd[UC_X0] = r * qd[UC_PSI] * cos(q[UC_ALPHA]);
   qd[UC_Y0] = r * qd[UC_PSI] * sin(q[UC_ALPHA]);
@@ -115,37 +119,45 @@ ucStatus uc_complete_velocity(const ucModel* m, const double* q, double* qd)
       const double* row = J + (2 * k + i) * UC_NQ;
       y[i] = -(row[UC_PSI] * qd[UC_PSI] + row[UC_BETA] * qd[UC_BETA]);
     }
-    loop_block(J, k, B);
-    if (solve2(B, y, x)) return UC_ERR_PROJECTION;
+    uci_loop_block(J, k, B);
+    if (uci_solve2(B, y, x)) return UC_ERR_PROJECTION;
     qd[a] = x[0];
     qd[b] = x[1];
   }
   return ucu_all_finite(qd, UC_NQ) ? UC_OK : UC_ERR_NONFINITE;
 }
 
+ucStatus uc_complete_velocity(const ucModel* m, const double* q, double* qd)
+{
+  double sc[UC_NTRIG];
+  uci_trig(q, sc);
+  return complete_velocity(m, q, sc, qd);
+}
+
 ucStatus uc_project(const ucModel* m, double* x)
 {
   double* q = x;
-  double c[UC_NLOOP], J[UC_NLOOP * UC_NQ] = {0}, B[4];
+  double c[UC_NLOOP], J[UC_NLOOP * UC_NQ] = {0}, B[4], sc[UC_NTRIG];
   /* Newton on each loop's (thigh, shank) with psi, beta held: a
    * coordinate-partitioned projection. It converges quadratically from
    * the O(dt^5) drift a step leaves, since the knee is never straight. */
   int it = 0;
   for (;; it++) {
-    ucg_loop(&m->p, q, c);
+    uci_trig(q, sc);
+    ucg_loop(&m->p, sc, c);
     double err = 0;
     for (int i = 0; i < UC_NLOOP; i++) err = fmax(err, fabs(c[i]));
     if (!(err == err)) return UC_ERR_NONFINITE;
     if (err <= m->proj_tol) break;
     if (it == m->proj_iter) return UC_ERR_PROJECTION;
-    ucg_loop_jacobian(&m->p, q, J);
+    ucg_loop_jacobian(&m->p, sc, J);
     for (int k = 0; k < 2; k++) {
       double dx[2];
-      loop_block(J, k, B);
-      if (solve2(B, c + 2 * k, dx)) return UC_ERR_PROJECTION;
+      uci_loop_block(J, k, B);
+      if (uci_solve2(B, c + 2 * k, dx)) return UC_ERR_PROJECTION;
       q[k ? UC_TH3 : UC_TH1] -= dx[0];
       q[k ? UC_TH4 : UC_TH2] -= dx[1];
     }
   }
-  return uc_complete_velocity(m, q, x + UC_NQ);
+  return complete_velocity(m, q, sc, x + UC_NQ);
 }

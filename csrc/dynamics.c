@@ -3,14 +3,41 @@
 
 #include <string.h>
 
+#include <math.h>
+
+void uci_trig(const double* q, double* sc)
+{
+  const double a[9] = {
+    q[UC_PSI], q[UC_ALPHA], q[UC_GAMMA], q[UC_BETA], q[UC_ETA],
+    q[UC_BETA] + q[UC_TH1], q[UC_PSI] + q[UC_TH2], q[UC_BETA] + q[UC_TH3], q[UC_PSI] + q[UC_TH4],
+  };
+  for (int k = 0; k < 9; k++) {
+    sc[2 * k] = sin(a[k]);
+    sc[2 * k + 1] = cos(a[k]);
+  }
+}
+
+/* the generated code writes the upper triangle's structural non-zeros */
+static void symmetrize(double* M, int n)
+{
+  for (int i = 0; i < n; i++)
+    for (int j = 0; j < i; j++) M[i * n + j] = M[j * n + i];
+}
+
 void uc_mass_bias(const ucModel* m, const double* q, const double* qd, double* M, double* h)
 {
-  /* the generated code writes the upper triangle's structural non-zeros */
+  double sc[UC_NTRIG];
+  uci_trig(q, sc);
   memset(M, 0, sizeof(double) * UC_NQ * UC_NQ);
-  ucg_mass_bias(&m->p, q, qd, M, h);
-  for (int i = 0; i < UC_NQ; i++)
-    for (int j = 0; j < i; j++) M[i * UC_NQ + j] = M[j * UC_NQ + i];
+  ucg_mass_bias(&m->p, sc, qd, M, h);
+  symmetrize(M, UC_NQ);
   for (int i = 0; i < UC_NQ; i++) h[i] += m->friction[i] * qd[i];
+}
+
+void uci_mass_bias9(const ucModel* m, const double* sc, const double* qd, double* M9, double* h9)
+{
+  ucg_mass_bias9(&m->p, sc, qd, M9, h9);
+  for (int i = 0; i < UC_NU; i++) h9[i] += m->friction[i + 2] * qd[i + 2];
 }
 
 void uc_mass_matrix(const ucModel* m, const double* q, double* M)
@@ -27,9 +54,10 @@ void uc_bias(const ucModel* m, const double* q, const double* qd, double* h)
 
 double uc_energy(const ucModel* m, const double* q, const double* qd)
 {
-  double M[UC_NQ * UC_NQ], V;
+  double M[UC_NQ * UC_NQ], V, sc[UC_NTRIG];
   uc_mass_matrix(m, q, M);
-  ucg_potential_terms(&m->p, q, &V);
+  uci_trig(q, sc);
+  ucg_potential(&m->p, sc, &V);
   double T = 0;
   for (int i = 0; i < UC_NQ; i++) {
     double row = 0;

@@ -1,124 +1,137 @@
-/* solve.c -- the constrained forward dynamics, dense, one environment.
+/* solve.c -- the constrained forward dynamics of one environment, dense.
  *
- * With M = L L^T (Cholesky), Y = L^-1 A^T and S = Y^T Y = A M^-1 A^T:
- *   S lam = -Adot qd - Y^T z,  z = L^-1 (Q - h),  qdd = L^-T (z + Y lam),
- * the Schur-complement form of the KKT system
- *   [M  -A^T] [qdd]   [Q - h    ]
- *   [A    0 ] [lam] = [-Adot qd ].
- * Both M (11) and S (6) are symmetric positive definite away from
- * |gamma| = pi/2, so no pivoting is needed.
- *
- * The sizes are compile-time constants so the loops unroll, and the seven
- * right-hand sides (A^T and Q - h) are forward-substituted together, one
- * row of L at a time, as rows of eight: the inner loop runs across the
- * right-hand sides and vectorizes. This is the hot path of every step. */
+ * The KKT system  M qdd + h = Q + A^T lam,  A qdd = -Adot qd  is solved by
+ * eliminating the constraints instead of factoring its 17x17 matrix:
+ *  - rolling is built into the generator's 9-speed form u = (psi' .. eta'),
+ *    M9 = T^T M T, h9 = T^T (h + M Tdot u) with T the rolling map, so its
+ *    two rows and multipliers drop out;
+ *  - each loop's two rows are solved for its (thigh, shank) accelerations,
+ *    a 2x2 block B_k that is invertible because the knee is never straight:
+ *    u' = G f' + a0, with f = (psi, alpha, gamma, beta, eta) the free speeds,
+ *    G (9x5) the null-space basis and a0 = the loop's -B^-1 (Adot qd);
+ *  - the 5x5 reduced system (G^T M9 G) f' = G^T (Q9 - h9 - M9 a0) is
+ *    symmetric positive definite away from |gamma| = pi/2: Cholesky.
+ * This is the same solution as the KKT solve (tests check it against the
+ * full 17x17 system factored by KLU and against an independent NumPy
+ * formulation) at a tenth of the work. */
 #include "internal.h"
 
 #include <math.h>
 #include <string.h>
 
-enum { N = UC_NQ, C = UC_NC, R = 8 }; /* R: A^T's six columns, Q - h, one pad */
+enum { NU = UC_NU, NF = UC_NFREE };
 
-/* a = L L^T in place (lower triangle), dinv[j] = 1 / L[j][j]; 0 if SPD */
-static int cholesky11(double a[N][N], double dinv[N])
-{
-  for (int j = 0; j < N; j++) {
-    double d = a[j][j];
-    for (int k = 0; k < j; k++) d -= a[j][k] * a[j][k];
-    if (!(d > 0)) return 1; /* also rejects NaN */
-    d = sqrt(d);
-    a[j][j] = d;
-    double inv = 1.0 / d;
-    dinv[j] = inv;
-    for (int i = j + 1; i < N; i++) {
-      double s = a[i][j];
-      for (int k = 0; k < j; k++) s -= a[i][k] * a[j][k];
-      a[i][j] = s * inv;
-    }
-  }
-  return 0;
-}
-
-static int cholesky6(double a[C][C], double dinv[C])
-{
-  for (int j = 0; j < C; j++) {
-    double d = a[j][j];
-    for (int k = 0; k < j; k++) d -= a[j][k] * a[j][k];
-    if (!(d > 0)) return 1;
-    d = sqrt(d);
-    a[j][j] = d;
-    double inv = 1.0 / d;
-    dinv[j] = inv;
-    for (int i = j + 1; i < C; i++) {
-      double s = a[i][j];
-      for (int k = 0; k < j; k++) s -= a[i][k] * a[j][k];
-      a[i][j] = s * inv;
-    }
-  }
-  return 0;
-}
+/* rows of u for the free speeds f and the loops' dependent (thigh, shank) */
+static const int FREE_ROW[NF] = {0, 1, 2, 3, 8};     /* psi alpha gamma beta eta */
+static const int DEP_ROW[2][2] = {{4, 5}, {6, 7}};  /* (th1, th2), (th3, th4) */
 
 ucStatus uc_accelerations(const ucModel* m, const double* q, const double* qd,
                           const double* Q, double* qdd, double* lam)
 {
-  double M[N][N], h[N], A[C][N], b[C], dinv[N];
-  double Y[N][R]; /* L^-1 [A^T | Q - h | 0] */
-  double S[C][C], sinv[C], l[C], v[N];
+  double sc[UC_NTRIG], M9[NU * NU], h9[NU], J[UC_NLOOP * UC_NQ] = {0}, bl[UC_NLOOP];
+  uci_trig(q, sc);
+  uci_mass_bias9(m, sc, qd, M9, h9);
+  ucg_loop_jacobian(&m->p, sc, J);
+  ucg_loop_bias(&m->p, sc, qd, bl);
 
-  uc_mass_bias(m, q, qd, &M[0][0], h);
-  uc_constraint_jacobian(m, q, &A[0][0]);
-  uc_constraint_bias(m, q, qd, b);
-  if (cholesky11(M, dinv)) return UC_ERR_SOLVE;
+  /* the null-space basis: f = (psi, alpha, gamma, beta, eta); alpha, gamma
+   * and eta are free rows only, psi and beta also move the four loop rows:
+   * g_psi, g_beta = -B^-1 (dc/dpsi, dc/dbeta); a0 = -B^-1 (Adot qd)_loops */
+  double gp[NU] = {0}, gb[NU] = {0}, a0[NU] = {0}, B[2][4];
+  for (int k = 0; k < 2; k++) {
+    const double* r0 = J + 2 * k * UC_NQ;
+    const double* r1 = r0 + UC_NQ;
+    double ypsi[2] = {-r0[UC_PSI], -r1[UC_PSI]}, ybeta[2] = {-r0[UC_BETA], -r1[UC_BETA]};
+    double yb[2] = {-bl[2 * k], -bl[2 * k + 1]};
+    int d = 4 + 2 * k; /* (th1, th2) or (th3, th4) */
+    uci_loop_block(J, k, B[k]);
+    if (uci_solve2(B[k], ypsi, gp + d)) return UC_ERR_SOLVE;
+    uci_solve2(B[k], ybeta, gb + d);
+    uci_solve2(B[k], yb, a0 + d);
+  }
+  gp[0] = 1;
+  gb[3] = 1;
 
-  for (int k = 0; k < N; k++) {
-    for (int i = 0; i < C; i++) Y[k][i] = A[i][k];
-    Y[k][C] = Q[k] - h[k];
-    Y[k][C + 1] = 0;
-  }
-  for (int k = 0; k < N; k++) {
-    double row[R];
-    for (int r = 0; r < R; r++) row[r] = Y[k][r];
-    for (int j = 0; j < k; j++) {
-      double Lkj = M[k][j];
-      for (int r = 0; r < R; r++) row[r] -= Lkj * Y[j][r];
+  /* the rolling map carries the contact point's forces to psi */
+  double r = m->p.r_w, sa = sc[2], ca = sc[3];
+  double Q9[NU];
+  for (int i = 0; i < NU; i++) Q9[i] = Q[i + 2];
+  Q9[0] += r * (ca * Q[UC_X0] + sa * Q[UC_Y0]);
+
+  /* MG = M9 G column by column, rhs = Q9 - h9 - M9 a0 (a0 lives in rows 4..7) */
+  double MG[NF][NU], rhs[NU];
+  for (int i = 0; i < NU; i++) {
+    const double* Mi = M9 + i * NU;
+    double mp = 0, mb = 0, ma = 0;
+    for (int k = 0; k < NU; k++) {
+      mp += Mi[k] * gp[k];
+      mb += Mi[k] * gb[k];
     }
-    for (int r = 0; r < R; r++) Y[k][r] = row[r] * dinv[k];
+    for (int k = 4; k < 8; k++) ma += Mi[k] * a0[k];
+    MG[0][i] = mp;
+    MG[1][i] = Mi[1];
+    MG[2][i] = Mi[2];
+    MG[3][i] = mb;
+    MG[4][i] = Mi[8];
+    rhs[i] = Q9[i] - h9[i] - ma;
   }
-  /* S = Y_A^T Y_A (lower) and its right-hand side -b - Y_A^T z */
-  double acc[C][R];
-  memset(acc, 0, sizeof acc);
-  for (int k = 0; k < N; k++)
-    for (int i = 0; i < C; i++) {
-      double yi = Y[k][i];
-      for (int r = 0; r < R; r++) acc[i][r] += yi * Y[k][r];
+  /* R = G^T M G and f = G^T rhs: unit columns pick rows, psi and beta dot */
+  double R[NF * NF], f[NF];
+  const double* g[NF] = {gp, NULL, NULL, gb, NULL};
+  for (int i = 0; i < NF; i++) {
+    for (int j = 0; j <= i; j++) {
+      double t;
+      if (g[i]) {
+        t = 0;
+        for (int k = 0; k < NU; k++) t += g[i][k] * MG[j][k];
+      } else {
+        t = MG[j][FREE_ROW[i]];
+      }
+      R[i * NF + j] = t;
     }
-  for (int i = 0; i < C; i++) {
-    for (int j = 0; j <= i; j++) S[i][j] = acc[i][j];
-    l[i] = -b[i] - acc[i][C];
+    if (g[i]) {
+      double t = 0;
+      for (int k = 0; k < NU; k++) t += g[i][k] * rhs[k];
+      f[i] = t;
+    } else {
+      f[i] = rhs[FREE_ROW[i]];
+    }
   }
-  if (cholesky6(S, sinv)) return UC_ERR_SOLVE;
-  for (int i = 0; i < C; i++) {
-    double s = l[i];
-    for (int k = 0; k < i; k++) s -= S[i][k] * l[k];
-    l[i] = s * sinv[i];
+  if (ucu_cholesky(R, NF)) return UC_ERR_SOLVE;
+  ucu_forward(R, NF, f);
+  ucu_backward(R, NF, f);
+
+  double u1[NU];
+  for (int i = 0; i < NU; i++) u1[i] = a0[i] + gp[i] * f[0] + gb[i] * f[3];
+  u1[1] = f[1];
+  u1[2] = f[2];
+  u1[8] = f[4];
+  memcpy(qdd + 2, u1, sizeof u1);
+  double w = r * qd[UC_PSI] * qd[UC_ALPHA];
+  qdd[UC_X0] = r * ca * u1[0] - w * sa;
+  qdd[UC_Y0] = r * sa * u1[0] + w * ca;
+  if (!ucu_all_finite(qdd, UC_NQ)) return UC_ERR_NONFINITE;
+  if (!lam) return UC_OK;
+
+  /* multipliers: A^T lam = M qdd + h - Q. Loop k's are the only ones in
+   * its thigh and shank rows (B_k^T lam_k), the rolling ones the only ones
+   * in the x0, y0 rows of the full form */
+  for (int k = 0; k < 2; k++) {
+    double y[2], Bt[4] = {B[k][0], B[k][2], B[k][1], B[k][3]};
+    for (int d = 0; d < 2; d++) {
+      int i = DEP_ROW[k][d];
+      double s = h9[i] - Q9[i];
+      for (int j = 0; j < NU; j++) s += M9[i * NU + j] * u1[j];
+      y[d] = s;
+    }
+    uci_solve2(Bt, y, lam + 2 * k);
   }
-  for (int i = C - 1; i >= 0; i--) {
-    double s = l[i];
-    for (int k = i + 1; k < C; k++) s -= S[k][i] * l[k];
-    l[i] = s * sinv[i];
+  double M[UC_NQ * UC_NQ], h[UC_NQ];
+  uc_mass_bias(m, q, qd, M, h);
+  for (int r2 = 0; r2 < 2; r2++) {
+    double s = h[r2] - Q[r2];
+    for (int j = 0; j < UC_NQ; j++) s += M[r2 * UC_NQ + j] * qdd[j];
+    lam[4 + r2] = s;
   }
-  /* qdd = L^-T (z + Y_A lam) */
-  for (int k = 0; k < N; k++) {
-    double s = Y[k][C];
-    for (int i = 0; i < C; i++) s += Y[k][i] * l[i];
-    v[k] = s;
-  }
-  for (int i = N - 1; i >= 0; i--) {
-    double s = v[i];
-    for (int k = i + 1; k < N; k++) s -= M[k][i] * v[k];
-    v[i] = s * dinv[i];
-  }
-  memcpy(qdd, v, sizeof v);
-  if (lam) memcpy(lam, l, sizeof l);
-  return ucu_all_finite(qdd, N) ? UC_OK : UC_ERR_NONFINITE;
+  return ucu_all_finite(lam, UC_NC) ? UC_OK : UC_ERR_NONFINITE;
 }

@@ -1,9 +1,13 @@
-/* linalg.c -- dense Cholesky and triangular solves for the small KKT blocks. */
-#include "internal.h"
+/* linalg.h -- dense Cholesky and triangular solves for the small systems,
+ * row-major, no allocation. Inline so that each call site's constant size
+ * unrolls (the 5x5 reduced mass matrix is on every evaluation's path). */
+#ifndef UNICYCLE_LINALG_H
+#define UNICYCLE_LINALG_H
 
 #include <math.h>
 
-int ucu_cholesky(double* a, int n)
+/* a = L L^T in place (lower triangle); 0 when positive definite */
+static inline int ucu_cholesky(double* a, int n)
 {
   for (int j = 0; j < n; j++) {
     double ajj = a[j * n + j], d = ajj;
@@ -23,7 +27,8 @@ int ucu_cholesky(double* a, int n)
   return 0;
 }
 
-void ucu_forward(const double* L, int n, double* b)
+/* b <- L^-1 b */
+static inline void ucu_forward(const double* L, int n, double* b)
 {
   for (int i = 0; i < n; i++) {
     double s = b[i];
@@ -32,7 +37,8 @@ void ucu_forward(const double* L, int n, double* b)
   }
 }
 
-void ucu_backward(const double* L, int n, double* b)
+/* b <- L^-T b */
+static inline void ucu_backward(const double* L, int n, double* b)
 {
   for (int i = n - 1; i >= 0; i--) {
     double s = b[i];
@@ -41,10 +47,13 @@ void ucu_backward(const double* L, int n, double* b)
   }
 }
 
-int ucu_all_finite(const double* x, int n)
+/* 1 when no element is NaN or infinite */
+static inline int ucu_all_finite(const double* x, int n)
 {
   /* x - x is 0 for finite x and NaN otherwise: one branch for the array */
   double acc = 0;
   for (int i = 0; i < n; i++) acc += x[i] - x[i];
   return acc == 0;
 }
+
+#endif
