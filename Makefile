@@ -44,6 +44,7 @@ test: build ctest
 	$(PY) -m pytest tests -q
 
 bench: build
+	$(PY) -m pip install -q mujoco
 	$(PY) -m benchmarks
 
 valgrind: build/test_core

@@ -1,9 +1,9 @@
 """Floating-point operations per env-step, counted from the code rather than guessed.
 
 Generated kernels (csrc/gen/dynamics_gen.c): binary + - * / in every statement, pow(x, k)
-as k - 1 multiplies; sin/cos calls are counted apart (libm evaluates each in ~20-40 flops).
-The dense KKT solve (csrc/solve.c) is counted from its loop bounds. Projection and the
-RKG combination are counted from their loops with one Newton iteration (what a step takes).
+as k - 1 multiplies; sines and cosines are counted apart (libm evaluates each in ~20-40
+flops). The elimination solve (csrc/solve.c) is counted from its loop bounds. Projection
+and the RKG combination are counted from their loops with one Newton iteration.
 """
 
 from __future__ import annotations
@@ -11,8 +11,6 @@ from __future__ import annotations
 import re
 
 from .numpy_peer import GEN
-
-N, C, R = 11, 6, 8
 
 
 def _body(source, name):
@@ -39,24 +37,32 @@ def _cholesky(n):
     return sum(2 * j + 2 + (n - 1 - j) * (2 * j + 1) for j in range(n))
 
 
-def dense_solve():
-    fwd = sum(2 * k * R + R for k in range(N))
-    acc = N * C * R * 2
-    small = _cholesky(C) + 2 * sum(2 * i + 1 for i in range(C))
-    back = N * C * 2 + sum(2 * (N - 1 - i) + 1 for i in range(N))
-    return _cholesky(N) + N + fwd + acc + small + back
+NU, NF = 9, 5
+SOLVE2 = 3 + 2 * 4 + 2  # det, two numerators, two divisions
+
+
+def elimination_solve():
+    """csrc/solve.c: null-space basis, M9 G, the 5x5 reduced system, back to qdd."""
+    basis = 6 * SOLVE2
+    forces = 4
+    mg = NU * (2 * 2 * NU + 2 * 4 + 2)          # psi and beta columns, M9 a0, rhs
+    reduced = 2 * NF * 2 * NU + 2 * 2 * NU         # psi/beta rows of R and f
+    chol = _cholesky(NF) + 2 * sum(2 * i + 1 for i in range(NF))
+    back = NU * 4 + 8
+    return basis + forces + mg + reduced + chol + back
 
 
 def per_env_step():
-    """(flops, trig calls) of one Runge-Kutta-Gill step with projection."""
-    mb, mb_t = generated("ucg_mass_bias")
-    jac, jac_t = generated("ucg_loop_jacobian")
-    bias, bias_t = generated("ucg_loop_bias")
-    loop, loop_t = generated("ucg_loop")
-    rolling = 4 + 4  # A's rolling rows and their bias
-    accel = mb + 2 * N + jac + bias + rolling + dense_solve()
+    """(flops, sin/cos values) of one Runge-Kutta-Gill step with projection."""
+    mb, _ = generated("ucg_mass_bias9")
+    jac, _ = generated("ucg_loop_jacobian")
+    bias, _ = generated("ucg_loop_bias")
+    loop, _ = generated("ucg_loop")
+    trig_call = 9 + 4  # nine angles, four of them sums
+    accel = trig_call + mb + 2 * NU + jac + bias + elimination_solve()
     rkg = 2 * 22 * (1 + 2 + 2) + 22 * 8
-    project = 2 * loop + jac + 2 * (6 + 4) + jac + 2 * (4 + 6) + 4
+    # one Newton iteration: residual, Jacobian, two 2x2 solves, residual again; then rates
+    project = 2 * (trig_call + loop) + jac + 2 * SOLVE2 + 4 + jac + 2 * (4 + SOLVE2) + 4
     flops = 4 * accel + rkg + project
-    trig = 4 * (mb_t + jac_t + bias_t + 2) + 2 * loop_t + 2 * jac_t + 2
+    trig = 18 * (4 + 2)  # uci_trig: per evaluation and per projection residual
     return flops, trig

@@ -16,7 +16,8 @@ def pytest_configure(config):
 
 def load_reference():
     """The independent NumPy formulation, loaded by path so it shares nothing with the core."""
-    spec = importlib.util.spec_from_file_location("uc_reference", ROOT / "unicycle" / "reference.py")
+    path = ROOT / "unicycle" / "reference.py"
+    spec = importlib.util.spec_from_file_location("uc_reference", path)
     mod = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(mod)
     return mod

@@ -29,7 +29,8 @@ def test_rho0_is_pi_over_3_for_table1():
 
 def test_switching_exactly_at_rho1_rho2():
     _, rho1, rho2 = pattern1_windows(P)
-    below = lambda v: math.nextafter(v, -math.inf)
+    def below(v):
+        return math.nextafter(v, -math.inf)
     # positive crank angles: link 3 on [rho1, rho2), link 1 elsewhere
     assert pattern1_right(below(rho1)) and not pattern1_right(rho1)
     assert not pattern1_right(below(rho2)) and pattern1_right(rho2)

@@ -2,9 +2,9 @@
 
 import numpy as np
 import pytest
+from conftest import FRICTIONLESS
 
 import unicycle
-from conftest import FRICTIONLESS
 
 ZERO = np.zeros(11)
 
@@ -17,7 +17,7 @@ def tilted_moving_start(model):
 
 def run(model, q, qd, Q, dt, steps, every=None):
     out = []
-    for i in range(steps):
+    for _ in range(steps):
         q, qd = model.step(q, qd, Q, dt)
         if every is not None:
             every(q, qd)

@@ -3,9 +3,9 @@ equations from forward kinematics, complex-step and finite-difference Jacobians)
 
 import numpy as np
 import pytest
+from conftest import load_reference, random_state
 
 import unicycle
-from conftest import load_reference, random_state
 
 ref = load_reference()
 

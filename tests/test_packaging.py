@@ -7,7 +7,6 @@ import tarfile
 import venv
 
 import pytest
-
 from conftest import ROOT
 
 pytestmark = pytest.mark.packaging

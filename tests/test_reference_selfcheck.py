@@ -223,7 +223,6 @@ def test_assembly_closes_loops_on_front_branch():
 def test_consistent_velocity_and_rolling_law():
     rng = np.random.default_rng(5)
     p = ref.default_params()
-    P = ref._pp(p)
     for q, qd in _random_assembled(rng, p, 10):
         A = ref.constraint_jacobian(q, p)
         assert np.abs(A @ qd).max() <= 1e-13

@@ -35,7 +35,8 @@ class Model(_core.Model):
         if params is None:
             params = Params()
         if not isinstance(params, Params):
-            raise TypeError(f"params: expected unicycle.Params or None, got {type(params).__name__}")
+            raise TypeError("params: expected unicycle.Params or None, got "
+                            f"{type(params).__name__}")
         super().__init__(params.to_array())
         self._params = params
 

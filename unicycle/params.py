@@ -4,11 +4,10 @@ from __future__ import annotations
 
 import dataclasses
 import math
-from typing import Tuple
 
 import numpy as np
 
-Triple = Tuple[float, float, float]
+Triple = tuple[float, float, float]
 
 # order of the C struct ucParams (csrc/unicycle.h): the packed float64 layout
 _SCALARS_HEAD = ("m_w", "m_b", "m_1", "m_2", "m_t", "e1", "e2", "e3", "e4", "e5", "e6", "r_w",
@@ -104,7 +103,7 @@ class Params:
         return np.array(out, dtype=np.float64)
 
     @classmethod
-    def from_array(cls, a) -> "Params":
+    def from_array(cls, a) -> Params:
         a = np.asarray(a, dtype=np.float64)
         if a.shape != (NPARAM,):
             raise ValueError(f"params array: expected shape ({NPARAM},), got {a.shape}")
@@ -116,11 +115,11 @@ class Params:
         kw.update({n: float(a[k + i]) for i, n in enumerate(_SCALARS_TAIL)})
         return cls(**kw)
 
-    def replace(self, **changes) -> "Params":
+    def replace(self, **changes) -> Params:
         """A copy with some fields changed (validated)."""
         return dataclasses.replace(self, **changes)
 
-    def scaled(self, **factors) -> "Params":
+    def scaled(self, **factors) -> Params:
         """A copy with fields multiplied, e.g. ``p.scaled(m_b=2)`` (triples scale all three)."""
         changes = {}
         for name, f in factors.items():

@@ -239,7 +239,7 @@ def body_jacobians(q, p=None):
     P = _pp(p)
     q = np.asarray(q, dtype=float)
     qc = q[..., None, :] + (1j * _CS_STEP) * np.eye(NQ)           # (..., j, 11)
-    posc, rotc = kinematics(qc, P)                                 # (..., j, 7, 3), (..., j, 7, 3, 3)
+    posc, rotc = kinematics(qc, P)  # (..., j, 7, 3), (..., j, 7, 3, 3)
     pos = posc[..., 0, :, :].real
     rot = rotc[..., 0, :, :, :].real
     Jv = np.moveaxis(posc.imag / _CS_STEP, -3, -1)                 # (..., 7, 3, j)
@@ -463,7 +463,8 @@ def assemble(p=None, psi=0.0, beta=0.0, alpha=0.0, gamma=0.0, eta=0.0, x0=0.0, y
     for sgn in (1.0, -1.0):                                          # right (PR), left (PL)
         Px, Pz = sgn * e3 * np.cos(psi), -sgn * e3 * np.sin(psi)
         Kx, Kz = _knee(Hx, Hz, Px, Pz, 2 * e2, 2 * e4)
-        # thigh: K - H = 2 e2 (cos(beta+th), -sin(beta+th));  shank: K - P = 2 e4 (sin(psi+th), cos(psi+th))
+        # thigh: K - H = 2 e2 (cos(beta+th), -sin(beta+th));
+        # shank: K - P = 2 e4 (sin(psi+th), cos(psi+th))
         th_thigh = _wrap(np.arctan2(-(Kz - Hz), Kx - Hx) - beta)
         th_shank = _wrap(np.arctan2(Kx - Px, Kz - Pz) - psi)
         th += [th_thigh, th_shank]
@@ -472,7 +473,8 @@ def assemble(p=None, psi=0.0, beta=0.0, alpha=0.0, gamma=0.0, eta=0.0, x0=0.0, y
 
 
 def knee_positions(q, p=None):
-    """World knee positions (K1 via right thigh, K2 via right shank, K3 left thigh, K4 left shank)."""
+    """World knee positions (K1 via right thigh, K2 via right shank, K3 left thigh,
+    K4 left shank)."""
     _, _, pts = kinematics(np.asarray(q, dtype=float), p, points=True)
     return pts["K1"], pts["K2"], pts["K3"], pts["K4"]
 

@@ -147,11 +147,12 @@ def derive(rolling=False):
 
 def loop_constraints():
     e1, e2, e3, e4 = (P[k] for k in "e1 e2 e3 e4".split())
+    s, c_ = sp.sin, sp.cos
     c = sp.Matrix([
-        e1 * sp.sin(beta) + 2 * e2 * sp.cos(th1 + beta) - e3 * sp.cos(psi) - 2 * e4 * sp.sin(psi + th2),
-        e1 * sp.cos(beta) - 2 * e2 * sp.sin(th1 + beta) + e3 * sp.sin(psi) - 2 * e4 * sp.cos(psi + th2),
-        e1 * sp.sin(beta) + 2 * e2 * sp.cos(th3 + beta) + e3 * sp.cos(psi) - 2 * e4 * sp.sin(psi + th4),
-        e1 * sp.cos(beta) - 2 * e2 * sp.sin(th3 + beta) - e3 * sp.sin(psi) - 2 * e4 * sp.cos(psi + th4),
+        e1 * s(beta) + 2 * e2 * c_(th1 + beta) - e3 * c_(psi) - 2 * e4 * s(psi + th2),
+        e1 * c_(beta) - 2 * e2 * s(th1 + beta) + e3 * s(psi) - 2 * e4 * c_(psi + th2),
+        e1 * s(beta) + 2 * e2 * c_(th3 + beta) + e3 * c_(psi) - 2 * e4 * s(psi + th4),
+        e1 * c_(beta) - 2 * e2 * s(th3 + beta) - e3 * s(psi) - 2 * e4 * c_(psi + th4),
     ])
     return c
 
