@@ -1,0 +1,236 @@
+"""The one kernel behind both envs: a `unicycle.Batch` plus resets, actions, observations,
+rewards and termination, all NumPy over the batch. `UnicycleEnv` is this with n = 1 and
+`UnicycleVectorEnv` with n = num_envs, so the two cannot drift apart.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from .. import model as _model
+from ..model import ACTUATORS, IDX, NQ
+from ..params import FIELDS, Params
+from .tasks import TASKS
+
+NX = 2 * NQ
+
+#: default torque limits, N m: about twice the peaks of the paper's controllers in its
+#: experiments (reproduced with `Model.step`, 10 s from 0.01 rad: PATTERN 1 hips 84 N m,
+#: PATTERN 2 ankles 15 N m, wheel A = 10 N m, turntable 12 N m), hips 1.2x (docs/rl.md)
+TORQUE_LIMITS = {"tau_psi": 20.0, "tau_th1": 100.0, "tau_th2": 30.0, "tau_th3": 100.0,
+                 "tau_th4": 30.0, "tau_eta": 20.0}
+
+#: the Params fields a float `randomize` scales (each env, one factor per field)
+RANDOMIZED = ("m_w", "m_b", "m_1", "m_2", "m_t", "e5", "e6", "r_w", "I_w", "I_b", "I_1", "I_2",
+              "I_t", "f_psi", "f_alpha", "f_beta", "f_th1", "f_th2", "f_th3", "f_th4", "f_eta")
+
+_FREE_ANGLES = ("beta", "gamma", "alpha")
+
+
+def _columns(name):
+    if name in FIELDS:
+        return [FIELDS.index(name)]
+    if f"{name}[0]" in FIELDS:
+        k = FIELDS.index(f"{name}[0]")
+        return [k, k + 1, k + 2]
+    raise ValueError(f"randomize: unknown Params field {name!r}")
+
+
+def _torque_limits(torque_limit, actuation):
+    names = ACTUATORS[actuation]
+    if torque_limit is None:
+        lim = [TORQUE_LIMITS[a] for a in names]
+    elif isinstance(torque_limit, dict):
+        unknown = set(torque_limit) - set(names)
+        if unknown:
+            raise ValueError(f"torque_limit: {sorted(unknown)} are not actuators of {actuation!r} "
+                             f"({names})")
+        lim = [float(torque_limit.get(a, TORQUE_LIMITS[a])) for a in names]
+    else:
+        lim = np.broadcast_to(np.asarray(torque_limit, dtype=np.float64), (len(names),))
+    lim = np.array(lim, dtype=np.float64)
+    if not np.all(np.isfinite(lim) & (lim > 0)):
+        raise ValueError(f"torque_limit: expected finite limits > 0, got {lim}")
+    return lim
+
+
+class Sim:
+    """`n` unicycles on one task. Construction options are documented in `docs/rl.md`."""
+
+    def __init__(self, n, task="balance", actuation="pattern2", dt=1e-3, frame_skip=10,
+                 torque_limit=None, init_noise=0.05, init_rate_noise=0.1, random_crank=True,
+                 randomize=None, obs_noise=0.0, fall_roll=0.5, fall_pitch=0.5, params=None,
+                 normalized_actions=False, threads=None, task_kwargs=None):
+        from .. import Batch  # resolved at construction: the C batch engine
+
+        self._Batch = Batch
+        if task not in TASKS:
+            raise ValueError(f"task: expected one of {sorted(TASKS)}, got {task!r}")
+        _model.actuation_code(actuation)
+        self.n, self.actuation = int(n), actuation
+        self.task = TASKS[task](**(task_kwargs or {}))
+        self.dt, self.frame_skip = float(dt), int(frame_skip)
+        if not (self.dt > 0 and np.isfinite(self.dt)):
+            raise ValueError(f"dt: expected a finite time step > 0, got {dt}")
+        if self.frame_skip < 1:
+            raise ValueError(f"frame_skip: expected an int >= 1, got {frame_skip}")
+        self.control_dt = self.dt * self.frame_skip
+        self.torque_limit = _torque_limits(torque_limit, actuation)
+        self.nu = len(self.torque_limit)
+        self.init_noise, self.init_rate_noise = float(init_noise), float(init_rate_noise)
+        self.random_crank = bool(random_crank)
+        self.obs_noise = float(obs_noise)
+        self.fall_roll, self.fall_pitch = float(fall_roll), float(fall_pitch)
+        if not (0 < self.fall_roll < np.pi / 2 and 0 < self.fall_pitch < np.pi / 2):
+            raise ValueError("fall_roll, fall_pitch: expected limits in (0, pi/2) rad "
+                             f"(the coordinates are singular at pi/2), got {fall_roll}, {fall_pitch}")
+        self.params = Params() if params is None else params
+        if not isinstance(self.params, Params):
+            raise TypeError(f"params: expected unicycle.Params or None, got {type(params).__name__}")
+        if randomize is None or randomize == 0:
+            self.randomize = {}
+        elif isinstance(randomize, dict):
+            self.randomize = {k: float(v) for k, v in randomize.items()}
+        else:
+            self.randomize = {k: float(randomize) for k in RANDOMIZED}
+        for k, v in self.randomize.items():
+            _columns(k)
+            if not 0 <= v < 1:
+                raise ValueError(f"randomize[{k!r}]: expected a relative spread in [0, 1), got {v}")
+        self.normalized_actions = bool(normalized_actions)
+        self.threads = threads
+        self.obs_high = self.task.obs_high().astype(np.float32)
+        self.command = np.zeros((self.n, self.task.ncommand))
+        self.steps = np.zeros(self.n, dtype=np.int64)
+        self._build(np.tile(self.params.to_array(), (self.n, 1)))
+        self.seed([np.random.default_rng(0) for _ in range(self.n)], np.random.default_rng(0))
+
+    # ---- construction and seeding
+    def _build(self, rows):
+        self.params_rows = rows
+        self.batch = self._Batch(self.n, params=rows, dt=self.control_dt, substeps=self.frame_skip,
+                                 actuation=self.actuation, threads=self.threads,
+                                 tilt_limit=(self.fall_roll, self.fall_pitch))
+        self.r_w = rows[:, FIELDS.index("r_w")]
+        self._models = {}
+
+    def seed(self, rngs, noise_rng):
+        """Per-env generators (initial states, commands, parameters) and the observation-noise
+        generator."""
+        self.rngs, self.noise_rng = list(rngs), noise_rng
+
+    def model(self, i):
+        """The `Model` of env i (for assembling its initial states)."""
+        if not self.randomize:
+            i = 0
+        if i not in self._models:
+            self._models[i] = _model.Model(Params.from_array(self.params_rows[i]))
+        return self._models[i]
+
+    # ---- resets
+    def _draw_params(self):
+        rows = np.tile(self.params.to_array(), (self.n, 1))
+        names = sorted(self.randomize)
+        spread = np.array([self.randomize[k] for k in names])
+        for i, rng in enumerate(self.rngs):
+            f = rng.uniform(1 - spread, 1 + spread)
+            for name, fk in zip(names, f):
+                rows[i, _columns(name)] *= fk
+        return rows
+
+    def initial_state(self, i):
+        """Draw env i's initial state (22) and command from its generator."""
+        rng, m = self.rngs[i], self.model(i)
+        a = self.init_noise * rng.uniform(-1.0, 1.0, size=3)
+        rates = self.init_rate_noise * rng.uniform(-1.0, 1.0, size=5)
+        psi = rng.uniform(0.0, 2 * np.pi) if self.random_crank else 0.0
+        q = m.assemble(psi=psi, **dict(zip(_FREE_ANGLES, a)))
+        qd = m.consistent_velocity(q, *rates)
+        self.command[i] = self.task.sample_command(rng)
+        return np.concatenate([q, qd])
+
+    def reset_all(self):
+        if self.randomize:
+            self._build(self._draw_params())
+        states = np.stack([self.initial_state(i) for i in range(self.n)])
+        self.batch.reset(state=states)
+        self.steps[:] = 0
+
+    def prepare_autoreset(self, mask):
+        """Write fresh initial states of the envs in `mask` into the batch's `reset_state`,
+        which the next C step puts them back to (NEXT_STEP autoreset)."""
+        for i in np.flatnonzero(mask):
+            self.batch.reset_state[i] = self.initial_state(i)
+
+    def reset_now(self, mask):
+        """Reset the envs in `mask` immediately (SAME_STEP autoreset)."""
+        idx = np.flatnonzero(mask)
+        self.batch.reset(index=idx, state=np.stack([self.initial_state(i) for i in idx]))
+        self.steps[idx] = 0
+
+    # ---- stepping
+    def check_actions(self, actions, shape):
+        """float64 torques (n, nu) in N m from actions of `shape`: clipped to the action Box,
+        a ValueError for a wrong shape or a non-finite entry."""
+        a = np.asarray(actions)
+        if a.shape != shape:
+            raise ValueError(f"action: expected shape {shape}, got {a.shape}")
+        if not np.issubdtype(a.dtype, np.number) or np.issubdtype(a.dtype, np.complexfloating):
+            raise ValueError(f"action: expected real numbers, got dtype {a.dtype}")
+        a = a.astype(np.float64, copy=False).reshape(self.n, self.nu)
+        if not np.all(np.isfinite(a)):
+            raise ValueError("action: expected finite values, got NaN or inf")
+        if self.normalized_actions:
+            return np.clip(a, -1.0, 1.0) * self.torque_limit
+        return np.clip(a, -self.torque_limit, self.torque_limit)
+
+    def step(self, u, reset_mask=None):
+        """One control period: one call into the C batch (`frame_skip` substeps of `dt`);
+        envs in `reset_mask` are put back to their `reset_state` instead."""
+        self.batch.step(u, reset_mask)
+        self.steps += 1
+        if reset_mask is not None:
+            self.steps[reset_mask] = 0
+
+    # ---- what the agent sees
+    def observe(self):
+        obs = self.task.observe(self.batch.state, self.command, self.r_w)
+        if self.obs_noise > 0:
+            obs = obs + self.obs_noise * self.noise_rng.standard_normal(obs.shape)
+        return np.clip(obs, -self.obs_high, self.obs_high).astype(np.float32)
+
+    def reward(self, u):
+        return self.task.reward(self.batch.state, u, self.command, self).astype(np.float64)
+
+    def fallen(self):
+        """A fall: |gamma| > fall_roll or |beta| > fall_pitch, or the batch flagged the env
+        (status != 0: non-finite state, failed solve or projection, or past its tilt limit,
+        which is set to the same fall limits)."""
+        x = self.batch.state
+        return ((self.batch.status != 0) | (np.abs(x[:, IDX["gamma"]]) > self.fall_roll)
+                | (np.abs(x[:, IDX["beta"]]) > self.fall_pitch))
+
+    # ---- pickling support
+    def snapshot(self):
+        b = self.batch
+        return {"params_rows": self.params_rows.copy(), "state": b.state.copy(),
+                "time": b.time.copy(), "status": b.status.copy(),
+                "reset_state": b.reset_state.copy(), "steps": self.steps.copy(),
+                "command": self.command.copy(),
+                "rngs": [r.bit_generator.state for r in self.rngs],
+                "noise_rng": self.noise_rng.bit_generator.state}
+
+    def restore(self, s):
+        if not np.array_equal(s["params_rows"], self.params_rows):
+            self._build(s["params_rows"])
+        b = self.batch
+        b.reset(state=s["state"])
+        b.reset_state[:] = s["reset_state"]
+        try:  # time and status may be read-only views; a fallen env is reset before use anyway
+            b.time[:], b.status[:] = s["time"], s["status"]
+        except (ValueError, AttributeError, TypeError):
+            pass
+        self.steps[:], self.command[:] = s["steps"], s["command"]
+        for r, st in zip(self.rngs, s["rngs"]):
+            r.bit_generator.state = st
+        self.noise_rng.bit_generator.state = s["noise_rng"]

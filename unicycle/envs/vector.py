@@ -1,0 +1,162 @@
+"""`UnicycleVectorEnv`: num_envs unicycles as a natively vectorized `gymnasium.vector.VectorEnv`.
+
+A step is one call into the C batch for all envs. Autoreset (`metadata["autoreset_mode"]`):
+- NEXT_STEP (default): an env that terminated or truncated is put back to a fresh initial
+  state by the C step *after* the one that ended it (the batch's `reset_mask`); that step
+  returns the reset observation, reward 0, terminated = truncated = False, and the final
+  observation is the one returned with terminated/truncated = True (gymnasium 1.x semantics).
+- SAME_STEP: a done env is reset in the same step; its final observation and info are in
+  `info["final_obs"]` / `info["final_info"]` with masks `_final_obs` / `_final_info`.
+- DISABLED: no autoreset; reset envs with `reset(options={"reset_mask": mask})`.
+`info` follows gymnasium's vector convention: `status` (n,) int32 and `time` (n,) float64, each
+with its `_`-mask (all True: every env reports them).
+"""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+from gymnasium.vector import AutoresetMode, VectorEnv
+from gymnasium.vector.utils import batch_space
+
+from .core import Sim
+from .spaces import action_space, observation_space
+
+
+class UnicycleVectorEnv(VectorEnv):
+    metadata = {"render_modes": ["rgb_array", "human"], "render_fps": 100,
+                "autoreset_mode": AutoresetMode.NEXT_STEP}
+
+    def __init__(self, num_envs=1, task="balance", max_episode_steps=1000,
+                 autoreset_mode=AutoresetMode.NEXT_STEP, render_mode=None, **options):
+        self._kwargs = dict(num_envs=num_envs, task=task, max_episode_steps=max_episode_steps,
+                            autoreset_mode=autoreset_mode, render_mode=render_mode, **options)
+        if int(num_envs) < 1:
+            raise ValueError(f"num_envs: expected an int >= 1, got {num_envs}")
+        self.num_envs = int(num_envs)
+        self.sim = Sim(self.num_envs, task=task, **options)
+        mode = AutoresetMode(autoreset_mode)
+        self.metadata = dict(self.metadata, autoreset_mode=mode,
+                             render_fps=round(1.0 / self.sim.control_dt))
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"render_mode: expected one of {self.metadata['render_modes']} or "
+                             f"None, got {render_mode!r}")
+        self.render_mode = render_mode
+        self.max_episode_steps = None if max_episode_steps is None else int(max_episode_steps)
+        self.single_observation_space = observation_space(self.sim)
+        self.single_action_space = action_space(self.sim)
+        self.observation_space = batch_space(self.single_observation_space, self.num_envs)
+        self.action_space = batch_space(self.single_action_space, self.num_envs)
+        self._done = np.zeros(self.num_envs, dtype=bool)
+        self._seeded = False
+        self._renderer = None
+
+    @property
+    def autoreset_mode(self):
+        return self.metadata["autoreset_mode"]
+
+    def _info(self):
+        b, ones = self.sim.batch, np.ones(self.num_envs, dtype=bool)
+        return {"status": b.status.copy(), "_status": ones, "time": b.time.copy(),
+                "_time": ones.copy()}
+
+    def _seed(self, seed):
+        n = self.num_envs
+        if isinstance(seed, (list, tuple, np.ndarray)):
+            # per-env seeds: env i's stream is exactly a single env's `reset(seed=seed[i])`
+            if len(seed) != n:
+                raise ValueError(f"seed: expected an int, None or {n} ints, got {len(seed)}")
+            rngs = [np.random.Generator(np.random.PCG64(np.random.SeedSequence(int(s))))
+                    for s in seed]
+            noise = np.random.Generator(np.random.PCG64(
+                np.random.SeedSequence([int(s) for s in seed])))
+        else:
+            children = np.random.SeedSequence(seed).spawn(n + 1)
+            rngs = [np.random.Generator(np.random.PCG64(c)) for c in children[:n]]
+            noise = np.random.Generator(np.random.PCG64(children[n]))
+        self.sim.seed(rngs, noise)
+        self._seeded = True
+
+    def reset(self, *, seed=None, options=None):
+        super().reset(seed=seed if isinstance(seed, (int, np.integer)) else None)
+        if seed is not None or not self._seeded:
+            self._seed(seed)
+        mask = None if options is None else options.get("reset_mask")
+        if mask is None:
+            self.sim.reset_all()
+            self._done[:] = False
+        else:
+            mask = np.asarray(mask)
+            if mask.shape != (self.num_envs,) or mask.dtype != np.bool_:
+                raise ValueError(f"options['reset_mask']: expected a bool array of shape "
+                                 f"({self.num_envs},), got {mask.dtype} {mask.shape}")
+            self.sim.reset_now(mask)
+            self._done[mask] = False
+        return self.sim.observe(), self._info()
+
+    def step(self, actions):
+        sim = self.sim
+        u = sim.check_actions(actions, (self.num_envs, sim.nu))
+        reset = self._done if self.autoreset_mode == AutoresetMode.NEXT_STEP else None
+        if reset is not None and reset.any():
+            sim.prepare_autoreset(reset)
+            sim.step(u, reset.copy())
+        else:
+            reset = None
+            sim.step(u)
+        obs = sim.observe()
+        reward = sim.reward(u)
+        terminated = sim.fallen()
+        truncated = (np.zeros(self.num_envs, dtype=bool) if self.max_episode_steps is None
+                     else sim.steps >= self.max_episode_steps)
+        info = self._info()
+        if reset is not None:
+            reward[reset] = 0.0
+            terminated[reset] = False
+            truncated[reset] = False
+        done = terminated | truncated
+        if self.autoreset_mode == AutoresetMode.SAME_STEP and done.any():
+            final_obs = np.full(self.num_envs, None, dtype=object)
+            for i in np.flatnonzero(done):
+                final_obs[i] = obs[i]
+            final_info = {k: v.copy() for k, v in info.items()}
+            for k in ("_status", "_time"):
+                final_info[k] = done.copy()
+            sim.reset_now(done)
+            obs = sim.observe()
+            info = self._info()
+            info.update(final_obs=final_obs, _final_obs=done.copy(), final_info=final_info,
+                        _final_info=done.copy())
+        self._done = done
+        if self.render_mode == "human":
+            self.render()
+        return obs, reward, terminated, truncated, info
+
+    def render(self):
+        """The first env's frame (rgb_array: an (H, W, 3) uint8 array)."""
+        if self.render_mode is None:
+            gym.logger.warn("render() without a render_mode: pass render_mode='rgb_array' or "
+                            "'human' to the constructor")
+            return None
+        if self._renderer is None:
+            from ..render import Renderer
+
+            self._renderer = Renderer(self.sim.model(0).params, human=self.render_mode == "human")
+        frame = self._renderer.draw(self.sim.batch.state[0], self.sim.command[0])
+        return frame if self.render_mode == "rgb_array" else None
+
+    def close_extras(self, **kwargs):
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
+
+    def __getstate__(self):
+        return {"kwargs": self._kwargs, "sim": self.sim.snapshot(), "done": self._done.copy(),
+                "seeded": self._seeded}
+
+    def __setstate__(self, s):
+        self.__init__(**s["kwargs"])
+        if s["seeded"]:
+            self._seed(0)  # generators of the right type; their states are restored next
+        self.sim.restore(s["sim"])
+        self._done[:] = s["done"]
