@@ -10,3 +10,6 @@ from .params import Params
 
 __all__ = ["ACTUATORS", "COORDS", "FREE", "IDX", "Model", "Params"]
 __version__ = "0.1.0"
+
+if __import__("importlib.util").util.find_spec("gymnasium") is not None:
+    from . import envs  # noqa: F401  (registers the gymnasium ids; optional dependency)
