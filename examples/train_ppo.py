@@ -38,7 +38,7 @@ def evaluate(policy, obs_rms, n_episodes=100, **env_kwargs):
     for _ in range(MAX_EPISODE_STEPS):
         norm = np.clip((obs - obs_rms.mean) / np.sqrt(obs_rms.var + 1e-8), -10, 10)
         action, _ = policy.predict(norm.astype(np.float32), deterministic=True)
-        obs, reward, terminated, truncated, _ = env.step(action)
+        obs, reward, terminated, _truncated, _ = env.step(action)
         ret += np.where(alive, reward, 0.0)
         length += alive
         alive &= ~terminated
@@ -79,7 +79,8 @@ def main(argv=None):
                 rows.append((self.num_timesteps, time.perf_counter() - t0,
                              float(np.mean([e["r"] for e in buf])),
                              float(np.mean([e["l"] for e in buf]))))
-                print("steps %8d  wall %6.0f s  return %7.1f  length %6.1f" % rows[-1],
+                n, w, r, ln = rows[-1]
+                print(f"steps {n:8d}  wall {w:6.0f} s  return {r:7.1f}  length {ln:6.1f}",
                       flush=True)
 
         def _on_step(self):

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from typing import ClassVar
+
 import gymnasium as gym
 import numpy as np
 
@@ -23,7 +25,7 @@ class UnicycleEnv(gym.Env):
     Options: see `Sim` and docs/rl.md.
     """
 
-    metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 100}
+    metadata: ClassVar[dict] = {"render_modes": ["human", "rgb_array"], "render_fps": 100}
 
     def __init__(self, task="balance", render_mode=None, max_episode_steps=None, **options):
         self._kwargs = dict(task=task, render_mode=render_mode,

@@ -14,6 +14,8 @@ with its `_`-mask (all True: every env reports them).
 
 from __future__ import annotations
 
+from typing import ClassVar
+
 import gymnasium as gym
 import numpy as np
 from gymnasium.vector import AutoresetMode, VectorEnv
@@ -24,7 +26,7 @@ from .spaces import action_space, observation_space
 
 
 class UnicycleVectorEnv(VectorEnv):
-    metadata = {"render_modes": ["rgb_array", "human"], "render_fps": 100,
+    metadata: ClassVar[dict] = {"render_modes": ["rgb_array", "human"], "render_fps": 100,
                 "autoreset_mode": AutoresetMode.NEXT_STEP}
 
     def __init__(self, num_envs=1, task="balance", max_episode_steps=1000,
