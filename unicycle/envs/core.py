@@ -175,14 +175,14 @@ class Sim:
         a = np.asarray(actions)
         if a.shape != shape:
             raise ValueError(f"action: expected shape {shape}, got {a.shape}")
-        if not np.issubdtype(a.dtype, np.number) or np.issubdtype(a.dtype, np.complexfloating):
+        if a.dtype.kind not in "fiub":
             raise ValueError(f"action: expected real numbers, got dtype {a.dtype}")
-        a = a.astype(np.float64, copy=False).reshape(self.n, self.nu)
-        if not np.all(np.isfinite(a)):
+        a = a.astype(np.float64).reshape(self.n, self.nu)
+        if not np.isfinite(a).all():
             raise ValueError("action: expected finite values, got NaN or inf")
         if self.normalized_actions:
-            return np.clip(a, -1.0, 1.0) * self.torque_limit
-        return np.clip(a, -self.torque_limit, self.torque_limit)
+            return np.minimum(np.maximum(a, -1.0), 1.0) * self.torque_limit
+        return np.minimum(np.maximum(a, -self.torque_limit), self.torque_limit)
 
     def step(self, u, reset_mask=None):
         """One control period: one call into the C batch (`frame_skip` substeps of `dt`);
@@ -197,7 +197,7 @@ class Sim:
         obs = self.task.observe(self.batch.state, self.command, self.r_w)
         if self.obs_noise > 0:
             obs = obs + self.obs_noise * self.noise_rng.standard_normal(obs.shape)
-        return np.clip(obs, -self.obs_high, self.obs_high).astype(np.float32)
+        return np.minimum(np.maximum(obs, -self.obs_high), self.obs_high).astype(np.float32)
 
     def reward(self, u):
         return self.task.reward(self.batch.state, u, self.command, self).astype(np.float64)

@@ -34,10 +34,15 @@ def wrap(a):
     return (a + np.pi) % (2 * np.pi) - np.pi
 
 
+_BASE_COLS = np.array([_G, _B, NQ + _G, NQ + _B, NQ + _A, NQ + _P, _E, NQ + _E, _P, _P])
+
+
 def base_obs(x):
-    q, qd = x[:, :NQ], x[:, NQ:]
-    return np.stack([q[:, _G], q[:, _B], qd[:, _G], qd[:, _B], qd[:, _A], qd[:, _P],
-                     wrap(q[:, _E]), qd[:, _E], np.sin(q[:, _P]), np.cos(q[:, _P])], axis=1)
+    obs = x[:, _BASE_COLS]
+    obs[:, 6] = wrap(obs[:, 6])
+    obs[:, 8] = np.sin(obs[:, 8])
+    obs[:, 9] = np.cos(obs[:, 9])
+    return obs
 
 
 def tilt_cost(x, fall_roll, fall_pitch):
