@@ -188,3 +188,17 @@ def test_pickle_midepisode_and_recreate_from_spec():
     again = gym.make(env.spec)  # the id and kwargs rebuild it
     assert again.unwrapped._kwargs == env.unwrapped._kwargs
     assert again.spec.kwargs["actuation"] == "all"
+
+
+def test_human_render_mode_draws_without_returning_frames():
+    import matplotlib
+
+    matplotlib.use("Agg", force=True)  # no display here: the window path still runs
+    env = gym.make("unicycle/Balance-v0", render_mode="human")
+    env.reset(seed=0)
+    assert env.render() is None
+    renderer = env.unwrapped._renderer
+    assert renderer is not None and renderer.human
+    env.step(np.zeros(4))
+    env.close()
+    assert env.unwrapped._renderer is None
