@@ -28,6 +28,19 @@ import unicycle
 FLOATING = unicycle.Params(g=0.0)
 
 
+class _NoPhysics:
+    """A batch whose step does nothing (the env layer's cost alone)."""
+
+    def __init__(self, batch):
+        self._batch = batch
+
+    def __getattr__(self, name):
+        return getattr(self._batch, name)
+
+    def step(self, actions=None, reset_mask=None):
+        pass
+
+
 def median_time(fn, repeats, inner=1):
     ts = []
     for _ in range(repeats):
@@ -73,7 +86,7 @@ def bench_vector(num_envs, repeats):
     venv.reset(seed=0)
     med_raw, _ = median_time(lambda: venv.sim.batch.step(u), repeats)
     # the layer alone: the same env step with the physics call removed
-    venv.sim.batch.step = lambda *args, **kwargs: None
+    venv.sim.batch = _NoPhysics(venv.sim.batch)
     med_layer, _ = median_time(lambda: venv.step(a), 50)
     return {"case": f"vector env.step, num_envs={num_envs}, frame_skip=10",
             "env_us": med_env * 1e6, "raw_batch_us": med_raw * 1e6,

@@ -1,4 +1,4 @@
-"""Train a Balance policy with Stable-Baselines3 PPO through the native vector env, then
+"""Train a Balance (or Ride, --env unicycle/Ride-v0) policy with Stable-Baselines3 PPO through the native vector env, then
 evaluate it on 100 seeded episodes (seeds 0..99, deterministic actions).
 
     pip install -e .[rl]
@@ -46,8 +46,17 @@ def evaluate(policy, obs_rms, n_episodes=100, **env_kwargs):
             "mean_return": float(ret.mean()), "episodes": n_episodes}
 
 
+def gym_spec(env_id):
+    import gymnasium
+
+    import unicycle  # noqa: F401  (registers the ids)
+
+    return gymnasium.spec(env_id)
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--env", default="unicycle/Balance-v0", help="a registered unicycle id")
     ap.add_argument("--timesteps", type=int, default=1_500_000)
     ap.add_argument("--num-envs", type=int, default=16)
     ap.add_argument("--actuation", default="pattern2")
@@ -66,7 +75,7 @@ def main(argv=None):
     torch.set_num_threads(1)  # the other core steps the envs
     env_kwargs = {"actuation": args.actuation, "normalized_actions": True}
     os.makedirs(args.out, exist_ok=True)
-    venv = VecNormalize(VecMonitor(make_vec_env("unicycle/Balance-v0", args.num_envs,
+    venv = VecNormalize(VecMonitor(make_vec_env(args.env, args.num_envs,
                                                 seed=args.seed, **env_kwargs)),
                         norm_obs=True, norm_reward=True, gamma=0.99)
     rows = []
@@ -98,8 +107,9 @@ def main(argv=None):
         w = csv.writer(f)
         w.writerow(["timesteps", "wall_s", "ep_return_mean", "ep_length_mean"])
         w.writerows(rows)
-    result = evaluate(model, venv.obs_rms, **env_kwargs)
-    result.update(train_wall_s=wall, timesteps=args.timesteps, num_envs=args.num_envs,
+    task = gym_spec(args.env).kwargs["task"]
+    result = evaluate(model, venv.obs_rms, task=task, **env_kwargs)
+    result.update(env=args.env, train_wall_s=wall, timesteps=args.timesteps, num_envs=args.num_envs,
                   actuation=args.actuation, seed=args.seed)
     with open(os.path.join(args.out, "result.json"), "w") as f:
         json.dump(result, f, indent=1)
@@ -118,7 +128,7 @@ def plot_curve(rows, path, result):
     fig, ax = plt.subplots(1, 2, figsize=(9, 3.2))
     ax[0].plot(a[:, 0], a[:, 3])
     ax[0].set(xlabel="environment steps", ylabel="mean episode length (steps)",
-              title="Balance-v0, PPO")
+              title=f"{result['env']}, PPO")
     ax[0].axhline(1000, color="gray", lw=0.8, ls="--")
     ax[1].plot(a[:, 1] / 60, a[:, 2])
     ax[1].set(xlabel="wall time (min)", ylabel="mean episode return")

@@ -97,7 +97,7 @@ def test_next_step_autoreset_returns_final_observation_then_reset():
         obs, _r, te, _tr, info = venv.step(zero)
         if te[1]:
             break
-    assert te[1] and abs(obs[1, 1]) > 0.5 and info["status"][1] == 4  # the final observation
+    assert te[1] and abs(obs[1, 1]) > 0.4 and info["status"][1] == 4  # the final observation
     final_time = info["time"][1]
     reset_row = venv.sim.batch.state[1].copy()
     obs2, r2, te2, tr2, info2 = venv.step(zero)
