@@ -204,3 +204,26 @@ def test_human_render_mode_draws_without_returning_frames():
     env.step(np.zeros(4))
     env.close()
     assert env.unwrapped._renderer is None
+
+
+def test_import_unicycle_without_gymnasium():
+    code = ("import sys; sys.modules['gymnasium'] = None\n"
+            "import unicycle\n"
+            "assert 'unicycle.envs' not in sys.modules and 'stable_baselines3' not in sys.modules\n"
+            "print(unicycle.Model().assemble()[0])")
+    root = os.path.dirname(os.path.dirname(__file__))
+    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=root,
+                         env={**os.environ, "PYTHONPATH": root}, timeout=60, check=False)
+    assert res.returncode == 0, res.stderr
+    assert float(res.stdout) == 0.0
+
+
+def test_rewards_at_known_states():
+    env = UnicycleEnv(init_noise=0.0, init_rate_noise=0.0, random_crank=False)
+    env.reset(seed=0)
+    sim = env.sim
+    sim.batch.state[0, unicycle.IDX["gamma"]] = 0.25  # half the roll limit
+    sim.batch.state[0, unicycle.IDX["beta"]] = -0.5   # at the pitch limit
+    u = np.array([[20.0, 0.0, 0.0, 10.0]])  # wheel at its limit, turntable at half
+    effort = (1.0 + 0.25) / 4
+    assert sim.reward(u)[0] == pytest.approx(1 - 0.5 * (0.25 + 1.0) - 0.05 * effort, rel=1e-12)

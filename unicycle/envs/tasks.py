@@ -47,12 +47,15 @@ def base_obs(x):
 
 def tilt_cost(x, fall_roll, fall_pitch):
     """0 upright, 1 at the fall limits: the mean of the squared normalized roll and pitch."""
-    return 0.5 * ((x[:, _G] / fall_roll) ** 2 + (x[:, _B] / fall_pitch) ** 2)
+    # elementwise only (no BLAS reduction), so a row's value never depends on the batch size
+    g, b = x[:, _G], x[:, _B]
+    return (0.5 / fall_roll**2) * (g * g) + (0.5 / fall_pitch**2) * (b * b)
 
 
 def effort_cost(u, limit):
     """Mean squared torque as a fraction of the limits (0 .. 1)."""
-    return np.mean((u / limit) ** 2, axis=1)
+    un = u / limit
+    return (un * un).sum(axis=1) / u.shape[1]
 
 
 class Balance:
