@@ -35,15 +35,22 @@ def evaluate(policy, obs_rms, n_episodes=100, **env_kwargs):
     alive = np.ones(n_episodes, dtype=bool)
     length = np.zeros(n_episodes, dtype=int)
     ret = np.zeros(n_episodes)
-    for _ in range(MAX_EPISODE_STEPS):
+    errors = []  # Ride: |v_err|, |heading_err| over the second half of the episodes
+    for k in range(MAX_EPISODE_STEPS):
         norm = np.clip((obs - obs_rms.mean) / np.sqrt(obs_rms.var + 1e-8), -10, 10)
         action, _ = policy.predict(norm.astype(np.float32), deterministic=True)
         obs, reward, terminated, _truncated, _ = env.step(action)
         ret += np.where(alive, reward, 0.0)
         length += alive
         alive &= ~terminated
-    return {"success_rate": float(alive.mean()), "mean_length": float(length.mean()),
-            "mean_return": float(ret.mean()), "episodes": n_episodes}
+        if obs.shape[1] > 10 and k >= MAX_EPISODE_STEPS // 2:
+            errors.append(np.abs(obs[alive, 11:13]).mean(axis=0))
+    out = {"success_rate": float(alive.mean()), "mean_length": float(length.mean()),
+           "mean_return": float(ret.mean()), "episodes": n_episodes}
+    if errors:
+        e = np.mean(errors, axis=0)
+        out.update(mean_abs_speed_error=float(e[0]), mean_abs_heading_error=float(e[1]))
+    return out
 
 
 def gym_spec(env_id):

@@ -187,3 +187,26 @@ def test_pickle_vector_env_midepisode():
         for u, v in zip(x[:4], y[:4]):
             assert np.array_equal(u, v)
     assert np.array_equal(venv.sim.params_rows, clone.sim.params_rows)
+
+
+def test_native_vector_env_matches_gymnasiums_sync_vector_env():
+    """gymnasium's own SyncVectorEnv over single envs (NEXT_STEP autoreset, TimeLimit) is the
+    reference for the native env's semantics, step for step."""
+    kw = {"actuation": "pattern1", "max_episode_steps": 20}
+    sync = gym.make_vec("unicycle/Balance-v0", num_envs=3, vectorization_mode="sync", **kw)
+    native = gym.make_vec("unicycle/Balance-v0", num_envs=3, **kw)
+    assert isinstance(native, UnicycleVectorEnv) and not isinstance(sync, UnicycleVectorEnv)
+    seeds = [5, 6, 7]
+    o1, _ = sync.reset(seed=seeds)
+    o2, _ = native.reset(seed=seeds)
+    assert np.array_equal(o1, o2)
+    rng = np.random.default_rng(2)
+    resets = 0
+    for _ in range(50):
+        a = rng.uniform(-100, 100, size=(3, 3)).astype(np.float32)
+        s, n = sync.step(a), native.step(a)
+        for x, y in zip(s[:4], n[:4]):
+            assert np.array_equal(x, y)
+        assert np.array_equal(s[4]["status"], n[4]["status"])
+        resets += int((s[2] | s[3]).sum())
+    assert resets >= 3
