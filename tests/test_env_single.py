@@ -227,3 +227,16 @@ def test_rewards_at_known_states():
     u = np.array([[20.0, 0.0, 0.0, 10.0]])  # wheel at its limit, turntable at half
     effort = (1.0 + 0.25) / 4
     assert sim.reward(u)[0] == pytest.approx(1 - 0.5 * (0.25 + 1.0) - 0.05 * effort, rel=1e-12)
+
+
+def test_ride_reward_at_a_known_state():
+    env = UnicycleEnv(task="ride", init_noise=0.0, init_rate_noise=0.0, random_crank=False)
+    env.reset(seed=0)
+    sim = env.sim
+    sim.command[0] = (0.6, 0.3)  # 0.6 m/s, heading 0.3 rad
+    x = sim.batch.state[0]
+    x[unicycle.IDX["alpha"]] = -0.2                   # heading error 0.5 rad
+    x[11 + unicycle.IDX["psi"]] = 1.0                 # v = r_w psi' = 0.2 m/s: error 0.4
+    x[unicycle.IDX["beta"]] = 0.25                    # tilt cost 0.5 * 0.25
+    expected = 1 - 0.5 * 0.125 - 0.25 * 0.4 / 2.0 - 0.25 * 0.5 / 1.0
+    assert sim.reward(np.zeros((1, 4)))[0] == pytest.approx(expected, rel=1e-12)

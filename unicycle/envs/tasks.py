@@ -88,9 +88,11 @@ class Ride:
     """Ride at a commanded forward speed `v_cmd` (m/s, along the wheel's heading) and heading
     `alpha_cmd` (rad, world yaw), drawn per episode uniformly from `speed_range` and
     `heading_range`. Reward per control step, in [-effort_weight, 1]:
-    ``1 - 0.5 tilt_cost - 0.25 min(1, (v_err / speed_scale)^2)
-    - 0.25 min(1, (heading_err / heading_scale)^2) - effort_weight * effort_cost``,
-    with ``v = r_w psi'`` (rolling) and the heading error wrapped to [-pi, pi)."""
+    ``1 - 0.5 tilt_cost - 0.25 min(1, |v_err| / speed_scale)
+    - 0.25 min(1, |heading_err| / heading_scale) - effort_weight * effort_cost``,
+    with ``v = r_w psi'`` (rolling) and the heading error wrapped to [-pi, pi). The tracking
+    terms are linear up to wide caps (2 m/s, 1 rad): a quadratic term capped at 0.5 m/s left
+    PPO without a gradient once it rode 2.5 m/s too fast, and it stayed there."""
 
     name = "Ride"
     obs_names = BASE_OBS + (
@@ -100,8 +102,8 @@ class Ride:
     )
     ncommand = 2
 
-    def __init__(self, speed_range=(0.2, 1.0), heading_range=(-0.5, 0.5), speed_scale=0.5,
-                 heading_scale=0.5, effort_weight=0.05):
+    def __init__(self, speed_range=(0.2, 1.0), heading_range=(-0.5, 0.5), speed_scale=2.0,
+                 heading_scale=1.0, effort_weight=0.05):
         self.speed_range = tuple(float(v) for v in speed_range)
         self.heading_range = tuple(float(v) for v in heading_range)
         self.speed_scale, self.heading_scale = float(speed_scale), float(heading_scale)
@@ -125,8 +127,8 @@ class Ride:
     def reward(self, x, u, command, sim):
         v_err, h_err = self.errors(x, command, sim.r_w)
         return (1.0 - 0.5 * tilt_cost(x, sim.fall_roll, sim.fall_pitch)
-                - 0.25 * np.minimum(1.0, (v_err / self.speed_scale) ** 2)
-                - 0.25 * np.minimum(1.0, (h_err / self.heading_scale) ** 2)
+                - 0.25 * np.minimum(1.0, np.abs(v_err) / self.speed_scale)
+                - 0.25 * np.minimum(1.0, np.abs(h_err) / self.heading_scale)
                 - self.effort_weight * effort_cost(u, sim.torque_limit))
 
 
