@@ -15,3 +15,6 @@ from .trajectory import Trajectory
 __all__ = ["ACTUATORS", "Batch", "COORDS", "FREE", "IDX", "Callback", "Linear", "Model",
            "Params", "Pattern1", "Pattern2", "Trajectory", "simulate"]
 __version__ = "0.1.0"
+
+if __import__("importlib.util").util.find_spec("gymnasium") is not None:
+    from . import envs  # noqa: F401  (registers the gymnasium ids; optional dependency)
