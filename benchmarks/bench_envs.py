@@ -1,23 +1,20 @@
 """Benchmarks of the gymnasium env layer (not tests): median-of-N timings.
 
-    python benchmarks/bench_envs.py [--json out.json] [--standin]
+    python benchmarks/bench_envs.py [--json out.json]
 
 Rows:
 - `env.step` of the single env (frame_skip 1 and 10) against the raw `Batch(1).step` it
   wraps: the difference is the env layer's own cost (actions, observation, reward, fall).
 - the vector env at num_envs = 4096 against the raw `Batch(4096).step`: throughput ratio
   (target: within 1.5x).
-Timed with g = 0 (nothing falls, so every env is stepped every time). `--standin` runs on the pure-Python stand-in batch of the tests when `unicycle.Batch` is not
-built; then only the overhead columns mean anything.
+Timed with g = 0 (nothing falls, so every env is stepped every time).
 """
 
 from __future__ import annotations
 
 import argparse
 import json
-import os
 import platform
-import sys
 import time
 
 import numpy as np
@@ -98,22 +95,11 @@ def bench_vector(num_envs, repeats):
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--json", default=None)
-    ap.add_argument("--standin", action="store_true")
     ap.add_argument("--num-envs", type=int, default=4096)
     args = ap.parse_args(argv)
 
     batch = "unicycle.Batch (C)"
-    if not hasattr(unicycle, "Batch"):
-        if not args.standin:
-            sys.exit("unicycle.Batch is not built; pass --standin to time the env layer on the "
-                     "tests' pure-Python stand-in")
-        sys.path.insert(0, os.path.join(os.path.dirname(__file__), "..", "tests"))
-        import _batch_standin
-
-        _batch_standin.install()
-        batch = "tests/_batch_standin.py (Python loop)"
-    rows = [bench_single(1, 200), bench_single(10, 200),
-            bench_vector(args.num_envs, 5 if args.standin else 50)]
+    rows = [bench_single(1, 200), bench_single(10, 200), bench_vector(args.num_envs, 50)]
     for r in rows:
         extra = (f"\n{'':<48} layer alone {r['layer_only_us']:.0f} us, ratio {r['ratio']:.3f} "
                  f"(from the layer's cost: {r['ratio_from_layer']:.4f})" if "ratio" in r else "")

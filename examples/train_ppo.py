@@ -1,4 +1,5 @@
-"""Train a Balance (or Ride, --env unicycle/Ride-v0) policy with Stable-Baselines3 PPO through the native vector env, then
+"""Train a Balance (or Ride, --env unicycle/Ride-v0) policy with Stable-Baselines3 PPO
+through the native vector env, then
 evaluate it on 100 seeded episodes (seeds 0..99, deterministic actions).
 
     pip install -e .[rl]

@@ -2,7 +2,6 @@
 
 import pickle
 
-import _batch_standin
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -10,12 +9,16 @@ import pytest
 import unicycle
 
 sb3 = pytest.importorskip("stable_baselines3")
-from stable_baselines3.common.env_checker import check_env as sb3_check_env
-from stable_baselines3.common.vec_env import SubprocVecEnv, VecCheckNan, VecEnv, VecMonitor
+from stable_baselines3.common.env_checker import check_env as sb3_check_env  # noqa: E402
+from stable_baselines3.common.vec_env import (  # noqa: E402
+    SubprocVecEnv,
+    VecCheckNan,
+    VecEnv,
+    VecMonitor,
+)
 
-from unicycle.sb3 import UnicycleVecEnv, make_vec_env
+from unicycle.sb3 import UnicycleVecEnv, make_vec_env  # noqa: E402
 
-_batch_standin.install()
 N = 4
 
 

@@ -5,7 +5,6 @@ import pickle
 import subprocess
 import sys
 
-import _batch_standin
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -14,7 +13,6 @@ from gymnasium.utils.env_checker import check_env
 import unicycle
 from unicycle.envs import TORQUE_LIMITS, UnicycleEnv
 
-_batch_standin.install()
 IDS = ("unicycle/Balance-v0", "unicycle/Ride-v0")
 PATTERNS = ("pattern1", "pattern2", "all")
 
@@ -57,18 +55,13 @@ def test_render_check_and_frames():
 
 def test_registration_in_fresh_interpreter():
     tests = os.path.dirname(__file__)
-    code = f"""
+    code = """
 import sys, gymnasium
 assert "unicycle/Balance-v0" not in gymnasium.registry
-try:
-    env = gymnasium.make("unicycle:unicycle/Balance-v0")
-except ImportError:  # the ids registered, but the C batch engine is not built yet
-    import unicycle
-    assert "unicycle/Balance-v0" in gymnasium.registry and not hasattr(unicycle, "Batch")
-    sys.path.insert(0, {tests!r}); import _batch_standin; _batch_standin.install()
-    env = gymnasium.make("unicycle/Balance-v0")
+env = gymnasium.make("unicycle:unicycle/Balance-v0")
 env.reset(seed=0); env.step(env.action_space.sample())
-print(type(env.unwrapped).__name__, env.spec.max_episode_steps, gymnasium.spec("unicycle/Ride-v0").id)
+print(type(env.unwrapped).__name__, env.spec.max_episode_steps,
+      gymnasium.spec("unicycle/Ride-v0").id)
 """
     root = os.path.dirname(tests)
     res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=root,
@@ -128,7 +121,7 @@ def test_fall_terminates_with_status_and_reward():
     # a forward pitch rate: the uncontrolled body falls over
     env.unwrapped.sim.batch.state[0, 11 + unicycle.IDX["beta"]] = 0.5
     env.unwrapped.sim.batch.reset_state[:] = env.unwrapped.sim.batch.state
-    for k in range(200):
+    for k in range(200):  # noqa: B007 -- k is read after the loop
         obs, r, te, tr, info = env.step(push)
         if te:
             break

@@ -3,7 +3,6 @@ with N single envs, pickling. Gymnasium has no vector checker, so these are its 
 
 import pickle
 
-import _batch_standin
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -13,7 +12,6 @@ from gymnasium.vector.utils import batch_space
 import unicycle
 from unicycle.envs import UnicycleEnv, UnicycleVectorEnv
 
-_batch_standin.install()
 N = 6
 BETA_DOT = 11 + unicycle.IDX["beta"]
 

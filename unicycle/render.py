@@ -58,7 +58,8 @@ def geometry(p, x):
 class Renderer:
     """Draws states with a camera following the wheel's contact point."""
 
-    STYLE: ClassVar[dict] = {"rim": ("#333333", 3), "spoke": ("#333333", 1.5), "cranks": ("#777777", 2),
+    STYLE: ClassVar[dict] = {"rim": ("#333333", 3), "spoke": ("#333333", 1.5),
+             "cranks": ("#777777", 2),
              "right_leg": ("#c0392b", 3), "left_leg": ("#2e86c1", 3), "body": ("#1e8449", 5),
              "turntable": ("#b9770e", 2), "arms": ("#b9770e", 3)}
 

@@ -82,11 +82,12 @@ class Sim:
         self.obs_noise = float(obs_noise)
         self.fall_roll, self.fall_pitch = float(fall_roll), float(fall_pitch)
         if not (0 < self.fall_roll < np.pi / 2 and 0 < self.fall_pitch < np.pi / 2):
-            raise ValueError("fall_roll, fall_pitch: expected limits in (0, pi/2) rad "
-                             f"(the coordinates are singular at pi/2), got {fall_roll}, {fall_pitch}")
+            raise ValueError("fall_roll, fall_pitch: expected limits in (0, pi/2) rad (the "
+                             f"coordinates are singular at pi/2), got {fall_roll}, {fall_pitch}")
         self.params = Params() if params is None else params
         if not isinstance(self.params, Params):
-            raise TypeError(f"params: expected unicycle.Params or None, got {type(params).__name__}")
+            raise TypeError("params: expected unicycle.Params or None, got "
+                            f"{type(params).__name__}")
         if randomize is None or randomize == 0:
             self.randomize = {}
         elif isinstance(randomize, dict):
