@@ -25,10 +25,12 @@ $(VENV)/.ready: pyproject.toml setup.py | system-deps
 	$(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install -q --upgrade pip
 	$(PY) -m pip install -q "setuptools>=68" wheel "numpy>=2.0"
+	# the CPU build of torch for the SB3 adapter's tests (a bare `torch` would pull CUDA)
+	$(PY) -m pip install -q torch==2.13.0
 	touch $@
 
 build: $(VENV)/.ready
-	UNICYCLE_STRICT=1 $(PY) -m pip install -q --no-build-isolation -e ".[test]"
+	UNICYCLE_STRICT=1 $(PY) -m pip install -q --no-build-isolation -e ".[test,rl]"
 
 demo: build
 	$(PY) -m unicycle reproduce --out out
