@@ -4,7 +4,6 @@
 #include "internal.h"
 
 #include <math.h>
-#include <pthread.h>
 #include <stdlib.h>
 #include <string.h>
 #include <unistd.h>
@@ -94,6 +93,7 @@ fail:
 
 void uc_batch_free(ucBatch* b)
 {
+  uci_pool_free(b->pool);
   uc_sparse_free(b->sparse);
   free(b->models);
   free(b->x);
@@ -144,15 +144,16 @@ typedef struct {
   const ucBatch* b;
   const double* u;
   const uint8_t* reset;
-  size_t lo, hi;
-  int worker;
-} chunk;
+  int chunks;
+} job;
 
-static void* run_chunk(void* arg)
+/* worker w's contiguous share; which worker runs an env changes nothing in it */
+static void run_chunk(void* arg, int w)
 {
-  const chunk* c = arg;
-  for (size_t i = c->lo; i < c->hi; i++) step_env(c->b, i, c->worker, c->u, c->reset);
-  return NULL;
+  const job* j = arg;
+  size_t n = j->b->n, lo = n * (size_t)w / (size_t)j->chunks;
+  size_t hi = n * (size_t)(w + 1) / (size_t)j->chunks;
+  for (size_t i = lo; i < hi; i++) step_env(j->b, i, w, j->u, j->reset);
 }
 
 ucStatus uc_batch_step(ucBatch* b, const double* u, const uint8_t* reset)
@@ -163,21 +164,13 @@ ucStatus uc_batch_step(ucBatch* b, const double* u, const uint8_t* reset)
   size_t by_size = (b->n + UC_BATCH_MIN_CHUNK - 1) / UC_BATCH_MIN_CHUNK;
   if ((size_t)nw > by_size) nw = (int)by_size;
   if (nw < 1) nw = 1; /* n = 0: one empty chunk */
-  chunk chunks[UC_BATCH_MAX_THREADS];
-  pthread_t tid[UC_BATCH_MAX_THREADS];
-  int started[UC_BATCH_MAX_THREADS] = {0};
-  /* contiguous chunks; which worker runs an env changes nothing in it */
-  for (int w = 0; w < nw; w++) {
-    chunks[w] = (chunk){b, u, reset, b->n * (size_t)w / (size_t)nw,
-                        b->n * (size_t)(w + 1) / (size_t)nw, w};
-  }
-  for (int w = 1; w < nw; w++) started[w] = !pthread_create(&tid[w], NULL, run_chunk, &chunks[w]);
-  run_chunk(&chunks[0]);
-  for (int w = 1; w < nw; w++) {
-    if (started[w])
-      pthread_join(tid[w], NULL);
-    else
-      run_chunk(&chunks[w]); /* no thread to be had: do its share here */
+  job j = {b, u, reset, nw};
+  if (nw > 1 && !uci_pool_usable(b->pool)) b->pool = uci_pool_new(b->max_threads);
+  if (nw > 1 && b->pool) {
+    uci_pool_run(b->pool, nw, run_chunk, &j);
+  } else {
+    /* one worker, or no threads to be had: every share on this thread */
+    for (int w = 0; w < nw; w++) run_chunk(&j, w);
   }
   return UC_OK;
 }

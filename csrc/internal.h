@@ -21,6 +21,14 @@ void ucg_loop_bias(const ucParams* p, const double* sc, const double* qd, double
 enum { UC_NTRIG = 18, UC_NU = 9 /* speeds of the rolling form: psi' .. eta' */ };
 void uci_trig(const double* q, double* sc);
 
+/* persistent worker threads (pool.c): uci_pool_run calls fn(arg, id) for
+ * id = 0 .. active-1 at once, id 0 on the calling thread, and returns when
+ * all are done; NULL from uci_pool_new when threads cannot be had */
+ucPool* uci_pool_new(int workers);
+int uci_pool_usable(const ucPool* p); /* 0 in a process forked after its creation */
+void uci_pool_run(ucPool* p, int active, void (*fn)(void*, int), void* arg);
+void uci_pool_free(ucPool* p);
+
 /* the 2x2 block of the loop Jacobian J (4x11) for loop k (0 right, 1 left)
  * in its dependent coordinates (thigh, shank), and x = B^-1 y for it; the
  * knee is never straight, so det != 0 (1 if it is) */

@@ -174,13 +174,14 @@ ucStatus uc_control(const ucModel* m, const ucController* c, double t, const dou
  * env is stepped by the same code on its own data. */
 
 typedef enum ucSolver {
-  UC_SOLVER_DENSE = 0, /* Cholesky Schur complement per env (solve.c) */
+  UC_SOLVER_DENSE = 0, /* elimination to the 5x5 reduced system per env (solve.c) */
   UC_SOLVER_KLU = 1    /* SuiteSparse KLU on the 17x17 KKT, one symbolic analysis (solve_sparse.c) */
 } ucSolver;
 
 enum { UC_BATCH_MAX_THREADS = 256 };
 
 typedef struct ucSparse ucSparse; /* KLU workspace (solve_sparse.c) */
+typedef struct ucPool ucPool;     /* persistent worker threads (pool.c) */
 
 typedef struct ucBatch {
   size_t n;             /* environments */
@@ -201,6 +202,7 @@ typedef struct ucBatch {
   double* u_last;       /* the torques applied by the last step (n x nu) */
   const ucController* controller; /* NULL, or computes u when step gets none */
   ucSparse* sparse;     /* KLU workspaces, NULL for the dense solver */
+  ucPool* pool;         /* worker threads, made by the first threaded step */
 } ucBatch;
 
 /* Allocates a batch of n envs. params holds nparams = 1 (shared) or n
