@@ -127,6 +127,9 @@ ucStatus uc_project(const ucModel* m, double* x)
 {
   double* q = x;
   double c[UC_NLOOP], J[UC_NLOOP * UC_NQ] = {0}, B[4];
+  /* the loops see only psi, beta, th1..th4: without this a NaN elsewhere
+   * (x0, gamma, eta, their rates) would pass as projected */
+  if (!ucu_all_finite(x, UC_NX)) return UC_ERR_NONFINITE;
   /* Newton on each loop's (thigh, shank) with psi, beta held: a
    * coordinate-partitioned projection. It converges quadratically from
    * the O(dt^5) drift a step leaves, since the knee is never straight. */
