@@ -1,0 +1,52 @@
+#!/usr/bin/env bash
+# AddressSanitizer + UndefinedBehaviorSanitizer run of the whole project.
+#
+# Copies the tree to build/asan/src (so the normal in-place build is left
+# alone), builds the core and the extension there with UNICYCLE_SANITIZE=1,
+# builds and runs the C tests with the same sanitizers, then runs pytest
+# against the sanitized extension with the ASan runtime preloaded into the
+# interpreter. Any report stops the run with a non-zero status: ASan errors
+# abort, UBSan is made fatal (-fno-sanitize-recover, halt_on_error).
+#
+#   scripts/sanitize.sh [pytest args...]    (default: the whole suite but packaging)
+# Environment: PYTHON (default python3), CC (default gcc).
+set -euo pipefail
+cd "$(dirname "$0")/.."
+ROOT=$PWD
+PYTHON=${PYTHON:-python3}
+CC=${CC:-gcc}
+OUT=$ROOT/build/asan
+SRC=$OUT/src
+
+rm -rf "$SRC"
+mkdir -p "$SRC"
+# tracked and new files, not build products
+git ls-files -co --exclude-standard -z | tar --null -T - -cf - | tar -xf - -C "$SRC"
+
+SAN="-fsanitize=address,undefined -fno-sanitize-recover=all -fno-omit-frame-pointer -g"
+export ASAN_OPTIONS=detect_leaks=0:abort_on_error=1:strict_string_checks=1:detect_stack_use_after_return=1
+export UBSAN_OPTIONS=halt_on_error=1:print_stacktrace=1
+
+echo "== C tests under ASan+UBSan (leak checking on)"
+"$CC" -std=c11 -O1 $SAN -Wall -Wextra -pedantic -Werror -I"$SRC/csrc" \
+  -I/usr/include/suitesparse -o "$OUT/test_core" "$SRC"/csrc/*.c "$SRC"/csrc/gen/*.c \
+  "$SRC"/tests/c/test_*.c -lklu -lamd -lcolamd -lbtf -lsuitesparseconfig -lpthread -lm
+ASAN_OPTIONS=detect_leaks=1:abort_on_error=1 "$OUT/test_core"
+
+echo "== sanitized extension"
+(cd "$SRC" && CC="$CC" UNICYCLE_SANITIZE=1 UNICYCLE_STRICT=1 CFLAGS="-fno-sanitize-recover=all" \
+  "$PYTHON" setup.py -q build_clib build_ext --inplace >"$OUT/build.log" 2>&1) \
+  || { cat "$OUT/build.log"; exit 1; }
+EXT=$(ls "$SRC"/unicycle/_core*.so)
+ldd "$EXT" | grep libasan >/dev/null || { echo "sanitize: $EXT is not linked against libasan"; exit 1; }
+
+echo "== pytest against the sanitized extension"
+ASAN_LIB=$("$CC" -print-file-name=libasan.so)
+cd "$SRC"
+# the import must resolve to the sanitized copy, not an installed unicycle
+LD_PRELOAD="$ASAN_LIB" PYTHONMALLOC=malloc "$PYTHON" -c \
+  "import unicycle, sys; f = unicycle._core.__file__; print(f); sys.exit(not f.startswith('$SRC'))"
+if [ $# -eq 0 ]; then set -- tests -q -m "not packaging and not slow" -p no:cacheprovider; fi
+start=$(date +%s)
+LD_PRELOAD="$ASAN_LIB" PYTHONMALLOC=malloc "$PYTHON" -m pytest "$@"
+echo "sanitize: pytest under ASan+UBSan took $(( $(date +%s) - start )) s, no reports"

@@ -1,0 +1,285 @@
+/* fuzz_core.c -- libFuzzer harness for the C core.
+ *
+ * The input bytes are decoded into a parameter set (Table 1 with some
+ * fields replaced), a state (assembled from seven coordinates, or 22 raw
+ * numbers, or an assembled one with a few entries overwritten), motor
+ * torques or raw generalized forces, a time step and a substep count. Every
+ * public function of the core then runs on them, and the documented
+ * contracts are checked; a broken contract aborts, which the fuzzer reports
+ * as a crash. Memory errors and undefined behaviour are caught by building
+ * with -fsanitize=fuzzer,address,undefined (tests/fuzz/run.sh).
+ *
+ * Contracts checked (unicycle.h):
+ *  - uc_model_init returns UC_OK, UC_ERR_PARAM or UC_ERR_ASSEMBLY, and UC_OK
+ *    only for finite, physical parameters;
+ *  - every status returned is a ucStatus;
+ *  - uc_accelerations: UC_OK means finite qdd and lam;
+ *  - uc_project: UC_OK means a finite state with loop residual <= proj_tol;
+ *  - uc_step: UC_OK means a finite state on the constraints; any failure
+ *    leaves x bit-for-bit unchanged;
+ *  - uc_assemble of moderate angles closes the loops.
+ *
+ * Without -DUC_LIBFUZZER the file has a main() that replays the inputs named
+ * on the command line (files or directories), so the corpus also runs under
+ * gcc, valgrind or a debugger. */
+#include "unicycle.h"
+
+#include <dirent.h>
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <sys/stat.h>
+
+typedef struct {
+  const uint8_t* p;
+  size_t n;
+} Reader;
+
+static uint8_t rd_u8(Reader* r)
+{
+  if (!r->n) return 0;
+  r->n--;
+  return *r->p++;
+}
+
+static double rd_raw(Reader* r)
+{
+  double v = 0;
+  if (r->n < sizeof v) {
+    r->n = 0;
+    return 0;
+  }
+  memcpy(&v, r->p, sizeof v);
+  r->p += sizeof v;
+  r->n -= sizeof v;
+  return v;
+}
+
+/* a number around `scale`: mostly moderate, sometimes raw bits or one of
+ * the values that break numerics */
+static double rd_value(Reader* r, double scale)
+{
+  static const double special[8] = {NAN, INFINITY, -INFINITY, 1e308, -1e308, 5e-324, -0.0,
+                                    1.5707963267948966};
+  uint8_t tag = rd_u8(r);
+  uint8_t lo = rd_u8(r), hi = rd_u8(r);
+  int16_t s = (int16_t)(lo | (hi << 8));
+  double unit = s / 32768.0;
+  switch (tag & 7) {
+  case 0: return 0;
+  case 1: return scale * unit;
+  case 2: return 10 * scale * unit;
+  case 3: return 1e3 * scale * unit;
+  case 4: return scale * unit * pow(10, (tag >> 3) % 24);
+  case 5: return rd_raw(r);
+  case 6: return special[(tag >> 3) & 7];
+  default: return 0.1 * scale * unit;
+  }
+}
+
+static int valid_status(ucStatus st)
+{
+  return st >= UC_OK && st <= UC_ERR_ARGUMENT;
+}
+
+static double max_abs(const double* x, int n)
+{
+  double r = 0;
+  for (int i = 0; i < n; i++) r = fmax(r, fabs(x[i]));
+  return r;
+}
+
+static int finite(const double* x, int n)
+{
+  for (int i = 0; i < n; i++)
+    if (!isfinite(x[i])) return 0;
+  return 1;
+}
+
+#define REQUIRE(cond)                                                              \
+  do {                                                                             \
+    if (!(cond)) {                                                                 \
+      fprintf(stderr, "fuzz_core: contract broken at %s:%d: %s\n", __FILE__, __LINE__, \
+              #cond);                                                              \
+      abort();                                                                     \
+    }                                                                              \
+  } while (0)
+
+static int decode_model(Reader* r, ucModel* m)
+{
+  ucParams p = uc_default_params();
+  double* v = (double*)&p;
+  int changes = rd_u8(r) % 6;
+  for (int k = 0; k < changes; k++) {
+    int i = rd_u8(r) % UC_NPARAM;
+    uint8_t how = rd_u8(r);
+    if (how & 1)
+      v[i] = rd_value(r, 1.0); /* anything, often non-physical */
+    else
+      v[i] *= 1 + 0.5 * ((int8_t)rd_u8(r)) / 128.0; /* within +-50 %: mostly valid */
+  }
+  ucStatus st = uc_model_init(m, &p);
+  REQUIRE(st == UC_OK || st == UC_ERR_PARAM || st == UC_ERR_ASSEMBLY);
+  if (st != UC_OK) return 0;
+  REQUIRE(finite(v, UC_NPARAM));
+  REQUIRE(p.m_w > 0 && p.m_b > 0 && p.m_1 > 0 && p.m_2 > 0 && p.m_t > 0);
+  REQUIRE(isfinite(m->rho0));
+  return 1;
+}
+
+static void decode_state(Reader* r, const ucModel* m, double* x)
+{
+  uint8_t mode = rd_u8(r) % 3;
+  if (mode == 1) {
+    for (int i = 0; i < UC_NX; i++) x[i] = rd_value(r, 1.0);
+    return;
+  }
+  double a[7];
+  for (int i = 0; i < 7; i++) a[i] = rd_value(r, 1.0);
+  ucStatus st = uc_assemble(m, a[0], a[1], a[2], a[3], a[4], a[5], a[6], x);
+  REQUIRE(st == UC_OK || st == UC_ERR_NONFINITE);
+  if (st != UC_OK) {
+    memset(x, 0, sizeof(double) * UC_NX);
+    REQUIRE(uc_assemble(m, 0, 0, 0, 0, 0, 0, 0, x) == UC_OK);
+  } else if (max_abs(a, 2) < 1e3) {
+    double c[UC_NLOOP];
+    uc_loop_residual(m, x, c);
+    REQUIRE(max_abs(c, UC_NLOOP) < 1e-9);
+  }
+  double* qd = x + UC_NQ;
+  memset(qd, 0, sizeof(double) * UC_NQ);
+  static const int free_idx[UC_NFREE] = {UC_PSI, UC_ALPHA, UC_GAMMA, UC_BETA, UC_ETA};
+  for (int i = 0; i < UC_NFREE; i++) qd[free_idx[i]] = rd_value(r, 3.0);
+  st = uc_complete_velocity(m, x, qd);
+  REQUIRE(valid_status(st));
+  if (mode == 2) {
+    int k = 1 + rd_u8(r) % 3;
+    for (int i = 0; i < k; i++) x[rd_u8(r) % UC_NX] = rd_value(r, 1.0);
+  }
+}
+
+static void decode_forces(Reader* r, double* Q)
+{
+  uint8_t mode = rd_u8(r);
+  if (mode & 1) {
+    for (int i = 0; i < UC_NQ; i++) Q[i] = rd_value(r, 10.0);
+    return;
+  }
+  ucActuation act = (ucActuation)((mode >> 1) % 4); /* 3 is not a pattern */
+  double u[6];
+  for (int i = 0; i < 6; i++) u[i] = rd_value(r, 10.0);
+  int nu = uc_actuation_size(act);
+  REQUIRE(nu == 0 || nu == 3 || nu == 4 || nu == 6);
+  uc_actuate(act, u, Q);
+}
+
+static void check_all(const ucModel* m, const double* x0, const double* Q, double dt,
+                      int substeps)
+{
+  double x[UC_NX], M[UC_NQ * UC_NQ], h[UC_NQ], A[UC_NC * UC_NQ], b[UC_NC], c[UC_NLOOP];
+  const double* q = x0;
+  const double* qd = x0 + UC_NQ;
+
+  /* the pure evaluations must not fault on any input */
+  uc_mass_matrix(m, q, M);
+  uc_bias(m, q, qd, h);
+  uc_mass_bias(m, q, qd, M, h);
+  uc_constraint_jacobian(m, q, A);
+  uc_constraint_bias(m, q, qd, b);
+  uc_loop_residual(m, q, c);
+  volatile double e = uc_energy(m, q, qd);
+  (void)e;
+  /* symmetric to the bit, NaN included */
+  for (int i = 0; i < UC_NQ; i++)
+    for (int j = 0; j < i; j++)
+      REQUIRE(memcmp(&M[i * UC_NQ + j], &M[j * UC_NQ + i], sizeof(double)) == 0);
+
+  double qdd[UC_NQ], lam[UC_NC];
+  ucStatus st = uc_accelerations(m, q, qd, Q, qdd, lam);
+  REQUIRE(valid_status(st));
+  if (st == UC_OK) REQUIRE(finite(qdd, UC_NQ) && finite(lam, UC_NC));
+  REQUIRE(valid_status(uc_accelerations(m, q, qd, Q, qdd, NULL)));
+
+  double xd[UC_NX];
+  st = uc_derivative(m, x0, Q, xd);
+  REQUIRE(valid_status(st));
+  if (st == UC_OK) REQUIRE(finite(xd, UC_NX));
+
+  memcpy(x, x0, sizeof x);
+  st = uc_project(m, x);
+  REQUIRE(valid_status(st));
+  if (st == UC_OK) {
+    REQUIRE(finite(x, UC_NX));
+    uc_loop_residual(m, x, c);
+    REQUIRE(max_abs(c, UC_NLOOP) <= m->proj_tol);
+  }
+
+  memcpy(x, x0, sizeof x);
+  st = uc_step(m, x, Q, dt, substeps);
+  REQUIRE(valid_status(st));
+  if (st == UC_OK) {
+    REQUIRE(finite(x, UC_NX));
+    uc_loop_residual(m, x, c);
+    REQUIRE(max_abs(c, UC_NLOOP) <= m->proj_tol);
+  } else {
+    REQUIRE(memcmp(x, x0, sizeof x) == 0);
+  }
+  if (!(dt > 0) || substeps < 1) REQUIRE(st == UC_ERR_ARGUMENT);
+}
+
+int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size);
+int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size)
+{
+  Reader r = {data, size};
+  ucModel m;
+  if (!decode_model(&r, &m)) return 0;
+  double x[UC_NX], Q[UC_NQ];
+  decode_state(&r, &m, x);
+  decode_forces(&r, Q);
+  double dt = (rd_u8(&r) & 1) ? rd_value(&r, 1e-2) : 1e-4 * (1 + rd_u8(&r));
+  int substeps = 1 + rd_u8(&r) % 4;
+  if (rd_u8(&r) == 255) substeps = -(int)rd_u8(&r); /* the argument check */
+  check_all(&m, x, Q, dt, substeps);
+  return 0;
+}
+
+#ifndef UC_LIBFUZZER
+static long run_file(const char* path)
+{
+  FILE* f = fopen(path, "rb");
+  if (!f) {
+    perror(path);
+    exit(2);
+  }
+  uint8_t buf[1 << 16];
+  size_t n = fread(buf, 1, sizeof buf, f);
+  fclose(f);
+  LLVMFuzzerTestOneInput(buf, n);
+  return 1;
+}
+
+/* replays files and directories of inputs: ./fuzz_replay corpus/ crash-123 */
+int main(int argc, char** argv)
+{
+  long runs = 0;
+  for (int a = 1; a < argc; a++) {
+    struct stat s;
+    if (stat(argv[a], &s) == 0 && S_ISDIR(s.st_mode)) {
+      DIR* d = opendir(argv[a]);
+      struct dirent* e;
+      while (d && (e = readdir(d))) {
+        if (e->d_name[0] == '.') continue;
+        char path[4096];
+        snprintf(path, sizeof path, "%s/%s", argv[a], e->d_name);
+        runs += run_file(path);
+      }
+      if (d) closedir(d);
+    } else {
+      runs += run_file(argv[a]);
+    }
+  }
+  printf("fuzz_core: %ld inputs replayed, all contracts held\n", runs);
+  return 0;
+}
+#endif

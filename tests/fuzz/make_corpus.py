@@ -1,0 +1,98 @@
+"""Writes the seed corpus of tests/fuzz/fuzz_core.c: one file per situation worth starting from.
+
+The byte layout is the harness's decoder (see fuzz_core.c): model changes, state, forces, dt,
+substeps. Run from the repository root: python tests/fuzz/make_corpus.py
+"""
+
+import math
+import pathlib
+import struct
+
+OUT = pathlib.Path(__file__).resolve().parent / "corpus"
+
+
+def moderate(x, scale=1.0):
+    """tag 1: scale * s / 32768 with s a signed 16-bit integer."""
+    s = max(-32768, min(32767, round(x / scale * 32768)))
+    return bytes([1]) + struct.pack("<h", s)
+
+
+def raw(x):
+    """tag 5: the 8 bytes of a double (NaN, inf, huge, tiny...)."""
+    return bytes([5, 0, 0]) + struct.pack("<d", x)
+
+
+def zero():
+    return bytes([0, 0, 0])
+
+
+def params(changes=()):
+    """(index, factor within +-50 %) or (index, raw value)."""
+    out = bytes([len(changes)])
+    for i, v in changes:
+        if isinstance(v, tuple):
+            out += bytes([i, 1]) + raw(v[0])
+        else:
+            out += bytes([i, 0, (round((v - 1) / 0.5 * 128)) & 0xFF])
+    return out
+
+
+def assembled(psi=0, beta=0, alpha=0, gamma=0, eta=0, x0=0, y0=0, rates=(0, 0, 0, 0, 0)):
+    out = bytes([0])
+    for v in (psi, beta, alpha, gamma, eta, x0, y0):
+        out += raw(v) if abs(v) >= 1 or not math.isfinite(v) else moderate(v)
+    for v in rates:
+        out += raw(v) if abs(v) >= 3 or not math.isfinite(v) else moderate(v, 3.0)
+    return out
+
+
+def raw_state(values):
+    return bytes([1]) + b"".join(raw(v) for v in values)
+
+
+def torques(pattern, u):
+    """pattern 0, 1, 2 (3 is an unknown code) and up to six torques."""
+    u = list(u) + [0] * (6 - len(u))
+    return bytes([pattern << 1]) + b"".join(raw(v) for v in u)
+
+
+def forces(Q):
+    return bytes([1]) + b"".join(raw(v) for v in Q)
+
+
+def timing(dt=1e-3, substeps=1):
+    return bytes([1]) + raw(dt) + bytes([substeps - 1, 0])
+
+
+SEEDS = {
+    "rest": params() + assembled(beta=0.01, gamma=0.01, alpha=0.01) + torques(1, [0]) + timing(),
+    "paper_start": params() + assembled(0, 0.01, 0.01, 0.01) + torques(1, [10, -15, -15, 0.5])
+    + timing(1e-3, 2),
+    "moving": params() + assembled(0.3, 0.2, 0.1, 0.15, 0.2, 1, 2, (2, 0.5, -0.3, 0.4, 1))
+    + torques(2, [1, 0.5, -0.2, 0.3, 0.1, 0.4]) + timing(2e-3, 4),
+    "pattern1": params() + assembled(2.0, -0.3) + torques(0, [5, 6, 7]) + timing(),
+    "singular_roll": params() + assembled(gamma=math.pi / 2) + torques(1, [0]) + timing(),
+    "nan_force": params() + assembled() + forces([0] * 10 + [math.nan]) + timing(),
+    "huge_torque": params() + assembled() + torques(1, [0, 0, 0, 1e300]) + timing(),
+    "blowup_rate": params() + assembled(rates=(1e6, 0, 0, 1e6, 0)) + torques(1, [0])
+    + timing(0.05, 1),
+    "big_dt": params() + assembled(0.5, 0.4, rates=(20, 1, 1, 30, 5)) + torques(1, [50])
+    + timing(0.5, 1),
+    "raw_state": params() + raw_state([0.1] * 11 + [1.0] * 11) + torques(1, [1]) + timing(),
+    "bad_params": params([(0, (-1.0,)), (7, (0.45,))]) + assembled() + torques(1, [0]) + timing(),
+    "scaled_params": params([(1, 1.4), (5, 0.9), (10, 1.3), (36, 0.6)])
+    + assembled(1, 0.2, rates=(1, 0, 0.2, -0.5, 0)) + torques(2, [1, 2, 3, 4, 5, 6]) + timing(),
+    "hanging": params([(36, (-9.81,))]) + assembled(0.1, 3.0) + torques(1, [0]) + timing(1e-2, 3),
+    "zero_dt": params() + assembled() + torques(1, [0]) + bytes([1]) + zero() + bytes([0, 255, 2]),
+}
+
+
+def main():
+    OUT.mkdir(exist_ok=True)
+    for name, data in SEEDS.items():
+        (OUT / name).write_bytes(data)
+    print(f"{len(SEEDS)} seeds in {OUT}")
+
+
+if __name__ == "__main__":
+    main()
