@@ -51,3 +51,41 @@ valgrind: build/test_core
 
 clean:
 	rm -rf build dist *.egg-info unicycle/*.so
+
+# ---- hardening (issue 5; docs/reliability.md): sanitizers, valgrind, fuzzing, soak --------
+FUZZ_SECONDS ?= 60
+SOAK_STEPS   ?= 100000000
+
+# the whole pytest suite (less packaging and slow) and the C tests under ASan + UBSan,
+# built in build/asan so the normal build is untouched
+sanitize: build
+	PYTHON=$(abspath $(PY)) CC=$(CC) scripts/sanitize.sh
+
+# the fuzz corpus replayed by a gcc build under valgrind (the C tests: `valgrind` above)
+build/fuzz/replay: tests/fuzz/fuzz_core.c $(CORE_SRC) csrc/unicycle.h csrc/internal.h
+	@mkdir -p build/fuzz
+	$(CC) $(CFLAGS_CORE) -O1 -o $@ tests/fuzz/fuzz_core.c $(CORE_SRC) $(LIBS_CORE)
+
+valgrind-fuzz: build/fuzz/replay
+	valgrind --error-exitcode=1 --leak-check=full -q ./build/fuzz/replay tests/fuzz/corpus
+
+clang-deps:
+	@if ! command -v clang >/dev/null; then \
+	  echo "installing clang (libFuzzer)"; \
+	  SUDO=$$( [ "$$(id -u)" = 0 ] || echo sudo ); \
+	  $$SUDO apt-get update && $$SUDO apt-get install -y clang; \
+	fi
+
+# libFuzzer over the C core for FUZZ_SECONDS (crashes land in build/fuzz/)
+fuzz: clang-deps | system-deps
+	tests/fuzz/run.sh $(FUZZ_SECONDS)
+
+# property-based tests with hypothesis' per-test statistics (inputs tried)
+properties: build
+	$(PY) -m pytest tests/test_properties*.py -q --hypothesis-show-statistics
+
+# >= 1e8 env-steps through the vector env; RSS and tracemalloc growth (minutes)
+soak: build
+	$(PY) scripts/soak.py --steps $(SOAK_STEPS)
+
+.PHONY: valgrind-fuzz clang-deps properties soak
