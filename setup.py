@@ -77,6 +77,9 @@ ext = Extension(
     libraries=["unicycle_core", *libs, "m", "pthread"],
     extra_compile_args=common,
     extra_link_args=link,
+    # build_ext does not look at the static core library: without these an edited
+    # csrc/*.c leaves the old core linked into an up-to-date-looking extension
+    depends=[*core[1]["sources"], *glob.glob("csrc/*.h"), *glob.glob("csrc/python/*.h")],
     define_macros=[("NPY_TARGET_VERSION", "NPY_1_22_API_VERSION")],
 )
 
