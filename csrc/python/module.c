@@ -24,8 +24,10 @@ static PyArrayObject* as_real_array(PyObject* obj, const char* name)
     Py_DECREF(raw);
     return NULL;
   }
+  /* FORCECAST: the dtype is known real, and long double (not 'safe' to cast
+   * to double) must be converted like float32 is, not refused by NumPy */
   PyArrayObject* arr = (PyArrayObject*)PyArray_FROM_OTF((PyObject*)raw, NPY_FLOAT64,
-                                                        NPY_ARRAY_IN_ARRAY);
+                                                        NPY_ARRAY_IN_ARRAY | NPY_ARRAY_FORCECAST);
   Py_DECREF(raw);
   return arr;
 }
