@@ -53,7 +53,7 @@ class Model(_core.Model):
         """(loop residuals c1..c4 in m, velocity residuals A(q) qd: 4 loop rows in m/s,
         then x and y rolling in m/s)."""
         A = self.constraint_jacobian(q)
-        return self.loop_residual(q), A @ np.asarray(qd, dtype=np.float64)
+        return self.loop_residual(q), A @ _real_vector(qd, "qd")
 
     def consistent_velocity(self, q, psid=0.0, alphad=0.0, gammad=0.0, betad=0.0, etad=0.0):
         """qd from the five free rates, the dependent ones solved so that A(q) qd = 0."""
@@ -65,6 +65,22 @@ class Model(_core.Model):
     def actuate(self, u, actuation="pattern2"):
         """Generalized forces Q (11) from motor torques `u` of an actuation pattern."""
         return _core.actuate(actuation_code(actuation), u)
+
+
+def _real_vector(x, name):
+    """x as a finite float64 (NQ,) array, refused like the C binding refuses it."""
+    try:
+        a = np.asarray(x)
+    except ValueError:
+        a = np.asarray(x, dtype=object)
+    if a.dtype.kind not in "iuf":
+        raise TypeError(f"{name}: expected real numbers (int or float), got {a.dtype}")
+    if a.shape != (NQ,):
+        raise ValueError(f"{name}: expected shape ({NQ},), got {a.shape}")
+    a = a.astype(np.float64)
+    if not np.all(np.isfinite(a)):
+        raise ValueError(f"{name}: expected finite values")
+    return a
 
 
 ACTUATIONS = {"pattern1": _core.PATTERN1, "pattern2": _core.PATTERN2, "all": _core.ALL}
