@@ -73,8 +73,10 @@ class Params:
         for name in _TRIPLES:
             v = getattr(self, name)
             try:
+                if isinstance(v, (str, bytes)):  # "123" would read as (1, 2, 3)
+                    raise TypeError
                 t = tuple(float(x) for x in v)
-            except TypeError:
+            except (TypeError, ValueError):
                 raise TypeError(f"Params.{name}: expected (x, y, z) inertias, got {v!r}") from None
             if len(t) != 3 or not all(math.isfinite(x) for x in t):
                 raise ValueError(f"Params.{name}: expected 3 finite inertias, got {v!r}")
