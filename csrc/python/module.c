@@ -38,8 +38,13 @@ static int check_finite(PyArrayObject* arr, const char* name)
   npy_intp n = PyArray_SIZE(arr);
   for (npy_intp i = 0; i < n; i++)
     if (!isfinite(d[i])) {
-      PyErr_Format(PyExc_ValueError, "%s: expected finite values, element %zd is %R", name,
-                   (Py_ssize_t)i, PyFloat_FromDouble(d[i]));
+      /* %R borrows: the float must be released after formatting */
+      PyObject* v = PyFloat_FromDouble(d[i]);
+      if (v) {
+        PyErr_Format(PyExc_ValueError, "%s: expected finite values, element %zd is %R", name,
+                     (Py_ssize_t)i, v);
+        Py_DECREF(v);
+      }
       return -1;
     }
   return 0;
