@@ -1,0 +1,192 @@
+"""Thread safety: objects stepped from several Python threads at once give the states they
+give alone, and the GIL is released during C work (another Python thread makes progress)."""
+
+import threading
+import time
+
+import numpy as np
+import pytest
+
+import unicycle
+
+Batch = getattr(unicycle, "Batch", None)
+needs_batch = pytest.mark.skipif(Batch is None, reason="unicycle.Batch (issue 3) not merged yet")
+
+
+def moving_states(model, n, seed, tilt=0.3, rate=1.5):
+    rng = np.random.default_rng(seed)
+    out = np.empty((n, 22))
+    for i in range(n):
+        q = model.assemble(psi=rng.uniform(-3, 3), beta=rng.uniform(-tilt, tilt),
+                           alpha=rng.uniform(-3, 3), gamma=rng.uniform(-tilt, tilt),
+                           eta=rng.uniform(-3, 3))
+        out[i, :11] = q
+        out[i, 11:] = model.consistent_velocity(q, *rng.normal(scale=rate, size=5))
+    return out
+
+
+def in_threads(*jobs):
+    """Runs the callables at the same time (released together by a barrier); re-raises."""
+    barrier = threading.Barrier(len(jobs))
+    errors, results = [], [None] * len(jobs)
+
+    def wrap(i, job):
+        try:
+            barrier.wait()
+            results[i] = job()
+        except BaseException as e:  # noqa: BLE001 - reported in the main thread
+            errors.append(e)
+
+    threads = [threading.Thread(target=wrap, args=(i, j)) for i, j in enumerate(jobs)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    if errors:
+        raise errors[0]
+    return results
+
+
+def progress_during(work, min_seconds=0.15):
+    """How many times a pure-Python loop in another thread ran while `work()` ran in C,
+    and how long `work()` took. A held GIL lets the loop run only between C calls."""
+    count = [0]
+    stop = threading.Event()
+    started = threading.Event()
+
+    def spin():
+        started.set()
+        while not stop.is_set():
+            count[0] += 1
+
+    t = threading.Thread(target=spin)
+    t.start()
+    started.wait()
+    time.sleep(0.02)
+    c0 = count[0]
+    t0 = time.perf_counter()
+    work()
+    elapsed = time.perf_counter() - t0
+    c1 = count[0]
+    stop.set()
+    t.join()
+    assert elapsed >= min_seconds, f"the C call took only {elapsed:.3f} s: make it longer"
+    return c1 - c0, elapsed
+
+
+def spin_rate():
+    """Loop iterations per second of the spinning thread alone (GIL free)."""
+    count = 0
+    t0 = time.perf_counter()
+    while time.perf_counter() - t0 < 0.05:
+        count += 1
+    return count / 0.05
+
+
+def test_model_step_releases_the_gil():
+    m = unicycle.Model()
+    q = m.assemble(beta=0.05)
+    qd = m.consistent_velocity(q, 1.0, 0.0, 0.1, 0.2, 0.0)
+    # one call of many substeps: long C work inside a single Python call
+    n, _ = progress_during(lambda: m.step(q, qd, np.zeros(11), 0.2, substeps=60_000))
+    # with the GIL held, the spinning thread would get at most a switch interval or two
+    assert n > 0.01 * spin_rate() * 0.15, f"only {n} iterations ran during the C call"
+
+
+def test_rollout_releases_the_gil():
+    ctrl = unicycle.Pattern2()
+    p = unicycle.Params().to_array()
+    m = unicycle.Model()
+    q = m.assemble(alpha=0.01, beta=0.01, gamma=0.01)
+    n, _ = progress_during(
+        lambda: unicycle._core.rollout(p, ctrl, q, np.zeros(11), 1e-3, 40_000, 1))
+    assert n > 0.01 * spin_rate() * 0.15, f"only {n} iterations ran during the rollout"
+
+
+def test_models_in_threads_match_alone():
+    """One shared Model (const in C) and a private one, stepped concurrently (hanging
+    unicycle, g = -9.81, so the motion stays bounded)."""
+    hanging = unicycle.Params(g=-9.81)
+    shared = unicycle.Model(hanging)
+    starts = moving_states(shared, 3, seed=11)
+    Q = np.linspace(-0.5, 0.5, 11)
+
+    def trajectory(model, x, steps=300):
+        q, qd = x[:11], x[11:]
+        for _ in range(steps):
+            q, qd = model.step(q, qd, Q, 2e-3, 2)
+        return np.concatenate([q, qd])
+
+    alone = [trajectory(shared, x) for x in starts]
+    together = in_threads(lambda: trajectory(shared, starts[0]),
+                          lambda: trajectory(shared, starts[1]),
+                          lambda: trajectory(unicycle.Model(hanging), starts[2]))
+    for a, b in zip(alone, together):
+        assert a.tobytes() == b.tobytes()
+
+
+@needs_batch
+@pytest.mark.parametrize("workers", [1, 2])
+def test_two_batches_in_two_threads_match_alone(workers):
+    model = unicycle.Model()
+    n, steps = 96, 40
+    starts = [moving_states(model, n, seed=s) for s in (1, 2)]
+    actions = [np.random.default_rng(s).normal(scale=2.0, size=(n, 4)) for s in (3, 4)]
+    resets = np.zeros(n, dtype=bool)
+    resets[::17] = True
+
+    def make(i):
+        b = Batch(n, dt=2e-3, substeps=2, threads=workers)
+        b.reset(state=starts[i])
+        return b
+
+    def run(b, i):
+        for k in range(steps):
+            b.step(actions[i], reset_mask=resets if k == steps // 2 else None)
+        return b.state.copy(), b.status.copy(), b.time.copy()
+
+    alone = [run(make(i), i) for i in (0, 1)]
+    b0, b1 = make(0), make(1)
+    together = in_threads(lambda: run(b0, 0), lambda: run(b1, 1))
+    for (xa, sa, ta), (xb, sb, tb) in zip(alone, together):
+        assert xa.tobytes() == xb.tobytes()
+        assert np.array_equal(sa, sb) and np.array_equal(ta, tb)
+    assert (alone[0][1] == 0).all()
+
+
+@needs_batch
+def test_batch_step_releases_the_gil():
+    b = Batch(400, dt=5e-3, substeps=40, threads=1)
+
+    def work():
+        for _ in range(3):
+            b.step(np.zeros((400, 4)))
+
+    n, _ = progress_during(work)
+    assert (b.status == 0).all()
+    assert n > 0.01 * spin_rate() * 0.15, f"only {n} iterations ran during Batch.step"
+
+
+@needs_batch
+def test_one_batch_from_two_threads_is_refused_not_corrupted():
+    """A Batch is one mutable state: a second thread stepping it while the first does gets
+    RuntimeError; whatever interleaving happens, every env ends finite and healthy, at a
+    time that is the number of steps that were taken."""
+    b = Batch(256, dt=1e-3, substeps=4, threads=1)
+    u = np.zeros((256, 4))
+    taken, refused = [0, 0], [0, 0]
+
+    def job(i):
+        for _ in range(100):
+            try:
+                b.step(u)
+                taken[i] += 1
+            except RuntimeError as e:
+                assert "another thread" in str(e)
+                refused[i] += 1
+
+    in_threads(lambda: job(0), lambda: job(1))
+    assert (b.status == 0).all()
+    assert np.all(np.isfinite(b.state))
+    np.testing.assert_allclose(b.time, sum(taken) * 1e-3, rtol=1e-12)
+    assert sum(taken) + sum(refused) == 200
