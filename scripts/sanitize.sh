@@ -41,7 +41,9 @@ EXT=$(ls "$SRC"/unicycle/_core*.so)
 ldd "$EXT" | grep libasan >/dev/null || { echo "sanitize: $EXT is not linked against libasan"; exit 1; }
 
 echo "== pytest against the sanitized extension"
-ASAN_LIB=$("$CC" -print-file-name=libasan.so)
+# libstdc++ preloaded too: ASan's __cxa_throw interceptor needs it resolved at start-up,
+# or the first C++ exception of a dependency (matplotlib's ft2font) aborts the process
+ASAN_LIB="$("$CC" -print-file-name=libasan.so) $("$CC" -print-file-name=libstdc++.so)"
 cd "$SRC"
 # the import must resolve to the sanitized copy, not an installed unicycle
 LD_PRELOAD="$ASAN_LIB" PYTHONMALLOC=malloc "$PYTHON" -c \
