@@ -19,7 +19,11 @@ static const double RKG_B[4] = {
 ucStatus uc_derivative(const ucModel* m, const double* x, const double* Q, double* xdot)
 {
   memcpy(xdot, x + UC_NQ, sizeof(double) * UC_NQ);
-  return uc_accelerations(m, x, x + UC_NQ, Q, xdot + UC_NQ, NULL);
+  ucStatus st = uc_accelerations(m, x, x + UC_NQ, Q, xdot + UC_NQ, NULL);
+  /* the reduced solve never reads the rolling rates x0', y0': a NaN there
+   * would come back as UC_OK in xdot */
+  if (st == UC_OK && !ucu_all_finite(xdot, UC_NQ)) st = UC_ERR_NONFINITE;
+  return st;
 }
 
 static ucStatus dense_accel(const ucModel* m, void* ctx, const double* q, const double* qd,
