@@ -57,10 +57,10 @@ def vec_runner(n, reset_every, rng):
     def chunk(calls):
         for _ in range(calls):
             act = rng.uniform(low, high).astype(space.dtype)
-            obs, reward, term, trunc, info = env.step(act)
+            obs, reward, _, _, _ = env.step(act)
             k[0] += 1
             if k[0] % reset_every == 0:
-                obs, info = env.reset()
+                obs, _ = env.reset()
         if not (np.all(np.isfinite(obs)) and np.all(np.isfinite(reward))):
             raise FloatingPointError("non-finite observation or reward")
         return calls * n

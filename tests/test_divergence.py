@@ -95,7 +95,7 @@ def test_batch_flags_each_env_with_its_reason(threads):
 
 @needs_batch
 def test_failed_envs_stay_frozen_until_reset():
-    b, x0, u = batch_with_failures()
+    b, _, u = batch_with_failures()
     b.step(u)
     frozen = b.state[[1, 3, 5]].copy()
     t = b.time.copy()

@@ -223,7 +223,7 @@ def test_any_valid_params_assemble_and_step(tally, a, psi, beta):
     q = m.assemble(psi=psi, beta=beta, gamma=0.05)
     qd = m.consistent_velocity(q, 1.0, 0.1, 0.1, 0.2, 0.3)
     try:
-        q1, qd1 = m.step(q, qd, np.zeros(11), 1e-3)
+        q1, _ = m.step(q, qd, np.zeros(11), 1e-3)
     except FloatingPointError:
         tally.hit("valid_params_step", "FloatingPointError")
         return
