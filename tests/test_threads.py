@@ -88,7 +88,7 @@ def test_model_step_releases_the_gil():
     q = m.assemble(beta=0.05)
     qd = m.consistent_velocity(q, 1.0, 0.0, 0.1, 0.2, 0.0)
     # one call of many substeps: long C work inside a single Python call
-    n, _ = progress_during(lambda: m.step(q, qd, np.zeros(11), 0.2, substeps=60_000))
+    n, _ = progress_during(lambda: m.step(q, qd, np.zeros(11), 0.2, substeps=200_000))
     # with the GIL held, the spinning thread would get at most a switch interval or two
     assert n > 0.01 * spin_rate() * 0.15, f"only {n} iterations ran during the C call"
 
@@ -99,7 +99,7 @@ def test_rollout_releases_the_gil():
     m = unicycle.Model()
     q = m.assemble(alpha=0.01, beta=0.01, gamma=0.01)
     n, _ = progress_during(
-        lambda: unicycle._core.rollout(p, ctrl, q, np.zeros(11), 1e-3, 40_000, 1))
+        lambda: unicycle._core.rollout(p, ctrl, q, np.zeros(11), 1e-3, 120_000, 1))
     assert n > 0.01 * spin_rate() * 0.15, f"only {n} iterations ran during the rollout"
 
 
