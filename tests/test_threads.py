@@ -156,13 +156,9 @@ def test_two_batches_in_two_threads_match_alone(workers):
 
 @needs_batch
 def test_batch_step_releases_the_gil():
-    b = Batch(400, dt=5e-3, substeps=40, threads=1)
-
-    def work():
-        for _ in range(3):
-            b.step(np.zeros((400, 4)))
-
-    n, _ = progress_during(work)
+    # one long call: between calls the spinner runs anyway
+    b = Batch(400, dt=5e-2, substeps=400, threads=1)
+    n, _ = progress_during(lambda: b.step(np.zeros((400, 4))))
     assert (b.status == 0).all()
     assert n > 0.01 * spin_rate() * 0.15, f"only {n} iterations ran during Batch.step"
 
