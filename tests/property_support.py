@@ -82,7 +82,7 @@ def anything(draw, n=11):
         return draw(real_arrays(draw(st.one_of(st.just((n,)), st.just((n, 1)), SHAPES))))
     if which == "other_dtype":
         dt = draw(OTHER_DTYPES)
-        return np.zeros(n, dtype=dt) if dt != object else np.array([None] * n, dtype=object)
+        return np.zeros(n, dtype=dt) if dt is not object else np.array([None] * n, dtype=object)
     if which == "list":
         return draw(st.lists(st.one_of(FLOATS, st.integers(-2**70, 2**70)), min_size=n - 1,
                              max_size=n + 1))
