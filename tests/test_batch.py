@@ -249,3 +249,14 @@ def test_bad_arguments_are_named():
         b.threads = 0
     assert b.n == 4 and b.nu == 4 and b.dt == 1e-3 and b.substeps == 1
     assert b.actuation == "pattern2" and unicycle.Batch is Batch
+
+
+@pytest.mark.parametrize("kw, exc, text", [
+    ({"dt": -1e-3}, ValueError, r"dt: expected a finite time step > 0, got -0.001"),
+    ({"dt": "x"}, TypeError, "dt: expected a number"),
+    ({"substeps": float("inf")}, TypeError, "substeps: expected an int"),
+    ({"substeps": 0}, ValueError, "substeps"),
+])
+def test_constructor_messages_name_the_argument(kw, exc, text):
+    with pytest.raises(exc, match=text):
+        unicycle.Batch(4, **kw)

@@ -102,6 +102,12 @@ class Batch(_core.Batch):
         elif isinstance(threads, bool) or not isinstance(threads, (int, np.integer)) \
                 or threads < 1:
             raise ValueError(f"threads: expected None or an int >= 1, got {threads!r}")
+        if isinstance(substeps, bool) or not isinstance(substeps, (int, np.integer)):
+            raise TypeError(f"substeps: expected an int, got {substeps!r}")
+        try:
+            dt = float(dt)
+        except (TypeError, ValueError):
+            raise TypeError(f"dt: expected a number, got {dt!r}") from None
         solver = DEFAULT_SOLVER if solver is None else solver
         if solver not in SOLVERS:
             raise ValueError(f"solver: expected one of {sorted(SOLVERS)} or None, got {solver!r}")
@@ -110,7 +116,7 @@ class Batch(_core.Batch):
         except (TypeError, ValueError):
             raise TypeError(f"tilt_limit: expected (gamma_max, beta_max), got {tilt_limit!r}") \
                 from None
-        super().__init__(n, params_table(n, params), float(dt), int(substeps),
+        super().__init__(n, params_table(n, params), dt, int(substeps),
                          actuation_code(actuation), int(threads), SOLVERS[solver], gmax, bmax,
                          controller)
         self._actuation = actuation

@@ -38,7 +38,10 @@ static int Batch_init(BatchObject* self, PyObject* args, PyObject* kw)
     return -1;
   }
   if (!(dt > 0) || !isfinite(dt)) {
-    PyErr_Format(PyExc_ValueError, "dt: expected a finite time step > 0, got %g", dt);
+    /* PyErr_Format has no %g: format the number through a float object */
+    PyObject* v = PyFloat_FromDouble(dt);
+    PyErr_Format(PyExc_ValueError, "dt: expected a finite time step > 0, got %R", v);
+    Py_XDECREF(v);
     return -1;
   }
   if (substeps < 1 || substeps > 1000000) {
