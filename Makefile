@@ -80,8 +80,9 @@ clang-deps:
 	fi
 
 # libFuzzer over the C core for FUZZ_SECONDS (crashes land in build/fuzz/)
+FUZZ_FLAGS ?=
 fuzz: clang-deps | system-deps
-	tests/fuzz/run.sh $(FUZZ_SECONDS)
+	tests/fuzz/run.sh $(FUZZ_SECONDS) $(FUZZ_FLAGS)
 
 # property-based tests with hypothesis' per-test statistics (inputs tried)
 properties: build

@@ -53,6 +53,8 @@ ucStatus uc_model_init(ucModel* m, const ucParams* p)
   m->friction[UC_TH4] = p->f_th4;
   m->friction[UC_ETA] = p->f_eta;
   double c = (4 * p->e4 * p->e4 + p->e1 * p->e1 - 4 * p->e2 * p->e2) / (4 * p->e1 * p->e4);
+  /* lengths whose squares overflow (or underflow to 0/0) describe no robot */
+  if (!isfinite(c)) return UC_ERR_PARAM;
   m->rho0 = acos(c < -1 ? -1 : (c > 1 ? 1 : c));
   m->proj_iter = 12;
   m->proj_tol = 1e-13;
