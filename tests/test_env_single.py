@@ -192,11 +192,11 @@ def test_human_render_mode_draws_without_returning_frames():
     env = gym.make("unicycle/Balance-v0", render_mode="human")
     env.reset(seed=0)
     assert env.render() is None
-    renderer = env.unwrapped._renderer
+    renderer = env.unwrapped._render._renderer
     assert renderer is not None and renderer.human
     env.step(np.zeros(4))
     env.close()
-    assert env.unwrapped._renderer is None
+    assert env.unwrapped._render._renderer is None
 
 
 def test_import_unicycle_without_gymnasium():

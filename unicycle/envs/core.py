@@ -235,3 +235,29 @@ class Sim:
         for r, st in zip(self.rngs, s["rngs"]):
             r.bit_generator.state = st
         self.noise_rng.bit_generator.state = s["noise_rng"]
+
+
+class Env0Renderer:
+    """What the single and the vector env share for rendering: env 0 of their `Sim`."""
+
+    def __init__(self, sim, render_mode):
+        self.sim, self.render_mode, self._renderer = sim, render_mode, None
+
+    def render(self):
+        if self.render_mode is None:
+            import gymnasium as gym
+
+            gym.logger.warn("render() without a render_mode: pass render_mode='rgb_array' or "
+                            "'human' to the constructor")
+            return None
+        if self._renderer is None:
+            from ..render import Renderer
+
+            self._renderer = Renderer(self.sim.model(0).params, human=self.render_mode == "human")
+        frame = self._renderer.draw(self.sim.batch.state[0], self.sim.command[0])
+        return frame if self.render_mode == "rgb_array" else None
+
+    def close(self):
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None

@@ -7,7 +7,7 @@ from typing import ClassVar
 import gymnasium as gym
 import numpy as np
 
-from .core import Sim
+from .core import Env0Renderer, Sim
 from .spaces import action_space, observation_space
 
 
@@ -39,7 +39,7 @@ class UnicycleEnv(gym.Env):
         self.max_episode_steps = max_episode_steps
         self.observation_space = observation_space(self.sim)
         self.action_space = action_space(self.sim)
-        self._renderer = None
+        self._render = Env0Renderer(self.sim, self.render_mode)
 
     def _info(self):
         return {"status": int(self.sim.batch.status[0]), "time": float(self.sim.batch.time[0])}
@@ -65,21 +65,10 @@ class UnicycleEnv(gym.Env):
         return obs, reward, terminated, truncated, self._info()
 
     def render(self):
-        if self.render_mode is None:
-            gym.logger.warn("render() without a render_mode: pass render_mode='rgb_array' or "
-                            "'human' to the constructor")
-            return None
-        if self._renderer is None:
-            from ..render import Renderer
-
-            self._renderer = Renderer(self.sim.model(0).params, human=self.render_mode == "human")
-        frame = self._renderer.draw(self.sim.batch.state[0], self.sim.command[0])
-        return frame if self.render_mode == "rgb_array" else None
+        return self._render.render()
 
     def close(self):
-        if self._renderer is not None:
-            self._renderer.close()
-            self._renderer = None
+        self._render.close()
 
     # pickling: rebuild from the constructor's kwargs, then restore the state and generators
     def __getstate__(self):

@@ -16,12 +16,11 @@ from __future__ import annotations
 
 from typing import ClassVar
 
-import gymnasium as gym
 import numpy as np
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
-from .core import Sim
+from .core import Env0Renderer, Sim
 from .spaces import action_space, observation_space
 
 
@@ -51,7 +50,7 @@ class UnicycleVectorEnv(VectorEnv):
         self.action_space = batch_space(self.single_action_space, self.num_envs)
         self._done = np.zeros(self.num_envs, dtype=bool)
         self._seeded = False
-        self._renderer = None
+        self._render = Env0Renderer(self.sim, self.render_mode)
 
     @property
     def autoreset_mode(self):
@@ -136,21 +135,10 @@ class UnicycleVectorEnv(VectorEnv):
 
     def render(self):
         """The first env's frame (rgb_array: an (H, W, 3) uint8 array)."""
-        if self.render_mode is None:
-            gym.logger.warn("render() without a render_mode: pass render_mode='rgb_array' or "
-                            "'human' to the constructor")
-            return None
-        if self._renderer is None:
-            from ..render import Renderer
-
-            self._renderer = Renderer(self.sim.model(0).params, human=self.render_mode == "human")
-        frame = self._renderer.draw(self.sim.batch.state[0], self.sim.command[0])
-        return frame if self.render_mode == "rgb_array" else None
+        return self._render.render()
 
     def close_extras(self, **kwargs):
-        if self._renderer is not None:
-            self._renderer.close()
-            self._renderer = None
+        self._render.close()
 
     def __getstate__(self):
         return {"kwargs": self._kwargs, "sim": self.sim.snapshot(), "done": self._done.copy(),
