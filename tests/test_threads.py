@@ -186,3 +186,26 @@ def test_one_batch_from_two_threads_is_refused_not_corrupted():
     assert np.all(np.isfinite(b.state))
     np.testing.assert_allclose(b.time, sum(taken) * 1e-3, rtol=1e-12)
     assert sum(taken) + sum(refused) == 200
+
+
+def test_batch_steps_in_a_forked_child():
+    """A forked child has none of the parent's worker threads: its threaded step must make its
+    own instead of waiting forever on the parent's, and give the parent's result."""
+    import multiprocessing as mp
+
+    b = unicycle.Batch(256, threads=2, params=unicycle.Params(g=-9.81))
+    a = np.full((256, b.nu), 0.1)
+    b.step(a)  # the pool now exists in this process
+    ctx = mp.get_context("fork")
+    q = ctx.Queue()
+
+    def child():
+        b.step(a)
+        q.put(b.state.copy())
+
+    p = ctx.Process(target=child)
+    p.start()
+    p.join(60)
+    assert p.exitcode == 0, "the forked child hung or died stepping the batch"
+    b.step(a)
+    np.testing.assert_array_equal(q.get(timeout=5), b.state)
