@@ -172,17 +172,11 @@ def main(argv=None):
     except ImportError:  # gymnasium is optional
         bench_envs = None
     if bench_envs is not None:
-        rows = [bench_envs.bench_single(1, 50 if quick else 200),
-                bench_envs.bench_single(10, 50 if quick else 200),
-                bench_envs.bench_vector(1024 if quick else 4096, 10 if quick else 50)]
+        rows = bench_envs.rows(quick)
         res["envs"] = rows
         print("gymnasium env layer (medians):")
         for r in rows:
-            line = (f"  {r['case']:<46} env.step {r['env_us']:9.1f} us, raw batch step "
-                    f"{r['raw_batch_us']:9.1f} us")
-            if "ratio" in r:
-                line += f", ratio {r['ratio']:.3f} ({r['env_steps_per_s']:,.0f} env-steps/s)"
-            print(line)
+            print("  " + bench_envs.describe(r))
     n_np = 1024 if quick else 4096
     r_np = numpy_rate(n_np, repeats, min_time)
     r_c1 = batch_rate(n_np, 1, "dense", repeats, min_time)

@@ -1,12 +1,17 @@
 """Benchmarks of the gymnasium env layer (not tests): median-of-N timings.
 
-    python benchmarks/bench_envs.py [--json out.json]
+    python -m benchmarks.bench_envs [--json out.json]
 
 Rows:
-- `env.step` of the single env (frame_skip 1 and 10) against the raw `Batch(1).step` it
-  wraps: the difference is the env layer's own cost (actions, observation, reward, fall).
+- `env.step` of the single env at the default control step (dt = 10 ms, frame_skip 1: one
+  RKG step), called directly and through `gymnasium.make` (its TimeLimit, OrderEnforcing and
+  PassiveEnvChecker wrappers), against the raw `Batch(1).step` it wraps: the difference is
+  the env layer's cost (action checks and clipping, observation, reward, fall, info), which
+  is one call into C (`_core.Task.step1`). Target: env.step <= 3 us.
+- the same at dt = 1 ms, frame_skip 10 (ten RKG steps per env step).
 - the vector env at num_envs = 4096 against the raw `Batch(4096).step`: throughput ratio
-  (target: within 1.5x).
+  (target: within 1.5x), and the layer alone (the same env step with every env frozen, so
+  the batch skips the physics and only the layer runs).
 Timed with g = 0 (nothing falls, so every env is stepped every time).
 """
 
@@ -23,19 +28,7 @@ import unicycle
 
 # g = 0: the same work per step, but nothing falls and freezes while it is being timed
 FLOATING = unicycle.Params(g=0.0)
-
-
-class _NoPhysics:
-    """A batch whose step does nothing (the env layer's cost alone)."""
-
-    def __init__(self, batch):
-        self._batch = batch
-
-    def __getattr__(self, name):
-        return getattr(self._batch, name)
-
-    def step(self, actions=None, reset_mask=None):
-        pass
+QUIET = dict(params=FLOATING, init_noise=0.0, init_rate_noise=0.0)
 
 
 def median_time(fn, repeats, inner=1):
@@ -48,67 +41,84 @@ def median_time(fn, repeats, inner=1):
     return float(np.median(ts)), float(np.min(ts))
 
 
-def bench_single(frame_skip, repeats):
+def bench_single(frame_skip, repeats, dt=None):
+    import gymnasium as gym
+
     from unicycle.envs import UnicycleEnv
 
-    env = UnicycleEnv(frame_skip=frame_skip, params=FLOATING, init_noise=0.0,
-                      init_rate_noise=0.0)
+    dt = 0.01 / frame_skip if dt is None else dt
+    env = UnicycleEnv(frame_skip=frame_skip, dt=dt, **QUIET)
+    made = gym.make("unicycle/Balance-v0", frame_skip=frame_skip, dt=dt,
+                    max_episode_steps=10**9, **QUIET)
     env.reset(seed=0)
+    made.reset(seed=0)
     a = np.zeros(env.sim.nu, dtype=np.float32)
     u = np.zeros((1, env.sim.nu))
-
-    def env_step():
-        env.step(a)
-
-    def raw_step():
-        env.sim.batch.step(u)
-
-    med_env, min_env = median_time(env_step, repeats, inner=20)
-    env.reset(seed=0)
-    med_raw, min_raw = median_time(raw_step, repeats, inner=20)
-    return {"case": f"single env.step, frame_skip={frame_skip}", "env_us": med_env * 1e6,
-            "raw_batch_us": med_raw * 1e6, "overhead_us": (med_env - med_raw) * 1e6,
-            "env_min_us": min_env * 1e6, "raw_min_us": min_raw * 1e6}
+    batch = env.sim.batch
+    med_env, min_env = median_time(lambda: env.step(a), repeats, inner=50)
+    med_made, _ = median_time(lambda: made.step(a), repeats, inner=50)
+    med_raw, min_raw = median_time(lambda: batch.step(u), repeats, inner=50)
+    return {"case": f"single env.step, dt={dt:g}, frame_skip={frame_skip}",
+            "env_us": med_env * 1e6, "made_us": med_made * 1e6, "raw_batch_us": med_raw * 1e6,
+            "overhead_us": (med_env - med_raw) * 1e6, "env_min_us": min_env * 1e6,
+            "raw_min_us": min_raw * 1e6}
 
 
 def bench_vector(num_envs, repeats):
+    from gymnasium.vector import AutoresetMode
+
     from unicycle.envs import UnicycleVectorEnv
 
-    venv = UnicycleVectorEnv(num_envs=num_envs, params=FLOATING, init_noise=0.0,
-                      init_rate_noise=0.0)
+    venv = UnicycleVectorEnv(num_envs=num_envs, **QUIET)
     venv.reset(seed=0)
     a = np.zeros((num_envs, venv.sim.nu), dtype=np.float32)
     u = np.zeros((num_envs, venv.sim.nu))
     med_env, _ = median_time(lambda: venv.step(a), repeats)
     venv.reset(seed=0)
     med_raw, _ = median_time(lambda: venv.sim.batch.step(u), repeats)
-    # the layer alone: the same env step with the physics call removed
-    venv.sim.batch = _NoPhysics(venv.sim.batch)
-    med_layer, _ = median_time(lambda: venv.step(a), 50)
-    return {"case": f"vector env.step, num_envs={num_envs}, frame_skip=10",
+    # the layer alone: every env frozen (status != 0), so the batch skips their physics
+    frozen = UnicycleVectorEnv(num_envs=num_envs, autoreset_mode=AutoresetMode.DISABLED,
+                               **QUIET)
+    frozen.reset(seed=0)
+    frozen.sim.batch.status[:] = 1
+    med_layer, _ = median_time(lambda: frozen.step(a), max(repeats, 50))
+    fs = venv.sim.frame_skip
+    return {"case": f"vector env.step, num_envs={num_envs}, frame_skip={fs}",
             "env_us": med_env * 1e6, "raw_batch_us": med_raw * 1e6,
             "overhead_us": (med_env - med_raw) * 1e6, "layer_only_us": med_layer * 1e6,
             "ratio": med_env / med_raw, "ratio_from_layer": (med_raw + med_layer) / med_raw,
             "env_steps_per_s": num_envs / med_env, "raw_steps_per_s": num_envs / med_raw}
 
 
+def rows(quick=False):
+    r = 50 if quick else 200
+    return [bench_single(1, r), bench_single(10, r),
+            bench_vector(1024 if quick else 4096, 10 if quick else 50)]
+
+
+def describe(r):
+    if "ratio" in r:
+        return (f"{r['case']:<46} env.step {r['env_us']:9.1f} us, raw batch step "
+                f"{r['raw_batch_us']:9.1f} us, ratio {r['ratio']:.3f} "
+                f"({r['env_steps_per_s']:,.0f} env-steps/s); layer alone "
+                f"{r['layer_only_us']:.0f} us")
+    return (f"{r['case']:<46} env.step {r['env_us']:6.2f} us (through gymnasium.make "
+            f"{r['made_us']:.2f} us), raw batch step {r['raw_batch_us']:6.2f} us: layer "
+            f"{r['overhead_us']:.2f} us")
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--json", default=None)
-    ap.add_argument("--num-envs", type=int, default=4096)
+    ap.add_argument("--quick", action="store_true")
     args = ap.parse_args(argv)
-
-    batch = "unicycle.Batch (C)"
-    rows = [bench_single(1, 200), bench_single(10, 200), bench_vector(args.num_envs, 50)]
-    for r in rows:
-        extra = (f"\n{'':<48} layer alone {r['layer_only_us']:.0f} us, ratio {r['ratio']:.3f} "
-                 f"(from the layer's cost: {r['ratio_from_layer']:.4f})" if "ratio" in r else "")
-        print(f"{r['case']:<48} env {r['env_us']:10.1f} us  raw {r['raw_batch_us']:10.1f} us  "
-              f"overhead {r['overhead_us']:8.1f} us{extra}")
+    res = rows(args.quick)
+    for r in res:
+        print(describe(r))
     if args.json:
         with open(args.json, "w") as f:
             json.dump({"machine": platform.node(), "python": platform.python_version(),
-                       "batch": batch, "rows": rows}, f, indent=1)
+                       "rows": res}, f, indent=1)
 
 
 if __name__ == "__main__":

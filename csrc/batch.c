@@ -23,11 +23,6 @@ static ucStatus assemble_rest(const ucModel* m, double* x)
   return uc_assemble(m, 0, 0, 0, 0, 0, 0, 0, x);
 }
 
-static const ucModel* model_of(const ucBatch* b, size_t i)
-{
-  return b->models + (b->nmodels == 1 ? 0 : i);
-}
-
 ucStatus uc_batch_init(ucBatch* b, size_t n, const ucParams* params, size_t nparams,
                        ucActuation act, double dt, int substeps, ucSolver solver, int threads,
                        size_t* bad)
@@ -69,7 +64,7 @@ ucStatus uc_batch_init(ucBatch* b, size_t n, const ucParams* params, size_t npar
     }
   }
   for (size_t i = 0; i < n; i++) {
-    st = assemble_rest(model_of(b, i), b->x_reset + i * UC_NX);
+    st = assemble_rest(uci_model_of(b, i), b->x_reset + i * UC_NX);
     if (st != UC_OK) {
       if (bad) *bad = i;
       goto fail;
@@ -115,7 +110,7 @@ static void step_env(const ucBatch* b, size_t i, int worker, const double* u, co
     return;
   }
   if (b->status[i] != UC_OK) return;
-  const ucModel* m = model_of(b, i);
+  const ucModel* m = uci_model_of(b, i);
   double* ui = b->u_last + i * (size_t)b->nu;
   ucStatus st = UC_OK;
   if (u) {
@@ -187,7 +182,7 @@ ucStatus uc_batch_reset(ucBatch* b, const int64_t* idx, size_t k, const double* 
     double* xi = b->x + i * UC_NX;
     if (x)
       memcpy(xi, x + (nx == 1 ? 0 : j) * UC_NX, sizeof(double) * UC_NX);
-    else if (assemble_rest(model_of(b, i), xi) != UC_OK)
+    else if (assemble_rest(uci_model_of(b, i), xi) != UC_OK)
       return UC_ERR_ASSEMBLY; /* cannot happen: init assembled this model */
     b->t[i] = 0;
     b->status[i] = ucu_all_finite(xi, UC_NX) ? UC_OK : UC_ERR_NONFINITE;

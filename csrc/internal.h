@@ -40,6 +40,12 @@ void uci_mass_bias9(const ucModel* m, const double* sc, const double* qd, double
 
 #include "linalg.h"
 
+/* env i's model: its own, or the one all envs share */
+static inline const ucModel* uci_model_of(const ucBatch* b, size_t i)
+{
+  return b->models + (b->nmodels == 1 ? 0 : i);
+}
+
 /* the integrator with a pluggable KKT solve (integrate.c): uc_step is
  * uci_step with the dense solve; the batch's KLU path passes its own */
 typedef ucStatus (*uci_accel_fn)(const ucModel* m, void* ctx, const double* q, const double* qd,

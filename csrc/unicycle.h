@@ -230,6 +230,77 @@ ucStatus uc_batch_step(ucBatch* b, const double* u, const uint8_t* reset);
  * rest), time 0 and status 0. UC_ERR_ARGUMENT for an index >= n. */
 ucStatus uc_batch_reset(ucBatch* b, const int64_t* idx, size_t k, const double* x, size_t nx);
 
+/* ---- RL tasks over a batch (task.c) ----
+ * What an agent sees, earns and when its episode ends, computed in C next
+ * to the batch step, so the single env and the vector env share one step.
+ * The task is constant (like ucModel); ucTaskData is its per-env state. */
+
+typedef enum ucTaskKind {
+  UC_TASK_BALANCE = 0, /* stay upright */
+  UC_TASK_RIDE = 1     /* and track a commanded forward speed and heading */
+} ucTaskKind;
+
+enum {
+  UC_TASK_NOBS_BALANCE = 10, /* gamma beta gamma' beta' alpha' psi' eta eta' sin(psi) cos(psi) */
+  UC_TASK_NOBS_RIDE = 13,    /* the same, then v_cmd, v_err, heading_err */
+  UC_TASK_MAX_OBS = 13,
+  UC_TASK_NCMD = 2           /* command per env: v_cmd (m/s), alpha_cmd (rad) */
+};
+
+typedef struct ucTask {
+  ucTaskKind kind;
+  int nobs;                  /* UC_TASK_NOBS_BALANCE or UC_TASK_NOBS_RIDE */
+  int normalized;            /* actions are fractions of `limit`, clipped to [-1, 1] */
+  double limit[6];           /* torque limit per actuator, N m; actions are clipped to it */
+  double obs_high[UC_TASK_MAX_OBS]; /* observations are clipped to [-obs_high, obs_high] */
+  double fall_roll, fall_pitch;     /* a fall: |gamma| > fall_roll or |beta| > fall_pitch, rad */
+  double effort_weight;      /* reward lost per unit of mean squared torque fraction */
+  double speed_scale, heading_scale; /* Ride: where the tracking penalties saturate, m/s, rad */
+  int64_t max_steps;         /* truncated after this many steps since reset; 0: never */
+} ucTask;
+
+typedef struct ucTaskData {
+  size_t n;
+  double* command; /* n x UC_TASK_NCMD */
+  int64_t* steps;  /* steps since the env's reset */
+  double* u;       /* n x nu: torques of the last step, N m */
+} ucTaskData;
+
+/* UC_ERR_ARGUMENT unless t is consistent for nu torques: kind and nobs,
+ * finite limits > 0, obs_high > 0, fall limits in (0, pi/2), a finite
+ * effort_weight >= 0, finite scales > 0, max_steps >= 0 */
+ucStatus uc_task_check(const ucTask* t, int nu);
+ucStatus uc_task_data_init(ucTaskData* d, size_t n, int nu);
+void uc_task_data_free(ucTaskData* d);
+
+/* One env: torques u (nu) from an action (UC_ERR_NONFINITE for NaN/inf);
+ * the observation with noise (nobs, may be NULL) added, then clipped; the
+ * reward of state x under torques u; a fall (a nonzero status counts). */
+ucStatus uc_task_torques(const ucTask* t, int nu, const double* action, double* u);
+void uc_task_observe(const ucTask* t, const ucModel* m, const double* x, const double* command,
+                     const double* noise, float* obs);
+double uc_task_reward(const ucTask* t, const ucModel* m, const double* x, const double* u,
+                      int nu, const double* command);
+int uc_task_fallen(const ucTask* t, const double* x, int32_t status);
+
+/* every env: observations (n x nobs, noise may be NULL), rewards under
+ * torques u (n x nu), fall flags (n) */
+void uc_task_observe_all(const ucTask* t, const ucBatch* b, const ucTaskData* d,
+                         const double* noise, float* obs);
+void uc_task_reward_all(const ucTask* t, const ucBatch* b, const ucTaskData* d, const double* u,
+                        double* reward);
+void uc_task_fallen_all(const ucTask* t, const ucBatch* b, uint8_t* fallen);
+
+/* One control step of every env: actions (n x nu) to torques, one
+ * uc_batch_step with the reset flags, then per env obs (n x nobs), reward,
+ * terminated (a fall) and truncated (max_steps). An env whose reset flag is
+ * set returns its reset observation, reward 0 and neither flag. Nothing is
+ * stepped when an action is not finite: UC_ERR_NONFINITE, the only status
+ * besides UC_ERR_ARGUMENT. */
+ucStatus uc_task_step(const ucTask* t, ucBatch* b, ucTaskData* d, const double* actions,
+                      const uint8_t* reset, const double* noise, float* obs, double* reward,
+                      uint8_t* terminated, uint8_t* truncated);
+
 /* uc_step with the KKT solved by KLU (solve_sparse.c): worker `w`'s
  * workspace, the same pivot sequence for every worker */
 ucStatus uc_step_klu(const ucModel* m, ucSparse* s, int w, double* x, const double* Q, double dt,

@@ -5,13 +5,6 @@
 #include <math.h>
 #include <string.h>
 
-typedef struct {
-  PyObject_HEAD
-  ucBatch b;
-  ucController controller;
-  int busy; /* a step or reset is running with the GIL released */
-} BatchObject;
-
 static void Batch_dealloc(BatchObject* self)
 {
   uc_batch_free(&self->b);
@@ -114,7 +107,7 @@ static int Batch_init(BatchObject* self, PyObject* args, PyObject* kw)
   return 0;
 }
 
-static int check_ready(BatchObject* self)
+int ucp_batch_ready(BatchObject* self)
 {
   if (!self->b.x) {
     PyErr_SetString(PyExc_RuntimeError, "Batch: not initialized");
@@ -196,7 +189,7 @@ static int Batch_set_threads(BatchObject* self, PyObject* v, void* c)
 {
   long t = v ? PyLong_AsLong(v) : -1;
   if (t == -1 && PyErr_Occurred()) return -1;
-  if (check_ready(self)) return -1;
+  if (ucp_batch_ready(self)) return -1;
   if (t < 1 || t > self->b.max_threads) {
     PyErr_Format(PyExc_ValueError, "threads: expected 1 to %d (the count the batch was made "
                  "for), got %ld", self->b.max_threads, t);
@@ -226,7 +219,7 @@ static PyObject* Batch_step(BatchObject* self, PyObject* args, PyObject* kw)
   static char* kwlist[] = {"actions", "reset_mask", NULL};
   PyObject *oact = Py_None, *omask = Py_None;
   if (!PyArg_ParseTupleAndKeywords(args, kw, "|OO:step", kwlist, &oact, &omask)) return NULL;
-  if (check_ready(self)) return NULL;
+  if (ucp_batch_ready(self)) return NULL;
   PyArrayObject *u = NULL, *mask = NULL;
   PyObject* res = NULL;
   if (oact != Py_None) {
@@ -237,22 +230,7 @@ static PyObject* Batch_step(BatchObject* self, PyObject* args, PyObject* kw)
                     "actions: expected an (n, nu) float64 array (this batch has no controller)");
     goto done;
   }
-  if (omask != Py_None) {
-    mask = (PyArrayObject*)PyArray_FROM_O(omask);
-    if (!mask) goto done;
-    if (PyArray_TYPE(mask) != NPY_BOOL) {
-      PyErr_Format(PyExc_TypeError, "reset_mask: expected a bool array, got dtype %s",
-                   PyArray_DESCR(mask)->typeobj->tp_name);
-      goto done;
-    }
-    if (PyArray_NDIM(mask) != 1 || PyArray_DIM(mask, 0) != (npy_intp)self->b.n) {
-      PyErr_Format(PyExc_ValueError, "reset_mask: expected shape (%zu,)", self->b.n);
-      goto done;
-    }
-    Py_SETREF(mask, (PyArrayObject*)PyArray_FROM_OTF((PyObject*)mask, NPY_BOOL,
-                                                     NPY_ARRAY_IN_ARRAY));
-    if (!mask) goto done;
-  }
+  if (omask != Py_None && !(mask = ucp_reset_mask(omask, self->b.n))) goto done;
   ucStatus st;
   const double* ud = u ? PyArray_DATA(u) : NULL;
   const uint8_t* md = mask ? PyArray_DATA(mask) : NULL;
@@ -270,6 +248,26 @@ done:
   Py_XDECREF(u);
   Py_XDECREF(mask);
   return res;
+}
+
+PyArrayObject* ucp_reset_mask(PyObject* obj, size_t n)
+{
+  PyArrayObject* mask = (PyArrayObject*)PyArray_FROM_O(obj);
+  if (!mask) return NULL;
+  if (PyArray_TYPE(mask) != NPY_BOOL) {
+    PyErr_Format(PyExc_TypeError, "reset_mask: expected a bool array, got dtype %s",
+                 PyArray_DESCR(mask)->typeobj->tp_name);
+    Py_DECREF(mask);
+    return NULL;
+  }
+  if (PyArray_NDIM(mask) != 1 || PyArray_DIM(mask, 0) != (npy_intp)n) {
+    PyErr_Format(PyExc_ValueError, "reset_mask: expected shape (%zu,)", n);
+    Py_DECREF(mask);
+    return NULL;
+  }
+  Py_SETREF(mask, (PyArrayObject*)PyArray_FROM_OTF((PyObject*)mask, NPY_BOOL,
+                                                   NPY_ARRAY_IN_ARRAY));
+  return mask;
 }
 
 /* index: None, a bool mask (n,) or integer indices -> int64 indices (new ref),
@@ -323,7 +321,7 @@ static PyObject* Batch_reset(BatchObject* self, PyObject* args, PyObject* kw)
   static char* kwlist[] = {"index", "state", NULL};
   PyObject *oidx = Py_None, *ostate = Py_None, *res = NULL;
   if (!PyArg_ParseTupleAndKeywords(args, kw, "|OO:reset", kwlist, &oidx, &ostate)) return NULL;
-  if (check_ready(self)) return NULL;
+  if (ucp_batch_ready(self)) return NULL;
   int all;
   PyArrayObject *idx = parse_index(self, oidx, &all), *x = NULL;
   if (!idx && !all) return NULL;
@@ -392,7 +390,7 @@ static PyGetSetDef Batch_getset[] = {
   {NULL, NULL, NULL, NULL, NULL},
 };
 
-static PyTypeObject BatchType = {
+PyTypeObject ucp_BatchType = {
   PyVarObject_HEAD_INIT(NULL, 0)
   .tp_name = "unicycle._core.Batch",
   .tp_basicsize = sizeof(BatchObject),
@@ -408,10 +406,10 @@ static PyTypeObject BatchType = {
 
 int ucp_add_batch_type(PyObject* module)
 {
-  if (PyType_Ready(&BatchType) < 0) return -1;
-  Py_INCREF(&BatchType);
-  if (PyModule_AddObject(module, "Batch", (PyObject*)&BatchType) < 0) {
-    Py_DECREF(&BatchType);
+  if (PyType_Ready(&ucp_BatchType) < 0) return -1;
+  Py_INCREF(&ucp_BatchType);
+  if (PyModule_AddObject(module, "Batch", (PyObject*)&ucp_BatchType) < 0) {
+    Py_DECREF(&ucp_BatchType);
     return -1;
   }
   if (PyModule_AddIntConstant(module, "SOLVER_DENSE", UC_SOLVER_DENSE) ||

@@ -33,9 +33,27 @@ PyObject* ucp_raise(ucStatus st, const char* where);
 /* Builds a model from a 37-element parameter array; -1 with ValueError. */
 int ucp_model_from_params(PyObject* params, ucModel* m);
 
+/* unicycle._core.Batch (batch_object.c) */
+typedef struct {
+  PyObject_HEAD
+  ucBatch b;
+  ucController controller;
+  int busy; /* a step or reset is running with the GIL released */
+} BatchObject;
+extern PyTypeObject ucp_BatchType;
+
+/* 0 when the batch is initialized and not being stepped by another thread;
+ * -1 with RuntimeError otherwise */
+int ucp_batch_ready(BatchObject* self);
+
+/* A reset mask: a bool, C-contiguous array of n flags (new reference), or
+ * NULL with TypeError/ValueError naming reset_mask. */
+PyArrayObject* ucp_reset_mask(PyObject* obj, size_t n);
+
 /* Registration of the other binding files' objects; 0 on success. */
 int ucp_add_batch_type(PyObject* module);   /* batch_object.c */
 int ucp_add_control(PyObject* module);      /* control_binding.c */
+int ucp_add_task_type(PyObject* module);    /* task_object.c */
 
 /* Reads a controller from any object with the attributes of the classes in
  * unicycle/control.py: kind, actuation_code, and the gains of its kind;

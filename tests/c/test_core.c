@@ -203,6 +203,80 @@ static void test_actuators(void)
   CHECK(uc_actuation_size(UC_ACT_ALL) == 6 && uc_actuation_size((ucActuation)9) == 0);
 }
 
+static ucTask balance_task(void)
+{
+  ucTask t;
+  memset(&t, 0, sizeof t);
+  t.kind = UC_TASK_BALANCE;
+  t.nobs = UC_TASK_NOBS_BALANCE;
+  for (int k = 0; k < 6; k++) t.limit[k] = 10.0 * (k + 1);
+  for (int k = 0; k < UC_TASK_MAX_OBS; k++) t.obs_high[k] = 50.0;
+  t.fall_roll = t.fall_pitch = 0.5;
+  t.effort_weight = 0.05;
+  t.speed_scale = t.heading_scale = 1.0;
+  t.max_steps = 2;
+  return t;
+}
+
+static void test_task_check_and_torques(void)
+{
+  ucTask t = balance_task();
+  CHECK(uc_task_check(&t, 4) == UC_OK);
+  CHECK(uc_task_check(&t, 7) == UC_ERR_ARGUMENT);
+  t.nobs = UC_TASK_NOBS_RIDE; /* the wrong size for Balance */
+  CHECK(uc_task_check(&t, 4) == UC_ERR_ARGUMENT);
+  t = balance_task();
+  t.fall_pitch = 1.6; /* past pi/2 */
+  CHECK(uc_task_check(&t, 4) == UC_ERR_ARGUMENT);
+  t = balance_task();
+  t.limit[3] = NAN;
+  CHECK(uc_task_check(&t, 4) == UC_ERR_ARGUMENT && uc_task_check(&t, 3) == UC_OK);
+  t = balance_task();
+  double a[4] = {-100, 5, 1e300, -0.0}, u[4];
+  CHECK(uc_task_torques(&t, 4, a, u) == UC_OK);
+  CHECK(u[0] == -10 && u[1] == 5 && u[2] == 30 && u[3] == 0);
+  t.normalized = 1;
+  CHECK(uc_task_torques(&t, 4, a, u) == UC_OK);
+  CHECK(u[0] == -10 && u[1] == 20 && u[2] == 30 && u[3] == 0);
+  a[1] = NAN;
+  CHECK(uc_task_torques(&t, 4, a, u) == UC_ERR_NONFINITE);
+}
+
+static void test_task_step(void)
+{
+  ucParams p = uc_default_params();
+  ucBatch b;
+  CHECK(uc_batch_init(&b, 2, &p, 1, UC_ACT_PATTERN2, 1e-2, 1, UC_SOLVER_DENSE, 1, NULL) == UC_OK);
+  ucTask t = balance_task();
+  ucTaskData d;
+  CHECK(uc_task_data_init(&d, 2, b.nu) == UC_OK);
+  double act[8] = {1, 2, 3, 4, 0, 0, 0, NAN}, x0[2 * UC_NX];
+  float obs[2 * UC_TASK_NOBS_BALANCE];
+  double rew[2];
+  uint8_t term[2], trunc[2];
+  memcpy(x0, b.x, sizeof x0);
+  /* one bad action: nothing moves, in either env */
+  CHECK(uc_task_step(&t, &b, &d, act, NULL, NULL, obs, rew, term, trunc) == UC_ERR_NONFINITE);
+  CHECK(memcmp(x0, b.x, sizeof x0) == 0 && d.steps[0] == 0 && d.steps[1] == 0);
+  act[7] = 0;
+  CHECK(uc_task_step(&t, &b, &d, act, NULL, NULL, obs, rew, term, trunc) == UC_OK);
+  CHECK(b.u_last[0] == 1 && d.u[3] == 4 && d.steps[0] == 1 && !trunc[0] && !term[0]);
+  CHECK(rew[1] > 0.9999 && rew[1] <= 1.0); /* near upright, no torque */
+  CHECK(rew[0] < 1.0 && rew[0] > 0.9);
+  CHECK(fabsf(obs[9] - 1.0f) < 1e-3f); /* cos(psi): the crank starts at 0 */
+  uint8_t reset[2] = {1, 0};
+  CHECK(uc_task_step(&t, &b, &d, act, reset, NULL, obs, rew, term, trunc) == UC_OK);
+  CHECK(d.steps[0] == 0 && rew[0] == 0 && !term[0] && !trunc[0]);
+  CHECK(memcmp(b.x, b.x_reset, sizeof(double) * UC_NX) == 0);
+  CHECK(d.steps[1] == 2 && trunc[1]); /* max_steps = 2 */
+  b.x[UC_NX + UC_GAMMA] = 0.6;      /* env 1 past the roll limit */
+  uc_task_fallen_all(&t, &b, term);
+  CHECK(!term[0] && term[1]);
+  CHECK(uc_task_step(&t, NULL, &d, act, NULL, NULL, obs, rew, term, trunc) == UC_ERR_ARGUMENT);
+  uc_task_data_free(&d);
+  uc_batch_free(&b);
+}
+
 int main(int argc, char** argv)
 {
   filter = argc > 1 ? argv[1] : NULL;
@@ -215,6 +289,8 @@ int main(int argc, char** argv)
   run("step_keeps_constraints", test_step_keeps_constraints);
   run("failures_leave_state", test_failures_leave_state);
   run("actuators", test_actuators);
+  run("task_check_and_torques", test_task_check_and_torques);
+  run("task_step", test_task_step);
   printf("%d checks, %d failed\n", checks, failures);
   return failures != 0;
 }

@@ -17,7 +17,11 @@
  *  - uc_project: UC_OK means a finite state with loop residual <= proj_tol;
  *  - uc_step: UC_OK means a finite state on the constraints; any failure
  *    leaves x bit-for-bit unchanged;
- *  - uc_assemble of moderate angles closes the loops.
+ *  - uc_assemble of moderate angles closes the loops;
+ *  - the task kernel (task.c), for any task uc_task_check accepts: torques
+ *    are refused exactly when an action is not finite, and are within the
+ *    limits; observations are within +-obs_high and, like the reward (<= 1),
+ *    not NaN for finite inputs below 1e150 in magnitude.
  *
  * Without -DUC_LIBFUZZER the file has a main() that replays the inputs named
  * on the command line (files or directories), so the corpus also runs under
@@ -228,6 +232,61 @@ static void check_all(const ucModel* m, const double* x0, const double* Q, doubl
   if (!(dt > 0) || substeps < 1) REQUIRE(st == UC_ERR_ARGUMENT);
 }
 
+static int moderate(const double* x, int n)
+{
+  for (int i = 0; i < n; i++)
+    if (!(fabs(x[i]) <= 1e150)) return 0;
+  return 1;
+}
+
+static void check_task(Reader* r, const ucModel* m, const double* x)
+{
+  ucTask t;
+  memset(&t, 0, sizeof t);
+  uint8_t mode = rd_u8(r);
+  t.kind = (mode & 1) ? UC_TASK_RIDE : UC_TASK_BALANCE;
+  t.nobs = t.kind == UC_TASK_RIDE ? UC_TASK_NOBS_RIDE : UC_TASK_NOBS_BALANCE;
+  t.normalized = (mode >> 1) & 1;
+  int nu = 3 + (mode >> 2) % 4;
+  for (int k = 0; k < 6; k++) t.limit[k] = fabs(rd_value(r, 30.0));
+  for (int k = 0; k < UC_TASK_MAX_OBS; k++) t.obs_high[k] = fabs(rd_value(r, 10.0));
+  t.fall_roll = rd_value(r, 1.0);
+  t.fall_pitch = rd_value(r, 1.0);
+  t.effort_weight = rd_value(r, 0.1);
+  t.speed_scale = rd_value(r, 2.0);
+  t.heading_scale = rd_value(r, 1.0);
+  t.max_steps = rd_u8(r);
+  if (uc_task_check(&t, nu) != UC_OK) return;
+  double a[6], u[6], cmd[2], noise[UC_TASK_MAX_OBS];
+  for (int k = 0; k < nu; k++) a[k] = rd_value(r, 30.0);
+  cmd[0] = rd_value(r, 1.0);
+  cmd[1] = rd_value(r, 3.0);
+  for (int k = 0; k < UC_TASK_MAX_OBS; k++) noise[k] = rd_value(r, 0.1);
+  const double* nz = (mode & 32) ? noise : NULL;
+
+  ucStatus st = uc_task_torques(&t, nu, a, u);
+  REQUIRE(st == (finite(a, nu) ? UC_OK : UC_ERR_NONFINITE));
+  if (st == UC_OK)
+    for (int k = 0; k < nu; k++) REQUIRE(fabs(u[k]) <= t.limit[k]);
+  float obs[UC_TASK_MAX_OBS];
+  uc_task_observe(&t, m, x, cmd, nz, obs);
+  /* below 1e150 no difference of two inputs overflows (cmd - alpha = inf
+   * would wrap to NaN, the honest answer for an angle of inf) */
+  int finite_in = moderate(x, UC_NX) && moderate(cmd, 2) && (!nz || moderate(nz, t.nobs));
+  for (int k = 0; k < t.nobs; k++) {
+    REQUIRE(isnan(obs[k]) || fabsf(obs[k]) <= (float)t.obs_high[k]);
+    if (finite_in) REQUIRE(!isnan(obs[k]));
+  }
+  if (st == UC_OK) {
+    double rew = uc_task_reward(&t, m, x, u, nu, cmd);
+    if (finite_in) REQUIRE(!isnan(rew) && rew <= 1.0);
+  }
+  int f = uc_task_fallen(&t, x, UC_OK);
+  REQUIRE(f == 0 || f == 1);
+  if (isnan(x[UC_GAMMA]) || isnan(x[UC_BETA])) return;
+  REQUIRE(f == (fabs(x[UC_GAMMA]) > t.fall_roll || fabs(x[UC_BETA]) > t.fall_pitch));
+}
+
 int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size);
 int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size)
 {
@@ -241,6 +300,7 @@ int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size)
   int substeps = 1 + rd_u8(&r) % 4;
   if (rd_u8(&r) == 255) substeps = -(int)rd_u8(&r); /* the argument check */
   check_all(&m, x, Q, dt, substeps);
+  check_task(&r, &m, x);
   return 0;
 }
 

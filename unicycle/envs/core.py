@@ -1,14 +1,16 @@
-"""The one kernel behind both envs: a `unicycle.Batch` plus resets, actions, observations,
-rewards and termination, all NumPy over the batch. `UnicycleEnv` is this with n = 1 and
-`UnicycleVectorEnv` with n = num_envs, so the two cannot drift apart.
+"""The one kernel behind both envs: a `unicycle.Batch` and the C task kernel over it
+(`_core.Task`: actions to torques, the batch step, observations, rewards, falls and
+time-outs in one call), plus the resets and seeding, which stay in NumPy. `UnicycleEnv` is
+this with n = 1 and `UnicycleVectorEnv` with n = num_envs, so the two cannot drift apart.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
+from .. import _core
 from .. import model as _model
-from ..model import ACTUATORS, IDX, NQ
+from ..model import ACTUATORS, NQ
 from ..params import FIELDS, Params
 from .tasks import TASKS
 
@@ -57,10 +59,10 @@ def _torque_limits(torque_limit, actuation):
 class Sim:
     """`n` unicycles on one task. Construction options are documented in `docs/rl.md`."""
 
-    def __init__(self, n, task="balance", actuation="pattern2", dt=1e-3, frame_skip=10,
+    def __init__(self, n, task="balance", actuation="pattern2", dt=0.01, frame_skip=1,
                  torque_limit=None, init_noise=0.05, init_rate_noise=0.1, random_crank=True,
                  randomize=None, obs_noise=0.0, fall_roll=0.5, fall_pitch=0.5, params=None,
-                 normalized_actions=False, threads=None, task_kwargs=None):
+                 normalized_actions=False, threads=None, task_kwargs=None, max_steps=None):
         from .. import Batch  # resolved at construction: the C batch engine
 
         self._Batch = Batch
@@ -100,9 +102,11 @@ class Sim:
                 raise ValueError(f"randomize[{k!r}]: expected a relative spread in [0, 1), got {v}")
         self.normalized_actions = bool(normalized_actions)
         self.threads = threads
+        self.max_steps = 0 if max_steps is None else int(max_steps)
+        if self.max_steps < 0:
+            raise ValueError(f"max_episode_steps: expected None or an int >= 0, got {max_steps}")
         self.obs_high = self.task.obs_high().astype(np.float32)
-        self.command = np.zeros((self.n, self.task.ncommand))
-        self.steps = np.zeros(self.n, dtype=np.int64)
+        self.kernel = None
         self._build(np.tile(self.params.to_array(), (self.n, 1)))
         self.seed([np.random.default_rng(0) for _ in range(self.n)], np.random.default_rng(0))
 
@@ -112,8 +116,25 @@ class Sim:
         self.batch = self._Batch(self.n, params=rows, dt=self.control_dt, substeps=self.frame_skip,
                                  actuation=self.actuation, threads=self.threads,
                                  tilt_limit=(self.fall_roll, self.fall_pitch))
-        self.r_w = rows[:, FIELDS.index("r_w")]
+        t = self.task
+        old, self.kernel = self.kernel, _core.Task(
+            self.batch, t.code, self.torque_limit, self.obs_high.astype(np.float64),
+            self.fall_roll, self.fall_pitch, effort_weight=t.effort_weight,
+            speed_scale=t.speed_scale, heading_scale=t.heading_scale,
+            normalized=self.normalized_actions, max_steps=self.max_steps)
+        if old is not None:  # commands and step counts outlive a rebuild of the batch
+            self.kernel.command[:], self.kernel.steps[:] = old.command, old.steps
         self._models = {}
+
+    @property
+    def command(self):
+        """(n, 2) view: Ride's command per env (v_cmd m/s, alpha_cmd rad); zeros for Balance."""
+        return self.kernel.command
+
+    @property
+    def steps(self):
+        """(n,) view: control steps since each env's reset."""
+        return self.kernel.steps
 
     def seed(self, rngs, noise_rng):
         """Per-env generators (initial states, commands, parameters) and the observation-noise
@@ -169,47 +190,44 @@ class Sim:
         self.batch.reset(index=idx, state=np.stack([self.initial_state(i) for i in idx]))
         self.steps[idx] = 0
 
-    # ---- stepping
-    def check_actions(self, actions, shape):
-        """float64 torques (n, nu) in N m from actions of `shape`: clipped to the action Box,
-        a ValueError for a wrong shape or a non-finite entry."""
-        a = np.asarray(actions)
-        if a.shape != shape:
-            raise ValueError(f"action: expected shape {shape}, got {a.shape}")
-        if a.dtype.kind not in "fiub":
-            raise ValueError(f"action: expected real numbers, got dtype {a.dtype}")
-        a = a.astype(np.float64).reshape(self.n, self.nu)
-        if not np.isfinite(a).all():
-            raise ValueError("action: expected finite values, got NaN or inf")
-        if self.normalized_actions:
-            return np.minimum(np.maximum(a, -1.0), 1.0) * self.torque_limit
-        return np.minimum(np.maximum(a, -self.torque_limit), self.torque_limit)
-
-    def step(self, u, reset_mask=None):
-        """One control period: one call into the C batch (`frame_skip` substeps of `dt`);
-        envs in `reset_mask` are put back to their `reset_state` instead."""
-        self.batch.step(u, reset_mask)
-        self.steps += 1
-        if reset_mask is not None:
-            self.steps[reset_mask] = 0
-
-    # ---- what the agent sees
-    def observe(self):
-        obs = self.task.observe(self.batch.state, self.command, self.r_w)
+    # ---- stepping: one call into C for the batch step and all the agent sees
+    def noise(self, shape):
+        """Observation noise of `shape`, or None without it."""
         if self.obs_noise > 0:
-            obs = obs + self.obs_noise * self.noise_rng.standard_normal(obs.shape)
-        return np.minimum(np.maximum(obs, -self.obs_high), self.obs_high).astype(np.float32)
+            return self.obs_noise * self.noise_rng.standard_normal(shape)
+        return None
+
+    def check_actions(self, actions):
+        """ValueError for actions the step would refuse (shape, dtype, NaN/inf), without
+        stepping: for callers that must validate before drawing resets."""
+        self.kernel.check(actions)
+
+    def step(self, actions, reset_mask=None):
+        """One control period of every env (`frame_skip` substeps of `dt`): actions clipped to
+        the action Box (ValueError for a wrong shape or dtype or a NaN/inf, and nothing moves);
+        envs in `reset_mask` are put back to their `reset_state` instead (reward 0, not done).
+        Returns (obs, reward, terminated, truncated)."""
+        return self.kernel.step(actions, reset_mask, self.noise((self.n, self.kernel.nobs)))
+
+    def step1(self, action):
+        """`step` of a batch of one, as `gymnasium.Env.step` returns it."""
+        if self.obs_noise > 0:
+            return self.kernel.step1(action, self.noise(self.kernel.nobs))
+        return self.kernel.step1(action)
+
+    # ---- what the agent sees (the same C functions the step uses)
+    def observe(self):
+        return self.kernel.observe(self.noise((self.n, self.kernel.nobs)))
 
     def reward(self, u):
-        return self.task.reward(self.batch.state, u, self.command, self).astype(np.float64)
+        """The reward of the current states under torques u (n, nu), N m."""
+        return self.kernel.reward(u)
 
     def fallen(self):
         """A fall: |gamma| > fall_roll or |beta| > fall_pitch, or the batch flagged the env
         (status != 0: non-finite state, failed solve or projection, or past its tilt limit,
         which is set to the same fall limits)."""
-        x = self.batch.state
-        return ((self.batch.status != 0) | (np.abs(x[:, IDX["gamma"]]) > self.fall_roll)
-                | (np.abs(x[:, IDX["beta"]]) > self.fall_pitch))
+        return self.kernel.fallen()
 
     # ---- pickling support
     def snapshot(self):
@@ -254,7 +272,8 @@ class Env0Renderer:
             from ..render import Renderer
 
             self._renderer = Renderer(self.sim.model(0).params, human=self.render_mode == "human")
-        frame = self._renderer.draw(self.sim.batch.state[0], self.sim.command[0])
+        command = self.sim.command[0] if self.sim.task.ncommand else ()
+        frame = self._renderer.draw(self.sim.batch.state[0], command)
         return frame if self.render_mode == "rgb_array" else None
 
     def close(self):

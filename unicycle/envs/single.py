@@ -18,7 +18,8 @@ class UnicycleEnv(gym.Env):
     in m/s). Action: float32 `Box` of motor torques in N m, the pattern's `ACTUATORS` order,
     bounded by `torque_limit` (or [-1, 1] times the limits when `normalized_actions`); an
     action outside the Box is clipped to it, a wrong shape or a NaN/inf raises ValueError.
-    A step is one control period `dt * frame_skip` (one call into the batch engine).
+    A step is one control period `dt * frame_skip` and one call into C (`Sim.step1`: the
+    batch step, observation, reward, fall and time-out together).
     Terminated on a fall (`Sim.fallen`); truncation after `max_episode_steps` if given (the
     registered ids leave it to gymnasium's `TimeLimit`). `info`: `status` (the batch's code,
     0 healthy, 4 fell past the tilt limit), `time` (s).
@@ -30,7 +31,7 @@ class UnicycleEnv(gym.Env):
     def __init__(self, task="balance", render_mode=None, max_episode_steps=None, **options):
         self._kwargs = dict(task=task, render_mode=render_mode,
                             max_episode_steps=max_episode_steps, **options)
-        self.sim = Sim(1, task=task, **options)
+        self.sim = Sim(1, task=task, max_steps=max_episode_steps, **options)
         self.metadata = dict(self.metadata, render_fps=round(1.0 / self.sim.control_dt))
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode: expected one of {self.metadata['render_modes']} or "
@@ -53,16 +54,10 @@ class UnicycleEnv(gym.Env):
         return self.sim.observe()[0], self._info()
 
     def step(self, action):
-        u = self.sim.check_actions(action, (self.sim.nu,))
-        self.sim.step(u)
-        obs = self.sim.observe()[0]
-        reward = float(self.sim.reward(u)[0])
-        terminated = bool(self.sim.fallen()[0])
-        truncated = (self.max_episode_steps is not None
-                     and bool(self.sim.steps[0] >= self.max_episode_steps))
+        out = self.sim.step1(action)
         if self.render_mode == "human":
             self.render()
-        return obs, reward, terminated, truncated, self._info()
+        return out
 
     def render(self):
         return self._render.render()

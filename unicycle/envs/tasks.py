@@ -1,16 +1,15 @@
-"""What the agent is asked to do: observations, commands and rewards of Balance and Ride.
+"""What the agent is asked to do: the observations, commands and rewards of Balance and Ride.
 
-Everything here is NumPy over a batch of states `x` (n, 22) (`q` then `qd`, `unicycle.COORDS`
-order); the physics is never here (it is one call into the batch engine, see `core.py`).
+The formulas run in C (`csrc/task.c`, one step shared by the single and the vector env); this
+module holds what configures them and what documents them. `tests/env_reference.py` restates
+them in NumPy and the tests hold the two together.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from ..model import IDX, NQ
-
-_G, _B, _A, _P, _E = IDX["gamma"], IDX["beta"], IDX["alpha"], IDX["psi"], IDX["eta"]
+from .. import _core
 
 #: the sensor observation shared by both tasks: what an IMU plus joint encoders measure
 BASE_OBS = (
@@ -29,59 +28,28 @@ BASE_OBS = (
 _BASE_HIGH = np.array([np.pi, np.pi, 50.0, 50.0, 50.0, 100.0, np.pi, 100.0, 1.0, 1.0])
 
 
-def wrap(a):
-    """Angles to [-pi, pi)."""
-    return (a + np.pi) % (2 * np.pi) - np.pi
-
-
-_BASE_COLS = np.array([_G, _B, NQ + _G, NQ + _B, NQ + _A, NQ + _P, _E, NQ + _E, _P, _P])
-
-
-def base_obs(x):
-    obs = x[:, _BASE_COLS]
-    obs[:, 6] = wrap(obs[:, 6])
-    obs[:, 8] = np.sin(obs[:, 8])
-    obs[:, 9] = np.cos(obs[:, 9])
-    return obs
-
-
-def tilt_cost(x, fall_roll, fall_pitch):
-    """0 upright, 1 at the fall limits: the mean of the squared normalized roll and pitch."""
-    # elementwise only (no BLAS reduction), so a row's value never depends on the batch size
-    g, b = x[:, _G], x[:, _B]
-    return (0.5 / fall_roll**2) * (g * g) + (0.5 / fall_pitch**2) * (b * b)
-
-
-def effort_cost(u, limit):
-    """Mean squared torque as a fraction of the limits (0 .. 1)."""
-    un = u / limit
-    return (un * un).sum(axis=1) / u.shape[1]
-
-
 class Balance:
-    """Stay upright. Reward per control step:
-    ``1 - tilt_cost - effort_weight * effort_cost`` (in [-effort_weight, 1]; alive is worth
-    more than dying, so there is no incentive to end an episode)."""
+    """Stay upright. Reward per control step, in [-effort_weight, 1]:
+    ``1 - tilt_cost - effort_weight * effort_cost``, where
+    ``tilt_cost = 0.5 (gamma / fall_roll)^2 + 0.5 (beta / fall_pitch)^2`` (0 upright, 1 at
+    the fall limits) and ``effort_cost`` is the mean of the squared torques as fractions of
+    their limits (0 .. 1). Alive is worth more than dying, so there is no incentive to end an
+    episode."""
 
     name = "Balance"
+    code = _core.TASK_BALANCE
     obs_names = BASE_OBS
     ncommand = 0
 
     def __init__(self, effort_weight=0.05):
         self.effort_weight = float(effort_weight)
+        self.speed_scale, self.heading_scale = 1.0, 1.0  # unused by Balance
 
     def obs_high(self):
         return _BASE_HIGH
 
     def sample_command(self, rng):
-        return np.zeros(0)
-
-    def observe(self, x, command, r_w):
-        return base_obs(x)
-
-    def reward(self, x, u, command, sim):
-        return (1.0 - tilt_cost(x, sim.fall_roll, sim.fall_pitch)
-                - self.effort_weight * effort_cost(u, sim.torque_limit))
+        return np.zeros(2)
 
 
 class Ride:
@@ -90,11 +58,13 @@ class Ride:
     `heading_range`. Reward per control step, in [-effort_weight, 1]:
     ``1 - 0.5 tilt_cost - 0.25 min(1, |v_err| / speed_scale)
     - 0.25 min(1, |heading_err| / heading_scale) - effort_weight * effort_cost``,
-    with ``v = r_w psi'`` (rolling) and the heading error wrapped to [-pi, pi). The tracking
-    terms are linear up to wide caps (2 m/s, 1 rad): a quadratic term capped at 0.5 m/s left
-    PPO without a gradient once it rode 2.5 m/s too fast, and it stayed there."""
+    with ``v_err = v_cmd - r_w psi'`` (rolling) and ``heading_err = alpha_cmd - alpha`` wrapped
+    to [-pi, pi). The tracking terms are linear up to wide caps (2 m/s, 1 rad): a quadratic
+    term capped at 0.5 m/s left PPO without a gradient once it rode 2.5 m/s too fast, and it
+    stayed there."""
 
     name = "Ride"
+    code = _core.TASK_RIDE
     obs_names = BASE_OBS + (
         ("v_cmd", "m/s", "commanded forward speed"),
         ("v_err", "m/s", "v_cmd - r_w psi_dot"),
@@ -115,21 +85,6 @@ class Ride:
 
     def sample_command(self, rng):
         return np.array([rng.uniform(*self.speed_range), rng.uniform(*self.heading_range)])
-
-    def errors(self, x, command, r_w):
-        v_err = command[:, 0] - r_w * x[:, NQ + _P]
-        return v_err, wrap(command[:, 1] - x[:, _A])
-
-    def observe(self, x, command, r_w):
-        v_err, h_err = self.errors(x, command, r_w)
-        return np.concatenate([base_obs(x), command[:, :1], v_err[:, None], h_err[:, None]], 1)
-
-    def reward(self, x, u, command, sim):
-        v_err, h_err = self.errors(x, command, sim.r_w)
-        return (1.0 - 0.5 * tilt_cost(x, sim.fall_roll, sim.fall_pitch)
-                - 0.25 * np.minimum(1.0, np.abs(v_err) / self.speed_scale)
-                - 0.25 * np.minimum(1.0, np.abs(h_err) / self.heading_scale)
-                - self.effort_weight * effort_cost(u, sim.torque_limit))
 
 
 TASKS = {"balance": Balance, "ride": Ride}

@@ -35,7 +35,7 @@ class UnicycleVectorEnv(VectorEnv):
         if int(num_envs) < 1:
             raise ValueError(f"num_envs: expected an int >= 1, got {num_envs}")
         self.num_envs = int(num_envs)
-        self.sim = Sim(self.num_envs, task=task, **options)
+        self.sim = Sim(self.num_envs, task=task, max_steps=max_episode_steps, **options)
         mode = AutoresetMode(autoreset_mode)
         self.metadata = dict(self.metadata, autoreset_mode=mode,
                              render_fps=round(1.0 / self.sim.control_dt))
@@ -97,24 +97,14 @@ class UnicycleVectorEnv(VectorEnv):
 
     def step(self, actions):
         sim = self.sim
-        u = sim.check_actions(actions, (self.num_envs, sim.nu))
         reset = self._done if self.autoreset_mode == AutoresetMode.NEXT_STEP else None
         if reset is not None and reset.any():
+            sim.check_actions(actions)  # before the resets draw from the env streams
             sim.prepare_autoreset(reset)
-            sim.step(u, reset.copy())
+            obs, reward, terminated, truncated = sim.step(actions, reset.copy())
         else:
-            reset = None
-            sim.step(u)
-        obs = sim.observe()
-        reward = sim.reward(u)
-        terminated = sim.fallen()
-        truncated = (np.zeros(self.num_envs, dtype=bool) if self.max_episode_steps is None
-                     else sim.steps >= self.max_episode_steps)
+            obs, reward, terminated, truncated = sim.step(actions)
         info = self._info()
-        if reset is not None:
-            reward[reset] = 0.0
-            terminated[reset] = False
-            truncated[reset] = False
         done = terminated | truncated
         if self.autoreset_mode == AutoresetMode.SAME_STEP and done.any():
             final_obs = np.full(self.num_envs, None, dtype=object)
