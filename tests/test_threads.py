@@ -188,6 +188,32 @@ def test_one_batch_from_two_threads_is_refused_not_corrupted():
     assert sum(taken) + sum(refused) == 200
 
 
+@needs_batch
+def test_env_kernel_and_batch_from_two_threads_are_refused_not_corrupted():
+    """The task kernel steps its batch: a Task.step racing a Batch.step of the same batch is
+    refused the same way, and the steps that were taken all count."""
+    from unicycle import _core
+
+    b = Batch(256, dt=1e-3, substeps=4, threads=1)
+    task = _core.Task(b, _core.TASK_BALANCE, np.full(4, 20.0), np.full(10, 50.0), 0.5, 0.5)
+    u = np.zeros((256, 4))
+    taken, refused = [0, 0], [0, 0]
+
+    def job(i, step):
+        for _ in range(100):
+            try:
+                step()
+                taken[i] += 1
+            except RuntimeError as e:
+                assert "another thread" in str(e)
+                refused[i] += 1
+
+    in_threads(lambda: job(0, lambda: b.step(u)), lambda: job(1, lambda: task.step(u)))
+    assert (b.status == 0).all() and np.all(np.isfinite(b.state))
+    np.testing.assert_allclose(b.time, sum(taken) * 1e-3, rtol=1e-12)
+    assert (task.steps == taken[1]).all() and sum(taken) + sum(refused) == 200
+
+
 def test_batch_steps_in_a_forked_child():
     """A forked child has none of the parent's worker threads: its threaded step must make its
     own instead of waiting forever on the parent's, and give the parent's result."""

@@ -231,6 +231,8 @@ static PyObject* Batch_step(BatchObject* self, PyObject* args, PyObject* kw)
     goto done;
   }
   if (omask != Py_None && !(mask = ucp_reset_mask(omask, self->b.n))) goto done;
+  /* converting the arguments may have run Python code, and another thread */
+  if (ucp_batch_ready(self)) goto done;
   ucStatus st;
   const double* ud = u ? PyArray_DATA(u) : NULL;
   const uint8_t* md = mask ? PyArray_DATA(mask) : NULL;
@@ -336,6 +338,7 @@ static PyObject* Batch_reset(BatchObject* self, PyObject* args, PyObject* kw)
     if (!x) goto done;
     nx = one ? 1 : k;
   }
+  if (ucp_batch_ready(self)) goto done; /* as in step */
   ucStatus st;
   self->busy = 1;
   Py_BEGIN_ALLOW_THREADS

@@ -230,6 +230,8 @@ static PyObject* Task_step(TaskObject* self, PyObject* args, PyObject* kw)
   term = (PyArrayObject*)PyArray_SimpleNew(1, &n, NPY_BOOL);
   trunc = (PyArrayObject*)PyArray_SimpleNew(1, &n, NPY_BOOL);
   if (!obs || !rew || !term || !trunc) goto done;
+  /* converting the arguments may have run Python code, and another thread */
+  if (ucp_batch_ready(self->batch)) goto done;
   ucStatus st;
   self->batch->busy = 1;
   Py_BEGIN_ALLOW_THREADS
@@ -318,6 +320,11 @@ static PyObject* Task_step1(TaskObject* self, PyObject* const* args, Py_ssize_t 
   PyArrayObject* obs = (PyArrayObject*)PyArray_SimpleNew(1, &nobs, NPY_FLOAT32);
   if (!obs) {
     Py_XDECREF(noise);
+    return NULL;
+  }
+  if (ucp_batch_ready(self->batch)) { /* as in step */
+    Py_XDECREF(noise);
+    Py_DECREF(obs);
     return NULL;
   }
   double reward;
