@@ -120,7 +120,20 @@ int ucp_batch_ready(BatchObject* self)
   return 0;
 }
 
-/* a view of C memory kept alive by self */
+PyObject* ucp_view(PyObject* owner, int nd, npy_intp* dims, npy_intp* strides, int type,
+                   void* data, int writable)
+{
+  PyObject* a = PyArray_New(&PyArray_Type, nd, dims, type, strides, data, 0,
+                            NPY_ARRAY_ALIGNED | (writable ? NPY_ARRAY_WRITEABLE : 0), NULL);
+  if (!a) return NULL;
+  Py_INCREF(owner);
+  if (PyArray_SetBaseObject((PyArrayObject*)a, owner) < 0) {
+    Py_DECREF(a);
+    return NULL;
+  }
+  return a;
+}
+
 static PyObject* view(BatchObject* self, int nd, npy_intp* dims, npy_intp* strides, int type,
                       void* data, int writable)
 {
@@ -128,15 +141,7 @@ static PyObject* view(BatchObject* self, int nd, npy_intp* dims, npy_intp* strid
     PyErr_SetString(PyExc_RuntimeError, "Batch: not initialized");
     return NULL;
   }
-  PyObject* a = PyArray_New(&PyArray_Type, nd, dims, type, strides, data, 0,
-                            NPY_ARRAY_ALIGNED | (writable ? NPY_ARRAY_WRITEABLE : 0), NULL);
-  if (!a) return NULL;
-  Py_INCREF(self);
-  if (PyArray_SetBaseObject((PyArrayObject*)a, (PyObject*)self) < 0) {
-    Py_DECREF(a);
-    return NULL;
-  }
-  return a;
+  return ucp_view((PyObject*)self, nd, dims, strides, type, data, writable);
 }
 
 static PyObject* Batch_get_state(BatchObject* self, void* c)

@@ -46,6 +46,11 @@ extern PyTypeObject ucp_BatchType;
  * -1 with RuntimeError otherwise */
 int ucp_batch_ready(BatchObject* self);
 
+/* An array over C memory (strides NULL: C order) that keeps `owner` alive;
+ * read-only unless `writable`. */
+PyObject* ucp_view(PyObject* owner, int nd, npy_intp* dims, npy_intp* strides, int type,
+                   void* data, int writable);
+
 /* A reset mask: a bool, C-contiguous array of n flags (new reference), or
  * NULL with TypeError/ValueError naming reset_mask. */
 PyArrayObject* ucp_reset_mask(PyObject* obj, size_t n);

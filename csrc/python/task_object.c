@@ -99,15 +99,7 @@ static PyObject* view(TaskObject* self, int nd, npy_intp* dims, int type, void* 
                       int writable)
 {
   if (task_ready(self)) return NULL;
-  PyObject* a = PyArray_New(&PyArray_Type, nd, dims, type, NULL, data, 0,
-                            NPY_ARRAY_ALIGNED | (writable ? NPY_ARRAY_WRITEABLE : 0), NULL);
-  if (!a) return NULL;
-  Py_INCREF(self);
-  if (PyArray_SetBaseObject((PyArrayObject*)a, (PyObject*)self) < 0) {
-    Py_DECREF(a);
-    return NULL;
-  }
-  return a;
+  return ucp_view((PyObject*)self, nd, dims, NULL, type, data, writable);
 }
 
 static PyObject* Task_get_command(TaskObject* self, void* c)
