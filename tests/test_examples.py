@@ -20,3 +20,19 @@ def test_pattern2_notebook_executes(tmp_path, monkeypatch):
     assert "terminated=False" in text  # the paper's PATTERN 2 stays upright
     kinds = {k for o in outputs for k in o.get("data", {})}
     assert {"image/png", "text/html"} <= kinds  # the plot and the inline animation
+
+
+def test_rllib_example_trains_on_the_env_made_by_id():
+    """examples/train_rllib.py: RLlib's env runners build the env from its id and kwargs and
+    PPO iterates. Ray is an optional, heavy dependency that pins its own gymnasium, so this runs
+    only where it is installed (docs/rl.md records a run)."""
+    pytest.importorskip("ray.rllib")
+    import subprocess
+    import sys
+
+    res = subprocess.run([sys.executable, str(ROOT / "examples" / "train_rllib.py"), "--iters",
+                          "2", "--actuation", "pattern1"], capture_output=True, text=True,
+                         timeout=600, env={**os.environ, "PYTHONPATH": str(ROOT)}, check=False)
+    assert res.returncode == 0, res.stderr[-2000:]
+    assert "'actuation': 'pattern1'" in res.stdout and "(3,)" in res.stdout
+    assert "iter 2:" in res.stdout

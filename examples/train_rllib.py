@@ -1,0 +1,77 @@
+"""Train PPO with Ray RLlib (new API stack) on unicycle/Balance-v0, the env made from its id.
+
+    pip install "ray[rllib]"          # ray 2.60 pins gymnasium==1.2.2 (unicycle needs >= 1.1)
+    python examples/train_rllib.py [--iters 40] [--runners 1] [--actuation pattern2]
+
+The id "unicycle:unicycle/Balance-v0" makes gymnasium import `unicycle` (which registers the
+ids) inside each EnvRunner process; the driver's own `import unicycle` does not reach them, and
+the plain id fails there with NamespaceNotFound (which the driver reports only as an
+IndexError in EnvRunnerGroup.get_spaces). RLlib passes `env_config` as keyword arguments to
+`gymnasium.make_vec(id, ...)`, hence to the env's constructor; `--vectorize-mode
+vector_entry_point` gives each runner the native `UnicycleVectorEnv` instead of a
+SyncVectorEnv of single envs.
+"""
+
+import argparse
+import time
+
+
+def probe(runner):
+    """Inside an EnvRunner: what env did env_config build?"""
+    vec = runner.env.unwrapped
+    one = vec.envs[0].unwrapped if hasattr(vec, "envs") else vec  # SyncVectorEnv or native
+    sim = one.sim
+    return {"env": type(one).__name__, "actuation": sim.actuation,
+            "normalized_actions": sim.normalized_actions,
+            "action_space": str(runner.env.single_action_space),
+            "obs_shape": runner.env.single_observation_space.shape}
+
+
+def main(argv=None):
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--iters", type=int, default=40)
+    p.add_argument("--runners", type=int, default=1)
+    p.add_argument("--envs-per-runner", type=int, default=8)
+    p.add_argument("--actuation", default="pattern2")
+    p.add_argument("--env-id", default="unicycle:unicycle/Balance-v0")
+    p.add_argument("--vectorize-mode", default="sync", choices=["sync", "vector_entry_point"])
+    args = p.parse_args(argv)
+
+    import ray
+    import torch
+    from ray.rllib.algorithms.ppo import PPOConfig
+
+    # on 2 cores the learner's default 2 torch threads fight the env runner (3-37 s
+    # iterations instead of 1.5 s were measured under other load)
+    torch.set_num_threads(1)
+    t0 = time.perf_counter()
+    ray.init(num_cpus=2, include_dashboard=False)
+    config = (
+        PPOConfig()
+        .environment(args.env_id, env_config={"actuation": args.actuation,
+                                               "normalized_actions": True})
+        .env_runners(num_env_runners=args.runners, num_envs_per_env_runner=args.envs_per_runner,
+                     gym_env_vectorize_mode=args.vectorize_mode)
+        .training(train_batch_size_per_learner=4000, minibatch_size=500, num_epochs=10,
+                  lr=3e-4, gamma=0.99)
+    )
+    algo = config.build_algo()
+    for info in algo.env_runner_group.foreach_env_runner(probe, local_env_runner=False):
+        print("runner env:", info)
+    print(f"setup {time.perf_counter() - t0:.1f} s")
+    for i in range(1, args.iters + 1):
+        t = time.perf_counter()
+        r = algo.train()
+        er = r["env_runners"]
+        print(f"iter {i}: return_mean {er.get('episode_return_mean', float('nan')):8.2f}  "
+              f"len_mean {er.get('episode_len_mean', float('nan')):7.1f}  "
+              f"env_steps {er['num_env_steps_sampled']}  "
+              f"lifetime {r['num_env_steps_sampled_lifetime']}  {time.perf_counter() - t:.1f} s",
+              flush=True)
+    algo.stop()
+    ray.shutdown()
+    print(f"wall {time.perf_counter() - t0:.1f} s")
+
+
+if __name__ == "__main__":
+    main()
