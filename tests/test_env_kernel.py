@@ -180,3 +180,19 @@ def test_the_default_control_step_is_one_accurate_rkg_step():
     e5 = np.abs(_trajectory(5e-3, 2) - fine)[:, :11].max()
     assert e10 < 1e-5
     assert 14 < e10 / e5 < 18
+
+
+def test_a_refused_action_changes_nothing_the_next_step_sees():
+    """With observation noise too: a refused step leaves the noise stream alone, so the run
+    continues exactly as if the bad call had not been made."""
+    runs = []
+    for bad in (False, True):
+        env = UnicycleEnv(obs_noise=0.01)
+        env.reset(seed=4)
+        a = np.full(env.sim.nu, 0.5, np.float32)
+        env.step(a)
+        if bad:
+            with pytest.raises(ValueError, match="finite"):
+                env.step(np.full(env.sim.nu, np.nan))
+        runs.append([env.step(a)[0] for _ in range(3)])
+    assert all(np.array_equal(x, y) for x, y in zip(*runs))

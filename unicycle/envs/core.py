@@ -202,17 +202,29 @@ class Sim:
         stepping: for callers that must validate before drawing resets."""
         self.kernel.check(actions)
 
+    def _noisy(self, call, shape):
+        """call(noise); a refused action leaves the noise stream where it was, too."""
+        state = self.noise_rng.bit_generator.state
+        try:
+            return call(self.noise(shape))
+        except ValueError:
+            self.noise_rng.bit_generator.state = state
+            raise
+
     def step(self, actions, reset_mask=None):
         """One control period of every env (`frame_skip` substeps of `dt`): actions clipped to
         the action Box (ValueError for a wrong shape or dtype or a NaN/inf, and nothing moves);
         envs in `reset_mask` are put back to their `reset_state` instead (reward 0, not done).
         Returns (obs, reward, terminated, truncated)."""
-        return self.kernel.step(actions, reset_mask, self.noise((self.n, self.kernel.nobs)))
+        if self.obs_noise > 0:
+            return self._noisy(lambda z: self.kernel.step(actions, reset_mask, z),
+                               (self.n, self.kernel.nobs))
+        return self.kernel.step(actions, reset_mask)
 
     def step1(self, action):
         """`step` of a batch of one, as `gymnasium.Env.step` returns it."""
         if self.obs_noise > 0:
-            return self.kernel.step1(action, self.noise(self.kernel.nobs))
+            return self._noisy(lambda z: self.kernel.step1(action, z), self.kernel.nobs)
         return self.kernel.step1(action)
 
     # ---- what the agent sees (the same C functions the step uses)
