@@ -12,7 +12,8 @@ Rows:
 - the vector env at num_envs = 4096 against the raw `Batch(4096).step`: throughput ratio
   (target: within 1.5x), and the layer alone (the same env step with every env frozen, so
   the batch skips the physics and only the layer runs).
-Timed with g = 0 (nothing falls, so every env is stepped every time).
+- the vector env while envs keep falling and autoresetting, against the raw batch.
+Timed with g = 0 (nothing falls, so every env is stepped every time), except the last row.
 """
 
 from __future__ import annotations
@@ -90,13 +91,48 @@ def bench_vector(num_envs, repeats):
             "env_steps_per_s": num_envs / med_env, "raw_steps_per_s": num_envs / med_raw}
 
 
+def bench_vector_falling(num_envs, repeats):
+    """The vector env while envs keep falling and autoresetting (gravity on, random torques
+    at 30 % of the limits: about 2 % of the envs end every step), against the raw batch."""
+    from unicycle.envs import UnicycleVectorEnv
+
+    venv = UnicycleVectorEnv(num_envs=num_envs)
+    venv.reset(seed=0)
+    rng = np.random.default_rng(0)
+    acts = [(0.3 * rng.uniform(-1, 1, (num_envs, venv.sim.nu)) * venv.sim.torque_limit)
+            .astype(np.float32) for _ in range(8)]
+    for k in range(60):  # past the first wave of falls: a steady rate of resets
+        venv.step(acts[k % 8])
+    done = [0]
+    k = [0]
+
+    def step():
+        _, _, term, trunc, _ = venv.step(acts[k[0] % 8])
+        k[0] += 1
+        done[0] += int((term | trunc).sum())
+
+    med_env, _ = median_time(step, repeats)
+    raw = unicycle.Batch(num_envs, dt=venv.sim.control_dt, substeps=venv.sim.frame_skip)
+    u = np.zeros((num_envs, venv.sim.nu))
+    med_raw, _ = median_time(lambda: raw.step(u), repeats)
+    return {"case": f"vector env.step, num_envs={num_envs}, falling", "env_us": med_env * 1e6,
+            "raw_batch_us": med_raw * 1e6, "overhead_us": (med_env - med_raw) * 1e6,
+            "ratio": med_env / med_raw, "ends_per_step": done[0] / k[0],
+            "env_steps_per_s": num_envs / med_env, "raw_steps_per_s": num_envs / med_raw}
+
+
 def rows(quick=False):
     r = 50 if quick else 200
     return [bench_single(1, r), bench_single(10, r),
-            bench_vector(1024 if quick else 4096, 10 if quick else 50)]
+            bench_vector(1024 if quick else 4096, 10 if quick else 50),
+            bench_vector_falling(1024 if quick else 4096, 10 if quick else 50)]
 
 
 def describe(r):
+    if "ends_per_step" in r:
+        return (f"{r['case']:<46} env.step {r['env_us']:9.1f} us, raw batch step "
+                f"{r['raw_batch_us']:9.1f} us, ratio {r['ratio']:.3f} "
+                f"({r['ends_per_step']:.0f} episodes end per step)")
     if "ratio" in r:
         return (f"{r['case']:<46} env.step {r['env_us']:9.1f} us, raw batch step "
                 f"{r['raw_batch_us']:9.1f} us, ratio {r['ratio']:.3f} "

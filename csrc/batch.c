@@ -189,3 +189,28 @@ ucStatus uc_batch_reset(ucBatch* b, const int64_t* idx, size_t k, const double* 
   }
   return UC_OK;
 }
+
+ucStatus uc_batch_assemble(const ucBatch* b, const int64_t* idx, size_t k, const double* f,
+                           double* x, size_t* bad)
+{
+  if (!b || !b->x || (k && (!f || !x))) return UC_ERR_ARGUMENT;
+  for (size_t j = 0; j < k; j++)
+    if (idx && (idx[j] < 0 || (size_t)idx[j] >= b->n)) return UC_ERR_ARGUMENT;
+  for (size_t j = 0; j < k; j++) {
+    const ucModel* m = uci_model_of(b, idx ? (size_t)idx[j] : j);
+    const double* fj = f + 10 * j;
+    double* xj = x + UC_NX * j;
+    memset(xj, 0, sizeof(double) * UC_NX);
+    ucStatus st = uc_assemble(m, fj[0], fj[3], fj[1], fj[2], fj[4], 0, 0, xj);
+    if (st == UC_OK) {
+      static const int free_idx[UC_NFREE] = {UC_PSI, UC_ALPHA, UC_GAMMA, UC_BETA, UC_ETA};
+      for (int r = 0; r < UC_NFREE; r++) xj[UC_NQ + free_idx[r]] = fj[5 + r];
+      st = uc_complete_velocity(m, xj, xj + UC_NQ);
+    }
+    if (st != UC_OK) {
+      if (bad) *bad = j;
+      return st;
+    }
+  }
+  return UC_OK;
+}

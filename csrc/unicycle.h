@@ -301,6 +301,15 @@ ucStatus uc_task_step(const ucTask* t, ucBatch* b, ucTaskData* d, const double* 
                       const uint8_t* reset, const double* noise, float* obs, double* reward,
                       uint8_t* terminated, uint8_t* truncated);
 
+/* Assembles k states x (k x 22), each with its env's model: env idx[j]
+ * (NULL: j) with the loops closed (uc_assemble, x0 = y0 = 0) at the free
+ * coordinates f[10 j ..] = psi, alpha, gamma, beta, eta, then those five
+ * rates, the dependent rates completed (uc_complete_velocity). What resets
+ * draw; the batch itself is not changed. UC_ERR_ARGUMENT for an index >= n,
+ * else the first failing env's status (*bad = its j; rows after it unset). */
+ucStatus uc_batch_assemble(const ucBatch* b, const int64_t* idx, size_t k, const double* f,
+                           double* x, size_t* bad);
+
 /* uc_step with the KKT solved by KLU (solve_sparse.c): worker `w`'s
  * workspace, the same pivot sequence for every worker */
 ucStatus uc_step_klu(const ucModel* m, ucSparse* s, int w, double* x, const double* Q, double dt,

@@ -62,3 +62,17 @@ def reward(task, x, u, command, r_w, limit, fall_roll, fall_pitch, effort_weight
 
 def fallen(x, status, fall_roll, fall_pitch):
     return (status != 0) | (np.abs(x[:, _G]) > fall_roll) | (np.abs(x[:, _B]) > fall_pitch)
+
+
+def initial_state(model, rng, init_noise, init_rate_noise, random_crank, task=None):
+    """One env's initial state (22) and command (2) drawn the plain way: NumPy's `uniform`
+    calls one at a time, `Model.assemble` and `Model.consistent_velocity`."""
+    a = init_noise * rng.uniform(-1.0, 1.0, size=3)
+    rates = init_rate_noise * rng.uniform(-1.0, 1.0, size=5)
+    psi = rng.uniform(0.0, 2 * np.pi) if random_crank else 0.0
+    q = model.assemble(psi=psi, beta=a[0], gamma=a[1], alpha=a[2])
+    qd = model.consistent_velocity(q, *rates)
+    cmd = np.zeros(2)
+    if task is not None and task.ncommand:
+        cmd = np.array([rng.uniform(*task.speed_range), rng.uniform(*task.heading_range)])
+    return np.concatenate([q, qd]), cmd

@@ -196,3 +196,34 @@ def test_a_refused_action_changes_nothing_the_next_step_sees():
                 env.step(np.full(env.sim.nu, np.nan))
         runs.append([env.step(a)[0] for _ in range(3)])
     assert all(np.array_equal(x, y) for x, y in zip(*runs))
+
+
+@pytest.mark.parametrize("task", ["balance", "ride"])
+@pytest.mark.parametrize("random_crank", [True, False])
+def test_reset_states_are_the_plain_draws(task, random_crank):
+    """`Sim.initial_states` (one generator call per env, one C call to assemble them all)
+    gives exactly the states and commands of drawing each env the plain way, with each env's
+    own (randomized) parameters."""
+    import copy
+
+    from unicycle.params import Params
+
+    n = 12
+    sim = Sim(n, task=task, randomize=0.2, random_crank=random_crank, init_noise=0.2,
+              init_rate_noise=1.0, threads=1)
+    sim.seed([np.random.default_rng(i) for i in range(n)], np.random.default_rng(99))
+    sim.reset_all()
+    plain = [copy.deepcopy(r) for r in sim.rngs]
+    idx = np.array([0, 3, 4, 11])
+    x = sim.initial_states(idx)
+    for j, i in enumerate(idx):
+        model = unicycle.Model(Params.from_array(sim.params_rows[i]))
+        xi, ci = ref.initial_state(model, plain[i], sim.init_noise, sim.init_rate_noise,
+                                   random_crank, sim.task)
+        assert np.array_equal(x[j], xi) and np.array_equal(sim.command[i], ci)
+    with pytest.raises(ValueError, match="free: expected finite"):
+        sim.batch.assemble([0], np.array([[np.nan, 0, 0, 0, 0, 0, 0, 0, 0, 0.0]]))
+    with pytest.raises(ValueError, match="shape"):
+        sim.batch.assemble([0, 1], np.zeros((1, 10)))
+    with pytest.raises(IndexError):
+        sim.batch.assemble([n], np.zeros((1, 10)))

@@ -362,11 +362,45 @@ done:
   return res;
 }
 
+static PyObject* Batch_assemble(BatchObject* self, PyObject* args, PyObject* kw)
+{
+  static char* kwlist[] = {"index", "free", NULL};
+  PyObject *oidx, *ofree, *res = NULL;
+  if (!PyArg_ParseTupleAndKeywords(args, kw, "OO:assemble", kwlist, &oidx, &ofree)) return NULL;
+  if (ucp_batch_ready(self)) return NULL;
+  int all;
+  PyArrayObject *idx = parse_index(self, oidx, &all), *f = NULL, *x = NULL;
+  if (!idx && !all) return NULL;
+  npy_intp k = all ? (npy_intp)self->b.n : PyArray_SIZE(idx);
+  if (!(f = ucp_matrix(ofree, k, 10, "free", 1))) goto done;
+  npy_intp d[2] = {k, UC_NX};
+  if (!(x = (PyArrayObject*)PyArray_SimpleNew(2, d, NPY_FLOAT64))) goto done;
+  size_t bad = 0;
+  ucStatus st = uc_batch_assemble(&self->b, idx ? PyArray_DATA(idx) : NULL, (size_t)k,
+                                  PyArray_DATA(f), PyArray_DATA(x), &bad);
+  if (st != UC_OK) {
+    char where[64];
+    snprintf(where, sizeof where, "assemble (row %zu)", bad);
+    ucp_raise(st, where);
+    goto done;
+  }
+  res = Py_NewRef((PyObject*)x);
+done:
+  Py_XDECREF(idx);
+  Py_XDECREF(f);
+  Py_XDECREF(x);
+  return res;
+}
+
 static PyMethodDef Batch_methods[] = {
   {"step", (PyCFunction)(void (*)(void))Batch_step, METH_VARARGS | METH_KEYWORDS,
    "step(actions=None, reset_mask=None): one dt for every healthy env, in place.\n"
    "actions (n, nu) float64 torques (None: the controller's); envs where reset_mask\n"
    "is True are set to their reset_state row instead, time 0, status 0."},
+  {"assemble", (PyCFunction)(void (*)(void))Batch_assemble, METH_VARARGS | METH_KEYWORDS,
+   "assemble(index, free) -> (k, 22): states of envs index (None: all; a mask or indices),\n"
+   "each with its own parameters, loops closed at free (k, 10): psi, alpha, gamma, beta,\n"
+   "eta, then their rates (x0 = y0 = 0), dependent rates completed. Changes nothing."},
   {"reset", (PyCFunction)(void (*)(void))Batch_reset, METH_VARARGS | METH_KEYWORDS,
    "reset(index=None, state=None): envs (all, a bool mask or indices) to state\n"
    "((k, 22) or (22,); None: assembled upright at rest), time 0, status 0."},

@@ -26,8 +26,6 @@ TORQUE_LIMITS = {"tau_psi": 20.0, "tau_th1": 100.0, "tau_th2": 30.0, "tau_th3": 
 RANDOMIZED = ("m_w", "m_b", "m_1", "m_2", "m_t", "e5", "e6", "r_w", "I_w", "I_b", "I_1", "I_2",
               "I_t", "f_psi", "f_alpha", "f_beta", "f_th1", "f_th2", "f_th3", "f_th4", "f_eta")
 
-_FREE_ANGLES = ("beta", "gamma", "alpha")
-
 
 def _columns(name):
     if name in FIELDS:
@@ -160,34 +158,44 @@ class Sim:
                 rows[i, _columns(name)] *= fk
         return rows
 
-    def initial_state(self, i):
-        """Draw env i's initial state (22) and command from its generator."""
-        rng, m = self.rngs[i], self.model(i)
-        a = self.init_noise * rng.uniform(-1.0, 1.0, size=3)
-        rates = self.init_rate_noise * rng.uniform(-1.0, 1.0, size=5)
-        psi = rng.uniform(0.0, 2 * np.pi) if self.random_crank else 0.0
-        q = m.assemble(psi=psi, **dict(zip(_FREE_ANGLES, a)))
-        qd = m.consistent_velocity(q, *rates)
-        self.command[i] = self.task.sample_command(rng)
-        return np.concatenate([q, qd])
+    def initial_states(self, idx):
+        """Fresh initial states (k, 22) of the envs `idx`, and their commands (written to
+        `command`), each drawn from the env's own generator: the same numbers, in the same
+        order, as `init_noise * rng.uniform(-1, 1, 3)` (beta, gamma, alpha), then
+        `init_rate_noise * rng.uniform(-1, 1, 5)` (the five free rates), then
+        `rng.uniform(0, 2 pi)` (psi, with `random_crank`), then the task's command; one
+        generator call per env and one C call (`Batch.assemble`) for all of them."""
+        idx = np.asarray(idx, dtype=np.int64)
+        k = len(idx)
+        width = 8 + self.random_crank + self.task.ncommand
+        u = np.empty((k, width))
+        for j, i in enumerate(idx):
+            u[j] = self.rngs[i].random(width)
+        a = self.init_noise * (-1.0 + 2.0 * u[:, :3])
+        free = np.zeros((k, 10))
+        free[:, 0] = 2 * np.pi * u[:, 8] if self.random_crank else 0.0
+        free[:, 1], free[:, 2], free[:, 3] = a[:, 2], a[:, 1], a[:, 0]  # alpha, gamma, beta
+        free[:, 5:] = self.init_rate_noise * (-1.0 + 2.0 * u[:, 3:8])
+        if self.task.ncommand:
+            self.command[idx] = self.task.commands(u[:, 8 + self.random_crank:])
+        return self.batch.assemble(idx, free)
 
     def reset_all(self):
         if self.randomize:
             self._build(self._draw_params())
-        states = np.stack([self.initial_state(i) for i in range(self.n)])
-        self.batch.reset(state=states)
+        self.batch.reset(state=self.initial_states(np.arange(self.n)))
         self.steps[:] = 0
 
     def prepare_autoreset(self, mask):
         """Write fresh initial states of the envs in `mask` into the batch's `reset_state`,
         which the next C step puts them back to (NEXT_STEP autoreset)."""
-        for i in np.flatnonzero(mask):
-            self.batch.reset_state[i] = self.initial_state(i)
+        idx = np.flatnonzero(mask)
+        self.batch.reset_state[idx] = self.initial_states(idx)
 
     def reset_now(self, mask):
         """Reset the envs in `mask` immediately (SAME_STEP autoreset)."""
         idx = np.flatnonzero(mask)
-        self.batch.reset(index=idx, state=np.stack([self.initial_state(i) for i in idx]))
+        self.batch.reset(index=idx, state=self.initial_states(idx))
         self.steps[idx] = 0
 
     # ---- stepping: one call into C for the batch step and all the agent sees
