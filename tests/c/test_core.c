@@ -277,6 +277,37 @@ static void test_task_step(void)
   uc_batch_free(&b);
 }
 
+static void test_batch_assemble(void)
+{
+  ucParams p = uc_default_params();
+  ucBatch b;
+  CHECK(uc_batch_init(&b, 3, &p, 1, UC_ACT_PATTERN2, 1e-2, 1, UC_SOLVER_DENSE, 1, NULL) == UC_OK);
+  double f[20] = {0.7, 0.2, -0.1, 0.3, 1.0, 2.0, -0.5, 0.4, -0.3, 0.6,
+                  -2.0, 0.0, 0.05, -0.2, -3.0, 0.0, 0.1, 0.0, 0.0, 0.0};
+  int64_t idx[2] = {2, 0};
+  double x[2 * UC_NX], c[UC_NLOOP], A[UC_NC * UC_NQ];
+  size_t bad = 99;
+  CHECK(uc_batch_assemble(&b, idx, 2, f, x, &bad) == UC_OK);
+  for (int j = 0; j < 2; j++) {
+    const double* xj = x + j * UC_NX;
+    CHECK(xj[UC_PSI] == f[10 * j] && xj[UC_ALPHA] == f[10 * j + 1] &&
+          xj[UC_BETA] == f[10 * j + 3] && xj[UC_NQ + UC_ETA] == f[10 * j + 9]);
+    uc_loop_residual(&b.models[0], xj, c);
+    CHECK(max_abs(c, UC_NLOOP) < 1e-13);
+    uc_constraint_jacobian(&b.models[0], xj, A);
+    for (int r = 0; r < UC_NC; r++) {
+      double s = 0;
+      for (int k = 0; k < UC_NQ; k++) s += A[r * UC_NQ + k] * xj[UC_NQ + k];
+      CHECK(fabs(s) < 1e-12);
+    }
+  }
+  idx[1] = 3;
+  CHECK(uc_batch_assemble(&b, idx, 2, f, x, &bad) == UC_ERR_ARGUMENT);
+  f[0] = NAN;
+  CHECK(uc_batch_assemble(&b, NULL, 2, f, x, &bad) == UC_ERR_NONFINITE && bad == 0);
+  uc_batch_free(&b);
+}
+
 int main(int argc, char** argv)
 {
   filter = argc > 1 ? argv[1] : NULL;
@@ -291,6 +322,7 @@ int main(int argc, char** argv)
   run("actuators", test_actuators);
   run("task_check_and_torques", test_task_check_and_torques);
   run("task_step", test_task_step);
+  run("batch_assemble", test_batch_assemble);
   printf("%d checks, %d failed\n", checks, failures);
   return failures != 0;
 }
