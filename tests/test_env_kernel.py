@@ -112,6 +112,8 @@ def test_refused_actions_move_nothing():
         with pytest.raises(ValueError, match=match):
             sim.check_actions(actions)
     assert np.array_equal(sim.batch.state, x) and np.array_equal(sim.steps, steps)
+    good = sim.check_actions(np.ones((3, sim.nu), np.float32))  # what the step then reads
+    assert good.dtype == np.float64 and np.array_equal(good, np.ones((3, sim.nu)))
 
 
 def test_single_env_step_reads_any_real_action_alike():

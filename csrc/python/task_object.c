@@ -175,8 +175,9 @@ static PyArrayObject* actions_array(PyObject* obj, npy_intp rows, int nu, const 
   return a;
 }
 
-/* the error of a UC_ERR_NONFINITE step: which env's action */
-static PyObject* raise_nonfinite(const double* a, size_t n, int nu, const char* name)
+/* 0 when every action is finite, else -1 with a ValueError naming which:
+ * the check before a step, and the message of a UC_ERR_NONFINITE one */
+static int check_finite(const double* a, size_t n, int nu, const char* name)
 {
   for (size_t i = 0; i < n * (size_t)nu; i++)
     if (!isfinite(a[i])) {
@@ -187,10 +188,9 @@ static PyObject* raise_nonfinite(const double* a, size_t n, int nu, const char* 
         PyErr_Format(PyExc_ValueError,
                      "%s: expected finite values, env %zu element %d is NaN or inf", name,
                      i / (size_t)nu, (int)(i % (size_t)nu));
-      return NULL;
+      return -1;
     }
-  PyErr_Format(PyExc_ValueError, "%s: expected finite values", name);
-  return NULL;
+  return 0;
 }
 
 static PyArrayObject* noise_array(TaskObject* self, PyObject* obj, int one)
@@ -233,7 +233,7 @@ static PyObject* Task_step(TaskObject* self, PyObject* args, PyObject* kw)
   Py_END_ALLOW_THREADS
   self->batch->busy = 0;
   if (st == UC_ERR_NONFINITE) {
-    raise_nonfinite(PyArray_DATA(u), b->n, b->nu, "actions");
+    check_finite(PyArray_DATA(u), b->n, b->nu, "actions");
     goto done;
   }
   if (st != UC_OK) {
@@ -252,21 +252,14 @@ done:
   return res;
 }
 
+/* the actions as the step reads them (a float64 C array), or the error it would raise */
 static PyObject* Task_check(TaskObject* self, PyObject* arg)
 {
   if (task_ready(self)) return NULL;
   const ucBatch* b = &self->batch->b;
   PyArrayObject* u = actions_array(arg, (npy_intp)b->n, b->nu, "actions");
-  if (!u) return NULL;
-  const double* d = PyArray_DATA(u);
-  for (size_t i = 0; i < b->n * (size_t)b->nu; i++)
-    if (!isfinite(d[i])) {
-      raise_nonfinite(d, b->n, b->nu, "actions");
-      Py_DECREF(u);
-      return NULL;
-    }
-  Py_DECREF(u);
-  Py_RETURN_NONE;
+  if (u && check_finite(PyArray_DATA(u), b->n, b->nu, "actions")) Py_CLEAR(u);
+  return (PyObject*)u;
 }
 
 /* a policy's float32 or float64 vector read in place, else converted */
@@ -331,8 +324,11 @@ static PyObject* Task_step1(TaskObject* self, PyObject* const* args, Py_ssize_t 
   Py_XDECREF(noise);
   if (st != UC_OK) {
     Py_DECREF(obs);
-    return st == UC_ERR_NONFINITE ? raise_nonfinite(u, 1, b->nu, "action")
-                                  : ucp_raise(st, "step");
+    if (st == UC_ERR_NONFINITE) {
+      check_finite(u, 1, b->nu, "action");
+      return NULL;
+    }
+    return ucp_raise(st, "step");
   }
   PyObject* info = PyDict_New();
   PyObject* status = PyLong_FromLong(b->status[0]);
@@ -402,7 +398,8 @@ static PyMethodDef Task_methods[] = {
    "step1(action, noise=None) -> (obs, reward, terminated, truncated, info): step of a\n"
    "batch of one, as gymnasium.Env.step returns it; info = {'status': int, 'time': s}."},
   {"check", (PyCFunction)Task_check, METH_O,
-   "check(actions): the ValueError step would raise for these actions, without stepping."},
+   "check(actions) -> (n, nu) float64: the actions as step reads them, or the ValueError\n"
+   "step would raise for them, without stepping."},
   {"observe", (PyCFunction)(void (*)(void))Task_observe, METH_VARARGS | METH_KEYWORDS,
    "observe(noise=None) -> (n, nobs) float32: the observations of the current states."},
   {"reward", (PyCFunction)Task_reward, METH_O,

@@ -206,9 +206,10 @@ class Sim:
         return None
 
     def check_actions(self, actions):
-        """ValueError for actions the step would refuse (shape, dtype, NaN/inf), without
-        stepping: for callers that must validate before drawing resets."""
-        self.kernel.check(actions)
+        """The actions as the step reads them ((n, nu) float64), or the ValueError it would
+        raise (shape, dtype, NaN/inf), without stepping: for callers that must validate
+        before drawing resets."""
+        return self.kernel.check(actions)
 
     def _noisy(self, call, shape):
         """call(noise); a refused action leaves the noise stream where it was, too."""

@@ -99,7 +99,7 @@ class UnicycleVectorEnv(VectorEnv):
         sim = self.sim
         reset = self._done if self.autoreset_mode == AutoresetMode.NEXT_STEP else None
         if reset is not None and reset.any():
-            sim.check_actions(actions)  # before the resets draw from the env streams
+            actions = sim.check_actions(actions)  # before the resets draw from the streams
             sim.prepare_autoreset(reset)
             obs, reward, terminated, truncated = sim.step(actions, reset.copy())
         else:
