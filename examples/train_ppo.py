@@ -1,13 +1,16 @@
-"""Train a Balance (or Ride, --env unicycle/Ride-v0) policy with Stable-Baselines3 PPO
+"""Train a Balance (or Ride, --env unicycle/Ride-v1) policy with Stable-Baselines3 PPO
 through the native vector env, then
 evaluate it on 100 seeded episodes (seeds 0..99, deterministic actions).
 
     pip install -e .[rl]
     python examples/train_ppo.py --timesteps 1500000 --out runs/balance
 
-Writes <out>/model.zip, <out>/vecnormalize.pkl, <out>/curve.csv (timesteps, wall time, mean
-episode return and length over the last 100 episodes) and <out>/result.json; --figure also
-draws the learning curve.
+The env's options are those of its id (`-v1`: actions in [-1, 1], scaled by the torque
+limits). Writes <out>/model.zip, <out>/vecnormalize.pkl, <out>/curve.csv (timesteps, wall
+time, mean episode return and length over the last 100 episodes, and, every --eval-every
+steps, falls and mean |v_err|, |heading_err| over the last 5 s of 20 held-out seeded episodes,
+seeds 1000..1019) and <out>/result.json; --figure also draws the learning curve.
+`examples/evaluate.py <out>/model.zip --env <id>` evaluates the result again.
 """
 
 from __future__ import annotations
@@ -19,57 +22,22 @@ import os
 import time
 
 import numpy as np
+from evaluate import SB3Policy, evaluate  # examples/evaluate.py, beside this file
 
-
-def evaluate(policy, obs_rms, n_episodes=100, **env_kwargs):
-    """Fraction of seeded episodes (seed i for episode i) that balance the full episode.
-
-    Runs them side by side in the native vector env with per-env seeds, which gives env i
-    exactly the episode of `gymnasium.make(id).reset(seed=i)`."""
-    from gymnasium.vector import AutoresetMode
-
-    from unicycle.envs import MAX_EPISODE_STEPS, UnicycleVectorEnv
-
-    env = UnicycleVectorEnv(num_envs=n_episodes, autoreset_mode=AutoresetMode.DISABLED,
-                            max_episode_steps=MAX_EPISODE_STEPS, **env_kwargs)
-    obs, _ = env.reset(seed=list(range(n_episodes)))
-    alive = np.ones(n_episodes, dtype=bool)
-    length = np.zeros(n_episodes, dtype=int)
-    ret = np.zeros(n_episodes)
-    errors = []  # Ride: |v_err|, |heading_err| over the second half of the episodes
-    for k in range(MAX_EPISODE_STEPS):
-        norm = np.clip((obs - obs_rms.mean) / np.sqrt(obs_rms.var + 1e-8), -10, 10)
-        action, _ = policy.predict(norm.astype(np.float32), deterministic=True)
-        obs, reward, terminated, _truncated, _ = env.step(action)
-        ret += np.where(alive, reward, 0.0)
-        length += alive
-        alive &= ~terminated
-        if obs.shape[1] > 10 and k >= MAX_EPISODE_STEPS // 2:
-            errors.append(np.abs(obs[alive, 11:13]).mean(axis=0))
-    out = {"success_rate": float(alive.mean()), "mean_length": float(length.mean()),
-           "mean_return": float(ret.mean()), "episodes": n_episodes}
-    if errors:
-        e = np.mean(errors, axis=0)
-        out.update(mean_abs_speed_error=float(e[0]), mean_abs_heading_error=float(e[1]))
-    return out
-
-
-def gym_spec(env_id):
-    import gymnasium
-
-    import unicycle  # noqa: F401  (registers the ids)
-
-    return gymnasium.spec(env_id)
+#: held-out seeds of the learning curve's periodic evaluation (the final one uses 0..99)
+CURVE_SEEDS = list(range(1000, 1020))
 
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--env", default="unicycle/Balance-v0", help="a registered unicycle id")
+    ap.add_argument("--env", default="unicycle/Balance-v1", help="a registered unicycle id")
     ap.add_argument("--timesteps", type=int, default=1_500_000)
     ap.add_argument("--num-envs", type=int, default=16)
     ap.add_argument("--actuation", default="pattern2")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--out", default="runs/balance")
+    ap.add_argument("--eval-every", type=int, default=200_000,
+                    help="environment steps between the learning curve's evaluations")
     ap.add_argument("--figure", default=None, help="PNG path for the learning curve")
     args = ap.parse_args(argv)
 
@@ -81,24 +49,37 @@ def main(argv=None):
     from unicycle.sb3 import make_vec_env
 
     torch.set_num_threads(1)  # the other core steps the envs
-    env_kwargs = {"actuation": args.actuation, "normalized_actions": True}
+    env_kwargs = {"actuation": args.actuation}
     os.makedirs(args.out, exist_ok=True)
     venv = VecNormalize(VecMonitor(make_vec_env(args.env, args.num_envs,
                                                 seed=args.seed, **env_kwargs)),
                         norm_obs=True, norm_reward=True, gamma=0.99)
     rows = []
     t0 = time.perf_counter()
+    t_eval = [0.0]  # wall time spent in the curve's evaluations, not counted as training
 
     class Curve(BaseCallback):
+        next_eval = 0
+
         def _on_rollout_end(self):
             buf = self.model.ep_info_buffer
-            if buf:
-                rows.append((self.num_timesteps, time.perf_counter() - t0,
-                             float(np.mean([e["r"] for e in buf])),
-                             float(np.mean([e["l"] for e in buf]))))
-                n, w, r, ln = rows[-1]
-                print(f"steps {n:8d}  wall {w:6.0f} s  return {r:7.1f}  length {ln:6.1f}",
-                      flush=True)
+            if not buf:
+                return
+            held = [np.nan] * 3
+            if self.num_timesteps >= self.next_eval:
+                self.next_eval += args.eval_every
+                te = time.perf_counter()
+                r = evaluate(args.env, SB3Policy(self.model, venv.obs_rms), CURVE_SEEDS,
+                             **env_kwargs)
+                t_eval[0] += time.perf_counter() - te
+                held = [r["falls"], r.get("v_err", np.nan), r.get("heading_err", np.nan)]
+            rows.append((self.num_timesteps, time.perf_counter() - t0 - t_eval[0],
+                         float(np.mean([e["r"] for e in buf])),
+                         float(np.mean([e["l"] for e in buf])), *held))
+            n, w, r, ln = rows[-1][:4]
+            print(f"steps {n:8d}  wall {w:6.0f} s  return {r:7.1f}  length {ln:6.1f}"
+                  + (f"  held-out falls {held[0]}, |v_err| {held[1]:.3f}, |heading_err| "
+                     f"{held[2]:.3f}" if not np.isnan(held[0]) else ""), flush=True)
 
         def _on_step(self):
             return True
@@ -108,15 +89,15 @@ def main(argv=None):
                 ent_coef=0.0, policy_kwargs={"net_arch": [64, 64], "log_std_init": -0.5},
                 seed=args.seed, verbose=0, device="cpu")
     model.learn(total_timesteps=args.timesteps, callback=Curve())
-    wall = time.perf_counter() - t0
+    wall = time.perf_counter() - t0 - t_eval[0]
     model.save(os.path.join(args.out, "model.zip"))
     venv.save(os.path.join(args.out, "vecnormalize.pkl"))
     with open(os.path.join(args.out, "curve.csv"), "w", newline="") as f:
         w = csv.writer(f)
-        w.writerow(["timesteps", "wall_s", "ep_return_mean", "ep_length_mean"])
+        w.writerow(["timesteps", "wall_s", "ep_return_mean", "ep_length_mean", "eval_falls",
+                    "eval_v_err", "eval_heading_err"])
         w.writerows(rows)
-    task = gym_spec(args.env).kwargs["task"]
-    result = evaluate(model, venv.obs_rms, task=task, **env_kwargs)
+    result = evaluate(args.env, SB3Policy(model, venv.obs_rms), list(range(100)), **env_kwargs)
     result.update(env=args.env, train_wall_s=wall, timesteps=args.timesteps, num_envs=args.num_envs,
                   actuation=args.actuation, seed=args.seed)
     with open(os.path.join(args.out, "result.json"), "w") as f:
@@ -127,21 +108,38 @@ def main(argv=None):
 
 
 def plot_curve(rows, path, result):
+    """Survival (mean training-episode length) and the held-out evaluations: falls of 20
+    seeded episodes and, for Ride, their tracking errors over the last 5 s."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    a = np.array(rows)
-    fig, ax = plt.subplots(1, 2, figsize=(9, 3.2))
-    ax[0].plot(a[:, 0], a[:, 3])
-    ax[0].set(xlabel="environment steps", ylabel="mean episode length (steps)",
-              title=f"{result['env']}, PPO")
+    a = np.array(rows, dtype=float)
+    ev = a[~np.isnan(a[:, 4])]
+    fig, ax = plt.subplots(1, 2, figsize=(9.5, 3.4))
+    ax[0].plot(a[:, 0], a[:, 3], label="training episodes: mean length")
     ax[0].axhline(1000, color="gray", lw=0.8, ls="--")
-    ax[1].plot(a[:, 1] / 60, a[:, 2])
-    ax[1].set(xlabel="wall time (min)", ylabel="mean episode return")
-    fig.suptitle(f"held-out: {100 * result['success_rate']:.0f}% of 100 seeded episodes "
-                 "balance the full 10 s", fontsize=9)
+    ax[0].set(xlabel="environment steps", ylabel="steps (1000 = 10 s)",
+              title=f"{result['env']}, PPO")
+    ax[0].plot(ev[:, 0], 1000 * (1 - ev[:, 4] / len(CURVE_SEEDS)), "o", ms=3,
+               label="held-out: 1000 x fraction without a fall")
+    ax[0].legend(fontsize=7, loc="lower right")
+    if np.all(np.isnan(ev[:, 5])):
+        ax[1].plot(ev[:, 0], ev[:, 4], "o-", ms=3)
+        ax[1].set(xlabel="environment steps", ylabel=f"falls in {len(CURVE_SEEDS)} episodes")
+        head = (f"held-out: {result['episodes'] - result['falls']} of {result['episodes']} "
+                "seeded episodes balance the full 10 s")
+    else:
+        ax[1].plot(ev[:, 0], ev[:, 5], "o-", ms=3, label="|v_err| (m/s)")
+        ax[1].plot(ev[:, 0], ev[:, 6], "s-", ms=3, label="|heading_err| (rad)")
+        ax[1].axhline(0.10, color="gray", lw=0.8, ls="--", label="issue 13's bar (0.10)")
+        ax[1].axhline(0.25, color="C1", lw=0.8, ls=":", label="never turning (0.25 rad)")
+        ax[1].set(xlabel="environment steps", ylabel="mean over the last 5 s", ylim=(0, None))
+        ax[1].legend(fontsize=7)
+        head = (f"held-out, 100 seeded episodes: {result['falls']} falls, |v_err| "
+                f"{result['v_err']:.3f} m/s, |heading_err| {result['heading_err']:.3f} rad")
+    fig.suptitle(head, fontsize=9)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
 

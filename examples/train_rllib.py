@@ -1,9 +1,9 @@
-"""Train PPO with Ray RLlib (new API stack) on unicycle/Balance-v0, the env made from its id.
+"""Train PPO with Ray RLlib (new API stack) on unicycle/Balance-v1, the env made from its id.
 
     pip install "ray[rllib]"          # ray 2.60 pins gymnasium==1.2.2 (unicycle needs >= 1.1)
     python examples/train_rllib.py [--iters 40] [--runners 1] [--actuation pattern2]
 
-The id "unicycle:unicycle/Balance-v0" makes gymnasium import `unicycle` (which registers the
+The id "unicycle:unicycle/Balance-v1" makes gymnasium import `unicycle` (which registers the
 ids) inside each EnvRunner process; the driver's own `import unicycle` does not reach them, and
 the plain id fails there with NamespaceNotFound (which the driver reports only as an
 IndexError in EnvRunnerGroup.get_spaces). RLlib passes `env_config` as keyword arguments to
@@ -33,7 +33,7 @@ def main(argv=None):
     p.add_argument("--runners", type=int, default=1)
     p.add_argument("--envs-per-runner", type=int, default=8)
     p.add_argument("--actuation", default="pattern2")
-    p.add_argument("--env-id", default="unicycle:unicycle/Balance-v0")
+    p.add_argument("--env-id", default="unicycle:unicycle/Balance-v1")
     p.add_argument("--vectorize-mode", default="sync", choices=["sync", "vector_entry_point"])
     args = p.parse_args(argv)
 
@@ -48,8 +48,7 @@ def main(argv=None):
     ray.init(num_cpus=2, include_dashboard=False)
     config = (
         PPOConfig()
-        .environment(args.env_id, env_config={"actuation": args.actuation,
-                                               "normalized_actions": True})
+        .environment(args.env_id, env_config={"actuation": args.actuation})  # -v1: +-1 actions
         .env_runners(num_env_runners=args.runners, num_envs_per_env_runner=args.envs_per_runner,
                      gym_env_vectorize_mode=args.vectorize_mode)
         .training(train_batch_size_per_learner=4000, minibatch_size=500, num_epochs=10,

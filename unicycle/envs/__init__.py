@@ -1,8 +1,9 @@
 """Gymnasium environments of the unicycle, registered on `import unicycle`:
-`unicycle/Balance-v0` and `unicycle/Ride-v0` (docs/rl.md).
+`unicycle/Balance-v1` and `unicycle/Ride-v1` (actions in [-1, 1], scaled by the torque limits),
+and `-v0` of each as it was first registered (actions in N m) (docs/rl.md).
 
-    env = gymnasium.make("unicycle/Balance-v0", actuation="pattern2")
-    envs = gymnasium.make_vec("unicycle/Balance-v0", num_envs=64)  # the native vector env
+    env = gymnasium.make("unicycle/Balance-v1", actuation="pattern2")
+    envs = gymnasium.make_vec("unicycle/Balance-v1", num_envs=64)  # the native vector env
 """
 
 import gymnasium
@@ -14,15 +15,21 @@ from .vector import UnicycleVectorEnv
 #: control steps per episode: 10 s at the default control period dt * frame_skip = 0.01 s
 MAX_EPISODE_STEPS = 1000
 
-for _task in ("Balance", "Ride"):
-    _id = f"unicycle/{_task}-v0"
-    if _id not in gymnasium.registry:
-        gymnasium.register(
-            id=_id,
-            entry_point="unicycle.envs.single:UnicycleEnv",
-            vector_entry_point="unicycle.envs.vector:UnicycleVectorEnv",
-            max_episode_steps=MAX_EPISODE_STEPS,
-            kwargs={"task": _task.lower()},
-        )
+#: what each version changes in the defaults: v1 normalizes the actions (a changed action
+#: space is a new version in gymnasium's convention; v0 keeps its N m Box)
+VERSIONS = {"v0": {}, "v1": {"normalized_actions": True}}
 
-__all__ = ["MAX_EPISODE_STEPS", "TORQUE_LIMITS", "Sim", "UnicycleEnv", "UnicycleVectorEnv"]
+for _task in ("Balance", "Ride"):
+    for _version, _defaults in VERSIONS.items():
+        _id = f"unicycle/{_task}-{_version}"
+        if _id not in gymnasium.registry:
+            gymnasium.register(
+                id=_id,
+                entry_point="unicycle.envs.single:UnicycleEnv",
+                vector_entry_point="unicycle.envs.vector:UnicycleVectorEnv",
+                max_episode_steps=MAX_EPISODE_STEPS,
+                kwargs={"task": _task.lower(), **_defaults},
+            )
+
+__all__ = ["MAX_EPISODE_STEPS", "TORQUE_LIMITS", "VERSIONS", "Sim", "UnicycleEnv",
+           "UnicycleVectorEnv"]

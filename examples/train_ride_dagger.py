@@ -1,0 +1,180 @@
+"""Train a Ride-v1 policy by imitation (DAgger) of the RideLQR expert, as an SB3 PPO policy.
+
+    python examples/train_ride_dagger.py --out runs/ride_dagger \
+        --figure docs/figures/rl_ride_curve.png
+
+The student is a Stable-Baselines3 `PPO("MlpPolicy")` (its actor's mean action is what is
+trained; the zip loads with `stable_baselines3.PPO.load`, and PPO can fine-tune it with the
+saved `vecnormalize.pkl`). Its observation is the env's own, normalized by the mean and spread
+of the first iteration's data (fixed, saved as `vecnormalize.pkl`); the expert,
+`unicycle.tracking.RideLQR`, reads the same observation, so the student is asked for nothing
+its input does not determine.
+
+Iteration 0 rolls out the expert; iteration i >= 1 rolls out the student and asks the expert
+what it would have done in the states the student reached (DAgger; Ross et al. 2011). Every
+executed action gets Gaussian noise (--noise, in normalized units) so the data also show how to
+recover from small mistakes. Each iteration adds --envs episodes of 10 s (seeds 10000 + ...,
+disjoint from the evaluation seeds) to the data set and trains --grad-steps Adam steps of the
+mean-squared action error on all of it. After each iteration the student is evaluated on 20
+held-out episodes (seeds 1000..1019); at the end on 100 (seeds 0..99, examples/evaluate.py's).
+Writes <out>/model.zip, <out>/vecnormalize.pkl, <out>/curve.csv and <out>/result.json.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import os
+import time
+
+import numpy as np
+from evaluate import SB3Policy, evaluate  # examples/evaluate.py, beside this file
+
+ENV_ID = "unicycle/Ride-v1"
+CURVE_SEEDS = list(range(1000, 1020))
+
+
+def rollout(expert, act, n_envs, seeds, noise, rng):
+    """One 10-s episode in each of n_envs envs, driven by act(obs) (+ noise); returns the
+    observations seen while upright and the expert's actions there."""
+    from gymnasium.vector import AutoresetMode
+
+    from unicycle.envs import MAX_EPISODE_STEPS, UnicycleVectorEnv
+
+    env = UnicycleVectorEnv(num_envs=n_envs, task="ride", normalized_actions=True,
+                            autoreset_mode=AutoresetMode.DISABLED,
+                            max_episode_steps=MAX_EPISODE_STEPS)
+    obs, _ = env.reset(seed=seeds)
+    alive = np.ones(n_envs, dtype=bool)
+    xs, ys = [], []
+    for _ in range(MAX_EPISODE_STEPS):
+        target = expert.normalized(obs)
+        xs.append(obs[alive].copy())
+        ys.append(target[alive])
+        a = act(obs, target) + noise * rng.standard_normal(target.shape)
+        obs, _, terminated, _, _ = env.step(np.clip(a, -1, 1).astype(np.float32))
+        alive &= ~terminated
+    env.close()
+    return np.concatenate(xs), np.concatenate(ys), int(n_envs - alive.sum())
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--iters", type=int, default=8, help="DAgger iterations after the first")
+    ap.add_argument("--envs", type=int, default=32, help="episodes added per iteration")
+    ap.add_argument("--noise", type=float, default=0.05)
+    ap.add_argument("--grad-steps", type=int, default=1500)
+    ap.add_argument("--batch", type=int, default=1024)
+    ap.add_argument("--lr", type=float, default=1e-3)
+    ap.add_argument("--net", type=int, nargs="+", default=[128, 128])
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--out", default="runs/ride_dagger")
+    ap.add_argument("--figure", default=None, help="PNG path for the learning curve")
+    args = ap.parse_args(argv)
+
+    import torch
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.running_mean_std import RunningMeanStd
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    from unicycle.sb3 import make_vec_env
+    from unicycle.tracking import RideLQR
+
+    torch.set_num_threads(1)
+    torch.manual_seed(args.seed)
+    rng = np.random.default_rng(args.seed)
+    os.makedirs(args.out, exist_ok=True)
+    t0 = time.perf_counter()
+    expert = RideLQR()
+    venv = VecNormalize(make_vec_env(ENV_ID, num_envs=8, seed=args.seed), norm_obs=True,
+                        norm_reward=True, gamma=0.99, training=False)
+    model = PPO("MlpPolicy", venv, policy_kwargs={"net_arch": args.net, "log_std_init": -2.0},
+                seed=args.seed, device="cpu", verbose=0)
+    policy = model.policy
+    opt = torch.optim.Adam(policy.parameters(), lr=args.lr)
+
+    def mean_action(x):
+        features = policy.extract_features(x, policy.pi_features_extractor)
+        latent_pi, _ = policy.mlp_extractor(features)
+        return policy.action_net(latent_pi)
+
+    def normalize(obs):
+        rms = venv.obs_rms
+        return np.clip((obs - rms.mean) / np.sqrt(rms.var + 1e-8), -10, 10).astype(np.float32)
+
+    def student(obs, target):
+        with torch.no_grad():
+            return mean_action(torch.as_tensor(normalize(obs))).numpy()
+
+    X, Y, rows, steps = [], [], [], 0
+    for it in range(args.iters + 1):
+        seeds = [10000 + it * args.envs + k for k in range(args.envs)]
+        act = (lambda obs, target: target) if it == 0 else student
+        x, y, falls = rollout(expert, act, args.envs, seeds, args.noise, rng)
+        steps += len(x)
+        if it == 0:  # fixed observation normalization, from the expert's data
+            venv.obs_rms = RunningMeanStd(shape=x.shape[1:])
+            venv.obs_rms.mean, venv.obs_rms.var = x.mean(axis=0), x.var(axis=0) + 1e-6
+        X.append(normalize(x))
+        Y.append(y.astype(np.float32))
+        xt, yt = torch.as_tensor(np.concatenate(X)), torch.as_tensor(np.concatenate(Y))
+        for _ in range(args.grad_steps):
+            b = torch.randint(0, len(xt), (args.batch,))
+            loss = torch.mean((mean_action(xt[b]) - yt[b]) ** 2)
+            opt.zero_grad()
+            loss.backward()
+            opt.step()
+        wall = time.perf_counter() - t0
+        r = evaluate(ENV_ID, SB3Policy(model, venv.obs_rms), CURVE_SEEDS)
+        t0 += time.perf_counter() - t0 - wall  # the curve's evaluations are not training time
+        rows.append((it, steps, wall, falls, loss.item(), r["falls"], r["v_err"],
+                     r["heading_err"]))
+        print(f"iter {it}: data {len(xt):7d}  wall {wall:6.1f} s  rollout falls {falls:3d}  "
+              f"loss {loss.item():.2e}  held-out falls {r['falls']}  |v_err| {r['v_err']:.4f}  "
+              f"|heading_err| {r['heading_err']:.4f}", flush=True)
+    wall = rows[-1][2]
+    model.save(os.path.join(args.out, "model.zip"))
+    venv.save(os.path.join(args.out, "vecnormalize.pkl"))
+    with open(os.path.join(args.out, "curve.csv"), "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(["iteration", "env_steps", "wall_s", "rollout_falls", "loss", "eval_falls",
+                    "eval_v_err", "eval_heading_err"])
+        w.writerows(rows)
+    result = evaluate(ENV_ID, SB3Policy(model, venv.obs_rms), list(range(100)))
+    result.update(train_wall_s=wall, iterations=args.iters + 1, env_steps=steps,
+                  args=vars(args))
+    with open(os.path.join(args.out, "result.json"), "w") as f:
+        json.dump(result, f, indent=1)
+    print(json.dumps({k: v for k, v in result.items() if k != "seeds"}, indent=1))
+    if args.figure:
+        plot_curve(rows, args.figure, result)
+
+
+def plot_curve(rows, path, result):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    a = np.array(rows, dtype=float)
+    fig, ax = plt.subplots(1, 2, figsize=(9.5, 3.4))
+    ax[0].plot(a[:, 1], a[:, 6], "o-", ms=3, label="|v_err| (m/s)")
+    ax[0].plot(a[:, 1], a[:, 7], "s-", ms=3, label="|heading_err| (rad)")
+    ax[0].axhline(0.10, color="gray", lw=0.8, ls="--", label="issue 13's bar (0.10)")
+    ax[0].set(xlabel="environment steps of data", ylabel="mean over the last 5 s",
+              yscale="log", title=f"{result['env']}, DAgger of RideLQR")
+    ax[0].legend(fontsize=7)
+    ax[1].plot(a[:, 2], a[:, 5], "o-", ms=3, label=f"held-out falls (of {len(CURVE_SEEDS)})")
+    ax[1].plot(a[:, 2], a[:, 3], "s-", ms=3, label="falls in the iteration's rollouts")
+    ax[1].set(xlabel="training wall time (s)", ylabel="episodes that fell")
+    ax[1].legend(fontsize=7)
+    fig.suptitle(f"held-out, 100 seeded episodes: {result['falls']} falls, |v_err| "
+                 f"{result['v_err']:.3f} m/s, |heading_err| {result['heading_err']:.3f} rad",
+                 fontsize=9)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+
+
+if __name__ == "__main__":
+    main()
