@@ -15,7 +15,8 @@ everything they read. Episode i uses seed seeds[i] (default 0..N-1): the episode
 
 Prints: episodes without a fall; mean |v_err| (m/s) and mean |heading_err| (rad) over the last
 5 s of each episode (Ride; the noiseless values, from the state; an episode that fell counts
-with the last 5 s before its fall), averaged over the episodes; mean return; the policy's time
+with the last 5 s before its fall), averaged over the episodes, and the same over the episodes
+that did not fall; mean return; the policy's time
 per step; the seed list. --json writes the same numbers.
 """
 
@@ -62,6 +63,9 @@ class SB3Policy:
             obs = np.clip((obs - self.obs_rms.mean) / np.sqrt(self.obs_rms.var + 1e-8),
                           -self.clip_obs, self.clip_obs)
         action, _ = self.model.predict(obs.astype(np.float32), deterministic=True)
+        if env is not None and not env.sim.normalized_actions and np.all(
+                self.model.action_space.high == 1):  # a +-1 policy on a -v0 (N m) env
+            action = action * env.sim.torque_limit
         return action
 
 
@@ -165,8 +169,11 @@ def evaluate(env_id, policy, seeds, **env_kwargs):
     if ride:
         last = np.array([np.nanmean(err[max(0, length[i] - LAST_STEPS):length[i], i], axis=0)
                          for i in range(n)])
+        up = last[alive] if alive.any() else np.full((1, 2), np.nan)
         out.update(v_err=float(last[:, 0].mean()), heading_err=float(last[:, 1].mean()),
-                   v_err_max=float(last[:, 0].max()), heading_err_max=float(last[:, 1].max()))
+                   v_err_max=float(last[:, 0].max()), heading_err_max=float(last[:, 1].max()),
+                   v_err_upright=float(up[:, 0].mean()),
+                   heading_err_upright=float(up[:, 1].mean()))
     out["seeds"] = [int(s) for s in seeds]
     env.close()
     return out
@@ -206,7 +213,8 @@ def report(r):
     if "v_err" in r:
         lines.append(f"last 5 s: mean |v_err| {r['v_err']:.4f} m/s (worst episode "
                      f"{r['v_err_max']:.4f}), mean |heading_err| {r['heading_err']:.4f} rad "
-                     f"(worst {r['heading_err_max']:.4f})")
+                     f"(worst {r['heading_err_max']:.4f}); over the episodes without a fall "
+                     f"{r['v_err_upright']:.4f} m/s, {r['heading_err_upright']:.4f} rad")
     lines.append(f"mean return {r['mean_return']:.2f}, mean length {r['mean_length']:.1f} steps")
     lines.append(f"policy time: {r['policy_us_per_env_step']:.2f} us per env-step "
                  f"({r['policy_ms_per_batched_call']:.3f} ms per call on {r['episodes']} envs)"

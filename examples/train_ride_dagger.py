@@ -128,20 +128,23 @@ def main(argv=None):
         wall = time.perf_counter() - t0
         r = evaluate(ENV_ID, SB3Policy(model, venv.obs_rms), CURVE_SEEDS)
         t0 += time.perf_counter() - t0 - wall  # the curve's evaluations are not training time
-        rows.append((it, steps, wall, falls, loss.item(), r["falls"], r["v_err"],
-                     r["heading_err"]))
+        rows.append((it, steps, wall, falls, loss.item(), r["falls"], r["v_err_upright"],
+                     r["heading_err_upright"]))
         print(f"iter {it}: data {len(xt):7d}  wall {wall:6.1f} s  rollout falls {falls:3d}  "
-              f"loss {loss.item():.2e}  held-out falls {r['falls']}  |v_err| {r['v_err']:.4f}  "
-              f"|heading_err| {r['heading_err']:.4f}", flush=True)
+              f"loss {loss.item():.2e}  held-out falls {r['falls']}  without a fall: |v_err| "
+              f"{r['v_err_upright']:.4f}  |heading_err| {r['heading_err_upright']:.4f}", flush=True)
     wall = rows[-1][2]
     model.save(os.path.join(args.out, "model.zip"))
     venv.save(os.path.join(args.out, "vecnormalize.pkl"))
     with open(os.path.join(args.out, "curve.csv"), "w", newline="") as f:
         w = csv.writer(f)
         w.writerow(["iteration", "env_steps", "wall_s", "rollout_falls", "loss", "eval_falls",
-                    "eval_v_err", "eval_heading_err"])
+                    "eval_v_err_upright", "eval_heading_err_upright"])
         w.writerows(rows)
     result = evaluate(ENV_ID, SB3Policy(model, venv.obs_rms), list(range(100)))
+    ref = evaluate(ENV_ID, lambda obs, env: expert.normalized(obs), CURVE_SEEDS)
+    result["expert_on_curve_seeds"] = {k: ref[k] for k in ("falls", "v_err_upright",
+                                                           "heading_err_upright")}
     result.update(train_wall_s=wall, iterations=args.iters + 1, env_steps=steps,
                   args=vars(args))
     with open(os.path.join(args.out, "result.json"), "w") as f:
@@ -159,13 +162,19 @@ def plot_curve(rows, path, result):
 
     a = np.array(rows, dtype=float)
     fig, ax = plt.subplots(1, 2, figsize=(9.5, 3.4))
-    ax[0].plot(a[:, 1], a[:, 6], "o-", ms=3, label="|v_err| (m/s)")
-    ax[0].plot(a[:, 1], a[:, 7], "s-", ms=3, label="|heading_err| (rad)")
+    ref = result["expert_on_curve_seeds"]
+    ax[0].plot(a[:, 1], a[:, 6], "o-", ms=3, color="C0", label="|v_err| (m/s)")
+    ax[0].plot(a[:, 1], a[:, 7], "s-", ms=3, color="C1", label="|heading_err| (rad)")
+    ax[0].axhline(ref["v_err_upright"], color="C0", lw=0.8, ls=":", label="expert's |v_err|")
+    ax[0].axhline(ref["heading_err_upright"], color="C1", lw=0.8, ls=":",
+                  label="expert's |heading_err|")
     ax[0].axhline(0.10, color="gray", lw=0.8, ls="--", label="issue 13's bar (0.10)")
-    ax[0].set(xlabel="environment steps of data", ylabel="mean over the last 5 s",
+    ax[0].set(xlabel="environment steps of data",
+              ylabel="mean over the last 5 s\n(held-out episodes without a fall)",
               yscale="log", title=f"{result['env']}, DAgger of RideLQR")
     ax[0].legend(fontsize=7)
-    ax[1].plot(a[:, 2], a[:, 5], "o-", ms=3, label=f"held-out falls (of {len(CURVE_SEEDS)})")
+    ax[1].plot(a[:, 2], a[:, 5], "o-", ms=3,
+               label=f"held-out falls (of {len(CURVE_SEEDS)}; the expert: {ref['falls']})")
     ax[1].plot(a[:, 2], a[:, 3], "s-", ms=3, label="falls in the iteration's rollouts")
     ax[1].set(xlabel="training wall time (s)", ylabel="episodes that fell")
     ax[1].legend(fontsize=7)

@@ -12,8 +12,8 @@ wheel speeds 1..5 rad/s, i.e. 0.2..1.0 m/s):
   friction f_alpha changes, plus the heading it has already bought). The LQR is solved on the
   controllable subspace, and the reference turntable rate is moved along w so that the error
   lies in that subspace: holding a new heading keeps the turntable turning slowly
-  (eta' = -f_alpha * dalpha / I, about 0.6 rad/s for 0.5 rad), which the friction of the yaw
-  axis makes necessary;
+  (eta' ~ -f_alpha * dalpha / I_t, of the order of 1 rad/s per rad of heading), which the
+  friction of the yaw axis makes necessary;
 - the wheel-speed reference is raised toward 0.6 m/s while the robot still leans
   (|gamma| / 0.02 + |gamma'| / 0.2, capped at 1): at 0.2 m/s the wheel steers too little to
   catch a 0.05 rad start, and the LQR at that speed falls in about a third of the episodes.

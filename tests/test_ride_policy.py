@@ -1,0 +1,75 @@
+"""Ride-v1 solved: the RideLQR expert, the committed policies and examples/evaluate.py."""
+
+import importlib.util
+import json
+import os
+
+import numpy as np
+import pytest
+from conftest import ROOT
+
+import unicycle  # noqa: F401  (registers the ids)
+from unicycle.tracking import RideLQR
+
+
+def _evaluate_module():
+    spec = importlib.util.spec_from_file_location(
+        "evaluate", os.path.join(ROOT, "examples", "evaluate.py"))
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+ev = _evaluate_module()
+SEEDS = list(range(20))
+POLICIES = os.path.join(ROOT, "examples", "policies")
+
+
+def test_ride_lqr_tracks_speed_and_heading():
+    r = ev.evaluate("unicycle/Ride-v1", ev.EXPERTS["ride-lqr"](), SEEDS)
+    assert r["falls"] == 0
+    assert r["v_err"] < 0.05 and r["heading_err"] < 0.02
+    # never turning would leave the mean |alpha_cmd| of U(-0.5, 0.5): about 0.25 rad
+    assert r["heading_err"] < 0.1 * 0.25
+
+
+def test_ride_lqr_reads_only_the_observation():
+    """Same observation, same torques, whatever the hidden state (x0, y0, psi, eta...)."""
+    import gymnasium as gym
+
+    env = gym.make("unicycle/Ride-v1")
+    obs, _ = env.reset(seed=3)
+    lqr = RideLQR()
+    u = lqr.act(obs)
+    assert u.shape == (1, 4) and np.all(np.isfinite(u))
+    env.unwrapped.sim.batch.state[0, :2] += 5.0  # move the wheel in the world
+    np.testing.assert_array_equal(lqr.act(env.unwrapped.sim.observe()[0]), u)
+    assert np.all(np.abs(lqr.normalized(obs)) <= 1)
+
+
+def test_pattern2_expert_runs_through_the_same_interface():
+    r = ev.evaluate("unicycle/Balance-v1", ev.EXPERTS["pattern2"](), [0, 1, 2])
+    assert r["episodes"] == 3 and 0 <= r["falls"] <= 3 and "v_err" not in r
+    assert r["seeds"] == [0, 1, 2] and r["policy_us_per_env_step"] > 0
+
+
+def test_evaluate_cli_prints_the_numbers_and_seeds(tmp_path, capsys):
+    out = tmp_path / "r.json"
+    r = ev.main(["ride-lqr", "--env", "unicycle/Ride-v1", "--episodes", "4", "--first-seed",
+                 "7", "--json", str(out)])
+    text = capsys.readouterr().out
+    assert "4 of 4 episodes without a fall" in text and "seeds: 7..10" in text
+    assert "mean |heading_err|" in text and "us per env-step" in text
+    assert json.loads(out.read_text())["seeds"] == [7, 8, 9, 10] == r["seeds"]
+
+
+@pytest.mark.parametrize("name,env_id", [("ride_v1_dagger.zip", "unicycle/Ride-v1"),
+                                         ("balance_v1_ppo.zip", "unicycle/Balance-v1")])
+def test_committed_policies(name, env_id):
+    pytest.importorskip("stable_baselines3")
+    policy = ev.SB3Policy.load(os.path.join(POLICIES, name))
+    assert policy.obs_rms is not None  # its own .vecnormalize.pkl was found
+    r = ev.evaluate(env_id, policy, SEEDS)
+    assert r["falls"] == 0
+    if "v_err" in r:
+        assert r["v_err"] <= 0.05 and r["heading_err"] <= 0.02
