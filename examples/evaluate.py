@@ -174,6 +174,7 @@ def evaluate(env_id, policy, seeds, **env_kwargs):
                    v_err_max=float(last[:, 0].max()), heading_err_max=float(last[:, 1].max()),
                    v_err_upright=float(up[:, 0].mean()),
                    heading_err_upright=float(up[:, 1].mean()))
+    out["fallen_seeds"] = [int(s) for s, a in zip(seeds, alive) if not a]
     out["seeds"] = [int(s) for s in seeds]
     env.close()
     return out
@@ -209,7 +210,7 @@ def load_policy(name, algo="PPO", vecnormalize=None):
 
 def report(r):
     lines = [f"{r['env']}: {r['episodes'] - r['falls']} of {r['episodes']} episodes without a "
-             f"fall ({r['falls']} falls)"]
+             f"fall ({r['falls']} falls" + (f": seeds {r['fallen_seeds']})" if r["falls"] else ")")]
     if "v_err" in r:
         lines.append(f"last 5 s: mean |v_err| {r['v_err']:.4f} m/s (worst episode "
                      f"{r['v_err_max']:.4f}), mean |heading_err| {r['heading_err']:.4f} rad "

@@ -135,7 +135,8 @@ def plot_curve(rows, path, result):
         ax[1].plot(ev[:, 0], ev[:, 6], "s-", ms=3, label="|heading_err| (rad)")
         ax[1].axhline(0.10, color="gray", lw=0.8, ls="--", label="issue 13's bar (0.10)")
         ax[1].axhline(0.25, color="C1", lw=0.8, ls=":", label="never turning (0.25 rad)")
-        ax[1].set(xlabel="environment steps", ylabel="mean over the last 5 s", ylim=(0, None))
+        ax[1].set(xlabel="environment steps", ylabel="mean over the last 5 s\n"
+                  f"({len(CURVE_SEEDS)} held-out episodes)", yscale="log")
         ax[1].legend(fontsize=7)
         head = (f"held-out, 100 seeded episodes: {result['falls']} falls, |v_err| "
                 f"{result['v_err']:.3f} m/s, |heading_err| {result['heading_err']:.3f} rad")

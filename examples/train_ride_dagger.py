@@ -1,7 +1,7 @@
 """Train a Ride-v1 policy by imitation (DAgger) of the RideLQR expert, as an SB3 PPO policy.
 
     python examples/train_ride_dagger.py --out runs/ride_dagger \
-        --figure docs/figures/rl_ride_curve.png
+        --figure docs/figures/rl_ride_dagger_curve.png
 
 The student is a Stable-Baselines3 `PPO("MlpPolicy")` (its actor's mean action is what is
 trained; the zip loads with `stable_baselines3.PPO.load`, and PPO can fine-tune it with the
