@@ -73,3 +73,36 @@ def test_committed_policies(name, env_id):
     assert r["falls"] == 0
     if "v_err" in r:
         assert r["v_err"] <= 0.05 and r["heading_err"] <= 0.02
+
+
+def _example(name):
+    import sys
+
+    sys.path.insert(0, os.path.join(ROOT, "examples"))  # the scripts import evaluate.py
+    try:
+        spec = importlib.util.spec_from_file_location(
+            name, os.path.join(ROOT, "examples", f"{name}.py"))
+        mod = importlib.util.module_from_spec(spec)
+        spec.loader.exec_module(mod)
+        return mod
+    finally:
+        sys.path.remove(os.path.join(ROOT, "examples"))
+
+
+def test_training_scripts_run_and_write_their_outputs(tmp_path):
+    pytest.importorskip("stable_baselines3")
+    _example("train_ride_dagger").main(["--iters", "1", "--envs", "2", "--grad-steps", "20",
+                                        "--out", str(tmp_path / "dagger"),
+                                        "--figure", str(tmp_path / "dagger.png")])
+    _example("train_ppo").main(["--env", "unicycle/Ride-v1", "--timesteps", "2048",
+                                "--num-envs", "4", "--eval-every", "1000",
+                                "--out", str(tmp_path / "ppo"),
+                                "--figure", str(tmp_path / "ppo.png")])
+    for run in ("dagger", "ppo"):
+        r = json.loads((tmp_path / run / "result.json").read_text())
+        assert r["episodes"] == 100 and r["seeds"] == list(range(100)) and "heading_err" in r
+        for f in ("model.zip", "vecnormalize.pkl", "curve.csv"):
+            assert (tmp_path / run / f).stat().st_size > 0
+        assert (tmp_path / f"{run}.png").stat().st_size > 10_000
+        policy = ev.SB3Policy.load(str(tmp_path / run / "model.zip"))
+        assert policy.obs_rms is not None
