@@ -36,6 +36,10 @@ def main(argv=None):
     ap.add_argument("--actuation", default="pattern2")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--out", default="runs/balance")
+    ap.add_argument("--init", default=None,
+                    help="fine-tune this SB3 PPO zip (its .vecnormalize.pkl observation "
+                         "normalization is kept fixed) instead of starting from scratch")
+    ap.add_argument("--lr", type=float, default=3e-4)
     ap.add_argument("--eval-every", type=int, default=200_000,
                     help="environment steps between the learning curve's evaluations")
     ap.add_argument("--figure", default=None, help="PNG path for the learning curve")
@@ -84,10 +88,15 @@ def main(argv=None):
         def _on_step(self):
             return True
 
-    model = PPO("MlpPolicy", venv, n_steps=256, batch_size=1024, n_epochs=10,
-                learning_rate=3e-4, gamma=0.99, gae_lambda=0.95, clip_range=0.2,
-                ent_coef=0.0, policy_kwargs={"net_arch": [64, 64], "log_std_init": -0.5},
-                seed=args.seed, verbose=0, device="cpu")
+    hyper = dict(n_steps=256, batch_size=1024, n_epochs=10, learning_rate=args.lr, gamma=0.99,
+                 gae_lambda=0.95, clip_range=0.2, ent_coef=0.0)
+    if args.init:
+        venv.obs_rms = SB3Policy.load(args.init).obs_rms
+        venv.training = False  # the policy's input normalization stays what it learned on
+        model = PPO.load(args.init, env=venv, device="cpu", custom_objects=hyper)
+    else:
+        model = PPO("MlpPolicy", venv, **hyper, seed=args.seed, verbose=0, device="cpu",
+                    policy_kwargs={"net_arch": [64, 64], "log_std_init": -0.5})
     model.learn(total_timesteps=args.timesteps, callback=Curve())
     wall = time.perf_counter() - t0 - t_eval[0]
     model.save(os.path.join(args.out, "model.zip"))
