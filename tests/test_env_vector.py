@@ -208,3 +208,94 @@ def test_native_vector_env_matches_gymnasiums_sync_vector_env():
         assert np.array_equal(s[4]["status"], n[4]["status"])
         resets += int((s[2] | s[3]).sum())
     assert resets >= 3
+
+
+# ---- gymnasium's VectorEnv API: render, call, get_attr, set_attr, the vector wrappers ----
+
+def test_render_returns_a_tuple_of_frames_one_per_rendered_env():
+    pytest.importorskip("matplotlib")
+    envs = gym.make_vec("unicycle/Balance-v0", num_envs=3, render_mode="rgb_array")
+    envs.reset(seed=0)
+    frames = envs.render()
+    assert isinstance(frames, tuple) and len(frames) == 3
+    assert all(f.shape == (400, 400, 3) and f.dtype == np.uint8 for f in frames)
+    # each frame is its own env: different initial states draw differently
+    assert np.abs(frames[0].astype(int) - frames[1]).sum() > 0
+    single = UnicycleVectorEnv(num_envs=3, render_mode="rgb_array", render_envs=[2])
+    single.reset(seed=0)
+    (only,) = single.render()
+    assert np.array_equal(only, frames[2])  # same seed, same env 2, same picture
+    with pytest.raises(ValueError, match="render_envs"):
+        UnicycleVectorEnv(num_envs=3, render_envs=[3])
+    envs.close()
+
+
+def test_call_get_attr_set_attr():
+    envs = UnicycleVectorEnv(num_envs=4)
+    envs.reset(seed=0)
+    assert envs.get_attr("render_mode") == (None,) * 4
+    assert envs.get_attr("max_episode_steps") == (1000,) * 4
+    assert envs.call("max_episode_steps") == (1000,) * 4  # not callable: the value
+    spaces = envs.call("__getattribute__", "single_action_space")
+    assert len(spaces) == 4 and spaces[0] == envs.single_action_space
+    envs.set_attr("max_episode_steps", 500)
+    assert envs.max_episode_steps == 500
+    envs.set_attr("max_episode_steps", [7] * 4)
+    assert envs.max_episode_steps == 7
+    with pytest.raises(ValueError, match="different values"):
+        envs.set_attr("max_episode_steps", [1, 2, 3, 4])
+    with pytest.raises(ValueError, match="4 values"):
+        envs.set_attr("max_episode_steps", [1, 1])
+    with pytest.raises(AttributeError):
+        envs.get_attr("no_such_attribute")
+
+
+def test_vector_wrappers_that_fit_a_next_step_env():
+    from gymnasium.wrappers import vector as vw
+
+    n = 4
+    envs = gym.make_vec("unicycle/Balance-v0", num_envs=n, init_noise=0.3,
+                        normalized_actions=True)
+    envs = vw.RecordEpisodeStatistics(envs)
+    envs = vw.RescaleAction(envs, min_action=np.float32(-2), max_action=np.float32(2))
+    envs = vw.ClipAction(envs)  # clips to [-2, 2], RescaleAction maps that to [-1, 1]
+    envs = norm = vw.NormalizeObservation(envs)
+    envs = vw.NormalizeReward(envs)
+    envs = vw.DictInfoToList(envs)
+    obs, infos = envs.reset(seed=0)
+    assert obs.shape == (n, envs.single_observation_space.shape[0]) and len(infos) == n
+    rng = np.random.default_rng(0)
+    episodes, lengths = 0, np.zeros(n, dtype=int)
+    for _ in range(300):  # unforced at 0.3 rad: every env falls and is reset
+        obs, rew, term, trunc, infos = envs.step(rng.uniform(-3, 3, size=(n, 4)))
+        assert np.all(np.isfinite(obs)) and np.all(np.isfinite(rew))
+        lengths += 1
+        for i in np.flatnonzero(term | trunc):
+            ep = infos[i]["episode"]  # RecordEpisodeStatistics, listed per env
+            assert int(ep["l"]) == lengths[i]
+            episodes += 1
+            lengths[i] = -1  # the next (NEXT_STEP reset) step does not count
+    assert episodes >= n
+    # NormalizeObservation's running mean has moved off zero
+    assert norm.obs_rms.count > 100 and np.abs(norm.obs_rms.mean).max() > 0
+    envs.close()
+
+
+def test_human_rendering_wrapper_headless(monkeypatch):
+    pytest.importorskip("matplotlib")
+    pytest.importorskip("pygame")
+    pytest.importorskip("cv2")
+    monkeypatch.setenv("SDL_VIDEODRIVER", "dummy")
+    from gymnasium.wrappers.vector import HumanRendering
+
+    envs = HumanRendering(gym.make_vec("unicycle/Balance-v0", num_envs=2,
+                                       render_mode="rgb_array"), screen_size=(400, 200))
+    envs.reset(seed=0)
+    for _ in range(3):
+        envs.step(np.zeros((2, 4), dtype=np.float32))
+    assert envs.window is not None and envs.num_rows * envs.num_cols >= 2
+    import pygame
+
+    pixels = pygame.surfarray.array3d(envs.window)
+    assert pixels.shape[:2] == (400, 200) and pixels.std() > 0  # drew something
+    envs.close()

@@ -16,5 +16,22 @@ __all__ = ["ACTUATORS", "Batch", "COORDS", "FREE", "IDX", "Callback", "Linear", 
            "Params", "Pattern1", "Pattern2", "Trajectory", "simulate"]
 __version__ = "0.1.0"
 
-if __import__("importlib.util").util.find_spec("gymnasium") is not None:
-    from . import envs  # noqa: F401  (registers the gymnasium ids; optional dependency)
+
+def _register_envs():
+    """Registers the gymnasium ids when a supported gymnasium is installed (optional
+    dependency); an older one gives one `GymnasiumVersionWarning` and no envs."""
+    from . import _compat
+
+    version = _compat.gymnasium_version()
+    if version is None:
+        return
+    if not _compat.gymnasium_supported(version):
+        import warnings
+
+        warnings.warn(_compat.gymnasium_too_old_message(version),
+                      _compat.GymnasiumVersionWarning, stacklevel=2)
+        return
+    from . import envs  # noqa: F401
+
+
+_register_envs()

@@ -10,20 +10,29 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="python -m unicycle",
                                  description="Sheng & Yamafuji (1995) robot unicycle")
     sub = ap.add_subparsers(dest="cmd", required=True)
-    r = sub.add_parser("reproduce", help="run the paper's Fig. 7 / Fig. 8 experiments, write "
-                                         "the figures and summary.json")
+    fmt = dict(formatter_class=argparse.ArgumentDefaultsHelpFormatter)  # help shows defaults
+    r = sub.add_parser("reproduce", **fmt, help="run the paper's Fig. 7 / Fig. 8 experiments, "
+                                                "write the figures and summary.json")
     r.add_argument("--out", default="out", help="folder for the figures and summary.json")
     r.add_argument("--t-final", type=float, default=10.0, help="simulated time (s)")
     r.add_argument("--no-progress", action="store_true", help="no progress bar")
-    f = sub.add_parser("fall", help="the unforced robot from the paper's tilt until it falls")
-    f.add_argument("--t-final", type=float, default=10.0)
-    c = sub.add_parser("compare", help="PATTERN 1, PATTERN 2 and LQR on one table")
+    f = sub.add_parser("fall", **fmt,
+                       help="the unforced robot from the paper's tilt until it falls")
+    f.add_argument("--t-final", type=float, default=10.0, help="simulated time (s)")
+    c = sub.add_parser("compare", **fmt, help="PATTERN 1, PATTERN 2 and LQR on one table")
     c.add_argument("--out", default=None, help="folder for compare.json and the LQR figure")
-    c.add_argument("--t-final", type=float, default=10.0)
-    sub.add_parser("linearize", help="eigenvalues and controllability about upright")
+    c.add_argument("--t-final", type=float, default=10.0,
+                   help="simulated time (s) of each run")
+    sub.add_parser("linearize", **fmt, help="eigenvalues and controllability about upright")
     args = ap.parse_args(argv)
 
     if args.cmd in ("reproduce", "compare"):
+        from ._compat import PLOT_HINT, matplotlib_missing
+
+        if matplotlib_missing():  # the figures need it; the core's dependency is NumPy only
+            print(f"python -m unicycle {args.cmd} draws figures and needs matplotlib: "
+                  f"{PLOT_HINT}", file=sys.stderr)
+            return 2
         import matplotlib
 
         matplotlib.use("Agg")  # files only; no display needed

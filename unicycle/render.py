@@ -64,7 +64,16 @@ class Renderer:
              "turntable": ("#b9770e", 2), "arms": ("#b9770e", 3)}
 
     def __init__(self, params, size=(400, 400), azimuth=-60.0, elevation=15.0, human=False):
-        import matplotlib
+        try:
+            import matplotlib
+        except ImportError:
+            from ._compat import PLOT_HINT
+
+            try:
+                from gymnasium.error import DependencyNotInstalled as missing
+            except ImportError:
+                missing = ImportError
+            raise missing(f"rendering the unicycle needs matplotlib: {PLOT_HINT}") from None
 
         self.params, self.human = params, human
         az, el = np.radians(azimuth), np.radians(elevation)

@@ -131,7 +131,10 @@ def compare(out: str | None = None, t_final: float = 10.0, echo=print):
     lqr = lqr_controller(psid=RIDE_SPEED)[0]
     ctrls = paper_controllers() | {f"lqr (pattern2 motors, {RIDE_SPEED:g} rad/s)": lqr}
     rows = []
-    for name, c in ctrls.items():
+    for i, (name, c) in enumerate(ctrls.items()):
+        # each controller: one run, then the tilt search (up to len(TILTS) more runs)
+        echo(f"[{i + 1}/{len(ctrls)}] {name}: {t_final:g} s run, then the largest recovered "
+             f"tilt ...")
         traj = simulate(c, t_final=t_final, progress=False, label=name)
         s = traj.summary()
         tilt, _ = max_recovered_tilt(c, t_final=t_final)

@@ -7,9 +7,14 @@
 
 import gymnasium
 
-from .core import TORQUE_LIMITS, Sim
-from .single import UnicycleEnv
-from .vector import UnicycleVectorEnv
+from .. import _compat
+
+if not _compat.gymnasium_supported(_compat.gymnasium_version()):
+    raise ImportError(_compat.gymnasium_too_old_message(gymnasium.__version__))
+
+from .core import TORQUE_LIMITS, Sim  # noqa: E402  (after the version check)
+from .single import UnicycleEnv  # noqa: E402
+from .vector import UnicycleVectorEnv  # noqa: E402
 
 #: control steps per episode: 10 s at the default control period dt * frame_skip = 0.01 s
 MAX_EPISODE_STEPS = 1000

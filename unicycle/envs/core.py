@@ -277,12 +277,13 @@ class Sim:
 
 
 class Env0Renderer:
-    """What the single and the vector env share for rendering: env 0 of their `Sim`."""
+    """What the single and the vector env share for rendering: one env of their `Sim` (the
+    renderer's parameters are env 0's)."""
 
     def __init__(self, sim, render_mode):
         self.sim, self.render_mode, self._renderer = sim, render_mode, None
 
-    def render(self):
+    def render(self, env=0):
         if self.render_mode is None:
             import gymnasium as gym
 
@@ -293,8 +294,9 @@ class Env0Renderer:
             from ..render import Renderer
 
             self._renderer = Renderer(self.sim.model(0).params, human=self.render_mode == "human")
-        command = self.sim.command[0] if self.sim.task.ncommand else ()
-        frame = self._renderer.draw(self.sim.batch.state[0], command)
+        self._renderer.params = self.sim.model(env).params  # its own geometry (randomize)
+        command = self.sim.command[env] if self.sim.task.ncommand else ()
+        frame = self._renderer.draw(self.sim.batch.state[env], command)
         return frame if self.render_mode == "rgb_array" else None
 
     def close(self):

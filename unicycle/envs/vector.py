@@ -25,13 +25,34 @@ from .spaces import action_space, observation_space
 
 
 class UnicycleVectorEnv(VectorEnv):
+    """`num_envs` unicycles on one task, stepped by one call into C (the module docstring
+    says how autoreset works).
+
+    Options: those of the single env (`Sim`, docs/rl.md: actuation, dt, frame_skip,
+    torque_limit, init_noise, randomize, obs_noise, normalized_actions, ...), plus
+    `autoreset_mode` (an `AutoresetMode`) and `render_envs`: the envs `render()` draws,
+    None (default) for every env, or a sequence of env indices.
+
+    `render()` follows `gymnasium.vector.VectorEnv`: with `render_mode="rgb_array"` a tuple
+    of (H, W, 3) uint8 frames, one per rendered env (num_envs of them by default; each is a
+    matplotlib drawing, a few ms, so pass `render_envs=[0]` for a large batch); with
+    `"human"` the first rendered env is shown in a window (or the Jupyter output) after every
+    step and `render()` returns None.
+
+    `call`, `get_attr`, `set_attr` follow `SyncVectorEnv`'s signatures. There are no
+    sub-env objects: they act on this one env and return `num_envs` copies of the result,
+    so code written for a `SyncVectorEnv` gets its tuple of one value per env.
+    """
+
     metadata: ClassVar[dict] = {"render_modes": ["rgb_array", "human"], "render_fps": 100,
                 "autoreset_mode": AutoresetMode.NEXT_STEP}
 
     def __init__(self, num_envs=1, task="balance", max_episode_steps=1000,
-                 autoreset_mode=AutoresetMode.NEXT_STEP, render_mode=None, **options):
+                 autoreset_mode=AutoresetMode.NEXT_STEP, render_mode=None, render_envs=None,
+                 **options):
         self._kwargs = dict(num_envs=num_envs, task=task, max_episode_steps=max_episode_steps,
-                            autoreset_mode=autoreset_mode, render_mode=render_mode, **options)
+                            autoreset_mode=autoreset_mode, render_mode=render_mode,
+                            render_envs=render_envs, **options)
         if int(num_envs) < 1:
             raise ValueError(f"num_envs: expected an int >= 1, got {num_envs}")
         self.num_envs = int(num_envs)
@@ -50,6 +71,13 @@ class UnicycleVectorEnv(VectorEnv):
         self.action_space = batch_space(self.single_action_space, self.num_envs)
         self._done = np.zeros(self.num_envs, dtype=bool)
         self._seeded = False
+        if render_envs is None:
+            self.render_envs = tuple(range(self.num_envs))
+        else:
+            self.render_envs = tuple(int(i) for i in np.atleast_1d(render_envs))
+            if not self.render_envs or not all(0 <= i < self.num_envs for i in self.render_envs):
+                raise ValueError(f"render_envs: expected None or env indices in "
+                                 f"[0, {self.num_envs}), got {render_envs!r}")
         self._render = Env0Renderer(self.sim, self.render_mode)
 
     @property
@@ -124,8 +152,41 @@ class UnicycleVectorEnv(VectorEnv):
         return obs, reward, terminated, truncated, info
 
     def render(self):
-        """The first env's frame (rgb_array: an (H, W, 3) uint8 array)."""
-        return self._render.render()
+        """rgb_array: a tuple of (H, W, 3) uint8 frames, one per env of `render_envs`
+        (default every env); human: shows the first of them, returns None."""
+        if self.render_mode == "human":
+            return self._render.render(self.render_envs[0])
+        if self.render_mode is None:
+            return self._render.render()  # gymnasium's warning, None
+        return tuple(self._render.render(i) for i in self.render_envs)
+
+    def call(self, name, *args, **kwargs):
+        """`getattr(self, name)(*args, **kwargs)` (or the attribute when it is not callable),
+        as a tuple of `num_envs` copies; `call("render")` is `render()`."""
+        if name == "render":
+            return self.render()
+        value = getattr(self, name)
+        if callable(value):
+            value = value(*args, **kwargs)
+        return (value,) * self.num_envs
+
+    def get_attr(self, name):
+        """The attribute `name` of this env, as a tuple of `num_envs` copies."""
+        return (getattr(self, name),) * self.num_envs
+
+    def set_attr(self, name, values):
+        """Sets attribute `name`. `values`: one value, or a list/tuple of `num_envs` values
+        that must all be equal (one env object holds every env: a per-env value does not
+        exist; per-env parameters are `Sim` options such as `randomize`)."""
+        if isinstance(values, (list, tuple)):
+            if len(values) != self.num_envs:
+                raise ValueError(f"values: expected one value or {self.num_envs} values, got "
+                                 f"{len(values)}")
+            if any(v is not values[0] and v != values[0] for v in values[1:]):
+                raise ValueError(f"values: the native vector env holds one {name!r} for all "
+                                 f"its envs; got different values per env")
+            values = values[0]
+        setattr(self, name, values)
 
     def close_extras(self, **kwargs):
         self._render.close()
