@@ -1,7 +1,7 @@
 # unicycle -- the two commands a user needs:
 #   make demo   set everything up on a fresh machine and run the main job
 #   make test   set everything up on a fresh machine and run all the tests
-# Other targets: build, ctest, bench, sanitize, valgrind, fuzz, clean.
+# Other targets: build, wheel, ctest, bench, sanitize, valgrind, fuzz, clean.
 
 PYTHON ?= python3
 VENV   ?= .venv
@@ -12,7 +12,7 @@ CFLAGS_CORE := -std=c11 -O2 -g -Wall -Wextra -pedantic -Wmissing-prototypes -Wer
 LIBS_CORE := -lklu -lamd -lcolamd -lbtf -lsuitesparseconfig -lpthread -lm
 CORE_SRC := $(wildcard csrc/*.c) $(wildcard csrc/gen/*.c)
 
-.PHONY: demo test build ctest bench sanitize valgrind fuzz clean system-deps
+.PHONY: demo test build wheel ctest bench sanitize valgrind fuzz clean system-deps
 
 system-deps:
 	@if [ ! -f /usr/include/suitesparse/klu.h ] && ! pkg-config --exists KLU 2>/dev/null; then \
@@ -21,19 +21,41 @@ system-deps:
 	  $$SUDO apt-get update && $$SUDO apt-get install -y libsuitesparse-dev; \
 	fi
 
-$(VENV)/.ready: pyproject.toml setup.py | system-deps
+# torch for the SB3 adapter's tests, the CPU build: PyPI's Linux torch is the CUDA build (GBs
+# of GPU libraries), so ask for the "+cpu" local version, which only an index that holds CPU
+# builds has (TORCH_INDEX=https://download.pytorch.org/whl/cpu; on the project's machine a local
+# wheel directory provides it). When it cannot be had, torch and SB3 are not installed and the
+# SB3 tests are skipped by name (tests/test_env_sb3.py).
+TORCH_CPU   ?= torch==2.13.0+cpu
+TORCH_INDEX ?=
+
+# the interpreter, the build tools and NumPy: what every target below starts from
+$(VENV)/.base: pyproject.toml setup.py | system-deps
 	$(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install -q --upgrade pip
 	$(PY) -m pip install -q "setuptools>=68" wheel "numpy>=2.0"
-	# the CPU build of torch for the SB3 adapter's tests (a bare `torch` would pull CUDA)
-	$(PY) -m pip install -q torch==2.13.0
 	touch $@
 
-build: $(VENV)/.ready
-	UNICYCLE_STRICT=1 $(PY) -m pip install -q --no-build-isolation -e ".[test,rl]"
+# + torch's CPU build when it can be had (see TORCH_CPU)
+$(VENV)/.ready: $(VENV)/.base
+	$(PY) -m pip install -q "$(TORCH_CPU)" $(if $(TORCH_INDEX),--extra-index-url $(TORCH_INDEX)) \
+	  || echo "make: $(TORCH_CPU) not found (set TORCH_INDEX): no torch, the SB3 tests are skipped"
+	touch $@
 
-demo: build
+# the package editable with what the tests need (+ the RL extra, SB3, when torch is there)
+build: $(VENV)/.ready
+	UNICYCLE_STRICT=1 $(PY) -m pip install -q --no-build-isolation -e \
+	  ".[$$($(PY) -c 'import torch' 2>/dev/null && echo test,rl || echo test)]"
+
+# the main job needs NumPy and matplotlib only: the package with its `plot` extra
+demo: $(VENV)/.base
+	UNICYCLE_STRICT=1 $(PY) -m pip install -q --no-build-isolation -e ".[plot]"
 	$(PY) -m unicycle reproduce --out out
+
+# a binary wheel in wheelhouse/ with SuiteSparse and its licence texts inside (README.md)
+wheel: $(VENV)/.base
+	$(PY) -m pip install -q build auditwheel patchelf
+	PYTHON=$(abspath $(PY)) scripts/build_wheel.sh wheelhouse
 
 build/test_core: $(CORE_SRC) tests/c/test_core.c csrc/unicycle.h csrc/internal.h
 	@mkdir -p build
@@ -53,7 +75,7 @@ valgrind: build/test_core
 	valgrind --error-exitcode=1 --leak-check=full -q ./build/test_core
 
 clean:
-	rm -rf build dist *.egg-info unicycle/*.so
+	rm -rf build dist wheelhouse *.egg-info unicycle/*.so
 
 # ---- hardening (issue 5; docs/reliability.md): sanitizers, valgrind, fuzzing, soak --------
 FUZZ_SECONDS ?= 60
