@@ -5,6 +5,7 @@
 >>> q = m.assemble(beta=0.01, gamma=0.01, alpha=0.01)
 """
 
+from . import linearize  # noqa: F401  (unicycle.linearize.lqr_controller after import unicycle)
 from .batch import Batch
 from .control import Callback, Linear, Pattern1, Pattern2
 from .model import ACTUATORS, COORDS, FREE, IDX, Model

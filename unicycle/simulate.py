@@ -70,6 +70,7 @@ def simulate(controller, t_final: float = 10.0, dt: float = 1e-3, q0=None, qd0=N
     if controller is None:
         controller = Callback(lambda t, q, qd: np.zeros(4), "pattern2")
     elif not isinstance(controller, _CController):
+        _check_controller(controller)
         act = actuation or getattr(controller, "actuation", "all")
         if not isinstance(controller, Callback):
             controller = Callback(controller, act)
@@ -91,6 +92,20 @@ def simulate(controller, t_final: float = 10.0, dt: float = 1e-3, q0=None, qd0=N
                       energy=energy, actuation=controller.actuation, status=status,
                       t_final=steps * dt, tilt_limit=tilt_limit,
                       label=label or getattr(controller, "kind", "callable"), params=params)
+
+
+def _check_controller(controller):
+    """A clear error for what is not a controller (before `Callback` sees it)."""
+    if isinstance(controller, type):
+        raise TypeError(f"controller: got the class {controller.__name__}, expected an instance: "
+                        f"simulate({controller.__name__}(), ...)")
+    if isinstance(controller, tuple) and controller and isinstance(controller[0], _CController):
+        raise TypeError("controller: got a tuple whose first item is a controller (as "
+                        "linearize.lqr_controller() returns (controller, model, K)): pass "
+                        "lqr_controller()[0]")
+    if not callable(controller):
+        raise TypeError(f"controller: expected Pattern1(), Pattern2(), Linear(...), None or a "
+                        f"callable (t, q, qd) -> u, got {controller!r}")
 
 
 def _run_c(model, controller, q0, qd0, dt, steps, substeps, tilt_limit, progress):
