@@ -233,3 +233,21 @@ def test_ride_reward_at_a_known_state():
     x[unicycle.IDX["beta"]] = 0.25                    # tilt cost 0.5 * 0.25
     expected = 1 - 0.5 * 0.125 - 0.25 * 0.4 / 2.0 - 0.25 * 0.5 / 1.0
     assert sim.reward(np.zeros((1, 4)))[0] == pytest.approx(expected, rel=1e-12)
+
+
+def test_unknown_option_names_the_env_and_lists_the_options():
+    with pytest.raises(TypeError, match=r"UnicycleEnv: unknown option 'foo'; the options are "
+                                        r"task, .*actuation, dt, frame_skip"):
+        gym.make("unicycle/Balance-v0", foo=1)
+    with pytest.raises(TypeError, match=r"UnicycleVectorEnv: unknown option 'foo'.*render_envs"):
+        gym.make_vec("unicycle/Balance-v0", num_envs=2, foo=1)
+
+
+def test_rendering_without_matplotlib_raises_dependency_not_installed(monkeypatch):
+    import sys
+
+    monkeypatch.setitem(sys.modules, "matplotlib", None)  # import matplotlib -> ImportError
+    env = gym.make("unicycle/Balance-v0", render_mode="rgb_array")
+    env.reset(seed=0)
+    with pytest.raises(gym.error.DependencyNotInstalled, match=r'pip install "unicycle\[plot\]"'):
+        env.render()

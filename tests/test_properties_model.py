@@ -84,6 +84,8 @@ def test_vector_arguments(tally, name):
         before = [np.array(a, copy=True) if isinstance(a, np.ndarray) else None for a in args]
         with warnings.catch_warnings():
             warnings.simplefilter("error", np.exceptions.ComplexWarning)
+            # arbitrary states are far off the loops: project() says so, by design
+            warnings.simplefilter("ignore", unicycle.model.ProjectionWarning)
             out = check_outcome(tally, name, lambda: fn(*args, *extra), arg_names, args,
                                 may_fail)
         for a, b in zip(args, before):  # inputs are never written

@@ -1,6 +1,7 @@
 """simulate(): the paper's experiments, the C and Python paths, outputs."""
 
 import csv
+import warnings
 
 import numpy as np
 import pytest
@@ -107,3 +108,44 @@ def test_plot_writes_six_panels(tmp_path):
     assert len(axes) == 6
     assert [a.get_title()[:3] for a in axes] == ["(a)", "(b)", "(c)", "(d)", "(e)", "(f)"]
     assert all(a.get_ylabel() for a in axes) and all(a.get_legend() for a in axes)
+
+
+# ---- errors that name what was wrong (issue 14) ----
+
+def test_simulate_refuses_what_is_not_a_controller_naming_controller():
+    with pytest.raises(TypeError, match=r"got the class Pattern2.*simulate\(Pattern2\(\)"):
+        unicycle.simulate(unicycle.Pattern2, t_final=0.01)
+    with pytest.raises(TypeError, match=r"^controller: expected .* got 'pattern2'"):
+        unicycle.simulate("pattern2", t_final=0.01)
+    with pytest.raises(TypeError, match=r"lqr_controller\(\)\[0\]"):
+        unicycle.simulate(unicycle.linearize.lqr_controller(), t_final=0.01)
+
+
+def test_simulate_refuses_a_q0_with_open_loops_above_the_tolerance():
+    m = unicycle.Model()
+    with pytest.raises(ValueError, match=r"q0: its leg loops are open by 0\.55 m"):
+        unicycle.simulate(unicycle.Pattern2(), q0=np.zeros(11), t_final=0.01)
+    # a closed q0 a little off (below LOOP_TOLERANCE) is projected without a word
+    q = m.assemble(beta=0.01)
+    q[unicycle.IDX["th1"]] += 1e-4
+    assert 0 < np.abs(m.loop_residual(q)).max() < unicycle.model.LOOP_TOLERANCE
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        tr = unicycle.simulate(unicycle.Pattern2(), q0=q, t_final=0.01)
+    assert tr.residual[0, 0] < 1e-9
+
+
+def test_project_warns_above_the_tolerance_and_step_explains_a_failed_closure():
+    m = unicycle.Model()
+    with pytest.warns(unicycle.model.ProjectionWarning, match=r"open by 0\.55 m"):
+        q, _ = m.project(np.zeros(11), np.zeros(11))
+    assert np.abs(m.loop_residual(q)).max() < 1e-9
+    q = m.assemble(beta=0.01)
+    qd = m.consistent_velocity(q, psid=1.0)
+    with pytest.raises(FloatingPointError, match=r"loop closure.*dt = 10 s.*smaller dt"):
+        m.step(q, qd, np.zeros(11), 10.0)
+
+
+def test_params_scaled_lists_the_fields():
+    with pytest.raises(TypeError, match=r"unknown field 'foo'; the fields are m_w, .* g$"):
+        unicycle.Params().scaled(foo=2)

@@ -14,6 +14,19 @@ FREE = ("psi", "alpha", "gamma", "beta", "eta")
 NQ = _core.NQ
 NC = _core.NC
 IDX = {name: i for i, name in enumerate(COORDS)}
+#: loop residual (m, max |c1..c4|) above which a given state is not silently projected:
+#: `simulate` refuses such a q0 and `Model.project` warns (`ProjectionWarning`). The zero
+#: state q = 0 is open by 0.55 m; projecting it moves the thighs and shanks by up to 1.3 rad.
+LOOP_TOLERANCE = 1e-3
+
+
+class ProjectionWarning(UserWarning):
+    """A state far off its leg-loop constraints was projected (more than `LOOP_TOLERANCE`)."""
+
+
+def loop_gap(model, q) -> float:
+    """max |c1..c4| (m) of q: how far its leg loops are open."""
+    return float(np.max(np.abs(model.loop_residual(q))))
 
 
 class Model(_core.Model):
@@ -49,6 +62,39 @@ class Model(_core.Model):
 
     def __reduce__(self):
         return (Model, (self._params,))
+
+    def step(self, *args, **kwargs):
+        """step(q, qd, Q, dt, substeps=1) -> (q, qd): one Runge-Kutta-Gill step of `dt` (s)
+        under generalized forces `Q` (11), each substep followed by constraint projection.
+        Expects a consistent state (`assemble`, `consistent_velocity`, `project`); it is not
+        checked (hot path). The C binding checks the arguments."""
+        try:
+            return super().step(*args, **kwargs)
+        except FloatingPointError as e:
+            if "loop closure" not in str(e):
+                raise
+            names = ("q", "qd", "Q", "dt", "substeps")
+            a = dict(zip(names, args)) | kwargs
+            q, dt, substeps = a["q"], a["dt"], a.get("substeps", 1)
+            gap = loop_gap(self, q)
+            why = (f"the input's leg loops are open by {gap:.3g} m (build it with assemble())"
+                   if gap > LOOP_TOLERANCE else
+                   f"dt = {dt:g} s with {substeps} substep(s) moved the state too far from the "
+                   f"constraints for the projection to bring it back: use a smaller dt (the "
+                   f"defaults are 1e-3 s for simulate, 0.01 s for the envs) or more substeps")
+            raise FloatingPointError(f"{e}: {why}") from None
+
+    def project(self, q, qd):
+        """(q, qd) moved onto c(q) = 0 and A(q) qd = 0; warns (`ProjectionWarning`) when
+        q's loops are open by more than `LOOP_TOLERANCE` m, as such a move is large."""
+        gap = loop_gap(self, q)
+        if gap > LOOP_TOLERANCE:
+            import warnings
+
+            warnings.warn(f"project: q's leg loops are open by {gap:.3g} m (> LOOP_TOLERANCE = "
+                          f"{LOOP_TOLERANCE:g} m): the projection moves the legs far; build "
+                          f"states with Model.assemble()", ProjectionWarning, stacklevel=2)
+        return super().project(q, qd)
 
     def residuals(self, q, qd):
         """(loop residuals c1..c4 in m, velocity residuals A(q) qd: 4 loop rows in m/s,

@@ -31,6 +31,16 @@ class Params:
 
     Defaults are Table 1 of Sheng & Yamafuji (1995), except I_2: a shank lies along
     its own z axis, so it has no inertia about z (DESIGN.md).
+
+    Masses: m_w wheel, m_b body, m_1 one thigh (links 1, 3), m_2 one shank (links 2, 4),
+    m_t turntable. Lengths (frames and figures: DESIGN.md, docs/dynamics.md):
+    e1 wheel axle to hip, along the body; e2 half a thigh (hip to the thigh's centre of mass;
+    the thigh is 2 e2 long); e3 crank radius (axle to pedal); e4 half a shank (pedal to the
+    shank's centre of mass; the shank is 2 e4 long); e5 axle to the body's centre of mass;
+    e6 axle to the turntable's centre; r_w wheel radius; r_t turntable radius.
+    Inertias I_w, I_b, I_1 (thighs), I_2 (shanks), I_t about each body's centre of mass.
+    Friction f_psi wheel spin, f_alpha yaw, f_beta pitch, f_th1..f_th4 the four leg joints,
+    f_eta turntable.
     """
 
     m_w: float = 1.0
@@ -124,7 +134,11 @@ class Params:
     def scaled(self, **factors) -> Params:
         """A copy with fields multiplied, e.g. ``p.scaled(m_b=2)`` (triples scale all three)."""
         changes = {}
+        fields = [f.name for f in dataclasses.fields(self)]
         for name, f in factors.items():
+            if name not in fields:
+                raise TypeError(f"Params.scaled: unknown field {name!r}; the fields are "
+                                f"{', '.join(fields)}")
             v = getattr(self, name)
             changes[name] = tuple(x * f for x in v) if isinstance(v, tuple) else v * f
         return self.replace(**changes)

@@ -16,7 +16,7 @@ import numpy as np
 
 from . import _core
 from .control import Callback, _CController
-from .model import ACTUATORS, IDX, NQ, Model, actuation_code
+from .model import ACTUATORS, IDX, LOOP_TOLERANCE, NQ, Model, actuation_code, loop_gap
 from .params import Params
 from .trajectory import Trajectory
 
@@ -80,6 +80,7 @@ def simulate(controller, t_final: float = 10.0, dt: float = 1e-3, q0=None, qd0=N
         qd0 = qd_paper if qd0 is None else qd0
     elif qd0 is None:
         qd0 = np.zeros(NQ)
+    _check_closed(model, q0)
     q0, qd0 = model.project(q0, qd0)
     if isinstance(controller, _CController):
         parts, status = _run_c(model, controller, q0, qd0, dt, steps, substeps, tilt_limit,
@@ -92,6 +93,15 @@ def simulate(controller, t_final: float = 10.0, dt: float = 1e-3, q0=None, qd0=N
                       energy=energy, actuation=controller.actuation, status=status,
                       t_final=steps * dt, tilt_limit=tilt_limit,
                       label=label or getattr(controller, "kind", "callable"), params=params)
+
+
+def _check_closed(model, q0):
+    gap = loop_gap(model, q0)
+    if gap > LOOP_TOLERANCE:
+        raise ValueError(f"q0: its leg loops are open by {gap:.3g} m (max |c1..c4|), more than "
+                         f"unicycle.model.LOOP_TOLERANCE = {LOOP_TOLERANCE:g} m; projecting it "
+                         f"would move the legs far. Build it with Model().assemble(psi=..., "
+                         f"beta=..., alpha=..., gamma=...)")
 
 
 def _check_controller(controller):

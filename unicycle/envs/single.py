@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import inspect
 from typing import ClassVar
 
 import gymnasium as gym
@@ -9,6 +10,17 @@ import numpy as np
 
 from .core import Env0Renderer, Sim
 from .spaces import action_space, observation_space
+
+
+def check_options(env, options, extra="task, render_mode, max_episode_steps"):
+    """A TypeError naming the env and listing its options for an unknown keyword (before
+    `Sim`, an internal class, would name itself)."""
+    known = [k for k in inspect.signature(Sim).parameters if k not in ("n", "task", "max_steps")]
+    unknown = sorted(set(options) - set(known))
+    if unknown:
+        raise TypeError(f"{env}: unknown option{'s' if len(unknown) > 1 else ''} "
+                        f"{', '.join(map(repr, unknown))}; the options are {extra}, "
+                        f"{', '.join(known)} (docs/rl.md)")
 
 
 class UnicycleEnv(gym.Env):
@@ -23,12 +35,29 @@ class UnicycleEnv(gym.Env):
     Terminated on a fall (`Sim.fallen`); truncation after `max_episode_steps` if given (the
     registered ids leave it to gymnasium's `TimeLimit`). `info`: `status` (the batch's code,
     0 healthy, 4 fell past the tilt limit), `time` (s).
-    Options: see `Sim` and docs/rl.md.
+    Options (keyword arguments of `gym.make(id, ...)`; docs/rl.md "Construction options"):
+        actuation: "pattern1" | "pattern2" (default) | "all": the motors the action drives
+        dt: physics step (s), default 0.01; frame_skip: physics steps per control step (1)
+        torque_limit: N m, a number, one per actuator, or {actuator: limit}
+            (default `unicycle.envs.TORQUE_LIMITS`)
+        normalized_actions: actions in [-1, 1] times the limits (default False: N m)
+        max_episode_steps: truncation (the registered ids: 1000 through gymnasium's TimeLimit)
+        init_noise (0.05 rad), init_rate_noise (0.1 rad/s), random_crank (True): the initial
+            state's uniform noise on beta, gamma, alpha / on the five free rates / crank angle
+        randomize: None, a float f (masses, inertias, e5, e6, r_w, frictions scaled by
+            U(1-f, 1+f)) or {Params field: f}
+        obs_noise: std of Gaussian noise on the observation (0)
+        fall_roll, fall_pitch: |gamma|, |beta| (rad) that end an episode (0.5, 0.5)
+        params: a `unicycle.Params` (default Table 1); threads: batch threads
+        task_kwargs: the task's own options (`unicycle.envs.tasks`)
+        render_mode: None, "rgb_array" or "human"
+    (`gym.make` wraps the env: `help(env.unwrapped)` shows this text.)
     """
 
     metadata: ClassVar[dict] = {"render_modes": ["human", "rgb_array"], "render_fps": 100}
 
     def __init__(self, task="balance", render_mode=None, max_episode_steps=None, **options):
+        check_options(type(self).__name__, options)
         self._kwargs = dict(task=task, render_mode=render_mode,
                             max_episode_steps=max_episode_steps, **options)
         self.sim = Sim(1, task=task, max_steps=max_episode_steps, **options)

@@ -21,6 +21,7 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from .core import Env0Renderer, Sim
+from .single import check_options
 from .spaces import action_space, observation_space
 
 
@@ -50,6 +51,8 @@ class UnicycleVectorEnv(VectorEnv):
     def __init__(self, num_envs=1, task="balance", max_episode_steps=1000,
                  autoreset_mode=AutoresetMode.NEXT_STEP, render_mode=None, render_envs=None,
                  **options):
+        check_options(type(self).__name__, options, "num_envs, task, max_episode_steps, "
+                      "autoreset_mode, render_mode, render_envs")
         self._kwargs = dict(num_envs=num_envs, task=task, max_episode_steps=max_episode_steps,
                             autoreset_mode=autoreset_mode, render_mode=render_mode,
                             render_envs=render_envs, **options)
