@@ -78,7 +78,12 @@ class _Paper(_CController):
 class Pattern1(_Paper):
     """Eq. (20): hip torques alternating between link 1 and link 3 with the crank angle,
     ``u = A sin(2 pi w t) + kp1 beta + ki1 beta'``, and eq. (21) on the turntable,
-    ``tau_eta = psi' (kp2 gamma + ki2 gamma')``. Torques (tau_th1, tau_th3, tau_eta)."""
+    ``tau_eta = psi' (kp2 gamma + ki2 gamma')``. Torques (tau_th1, tau_th3, tau_eta), N m.
+
+    Units (angles in rad, rates in rad/s, t in s): A (N m) amplitude of the periodic hip
+    torque, w (Hz) its frequency (``sin(2 pi w t)``); kp1 (N m/rad), ki1 (N m s/rad) pitch
+    feedback on beta, beta'; kp2 (N m s/rad^2: times psi' in rad/s and gamma in rad),
+    ki2 (N m s^2/rad^2) roll feedback through the turntable. Defaults: the paper's gains."""
 
     kp1: float = 3000.0
     ki1: float = 60.0
@@ -90,7 +95,12 @@ class Pattern1(_Paper):
 class Pattern2(_Paper):
     """Eqs. (22)-(23): wheel ``tau_psi = A sin(2 pi w t)``, ankles
     ``tau_th2 = tau_th4 = -kp1 beta - ki1 beta'``, and eq. (21) on the turntable.
-    Torques (tau_psi, tau_th2, tau_th4, tau_eta)."""
+    Torques (tau_psi, tau_th2, tau_th4, tau_eta), N m.
+
+    Units (angles in rad, rates in rad/s, t in s): A (N m) amplitude of the periodic wheel
+    torque, w (Hz) its frequency; kp1 (N m/rad), ki1 (N m s/rad) the ankles' pitch feedback;
+    kp2 (N m s/rad^2), ki2 (N m s^2/rad^2) the turntable's roll feedback, as in `Pattern1`.
+    Defaults: the paper's gains (Fig. 8)."""
 
     kp1: float = 1500.0
     ki1: float = 30.0

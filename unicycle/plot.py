@@ -2,10 +2,12 @@
 
 Saving to a file draws on a bare `matplotlib.figure.Figure` (Agg canvas): it needs no
 display and leaves the user's pyplot backend alone. Without a path the figure comes
-from pyplot, for interactive use.
+from pyplot, for interactive use; in Jupyter it shows once, as the cell's value.
 """
 
 from __future__ import annotations
+
+import numpy as np
 
 _LEGS = {"pattern1": ("tau_th1", "tau_th3"), "pattern2": ("tau_th2", "tau_th4"),
          "all": ("tau_th1", "tau_th2", "tau_th3", "tau_th4")}
@@ -14,14 +16,38 @@ _TEX = {"tau_th1": r"$\tau_{\theta 1}$ (link 1)", "tau_th2": r"$\tau_{\theta 2}$
         "tau_psi": r"$\tau_\psi$ (wheel)", "tau_eta": r"$\tau_\eta$ (turntable)"}
 
 
-def _figure(path):
+#: the time span (s) of the zoomed insets on the roll, yaw and turntable panels
+ZOOM_S = 0.6
+
+
+def _zoom_inset(ax, t, y, span, color, step=False):
+    ins = ax.inset_axes((0.42, 0.42, 0.55, 0.5))
+    k = np.searchsorted(t, span, side="right")
+    if step:
+        ins.step(t[:k], y[:k], where="post", lw=0.9, color=color)
+    else:
+        ins.plot(t[:k], y[:k], lw=1.0, color=color)
+    ins.set_xlim(0, span)
+    ins.tick_params(labelsize=7)
+    ins.grid(True, lw=0.3)
+    ins.set_title(f"first {span:g} s", fontsize=7, pad=2)
+    return ins
+
+
+def _inline():
+    import matplotlib
+
+    return "inline" in matplotlib.get_backend().lower()
+
+
+def _figure(path, size=(11, 10)):
     if path is None:
         import matplotlib.pyplot as plt
 
-        return plt.figure(figsize=(11, 10))
+        return plt.figure(figsize=size)
     from matplotlib.figure import Figure
 
-    return Figure(figsize=(11, 10))
+    return Figure(figsize=size)
 
 
 def plot_trajectory(traj, path=None, title: str | None = None, dpi: int = 110):
@@ -44,8 +70,17 @@ def plot_trajectory(traj, path=None, title: str | None = None, dpi: int = 110):
         ax.set_ylabel(ylabel)
     axes.flat[1].axhspan(-1e-3, 1e-3, color="0.85", zorder=0, label=r"$|\gamma| < 10^{-3}$")
     ax = axes.flat[4]
+    drawn = []  # (torque, its line): a leg torque equal to one drawn already joins its label
     for name in _LEGS[traj.actuation]:
-        ax.step(tu, traj.torque(name), where="post", lw=0.9, label=_TEX[name])
+        tau = traj.torque(name)
+        same = next((line for y, line in drawn if np.array_equal(y, tau)), None)
+        if same is not None:  # PATTERN 2: tau_th2 = tau_th4, one curve, both names
+            same.set_label(same.get_label().split(" (")[0] + " = " + _TEX[name].split(" (")[0]
+                           + " (links " + same.get_label().split("link ")[1].rstrip(")")
+                           + ", " + name[-1] + ")")
+            continue
+        (line,) = ax.step(tu, tau, where="post", lw=0.9, label=_TEX[name])
+        drawn.append((tau, line))
     if traj.actuation in ("pattern2", "all"):
         ax.step(tu, traj.torque("tau_psi"), where="post", lw=0.9, ls="--", color="k",
                 label=_TEX["tau_psi"])
@@ -57,9 +92,18 @@ def plot_trajectory(traj, path=None, title: str | None = None, dpi: int = 110):
             label=_TEX["tau_eta"])
     ax.set_title("(f) turntable torque")
     ax.set_ylabel("torque (N m)")
-    for ax in axes.flat:
+    # what happens in the first fraction of a second (roll settling, the yaw swing, the
+    # turntable's pulse) is a spike on a 10 s axis: a zoomed inset shows it
+    zoom = min(ZOOM_S, t[-1])
+    for k, (y, tt) in ((1, (traj.coord("gamma"), t)), (2, (traj.coord("alpha"), t)),
+                       (5, (traj.torque("tau_eta"), tu))):
+        if t[-1] > 4 * zoom:
+            _zoom_inset(axes.flat[k], tt, y, zoom, color="tab:red" if k == 5 else "tab:blue",
+                        step=k == 5)
+    for k, ax in enumerate(axes.flat):
         ax.grid(True, lw=0.3)
-        ax.legend(loc="best", fontsize=8)
+        ax.legend(loc="lower right" if k in (1, 2, 5) and t[-1] > 4 * zoom else "best",
+                  fontsize=8)
         if traj.status == "fell":
             ax.axvline(t[-1], color="r", ls=":", lw=1)
     for ax in axes[-1]:
@@ -67,7 +111,47 @@ def plot_trajectory(traj, path=None, title: str | None = None, dpi: int = 110):
     state = "upright" if traj.upright else f"{traj.status} at t = {t[-1]:.3f} s"
     fig.suptitle(title or f"{traj.label}: {state}", fontsize=12)
     fig.tight_layout()
+    return _finish(fig, path, dpi)
+
+
+def _finish(fig, path, dpi):
+    """Saves to `path`; in Jupyter (inline backend) hands the figure over to the caller: it
+    is closed in pyplot so that it shows once, as the cell's value, and not a second time
+    when the cell ends (`display(traj.plot())` shows it from the middle of a cell)."""
     if path is not None:
         fig.savefig(path, dpi=dpi)
+    elif _inline():
+        import matplotlib.pyplot as plt
+
+        plt.close(fig)
     return fig
 
+
+
+def plot_phase(trajs, path=None, dpi: int = 110, tail: float = 1.0, titles=None):
+    """Pitch phase portraits, beta against beta' (one panel per trajectory): from the start
+    (marked) the periodic forcing drives the pitch onto a bounded cycle, drawn bold over the
+    last `tail` seconds (one period of the paper's 1 Hz forcing). It is the paper's "limit
+    cycle" of the pitch; not a single closed orbit, since the crank phase (PATTERN 1's hip
+    switching, PATTERN 2's speeding wheel) is not locked to the forcing. Saves to `path` if
+    given; returns the figure."""
+    trajs = list(trajs) if isinstance(trajs, (list, tuple)) else [trajs]
+    fig = _figure(path, size=(5.2 * len(trajs), 4.6))
+    axes = np.atleast_1d(fig.subplots(1, len(trajs)))
+    titles = titles or [traj.label for traj in trajs]
+    for ax, traj, title in zip(axes, trajs, titles):
+        beta, betad, t = traj.coord("beta"), traj.rate("beta"), traj.t
+        last = t >= t[-1] - tail
+        ax.plot(beta, betad, lw=0.5, color="0.6", label=f"0 to {t[-1]:g} s")
+        ax.plot(beta[last], betad[last], lw=1.6, color="tab:blue",
+                label=f"last {tail:g} s (one forcing period)")
+        ax.plot(beta[0], betad[0], "o", color="tab:red", ms=5, label="start")
+        ax.set_xlabel(r"body pitch $\beta$ (rad)")
+        ax.set_ylabel(r"pitch rate $\dot\beta$ (rad/s)")
+        ax.set_title(title, fontsize=10)
+        ax.grid(True, lw=0.3)
+        ax.legend(loc="best", fontsize=8)
+    fig.suptitle(r"Pitch phase portraits ($\beta$, $\dot\beta$): the bounded cycle the "
+                 "periodic forcing holds", fontsize=12)
+    fig.tight_layout()
+    return _finish(fig, path, dpi)

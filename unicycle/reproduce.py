@@ -16,6 +16,8 @@ from .simulate import PAPER_TILT, simulate
 SUMMARY_KEYS = ("pattern", "upright", "beta_min", "beta_max", "roll_settle_s", "alpha_final",
                 "psid_final", "tau_leg_peak", "tau_eta_peak")
 FIGURES = {"pattern1": "fig7_pattern1.png", "pattern2": "fig8_pattern2.png"}
+#: both runs' pitch phase portraits (beta, beta'), beyond the paper's figures
+PHASE_FIGURE = "phase_pitch.png"
 TITLES = {"pattern1": "Fig. 7 reproduced: PATTERN 1 (hips + turntable), paper's gains",
           "pattern2": "Fig. 8 reproduced: PATTERN 2 (wheel + ankles + turntable), paper's gains"}
 #: initial tilts (alpha = beta = gamma, rad, at rest) tried by `max_recovered_tilt`
@@ -54,7 +56,8 @@ def run_paper(t_final: float = 10.0, progress=None):
 
 
 def reproduce(out: str = "out", t_final: float = 10.0, progress=None, echo=print):
-    """Runs Figs. 7 and 8, writes the PNGs, summary.json; returns the summary rows."""
+    """Runs Figs. 7 and 8, writes their PNGs, the pitch phase portraits (`PHASE_FIGURE`) and
+    summary.json; returns the summary rows."""
     os.makedirs(out, exist_ok=True)
     runs = run_paper(t_final, progress)
     rows = []
@@ -70,6 +73,12 @@ def reproduce(out: str = "out", t_final: float = 10.0, progress=None, echo=print
             "status": s["status"], "t_end": s["t_end"], "residual_max": s["residual_max"],
             "figure": FIGURES[name]})
         echo(f"wrote {path}")
+    from .plot import plot_phase
+
+    path = os.path.join(out, PHASE_FIGURE)
+    plot_phase(list(runs.values()), path,
+               titles=[TITLES[name].split(": ")[1].split(",")[0] for name in runs])
+    echo(f"wrote {path}")
     with open(os.path.join(out, "summary.json"), "w") as f:
         json.dump(rows, f, indent=2)
     echo(f"wrote {os.path.join(out, 'summary.json')}")

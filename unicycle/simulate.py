@@ -10,6 +10,7 @@ nothing is integrated towards the coordinate singularity at |gamma| = pi/2.
 
 from __future__ import annotations
 
+import importlib.util
 import math
 
 import numpy as np
@@ -33,11 +34,23 @@ def paper_initial_state(model: Model, tilt: float = PAPER_TILT):
     return model.assemble(alpha=tilt, beta=tilt, gamma=tilt), np.zeros(NQ)
 
 
+def _has_module(name):
+    try:
+        return importlib.util.find_spec(name) is not None
+    except ValueError:  # sys.modules[name] is None: blocked
+        return False
+
+
 def _progress_bar(total, progress, steps):
     if progress is False or (progress is None and steps < PROGRESS_STEPS):
         return None
     try:
-        from tqdm.auto import tqdm
+        # tqdm.auto picks the notebook bar in Jupyter, which needs ipywidgets and otherwise
+        # warns "IProgress not found": without ipywidgets take the text bar, silently
+        if _has_module("ipywidgets"):
+            from tqdm.auto import tqdm
+        else:
+            from tqdm.std import tqdm
     except ImportError:
         if progress:
             raise ImportError("progress=True needs tqdm (pip install tqdm)") from None

@@ -136,6 +136,12 @@ class Trajectory:
 
         return plot_trajectory(self, path=path, title=title)
 
+    def plot_phase(self, path=None):
+        """The pitch phase portrait, beta against beta' (`unicycle.plot.plot_phase`)."""
+        from .plot import plot_phase
+
+        return plot_phase(self, path=path)
+
     def to_npz(self, path) -> None:
         np.savez_compressed(path, t=self.t, q=self.q, qd=self.qd, u=self.u,
                             residual=self.residual, energy=self.energy,
