@@ -251,3 +251,18 @@ def test_rendering_without_matplotlib_raises_dependency_not_installed(monkeypatc
     env.reset(seed=0)
     with pytest.raises(gym.error.DependencyNotInstalled, match=r'pip install "unicycle\[plot\]"'):
         env.render()
+
+
+def test_reset_from_a_given_state():
+    from unicycle.simulate import paper_initial_state
+
+    m = unicycle.Model()
+    q, qd = paper_initial_state(m)
+    env = gym.make("unicycle/Balance-v0")
+    obs, _ = env.reset(seed=0, options={"state": np.concatenate([q, qd])})
+    assert obs[0] == np.float32(0.01) and obs[1] == np.float32(0.01)  # gamma, beta
+    np.testing.assert_allclose(env.unwrapped.sim.batch.state[0, :11], q, atol=1e-12)
+    with pytest.raises(ValueError, match=r"open by 0\.55 m"):
+        env.reset(options={"state": np.zeros(22)})
+    with pytest.raises(ValueError, match="22 finite values"):
+        env.reset(options={"state": np.zeros(5)})

@@ -18,6 +18,12 @@ def test_pattern2_notebook_executes(tmp_path, monkeypatch):
     assert not [o for o in outputs if o.output_type == "error"]
     text = "".join(o.get("text", "") for o in outputs if o.output_type == "stream")
     assert "terminated=False" in text  # the paper's PATTERN 2 stays upright
+    # from the paper's state, it is the paper's experiment: the same run as simulate()
+    import re
+
+    diffs = [float(x) for x in re.findall(r"_simulate\| = ([0-9.e+-]+) rad", text)]
+    assert len(diffs) == 2 and max(diffs) < 1e-6, text
+    assert "peak |torque| [10.   15.   15.   12.19] N m" in text, text
     kinds = {k for o in outputs for k in o.get("data", {})}
     assert {"image/png", "text/html"} <= kinds  # the plot and the inline animation
 

@@ -75,12 +75,33 @@ class UnicycleEnv(gym.Env):
         return {"status": int(self.sim.batch.status[0]), "time": float(self.sim.batch.time[0])}
 
     def reset(self, *, seed=None, options=None):
+        """gymnasium's reset; `options={"state": x}` starts from the 22-state x = (q, qd)
+        instead of a random one (e.g. the paper's, `unicycle.simulate.paper_initial_state`):
+        its loops must be closed within `unicycle.model.LOOP_TOLERANCE`; it is projected."""
         super().reset(seed=seed)
         self.sim.seed([self.np_random], self.np_random)
         self.sim.reset_all()
+        if options and options.get("state") is not None:
+            self._set_state(options["state"])
         if self.render_mode == "human":
             self.render()
         return self.sim.observe()[0], self._info()
+
+    def _set_state(self, x):
+        from ..model import LOOP_TOLERANCE, NQ, loop_gap
+
+        x = np.asarray(x, dtype=np.float64)
+        if x.shape != (2 * NQ,) or not np.all(np.isfinite(x)):
+            raise ValueError(f"options['state']: expected 22 finite values (q, qd), got shape "
+                             f"{x.shape}")
+        model = self.sim.model(0)
+        gap = loop_gap(model, x[:NQ])
+        if gap > LOOP_TOLERANCE:
+            raise ValueError(f"options['state']: its leg loops are open by {gap:.3g} m (> "
+                             f"LOOP_TOLERANCE = {LOOP_TOLERANCE:g} m): build q with "
+                             f"Model.assemble()")
+        q, qd = model.project(x[:NQ], x[NQ:])
+        self.sim.batch.reset(index=[0], state=np.concatenate([q, qd]))
 
     def step(self, action):
         out = self.sim.step1(action)
