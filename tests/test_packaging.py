@@ -45,3 +45,8 @@ def test_sdist_and_wheel_build_and_install(tmp_path):
     res = run(py, "-m", "pytest", "-q", "-p", "no:cacheprovider",
               *[src / "tests" / t for t in TESTS], cwd=tmp_path)
     assert " passed" in res.stdout and "failed" not in res.stdout
+    # the main job after a plain install (no extras): one line naming the extra, status 2
+    res = subprocess.run([str(py), "-m", "unicycle", "reproduce", "--out", str(tmp_path / "D")],
+                         capture_output=True, text=True, cwd=tmp_path)
+    assert res.returncode == 2 and "Traceback" not in res.stderr, res.stderr
+    assert res.stderr.strip().count("\n") == 0 and 'pip install "unicycle[plot]"' in res.stderr

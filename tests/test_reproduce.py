@@ -52,3 +52,20 @@ def test_figure_panels_zoom_and_merge_equal_torques():
     ph = tr.plot_phase()
     (ax,) = ph.axes
     assert len(ax.get_lines()) == 3  # the whole run, the last second, the start
+
+
+def test_compare_reports_progress_and_help_shows_defaults(capsys):
+    import pytest
+
+    from unicycle.reproduce import compare
+
+    lines = []
+    rows = compare(None, t_final=0.05, echo=lines.append)
+    assert len(rows) == 3
+    # one line per controller before its runs, so a long compare is not silent
+    assert lines[0].startswith("[1/3] pattern1")
+    assert sum(ln.startswith(("[1/3]", "[2/3]", "[3/3]")) for ln in lines) == 3
+    for cmd in ("reproduce", "compare", "fall"):
+        with pytest.raises(SystemExit):
+            main([cmd, "--help"])
+        assert "(default: 10.0)" in capsys.readouterr().out
