@@ -8,7 +8,11 @@ import pytest
 
 import unicycle
 
-sb3 = pytest.importorskip("stable_baselines3")
+# without torch's CPU build (see the Makefile's TORCH_CPU) `make test` installs neither torch
+# nor SB3, and these tests are skipped by this name
+pytest.importorskip("torch", reason="SB3 tests: torch (CPU build) is not installed")
+sb3 = pytest.importorskip("stable_baselines3", reason="SB3 tests: stable-baselines3 is not "
+                          "installed (pip install '.[rl]')")
 from stable_baselines3.common.env_checker import check_env as sb3_check_env  # noqa: E402
 from stable_baselines3.common.vec_env import (  # noqa: E402
     SubprocVecEnv,
