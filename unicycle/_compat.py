@@ -48,4 +48,7 @@ def gymnasium_supported(version: str | None) -> bool:
 
 
 def matplotlib_missing() -> bool:
-    return importlib.util.find_spec("matplotlib") is None
+    try:
+        return importlib.util.find_spec("matplotlib") is None
+    except ValueError:  # sys.modules["matplotlib"] is None: blocked
+        return True

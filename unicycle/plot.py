@@ -41,6 +41,10 @@ def _inline():
 
 
 def _figure(path, size=(11, 10)):
+    from ._compat import PLOT_HINT, matplotlib_missing
+
+    if matplotlib_missing():
+        raise ModuleNotFoundError(f"plotting needs matplotlib: {PLOT_HINT}", name="matplotlib")
     if path is None:
         import matplotlib.pyplot as plt
 
@@ -70,17 +74,19 @@ def plot_trajectory(traj, path=None, title: str | None = None, dpi: int = 110):
         ax.set_ylabel(ylabel)
     axes.flat[1].axhspan(-1e-3, 1e-3, color="0.85", zorder=0, label=r"$|\gamma| < 10^{-3}$")
     ax = axes.flat[4]
-    drawn = []  # (torque, its line): a leg torque equal to one drawn already joins its label
+    curves = []  # [torque, names]: a leg torque equal to one drawn already joins its names
     for name in _LEGS[traj.actuation]:
         tau = traj.torque(name)
-        same = next((line for y, line in drawn if np.array_equal(y, tau)), None)
-        if same is not None:  # PATTERN 2: tau_th2 = tau_th4, one curve, both names
-            same.set_label(same.get_label().split(" (")[0] + " = " + _TEX[name].split(" (")[0]
-                           + " (links " + same.get_label().split("link ")[1].rstrip(")")
-                           + ", " + name[-1] + ")")
-            continue
-        (line,) = ax.step(tu, tau, where="post", lw=0.9, label=_TEX[name])
-        drawn.append((tau, line))
+        same = next((c for c in curves if np.array_equal(c[0], tau)), None)
+        if same is None:
+            curves.append([tau, [name]])
+        else:  # PATTERN 2: tau_th2 = tau_th4 (eq. (23)), one curve with both names
+            same[1].append(name)
+    for tau, names in curves:
+        label = _TEX[names[0]] if len(names) == 1 else (
+            " = ".join(_TEX[n].split(" (")[0] for n in names)
+            + f" (links {', '.join(n[-1] for n in names)})")
+        ax.step(tu, tau, where="post", lw=0.9, label=label)
     if traj.actuation in ("pattern2", "all"):
         ax.step(tu, traj.torque("tau_psi"), where="post", lw=0.9, ls="--", color="k",
                 label=_TEX["tau_psi"])
