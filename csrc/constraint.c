@@ -164,3 +164,49 @@ ucStatus uc_project(const ucModel* m, double* x)
   }
   return complete_velocity(m, q, sc, x + UC_NQ);
 }
+
+ucStatus uci_manifold_tangent(const ucModel* m, const double* x, double* X, int nd)
+{
+  const double *q = x, *qd = x + UC_NQ;
+  double sc[UC_NTRIG], J[UC_NLOOP * UC_NQ] = {0}, Dv[UC_NLOOP * UC_NQ] = {0};
+  uci_trig(q, sc);
+  ucg_loop_jacobian(&m->p, sc, J);
+  ucg_loop_jacobian_dq(&m->p, sc, qd, Dv);
+  double *Xq = X, *Xv = X + UC_NQ * nd;
+  for (int k = 0; k < 2; k++) {
+    int a = k ? UC_TH3 : UC_TH1, b = k ? UC_TH4 : UC_TH2;
+    const double *r0 = J + 2 * k * UC_NQ, *r1 = r0 + UC_NQ;
+    double B[4];
+    uci_loop_block(J, k, B);
+    /* positions: c(q) = 0 with psi, beta moved, the implicit function
+     * theorem: B dth = -(dc/dpsi dpsi + dc/dbeta dbeta) */
+    for (int c = 0; c < nd; c++) {
+      double dp = Xq[UC_PSI * nd + c], db = Xq[UC_BETA * nd + c], s[2];
+      double y[2] = {-(r0[UC_PSI] * dp + r0[UC_BETA] * db), -(r1[UC_PSI] * dp + r1[UC_BETA] * db)};
+      if (uci_solve2(B, y, s)) return UC_ERR_PROJECTION;
+      Xq[a * nd + c] = s[0];
+      Xq[b * nd + c] = s[1];
+    }
+    /* rates: J(q) qd = 0 differentiated, J dqd + d(J qd)/dq dq = 0 */
+    for (int c = 0; c < nd; c++) {
+      double y[2], s[2];
+      for (int i = 0; i < 2; i++) {
+        const double *row = J + (2 * k + i) * UC_NQ, *dv = Dv + (2 * k + i) * UC_NQ;
+        double t = row[UC_PSI] * Xv[UC_PSI * nd + c] + row[UC_BETA] * Xv[UC_BETA * nd + c];
+        for (int j = 0; j < UC_NQ; j++) t += dv[j] * Xq[j * nd + c];
+        y[i] = -t;
+      }
+      uci_solve2(B, y, s);
+      Xv[a * nd + c] = s[0];
+      Xv[b * nd + c] = s[1];
+    }
+  }
+  /* rolling: x0' = r psi' cos(alpha), y0' = r psi' sin(alpha) */
+  double r = m->p.r_w, ca = cos(q[UC_ALPHA]), sa = sin(q[UC_ALPHA]), w = r * qd[UC_PSI];
+  for (int c = 0; c < nd; c++) {
+    double dpsid = Xv[UC_PSI * nd + c], dal = Xq[UC_ALPHA * nd + c];
+    Xv[UC_X0 * nd + c] = r * ca * dpsid - w * sa * dal;
+    Xv[UC_Y0 * nd + c] = r * sa * dpsid + w * ca * dal;
+  }
+  return ucu_all_finite(X, UC_NX * nd) ? UC_OK : UC_ERR_NONFINITE;
+}

@@ -33,10 +33,14 @@ static ucStatus dense_accel(const ucModel* m, void* ctx, const double* q, const 
   return uc_accelerations(m, q, qd, Q, qdd, NULL);
 }
 
+/* one RKG step of x; with X (22 x nd, else NULL) its tangent too, each
+ * stage's accelerations differentiated along the stage's tangent */
 static ucStatus rkg_step(const ucModel* m, double* x, const double* Q, double h,
-                         uci_accel_fn accel, void* ctx)
+                         uci_accel_fn accel, void* ctx, double* X, const double* dQ, int nd)
 {
   double k[4][UC_NX], y[UC_NX];
+  double K[4][UC_NX * UCI_MAX_DIR], Y[UC_NX * UCI_MAX_DIR];
+  int nt = UC_NX * nd;
   for (int s = 0; s < 4; s++) {
     memcpy(y, x, sizeof y);
     for (int j = 0; j < s; j++) {
@@ -45,11 +49,27 @@ static ucStatus rkg_step(const ucModel* m, double* x, const double* Q, double h,
         for (int i = 0; i < UC_NX; i++) y[i] += a * k[j][i];
     }
     memcpy(k[s], y + UC_NQ, sizeof(double) * UC_NQ);
-    ucStatus st = accel(m, ctx, y, y + UC_NQ, Q, k[s] + UC_NQ);
+    ucStatus st;
+    if (X) {
+      memcpy(Y, X, sizeof(double) * nt);
+      for (int j = 0; j < s; j++) {
+        double a = h * RKG_A[s][j];
+        if (a != 0)
+          for (int i = 0; i < nt; i++) Y[i] += a * K[j][i];
+      }
+      memcpy(K[s], Y + UC_NQ * nd, sizeof(double) * UC_NQ * nd);
+      st = uci_accel_tangent(m, y, Q, Y, dQ, nd, k[s] + UC_NQ, K[s] + UC_NQ * nd);
+    } else {
+      st = accel(m, ctx, y, y + UC_NQ, Q, k[s] + UC_NQ);
+    }
     if (st != UC_OK) return st;
   }
   for (int i = 0; i < UC_NX; i++)
     x[i] += h * (RKG_B[0] * k[0][i] + RKG_B[1] * k[1][i] + RKG_B[2] * k[2][i] + RKG_B[3] * k[3][i]);
+  if (X)
+    for (int i = 0; i < nt; i++)
+      X[i] += h * (RKG_B[0] * K[0][i] + RKG_B[1] * K[1][i] + RKG_B[2] * K[2][i] +
+                   RKG_B[3] * K[3][i]);
   return UC_OK;
 }
 
@@ -67,9 +87,30 @@ ucStatus uci_step(const ucModel* m, double* x, const double* Q, double dt, int s
   memcpy(work, x, sizeof work);
   double h = dt / substeps;
   for (int s = 0; s < substeps; s++) {
-    ucStatus st = rkg_step(m, work, Q, h, accel, ctx);
+    ucStatus st = rkg_step(m, work, Q, h, accel, ctx, NULL, NULL, 0);
     if (st == UC_OK) st = uc_project(m, work);
     if (st == UC_OK && !ucu_all_finite(work, UC_NX)) st = UC_ERR_NONFINITE;
+    if (st != UC_OK) return st;
+  }
+  memcpy(x, work, sizeof work);
+  return UC_OK;
+}
+
+ucStatus uci_step_tangent(const ucModel* m, double* x, const double* Q, double dt, int substeps,
+                          double* X, const double* dQ, int nd)
+{
+  if (!(dt > 0) || substeps < 1 || nd < 1 || nd > UCI_MAX_DIR) return UC_ERR_ARGUMENT;
+  if (!ucu_all_finite(x, UC_NX) || !ucu_all_finite(Q, UC_NQ)) return UC_ERR_NONFINITE;
+  double work[UC_NX];
+  memcpy(work, x, sizeof work);
+  double h = dt / substeps;
+  for (int s = 0; s < substeps; s++) {
+    ucStatus st = rkg_step(m, work, Q, h, NULL, NULL, X, dQ, nd);
+    if (st == UC_OK) st = uc_project(m, work);
+    if (st == UC_OK && !ucu_all_finite(work, UC_NX)) st = UC_ERR_NONFINITE;
+    /* the projection holds psi, beta and moves the knees: its derivative
+     * is the implicit function theorem's, the tangent put on the manifold */
+    if (st == UC_OK) st = uci_manifold_tangent(m, work, X, nd);
     if (st != UC_OK) return st;
   }
   memcpy(x, work, sizeof work);

@@ -25,10 +25,22 @@ enum { NU = UC_NU, NF = UC_NFREE };
 static const int FREE_ROW[NF] = {0, 1, 2, 3, 8};     /* psi alpha gamma beta eta */
 static const int DEP_ROW[2][2] = {{4, 5}, {6, 7}};  /* (th1, th2), (th3, th4) */
 
-ucStatus uc_accelerations(const ucModel* m, const double* q, const double* qd,
-                          const double* Q, double* qdd, double* lam)
+/* the elimination of one evaluation, kept for the multipliers and for the
+ * tangent solves of uci_accel_tangent */
+typedef struct Elim {
+  double sc[UC_NTRIG], M9[NU * NU], h9[NU], J[UC_NLOOP * UC_NQ], bl[UC_NLOOP];
+  double gp[NU], gb[NU], B[2][4], Q9[NU], R[NF * NF], u1[NU];
+} Elim;
+
+static ucStatus eliminate(const ucModel* m, const double* q, const double* qd, const double* Q,
+                          Elim* e, double* qdd)
 {
-  double sc[UC_NTRIG], M9[NU * NU], h9[NU], J[UC_NLOOP * UC_NQ] = {0}, bl[UC_NLOOP];
+  double* sc = e->sc;
+  double* M9 = e->M9;
+  double* h9 = e->h9;
+  double* J = e->J;
+  double* bl = e->bl;
+  memset(J, 0, sizeof e->J);
   uci_trig(q, sc);
   uci_mass_bias9(m, sc, qd, M9, h9);
   ucg_loop_jacobian(&m->p, sc, J);
@@ -37,7 +49,12 @@ ucStatus uc_accelerations(const ucModel* m, const double* q, const double* qd,
   /* the null-space basis: f = (psi, alpha, gamma, beta, eta); alpha, gamma
    * and eta are free rows only, psi and beta also move the four loop rows:
    * g_psi, g_beta = -B^-1 (dc/dpsi, dc/dbeta); a0 = -B^-1 (Adot qd)_loops */
-  double gp[NU] = {0}, gb[NU] = {0}, a0[NU] = {0}, B[2][4];
+  double* gp = e->gp;
+  double* gb = e->gb;
+  double a0[NU] = {0};
+  double (*B)[4] = e->B;
+  memset(gp, 0, sizeof e->gp);
+  memset(gb, 0, sizeof e->gb);
   for (int k = 0; k < 2; k++) {
     const double* r0 = J + 2 * k * UC_NQ;
     const double* r1 = r0 + UC_NQ;
@@ -54,7 +71,7 @@ ucStatus uc_accelerations(const ucModel* m, const double* q, const double* qd,
 
   /* the rolling map carries the contact point's forces to psi */
   double r = m->p.r_w, sa = sc[2], ca = sc[3];
-  double Q9[NU];
+  double* Q9 = e->Q9;
   for (int i = 0; i < NU; i++) Q9[i] = Q[i + 2];
   Q9[0] += r * (ca * Q[UC_X0] + sa * Q[UC_Y0]);
 
@@ -76,7 +93,8 @@ ucStatus uc_accelerations(const ucModel* m, const double* q, const double* qd,
     rhs[i] = Q9[i] - h9[i] - ma;
   }
   /* R = G^T M G and f = G^T rhs: unit columns pick rows, psi and beta dot */
-  double R[NF * NF], f[NF];
+  double* R = e->R;
+  double f[NF];
   const double* g[NF] = {gp, NULL, NULL, gb, NULL};
   for (int i = 0; i < NF; i++) {
     for (int j = 0; j <= i; j++) {
@@ -101,23 +119,24 @@ ucStatus uc_accelerations(const ucModel* m, const double* q, const double* qd,
   ucu_forward(R, NF, f);
   ucu_backward(R, NF, f);
 
-  double u1[NU];
+  double* u1 = e->u1;
   for (int i = 0; i < NU; i++) u1[i] = a0[i] + gp[i] * f[0] + gb[i] * f[3];
   u1[1] = f[1];
   u1[2] = f[2];
   u1[8] = f[4];
-  memcpy(qdd + 2, u1, sizeof u1);
+  memcpy(qdd + 2, u1, sizeof e->u1);
   double w = r * qd[UC_PSI] * qd[UC_ALPHA];
   qdd[UC_X0] = r * ca * u1[0] - w * sa;
   qdd[UC_Y0] = r * sa * u1[0] + w * ca;
-  if (!ucu_all_finite(qdd, UC_NQ)) return UC_ERR_NONFINITE;
-  if (!lam) return UC_OK;
+  return ucu_all_finite(qdd, UC_NQ) ? UC_OK : UC_ERR_NONFINITE;
+}
 
-  /* multipliers: A^T lam = M qdd + h - Q. Loop k's are the only ones in
-   * its thigh and shank rows (B_k^T lam_k), the rolling ones the only ones
-   * in the x0, y0 rows of the full form */
+/* the loop multipliers of an elimination whose accelerations are u1 */
+static void loop_multipliers(const Elim* e, double* lam)
+{
+  const double *M9 = e->M9, *h9 = e->h9, *Q9 = e->Q9, *u1 = e->u1;
   for (int k = 0; k < 2; k++) {
-    double y[2], Bt[4] = {B[k][0], B[k][2], B[k][1], B[k][3]};
+    double y[2], Bt[4] = {e->B[k][0], e->B[k][2], e->B[k][1], e->B[k][3]};
     for (int d = 0; d < 2; d++) {
       int i = DEP_ROW[k][d];
       double s = h9[i] - Q9[i];
@@ -126,6 +145,19 @@ ucStatus uc_accelerations(const ucModel* m, const double* q, const double* qd,
     }
     uci_solve2(Bt, y, lam + 2 * k);
   }
+}
+
+ucStatus uc_accelerations(const ucModel* m, const double* q, const double* qd,
+                          const double* Q, double* qdd, double* lam)
+{
+  Elim e;
+  ucStatus st = eliminate(m, q, qd, Q, &e, qdd);
+  if (st != UC_OK || !lam) return st;
+
+  /* multipliers: A^T lam = M qdd + h - Q. Loop k's are the only ones in
+   * its thigh and shank rows (B_k^T lam_k), the rolling ones the only ones
+   * in the x0, y0 rows of the full form */
+  loop_multipliers(&e, lam);
   double M[UC_NQ * UC_NQ], h[UC_NQ];
   uc_mass_bias(m, q, qd, M, h);
   for (int r2 = 0; r2 < 2; r2++) {
@@ -134,4 +166,88 @@ ucStatus uc_accelerations(const ucModel* m, const double* q, const double* qd,
     lam[4 + r2] = s;
   }
   return ucu_all_finite(lam, UC_NC) ? UC_OK : UC_ERR_NONFINITE;
+}
+
+ucStatus uci_accel_tangent(const ucModel* m, const double* x, const double* Q, const double* dx,
+                           const double* dQ, int nd, double* qdd, double* dqdd)
+{
+  enum { ND = UCI_MAX_DIR, NK = 18 /* q[2..10], qd[2..10] */ };
+  const double *q = x, *qd = x + UC_NQ;
+  Elim e;
+  ucStatus st = eliminate(m, q, qd, Q, &e, qdd);
+  if (st != UC_OK) return st;
+  double lam[UC_NLOOP], D[13 * NK] = {0};
+  loop_multipliers(&e, lam);
+  ucg_kkt_partials(&m->p, e.sc, qd, e.u1, lam, D);
+  for (int i = 0; i < NU; i++) D[i * NK + 9 + i] += m->friction[i + 2];
+
+  /* differentiating M9 a + h9 = Q9 + Al^T lam, Al a = -bl along a direction
+   * leaves the same constrained solve with the force dQ9 - dPhi and the
+   * loop bias dPsi (Phi, Psi: the generated residuals at fixed a, lam) */
+  double F[NU][ND], b[UC_NLOOP][ND];
+  for (int i = 0; i < 13; i++) {
+    double acc[ND] = {0};
+    for (int k = 0; k < NK; k++) {
+      double dk = D[i * NK + k];
+      if (dk == 0) continue;
+      const double* row = dx + (k < 9 ? 2 + k : UC_NQ + 2 + k - 9) * nd;
+      for (int c = 0; c < nd; c++) acc[c] += dk * row[c];
+    }
+    if (i < NU)
+      for (int c = 0; c < nd; c++) F[i][c] = (dQ ? dQ[(i + 2) * nd + c] : 0) - acc[c];
+    else
+      for (int c = 0; c < nd; c++) b[i - NU][c] = -acc[c];
+  }
+  double r = m->p.r_w, sa = e.sc[2], ca = e.sc[3];
+  const double* dal = dx + UC_ALPHA * nd;
+  double qa = r * (-sa * Q[UC_X0] + ca * Q[UC_Y0]);
+  for (int c = 0; c < nd; c++) {
+    F[0][c] += qa * dal[c];
+    if (dQ) F[0][c] += r * (ca * dQ[UC_X0 * nd + c] + sa * dQ[UC_Y0 * nd + c]);
+  }
+
+  /* the elimination of the primal solve, column by column */
+  double du[NU][ND] = {{0}};
+  for (int k = 0; k < 2; k++)
+    for (int c = 0; c < nd; c++) {
+      double y[2] = {b[2 * k][c], b[2 * k + 1][c]}, s[2];
+      uci_solve2(e.B[k], y, s);
+      du[4 + 2 * k][c] = s[0];
+      du[5 + 2 * k][c] = s[1];
+    }
+  for (int c = 0; c < nd; c++) {
+    double rhs[NU], f[NF];
+    for (int i = 0; i < NU; i++) {
+      double s = F[i][c];
+      for (int k = 4; k < 8; k++) s -= e.M9[i * NU + k] * du[k][c];
+      rhs[i] = s;
+    }
+    double fp = 0, fb = 0;
+    for (int k = 0; k < NU; k++) {
+      fp += e.gp[k] * rhs[k];
+      fb += e.gb[k] * rhs[k];
+    }
+    f[0] = fp;
+    f[1] = rhs[1];
+    f[2] = rhs[2];
+    f[3] = fb;
+    f[4] = rhs[8];
+    ucu_forward(e.R, NF, f);
+    ucu_backward(e.R, NF, f);
+    for (int i = 0; i < NU; i++) du[i][c] += e.gp[i] * f[0] + e.gb[i] * f[3];
+    du[1][c] = f[1];
+    du[2][c] = f[2];
+    du[8][c] = f[4];
+  }
+  for (int i = 0; i < NU; i++) memcpy(dqdd + (i + 2) * nd, du[i], sizeof(double) * nd);
+
+  /* x0'' = r ca u0' - w sa, y0'' = r sa u0' + w ca, w = r psi' alpha' */
+  const double *dpsid = dx + (UC_NQ + UC_PSI) * nd, *dald = dx + (UC_NQ + UC_ALPHA) * nd;
+  double u0 = e.u1[0], w = r * qd[UC_PSI] * qd[UC_ALPHA];
+  for (int c = 0; c < nd; c++) {
+    double dw = r * (dpsid[c] * qd[UC_ALPHA] + qd[UC_PSI] * dald[c]);
+    dqdd[UC_X0 * nd + c] = r * ca * du[0][c] - r * sa * u0 * dal[c] - dw * sa - w * ca * dal[c];
+    dqdd[UC_Y0 * nd + c] = r * sa * du[0][c] + r * ca * u0 * dal[c] + dw * ca - w * sa * dal[c];
+  }
+  return ucu_all_finite(dqdd, UC_NQ * nd) ? UC_OK : UC_ERR_NONFINITE;
 }

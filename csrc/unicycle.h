@@ -137,6 +137,27 @@ int uc_actuation_size(ucActuation act);
  * between body and wheel: +tau_psi on psi, -tau_psi on beta */
 void uc_actuate(ucActuation act, const double* u, double* Q);
 
+/* ---- exact Jacobians (jacobian.c) ---- */
+
+enum { UC_NZ = 10 }; /* independent states: psi, alpha, gamma, beta, eta, then their rates */
+
+/* One control step z+ = F(z, u): torques u (uc_actuation_size(act)) held, uc_step(m, x, Q(u),
+ * dt, substeps) from the consistent 22-state x. x_next (22, may be NULL) receives exactly what
+ * uc_step would write (the same bits). A (10x10, row-major) = dz+/dz and B (10 x nu) = dz+/du,
+ * the start state moved along the constraint manifold (dependent coordinates and rates follow
+ * the loop closure and A(q) qd = 0, x0 and y0 held). P (2 x (10 + nu), may be NULL) =
+ * d(x0+, y0+)/d(z, u) (d x0+/d x0 = d y0+/d y0 = 1 is implied, not stored). */
+ucStatus uc_step_jacobians(const ucModel* m, ucActuation act, const double* x, const double* u,
+                           double dt, int substeps, double* x_next, double* A, double* B,
+                           double* P);
+
+/* The constrained accelerations' Jacobians in the same coordinates: at the consistent 22-state
+ * x under torques u, Az (5x10) = d(psi'', alpha'', gamma'', beta'', eta'')/dz and Bu (5 x nu)
+ * = d(...)/du; qdd (11, may be NULL) = uc_accelerations' result. Exact (forward mode through
+ * the generated partials and the elimination), what unicycle.linearize uses. */
+ucStatus uc_acceleration_jacobians(const ucModel* m, ucActuation act, const double* x,
+                                   const double* u, double* qdd, double* Az, double* Bu);
+
 /* ---- the paper's controllers (control.c) ---- */
 
 typedef enum ucControlKind {

@@ -308,6 +308,97 @@ static void test_batch_assemble(void)
   uc_batch_free(&b);
 }
 
+/* the consistent state of the independent states z (x0 = y0 = 0) */
+static ucStatus state_of(const ucModel* m, const double* z, double* x)
+{
+  ucStatus st = uc_assemble(m, z[0], z[3], z[1], z[2], z[4], 0, 0, x);
+  if (st != UC_OK) return st;
+  memset(x + UC_NQ, 0, sizeof(double) * UC_NQ);
+  const int rows[5] = {UC_PSI, UC_ALPHA, UC_GAMMA, UC_BETA, UC_ETA};
+  for (int i = 0; i < 5; i++) x[UC_NQ + rows[i]] = z[5 + i];
+  return uc_complete_velocity(m, x, x + UC_NQ);
+}
+
+static void reduce(const double* x, double* z)
+{
+  const int rows[5] = {UC_PSI, UC_ALPHA, UC_GAMMA, UC_BETA, UC_ETA};
+  for (int i = 0; i < 5; i++) {
+    z[i] = x[rows[i]];
+    z[5 + i] = x[UC_NQ + rows[i]];
+  }
+}
+
+static void test_step_jacobians(void)
+{
+  ucModel m = default_model();
+  const double z0[UC_NZ] = {0.7, 0.2, 0.05, -0.1, 0.3, 2.0, -0.4, 0.3, 0.5, 1.1};
+  const double u[4] = {1.5, -0.8, 0.4, 0.6};
+  const int substeps[2] = {1, 3};
+  double x[UC_NX], xs[UC_NX], xn[UC_NX], A[UC_NZ * UC_NZ], B[UC_NZ * 4], P[2 * 14];
+  double Q[UC_NQ];
+  CHECK(state_of(&m, z0, x) == UC_OK);
+  uc_actuate(UC_ACT_PATTERN2, u, Q);
+  for (int t = 0; t < 2; t++) {
+    double dt = 1e-2;
+    memcpy(xs, x, sizeof x);
+    CHECK(uc_step(&m, xs, Q, dt, substeps[t]) == UC_OK);
+    CHECK(uc_step_jacobians(&m, UC_ACT_PATTERN2, x, u, dt, substeps[t], xn, A, B, P) == UC_OK);
+    CHECK(memcmp(xs, xn, sizeof xs) == 0); /* the same bits as uc_step */
+    /* central differences of the same map, h = 1e-6: agree to ~1e-8 */
+    double err = 0, scale = 0, hh = 1e-6;
+    for (int j = 0; j < UC_NZ + 4; j++) {
+      double zp[UC_NZ], zm[UC_NZ], up[4], um[4], xp[UC_NX], xm[UC_NX], Qp[UC_NQ], Qm[UC_NQ];
+      memcpy(zp, z0, sizeof zp);
+      memcpy(zm, z0, sizeof zm);
+      memcpy(up, u, sizeof up);
+      memcpy(um, u, sizeof um);
+      if (j < UC_NZ) {
+        zp[j] += hh;
+        zm[j] -= hh;
+      } else {
+        up[j - UC_NZ] += hh;
+        um[j - UC_NZ] -= hh;
+      }
+      CHECK(state_of(&m, zp, xp) == UC_OK && state_of(&m, zm, xm) == UC_OK);
+      uc_actuate(UC_ACT_PATTERN2, up, Qp);
+      uc_actuate(UC_ACT_PATTERN2, um, Qm);
+      CHECK(uc_step(&m, xp, Qp, dt, substeps[t]) == UC_OK);
+      CHECK(uc_step(&m, xm, Qm, dt, substeps[t]) == UC_OK);
+      double zpp[UC_NZ], zmm[UC_NZ];
+      reduce(xp, zpp);
+      reduce(xm, zmm);
+      for (int i = 0; i < UC_NZ; i++) {
+        double fd = (zpp[i] - zmm[i]) / (2 * hh);
+        double ex = j < UC_NZ ? A[i * UC_NZ + j] : B[i * 4 + j - UC_NZ];
+        err = fmax(err, fabs(fd - ex));
+        scale = fmax(scale, fabs(ex));
+      }
+      for (int i = 0; i < 2; i++) {
+        double fd = (xp[i] - xm[i]) / (2 * hh);
+        err = fmax(err, fabs(fd - P[i * 14 + j]));
+      }
+    }
+    printf("  substeps %d: |J - FD| = %.2e of %.2e\n", substeps[t], err, scale);
+    CHECK(err < 1e-7 * scale);
+  }
+  /* bad input: a status, nothing written */
+  CHECK(uc_step_jacobians(&m, UC_ACT_PATTERN2, x, u, 0, 1, xn, A, B, NULL) == UC_ERR_ARGUMENT);
+  CHECK(uc_step_jacobians(&m, UC_ACT_PATTERN2, x, u, 1e-3, 0, xn, A, B, NULL) == UC_ERR_ARGUMENT);
+  CHECK(uc_step_jacobians(&m, (ucActuation)9, x, u, 1e-3, 1, xn, A, B, NULL) == UC_ERR_ARGUMENT);
+  double ubad[4] = {0, NAN, 0, 0};
+  CHECK(uc_step_jacobians(&m, UC_ACT_PATTERN2, x, ubad, 1e-3, 1, xn, A, B, NULL) ==
+        UC_ERR_NONFINITE);
+  /* the acceleration Jacobians agree with the step's leading order */
+  double qdd[UC_NQ], Az[5 * UC_NZ], Bu[5 * 4];
+  CHECK(uc_acceleration_jacobians(&m, UC_ACT_PATTERN2, x, u, qdd, Az, Bu) == UC_OK);
+  double dt = 1e-6, e2 = 0;
+  CHECK(uc_step_jacobians(&m, UC_ACT_PATTERN2, x, u, dt, 1, NULL, A, B, NULL) == UC_OK);
+  for (int i = 0; i < 5; i++)
+    for (int j = 0; j < UC_NZ; j++)
+      e2 = fmax(e2, fabs((A[(5 + i) * UC_NZ + j] - (5 + i == j)) / dt - Az[i * UC_NZ + j]));
+  CHECK(e2 < 1e-3 * (1 + max_abs(Az, 5 * UC_NZ)));
+}
+
 int main(int argc, char** argv)
 {
   filter = argc > 1 ? argv[1] : NULL;
@@ -323,6 +414,7 @@ int main(int argc, char** argv)
   run("task_check_and_torques", test_task_check_and_torques);
   run("task_step", test_task_step);
   run("batch_assemble", test_batch_assemble);
+  run("step_jacobians", test_step_jacobians);
   printf("%d checks, %d failed\n", checks, failures);
   return failures != 0;
 }

@@ -1,0 +1,91 @@
+/* jacobian.c -- exact Jacobians of the accelerations and of one control
+ * step in the independent states z = (psi, alpha, gamma, beta, eta, rates).
+ *
+ * Forward mode: a tangent X (22 x nd) of the state is seeded with one
+ * column per independent state and torque, put on the constraint manifold
+ * (uci_manifold_tangent), and carried through each RKG stage by the exact
+ * derivative of the constrained accelerations (uci_accel_tangent, from the
+ * generated partials of csrc/gen/jacobian_gen.c) and through each
+ * projection by the implicit function theorem. docs/dynamics.md derives it. */
+#include "internal.h"
+
+#include <string.h>
+
+/* rows of the 22-state that make up z */
+static const int Z_ROW[UC_NZ] = {
+  UC_PSI, UC_ALPHA, UC_GAMMA, UC_BETA, UC_ETA,
+  UC_NQ + UC_PSI, UC_NQ + UC_ALPHA, UC_NQ + UC_GAMMA, UC_NQ + UC_BETA, UC_NQ + UC_ETA,
+};
+
+/* the seed: X (22 x nd) with column j < 10 along z_j on the manifold at x,
+ * columns 10.. zero in x; dQ (11 x nd) the torques' generalized forces */
+static ucStatus seed(const ucModel* m, ucActuation act, const double* x, int nu, double* X,
+                     double* dQ)
+{
+  int nd = UC_NZ + nu;
+  memset(X, 0, sizeof(double) * UC_NX * nd);
+  memset(dQ, 0, sizeof(double) * UC_NQ * nd);
+  for (int j = 0; j < UC_NZ; j++) X[Z_ROW[j] * nd + j] = 1;
+  for (int j = 0; j < nu; j++) {
+    double e[6] = {0}, Qj[UC_NQ];
+    e[j] = 1;
+    uc_actuate(act, e, Qj);
+    for (int i = 0; i < UC_NQ; i++) dQ[i * nd + UC_NZ + j] = Qj[i];
+  }
+  return uci_manifold_tangent(m, x, X, nd);
+}
+
+static ucStatus check(ucActuation act, const double* x, const double* u, int* nu)
+{
+  *nu = uc_actuation_size(act);
+  if (*nu == 0) return UC_ERR_ARGUMENT;
+  if (!ucu_all_finite(x, UC_NX) || !ucu_all_finite(u, *nu)) return UC_ERR_NONFINITE;
+  return UC_OK;
+}
+
+ucStatus uc_acceleration_jacobians(const ucModel* m, ucActuation act, const double* x,
+                                   const double* u, double* qdd, double* Az, double* Bu)
+{
+  int nu;
+  ucStatus st = check(act, x, u, &nu);
+  if (st != UC_OK) return st;
+  int nd = UC_NZ + nu;
+  double X[UC_NX * UCI_MAX_DIR], dQ[UC_NQ * UCI_MAX_DIR], Q[UC_NQ], a[UC_NQ];
+  double D[UC_NQ * UCI_MAX_DIR];
+  uc_actuate(act, u, Q);
+  st = seed(m, act, x, nu, X, dQ);
+  if (st == UC_OK) st = uci_accel_tangent(m, x, Q, X, dQ, nd, a, D);
+  if (st != UC_OK) return st;
+  if (qdd) memcpy(qdd, a, sizeof a);
+  for (int i = 0; i < UC_NFREE; i++) {
+    const double* row = D + (Z_ROW[i]) * nd; /* psi..eta rows of qdd */
+    for (int j = 0; j < UC_NZ; j++) Az[i * UC_NZ + j] = row[j];
+    for (int j = 0; j < nu; j++) Bu[i * nu + j] = row[UC_NZ + j];
+  }
+  return UC_OK;
+}
+
+ucStatus uc_step_jacobians(const ucModel* m, ucActuation act, const double* x, const double* u,
+                           double dt, int substeps, double* x_next, double* A, double* B,
+                           double* P)
+{
+  int nu;
+  if (!(dt > 0) || substeps < 1) return UC_ERR_ARGUMENT;
+  ucStatus st = check(act, x, u, &nu);
+  if (st != UC_OK) return st;
+  int nd = UC_NZ + nu;
+  double X[UC_NX * UCI_MAX_DIR], dQ[UC_NQ * UCI_MAX_DIR], Q[UC_NQ], w[UC_NX];
+  uc_actuate(act, u, Q);
+  st = seed(m, act, x, nu, X, dQ);
+  memcpy(w, x, sizeof w);
+  if (st == UC_OK) st = uci_step_tangent(m, w, Q, dt, substeps, X, dQ, nd);
+  if (st != UC_OK) return st;
+  if (x_next) memcpy(x_next, w, sizeof w);
+  for (int i = 0; i < UC_NZ; i++) {
+    const double* row = X + Z_ROW[i] * nd;
+    memcpy(A + i * UC_NZ, row, sizeof(double) * UC_NZ);
+    memcpy(B + i * nu, row + UC_NZ, sizeof(double) * nu);
+  }
+  if (P) memcpy(P, X, sizeof(double) * 2 * nd); /* rows x0, y0 */
+  return UC_OK;
+}
