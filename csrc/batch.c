@@ -151,22 +151,62 @@ static void run_chunk(void* arg, int w)
   for (size_t i = lo; i < hi; i++) step_env(j->b, i, w, j->u, j->reset);
 }
 
+/* runs fn(arg, w) for the batch's workers w = 0 .. nw-1 (nw for n envs in
+ * chunks of at least `chunk`) on its pool, made on first use */
+static void run_workers(ucBatch* b, size_t chunk, void (*fn)(void*, int), void* arg, int* chunks)
+{
+  int nw = b->threads < 1 ? 1 : (b->threads > b->max_threads ? b->max_threads : b->threads);
+  size_t by_size = (b->n + chunk - 1) / chunk;
+  if ((size_t)nw > by_size) nw = (int)by_size;
+  if (nw < 1) nw = 1; /* n = 0: one empty chunk */
+  *chunks = nw;
+  if (nw > 1 && !uci_pool_usable(b->pool)) b->pool = uci_pool_new(b->max_threads);
+  if (nw > 1 && b->pool) {
+    uci_pool_run(b->pool, nw, fn, arg);
+  } else {
+    /* one worker, or no threads to be had: every share on this thread */
+    for (int w = 0; w < nw; w++) fn(arg, w);
+  }
+}
+
 ucStatus uc_batch_step(ucBatch* b, const double* u, const uint8_t* reset)
 {
   if (!b || !b->x) return UC_ERR_ARGUMENT;
   if (!u && !b->controller) return UC_ERR_ARGUMENT;
-  int nw = b->threads < 1 ? 1 : (b->threads > b->max_threads ? b->max_threads : b->threads);
-  size_t by_size = (b->n + UC_BATCH_MIN_CHUNK - 1) / UC_BATCH_MIN_CHUNK;
-  if ((size_t)nw > by_size) nw = (int)by_size;
-  if (nw < 1) nw = 1; /* n = 0: one empty chunk */
-  job j = {b, u, reset, nw};
-  if (nw > 1 && !uci_pool_usable(b->pool)) b->pool = uci_pool_new(b->max_threads);
-  if (nw > 1 && b->pool) {
-    uci_pool_run(b->pool, nw, run_chunk, &j);
-  } else {
-    /* one worker, or no threads to be had: every share on this thread */
-    for (int w = 0; w < nw; w++) run_chunk(&j, w);
-  }
+  job j = {b, u, reset, 0};
+  run_workers(b, UC_BATCH_MIN_CHUNK, run_chunk, &j, &j.chunks);
+  return UC_OK;
+}
+
+typedef struct {
+  const ucBatch* b;
+  const double* u;
+  double *x_next, *A, *B, *P;
+  int32_t* status;
+  int chunks;
+} jac_job;
+
+static void run_jacobians(void* arg, int w)
+{
+  const jac_job* j = arg;
+  const ucBatch* b = j->b;
+  size_t n = b->n, lo = n * (size_t)w / (size_t)j->chunks;
+  size_t hi = n * (size_t)(w + 1) / (size_t)j->chunks, nu = (size_t)b->nu;
+  for (size_t i = lo; i < hi; i++)
+    j->status[i] = uc_step_jacobians(uci_model_of(b, i), b->actuation, b->x + i * UC_NX,
+                                     j->u + i * nu, b->dt, b->substeps,
+                                     j->x_next ? j->x_next + i * UC_NX : NULL,
+                                     j->A + i * UC_NZ * UC_NZ, j->B + i * UC_NZ * nu,
+                                     j->P ? j->P + i * 2 * (UC_NZ + nu) : NULL);
+}
+
+ucStatus uc_batch_step_jacobians(ucBatch* b, const double* u, double* x_next, double* A,
+                                 double* B, double* P, int32_t* status)
+{
+  if (!b || !b->x || !u || !A || !B || !status) return UC_ERR_ARGUMENT;
+  jac_job j = {b, u, x_next, A, B, P, status, 0};
+  /* a Jacobian costs about ten steps: smaller chunks are worth a thread */
+  run_workers(b, (UC_BATCH_MIN_CHUNK + 7) / 8, run_jacobians, &j, &j.chunks);
   return UC_OK;
 }
 

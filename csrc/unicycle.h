@@ -331,6 +331,14 @@ ucStatus uc_task_step(const ucTask* t, ucBatch* b, ucTaskData* d, const double* 
 ucStatus uc_batch_assemble(const ucBatch* b, const int64_t* idx, size_t k, const double* f,
                            double* x, size_t* bad);
 
+/* uc_step_jacobians of every env at its current state with torques u (n x nu) and the batch's
+ * dt and substeps, through the batch's worker threads: A (n x 10 x 10), B (n x 10 x nu),
+ * x_next (n x 22) and P (n x 2 x (10 + nu)) may be NULL; status (n) gets each env's result
+ * (outputs unspecified where nonzero), whatever the env's b->status. Nothing in the batch
+ * changes. UC_ERR_ARGUMENT for missing arrays, else UC_OK. */
+ucStatus uc_batch_step_jacobians(ucBatch* b, const double* u, double* x_next, double* A,
+                                 double* B, double* P, int32_t* status);
+
 /* uc_step with the KKT solved by KLU (solve_sparse.c): worker `w`'s
  * workspace, the same pivot sequence for every worker */
 ucStatus uc_step_klu(const ucModel* m, ucSparse* s, int w, double* x, const double* Q, double dt,

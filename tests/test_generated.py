@@ -18,6 +18,15 @@ def test_generated_code_is_current(tmp_path):
         "csrc/gen/dynamics_gen.c is stale: run python csrc/gen/derive.py"
 
 
+def test_generated_jacobian_code_is_current(tmp_path):
+    pytest.importorskip("sympy")
+    out = tmp_path / "jacobian_gen.c"
+    subprocess.run([sys.executable, str(ROOT / "csrc/gen/derive_jacobian.py"), "--out", str(out)],
+                   check=True, capture_output=True, cwd=ROOT)
+    assert out.read_text() == (ROOT / "csrc/gen/jacobian_gen.c").read_text(), \
+        "csrc/gen/jacobian_gen.c is stale: run python csrc/gen/derive_jacobian.py"
+
+
 def test_c_core_tests_pass(tmp_path):
     """The plain-C test binary (tests/c/test_core.c), built strict, without Python."""
     cc = os.environ.get("CC", "cc")

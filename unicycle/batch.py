@@ -130,6 +130,16 @@ class Batch(_core.Batch):
     def solver(self) -> str:
         return self._solver
 
+    def step_jacobians(self, u, full=False):
+        """Exact step Jacobians of every env at its current state under torques u (n, nu),
+        with the batch's dt and substeps: (A (n, 10, 10), B (n, 10, nu), status (n,)), as
+        `Model.step_jacobians` env by env, split over `threads` with the GIL released.
+        status is 0 where the Jacobian was computed, else the failure's `STATUS` code (that
+        env's rows are then meaningless; others are unaffected). With ``full=True``:
+        (A, B, P (n, 2, 10 + nu), x_next (n, 22), status). The batch is not changed."""
+        A, B, P, xn, status = _core.batch_step_jacobians(self, u)
+        return (A, B, P, xn, status) if full else (A, B, status)
+
     def params_of(self, i: int) -> Params:
         """The parameters of env `i` (for a per-env `Model`)."""
         table = self.params_array

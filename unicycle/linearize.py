@@ -4,7 +4,8 @@ The constrained dynamics have 5 velocity degrees of freedom, so the linear model
 in the 10 independent states ``z = (psi, alpha, gamma, beta, eta, psi', alpha', gamma',
 beta', eta')``. A state z maps to a full, consistent (q, qd) through `Model.assemble`
 (both loops closed, knees in front) and `Model.consistent_velocity`; the Jacobians are
-central differences of the C core's constrained accelerations through that map.
+the C core's exact derivatives of the constrained accelerations through that map
+(`Model.acceleration_jacobians`; central differences with `linearize(..., h=...)`).
 
 The equilibrium: with beta = 0 the unicycle is not balanced (the legs' centre of mass,
 knees in front, sits ahead of the axle), and at rest the crank angle psi matters
@@ -136,13 +137,23 @@ class LinearModel:
 
 
 def linearize(model: Model | None = None, actuation: str = "pattern2", z0=None, u0=None,
-              h: float = 1e-6) -> LinearModel:
-    """Central-difference Jacobians of `dynamics` about (z0, u0) (default: `equilibrium`)."""
+              h: float | None = None) -> LinearModel:
+    """Jacobians of `dynamics` about (z0, u0) (default: `equilibrium`): exact (forward mode
+    in C, `Model.acceleration_jacobians`), or central differences of step `h` if given."""
     model = model or Model()
     if z0 is None:
         z0, u0 = equilibrium(model, actuation)
     nu = len(ACTUATORS[actuation])
     u0 = np.zeros(nu) if u0 is None else np.asarray(u0, dtype=np.float64)
+    if h is None:
+        x = full_state(model, z0)
+        Az, Bu = model.acceleration_jacobians(x[:NQ], x[NQ:], u0, actuation)
+        A = np.zeros((10, 10))
+        A[:5, 5:] = np.eye(5)
+        A[5:] = Az
+        B = np.vstack([np.zeros((5, nu)), Bu])
+        return LinearModel(A=A, B=B, z0=np.asarray(z0, float), u0=u0, x0=x,
+                           actuation=actuation)
     A = np.column_stack([(dynamics(model, z0 + h * e, u0, actuation)
                           - dynamics(model, z0 - h * e, u0, actuation)) / (2 * h)
                          for e in np.eye(10)])

@@ -28,7 +28,7 @@ class Model(_core.Model):
     qd)``, ``mass_matrix(q)``, ``bias(q, qd)``, ``constraint_jacobian(q)``,
     ``constraint_bias(q, qd)``, ``loop_residual(q)``, ``assemble(psi=0, beta=0,
     alpha=0, gamma=0, eta=0, x0=0, y0=0)``, ``complete_velocity(q, qd)``,
-    ``project(q, qd)``.
+    ``project(q, qd)``; exact derivatives: ``step_jacobians``, ``acceleration_jacobians``.
     """
 
     def __init__(self, params: Params | None = None):
@@ -66,6 +66,41 @@ class Model(_core.Model):
     def actuate(self, u, actuation="pattern2"):
         """Generalized forces Q (11) from motor torques `u` of an actuation pattern."""
         return _core.actuate(actuation_code(actuation), u)
+
+    def step_jacobians(self, q, qd, u, dt, actuation="pattern2", substeps=1, full=False):
+        """Exact derivatives of one control step (`step` with Q = actuate(u) held).
+
+        Returns (A, B): A (10, 10) = dz+/dz and B (10, nu) = dz+/du in the independent
+        states z = (psi, alpha, gamma, beta, eta, then their rates) of
+        `unicycle.linearize` (`reduced_state` / `full_state`), the start state (q, qd),
+        which must be consistent, moved along the constraint manifold. With ``full=True``
+        returns (A, B, P, q_next, qd_next): P (2, 10 + nu) = d(x0+, y0+)/d(z, u) and the
+        stepped state, bit for bit what `step` returns. Forward-mode differentiation in C
+        (docs/dynamics.md, "Exact derivatives"), not differences.
+        """
+        x = np.concatenate([_real_vector(q, "q"), _real_vector(qd, "qd")])
+        A, B, P, xn = _core.step_jacobians(self, actuation_code(actuation), x, u,
+                                           _time_step(dt), _substeps(substeps))
+        return (A, B, P, xn[:NQ], xn[NQ:]) if full else (A, B)
+
+    def acceleration_jacobians(self, q, qd, u, actuation="pattern2"):
+        """(Az, Bu): exact d(psi'', alpha'', gamma'', beta'', eta'')/dz (5, 10) and /du
+        (5, nu) at the consistent state (q, qd) under torques u, z as in `step_jacobians`."""
+        x = np.concatenate([_real_vector(q, "q"), _real_vector(qd, "qd")])
+        Az, Bu, _ = _core.acceleration_jacobians(self, actuation_code(actuation), x, u)
+        return Az, Bu
+
+
+def _time_step(dt):
+    if isinstance(dt, bool) or not isinstance(dt, (int, float, np.integer, np.floating)):
+        raise TypeError(f"dt: expected a number, got {type(dt).__name__}")
+    return float(dt)
+
+
+def _substeps(substeps):
+    if isinstance(substeps, bool) or not isinstance(substeps, (int, np.integer)):
+        raise TypeError(f"substeps: expected an int, got {type(substeps).__name__}")
+    return int(substeps)
 
 
 def _real_vector(x, name):

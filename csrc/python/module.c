@@ -485,6 +485,13 @@ static PyTypeObject ModelType = {
   .tp_getset = Model_getset,
 };
 
+const ucModel* ucp_model_of(PyObject* obj)
+{
+  if (PyObject_TypeCheck(obj, &ModelType)) return &((ModelObject*)obj)->model;
+  PyErr_Format(PyExc_TypeError, "model: expected unicycle.Model, got %s", Py_TYPE(obj)->tp_name);
+  return NULL;
+}
+
 /* ------------------------------------------------------------ module */
 
 static PyObject* mod_default_params(PyObject* self, PyObject* noargs)
@@ -552,7 +559,8 @@ PyMODINIT_FUNC PyInit__core(void)
       PyModule_AddIntConstant(m, "PATTERN2", UC_ACT_PATTERN2) ||
       PyModule_AddIntConstant(m, "ALL", UC_ACT_ALL))
     goto fail;
-  if (ucp_add_batch_type(m) < 0 || ucp_add_control(m) < 0 || ucp_add_task_type(m) < 0)
+  if (ucp_add_batch_type(m) < 0 || ucp_add_control(m) < 0 || ucp_add_task_type(m) < 0 ||
+      ucp_add_jacobian(m) < 0)
     goto fail;
   return m;
 fail:

@@ -18,6 +18,9 @@
  *  - uc_step: UC_OK means a finite state on the constraints; any failure
  *    leaves x bit-for-bit unchanged;
  *  - uc_assemble of moderate angles closes the loops;
+ *  - uc_step_jacobians fails where uc_step does (and on bad arguments),
+ *    else gives finite A, B, P and uc_step's end state to the bit;
+ *    uc_acceleration_jacobians gives uc_accelerations' qdd to the bit;
  *  - the task kernel (task.c), for any task uc_task_check accepts: torques
  *    are refused exactly when an action is not finite, and are within the
  *    limits; observations are within +-obs_high and, like the reward (<= 1),
@@ -163,19 +166,50 @@ static void decode_state(Reader* r, const ucModel* m, double* x)
   }
 }
 
-static void decode_forces(Reader* r, double* Q)
+/* Q raw (returns 0) or from torques u of pattern *act (returns 1) */
+static int decode_forces(Reader* r, double* Q, ucActuation* act, double* u)
 {
   uint8_t mode = rd_u8(r);
   if (mode & 1) {
     for (int i = 0; i < UC_NQ; i++) Q[i] = rd_value(r, 10.0);
-    return;
+    return 0;
   }
-  ucActuation act = (ucActuation)((mode >> 1) % 4); /* 3 is not a pattern */
-  double u[6];
+  *act = (ucActuation)((mode >> 1) % 4); /* 3 is not a pattern */
   for (int i = 0; i < 6; i++) u[i] = rd_value(r, 10.0);
-  int nu = uc_actuation_size(act);
+  int nu = uc_actuation_size(*act);
   REQUIRE(nu == 0 || nu == 3 || nu == 4 || nu == 6);
+  uc_actuate(*act, u, Q);
+  return 1;
+}
+
+/* the exact Jacobians: a failure exactly where uc_step fails (or on bad
+ * arguments, or a tangent that overflows), else finite outputs and the
+ * end state of uc_step to the bit; the accelerations' qdd likewise */
+static void check_jacobians(const ucModel* m, const double* x0, ucActuation act, const double* u,
+                            double dt, int substeps)
+{
+  double xs[UC_NX], xn[UC_NX], A[UC_NZ * UC_NZ], B[UC_NZ * 6], P[2 * (UC_NZ + 6)], Q[UC_NQ];
+  int nu = uc_actuation_size(act);
   uc_actuate(act, u, Q);
+  memcpy(xs, x0, sizeof xs);
+  ucStatus ss = uc_step(m, xs, Q, dt, substeps);
+  ucStatus sj = uc_step_jacobians(m, act, x0, u, dt, substeps, xn, A, B, P);
+  REQUIRE(valid_status(sj));
+  if (!(dt > 0) || substeps < 1 || nu == 0) REQUIRE(sj == UC_ERR_ARGUMENT);
+  if (ss != UC_OK) REQUIRE(sj != UC_OK);
+  if (sj == UC_OK) {
+    REQUIRE(ss == UC_OK && memcmp(xs, xn, sizeof xs) == 0);
+    REQUIRE(finite(A, UC_NZ * UC_NZ) && finite(B, UC_NZ * nu) && finite(P, 2 * (UC_NZ + nu)));
+  }
+  double qdd[UC_NQ], qdd1[UC_NQ], Az[UC_NFREE * UC_NZ], Bu[UC_NFREE * 6];
+  sj = uc_acceleration_jacobians(m, act, x0, u, qdd, Az, Bu);
+  REQUIRE(valid_status(sj));
+  if (nu == 0) REQUIRE(sj == UC_ERR_ARGUMENT);
+  if (sj == UC_OK) {
+    REQUIRE(uc_accelerations(m, x0, x0 + UC_NQ, Q, qdd1, NULL) == UC_OK);
+    REQUIRE(memcmp(qdd, qdd1, sizeof qdd) == 0);
+    REQUIRE(finite(Az, UC_NFREE * UC_NZ) && finite(Bu, UC_NFREE * nu));
+  }
 }
 
 static void check_all(const ucModel* m, const double* x0, const double* Q, double dt,
@@ -293,13 +327,15 @@ int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size)
   Reader r = {data, size};
   ucModel m;
   if (!decode_model(&r, &m)) return 0;
-  double x[UC_NX], Q[UC_NQ];
+  double x[UC_NX], Q[UC_NQ], u[6];
+  ucActuation act = UC_ACT_ALL;
   decode_state(&r, &m, x);
-  decode_forces(&r, Q);
+  int torques = decode_forces(&r, Q, &act, u);
   double dt = (rd_u8(&r) & 1) ? rd_value(&r, 1e-2) : 1e-4 * (1 + rd_u8(&r));
   int substeps = 1 + rd_u8(&r) % 4;
   if (rd_u8(&r) == 255) substeps = -(int)rd_u8(&r); /* the argument check */
   check_all(&m, x, Q, dt, substeps);
+  if (torques) check_jacobians(&m, x, act, u, dt, substeps);
   check_task(&r, &m, x);
   return 0;
 }

@@ -76,6 +76,9 @@ SEEDS = {
     "huge_torque": params() + assembled() + torques(1, [0, 0, 0, 1e300]) + timing(),
     "blowup_rate": params() + assembled(rates=(1e6, 0, 0, 1e6, 0)) + torques(1, [0])
     + timing(0.05, 1),
+    "jacobian_substeps": params()
+    + assembled(1.2, -0.2, 0.4, 0.1, 0.5, 0, 0, (4, 0.3, -0.5, 0.6, 2))
+    + torques(1, [2, -1, 0.5, 0.3]) + timing(1e-2, 3),
     "big_dt": params() + assembled(0.5, 0.4, rates=(20, 1, 1, 30, 5)) + torques(1, [50])
     + timing(0.5, 1),
     "raw_state": params() + raw_state([0.1] * 11 + [1.0] * 11) + torques(1, [1]) + timing(),
