@@ -177,6 +177,9 @@ def main(argv=None):
         print("gymnasium env layer (medians):")
         for r in rows:
             print("  " + bench_envs.describe(r))
+    from . import bench_jacobians  # alone: python -m benchmarks.bench_jacobians
+    res["jacobians"] = bench_jacobians.rows(quick)
+    print(bench_jacobians.describe(res["jacobians"]))
     n_np = 1024 if quick else 4096
     r_np = numpy_rate(n_np, repeats, min_time)
     r_c1 = batch_rate(n_np, 1, "dense", repeats, min_time)

@@ -165,8 +165,9 @@ ucStatus uc_project(const ucModel* m, double* x)
   return complete_velocity(m, q, sc, x + UC_NQ);
 }
 
-ucStatus uci_manifold_tangent(const ucModel* m, const double* x, double* X, int nd)
+ucStatus uci_manifold_tangent(const ucModel* m, const double* x, double* X)
 {
+  enum { nd = UCI_ND };
   const double *q = x, *qd = x + UC_NQ;
   double sc[UC_NTRIG], J[UC_NLOOP * UC_NQ] = {0}, Dv[UC_NLOOP * UC_NQ] = {0};
   uci_trig(q, sc);

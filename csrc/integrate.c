@@ -33,14 +33,14 @@ static ucStatus dense_accel(const ucModel* m, void* ctx, const double* q, const 
   return uc_accelerations(m, q, qd, Q, qdd, NULL);
 }
 
-/* one RKG step of x; with X (22 x nd, else NULL) its tangent too, each
+/* one RKG step of x; with X (22 x ND, else NULL) its tangent too, each
  * stage's accelerations differentiated along the stage's tangent */
 static ucStatus rkg_step(const ucModel* m, double* x, const double* Q, double h,
-                         uci_accel_fn accel, void* ctx, double* X, const double* dQ, int nd)
+                         uci_accel_fn accel, void* ctx, double* X, const double* dQ)
 {
+  enum { nd = UCI_ND, nt = UC_NX * UCI_ND };
   double k[4][UC_NX], y[UC_NX];
-  double K[4][UC_NX * UCI_MAX_DIR], Y[UC_NX * UCI_MAX_DIR];
-  int nt = UC_NX * nd;
+  double K[4][nt], Y[nt];
   for (int s = 0; s < 4; s++) {
     memcpy(y, x, sizeof y);
     for (int j = 0; j < s; j++) {
@@ -58,7 +58,7 @@ static ucStatus rkg_step(const ucModel* m, double* x, const double* Q, double h,
           for (int i = 0; i < nt; i++) Y[i] += a * K[j][i];
       }
       memcpy(K[s], Y + UC_NQ * nd, sizeof(double) * UC_NQ * nd);
-      st = uci_accel_tangent(m, y, Q, Y, dQ, nd, k[s] + UC_NQ, K[s] + UC_NQ * nd);
+      st = uci_accel_tangent(m, y, Q, Y, dQ, k[s] + UC_NQ, K[s] + UC_NQ * nd);
     } else {
       st = accel(m, ctx, y, y + UC_NQ, Q, k[s] + UC_NQ);
     }
@@ -87,7 +87,7 @@ ucStatus uci_step(const ucModel* m, double* x, const double* Q, double dt, int s
   memcpy(work, x, sizeof work);
   double h = dt / substeps;
   for (int s = 0; s < substeps; s++) {
-    ucStatus st = rkg_step(m, work, Q, h, accel, ctx, NULL, NULL, 0);
+    ucStatus st = rkg_step(m, work, Q, h, accel, ctx, NULL, NULL);
     if (st == UC_OK) st = uc_project(m, work);
     if (st == UC_OK && !ucu_all_finite(work, UC_NX)) st = UC_ERR_NONFINITE;
     if (st != UC_OK) return st;
@@ -97,20 +97,20 @@ ucStatus uci_step(const ucModel* m, double* x, const double* Q, double dt, int s
 }
 
 ucStatus uci_step_tangent(const ucModel* m, double* x, const double* Q, double dt, int substeps,
-                          double* X, const double* dQ, int nd)
+                          double* X, const double* dQ)
 {
-  if (!(dt > 0) || substeps < 1 || nd < 1 || nd > UCI_MAX_DIR) return UC_ERR_ARGUMENT;
+  if (!(dt > 0) || substeps < 1) return UC_ERR_ARGUMENT;
   if (!ucu_all_finite(x, UC_NX) || !ucu_all_finite(Q, UC_NQ)) return UC_ERR_NONFINITE;
   double work[UC_NX];
   memcpy(work, x, sizeof work);
   double h = dt / substeps;
   for (int s = 0; s < substeps; s++) {
-    ucStatus st = rkg_step(m, work, Q, h, NULL, NULL, X, dQ, nd);
+    ucStatus st = rkg_step(m, work, Q, h, NULL, NULL, X, dQ);
     if (st == UC_OK) st = uc_project(m, work);
     if (st == UC_OK && !ucu_all_finite(work, UC_NX)) st = UC_ERR_NONFINITE;
     /* the projection holds psi, beta and moves the knees: its derivative
      * is the implicit function theorem's, the tangent put on the manifold */
-    if (st == UC_OK) st = uci_manifold_tangent(m, work, X, nd);
+    if (st == UC_OK) st = uci_manifold_tangent(m, work, X);
     if (st != UC_OK) return st;
   }
   memcpy(x, work, sizeof work);

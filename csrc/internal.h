@@ -58,25 +58,25 @@ ucStatus uci_step(const ucModel* m, double* x, const double* Q, double dt, int s
                   uci_accel_fn accel, void* ctx);
 
 /* ---- tangents for the exact Jacobians (jacobian.c). A tangent is a
- * row-major matrix with one row per state component and nd <= UCI_MAX_DIR
- * columns, one per direction. ---- */
-enum { UCI_MAX_DIR = 16 /* UC_NZ + the most torques */ };
+ * row-major matrix with one row per state component and UCI_ND columns, one
+ * per direction (the unused ones zero): fixed-length loops vectorize. ---- */
+enum { UCI_ND = 16 /* UC_NZ + the most torques */ };
 
 /* qdd (11) bit for bit as uc_accelerations at x = (q, qd), and dqdd
- * (11 x nd) = its derivative along the directions dx (22 x nd) of x and
- * dQ (11 x nd, NULL: Q held) of Q (solve.c) */
+ * (11 x ND) = its derivative along the directions dx (22 x ND) of x and
+ * dQ (11 x ND, NULL: Q held) of Q (solve.c) */
 ucStatus uci_accel_tangent(const ucModel* m, const double* x, const double* Q, const double* dx,
-                           const double* dQ, int nd, double* qdd, double* dqdd);
+                           const double* dQ, double* qdd, double* dqdd);
 
-/* rewrites the dependent rows of X (22 x nd) at the consistent state x --
+/* rewrites the dependent rows of X (22 x ND) at the consistent state x --
  * th1..th4, x0', y0', th1'..th4' -- from its other rows, so that X is
  * tangent to the manifold c(q) = 0, A(q) qd = 0 (constraint.c) */
-ucStatus uci_manifold_tangent(const ucModel* m, const double* x, double* X, int nd);
+ucStatus uci_manifold_tangent(const ucModel* m, const double* x, double* X);
 
-/* uci_step with the dense solve that also carries X (22 x nd), the tangent
- * of x, along the directions dQ (11 x nd) of Q: through every RKG stage,
+/* uci_step with the dense solve that also carries X (22 x ND), the tangent
+ * of x, along the directions dQ (11 x ND) of Q: through every RKG stage,
  * then onto the manifold after each projection (integrate.c) */
 ucStatus uci_step_tangent(const ucModel* m, double* x, const double* Q, double dt, int substeps,
-                          double* X, const double* dQ, int nd);
+                          double* X, const double* dQ);
 
 #endif

@@ -169,9 +169,9 @@ ucStatus uc_accelerations(const ucModel* m, const double* q, const double* qd,
 }
 
 ucStatus uci_accel_tangent(const ucModel* m, const double* x, const double* Q, const double* dx,
-                           const double* dQ, int nd, double* qdd, double* dqdd)
+                           const double* dQ, double* qdd, double* dqdd)
 {
-  enum { ND = UCI_MAX_DIR, NK = 18 /* q[2..10], qd[2..10] */ };
+  enum { ND = UCI_ND, NK = 18 /* q[2..10], qd[2..10] */ };
   const double *q = x, *qd = x + UC_NQ;
   Elim e;
   ucStatus st = eliminate(m, q, qd, Q, &e, qdd);
@@ -183,71 +183,86 @@ ucStatus uci_accel_tangent(const ucModel* m, const double* x, const double* Q, c
 
   /* differentiating M9 a + h9 = Q9 + Al^T lam, Al a = -bl along a direction
    * leaves the same constrained solve with the force dQ9 - dPhi and the
-   * loop bias dPsi (Phi, Psi: the generated residuals at fixed a, lam) */
-  double F[NU][ND], b[UC_NLOOP][ND];
-  for (int i = 0; i < 13; i++) {
-    double acc[ND] = {0};
+   * loop bias dPsi (Phi, Psi: the generated residuals at fixed a, lam).
+   * Every row below holds one number per direction: fixed-length loops. */
+  double G[13][ND] = {{0}};
+  for (int i = 0; i < 13; i++)
     for (int k = 0; k < NK; k++) {
       double dk = D[i * NK + k];
       if (dk == 0) continue;
-      const double* row = dx + (k < 9 ? 2 + k : UC_NQ + 2 + k - 9) * nd;
-      for (int c = 0; c < nd; c++) acc[c] += dk * row[c];
+      const double* row = dx + (k < 9 ? 2 + k : UC_NQ + 2 + k - 9) * ND;
+      for (int c = 0; c < ND; c++) G[i][c] += dk * row[c];
     }
-    if (i < NU)
-      for (int c = 0; c < nd; c++) F[i][c] = (dQ ? dQ[(i + 2) * nd + c] : 0) - acc[c];
-    else
-      for (int c = 0; c < nd; c++) b[i - NU][c] = -acc[c];
-  }
   double r = m->p.r_w, sa = e.sc[2], ca = e.sc[3];
-  const double* dal = dx + UC_ALPHA * nd;
+  const double* dal = dx + UC_ALPHA * ND;
   double qa = r * (-sa * Q[UC_X0] + ca * Q[UC_Y0]);
-  for (int c = 0; c < nd; c++) {
-    F[0][c] += qa * dal[c];
-    if (dQ) F[0][c] += r * (ca * dQ[UC_X0 * nd + c] + sa * dQ[UC_Y0 * nd + c]);
+  double du[NU][ND], rhs[NU][ND];
+  for (int i = 0; i < NU; i++)
+    for (int c = 0; c < ND; c++) rhs[i][c] = (dQ ? dQ[(i + 2) * ND + c] : 0) - G[i][c];
+  for (int c = 0; c < ND; c++) {
+    rhs[0][c] += qa * dal[c];
+    if (dQ) rhs[0][c] += r * (ca * dQ[UC_X0 * ND + c] + sa * dQ[UC_Y0 * ND + c]);
   }
-
-  /* the elimination of the primal solve, column by column */
-  double du[NU][ND] = {{0}};
-  for (int k = 0; k < 2; k++)
-    for (int c = 0; c < nd; c++) {
-      double y[2] = {b[2 * k][c], b[2 * k + 1][c]}, s[2];
-      uci_solve2(e.B[k], y, s);
-      du[4 + 2 * k][c] = s[0];
-      du[5 + 2 * k][c] = s[1];
+  /* the loops' dependent accelerations, B_k^-1 (-dPsi_k) */
+  for (int k = 0; k < 2; k++) {
+    const double* Bk = e.B[k];
+    double inv = 1 / (Bk[0] * Bk[3] - Bk[1] * Bk[2]);
+    for (int c = 0; c < ND; c++) {
+      double y0 = -G[9 + 2 * k][c], y1 = -G[10 + 2 * k][c];
+      du[4 + 2 * k][c] = (Bk[3] * y0 - Bk[1] * y1) * inv;
+      du[5 + 2 * k][c] = (Bk[0] * y1 - Bk[2] * y0) * inv;
     }
-  for (int c = 0; c < nd; c++) {
-    double rhs[NU], f[NF];
-    for (int i = 0; i < NU; i++) {
-      double s = F[i][c];
-      for (int k = 4; k < 8; k++) s -= e.M9[i * NU + k] * du[k][c];
-      rhs[i] = s;
-    }
-    double fp = 0, fb = 0;
-    for (int k = 0; k < NU; k++) {
-      fp += e.gp[k] * rhs[k];
-      fb += e.gb[k] * rhs[k];
-    }
-    f[0] = fp;
-    f[1] = rhs[1];
-    f[2] = rhs[2];
-    f[3] = fb;
-    f[4] = rhs[8];
-    ucu_forward(e.R, NF, f);
-    ucu_backward(e.R, NF, f);
-    for (int i = 0; i < NU; i++) du[i][c] += e.gp[i] * f[0] + e.gb[i] * f[3];
-    du[1][c] = f[1];
-    du[2][c] = f[2];
-    du[8][c] = f[4];
   }
-  for (int i = 0; i < NU; i++) memcpy(dqdd + (i + 2) * nd, du[i], sizeof(double) * nd);
+  for (int i = 0; i < NU; i++)
+    for (int k = 4; k < 8; k++) {
+      double mik = e.M9[i * NU + k];
+      for (int c = 0; c < ND; c++) rhs[i][c] -= mik * du[k][c];
+    }
+  /* f = G^T rhs, then the reduced system's Cholesky factor R = L L^T */
+  double f[NF][ND];
+  for (int c = 0; c < ND; c++) {
+    f[0][c] = f[3][c] = 0;
+    f[1][c] = rhs[1][c];
+    f[2][c] = rhs[2][c];
+    f[4][c] = rhs[8][c];
+  }
+  for (int k = 0; k < NU; k++)
+    for (int c = 0; c < ND; c++) {
+      f[0][c] += e.gp[k] * rhs[k][c];
+      f[3][c] += e.gb[k] * rhs[k][c];
+    }
+  const double* L = e.R;
+  for (int i = 0; i < NF; i++) {
+    double inv = 1 / L[i * NF + i];
+    for (int k = 0; k < i; k++)
+      for (int c = 0; c < ND; c++) f[i][c] -= L[i * NF + k] * f[k][c];
+    for (int c = 0; c < ND; c++) f[i][c] *= inv;
+  }
+  for (int i = NF - 1; i >= 0; i--) {
+    double inv = 1 / L[i * NF + i];
+    for (int k = i + 1; k < NF; k++)
+      for (int c = 0; c < ND; c++) f[i][c] -= L[k * NF + i] * f[k][c];
+    for (int c = 0; c < ND; c++) f[i][c] *= inv;
+  }
+  /* du = a0' + G f: rows psi, beta and the loops through g_psi, g_beta */
+  for (int c = 0; c < ND; c++) {
+    du[0][c] = f[0][c];
+    du[1][c] = f[1][c];
+    du[2][c] = f[2][c];
+    du[3][c] = f[3][c];
+    du[8][c] = f[4][c];
+  }
+  for (int i = 4; i < 8; i++)
+    for (int c = 0; c < ND; c++) du[i][c] += e.gp[i] * f[0][c] + e.gb[i] * f[3][c];
+  memcpy(dqdd + 2 * ND, du, sizeof du);
 
   /* x0'' = r ca u0' - w sa, y0'' = r sa u0' + w ca, w = r psi' alpha' */
-  const double *dpsid = dx + (UC_NQ + UC_PSI) * nd, *dald = dx + (UC_NQ + UC_ALPHA) * nd;
+  const double *dpsid = dx + (UC_NQ + UC_PSI) * ND, *dald = dx + (UC_NQ + UC_ALPHA) * ND;
   double u0 = e.u1[0], w = r * qd[UC_PSI] * qd[UC_ALPHA];
-  for (int c = 0; c < nd; c++) {
+  for (int c = 0; c < ND; c++) {
     double dw = r * (dpsid[c] * qd[UC_ALPHA] + qd[UC_PSI] * dald[c]);
-    dqdd[UC_X0 * nd + c] = r * ca * du[0][c] - r * sa * u0 * dal[c] - dw * sa - w * ca * dal[c];
-    dqdd[UC_Y0 * nd + c] = r * sa * du[0][c] + r * ca * u0 * dal[c] + dw * ca - w * sa * dal[c];
+    dqdd[UC_X0 * ND + c] = r * ca * du[0][c] - r * sa * u0 * dal[c] - dw * sa - w * ca * dal[c];
+    dqdd[UC_Y0 * ND + c] = r * sa * du[0][c] + r * ca * u0 * dal[c] + dw * ca - w * sa * dal[c];
   }
-  return ucu_all_finite(dqdd, UC_NQ * nd) ? UC_OK : UC_ERR_NONFINITE;
+  return ucu_all_finite(dqdd, UC_NQ * ND) ? UC_OK : UC_ERR_NONFINITE;
 }
