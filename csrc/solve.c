@@ -168,6 +168,12 @@ ucStatus uc_accelerations(const ucModel* m, const double* q, const double* qd,
   return ucu_all_finite(lam, UC_NC) ? UC_OK : UC_ERR_NONFINITE;
 }
 
+/* y += a x over one tangent row (UCI_ND directions) */
+static inline void row_axpy(double* restrict y, double a, const double* restrict x)
+{
+  for (int c = 0; c < UCI_ND; c++) y[c] += a * x[c];
+}
+
 ucStatus uci_accel_tangent(const ucModel* m, const double* x, const double* Q, const double* dx,
                            const double* dQ, double* qdd, double* dqdd)
 {
@@ -186,13 +192,13 @@ ucStatus uci_accel_tangent(const ucModel* m, const double* x, const double* Q, c
    * loop bias dPsi (Phi, Psi: the generated residuals at fixed a, lam).
    * Every row below holds one number per direction: fixed-length loops. */
   double G[13][ND] = {{0}};
-  for (int i = 0; i < 13; i++)
-    for (int k = 0; k < NK; k++) {
-      double dk = D[i * NK + k];
-      if (dk == 0) continue;
-      const double* row = dx + (k < 9 ? 2 + k : UC_NQ + 2 + k - 9) * ND;
-      for (int c = 0; c < ND; c++) G[i][c] += dk * row[c];
-    }
+  for (int i = 0; i < 13; i++) {
+    const double* Di = D + i * NK;
+    for (int k = 0; k < 9; k++)
+      if (Di[k] != 0) row_axpy(G[i], Di[k], dx + (2 + k) * ND);
+    for (int k = 0; k < 9; k++)
+      if (Di[9 + k] != 0) row_axpy(G[i], Di[9 + k], dx + (UC_NQ + 2 + k) * ND);
+  }
   double r = m->p.r_w, sa = e.sc[2], ca = e.sc[3];
   const double* dal = dx + UC_ALPHA * ND;
   double qa = r * (-sa * Q[UC_X0] + ca * Q[UC_Y0]);
@@ -213,35 +219,34 @@ ucStatus uci_accel_tangent(const ucModel* m, const double* x, const double* Q, c
       du[5 + 2 * k][c] = (Bk[0] * y1 - Bk[2] * y0) * inv;
     }
   }
-  for (int i = 0; i < NU; i++)
-    for (int k = 4; k < 8; k++) {
-      double mik = e.M9[i * NU + k];
-      for (int c = 0; c < ND; c++) rhs[i][c] -= mik * du[k][c];
-    }
-  /* f = G^T rhs, then the reduced system's Cholesky factor R = L L^T */
+  for (int i = 0; i < NU; i++) {
+    const double* Mi = e.M9 + i * NU;
+    double m4 = Mi[4], m5 = Mi[5], m6 = Mi[6], m7 = Mi[7];
+    for (int c = 0; c < ND; c++)
+      rhs[i][c] -= m4 * du[4][c] + m5 * du[5][c] + m6 * du[6][c] + m7 * du[7][c];
+  }
+  /* f = G^T rhs (g_psi, g_beta: a unit entry, then the four loop rows),
+   * then the reduced system's Cholesky factor R = L L^T */
   double f[NF][ND];
+  const double *gp = e.gp, *gb = e.gb;
   for (int c = 0; c < ND; c++) {
-    f[0][c] = f[3][c] = 0;
+    f[0][c] = rhs[0][c] + gp[4] * rhs[4][c] + gp[5] * rhs[5][c] + gp[6] * rhs[6][c] +
+              gp[7] * rhs[7][c];
     f[1][c] = rhs[1][c];
     f[2][c] = rhs[2][c];
+    f[3][c] = rhs[3][c] + gb[4] * rhs[4][c] + gb[5] * rhs[5][c] + gb[6] * rhs[6][c] +
+              gb[7] * rhs[7][c];
     f[4][c] = rhs[8][c];
   }
-  for (int k = 0; k < NU; k++)
-    for (int c = 0; c < ND; c++) {
-      f[0][c] += e.gp[k] * rhs[k][c];
-      f[3][c] += e.gb[k] * rhs[k][c];
-    }
   const double* L = e.R;
   for (int i = 0; i < NF; i++) {
     double inv = 1 / L[i * NF + i];
-    for (int k = 0; k < i; k++)
-      for (int c = 0; c < ND; c++) f[i][c] -= L[i * NF + k] * f[k][c];
+    for (int k = 0; k < i; k++) row_axpy(f[i], -L[i * NF + k], f[k]);
     for (int c = 0; c < ND; c++) f[i][c] *= inv;
   }
   for (int i = NF - 1; i >= 0; i--) {
     double inv = 1 / L[i * NF + i];
-    for (int k = i + 1; k < NF; k++)
-      for (int c = 0; c < ND; c++) f[i][c] -= L[k * NF + i] * f[k][c];
+    for (int k = i + 1; k < NF; k++) row_axpy(f[i], -L[k * NF + i], f[k]);
     for (int c = 0; c < ND; c++) f[i][c] *= inv;
   }
   /* du = a0' + G f: rows psi, beta and the loops through g_psi, g_beta */
@@ -252,8 +257,10 @@ ucStatus uci_accel_tangent(const ucModel* m, const double* x, const double* Q, c
     du[3][c] = f[3][c];
     du[8][c] = f[4][c];
   }
-  for (int i = 4; i < 8; i++)
-    for (int c = 0; c < ND; c++) du[i][c] += e.gp[i] * f[0][c] + e.gb[i] * f[3][c];
+  for (int i = 4; i < 8; i++) {
+    row_axpy(du[i], gp[i], f[0]);
+    row_axpy(du[i], gb[i], f[3]);
+  }
   memcpy(dqdd + 2 * ND, du, sizeof du);
 
   /* x0'' = r ca u0' - w sa, y0'' = r sa u0' + w ca, w = r psi' alpha' */

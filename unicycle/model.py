@@ -78,16 +78,14 @@ class Model(_core.Model):
         stepped state, bit for bit what `step` returns. Forward-mode differentiation in C
         (docs/dynamics.md, "Exact derivatives"), not differences.
         """
-        x = np.concatenate([_real_vector(q, "q"), _real_vector(qd, "qd")])
-        A, B, P, xn = _core.step_jacobians(self, actuation_code(actuation), x, u,
+        A, B, P, xn = _core.step_jacobians(self, actuation_code(actuation), q, qd, u,
                                            _time_step(dt), _substeps(substeps))
         return (A, B, P, xn[:NQ], xn[NQ:]) if full else (A, B)
 
     def acceleration_jacobians(self, q, qd, u, actuation="pattern2"):
         """(Az, Bu): exact d(psi'', alpha'', gamma'', beta'', eta'')/dz (5, 10) and /du
         (5, nu) at the consistent state (q, qd) under torques u, z as in `step_jacobians`."""
-        x = np.concatenate([_real_vector(q, "q"), _real_vector(qd, "qd")])
-        Az, Bu, _ = _core.acceleration_jacobians(self, actuation_code(actuation), x, u)
+        Az, Bu, _ = _core.acceleration_jacobians(self, actuation_code(actuation), q, qd, u)
         return Az, Bu
 
 

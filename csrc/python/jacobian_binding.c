@@ -4,6 +4,7 @@
 #include "binding.h"
 
 #include <math.h>
+#include <string.h>
 
 static int parse_act(long code, ucActuation* act)
 {
@@ -23,15 +24,30 @@ static PyObject* new_array(int nd, npy_intp d0, npy_intp d1, npy_intp d2, int ty
 
 #define DATA(o) PyArray_DATA((PyArrayObject*)(o))
 
-/* step_jacobians(model, actuation, x, u, dt, substeps) -> (A, B, P, x_next) */
+/* the 22-state from q and qd (11 each, finite) into x; -1 with the error */
+static int state_from(PyObject* oq, PyObject* oqd, double* x)
+{
+  PyArrayObject* q = ucp_vector(oq, UC_NQ, "q", 1);
+  PyArrayObject* qd = q ? ucp_vector(oqd, UC_NQ, "qd", 1) : NULL;
+  if (qd) {
+    memcpy(x, PyArray_DATA(q), sizeof(double) * UC_NQ);
+    memcpy(x + UC_NQ, PyArray_DATA(qd), sizeof(double) * UC_NQ);
+  }
+  Py_XDECREF(q);
+  Py_XDECREF(qd);
+  return qd ? 0 : -1;
+}
+
+/* step_jacobians(model, actuation, q, qd, u, dt, substeps) -> (A, B, P, x_next) */
 static PyObject* step_jacobians(PyObject* self, PyObject* args)
 {
-  PyObject *omodel, *ox, *ou, *res = NULL, *A = NULL, *B = NULL, *P = NULL, *xn = NULL;
+  PyObject *omodel, *oq, *oqd, *ou, *res = NULL, *A = NULL, *B = NULL, *P = NULL, *xn = NULL;
   long code, substeps;
-  double dt;
+  double dt, x[UC_NX];
   ucActuation act;
-  PyArrayObject *x = NULL, *u = NULL;
-  if (!PyArg_ParseTuple(args, "OlOOdl:step_jacobians", &omodel, &code, &ox, &ou, &dt, &substeps))
+  PyArrayObject* u = NULL;
+  if (!PyArg_ParseTuple(args, "OlOOOdl:step_jacobians", &omodel, &code, &oq, &oqd, &ou, &dt,
+                        &substeps))
     return NULL;
   const ucModel* m = ucp_model_of(omodel);
   if (!m || parse_act(code, &act)) return NULL;
@@ -40,7 +56,7 @@ static PyObject* step_jacobians(PyObject* self, PyObject* args)
   if (substeps < 1 || substeps > 1000000)
     return PyErr_Format(PyExc_ValueError, "substeps: expected 1 to 1000000, got %ld", substeps);
   int nu = uc_actuation_size(act);
-  if (!(x = ucp_vector(ox, UC_NX, "x", 1)) || !(u = ucp_vector(ou, nu, "u", 1))) goto done;
+  if (state_from(oq, oqd, x) || !(u = ucp_vector(ou, nu, "u", 1))) goto done;
   A = new_array(2, UC_NZ, UC_NZ, 0, NPY_FLOAT64);
   B = new_array(2, UC_NZ, nu, 0, NPY_FLOAT64);
   P = new_array(2, 2, UC_NZ + nu, 0, NPY_FLOAT64);
@@ -48,15 +64,14 @@ static PyObject* step_jacobians(PyObject* self, PyObject* args)
   if (!A || !B || !P || !xn) goto done;
   ucStatus st;
   Py_BEGIN_ALLOW_THREADS
-  st = uc_step_jacobians(m, act, PyArray_DATA(x), PyArray_DATA(u), dt, (int)substeps, DATA(xn),
-                         DATA(A), DATA(B), DATA(P));
+  st = uc_step_jacobians(m, act, x, PyArray_DATA(u), dt, (int)substeps, DATA(xn), DATA(A),
+                         DATA(B), DATA(P));
   Py_END_ALLOW_THREADS
   if (st != UC_OK)
     ucp_raise(st, "step_jacobians");
   else
     res = PyTuple_Pack(4, A, B, P, xn);
 done:
-  Py_XDECREF(x);
   Py_XDECREF(u);
   Py_XDECREF(A);
   Py_XDECREF(B);
@@ -65,31 +80,31 @@ done:
   return res;
 }
 
-/* acceleration_jacobians(model, actuation, x, u) -> (Az, Bu, qdd) */
+/* acceleration_jacobians(model, actuation, q, qd, u) -> (Az, Bu, qdd) */
 static PyObject* acceleration_jacobians(PyObject* self, PyObject* args)
 {
-  PyObject *omodel, *ox, *ou, *res = NULL, *Az = NULL, *Bu = NULL, *qdd = NULL;
+  PyObject *omodel, *oq, *oqd, *ou, *res = NULL, *Az = NULL, *Bu = NULL, *qdd = NULL;
   long code;
+  double x[UC_NX];
   ucActuation act;
-  PyArrayObject *x = NULL, *u = NULL;
-  if (!PyArg_ParseTuple(args, "OlOO:acceleration_jacobians", &omodel, &code, &ox, &ou))
+  PyArrayObject* u = NULL;
+  if (!PyArg_ParseTuple(args, "OlOOO:acceleration_jacobians", &omodel, &code, &oq, &oqd, &ou))
     return NULL;
   const ucModel* m = ucp_model_of(omodel);
   if (!m || parse_act(code, &act)) return NULL;
   int nu = uc_actuation_size(act);
-  if (!(x = ucp_vector(ox, UC_NX, "x", 1)) || !(u = ucp_vector(ou, nu, "u", 1))) goto done;
+  if (state_from(oq, oqd, x) || !(u = ucp_vector(ou, nu, "u", 1))) goto done;
   Az = new_array(2, UC_NFREE, UC_NZ, 0, NPY_FLOAT64);
   Bu = new_array(2, UC_NFREE, nu, 0, NPY_FLOAT64);
   qdd = new_array(1, UC_NQ, 0, 0, NPY_FLOAT64);
   if (!Az || !Bu || !qdd) goto done;
-  ucStatus st = uc_acceleration_jacobians(m, act, PyArray_DATA(x), PyArray_DATA(u), DATA(qdd),
-                                          DATA(Az), DATA(Bu));
+  ucStatus st = uc_acceleration_jacobians(m, act, x, PyArray_DATA(u), DATA(qdd), DATA(Az),
+                                          DATA(Bu));
   if (st != UC_OK)
     ucp_raise(st, "acceleration_jacobians");
   else
     res = PyTuple_Pack(3, Az, Bu, qdd);
 done:
-  Py_XDECREF(x);
   Py_XDECREF(u);
   Py_XDECREF(Az);
   Py_XDECREF(Bu);
@@ -132,9 +147,9 @@ done:
 
 static PyMethodDef methods[] = {
   {"step_jacobians", step_jacobians, METH_VARARGS,
-   "step_jacobians(model, actuation, x, u, dt, substeps) -> (A, B, P, x_next)"},
+   "step_jacobians(model, actuation, q, qd, u, dt, substeps) -> (A, B, P, x_next)"},
   {"acceleration_jacobians", acceleration_jacobians, METH_VARARGS,
-   "acceleration_jacobians(model, actuation, x, u) -> (Az, Bu, qdd)"},
+   "acceleration_jacobians(model, actuation, q, qd, u) -> (Az, Bu, qdd)"},
   {"batch_step_jacobians", batch_step_jacobians, METH_VARARGS,
    "batch_step_jacobians(batch, u) -> (A, B, P, x_next, status)"},
   {NULL, NULL, 0, NULL},
