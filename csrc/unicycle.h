@@ -334,8 +334,8 @@ ucStatus uc_batch_assemble(const ucBatch* b, const int64_t* idx, size_t k, const
 /* uc_step_jacobians of every env at its current state with torques u (n x nu) and the batch's
  * dt and substeps, through the batch's worker threads: A (n x 10 x 10), B (n x 10 x nu),
  * x_next (n x 22) and P (n x 2 x (10 + nu)) may be NULL; status (n) gets each env's result
- * (outputs unspecified where nonzero), whatever the env's b->status. Nothing in the batch
- * changes. UC_ERR_ARGUMENT for missing arrays, else UC_OK. */
+ * (outputs unspecified where nonzero), whatever the env's b->status. Always the dense solve
+ * (x_next is uc_step's, also for a KLU batch). Nothing in the batch changes. UC_ERR_ARGUMENT for missing arrays, else UC_OK. */
 ucStatus uc_batch_step_jacobians(ucBatch* b, const double* u, double* x_next, double* A,
                                  double* B, double* P, int32_t* status);
 
