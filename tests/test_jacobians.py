@@ -161,3 +161,25 @@ def test_batch_bad_torques_are_refused():
         b.step_jacobians(np.zeros((3, 3)))
     with pytest.raises(ValueError, match="u"):
         b.step_jacobians(np.full((3, 4), np.nan))
+
+
+def test_acceleration_jacobians_match_complex_step(ref):
+    X, rng = random_states(20, seed=13)
+    U = rng.normal(0, 2, (20, 4))
+    h, free = 1e-30, [2, 3, 4, 5, 10]
+    for x, u in zip(X, U):
+        Az, Bu = M.acceleration_jacobians(x[:11], x[11:], u)
+        z = reduced_state(x)
+        cols = []
+        for j in range(14):
+            zj, uj = z.astype(complex), u.astype(complex)
+            if j < 10:
+                zj[j] += 1j * h
+            else:
+                uj[j - 10] += 1j * h
+            xs = ref.full_state(zj[None], x[None, :11])
+            Q = M.actuate(uj.real) + 1j * M.actuate(uj.imag / h) * h
+            qdd = ref.accelerations(xs[:, :11], xs[:, 11:], Q[None])[0]
+            cols.append(qdd[free].imag / h)
+        J0 = np.column_stack(cols)
+        assert np.max(np.abs(np.hstack([Az, Bu]) - J0)) <= 1e-9 * np.max(np.abs(J0))
