@@ -399,6 +399,40 @@ static void test_step_jacobians(void)
   CHECK(e2 < 1e-3 * (1 + max_abs(Az, 5 * UC_NZ)));
 }
 
+static void test_batch_step_jacobians(void)
+{
+  ucBatch b;
+  ucParams p = uc_default_params();
+  memset(&b, 0, sizeof b);
+  CHECK(uc_batch_init(&b, 5, &p, 1, UC_ACT_PATTERN2, 1e-2, 2, UC_SOLVER_DENSE, 2, NULL) == UC_OK);
+  double z[UC_NZ] = {0.4, -0.3, 0.1, 0.05, 0.2, 1.5, 0.2, -0.1, 0.3, -0.7};
+  for (int i = 0; i < 5; i++) {
+    z[0] += 0.3;
+    CHECK(state_of(&b.models[0], z, b.x + i * UC_NX) == UC_OK);
+  }
+  b.x[3 * UC_NX + UC_NQ + UC_BETA] = NAN; /* env 3 alone is broken */
+  double u[5 * 4], A[5 * 100], B[5 * 40], P[5 * 28], xn[5 * UC_NX], x3[UC_NX];
+  int32_t status[5];
+  for (int k = 0; k < 20; k++) u[k] = 0.1 * k - 1;
+  memcpy(x3, b.x + 3 * UC_NX, sizeof x3);
+  CHECK(uc_batch_step_jacobians(&b, u, xn, A, B, P, status) == UC_OK);
+  for (int i = 0; i < 5; i++) {
+    if (i == 3) {
+      CHECK(status[i] == UC_ERR_NONFINITE);
+      continue;
+    }
+    double Ai[100], Bi[40], Pi[28], xi[UC_NX];
+    CHECK(status[i] == UC_OK);
+    CHECK(uc_step_jacobians(&b.models[0], UC_ACT_PATTERN2, b.x + i * UC_NX, u + 4 * i, 1e-2, 2,
+                            xi, Ai, Bi, Pi) == UC_OK);
+    CHECK(memcmp(Ai, A + 100 * i, sizeof Ai) == 0 && memcmp(Bi, B + 40 * i, sizeof Bi) == 0);
+    CHECK(memcmp(Pi, P + 28 * i, sizeof Pi) == 0 && memcmp(xi, xn + UC_NX * i, sizeof xi) == 0);
+  }
+  CHECK(memcmp(x3, b.x + 3 * UC_NX, sizeof x3) == 0); /* the batch is not changed */
+  CHECK(uc_batch_step_jacobians(&b, NULL, xn, A, B, P, status) == UC_ERR_ARGUMENT);
+  uc_batch_free(&b);
+}
+
 int main(int argc, char** argv)
 {
   filter = argc > 1 ? argv[1] : NULL;
@@ -415,6 +449,7 @@ int main(int argc, char** argv)
   run("task_step", test_task_step);
   run("batch_assemble", test_batch_assemble);
   run("step_jacobians", test_step_jacobians);
+  run("batch_step_jacobians", test_batch_step_jacobians);
   printf("%d checks, %d failed\n", checks, failures);
   return failures != 0;
 }
