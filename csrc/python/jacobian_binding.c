@@ -128,7 +128,8 @@ static PyObject* batch_step_jacobians(PyObject* self, PyObject* args)
   P = new_array(3, n, 2, UC_NZ + nu, NPY_FLOAT64);
   xn = new_array(2, n, UC_NX, 0, NPY_FLOAT64);
   status = new_array(1, n, 0, 0, NPY_INT32);
-  if (!A || !B || !P || !xn || !status) goto done;
+  /* converting u may have run Python code, and another thread */
+  if (!A || !B || !P || !xn || !status || ucp_batch_ready(bo)) goto done;
   bo->busy = 1;
   Py_BEGIN_ALLOW_THREADS
   uc_batch_step_jacobians(b, PyArray_DATA(u), DATA(xn), DATA(A), DATA(B), DATA(P), DATA(status));
