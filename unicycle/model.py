@@ -14,6 +14,19 @@ FREE = ("psi", "alpha", "gamma", "beta", "eta")
 NQ = _core.NQ
 NC = _core.NC
 IDX = {name: i for i, name in enumerate(COORDS)}
+#: loop residual (m, max |c1..c4|) above which a given state is not silently projected:
+#: `simulate` refuses such a q0 and `Model.project` warns (`ProjectionWarning`). The zero
+#: state q = 0 is open by 0.55 m; projecting it moves the thighs and shanks by up to 1.3 rad.
+LOOP_TOLERANCE = 1e-3
+
+
+class ProjectionWarning(UserWarning):
+    """A state far off its leg-loop constraints was projected (more than `LOOP_TOLERANCE`)."""
+
+
+def loop_gap(model, q) -> float:
+    """max |c1..c4| (m) of q: how far its leg loops are open."""
+    return float(np.max(np.abs(model.loop_residual(q))))
 
 
 class Model(_core.Model):
@@ -28,7 +41,7 @@ class Model(_core.Model):
     qd)``, ``mass_matrix(q)``, ``bias(q, qd)``, ``constraint_jacobian(q)``,
     ``constraint_bias(q, qd)``, ``loop_residual(q)``, ``assemble(psi=0, beta=0,
     alpha=0, gamma=0, eta=0, x0=0, y0=0)``, ``complete_velocity(q, qd)``,
-    ``project(q, qd)``.
+    ``project(q, qd)``; exact derivatives: ``step_jacobians``, ``acceleration_jacobians``.
     """
 
     def __init__(self, params: Params | None = None):
@@ -50,6 +63,39 @@ class Model(_core.Model):
     def __reduce__(self):
         return (Model, (self._params,))
 
+    def step(self, *args, **kwargs):
+        """step(q, qd, Q, dt, substeps=1) -> (q, qd): one Runge-Kutta-Gill step of `dt` (s)
+        under generalized forces `Q` (11), each substep followed by constraint projection.
+        Expects a consistent state (`assemble`, `consistent_velocity`, `project`); it is not
+        checked (hot path). The C binding checks the arguments."""
+        try:
+            return super().step(*args, **kwargs)
+        except FloatingPointError as e:
+            if "loop closure" not in str(e):
+                raise
+            names = ("q", "qd", "Q", "dt", "substeps")
+            a = dict(zip(names, args)) | kwargs
+            q, dt, substeps = a["q"], a["dt"], a.get("substeps", 1)
+            gap = loop_gap(self, q)
+            why = (f"the input's leg loops are open by {gap:.3g} m (build it with assemble())"
+                   if gap > LOOP_TOLERANCE else
+                   f"dt = {dt:g} s with {substeps} substep(s) moved the state too far from the "
+                   f"constraints for the projection to bring it back: use a smaller dt (the "
+                   f"defaults are 1e-3 s for simulate, 0.01 s for the envs) or more substeps")
+            raise FloatingPointError(f"{e}: {why}") from None
+
+    def project(self, q, qd):
+        """(q, qd) moved onto c(q) = 0 and A(q) qd = 0; warns (`ProjectionWarning`) when
+        q's loops are open by more than `LOOP_TOLERANCE` m, as such a move is large."""
+        gap = loop_gap(self, q)
+        if gap > LOOP_TOLERANCE:
+            import warnings
+
+            warnings.warn(f"project: q's leg loops are open by {gap:.3g} m (> LOOP_TOLERANCE = "
+                          f"{LOOP_TOLERANCE:g} m): the projection moves the legs far; build "
+                          f"states with Model.assemble()", ProjectionWarning, stacklevel=2)
+        return super().project(q, qd)
+
     def residuals(self, q, qd):
         """(loop residuals c1..c4 in m, velocity residuals A(q) qd: 4 loop rows in m/s,
         then x and y rolling in m/s)."""
@@ -66,6 +112,39 @@ class Model(_core.Model):
     def actuate(self, u, actuation="pattern2"):
         """Generalized forces Q (11) from motor torques `u` of an actuation pattern."""
         return _core.actuate(actuation_code(actuation), u)
+
+    def step_jacobians(self, q, qd, u, dt, actuation="pattern2", substeps=1, full=False):
+        """Exact derivatives of one control step (`step` with Q = actuate(u) held).
+
+        Returns (A, B): A (10, 10) = dz+/dz and B (10, nu) = dz+/du in the independent
+        states z = (psi, alpha, gamma, beta, eta, then their rates) of
+        `unicycle.linearize` (`reduced_state` / `full_state`), the start state (q, qd),
+        which must be consistent, moved along the constraint manifold. With ``full=True``
+        returns (A, B, P, q_next, qd_next): P (2, 10 + nu) = d(x0+, y0+)/d(z, u) and the
+        stepped state, bit for bit what `step` returns. Forward-mode differentiation in C
+        (docs/dynamics.md, "Exact derivatives"), not differences.
+        """
+        A, B, P, xn = _core.step_jacobians(self, actuation_code(actuation), q, qd, u,
+                                           _time_step(dt), _substeps(substeps))
+        return (A, B, P, xn[:NQ], xn[NQ:]) if full else (A, B)
+
+    def acceleration_jacobians(self, q, qd, u, actuation="pattern2"):
+        """(Az, Bu): exact d(psi'', alpha'', gamma'', beta'', eta'')/dz (5, 10) and /du
+        (5, nu) at the consistent state (q, qd) under torques u, z as in `step_jacobians`."""
+        Az, Bu, _ = _core.acceleration_jacobians(self, actuation_code(actuation), q, qd, u)
+        return Az, Bu
+
+
+def _time_step(dt):
+    if isinstance(dt, bool) or not isinstance(dt, (int, float, np.integer, np.floating)):
+        raise TypeError(f"dt: expected a number, got {type(dt).__name__}")
+    return float(dt)
+
+
+def _substeps(substeps):
+    if isinstance(substeps, bool) or not isinstance(substeps, (int, np.integer)):
+        raise TypeError(f"substeps: expected an int, got {type(substeps).__name__}")
+    return int(substeps)
 
 
 def _real_vector(x, name):
