@@ -8,8 +8,9 @@ wheel speeds 1..5 rad/s, i.e. 0.2..1.0 m/s):
   rates alpha', gamma', beta', eta' -- every one of them is in the Ride observation, so the
   controller needs nothing a real robot's sensors do not give;
 - the linearization, discretized with a zero-order hold at the 10 ms control period (scipy:
-  `pip install unicycle[rl]`), has one uncontrollable direction w (the vertical angular momentum, which only the viscous yaw
-  friction f_alpha changes, plus the heading it has already bought). The LQR is solved on the
+  `pip install unicycle[rl]`), has one uncontrollable direction w (the vertical angular
+  momentum, which only the viscous yaw friction f_alpha changes, plus the heading it has
+  already bought). The LQR is solved on the
   controllable subspace, and the reference turntable rate is moved along w so that the error
   lies in that subspace: holding a new heading keeps the turntable turning slowly
   (eta' ~ -f_alpha * dalpha / I_t, of the order of 1 rad/s per rad of heading), which the
