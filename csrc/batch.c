@@ -4,6 +4,7 @@
 #include "internal.h"
 
 #include <math.h>
+#include <stdint.h>
 #include <stdlib.h>
 #include <string.h>
 #include <unistd.h>
@@ -11,10 +12,12 @@
 /* below this many envs per worker a thread costs more than it saves */
 enum { UC_BATCH_MIN_CHUNK = 32 };
 
-static void* alloc_zero(size_t count, size_t size)
+/* count x per zeroed elements of `size` bytes, NULL when they cannot be had */
+static void* alloc_zero(size_t count, size_t per, size_t size)
 {
-  if (count == 0) count = 1;
-  return calloc(count, size);
+  if (count == 0 || per == 0) count = per = 1;
+  if (count > SIZE_MAX / per) return NULL;
+  return calloc(count * per, size);
 }
 
 static ucStatus assemble_rest(const ucModel* m, double* x)
@@ -45,15 +48,15 @@ ucStatus uc_batch_init(ucBatch* b, size_t n, const ucParams* params, size_t npar
   b->gamma_max = b->beta_max = 1.0;
   b->solver = solver;
   b->threads = b->max_threads = threads;
-  b->models = alloc_zero(nparams, sizeof(ucModel));
-  b->x = alloc_zero(n * UC_NX, sizeof(double));
-  b->t = alloc_zero(n, sizeof(double));
-  b->status = alloc_zero(n, sizeof(int32_t));
-  b->x_reset = alloc_zero(n * UC_NX, sizeof(double));
-  b->u_last = alloc_zero(n * (size_t)b->nu, sizeof(double));
+  b->models = alloc_zero(nparams, 1, sizeof(ucModel));
+  b->x = alloc_zero(n, UC_NX, sizeof(double));
+  b->t = alloc_zero(n, 1, sizeof(double));
+  b->status = alloc_zero(n, 1, sizeof(int32_t));
+  b->x_reset = alloc_zero(n, UC_NX, sizeof(double));
+  b->u_last = alloc_zero(n, (size_t)b->nu, sizeof(double));
   ucStatus st = UC_OK;
   if (!b->models || !b->x || !b->t || !b->status || !b->x_reset || !b->u_last) {
-    st = UC_ERR_ARGUMENT;
+    st = UC_ERR_MEMORY;
     goto fail;
   }
   for (size_t i = 0; i < nparams; i++) {
@@ -99,8 +102,18 @@ void uc_batch_free(ucBatch* b)
   memset(b, 0, sizeof *b);
 }
 
-/* one env's step; the state is written only on success */
-static void step_env(const ucBatch* b, size_t i, int worker, const double* u, const uint8_t* reset)
+/* what every env's step in this batch holds constant */
+static ucStepSpec step_spec(const ucBatch* b)
+{
+  ucStepSpec s = {b->actuation, b->dt,         b->substeps,
+                  b->gamma_max, b->beta_max, b->solver == UC_SOLVER_KLU ? b->sparse : NULL};
+  return s;
+}
+
+/* env i: reset, skipped when frozen, or one uc_env_step with the torques of
+ * u (copied to u_last) or of the controller (written to u_last) */
+static void step_env(const ucBatch* b, const ucStepSpec* s, size_t i, int worker,
+                     const double* u, const uint8_t* reset)
 {
   double* x = b->x + i * UC_NX;
   if (reset && reset[i]) {
@@ -110,33 +123,17 @@ static void step_env(const ucBatch* b, size_t i, int worker, const double* u, co
     return;
   }
   if (b->status[i] != UC_OK) return;
-  const ucModel* m = uci_model_of(b, i);
   double* ui = b->u_last + i * (size_t)b->nu;
-  ucStatus st = UC_OK;
-  if (u) {
-    memcpy(ui, u + i * (size_t)b->nu, sizeof(double) * (size_t)b->nu);
-  } else {
-    st = uc_control(m, b->controller, b->t[i], x, ui);
-  }
-  double Q[UC_NQ];
-  if (st == UC_OK) {
-    uc_actuate(b->actuation, ui, Q);
-    if (b->solver == UC_SOLVER_KLU)
-      st = uc_step_klu(m, b->sparse, worker, x, Q, b->dt, b->substeps);
-    else
-      st = uc_step(m, x, Q, b->dt, b->substeps);
-  }
-  if (st != UC_OK) {
-    b->status[i] = st;
-    return;
-  }
-  b->t[i] += b->dt;
-  if (!(fabs(x[UC_GAMMA]) <= b->gamma_max && fabs(x[UC_BETA]) <= b->beta_max))
-    b->status[i] = UC_ERR_FALL;
+  if (u && u != b->u_last) memcpy(ui, u + i * (size_t)b->nu, sizeof(double) * (size_t)b->nu);
+  ucStatus st = uc_env_step(uci_model_of(b, i), s, u ? NULL : b->controller, worker, b->t[i], x,
+                            ui);
+  if (st == UC_OK || st == UC_ERR_FALL) b->t[i] += b->dt;
+  b->status[i] = st;
 }
 
 typedef struct {
   const ucBatch* b;
+  const ucStepSpec* spec;
   const double* u;
   const uint8_t* reset;
   int chunks;
@@ -148,7 +145,7 @@ static void run_chunk(void* arg, int w)
   const job* j = arg;
   size_t n = j->b->n, lo = n * (size_t)w / (size_t)j->chunks;
   size_t hi = n * (size_t)(w + 1) / (size_t)j->chunks;
-  for (size_t i = lo; i < hi; i++) step_env(j->b, i, w, j->u, j->reset);
+  for (size_t i = lo; i < hi; i++) step_env(j->b, j->spec, i, w, j->u, j->reset);
 }
 
 ucStatus uc_batch_step(ucBatch* b, const double* u, const uint8_t* reset)
@@ -159,7 +156,8 @@ ucStatus uc_batch_step(ucBatch* b, const double* u, const uint8_t* reset)
   size_t by_size = (b->n + UC_BATCH_MIN_CHUNK - 1) / UC_BATCH_MIN_CHUNK;
   if ((size_t)nw > by_size) nw = (int)by_size;
   if (nw < 1) nw = 1; /* n = 0: one empty chunk */
-  job j = {b, u, reset, nw};
+  ucStepSpec spec = step_spec(b);
+  job j = {b, &spec, u, reset, nw};
   if (nw > 1 && !uci_pool_usable(b->pool)) b->pool = uci_pool_new(b->max_threads);
   if (nw > 1 && b->pool) {
     uci_pool_run(b->pool, nw, run_chunk, &j);

@@ -2,6 +2,7 @@
 #include "internal.h"
 
 #include <math.h>
+#include <stddef.h>
 
 _Static_assert(sizeof(ucParams) == UC_NPARAM * sizeof(double),
                "ucParams must be a packed array of doubles: Python passes it as one");
@@ -25,23 +26,98 @@ ucParams uc_default_params(void)
   return p;
 }
 
-ucStatus uc_model_init(ucModel* m, const ucParams* p)
+/* the layout of ucParams and the range of each slot: > 0 (masses, the lengths
+ * the loops need), >= 0 (offsets, drawing radius, inertias, friction), any
+ * finite value (gravity) */
+enum { RULE_POSITIVE, RULE_NONNEGATIVE, RULE_FINITE };
+static const struct {
+  const char* name;
+  int rule;
+} PARAM_SLOTS[UC_NPARAM] = {
+  {"m_w", RULE_POSITIVE}, {"m_b", RULE_POSITIVE}, {"m_1", RULE_POSITIVE},
+  {"m_2", RULE_POSITIVE}, {"m_t", RULE_POSITIVE}, {"e1", RULE_POSITIVE},
+  {"e2", RULE_POSITIVE}, {"e3", RULE_POSITIVE}, {"e4", RULE_POSITIVE},
+  {"e5", RULE_NONNEGATIVE}, {"e6", RULE_NONNEGATIVE}, {"r_w", RULE_POSITIVE},
+  {"r_t", RULE_NONNEGATIVE},
+  {"I_w[0]", RULE_NONNEGATIVE}, {"I_w[1]", RULE_NONNEGATIVE}, {"I_w[2]", RULE_NONNEGATIVE},
+  {"I_b[0]", RULE_NONNEGATIVE}, {"I_b[1]", RULE_NONNEGATIVE}, {"I_b[2]", RULE_NONNEGATIVE},
+  {"I_1[0]", RULE_NONNEGATIVE}, {"I_1[1]", RULE_NONNEGATIVE}, {"I_1[2]", RULE_NONNEGATIVE},
+  {"I_2[0]", RULE_NONNEGATIVE}, {"I_2[1]", RULE_NONNEGATIVE}, {"I_2[2]", RULE_NONNEGATIVE},
+  {"I_t[0]", RULE_NONNEGATIVE}, {"I_t[1]", RULE_NONNEGATIVE}, {"I_t[2]", RULE_NONNEGATIVE},
+  {"f_psi", RULE_NONNEGATIVE}, {"f_alpha", RULE_NONNEGATIVE}, {"f_beta", RULE_NONNEGATIVE},
+  {"f_th1", RULE_NONNEGATIVE}, {"f_th2", RULE_NONNEGATIVE}, {"f_th3", RULE_NONNEGATIVE},
+  {"f_th4", RULE_NONNEGATIVE}, {"f_eta", RULE_NONNEGATIVE}, {"g", RULE_FINITE},
+};
+_Static_assert(offsetof(ucParams, I_w) == 13 * sizeof(double) &&
+                   offsetof(ucParams, f_psi) == 28 * sizeof(double) &&
+                   offsetof(ucParams, g) == 36 * sizeof(double),
+               "PARAM_SLOTS follows the order of ucParams");
+
+const char* uc_param_name(int k)
+{
+  return k >= 0 && k < UC_NPARAM ? PARAM_SLOTS[k].name : NULL;
+}
+
+const char* uc_param_rule(int k)
+{
+  static const char* rules[] = {"> 0", ">= 0", "finite"};
+  return k >= 0 && k < UC_NPARAM ? rules[PARAM_SLOTS[k].rule] : NULL;
+}
+
+ucStatus uc_params_check(const ucParams* p, int* bad)
 {
   const double* v = (const double*)p;
-  for (int i = 0; i < UC_NPARAM; i++)
-    if (!isfinite(v[i])) return UC_ERR_PARAM;
-  if (p->m_w <= 0 || p->m_b <= 0 || p->m_1 <= 0 || p->m_2 <= 0 || p->m_t <= 0) return UC_ERR_PARAM;
-  if (p->e1 <= 0 || p->e2 <= 0 || p->e3 <= 0 || p->e4 <= 0 || p->r_w <= 0) return UC_ERR_PARAM;
-  if (p->e5 < 0 || p->e6 < 0 || p->r_t < 0) return UC_ERR_PARAM;
-  for (int i = 13; i < UC_NPARAM - 1; i++) /* inertias and friction */
-    if (v[i] < 0) return UC_ERR_PARAM;
-
+  for (int i = 0; i < UC_NPARAM; i++) {
+    int rule = PARAM_SLOTS[i].rule;
+    if (!isfinite(v[i]) || (rule == RULE_POSITIVE && !(v[i] > 0)) ||
+        (rule == RULE_NONNEGATIVE && !(v[i] >= 0))) {
+      if (bad) *bad = i;
+      return UC_ERR_PARAM;
+    }
+  }
   /* the hip-pedal distance ranges over [e1 - e3, e1 + e3] as psi - beta
    * turns; a knee exists, neither straight nor folded, only strictly inside
    * (|2 e2 - 2 e4|, 2 e2 + 2 e4) */
   double lo = p->e1 - p->e3, hi = p->e1 + p->e3;
   if (!(lo > fabs(2 * p->e2 - 2 * p->e4) && hi < 2 * p->e2 + 2 * p->e4)) return UC_ERR_ASSEMBLY;
+  /* lengths whose squares overflow (or underflow to 0/0) describe no robot */
+  double c = (4 * p->e4 * p->e4 + p->e1 * p->e1 - 4 * p->e2 * p->e2) / (4 * p->e1 * p->e4);
+  if (!isfinite(c)) {
+    if (bad) *bad = 5; /* e1 */
+    return UC_ERR_PARAM;
+  }
+  return UC_OK;
+}
 
+static const char* const STATUS_TABLE[UC_NSTATUS][2] = {
+  {"ok", "healthy"},
+  {"nonfinite", "a state, torque or result became non-finite (NaN or inf)"},
+  {"solve", "the mass matrix or constraint Schur complement is not positive definite (the "
+            "coordinates are singular at |gamma| = pi/2)"},
+  {"projection", "loop closure could not be restored after a step"},
+  {"fell", "|gamma| or |beta| passed the tilt limit"},
+  {"param", "params out of range (masses and lengths > 0; inertias and friction >= 0; all "
+            "finite)"},
+  {"assembly", "the leg loops cannot close for every crank angle (need |2 e2 - 2 e4| < e1 - e3 "
+               "and e1 + e3 < 2 e2 + 2 e4)"},
+  {"argument", "a bad size, time step or count"},
+  {"memory", "an allocation failed"},
+};
+
+const char* uc_status_name(int st)
+{
+  return st >= 0 && st < UC_NSTATUS ? STATUS_TABLE[st][0] : NULL;
+}
+
+const char* uc_status_meaning(int st)
+{
+  return st >= 0 && st < UC_NSTATUS ? STATUS_TABLE[st][1] : NULL;
+}
+
+ucStatus uc_model_init(ucModel* m, const ucParams* p)
+{
+  ucStatus st = uc_params_check(p, NULL);
+  if (st != UC_OK) return st;
   m->p = *p;
   for (int i = 0; i < UC_NQ; i++) m->friction[i] = 0;
   m->friction[UC_PSI] = p->f_psi;
@@ -53,8 +129,6 @@ ucStatus uc_model_init(ucModel* m, const ucParams* p)
   m->friction[UC_TH4] = p->f_th4;
   m->friction[UC_ETA] = p->f_eta;
   double c = (4 * p->e4 * p->e4 + p->e1 * p->e1 - 4 * p->e2 * p->e2) / (4 * p->e1 * p->e4);
-  /* lengths whose squares overflow (or underflow to 0/0) describe no robot */
-  if (!isfinite(c)) return UC_ERR_PARAM;
   m->rho0 = acos(c < -1 ? -1 : (c > 1 ? 1 : c));
   m->proj_iter = 12;
   m->proj_tol = 1e-13;

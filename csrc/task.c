@@ -52,12 +52,11 @@ ucStatus uc_task_data_init(ucTaskData* d, size_t n, int nu)
 {
   memset(d, 0, sizeof *d);
   if (n == 0 || nu < 1 || nu > 6) return UC_ERR_ARGUMENT;
-  d->command = calloc(n * UC_TASK_NCMD, sizeof(double));
+  d->command = calloc(n, UC_TASK_NCMD * sizeof(double));
   d->steps = calloc(n, sizeof(int64_t));
-  d->u = calloc(n * (size_t)nu, sizeof(double));
-  if (!d->command || !d->steps || !d->u) {
+  if (!d->command || !d->steps) {
     uc_task_data_free(d);
-    return UC_ERR_ARGUMENT;
+    return UC_ERR_MEMORY;
   }
   d->n = n;
   return UC_OK;
@@ -67,17 +66,22 @@ void uc_task_data_free(ucTaskData* d)
 {
   free(d->command);
   free(d->steps);
-  free(d->u);
   memset(d, 0, sizeof *d);
+}
+
+/* finite actions to torques: clipped to the limits (or fractions of them) */
+static void clip_torques(const ucTask* t, int nu, const double* action, double* u)
+{
+  for (int k = 0; k < nu; k++)
+    u[k] = t->normalized ? clip(action[k], -1.0, 1.0) * t->limit[k]
+                         : clip(action[k], -t->limit[k], t->limit[k]);
 }
 
 ucStatus uc_task_torques(const ucTask* t, int nu, const double* action, double* u)
 {
   for (int k = 0; k < nu; k++)
     if (!isfinite(action[k])) return UC_ERR_NONFINITE;
-  for (int k = 0; k < nu; k++)
-    u[k] = t->normalized ? clip(action[k], -1.0, 1.0) * t->limit[k]
-                         : clip(action[k], -t->limit[k], t->limit[k]);
+  clip_torques(t, nu, action, u);
   return UC_OK;
 }
 
@@ -139,7 +143,7 @@ double uc_task_reward(const ucTask* t, const ucModel* m, const double* x, const 
 
 int uc_task_fallen(const ucTask* t, const double* x, int32_t status)
 {
-  return status != UC_OK || fabs(x[UC_GAMMA]) > t->fall_roll || fabs(x[UC_BETA]) > t->fall_pitch;
+  return status != UC_OK || uc_tilted(x, t->fall_roll, t->fall_pitch);
 }
 
 void uc_task_observe_all(const ucTask* t, const ucBatch* b, const ucTaskData* d,
@@ -164,20 +168,35 @@ void uc_task_fallen_all(const ucTask* t, const ucBatch* b, uint8_t* fallen)
     fallen[i] = (uint8_t)uc_task_fallen(t, b->x + i * UC_NX, b->status[i]);
 }
 
+ucStatus uc_task_load(const ucTask* t, ucBatch* b, const double* actions, size_t* bad)
+{
+  if (!t || !b || !b->x || !actions) return UC_ERR_ARGUMENT;
+  const int nu = b->nu;
+  const size_t len = b->n * (size_t)nu;
+  /* every action is checked before any torque is written: a bad one changes nothing */
+  for (size_t k = 0; k < len; k++)
+    if (!isfinite(actions[k])) {
+      if (bad) *bad = k;
+      return UC_ERR_NONFINITE;
+    }
+  for (size_t i = 0; i < b->n; i++)
+    clip_torques(t, nu, actions + i * (size_t)nu, b->u_last + i * (size_t)nu);
+  return UC_OK;
+}
+
 ucStatus uc_task_step(const ucTask* t, ucBatch* b, ucTaskData* d, const double* actions,
                       const uint8_t* reset, const double* noise, float* obs, double* reward,
                       uint8_t* terminated, uint8_t* truncated)
 {
-  if (!t || !b || !b->x || !d || d->n != b->n || !actions || !obs || !reward || !terminated ||
-      !truncated)
+  if (!t || !b || !b->x || !d || d->n != b->n || !obs || !reward || !terminated || !truncated)
     return UC_ERR_ARGUMENT;
   const int nu = b->nu;
-  /* every action is checked before any env moves: a bad one changes nothing */
-  for (size_t i = 0; i < b->n; i++) {
-    ucStatus st = uc_task_torques(t, nu, actions + i * (size_t)nu, d->u + i * (size_t)nu);
+  if (actions) {
+    ucStatus st = uc_task_load(t, b, actions, NULL);
     if (st != UC_OK) return st;
   }
-  ucStatus st = uc_batch_step(b, d->u, reset);
+  /* the torques are stepped in place: u_last is the one copy */
+  ucStatus st = uc_batch_step(b, b->u_last, reset);
   if (st != UC_OK) return st;
   uc_task_observe_all(t, b, d, noise, obs);
   for (size_t i = 0; i < b->n; i++) {
@@ -189,7 +208,7 @@ ucStatus uc_task_step(const ucTask* t, ucBatch* b, ucTaskData* d, const double* 
       continue;
     }
     d->steps[i]++;
-    reward[i] = uc_task_reward(t, uci_model_of(b, i), x, d->u + i * (size_t)nu, nu,
+    reward[i] = uc_task_reward(t, uci_model_of(b, i), x, b->u_last + i * (size_t)nu, nu,
                                d->command + i * UC_TASK_NCMD);
     terminated[i] = (uint8_t)uc_task_fallen(t, x, b->status[i]);
     truncated[i] = t->max_steps > 0 && d->steps[i] >= t->max_steps;

@@ -42,8 +42,15 @@ typedef enum ucStatus {
   UC_ERR_FALL = 4,        /* |gamma| or |beta| passed the configured limit */
   UC_ERR_PARAM = 5,       /* parameters out of their physical range */
   UC_ERR_ASSEMBLY = 6,    /* a leg loop cannot close for the given psi, beta */
-  UC_ERR_ARGUMENT = 7     /* bad size, time step or count */
+  UC_ERR_ARGUMENT = 7,    /* bad size, time step or count */
+  UC_ERR_MEMORY = 8       /* an allocation failed (uc_batch_init, uc_task_data_init) */
 } ucStatus;
+enum { UC_NSTATUS = 9 };
+
+/* the one status table: a short name ("ok", "nonfinite", ... "fell", ... "memory") and
+ * what it means, for every ucStatus; NULL outside 0..UC_NSTATUS-1 */
+const char* uc_status_name(int st);
+const char* uc_status_meaning(int st);
 
 /* physical parameters (Table 1 of the paper, SI); all doubles, in this order */
 typedef struct ucParams {
@@ -66,10 +73,18 @@ typedef struct ucModel {
 /* Table 1 of the paper (DESIGN.md sect. 1) */
 ucParams uc_default_params(void);
 
-/* Checks p and fills m. UC_ERR_PARAM for a non-finite or non-physical value
- * (negative mass, inertia or friction, non-positive length or mass), and
- * UC_ERR_ASSEMBLY when a leg loop cannot close, or closes only straight or
- * folded, for some crank and pitch angle. */
+/* the layout of ucParams as UC_NPARAM doubles: slot k's name ("m_w", ... "I_w[0]", ...
+ * "g") and the range uc_params_check holds it to ("> 0", ">= 0" or "finite"); NULL
+ * outside 0..UC_NPARAM-1 */
+const char* uc_param_name(int k);
+const char* uc_param_rule(int k);
+
+/* The parameter checks: UC_ERR_PARAM for a value outside its slot's rule (*bad, if
+ * not NULL, is the first such slot), UC_ERR_ASSEMBLY when a leg loop cannot close,
+ * or closes only straight or folded, for some crank and pitch angle. */
+ucStatus uc_params_check(const ucParams* p, int* bad);
+
+/* uc_params_check, then fills m. */
 ucStatus uc_model_init(ucModel* m, const ucParams* p);
 
 /* ---- dynamics (dynamics.c) ---- */
@@ -167,6 +182,50 @@ int uc_pattern1_right(const ucModel* m, double psi);
 ucStatus uc_control(const ucModel* m, const ucController* c, double t, const double* x,
                     double* u);
 
+/* ---- one env step (step.c) ---- */
+
+typedef struct ucSparse ucSparse; /* KLU workspace (solve_sparse.c) */
+
+/* What an env step holds constant (like ucModel): the batch, the task kernel
+ * and the rollout each make one and step every env through uc_env_step. */
+typedef struct ucStepSpec {
+  ucActuation actuation;      /* the pattern whose torques u are */
+  double dt;                  /* step length, s */
+  int substeps;               /* RKG substeps per step */
+  double gamma_max, beta_max; /* |gamma| > gamma_max or |beta| > beta_max: UC_ERR_FALL, rad */
+  ucSparse* sparse;           /* KLU workspaces (solve_sparse.c), NULL for the dense solve */
+} ucStepSpec;
+
+/* the fall test: |gamma| > gamma_max or |beta| > beta_max for the state x */
+int uc_tilted(const double* x, double gamma_max, double beta_max);
+
+/* One env step at time t: torques u (nu) from controller c at (t, x), or read
+ * from u when c is NULL; generalized forces (uc_actuate); `substeps` RKG steps,
+ * each projected, with worker w's KLU workspace or the dense solve; the fall
+ * test. Returns UC_OK or UC_ERR_FALL with x stepped, else the failure with x
+ * unchanged. The caller advances its own time. */
+ucStatus uc_env_step(const ucModel* m, const ucStepSpec* s, const ucController* c, int w,
+                     double t, double* x, double* u);
+
+/* ---- a recorded closed-loop run (rollout.c) ---- */
+
+/* what uc_rollout writes per step k (rows past the steps taken are untouched) */
+typedef struct ucRecord {
+  double* t;        /* (steps + 1): time of each state, (k0 + k) dt */
+  double* x;        /* (steps + 1) x 22: the states, the start state first */
+  double* u;        /* steps x nu: the torques held over each step (read when c is NULL) */
+  double* residual; /* (steps + 1) x 2: max |c(q)| (m) and max |A(q) qd| */
+  double* energy;   /* (steps + 1): uc_energy */
+} ucRecord;
+
+/* Up to `steps` env steps (uc_env_step, dense solve, torques from c, or from
+ * r->u when c is NULL) from x0 (22) at time k0 dt, each state recorded, until
+ * one fails or falls past `tilt` (on |gamma| or |beta|). *taken = steps taken
+ * (a fall counts, a failure does not); returns the last step's status. */
+ucStatus uc_rollout(const ucModel* m, const ucController* c, ucActuation act, const double* x0,
+                    int64_t k0, double dt, int64_t steps, int substeps, double tilt, ucRecord* r,
+                    int64_t* taken);
+
 /* ---- the batch engine (batch.c) ---- */
 /* The batch owns n states and steps them together. Each env has its own
  * model (or all share one), time and status; a failed env is frozen and
@@ -180,7 +239,6 @@ typedef enum ucSolver {
 
 enum { UC_BATCH_MAX_THREADS = 256 };
 
-typedef struct ucSparse ucSparse; /* KLU workspace (solve_sparse.c) */
 typedef struct ucPool ucPool;     /* persistent worker threads (pool.c) */
 
 typedef struct ucBatch {
@@ -208,7 +266,8 @@ typedef struct ucBatch {
 /* Allocates a batch of n envs. params holds nparams = 1 (shared) or n
  * parameter sets; on UC_ERR_PARAM / UC_ERR_ASSEMBLY *bad (if not NULL) is
  * the first offending index. States start at, and x_reset is, each env
- * assembled upright at rest. threads <= 0 means the online CPU count. */
+ * assembled upright at rest. threads <= 0 means the online CPU count.
+ * UC_ERR_MEMORY when an allocation fails. */
 ucStatus uc_batch_init(ucBatch* b, size_t n, const ucParams* params, size_t nparams,
                        ucActuation act, double dt, int substeps, ucSolver solver, int threads,
                        size_t* bad);
@@ -222,7 +281,8 @@ void uc_batch_free(ucBatch* b);
  * row with time 0 and status 0. Envs with a nonzero status are skipped;
  * an env whose step fails keeps its state and gets the failure's status;
  * one that passes the tilt limit keeps the stepped state and gets
- * UC_ERR_FALL. Returns UC_OK unless the arguments are bad. */
+ * UC_ERR_FALL. u may be b->u_last itself (torques loaded in place, as
+ * uc_task_load does). Returns UC_OK unless the arguments are bad. */
 ucStatus uc_batch_step(ucBatch* b, const double* u, const uint8_t* reset);
 
 /* Resets k envs: idx (k indices, NULL for envs 0..k-1) to states x
@@ -263,13 +323,13 @@ typedef struct ucTaskData {
   size_t n;
   double* command; /* n x UC_TASK_NCMD */
   int64_t* steps;  /* steps since the env's reset */
-  double* u;       /* n x nu: torques of the last step, N m */
-} ucTaskData;
+} ucTaskData;    /* the torques live in the batch's u_last, stored once */
 
 /* UC_ERR_ARGUMENT unless t is consistent for nu torques: kind and nobs,
  * finite limits > 0, obs_high > 0, fall limits in (0, pi/2), a finite
  * effort_weight >= 0, finite scales > 0, max_steps >= 0 */
 ucStatus uc_task_check(const ucTask* t, int nu);
+/* UC_ERR_ARGUMENT for n = 0 or nu outside 1..6, UC_ERR_MEMORY when allocation fails */
 ucStatus uc_task_data_init(ucTaskData* d, size_t n, int nu);
 void uc_task_data_free(ucTaskData* d);
 
@@ -291,12 +351,17 @@ void uc_task_reward_all(const ucTask* t, const ucBatch* b, const ucTaskData* d, 
                         double* reward);
 void uc_task_fallen_all(const ucTask* t, const ucBatch* b, uint8_t* fallen);
 
-/* One control step of every env: actions (n x nu) to torques, one
- * uc_batch_step with the reset flags, then per env obs (n x nobs), reward,
- * terminated (a fall) and truncated (max_steps). An env whose reset flag is
- * set returns its reset observation, reward 0 and neither flag. Nothing is
- * stepped when an action is not finite: UC_ERR_NONFINITE, the only status
- * besides UC_ERR_ARGUMENT. */
+/* The actions of every env (n x nu), checked once and clipped into the torques
+ * the next step holds (b->u_last, the one copy): UC_ERR_NONFINITE (*bad = the
+ * first non-finite element's flat index, if bad is not NULL) changes nothing. */
+ucStatus uc_task_load(const ucTask* t, ucBatch* b, const double* actions, size_t* bad);
+
+/* One control step of every env: uc_task_load(actions) (actions NULL: the
+ * torques loaded before), one uc_batch_step with the reset flags, then per env
+ * obs (n x nobs), reward, terminated (a fall) and truncated (max_steps). An env
+ * whose reset flag is set returns its reset observation, reward 0 and neither
+ * flag. Nothing is stepped when an action is not finite: UC_ERR_NONFINITE, the
+ * only status besides UC_ERR_ARGUMENT. */
 ucStatus uc_task_step(const ucTask* t, ucBatch* b, ucTaskData* d, const double* actions,
                       const uint8_t* reset, const double* noise, float* obs, double* reward,
                       uint8_t* terminated, uint8_t* truncated);

@@ -7,9 +7,8 @@ import numpy as np
 import pytest
 
 import unicycle
+from unicycle import Batch
 
-Batch = getattr(unicycle, "Batch", None)
-needs_batch = pytest.mark.skipif(Batch is None, reason="unicycle.Batch (issue 3) not merged yet")
 OK, NONFINITE, SOLVE, PROJECTION, FALL = 0, 1, 2, 3, 4
 
 
@@ -73,7 +72,6 @@ def batch_with_failures(n=8, **kw):
     return b, x, u
 
 
-@needs_batch
 @pytest.mark.parametrize("threads", [1, 2])
 def test_batch_flags_each_env_with_its_reason(threads):
     b, x0, u = batch_with_failures(threads=threads)
@@ -93,7 +91,6 @@ def test_batch_flags_each_env_with_its_reason(threads):
     assert b.state[healthy].tobytes() == ref.state.tobytes()
 
 
-@needs_batch
 def test_failed_envs_stay_frozen_until_reset():
     b, _, u = batch_with_failures()
     b.step(u)
@@ -114,7 +111,6 @@ def test_failed_envs_stay_frozen_until_reset():
     assert (b.status == 0).all() and np.all(np.isfinite(b.state))
 
 
-@needs_batch
 def test_fall_is_flagged_with_the_state_kept():
     m = unicycle.Model()
     b = Batch(2, dt=1e-3, threads=1, tilt_limit=(0.2, 1.0))

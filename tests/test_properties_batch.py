@@ -8,10 +8,8 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from property_support import FLOATS, NASTY, Tally, real_arrays
 
-import unicycle
+from unicycle import Batch
 
-Batch = getattr(unicycle, "Batch", None)
-pytestmark = pytest.mark.skipif(Batch is None, reason="unicycle.Batch (issue 3) not merged yet")
 PROP = settings(max_examples=120, deadline=None,
                 suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
 

@@ -8,9 +8,7 @@ import numpy as np
 import pytest
 
 import unicycle
-
-Batch = getattr(unicycle, "Batch", None)
-needs_batch = pytest.mark.skipif(Batch is None, reason="unicycle.Batch (issue 3) not merged yet")
+from unicycle import Batch
 
 
 def moving_states(model, n, seed, tilt=0.3, rate=1.5):
@@ -125,7 +123,6 @@ def test_models_in_threads_match_alone():
         assert a.tobytes() == b.tobytes()
 
 
-@needs_batch
 @pytest.mark.parametrize("workers", [1, 2])
 def test_two_batches_in_two_threads_match_alone(workers):
     model = unicycle.Model()
@@ -154,7 +151,6 @@ def test_two_batches_in_two_threads_match_alone(workers):
     assert (alone[0][1] == 0).all()
 
 
-@needs_batch
 def test_batch_step_releases_the_gil():
     # one long call: between calls the spinner runs anyway
     b = Batch(400, dt=5e-2, substeps=400, threads=1)
@@ -163,7 +159,6 @@ def test_batch_step_releases_the_gil():
     assert n > 0.01 * spin_rate() * 0.15, f"only {n} iterations ran during Batch.step"
 
 
-@needs_batch
 def test_one_batch_from_two_threads_is_refused_not_corrupted():
     """A Batch is one mutable state: a second thread stepping it while the first does gets
     RuntimeError; whatever interleaving happens, every env ends finite and healthy, at a
@@ -188,7 +183,6 @@ def test_one_batch_from_two_threads_is_refused_not_corrupted():
     assert sum(taken) + sum(refused) == 200
 
 
-@needs_batch
 def test_env_kernel_and_batch_from_two_threads_are_refused_not_corrupted():
     """The task kernel steps its batch: a Task.step racing a Batch.step of the same batch is
     refused the same way, and the steps that were taken all count."""

@@ -6,33 +6,17 @@ import numpy as np
 
 from . import _core
 from .model import actuation_code
-from .params import _SCALARS_HEAD, _SCALARS_TAIL, _TRIPLES, FIELDS, NPARAM, Params
+from .params import LAYOUT, NPARAM, Params
 
 SOLVERS = {"dense": _core.SOLVER_DENSE, "klu": _core.SOLVER_KLU}
 #: the faster solver on the benchmark (docs/performance.md): dense at every n
 DEFAULT_SOLVER = "dense"
 
-#: Batch.status codes (csrc/unicycle.h ucStatus)
-STATUS = {
-    0: "ok",
-    1: "nonfinite",   # a state, torque or result became NaN or infinite
-    2: "solve",       # the KKT system could not be factored (|gamma| -> pi/2)
-    3: "projection",  # loop closure could not be restored
-    4: "fall",        # |gamma| or |beta| passed tilt_limit
-}
-
-_OFFSET = {}
-_k = 0
-for _name in _SCALARS_HEAD:
-    _OFFSET[_name] = (_k, 1)
-    _k += 1
-for _name in _TRIPLES:
-    _OFFSET[_name] = (_k, 3)
-    _k += 3
-for _name in _SCALARS_TAIL:
-    _OFFSET[_name] = (_k, 1)
-    _k += 1
-assert _k == NPARAM == len(FIELDS)
+#: Batch.status codes -> names, the core's one status table (csrc/model.c; `MEANINGS`
+#: says what each means): 0 ok, 1 nonfinite, 2 solve, 3 projection, 4 fell (past
+#: tilt_limit); 5..8 are the constructor's (param, assembly, argument, memory)
+STATUS = {code: name for code, (name, _) in enumerate(_core.STATUS)}
+MEANINGS = {code: meaning for code, (_, meaning) in enumerate(_core.STATUS)}
 
 
 def params_table(n: int, params=None) -> np.ndarray:
@@ -49,9 +33,9 @@ def params_table(n: int, params=None) -> np.ndarray:
         base = Params().to_array()
         per_env = {}
         for name, v in params.items():
-            if name not in _OFFSET:
+            if name not in LAYOUT:
                 raise ValueError(f"params: unknown field {name!r}; expected Params fields")
-            k, width = _OFFSET[name]
+            k, width = LAYOUT[name]
             a = np.asarray(v, dtype=np.float64)
             if width == 1 and a.shape == ():
                 base[k] = a
@@ -69,7 +53,7 @@ def params_table(n: int, params=None) -> np.ndarray:
             return base
         table = np.tile(base, (n, 1))
         for name, a in per_env.items():
-            k, width = _OFFSET[name]
+            k, width = LAYOUT[name]
             table[:, k:k + width] = a.reshape(n, width)
         return table
     a = np.asarray(params, dtype=np.float64)

@@ -23,8 +23,6 @@ from . import _core
 from .model import ACTUATORS, NQ, Model, actuation_code
 from .params import Params
 
-_KIND_CODE = {"none": 0, "pattern1": 1, "pattern2": 2, "linear": 3}
-
 
 @runtime_checkable
 class Controller(Protocol):
@@ -145,12 +143,6 @@ def pattern1_right(psi: float, params: Params | None = None) -> bool:
 
 
 def pattern1_windows(params: Params | None = None) -> tuple[float, float, float]:
-    """(rho0, rho1, rho2) of eq. (20) from the leg geometry."""
-    p = params or Params()
-    c = (4 * p.e4**2 + p.e1**2 - 4 * p.e2**2) / (4 * p.e1 * p.e4)
-    rho0 = math.acos(min(1.0, max(-1.0, c)))
+    """(rho0, rho1, rho2) of eq. (20) from the leg geometry (rho0: the core's, `Model.rho0`)."""
+    rho0 = Model(params).rho0
     return rho0, math.pi / 2 + rho0, 3 * math.pi / 2 + rho0
-
-
-def kind_code(kind: str) -> int:
-    return _KIND_CODE[kind]

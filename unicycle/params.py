@@ -3,105 +3,91 @@
 from __future__ import annotations
 
 import dataclasses
-import math
 
 import numpy as np
 
+from . import _core
+
 Triple = tuple[float, float, float]
 
-# order of the C struct ucParams (csrc/unicycle.h): the packed float64 layout
-_SCALARS_HEAD = ("m_w", "m_b", "m_1", "m_2", "m_t", "e1", "e2", "e3", "e4", "e5", "e6", "r_w",
-                 "r_t")
-_TRIPLES = ("I_w", "I_b", "I_1", "I_2", "I_t")
-_SCALARS_TAIL = ("f_psi", "f_alpha", "f_beta", "f_th1", "f_th2", "f_th3", "f_th4", "f_eta", "g")
-_MASSES = ("m_w", "m_b", "m_1", "m_2", "m_t")
-_LENGTHS = ("e1", "e2", "e3", "e4", "r_w")
-
-NPARAM = len(_SCALARS_HEAD) + 3 * len(_TRIPLES) + len(_SCALARS_TAIL)
-
+# the layout of the C struct ucParams, read from the core (csrc/model.c): one source
 #: names of the 37 packed parameter slots, in C order (triples as I_w[0] ...)
-FIELDS = (_SCALARS_HEAD + tuple(f"{t}[{k}]" for t in _TRIPLES for k in range(3))
-          + _SCALARS_TAIL)
+FIELDS = tuple(name for name, _ in _core.PARAMS)
+#: the range each slot is held to by the core's check: "> 0", ">= 0" or "finite"
+RULES = dict(_core.PARAMS)
+NPARAM = len(FIELDS)
+#: Table 1 (csrc/model.c uc_default_params), slot by slot
+_TABLE1 = dict(zip(FIELDS, _core.default_params().tolist()))
+#: Params field -> first slot and width (1, or 3 for an inertia triple), in C order
+LAYOUT = {}
+for _k, _slot in enumerate(FIELDS):
+    _name = _slot.split("[")[0]
+    _first, _width = LAYOUT.get(_name, (_k, 0))
+    LAYOUT[_name] = (_first, _width + 1)
+_TRIPLES = tuple(n for n, (_, w) in LAYOUT.items() if w == 3)
 
 
-@dataclasses.dataclass(frozen=True)
-class Params:
+def columns(name: str) -> list[int]:
+    """The parameter-table columns of a Params field (KeyError for an unknown one)."""
+    k, width = LAYOUT[name]
+    return list(range(k, k + width))
+
+
+def _default(name):
+    k, width = LAYOUT[name]
+    return _TABLE1[FIELDS[k]] if width == 1 else tuple(_TABLE1[f] for f in FIELDS[k:k + 3])
+
+
+class _ParamsMethods:
     """Masses (kg), lengths (m), principal inertias (kg m^2, body frames, (x, y, z)),
     viscous friction (N m s/rad) and gravity (m/s^2, along -z).
 
-    Defaults are Table 1 of Sheng & Yamafuji (1995), except I_2: a shank lies along
-    its own z axis, so it has no inertia about z (DESIGN.md).
+    Defaults are Table 1 of Sheng & Yamafuji (1995) as the C core holds it
+    (`uc_default_params`), except I_2: a shank lies along its own z axis, so it has no
+    inertia about z (DESIGN.md). The ranges are checked by the core (`uc_params_check`).
     """
 
-    m_w: float = 1.0
-    m_b: float = 3.5
-    m_1: float = 0.5
-    m_2: float = 0.5
-    m_t: float = 2.0
-    e1: float = 0.43
-    e2: float = 0.215
-    e3: float = 0.12
-    e4: float = 0.215
-    e5: float = 0.33
-    e6: float = 0.66
-    r_w: float = 0.20
-    r_t: float = 0.4
-    I_w: Triple = (0.014, 0.029, 0.014)
-    I_b: Triple = (0.032, 0.033, 0.0012)
-    I_1: Triple = (0.0, 0.0077, 0.0077)
-    I_2: Triple = (0.0077, 0.0077, 0.0)
-    I_t: Triple = (0.108, 0.108, 0.216)
-    f_psi: float = 0.25
-    f_alpha: float = 0.25
-    f_beta: float = 0.15
-    f_th1: float = 0.15
-    f_th2: float = 0.15
-    f_th3: float = 0.15
-    f_th4: float = 0.15
-    f_eta: float = 0.2
-    g: float = 9.81
-
     def __post_init__(self):
-        for name in _SCALARS_HEAD + _SCALARS_TAIL:
+        for name, (_, width) in LAYOUT.items():
             v = getattr(self, name)
-            if isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)):
-                raise TypeError(f"Params.{name}: expected a real number, got {type(v).__name__}")
-            if not math.isfinite(v):
-                raise ValueError(f"Params.{name}: expected a finite value, got {v}")
-            object.__setattr__(self, name, float(v))
-        for name in _TRIPLES:
-            v = getattr(self, name)
+            if width == 1:
+                if isinstance(v, bool) or not isinstance(v, (int, float, np.integer,
+                                                             np.floating)):
+                    raise TypeError(f"Params.{name}: expected a real number, got "
+                                    f"{type(v).__name__}")
+                object.__setattr__(self, name, float(v))
+                continue
             try:
                 if isinstance(v, (str, bytes)):  # "123" would read as (1, 2, 3)
                     raise TypeError
                 t = tuple(float(x) for x in v)
             except (TypeError, ValueError):
                 raise TypeError(f"Params.{name}: expected (x, y, z) inertias, got {v!r}") from None
-            if len(t) != 3 or not all(math.isfinite(x) for x in t):
+            if len(t) != 3:
                 raise ValueError(f"Params.{name}: expected 3 finite inertias, got {v!r}")
-            if min(t) < 0:
-                raise ValueError(f"Params.{name}: inertias must be >= 0, got {t}")
             object.__setattr__(self, name, t)
-        for name in _MASSES + _LENGTHS:
-            if getattr(self, name) <= 0:
-                raise ValueError(f"Params.{name}: expected > 0, got {getattr(self, name)}")
-        for name in ("e5", "e6", "r_t") + _SCALARS_TAIL[:-1]:
-            if getattr(self, name) < 0:
-                raise ValueError(f"Params.{name}: expected >= 0, got {getattr(self, name)}")
+        bad = _core.check_params(self.to_array())
+        if bad is None:
+            return
+        status, k = bad
+        if _core.STATUS[status][0] == "param":
+            name = FIELDS[k].split("[")[0]
+            rule = RULES[FIELDS[k]]
+            want = "a finite value" if rule == "finite" else f"a finite value {rule}"
+            raise ValueError(f"Params.{name}: expected {want}, got {getattr(self, name)}")
         lo, hi = self.e1 - self.e3, self.e1 + self.e3
-        if not (lo > abs(2 * self.e2 - 2 * self.e4) and hi < 2 * self.e2 + 2 * self.e4):
-            raise ValueError(
-                "Params: the leg loops cannot close for every crank angle: the hip-pedal "
-                f"distance spans [{lo:.4g}, {hi:.4g}] m (e1 -/+ e3) but a knee exists only for "
-                f"distances strictly inside ({abs(2 * self.e2 - 2 * self.e4):.4g}, "
-                f"{2 * self.e2 + 2 * self.e4:.4g}) m (|2 e2 - 2 e4|, 2 e2 + 2 e4)")
+        raise ValueError(
+            "Params: the leg loops cannot close for every crank angle: the hip-pedal "
+            f"distance spans [{lo:.4g}, {hi:.4g}] m (e1 -/+ e3) but a knee exists only for "
+            f"distances strictly inside ({abs(2 * self.e2 - 2 * self.e4):.4g}, "
+            f"{2 * self.e2 + 2 * self.e4:.4g}) m (|2 e2 - 2 e4|, 2 e2 + 2 e4)")
 
     def to_array(self) -> np.ndarray:
         """The 37 float64 values in the C layout (`FIELDS`)."""
-        out = [getattr(self, n) for n in _SCALARS_HEAD]
-        for t in _TRIPLES:
-            out.extend(getattr(self, t))
-        out.extend(getattr(self, n) for n in _SCALARS_TAIL)
+        out = []
+        for name, (_, width) in LAYOUT.items():
+            v = getattr(self, name)
+            out.extend(v) if width == 3 else out.append(v)
         return np.array(out, dtype=np.float64)
 
     @classmethod
@@ -109,12 +95,8 @@ class Params:
         a = np.asarray(a, dtype=np.float64)
         if a.shape != (NPARAM,):
             raise ValueError(f"params array: expected shape ({NPARAM},), got {a.shape}")
-        kw = {n: float(a[i]) for i, n in enumerate(_SCALARS_HEAD)}
-        k = len(_SCALARS_HEAD)
-        for t in _TRIPLES:
-            kw[t] = tuple(float(x) for x in a[k:k + 3])
-            k += 3
-        kw.update({n: float(a[k + i]) for i, n in enumerate(_SCALARS_TAIL)})
+        kw = {name: float(a[k]) if width == 1 else tuple(float(x) for x in a[k:k + 3])
+              for name, (k, width) in LAYOUT.items()}
         return cls(**kw)
 
     def replace(self, **changes) -> Params:
@@ -128,3 +110,13 @@ class Params:
             v = getattr(self, name)
             changes[name] = tuple(x * f for x in v) if isinstance(v, tuple) else v * f
         return self.replace(**changes)
+
+
+#: the parameters of one unicycle, a frozen dataclass whose fields (names, order, Table 1
+#: defaults) are the core's ucParams
+Params = dataclasses.make_dataclass(
+    "Params",
+    [(name, Triple if width == 3 else float, dataclasses.field(default=_default(name)))
+     for name, (_, width) in LAYOUT.items()],
+    bases=(_ParamsMethods,), frozen=True)
+Params.__module__, Params.__doc__ = __name__, _ParamsMethods.__doc__

@@ -3,9 +3,11 @@
 The controller's torques are evaluated at the start of each step of length `dt` and
 held over it (zero-order hold); `substeps` Runge-Kutta-Gill steps integrate it. The
 C controllers (`Pattern1`, `Pattern2`, `Linear`) run entirely in C (`_core.rollout`,
-GIL released); any other callable ``(t, q, qd) -> u`` runs in a Python loop over
-`Model.step`. A run stops when |gamma| or |beta| passes `tilt_limit` (status 'fell'):
-nothing is integrated towards the coordinate singularity at |gamma| = pi/2.
+csrc/rollout.c, GIL released); any other callable ``(t, q, qd) -> u`` is called from a
+Python loop whose every step is the same C env step (`_core.rollout` of one step with the
+torques given). A run stops when |gamma| or |beta| passes `tilt_limit` (status 'fell'):
+nothing is integrated towards the coordinate singularity at |gamma| = pi/2. Statuses are
+the names of the core's status table (`unicycle.batch.STATUS`).
 """
 
 from __future__ import annotations
@@ -15,8 +17,9 @@ import math
 import numpy as np
 
 from . import _core
+from .batch import STATUS
 from .control import Callback, _CController
-from .model import ACTUATORS, IDX, NQ, Model, actuation_code
+from .model import ACTUATORS, NQ, Model, actuation_code
 from .params import Params
 from .trajectory import Trajectory
 
@@ -24,8 +27,6 @@ from .trajectory import Trajectory
 PAPER_TILT = 0.01
 #: runs of at least this many steps show a progress bar when `progress` is None
 PROGRESS_STEPS = 50_000
-_STATUS = {0: "ok", 1: "nonfinite", 2: "solve", 3: "projection", 4: "fell", 5: "param",
-           6: "assembly", 7: "argument"}
 
 
 def paper_initial_state(model: Model, tilt: float = PAPER_TILT):
@@ -114,10 +115,13 @@ def _run_c(model, controller, q0, qd0, dt, steps, substeps, tilt_limit, progress
         q, qd = r["x"][m, :NQ], r["x"][m, NQ:]
     if bar is not None:
         bar.close()
-    return tuple(np.concatenate(a) for a in zip(*pieces)), _STATUS.get(status, str(status))
+    return tuple(np.concatenate(a) for a in zip(*pieces)), STATUS.get(status, str(status))
 
 
 def _record(model, q, qd):
+    """(max |c|, max |A qd|) and the energy of a state, as NumPy computes them: the Python
+    loop has recorded its residuals this way since before the C rollout, whose summation
+    order differs in the last bits."""
     c, v = model.residuals(q, qd)
     return (np.max(np.abs(c)), np.max(np.abs(v))), model.energy(q, qd)
 
@@ -125,6 +129,7 @@ def _record(model, q, qd):
 def _run_python(model, controller, q, qd, dt, steps, substeps, tilt_limit, progress):
     nu = len(ACTUATORS[controller.actuation])
     code = actuation_code(controller.actuation)
+    p = model.params.to_array()
     t = np.zeros(steps + 1)
     x = np.zeros((steps + 1, 2 * NQ))
     u = np.zeros((steps, nu))
@@ -134,7 +139,6 @@ def _run_python(model, controller, q, qd, dt, steps, substeps, tilt_limit, progr
     res[0], energy[0] = _record(model, q, qd)
     bar = _progress_bar(steps, progress, steps)
     status, k = "ok", 0
-    ig, ib = IDX["gamma"], IDX["beta"]
     try:
         for k in range(steps):
             tk = k * dt
@@ -143,18 +147,19 @@ def _run_python(model, controller, q, qd, dt, steps, substeps, tilt_limit, progr
                 raise ValueError(f"controller returned shape {uk.shape}; actuation "
                                  f"{controller.actuation!r} expects ({nu},)")
             u[k] = uk
-            try:
-                q, qd = model.step(q, qd, _core.actuate(code, uk), dt, substeps)
-            except (FloatingPointError, RuntimeError) as e:
-                status = str(e)
+            # the one env step (csrc/step.c): actuation, RKG, projection, fall test
+            r = _core.rollout(p, None, q, qd, dt, 1, substeps, k, tilt_limit, code, u[k:k + 1])
+            if r["steps"] == 0:  # failed: the step recorded nothing
+                status = STATUS.get(r["status"], str(r["status"]))
                 break
+            q, qd = r["x"][1, :NQ], r["x"][1, NQ:]
             t[k + 1] = tk + dt
-            x[k + 1] = np.concatenate([q, qd])
+            x[k + 1] = r["x"][1]
             res[k + 1], energy[k + 1] = _record(model, q, qd)
             if bar is not None:
                 bar.update(1)
-            if abs(q[ig]) > tilt_limit or abs(q[ib]) > tilt_limit:
-                status = "fell"
+            if r["status"] != 0:
+                status = STATUS[r["status"]]
                 k += 1
                 break
         else:
@@ -162,7 +167,4 @@ def _run_python(model, controller, q, qd, dt, steps, substeps, tilt_limit, progr
     finally:
         if bar is not None:
             bar.close()
-    if status not in ("ok", "fell"):
-        n = k  # the failed step recorded nothing
-        return (t[:n + 1], x[:n + 1], u[:n], res[:n + 1], energy[:n + 1]), status
     return (t[:k + 1], x[:k + 1], u[:k], res[:k + 1], energy[:k + 1]), status

@@ -3,7 +3,9 @@
 #include "binding.h"
 
 #include <math.h>
+#include <stddef.h>
 #include <string.h>
+#include <structmember.h>
 
 static void Batch_dealloc(BatchObject* self)
 {
@@ -87,51 +89,21 @@ static int Batch_init(BatchObject* self, PyObject* args, PyObject* kw)
                      (ucActuation)act, dt, substeps, (ucSolver)solver, threads, &bad);
   Py_END_ALLOW_THREADS
   Py_DECREF(p);
-  if (st == UC_ERR_PARAM || st == UC_ERR_ASSEMBLY) {
-    char where[64];
-    snprintf(where, sizeof where, "params (env %zu)", bad);
-    ucp_raise(st, where);
-    return -1;
-  }
   if (st == UC_ERR_SOLVE) {
     PyErr_SetString(PyExc_RuntimeError, "solver: KLU could not set up the KKT factorization");
     return -1;
   }
   if (st != UC_OK) {
-    PyErr_NoMemory();
+    char where[64];
+    snprintf(where, sizeof where, st == UC_ERR_MEMORY ? "Batch(n=%zu)" : "params (env %zu)",
+             st == UC_ERR_MEMORY ? (size_t)n : bad);
+    ucp_raise(st, where);
     return -1;
   }
   self->b.gamma_max = gmax;
   self->b.beta_max = bmax;
   if (octrl != Py_None) self->b.controller = &self->controller;
   return 0;
-}
-
-int ucp_batch_ready(BatchObject* self)
-{
-  if (!self->b.x) {
-    PyErr_SetString(PyExc_RuntimeError, "Batch: not initialized");
-    return -1;
-  }
-  if (self->busy) {
-    PyErr_SetString(PyExc_RuntimeError, "Batch: another thread is stepping this batch");
-    return -1;
-  }
-  return 0;
-}
-
-PyObject* ucp_view(PyObject* owner, int nd, npy_intp* dims, npy_intp* strides, int type,
-                   void* data, int writable)
-{
-  PyObject* a = PyArray_New(&PyArray_Type, nd, dims, type, strides, data, 0,
-                            NPY_ARRAY_ALIGNED | (writable ? NPY_ARRAY_WRITEABLE : 0), NULL);
-  if (!a) return NULL;
-  Py_INCREF(owner);
-  if (PyArray_SetBaseObject((PyArrayObject*)a, owner) < 0) {
-    Py_DECREF(a);
-    return NULL;
-  }
-  return a;
 }
 
 static PyObject* view(BatchObject* self, int nd, npy_intp* dims, npy_intp* strides, int type,
@@ -204,20 +176,28 @@ static int Batch_set_threads(BatchObject* self, PyObject* v, void* c)
   return 0;
 }
 
-#define GET_NUM(name, expr)                                          \
-  static PyObject* Batch_get_##name(BatchObject* self, void* c)      \
-  {                                                                  \
-    return expr;                                                     \
-  }
-GET_NUM(n, PyLong_FromSize_t(self->b.n))
-GET_NUM(nu, PyLong_FromLong(self->b.nu))
-GET_NUM(dt, PyFloat_FromDouble(self->b.dt))
-GET_NUM(substeps, PyLong_FromLong(self->b.substeps))
-GET_NUM(actuation_code, PyLong_FromLong(self->b.actuation))
-GET_NUM(solver_code, PyLong_FromLong(self->b.solver))
-GET_NUM(max_threads, PyLong_FromLong(self->b.max_threads))
-GET_NUM(tilt_limit, Py_BuildValue("(dd)", self->b.gamma_max, self->b.beta_max))
-GET_NUM(has_controller, PyBool_FromLong(self->b.controller != NULL))
+static PyObject* Batch_get_tilt_limit(BatchObject* self, void* c)
+{
+  return Py_BuildValue("(dd)", self->b.gamma_max, self->b.beta_max);
+}
+
+static PyObject* Batch_get_has_controller(BatchObject* self, void* c)
+{
+  return PyBool_FromLong(self->b.controller != NULL);
+}
+
+#define MEMBER(name, type, field, doc) \
+  {name, type, offsetof(BatchObject, b) + offsetof(ucBatch, field), READONLY, doc}
+static PyMemberDef Batch_members[] = {
+  MEMBER("n", T_PYSSIZET, n, "number of environments"),
+  MEMBER("nu", T_INT, nu, "torques per environment"),
+  MEMBER("dt", T_DOUBLE, dt, "step length, s"),
+  MEMBER("substeps", T_INT, substeps, "RKG substeps per step"),
+  MEMBER("actuation_code", T_INT, actuation, "ucActuation"),
+  MEMBER("solver_code", T_INT, solver, "ucSolver: 0 dense, 1 KLU"),
+  MEMBER("max_threads", T_INT, max_threads, "threads the batch was made for"),
+  {NULL, 0, 0, 0, NULL},
+};
 
 static PyObject* Batch_step(BatchObject* self, PyObject* args, PyObject* kw)
 {
@@ -255,26 +235,6 @@ done:
   Py_XDECREF(u);
   Py_XDECREF(mask);
   return res;
-}
-
-PyArrayObject* ucp_reset_mask(PyObject* obj, size_t n)
-{
-  PyArrayObject* mask = (PyArrayObject*)PyArray_FROM_O(obj);
-  if (!mask) return NULL;
-  if (PyArray_TYPE(mask) != NPY_BOOL) {
-    PyErr_Format(PyExc_TypeError, "reset_mask: expected a bool array, got dtype %s",
-                 PyArray_DESCR(mask)->typeobj->tp_name);
-    Py_DECREF(mask);
-    return NULL;
-  }
-  if (PyArray_NDIM(mask) != 1 || PyArray_DIM(mask, 0) != (npy_intp)n) {
-    PyErr_Format(PyExc_ValueError, "reset_mask: expected shape (%zu,)", n);
-    Py_DECREF(mask);
-    return NULL;
-  }
-  Py_SETREF(mask, (PyArrayObject*)PyArray_FROM_OTF((PyObject*)mask, NPY_BOOL,
-                                                   NPY_ARRAY_IN_ARRAY));
-  return mask;
 }
 
 /* index: None, a bool mask (n,) or integer indices -> int64 indices (new ref),
@@ -420,19 +380,12 @@ static PyGetSetDef Batch_getset[] = {
    "(n, 37), or (37,) when shared: read-only view of the parameters", NULL},
   {"threads", (getter)Batch_get_threads, (setter)Batch_set_threads,
    "worker threads used by step (1..max_threads)", NULL},
-  {"max_threads", (getter)Batch_get_max_threads, NULL, "threads the batch was made for", NULL},
-  {"n", (getter)Batch_get_n, NULL, "number of environments", NULL},
-  {"nu", (getter)Batch_get_nu, NULL, "torques per environment", NULL},
-  {"dt", (getter)Batch_get_dt, NULL, "step length, s", NULL},
-  {"substeps", (getter)Batch_get_substeps, NULL, "RKG substeps per step", NULL},
-  {"actuation_code", (getter)Batch_get_actuation_code, NULL, "ucActuation", NULL},
-  {"solver_code", (getter)Batch_get_solver_code, NULL, "ucSolver: 0 dense, 1 KLU", NULL},
   {"tilt_limit", (getter)Batch_get_tilt_limit, NULL, "(gamma_max, beta_max), rad", NULL},
   {"has_controller", (getter)Batch_get_has_controller, NULL, "step() may omit actions", NULL},
   {NULL, NULL, NULL, NULL, NULL},
 };
 
-PyTypeObject ucp_BatchType = {
+static PyTypeObject BatchType = {
   PyVarObject_HEAD_INIT(NULL, 0)
   .tp_name = "unicycle._core.Batch",
   .tp_basicsize = sizeof(BatchObject),
@@ -444,19 +397,15 @@ PyTypeObject ucp_BatchType = {
   .tp_dealloc = (destructor)Batch_dealloc,
   .tp_methods = Batch_methods,
   .tp_getset = Batch_getset,
+  .tp_members = Batch_members,
 };
 
-int ucp_add_batch_type(PyObject* module)
+int ucp_add_batch(PyObject* module)
 {
-  if (PyType_Ready(&ucp_BatchType) < 0) return -1;
-  Py_INCREF(&ucp_BatchType);
-  if (PyModule_AddObject(module, "Batch", (PyObject*)&ucp_BatchType) < 0) {
-    Py_DECREF(&ucp_BatchType);
-    return -1;
-  }
-  if (PyModule_AddIntConstant(module, "SOLVER_DENSE", UC_SOLVER_DENSE) ||
-      PyModule_AddIntConstant(module, "SOLVER_KLU", UC_SOLVER_KLU) ||
-      PyModule_AddIntConstant(module, "MAX_THREADS", UC_BATCH_MAX_THREADS))
-    return -1;
-  return 0;
+  if (PyType_Ready(&BatchType) < 0) return -1;
+  ucp_batch_type = &BatchType;
+  Py_INCREF(&BatchType);
+  if (PyModule_AddObject(module, "Batch", (PyObject*)&BatchType) == 0) return 0;
+  Py_DECREF(&BatchType);
+  return -1;
 }

@@ -1,5 +1,6 @@
-/* binding.h -- helpers shared by the Python binding files (module.c and the
- * objects it registers). Only csrc/python/ includes Python.h or NumPy. */
+/* binding.h -- what the binding's type files share: the helpers of helpers.c
+ * (array conversion, status -> exception, views, models, controllers, the
+ * batch's busy flag). A type file includes this and nothing of another. */
 #ifndef UNICYCLE_BINDING_H
 #define UNICYCLE_BINDING_H
 
@@ -15,54 +16,59 @@
 
 #include "../unicycle.h"
 
-/* A float64, C-contiguous, aligned array of exactly `n` elements made from
- * obj (a new reference), or NULL with TypeError (not real numbers) or
- * ValueError (wrong shape, or non-finite when `finite`) naming `name`. */
-PyArrayObject* ucp_vector(PyObject* obj, npy_intp n, const char* name, int finite);
+/* The one conversion: obj as a float64, C-contiguous, aligned array (a new
+ * reference) of shape (n,) when cols == 0, else (rows, cols), rows < 0 for any;
+ * or NULL with TypeError (not real numbers), ValueError (wrong shape; a
+ * NaN/inf with UCP_FINITE) naming `name`. UCP_ACTIONS: the envs' convention,
+ * bools accepted and every refusal a ValueError. */
+enum { UCP_FINITE = 1, UCP_ACTIONS = 2 };
+PyArrayObject* ucp_array(PyObject* obj, npy_intp rows, npy_intp cols, const char* name,
+                         int flags);
+#define ucp_vector(obj, n, name, finite) ucp_array(obj, n, 0, name, (finite) ? UCP_FINITE : 0)
+#define ucp_matrix(obj, r, c, name, finite) ucp_array(obj, r, c, name, (finite) ? UCP_FINITE : 0)
+PyArrayObject* ucp_zeros(npy_intp n); /* a new (n,) float64 array of zeros */
 
-/* The same for a 2-d array of shape (rows, cols); rows < 0 accepts any. */
-PyArrayObject* ucp_matrix(PyObject* obj, npy_intp rows, npy_intp cols, const char* name,
-                          int finite);
-
-/* A new 1-d float64 array of n zeros. */
-PyArrayObject* ucp_zeros(npy_intp n);
-
-/* Raises the Python exception for a status; returns NULL. */
+/* the exception of a status (ValueError, FloatingPointError, MemoryError, ...)
+ * with `where` and the status's meaning (uc_status_meaning); returns NULL */
 PyObject* ucp_raise(ucStatus st, const char* where);
 
-/* Builds a model from a 37-element parameter array; -1 with ValueError. */
+/* the 22-state x from q and qd (finite, 11 each); -1 with the exception */
+int ucp_state(PyObject* oq, PyObject* oqd, double* x);
+/* (q, qd) as two new arrays from x (22), or NULL */
+PyObject* ucp_state_tuple(const double* x);
+
+/* a model from a 37-element parameter array; -1 with ValueError */
 int ucp_model_from_params(PyObject* params, ucModel* m);
 
-/* unicycle._core.Batch (batch_object.c) */
+/* an array over C memory (strides NULL: C order) keeping `owner` alive */
+PyObject* ucp_view(PyObject* owner, int nd, npy_intp* dims, npy_intp* strides, int type,
+                   void* data, int writable);
+
+/* a reset mask: n bools, C-contiguous (new reference), or NULL naming reset_mask */
+PyArrayObject* ucp_reset_mask(PyObject* obj, size_t n);
+
+/* a controller from the attributes of the classes in unicycle/control.py (kind,
+ * actuation_code, the gains of its kind); -1 with an exception naming the attribute */
+int ucp_controller_from_object(PyObject* obj, ucController* c);
+
+/* unicycle._core.Batch's instance layout; the type object is batch_object.c's,
+ * registered here (ucp_batch_type) so the task file can check its argument */
 typedef struct {
   PyObject_HEAD
   ucBatch b;
   ucController controller;
   int busy; /* a step or reset is running with the GIL released */
 } BatchObject;
-extern PyTypeObject ucp_BatchType;
+extern PyTypeObject* ucp_batch_type;
 
 /* 0 when the batch is initialized and not being stepped by another thread;
  * -1 with RuntimeError otherwise */
 int ucp_batch_ready(BatchObject* self);
 
-/* An array over C memory (strides NULL: C order) that keeps `owner` alive;
- * read-only unless `writable`. */
-PyObject* ucp_view(PyObject* owner, int nd, npy_intp* dims, npy_intp* strides, int type,
-                   void* data, int writable);
-
-/* A reset mask: a bool, C-contiguous array of n flags (new reference), or
- * NULL with TypeError/ValueError naming reset_mask. */
-PyArrayObject* ucp_reset_mask(PyObject* obj, size_t n);
-
-/* Registration of the other binding files' objects; 0 on success. */
-int ucp_add_batch_type(PyObject* module);   /* batch_object.c */
-int ucp_add_control(PyObject* module);      /* control_binding.c */
-int ucp_add_task_type(PyObject* module);    /* task_object.c */
-
-/* Reads a controller from any object with the attributes of the classes in
- * unicycle/control.py: kind, actuation_code, and the gains of its kind;
- * -1 with TypeError/ValueError naming the attribute. */
-int ucp_controller_from_object(PyObject* obj, ucController* c);
+/* each type file's registration (module.c calls them); 0 on success */
+int ucp_add_model(PyObject* module);   /* model_object.c: Model, params, actuate */
+int ucp_add_batch(PyObject* module);   /* batch_object.c: Batch */
+int ucp_add_task(PyObject* module);    /* task_object.c: Task */
+int ucp_add_control(PyObject* module); /* control_functions.c: control, rollout */
 
 #endif

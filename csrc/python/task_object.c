@@ -40,7 +40,7 @@ static int Task_init(TaskObject* self, PyObject* args, PyObject* kw)
   int kind, normalized = 0;
   double fall_roll, fall_pitch, effort_weight = 0.05, speed_scale = 2.0, heading_scale = 1.0;
   long long max_steps = 0;
-  if (!PyArg_ParseTupleAndKeywords(args, kw, "O!iOOdd|dddpL:Task", kwlist, &ucp_BatchType, &ob,
+  if (!PyArg_ParseTupleAndKeywords(args, kw, "O!iOOdd|dddpL:Task", kwlist, ucp_batch_type, &ob,
                                    &kind, &olim, &ohigh, &fall_roll, &fall_pitch, &effort_weight,
                                    &speed_scale, &heading_scale, &normalized, &max_steps))
     return -1;
@@ -76,8 +76,9 @@ static int Task_init(TaskObject* self, PyObject* args, PyObject* kw)
                     "heading_scale > 0, max_steps >= 0");
     return -1;
   }
-  if (uc_task_data_init(&self->d, b->b.n, b->b.nu) != UC_OK) {
-    PyErr_NoMemory();
+  ucStatus st = uc_task_data_init(&self->d, b->b.n, b->b.nu);
+  if (st != UC_OK) {
+    ucp_raise(st, "Task");
     return -1;
   }
   self->t = t;
@@ -116,8 +117,9 @@ static PyObject* Task_get_steps(TaskObject* self, void* c)
 
 static PyObject* Task_get_torques(TaskObject* self, void* c)
 {
-  npy_intp d[2] = {(npy_intp)self->d.n, self->batch ? self->batch->b.nu : 0};
-  return view(self, 2, d, NPY_FLOAT64, self->d.u, 0);
+  if (task_ready(self)) return NULL; /* the batch's u_last: the one copy */
+  npy_intp d[2] = {(npy_intp)self->d.n, self->batch->b.nu};
+  return view(self, 2, d, NPY_FLOAT64, self->batch->b.u_last, 0);
 }
 
 static PyObject* Task_get_nobs(TaskObject* self, void* c)
@@ -136,61 +138,33 @@ static PyObject* Task_get_batch(TaskObject* self, void* c)
   return Py_NewRef((PyObject*)self->batch);
 }
 
-/* actions of shape (nu,) (rows < 0) or (rows, nu) as a float64 C array (new
- * reference), or NULL with ValueError naming `name`: one error type for
- * every bad action, as the envs document */
-static PyArrayObject* actions_array(PyObject* obj, npy_intp rows, int nu, const char* name)
+/* the ValueError of a refused action: uc_task_load's first non-finite element */
+static PyObject* nonfinite(const char* name, size_t bad, size_t n, int nu)
 {
-  PyArrayObject* raw = (PyArrayObject*)PyArray_FROM_O(obj);
-  if (!raw) {
-    PyErr_Clear();
-    PyErr_Format(PyExc_ValueError, "%s: expected an array of real numbers, got %s", name,
-                 Py_TYPE(obj)->tp_name);
-    return NULL;
-  }
-  int ty = PyArray_TYPE(raw);
-  if (!(PyTypeNum_ISBOOL(ty) || PyTypeNum_ISINTEGER(ty) || PyTypeNum_ISFLOAT(ty))) {
-    PyErr_Format(PyExc_ValueError, "%s: expected real numbers, got dtype %s", name,
-                 PyArray_DESCR(raw)->typeobj->tp_name);
-    Py_DECREF(raw);
-    return NULL;
-  }
-  int ok = rows < 0 ? PyArray_NDIM(raw) == 1 && PyArray_DIM(raw, 0) == nu
-                    : PyArray_NDIM(raw) == 2 && PyArray_DIM(raw, 0) == rows &&
-                          PyArray_DIM(raw, 1) == nu;
-  if (!ok) {
-    PyObject* shape = PyObject_GetAttrString((PyObject*)raw, "shape");
-    if (rows < 0)
-      PyErr_Format(PyExc_ValueError, "%s: expected shape (%d,), got %R", name, nu, shape);
-    else
-      PyErr_Format(PyExc_ValueError, "%s: expected shape (%zd, %d), got %R", name,
-                   (Py_ssize_t)rows, nu, shape);
-    Py_XDECREF(shape);
-    Py_DECREF(raw);
-    return NULL;
-  }
-  PyArrayObject* a = (PyArrayObject*)PyArray_FROM_OTF((PyObject*)raw, NPY_FLOAT64,
-                                                      NPY_ARRAY_IN_ARRAY | NPY_ARRAY_FORCECAST);
-  Py_DECREF(raw);
-  return a;
+  if (n == 1)
+    return PyErr_Format(PyExc_ValueError,
+                        "%s: expected finite values, element %d is NaN or inf", name,
+                        (int)bad);
+  return PyErr_Format(PyExc_ValueError,
+                      "%s: expected finite values, env %zu element %d is NaN or inf", name,
+                      bad / (size_t)nu, (int)(bad % (size_t)nu));
 }
 
-/* 0 when every action is finite, else -1 with a ValueError naming which:
- * the check before a step, and the message of a UC_ERR_NONFINITE one */
-static int check_finite(const double* a, size_t n, int nu, const char* name)
+/* the actions (n, nu), parsed, checked and loaded into the torques the next step holds */
+static PyArrayObject* load(TaskObject* self, PyObject* obj)
 {
-  for (size_t i = 0; i < n * (size_t)nu; i++)
-    if (!isfinite(a[i])) {
-      if (n == 1)
-        PyErr_Format(PyExc_ValueError, "%s: expected finite values, element %d is NaN or inf",
-                     name, (int)i);
-      else
-        PyErr_Format(PyExc_ValueError,
-                     "%s: expected finite values, env %zu element %d is NaN or inf", name,
-                     i / (size_t)nu, (int)(i % (size_t)nu));
-      return -1;
-    }
-  return 0;
+  ucBatch* b = &self->batch->b;
+  PyArrayObject* u = ucp_array(obj, (npy_intp)b->n, b->nu, "actions", UCP_ACTIONS);
+  if (!u || ucp_batch_ready(self->batch)) { /* conversion may have run Python code */
+    Py_XDECREF(u);
+    return NULL;
+  }
+  size_t bad = 0;
+  if (uc_task_load(&self->t, b, PyArray_DATA(u), &bad) != UC_OK) {
+    Py_DECREF(u);
+    return (PyArrayObject*)nonfinite("actions", bad, b->n, b->nu);
+  }
+  return u;
 }
 
 static PyArrayObject* noise_array(TaskObject* self, PyObject* obj, int one)
@@ -204,8 +178,8 @@ static PyArrayObject* noise_array(TaskObject* self, PyObject* obj, int one)
 static PyObject* Task_step(TaskObject* self, PyObject* args, PyObject* kw)
 {
   static char* kwlist[] = {"actions", "reset_mask", "noise", NULL};
-  PyObject *oact, *omask = Py_None, *onoise = Py_None;
-  if (!PyArg_ParseTupleAndKeywords(args, kw, "O|OO:step", kwlist, &oact, &omask, &onoise))
+  PyObject *oact = Py_None, *omask = Py_None, *onoise = Py_None;
+  if (!PyArg_ParseTupleAndKeywords(args, kw, "|OOO:step", kwlist, &oact, &omask, &onoise))
     return NULL;
   if (task_ready(self)) return NULL;
   ucBatch* b = &self->batch->b;
@@ -213,7 +187,7 @@ static PyObject* Task_step(TaskObject* self, PyObject* args, PyObject* kw)
   PyArrayObject *u = NULL, *mask = NULL, *noise = NULL, *obs = NULL, *rew = NULL, *term = NULL,
                 *trunc = NULL;
   PyObject* res = NULL;
-  if (!(u = actions_array(oact, n, b->nu, "actions"))) goto done;
+  if (oact != Py_None && !(u = load(self, oact))) goto done;
   if (omask != Py_None && !(mask = ucp_reset_mask(omask, b->n))) goto done;
   if (onoise != Py_None && !(noise = noise_array(self, onoise, 0))) goto done;
   npy_intp dobs[2] = {n, nobs};
@@ -227,15 +201,11 @@ static PyObject* Task_step(TaskObject* self, PyObject* args, PyObject* kw)
   ucStatus st;
   self->batch->busy = 1;
   Py_BEGIN_ALLOW_THREADS
-  st = uc_task_step(&self->t, b, &self->d, PyArray_DATA(u), mask ? PyArray_DATA(mask) : NULL,
+  st = uc_task_step(&self->t, b, &self->d, NULL, mask ? PyArray_DATA(mask) : NULL,
                     noise ? PyArray_DATA(noise) : NULL, PyArray_DATA(obs), PyArray_DATA(rew),
                     PyArray_DATA(term), PyArray_DATA(trunc));
   Py_END_ALLOW_THREADS
   self->batch->busy = 0;
-  if (st == UC_ERR_NONFINITE) {
-    check_finite(PyArray_DATA(u), b->n, b->nu, "actions");
-    goto done;
-  }
   if (st != UC_OK) {
     ucp_raise(st, "step");
     goto done;
@@ -252,14 +222,9 @@ done:
   return res;
 }
 
-/* the actions as the step reads them (a float64 C array), or the error it would raise */
-static PyObject* Task_check(TaskObject* self, PyObject* arg)
+static PyObject* Task_load(TaskObject* self, PyObject* arg)
 {
-  if (task_ready(self)) return NULL;
-  const ucBatch* b = &self->batch->b;
-  PyArrayObject* u = actions_array(arg, (npy_intp)b->n, b->nu, "actions");
-  if (u && check_finite(PyArray_DATA(u), b->n, b->nu, "actions")) Py_CLEAR(u);
-  return (PyObject*)u;
+  return task_ready(self) ? NULL : (PyObject*)load(self, arg);
 }
 
 /* a policy's float32 or float64 vector read in place, else converted */
@@ -278,7 +243,7 @@ static int action1(PyObject* obj, int nu, double* u)
       return 0;
     }
   }
-  PyArrayObject* a = actions_array(obj, -1, nu, "action");
+  PyArrayObject* a = ucp_array(obj, nu, 0, "action", UCP_ACTIONS);
   if (!a) return -1;
   memcpy(u, PyArray_DATA(a), sizeof(double) * (size_t)nu);
   Py_DECREF(a);
@@ -324,27 +289,13 @@ static PyObject* Task_step1(TaskObject* self, PyObject* const* args, Py_ssize_t 
   Py_XDECREF(noise);
   if (st != UC_OK) {
     Py_DECREF(obs);
-    if (st == UC_ERR_NONFINITE) {
-      check_finite(u, 1, b->nu, "action");
-      return NULL;
-    }
-    return ucp_raise(st, "step");
-  }
-  PyObject* info = PyDict_New();
-  PyObject* status = PyLong_FromLong(b->status[0]);
-  PyObject* time = PyFloat_FromDouble(b->t[0]);
-  if (!info || !status || !time || PyDict_SetItem(info, key_status, status) ||
-      PyDict_SetItem(info, key_time, time)) {
-    Py_XDECREF(info);
-    Py_XDECREF(status);
-    Py_XDECREF(time);
-    Py_DECREF(obs);
+    if (st != UC_ERR_NONFINITE) return ucp_raise(st, "step");
+    for (int k = 0; k < b->nu; k++) /* which one: the error path only */
+      if (!isfinite(u[k])) return nonfinite("action", (size_t)k, 1, b->nu);
     return NULL;
   }
-  Py_DECREF(status);
-  Py_DECREF(time);
-  return Py_BuildValue("(NdNNN)", obs, reward, PyBool_FromLong(term), PyBool_FromLong(trunc),
-                       info);
+  return Py_BuildValue("(NdNN{O:i,O:d})", obs, reward, PyBool_FromLong(term),
+                       PyBool_FromLong(trunc), key_status, (int)b->status[0], key_time, b->t[0]);
 }
 
 static PyObject* Task_observe(TaskObject* self, PyObject* args, PyObject* kw)
@@ -389,17 +340,19 @@ static PyObject* Task_fallen(TaskObject* self, PyObject* unused)
 
 static PyMethodDef Task_methods[] = {
   {"step", (PyCFunction)(void (*)(void))Task_step, METH_VARARGS | METH_KEYWORDS,
-   "step(actions, reset_mask=None, noise=None) -> (obs, reward, terminated, truncated):\n"
-   "one control step of every env. actions (n, nu) are clipped to the limits (ValueError\n"
+   "step(actions=None, reset_mask=None, noise=None) -> (obs, reward, terminated, truncated):\n"
+   "one control step of every env. actions (n, nu; None: those of load) are clipped to the\n"
+   "limits (ValueError\n"
    "for a wrong shape or dtype or a non-finite value, and then nothing moves); envs in\n"
    "reset_mask go back to the batch's reset_state (reward 0, not done); noise (n, nobs)\n"
    "is added to the observations before they are clipped to obs_high."},
   {"step1", (PyCFunction)(void (*)(void))Task_step1, METH_FASTCALL,
    "step1(action, noise=None) -> (obs, reward, terminated, truncated, info): step of a\n"
    "batch of one, as gymnasium.Env.step returns it; info = {'status': int, 'time': s}."},
-  {"check", (PyCFunction)Task_check, METH_O,
-   "check(actions) -> (n, nu) float64: the actions as step reads them, or the ValueError\n"
-   "step would raise for them, without stepping."},
+  {"load", (PyCFunction)Task_load, METH_O,
+   "load(actions) -> (n, nu) float64: the actions as step reads them, checked and clipped\n"
+   "into the torques step(None) then holds (Batch.last_action), or the ValueError step would\n"
+   "raise for them (and then nothing changes)."},
   {"observe", (PyCFunction)(void (*)(void))Task_observe, METH_VARARGS | METH_KEYWORDS,
    "observe(noise=None) -> (n, nobs) float32: the observations of the current states."},
   {"reward", (PyCFunction)Task_reward, METH_O,
@@ -415,7 +368,8 @@ static PyGetSetDef Task_getset[] = {
   {"steps", (getter)Task_get_steps, NULL, "(n,) int64 view: steps since each env's reset",
    NULL},
   {"torques", (getter)Task_get_torques, NULL,
-   "(n, nu) read-only view: the clipped torques of the last step, N m", NULL},
+   "(n, nu) read-only view: the clipped torques of the last step, N m (Batch.last_action)",
+   NULL},
   {"nobs", (getter)Task_get_nobs, NULL, "observation size", NULL},
   {"max_steps", (getter)Task_get_max_steps, NULL, "truncation after this many steps, 0: never",
    NULL},
@@ -438,18 +392,13 @@ static PyTypeObject TaskType = {
   .tp_getset = Task_getset,
 };
 
-int ucp_add_task_type(PyObject* module)
+int ucp_add_task(PyObject* module)
 {
   key_status = PyUnicode_InternFromString("status");
   key_time = PyUnicode_InternFromString("time");
   if (!key_status || !key_time || PyType_Ready(&TaskType) < 0) return -1;
   Py_INCREF(&TaskType);
-  if (PyModule_AddObject(module, "Task", (PyObject*)&TaskType) < 0) {
-    Py_DECREF(&TaskType);
-    return -1;
-  }
-  if (PyModule_AddIntConstant(module, "TASK_BALANCE", UC_TASK_BALANCE) ||
-      PyModule_AddIntConstant(module, "TASK_RIDE", UC_TASK_RIDE))
-    return -1;
-  return 0;
+  if (PyModule_AddObject(module, "Task", (PyObject*)&TaskType) == 0) return 0;
+  Py_DECREF(&TaskType);
+  return -1;
 }

@@ -2,6 +2,7 @@
 #include "unicycle.h"
 
 #include <math.h>
+#include <stdint.h>
 #include <stdio.h>
 #include <string.h>
 
@@ -260,7 +261,7 @@ static void test_task_step(void)
   CHECK(memcmp(x0, b.x, sizeof x0) == 0 && d.steps[0] == 0 && d.steps[1] == 0);
   act[7] = 0;
   CHECK(uc_task_step(&t, &b, &d, act, NULL, NULL, obs, rew, term, trunc) == UC_OK);
-  CHECK(b.u_last[0] == 1 && d.u[3] == 4 && d.steps[0] == 1 && !trunc[0] && !term[0]);
+  CHECK(b.u_last[0] == 1 && b.u_last[3] == 4 && d.steps[0] == 1 && !trunc[0] && !term[0]);
   CHECK(rew[1] > 0.9999 && rew[1] <= 1.0); /* near upright, no torque */
   CHECK(rew[0] < 1.0 && rew[0] > 0.9);
   CHECK(fabsf(obs[9] - 1.0f) < 1e-3f); /* cos(psi): the crank starts at 0 */
@@ -308,6 +309,104 @@ static void test_batch_assemble(void)
   uc_batch_free(&b);
 }
 
+/* the env step is exactly: controller, actuation, uc_step, the fall test */
+static void test_env_step(void)
+{
+  ucModel m = default_model();
+  ucController c = uc_default_controller(UC_CTRL_PATTERN2);
+  ucStepSpec s = {UC_ACT_PATTERN2, 1e-2, 2, 0.5, 0.5, NULL};
+  double x[UC_NX] = {0}, y[UC_NX], u[4], v[4], Q[UC_NQ];
+  CHECK(uc_assemble(&m, 0.3, 0.02, 0.01, 0.03, 0, 0, 0, x) == UC_OK);
+  memcpy(y, x, sizeof x);
+  CHECK(uc_env_step(&m, &s, &c, 0, 0.25, x, u) == UC_OK);
+  CHECK(uc_control(&m, &c, 0.25, y, v) == UC_OK);
+  uc_actuate(UC_ACT_PATTERN2, v, Q);
+  CHECK(uc_step(&m, y, Q, 1e-2, 2) == UC_OK);
+  CHECK(memcmp(x, y, sizeof x) == 0 && memcmp(u, v, sizeof u) == 0);
+  /* given torques are read, not written */
+  double g[4] = {1, -2, 3, 0.5};
+  memcpy(y, x, sizeof x);
+  CHECK(uc_env_step(&m, &s, NULL, 0, 0, x, g) == UC_OK && g[1] == -2);
+  uc_actuate(UC_ACT_PATTERN2, g, Q);
+  CHECK(uc_step(&m, y, Q, 1e-2, 2) == UC_OK && memcmp(x, y, sizeof x) == 0);
+  /* past the tilt limit: the stepped state, UC_ERR_FALL */
+  s.gamma_max = 0.005;
+  CHECK(uc_env_step(&m, &s, NULL, 0, 0, x, g) == UC_ERR_FALL && x[UC_GAMMA] != y[UC_GAMMA]);
+  /* a failure leaves x */
+  g[0] = NAN;
+  memcpy(y, x, sizeof x);
+  CHECK(uc_env_step(&m, &s, NULL, 0, 0, x, g) == UC_ERR_NONFINITE && !memcmp(x, y, sizeof x));
+  CHECK(uc_tilted(x, 1, 1) == 0 && uc_tilted(x, 1, 0) == 1);
+}
+
+/* the rollout is env steps recorded; chunks equal one call; a fall stops it */
+static void test_rollout(void)
+{
+  ucModel m = default_model();
+  ucController c = uc_default_controller(UC_CTRL_PATTERN2);
+  enum { N = 40 };
+  double x0[UC_NX] = {0}, t[N + 1], x[(N + 1) * UC_NX], u[N * 4], res[2 * (N + 1)], e[N + 1];
+  double t2[N + 1], x2[(N + 1) * UC_NX], u2[N * 4], res2[2 * (N + 1)], e2[N + 1];
+  ucRecord r = {t, x, u, res, e}, r2 = {t2, x2, u2, res2, e2};
+  CHECK(uc_assemble(&m, 0, 0.01, 0.01, 0.01, 0, 0, 0, x0) == UC_OK);
+  int64_t n = 0, n2 = 0;
+  CHECK(uc_rollout(&m, &c, UC_ACT_PATTERN2, x0, 0, 1e-2, N, 1, 1.0, &r, &n) == UC_OK && n == N);
+  CHECK(t[N] == N * 1e-2 && max_abs(res, 2 * (N + 1)) < 1e-12);
+  double y[UC_NX], v[4];
+  memcpy(y, x0, sizeof y);
+  ucStepSpec s = {UC_ACT_PATTERN2, 1e-2, 1, 1.0, 1.0, NULL};
+  for (int k = 0; k < N; k++) CHECK(uc_env_step(&m, &s, &c, 0, k * 1e-2, y, v) == UC_OK);
+  CHECK(memcmp(y, x + N * UC_NX, sizeof y) == 0 && memcmp(v, u + (N - 1) * 4, sizeof v) == 0);
+  /* two chunks */
+  CHECK(uc_rollout(&m, &c, UC_ACT_PATTERN2, x0, 0, 1e-2, 15, 1, 1.0, &r2, &n2) == UC_OK);
+  ucRecord r3 = {t2 + 15, x2 + 15 * UC_NX, u2 + 15 * 4, res2 + 30, e2 + 15};
+  CHECK(uc_rollout(&m, &c, UC_ACT_PATTERN2, x2 + 15 * UC_NX, 15, 1e-2, N - 15, 1, 1.0, &r3,
+                   &n2) == UC_OK && n2 == N - 15);
+  CHECK(memcmp(x, x2, sizeof x) == 0 && memcmp(t, t2, sizeof t) == 0 && !memcmp(e, e2, sizeof e));
+  /* given torques (c NULL) replay the controller's */
+  CHECK(uc_rollout(&m, NULL, UC_ACT_PATTERN2, x0, 0, 1e-2, N, 1, 1.0, &r2, &n2) == UC_OK);
+  CHECK(memcmp(x, x2, sizeof x) == 0);
+  /* no control from a small tilt: it falls, the falling step counted and recorded */
+  ucController none = uc_default_controller(UC_CTRL_NONE);
+  CHECK(uc_rollout(&m, &none, UC_ACT_PATTERN2, x0, 0, 1e-2, N, 1, 0.011, &r, &n) == UC_ERR_FALL);
+  CHECK(n >= 1 && n < N && fmax(fabs(x[n * UC_NX + UC_GAMMA]), fabs(x[n * UC_NX + UC_BETA])) > 0.011);
+  CHECK(uc_rollout(&m, &c, UC_ACT_PATTERN2, x0, 0, 0.0, N, 1, 1.0, &r, &n) == UC_ERR_ARGUMENT);
+}
+
+/* the tables Python reads: status names, parameter layout and rules */
+static void test_tables(void)
+{
+  CHECK(!strcmp(uc_status_name(UC_OK), "ok") && !strcmp(uc_status_name(UC_ERR_FALL), "fell"));
+  CHECK(!strcmp(uc_status_name(UC_ERR_MEMORY), "memory") && uc_status_name(UC_NSTATUS) == NULL);
+  for (int s = 0; s < UC_NSTATUS; s++) CHECK(uc_status_meaning(s) && uc_status_meaning(s)[0]);
+  CHECK(!strcmp(uc_param_name(0), "m_w") && !strcmp(uc_param_name(13), "I_w[0]"));
+  CHECK(!strcmp(uc_param_name(UC_NPARAM - 1), "g") && uc_param_name(UC_NPARAM) == NULL);
+  CHECK(!strcmp(uc_param_rule(1), "> 0") && !strcmp(uc_param_rule(9), ">= 0"));
+  ucParams p = uc_default_params();
+  int bad = -1;
+  CHECK(uc_params_check(&p, &bad) == UC_OK && bad == -1);
+  p.I_b[1] = -0.1;
+  CHECK(uc_params_check(&p, &bad) == UC_ERR_PARAM && bad == 17);
+  p = uc_default_params();
+  p.e3 = 0.5;
+  CHECK(uc_params_check(&p, &bad) == UC_ERR_ASSEMBLY);
+}
+
+/* allocation failures are UC_ERR_MEMORY, and leave nothing allocated */
+static void test_memory(void)
+{
+  ucParams p = uc_default_params();
+  ucBatch b;
+  size_t huge = (size_t)1 << 44; /* 2^44 envs: 3 PB of states */
+  CHECK(uc_batch_init(&b, huge, &p, 1, UC_ACT_PATTERN2, 1e-2, 1, UC_SOLVER_DENSE, 1, NULL) ==
+        UC_ERR_MEMORY);
+  CHECK(b.x == NULL && b.models == NULL);
+  CHECK(uc_batch_init(&b, SIZE_MAX / 8, &p, 1, UC_ACT_PATTERN2, 1e-2, 1, UC_SOLVER_DENSE, 1,
+                      NULL) == UC_ERR_MEMORY); /* n x 22 overflows size_t */
+  ucTaskData d;
+  CHECK(uc_task_data_init(&d, huge, 4) == UC_ERR_MEMORY && d.command == NULL);
+}
+
 int main(int argc, char** argv)
 {
   filter = argc > 1 ? argv[1] : NULL;
@@ -323,6 +422,10 @@ int main(int argc, char** argv)
   run("task_check_and_torques", test_task_check_and_torques);
   run("task_step", test_task_step);
   run("batch_assemble", test_batch_assemble);
+  run("env_step", test_env_step);
+  run("rollout", test_rollout);
+  run("tables", test_tables);
+  run("memory", test_memory);
   printf("%d checks, %d failed\n", checks, failures);
   return failures != 0;
 }

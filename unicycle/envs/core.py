@@ -11,7 +11,7 @@ import numpy as np
 from .. import _core
 from .. import model as _model
 from ..model import ACTUATORS, NQ
-from ..params import FIELDS, Params
+from ..params import Params, columns
 from .tasks import TASKS
 
 NX = 2 * NQ
@@ -28,12 +28,10 @@ RANDOMIZED = ("m_w", "m_b", "m_1", "m_2", "m_t", "e5", "e6", "r_w", "I_w", "I_b"
 
 
 def _columns(name):
-    if name in FIELDS:
-        return [FIELDS.index(name)]
-    if f"{name}[0]" in FIELDS:
-        k = FIELDS.index(f"{name}[0]")
-        return [k, k + 1, k + 2]
-    raise ValueError(f"randomize: unknown Params field {name!r}")
+    try:
+        return columns(name)
+    except KeyError:
+        raise ValueError(f"randomize: unknown Params field {name!r}") from None
 
 
 def _torque_limits(torque_limit, actuation):
@@ -207,9 +205,10 @@ class Sim:
 
     def check_actions(self, actions):
         """The actions as the step reads them ((n, nu) float64), or the ValueError it would
-        raise (shape, dtype, NaN/inf), without stepping: for callers that must validate
-        before drawing resets."""
-        return self.kernel.check(actions)
+        raise (shape, dtype, NaN/inf), without stepping; accepted ones are loaded (clipped
+        into the batch's torques, the one copy), so that `step(None)` then steps them: for
+        callers that must validate before drawing resets."""
+        return self.kernel.load(actions)
 
     def _noisy(self, call, shape):
         """call(noise); a refused action leaves the noise stream where it was, too."""
@@ -224,7 +223,8 @@ class Sim:
         """One control period of every env (`frame_skip` substeps of `dt`): actions clipped to
         the action Box (ValueError for a wrong shape or dtype or a NaN/inf, and nothing moves);
         envs in `reset_mask` are put back to their `reset_state` instead (reward 0, not done).
-        Returns (obs, reward, terminated, truncated)."""
+        actions None: those `check_actions` loaded. Returns (obs, reward, terminated,
+        truncated)."""
         if self.obs_noise > 0:
             return self._noisy(lambda z: self.kernel.step(actions, reset_mask, z),
                                (self.n, self.kernel.nobs))
@@ -266,10 +266,7 @@ class Sim:
         b = self.batch
         b.reset(state=s["state"])
         b.reset_state[:] = s["reset_state"]
-        try:  # time and status may be read-only views; a fallen env is reset before use anyway
-            b.time[:], b.status[:] = s["time"], s["status"]
-        except (ValueError, AttributeError, TypeError):
-            pass
+        b.time[:], b.status[:] = s["time"], s["status"]
         self.steps[:], self.command[:] = s["steps"], s["command"]
         for r, st in zip(self.rngs, s["rngs"]):
             r.bit_generator.state = st

@@ -99,9 +99,9 @@ class UnicycleVectorEnv(VectorEnv):
         sim = self.sim
         reset = self._done if self.autoreset_mode == AutoresetMode.NEXT_STEP else None
         if reset is not None and reset.any():
-            actions = sim.check_actions(actions)  # before the resets draw from the streams
+            sim.check_actions(actions)  # checked and loaded before the resets draw
             sim.prepare_autoreset(reset)
-            obs, reward, terminated, truncated = sim.step(actions, reset.copy())
+            obs, reward, terminated, truncated = sim.step(None, reset.copy())
         else:
             obs, reward, terminated, truncated = sim.step(actions)
         info = self._info()
