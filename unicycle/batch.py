@@ -84,14 +84,19 @@ class Batch(_core.Batch):
         if threads is None:
             threads = 0
         elif isinstance(threads, bool) or not isinstance(threads, (int, np.integer)) \
-                or threads < 1:
-            raise ValueError(f"threads: expected None or an int >= 1, got {threads!r}")
+                or not 1 <= threads <= _core.MAX_THREADS:
+            raise ValueError(f"threads: expected None or an int in 1..{_core.MAX_THREADS}, got "
+                             f"{threads!r}")
         if isinstance(substeps, bool) or not isinstance(substeps, (int, np.integer)):
             raise TypeError(f"substeps: expected an int, got {substeps!r}")
+        if not 1 <= substeps <= 1_000_000:
+            raise ValueError(f"substeps: expected 1 <= substeps <= 1000000, got {substeps}")
         try:
             dt = float(dt)
         except (TypeError, ValueError):
             raise TypeError(f"dt: expected a number, got {dt!r}") from None
+        if not (dt > 0 and np.isfinite(dt)):
+            raise ValueError(f"dt: expected a finite time step > 0, got {dt!r}")
         solver = DEFAULT_SOLVER if solver is None else solver
         if solver not in SOLVERS:
             raise ValueError(f"solver: expected one of {sorted(SOLVERS)} or None, got {solver!r}")
@@ -100,6 +105,8 @@ class Batch(_core.Batch):
         except (TypeError, ValueError):
             raise TypeError(f"tilt_limit: expected (gamma_max, beta_max), got {tilt_limit!r}") \
                 from None
+        if not (gmax > 0 and bmax > 0):
+            raise ValueError(f"tilt_limit: expected two angles > 0 (rad), got {tilt_limit!r}")
         super().__init__(n, params_table(n, params), dt, int(substeps),
                          actuation_code(actuation), int(threads), SOLVERS[solver], gmax, bmax,
                          controller)
@@ -113,6 +120,37 @@ class Batch(_core.Batch):
     @property
     def solver(self) -> str:
         return self._solver
+
+    def _index(self, index):
+        """None, a bool mask (n,) or integer indices -> None or int64 indices, checked."""
+        if index is None:
+            return None
+        a = np.asarray(index)
+        a = a.reshape(1) if a.ndim == 0 else a
+        if a.ndim != 1:
+            raise ValueError("index: expected a 1-d bool mask or integer indices")
+        if a.dtype == np.bool_:
+            if a.shape != (self.n,):
+                raise ValueError(f"index: a bool mask must have shape ({self.n},)")
+            return np.flatnonzero(a)
+        if a.dtype.kind not in "iu" and a.size > 0:
+            raise TypeError("index: expected a bool mask or integer indices")
+        out = a.astype(np.int64)
+        bad = out[(out < 0) | (out >= self.n)]
+        if bad.size:
+            raise IndexError(f"index: {bad[0]} is out of range for {self.n} environments")
+        return out
+
+    def reset(self, index=None, state=None):
+        """Envs `index` (None: all; a bool mask or indices) to `state` ((k, 22) or (22,);
+        None: assembled upright at rest), time 0, status 0."""
+        super().reset(self._index(index), state)
+
+    def assemble(self, index, free):
+        """(k, 22) states of envs `index` (None: all; a mask or indices), each with its own
+        parameters, loops closed at `free` (k, 10): psi, alpha, gamma, beta, eta, then their
+        rates (x0 = y0 = 0), dependent rates completed. Changes nothing."""
+        return super().assemble(self._index(index), free)
 
     def params_of(self, i: int) -> Params:
         """The parameters of env `i` (for a per-env `Model`)."""

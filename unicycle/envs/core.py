@@ -206,7 +206,7 @@ class Sim:
     def check_actions(self, actions):
         """The actions as the step reads them ((n, nu) float64), or the ValueError it would
         raise (shape, dtype, NaN/inf), without stepping; accepted ones are loaded (clipped
-        into the batch's torques, the one copy), so that `step(None)` then steps them: for
+        into the batch's torques, the one copy), so that `step_loaded` then steps them: for
         callers that must validate before drawing resets."""
         return self.kernel.load(actions)
 
@@ -223,12 +223,18 @@ class Sim:
         """One control period of every env (`frame_skip` substeps of `dt`): actions clipped to
         the action Box (ValueError for a wrong shape or dtype or a NaN/inf, and nothing moves);
         envs in `reset_mask` are put back to their `reset_state` instead (reward 0, not done).
-        actions None: those `check_actions` loaded. Returns (obs, reward, terminated,
-        truncated)."""
+        Returns (obs, reward, terminated, truncated)."""
         if self.obs_noise > 0:
             return self._noisy(lambda z: self.kernel.step(actions, reset_mask, z),
                                (self.n, self.kernel.nobs))
         return self.kernel.step(actions, reset_mask)
+
+    def step_loaded(self, reset_mask=None):
+        """`step` with the actions `check_actions` loaded."""
+        if self.obs_noise > 0:
+            return self._noisy(lambda z: self.kernel.step_loaded(reset_mask, z),
+                               (self.n, self.kernel.nobs))
+        return self.kernel.step_loaded(reset_mask)
 
     def step1(self, action):
         """`step` of a batch of one, as `gymnasium.Env.step` returns it."""

@@ -101,7 +101,7 @@ class UnicycleVectorEnv(VectorEnv):
         if reset is not None and reset.any():
             sim.check_actions(actions)  # checked and loaded before the resets draw
             sim.prepare_autoreset(reset)
-            obs, reward, terminated, truncated = sim.step(None, reset.copy())
+            obs, reward, terminated, truncated = sim.step_loaded(reset.copy())
         else:
             obs, reward, terminated, truncated = sim.step(actions)
         info = self._info()
