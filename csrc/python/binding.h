@@ -51,6 +51,11 @@ PyArrayObject* ucp_reset_mask(PyObject* obj, size_t n);
  * actuation_code, the gains of its kind); -1 with an exception naming the attribute */
 int ucp_controller_from_object(PyObject* obj, ucController* c);
 
+/* METH_FASTCALL | METH_KEYWORDS arguments: out[n] by position or name (NULL when
+ * absent), the first `required` present; -1 with TypeError naming fn and the argument */
+int ucp_args(PyObject* const* args, Py_ssize_t nargs, PyObject* kwnames, const char* fn,
+             const char* const* names, int n, int required, PyObject** out);
+
 /* unicycle._core.Batch's instance layout; the type object is batch_object.c's,
  * registered here (ucp_batch_type) so the task file can check its argument */
 typedef struct {

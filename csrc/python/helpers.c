@@ -147,70 +147,77 @@ int ucp_batch_ready(BatchObject* self)
   return 0;
 }
 
-/* controller.<name> as n doubles (n = 0: one number) */
-static int get_doubles(PyObject* obj, const char* name, npy_intp n, npy_intp cols, double* out)
+/* controller.<name> as rows x cols doubles (rows = 0: one number) */
+static int get_doubles(PyObject* obj, const char* name, npy_intp rows, npy_intp cols, double* out)
 {
-  PyObject* v = PyObject_GetAttrString(obj, name);
-  if (!v) return -1;
-  if (n == 0) {
-    *out = PyFloat_AsDouble(v);
-    Py_DECREF(v);
-    if (*out == -1.0 && PyErr_Occurred()) {
-      PyErr_Format(PyExc_TypeError, "controller.%s: expected a number", name);
-      return -1;
-    }
-    return 0;
-  }
   char what[64];
   snprintf(what, sizeof what, "controller.%s", name);
-  PyArrayObject* a = ucp_array(v, n, cols, what, UCP_FINITE);
-  Py_DECREF(v);
-  if (!a) return -1;
-  memcpy(out, PyArray_DATA(a), sizeof(double) * (size_t)PyArray_SIZE(a));
-  Py_DECREF(a);
-  return 0;
+  PyObject* v = PyObject_GetAttrString(obj, name);
+  if (v && !rows && ((*out = PyFloat_AsDouble(v)) != -1.0 || !PyErr_Occurred())) return Py_DECREF(v), 0;
+  if (!rows) return Py_XDECREF(v), v ? (PyErr_Format(PyExc_TypeError, "%s: expected a number", what), -1) : -1;
+  PyArrayObject* a = v ? ucp_array(v, rows, cols, what, UCP_FINITE) : NULL;
+  if (a) memcpy(out, PyArray_DATA(a), sizeof(double) * (size_t)PyArray_SIZE(a));
+  Py_XDECREF(v);
+  Py_XDECREF(a);
+  return a ? 0 : -1;
 }
 
 int ucp_controller_from_object(PyObject* obj, ucController* c)
 {
+  static const char* kinds[] = {"none", "pattern1", "pattern2", "linear"};
   memset(c, 0, sizeof *c);
   PyObject* kind = PyObject_GetAttrString(obj, "kind");
   if (!kind) return -1;
   const char* k = PyUnicode_Check(kind) ? PyUnicode_AsUTF8(kind) : NULL;
-  static const char* kinds[] = {"none", "pattern1", "pattern2", "linear"};
-  int found = -1;
   for (int i = 0; k && i < 4; i++)
-    if (!strcmp(k, kinds[i])) found = i;
+    if (!strcmp(k, kinds[i])) c->kind = (ucControlKind)(i + 10); /* found: 10 + kind */
   Py_DECREF(kind);
-  if (found < 0) {
+  if (c->kind < 10) {
     PyErr_SetString(PyExc_ValueError,
                     "controller.kind: expected 'none', 'pattern1', 'pattern2' or 'linear'");
     return -1;
   }
-  c->kind = (ucControlKind)found;
+  c->kind = (ucControlKind)(c->kind - 10);
   PyObject* act = PyObject_GetAttrString(obj, "actuation_code");
-  if (!act) return -1;
-  long a = PyLong_AsLong(act);
-  Py_DECREF(act);
-  if ((a == -1 && PyErr_Occurred()) || a < 0 || uc_actuation_size((ucActuation)a) == 0) {
+  long a = act ? PyLong_AsLong(act) : -1;
+  Py_XDECREF(act);
+  if (a < 0 || uc_actuation_size((ucActuation)a) == 0) {
     PyErr_Clear();
     PyErr_SetString(PyExc_ValueError, "controller.actuation_code: unknown actuation");
     return -1;
   }
   c->actuation = (ucActuation)a;
   npy_intp nu = uc_actuation_size(c->actuation);
-  if (c->kind == UC_CTRL_PATTERN1 || c->kind == UC_CTRL_PATTERN2)
-    return get_doubles(obj, "A", 0, 0, &c->A) || get_doubles(obj, "w", 0, 0, &c->w) ||
-                   get_doubles(obj, "kp1", 0, 0, &c->kp1) ||
-                   get_doubles(obj, "ki1", 0, 0, &c->ki1) ||
-                   get_doubles(obj, "kp2", 0, 0, &c->kp2) || get_doubles(obj, "ki2", 0, 0, &c->ki2)
-               ? -1
-               : 0;
   if (c->kind == UC_CTRL_LINEAR)
     return get_doubles(obj, "u0", nu, 0, c->u0) || get_doubles(obj, "xref", UC_NX, 0, c->xref) ||
-                   get_doubles(obj, "K", nu, UC_NX, c->K)
-               ? -1
-               : 0;
+                   get_doubles(obj, "K", nu, UC_NX, c->K) ? -1 : 0;
+  static const char* gains[] = {"A", "w", "kp1", "ki1", "kp2", "ki2"};
+  double* g[] = {&c->A, &c->w, &c->kp1, &c->ki1, &c->kp2, &c->ki2};
+  for (int i = 0; c->kind != UC_CTRL_NONE && i < 6; i++)
+    if (get_doubles(obj, gains[i], 0, 0, g[i])) return -1;
+  return 0;
+}
+
+int ucp_args(PyObject* const* args, Py_ssize_t nargs, PyObject* kwnames, const char* fn,
+             const char* const* names, int n, int required, PyObject** out)
+{
+  if (nargs > n) return PyErr_Format(PyExc_TypeError, "%s() takes at most %d arguments", fn, n), -1;
+  for (int i = 0; i < n; i++) out[i] = i < nargs ? args[i] : NULL;
+  for (Py_ssize_t k = 0; kwnames && k < PyTuple_GET_SIZE(kwnames); k++) {
+    const char* key = PyUnicode_AsUTF8(PyTuple_GET_ITEM(kwnames, k));
+    int i = 0;
+    while (key && i < n && strcmp(key, names[i])) i++;
+    if (!key || i == n)
+      return PyErr_Format(PyExc_TypeError, "%s() got an unexpected keyword argument '%s'", fn,
+                          key ? key : "?"), -1;
+    if (out[i])
+      return PyErr_Format(PyExc_TypeError, "%s() got multiple values for argument '%s'", fn,
+                          key), -1;
+    out[i] = args[nargs + k];
+  }
+  for (int i = 0; i < required; i++)
+    if (!out[i])
+      return PyErr_Format(PyExc_TypeError, "%s() missing required argument '%s'", fn, names[i]), -1;
   return 0;
 }
 

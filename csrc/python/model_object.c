@@ -3,7 +3,9 @@
 #include "binding.h"
 
 #include <math.h>
+#include <stddef.h>
 #include <string.h>
+#include <structmember.h>
 
 typedef struct {
   PyObject_HEAD
@@ -18,36 +20,30 @@ static int Model_init(ModelObject* self, PyObject* args, PyObject* kw)
   return ucp_model_from_params(params, &self->model);
 }
 
-#define DEF_VEC(var, obj, n, name)                        \
-  var = ucp_vector(obj, n, name, 1);                      \
-  if (!var) goto done
+/* a new (n,) or (rows, cols) float64 array of zeros */
+static PyArrayObject* zeros(npy_intp rows, npy_intp cols)
+{
+  npy_intp d[2] = {rows, cols};
+  return (PyArrayObject*)PyArray_ZEROS(cols ? 2 : 1, d, NPY_FLOAT64, 0);
+}
 
 static PyObject* Model_accelerations(ModelObject* self, PyObject* args, PyObject* kw)
 {
   static char* kwlist[] = {"q", "qd", "Q", NULL};
   PyObject *oq, *oqd, *oQ, *res = NULL;
-  PyArrayObject *q = NULL, *qd = NULL, *Q = NULL, *qdd = NULL, *lam = NULL;
-  if (!PyArg_ParseTupleAndKeywords(args, kw, "OOO:accelerations", kwlist, &oq, &oqd, &oQ))
+  double x[UC_NX];
+  if (!PyArg_ParseTupleAndKeywords(args, kw, "OOO:accelerations", kwlist, &oq, &oqd, &oQ) ||
+      ucp_state(oq, oqd, x))
     return NULL;
-  DEF_VEC(q, oq, UC_NQ, "q");
-  DEF_VEC(qd, oqd, UC_NQ, "qd");
-  DEF_VEC(Q, oQ, UC_NQ, "Q");
-  qdd = ucp_zeros(UC_NQ);
-  lam = ucp_zeros(UC_NC);
-  if (!qdd || !lam) goto done;
-  ucStatus st;
-  Py_BEGIN_ALLOW_THREADS
-  st = uc_accelerations(&self->model, PyArray_DATA(q), PyArray_DATA(qd), PyArray_DATA(Q),
-                        PyArray_DATA(qdd), PyArray_DATA(lam));
-  Py_END_ALLOW_THREADS
-  if (st != UC_OK) {
-    ucp_raise(st, "accelerations");
-    goto done;
+  PyArrayObject *Q = ucp_vector(oQ, UC_NQ, "Q", 1), *qdd = zeros(UC_NQ, 0), *lam = zeros(UC_NC, 0);
+  if (Q && qdd && lam) {
+    ucStatus st;
+    Py_BEGIN_ALLOW_THREADS
+    st = uc_accelerations(&self->model, x, x + UC_NQ, PyArray_DATA(Q), PyArray_DATA(qdd),
+                          PyArray_DATA(lam));
+    Py_END_ALLOW_THREADS
+    res = st == UC_OK ? PyTuple_Pack(2, qdd, lam) : ucp_raise(st, "accelerations");
   }
-  res = PyTuple_Pack(2, qdd, lam);
-done:
-  Py_XDECREF(q);
-  Py_XDECREF(qd);
   Py_XDECREF(Q);
   Py_XDECREF(qdd);
   Py_XDECREF(lam);
@@ -57,37 +53,10 @@ done:
 static PyObject* Model_step(ModelObject* self, PyObject* const* args, Py_ssize_t nargs,
                             PyObject* kwnames)
 {
-  /* vectorcall-style parsing by hand: this is the per-call hot path */
-  PyObject* a[5] = {NULL, NULL, NULL, NULL, NULL};
-  static const char* names[5] = {"q", "qd", "Q", "dt", "substeps"};
-  Py_ssize_t nkw = kwnames ? PyTuple_GET_SIZE(kwnames) : 0;
-  if (nargs > 5) {
-    PyErr_SetString(PyExc_TypeError, "step() takes at most 5 arguments (q, qd, Q, dt, substeps)");
-    return NULL;
-  }
-  for (Py_ssize_t i = 0; i < nargs; i++) a[i] = args[i];
-  for (Py_ssize_t k = 0; k < nkw; k++) {
-    const char* key = PyUnicode_AsUTF8(PyTuple_GET_ITEM(kwnames, k));
-    int found = 0;
-    for (int i = 0; key && i < 5; i++)
-      if (!strcmp(key, names[i])) {
-        if (a[i]) {
-          PyErr_Format(PyExc_TypeError, "step() got multiple values for argument '%s'", key);
-          return NULL;
-        }
-        a[i] = args[nargs + k];
-        found = 1;
-      }
-    if (!found) {
-      PyErr_Format(PyExc_TypeError, "step() got an unexpected keyword argument '%s'", key);
-      return NULL;
-    }
-  }
-  for (int i = 0; i < 4; i++)
-    if (!a[i]) {
-      PyErr_Format(PyExc_TypeError, "step() missing required argument '%s'", names[i]);
-      return NULL;
-    }
+  /* vectorcall-style parsing: this is the per-call hot path */
+  static const char* const names[] = {"q", "qd", "Q", "dt", "substeps"};
+  PyObject* a[5];
+  if (ucp_args(args, nargs, kwnames, "step", names, 5, 4, a)) return NULL;
   double dt = PyFloat_AsDouble(a[3]);
   if (dt == -1.0 && PyErr_Occurred()) {
     PyErr_Clear();
@@ -130,12 +99,9 @@ typedef void (*qqd_fn)(const ucModel*, const double*, const double*, double*);
 
 static PyObject* call_q(ModelObject* self, PyObject* oq, q_fn f, npy_intp rows, npy_intp cols)
 {
-  PyArrayObject* q = ucp_vector(oq, UC_NQ, "q", 1);
-  if (!q) return NULL;
-  npy_intp dims[2] = {rows, cols};
-  PyArrayObject* out = (PyArrayObject*)PyArray_ZEROS(cols ? 2 : 1, dims, NPY_FLOAT64, 0);
+  PyArrayObject *q = ucp_vector(oq, UC_NQ, "q", 1), *out = q ? zeros(rows, cols) : NULL;
   if (out) f(&self->model, PyArray_DATA(q), PyArray_DATA(out));
-  Py_DECREF(q);
+  Py_XDECREF(q);
   return (PyObject*)out;
 }
 
@@ -143,15 +109,10 @@ static PyObject* call_qqd(ModelObject* self, PyObject* args, const char* fmt, qq
                           npy_intp n)
 {
   PyObject *oq, *oqd;
-  if (!PyArg_ParseTuple(args, fmt, &oq, &oqd)) return NULL;
-  PyArrayObject *q = NULL, *qd = NULL, *out = NULL;
-  DEF_VEC(q, oq, UC_NQ, "q");
-  DEF_VEC(qd, oqd, UC_NQ, "qd");
-  out = ucp_zeros(n);
-  if (out) f(&self->model, PyArray_DATA(q), PyArray_DATA(qd), PyArray_DATA(out));
-done:
-  Py_XDECREF(q);
-  Py_XDECREF(qd);
+  double x[UC_NX];
+  if (!PyArg_ParseTuple(args, fmt, &oq, &oqd) || ucp_state(oq, oqd, x)) return NULL;
+  PyArrayObject* out = zeros(n, 0);
+  if (out) f(&self->model, x, x + UC_NQ, PyArray_DATA(out));
   return (PyObject*)out;
 }
 
@@ -182,16 +143,10 @@ static PyObject* Model_constraint_bias(ModelObject* self, PyObject* args)
 
 static PyObject* Model_energy(ModelObject* self, PyObject* args)
 {
-  PyObject *oq, *oqd, *res = NULL;
-  if (!PyArg_ParseTuple(args, "OO:energy", &oq, &oqd)) return NULL;
-  PyArrayObject *q = NULL, *qd = NULL;
-  DEF_VEC(q, oq, UC_NQ, "q");
-  DEF_VEC(qd, oqd, UC_NQ, "qd");
-  res = PyFloat_FromDouble(uc_energy(&self->model, PyArray_DATA(q), PyArray_DATA(qd)));
-done:
-  Py_XDECREF(q);
-  Py_XDECREF(qd);
-  return res;
+  PyObject *oq, *oqd;
+  double x[UC_NX];
+  if (!PyArg_ParseTuple(args, "OO:energy", &oq, &oqd) || ucp_state(oq, oqd, x)) return NULL;
+  return PyFloat_FromDouble(uc_energy(&self->model, x, x + UC_NQ));
 }
 
 static PyObject* Model_assemble(ModelObject* self, PyObject* args, PyObject* kw)
@@ -202,38 +157,27 @@ static PyObject* Model_assemble(ModelObject* self, PyObject* args, PyObject* kw)
                                    &v[3], &v[4], &v[5], &v[6]))
     return NULL;
   for (int i = 0; i < 7; i++)
-    if (!isfinite(v[i])) {
-      PyErr_Format(PyExc_ValueError, "%s: expected a finite angle or position", kwlist[i]);
-      return NULL;
-    }
-  PyArrayObject* q = ucp_zeros(UC_NQ);
-  if (!q) return NULL;
-  ucStatus st = uc_assemble(&self->model, v[0], v[1], v[2], v[3], v[4], v[5], v[6],
-                            PyArray_DATA(q));
-  if (st != UC_OK) {
-    Py_DECREF(q);
-    return ucp_raise(st, "assemble");
-  }
-  return (PyObject*)q;
+    if (!isfinite(v[i]))
+      return PyErr_Format(PyExc_ValueError, "%s: expected a finite angle or position", kwlist[i]);
+  PyArrayObject* q = zeros(UC_NQ, 0);
+  ucStatus st = q ? uc_assemble(&self->model, v[0], v[1], v[2], v[3], v[4], v[5], v[6],
+                                PyArray_DATA(q))
+                  : UC_OK;
+  if (st == UC_OK) return (PyObject*)q;
+  Py_DECREF(q);
+  return ucp_raise(st, "assemble");
 }
 
 static PyObject* Model_complete_velocity(ModelObject* self, PyObject* args)
 {
   PyObject *oq, *oqd;
-  if (!PyArg_ParseTuple(args, "OO:complete_velocity", &oq, &oqd)) return NULL;
-  PyArrayObject *q = NULL, *qd = NULL, *out = NULL;
-  DEF_VEC(q, oq, UC_NQ, "q");
-  DEF_VEC(qd, oqd, UC_NQ, "qd");
-  out = (PyArrayObject*)PyArray_NewCopy(qd, NPY_CORDER);
-  if (!out) goto done;
-  ucStatus st = uc_complete_velocity(&self->model, PyArray_DATA(q), PyArray_DATA(out));
-  if (st != UC_OK) {
-    Py_CLEAR(out);
-    ucp_raise(st, "complete_velocity");
-  }
-done:
-  Py_XDECREF(q);
-  Py_XDECREF(qd);
+  double x[UC_NX];
+  if (!PyArg_ParseTuple(args, "OO:complete_velocity", &oq, &oqd) || ucp_state(oq, oqd, x))
+    return NULL;
+  ucStatus st = uc_complete_velocity(&self->model, x, x + UC_NQ);
+  if (st != UC_OK) return ucp_raise(st, "complete_velocity");
+  PyArrayObject* out = zeros(UC_NQ, 0);
+  if (out) memcpy(PyArray_DATA(out), x + UC_NQ, sizeof(double) * UC_NQ);
   return (PyObject*)out;
 }
 
@@ -244,12 +188,6 @@ static PyObject* Model_project(ModelObject* self, PyObject* args)
   if (!PyArg_ParseTuple(args, "OO:project", &oq, &oqd) || ucp_state(oq, oqd, x)) return NULL;
   ucStatus st = uc_project(&self->model, x);
   return st == UC_OK ? ucp_state_tuple(x) : ucp_raise(st, "project");
-}
-
-static PyObject* Model_get_rho0(ModelObject* self, void* closure)
-{
-  (void)closure;
-  return PyFloat_FromDouble(self->model.rho0);
 }
 
 static PyMethodDef Model_methods[] = {
@@ -279,9 +217,10 @@ static PyMethodDef Model_methods[] = {
   {NULL, NULL, 0, NULL},
 };
 
-static PyGetSetDef Model_getset[] = {
-  {"rho0", (getter)Model_get_rho0, NULL, "PATTERN 1 geometry angle rho0 of eq. (20)", NULL},
-  {NULL, NULL, NULL, NULL, NULL},
+static PyMemberDef Model_members[] = {
+  {"rho0", T_DOUBLE, offsetof(ModelObject, model) + offsetof(ucModel, rho0), READONLY,
+   "PATTERN 1 geometry angle rho0 of eq. (20), rad (the core's, ucModel.rho0)"},
+  {NULL, 0, 0, 0, NULL},
 };
 
 static PyTypeObject ModelType = {
@@ -293,7 +232,7 @@ static PyTypeObject ModelType = {
   .tp_new = PyType_GenericNew,
   .tp_init = (initproc)Model_init,
   .tp_methods = Model_methods,
-  .tp_getset = Model_getset,
+  .tp_members = Model_members,
 };
 
 static PyObject* mod_default_params(PyObject* self, PyObject* noargs)
