@@ -24,19 +24,15 @@ static int Batch_init(BatchObject* self, PyObject* args, PyObject* kw)
   if (!PyArg_ParseTupleAndKeywords(args, kw, "nO|diiiiddO:Batch", kwlist, &n, &oparams, &dt,
                                    &substeps, &act, &threads, &solver, &gmax, &bmax, &octrl))
     return -1;
-  if (self->b.x || n < 1 || threads < 0 || !(gmax > 0) || !(bmax > 0)) {
-    PyErr_SetString(self->b.x ? PyExc_RuntimeError : PyExc_ValueError,
-                    self->b.x ? "Batch: already initialized"
-                              : "Batch: expected n >= 1, threads >= 0, tilt limits > 0");
-    return -1;
-  }
+  if (self->b.x || n < 1 || threads < 0 || !(gmax > 0) || !(bmax > 0))
+    return PyErr_SetString(self->b.x ? PyExc_RuntimeError : PyExc_ValueError,
+                  self->b.x ? "Batch: already initialized"
+                            : "Batch: expected n >= 1, threads >= 0, tilt limits > 0"), -1;
   if (octrl != Py_None) {
     if (ucp_controller_from_object(octrl, &self->controller)) return -1;
-    if (self->controller.actuation != (ucActuation)act) {
-      PyErr_SetString(PyExc_ValueError,
-                      "controller: its actuation differs from the batch's actuation");
-      return -1;
-    }
+    if (self->controller.actuation != (ucActuation)act)
+      return PyErr_SetString(PyExc_ValueError,
+                    "controller: its actuation differs from the batch's actuation"), -1;
   }
   PyArrayObject* p = (PyArrayObject*)PyArray_FROM_OTF(oparams, NPY_FLOAT64, NPY_ARRAY_IN_ARRAY);
   if (!p) return -1;
@@ -54,10 +50,8 @@ static int Batch_init(BatchObject* self, PyObject* args, PyObject* kw)
                      (ucActuation)act, dt, substeps, (ucSolver)solver, threads, &bad);
   Py_END_ALLOW_THREADS
   Py_DECREF(p);
-  if (st == UC_ERR_SOLVE) {
-    PyErr_SetString(PyExc_RuntimeError, "solver: KLU could not set up the KKT factorization");
-    return -1;
-  }
+  if (st == UC_ERR_SOLVE)
+    return PyErr_SetString(PyExc_RuntimeError, "solver: KLU could not set up the KKT"), -1;
   if (st != UC_OK) {
     char where[64];
     if (st == UC_ERR_PARAM || st == UC_ERR_ASSEMBLY)
@@ -105,11 +99,9 @@ static int Batch_set_threads(BatchObject* self, PyObject* v, void* c)
 {
   long t = v ? PyLong_AsLong(v) : -1;
   if ((t == -1 && PyErr_Occurred()) || ucp_batch_ready(self)) return -1;
-  if (t < 1 || t > self->b.max_threads) {
-    PyErr_Format(PyExc_ValueError, "threads: expected 1 to %d (the count the batch was made "
-                 "for), got %ld", self->b.max_threads, t);
-    return -1;
-  }
+  if (t < 1 || t > self->b.max_threads)
+    return PyErr_Format(PyExc_ValueError, "threads: expected 1 to %d (the count the batch was made "
+               "for), got %ld", self->b.max_threads, t), -1;
   self->b.threads = (int)t;
   return 0;
 }

@@ -16,11 +16,10 @@
 
 #include "../unicycle.h"
 
-/* The one conversion: obj as a float64, C-contiguous, aligned array (a new
- * reference) of shape (n,) when cols == 0, else (rows, cols), rows < 0 for any;
- * or NULL with TypeError (not real numbers), ValueError (wrong shape; a
- * NaN/inf with UCP_FINITE) naming `name`. UCP_ACTIONS: the envs' convention,
- * bools accepted and every refusal a ValueError. */
+/* The one conversion: obj as a float64 C array (new reference) of shape (rows,)
+ * (cols 0) or (rows, cols) (rows < 0: any), else NULL with TypeError (not real
+ * numbers) or ValueError (shape; NaN/inf with UCP_FINITE) naming `name`.
+ * UCP_ACTIONS: the envs' convention, bools accepted, every refusal a ValueError. */
 enum { UCP_FINITE = 1, UCP_ACTIONS = 2 };
 PyArrayObject* ucp_array(PyObject* obj, npy_intp rows, npy_intp cols, const char* name,
                          int flags);
@@ -56,8 +55,8 @@ int ucp_controller_from_object(PyObject* obj, ucController* c);
 int ucp_args(PyObject* const* args, Py_ssize_t nargs, PyObject* kwnames, const char* fn,
              const char* const* names, int n, int required, PyObject** out);
 
-/* unicycle._core.Batch's instance layout; the type object is batch_object.c's,
- * registered here (ucp_batch_type) so the task file can check its argument */
+/* unicycle._core.Batch's layout; batch_object.c sets ucp_batch_type, the task file
+ * checks its argument against it */
 typedef struct {
   PyObject_HEAD
   ucBatch b;
@@ -66,8 +65,7 @@ typedef struct {
 } BatchObject;
 extern PyTypeObject* ucp_batch_type;
 
-/* 0 when the batch is initialized and not being stepped by another thread;
- * -1 with RuntimeError otherwise */
+/* 0 when initialized and not being stepped by another thread, else -1 (RuntimeError) */
 int ucp_batch_ready(BatchObject* self);
 
 /* each type file's registration (module.c calls them); 0 on success */

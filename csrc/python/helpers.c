@@ -138,12 +138,10 @@ PyArrayObject* ucp_reset_mask(PyObject* obj, size_t n)
 
 int ucp_batch_ready(BatchObject* self)
 {
-  if (!self->b.x || self->busy) {
-    PyErr_SetString(PyExc_RuntimeError, self->b.x
-                                            ? "Batch: another thread is stepping this batch"
-                                            : "Batch: not initialized");
-    return -1;
-  }
+  if (!self->b.x || self->busy)
+    return PyErr_SetString(PyExc_RuntimeError, self->b.x
+                                          ? "Batch: another thread is stepping this batch"
+                                          : "Batch: not initialized"), -1;
   return 0;
 }
 
@@ -153,8 +151,13 @@ static int get_doubles(PyObject* obj, const char* name, npy_intp rows, npy_intp 
   char what[64];
   snprintf(what, sizeof what, "controller.%s", name);
   PyObject* v = PyObject_GetAttrString(obj, name);
-  if (v && !rows && ((*out = PyFloat_AsDouble(v)) != -1.0 || !PyErr_Occurred())) return Py_DECREF(v), 0;
-  if (!rows) return Py_XDECREF(v), v ? (PyErr_Format(PyExc_TypeError, "%s: expected a number", what), -1) : -1;
+  if (v && !rows && ((*out = PyFloat_AsDouble(v)) != -1.0 || !PyErr_Occurred()))
+    return Py_DECREF(v), 0;
+  if (!rows) {
+    if (v) PyErr_Format(PyExc_TypeError, "%s: expected a number", what);
+    Py_XDECREF(v);
+    return -1;
+  }
   PyArrayObject* a = v ? ucp_array(v, rows, cols, what, UCP_FINITE) : NULL;
   if (a) memcpy(out, PyArray_DATA(a), sizeof(double) * (size_t)PyArray_SIZE(a));
   Py_XDECREF(v);
@@ -172,11 +175,9 @@ int ucp_controller_from_object(PyObject* obj, ucController* c)
   for (int i = 0; k && i < 4; i++)
     if (!strcmp(k, kinds[i])) c->kind = (ucControlKind)(i + 10); /* found: 10 + kind */
   Py_DECREF(kind);
-  if (c->kind < 10) {
-    PyErr_SetString(PyExc_ValueError,
-                    "controller.kind: expected 'none', 'pattern1', 'pattern2' or 'linear'");
-    return -1;
-  }
+  if (c->kind < 10)
+    return PyErr_SetString(PyExc_ValueError,
+                  "controller.kind: expected 'none', 'pattern1', 'pattern2' or 'linear'"), -1;
   c->kind = (ucControlKind)(c->kind - 10);
   PyObject* act = PyObject_GetAttrString(obj, "actuation_code");
   long a = act ? PyLong_AsLong(act) : -1;

@@ -63,16 +63,12 @@ static PyObject* Model_step(ModelObject* self, PyObject* const* args, Py_ssize_t
     PyErr_SetString(PyExc_TypeError, "dt: expected a number");
     return NULL;
   }
-  if (!(dt > 0) || !isfinite(dt)) {
-    PyErr_Format(PyExc_ValueError, "dt: expected a finite time step > 0, got %R", a[3]);
-    return NULL;
-  }
+  if (!(dt > 0) || !isfinite(dt))
+    return PyErr_Format(PyExc_ValueError, "dt: expected a finite time step > 0, got %R", a[3]);
   long substeps = 1;
   if (a[4]) {
-    if (!PyLong_Check(a[4])) {
-      PyErr_SetString(PyExc_TypeError, "substeps: expected an int");
-      return NULL;
-    }
+    if (!PyLong_Check(a[4]))
+      return PyErr_SetString(PyExc_TypeError, "substeps: expected an int"), NULL;
     substeps = PyLong_AsLong(a[4]);
     if (substeps < 1 || substeps > 1000000) {
       if (!PyErr_Occurred())
@@ -259,10 +255,8 @@ static PyObject* mod_actuate(PyObject* self, PyObject* args)
   int act;
   PyObject* ou;
   if (!PyArg_ParseTuple(args, "iO:actuate", &act, &ou)) return NULL;
-  if (act < 0 || uc_actuation_size((ucActuation)act) == 0) {
-    PyErr_Format(PyExc_ValueError, "actuation: unknown code %d", act);
-    return NULL;
-  }
+  if (act < 0 || uc_actuation_size((ucActuation)act) == 0)
+    return PyErr_Format(PyExc_ValueError, "actuation: unknown code %d", act);
   PyArrayObject* u = ucp_vector(ou, uc_actuation_size((ucActuation)act), "u", 1);
   if (!u) return NULL;
   PyArrayObject* Q = ucp_zeros(UC_NQ);

@@ -49,29 +49,23 @@ static int Task_init(TaskObject* self, PyObject* args, PyObject* kw)
                                    &t.normalized, &max_steps))
     return -1;
   BatchObject* b = (BatchObject*)ob;
-  if (self->batch) {
-    PyErr_SetString(PyExc_RuntimeError, "Task: already initialized");
-    return -1;
-  }
+  if (self->batch)
+    return PyErr_SetString(PyExc_RuntimeError, "Task: already initialized"), -1;
   if (ucp_batch_ready(b)) return -1;
-  if (kind != UC_TASK_BALANCE && kind != UC_TASK_RIDE) {
-    PyErr_Format(PyExc_ValueError, "kind: expected %d (balance) or %d (ride), got %d",
-                 UC_TASK_BALANCE, UC_TASK_RIDE, kind);
-    return -1;
-  }
+  if (kind != UC_TASK_BALANCE && kind != UC_TASK_RIDE)
+    return PyErr_Format(PyExc_ValueError, "kind: expected %d (balance) or %d (ride), got %d",
+               UC_TASK_BALANCE, UC_TASK_RIDE, kind), -1;
   t.kind = (ucTaskKind)kind;
   t.nobs = kind == UC_TASK_BALANCE ? UC_TASK_NOBS_BALANCE : UC_TASK_NOBS_RIDE;
   t.max_steps = (int64_t)max_steps;
   if (read_doubles(olim, b->b.nu, "limit", t.limit) ||
       read_doubles(ohigh, t.nobs, "obs_high", t.obs_high))
     return -1;
-  if (uc_task_check(&t, b->b.nu) != UC_OK) {
-    PyErr_SetString(PyExc_ValueError,
-                    "Task: expected finite torque limits > 0, obs_high > 0, fall_roll and "
-                    "fall_pitch in (0, pi/2) rad, effort_weight >= 0, speed_scale and "
-                    "heading_scale > 0, max_steps >= 0");
-    return -1;
-  }
+  if (uc_task_check(&t, b->b.nu) != UC_OK)
+    return PyErr_SetString(PyExc_ValueError,
+                  "Task: expected finite torque limits > 0, obs_high > 0, fall_roll and "
+                  "fall_pitch in (0, pi/2) rad, effort_weight >= 0, speed_scale and "
+                  "heading_scale > 0, max_steps >= 0"), -1;
   ucStatus st = uc_task_data_init(&self->d, b->b.n, b->b.nu);
   if (st != UC_OK) return ucp_raise(st, "Task"), -1;
   self->t = t;
@@ -229,7 +223,8 @@ static PyObject* Task_step1(TaskObject* self, PyObject* const* args, Py_ssize_t 
     return PyErr_Format(PyExc_TypeError, "step1(action, noise=None): expected 1 or 2 arguments");
   if (task_ready(self)) return NULL;
   ucBatch* b = &self->batch->b;
-  if (b->n != 1) return PyErr_Format(PyExc_ValueError, "step1: the batch has %zu envs, expected 1", b->n);
+  if (b->n != 1)
+    return PyErr_Format(PyExc_ValueError, "step1: the batch has %zu envs, expected 1", b->n);
   double u[6], reward;
   uint8_t term, trunc;
   if (action1(args[0], b->nu, u)) return NULL;
@@ -240,10 +235,19 @@ static PyObject* Task_step1(TaskObject* self, PyObject* const* args, Py_ssize_t 
   ucStatus st = obs ? task_step(self, u, NULL, noise, PyArray_DATA(obs), &reward, &term, &trunc)
                     : UC_ERR_MEMORY;
   Py_XDECREF(noise);
-  if (st == UC_OK)
-    return Py_BuildValue("(NdNN{O:i,O:d})", obs, reward, PyBool_FromLong(term),
-                         PyBool_FromLong(trunc), key_status, (int)b->status[0], key_time, b->t[0]);
+  PyObject *info = st == UC_OK ? PyDict_New() : NULL, *status = NULL, *time = NULL;
+  if (info && (status = PyLong_FromLong(b->status[0])) && (time = PyFloat_FromDouble(b->t[0])) &&
+      !PyDict_SetItem(info, key_status, status) && !PyDict_SetItem(info, key_time, time)) {
+    Py_DECREF(status);
+    Py_DECREF(time);
+    return Py_BuildValue("(NdNNN)", obs, reward, PyBool_FromLong(term), PyBool_FromLong(trunc),
+                         info);
+  }
+  Py_XDECREF(info);
+  Py_XDECREF(status);
+  Py_XDECREF(time);
   Py_XDECREF(obs);
+  if (st == UC_OK) return NULL;
   for (int k = 0; st == UC_ERR_NONFINITE && k < b->nu; k++) /* which one: the error path only */
     if (!isfinite(u[k])) return nonfinite("action", (size_t)k, 1, b->nu);
   return NULL;

@@ -53,7 +53,11 @@ def _torque_limits(torque_limit, actuation):
 
 
 class Sim:
-    """`n` unicycles on one task. Construction options are documented in `docs/rl.md`."""
+    """`n` unicycles on one task. Construction options are documented in `docs/rl.md`.
+
+    What it holds: `batch` (the `unicycle.Batch`), `kernel` (the C task kernel over it,
+    a `unicycle._core.Task`: one call per step), `task` (the task's Python configuration,
+    a `tasks.Balance` or `tasks.Ride`: observation names, bounds, command draws)."""
 
     def __init__(self, n, task="balance", actuation="pattern2", dt=0.01, frame_skip=1,
                  torque_limit=None, init_noise=0.05, init_rate_noise=0.1, random_crank=True,
