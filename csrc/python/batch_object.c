@@ -245,18 +245,14 @@ static PyObject* Batch_assemble(BatchObject* self, PyObject* args, PyObject* kw)
   return res;
 }
 
+/* the methods' full documentation: unicycle/batch.py and docs/api.md */
 static PyMethodDef Batch_methods[] = {
   {"step", (PyCFunction)(void (*)(void))Batch_step, METH_VARARGS | METH_KEYWORDS,
-   "step(actions=None, reset_mask=None): one dt for every healthy env, in place.\n"
-   "actions (n, nu) float64 torques (None: the controller's); envs where reset_mask\n"
-   "is True are set to their reset_state row instead, time 0, status 0."},
+   "step(actions=None, reset_mask=None): one dt for every healthy env, in place"},
   {"assemble", (PyCFunction)(void (*)(void))Batch_assemble, METH_VARARGS | METH_KEYWORDS,
-   "assemble(index, free) -> (k, 22): states of envs index (None: all; int64 indices),\n"
-   "each with its own parameters, loops closed at free (k, 10): psi, alpha, gamma, beta,\n"
-   "eta, then their rates (x0 = y0 = 0), dependent rates completed. Changes nothing."},
+   "assemble(index, free (k, 10)) -> (k, 22) consistent states; changes nothing"},
   {"reset", (PyCFunction)(void (*)(void))Batch_reset, METH_VARARGS | METH_KEYWORDS,
-   "reset(index=None, state=None): envs (all, or int64 indices) to state\n"
-   "((k, 22) or (22,); None: assembled upright at rest), time 0, status 0."},
+   "reset(index=None, state=None): envs to state, or upright at rest; time 0, status 0"},
   {NULL, NULL, 0, NULL},
 };
 
@@ -266,9 +262,8 @@ static PyGetSetDef Batch_getset[] = {
   VIEW("reset_state", V_RESET, "(n, 22) float64 view: the states reset_mask puts envs back to"),
   VIEW("time", V_TIME, "(n,) float64 view: time per env, s"),
   VIEW("status", V_STATUS, "(n,) int32 view: ucStatus per env, 0 = healthy (_core.STATUS)"),
-  VIEW("last_action", V_LAST,
-       "(n, nu) read-only view: the torques of the last step (or loaded for the next, Task.load)"),
-  VIEW("params_array", V_PARAMS, "(n, 37), or (37,) when shared: read-only view of the parameters"),
+  VIEW("last_action", V_LAST, "(n, nu) read-only view: the torques of the last step"),
+  VIEW("params_array", V_PARAMS, "(n, 37), or (37,) shared: read-only view of the parameters"),
   {"threads", (getter)Batch_get_threads, (setter)Batch_set_threads,
    "worker threads used by step (1..max_threads)", NULL},
   {"tilt_limit", (getter)Batch_get_tilt_limit, NULL, "(gamma_max, beta_max), rad", NULL},

@@ -291,38 +291,27 @@ static PyObject* Task_fallen(TaskObject* self, PyObject* unused)
   return (PyObject*)f;
 }
 
+/* the methods' full documentation: docs/api.md (unicycle._core.Task) */
 static PyMethodDef Task_methods[] = {
   {"step", (PyCFunction)(void (*)(void))Task_step, METH_VARARGS | METH_KEYWORDS,
-   "step(actions, reset_mask=None, noise=None) -> (obs, reward, terminated, truncated):\n"
-   "one control step of every env. actions (n, nu) are clipped\n"
-   "to the limits (ValueError for a wrong shape or dtype or a non-finite value, and then\n"
-   "nothing moves); envs in reset_mask go back to the batch's reset_state (reward 0, not\n"
-   "done); noise (n, nobs) is added to the observations before they are clipped to obs_high."},
+   "step(actions, reset_mask=None, noise=None) -> (obs, reward, terminated, truncated)"},
   {"step_loaded", (PyCFunction)(void (*)(void))Task_step_loaded, METH_VARARGS | METH_KEYWORDS,
-   "step_loaded(reset_mask=None, noise=None): step with the actions load() loaded."},
+   "step_loaded(reset_mask=None, noise=None): step with the actions load() loaded"},
   {"step1", (PyCFunction)(void (*)(void))Task_step1, METH_FASTCALL,
-   "step1(action, noise=None) -> (obs, reward, terminated, truncated, info): step of a\n"
-   "batch of one, as gymnasium.Env.step returns it; info = {'status': int, 'time': s}."},
+   "step1(action, noise=None) -> (obs, reward, terminated, truncated, info): n = 1"},
   {"load", (PyCFunction)Task_load, METH_O,
-   "load(actions) -> (n, nu) float64: the actions as step reads them, checked and clipped\n"
-   "into the torques step_loaded() then holds (Batch.last_action), or the ValueError step would\n"
-   "raise for them (and then nothing changes)."},
+   "load(actions) -> (n, nu) float64 as step reads them, clipped into Batch.last_action"},
   {"observe", (PyCFunction)(void (*)(void))Task_observe, METH_VARARGS | METH_KEYWORDS,
-   "observe(noise=None) -> (n, nobs) float32: the observations of the current states."},
-  {"reward", (PyCFunction)Task_reward, METH_O,
-   "reward(torques) -> (n,): the reward of the current states under torques (n, nu), N m."},
-  {"fallen", (PyCFunction)Task_fallen, METH_NOARGS,
-   "fallen() -> (n,) bool: past a fall limit, or the batch flagged the env (status != 0)."},
+   "observe(noise=None) -> (n, nobs) float32 observations of the current states"},
+  {"reward", (PyCFunction)Task_reward, METH_O, "reward(torques (n, nu)) -> (n,) rewards"},
+  {"fallen", (PyCFunction)Task_fallen, METH_NOARGS, "fallen() -> (n,) bool: fell or flagged"},
   {NULL, NULL, 0, NULL},
 };
 
 static PyGetSetDef Task_getset[] = {
-  {"command", (getter)Task_view, NULL,
-   "(n, 2) float64 view: Ride's command per env, v_cmd (m/s) and alpha_cmd (rad)", (void*)0},
+X
   {"steps", (getter)Task_view, NULL, "(n,) int64 view: steps since each env's reset", (void*)1},
-  {"torques", (getter)Task_view, NULL,
-   "(n, nu) read-only view: the clipped torques of the last step, N m (Batch.last_action)",
-   (void*)2},
+  {"torques", (getter)Task_view, NULL, "(n, nu) read-only view: Batch.last_action", (void*)2},
   {"batch", (getter)Task_get_batch, NULL, "the Batch this task steps", NULL},
   {NULL, NULL, NULL, NULL, NULL},
 };
@@ -340,8 +329,7 @@ static PyTypeObject TaskType = {
   .tp_basicsize = sizeof(TaskObject),
   .tp_flags = Py_TPFLAGS_DEFAULT,
   .tp_doc = "Task(batch, kind, limit, obs_high, fall_roll, fall_pitch, effort_weight=0.05,\n"
-            "speed_scale=2, heading_scale=1, normalized=False, max_steps=0): Balance (kind 0)\n"
-            "or Ride (kind 1) over a Batch: observations, rewards and falls in C.",
+            "speed_scale=2, heading_scale=1, normalized=False, max_steps=0) (docs/api.md)",
   .tp_new = PyType_GenericNew,
   .tp_init = (initproc)Task_init,
   .tp_dealloc = (destructor)Task_dealloc,
