@@ -309,7 +309,7 @@ static PyMethodDef Task_methods[] = {
 };
 
 static PyGetSetDef Task_getset[] = {
-X
+  {"command", (getter)Task_view, NULL, "(n, 2) view: Ride's v_cmd (m/s), alpha_cmd", (void*)0},
   {"steps", (getter)Task_view, NULL, "(n,) int64 view: steps since each env's reset", (void*)1},
   {"torques", (getter)Task_view, NULL, "(n, nu) read-only view: Batch.last_action", (void*)2},
   {"batch", (getter)Task_get_batch, NULL, "the Batch this task steps", NULL},
