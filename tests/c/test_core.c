@@ -4,6 +4,7 @@
 #include <math.h>
 #include <stdint.h>
 #include <stdio.h>
+#include <stdlib.h>
 #include <string.h>
 
 static int failures, checks;
@@ -395,6 +396,17 @@ static void test_tables(void)
 /* allocation failures are UC_ERR_MEMORY, and leave nothing allocated */
 static void test_memory(void)
 {
+  /* under AddressSanitizer (built in, or preloaded by the sanitized pytest run) a failed
+   * huge allocation aborts unless allocator_may_return_null=1 */
+  const char *pre = getenv("LD_PRELOAD"), *opt = getenv("ASAN_OPTIONS");
+  int asan = pre && strstr(pre, "asan");
+#ifdef __SANITIZE_ADDRESS__
+  asan = 1;
+#endif
+  if (asan && !(opt && strstr(opt, "allocator_may_return_null=1"))) {
+    printf("  (memory: skipped, ASan without allocator_may_return_null=1)\n");
+    return;
+  }
   ucParams p = uc_default_params();
   ucBatch b;
   size_t huge = (size_t)1 << 44; /* 2^44 envs: 3 PB of states */
