@@ -25,10 +25,22 @@ enum { NU = UC_NU, NF = UC_NFREE };
 static const int FREE_ROW[NF] = {0, 1, 2, 3, 8};     /* psi alpha gamma beta eta */
 static const int DEP_ROW[2][2] = {{4, 5}, {6, 7}};  /* (th1, th2), (th3, th4) */
 
-ucStatus uc_accelerations(const ucModel* m, const double* q, const double* qd,
-                          const double* Q, double* qdd, double* lam)
+/* the elimination of one evaluation, kept for the multipliers and for the
+ * tangent solves of uci_accel_tangent */
+typedef struct Elim {
+  double sc[UC_NTRIG], M9[NU * NU], h9[NU], J[UC_NLOOP * UC_NQ], bl[UC_NLOOP];
+  double gp[NU], gb[NU], B[2][4], Q9[NU], R[NF * NF], u1[NU];
+} Elim;
+
+static ucStatus eliminate(const ucModel* m, const double* q, const double* qd, const double* Q,
+                          Elim* e, double* qdd)
 {
-  double sc[UC_NTRIG], M9[NU * NU], h9[NU], J[UC_NLOOP * UC_NQ] = {0}, bl[UC_NLOOP];
+  double* sc = e->sc;
+  double* M9 = e->M9;
+  double* h9 = e->h9;
+  double* J = e->J;
+  double* bl = e->bl;
+  memset(J, 0, sizeof e->J);
   uci_trig(q, sc);
   uci_mass_bias9(m, sc, qd, M9, h9);
   ucg_loop_jacobian(&m->p, sc, J);
@@ -37,7 +49,12 @@ ucStatus uc_accelerations(const ucModel* m, const double* q, const double* qd,
   /* the null-space basis: f = (psi, alpha, gamma, beta, eta); alpha, gamma
    * and eta are free rows only, psi and beta also move the four loop rows:
    * g_psi, g_beta = -B^-1 (dc/dpsi, dc/dbeta); a0 = -B^-1 (Adot qd)_loops */
-  double gp[NU] = {0}, gb[NU] = {0}, a0[NU] = {0}, B[2][4];
+  double* gp = e->gp;
+  double* gb = e->gb;
+  double a0[NU] = {0};
+  double (*B)[4] = e->B;
+  memset(gp, 0, sizeof e->gp);
+  memset(gb, 0, sizeof e->gb);
   for (int k = 0; k < 2; k++) {
     const double* r0 = J + 2 * k * UC_NQ;
     const double* r1 = r0 + UC_NQ;
@@ -54,7 +71,7 @@ ucStatus uc_accelerations(const ucModel* m, const double* q, const double* qd,
 
   /* the rolling map carries the contact point's forces to psi */
   double r = m->p.r_w, sa = sc[2], ca = sc[3];
-  double Q9[NU];
+  double* Q9 = e->Q9;
   for (int i = 0; i < NU; i++) Q9[i] = Q[i + 2];
   Q9[0] += r * (ca * Q[UC_X0] + sa * Q[UC_Y0]);
 
@@ -76,7 +93,8 @@ ucStatus uc_accelerations(const ucModel* m, const double* q, const double* qd,
     rhs[i] = Q9[i] - h9[i] - ma;
   }
   /* R = G^T M G and f = G^T rhs: unit columns pick rows, psi and beta dot */
-  double R[NF * NF], f[NF];
+  double* R = e->R;
+  double f[NF];
   const double* g[NF] = {gp, NULL, NULL, gb, NULL};
   for (int i = 0; i < NF; i++) {
     for (int j = 0; j <= i; j++) {
@@ -101,23 +119,24 @@ ucStatus uc_accelerations(const ucModel* m, const double* q, const double* qd,
   ucu_forward(R, NF, f);
   ucu_backward(R, NF, f);
 
-  double u1[NU];
+  double* u1 = e->u1;
   for (int i = 0; i < NU; i++) u1[i] = a0[i] + gp[i] * f[0] + gb[i] * f[3];
   u1[1] = f[1];
   u1[2] = f[2];
   u1[8] = f[4];
-  memcpy(qdd + 2, u1, sizeof u1);
+  memcpy(qdd + 2, u1, sizeof e->u1);
   double w = r * qd[UC_PSI] * qd[UC_ALPHA];
   qdd[UC_X0] = r * ca * u1[0] - w * sa;
   qdd[UC_Y0] = r * sa * u1[0] + w * ca;
-  if (!ucu_all_finite(qdd, UC_NQ)) return UC_ERR_NONFINITE;
-  if (!lam) return UC_OK;
+  return ucu_all_finite(qdd, UC_NQ) ? UC_OK : UC_ERR_NONFINITE;
+}
 
-  /* multipliers: A^T lam = M qdd + h - Q. Loop k's are the only ones in
-   * its thigh and shank rows (B_k^T lam_k), the rolling ones the only ones
-   * in the x0, y0 rows of the full form */
+/* the loop multipliers of an elimination whose accelerations are u1 */
+static void loop_multipliers(const Elim* e, double* lam)
+{
+  const double *M9 = e->M9, *h9 = e->h9, *Q9 = e->Q9, *u1 = e->u1;
   for (int k = 0; k < 2; k++) {
-    double y[2], Bt[4] = {B[k][0], B[k][2], B[k][1], B[k][3]};
+    double y[2], Bt[4] = {e->B[k][0], e->B[k][2], e->B[k][1], e->B[k][3]};
     for (int d = 0; d < 2; d++) {
       int i = DEP_ROW[k][d];
       double s = h9[i] - Q9[i];
@@ -126,6 +145,19 @@ ucStatus uc_accelerations(const ucModel* m, const double* q, const double* qd,
     }
     uci_solve2(Bt, y, lam + 2 * k);
   }
+}
+
+ucStatus uc_accelerations(const ucModel* m, const double* q, const double* qd,
+                          const double* Q, double* qdd, double* lam)
+{
+  Elim e;
+  ucStatus st = eliminate(m, q, qd, Q, &e, qdd);
+  if (st != UC_OK || !lam) return st;
+
+  /* multipliers: A^T lam = M qdd + h - Q. Loop k's are the only ones in
+   * its thigh and shank rows (B_k^T lam_k), the rolling ones the only ones
+   * in the x0, y0 rows of the full form */
+  loop_multipliers(&e, lam);
   double M[UC_NQ * UC_NQ], h[UC_NQ];
   uc_mass_bias(m, q, qd, M, h);
   for (int r2 = 0; r2 < 2; r2++) {
@@ -134,4 +166,110 @@ ucStatus uc_accelerations(const ucModel* m, const double* q, const double* qd,
     lam[4 + r2] = s;
   }
   return ucu_all_finite(lam, UC_NC) ? UC_OK : UC_ERR_NONFINITE;
+}
+
+/* y += a x over one tangent row (UCI_ND directions) */
+static inline void row_axpy(double* restrict y, double a, const double* restrict x)
+{
+  for (int c = 0; c < UCI_ND; c++) y[c] += a * x[c];
+}
+
+ucStatus uci_accel_tangent(const ucModel* m, const double* x, const double* Q, const double* dx,
+                           const double* dQ, double* qdd, double* dqdd)
+{
+  enum { ND = UCI_ND, NK = 18 /* q[2..10], qd[2..10] */ };
+  const double *q = x, *qd = x + UC_NQ;
+  Elim e;
+  ucStatus st = eliminate(m, q, qd, Q, &e, qdd);
+  if (st != UC_OK) return st;
+  double lam[UC_NLOOP], D[13 * NK] = {0};
+  loop_multipliers(&e, lam);
+  ucg_kkt_partials(&m->p, e.sc, qd, e.u1, lam, D);
+  for (int i = 0; i < NU; i++) D[i * NK + 9 + i] += m->friction[i + 2];
+
+  /* differentiating M9 a + h9 = Q9 + Al^T lam, Al a = -bl along a direction
+   * leaves the same constrained solve with the force dQ9 - dPhi and the
+   * loop bias dPsi (Phi, Psi: the generated residuals at fixed a, lam).
+   * Every row below holds one number per direction: fixed-length loops. */
+  double G[13][ND] = {{0}};
+  for (int i = 0; i < 13; i++) {
+    const double* Di = D + i * NK;
+    for (int k = 0; k < 9; k++)
+      if (Di[k] != 0) row_axpy(G[i], Di[k], dx + (2 + k) * ND);
+    for (int k = 0; k < 9; k++)
+      if (Di[9 + k] != 0) row_axpy(G[i], Di[9 + k], dx + (UC_NQ + 2 + k) * ND);
+  }
+  double r = m->p.r_w, sa = e.sc[2], ca = e.sc[3];
+  const double* dal = dx + UC_ALPHA * ND;
+  double qa = r * (-sa * Q[UC_X0] + ca * Q[UC_Y0]);
+  double du[NU][ND], rhs[NU][ND];
+  for (int i = 0; i < NU; i++)
+    for (int c = 0; c < ND; c++) rhs[i][c] = (dQ ? dQ[(i + 2) * ND + c] : 0) - G[i][c];
+  for (int c = 0; c < ND; c++) {
+    rhs[0][c] += qa * dal[c];
+    if (dQ) rhs[0][c] += r * (ca * dQ[UC_X0 * ND + c] + sa * dQ[UC_Y0 * ND + c]);
+  }
+  /* the loops' dependent accelerations, B_k^-1 (-dPsi_k) */
+  for (int k = 0; k < 2; k++) {
+    const double* Bk = e.B[k];
+    double inv = 1 / (Bk[0] * Bk[3] - Bk[1] * Bk[2]);
+    for (int c = 0; c < ND; c++) {
+      double y0 = -G[9 + 2 * k][c], y1 = -G[10 + 2 * k][c];
+      du[4 + 2 * k][c] = (Bk[3] * y0 - Bk[1] * y1) * inv;
+      du[5 + 2 * k][c] = (Bk[0] * y1 - Bk[2] * y0) * inv;
+    }
+  }
+  for (int i = 0; i < NU; i++) {
+    const double* Mi = e.M9 + i * NU;
+    double m4 = Mi[4], m5 = Mi[5], m6 = Mi[6], m7 = Mi[7];
+    for (int c = 0; c < ND; c++)
+      rhs[i][c] -= m4 * du[4][c] + m5 * du[5][c] + m6 * du[6][c] + m7 * du[7][c];
+  }
+  /* f = G^T rhs (g_psi, g_beta: a unit entry, then the four loop rows),
+   * then the reduced system's Cholesky factor R = L L^T */
+  double f[NF][ND];
+  const double *gp = e.gp, *gb = e.gb;
+  for (int c = 0; c < ND; c++) {
+    f[0][c] = rhs[0][c] + gp[4] * rhs[4][c] + gp[5] * rhs[5][c] + gp[6] * rhs[6][c] +
+              gp[7] * rhs[7][c];
+    f[1][c] = rhs[1][c];
+    f[2][c] = rhs[2][c];
+    f[3][c] = rhs[3][c] + gb[4] * rhs[4][c] + gb[5] * rhs[5][c] + gb[6] * rhs[6][c] +
+              gb[7] * rhs[7][c];
+    f[4][c] = rhs[8][c];
+  }
+  const double* L = e.R;
+  for (int i = 0; i < NF; i++) {
+    double inv = 1 / L[i * NF + i];
+    for (int k = 0; k < i; k++) row_axpy(f[i], -L[i * NF + k], f[k]);
+    for (int c = 0; c < ND; c++) f[i][c] *= inv;
+  }
+  for (int i = NF - 1; i >= 0; i--) {
+    double inv = 1 / L[i * NF + i];
+    for (int k = i + 1; k < NF; k++) row_axpy(f[i], -L[k * NF + i], f[k]);
+    for (int c = 0; c < ND; c++) f[i][c] *= inv;
+  }
+  /* du = a0' + G f: rows psi, beta and the loops through g_psi, g_beta */
+  for (int c = 0; c < ND; c++) {
+    du[0][c] = f[0][c];
+    du[1][c] = f[1][c];
+    du[2][c] = f[2][c];
+    du[3][c] = f[3][c];
+    du[8][c] = f[4][c];
+  }
+  for (int i = 4; i < 8; i++) {
+    row_axpy(du[i], gp[i], f[0]);
+    row_axpy(du[i], gb[i], f[3]);
+  }
+  memcpy(dqdd + 2 * ND, du, sizeof du);
+
+  /* x0'' = r ca u0' - w sa, y0'' = r sa u0' + w ca, w = r psi' alpha' */
+  const double *dpsid = dx + (UC_NQ + UC_PSI) * ND, *dald = dx + (UC_NQ + UC_ALPHA) * ND;
+  double u0 = e.u1[0], w = r * qd[UC_PSI] * qd[UC_ALPHA];
+  for (int c = 0; c < ND; c++) {
+    double dw = r * (dpsid[c] * qd[UC_ALPHA] + qd[UC_PSI] * dald[c]);
+    dqdd[UC_X0 * ND + c] = r * ca * du[0][c] - r * sa * u0 * dal[c] - dw * sa - w * ca * dal[c];
+    dqdd[UC_Y0 * ND + c] = r * sa * du[0][c] + r * ca * u0 * dal[c] + dw * ca - w * sa * dal[c];
+  }
+  return ucu_all_finite(dqdd, UC_NQ * ND) ? UC_OK : UC_ERR_NONFINITE;
 }

@@ -152,6 +152,27 @@ int uc_actuation_size(ucActuation act);
  * between body and wheel: +tau_psi on psi, -tau_psi on beta */
 void uc_actuate(ucActuation act, const double* u, double* Q);
 
+/* ---- exact Jacobians (jacobian.c) ---- */
+
+enum { UC_NZ = 10 }; /* independent states: psi, alpha, gamma, beta, eta, then their rates */
+
+/* One control step z+ = F(z, u): torques u (uc_actuation_size(act)) held, uc_step(m, x, Q(u),
+ * dt, substeps) from the consistent 22-state x. x_next (22, may be NULL) receives exactly what
+ * uc_step would write (the same bits). A (10x10, row-major) = dz+/dz and B (10 x nu) = dz+/du,
+ * the start state moved along the constraint manifold (dependent coordinates and rates follow
+ * the loop closure and A(q) qd = 0, x0 and y0 held). P (2 x (10 + nu), may be NULL) =
+ * d(x0+, y0+)/d(z, u) (d x0+/d x0 = d y0+/d y0 = 1 is implied, not stored). */
+ucStatus uc_step_jacobians(const ucModel* m, ucActuation act, const double* x, const double* u,
+                           double dt, int substeps, double* x_next, double* A, double* B,
+                           double* P);
+
+/* The constrained accelerations' Jacobians in the same coordinates: at the consistent 22-state
+ * x under torques u, Az (5x10) = d(psi'', alpha'', gamma'', beta'', eta'')/dz and Bu (5 x nu)
+ * = d(...)/du; qdd (11, may be NULL) = uc_accelerations' result. Exact (forward mode through
+ * the generated partials and the elimination), what unicycle.linearize uses. */
+ucStatus uc_acceleration_jacobians(const ucModel* m, ucActuation act, const double* x,
+                                   const double* u, double* qdd, double* Az, double* Bu);
+
 /* ---- the paper's controllers (control.c) ---- */
 
 typedef enum ucControlKind {
@@ -374,6 +395,14 @@ ucStatus uc_task_step(const ucTask* t, ucBatch* b, ucTaskData* d, const double* 
  * else the first failing env's status (*bad = its j; rows after it unset). */
 ucStatus uc_batch_assemble(const ucBatch* b, const int64_t* idx, size_t k, const double* f,
                            double* x, size_t* bad);
+
+/* uc_step_jacobians of every env at its current state with torques u (n x nu) and the batch's
+ * dt and substeps, through the batch's worker threads: A (n x 10 x 10), B (n x 10 x nu),
+ * x_next (n x 22) and P (n x 2 x (10 + nu)) may be NULL; status (n) gets each env's result
+ * (outputs unspecified where nonzero), whatever the env's b->status. Always the dense solve
+ * (x_next is uc_step's, also for a KLU batch). Nothing in the batch changes. UC_ERR_ARGUMENT for missing arrays, else UC_OK. */
+ucStatus uc_batch_step_jacobians(ucBatch* b, const double* u, double* x_next, double* A,
+                                 double* B, double* P, int32_t* status);
 
 /* uc_step with the KKT solved by KLU (solve_sparse.c): worker `w`'s
  * workspace, the same pivot sequence for every worker */

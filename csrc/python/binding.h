@@ -68,10 +68,21 @@ extern PyTypeObject* ucp_batch_type;
 /* 0 when initialized and not being stepped by another thread, else -1 (RuntimeError) */
 int ucp_batch_ready(BatchObject* self);
 
+/* unicycle._core.Model's layout; model_object.c sets ucp_model_type */
+typedef struct {
+  PyObject_HEAD
+  ucModel model;
+} ModelObject;
+extern PyTypeObject* ucp_model_type;
+
+/* the ucModel of a unicycle._core.Model, or NULL with TypeError */
+const ucModel* ucp_model_of(PyObject* obj);
+
 /* each type file's registration (module.c calls them); 0 on success */
-int ucp_add_model(PyObject* module);   /* model_object.c: Model, params, actuate */
-int ucp_add_batch(PyObject* module);   /* batch_object.c: Batch */
-int ucp_add_task(PyObject* module);    /* task_object.c: Task */
-int ucp_add_control(PyObject* module); /* control_functions.c: control, rollout */
+int ucp_add_model(PyObject* module);    /* model_object.c: Model, params, actuate */
+int ucp_add_batch(PyObject* module);    /* batch_object.c: Batch */
+int ucp_add_task(PyObject* module);     /* task_object.c: Task */
+int ucp_add_control(PyObject* module);  /* control_functions.c: control, rollout */
+int ucp_add_jacobian(PyObject* module); /* jacobian_binding.c: step Jacobians */
 
 #endif

@@ -5,7 +5,15 @@
 #include <math.h>
 #include <string.h>
 
-PyTypeObject* ucp_batch_type;
+PyTypeObject *ucp_batch_type, *ucp_model_type;
+
+const ucModel* ucp_model_of(PyObject* obj)
+{
+  if (ucp_model_type && PyObject_TypeCheck(obj, ucp_model_type))
+    return &((ModelObject*)obj)->model;
+  PyErr_Format(PyExc_TypeError, "model: expected unicycle.Model, got %s", Py_TYPE(obj)->tp_name);
+  return NULL;
+}
 
 static PyArrayObject* as_real_array(PyObject* obj, const char* name, int flags)
 {

@@ -7,11 +7,6 @@
 #include <string.h>
 #include <structmember.h>
 
-typedef struct {
-  PyObject_HEAD
-  ucModel model;
-} ModelObject;
-
 static int Model_init(ModelObject* self, PyObject* args, PyObject* kw)
 {
   static char* kwlist[] = {"params", NULL};
@@ -289,6 +284,7 @@ int ucp_add_model(PyObject* module)
   }
   if (PyType_Ready(&ModelType) < 0 || PyModule_AddFunctions(module, model_functions) < 0)
     return -1;
+  ucp_model_type = &ModelType;
   Py_INCREF(&ModelType);
   if (PyModule_AddObject(module, "Model", (PyObject*)&ModelType) < 0) {
     Py_DECREF(&ModelType);
