@@ -24,20 +24,6 @@ static PyObject* new_array(int nd, npy_intp d0, npy_intp d1, npy_intp d2, int ty
 
 #define DATA(o) PyArray_DATA((PyArrayObject*)(o))
 
-/* the 22-state from q and qd (11 each, finite) into x; -1 with the error */
-static int state_from(PyObject* oq, PyObject* oqd, double* x)
-{
-  PyArrayObject* q = ucp_vector(oq, UC_NQ, "q", 1);
-  PyArrayObject* qd = q ? ucp_vector(oqd, UC_NQ, "qd", 1) : NULL;
-  if (qd) {
-    memcpy(x, PyArray_DATA(q), sizeof(double) * UC_NQ);
-    memcpy(x + UC_NQ, PyArray_DATA(qd), sizeof(double) * UC_NQ);
-  }
-  Py_XDECREF(q);
-  Py_XDECREF(qd);
-  return qd ? 0 : -1;
-}
-
 /* step_jacobians(model, actuation, q, qd, u, dt, substeps) -> (A, B, P, x_next) */
 static PyObject* step_jacobians(PyObject* self, PyObject* args)
 {
@@ -56,7 +42,7 @@ static PyObject* step_jacobians(PyObject* self, PyObject* args)
   if (substeps < 1 || substeps > 1000000)
     return PyErr_Format(PyExc_ValueError, "substeps: expected 1 to 1000000, got %ld", substeps);
   int nu = uc_actuation_size(act);
-  if (state_from(oq, oqd, x) || !(u = ucp_vector(ou, nu, "u", 1))) goto done;
+  if (ucp_state(oq, oqd, x) || !(u = ucp_vector(ou, nu, "u", 1))) goto done;
   A = new_array(2, UC_NZ, UC_NZ, 0, NPY_FLOAT64);
   B = new_array(2, UC_NZ, nu, 0, NPY_FLOAT64);
   P = new_array(2, 2, UC_NZ + nu, 0, NPY_FLOAT64);
@@ -93,7 +79,7 @@ static PyObject* acceleration_jacobians(PyObject* self, PyObject* args)
   const ucModel* m = ucp_model_of(omodel);
   if (!m || parse_act(code, &act)) return NULL;
   int nu = uc_actuation_size(act);
-  if (state_from(oq, oqd, x) || !(u = ucp_vector(ou, nu, "u", 1))) goto done;
+  if (ucp_state(oq, oqd, x) || !(u = ucp_vector(ou, nu, "u", 1))) goto done;
   Az = new_array(2, UC_NFREE, UC_NZ, 0, NPY_FLOAT64);
   Bu = new_array(2, UC_NFREE, nu, 0, NPY_FLOAT64);
   qdd = new_array(1, UC_NQ, 0, 0, NPY_FLOAT64);
