@@ -159,7 +159,7 @@ class Batch(_core.Batch):
         status is 0 where the Jacobian was computed, else the failure's `STATUS` code (that
         env's rows are then meaningless; others are unaffected). With ``full=True``:
         (A, B, P (n, 2, 10 + nu), x_next (n, 22), status). The batch is not changed."""
-        A, B, P, xn, status = _core.batch_step_jacobians(self, u)
+        A, B, P, xn, status = super().step_jacobians(u)
         return (A, B, P, xn, status) if full else (A, B, status)
 
     def params_of(self, i: int) -> Params:

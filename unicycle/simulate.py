@@ -81,6 +81,10 @@ def simulate(controller, t_final: float = 10.0, dt: float = 1e-3, q0=None, qd0=N
         raise ValueError(f"dt: expected a finite time step > 0, got {dt!r}")
     if not (isinstance(tilt_limit, (int, float)) and 0 < tilt_limit < math.pi / 2):
         raise ValueError(f"tilt_limit: expected 0 < tilt_limit < pi/2 rad, got {tilt_limit!r}")
+    if isinstance(substeps, bool) or not isinstance(substeps, (int, np.integer)):
+        raise TypeError(f"substeps: expected an int, got {type(substeps).__name__}")
+    if not 1 <= substeps <= 1_000_000:
+        raise ValueError(f"substeps: expected 1 <= substeps <= 1000000, got {substeps}")
     if controller is None:
         controller = Callback(lambda t, q, qd: np.zeros(4), "pattern2")
     elif not isinstance(controller, _CController):

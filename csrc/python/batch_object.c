@@ -24,25 +24,15 @@ static int Batch_init(BatchObject* self, PyObject* args, PyObject* kw)
   if (!PyArg_ParseTupleAndKeywords(args, kw, "nO|diiiiddO:Batch", kwlist, &n, &oparams, &dt,
                                    &substeps, &act, &threads, &solver, &gmax, &bmax, &octrl))
     return -1;
-  if (self->b.x || n < 1 || threads < 0 || !(gmax > 0) || !(bmax > 0))
-    return PyErr_SetString(self->b.x ? PyExc_RuntimeError : PyExc_ValueError,
-                  self->b.x ? "Batch: already initialized"
-                            : "Batch: expected n >= 1, threads >= 0, tilt limits > 0"), -1;
-  if (octrl != Py_None) {
-    if (ucp_controller_from_object(octrl, &self->controller)) return -1;
-    if (self->controller.actuation != (ucActuation)act)
-      return PyErr_SetString(PyExc_ValueError,
-                    "controller: its actuation differs from the batch's actuation"), -1;
-  }
-  PyArrayObject* p = (PyArrayObject*)PyArray_FROM_OTF(oparams, NPY_FLOAT64, NPY_ARRAY_IN_ARRAY);
+  if (self->b.x) return PyErr_SetString(PyExc_RuntimeError, "Batch: already initialized"), -1;
+  if (n < 1) return PyErr_SetString(PyExc_ValueError, "n: expected >= 1 environments"), -1;
+  if (octrl != Py_None && (ucp_controller_from_object(octrl, &self->controller) ||
+                           self->controller.actuation != (ucActuation)act))
+    return PyErr_Occurred() ? -1 : (PyErr_SetString(PyExc_ValueError,
+                                    "controller: its actuation differs from the batch's"), -1);
+  int one = PyArray_Check(oparams) && PyArray_NDIM((PyArrayObject*)oparams) == 1;
+  PyArrayObject* p = ucp_array(oparams, one ? UC_NPARAM : n, one ? 0 : UC_NPARAM, "params", 0);
   if (!p) return -1;
-  int one = PyArray_NDIM(p) == 1 && PyArray_DIM(p, 0) == UC_NPARAM;
-  if (!one && !(PyArray_NDIM(p) == 2 && PyArray_DIM(p, 0) == n && PyArray_DIM(p, 1) == UC_NPARAM)) {
-    PyErr_Format(PyExc_ValueError, "params: expected shape (%d,) or (%zd, %d)", UC_NPARAM, n,
-                 UC_NPARAM);
-    Py_DECREF(p);
-    return -1;
-  }
   size_t bad = 0;
   ucStatus st;
   Py_BEGIN_ALLOW_THREADS
@@ -52,15 +42,11 @@ static int Batch_init(BatchObject* self, PyObject* args, PyObject* kw)
   Py_DECREF(p);
   if (st == UC_ERR_SOLVE)
     return PyErr_SetString(PyExc_RuntimeError, "solver: KLU could not set up the KKT"), -1;
-  if (st != UC_OK) {
-    char where[64];
-    if (st == UC_ERR_PARAM || st == UC_ERR_ASSEMBLY)
-      snprintf(where, sizeof where, "params (env %zu)", bad);
-    else
-      snprintf(where, sizeof where, "Batch(n=%zd)", n);
-    ucp_raise(st, where);
-    return -1;
-  }
+  char where[64];
+  snprintf(where, sizeof where, st == UC_ERR_PARAM || st == UC_ERR_ASSEMBLY ? "params (env %zu)"
+                                                                            : "Batch (n=%zu)",
+           st == UC_ERR_PARAM || st == UC_ERR_ASSEMBLY ? bad : (size_t)n);
+  if (st != UC_OK) return ucp_raise(st, where), -1;
   self->b.gamma_max = gmax;
   self->b.beta_max = bmax;
   if (octrl != Py_None) self->b.controller = &self->controller;
@@ -129,61 +115,36 @@ static PyMemberDef Batch_members[] = {
   {NULL, 0, 0, 0, NULL},
 };
 
-/* the step and the reset: arguments converted, then one C call with the GIL released */
-static PyObject* run(BatchObject* self, ucStatus (*call)(BatchObject*, void*), void* arg,
-                     const char* where)
+static PyObject* done(ucStatus st, const char* where)
 {
-  if (ucp_batch_ready(self)) return NULL; /* converting may have run Python code */
-  ucStatus st;
-  self->busy = 1;
-  Py_BEGIN_ALLOW_THREADS
-  st = call(self, arg);
-  Py_END_ALLOW_THREADS
-  self->busy = 0;
   return st == UC_OK ? Py_NewRef(Py_None) : ucp_raise(st, where);
-}
-
-typedef struct {
-  PyArrayObject *a, *b;
-  size_t k, nx;
-} Args;
-
-static ucStatus call_step(BatchObject* self, void* arg)
-{
-  Args* a = arg;
-  return uc_batch_step(&self->b, a->a ? PyArray_DATA(a->a) : NULL,
-                       a->b ? PyArray_DATA(a->b) : NULL);
-}
-
-static ucStatus call_reset(BatchObject* self, void* arg)
-{
-  Args* a = arg;
-  return uc_batch_reset(&self->b, a->a ? PyArray_DATA(a->a) : NULL, a->k,
-                        a->b ? PyArray_DATA(a->b) : NULL, a->nx);
 }
 
 static PyObject* Batch_step(BatchObject* self, PyObject* args, PyObject* kw)
 {
   static char* kwlist[] = {"actions", "reset_mask", NULL};
   PyObject *oact = Py_None, *omask = Py_None, *res = NULL;
+  PyArrayObject *u = NULL, *mask = NULL;
   if (!PyArg_ParseTupleAndKeywords(args, kw, "|OO:step", kwlist, &oact, &omask) ||
       ucp_batch_ready(self))
     return NULL;
   if (oact == Py_None && !self->b.controller)
-    return PyErr_Format(PyExc_TypeError,
-                        "actions: expected an (n, nu) float64 array (this batch has no "
-                        "controller)");
-  Args a = {NULL, NULL, 0, 0};
-  if ((oact == Py_None || (a.a = ucp_matrix(oact, (npy_intp)self->b.n, self->b.nu, "actions",
-                                            1))) &&
-      (omask == Py_None || (a.b = ucp_reset_mask(omask, self->b.n))))
-    res = run(self, call_step, &a, "step");
-  Py_XDECREF(a.a);
-  Py_XDECREF(a.b);
+    return PyErr_Format(PyExc_TypeError, "actions: expected an (n, nu) float64 array (this batch "
+                        "has no controller)");
+  /* converting may run Python code: ready again before the C call */
+  if ((oact == Py_None || (u = ucp_matrix(oact, (npy_intp)self->b.n, self->b.nu, "actions", 1))) &&
+      (omask == Py_None || (mask = ucp_reset_mask(omask, self->b.n))) && !ucp_batch_ready(self)) {
+    ucStatus st;
+    UCP_BUSY(self, st = uc_batch_step(&self->b, u ? PyArray_DATA(u) : NULL,
+                                      mask ? PyArray_DATA(mask) : NULL));
+    res = done(st, "step");
+  }
+  Py_XDECREF(u);
+  Py_XDECREF(mask);
   return res;
 }
 
-/* index: None (all envs) or int64 indices (unicycle/batch.py makes them from a mask) */
+/* index: None (all envs) or 1-d int64 indices (unicycle/batch.py makes and checks them) */
 static int index_of(BatchObject* self, PyObject* oidx, PyArrayObject** idx, size_t* k)
 {
   *idx = NULL;
@@ -203,21 +164,26 @@ static PyObject* Batch_reset(BatchObject* self, PyObject* args, PyObject* kw)
 {
   static char* kwlist[] = {"index", "state", NULL};
   PyObject *oidx = Py_None, *ostate = Py_None, *res = NULL;
+  PyArrayObject *idx = NULL, *x = NULL;
+  size_t k;
   if (!PyArg_ParseTupleAndKeywords(args, kw, "|OO:reset", kwlist, &oidx, &ostate) ||
-      ucp_batch_ready(self))
+      ucp_batch_ready(self) || index_of(self, oidx, &idx, &k))
     return NULL;
-  Args a = {NULL, NULL, 0, 0};
-  if (index_of(self, oidx, &a.a, &a.k)) return NULL;
+  /* one state (22,) for all k, or k states (k, 22) */
   PyArrayObject* s = ostate == Py_None ? NULL : (PyArrayObject*)PyArray_FROM_O(ostate);
-  if (s) { /* one state (22,) for all k, or k states (k, 22) */
-    a.nx = PyArray_NDIM(s) == 1 ? 1 : a.k;
-    a.b = a.nx == 1 && PyArray_NDIM(s) == 1 ? ucp_vector(ostate, UC_NX, "state", 1)
-                                            : ucp_matrix(ostate, (npy_intp)a.k, UC_NX, "state", 1);
-    Py_DECREF(s);
+  int one = s && PyArray_NDIM(s) == 1;
+  Py_XDECREF(s);
+  PyErr_Clear();
+  if ((ostate == Py_None || (x = ucp_array(ostate, one ? UC_NX : (npy_intp)k, one ? 0 : UC_NX,
+                                           "state", UCP_FINITE))) &&
+      !ucp_batch_ready(self)) {
+    ucStatus st;
+    UCP_BUSY(self, st = uc_batch_reset(&self->b, idx ? PyArray_DATA(idx) : NULL, k,
+                                       x ? PyArray_DATA(x) : NULL, one ? 1 : k));
+    res = done(st, "reset");
   }
-  if (ostate == Py_None || a.b) res = run(self, call_reset, &a, "reset");
-  Py_XDECREF(a.a);
-  Py_XDECREF(a.b);
+  Py_XDECREF(idx);
+  Py_XDECREF(x);
   return res;
 }
 
@@ -245,6 +211,30 @@ static PyObject* Batch_assemble(BatchObject* self, PyObject* args, PyObject* kw)
   return res;
 }
 
+/* step_jacobians(u) -> (A, B, P, x_next, status); unicycle/batch.py documents it */
+static PyObject* Batch_step_jacobians(BatchObject* self, PyObject* ou)
+{
+  if (ucp_batch_ready(self)) return NULL;
+  ucBatch* b = &self->b;
+  npy_intp n = (npy_intp)b->n, nu = b->nu;
+  npy_intp d[5][3] = {{n, UC_NZ, UC_NZ}, {n, UC_NZ, nu}, {n, 2, UC_NZ + nu}, {n, UC_NX}, {n}};
+  PyObject *o[5] = {NULL}, *res = NULL;
+  PyArrayObject* u = ucp_matrix(ou, n, nu, "u", 1);
+  for (int i = 0; u && i < 5; i++)
+    if (!(o[i] = PyArray_ZEROS(i < 3 ? 3 : 4 - i + 1, d[i], i < 4 ? NPY_FLOAT64 : NPY_INT32, 0)))
+      goto fail;
+  if (u && !ucp_batch_ready(self)) {
+#define D(i) PyArray_DATA((PyArrayObject*)o[i])
+    UCP_BUSY(self, uc_batch_step_jacobians(b, PyArray_DATA(u), D(3), D(0), D(1), D(2), D(4)));
+#undef D
+    res = PyTuple_Pack(5, o[0], o[1], o[2], o[3], o[4]);
+  }
+fail:
+  for (int i = 0; i < 5; i++) Py_XDECREF(o[i]);
+  Py_XDECREF(u);
+  return res;
+}
+
 /* the methods' full documentation: unicycle/batch.py and docs/api.md */
 static PyMethodDef Batch_methods[] = {
   {"step", (PyCFunction)(void (*)(void))Batch_step, METH_VARARGS | METH_KEYWORDS,
@@ -253,6 +243,8 @@ static PyMethodDef Batch_methods[] = {
    "assemble(index, free (k, 10)) -> (k, 22) consistent states; changes nothing"},
   {"reset", (PyCFunction)(void (*)(void))Batch_reset, METH_VARARGS | METH_KEYWORDS,
    "reset(index=None, state=None): envs to state, or upright at rest; time 0, status 0"},
+  {"step_jacobians", (PyCFunction)Batch_step_jacobians, METH_O,
+   "step_jacobians(u (n, nu)) -> (A, B, P, x_next, status): the batch unchanged"},
   {NULL, NULL, 0, NULL},
 };
 

@@ -55,6 +55,40 @@ int ucp_controller_from_object(PyObject* obj, ucController* c);
 int ucp_args(PyObject* const* args, Py_ssize_t nargs, PyObject* kwnames, const char* fn,
              const char* const* names, int n, int required, PyObject** out);
 
+/* A table-driven function: its arguments parsed by kind (one char each, '|' before
+ * the optional ones; a leading '@': self is a Model): 'M' a Model, 'P' 37 params ->
+ * a model, 'c' a controller, 'a' an actuation code, 'q'/'v' q/qd (11, finite) into x,
+ * 'Q' (11) and 'u' (nu) finite vectors, 't' a finite number, 'd' a time step > 0,
+ * 's' substeps 1..1e6. Then the outputs (shapes; -1 nu, -2 UC_NZ + nu) are zeroed,
+ * f is called (the GIL released when nogil) and ret says what is returned: 'o' the
+ * outputs (one, or a tuple), 'x' (q, qd) of x, 'e' the float e, 'b' e as a bool. */
+enum { UCP_MAXARGS = 8 };
+typedef struct {
+  const ucModel* m;
+  ucModel model;
+  ucController ctrl;
+  ucActuation act;
+  double x[UC_NX], t[UCP_MAXARGS], dt, e;
+  const double *Q, *u;
+  int substeps;
+  double* o[4];
+} ucpCall;
+typedef struct {
+  const char *name, *kinds;
+  const char* names[UCP_MAXARGS];
+  ucStatus (*f)(ucpCall* c);
+  short out[4][2];
+  char ret, nogil;
+} ucpFn;
+PyObject* ucp_call(PyObject* self, PyObject* const* args, Py_ssize_t nargs, PyObject* kwnames,
+                   const ucpFn* fn);
+/* the PyMethodDef of fns[i] of a file's table: METHOD(i, doc) after UCP_WRAP(i) */
+#define UCP_WRAP(i) \
+  static PyObject* call##i(PyObject* s, PyObject* const* a, Py_ssize_t n, PyObject* k) \
+  { return ucp_call(s, a, n, k, &fns[i]); }
+#define UCP_METHOD(i, doc) \
+  {fns[i].name, (PyCFunction)(void (*)(void))call##i, METH_FASTCALL | METH_KEYWORDS, doc}
+
 /* unicycle._core.Batch's layout; batch_object.c sets ucp_batch_type, the task file
  * checks its argument against it */
 typedef struct {
@@ -64,6 +98,14 @@ typedef struct {
   int busy; /* a step or reset is running with the GIL released */
 } BatchObject;
 extern PyTypeObject* ucp_batch_type;
+
+/* stmt with the GIL released and the batch marked busy (other threads keep off it) */
+#define UCP_BUSY(bo, stmt) \
+  do { \
+    (bo)->busy = 1; \
+    Py_BEGIN_ALLOW_THREADS stmt; \
+    Py_END_ALLOW_THREADS(bo)->busy = 0; \
+  } while (0)
 
 /* 0 when initialized and not being stepped by another thread, else -1 (RuntimeError) */
 int ucp_batch_ready(BatchObject* self);
@@ -79,10 +121,9 @@ extern PyTypeObject* ucp_model_type;
 const ucModel* ucp_model_of(PyObject* obj);
 
 /* each type file's registration (module.c calls them); 0 on success */
-int ucp_add_model(PyObject* module);    /* model_object.c: Model, params, actuate */
-int ucp_add_batch(PyObject* module);    /* batch_object.c: Batch */
+int ucp_add_model(PyObject* module);    /* model_object.c: Model, params, actuate, Jacobians */
+int ucp_add_batch(PyObject* module);    /* batch_object.c: Batch, its Jacobians */
 int ucp_add_task(PyObject* module);     /* task_object.c: Task */
 int ucp_add_control(PyObject* module);  /* control_functions.c: control, rollout */
-int ucp_add_jacobian(PyObject* module); /* jacobian_binding.c: step Jacobians */
 
 #endif

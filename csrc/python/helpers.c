@@ -230,19 +230,6 @@ int ucp_args(PyObject* const* args, Py_ssize_t nargs, PyObject* kwnames, const c
   return 0;
 }
 
-int ucp_state(PyObject* oq, PyObject* oqd, double* x)
-{
-  PyArrayObject* q = ucp_vector(oq, UC_NQ, "q", 1);
-  PyArrayObject* qd = q ? ucp_vector(oqd, UC_NQ, "qd", 1) : NULL;
-  if (qd) {
-    memcpy(x, PyArray_DATA(q), sizeof(double) * UC_NQ);
-    memcpy(x + UC_NQ, PyArray_DATA(qd), sizeof(double) * UC_NQ);
-  }
-  Py_XDECREF(q);
-  Py_XDECREF(qd);
-  return qd ? 0 : -1;
-}
-
 PyObject* ucp_state_tuple(const double* x)
 {
   PyArrayObject *q = ucp_zeros(UC_NQ), *qd = ucp_zeros(UC_NQ);
@@ -253,5 +240,124 @@ PyObject* ucp_state_tuple(const double* x)
   PyObject* res = q && qd ? PyTuple_Pack(2, q, qd) : NULL;
   Py_XDECREF(q);
   Py_XDECREF(qd);
+  return res;
+}
+
+/* a finite double (sign > 0: also > 0) from obj, named in the errors */
+static int real(PyObject* obj, const char* name, int sign, double* out)
+{
+  double v = PyFloat_AsDouble(obj);
+  if (v == -1.0 && PyErr_Occurred())
+    return PyErr_Clear(), PyErr_Format(PyExc_TypeError, "%s: expected a number", name), -1;
+  if (!isfinite(v) || (sign > 0 && !(v > 0)))
+    return PyErr_Format(PyExc_ValueError, sign > 0 ? "%s: expected a finite time step > 0, got %R"
+                                                   : "%s: expected a finite number, got %R",
+                        name, obj), -1;
+  return *out = v, 0;
+}
+
+static int fixed(PyObject* obj, npy_intp n, const char* name, PyArrayObject** keep, double* to)
+{
+  PyArrayObject* a = *keep = ucp_vector(obj, n, name, 1);
+  if (a && to) memcpy(to, PyArray_DATA(a), sizeof(double) * (size_t)n);
+  return a ? 0 : -1;
+}
+
+int ucp_state(PyObject* oq, PyObject* oqd, double* x)
+{
+  PyArrayObject *q = NULL, *qd = NULL;
+  int r = fixed(oq, UC_NQ, "q", &q, x) || fixed(oqd, UC_NQ, "qd", &qd, x + UC_NQ) ? -1 : 0;
+  Py_XDECREF(q);
+  Py_XDECREF(qd);
+  return r;
+}
+
+PyObject* ucp_call(PyObject* self, PyObject* const* args, Py_ssize_t nargs, PyObject* kwnames,
+                   const ucpFn* fn)
+{
+  PyObject *a[UCP_MAXARGS], *res = NULL, *out[4] = {NULL, NULL, NULL, NULL};
+  PyArrayObject* keep[UCP_MAXARGS] = {NULL};
+  ucpCall c;
+  memset(&c, 0, sizeof c);
+  c.substeps = 1;
+  const char* k = fn->kinds + (fn->kinds[0] == '@');
+  int n = 0, required = -1;
+  for (const char* p = k; *p; p++) {
+    if (*p == '|') required = n;
+    else n++;
+  }
+  if (ucp_args(args, nargs, kwnames, fn->name, fn->names, n, required < 0 ? n : required, a))
+    return NULL;
+  if (fn->kinds[0] == '@' && !(c.m = ucp_model_of(self))) return NULL;
+  for (int i = 0; *k; k++) {
+    if (*k == '|') continue;
+    PyObject* o = a[i];
+    const char* name = fn->names[i];
+    int bad = 0;
+    long v;
+    if (!o) {
+      i++;
+      continue;
+    }
+    switch (*k) {
+    case 'M': bad = !(c.m = ucp_model_of(o)); break;
+    case 'P': bad = ucp_model_from_params(o, &c.model), c.m = &c.model; break;
+    case 'c': bad = ucp_controller_from_object(o, &c.ctrl), c.act = c.ctrl.actuation; break;
+    case 'a':
+      v = PyLong_AsLong(o);
+      if (v == -1 && PyErr_Occurred()) bad = 1;
+      else if ((bad = v < 0 || uc_actuation_size((ucActuation)v) == 0))
+        PyErr_Format(PyExc_ValueError, "actuation: unknown code %ld", v);
+      c.act = (ucActuation)v;
+      break;
+    case 'q': bad = fixed(o, UC_NQ, name, &keep[i], c.x); break;
+    case 'v': bad = fixed(o, UC_NQ, name, &keep[i], c.x + UC_NQ); break;
+    case 'Q': bad = fixed(o, UC_NQ, name, &keep[i], NULL), c.Q = keep[i] ? PyArray_DATA(keep[i]) : NULL; break;
+    case 'u':
+      bad = fixed(o, uc_actuation_size(c.act), name, &keep[i], NULL);
+      c.u = keep[i] ? PyArray_DATA(keep[i]) : NULL;
+      break;
+    case 't': bad = real(o, name, 0, &c.t[i]); break;
+    case 'd': bad = real(o, name, 1, &c.dt); break;
+    case 's':
+      if (!PyLong_Check(o)) {
+        PyErr_SetString(PyExc_TypeError, "substeps: expected an int");
+        bad = 1;
+        break;
+      }
+      v = PyLong_AsLong(o);
+      if ((bad = v < 1 || v > 1000000) && !PyErr_Occurred())
+        PyErr_Format(PyExc_ValueError, "substeps: expected 1 <= substeps <= 1000000, got %ld", v);
+      c.substeps = (int)v;
+      break;
+    }
+    i++;
+    if (bad) goto done;
+  }
+  npy_intp nu = uc_actuation_size(c.act);
+  for (int j = 0; j < 4 && fn->out[j][0]; j++) {
+    npy_intp d[2];
+    for (int e = 0; e < 2; e++)
+      d[e] = fn->out[j][e] == -1 ? nu : fn->out[j][e] == -2 ? UC_NZ + nu : fn->out[j][e];
+    if (!(out[j] = PyArray_ZEROS(d[1] ? 2 : 1, d, NPY_FLOAT64, 0))) goto done;
+    c.o[j] = PyArray_DATA((PyArrayObject*)out[j]);
+  }
+  ucStatus st;
+  if (fn->nogil) {
+    Py_BEGIN_ALLOW_THREADS
+    st = fn->f(&c);
+    Py_END_ALLOW_THREADS
+  } else {
+    st = fn->f(&c);
+  }
+  if (st != UC_OK) ucp_raise(st, fn->name);
+  else if (fn->ret == 'x') res = ucp_state_tuple(c.x);
+  else if (fn->ret == 'e') res = PyFloat_FromDouble(c.e);
+  else if (fn->ret == 'b') res = PyBool_FromLong(c.e != 0);
+  else if (!fn->out[1][0]) res = Py_NewRef(out[0]);
+  else res = PyTuple_Pack(fn->out[2][0] ? fn->out[3][0] ? 4 : 3 : 2, out[0], out[1], out[2], out[3]);
+done:
+  for (int j = 0; j < 4; j++) Py_XDECREF(out[j]);
+  for (int j = 0; j < UCP_MAXARGS; j++) Py_XDECREF(keep[j]);
   return res;
 }

@@ -41,7 +41,7 @@ PyMODINIT_FUNC PyInit__core(void)
   for (size_t i = 0; i < sizeof constants / sizeof constants[0]; i++)
     if (PyModule_AddIntConstant(m, constants[i].name, constants[i].value) < 0) goto fail;
   if (add_status_table(m) || ucp_add_model(m) || ucp_add_batch(m) || ucp_add_task(m) ||
-      ucp_add_control(m) || ucp_add_jacobian(m))
+      ucp_add_control(m))
     goto fail;
   return m;
 fail:
