@@ -93,11 +93,6 @@ static PyObject* Task_view(TaskObject* self, void* which)
   }
 }
 
-static PyObject* Task_get_batch(TaskObject* self, void* c)
-{
-  return task_ready(self) ? NULL : Py_NewRef((PyObject*)self->batch);
-}
-
 /* the ValueError of a refused action: uc_task_load's first non-finite element */
 static PyObject* nonfinite(const char* name, size_t bad, size_t n, int nu)
 {
@@ -129,11 +124,9 @@ static PyObject* Task_load(TaskObject* self, PyObject* arg)
   return task_ready(self) ? NULL : (PyObject*)load(self, arg);
 }
 
-static PyArrayObject* noise_array(TaskObject* self, PyObject* obj, int one)
-{
-  return one ? ucp_vector(obj, self->t.nobs, "noise", 1)
-             : ucp_matrix(obj, (npy_intp)self->d.n, self->t.nobs, "noise", 1);
-}
+#define NOISE(obj, one) \
+  (one ? ucp_vector(obj, self->t.nobs, "noise", 1) \
+       : ucp_matrix(obj, (npy_intp)self->d.n, self->t.nobs, "noise", 1))
 
 /* uc_task_step with the GIL released; the busy flag keeps other threads off the batch */
 static ucStatus task_step(TaskObject* self, const double* u, PyArrayObject* mask,
@@ -142,60 +135,38 @@ static ucStatus task_step(TaskObject* self, const double* u, PyArrayObject* mask
 {
   if (ucp_batch_ready(self->batch)) return UC_ERR_ARGUMENT; /* conversion ran Python code */
   ucStatus st;
-  self->batch->busy = 1;
-  Py_BEGIN_ALLOW_THREADS
-  st = uc_task_step(&self->t, &self->batch->b, &self->d, u, mask ? PyArray_DATA(mask) : NULL,
-                    noise ? PyArray_DATA(noise) : NULL, obs, rew, term, trunc);
-  Py_END_ALLOW_THREADS
-  self->batch->busy = 0;
+  UCP_BUSY(self->batch, st = uc_task_step(&self->t, &self->batch->b, &self->d, u,
+                                          mask ? PyArray_DATA(mask) : NULL,
+                                          noise ? PyArray_DATA(noise) : NULL, obs, rew, term,
+                                          trunc));
   if (st != UC_OK && st != UC_ERR_NONFINITE) ucp_raise(st, "step");
   return st;
 }
 
-/* step(actions, ...), or step_loaded(...) of the actions load() loaded (oact NULL) */
-static PyObject* step(TaskObject* self, PyObject* oact, PyObject* omask, PyObject* onoise)
-{
-  PyObject* res = NULL;
-  if (task_ready(self)) return NULL;
-  ucBatch* b = &self->batch->b;
-  npy_intp n = (npy_intp)b->n, dobs[2] = {n, self->t.nobs};
-  PyArrayObject *u = NULL, *mask = NULL, *noise = NULL;
-  PyArrayObject* obs = (PyArrayObject*)PyArray_SimpleNew(2, dobs, NPY_FLOAT32);
-  PyArrayObject* rew = (PyArrayObject*)PyArray_SimpleNew(1, &n, NPY_FLOAT64);
-  PyArrayObject* term = (PyArrayObject*)PyArray_SimpleNew(1, &n, NPY_BOOL);
-  PyArrayObject* trunc = (PyArrayObject*)PyArray_SimpleNew(1, &n, NPY_BOOL);
-  if (obs && rew && term && trunc && (!oact || (u = load(self, oact))) &&
-      (omask == Py_None || (mask = ucp_reset_mask(omask, b->n))) &&
-      (onoise == Py_None || (noise = noise_array(self, onoise, 0))) &&
-      task_step(self, NULL, mask, noise, PyArray_DATA(obs), PyArray_DATA(rew),
-                PyArray_DATA(term), PyArray_DATA(trunc)) == UC_OK)
-    res = PyTuple_Pack(4, obs, rew, term, trunc);
-  Py_XDECREF(u);
-  Py_XDECREF(mask);
-  Py_XDECREF(noise);
-  Py_XDECREF(obs);
-  Py_XDECREF(rew);
-  Py_XDECREF(term);
-  Py_XDECREF(trunc);
-  return res;
-}
-
+/* step(actions, ...), or without actions the ones load() loaded */
 static PyObject* Task_step(TaskObject* self, PyObject* args, PyObject* kw)
 {
   static char* kwlist[] = {"actions", "reset_mask", "noise", NULL};
-  PyObject *oact, *omask = Py_None, *onoise = Py_None;
-  if (!PyArg_ParseTupleAndKeywords(args, kw, "O|OO:step", kwlist, &oact, &omask, &onoise))
+  PyObject *oact = NULL, *omask = Py_None, *onoise = Py_None, *res = NULL;
+  if (!PyArg_ParseTupleAndKeywords(args, kw, "|OOO:step", kwlist, &oact, &omask, &onoise) ||
+      task_ready(self))
     return NULL;
-  return step(self, oact, omask, onoise);
-}
-
-static PyObject* Task_step_loaded(TaskObject* self, PyObject* args, PyObject* kw)
-{
-  static char* kwlist[] = {"reset_mask", "noise", NULL};
-  PyObject *omask = Py_None, *onoise = Py_None;
-  if (!PyArg_ParseTupleAndKeywords(args, kw, "|OO:step_loaded", kwlist, &omask, &onoise))
-    return NULL;
-  return step(self, NULL, omask, onoise);
+  ucBatch* b = &self->batch->b;
+  npy_intp n = (npy_intp)b->n, dobs[2] = {n, self->t.nobs};
+  PyArrayObject *o[4] = {(PyArrayObject*)PyArray_SimpleNew(2, dobs, NPY_FLOAT32),
+                         (PyArrayObject*)PyArray_SimpleNew(1, &n, NPY_FLOAT64),
+                         (PyArrayObject*)PyArray_SimpleNew(1, &n, NPY_BOOL),
+                         (PyArrayObject*)PyArray_SimpleNew(1, &n, NPY_BOOL)};
+  PyArrayObject *u = NULL, *mask = NULL, *noise = NULL;
+  if (o[0] && o[1] && o[2] && o[3] && (!oact || (u = load(self, oact))) &&
+      (omask == Py_None || (mask = ucp_reset_mask(omask, b->n))) &&
+      (onoise == Py_None || (noise = NOISE(onoise, 0))) &&
+      task_step(self, NULL, mask, noise, PyArray_DATA(o[0]), PyArray_DATA(o[1]),
+                PyArray_DATA(o[2]), PyArray_DATA(o[3])) == UC_OK)
+    res = PyTuple_Pack(4, o[0], o[1], o[2], o[3]);
+  PyArrayObject* all[7] = {u, mask, noise, o[0], o[1], o[2], o[3]};
+  for (int i = 0; i < 7; i++) Py_XDECREF(all[i]);
+  return res;
 }
 
 /* a policy's float32 or float64 vector read in place, else converted */
@@ -229,25 +200,16 @@ static PyObject* Task_step1(TaskObject* self, PyObject* const* args, Py_ssize_t 
   uint8_t term, trunc;
   if (action1(args[0], b->nu, u)) return NULL;
   PyArrayObject* noise = NULL;
-  if (nargs == 2 && args[1] != Py_None && !(noise = noise_array(self, args[1], 1))) return NULL;
+  if (nargs == 2 && args[1] != Py_None && !(noise = NOISE(args[1], 1))) return NULL;
   npy_intp nobs = self->t.nobs;
   PyArrayObject* obs = (PyArrayObject*)PyArray_SimpleNew(1, &nobs, NPY_FLOAT32);
   ucStatus st = obs ? task_step(self, u, NULL, noise, PyArray_DATA(obs), &reward, &term, &trunc)
                     : UC_ERR_MEMORY;
   Py_XDECREF(noise);
-  PyObject *info = st == UC_OK ? PyDict_New() : NULL, *status = NULL, *time = NULL;
-  if (info && (status = PyLong_FromLong(b->status[0])) && (time = PyFloat_FromDouble(b->t[0])) &&
-      !PyDict_SetItem(info, key_status, status) && !PyDict_SetItem(info, key_time, time)) {
-    Py_DECREF(status);
-    Py_DECREF(time);
-    return Py_BuildValue("(NdNNN)", obs, reward, PyBool_FromLong(term), PyBool_FromLong(trunc),
-                         info);
-  }
-  Py_XDECREF(info);
-  Py_XDECREF(status);
-  Py_XDECREF(time);
+  if (st == UC_OK)
+    return Py_BuildValue("(NdNN{O:i,O:d})", obs, reward, PyBool_FromLong(term),
+                         PyBool_FromLong(trunc), key_status, (int)b->status[0], key_time, b->t[0]);
   Py_XDECREF(obs);
-  if (st == UC_OK) return NULL;
   for (int k = 0; st == UC_ERR_NONFINITE && k < b->nu; k++) /* which one: the error path only */
     if (!isfinite(u[k])) return nonfinite("action", (size_t)k, 1, b->nu);
   return NULL;
@@ -259,7 +221,7 @@ static PyObject* Task_observe(TaskObject* self, PyObject* args, PyObject* kw)
   PyObject* onoise = Py_None;
   PyArrayObject* noise = NULL;
   if (!PyArg_ParseTupleAndKeywords(args, kw, "|O:observe", kwlist, &onoise) || task_ready(self) ||
-      (onoise != Py_None && !(noise = noise_array(self, onoise, 0))))
+      (onoise != Py_None && !(noise = NOISE(onoise, 0))))
     return NULL;
   npy_intp d[2] = {(npy_intp)self->d.n, self->t.nobs};
   PyArrayObject* obs = (PyArrayObject*)PyArray_SimpleNew(2, d, NPY_FLOAT32);
@@ -294,9 +256,7 @@ static PyObject* Task_fallen(TaskObject* self, PyObject* unused)
 /* the methods' full documentation: docs/api.md (unicycle._core.Task) */
 static PyMethodDef Task_methods[] = {
   {"step", (PyCFunction)(void (*)(void))Task_step, METH_VARARGS | METH_KEYWORDS,
-   "step(actions, reset_mask=None, noise=None) -> (obs, reward, terminated, truncated)"},
-  {"step_loaded", (PyCFunction)(void (*)(void))Task_step_loaded, METH_VARARGS | METH_KEYWORDS,
-   "step_loaded(reset_mask=None, noise=None): step with the actions load() loaded"},
+   "step(actions=loaded, reset_mask=None, noise=None) -> (obs, reward, terminated, truncated)"},
   {"step1", (PyCFunction)(void (*)(void))Task_step1, METH_FASTCALL,
    "step1(action, noise=None) -> (obs, reward, terminated, truncated, info): n = 1"},
   {"load", (PyCFunction)Task_load, METH_O,
@@ -312,11 +272,11 @@ static PyGetSetDef Task_getset[] = {
   {"command", (getter)Task_view, NULL, "(n, 2) view: Ride's v_cmd (m/s), alpha_cmd", (void*)0},
   {"steps", (getter)Task_view, NULL, "(n,) int64 view: steps since each env's reset", (void*)1},
   {"torques", (getter)Task_view, NULL, "(n, nu) read-only view: Batch.last_action", (void*)2},
-  {"batch", (getter)Task_get_batch, NULL, "the Batch this task steps", NULL},
   {NULL, NULL, NULL, NULL, NULL},
 };
 
 static PyMemberDef Task_members[] = {
+  {"batch", T_OBJECT, offsetof(TaskObject, batch), READONLY, "the Batch this task steps"},
   {"nobs", T_INT, offsetof(TaskObject, t) + offsetof(ucTask, nobs), READONLY, "observation size"},
   {"max_steps", T_LONGLONG, offsetof(TaskObject, t) + offsetof(ucTask, max_steps), READONLY,
    "truncation after this many steps, 0: never"},

@@ -236,9 +236,9 @@ class Sim:
     def step_loaded(self, reset_mask=None):
         """`step` with the actions `check_actions` loaded."""
         if self.obs_noise > 0:
-            return self._noisy(lambda z: self.kernel.step_loaded(reset_mask, z),
+            return self._noisy(lambda z: self.kernel.step(reset_mask=reset_mask, noise=z),
                                (self.n, self.kernel.nobs))
-        return self.kernel.step_loaded(reset_mask)
+        return self.kernel.step(reset_mask=reset_mask)
 
     def step1(self, action):
         """`step` of a batch of one, as `gymnasium.Env.step` returns it."""
