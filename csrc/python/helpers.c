@@ -1,5 +1,6 @@
 /* helpers.c -- what every binding file uses: one array conversion, one
- * status -> exception map, views, models and controllers from Python. */
+ * status -> exception map, views, models and controllers from Python, and
+ * the table-driven call (ucp_call). */
 #include "binding.h"
 
 #include <math.h>
@@ -15,57 +16,42 @@ const ucModel* ucp_model_of(PyObject* obj)
   return NULL;
 }
 
-static PyArrayObject* as_real_array(PyObject* obj, const char* name, int flags)
-{
-  PyObject* type_error = flags & UCP_ACTIONS ? PyExc_ValueError : PyExc_TypeError;
-  PyArrayObject* raw = (PyArrayObject*)PyArray_FROM_O(obj);
-  if (!raw) {
-    PyErr_Clear();
-    PyErr_Format(type_error, "%s: expected an array of real numbers, got %s", name,
-                 Py_TYPE(obj)->tp_name);
-    return NULL;
-  }
-  int t = PyArray_TYPE(raw);
-  if (!(PyTypeNum_ISINTEGER(t) || PyTypeNum_ISFLOAT(t) ||
-        (flags & UCP_ACTIONS && PyTypeNum_ISBOOL(t))) || PyTypeNum_ISCOMPLEX(t)) {
-    PyErr_Format(type_error, "%s: expected real numbers (int or float), got dtype %s", name,
-                 PyArray_DESCR(raw)->typeobj->tp_name);
-    Py_DECREF(raw);
-    return NULL;
-  }
-  /* FORCECAST: the dtype is known real, and long double (not 'safe' to cast
-   * to double) must be converted like float32 is, not refused by NumPy */
-  PyArrayObject* arr = (PyArrayObject*)PyArray_FROM_OTF((PyObject*)raw, NPY_FLOAT64,
-                                                        NPY_ARRAY_IN_ARRAY | NPY_ARRAY_FORCECAST);
-  Py_DECREF(raw);
-  return arr;
-}
-
 PyArrayObject* ucp_array(PyObject* obj, npy_intp rows, npy_intp cols, const char* name,
                          int flags)
 {
-  PyArrayObject* arr;
-  if (PyArray_CheckExact(obj) && PyArray_TYPE((PyArrayObject*)obj) == NPY_FLOAT64 &&
-      PyArray_ISCARRAY_RO((PyArrayObject*)obj)) { /* already what the core wants */
-    Py_INCREF(obj);
-    arr = (PyArrayObject*)obj;
-  } else if (!(arr = as_real_array(obj, name, flags))) {
-    return NULL;
+  PyArrayObject *arr = (PyArrayObject*)obj, *raw;
+  PyObject* type_error = flags & UCP_ACTIONS ? PyExc_ValueError : PyExc_TypeError;
+  if (PyArray_CheckExact(obj) && PyArray_TYPE(arr) == NPY_FLOAT64 && PyArray_ISCARRAY_RO(arr)) {
+    Py_INCREF(obj); /* already what the core wants */
+  } else if (!(raw = (PyArrayObject*)PyArray_FROM_O(obj))) {
+    PyErr_Clear();
+    return PyErr_Format(type_error, "%s: expected an array of real numbers, got %s", name,
+                        Py_TYPE(obj)->tp_name), NULL;
+  } else {
+    int t = PyArray_TYPE(raw);
+    if (!(PyTypeNum_ISINTEGER(t) || PyTypeNum_ISFLOAT(t) ||
+          (flags & UCP_ACTIONS && PyTypeNum_ISBOOL(t))) || PyTypeNum_ISCOMPLEX(t)) {
+      PyErr_Format(type_error, "%s: expected real numbers (int or float), got dtype %s", name,
+                   PyArray_DESCR(raw)->typeobj->tp_name);
+      Py_DECREF(raw);
+      return NULL;
+    }
+    /* FORCECAST: the dtype is known real, and long double (not 'safe' to cast
+     * to double) must be converted like float32 is, not refused by NumPy */
+    arr = (PyArrayObject*)PyArray_FROM_OTF((PyObject*)raw, NPY_FLOAT64,
+                                           NPY_ARRAY_IN_ARRAY | NPY_ARRAY_FORCECAST);
+    Py_DECREF(raw);
+    if (!arr) return NULL;
   }
-  int ok = cols ? PyArray_NDIM(arr) == 2 && (rows < 0 || PyArray_DIM(arr, 0) == rows) &&
-                      PyArray_DIM(arr, 1) == cols
-                : PyArray_NDIM(arr) == 1 && PyArray_DIM(arr, 0) == rows;
-  if (!ok) {
+  if (cols ? PyArray_NDIM(arr) != 2 || (rows >= 0 && PyArray_DIM(arr, 0) != rows) ||
+                 PyArray_DIM(arr, 1) != cols
+           : PyArray_NDIM(arr) != 1 || PyArray_DIM(arr, 0) != rows) {
+    char want[64];
+    if (!cols) snprintf(want, sizeof want, "(%zd,)", (Py_ssize_t)rows);
+    else if (rows >= 0) snprintf(want, sizeof want, "(%zd, %zd)", (Py_ssize_t)rows, (Py_ssize_t)cols);
+    else snprintf(want, sizeof want, "(n, %zd)", (Py_ssize_t)cols);
     PyObject* shape = PyObject_GetAttrString((PyObject*)arr, "shape");
-    if (!cols)
-      PyErr_Format(PyExc_ValueError, "%s: expected shape (%zd,), got %R", name,
-                   (Py_ssize_t)rows, shape);
-    else if (rows >= 0)
-      PyErr_Format(PyExc_ValueError, "%s: expected shape (%zd, %zd), got %R", name,
-                   (Py_ssize_t)rows, (Py_ssize_t)cols, shape);
-    else
-      PyErr_Format(PyExc_ValueError, "%s: expected shape (n, %zd), got %R", name,
-                   (Py_ssize_t)cols, shape);
+    PyErr_Format(PyExc_ValueError, "%s: expected shape %s, got %R", name, want, shape);
     Py_XDECREF(shape);
     Py_DECREF(arr);
     return NULL;
@@ -97,8 +83,7 @@ PyObject* ucp_raise(ucStatus st, const char* where)
   else if (st == UC_ERR_MEMORY)
     type = PyExc_MemoryError;
   const char* what = uc_status_meaning(st);
-  PyErr_Format(type, "%s: %s", where, what ? what : "unknown status");
-  return NULL;
+  return PyErr_Format(type, "%s: %s", where, what ? what : "unknown status");
 }
 
 int ucp_model_from_params(PyObject* params, ucModel* m)
@@ -115,33 +100,25 @@ PyObject* ucp_view(PyObject* owner, int nd, npy_intp* dims, npy_intp* strides, i
 {
   PyObject* a = PyArray_New(&PyArray_Type, nd, dims, type, strides, data, 0,
                             NPY_ARRAY_ALIGNED | (writable ? NPY_ARRAY_WRITEABLE : 0), NULL);
-  if (!a) return NULL;
-  Py_INCREF(owner);
-  if (PyArray_SetBaseObject((PyArrayObject*)a, owner) < 0) {
-    Py_DECREF(a);
-    return NULL;
-  }
+  if (a && PyArray_SetBaseObject((PyArrayObject*)a, Py_NewRef(owner)) < 0) Py_CLEAR(a);
   return a;
 }
 
 PyArrayObject* ucp_reset_mask(PyObject* obj, size_t n)
 {
   PyArrayObject* mask = (PyArrayObject*)PyArray_FROM_O(obj);
-  if (!mask) return NULL;
-  if (PyArray_TYPE(mask) != NPY_BOOL) {
+  if (mask && PyArray_TYPE(mask) != NPY_BOOL)
     PyErr_Format(PyExc_TypeError, "reset_mask: expected a bool array, got dtype %s",
                  PyArray_DESCR(mask)->typeobj->tp_name);
-    Py_DECREF(mask);
-    return NULL;
-  }
-  if (PyArray_NDIM(mask) != 1 || PyArray_DIM(mask, 0) != (npy_intp)n) {
+  else if (mask && (PyArray_NDIM(mask) != 1 || PyArray_DIM(mask, 0) != (npy_intp)n))
     PyErr_Format(PyExc_ValueError, "reset_mask: expected shape (%zu,)", n);
-    Py_DECREF(mask);
-    return NULL;
+  else if (mask) {
+    Py_SETREF(mask, (PyArrayObject*)PyArray_FROM_OTF((PyObject*)mask, NPY_BOOL,
+                                                     NPY_ARRAY_IN_ARRAY));
+    return mask;
   }
-  Py_SETREF(mask, (PyArrayObject*)PyArray_FROM_OTF((PyObject*)mask, NPY_BOOL,
-                                                   NPY_ARRAY_IN_ARRAY));
-  return mask;
+  Py_XDECREF(mask);
+  return NULL;
 }
 
 int ucp_batch_ready(BatchObject* self)
@@ -159,15 +136,12 @@ static int get_doubles(PyObject* obj, const char* name, npy_intp rows, npy_intp 
   char what[64];
   snprintf(what, sizeof what, "controller.%s", name);
   PyObject* v = PyObject_GetAttrString(obj, name);
+  PyArrayObject* a = NULL;
   if (v && !rows && ((*out = PyFloat_AsDouble(v)) != -1.0 || !PyErr_Occurred()))
     return Py_DECREF(v), 0;
-  if (!rows) {
-    if (v) PyErr_Format(PyExc_TypeError, "%s: expected a number", what);
-    Py_XDECREF(v);
-    return -1;
-  }
-  PyArrayObject* a = v ? ucp_array(v, rows, cols, what, UCP_FINITE) : NULL;
-  if (a) memcpy(out, PyArray_DATA(a), sizeof(double) * (size_t)PyArray_SIZE(a));
+  if (v && !rows) PyErr_Format(PyExc_TypeError, "%s: expected a number", what);
+  else if (v && (a = ucp_array(v, rows, cols, what, UCP_FINITE)))
+    memcpy(out, PyArray_DATA(a), sizeof(double) * (size_t)PyArray_SIZE(a));
   Py_XDECREF(v);
   Py_XDECREF(a);
   return a ? 0 : -1;
@@ -180,20 +154,20 @@ int ucp_controller_from_object(PyObject* obj, ucController* c)
   PyObject* kind = PyObject_GetAttrString(obj, "kind");
   if (!kind) return -1;
   const char* k = PyUnicode_Check(kind) ? PyUnicode_AsUTF8(kind) : NULL;
+  int found = -1;
   for (int i = 0; k && i < 4; i++)
-    if (!strcmp(k, kinds[i])) c->kind = (ucControlKind)(i + 10); /* found: 10 + kind */
+    if (!strcmp(k, kinds[i])) found = i;
   Py_DECREF(kind);
-  if (c->kind < 10)
+  if (found < 0)
     return PyErr_SetString(PyExc_ValueError,
                   "controller.kind: expected 'none', 'pattern1', 'pattern2' or 'linear'"), -1;
-  c->kind = (ucControlKind)(c->kind - 10);
+  c->kind = (ucControlKind)found;
   PyObject* act = PyObject_GetAttrString(obj, "actuation_code");
   long a = act ? PyLong_AsLong(act) : -1;
   Py_XDECREF(act);
   if (a < 0 || uc_actuation_size((ucActuation)a) == 0) {
     PyErr_Clear();
-    PyErr_SetString(PyExc_ValueError, "controller.actuation_code: unknown actuation");
-    return -1;
+    return PyErr_SetString(PyExc_ValueError, "controller.actuation_code: unknown actuation"), -1;
   }
   c->actuation = (ucActuation)a;
   npy_intp nu = uc_actuation_size(c->actuation);
@@ -232,31 +206,33 @@ int ucp_args(PyObject* const* args, Py_ssize_t nargs, PyObject* kwnames, const c
 
 PyObject* ucp_state_tuple(const double* x)
 {
-  PyArrayObject *q = ucp_zeros(UC_NQ), *qd = ucp_zeros(UC_NQ);
+  npy_intp n = UC_NQ;
+  PyObject *q = PyArray_SimpleNew(1, &n, NPY_FLOAT64), *qd = PyArray_SimpleNew(1, &n, NPY_FLOAT64);
   if (q && qd) {
-    memcpy(PyArray_DATA(q), x, sizeof(double) * UC_NQ);
-    memcpy(PyArray_DATA(qd), x + UC_NQ, sizeof(double) * UC_NQ);
+    memcpy(PyArray_DATA((PyArrayObject*)q), x, sizeof(double) * UC_NQ);
+    memcpy(PyArray_DATA((PyArrayObject*)qd), x + UC_NQ, sizeof(double) * UC_NQ);
+    return Py_BuildValue("(NN)", q, qd);
   }
-  PyObject* res = q && qd ? PyTuple_Pack(2, q, qd) : NULL;
   Py_XDECREF(q);
   Py_XDECREF(qd);
-  return res;
+  return NULL;
 }
 
-/* a finite double (sign > 0: also > 0) from obj, named in the errors */
-static int real(PyObject* obj, const char* name, int sign, double* out)
+/* a finite double (step: also > 0) from obj, named in the errors */
+static int real(PyObject* obj, const char* name, int step, double* out)
 {
   double v = PyFloat_AsDouble(obj);
   if (v == -1.0 && PyErr_Occurred())
     return PyErr_Clear(), PyErr_Format(PyExc_TypeError, "%s: expected a number", name), -1;
-  if (!isfinite(v) || (sign > 0 && !(v > 0)))
-    return PyErr_Format(PyExc_ValueError, sign > 0 ? "%s: expected a finite time step > 0, got %R"
-                                                   : "%s: expected a finite number, got %R",
+  if (!isfinite(v) || (step && !(v > 0)))
+    return PyErr_Format(PyExc_ValueError, step ? "%s: expected a finite time step > 0, got %R"
+                                               : "%s: expected a finite number, got %R",
                         name, obj), -1;
   return *out = v, 0;
 }
 
-static int fixed(PyObject* obj, npy_intp n, const char* name, PyArrayObject** keep, double* to)
+/* obj as a finite (n,) vector kept in *keep, copied to `to` when not NULL */
+static int vec(PyObject* obj, npy_intp n, const char* name, PyArrayObject** keep, double* to)
 {
   PyArrayObject* a = *keep = ucp_vector(obj, n, name, 1);
   if (a && to) memcpy(to, PyArray_DATA(a), sizeof(double) * (size_t)n);
@@ -266,10 +242,42 @@ static int fixed(PyObject* obj, npy_intp n, const char* name, PyArrayObject** ke
 int ucp_state(PyObject* oq, PyObject* oqd, double* x)
 {
   PyArrayObject *q = NULL, *qd = NULL;
-  int r = fixed(oq, UC_NQ, "q", &q, x) || fixed(oqd, UC_NQ, "qd", &qd, x + UC_NQ) ? -1 : 0;
+  int r = vec(oq, UC_NQ, "q", &q, x) || vec(oqd, UC_NQ, "qd", &qd, x + UC_NQ) ? -1 : 0;
   Py_XDECREF(q);
   Py_XDECREF(qd);
   return r;
+}
+
+/* one argument of ucp_call by its kind; -1 with the exception */
+static int arg(ucpCall* c, char kind, PyObject* o, const char* name, PyArrayObject** keep,
+               double* t)
+{
+  long v = 0;
+  switch (kind) {
+  case 'M': return (c->m = ucp_model_of(o)) ? 0 : -1;
+  case 'P': return c->m = &c->model, ucp_model_from_params(o, &c->model);
+  case 'c': return ucp_controller_from_object(o, &c->ctrl) ? -1 : (c->act = c->ctrl.actuation, 0);
+  case 'q': return vec(o, UC_NQ, name, keep, c->x);
+  case 'v': return vec(o, UC_NQ, name, keep, c->x + UC_NQ);
+  case 'Q': return vec(o, UC_NQ, name, keep, NULL) ? -1 : (c->Q = PyArray_DATA(*keep), 0);
+  case 'u':
+    return vec(o, uc_actuation_size(c->act), name, keep, NULL) ? -1
+                                                                : (c->u = PyArray_DATA(*keep), 0);
+  case 't': return real(o, name, 0, t);
+  case 'd': return real(o, name, 1, &c->dt);
+  case 'a':
+    if ((v = PyLong_AsLong(o)) == -1 && PyErr_Occurred()) return -1;
+    c->act = (ucActuation)v;
+    if (v >= 0 && uc_actuation_size(c->act) > 0) return 0;
+    return PyErr_Format(PyExc_ValueError, "actuation: unknown code %ld", v), -1;
+  default: /* 's' */
+    if (!PyLong_Check(o))
+      return PyErr_SetString(PyExc_TypeError, "substeps: expected an int"), -1;
+    if ((v = PyLong_AsLong(o)) >= 1 && v <= 1000000) return c->substeps = (int)v, 0;
+    if (!PyErr_Occurred())
+      PyErr_Format(PyExc_ValueError, "substeps: expected 1 <= substeps <= 1000000, got %ld", v);
+    return -1;
+  }
 }
 
 PyObject* ucp_call(PyObject* self, PyObject* const* args, Py_ssize_t nargs, PyObject* kwnames,
@@ -277,63 +285,19 @@ PyObject* ucp_call(PyObject* self, PyObject* const* args, Py_ssize_t nargs, PyOb
 {
   PyObject *a[UCP_MAXARGS], *res = NULL, *out[4] = {NULL, NULL, NULL, NULL};
   PyArrayObject* keep[UCP_MAXARGS] = {NULL};
+  char kinds[UCP_MAXARGS + 1];
+  int n = 0, required = -1;
+  for (const char* p = fn->kinds + (fn->kinds[0] == '@'); *p; p++)
+    if (*p == '|') required = n;
+    else kinds[n++] = *p;
   ucpCall c;
   memset(&c, 0, sizeof c);
   c.substeps = 1;
-  const char* k = fn->kinds + (fn->kinds[0] == '@');
-  int n = 0, required = -1;
-  for (const char* p = k; *p; p++) {
-    if (*p == '|') required = n;
-    else n++;
-  }
-  if (ucp_args(args, nargs, kwnames, fn->name, fn->names, n, required < 0 ? n : required, a))
+  if (ucp_args(args, nargs, kwnames, fn->name, fn->names, n, required < 0 ? n : required, a) ||
+      (fn->kinds[0] == '@' && !(c.m = ucp_model_of(self))))
     return NULL;
-  if (fn->kinds[0] == '@' && !(c.m = ucp_model_of(self))) return NULL;
-  for (int i = 0; *k; k++) {
-    if (*k == '|') continue;
-    PyObject* o = a[i];
-    const char* name = fn->names[i];
-    int bad = 0;
-    long v;
-    if (!o) {
-      i++;
-      continue;
-    }
-    switch (*k) {
-    case 'M': bad = !(c.m = ucp_model_of(o)); break;
-    case 'P': bad = ucp_model_from_params(o, &c.model), c.m = &c.model; break;
-    case 'c': bad = ucp_controller_from_object(o, &c.ctrl), c.act = c.ctrl.actuation; break;
-    case 'a':
-      v = PyLong_AsLong(o);
-      if (v == -1 && PyErr_Occurred()) bad = 1;
-      else if ((bad = v < 0 || uc_actuation_size((ucActuation)v) == 0))
-        PyErr_Format(PyExc_ValueError, "actuation: unknown code %ld", v);
-      c.act = (ucActuation)v;
-      break;
-    case 'q': bad = fixed(o, UC_NQ, name, &keep[i], c.x); break;
-    case 'v': bad = fixed(o, UC_NQ, name, &keep[i], c.x + UC_NQ); break;
-    case 'Q': bad = fixed(o, UC_NQ, name, &keep[i], NULL), c.Q = keep[i] ? PyArray_DATA(keep[i]) : NULL; break;
-    case 'u':
-      bad = fixed(o, uc_actuation_size(c.act), name, &keep[i], NULL);
-      c.u = keep[i] ? PyArray_DATA(keep[i]) : NULL;
-      break;
-    case 't': bad = real(o, name, 0, &c.t[i]); break;
-    case 'd': bad = real(o, name, 1, &c.dt); break;
-    case 's':
-      if (!PyLong_Check(o)) {
-        PyErr_SetString(PyExc_TypeError, "substeps: expected an int");
-        bad = 1;
-        break;
-      }
-      v = PyLong_AsLong(o);
-      if ((bad = v < 1 || v > 1000000) && !PyErr_Occurred())
-        PyErr_Format(PyExc_ValueError, "substeps: expected 1 <= substeps <= 1000000, got %ld", v);
-      c.substeps = (int)v;
-      break;
-    }
-    i++;
-    if (bad) goto done;
-  }
+  for (int i = 0; i < n; i++)
+    if (a[i] && arg(&c, kinds[i], a[i], fn->names[i], &keep[i], &c.t[i])) goto done;
   npy_intp nu = uc_actuation_size(c.act);
   for (int j = 0; j < 4 && fn->out[j][0]; j++) {
     npy_intp d[2];
