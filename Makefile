@@ -35,7 +35,7 @@ build: $(VENV)/.ready
 demo: build
 	$(PY) -m unicycle reproduce --out out
 
-build/test_core: $(CORE_SRC) tests/c/test_core.c csrc/unicycle.h csrc/internal.h
+build/test_core: $(CORE_SRC) tests/c/test_core.c $(wildcard csrc/*.h csrc/gen/*.h)
 	@mkdir -p build
 	$(CC) $(CFLAGS_CORE) -o $@ $(CORE_SRC) tests/c/test_core.c $(LIBS_CORE)
 
@@ -65,7 +65,7 @@ sanitize: build
 	PYTHON=$(abspath $(PY)) CC=$(CC) scripts/sanitize.sh
 
 # the fuzz corpus replayed by a gcc build under valgrind (the C tests: `valgrind` above)
-build/fuzz/replay: tests/fuzz/fuzz_core.c $(CORE_SRC) csrc/unicycle.h csrc/internal.h
+build/fuzz/replay: tests/fuzz/fuzz_core.c $(CORE_SRC) $(wildcard csrc/*.h csrc/gen/*.h)
 	@mkdir -p build/fuzz
 	$(CC) $(CFLAGS_CORE) -O1 -o $@ tests/fuzz/fuzz_core.c $(CORE_SRC) $(LIBS_CORE)
 

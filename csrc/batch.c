@@ -99,33 +99,38 @@ void uc_batch_free(ucBatch* b)
   memset(b, 0, sizeof *b);
 }
 
-/* one env's step; the state is written only on success */
-static void step_env(const ucBatch* b, size_t i, int worker, const double* u, const uint8_t* reset)
+/* env i before its step: a reset, a frozen env, or the torques (given or
+ * from the controller) and forces Q of a step to take; 1 when it steps */
+static int prepare_env(const ucBatch* b, size_t i, const double* u, const uint8_t* reset,
+                       double* Q)
 {
   double* x = b->x + i * UC_NX;
   if (reset && reset[i]) {
     memcpy(x, b->x_reset + i * UC_NX, sizeof(double) * UC_NX);
     b->t[i] = 0;
     b->status[i] = UC_OK;
-    return;
+    return 0;
   }
-  if (b->status[i] != UC_OK) return;
-  const ucModel* m = uci_model_of(b, i);
+  if (b->status[i] != UC_OK) return 0;
   double* ui = b->u_last + i * (size_t)b->nu;
-  ucStatus st = UC_OK;
   if (u) {
     memcpy(ui, u + i * (size_t)b->nu, sizeof(double) * (size_t)b->nu);
   } else {
-    st = uc_control(m, b->controller, b->t[i], x, ui);
+    ucStatus st = uc_control(uci_model_of(b, i), b->controller, b->t[i], x, ui);
+    if (st != UC_OK) {
+      b->status[i] = st;
+      return 0;
+    }
   }
-  double Q[UC_NQ];
-  if (st == UC_OK) {
-    uc_actuate(b->actuation, ui, Q);
-    if (b->solver == UC_SOLVER_KLU)
-      st = uc_step_klu(m, b->sparse, worker, x, Q, b->dt, b->substeps);
-    else
-      st = uc_step(m, x, Q, b->dt, b->substeps);
-  }
+  uc_actuate(b->actuation, ui, Q);
+  return 1;
+}
+
+/* env i after its step: the failure's status (state kept), or time on and
+ * the fall test */
+static void finish_env(const ucBatch* b, size_t i, ucStatus st)
+{
+  const double* x = b->x + i * UC_NX;
   if (st != UC_OK) {
     b->status[i] = st;
     return;
@@ -140,7 +145,58 @@ typedef struct {
   const double* u;
   const uint8_t* reset;
   int chunks;
+  const uciLanes* lanes;
 } job;
+
+/* the KLU path, one env at a time */
+static void run_klu(const job* j, int w, size_t lo, size_t hi)
+{
+  const ucBatch* b = j->b;
+  for (size_t i = lo; i < hi; i++) {
+    double Q[UC_NQ];
+    if (!prepare_env(b, i, j->u, j->reset, Q)) continue;
+    finish_env(b, i, uc_step_klu(uci_model_of(b, i), b->sparse, w, b->x + i * UC_NX, Q, b->dt,
+                                 b->substeps));
+  }
+}
+
+/* the dense path: the envs that step, W at a time in lanes (lane_step.h);
+ * a last, partial group is padded with copies of its first env whose
+ * results go to scratch. Which lane or group an env lands in changes
+ * nothing in it. */
+static void run_lanes(const job* j, size_t lo, size_t hi)
+{
+  const ucBatch* b = j->b;
+  const int W = j->lanes->width;
+  const ucModel* ms[UCI_MAX_LANES];
+  double* xs[UCI_MAX_LANES];
+  const double* Qs[UCI_MAX_LANES];
+  double Q[UCI_MAX_LANES][UC_NQ], pad_x[UC_NX];
+  size_t idx[UCI_MAX_LANES];
+  int32_t st[UCI_MAX_LANES];
+  int k = 0;
+  for (size_t i = lo; i <= hi; i++) {
+    if (i < hi && prepare_env(b, i, j->u, j->reset, Q[k])) {
+      idx[k] = i;
+      ms[k] = uci_model_of(b, i);
+      xs[k] = b->x + i * UC_NX;
+      Qs[k] = Q[k];
+      k++;
+    }
+    if (k == W || (i == hi && k > 0)) {
+      int full = k;
+      if (k < W) memcpy(pad_x, xs[0], sizeof pad_x);
+      for (; k < W; k++) {
+        ms[k] = ms[0];
+        xs[k] = pad_x;
+        Qs[k] = Qs[0];
+      }
+      j->lanes->step(ms, xs, Qs, b->dt, b->substeps, st);
+      for (int l = 0; l < full; l++) finish_env(b, idx[l], (ucStatus)st[l]);
+      k = 0;
+    }
+  }
+}
 
 /* worker w's contiguous share; which worker runs an env changes nothing in it */
 static void run_chunk(void* arg, int w)
@@ -148,7 +204,10 @@ static void run_chunk(void* arg, int w)
   const job* j = arg;
   size_t n = j->b->n, lo = n * (size_t)w / (size_t)j->chunks;
   size_t hi = n * (size_t)(w + 1) / (size_t)j->chunks;
-  for (size_t i = lo; i < hi; i++) step_env(j->b, i, w, j->u, j->reset);
+  if (j->b->solver == UC_SOLVER_KLU)
+    run_klu(j, w, lo, hi);
+  else
+    run_lanes(j, lo, hi);
 }
 
 ucStatus uc_batch_step(ucBatch* b, const double* u, const uint8_t* reset)
@@ -159,7 +218,7 @@ ucStatus uc_batch_step(ucBatch* b, const double* u, const uint8_t* reset)
   size_t by_size = (b->n + UC_BATCH_MIN_CHUNK - 1) / UC_BATCH_MIN_CHUNK;
   if ((size_t)nw > by_size) nw = (int)by_size;
   if (nw < 1) nw = 1; /* n = 0: one empty chunk */
-  job j = {b, u, reset, nw};
+  job j = {b, u, reset, nw, uci_lanes()};
   if (nw > 1 && !uci_pool_usable(b->pool)) b->pool = uci_pool_new(b->max_threads);
   if (nw > 1 && b->pool) {
     uci_pool_run(b->pool, nw, run_chunk, &j);

@@ -19,7 +19,7 @@ void uc_constraint_jacobian(const ucModel* m, const double* q, double* A)
   memset(A, 0, sizeof(double) * UC_NC * UC_NQ);
   ucg_loop_jacobian(&m->p, sc, A);
   /* rolling: x0' - r psi' cos(alpha) = 0, y0' - r psi' sin(alpha) = 0 */
-  double r = m->p.r_w, ca = cos(q[UC_ALPHA]), sa = sin(q[UC_ALPHA]);
+  double r = m->p.r_w, ca = sc[3], sa = sc[2];
   A[4 * UC_NQ + UC_X0] = 1;
   A[4 * UC_NQ + UC_PSI] = -r * ca;
   A[5 * UC_NQ + UC_Y0] = 1;
@@ -31,7 +31,7 @@ void uc_constraint_bias(const ucModel* m, const double* q, const double* qd, dou
   double sc[UC_NTRIG];
   uci_trig(q, sc);
   ucg_loop_bias(&m->p, sc, qd, b);
-  double r = m->p.r_w, ca = cos(q[UC_ALPHA]), sa = sin(q[UC_ALPHA]);
+  double r = m->p.r_w, ca = sc[3], sa = sc[2];
   double w = r * qd[UC_PSI] * qd[UC_ALPHA];
   b[4] = w * sa;
   b[5] = -w * ca;
@@ -104,13 +104,13 @@ int uci_solve2(const double* B, const double* y, double* x)
 }
 
 /* the dependent rates at q, whose sines and cosines sc are known */
-static ucStatus complete_velocity(const ucModel* m, const double* q, const double* sc, double* qd)
+static ucStatus complete_velocity(const ucModel* m, const double* sc, double* qd)
 {
   double J[UC_NLOOP * UC_NQ] = {0}, B[4];
   ucg_loop_jacobian(&m->p, sc, J);
   double r = m->p.r_w;
-  qd[UC_X0] = r * qd[UC_PSI] * cos(q[UC_ALPHA]);
-  qd[UC_Y0] = r * qd[UC_PSI] * sin(q[UC_ALPHA]);
+  qd[UC_X0] = r * qd[UC_PSI] * sc[3]; /* cos alpha */
+  qd[UC_Y0] = r * qd[UC_PSI] * sc[2];
   for (int k = 0; k < 2; k++) {
     int a = k ? UC_TH3 : UC_TH1, b = k ? UC_TH4 : UC_TH2;
     double y[2], x[2];
@@ -131,7 +131,7 @@ ucStatus uc_complete_velocity(const ucModel* m, const double* q, double* qd)
 {
   double sc[UC_NTRIG];
   uci_trig(q, sc);
-  return complete_velocity(m, q, sc, qd);
+  return complete_velocity(m, sc, qd);
 }
 
 ucStatus uc_project(const ucModel* m, double* x)
@@ -162,5 +162,5 @@ ucStatus uc_project(const ucModel* m, double* x)
       q[k ? UC_TH4 : UC_TH2] -= dx[1];
     }
   }
-  return complete_velocity(m, q, sc, x + UC_NQ);
+  return complete_velocity(m, sc, x + UC_NQ);
 }

@@ -5,18 +5,6 @@
 
 #include <math.h>
 
-void uci_trig(const double* q, double* sc)
-{
-  const double a[9] = {
-    q[UC_PSI], q[UC_ALPHA], q[UC_GAMMA], q[UC_BETA], q[UC_ETA],
-    q[UC_BETA] + q[UC_TH1], q[UC_PSI] + q[UC_TH2], q[UC_BETA] + q[UC_TH3], q[UC_PSI] + q[UC_TH4],
-  };
-  for (int k = 0; k < 9; k++) {
-    sc[2 * k] = sin(a[k]);
-    sc[2 * k + 1] = cos(a[k]);
-  }
-}
-
 /* the generated code writes the upper triangle's structural non-zeros */
 static void symmetrize(double* M, int n)
 {

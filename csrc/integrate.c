@@ -26,13 +26,6 @@ ucStatus uc_derivative(const ucModel* m, const double* x, const double* Q, doubl
   return st;
 }
 
-static ucStatus dense_accel(const ucModel* m, void* ctx, const double* q, const double* qd,
-                            const double* Q, double* qdd)
-{
-  (void)ctx;
-  return uc_accelerations(m, q, qd, Q, qdd, NULL);
-}
-
 static ucStatus rkg_step(const ucModel* m, double* x, const double* Q, double h,
                          uci_accel_fn accel, void* ctx)
 {
@@ -53,9 +46,14 @@ static ucStatus rkg_step(const ucModel* m, double* x, const double* Q, double h,
   return UC_OK;
 }
 
+/* the dense step is lane_step.h at one lane (lanes_scalar.c): the same
+ * arithmetic as every lane of the batch's vector paths */
 ucStatus uc_step(const ucModel* m, double* x, const double* Q, double dt, int substeps)
 {
-  return uci_step(m, x, Q, dt, substeps, dense_accel, NULL);
+  if (!(dt > 0) || substeps < 1) return UC_ERR_ARGUMENT;
+  int32_t st;
+  ucl1_step_group(&m, &x, &Q, dt, substeps, &st);
+  return (ucStatus)st;
 }
 
 ucStatus uci_step(const ucModel* m, double* x, const double* Q, double dt, int substeps,

@@ -40,6 +40,28 @@ void uci_mass_bias9(const ucModel* m, const double* sc, const double* qd, double
 
 #include "linalg.h"
 
+/* the step of a group of lanes (lane_step.h): env l's model ms[l], state
+ * xs[l] (22, written only when status[l] comes back UC_OK), forces Qs[l]
+ * (11); dt > 0 and substeps >= 1 checked by the caller */
+typedef void (*uci_group_fn)(const ucModel* const* ms, double* const* xs, const double* const* Qs,
+                             double dt, int substeps, int32_t* status);
+void ucl1_step_group(const ucModel* const* ms, double* const* xs, const double* const* Qs,
+                     double dt, int substeps, int32_t* status);
+void ucl4_step_group(const ucModel* const* ms, double* const* xs, const double* const* Qs,
+                     double dt, int substeps, int32_t* status);
+void ucl8_step_group(const ucModel* const* ms, double* const* xs, const double* const* Qs,
+                     double dt, int substeps, int32_t* status);
+enum { UCI_MAX_LANES = 8 };
+typedef struct {
+  const char* name; /* scalar, avx2, avx512 */
+  int width;        /* lanes per group */
+  uci_group_fn step;
+} uciLanes;
+const uciLanes* uci_lanes(void); /* lanes.c: the path chosen for this process */
+
+/* sin and cos of x, the arithmetic of every lane (lane.h) */
+void ucu_sincos(double x, double* s, double* c);
+
 /* env i's model: its own, or the one all envs share */
 static inline const ucModel* uci_model_of(const ucBatch* b, size_t i)
 {

@@ -230,6 +230,13 @@ ucStatus uc_batch_step(ucBatch* b, const double* u, const uint8_t* reset);
  * rest), time 0 and status 0. UC_ERR_ARGUMENT for an index >= n. */
 ucStatus uc_batch_reset(ucBatch* b, const int64_t* idx, size_t k, const double* x, size_t nx);
 
+/* The SIMD path the batch steps with, chosen once per process: "scalar",
+ * "avx2" or "avx512" (the widest this CPU has, or the one the environment
+ * variable UNICYCLE_ISA names if the CPU has it), and its lanes per group
+ * (1, 4, 8). Every path gives the same bits. */
+const char* uc_isa(void);
+int uc_isa_lanes(void);
+
 /* ---- RL tasks over a batch (task.c) ----
  * What an agent sees, earns and when its episode ends, computed in C next
  * to the batch step, so the single env and the vector env share one step.

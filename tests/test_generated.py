@@ -11,11 +11,13 @@ from conftest import ROOT
 
 def test_generated_code_is_current(tmp_path):
     pytest.importorskip("sympy")
-    out = tmp_path / "dynamics_gen.c"
-    subprocess.run([sys.executable, str(ROOT / "csrc/gen/derive.py"), "--out", str(out)],
-                   check=True, capture_output=True, cwd=ROOT)
+    out, lanes = tmp_path / "dynamics_gen.c", tmp_path / "lanes_gen.h"
+    subprocess.run([sys.executable, str(ROOT / "csrc/gen/derive.py"), "--out", str(out),
+                    "--lanes-out", str(lanes)], check=True, capture_output=True, cwd=ROOT)
     assert out.read_text() == (ROOT / "csrc/gen/dynamics_gen.c").read_text(), \
         "csrc/gen/dynamics_gen.c is stale: run python csrc/gen/derive.py"
+    assert lanes.read_text() == (ROOT / "csrc/gen/lanes_gen.h").read_text(), \
+        "csrc/gen/lanes_gen.h is stale: run python csrc/gen/derive.py"
 
 
 def test_c_core_tests_pass(tmp_path):

@@ -156,8 +156,8 @@ def test_two_batches_in_two_threads_match_alone(workers):
 
 @needs_batch
 def test_batch_step_releases_the_gil():
-    # one long call: between calls the spinner runs anyway
-    b = Batch(400, dt=5e-2, substeps=400, threads=1)
+    # one long call (long enough for the AVX-512 lanes too): between calls the spinner runs anyway
+    b = Batch(400, dt=5e-2, substeps=2000, threads=1)
     n, _ = progress_during(lambda: b.step(np.zeros((400, 4))))
     assert (b.status == 0).all()
     assert n > 0.01 * spin_rate() * 0.15, f"only {n} iterations ran during Batch.step"

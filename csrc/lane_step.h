@@ -1,0 +1,314 @@
+/* lane_step.h -- the dense step of UCL_W environments in lock step.
+ *
+ * One Runge-Kutta-Gill step per substep, each followed by the projection,
+ * exactly as integrate.c, solve.c and constraint.c describe it for one env,
+ * written once on lane.h's types: the scalar uc_step is this code at
+ * UCL_W = 1 (lanes_scalar.c), the batch runs it at 4 (AVX2) or 8 (AVX-512)
+ * lanes (lanes_avx2.c, lanes_avx512.c). Data inside a group are structure
+ * of arrays (x[i] holds coordinate i of every lane). Control flow that
+ * differs between envs is masks: every lane runs every operation, a lane's
+ * status keeps its first failure, and its state is written back only when
+ * it is UC_OK, so a failing lane (NaN, singular solve) changes nothing in
+ * another lane. The Newton projection runs while any lane still iterates;
+ * a lane stops moving when it has converged, so the sines and cosines of its
+ * last evaluation are those of its converged q, as in the scalar loop.
+ *
+ * The includer defines UCL_W and UCL_FN and includes lane.h first. */
+#include "internal.h"
+#include "lane.h"
+
+#include <string.h>
+
+typedef struct {
+  ucl_d p[UC_NPARAM]; /* ucParams as its packed doubles */
+  ucl_d friction[UC_NQ];
+  ucl_d proj_tol, proj_iter;
+} UCL_FN(model);
+
+#include "gen/lanes_gen.h"
+
+/* a status update: the lanes in m that are still UC_OK get `code` */
+static inline void UCL_FN(fail)(ucl_i* st, ucl_i m, int64_t code)
+{
+  ucl_i hit = m & UCL_TRUE(*st == 0);
+  *st = UCL_SELI(hit, code, *st);
+}
+#define UCL_FAIL(m, code) UCL_FN(fail)(st, (m), (code))
+
+static inline ucl_i UCL_FN(finite)(const ucl_d* x, int n)
+{
+  ucl_d acc = x[0] - x[0];
+  for (int i = 1; i < n; i++) acc += x[i] - x[i];
+  return UCL_TRUE(acc == 0);
+}
+
+static inline void UCL_FN(trig)(const ucl_d* q, ucl_d* sc)
+{
+  const ucl_d a[9] = {
+    q[UC_PSI], q[UC_ALPHA], q[UC_GAMMA], q[UC_BETA], q[UC_ETA],
+    q[UC_BETA] + q[UC_TH1], q[UC_PSI] + q[UC_TH2], q[UC_BETA] + q[UC_TH3], q[UC_PSI] + q[UC_TH4],
+  };
+  for (int k = 0; k < 9; k++) UCL_FN(sincos)(a[k], &sc[2 * k], &sc[2 * k + 1]);
+}
+
+static inline void UCL_FN(block)(const ucl_d* J, int k, ucl_d* B)
+{
+  int r = 2 * k, a = k ? UC_TH3 : UC_TH1, b = k ? UC_TH4 : UC_TH2;
+  B[0] = J[r * UC_NQ + a];
+  B[1] = J[r * UC_NQ + b];
+  B[2] = J[(r + 1) * UC_NQ + a];
+  B[3] = J[(r + 1) * UC_NQ + b];
+}
+
+/* x = B^-1 y; the mask of the lanes where B is singular */
+static inline ucl_i UCL_FN(solve2)(const ucl_d* B, const ucl_d* y, ucl_d* x)
+{
+  ucl_d det = B[0] * B[3] - B[1] * B[2];
+  x[0] = (B[3] * y[0] - B[1] * y[1]) / det;
+  x[1] = (B[0] * y[1] - B[2] * y[0]) / det;
+  return ~UCL_TRUE(UCL_FABS(det) > 0);
+}
+
+enum { UCL_NU = UC_NU, UCL_NF = UC_NFREE };
+
+/* a = L L^T in place, 5x5 (linalg.h's ucu_cholesky); the failing lanes */
+static inline ucl_i UCL_FN(cholesky)(ucl_d* a)
+{
+  const int n = UCL_NF;
+  ucl_i bad = {0};
+  for (int j = 0; j < n; j++) {
+    ucl_d ajj = a[j * n + j], d = ajj;
+    for (int k = 0; k < j; k++) d -= a[j * n + k] * a[j * n + k];
+    bad |= ~UCL_TRUE(d > 1e-12 * ajj);
+    d = UCL_SQRT(d);
+    a[j * n + j] = d;
+    ucl_d inv = 1.0 / d;
+    for (int i = j + 1; i < n; i++) {
+      ucl_d s = a[i * n + j];
+      for (int k = 0; k < j; k++) s -= a[i * n + k] * a[j * n + k];
+      a[i * n + j] = s * inv;
+    }
+  }
+  return bad;
+}
+
+/* uc_accelerations without the multipliers (solve.c has the derivation) */
+static inline void UCL_FN(accel)(const UCL_FN(model) * m, const ucl_d* q, const ucl_d* qd,
+                                 const ucl_d* Q, ucl_d* qdd, ucl_i* st)
+{
+  enum { NU = UCL_NU, NF = UCL_NF };
+  static const int FREE_ROW[UCL_NF] = {0, 1, 2, 3, 8};
+  ucl_d sc[UC_NTRIG], M9[NU * NU], h9[NU], J[UC_NLOOP * UC_NQ] = {0}, bl[UC_NLOOP];
+  UCL_FN(trig)(q, sc);
+  UCL_FN(mass_bias9)(m->p, sc, qd, M9, h9);
+  for (int i = 0; i < NU; i++) h9[i] += m->friction[i + 2] * qd[i + 2];
+  UCL_FN(loop_jacobian)(m->p, sc, J);
+  UCL_FN(loop_bias)(m->p, sc, qd, bl);
+
+  ucl_d gp[NU] = {0}, gb[NU] = {0}, a0[NU] = {0}, B[2][4];
+  for (int k = 0; k < 2; k++) {
+    const ucl_d* r0 = J + 2 * k * UC_NQ;
+    const ucl_d* r1 = r0 + UC_NQ;
+    ucl_d ypsi[2] = {-r0[UC_PSI], -r1[UC_PSI]}, ybeta[2] = {-r0[UC_BETA], -r1[UC_BETA]};
+    ucl_d yb[2] = {-bl[2 * k], -bl[2 * k + 1]};
+    int d = 4 + 2 * k;
+    UCL_FN(block)(J, k, B[k]);
+    UCL_FAIL(UCL_FN(solve2)(B[k], ypsi, gp + d), UC_ERR_SOLVE);
+    UCL_FN(solve2)(B[k], ybeta, gb + d);
+    UCL_FN(solve2)(B[k], yb, a0 + d);
+  }
+  gp[0] = UCL_SPLAT(1.0);
+  gb[3] = UCL_SPLAT(1.0);
+
+  ucl_d r = m->p[11] /* r_w */, sa = sc[2], ca = sc[3];
+  ucl_d Q9[NU];
+  for (int i = 0; i < NU; i++) Q9[i] = Q[i + 2];
+  Q9[0] += r * (ca * Q[UC_X0] + sa * Q[UC_Y0]);
+
+  ucl_d MG[NF][NU], rhs[NU];
+  for (int i = 0; i < NU; i++) {
+    const ucl_d* Mi = M9 + i * NU;
+    ucl_d mp = {0}, mb = {0}, ma = {0};
+    for (int k = 0; k < NU; k++) {
+      mp += Mi[k] * gp[k];
+      mb += Mi[k] * gb[k];
+    }
+    for (int k = 4; k < 8; k++) ma += Mi[k] * a0[k];
+    MG[0][i] = mp;
+    MG[1][i] = Mi[1];
+    MG[2][i] = Mi[2];
+    MG[3][i] = mb;
+    MG[4][i] = Mi[8];
+    rhs[i] = Q9[i] - h9[i] - ma;
+  }
+  ucl_d R[NF * NF], f[NF];
+  const ucl_d* g[NF] = {gp, NULL, NULL, gb, NULL};
+  for (int i = 0; i < NF; i++) {
+    for (int j = 0; j <= i; j++) {
+      ucl_d t;
+      if (g[i]) {
+        t = UCL_SPLAT(0.0);
+        for (int k = 0; k < NU; k++) t += g[i][k] * MG[j][k];
+      } else {
+        t = MG[j][FREE_ROW[i]];
+      }
+      R[i * NF + j] = t;
+    }
+    if (g[i]) {
+      ucl_d t = {0};
+      for (int k = 0; k < NU; k++) t += g[i][k] * rhs[k];
+      f[i] = t;
+    } else {
+      f[i] = rhs[FREE_ROW[i]];
+    }
+  }
+  UCL_FAIL(UCL_FN(cholesky)(R), UC_ERR_SOLVE);
+  for (int i = 0; i < NF; i++) { /* forward: b <- L^-1 b */
+    ucl_d s = f[i];
+    for (int k = 0; k < i; k++) s -= R[i * NF + k] * f[k];
+    f[i] = s / R[i * NF + i];
+  }
+  for (int i = NF - 1; i >= 0; i--) { /* backward: b <- L^-T b */
+    ucl_d s = f[i];
+    for (int k = i + 1; k < NF; k++) s -= R[k * NF + i] * f[k];
+    f[i] = s / R[i * NF + i];
+  }
+
+  ucl_d u1[NU];
+  for (int i = 0; i < NU; i++) u1[i] = a0[i] + gp[i] * f[0] + gb[i] * f[3];
+  u1[1] = f[1];
+  u1[2] = f[2];
+  u1[8] = f[4];
+  for (int i = 0; i < NU; i++) qdd[2 + i] = u1[i];
+  ucl_d w = r * qd[UC_PSI] * qd[UC_ALPHA];
+  qdd[UC_X0] = r * ca * u1[0] - w * sa;
+  qdd[UC_Y0] = r * sa * u1[0] + w * ca;
+  UCL_FAIL(~UCL_FN(finite)(qdd, UC_NQ), UC_ERR_NONFINITE);
+}
+
+/* the dependent rates at q whose sines and cosines sc are known
+ * (constraint.c's complete_velocity) */
+static inline void UCL_FN(complete_velocity)(const UCL_FN(model) * m, const ucl_d* sc, ucl_d* qd,
+                                             ucl_i* st)
+{
+  ucl_d J[UC_NLOOP * UC_NQ] = {0}, B[4];
+  UCL_FN(loop_jacobian)(m->p, sc, J);
+  ucl_d r = m->p[11];
+  qd[UC_X0] = r * qd[UC_PSI] * sc[3];
+  qd[UC_Y0] = r * qd[UC_PSI] * sc[2];
+  for (int k = 0; k < 2; k++) {
+    int a = k ? UC_TH3 : UC_TH1, b = k ? UC_TH4 : UC_TH2;
+    ucl_d y[2], x[2];
+    for (int i = 0; i < 2; i++) {
+      const ucl_d* row = J + (2 * k + i) * UC_NQ;
+      y[i] = -(row[UC_PSI] * qd[UC_PSI] + row[UC_BETA] * qd[UC_BETA]);
+    }
+    UCL_FN(block)(J, k, B);
+    UCL_FAIL(UCL_FN(solve2)(B, y, x), UC_ERR_PROJECTION);
+    qd[a] = x[0];
+    qd[b] = x[1];
+  }
+  UCL_FAIL(~UCL_FN(finite)(qd, UC_NQ), UC_ERR_NONFINITE);
+}
+
+/* uc_project: Newton on each loop's (thigh, shank), masks per lane */
+static inline void UCL_FN(project)(const UCL_FN(model) * m, ucl_d* x, ucl_i* st)
+{
+  ucl_d* q = x;
+  ucl_d c[UC_NLOOP], J[UC_NLOOP * UC_NQ] = {0}, B[4], sc[UC_NTRIG];
+  UCL_FAIL(~UCL_FN(finite)(x, UC_NX), UC_ERR_NONFINITE);
+  ucl_i active = UCL_TRUE(*st == 0);
+  for (double it = 0;; it++) {
+    UCL_FN(trig)(q, sc);
+    UCL_FN(loop)(m->p, sc, c);
+    ucl_d err = {0};
+    for (int i = 0; i < UC_NLOOP; i++) {
+      ucl_d a = UCL_FABS(c[i]);
+      err = UCL_SEL(UCL_TRUE(a > err), a, err); /* fmax: a NaN residual is passed over */
+    }
+    ucl_i nan = active & ~UCL_TRUE(err == err);
+    UCL_FAIL(nan, UC_ERR_NONFINITE);
+    active &= ~nan & ~UCL_TRUE(err <= m->proj_tol);
+    ucl_i out = active & UCL_TRUE(UCL_SPLAT(it) == m->proj_iter);
+    UCL_FAIL(out, UC_ERR_PROJECTION);
+    active &= ~out;
+    if (!UCL_ANY(active)) break;
+    UCL_FN(loop_jacobian)(m->p, sc, J);
+    ucl_i moving = active;
+    for (int k = 0; k < 2; k++) {
+      ucl_d dx[2];
+      UCL_FN(block)(J, k, B);
+      ucl_i bad = active & UCL_FN(solve2)(B, c + 2 * k, dx);
+      UCL_FAIL(bad, UC_ERR_PROJECTION);
+      active &= ~bad;
+      int a = k ? UC_TH3 : UC_TH1, b = k ? UC_TH4 : UC_TH2;
+      q[a] = UCL_SEL(moving, q[a] - dx[0], q[a]);
+      q[b] = UCL_SEL(moving, q[b] - dx[1], q[b]);
+    }
+  }
+  UCL_FN(complete_velocity)(m, sc, x + UC_NQ, st);
+}
+
+#define UCL_SQRT1_2 0.70710678118654752440
+static const double UCL_FN(RKG_A)[4][3] = {
+  {0, 0, 0},
+  {0.5, 0, 0},
+  {-0.5 + UCL_SQRT1_2, 1 - UCL_SQRT1_2, 0},
+  {0, -UCL_SQRT1_2, 1 + UCL_SQRT1_2},
+};
+static const double UCL_FN(RKG_B)[4] = {
+  1.0 / 6, (2 - 2 * UCL_SQRT1_2) / 6, (2 + 2 * UCL_SQRT1_2) / 6, 1.0 / 6,
+};
+
+static inline void UCL_FN(rkg)(const UCL_FN(model) * m, ucl_d* x, const ucl_d* Q, double h,
+                               ucl_i* st)
+{
+  ucl_d k[4][UC_NX], y[UC_NX];
+  for (int s = 0; s < 4; s++) {
+    for (int i = 0; i < UC_NX; i++) y[i] = x[i];
+    for (int j = 0; j < s; j++) {
+      double a = h * UCL_FN(RKG_A)[s][j];
+      if (a != 0)
+        for (int i = 0; i < UC_NX; i++) y[i] += a * k[j][i];
+    }
+    for (int i = 0; i < UC_NQ; i++) k[s][i] = y[UC_NQ + i];
+    UCL_FN(accel)(m, y, y + UC_NQ, Q, k[s] + UC_NQ, st);
+  }
+  const double* b = UCL_FN(RKG_B);
+  for (int i = 0; i < UC_NX; i++)
+    x[i] += h * (b[0] * k[0][i] + b[1] * k[1][i] + b[2] * k[2][i] + b[3] * k[3][i]);
+}
+
+/* W envs, one step of dt in `substeps` RKG steps with Q held: env l's model
+ * ms[l], state xs[l] (22; written only when status[l] comes back UC_OK),
+ * forces Qs[l] (11). dt > 0 and substeps >= 1 are the caller's to check.
+ * Pointers may repeat (a group padded with copies of one env). */
+void UCL_FN(step_group)(const ucModel* const* ms, double* const* xs, const double* const* Qs,
+                            double dt, int substeps, int32_t* status)
+{
+  UCL_FN(model) m;
+  ucl_d x[UC_NX], Q[UC_NQ];
+  for (int l = 0; l < UCL_W; l++) {
+    const double* pv = (const double*)&ms[l]->p;
+    for (int i = 0; i < UC_NPARAM; i++) UCL_LANE_SET(m.p[i], l, pv[i]);
+    for (int i = 0; i < UC_NQ; i++) UCL_LANE_SET(m.friction[i], l, ms[l]->friction[i]);
+    UCL_LANE_SET(m.proj_tol, l, ms[l]->proj_tol);
+    UCL_LANE_SET(m.proj_iter, l, (double)ms[l]->proj_iter);
+    for (int i = 0; i < UC_NX; i++) UCL_LANE_SET(x[i], l, xs[l][i]);
+    for (int i = 0; i < UC_NQ; i++) UCL_LANE_SET(Q[i], l, Qs[l][i]);
+  }
+  ucl_i stv = {0}, *st = &stv;
+  UCL_FAIL(~UCL_FN(finite)(x, UC_NX) | ~UCL_FN(finite)(Q, UC_NQ), UC_ERR_NONFINITE);
+  double h = dt / substeps;
+  for (int s = 0; s < substeps; s++) {
+    UCL_FN(rkg)(&m, x, Q, h, st);
+    UCL_FN(project)(&m, x, st);
+    UCL_FAIL(~UCL_FN(finite)(x, UC_NX), UC_ERR_NONFINITE);
+  }
+  for (int l = 0; l < UCL_W; l++) {
+    int32_t code = (int32_t)UCL_LANE(stv, l);
+    status[l] = code;
+    if (code == UC_OK)
+      for (int i = 0; i < UC_NX; i++) xs[l][i] = UCL_LANE(x[i], l);
+  }
+}

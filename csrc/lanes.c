@@ -1,0 +1,59 @@
+/* lanes.c -- which lane width the batch runs: the widest this CPU has, or
+ * the one UNICYCLE_ISA (scalar, avx2, avx512) names. Chosen once. */
+#define _POSIX_C_SOURCE 200809L
+#include "internal.h"
+
+#include <pthread.h>
+#include <stdlib.h>
+#include <string.h>
+
+static const uciLanes LANES[] = {
+  {"scalar", 1, ucl1_step_group},
+#if defined(__x86_64__) && (defined(__GNUC__) || defined(__clang__))
+  {"avx2", 4, ucl4_step_group},
+  {"avx512", 8, ucl8_step_group},
+#endif
+};
+enum { NLANES = sizeof LANES / sizeof LANES[0] };
+
+static int supported(int k)
+{
+#if defined(__x86_64__) && (defined(__GNUC__) || defined(__clang__))
+  __builtin_cpu_init();
+  if (k == 1) return __builtin_cpu_supports("avx2");
+  if (k == 2) return __builtin_cpu_supports("avx512f") && __builtin_cpu_supports("avx512dq");
+#endif
+  return k == 0;
+}
+
+static const uciLanes* chosen;
+static pthread_once_t once = PTHREAD_ONCE_INIT;
+
+static void choose(void)
+{
+  int best = 0;
+  for (int k = 0; k < NLANES; k++)
+    if (supported(k)) best = k;
+  /* a forced path the CPU lacks falls back to the best it has */
+  const char* want = getenv("UNICYCLE_ISA");
+  if (want)
+    for (int k = 0; k < NLANES; k++)
+      if (!strcmp(want, LANES[k].name) && supported(k)) best = k;
+  chosen = &LANES[best];
+}
+
+const uciLanes* uci_lanes(void)
+{
+  pthread_once(&once, choose);
+  return chosen;
+}
+
+const char* uc_isa(void)
+{
+  return uci_lanes()->name;
+}
+
+int uc_isa_lanes(void)
+{
+  return uci_lanes()->width;
+}
