@@ -194,9 +194,10 @@ def emit(fname, signature, outputs, doc):
 
 # ------------------------------------------------- lane kernels (lane_step.h)
 
-PARAM_ORDER = ("m_w m_b m_1 m_2 m_t e1 e2 e3 e4 e5 e6 r_w r_t I_w__0 I_w__1 I_w__2 I_b__0 I_b__1 "
-               "I_b__2 I_1__0 I_1__1 I_1__2 I_2__0 I_2__1 I_2__2 I_t__0 I_t__1 I_t__2 f_psi f_alpha "
-               "f_beta f_th1 f_th2 f_th3 f_th4 f_eta g").split()  # ucParams, field by field
+# ucParams, field by field
+PARAM_ORDER = ("m_w m_b m_1 m_2 m_t e1 e2 e3 e4 e5 e6 r_w r_t".split()
+               + [f"{b}__{k}" for b in ("I_w", "I_b", "I_1", "I_2", "I_t") for k in range(3)]
+               + "f_psi f_alpha f_beta f_th1 f_th2 f_th3 f_th4 f_eta g".split())
 
 
 def lane_name(sym):
@@ -214,7 +215,7 @@ class LanePrinter(C99CodePrinter):
         if expr.exp == 2:
             base = self.parenthesize(expr.base, precedence(expr))
             return f"({base}*{base})"
-        assert False, f"a power the lane kernels do not print: {expr}"
+        raise AssertionError(f"a power the lane kernels do not print: {expr}")
 
 
 def emit_lanes(fname, args, outputs, doc):
@@ -294,6 +295,7 @@ def generate():
                     "loop-closure residuals c1..c4")
     parts.append(body)
     outs = [(f"J[{i * NQ + j}]", J[i, j]) for i in loops for j in range(NQ) if J[i, j] != 0]
+    outs_J = outs
     body, n4 = emit("ucg_loop_jacobian", "const ucParams* p, const double* sc, double* J", outs,
                     "dc/dq (row-major 4x11; zeros left untouched)")
     parts.append(body)
@@ -302,13 +304,13 @@ def generate():
                     "d/dt(dc/dq) qd, the loop rows of Adot qd")
     parts.append(body)
     lanes = [
-        emit_lanes("mass_bias9", (["p", "sc", "qd"], ["M", "h"]), mass_bias_outputs(M9, h9, full=True),
+        emit_lanes("mass_bias9", (["p", "sc", "qd"], ["M", "h"]),
+                   mass_bias_outputs(M9, h9, full=True),
                    "rolling form: M9 (row-major 9x9, every entry) and h9, no friction"),
         emit_lanes("loop", (["p", "sc"], ["c"]), [(f"c[{i}]", c[i]) for i in loops],
                    "loop-closure residuals c1..c4"),
         emit_lanes("loop_jacobian", (["p", "sc"], ["J"]),
-                   [(f"J[{i * NQ + j}]", J[i, j]) for i in loops for j in range(NQ) if J[i, j] != 0],
-                   "dc/dq (row-major 4x11; zeros left untouched)"),
+                   outs_J, "dc/dq (row-major 4x11; zeros left untouched)"),
         emit_lanes("loop_bias", (["p", "sc", "qd"], ["b"]), [(f"b[{i}]", cbias[i]) for i in loops],
                    "d/dt(dc/dq) qd, the loop rows of Adot qd"),
     ]
