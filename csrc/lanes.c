@@ -57,3 +57,10 @@ int uc_isa_lanes(void)
 {
   return uci_lanes()->width;
 }
+
+int uc_isa_supported(const char* name)
+{
+  for (int k = 0; k < NLANES; k++)
+    if (!strcmp(name, LANES[k].name)) return supported(k);
+  return 0;
+}

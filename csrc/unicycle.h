@@ -236,6 +236,7 @@ ucStatus uc_batch_reset(ucBatch* b, const int64_t* idx, size_t k, const double* 
  * (1, 4, 8). Every path gives the same bits. */
 const char* uc_isa(void);
 int uc_isa_lanes(void);
+int uc_isa_supported(const char* name); /* 1 if this build and CPU can run that path */
 
 /* ---- RL tasks over a batch (task.c) ----
  * What an agent sees, earns and when its episode ends, computed in C next

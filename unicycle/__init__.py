@@ -5,6 +5,7 @@
 >>> q = m.assemble(beta=0.01, gamma=0.01, alpha=0.01)
 """
 
+from ._core import build_info
 from .batch import Batch
 from .control import Callback, Linear, Pattern1, Pattern2
 from .model import ACTUATORS, COORDS, FREE, IDX, Model
@@ -13,7 +14,7 @@ from .simulate import simulate
 from .trajectory import Trajectory
 
 __all__ = ["ACTUATORS", "Batch", "COORDS", "FREE", "IDX", "Callback", "Linear", "Model",
-           "Params", "Pattern1", "Pattern2", "Trajectory", "simulate"]
+           "Params", "Pattern1", "Pattern2", "Trajectory", "build_info", "simulate"]
 __version__ = "0.1.0"
 
 if __import__("importlib.util").util.find_spec("gymnasium") is not None:

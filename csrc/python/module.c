@@ -525,7 +525,10 @@ static PyObject* mod_actuate(PyObject* self, PyObject* args)
   return (PyObject*)Q;
 }
 
+PyObject* ucp_build_info(PyObject* self, PyObject* noargs); /* build_info.c */
 static PyMethodDef module_methods[] = {
+  {"build_info", ucp_build_info, METH_NOARGS,
+   "build_info() -> {'isa', 'lanes', 'available'}: the batch's SIMD path (UNICYCLE_ISA forces one)"},
   {"default_params", mod_default_params, METH_NOARGS, "Table 1 as 37 float64."},
   {"actuate", mod_actuate, METH_VARARGS,
    "actuate(actuation, u) -> Q (11): generalized forces of motor torques."},
