@@ -7,7 +7,7 @@ PYTHON ?= python3
 VENV   ?= .venv
 PY     := $(VENV)/bin/python
 CC     ?= gcc
-CFLAGS_CORE := -std=c11 -O2 -g -Wall -Wextra -pedantic -Wmissing-prototypes -Werror -Icsrc \
+CFLAGS_CORE := -std=c11 -O2 -g -ffp-contract=off -Wall -Wextra -pedantic -Wmissing-prototypes -Werror -Icsrc \
                -I/usr/include/suitesparse
 LIBS_CORE := -lklu -lamd -lcolamd -lbtf -lsuitesparseconfig -lpthread -lm
 CORE_SRC := $(wildcard csrc/*.c) $(wildcard csrc/gen/*.c)

@@ -55,7 +55,7 @@ inc, libdirs, libs = suitesparse()
 warnings = ["-Wall", "-Wextra", "-Wmissing-prototypes", "-Wno-unused-parameter"]
 if os.environ.get("UNICYCLE_STRICT"):
     warnings.append("-Werror")
-common = ["-std=c11", "-O3", "-fno-math-errno", "-fPIC", *warnings]
+common = ["-std=c11", "-O3", "-fno-math-errno", "-ffp-contract=off", "-fPIC", *warnings]
 link = []
 if os.environ.get("UNICYCLE_NATIVE"):
     common.append("-march=native")

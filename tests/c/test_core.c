@@ -1,5 +1,6 @@
 /* test_core.c -- plain C tests of the core, no Python. Run: ./test_core [name-filter] */
 #include "unicycle.h"
+#include "internal.h" /* the lane groups and ucu_sincos */
 
 #include <math.h>
 #include <stdio.h>
@@ -308,6 +309,103 @@ static void test_batch_assemble(void)
   uc_batch_free(&b);
 }
 
+/* the lane groups (lane_step.h) against the one-lane step, env by env, bit for
+ * bit: 8 different envs (own parameters, states, torques) in every lane
+ * position, a NaN env and a singular env leaving the others untouched */
+static void test_lane_groups(void)
+{
+  enum { NE = 8 };
+  ucModel ms[NE];
+  double x0[NE][UC_NX], Q[NE][UC_NQ], ref[NE][UC_NX];
+  int32_t ref_st[NE];
+  for (int e = 0; e < NE; e++) {
+    ucParams p = uc_default_params();
+    p.m_b *= 1 + 0.05 * e;
+    p.g = e % 2 ? 9.81 : -9.81;
+    CHECK(uc_model_init(&ms[e], &p) == UC_OK);
+    memset(x0[e], 0, sizeof x0[e]);
+    CHECK(uc_assemble(&ms[e], 0.7 * e - 2, 0.05 * (e - 4), 0.3 * e, 0.01 * e, 0.2 * e, 0, 0,
+                      x0[e]) == UC_OK);
+    x0[e][UC_NQ + UC_PSI] = 0.5 * e - 1;
+    x0[e][UC_NQ + UC_BETA] = 0.1;
+    CHECK(uc_complete_velocity(&ms[e], x0[e], x0[e] + UC_NQ) == UC_OK);
+    double u[4] = {0.1 * e, -0.2, 0.3, 0.05 * e};
+    uc_actuate(UC_ACT_PATTERN2, u, Q[e]);
+  }
+  x0[5][UC_NQ + UC_GAMMA] = NAN; /* env 5 fails with UC_ERR_NONFINITE */
+  Q[6][UC_ETA] = 1e300;         /* env 6's solve breaks down */
+  for (int e = 0; e < NE; e++) {
+    memcpy(ref[e], x0[e], sizeof ref[e]);
+    const ucModel* m = &ms[e];
+    double* xe = ref[e];
+    const double* Qe = Q[e];
+    ucl1_step_group(&m, &xe, &Qe, 1e-3, 3, &ref_st[e]);
+  }
+  CHECK(ref_st[5] == UC_ERR_NONFINITE && ref_st[6] != UC_OK);
+  for (int e = 0; e < NE; e++)
+    if (e != 5 && e != 6) CHECK(ref_st[e] == UC_OK);
+  CHECK(memcmp(ref[5], x0[5], sizeof ref[5]) == 0 && memcmp(ref[6], x0[6], sizeof ref[6]) == 0);
+  struct { const char* isa; int w; uci_group_fn fn; } paths[] = {
+    {"avx2", 4, ucl4_step_group}, {"avx512", 8, ucl8_step_group},
+  };
+  for (int k = 0; k < 2; k++) {
+    if (!uc_isa_supported(paths[k].isa)) continue;
+    int w = paths[k].w;
+    for (int shift = 0; shift < NE; shift++) {
+      /* group g holds envs (shift + g w + l) mod NE in lane l */
+      for (int g = 0; g < NE / w; g++) {
+        const ucModel* mp[8];
+        double xs[8][UC_NX], *xp[8];
+        const double* Qp[8];
+        int32_t st[8];
+        for (int l = 0; l < w; l++) {
+          int e = (shift + g * w + l) % NE;
+          memcpy(xs[l], x0[e], sizeof xs[l]);
+          mp[l] = &ms[e];
+          xp[l] = xs[l];
+          Qp[l] = Q[e];
+        }
+        paths[k].fn(mp, xp, Qp, 1e-3, 3, st);
+        for (int l = 0; l < w; l++) {
+          int e = (shift + g * w + l) % NE;
+          CHECK(st[l] == ref_st[e]);
+          CHECK(memcmp(xs[l], ref[e], sizeof xs[l]) == 0);
+        }
+      }
+    }
+  }
+}
+
+/* the polynomial sin and cos (lane.h) against libm: within 2.5 ulp over
+ * the angles the model meets, 1e6 rad of wheel angle included */
+static void test_sincos(void)
+{
+  double worst = 0;
+  for (int i = 0; i <= 400000; i++) {
+    double x = -1e6 + 5.0 * i + 1e-3 * (i % 977); /* every phase, |x| up to 1e6 */
+    double y = -12 + 6e-5 * i;                     /* and densely near 0 */
+    double a[2] = {x, y};
+    for (int k = 0; k < 2; k++) {
+      double s, c;
+      ucu_sincos(a[k], &s, &c);
+      /* error in units of the last place of libm's value */
+      double es = fabs(s - sin(a[k])) / (nextafter(fabs(sin(a[k])), INFINITY) - fabs(sin(a[k])));
+      double ec = fabs(c - cos(a[k])) / (nextafter(fabs(cos(a[k])), INFINITY) - fabs(cos(a[k])));
+      worst = fmax(worst, fmax(es, ec));
+    }
+  }
+  CHECK(worst <= 3.0); /* ours <= 2.3 ulp from the exact value, libm's < 1 */
+  double s, c;
+  ucu_sincos(NAN, &s, &c);
+  CHECK(isnan(s) && isnan(c));
+  ucu_sincos(INFINITY, &s, &c);
+  CHECK(isnan(s) && isnan(c));
+  ucu_sincos(3e7, &s, &c); /* past the polynomial's range: libm's values */
+  CHECK(s == sin(3e7) && c == cos(3e7));
+  ucu_sincos(-0.0, &s, &c);
+  CHECK(s == 0 && c == 1);
+}
+
 int main(int argc, char** argv)
 {
   filter = argc > 1 ? argv[1] : NULL;
@@ -323,6 +421,8 @@ int main(int argc, char** argv)
   run("task_check_and_torques", test_task_check_and_torques);
   run("task_step", test_task_step);
   run("batch_assemble", test_batch_assemble);
+  run("lane_groups", test_lane_groups);
+  run("sincos", test_sincos);
   printf("%d checks, %d failed\n", checks, failures);
   return failures != 0;
 }

@@ -17,6 +17,9 @@
  *  - uc_project: UC_OK means a finite state with loop residual <= proj_tol;
  *  - uc_step: UC_OK means a finite state on the constraints; any failure
  *    leaves x bit-for-bit unchanged;
+ *  - the batch's lane group (AVX-512, AVX2 or one lane, as dispatched) gives
+ *    the fuzzed env uc_step's status and bits in every lane position and
+ *    leaves clean envs in the other lanes bit-identical to their own step;
  *  - uc_assemble of moderate angles closes the loops;
  *  - the task kernel (task.c), for any task uc_task_check accepts: torques
  *    are refused exactly when an action is not finite, and are within the
@@ -27,6 +30,7 @@
  * on the command line (files or directories), so the corpus also runs under
  * gcc, valgrind or a debugger. */
 #include "unicycle.h"
+#include "internal.h" /* the lane groups */
 
 #include <dirent.h>
 #include <math.h>
@@ -178,6 +182,39 @@ static void decode_forces(Reader* r, double* Q)
   uc_actuate(act, u, Q);
 }
 
+/* the batch's lane group (the path the dispatcher chose: AVX-512, AVX2 or
+ * one lane) with the fuzzed env in every lane position beside clean envs:
+ * the fuzzed lane gives uc_step's status and bits (x1, st1), the clean
+ * lanes their own clean step, whatever the fuzzed one does */
+static void check_lanes(const ucModel* m, const double* x0, const double* Q, double dt,
+                        int substeps, const double* x1, ucStatus st1)
+{
+  const uciLanes* lanes = uci_lanes();
+  int w = lanes->width;
+  double clean0[UC_NX] = {0}, clean1[UC_NX], zero[UC_NQ] = {0};
+  REQUIRE(uc_assemble(m, 0.3, 0.02, 0, 0.01, 0, 0, 0, clean0) == UC_OK);
+  memcpy(clean1, clean0, sizeof clean1);
+  ucStatus stc = uc_step(m, clean1, zero, dt, substeps);
+  for (int pos = 0; pos < w; pos++) {
+    const ucModel* ms[UCI_MAX_LANES];
+    double xs[UCI_MAX_LANES][UC_NX], *xp[UCI_MAX_LANES];
+    const double* Qs[UCI_MAX_LANES];
+    int32_t sts[UCI_MAX_LANES];
+    for (int l = 0; l < w; l++) {
+      ms[l] = m;
+      memcpy(xs[l], l == pos ? x0 : clean0, sizeof xs[l]);
+      xp[l] = xs[l];
+      Qs[l] = l == pos ? Q : zero;
+    }
+    lanes->step(ms, xp, Qs, dt, substeps, sts);
+    for (int l = 0; l < w; l++) {
+      REQUIRE(sts[l] == (int32_t)(l == pos ? st1 : stc));
+      REQUIRE(memcmp(xs[l], l == pos ? (st1 == UC_OK ? x1 : x0) : (stc == UC_OK ? clean1 : clean0),
+                     sizeof xs[l]) == 0);
+    }
+  }
+}
+
 static void check_all(const ucModel* m, const double* x0, const double* Q, double dt,
                       int substeps)
 {
@@ -230,6 +267,7 @@ static void check_all(const ucModel* m, const double* x0, const double* Q, doubl
     REQUIRE(memcmp(x, x0, sizeof x) == 0);
   }
   if (!(dt > 0) || substeps < 1) REQUIRE(st == UC_ERR_ARGUMENT);
+  if (st != UC_ERR_ARGUMENT) check_lanes(m, x0, Q, dt, substeps, x, st);
 }
 
 static int moderate(const double* x, int n)

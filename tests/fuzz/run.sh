@@ -18,7 +18,7 @@ OUT=build/fuzz
 mkdir -p "$OUT/corpus"
 command -v "$CLANG" >/dev/null || { echo "fuzz: $CLANG not found (apt-get install clang)"; exit 2; }
 
-"$CLANG" -std=c11 -g -O1 -DUC_LIBFUZZER -fsanitize=fuzzer,address,undefined \
+"$CLANG" -std=c11 -g -O1 -ffp-contract=off -DUC_LIBFUZZER -fsanitize=fuzzer,address,undefined \
   -fno-sanitize-recover=all -Icsrc -I/usr/include/suitesparse -o "$OUT/fuzz_core" \
   tests/fuzz/fuzz_core.c csrc/*.c csrc/gen/*.c -lklu -lamd -lcolamd -lbtf \
   -lsuitesparseconfig -lpthread -lm
