@@ -44,6 +44,7 @@ def machine():
     flags = info.pop("flags").split()
     info["simd"] = ("avx512f" if "avx512f" in flags else "avx2" if "avx2" in flags
                     else "sse2")
+    info["lanes"] = unicycle.build_info()  # the batch's SIMD path (UNICYCLE_ISA forces one)
     info["python"] = sys.version.split()[0]
     info["numpy"] = np.__version__
     return info
@@ -148,6 +149,9 @@ def main(argv=None):
     res = {"machine": info, "quick": quick, "batch": [], "solvers": []}
     print(f"machine: {info['cpu']}, {info['cores']} cores, {info['mhz']} MHz, {info['simd']}; "
           f"Python {info['python']}, NumPy {info['numpy']}")
+    lanes = info["lanes"]
+    print(f"batch path: {lanes['isa']} ({lanes['lanes']} lanes; this CPU has "
+          f"{', '.join(lanes['available'])}; UNICYCLE_ISA forces one)")
     print("batch step (RKG, dt = 1e-3, dense, pattern2), env-steps/s, median of "
           f"{repeats}:")
     print(f"{'n':>9} {'1 thread':>12} {'2 threads':>12} {'speed-up':>9}")

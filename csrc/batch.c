@@ -161,9 +161,10 @@ static void run_klu(const job* j, int w, size_t lo, size_t hi)
 }
 
 /* the dense path: the envs that step, W at a time in lanes (lane_step.h);
- * a last, partial group is padded with copies of its first env whose
- * results go to scratch. Which lane or group an env lands in changes
- * nothing in it. */
+ * a last, partial group of k runs on the narrowest path that holds k (one
+ * env: the scalar step), padded with copies of its first env whose results
+ * go to scratch. Which path, group or lane an env lands in changes nothing
+ * in it: every path has the same arithmetic. */
 static void run_lanes(const job* j, size_t lo, size_t hi)
 {
   const ucBatch* b = j->b;
@@ -185,13 +186,14 @@ static void run_lanes(const job* j, size_t lo, size_t hi)
     }
     if (k == W || (i == hi && k > 0)) {
       int full = k;
-      if (k < W) memcpy(pad_x, xs[0], sizeof pad_x);
-      for (; k < W; k++) {
+      const uciLanes* lanes = k == W ? j->lanes : uci_lanes_for(j->lanes, k);
+      if (k < lanes->width) memcpy(pad_x, xs[0], sizeof pad_x);
+      for (; k < lanes->width; k++) {
         ms[k] = ms[0];
         xs[k] = pad_x;
         Qs[k] = Qs[0];
       }
-      j->lanes->step(ms, xs, Qs, b->dt, b->substeps, st);
+      lanes->step(ms, xs, Qs, b->dt, b->substeps, st);
       for (int l = 0; l < full; l++) finish_env(b, idx[l], (ucStatus)st[l]);
       k = 0;
     }

@@ -52,12 +52,16 @@ void ucl4_step_group(const ucModel* const* ms, double* const* xs, const double* 
 void ucl8_step_group(const ucModel* const* ms, double* const* xs, const double* const* Qs,
                      double dt, int substeps, int32_t* status);
 enum { UCI_MAX_LANES = 8 };
-typedef struct {
+typedef struct uciLanes {
   const char* name; /* scalar, avx2, avx512 */
   int width;        /* lanes per group */
   uci_group_fn step;
+  const struct uciLanes* narrower; /* the next narrower path, NULL for one lane */
 } uciLanes;
 const uciLanes* uci_lanes(void); /* lanes.c: the path chosen for this process */
+/* the path for a last group of k envs: the narrowest of lanes and the paths
+ * below it that still holds all k in one group (1 env: the scalar step) */
+const uciLanes* uci_lanes_for(const uciLanes* lanes, int k);
 
 /* sin and cos of x, the arithmetic of every lane (lane.h) */
 void ucu_sincos(double x, double* s, double* c);

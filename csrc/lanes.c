@@ -8,10 +8,10 @@
 #include <string.h>
 
 static const uciLanes LANES[] = {
-  {"scalar", 1, ucl1_step_group},
+  {"scalar", 1, ucl1_step_group, NULL},
 #if defined(__x86_64__) && (defined(__GNUC__) || defined(__clang__))
-  {"avx2", 4, ucl4_step_group},
-  {"avx512", 8, ucl8_step_group},
+  {"avx2", 4, ucl4_step_group, &LANES[0]},
+  {"avx512", 8, ucl8_step_group, &LANES[1]},
 #endif
 };
 enum { NLANES = sizeof LANES / sizeof LANES[0] };
@@ -46,6 +46,12 @@ const uciLanes* uci_lanes(void)
 {
   pthread_once(&once, choose);
   return chosen;
+}
+
+const uciLanes* uci_lanes_for(const uciLanes* lanes, int k)
+{
+  while (lanes->narrower && k <= lanes->narrower->width) lanes = lanes->narrower;
+  return lanes;
 }
 
 const char* uc_isa(void)
