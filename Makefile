@@ -39,6 +39,11 @@ build/test_core: $(CORE_SRC) tests/c/test_core.c $(wildcard csrc/*.h csrc/gen/*.
 	@mkdir -p build
 	$(CC) $(CFLAGS_CORE) -o $@ $(CORE_SRC) tests/c/test_core.c $(LIBS_CORE)
 
+# CPU time per env-step of the batch on one core, per SIMD path (docs/performance.md)
+build/step_cost: $(CORE_SRC) benchmarks/simd/step_cost.c $(wildcard csrc/*.h csrc/gen/*.h)
+	@mkdir -p build
+	$(CC) $(CFLAGS_CORE) -O3 -fno-math-errno -o $@ $(CORE_SRC) benchmarks/simd/step_cost.c $(LIBS_CORE)
+
 ctest: build/test_core
 	./build/test_core
 

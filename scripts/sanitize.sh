@@ -28,7 +28,7 @@ export ASAN_OPTIONS=detect_leaks=0:abort_on_error=1:strict_string_checks=1:detec
 export UBSAN_OPTIONS=halt_on_error=1:print_stacktrace=1
 
 echo "== C tests under ASan+UBSan (leak checking on)"
-"$CC" -std=c11 -O1 $SAN -Wall -Wextra -pedantic -Werror -I"$SRC/csrc" \
+"$CC" -std=c11 -O1 -ffp-contract=off $SAN -Wall -Wextra -pedantic -Werror -I"$SRC/csrc" \
   -I/usr/include/suitesparse -o "$OUT/test_core" "$SRC"/csrc/*.c "$SRC"/csrc/gen/*.c \
   "$SRC"/tests/c/test_*.c -lklu -lamd -lcolamd -lbtf -lsuitesparseconfig -lpthread -lm
 ASAN_OPTIONS=detect_leaks=1:abort_on_error=1 "$OUT/test_core"
