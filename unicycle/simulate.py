@@ -10,13 +10,14 @@ nothing is integrated towards the coordinate singularity at |gamma| = pi/2.
 
 from __future__ import annotations
 
+import importlib.util
 import math
 
 import numpy as np
 
 from . import _core
 from .control import Callback, _CController
-from .model import ACTUATORS, IDX, NQ, Model, actuation_code
+from .model import ACTUATORS, IDX, LOOP_TOLERANCE, NQ, Model, actuation_code, loop_gap
 from .params import Params
 from .trajectory import Trajectory
 
@@ -33,11 +34,23 @@ def paper_initial_state(model: Model, tilt: float = PAPER_TILT):
     return model.assemble(alpha=tilt, beta=tilt, gamma=tilt), np.zeros(NQ)
 
 
+def _has_module(name):
+    try:
+        return importlib.util.find_spec(name) is not None
+    except ValueError:  # sys.modules[name] is None: blocked
+        return False
+
+
 def _progress_bar(total, progress, steps):
     if progress is False or (progress is None and steps < PROGRESS_STEPS):
         return None
     try:
-        from tqdm.auto import tqdm
+        # tqdm.auto picks the notebook bar in Jupyter, which needs ipywidgets and otherwise
+        # warns "IProgress not found": without ipywidgets take the text bar, silently
+        if _has_module("ipywidgets"):
+            from tqdm.auto import tqdm
+        else:
+            from tqdm.std import tqdm
     except ImportError:
         if progress:
             raise ImportError("progress=True needs tqdm (pip install tqdm)") from None
@@ -70,6 +83,7 @@ def simulate(controller, t_final: float = 10.0, dt: float = 1e-3, q0=None, qd0=N
     if controller is None:
         controller = Callback(lambda t, q, qd: np.zeros(4), "pattern2")
     elif not isinstance(controller, _CController):
+        _check_controller(controller)
         act = actuation or getattr(controller, "actuation", "all")
         if not isinstance(controller, Callback):
             controller = Callback(controller, act)
@@ -79,6 +93,7 @@ def simulate(controller, t_final: float = 10.0, dt: float = 1e-3, q0=None, qd0=N
         qd0 = qd_paper if qd0 is None else qd0
     elif qd0 is None:
         qd0 = np.zeros(NQ)
+    _check_closed(model, q0)
     q0, qd0 = model.project(q0, qd0)
     if isinstance(controller, _CController):
         parts, status = _run_c(model, controller, q0, qd0, dt, steps, substeps, tilt_limit,
@@ -91,6 +106,29 @@ def simulate(controller, t_final: float = 10.0, dt: float = 1e-3, q0=None, qd0=N
                       energy=energy, actuation=controller.actuation, status=status,
                       t_final=steps * dt, tilt_limit=tilt_limit,
                       label=label or getattr(controller, "kind", "callable"), params=params)
+
+
+def _check_closed(model, q0):
+    gap = loop_gap(model, q0)
+    if gap > LOOP_TOLERANCE:
+        raise ValueError(f"q0: its leg loops are open by {gap:.3g} m (max |c1..c4|), more than "
+                         f"unicycle.model.LOOP_TOLERANCE = {LOOP_TOLERANCE:g} m; projecting it "
+                         f"would move the legs far. Build it with Model().assemble(psi=..., "
+                         f"beta=..., alpha=..., gamma=...)")
+
+
+def _check_controller(controller):
+    """A clear error for what is not a controller (before `Callback` sees it)."""
+    if isinstance(controller, type):
+        raise TypeError(f"controller: got the class {controller.__name__}, expected an instance: "
+                        f"simulate({controller.__name__}(), ...)")
+    if isinstance(controller, tuple) and controller and isinstance(controller[0], _CController):
+        raise TypeError("controller: got a tuple whose first item is a controller (as "
+                        "linearize.lqr_controller() returns (controller, model, K)): pass "
+                        "lqr_controller()[0]")
+    if not callable(controller):
+        raise TypeError(f"controller: expected Pattern1(), Pattern2(), Linear(...), None or a "
+                        f"callable (t, q, qd) -> u, got {controller!r}")
 
 
 def _run_c(model, controller, q0, qd0, dt, steps, substeps, tilt_limit, progress):
