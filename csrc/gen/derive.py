@@ -32,6 +32,7 @@ sin, sc[2k+1] = cos) and passes them to every generated function.
 
 import argparse
 import pathlib
+import re
 import sys
 
 import sympy as sp
@@ -200,12 +201,14 @@ PARAM_ORDER = ("m_w m_b m_1 m_2 m_t e1 e2 e3 e4 e5 e6 r_w r_t".split()
                + "f_psi f_alpha f_beta f_th1 f_th2 f_th3 f_th4 f_eta g".split())
 
 
-def lane_name(sym):
-    """C name of a symbol in a lane kernel: parameters index ucParams' doubles."""
-    n = sym.name
-    if n.startswith("sc__") or n.startswith("qd_"):
-        return c_name(sym)
-    return f"p[{PARAM_ORDER.index(n)}]"
+def lane_params(text):
+    """p->name and p->name[k] (the scalar kernels' names) as p[index] of ucParams' doubles.
+    The expressions are printed with the scalar names first, so that sympy orders every sum
+    and product exactly as in dynamics_gen.c: the same floating-point evaluation order."""
+    def index(m):
+        name = m.group(1) if m.group(2) is None else f"{m.group(1)}__{m.group(2)}"
+        return f"p[{PARAM_ORDER.index(name)}]"
+    return re.sub(r"p->(\w+?)(?:\[(\d)\])?(?![\w\[])", index, text)
 
 
 class LanePrinter(C99CodePrinter):
@@ -223,14 +226,14 @@ def emit_lanes(fname, args, outputs, doc):
     temporary of the scalar kernel one ucl_d; same expressions, same order of operations."""
     exprs = [e.xreplace(TRIG) for _, e in outputs]
     repl, reduced = sp.cse(exprs, symbols=sp.numbered_symbols("t"), optimizations="basic")
-    subs = {s: sp.Symbol(lane_name(s)) for e in exprs for s in e.free_symbols}
+    subs = {s: sp.Symbol(c_name(s)) for e in exprs for s in e.free_symbols}
     pr = LanePrinter()
     sig = ", ".join([f"const ucl_d* {a}" for a in args[0]] + [f"ucl_d* {a}" for a in args[1]])
     lines = [f"/* {doc} */", f"static inline void UCL_FN({fname})({sig})", "{"]
     for sym, e in repl:
-        lines.append(f"  const ucl_d {sym} = {pr.doprint(e.xreplace(subs))};")
+        lines.append(f"  const ucl_d {sym} = {lane_params(pr.doprint(e.xreplace(subs)))};")
     for (lhs, _), e in zip(outputs, reduced):
-        text = pr.doprint(e.xreplace(subs))
+        text = lane_params(pr.doprint(e.xreplace(subs)))
         lines.append(f"  {lhs} = {f'UCL_SPLAT({text})' if e.is_number else text};")
     lines.append("}")
     return "\n".join(lines) + "\n"

@@ -531,6 +531,44 @@ static void test_batch_step_jacobians(void)
   uc_batch_free(&b);
 }
 
+static ucStatus dense_accel(const ucModel* m, void* ctx, const double* q, const double* qd,
+                            const double* Q, double* qdd)
+{
+  (void)ctx;
+  return uc_accelerations(m, q, qd, Q, qdd, NULL);
+}
+
+/* uc_step (lane_step.h at one lane, the generated lanes_gen.h kernels) is
+ * the scalar pipeline (integrate.c's RKG over solve.c's uc_accelerations
+ * with dynamics_gen.c's kernels, constraint.c's uc_project) bit for bit */
+static void test_lane_step_is_the_scalar_pipeline(void)
+{
+  ucModel m = default_model();
+  unsigned seed = 12345;
+  int compared = 0;
+  for (int t = 0; t < 300; t++) {
+    double r[10];
+    for (int k = 0; k < 10; k++) {
+      seed = seed * 1103515245u + 12345u;
+      r[k] = (double)(seed >> 8) / (double)(1u << 24) * 2 - 1;
+    }
+    double x[UC_NX] = {0}, Q[UC_NQ] = {0}, a[UC_NX], b[UC_NX];
+    if (uc_assemble(&m, 4 * r[0], 0.3 * r[1], 2 * r[2], 0.3 * r[3], r[4], 0, 0, x)) continue;
+    for (int k = 0; k < UC_NQ; k++) x[UC_NQ + k] = 3 * r[(k + 5) % 10];
+    if (uc_complete_velocity(&m, x, x + UC_NQ)) continue;
+    for (int k = 2; k < UC_NQ; k++) Q[k] = 2 * r[(3 * k) % 10];
+    memcpy(a, x, sizeof a);
+    memcpy(b, x, sizeof b);
+    int sub = 1 + t % 3;
+    ucStatus sa = uc_step(&m, a, Q, 1e-2, sub), sb = uci_step(&m, b, Q, 1e-2, sub, dense_accel,
+                                                               NULL);
+    CHECK(sa == sb);
+    CHECK(memcmp(a, b, sizeof a) == 0);
+    compared += sa == UC_OK;
+  }
+  CHECK(compared > 200);
+}
+
 int main(int argc, char** argv)
 {
   filter = argc > 1 ? argv[1] : NULL;
@@ -547,6 +585,7 @@ int main(int argc, char** argv)
   run("task_step", test_task_step);
   run("batch_assemble", test_batch_assemble);
   run("lane_groups", test_lane_groups);
+  run("lane_step_is_the_scalar_pipeline", test_lane_step_is_the_scalar_pipeline);
   run("sincos", test_sincos);
   run("step_jacobians", test_step_jacobians);
   run("batch_step_jacobians", test_batch_step_jacobians);
