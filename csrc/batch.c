@@ -4,6 +4,7 @@
 #include "internal.h"
 
 #include <math.h>
+#include <stdint.h>
 #include <stdlib.h>
 #include <string.h>
 #include <unistd.h>
@@ -11,10 +12,12 @@
 /* below this many envs per worker a thread costs more than it saves */
 enum { UC_BATCH_MIN_CHUNK = 32 };
 
-static void* alloc_zero(size_t count, size_t size)
+/* count x per zeroed elements of `size` bytes, NULL when they cannot be had */
+static void* alloc_zero(size_t count, size_t per, size_t size)
 {
-  if (count == 0) count = 1;
-  return calloc(count, size);
+  if (count == 0 || per == 0) count = per = 1;
+  if (count > SIZE_MAX / per) return NULL;
+  return calloc(count * per, size);
 }
 
 static ucStatus assemble_rest(const ucModel* m, double* x)
@@ -45,15 +48,15 @@ ucStatus uc_batch_init(ucBatch* b, size_t n, const ucParams* params, size_t npar
   b->gamma_max = b->beta_max = 1.0;
   b->solver = solver;
   b->threads = b->max_threads = threads;
-  b->models = alloc_zero(nparams, sizeof(ucModel));
-  b->x = alloc_zero(n * UC_NX, sizeof(double));
-  b->t = alloc_zero(n, sizeof(double));
-  b->status = alloc_zero(n, sizeof(int32_t));
-  b->x_reset = alloc_zero(n * UC_NX, sizeof(double));
-  b->u_last = alloc_zero(n * (size_t)b->nu, sizeof(double));
+  b->models = alloc_zero(nparams, 1, sizeof(ucModel));
+  b->x = alloc_zero(n, UC_NX, sizeof(double));
+  b->t = alloc_zero(n, 1, sizeof(double));
+  b->status = alloc_zero(n, 1, sizeof(int32_t));
+  b->x_reset = alloc_zero(n, UC_NX, sizeof(double));
+  b->u_last = alloc_zero(n, (size_t)b->nu, sizeof(double));
   ucStatus st = UC_OK;
   if (!b->models || !b->x || !b->t || !b->status || !b->x_reset || !b->u_last) {
-    st = UC_ERR_ARGUMENT;
+    st = UC_ERR_MEMORY;
     goto fail;
   }
   for (size_t i = 0; i < nparams; i++) {
@@ -99,10 +102,38 @@ void uc_batch_free(ucBatch* b)
   memset(b, 0, sizeof *b);
 }
 
-/* env i before its step: a reset, a frozen env, or the torques (given or
- * from the controller) and forces Q of a step to take; 1 when it steps */
-static int prepare_env(const ucBatch* b, size_t i, const double* u, const uint8_t* reset,
-                       double* Q)
+/* what every env's step in this batch holds constant */
+static ucStepSpec step_spec(const ucBatch* b)
+{
+  ucStepSpec s = {b->actuation, b->dt,         b->substeps,
+                  b->gamma_max, b->beta_max, b->solver == UC_SOLVER_KLU ? b->sparse : NULL};
+  return s;
+}
+
+/* env i: reset, skipped when frozen, or one uc_env_step with the torques of
+ * u (copied to u_last) or of the controller (written to u_last) */
+static void step_env(const ucBatch* b, const ucStepSpec* s, size_t i, int worker,
+                     const double* u, const uint8_t* reset)
+{
+  double* x = b->x + i * UC_NX;
+  if (reset && reset[i]) {
+    memcpy(x, b->x_reset + i * UC_NX, sizeof(double) * UC_NX);
+    b->t[i] = 0;
+    b->status[i] = UC_OK;
+    return;
+  }
+  if (b->status[i] != UC_OK) return;
+  double* ui = b->u_last + i * (size_t)b->nu;
+  if (u && u != b->u_last) memcpy(ui, u + i * (size_t)b->nu, sizeof(double) * (size_t)b->nu);
+  ucStatus st = uc_env_step(uci_model_of(b, i), s, u ? NULL : b->controller, worker, b->t[i], x,
+                            ui);
+  if (st == UC_OK || st == UC_ERR_FALL) b->t[i] += b->dt;
+  b->status[i] = st;
+}
+
+/* the same as step_env up to the integration: 1 when env i is to step, its
+ * torques in u_last (the controller's computed here, a failure frozen) */
+static int prepare_env(const ucBatch* b, size_t i, const double* u, const uint8_t* reset)
 {
   double* x = b->x + i * UC_NX;
   if (reset && reset[i]) {
@@ -113,88 +144,52 @@ static int prepare_env(const ucBatch* b, size_t i, const double* u, const uint8_
   }
   if (b->status[i] != UC_OK) return 0;
   double* ui = b->u_last + i * (size_t)b->nu;
-  if (u) {
-    memcpy(ui, u + i * (size_t)b->nu, sizeof(double) * (size_t)b->nu);
-  } else {
+  if (u && u != b->u_last) memcpy(ui, u + i * (size_t)b->nu, sizeof(double) * (size_t)b->nu);
+  if (!u) {
     ucStatus st = uc_control(uci_model_of(b, i), b->controller, b->t[i], x, ui);
     if (st != UC_OK) {
       b->status[i] = st;
       return 0;
     }
   }
-  uc_actuate(b->actuation, ui, Q);
   return 1;
-}
-
-/* env i after its step: the failure's status (state kept), or time on and
- * the fall test */
-static void finish_env(const ucBatch* b, size_t i, ucStatus st)
-{
-  const double* x = b->x + i * UC_NX;
-  if (st != UC_OK) {
-    b->status[i] = st;
-    return;
-  }
-  b->t[i] += b->dt;
-  if (!(fabs(x[UC_GAMMA]) <= b->gamma_max && fabs(x[UC_BETA]) <= b->beta_max))
-    b->status[i] = UC_ERR_FALL;
 }
 
 typedef struct {
   const ucBatch* b;
+  const ucStepSpec* spec;
   const double* u;
   const uint8_t* reset;
   int chunks;
   const uciLanes* lanes;
 } job;
 
-/* the KLU path, one env at a time */
-static void run_klu(const job* j, int w, size_t lo, size_t hi)
-{
-  const ucBatch* b = j->b;
-  for (size_t i = lo; i < hi; i++) {
-    double Q[UC_NQ];
-    if (!prepare_env(b, i, j->u, j->reset, Q)) continue;
-    finish_env(b, i, uc_step_klu(uci_model_of(b, i), b->sparse, w, b->x + i * UC_NX, Q, b->dt,
-                                 b->substeps));
-  }
-}
-
-/* the dense path: the envs that step, W at a time in lanes (lane_step.h);
- * a last, partial group of k runs on the narrowest path that holds k (one
- * env: the scalar step), padded with copies of its first env whose results
- * go to scratch. Which path, group or lane an env lands in changes nothing
- * in it: every path has the same arithmetic. */
+/* the dense path: the envs that step, W at a time through uci_env_step_lanes
+ * (step.c); which path, group or lane an env lands in changes nothing in it */
 static void run_lanes(const job* j, size_t lo, size_t hi)
 {
   const ucBatch* b = j->b;
   const int W = j->lanes->width;
   const ucModel* ms[UCI_MAX_LANES];
   double* xs[UCI_MAX_LANES];
-  const double* Qs[UCI_MAX_LANES];
-  double Q[UCI_MAX_LANES][UC_NQ], pad_x[UC_NX];
+  const double* us[UCI_MAX_LANES];
   size_t idx[UCI_MAX_LANES];
   int32_t st[UCI_MAX_LANES];
   int k = 0;
   for (size_t i = lo; i <= hi; i++) {
-    if (i < hi && prepare_env(b, i, j->u, j->reset, Q[k])) {
+    if (i < hi && prepare_env(b, i, j->u, j->reset)) {
       idx[k] = i;
       ms[k] = uci_model_of(b, i);
       xs[k] = b->x + i * UC_NX;
-      Qs[k] = Q[k];
+      us[k] = b->u_last + i * (size_t)b->nu;
       k++;
     }
     if (k == W || (i == hi && k > 0)) {
-      int full = k;
-      const uciLanes* lanes = k == W ? j->lanes : uci_lanes_for(j->lanes, k);
-      if (k < lanes->width) memcpy(pad_x, xs[0], sizeof pad_x);
-      for (; k < lanes->width; k++) {
-        ms[k] = ms[0];
-        xs[k] = pad_x;
-        Qs[k] = Qs[0];
+      uci_env_step_lanes(j->lanes, j->spec, k, ms, xs, us, st);
+      for (int l = 0; l < k; l++) {
+        if (st[l] == UC_OK || st[l] == UC_ERR_FALL) b->t[idx[l]] += b->dt;
+        b->status[idx[l]] = st[l];
       }
-      lanes->step(ms, xs, Qs, b->dt, b->substeps, st);
-      for (int l = 0; l < full; l++) finish_env(b, idx[l], (ucStatus)st[l]);
       k = 0;
     }
   }
@@ -206,10 +201,11 @@ static void run_chunk(void* arg, int w)
   const job* j = arg;
   size_t n = j->b->n, lo = n * (size_t)w / (size_t)j->chunks;
   size_t hi = n * (size_t)(w + 1) / (size_t)j->chunks;
-  if (j->b->solver == UC_SOLVER_KLU)
-    run_klu(j, w, lo, hi);
-  else
+  if (j->spec->sparse) {
+    for (size_t i = lo; i < hi; i++) step_env(j->b, j->spec, i, w, j->u, j->reset);
+  } else {
     run_lanes(j, lo, hi);
+  }
 }
 
 /* runs fn(arg, w) for the batch's workers w = 0 .. nw-1 (nw for n envs in
@@ -234,7 +230,8 @@ ucStatus uc_batch_step(ucBatch* b, const double* u, const uint8_t* reset)
 {
   if (!b || !b->x) return UC_ERR_ARGUMENT;
   if (!u && !b->controller) return UC_ERR_ARGUMENT;
-  job j = {b, u, reset, 0, uci_lanes()};
+  ucStepSpec spec = step_spec(b);
+  job j = {b, &spec, u, reset, 0, uci_lanes()};
   run_workers(b, UC_BATCH_MIN_CHUNK, run_chunk, &j, &j.chunks);
   return UC_OK;
 }

@@ -67,6 +67,13 @@ const uciLanes* uci_lanes(void); /* lanes.c: the path chosen for this process */
  * below it that still holds all k in one group (1 env: the scalar step) */
 const uciLanes* uci_lanes_for(const uciLanes* lanes, int k);
 
+/* uc_env_step of k <= lanes->width envs at once, dense, torques given:
+ * env l's model ms[l], state xs[l] (written only on success, as uc_step),
+ * torques us[l]; st[l] what uc_env_step would return, and the same bits.
+ * A partial group runs on the narrowest path that holds it, padded. */
+void uci_env_step_lanes(const uciLanes* lanes, const ucStepSpec* s, int k, const ucModel* const* ms,
+                        double* const* xs, const double* const* us, int32_t* st);
+
 /* sin and cos of x, the arithmetic of every lane (lane.h) */
 void ucu_sincos(double x, double* s, double* c);
 
