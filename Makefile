@@ -7,7 +7,7 @@ PYTHON ?= python3
 VENV   ?= .venv
 PY     := $(VENV)/bin/python
 CC     ?= gcc
-CFLAGS_CORE := -std=c11 -O2 -g -Wall -Wextra -pedantic -Wmissing-prototypes -Werror -Icsrc \
+CFLAGS_CORE := -std=c11 -O2 -g -ffp-contract=off -Wall -Wextra -pedantic -Wmissing-prototypes -Werror -Icsrc \
                -I/usr/include/suitesparse
 LIBS_CORE := -lklu -lamd -lcolamd -lbtf -lsuitesparseconfig -lpthread -lm
 CORE_SRC := $(wildcard csrc/*.c) $(wildcard csrc/gen/*.c)
@@ -57,9 +57,14 @@ wheel: $(VENV)/.base
 	$(PY) -m pip install -q build auditwheel patchelf
 	PYTHON=$(abspath $(PY)) scripts/build_wheel.sh wheelhouse
 
-build/test_core: $(CORE_SRC) tests/c/test_core.c csrc/unicycle.h csrc/internal.h
+build/test_core: $(CORE_SRC) tests/c/test_core.c $(wildcard csrc/*.h csrc/gen/*.h)
 	@mkdir -p build
 	$(CC) $(CFLAGS_CORE) -o $@ $(CORE_SRC) tests/c/test_core.c $(LIBS_CORE)
+
+# CPU time per env-step of the batch on one core, per SIMD path (docs/performance.md)
+build/step_cost: $(CORE_SRC) benchmarks/simd/step_cost.c $(wildcard csrc/*.h csrc/gen/*.h)
+	@mkdir -p build
+	$(CC) $(CFLAGS_CORE) -O3 -fno-math-errno -o $@ $(CORE_SRC) benchmarks/simd/step_cost.c $(LIBS_CORE)
 
 ctest: build/test_core
 	./build/test_core
@@ -87,7 +92,7 @@ sanitize: build
 	PYTHON=$(abspath $(PY)) CC=$(CC) scripts/sanitize.sh
 
 # the fuzz corpus replayed by a gcc build under valgrind (the C tests: `valgrind` above)
-build/fuzz/replay: tests/fuzz/fuzz_core.c $(CORE_SRC) csrc/unicycle.h csrc/internal.h
+build/fuzz/replay: tests/fuzz/fuzz_core.c $(CORE_SRC) $(wildcard csrc/*.h csrc/gen/*.h)
 	@mkdir -p build/fuzz
 	$(CC) $(CFLAGS_CORE) -O1 -o $@ tests/fuzz/fuzz_core.c $(CORE_SRC) $(LIBS_CORE)
 

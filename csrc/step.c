@@ -5,6 +5,7 @@
 #include "internal.h"
 
 #include <math.h>
+#include <string.h>
 
 int uc_tilted(const double* x, double gamma_max, double beta_max)
 {
@@ -27,4 +28,32 @@ ucStatus uc_env_step(const ucModel* m, const ucStepSpec* s, const ucController* 
   if (st != UC_OK) return st;
   /* a successful step leaves x finite, so the test sees numbers */
   return uc_tilted(x, s->gamma_max, s->beta_max) ? UC_ERR_FALL : UC_OK;
+}
+
+void uci_env_step_lanes(const uciLanes* lanes, const ucStepSpec* s, int k, const ucModel* const* ms,
+                        double* const* xs, const double* const* us, int32_t* st)
+{
+  const ucModel* mp[UCI_MAX_LANES];
+  double* xp[UCI_MAX_LANES];
+  const double* Qp[UCI_MAX_LANES];
+  double Q[UCI_MAX_LANES][UC_NQ], pad[UC_NX];
+  int32_t stl[UCI_MAX_LANES];
+  if (k < lanes->width) lanes = uci_lanes_for(lanes, k);
+  for (int l = 0; l < k; l++) {
+    uc_actuate(s->actuation, us[l], Q[l]);
+    mp[l] = ms[l];
+    xp[l] = xs[l];
+    Qp[l] = Q[l];
+  }
+  /* a partial group: copies of its first env, whose results go to scratch */
+  if (k < lanes->width) memcpy(pad, xs[0], sizeof pad);
+  for (int l = k; l < lanes->width; l++) {
+    mp[l] = ms[0];
+    xp[l] = pad;
+    Qp[l] = Q[0];
+  }
+  lanes->step(mp, xp, Qp, s->dt, s->substeps, stl);
+  for (int l = 0; l < k; l++)
+    st[l] = stl[l] != UC_OK ? stl[l] : uc_tilted(xs[l], s->gamma_max, s->beta_max) ? UC_ERR_FALL
+                                                                                    : UC_OK;
 }
