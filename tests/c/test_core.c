@@ -505,6 +505,12 @@ static void test_memory(void)
     printf("  (memory: skipped, ASan without allocator_may_return_null=1)\n");
     return;
   }
+  /* valgrind's allocator aborts the whole run on a petabyte request instead of returning
+   * NULL; it preloads its vgpreload_* libraries, which is how it is recognised */
+  if (pre && strstr(pre, "vgpreload")) {
+    printf("  (memory: skipped under valgrind, whose allocator aborts on it)\n");
+    return;
+  }
   ucParams p = uc_default_params();
   ucBatch b;
   size_t huge = (size_t)1 << 44; /* 2^44 envs: 3 PB of states */
