@@ -131,13 +131,69 @@ static void step_env(const ucBatch* b, const ucStepSpec* s, size_t i, int worker
   b->status[i] = st;
 }
 
+/* the same as step_env up to the integration: 1 when env i is to step, its
+ * torques in u_last (the controller's computed here, a failure frozen) */
+static int prepare_env(const ucBatch* b, size_t i, const double* u, const uint8_t* reset)
+{
+  double* x = b->x + i * UC_NX;
+  if (reset && reset[i]) {
+    memcpy(x, b->x_reset + i * UC_NX, sizeof(double) * UC_NX);
+    b->t[i] = 0;
+    b->status[i] = UC_OK;
+    return 0;
+  }
+  if (b->status[i] != UC_OK) return 0;
+  double* ui = b->u_last + i * (size_t)b->nu;
+  if (u && u != b->u_last) memcpy(ui, u + i * (size_t)b->nu, sizeof(double) * (size_t)b->nu);
+  if (!u) {
+    ucStatus st = uc_control(uci_model_of(b, i), b->controller, b->t[i], x, ui);
+    if (st != UC_OK) {
+      b->status[i] = st;
+      return 0;
+    }
+  }
+  return 1;
+}
+
 typedef struct {
   const ucBatch* b;
   const ucStepSpec* spec;
   const double* u;
   const uint8_t* reset;
   int chunks;
+  const uciLanes* lanes;
 } job;
+
+/* the dense path: the envs that step, W at a time through uci_env_step_lanes
+ * (step.c); which path, group or lane an env lands in changes nothing in it */
+static void run_lanes(const job* j, size_t lo, size_t hi)
+{
+  const ucBatch* b = j->b;
+  const int W = j->lanes->width;
+  const ucModel* ms[UCI_MAX_LANES];
+  double* xs[UCI_MAX_LANES];
+  const double* us[UCI_MAX_LANES];
+  size_t idx[UCI_MAX_LANES];
+  int32_t st[UCI_MAX_LANES];
+  int k = 0;
+  for (size_t i = lo; i <= hi; i++) {
+    if (i < hi && prepare_env(b, i, j->u, j->reset)) {
+      idx[k] = i;
+      ms[k] = uci_model_of(b, i);
+      xs[k] = b->x + i * UC_NX;
+      us[k] = b->u_last + i * (size_t)b->nu;
+      k++;
+    }
+    if (k == W || (i == hi && k > 0)) {
+      uci_env_step_lanes(j->lanes, j->spec, k, ms, xs, us, st);
+      for (int l = 0; l < k; l++) {
+        if (st[l] == UC_OK || st[l] == UC_ERR_FALL) b->t[idx[l]] += b->dt;
+        b->status[idx[l]] = st[l];
+      }
+      k = 0;
+    }
+  }
+}
 
 /* worker w's contiguous share; which worker runs an env changes nothing in it */
 static void run_chunk(void* arg, int w)
@@ -145,7 +201,11 @@ static void run_chunk(void* arg, int w)
   const job* j = arg;
   size_t n = j->b->n, lo = n * (size_t)w / (size_t)j->chunks;
   size_t hi = n * (size_t)(w + 1) / (size_t)j->chunks;
-  for (size_t i = lo; i < hi; i++) step_env(j->b, j->spec, i, w, j->u, j->reset);
+  if (j->spec->sparse) {
+    for (size_t i = lo; i < hi; i++) step_env(j->b, j->spec, i, w, j->u, j->reset);
+  } else {
+    run_lanes(j, lo, hi);
+  }
 }
 
 /* runs fn(arg, w) for the batch's workers w = 0 .. nw-1 (nw for n envs in
@@ -171,7 +231,7 @@ ucStatus uc_batch_step(ucBatch* b, const double* u, const uint8_t* reset)
   if (!b || !b->x) return UC_ERR_ARGUMENT;
   if (!u && !b->controller) return UC_ERR_ARGUMENT;
   ucStepSpec spec = step_spec(b);
-  job j = {b, &spec, u, reset, 0};
+  job j = {b, &spec, u, reset, 0, uci_lanes()};
   run_workers(b, UC_BATCH_MIN_CHUNK, run_chunk, &j, &j.chunks);
   return UC_OK;
 }

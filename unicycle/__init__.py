@@ -6,6 +6,7 @@
 """
 
 from . import linearize  # noqa: F401  (unicycle.linearize.lqr_controller after import unicycle)
+from ._core import build_info
 from .batch import Batch
 from .control import Callback, Linear, Pattern1, Pattern2
 from .model import ACTUATORS, COORDS, FREE, IDX, Model
@@ -14,7 +15,7 @@ from .simulate import simulate
 from .trajectory import Trajectory
 
 __all__ = ["ACTUATORS", "Batch", "COORDS", "FREE", "IDX", "Callback", "Linear", "Model",
-           "Params", "Pattern1", "Pattern2", "Trajectory", "simulate"]
+           "Params", "Pattern1", "Pattern2", "Trajectory", "build_info", "simulate"]
 __version__ = "0.1.0"
 
 

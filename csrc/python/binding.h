@@ -125,5 +125,6 @@ int ucp_add_model(PyObject* module);    /* model_object.c: Model, params, actuat
 int ucp_add_batch(PyObject* module);    /* batch_object.c: Batch, its Jacobians */
 int ucp_add_task(PyObject* module);     /* task_object.c: Task */
 int ucp_add_control(PyObject* module);  /* control_functions.c: control, rollout */
+int ucp_add_build_info(PyObject* module); /* build_info.c: build_info() */
 
 #endif
