@@ -112,10 +112,21 @@ class Batch(_core.Batch):
                          controller)
         self._actuation = actuation
         self._solver = solver
+        self._has_controller = controller is not None
 
     @property
     def actuation(self) -> str:
         return self._actuation
+
+    @property
+    def tilt_limit(self) -> tuple[float, float]:
+        """(gamma_max, beta_max), rad: the roll and pitch beyond which an env falls."""
+        return (self.gamma_max, self.beta_max)
+
+    @property
+    def has_controller(self) -> bool:
+        """step() may omit actions: the batch runs its C controller."""
+        return getattr(self, "_has_controller", False)
 
     @property
     def solver(self) -> str:

@@ -81,6 +81,7 @@ static PyObject* Batch_get_threads(BatchObject* self, void* c)
   return PyLong_FromLong(self->b.threads);
 }
 
+/* the range guards the pool's workers; unicycle/batch.py may say more */
 static int Batch_set_threads(BatchObject* self, PyObject* v, void* c)
 {
   long t = v ? PyLong_AsLong(v) : -1;
@@ -90,16 +91,6 @@ static int Batch_set_threads(BatchObject* self, PyObject* v, void* c)
                "for), got %ld", self->b.max_threads, t), -1;
   self->b.threads = (int)t;
   return 0;
-}
-
-static PyObject* Batch_get_tilt_limit(BatchObject* self, void* c)
-{
-  return Py_BuildValue("(dd)", self->b.gamma_max, self->b.beta_max);
-}
-
-static PyObject* Batch_get_has_controller(BatchObject* self, void* c)
-{
-  return PyBool_FromLong(self->b.controller != NULL);
 }
 
 #define MEMBER(name, type, field, doc) \
@@ -112,6 +103,8 @@ static PyMemberDef Batch_members[] = {
   MEMBER("actuation_code", T_INT, actuation, "ucActuation"),
   MEMBER("solver_code", T_INT, solver, "ucSolver: 0 dense, 1 KLU"),
   MEMBER("max_threads", T_INT, max_threads, "threads the batch was made for"),
+  MEMBER("gamma_max", T_DOUBLE, gamma_max, "roll beyond which an env falls, rad"),
+  MEMBER("beta_max", T_DOUBLE, beta_max, "pitch beyond which an env falls, rad"),
   {NULL, 0, 0, 0, NULL},
 };
 
@@ -258,8 +251,6 @@ static PyGetSetDef Batch_getset[] = {
   VIEW("params_array", V_PARAMS, "(n, 37), or (37,) shared: read-only view of the parameters"),
   {"threads", (getter)Batch_get_threads, (setter)Batch_set_threads,
    "worker threads used by step (1..max_threads)", NULL},
-  {"tilt_limit", (getter)Batch_get_tilt_limit, NULL, "(gamma_max, beta_max), rad", NULL},
-  {"has_controller", (getter)Batch_get_has_controller, NULL, "step() may omit actions", NULL},
   {NULL, NULL, NULL, NULL, NULL},
 };
 
@@ -280,10 +271,6 @@ static PyTypeObject BatchType = {
 
 int ucp_add_batch(PyObject* module)
 {
-  if (PyType_Ready(&BatchType) < 0) return -1;
   ucp_batch_type = &BatchType;
-  Py_INCREF(&BatchType);
-  if (PyModule_AddObject(module, "Batch", (PyObject*)&BatchType) == 0) return 0;
-  Py_DECREF(&BatchType);
-  return -1;
+  return PyModule_AddType(module, &BatchType);
 }

@@ -136,24 +136,6 @@ static PyMethodDef model_functions[] = {
 
 int ucp_add_model(PyObject* module)
 {
-  /* the parameter layout: PARAMS = ((name, rule), ...) in ucParams order */
-  PyObject* layout = PyTuple_New(UC_NPARAM);
-  for (int k = 0; layout && k < UC_NPARAM; k++) {
-    PyObject* row = Py_BuildValue("(ss)", uc_param_name(k), uc_param_rule(k));
-    if (!row) Py_CLEAR(layout);
-    else PyTuple_SET_ITEM(layout, k, row);
-  }
-  if (!layout || PyModule_AddObject(module, "PARAMS", layout) < 0) {
-    Py_XDECREF(layout);
-    return -1;
-  }
-  if (PyType_Ready(&ModelType) < 0 || PyModule_AddFunctions(module, model_functions) < 0)
-    return -1;
   ucp_model_type = &ModelType;
-  Py_INCREF(&ModelType);
-  if (PyModule_AddObject(module, "Model", (PyObject*)&ModelType) < 0) {
-    Py_DECREF(&ModelType);
-    return -1;
-  }
-  return 0;
+  return PyModule_AddFunctions(module, model_functions) || PyModule_AddType(module, &ModelType);
 }

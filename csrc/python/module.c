@@ -8,16 +8,18 @@ static struct PyModuleDef moduledef = {
   NULL, NULL, NULL, NULL, NULL,
 };
 
-/* STATUS = ((name, meaning), ...) indexed by ucStatus: the one status table */
-static int add_status_table(PyObject* m)
+/* name = ((a(k), b(k)) for k < n): STATUS ((name, meaning) by ucStatus, the one status
+ * table) and PARAMS ((name, rule) in ucParams order, the one parameter layout) */
+static int add_table(PyObject* m, const char* name, int n, const char* (*a)(int),
+                     const char* (*b)(int))
 {
-  PyObject* table = PyTuple_New(UC_NSTATUS);
-  for (int s = 0; table && s < UC_NSTATUS; s++) {
-    PyObject* row = Py_BuildValue("(ss)", uc_status_name(s), uc_status_meaning(s));
+  PyObject* table = PyTuple_New(n);
+  for (int k = 0; table && k < n; k++) {
+    PyObject* row = Py_BuildValue("(ss)", a(k), b(k));
     if (!row) Py_CLEAR(table);
-    else PyTuple_SET_ITEM(table, s, row);
+    else PyTuple_SET_ITEM(table, k, row);
   }
-  if (table && PyModule_AddObject(m, "STATUS", table) == 0) return 0;
+  if (table && PyModule_AddObject(m, name, table) == 0) return 0;
   Py_XDECREF(table);
   return -1;
 }
@@ -40,8 +42,9 @@ PyMODINIT_FUNC PyInit__core(void)
   };
   for (size_t i = 0; i < sizeof constants / sizeof constants[0]; i++)
     if (PyModule_AddIntConstant(m, constants[i].name, constants[i].value) < 0) goto fail;
-  if (add_status_table(m) || ucp_add_model(m) || ucp_add_batch(m) || ucp_add_task(m) ||
-      ucp_add_control(m) || ucp_add_build_info(m))
+  if (add_table(m, "STATUS", UC_NSTATUS, uc_status_name, uc_status_meaning) ||
+      add_table(m, "PARAMS", UC_NPARAM, uc_param_name, uc_param_rule) || ucp_add_model(m) ||
+      ucp_add_batch(m) || ucp_add_task(m) || ucp_add_control(m) || ucp_add_build_info(m))
     goto fail;
   return m;
 fail:

@@ -302,9 +302,5 @@ int ucp_add_task(PyObject* module)
 {
   key_status = PyUnicode_InternFromString("status");
   key_time = PyUnicode_InternFromString("time");
-  if (!key_status || !key_time || PyType_Ready(&TaskType) < 0) return -1;
-  Py_INCREF(&TaskType);
-  if (PyModule_AddObject(module, "Task", (PyObject*)&TaskType) == 0) return 0;
-  Py_DECREF(&TaskType);
-  return -1;
+  return !key_status || !key_time ? -1 : PyModule_AddType(module, &TaskType);
 }
