@@ -1,6 +1,6 @@
-/* binding.h -- what the binding's type files share: the helpers of helpers.c
- * (array conversion, status -> exception, views, models, controllers, the
- * batch's busy flag). A type file includes this and nothing of another. */
+/* binding.h -- what the binding's files share: the helpers of helpers.c (array
+ * conversion, status -> exception, views, models, controllers, the table-driven
+ * call, the batch's busy flag). A file includes this and nothing of another. */
 #ifndef UNICYCLE_BINDING_H
 #define UNICYCLE_BINDING_H
 
@@ -25,29 +25,29 @@ PyArrayObject* ucp_array(PyObject* obj, npy_intp rows, npy_intp cols, const char
                          int flags);
 #define ucp_vector(obj, n, name, finite) ucp_array(obj, n, 0, name, (finite) ? UCP_FINITE : 0)
 #define ucp_matrix(obj, r, c, name, finite) ucp_array(obj, r, c, name, (finite) ? UCP_FINITE : 0)
-PyArrayObject* ucp_zeros(npy_intp n); /* a new (n,) float64 array of zeros */
-
-/* the exception of a status (ValueError, FloatingPointError, MemoryError, ...)
- * with `where` and the status's meaning (uc_status_meaning); returns NULL */
-PyObject* ucp_raise(ucStatus st, const char* where);
-
-/* the 22-state x from q and qd (finite, 11 each); -1 with the exception */
-int ucp_state(PyObject* oq, PyObject* oqd, double* x);
-/* (q, qd) as two new arrays from x (22), or NULL */
-PyObject* ucp_state_tuple(const double* x);
-
-/* a model from a 37-element parameter array; -1 with ValueError */
-int ucp_model_from_params(PyObject* params, ucModel* m);
-
+/* n doubles of obj (exactly n, finite when asked) copied to out; -1 with the error */
+int ucp_read(PyObject* obj, npy_intp n, const char* name, double* out, int finite);
+/* a new uninitialized (d0,) (d1 0) or (d0, d1) array of a dtype, or NULL */
+PyObject* ucp_new(npy_intp d0, npy_intp d1, int type);
+#define ucp_zeros(n) (PyArrayObject*)PyArray_ZEROS(1, (npy_intp[]){n}, NPY_FLOAT64, 0)
+#define UCP_DATA(o) PyArray_DATA((PyArrayObject*)(o))
+/* a reset mask: n bools, C-contiguous (new reference), or NULL naming reset_mask */
+PyArrayObject* ucp_reset_mask(PyObject* obj, size_t n);
 /* an array over C memory (strides NULL: C order) keeping `owner` alive */
 PyObject* ucp_view(PyObject* owner, int nd, npy_intp* dims, npy_intp* strides, int type,
                    void* data, int writable);
 
-/* a reset mask: n bools, C-contiguous (new reference), or NULL naming reset_mask */
-PyArrayObject* ucp_reset_mask(PyObject* obj, size_t n);
+/* the exception of a status (ValueError, FloatingPointError, MemoryError) with
+ * `where` and the status's meaning (uc_status_meaning); returns NULL */
+PyObject* ucp_raise(ucStatus st, const char* where);
 
-/* a controller from the attributes of the classes in unicycle/control.py (kind,
- * actuation_code, the gains of its kind); -1 with an exception naming the attribute */
+/* the 22-state x from q and qd (finite, 11 each), -1 with the exception; (q, qd) of x */
+int ucp_state(PyObject* oq, PyObject* oqd, double* x);
+PyObject* ucp_state_tuple(const double* x);
+/* a model from a 37-element parameter array; -1 with ValueError */
+int ucp_model_from_params(PyObject* params, ucModel* m);
+/* a controller from the attributes of unicycle/control.py's classes (kind,
+ * actuation_code, its kind's gains); -1 with an exception naming the attribute */
 int ucp_controller_from_object(PyObject* obj, ucController* c);
 
 /* METH_FASTCALL | METH_KEYWORDS arguments: out[n] by position or name (NULL when
@@ -68,37 +68,42 @@ typedef struct {
   ucModel model;
   ucController ctrl;
   ucActuation act;
-  double x[UC_NX], t[UCP_MAXARGS], dt, e;
+  double x[UC_NX], t[UCP_MAXARGS], dt, e; /* t: the 't' arguments by position */
   const double *Q, *u;
   int substeps;
   double* o[4];
 } ucpCall;
 typedef struct {
-  const char *name, *kinds;
-  const char* names[UCP_MAXARGS];
+  const char *name, *kinds, *names[UCP_MAXARGS];
   ucStatus (*f)(ucpCall* c);
   short out[4][2];
   char ret, nogil;
 } ucpFn;
 PyObject* ucp_call(PyObject* self, PyObject* const* args, Py_ssize_t nargs, PyObject* kwnames,
                    const ucpFn* fn);
-/* the PyMethodDef of fns[i] of a file's table: METHOD(i, doc) after UCP_WRAP(i) */
+/* call<i> and the PyMethodDef of a file's fns[i] */
 #define UCP_WRAP(i) \
   static PyObject* call##i(PyObject* s, PyObject* const* a, Py_ssize_t n, PyObject* k) \
   { return ucp_call(s, a, n, k, &fns[i]); }
 #define UCP_METHOD(i, doc) \
   {fns[i].name, (PyCFunction)(void (*)(void))call##i, METH_FASTCALL | METH_KEYWORDS, doc}
 
-/* unicycle._core.Batch's layout; batch_object.c sets ucp_batch_type, the task file
- * checks its argument against it */
+/* the types' layouts (the files that define them set ucp_*_type) */
+typedef struct {
+  PyObject_HEAD
+  ucModel model;
+} ModelObject;
 typedef struct {
   PyObject_HEAD
   ucBatch b;
   ucController controller;
   int busy; /* a step or reset is running with the GIL released */
 } BatchObject;
-extern PyTypeObject* ucp_batch_type;
-
+extern PyTypeObject *ucp_model_type, *ucp_batch_type;
+/* the ucModel of a unicycle._core.Model, or NULL with TypeError */
+const ucModel* ucp_model_of(PyObject* obj);
+/* 0 when initialized and not being stepped by another thread, else -1 (RuntimeError) */
+int ucp_batch_ready(BatchObject* self);
 /* stmt with the GIL released and the batch marked busy (other threads keep off it) */
 #define UCP_BUSY(bo, stmt) \
   do { \
@@ -107,24 +112,11 @@ extern PyTypeObject* ucp_batch_type;
     Py_END_ALLOW_THREADS(bo)->busy = 0; \
   } while (0)
 
-/* 0 when initialized and not being stepped by another thread, else -1 (RuntimeError) */
-int ucp_batch_ready(BatchObject* self);
-
-/* unicycle._core.Model's layout; model_object.c sets ucp_model_type */
-typedef struct {
-  PyObject_HEAD
-  ucModel model;
-} ModelObject;
-extern PyTypeObject* ucp_model_type;
-
-/* the ucModel of a unicycle._core.Model, or NULL with TypeError */
-const ucModel* ucp_model_of(PyObject* obj);
-
-/* each type file's registration (module.c calls them); 0 on success */
-int ucp_add_model(PyObject* module);    /* model_object.c: Model, params, actuate, Jacobians */
-int ucp_add_batch(PyObject* module);    /* batch_object.c: Batch, its Jacobians */
-int ucp_add_task(PyObject* module);     /* task_object.c: Task */
-int ucp_add_control(PyObject* module);  /* control_functions.c: control, rollout */
+/* each file's registration (module.c calls them); 0 on success */
+int ucp_add_model(PyObject* module);      /* model_object.c: Model, actuate, Jacobians */
+int ucp_add_batch(PyObject* module);      /* batch_object.c: Batch */
+int ucp_add_task(PyObject* module);       /* task_object.c: Task */
+int ucp_add_control(PyObject* module);    /* control_functions.c: control, rollout */
 int ucp_add_build_info(PyObject* module); /* build_info.c: build_info() */
 
 #endif

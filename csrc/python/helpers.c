@@ -70,9 +70,18 @@ PyArrayObject* ucp_array(PyObject* obj, npy_intp rows, npy_intp cols, const char
   return arr;
 }
 
-PyArrayObject* ucp_zeros(npy_intp n)
+int ucp_read(PyObject* obj, npy_intp n, const char* name, double* out, int finite)
 {
-  return (PyArrayObject*)PyArray_ZEROS(1, &n, NPY_FLOAT64, 0);
+  PyArrayObject* a = ucp_vector(obj, n, name, finite);
+  if (a) memcpy(out, PyArray_DATA(a), sizeof(double) * (size_t)n);
+  Py_XDECREF(a);
+  return a ? 0 : -1;
+}
+
+PyObject* ucp_new(npy_intp d0, npy_intp d1, int type)
+{
+  npy_intp d[2] = {d0, d1};
+  return PyArray_SimpleNew(d1 ? 2 : 1, d, type);
 }
 
 PyObject* ucp_raise(ucStatus st, const char* where)
@@ -206,11 +215,10 @@ int ucp_args(PyObject* const* args, Py_ssize_t nargs, PyObject* kwnames, const c
 
 PyObject* ucp_state_tuple(const double* x)
 {
-  npy_intp n = UC_NQ;
-  PyObject *q = PyArray_SimpleNew(1, &n, NPY_FLOAT64), *qd = PyArray_SimpleNew(1, &n, NPY_FLOAT64);
+  PyObject *q = ucp_new(UC_NQ, 0, NPY_FLOAT64), *qd = ucp_new(UC_NQ, 0, NPY_FLOAT64);
   if (q && qd) {
-    memcpy(PyArray_DATA((PyArrayObject*)q), x, sizeof(double) * UC_NQ);
-    memcpy(PyArray_DATA((PyArrayObject*)qd), x + UC_NQ, sizeof(double) * UC_NQ);
+    memcpy(UCP_DATA(q), x, sizeof(double) * UC_NQ);
+    memcpy(UCP_DATA(qd), x + UC_NQ, sizeof(double) * UC_NQ);
     return Py_BuildValue("(NN)", q, qd);
   }
   Py_XDECREF(q);
@@ -241,11 +249,7 @@ static int vec(PyObject* obj, npy_intp n, const char* name, PyArrayObject** keep
 
 int ucp_state(PyObject* oq, PyObject* oqd, double* x)
 {
-  PyArrayObject *q = NULL, *qd = NULL;
-  int r = vec(oq, UC_NQ, "q", &q, x) || vec(oqd, UC_NQ, "qd", &qd, x + UC_NQ) ? -1 : 0;
-  Py_XDECREF(q);
-  Py_XDECREF(qd);
-  return r;
+  return ucp_read(oq, UC_NQ, "q", x, 1) || ucp_read(oqd, UC_NQ, "qd", x + UC_NQ, 1) ? -1 : 0;
 }
 
 /* one argument of ucp_call by its kind; -1 with the exception */

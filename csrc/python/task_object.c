@@ -24,14 +24,6 @@ static void Task_dealloc(TaskObject* self)
   Py_TYPE(self)->tp_free((PyObject*)self);
 }
 
-static int read_doubles(PyObject* obj, int n, const char* name, double* out)
-{
-  PyArrayObject* a = ucp_vector(obj, n, name, 1);
-  if (a) memcpy(out, PyArray_DATA(a), sizeof(double) * (size_t)n);
-  Py_XDECREF(a);
-  return a ? 0 : -1;
-}
-
 static int Task_init(TaskObject* self, PyObject* args, PyObject* kw)
 {
   static char* kwlist[] = {"batch", "kind", "limit", "obs_high", "fall_roll", "fall_pitch",
@@ -58,8 +50,8 @@ static int Task_init(TaskObject* self, PyObject* args, PyObject* kw)
   t.kind = (ucTaskKind)kind;
   t.nobs = kind == UC_TASK_BALANCE ? UC_TASK_NOBS_BALANCE : UC_TASK_NOBS_RIDE;
   t.max_steps = (int64_t)max_steps;
-  if (read_doubles(olim, b->b.nu, "limit", t.limit) ||
-      read_doubles(ohigh, t.nobs, "obs_high", t.obs_high))
+  if (ucp_read(olim, b->b.nu, "limit", t.limit, 1) ||
+      ucp_read(ohigh, t.nobs, "obs_high", t.obs_high, 1))
     return -1;
   if (uc_task_check(&t, b->b.nu) != UC_OK)
     return PyErr_SetString(PyExc_ValueError,
@@ -152,20 +144,16 @@ static PyObject* Task_step(TaskObject* self, PyObject* args, PyObject* kw)
       task_ready(self))
     return NULL;
   ucBatch* b = &self->batch->b;
-  npy_intp n = (npy_intp)b->n, dobs[2] = {n, self->t.nobs};
-  PyArrayObject *o[4] = {(PyArrayObject*)PyArray_SimpleNew(2, dobs, NPY_FLOAT32),
-                         (PyArrayObject*)PyArray_SimpleNew(1, &n, NPY_FLOAT64),
-                         (PyArrayObject*)PyArray_SimpleNew(1, &n, NPY_BOOL),
-                         (PyArrayObject*)PyArray_SimpleNew(1, &n, NPY_BOOL)};
-  PyArrayObject *u = NULL, *mask = NULL, *noise = NULL;
-  if (o[0] && o[1] && o[2] && o[3] && (!oact || (u = load(self, oact))) &&
-      (omask == Py_None || (mask = ucp_reset_mask(omask, b->n))) &&
-      (onoise == Py_None || (noise = NOISE(onoise, 0))) &&
-      task_step(self, NULL, mask, noise, PyArray_DATA(o[0]), PyArray_DATA(o[1]),
-                PyArray_DATA(o[2]), PyArray_DATA(o[3])) == UC_OK)
+  npy_intp n = (npy_intp)b->n;
+  PyObject* o[7] = {ucp_new(n, self->t.nobs, NPY_FLOAT32), ucp_new(n, 0, NPY_FLOAT64),
+                    ucp_new(n, 0, NPY_BOOL), ucp_new(n, 0, NPY_BOOL), NULL, NULL, NULL};
+  if (o[0] && o[1] && o[2] && o[3] && (!oact || (o[4] = (PyObject*)load(self, oact))) &&
+      (omask == Py_None || (o[5] = (PyObject*)ucp_reset_mask(omask, b->n))) &&
+      (onoise == Py_None || (o[6] = (PyObject*)NOISE(onoise, 0))) &&
+      task_step(self, NULL, (PyArrayObject*)o[5], (PyArrayObject*)o[6], UCP_DATA(o[0]),
+                UCP_DATA(o[1]), UCP_DATA(o[2]), UCP_DATA(o[3])) == UC_OK)
     res = PyTuple_Pack(4, o[0], o[1], o[2], o[3]);
-  PyArrayObject* all[7] = {u, mask, noise, o[0], o[1], o[2], o[3]};
-  for (int i = 0; i < 7; i++) Py_XDECREF(all[i]);
+  for (int i = 0; i < 7; i++) Py_XDECREF(o[i]);
   return res;
 }
 
@@ -184,8 +172,7 @@ static int action1(PyObject* obj, int nu, double* u)
   }
   if (!(a = ucp_array(obj, nu, 0, "action", UCP_ACTIONS))) return -1;
   memcpy(u, PyArray_DATA(a), sizeof(double) * (size_t)nu);
-  Py_DECREF(a);
-  return 0;
+  return Py_DECREF(a), 0;
 }
 
 static PyObject* Task_step1(TaskObject* self, PyObject* const* args, Py_ssize_t nargs)
@@ -201,9 +188,8 @@ static PyObject* Task_step1(TaskObject* self, PyObject* const* args, Py_ssize_t 
   if (action1(args[0], b->nu, u)) return NULL;
   PyArrayObject* noise = NULL;
   if (nargs == 2 && args[1] != Py_None && !(noise = NOISE(args[1], 1))) return NULL;
-  npy_intp nobs = self->t.nobs;
-  PyArrayObject* obs = (PyArrayObject*)PyArray_SimpleNew(1, &nobs, NPY_FLOAT32);
-  ucStatus st = obs ? task_step(self, u, NULL, noise, PyArray_DATA(obs), &reward, &term, &trunc)
+  PyObject* obs = ucp_new(self->t.nobs, 0, NPY_FLOAT32);
+  ucStatus st = obs ? task_step(self, u, NULL, noise, UCP_DATA(obs), &reward, &term, &trunc)
                     : UC_ERR_MEMORY;
   Py_XDECREF(noise);
   if (st == UC_OK)
@@ -218,39 +204,33 @@ static PyObject* Task_step1(TaskObject* self, PyObject* const* args, Py_ssize_t 
 static PyObject* Task_observe(TaskObject* self, PyObject* args, PyObject* kw)
 {
   static char* kwlist[] = {"noise", NULL};
-  PyObject* onoise = Py_None;
+  PyObject *onoise = Py_None, *obs;
   PyArrayObject* noise = NULL;
   if (!PyArg_ParseTupleAndKeywords(args, kw, "|O:observe", kwlist, &onoise) || task_ready(self) ||
       (onoise != Py_None && !(noise = NOISE(onoise, 0))))
     return NULL;
-  npy_intp d[2] = {(npy_intp)self->d.n, self->t.nobs};
-  PyArrayObject* obs = (PyArrayObject*)PyArray_SimpleNew(2, d, NPY_FLOAT32);
-  if (obs)
+  if ((obs = ucp_new((npy_intp)self->d.n, self->t.nobs, NPY_FLOAT32)))
     uc_task_observe_all(&self->t, &self->batch->b, &self->d, noise ? PyArray_DATA(noise) : NULL,
-                        PyArray_DATA(obs));
+                        UCP_DATA(obs));
   Py_XDECREF(noise);
-  return (PyObject*)obs;
+  return obs;
 }
 
 static PyObject* Task_reward(TaskObject* self, PyObject* arg)
 {
-  if (task_ready(self)) return NULL;
-  const ucBatch* b = &self->batch->b;
-  npy_intp n = (npy_intp)b->n;
-  PyArrayObject* u = ucp_matrix(arg, n, b->nu, "torques", 1);
-  PyArrayObject* r = u ? (PyArrayObject*)PyArray_SimpleNew(1, &n, NPY_FLOAT64) : NULL;
-  if (r) uc_task_reward_all(&self->t, b, &self->d, PyArray_DATA(u), PyArray_DATA(r));
+  const ucBatch* b = task_ready(self) ? NULL : &self->batch->b;
+  PyArrayObject* u = b ? ucp_matrix(arg, (npy_intp)b->n, b->nu, "torques", 1) : NULL;
+  PyObject* r = u ? ucp_new((npy_intp)b->n, 0, NPY_FLOAT64) : NULL;
+  if (r) uc_task_reward_all(&self->t, b, &self->d, PyArray_DATA(u), UCP_DATA(r));
   Py_XDECREF(u);
-  return (PyObject*)r;
+  return r;
 }
 
 static PyObject* Task_fallen(TaskObject* self, PyObject* unused)
 {
-  if (task_ready(self)) return NULL;
-  npy_intp n = (npy_intp)self->batch->b.n;
-  PyArrayObject* f = (PyArrayObject*)PyArray_SimpleNew(1, &n, NPY_BOOL);
-  if (f) uc_task_fallen_all(&self->t, &self->batch->b, PyArray_DATA(f));
-  return (PyObject*)f;
+  PyObject* f = task_ready(self) ? NULL : ucp_new((npy_intp)self->batch->b.n, 0, NPY_BOOL);
+  if (f) uc_task_fallen_all(&self->t, &self->batch->b, UCP_DATA(f));
+  return f;
 }
 
 /* the methods' full documentation: docs/api.md (unicycle._core.Task) */
