@@ -113,10 +113,8 @@ int ucp_batch_ready(BatchObject* self);
   } while (0)
 
 /* each file's registration (module.c calls them); 0 on success */
-int ucp_add_model(PyObject* module);      /* model_object.c: Model, actuate, Jacobians */
-int ucp_add_batch(PyObject* module);      /* batch_object.c: Batch */
-int ucp_add_task(PyObject* module);       /* task_object.c: Task */
-int ucp_add_control(PyObject* module);    /* control_functions.c: control, rollout */
-int ucp_add_build_info(PyObject* module); /* build_info.c: build_info() */
+int ucp_add_model(PyObject* module); /* model_object.c: Model, actuate, Jacobians, control */
+int ucp_add_batch(PyObject* module); /* batch_object.c: Batch */
+int ucp_add_task(PyObject* module);  /* task_object.c: Task */
 
 #endif

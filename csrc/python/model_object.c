@@ -1,6 +1,7 @@
 /* model_object.c -- unicycle._core.Model (one constant ucModel and the core's
- * per-env functions on (q, qd)), the parameter functions, actuate and the step
- * Jacobians: one table (ucp_call parses, allocates, calls, raises). */
+ * per-env functions on (q, qd)) and the module functions on one model: the
+ * parameters, actuate, the step Jacobians, the controllers (control.c) and the
+ * recorded rollout (rollout.c). One table: ucp_call parses, allocates, calls, raises. */
 #include "binding.h"
 
 #include <stddef.h>
@@ -48,6 +49,13 @@ static ucStatus f_ajac(ucpCall* c)
 {
   return uc_acceleration_jacobians(c->m, c->act, c->x, c->u, c->o[2], c->o[0], c->o[1]);
 }
+static ucStatus f_control(ucpCall* c) { return uc_control(c->m, &c->ctrl, c->t[2], c->x, c->o[0]); }
+static ucStatus f_right(ucpCall* c) { return c->e = uc_pattern1_right(c->m, c->t[1]), UC_OK; }
+static ucStatus f_defaults(ucpCall* c)
+{
+  ucParams p = uc_default_params();
+  return memcpy(c->o[0], &p, sizeof p), UC_OK;
+}
 
 static const ucpFn fns[] = {
   {"accelerations", "@qvQ", {"q", "qd", "Q"}, f_acc, {{UC_NQ}, {UC_NC}}, 'o', 1},
@@ -67,9 +75,13 @@ static const ucpFn fns[] = {
    {{UC_NZ, UC_NZ}, {UC_NZ, -1}, {2, -2}, {UC_NX}}, 'o', 1},
   {"acceleration_jacobians", "Maqvu", {"model", "actuation", "q", "qd", "u"}, f_ajac,
    {{UC_NFREE, UC_NZ}, {UC_NFREE, -1}, {UC_NQ}}, 'o', 0},
+  {"control", "Pctqv", {"params", "controller", "t", "q", "qd"}, f_control, {{-1}}, 'o', 0},
+  {"pattern1_right", "Pt", {"params", "psi"}, f_right, {{0}}, 'b', 0},
+  {"default_params", "", {NULL}, f_defaults, {{UC_NPARAM}}, 'o', 0},
 };
 UCP_WRAP(0) UCP_WRAP(1) UCP_WRAP(2) UCP_WRAP(3) UCP_WRAP(4) UCP_WRAP(5) UCP_WRAP(6) UCP_WRAP(7)
-UCP_WRAP(8) UCP_WRAP(9) UCP_WRAP(10) UCP_WRAP(11) UCP_WRAP(12) UCP_WRAP(13)
+UCP_WRAP(8) UCP_WRAP(9) UCP_WRAP(10) UCP_WRAP(11) UCP_WRAP(12) UCP_WRAP(13) UCP_WRAP(14)
+UCP_WRAP(15) UCP_WRAP(16)
 
 /* the full documentation: unicycle/model.py and docs/api.md */
 static PyMethodDef Model_methods[] = {
@@ -105,14 +117,6 @@ static PyTypeObject ModelType = {
   .tp_members = Model_members,
 };
 
-static PyObject* mod_default_params(PyObject* self, PyObject* noargs)
-{
-  PyArrayObject* out = ucp_zeros(UC_NPARAM);
-  ucParams p = uc_default_params();
-  if (out) memcpy(PyArray_DATA(out), &p, sizeof p);
-  return (PyObject*)out;
-}
-
 /* None when the parameters pass uc_params_check, else (status, slot) */
 static PyObject* mod_check_params(PyObject* self, PyObject* arg)
 {
@@ -124,13 +128,84 @@ static PyObject* mod_check_params(PyObject* self, PyObject* arg)
   return st == UC_OK ? Py_NewRef(Py_None) : Py_BuildValue("(ii)", (int)st, bad);
 }
 
+static PyObject* py_default_controller(PyObject* self, PyObject* arg)
+{
+  long k = PyLong_AsLong(arg);
+  if (k == -1 && PyErr_Occurred()) return NULL;
+  if (k < UC_CTRL_NONE || k > UC_CTRL_LINEAR)
+    return PyErr_Format(PyExc_ValueError, "kind: expected 0..3 (ucControlKind), got %ld", k);
+  ucController c = uc_default_controller((ucControlKind)k);
+  return Py_BuildValue("{s:i,s:d,s:d,s:d,s:d,s:d,s:d}", "actuation", (int)c.actuation, "A", c.A,
+                       "w", c.w, "kp1", c.kp1, "ki1", c.ki1, "kp2", c.kp2, "ki2", c.ki2);
+}
+
+/* the arguments uc_rollout refuses (UC_ERR_ARGUMENT) raise; unicycle/simulate.py names them */
+static PyObject* py_rollout(PyObject* self, PyObject* args, PyObject* kw)
+{
+  static char* kwlist[] = {"params", "controller", "q", "qd", "dt", "steps", "substeps", "k0",
+                           "tilt_limit", "actuation", "u", NULL};
+  PyObject *oparams, *octrl, *oq, *oqd, *ou = Py_None, *res = NULL;
+  double dt, tilt = 1.0, x[UC_NX];
+  long long steps, k0 = 0;
+  int substeps = 1, act = UC_ACT_ALL;
+  ucModel m;
+  ucController c;
+  if (!PyArg_ParseTupleAndKeywords(args, kw, "OOOOdL|iLdiO:rollout", kwlist, &oparams, &octrl,
+                                   &oq, &oqd, &dt, &steps, &substeps, &k0, &tilt, &act, &ou))
+    return NULL;
+  if (steps < 0 || steps > 100000000)
+    return PyErr_Format(PyExc_ValueError, "steps: expected 0 <= steps <= 1e8, got %lld", steps);
+  c.actuation = (ucActuation)act; /* controller None: the torques u (steps, nu) are given */
+  if (ucp_model_from_params(oparams, &m) ||
+      (octrl != Py_None && ucp_controller_from_object(octrl, &c)) || ucp_state(oq, oqd, x))
+    return NULL;
+  npy_intp n1 = steps + 1, dx[2] = {n1, UC_NX}, du[2] = {steps, uc_actuation_size(c.actuation)},
+           dr[2] = {n1, 2};
+  if (!du[1]) return ucp_raise(UC_ERR_ARGUMENT, "rollout");
+  PyArrayObject* au = octrl == Py_None ? ucp_array(ou, du[0], du[1], "u", UCP_FINITE)
+                                       : (PyArrayObject*)PyArray_ZEROS(2, du, NPY_FLOAT64, 0);
+  PyArrayObject *at = ucp_zeros(n1), *ae = ucp_zeros(n1);
+  PyArrayObject* ax = (PyArrayObject*)PyArray_ZEROS(2, dx, NPY_FLOAT64, 0);
+  PyArrayObject* ares = (PyArrayObject*)PyArray_ZEROS(2, dr, NPY_FLOAT64, 0);
+  if (at && ae && ax && au && ares) {
+    ucRecord r = {PyArray_DATA(at), PyArray_DATA(ax), PyArray_DATA(au), PyArray_DATA(ares),
+                  PyArray_DATA(ae)};
+    int64_t taken = 0;
+    ucStatus st;
+    Py_BEGIN_ALLOW_THREADS
+    st = uc_rollout(&m, octrl == Py_None ? NULL : &c, c.actuation, x, k0, dt, steps, substeps,
+                    tilt, &r, &taken);
+    Py_END_ALLOW_THREADS
+    res = st == UC_ERR_ARGUMENT ? ucp_raise(st, "rollout")
+                                : Py_BuildValue("{s:O,s:O,s:O,s:O,s:O,s:i,s:L}", "t", at, "x", ax,
+                                                "u", au, "residual", ares, "energy", ae, "status",
+                                                (int)st, "steps", (long long)taken);
+  }
+  Py_XDECREF(at);
+  Py_XDECREF(ax);
+  Py_XDECREF(au);
+  Py_XDECREF(ares);
+  Py_XDECREF(ae);
+  return res;
+}
+
 static PyMethodDef model_functions[] = {
-  {"default_params", mod_default_params, METH_NOARGS, "Table 1 as 37 float64 (ucParams)."},
+  UCP_METHOD(16, "default_params() -> Table 1 as 37 float64 (ucParams)"),
   {"check_params", mod_check_params, METH_O,
    "check_params(params) -> None, or (status, slot) of the first failed check (uc_params_check)."},
   UCP_METHOD(11, "actuate(actuation, u) -> Q (11): generalized forces of motor torques"),
   UCP_METHOD(12, "step_jacobians(model, actuation, q, qd, u, dt, substeps) -> (A, B, P, x_next)"),
   UCP_METHOD(13, "acceleration_jacobians(model, actuation, q, qd, u) -> (Az, Bu, qdd)"),
+  UCP_METHOD(14, "control(params, controller, t, q, qd) -> u: the controller's torques (uc_control)"),
+  UCP_METHOD(15, "pattern1_right(params, psi) -> True when eq. (20) drives link 1 (right thigh)"),
+  {"default_controller", py_default_controller, METH_O,
+   "default_controller(kind) -> dict of the C defaults (uc_default_controller)."},
+  {"rollout", (PyCFunction)(void (*)(void))py_rollout, METH_VARARGS | METH_KEYWORDS,
+   "rollout(params, controller, q, qd, dt, steps, substeps=1, k0=0, tilt_limit=1,\n"
+   "actuation=ALL, u=None) -> dict (uc_rollout) from time k0 dt: t (n+1), x (n+1, 22),\n"
+   "u (n, nu) held over each step (controller None: the given u of `actuation`),\n"
+   "residual (n+1, 2): max |c| and max |A qd|, energy (n+1), status (ucStatus of the last\n"
+   "step: _core.STATUS) and steps (how many were taken). Rows past `steps` are zeros."},
   {NULL, NULL, 0, NULL},
 };
 

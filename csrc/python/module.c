@@ -1,5 +1,5 @@
-/* module.c -- unicycle._core: registers each type file's objects and the
- * core's constants, the status table among them. Nothing else. */
+/* module.c -- unicycle._core: registers each file's objects, the core's constants,
+ * the status and parameter tables and build_info(). Nothing else. */
 #define UC_BINDING_MAIN
 #include "binding.h"
 
@@ -24,6 +24,26 @@ static int add_table(PyObject* m, const char* name, int n, const char* (*a)(int)
   return -1;
 }
 
+/* build_info(): which SIMD path the batch uses (uc_isa) */
+static PyObject* build_info(PyObject* self, PyObject* noargs)
+{
+  static const char* const names[] = {"scalar", "avx2", "avx512"};
+  PyObject* avail = PyList_New(0);
+  for (int k = 0; avail && k < 3; k++) {
+    PyObject* s = uc_isa_supported(names[k]) ? PyUnicode_FromString(names[k]) : NULL;
+    if (uc_isa_supported(names[k]) && (!s || PyList_Append(avail, s) < 0)) Py_CLEAR(avail);
+    Py_XDECREF(s);
+  }
+  return avail ? Py_BuildValue("{s:s,s:i,s:N}", "isa", uc_isa(), "lanes", uc_isa_lanes(),
+                               "available", avail) : NULL;
+}
+
+static PyMethodDef functions[] = {
+  {"build_info", build_info, METH_NOARGS,
+   "build_info() -> {'isa', 'lanes', 'available'}: the batch's SIMD path (UNICYCLE_ISA forces one)"},
+  {NULL, NULL, 0, NULL},
+};
+
 PyMODINIT_FUNC PyInit__core(void);
 PyMODINIT_FUNC PyInit__core(void)
 {
@@ -44,7 +64,8 @@ PyMODINIT_FUNC PyInit__core(void)
     if (PyModule_AddIntConstant(m, constants[i].name, constants[i].value) < 0) goto fail;
   if (add_table(m, "STATUS", UC_NSTATUS, uc_status_name, uc_status_meaning) ||
       add_table(m, "PARAMS", UC_NPARAM, uc_param_name, uc_param_rule) || ucp_add_model(m) ||
-      ucp_add_batch(m) || ucp_add_task(m) || ucp_add_control(m) || ucp_add_build_info(m))
+      ucp_add_batch(m) || ucp_add_task(m) ||
+      PyModule_AddFunctions(m, functions))
     goto fail;
   return m;
 fail:
