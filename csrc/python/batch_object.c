@@ -42,11 +42,12 @@ static int Batch_init(BatchObject* self, PyObject* args, PyObject* kw)
   Py_DECREF(p);
   if (st == UC_ERR_SOLVE)
     return PyErr_SetString(PyExc_RuntimeError, "solver: KLU could not set up the KKT"), -1;
-  char where[64];
-  snprintf(where, sizeof where, st == UC_ERR_PARAM || st == UC_ERR_ASSEMBLY ? "params (env %zu)"
-                                                                            : "Batch (n=%zu)",
-           st == UC_ERR_PARAM || st == UC_ERR_ASSEMBLY ? bad : (size_t)n);
-  if (st != UC_OK) return ucp_raise(st, where), -1;
+  if (st != UC_OK) {
+    char where[64];
+    int p = st == UC_ERR_PARAM || st == UC_ERR_ASSEMBLY;
+    snprintf(where, sizeof where, p ? "params (env %zu)" : "Batch(n=%zu)", p ? bad : (size_t)n);
+    return ucp_raise(st, where), -1;
+  }
   self->b.gamma_max = gmax;
   self->b.beta_max = bmax;
   if (octrl != Py_None) self->b.controller = &self->controller;
@@ -140,17 +141,15 @@ static PyObject* Batch_step(BatchObject* self, PyObject* args, PyObject* kw)
 /* index: None (all envs) or 1-d int64 indices (unicycle/batch.py makes and checks them) */
 static int index_of(BatchObject* self, PyObject* oidx, PyArrayObject** idx, size_t* k)
 {
-  *idx = NULL;
-  *k = self->b.n;
-  if (oidx == Py_None) return 0;
-  *idx = (PyArrayObject*)PyArray_FROM_OTF(oidx, NPY_INT64, NPY_ARRAY_IN_ARRAY |
-                                                               NPY_ARRAY_FORCECAST);
+  *idx = oidx == Py_None ? NULL
+                         : (PyArrayObject*)PyArray_FROM_OTF(oidx, NPY_INT64, NPY_ARRAY_IN_ARRAY |
+                                                                              NPY_ARRAY_FORCECAST);
   if (*idx && PyArray_NDIM(*idx) != 1) {
     PyErr_SetString(PyExc_ValueError, "index: expected 1-d integer indices");
     Py_CLEAR(*idx);
   }
-  *k = *idx ? (size_t)PyArray_SIZE(*idx) : 0;
-  return *idx ? 0 : -1;
+  *k = *idx ? (size_t)PyArray_SIZE(*idx) : self->b.n;
+  return oidx == Py_None || *idx ? 0 : -1;
 }
 
 static PyObject* Batch_reset(BatchObject* self, PyObject* args, PyObject* kw)
@@ -217,9 +216,8 @@ static PyObject* Batch_step_jacobians(BatchObject* self, PyObject* ou)
     if (!(o[i] = PyArray_ZEROS(i < 3 ? 3 : 4 - i + 1, d[i], i < 4 ? NPY_FLOAT64 : NPY_INT32, 0)))
       goto fail;
   if (u && !ucp_batch_ready(self)) {
-#define D(i) PyArray_DATA((PyArrayObject*)o[i])
-    UCP_BUSY(self, uc_batch_step_jacobians(b, PyArray_DATA(u), D(3), D(0), D(1), D(2), D(4)));
-#undef D
+    UCP_BUSY(self, uc_batch_step_jacobians(b, PyArray_DATA(u), UCP_DATA(o[3]), UCP_DATA(o[0]),
+                                           UCP_DATA(o[1]), UCP_DATA(o[2]), UCP_DATA(o[4])));
     res = PyTuple_Pack(5, o[0], o[1], o[2], o[3], o[4]);
   }
 fail:
