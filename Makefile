@@ -9,7 +9,7 @@ PY     := $(VENV)/bin/python
 CC     ?= gcc
 CFLAGS_CORE := -std=c11 -O2 -g -Wall -Wextra -pedantic -Wmissing-prototypes -Werror -Icsrc \
                -I/usr/include/suitesparse
-LIBS_CORE := -lklu -lamd -lcolamd -lbtf -lsuitesparseconfig -lpthread -lm
+LIBS_CORE := -lklu -lldl -lamd -lcolamd -lbtf -lsuitesparseconfig -lpthread -lm
 CORE_SRC := $(wildcard csrc/*.c) $(wildcard csrc/gen/*.c)
 
 .PHONY: demo test build ctest bench sanitize valgrind fuzz clean system-deps

@@ -35,17 +35,19 @@ def pkg_config(*names):
 
 
 def suitesparse():
+    # the one list of SuiteSparse libraries: KLU for the batch KKT, LDL for the planner's
+    libs = ["klu", "ldl", "amd", "colamd", "btf", "suitesparseconfig"]
     inc = os.environ.get("SUITESPARSE_INCLUDE_DIR")
     lib = os.environ.get("SUITESPARSE_LIBRARY_DIR")
     if inc:
-        return [inc], [lib] if lib else [], ["klu", "amd", "colamd", "btf", "suitesparseconfig"]
-    found = pkg_config("KLU")
+        return [inc], [lib] if lib else [], libs
+    found = pkg_config("KLU", "LDL")
     if found:
         return found
     for folder in ("/usr/include/suitesparse", "/usr/local/include/suitesparse",
                    "/opt/homebrew/include/suitesparse", "/usr/include"):
         if os.path.exists(os.path.join(folder, "klu.h")):
-            return [folder], [], ["klu", "amd", "colamd", "btf", "suitesparseconfig"]
+            return [folder], [], libs
     raise SystemExit(SUITESPARSE_HINT)
 
 

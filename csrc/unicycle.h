@@ -320,6 +320,113 @@ ucStatus uc_accelerations_klu(const ucModel* m, ucSparse* s, int w, const double
 ucSparse* uc_sparse_new(const ucModel* m, int workers);
 void uc_sparse_free(ucSparse* s);
 
+/* ---- step Jacobians (the `jac` helper's API; jacobian_fd_tmp.c until it lands) ---- */
+enum { UC_NZ = 10 }; /* independent states: psi, alpha, gamma, beta, eta, then their rates */
+/* One control step z+ = F(z, u): torques u (uc_actuation_size(act)) held, uc_step(m, x, Q(u),
+ * dt, substeps) from the consistent 22-state x. x_next (22, may be NULL) receives exactly what
+ * uc_step would write (the same bits). A (10x10, row-major) = dz+/dz and B (10 x nu) = dz+/du,
+ * the start state moved along the constraint manifold (dependent coordinates and rates follow
+ * the loop closure and A(q) qd = 0, x0 and y0 held). P (2 x (10 + nu), may be NULL) =
+ * d(x0+, y0+)/d(z, u) (d x0+/d x0 = d y0+/d y0 = 1 is implied, not stored). */
+ucStatus uc_step_jacobians(const ucModel* m, ucActuation act, const double* x, const double* u,
+                           double dt, int substeps, double* x_next, double* A, double* B,
+                           double* P);
+
+/* ---- trajectory optimization (plan.c, plan_kkt.c) ----
+ * Over N control steps of the exact step map, multiple shooting on the
+ * independent states z (UC_NZ) and held torques u: minimize
+ *   sum_k 1/2 |z_k - zref|^2_Wz + 1/2 |u_k|^2_Wu  (k = 1..N for z, terminal
+ *   weight wN times Wz) - mu sum log(slack)
+ * subject to z_{k+1} = F(z_k, u_k), z_0 the current state, |u_i| < u_max_i,
+ * |gamma|, |beta| < tilt_max (the log barrier, weight mu). A Newton-type
+ * method: SQP with the Gauss-Newton Hessian of the cost (plus the barrier's),
+ * the whole-horizon KKT system solved by SuiteSparse LDL (one symbolic
+ * analysis, then numeric refactorizations), KLU, or a Riccati recursion. */
+typedef enum ucPlanSolver {
+  UC_PLAN_LDL = 0,     /* SuiteSparse LDL on the sparse KKT, fixed block order */
+  UC_PLAN_KLU = 1,     /* SuiteSparse KLU (LU, partial pivoting) on the same matrix */
+  UC_PLAN_RICCATI = 2  /* the backward Riccati recursion of the same QP */
+} ucPlanSolver;
+
+typedef struct ucPlanProblem {
+  ucActuation actuation;
+  int N;                 /* control steps in the horizon (>= 1) */
+  double dt;             /* step length, s */
+  int substeps;          /* RKG substeps per step */
+  double zref[UC_NZ];    /* reference z (psi and eta usually unweighted) */
+  double wz[UC_NZ];      /* diagonal state weight (>= 0) */
+  double wu[6];          /* diagonal torque weight (> 0) */
+  double w_terminal;     /* the last state's weight is w_terminal * wz */
+  double u_max[6];       /* torque bounds, N m (> 0) */
+  double tilt_max;       /* |gamma|, |beta| bound, rad, in (0, pi/2) */
+  double mu;             /* barrier weight (> 0) */
+  double reg;            /* added to every Hessian diagonal (>= 0) */
+  double tol;            /* converged when the step and the defects are below it */
+  ucPlanSolver solver;
+} ucPlanProblem;
+
+typedef struct ucPlanKKT ucPlanKKT; /* sparse factorization workspace (plan_kkt.c) */
+
+typedef struct ucPlan {
+  int N, nu;
+  int nkkt;              /* KKT dimension N (nu + 2 UC_NZ) */
+  double* z;             /* iterate states ((N+1) x UC_NZ); z[0] is the initial state */
+  double* u;             /* iterate torques (N x nu) */
+  double* lam;           /* dynamics multipliers (N x UC_NZ) */
+  double* x;             /* the consistent 22-states of z ((N+1) x UC_NX), x0 = y0 = 0 */
+  double* f;             /* F(z_k, u_k) (N x UC_NZ) */
+  double* A;             /* dF/dz (N x 100) */
+  double* B;             /* dF/du (N x UC_NZ nu) */
+  double* hz, *gz;       /* Hessian diagonal and gradient in z ((N+1) x UC_NZ) */
+  double* hu, *gu;       /* the same in u (N x nu) */
+  double* dz, *du, *dlam;/* the Newton step */
+  double* zt, *ut, *ft;  /* line-search trial */
+  double* work;          /* Riccati: P, p, K, k */
+  ucPlanKKT* kkt;        /* NULL unless a SuiteSparse solver was asked for */
+  int iter;              /* iterations done by the last uc_plan_solve */
+  int converged;         /* 1 when the last solve met tol */
+  double cost;           /* cost with barrier at the iterate */
+  double defect;         /* max |F(z_k, u_k) - z_{k+1}| */
+  double step;           /* max |step| of the last iteration, times its length */
+  double alpha;          /* step length of the last iteration */
+} ucPlan;
+
+/* UC_ERR_ARGUMENT unless p is well formed: N >= 1, dt > 0, substeps >= 1,
+ * finite zref, finite weights >= 0 (wu > 0), bounds > 0, tilt_max < pi/2,
+ * mu > 0, tol > 0, a known actuation and solver */
+ucStatus uc_plan_check(const ucPlanProblem* p);
+
+/* allocates d for p (its N, actuation, solver) and does the symbolic
+ * analysis of the KKT pattern; d->z, d->u are zero */
+ucStatus uc_plan_init(ucPlan* d, const ucPlanProblem* p);
+void uc_plan_free(ucPlan* d);
+
+/* Runs up to max_iter SQP iterations from the iterate in d, with z_0 set
+ * from the consistent 22-state x0. The iterate is first made strictly
+ * feasible (torques clipped inside their bounds; UC_ERR_ARGUMENT if x0's
+ * tilt is outside tilt_max, an infeasible start). Returns UC_OK (converged
+ * or not: see d->converged), UC_ERR_NONFINITE or a step failure when an
+ * iterate diverges (d keeps the last good iterate), UC_ERR_SOLVE when the
+ * KKT factorization fails. max_iter = 1 with line_search = 0 is the
+ * real-time iteration of MPC. */
+ucStatus uc_plan_solve(const ucModel* m, const ucPlanProblem* p, ucPlan* d, const double* x0,
+                       int max_iter, int line_search);
+
+/* shifts the iterate one step earlier (the warm start of the next MPC
+ * solve): z_k <- z_{k+1}, u_k <- u_{k+1}; the last stage is repeated */
+void uc_plan_shift(ucPlan* d);
+
+/* The Newton step of the linearization stored in d (after uc_plan_linearize)
+ * by the problem's solver into d->dz, d->du, d->dlam. */
+ucStatus uc_plan_linearize(const ucModel* m, const ucPlanProblem* p, ucPlan* d);
+ucStatus uc_plan_newton_step(const ucPlanProblem* p, ucPlan* d, ucPlanSolver solver);
+
+/* The KKT matrix of the stored linearization in compressed columns (both
+ * triangles): colptr (nkkt+1), rowidx and values (nnz = colptr[nkkt]) and
+ * the right-hand side rhs (nkkt); any output may be NULL. Returns nnz. */
+int uc_plan_kkt_export(const ucPlanProblem* p, ucPlan* d, int* colptr, int* rowidx,
+                       double* values, double* rhs);
+
 #ifdef __cplusplus
 }
 #endif

@@ -59,6 +59,7 @@ PyArrayObject* ucp_reset_mask(PyObject* obj, size_t n);
 int ucp_add_batch_type(PyObject* module);   /* batch_object.c */
 int ucp_add_control(PyObject* module);      /* control_binding.c */
 int ucp_add_task_type(PyObject* module);    /* task_object.c */
+int ucp_add_plan(PyObject* module);         /* plan_binding.c */
 
 /* Reads a controller from any object with the attributes of the classes in
  * unicycle/control.py: kind, actuation_code, and the gains of its kind;

@@ -552,7 +552,8 @@ PyMODINIT_FUNC PyInit__core(void)
       PyModule_AddIntConstant(m, "PATTERN2", UC_ACT_PATTERN2) ||
       PyModule_AddIntConstant(m, "ALL", UC_ACT_ALL))
     goto fail;
-  if (ucp_add_batch_type(m) < 0 || ucp_add_control(m) < 0 || ucp_add_task_type(m) < 0)
+  if (ucp_add_batch_type(m) < 0 || ucp_add_control(m) < 0 || ucp_add_task_type(m) < 0 ||
+      ucp_add_plan(m) < 0)
     goto fail;
   return m;
 fail:

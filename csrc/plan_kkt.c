@@ -1,0 +1,329 @@
+/* plan_kkt.c -- the Newton step of the trajectory optimizer: the
+ * whole-horizon KKT system, assembled sparse and factored by SuiteSparse
+ * (LDL or KLU, symbolic analysis once), or the Riccati recursion of the
+ * same equality-constrained QP.
+ *
+ * Unknowns per stage k = 0..N-1, in this order (block base b_k = k (nu+20)):
+ * du_k (nu), dz_{k+1} (10), lam_k (10); dz_0 = 0 (the current state). With
+ * Hessian diagonals hz, hu and gradients gz, gu the system is
+ *   hu du_k + gu_k - B_k^T lam_k = 0
+ *   hz dz_{k+1} + gz_{k+1} + lam_k - A_{k+1}^T lam_{k+1} = 0
+ *   dz_{k+1} - A_k dz_k - B_k du_k = f_k - z_{k+1}.
+ * LDL (no pivoting) factors it in the Riccati order, backwards in time:
+ * every pivot is then definite (the primal ones positive, each lam_k's
+ * Schur complement negative) and the fill is a band: O(N) work. */
+#include "internal.h"
+
+#include <klu.h>
+#include <ldl.h>
+#include <stdlib.h>
+#include <string.h>
+
+struct ucPlanKKT {
+  int n, nnz;
+  int *Ap, *Ai;
+  double *Ax, *x;
+  /* LDL */
+  int *Lp, *Parent, *Lnz, *Flag, *Pattern, *Li, *P, *Pinv;
+  double *Lx, *D, *Y;
+  /* KLU */
+  klu_common common;
+  klu_symbolic* sym;
+  klu_numeric* num;
+};
+
+static int block(int nu, int k) { return k * (nu + 2 * UC_NZ); }
+
+int uc_plan_kkt_export(const ucPlanProblem* p, ucPlan* d, int* Ap, int* Ai, double* Ax,
+                       double* rhs)
+{
+  const int N = d->N, nu = d->nu;
+  int nz = 0, col = 0;
+#define ENTRY(row, val)             \
+  do {                              \
+    if (Ai) Ai[nz] = (row);         \
+    if (Ax) Ax[nz] = (val);         \
+    nz++;                           \
+  } while (0)
+  for (int k = 0; k < N; k++) {
+    const int b = block(nu, k), bl = b + nu + UC_NZ;
+    const double *A = d->A + (size_t)k * 100, *B = d->B + (size_t)k * UC_NZ * nu;
+    /* du_k */
+    for (int j = 0; j < nu; j++, col++) {
+      if (Ap) Ap[col] = nz;
+      ENTRY(b + j, d->hu[k * nu + j]);
+      for (int i = 0; i < UC_NZ; i++) ENTRY(bl + i, -B[i * nu + j]);
+      if (rhs) rhs[b + j] = -d->gu[k * nu + j];
+    }
+    /* dz_{k+1} */
+    for (int j = 0; j < UC_NZ; j++, col++) {
+      if (Ap) Ap[col] = nz;
+      ENTRY(b + nu + j, d->hz[(k + 1) * UC_NZ + j]);
+      ENTRY(bl + j, 1.0);
+      if (k + 1 < N) {
+        const double* A1 = d->A + (size_t)(k + 1) * 100;
+        for (int i = 0; i < UC_NZ; i++) ENTRY(block(nu, k + 1) + nu + UC_NZ + i, -A1[i * 10 + j]);
+      }
+      if (rhs) rhs[b + nu + j] = -d->gz[(k + 1) * UC_NZ + j];
+    }
+    /* lam_k */
+    for (int i = 0; i < UC_NZ; i++, col++) {
+      if (Ap) Ap[col] = nz;
+      if (k > 0)
+        for (int j = 0; j < UC_NZ; j++) ENTRY(block(nu, k - 1) + nu + j, -A[i * 10 + j]);
+      for (int j = 0; j < nu; j++) ENTRY(b + j, -B[i * nu + j]);
+      ENTRY(b + nu + i, 1.0);
+      ENTRY(bl + i, 0.0);
+      if (rhs) rhs[bl + i] = d->f[k * UC_NZ + i] - d->z[(k + 1) * UC_NZ + i];
+    }
+  }
+  if (Ap) Ap[col] = nz;
+#undef ENTRY
+  (void)p;
+  return nz;
+}
+
+static void kkt_free(ucPlanKKT* s)
+{
+  if (!s) return;
+  free(s->Ap), free(s->Ai), free(s->Ax), free(s->x);
+  free(s->Lp), free(s->Parent), free(s->Lnz), free(s->Flag), free(s->Pattern), free(s->Li);
+  free(s->P), free(s->Pinv);
+  free(s->Lx), free(s->D), free(s->Y);
+  if (s->num) klu_free_numeric(&s->num, &s->common);
+  if (s->sym) klu_free_symbolic(&s->sym, &s->common);
+  free(s);
+}
+
+/* the KKT pattern (values do not matter for it) and both symbolic analyses */
+static ucPlanKKT* kkt_new(const ucPlanProblem* p, ucPlan* d)
+{
+  ucPlanKKT* s = calloc(1, sizeof *s);
+  if (!s) return NULL;
+  const int n = d->nkkt, nnz = uc_plan_kkt_export(p, d, NULL, NULL, NULL, NULL);
+  s->n = n, s->nnz = nnz;
+  s->Ap = malloc(sizeof(int) * (size_t)(n + 1));
+  s->Ai = malloc(sizeof(int) * (size_t)nnz);
+  s->Ax = calloc((size_t)nnz, sizeof(double));
+  s->x = malloc(sizeof(double) * (size_t)n);
+  s->Lp = malloc(sizeof(int) * (size_t)(n + 1));
+  s->Parent = malloc(sizeof(int) * (size_t)n);
+  s->Lnz = malloc(sizeof(int) * (size_t)n);
+  s->Flag = malloc(sizeof(int) * (size_t)n);
+  s->Pattern = malloc(sizeof(int) * (size_t)n);
+  s->P = malloc(sizeof(int) * (size_t)n);
+  s->Pinv = malloc(sizeof(int) * (size_t)n);
+  s->D = malloc(sizeof(double) * (size_t)n);
+  s->Y = malloc(sizeof(double) * (size_t)n);
+  if (!s->Ap || !s->Ai || !s->Ax || !s->x || !s->Lp || !s->Parent || !s->Lnz || !s->Flag ||
+      !s->Pattern || !s->D || !s->Y || !s->P || !s->Pinv) {
+    kkt_free(s);
+    return NULL;
+  }
+  uc_plan_kkt_export(p, d, s->Ap, s->Ai, NULL, NULL);
+  /* elimination backwards in time, stage by stage dz_{k+1}, lam_k, du_k:
+   * the order of the Riccati recursion, whose pivots are the definite
+   * blocks of the cost-to-go */
+  const int nu = d->nu, nb = nu + 2 * UC_NZ;
+  int c = 0;
+  for (int k = d->N - 1; k >= 0; k--) {
+    for (int i = 0; i < UC_NZ; i++) s->P[c++] = k * nb + nu + i;
+    for (int i = 0; i < UC_NZ; i++) s->P[c++] = k * nb + nu + UC_NZ + i;
+    for (int i = 0; i < nu; i++) s->P[c++] = k * nb + i;
+  }
+  ldl_symbolic(n, s->Ap, s->Ai, s->Lp, s->Parent, s->Lnz, s->Flag, s->P, s->Pinv);
+  int lnz = s->Lp[n];
+  s->Li = malloc(sizeof(int) * (size_t)(lnz > 0 ? lnz : 1));
+  s->Lx = malloc(sizeof(double) * (size_t)(lnz > 0 ? lnz : 1));
+  klu_defaults(&s->common);
+  s->sym = klu_analyze(n, s->Ap, s->Ai, &s->common);
+  if (!s->Li || !s->Lx || !s->sym) {
+    kkt_free(s);
+    return NULL;
+  }
+  return s;
+}
+
+ucPlanKKT* uci_plan_kkt_new(const ucPlanProblem* p, ucPlan* d);
+void uci_plan_kkt_free(ucPlanKKT* s);
+ucPlanKKT* uci_plan_kkt_new(const ucPlanProblem* p, ucPlan* d) { return kkt_new(p, d); }
+void uci_plan_kkt_free(ucPlanKKT* s) { kkt_free(s); }
+
+/* the solution vector back into dz, du, dlam */
+static void scatter(ucPlan* d, const double* x)
+{
+  const int nu = d->nu;
+  memset(d->dz, 0, sizeof(double) * UC_NZ);
+  for (int k = 0; k < d->N; k++) {
+    const int b = block(nu, k);
+    memcpy(d->du + k * nu, x + b, sizeof(double) * (size_t)nu);
+    memcpy(d->dz + (k + 1) * UC_NZ, x + b + nu, sizeof(double) * UC_NZ);
+    memcpy(d->dlam + k * UC_NZ, x + b + nu + UC_NZ, sizeof(double) * UC_NZ);
+  }
+}
+
+static ucStatus solve_ldl(const ucPlanProblem* p, ucPlan* d)
+{
+  ucPlanKKT* s = d->kkt;
+  const int n = s->n;
+  uc_plan_kkt_export(p, d, NULL, NULL, s->Ax, s->x);
+  if (ldl_numeric(n, s->Ap, s->Ai, s->Ax, s->Lp, s->Parent, s->Lnz, s->Li, s->Lx, s->D, s->Y,
+                  s->Pattern, s->Flag, s->P, s->Pinv) != n)
+    return UC_ERR_SOLVE;
+  double* y = s->Y; /* free after ldl_numeric */
+  for (int i = 0; i < n; i++) y[i] = s->x[s->P[i]];
+  ldl_lsolve(n, y, s->Lp, s->Li, s->Lx);
+  ldl_dsolve(n, y, s->D);
+  ldl_ltsolve(n, y, s->Lp, s->Li, s->Lx);
+  for (int i = 0; i < n; i++) s->x[s->P[i]] = y[i];
+  if (!ucu_all_finite(s->x, n)) return UC_ERR_SOLVE;
+  scatter(d, s->x);
+  return UC_OK;
+}
+
+static ucStatus solve_klu(const ucPlanProblem* p, ucPlan* d)
+{
+  ucPlanKKT* s = d->kkt;
+  uc_plan_kkt_export(p, d, NULL, NULL, s->Ax, s->x);
+  /* the first factorization chooses the pivots, later ones reuse them
+   * unless the reciprocal pivot growth says they went bad */
+  int ok = 0;
+  if (s->num) {
+    ok = klu_refactor(s->Ap, s->Ai, s->Ax, s->sym, s->num, &s->common);
+    if (ok) ok = klu_rcond(s->sym, s->num, &s->common) && s->common.rcond > 1e-13;
+  }
+  if (!ok) {
+    if (s->num) klu_free_numeric(&s->num, &s->common);
+    s->num = klu_factor(s->Ap, s->Ai, s->Ax, s->sym, &s->common);
+    if (!s->num) return UC_ERR_SOLVE;
+  }
+  if (!klu_solve(s->sym, s->num, s->n, 1, s->x, &s->common)) return UC_ERR_SOLVE;
+  if (!ucu_all_finite(s->x, s->n)) return UC_ERR_SOLVE;
+  scatter(d, s->x);
+  return UC_OK;
+}
+
+/* Riccati: the value function 1/2 dz'P dz + p'dz of dz_k, backwards */
+static ucStatus solve_riccati(ucPlan* d)
+{
+  const int N = d->N, nu = d->nu;
+  double* P = d->work;                      /* (N+1) x 100 */
+  double* pv = P + (size_t)(N + 1) * 100;   /* (N+1) x 10 */
+  double* K = pv + (size_t)(N + 1) * 10;    /* N x nu x 10 */
+  double* kf = K + (size_t)N * nu * 10;     /* N x nu */
+  double* PN = P + (size_t)N * 100;
+  memset(PN, 0, sizeof(double) * 100);
+  for (int i = 0; i < UC_NZ; i++) PN[i * 11] = d->hz[N * UC_NZ + i];
+  memcpy(pv + N * 10, d->gz + N * UC_NZ, sizeof(double) * UC_NZ);
+  for (int k = N - 1; k >= 0; k--) {
+    const double *A = d->A + (size_t)k * 100, *B = d->B + (size_t)k * UC_NZ * nu;
+    const double *Pn = P + (size_t)(k + 1) * 100, *pn = pv + (k + 1) * 10;
+    double PA[100], PB[60], s[10], Quu[36], Qux[60], qu[6];
+    /* s = p + P d, the value gradient at the defect */
+    for (int i = 0; i < 10; i++) {
+      double acc = pn[i];
+      for (int j = 0; j < 10; j++)
+        acc += Pn[i * 10 + j] * (d->f[k * 10 + j] - d->z[(k + 1) * 10 + j]);
+      s[i] = acc;
+    }
+    for (int i = 0; i < 10; i++) {
+      for (int j = 0; j < 10; j++) {
+        double acc = 0;
+        for (int l = 0; l < 10; l++) acc += Pn[i * 10 + l] * A[l * 10 + j];
+        PA[i * 10 + j] = acc;
+      }
+      for (int j = 0; j < nu; j++) {
+        double acc = 0;
+        for (int l = 0; l < 10; l++) acc += Pn[i * 10 + l] * B[l * nu + j];
+        PB[i * nu + j] = acc;
+      }
+    }
+    for (int a = 0; a < nu; a++) {
+      double acc = d->gu[k * nu + a];
+      for (int l = 0; l < 10; l++) acc += B[l * nu + a] * s[l];
+      qu[a] = acc;
+      for (int b = 0; b < nu; b++) {
+        double q = a == b ? d->hu[k * nu + a] : 0;
+        for (int l = 0; l < 10; l++) q += B[l * nu + a] * PB[l * nu + b];
+        Quu[a * nu + b] = q;
+      }
+      for (int j = 0; j < 10; j++) {
+        double q = 0;
+        for (int l = 0; l < 10; l++) q += B[l * nu + a] * PA[l * 10 + j];
+        Qux[a * 10 + j] = q;
+      }
+    }
+    if (ucu_cholesky(Quu, nu)) return UC_ERR_SOLVE;
+    /* K = -Quu^-1 Qux, kf = -Quu^-1 qu */
+    double* Kk = K + (size_t)k * nu * 10;
+    double col[6];
+    for (int j = 0; j < 10; j++) {
+      for (int a = 0; a < nu; a++) col[a] = -Qux[a * 10 + j];
+      ucu_forward(Quu, nu, col), ucu_backward(Quu, nu, col);
+      for (int a = 0; a < nu; a++) Kk[a * 10 + j] = col[a];
+    }
+    for (int a = 0; a < nu; a++) col[a] = -qu[a];
+    ucu_forward(Quu, nu, col), ucu_backward(Quu, nu, col);
+    memcpy(kf + k * nu, col, sizeof(double) * (size_t)nu);
+    /* P_k = hz + A'PA + Qux' K, p_k = gz + A's + Qux' kf (z_0's are unused) */
+    double* Pk = P + (size_t)k * 100;
+    double* pk = pv + k * 10;
+    for (int i = 0; i < 10; i++) {
+      for (int j = 0; j < 10; j++) {
+        double acc = i == j ? d->hz[k * UC_NZ + i] : 0;
+        for (int l = 0; l < 10; l++) acc += A[l * 10 + i] * PA[l * 10 + j];
+        for (int a = 0; a < nu; a++) acc += Qux[a * 10 + i] * Kk[a * 10 + j];
+        Pk[i * 10 + j] = acc;
+      }
+      double acc = d->gz[k * UC_NZ + i];
+      for (int l = 0; l < 10; l++) acc += A[l * 10 + i] * s[l];
+      for (int a = 0; a < nu; a++) acc += Qux[a * 10 + i] * col[a];
+      pk[i] = acc;
+    }
+    /* symmetrize against rounding drift */
+    for (int i = 0; i < 10; i++)
+      for (int j = 0; j < i; j++) Pk[i * 10 + j] = Pk[j * 10 + i] = 0.5 * (Pk[i * 10 + j] + Pk[j * 10 + i]);
+  }
+  /* forward: dz_0 = 0 */
+  memset(d->dz, 0, sizeof(double) * UC_NZ);
+  for (int k = 0; k < N; k++) {
+    const double *A = d->A + (size_t)k * 100, *B = d->B + (size_t)k * UC_NZ * nu;
+    const double *Kk = K + (size_t)k * nu * 10, *dz = d->dz + k * 10;
+    double* du = d->du + k * nu;
+    for (int a = 0; a < nu; a++) {
+      double acc = kf[k * nu + a];
+      for (int j = 0; j < 10; j++) acc += Kk[a * 10 + j] * dz[j];
+      du[a] = acc;
+    }
+    double* dn = d->dz + (k + 1) * 10;
+    for (int i = 0; i < 10; i++) {
+      double acc = d->f[k * 10 + i] - d->z[(k + 1) * 10 + i];
+      for (int j = 0; j < 10; j++) acc += A[i * 10 + j] * dz[j];
+      for (int a = 0; a < nu; a++) acc += B[i * nu + a] * du[a];
+      dn[i] = acc;
+    }
+    /* lam_k = -(P_{k+1} dz_{k+1} + p_{k+1}) */
+    const double *Pn = P + (size_t)(k + 1) * 100, *pn = pv + (k + 1) * 10;
+    for (int i = 0; i < 10; i++) {
+      double acc = pn[i];
+      for (int j = 0; j < 10; j++) acc += Pn[i * 10 + j] * dn[j];
+      d->dlam[k * 10 + i] = -acc;
+    }
+  }
+  if (!ucu_all_finite(d->dz, (N + 1) * UC_NZ) || !ucu_all_finite(d->du, N * nu))
+    return UC_ERR_SOLVE;
+  return UC_OK;
+}
+
+ucStatus uc_plan_newton_step(const ucPlanProblem* p, ucPlan* d, ucPlanSolver solver)
+{
+  switch (solver) {
+  case UC_PLAN_LDL:
+    return d->kkt ? solve_ldl(p, d) : UC_ERR_ARGUMENT;
+  case UC_PLAN_KLU:
+    return d->kkt ? solve_klu(p, d) : UC_ERR_ARGUMENT;
+  case UC_PLAN_RICCATI:
+    return solve_riccati(d);
+  }
+  return UC_ERR_ARGUMENT;
+}
