@@ -285,14 +285,21 @@ ucStatus uc_plan_solve(const ucModel* m, const ucPlanProblem* p, ucPlan* d, cons
     for (int i = 0; i < N * UC_NZ; i++) lmax = fmax(lmax, fabs(d->dlam[i]));
     nu_merit = fmax(nu_merit, 2 * lmax);
     /* directional derivative of cost + nu |defect|_1 along the step */
-    double slope = -nu_merit * l1;
+    double gdw = 0;
     for (int i = UC_NZ; i < (N + 1) * UC_NZ; i++) {
-      slope += d->gz[i] * d->dz[i];
+      gdw += d->gz[i] * d->dz[i];
       smax = fmax(smax, fabs(d->dz[i]));
     }
     for (int i = 0; i < N * nu; i++) {
-      slope += d->gu[i] * d->du[i];
+      gdw += d->gu[i] * d->du[i];
       smax = fmax(smax, fabs(d->du[i]));
+    }
+    double slope = gdw - nu_merit * l1;
+    /* converged: feasible, and the Newton step, or the decrease it predicts
+     * (the Newton decrement), is negligible */
+    if (linf < p->tol && (smax < p->tol || fabs(gdw) < 1e-10 * (1 + fabs(d->cost)))) {
+      d->step = smax, d->converged = 1;
+      break;
     }
     double phi0 = d->cost + nu_merit * l1;
     double a = max_step(p, d);
@@ -322,11 +329,7 @@ ucStatus uc_plan_solve(const ucModel* m, const ucPlanProblem* p, ucPlan* d, cons
     memcpy(xs, xt, sizeof(double) * (size_t)(N + 1) * UC_NX);
     for (int i = 0; i < N * UC_NZ; i++) d->lam[i] += a * (d->dlam[i] - d->lam[i]);
     l1 = l1t, linf = linft;
-    d->alpha = a, d->step = a * smax, d->defect = linf;
-    if (d->step < p->tol && linf < p->tol) {
-      d->converged = 1;
-      break;
-    }
+    d->alpha = a, d->step = smax, d->defect = linf;
   }
   /* positions: x0, y0 advanced by each step's displacement */
   double Q[UC_NQ], xn[UC_NX], px = x0[UC_X0], py = x0[UC_Y0];

@@ -387,7 +387,7 @@ typedef struct ucPlan {
   int converged;         /* 1 when the last solve met tol */
   double cost;           /* cost with barrier at the iterate */
   double defect;         /* max |F(z_k, u_k) - z_{k+1}| */
-  double step;           /* max |step| of the last iteration, times its length */
+  double step;           /* max |Newton step| of the last iteration (before its line search) */
   double alpha;          /* step length of the last iteration */
 } ucPlan;
 

@@ -8,12 +8,14 @@
 from .batch import Batch
 from .control import Callback, Linear, Pattern1, Pattern2
 from .model import ACTUATORS, COORDS, FREE, IDX, Model
+from .mpc import MPC
 from .params import Params
+from .plan import PlanError, Planner, plan
 from .simulate import simulate
 from .trajectory import Trajectory
 
-__all__ = ["ACTUATORS", "Batch", "COORDS", "FREE", "IDX", "Callback", "Linear", "Model",
-           "Params", "Pattern1", "Pattern2", "Trajectory", "simulate"]
+__all__ = ["ACTUATORS", "Batch", "COORDS", "FREE", "IDX", "Callback", "Linear", "MPC", "Model",
+           "Params", "PlanError", "Planner", "Pattern1", "Pattern2", "Trajectory", "plan", "simulate"]
 __version__ = "0.1.0"
 
 if __import__("importlib.util").util.find_spec("gymnasium") is not None:

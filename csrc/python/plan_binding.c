@@ -28,9 +28,9 @@ static PlanBox* box_of(PyObject* cap)
 }
 
 /* copies n doubles of obj (exactly n elements) into out; -1 with the error */
-static int read_vec(PyObject* obj, npy_intp n, const char* name, double* out)
+static int read_vec(PyObject* obj, npy_intp n, const char* name, double* out, int finite)
 {
-  PyArrayObject* a = ucp_vector(obj, n, name, 0);
+  PyArrayObject* a = ucp_vector(obj, n, name, finite);
   if (!a) return -1;
   memcpy(out, PyArray_DATA(a), sizeof(double) * (size_t)n);
   Py_DECREF(a);
@@ -54,9 +54,9 @@ static PyObject* plan_new(PyObject* self, PyObject* args)
     PyErr_Format(PyExc_ValueError, "actuation: unknown code %d", act);
     goto fail;
   }
-  if (ucp_model_from_params(params, &b->m) < 0 || read_vec(zref, UC_NZ, "zref", p->zref) < 0 ||
-      read_vec(wz, UC_NZ, "wz", p->wz) < 0 || read_vec(wu, nu, "wu", p->wu) < 0 ||
-      read_vec(umax, nu, "u_max", p->u_max) < 0)
+  if (ucp_model_from_params(params, &b->m) < 0 || read_vec(zref, UC_NZ, "zref", p->zref, 1) < 0 ||
+      read_vec(wz, UC_NZ, "wz", p->wz, 1) < 0 || read_vec(wu, nu, "wu", p->wu, 1) < 0 ||
+      read_vec(umax, nu, "u_max", p->u_max, 1) < 0)
     goto fail;
   if (uc_plan_check(p) != UC_OK) {
     PyErr_SetString(PyExc_ValueError,
@@ -85,8 +85,8 @@ static PyObject* plan_solve(PyObject* self, PyObject* args)
   PlanBox* b = box_of(cap);
   if (!b) return NULL;
   double x[UC_NX];
-  if (read_vec(x0, UC_NX, "x0", x) < 0) return NULL;
-  if (zref != Py_None && read_vec(zref, UC_NZ, "zref", b->p.zref) < 0) return NULL;
+  if (read_vec(x0, UC_NX, "x0", x, 1) < 0) return NULL;
+  if (zref != Py_None && read_vec(zref, UC_NZ, "zref", b->p.zref, 1) < 0) return NULL;
   b->busy = 1;
   ucStatus st;
   Py_BEGIN_ALLOW_THREADS
@@ -128,8 +128,8 @@ static PyObject* plan_guess(PyObject* self, PyObject* args)
     d->iter = -1;
     Py_RETURN_NONE;
   }
-  if (read_vec(z, (npy_intp)(d->N + 1) * UC_NZ, "z", d->z) < 0 ||
-      read_vec(u, (npy_intp)d->N * d->nu, "u", d->u) < 0)
+  if (read_vec(z, (npy_intp)(d->N + 1) * UC_NZ, "z", d->z, 0) < 0 ||
+      read_vec(u, (npy_intp)d->N * d->nu, "u", d->u, 0) < 0)
     return NULL;
   d->iter = 0;
   Py_RETURN_NONE;

@@ -1,0 +1,183 @@
+"""Trajectory optimization on the exact step map: `Planner` and `plan(...)`.
+
+The optimizer runs in C (csrc/plan.c, csrc/plan_kkt.c): N control steps of `Model.step`
+as multiple-shooting constraints on the 10 independent states z = (psi, alpha, gamma,
+beta, eta, then their rates), a tracking cost on forward speed r_w psi' and heading
+alpha (plus tilt, rates and effort), the torque limits and a tilt bound as a log
+barrier, and SQP iterations with the Gauss-Newton Hessian whose whole-horizon KKT
+system is factored by SuiteSparse LDL (or KLU, or solved by a Riccati recursion).
+docs/motion.md describes the method and its measurements.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from . import _core
+from .model import ACTUATORS, NQ, Model, actuation_code
+from .params import Params
+from .trajectory import Trajectory
+
+SOLVERS = {"ldl": 0, "klu": 1, "riccati": 2}
+#: state weights: 1 / scale^2 of (psi, alpha, gamma, beta, eta, psi', alpha', gamma',
+#: beta', eta'); psi (the wheel angle) is free, eta (the turntable) nearly so
+STATE_SCALE = np.array([np.inf, 0.1, 0.02, 0.05, np.inf, 0.1, 1.0, 0.2, 0.5, 1.0])
+TORQUE_SCALE = 10.0
+TILT_MAX = 0.5
+
+
+class PlanError(RuntimeError):
+    """The optimizer could not produce a plan: bad input, an infeasible start, or a
+    diverging iterate. `status` is the C core's status name."""
+
+    def __init__(self, message: str, status: str = "argument"):
+        super().__init__(message)
+        self.status = status
+
+
+_STATUS = {1: "nonfinite", 2: "solve", 3: "projection", 4: "fell", 5: "param", 6: "assembly",
+           7: "argument"}
+
+
+def _torque_limits(actuation):
+    from .envs.core import TORQUE_LIMITS
+    return np.array([TORQUE_LIMITS[n] for n in ACTUATORS[actuation]])
+
+
+class Planner:
+    """A constant problem (horizon, weights, bounds) and the workspace of its solves.
+
+    speed (m/s) and heading (rad) are the command; `solve(q, qd, iterations)` runs
+    SQP iterations from the current iterate (warm start) and returns the first torque.
+    """
+
+    def __init__(self, speed: float = 0.0, heading: float = 0.0, actuation: str = "pattern2",
+                 horizon: int = 100, dt: float = 0.01, substeps: int = 1,
+                 params: Params | None = None, state_scale=None, torque_scale: float = TORQUE_SCALE,
+                 terminal: float = 10.0, torque_limits=None, tilt_max: float = TILT_MAX,
+                 barrier: float = 1e-3, reg: float = 1e-8, solver: str = "ldl"):
+        if solver not in SOLVERS:
+            raise ValueError(f"solver: expected one of {sorted(SOLVERS)}, got {solver!r}")
+        if not (isinstance(horizon, (int, np.integer)) and horizon >= 1):
+            raise ValueError(f"horizon: expected an integer number of steps >= 1, got {horizon!r}")
+        self.params = params or Params()
+        self.model = Model(self.params)
+        self.actuation = actuation
+        self.code = actuation_code(actuation)
+        self.horizon, self.dt, self.substeps = int(horizon), float(dt), int(substeps)
+        scale = STATE_SCALE if state_scale is None else np.asarray(state_scale, dtype=np.float64)
+        self.wz = 1.0 / np.square(scale)
+        nu = len(ACTUATORS[actuation])
+        self.wu = np.full(nu, 1.0 / torque_scale**2)
+        self.u_max = (_torque_limits(actuation) if torque_limits is None
+                      else np.broadcast_to(np.asarray(torque_limits, np.float64), (nu,)).copy())
+        self.tilt_max = float(tilt_max)
+        self.solver = solver
+        self.set_command(speed, heading)
+        self._cap = _core.plan_new(self.params.to_array(), self.code, self.horizon, self.dt,
+                                   self.substeps, self.zref, self.wz, self.wu, float(terminal),
+                                   self.u_max, self.tilt_max, float(barrier), float(reg),
+                                   SOLVERS[solver])
+        self.info: dict = {}
+
+    def set_command(self, speed: float, heading: float) -> None:
+        """The commanded forward speed r_w psi' (m/s) and heading alpha (rad)."""
+        if not (math.isfinite(speed) and math.isfinite(heading)):
+            raise ValueError(f"command: expected finite speed and heading, got {speed!r}, "
+                             f"{heading!r}")
+        self.speed, self.heading = float(speed), float(heading)
+        self.zref = np.zeros(10)
+        self.zref[1] = self.heading
+        self.zref[5] = self.speed / self.params.r_w
+        self.zref[3] = self._pitch(self.zref[5])
+
+    def _pitch(self, psid: float) -> float:
+        # the pitch at which the unicycle balances at this wheel speed (crank angle 0):
+        # the reference for beta, so that the tilt cost does not fight the speed
+        from .linearize import equilibrium
+        key = round(psid, 6)
+        cache = self.__dict__.setdefault("_pitch_cache", {})
+        if key not in cache:
+            try:
+                cache[key] = float(equilibrium(self.model, self.actuation, psid=key)[0][3])
+            except RuntimeError:
+                cache[key] = 0.0
+        return cache[key]
+
+    def reset(self) -> None:
+        """Forget the iterate: the next solve starts from the constant current state."""
+        _core.plan_guess(self._cap, None, None)
+
+    def guess(self, z, u) -> None:
+        """Start the next solve from this iterate: z (N+1, 10), u (N, nu)."""
+        _core.plan_guess(self._cap, np.ravel(np.asarray(z, np.float64)),
+                         np.ravel(np.asarray(u, np.float64)))
+
+    def shift(self) -> None:
+        """Move the iterate one step earlier (the warm start of the next control step)."""
+        _core.plan_shift(self._cap)
+
+    def solve(self, q, qd, iterations: int = 20, line_search: bool = True) -> np.ndarray:
+        """SQP iterations from (q, qd); returns the plan's first torque (nu,)."""
+        x0 = np.concatenate([np.asarray(q, np.float64), np.asarray(qd, np.float64)])
+        st, it, conv, cost, defect, step, alpha, _ = _core.plan_solve(
+            self._cap, x0, int(iterations), int(bool(line_search)), self.zref)
+        self.info = {"status": st, "iterations": it, "converged": bool(conv), "cost": cost,
+                     "defect": defect, "step": step, "alpha": alpha}
+        if st != 0:
+            name = _STATUS.get(st, str(st))
+            why = {"argument": "bad input or an infeasible start (tilt outside tilt_max)",
+                   "nonfinite": "the iterate became non-finite"}.get(name, "an iterate diverged")
+            raise PlanError(f"plan: {why} (status {name!r})", name)
+        return self.arrays()["u"][0]
+
+    def arrays(self) -> dict:
+        """Copies of the iterate: z (N+1, 10), u (N, nu), lam (N, 10), x (N+1, 22)."""
+        return _core.plan_arrays(self._cap)
+
+    def kkt(self, solver: str | None = None):
+        """(K, rhs, step): the KKT matrix of the current linearization (scipy-free CSC as
+        (indptr, indices, data)), its right-hand side and the step `solver` solves."""
+        ap, ai, ax, rhs, dz, du, dlam = _core.plan_kkt(self._cap, SOLVERS[solver or self.solver])
+        return (ap, ai, ax), rhs, {"dz": dz, "du": du, "dlam": dlam}
+
+    def trajectory(self, label: str = "plan") -> Trajectory:
+        """The current iterate as a `Trajectory` (plots and animates like simulate's)."""
+        a = self.arrays()
+        x = a["x"]
+        n = len(x)
+        res = np.array([[np.max(np.abs(c)), np.max(np.abs(v))]
+                        for c, v in (self.model.residuals(xi[:NQ], xi[NQ:]) for xi in x)])
+        energy = np.array([self.model.energy(xi[:NQ], xi[NQ:]) for xi in x])
+        return Trajectory(t=np.arange(n) * self.dt, q=x[:, :NQ].copy(), qd=x[:, NQ:].copy(),
+                          u=a["u"], residual=res, energy=energy, actuation=self.actuation,
+                          status="ok", t_final=(n - 1) * self.dt, tilt_limit=self.tilt_max,
+                          label=label, params=self.params)
+
+
+def plan(speed: float, heading: float, q0=None, qd0=None, horizon: float = 2.0,
+         actuation: str = "pattern2", dt: float = 0.01, iterations: int = 50,
+         require_converged: bool = True, **options) -> Trajectory:
+    """An open-loop plan over `horizon` seconds from (q0, qd0) (default the paper's
+    initial state) to the commanded speed (m/s) and heading (rad), as a `Trajectory`
+    with `info` (iterations, convergence, cost). Raises `PlanError` when the optimizer
+    fails or (with `require_converged`) stops before converging."""
+    from .simulate import paper_initial_state
+    if not (isinstance(horizon, (int, float)) and math.isfinite(horizon) and horizon > 0):
+        raise ValueError(f"horizon: expected a time > 0 s, got {horizon!r}")
+    p = Planner(speed, heading, actuation, horizon=max(1, round(horizon / dt)), dt=dt, **options)
+    if q0 is None:
+        q0, qd_paper = paper_initial_state(p.model)
+        qd0 = qd_paper if qd0 is None else qd0
+    elif qd0 is None:
+        qd0 = np.zeros(NQ)
+    q0, qd0 = p.model.project(q0, qd0)
+    p.solve(q0, qd0, iterations=iterations, line_search=True)
+    if require_converged and not p.info["converged"]:
+        raise PlanError(f"plan: not converged in {p.info['iterations']} iterations (step "
+                        f"{p.info['step']:.3g}, defect {p.info['defect']:.3g})", "converge")
+    traj = p.trajectory()
+    traj.info = dict(p.info)
+    return traj
