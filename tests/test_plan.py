@@ -50,9 +50,13 @@ def test_kkt_sparse_ldl_klu_riccati_agree_with_dense(turned_planner):
         s = stacked(step, N, nu)
         assert np.max(np.abs(s - ref)) <= 1e-9 * scale, solver
         assert np.all(step["dz"][0] == 0)          # the initial state is not a variable
-    # the matrix is the linearization: its dynamics rows hold the defects
-    a = p.arrays()
-    assert np.max(np.abs(rhs.reshape(N, nu + 20)[:, nu + 10:])) < 1
+    # its dynamics rows hold the shooting defects F(z_k, u_k) - z_{k+1}
+    from unicycle.linearize import reduced_state
+    a, m = p.arrays(), p.model
+    defect = np.array([reduced_state(np.concatenate(m.step(
+        a["x"][k, :NQ], a["x"][k, NQ:], m.actuate(a["u"][k], "pattern2"), 0.01))) - a["z"][k + 1]
+        for k in range(N)])
+    assert np.max(np.abs(rhs.reshape(N, nu + 20)[:, nu + 10:] - defect)) < 1e-12
 
 
 def test_plan_converges_and_its_torques_replay_the_planned_states():

@@ -14,8 +14,9 @@ from .plan import PlanError, Planner, plan
 from .simulate import simulate
 from .trajectory import Trajectory
 
-__all__ = ["ACTUATORS", "Batch", "COORDS", "FREE", "IDX", "Callback", "Linear", "MPC", "Model",
-           "Params", "PlanError", "Planner", "Pattern1", "Pattern2", "Trajectory", "plan", "simulate"]
+__all__ = ["ACTUATORS", "Batch", "COORDS", "FREE", "IDX", "Callback", "Linear", "MPC",
+           "Model", "Params", "PlanError", "Planner", "Pattern1", "Pattern2", "Trajectory", "plan",
+           "simulate"]
 __version__ = "0.1.0"
 
 if __import__("importlib.util").util.find_spec("gymnasium") is not None:
