@@ -30,7 +30,7 @@ export UBSAN_OPTIONS=halt_on_error=1:print_stacktrace=1
 echo "== C tests under ASan+UBSan (leak checking on)"
 "$CC" -std=c11 -O1 $SAN -Wall -Wextra -pedantic -Werror -I"$SRC/csrc" \
   -I/usr/include/suitesparse -o "$OUT/test_core" "$SRC"/csrc/*.c "$SRC"/csrc/gen/*.c \
-  "$SRC"/tests/c/test_*.c -lklu -lamd -lcolamd -lbtf -lsuitesparseconfig -lpthread -lm
+  "$SRC"/tests/c/test_*.c -lklu -lldl -lamd -lcolamd -lbtf -lsuitesparseconfig -lpthread -lm
 ASAN_OPTIONS=detect_leaks=1:abort_on_error=1 "$OUT/test_core"
 
 echo "== sanitized extension"

@@ -3,6 +3,7 @@
 
 #include <math.h>
 #include <stdio.h>
+#include <stdlib.h>
 #include <string.h>
 
 static int failures, checks;
@@ -308,6 +309,134 @@ static void test_batch_assemble(void)
   uc_batch_free(&b);
 }
 
+/* a small turn from the paper's start, for the optimizer tests */
+static ucPlanProblem plan_problem(int N, ucPlanSolver solver)
+{
+  ucPlanProblem p;
+  memset(&p, 0, sizeof p);
+  p.actuation = UC_ACT_PATTERN2, p.N = N, p.dt = 0.01, p.substeps = 1;
+  const double scale[UC_NZ] = {0, 0.1, 0.02, 0.05, 0, 0.1, 1, 0.2, 0.5, 1};
+  for (int i = 0; i < UC_NZ; i++) p.wz[i] = scale[i] > 0 ? 1 / (scale[i] * scale[i]) : 0;
+  p.zref[1] = 0.3, p.zref[5] = 2.0;
+  const double umax[4] = {20, 30, 30, 20};
+  for (int i = 0; i < 4; i++) p.wu[i] = 0.01, p.u_max[i] = umax[i];
+  p.w_terminal = 10, p.tilt_max = 0.5, p.mu = 1e-3, p.reg = 1e-8, p.tol = 1e-6;
+  p.solver = solver;
+  return p;
+}
+
+static void paper_state(const ucModel* m, double* x)
+{
+  CHECK(uc_assemble(m, 0, 0.01, 0.01, 0.01, 0, 0, 0, x) == UC_OK);
+  memset(x + UC_NQ, 0, sizeof(double) * UC_NQ);
+}
+
+static void test_plan_solvers_agree(void)
+{
+  ucModel m;
+  ucParams par = uc_default_params();
+  CHECK(uc_model_init(&m, &par) == UC_OK);
+  ucPlanProblem p = plan_problem(30, UC_PLAN_LDL);
+  ucPlan d;
+  CHECK(uc_plan_init(&d, &p) == UC_OK);
+  double x0[UC_NX];
+  paper_state(&m, x0);
+  CHECK(uc_plan_solve(&m, &p, &d, x0, 2, 1) == UC_OK && d.iter == 2);
+  CHECK(uc_plan_linearize(&m, &p, &d) == UC_OK);
+  int n = 30 * 4, nz = (30 + 1) * UC_NZ;
+  double ref_u[120], ref_z[310], ref_l[300];
+  CHECK(uc_plan_newton_step(&p, &d, UC_PLAN_LDL) == UC_OK);
+  memcpy(ref_u, d.du, sizeof ref_u), memcpy(ref_z, d.dz, sizeof ref_z);
+  memcpy(ref_l, d.dlam, sizeof ref_l);
+  double scale = max_abs(ref_l, 300) + max_abs(ref_u, n) + max_abs(ref_z, nz);
+  for (int s = UC_PLAN_KLU; s <= UC_PLAN_RICCATI; s++) {
+    CHECK(uc_plan_newton_step(&p, &d, (ucPlanSolver)s) == UC_OK);
+    double e = 0;
+    for (int i = 0; i < n; i++) e = fmax(e, fabs(d.du[i] - ref_u[i]));
+    for (int i = 0; i < nz; i++) e = fmax(e, fabs(d.dz[i] - ref_z[i]));
+    for (int i = 0; i < 300; i++) e = fmax(e, fabs(d.dlam[i] - ref_l[i]));
+    CHECK(e <= 1e-9 * scale);
+  }
+  /* the exported KKT times the LDL step is its right-hand side */
+  int nnz = uc_plan_kkt_export(&p, &d, NULL, NULL, NULL, NULL);
+  int* ap = malloc(sizeof(int) * (size_t)(d.nkkt + 1));
+  int* ai = malloc(sizeof(int) * (size_t)nnz);
+  double* ax = malloc(sizeof(double) * (size_t)nnz);
+  double* rhs = malloc(sizeof(double) * (size_t)d.nkkt);
+  double* w = calloc((size_t)d.nkkt, sizeof(double));
+  double* r = calloc((size_t)d.nkkt, sizeof(double));
+  uc_plan_kkt_export(&p, &d, ap, ai, ax, rhs);
+  for (int k = 0; k < 30; k++) {
+    memcpy(w + k * 24, ref_u + k * 4, 4 * sizeof(double));
+    memcpy(w + k * 24 + 4, ref_z + (k + 1) * UC_NZ, UC_NZ * sizeof(double));
+    memcpy(w + k * 24 + 14, ref_l + k * UC_NZ, UC_NZ * sizeof(double));
+  }
+  for (int j = 0; j < d.nkkt; j++)
+    for (int q = ap[j]; q < ap[j + 1]; q++) r[ai[q]] += ax[q] * w[j];
+  double e = 0;
+  for (int i = 0; i < d.nkkt; i++) e = fmax(e, fabs(r[i] - rhs[i]));
+  CHECK(e <= 1e-9 * (1 + max_abs(rhs, d.nkkt)));
+  free(ap), free(ai), free(ax), free(rhs), free(w), free(r);
+  uc_plan_free(&d);
+}
+
+static void test_plan_converges(void)
+{
+  ucModel m;
+  ucParams par = uc_default_params();
+  CHECK(uc_model_init(&m, &par) == UC_OK);
+  ucPlanProblem p = plan_problem(50, UC_PLAN_RICCATI);
+  p.zref[1] = 0; /* ride straight: reachable in 0.5 s */
+  ucPlan d;
+  CHECK(uc_plan_init(&d, &p) == UC_OK && d.kkt == NULL);
+  double x0[UC_NX];
+  paper_state(&m, x0);
+  CHECK(uc_plan_solve(&m, &p, &d, x0, 40, 1) == UC_OK);
+  CHECK(d.converged && d.defect < 1e-8);
+  for (int k = 0; k < 50; k++)
+    for (int i = 0; i < 4; i++) CHECK(fabs(d.u[k * 4 + i]) < p.u_max[i]);
+  for (int k = 0; k <= 50; k++) CHECK(fabs(d.z[k * UC_NZ + 2]) < 0.5 && fabs(d.z[k * UC_NZ + 3]) < 0.5);
+  uc_plan_free(&d);
+}
+
+static void test_plan_bad_input(void)
+{
+  ucModel m;
+  ucParams par = uc_default_params();
+  CHECK(uc_model_init(&m, &par) == UC_OK);
+  ucPlanProblem p = plan_problem(10, UC_PLAN_LDL), bad;
+  CHECK(uc_plan_check(&p) == UC_OK);
+  bad = p, bad.N = 0;
+  CHECK(uc_plan_check(&bad) == UC_ERR_ARGUMENT);
+  ucPlan d;
+  CHECK(uc_plan_init(&d, &bad) == UC_ERR_ARGUMENT && d.z == NULL);
+  uc_plan_free(&d); /* safe on a failed init */
+  bad = p, bad.zref[1] = NAN;
+  CHECK(uc_plan_check(&bad) == UC_ERR_ARGUMENT);
+  bad = p, bad.u_max[2] = 0;
+  CHECK(uc_plan_check(&bad) == UC_ERR_ARGUMENT);
+  bad = p, bad.tilt_max = 2;
+  CHECK(uc_plan_check(&bad) == UC_ERR_ARGUMENT);
+  bad = p, bad.solver = (ucPlanSolver)7;
+  CHECK(uc_plan_check(&bad) == UC_ERR_ARGUMENT);
+  CHECK(uc_plan_init(&d, &p) == UC_OK);
+  double x0[UC_NX];
+  paper_state(&m, x0);
+  bad = p, bad.N = 11; /* not the problem d was made for */
+  CHECK(uc_plan_solve(&m, &bad, &d, x0, 1, 1) == UC_ERR_ARGUMENT);
+  x0[UC_NQ + UC_PSI] = NAN;
+  CHECK(uc_plan_solve(&m, &p, &d, x0, 1, 1) == UC_ERR_NONFINITE);
+  paper_state(&m, x0);
+  x0[UC_GAMMA] = 0.7; /* outside the tilt bound: no interior to start from */
+  CHECK(uc_plan_solve(&m, &p, &d, x0, 1, 1) == UC_ERR_ARGUMENT);
+  paper_state(&m, x0);
+  CHECK(uc_plan_solve(&m, &p, &d, x0, 1, 1) == UC_OK);
+  d.z[5 * UC_NZ + 5] = INFINITY; /* a diverged iterate */
+  CHECK(uc_plan_solve(&m, &p, &d, x0, 1, 1) == UC_ERR_NONFINITE);
+  CHECK(uc_plan_solve(&m, &p, &d, x0, 1, 1) == UC_OK); /* and a cold start again */
+  uc_plan_free(&d);
+}
+
 int main(int argc, char** argv)
 {
   filter = argc > 1 ? argv[1] : NULL;
@@ -323,6 +452,9 @@ int main(int argc, char** argv)
   run("task_check_and_torques", test_task_check_and_torques);
   run("task_step", test_task_step);
   run("batch_assemble", test_batch_assemble);
+  run("plan_solvers_agree", test_plan_solvers_agree);
+  run("plan_converges", test_plan_converges);
+  run("plan_bad_input", test_plan_bad_input);
   printf("%d checks, %d failed\n", checks, failures);
   return failures != 0;
 }

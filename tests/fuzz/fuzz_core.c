@@ -21,7 +21,9 @@
  *  - the task kernel (task.c), for any task uc_task_check accepts: torques
  *    are refused exactly when an action is not finite, and are within the
  *    limits; observations are within +-obs_high and, like the reward (<= 1),
- *    not NaN for finite inputs below 1e150 in magnitude.
+ *    not NaN for finite inputs below 1e150 in magnitude;
+ *  - the trajectory optimizer (plan.c), for any problem uc_plan_check accepts:
+ *    UC_OK means a finite iterate strictly inside its torque and tilt bounds.
  *
  * Without -DUC_LIBFUZZER the file has a main() that replays the inputs named
  * on the command line (files or directories), so the corpus also runs under
@@ -287,6 +289,45 @@ static void check_task(Reader* r, const ucModel* m, const double* x)
   REQUIRE(f == (fabs(x[UC_GAMMA]) > t.fall_roll || fabs(x[UC_BETA]) > t.fall_pitch));
 }
 
+/* the trajectory optimizer (plan.c): any problem uc_plan_check accepts,
+ * from the decoded state, a few iterations. UC_OK means a finite iterate
+ * strictly inside the torque and tilt bounds. */
+static void check_plan(Reader* r, const ucModel* m, const double* x)
+{
+  ucPlanProblem p;
+  memset(&p, 0, sizeof p);
+  p.actuation = (ucActuation)(rd_u8(r) % 3);
+  p.N = rd_u8(r) % 9; /* 0 is refused */
+  p.dt = (rd_u8(r) & 1) ? rd_value(r, 1e-2) : 1e-3 * (1 + rd_u8(r) % 20);
+  p.substeps = 1 + rd_u8(r) % 2;
+  int nu = uc_actuation_size(p.actuation);
+  for (int i = 0; i < UC_NZ; i++) p.zref[i] = rd_value(r, 1), p.wz[i] = fabs(rd_value(r, 10));
+  for (int i = 0; i < nu; i++) p.wu[i] = fabs(rd_value(r, 1)), p.u_max[i] = rd_value(r, 20);
+  p.w_terminal = fabs(rd_value(r, 10));
+  p.tilt_max = rd_value(r, 1), p.mu = rd_value(r, 1e-2), p.reg = 1e-8, p.tol = 1e-6;
+  p.solver = (ucPlanSolver)(rd_u8(r) % 4);
+  ucStatus st = uc_plan_check(&p);
+  REQUIRE(st == UC_OK || st == UC_ERR_ARGUMENT);
+  ucPlan d;
+  if (uc_plan_init(&d, &p) != UC_OK) {
+    REQUIRE(st != UC_OK || p.N > 1000000);
+    return;
+  }
+  int iters = rd_u8(r) % 4, ls = rd_u8(r) & 1;
+  for (int call = 0; call < 2; call++) {
+    st = uc_plan_solve(m, &p, &d, x, iters, ls);
+    REQUIRE(valid_status(st));
+    if (st != UC_OK) break;
+    REQUIRE(finite(d.z, (p.N + 1) * UC_NZ) && finite(d.u, p.N * nu));
+    for (int k = 0; k < p.N; k++)
+      for (int i = 0; i < nu; i++) REQUIRE(fabs(d.u[k * nu + i]) < p.u_max[i]);
+    for (int k = 1; k <= p.N; k++)
+      REQUIRE(fabs(d.z[k * UC_NZ + 2]) < p.tilt_max && fabs(d.z[k * UC_NZ + 3]) < p.tilt_max);
+    uc_plan_shift(&d);
+  }
+  uc_plan_free(&d);
+}
+
 int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size);
 int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size)
 {
@@ -301,6 +342,7 @@ int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size)
   if (rd_u8(&r) == 255) substeps = -(int)rd_u8(&r); /* the argument check */
   check_all(&m, x, Q, dt, substeps);
   check_task(&r, &m, x);
+  check_plan(&r, &m, x);
   return 0;
 }
 

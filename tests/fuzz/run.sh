@@ -20,7 +20,7 @@ command -v "$CLANG" >/dev/null || { echo "fuzz: $CLANG not found (apt-get instal
 
 "$CLANG" -std=c11 -g -O1 -DUC_LIBFUZZER -fsanitize=fuzzer,address,undefined \
   -fno-sanitize-recover=all -Icsrc -I/usr/include/suitesparse -o "$OUT/fuzz_core" \
-  tests/fuzz/fuzz_core.c csrc/*.c csrc/gen/*.c -lklu -lamd -lcolamd -lbtf \
+  tests/fuzz/fuzz_core.c csrc/*.c csrc/gen/*.c -lklu -lldl -lamd -lcolamd -lbtf \
   -lsuitesparseconfig -lpthread -lm
 
 export UBSAN_OPTIONS=halt_on_error=1:print_stacktrace=1
