@@ -39,6 +39,11 @@ build/test_core: $(CORE_SRC) tests/c/test_core.c csrc/unicycle.h csrc/internal.h
 	@mkdir -p build
 	$(CC) $(CFLAGS_CORE) -o $@ $(CORE_SRC) tests/c/test_core.c $(LIBS_CORE)
 
+# the optimizer's Newton step alone (benchmarks/bench_plan_kkt.c; docs/motion.md)
+build/bench_plan_kkt: $(CORE_SRC) benchmarks/bench_plan_kkt.c csrc/unicycle.h
+	@mkdir -p build
+	$(CC) $(CFLAGS_CORE) -o $@ $(CORE_SRC) benchmarks/bench_plan_kkt.c $(LIBS_CORE)
+
 ctest: build/test_core
 	./build/test_core
 

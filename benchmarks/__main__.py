@@ -141,7 +141,13 @@ def main(argv=None):
     ap = argparse.ArgumentParser(prog="python -m benchmarks", description=__doc__)
     ap.add_argument("--quick", action="store_true", help="few sizes, short repeats")
     ap.add_argument("--json", help="also write the results to this file")
+    ap.add_argument("--only", choices=["plan"], help="run just this part (plan: the trajectory "
+                    "optimizer's cost per iteration, benchmarks/bench_plan.py)")
     args = ap.parse_args(argv)
+    if args.only == "plan":
+        from . import bench_plan
+        return bench_plan.main(["--quick"] * args.quick + (["--json", args.json] if args.json
+                                                             else []))
     quick = args.quick
     repeats, min_time = (3, 0.05) if quick else (5, 0.3)
     info = machine()
@@ -207,6 +213,8 @@ def main(argv=None):
     print(f"FLOPs per env-step (counted from the code): {f:,} plus {trig} sin/cos calls; at the "
           f"best 2-thread rate {gf:.1f} GFLOP/s = {100 * gf / peak:.1f}% of the "
           f"{peak:.0f} GFLOP/s {info['simd']} FMA peak of 2 cores")
+    from . import bench_plan
+    res["plan"] = bench_plan.main(["--quick"] * quick)
     if args.json:
         with open(args.json, "w") as fh:
             json.dump(res, fh, indent=1)

@@ -28,7 +28,8 @@ def test_c_core_tests_pass(tmp_path):
     exe = tmp_path / "test_core"
     flags = ["-std=c11", "-O2", "-Wall", "-Wextra", "-pedantic", "-Wmissing-prototypes",
              "-Werror", f"-I{ROOT / 'csrc'}", "-I/usr/include/suitesparse"]
-    libs = ["-lklu", "-lldl", "-lamd", "-lcolamd", "-lbtf", "-lsuitesparseconfig", "-lpthread", "-lm"]
+    libs = ["-lklu", "-lldl", "-lamd", "-lcolamd", "-lbtf", "-lsuitesparseconfig", "-lpthread",
+            "-lm"]
     subprocess.run([cc, *flags, "-o", str(exe), *src, str(ROOT / "tests/c/test_core.c"), *libs],
                    check=True)
     res = subprocess.run([str(exe)], capture_output=True, text=True)

@@ -176,6 +176,26 @@ static PyObject* plan_kkt(PyObject* self, PyObject* args)
                        copy(d->du, d->N, d->nu), copy(d->dlam, d->N, UC_NZ));
 }
 
+/* plan_newton(cap, solver, linearize): the Newton step alone (for timing) */
+static PyObject* plan_newton(PyObject* self, PyObject* args)
+{
+  PyObject* cap;
+  int solver, lin;
+  if (!PyArg_ParseTuple(args, "Oip", &cap, &solver, &lin)) return NULL;
+  PlanBox* b = box_of(cap);
+  if (!b) return NULL;
+  if (b->d.iter < 0) return PyErr_Format(PyExc_RuntimeError, "plan_newton: solve first");
+  ucStatus st = UC_OK;
+  b->busy = 1;
+  Py_BEGIN_ALLOW_THREADS
+  if (lin) st = uc_plan_linearize(&b->m, &b->p, &b->d);
+  if (st == UC_OK) st = uc_plan_newton_step(&b->p, &b->d, (ucPlanSolver)solver);
+  Py_END_ALLOW_THREADS
+  b->busy = 0;
+  if (st != UC_OK) return ucp_raise(st, "plan_newton");
+  Py_RETURN_NONE;
+}
+
 static PyMethodDef plan_methods[] = {
   {"plan_new", plan_new, METH_VARARGS, "plan_new(params, act, N, dt, substeps, zref, wz, wu, "
    "w_terminal, u_max, tilt_max, mu, reg, solver) -> capsule"},
@@ -187,6 +207,8 @@ static PyMethodDef plan_methods[] = {
   {"plan_shift", plan_shift, METH_O, "plan_shift(cap): the iterate one step earlier"},
   {"plan_kkt", plan_kkt, METH_VARARGS,
    "plan_kkt(cap, solver) -> (indptr, indices, data, rhs, dz, du, dlam)"},
+  {"plan_newton", plan_newton, METH_VARARGS,
+   "plan_newton(cap, solver, linearize): linearize (if asked), then the Newton step"},
   {NULL, NULL, 0, NULL},
 };
 
