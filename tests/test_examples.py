@@ -36,3 +36,24 @@ def test_rllib_example_trains_on_the_env_made_by_id():
     assert res.returncode == 0, res.stderr[-2000:]
     assert "'actuation': 'pattern1'" in res.stdout and "(3,)" in res.stdout
     assert "iter 2:" in res.stdout
+
+
+def test_motion_turn_notebook_plans_and_rides_the_turn(tmp_path, monkeypatch):
+    """examples/motion_turn.ipynb: a plan, the MPC in closed loop, planned vs executed."""
+    import re
+
+    nbformat = pytest.importorskip("nbformat")
+    nbconvert = pytest.importorskip("nbconvert.preprocessors")
+    pytest.importorskip("ipykernel")
+    nb = nbformat.read(ROOT / "examples" / "motion_turn.ipynb", as_version=4)
+    monkeypatch.setenv("PYTHONPATH", str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""))
+    nbconvert.ExecutePreprocessor(timeout=600).preprocess(nb, {"metadata": {"path": tmp_path}})
+    outputs = [o for c in nb.cells if c.cell_type == "code" for o in c.get("outputs", [])]
+    assert not [o for o in outputs if o.output_type == "error"]
+    text = "".join(o.get("text", "") for o in outputs if o.output_type == "stream")
+    assert "'converged': True" in text and "terminated=False" in text
+    v, a = map(float, re.search(r"max \|v - 0.5\| = ([\d.]+) m/s, max \|alpha - 0.5\| = ([\d.]+)",
+                                text).groups())
+    assert v <= 0.05 and a <= 0.05
+    kinds = [k for o in outputs for k in o.get("data", {})]
+    assert kinds.count("image/png") >= 3 and "text/html" in kinds

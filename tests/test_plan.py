@@ -146,16 +146,26 @@ def test_scenario_a_rides_and_turns_to_the_command(scenario_a):
     assert len(ctrl.solve_times) == 1000
 
 
-def test_mpc_is_an_env_policy():
+def test_scenario_b_one_ride_episode_as_a_privileged_expert():
+    """one seeded Ride-v0 episode (examples/evaluate_mpc.py runs the 100 of docs/motion.md)"""
     import gymnasium as gym
     env = gym.make("unicycle/Ride-v0")
-    obs, _ = env.reset(seed=3)
+    obs, _ = env.reset(seed=0)
     ctrl = MPC(0.0, 0.0)
     policy = ctrl.policy(env)
-    fell = False
-    for _ in range(200):
+    errors, steps = [], 0
+    while True:
         obs, _, term, trunc, _ = env.step(policy(obs))
-        fell |= term
-    assert not fell
+        steps += 1
+        assert not term                                   # no fall
+        if steps > 500:
+            errors.append(np.abs(obs[11:13]))
+        if trunc:
+            break
+    assert steps == 1000
     sim = env.unwrapped.sim
     assert ctrl.command == pytest.approx(tuple(sim.command[0]))
+    v_err, heading_err = np.mean(errors, axis=0)
+    assert v_err <= 0.05 and heading_err <= 0.05
+    with pytest.raises(ValueError, match="control step"):
+        MPC(0.0, 0.0, dt=0.02).policy(env)
