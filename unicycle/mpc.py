@@ -10,11 +10,12 @@ The controller reads the full state: on the gymnasium envs it is a privileged ex
 
 from __future__ import annotations
 
+import math
 import time
 
 import numpy as np
 
-from .model import NQ
+from .model import IDX, NQ
 from .plan import Planner
 
 
@@ -53,6 +54,10 @@ class MPC:
 
     def __call__(self, t, q, qd) -> np.ndarray:
         t0 = time.perf_counter()
+        # the commanded heading nearest the current yaw (the env wraps heading_err likewise)
+        alpha = float(q[IDX["alpha"]])
+        err = (self.planner.heading - alpha + math.pi) % (2 * math.pi) - math.pi
+        self.planner.zref[1] = alpha + err
         if self._started:
             self.planner.shift()
             u = self.planner.solve(q, qd, self.iterations, line_search=False)
