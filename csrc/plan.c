@@ -30,7 +30,8 @@ ucStatus uc_plan_check(const ucPlanProblem* p)
       return UC_ERR_ARGUMENT;
   if (!(p->tilt_max > 0 && p->tilt_max < 0.5 * UC_PI)) return UC_ERR_ARGUMENT;
   if (!(p->w_terminal >= 0) || !isfinite(p->w_terminal)) return UC_ERR_ARGUMENT;
-  if (!(p->mu > 0) || !isfinite(p->mu) || !(p->reg >= 0) || !isfinite(p->reg)) return UC_ERR_ARGUMENT;
+  if (!(p->mu > 0) || !isfinite(p->mu) || !(p->reg >= 0) || !isfinite(p->reg))
+    return UC_ERR_ARGUMENT;
   if (!(p->tol > 0)) return UC_ERR_ARGUMENT;
   return UC_OK;
 }

@@ -282,7 +282,8 @@ static ucStatus solve_riccati(ucPlan* d)
     }
     /* symmetrize against rounding drift */
     for (int i = 0; i < 10; i++)
-      for (int j = 0; j < i; j++) Pk[i * 10 + j] = Pk[j * 10 + i] = 0.5 * (Pk[i * 10 + j] + Pk[j * 10 + i]);
+      for (int j = 0; j < i; j++)
+        Pk[i * 10 + j] = Pk[j * 10 + i] = 0.5 * (Pk[i * 10 + j] + Pk[j * 10 + i]);
   }
   /* forward: dz_0 = 0 */
   memset(d->dz, 0, sizeof(double) * UC_NZ);

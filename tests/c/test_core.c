@@ -395,7 +395,8 @@ static void test_plan_converges(void)
   CHECK(d.converged && d.defect < 1e-8);
   for (int k = 0; k < 50; k++)
     for (int i = 0; i < 4; i++) CHECK(fabs(d.u[k * 4 + i]) < p.u_max[i]);
-  for (int k = 0; k <= 50; k++) CHECK(fabs(d.z[k * UC_NZ + 2]) < 0.5 && fabs(d.z[k * UC_NZ + 3]) < 0.5);
+  for (int k = 0; k <= 50; k++)
+    CHECK(fabs(d.z[k * UC_NZ + 2]) < 0.5 && fabs(d.z[k * UC_NZ + 3]) < 0.5);
   uc_plan_free(&d);
 }
 
