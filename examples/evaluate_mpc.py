@@ -75,7 +75,12 @@ def main(argv=None):
     mpc = unicycle.MPC(0.0, 0.0)
     policy = mpc.policy(env)
     t0 = time.perf_counter()
-    rows = [run_episode(env, policy, i) for i in range(args.episodes)]
+    rows = []
+    for i in range(args.episodes):
+        rows.append(run_episode(env, policy, i))
+        r = rows[-1]
+        print(f"episode {i}: fell={r['fell']} |heading_err| {r['heading_err']:.4f} "
+              f"|v_err| {r['v_err']:.4f}", flush=True)
     wall = time.perf_counter() - t0
     times = np.array(mpc.solve_times) * 1e3
     result = {"mpc": summarize(rows), "mpc_episodes": rows, "wall_s": wall,
