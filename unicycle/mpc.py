@@ -27,7 +27,8 @@ class MPC:
     horizon: steps of `dt` planned ahead (default 100 = 1 s); iterations: SQP iterations
     per control step; first_iterations: on the first call (a cold start). Other keyword
     options go to `Planner` (weights, torque limits, tilt bound, solver).
-    `solve_times` collects the wall time of every call's solve (s).
+    `solve_times` collects the wall time of every call's solve (s), `solve_cpu_times` the
+    CPU time of the calling thread (what the solve costs when a shared machine preempts it).
     """
 
     def __init__(self, speed: float, heading: float, actuation: str = "pattern2",
@@ -38,6 +39,7 @@ class MPC:
         self.dt = dt
         self.iterations, self.first_iterations = int(iterations), int(first_iterations)
         self.solve_times: list[float] = []
+        self.solve_cpu_times: list[float] = []
         self._started = False
 
     @property
@@ -53,7 +55,7 @@ class MPC:
         self._started = False
 
     def __call__(self, t, q, qd) -> np.ndarray:
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.thread_time()
         # the commanded heading nearest the current yaw (the env wraps heading_err likewise)
         alpha = float(q[IDX["alpha"]])
         err = (self.planner.heading - alpha + math.pi) % (2 * math.pi) - math.pi
@@ -65,6 +67,7 @@ class MPC:
             u = self.planner.solve(q, qd, self.first_iterations, line_search=True)
             self._started = True
         self.solve_times.append(time.perf_counter() - t0)
+        self.solve_cpu_times.append(time.thread_time() - c0)
         return np.clip(u, -self.planner.u_max, self.planner.u_max)
 
     def policy(self, env):
