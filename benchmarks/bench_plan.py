@@ -36,12 +36,14 @@ DENSE_MAX_N = 200
 
 
 def _median_time(fn, repeats):
+    """CPU time of one call (the thread's: the work runs on it with the GIL released), the
+    median of `repeats`: a shared machine's preemption does not count, its cache traffic does"""
     fn()
     out = []
     for _ in range(repeats):
-        t = time.perf_counter()
+        t = time.thread_time()
         fn()
-        out.append(time.perf_counter() - t)
+        out.append(time.thread_time() - t)
     return statistics.median(out)
 
 
@@ -84,7 +86,7 @@ def describe(r):
 
 
 HEADER = (f"{'N':>6} {'linearize':>10} {'LDL':>9} {'KLU':>9} {'Riccati':>9} {'dense':>9} "
-          f"{'RTI iter':>9}   (ms, medians)")
+          f"{'RTI iter':>9}   (ms of CPU time, medians)")
 
 
 def rows(quick=False):
