@@ -8,9 +8,10 @@ POLICY is a Stable-Baselines3 zip (`<name>.vecnormalize.pkl` or `vecnormalize.pk
 `<name>.zip`, or --vecnormalize, gives the observation normalization it was trained with; --algo
 names its class) or a built-in
 expert: pattern2 (the paper's controller), lqr (`unicycle.linearize.lqr_controller`: rides at
-1 m/s, heading free), ride-lqr (`unicycle.tracking.RideLQR`). Experts that read the full state
-(pattern2, lqr; the MPC once it exists) are privileged: a real robot's sensors do not give them
-everything they read. Episode i uses seed seeds[i] (default 0..N-1): the episode of
+1 m/s, heading free), ride-lqr (`unicycle.tracking.RideLQR`), mpc (`unicycle.MPC`, one per env).
+Experts that read the full state (pattern2, lqr, mpc: docs/motion.md) are privileged: a real
+robot's sensors do not give them everything they read. Episode i uses seed seeds[i] (default
+0..N-1): the episode of
 `gymnasium.make(id).reset(seed=seeds[i])`, run side by side in the native vector env.
 
 Prints: episodes without a fall; mean |v_err| (m/s) and mean |heading_err| (rad) over the last
@@ -115,6 +116,12 @@ def _lqr(v_cmd, alpha_cmd):
     return _LQR[0]
 
 
+def _mpc(v_cmd, alpha_cmd):
+    import unicycle
+
+    return unicycle.MPC(float(v_cmd), float(alpha_cmd), actuation="pattern2")
+
+
 def _ride_lqr():
     from unicycle.tracking import RideLQR
 
@@ -126,7 +133,7 @@ EXPERTS = {
     "pattern2": lambda: StateExpert(_pattern2),
     "lqr": lambda: StateExpert(_lqr),
     "ride-lqr": _ride_lqr,
-    # "mpc": lambda: StateExpert(lambda v, h: unicycle.MPC(v, h, actuation="pattern2")),
+    "mpc": lambda: StateExpert(_mpc),
 }
 
 
