@@ -6,6 +6,7 @@
 """
 
 from . import linearize  # noqa: F401  (unicycle.linearize.lqr_controller after import unicycle)
+from ._core import build_info
 from .batch import Batch
 from .control import Callback, Linear, Pattern1, Pattern2
 from .model import ACTUATORS, COORDS, FREE, IDX, Model
@@ -16,8 +17,8 @@ from .simulate import simulate
 from .trajectory import Trajectory
 
 __all__ = ["ACTUATORS", "Batch", "COORDS", "FREE", "IDX", "Callback", "Linear", "MPC",
-           "Model", "Params", "PlanError", "Planner", "Pattern1", "Pattern2", "Trajectory", "plan",
-           "simulate"]
+           "Model", "Params", "PlanError", "Planner", "Pattern1", "Pattern2", "Trajectory",
+           "build_info", "plan", "simulate"]
 __version__ = "0.1.0"
 
 

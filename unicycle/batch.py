@@ -6,33 +6,17 @@ import numpy as np
 
 from . import _core
 from .model import actuation_code
-from .params import _SCALARS_HEAD, _SCALARS_TAIL, _TRIPLES, FIELDS, NPARAM, Params
+from .params import LAYOUT, NPARAM, Params
 
 SOLVERS = {"dense": _core.SOLVER_DENSE, "klu": _core.SOLVER_KLU}
 #: the faster solver on the benchmark (docs/performance.md): dense at every n
 DEFAULT_SOLVER = "dense"
 
-#: Batch.status codes (csrc/unicycle.h ucStatus)
-STATUS = {
-    0: "ok",
-    1: "nonfinite",   # a state, torque or result became NaN or infinite
-    2: "solve",       # the KKT system could not be factored (|gamma| -> pi/2)
-    3: "projection",  # loop closure could not be restored
-    4: "fall",        # |gamma| or |beta| passed tilt_limit
-}
-
-_OFFSET = {}
-_k = 0
-for _name in _SCALARS_HEAD:
-    _OFFSET[_name] = (_k, 1)
-    _k += 1
-for _name in _TRIPLES:
-    _OFFSET[_name] = (_k, 3)
-    _k += 3
-for _name in _SCALARS_TAIL:
-    _OFFSET[_name] = (_k, 1)
-    _k += 1
-assert _k == NPARAM == len(FIELDS)
+#: Batch.status codes -> names, the core's one status table (csrc/model.c; `MEANINGS`
+#: says what each means): 0 ok, 1 nonfinite, 2 solve, 3 projection, 4 fell (past
+#: tilt_limit); 5..8 are the constructor's (param, assembly, argument, memory)
+STATUS = {code: name for code, (name, _) in enumerate(_core.STATUS)}
+MEANINGS = {code: meaning for code, (_, meaning) in enumerate(_core.STATUS)}
 
 
 def params_table(n: int, params=None) -> np.ndarray:
@@ -49,9 +33,9 @@ def params_table(n: int, params=None) -> np.ndarray:
         base = Params().to_array()
         per_env = {}
         for name, v in params.items():
-            if name not in _OFFSET:
+            if name not in LAYOUT:
                 raise ValueError(f"params: unknown field {name!r}; expected Params fields")
-            k, width = _OFFSET[name]
+            k, width = LAYOUT[name]
             a = np.asarray(v, dtype=np.float64)
             if width == 1 and a.shape == ():
                 base[k] = a
@@ -69,7 +53,7 @@ def params_table(n: int, params=None) -> np.ndarray:
             return base
         table = np.tile(base, (n, 1))
         for name, a in per_env.items():
-            k, width = _OFFSET[name]
+            k, width = LAYOUT[name]
             table[:, k:k + width] = a.reshape(n, width)
         return table
     a = np.asarray(params, dtype=np.float64)
@@ -100,14 +84,19 @@ class Batch(_core.Batch):
         if threads is None:
             threads = 0
         elif isinstance(threads, bool) or not isinstance(threads, (int, np.integer)) \
-                or threads < 1:
-            raise ValueError(f"threads: expected None or an int >= 1, got {threads!r}")
+                or not 1 <= threads <= _core.MAX_THREADS:
+            raise ValueError(f"threads: expected None or an int in 1..{_core.MAX_THREADS}, got "
+                             f"{threads!r}")
         if isinstance(substeps, bool) or not isinstance(substeps, (int, np.integer)):
             raise TypeError(f"substeps: expected an int, got {substeps!r}")
+        if not 1 <= substeps <= 1_000_000:
+            raise ValueError(f"substeps: expected 1 <= substeps <= 1000000, got {substeps}")
         try:
             dt = float(dt)
         except (TypeError, ValueError):
             raise TypeError(f"dt: expected a number, got {dt!r}") from None
+        if not (dt > 0 and np.isfinite(dt)):
+            raise ValueError(f"dt: expected a finite time step > 0, got {dt!r}")
         solver = DEFAULT_SOLVER if solver is None else solver
         if solver not in SOLVERS:
             raise ValueError(f"solver: expected one of {sorted(SOLVERS)} or None, got {solver!r}")
@@ -116,6 +105,8 @@ class Batch(_core.Batch):
         except (TypeError, ValueError):
             raise TypeError(f"tilt_limit: expected (gamma_max, beta_max), got {tilt_limit!r}") \
                 from None
+        if not (gmax > 0 and bmax > 0):
+            raise ValueError(f"tilt_limit: expected two angles > 0 (rad), got {tilt_limit!r}")
         super().__init__(n, params_table(n, params), dt, int(substeps),
                          actuation_code(actuation), int(threads), SOLVERS[solver], gmax, bmax,
                          controller)
@@ -129,6 +120,37 @@ class Batch(_core.Batch):
     @property
     def solver(self) -> str:
         return self._solver
+
+    def _index(self, index):
+        """None, a bool mask (n,) or integer indices -> None or int64 indices, checked."""
+        if index is None:
+            return None
+        a = np.asarray(index)
+        a = a.reshape(1) if a.ndim == 0 else a
+        if a.ndim != 1:
+            raise ValueError("index: expected a 1-d bool mask or integer indices")
+        if a.dtype == np.bool_:
+            if a.shape != (self.n,):
+                raise ValueError(f"index: a bool mask must have shape ({self.n},)")
+            return np.flatnonzero(a)
+        if a.dtype.kind not in "iu" and a.size > 0:
+            raise TypeError("index: expected a bool mask or integer indices")
+        out = a.astype(np.int64)
+        bad = out[(out < 0) | (out >= self.n)]
+        if bad.size:
+            raise IndexError(f"index: {bad[0]} is out of range for {self.n} environments")
+        return out
+
+    def reset(self, index=None, state=None):
+        """Envs `index` (None: all; a bool mask or indices) to `state` ((k, 22) or (22,);
+        None: assembled upright at rest), time 0, status 0."""
+        super().reset(self._index(index), state)
+
+    def assemble(self, index, free):
+        """(k, 22) states of envs `index` (None: all; a mask or indices), each with its own
+        parameters, loops closed at `free` (k, 10): psi, alpha, gamma, beta, eta, then their
+        rates (x0 = y0 = 0), dependent rates completed. Changes nothing."""
+        return super().assemble(self._index(index), free)
 
     def step_jacobians(self, u, full=False):
         """Exact step Jacobians of every env at its current state under torques u (n, nu),

@@ -1,7 +1,9 @@
 /* test_core.c -- plain C tests of the core, no Python. Run: ./test_core [name-filter] */
 #include "unicycle.h"
+#include "internal.h" /* the lane groups and ucu_sincos */
 
 #include <math.h>
+#include <stdint.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -261,7 +263,7 @@ static void test_task_step(void)
   CHECK(memcmp(x0, b.x, sizeof x0) == 0 && d.steps[0] == 0 && d.steps[1] == 0);
   act[7] = 0;
   CHECK(uc_task_step(&t, &b, &d, act, NULL, NULL, obs, rew, term, trunc) == UC_OK);
-  CHECK(b.u_last[0] == 1 && d.u[3] == 4 && d.steps[0] == 1 && !trunc[0] && !term[0]);
+  CHECK(b.u_last[0] == 1 && b.u_last[3] == 4 && d.steps[0] == 1 && !trunc[0] && !term[0]);
   CHECK(rew[1] > 0.9999 && rew[1] <= 1.0); /* near upright, no torque */
   CHECK(rew[0] < 1.0 && rew[0] > 0.9);
   CHECK(fabsf(obs[9] - 1.0f) < 1e-3f); /* cos(psi): the crank starts at 0 */
@@ -438,6 +440,218 @@ static void test_plan_bad_input(void)
   uc_plan_free(&d);
 }
 
+/* the lane groups (lane_step.h) against the one-lane step, env by env, bit for
+ * bit: 8 different envs (own parameters, states, torques) in every lane
+ * position, a NaN env and a singular env leaving the others untouched */
+static void test_lane_groups(void)
+{
+  enum { NE = 8 };
+  ucModel ms[NE];
+  double x0[NE][UC_NX], Q[NE][UC_NQ], ref[NE][UC_NX];
+  int32_t ref_st[NE];
+  for (int e = 0; e < NE; e++) {
+    ucParams p = uc_default_params();
+    p.m_b *= 1 + 0.05 * e;
+    p.g = e % 2 ? 9.81 : -9.81;
+    CHECK(uc_model_init(&ms[e], &p) == UC_OK);
+    memset(x0[e], 0, sizeof x0[e]);
+    CHECK(uc_assemble(&ms[e], 0.7 * e - 2, 0.05 * (e - 4), 0.3 * e, 0.01 * e, 0.2 * e, 0, 0,
+                      x0[e]) == UC_OK);
+    x0[e][UC_NQ + UC_PSI] = 0.5 * e - 1;
+    x0[e][UC_NQ + UC_BETA] = 0.1;
+    CHECK(uc_complete_velocity(&ms[e], x0[e], x0[e] + UC_NQ) == UC_OK);
+    double u[4] = {0.1 * e, -0.2, 0.3, 0.05 * e};
+    uc_actuate(UC_ACT_PATTERN2, u, Q[e]);
+  }
+  x0[5][UC_NQ + UC_GAMMA] = NAN; /* env 5 fails with UC_ERR_NONFINITE */
+  Q[6][UC_ETA] = 1e300;         /* env 6's solve breaks down */
+  for (int e = 0; e < NE; e++) {
+    memcpy(ref[e], x0[e], sizeof ref[e]);
+    const ucModel* m = &ms[e];
+    double* xe = ref[e];
+    const double* Qe = Q[e];
+    ucl1_step_group(&m, &xe, &Qe, 1e-3, 3, &ref_st[e]);
+  }
+  CHECK(ref_st[5] == UC_ERR_NONFINITE && ref_st[6] != UC_OK);
+  for (int e = 0; e < NE; e++)
+    if (e != 5 && e != 6) CHECK(ref_st[e] == UC_OK);
+  CHECK(memcmp(ref[5], x0[5], sizeof ref[5]) == 0 && memcmp(ref[6], x0[6], sizeof ref[6]) == 0);
+  struct { const char* isa; int w; uci_group_fn fn; } paths[] = {
+    {"avx2", 4, ucl4_step_group}, {"avx512", 8, ucl8_step_group},
+  };
+  for (int k = 0; k < 2; k++) {
+    if (!uc_isa_supported(paths[k].isa)) continue;
+    int w = paths[k].w;
+    for (int shift = 0; shift < NE; shift++) {
+      /* group g holds envs (shift + g w + l) mod NE in lane l */
+      for (int g = 0; g < NE / w; g++) {
+        const ucModel* mp[8];
+        double xs[8][UC_NX], *xp[8];
+        const double* Qp[8];
+        int32_t st[8];
+        for (int l = 0; l < w; l++) {
+          int e = (shift + g * w + l) % NE;
+          memcpy(xs[l], x0[e], sizeof xs[l]);
+          mp[l] = &ms[e];
+          xp[l] = xs[l];
+          Qp[l] = Q[e];
+        }
+        paths[k].fn(mp, xp, Qp, 1e-3, 3, st);
+        for (int l = 0; l < w; l++) {
+          int e = (shift + g * w + l) % NE;
+          CHECK(st[l] == ref_st[e]);
+          CHECK(memcmp(xs[l], ref[e], sizeof xs[l]) == 0);
+        }
+      }
+    }
+  }
+}
+
+/* the polynomial sin and cos (lane.h) against libm: within 2.5 ulp over
+ * the angles the model meets, 1e6 rad of wheel angle included */
+static void test_sincos(void)
+{
+  double worst = 0;
+  for (int i = 0; i <= 400000; i++) {
+    double x = -1e6 + 5.0 * i + 1e-3 * (i % 977); /* every phase, |x| up to 1e6 */
+    double y = -12 + 6e-5 * i;                     /* and densely near 0 */
+    double a[2] = {x, y};
+    for (int k = 0; k < 2; k++) {
+      double s, c;
+      ucu_sincos(a[k], &s, &c);
+      /* error in units of the last place of libm's value */
+      double es = fabs(s - sin(a[k])) / (nextafter(fabs(sin(a[k])), INFINITY) - fabs(sin(a[k])));
+      double ec = fabs(c - cos(a[k])) / (nextafter(fabs(cos(a[k])), INFINITY) - fabs(cos(a[k])));
+      worst = fmax(worst, fmax(es, ec));
+    }
+  }
+  CHECK(worst <= 3.0); /* ours <= 2.3 ulp from the exact value, libm's < 1 */
+  double s, c;
+  ucu_sincos(NAN, &s, &c);
+  CHECK(isnan(s) && isnan(c));
+  ucu_sincos(INFINITY, &s, &c);
+  CHECK(isnan(s) && isnan(c));
+  ucu_sincos(3e7, &s, &c); /* past the polynomial's range: libm's values */
+  CHECK(s == sin(3e7) && c == cos(3e7));
+  ucu_sincos(-0.0, &s, &c);
+  CHECK(s == 0 && c == 1);
+}
+
+/* the env step is exactly: controller, actuation, uc_step, the fall test */
+static void test_env_step(void)
+{
+  ucModel m = default_model();
+  ucController c = uc_default_controller(UC_CTRL_PATTERN2);
+  ucStepSpec s = {UC_ACT_PATTERN2, 1e-2, 2, 0.5, 0.5, NULL};
+  double x[UC_NX] = {0}, y[UC_NX], u[4], v[4], Q[UC_NQ];
+  CHECK(uc_assemble(&m, 0.3, 0.02, 0.01, 0.03, 0, 0, 0, x) == UC_OK);
+  memcpy(y, x, sizeof x);
+  CHECK(uc_env_step(&m, &s, &c, 0, 0.25, x, u) == UC_OK);
+  CHECK(uc_control(&m, &c, 0.25, y, v) == UC_OK);
+  uc_actuate(UC_ACT_PATTERN2, v, Q);
+  CHECK(uc_step(&m, y, Q, 1e-2, 2) == UC_OK);
+  CHECK(memcmp(x, y, sizeof x) == 0 && memcmp(u, v, sizeof u) == 0);
+  /* given torques are read, not written */
+  double g[4] = {1, -2, 3, 0.5};
+  memcpy(y, x, sizeof x);
+  CHECK(uc_env_step(&m, &s, NULL, 0, 0, x, g) == UC_OK && g[1] == -2);
+  uc_actuate(UC_ACT_PATTERN2, g, Q);
+  CHECK(uc_step(&m, y, Q, 1e-2, 2) == UC_OK && memcmp(x, y, sizeof x) == 0);
+  /* past the tilt limit: the stepped state, UC_ERR_FALL */
+  s.gamma_max = 0.005;
+  CHECK(uc_env_step(&m, &s, NULL, 0, 0, x, g) == UC_ERR_FALL && x[UC_GAMMA] != y[UC_GAMMA]);
+  /* a failure leaves x */
+  g[0] = NAN;
+  memcpy(y, x, sizeof x);
+  CHECK(uc_env_step(&m, &s, NULL, 0, 0, x, g) == UC_ERR_NONFINITE && !memcmp(x, y, sizeof x));
+  CHECK(uc_tilted(x, 1, 1) == 0 && uc_tilted(x, 1, 0) == 1);
+}
+
+/* the rollout is env steps recorded; chunks equal one call; a fall stops it */
+static void test_rollout(void)
+{
+  ucModel m = default_model();
+  ucController c = uc_default_controller(UC_CTRL_PATTERN2);
+  enum { N = 40 };
+  double x0[UC_NX] = {0}, t[N + 1], x[(N + 1) * UC_NX], u[N * 4], res[2 * (N + 1)], e[N + 1];
+  double t2[N + 1], x2[(N + 1) * UC_NX], u2[N * 4], res2[2 * (N + 1)], e2[N + 1];
+  ucRecord r = {t, x, u, res, e}, r2 = {t2, x2, u2, res2, e2};
+  CHECK(uc_assemble(&m, 0, 0.01, 0.01, 0.01, 0, 0, 0, x0) == UC_OK);
+  int64_t n = 0, n2 = 0;
+  CHECK(uc_rollout(&m, &c, UC_ACT_PATTERN2, x0, 0, 1e-2, N, 1, 1.0, &r, &n) == UC_OK && n == N);
+  CHECK(t[N] == N * 1e-2 && max_abs(res, 2 * (N + 1)) < 1e-12);
+  double y[UC_NX], v[4];
+  memcpy(y, x0, sizeof y);
+  ucStepSpec s = {UC_ACT_PATTERN2, 1e-2, 1, 1.0, 1.0, NULL};
+  for (int k = 0; k < N; k++) CHECK(uc_env_step(&m, &s, &c, 0, k * 1e-2, y, v) == UC_OK);
+  CHECK(memcmp(y, x + N * UC_NX, sizeof y) == 0 && memcmp(v, u + (N - 1) * 4, sizeof v) == 0);
+  /* two chunks */
+  CHECK(uc_rollout(&m, &c, UC_ACT_PATTERN2, x0, 0, 1e-2, 15, 1, 1.0, &r2, &n2) == UC_OK);
+  ucRecord r3 = {t2 + 15, x2 + 15 * UC_NX, u2 + 15 * 4, res2 + 30, e2 + 15};
+  CHECK(uc_rollout(&m, &c, UC_ACT_PATTERN2, x2 + 15 * UC_NX, 15, 1e-2, N - 15, 1, 1.0, &r3,
+                   &n2) == UC_OK && n2 == N - 15);
+  CHECK(memcmp(x, x2, sizeof x) == 0 && memcmp(t, t2, sizeof t) == 0 && !memcmp(e, e2, sizeof e));
+  /* given torques (c NULL) replay the controller's */
+  CHECK(uc_rollout(&m, NULL, UC_ACT_PATTERN2, x0, 0, 1e-2, N, 1, 1.0, &r2, &n2) == UC_OK);
+  CHECK(memcmp(x, x2, sizeof x) == 0);
+  /* no control from a small tilt: it falls, the falling step counted and recorded */
+  ucController none = uc_default_controller(UC_CTRL_NONE);
+  CHECK(uc_rollout(&m, &none, UC_ACT_PATTERN2, x0, 0, 1e-2, N, 1, 0.011, &r, &n) == UC_ERR_FALL);
+  CHECK(n >= 1 && n < N && fmax(fabs(x[n * UC_NX + UC_GAMMA]), fabs(x[n * UC_NX + UC_BETA])) > 0.011);
+  CHECK(uc_rollout(&m, &c, UC_ACT_PATTERN2, x0, 0, 0.0, N, 1, 1.0, &r, &n) == UC_ERR_ARGUMENT);
+}
+
+/* the tables Python reads: status names, parameter layout and rules */
+static void test_tables(void)
+{
+  CHECK(!strcmp(uc_status_name(UC_OK), "ok") && !strcmp(uc_status_name(UC_ERR_FALL), "fell"));
+  CHECK(!strcmp(uc_status_name(UC_ERR_MEMORY), "memory") && uc_status_name(UC_NSTATUS) == NULL);
+  for (int s = 0; s < UC_NSTATUS; s++) CHECK(uc_status_meaning(s) && uc_status_meaning(s)[0]);
+  CHECK(!strcmp(uc_param_name(0), "m_w") && !strcmp(uc_param_name(13), "I_w[0]"));
+  CHECK(!strcmp(uc_param_name(UC_NPARAM - 1), "g") && uc_param_name(UC_NPARAM) == NULL);
+  CHECK(!strcmp(uc_param_rule(1), "> 0") && !strcmp(uc_param_rule(9), ">= 0"));
+  ucParams p = uc_default_params();
+  int bad = -1;
+  CHECK(uc_params_check(&p, &bad) == UC_OK && bad == -1);
+  p.I_b[1] = -0.1;
+  CHECK(uc_params_check(&p, &bad) == UC_ERR_PARAM && bad == 17);
+  p = uc_default_params();
+  p.e3 = 0.5;
+  CHECK(uc_params_check(&p, &bad) == UC_ERR_ASSEMBLY);
+}
+
+/* allocation failures are UC_ERR_MEMORY, and leave nothing allocated */
+static void test_memory(void)
+{
+  /* under AddressSanitizer (built in, or preloaded by the sanitized pytest run) a failed
+   * huge allocation aborts unless allocator_may_return_null=1 */
+  const char *pre = getenv("LD_PRELOAD"), *opt = getenv("ASAN_OPTIONS");
+  int asan = pre && strstr(pre, "asan");
+#ifdef __SANITIZE_ADDRESS__
+  asan = 1;
+#endif
+  if (asan && !(opt && strstr(opt, "allocator_may_return_null=1"))) {
+    printf("  (memory: skipped, ASan without allocator_may_return_null=1)\n");
+    return;
+  }
+  /* valgrind's allocator aborts the whole run on a petabyte request instead of returning
+   * NULL; it preloads its vgpreload_* libraries, which is how it is recognised */
+  if (pre && strstr(pre, "vgpreload")) {
+    printf("  (memory: skipped under valgrind, whose allocator aborts on it)\n");
+    return;
+  }
+  ucParams p = uc_default_params();
+  ucBatch b;
+  size_t huge = (size_t)1 << 44; /* 2^44 envs: 3 PB of states */
+  CHECK(uc_batch_init(&b, huge, &p, 1, UC_ACT_PATTERN2, 1e-2, 1, UC_SOLVER_DENSE, 1, NULL) ==
+        UC_ERR_MEMORY);
+  CHECK(b.x == NULL && b.models == NULL);
+  CHECK(uc_batch_init(&b, SIZE_MAX / 8, &p, 1, UC_ACT_PATTERN2, 1e-2, 1, UC_SOLVER_DENSE, 1,
+                      NULL) == UC_ERR_MEMORY); /* n x 22 overflows size_t */
+  ucTaskData d;
+  CHECK(uc_task_data_init(&d, huge, 4) == UC_ERR_MEMORY && d.command == NULL);
+}
+
 /* the consistent state of the independent states z (x0 = y0 = 0) */
 static ucStatus state_of(const ucModel* m, const double* z, double* x)
 {
@@ -563,6 +777,44 @@ static void test_batch_step_jacobians(void)
   uc_batch_free(&b);
 }
 
+static ucStatus dense_accel(const ucModel* m, void* ctx, const double* q, const double* qd,
+                            const double* Q, double* qdd)
+{
+  (void)ctx;
+  return uc_accelerations(m, q, qd, Q, qdd, NULL);
+}
+
+/* uc_step (lane_step.h at one lane, the generated lanes_gen.h kernels) is
+ * the scalar pipeline (integrate.c's RKG over solve.c's uc_accelerations
+ * with dynamics_gen.c's kernels, constraint.c's uc_project) bit for bit */
+static void test_lane_step_is_the_scalar_pipeline(void)
+{
+  ucModel m = default_model();
+  unsigned seed = 12345;
+  int compared = 0;
+  for (int t = 0; t < 300; t++) {
+    double r[10];
+    for (int k = 0; k < 10; k++) {
+      seed = seed * 1103515245u + 12345u;
+      r[k] = (double)(seed >> 8) / (double)(1u << 24) * 2 - 1;
+    }
+    double x[UC_NX] = {0}, Q[UC_NQ] = {0}, a[UC_NX], b[UC_NX];
+    if (uc_assemble(&m, 4 * r[0], 0.3 * r[1], 2 * r[2], 0.3 * r[3], r[4], 0, 0, x)) continue;
+    for (int k = 0; k < UC_NQ; k++) x[UC_NQ + k] = 3 * r[(k + 5) % 10];
+    if (uc_complete_velocity(&m, x, x + UC_NQ)) continue;
+    for (int k = 2; k < UC_NQ; k++) Q[k] = 2 * r[(3 * k) % 10];
+    memcpy(a, x, sizeof a);
+    memcpy(b, x, sizeof b);
+    int sub = 1 + t % 3;
+    ucStatus sa = uc_step(&m, a, Q, 1e-2, sub), sb = uci_step(&m, b, Q, 1e-2, sub, dense_accel,
+                                                               NULL);
+    CHECK(sa == sb);
+    CHECK(memcmp(a, b, sizeof a) == 0);
+    compared += sa == UC_OK;
+  }
+  CHECK(compared > 200);
+}
+
 int main(int argc, char** argv)
 {
   filter = argc > 1 ? argv[1] : NULL;
@@ -578,6 +830,13 @@ int main(int argc, char** argv)
   run("task_check_and_torques", test_task_check_and_torques);
   run("task_step", test_task_step);
   run("batch_assemble", test_batch_assemble);
+  run("lane_groups", test_lane_groups);
+  run("lane_step_is_the_scalar_pipeline", test_lane_step_is_the_scalar_pipeline);
+  run("sincos", test_sincos);
+  run("env_step", test_env_step);
+  run("rollout", test_rollout);
+  run("tables", test_tables);
+  run("memory", test_memory);
   run("step_jacobians", test_step_jacobians);
   run("batch_step_jacobians", test_batch_step_jacobians);
   run("plan_solvers_agree", test_plan_solvers_agree);
