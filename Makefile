@@ -9,7 +9,7 @@ PY     := $(VENV)/bin/python
 CC     ?= gcc
 CFLAGS_CORE := -std=c11 -O2 -g -ffp-contract=off -Wall -Wextra -pedantic -Wmissing-prototypes -Werror -Icsrc \
                -I/usr/include/suitesparse
-LIBS_CORE := -lklu -lamd -lcolamd -lbtf -lsuitesparseconfig -lpthread -lm
+LIBS_CORE := -lklu -lldl -lamd -lcolamd -lbtf -lsuitesparseconfig -lpthread -lm
 CORE_SRC := $(wildcard csrc/*.c) $(wildcard csrc/gen/*.c)
 
 .PHONY: demo test build wheel ctest bench sanitize valgrind fuzz clean system-deps
@@ -60,6 +60,11 @@ wheel: $(VENV)/.base
 build/test_core: $(CORE_SRC) tests/c/test_core.c $(wildcard csrc/*.h csrc/gen/*.h)
 	@mkdir -p build
 	$(CC) $(CFLAGS_CORE) -o $@ $(CORE_SRC) tests/c/test_core.c $(LIBS_CORE)
+
+# the optimizer's Newton step alone (benchmarks/bench_plan_kkt.c; docs/motion.md)
+build/bench_plan_kkt: $(CORE_SRC) benchmarks/bench_plan_kkt.c csrc/unicycle.h
+	@mkdir -p build
+	$(CC) $(CFLAGS_CORE) -o $@ $(CORE_SRC) benchmarks/bench_plan_kkt.c $(LIBS_CORE)
 
 # CPU time per env-step of the batch on one core, per SIMD path (docs/performance.md)
 build/step_cost: $(CORE_SRC) benchmarks/simd/step_cost.c $(wildcard csrc/*.h csrc/gen/*.h)

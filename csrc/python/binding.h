@@ -84,6 +84,7 @@ int ucp_add_batch(PyObject* module);    /* batch_object.c: Batch */
 int ucp_add_task(PyObject* module);     /* task_object.c: Task */
 int ucp_add_control(PyObject* module);  /* control_functions.c: control, rollout */
 int ucp_add_jacobian(PyObject* module); /* jacobian_binding.c: step Jacobians */
+int ucp_add_plan(PyObject* module);     /* plan_binding.c: the trajectory optimizer */
 int ucp_add_build_info(PyObject* module); /* build_info.c: build_info() */
 
 #endif
