@@ -10,12 +10,15 @@ from ._core import build_info
 from .batch import Batch
 from .control import Callback, Linear, Pattern1, Pattern2
 from .model import ACTUATORS, COORDS, FREE, IDX, Model
+from .mpc import MPC
 from .params import Params
+from .plan import PlanError, Planner, plan
 from .simulate import simulate
 from .trajectory import Trajectory
 
-__all__ = ["ACTUATORS", "Batch", "COORDS", "FREE", "IDX", "Callback", "Linear", "Model",
-           "Params", "Pattern1", "Pattern2", "Trajectory", "build_info", "simulate"]
+__all__ = ["ACTUATORS", "Batch", "COORDS", "FREE", "IDX", "Callback", "Linear", "MPC",
+           "Model", "Params", "PlanError", "Planner", "Pattern1", "Pattern2", "Trajectory",
+           "build_info", "plan", "simulate"]
 __version__ = "0.1.0"
 
 

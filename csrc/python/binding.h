@@ -116,5 +116,6 @@ int ucp_batch_ready(BatchObject* self);
 int ucp_add_model(PyObject* module); /* model_object.c: Model, actuate, Jacobians, control */
 int ucp_add_batch(PyObject* module); /* batch_object.c: Batch */
 int ucp_add_task(PyObject* module);  /* task_object.c: Task */
+int ucp_add_plan(PyObject* module);  /* plan_binding.c: the trajectory optimizer */
 
 #endif
