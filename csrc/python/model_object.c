@@ -159,33 +159,28 @@ static PyObject* py_rollout(PyObject* self, PyObject* args, PyObject* kw)
   if (ucp_model_from_params(oparams, &m) ||
       (octrl != Py_None && ucp_controller_from_object(octrl, &c)) || ucp_state(oq, oqd, x))
     return NULL;
-  npy_intp n1 = steps + 1, dx[2] = {n1, UC_NX}, du[2] = {steps, uc_actuation_size(c.actuation)},
-           dr[2] = {n1, 2};
-  if (!du[1]) return ucp_raise(UC_ERR_ARGUMENT, "rollout");
-  PyArrayObject* au = octrl == Py_None ? ucp_array(ou, du[0], du[1], "u", UCP_FINITE)
-                                       : (PyArrayObject*)PyArray_ZEROS(2, du, NPY_FLOAT64, 0);
-  PyArrayObject *at = ucp_zeros(n1), *ae = ucp_zeros(n1);
-  PyArrayObject* ax = (PyArrayObject*)PyArray_ZEROS(2, dx, NPY_FLOAT64, 0);
-  PyArrayObject* ares = (PyArrayObject*)PyArray_ZEROS(2, dr, NPY_FLOAT64, 0);
-  if (at && ae && ax && au && ares) {
-    ucRecord r = {PyArray_DATA(at), PyArray_DATA(ax), PyArray_DATA(au), PyArray_DATA(ares),
-                  PyArray_DATA(ae)};
-    int64_t taken = 0;
-    ucStatus st;
-    Py_BEGIN_ALLOW_THREADS
-    st = uc_rollout(&m, octrl == Py_None ? NULL : &c, c.actuation, x, k0, dt, steps, substeps,
-                    tilt, &r, &taken);
-    Py_END_ALLOW_THREADS
-    res = st == UC_ERR_ARGUMENT ? ucp_raise(st, "rollout")
-                                : Py_BuildValue("{s:O,s:O,s:O,s:O,s:O,s:i,s:L}", "t", at, "x", ax,
-                                                "u", au, "residual", ares, "energy", ae, "status",
-                                                (int)st, "steps", (long long)taken);
-  }
-  Py_XDECREF(at);
-  Py_XDECREF(ax);
-  Py_XDECREF(au);
-  Py_XDECREF(ares);
-  Py_XDECREF(ae);
+  npy_intp nu = uc_actuation_size(c.actuation);
+  if (!nu) return ucp_raise(UC_ERR_ARGUMENT, "rollout");
+  /* t (n+1), x (n+1, 22), u (n, nu), residual (n+1, 2), energy (n+1) */
+  npy_intp d[5][2] = {{steps + 1}, {steps + 1, UC_NX}, {steps, nu}, {steps + 1, 2}, {steps + 1}};
+  PyObject* a[5] = {NULL};
+  for (int i = 0; i < 5; i++)
+    if (!(a[i] = i == 2 && octrl == Py_None ? (PyObject*)ucp_array(ou, steps, nu, "u", UCP_FINITE)
+                                            : PyArray_ZEROS(d[i][1] ? 2 : 1, d[i], NPY_FLOAT64, 0)))
+      goto done;
+  ucRecord r = {UCP_DATA(a[0]), UCP_DATA(a[1]), UCP_DATA(a[2]), UCP_DATA(a[3]), UCP_DATA(a[4])};
+  int64_t taken = 0;
+  ucStatus st;
+  Py_BEGIN_ALLOW_THREADS
+  st = uc_rollout(&m, octrl == Py_None ? NULL : &c, c.actuation, x, k0, dt, steps, substeps, tilt,
+                  &r, &taken);
+  Py_END_ALLOW_THREADS
+  res = st == UC_ERR_ARGUMENT ? ucp_raise(st, "rollout")
+                              : Py_BuildValue("{s:O,s:O,s:O,s:O,s:O,s:i,s:L}", "t", a[0], "x",
+                                              a[1], "u", a[2], "residual", a[3], "energy", a[4],
+                                              "status", (int)st, "steps", (long long)taken);
+done:
+  for (int i = 0; i < 5; i++) Py_XDECREF(a[i]);
   return res;
 }
 
