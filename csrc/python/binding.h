@@ -29,7 +29,6 @@ PyArrayObject* ucp_array(PyObject* obj, npy_intp rows, npy_intp cols, const char
 int ucp_read(PyObject* obj, npy_intp n, const char* name, double* out, int finite);
 /* a new uninitialized (d0,) (d1 0) or (d0, d1) array of a dtype, or NULL */
 PyObject* ucp_new(npy_intp d0, npy_intp d1, int type);
-#define ucp_zeros(n) (PyArrayObject*)PyArray_ZEROS(1, (npy_intp[]){n}, NPY_FLOAT64, 0)
 #define UCP_DATA(o) PyArray_DATA((PyArrayObject*)(o))
 /* a reset mask: n bools, C-contiguous (new reference), or NULL naming reset_mask */
 PyArrayObject* ucp_reset_mask(PyObject* obj, size_t n);

@@ -88,12 +88,10 @@ static PyObject* Task_view(TaskObject* self, void* which)
 /* the ValueError of a refused action: uc_task_load's first non-finite element */
 static PyObject* nonfinite(const char* name, size_t bad, size_t n, int nu)
 {
-  if (n == 1)
-    return PyErr_Format(PyExc_ValueError, "%s: expected finite values, element %d is NaN or inf",
-                        name, (int)bad);
-  return PyErr_Format(PyExc_ValueError,
-                      "%s: expected finite values, env %zu element %d is NaN or inf", name,
-                      bad / (size_t)nu, (int)(bad % (size_t)nu));
+  char env[32] = "";
+  if (n > 1) snprintf(env, sizeof env, "env %zu ", bad / (size_t)nu);
+  return PyErr_Format(PyExc_ValueError, "%s: expected finite values, %selement %d is NaN or inf",
+                      name, env, (int)(n > 1 ? bad % (size_t)nu : bad));
 }
 
 /* the actions (n, nu), parsed, checked and loaded into the torques the next step holds */
@@ -192,10 +190,16 @@ static PyObject* Task_step1(TaskObject* self, PyObject* const* args, Py_ssize_t 
   ucStatus st = obs ? task_step(self, u, NULL, noise, UCP_DATA(obs), &reward, &term, &trunc)
                     : UC_ERR_MEMORY;
   Py_XDECREF(noise);
-  if (st == UC_OK)
-    return Py_BuildValue("(NdNN{O:i,O:d})", obs, reward, PyBool_FromLong(term),
-                         PyBool_FromLong(trunc), key_status, (int)b->status[0], key_time, b->t[0]);
-  Py_XDECREF(obs);
+  /* the info dict built by hand: Py_BuildValue's "{...}" costs 600 instructions a step */
+  PyObject *info = st == UC_OK ? PyDict_New() : NULL, *status = NULL, *time = NULL;
+  if (info && (status = PyLong_FromLong(b->status[0])) && (time = PyFloat_FromDouble(b->t[0])) &&
+      !PyDict_SetItem(info, key_status, status) && !PyDict_SetItem(info, key_time, time)) {
+    Py_DECREF(status), Py_DECREF(time);
+    return Py_BuildValue("(NdNNN)", obs, reward, PyBool_FromLong(term), PyBool_FromLong(trunc),
+                         info);
+  }
+  Py_XDECREF(info), Py_XDECREF(status), Py_XDECREF(time), Py_XDECREF(obs);
+  if (st == UC_OK) return NULL;
   for (int k = 0; st == UC_ERR_NONFINITE && k < b->nu; k++) /* which one: the error path only */
     if (!isfinite(u[k])) return nonfinite("action", (size_t)k, 1, b->nu);
   return NULL;
