@@ -310,14 +310,9 @@ PyObject* ucp_call(PyObject* self, PyObject* const* args, Py_ssize_t nargs, PyOb
     if (!(out[j] = PyArray_ZEROS(d[1] ? 2 : 1, d, NPY_FLOAT64, 0))) goto done;
     c.o[j] = PyArray_DATA((PyArrayObject*)out[j]);
   }
-  ucStatus st;
-  if (fn->nogil) {
-    Py_BEGIN_ALLOW_THREADS
-    st = fn->f(&c);
-    Py_END_ALLOW_THREADS
-  } else {
-    st = fn->f(&c);
-  }
+  PyThreadState* ts = fn->nogil ? PyEval_SaveThread() : NULL; /* the GIL released */
+  ucStatus st = fn->f(&c);
+  if (ts) PyEval_RestoreThread(ts);
   if (st != UC_OK) ucp_raise(st, fn->name);
   else if (fn->ret == 'x') res = ucp_state_tuple(c.x);
   else if (fn->ret == 'e') res = PyFloat_FromDouble(c.e);
