@@ -64,13 +64,13 @@ int ucp_args(PyObject* const* args, Py_ssize_t nargs, PyObject* kwnames, const c
 enum { UCP_MAXARGS = 8 };
 typedef struct {
   const ucModel* m;
-  ucModel model;
-  ucController ctrl;
   ucActuation act;
   double x[UC_NX], t[UCP_MAXARGS], dt, e; /* t: the 't' arguments by position */
   const double *Q, *u;
   int substeps;
   double* o[4];
+  ucModel model; /* the large members last: ucp_call zeroes only what precedes them */
+  ucController ctrl;
 } ucpCall;
 typedef struct {
   const char *name, *kinds, *names[UCP_MAXARGS];

@@ -4,6 +4,7 @@
 #include "binding.h"
 
 #include <math.h>
+#include <stddef.h>
 #include <string.h>
 
 PyTypeObject *ucp_batch_type, *ucp_model_type;
@@ -97,10 +98,9 @@ PyObject* ucp_raise(ucStatus st, const char* where)
 
 int ucp_model_from_params(PyObject* params, ucModel* m)
 {
-  PyArrayObject* p = ucp_vector(params, UC_NPARAM, "params", 0);
-  if (!p) return -1;
-  ucStatus st = uc_model_init(m, (const ucParams*)PyArray_DATA(p));
-  Py_DECREF(p);
+  ucParams p; /* 37 doubles (csrc/model.c asserts the layout) */
+  if (ucp_read(params, UC_NPARAM, "params", (double*)&p, 0)) return -1;
+  ucStatus st = uc_model_init(m, &p);
   return st == UC_OK ? 0 : (ucp_raise(st, "params"), -1);
 }
 
@@ -216,14 +216,14 @@ int ucp_args(PyObject* const* args, Py_ssize_t nargs, PyObject* kwnames, const c
 PyObject* ucp_state_tuple(const double* x)
 {
   PyObject *q = ucp_new(UC_NQ, 0, NPY_FLOAT64), *qd = ucp_new(UC_NQ, 0, NPY_FLOAT64);
-  if (q && qd) {
+  PyObject* res = q && qd ? PyTuple_Pack(2, q, qd) : NULL; /* not Py_BuildValue: hot path */
+  if (res) {
     memcpy(UCP_DATA(q), x, sizeof(double) * UC_NQ);
     memcpy(UCP_DATA(qd), x + UC_NQ, sizeof(double) * UC_NQ);
-    return Py_BuildValue("(NN)", q, qd);
   }
   Py_XDECREF(q);
   Py_XDECREF(qd);
-  return NULL;
+  return res;
 }
 
 /* a finite double (step: also > 0) from obj, named in the errors */
@@ -295,7 +295,7 @@ PyObject* ucp_call(PyObject* self, PyObject* const* args, Py_ssize_t nargs, PyOb
     if (*p == '|') required = n;
     else kinds[n++] = *p;
   ucpCall c;
-  memset(&c, 0, sizeof c);
+  memset(&c, 0, offsetof(ucpCall, model));
   c.substeps = 1;
   if (ucp_args(args, nargs, kwnames, fn->name, fn->names, n, required < 0 ? n : required, a) ||
       (fn->kinds[0] == '@' && !(c.m = ucp_model_of(self))))

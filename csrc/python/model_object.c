@@ -120,11 +120,10 @@ static PyTypeObject ModelType = {
 /* None when the parameters pass uc_params_check, else (status, slot) */
 static PyObject* mod_check_params(PyObject* self, PyObject* arg)
 {
-  PyArrayObject* p = ucp_vector(arg, UC_NPARAM, "params", 0);
-  if (!p) return NULL;
+  ucParams p;
   int bad = -1;
-  ucStatus st = uc_params_check((const ucParams*)PyArray_DATA(p), &bad);
-  Py_DECREF(p);
+  if (ucp_read(arg, UC_NPARAM, "params", (double*)&p, 0)) return NULL;
+  ucStatus st = uc_params_check(&p, &bad);
   return st == UC_OK ? Py_NewRef(Py_None) : Py_BuildValue("(ii)", (int)st, bad);
 }
 

@@ -100,13 +100,12 @@ static PyArrayObject* load(TaskObject* self, PyObject* obj)
   ucBatch* b = &self->batch->b;
   PyArrayObject* u = ucp_array(obj, (npy_intp)b->n, b->nu, "actions", UCP_ACTIONS);
   size_t bad = 0;
-  if (!u || ucp_batch_ready(self->batch)) { /* conversion may have run Python code */
-    Py_XDECREF(u);
-    return NULL;
+  if (u && !ucp_batch_ready(self->batch)) { /* conversion may have run Python code */
+    if (uc_task_load(&self->t, b, PyArray_DATA(u), &bad) == UC_OK) return u;
+    nonfinite("actions", bad, b->n, b->nu);
   }
-  if (uc_task_load(&self->t, b, PyArray_DATA(u), &bad) == UC_OK) return u;
-  Py_DECREF(u);
-  return (PyArrayObject*)nonfinite("actions", bad, b->n, b->nu);
+  Py_XDECREF(u);
+  return NULL;
 }
 
 static PyObject* Task_load(TaskObject* self, PyObject* arg)
