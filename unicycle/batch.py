@@ -112,10 +112,21 @@ class Batch(_core.Batch):
                          controller)
         self._actuation = actuation
         self._solver = solver
+        self._has_controller = controller is not None
 
     @property
     def actuation(self) -> str:
         return self._actuation
+
+    @property
+    def tilt_limit(self) -> tuple[float, float]:
+        """(gamma_max, beta_max), rad: the roll and pitch beyond which an env falls."""
+        return (self.gamma_max, self.beta_max)
+
+    @property
+    def has_controller(self) -> bool:
+        """step() may omit actions: the batch runs its C controller."""
+        return getattr(self, "_has_controller", False)
 
     @property
     def solver(self) -> str:
@@ -159,7 +170,7 @@ class Batch(_core.Batch):
         status is 0 where the Jacobian was computed, else the failure's `STATUS` code (that
         env's rows are then meaningless; others are unaffected). With ``full=True``:
         (A, B, P (n, 2, 10 + nu), x_next (n, 22), status). The batch is not changed."""
-        A, B, P, xn, status = _core.batch_step_jacobians(self, u)
+        A, B, P, xn, status = super().step_jacobians(u)
         return (A, B, P, xn, status) if full else (A, B, status)
 
     def params_of(self, i: int) -> Params:

@@ -1,5 +1,5 @@
-/* module.c -- unicycle._core: registers each type file's objects and the
- * core's constants, the status table among them. Nothing else. */
+/* module.c -- unicycle._core: registers each file's objects, the core's constants,
+ * the status and parameter tables and build_info(). Nothing else. */
 #define UC_BINDING_MAIN
 #include "binding.h"
 
@@ -8,19 +8,41 @@ static struct PyModuleDef moduledef = {
   NULL, NULL, NULL, NULL, NULL,
 };
 
-/* STATUS = ((name, meaning), ...) indexed by ucStatus: the one status table */
-static int add_status_table(PyObject* m)
+/* name = ((a(k), b(k)) for k < n): STATUS ((name, meaning) by ucStatus, the one status
+ * table) and PARAMS ((name, rule) in ucParams order, the one parameter layout) */
+static int add_table(PyObject* m, const char* name, int n, const char* (*a)(int),
+                     const char* (*b)(int))
 {
-  PyObject* table = PyTuple_New(UC_NSTATUS);
-  for (int s = 0; table && s < UC_NSTATUS; s++) {
-    PyObject* row = Py_BuildValue("(ss)", uc_status_name(s), uc_status_meaning(s));
+  PyObject* table = PyTuple_New(n);
+  for (int k = 0; table && k < n; k++) {
+    PyObject* row = Py_BuildValue("(ss)", a(k), b(k));
     if (!row) Py_CLEAR(table);
-    else PyTuple_SET_ITEM(table, s, row);
+    else PyTuple_SET_ITEM(table, k, row);
   }
-  if (table && PyModule_AddObject(m, "STATUS", table) == 0) return 0;
+  if (table && PyModule_AddObject(m, name, table) == 0) return 0;
   Py_XDECREF(table);
   return -1;
 }
+
+/* build_info(): which SIMD path the batch uses (uc_isa) */
+static PyObject* build_info(PyObject* self, PyObject* noargs)
+{
+  static const char* const names[] = {"scalar", "avx2", "avx512"};
+  PyObject* avail = PyList_New(0);
+  for (int k = 0; avail && k < 3; k++) {
+    PyObject* s = uc_isa_supported(names[k]) ? PyUnicode_FromString(names[k]) : NULL;
+    if (uc_isa_supported(names[k]) && (!s || PyList_Append(avail, s) < 0)) Py_CLEAR(avail);
+    Py_XDECREF(s);
+  }
+  return avail ? Py_BuildValue("{s:s,s:i,s:N}", "isa", uc_isa(), "lanes", uc_isa_lanes(),
+                               "available", avail) : NULL;
+}
+
+static PyMethodDef functions[] = {
+  {"build_info", build_info, METH_NOARGS,
+   "build_info() -> {'isa', 'lanes', 'available'}: the batch's SIMD path (UNICYCLE_ISA forces one)"},
+  {NULL, NULL, 0, NULL},
+};
 
 PyMODINIT_FUNC PyInit__core(void);
 PyMODINIT_FUNC PyInit__core(void)
@@ -40,8 +62,10 @@ PyMODINIT_FUNC PyInit__core(void)
   };
   for (size_t i = 0; i < sizeof constants / sizeof constants[0]; i++)
     if (PyModule_AddIntConstant(m, constants[i].name, constants[i].value) < 0) goto fail;
-  if (add_status_table(m) || ucp_add_model(m) || ucp_add_batch(m) || ucp_add_task(m) ||
-      ucp_add_control(m) || ucp_add_jacobian(m) || ucp_add_plan(m) || ucp_add_build_info(m))
+  if (add_table(m, "STATUS", UC_NSTATUS, uc_status_name, uc_status_meaning) ||
+      add_table(m, "PARAMS", UC_NPARAM, uc_param_name, uc_param_rule) || ucp_add_model(m) ||
+      ucp_add_batch(m) || ucp_add_task(m) || ucp_add_plan(m) ||
+      PyModule_AddFunctions(m, functions))
     goto fail;
   return m;
 fail:

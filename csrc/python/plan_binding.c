@@ -1,8 +1,9 @@
-/* plan_binding.c -- the trajectory optimizer (plan.c) as _core.plan_*
- * functions on a capsule that owns model, problem and workspace. */
+/* plan_binding.c -- the trajectory optimizer (plan.c) as _core.plan_* functions
+ * on a capsule that owns model, problem and workspace (unicycle/plan.py is the face). */
 #include "binding.h"
 
 #include <stdlib.h>
+#include <string.h>
 
 typedef struct {
   ucModel m;
@@ -17,61 +18,45 @@ static void box_free(PyObject* cap)
   if (b) uc_plan_free(&b->d), free(b);
 }
 
-static PlanBox* box_of(PyObject* cap)
+/* the box of a capsule that no other thread is using (and, for `solved`, solved once) */
+static PlanBox* box_of(PyObject* cap, const char* solved)
 {
   PlanBox* b = PyCapsule_GetPointer(cap, "unicycle.plan");
-  if (b && b->busy) {
-    PyErr_SetString(PyExc_RuntimeError, "plan: in use by another thread");
-    return NULL;
-  }
+  if (b && b->busy)
+    return PyErr_SetString(PyExc_RuntimeError, "plan: in use by another thread"), NULL;
+  if (b && solved && b->d.iter < 0)
+    return PyErr_Format(PyExc_RuntimeError, "%s: solve first", solved), NULL;
   return b;
-}
-
-/* copies n doubles of obj (exactly n elements) into out; -1 with the error */
-static int read_vec(PyObject* obj, npy_intp n, const char* name, double* out, int finite)
-{
-  PyArrayObject* a = ucp_vector(obj, n, name, finite);
-  if (!a) return -1;
-  memcpy(out, PyArray_DATA(a), sizeof(double) * (size_t)n);
-  Py_DECREF(a);
-  return 0;
 }
 
 static PyObject* plan_new(PyObject* self, PyObject* args)
 {
-  PyObject *params, *zref, *wz, *wu, *umax;
+  PyObject *params, *zref, *wz, *wu, *umax, *cap;
   PlanBox* b = calloc(1, sizeof *b);
   if (!b) return PyErr_NoMemory();
   ucPlanProblem* p = &b->p;
-  int act, solver;
+  int act, solver, nu = 0;
   if (!PyArg_ParseTuple(args, "OiidiOOOdOdddi", &params, &act, &p->N, &p->dt, &p->substeps,
                         &zref, &wz, &wu, &p->w_terminal, &umax, &p->tilt_max, &p->mu, &p->reg,
                         &solver))
     goto fail;
   p->actuation = (ucActuation)act, p->solver = (ucPlanSolver)solver, p->tol = 1e-6;
-  int nu = uc_actuation_size(p->actuation);
-  if (nu == 0) {
+  if (!(nu = uc_actuation_size(p->actuation)))
     PyErr_Format(PyExc_ValueError, "actuation: unknown code %d", act);
-    goto fail;
-  }
-  if (ucp_model_from_params(params, &b->m) < 0 || read_vec(zref, UC_NZ, "zref", p->zref, 1) < 0 ||
-      read_vec(wz, UC_NZ, "wz", p->wz, 1) < 0 || read_vec(wu, nu, "wu", p->wu, 1) < 0 ||
-      read_vec(umax, nu, "u_max", p->u_max, 1) < 0)
-    goto fail;
-  if (uc_plan_check(p) != UC_OK) {
+  else if (ucp_model_from_params(params, &b->m) || ucp_read(zref, UC_NZ, "zref", p->zref, 1) ||
+           ucp_read(wz, UC_NZ, "wz", p->wz, 1) || ucp_read(wu, nu, "wu", p->wu, 1) ||
+           ucp_read(umax, nu, "u_max", p->u_max, 1))
+    ;
+  else if (uc_plan_check(p) != UC_OK)
     PyErr_SetString(PyExc_ValueError,
                     "plan problem: expected N >= 1, dt > 0, substeps >= 1, finite zref, finite "
                     "weights >= 0 (wu > 0), u_max > 0, 0 < tilt_max < pi/2, mu > 0, reg >= 0");
-    goto fail;
-  }
-  ucStatus st = uc_plan_init(&b->d, p);
-  if (st != UC_OK) {
+  else if (uc_plan_init(&b->d, p) != UC_OK)
     PyErr_NoMemory();
-    goto fail;
-  }
-  PyObject* cap = PyCapsule_New(b, "unicycle.plan", box_free);
-  if (!cap) uc_plan_free(&b->d), free(b);
-  return cap;
+  else if ((cap = PyCapsule_New(b, "unicycle.plan", box_free)))
+    return cap;
+  else
+    uc_plan_free(&b->d);
 fail:
   free(b);
   return NULL;
@@ -81,38 +66,35 @@ static PyObject* plan_solve(PyObject* self, PyObject* args)
 {
   PyObject *cap, *x0, *zref = Py_None;
   int max_iter, line_search;
-  if (!PyArg_ParseTuple(args, "OOii|O", &cap, &x0, &max_iter, &line_search, &zref)) return NULL;
-  PlanBox* b = box_of(cap);
-  if (!b) return NULL;
   double x[UC_NX];
-  if (read_vec(x0, UC_NX, "x0", x, 1) < 0) return NULL;
-  if (zref != Py_None && read_vec(zref, UC_NZ, "zref", b->p.zref, 1) < 0) return NULL;
-  b->busy = 1;
+  if (!PyArg_ParseTuple(args, "OOii|O", &cap, &x0, &max_iter, &line_search, &zref)) return NULL;
+  PlanBox* b = box_of(cap, NULL);
+  if (!b || ucp_read(x0, UC_NX, "x0", x, 1) ||
+      (zref != Py_None && ucp_read(zref, UC_NZ, "zref", b->p.zref, 1)))
+    return NULL;
   ucStatus st;
-  Py_BEGIN_ALLOW_THREADS
-  st = uc_plan_solve(&b->m, &b->p, &b->d, x, max_iter, line_search);
-  Py_END_ALLOW_THREADS
-  b->busy = 0;
+  UCP_BUSY(b, st = uc_plan_solve(&b->m, &b->p, &b->d, x, max_iter, line_search));
   const ucPlan* d = &b->d;
   return Py_BuildValue("iiiddddd", (int)st, d->iter, d->converged, d->cost, d->defect, d->step,
                        d->alpha, 0.0);
 }
 
+/* a new (r, c) float64 copy of src */
 static PyObject* copy(const double* src, npy_intp r, npy_intp c)
 {
-  npy_intp dims[2] = {r, c};
-  PyObject* a = PyArray_SimpleNew(2, dims, NPY_FLOAT64);
-  if (a) memcpy(PyArray_DATA((PyArrayObject*)a), src, sizeof(double) * (size_t)(r * c));
+  PyObject* a = ucp_new(r, c, NPY_FLOAT64);
+  if (a) memcpy(UCP_DATA(a), src, sizeof(double) * (size_t)(r * c));
   return a;
 }
 
 static PyObject* plan_arrays(PyObject* self, PyObject* cap)
 {
-  PlanBox* b = box_of(cap);
-  if (!b) return NULL;
-  const ucPlan* d = &b->d;
-  return Py_BuildValue("{sNsNsNsN}", "z", copy(d->z, d->N + 1, UC_NZ), "u", copy(d->u, d->N, d->nu),
-                       "lam", copy(d->lam, d->N, UC_NZ), "x", copy(d->x, d->N + 1, UC_NX));
+  PlanBox* b = box_of(cap, NULL);
+  const ucPlan* d = b ? &b->d : NULL;
+  return d ? Py_BuildValue("{sNsNsNsN}", "z", copy(d->z, d->N + 1, UC_NZ), "u",
+                           copy(d->u, d->N, d->nu), "lam", copy(d->lam, d->N, UC_NZ), "x",
+                           copy(d->x, d->N + 1, UC_NX))
+           : NULL;
 }
 
 /* plan_guess(cap, z, u): the next solve starts from this iterate;
@@ -120,24 +102,18 @@ static PyObject* plan_arrays(PyObject* self, PyObject* cap)
 static PyObject* plan_guess(PyObject* self, PyObject* args)
 {
   PyObject *cap, *z, *u;
-  if (!PyArg_ParseTuple(args, "OOO", &cap, &z, &u)) return NULL;
-  PlanBox* b = box_of(cap);
-  if (!b) return NULL;
-  ucPlan* d = &b->d;
-  if (z == Py_None) {
-    d->iter = -1;
-    Py_RETURN_NONE;
-  }
-  if (read_vec(z, (npy_intp)(d->N + 1) * UC_NZ, "z", d->z, 0) < 0 ||
-      read_vec(u, (npy_intp)d->N * d->nu, "u", d->u, 0) < 0)
+  PlanBox* b = PyArg_ParseTuple(args, "OOO", &cap, &z, &u) ? box_of(cap, NULL) : NULL;
+  ucPlan* d = b ? &b->d : NULL;
+  if (!d || (z != Py_None && (ucp_read(z, (npy_intp)(d->N + 1) * UC_NZ, "z", d->z, 0) ||
+                              ucp_read(u, (npy_intp)d->N * d->nu, "u", d->u, 0))))
     return NULL;
-  d->iter = 0;
+  d->iter = z == Py_None ? -1 : 0;
   Py_RETURN_NONE;
 }
 
 static PyObject* plan_shift(PyObject* self, PyObject* cap)
 {
-  PlanBox* b = box_of(cap);
+  PlanBox* b = box_of(cap, NULL);
   if (!b) return NULL;
   uc_plan_shift(&b->d);
   Py_RETURN_NONE;
@@ -149,29 +125,20 @@ static PyObject* plan_kkt(PyObject* self, PyObject* args)
 {
   PyObject* cap;
   int solver;
-  if (!PyArg_ParseTuple(args, "Oi", &cap, &solver)) return NULL;
-  PlanBox* b = box_of(cap);
+  PlanBox* b = PyArg_ParseTuple(args, "Oi", &cap, &solver) ? box_of(cap, "plan_kkt") : NULL;
   if (!b) return NULL;
   ucPlan* d = &b->d;
-  if (d->iter < 0) {
-    PyErr_SetString(PyExc_RuntimeError, "plan_kkt: solve first");
-    return NULL;
-  }
   ucStatus st = uc_plan_linearize(&b->m, &b->p, d);
   if (st == UC_OK) st = uc_plan_newton_step(&b->p, d, (ucPlanSolver)solver);
   if (st != UC_OK) return ucp_raise(st, "plan_kkt");
   int n = d->nkkt, nnz = uc_plan_kkt_export(&b->p, d, NULL, NULL, NULL, NULL);
-  npy_intp dp = n + 1, dn = nnz, dr = n;
-  PyObject* ap = PyArray_SimpleNew(1, &dp, NPY_INT32);
-  PyObject* ai = PyArray_SimpleNew(1, &dn, NPY_INT32);
-  PyObject* ax = PyArray_SimpleNew(1, &dn, NPY_FLOAT64);
-  PyObject* rhs = PyArray_SimpleNew(1, &dr, NPY_FLOAT64);
+  PyObject *ap = ucp_new(n + 1, 0, NPY_INT32), *ai = ucp_new(nnz, 0, NPY_INT32),
+           *ax = ucp_new(nnz, 0, NPY_FLOAT64), *rhs = ucp_new(n, 0, NPY_FLOAT64);
   if (!ap || !ai || !ax || !rhs) {
     Py_XDECREF(ap), Py_XDECREF(ai), Py_XDECREF(ax), Py_XDECREF(rhs);
     return NULL;
   }
-  uc_plan_kkt_export(&b->p, d, PyArray_DATA((PyArrayObject*)ap), PyArray_DATA((PyArrayObject*)ai),
-                     PyArray_DATA((PyArrayObject*)ax), PyArray_DATA((PyArrayObject*)rhs));
+  uc_plan_kkt_export(&b->p, d, UCP_DATA(ap), UCP_DATA(ai), UCP_DATA(ax), UCP_DATA(rhs));
   return Py_BuildValue("NNNNNNN", ap, ai, ax, rhs, copy(d->dz, d->N + 1, UC_NZ),
                        copy(d->du, d->N, d->nu), copy(d->dlam, d->N, UC_NZ));
 }
@@ -181,17 +148,12 @@ static PyObject* plan_newton(PyObject* self, PyObject* args)
 {
   PyObject* cap;
   int solver, lin;
-  if (!PyArg_ParseTuple(args, "Oip", &cap, &solver, &lin)) return NULL;
-  PlanBox* b = box_of(cap);
+  PlanBox* b = PyArg_ParseTuple(args, "Oip", &cap, &solver, &lin) ? box_of(cap, "plan_newton")
+                                                                  : NULL;
   if (!b) return NULL;
-  if (b->d.iter < 0) return PyErr_Format(PyExc_RuntimeError, "plan_newton: solve first");
   ucStatus st = UC_OK;
-  b->busy = 1;
-  Py_BEGIN_ALLOW_THREADS
-  if (lin) st = uc_plan_linearize(&b->m, &b->p, &b->d);
-  if (st == UC_OK) st = uc_plan_newton_step(&b->p, &b->d, (ucPlanSolver)solver);
-  Py_END_ALLOW_THREADS
-  b->busy = 0;
+  UCP_BUSY(b, if (lin) st = uc_plan_linearize(&b->m, &b->p, &b->d);
+           if (st == UC_OK) st = uc_plan_newton_step(&b->p, &b->d, (ucPlanSolver)solver));
   if (st != UC_OK) return ucp_raise(st, "plan_newton");
   Py_RETURN_NONE;
 }
@@ -212,7 +174,4 @@ static PyMethodDef plan_methods[] = {
   {NULL, NULL, 0, NULL},
 };
 
-int ucp_add_plan(PyObject* module)
-{
-  return PyModule_AddFunctions(module, plan_methods);
-}
+int ucp_add_plan(PyObject* module) { return PyModule_AddFunctions(module, plan_methods); }

@@ -24,14 +24,6 @@ static void Task_dealloc(TaskObject* self)
   Py_TYPE(self)->tp_free((PyObject*)self);
 }
 
-static int read_doubles(PyObject* obj, int n, const char* name, double* out)
-{
-  PyArrayObject* a = ucp_vector(obj, n, name, 1);
-  if (a) memcpy(out, PyArray_DATA(a), sizeof(double) * (size_t)n);
-  Py_XDECREF(a);
-  return a ? 0 : -1;
-}
-
 static int Task_init(TaskObject* self, PyObject* args, PyObject* kw)
 {
   static char* kwlist[] = {"batch", "kind", "limit", "obs_high", "fall_roll", "fall_pitch",
@@ -58,8 +50,8 @@ static int Task_init(TaskObject* self, PyObject* args, PyObject* kw)
   t.kind = (ucTaskKind)kind;
   t.nobs = kind == UC_TASK_BALANCE ? UC_TASK_NOBS_BALANCE : UC_TASK_NOBS_RIDE;
   t.max_steps = (int64_t)max_steps;
-  if (read_doubles(olim, b->b.nu, "limit", t.limit) ||
-      read_doubles(ohigh, t.nobs, "obs_high", t.obs_high))
+  if (ucp_read(olim, b->b.nu, "limit", t.limit, 1) ||
+      ucp_read(ohigh, t.nobs, "obs_high", t.obs_high, 1))
     return -1;
   if (uc_task_check(&t, b->b.nu) != UC_OK)
     return PyErr_SetString(PyExc_ValueError,
@@ -93,20 +85,13 @@ static PyObject* Task_view(TaskObject* self, void* which)
   }
 }
 
-static PyObject* Task_get_batch(TaskObject* self, void* c)
-{
-  return task_ready(self) ? NULL : Py_NewRef((PyObject*)self->batch);
-}
-
 /* the ValueError of a refused action: uc_task_load's first non-finite element */
 static PyObject* nonfinite(const char* name, size_t bad, size_t n, int nu)
 {
-  if (n == 1)
-    return PyErr_Format(PyExc_ValueError, "%s: expected finite values, element %d is NaN or inf",
-                        name, (int)bad);
-  return PyErr_Format(PyExc_ValueError,
-                      "%s: expected finite values, env %zu element %d is NaN or inf", name,
-                      bad / (size_t)nu, (int)(bad % (size_t)nu));
+  char env[32] = "";
+  if (n > 1) snprintf(env, sizeof env, "env %zu ", bad / (size_t)nu);
+  return PyErr_Format(PyExc_ValueError, "%s: expected finite values, %selement %d is NaN or inf",
+                      name, env, (int)(n > 1 ? bad % (size_t)nu : bad));
 }
 
 /* the actions (n, nu), parsed, checked and loaded into the torques the next step holds */
@@ -115,13 +100,12 @@ static PyArrayObject* load(TaskObject* self, PyObject* obj)
   ucBatch* b = &self->batch->b;
   PyArrayObject* u = ucp_array(obj, (npy_intp)b->n, b->nu, "actions", UCP_ACTIONS);
   size_t bad = 0;
-  if (!u || ucp_batch_ready(self->batch)) { /* conversion may have run Python code */
-    Py_XDECREF(u);
-    return NULL;
+  if (u && !ucp_batch_ready(self->batch)) { /* conversion may have run Python code */
+    if (uc_task_load(&self->t, b, PyArray_DATA(u), &bad) == UC_OK) return u;
+    nonfinite("actions", bad, b->n, b->nu);
   }
-  if (uc_task_load(&self->t, b, PyArray_DATA(u), &bad) == UC_OK) return u;
-  Py_DECREF(u);
-  return (PyArrayObject*)nonfinite("actions", bad, b->n, b->nu);
+  Py_XDECREF(u);
+  return NULL;
 }
 
 static PyObject* Task_load(TaskObject* self, PyObject* arg)
@@ -129,11 +113,9 @@ static PyObject* Task_load(TaskObject* self, PyObject* arg)
   return task_ready(self) ? NULL : (PyObject*)load(self, arg);
 }
 
-static PyArrayObject* noise_array(TaskObject* self, PyObject* obj, int one)
-{
-  return one ? ucp_vector(obj, self->t.nobs, "noise", 1)
-             : ucp_matrix(obj, (npy_intp)self->d.n, self->t.nobs, "noise", 1);
-}
+#define NOISE(obj, one) \
+  (one ? ucp_vector(obj, self->t.nobs, "noise", 1) \
+       : ucp_matrix(obj, (npy_intp)self->d.n, self->t.nobs, "noise", 1))
 
 /* uc_task_step with the GIL released; the busy flag keeps other threads off the batch */
 static ucStatus task_step(TaskObject* self, const double* u, PyArrayObject* mask,
@@ -142,60 +124,34 @@ static ucStatus task_step(TaskObject* self, const double* u, PyArrayObject* mask
 {
   if (ucp_batch_ready(self->batch)) return UC_ERR_ARGUMENT; /* conversion ran Python code */
   ucStatus st;
-  self->batch->busy = 1;
-  Py_BEGIN_ALLOW_THREADS
-  st = uc_task_step(&self->t, &self->batch->b, &self->d, u, mask ? PyArray_DATA(mask) : NULL,
-                    noise ? PyArray_DATA(noise) : NULL, obs, rew, term, trunc);
-  Py_END_ALLOW_THREADS
-  self->batch->busy = 0;
+  UCP_BUSY(self->batch, st = uc_task_step(&self->t, &self->batch->b, &self->d, u,
+                                          mask ? PyArray_DATA(mask) : NULL,
+                                          noise ? PyArray_DATA(noise) : NULL, obs, rew, term,
+                                          trunc));
   if (st != UC_OK && st != UC_ERR_NONFINITE) ucp_raise(st, "step");
   return st;
 }
 
-/* step(actions, ...), or step_loaded(...) of the actions load() loaded (oact NULL) */
-static PyObject* step(TaskObject* self, PyObject* oact, PyObject* omask, PyObject* onoise)
-{
-  PyObject* res = NULL;
-  if (task_ready(self)) return NULL;
-  ucBatch* b = &self->batch->b;
-  npy_intp n = (npy_intp)b->n, dobs[2] = {n, self->t.nobs};
-  PyArrayObject *u = NULL, *mask = NULL, *noise = NULL;
-  PyArrayObject* obs = (PyArrayObject*)PyArray_SimpleNew(2, dobs, NPY_FLOAT32);
-  PyArrayObject* rew = (PyArrayObject*)PyArray_SimpleNew(1, &n, NPY_FLOAT64);
-  PyArrayObject* term = (PyArrayObject*)PyArray_SimpleNew(1, &n, NPY_BOOL);
-  PyArrayObject* trunc = (PyArrayObject*)PyArray_SimpleNew(1, &n, NPY_BOOL);
-  if (obs && rew && term && trunc && (!oact || (u = load(self, oact))) &&
-      (omask == Py_None || (mask = ucp_reset_mask(omask, b->n))) &&
-      (onoise == Py_None || (noise = noise_array(self, onoise, 0))) &&
-      task_step(self, NULL, mask, noise, PyArray_DATA(obs), PyArray_DATA(rew),
-                PyArray_DATA(term), PyArray_DATA(trunc)) == UC_OK)
-    res = PyTuple_Pack(4, obs, rew, term, trunc);
-  Py_XDECREF(u);
-  Py_XDECREF(mask);
-  Py_XDECREF(noise);
-  Py_XDECREF(obs);
-  Py_XDECREF(rew);
-  Py_XDECREF(term);
-  Py_XDECREF(trunc);
-  return res;
-}
-
+/* step(actions, ...), or without actions the ones load() loaded */
 static PyObject* Task_step(TaskObject* self, PyObject* args, PyObject* kw)
 {
   static char* kwlist[] = {"actions", "reset_mask", "noise", NULL};
-  PyObject *oact, *omask = Py_None, *onoise = Py_None;
-  if (!PyArg_ParseTupleAndKeywords(args, kw, "O|OO:step", kwlist, &oact, &omask, &onoise))
+  PyObject *oact = NULL, *omask = Py_None, *onoise = Py_None, *res = NULL;
+  if (!PyArg_ParseTupleAndKeywords(args, kw, "|OOO:step", kwlist, &oact, &omask, &onoise) ||
+      task_ready(self))
     return NULL;
-  return step(self, oact, omask, onoise);
-}
-
-static PyObject* Task_step_loaded(TaskObject* self, PyObject* args, PyObject* kw)
-{
-  static char* kwlist[] = {"reset_mask", "noise", NULL};
-  PyObject *omask = Py_None, *onoise = Py_None;
-  if (!PyArg_ParseTupleAndKeywords(args, kw, "|OO:step_loaded", kwlist, &omask, &onoise))
-    return NULL;
-  return step(self, NULL, omask, onoise);
+  ucBatch* b = &self->batch->b;
+  npy_intp n = (npy_intp)b->n;
+  PyObject* o[7] = {ucp_new(n, self->t.nobs, NPY_FLOAT32), ucp_new(n, 0, NPY_FLOAT64),
+                    ucp_new(n, 0, NPY_BOOL), ucp_new(n, 0, NPY_BOOL), NULL, NULL, NULL};
+  if (o[0] && o[1] && o[2] && o[3] && (!oact || (o[4] = (PyObject*)load(self, oact))) &&
+      (omask == Py_None || (o[5] = (PyObject*)ucp_reset_mask(omask, b->n))) &&
+      (onoise == Py_None || (o[6] = (PyObject*)NOISE(onoise, 0))) &&
+      task_step(self, NULL, (PyArrayObject*)o[5], (PyArrayObject*)o[6], UCP_DATA(o[0]),
+                UCP_DATA(o[1]), UCP_DATA(o[2]), UCP_DATA(o[3])) == UC_OK)
+    res = PyTuple_Pack(4, o[0], o[1], o[2], o[3]);
+  for (int i = 0; i < 7; i++) Py_XDECREF(o[i]);
+  return res;
 }
 
 /* a policy's float32 or float64 vector read in place, else converted */
@@ -213,8 +169,7 @@ static int action1(PyObject* obj, int nu, double* u)
   }
   if (!(a = ucp_array(obj, nu, 0, "action", UCP_ACTIONS))) return -1;
   memcpy(u, PyArray_DATA(a), sizeof(double) * (size_t)nu);
-  Py_DECREF(a);
-  return 0;
+  return Py_DECREF(a), 0;
 }
 
 static PyObject* Task_step1(TaskObject* self, PyObject* const* args, Py_ssize_t nargs)
@@ -229,24 +184,20 @@ static PyObject* Task_step1(TaskObject* self, PyObject* const* args, Py_ssize_t 
   uint8_t term, trunc;
   if (action1(args[0], b->nu, u)) return NULL;
   PyArrayObject* noise = NULL;
-  if (nargs == 2 && args[1] != Py_None && !(noise = noise_array(self, args[1], 1))) return NULL;
-  npy_intp nobs = self->t.nobs;
-  PyArrayObject* obs = (PyArrayObject*)PyArray_SimpleNew(1, &nobs, NPY_FLOAT32);
-  ucStatus st = obs ? task_step(self, u, NULL, noise, PyArray_DATA(obs), &reward, &term, &trunc)
+  if (nargs == 2 && args[1] != Py_None && !(noise = NOISE(args[1], 1))) return NULL;
+  PyObject* obs = ucp_new(self->t.nobs, 0, NPY_FLOAT32);
+  ucStatus st = obs ? task_step(self, u, NULL, noise, UCP_DATA(obs), &reward, &term, &trunc)
                     : UC_ERR_MEMORY;
   Py_XDECREF(noise);
+  /* the info dict built by hand: Py_BuildValue's "{...}" costs 600 instructions a step */
   PyObject *info = st == UC_OK ? PyDict_New() : NULL, *status = NULL, *time = NULL;
   if (info && (status = PyLong_FromLong(b->status[0])) && (time = PyFloat_FromDouble(b->t[0])) &&
       !PyDict_SetItem(info, key_status, status) && !PyDict_SetItem(info, key_time, time)) {
-    Py_DECREF(status);
-    Py_DECREF(time);
+    Py_DECREF(status), Py_DECREF(time);
     return Py_BuildValue("(NdNNN)", obs, reward, PyBool_FromLong(term), PyBool_FromLong(trunc),
                          info);
   }
-  Py_XDECREF(info);
-  Py_XDECREF(status);
-  Py_XDECREF(time);
-  Py_XDECREF(obs);
+  Py_XDECREF(info), Py_XDECREF(status), Py_XDECREF(time), Py_XDECREF(obs);
   if (st == UC_OK) return NULL;
   for (int k = 0; st == UC_ERR_NONFINITE && k < b->nu; k++) /* which one: the error path only */
     if (!isfinite(u[k])) return nonfinite("action", (size_t)k, 1, b->nu);
@@ -256,47 +207,39 @@ static PyObject* Task_step1(TaskObject* self, PyObject* const* args, Py_ssize_t 
 static PyObject* Task_observe(TaskObject* self, PyObject* args, PyObject* kw)
 {
   static char* kwlist[] = {"noise", NULL};
-  PyObject* onoise = Py_None;
+  PyObject *onoise = Py_None, *obs;
   PyArrayObject* noise = NULL;
   if (!PyArg_ParseTupleAndKeywords(args, kw, "|O:observe", kwlist, &onoise) || task_ready(self) ||
-      (onoise != Py_None && !(noise = noise_array(self, onoise, 0))))
+      (onoise != Py_None && !(noise = NOISE(onoise, 0))))
     return NULL;
-  npy_intp d[2] = {(npy_intp)self->d.n, self->t.nobs};
-  PyArrayObject* obs = (PyArrayObject*)PyArray_SimpleNew(2, d, NPY_FLOAT32);
-  if (obs)
+  if ((obs = ucp_new((npy_intp)self->d.n, self->t.nobs, NPY_FLOAT32)))
     uc_task_observe_all(&self->t, &self->batch->b, &self->d, noise ? PyArray_DATA(noise) : NULL,
-                        PyArray_DATA(obs));
+                        UCP_DATA(obs));
   Py_XDECREF(noise);
-  return (PyObject*)obs;
+  return obs;
 }
 
 static PyObject* Task_reward(TaskObject* self, PyObject* arg)
 {
-  if (task_ready(self)) return NULL;
-  const ucBatch* b = &self->batch->b;
-  npy_intp n = (npy_intp)b->n;
-  PyArrayObject* u = ucp_matrix(arg, n, b->nu, "torques", 1);
-  PyArrayObject* r = u ? (PyArrayObject*)PyArray_SimpleNew(1, &n, NPY_FLOAT64) : NULL;
-  if (r) uc_task_reward_all(&self->t, b, &self->d, PyArray_DATA(u), PyArray_DATA(r));
+  const ucBatch* b = task_ready(self) ? NULL : &self->batch->b;
+  PyArrayObject* u = b ? ucp_matrix(arg, (npy_intp)b->n, b->nu, "torques", 1) : NULL;
+  PyObject* r = u ? ucp_new((npy_intp)b->n, 0, NPY_FLOAT64) : NULL;
+  if (r) uc_task_reward_all(&self->t, b, &self->d, PyArray_DATA(u), UCP_DATA(r));
   Py_XDECREF(u);
-  return (PyObject*)r;
+  return r;
 }
 
 static PyObject* Task_fallen(TaskObject* self, PyObject* unused)
 {
-  if (task_ready(self)) return NULL;
-  npy_intp n = (npy_intp)self->batch->b.n;
-  PyArrayObject* f = (PyArrayObject*)PyArray_SimpleNew(1, &n, NPY_BOOL);
-  if (f) uc_task_fallen_all(&self->t, &self->batch->b, PyArray_DATA(f));
-  return (PyObject*)f;
+  PyObject* f = task_ready(self) ? NULL : ucp_new((npy_intp)self->batch->b.n, 0, NPY_BOOL);
+  if (f) uc_task_fallen_all(&self->t, &self->batch->b, UCP_DATA(f));
+  return f;
 }
 
 /* the methods' full documentation: docs/api.md (unicycle._core.Task) */
 static PyMethodDef Task_methods[] = {
   {"step", (PyCFunction)(void (*)(void))Task_step, METH_VARARGS | METH_KEYWORDS,
-   "step(actions, reset_mask=None, noise=None) -> (obs, reward, terminated, truncated)"},
-  {"step_loaded", (PyCFunction)(void (*)(void))Task_step_loaded, METH_VARARGS | METH_KEYWORDS,
-   "step_loaded(reset_mask=None, noise=None): step with the actions load() loaded"},
+   "step(actions=loaded, reset_mask=None, noise=None) -> (obs, reward, terminated, truncated)"},
   {"step1", (PyCFunction)(void (*)(void))Task_step1, METH_FASTCALL,
    "step1(action, noise=None) -> (obs, reward, terminated, truncated, info): n = 1"},
   {"load", (PyCFunction)Task_load, METH_O,
@@ -312,11 +255,11 @@ static PyGetSetDef Task_getset[] = {
   {"command", (getter)Task_view, NULL, "(n, 2) view: Ride's v_cmd (m/s), alpha_cmd", (void*)0},
   {"steps", (getter)Task_view, NULL, "(n,) int64 view: steps since each env's reset", (void*)1},
   {"torques", (getter)Task_view, NULL, "(n, nu) read-only view: Batch.last_action", (void*)2},
-  {"batch", (getter)Task_get_batch, NULL, "the Batch this task steps", NULL},
   {NULL, NULL, NULL, NULL, NULL},
 };
 
 static PyMemberDef Task_members[] = {
+  {"batch", T_OBJECT, offsetof(TaskObject, batch), READONLY, "the Batch this task steps"},
   {"nobs", T_INT, offsetof(TaskObject, t) + offsetof(ucTask, nobs), READONLY, "observation size"},
   {"max_steps", T_LONGLONG, offsetof(TaskObject, t) + offsetof(ucTask, max_steps), READONLY,
    "truncation after this many steps, 0: never"},
@@ -342,9 +285,5 @@ int ucp_add_task(PyObject* module)
 {
   key_status = PyUnicode_InternFromString("status");
   key_time = PyUnicode_InternFromString("time");
-  if (!key_status || !key_time || PyType_Ready(&TaskType) < 0) return -1;
-  Py_INCREF(&TaskType);
-  if (PyModule_AddObject(module, "Task", (PyObject*)&TaskType) == 0) return 0;
-  Py_DECREF(&TaskType);
-  return -1;
+  return !key_status || !key_time ? -1 : PyModule_AddType(module, &TaskType);
 }
