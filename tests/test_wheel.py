@@ -29,8 +29,8 @@ assert (b.status == 0).all() and np.isfinite(b.state).all()
 maps = [line.split()[-1] for line in open("/proc/self/maps") if "/" in line]
 print(json.dumps({"maps": sorted(set(maps)), "package": unicycle.__file__}))
 """
-SUITESPARSE = ("libklu", "libamd", "libcolamd", "libbtf", "libsuitesparseconfig", "libcholmod",
-               "libumfpack", "libcamd", "libccolamd")
+SUITESPARSE = ("libklu", "libldl", "libamd", "libcolamd", "libbtf", "libsuitesparseconfig",
+               "libcholmod", "libumfpack", "libcamd", "libccolamd")
 
 
 def run(*cmd, **kw):
@@ -71,7 +71,7 @@ def test_wheel_bundles_suitesparse_and_its_licences(wheel_venv, tmp_path):
         index = z.read("unicycle/_vendor_licenses/README.txt").decode()
     bundled = sorted(os.path.basename(n) for n in names if n.startswith("unicycle.libs/"))
     stems = {b.split("-")[0] for b in bundled}
-    assert {"libklu", "libamd", "libcolamd", "libbtf", "libsuitesparseconfig"} <= stems
+    assert {"libklu", "libldl", "libamd", "libcolamd", "libbtf", "libsuitesparseconfig"} <= stems
     for b in bundled:  # every bundled library has its source and licence in the index
         assert b in index
     assert any(n.startswith("unicycle/_vendor_licenses/") and not n.endswith("README.txt")
