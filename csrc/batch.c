@@ -9,7 +9,8 @@
 #include <string.h>
 #include <unistd.h>
 
-/* below this many envs per worker a thread costs more than it saves */
+/* below this many envs (lane groups on the dense path) per worker a thread
+ * costs more than it saves: waking a worker costs about 32 steps here */
 enum { UC_BATCH_MIN_CHUNK = 32 };
 
 /* count x per zeroed elements of `size` bytes, NULL when they cannot be had */
@@ -232,7 +233,8 @@ ucStatus uc_batch_step(ucBatch* b, const double* u, const uint8_t* reset)
   if (!u && !b->controller) return UC_ERR_ARGUMENT;
   ucStepSpec spec = step_spec(b);
   job j = {b, &spec, u, reset, 0, uci_lanes()};
-  run_workers(b, UC_BATCH_MIN_CHUNK, run_chunk, &j, &j.chunks);
+  size_t per = spec.sparse ? 1 : (size_t)j.lanes->width; /* a lane group costs about one step */
+  run_workers(b, UC_BATCH_MIN_CHUNK * per, run_chunk, &j, &j.chunks);
   return UC_OK;
 }
 

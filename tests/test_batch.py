@@ -54,7 +54,7 @@ def test_batch_equals_single_env_bit_for_bit(start, actuation):
 
 @pytest.mark.parametrize("solver", ["dense", "klu"])
 def test_thread_counts_give_identical_states(solver):
-    n = 301  # not a multiple of any chunking
+    n = 801  # three workers of >= 256 envs (32 groups of 8 lanes); a multiple of no chunking
     start = moving_states(Model(), n, np.random.default_rng(3))
     u = np.random.default_rng(4).normal(size=(n, 4))
     results = []

@@ -42,7 +42,8 @@ def run(n, threads, poison, params=True, steps=40):
     return b
 
 out = {}
-for n in (1, 5, 37):
+# 517: two workers on every path (at least 32 lane groups each), a remainder group of 5
+for n in (1, 5, 37, 517):
     for threads in (1, 2):
         b = run(n, threads, 0)
         out[f"{n}/{threads}"] = hashlib.sha256(b.state.tobytes() + b.status.tobytes()
@@ -98,7 +99,7 @@ def test_every_isa_gives_the_same_bits(runs):
 
 def test_threads_do_not_change_the_bits(runs):
     for r in runs.values():
-        for n in (1, 5, 37):
+        for n in (1, 5, 37, 517):
             assert r[f"{n}/1"] == r[f"{n}/2"]
 
 

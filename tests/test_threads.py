@@ -126,7 +126,7 @@ def test_models_in_threads_match_alone():
 @pytest.mark.parametrize("workers", [1, 2])
 def test_two_batches_in_two_threads_match_alone(workers):
     model = unicycle.Model()
-    n, steps = 96, 40
+    n, steps = 600, 40  # two workers of at least 256 envs (32 groups of 8 lanes)
     starts = [moving_states(model, n, seed=s) for s in (1, 2)]
     actions = [np.random.default_rng(s).normal(scale=2.0, size=(n, 4)) for s in (3, 4)]
     resets = np.zeros(n, dtype=bool)
@@ -212,9 +212,10 @@ def test_batch_steps_in_a_forked_child():
     """A forked child has none of the parent's worker threads: its threaded step must make its
     own instead of waiting forever on the parent's, and give the parent's result."""
     import multiprocessing as mp
+    import queue
 
-    b = unicycle.Batch(256, threads=2, params=unicycle.Params(g=-9.81))
-    a = np.full((256, b.nu), 0.1)
+    b = unicycle.Batch(600, threads=2, params=unicycle.Params(g=-9.81))  # two workers
+    a = np.full((600, b.nu), 0.1)
     b.step(a)  # the pool now exists in this process
     ctx = mp.get_context("fork")
     q = ctx.Queue()
@@ -225,7 +226,13 @@ def test_batch_steps_in_a_forked_child():
 
     p = ctx.Process(target=child)
     p.start()
+    # read before joining: the child cannot exit while its 106 kB state is still in the pipe
+    try:
+        state = q.get(timeout=60)
+    except queue.Empty:
+        p.kill()
+        raise AssertionError("the forked child hung or died stepping the batch") from None
     p.join(60)
-    assert p.exitcode == 0, "the forked child hung or died stepping the batch"
+    assert p.exitcode == 0, "the forked child died after stepping the batch"
     b.step(a)
-    np.testing.assert_array_equal(q.get(timeout=5), b.state)
+    np.testing.assert_array_equal(state, b.state)
