@@ -76,8 +76,11 @@ ucStatus uc_step(const ucModel* m, double* x, const double* Q, double dt, int su
   return (ucStatus)st;
 }
 
-ucStatus uci_step(const ucModel* m, double* x, const double* Q, double dt, int substeps,
-                  uci_accel_fn accel, void* ctx)
+/* substeps of RKG + projection with Q held; with X, the tangents X ride along
+ * (rkg_step's tangent mode) and are put back on the manifold after each
+ * projection */
+static ucStatus substeps_rkg(const ucModel* m, double* x, const double* Q, double dt, int substeps,
+                             uci_accel_fn accel, void* ctx, double* X, const double* dQ)
 {
   if (!(dt > 0) || substeps < 1) return UC_ERR_ARGUMENT;
   if (!ucu_all_finite(x, UC_NX) || !ucu_all_finite(Q, UC_NQ)) return UC_ERR_NONFINITE;
@@ -85,32 +88,26 @@ ucStatus uci_step(const ucModel* m, double* x, const double* Q, double dt, int s
   memcpy(work, x, sizeof work);
   double h = dt / substeps;
   for (int s = 0; s < substeps; s++) {
-    ucStatus st = rkg_step(m, work, Q, h, accel, ctx, NULL, NULL);
+    ucStatus st = rkg_step(m, work, Q, h, accel, ctx, X, dQ);
     if (st == UC_OK) st = uc_project(m, work);
     if (st == UC_OK && !ucu_all_finite(work, UC_NX)) st = UC_ERR_NONFINITE;
+    /* the projection holds psi, beta and moves the knees: its derivative
+     * is the implicit function theorem's, the tangent put on the manifold */
+    if (st == UC_OK && X) st = uci_manifold_tangent(m, work, X);
     if (st != UC_OK) return st;
   }
   memcpy(x, work, sizeof work);
   return UC_OK;
 }
 
+ucStatus uci_step(const ucModel* m, double* x, const double* Q, double dt, int substeps,
+                  uci_accel_fn accel, void* ctx)
+{
+  return substeps_rkg(m, x, Q, dt, substeps, accel, ctx, NULL, NULL);
+}
+
 ucStatus uci_step_tangent(const ucModel* m, double* x, const double* Q, double dt, int substeps,
                           double* X, const double* dQ)
 {
-  if (!(dt > 0) || substeps < 1) return UC_ERR_ARGUMENT;
-  if (!ucu_all_finite(x, UC_NX) || !ucu_all_finite(Q, UC_NQ)) return UC_ERR_NONFINITE;
-  double work[UC_NX];
-  memcpy(work, x, sizeof work);
-  double h = dt / substeps;
-  for (int s = 0; s < substeps; s++) {
-    ucStatus st = rkg_step(m, work, Q, h, NULL, NULL, X, dQ);
-    if (st == UC_OK) st = uc_project(m, work);
-    if (st == UC_OK && !ucu_all_finite(work, UC_NX)) st = UC_ERR_NONFINITE;
-    /* the projection holds psi, beta and moves the knees: its derivative
-     * is the implicit function theorem's, the tangent put on the manifold */
-    if (st == UC_OK) st = uci_manifold_tangent(m, work, X);
-    if (st != UC_OK) return st;
-  }
-  memcpy(x, work, sizeof work);
-  return UC_OK;
+  return substeps_rkg(m, x, Q, dt, substeps, NULL, NULL, X, dQ);
 }
