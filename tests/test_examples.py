@@ -6,17 +6,22 @@ import pytest
 from conftest import ROOT
 
 
-def test_pattern2_notebook_executes(tmp_path, monkeypatch):
+def execute_notebook(name, tmp_path, monkeypatch, timeout):
+    """Runs examples/<name> in a Jupyter kernel; (its outputs, its printed text), no errors."""
     nbformat = pytest.importorskip("nbformat")
     nbconvert = pytest.importorskip("nbconvert.preprocessors")
     pytest.importorskip("ipykernel")
-    nb = nbformat.read(ROOT / "examples" / "pattern2_experiment.ipynb", as_version=4)
+    nb = nbformat.read(ROOT / "examples" / name, as_version=4)
     # the kernel is a new process: it must import this checkout's unicycle
     monkeypatch.setenv("PYTHONPATH", str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""))
-    nbconvert.ExecutePreprocessor(timeout=300).preprocess(nb, {"metadata": {"path": tmp_path}})
+    nbconvert.ExecutePreprocessor(timeout=timeout).preprocess(nb, {"metadata": {"path": tmp_path}})
     outputs = [o for c in nb.cells if c.cell_type == "code" for o in c.get("outputs", [])]
     assert not [o for o in outputs if o.output_type == "error"]
-    text = "".join(o.get("text", "") for o in outputs if o.output_type == "stream")
+    return outputs, "".join(o.get("text", "") for o in outputs if o.output_type == "stream")
+
+
+def test_pattern2_notebook_executes(tmp_path, monkeypatch):
+    outputs, text = execute_notebook("pattern2_experiment.ipynb", tmp_path, monkeypatch, 300)
     assert "terminated=False" in text  # the paper's PATTERN 2 stays upright
     # from the paper's state, it is the paper's experiment: the same run as simulate()
     import re
@@ -48,15 +53,7 @@ def test_motion_turn_notebook_plans_and_rides_the_turn(tmp_path, monkeypatch):
     """examples/motion_turn.ipynb: a plan, the MPC in closed loop, planned vs executed."""
     import re
 
-    nbformat = pytest.importorskip("nbformat")
-    nbconvert = pytest.importorskip("nbconvert.preprocessors")
-    pytest.importorskip("ipykernel")
-    nb = nbformat.read(ROOT / "examples" / "motion_turn.ipynb", as_version=4)
-    monkeypatch.setenv("PYTHONPATH", str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""))
-    nbconvert.ExecutePreprocessor(timeout=600).preprocess(nb, {"metadata": {"path": tmp_path}})
-    outputs = [o for c in nb.cells if c.cell_type == "code" for o in c.get("outputs", [])]
-    assert not [o for o in outputs if o.output_type == "error"]
-    text = "".join(o.get("text", "") for o in outputs if o.output_type == "stream")
+    outputs, text = execute_notebook("motion_turn.ipynb", tmp_path, monkeypatch, 600)
     assert "'converged': True" in text and "terminated=False" in text
     v, a = map(float, re.search(r"max \|v - 0.5\| = ([\d.]+) m/s, max \|alpha - 0.5\| = ([\d.]+)",
                                 text).groups())
