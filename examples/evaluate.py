@@ -153,7 +153,7 @@ def evaluate(env_id, policy, seeds, **env_kwargs):
     env = UnicycleVectorEnv(num_envs=n, autoreset_mode=AutoresetMode.DISABLED,
                             max_episode_steps=steps, **opts)
     obs, _ = env.reset(seed=[int(s) for s in seeds])
-    ride = env.sim.task.ncommand > 0
+    ride = env.sim.task_config.ncommand > 0
     alive = np.ones(n, dtype=bool)
     length = np.zeros(n, dtype=int)
     ret = np.zeros(n)
@@ -167,7 +167,7 @@ def evaluate(env_id, policy, seeds, **env_kwargs):
         ret += np.where(alive, reward, 0.0)
         length += alive
         if ride:
-            err[k, alive] = np.abs(env.sim.kernel.observe()[alive, 11:13])  # noiseless
+            err[k, alive] = np.abs(env.sim.task_kernel.observe()[alive, 11:13])  # noiseless
         alive &= ~terminated
     out = {"env": env_id, "episodes": n, "falls": int(n - alive.sum()),
            "mean_return": float(ret.mean()), "mean_length": float(length.mean()),

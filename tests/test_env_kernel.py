@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 import unicycle
-from unicycle.envs import Sim, UnicycleEnv
+from unicycle.envs import EnvBatch, UnicycleEnv
 from unicycle.params import FIELDS
 
 R_W = FIELDS.index("r_w")
@@ -29,7 +29,7 @@ def random_states(n, rng):
 def test_kernel_matches_the_numpy_formulas(task, actuation, normalized):
     rng = np.random.default_rng(7)
     n = 64
-    sim = Sim(n, task=task, actuation=actuation, randomize=0.2, normalized_actions=normalized,
+    sim = EnvBatch(n, task=task, actuation=actuation, randomize=0.2, normalized_actions=normalized,
               threads=1)
     sim.seed([np.random.default_rng(i) for i in range(n)], np.random.default_rng(99))
     sim.reset_all()  # randomized parameters: r_w differs per env
@@ -42,30 +42,30 @@ def test_kernel_matches_the_numpy_formulas(task, actuation, normalized):
     sim.command[:] = cmd if task == "ride" else 0.0
     command = sim.command.copy()
     high = sim.obs_high.astype(np.float64)
-    noise = rng.normal(size=(n, sim.kernel.nobs))
+    noise = rng.normal(size=(n, sim.task_kernel.nobs))
 
-    assert np.array_equal(sim.kernel.observe(),
+    assert np.array_equal(sim.task_kernel.observe(),
                           ref.observe(task, x, command, r_w, high))
-    assert np.array_equal(sim.kernel.observe(noise),
+    assert np.array_equal(sim.task_kernel.observe(noise),
                           ref.observe(task, x, command, r_w, high, noise))
     u = rng.normal(size=(n, sim.nu)) * sim.torque_limit
     expected = ref.reward(task, x, u, command, r_w, sim.torque_limit, sim.fall_roll,
                           sim.fall_pitch)
-    assert np.array_equal(sim.kernel.reward(u), expected)  # the same operations, in order
+    assert np.array_equal(sim.task_kernel.reward(u), expected)  # the same operations, in order
     status = sim.batch.status.copy()
-    assert np.array_equal(sim.kernel.fallen(),
+    assert np.array_equal(sim.task_kernel.fallen(),
                           ref.fallen(x, status, sim.fall_roll, sim.fall_pitch))
 
 
 def test_step_clips_actions_and_rewards_what_it_applied():
     for normalized in (False, True):
-        sim = Sim(8, normalized_actions=normalized, threads=1)
+        sim = EnvBatch(8, normalized_actions=normalized, threads=1)
         sim.reset_all()
         a = np.random.default_rng(1).normal(size=(8, sim.nu)) * (3 if normalized else 60)
         x0 = sim.batch.state.copy()
         obs, reward, term, trunc = sim.step(a.astype(np.float32))
         u = ref.torques(a.astype(np.float32), sim.torque_limit, normalized)
-        assert np.array_equal(sim.kernel.torques, u)
+        assert np.array_equal(sim.task_kernel.torques, u)
         assert np.array_equal(sim.batch.last_action, u)
         # the same step through the bare batch: the kernel adds nothing to the physics
         b = unicycle.Batch(8, dt=sim.control_dt, substeps=sim.frame_skip, threads=1,
@@ -73,13 +73,13 @@ def test_step_clips_actions_and_rewards_what_it_applied():
         b.reset(state=x0)
         b.step(u)
         assert np.array_equal(b.state, sim.batch.state)
-        assert np.array_equal(reward, sim.kernel.reward(u))
+        assert np.array_equal(reward, sim.task_kernel.reward(u))
         assert obs.dtype == np.float32 and reward.dtype == np.float64
         assert term.dtype == np.bool_ and trunc.dtype == np.bool_
 
 
 def test_step_counts_resets_and_time_outs():
-    sim = Sim(4, max_steps=3, threads=1)
+    sim = EnvBatch(4, max_steps=3, threads=1)
     sim.reset_all()
     a = np.zeros((4, sim.nu))
     for k in range(1, 3):
@@ -94,12 +94,12 @@ def test_step_counts_resets_and_time_outs():
     assert np.array_equal(sim.steps, [0, 4, 4, 0])
     assert reward[0] == reward[3] == 0.0 and not (term[mask] | trunc[mask]).any()
     assert np.array_equal(sim.batch.state[mask], sim.batch.reset_state[mask])
-    assert np.array_equal(obs, sim.kernel.observe())
+    assert np.array_equal(obs, sim.task_kernel.observe())
     assert term[1] and trunc[1] and trunc[2]
 
 
 def test_refused_actions_move_nothing():
-    sim = Sim(3, threads=1)
+    sim = EnvBatch(3, threads=1)
     sim.reset_all()
     x, steps = sim.batch.state.copy(), sim.steps.copy()
     bad = np.zeros((3, sim.nu))
@@ -203,7 +203,7 @@ def test_a_refused_action_changes_nothing_the_next_step_sees():
 @pytest.mark.parametrize("task", ["balance", "ride"])
 @pytest.mark.parametrize("random_crank", [True, False])
 def test_reset_states_are_the_plain_draws(task, random_crank):
-    """`Sim.initial_states` (one generator call per env, one C call to assemble them all)
+    """`EnvBatch.initial_states` (one generator call per env, one C call to assemble them all)
     gives exactly the states and commands of drawing each env the plain way, with each env's
     own (randomized) parameters."""
     import copy
@@ -211,7 +211,7 @@ def test_reset_states_are_the_plain_draws(task, random_crank):
     from unicycle.params import Params
 
     n = 12
-    sim = Sim(n, task=task, randomize=0.2, random_crank=random_crank, init_noise=0.2,
+    sim = EnvBatch(n, task=task, randomize=0.2, random_crank=random_crank, init_noise=0.2,
               init_rate_noise=1.0, threads=1)
     sim.seed([np.random.default_rng(i) for i in range(n)], np.random.default_rng(99))
     sim.reset_all()
@@ -221,7 +221,7 @@ def test_reset_states_are_the_plain_draws(task, random_crank):
     for j, i in enumerate(idx):
         model = unicycle.Model(Params.from_array(sim.params_rows[i]))
         xi, ci = ref.initial_state(model, plain[i], sim.init_noise, sim.init_rate_noise,
-                                   random_crank, sim.task)
+                                   random_crank, sim.task_config)
         assert np.array_equal(x[j], xi) and np.array_equal(sim.command[i], ci)
     with pytest.raises(ValueError, match="free: expected finite"):
         sim.batch.assemble([0], np.array([[np.nan, 0, 0, 0, 0, 0, 0, 0, 0, 0.0]]))

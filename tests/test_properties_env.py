@@ -11,7 +11,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from property_support import FLOATS, Tally, anything, real_arrays
 
-from unicycle.envs import Sim
+from unicycle.envs import EnvBatch
 
 PROP = settings(max_examples=150, deadline=None,
                 suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
@@ -45,7 +45,7 @@ def expected_torques(x, shape, limit):
 
 
 def fresh(n):
-    sim = Sim(n, threads=1)
+    sim = EnvBatch(n, threads=1)
     sim.reset_all()
     return sim
 
@@ -73,7 +73,7 @@ def test_single_env_actions(tally, action):
         return
     tally.hit("step1")
     assert u is not None, f"accepted {action!r}"
-    assert np.array_equal(sim.kernel.torques[0], u)
+    assert np.array_equal(sim.task_kernel.torques[0], u)
     check_result(sim, obs, x0)
     assert isinstance(reward, float) and reward <= 1.0
     assert isinstance(term, bool) and isinstance(trunc, bool) and set(info) == {"status", "time"}
@@ -90,7 +90,7 @@ def test_vector_actions_and_noise(tally, actions, noise):
     u = expected_torques(actions, (3, NU), sim.torque_limit)
     z = None if noise is None else expected_torques(noise, (3, 10), np.inf)
     try:
-        obs, reward, term, trunc = sim.kernel.step(actions, None, noise)
+        obs, reward, term, trunc = sim.task_kernel.step(actions, None, noise)
     except (ValueError, TypeError) as e:
         tally.hit("step", type(e).__name__)
         assert u is None or (noise is not None and z is None), f"refused good input: {e}"
@@ -99,7 +99,7 @@ def test_vector_actions_and_noise(tally, actions, noise):
         return
     tally.hit("step")
     assert u is not None and (noise is None or z is not None)
-    assert np.array_equal(sim.kernel.torques, u)
+    assert np.array_equal(sim.task_kernel.torques, u)
     check_result(sim, obs, x0)
     assert reward.shape == (3,) and np.all(reward <= 1.0)
 

@@ -42,7 +42,7 @@ _STATUS = {1: "nonfinite", 2: "solve", 3: "projection", 4: "fell", 5: "param", 6
 
 
 def _torque_limits(actuation):
-    from .envs.core import TORQUE_LIMITS
+    from .envs.env_batch import TORQUE_LIMITS
     return np.array([TORQUE_LIMITS[n] for n in ACTUATORS[actuation]])
 
 

@@ -72,7 +72,7 @@ class RideLQR:
     actuation = "pattern2"
 
     def __init__(self, model=None, dt=0.01, torque_limit=None):
-        from .envs.core import _torque_limits
+        from .envs.env_batch import _torque_limits
 
         model = model or Model()
         self.r_w = model.params.r_w

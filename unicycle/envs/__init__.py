@@ -13,7 +13,7 @@ from .. import _compat
 if not _compat.gymnasium_supported(_compat.gymnasium_version()):
     raise ImportError(_compat.gymnasium_too_old_message(gymnasium.__version__))
 
-from .core import TORQUE_LIMITS, Sim  # noqa: E402  (after the version check)
+from .env_batch import TORQUE_LIMITS, EnvBatch  # noqa: E402  (after the version check)
 from .single import UnicycleEnv  # noqa: E402
 from .vector import UnicycleVectorEnv  # noqa: E402
 
@@ -36,5 +36,5 @@ for _task in ("Balance", "Ride"):
                 kwargs={"task": _task.lower(), **_defaults},
             )
 
-__all__ = ["MAX_EPISODE_STEPS", "TORQUE_LIMITS", "VERSIONS", "Sim", "UnicycleEnv",
+__all__ = ["MAX_EPISODE_STEPS", "TORQUE_LIMITS", "VERSIONS", "EnvBatch", "UnicycleEnv",
            "UnicycleVectorEnv"]

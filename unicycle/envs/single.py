@@ -1,4 +1,4 @@
-"""`UnicycleEnv`: one unicycle as a `gymnasium.Env` (the shared kernel `Sim` with n = 1)."""
+"""`UnicycleEnv`: one unicycle as a `gymnasium.Env` (the shared kernel `EnvBatch` with n = 1)."""
 
 from __future__ import annotations
 
@@ -8,14 +8,15 @@ from typing import ClassVar
 import gymnasium as gym
 import numpy as np
 
-from .core import Env0Renderer, Sim
+from .env_batch import Env0Renderer, EnvBatch
 from .spaces import action_space, observation_space
 
 
 def check_options(env, options, extra="task, render_mode, max_episode_steps"):
     """A TypeError naming the env and listing its options for an unknown keyword (before
-    `Sim`, an internal class, would name itself)."""
-    known = [k for k in inspect.signature(Sim).parameters if k not in ("n", "task", "max_steps")]
+    `EnvBatch`, an internal class, would name itself)."""
+    known = [k for k in inspect.signature(EnvBatch).parameters
+             if k not in ("n", "task", "max_steps")]
     unknown = sorted(set(options) - set(known))
     if unknown:
         raise TypeError(f"{env}: unknown option{'s' if len(unknown) > 1 else ''} "
@@ -30,9 +31,9 @@ class UnicycleEnv(gym.Env):
     in m/s). Action: float32 `Box` of motor torques in N m, the pattern's `ACTUATORS` order,
     bounded by `torque_limit` (or [-1, 1] times the limits when `normalized_actions`); an
     action outside the Box is clipped to it, a wrong shape or a NaN/inf raises ValueError.
-    A step is one control period `dt * frame_skip` and one call into C (`Sim.step1`: the
+    A step is one control period `dt * frame_skip` and one call into C (`EnvBatch.step1`: the
     batch step, observation, reward, fall and time-out together).
-    Terminated on a fall (`Sim.fallen`); truncation after `max_episode_steps` if given (the
+    Terminated on a fall (`EnvBatch.fallen`); truncation after `max_episode_steps` if given (the
     registered ids leave it to gymnasium's `TimeLimit`). `info`: `status` (the batch's code,
     0 healthy, 4 fell past the tilt limit), `time` (s).
     Options (keyword arguments of `gym.make(id, ...)`; docs/rl.md "Construction options"):
@@ -60,7 +61,7 @@ class UnicycleEnv(gym.Env):
         check_options(type(self).__name__, options)
         self._kwargs = dict(task=task, render_mode=render_mode,
                             max_episode_steps=max_episode_steps, **options)
-        self.sim = Sim(1, task=task, max_steps=max_episode_steps, **options)
+        self.sim = EnvBatch(1, task=task, max_steps=max_episode_steps, **options)
         self.metadata = dict(self.metadata, render_fps=round(1.0 / self.sim.control_dt))
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode: expected one of {self.metadata['render_modes']} or "

@@ -1,4 +1,4 @@
-"""Observation and action spaces of a `Sim` (float32 Boxes; units in docs/rl.md)."""
+"""Observation and action spaces of an `EnvBatch` (float32 Boxes; units in docs/rl.md)."""
 
 from __future__ import annotations
 

@@ -20,7 +20,7 @@ import numpy as np
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
-from .core import Env0Renderer, Sim
+from .env_batch import Env0Renderer, EnvBatch
 from .single import check_options
 from .spaces import action_space, observation_space
 
@@ -29,7 +29,7 @@ class UnicycleVectorEnv(VectorEnv):
     """`num_envs` unicycles on one task, stepped by one call into C (the module docstring
     says how autoreset works).
 
-    Options: those of the single env (`Sim`, docs/rl.md: actuation, dt, frame_skip,
+    Options: those of the single env (`EnvBatch`, docs/rl.md: actuation, dt, frame_skip,
     torque_limit, init_noise, randomize, obs_noise, normalized_actions, ...), plus
     `autoreset_mode` (an `AutoresetMode`) and `render_envs`: the envs `render()` draws,
     None (default) for every env, or a sequence of env indices.
@@ -59,7 +59,7 @@ class UnicycleVectorEnv(VectorEnv):
         if int(num_envs) < 1:
             raise ValueError(f"num_envs: expected an int >= 1, got {num_envs}")
         self.num_envs = int(num_envs)
-        self.sim = Sim(self.num_envs, task=task, max_steps=max_episode_steps, **options)
+        self.sim = EnvBatch(self.num_envs, task=task, max_steps=max_episode_steps, **options)
         mode = AutoresetMode(autoreset_mode)
         self.metadata = dict(self.metadata, autoreset_mode=mode,
                              render_fps=round(1.0 / self.sim.control_dt))
@@ -180,7 +180,7 @@ class UnicycleVectorEnv(VectorEnv):
     def set_attr(self, name, values):
         """Sets attribute `name`. `values`: one value, or a list/tuple of `num_envs` values
         that must all be equal (one env object holds every env: a per-env value does not
-        exist; per-env parameters are `Sim` options such as `randomize`)."""
+        exist; per-env parameters are `EnvBatch` options such as `randomize`)."""
         if isinstance(values, (list, tuple)):
             if len(values) != self.num_envs:
                 raise ValueError(f"values: expected one value or {self.num_envs} values, got "

@@ -52,7 +52,7 @@ def _torque_limits(torque_limit, actuation):
     return lim
 
 
-class Sim:
+class EnvBatch:
     """`n` unicycles on one task. Construction options are documented in `docs/rl.md`.
 
     What it holds: `batch` (the `unicycle.Batch`), `kernel` (the C task kernel over it,
@@ -70,7 +70,7 @@ class Sim:
             raise ValueError(f"task: expected one of {sorted(TASKS)}, got {task!r}")
         _model.actuation_code(actuation)
         self.n, self.actuation = int(n), actuation
-        self.task = TASKS[task](**(task_kwargs or {}))
+        self.task_config = TASKS[task](**(task_kwargs or {}))
         self.dt, self.frame_skip = float(dt), int(frame_skip)
         if not (self.dt > 0 and np.isfinite(self.dt)):
             raise ValueError(f"dt: expected a finite time step > 0, got {dt}")
@@ -105,8 +105,8 @@ class Sim:
         self.max_steps = 0 if max_steps is None else int(max_steps)
         if self.max_steps < 0:
             raise ValueError(f"max_episode_steps: expected None or an int >= 0, got {max_steps}")
-        self.obs_high = self.task.obs_high().astype(np.float32)
-        self.kernel = None
+        self.obs_high = self.task_config.obs_high().astype(np.float32)
+        self.task_kernel = None
         self._build(np.tile(self.params.to_array(), (self.n, 1)))
         self.seed([np.random.default_rng(0) for _ in range(self.n)], np.random.default_rng(0))
 
@@ -116,25 +116,25 @@ class Sim:
         self.batch = self._Batch(self.n, params=rows, dt=self.control_dt, substeps=self.frame_skip,
                                  actuation=self.actuation, threads=self.threads,
                                  tilt_limit=(self.fall_roll, self.fall_pitch))
-        t = self.task
-        old, self.kernel = self.kernel, _core.Task(
+        t = self.task_config
+        old, self.task_kernel = self.task_kernel, _core.Task(
             self.batch, t.code, self.torque_limit, self.obs_high.astype(np.float64),
             self.fall_roll, self.fall_pitch, effort_weight=t.effort_weight,
             speed_scale=t.speed_scale, heading_scale=t.heading_scale,
             normalized=self.normalized_actions, max_steps=self.max_steps)
         if old is not None:  # commands and step counts outlive a rebuild of the batch
-            self.kernel.command[:], self.kernel.steps[:] = old.command, old.steps
+            self.task_kernel.command[:], self.task_kernel.steps[:] = old.command, old.steps
         self._models = {}
 
     @property
     def command(self):
         """(n, 2) view: Ride's command per env (v_cmd m/s, alpha_cmd rad); zeros for Balance."""
-        return self.kernel.command
+        return self.task_kernel.command
 
     @property
     def steps(self):
         """(n,) view: control steps since each env's reset."""
-        return self.kernel.steps
+        return self.task_kernel.steps
 
     def seed(self, rngs, noise_rng):
         """Per-env generators (initial states, commands, parameters) and the observation-noise
@@ -169,7 +169,7 @@ class Sim:
         generator call per env and one C call (`Batch.assemble`) for all of them."""
         idx = np.asarray(idx, dtype=np.int64)
         k = len(idx)
-        width = 8 + self.random_crank + self.task.ncommand
+        width = 8 + self.random_crank + self.task_config.ncommand
         u = np.empty((k, width))
         for j, i in enumerate(idx):
             u[j] = self.rngs[i].random(width)
@@ -178,8 +178,8 @@ class Sim:
         free[:, 0] = 2 * np.pi * u[:, 8] if self.random_crank else 0.0
         free[:, 1], free[:, 2], free[:, 3] = a[:, 2], a[:, 1], a[:, 0]  # alpha, gamma, beta
         free[:, 5:] = self.init_rate_noise * (-1.0 + 2.0 * u[:, 3:8])
-        if self.task.ncommand:
-            self.command[idx] = self.task.commands(u[:, 8 + self.random_crank:])
+        if self.task_config.ncommand:
+            self.command[idx] = self.task_config.commands(u[:, 8 + self.random_crank:])
         return self.batch.assemble(idx, free)
 
     def reset_all(self):
@@ -212,7 +212,7 @@ class Sim:
         raise (shape, dtype, NaN/inf), without stepping; accepted ones are loaded (clipped
         into the batch's torques, the one copy), so that `step_loaded` then steps them: for
         callers that must validate before drawing resets."""
-        return self.kernel.load(actions)
+        return self.task_kernel.load(actions)
 
     def _noisy(self, call, shape):
         """call(noise); a refused action leaves the noise stream where it was, too."""
@@ -229,36 +229,36 @@ class Sim:
         envs in `reset_mask` are put back to their `reset_state` instead (reward 0, not done).
         Returns (obs, reward, terminated, truncated)."""
         if self.obs_noise > 0:
-            return self._noisy(lambda z: self.kernel.step(actions, reset_mask, z),
-                               (self.n, self.kernel.nobs))
-        return self.kernel.step(actions, reset_mask)
+            return self._noisy(lambda z: self.task_kernel.step(actions, reset_mask, z),
+                               (self.n, self.task_kernel.nobs))
+        return self.task_kernel.step(actions, reset_mask)
 
     def step_loaded(self, reset_mask=None):
         """`step` with the actions `check_actions` loaded."""
         if self.obs_noise > 0:
-            return self._noisy(lambda z: self.kernel.step(reset_mask=reset_mask, noise=z),
-                               (self.n, self.kernel.nobs))
-        return self.kernel.step(reset_mask=reset_mask)
+            return self._noisy(lambda z: self.task_kernel.step(reset_mask=reset_mask, noise=z),
+                               (self.n, self.task_kernel.nobs))
+        return self.task_kernel.step(reset_mask=reset_mask)
 
     def step1(self, action):
         """`step` of a batch of one, as `gymnasium.Env.step` returns it."""
         if self.obs_noise > 0:
-            return self._noisy(lambda z: self.kernel.step1(action, z), self.kernel.nobs)
-        return self.kernel.step1(action)
+            return self._noisy(lambda z: self.task_kernel.step1(action, z), self.task_kernel.nobs)
+        return self.task_kernel.step1(action)
 
     # ---- what the agent sees (the same C functions the step uses)
     def observe(self):
-        return self.kernel.observe(self.noise((self.n, self.kernel.nobs)))
+        return self.task_kernel.observe(self.noise((self.n, self.task_kernel.nobs)))
 
     def reward(self, u):
         """The reward of the current states under torques u (n, nu), N m."""
-        return self.kernel.reward(u)
+        return self.task_kernel.reward(u)
 
     def fallen(self):
         """A fall: |gamma| > fall_roll or |beta| > fall_pitch, or the batch flagged the env
         (status != 0: non-finite state, failed solve or projection, or past its tilt limit,
         which is set to the same fall limits)."""
-        return self.kernel.fallen()
+        return self.task_kernel.fallen()
 
     # ---- pickling support
     def snapshot(self):
@@ -284,7 +284,7 @@ class Sim:
 
 
 class Env0Renderer:
-    """What the single and the vector env share for rendering: one env of their `Sim` (the
+    """What the single and the vector env share for rendering: one env of their `EnvBatch` (the
     renderer's parameters are env 0's)."""
 
     def __init__(self, sim, render_mode):
@@ -302,7 +302,7 @@ class Env0Renderer:
 
             self._renderer = Renderer(self.sim.model(0).params, human=self.render_mode == "human")
         self._renderer.params = self.sim.model(env).params  # its own geometry (randomize)
-        command = self.sim.command[env] if self.sim.task.ncommand else ()
+        command = self.sim.command[env] if self.sim.task_config.ncommand else ()
         frame = self._renderer.draw(self.sim.batch.state[env], command)
         return frame if self.render_mode == "rgb_array" else None
 
