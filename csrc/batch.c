@@ -163,6 +163,8 @@ typedef struct {
   const uint8_t* reset;
   int chunks;
   const uciLanes* lanes;
+  uci_after_fn after; /* may be NULL: run on each worker's envs after they step */
+  void* ctx;
 } job;
 
 /* the dense path: the envs that step, W at a time through uci_env_step_lanes
@@ -177,6 +179,7 @@ static void run_lanes(const job* j, size_t lo, size_t hi)
   size_t idx[UCI_MAX_LANES];
   int32_t st[UCI_MAX_LANES];
   int k = 0;
+  size_t done = lo; /* envs before this one are stepped and handed to `after` */
   for (size_t i = lo; i <= hi; i++) {
     if (i < hi && prepare_env(b, i, j->u, j->reset)) {
       idx[k] = i;
@@ -192,8 +195,12 @@ static void run_lanes(const job* j, size_t lo, size_t hi)
         b->status[idx[l]] = st[l];
       }
       k = 0;
+      /* the group's envs (and the skipped ones before them) while they are in cache */
+      if (j->after) j->after(j->ctx, done, i < hi ? i + 1 : hi);
+      done = i < hi ? i + 1 : hi;
     }
   }
+  if (j->after && done < hi) j->after(j->ctx, done, hi);
 }
 
 /* worker w's contiguous share; which worker runs an env changes nothing in it */
@@ -203,7 +210,10 @@ static void run_chunk(void* arg, int w)
   size_t n = j->b->n, lo = n * (size_t)w / (size_t)j->chunks;
   size_t hi = n * (size_t)(w + 1) / (size_t)j->chunks;
   if (j->spec->sparse) {
-    for (size_t i = lo; i < hi; i++) step_env(j->b, j->spec, i, w, j->u, j->reset);
+    for (size_t i = lo; i < hi; i++) {
+      step_env(j->b, j->spec, i, w, j->u, j->reset);
+      if (j->after) j->after(j->ctx, i, i + 1);
+    }
   } else {
     run_lanes(j, lo, hi);
   }
@@ -227,15 +237,21 @@ static void run_workers(ucBatch* b, size_t chunk, void (*fn)(void*, int), void* 
   }
 }
 
-ucStatus uc_batch_step(ucBatch* b, const double* u, const uint8_t* reset)
+ucStatus uci_batch_step_then(ucBatch* b, const double* u, const uint8_t* reset,
+                             uci_after_fn after, void* ctx)
 {
   if (!b || !b->x) return UC_ERR_ARGUMENT;
   if (!u && !b->controller) return UC_ERR_ARGUMENT;
   ucStepSpec spec = step_spec(b);
-  job j = {b, &spec, u, reset, 0, uci_lanes()};
+  job j = {b, &spec, u, reset, 0, uci_lanes(), after, ctx};
   size_t per = spec.sparse ? 1 : (size_t)j.lanes->width; /* a lane group costs about one step */
   run_workers(b, UC_BATCH_MIN_CHUNK * per, run_chunk, &j, &j.chunks);
   return UC_OK;
+}
+
+ucStatus uc_batch_step(ucBatch* b, const double* u, const uint8_t* reset)
+{
+  return uci_batch_step_then(b, u, reset, NULL, NULL);
 }
 
 typedef struct {

@@ -74,6 +74,14 @@ const uciLanes* uci_lanes_for(const uciLanes* lanes, int k);
 void uci_env_step_lanes(const uciLanes* lanes, const ucStepSpec* s, int k, const ucModel* const* ms,
                         double* const* xs, const double* const* us, int32_t* st);
 
+/* uc_batch_step that hands each worker's envs [lo, hi) to after(ctx, lo, hi)
+ * once they are stepped (reset, frozen or not), on that worker, while their
+ * states are in cache: every env exactly once, ranges disjoint, so `after`
+ * may write per-env outputs without locks (task.c's observations, rewards) */
+typedef void (*uci_after_fn)(void* ctx, size_t lo, size_t hi);
+ucStatus uci_batch_step_then(ucBatch* b, const double* u, const uint8_t* reset,
+                             uci_after_fn after, void* ctx);
+
 /* sin and cos of x, the arithmetic of every lane (lane.h) */
 void ucu_sincos(double x, double* s, double* c);
 

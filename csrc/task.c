@@ -12,7 +12,9 @@
  * bit for bit: angles to [-pi, pi) */
 static double wrap(double a)
 {
-  double r = fmod(a + UC_PI, UC_TWO_PI);
+  double r = a + UC_PI;
+  /* fmod is exact and returns r itself when |r| < 2 pi: only call it beyond */
+  if (!(fabs(r) < UC_TWO_PI)) r = fmod(r, UC_TWO_PI);
   if (r < 0) r += UC_TWO_PI;
   return r - UC_PI;
 }
@@ -43,8 +45,11 @@ ucStatus uc_task_check(const ucTask* t, int nu)
       !(t->fall_pitch > 0 && t->fall_pitch < UC_PI / 2))
     return UC_ERR_ARGUMENT;
   if (!(t->effort_weight >= 0 && isfinite(t->effort_weight)) || !positive(t->speed_scale) ||
-      !positive(t->heading_scale) || t->max_steps < 0)
+      !positive(t->heading_scale) || t->max_steps < 0 || !isfinite(t->init_noise) ||
+      !isfinite(t->init_rate_noise))
     return UC_ERR_ARGUMENT;
+  for (int k = 0; k < 4; k++)
+    if (!isfinite(t->command_range[k])) return UC_ERR_ARGUMENT;
   return UC_OK;
 }
 
@@ -184,34 +189,98 @@ ucStatus uc_task_load(const ucTask* t, ucBatch* b, const double* actions, size_t
   return UC_OK;
 }
 
+/* what the fused step writes per env (uci_batch_step_then's `after`) */
+typedef struct {
+  const ucTask* t;
+  const ucBatch* b;
+  ucTaskData* d;
+  const uint8_t* reset;
+  const double* noise;
+  float* obs;
+  double* reward;
+  uint8_t *terminated, *truncated;
+} step_out;
+
+/* envs [lo, hi) just stepped: observation, reward, fall, time-out */
+static void finish(void* arg, size_t lo, size_t hi)
+{
+  const step_out* o = arg;
+  const ucTask* t = o->t;
+  const ucBatch* b = o->b;
+  const int nu = b->nu;
+  for (size_t i = lo; i < hi; i++) {
+    const double* x = b->x + i * UC_NX;
+    const ucModel* m = uci_model_of(b, i);
+    const double* command = o->d->command + i * UC_TASK_NCMD;
+    uc_task_observe(t, m, x, command, o->noise ? o->noise + i * (size_t)t->nobs : NULL,
+                    o->obs + i * (size_t)t->nobs);
+    if (o->reset && o->reset[i]) {
+      o->d->steps[i] = 0;
+      o->reward[i] = 0;
+      o->terminated[i] = o->truncated[i] = 0;
+      continue;
+    }
+    o->d->steps[i]++;
+    o->reward[i] = uc_task_reward(t, m, x, b->u_last + i * (size_t)nu, nu, command);
+    o->terminated[i] = (uint8_t)uc_task_fallen(t, x, b->status[i]);
+    o->truncated[i] = t->max_steps > 0 && o->d->steps[i] >= t->max_steps;
+  }
+}
+
 ucStatus uc_task_step(const ucTask* t, ucBatch* b, ucTaskData* d, const double* actions,
                       const uint8_t* reset, const double* noise, float* obs, double* reward,
                       uint8_t* terminated, uint8_t* truncated)
 {
   if (!t || !b || !b->x || !d || d->n != b->n || !obs || !reward || !terminated || !truncated)
     return UC_ERR_ARGUMENT;
-  const int nu = b->nu;
   if (actions) {
     ucStatus st = uc_task_load(t, b, actions, NULL);
     if (st != UC_OK) return st;
   }
-  /* the torques are stepped in place: u_last is the one copy */
-  ucStatus st = uc_batch_step(b, b->u_last, reset);
-  if (st != UC_OK) return st;
-  uc_task_observe_all(t, b, d, noise, obs);
-  for (size_t i = 0; i < b->n; i++) {
-    const double* x = b->x + i * UC_NX;
-    if (reset && reset[i]) {
-      d->steps[i] = 0;
-      reward[i] = 0;
-      terminated[i] = truncated[i] = 0;
-      continue;
-    }
-    d->steps[i]++;
-    reward[i] = uc_task_reward(t, uci_model_of(b, i), x, b->u_last + i * (size_t)nu, nu,
-                               d->command + i * UC_TASK_NCMD);
-    terminated[i] = (uint8_t)uc_task_fallen(t, x, b->status[i]);
-    truncated[i] = t->max_steps > 0 && d->steps[i] >= t->max_steps;
+  /* the torques are stepped in place (u_last is the one copy); each worker
+   * finishes its own envs right after stepping them */
+  step_out o = {t, b, d, reset, noise, obs, reward, terminated, truncated};
+  return uci_batch_step_then(b, b->u_last, reset, finish, &o);
+}
+
+/* -1 + 2 u: a uniform draw in [-1, 1), as NumPy computes -1.0 + 2.0 * u */
+static double symmetric(ucUniform g)
+{
+  return -1.0 + 2.0 * g.next(g.state);
+}
+
+ucStatus uc_task_reset(const ucTask* t, ucBatch* b, ucTaskData* d, size_t i, ucUniform g,
+                       int next_step)
+{
+  if (!t || !b || !b->x || !d || d->n != b->n || i >= b->n || !g.next) return UC_ERR_ARGUMENT;
+  /* the draws in their order: beta, gamma, alpha; the five free rates; psi;
+   * the command (each product as NumPy's, so the same bits) */
+  double beta = t->init_noise * symmetric(g), gamma = t->init_noise * symmetric(g);
+  double alpha = t->init_noise * symmetric(g), rate[UC_NFREE];
+  for (int r = 0; r < UC_NFREE; r++) rate[r] = t->init_rate_noise * symmetric(g);
+  double psi = t->random_crank ? UC_TWO_PI * g.next(g.state) : 0.0;
+  double* command = d->command + i * UC_TASK_NCMD;
+  if (t->kind == UC_TASK_RIDE) {
+    const double* c = t->command_range;
+    double v = g.next(g.state), h = g.next(g.state);
+    command[0] = c[0] + (c[1] - c[0]) * v;
+    command[1] = c[2] + (c[3] - c[2]) * h;
   }
+  /* the loops closed at the drawn coordinates, the dependent rates completed */
+  const ucModel* m = uci_model_of(b, i);
+  double x[UC_NX] = {0};
+  ucStatus st = uc_assemble(m, psi, beta, alpha, gamma, 0.0, 0, 0, x);
+  if (st != UC_OK) return st;
+  static const int free_idx[UC_NFREE] = {UC_PSI, UC_ALPHA, UC_GAMMA, UC_BETA, UC_ETA};
+  for (int r = 0; r < UC_NFREE; r++) x[UC_NQ + free_idx[r]] = rate[r];
+  if ((st = uc_complete_velocity(m, x, x + UC_NQ)) != UC_OK) return st;
+  if (next_step) {
+    memcpy(b->x_reset + i * UC_NX, x, sizeof x);
+    return UC_OK;
+  }
+  memcpy(b->x + i * UC_NX, x, sizeof x);
+  b->t[i] = 0;
+  b->status[i] = ucu_all_finite(x, UC_NX) ? UC_OK : UC_ERR_NONFINITE;
+  d->steps[i] = 0;
   return UC_OK;
 }

@@ -346,7 +346,19 @@ typedef struct ucTask {
   double effort_weight;      /* reward lost per unit of mean squared torque fraction */
   double speed_scale, heading_scale; /* Ride: where the tracking penalties saturate, m/s, rad */
   int64_t max_steps;         /* truncated after this many steps since reset; 0: never */
+  /* the reset distribution (uc_task_reset) */
+  double init_noise;         /* beta, gamma, alpha uniform in [-init_noise, init_noise), rad */
+  double init_rate_noise;    /* the five free rates uniform in +-init_rate_noise, rad/s */
+  int random_crank;          /* psi uniform in [0, 2 pi), else 0 */
+  double command_range[4];   /* Ride: v_cmd uniform in [c0, c1) m/s, alpha_cmd in [c2, c3) rad */
 } ucTask;
+
+/* a source of uniform doubles in [0, 1): next(state) (NumPy's bitgen_t
+ * next_double and its state fit, so draws continue a numpy Generator) */
+typedef struct ucUniform {
+  double (*next)(void* state);
+  void* state;
+} ucUniform;
 
 typedef struct ucTaskData {
   size_t n;
@@ -394,6 +406,20 @@ ucStatus uc_task_load(const ucTask* t, ucBatch* b, const double* actions, size_t
 ucStatus uc_task_step(const ucTask* t, ucBatch* b, ucTaskData* d, const double* actions,
                       const uint8_t* reset, const double* noise, float* obs, double* reward,
                       uint8_t* terminated, uint8_t* truncated);
+
+/* A fresh initial state of env i drawn from g, in this order (the numbers
+ * and bits of NumPy's Generator.random for the same stream): beta, gamma,
+ * alpha = init_noise (-1 + 2 u); the five free rates (psi, alpha, gamma,
+ * beta, eta) = init_rate_noise (-1 + 2 u); psi = 2 pi u with random_crank
+ * (else 0); Ride's command (c0 + (c1 - c0) u, c2 + (c3 - c2) u, written to
+ * d->command). The loops closed at those coordinates (x0 = y0 = eta = 0), the
+ * dependent rates completed (uc_batch_assemble's). Written to the env's
+ * reset state (next_step: what the next step's reset flag puts back) or as
+ * its state now (time 0, status UC_OK when finite, steps 0). UC_ERR_ARGUMENT
+ * for i >= n, else UC_OK or the assembly's failure (nothing written but
+ * the command). */
+ucStatus uc_task_reset(const ucTask* t, ucBatch* b, ucTaskData* d, size_t i, ucUniform g,
+                       int next_step);
 
 /* Assembles k states x (k x 22), each with its env's model: env idx[j]
  * (NULL: j) with the loops closed (uc_assemble, x0 = y0 = 0) at the free

@@ -202,27 +202,59 @@ def test_a_refused_action_changes_nothing_the_next_step_sees():
 
 @pytest.mark.parametrize("task", ["balance", "ride"])
 @pytest.mark.parametrize("random_crank", [True, False])
-def test_reset_states_are_the_plain_draws(task, random_crank):
-    """`EnvBatch.initial_states` (one generator call per env, one C call to assemble them all)
-    gives exactly the states and commands of drawing each env the plain way, with each env's
-    own (randomized) parameters."""
+@pytest.mark.parametrize("randomize", [None, 0.2])
+@pytest.mark.parametrize("seed", [0, 7])
+def test_reset_states_are_the_plain_draws(task, random_crank, randomize, seed):
+    """The resets drawn in C (`_core.Task.reset`, continuing each env's NumPy generator) give
+    exactly the states and commands of drawing each env the plain way in NumPy (`uniform`
+    calls one at a time, `Model.assemble`, `consistent_velocity`), with each env's own
+    (randomized) parameters, and leave every generator where those draws leave it: for
+    `reset_all`, for the immediate resets and for the NEXT_STEP ones into `reset_state`."""
     import copy
 
     from unicycle.params import Params
 
     n = 12
-    sim = EnvBatch(n, task=task, randomize=0.2, random_crank=random_crank, init_noise=0.2,
-              init_rate_noise=1.0, threads=1)
-    sim.seed([np.random.default_rng(i) for i in range(n)], np.random.default_rng(99))
-    sim.reset_all()
-    plain = [copy.deepcopy(r) for r in sim.rngs]
+    sim = EnvBatch(n, task=task, randomize=randomize, random_crank=random_crank,
+                   init_noise=0.2, init_rate_noise=1.0, threads=1,
+                   task_kwargs={"speed_range": (-0.3, 0.9)} if task == "ride" else None)
+    sim.seed([np.random.default_rng(seed + i) for i in range(n)], np.random.default_rng(99))
     idx = np.array([0, 3, 4, 11])
-    x = sim.initial_states(idx)
-    for j, i in enumerate(idx):
-        model = unicycle.Model(Params.from_array(sim.params_rows[i]))
-        xi, ci = ref.initial_state(model, plain[i], sim.init_noise, sim.init_rate_noise,
-                                   random_crank, sim.task_config)
-        assert np.array_equal(x[j], xi) and np.array_equal(sim.command[i], ci)
+    mask = np.isin(np.arange(n), idx)
+
+    def plain_draws(which, rngs):
+        for i in which:
+            model = unicycle.Model(Params.from_array(sim.params_rows[i]))
+            yield i, ref.initial_state(model, rngs[i], sim.init_noise, sim.init_rate_noise,
+                                       random_crank, sim.task_config)
+
+    sim.batch.status[:] = 3  # a reset makes an env healthy again, at time 0, steps 0
+    sim.steps[:] = 5
+    before = [copy.deepcopy(r) for r in sim.rngs]
+    sim.reset_all()
+    if randomize:  # the parameters are drawn first, then the states
+        for r in before:
+            r.uniform(1 - np.full(len(sim.randomize), 0.2), 1.2)
+    for i, (xi, ci) in plain_draws(range(n), before):
+        assert np.array_equal(sim.batch.state[i], xi) and np.array_equal(sim.command[i], ci)
+    assert not sim.batch.status.any() and not sim.batch.time.any() and not sim.steps.any()
+    for r, p in zip(sim.rngs, before):
+        assert r.bit_generator.state == p.bit_generator.state
+    for now in (True, False):
+        plain = [copy.deepcopy(r) for r in sim.rngs]
+        untouched = sim.batch.state[~mask].copy(), sim.batch.reset_state[~mask].copy()
+        sim.reset_now(mask) if now else sim.prepare_autoreset(mask)
+        target = sim.batch.state if now else sim.batch.reset_state
+        for i, (xi, ci) in plain_draws(idx, plain):
+            assert np.array_equal(target[i], xi) and np.array_equal(sim.command[i], ci)
+        assert np.array_equal(sim.batch.state[~mask], untouched[0])
+        assert np.array_equal(sim.batch.reset_state[~mask], untouched[1])
+    with pytest.raises(TypeError, match=r"generators\[1\]: expected a numpy.random.Generator"):
+        sim.task_kernel.reset([sim.rngs[0], 3], [0, 1])
+    with pytest.raises(ValueError, match="generators: expected 2"):
+        sim.task_kernel.reset(sim.rngs[:1], [0, 1])
+    with pytest.raises(ValueError, match="index outside"):
+        sim.task_kernel.reset(sim.rngs[:1], [n])
     with pytest.raises(ValueError, match="free: expected finite"):
         sim.batch.assemble([0], np.array([[np.nan, 0, 0, 0, 0, 0, 0, 0, 0, 0.0]]))
     with pytest.raises(ValueError, match="shape"):

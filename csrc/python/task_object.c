@@ -4,6 +4,7 @@
 #include "binding.h"
 
 #include <math.h>
+#include <numpy/random/bitgen.h>
 #include <stddef.h>
 #include <string.h>
 #include <structmember.h>
@@ -28,17 +29,20 @@ static int Task_init(TaskObject* self, PyObject* args, PyObject* kw)
 {
   static char* kwlist[] = {"batch", "kind", "limit", "obs_high", "fall_roll", "fall_pitch",
                            "effort_weight", "speed_scale", "heading_scale", "normalized",
-                           "max_steps", NULL};
-  PyObject *ob, *olim, *ohigh;
+                           "max_steps", "init_noise", "init_rate_noise", "random_crank",
+                           "command_range", NULL};
+  PyObject *ob, *olim, *ohigh, *orange = NULL;
   int kind;
   long long max_steps = 0;
   ucTask t;
   memset(&t, 0, sizeof t);
   t.effort_weight = 0.05, t.speed_scale = 2.0, t.heading_scale = 1.0;
-  if (!PyArg_ParseTupleAndKeywords(args, kw, "O!iOOdd|dddpL:Task", kwlist, ucp_batch_type, &ob,
-                                   &kind, &olim, &ohigh, &t.fall_roll, &t.fall_pitch,
+  if (!PyArg_ParseTupleAndKeywords(args, kw, "O!iOOdd|dddpLddpO:Task", kwlist, ucp_batch_type,
+                                   &ob, &kind, &olim, &ohigh, &t.fall_roll, &t.fall_pitch,
                                    &t.effort_weight, &t.speed_scale, &t.heading_scale,
-                                   &t.normalized, &max_steps))
+                                   &t.normalized, &max_steps, &t.init_noise, &t.init_rate_noise,
+                                   &t.random_crank, &orange) ||
+      (orange && ucp_read(orange, 4, "command_range", t.command_range, 1)))
     return -1;
   BatchObject* b = (BatchObject*)ob;
   if (self->batch)
@@ -236,6 +240,46 @@ static PyObject* Task_fallen(TaskObject* self, PyObject* unused)
   return f;
 }
 
+/* reset(generators, index=None, next_step=False): env index[j] (None: j) drawn by uc_task_reset
+ * from generators[j], a numpy Generator whose stream C continues */
+static PyObject* Task_reset(TaskObject* self, PyObject* args, PyObject* kw)
+{
+  static char* kwlist[] = {"generators", "index", "next_step", NULL};
+  PyObject *ogen, *oidx = Py_None, *seq = NULL, *bg = NULL, *cap = NULL;
+  PyArrayObject* idx = NULL;
+  int next = 0, ok = 0;
+  if (!PyArg_ParseTupleAndKeywords(args, kw, "O|Op:reset", kwlist, &ogen, &oidx, &next) ||
+      task_ready(self) || !(seq = PySequence_Fast(ogen, "generators: expected a sequence")) ||
+      (oidx != Py_None && !(idx = (PyArrayObject*)PyArray_FROM_OTF(oidx, NPY_INT64, NPY_ARRAY_IN_ARRAY))))
+    goto done;
+  Py_ssize_t j = 0, k = idx ? PyArray_SIZE(idx) : (Py_ssize_t)self->d.n;
+  if (PySequence_Fast_GET_SIZE(seq) != k) {
+    PyErr_Format(PyExc_ValueError, "generators: expected %zd, one per env", k);
+    goto done;
+  }
+  for (; j < k; j++) {
+    Py_XDECREF(bg), Py_XDECREF(cap), cap = NULL;
+    bg = PyObject_GetAttrString(PySequence_Fast_GET_ITEM(seq, j), "bit_generator");
+    bitgen_t* g = bg && (cap = PyObject_GetAttrString(bg, "capsule"))
+                      ? PyCapsule_GetPointer(cap, "BitGenerator") : NULL;
+    if (!g) {
+      PyErr_Format(PyExc_TypeError, "generators[%zd]: expected a numpy.random.Generator", j);
+      goto done;
+    }
+    int64_t i = idx ? ((const int64_t*)PyArray_DATA(idx))[j] : j;
+    ucStatus st = uc_task_reset(&self->t, &self->batch->b, &self->d,
+                                i < 0 ? SIZE_MAX : (size_t)i, (ucUniform){g->next_double, g->state}, next);
+    if (st != UC_OK) {
+      ucp_raise(st, st == UC_ERR_ARGUMENT ? "reset: an index outside 0 .. n-1" : "reset");
+      goto done;
+    }
+  }
+  ok = 1;
+done:
+  Py_XDECREF(seq), Py_XDECREF(idx), Py_XDECREF(bg), Py_XDECREF(cap);
+  return ok ? Py_NewRef(Py_None) : NULL;
+}
+
 /* the methods' full documentation: docs/api.md (unicycle._core.Task) */
 static PyMethodDef Task_methods[] = {
   {"step", (PyCFunction)(void (*)(void))Task_step, METH_VARARGS | METH_KEYWORDS,
@@ -248,6 +292,8 @@ static PyMethodDef Task_methods[] = {
    "observe(noise=None) -> (n, nobs) float32 observations of the current states"},
   {"reward", (PyCFunction)Task_reward, METH_O, "reward(torques (n, nu)) -> (n,) rewards"},
   {"fallen", (PyCFunction)Task_fallen, METH_NOARGS, "fallen() -> (n,) bool: fell or flagged"},
+  {"reset", (PyCFunction)(void (*)(void))Task_reset, METH_VARARGS | METH_KEYWORDS,
+   "reset(generators, index=None, next_step=False): fresh initial states drawn in C"},
   {NULL, NULL, 0, NULL},
 };
 

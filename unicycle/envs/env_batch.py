@@ -1,7 +1,9 @@
 """The one kernel behind both envs: a `unicycle.Batch` and the C task kernel over it
 (`_core.Task`: actions to torques, the batch step, observations, rewards, falls and
-time-outs in one call), plus the resets and seeding, which stay in NumPy. `UnicycleEnv` is
-this with n = 1 and `UnicycleVectorEnv` with n = num_envs, so the two cannot drift apart.
+time-outs in one call; the resets' draws and assembly in another, continuing each env's
+NumPy generator), plus the seeding and parameter randomization, which stay in NumPy.
+`UnicycleEnv` is this with n = 1 and `UnicycleVectorEnv` with n = num_envs, so the two cannot
+drift apart.
 """
 
 from __future__ import annotations
@@ -121,7 +123,10 @@ class EnvBatch:
             self.batch, t.code, self.torque_limit, self.obs_high.astype(np.float64),
             self.fall_roll, self.fall_pitch, effort_weight=t.effort_weight,
             speed_scale=t.speed_scale, heading_scale=t.heading_scale,
-            normalized=self.normalized_actions, max_steps=self.max_steps)
+            normalized=self.normalized_actions, max_steps=self.max_steps,
+            init_noise=self.init_noise, init_rate_noise=self.init_rate_noise,
+            random_crank=self.random_crank,
+            command_range=getattr(t, "speed_range", (0, 0)) + getattr(t, "heading_range", (0, 0)))
         if old is not None:  # commands and step counts outlive a rebuild of the batch
             self.task_kernel.command[:], self.task_kernel.steps[:] = old.command, old.steps
         self._models = {}
@@ -160,45 +165,27 @@ class EnvBatch:
                 rows[i, _columns(name)] *= fk
         return rows
 
-    def initial_states(self, idx):
-        """Fresh initial states (k, 22) of the envs `idx`, and their commands (written to
-        `command`), each drawn from the env's own generator: the same numbers, in the same
-        order, as `init_noise * rng.uniform(-1, 1, 3)` (beta, gamma, alpha), then
-        `init_rate_noise * rng.uniform(-1, 1, 5)` (the five free rates), then
-        `rng.uniform(0, 2 pi)` (psi, with `random_crank`), then the task's command; one
-        generator call per env and one C call (`Batch.assemble`) for all of them."""
-        idx = np.asarray(idx, dtype=np.int64)
-        k = len(idx)
-        width = 8 + self.random_crank + self.task_config.ncommand
-        u = np.empty((k, width))
-        for j, i in enumerate(idx):
-            u[j] = self.rngs[i].random(width)
-        a = self.init_noise * (-1.0 + 2.0 * u[:, :3])
-        free = np.zeros((k, 10))
-        free[:, 0] = 2 * np.pi * u[:, 8] if self.random_crank else 0.0
-        free[:, 1], free[:, 2], free[:, 3] = a[:, 2], a[:, 1], a[:, 0]  # alpha, gamma, beta
-        free[:, 5:] = self.init_rate_noise * (-1.0 + 2.0 * u[:, 3:8])
-        if self.task_config.ncommand:
-            self.command[idx] = self.task_config.commands(u[:, 8 + self.random_crank:])
-        return self.batch.assemble(idx, free)
-
     def reset_all(self):
+        """Every env to a fresh initial state (`_core.Task.reset`), each drawn from the env's
+        own generator in this order: `init_noise * rng.uniform(-1, 1, 3)` (beta, gamma,
+        alpha), `init_rate_noise * rng.uniform(-1, 1, 5)` (the five free rates),
+        `rng.uniform(0, 2 pi)` (psi, with `random_crank`), then the task's command (Ride:
+        `rng.uniform(*speed_range)`, `rng.uniform(*heading_range)`), the same numbers to the
+        bit; the loops closed in C. With `randomize`, each env's parameters are drawn first."""
         if self.randomize:
             self._build(self._draw_params())
-        self.batch.reset(state=self.initial_states(np.arange(self.n)))
-        self.steps[:] = 0
+        self.task_kernel.reset(self.rngs)
 
     def prepare_autoreset(self, mask):
-        """Write fresh initial states of the envs in `mask` into the batch's `reset_state`,
+        """Draw fresh initial states of the envs in `mask` into the batch's `reset_state`,
         which the next C step puts them back to (NEXT_STEP autoreset)."""
         idx = np.flatnonzero(mask)
-        self.batch.reset_state[idx] = self.initial_states(idx)
+        self.task_kernel.reset([self.rngs[i] for i in idx], idx, True)
 
     def reset_now(self, mask):
         """Reset the envs in `mask` immediately (SAME_STEP autoreset)."""
         idx = np.flatnonzero(mask)
-        self.batch.reset(index=idx, state=self.initial_states(idx))
-        self.steps[idx] = 0
+        self.task_kernel.reset([self.rngs[i] for i in idx], idx)
 
     # ---- stepping: one call into C for the batch step and all the agent sees
     def noise(self, shape):
