@@ -77,9 +77,11 @@ void uc_task_data_free(ucTaskData* d)
 /* finite actions to torques: clipped to the limits (or fractions of them) */
 static void clip_torques(const ucTask* t, int nu, const double* action, double* u)
 {
-  for (int k = 0; k < nu; k++)
-    u[k] = t->normalized ? clip(action[k], -1.0, 1.0) * t->limit[k]
-                         : clip(action[k], -t->limit[k], t->limit[k]);
+  if (t->normalized) {
+    for (int k = 0; k < nu; k++) u[k] = clip(action[k], -1.0, 1.0) * t->limit[k];
+  } else {
+    for (int k = 0; k < nu; k++) u[k] = clip(action[k], -t->limit[k], t->limit[k]);
+  }
 }
 
 ucStatus uc_task_torques(const ucTask* t, int nu, const double* action, double* u)
@@ -96,17 +98,19 @@ void uc_task_observe(const ucTask* t, const ucModel* m, const double* x, const d
   const double* qd = x + UC_NQ;
   double o[UC_TASK_MAX_OBS] = {
     x[UC_GAMMA], x[UC_BETA], qd[UC_GAMMA], qd[UC_BETA], qd[UC_ALPHA], qd[UC_PSI],
-    wrap(x[UC_ETA]), qd[UC_ETA], sin(x[UC_PSI]), cos(x[UC_PSI]),
+    wrap(x[UC_ETA]), qd[UC_ETA],
   };
+  /* the step's own sine and cosine (lane.h: within an ulp or two of libm's,
+   * far below float32's resolution, and twice as fast) */
+  ucu_sincos(x[UC_PSI], &o[8], &o[9]);
   if (t->kind == UC_TASK_RIDE) {
     o[10] = command[0];
     o[11] = command[0] - m->p.r_w * qd[UC_PSI];
     o[12] = wrap(command[1] - x[UC_ALPHA]);
   }
-  for (int k = 0; k < t->nobs; k++) {
-    double v = noise ? o[k] + noise[k] : o[k];
-    obs[k] = (float)clip(v, -t->obs_high[k], t->obs_high[k]);
-  }
+  if (noise)
+    for (int k = 0; k < t->nobs; k++) o[k] += noise[k];
+  for (int k = 0; k < t->nobs; k++) obs[k] = (float)clip(o[k], -t->obs_high[k], t->obs_high[k]);
 }
 
 /* 0 upright, 1 at the fall limits; the ratios first, so a tiny limit gives
@@ -178,12 +182,22 @@ ucStatus uc_task_load(const ucTask* t, ucBatch* b, const double* actions, size_t
   if (!t || !b || !b->x || !actions) return UC_ERR_ARGUMENT;
   const int nu = b->nu;
   const size_t len = b->n * (size_t)nu;
-  /* every action is checked before any torque is written: a bad one changes nothing */
-  for (size_t k = 0; k < len; k++)
-    if (!isfinite(actions[k])) {
-      if (bad) *bad = k;
-      return UC_ERR_NONFINITE;
-    }
+  /* every action is checked before any torque is written: a bad one changes
+   * nothing. v * 0 is 0 for finite v and NaN for NaN or inf: blocks of 64
+   * summed in 8 independent lanes (so it vectorizes), the culprit found after */
+  for (size_t k0 = 0; k0 < len; k0 += 64) {
+    size_t k1 = len - k0 < 64 ? len : k0 + 64, k = k0;
+    double z[8] = {0};
+    for (; k + 8 <= k1; k += 8)
+      for (int l = 0; l < 8; l++) z[l] += actions[k + l] * 0.0;
+    for (; k < k1; k++) z[0] += actions[k] * 0.0;
+    if (z[0] + z[1] + z[2] + z[3] + z[4] + z[5] + z[6] + z[7] == 0) continue;
+    for (k = k0; k < k1; k++)
+      if (!isfinite(actions[k])) {
+        if (bad) *bad = k;
+        return UC_ERR_NONFINITE;
+      }
+  }
   for (size_t i = 0; i < b->n; i++)
     clip_torques(t, nu, actions + i * (size_t)nu, b->u_last + i * (size_t)nu);
   return UC_OK;
