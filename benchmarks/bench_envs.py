@@ -7,10 +7,14 @@ Rows:
   RKG step), called directly and through `gymnasium.make` (its TimeLimit, OrderEnforcing and
   PassiveEnvChecker wrappers), against the raw `Batch(1).step` it wraps: the difference is
   the env layer's cost (action checks and clipping, observation, reward, fall, info), which
-  is one call into C (`_core.Task.step1`). Target: env.step <= 3 us.
+  is one call into C (`_core.Task.step1`, which is the env's `step` itself). Target:
+  env.step <= 2 us through `gymnasium.make`.
+- `reset()` of the single env (no seed: a new episode's reset, drawn and assembled in C by
+  `_core.Task.reset`), directly and through `gymnasium.make`, and `reset(seed=...)`, which
+  adds gymnasium's seeding (a new `SeedSequence` and `PCG64`). Target: reset <= 5 us.
 - the same at dt = 1 ms, frame_skip 10 (ten RKG steps per env step).
 - the vector env at num_envs = 4096 against the raw `Batch(4096).step`: throughput ratio
-  (target: within 1.5x), and the layer alone (the same env step with every env frozen, so
+  (target: within 1.1x), and the layer alone (the same env step with every env frozen, so
   the batch skips the physics and only the layer runs).
 - the vector env while envs keep falling and autoresetting, against the raw batch.
 Timed with g = 0 (nothing falls, so every env is stepped every time), except the last row.
@@ -57,12 +61,32 @@ def bench_single(frame_skip, repeats, dt=None):
     u = np.zeros((1, env.sim.nu))
     batch = env.sim.batch
     med_env, min_env = median_time(lambda: env.step(a), repeats, inner=50)
-    med_made, _ = median_time(lambda: made.step(a), repeats, inner=50)
+    med_made, min_made = median_time(lambda: made.step(a), repeats, inner=50)
     med_raw, min_raw = median_time(lambda: batch.step(u), repeats, inner=50)
     return {"case": f"single env.step, dt={dt:g}, frame_skip={frame_skip}",
             "env_us": med_env * 1e6, "made_us": med_made * 1e6, "raw_batch_us": med_raw * 1e6,
             "overhead_us": (med_env - med_raw) * 1e6, "env_min_us": min_env * 1e6,
-            "raw_min_us": min_raw * 1e6}
+            "raw_min_us": min_raw * 1e6, "made_min_us": min_made * 1e6}
+
+
+def bench_reset(repeats):
+    import gymnasium as gym
+
+    from unicycle.envs import UnicycleEnv
+
+    env = UnicycleEnv()
+    made = gym.make("unicycle/Balance-v0")
+    env.reset(seed=0)
+    made.reset(seed=0)
+    med_env, min_env = median_time(env.reset, repeats, inner=50)
+    med_made, min_made = median_time(made.reset, repeats, inner=50)
+    seeds = iter(range(10**9))
+    med_seed, _ = median_time(lambda: env.reset(seed=next(seeds)), repeats, inner=50)
+    med_kernel, _ = median_time(lambda: env.sim.task_kernel.reset(env.sim.rngs), repeats,
+                                inner=50)
+    return {"case": "single reset()", "env_us": med_env * 1e6, "made_us": med_made * 1e6,
+            "seeded_us": med_seed * 1e6, "kernel_us": med_kernel * 1e6,
+            "env_min_us": min_env * 1e6, "made_min_us": min_made * 1e6}
 
 
 def bench_vector(num_envs, repeats):
@@ -123,12 +147,16 @@ def bench_vector_falling(num_envs, repeats):
 
 def rows(quick=False):
     r = 50 if quick else 200
-    return [bench_single(1, r), bench_single(10, r),
+    return [bench_single(1, r), bench_single(10, r), bench_reset(r),
             bench_vector(1024 if quick else 4096, 10 if quick else 50),
             bench_vector_falling(1024 if quick else 4096, 10 if quick else 50)]
 
 
 def describe(r):
+    if "seeded_us" in r:
+        return (f"{r['case']:<46} reset {r['env_us']:6.2f} us (through gymnasium.make "
+                f"{r['made_us']:.2f} us; with a seed {r['seeded_us']:.2f} us), of which the C "
+                f"draws and assembly {r['kernel_us']:.2f} us")
     if "ends_per_step" in r:
         return (f"{r['case']:<46} env.step {r['env_us']:9.1f} us, raw batch step "
                 f"{r['raw_batch_us']:9.1f} us, ratio {r['ratio']:.3f} "
@@ -140,7 +168,8 @@ def describe(r):
                 f"{r['layer_only_us']:.0f} us")
     return (f"{r['case']:<46} env.step {r['env_us']:6.2f} us (through gymnasium.make "
             f"{r['made_us']:.2f} us), raw batch step {r['raw_batch_us']:6.2f} us: layer "
-            f"{r['overhead_us']:.2f} us")
+            f"{r['overhead_us']:.2f} us; fastest rounds {r['env_min_us']:.2f} / "
+            f"{r['made_min_us']:.2f} / {r['raw_min_us']:.2f} us")
 
 
 def main(argv=None):

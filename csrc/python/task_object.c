@@ -128,10 +128,14 @@ static ucStatus task_step(TaskObject* self, const double* u, PyArrayObject* mask
 {
   if (ucp_batch_ready(self->batch)) return UC_ERR_ARGUMENT; /* conversion ran Python code */
   ucStatus st;
-  UCP_BUSY(self->batch, st = uc_task_step(&self->t, &self->batch->b, &self->d, u,
-                                          mask ? PyArray_DATA(mask) : NULL,
-                                          noise ? PyArray_DATA(noise) : NULL, obs, rew, term,
-                                          trunc));
+#define TASK_STEP st = uc_task_step(&self->t, &self->batch->b, &self->d, u, \
+                                 mask ? PyArray_DATA(mask) : NULL, \
+                                 noise ? PyArray_DATA(noise) : NULL, obs, rew, term, trunc)
+  if (self->d.n == 1)
+    TASK_STEP; /* one env: 2 us, the GIL's release and reacquiring are not worth it */
+  else
+    UCP_BUSY(self->batch, TASK_STEP);
+#undef TASK_STEP
   if (st != UC_OK && st != UC_ERR_NONFINITE) ucp_raise(st, "step");
   return st;
 }
@@ -198,8 +202,10 @@ static PyObject* Task_step1(TaskObject* self, PyObject* const* args, Py_ssize_t 
   if (info && (status = PyLong_FromLong(b->status[0])) && (time = PyFloat_FromDouble(b->t[0])) &&
       !PyDict_SetItem(info, key_status, status) && !PyDict_SetItem(info, key_time, time)) {
     Py_DECREF(status), Py_DECREF(time);
-    return Py_BuildValue("(NdNNN)", obs, reward, PyBool_FromLong(term), PyBool_FromLong(trunc),
-                         info);
+    PyObject *r = PyFloat_FromDouble(reward), *res = NULL; /* Py_BuildValue: 200 more */
+    if (r) res = PyTuple_Pack(5, obs, r, term ? Py_True : Py_False, trunc ? Py_True : Py_False, info);
+    Py_XDECREF(r), Py_DECREF(obs), Py_DECREF(info);
+    return res;
   }
   Py_XDECREF(info), Py_XDECREF(status), Py_XDECREF(time), Py_XDECREF(obs);
   if (st == UC_OK) return NULL;

@@ -71,6 +71,16 @@ class UnicycleEnv(gym.Env):
         self.observation_space = observation_space(self.sim)
         self.action_space = action_space(self.sim)
         self._render = Env0Renderer(self.sim, self.render_mode)
+        self._bind_step()
+
+    def _bind_step(self):
+        """`step` as the C call itself (`_core.Task.step1`, no Python frame around it) when
+        nothing is to be done around it (no observation noise, no human rendering, no
+        subclass's own `step`); called again whenever the kernel is rebuilt."""
+        self.__dict__.pop("step", None)
+        if (type(self).step is UnicycleEnv.step and self.sim.obs_noise == 0
+                and self.render_mode != "human"):
+            self.step = self.sim.task_kernel.step1
 
     def _info(self):
         return {"status": int(self.sim.batch.status[0]), "time": float(self.sim.batch.time[0])}
@@ -80,13 +90,18 @@ class UnicycleEnv(gym.Env):
         instead of a random one (e.g. the paper's, `unicycle.simulate.paper_initial_state`):
         its loops must be closed within `unicycle.model.LOOP_TOLERANCE`; it is projected."""
         super().reset(seed=seed)
-        self.sim.seed([self.np_random], self.np_random)
-        self.sim.reset_all()
+        sim = self.sim
+        sim.seed([self.np_random], self.np_random)
+        if sim.randomize:  # new parameters: a new kernel
+            sim.reset_all()
+            self._bind_step()
+        else:
+            sim.task_kernel.reset(sim.rngs)
         if options and options.get("state") is not None:
             self._set_state(options["state"])
         if self.render_mode == "human":
             self.render()
-        return self.sim.observe()[0], self._info()
+        return sim.observe()[0], self._info()
 
     def _set_state(self, x):
         from ..model import LOOP_TOLERANCE, NQ, loop_gap
@@ -105,6 +120,7 @@ class UnicycleEnv(gym.Env):
         self.sim.batch.reset(index=[0], state=np.concatenate([q, qd]))
 
     def step(self, action):
+        """gymnasium's step (one call into C: `EnvBatch.step1`)."""
         out = self.sim.step1(action)
         if self.render_mode == "human":
             self.render()
@@ -129,3 +145,4 @@ class UnicycleEnv(gym.Env):
             self._np_random.bit_generator.state = s["np_random"]
             self.sim.seed([self._np_random], self._np_random)
         self.sim.restore(s["sim"])
+        self._bind_step()
