@@ -261,3 +261,58 @@ def test_reset_states_are_the_plain_draws(task, random_crank, randomize, seed):
         sim.batch.assemble([0, 1], np.zeros((1, 10)))
     with pytest.raises(IndexError):
         sim.batch.assemble([n], np.zeros((1, 10)))
+
+
+@pytest.mark.parametrize("task", ["balance", "ride"])
+@pytest.mark.parametrize("threads", [1, 2])
+def test_fused_step_equals_the_separate_calls(task, threads):
+    """The step's observation, reward, fall and time-out, computed by each batch worker right
+    after its lane groups step, are exactly what `observe()`, `reward()` and `fallen()` give
+    afterwards, in every lane position, remainder group and worker share, with frozen envs,
+    envs being reset and observation noise (n = 300: lane groups of 8 or 4, a remainder,
+    two workers)."""
+    n = 300
+    sim = EnvBatch(n, task=task, threads=threads, max_steps=4, obs_noise=0.01,
+                   init_noise=0.2, init_rate_noise=0.5)
+    sim.seed([np.random.default_rng(i) for i in range(n)], np.random.default_rng(5))
+    sim.reset_all()
+    rng = np.random.default_rng(3)
+    sim.batch.status[::17] = 4  # frozen: stepped by nobody, still observed and rewarded
+    sim.prepare_autoreset(np.arange(n) % 13 == 0)
+    for k in range(5):
+        a = (rng.uniform(-1, 1, (n, sim.nu)) * sim.torque_limit).astype(np.float32)
+        mask = (np.arange(n) % 13 == 0) if k == 1 else None
+        noise = sim.noise_rng.bit_generator.state
+        obs, reward, term, trunc = sim.step(a, mask)
+        sim.noise_rng.bit_generator.state = noise  # the same noise again for observe()
+        assert np.array_equal(obs, sim.observe())
+        stepped = np.ones(n, bool) if mask is None else ~mask
+        assert np.array_equal(reward[stepped], sim.reward(sim.task_kernel.torques)[stepped])
+        assert not reward[~stepped].any() and not (term | trunc)[~stepped].any()
+        assert np.array_equal(term[stepped], sim.fallen()[stepped])
+        assert np.array_equal(trunc, sim.steps >= 4)
+        if k == 1:
+            assert not sim.steps[mask].any()
+
+
+def test_a_nan_env_leaves_every_other_env_bit_identical():
+    """A NaN state in one env of the vector env (its lane group, its worker) terminates that
+    env alone: every other env's observation, reward, flags and state are the bits of a clean
+    run, step after step, NEXT_STEP autoreset included."""
+    from unicycle.envs import UnicycleVectorEnv
+
+    n, bad = 70, 9
+    envs = [UnicycleVectorEnv(num_envs=n, threads=2) for _ in range(2)]
+    for e in envs:
+        e.reset(seed=4)
+    envs[1].sim.batch.state[bad, unicycle.IDX["beta"]] = np.nan  # stepped in a lane group
+    rng = np.random.default_rng(0)
+    ok = np.arange(n) != bad
+    for k in range(4):
+        a = (0.2 * rng.uniform(-1, 1, (n, envs[0].sim.nu)) * envs[0].sim.torque_limit)
+        clean, dirty = (e.step(a.astype(np.float32)) for e in envs)
+        for c, d in zip(clean[:4], dirty[:4]):
+            assert np.array_equal(c[ok], d[ok])
+        assert np.array_equal(envs[0].sim.batch.state[ok], envs[1].sim.batch.state[ok])
+        if k == 0:
+            assert dirty[2][bad] and envs[1].sim.batch.status[bad] != 0

@@ -266,3 +266,35 @@ def test_reset_from_a_given_state():
         env.reset(options={"state": np.zeros(22)})
     with pytest.raises(ValueError, match="22 finite values"):
         env.reset(options={"state": np.zeros(5)})
+
+
+def test_step_is_the_kernels_after_every_rebuild_and_a_subclass_keeps_its_own():
+    """`step` is bound straight to the C kernel's `step1`; a reset that draws new parameters
+    (`randomize`) builds a new kernel, and `step` follows it; unpickling too. A subclass's
+    own `step` is never shadowed, and observation noise keeps the Python step."""
+    import pickle
+
+    from unicycle.envs import UnicycleEnv
+
+    env = UnicycleEnv(randomize=0.1)
+    for seed in (1, 2):
+        env.reset(seed=seed)
+        x0 = env.sim.batch.state.copy()
+        obs = env.step(np.zeros(env.sim.nu, dtype=np.float32))[0]
+        assert not np.array_equal(env.sim.batch.state, x0)
+        assert np.array_equal(obs, env.sim.observe()[0])
+    clone = pickle.loads(pickle.dumps(env))
+    a = np.full(env.sim.nu, 0.5, dtype=np.float32)
+    assert np.array_equal(clone.step(a)[0], env.step(a)[0])
+    assert np.array_equal(clone.sim.batch.state, env.sim.batch.state)
+
+    class Mine(UnicycleEnv):
+        def step(self, action):
+            return "mine"
+
+    mine = Mine()
+    mine.reset(seed=0)
+    assert mine.step(a) == "mine"
+    noisy = UnicycleEnv(obs_noise=0.1)
+    noisy.reset(seed=0)
+    assert "step" not in vars(noisy) and noisy.step(a)[0].shape == (10,)
