@@ -19,10 +19,12 @@ static double wrap(double a)
   return r - UC_PI;
 }
 
-/* clip that lets NaN through, as np.minimum(np.maximum(v, lo), hi) does */
+/* clip that lets NaN through, as np.minimum(np.maximum(v, lo), hi) does (lo <
+ * hi; in this order the two selects are maxsd and minsd) */
 static double clip(double v, double lo, double hi)
 {
-  return v < lo ? lo : (v > hi ? hi : v);
+  v = v < lo ? lo : v;
+  return v > hi ? hi : v;
 }
 
 static int positive(double v)
@@ -84,12 +86,22 @@ static void clip_torques(const ucTask* t, int nu, const double* action, double* 
   }
 }
 
+static inline void clip_all(const ucTask* t, size_t n, int nu, const double* actions, double* u)
+{
+  for (size_t i = 0; i < n; i++) clip_torques(t, nu, actions + i * (size_t)nu, u + i * (size_t)nu);
+}
+
 ucStatus uc_task_torques(const ucTask* t, int nu, const double* action, double* u)
 {
   for (int k = 0; k < nu; k++)
     if (!isfinite(action[k])) return UC_ERR_NONFINITE;
   clip_torques(t, nu, action, u);
   return UC_OK;
+}
+
+static inline void clip_obs(int nobs, const double* o, const double* high, float* obs)
+{
+  for (int k = 0; k < nobs; k++) obs[k] = (float)clip(o[k], -high[k], high[k]);
 }
 
 void uc_task_observe(const ucTask* t, const ucModel* m, const double* x, const double* command,
@@ -110,7 +122,11 @@ void uc_task_observe(const ucTask* t, const ucModel* m, const double* x, const d
   }
   if (noise)
     for (int k = 0; k < t->nobs; k++) o[k] += noise[k];
-  for (int k = 0; k < t->nobs; k++) obs[k] = (float)clip(o[k], -t->obs_high[k], t->obs_high[k]);
+  /* the count known to the compiler: the clip loop unrolls */
+  if (t->nobs == UC_TASK_NOBS_BALANCE)
+    clip_obs(UC_TASK_NOBS_BALANCE, o, t->obs_high, obs);
+  else
+    clip_obs(UC_TASK_NOBS_RIDE, o, t->obs_high, obs);
 }
 
 /* 0 upright, 1 at the fall limits; the ratios first, so a tiny limit gives
@@ -198,8 +214,13 @@ ucStatus uc_task_load(const ucTask* t, ucBatch* b, const double* actions, size_t
         return UC_ERR_NONFINITE;
       }
   }
-  for (size_t i = 0; i < b->n; i++)
-    clip_torques(t, nu, actions + i * (size_t)nu, b->u_last + i * (size_t)nu);
+  /* the actuator count known to the compiler: the clip loops unroll */
+  switch (nu) {
+  case 3: clip_all(t, b->n, 3, actions, b->u_last); break;
+  case 4: clip_all(t, b->n, 4, actions, b->u_last); break;
+  case 6: clip_all(t, b->n, 6, actions, b->u_last); break;
+  default: clip_all(t, b->n, nu, actions, b->u_last);
+  }
   return UC_OK;
 }
 
