@@ -128,14 +128,13 @@ static ucStatus task_step(TaskObject* self, const double* u, PyArrayObject* mask
 {
   if (ucp_batch_ready(self->batch)) return UC_ERR_ARGUMENT; /* conversion ran Python code */
   ucStatus st;
-#define TASK_STEP st = uc_task_step(&self->t, &self->batch->b, &self->d, u, \
-                                 mask ? PyArray_DATA(mask) : NULL, \
-                                 noise ? PyArray_DATA(noise) : NULL, obs, rew, term, trunc)
-  if (self->d.n == 1)
-    TASK_STEP; /* one env: 2 us, the GIL's release and reacquiring are not worth it */
+  ucBatch* b = &self->batch->b;
+  const uint8_t* m = mask ? PyArray_DATA(mask) : NULL;
+  const double* z = noise ? PyArray_DATA(noise) : NULL;
+  if (self->d.n == 1) /* one env: 2 us, less than releasing and retaking the GIL cost */
+    st = uc_task_step(&self->t, b, &self->d, u, m, z, obs, rew, term, trunc);
   else
-    UCP_BUSY(self->batch, TASK_STEP);
-#undef TASK_STEP
+    UCP_BUSY(self->batch, st = uc_task_step(&self->t, b, &self->d, u, m, z, obs, rew, term, trunc));
   if (st != UC_OK && st != UC_ERR_NONFINITE) ucp_raise(st, "step");
   return st;
 }
@@ -203,7 +202,8 @@ static PyObject* Task_step1(TaskObject* self, PyObject* const* args, Py_ssize_t 
       !PyDict_SetItem(info, key_status, status) && !PyDict_SetItem(info, key_time, time)) {
     Py_DECREF(status), Py_DECREF(time);
     PyObject *r = PyFloat_FromDouble(reward), *res = NULL; /* Py_BuildValue: 200 more */
-    if (r) res = PyTuple_Pack(5, obs, r, term ? Py_True : Py_False, trunc ? Py_True : Py_False, info);
+    if (r) /* Pack takes its own references: Py_True, Py_False borrowed */
+      res = PyTuple_Pack(5, obs, r, term ? Py_True : Py_False, trunc ? Py_True : Py_False, info);
     Py_XDECREF(r), Py_DECREF(obs), Py_DECREF(info);
     return res;
   }
@@ -246,44 +246,40 @@ static PyObject* Task_fallen(TaskObject* self, PyObject* unused)
   return f;
 }
 
-/* reset(generators, index=None, next_step=False): env index[j] (None: j) drawn by uc_task_reset
- * from generators[j], a numpy Generator whose stream C continues */
+/* reset(generators, index=None, next_step=False): env index[j] (None: j) drawn by
+ * uc_task_reset from generators[j], a numpy Generator whose stream C continues */
 static PyObject* Task_reset(TaskObject* self, PyObject* args, PyObject* kw)
 {
   static char* kwlist[] = {"generators", "index", "next_step", NULL};
   PyObject *ogen, *oidx = Py_None, *seq = NULL, *bg = NULL, *cap = NULL;
   PyArrayObject* idx = NULL;
-  int next = 0, ok = 0;
+  int next = 0;
+  ucStatus st = UC_OK;
   if (!PyArg_ParseTupleAndKeywords(args, kw, "O|Op:reset", kwlist, &ogen, &oidx, &next) ||
       task_ready(self) || !(seq = PySequence_Fast(ogen, "generators: expected a sequence")) ||
-      (oidx != Py_None && !(idx = (PyArrayObject*)PyArray_FROM_OTF(oidx, NPY_INT64, NPY_ARRAY_IN_ARRAY))))
+      (oidx != Py_None &&
+       !(idx = (PyArrayObject*)PyArray_FROM_OTF(oidx, NPY_INT64, NPY_ARRAY_IN_ARRAY))))
     goto done;
-  Py_ssize_t j = 0, k = idx ? PyArray_SIZE(idx) : (Py_ssize_t)self->d.n;
-  if (PySequence_Fast_GET_SIZE(seq) != k) {
+  Py_ssize_t k = idx ? PyArray_SIZE(idx) : (Py_ssize_t)self->d.n;
+  if (PySequence_Fast_GET_SIZE(seq) != k)
     PyErr_Format(PyExc_ValueError, "generators: expected %zd, one per env", k);
-    goto done;
-  }
-  for (; j < k; j++) {
+  for (Py_ssize_t j = 0; j < k && st == UC_OK && !PyErr_Occurred(); j++) {
     Py_XDECREF(bg), Py_XDECREF(cap), cap = NULL;
     bg = PyObject_GetAttrString(PySequence_Fast_GET_ITEM(seq, j), "bit_generator");
     bitgen_t* g = bg && (cap = PyObject_GetAttrString(bg, "capsule"))
                       ? PyCapsule_GetPointer(cap, "BitGenerator") : NULL;
-    if (!g) {
-      PyErr_Format(PyExc_TypeError, "generators[%zd]: expected a numpy.random.Generator", j);
-      goto done;
-    }
     int64_t i = idx ? ((const int64_t*)PyArray_DATA(idx))[j] : j;
-    ucStatus st = uc_task_reset(&self->t, &self->batch->b, &self->d,
-                                i < 0 ? SIZE_MAX : (size_t)i, (ucUniform){g->next_double, g->state}, next);
-    if (st != UC_OK) {
-      ucp_raise(st, st == UC_ERR_ARGUMENT ? "reset: an index outside 0 .. n-1" : "reset");
-      goto done;
-    }
+    if (!g)
+      PyErr_Format(PyExc_TypeError, "generators[%zd]: expected a numpy.random.Generator", j);
+    else
+      st = uc_task_reset(&self->t, &self->batch->b, &self->d, i < 0 ? SIZE_MAX : (size_t)i,
+                         (ucUniform){g->next_double, g->state}, next);
   }
-  ok = 1;
+  if (st != UC_OK)
+    ucp_raise(st, st == UC_ERR_ARGUMENT ? "reset: an index outside 0 .. n-1" : "reset");
 done:
   Py_XDECREF(seq), Py_XDECREF(idx), Py_XDECREF(bg), Py_XDECREF(cap);
-  return ok ? Py_NewRef(Py_None) : NULL;
+  return PyErr_Occurred() ? NULL : Py_NewRef(Py_None);
 }
 
 /* the methods' full documentation: docs/api.md (unicycle._core.Task) */
