@@ -311,6 +311,87 @@ static void test_batch_assemble(void)
   uc_batch_free(&b);
 }
 
+/* a ucUniform for the tests: the numbers of a table, in turn */
+typedef struct {
+  const double* u;
+  int next;
+} table_draws;
+
+static double table_next(void* state)
+{
+  table_draws* t = state;
+  return t->u[t->next++];
+}
+
+/* uc_task_reset draws beta, gamma, alpha, the five free rates, psi, then Ride's command,
+ * with NumPy's arithmetic, and assembles what uc_batch_assemble would from them */
+static void test_task_reset(void)
+{
+  ucParams p = uc_default_params();
+  ucBatch b;
+  CHECK(uc_batch_init(&b, 3, &p, 1, UC_ACT_PATTERN2, 1e-2, 1, UC_SOLVER_DENSE, 1, NULL) == UC_OK);
+  ucTask t = balance_task();
+  t.kind = UC_TASK_RIDE, t.nobs = UC_TASK_NOBS_RIDE;
+  t.init_noise = 0.2, t.init_rate_noise = 0.5, t.random_crank = 1;
+  const double range[4] = {0.2, 1.0, -0.5, 0.5};
+  memcpy(t.command_range, range, sizeof range);
+  CHECK(uc_task_check(&t, b.nu) == UC_OK);
+  ucTaskData d;
+  CHECK(uc_task_data_init(&d, 3, b.nu) == UC_OK);
+  const double u[11] = {0.1, 0.9, 0.35, 0.0, 0.5, 0.25, 0.75, 0.999, 0.6, 0.3, 0.8};
+  table_draws g = {u, 0};
+  d.steps[2] = 7, b.status[2] = UC_ERR_FALL, b.t[2] = 3.0;
+  CHECK(uc_task_reset(&t, &b, &d, 2, (ucUniform){table_next, &g}, 0) == UC_OK);
+  CHECK(g.next == 11 && d.steps[2] == 0 && b.status[2] == UC_OK && b.t[2] == 0);
+  double f[10] = {UC_TWO_PI * u[8], 0.2 * (-1.0 + 2.0 * u[2]), 0.2 * (-1.0 + 2.0 * u[1]),
+                  0.2 * (-1.0 + 2.0 * u[0]), 0};
+  for (int r = 0; r < 5; r++) f[5 + r] = 0.5 * (-1.0 + 2.0 * u[3 + r]);
+  double x[UC_NX];
+  int64_t two = 2;
+  CHECK(uc_batch_assemble(&b, &two, 1, f, x, NULL) == UC_OK);
+  CHECK(memcmp(x, b.x + 2 * UC_NX, sizeof x) == 0);
+  CHECK(d.command[4] == 0.2 + (1.0 - 0.2) * u[9] && d.command[5] == -0.5 + 1.0 * u[10]);
+  /* next_step: into the reset state only; without the crank psi is not drawn */
+  t.random_crank = 0, g.next = 0;
+  double x1[UC_NX];
+  memcpy(x1, b.x + UC_NX, sizeof x1);
+  CHECK(uc_task_reset(&t, &b, &d, 1, (ucUniform){table_next, &g}, 1) == UC_OK);
+  CHECK(g.next == 10 && memcmp(x1, b.x + UC_NX, sizeof x1) == 0);
+  CHECK(b.x_reset[UC_NX + UC_PSI] == 0 && d.command[2] == 0.2 + (1.0 - 0.2) * u[8]);
+  CHECK(uc_task_reset(&t, &b, &d, 3, (ucUniform){table_next, &g}, 0) == UC_ERR_ARGUMENT);
+  CHECK(uc_task_reset(&t, &b, &d, 0, (ucUniform){NULL, &g}, 0) == UC_ERR_ARGUMENT);
+  uc_task_data_free(&d);
+  uc_batch_free(&b);
+}
+
+/* uci_batch_step_then hands every env to `after` exactly once, in disjoint ranges, after it
+ * stepped (frozen and resetting envs too), for any thread count and remainder */
+static void count_after(void* ctx, size_t lo, size_t hi)
+{
+  uint8_t* seen = ctx;
+  for (size_t i = lo; i < hi; i++) seen[i]++;
+}
+
+static void test_batch_step_then(void)
+{
+  ucParams p = uc_default_params();
+  for (int threads = 1; threads <= 2; threads++) {
+    ucBatch b;
+    const size_t n = 613; /* two workers at 8 lanes, a remainder group */
+    CHECK(uc_batch_init(&b, n, &p, 1, UC_ACT_PATTERN2, 1e-3, 1, UC_SOLVER_DENSE, threads,
+                        NULL) == UC_OK);
+    static uint8_t seen[613], reset[613];
+    static double u[613 * 4];
+    memset(seen, 0, sizeof seen);
+    for (size_t i = 0; i < n; i++) reset[i] = i % 11 == 0, b.status[i] = i % 7 == 0 ? 4 : 0;
+    CHECK(uci_batch_step_then(&b, u, reset, count_after, seen) == UC_OK);
+    int once = 1;
+    for (size_t i = 0; i < n; i++) once &= seen[i] == 1;
+    CHECK(once);
+    uc_batch_free(&b);
+  }
+}
+
 /* a small turn from the paper's start, for the optimizer tests */
 static ucPlanProblem plan_problem(int N, ucPlanSolver solver)
 {
@@ -830,6 +911,8 @@ int main(int argc, char** argv)
   run("task_check_and_torques", test_task_check_and_torques);
   run("task_step", test_task_step);
   run("batch_assemble", test_batch_assemble);
+  run("task_reset", test_task_reset);
+  run("batch_step_then", test_batch_step_then);
   run("lane_groups", test_lane_groups);
   run("lane_step_is_the_scalar_pipeline", test_lane_step_is_the_scalar_pipeline);
   run("sincos", test_sincos);
