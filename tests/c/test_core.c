@@ -375,11 +375,11 @@ static void count_after(void* ctx, size_t lo, size_t hi)
 static void test_batch_step_then(void)
 {
   ucParams p = uc_default_params();
-  for (int threads = 1; threads <= 2; threads++) {
+  for (int run = 0; run < 4; run++) {
     ucBatch b;
-    const size_t n = 613; /* two workers at 8 lanes, a remainder group */
-    CHECK(uc_batch_init(&b, n, &p, 1, UC_ACT_PATTERN2, 1e-3, 1, UC_SOLVER_DENSE, threads,
-                        NULL) == UC_OK);
+    const size_t n = 613; /* two workers at 8 lanes, a remainder group; KLU env by env */
+    CHECK(uc_batch_init(&b, n, &p, 1, UC_ACT_PATTERN2, 1e-3, 1,
+                        run < 2 ? UC_SOLVER_DENSE : UC_SOLVER_KLU, 1 + run % 2, NULL) == UC_OK);
     static uint8_t seen[613], reset[613];
     static double u[613 * 4];
     memset(seen, 0, sizeof seen);
