@@ -51,13 +51,15 @@ typedef void (*uci_group_fn)(const ucModel* const* ms, double* const* xs, const 
                              double dt, int substeps, int32_t* status);
 void ucl1_step_group(const ucModel* const* ms, double* const* xs, const double* const* Qs,
                      double dt, int substeps, int32_t* status);
+void ucl2_step_group(const ucModel* const* ms, double* const* xs, const double* const* Qs,
+                     double dt, int substeps, int32_t* status);
 void ucl4_step_group(const ucModel* const* ms, double* const* xs, const double* const* Qs,
                      double dt, int substeps, int32_t* status);
 void ucl8_step_group(const ucModel* const* ms, double* const* xs, const double* const* Qs,
                      double dt, int substeps, int32_t* status);
 enum { UCI_MAX_LANES = 8 };
 typedef struct uciLanes {
-  const char* name; /* scalar, avx2, avx512 */
+  const char* name; /* scalar, avx2, avx512 (x86-64), neon (aarch64) */
   int width;        /* lanes per group */
   uci_group_fn step;
   const struct uciLanes* narrower; /* the next narrower path, NULL for one lane */

@@ -67,6 +67,9 @@ static inline int ucl_any(ucl_i m)
 #elif defined(__x86_64__) && UCL_W == 2
 #include <immintrin.h>
 #define UCL_SQRT(x) ((ucl_d)_mm_sqrt_pd((__m128d)(x)))
+#elif defined(__aarch64__) && UCL_W == 2
+#include <arm_neon.h>
+#define UCL_SQRT(x) ((ucl_d)vsqrtq_f64((float64x2_t)(x))) /* fsqrt: correctly rounded */
 #else
 static inline ucl_d ucl_sqrt(ucl_d x)
 {

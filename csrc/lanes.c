@@ -1,9 +1,11 @@
 /* lanes.c -- which lane width the batch runs: the widest this CPU has, or
- * the one UNICYCLE_ISA (scalar, avx2, avx512) names. Chosen once. */
+ * the one UNICYCLE_ISA (scalar; avx2, avx512 on x86-64; neon on aarch64)
+ * names. Chosen once. */
 #define _POSIX_C_SOURCE 200809L
 #include "internal.h"
 
 #include <pthread.h>
+#include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 
@@ -12,6 +14,8 @@ static const uciLanes LANES[] = {
 #if defined(__x86_64__) && (defined(__GNUC__) || defined(__clang__))
   {"avx2", 4, ucl4_step_group, &LANES[0]},
   {"avx512", 8, ucl8_step_group, &LANES[1]},
+#elif defined(__aarch64__) && (defined(__GNUC__) || defined(__clang__))
+  {"neon", 2, ucl2_step_group, &LANES[0]},
 #endif
 };
 enum { NLANES = sizeof LANES / sizeof LANES[0] };
@@ -22,6 +26,8 @@ static int supported(int k)
   __builtin_cpu_init();
   if (k == 1) return __builtin_cpu_supports("avx2");
   if (k == 2) return __builtin_cpu_supports("avx512f") && __builtin_cpu_supports("avx512dq");
+#elif defined(__aarch64__) && (defined(__GNUC__) || defined(__clang__))
+  if (k == 1) return 1; /* Advanced SIMD: every AArch64 CPU has it */
 #endif
   return k == 0;
 }
@@ -34,11 +40,18 @@ static void choose(void)
   int best = 0;
   for (int k = 0; k < NLANES; k++)
     if (supported(k)) best = k;
-  /* a forced path the CPU lacks falls back to the best it has */
+  /* a forced path this build or CPU lacks falls back to the best it has,
+   * and says so once: a run meant for another path is not silently this one */
   const char* want = getenv("UNICYCLE_ISA");
-  if (want)
-    for (int k = 0; k < NLANES; k++)
-      if (!strcmp(want, LANES[k].name) && supported(k)) best = k;
+  if (want && *want) {
+    int k = 0;
+    while (k < NLANES && !(strcmp(want, LANES[k].name) == 0 && supported(k))) k++;
+    if (k < NLANES)
+      best = k;
+    else
+      fprintf(stderr, "unicycle: UNICYCLE_ISA=%s is not a path of this build and CPU; using %s\n",
+              want, LANES[best].name);
+  }
   chosen = &LANES[best];
 }
 

@@ -442,7 +442,8 @@ static void test_plan_bad_input(void)
 
 /* the lane groups (lane_step.h) against the one-lane step, env by env, bit for
  * bit: 8 different envs (own parameters, states, torques) in every lane
- * position, a NaN env and a singular env leaving the others untouched */
+ * position of every group width this build has (AVX2 and AVX-512 on x86-64,
+ * NEON on aarch64), a NaN env and a singular env leaving the others untouched */
 static void test_lane_groups(void)
 {
   enum { NE = 8 };
@@ -477,9 +478,14 @@ static void test_lane_groups(void)
     if (e != 5 && e != 6) CHECK(ref_st[e] == UC_OK);
   CHECK(memcmp(ref[5], x0[5], sizeof ref[5]) == 0 && memcmp(ref[6], x0[6], sizeof ref[6]) == 0);
   struct { const char* isa; int w; uci_group_fn fn; } paths[] = {
+#if defined(__x86_64__) && (defined(__GNUC__) || defined(__clang__))
     {"avx2", 4, ucl4_step_group}, {"avx512", 8, ucl8_step_group},
+#elif defined(__aarch64__) && (defined(__GNUC__) || defined(__clang__))
+    {"neon", 2, ucl2_step_group},
+#endif
+    {NULL, 0, NULL},
   };
-  for (int k = 0; k < 2; k++) {
+  for (int k = 0; paths[k].isa; k++) {
     if (!uc_isa_supported(paths[k].isa)) continue;
     int w = paths[k].w;
     for (int shift = 0; shift < NE; shift++) {
@@ -505,6 +511,116 @@ static void test_lane_groups(void)
       }
     }
   }
+}
+
+/* the path the batch runs: a path of this build, the one UNICYCLE_ISA names
+ * when this build and CPU have it, else the widest; NEON on every aarch64 */
+static void test_isa_dispatch(void)
+{
+  static const struct { const char* name; int w; } all[] = {
+    {"scalar", 1}, {"neon", 2}, {"avx2", 4}, {"avx512", 8},
+  };
+  const char* want = getenv("UNICYCLE_ISA");
+  int widest = 0, forced = -1, in_use = -1;
+  for (int k = 0; k < 4; k++) {
+    if (!uc_isa_supported(all[k].name)) continue;
+    if (all[k].w > all[widest].w) widest = k;
+    if (want && !strcmp(want, all[k].name)) forced = k;
+    if (!strcmp(uc_isa(), all[k].name)) in_use = k;
+  }
+  CHECK(uc_isa_supported("scalar") && !uc_isa_supported("sse2") && !uc_isa_supported(""));
+  CHECK(in_use >= 0 && in_use == (forced >= 0 ? forced : widest));
+  CHECK(in_use >= 0 && uc_isa_lanes() == all[in_use].w);
+#if defined(__aarch64__)
+  CHECK(uc_isa_supported("neon") && !uc_isa_supported("avx2") && !uc_isa_supported("avx512"));
+#elif defined(__x86_64__)
+  CHECK(!uc_isa_supported("neon"));
+#endif
+  printf("     (batch path: %s, %d lanes)\n", uc_isa(), uc_isa_lanes());
+}
+
+/* the batch on the dispatched path is uc_env_step env by env, bit for bit:
+ * per-env parameters, n = 517 (remainder groups: 5 of 8 on one thread, and
+ * at the two workers' chunk ends), 1 and 2 threads, an env frozen by a NaN
+ * and one whose solve breaks down (in different groups of every width, each
+ * beside clean lanes) leaving every other env as in a clean run */
+static void test_batch_lanes_are_single_envs(void)
+{
+  enum { N = 517, STEPS = 4, NAN_ENV = 5, BAD_ENV = 8 };
+  ucParams* ps = malloc(N * sizeof *ps);
+  double* f = malloc(N * 10 * sizeof *f);
+  double* u = malloc(STEPS * N * 4 * sizeof *u);
+  double* x0 = malloc(N * UC_NX * sizeof *x0);
+  double* xs = malloc(3 * N * UC_NX * sizeof *xs);
+  double* ts = malloc(3 * N * sizeof *ts);
+  int32_t* sts = malloc(3 * N * sizeof *sts);
+  CHECK(ps && f && u && x0 && xs && ts && sts);
+  if (!(ps && f && u && x0 && xs && ts && sts)) goto done;
+  for (int e = 0; e < N; e++) {
+    ps[e] = uc_default_params();
+    ps[e].m_b *= 1 + 0.2 * sin(0.3 * e);
+    ps[e].e5 *= 1 - 0.05 * cos(0.7 * e);
+    for (int k = 0; k < 10; k++) f[e * 10 + k] = 0.02 * sin(1.7 * e + 0.9 * k) * (k < 5 ? 1 : 20);
+  }
+  for (int i = 0; i < STEPS * N * 4; i++) u[i] = 0.3 * cos(0.37 * i);
+  for (int run = 0; run < 3; run++) { /* 0: 1 thread, 1: 2 threads, 2: 2 threads, poisoned */
+    ucBatch b;
+    size_t bad = 0;
+    double *xr = xs + run * N * UC_NX, *tr = ts + run * N;
+    int32_t* sr = sts + run * N;
+    CHECK(uc_batch_init(&b, N, ps, N, UC_ACT_PATTERN2, 1e-3, 2, UC_SOLVER_DENSE, 2, &bad) == UC_OK);
+    b.threads = run ? 2 : 1;
+    CHECK(uc_batch_assemble(&b, NULL, N, f, b.x, &bad) == UC_OK);
+    memcpy(x0, b.x, N * UC_NX * sizeof *x0);
+    for (int s = 0; s < STEPS; s++) {
+      double* us = u + s * N * 4;
+      double keep = us[BAD_ENV * 4 + 1];
+      if (run == 2 && s == 1) b.x[NAN_ENV * UC_NX + UC_NQ + UC_BETA] = NAN; /* a NaN rate */
+      if (run == 2 && s == 2) us[BAD_ENV * 4 + 1] = 1e300;                  /* a failing solve */
+      CHECK(uc_batch_step(&b, us, NULL) == UC_OK);
+      us[BAD_ENV * 4 + 1] = keep;
+    }
+    memcpy(xr, b.x, N * UC_NX * sizeof *xr);
+    memcpy(tr, b.t, N * sizeof *tr);
+    memcpy(sr, b.status, N * sizeof *sr);
+    if (run == 0) { /* the reference: each env alone through uc_env_step (the scalar lanes) */
+      ucStepSpec spec = {UC_ACT_PATTERN2, b.dt, b.substeps, b.gamma_max, b.beta_max, NULL};
+      int same = 1;
+      for (int e = 0; e < N; e++) {
+        double x[UC_NX], t = 0;
+        ucStatus st = UC_OK;
+        memcpy(x, x0 + e * UC_NX, sizeof x);
+        for (int s = 0; s < STEPS && st == UC_OK; s++) {
+          st = uc_env_step(&b.models[e], &spec, NULL, 0, t, x, u + s * N * 4 + 4 * e);
+          if (st == UC_OK || st == UC_ERR_FALL) t += b.dt;
+        }
+        same &= st == UC_OK && (int32_t)st == sr[e] && t == tr[e];
+        same &= memcmp(x, xr + e * UC_NX, sizeof x) == 0;
+      }
+      CHECK(same);
+    }
+    uc_batch_free(&b);
+  }
+  uint64_t hash = 14695981039346656037u; /* FNV-1a of the states: the same on every machine? */
+  for (size_t i = 0; i < N * UC_NX * sizeof *xs; i++)
+    hash = (hash ^ ((const unsigned char*)xs)[i]) * 1099511628211u;
+  printf("     (states after %d steps: FNV-1a %016llx)\n", STEPS, (unsigned long long)hash);
+  CHECK(memcmp(xs, xs + N * UC_NX, N * UC_NX * sizeof *xs) == 0);
+  CHECK(memcmp(sts, sts + N, N * sizeof *sts) == 0 && memcmp(ts, ts + N, N * sizeof *ts) == 0);
+  const double *x1 = xs + N * UC_NX, *x2 = xs + 2 * N * UC_NX;
+  const int32_t *s1 = sts + N, *s2 = sts + 2 * N;
+  CHECK(s2[NAN_ENV] == UC_ERR_NONFINITE && s2[BAD_ENV] != UC_OK);
+  int others = 1;
+  for (int e = 0; e < N; e++)
+    if (e != NAN_ENV && e != BAD_ENV)
+      others &= s2[e] == s1[e] && ts[2 * N + e] == ts[N + e] &&
+                memcmp(x2 + e * UC_NX, x1 + e * UC_NX, UC_NX * sizeof *x1) == 0;
+  CHECK(others);
+  int kept = 1; /* the failed env keeps its last good state, finite */
+  for (int k = 0; k < UC_NX; k++) kept &= isfinite(x2[BAD_ENV * UC_NX + k]) != 0;
+  CHECK(kept);
+done:
+  free(ps), free(f), free(u), free(x0), free(xs), free(ts), free(sts);
 }
 
 /* the polynomial sin and cos (lane.h) against libm: within 2.5 ulp over
@@ -831,6 +947,8 @@ int main(int argc, char** argv)
   run("task_step", test_task_step);
   run("batch_assemble", test_batch_assemble);
   run("lane_groups", test_lane_groups);
+  run("isa_dispatch", test_isa_dispatch);
+  run("batch_lanes_are_single_envs", test_batch_lanes_are_single_envs);
   run("lane_step_is_the_scalar_pipeline", test_lane_step_is_the_scalar_pipeline);
   run("sincos", test_sincos);
   run("env_step", test_env_step);
