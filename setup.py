@@ -9,6 +9,7 @@ import glob
 import os
 import shutil
 import subprocess
+import sysconfig
 
 import numpy
 from setuptools import Extension, setup
@@ -65,8 +66,24 @@ if os.environ.get("UNICYCLE_SANITIZE"):
     common += ["-fsanitize=address,undefined", "-fno-omit-frame-pointer", "-g"]
     link += ["-fsanitize=address,undefined"]
 
+# The lane sources of an instruction set (csrc/*_avx2.c, *_avx512.c on x86-64, *_neon.c on
+# aarch64) are compiled only for a target that has it; lanes.c dispatches among those of its
+# target. The target, not this machine: sysconfig follows _PYTHON_HOST_PLATFORM in cross builds.
+# Another target (universal2, riscv64...) gets every file: each compiles to nothing elsewhere.
+ISA_MACHINES = {"avx2": {"x86_64", "amd64"}, "avx512": {"x86_64", "amd64"},
+                "neon": {"aarch64", "arm64"}}
+TARGET = sysconfig.get_platform().rsplit("-", 1)[-1].lower()
+
+
+def for_target(path):
+    machines = ISA_MACHINES.get(os.path.basename(path)[:-2].rsplit("_", 1)[-1])
+    return (not machines or TARGET in machines
+            or TARGET not in set().union(*ISA_MACHINES.values()))
+
+
 core = ("unicycle_core", {
-    "sources": sorted(glob.glob("csrc/*.c")) + sorted(glob.glob("csrc/gen/*.c")),
+    "sources": [f for f in sorted(glob.glob("csrc/*.c")) + sorted(glob.glob("csrc/gen/*.c"))
+                if for_target(f)],
     "include_dirs": ["csrc", *inc],
     "cflags": [*common, "-pedantic"],
 })

@@ -4,7 +4,8 @@
  * exactly as integrate.c, solve.c and constraint.c describe it for one env,
  * written once on lane.h's types: the scalar uc_step is this code at
  * UCL_W = 1 (lanes_scalar.c), the batch runs it at 4 (AVX2) or 8 (AVX-512)
- * lanes (lanes_avx2.c, lanes_avx512.c). Data inside a group are structure
+ * lanes (lanes_avx2.c, lanes_avx512.c), on aarch64 at 2 (NEON,
+ * lanes_neon.c). Data inside a group are structure
  * of arrays (x[i] holds coordinate i of every lane). Control flow that
  * differs between envs is masks: every lane runs every operation, a lane's
  * status keeps its first failure, and its state is written back only when

@@ -312,9 +312,11 @@ ucStatus uc_batch_step(ucBatch* b, const double* u, const uint8_t* reset);
 ucStatus uc_batch_reset(ucBatch* b, const int64_t* idx, size_t k, const double* x, size_t nx);
 
 /* The SIMD path the batch steps with, chosen once per process: "scalar",
- * "avx2" or "avx512" (the widest this CPU has, or the one the environment
- * variable UNICYCLE_ISA names if the CPU has it), and its lanes per group
- * (1, 4, 8). Every path gives the same bits. */
+ * "avx2" or "avx512" on x86-64, "scalar" or "neon" on aarch64 (the widest
+ * this CPU has, or the one the environment variable UNICYCLE_ISA names if
+ * this build and CPU have it; another name: a line on stderr and the
+ * widest), and its lanes per group (1, 4, 8; neon 2). Every path gives the
+ * same bits. */
 const char* uc_isa(void);
 int uc_isa_lanes(void);
 int uc_isa_supported(const char* name); /* 1 if this build and CPU can run that path */

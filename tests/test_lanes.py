@@ -6,6 +6,7 @@ that fails its solve) and print the bytes of states, statuses and times."""
 
 import json
 import os
+import platform
 import subprocess
 import sys
 
@@ -78,8 +79,23 @@ def runs():
 def test_build_info_names_the_path_in_use():
     info = unicycle.build_info()
     assert info["isa"] in info["available"]
-    assert info["lanes"] == {"scalar": 1, "avx2": 4, "avx512": 8}[info["isa"]]
+    assert info["lanes"] == {"scalar": 1, "neon": 2, "avx2": 4, "avx512": 8}[info["isa"]]
     assert "scalar" in info["available"]
+    assert ("neon" in info["available"]) == (platform.machine().lower() in ("aarch64", "arm64"))
+
+
+def test_a_path_this_machine_lacks_falls_back_and_says_so():
+    """UNICYCLE_ISA naming a path this build or CPU does not have (NEON on x86-64, AVX-512
+    on aarch64, a typo): the widest path is used and one line on stderr says so."""
+    missing = next(i for i in ("neon", "avx512", "avx2") if i not in ISAS)
+    for want in (missing, "avx-512"):
+        env = dict(os.environ, UNICYCLE_ISA=want)
+        res = subprocess.run([sys.executable, "-c", "import unicycle; "
+                              "print(unicycle.build_info()['isa'])"],
+                             env=env, capture_output=True, text=True, check=True)
+        assert res.stdout.strip() == ISAS[-1]  # the widest: "available" runs narrow to wide
+        assert f"UNICYCLE_ISA={want} is not a path of this build and CPU; using {ISAS[-1]}" \
+            in res.stderr
 
 
 def test_each_forced_isa_is_used(runs):

@@ -27,9 +27,9 @@ static int add_table(PyObject* m, const char* name, int n, const char* (*a)(int)
 /* build_info(): which SIMD path the batch uses (uc_isa) */
 static PyObject* build_info(PyObject* self, PyObject* noargs)
 {
-  static const char* const names[] = {"scalar", "avx2", "avx512"};
+  static const char* const names[] = {"scalar", "neon", "avx2", "avx512"};
   PyObject* avail = PyList_New(0);
-  for (int k = 0; avail && k < 3; k++) {
+  for (int k = 0; avail && k < 4; k++) {
     PyObject* s = uc_isa_supported(names[k]) ? PyUnicode_FromString(names[k]) : NULL;
     if (uc_isa_supported(names[k]) && (!s || PyList_Append(avail, s) < 0)) Py_CLEAR(avail);
     Py_XDECREF(s);
