@@ -1,7 +1,7 @@
 # unicycle -- the two commands a user needs:
 #   make demo   set everything up on a fresh machine and run the main job
 #   make test   set everything up on a fresh machine and run all the tests
-# Other targets: build, wheel, ctest, bench, sanitize, valgrind, fuzz, clean.
+# Other targets: build, wheel, ctest, bench, sanitize, valgrind, fuzz, neon-check, clean.
 
 PYTHON ?= python3
 VENV   ?= .venv
@@ -125,3 +125,29 @@ soak: build
 	$(PY) scripts/soak.py --steps $(SOAK_STEPS)
 
 .PHONY: valgrind-fuzz clang-deps properties soak
+
+# ---- the NEON lanes (aarch64) from this x86-64 machine: a cross build under qemu-user --------
+# (docs/performance.md "NEON"); Debian: the cross compiler, qemu and arm64 SuiteSparse (multiarch)
+AARCH64_CC  ?= aarch64-linux-gnu-gcc
+AARCH64_LIB ?= /usr/lib/aarch64-linux-gnu
+
+aarch64-deps:
+	@if ! command -v $(AARCH64_CC) >/dev/null || ! command -v qemu-aarch64 >/dev/null \
+	    || [ ! -e $(AARCH64_LIB)/libklu.so ]; then \
+	  echo "installing the aarch64 cross compiler, qemu-user and SuiteSparse for arm64"; \
+	  SUDO=$$( [ "$$(id -u)" = 0 ] || echo sudo ); \
+	  $$SUDO dpkg --add-architecture arm64 && $$SUDO apt-get update && \
+	  $$SUDO apt-get install -y --no-install-recommends gcc-aarch64-linux-gnu libc6-dev-arm64-cross \
+	    qemu-user libsuitesparse-dev:arm64; \
+	fi
+
+# the wheel's optimization flags (setup.py) on top of the C tests' warnings
+build/aarch64/test_core: $(CORE_SRC) tests/c/test_core.c $(wildcard csrc/*.h csrc/gen/*.h) | aarch64-deps
+	@mkdir -p build/aarch64
+	$(AARCH64_CC) $(CFLAGS_CORE) -O3 -fno-math-errno -o $@ $(CORE_SRC) tests/c/test_core.c \
+	  -L$(AARCH64_LIB) $(LIBS_CORE)
+
+neon-check: build/aarch64/test_core build/test_core
+	scripts/neon_check.sh
+
+.PHONY: aarch64-deps neon-check

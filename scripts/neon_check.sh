@@ -1,0 +1,56 @@
+#!/usr/bin/env bash
+# The NEON lanes on an x86-64 machine: the C core and tests/c/test_core.c
+# cross-compiled for aarch64 (the wheel's flags), checked and run under
+# qemu-user. `make neon-check` builds build/aarch64/test_core and calls this.
+#
+#   1. no fused multiply-add anywhere in the binary (GCC contracts a*b+c to
+#      FMA on aarch64 unless told not to: -ffp-contract=off, or ISO C mode)
+#   2. the NEON group step is vector code (.2d instructions)
+#   3. the C tests on the default path (NEON), forced scalar, and a path
+#      aarch64 lacks (avx512: NEON used, a line on stderr)
+#   4. the lane states against the x86-64 build (build/test_core): the same
+#      bits? Not part of the contract (the assembly calls libm's sin, cos and
+#      atan2, which may differ between libms), so reported, not failed.
+# Timings under qemu mean nothing: it translates every instruction.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+BIN=${BIN:-build/aarch64/test_core}
+X86=${X86:-build/test_core}
+QEMU=${QEMU:-qemu-aarch64}
+OBJDUMP=${OBJDUMP:-aarch64-linux-gnu-objdump}
+
+echo "== 1. fused multiply-adds in $BIN"
+dis=$("$OBJDUMP" -d --no-show-raw-insn "$BIN")
+nfma=$(grep -cE $'\t(fmadd|fmsub|fnmadd|fnmsub|fmla|fmls)\t' <<<"$dis" || true)
+echo "   $nfma fmadd/fmsub/fnmadd/fnmsub/fmla/fmls instructions"
+[ "$nfma" -eq 0 ]
+
+echo "== 2. the NEON lanes are vector code"
+group=$(awk '/<ucl2_[a-z_0-9]+>:/,/^$/' <<<"$dis")
+nvec=$(grep -cE 'v[0-9]+\.2d' <<<"$group" || true)
+echo "   $nvec instructions on v.2d registers in ucl2_* (the 2-lane functions)"
+[ "$nvec" -gt 1000 ]
+
+echo "== 3. the C tests under $QEMU"
+for isa in "" scalar; do
+  out=$(UNICYCLE_ISA=$isa "$QEMU" "$BIN")
+  grep -E "FAIL|batch path|checks" <<<"$out" | sed 's/^/   /'
+  grep -q "batch path: ${isa:-neon}," <<<"$out"
+  grep -q " 0 failed" <<<"$out"
+done
+err=$(UNICYCLE_ISA=avx512 "$QEMU" "$BIN" isa_dispatch 2>&1 >/dev/null)
+echo "   UNICYCLE_ISA=avx512: $err"
+grep -q "UNICYCLE_ISA=avx512 is not a path of this build and CPU; using neon" <<<"$err"
+UNICYCLE_ISA=avx512 "$QEMU" "$BIN" isa_dispatch 2>/dev/null | grep -q " 0 failed"
+
+echo "== 4. the same bits as x86-64?"
+arm=$("$QEMU" "$BIN" batch_lanes | grep FNV)
+if [ -x "$X86" ]; then
+  x86=$("$X86" batch_lanes | grep FNV)
+  echo "   aarch64 neon:    ${arm# *}"
+  echo "   x86-64 (native): ${x86# *}"
+  [ "$arm" = "$x86" ] && echo "   identical" || echo "   DIFFERENT (libm; not part of the contract)"
+else
+  echo "   $X86 not built (make build/test_core): not compared"
+fi
+echo "neon-check: passed"
