@@ -129,6 +129,7 @@ soak: build
 # ---- the NEON lanes (aarch64) from this x86-64 machine: a cross build under qemu-user --------
 # (docs/performance.md "NEON"); Debian: the cross compiler, qemu and arm64 SuiteSparse (multiarch)
 AARCH64_CC  ?= aarch64-linux-gnu-gcc
+AARCH64_AR  ?= aarch64-linux-gnu-ar
 AARCH64_LIB ?= /usr/lib/aarch64-linux-gnu
 
 aarch64-deps:
@@ -141,10 +142,14 @@ aarch64-deps:
 	    qemu-user libsuitesparse-dev:arm64; \
 	fi
 
-# the wheel's optimization flags (setup.py) on top of the C tests' warnings
-build/aarch64/test_core: $(CORE_SRC) tests/c/test_core.c $(wildcard csrc/*.h csrc/gen/*.h) | aarch64-deps
-	@mkdir -p build/aarch64
-	$(AARCH64_CC) $(CFLAGS_CORE) -O3 -fno-math-errno -o $@ $(CORE_SRC) tests/c/test_core.c \
+# the core as the aarch64 wheel builds it: setup.py's sources for that target and its flags
+build/aarch64/libunicycle_core.a: $(CORE_SRC) setup.py $(wildcard csrc/*.h csrc/gen/*.h) \
+                                  | aarch64-deps $(VENV)/.base
+	UNICYCLE_STRICT=1 _PYTHON_HOST_PLATFORM=linux-aarch64 CC=$(AARCH64_CC) AR=$(AARCH64_AR) \
+	  $(PY) setup.py -q build_clib --build-temp build/aarch64/obj --build-clib build/aarch64
+
+build/aarch64/test_core: build/aarch64/libunicycle_core.a tests/c/test_core.c
+	$(AARCH64_CC) $(CFLAGS_CORE) -O3 -fno-math-errno -o $@ tests/c/test_core.c $< \
 	  -L$(AARCH64_LIB) $(LIBS_CORE)
 
 neon-check: build/aarch64/test_core build/test_core

@@ -1,10 +1,13 @@
 #!/usr/bin/env bash
-# The NEON lanes on an x86-64 machine: the C core and tests/c/test_core.c
-# cross-compiled for aarch64 (the wheel's flags), checked and run under
-# qemu-user. `make neon-check` builds build/aarch64/test_core and calls this.
+# The NEON lanes on an x86-64 machine: the C core as setup.py builds it for
+# an aarch64 wheel, and tests/c/test_core.c linked to it, checked and run
+# under qemu-user. `make neon-check` builds build/aarch64/libunicycle_core.a
+# and build/aarch64/test_core and calls this.
 #
-#   1. no fused multiply-add anywhere in the binary (GCC contracts a*b+c to
-#      FMA on aarch64 unless told not to: -ffp-contract=off, or ISO C mode)
+#   0. the library holds the NEON lanes and not the x86 ones (setup.py's pick)
+#   1. no fused multiply-add anywhere in the library or the test binary (GCC
+#      contracts a*b+c to FMA on aarch64 unless told not to: -ffp-contract=off,
+#      or ISO C mode)
 #   2. the NEON group step is vector code (.2d instructions)
 #   3. the C tests on the default path (NEON), forced scalar, and a path
 #      aarch64 lacks (avx512: NEON used, a line on stderr)
@@ -15,15 +18,24 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 BIN=${BIN:-build/aarch64/test_core}
+LIB=${LIB:-build/aarch64/libunicycle_core.a}
+AR=${AR:-aarch64-linux-gnu-ar}
 X86=${X86:-build/test_core}
 QEMU=${QEMU:-qemu-aarch64}
 OBJDUMP=${OBJDUMP:-aarch64-linux-gnu-objdump}
 
-echo "== 1. fused multiply-adds in $BIN"
+echo "== 0. the lane sources in $LIB"
+members=$("$AR" t "$LIB")
+echo "  " $(grep lanes <<<"$members")
+grep -qx lanes_neon.o <<<"$members" && ! grep -q "lanes_avx" <<<"$members"
+
+echo "== 1. fused multiply-adds in $LIB and $BIN"
 dis=$("$OBJDUMP" -d --no-show-raw-insn "$BIN")
-nfma=$(grep -cE $'\t(fmadd|fmsub|fnmadd|fnmsub|fmla|fmls)\t' <<<"$dis" || true)
-echo "   $nfma fmadd/fmsub/fnmadd/fnmsub/fmla/fmls instructions"
-[ "$nfma" -eq 0 ]
+for f in "$LIB" "$BIN"; do
+  nfma=$("$OBJDUMP" -d --no-show-raw-insn "$f" | grep -cE $'\t(fmadd|fmsub|fnmadd|fnmsub|fmla|fmls)\t' || true)
+  echo "   $f: $nfma fmadd/fmsub/fnmadd/fnmsub/fmla/fmls instructions"
+  [ "$nfma" -eq 0 ]
+done
 
 echo "== 2. the NEON lanes are vector code"
 group=$(awk '/<ucl2_[a-z_0-9]+>:/,/^$/' <<<"$dis")
