@@ -37,13 +37,13 @@ def machine():
                     info["cpu"] = value
                 elif key == "cpu MHz" and info["mhz"] is None:
                     info["mhz"] = float(value)
-                elif key == "flags" and not info["flags"]:
+                elif key in ("flags", "Features") and not info["flags"]:  # x86, aarch64
                     info["flags"] = value
     except OSError:
         pass
     flags = info.pop("flags").split()
     info["simd"] = ("avx512f" if "avx512f" in flags else "avx2" if "avx2" in flags
-                    else "sse2")
+                    else "neon" if "asimd" in flags else "sse2")
     info["lanes"] = unicycle.build_info()  # the batch's SIMD path (UNICYCLE_ISA forces one)
     info["python"] = sys.version.split()[0]
     info["numpy"] = np.__version__
@@ -52,7 +52,7 @@ def machine():
 
 def peak_gflops(info, threads):
     """Double-precision peak: 2 FMA ports x vector width x 2 flops x clock, per core."""
-    width = {"avx512f": 8, "avx2": 4, "sse2": 2}[info["simd"]]
+    width = {"avx512f": 8, "avx2": 4, "neon": 2, "sse2": 2}[info["simd"]]
     return 2 * width * 2 * (info["mhz"] or 2000) / 1e3 * threads
 
 

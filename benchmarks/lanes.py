@@ -2,7 +2,7 @@
 
     python -m benchmarks.lanes [--quick] [--json FILE]
 
-Each path (scalar, avx2, avx512) runs in its own subprocess with UNICYCLE_ISA set,
+Each path (scalar, avx2, avx512; neon on aarch64) runs in its own subprocess with UNICYCLE_ISA set,
 through the same `batch_rate` as `python -m benchmarks` (the hanging unicycle, RKG
 dt = 1e-3, random torques of 0.2 N m, medians). The paths run one after the other, so
 their ratios are same-run ratios even on a loaded machine."""
