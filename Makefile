@@ -155,4 +155,9 @@ build/aarch64/test_core: build/aarch64/libunicycle_core.a tests/c/test_core.c
 neon-check: build/aarch64/test_core build/test_core
 	scripts/neon_check.sh
 
-.PHONY: aarch64-deps neon-check
+# the Python package on aarch64 under qemu: an unpacked arm64 CPython, NumPy's aarch64 wheel,
+# build_info(), pytest and tests/test_lanes.py's paths (minutes; not in CI)
+neon-python: build/aarch64/libunicycle_core.a build
+	PYTHON=$(abspath $(PY)) AARCH64_CC=$(AARCH64_CC) scripts/neon_python.sh
+
+.PHONY: aarch64-deps neon-check neon-python
