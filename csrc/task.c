@@ -12,15 +12,19 @@
  * bit for bit: angles to [-pi, pi) */
 static double wrap(double a)
 {
-  double r = fmod(a + UC_PI, UC_TWO_PI);
+  double r = a + UC_PI;
+  /* fmod is exact and returns r itself when |r| < 2 pi: only call it beyond */
+  if (!(fabs(r) < UC_TWO_PI)) r = fmod(r, UC_TWO_PI);
   if (r < 0) r += UC_TWO_PI;
   return r - UC_PI;
 }
 
-/* clip that lets NaN through, as np.minimum(np.maximum(v, lo), hi) does */
+/* clip that lets NaN through, as np.minimum(np.maximum(v, lo), hi) does (lo <
+ * hi; in this order the two selects are maxsd and minsd) */
 static double clip(double v, double lo, double hi)
 {
-  return v < lo ? lo : (v > hi ? hi : v);
+  v = v < lo ? lo : v;
+  return v > hi ? hi : v;
 }
 
 static int positive(double v)
@@ -43,8 +47,11 @@ ucStatus uc_task_check(const ucTask* t, int nu)
       !(t->fall_pitch > 0 && t->fall_pitch < UC_PI / 2))
     return UC_ERR_ARGUMENT;
   if (!(t->effort_weight >= 0 && isfinite(t->effort_weight)) || !positive(t->speed_scale) ||
-      !positive(t->heading_scale) || t->max_steps < 0)
+      !positive(t->heading_scale) || t->max_steps < 0 || !isfinite(t->init_noise) ||
+      !isfinite(t->init_rate_noise))
     return UC_ERR_ARGUMENT;
+  for (int k = 0; k < 4; k++)
+    if (!isfinite(t->command_range[k])) return UC_ERR_ARGUMENT;
   return UC_OK;
 }
 
@@ -72,9 +79,16 @@ void uc_task_data_free(ucTaskData* d)
 /* finite actions to torques: clipped to the limits (or fractions of them) */
 static void clip_torques(const ucTask* t, int nu, const double* action, double* u)
 {
-  for (int k = 0; k < nu; k++)
-    u[k] = t->normalized ? clip(action[k], -1.0, 1.0) * t->limit[k]
-                         : clip(action[k], -t->limit[k], t->limit[k]);
+  if (t->normalized) {
+    for (int k = 0; k < nu; k++) u[k] = clip(action[k], -1.0, 1.0) * t->limit[k];
+  } else {
+    for (int k = 0; k < nu; k++) u[k] = clip(action[k], -t->limit[k], t->limit[k]);
+  }
+}
+
+static inline void clip_all(const ucTask* t, size_t n, int nu, const double* actions, double* u)
+{
+  for (size_t i = 0; i < n; i++) clip_torques(t, nu, actions + i * (size_t)nu, u + i * (size_t)nu);
 }
 
 ucStatus uc_task_torques(const ucTask* t, int nu, const double* action, double* u)
@@ -85,23 +99,34 @@ ucStatus uc_task_torques(const ucTask* t, int nu, const double* action, double* 
   return UC_OK;
 }
 
+static inline void clip_obs(int nobs, const double* o, const double* high, float* obs)
+{
+  for (int k = 0; k < nobs; k++) obs[k] = (float)clip(o[k], -high[k], high[k]);
+}
+
 void uc_task_observe(const ucTask* t, const ucModel* m, const double* x, const double* command,
                      const double* noise, float* obs)
 {
   const double* qd = x + UC_NQ;
   double o[UC_TASK_MAX_OBS] = {
     x[UC_GAMMA], x[UC_BETA], qd[UC_GAMMA], qd[UC_BETA], qd[UC_ALPHA], qd[UC_PSI],
-    wrap(x[UC_ETA]), qd[UC_ETA], sin(x[UC_PSI]), cos(x[UC_PSI]),
+    wrap(x[UC_ETA]), qd[UC_ETA],
   };
+  /* the step's own sine and cosine (lane.h: within an ulp or two of libm's,
+   * far below float32's resolution, and twice as fast) */
+  ucu_sincos(x[UC_PSI], &o[8], &o[9]);
   if (t->kind == UC_TASK_RIDE) {
     o[10] = command[0];
     o[11] = command[0] - m->p.r_w * qd[UC_PSI];
     o[12] = wrap(command[1] - x[UC_ALPHA]);
   }
-  for (int k = 0; k < t->nobs; k++) {
-    double v = noise ? o[k] + noise[k] : o[k];
-    obs[k] = (float)clip(v, -t->obs_high[k], t->obs_high[k]);
-  }
+  if (noise)
+    for (int k = 0; k < t->nobs; k++) o[k] += noise[k];
+  /* the count known to the compiler: the clip loop unrolls */
+  if (t->nobs == UC_TASK_NOBS_BALANCE)
+    clip_obs(UC_TASK_NOBS_BALANCE, o, t->obs_high, obs);
+  else
+    clip_obs(UC_TASK_NOBS_RIDE, o, t->obs_high, obs);
 }
 
 /* 0 upright, 1 at the fall limits; the ratios first, so a tiny limit gives
@@ -173,15 +198,68 @@ ucStatus uc_task_load(const ucTask* t, ucBatch* b, const double* actions, size_t
   if (!t || !b || !b->x || !actions) return UC_ERR_ARGUMENT;
   const int nu = b->nu;
   const size_t len = b->n * (size_t)nu;
-  /* every action is checked before any torque is written: a bad one changes nothing */
-  for (size_t k = 0; k < len; k++)
-    if (!isfinite(actions[k])) {
-      if (bad) *bad = k;
-      return UC_ERR_NONFINITE;
-    }
-  for (size_t i = 0; i < b->n; i++)
-    clip_torques(t, nu, actions + i * (size_t)nu, b->u_last + i * (size_t)nu);
+  /* every action is checked before any torque is written: a bad one changes
+   * nothing. v * 0 is 0 for finite v and NaN for NaN or inf: blocks of 64
+   * summed in 8 independent lanes (so it vectorizes), the culprit found after */
+  for (size_t k0 = 0; k0 < len; k0 += 64) {
+    size_t k1 = len - k0 < 64 ? len : k0 + 64, k = k0;
+    double z[8] = {0};
+    for (; k + 8 <= k1; k += 8)
+      for (int l = 0; l < 8; l++) z[l] += actions[k + l] * 0.0;
+    for (; k < k1; k++) z[0] += actions[k] * 0.0;
+    if (z[0] + z[1] + z[2] + z[3] + z[4] + z[5] + z[6] + z[7] == 0) continue;
+    for (k = k0; k < k1; k++)
+      if (!isfinite(actions[k])) {
+        if (bad) *bad = k;
+        return UC_ERR_NONFINITE;
+      }
+  }
+  /* the actuator count known to the compiler: the clip loops unroll */
+  switch (nu) {
+  case 3: clip_all(t, b->n, 3, actions, b->u_last); break;
+  case 4: clip_all(t, b->n, 4, actions, b->u_last); break;
+  case 6: clip_all(t, b->n, 6, actions, b->u_last); break;
+  default: clip_all(t, b->n, nu, actions, b->u_last);
+  }
   return UC_OK;
+}
+
+/* what the fused step writes per env (uci_batch_step_then's `after`) */
+typedef struct {
+  const ucTask* t;
+  const ucBatch* b;
+  ucTaskData* d;
+  const uint8_t* reset;
+  const double* noise;
+  float* obs;
+  double* reward;
+  uint8_t *terminated, *truncated;
+} step_out;
+
+/* envs [lo, hi) just stepped: observation, reward, fall, time-out */
+static void finish(void* arg, size_t lo, size_t hi)
+{
+  const step_out* o = arg;
+  const ucTask* t = o->t;
+  const ucBatch* b = o->b;
+  const int nu = b->nu;
+  for (size_t i = lo; i < hi; i++) {
+    const double* x = b->x + i * UC_NX;
+    const ucModel* m = uci_model_of(b, i);
+    const double* command = o->d->command + i * UC_TASK_NCMD;
+    uc_task_observe(t, m, x, command, o->noise ? o->noise + i * (size_t)t->nobs : NULL,
+                    o->obs + i * (size_t)t->nobs);
+    if (o->reset && o->reset[i]) {
+      o->d->steps[i] = 0;
+      o->reward[i] = 0;
+      o->terminated[i] = o->truncated[i] = 0;
+      continue;
+    }
+    o->d->steps[i]++;
+    o->reward[i] = uc_task_reward(t, m, x, b->u_last + i * (size_t)nu, nu, command);
+    o->terminated[i] = (uint8_t)uc_task_fallen(t, x, b->status[i]);
+    o->truncated[i] = t->max_steps > 0 && o->d->steps[i] >= t->max_steps;
+  }
 }
 
 ucStatus uc_task_step(const ucTask* t, ucBatch* b, ucTaskData* d, const double* actions,
@@ -190,28 +268,54 @@ ucStatus uc_task_step(const ucTask* t, ucBatch* b, ucTaskData* d, const double* 
 {
   if (!t || !b || !b->x || !d || d->n != b->n || !obs || !reward || !terminated || !truncated)
     return UC_ERR_ARGUMENT;
-  const int nu = b->nu;
   if (actions) {
     ucStatus st = uc_task_load(t, b, actions, NULL);
     if (st != UC_OK) return st;
   }
-  /* the torques are stepped in place: u_last is the one copy */
-  ucStatus st = uc_batch_step(b, b->u_last, reset);
-  if (st != UC_OK) return st;
-  uc_task_observe_all(t, b, d, noise, obs);
-  for (size_t i = 0; i < b->n; i++) {
-    const double* x = b->x + i * UC_NX;
-    if (reset && reset[i]) {
-      d->steps[i] = 0;
-      reward[i] = 0;
-      terminated[i] = truncated[i] = 0;
-      continue;
-    }
-    d->steps[i]++;
-    reward[i] = uc_task_reward(t, uci_model_of(b, i), x, b->u_last + i * (size_t)nu, nu,
-                               d->command + i * UC_TASK_NCMD);
-    terminated[i] = (uint8_t)uc_task_fallen(t, x, b->status[i]);
-    truncated[i] = t->max_steps > 0 && d->steps[i] >= t->max_steps;
+  /* the torques are stepped in place (u_last is the one copy); each worker
+   * finishes its own envs right after stepping them */
+  step_out o = {t, b, d, reset, noise, obs, reward, terminated, truncated};
+  return uci_batch_step_then(b, b->u_last, reset, finish, &o);
+}
+
+/* -1 + 2 u: a uniform draw in [-1, 1), as NumPy computes -1.0 + 2.0 * u */
+static double symmetric(ucUniform g)
+{
+  return -1.0 + 2.0 * g.next(g.state);
+}
+
+ucStatus uc_task_reset(const ucTask* t, ucBatch* b, ucTaskData* d, size_t i, ucUniform g,
+                       int next_step)
+{
+  if (!t || !b || !b->x || !d || d->n != b->n || i >= b->n || !g.next) return UC_ERR_ARGUMENT;
+  /* the draws in their order: beta, gamma, alpha; the five free rates; psi;
+   * the command (each product as NumPy's, so the same bits) */
+  double beta = t->init_noise * symmetric(g), gamma = t->init_noise * symmetric(g);
+  double alpha = t->init_noise * symmetric(g), rate[UC_NFREE];
+  for (int r = 0; r < UC_NFREE; r++) rate[r] = t->init_rate_noise * symmetric(g);
+  double psi = t->random_crank ? UC_TWO_PI * g.next(g.state) : 0.0;
+  double* command = d->command + i * UC_TASK_NCMD;
+  if (t->kind == UC_TASK_RIDE) {
+    const double* c = t->command_range;
+    double v = g.next(g.state), h = g.next(g.state);
+    command[0] = c[0] + (c[1] - c[0]) * v;
+    command[1] = c[2] + (c[3] - c[2]) * h;
   }
+  /* the loops closed at the drawn coordinates, the dependent rates completed */
+  const ucModel* m = uci_model_of(b, i);
+  double x[UC_NX] = {0};
+  ucStatus st = uc_assemble(m, psi, beta, alpha, gamma, 0.0, 0, 0, x);
+  if (st != UC_OK) return st;
+  static const int free_idx[UC_NFREE] = {UC_PSI, UC_ALPHA, UC_GAMMA, UC_BETA, UC_ETA};
+  for (int r = 0; r < UC_NFREE; r++) x[UC_NQ + free_idx[r]] = rate[r];
+  if ((st = uc_complete_velocity(m, x, x + UC_NQ)) != UC_OK) return st;
+  if (next_step) {
+    memcpy(b->x_reset + i * UC_NX, x, sizeof x);
+    return UC_OK;
+  }
+  memcpy(b->x + i * UC_NX, x, sizeof x);
+  b->t[i] = 0;
+  b->status[i] = ucu_all_finite(x, UC_NX) ? UC_OK : UC_ERR_NONFINITE;
+  d->steps[i] = 0;
   return UC_OK;
 }

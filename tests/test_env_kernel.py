@@ -202,30 +202,117 @@ def test_a_refused_action_changes_nothing_the_next_step_sees():
 
 @pytest.mark.parametrize("task", ["balance", "ride"])
 @pytest.mark.parametrize("random_crank", [True, False])
-def test_reset_states_are_the_plain_draws(task, random_crank):
-    """`EnvBatch.initial_states` (one generator call per env, one C call to assemble them all)
-    gives exactly the states and commands of drawing each env the plain way, with each env's
-    own (randomized) parameters."""
+@pytest.mark.parametrize("randomize", [None, 0.2])
+@pytest.mark.parametrize("seed", [0, 7])
+def test_reset_states_are_the_plain_draws(task, random_crank, randomize, seed):
+    """The resets drawn in C (`_core.Task.reset`, continuing each env's NumPy generator) give
+    exactly the states and commands of drawing each env the plain way in NumPy (`uniform`
+    calls one at a time, `Model.assemble`, `consistent_velocity`), with each env's own
+    (randomized) parameters, and leave every generator where those draws leave it: for
+    `reset_all`, for the immediate resets and for the NEXT_STEP ones into `reset_state`."""
     import copy
 
     from unicycle.params import Params
 
     n = 12
-    sim = EnvBatch(n, task=task, randomize=0.2, random_crank=random_crank, init_noise=0.2,
-              init_rate_noise=1.0, threads=1)
-    sim.seed([np.random.default_rng(i) for i in range(n)], np.random.default_rng(99))
-    sim.reset_all()
-    plain = [copy.deepcopy(r) for r in sim.rngs]
+    sim = EnvBatch(n, task=task, randomize=randomize, random_crank=random_crank,
+                   init_noise=0.2, init_rate_noise=1.0, threads=1,
+                   task_kwargs={"speed_range": (-0.3, 0.9)} if task == "ride" else None)
+    sim.seed([np.random.default_rng(seed + i) for i in range(n)], np.random.default_rng(99))
     idx = np.array([0, 3, 4, 11])
-    x = sim.initial_states(idx)
-    for j, i in enumerate(idx):
-        model = unicycle.Model(Params.from_array(sim.params_rows[i]))
-        xi, ci = ref.initial_state(model, plain[i], sim.init_noise, sim.init_rate_noise,
-                                   random_crank, sim.task_config)
-        assert np.array_equal(x[j], xi) and np.array_equal(sim.command[i], ci)
+    mask = np.isin(np.arange(n), idx)
+
+    def plain_draws(which, rngs):
+        for i in which:
+            model = unicycle.Model(Params.from_array(sim.params_rows[i]))
+            yield i, ref.initial_state(model, rngs[i], sim.init_noise, sim.init_rate_noise,
+                                       random_crank, sim.task_config)
+
+    sim.batch.status[:] = 3  # a reset makes an env healthy again, at time 0, steps 0
+    sim.steps[:] = 5
+    before = [copy.deepcopy(r) for r in sim.rngs]
+    sim.reset_all()
+    if randomize:  # the parameters are drawn first, then the states
+        for r in before:
+            r.uniform(1 - np.full(len(sim.randomize), 0.2), 1.2)
+    for i, (xi, ci) in plain_draws(range(n), before):
+        assert np.array_equal(sim.batch.state[i], xi) and np.array_equal(sim.command[i], ci)
+    assert not sim.batch.status.any() and not sim.batch.time.any() and not sim.steps.any()
+    for r, p in zip(sim.rngs, before):
+        assert r.bit_generator.state == p.bit_generator.state
+    for now in (True, False):
+        plain = [copy.deepcopy(r) for r in sim.rngs]
+        untouched = sim.batch.state[~mask].copy(), sim.batch.reset_state[~mask].copy()
+        sim.reset_now(mask) if now else sim.prepare_autoreset(mask)
+        target = sim.batch.state if now else sim.batch.reset_state
+        for i, (xi, ci) in plain_draws(idx, plain):
+            assert np.array_equal(target[i], xi) and np.array_equal(sim.command[i], ci)
+        assert np.array_equal(sim.batch.state[~mask], untouched[0])
+        assert np.array_equal(sim.batch.reset_state[~mask], untouched[1])
+    with pytest.raises(TypeError, match=r"generators\[1\]: expected a numpy.random.Generator"):
+        sim.task_kernel.reset([sim.rngs[0], 3], [0, 1])
+    with pytest.raises(ValueError, match="generators: expected 2"):
+        sim.task_kernel.reset(sim.rngs[:1], [0, 1])
+    with pytest.raises(ValueError, match="index outside"):
+        sim.task_kernel.reset(sim.rngs[:1], [n])
     with pytest.raises(ValueError, match="free: expected finite"):
         sim.batch.assemble([0], np.array([[np.nan, 0, 0, 0, 0, 0, 0, 0, 0, 0.0]]))
     with pytest.raises(ValueError, match="shape"):
         sim.batch.assemble([0, 1], np.zeros((1, 10)))
     with pytest.raises(IndexError):
         sim.batch.assemble([n], np.zeros((1, 10)))
+
+
+@pytest.mark.parametrize("task", ["balance", "ride"])
+@pytest.mark.parametrize("threads", [1, 2])
+def test_fused_step_equals_the_separate_calls(task, threads):
+    """The step's observation, reward, fall and time-out, computed by each batch worker right
+    after its lane groups step, are exactly what `observe()`, `reward()` and `fallen()` give
+    afterwards, in every lane position, remainder group and worker share, with frozen envs,
+    envs being reset and observation noise (n = 300: lane groups of 8 or 4, a remainder,
+    two workers)."""
+    n = 300
+    sim = EnvBatch(n, task=task, threads=threads, max_steps=4, obs_noise=0.01,
+                   init_noise=0.2, init_rate_noise=0.5)
+    sim.seed([np.random.default_rng(i) for i in range(n)], np.random.default_rng(5))
+    sim.reset_all()
+    rng = np.random.default_rng(3)
+    sim.batch.status[::17] = 4  # frozen: stepped by nobody, still observed and rewarded
+    sim.prepare_autoreset(np.arange(n) % 13 == 0)
+    for k in range(5):
+        a = (rng.uniform(-1, 1, (n, sim.nu)) * sim.torque_limit).astype(np.float32)
+        mask = (np.arange(n) % 13 == 0) if k == 1 else None
+        noise = sim.noise_rng.bit_generator.state
+        obs, reward, term, trunc = sim.step(a, mask)
+        sim.noise_rng.bit_generator.state = noise  # the same noise again for observe()
+        assert np.array_equal(obs, sim.observe())
+        stepped = np.ones(n, bool) if mask is None else ~mask
+        assert np.array_equal(reward[stepped], sim.reward(sim.task_kernel.torques)[stepped])
+        assert not reward[~stepped].any() and not (term | trunc)[~stepped].any()
+        assert np.array_equal(term[stepped], sim.fallen()[stepped])
+        assert np.array_equal(trunc, sim.steps >= 4)
+        if k == 1:
+            assert not sim.steps[mask].any()
+
+
+def test_a_nan_env_leaves_every_other_env_bit_identical():
+    """A NaN state in one env of the vector env (its lane group, its worker) terminates that
+    env alone: every other env's observation, reward, flags and state are the bits of a clean
+    run, step after step, NEXT_STEP autoreset included."""
+    from unicycle.envs import UnicycleVectorEnv
+
+    n, bad = 70, 9
+    envs = [UnicycleVectorEnv(num_envs=n, threads=2) for _ in range(2)]
+    for e in envs:
+        e.reset(seed=4)
+    envs[1].sim.batch.state[bad, unicycle.IDX["beta"]] = np.nan  # stepped in a lane group
+    rng = np.random.default_rng(0)
+    ok = np.arange(n) != bad
+    for k in range(4):
+        a = (0.2 * rng.uniform(-1, 1, (n, envs[0].sim.nu)) * envs[0].sim.torque_limit)
+        clean, dirty = (e.step(a.astype(np.float32)) for e in envs)
+        for c, d in zip(clean[:4], dirty[:4]):
+            assert np.array_equal(c[ok], d[ok])
+        assert np.array_equal(envs[0].sim.batch.state[ok], envs[1].sim.batch.state[ok])
+        if k == 0:
+            assert dirty[2][bad] and envs[1].sim.batch.status[bad] != 0
