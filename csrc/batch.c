@@ -246,18 +246,31 @@ typedef struct {
   int chunks;
 } jac_job;
 
+/* worker w's share, a block of envs at a time through the Jacobian lanes
+ * (jacobian.c); which worker, block or lane an env lands in changes nothing */
 static void run_jacobians(void* arg, int w)
 {
+  enum { BLOCK = 64 };
   const jac_job* j = arg;
   const ucBatch* b = j->b;
   size_t n = b->n, lo = n * (size_t)w / (size_t)j->chunks;
   size_t hi = n * (size_t)(w + 1) / (size_t)j->chunks, nu = (size_t)b->nu;
-  for (size_t i = lo; i < hi; i++)
-    j->status[i] = uc_step_jacobians(uci_model_of(b, i), b->actuation, b->x + i * UC_NX,
-                                     j->u + i * nu, b->dt, b->substeps,
-                                     j->x_next ? j->x_next + i * UC_NX : NULL,
-                                     j->A + i * UC_NZ * UC_NZ, j->B + i * UC_NZ * nu,
-                                     j->P ? j->P + i * 2 * (UC_NZ + nu) : NULL);
+  const ucModel* ms[BLOCK];
+  const double *xs[BLOCK], *us[BLOCK];
+  uciJacOut out[BLOCK];
+  for (size_t i0 = lo; i0 < hi; i0 += BLOCK) {
+    int k = hi - i0 < BLOCK ? (int)(hi - i0) : BLOCK;
+    for (int l = 0; l < k; l++) {
+      size_t i = i0 + (size_t)l;
+      ms[l] = uci_model_of(b, i);
+      xs[l] = b->x + i * UC_NX;
+      us[l] = j->u + i * nu;
+      out[l] = (uciJacOut){j->x_next ? j->x_next + i * UC_NX : NULL, j->A + i * UC_NZ * UC_NZ,
+                           j->B + i * UC_NZ * nu, j->P ? j->P + i * 2 * (UC_NZ + nu) : NULL};
+    }
+    uci_step_jacobians_lanes(k, b->actuation, ms, xs, us, b->dt, b->substeps, out,
+                             j->status + i0);
+  }
 }
 
 ucStatus uc_batch_step_jacobians(ucBatch* b, const double* u, double* x_next, double* A,

@@ -26,14 +26,11 @@ ucStatus uc_derivative(const ucModel* m, const double* x, const double* Q, doubl
   return st;
 }
 
-/* one RKG step of x; with X (22 x ND, else NULL) its tangent too, each
- * stage's accelerations differentiated along the stage's tangent */
+/* one RKG step of x, each stage's accelerations from accel */
 static ucStatus rkg_step(const ucModel* m, double* x, const double* Q, double h,
-                         uci_accel_fn accel, void* ctx, double* X, const double* dQ)
+                         uci_accel_fn accel, void* ctx)
 {
-  enum { nd = UCI_ND, nt = UC_NX * UCI_ND };
   double k[4][UC_NX], y[UC_NX];
-  double K[4][nt], Y[nt];
   for (int s = 0; s < 4; s++) {
     memcpy(y, x, sizeof y);
     for (int j = 0; j < s; j++) {
@@ -42,27 +39,11 @@ static ucStatus rkg_step(const ucModel* m, double* x, const double* Q, double h,
         for (int i = 0; i < UC_NX; i++) y[i] += a * k[j][i];
     }
     memcpy(k[s], y + UC_NQ, sizeof(double) * UC_NQ);
-    ucStatus st;
-    if (X) {
-      memcpy(Y, X, sizeof(double) * nt);
-      for (int j = 0; j < s; j++) {
-        double a = h * RKG_A[s][j];
-        if (a != 0)
-          for (int i = 0; i < nt; i++) Y[i] += a * K[j][i];
-      }
-      memcpy(K[s], Y + UC_NQ * nd, sizeof(double) * UC_NQ * nd);
-      st = uci_accel_tangent(m, y, Q, Y, dQ, k[s] + UC_NQ, K[s] + UC_NQ * nd);
-    } else {
-      st = accel(m, ctx, y, y + UC_NQ, Q, k[s] + UC_NQ);
-    }
+    ucStatus st = accel(m, ctx, y, y + UC_NQ, Q, k[s] + UC_NQ);
     if (st != UC_OK) return st;
   }
   for (int i = 0; i < UC_NX; i++)
     x[i] += h * (RKG_B[0] * k[0][i] + RKG_B[1] * k[1][i] + RKG_B[2] * k[2][i] + RKG_B[3] * k[3][i]);
-  if (X)
-    for (int i = 0; i < nt; i++)
-      X[i] += h * (RKG_B[0] * K[0][i] + RKG_B[1] * K[1][i] + RKG_B[2] * K[2][i] +
-                   RKG_B[3] * K[3][i]);
   return UC_OK;
 }
 
@@ -76,11 +57,10 @@ ucStatus uc_step(const ucModel* m, double* x, const double* Q, double dt, int su
   return (ucStatus)st;
 }
 
-/* substeps of RKG + projection with Q held; with X, the tangents X ride along
- * (rkg_step's tangent mode) and are put back on the manifold after each
- * projection */
-static ucStatus substeps_rkg(const ucModel* m, double* x, const double* Q, double dt, int substeps,
-                             uci_accel_fn accel, void* ctx, double* X, const double* dQ)
+/* substeps of RKG + projection with Q held, the KKT solve pluggable (the
+ * step Jacobians carry their tangents in jacobian_lanes.h) */
+ucStatus uci_step(const ucModel* m, double* x, const double* Q, double dt, int substeps,
+                  uci_accel_fn accel, void* ctx)
 {
   if (!(dt > 0) || substeps < 1) return UC_ERR_ARGUMENT;
   if (!ucu_all_finite(x, UC_NX) || !ucu_all_finite(Q, UC_NQ)) return UC_ERR_NONFINITE;
@@ -88,26 +68,11 @@ static ucStatus substeps_rkg(const ucModel* m, double* x, const double* Q, doubl
   memcpy(work, x, sizeof work);
   double h = dt / substeps;
   for (int s = 0; s < substeps; s++) {
-    ucStatus st = rkg_step(m, work, Q, h, accel, ctx, X, dQ);
+    ucStatus st = rkg_step(m, work, Q, h, accel, ctx);
     if (st == UC_OK) st = uc_project(m, work);
     if (st == UC_OK && !ucu_all_finite(work, UC_NX)) st = UC_ERR_NONFINITE;
-    /* the projection holds psi, beta and moves the knees: its derivative
-     * is the implicit function theorem's, the tangent put on the manifold */
-    if (st == UC_OK && X) st = uci_manifold_tangent(m, work, X);
     if (st != UC_OK) return st;
   }
   memcpy(x, work, sizeof work);
   return UC_OK;
-}
-
-ucStatus uci_step(const ucModel* m, double* x, const double* Q, double dt, int substeps,
-                  uci_accel_fn accel, void* ctx)
-{
-  return substeps_rkg(m, x, Q, dt, substeps, accel, ctx, NULL, NULL);
-}
-
-ucStatus uci_step_tangent(const ucModel* m, double* x, const double* Q, double dt, int substeps,
-                          double* X, const double* dQ)
-{
-  return substeps_rkg(m, x, Q, dt, substeps, NULL, NULL, X, dQ);
 }

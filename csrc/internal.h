@@ -106,10 +106,31 @@ ucStatus uci_accel_tangent(const ucModel* m, const double* x, const double* Q, c
  * tangent to the manifold c(q) = 0, A(q) qd = 0 (constraint.c) */
 ucStatus uci_manifold_tangent(const ucModel* m, const double* x, double* X);
 
-/* uci_step with the dense solve that also carries X (22 x ND), the tangent
- * of x, along the directions dQ (11 x ND) of Q: through every RKG stage,
- * then onto the manifold after each projection (integrate.c) */
-ucStatus uci_step_tangent(const ucModel* m, double* x, const double* Q, double dt, int substeps,
-                          double* X, const double* dQ);
+/* the step Jacobians of a group of lanes (jacobian_lanes.h): env l's
+ * outputs, as uc_step_jacobians names them (x_next and P may be NULL) */
+typedef struct {
+  double *x_next, *A, *B, *P;
+} uciJacOut;
+typedef void (*uci_jac_group_fn)(const ucModel* const* ms, const double* const* xs,
+                                 const double* const* Qs, const double* dQ, int nu, double dt,
+                                 int substeps, const uciJacOut* out, int32_t* status);
+void ucj1_jacobian_group(const ucModel* const* ms, const double* const* xs,
+                         const double* const* Qs, const double* dQ, int nu, double dt,
+                         int substeps, const uciJacOut* out, int32_t* status);
+void ucj4_jacobian_group(const ucModel* const* ms, const double* const* xs,
+                         const double* const* Qs, const double* dQ, int nu, double dt,
+                         int substeps, const uciJacOut* out, int32_t* status);
+void ucj8_jacobian_group(const ucModel* const* ms, const double* const* xs,
+                         const double* const* Qs, const double* dQ, int nu, double dt,
+                         int substeps, const uciJacOut* out, int32_t* status);
+
+/* uc_step_jacobians of k envs at once, W at a time on the widest Jacobian
+ * path at or below the step's (uci_lanes), a last partial group on the
+ * narrowest that holds it, padded (jacobian.c): env l's model ms[l], state
+ * xs[l], torques us[l], outputs out[l]; st[l] what uc_step_jacobians would
+ * return, and the same bits */
+void uci_step_jacobians_lanes(int k, ucActuation act, const ucModel* const* ms,
+                              const double* const* xs, const double* const* us, double dt,
+                              int substeps, const uciJacOut* out, int32_t* st);
 
 #endif

@@ -6,7 +6,9 @@
  * (uci_manifold_tangent), and carried through each RKG stage by the exact
  * derivative of the constrained accelerations (uci_accel_tangent, from the
  * generated partials of csrc/gen/jacobian_gen.c) and through each
- * projection by the implicit function theorem. docs/dynamics.md derives it. */
+ * projection by the implicit function theorem. docs/dynamics.md derives it.
+ * The step Jacobians are jacobian_lanes.h's, at one lane for one env and at
+ * the step's lane width (lanes.c) for many; the accelerations' are solve.c's. */
 #include "internal.h"
 
 #include <string.h>
@@ -66,27 +68,99 @@ ucStatus uc_acceleration_jacobians(const ucModel* m, ucActuation act, const doub
   return UC_OK;
 }
 
+/* the torques' generalized forces: dQ (11 x ND), column 10 + j for torque j */
+static void torque_directions(ucActuation act, int nu, double* dQ)
+{
+  memset(dQ, 0, sizeof(double) * UC_NQ * ND);
+  for (int j = 0; j < nu; j++) {
+    double e[6] = {0}, Qj[UC_NQ];
+    e[j] = 1;
+    uc_actuate(act, e, Qj);
+    for (int i = 0; i < UC_NQ; i++) dQ[i * ND + UC_NZ + j] = Qj[i];
+  }
+}
+
+/* the Jacobian paths, one per lane width of lanes.c, the step's */
+typedef struct {
+  const char* name;
+  int width;
+  uci_jac_group_fn group;
+} JacPath;
+static const JacPath PATHS[] = {
+  {"scalar", 1, ucj1_jacobian_group},
+#if defined(__x86_64__) && (defined(__GNUC__) || defined(__clang__))
+  {"avx2", 4, ucj4_jacobian_group},
+  {"avx512", 8, ucj8_jacobian_group},
+#endif
+};
+enum { NPATHS = sizeof PATHS / sizeof PATHS[0] };
+
+/* the path of the step's lanes (scalar for a width without a Jacobian path) */
+static int chosen_path(void)
+{
+  const char* name = uci_lanes()->name;
+  for (int k = 0; k < NPATHS; k++)
+    if (!strcmp(name, PATHS[k].name)) return k;
+  return 0;
+}
+
 ucStatus uc_step_jacobians(const ucModel* m, ucActuation act, const double* x, const double* u,
                            double dt, int substeps, double* x_next, double* A, double* B,
                            double* P)
 {
-  int nu;
-  if (!(dt > 0) || substeps < 1) return UC_ERR_ARGUMENT;
-  ucStatus st = check(act, x, u, &nu);
-  if (st != UC_OK) return st;
-  double X[UC_NX * ND], dQ[UC_NQ * ND], Q[UC_NQ], w[UC_NX];
-  uc_actuate(act, u, Q);
-  st = seed(m, act, x, nu, X, dQ);
-  memcpy(w, x, sizeof w);
-  if (st == UC_OK) st = uci_step_tangent(m, w, Q, dt, substeps, X, dQ);
-  if (st != UC_OK) return st;
-  if (x_next) memcpy(x_next, w, sizeof w);
-  for (int i = 0; i < UC_NZ; i++) {
-    const double* row = X + Z_ROW[i] * ND;
-    memcpy(A + i * UC_NZ, row, sizeof(double) * UC_NZ);
-    memcpy(B + i * nu, row + UC_NZ, sizeof(double) * nu);
+  int32_t st;
+  uciJacOut out = {x_next, A, B, P};
+  uci_step_jacobians_lanes(1, act, &m, &x, &u, dt, substeps, &out, &st);
+  return (ucStatus)st;
+}
+
+void uci_step_jacobians_lanes(int k, ucActuation act, const ucModel* const* ms,
+                              const double* const* xs, const double* const* us, double dt,
+                              int substeps, const uciJacOut* out, int32_t* st)
+{
+  int nu = uc_actuation_size(act);
+  if (!(dt > 0) || substeps < 1 || nu == 0 || nu > ND - UC_NZ) {
+    for (int l = 0; l < k; l++) st[l] = UC_ERR_ARGUMENT;
+    return;
   }
-  if (P) /* rows x0, y0 */
-    for (int i = 0; i < 2; i++) memcpy(P + i * (UC_NZ + nu), X + i * ND, sizeof(double) * (UC_NZ + nu));
-  return UC_OK;
+  double dQ[UC_NQ * ND];
+  torque_directions(act, nu, dQ);
+  const int top = k == 1 ? 0 : chosen_path();
+  const ucModel* mp[UCI_MAX_LANES];
+  const double* xp[UCI_MAX_LANES];
+  const double* Qp[UCI_MAX_LANES];
+  double Q[UCI_MAX_LANES][UC_NQ], pad_A[UC_NZ * UC_NZ], pad_B[UC_NZ * (ND - UC_NZ)];
+  uciJacOut op[UCI_MAX_LANES];
+  int idx[UCI_MAX_LANES], g = 0;
+  int32_t stl[UCI_MAX_LANES];
+  for (int i = 0; i <= k; i++) {
+    if (i < k) {
+      int nu_ok;
+      st[i] = check(act, xs[i], us[i], &nu_ok);
+      if (st[i] == UC_OK) {
+        idx[g] = i;
+        mp[g] = ms[i];
+        xp[g] = xs[i];
+        uc_actuate(act, us[i], Q[g]);
+        Qp[g] = Q[g];
+        op[g] = out[i];
+        g++;
+      }
+    }
+    if (g == PATHS[top].width || (i == k && g > 0)) {
+      /* a partial group: the narrowest path that holds it, padded with
+       * copies of its first env whose results go to scratch */
+      int p = top;
+      while (p > 0 && g <= PATHS[p - 1].width) p--;
+      for (int l = g; l < PATHS[p].width; l++) {
+        mp[l] = mp[0];
+        xp[l] = xp[0];
+        Qp[l] = Qp[0];
+        op[l] = (uciJacOut){NULL, pad_A, pad_B, NULL};
+      }
+      PATHS[p].group(mp, xp, Qp, dQ, nu, dt, substeps, op, stl);
+      for (int l = 0; l < g; l++) st[idx[l]] = stl[l];
+      g = 0;
+    }
+  }
 }

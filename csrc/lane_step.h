@@ -92,20 +92,30 @@ static inline ucl_i UCL_FN(cholesky)(ucl_d* a)
   return bad;
 }
 
-/* uc_accelerations without the multipliers (solve.c has the derivation) */
-static inline void UCL_FN(accel)(const UCL_FN(model) * m, const ucl_d* q, const ucl_d* qd,
-                                 const ucl_d* Q, ucl_d* qdd, ucl_i* st)
+/* what an evaluation's elimination leaves for the multipliers and the
+ * tangent solves (jacobian_lanes.h): solve.c's Elim */
+typedef struct {
+  ucl_d sc[UC_NTRIG], M9[UCL_NU * UCL_NU], h9[UCL_NU], B[2][4], gp[UCL_NU], gb[UCL_NU];
+  ucl_d Q9[UCL_NU], R[UCL_NF * UCL_NF], u1[UCL_NU];
+} UCL_FN(elim);
+
+/* uc_accelerations without the multipliers (solve.c has the derivation),
+ * its intermediates in e */
+static inline void UCL_FN(eliminate)(const UCL_FN(model) * m, const ucl_d* q, const ucl_d* qd,
+                                     const ucl_d* Q, UCL_FN(elim) * e, ucl_d* qdd, ucl_i* st)
 {
   enum { NU = UCL_NU, NF = UCL_NF };
   static const int FREE_ROW[UCL_NF] = {0, 1, 2, 3, 8};
-  ucl_d sc[UC_NTRIG], M9[NU * NU], h9[NU], J[UC_NLOOP * UC_NQ] = {0}, bl[UC_NLOOP];
+  ucl_d *sc = e->sc, *M9 = e->M9, *h9 = e->h9;
+  ucl_d J[UC_NLOOP * UC_NQ] = {0}, bl[UC_NLOOP];
   UCL_FN(trig)(q, sc);
   UCL_FN(mass_bias9)(m->p, sc, qd, M9, h9);
   for (int i = 0; i < NU; i++) h9[i] += m->friction[i + 2] * qd[i + 2];
   UCL_FN(loop_jacobian)(m->p, sc, J);
   UCL_FN(loop_bias)(m->p, sc, qd, bl);
 
-  ucl_d gp[NU] = {0}, gb[NU] = {0}, a0[NU] = {0}, B[2][4];
+  ucl_d *gp = e->gp, *gb = e->gb, a0[NU] = {0}, (*B)[4] = e->B;
+  for (int i = 0; i < NU; i++) gp[i] = gb[i] = UCL_SPLAT(0.0);
   for (int k = 0; k < 2; k++) {
     const ucl_d* r0 = J + 2 * k * UC_NQ;
     const ucl_d* r1 = r0 + UC_NQ;
@@ -121,7 +131,7 @@ static inline void UCL_FN(accel)(const UCL_FN(model) * m, const ucl_d* q, const 
   gb[3] = UCL_SPLAT(1.0);
 
   ucl_d r = m->p[11] /* r_w */, sa = sc[2], ca = sc[3];
-  ucl_d Q9[NU];
+  ucl_d* Q9 = e->Q9;
   for (int i = 0; i < NU; i++) Q9[i] = Q[i + 2];
   Q9[0] += r * (ca * Q[UC_X0] + sa * Q[UC_Y0]);
 
@@ -141,7 +151,7 @@ static inline void UCL_FN(accel)(const UCL_FN(model) * m, const ucl_d* q, const 
     MG[4][i] = Mi[8];
     rhs[i] = Q9[i] - h9[i] - ma;
   }
-  ucl_d R[NF * NF], f[NF];
+  ucl_d *R = e->R, f[NF];
   const ucl_d* g[NF] = {gp, NULL, NULL, gb, NULL};
   for (int i = 0; i < NF; i++) {
     for (int j = 0; j <= i; j++) {
@@ -174,7 +184,7 @@ static inline void UCL_FN(accel)(const UCL_FN(model) * m, const ucl_d* q, const 
     f[i] = s / R[i * NF + i];
   }
 
-  ucl_d u1[NU];
+  ucl_d* u1 = e->u1;
   for (int i = 0; i < NU; i++) u1[i] = a0[i] + gp[i] * f[0] + gb[i] * f[3];
   u1[1] = f[1];
   u1[2] = f[2];
@@ -184,6 +194,13 @@ static inline void UCL_FN(accel)(const UCL_FN(model) * m, const ucl_d* q, const 
   qdd[UC_X0] = r * ca * u1[0] - w * sa;
   qdd[UC_Y0] = r * sa * u1[0] + w * ca;
   UCL_FAIL(~UCL_FN(finite)(qdd, UC_NQ), UC_ERR_NONFINITE);
+}
+
+static inline void UCL_FN(accel)(const UCL_FN(model) * m, const ucl_d* q, const ucl_d* qd,
+                                 const ucl_d* Q, ucl_d* qdd, ucl_i* st)
+{
+  UCL_FN(elim) e;
+  UCL_FN(eliminate)(m, q, qd, Q, &e, qdd, st);
 }
 
 /* the dependent rates at q whose sines and cosines sc are known
@@ -279,6 +296,7 @@ static inline void UCL_FN(rkg)(const UCL_FN(model) * m, ucl_d* x, const ucl_d* Q
     x[i] += h * (b[0] * k[0][i] + b[1] * k[1][i] + b[2] * k[2][i] + b[3] * k[3][i]);
 }
 
+#ifndef UCL_NO_STEP_GROUP /* jacobian_lanes.h's includers take the kernels only */
 /* W envs, one step of dt in `substeps` RKG steps with Q held: env l's model
  * ms[l], state xs[l] (22; written only when status[l] comes back UC_OK),
  * forces Qs[l] (11). dt > 0 and substeps >= 1 are the caller's to check.
@@ -312,3 +330,4 @@ void UCL_FN(step_group)(const ucModel* const* ms, double* const* xs, const doubl
       for (int i = 0; i < UC_NX; i++) xs[l][i] = UCL_LANE(x[i], l);
   }
 }
+#endif

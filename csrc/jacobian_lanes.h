@@ -1,0 +1,301 @@
+/* jacobian_lanes.h -- the exact step Jacobians of UCL_W environments in lock
+ * step, on lane.h's types (jacobian.c derives the method; docs/dynamics.md).
+ *
+ * Forward mode: the tangent X (22 x nd, nd = 10 + nu directions: the ten
+ * independent states, then the torques) is seeded on the constraint
+ * manifold, carried through each RKG stage by the exact derivative of the
+ * constrained accelerations (the generated partials of
+ * gen/jacobian_lanes_gen.h, then the stage's own elimination reused for
+ * every direction) and put back on the manifold after each projection. The
+ * state itself goes through lane_step.h's own eliminate and project, so the
+ * end state has the bits of uc_step. The scalar Jacobian (uc_step_jacobians)
+ * is this code at UCL_W = 1 and the batch runs it at 4 or 8 lanes: the same
+ * IEEE operations in the same order, the same bits in every path.
+ * Structure of arrays: a tangent row T[c] holds direction c of every lane.
+ * Failures are masks as in lane_step.h: a lane's status keeps its first
+ * failure, its results are written only when it is UC_OK, and nothing in a
+ * lane reads another.
+ *
+ * The includer defines UCL_W and UCL_FN, includes lane.h first, and
+ * includes this file once (jacobian_lanes_scalar.c, _avx2.c, _avx512.c). */
+#define UCL_NO_STEP_GROUP
+#include "lane_step.h"
+
+#include "gen/jacobian_lanes_gen.h"
+
+enum { UCL_ND = UCI_ND };
+
+/* the rows of the 22-state that make up z */
+static const int UCL_FN(Z_ROW)[UC_NZ] = {
+  UC_PSI, UC_ALPHA, UC_GAMMA, UC_BETA, UC_ETA,
+  UC_NQ + UC_PSI, UC_NQ + UC_ALPHA, UC_NQ + UC_GAMMA, UC_NQ + UC_BETA, UC_NQ + UC_ETA,
+};
+
+/* y += a x over the nd directions of a tangent row */
+static inline void UCL_FN(row_axpy)(ucl_d* restrict y, ucl_d a, const ucl_d* restrict x, int nd)
+{
+  for (int c = 0; c < nd; c++) y[c] += a * x[c];
+}
+
+/* uci_manifold_tangent: the dependent rows of X at the consistent state x
+ * from its other rows (the implicit function theorem on c(q) = 0 and
+ * A(q) qd = 0) */
+static inline void UCL_FN(manifold_tangent)(const UCL_FN(model) * m, const ucl_d* x,
+                                            ucl_d (*X)[UCL_ND], int nd, ucl_i* st)
+{
+  const ucl_d *q = x, *qd = x + UC_NQ;
+  ucl_d sc[UC_NTRIG], J[UC_NLOOP * UC_NQ] = {0}, Dv[UC_NLOOP * UC_NQ] = {0};
+  UCL_FN(trig)(q, sc);
+  UCL_FN(loop_jacobian)(m->p, sc, J);
+  UCL_FN(loop_jacobian_dq)(m->p, sc, qd, Dv);
+  ucl_d(*Xq)[UCL_ND] = X, (*Xv)[UCL_ND] = X + UC_NQ;
+  for (int k = 0; k < 2; k++) {
+    int a = k ? UC_TH3 : UC_TH1, b = k ? UC_TH4 : UC_TH2;
+    const ucl_d *r0 = J + 2 * k * UC_NQ, *r1 = r0 + UC_NQ;
+    ucl_d B[4];
+    UCL_FN(block)(J, k, B);
+    /* positions: B dth = -(dc/dpsi dpsi + dc/dbeta dbeta) */
+    ucl_i bad = {0};
+    for (int c = 0; c < nd; c++) {
+      ucl_d dp = Xq[UC_PSI][c], db = Xq[UC_BETA][c], s[2];
+      ucl_d y[2] = {-(r0[UC_PSI] * dp + r0[UC_BETA] * db), -(r1[UC_PSI] * dp + r1[UC_BETA] * db)};
+      bad |= UCL_FN(solve2)(B, y, s);
+      Xq[a][c] = s[0];
+      Xq[b][c] = s[1];
+    }
+    UCL_FAIL(bad, UC_ERR_PROJECTION);
+    /* rates: J dqd + d(J qd)/dq dq = 0 */
+    for (int c = 0; c < nd; c++) {
+      ucl_d y[2], s[2];
+      for (int i = 0; i < 2; i++) {
+        const ucl_d *row = J + (2 * k + i) * UC_NQ, *dv = Dv + (2 * k + i) * UC_NQ;
+        ucl_d t = row[UC_PSI] * Xv[UC_PSI][c] + row[UC_BETA] * Xv[UC_BETA][c];
+        for (int j = 0; j < UC_NQ; j++) t += dv[j] * Xq[j][c];
+        y[i] = -t;
+      }
+      UCL_FN(solve2)(B, y, s);
+      Xv[a][c] = s[0];
+      Xv[b][c] = s[1];
+    }
+  }
+  /* rolling: x0' = r psi' cos(alpha), y0' = r psi' sin(alpha) */
+  ucl_d r = m->p[11], sa = sc[2], ca = sc[3], w = r * qd[UC_PSI];
+  for (int c = 0; c < nd; c++) {
+    ucl_d dpsid = Xv[UC_PSI][c], dal = Xq[UC_ALPHA][c];
+    Xv[UC_X0][c] = r * ca * dpsid - w * sa * dal;
+    Xv[UC_Y0][c] = r * sa * dpsid + w * ca * dal;
+  }
+  ucl_d acc = UCL_SPLAT(0.0);
+  for (int i = 0; i < UC_NX; i++)
+    for (int c = 0; c < nd; c++) acc += X[i][c] - X[i][c];
+  UCL_FAIL(~UCL_TRUE(acc == 0), UC_ERR_NONFINITE);
+}
+
+/* uci_accel_tangent: qdd (11) at x = (q, qd) with the bits of lane_step.h's
+ * accel, and dqdd (11 x nd) along the directions dx (22 x nd) of x and dQ
+ * (11 x UCL_ND, the same for every lane) of Q */
+static inline void UCL_FN(accel_tangent)(const UCL_FN(model) * m, const ucl_d* x, const ucl_d* Q,
+                                         const ucl_d (*dx)[UCL_ND], const double* dQ, int nd,
+                                         ucl_d* qdd, ucl_d (*dqdd)[UCL_ND], ucl_i* st)
+{
+  enum { ND = UCL_ND, NU = UCL_NU, NF = UCL_NF };
+  const ucl_d *q = x, *qd = x + UC_NQ;
+  UCL_FN(elim) e;
+  UCL_FN(eliminate)(m, q, qd, Q, &e, qdd, st);
+
+  /* the loop multipliers: B_k^T lam_k = the loop rows of M9 a + h9 - Q9 */
+  ucl_d lam[UC_NLOOP];
+  for (int k = 0; k < 2; k++) {
+    static const int DEP_ROW[2][2] = {{4, 5}, {6, 7}};
+    ucl_d y[2], Bt[4] = {e.B[k][0], e.B[k][2], e.B[k][1], e.B[k][3]};
+    for (int d = 0; d < 2; d++) {
+      int i = DEP_ROW[k][d];
+      ucl_d s = e.h9[i] - e.Q9[i];
+      for (int j = 0; j < NU; j++) s += e.M9[i * NU + j] * e.u1[j];
+      y[d] = s;
+    }
+    UCL_FN(solve2)(Bt, y, lam + 2 * k);
+  }
+  ucl_d D[UCL_KKT_NNZ];
+  UCL_FN(kkt_partials)(m->p, e.sc, qd, e.u1, lam, D);
+  for (int i = 0; i < NU; i++) D[UCL_FN(KKT_DIAG)[i]] += m->friction[i + 2];
+
+  /* differentiating M9 a + h9 = Q9 + Al^T lam, Al a = -bl along a direction
+   * leaves the same constrained solve with the force dQ9 - dPhi and the loop
+   * bias dPsi: G = (dPhi, dPsi) = D dx over D's non-zeros */
+  ucl_d G[13][ND];
+  for (int i = 0; i < 13; i++)
+    for (int c = 0; c < nd; c++) G[i][c] = UCL_SPLAT(0.0);
+  for (int k = 0; k < UCL_KKT_NNZ; k++) {
+    int col = UCL_FN(KKT_NZ)[k][1];
+    const ucl_d* src = dx[col < 9 ? 2 + col : UC_NQ + 2 + (col - 9)];
+    UCL_FN(row_axpy)(G[UCL_FN(KKT_NZ)[k][0]], D[UCL_FN(KKT_NZ)[k][2]], src, nd);
+  }
+  ucl_d r = m->p[11], sa = e.sc[2], ca = e.sc[3];
+  const ucl_d* dal = dx[UC_ALPHA];
+  ucl_d qa = r * (-sa * Q[UC_X0] + ca * Q[UC_Y0]);
+  ucl_d du[NU][ND], rhs[NU][ND];
+  for (int i = 0; i < NU; i++)
+    for (int c = 0; c < nd; c++) rhs[i][c] = dQ[(i + 2) * ND + c] - G[i][c];
+  for (int c = 0; c < nd; c++) {
+    rhs[0][c] += qa * dal[c];
+    rhs[0][c] += r * (ca * dQ[UC_X0 * ND + c] + sa * dQ[UC_Y0 * ND + c]);
+  }
+  /* the loops' dependent accelerations, B_k^-1 (-dPsi_k) */
+  for (int k = 0; k < 2; k++) {
+    const ucl_d* Bk = e.B[k];
+    ucl_d inv = 1 / (Bk[0] * Bk[3] - Bk[1] * Bk[2]);
+    for (int c = 0; c < nd; c++) {
+      ucl_d y0 = -G[9 + 2 * k][c], y1 = -G[10 + 2 * k][c];
+      du[4 + 2 * k][c] = (Bk[3] * y0 - Bk[1] * y1) * inv;
+      du[5 + 2 * k][c] = (Bk[0] * y1 - Bk[2] * y0) * inv;
+    }
+  }
+  for (int i = 0; i < NU; i++) {
+    const ucl_d* Mi = e.M9 + i * NU;
+    ucl_d m4 = Mi[4], m5 = Mi[5], m6 = Mi[6], m7 = Mi[7];
+    for (int c = 0; c < nd; c++)
+      rhs[i][c] -= m4 * du[4][c] + m5 * du[5][c] + m6 * du[6][c] + m7 * du[7][c];
+  }
+  /* f = G^T rhs, then the stage's Cholesky factor R = L L^T for every direction */
+  ucl_d f[NF][ND];
+  const ucl_d *gp = e.gp, *gb = e.gb;
+  for (int c = 0; c < nd; c++) {
+    f[0][c] = rhs[0][c] + gp[4] * rhs[4][c] + gp[5] * rhs[5][c] + gp[6] * rhs[6][c] +
+              gp[7] * rhs[7][c];
+    f[1][c] = rhs[1][c];
+    f[2][c] = rhs[2][c];
+    f[3][c] = rhs[3][c] + gb[4] * rhs[4][c] + gb[5] * rhs[5][c] + gb[6] * rhs[6][c] +
+              gb[7] * rhs[7][c];
+    f[4][c] = rhs[8][c];
+  }
+  const ucl_d* L = e.R;
+  for (int i = 0; i < NF; i++) {
+    ucl_d inv = 1 / L[i * NF + i];
+    for (int k = 0; k < i; k++) UCL_FN(row_axpy)(f[i], -L[i * NF + k], f[k], nd);
+    for (int c = 0; c < nd; c++) f[i][c] *= inv;
+  }
+  for (int i = NF - 1; i >= 0; i--) {
+    ucl_d inv = 1 / L[i * NF + i];
+    for (int k = i + 1; k < NF; k++) UCL_FN(row_axpy)(f[i], -L[k * NF + i], f[k], nd);
+    for (int c = 0; c < nd; c++) f[i][c] *= inv;
+  }
+  /* du = G f: rows psi, beta and the loops through g_psi, g_beta */
+  for (int c = 0; c < nd; c++) {
+    du[0][c] = f[0][c];
+    du[1][c] = f[1][c];
+    du[2][c] = f[2][c];
+    du[3][c] = f[3][c];
+    du[8][c] = f[4][c];
+  }
+  for (int i = 4; i < 8; i++) {
+    UCL_FN(row_axpy)(du[i], gp[i], f[0], nd);
+    UCL_FN(row_axpy)(du[i], gb[i], f[3], nd);
+  }
+  for (int i = 0; i < NU; i++)
+    for (int c = 0; c < nd; c++) dqdd[2 + i][c] = du[i][c];
+
+  /* x0'' = r ca u0' - w sa, y0'' = r sa u0' + w ca, w = r psi' alpha' */
+  const ucl_d *dpsid = dx[UC_NQ + UC_PSI], *dald = dx[UC_NQ + UC_ALPHA];
+  ucl_d u0 = e.u1[0], w = r * qd[UC_PSI] * qd[UC_ALPHA];
+  ucl_d acc = UCL_SPLAT(0.0);
+  for (int c = 0; c < nd; c++) {
+    ucl_d dw = r * (dpsid[c] * qd[UC_ALPHA] + qd[UC_PSI] * dald[c]);
+    dqdd[UC_X0][c] = r * ca * du[0][c] - r * sa * u0 * dal[c] - dw * sa - w * ca * dal[c];
+    dqdd[UC_Y0][c] = r * sa * du[0][c] + r * ca * u0 * dal[c] + dw * ca - w * sa * dal[c];
+  }
+  for (int i = 0; i < UC_NQ; i++)
+    for (int c = 0; c < nd; c++) acc += dqdd[i][c] - dqdd[i][c];
+  UCL_FAIL(~UCL_TRUE(acc == 0), UC_ERR_NONFINITE);
+}
+
+/* lane_step.h's rkg with the tangent X riding along: each stage's
+ * accelerations differentiated along the stage's tangent */
+static inline void UCL_FN(rkg_tangent)(const UCL_FN(model) * m, ucl_d* x, const ucl_d* Q, double h,
+                                       ucl_d (*X)[UCL_ND], const double* dQ, int nd, ucl_i* st)
+{
+  ucl_d k[4][UC_NX], y[UC_NX];
+  ucl_d K[4][UC_NX][UCL_ND], Y[UC_NX][UCL_ND];
+  for (int s = 0; s < 4; s++) {
+    for (int i = 0; i < UC_NX; i++) y[i] = x[i];
+    for (int i = 0; i < UC_NX; i++)
+      for (int c = 0; c < nd; c++) Y[i][c] = X[i][c];
+    for (int j = 0; j < s; j++) {
+      double a = h * UCL_FN(RKG_A)[s][j];
+      if (a != 0) {
+        for (int i = 0; i < UC_NX; i++) y[i] += a * k[j][i];
+        for (int i = 0; i < UC_NX; i++)
+          for (int c = 0; c < nd; c++) Y[i][c] += a * K[j][i][c];
+      }
+    }
+    for (int i = 0; i < UC_NQ; i++) k[s][i] = y[UC_NQ + i];
+    for (int i = 0; i < UC_NQ; i++)
+      for (int c = 0; c < nd; c++) K[s][i][c] = Y[UC_NQ + i][c];
+    UCL_FN(accel_tangent)(m, y, Q, (const ucl_d(*)[UCL_ND])Y, dQ, nd, k[s] + UC_NQ,
+                          K[s] + UC_NQ, st);
+  }
+  const double* b = UCL_FN(RKG_B);
+  for (int i = 0; i < UC_NX; i++)
+    x[i] += h * (b[0] * k[0][i] + b[1] * k[1][i] + b[2] * k[2][i] + b[3] * k[3][i]);
+  for (int i = 0; i < UC_NX; i++)
+    for (int c = 0; c < nd; c++)
+      X[i][c] += h * (b[0] * K[0][i][c] + b[1] * K[1][i][c] + b[2] * K[2][i][c] +
+                      b[3] * K[3][i][c]);
+}
+
+/* W envs' step and its Jacobians: env l's model ms[l], start state xs[l]
+ * (22, consistent), forces Qs[l] (11) and the torques' generalized forces
+ * dQ (11 x UCI_ND, column 10 + j for torque j < nu, the rest zero; shared by
+ * all lanes); outputs per env in out[l] (jacobian.c: x_next, A, B and P,
+ * x_next and P may be NULL), written only when status[l] comes back UC_OK.
+ * dt > 0, substeps >= 1 and 1 <= nu <= 6 are the caller's to check.
+ * Pointers may repeat (a group padded with copies of one env). */
+void UCL_FN(jacobian_group)(const ucModel* const* ms, const double* const* xs,
+                            const double* const* Qs, const double* dQ, int nu, double dt,
+                            int substeps, const uciJacOut* out, int32_t* status)
+{
+  UCL_FN(model) m;
+  ucl_d x[UC_NX], Q[UC_NQ], X[UC_NX][UCL_ND];
+  const int nd = UC_NZ + nu;
+  for (int l = 0; l < UCL_W; l++) {
+    const double* pv = (const double*)&ms[l]->p;
+    for (int i = 0; i < UC_NPARAM; i++) UCL_LANE_SET(m.p[i], l, pv[i]);
+    for (int i = 0; i < UC_NQ; i++) UCL_LANE_SET(m.friction[i], l, ms[l]->friction[i]);
+    UCL_LANE_SET(m.proj_tol, l, ms[l]->proj_tol);
+    UCL_LANE_SET(m.proj_iter, l, (double)ms[l]->proj_iter);
+    for (int i = 0; i < UC_NX; i++) UCL_LANE_SET(x[i], l, xs[l][i]);
+    for (int i = 0; i < UC_NQ; i++) UCL_LANE_SET(Q[i], l, Qs[l][i]);
+  }
+  ucl_i stv = {0}, *st = &stv;
+  UCL_FAIL(~UCL_FN(finite)(x, UC_NX) | ~UCL_FN(finite)(Q, UC_NQ), UC_ERR_NONFINITE);
+  /* the seed: direction j < 10 along z_j on the manifold, the torques' zero in x */
+  for (int i = 0; i < UC_NX; i++)
+    for (int c = 0; c < nd; c++) X[i][c] = UCL_SPLAT(0.0);
+  for (int j = 0; j < UC_NZ; j++) X[UCL_FN(Z_ROW)[j]][j] = UCL_SPLAT(1.0);
+  UCL_FN(manifold_tangent)(&m, x, X, nd, st);
+  double h = dt / substeps;
+  for (int s = 0; s < substeps; s++) {
+    UCL_FN(rkg_tangent)(&m, x, Q, h, X, dQ, nd, st);
+    UCL_FN(project)(&m, x, st);
+    UCL_FAIL(~UCL_FN(finite)(x, UC_NX), UC_ERR_NONFINITE);
+    /* the projection holds psi, beta and moves the knees: its derivative is
+     * the implicit function theorem's, the tangent put on the manifold */
+    UCL_FN(manifold_tangent)(&m, x, X, nd, st);
+  }
+  for (int l = 0; l < UCL_W; l++) {
+    int32_t code = (int32_t)UCL_LANE(stv, l);
+    status[l] = code;
+    if (code != UC_OK) continue;
+    const uciJacOut* o = out + l;
+    if (o->x_next)
+      for (int i = 0; i < UC_NX; i++) o->x_next[i] = UCL_LANE(x[i], l);
+    for (int i = 0; i < UC_NZ; i++) {
+      const ucl_d* row = X[UCL_FN(Z_ROW)[i]];
+      for (int c = 0; c < UC_NZ; c++) o->A[i * UC_NZ + c] = UCL_LANE(row[c], l);
+      for (int c = 0; c < nu; c++) o->B[i * nu + c] = UCL_LANE(row[UC_NZ + c], l);
+    }
+    if (o->P) /* rows x0, y0 */
+      for (int i = 0; i < 2; i++)
+        for (int c = 0; c < nd; c++) o->P[i * nd + c] = UCL_LANE(X[i][c], l);
+  }
+}

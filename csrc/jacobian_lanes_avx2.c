@@ -1,0 +1,17 @@
+/* jacobian_lanes_avx2.c -- jacobian_lanes.h at 4 lanes of AVX2 (chosen at
+ * run time with the step's path, lanes.c; jacobian.c dispatches). */
+#if defined(__x86_64__) && (defined(__GNUC__) || defined(__clang__))
+#ifdef __clang__
+#pragma clang attribute push(__attribute__((target("avx2"))), apply_to = function)
+#else
+#pragma GCC target("avx2")
+#endif
+#define UCL_W 4
+#define UCL_FN(name) ucj4_##name
+#include "jacobian_lanes.h"
+#ifdef __clang__
+#pragma clang attribute pop
+#endif
+#else
+typedef int uci_no_jacobian_avx2; /* ISO C: a translation unit is not empty */
+#endif
