@@ -278,8 +278,9 @@ ucStatus uc_batch_step_jacobians(ucBatch* b, const double* u, double* x_next, do
 {
   if (!b || !b->x || !u || !A || !B || !status) return UC_ERR_ARGUMENT;
   jac_job j = {b, u, x_next, A, B, P, status, 0};
-  /* a Jacobian costs about ten steps: smaller chunks are worth a thread */
-  run_workers(b, (UC_BATCH_MIN_CHUNK + 7) / 8, run_jacobians, &j, &j.chunks);
+  /* a Jacobian costs about ten steps: a lane group is worth a thread */
+  size_t group = (size_t)uci_lanes()->width;
+  run_workers(b, group > 4 ? group : 4, run_jacobians, &j, &j.chunks);
   return UC_OK;
 }
 

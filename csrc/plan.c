@@ -175,11 +175,25 @@ static ucStatus evaluate(const ucModel* m, const ucPlanProblem* p, int nu, const
 ucStatus uc_plan_linearize(const ucModel* m, const ucPlanProblem* p, ucPlan* d)
 {
   const int N = p->N, nu = d->nu;
-  for (int k = 0; k < N; k++) {
-    ucStatus st = uc_step_jacobians(m, p->actuation, d->x + k * UC_NX, d->u + k * nu, p->dt,
-                                    p->substeps, NULL, d->A + (size_t)k * 100,
-                                    d->B + (size_t)k * UC_NZ * nu, NULL);
-    if (st != UC_OK) return st;
+  /* the horizon's step Jacobians, a block at a time through the lanes
+   * (uc_step_jacobians' bits); the first failing step's status */
+  enum { BLOCK = 64 };
+  const ucModel* ms[BLOCK];
+  const double *xs[BLOCK], *us[BLOCK];
+  uciJacOut out[BLOCK];
+  int32_t st[BLOCK];
+  for (int k0 = 0; k0 < N; k0 += BLOCK) {
+    int n = N - k0 < BLOCK ? N - k0 : BLOCK;
+    for (int l = 0; l < n; l++) {
+      int k = k0 + l;
+      ms[l] = m;
+      xs[l] = d->x + k * UC_NX;
+      us[l] = d->u + k * nu;
+      out[l] = (uciJacOut){NULL, d->A + (size_t)k * 100, d->B + (size_t)k * UC_NZ * nu, NULL};
+    }
+    uci_step_jacobians_lanes(n, p->actuation, ms, xs, us, p->dt, p->substeps, out, st);
+    for (int l = 0; l < n; l++)
+      if (st[l] != UC_OK) return (ucStatus)st[l];
   }
   for (int k = 0; k <= N; k++) {
     const double* zk = d->z + k * UC_NZ;

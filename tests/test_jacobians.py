@@ -183,3 +183,102 @@ def test_acceleration_jacobians_match_complex_step(ref):
             cols.append(qdd[free].imag / h)
         J0 = np.column_stack(cols)
         assert np.max(np.abs(np.hstack([Az, Bu]) - J0)) <= 1e-9 * np.max(np.abs(J0))
+
+
+ISA_SCRIPT = r"""
+import hashlib, json
+import numpy as np
+import unicycle
+
+def run(n, threads, poison=None, actuation="pattern2", nu=4, params=True):
+    rng = np.random.default_rng(11)
+    kw = {"params": {"m_b": 3.5 * (1 + 0.2 * rng.random(n)), "e5": 0.33 + 0.02 * rng.random(n)}} \
+        if params else {}
+    b = unicycle.Batch(n, dt=1e-2, substeps=2, threads=threads, actuation=actuation, **kw)
+    f = rng.normal(0, 1, (n, 10)) * [0.8, 0.3, 0.05, 0.05, 1, 2, 1, 0.5, 0.5, 2]
+    b.reset(None, b.assemble(None, f))
+    u = rng.normal(0, 2, (n, nu))
+    if poison is not None:
+        b.state[poison, 14] = np.nan       # env `poison`: a NaN rate
+        u[(poison + 1) % n] = 1e300        # the next env: torques that break its solve
+    return b.step_jacobians(u, full=True)
+
+def digest(res):
+    return hashlib.sha256(b"".join(np.ascontiguousarray(a).tobytes() for a in res)).hexdigest()
+
+out = {}
+# 21: groups of 8 and 4 with remainders of 5 and 1; 2 threads split them unevenly
+for n in (1, 21):
+    for threads in (1, 2):
+        out[f"{n}/{threads}"] = digest(run(n, threads))
+out["all"] = digest(run(21, 1, actuation="all", nu=6))
+clean = run(21, 1)
+poisoned = {}
+for p in (0, 5, 12, 20):  # first, middle, last lane of a group, the remainder
+    A, B, P, xn, st = run(21, 2, poison=p)
+    keep = np.ones(21, bool)
+    keep[[p, (p + 1) % 21]] = False
+    poisoned[p] = [st.tolist(), all(np.array_equal(a[keep], c[keep]) for a, c in
+                                    zip((A, B, P, xn, st), clean))]
+out["poison"] = poisoned
+m = unicycle.Model()
+b = unicycle.Batch(21, dt=1e-2, substeps=2)
+rng = np.random.default_rng(11)
+b.reset(None, b.assemble(None, rng.normal(0, 1, (21, 10)) * [0.8, 0.3, 0.05, 0.05, 1, 2, 1, 0.5, 0.5, 2]))
+u = rng.normal(0, 2, (21, 4))
+A, B, P, xn, st = b.step_jacobians(u, full=True)
+same = True
+for i in range(21):
+    x = b.state[i]
+    Ai, Bi, Pi, q, qd = m.step_jacobians(x[:11], x[11:], u[i], 1e-2, substeps=2, full=True)
+    xs = m.step(x[:11], x[11:], unicycle._core.actuate(1, u[i]), 1e-2, substeps=2)
+    same &= (Ai.tobytes() == A[i].tobytes() and Bi.tobytes() == B[i].tobytes()
+             and Pi.tobytes() == P[i].tobytes() and xn[i].tobytes() == np.concatenate([q, qd]).tobytes()
+             and np.concatenate(xs).tobytes() == xn[i].tobytes())
+out["batch_is_model"] = bool(same)
+out["isa"] = unicycle.build_info()["isa"]
+print(json.dumps(out))
+"""
+
+
+@pytest.fixture(scope="module")
+def isa_runs():
+    import json
+    import os
+    import subprocess
+    import sys
+    runs = {}
+    for isa in unicycle.build_info()["available"]:
+        env = dict(os.environ, UNICYCLE_ISA=isa)
+        res = subprocess.run([sys.executable, "-c", ISA_SCRIPT], env=env, capture_output=True,
+                             text=True, check=True)
+        runs[isa] = json.loads(res.stdout)
+    return runs
+
+
+def test_every_isa_gives_the_same_jacobian_bits(isa_runs):
+    """The Jacobian lanes (csrc/jacobian_lanes.h at 1, 4 and 8 lanes): A, B, P, x_next and
+    status of n = 1 and 21 envs with per-env parameters, 1 and 2 threads, PATTERN 2 and all
+    six torques, one set of bits for every path; each env's Jacobians and end state are
+    Model.step_jacobians' and Model.step's bit for bit."""
+    ref = isa_runs["scalar"]
+    for isa, r in isa_runs.items():
+        assert r["isa"] == isa
+        assert r["batch_is_model"], isa
+        for key in ref:
+            if key not in ("isa", "poison"):
+                assert r[key] == ref[key], f"{isa} differs from scalar in {key}"
+        assert r["21/1"] == r["21/2"], isa
+
+
+def test_a_nan_env_leaves_the_other_lanes_jacobians_bit_identical(isa_runs):
+    """A NaN rate in env p and solve-breaking torques in env p + 1, at every lane position:
+    those two fail (UC_ERR_NONFINITE for the NaN), every other env's outputs are the clean
+    run's to the bit."""
+    for isa, r in isa_runs.items():
+        for p, (status, others_equal) in r["poison"].items():
+            p = int(p)
+            assert status[p] == 1, (isa, p, status)
+            assert status[(p + 1) % 21] != 0, (isa, p, status)
+            assert sum(s != 0 for s in status) == 2, (isa, p, status)
+            assert others_equal, (isa, p)
