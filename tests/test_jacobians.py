@@ -224,7 +224,8 @@ out["poison"] = poisoned
 m = unicycle.Model()
 b = unicycle.Batch(21, dt=1e-2, substeps=2)
 rng = np.random.default_rng(11)
-b.reset(None, b.assemble(None, rng.normal(0, 1, (21, 10)) * [0.8, 0.3, 0.05, 0.05, 1, 2, 1, 0.5, 0.5, 2]))
+f = rng.normal(0, 1, (21, 10)) * [0.8, 0.3, 0.05, 0.05, 1, 2, 1, 0.5, 0.5, 2]
+b.reset(None, b.assemble(None, f))
 u = rng.normal(0, 2, (21, 4))
 A, B, P, xn, st = b.step_jacobians(u, full=True)
 same = True
@@ -232,9 +233,10 @@ for i in range(21):
     x = b.state[i]
     Ai, Bi, Pi, q, qd = m.step_jacobians(x[:11], x[11:], u[i], 1e-2, substeps=2, full=True)
     xs = m.step(x[:11], x[11:], unicycle._core.actuate(1, u[i]), 1e-2, substeps=2)
+    xi = np.concatenate([q, qd]).tobytes()
     same &= (Ai.tobytes() == A[i].tobytes() and Bi.tobytes() == B[i].tobytes()
-             and Pi.tobytes() == P[i].tobytes() and xn[i].tobytes() == np.concatenate([q, qd]).tobytes()
-             and np.concatenate(xs).tobytes() == xn[i].tobytes())
+             and Pi.tobytes() == P[i].tobytes() and xn[i].tobytes() == xi
+             and np.concatenate(xs).tobytes() == xi)
 out["batch_is_model"] = bool(same)
 out["isa"] = unicycle.build_info()["isa"]
 print(json.dumps(out))
