@@ -10,7 +10,8 @@
  * envs (the perturbed start states, assembled once outside the timing, as
  * the differencing itself is not counted either). CPU time of the thread
  * (CLOCK_THREAD_CPUTIME_ID), the least of the repeats, per Jacobian. mode
- * `exact` or `fd` runs one side only once (for valgrind --tool=callgrind). */
+ * `exact` or `fd` runs one side only (with repeats 1: for valgrind
+ * --tool=callgrind, the setup counted apart by --toggle-collect). */
 #define _POSIX_C_SOURCE 200809L
 #include "unicycle.h"
 
@@ -75,7 +76,6 @@ int main(int argc, char** argv)
   if (uc_batch_assemble(&bf, NULL, ND * n, f, xf, NULL)) return 3;
   double te = 1e30, tf = 1e30;
   int do_e = strcmp(mode, "fd") != 0, do_f = strcmp(mode, "exact") != 0;
-  if (strcmp(mode, "both")) reps = 1;
   for (int r = 0; r < reps; r++) {
     if (do_e) {
       double t0 = clock_s();
@@ -94,8 +94,13 @@ int main(int argc, char** argv)
   size_t bad = 0;
   for (size_t i = 0; do_e && i < n; i++) bad += st[i] != 0;
   for (size_t i = 0; do_f && i < ND * n; i++) bad += bf.status[i] != 0;
-  printf("%-6s n=%zu dt=%g: exact %.2f us, central FD %d steps %.2f us per Jacobian (CPU, 1 thread):"
-         " %.2fx, %zu failed\n", uc_isa(), n, dt, te / n * 1e6, ND, tf / n * 1e6, tf / te, bad);
+  if (do_e && do_f)
+    printf("%-6s n=%zu dt=%g: exact %.2f us, central FD (%d env-steps) %.2f us per Jacobian"
+           " (CPU, 1 thread): FD/exact %.2fx, %zu failed\n", uc_isa(), n, dt, te / n * 1e6, ND,
+           tf / n * 1e6, tf / te, bad);
+  else
+    printf("%-6s n=%zu dt=%g: %s %.2f us per Jacobian (CPU, 1 thread), %zu failed\n", uc_isa(), n,
+           dt, mode, (do_e ? te : tf) / n * 1e6, bad);
   uc_batch_free(&bj);
   uc_batch_free(&bf);
   free(f); free(u); free(uf); free(xf); free(A); free(B); free(st);
