@@ -1,8 +1,10 @@
-"""Benchmark of the exact step Jacobians (not a test): median-of-N timings.
+"""Benchmark of the exact step Jacobians (not a test): median-of-N timings, per SIMD path.
 
-    python -m benchmarks.bench_jacobians [--quick] [--json out.json]
+    python -m benchmarks.bench_jacobians [--quick] [--isa avx2 ...] [--json out.json]
 
-Rows, per control step dt (1e-2 and 1e-3), PATTERN 2 (10 states, 4 torques):
+Every SIMD path this CPU has (or those named by --isa) is measured in its own process
+(UNICYCLE_ISA forces the batch's path, which the exact Jacobians and the FD steps share).
+Rows, per path and control step dt (1e-2 and 1e-3), PATTERN 2 (10 states, 4 torques):
 - exact: `Model.step_jacobians` from Python, one state per call; and `Batch.step_jacobians`
   over `n` states, 1 and 2 threads (us per Jacobian = call time / n).
 - central FD through the batch engine: the 2 (10 + nu) = 28 perturbed start states of each
@@ -20,9 +22,12 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import pathlib
 import statistics
+import subprocess
 import sys
+import tempfile
 import time
 
 import numpy as np
@@ -189,19 +194,40 @@ def dt_row(dt, X, U, repeats, min_time):
     return r
 
 
-def rows(quick=False):
+def measure(quick=False):
+    """The rows of this process's SIMD path (unicycle.build_info()["isa"])."""
     repeats, min_time = (3, 0.05) if quick else (9, 0.2)
     n = 64 if quick else 256
     X, U = states(n)
-    out = {"n": n, "fd_step": FD_STEP, "repeats": repeats,
+    load = os.getloadavg()[0]
+    out = {"isa": unicycle.build_info()["isa"], "n": n, "fd_step": FD_STEP, "repeats": repeats,
            "dts": [dt_row(dt, X, U, repeats, min_time) for dt in (1e-2, 1e-3)]}
+    out["load"] = (load, os.getloadavg()[0])
+    return out
+
+
+def rows(quick=False, isas=None):
+    """{"isas": {isa: measure() in a process forced to it}, "mujoco": ...}."""
+    isas = isas or unicycle.build_info()["available"]
+    root = pathlib.Path(__file__).resolve().parents[1]
+    out = {"isas": {}}
+    for isa in isas:
+        with tempfile.TemporaryDirectory() as tmp:
+            js = pathlib.Path(tmp) / "one.json"
+            cmd = [sys.executable, "-m", "benchmarks.bench_jacobians", "--one", "--json", str(js)]
+            subprocess.run(cmd + (["--quick"] if quick else []), check=True, cwd=root,
+                           env=dict(os.environ, UNICYCLE_ISA=isa))
+            out["isas"][isa] = json.loads(js.read_text())
+    repeats, min_time = (3, 0.05) if quick else (9, 0.2)
     out["mujoco"] = mujoco_row(repeats, min_time)
     return out
 
 
-def describe(res):
-    lines = [f"step Jacobians, PATTERN 2 (A 10x10, B 10x4), n = {res['n']} states, medians; "
-             f"central FD step {res['fd_step']:g}"]
+def describe_isa(res):
+    lo, hi = res["load"]
+    lines = [f"[{res['isa']}] step Jacobians, PATTERN 2 (A 10x10, B 10x4), n = {res['n']} states,"
+             f" medians of {res['repeats']} rounds; central FD step {res['fd_step']:g}; "
+             f"load average {lo:.1f} -> {hi:.1f} (2 cores)"]
     lines.append(f"{'dt':>6} {'method':<44} {'us/Jac':>8} {'err A':>9} {'err B':>9}")
     for r in res["dts"]:
         ea, eb = r["exact_err"]
@@ -218,10 +244,23 @@ def describe(res):
             f"{r['fd_batch1_us']:>8.1f}",
             f"{'':>6} {'central FD, n states (28 n envs), 2 threads':<44} "
             f"{r['fd_batch2_us']:>8.1f}",
-            f"{'':>6} exact vs FD, median of same-round ratios: single "
-            f"{r['speedup']['single']:.1f}x, batch 1 thread {r['speedup']['batch1']:.1f}x, "
-            f"2 threads {r['speedup']['batch2']:.1f}x faster",
         ]
+    return lines
+
+
+def describe(res):
+    lines = []
+    for one in res["isas"].values():
+        lines += describe_isa(one)
+    lines.append("exact vs central FD through the batch: FD time / exact time, the median of "
+                 "same-round ratios")
+    lines.append(f"{'ISA':<8} {'dt':>6} {'batch, 1 thread':>16} {'batch, 2 threads':>17} "
+                 f"{'one state':>10}")
+    for isa, one in res["isas"].items():
+        for r in one["dts"]:
+            sp_ = r["speedup"]
+            lines.append(f"{isa:<8} {r['dt']:>6g} {sp_['batch1']:>15.1f}x {sp_['batch2']:>16.1f}x "
+                         f"{sp_['single']:>9.1f}x")
     mj = res.get("mujoco")
     if mj:
         lines.append(f"MuJoCo {mj['version']} mjd_transitionFD (centred, its sketch: nv = "
@@ -236,10 +275,15 @@ def main(argv=None):
     ap = argparse.ArgumentParser(prog="python -m benchmarks.bench_jacobians",
                                  description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="fewer states, short repeats")
+    ap.add_argument("--isa", nargs="+", help="SIMD paths to measure (default: all this CPU has)")
+    ap.add_argument("--one", action="store_true", help=argparse.SUPPRESS)  # this process's path
     ap.add_argument("--json", help="also write the results to this file")
     args = ap.parse_args(argv)
-    res = rows(args.quick)
-    print(describe(res))
+    if args.one:
+        res = measure(args.quick)
+    else:
+        res = rows(args.quick, args.isa)
+        print(describe(res))
     if args.json:
         with open(args.json, "w") as fh:
             json.dump(res, fh, indent=1)

@@ -8,7 +8,8 @@
  * benchmarks/bench_jacobians.py: angles uniform, rates normal). `exact`:
  * uc_batch_step_jacobians over the n states; `fd`: uc_batch_step over 28 n
  * envs (the perturbed start states, assembled once outside the timing, as
- * the differencing itself is not counted either). CPU time of the thread
+ * the differencing itself is not counted either; their assembly,
+ * uc_batch_assemble, is timed apart). CPU time of the thread
  * (CLOCK_THREAD_CPUTIME_ID), the least of the repeats, per Jacobian. mode
  * `exact` or `fd` runs one side only (with repeats 1: for valgrind
  * --tool=callgrind, the setup counted apart by --toggle-collect). */
@@ -74,7 +75,7 @@ int main(int argc, char** argv)
     }
   }
   if (uc_batch_assemble(&bf, NULL, ND * n, f, xf, NULL)) return 3;
-  double te = 1e30, tf = 1e30;
+  double te = 1e30, tf = 1e30, ta = 1e30;
   int do_e = strcmp(mode, "fd") != 0, do_f = strcmp(mode, "exact") != 0;
   for (int r = 0; r < reps; r++) {
     if (do_e) {
@@ -89,6 +90,10 @@ int main(int argc, char** argv)
       uc_batch_step(&bf, uf, NULL);
       double t = clock_s() - t0;
       if (t < tf) tf = t;
+      t0 = clock_s();
+      uc_batch_assemble(&bf, NULL, ND * n, f, bf.x, NULL);
+      t = clock_s() - t0;
+      if (t < ta) ta = t;
     }
   }
   size_t bad = 0;
@@ -96,8 +101,9 @@ int main(int argc, char** argv)
   for (size_t i = 0; do_f && i < ND * n; i++) bad += bf.status[i] != 0;
   if (do_e && do_f)
     printf("%-6s n=%zu dt=%g: exact %.2f us, central FD (%d env-steps) %.2f us per Jacobian"
-           " (CPU, 1 thread): FD/exact %.2fx, %zu failed\n", uc_isa(), n, dt, te / n * 1e6, ND,
-           tf / n * 1e6, tf / te, bad);
+           " (CPU, 1 thread): FD/exact %.2fx; with the perturbed states' assembly (+%.2f us)"
+           " %.2fx; %zu failed\n", uc_isa(), n, dt, te / n * 1e6, ND, tf / n * 1e6, tf / te,
+           ta / n * 1e6, (tf + ta) / te, bad);
   else
     printf("%-6s n=%zu dt=%g: %s %.2f us per Jacobian (CPU, 1 thread), %zu failed\n", uc_isa(), n,
            dt, mode, (do_e ? te : tf) / n * 1e6, bad);
