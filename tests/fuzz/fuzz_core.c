@@ -22,7 +22,9 @@
  *    leaves clean envs in the other lanes bit-identical to their own step;
  *  - uc_assemble of moderate angles closes the loops;
  *  - uc_step_jacobians fails where uc_step does (and on bad arguments),
- *    else gives finite A, B, P and uc_step's end state to the bit;
+ *    else gives finite A, B, P and uc_step's end state to the bit; the
+ *    Jacobian lanes (as dispatched) give the fuzzed env those bits in every
+ *    lane position and clean envs beside it their own;
  *    uc_acceleration_jacobians gives uc_accelerations' qdd to the bit;
  *  - the task kernel (task.c), for any task uc_task_check accepts: torques
  *    are refused exactly when an action is not finite, and are within the
@@ -188,6 +190,46 @@ static int decode_forces(Reader* r, double* Q, ucActuation* act, double* u)
   return 1;
 }
 
+/* the Jacobian lanes at the chosen width (jacobian_lanes.h: AVX-512, AVX2 or
+ * one lane) with the fuzzed env in every lane position beside clean envs:
+ * the fuzzed lane gives uc_step_jacobians' status and bits (sj, xn, A, B,
+ * P), the clean lanes their own, whatever the fuzzed one does */
+static void check_jacobian_lanes(const ucModel* m, const double* x0, ucActuation act,
+                                 const double* u, double dt, int substeps, ucStatus sj,
+                                 const double* xn, const double* A, const double* B,
+                                 const double* P)
+{
+  enum { NA = UC_NZ * UC_NZ, NB = UC_NZ * 6, NP = 2 * (UC_NZ + 6) };
+  int w = uci_lanes()->width, nu = uc_actuation_size(act);
+  double clean[UC_NX] = {0}, u0[6] = {0}, cx[UC_NX], cA[NA], cB[NB], cP[NP];
+  REQUIRE(uc_assemble(m, 0.3, 0.02, 0, 0.01, 0, 0, 0, clean) == UC_OK);
+  ucStatus sc = uc_step_jacobians(m, act, clean, u0, dt, substeps, cx, cA, cB, cP);
+  for (int pos = 0; pos < w; pos++) {
+    const ucModel* ms[UCI_MAX_LANES];
+    const double *xs[UCI_MAX_LANES], *us[UCI_MAX_LANES];
+    uciJacOut out[UCI_MAX_LANES];
+    double ox[UCI_MAX_LANES][UC_NX], oA[UCI_MAX_LANES][NA], oB[UCI_MAX_LANES][NB];
+    double oP[UCI_MAX_LANES][NP];
+    int32_t st[UCI_MAX_LANES];
+    for (int l = 0; l < w; l++) {
+      ms[l] = m;
+      xs[l] = l == pos ? x0 : clean;
+      us[l] = l == pos ? u : u0;
+      out[l] = (uciJacOut){ox[l], oA[l], oB[l], oP[l]};
+    }
+    uci_step_jacobians_lanes(w, act, ms, xs, us, dt, substeps, out, st);
+    for (int l = 0; l < w; l++) {
+      int f = l == pos;
+      REQUIRE(st[l] == (int32_t)(f ? sj : sc));
+      if (st[l] != UC_OK) continue;
+      REQUIRE(memcmp(ox[l], f ? xn : cx, sizeof ox[l]) == 0);
+      REQUIRE(memcmp(oA[l], f ? A : cA, sizeof oA[l]) == 0);
+      REQUIRE(memcmp(oB[l], f ? B : cB, sizeof(double) * UC_NZ * nu) == 0);
+      REQUIRE(memcmp(oP[l], f ? P : cP, sizeof(double) * 2 * (UC_NZ + nu)) == 0);
+    }
+  }
+}
+
 /* the exact Jacobians: a failure exactly where uc_step fails (or on bad
  * arguments, or a tangent that overflows), else finite outputs and the
  * end state of uc_step to the bit; the accelerations' qdd likewise */
@@ -207,6 +249,7 @@ static void check_jacobians(const ucModel* m, const double* x0, ucActuation act,
     REQUIRE(ss == UC_OK && memcmp(xs, xn, sizeof xs) == 0);
     REQUIRE(finite(A, UC_NZ * UC_NZ) && finite(B, UC_NZ * nu) && finite(P, 2 * (UC_NZ + nu)));
   }
+  if (nu > 0) check_jacobian_lanes(m, x0, act, u, dt, substeps, sj, xn, A, B, P);
   double qdd[UC_NQ], qdd1[UC_NQ], Az[UC_NFREE * UC_NZ], Bu[UC_NFREE * 6];
   sj = uc_acceleration_jacobians(m, act, x0, u, qdd, Az, Bu);
   REQUIRE(valid_status(sj));
