@@ -21,22 +21,27 @@ static const int Z_ROW[UC_NZ] = {
 
 enum { ND = UCI_ND };
 
+/* the torques' generalized forces: dQ (11 x ND), column 10 + j for torque j */
+static void torque_directions(ucActuation act, int nu, double* dQ)
+{
+  memset(dQ, 0, sizeof(double) * UC_NQ * ND);
+  for (int j = 0; j < nu; j++) {
+    double e[6] = {0}, Qj[UC_NQ];
+    e[j] = 1;
+    uc_actuate(act, e, Qj);
+    for (int i = 0; i < UC_NQ; i++) dQ[i * ND + UC_NZ + j] = Qj[i];
+  }
+}
+
 /* the seed: X (22 x ND) with column j < 10 along z_j on the manifold at x,
  * columns 10 .. 10 + nu zero in x; dQ (11 x ND) the torques' generalized
  * forces; the columns after them zero */
 static ucStatus seed(const ucModel* m, ucActuation act, const double* x, int nu, double* X,
                      double* dQ)
 {
-  enum { nd = ND };
-  memset(X, 0, sizeof(double) * UC_NX * nd);
-  memset(dQ, 0, sizeof(double) * UC_NQ * nd);
-  for (int j = 0; j < UC_NZ; j++) X[Z_ROW[j] * nd + j] = 1;
-  for (int j = 0; j < nu; j++) {
-    double e[6] = {0}, Qj[UC_NQ];
-    e[j] = 1;
-    uc_actuate(act, e, Qj);
-    for (int i = 0; i < UC_NQ; i++) dQ[i * nd + UC_NZ + j] = Qj[i];
-  }
+  memset(X, 0, sizeof(double) * UC_NX * ND);
+  for (int j = 0; j < UC_NZ; j++) X[Z_ROW[j] * ND + j] = 1;
+  torque_directions(act, nu, dQ);
   return uci_manifold_tangent(m, x, X);
 }
 
@@ -66,18 +71,6 @@ ucStatus uc_acceleration_jacobians(const ucModel* m, ucActuation act, const doub
     for (int j = 0; j < nu; j++) Bu[i * nu + j] = row[UC_NZ + j];
   }
   return UC_OK;
-}
-
-/* the torques' generalized forces: dQ (11 x ND), column 10 + j for torque j */
-static void torque_directions(ucActuation act, int nu, double* dQ)
-{
-  memset(dQ, 0, sizeof(double) * UC_NQ * ND);
-  for (int j = 0; j < nu; j++) {
-    double e[6] = {0}, Qj[UC_NQ];
-    e[j] = 1;
-    uc_actuate(act, e, Qj);
-    for (int i = 0; i < UC_NQ; i++) dQ[i * ND + UC_NZ + j] = Qj[i];
-  }
 }
 
 /* the Jacobian paths, one per lane width of lanes.c, the step's */
