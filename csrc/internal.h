@@ -119,6 +119,9 @@ typedef void (*uci_jac_group_fn)(const ucModel* const* ms, const double* const* 
 void ucj1_jacobian_group(const ucModel* const* ms, const double* const* xs,
                          const double* const* Qs, const double* dQ, int nu, double dt,
                          int substeps, const uciJacOut* out, int32_t* status);
+void ucj2_jacobian_group(const ucModel* const* ms, const double* const* xs,
+                         const double* const* Qs, const double* dQ, int nu, double dt,
+                         int substeps, const uciJacOut* out, int32_t* status);
 void ucj4_jacobian_group(const ucModel* const* ms, const double* const* xs,
                          const double* const* Qs, const double* dQ, int nu, double dt,
                          int substeps, const uciJacOut* out, int32_t* status);

@@ -84,6 +84,8 @@ static const JacPath PATHS[] = {
 #if defined(__x86_64__) && (defined(__GNUC__) || defined(__clang__))
   {"avx2", 4, ucj4_jacobian_group},
   {"avx512", 8, ucj8_jacobian_group},
+#elif defined(__aarch64__) && (defined(__GNUC__) || defined(__clang__))
+  {"neon", 2, ucj2_jacobian_group},
 #endif
 };
 enum { NPATHS = sizeof PATHS / sizeof PATHS[0] };

@@ -859,24 +859,29 @@ static void test_step_jacobians(void)
   CHECK(e2 < 1e-3 * (1 + max_abs(Az, 5 * UC_NZ)));
 }
 
+/* the batch's Jacobian lanes (a full group and a padded one on every path,
+ * two workers) are uc_step_jacobians env by env, bit for bit; a NaN env fails
+ * alone */
 static void test_batch_step_jacobians(void)
 {
+  enum { N = 13 };
   ucBatch b;
   ucParams p = uc_default_params();
   memset(&b, 0, sizeof b);
-  CHECK(uc_batch_init(&b, 5, &p, 1, UC_ACT_PATTERN2, 1e-2, 2, UC_SOLVER_DENSE, 2, NULL) == UC_OK);
+  CHECK(uc_batch_init(&b, N, &p, 1, UC_ACT_PATTERN2, 1e-2, 2, UC_SOLVER_DENSE, 2, NULL) == UC_OK);
   double z[UC_NZ] = {0.4, -0.3, 0.1, 0.05, 0.2, 1.5, 0.2, -0.1, 0.3, -0.7};
-  for (int i = 0; i < 5; i++) {
+  for (int i = 0; i < N; i++) {
     z[0] += 0.3;
+    z[6] = -z[6];
     CHECK(state_of(&b.models[0], z, b.x + i * UC_NX) == UC_OK);
   }
   b.x[3 * UC_NX + UC_NQ + UC_BETA] = NAN; /* env 3 alone is broken */
-  double u[5 * 4], A[5 * 100], B[5 * 40], P[5 * 28], xn[5 * UC_NX], x3[UC_NX];
-  int32_t status[5];
-  for (int k = 0; k < 20; k++) u[k] = 0.1 * k - 1;
+  double u[N * 4], A[N * 100], B[N * 40], P[N * 28], xn[N * UC_NX], x3[UC_NX];
+  int32_t status[N];
+  for (int k = 0; k < N * 4; k++) u[k] = 0.1 * (k % 20) - 1;
   memcpy(x3, b.x + 3 * UC_NX, sizeof x3);
   CHECK(uc_batch_step_jacobians(&b, u, xn, A, B, P, status) == UC_OK);
-  for (int i = 0; i < 5; i++) {
+  for (int i = 0; i < N; i++) {
     if (i == 3) {
       CHECK(status[i] == UC_ERR_NONFINITE);
       continue;
