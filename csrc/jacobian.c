@@ -5,10 +5,10 @@
  * column per independent state and torque, put on the constraint manifold
  * (uci_manifold_tangent), and carried through each RKG stage by the exact
  * derivative of the constrained accelerations (uci_accel_tangent, from the
- * generated partials of csrc/gen/jacobian_gen.c) and through each
+ * generated partials of csrc/gen/jacobian_lanes_gen.h) and through each
  * projection by the implicit function theorem. docs/dynamics.md derives it.
  * The step Jacobians are jacobian_lanes.h's, at one lane for one env and at
- * the step's lane width (lanes.c) for many; the accelerations' are solve.c's. */
+ * the step's lane width (lanes.c) for many; the accelerations' too, at one lane. */
 #include "internal.h"
 
 #include <string.h>

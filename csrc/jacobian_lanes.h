@@ -257,15 +257,7 @@ void UCL_FN(jacobian_group)(const ucModel* const* ms, const double* const* xs,
   UCL_FN(model) m;
   ucl_d x[UC_NX], Q[UC_NQ], X[UC_NX][UCL_ND];
   const int nd = UC_NZ + nu;
-  for (int l = 0; l < UCL_W; l++) {
-    const double* pv = (const double*)&ms[l]->p;
-    for (int i = 0; i < UC_NPARAM; i++) UCL_LANE_SET(m.p[i], l, pv[i]);
-    for (int i = 0; i < UC_NQ; i++) UCL_LANE_SET(m.friction[i], l, ms[l]->friction[i]);
-    UCL_LANE_SET(m.proj_tol, l, ms[l]->proj_tol);
-    UCL_LANE_SET(m.proj_iter, l, (double)ms[l]->proj_iter);
-    for (int i = 0; i < UC_NX; i++) UCL_LANE_SET(x[i], l, xs[l][i]);
-    for (int i = 0; i < UC_NQ; i++) UCL_LANE_SET(Q[i], l, Qs[l][i]);
-  }
+  UCL_FN(load)(ms, xs, Qs, &m, x, Q);
   ucl_i stv = {0}, *st = &stv;
   UCL_FAIL(~UCL_FN(finite)(x, UC_NX) | ~UCL_FN(finite)(Q, UC_NQ), UC_ERR_NONFINITE);
   /* the seed: direction j < 10 along z_j on the manifold, the torques' zero in x */

@@ -297,6 +297,21 @@ static inline void UCL_FN(rkg)(const UCL_FN(model) * m, ucl_d* x, const ucl_d* Q
     x[i] += h * (b[0] * k[0][i] + b[1] * k[1][i] + b[2] * k[2][i] + b[3] * k[3][i]);
 }
 
+/* the lanes of W envs: model ms[l], state xs[l] (22), forces Qs[l] (11) */
+static inline void UCL_FN(load)(const ucModel* const* ms, const double* const* xs,
+                                const double* const* Qs, UCL_FN(model) * m, ucl_d* x, ucl_d* Q)
+{
+  for (int l = 0; l < UCL_W; l++) {
+    const double* pv = (const double*)&ms[l]->p;
+    for (int i = 0; i < UC_NPARAM; i++) UCL_LANE_SET(m->p[i], l, pv[i]);
+    for (int i = 0; i < UC_NQ; i++) UCL_LANE_SET(m->friction[i], l, ms[l]->friction[i]);
+    UCL_LANE_SET(m->proj_tol, l, ms[l]->proj_tol);
+    UCL_LANE_SET(m->proj_iter, l, (double)ms[l]->proj_iter);
+    for (int i = 0; i < UC_NX; i++) UCL_LANE_SET(x[i], l, xs[l][i]);
+    for (int i = 0; i < UC_NQ; i++) UCL_LANE_SET(Q[i], l, Qs[l][i]);
+  }
+}
+
 #ifndef UCL_NO_STEP_GROUP /* jacobian_lanes.h's includers take the kernels only */
 /* W envs, one step of dt in `substeps` RKG steps with Q held: env l's model
  * ms[l], state xs[l] (22; written only when status[l] comes back UC_OK),
@@ -307,15 +322,7 @@ void UCL_FN(step_group)(const ucModel* const* ms, double* const* xs, const doubl
 {
   UCL_FN(model) m;
   ucl_d x[UC_NX], Q[UC_NQ];
-  for (int l = 0; l < UCL_W; l++) {
-    const double* pv = (const double*)&ms[l]->p;
-    for (int i = 0; i < UC_NPARAM; i++) UCL_LANE_SET(m.p[i], l, pv[i]);
-    for (int i = 0; i < UC_NQ; i++) UCL_LANE_SET(m.friction[i], l, ms[l]->friction[i]);
-    UCL_LANE_SET(m.proj_tol, l, ms[l]->proj_tol);
-    UCL_LANE_SET(m.proj_iter, l, (double)ms[l]->proj_iter);
-    for (int i = 0; i < UC_NX; i++) UCL_LANE_SET(x[i], l, xs[l][i]);
-    for (int i = 0; i < UC_NQ; i++) UCL_LANE_SET(Q[i], l, Qs[l][i]);
-  }
+  UCL_FN(load)(ms, (const double* const*)xs, Qs, &m, x, Q);
   ucl_i stv = {0}, *st = &stv;
   UCL_FAIL(~UCL_FN(finite)(x, UC_NX) | ~UCL_FN(finite)(Q, UC_NQ), UC_ERR_NONFINITE);
   double h = dt / substeps;

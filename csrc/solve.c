@@ -25,8 +25,7 @@ enum { NU = UC_NU, NF = UC_NFREE };
 static const int FREE_ROW[NF] = {0, 1, 2, 3, 8};     /* psi alpha gamma beta eta */
 static const int DEP_ROW[2][2] = {{4, 5}, {6, 7}};  /* (th1, th2), (th3, th4) */
 
-/* the elimination of one evaluation, kept for the multipliers and for the
- * tangent solves of uci_accel_tangent */
+/* the elimination of one evaluation, kept for the multipliers */
 typedef struct Elim {
   double sc[UC_NTRIG], M9[NU * NU], h9[NU], J[UC_NLOOP * UC_NQ], bl[UC_NLOOP];
   double gp[NU], gb[NU], B[2][4], Q9[NU], R[NF * NF], u1[NU];
@@ -166,110 +165,4 @@ ucStatus uc_accelerations(const ucModel* m, const double* q, const double* qd,
     lam[4 + r2] = s;
   }
   return ucu_all_finite(lam, UC_NC) ? UC_OK : UC_ERR_NONFINITE;
-}
-
-/* y += a x over one tangent row (UCI_ND directions) */
-static inline void row_axpy(double* restrict y, double a, const double* restrict x)
-{
-  for (int c = 0; c < UCI_ND; c++) y[c] += a * x[c];
-}
-
-ucStatus uci_accel_tangent(const ucModel* m, const double* x, const double* Q, const double* dx,
-                           const double* dQ, double* qdd, double* dqdd)
-{
-  enum { ND = UCI_ND, NK = 18 /* q[2..10], qd[2..10] */ };
-  const double *q = x, *qd = x + UC_NQ;
-  Elim e;
-  ucStatus st = eliminate(m, q, qd, Q, &e, qdd);
-  if (st != UC_OK) return st;
-  double lam[UC_NLOOP], D[13 * NK] = {0};
-  loop_multipliers(&e, lam);
-  ucg_kkt_partials(&m->p, e.sc, qd, e.u1, lam, D);
-  for (int i = 0; i < NU; i++) D[i * NK + 9 + i] += m->friction[i + 2];
-
-  /* differentiating M9 a + h9 = Q9 + Al^T lam, Al a = -bl along a direction
-   * leaves the same constrained solve with the force dQ9 - dPhi and the
-   * loop bias dPsi (Phi, Psi: the generated residuals at fixed a, lam).
-   * Every row below holds one number per direction: fixed-length loops. */
-  double G[13][ND] = {{0}};
-  for (int i = 0; i < 13; i++) {
-    const double* Di = D + i * NK;
-    for (int k = 0; k < 9; k++)
-      if (Di[k] != 0) row_axpy(G[i], Di[k], dx + (2 + k) * ND);
-    for (int k = 0; k < 9; k++)
-      if (Di[9 + k] != 0) row_axpy(G[i], Di[9 + k], dx + (UC_NQ + 2 + k) * ND);
-  }
-  double r = m->p.r_w, sa = e.sc[2], ca = e.sc[3];
-  const double* dal = dx + UC_ALPHA * ND;
-  double qa = r * (-sa * Q[UC_X0] + ca * Q[UC_Y0]);
-  double du[NU][ND], rhs[NU][ND];
-  for (int i = 0; i < NU; i++)
-    for (int c = 0; c < ND; c++) rhs[i][c] = (dQ ? dQ[(i + 2) * ND + c] : 0) - G[i][c];
-  for (int c = 0; c < ND; c++) {
-    rhs[0][c] += qa * dal[c];
-    if (dQ) rhs[0][c] += r * (ca * dQ[UC_X0 * ND + c] + sa * dQ[UC_Y0 * ND + c]);
-  }
-  /* the loops' dependent accelerations, B_k^-1 (-dPsi_k) */
-  for (int k = 0; k < 2; k++) {
-    const double* Bk = e.B[k];
-    double inv = 1 / (Bk[0] * Bk[3] - Bk[1] * Bk[2]);
-    for (int c = 0; c < ND; c++) {
-      double y0 = -G[9 + 2 * k][c], y1 = -G[10 + 2 * k][c];
-      du[4 + 2 * k][c] = (Bk[3] * y0 - Bk[1] * y1) * inv;
-      du[5 + 2 * k][c] = (Bk[0] * y1 - Bk[2] * y0) * inv;
-    }
-  }
-  for (int i = 0; i < NU; i++) {
-    const double* Mi = e.M9 + i * NU;
-    double m4 = Mi[4], m5 = Mi[5], m6 = Mi[6], m7 = Mi[7];
-    for (int c = 0; c < ND; c++)
-      rhs[i][c] -= m4 * du[4][c] + m5 * du[5][c] + m6 * du[6][c] + m7 * du[7][c];
-  }
-  /* f = G^T rhs (g_psi, g_beta: a unit entry, then the four loop rows),
-   * then the reduced system's Cholesky factor R = L L^T */
-  double f[NF][ND];
-  const double *gp = e.gp, *gb = e.gb;
-  for (int c = 0; c < ND; c++) {
-    f[0][c] = rhs[0][c] + gp[4] * rhs[4][c] + gp[5] * rhs[5][c] + gp[6] * rhs[6][c] +
-              gp[7] * rhs[7][c];
-    f[1][c] = rhs[1][c];
-    f[2][c] = rhs[2][c];
-    f[3][c] = rhs[3][c] + gb[4] * rhs[4][c] + gb[5] * rhs[5][c] + gb[6] * rhs[6][c] +
-              gb[7] * rhs[7][c];
-    f[4][c] = rhs[8][c];
-  }
-  const double* L = e.R;
-  for (int i = 0; i < NF; i++) {
-    double inv = 1 / L[i * NF + i];
-    for (int k = 0; k < i; k++) row_axpy(f[i], -L[i * NF + k], f[k]);
-    for (int c = 0; c < ND; c++) f[i][c] *= inv;
-  }
-  for (int i = NF - 1; i >= 0; i--) {
-    double inv = 1 / L[i * NF + i];
-    for (int k = i + 1; k < NF; k++) row_axpy(f[i], -L[k * NF + i], f[k]);
-    for (int c = 0; c < ND; c++) f[i][c] *= inv;
-  }
-  /* du = a0' + G f: rows psi, beta and the loops through g_psi, g_beta */
-  for (int c = 0; c < ND; c++) {
-    du[0][c] = f[0][c];
-    du[1][c] = f[1][c];
-    du[2][c] = f[2][c];
-    du[3][c] = f[3][c];
-    du[8][c] = f[4][c];
-  }
-  for (int i = 4; i < 8; i++) {
-    row_axpy(du[i], gp[i], f[0]);
-    row_axpy(du[i], gb[i], f[3]);
-  }
-  memcpy(dqdd + 2 * ND, du, sizeof du);
-
-  /* x0'' = r ca u0' - w sa, y0'' = r sa u0' + w ca, w = r psi' alpha' */
-  const double *dpsid = dx + (UC_NQ + UC_PSI) * ND, *dald = dx + (UC_NQ + UC_ALPHA) * ND;
-  double u0 = e.u1[0], w = r * qd[UC_PSI] * qd[UC_ALPHA];
-  for (int c = 0; c < ND; c++) {
-    double dw = r * (dpsid[c] * qd[UC_ALPHA] + qd[UC_PSI] * dald[c]);
-    dqdd[UC_X0 * ND + c] = r * ca * du[0][c] - r * sa * u0 * dal[c] - dw * sa - w * ca * dal[c];
-    dqdd[UC_Y0 * ND + c] = r * sa * du[0][c] + r * ca * u0 * dal[c] + dw * ca - w * sa * dal[c];
-  }
-  return ucu_all_finite(dqdd, UC_NQ * ND) ? UC_OK : UC_ERR_NONFINITE;
 }

@@ -33,7 +33,7 @@ static const unsigned char UCL_FN(KKT_NZ)[UCL_KKT_NNZ][3] = {
 };
 static const unsigned char UCL_FN(KKT_DIAG)[9] = {7, 24, 42, 57, 68, 75, 83, 90, 129};
 
-/* ucg_kkt_partials' non-zeros, packed (UCL_KKT_NZ); the friction slots UCL_KKT_DIAG that no expression writes are zeroed */
+/* the 13x18 Jacobian's non-zeros, packed (UCL_KKT_NZ); the friction slots UCL_KKT_DIAG that no expression writes are zeroed */
 static inline void UCL_FN(kkt_partials)(const ucl_d* p, const ucl_d* sc, const ucl_d* qd, const ucl_d* a, const ucl_d* lam, ucl_d* D)
 {
   const ucl_d t0 = (p[11]*p[11]);
