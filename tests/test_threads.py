@@ -97,7 +97,8 @@ def test_rollout_releases_the_gil():
     m = unicycle.Model()
     q = m.assemble(alpha=0.01, beta=0.01, gamma=0.01)
     n, _ = progress_during(
-        lambda: unicycle._core.rollout(p, ctrl, q, np.zeros(11), 1e-3, 120_000, 1))
+        lambda: unicycle._core.rollout(p, ctrl.actuation_code, ctrl, q, np.zeros(11), 1e-3,
+                                       120_000, 1, 0, 1.0, None))
     assert n > 0.01 * spin_rate() * 0.15, f"only {n} iterations ran during the rollout"
 
 

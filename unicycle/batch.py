@@ -155,7 +155,10 @@ class Batch(_core.Batch):
     def reset(self, index=None, state=None):
         """Envs `index` (None: all; a bool mask or indices) to `state` ((k, 22) or (22,);
         None: assembled upright at rest), time 0, status 0."""
-        super().reset(self._index(index), state)
+        index = self._index(index)
+        if state is not None and np.ndim(state) == 1:  # one state for all k
+            state = np.broadcast_to(state, (self.n if index is None else len(index), len(state)))
+        super().reset(index, state)
 
     def assemble(self, index, free):
         """(k, 22) states of envs `index` (None: all; a mask or indices), each with its own

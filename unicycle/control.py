@@ -3,7 +3,7 @@
 A controller is anything callable as ``controller(t, q, qd) -> u`` returning the motor
 torques of its actuation pattern (`unicycle.model.ACTUATORS`), with an ``actuation``
 attribute ('pattern1', 'pattern2' or 'all'). The classes here are also read by the C
-core (``kind``, ``actuation_code`` and their gains), so `simulate` runs them in one C
+core (``kind``, ``actuation_code`` and ``gains``, one array), so `simulate` runs them in one C
 call instead of a Python loop; a user's own callable runs through `Model.step`.
 
 Torques are evaluated at the start of each time step and held over it (zero-order
@@ -71,6 +71,11 @@ class _Paper(_CController):
                 raise ValueError(f"{f}: expected a finite number, got {v!r}")
             setattr(self, f, float(v))
 
+    @property
+    def gains(self) -> np.ndarray:
+        """What the C core reads (ucController): A, w, kp1, ki1, kp2, ki2."""
+        return np.array([self.A, self.w, self.kp1, self.ki1, self.kp2, self.ki2])
+
 
 @dataclasses.dataclass
 class Pattern1(_Paper):
@@ -128,6 +133,11 @@ class Linear(_CController):
         for name in ("K", "xref", "u0"):
             if not np.all(np.isfinite(getattr(self, name))):
                 raise ValueError(f"{name}: expected finite values")
+
+    @property
+    def gains(self) -> np.ndarray:
+        """What the C core reads (ucController): u0, xref, then K row by row."""
+        return np.concatenate([self.u0, self.xref, self.K.ravel()])
 
     def __repr__(self):
         return f"Linear(actuation={self.actuation!r}, |K|={np.linalg.norm(self.K):.4g})"

@@ -76,10 +76,9 @@ class _ParamsMethods:
             if len(t) != 3:
                 raise ValueError(f"Params.{name}: expected 3 finite inertias, got {v!r}")
             object.__setattr__(self, name, t)
-        bad = _core.check_params(self.to_array())
-        if bad is None:
+        status, k = _core.check_params(self.to_array())
+        if status == 0:
             return
-        status, k = bad
         if _core.STATUS[status][0] == "param":
             name = FIELDS[k].split("[")[0]
             rule = RULES[FIELDS[k]]

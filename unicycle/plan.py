@@ -16,6 +16,7 @@ import math
 import numpy as np
 
 from . import _core
+from .batch import STATUS
 from .model import ACTUATORS, NQ, Model, actuation_code
 from .params import Params
 from .trajectory import Trajectory
@@ -36,9 +37,6 @@ class PlanError(RuntimeError):
         super().__init__(message)
         self.status = status
 
-
-_STATUS = {1: "nonfinite", 2: "solve", 3: "projection", 4: "fell", 5: "param", 6: "assembly",
-           7: "argument"}
 
 
 def _torque_limits(actuation):
@@ -112,8 +110,7 @@ class Planner:
 
     def guess(self, z, u) -> None:
         """Start the next solve from this iterate: z (N+1, 10), u (N, nu)."""
-        _core.plan_guess(self._cap, np.ravel(np.asarray(z, np.float64)),
-                         np.ravel(np.asarray(u, np.float64)))
+        _core.plan_guess(self._cap, z, u)
 
     def shift(self) -> None:
         """Move the iterate one step earlier (the warm start of the next control step)."""
@@ -122,12 +119,13 @@ class Planner:
     def solve(self, q, qd, iterations: int = 20, line_search: bool = True) -> np.ndarray:
         """SQP iterations from (q, qd); returns the plan's first torque (nu,)."""
         x0 = np.concatenate([np.asarray(q, np.float64), np.asarray(qd, np.float64)])
-        st, it, conv, cost, defect, step, alpha, _ = _core.plan_solve(
-            self._cap, x0, int(iterations), int(bool(line_search)), self.zref)
-        self.info = {"status": st, "iterations": it, "converged": bool(conv), "cost": cost,
+        st, it, conv, cost, defect, step, alpha = _core.plan_solve(
+            self._cap, x0, int(iterations), bool(line_search), self.zref).tolist()
+        st = int(st)
+        self.info = {"status": st, "iterations": int(it), "converged": bool(conv), "cost": cost,
                      "defect": defect, "step": step, "alpha": alpha}
         if st != 0:
-            name = _STATUS.get(st, str(st))
+            name = STATUS.get(st, str(st))
             why = {"argument": "bad input or an infeasible start (tilt outside tilt_max)",
                    "nonfinite": "the iterate became non-finite"}.get(name, "an iterate diverged")
             raise PlanError(f"plan: {why} (status {name!r})", name)
@@ -135,7 +133,7 @@ class Planner:
 
     def arrays(self) -> dict:
         """Copies of the iterate: z (N+1, 10), u (N, nu), lam (N, 10), x (N+1, 22)."""
-        return _core.plan_arrays(self._cap)
+        return dict(zip(("z", "u", "lam", "x"), _core.plan_arrays(self._cap)))
 
     def kkt(self, solver: str | None = None):
         """(K, rhs, step): the KKT matrix of the current linearization (scipy-free CSC as

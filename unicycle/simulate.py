@@ -143,18 +143,17 @@ def _run_c(model, controller, q0, qd0, dt, steps, substeps, tilt_limit, progress
     pieces, k, q, qd, status = [], 0, q0, qd0, 0
     while True:
         n = min(chunk, steps - k)
-        r = _core.rollout(p, controller, q, qd, dt, n, substeps, k, tilt_limit)
-        m = r["steps"]
+        (t, x, u, res, energy), status, m = _core.rollout(
+            p, controller.actuation_code, controller, q, qd, dt, n, substeps, k, tilt_limit, None)
         first = 0 if not pieces else 1  # each chunk repeats its start state
-        pieces.append((r["t"][first:m + 1], r["x"][first:m + 1], r["u"][:m],
-                       r["residual"][first:m + 1], r["energy"][first:m + 1]))
+        pieces.append((t[first:m + 1], x[first:m + 1], u[:m], res[first:m + 1],
+                       energy[first:m + 1]))
         k += m
-        status = r["status"]
         if bar is not None:
             bar.update(m)
         if status != 0 or k >= steps:
             break
-        q, qd = r["x"][m, :NQ], r["x"][m, NQ:]
+        q, qd = x[m, :NQ], x[m, NQ:]
     if bar is not None:
         bar.close()
     return tuple(np.concatenate(a) for a in zip(*pieces)), STATUS.get(status, str(status))
@@ -190,18 +189,19 @@ def _run_python(model, controller, q, qd, dt, steps, substeps, tilt_limit, progr
                                  f"{controller.actuation!r} expects ({nu},)")
             u[k] = uk
             # the one env step (csrc/step.c): actuation, RKG, projection, fall test
-            r = _core.rollout(p, None, q, qd, dt, 1, substeps, k, tilt_limit, code, u[k:k + 1])
-            if r["steps"] == 0:  # failed: the step recorded nothing
-                status = STATUS.get(r["status"], str(r["status"]))
+            (_, xk, _, _, _), st, taken = _core.rollout(p, code, None, q, qd, dt, 1, substeps, k,
+                                                         tilt_limit, u[k:k + 1])
+            if taken == 0:  # failed: the step recorded nothing
+                status = STATUS.get(st, str(st))
                 break
-            q, qd = r["x"][1, :NQ], r["x"][1, NQ:]
+            q, qd = xk[1, :NQ], xk[1, NQ:]
             t[k + 1] = tk + dt
-            x[k + 1] = r["x"][1]
+            x[k + 1] = xk[1]
             res[k + 1], energy[k + 1] = _record(model, q, qd)
             if bar is not None:
                 bar.update(1)
-            if r["status"] != 0:
-                status = STATUS[r["status"]]
+            if st != 0:
+                status = STATUS[st]
                 k += 1
                 break
         else:

@@ -109,133 +109,55 @@ static PyMemberDef Batch_members[] = {
   {NULL, 0, 0, 0, NULL},
 };
 
-static PyObject* done(ucStatus st, const char* where)
+/* self's batch, its sizes and busy flag, when no other thread is stepping it */
+static int bind(ucpCall* c, PyObject* self)
 {
-  return st == UC_OK ? Py_NewRef(Py_None) : ucp_raise(st, where);
+  BatchObject* bo = (BatchObject*)self;
+  if (ucp_batch_ready(bo)) return -1;
+  c->obj = &bo->b;
+  c->n = c->k = (npy_intp)bo->b.n;
+  c->act = bo->b.actuation;
+  c->busy = &bo->busy;
+  return 0;
 }
 
-static PyObject* Batch_step(BatchObject* self, PyObject* args, PyObject* kw)
+static ucStatus f_step(ucpCall* c)
 {
-  static char* kwlist[] = {"actions", "reset_mask", NULL};
-  PyObject *oact = Py_None, *omask = Py_None, *res = NULL;
-  PyArrayObject *u = NULL, *mask = NULL;
-  if (!PyArg_ParseTupleAndKeywords(args, kw, "|OO:step", kwlist, &oact, &omask) ||
-      ucp_batch_ready(self))
-    return NULL;
-  if (oact == Py_None && !self->b.controller)
-    return PyErr_Format(PyExc_TypeError, "actions: expected an (n, nu) float64 array (this batch "
-                        "has no controller)");
-  /* converting may run Python code: ready again before the C call */
-  if ((oact == Py_None || (u = ucp_matrix(oact, (npy_intp)self->b.n, self->b.nu, "actions", 1))) &&
-      (omask == Py_None || (mask = ucp_reset_mask(omask, self->b.n))) && !ucp_batch_ready(self)) {
-    ucStatus st;
-    UCP_BUSY(self, st = uc_batch_step(&self->b, u ? PyArray_DATA(u) : NULL,
-                                      mask ? PyArray_DATA(mask) : NULL));
-    res = done(st, "step");
-  }
-  Py_XDECREF(u);
-  Py_XDECREF(mask);
-  return res;
+  ucBatch* b = c->obj;
+  if (c->in[0] || b->controller) return uc_batch_step(b, c->in[0], c->mask);
+  c->err = PyExc_TypeError;
+  c->why = "actions: expected an (n, nu) float64 array (this batch has no controller)";
+  return UC_ERR_ARGUMENT;
+}
+static ucStatus f_reset(ucpCall* c)
+{
+  return uc_batch_reset(c->obj, c->idx, (size_t)c->k, c->in[1], (size_t)c->k);
+}
+static ucStatus f_assemble(ucpCall* c)
+{
+  size_t bad = 0;
+  return uc_batch_assemble(c->obj, c->idx, (size_t)c->k, c->in[1], c->o[0], &bad);
+}
+static ucStatus f_jacobians(ucpCall* c)
+{
+  return uc_batch_step_jacobians(c->obj, c->in[0], c->o[3], c->o[0], c->o[1], c->o[2], c->o[4]);
 }
 
-/* index: None (all envs) or 1-d int64 indices (unicycle/batch.py makes and checks them) */
-static int index_of(BatchObject* self, PyObject* oidx, PyArrayObject** idx, size_t* k)
-{
-  *idx = oidx == Py_None ? NULL
-                         : (PyArrayObject*)PyArray_FROM_OTF(oidx, NPY_INT64, NPY_ARRAY_IN_ARRAY |
-                                                                              NPY_ARRAY_FORCECAST);
-  if (*idx && PyArray_NDIM(*idx) != 1) {
-    PyErr_SetString(PyExc_ValueError, "index: expected 1-d integer indices");
-    Py_CLEAR(*idx);
-  }
-  *k = *idx ? (size_t)PyArray_SIZE(*idx) : self->b.n;
-  return oidx == Py_None || *idx ? 0 : -1;
-}
-
-static PyObject* Batch_reset(BatchObject* self, PyObject* args, PyObject* kw)
-{
-  static char* kwlist[] = {"index", "state", NULL};
-  PyObject *oidx = Py_None, *ostate = Py_None, *res = NULL;
-  PyArrayObject *idx = NULL, *x = NULL;
-  size_t k;
-  if (!PyArg_ParseTupleAndKeywords(args, kw, "|OO:reset", kwlist, &oidx, &ostate) ||
-      ucp_batch_ready(self) || index_of(self, oidx, &idx, &k))
-    return NULL;
-  /* one state (22,) for all k, or k states (k, 22) */
-  PyArrayObject* s = ostate == Py_None ? NULL : (PyArrayObject*)PyArray_FROM_O(ostate);
-  int one = s && PyArray_NDIM(s) == 1;
-  Py_XDECREF(s);
-  PyErr_Clear();
-  if ((ostate == Py_None || (x = ucp_array(ostate, one ? UC_NX : (npy_intp)k, one ? 0 : UC_NX,
-                                           "state", UCP_FINITE))) &&
-      !ucp_batch_ready(self)) {
-    ucStatus st;
-    UCP_BUSY(self, st = uc_batch_reset(&self->b, idx ? PyArray_DATA(idx) : NULL, k,
-                                       x ? PyArray_DATA(x) : NULL, one ? 1 : k));
-    res = done(st, "reset");
-  }
-  Py_XDECREF(idx);
-  Py_XDECREF(x);
-  return res;
-}
-
-static PyObject* Batch_assemble(BatchObject* self, PyObject* args, PyObject* kw)
-{
-  static char* kwlist[] = {"index", "free", NULL};
-  PyObject *oidx, *ofree, *res = NULL;
-  PyArrayObject *idx = NULL, *f = NULL, *x = NULL;
-  size_t k, bad = 0;
-  if (!PyArg_ParseTupleAndKeywords(args, kw, "OO:assemble", kwlist, &oidx, &ofree) ||
-      ucp_batch_ready(self) || index_of(self, oidx, &idx, &k))
-    return NULL;
-  npy_intp d[2] = {(npy_intp)k, UC_NX};
-  if ((f = ucp_matrix(ofree, (npy_intp)k, 10, "free", 1)) &&
-      (x = (PyArrayObject*)PyArray_SimpleNew(2, d, NPY_FLOAT64))) {
-    ucStatus st = uc_batch_assemble(&self->b, idx ? PyArray_DATA(idx) : NULL, k, PyArray_DATA(f),
-                                    PyArray_DATA(x), &bad);
-    char where[64];
-    snprintf(where, sizeof where, "assemble (row %zu)", bad);
-    res = st == UC_OK ? Py_NewRef((PyObject*)x) : ucp_raise(st, where);
-  }
-  Py_XDECREF(idx);
-  Py_XDECREF(f);
-  Py_XDECREF(x);
-  return res;
-}
-
-/* step_jacobians(u) -> (A, B, P, x_next, status); unicycle/batch.py documents it */
-static PyObject* Batch_step_jacobians(BatchObject* self, PyObject* ou)
-{
-  if (ucp_batch_ready(self)) return NULL;
-  ucBatch* b = &self->b;
-  npy_intp n = (npy_intp)b->n, nu = b->nu;
-  npy_intp d[5][3] = {{n, UC_NZ, UC_NZ}, {n, UC_NZ, nu}, {n, 2, UC_NZ + nu}, {n, UC_NX}, {n}};
-  PyObject *o[5] = {NULL}, *res = NULL;
-  PyArrayObject* u = ucp_matrix(ou, n, nu, "u", 1);
-  for (int i = 0; u && i < 5; i++)
-    if (!(o[i] = PyArray_ZEROS(i < 3 ? 3 : 4 - i + 1, d[i], i < 4 ? NPY_FLOAT64 : NPY_INT32, 0)))
-      goto fail;
-  if (u && !ucp_batch_ready(self)) {
-    UCP_BUSY(self, uc_batch_step_jacobians(b, PyArray_DATA(u), UCP_DATA(o[3]), UCP_DATA(o[0]),
-                                           UCP_DATA(o[1]), UCP_DATA(o[2]), UCP_DATA(o[4])));
-    res = PyTuple_Pack(5, o[0], o[1], o[2], o[3], o[4]);
-  }
-fail:
-  for (int i = 0; i < 5; i++) Py_XDECREF(o[i]);
-  Py_XDECREF(u);
-  return res;
-}
+static const ucpFn fns[] = {
+  {"step", "|Am", {"actions", "reset_mask"}, "nu", f_step, NULL, 'n', 1, bind},
+  {"reset", "|iA", {"index", "state"}, "kx", f_reset, NULL, 'n', 1, bind},
+  {"assemble", "iA", {"index", "free"}, "kz", f_assemble, "kx", 'o', 0, bind},
+  {"step_jacobians", "A", {"u"}, "nu", f_jacobians, "nzz nzu n2w nx In", 'o', 1, bind},
+};
+UCP_WRAP(0) UCP_WRAP(1) UCP_WRAP(2) UCP_WRAP(3)
 
 /* the methods' full documentation: unicycle/batch.py and docs/api.md */
 static PyMethodDef Batch_methods[] = {
-  {"step", (PyCFunction)(void (*)(void))Batch_step, METH_VARARGS | METH_KEYWORDS,
-   "step(actions=None, reset_mask=None): one dt for every healthy env, in place"},
-  {"assemble", (PyCFunction)(void (*)(void))Batch_assemble, METH_VARARGS | METH_KEYWORDS,
-   "assemble(index, free (k, 10)) -> (k, 22) consistent states; changes nothing"},
-  {"reset", (PyCFunction)(void (*)(void))Batch_reset, METH_VARARGS | METH_KEYWORDS,
-   "reset(index=None, state=None): envs to state, or upright at rest; time 0, status 0"},
-  {"step_jacobians", (PyCFunction)Batch_step_jacobians, METH_O,
-   "step_jacobians(u (n, nu)) -> (A, B, P, x_next, status): the batch unchanged"},
+  UCP_METHOD(0, "step(actions=None, reset_mask=None): one dt for every healthy env, in place"),
+  UCP_METHOD(1, "reset(index=None, state=None): envs to state (k, 22), or upright at rest; "
+             "time 0, status 0"),
+  UCP_METHOD(2, "assemble(index, free (k, 10)) -> (k, 22) consistent states; changes nothing"),
+  UCP_METHOD(3, "step_jacobians(u (n, nu)) -> (A, B, P, x_next, status): the batch unchanged"),
   {NULL, NULL, 0, NULL},
 };
 

@@ -23,15 +23,11 @@
 enum { UCP_FINITE = 1, UCP_ACTIONS = 2 };
 PyArrayObject* ucp_array(PyObject* obj, npy_intp rows, npy_intp cols, const char* name,
                          int flags);
-#define ucp_vector(obj, n, name, finite) ucp_array(obj, n, 0, name, (finite) ? UCP_FINITE : 0)
-#define ucp_matrix(obj, r, c, name, finite) ucp_array(obj, r, c, name, (finite) ? UCP_FINITE : 0)
 /* n doubles of obj (exactly n, finite when asked) copied to out; -1 with the error */
 int ucp_read(PyObject* obj, npy_intp n, const char* name, double* out, int finite);
 /* a new uninitialized (d0,) (d1 0) or (d0, d1) array of a dtype, or NULL */
 PyObject* ucp_new(npy_intp d0, npy_intp d1, int type);
 #define UCP_DATA(o) PyArray_DATA((PyArrayObject*)(o))
-/* a reset mask: n bools, C-contiguous (new reference), or NULL naming reset_mask */
-PyArrayObject* ucp_reset_mask(PyObject* obj, size_t n);
 /* an array over C memory (strides NULL: C order) keeping `owner` alive */
 PyObject* ucp_view(PyObject* owner, int nd, npy_intp* dims, npy_intp* strides, int type,
                    void* data, int writable);
@@ -40,46 +36,63 @@ PyObject* ucp_view(PyObject* owner, int nd, npy_intp* dims, npy_intp* strides, i
  * `where` and the status's meaning (uc_status_meaning); returns NULL */
 PyObject* ucp_raise(ucStatus st, const char* where);
 
-/* the 22-state x from q and qd (finite, 11 each), -1 with the exception; (q, qd) of x */
-int ucp_state(PyObject* oq, PyObject* oqd, double* x);
-PyObject* ucp_state_tuple(const double* x);
 /* a model from a 37-element parameter array; -1 with ValueError */
 int ucp_model_from_params(PyObject* params, ucModel* m);
 /* a controller from the attributes of unicycle/control.py's classes (kind,
- * actuation_code, its kind's gains); -1 with an exception naming the attribute */
+ * actuation_code, gains: one array); -1 with an exception naming the attribute */
 int ucp_controller_from_object(PyObject* obj, ucController* c);
 
-/* METH_FASTCALL | METH_KEYWORDS arguments: out[n] by position or name (NULL when
- * absent), the first `required` present; -1 with TypeError naming fn and the argument */
-int ucp_args(PyObject* const* args, Py_ssize_t nargs, PyObject* kwnames, const char* fn,
-             const char* const* names, int n, int required, PyObject** out);
-
-/* A table-driven function: its arguments parsed by kind (one char each, '|' before
- * the optional ones; a leading '@': self is a Model): 'M' a Model, 'P' 37 params ->
- * a model, 'c' a controller, 'a' an actuation code, 'q'/'v' q/qd (11, finite) into x,
- * 'Q' (11) and 'u' (nu) finite vectors, 't' a finite number, 'd' a time step > 0,
- * 's' substeps 1..1e6. Then the outputs (shapes; -1 nu, -2 UC_NZ + nu) are zeroed,
- * f is called (the GIL released when nogil) and ret says what is returned: 'o' the
- * outputs (one, or a tuple), 'x' (q, qd) of x, 'e' the float e, 'b' e as a bool. */
-enum { UCP_MAXARGS = 8 };
+/* A table-driven function (one ucpFn row per Python function or method): its
+ * arguments by position or name, parsed by kind (one char each, '|' before the
+ * optional ones):
+ *   '$' the object fn->bind binds (else bind gets self)   'M' a Model
+ *   'P' 37 params -> a model     'p' 37 params, unchecked (into model.p)
+ *   'c' a controller (None: none, ctl NULL)   'a' an actuation code
+ *   'q'/'v' q/qd (11, finite) into x    'Q' (11) and 'u' (nu) finite vectors
+ *   't' a finite number   'd' a time step > 0   's' substeps 1..1e6
+ *   'n' a count 0..1e8 (steps; the size n)    'i' env indices (None: all; size k)
+ *   'm' a reset mask (n bools)    'A' finite, 'R' any, 'L' actions (UCP_ACTIONS)
+ *   float64 arrays of the next shape in fn->shapes (None or absent: in[i] NULL).
+ * Shapes and outputs are space-separated lists of dim letters: q 11, c 6, l 4,
+ * z 10, x 22, e 5 (free), p 37, u nu, w 10 + nu, n, N n + 1, k, o nobs, a digit
+ * itself, * any (the sizes as the arguments before set them);
+ * an output may start with its dtype (I int32, B bool, F float32; else float64).
+ * The outputs are zeroed, f is called (with the GIL released and *busy set when
+ * nogil) and ret says what is returned: 'o' the outputs (one, or a tuple), 'x'
+ * (q, qd) of x, 'e' the float e, 'b' e as a bool, 'n' None, 'r' (the outputs,
+ * int e, count), 'a' the first array argument as converted. f sets err and why
+ * to raise an exception of its own for a refused argument. */
+enum { UCP_MAXARGS = 11, UCP_MAXOUT = 5 };
 typedef struct {
   const ucModel* m;
   ucActuation act;
+  void* obj;            /* what fn->bind bound (a ucBatch, a Task, a plan) */
+  int* busy;            /* its flag: set while f runs without the GIL */
+  PyObject* err;        /* f's exception for an argument (with `why`), else from the status */
+  const char* why;
+  npy_intp n, k, nobs;  /* the sizes n (envs, steps, horizon), k (indices), o */
+  int64_t count;        /* 'r': a count f returns (steps taken) */
   double x[UC_NX], t[UCP_MAXARGS], dt, e; /* t: the 't' arguments by position */
-  const double *Q, *u;
+  const double *Q, *u, *in[UCP_MAXARGS];  /* in: the arrays by position */
+  const int64_t* idx;
+  const npy_bool* mask;
+  const ucController* ctl;
   int substeps;
-  double* o[4];
+  void* o[UCP_MAXOUT];
   ucModel model; /* the large members last: ucp_call zeroes only what precedes them */
   ucController ctrl;
 } ucpCall;
-typedef struct {
-  const char *name, *kinds, *names[UCP_MAXARGS];
+typedef struct ucpFn {
+  const char *name, *kinds, *names[UCP_MAXARGS], *shapes;
   ucStatus (*f)(ucpCall* c);
-  short out[4][2];
+  const char* out;
   char ret, nogil;
+  int (*bind)(ucpCall* c, PyObject* obj); /* sizes, obj and busy of self or '$'; -1 raised */
 } ucpFn;
 PyObject* ucp_call(PyObject* self, PyObject* const* args, Py_ssize_t nargs, PyObject* kwnames,
                    const ucpFn* fn);
+/* binds a Model (c->m) */
+int ucp_bind_model(ucpCall* c, PyObject* obj);
 /* call<i> and the PyMethodDef of a file's fns[i] */
 #define UCP_WRAP(i) \
   static PyObject* call##i(PyObject* s, PyObject* const* a, Py_ssize_t n, PyObject* k) \
@@ -99,17 +112,8 @@ typedef struct {
   int busy; /* a step or reset is running with the GIL released */
 } BatchObject;
 extern PyTypeObject *ucp_model_type, *ucp_batch_type;
-/* the ucModel of a unicycle._core.Model, or NULL with TypeError */
-const ucModel* ucp_model_of(PyObject* obj);
 /* 0 when initialized and not being stepped by another thread, else -1 (RuntimeError) */
 int ucp_batch_ready(BatchObject* self);
-/* stmt with the GIL released and the batch marked busy (other threads keep off it) */
-#define UCP_BUSY(bo, stmt) \
-  do { \
-    (bo)->busy = 1; \
-    Py_BEGIN_ALLOW_THREADS stmt; \
-    Py_END_ALLOW_THREADS(bo)->busy = 0; \
-  } while (0)
 
 /* each file's registration (module.c calls them); 0 on success */
 int ucp_add_model(PyObject* module); /* model_object.c: Model, actuate, Jacobians, control */

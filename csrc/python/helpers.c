@@ -9,7 +9,8 @@
 
 PyTypeObject *ucp_batch_type, *ucp_model_type;
 
-const ucModel* ucp_model_of(PyObject* obj)
+/* the ucModel of a unicycle._core.Model, or NULL with TypeError */
+static const ucModel* model_of(PyObject* obj)
 {
   if (ucp_model_type && PyObject_TypeCheck(obj, ucp_model_type))
     return &((ModelObject*)obj)->model;
@@ -60,11 +61,10 @@ PyArrayObject* ucp_array(PyObject* obj, npy_intp rows, npy_intp cols, const char
   const double* d = PyArray_DATA(arr);
   for (npy_intp i = 0; flags & UCP_FINITE && i < PyArray_SIZE(arr); i++)
     if (!isfinite(d[i])) {
-      PyObject* v = PyFloat_FromDouble(d[i]); /* %R borrows: released after formatting */
-      if (v)
-        PyErr_Format(PyExc_ValueError, "%s: expected finite values, element %zd is %R", name,
-                     (Py_ssize_t)i, v);
-      Py_XDECREF(v);
+      char env[32] = ""; /* the envs' actions (n, nu): which env, then which torque */
+      if (flags & UCP_ACTIONS && cols) snprintf(env, sizeof env, "env %zd ", (Py_ssize_t)(i / cols));
+      PyErr_Format(PyExc_ValueError, "%s: expected finite values, %selement %zd is NaN or inf",
+                   name, env, (Py_ssize_t)(env[0] ? i % cols : i));
       Py_DECREF(arr);
       return NULL;
     }
@@ -73,7 +73,7 @@ PyArrayObject* ucp_array(PyObject* obj, npy_intp rows, npy_intp cols, const char
 
 int ucp_read(PyObject* obj, npy_intp n, const char* name, double* out, int finite)
 {
-  PyArrayObject* a = ucp_vector(obj, n, name, finite);
+  PyArrayObject* a = ucp_array(obj, n, 0, name, finite ? UCP_FINITE : 0);
   if (a) memcpy(out, PyArray_DATA(a), sizeof(double) * (size_t)n);
   Py_XDECREF(a);
   return a ? 0 : -1;
@@ -113,14 +113,15 @@ PyObject* ucp_view(PyObject* owner, int nd, npy_intp* dims, npy_intp* strides, i
   return a;
 }
 
-PyArrayObject* ucp_reset_mask(PyObject* obj, size_t n)
+/* a reset mask: n bools, C-contiguous (new reference), or NULL naming reset_mask */
+static PyArrayObject* reset_mask(PyObject* obj, npy_intp n)
 {
   PyArrayObject* mask = (PyArrayObject*)PyArray_FROM_O(obj);
   if (mask && PyArray_TYPE(mask) != NPY_BOOL)
     PyErr_Format(PyExc_TypeError, "reset_mask: expected a bool array, got dtype %s",
                  PyArray_DESCR(mask)->typeobj->tp_name);
-  else if (mask && (PyArray_NDIM(mask) != 1 || PyArray_DIM(mask, 0) != (npy_intp)n))
-    PyErr_Format(PyExc_ValueError, "reset_mask: expected shape (%zu,)", n);
+  else if (mask && (PyArray_NDIM(mask) != 1 || PyArray_DIM(mask, 0) != n))
+    PyErr_Format(PyExc_ValueError, "reset_mask: expected shape (%zd,)", (Py_ssize_t)n);
   else if (mask) {
     Py_SETREF(mask, (PyArrayObject*)PyArray_FROM_OTF((PyObject*)mask, NPY_BOOL,
                                                      NPY_ARRAY_IN_ARRAY));
@@ -137,23 +138,6 @@ int ucp_batch_ready(BatchObject* self)
                                           ? "Batch: another thread is stepping this batch"
                                           : "Batch: not initialized"), -1;
   return 0;
-}
-
-/* controller.<name> as rows x cols doubles (rows = 0: one number) */
-static int get_doubles(PyObject* obj, const char* name, npy_intp rows, npy_intp cols, double* out)
-{
-  char what[64];
-  snprintf(what, sizeof what, "controller.%s", name);
-  PyObject* v = PyObject_GetAttrString(obj, name);
-  PyArrayObject* a = NULL;
-  if (v && !rows && ((*out = PyFloat_AsDouble(v)) != -1.0 || !PyErr_Occurred()))
-    return Py_DECREF(v), 0;
-  if (v && !rows) PyErr_Format(PyExc_TypeError, "%s: expected a number", what);
-  else if (v && (a = ucp_array(v, rows, cols, what, UCP_FINITE)))
-    memcpy(out, PyArray_DATA(a), sizeof(double) * (size_t)PyArray_SIZE(a));
-  Py_XDECREF(v);
-  Py_XDECREF(a);
-  return a ? 0 : -1;
 }
 
 int ucp_controller_from_object(PyObject* obj, ucController* c)
@@ -179,18 +163,26 @@ int ucp_controller_from_object(PyObject* obj, ucController* c)
     return PyErr_SetString(PyExc_ValueError, "controller.actuation_code: unknown actuation"), -1;
   }
   c->actuation = (ucActuation)a;
-  npy_intp nu = uc_actuation_size(c->actuation);
-  if (c->kind == UC_CTRL_LINEAR)
-    return get_doubles(obj, "u0", nu, 0, c->u0) || get_doubles(obj, "xref", UC_NX, 0, c->xref) ||
-                   get_doubles(obj, "K", nu, UC_NX, c->K) ? -1 : 0;
-  static const char* gains[] = {"A", "w", "kp1", "ki1", "kp2", "ki2"};
-  double* g[] = {&c->A, &c->w, &c->kp1, &c->ki1, &c->kp2, &c->ki2};
-  for (int i = 0; c->kind != UC_CTRL_NONE && i < 6; i++)
-    if (get_doubles(obj, gains[i], 0, 0, g[i])) return -1;
+  /* gains: A, w, kp1, ki1, kp2, ki2 (the paper's), or u0, xref, K (linear) */
+  npy_intp nu = uc_actuation_size(c->actuation), n = c->kind == UC_CTRL_LINEAR ? nu + UC_NX * (1 + nu)
+                                                     : c->kind == UC_CTRL_NONE ? 0 : 6;
+  double g[6 + UC_NX * 7];
+  PyObject* gains = n ? PyObject_GetAttrString(obj, "gains") : NULL;
+  int bad = n && (!gains || ucp_read(gains, n, "controller.gains", g, 1));
+  Py_XDECREF(gains);
+  if (bad) return -1;
+  _Static_assert(offsetof(ucController, ki2) == offsetof(ucController, A) + 5 * sizeof(double),
+                 "the paper's six gains are contiguous");
+  if (c->kind != UC_CTRL_LINEAR) return memcpy(&c->A, g, sizeof(double) * (size_t)n), 0;
+  memcpy(c->u0, g, sizeof(double) * (size_t)nu);
+  memcpy(c->xref, g + nu, sizeof(double) * UC_NX);
+  memcpy(c->K, g + nu + UC_NX, sizeof(double) * (size_t)(nu * UC_NX));
   return 0;
 }
 
-int ucp_args(PyObject* const* args, Py_ssize_t nargs, PyObject* kwnames, const char* fn,
+/* METH_FASTCALL | METH_KEYWORDS arguments: out[n] by position or name (NULL when
+ * absent), the first `required` present; -1 with TypeError naming fn and the argument */
+static int parse(PyObject* const* args, Py_ssize_t nargs, PyObject* kwnames, const char* fn,
              const char* const* names, int n, int required, PyObject** out)
 {
   if (nargs > n) return PyErr_Format(PyExc_TypeError, "%s() takes at most %d arguments", fn, n), -1;
@@ -213,7 +205,8 @@ int ucp_args(PyObject* const* args, Py_ssize_t nargs, PyObject* kwnames, const c
   return 0;
 }
 
-PyObject* ucp_state_tuple(const double* x)
+/* (q, qd) of x */
+static PyObject* state_tuple(const double* x)
 {
   PyObject *q = ucp_new(UC_NQ, 0, NPY_FLOAT64), *qd = ucp_new(UC_NQ, 0, NPY_FLOAT64);
   PyObject* res = q && qd ? PyTuple_Pack(2, q, qd) : NULL; /* not Py_BuildValue: hot path */
@@ -239,34 +232,79 @@ static int real(PyObject* obj, const char* name, int step, double* out)
   return *out = v, 0;
 }
 
-/* obj as a finite (n,) vector kept in *keep, copied to `to` when not NULL */
-static int vec(PyObject* obj, npy_intp n, const char* name, PyArrayObject** keep, double* to)
+/* obj as a (rows, cols) or (rows,) array (flags as ucp_array) kept in *keep, its data
+ * in *to, copied to `copy` when not NULL */
+static int vec(PyObject* obj, npy_intp rows, npy_intp cols, const char* name, int flags,
+               PyArrayObject** keep, const double** to, double* copy)
 {
-  PyArrayObject* a = *keep = ucp_vector(obj, n, name, 1);
-  if (a && to) memcpy(to, PyArray_DATA(a), sizeof(double) * (size_t)n);
+  PyArrayObject* a = *keep = ucp_array(obj, rows, cols, name, flags);
+  if (a && copy) memcpy(copy, PyArray_DATA(a), sizeof(double) * (size_t)PyArray_SIZE(a));
+  if (a && to) *to = PyArray_DATA(a);
   return a ? 0 : -1;
 }
 
-int ucp_state(PyObject* oq, PyObject* oqd, double* x)
+/* the size a dim letter stands for (binding.h; a digit itself; -1: any) */
+static npy_intp dim(const ucpCall* c, char d)
 {
-  return ucp_read(oq, UC_NQ, "q", x, 1) || ucp_read(oqd, UC_NQ, "qd", x + UC_NQ, 1) ? -1 : 0;
+  static const char letters[] = "qclzxepuwnNko";
+  npy_intp nu = uc_actuation_size(c->act);
+  const npy_intp size[] = {UC_NQ,      UC_NC, UC_NLOOP, UC_NZ, UC_NX, UC_NFREE, UC_NPARAM,
+                           nu, UC_NZ + nu, c->n,  c->n + 1, c->k,  c->nobs};
+  const char* at = d ? strchr(letters, d) : NULL;
+  return at ? size[at - letters] : d >= '1' && d <= '9' ? d - '0' : -1;
 }
 
-/* one argument of ucp_call by its kind; -1 with the exception */
-static int arg(ucpCall* c, char kind, PyObject* o, const char* name, PyArrayObject** keep,
-               double* t)
+/* the next shape of a space-separated list at *s: its dtype, dims d, their count */
+static int shape(const ucpCall* c, const char** s, int* type, npy_intp* d)
+{
+  const char* p = *s;
+  while (*p == ' ') p++;
+  *type = *p == 'I' ? NPY_INT32 : *p == 'B' ? NPY_BOOL : *p == 'F' ? NPY_FLOAT32 : NPY_FLOAT64;
+  p += *type != NPY_FLOAT64;
+  int nd = 0;
+  while (*p && *p != ' ' && nd < 3) d[nd++] = dim(c, *p++);
+  *s = p;
+  return nd;
+}
+
+/* env indices: None or 1-d int64 (unicycle/batch.py makes and checks them), k their count */
+static int indices(ucpCall* c, PyObject* o, PyArrayObject** keep)
+{
+  PyArrayObject* a = *keep = (PyArrayObject*)PyArray_FROM_OTF(o, NPY_INT64, NPY_ARRAY_IN_ARRAY |
+                                                                         NPY_ARRAY_FORCECAST);
+  if (a && PyArray_NDIM(a) != 1)
+    return PyErr_SetString(PyExc_ValueError, "index: expected 1-d integer indices"), -1;
+  return a ? (c->idx = PyArray_DATA(a), c->k = PyArray_DIM(a, 0), 0) : -1;
+}
+
+/* one argument of ucp_call by its kind (its shape, for arrays, at *shapes) */
+static int arg(ucpCall* c, const ucpFn* fn, char kind, PyObject* o, const char* name,
+               PyArrayObject** keep, double* t, const double** in, const char** shapes)
 {
   long v = 0;
+  npy_intp d[3] = {0, 0, 0};
+  int type;
   switch (kind) {
-  case 'M': return (c->m = ucp_model_of(o)) ? 0 : -1;
+  case '$': return fn->bind(c, o);
+  case 'M': return (c->m = model_of(o)) ? 0 : -1;
   case 'P': return c->m = &c->model, ucp_model_from_params(o, &c->model);
-  case 'c': return ucp_controller_from_object(o, &c->ctrl) ? -1 : (c->act = c->ctrl.actuation, 0);
-  case 'q': return vec(o, UC_NQ, name, keep, c->x);
-  case 'v': return vec(o, UC_NQ, name, keep, c->x + UC_NQ);
-  case 'Q': return vec(o, UC_NQ, name, keep, NULL) ? -1 : (c->Q = PyArray_DATA(*keep), 0);
-  case 'u':
-    return vec(o, uc_actuation_size(c->act), name, keep, NULL) ? -1
-                                                                : (c->u = PyArray_DATA(*keep), 0);
+  case 'p': return ucp_read(o, UC_NPARAM, name, (double*)&c->model.p, 0);
+  case 'c':
+    if (ucp_controller_from_object(o, &c->ctrl)) return -1;
+    return c->ctl = &c->ctrl, c->act = c->ctrl.actuation, 0;
+  case 'q': return vec(o, UC_NQ, 0, name, UCP_FINITE, keep, NULL, c->x);
+  case 'v': return vec(o, UC_NQ, 0, name, UCP_FINITE, keep, NULL, c->x + UC_NQ);
+  case 'Q': return vec(o, UC_NQ, 0, name, UCP_FINITE, keep, &c->Q, NULL);
+  case 'u': return vec(o, uc_actuation_size(c->act), 0, name, UCP_FINITE, keep, &c->u, NULL);
+  case 'A':
+  case 'R':
+  case 'L':
+    shape(c, shapes, &type, d);
+    if (!o) return 0; /* absent: its shape skipped */
+    return vec(o, d[0], d[1], name, kind == 'R' ? 0 : kind == 'A' ? UCP_FINITE
+                                                 : UCP_FINITE | UCP_ACTIONS, keep, in, NULL);
+  case 'i': return indices(c, o, keep);
+  case 'm': return (*keep = reset_mask(o, c->n)) ? (c->mask = PyArray_DATA(*keep), 0) : -1;
   case 't': return real(o, name, 0, t);
   case 'd': return real(o, name, 1, &c->dt);
   case 'a':
@@ -274,53 +312,76 @@ static int arg(ucpCall* c, char kind, PyObject* o, const char* name, PyArrayObje
     c->act = (ucActuation)v;
     if (v >= 0 && uc_actuation_size(c->act) > 0) return 0;
     return PyErr_Format(PyExc_ValueError, "actuation: unknown code %ld", v), -1;
-  default: /* 's' */
+  default: /* 's' substeps, 'n' a count */
     if (!PyLong_Check(o))
-      return PyErr_SetString(PyExc_TypeError, "substeps: expected an int"), -1;
-    if ((v = PyLong_AsLong(o)) >= 1 && v <= 1000000) return c->substeps = (int)v, 0;
+      return PyErr_Format(PyExc_TypeError, "%s: expected an int", name), -1;
+    v = PyLong_AsLong(o);
+    if (kind == 'n' && v >= 0 && v <= 100000000) return c->n = v, 0;
+    if (kind == 's' && v >= 1 && v <= 1000000) return c->substeps = (int)v, 0;
     if (!PyErr_Occurred())
-      PyErr_Format(PyExc_ValueError, "substeps: expected 1 <= substeps <= 1000000, got %ld", v);
+      PyErr_Format(PyExc_ValueError, "%s: expected %d <= %s <= %d, got %ld", name, kind == 's',
+                   name, kind == 's' ? 1000000 : 100000000, v);
     return -1;
   }
 }
 
+int ucp_bind_model(ucpCall* c, PyObject* obj) { return (c->m = model_of(obj)) ? 0 : -1; }
+
 PyObject* ucp_call(PyObject* self, PyObject* const* args, Py_ssize_t nargs, PyObject* kwnames,
                    const ucpFn* fn)
 {
-  PyObject *a[UCP_MAXARGS], *res = NULL, *out[4] = {NULL, NULL, NULL, NULL};
+  PyObject *a[UCP_MAXARGS], *res = NULL, *out[UCP_MAXOUT] = {NULL};
   PyArrayObject* keep[UCP_MAXARGS] = {NULL};
   char kinds[UCP_MAXARGS + 1];
-  int n = 0, required = -1;
-  for (const char* p = fn->kinds + (fn->kinds[0] == '@'); *p; p++)
+  int n = 0, required = -1, nout = 0;
+  for (const char* p = fn->kinds; *p; p++)
     if (*p == '|') required = n;
     else kinds[n++] = *p;
   ucpCall c;
   memset(&c, 0, offsetof(ucpCall, model));
   c.substeps = 1;
-  if (ucp_args(args, nargs, kwnames, fn->name, fn->names, n, required < 0 ? n : required, a) ||
-      (fn->kinds[0] == '@' && !(c.m = ucp_model_of(self))))
+  if (parse(args, nargs, kwnames, fn->name, fn->names, n, required < 0 ? n : required, a) ||
+      (fn->bind && fn->kinds[0] != '$' && fn->bind(&c, self)))
     return NULL;
-  for (int i = 0; i < n; i++)
-    if (a[i] && arg(&c, kinds[i], a[i], fn->names[i], &keep[i], &c.t[i])) goto done;
-  npy_intp nu = uc_actuation_size(c.act);
-  for (int j = 0; j < 4 && fn->out[j][0]; j++) {
-    npy_intp d[2];
-    for (int e = 0; e < 2; e++)
-      d[e] = fn->out[j][e] == -1 ? nu : fn->out[j][e] == -2 ? UC_NZ + nu : fn->out[j][e];
-    if (!(out[j] = PyArray_ZEROS(d[1] ? 2 : 1, d, NPY_FLOAT64, 0))) goto done;
-    c.o[j] = PyArray_DATA((PyArrayObject*)out[j]);
+  const char* shapes = fn->shapes;
+  for (int i = 0; i < n; i++) { /* None is absent where a kind allows it */
+    PyObject* o = a[i] == Py_None && strchr("cARLim", kinds[i]) ? NULL : a[i];
+    if ((o || strchr("ARL", kinds[i])) &&
+        arg(&c, fn, kinds[i], o, fn->names[i], &keep[i], &c.t[i], &c.in[i], &shapes))
+      goto done;
   }
-  PyThreadState* ts = fn->nogil ? PyEval_SaveThread() : NULL; /* the GIL released */
+  if (c.busy && *c.busy) { /* converting ran Python code, another thread took the object */
+    PyErr_Format(PyExc_RuntimeError, "%s: in use by another thread", fn->name);
+    goto done;
+  }
+  for (const char* s = fn->out; s && *s; nout++) {
+    npy_intp d[3];
+    int type, nd = shape(&c, &s, &type, d);
+    if (!(out[nout] = PyArray_ZEROS(nd, d, type, 0))) goto done;
+    c.o[nout] = PyArray_DATA((PyArrayObject*)out[nout]);
+  }
+  PyThreadState* ts = NULL;
+  if (fn->nogil) { /* the GIL released, the object marked busy (other threads keep off it) */
+    if (c.busy) *c.busy = 1;
+    ts = PyEval_SaveThread();
+  }
   ucStatus st = fn->f(&c);
   if (ts) PyEval_RestoreThread(ts);
-  if (st != UC_OK) ucp_raise(st, fn->name);
-  else if (fn->ret == 'x') res = ucp_state_tuple(c.x);
+  if (ts && c.busy) *c.busy = 0;
+  if (st != UC_OK && c.err) PyErr_SetString(c.err, c.why);
+  else if (st != UC_OK) ucp_raise(st, fn->name);
+  else if (fn->ret == 'x') res = state_tuple(c.x);
   else if (fn->ret == 'e') res = PyFloat_FromDouble(c.e);
   else if (fn->ret == 'b') res = PyBool_FromLong(c.e != 0);
-  else if (!fn->out[1][0]) res = Py_NewRef(out[0]);
-  else res = PyTuple_Pack(fn->out[2][0] ? fn->out[3][0] ? 4 : 3 : 2, out[0], out[1], out[2], out[3]);
+  else if (fn->ret == 'n') res = Py_NewRef(Py_None);
+  else if (fn->ret == 'a') res = Py_NewRef((PyObject*)keep[0]);
+  else if (fn->ret == 'o' && nout == 1) res = Py_NewRef(out[0]);
+  else if ((res = PyTuple_New(nout))) {
+    for (int j = 0; j < nout; j++) PyTuple_SET_ITEM(res, j, Py_NewRef(out[j]));
+    if (fn->ret == 'r') res = Py_BuildValue("(NiL)", res, (int)c.e, (long long)c.count);
+  }
 done:
-  for (int j = 0; j < 4; j++) Py_XDECREF(out[j]);
+  for (int j = 0; j < UCP_MAXOUT; j++) Py_XDECREF(out[j]);
   for (int j = 0; j < UCP_MAXARGS; j++) Py_XDECREF(keep[j]);
   return res;
 }

@@ -57,31 +57,55 @@ static ucStatus f_defaults(ucpCall* c)
   return memcpy(c->o[0], &p, sizeof p), UC_OK;
 }
 
+static ucStatus f_check(ucpCall* c)
+{
+  int32_t* o = c->o[0];
+  int bad = -1;
+  o[0] = (int32_t)uc_params_check(&c->model.p, &bad);
+  return o[1] = bad, UC_OK;
+}
+/* controller NULL: the torques u (steps, nu) are given; a failed step is data (status) */
+static ucStatus f_rollout(ucpCall* c)
+{
+  double* o[5] = {c->o[0], c->o[1], c->o[2], c->o[3], c->o[4]};
+  if (!c->ctl && !c->in[10]) return UC_ERR_ARGUMENT;
+  if (!c->ctl) memcpy(o[2], c->in[10], sizeof(double) * (size_t)(c->n * uc_actuation_size(c->act)));
+  ucRecord r = {o[0], o[1], o[2], o[3], o[4]};
+  ucStatus st = uc_rollout(c->m, c->ctl, c->act, c->x, (int64_t)c->t[8], c->dt, c->n,
+                           c->substeps, c->t[9], &r, &c->count);
+  return c->e = st, st == UC_ERR_ARGUMENT ? st : UC_OK;
+}
+
+#define M ucp_bind_model /* self is a Model */
 static const ucpFn fns[] = {
-  {"accelerations", "@qvQ", {"q", "qd", "Q"}, f_acc, {{UC_NQ}, {UC_NC}}, 'o', 1},
-  {"step", "@qvQd|s", {"q", "qd", "Q", "dt", "substeps"}, f_step, {{0}}, 'x', 1},
-  {"energy", "@qv", {"q", "qd"}, f_energy, {{0}}, 'e', 0},
-  {"mass_matrix", "@q", {"q"}, f_mass, {{UC_NQ, UC_NQ}}, 'o', 0},
-  {"bias", "@qv", {"q", "qd"}, f_bias, {{UC_NQ}}, 'o', 0},
-  {"constraint_jacobian", "@q", {"q"}, f_cjac, {{UC_NC, UC_NQ}}, 'o', 0},
-  {"constraint_bias", "@qv", {"q", "qd"}, f_cbias, {{UC_NC}}, 'o', 0},
-  {"loop_residual", "@q", {"q"}, f_loop, {{UC_NLOOP}}, 'o', 0},
-  {"assemble", "@|ttttttt", {"psi", "beta", "alpha", "gamma", "eta", "x0", "y0"}, f_assemble,
-   {{UC_NQ}}, 'o', 0},
-  {"complete_velocity", "@qv", {"q", "qd"}, f_complete, {{UC_NQ}}, 'o', 0},
-  {"project", "@qv", {"q", "qd"}, f_project, {{0}}, 'x', 0},
-  {"actuate", "au", {"actuation", "u"}, f_actuate, {{UC_NQ}}, 'o', 0},
-  {"step_jacobians", "Maqvuds", {"model", "actuation", "q", "qd", "u", "dt", "substeps"}, f_sjac,
-   {{UC_NZ, UC_NZ}, {UC_NZ, -1}, {2, -2}, {UC_NX}}, 'o', 1},
-  {"acceleration_jacobians", "Maqvu", {"model", "actuation", "q", "qd", "u"}, f_ajac,
-   {{UC_NFREE, UC_NZ}, {UC_NFREE, -1}, {UC_NQ}}, 'o', 0},
-  {"control", "Pctqv", {"params", "controller", "t", "q", "qd"}, f_control, {{-1}}, 'o', 0},
-  {"pattern1_right", "Pt", {"params", "psi"}, f_right, {{0}}, 'b', 0},
-  {"default_params", "", {NULL}, f_defaults, {{UC_NPARAM}}, 'o', 0},
+  {"accelerations", "qvQ", {"q", "qd", "Q"}, NULL, f_acc, "q c", 'o', 1, M},
+  {"step", "qvQd|s", {"q", "qd", "Q", "dt", "substeps"}, NULL, f_step, NULL, 'x', 1, M},
+  {"energy", "qv", {"q", "qd"}, NULL, f_energy, NULL, 'e', 0, M},
+  {"mass_matrix", "q", {"q"}, NULL, f_mass, "qq", 'o', 0, M},
+  {"bias", "qv", {"q", "qd"}, NULL, f_bias, "q", 'o', 0, M},
+  {"constraint_jacobian", "q", {"q"}, NULL, f_cjac, "cq", 'o', 0, M},
+  {"constraint_bias", "qv", {"q", "qd"}, NULL, f_cbias, "c", 'o', 0, M},
+  {"loop_residual", "q", {"q"}, NULL, f_loop, "l", 'o', 0, M},
+  {"assemble", "|ttttttt", {"psi", "beta", "alpha", "gamma", "eta", "x0", "y0"}, NULL,
+   f_assemble, "q", 'o', 0, M},
+  {"complete_velocity", "qv", {"q", "qd"}, NULL, f_complete, "q", 'o', 0, M},
+  {"project", "qv", {"q", "qd"}, NULL, f_project, NULL, 'x', 0, M},
+  {"actuate", "au", {"actuation", "u"}, NULL, f_actuate, "q", 'o', 0, NULL},
+  {"step_jacobians", "Maqvuds", {"model", "actuation", "q", "qd", "u", "dt", "substeps"}, NULL,
+   f_sjac, "zz zu 2w x", 'o', 1, NULL},
+  {"acceleration_jacobians", "Maqvu", {"model", "actuation", "q", "qd", "u"}, NULL, f_ajac,
+   "ez eu q", 'o', 0, NULL},
+  {"control", "Pctqv", {"params", "controller", "t", "q", "qd"}, NULL, f_control, "u", 'o', 0, NULL},
+  {"pattern1_right", "Pt", {"params", "psi"}, NULL, f_right, NULL, 'b', 0, NULL},
+  {"default_params", "", {NULL}, NULL, f_defaults, "p", 'o', 0, NULL},
+  {"check_params", "p", {"params"}, NULL, f_check, "I2", 'o', 0, NULL},
+  {"rollout", "PacqvdnsttA", {"params", "actuation", "controller", "q", "qd", "dt", "steps",
+   "substeps", "k0", "tilt_limit", "u"}, "nu", f_rollout, "N Nx nu N2 N", 'r', 1, NULL},
 };
+#undef M
 UCP_WRAP(0) UCP_WRAP(1) UCP_WRAP(2) UCP_WRAP(3) UCP_WRAP(4) UCP_WRAP(5) UCP_WRAP(6) UCP_WRAP(7)
 UCP_WRAP(8) UCP_WRAP(9) UCP_WRAP(10) UCP_WRAP(11) UCP_WRAP(12) UCP_WRAP(13) UCP_WRAP(14)
-UCP_WRAP(15) UCP_WRAP(16)
+UCP_WRAP(15) UCP_WRAP(16) UCP_WRAP(17) UCP_WRAP(18)
 
 /* the full documentation: unicycle/model.py and docs/api.md */
 static PyMethodDef Model_methods[] = {
@@ -117,16 +141,6 @@ static PyTypeObject ModelType = {
   .tp_members = Model_members,
 };
 
-/* None when the parameters pass uc_params_check, else (status, slot) */
-static PyObject* mod_check_params(PyObject* self, PyObject* arg)
-{
-  ucParams p;
-  int bad = -1;
-  if (ucp_read(arg, UC_NPARAM, "params", (double*)&p, 0)) return NULL;
-  ucStatus st = uc_params_check(&p, &bad);
-  return st == UC_OK ? Py_NewRef(Py_None) : Py_BuildValue("(ii)", (int)st, bad);
-}
-
 static PyObject* py_default_controller(PyObject* self, PyObject* arg)
 {
   long k = PyLong_AsLong(arg);
@@ -138,55 +152,9 @@ static PyObject* py_default_controller(PyObject* self, PyObject* arg)
                        "w", c.w, "kp1", c.kp1, "ki1", c.ki1, "kp2", c.kp2, "ki2", c.ki2);
 }
 
-/* the arguments uc_rollout refuses (UC_ERR_ARGUMENT) raise; unicycle/simulate.py names them */
-static PyObject* py_rollout(PyObject* self, PyObject* args, PyObject* kw)
-{
-  static char* kwlist[] = {"params", "controller", "q", "qd", "dt", "steps", "substeps", "k0",
-                           "tilt_limit", "actuation", "u", NULL};
-  PyObject *oparams, *octrl, *oq, *oqd, *ou = Py_None, *res = NULL;
-  double dt, tilt = 1.0, x[UC_NX];
-  long long steps, k0 = 0;
-  int substeps = 1, act = UC_ACT_ALL;
-  ucModel m;
-  ucController c;
-  if (!PyArg_ParseTupleAndKeywords(args, kw, "OOOOdL|iLdiO:rollout", kwlist, &oparams, &octrl,
-                                   &oq, &oqd, &dt, &steps, &substeps, &k0, &tilt, &act, &ou))
-    return NULL;
-  if (steps < 0 || steps > 100000000)
-    return PyErr_Format(PyExc_ValueError, "steps: expected 0 <= steps <= 1e8, got %lld", steps);
-  c.actuation = (ucActuation)act; /* controller None: the torques u (steps, nu) are given */
-  if (ucp_model_from_params(oparams, &m) ||
-      (octrl != Py_None && ucp_controller_from_object(octrl, &c)) || ucp_state(oq, oqd, x))
-    return NULL;
-  npy_intp nu = uc_actuation_size(c.actuation);
-  if (!nu) return ucp_raise(UC_ERR_ARGUMENT, "rollout");
-  /* t (n+1), x (n+1, 22), u (n, nu), residual (n+1, 2), energy (n+1) */
-  npy_intp d[5][2] = {{steps + 1}, {steps + 1, UC_NX}, {steps, nu}, {steps + 1, 2}, {steps + 1}};
-  PyObject* a[5] = {NULL};
-  for (int i = 0; i < 5; i++)
-    if (!(a[i] = i == 2 && octrl == Py_None ? (PyObject*)ucp_array(ou, steps, nu, "u", UCP_FINITE)
-                                            : PyArray_ZEROS(d[i][1] ? 2 : 1, d[i], NPY_FLOAT64, 0)))
-      goto done;
-  ucRecord r = {UCP_DATA(a[0]), UCP_DATA(a[1]), UCP_DATA(a[2]), UCP_DATA(a[3]), UCP_DATA(a[4])};
-  int64_t taken = 0;
-  ucStatus st;
-  Py_BEGIN_ALLOW_THREADS
-  st = uc_rollout(&m, octrl == Py_None ? NULL : &c, c.actuation, x, k0, dt, steps, substeps, tilt,
-                  &r, &taken);
-  Py_END_ALLOW_THREADS
-  res = st == UC_ERR_ARGUMENT ? ucp_raise(st, "rollout")
-                              : Py_BuildValue("{s:O,s:O,s:O,s:O,s:O,s:i,s:L}", "t", a[0], "x",
-                                              a[1], "u", a[2], "residual", a[3], "energy", a[4],
-                                              "status", (int)st, "steps", (long long)taken);
-done:
-  for (int i = 0; i < 5; i++) Py_XDECREF(a[i]);
-  return res;
-}
-
 static PyMethodDef model_functions[] = {
   UCP_METHOD(16, "default_params() -> Table 1 as 37 float64 (ucParams)"),
-  {"check_params", mod_check_params, METH_O,
-   "check_params(params) -> None, or (status, slot) of the first failed check (uc_params_check)."},
+  UCP_METHOD(17, "check_params(params) -> int32 (status, slot) of the first failed check, or 0"),
   UCP_METHOD(11, "actuate(actuation, u) -> Q (11): generalized forces of motor torques"),
   UCP_METHOD(12, "step_jacobians(model, actuation, q, qd, u, dt, substeps) -> (A, B, P, x_next)"),
   UCP_METHOD(13, "acceleration_jacobians(model, actuation, q, qd, u) -> (Az, Bu, qdd)"),
@@ -194,12 +162,8 @@ static PyMethodDef model_functions[] = {
   UCP_METHOD(15, "pattern1_right(params, psi) -> True when eq. (20) drives link 1 (right thigh)"),
   {"default_controller", py_default_controller, METH_O,
    "default_controller(kind) -> dict of the C defaults (uc_default_controller)."},
-  {"rollout", (PyCFunction)(void (*)(void))py_rollout, METH_VARARGS | METH_KEYWORDS,
-   "rollout(params, controller, q, qd, dt, steps, substeps=1, k0=0, tilt_limit=1,\n"
-   "actuation=ALL, u=None) -> dict (uc_rollout) from time k0 dt: t (n+1), x (n+1, 22),\n"
-   "u (n, nu) held over each step (controller None: the given u of `actuation`),\n"
-   "residual (n+1, 2): max |c| and max |A qd|, energy (n+1), status (ucStatus of the last\n"
-   "step: _core.STATUS) and steps (how many were taken). Rows past `steps` are zeros."},
+  UCP_METHOD(18, "rollout(params, actuation, controller, q, qd, dt, steps, substeps, k0, "
+             "tilt_limit, u) -> ((t, x, u, residual, energy), status, steps taken): uc_rollout"),
   {NULL, NULL, 0, NULL},
 };
 

@@ -62,22 +62,80 @@ fail:
   return NULL;
 }
 
-static PyObject* plan_solve(PyObject* self, PyObject* args)
+/* the capsule's box, its horizon N (the size n) and actuation, when no other thread uses it */
+static int bind(ucpCall* c, PyObject* cap)
 {
-  PyObject *cap, *x0, *zref = Py_None;
-  int max_iter, line_search;
-  double x[UC_NX];
-  if (!PyArg_ParseTuple(args, "OOii|O", &cap, &x0, &max_iter, &line_search, &zref)) return NULL;
   PlanBox* b = box_of(cap, NULL);
-  if (!b || ucp_read(x0, UC_NX, "x0", x, 1) ||
-      (zref != Py_None && ucp_read(zref, UC_NZ, "zref", b->p.zref, 1)))
-    return NULL;
-  ucStatus st;
-  UCP_BUSY(b, st = uc_plan_solve(&b->m, &b->p, &b->d, x, max_iter, line_search));
-  const ucPlan* d = &b->d;
-  return Py_BuildValue("iiiddddd", (int)st, d->iter, d->converged, d->cost, d->defect, d->step,
-                       d->alpha, 0.0);
+  if (!b) return -1;
+  c->obj = b;
+  c->n = b->d.N;
+  c->act = b->p.actuation;
+  c->busy = &b->busy;
+  return 0;
 }
+#define BOX PlanBox* b = c->obj
+
+/* zref NULL: the problem's; o: (status, iter, converged, cost, defect, step, alpha) */
+static ucStatus f_solve(ucpCall* c)
+{
+  BOX;
+  double* o = c->o[0];
+  const ucPlan* d = &b->d;
+  if (c->in[4]) memcpy(b->p.zref, c->in[4], sizeof b->p.zref);
+  o[0] = uc_plan_solve(&b->m, &b->p, &b->d, c->in[1], (int)c->t[2], c->t[3] != 0);
+  double info[] = {d->iter, d->converged, d->cost, d->defect, d->step, d->alpha};
+  return memcpy(o + 1, info, sizeof info), UC_OK;
+}
+static ucStatus f_arrays(ucpCall* c)
+{
+  BOX;
+  const ucPlan* d = &b->d;
+  const double* from[] = {d->z, d->u, d->lam, d->x};
+  size_t size[] = {(size_t)(d->N + 1) * UC_NZ, (size_t)(d->N * d->nu), (size_t)d->N * UC_NZ,
+                   (size_t)(d->N + 1) * UC_NX};
+  for (int i = 0; i < 4; i++) memcpy(c->o[i], from[i], sizeof(double) * size[i]);
+  return UC_OK;
+}
+/* z, u None: the next solve starts from the constant state again */
+static ucStatus f_guess(ucpCall* c)
+{
+  BOX;
+  ucPlan* d = &b->d;
+  if (!c->in[1] != !c->in[2]) return UC_ERR_ARGUMENT;
+  if (c->in[1]) memcpy(d->z, c->in[1], sizeof(double) * (size_t)(d->N + 1) * UC_NZ);
+  if (c->in[2]) memcpy(d->u, c->in[2], sizeof(double) * (size_t)(d->N * d->nu));
+  d->iter = c->in[1] ? 0 : -1;
+  return UC_OK;
+}
+static ucStatus f_shift(ucpCall* c)
+{
+  BOX;
+  uc_plan_shift(&b->d);
+  return UC_OK;
+}
+/* the Newton step alone (for timing), after a solve */
+static ucStatus f_newton(ucpCall* c)
+{
+  BOX;
+  ucStatus st = UC_OK;
+  if (b->d.iter < 0) {
+    c->err = PyExc_RuntimeError;
+    c->why = "plan_newton: solve first";
+    return UC_ERR_ARGUMENT;
+  }
+  if (c->t[2] != 0) st = uc_plan_linearize(&b->m, &b->p, &b->d);
+  return st == UC_OK ? uc_plan_newton_step(&b->p, &b->d, (ucPlanSolver)c->t[1]) : st;
+}
+
+static const ucpFn fns[] = {
+  {"plan_solve", "$Att|A", {"cap", "x0", "max_iter", "line_search", "zref"}, "x z", f_solve, "7",
+   'o', 1, bind},
+  {"plan_arrays", "$", {"cap"}, NULL, f_arrays, "Nz nu nz Nx", 'o', 0, bind},
+  {"plan_guess", "$RR", {"cap", "z", "u"}, "Nz nu", f_guess, NULL, 'n', 0, bind},
+  {"plan_shift", "$", {"cap"}, NULL, f_shift, NULL, 'n', 0, bind},
+  {"plan_newton", "$tt", {"cap", "solver", "linearize"}, NULL, f_newton, NULL, 'n', 1, bind},
+};
+UCP_WRAP(0) UCP_WRAP(1) UCP_WRAP(2) UCP_WRAP(3) UCP_WRAP(4)
 
 /* a new (r, c) float64 copy of src */
 static PyObject* copy(const double* src, npy_intp r, npy_intp c)
@@ -85,38 +143,6 @@ static PyObject* copy(const double* src, npy_intp r, npy_intp c)
   PyObject* a = ucp_new(r, c, NPY_FLOAT64);
   if (a) memcpy(UCP_DATA(a), src, sizeof(double) * (size_t)(r * c));
   return a;
-}
-
-static PyObject* plan_arrays(PyObject* self, PyObject* cap)
-{
-  PlanBox* b = box_of(cap, NULL);
-  const ucPlan* d = b ? &b->d : NULL;
-  return d ? Py_BuildValue("{sNsNsNsN}", "z", copy(d->z, d->N + 1, UC_NZ), "u",
-                           copy(d->u, d->N, d->nu), "lam", copy(d->lam, d->N, UC_NZ), "x",
-                           copy(d->x, d->N + 1, UC_NX))
-           : NULL;
-}
-
-/* plan_guess(cap, z, u): the next solve starts from this iterate;
- * plan_guess(cap, None, None): from the constant state again */
-static PyObject* plan_guess(PyObject* self, PyObject* args)
-{
-  PyObject *cap, *z, *u;
-  PlanBox* b = PyArg_ParseTuple(args, "OOO", &cap, &z, &u) ? box_of(cap, NULL) : NULL;
-  ucPlan* d = b ? &b->d : NULL;
-  if (!d || (z != Py_None && (ucp_read(z, (npy_intp)(d->N + 1) * UC_NZ, "z", d->z, 0) ||
-                              ucp_read(u, (npy_intp)d->N * d->nu, "u", d->u, 0))))
-    return NULL;
-  d->iter = z == Py_None ? -1 : 0;
-  Py_RETURN_NONE;
-}
-
-static PyObject* plan_shift(PyObject* self, PyObject* cap)
-{
-  PlanBox* b = box_of(cap, NULL);
-  if (!b) return NULL;
-  uc_plan_shift(&b->d);
-  Py_RETURN_NONE;
 }
 
 /* plan_kkt(cap, solver): the KKT of the linearization at the current
@@ -143,34 +169,17 @@ static PyObject* plan_kkt(PyObject* self, PyObject* args)
                        copy(d->du, d->N, d->nu), copy(d->dlam, d->N, UC_NZ));
 }
 
-/* plan_newton(cap, solver, linearize): the Newton step alone (for timing) */
-static PyObject* plan_newton(PyObject* self, PyObject* args)
-{
-  PyObject* cap;
-  int solver, lin;
-  PlanBox* b = PyArg_ParseTuple(args, "Oip", &cap, &solver, &lin) ? box_of(cap, "plan_newton")
-                                                                  : NULL;
-  if (!b) return NULL;
-  ucStatus st = UC_OK;
-  UCP_BUSY(b, if (lin) st = uc_plan_linearize(&b->m, &b->p, &b->d);
-           if (st == UC_OK) st = uc_plan_newton_step(&b->p, &b->d, (ucPlanSolver)solver));
-  if (st != UC_OK) return ucp_raise(st, "plan_newton");
-  Py_RETURN_NONE;
-}
-
 static PyMethodDef plan_methods[] = {
   {"plan_new", plan_new, METH_VARARGS, "plan_new(params, act, N, dt, substeps, zref, wz, wu, "
    "w_terminal, u_max, tilt_max, mu, reg, solver) -> capsule"},
-  {"plan_solve", plan_solve, METH_VARARGS,
-   "plan_solve(cap, x0, max_iter, line_search, zref=None) -> (status, iter, converged, cost, "
-   "defect, step, alpha, 0)"},
-  {"plan_arrays", plan_arrays, METH_O, "plan_arrays(cap) -> {z, u, lam, x} (copies)"},
-  {"plan_guess", plan_guess, METH_VARARGS, "plan_guess(cap, z, u): the next solve's start"},
-  {"plan_shift", plan_shift, METH_O, "plan_shift(cap): the iterate one step earlier"},
+  UCP_METHOD(0, "plan_solve(cap, x0, max_iter, line_search, zref=None) -> (status, iter, "
+             "converged, cost, defect, step, alpha)"),
+  UCP_METHOD(1, "plan_arrays(cap) -> (z, u, lam, x) (copies)"),
+  UCP_METHOD(2, "plan_guess(cap, z, u): the next solve's start (None, None: cold)"),
+  UCP_METHOD(3, "plan_shift(cap): the iterate one step earlier"),
   {"plan_kkt", plan_kkt, METH_VARARGS,
    "plan_kkt(cap, solver) -> (indptr, indices, data, rhs, dz, du, dlam)"},
-  {"plan_newton", plan_newton, METH_VARARGS,
-   "plan_newton(cap, solver, linearize): linearize (if asked), then the Newton step"},
+  UCP_METHOD(4, "plan_newton(cap, solver, linearize): linearize (if asked), then the Newton step"),
   {NULL, NULL, 0, NULL},
 };
 

@@ -3,7 +3,6 @@
  * Argument checking and array views only. */
 #include "binding.h"
 
-#include <math.h>
 #include <stddef.h>
 #include <string.h>
 #include <structmember.h>
@@ -85,74 +84,62 @@ static PyObject* Task_view(TaskObject* self, void* which)
   }
 }
 
-/* the ValueError of a refused action: uc_task_load's first non-finite element */
-static PyObject* nonfinite(const char* name, size_t bad, size_t n, int nu)
+/* self's task and its batch's sizes and busy flag, when no other thread steps the batch */
+static int bind(ucpCall* c, PyObject* self)
 {
-  char env[32] = "";
-  if (n > 1) snprintf(env, sizeof env, "env %zu ", bad / (size_t)nu);
-  return PyErr_Format(PyExc_ValueError, "%s: expected finite values, %selement %d is NaN or inf",
-                      name, env, (int)(n > 1 ? bad % (size_t)nu : bad));
+  TaskObject* t = (TaskObject*)self;
+  if (task_ready(t)) return -1;
+  c->obj = t;
+  c->n = c->k = (npy_intp)t->d.n;
+  c->nobs = t->t.nobs;
+  c->act = t->batch->b.actuation;
+  c->busy = &t->batch->busy;
+  return 0;
 }
+#define TASK TaskObject* s = c->obj
 
-/* the actions (n, nu), parsed, checked and loaded into the torques the next step holds */
-static PyArrayObject* load(TaskObject* self, PyObject* obj)
+static ucStatus f_load(ucpCall* c)
 {
-  ucBatch* b = &self->batch->b;
-  PyArrayObject* u = ucp_array(obj, (npy_intp)b->n, b->nu, "actions", UCP_ACTIONS);
+  TASK;
   size_t bad = 0;
-  if (u && !ucp_batch_ready(self->batch)) { /* conversion may have run Python code */
-    if (uc_task_load(&self->t, b, PyArray_DATA(u), &bad) == UC_OK) return u;
-    nonfinite("actions", bad, b->n, b->nu);
-  }
-  Py_XDECREF(u);
-  return NULL;
+  return uc_task_load(&s->t, &s->batch->b, c->in[0], &bad);
 }
-
-static PyObject* Task_load(TaskObject* self, PyObject* arg)
+/* actions NULL: the ones load() loaded */
+static ucStatus f_step(ucpCall* c)
 {
-  return task_ready(self) ? NULL : (PyObject*)load(self, arg);
+  TASK;
+  return uc_task_step(&s->t, &s->batch->b, &s->d, c->in[0], c->mask, c->in[2], c->o[0], c->o[1],
+                      c->o[2], c->o[3]);
 }
-
-#define NOISE(obj, one) \
-  (one ? ucp_vector(obj, self->t.nobs, "noise", 1) \
-       : ucp_matrix(obj, (npy_intp)self->d.n, self->t.nobs, "noise", 1))
-
-/* uc_task_step with the GIL released; the busy flag keeps other threads off the batch */
-static ucStatus task_step(TaskObject* self, const double* u, PyArrayObject* mask,
-                          PyArrayObject* noise, void* obs, double* rew, uint8_t* term,
-                          uint8_t* trunc)
+static ucStatus f_observe(ucpCall* c)
 {
-  if (ucp_batch_ready(self->batch)) return UC_ERR_ARGUMENT; /* conversion ran Python code */
-  ucStatus st;
-  UCP_BUSY(self->batch, st = uc_task_step(&self->t, &self->batch->b, &self->d, u,
-                                          mask ? PyArray_DATA(mask) : NULL,
-                                          noise ? PyArray_DATA(noise) : NULL, obs, rew, term,
-                                          trunc));
-  if (st != UC_OK && st != UC_ERR_NONFINITE) ucp_raise(st, "step");
-  return st;
+  TASK;
+  uc_task_observe_all(&s->t, &s->batch->b, &s->d, c->in[0], c->o[0]);
+  return UC_OK;
+}
+static ucStatus f_reward(ucpCall* c)
+{
+  TASK;
+  uc_task_reward_all(&s->t, &s->batch->b, &s->d, c->in[0], c->o[0]);
+  return UC_OK;
+}
+static ucStatus f_fallen(ucpCall* c)
+{
+  TASK;
+  uc_task_fallen_all(&s->t, &s->batch->b, c->o[0]);
+  return UC_OK;
 }
 
-/* step(actions, ...), or without actions the ones load() loaded */
-static PyObject* Task_step(TaskObject* self, PyObject* args, PyObject* kw)
-{
-  static char* kwlist[] = {"actions", "reset_mask", "noise", NULL};
-  PyObject *oact = NULL, *omask = Py_None, *onoise = Py_None, *res = NULL;
-  if (!PyArg_ParseTupleAndKeywords(args, kw, "|OOO:step", kwlist, &oact, &omask, &onoise) ||
-      task_ready(self))
-    return NULL;
-  ucBatch* b = &self->batch->b;
-  npy_intp n = (npy_intp)b->n;
-  PyObject* o[7] = {ucp_new(n, self->t.nobs, NPY_FLOAT32), ucp_new(n, 0, NPY_FLOAT64),
-                    ucp_new(n, 0, NPY_BOOL), ucp_new(n, 0, NPY_BOOL), NULL, NULL, NULL};
-  if (o[0] && o[1] && o[2] && o[3] && (!oact || (o[4] = (PyObject*)load(self, oact))) &&
-      (omask == Py_None || (o[5] = (PyObject*)ucp_reset_mask(omask, b->n))) &&
-      (onoise == Py_None || (o[6] = (PyObject*)NOISE(onoise, 0))) &&
-      task_step(self, NULL, (PyArrayObject*)o[5], (PyArrayObject*)o[6], UCP_DATA(o[0]),
-                UCP_DATA(o[1]), UCP_DATA(o[2]), UCP_DATA(o[3])) == UC_OK)
-    res = PyTuple_Pack(4, o[0], o[1], o[2], o[3]);
-  for (int i = 0; i < 7; i++) Py_XDECREF(o[i]);
-  return res;
-}
+/* the methods' full documentation: docs/api.md (unicycle._core.Task) */
+static const ucpFn fns[] = {
+  {"step", "|LmA", {"actions", "reset_mask", "noise"}, "nu no", f_step, "Fno n Bn Bn", 'o', 1,
+   bind},
+  {"load", "L", {"actions"}, "nu", f_load, NULL, 'a', 0, bind},
+  {"observe", "|A", {"noise"}, "no", f_observe, "Fno", 'o', 0, bind},
+  {"reward", "A", {"torques"}, "nu", f_reward, "n", 'o', 0, bind},
+  {"fallen", "", {NULL}, NULL, f_fallen, "Bn", 'o', 0, bind},
+};
+UCP_WRAP(0) UCP_WRAP(1) UCP_WRAP(2) UCP_WRAP(3) UCP_WRAP(4)
 
 /* a policy's float32 or float64 vector read in place, else converted */
 static int action1(PyObject* obj, int nu, double* u)
@@ -184,10 +171,19 @@ static PyObject* Task_step1(TaskObject* self, PyObject* const* args, Py_ssize_t 
   uint8_t term, trunc;
   if (action1(args[0], b->nu, u)) return NULL;
   PyArrayObject* noise = NULL;
-  if (nargs == 2 && args[1] != Py_None && !(noise = NOISE(args[1], 1))) return NULL;
+  if (nargs == 2 && args[1] != Py_None &&
+      !(noise = ucp_array(args[1], self->t.nobs, 0, "noise", UCP_FINITE)))
+    return NULL;
   PyObject* obs = ucp_new(self->t.nobs, 0, NPY_FLOAT32);
-  ucStatus st = obs ? task_step(self, u, NULL, noise, UCP_DATA(obs), &reward, &term, &trunc)
-                    : UC_ERR_MEMORY;
+  ucStatus st = UC_ERR_MEMORY;
+  if (obs && !task_ready(self)) { /* converting may have run Python code */
+    self->batch->busy = 1;
+    Py_BEGIN_ALLOW_THREADS
+    st = uc_task_step(&self->t, b, &self->d, u, NULL, noise ? PyArray_DATA(noise) : NULL,
+                      PyArray_DATA((PyArrayObject*)obs), &reward, &term, &trunc);
+    Py_END_ALLOW_THREADS
+    self->batch->busy = 0;
+  }
   Py_XDECREF(noise);
   /* the info dict built by hand: Py_BuildValue's "{...}" costs 600 instructions a step */
   PyObject *info = st == UC_OK ? PyDict_New() : NULL, *status = NULL, *time = NULL;
@@ -198,56 +194,23 @@ static PyObject* Task_step1(TaskObject* self, PyObject* const* args, Py_ssize_t 
                          info);
   }
   Py_XDECREF(info), Py_XDECREF(status), Py_XDECREF(time), Py_XDECREF(obs);
-  if (st == UC_OK) return NULL;
-  for (int k = 0; st == UC_ERR_NONFINITE && k < b->nu; k++) /* which one: the error path only */
-    if (!isfinite(u[k])) return nonfinite("action", (size_t)k, 1, b->nu);
+  if (st == UC_ERR_NONFINITE) /* the action: the state and noise were finite */
+    PyErr_SetString(PyExc_ValueError, "action: expected finite values, got NaN or inf");
+  else if (st != UC_OK && !PyErr_Occurred())
+    ucp_raise(st, "step1");
   return NULL;
 }
 
-static PyObject* Task_observe(TaskObject* self, PyObject* args, PyObject* kw)
-{
-  static char* kwlist[] = {"noise", NULL};
-  PyObject *onoise = Py_None, *obs;
-  PyArrayObject* noise = NULL;
-  if (!PyArg_ParseTupleAndKeywords(args, kw, "|O:observe", kwlist, &onoise) || task_ready(self) ||
-      (onoise != Py_None && !(noise = NOISE(onoise, 0))))
-    return NULL;
-  if ((obs = ucp_new((npy_intp)self->d.n, self->t.nobs, NPY_FLOAT32)))
-    uc_task_observe_all(&self->t, &self->batch->b, &self->d, noise ? PyArray_DATA(noise) : NULL,
-                        UCP_DATA(obs));
-  Py_XDECREF(noise);
-  return obs;
-}
-
-static PyObject* Task_reward(TaskObject* self, PyObject* arg)
-{
-  const ucBatch* b = task_ready(self) ? NULL : &self->batch->b;
-  PyArrayObject* u = b ? ucp_matrix(arg, (npy_intp)b->n, b->nu, "torques", 1) : NULL;
-  PyObject* r = u ? ucp_new((npy_intp)b->n, 0, NPY_FLOAT64) : NULL;
-  if (r) uc_task_reward_all(&self->t, b, &self->d, PyArray_DATA(u), UCP_DATA(r));
-  Py_XDECREF(u);
-  return r;
-}
-
-static PyObject* Task_fallen(TaskObject* self, PyObject* unused)
-{
-  PyObject* f = task_ready(self) ? NULL : ucp_new((npy_intp)self->batch->b.n, 0, NPY_BOOL);
-  if (f) uc_task_fallen_all(&self->t, &self->batch->b, UCP_DATA(f));
-  return f;
-}
-
-/* the methods' full documentation: docs/api.md (unicycle._core.Task) */
 static PyMethodDef Task_methods[] = {
-  {"step", (PyCFunction)(void (*)(void))Task_step, METH_VARARGS | METH_KEYWORDS,
-   "step(actions=loaded, reset_mask=None, noise=None) -> (obs, reward, terminated, truncated)"},
+  UCP_METHOD(0, "step(actions=loaded, reset_mask=None, noise=None) -> (obs, reward, terminated, "
+             "truncated)"),
   {"step1", (PyCFunction)(void (*)(void))Task_step1, METH_FASTCALL,
    "step1(action, noise=None) -> (obs, reward, terminated, truncated, info): n = 1"},
-  {"load", (PyCFunction)Task_load, METH_O,
-   "load(actions) -> (n, nu) float64 as step reads them, clipped into Batch.last_action"},
-  {"observe", (PyCFunction)(void (*)(void))Task_observe, METH_VARARGS | METH_KEYWORDS,
-   "observe(noise=None) -> (n, nobs) float32 observations of the current states"},
-  {"reward", (PyCFunction)Task_reward, METH_O, "reward(torques (n, nu)) -> (n,) rewards"},
-  {"fallen", (PyCFunction)Task_fallen, METH_NOARGS, "fallen() -> (n,) bool: fell or flagged"},
+  UCP_METHOD(1, "load(actions) -> (n, nu) float64 as step reads them, clipped into "
+             "Batch.last_action"),
+  UCP_METHOD(2, "observe(noise=None) -> (n, nobs) float32 observations of the current states"),
+  UCP_METHOD(3, "reward(torques (n, nu)) -> (n,) rewards"),
+  UCP_METHOD(4, "fallen() -> (n,) bool: fell or flagged"),
   {NULL, NULL, 0, NULL},
 };
 
