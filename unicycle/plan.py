@@ -138,7 +138,9 @@ class Planner:
     def kkt(self, solver: str | None = None):
         """(K, rhs, step): the KKT matrix of the current linearization (scipy-free CSC as
         (indptr, indices, data)), its right-hand side and the step `solver` solves."""
-        ap, ai, ax, rhs, dz, du, dlam = _core.plan_kkt(self._cap, SOLVERS[solver or self.solver])
+        _core.plan_newton(self._cap, SOLVERS[solver or self.solver], True)
+        ap, ai, ax, rhs = _core.plan_kkt(self._cap)
+        dz, du, dlam = _core.plan_arrays(self._cap)[4:]
         return (ap, ai, ax), rhs, {"dz": dz, "du": du, "dlam": dlam}
 
     def trajectory(self, label: str = "plan") -> Trajectory:

@@ -19,8 +19,9 @@
 /* The one conversion: obj as a float64 C array (new reference) of shape (rows,)
  * (cols 0) or (rows, cols) (rows < 0: any), else NULL with TypeError (not real
  * numbers) or ValueError (shape; NaN/inf with UCP_FINITE) naming `name`.
- * UCP_ACTIONS: the envs' convention, bools accepted, every refusal a ValueError. */
-enum { UCP_FINITE = 1, UCP_ACTIONS = 2 };
+ * UCP_ACTIONS: the envs' convention, bools accepted, every refusal a ValueError.
+ * UCP_BOOL, UCP_INDEX: a bool or an int64 array instead (of bools, of integers). */
+enum { UCP_FINITE = 1, UCP_ACTIONS = 2, UCP_BOOL = 4, UCP_INDEX = 8 };
 PyArrayObject* ucp_array(PyObject* obj, npy_intp rows, npy_intp cols, const char* name,
                          int flags);
 /* n doubles of obj (exactly n, finite when asked) copied to out; -1 with the error */
@@ -62,7 +63,7 @@ int ucp_controller_from_object(PyObject* obj, ucController* c);
  * (q, qd) of x, 'e' the float e, 'b' e as a bool, 'n' None, 'r' (the outputs,
  * int e, count), 'a' the first array argument as converted. f sets err and why
  * to raise an exception of its own for a refused argument. */
-enum { UCP_MAXARGS = 11, UCP_MAXOUT = 5 };
+enum { UCP_MAXARGS = 11, UCP_MAXOUT = 7 };
 typedef struct {
   const ucModel* m;
   ucActuation act;
@@ -91,7 +92,7 @@ typedef struct ucpFn {
 } ucpFn;
 PyObject* ucp_call(PyObject* self, PyObject* const* args, Py_ssize_t nargs, PyObject* kwnames,
                    const ucpFn* fn);
-/* binds a Model (c->m) */
+/* binds a Model (c->m), else -1 with TypeError */
 int ucp_bind_model(ucpCall* c, PyObject* obj);
 /* call<i> and the PyMethodDef of a file's fns[i] */
 #define UCP_WRAP(i) \

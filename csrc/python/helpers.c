@@ -9,21 +9,13 @@
 
 PyTypeObject *ucp_batch_type, *ucp_model_type;
 
-/* the ucModel of a unicycle._core.Model, or NULL with TypeError */
-static const ucModel* model_of(PyObject* obj)
-{
-  if (ucp_model_type && PyObject_TypeCheck(obj, ucp_model_type))
-    return &((ModelObject*)obj)->model;
-  PyErr_Format(PyExc_TypeError, "model: expected unicycle.Model, got %s", Py_TYPE(obj)->tp_name);
-  return NULL;
-}
-
 PyArrayObject* ucp_array(PyObject* obj, npy_intp rows, npy_intp cols, const char* name,
                          int flags)
 {
   PyArrayObject *arr = (PyArrayObject*)obj, *raw;
   PyObject* type_error = flags & UCP_ACTIONS ? PyExc_ValueError : PyExc_TypeError;
-  if (PyArray_CheckExact(obj) && PyArray_TYPE(arr) == NPY_FLOAT64 && PyArray_ISCARRAY_RO(arr)) {
+  int to = flags & UCP_BOOL ? NPY_BOOL : flags & UCP_INDEX ? NPY_INT64 : NPY_FLOAT64;
+  if (PyArray_CheckExact(obj) && PyArray_TYPE(arr) == to && PyArray_ISCARRAY_RO(arr)) {
     Py_INCREF(obj); /* already what the core wants */
   } else if (!(raw = (PyArrayObject*)PyArray_FROM_O(obj))) {
     PyErr_Clear();
@@ -31,25 +23,28 @@ PyArrayObject* ucp_array(PyObject* obj, npy_intp rows, npy_intp cols, const char
                         Py_TYPE(obj)->tp_name), NULL;
   } else {
     int t = PyArray_TYPE(raw);
-    if (!(PyTypeNum_ISINTEGER(t) || PyTypeNum_ISFLOAT(t) ||
-          (flags & UCP_ACTIONS && PyTypeNum_ISBOOL(t))) || PyTypeNum_ISCOMPLEX(t)) {
-      PyErr_Format(type_error, "%s: expected real numbers (int or float), got dtype %s", name,
+    int real = (PyTypeNum_ISINTEGER(t) || PyTypeNum_ISFLOAT(t) ||
+                (flags & UCP_ACTIONS && PyTypeNum_ISBOOL(t))) && !PyTypeNum_ISCOMPLEX(t);
+    if (to == NPY_BOOL ? !PyTypeNum_ISBOOL(t) : to == NPY_INT64 ? !PyTypeNum_ISINTEGER(t) : !real) {
+      PyErr_Format(type_error, "%s: expected %s, got dtype %s", name,
+                   to == NPY_BOOL ? "a bool array" : to == NPY_INT64 ? "integer indices"
+                                                                     : "real numbers (int or float)",
                    PyArray_DESCR(raw)->typeobj->tp_name);
       Py_DECREF(raw);
       return NULL;
     }
     /* FORCECAST: the dtype is known real, and long double (not 'safe' to cast
      * to double) must be converted like float32 is, not refused by NumPy */
-    arr = (PyArrayObject*)PyArray_FROM_OTF((PyObject*)raw, NPY_FLOAT64,
+    arr = (PyArrayObject*)PyArray_FROM_OTF((PyObject*)raw, to,
                                            NPY_ARRAY_IN_ARRAY | NPY_ARRAY_FORCECAST);
     Py_DECREF(raw);
     if (!arr) return NULL;
   }
   if (cols ? PyArray_NDIM(arr) != 2 || (rows >= 0 && PyArray_DIM(arr, 0) != rows) ||
                  PyArray_DIM(arr, 1) != cols
-           : PyArray_NDIM(arr) != 1 || PyArray_DIM(arr, 0) != rows) {
-    char want[64];
-    if (!cols) snprintf(want, sizeof want, "(%zd,)", (Py_ssize_t)rows);
+           : PyArray_NDIM(arr) != 1 || (rows >= 0 && PyArray_DIM(arr, 0) != rows)) {
+    char want[64] = "(n,)";
+    if (!cols && rows >= 0) snprintf(want, sizeof want, "(%zd,)", (Py_ssize_t)rows);
     else if (rows >= 0) snprintf(want, sizeof want, "(%zd, %zd)", (Py_ssize_t)rows, (Py_ssize_t)cols);
     else snprintf(want, sizeof want, "(n, %zd)", (Py_ssize_t)cols);
     PyObject* shape = PyObject_GetAttrString((PyObject*)arr, "shape");
@@ -59,7 +54,7 @@ PyArrayObject* ucp_array(PyObject* obj, npy_intp rows, npy_intp cols, const char
     return NULL;
   }
   const double* d = PyArray_DATA(arr);
-  for (npy_intp i = 0; flags & UCP_FINITE && i < PyArray_SIZE(arr); i++)
+  for (npy_intp i = 0; flags & UCP_FINITE && to == NPY_FLOAT64 && i < PyArray_SIZE(arr); i++)
     if (!isfinite(d[i])) {
       char env[32] = ""; /* the envs' actions (n, nu): which env, then which torque */
       if (flags & UCP_ACTIONS && cols) snprintf(env, sizeof env, "env %zd ", (Py_ssize_t)(i / cols));
@@ -111,24 +106,6 @@ PyObject* ucp_view(PyObject* owner, int nd, npy_intp* dims, npy_intp* strides, i
                             NPY_ARRAY_ALIGNED | (writable ? NPY_ARRAY_WRITEABLE : 0), NULL);
   if (a && PyArray_SetBaseObject((PyArrayObject*)a, Py_NewRef(owner)) < 0) Py_CLEAR(a);
   return a;
-}
-
-/* a reset mask: n bools, C-contiguous (new reference), or NULL naming reset_mask */
-static PyArrayObject* reset_mask(PyObject* obj, npy_intp n)
-{
-  PyArrayObject* mask = (PyArrayObject*)PyArray_FROM_O(obj);
-  if (mask && PyArray_TYPE(mask) != NPY_BOOL)
-    PyErr_Format(PyExc_TypeError, "reset_mask: expected a bool array, got dtype %s",
-                 PyArray_DESCR(mask)->typeobj->tp_name);
-  else if (mask && (PyArray_NDIM(mask) != 1 || PyArray_DIM(mask, 0) != n))
-    PyErr_Format(PyExc_ValueError, "reset_mask: expected shape (%zd,)", (Py_ssize_t)n);
-  else if (mask) {
-    Py_SETREF(mask, (PyArrayObject*)PyArray_FROM_OTF((PyObject*)mask, NPY_BOOL,
-                                                     NPY_ARRAY_IN_ARRAY));
-    return mask;
-  }
-  Py_XDECREF(mask);
-  return NULL;
 }
 
 int ucp_batch_ready(BatchObject* self)
@@ -267,16 +244,6 @@ static int shape(const ucpCall* c, const char** s, int* type, npy_intp* d)
   return nd;
 }
 
-/* env indices: None or 1-d int64 (unicycle/batch.py makes and checks them), k their count */
-static int indices(ucpCall* c, PyObject* o, PyArrayObject** keep)
-{
-  PyArrayObject* a = *keep = (PyArrayObject*)PyArray_FROM_OTF(o, NPY_INT64, NPY_ARRAY_IN_ARRAY |
-                                                                         NPY_ARRAY_FORCECAST);
-  if (a && PyArray_NDIM(a) != 1)
-    return PyErr_SetString(PyExc_ValueError, "index: expected 1-d integer indices"), -1;
-  return a ? (c->idx = PyArray_DATA(a), c->k = PyArray_DIM(a, 0), 0) : -1;
-}
-
 /* one argument of ucp_call by its kind (its shape, for arrays, at *shapes) */
 static int arg(ucpCall* c, const ucpFn* fn, char kind, PyObject* o, const char* name,
                PyArrayObject** keep, double* t, const double** in, const char** shapes)
@@ -286,7 +253,7 @@ static int arg(ucpCall* c, const ucpFn* fn, char kind, PyObject* o, const char* 
   int type;
   switch (kind) {
   case '$': return fn->bind(c, o);
-  case 'M': return (c->m = model_of(o)) ? 0 : -1;
+  case 'M': return ucp_bind_model(c, o);
   case 'P': return c->m = &c->model, ucp_model_from_params(o, &c->model);
   case 'p': return ucp_read(o, UC_NPARAM, name, (double*)&c->model.p, 0);
   case 'c':
@@ -303,8 +270,12 @@ static int arg(ucpCall* c, const ucpFn* fn, char kind, PyObject* o, const char* 
     if (!o) return 0; /* absent: its shape skipped */
     return vec(o, d[0], d[1], name, kind == 'R' ? 0 : kind == 'A' ? UCP_FINITE
                                                  : UCP_FINITE | UCP_ACTIONS, keep, in, NULL);
-  case 'i': return indices(c, o, keep);
-  case 'm': return (*keep = reset_mask(o, c->n)) ? (c->mask = PyArray_DATA(*keep), 0) : -1;
+  case 'i': /* indices (unicycle/batch.py makes and checks them) */
+    if (!(*keep = ucp_array(o, -1, 0, name, UCP_INDEX))) return -1;
+    return c->idx = PyArray_DATA(*keep), c->k = PyArray_DIM(*keep, 0), 0;
+  case 'm':
+    if (!(*keep = ucp_array(o, c->n, 0, name, UCP_BOOL))) return -1;
+    return c->mask = PyArray_DATA(*keep), 0;
   case 't': return real(o, name, 0, t);
   case 'd': return real(o, name, 1, &c->dt);
   case 'a':
@@ -325,7 +296,13 @@ static int arg(ucpCall* c, const ucpFn* fn, char kind, PyObject* o, const char* 
   }
 }
 
-int ucp_bind_model(ucpCall* c, PyObject* obj) { return (c->m = model_of(obj)) ? 0 : -1; }
+int ucp_bind_model(ucpCall* c, PyObject* obj)
+{
+  if (ucp_model_type && PyObject_TypeCheck(obj, ucp_model_type))
+    return c->m = &((ModelObject*)obj)->model, 0;
+  PyErr_Format(PyExc_TypeError, "model: expected unicycle.Model, got %s", Py_TYPE(obj)->tp_name);
+  return -1;
+}
 
 PyObject* ucp_call(PyObject* self, PyObject* const* args, Py_ssize_t nargs, PyObject* kwnames,
                    const ucpFn* fn)

@@ -18,16 +18,6 @@ static void box_free(PyObject* cap)
   if (b) uc_plan_free(&b->d), free(b);
 }
 
-/* the box of a capsule that no other thread is using (and, for `solved`, solved once) */
-static PlanBox* box_of(PyObject* cap, const char* solved)
-{
-  PlanBox* b = PyCapsule_GetPointer(cap, "unicycle.plan");
-  if (b && b->busy)
-    return PyErr_SetString(PyExc_RuntimeError, "plan: in use by another thread"), NULL;
-  if (b && solved && b->d.iter < 0)
-    return PyErr_Format(PyExc_RuntimeError, "%s: solve first", solved), NULL;
-  return b;
-}
 
 static PyObject* plan_new(PyObject* self, PyObject* args)
 {
@@ -65,8 +55,9 @@ fail:
 /* the capsule's box, its horizon N (the size n) and actuation, when no other thread uses it */
 static int bind(ucpCall* c, PyObject* cap)
 {
-  PlanBox* b = box_of(cap, NULL);
-  if (!b) return -1;
+  PlanBox* b = PyCapsule_GetPointer(cap, "unicycle.plan");
+  if (b && b->busy) PyErr_SetString(PyExc_RuntimeError, "plan: in use by another thread");
+  if (!b || b->busy) return -1;
   c->obj = b;
   c->n = b->d.N;
   c->act = b->p.actuation;
@@ -86,15 +77,30 @@ static ucStatus f_solve(ucpCall* c)
   double info[] = {d->iter, d->converged, d->cost, d->defect, d->step, d->alpha};
   return memcpy(o + 1, info, sizeof info), UC_OK;
 }
+/* the iterate z, u, lam, x and the last Newton step dz, du, dlam */
 static ucStatus f_arrays(ucpCall* c)
 {
   BOX;
   const ucPlan* d = &b->d;
-  const double* from[] = {d->z, d->u, d->lam, d->x};
-  size_t size[] = {(size_t)(d->N + 1) * UC_NZ, (size_t)(d->N * d->nu), (size_t)d->N * UC_NZ,
-                   (size_t)(d->N + 1) * UC_NX};
-  for (int i = 0; i < 4; i++) memcpy(c->o[i], from[i], sizeof(double) * size[i]);
+  const double* from[] = {d->z, d->u, d->lam, d->x, d->dz, d->du, d->dlam};
+  size_t nz = (size_t)(d->N + 1) * UC_NZ, nu = (size_t)(d->N * d->nu), nl = (size_t)d->N * UC_NZ;
+  size_t size[] = {nz, nu, nl, (size_t)(d->N + 1) * UC_NX, nz, nu, nl};
+  for (int i = 0; i < 7; i++) memcpy(c->o[i], from[i], sizeof(double) * size[i]);
   return UC_OK;
+}
+/* the KKT of the last linearization (plan_newton) as CSC: its size (n) and nonzeros (k) */
+static int bind_kkt(ucpCall* c, PyObject* cap)
+{
+  if (bind(c, cap)) return -1;
+  BOX;
+  c->n = b->d.nkkt;
+  c->k = uc_plan_kkt_export(&b->p, &b->d, NULL, NULL, NULL, NULL);
+  return 0;
+}
+static ucStatus f_kkt(ucpCall* c)
+{
+  BOX;
+  return uc_plan_kkt_export(&b->p, &b->d, c->o[0], c->o[1], c->o[2], c->o[3]), UC_OK;
 }
 /* z, u None: the next solve starts from the constant state again */
 static ucStatus f_guess(ucpCall* c)
@@ -107,12 +113,7 @@ static ucStatus f_guess(ucpCall* c)
   d->iter = c->in[1] ? 0 : -1;
   return UC_OK;
 }
-static ucStatus f_shift(ucpCall* c)
-{
-  BOX;
-  uc_plan_shift(&b->d);
-  return UC_OK;
-}
+static ucStatus f_shift(ucpCall* c) { return uc_plan_shift(&((PlanBox*)c->obj)->d), UC_OK; }
 /* the Newton step alone (for timing), after a solve */
 static ucStatus f_newton(ucpCall* c)
 {
@@ -130,55 +131,23 @@ static ucStatus f_newton(ucpCall* c)
 static const ucpFn fns[] = {
   {"plan_solve", "$Att|A", {"cap", "x0", "max_iter", "line_search", "zref"}, "x z", f_solve, "7",
    'o', 1, bind},
-  {"plan_arrays", "$", {"cap"}, NULL, f_arrays, "Nz nu nz Nx", 'o', 0, bind},
+  {"plan_arrays", "$", {"cap"}, NULL, f_arrays, "Nz nu nz Nx Nz nu nz", 'o', 0, bind},
   {"plan_guess", "$RR", {"cap", "z", "u"}, "Nz nu", f_guess, NULL, 'n', 0, bind},
   {"plan_shift", "$", {"cap"}, NULL, f_shift, NULL, 'n', 0, bind},
   {"plan_newton", "$tt", {"cap", "solver", "linearize"}, NULL, f_newton, NULL, 'n', 1, bind},
+  {"plan_kkt", "$", {"cap"}, NULL, f_kkt, "IN Ik k n", 'o', 0, bind_kkt},
 };
-UCP_WRAP(0) UCP_WRAP(1) UCP_WRAP(2) UCP_WRAP(3) UCP_WRAP(4)
-
-/* a new (r, c) float64 copy of src */
-static PyObject* copy(const double* src, npy_intp r, npy_intp c)
-{
-  PyObject* a = ucp_new(r, c, NPY_FLOAT64);
-  if (a) memcpy(UCP_DATA(a), src, sizeof(double) * (size_t)(r * c));
-  return a;
-}
-
-/* plan_kkt(cap, solver): the KKT of the linearization at the current
- * iterate (after a solve) and the Newton step `solver` gives for it */
-static PyObject* plan_kkt(PyObject* self, PyObject* args)
-{
-  PyObject* cap;
-  int solver;
-  PlanBox* b = PyArg_ParseTuple(args, "Oi", &cap, &solver) ? box_of(cap, "plan_kkt") : NULL;
-  if (!b) return NULL;
-  ucPlan* d = &b->d;
-  ucStatus st = uc_plan_linearize(&b->m, &b->p, d);
-  if (st == UC_OK) st = uc_plan_newton_step(&b->p, d, (ucPlanSolver)solver);
-  if (st != UC_OK) return ucp_raise(st, "plan_kkt");
-  int n = d->nkkt, nnz = uc_plan_kkt_export(&b->p, d, NULL, NULL, NULL, NULL);
-  PyObject *ap = ucp_new(n + 1, 0, NPY_INT32), *ai = ucp_new(nnz, 0, NPY_INT32),
-           *ax = ucp_new(nnz, 0, NPY_FLOAT64), *rhs = ucp_new(n, 0, NPY_FLOAT64);
-  if (!ap || !ai || !ax || !rhs) {
-    Py_XDECREF(ap), Py_XDECREF(ai), Py_XDECREF(ax), Py_XDECREF(rhs);
-    return NULL;
-  }
-  uc_plan_kkt_export(&b->p, d, UCP_DATA(ap), UCP_DATA(ai), UCP_DATA(ax), UCP_DATA(rhs));
-  return Py_BuildValue("NNNNNNN", ap, ai, ax, rhs, copy(d->dz, d->N + 1, UC_NZ),
-                       copy(d->du, d->N, d->nu), copy(d->dlam, d->N, UC_NZ));
-}
+UCP_WRAP(0) UCP_WRAP(1) UCP_WRAP(2) UCP_WRAP(3) UCP_WRAP(4) UCP_WRAP(5)
 
 static PyMethodDef plan_methods[] = {
   {"plan_new", plan_new, METH_VARARGS, "plan_new(params, act, N, dt, substeps, zref, wz, wu, "
    "w_terminal, u_max, tilt_max, mu, reg, solver) -> capsule"},
   UCP_METHOD(0, "plan_solve(cap, x0, max_iter, line_search, zref=None) -> (status, iter, "
              "converged, cost, defect, step, alpha)"),
-  UCP_METHOD(1, "plan_arrays(cap) -> (z, u, lam, x) (copies)"),
+  UCP_METHOD(1, "plan_arrays(cap) -> (z, u, lam, x, dz, du, dlam): copies of the iterate and step"),
   UCP_METHOD(2, "plan_guess(cap, z, u): the next solve's start (None, None: cold)"),
   UCP_METHOD(3, "plan_shift(cap): the iterate one step earlier"),
-  {"plan_kkt", plan_kkt, METH_VARARGS,
-   "plan_kkt(cap, solver) -> (indptr, indices, data, rhs, dz, du, dlam)"},
+  UCP_METHOD(5, "plan_kkt(cap) -> (indptr, indices, data, rhs): plan_newton's KKT"),
   UCP_METHOD(4, "plan_newton(cap, solver, linearize): linearize (if asked), then the Newton step"),
   {NULL, NULL, 0, NULL},
 };

@@ -96,39 +96,30 @@ static int bind(ucpCall* c, PyObject* self)
   c->busy = &t->batch->busy;
   return 0;
 }
-#define TASK TaskObject* s = c->obj
-
+/* the calls: T the task, B its batch; the step loads actions (NULL: the ones loaded) */
+#define T ((TaskObject*)c->obj)
+#define B &T->batch->b
 static ucStatus f_load(ucpCall* c)
 {
-  TASK;
   size_t bad = 0;
-  return uc_task_load(&s->t, &s->batch->b, c->in[0], &bad);
+  return uc_task_load(&T->t, B, c->in[0], &bad);
 }
-/* actions NULL: the ones load() loaded */
 static ucStatus f_step(ucpCall* c)
 {
-  TASK;
-  return uc_task_step(&s->t, &s->batch->b, &s->d, c->in[0], c->mask, c->in[2], c->o[0], c->o[1],
-                      c->o[2], c->o[3]);
+  return uc_task_step(&T->t, B, &T->d, c->in[0], c->mask, c->in[2], c->o[0], c->o[1], c->o[2],
+                      c->o[3]);
 }
 static ucStatus f_observe(ucpCall* c)
 {
-  TASK;
-  uc_task_observe_all(&s->t, &s->batch->b, &s->d, c->in[0], c->o[0]);
-  return UC_OK;
+  return uc_task_observe_all(&T->t, B, &T->d, c->in[0], c->o[0]), UC_OK;
 }
 static ucStatus f_reward(ucpCall* c)
 {
-  TASK;
-  uc_task_reward_all(&s->t, &s->batch->b, &s->d, c->in[0], c->o[0]);
-  return UC_OK;
+  return uc_task_reward_all(&T->t, B, &T->d, c->in[0], c->o[0]), UC_OK;
 }
-static ucStatus f_fallen(ucpCall* c)
-{
-  TASK;
-  uc_task_fallen_all(&s->t, &s->batch->b, c->o[0]);
-  return UC_OK;
-}
+static ucStatus f_fallen(ucpCall* c) { return uc_task_fallen_all(&T->t, B, c->o[0]), UC_OK; }
+#undef T
+#undef B
 
 /* the methods' full documentation: docs/api.md (unicycle._core.Task) */
 static const ucpFn fns[] = {
