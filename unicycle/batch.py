@@ -129,6 +129,19 @@ class Batch(_core.Batch):
         return getattr(self, "_has_controller", False)
 
     @property
+    def threads(self) -> int:
+        """Worker threads used by step, 1..max_threads (results are the same for any)."""
+        return self._threads
+
+    @threads.setter
+    def threads(self, t):
+        if isinstance(t, bool) or not isinstance(t, (int, np.integer)) \
+                or not 1 <= t <= self.max_threads:
+            raise ValueError(f"threads: expected 1 to {self.max_threads} (the count the batch "
+                             f"was made for), got {t!r}")
+        self._threads = int(t)
+
+    @property
     def solver(self) -> str:
         return self._solver
 

@@ -3,10 +3,6 @@
  * names the bad arguments, the core refuses what is left (UC_ERR_ARGUMENT). */
 #include "binding.h"
 
-#include <stddef.h>
-#include <string.h>
-#include <structmember.h>
-
 static void Batch_dealloc(BatchObject* self)
 {
   uc_batch_free(&self->b);
@@ -25,7 +21,6 @@ static int Batch_init(BatchObject* self, PyObject* args, PyObject* kw)
                                    &substeps, &act, &threads, &solver, &gmax, &bmax, &octrl))
     return -1;
   if (self->b.x) return PyErr_SetString(PyExc_RuntimeError, "Batch: already initialized"), -1;
-  if (n < 1) return PyErr_SetString(PyExc_ValueError, "n: expected >= 1 environments"), -1;
   if (octrl != Py_None && (ucp_controller_from_object(octrl, &self->controller) ||
                            self->controller.actuation != (ucActuation)act))
     return PyErr_Occurred() ? -1 : (PyErr_SetString(PyExc_ValueError,
@@ -77,23 +72,6 @@ static PyObject* Batch_view(BatchObject* self, void* which)
   }
 }
 
-static PyObject* Batch_get_threads(BatchObject* self, void* c)
-{
-  return PyLong_FromLong(self->b.threads);
-}
-
-/* the range guards the pool's workers; unicycle/batch.py may say more */
-static int Batch_set_threads(BatchObject* self, PyObject* v, void* c)
-{
-  long t = v ? PyLong_AsLong(v) : -1;
-  if ((t == -1 && PyErr_Occurred()) || ucp_batch_ready(self)) return -1;
-  if (t < 1 || t > self->b.max_threads)
-    return PyErr_Format(PyExc_ValueError, "threads: expected 1 to %d (the count the batch was made "
-               "for), got %ld", self->b.max_threads, t), -1;
-  self->b.threads = (int)t;
-  return 0;
-}
-
 #define MEMBER(name, type, field, doc) \
   {name, type, offsetof(BatchObject, b) + offsetof(ucBatch, field), READONLY, doc}
 static PyMemberDef Batch_members[] = {
@@ -104,6 +82,9 @@ static PyMemberDef Batch_members[] = {
   MEMBER("actuation_code", T_INT, actuation, "ucActuation"),
   MEMBER("solver_code", T_INT, solver, "ucSolver: 0 dense, 1 KLU"),
   MEMBER("max_threads", T_INT, max_threads, "threads the batch was made for"),
+  /* writable: the core clamps it to 1..max_threads; unicycle/batch.py checks and names it */
+  {"_threads", T_INT, offsetof(BatchObject, b) + offsetof(ucBatch, threads), 0,
+   "worker threads used by step"},
   MEMBER("gamma_max", T_DOUBLE, gamma_max, "roll beyond which an env falls, rad"),
   MEMBER("beta_max", T_DOUBLE, beta_max, "pitch beyond which an env falls, rad"),
   {NULL, 0, 0, 0, NULL},
@@ -169,8 +150,6 @@ static PyGetSetDef Batch_getset[] = {
   VIEW("status", V_STATUS, "(n,) int32 view: ucStatus per env, 0 = healthy (_core.STATUS)"),
   VIEW("last_action", V_LAST, "(n, nu) read-only view: the torques of the last step"),
   VIEW("params_array", V_PARAMS, "(n, 37), or (37,) shared: read-only view of the parameters"),
-  {"threads", (getter)Batch_get_threads, (setter)Batch_set_threads,
-   "worker threads used by step (1..max_threads)", NULL},
   {NULL, NULL, NULL, NULL, NULL},
 };
 

@@ -6,6 +6,11 @@
 
 #define PY_SSIZE_T_CLEAN
 #include <Python.h>
+#include <math.h>
+#include <stddef.h>
+#include <stdlib.h>
+#include <string.h>
+#include <structmember.h>
 
 #define NPY_NO_DEPRECATED_API NPY_1_20_API_VERSION
 #ifndef UC_BINDING_MAIN
@@ -59,8 +64,8 @@ int ucp_controller_from_object(PyObject* obj, ucController* c);
  * itself, * any (the sizes as the arguments before set them);
  * an output may start with its dtype (I int32, B bool, F float32; else float64).
  * The outputs are zeroed, f is called (with the GIL released and *busy set when
- * nogil) and ret says what is returned: 'o' the outputs (one, or a tuple), 'x'
- * (q, qd) of x, 'e' the float e, 'b' e as a bool, 'n' None, 'r' (the outputs,
+ * nogil) and ret says what is returned: 'o' the outputs (one, or a tuple),
+ * 'e' the float e, 'b' e as a bool, 'n' None, 'r' (the outputs,
  * int e, count), 'a' the first array argument as converted. f sets err and why
  * to raise an exception of its own for a refused argument. */
 enum { UCP_MAXARGS = 11, UCP_MAXOUT = 7 };

@@ -3,10 +3,6 @@
  * the table-driven call (ucp_call). */
 #include "binding.h"
 
-#include <math.h>
-#include <stddef.h>
-#include <string.h>
-
 PyTypeObject *ucp_batch_type, *ucp_model_type;
 
 PyArrayObject* ucp_array(PyObject* obj, npy_intp rows, npy_intp cols, const char* name,
@@ -182,20 +178,6 @@ static int parse(PyObject* const* args, Py_ssize_t nargs, PyObject* kwnames, con
   return 0;
 }
 
-/* (q, qd) of x */
-static PyObject* state_tuple(const double* x)
-{
-  PyObject *q = ucp_new(UC_NQ, 0, NPY_FLOAT64), *qd = ucp_new(UC_NQ, 0, NPY_FLOAT64);
-  PyObject* res = q && qd ? PyTuple_Pack(2, q, qd) : NULL; /* not Py_BuildValue: hot path */
-  if (res) {
-    memcpy(UCP_DATA(q), x, sizeof(double) * UC_NQ);
-    memcpy(UCP_DATA(qd), x + UC_NQ, sizeof(double) * UC_NQ);
-  }
-  Py_XDECREF(q);
-  Py_XDECREF(qd);
-  return res;
-}
-
 /* a finite double (step: also > 0) from obj, named in the errors */
 static int real(PyObject* obj, const char* name, int step, double* out)
 {
@@ -347,7 +329,6 @@ PyObject* ucp_call(PyObject* self, PyObject* const* args, Py_ssize_t nargs, PyOb
   if (ts && c.busy) *c.busy = 0;
   if (st != UC_OK && c.err) PyErr_SetString(c.err, c.why);
   else if (st != UC_OK) ucp_raise(st, fn->name);
-  else if (fn->ret == 'x') res = state_tuple(c.x);
   else if (fn->ret == 'e') res = PyFloat_FromDouble(c.e);
   else if (fn->ret == 'b') res = PyBool_FromLong(c.e != 0);
   else if (fn->ret == 'n') res = Py_NewRef(Py_None);

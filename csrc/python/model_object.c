@@ -4,10 +4,6 @@
  * recorded rollout (rollout.c). One table: ucp_call parses, allocates, calls, raises. */
 #include "binding.h"
 
-#include <stddef.h>
-#include <string.h>
-#include <structmember.h>
-
 static int Model_init(ModelObject* self, PyObject* args, PyObject* kw)
 {
   static char* kwlist[] = {"params", NULL};
@@ -20,7 +16,14 @@ static int Model_init(ModelObject* self, PyObject* args, PyObject* kw)
 #define Q_ c->x
 #define QD_ c->x + UC_NQ
 static ucStatus f_acc(ucpCall* c) { return uc_accelerations(c->m, Q_, QD_, c->Q, c->o[0], c->o[1]); }
-static ucStatus f_step(ucpCall* c) { return uc_step(c->m, c->x, c->Q, c->dt, c->substeps); }
+/* x = (q, qd) into the outputs "q q" */
+static ucStatus state(ucpCall* c, ucStatus st)
+{
+  memcpy(c->o[0], Q_, sizeof(double) * UC_NQ);
+  memcpy(c->o[1], QD_, sizeof(double) * UC_NQ);
+  return st;
+}
+static ucStatus f_step(ucpCall* c) { return state(c, uc_step(c->m, c->x, c->Q, c->dt, c->substeps)); }
 static ucStatus f_energy(ucpCall* c) { return c->e = uc_energy(c->m, Q_, QD_), UC_OK; }
 static ucStatus f_mass(ucpCall* c) { return uc_mass_matrix(c->m, Q_, c->o[0]), UC_OK; }
 static ucStatus f_bias(ucpCall* c) { return uc_bias(c->m, Q_, QD_, c->o[0]), UC_OK; }
@@ -38,7 +41,7 @@ static ucStatus f_complete(ucpCall* c)
   memcpy(c->o[0], QD_, sizeof(double) * UC_NQ);
   return st;
 }
-static ucStatus f_project(ucpCall* c) { return uc_project(c->m, c->x); }
+static ucStatus f_project(ucpCall* c) { return state(c, uc_project(c->m, c->x)); }
 static ucStatus f_actuate(ucpCall* c) { return uc_actuate(c->act, c->u, c->o[0]), UC_OK; }
 static ucStatus f_sjac(ucpCall* c)
 {
@@ -79,7 +82,7 @@ static ucStatus f_rollout(ucpCall* c)
 #define M ucp_bind_model /* self is a Model */
 static const ucpFn fns[] = {
   {"accelerations", "qvQ", {"q", "qd", "Q"}, NULL, f_acc, "q c", 'o', 1, M},
-  {"step", "qvQd|s", {"q", "qd", "Q", "dt", "substeps"}, NULL, f_step, NULL, 'x', 1, M},
+  {"step", "qvQd|s", {"q", "qd", "Q", "dt", "substeps"}, NULL, f_step, "q q", 'o', 1, M},
   {"energy", "qv", {"q", "qd"}, NULL, f_energy, NULL, 'e', 0, M},
   {"mass_matrix", "q", {"q"}, NULL, f_mass, "qq", 'o', 0, M},
   {"bias", "qv", {"q", "qd"}, NULL, f_bias, "q", 'o', 0, M},
@@ -89,7 +92,7 @@ static const ucpFn fns[] = {
   {"assemble", "|ttttttt", {"psi", "beta", "alpha", "gamma", "eta", "x0", "y0"}, NULL,
    f_assemble, "q", 'o', 0, M},
   {"complete_velocity", "qv", {"q", "qd"}, NULL, f_complete, "q", 'o', 0, M},
-  {"project", "qv", {"q", "qd"}, NULL, f_project, NULL, 'x', 0, M},
+  {"project", "qv", {"q", "qd"}, NULL, f_project, "q q", 'o', 0, M},
   {"actuate", "au", {"actuation", "u"}, NULL, f_actuate, "q", 'o', 0, NULL},
   {"step_jacobians", "Maqvuds", {"model", "actuation", "q", "qd", "u", "dt", "substeps"}, NULL,
    f_sjac, "zz zu 2w x", 'o', 1, NULL},

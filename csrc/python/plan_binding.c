@@ -2,9 +2,6 @@
  * on a capsule that owns model, problem and workspace (unicycle/plan.py is the face). */
 #include "binding.h"
 
-#include <stdlib.h>
-#include <string.h>
-
 typedef struct {
   ucModel m;
   ucPlanProblem p;

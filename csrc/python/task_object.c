@@ -3,10 +3,6 @@
  * Argument checking and array views only. */
 #include "binding.h"
 
-#include <stddef.h>
-#include <string.h>
-#include <structmember.h>
-
 typedef struct {
   PyObject_HEAD
   BatchObject* batch; /* strong reference: the task steps it */
