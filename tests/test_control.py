@@ -97,7 +97,8 @@ def test_linear_torques():
 
 def test_c_defaults_are_the_papers():
     for cls, kind in ((Pattern1, 1), (Pattern2, 2)):
-        d = _core.default_controller(kind)
+        d = dict(zip(("actuation", "A", "w", "kp1", "ki1", "kp2", "ki2"),
+                     _core.default_controller(kind)))
         c = cls()
         assert d["actuation"] == c.actuation_code
         for k in ("A", "w", "kp1", "ki1", "kp2", "ki2"):

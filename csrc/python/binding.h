@@ -31,9 +31,6 @@ PyArrayObject* ucp_array(PyObject* obj, npy_intp rows, npy_intp cols, const char
                          int flags);
 /* n doubles of obj (exactly n, finite when asked) copied to out; -1 with the error */
 int ucp_read(PyObject* obj, npy_intp n, const char* name, double* out, int finite);
-/* a new uninitialized (d0,) (d1 0) or (d0, d1) array of a dtype, or NULL */
-PyObject* ucp_new(npy_intp d0, npy_intp d1, int type);
-#define UCP_DATA(o) PyArray_DATA((PyArrayObject*)(o))
 /* an array over C memory (strides NULL: C order) keeping `owner` alive */
 PyObject* ucp_view(PyObject* owner, int nd, npy_intp* dims, npy_intp* strides, int type,
                    void* data, int writable);
@@ -50,15 +47,15 @@ int ucp_controller_from_object(PyObject* obj, ucController* c);
 
 /* A table-driven function (one ucpFn row per Python function or method): its
  * arguments by position or name, parsed by kind (one char each, '|' before the
- * optional ones):
+ * optional ones; None: no controller, all envs, an optional array absent):
  *   '$' the object fn->bind binds (else bind gets self)   'M' a Model
  *   'P' 37 params -> a model     'p' 37 params, unchecked (into model.p)
  *   'c' a controller (None: none, ctl NULL)   'a' an actuation code
- *   'q'/'v' q/qd (11, finite) into x    'Q' (11) and 'u' (nu) finite vectors
+ *   'q'/'v' q/qd (11, finite) into x
  *   't' a finite number   'd' a time step > 0   's' substeps 1..1e6
  *   'n' a count 0..1e8 (steps; the size n)    'i' env indices (None: all; size k)
  *   'm' a reset mask (n bools)    'A' finite, 'R' any, 'L' actions (UCP_ACTIONS)
- *   float64 arrays of the next shape in fn->shapes (None or absent: in[i] NULL).
+ *   float64 arrays of the next shape in fn->shapes (absent: in[i] NULL).
  * Shapes and outputs are space-separated lists of dim letters: q 11, c 6, l 4,
  * z 10, x 22, e 5 (free), p 37, u nu, w 10 + nu, n, N n + 1, k, o nobs, a digit
  * itself, * any (the sizes as the arguments before set them);
@@ -79,7 +76,7 @@ typedef struct {
   npy_intp n, k, nobs;  /* the sizes n (envs, steps, horizon), k (indices), o */
   int64_t count;        /* 'r': a count f returns (steps taken) */
   double x[UC_NX], t[UCP_MAXARGS], dt, e; /* t: the 't' arguments by position */
-  const double *Q, *u, *in[UCP_MAXARGS];  /* in: the arrays by position */
+  const double* in[UCP_MAXARGS]; /* the arrays by position */
   const int64_t* idx;
   const npy_bool* mask;
   const ucController* ctl;

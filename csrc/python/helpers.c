@@ -70,12 +70,6 @@ int ucp_read(PyObject* obj, npy_intp n, const char* name, double* out, int finit
   return a ? 0 : -1;
 }
 
-PyObject* ucp_new(npy_intp d0, npy_intp d1, int type)
-{
-  npy_intp d[2] = {d0, d1};
-  return PyArray_SimpleNew(d1 ? 2 : 1, d, type);
-}
-
 PyObject* ucp_raise(ucStatus st, const char* where)
 {
   PyObject* type = PyExc_ValueError; /* params, assembly, argument */
@@ -178,19 +172,6 @@ static int parse(PyObject* const* args, Py_ssize_t nargs, PyObject* kwnames, con
   return 0;
 }
 
-/* a finite double (step: also > 0) from obj, named in the errors */
-static int real(PyObject* obj, const char* name, int step, double* out)
-{
-  double v = PyFloat_AsDouble(obj);
-  if (v == -1.0 && PyErr_Occurred())
-    return PyErr_Clear(), PyErr_Format(PyExc_TypeError, "%s: expected a number", name), -1;
-  if (!isfinite(v) || (step && !(v > 0)))
-    return PyErr_Format(PyExc_ValueError, step ? "%s: expected a finite time step > 0, got %R"
-                                               : "%s: expected a finite number, got %R",
-                        name, obj), -1;
-  return *out = v, 0;
-}
-
 /* obj as a (rows, cols) or (rows,) array (flags as ucp_array) kept in *keep, its data
  * in *to, copied to `copy` when not NULL */
 static int vec(PyObject* obj, npy_intp rows, npy_intp cols, const char* name, int flags,
@@ -243,8 +224,6 @@ static int arg(ucpCall* c, const ucpFn* fn, char kind, PyObject* o, const char* 
     return c->ctl = &c->ctrl, c->act = c->ctrl.actuation, 0;
   case 'q': return vec(o, UC_NQ, 0, name, UCP_FINITE, keep, NULL, c->x);
   case 'v': return vec(o, UC_NQ, 0, name, UCP_FINITE, keep, NULL, c->x + UC_NQ);
-  case 'Q': return vec(o, UC_NQ, 0, name, UCP_FINITE, keep, &c->Q, NULL);
-  case 'u': return vec(o, uc_actuation_size(c->act), 0, name, UCP_FINITE, keep, &c->u, NULL);
   case 'A':
   case 'R':
   case 'L':
@@ -258,8 +237,15 @@ static int arg(ucpCall* c, const ucpFn* fn, char kind, PyObject* o, const char* 
   case 'm':
     if (!(*keep = ucp_array(o, c->n, 0, name, UCP_BOOL))) return -1;
     return c->mask = PyArray_DATA(*keep), 0;
-  case 't': return real(o, name, 0, t);
-  case 'd': return real(o, name, 1, &c->dt);
+  case 't': /* a finite number; 'd' a time step: also > 0 */
+  case 'd':
+    if ((*t = PyFloat_AsDouble(o)) == -1.0 && PyErr_Occurred())
+      return PyErr_Clear(), PyErr_Format(PyExc_TypeError, "%s: expected a number", name), -1;
+    if (kind == 'd') c->dt = *t;
+    if (isfinite(*t) && (kind == 't' || *t > 0)) return 0;
+    return PyErr_Format(PyExc_ValueError, kind == 'd' ? "%s: expected a finite time step > 0, got %R"
+                                                      : "%s: expected a finite number, got %R",
+                        name, o), -1;
   case 'a':
     if ((v = PyLong_AsLong(o)) == -1 && PyErr_Occurred()) return -1;
     c->act = (ucActuation)v;
@@ -303,8 +289,10 @@ PyObject* ucp_call(PyObject* self, PyObject* const* args, Py_ssize_t nargs, PyOb
       (fn->bind && fn->kinds[0] != '$' && fn->bind(&c, self)))
     return NULL;
   const char* shapes = fn->shapes;
-  for (int i = 0; i < n; i++) { /* None is absent where a kind allows it */
-    PyObject* o = a[i] == Py_None && strchr("cARLim", kinds[i]) ? NULL : a[i];
+  for (int i = 0; i < n; i++) { /* None: no controller, all envs, or an optional array absent */
+    int optional = required >= 0 && i >= required;
+    int none = strchr("ci", kinds[i]) || (optional && strchr("ARLm", kinds[i]));
+    PyObject* o = a[i] == Py_None && none ? NULL : a[i];
     if ((o || strchr("ARL", kinds[i])) &&
         arg(&c, fn, kinds[i], o, fn->names[i], &keep[i], &c.t[i], &c.in[i], &shapes))
       goto done;

@@ -15,7 +15,7 @@ static int Model_init(ModelObject* self, PyObject* args, PyObject* kw)
 /* the calls: c->x = (q, qd), c->o the outputs of the table's shapes */
 #define Q_ c->x
 #define QD_ c->x + UC_NQ
-static ucStatus f_acc(ucpCall* c) { return uc_accelerations(c->m, Q_, QD_, c->Q, c->o[0], c->o[1]); }
+static ucStatus f_acc(ucpCall* c) { return uc_accelerations(c->m, Q_, QD_, c->in[2], c->o[0], c->o[1]); }
 /* x = (q, qd) into the outputs "q q" */
 static ucStatus state(ucpCall* c, ucStatus st)
 {
@@ -23,7 +23,7 @@ static ucStatus state(ucpCall* c, ucStatus st)
   memcpy(c->o[1], QD_, sizeof(double) * UC_NQ);
   return st;
 }
-static ucStatus f_step(ucpCall* c) { return state(c, uc_step(c->m, c->x, c->Q, c->dt, c->substeps)); }
+static ucStatus f_step(ucpCall* c) { return state(c, uc_step(c->m, c->x, c->in[2], c->dt, c->substeps)); }
 static ucStatus f_energy(ucpCall* c) { return c->e = uc_energy(c->m, Q_, QD_), UC_OK; }
 static ucStatus f_mass(ucpCall* c) { return uc_mass_matrix(c->m, Q_, c->o[0]), UC_OK; }
 static ucStatus f_bias(ucpCall* c) { return uc_bias(c->m, Q_, QD_, c->o[0]), UC_OK; }
@@ -42,15 +42,15 @@ static ucStatus f_complete(ucpCall* c)
   return st;
 }
 static ucStatus f_project(ucpCall* c) { return state(c, uc_project(c->m, c->x)); }
-static ucStatus f_actuate(ucpCall* c) { return uc_actuate(c->act, c->u, c->o[0]), UC_OK; }
+static ucStatus f_actuate(ucpCall* c) { return uc_actuate(c->act, c->in[1], c->o[0]), UC_OK; }
 static ucStatus f_sjac(ucpCall* c)
 {
-  return uc_step_jacobians(c->m, c->act, c->x, c->u, c->dt, c->substeps, c->o[3], c->o[0],
+  return uc_step_jacobians(c->m, c->act, c->x, c->in[4], c->dt, c->substeps, c->o[3], c->o[0],
                            c->o[1], c->o[2]);
 }
 static ucStatus f_ajac(ucpCall* c)
 {
-  return uc_acceleration_jacobians(c->m, c->act, c->x, c->u, c->o[2], c->o[0], c->o[1]);
+  return uc_acceleration_jacobians(c->m, c->act, c->x, c->in[4], c->o[2], c->o[0], c->o[1]);
 }
 static ucStatus f_control(ucpCall* c) { return uc_control(c->m, &c->ctrl, c->t[2], c->x, c->o[0]); }
 static ucStatus f_right(ucpCall* c) { return c->e = uc_pattern1_right(c->m, c->t[1]), UC_OK; }
@@ -67,6 +67,14 @@ static ucStatus f_check(ucpCall* c)
   o[0] = (int32_t)uc_params_check(&c->model.p, &bad);
   return o[1] = bad, UC_OK;
 }
+/* a kind's uc_default_controller: its actuation and the paper's six gains (contiguous) */
+static ucStatus f_default(ucpCall* c)
+{
+  double* o = c->o[0];
+  if (!(c->t[0] >= UC_CTRL_NONE && c->t[0] <= UC_CTRL_LINEAR)) return UC_ERR_ARGUMENT;
+  ucController d = uc_default_controller((ucControlKind)c->t[0]);
+  return o[0] = d.actuation, memcpy(o + 1, &d.A, 6 * sizeof(double)), UC_OK;
+}
 /* controller NULL: the torques u (steps, nu) are given; a failed step is data (status) */
 static ucStatus f_rollout(ucpCall* c)
 {
@@ -81,8 +89,8 @@ static ucStatus f_rollout(ucpCall* c)
 
 #define M ucp_bind_model /* self is a Model */
 static const ucpFn fns[] = {
-  {"accelerations", "qvQ", {"q", "qd", "Q"}, NULL, f_acc, "q c", 'o', 1, M},
-  {"step", "qvQd|s", {"q", "qd", "Q", "dt", "substeps"}, NULL, f_step, "q q", 'o', 1, M},
+  {"accelerations", "qvA", {"q", "qd", "Q"}, "q", f_acc, "q c", 'o', 1, M},
+  {"step", "qvAd|s", {"q", "qd", "Q", "dt", "substeps"}, "q", f_step, "q q", 'o', 1, M},
   {"energy", "qv", {"q", "qd"}, NULL, f_energy, NULL, 'e', 0, M},
   {"mass_matrix", "q", {"q"}, NULL, f_mass, "qq", 'o', 0, M},
   {"bias", "qv", {"q", "qd"}, NULL, f_bias, "q", 'o', 0, M},
@@ -93,22 +101,23 @@ static const ucpFn fns[] = {
    f_assemble, "q", 'o', 0, M},
   {"complete_velocity", "qv", {"q", "qd"}, NULL, f_complete, "q", 'o', 0, M},
   {"project", "qv", {"q", "qd"}, NULL, f_project, "q q", 'o', 0, M},
-  {"actuate", "au", {"actuation", "u"}, NULL, f_actuate, "q", 'o', 0, NULL},
-  {"step_jacobians", "Maqvuds", {"model", "actuation", "q", "qd", "u", "dt", "substeps"}, NULL,
+  {"actuate", "aA", {"actuation", "u"}, "u", f_actuate, "q", 'o', 0, NULL},
+  {"step_jacobians", "MaqvAds", {"model", "actuation", "q", "qd", "u", "dt", "substeps"}, "u",
    f_sjac, "zz zu 2w x", 'o', 1, NULL},
-  {"acceleration_jacobians", "Maqvu", {"model", "actuation", "q", "qd", "u"}, NULL, f_ajac,
+  {"acceleration_jacobians", "MaqvA", {"model", "actuation", "q", "qd", "u"}, "u", f_ajac,
    "ez eu q", 'o', 0, NULL},
   {"control", "Pctqv", {"params", "controller", "t", "q", "qd"}, NULL, f_control, "u", 'o', 0, NULL},
   {"pattern1_right", "Pt", {"params", "psi"}, NULL, f_right, NULL, 'b', 0, NULL},
   {"default_params", "", {NULL}, NULL, f_defaults, "p", 'o', 0, NULL},
   {"check_params", "p", {"params"}, NULL, f_check, "I2", 'o', 0, NULL},
-  {"rollout", "PacqvdnsttA", {"params", "actuation", "controller", "q", "qd", "dt", "steps",
+  {"rollout", "Pacqvdnstt|A", {"params", "actuation", "controller", "q", "qd", "dt", "steps",
    "substeps", "k0", "tilt_limit", "u"}, "nu", f_rollout, "N Nx nu N2 N", 'r', 1, NULL},
+  {"default_controller", "t", {"kind"}, NULL, f_default, "7", 'o', 0, NULL},
 };
 #undef M
 UCP_WRAP(0) UCP_WRAP(1) UCP_WRAP(2) UCP_WRAP(3) UCP_WRAP(4) UCP_WRAP(5) UCP_WRAP(6) UCP_WRAP(7)
 UCP_WRAP(8) UCP_WRAP(9) UCP_WRAP(10) UCP_WRAP(11) UCP_WRAP(12) UCP_WRAP(13) UCP_WRAP(14)
-UCP_WRAP(15) UCP_WRAP(16) UCP_WRAP(17) UCP_WRAP(18)
+UCP_WRAP(15) UCP_WRAP(16) UCP_WRAP(17) UCP_WRAP(18) UCP_WRAP(19)
 
 /* the full documentation: unicycle/model.py and docs/api.md */
 static PyMethodDef Model_methods[] = {
@@ -144,17 +153,6 @@ static PyTypeObject ModelType = {
   .tp_members = Model_members,
 };
 
-static PyObject* py_default_controller(PyObject* self, PyObject* arg)
-{
-  long k = PyLong_AsLong(arg);
-  if (k == -1 && PyErr_Occurred()) return NULL;
-  if (k < UC_CTRL_NONE || k > UC_CTRL_LINEAR)
-    return PyErr_Format(PyExc_ValueError, "kind: expected 0..3 (ucControlKind), got %ld", k);
-  ucController c = uc_default_controller((ucControlKind)k);
-  return Py_BuildValue("{s:i,s:d,s:d,s:d,s:d,s:d,s:d}", "actuation", (int)c.actuation, "A", c.A,
-                       "w", c.w, "kp1", c.kp1, "ki1", c.ki1, "kp2", c.kp2, "ki2", c.ki2);
-}
-
 static PyMethodDef model_functions[] = {
   UCP_METHOD(16, "default_params() -> Table 1 as 37 float64 (ucParams)"),
   UCP_METHOD(17, "check_params(params) -> int32 (status, slot) of the first failed check, or 0"),
@@ -163,8 +161,7 @@ static PyMethodDef model_functions[] = {
   UCP_METHOD(13, "acceleration_jacobians(model, actuation, q, qd, u) -> (Az, Bu, qdd)"),
   UCP_METHOD(14, "control(params, controller, t, q, qd) -> u: the controller's torques (uc_control)"),
   UCP_METHOD(15, "pattern1_right(params, psi) -> True when eq. (20) drives link 1 (right thigh)"),
-  {"default_controller", py_default_controller, METH_O,
-   "default_controller(kind) -> dict of the C defaults (uc_default_controller)."},
+  UCP_METHOD(19, "default_controller(kind) -> (actuation, A, w, kp1, ki1, kp2, ki2): the C's"),
   UCP_METHOD(18, "rollout(params, actuation, controller, q, qd, dt, steps, substeps, k0, "
              "tilt_limit, u) -> ((t, x, u, residual, energy), status, steps taken): uc_rollout"),
   {NULL, NULL, 0, NULL},

@@ -129,7 +129,7 @@ static const ucpFn fns[] = {
   {"plan_solve", "$Att|A", {"cap", "x0", "max_iter", "line_search", "zref"}, "x z", f_solve, "7",
    'o', 1, bind},
   {"plan_arrays", "$", {"cap"}, NULL, f_arrays, "Nz nu nz Nx Nz nu nz", 'o', 0, bind},
-  {"plan_guess", "$RR", {"cap", "z", "u"}, "Nz nu", f_guess, NULL, 'n', 0, bind},
+  {"plan_guess", "$|RR", {"cap", "z", "u"}, "Nz nu", f_guess, NULL, 'n', 0, bind},
   {"plan_shift", "$", {"cap"}, NULL, f_shift, NULL, 'n', 0, bind},
   {"plan_newton", "$tt", {"cap", "solver", "linearize"}, NULL, f_newton, NULL, 'n', 1, bind},
   {"plan_kkt", "$", {"cap"}, NULL, f_kkt, "IN Ik k n", 'o', 0, bind_kkt},

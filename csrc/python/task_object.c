@@ -161,7 +161,8 @@ static PyObject* Task_step1(TaskObject* self, PyObject* const* args, Py_ssize_t 
   if (nargs == 2 && args[1] != Py_None &&
       !(noise = ucp_array(args[1], self->t.nobs, 0, "noise", UCP_FINITE)))
     return NULL;
-  PyObject* obs = ucp_new(self->t.nobs, 0, NPY_FLOAT32);
+  npy_intp nobs = self->t.nobs;
+  PyObject* obs = PyArray_SimpleNew(1, &nobs, NPY_FLOAT32);
   ucStatus st = UC_ERR_MEMORY;
   if (obs && !task_ready(self)) { /* converting may have run Python code */
     self->batch->busy = 1;
