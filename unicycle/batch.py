@@ -108,8 +108,8 @@ class Batch(_core.Batch):
         if not (gmax > 0 and bmax > 0):
             raise ValueError(f"tilt_limit: expected two angles > 0 (rad), got {tilt_limit!r}")
         super().__init__(n, params_table(n, params), dt, int(substeps),
-                         actuation_code(actuation), int(threads), SOLVERS[solver], gmax, bmax,
-                         controller)
+                         actuation_code(actuation), int(threads), SOLVERS[solver], controller)
+        self.gamma_max, self.beta_max = gmax, bmax
         self._actuation = actuation
         self._solver = solver
         self._has_controller = controller is not None

@@ -159,7 +159,7 @@ class Callback:
 
 def pattern1_right(psi: float, params: Params | None = None) -> bool:
     """True when eq. (20) drives link 1 (right thigh) at crank angle `psi` (C core)."""
-    return _core.pattern1_right((params or Params()).to_array(), float(psi))
+    return _core.pattern1_right((params or Params()).to_array(), float(psi)) != 0
 
 
 def pattern1_windows(params: Params | None = None) -> tuple[float, float, float]:

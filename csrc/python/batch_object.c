@@ -12,13 +12,13 @@ static void Batch_dealloc(BatchObject* self)
 static int Batch_init(BatchObject* self, PyObject* args, PyObject* kw)
 {
   static char* kwlist[] = {"n", "params", "dt", "substeps", "actuation", "threads", "solver",
-                           "gamma_max", "beta_max", "controller", NULL};
+                           "controller", NULL};
   Py_ssize_t n;
   PyObject *oparams, *octrl = Py_None;
-  double dt = 1e-3, gmax = 1.0, bmax = 1.0;
+  double dt = 1e-3;
   int substeps = 1, act = UC_ACT_PATTERN2, threads = 0, solver = UC_SOLVER_DENSE;
-  if (!PyArg_ParseTupleAndKeywords(args, kw, "nO|diiiiddO:Batch", kwlist, &n, &oparams, &dt,
-                                   &substeps, &act, &threads, &solver, &gmax, &bmax, &octrl))
+  if (!PyArg_ParseTupleAndKeywords(args, kw, "nO|diiiiO:Batch", kwlist, &n, &oparams, &dt,
+                                   &substeps, &act, &threads, &solver, &octrl))
     return -1;
   if (self->b.x) return PyErr_SetString(PyExc_RuntimeError, "Batch: already initialized"), -1;
   if (octrl != Py_None && (ucp_controller_from_object(octrl, &self->controller) ||
@@ -43,8 +43,6 @@ static int Batch_init(BatchObject* self, PyObject* args, PyObject* kw)
     snprintf(where, sizeof where, p ? "params (env %zu)" : "Batch(n=%zu)", p ? bad : (size_t)n);
     return ucp_raise(st, where), -1;
   }
-  self->b.gamma_max = gmax;
-  self->b.beta_max = bmax;
   if (octrl != Py_None) self->b.controller = &self->controller;
   return 0;
 }
@@ -85,8 +83,9 @@ static PyMemberDef Batch_members[] = {
   /* writable: the core clamps it to 1..max_threads; unicycle/batch.py checks and names it */
   {"_threads", T_INT, offsetof(BatchObject, b) + offsetof(ucBatch, threads), 0,
    "worker threads used by step"},
-  MEMBER("gamma_max", T_DOUBLE, gamma_max, "roll beyond which an env falls, rad"),
-  MEMBER("beta_max", T_DOUBLE, beta_max, "pitch beyond which an env falls, rad"),
+  /* writable (unicycle/batch.py sets them from tilt_limit): past either, an env falls */
+  {"gamma_max", T_DOUBLE, offsetof(BatchObject, b) + offsetof(ucBatch, gamma_max), 0, "roll, rad"},
+  {"beta_max", T_DOUBLE, offsetof(BatchObject, b) + offsetof(ucBatch, beta_max), 0, "pitch, rad"},
   {NULL, 0, 0, 0, NULL},
 };
 
@@ -159,7 +158,7 @@ static PyTypeObject BatchType = {
   .tp_basicsize = sizeof(BatchObject),
   .tp_flags = Py_TPFLAGS_DEFAULT | Py_TPFLAGS_BASETYPE,
   .tp_doc = "Batch(n, params, dt=1e-3, substeps=1, actuation=1, threads=0, solver=0,\n"
-            "gamma_max=1, beta_max=1, controller=None): n unicycles stepped in C.",
+            "controller=None): n unicycles stepped in C (gamma_max = beta_max = 1 rad).",
   .tp_new = PyType_GenericNew,
   .tp_init = (initproc)Batch_init,
   .tp_dealloc = (destructor)Batch_dealloc,

@@ -29,8 +29,9 @@
 enum { UCP_FINITE = 1, UCP_ACTIONS = 2, UCP_BOOL = 4, UCP_INDEX = 8 };
 PyArrayObject* ucp_array(PyObject* obj, npy_intp rows, npy_intp cols, const char* name,
                          int flags);
-/* n doubles of obj (exactly n, finite when asked) copied to out; -1 with the error */
-int ucp_read(PyObject* obj, npy_intp n, const char* name, double* out, int finite);
+/* n doubles of obj (exactly n; flags as ucp_array) copied to out, a float32 or
+ * float64 vector read in place; -1 with the error */
+int ucp_read(PyObject* obj, npy_intp n, const char* name, double* out, int flags);
 /* an array over C memory (strides NULL: C order) keeping `owner` alive */
 PyObject* ucp_view(PyObject* owner, int nd, npy_intp* dims, npy_intp* strides, int type,
                    void* data, int writable);
@@ -47,7 +48,7 @@ int ucp_controller_from_object(PyObject* obj, ucController* c);
 
 /* A table-driven function (one ucpFn row per Python function or method): its
  * arguments by position or name, parsed by kind (one char each, '|' before the
- * optional ones; None: no controller, all envs, an optional array absent):
+ * optional ones; None: no controller, all envs, an optional 'A' 'R' 'm' absent):
  *   '$' the object fn->bind binds (else bind gets self)   'M' a Model
  *   'P' 37 params -> a model     'p' 37 params, unchecked (into model.p)
  *   'c' a controller (None: none, ctl NULL)   'a' an actuation code
@@ -62,7 +63,7 @@ int ucp_controller_from_object(PyObject* obj, ucController* c);
  * an output may start with its dtype (I int32, B bool, F float32; else float64).
  * The outputs are zeroed, f is called (with the GIL released and *busy set when
  * nogil) and ret says what is returned: 'o' the outputs (one, or a tuple),
- * 'e' the float e, 'b' e as a bool, 'n' None, 'r' (the outputs,
+ * 'e' the float e, 'n' None, 'r' (the outputs,
  * int e, count), 'a' the first array argument as converted. f sets err and why
  * to raise an exception of its own for a refused argument. */
 enum { UCP_MAXARGS = 11, UCP_MAXOUT = 7 };

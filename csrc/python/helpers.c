@@ -62,10 +62,19 @@ PyArrayObject* ucp_array(PyObject* obj, npy_intp rows, npy_intp cols, const char
   return arr;
 }
 
-int ucp_read(PyObject* obj, npy_intp n, const char* name, double* out, int finite)
+int ucp_read(PyObject* obj, npy_intp n, const char* name, double* out, int flags)
 {
-  PyArrayObject* a = ucp_array(obj, n, 0, name, finite ? UCP_FINITE : 0);
-  if (a) memcpy(out, PyArray_DATA(a), sizeof(double) * (size_t)n);
+  PyArrayObject* a = (PyArrayObject*)obj;
+  int ty = PyArray_Check(obj) ? PyArray_TYPE(a) : -1, ok = 1;
+  if ((ty == NPY_FLOAT32 || ty == NPY_FLOAT64) && PyArray_NDIM(a) == 1 && PyArray_DIM(a, 0) == n &&
+      PyArray_ISALIGNED(a) && PyArray_ISNOTSWAPPED(a)) { /* read in place: a policy's actions */
+    const char* p = PyArray_BYTES(a);
+    for (npy_intp k = 0; k < n; k++, p += PyArray_STRIDE(a, 0))
+      ok &= isfinite(out[k] = ty == NPY_FLOAT32 ? *(const float*)p : *(const double*)p) != 0;
+    if (ok || !(flags & UCP_FINITE)) return 0;
+  }
+  if ((a = ucp_array(obj, n, 0, name, flags)))
+    memcpy(out, PyArray_DATA(a), sizeof(double) * (size_t)n);
   Py_XDECREF(a);
   return a ? 0 : -1;
 }
@@ -131,11 +140,11 @@ int ucp_controller_from_object(PyObject* obj, ucController* c)
   }
   c->actuation = (ucActuation)a;
   /* gains: A, w, kp1, ki1, kp2, ki2 (the paper's), or u0, xref, K (linear) */
-  npy_intp nu = uc_actuation_size(c->actuation), n = c->kind == UC_CTRL_LINEAR ? nu + UC_NX * (1 + nu)
-                                                     : c->kind == UC_CTRL_NONE ? 0 : 6;
+  npy_intp nu = uc_actuation_size(c->actuation);
+  npy_intp n = c->kind == UC_CTRL_LINEAR ? nu + UC_NX * (1 + nu) : c->kind == UC_CTRL_NONE ? 0 : 6;
   double g[6 + UC_NX * 7];
   PyObject* gains = n ? PyObject_GetAttrString(obj, "gains") : NULL;
-  int bad = n && (!gains || ucp_read(gains, n, "controller.gains", g, 1));
+  int bad = n && (!gains || ucp_read(gains, n, "controller.gains", g, UCP_FINITE));
   Py_XDECREF(gains);
   if (bad) return -1;
   _Static_assert(offsetof(ucController, ki2) == offsetof(ucController, A) + 5 * sizeof(double),
@@ -291,7 +300,7 @@ PyObject* ucp_call(PyObject* self, PyObject* const* args, Py_ssize_t nargs, PyOb
   const char* shapes = fn->shapes;
   for (int i = 0; i < n; i++) { /* None: no controller, all envs, or an optional array absent */
     int optional = required >= 0 && i >= required;
-    int none = strchr("ci", kinds[i]) || (optional && strchr("ARLm", kinds[i]));
+    int none = strchr("ci", kinds[i]) || (optional && strchr("ARm", kinds[i]));
     PyObject* o = a[i] == Py_None && none ? NULL : a[i];
     if ((o || strchr("ARL", kinds[i])) &&
         arg(&c, fn, kinds[i], o, fn->names[i], &keep[i], &c.t[i], &c.in[i], &shapes))
@@ -318,7 +327,6 @@ PyObject* ucp_call(PyObject* self, PyObject* const* args, Py_ssize_t nargs, PyOb
   if (st != UC_OK && c.err) PyErr_SetString(c.err, c.why);
   else if (st != UC_OK) ucp_raise(st, fn->name);
   else if (fn->ret == 'e') res = PyFloat_FromDouble(c.e);
-  else if (fn->ret == 'b') res = PyBool_FromLong(c.e != 0);
   else if (fn->ret == 'n') res = Py_NewRef(Py_None);
   else if (fn->ret == 'a') res = Py_NewRef((PyObject*)keep[0]);
   else if (fn->ret == 'o' && nout == 1) res = Py_NewRef(out[0]);

@@ -107,7 +107,7 @@ static const ucpFn fns[] = {
   {"acceleration_jacobians", "MaqvA", {"model", "actuation", "q", "qd", "u"}, "u", f_ajac,
    "ez eu q", 'o', 0, NULL},
   {"control", "Pctqv", {"params", "controller", "t", "q", "qd"}, NULL, f_control, "u", 'o', 0, NULL},
-  {"pattern1_right", "Pt", {"params", "psi"}, NULL, f_right, NULL, 'b', 0, NULL},
+  {"pattern1_right", "Pt", {"params", "psi"}, NULL, f_right, NULL, 'e', 0, NULL},
   {"default_params", "", {NULL}, NULL, f_defaults, "p", 'o', 0, NULL},
   {"check_params", "p", {"params"}, NULL, f_check, "I2", 'o', 0, NULL},
   {"rollout", "Pacqvdnstt|A", {"params", "actuation", "controller", "q", "qd", "dt", "steps",
@@ -160,7 +160,7 @@ static PyMethodDef model_functions[] = {
   UCP_METHOD(12, "step_jacobians(model, actuation, q, qd, u, dt, substeps) -> (A, B, P, x_next)"),
   UCP_METHOD(13, "acceleration_jacobians(model, actuation, q, qd, u) -> (Az, Bu, qdd)"),
   UCP_METHOD(14, "control(params, controller, t, q, qd) -> u: the controller's torques (uc_control)"),
-  UCP_METHOD(15, "pattern1_right(params, psi) -> True when eq. (20) drives link 1 (right thigh)"),
+  UCP_METHOD(15, "pattern1_right(params, psi) -> 1.0 when eq. (20) drives link 1 (right thigh)"),
   UCP_METHOD(19, "default_controller(kind) -> (actuation, A, w, kp1, ki1, kp2, ki2): the C's"),
   UCP_METHOD(18, "rollout(params, actuation, controller, q, qd, dt, steps, substeps, k0, "
              "tilt_limit, u) -> ((t, x, u, residual, energy), status, steps taken): uc_rollout"),

@@ -30,9 +30,10 @@ static PyObject* plan_new(PyObject* self, PyObject* args)
   p->actuation = (ucActuation)act, p->solver = (ucPlanSolver)solver, p->tol = 1e-6;
   if (!(nu = uc_actuation_size(p->actuation)))
     PyErr_Format(PyExc_ValueError, "actuation: unknown code %d", act);
-  else if (ucp_model_from_params(params, &b->m) || ucp_read(zref, UC_NZ, "zref", p->zref, 1) ||
-           ucp_read(wz, UC_NZ, "wz", p->wz, 1) || ucp_read(wu, nu, "wu", p->wu, 1) ||
-           ucp_read(umax, nu, "u_max", p->u_max, 1))
+  else if (ucp_model_from_params(params, &b->m) ||
+           ucp_read(zref, UC_NZ, "zref", p->zref, UCP_FINITE) ||
+           ucp_read(wz, UC_NZ, "wz", p->wz, UCP_FINITE) || ucp_read(wu, nu, "wu", p->wu, UCP_FINITE) ||
+           ucp_read(umax, nu, "u_max", p->u_max, UCP_FINITE))
     ;
   else if (uc_plan_check(p) != UC_OK)
     PyErr_SetString(PyExc_ValueError,

@@ -45,8 +45,8 @@ static int Task_init(TaskObject* self, PyObject* args, PyObject* kw)
   t.kind = (ucTaskKind)kind;
   t.nobs = kind == UC_TASK_BALANCE ? UC_TASK_NOBS_BALANCE : UC_TASK_NOBS_RIDE;
   t.max_steps = (int64_t)max_steps;
-  if (ucp_read(olim, b->b.nu, "limit", t.limit, 1) ||
-      ucp_read(ohigh, t.nobs, "obs_high", t.obs_high, 1))
+  if (ucp_read(olim, b->b.nu, "limit", t.limit, UCP_FINITE) ||
+      ucp_read(ohigh, t.nobs, "obs_high", t.obs_high, UCP_FINITE))
     return -1;
   if (uc_task_check(&t, b->b.nu) != UC_OK)
     return PyErr_SetString(PyExc_ValueError,
@@ -128,24 +128,6 @@ static const ucpFn fns[] = {
 };
 UCP_WRAP(0) UCP_WRAP(1) UCP_WRAP(2) UCP_WRAP(3) UCP_WRAP(4)
 
-/* a policy's float32 or float64 vector read in place, else converted */
-static int action1(PyObject* obj, int nu, double* u)
-{
-  PyArrayObject* a = (PyArrayObject*)obj;
-  int ty = PyArray_Check(obj) ? PyArray_TYPE(a) : -1;
-  if ((ty == NPY_FLOAT32 || ty == NPY_FLOAT64) && PyArray_NDIM(a) == 1 &&
-      PyArray_DIM(a, 0) == nu && PyArray_ISALIGNED(a) && PyArray_ISNOTSWAPPED(a)) {
-    const char* p = PyArray_BYTES(a);
-    npy_intp s = PyArray_STRIDE(a, 0);
-    for (int k = 0; k < nu; k++)
-      u[k] = ty == NPY_FLOAT32 ? (double)*(const float*)(p + k * s) : *(const double*)(p + k * s);
-    return 0;
-  }
-  if (!(a = ucp_array(obj, nu, 0, "action", UCP_ACTIONS))) return -1;
-  memcpy(u, PyArray_DATA(a), sizeof(double) * (size_t)nu);
-  return Py_DECREF(a), 0;
-}
-
 static PyObject* Task_step1(TaskObject* self, PyObject* const* args, Py_ssize_t nargs)
 {
   if (nargs < 1 || nargs > 2)
@@ -156,7 +138,7 @@ static PyObject* Task_step1(TaskObject* self, PyObject* const* args, Py_ssize_t 
     return PyErr_Format(PyExc_ValueError, "step1: the batch has %zu envs, expected 1", b->n);
   double u[6], reward;
   uint8_t term, trunc;
-  if (action1(args[0], b->nu, u)) return NULL;
+  if (ucp_read(args[0], b->nu, "action", u, UCP_ACTIONS)) return NULL;
   PyArrayObject* noise = NULL;
   if (nargs == 2 && args[1] != Py_None &&
       !(noise = ucp_array(args[1], self->t.nobs, 0, "noise", UCP_FINITE)))
