@@ -77,8 +77,6 @@ static PyMemberDef Batch_members[] = {
   MEMBER("nu", T_INT, nu, "torques per environment"),
   MEMBER("dt", T_DOUBLE, dt, "step length, s"),
   MEMBER("substeps", T_INT, substeps, "RKG substeps per step"),
-  MEMBER("actuation_code", T_INT, actuation, "ucActuation"),
-  MEMBER("solver_code", T_INT, solver, "ucSolver: 0 dense, 1 KLU"),
   MEMBER("max_threads", T_INT, max_threads, "threads the batch was made for"),
   /* writable: the core clamps it to 1..max_threads; unicycle/batch.py checks and names it */
   {"_threads", T_INT, offsetof(BatchObject, b) + offsetof(ucBatch, threads), 0,
@@ -134,8 +132,7 @@ UCP_WRAP(0) UCP_WRAP(1) UCP_WRAP(2) UCP_WRAP(3)
 /* the methods' full documentation: unicycle/batch.py and docs/api.md */
 static PyMethodDef Batch_methods[] = {
   UCP_METHOD(0, "step(actions=None, reset_mask=None): one dt for every healthy env, in place"),
-  UCP_METHOD(1, "reset(index=None, state=None): envs to state (k, 22), or upright at rest; "
-             "time 0, status 0"),
+  UCP_METHOD(1, "reset(index=None, state=None (k, 22)): to state or upright; time, status 0"),
   UCP_METHOD(2, "assemble(index, free (k, 10)) -> (k, 22) consistent states; changes nothing"),
   UCP_METHOD(3, "step_jacobians(u (n, nu)) -> (A, B, P, x_next, status): the batch unchanged"),
   {NULL, NULL, 0, NULL},

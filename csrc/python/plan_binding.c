@@ -140,8 +140,7 @@ UCP_WRAP(0) UCP_WRAP(1) UCP_WRAP(2) UCP_WRAP(3) UCP_WRAP(4) UCP_WRAP(5)
 static PyMethodDef plan_methods[] = {
   {"plan_new", plan_new, METH_VARARGS, "plan_new(params, act, N, dt, substeps, zref, wz, wu, "
    "w_terminal, u_max, tilt_max, mu, reg, solver) -> capsule"},
-  UCP_METHOD(0, "plan_solve(cap, x0, max_iter, line_search, zref=None) -> (status, iter, "
-             "converged, cost, defect, step, alpha)"),
+  UCP_METHOD(0, "plan_solve(cap, x0, max_iter, line_search, zref=None) -> (status, iter, ...)"),
   UCP_METHOD(1, "plan_arrays(cap) -> (z, u, lam, x, dz, du, dlam): copies of the iterate and step"),
   UCP_METHOD(2, "plan_guess(cap, z, u): the next solve's start (None, None: cold)"),
   UCP_METHOD(3, "plan_shift(cap): the iterate one step earlier"),

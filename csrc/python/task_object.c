@@ -172,12 +172,10 @@ static PyObject* Task_step1(TaskObject* self, PyObject* const* args, Py_ssize_t 
 }
 
 static PyMethodDef Task_methods[] = {
-  UCP_METHOD(0, "step(actions=loaded, reset_mask=None, noise=None) -> (obs, reward, terminated, "
-             "truncated)"),
+  UCP_METHOD(0, "step(actions=loaded, reset_mask=None, noise=None) -> (obs, reward, term, trunc)"),
   {"step1", (PyCFunction)(void (*)(void))Task_step1, METH_FASTCALL,
    "step1(action, noise=None) -> (obs, reward, terminated, truncated, info): n = 1"},
-  UCP_METHOD(1, "load(actions) -> (n, nu) float64 as step reads them, clipped into "
-             "Batch.last_action"),
+  UCP_METHOD(1, "load(actions) -> (n, nu) float64 as step reads them (clipped: torques)"),
   UCP_METHOD(2, "observe(noise=None) -> (n, nobs) float32 observations of the current states"),
   UCP_METHOD(3, "reward(torques (n, nu)) -> (n,) rewards"),
   UCP_METHOD(4, "fallen() -> (n,) bool: fell or flagged"),
