@@ -124,8 +124,8 @@ class Model(_core.Model):
         stepped state, bit for bit what `step` returns. Forward-mode differentiation in C
         (docs/dynamics.md, "Exact derivatives"), not differences.
         """
-        A, B, P, xn = _core.step_jacobians(self, actuation_code(actuation), q, qd, u,
-                                           _time_step(dt), _substeps(substeps))
+        A, B, P, xn = _core.step_jacobians(self, actuation_code(actuation), q, qd, u, dt,
+                                           substeps)
         return (A, B, P, xn[:NQ], xn[NQ:]) if full else (A, B)
 
     def acceleration_jacobians(self, q, qd, u, actuation="pattern2"):
@@ -133,18 +133,6 @@ class Model(_core.Model):
         (5, nu) at the consistent state (q, qd) under torques u, z as in `step_jacobians`."""
         Az, Bu, _ = _core.acceleration_jacobians(self, actuation_code(actuation), q, qd, u)
         return Az, Bu
-
-
-def _time_step(dt):
-    if isinstance(dt, bool) or not isinstance(dt, (int, float, np.integer, np.floating)):
-        raise TypeError(f"dt: expected a number, got {type(dt).__name__}")
-    return float(dt)
-
-
-def _substeps(substeps):
-    if isinstance(substeps, bool) or not isinstance(substeps, (int, np.integer)):
-        raise TypeError(f"substeps: expected an int, got {type(substeps).__name__}")
-    return int(substeps)
 
 
 def _real_vector(x, name):
