@@ -195,12 +195,22 @@ static int vec(PyObject* obj, npy_intp rows, npy_intp cols, const char* name, in
 /* the size a dim letter stands for (binding.h; a digit itself; -1: any) */
 static npy_intp dim(const ucpCall* c, char d)
 {
-  static const char letters[] = "qclzxepuwnNko";
-  npy_intp nu = uc_actuation_size(c->act);
-  const npy_intp size[] = {UC_NQ,      UC_NC, UC_NLOOP, UC_NZ, UC_NX, UC_NFREE, UC_NPARAM,
-                           nu, UC_NZ + nu, c->n,  c->n + 1, c->k,  c->nobs};
-  const char* at = d ? strchr(letters, d) : NULL;
-  return at ? size[at - letters] : d >= '1' && d <= '9' ? d - '0' : -1;
+  switch (d) {
+  case 'q': return UC_NQ;
+  case 'c': return UC_NC;
+  case 'l': return UC_NLOOP;
+  case 'z': return UC_NZ;
+  case 'x': return UC_NX;
+  case 'e': return UC_NFREE;
+  case 'p': return UC_NPARAM;
+  case 'u': return uc_actuation_size(c->act);
+  case 'w': return UC_NZ + uc_actuation_size(c->act);
+  case 'n': return c->n;
+  case 'N': return c->n + 1;
+  case 'k': return c->k;
+  case 'o': return c->nobs;
+  default: return d >= '1' && d <= '9' ? d - '0' : -1;
+  }
 }
 
 /* the next shape of a space-separated list at *s: its dtype, dims d, their count */
@@ -299,10 +309,10 @@ PyObject* ucp_call(PyObject* self, PyObject* const* args, Py_ssize_t nargs, PyOb
     return NULL;
   const char* shapes = fn->shapes;
   for (int i = 0; i < n; i++) { /* None: no controller, all envs, or an optional array absent */
-    int optional = required >= 0 && i >= required;
-    int none = strchr("ci", kinds[i]) || (optional && strchr("ARm", kinds[i]));
-    PyObject* o = a[i] == Py_None && none ? NULL : a[i];
-    if ((o || strchr("ARL", kinds[i])) &&
+    int optional = required >= 0 && i >= required, k = kinds[i];
+    int none = a[i] == Py_None && (k == 'c' || k == 'i' || (optional && strchr("ARm", k)));
+    PyObject* o = none ? NULL : a[i];
+    if ((o || k == 'A' || k == 'R' || k == 'L') &&
         arg(&c, fn, kinds[i], o, fn->names[i], &keep[i], &c.t[i], &c.in[i], &shapes))
       goto done;
   }
