@@ -76,14 +76,15 @@ typedef struct {
   const char* why;
   npy_intp n, k, nobs;  /* the sizes n (envs, steps, horizon), k (indices), o */
   int64_t count;        /* 'r': a count f returns (steps taken) */
-  double x[UC_NX], t[UCP_MAXARGS], dt, e; /* t: the 't' arguments by position */
+  double t[UCP_MAXARGS], dt, e; /* t: the 't' arguments by position (absent: 0) */
   const double* in[UCP_MAXARGS]; /* the arrays by position */
   const int64_t* idx;
   const npy_bool* mask;
   const ucController* ctl;
   int substeps;
   void* o[UCP_MAXOUT];
-  ucModel model; /* the large members last: ucp_call zeroes only what precedes them */
+  double x[UC_NX]; /* the large members last: ucp_call zeroes only what precedes them */
+  ucModel model;
   ucController ctrl;
 } ucpCall;
 typedef struct ucpFn {

@@ -302,7 +302,7 @@ PyObject* ucp_call(PyObject* self, PyObject* const* args, Py_ssize_t nargs, PyOb
     if (*p == '|') required = n;
     else kinds[n++] = *p;
   ucpCall c;
-  memset(&c, 0, offsetof(ucpCall, model));
+  memset(&c, 0, offsetof(ucpCall, x));
   c.substeps = 1;
   if (parse(args, nargs, kwnames, fn->name, fn->names, n, required < 0 ? n : required, a) ||
       (fn->bind && fn->kinds[0] != '$' && fn->bind(&c, self)))
@@ -323,8 +323,9 @@ PyObject* ucp_call(PyObject* self, PyObject* const* args, Py_ssize_t nargs, PyOb
   for (const char* s = fn->out; s && *s; nout++) {
     npy_intp d[3];
     int type, nd = shape(&c, &s, &type, d);
-    if (!(out[nout] = PyArray_ZEROS(nd, d, type, 0))) goto done;
-    c.o[nout] = PyArray_DATA((PyArrayObject*)out[nout]);
+    if (!(out[nout] = PyArray_SimpleNew(nd, d, type))) goto done;
+    c.o[nout] = PyArray_DATA((PyArrayObject*)out[nout]); /* zeroed: cheaper than PyArray_ZEROS */
+    memset(c.o[nout], 0, PyArray_NBYTES((PyArrayObject*)out[nout]));
   }
   PyThreadState* ts = NULL;
   if (fn->nogil) { /* the GIL released, the object marked busy (other threads keep off it) */
