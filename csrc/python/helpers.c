@@ -50,7 +50,8 @@ PyArrayObject* ucp_array(PyObject* obj, npy_intp rows, npy_intp cols, const char
     return NULL;
   }
   const double* d = PyArray_DATA(arr);
-  for (npy_intp i = 0; flags & UCP_FINITE && to == NPY_FLOAT64 && i < PyArray_SIZE(arr); i++)
+  npy_intp size = flags & UCP_FINITE && to == NPY_FLOAT64 ? PyArray_SIZE(arr) : 0; /* once */
+  for (npy_intp i = 0; i < size; i++)
     if (!isfinite(d[i])) {
       char env[32] = ""; /* the envs' actions (n, nu): which env, then which torque */
       if (flags & UCP_ACTIONS && cols) snprintf(env, sizeof env, "env %zd ", (Py_ssize_t)(i / cols));
