@@ -1,7 +1,7 @@
 # unicycle -- the two commands a user needs:
 #   make demo   set everything up on a fresh machine and run the main job
 #   make test   set everything up on a fresh machine and run all the tests
-# Other targets: build, wheel, ctest, bench, sanitize, valgrind, fuzz, clean.
+# Other targets: build, wheel, ctest, bench, sanitize, valgrind, fuzz, neon-check, clean.
 
 PYTHON ?= python3
 VENV   ?= .venv
@@ -125,3 +125,39 @@ soak: build
 	$(PY) scripts/soak.py --steps $(SOAK_STEPS)
 
 .PHONY: valgrind-fuzz clang-deps properties soak
+
+# ---- the NEON lanes (aarch64) from this x86-64 machine: a cross build under qemu-user --------
+# (docs/performance.md "NEON"); Debian: the cross compiler, qemu and arm64 SuiteSparse (multiarch)
+AARCH64_CC  ?= aarch64-linux-gnu-gcc
+AARCH64_AR  ?= aarch64-linux-gnu-ar
+AARCH64_LIB ?= /usr/lib/aarch64-linux-gnu
+
+aarch64-deps:
+	@if ! command -v $(AARCH64_CC) >/dev/null || ! command -v qemu-aarch64 >/dev/null \
+	    || [ ! -e $(AARCH64_LIB)/libklu.so ]; then \
+	  echo "installing the aarch64 cross compiler, qemu-user and SuiteSparse for arm64"; \
+	  SUDO=$$( [ "$$(id -u)" = 0 ] || echo sudo ); \
+	  $$SUDO dpkg --add-architecture arm64 && $$SUDO apt-get update && \
+	  $$SUDO apt-get install -y --no-install-recommends gcc-aarch64-linux-gnu libc6-dev-arm64-cross \
+	    qemu-user libsuitesparse-dev:arm64; \
+	fi
+
+# the core as the aarch64 wheel builds it: setup.py's sources for that target and its flags
+build/aarch64/libunicycle_core.a: $(CORE_SRC) setup.py $(wildcard csrc/*.h csrc/gen/*.h) \
+                                  | aarch64-deps $(VENV)/.base
+	UNICYCLE_STRICT=1 _PYTHON_HOST_PLATFORM=linux-aarch64 CC=$(AARCH64_CC) AR=$(AARCH64_AR) \
+	  $(PY) setup.py -q build_clib --build-temp build/aarch64/obj --build-clib build/aarch64
+
+build/aarch64/test_core: build/aarch64/libunicycle_core.a tests/c/test_core.c
+	$(AARCH64_CC) $(CFLAGS_CORE) -O3 -fno-math-errno -o $@ tests/c/test_core.c $< \
+	  -L$(AARCH64_LIB) $(LIBS_CORE)
+
+neon-check: build/aarch64/test_core build/test_core
+	scripts/neon_check.sh
+
+# the Python package on aarch64 under qemu: an unpacked arm64 CPython, NumPy's aarch64 wheel,
+# build_info(), pytest and tests/test_lanes.py's paths (minutes; not in CI)
+neon-python: build/aarch64/libunicycle_core.a build
+	PYTHON=$(abspath $(PY)) AARCH64_CC=$(AARCH64_CC) scripts/neon_python.sh
+
+.PHONY: aarch64-deps neon-check neon-python
