@@ -163,6 +163,8 @@ typedef struct {
   const uint8_t* reset;
   int chunks;
   const uciLanes* lanes;
+  uci_after_fn after; /* may be NULL: run on each worker's envs after they step */
+  void* ctx;
 } job;
 
 /* the dense path: the envs that step, W at a time through uci_env_step_lanes
@@ -177,6 +179,7 @@ static void run_lanes(const job* j, size_t lo, size_t hi)
   size_t idx[UCI_MAX_LANES];
   int32_t st[UCI_MAX_LANES];
   int k = 0;
+  size_t done = lo; /* envs before this one are stepped and handed to `after` */
   for (size_t i = lo; i <= hi; i++) {
     if (i < hi && prepare_env(b, i, j->u, j->reset)) {
       idx[k] = i;
@@ -192,8 +195,12 @@ static void run_lanes(const job* j, size_t lo, size_t hi)
         b->status[idx[l]] = st[l];
       }
       k = 0;
+      /* the group's envs (and the skipped ones before them) while they are in cache */
+      if (j->after) j->after(j->ctx, done, i < hi ? i + 1 : hi);
+      done = i < hi ? i + 1 : hi;
     }
   }
+  if (j->after && done < hi) j->after(j->ctx, done, hi);
 }
 
 /* worker w's contiguous share; which worker runs an env changes nothing in it */
@@ -203,7 +210,10 @@ static void run_chunk(void* arg, int w)
   size_t n = j->b->n, lo = n * (size_t)w / (size_t)j->chunks;
   size_t hi = n * (size_t)(w + 1) / (size_t)j->chunks;
   if (j->spec->sparse) {
-    for (size_t i = lo; i < hi; i++) step_env(j->b, j->spec, i, w, j->u, j->reset);
+    for (size_t i = lo; i < hi; i++) {
+      step_env(j->b, j->spec, i, w, j->u, j->reset);
+      if (j->after) j->after(j->ctx, i, i + 1);
+    }
   } else {
     run_lanes(j, lo, hi);
   }
@@ -227,15 +237,21 @@ static void run_workers(ucBatch* b, size_t chunk, void (*fn)(void*, int), void* 
   }
 }
 
-ucStatus uc_batch_step(ucBatch* b, const double* u, const uint8_t* reset)
+ucStatus uci_batch_step_then(ucBatch* b, const double* u, const uint8_t* reset,
+                             uci_after_fn after, void* ctx)
 {
   if (!b || !b->x) return UC_ERR_ARGUMENT;
   if (!u && !b->controller) return UC_ERR_ARGUMENT;
   ucStepSpec spec = step_spec(b);
-  job j = {b, &spec, u, reset, 0, uci_lanes()};
+  job j = {b, &spec, u, reset, 0, uci_lanes(), after, ctx};
   size_t per = spec.sparse ? 1 : (size_t)j.lanes->width; /* a lane group costs about one step */
   run_workers(b, UC_BATCH_MIN_CHUNK * per, run_chunk, &j, &j.chunks);
   return UC_OK;
+}
+
+ucStatus uc_batch_step(ucBatch* b, const double* u, const uint8_t* reset)
+{
+  return uci_batch_step_then(b, u, reset, NULL, NULL);
 }
 
 typedef struct {
@@ -246,18 +262,31 @@ typedef struct {
   int chunks;
 } jac_job;
 
+/* worker w's share, a block of envs at a time through the Jacobian lanes
+ * (jacobian.c); which worker, block or lane an env lands in changes nothing */
 static void run_jacobians(void* arg, int w)
 {
+  enum { BLOCK = 64 };
   const jac_job* j = arg;
   const ucBatch* b = j->b;
   size_t n = b->n, lo = n * (size_t)w / (size_t)j->chunks;
   size_t hi = n * (size_t)(w + 1) / (size_t)j->chunks, nu = (size_t)b->nu;
-  for (size_t i = lo; i < hi; i++)
-    j->status[i] = uc_step_jacobians(uci_model_of(b, i), b->actuation, b->x + i * UC_NX,
-                                     j->u + i * nu, b->dt, b->substeps,
-                                     j->x_next ? j->x_next + i * UC_NX : NULL,
-                                     j->A + i * UC_NZ * UC_NZ, j->B + i * UC_NZ * nu,
-                                     j->P ? j->P + i * 2 * (UC_NZ + nu) : NULL);
+  const ucModel* ms[BLOCK];
+  const double *xs[BLOCK], *us[BLOCK];
+  uciJacOut out[BLOCK];
+  for (size_t i0 = lo; i0 < hi; i0 += BLOCK) {
+    int k = hi - i0 < BLOCK ? (int)(hi - i0) : BLOCK;
+    for (int l = 0; l < k; l++) {
+      size_t i = i0 + (size_t)l;
+      ms[l] = uci_model_of(b, i);
+      xs[l] = b->x + i * UC_NX;
+      us[l] = j->u + i * nu;
+      out[l] = (uciJacOut){j->x_next ? j->x_next + i * UC_NX : NULL, j->A + i * UC_NZ * UC_NZ,
+                           j->B + i * UC_NZ * nu, j->P ? j->P + i * 2 * (UC_NZ + nu) : NULL};
+    }
+    uci_step_jacobians_lanes(k, b->actuation, ms, xs, us, b->dt, b->substeps, out,
+                             j->status + i0);
+  }
 }
 
 ucStatus uc_batch_step_jacobians(ucBatch* b, const double* u, double* x_next, double* A,
@@ -265,8 +294,9 @@ ucStatus uc_batch_step_jacobians(ucBatch* b, const double* u, double* x_next, do
 {
   if (!b || !b->x || !u || !A || !B || !status) return UC_ERR_ARGUMENT;
   jac_job j = {b, u, x_next, A, B, P, status, 0};
-  /* a Jacobian costs about ten steps: smaller chunks are worth a thread */
-  run_workers(b, (UC_BATCH_MIN_CHUNK + 7) / 8, run_jacobians, &j, &j.chunks);
+  /* a Jacobian costs about ten steps: a lane group is worth a thread */
+  size_t group = (size_t)uci_lanes()->width;
+  run_workers(b, group > 4 ? group : 4, run_jacobians, &j, &j.chunks);
   return UC_OK;
 }
 

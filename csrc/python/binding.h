@@ -62,7 +62,7 @@ int ucp_controller_from_object(PyObject* obj, ucController* c);
  * itself, * any (the sizes as the arguments before set them);
  * an output may start with its dtype (I int32, B bool, F float32; else float64).
  * The outputs are zeroed, f is called (with the GIL released and *busy set when
- * nogil) and ret says what is returned: 'o' the outputs (one, or a tuple),
+ * nogil is 1, or 2 and n > 1: one env steps faster than the GIL is released) and ret says what is returned: 'o' the outputs (one, or a tuple),
  * 'e' the float e, 'n' None, 'r' (the outputs,
  * int e, count), 'a' the first array argument as converted. f sets err and why
  * to raise an exception of its own for a refused argument. */

@@ -329,7 +329,7 @@ PyObject* ucp_call(PyObject* self, PyObject* const* args, Py_ssize_t nargs, PyOb
     memset(c.o[nout], 0, PyArray_NBYTES((PyArrayObject*)out[nout]));
   }
   PyThreadState* ts = NULL;
-  if (fn->nogil) { /* the GIL released, the object marked busy (other threads keep off it) */
+  if (fn->nogil == 1 || (fn->nogil == 2 && c.n > 1)) { /* the GIL released, the object busy */
     if (c.busy) *c.busy = 1;
     ts = PyEval_SaveThread();
   }

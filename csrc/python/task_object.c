@@ -3,6 +3,8 @@
  * Argument checking and array views only. */
 #include "binding.h"
 
+#include <numpy/random/bitgen.h>
+
 typedef struct {
   PyObject_HEAD
   BatchObject* batch; /* strong reference: the task steps it */
@@ -23,17 +25,20 @@ static int Task_init(TaskObject* self, PyObject* args, PyObject* kw)
 {
   static char* kwlist[] = {"batch", "kind", "limit", "obs_high", "fall_roll", "fall_pitch",
                            "effort_weight", "speed_scale", "heading_scale", "normalized",
-                           "max_steps", NULL};
-  PyObject *ob, *olim, *ohigh;
+                           "max_steps", "init_noise", "init_rate_noise", "random_crank",
+                           "command_range", NULL};
+  PyObject *ob, *olim, *ohigh, *orange = NULL;
   int kind;
   long long max_steps = 0;
   ucTask t;
   memset(&t, 0, sizeof t);
   t.effort_weight = 0.05, t.speed_scale = 2.0, t.heading_scale = 1.0;
-  if (!PyArg_ParseTupleAndKeywords(args, kw, "O!iOOdd|dddpL:Task", kwlist, ucp_batch_type, &ob,
-                                   &kind, &olim, &ohigh, &t.fall_roll, &t.fall_pitch,
+  if (!PyArg_ParseTupleAndKeywords(args, kw, "O!iOOdd|dddpLddpO:Task", kwlist, ucp_batch_type,
+                                   &ob, &kind, &olim, &ohigh, &t.fall_roll, &t.fall_pitch,
                                    &t.effort_weight, &t.speed_scale, &t.heading_scale,
-                                   &t.normalized, &max_steps))
+                                   &t.normalized, &max_steps, &t.init_noise, &t.init_rate_noise,
+                                   &t.random_crank, &orange) ||
+      (orange && ucp_read(orange, 4, "command_range", t.command_range, UCP_FINITE)))
     return -1;
   BatchObject* b = (BatchObject*)ob;
   if (self->batch)
@@ -119,7 +124,7 @@ static ucStatus f_fallen(ucpCall* c) { return uc_task_fallen_all(&T->t, B, c->o[
 
 /* the methods' full documentation: docs/api.md (unicycle._core.Task) */
 static const ucpFn fns[] = {
-  {"step", "|LmA", {"actions", "reset_mask", "noise"}, "nu no", f_step, "Fno n Bn Bn", 'o', 1,
+  {"step", "|LmA", {"actions", "reset_mask", "noise"}, "nu no", f_step, "Fno n Bn Bn", 'o', 2,
    bind},
   {"load", "L", {"actions"}, "nu", f_load, NULL, 'a', 0, bind},
   {"observe", "|A", {"noise"}, "no", f_observe, "Fno", 'o', 0, bind},
@@ -146,22 +151,21 @@ static PyObject* Task_step1(TaskObject* self, PyObject* const* args, Py_ssize_t 
   npy_intp nobs = self->t.nobs;
   PyObject* obs = PyArray_SimpleNew(1, &nobs, NPY_FLOAT32);
   ucStatus st = UC_ERR_MEMORY;
-  if (obs && !task_ready(self)) { /* converting may have run Python code */
-    self->batch->busy = 1;
-    Py_BEGIN_ALLOW_THREADS
-    st = uc_task_step(&self->t, b, &self->d, u, NULL, noise ? PyArray_DATA(noise) : NULL,
-                      PyArray_DATA((PyArrayObject*)obs), &reward, &term, &trunc);
-    Py_END_ALLOW_THREADS
-    self->batch->busy = 0;
-  }
+  if (obs && !task_ready(self)) /* converting may have run Python code; one env: 2 us, less */
+    st = uc_task_step(&self->t, b, &self->d, u, NULL, /* than releasing the GIL would cost */
+                      noise ? PyArray_DATA(noise) : NULL, PyArray_DATA((PyArrayObject*)obs),
+                      &reward, &term, &trunc);
   Py_XDECREF(noise);
   /* the info dict built by hand: Py_BuildValue's "{...}" costs 600 instructions a step */
   PyObject *info = st == UC_OK ? PyDict_New() : NULL, *status = NULL, *time = NULL;
   if (info && (status = PyLong_FromLong(b->status[0])) && (time = PyFloat_FromDouble(b->t[0])) &&
       !PyDict_SetItem(info, key_status, status) && !PyDict_SetItem(info, key_time, time)) {
     Py_DECREF(status), Py_DECREF(time);
-    return Py_BuildValue("(NdNNN)", obs, reward, PyBool_FromLong(term), PyBool_FromLong(trunc),
-                         info);
+    PyObject *r = PyFloat_FromDouble(reward), *res = NULL; /* Py_BuildValue: 200 more */
+    if (r) /* Pack takes its own references: Py_True, Py_False borrowed */
+      res = PyTuple_Pack(5, obs, r, term ? Py_True : Py_False, trunc ? Py_True : Py_False, info);
+    Py_XDECREF(r), Py_DECREF(obs), Py_DECREF(info);
+    return res;
   }
   Py_XDECREF(info), Py_XDECREF(status), Py_XDECREF(time), Py_XDECREF(obs);
   if (st == UC_ERR_NONFINITE) /* the action: the state and noise were finite */
@@ -171,6 +175,43 @@ static PyObject* Task_step1(TaskObject* self, PyObject* const* args, Py_ssize_t 
   return NULL;
 }
 
+/* reset(generators, index=None, next_step=False): env index[j] (None: j) drawn by
+ * uc_task_reset from generators[j], a numpy Generator whose stream C continues */
+static PyObject* Task_reset(TaskObject* self, PyObject* args, PyObject* kw)
+{
+  static char* kwlist[] = {"generators", "index", "next_step", NULL};
+  PyObject *ogen, *oidx = Py_None, *seq = NULL, *bg = NULL, *cap = NULL;
+  PyArrayObject* idx = NULL;
+  int next = 0;
+  ucStatus st = UC_OK;
+  if (!PyArg_ParseTupleAndKeywords(args, kw, "O|Op:reset", kwlist, &ogen, &oidx, &next) ||
+      task_ready(self) || !(seq = PySequence_Fast(ogen, "generators: expected a sequence")) ||
+      (oidx != Py_None &&
+       !(idx = (PyArrayObject*)PyArray_FROM_OTF(oidx, NPY_INT64, NPY_ARRAY_IN_ARRAY))))
+    goto done;
+  Py_ssize_t k = idx ? PyArray_SIZE(idx) : (Py_ssize_t)self->d.n;
+  if (PySequence_Fast_GET_SIZE(seq) != k)
+    PyErr_Format(PyExc_ValueError, "generators: expected %zd, one per env", k);
+  for (Py_ssize_t j = 0; j < k && st == UC_OK && !PyErr_Occurred(); j++) {
+    Py_XDECREF(bg), Py_XDECREF(cap), cap = NULL;
+    bg = PyObject_GetAttrString(PySequence_Fast_GET_ITEM(seq, j), "bit_generator");
+    bitgen_t* g = bg && (cap = PyObject_GetAttrString(bg, "capsule"))
+                      ? PyCapsule_GetPointer(cap, "BitGenerator") : NULL;
+    int64_t i = idx ? ((const int64_t*)PyArray_DATA(idx))[j] : j;
+    if (!g)
+      PyErr_Format(PyExc_TypeError, "generators[%zd]: expected a numpy.random.Generator", j);
+    else
+      st = uc_task_reset(&self->t, &self->batch->b, &self->d, i < 0 ? SIZE_MAX : (size_t)i,
+                         (ucUniform){g->next_double, g->state}, next);
+  }
+  if (st != UC_OK)
+    ucp_raise(st, st == UC_ERR_ARGUMENT ? "reset: an index outside 0 .. n-1" : "reset");
+done:
+  Py_XDECREF(seq), Py_XDECREF(idx), Py_XDECREF(bg), Py_XDECREF(cap);
+  return PyErr_Occurred() ? NULL : Py_NewRef(Py_None);
+}
+
+/* the methods' full documentation: docs/api.md (unicycle._core.Task) */
 static PyMethodDef Task_methods[] = {
   UCP_METHOD(0, "step(actions=loaded, reset_mask=None, noise=None) -> (obs, reward, term, trunc)"),
   {"step1", (PyCFunction)(void (*)(void))Task_step1, METH_FASTCALL,
@@ -179,6 +220,8 @@ static PyMethodDef Task_methods[] = {
   UCP_METHOD(2, "observe(noise=None) -> (n, nobs) float32 observations of the current states"),
   UCP_METHOD(3, "reward(torques (n, nu)) -> (n,) rewards"),
   UCP_METHOD(4, "fallen() -> (n,) bool: fell or flagged"),
+  {"reset", (PyCFunction)(void (*)(void))Task_reset, METH_VARARGS | METH_KEYWORDS,
+   "reset(generators, index=None, next_step=False): fresh initial states drawn in C"},
   {NULL, NULL, 0, NULL},
 };
 
