@@ -108,8 +108,8 @@ class Batch(_core.Batch):
         if not (gmax > 0 and bmax > 0):
             raise ValueError(f"tilt_limit: expected two angles > 0 (rad), got {tilt_limit!r}")
         super().__init__(n, params_table(n, params), dt, int(substeps),
-                         actuation_code(actuation), int(threads), SOLVERS[solver], gmax, bmax,
-                         controller)
+                         actuation_code(actuation), int(threads), SOLVERS[solver], controller)
+        self.gamma_max, self.beta_max = gmax, bmax
         self._actuation = actuation
         self._solver = solver
         self._has_controller = controller is not None
@@ -127,6 +127,19 @@ class Batch(_core.Batch):
     def has_controller(self) -> bool:
         """step() may omit actions: the batch runs its C controller."""
         return getattr(self, "_has_controller", False)
+
+    @property
+    def threads(self) -> int:
+        """Worker threads used by step, 1..max_threads (results are the same for any)."""
+        return self._threads
+
+    @threads.setter
+    def threads(self, t):
+        if isinstance(t, bool) or not isinstance(t, (int, np.integer)) \
+                or not 1 <= t <= self.max_threads:
+            raise ValueError(f"threads: expected 1 to {self.max_threads} (the count the batch "
+                             f"was made for), got {t!r}")
+        self._threads = int(t)
 
     @property
     def solver(self) -> str:
@@ -155,7 +168,10 @@ class Batch(_core.Batch):
     def reset(self, index=None, state=None):
         """Envs `index` (None: all; a bool mask or indices) to `state` ((k, 22) or (22,);
         None: assembled upright at rest), time 0, status 0."""
-        super().reset(self._index(index), state)
+        index = self._index(index)
+        if state is not None and np.ndim(state) == 1:  # one state for all k
+            state = np.broadcast_to(state, (self.n if index is None else len(index), len(state)))
+        super().reset(index, state)
 
     def assemble(self, index, free):
         """(k, 22) states of envs `index` (None: all; a mask or indices), each with its own

@@ -3,26 +3,15 @@
  * the table-driven call (ucp_call). */
 #include "binding.h"
 
-#include <math.h>
-#include <stddef.h>
-#include <string.h>
-
 PyTypeObject *ucp_batch_type, *ucp_model_type;
-
-const ucModel* ucp_model_of(PyObject* obj)
-{
-  if (ucp_model_type && PyObject_TypeCheck(obj, ucp_model_type))
-    return &((ModelObject*)obj)->model;
-  PyErr_Format(PyExc_TypeError, "model: expected unicycle.Model, got %s", Py_TYPE(obj)->tp_name);
-  return NULL;
-}
 
 PyArrayObject* ucp_array(PyObject* obj, npy_intp rows, npy_intp cols, const char* name,
                          int flags)
 {
   PyArrayObject *arr = (PyArrayObject*)obj, *raw;
   PyObject* type_error = flags & UCP_ACTIONS ? PyExc_ValueError : PyExc_TypeError;
-  if (PyArray_CheckExact(obj) && PyArray_TYPE(arr) == NPY_FLOAT64 && PyArray_ISCARRAY_RO(arr)) {
+  int to = flags & UCP_BOOL ? NPY_BOOL : flags & UCP_INDEX ? NPY_INT64 : NPY_FLOAT64;
+  if (PyArray_CheckExact(obj) && PyArray_TYPE(arr) == to && PyArray_ISCARRAY_RO(arr)) {
     Py_INCREF(obj); /* already what the core wants */
   } else if (!(raw = (PyArrayObject*)PyArray_FROM_O(obj))) {
     PyErr_Clear();
@@ -30,25 +19,28 @@ PyArrayObject* ucp_array(PyObject* obj, npy_intp rows, npy_intp cols, const char
                         Py_TYPE(obj)->tp_name), NULL;
   } else {
     int t = PyArray_TYPE(raw);
-    if (!(PyTypeNum_ISINTEGER(t) || PyTypeNum_ISFLOAT(t) ||
-          (flags & UCP_ACTIONS && PyTypeNum_ISBOOL(t))) || PyTypeNum_ISCOMPLEX(t)) {
-      PyErr_Format(type_error, "%s: expected real numbers (int or float), got dtype %s", name,
+    int real = (PyTypeNum_ISINTEGER(t) || PyTypeNum_ISFLOAT(t) ||
+                (flags & UCP_ACTIONS && PyTypeNum_ISBOOL(t))) && !PyTypeNum_ISCOMPLEX(t);
+    if (to == NPY_BOOL ? !PyTypeNum_ISBOOL(t) : to == NPY_INT64 ? !PyTypeNum_ISINTEGER(t) : !real) {
+      PyErr_Format(type_error, "%s: expected %s, got dtype %s", name,
+                   to == NPY_BOOL ? "a bool array" : to == NPY_INT64 ? "integer indices"
+                                                                     : "real numbers (int or float)",
                    PyArray_DESCR(raw)->typeobj->tp_name);
       Py_DECREF(raw);
       return NULL;
     }
     /* FORCECAST: the dtype is known real, and long double (not 'safe' to cast
      * to double) must be converted like float32 is, not refused by NumPy */
-    arr = (PyArrayObject*)PyArray_FROM_OTF((PyObject*)raw, NPY_FLOAT64,
+    arr = (PyArrayObject*)PyArray_FROM_OTF((PyObject*)raw, to,
                                            NPY_ARRAY_IN_ARRAY | NPY_ARRAY_FORCECAST);
     Py_DECREF(raw);
     if (!arr) return NULL;
   }
   if (cols ? PyArray_NDIM(arr) != 2 || (rows >= 0 && PyArray_DIM(arr, 0) != rows) ||
                  PyArray_DIM(arr, 1) != cols
-           : PyArray_NDIM(arr) != 1 || PyArray_DIM(arr, 0) != rows) {
-    char want[64];
-    if (!cols) snprintf(want, sizeof want, "(%zd,)", (Py_ssize_t)rows);
+           : PyArray_NDIM(arr) != 1 || (rows >= 0 && PyArray_DIM(arr, 0) != rows)) {
+    char want[64] = "(n,)";
+    if (!cols && rows >= 0) snprintf(want, sizeof want, "(%zd,)", (Py_ssize_t)rows);
     else if (rows >= 0) snprintf(want, sizeof want, "(%zd, %zd)", (Py_ssize_t)rows, (Py_ssize_t)cols);
     else snprintf(want, sizeof want, "(n, %zd)", (Py_ssize_t)cols);
     PyObject* shape = PyObject_GetAttrString((PyObject*)arr, "shape");
@@ -58,31 +50,34 @@ PyArrayObject* ucp_array(PyObject* obj, npy_intp rows, npy_intp cols, const char
     return NULL;
   }
   const double* d = PyArray_DATA(arr);
-  for (npy_intp i = 0; flags & UCP_FINITE && i < PyArray_SIZE(arr); i++)
+  npy_intp size = flags & UCP_FINITE && to == NPY_FLOAT64 ? PyArray_SIZE(arr) : 0; /* once */
+  for (npy_intp i = 0; i < size; i++)
     if (!isfinite(d[i])) {
-      PyObject* v = PyFloat_FromDouble(d[i]); /* %R borrows: released after formatting */
-      if (v)
-        PyErr_Format(PyExc_ValueError, "%s: expected finite values, element %zd is %R", name,
-                     (Py_ssize_t)i, v);
-      Py_XDECREF(v);
+      char env[32] = ""; /* the envs' actions (n, nu): which env, then which torque */
+      if (flags & UCP_ACTIONS && cols) snprintf(env, sizeof env, "env %zd ", (Py_ssize_t)(i / cols));
+      PyErr_Format(PyExc_ValueError, "%s: expected finite values, %selement %zd is NaN or inf",
+                   name, env, (Py_ssize_t)(env[0] ? i % cols : i));
       Py_DECREF(arr);
       return NULL;
     }
   return arr;
 }
 
-int ucp_read(PyObject* obj, npy_intp n, const char* name, double* out, int finite)
+int ucp_read(PyObject* obj, npy_intp n, const char* name, double* out, int flags)
 {
-  PyArrayObject* a = ucp_vector(obj, n, name, finite);
-  if (a) memcpy(out, PyArray_DATA(a), sizeof(double) * (size_t)n);
+  PyArrayObject* a = (PyArrayObject*)obj;
+  int ty = PyArray_Check(obj) ? PyArray_TYPE(a) : -1, ok = 1;
+  if ((ty == NPY_FLOAT32 || ty == NPY_FLOAT64) && PyArray_NDIM(a) == 1 && PyArray_DIM(a, 0) == n &&
+      PyArray_ISALIGNED(a) && PyArray_ISNOTSWAPPED(a)) { /* read in place: a policy's actions */
+    const char* p = PyArray_BYTES(a);
+    for (npy_intp k = 0; k < n; k++, p += PyArray_STRIDE(a, 0))
+      ok &= isfinite(out[k] = ty == NPY_FLOAT32 ? *(const float*)p : *(const double*)p) != 0;
+    if (ok || !(flags & UCP_FINITE)) return 0;
+  }
+  if ((a = ucp_array(obj, n, 0, name, flags)))
+    memcpy(out, PyArray_DATA(a), sizeof(double) * (size_t)n);
   Py_XDECREF(a);
   return a ? 0 : -1;
-}
-
-PyObject* ucp_new(npy_intp d0, npy_intp d1, int type)
-{
-  npy_intp d[2] = {d0, d1};
-  return PyArray_SimpleNew(d1 ? 2 : 1, d, type);
 }
 
 PyObject* ucp_raise(ucStatus st, const char* where)
@@ -113,23 +108,6 @@ PyObject* ucp_view(PyObject* owner, int nd, npy_intp* dims, npy_intp* strides, i
   return a;
 }
 
-PyArrayObject* ucp_reset_mask(PyObject* obj, size_t n)
-{
-  PyArrayObject* mask = (PyArrayObject*)PyArray_FROM_O(obj);
-  if (mask && PyArray_TYPE(mask) != NPY_BOOL)
-    PyErr_Format(PyExc_TypeError, "reset_mask: expected a bool array, got dtype %s",
-                 PyArray_DESCR(mask)->typeobj->tp_name);
-  else if (mask && (PyArray_NDIM(mask) != 1 || PyArray_DIM(mask, 0) != (npy_intp)n))
-    PyErr_Format(PyExc_ValueError, "reset_mask: expected shape (%zu,)", n);
-  else if (mask) {
-    Py_SETREF(mask, (PyArrayObject*)PyArray_FROM_OTF((PyObject*)mask, NPY_BOOL,
-                                                     NPY_ARRAY_IN_ARRAY));
-    return mask;
-  }
-  Py_XDECREF(mask);
-  return NULL;
-}
-
 int ucp_batch_ready(BatchObject* self)
 {
   if (!self->b.x || self->busy)
@@ -137,23 +115,6 @@ int ucp_batch_ready(BatchObject* self)
                                           ? "Batch: another thread is stepping this batch"
                                           : "Batch: not initialized"), -1;
   return 0;
-}
-
-/* controller.<name> as rows x cols doubles (rows = 0: one number) */
-static int get_doubles(PyObject* obj, const char* name, npy_intp rows, npy_intp cols, double* out)
-{
-  char what[64];
-  snprintf(what, sizeof what, "controller.%s", name);
-  PyObject* v = PyObject_GetAttrString(obj, name);
-  PyArrayObject* a = NULL;
-  if (v && !rows && ((*out = PyFloat_AsDouble(v)) != -1.0 || !PyErr_Occurred()))
-    return Py_DECREF(v), 0;
-  if (v && !rows) PyErr_Format(PyExc_TypeError, "%s: expected a number", what);
-  else if (v && (a = ucp_array(v, rows, cols, what, UCP_FINITE)))
-    memcpy(out, PyArray_DATA(a), sizeof(double) * (size_t)PyArray_SIZE(a));
-  Py_XDECREF(v);
-  Py_XDECREF(a);
-  return a ? 0 : -1;
 }
 
 int ucp_controller_from_object(PyObject* obj, ucController* c)
@@ -179,18 +140,26 @@ int ucp_controller_from_object(PyObject* obj, ucController* c)
     return PyErr_SetString(PyExc_ValueError, "controller.actuation_code: unknown actuation"), -1;
   }
   c->actuation = (ucActuation)a;
+  /* gains: A, w, kp1, ki1, kp2, ki2 (the paper's), or u0, xref, K (linear) */
   npy_intp nu = uc_actuation_size(c->actuation);
-  if (c->kind == UC_CTRL_LINEAR)
-    return get_doubles(obj, "u0", nu, 0, c->u0) || get_doubles(obj, "xref", UC_NX, 0, c->xref) ||
-                   get_doubles(obj, "K", nu, UC_NX, c->K) ? -1 : 0;
-  static const char* gains[] = {"A", "w", "kp1", "ki1", "kp2", "ki2"};
-  double* g[] = {&c->A, &c->w, &c->kp1, &c->ki1, &c->kp2, &c->ki2};
-  for (int i = 0; c->kind != UC_CTRL_NONE && i < 6; i++)
-    if (get_doubles(obj, gains[i], 0, 0, g[i])) return -1;
+  npy_intp n = c->kind == UC_CTRL_LINEAR ? nu + UC_NX * (1 + nu) : c->kind == UC_CTRL_NONE ? 0 : 6;
+  double g[6 + UC_NX * 7];
+  PyObject* gains = n ? PyObject_GetAttrString(obj, "gains") : NULL;
+  int bad = n && (!gains || ucp_read(gains, n, "controller.gains", g, UCP_FINITE));
+  Py_XDECREF(gains);
+  if (bad) return -1;
+  _Static_assert(offsetof(ucController, ki2) == offsetof(ucController, A) + 5 * sizeof(double),
+                 "the paper's six gains are contiguous");
+  if (c->kind != UC_CTRL_LINEAR) return memcpy(&c->A, g, sizeof(double) * (size_t)n), 0;
+  memcpy(c->u0, g, sizeof(double) * (size_t)nu);
+  memcpy(c->xref, g + nu, sizeof(double) * UC_NX);
+  memcpy(c->K, g + nu + UC_NX, sizeof(double) * (size_t)(nu * UC_NX));
   return 0;
 }
 
-int ucp_args(PyObject* const* args, Py_ssize_t nargs, PyObject* kwnames, const char* fn,
+/* METH_FASTCALL | METH_KEYWORDS arguments: out[n] by position or name (NULL when
+ * absent), the first `required` present; -1 with TypeError naming fn and the argument */
+static int parse(PyObject* const* args, Py_ssize_t nargs, PyObject* kwnames, const char* fn,
              const char* const* names, int n, int required, PyObject** out)
 {
   if (nargs > n) return PyErr_Format(PyExc_TypeError, "%s() takes at most %d arguments", fn, n), -1;
@@ -213,114 +182,172 @@ int ucp_args(PyObject* const* args, Py_ssize_t nargs, PyObject* kwnames, const c
   return 0;
 }
 
-PyObject* ucp_state_tuple(const double* x)
+/* obj as a (rows, cols) or (rows,) array (flags as ucp_array) kept in *keep, its data
+ * in *to, copied to `copy` when not NULL */
+static int vec(PyObject* obj, npy_intp rows, npy_intp cols, const char* name, int flags,
+               PyArrayObject** keep, const double** to, double* copy)
 {
-  PyObject *q = ucp_new(UC_NQ, 0, NPY_FLOAT64), *qd = ucp_new(UC_NQ, 0, NPY_FLOAT64);
-  PyObject* res = q && qd ? PyTuple_Pack(2, q, qd) : NULL; /* not Py_BuildValue: hot path */
-  if (res) {
-    memcpy(UCP_DATA(q), x, sizeof(double) * UC_NQ);
-    memcpy(UCP_DATA(qd), x + UC_NQ, sizeof(double) * UC_NQ);
-  }
-  Py_XDECREF(q);
-  Py_XDECREF(qd);
-  return res;
-}
-
-/* a finite double (step: also > 0) from obj, named in the errors */
-static int real(PyObject* obj, const char* name, int step, double* out)
-{
-  double v = PyFloat_AsDouble(obj);
-  if (v == -1.0 && PyErr_Occurred())
-    return PyErr_Clear(), PyErr_Format(PyExc_TypeError, "%s: expected a number", name), -1;
-  if (!isfinite(v) || (step && !(v > 0)))
-    return PyErr_Format(PyExc_ValueError, step ? "%s: expected a finite time step > 0, got %R"
-                                               : "%s: expected a finite number, got %R",
-                        name, obj), -1;
-  return *out = v, 0;
-}
-
-/* obj as a finite (n,) vector kept in *keep, copied to `to` when not NULL */
-static int vec(PyObject* obj, npy_intp n, const char* name, PyArrayObject** keep, double* to)
-{
-  PyArrayObject* a = *keep = ucp_vector(obj, n, name, 1);
-  if (a && to) memcpy(to, PyArray_DATA(a), sizeof(double) * (size_t)n);
+  PyArrayObject* a = *keep = ucp_array(obj, rows, cols, name, flags);
+  if (a && copy) memcpy(copy, PyArray_DATA(a), sizeof(double) * (size_t)PyArray_SIZE(a));
+  if (a && to) *to = PyArray_DATA(a);
   return a ? 0 : -1;
 }
 
-int ucp_state(PyObject* oq, PyObject* oqd, double* x)
+/* the size a dim letter stands for (binding.h; a digit itself; -1: any) */
+static npy_intp dim(const ucpCall* c, char d)
 {
-  return ucp_read(oq, UC_NQ, "q", x, 1) || ucp_read(oqd, UC_NQ, "qd", x + UC_NQ, 1) ? -1 : 0;
+  switch (d) {
+  case 'q': return UC_NQ;
+  case 'c': return UC_NC;
+  case 'l': return UC_NLOOP;
+  case 'z': return UC_NZ;
+  case 'x': return UC_NX;
+  case 'e': return UC_NFREE;
+  case 'p': return UC_NPARAM;
+  case 'u': return uc_actuation_size(c->act);
+  case 'w': return UC_NZ + uc_actuation_size(c->act);
+  case 'n': return c->n;
+  case 'N': return c->n + 1;
+  case 'k': return c->k;
+  case 'o': return c->nobs;
+  default: return d >= '1' && d <= '9' ? d - '0' : -1;
+  }
 }
 
-/* one argument of ucp_call by its kind; -1 with the exception */
-static int arg(ucpCall* c, char kind, PyObject* o, const char* name, PyArrayObject** keep,
-               double* t)
+/* the next shape of a space-separated list at *s: its dtype, dims d, their count */
+static int shape(const ucpCall* c, const char** s, int* type, npy_intp* d)
+{
+  const char* p = *s;
+  while (*p == ' ') p++;
+  *type = *p == 'I' ? NPY_INT32 : *p == 'B' ? NPY_BOOL : *p == 'F' ? NPY_FLOAT32 : NPY_FLOAT64;
+  p += *type != NPY_FLOAT64;
+  int nd = 0;
+  while (*p && *p != ' ' && nd < 3) d[nd++] = dim(c, *p++);
+  *s = p;
+  return nd;
+}
+
+/* one argument of ucp_call by its kind (its shape, for arrays, at *shapes) */
+static int arg(ucpCall* c, const ucpFn* fn, char kind, PyObject* o, const char* name,
+               PyArrayObject** keep, double* t, const double** in, const char** shapes)
 {
   long v = 0;
+  npy_intp d[3] = {0, 0, 0};
+  int type;
   switch (kind) {
-  case 'M': return (c->m = ucp_model_of(o)) ? 0 : -1;
+  case '$': return fn->bind(c, o);
+  case 'M': return ucp_bind_model(c, o);
   case 'P': return c->m = &c->model, ucp_model_from_params(o, &c->model);
-  case 'c': return ucp_controller_from_object(o, &c->ctrl) ? -1 : (c->act = c->ctrl.actuation, 0);
-  case 'q': return vec(o, UC_NQ, name, keep, c->x);
-  case 'v': return vec(o, UC_NQ, name, keep, c->x + UC_NQ);
-  case 'Q': return vec(o, UC_NQ, name, keep, NULL) ? -1 : (c->Q = PyArray_DATA(*keep), 0);
-  case 'u':
-    return vec(o, uc_actuation_size(c->act), name, keep, NULL) ? -1
-                                                                : (c->u = PyArray_DATA(*keep), 0);
-  case 't': return real(o, name, 0, t);
-  case 'd': return real(o, name, 1, &c->dt);
+  case 'p': return ucp_read(o, UC_NPARAM, name, (double*)&c->model.p, 0);
+  case 'c':
+    if (ucp_controller_from_object(o, &c->ctrl)) return -1;
+    return c->ctl = &c->ctrl, c->act = c->ctrl.actuation, 0;
+  case 'q': return vec(o, UC_NQ, 0, name, UCP_FINITE, keep, NULL, c->x);
+  case 'v': return vec(o, UC_NQ, 0, name, UCP_FINITE, keep, NULL, c->x + UC_NQ);
+  case 'A':
+  case 'R':
+  case 'L':
+    shape(c, shapes, &type, d);
+    if (!o) return 0; /* absent: its shape skipped */
+    return vec(o, d[0], d[1], name, kind == 'R' ? 0 : kind == 'A' ? UCP_FINITE
+                                                 : UCP_FINITE | UCP_ACTIONS, keep, in, NULL);
+  case 'i': /* indices (unicycle/batch.py makes and checks them) */
+    if (!(*keep = ucp_array(o, -1, 0, name, UCP_INDEX))) return -1;
+    return c->idx = PyArray_DATA(*keep), c->k = PyArray_DIM(*keep, 0), 0;
+  case 'm':
+    if (!(*keep = ucp_array(o, c->n, 0, name, UCP_BOOL))) return -1;
+    return c->mask = PyArray_DATA(*keep), 0;
+  case 't': /* a finite number; 'd' a time step: also > 0 */
+  case 'd':
+    if ((*t = PyFloat_AsDouble(o)) == -1.0 && PyErr_Occurred())
+      return PyErr_Clear(), PyErr_Format(PyExc_TypeError, "%s: expected a number", name), -1;
+    if (kind == 'd') c->dt = *t;
+    if (isfinite(*t) && (kind == 't' || *t > 0)) return 0;
+    return PyErr_Format(PyExc_ValueError, kind == 'd' ? "%s: expected a finite time step > 0, got %R"
+                                                      : "%s: expected a finite number, got %R",
+                        name, o), -1;
   case 'a':
     if ((v = PyLong_AsLong(o)) == -1 && PyErr_Occurred()) return -1;
     c->act = (ucActuation)v;
     if (v >= 0 && uc_actuation_size(c->act) > 0) return 0;
     return PyErr_Format(PyExc_ValueError, "actuation: unknown code %ld", v), -1;
-  default: /* 's' */
+  default: /* 's' substeps, 'n' a count */
     if (!PyLong_Check(o))
-      return PyErr_SetString(PyExc_TypeError, "substeps: expected an int"), -1;
-    if ((v = PyLong_AsLong(o)) >= 1 && v <= 1000000) return c->substeps = (int)v, 0;
+      return PyErr_Format(PyExc_TypeError, "%s: expected an int", name), -1;
+    v = PyLong_AsLong(o);
+    if (kind == 'n' && v >= 0 && v <= 100000000) return c->n = v, 0;
+    if (kind == 's' && v >= 1 && v <= 1000000) return c->substeps = (int)v, 0;
     if (!PyErr_Occurred())
-      PyErr_Format(PyExc_ValueError, "substeps: expected 1 <= substeps <= 1000000, got %ld", v);
+      PyErr_Format(PyExc_ValueError, "%s: expected %d <= %s <= %d, got %ld", name, kind == 's',
+                   name, kind == 's' ? 1000000 : 100000000, v);
     return -1;
   }
+}
+
+int ucp_bind_model(ucpCall* c, PyObject* obj)
+{
+  if (ucp_model_type && PyObject_TypeCheck(obj, ucp_model_type))
+    return c->m = &((ModelObject*)obj)->model, 0;
+  PyErr_Format(PyExc_TypeError, "model: expected unicycle.Model, got %s", Py_TYPE(obj)->tp_name);
+  return -1;
 }
 
 PyObject* ucp_call(PyObject* self, PyObject* const* args, Py_ssize_t nargs, PyObject* kwnames,
                    const ucpFn* fn)
 {
-  PyObject *a[UCP_MAXARGS], *res = NULL, *out[4] = {NULL, NULL, NULL, NULL};
+  PyObject *a[UCP_MAXARGS], *res = NULL, *out[UCP_MAXOUT] = {NULL};
   PyArrayObject* keep[UCP_MAXARGS] = {NULL};
   char kinds[UCP_MAXARGS + 1];
-  int n = 0, required = -1;
-  for (const char* p = fn->kinds + (fn->kinds[0] == '@'); *p; p++)
+  int n = 0, required = -1, nout = 0;
+  for (const char* p = fn->kinds; *p; p++)
     if (*p == '|') required = n;
     else kinds[n++] = *p;
   ucpCall c;
-  memset(&c, 0, offsetof(ucpCall, model));
+  memset(&c, 0, offsetof(ucpCall, x));
   c.substeps = 1;
-  if (ucp_args(args, nargs, kwnames, fn->name, fn->names, n, required < 0 ? n : required, a) ||
-      (fn->kinds[0] == '@' && !(c.m = ucp_model_of(self))))
+  if (parse(args, nargs, kwnames, fn->name, fn->names, n, required < 0 ? n : required, a) ||
+      (fn->bind && fn->kinds[0] != '$' && fn->bind(&c, self)))
     return NULL;
-  for (int i = 0; i < n; i++)
-    if (a[i] && arg(&c, kinds[i], a[i], fn->names[i], &keep[i], &c.t[i])) goto done;
-  npy_intp nu = uc_actuation_size(c.act);
-  for (int j = 0; j < 4 && fn->out[j][0]; j++) {
-    npy_intp d[2];
-    for (int e = 0; e < 2; e++)
-      d[e] = fn->out[j][e] == -1 ? nu : fn->out[j][e] == -2 ? UC_NZ + nu : fn->out[j][e];
-    if (!(out[j] = PyArray_ZEROS(d[1] ? 2 : 1, d, NPY_FLOAT64, 0))) goto done;
-    c.o[j] = PyArray_DATA((PyArrayObject*)out[j]);
+  const char* shapes = fn->shapes;
+  for (int i = 0; i < n; i++) { /* None: no controller, all envs, or an optional array absent */
+    int optional = required >= 0 && i >= required, k = kinds[i];
+    int none = a[i] == Py_None && (k == 'c' || k == 'i' || (optional && strchr("ARm", k)));
+    PyObject* o = none ? NULL : a[i];
+    if ((o || k == 'A' || k == 'R' || k == 'L') &&
+        arg(&c, fn, kinds[i], o, fn->names[i], &keep[i], &c.t[i], &c.in[i], &shapes))
+      goto done;
   }
-  PyThreadState* ts = fn->nogil ? PyEval_SaveThread() : NULL; /* the GIL released */
+  if (c.busy && *c.busy) { /* converting ran Python code, another thread took the object */
+    PyErr_Format(PyExc_RuntimeError, "%s: in use by another thread", fn->name);
+    goto done;
+  }
+  for (const char* s = fn->out; s && *s; nout++) {
+    npy_intp d[3];
+    int type, nd = shape(&c, &s, &type, d);
+    if (!(out[nout] = PyArray_SimpleNew(nd, d, type))) goto done;
+    c.o[nout] = PyArray_DATA((PyArrayObject*)out[nout]); /* zeroed: cheaper than PyArray_ZEROS */
+    memset(c.o[nout], 0, PyArray_NBYTES((PyArrayObject*)out[nout]));
+  }
+  PyThreadState* ts = NULL;
+  if (fn->nogil == 1 || (fn->nogil == 2 && c.n > 1)) { /* the GIL released, the object busy */
+    if (c.busy) *c.busy = 1;
+    ts = PyEval_SaveThread();
+  }
   ucStatus st = fn->f(&c);
   if (ts) PyEval_RestoreThread(ts);
-  if (st != UC_OK) ucp_raise(st, fn->name);
-  else if (fn->ret == 'x') res = ucp_state_tuple(c.x);
+  if (ts && c.busy) *c.busy = 0;
+  if (st != UC_OK && c.err) PyErr_SetString(c.err, c.why);
+  else if (st != UC_OK) ucp_raise(st, fn->name);
   else if (fn->ret == 'e') res = PyFloat_FromDouble(c.e);
-  else if (fn->ret == 'b') res = PyBool_FromLong(c.e != 0);
-  else if (!fn->out[1][0]) res = Py_NewRef(out[0]);
-  else res = PyTuple_Pack(fn->out[2][0] ? fn->out[3][0] ? 4 : 3 : 2, out[0], out[1], out[2], out[3]);
+  else if (fn->ret == 'n') res = Py_NewRef(Py_None);
+  else if (fn->ret == 'a') res = Py_NewRef((PyObject*)keep[0]);
+  else if (fn->ret == 'o' && nout == 1) res = Py_NewRef(out[0]);
+  else if ((res = PyTuple_New(nout))) {
+    for (int j = 0; j < nout; j++) PyTuple_SET_ITEM(res, j, Py_NewRef(out[j]));
+    if (fn->ret == 'r') res = Py_BuildValue("(NiL)", res, (int)c.e, (long long)c.count);
+  }
 done:
-  for (int j = 0; j < 4; j++) Py_XDECREF(out[j]);
+  for (int j = 0; j < UCP_MAXOUT; j++) Py_XDECREF(out[j]);
   for (int j = 0; j < UCP_MAXARGS; j++) Py_XDECREF(keep[j]);
   return res;
 }

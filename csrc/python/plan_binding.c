@@ -2,9 +2,6 @@
  * on a capsule that owns model, problem and workspace (unicycle/plan.py is the face). */
 #include "binding.h"
 
-#include <stdlib.h>
-#include <string.h>
-
 typedef struct {
   ucModel m;
   ucPlanProblem p;
@@ -18,16 +15,6 @@ static void box_free(PyObject* cap)
   if (b) uc_plan_free(&b->d), free(b);
 }
 
-/* the box of a capsule that no other thread is using (and, for `solved`, solved once) */
-static PlanBox* box_of(PyObject* cap, const char* solved)
-{
-  PlanBox* b = PyCapsule_GetPointer(cap, "unicycle.plan");
-  if (b && b->busy)
-    return PyErr_SetString(PyExc_RuntimeError, "plan: in use by another thread"), NULL;
-  if (b && solved && b->d.iter < 0)
-    return PyErr_Format(PyExc_RuntimeError, "%s: solve first", solved), NULL;
-  return b;
-}
 
 static PyObject* plan_new(PyObject* self, PyObject* args)
 {
@@ -43,9 +30,10 @@ static PyObject* plan_new(PyObject* self, PyObject* args)
   p->actuation = (ucActuation)act, p->solver = (ucPlanSolver)solver, p->tol = 1e-6;
   if (!(nu = uc_actuation_size(p->actuation)))
     PyErr_Format(PyExc_ValueError, "actuation: unknown code %d", act);
-  else if (ucp_model_from_params(params, &b->m) || ucp_read(zref, UC_NZ, "zref", p->zref, 1) ||
-           ucp_read(wz, UC_NZ, "wz", p->wz, 1) || ucp_read(wu, nu, "wu", p->wu, 1) ||
-           ucp_read(umax, nu, "u_max", p->u_max, 1))
+  else if (ucp_model_from_params(params, &b->m) ||
+           ucp_read(zref, UC_NZ, "zref", p->zref, UCP_FINITE) ||
+           ucp_read(wz, UC_NZ, "wz", p->wz, UCP_FINITE) || ucp_read(wu, nu, "wu", p->wu, UCP_FINITE) ||
+           ucp_read(umax, nu, "u_max", p->u_max, UCP_FINITE))
     ;
   else if (uc_plan_check(p) != UC_OK)
     PyErr_SetString(PyExc_ValueError,
@@ -62,115 +50,102 @@ fail:
   return NULL;
 }
 
-static PyObject* plan_solve(PyObject* self, PyObject* args)
+/* the capsule's box, its horizon N (the size n) and actuation, when no other thread uses it */
+static int bind(ucpCall* c, PyObject* cap)
 {
-  PyObject *cap, *x0, *zref = Py_None;
-  int max_iter, line_search;
-  double x[UC_NX];
-  if (!PyArg_ParseTuple(args, "OOii|O", &cap, &x0, &max_iter, &line_search, &zref)) return NULL;
-  PlanBox* b = box_of(cap, NULL);
-  if (!b || ucp_read(x0, UC_NX, "x0", x, 1) ||
-      (zref != Py_None && ucp_read(zref, UC_NZ, "zref", b->p.zref, 1)))
-    return NULL;
-  ucStatus st;
-  UCP_BUSY(b, st = uc_plan_solve(&b->m, &b->p, &b->d, x, max_iter, line_search));
+  PlanBox* b = PyCapsule_GetPointer(cap, "unicycle.plan");
+  if (b && b->busy) PyErr_SetString(PyExc_RuntimeError, "plan: in use by another thread");
+  if (!b || b->busy) return -1;
+  c->obj = b;
+  c->n = b->d.N;
+  c->act = b->p.actuation;
+  c->busy = &b->busy;
+  return 0;
+}
+#define BOX PlanBox* b = c->obj
+
+/* zref NULL: the problem's; o: (status, iter, converged, cost, defect, step, alpha) */
+static ucStatus f_solve(ucpCall* c)
+{
+  BOX;
+  double* o = c->o[0];
   const ucPlan* d = &b->d;
-  return Py_BuildValue("iiiddddd", (int)st, d->iter, d->converged, d->cost, d->defect, d->step,
-                       d->alpha, 0.0);
+  if (c->in[4]) memcpy(b->p.zref, c->in[4], sizeof b->p.zref);
+  o[0] = uc_plan_solve(&b->m, &b->p, &b->d, c->in[1], (int)c->t[2], c->t[3] != 0);
+  double info[] = {d->iter, d->converged, d->cost, d->defect, d->step, d->alpha};
+  return memcpy(o + 1, info, sizeof info), UC_OK;
 }
-
-/* a new (r, c) float64 copy of src */
-static PyObject* copy(const double* src, npy_intp r, npy_intp c)
+/* the iterate z, u, lam, x and the last Newton step dz, du, dlam */
+static ucStatus f_arrays(ucpCall* c)
 {
-  PyObject* a = ucp_new(r, c, NPY_FLOAT64);
-  if (a) memcpy(UCP_DATA(a), src, sizeof(double) * (size_t)(r * c));
-  return a;
+  BOX;
+  const ucPlan* d = &b->d;
+  const double* from[] = {d->z, d->u, d->lam, d->x, d->dz, d->du, d->dlam};
+  size_t nz = (size_t)(d->N + 1) * UC_NZ, nu = (size_t)(d->N * d->nu), nl = (size_t)d->N * UC_NZ;
+  size_t size[] = {nz, nu, nl, (size_t)(d->N + 1) * UC_NX, nz, nu, nl};
+  for (int i = 0; i < 7; i++) memcpy(c->o[i], from[i], sizeof(double) * size[i]);
+  return UC_OK;
 }
-
-static PyObject* plan_arrays(PyObject* self, PyObject* cap)
+/* the KKT of the last linearization (plan_newton) as CSC: its size (n) and nonzeros (k) */
+static int bind_kkt(ucpCall* c, PyObject* cap)
 {
-  PlanBox* b = box_of(cap, NULL);
-  const ucPlan* d = b ? &b->d : NULL;
-  return d ? Py_BuildValue("{sNsNsNsN}", "z", copy(d->z, d->N + 1, UC_NZ), "u",
-                           copy(d->u, d->N, d->nu), "lam", copy(d->lam, d->N, UC_NZ), "x",
-                           copy(d->x, d->N + 1, UC_NX))
-           : NULL;
+  if (bind(c, cap)) return -1;
+  BOX;
+  c->n = b->d.nkkt;
+  c->k = uc_plan_kkt_export(&b->p, &b->d, NULL, NULL, NULL, NULL);
+  return 0;
 }
-
-/* plan_guess(cap, z, u): the next solve starts from this iterate;
- * plan_guess(cap, None, None): from the constant state again */
-static PyObject* plan_guess(PyObject* self, PyObject* args)
+static ucStatus f_kkt(ucpCall* c)
 {
-  PyObject *cap, *z, *u;
-  PlanBox* b = PyArg_ParseTuple(args, "OOO", &cap, &z, &u) ? box_of(cap, NULL) : NULL;
-  ucPlan* d = b ? &b->d : NULL;
-  if (!d || (z != Py_None && (ucp_read(z, (npy_intp)(d->N + 1) * UC_NZ, "z", d->z, 0) ||
-                              ucp_read(u, (npy_intp)d->N * d->nu, "u", d->u, 0))))
-    return NULL;
-  d->iter = z == Py_None ? -1 : 0;
-  Py_RETURN_NONE;
+  BOX;
+  return uc_plan_kkt_export(&b->p, &b->d, c->o[0], c->o[1], c->o[2], c->o[3]), UC_OK;
 }
-
-static PyObject* plan_shift(PyObject* self, PyObject* cap)
+/* z, u None: the next solve starts from the constant state again */
+static ucStatus f_guess(ucpCall* c)
 {
-  PlanBox* b = box_of(cap, NULL);
-  if (!b) return NULL;
-  uc_plan_shift(&b->d);
-  Py_RETURN_NONE;
-}
-
-/* plan_kkt(cap, solver): the KKT of the linearization at the current
- * iterate (after a solve) and the Newton step `solver` gives for it */
-static PyObject* plan_kkt(PyObject* self, PyObject* args)
-{
-  PyObject* cap;
-  int solver;
-  PlanBox* b = PyArg_ParseTuple(args, "Oi", &cap, &solver) ? box_of(cap, "plan_kkt") : NULL;
-  if (!b) return NULL;
+  BOX;
   ucPlan* d = &b->d;
-  ucStatus st = uc_plan_linearize(&b->m, &b->p, d);
-  if (st == UC_OK) st = uc_plan_newton_step(&b->p, d, (ucPlanSolver)solver);
-  if (st != UC_OK) return ucp_raise(st, "plan_kkt");
-  int n = d->nkkt, nnz = uc_plan_kkt_export(&b->p, d, NULL, NULL, NULL, NULL);
-  PyObject *ap = ucp_new(n + 1, 0, NPY_INT32), *ai = ucp_new(nnz, 0, NPY_INT32),
-           *ax = ucp_new(nnz, 0, NPY_FLOAT64), *rhs = ucp_new(n, 0, NPY_FLOAT64);
-  if (!ap || !ai || !ax || !rhs) {
-    Py_XDECREF(ap), Py_XDECREF(ai), Py_XDECREF(ax), Py_XDECREF(rhs);
-    return NULL;
+  if (!c->in[1] != !c->in[2]) return UC_ERR_ARGUMENT;
+  if (c->in[1]) memcpy(d->z, c->in[1], sizeof(double) * (size_t)(d->N + 1) * UC_NZ);
+  if (c->in[2]) memcpy(d->u, c->in[2], sizeof(double) * (size_t)(d->N * d->nu));
+  d->iter = c->in[1] ? 0 : -1;
+  return UC_OK;
+}
+static ucStatus f_shift(ucpCall* c) { return uc_plan_shift(&((PlanBox*)c->obj)->d), UC_OK; }
+/* the Newton step alone (for timing), after a solve */
+static ucStatus f_newton(ucpCall* c)
+{
+  BOX;
+  ucStatus st = UC_OK;
+  if (b->d.iter < 0) {
+    c->err = PyExc_RuntimeError;
+    c->why = "plan_newton: solve first";
+    return UC_ERR_ARGUMENT;
   }
-  uc_plan_kkt_export(&b->p, d, UCP_DATA(ap), UCP_DATA(ai), UCP_DATA(ax), UCP_DATA(rhs));
-  return Py_BuildValue("NNNNNNN", ap, ai, ax, rhs, copy(d->dz, d->N + 1, UC_NZ),
-                       copy(d->du, d->N, d->nu), copy(d->dlam, d->N, UC_NZ));
+  if (c->t[2] != 0) st = uc_plan_linearize(&b->m, &b->p, &b->d);
+  return st == UC_OK ? uc_plan_newton_step(&b->p, &b->d, (ucPlanSolver)c->t[1]) : st;
 }
 
-/* plan_newton(cap, solver, linearize): the Newton step alone (for timing) */
-static PyObject* plan_newton(PyObject* self, PyObject* args)
-{
-  PyObject* cap;
-  int solver, lin;
-  PlanBox* b = PyArg_ParseTuple(args, "Oip", &cap, &solver, &lin) ? box_of(cap, "plan_newton")
-                                                                  : NULL;
-  if (!b) return NULL;
-  ucStatus st = UC_OK;
-  UCP_BUSY(b, if (lin) st = uc_plan_linearize(&b->m, &b->p, &b->d);
-           if (st == UC_OK) st = uc_plan_newton_step(&b->p, &b->d, (ucPlanSolver)solver));
-  if (st != UC_OK) return ucp_raise(st, "plan_newton");
-  Py_RETURN_NONE;
-}
+static const ucpFn fns[] = {
+  {"plan_solve", "$Att|A", {"cap", "x0", "max_iter", "line_search", "zref"}, "x z", f_solve, "7",
+   'o', 1, bind},
+  {"plan_arrays", "$", {"cap"}, NULL, f_arrays, "Nz nu nz Nx Nz nu nz", 'o', 0, bind},
+  {"plan_guess", "$|RR", {"cap", "z", "u"}, "Nz nu", f_guess, NULL, 'n', 0, bind},
+  {"plan_shift", "$", {"cap"}, NULL, f_shift, NULL, 'n', 0, bind},
+  {"plan_newton", "$tt", {"cap", "solver", "linearize"}, NULL, f_newton, NULL, 'n', 1, bind},
+  {"plan_kkt", "$", {"cap"}, NULL, f_kkt, "IN Ik k n", 'o', 0, bind_kkt},
+};
+UCP_WRAP(0) UCP_WRAP(1) UCP_WRAP(2) UCP_WRAP(3) UCP_WRAP(4) UCP_WRAP(5)
 
 static PyMethodDef plan_methods[] = {
   {"plan_new", plan_new, METH_VARARGS, "plan_new(params, act, N, dt, substeps, zref, wz, wu, "
    "w_terminal, u_max, tilt_max, mu, reg, solver) -> capsule"},
-  {"plan_solve", plan_solve, METH_VARARGS,
-   "plan_solve(cap, x0, max_iter, line_search, zref=None) -> (status, iter, converged, cost, "
-   "defect, step, alpha, 0)"},
-  {"plan_arrays", plan_arrays, METH_O, "plan_arrays(cap) -> {z, u, lam, x} (copies)"},
-  {"plan_guess", plan_guess, METH_VARARGS, "plan_guess(cap, z, u): the next solve's start"},
-  {"plan_shift", plan_shift, METH_O, "plan_shift(cap): the iterate one step earlier"},
-  {"plan_kkt", plan_kkt, METH_VARARGS,
-   "plan_kkt(cap, solver) -> (indptr, indices, data, rhs, dz, du, dlam)"},
-  {"plan_newton", plan_newton, METH_VARARGS,
-   "plan_newton(cap, solver, linearize): linearize (if asked), then the Newton step"},
+  UCP_METHOD(0, "plan_solve(cap, x0, max_iter, line_search, zref=None) -> (status, iter, ...)"),
+  UCP_METHOD(1, "plan_arrays(cap) -> (z, u, lam, x, dz, du, dlam): copies of the iterate and step"),
+  UCP_METHOD(2, "plan_guess(cap, z, u): the next solve's start (None, None: cold)"),
+  UCP_METHOD(3, "plan_shift(cap): the iterate one step earlier"),
+  UCP_METHOD(5, "plan_kkt(cap) -> (indptr, indices, data, rhs): plan_newton's KKT"),
+  UCP_METHOD(4, "plan_newton(cap, solver, linearize): linearize (if asked), then the Newton step"),
   {NULL, NULL, 0, NULL},
 };
 

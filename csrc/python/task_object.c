@@ -3,11 +3,7 @@
  * Argument checking and array views only. */
 #include "binding.h"
 
-#include <math.h>
 #include <numpy/random/bitgen.h>
-#include <stddef.h>
-#include <string.h>
-#include <structmember.h>
 
 typedef struct {
   PyObject_HEAD
@@ -42,7 +38,7 @@ static int Task_init(TaskObject* self, PyObject* args, PyObject* kw)
                                    &t.effort_weight, &t.speed_scale, &t.heading_scale,
                                    &t.normalized, &max_steps, &t.init_noise, &t.init_rate_noise,
                                    &t.random_crank, &orange) ||
-      (orange && ucp_read(orange, 4, "command_range", t.command_range, 1)))
+      (orange && ucp_read(orange, 4, "command_range", t.command_range, UCP_FINITE)))
     return -1;
   BatchObject* b = (BatchObject*)ob;
   if (self->batch)
@@ -54,8 +50,8 @@ static int Task_init(TaskObject* self, PyObject* args, PyObject* kw)
   t.kind = (ucTaskKind)kind;
   t.nobs = kind == UC_TASK_BALANCE ? UC_TASK_NOBS_BALANCE : UC_TASK_NOBS_RIDE;
   t.max_steps = (int64_t)max_steps;
-  if (ucp_read(olim, b->b.nu, "limit", t.limit, 1) ||
-      ucp_read(ohigh, t.nobs, "obs_high", t.obs_high, 1))
+  if (ucp_read(olim, b->b.nu, "limit", t.limit, UCP_FINITE) ||
+      ucp_read(ohigh, t.nobs, "obs_high", t.obs_high, UCP_FINITE))
     return -1;
   if (uc_task_check(&t, b->b.nu) != UC_OK)
     return PyErr_SetString(PyExc_ValueError,
@@ -89,95 +85,53 @@ static PyObject* Task_view(TaskObject* self, void* which)
   }
 }
 
-/* the ValueError of a refused action: uc_task_load's first non-finite element */
-static PyObject* nonfinite(const char* name, size_t bad, size_t n, int nu)
+/* self's task and its batch's sizes and busy flag, when no other thread steps the batch */
+static int bind(ucpCall* c, PyObject* self)
 {
-  char env[32] = "";
-  if (n > 1) snprintf(env, sizeof env, "env %zu ", bad / (size_t)nu);
-  return PyErr_Format(PyExc_ValueError, "%s: expected finite values, %selement %d is NaN or inf",
-                      name, env, (int)(n > 1 ? bad % (size_t)nu : bad));
+  TaskObject* t = (TaskObject*)self;
+  if (task_ready(t)) return -1;
+  c->obj = t;
+  c->n = c->k = (npy_intp)t->d.n;
+  c->nobs = t->t.nobs;
+  c->act = t->batch->b.actuation;
+  c->busy = &t->batch->busy;
+  return 0;
 }
-
-/* the actions (n, nu), parsed, checked and loaded into the torques the next step holds */
-static PyArrayObject* load(TaskObject* self, PyObject* obj)
+/* the calls: T the task, B its batch; the step loads actions (NULL: the ones loaded) */
+#define T ((TaskObject*)c->obj)
+#define B &T->batch->b
+static ucStatus f_load(ucpCall* c)
 {
-  ucBatch* b = &self->batch->b;
-  PyArrayObject* u = ucp_array(obj, (npy_intp)b->n, b->nu, "actions", UCP_ACTIONS);
   size_t bad = 0;
-  if (u && !ucp_batch_ready(self->batch)) { /* conversion may have run Python code */
-    if (uc_task_load(&self->t, b, PyArray_DATA(u), &bad) == UC_OK) return u;
-    nonfinite("actions", bad, b->n, b->nu);
-  }
-  Py_XDECREF(u);
-  return NULL;
+  return uc_task_load(&T->t, B, c->in[0], &bad);
 }
-
-static PyObject* Task_load(TaskObject* self, PyObject* arg)
+static ucStatus f_step(ucpCall* c)
 {
-  return task_ready(self) ? NULL : (PyObject*)load(self, arg);
+  return uc_task_step(&T->t, B, &T->d, c->in[0], c->mask, c->in[2], c->o[0], c->o[1], c->o[2],
+                      c->o[3]);
 }
-
-#define NOISE(obj, one) \
-  (one ? ucp_vector(obj, self->t.nobs, "noise", 1) \
-       : ucp_matrix(obj, (npy_intp)self->d.n, self->t.nobs, "noise", 1))
-
-/* uc_task_step with the GIL released; the busy flag keeps other threads off the batch */
-static ucStatus task_step(TaskObject* self, const double* u, PyArrayObject* mask,
-                          PyArrayObject* noise, void* obs, double* rew, uint8_t* term,
-                          uint8_t* trunc)
+static ucStatus f_observe(ucpCall* c)
 {
-  if (ucp_batch_ready(self->batch)) return UC_ERR_ARGUMENT; /* conversion ran Python code */
-  ucStatus st;
-  ucBatch* b = &self->batch->b;
-  const uint8_t* m = mask ? PyArray_DATA(mask) : NULL;
-  const double* z = noise ? PyArray_DATA(noise) : NULL;
-  if (self->d.n == 1) /* one env: 2 us, less than releasing and retaking the GIL cost */
-    st = uc_task_step(&self->t, b, &self->d, u, m, z, obs, rew, term, trunc);
-  else
-    UCP_BUSY(self->batch, st = uc_task_step(&self->t, b, &self->d, u, m, z, obs, rew, term, trunc));
-  if (st != UC_OK && st != UC_ERR_NONFINITE) ucp_raise(st, "step");
-  return st;
+  return uc_task_observe_all(&T->t, B, &T->d, c->in[0], c->o[0]), UC_OK;
 }
-
-/* step(actions, ...), or without actions the ones load() loaded */
-static PyObject* Task_step(TaskObject* self, PyObject* args, PyObject* kw)
+static ucStatus f_reward(ucpCall* c)
 {
-  static char* kwlist[] = {"actions", "reset_mask", "noise", NULL};
-  PyObject *oact = NULL, *omask = Py_None, *onoise = Py_None, *res = NULL;
-  if (!PyArg_ParseTupleAndKeywords(args, kw, "|OOO:step", kwlist, &oact, &omask, &onoise) ||
-      task_ready(self))
-    return NULL;
-  ucBatch* b = &self->batch->b;
-  npy_intp n = (npy_intp)b->n;
-  PyObject* o[7] = {ucp_new(n, self->t.nobs, NPY_FLOAT32), ucp_new(n, 0, NPY_FLOAT64),
-                    ucp_new(n, 0, NPY_BOOL), ucp_new(n, 0, NPY_BOOL), NULL, NULL, NULL};
-  if (o[0] && o[1] && o[2] && o[3] && (!oact || (o[4] = (PyObject*)load(self, oact))) &&
-      (omask == Py_None || (o[5] = (PyObject*)ucp_reset_mask(omask, b->n))) &&
-      (onoise == Py_None || (o[6] = (PyObject*)NOISE(onoise, 0))) &&
-      task_step(self, NULL, (PyArrayObject*)o[5], (PyArrayObject*)o[6], UCP_DATA(o[0]),
-                UCP_DATA(o[1]), UCP_DATA(o[2]), UCP_DATA(o[3])) == UC_OK)
-    res = PyTuple_Pack(4, o[0], o[1], o[2], o[3]);
-  for (int i = 0; i < 7; i++) Py_XDECREF(o[i]);
-  return res;
+  return uc_task_reward_all(&T->t, B, &T->d, c->in[0], c->o[0]), UC_OK;
 }
+static ucStatus f_fallen(ucpCall* c) { return uc_task_fallen_all(&T->t, B, c->o[0]), UC_OK; }
+#undef T
+#undef B
 
-/* a policy's float32 or float64 vector read in place, else converted */
-static int action1(PyObject* obj, int nu, double* u)
-{
-  PyArrayObject* a = (PyArrayObject*)obj;
-  int ty = PyArray_Check(obj) ? PyArray_TYPE(a) : -1;
-  if ((ty == NPY_FLOAT32 || ty == NPY_FLOAT64) && PyArray_NDIM(a) == 1 &&
-      PyArray_DIM(a, 0) == nu && PyArray_ISALIGNED(a) && PyArray_ISNOTSWAPPED(a)) {
-    const char* p = PyArray_BYTES(a);
-    npy_intp s = PyArray_STRIDE(a, 0);
-    for (int k = 0; k < nu; k++)
-      u[k] = ty == NPY_FLOAT32 ? (double)*(const float*)(p + k * s) : *(const double*)(p + k * s);
-    return 0;
-  }
-  if (!(a = ucp_array(obj, nu, 0, "action", UCP_ACTIONS))) return -1;
-  memcpy(u, PyArray_DATA(a), sizeof(double) * (size_t)nu);
-  return Py_DECREF(a), 0;
-}
+/* the methods' full documentation: docs/api.md (unicycle._core.Task) */
+static const ucpFn fns[] = {
+  {"step", "|LmA", {"actions", "reset_mask", "noise"}, "nu no", f_step, "Fno n Bn Bn", 'o', 2,
+   bind},
+  {"load", "L", {"actions"}, "nu", f_load, NULL, 'a', 0, bind},
+  {"observe", "|A", {"noise"}, "no", f_observe, "Fno", 'o', 0, bind},
+  {"reward", "A", {"torques"}, "nu", f_reward, "n", 'o', 0, bind},
+  {"fallen", "", {NULL}, NULL, f_fallen, "Bn", 'o', 0, bind},
+};
+UCP_WRAP(0) UCP_WRAP(1) UCP_WRAP(2) UCP_WRAP(3) UCP_WRAP(4)
 
 static PyObject* Task_step1(TaskObject* self, PyObject* const* args, Py_ssize_t nargs)
 {
@@ -189,12 +143,18 @@ static PyObject* Task_step1(TaskObject* self, PyObject* const* args, Py_ssize_t 
     return PyErr_Format(PyExc_ValueError, "step1: the batch has %zu envs, expected 1", b->n);
   double u[6], reward;
   uint8_t term, trunc;
-  if (action1(args[0], b->nu, u)) return NULL;
+  if (ucp_read(args[0], b->nu, "action", u, UCP_ACTIONS)) return NULL;
   PyArrayObject* noise = NULL;
-  if (nargs == 2 && args[1] != Py_None && !(noise = NOISE(args[1], 1))) return NULL;
-  PyObject* obs = ucp_new(self->t.nobs, 0, NPY_FLOAT32);
-  ucStatus st = obs ? task_step(self, u, NULL, noise, UCP_DATA(obs), &reward, &term, &trunc)
-                    : UC_ERR_MEMORY;
+  if (nargs == 2 && args[1] != Py_None &&
+      !(noise = ucp_array(args[1], self->t.nobs, 0, "noise", UCP_FINITE)))
+    return NULL;
+  npy_intp nobs = self->t.nobs;
+  PyObject* obs = PyArray_SimpleNew(1, &nobs, NPY_FLOAT32);
+  ucStatus st = UC_ERR_MEMORY;
+  if (obs && !task_ready(self)) /* converting may have run Python code; one env: 2 us, less */
+    st = uc_task_step(&self->t, b, &self->d, u, NULL, /* than releasing the GIL would cost */
+                      noise ? PyArray_DATA(noise) : NULL, PyArray_DATA((PyArrayObject*)obs),
+                      &reward, &term, &trunc);
   Py_XDECREF(noise);
   /* the info dict built by hand: Py_BuildValue's "{...}" costs 600 instructions a step */
   PyObject *info = st == UC_OK ? PyDict_New() : NULL, *status = NULL, *time = NULL;
@@ -208,42 +168,11 @@ static PyObject* Task_step1(TaskObject* self, PyObject* const* args, Py_ssize_t 
     return res;
   }
   Py_XDECREF(info), Py_XDECREF(status), Py_XDECREF(time), Py_XDECREF(obs);
-  if (st == UC_OK) return NULL;
-  for (int k = 0; st == UC_ERR_NONFINITE && k < b->nu; k++) /* which one: the error path only */
-    if (!isfinite(u[k])) return nonfinite("action", (size_t)k, 1, b->nu);
+  if (st == UC_ERR_NONFINITE) /* the action: the state and noise were finite */
+    PyErr_SetString(PyExc_ValueError, "action: expected finite values, got NaN or inf");
+  else if (st != UC_OK && !PyErr_Occurred())
+    ucp_raise(st, "step1");
   return NULL;
-}
-
-static PyObject* Task_observe(TaskObject* self, PyObject* args, PyObject* kw)
-{
-  static char* kwlist[] = {"noise", NULL};
-  PyObject *onoise = Py_None, *obs;
-  PyArrayObject* noise = NULL;
-  if (!PyArg_ParseTupleAndKeywords(args, kw, "|O:observe", kwlist, &onoise) || task_ready(self) ||
-      (onoise != Py_None && !(noise = NOISE(onoise, 0))))
-    return NULL;
-  if ((obs = ucp_new((npy_intp)self->d.n, self->t.nobs, NPY_FLOAT32)))
-    uc_task_observe_all(&self->t, &self->batch->b, &self->d, noise ? PyArray_DATA(noise) : NULL,
-                        UCP_DATA(obs));
-  Py_XDECREF(noise);
-  return obs;
-}
-
-static PyObject* Task_reward(TaskObject* self, PyObject* arg)
-{
-  const ucBatch* b = task_ready(self) ? NULL : &self->batch->b;
-  PyArrayObject* u = b ? ucp_matrix(arg, (npy_intp)b->n, b->nu, "torques", 1) : NULL;
-  PyObject* r = u ? ucp_new((npy_intp)b->n, 0, NPY_FLOAT64) : NULL;
-  if (r) uc_task_reward_all(&self->t, b, &self->d, PyArray_DATA(u), UCP_DATA(r));
-  Py_XDECREF(u);
-  return r;
-}
-
-static PyObject* Task_fallen(TaskObject* self, PyObject* unused)
-{
-  PyObject* f = task_ready(self) ? NULL : ucp_new((npy_intp)self->batch->b.n, 0, NPY_BOOL);
-  if (f) uc_task_fallen_all(&self->t, &self->batch->b, UCP_DATA(f));
-  return f;
 }
 
 /* reset(generators, index=None, next_step=False): env index[j] (None: j) drawn by
@@ -284,16 +213,13 @@ done:
 
 /* the methods' full documentation: docs/api.md (unicycle._core.Task) */
 static PyMethodDef Task_methods[] = {
-  {"step", (PyCFunction)(void (*)(void))Task_step, METH_VARARGS | METH_KEYWORDS,
-   "step(actions=loaded, reset_mask=None, noise=None) -> (obs, reward, terminated, truncated)"},
+  UCP_METHOD(0, "step(actions=loaded, reset_mask=None, noise=None) -> (obs, reward, term, trunc)"),
   {"step1", (PyCFunction)(void (*)(void))Task_step1, METH_FASTCALL,
    "step1(action, noise=None) -> (obs, reward, terminated, truncated, info): n = 1"},
-  {"load", (PyCFunction)Task_load, METH_O,
-   "load(actions) -> (n, nu) float64 as step reads them, clipped into Batch.last_action"},
-  {"observe", (PyCFunction)(void (*)(void))Task_observe, METH_VARARGS | METH_KEYWORDS,
-   "observe(noise=None) -> (n, nobs) float32 observations of the current states"},
-  {"reward", (PyCFunction)Task_reward, METH_O, "reward(torques (n, nu)) -> (n,) rewards"},
-  {"fallen", (PyCFunction)Task_fallen, METH_NOARGS, "fallen() -> (n,) bool: fell or flagged"},
+  UCP_METHOD(1, "load(actions) -> (n, nu) float64 as step reads them (clipped: torques)"),
+  UCP_METHOD(2, "observe(noise=None) -> (n, nobs) float32 observations of the current states"),
+  UCP_METHOD(3, "reward(torques (n, nu)) -> (n,) rewards"),
+  UCP_METHOD(4, "fallen() -> (n,) bool: fell or flagged"),
   {"reset", (PyCFunction)(void (*)(void))Task_reset, METH_VARARGS | METH_KEYWORDS,
    "reset(generators, index=None, next_step=False): fresh initial states drawn in C"},
   {NULL, NULL, 0, NULL},
