@@ -117,7 +117,7 @@ def finish(result):
             result[key] = distribution(result[key])
     # docs/rl.md, docs/figures/rl_ride_result.json: PPO, 4 M steps, the same 100 seeds
     # (its errors are over the second half of each episode, as here)
-    result["ppo_docs_rl"] = {"episodes": 100, "no_fall": 100, "mean_abs_speed_error": 0.23,
+    result["ppo_docs_rl"] = {"episodes": 100, "no_fall": 98, "mean_abs_speed_error": 0.23,
                              "mean_abs_heading_error": 0.41}
     return result
 
