@@ -101,6 +101,13 @@ def bench_vector(num_envs, repeats):
     med_env, _ = median_time(lambda: venv.step(a), repeats)
     venv.reset(seed=0)
     med_raw, _ = median_time(lambda: venv.sim.batch.step(u), repeats)
+    # the same, alternating: a round of env steps, then a round of raw steps, and the median
+    # of the rounds' ratios (a drift of the machine between the two loops above cancels)
+    ratios = []
+    for _ in range(repeats):
+        t_env, _ = median_time(lambda: venv.step(a), 1, inner=4)
+        t_raw, _ = median_time(lambda: venv.sim.batch.step(u), 1, inner=4)
+        ratios.append(t_env / t_raw)
     # the layer alone: every env frozen (status != 0), so the batch skips their physics
     frozen = UnicycleVectorEnv(num_envs=num_envs, autoreset_mode=AutoresetMode.DISABLED,
                                **QUIET)
@@ -112,6 +119,7 @@ def bench_vector(num_envs, repeats):
             "env_us": med_env * 1e6, "raw_batch_us": med_raw * 1e6,
             "overhead_us": (med_env - med_raw) * 1e6, "layer_only_us": med_layer * 1e6,
             "ratio": med_env / med_raw, "ratio_from_layer": (med_raw + med_layer) / med_raw,
+            "ratio_same_round": float(np.median(ratios)),
             "env_steps_per_s": num_envs / med_env, "raw_steps_per_s": num_envs / med_raw}
 
 
@@ -164,8 +172,8 @@ def describe(r):
     if "ratio" in r:
         return (f"{r['case']:<46} env.step {r['env_us']:9.1f} us, raw batch step "
                 f"{r['raw_batch_us']:9.1f} us, ratio {r['ratio']:.3f} "
-                f"({r['env_steps_per_s']:,.0f} env-steps/s); layer alone "
-                f"{r['layer_only_us']:.0f} us")
+                f"({r['env_steps_per_s']:,.0f} env-steps/s); same-round ratio "
+                f"{r['ratio_same_round']:.3f}; layer alone {r['layer_only_us']:.0f} us")
     return (f"{r['case']:<46} env.step {r['env_us']:6.2f} us (through gymnasium.make "
             f"{r['made_us']:.2f} us), raw batch step {r['raw_batch_us']:6.2f} us: layer "
             f"{r['overhead_us']:.2f} us; fastest rounds {r['env_min_us']:.2f} / "

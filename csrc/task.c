@@ -86,9 +86,18 @@ static void clip_torques(const ucTask* t, int nu, const double* action, double* 
   }
 }
 
-static inline void clip_all(const ucTask* t, size_t n, int nu, const double* actions, double* u)
+/* clip_torques of n envs as one vectorizable loop: clip(a, -hi, hi) * s, s = 1
+ * (exact) unless normalized; restrict: the actions, torques and limits apart */
+static inline void clip_all(const ucTask* t, size_t n, int nu, const double* restrict actions,
+                            double* restrict u)
 {
-  for (size_t i = 0; i < n; i++) clip_torques(t, nu, actions + i * (size_t)nu, u + i * (size_t)nu);
+  double hi[6], s[6];
+  for (int k = 0; k < nu; k++) {
+    hi[k] = t->normalized ? 1.0 : t->limit[k];
+    s[k] = t->normalized ? t->limit[k] : 1.0;
+  }
+  for (size_t i = 0; i < n; i++)
+    for (int k = 0; k < nu; k++) u[i * nu + k] = clip(actions[i * nu + k], -hi[k], hi[k]) * s[k];
 }
 
 ucStatus uc_task_torques(const ucTask* t, int nu, const double* action, double* u)

@@ -55,17 +55,20 @@ int ucp_controller_from_object(PyObject* obj, ucController* c);
  *   'q'/'v' q/qd (11, finite) into x
  *   't' a finite number   'd' a time step > 0   's' substeps 1..1e6
  *   'n' a count 0..1e8 (steps; the size n)    'i' env indices (None: all; size k)
- *   'm' a reset mask (n bools)    'A' finite, 'R' any, 'L' actions (UCP_ACTIONS)
+ *   'm' a reset mask (n bools)    'A' finite, 'R' any, 'L' actions (UCP_ACTIONS; f checks
+ *   that they are finite, as the core does anyway)
  *   float64 arrays of the next shape in fn->shapes (absent: in[i] NULL).
  * Shapes and outputs are space-separated lists of dim letters: q 11, c 6, l 4,
  * z 10, x 22, e 5 (free), p 37, u nu, w 10 + nu, n, N n + 1, k, o nobs, a digit
  * itself, * any (the sizes as the arguments before set them);
  * an output may start with its dtype (I int32, B bool, F float32; else float64).
- * The outputs are zeroed, f is called (with the GIL released and *busy set when
- * nogil is 1, or 2 and n > 1: one env steps faster than the GIL is released) and ret says what is returned: 'o' the outputs (one, or a tuple),
- * 'e' the float e, 'n' None, 'r' (the outputs,
- * int e, count), 'a' the first array argument as converted. f sets err and why
- * to raise an exception of its own for a refused argument. */
+ * The outputs are zeroed (not for ret 'f'), f is called (with the GIL released
+ * and *busy set when nogil is 1, or 2 and n > 1: one env steps faster than the
+ * GIL is released) and ret says what is returned: 'o' the outputs (one, or a
+ * tuple), 'f' the same when f writes every element, 'e' the float e, 'n' None,
+ * 'r' (the outputs, int e, count), 'a' the first array argument as converted.
+ * f sets err and why (msg: room for one) to raise an exception of its own for
+ * a refused argument. */
 enum { UCP_MAXARGS = 11, UCP_MAXOUT = 7 };
 typedef struct {
   const ucModel* m;
@@ -86,6 +89,7 @@ typedef struct {
   double x[UC_NX]; /* the large members last: ucp_call zeroes only what precedes them */
   ucModel model;
   ucController ctrl;
+  char msg[96];
 } ucpCall;
 typedef struct ucpFn {
   const char *name, *kinds, *names[UCP_MAXARGS], *shapes;

@@ -249,8 +249,8 @@ static int arg(ucpCall* c, const ucpFn* fn, char kind, PyObject* o, const char* 
   case 'L':
     shape(c, shapes, &type, d);
     if (!o) return 0; /* absent: its shape skipped */
-    return vec(o, d[0], d[1], name, kind == 'R' ? 0 : kind == 'A' ? UCP_FINITE
-                                                 : UCP_FINITE | UCP_ACTIONS, keep, in, NULL);
+    return vec(o, d[0], d[1], name, kind == 'R' ? 0 : kind == 'A' ? UCP_FINITE : UCP_ACTIONS,
+               keep, in, NULL);
   case 'i': /* indices (unicycle/batch.py makes and checks them) */
     if (!(*keep = ucp_array(o, -1, 0, name, UCP_INDEX))) return -1;
     return c->idx = PyArray_DATA(*keep), c->k = PyArray_DIM(*keep, 0), 0;
@@ -326,7 +326,7 @@ PyObject* ucp_call(PyObject* self, PyObject* const* args, Py_ssize_t nargs, PyOb
     int type, nd = shape(&c, &s, &type, d);
     if (!(out[nout] = PyArray_SimpleNew(nd, d, type))) goto done;
     c.o[nout] = PyArray_DATA((PyArrayObject*)out[nout]); /* zeroed: cheaper than PyArray_ZEROS */
-    memset(c.o[nout], 0, PyArray_NBYTES((PyArrayObject*)out[nout]));
+    if (fn->ret != 'f') memset(c.o[nout], 0, PyArray_NBYTES((PyArrayObject*)out[nout]));
   }
   PyThreadState* ts = NULL;
   if (fn->nogil == 1 || (fn->nogil == 2 && c.n > 1)) { /* the GIL released, the object busy */

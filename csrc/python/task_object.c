@@ -100,14 +100,24 @@ static int bind(ucpCall* c, PyObject* self)
 /* the calls: T the task, B its batch; the step loads actions (NULL: the ones loaded) */
 #define T ((TaskObject*)c->obj)
 #define B &T->batch->b
+/* the actions checked (one pass, the core's) and clipped into the torques; a
+ * NaN or inf named by env and element */
 static ucStatus f_load(ucpCall* c)
 {
-  size_t bad = 0;
-  return uc_task_load(&T->t, B, c->in[0], &bad);
+  size_t bad = 0, nu = (size_t)T->batch->b.nu;
+  ucStatus st = uc_task_load(&T->t, B, c->in[0], &bad);
+  if (st == UC_ERR_NONFINITE) {
+    snprintf(c->msg, sizeof c->msg, "actions: expected finite values, env %zu element %zu is "
+             "NaN or inf", bad / nu, bad % nu);
+    c->err = PyExc_ValueError, c->why = c->msg;
+  }
+  return st;
 }
 static ucStatus f_step(ucpCall* c)
 {
-  return uc_task_step(&T->t, B, &T->d, c->in[0], c->mask, c->in[2], c->o[0], c->o[1], c->o[2],
+  ucStatus st = c->in[0] ? f_load(c) : UC_OK;
+  if (st != UC_OK) return st;
+  return uc_task_step(&T->t, B, &T->d, NULL, c->mask, c->in[2], c->o[0], c->o[1], c->o[2],
                       c->o[3]);
 }
 static ucStatus f_observe(ucpCall* c)
@@ -124,7 +134,7 @@ static ucStatus f_fallen(ucpCall* c) { return uc_task_fallen_all(&T->t, B, c->o[
 
 /* the methods' full documentation: docs/api.md (unicycle._core.Task) */
 static const ucpFn fns[] = {
-  {"step", "|LmA", {"actions", "reset_mask", "noise"}, "nu no", f_step, "Fno n Bn Bn", 'o', 2,
+  {"step", "|LmA", {"actions", "reset_mask", "noise"}, "nu no", f_step, "Fno n Bn Bn", 'f', 2,
    bind},
   {"load", "L", {"actions"}, "nu", f_load, NULL, 'a', 0, bind},
   {"observe", "|A", {"noise"}, "no", f_observe, "Fno", 'o', 0, bind},
