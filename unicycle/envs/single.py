@@ -92,11 +92,9 @@ class UnicycleEnv(gym.Env):
         super().reset(seed=seed)
         sim = self.sim
         sim.seed([self.np_random], self.np_random)
-        if sim.randomize:  # new parameters: a new kernel
-            sim.reset_all()
+        sim.reset_all()
+        if sim.randomize:  # new parameters made a new kernel: bind its step
             self._bind_step()
-        else:
-            sim.task_kernel.reset(sim.rngs)
         if options and options.get("state") is not None:
             self._set_state(options["state"])
         if self.render_mode == "human":
