@@ -106,7 +106,7 @@ enum { UCI_ND = 16 /* UC_NZ + the most torques */ };
 
 /* qdd (11) bit for bit as uc_accelerations at x = (q, qd), and dqdd
  * (11 x ND) = its derivative along the directions dx (22 x ND) of x and
- * dQ (11 x ND) of Q (jacobian_lanes.h's at one lane, jacobian_lanes_scalar.c) */
+ * dQ (11 x ND) of Q (jacobian_lanes.h's at one lane, lanes_scalar.c) */
 ucStatus uci_accel_tangent(const ucModel* m, const double* x, const double* Q, const double* dx,
                            const double* dQ, double* qdd, double* dqdd);
 
@@ -123,16 +123,16 @@ typedef struct {
 typedef void (*uci_jac_group_fn)(const ucModel* const* ms, const double* const* xs,
                                  const double* const* Qs, const double* dQ, int nu, double dt,
                                  int substeps, const uciJacOut* out, int32_t* status);
-void ucj1_jacobian_group(const ucModel* const* ms, const double* const* xs,
+void ucl1_jacobian_group(const ucModel* const* ms, const double* const* xs,
                          const double* const* Qs, const double* dQ, int nu, double dt,
                          int substeps, const uciJacOut* out, int32_t* status);
-void ucj2_jacobian_group(const ucModel* const* ms, const double* const* xs,
+void ucl2_jacobian_group(const ucModel* const* ms, const double* const* xs,
                          const double* const* Qs, const double* dQ, int nu, double dt,
                          int substeps, const uciJacOut* out, int32_t* status);
-void ucj4_jacobian_group(const ucModel* const* ms, const double* const* xs,
+void ucl4_jacobian_group(const ucModel* const* ms, const double* const* xs,
                          const double* const* Qs, const double* dQ, int nu, double dt,
                          int substeps, const uciJacOut* out, int32_t* status);
-void ucj8_jacobian_group(const ucModel* const* ms, const double* const* xs,
+void ucl8_jacobian_group(const ucModel* const* ms, const double* const* xs,
                          const double* const* Qs, const double* dQ, int nu, double dt,
                          int substeps, const uciJacOut* out, int32_t* status);
 

@@ -80,12 +80,12 @@ typedef struct {
   uci_jac_group_fn group;
 } JacPath;
 static const JacPath PATHS[] = {
-  {"scalar", 1, ucj1_jacobian_group},
+  {"scalar", 1, ucl1_jacobian_group},
 #if defined(__x86_64__) && (defined(__GNUC__) || defined(__clang__))
-  {"avx2", 4, ucj4_jacobian_group},
-  {"avx512", 8, ucj8_jacobian_group},
+  {"avx2", 4, ucl4_jacobian_group},
+  {"avx512", 8, ucl8_jacobian_group},
 #elif defined(__aarch64__) && (defined(__GNUC__) || defined(__clang__))
-  {"neon", 2, ucj2_jacobian_group},
+  {"neon", 2, ucl2_jacobian_group},
 #endif
 };
 enum { NPATHS = sizeof PATHS / sizeof PATHS[0] };

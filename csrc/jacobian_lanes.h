@@ -16,10 +16,9 @@
  * failure, its results are written only when it is UC_OK, and nothing in a
  * lane reads another.
  *
- * The includer defines UCL_W and UCL_FN, includes lane.h first, and
- * includes this file once (jacobian_lanes_scalar.c, _avx2.c, _avx512.c). */
-#define UCL_NO_STEP_GROUP
-#include "lane_step.h"
+ * Included once by each lanes_*.c right after lane_step.h, whose kernels
+ * it uses: the step and its Jacobians are built for the same paths under
+ * the same target. */
 
 #include "gen/jacobian_lanes_gen.h"
 

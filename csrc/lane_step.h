@@ -312,7 +312,6 @@ static inline void UCL_FN(load)(const ucModel* const* ms, const double* const* x
   }
 }
 
-#ifndef UCL_NO_STEP_GROUP /* jacobian_lanes.h's includers take the kernels only */
 /* W envs, one step of dt in `substeps` RKG steps with Q held: env l's model
  * ms[l], state xs[l] (22; written only when status[l] comes back UC_OK),
  * forces Qs[l] (11). dt > 0 and substeps >= 1 are the caller's to check.
@@ -338,4 +337,3 @@ void UCL_FN(step_group)(const ucModel* const* ms, double* const* xs, const doubl
       for (int i = 0; i < UC_NX; i++) xs[l][i] = UCL_LANE(x[i], l);
   }
 }
-#endif

@@ -1,4 +1,4 @@
-/* lanes_neon.c -- lane_step.h at 2 lanes of Advanced SIMD (NEON): one
+/* lanes_neon.c -- lane_step.h and jacobian_lanes.h at 2 lanes of NEON: one
  * 128-bit register of two doubles, the width of the unit. Advanced SIMD is
  * part of every AArch64 CPU, so no target pragma and no run-time test:
  * lanes.c makes it the default there. */
@@ -6,6 +6,7 @@
 #define UCL_W 2
 #define UCL_FN(name) ucl2_##name
 #include "lane_step.h"
+#include "jacobian_lanes.h"
 #else
 typedef int uci_no_neon; /* ISO C: a translation unit is not empty */
 #endif

@@ -1,9 +1,11 @@
 /* lanes_scalar.c -- lane_step.h at one lane: the scalar step (uc_step's dense
  * path) and the sines and cosines every scalar function uses (uci_trig),
- * the same arithmetic as every lane of the vector builds. */
+ * the same arithmetic as every lane of the vector builds; and the step
+ * Jacobians (jacobian_lanes.h) at one lane. */
 #define UCL_W 1
 #define UCL_FN(name) ucl1_##name
 #include "lane_step.h"
+#include "jacobian_lanes.h"
 
 void uci_trig(const double* q, double* sc)
 {
@@ -13,4 +15,18 @@ void uci_trig(const double* q, double* sc)
 void ucu_sincos(double x, double* s, double* c)
 {
   ucl1_sincos(x, s, c);
+}
+
+/* uc_acceleration_jacobians' tangent (jacobian.c): accel_tangent at one lane,
+ * so the accelerations' derivatives are the step Jacobians' own arithmetic */
+ucStatus uci_accel_tangent(const ucModel* m, const double* x, const double* Q, const double* dx,
+                           const double* dQ, double* qdd, double* dqdd)
+{
+  ucl1_model lm;
+  double xl[UC_NX], Ql[UC_NQ];
+  ucl_i st = 0;
+  ucl1_load(&m, &x, &Q, &lm, xl, Ql);
+  ucl1_accel_tangent(&lm, xl, Ql, (const double(*)[UCI_ND])dx, dQ, UCI_ND, qdd,
+                     (double(*)[UCI_ND])dqdd, &st);
+  return (ucStatus)st;
 }
