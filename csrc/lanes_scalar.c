@@ -17,8 +17,20 @@ void ucu_sincos(double x, double* s, double* c)
   ucl1_sincos(x, s, c);
 }
 
-/* uc_acceleration_jacobians' tangent (jacobian.c): accel_tangent at one lane,
- * so the accelerations' derivatives are the step Jacobians' own arithmetic */
+/* uc_acceleration_jacobians' tangents (jacobian.c): jacobian_lanes.h's at
+ * one lane, so the accelerations' derivatives are the step Jacobians' own
+ * arithmetic */
+ucStatus uci_manifold_tangent(const ucModel* m, const double* x, double* X)
+{
+  ucl1_model lm;
+  double xl[UC_NX], Q[UC_NQ] = {0};
+  const double* Qp = Q;
+  ucl_i st = 0;
+  ucl1_load(&m, &x, &Qp, &lm, xl, Q);
+  ucl1_manifold_tangent(&lm, xl, (double(*)[UCI_ND])X, UCI_ND, &st);
+  return (ucStatus)st;
+}
+
 ucStatus uci_accel_tangent(const ucModel* m, const double* x, const double* Q, const double* dx,
                            const double* dQ, double* qdd, double* dqdd)
 {

@@ -22,11 +22,9 @@ def test_generated_code_is_current(tmp_path):
 
 def test_generated_jacobian_code_is_current(tmp_path):
     pytest.importorskip("sympy")
-    out, lanes = tmp_path / "jacobian_gen.c", tmp_path / "jacobian_lanes_gen.h"
-    subprocess.run([sys.executable, str(ROOT / "csrc/gen/derive_jacobian.py"), "--out", str(out),
-                    "--lanes-out", str(lanes)], check=True, capture_output=True, cwd=ROOT)
-    assert out.read_text() == (ROOT / "csrc/gen/jacobian_gen.c").read_text(), \
-        "csrc/gen/jacobian_gen.c is stale: run python csrc/gen/derive_jacobian.py"
+    lanes = tmp_path / "jacobian_lanes_gen.h"
+    subprocess.run([sys.executable, str(ROOT / "csrc/gen/derive_jacobian.py"), "--out", str(lanes)],
+                   check=True, capture_output=True, cwd=ROOT)
     assert lanes.read_text() == (ROOT / "csrc/gen/jacobian_lanes_gen.h").read_text(), \
         "csrc/gen/jacobian_lanes_gen.h is stale: run python csrc/gen/derive_jacobian.py"
 

@@ -4,7 +4,7 @@
  *
  * The kernels of jacobian_lanes.h on lane.h's type ucl_d (UCL_W environments
  * per value, or one double), as lanes_gen.h is for lane_step.h: p holds
- * ucParams' doubles in order, sc, qd, a, lam as in jacobian_gen.c, pow(x, 2)
+ * ucParams' doubles in order, sc (uci_trig's), qd, a, lam, pow(x, 2)
  * written x*x. kkt_partials writes only the structural non-zeros, packed:
  * slot k of D is row UCL_KKT_NZ[k][0], column UCL_KKT_NZ[k][1] of the 13x18
  * Jacobian, row-major order, and the slots UCL_KKT_DIAG[i] of the entries
