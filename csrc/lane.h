@@ -22,6 +22,15 @@
 #error "define UCL_W and UCL_FN before including lane.h"
 #endif
 
+/* for the stages the step calls once each: with the Jacobians beside them in
+ * one translation unit they have a second caller, and GCC then keeps them out
+ * of line, which costs the step 1-2 % */
+#if defined(__GNUC__) || defined(__clang__)
+#define UCL_INLINE static inline __attribute__((always_inline))
+#else
+#define UCL_INLINE static inline
+#endif
+
 #if UCL_W == 1
 typedef double ucl_d;
 typedef int64_t ucl_i;

@@ -102,7 +102,7 @@ typedef struct {
 
 /* uc_accelerations without the multipliers (solve.c has the derivation),
  * its intermediates in e */
-static inline void UCL_FN(eliminate)(const UCL_FN(model) * m, const ucl_d* q, const ucl_d* qd,
+UCL_INLINE void UCL_FN(eliminate)(const UCL_FN(model) * m, const ucl_d* q, const ucl_d* qd,
                                      const ucl_d* Q, UCL_FN(elim) * e, ucl_d* qdd, ucl_i* st)
 {
   enum { NU = UCL_NU, NF = UCL_NF };
@@ -230,7 +230,7 @@ static inline void UCL_FN(complete_velocity)(const UCL_FN(model) * m, const ucl_
 }
 
 /* uc_project: Newton on each loop's (thigh, shank), masks per lane */
-static inline void UCL_FN(project)(const UCL_FN(model) * m, ucl_d* x, ucl_i* st)
+UCL_INLINE void UCL_FN(project)(const UCL_FN(model) * m, ucl_d* x, ucl_i* st)
 {
   ucl_d* q = x;
   ucl_d c[UC_NLOOP], J[UC_NLOOP * UC_NQ] = {0}, B[4], sc[UC_NTRIG];
