@@ -54,10 +54,42 @@ void ucl4_step_group(const ucModel* const* ms, double* const* xs, const double* 
 void ucl8_step_group(const ucModel* const* ms, double* const* xs, const double* const* Qs,
                      double dt, int substeps, int32_t* status);
 enum { UCI_MAX_LANES = 8 };
+/* what a fused task step writes per env (task.c; uci_batch_step_then's ctx) */
+typedef struct {
+  const ucTask* t;
+  const ucBatch* b;
+  ucTaskData* d;
+  const uint8_t* reset; /* may be NULL */
+  const double* noise;  /* n x nobs, may be NULL */
+  float* obs;           /* n x nobs */
+  double* reward;
+  uint8_t *terminated, *truncated;
+} uciTaskOut;
+/* the task's observation, reward, fall and time-out of envs [lo, hi) just
+ * stepped, W at a time (task_lanes.h) */
+typedef void (*uci_task_fn)(const uciTaskOut* o, size_t lo, size_t hi);
+void ucl1_task_finish(const uciTaskOut* o, size_t lo, size_t hi);
+void ucl2_task_finish(const uciTaskOut* o, size_t lo, size_t hi);
+void ucl4_task_finish(const uciTaskOut* o, size_t lo, size_t hi);
+void ucl8_task_finish(const uciTaskOut* o, size_t lo, size_t hi);
+/* uc_task_load (its checks done) at a path's vector width (task_lanes.h) */
+typedef ucStatus (*uci_load_fn)(const ucTask* t, ucBatch* b, const double* actions, size_t* bad);
+ucStatus ucl1_task_load(const ucTask* t, ucBatch* b, const double* actions, size_t* bad);
+ucStatus ucl2_task_load(const ucTask* t, ucBatch* b, const double* actions, size_t* bad);
+ucStatus ucl4_task_load(const ucTask* t, ucBatch* b, const double* actions, size_t* bad);
+ucStatus ucl8_task_load(const ucTask* t, ucBatch* b, const double* actions, size_t* bad);
+/* one env's observation (obs, nobs; noise may be NULL) and reward under
+ * torques u (nu) into *reward, each skipped when NULL (task_lanes.h at one
+ * lane: uc_task_observe and uc_task_reward) */
+void uci_task_env(const ucTask* t, const ucModel* m, const double* x, const double* command,
+                  const double* noise, float* obs, const double* u, int nu, double* reward);
+
 typedef struct uciLanes {
   const char* name; /* scalar, avx2, avx512 (x86-64), neon (aarch64) */
   int width;        /* lanes per group */
   uci_group_fn step;
+  uci_task_fn task; /* the task's outputs of a range of envs, width at a time */
+  uci_load_fn load; /* the actions checked and clipped */
   const struct uciLanes* narrower; /* the next narrower path, NULL for one lane */
 } uciLanes;
 const uciLanes* uci_lanes(void); /* lanes.c: the path chosen for this process */

@@ -8,17 +8,6 @@
 #include <stdlib.h>
 #include <string.h>
 
-/* NumPy's remainder (the sign of the divisor), so wrap matches np.remainder
- * bit for bit: angles to [-pi, pi) */
-static double wrap(double a)
-{
-  double r = a + UC_PI;
-  /* fmod is exact and returns r itself when |r| < 2 pi: only call it beyond */
-  if (!(fabs(r) < UC_TWO_PI)) r = fmod(r, UC_TWO_PI);
-  if (r < 0) r += UC_TWO_PI;
-  return r - UC_PI;
-}
-
 /* clip that lets NaN through, as np.minimum(np.maximum(v, lo), hi) does (lo <
  * hi; in this order the two selects are maxsd and minsd) */
 static double clip(double v, double lo, double hi)
@@ -86,20 +75,6 @@ static void clip_torques(const ucTask* t, int nu, const double* action, double* 
   }
 }
 
-/* clip_torques of n envs as one vectorizable loop: clip(a, -hi, hi) * s, s = 1
- * (exact) unless normalized; restrict: the actions, torques and limits apart */
-static inline void clip_all(const ucTask* t, size_t n, int nu, const double* restrict actions,
-                            double* restrict u)
-{
-  double hi[6], s[6];
-  for (int k = 0; k < nu; k++) {
-    hi[k] = t->normalized ? 1.0 : t->limit[k];
-    s[k] = t->normalized ? t->limit[k] : 1.0;
-  }
-  for (size_t i = 0; i < n; i++)
-    for (int k = 0; k < nu; k++) u[i * nu + k] = clip(actions[i * nu + k], -hi[k], hi[k]) * s[k];
-}
-
 ucStatus uc_task_torques(const ucTask* t, int nu, const double* action, double* u)
 {
   for (int k = 0; k < nu; k++)
@@ -108,71 +83,18 @@ ucStatus uc_task_torques(const ucTask* t, int nu, const double* action, double* 
   return UC_OK;
 }
 
-static inline void clip_obs(int nobs, const double* o, const double* high, float* obs)
-{
-  for (int k = 0; k < nobs; k++) obs[k] = (float)clip(o[k], -high[k], high[k]);
-}
-
 void uc_task_observe(const ucTask* t, const ucModel* m, const double* x, const double* command,
                      const double* noise, float* obs)
 {
-  const double* qd = x + UC_NQ;
-  double o[UC_TASK_MAX_OBS] = {
-    x[UC_GAMMA], x[UC_BETA], qd[UC_GAMMA], qd[UC_BETA], qd[UC_ALPHA], qd[UC_PSI],
-    wrap(x[UC_ETA]), qd[UC_ETA],
-  };
-  /* the step's own sine and cosine (lane.h: within an ulp or two of libm's,
-   * far below float32's resolution, and twice as fast) */
-  ucu_sincos(x[UC_PSI], &o[8], &o[9]);
-  if (t->kind == UC_TASK_RIDE) {
-    o[10] = command[0];
-    o[11] = command[0] - m->p.r_w * qd[UC_PSI];
-    o[12] = wrap(command[1] - x[UC_ALPHA]);
-  }
-  if (noise)
-    for (int k = 0; k < t->nobs; k++) o[k] += noise[k];
-  /* the count known to the compiler: the clip loop unrolls */
-  if (t->nobs == UC_TASK_NOBS_BALANCE)
-    clip_obs(UC_TASK_NOBS_BALANCE, o, t->obs_high, obs);
-  else
-    clip_obs(UC_TASK_NOBS_RIDE, o, t->obs_high, obs);
-}
-
-/* 0 upright, 1 at the fall limits; the ratios first, so a tiny limit gives
- * inf, never 0 * inf */
-static double tilt_cost(const ucTask* t, const double* x)
-{
-  double g = x[UC_GAMMA] / t->fall_roll, b = x[UC_BETA] / t->fall_pitch;
-  return 0.5 * (g * g) + 0.5 * (b * b);
-}
-
-/* mean squared torque as a fraction of the limits, 0 .. 1 */
-static double effort_cost(const ucTask* t, const double* u, int nu)
-{
-  double s = 0;
-  for (int k = 0; k < nu; k++) {
-    double f = u[k] / t->limit[k];
-    s += f * f;
-  }
-  return s / nu;
-}
-
-/* a tracking penalty, linear up to its cap (NaN stays NaN) */
-static double capped(double err, double scale)
-{
-  double f = fabs(err) / scale;
-  return f > 1.0 ? 1.0 : f;
+  uci_task_env(t, m, x, command, noise, obs, NULL, 0, NULL);
 }
 
 double uc_task_reward(const ucTask* t, const ucModel* m, const double* x, const double* u,
                       int nu, const double* command)
 {
-  if (t->kind == UC_TASK_BALANCE)
-    return 1.0 - tilt_cost(t, x) - t->effort_weight * effort_cost(t, u, nu);
-  double v_err = command[0] - m->p.r_w * x[UC_NQ + UC_PSI];
-  double h_err = wrap(command[1] - x[UC_ALPHA]);
-  return 1.0 - 0.5 * tilt_cost(t, x) - 0.25 * capped(v_err, t->speed_scale) -
-         0.25 * capped(h_err, t->heading_scale) - t->effort_weight * effort_cost(t, u, nu);
+  double r;
+  uci_task_env(t, m, x, command, NULL, NULL, u, nu, &r);
+  return r;
 }
 
 int uc_task_fallen(const ucTask* t, const double* x, int32_t status)
@@ -205,70 +127,19 @@ void uc_task_fallen_all(const ucTask* t, const ucBatch* b, uint8_t* fallen)
 ucStatus uc_task_load(const ucTask* t, ucBatch* b, const double* actions, size_t* bad)
 {
   if (!t || !b || !b->x || !actions) return UC_ERR_ARGUMENT;
-  const int nu = b->nu;
-  const size_t len = b->n * (size_t)nu;
-  /* every action is checked before any torque is written: a bad one changes
-   * nothing. v * 0 is 0 for finite v and NaN for NaN or inf: blocks of 64
-   * summed in 8 independent lanes (so it vectorizes), the culprit found after */
-  for (size_t k0 = 0; k0 < len; k0 += 64) {
-    size_t k1 = len - k0 < 64 ? len : k0 + 64, k = k0;
-    double z[8] = {0};
-    for (; k + 8 <= k1; k += 8)
-      for (int l = 0; l < 8; l++) z[l] += actions[k + l] * 0.0;
-    for (; k < k1; k++) z[0] += actions[k] * 0.0;
-    if (z[0] + z[1] + z[2] + z[3] + z[4] + z[5] + z[6] + z[7] == 0) continue;
-    for (k = k0; k < k1; k++)
-      if (!isfinite(actions[k])) {
-        if (bad) *bad = k;
-        return UC_ERR_NONFINITE;
-      }
-  }
-  /* the actuator count known to the compiler: the clip loops unroll */
-  switch (nu) {
-  case 3: clip_all(t, b->n, 3, actions, b->u_last); break;
-  case 4: clip_all(t, b->n, 4, actions, b->u_last); break;
-  case 6: clip_all(t, b->n, 6, actions, b->u_last); break;
-  default: clip_all(t, b->n, nu, actions, b->u_last);
-  }
-  return UC_OK;
+  /* the path's vector width: one pass to check, one to clip (task_lanes.h) */
+  return uci_lanes()->load(t, b, actions, bad);
 }
 
-/* what the fused step writes per env (uci_batch_step_then's `after`) */
-typedef struct {
-  const ucTask* t;
-  const ucBatch* b;
-  ucTaskData* d;
-  const uint8_t* reset;
-  const double* noise;
-  float* obs;
-  double* reward;
-  uint8_t *terminated, *truncated;
-} step_out;
-
-/* envs [lo, hi) just stepped: observation, reward, fall, time-out */
+/* envs [lo, hi) just stepped: observation, reward, fall, time-out, whole
+ * groups of the batch's lanes at a time, the rest on the narrowest path that
+ * holds it (task_lanes.h: the same bits on every path) */
 static void finish(void* arg, size_t lo, size_t hi)
 {
-  const step_out* o = arg;
-  const ucTask* t = o->t;
-  const ucBatch* b = o->b;
-  const int nu = b->nu;
-  for (size_t i = lo; i < hi; i++) {
-    const double* x = b->x + i * UC_NX;
-    const ucModel* m = uci_model_of(b, i);
-    const double* command = o->d->command + i * UC_TASK_NCMD;
-    uc_task_observe(t, m, x, command, o->noise ? o->noise + i * (size_t)t->nobs : NULL,
-                    o->obs + i * (size_t)t->nobs);
-    if (o->reset && o->reset[i]) {
-      o->d->steps[i] = 0;
-      o->reward[i] = 0;
-      o->terminated[i] = o->truncated[i] = 0;
-      continue;
-    }
-    o->d->steps[i]++;
-    o->reward[i] = uc_task_reward(t, m, x, b->u_last + i * (size_t)nu, nu, command);
-    o->terminated[i] = (uint8_t)uc_task_fallen(t, x, b->status[i]);
-    o->truncated[i] = t->max_steps > 0 && o->d->steps[i] >= t->max_steps;
-  }
+  const uciLanes* lanes = uci_lanes();
+  size_t w = (size_t)lanes->width, full = lo + (hi - lo) / w * w;
+  if (full > lo) lanes->task(arg, lo, full);
+  if (full < hi) uci_lanes_for(lanes, (int)(hi - full))->task(arg, full, hi);
 }
 
 ucStatus uc_task_step(const ucTask* t, ucBatch* b, ucTaskData* d, const double* actions,
@@ -283,7 +154,7 @@ ucStatus uc_task_step(const ucTask* t, ucBatch* b, ucTaskData* d, const double* 
   }
   /* the torques are stepped in place (u_last is the one copy); each worker
    * finishes its own envs right after stepping them */
-  step_out o = {t, b, d, reset, noise, obs, reward, terminated, truncated};
+  uciTaskOut o = {t, b, d, reset, noise, obs, reward, terminated, truncated};
   return uci_batch_step_then(b, b->u_last, reset, finish, &o);
 }
 

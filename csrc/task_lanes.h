@@ -1,0 +1,307 @@
+/* task_lanes.h -- the RL task's observation, reward and end flags of UCL_W
+ * envs at once, on lane.h's types: the formulas of task.c's documentation
+ * (docs/rl.md), the same IEEE operations in the same order at every width,
+ * so a lane gives the bits of one env at UCL_W = 1 (lanes_scalar.c, which
+ * also holds the one-env entry uci_task_env that uc_task_observe and
+ * uc_task_reward are). The sine and cosine of psi are lane.h's sincos, the
+ * step's own. Lanes are gathered from the envs' states (structure of arrays
+ * inside a group) and scattered back; a lane's NaN stays in its lane.
+ *
+ * The includer defines UCL_W and UCL_FN and includes lane.h first. */
+#include "internal.h"
+#include "lane.h"
+
+/* a group's inputs, one vector each (lane l: env l) */
+enum {
+  UCL_T_GAMMA, UCL_T_BETA, UCL_T_DGAMMA, UCL_T_DBETA, UCL_T_DALPHA, UCL_T_DPSI, UCL_T_ETA,
+  UCL_T_DETA, UCL_T_PSI, UCL_T_ALPHA, UCL_T_C0, UCL_T_C1, UCL_T_RW, UCL_T_N,
+  UCL_T_BALANCE_N = UCL_T_ALPHA /* what Balance reads: the state up to psi */
+};
+
+/* env state x (22) and, for Ride, its command (2) and wheel radius into lane l of in */
+static inline void UCL_FN(task_gather)(ucl_d* in, int l, int ride, const double* x,
+                                       const double* command, double r_w)
+{
+  const double* qd = x + UC_NQ;
+  (void)l; /* one lane: no index */
+  UCL_LANE_SET(in[UCL_T_GAMMA], l, x[UC_GAMMA]);
+  UCL_LANE_SET(in[UCL_T_BETA], l, x[UC_BETA]);
+  UCL_LANE_SET(in[UCL_T_DGAMMA], l, qd[UC_GAMMA]);
+  UCL_LANE_SET(in[UCL_T_DBETA], l, qd[UC_BETA]);
+  UCL_LANE_SET(in[UCL_T_DALPHA], l, qd[UC_ALPHA]);
+  UCL_LANE_SET(in[UCL_T_DPSI], l, qd[UC_PSI]);
+  UCL_LANE_SET(in[UCL_T_ETA], l, x[UC_ETA]);
+  UCL_LANE_SET(in[UCL_T_DETA], l, qd[UC_ETA]);
+  UCL_LANE_SET(in[UCL_T_PSI], l, x[UC_PSI]);
+  if (ride) {
+    UCL_LANE_SET(in[UCL_T_ALPHA], l, x[UC_ALPHA]);
+    UCL_LANE_SET(in[UCL_T_C0], l, command[0]);
+    UCL_LANE_SET(in[UCL_T_C1], l, command[1]);
+    UCL_LANE_SET(in[UCL_T_RW], l, r_w);
+  }
+}
+
+/* NumPy's remainder, so angles wrap to [-pi, pi) as np.remainder(a + pi,
+ * 2 pi) - pi: fmod (exact) only in the lanes beyond (-2 pi, 2 pi), where it
+ * is not r itself */
+static inline ucl_d UCL_FN(task_wrap)(ucl_d a)
+{
+  ucl_d r = a + UC_PI;
+  ucl_i far = ~UCL_TRUE(UCL_FABS(r) < UC_TWO_PI); /* NaN too, as the scalar test */
+  if (UCL_ANY(far))
+    for (int l = 0; l < UCL_W; l++)
+      if (UCL_LANE(far, l)) UCL_LANE_SET(r, l, fmod(UCL_LANE(r, l), UC_TWO_PI));
+  r = UCL_SEL(UCL_TRUE(r < 0.0), r + UC_TWO_PI, r);
+  return r - UC_PI;
+}
+
+/* np.minimum(np.maximum(v, lo), hi), NaN passing */
+static inline ucl_d UCL_FN(task_clip)(ucl_d v, double lo, double hi)
+{
+  v = UCL_SEL(UCL_TRUE(v < lo), UCL_SPLAT(lo), v);
+  return UCL_SEL(UCL_TRUE(v > hi), UCL_SPLAT(hi), v);
+}
+
+/* the observation before noise and clip (o: nobs), and Ride's two errors */
+static inline void UCL_FN(task_obs)(const ucTask* t, const ucl_d* in, ucl_d* o, ucl_d* v_err,
+                                    ucl_d* h_err)
+{
+  o[0] = in[UCL_T_GAMMA], o[1] = in[UCL_T_BETA], o[2] = in[UCL_T_DGAMMA];
+  o[3] = in[UCL_T_DBETA], o[4] = in[UCL_T_DALPHA], o[5] = in[UCL_T_DPSI];
+  o[6] = UCL_FN(task_wrap)(in[UCL_T_ETA]), o[7] = in[UCL_T_DETA];
+  UCL_FN(sincos)(in[UCL_T_PSI], &o[8], &o[9]);
+  if (t->kind == UC_TASK_RIDE) {
+    *v_err = in[UCL_T_C0] - in[UCL_T_RW] * in[UCL_T_DPSI];
+    *h_err = UCL_FN(task_wrap)(in[UCL_T_C1] - in[UCL_T_ALPHA]);
+    o[10] = in[UCL_T_C0], o[11] = *v_err, o[12] = *h_err;
+  }
+}
+
+/* a tracking penalty, linear up to its cap (NaN stays NaN) */
+static inline ucl_d UCL_FN(task_capped)(ucl_d err, double scale)
+{
+  ucl_d f = UCL_FABS(err) / scale;
+  return UCL_SEL(UCL_TRUE(f > 1.0), UCL_SPLAT(1.0), f);
+}
+
+/* the reward under torques u (nu): 1 - tilt - effort (Balance), 1 - tilt/2 -
+ * the tracking penalties / 4 - effort (Ride); tilt 0 upright, 1 at the fall
+ * limits (the ratios first: a tiny limit gives inf, never 0 * inf); effort
+ * the mean squared torque as a fraction of the limits */
+static inline ucl_d UCL_FN(task_reward)(const ucTask* t, const ucl_d* in, const ucl_d* u, int nu,
+                                        ucl_d v_err, ucl_d h_err)
+{
+  ucl_d g = in[UCL_T_GAMMA] / t->fall_roll, b = in[UCL_T_BETA] / t->fall_pitch;
+  ucl_d tilt = 0.5 * (g * g) + 0.5 * (b * b);
+  ucl_d s = UCL_SPLAT(0.0);
+  for (int k = 0; k < nu; k++) {
+    ucl_d f = u[k] / t->limit[k];
+    s += f * f;
+  }
+  ucl_d effort = s / (double)nu;
+  if (t->kind == UC_TASK_BALANCE) return 1.0 - tilt - t->effort_weight * effort;
+  return 1.0 - 0.5 * tilt - 0.25 * UCL_FN(task_capped)(v_err, t->speed_scale) -
+         0.25 * UCL_FN(task_capped)(h_err, t->heading_scale) - t->effort_weight * effort;
+}
+
+/* the observation o with noise (nobs, or none) added, clipped to +-obs_high */
+static inline void UCL_FN(task_finish_obs)(const ucTask* t, ucl_d* o, const ucl_d* nz)
+{
+  for (int k = 0; k < t->nobs; k++) {
+    ucl_d v = o[k];
+    if (nz) v += nz[k];
+    o[k] = UCL_FN(task_clip)(v, -t->obs_high[k], t->obs_high[k]);
+  }
+}
+
+/* loads of lane l from p[l * stride] (a whole group of consecutive envs):
+ * one gather instruction on AVX2 and AVX-512 */
+#if defined(__x86_64__) && UCL_W == 8
+typedef __m512i UCL_FN(task_ix);
+static inline __m512i UCL_FN(task_index)(long long s)
+{
+  return _mm512_set_epi64(7 * s, 6 * s, 5 * s, 4 * s, 3 * s, 2 * s, s, 0);
+}
+#define UCL_T_GATHER(p, ix) ((ucl_d)_mm512_i64gather_pd((ix), (p), 8))
+#elif defined(__x86_64__) && UCL_W == 4
+typedef __m256i UCL_FN(task_ix);
+static inline __m256i UCL_FN(task_index)(long long s)
+{
+  return _mm256_set_epi64x(3 * s, 2 * s, s, 0);
+}
+#define UCL_T_GATHER(p, ix) ((ucl_d)_mm256_i64gather_pd((p), (ix), 8))
+#else
+typedef long long UCL_FN(task_ix);
+static inline long long UCL_FN(task_index)(long long s) { return s; }
+static inline ucl_d UCL_FN(task_gather_lanes)(const double* p, long long s)
+{
+  ucl_d v;
+  for (int l = 0; l < UCL_W; l++) UCL_LANE_SET(v, l, p[l * s]);
+  return v;
+}
+#define UCL_T_GATHER(p, ix) UCL_FN(task_gather_lanes)((p), (ix))
+#endif
+
+/* the inputs of a whole group of consecutive envs i0 .. i0 + UCL_W - 1 */
+static inline void UCL_FN(task_gather_group)(const uciTaskOut* o, size_t i0, int ride, ucl_d* in,
+                                             ucl_d* u, ucl_d* nz)
+{
+  const ucBatch* b = o->b;
+  const int nu = b->nu, nobs = o->t->nobs;
+  const double* x = b->x + i0 * UC_NX;
+  const UCL_FN(task_ix) ix = UCL_FN(task_index)(UC_NX);
+  in[UCL_T_GAMMA] = UCL_T_GATHER(x + UC_GAMMA, ix);
+  in[UCL_T_BETA] = UCL_T_GATHER(x + UC_BETA, ix);
+  in[UCL_T_DGAMMA] = UCL_T_GATHER(x + UC_NQ + UC_GAMMA, ix);
+  in[UCL_T_DBETA] = UCL_T_GATHER(x + UC_NQ + UC_BETA, ix);
+  in[UCL_T_DALPHA] = UCL_T_GATHER(x + UC_NQ + UC_ALPHA, ix);
+  in[UCL_T_DPSI] = UCL_T_GATHER(x + UC_NQ + UC_PSI, ix);
+  in[UCL_T_ETA] = UCL_T_GATHER(x + UC_ETA, ix);
+  in[UCL_T_DETA] = UCL_T_GATHER(x + UC_NQ + UC_ETA, ix);
+  in[UCL_T_PSI] = UCL_T_GATHER(x + UC_PSI, ix);
+  if (ride) {
+    const double* c = o->d->command + i0 * UC_TASK_NCMD;
+    const UCL_FN(task_ix) ic = UCL_FN(task_index)(UC_TASK_NCMD);
+    in[UCL_T_ALPHA] = UCL_T_GATHER(x + UC_ALPHA, ix);
+    in[UCL_T_C0] = UCL_T_GATHER(c, ic);
+    in[UCL_T_C1] = UCL_T_GATHER(c + 1, ic);
+    for (int l = 0; l < UCL_W; l++) UCL_LANE_SET(in[UCL_T_RW], l, uci_model_of(b, i0 + (size_t)l)->p.r_w);
+  }
+  const double* ub = b->u_last + i0 * (size_t)nu;
+  const UCL_FN(task_ix) iu = UCL_FN(task_index)(nu);
+  for (int j = 0; j < nu; j++) u[j] = UCL_T_GATHER(ub + j, iu);
+  if (o->noise) {
+    const double* nb = o->noise + i0 * (size_t)nobs;
+    const UCL_FN(task_ix) in_ = UCL_FN(task_index)(nobs);
+    for (int j = 0; j < nobs; j++) nz[j] = UCL_T_GATHER(nb + j, in_);
+  }
+}
+
+/* the observation of lanes 0 .. k-1 as float32 into envs i0 .. i0 + k - 1 */
+static inline void UCL_FN(task_store_obs)(float* obs, int nobs, int k, const ucl_d* ov)
+{
+#if defined(__x86_64__) && UCL_W == 8
+  if (k == UCL_W) { /* one scatter per component; the conversion rounds as (float) does */
+    const __m512i ix = UCL_FN(task_index)(nobs);
+    for (int j = 0; j < nobs; j++)
+      _mm512_i64scatter_ps(obs + j, ix, _mm512_cvtpd_ps((__m512d)ov[j]), 4);
+    return;
+  }
+#endif
+  for (int l = 0; l < k; l++)
+    for (int j = 0; j < nobs; j++) obs[(size_t)l * (size_t)nobs + (size_t)j] = (float)UCL_LANE(ov[j], l);
+}
+
+/* envs [lo, hi) of a fused step, just stepped (reset, frozen or not), UCL_W
+ * at a time, a last partial group padded with its first env: the
+ * observation, and unless the env was reset, the reward, the fall and the
+ * time-out (task.c's finish: o->b's states, o->d's commands and steps) */
+void UCL_FN(task_finish)(const uciTaskOut* o, size_t lo, size_t hi)
+{
+  const ucTask* t = o->t;
+  const ucBatch* b = o->b;
+  const int nu = b->nu, nobs = t->nobs, ride = t->kind == UC_TASK_RIDE;
+  for (size_t i0 = lo; i0 < hi; i0 += UCL_W) {
+    const int k = hi - i0 < UCL_W ? (int)(hi - i0) : UCL_W;
+    ucl_d in[UCL_T_N], u[6], nz[UC_TASK_MAX_OBS], ov[UC_TASK_MAX_OBS];
+    if (!ride)
+      for (int j = UCL_T_BALANCE_N; j < UCL_T_N; j++) in[j] = UCL_SPLAT(0.0);
+    if (k == UCL_W) {
+      UCL_FN(task_gather_group)(o, i0, ride, in, u, nz);
+    } else {
+      for (int l = 0; l < UCL_W; l++) {
+        size_t i = i0 + (size_t)(l < k ? l : 0);
+        const double* ui = b->u_last + i * (size_t)nu;
+        UCL_FN(task_gather)(in, l, ride, b->x + i * UC_NX, o->d->command + i * UC_TASK_NCMD,
+                            ride ? uci_model_of(b, i)->p.r_w : 0.0);
+        for (int j = 0; j < nu; j++) UCL_LANE_SET(u[j], l, ui[j]);
+        if (o->noise)
+          for (int j = 0; j < nobs; j++)
+            UCL_LANE_SET(nz[j], l, o->noise[i * (size_t)nobs + (size_t)j]);
+      }
+    }
+    ucl_d v_err = UCL_SPLAT(0.0), h_err = v_err;
+    UCL_FN(task_obs)(t, in, ov, &v_err, &h_err);
+    ucl_d r = UCL_FN(task_reward)(t, in, u, nu, v_err, h_err);
+    UCL_FN(task_finish_obs)(t, ov, o->noise ? nz : NULL);
+    UCL_FN(task_store_obs)(o->obs + i0 * (size_t)nobs, nobs, k, ov);
+    /* a reset env: steps 0, reward 0, neither flag; else a fall is a nonzero
+     * status or |gamma|, |beta| beyond the limits (uc_tilted) */
+    for (int l = 0; l < k; l++) {
+      size_t i = i0 + (size_t)l;
+      int keep = !(o->reset && o->reset[i]);
+      int64_t steps = keep ? o->d->steps[i] + 1 : 0;
+      int fall = (b->status[i] != UC_OK) | (fabs(UCL_LANE(in[UCL_T_GAMMA], l)) > t->fall_roll) |
+                 (fabs(UCL_LANE(in[UCL_T_BETA], l)) > t->fall_pitch);
+      o->d->steps[i] = steps;
+      o->reward[i] = keep ? UCL_LANE(r, l) : 0.0;
+      o->terminated[i] = (uint8_t)(keep & fall);
+      o->truncated[i] = (uint8_t)(keep & (t->max_steps > 0) & (steps >= t->max_steps));
+    }
+  }
+}
+
+/* uc_task_load at this target's vector width (plain loops the compiler
+ * vectorizes): every action checked before any torque is written, so a bad
+ * one changes nothing; then clip(a, -hi, hi) * s into b->u_last, s = 1
+ * (exact) unless normalized (hi = 1, s = the limit) */
+ucStatus UCL_FN(task_load)(const ucTask* t, ucBatch* b, const double* restrict actions,
+                           size_t* bad)
+{
+  const int nu = b->nu;
+  const size_t len = b->n * (size_t)nu;
+  /* v * 0 is 0 for finite v and NaN for NaN or inf: blocks of 1024 summed
+   * in 32 independent sums, the culprit looked for only in a block that fails */
+  enum { BLOCK = 1024, NZ = 32 };
+  for (size_t k0 = 0; k0 < len; k0 += BLOCK) {
+    size_t k1 = len - k0 < BLOCK ? len : k0 + BLOCK, k = k0;
+    double z[NZ] = {0}, zs = 0;
+    for (; k + NZ <= k1; k += NZ)
+      for (int l = 0; l < NZ; l++) z[l] += actions[k + l] * 0.0;
+    for (; k < k1; k++) zs += actions[k] * 0.0;
+    for (int l = 0; l < NZ; l++) zs += z[l];
+    if (zs == 0) continue;
+    for (k = k0; k < k1; k++)
+      if (!isfinite(actions[k])) {
+        if (bad) *bad = k;
+        return UC_ERR_NONFINITE;
+      }
+  }
+  /* the bounds laid out for a period of 120 elements (a multiple of every
+   * nu in 1 .. 6), so the clip is one flat loop over the (n, nu) block */
+  enum { P = 120 };
+  double hi[P], sc[P];
+  for (int j = 0; j < P; j++) {
+    hi[j] = t->normalized ? 1.0 : t->limit[j % nu];
+    sc[j] = t->normalized ? t->limit[j % nu] : 1.0;
+  }
+  double* restrict u = b->u_last;
+  size_t k0 = 0;
+  for (; k0 + P <= len; k0 += P)
+    for (int j = 0; j < P; j++) {
+      double v = actions[k0 + (size_t)j], h = hi[j];
+      v = v < -h ? -h : v;
+      u[k0 + (size_t)j] = (v > h ? h : v) * sc[j];
+    }
+  for (int j = 0; k0 + (size_t)j < len; j++) {
+    double v = actions[k0 + (size_t)j], h = hi[j];
+    v = v < -h ? -h : v;
+    u[k0 + (size_t)j] = (v > h ? h : v) * sc[j];
+  }
+  return UC_OK;
+}
+
+#if UCL_W == 1
+void uci_task_env(const ucTask* t, const ucModel* m, const double* x, const double* command,
+                  const double* noise, float* obs, const double* u, int nu, double* reward)
+{
+  ucl_d in[UCL_T_N], ov[UC_TASK_MAX_OBS], v_err = 0.0, h_err = 0.0;
+  UCL_FN(task_gather)(in, 0, t->kind == UC_TASK_RIDE, x, command, m->p.r_w);
+  UCL_FN(task_obs)(t, in, ov, &v_err, &h_err);
+  if (obs) {
+    UCL_FN(task_finish_obs)(t, ov, noise);
+    for (int j = 0; j < t->nobs; j++) obs[j] = (float)ov[j];
+  }
+  if (reward) *reward = UCL_FN(task_reward)(t, in, u, nu, v_err, h_err);
+}
+#endif
