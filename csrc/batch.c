@@ -169,6 +169,7 @@ typedef struct {
 
 /* the dense path: the envs that step, W at a time through uci_env_step_lanes
  * (step.c); which path, group or lane an env lands in changes nothing in it */
+enum { AFTER_ENVS = 64 }; /* 64 states: 11 kB, in L1 */
 static void run_lanes(const job* j, size_t lo, size_t hi)
 {
   const ucBatch* b = j->b;
@@ -195,9 +196,13 @@ static void run_lanes(const job* j, size_t lo, size_t hi)
         b->status[idx[l]] = st[l];
       }
       k = 0;
-      /* the group's envs (and the skipped ones before them) while they are in cache */
-      if (j->after) j->after(j->ctx, done, i < hi ? i + 1 : hi);
-      done = i < hi ? i + 1 : hi;
+      /* the last few groups' envs (and the skipped ones among them) while they are
+       * in cache, AFTER_ENVS at a time: `after` overlaps one group's latency with the next */
+      size_t end = i < hi ? i + 1 : hi;
+      if (j->after && end - done >= AFTER_ENVS) {
+        j->after(j->ctx, done, end);
+        done = end;
+      }
     }
   }
   if (j->after && done < hi) j->after(j->ctx, done, hi);

@@ -11,6 +11,8 @@
 #include "internal.h"
 #include "lane.h"
 
+#include <string.h>
+
 /* a group's inputs, one vector each (lane l: env l) */
 enum {
   UCL_T_GAMMA, UCL_T_BETA, UCL_T_DGAMMA, UCL_T_DBETA, UCL_T_DALPHA, UCL_T_DPSI, UCL_T_ETA,
@@ -192,6 +194,32 @@ static inline void UCL_FN(task_store_obs)(float* obs, int nobs, int k, const ucl
     for (int j = 0; j < nobs; j++) obs[(size_t)l * (size_t)nobs + (size_t)j] = (float)UCL_LANE(ov[j], l);
 }
 
+/* the rewards, steps and end flags of a whole group of consecutive envs i0 ..
+ * i0 + UCL_W - 1 (the per-env loop below, as vectors): r the rewards, g and
+ * b gamma and beta */
+static inline void UCL_FN(task_flags)(const uciTaskOut* o, size_t i0, ucl_d r, ucl_d g, ucl_d b)
+{
+  const ucTask* t = o->t;
+  const ucl_i none = (ucl_i){0}, all = none - 1;
+  ucl_i keep = all, st = none, steps;
+  if (o->reset)
+    for (int l = 0; l < UCL_W; l++) UCL_LANE_SET(keep, l, o->reset[i0 + (size_t)l] ? 0 : -1);
+  for (int l = 0; l < UCL_W; l++) UCL_LANE_SET(st, l, o->b->status[i0 + (size_t)l]);
+  memcpy(&steps, o->d->steps + i0, sizeof steps);
+  steps = UCL_SELI(keep, steps + 1, none);
+  memcpy(o->d->steps + i0, &steps, sizeof steps);
+  r = UCL_SEL(keep, r, UCL_SPLAT(0.0));
+  memcpy(o->reward + i0, &r, sizeof r);
+  ucl_i fall = UCL_TRUE(st != UC_OK) | UCL_TRUE(UCL_FABS(g) > t->fall_roll) |
+               UCL_TRUE(UCL_FABS(b) > t->fall_pitch);
+  ucl_i term = keep & fall;
+  ucl_i trunc = keep & (t->max_steps > 0 ? UCL_TRUE(steps >= t->max_steps) : none);
+  for (int l = 0; l < UCL_W; l++) {
+    o->terminated[i0 + (size_t)l] = (uint8_t)(UCL_LANE(term, l) & 1);
+    o->truncated[i0 + (size_t)l] = (uint8_t)(UCL_LANE(trunc, l) & 1);
+  }
+}
+
 /* envs [lo, hi) of a fused step, just stepped (reset, frozen or not), UCL_W
  * at a time, a last partial group padded with its first env: the
  * observation, and unless the env was reset, the reward, the fall and the
@@ -227,6 +255,10 @@ void UCL_FN(task_finish)(const uciTaskOut* o, size_t lo, size_t hi)
     UCL_FN(task_store_obs)(o->obs + i0 * (size_t)nobs, nobs, k, ov);
     /* a reset env: steps 0, reward 0, neither flag; else a fall is a nonzero
      * status or |gamma|, |beta| beyond the limits (uc_tilted) */
+    if (k == UCL_W) {
+      UCL_FN(task_flags)(o, i0, r, in[UCL_T_GAMMA], in[UCL_T_BETA]);
+      continue;
+    }
     for (int l = 0; l < k; l++) {
       size_t i = i0 + (size_t)l;
       int keep = !(o->reset && o->reset[i]);
