@@ -73,6 +73,7 @@ class UnicycleVectorEnv(VectorEnv):
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
         self.action_space = batch_space(self.single_action_space, self.num_envs)
         self._done = np.zeros(self.num_envs, dtype=bool)
+        self._ones = np.ones(self.num_envs, dtype=bool)  # the info masks' template (copied)
         self._seeded = False
         if render_envs is None:
             self.render_envs = tuple(range(self.num_envs))
@@ -88,8 +89,8 @@ class UnicycleVectorEnv(VectorEnv):
         return self.metadata["autoreset_mode"]
 
     def _info(self):
-        b, ones = self.sim.batch, np.ones(self.num_envs, dtype=bool)
-        return {"status": b.status.copy(), "_status": ones, "time": b.time.copy(),
+        b, ones = self.sim.batch, self._ones
+        return {"status": b.status.copy(), "_status": ones.copy(), "time": b.time.copy(),
                 "_time": ones.copy()}
 
     def _seed(self, seed):
@@ -127,9 +128,8 @@ class UnicycleVectorEnv(VectorEnv):
         return self.sim.observe(), self._info()
 
     def step(self, actions):
-        sim = self.sim
-        reset = self._done if self.autoreset_mode == AutoresetMode.NEXT_STEP else None
-        if reset is not None and reset.any():
+        sim, mode, reset = self.sim, self.metadata["autoreset_mode"], self._done
+        if mode is AutoresetMode.NEXT_STEP and reset.any():
             sim.check_actions(actions)  # checked and loaded before the resets draw
             sim.prepare_autoreset(reset)
             obs, reward, terminated, truncated = sim.step_loaded(reset.copy())
@@ -137,7 +137,7 @@ class UnicycleVectorEnv(VectorEnv):
             obs, reward, terminated, truncated = sim.step(actions)
         info = self._info()
         done = terminated | truncated
-        if self.autoreset_mode == AutoresetMode.SAME_STEP and done.any():
+        if mode is AutoresetMode.SAME_STEP and done.any():
             final_obs = np.full(self.num_envs, None, dtype=object)
             for i in np.flatnonzero(done):
                 final_obs[i] = obs[i]
