@@ -72,12 +72,14 @@ void ucl1_task_finish(const uciTaskOut* o, size_t lo, size_t hi);
 void ucl2_task_finish(const uciTaskOut* o, size_t lo, size_t hi);
 void ucl4_task_finish(const uciTaskOut* o, size_t lo, size_t hi);
 void ucl8_task_finish(const uciTaskOut* o, size_t lo, size_t hi);
-/* uc_task_load (its checks done) at a path's vector width (task_lanes.h) */
-typedef ucStatus (*uci_load_fn)(const ucTask* t, ucBatch* b, const double* actions, size_t* bad);
-ucStatus ucl1_task_load(const ucTask* t, ucBatch* b, const double* actions, size_t* bad);
-ucStatus ucl2_task_load(const ucTask* t, ucBatch* b, const double* actions, size_t* bad);
-ucStatus ucl4_task_load(const ucTask* t, ucBatch* b, const double* actions, size_t* bad);
-ucStatus ucl8_task_load(const ucTask* t, ucBatch* b, const double* actions, size_t* bad);
+/* uc_task_load (its checks done) at a path's vector width, of float64 or
+ * (f32) float32 actions (task_lanes.h) */
+typedef ucStatus (*uci_load_fn)(const ucTask* t, ucBatch* b, const void* actions, int f32,
+                                size_t* bad);
+ucStatus ucl1_task_load(const ucTask* t, ucBatch* b, const void* actions, int f32, size_t* bad);
+ucStatus ucl2_task_load(const ucTask* t, ucBatch* b, const void* actions, int f32, size_t* bad);
+ucStatus ucl4_task_load(const ucTask* t, ucBatch* b, const void* actions, int f32, size_t* bad);
+ucStatus ucl8_task_load(const ucTask* t, ucBatch* b, const void* actions, int f32, size_t* bad);
 /* one env's observation (obs, nobs; noise may be NULL) and reward under
  * torques u (nu) into *reward, each skipped when NULL (task_lanes.h at one
  * lane: uc_task_observe and uc_task_reward) */

@@ -128,7 +128,13 @@ ucStatus uc_task_load(const ucTask* t, ucBatch* b, const double* actions, size_t
 {
   if (!t || !b || !b->x || !actions) return UC_ERR_ARGUMENT;
   /* the path's vector width: one pass to check, one to clip (task_lanes.h) */
-  return uci_lanes()->load(t, b, actions, bad);
+  return uci_lanes()->load(t, b, actions, 0, bad);
+}
+
+ucStatus uc_task_load_f32(const ucTask* t, ucBatch* b, const float* actions, size_t* bad)
+{
+  if (!t || !b || !b->x || !actions) return UC_ERR_ARGUMENT;
+  return uci_lanes()->load(t, b, actions, 1, bad);
 }
 
 /* envs [lo, hi) just stepped: observation, reward, fall, time-out, whole

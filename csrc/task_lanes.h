@@ -274,12 +274,16 @@ void UCL_FN(task_finish)(const uciTaskOut* o, size_t lo, size_t hi)
 }
 
 /* uc_task_load at this target's vector width (plain loops the compiler
- * vectorizes): every action checked before any torque is written, so a bad
- * one changes nothing; then clip(a, -hi, hi) * s into b->u_last, s = 1
+ * vectorizes), of float64 or (f32, a constant once inlined) float32 actions,
+ * widened exactly: every action checked before any torque is written, so a
+ * bad one changes nothing; then clip(a, -hi, hi) * s into b->u_last, s = 1
  * (exact) unless normalized (hi = 1, s = the limit) */
-ucStatus UCL_FN(task_load)(const ucTask* t, ucBatch* b, const double* restrict actions,
-                           size_t* bad)
+UCL_INLINE ucStatus UCL_FN(task_load_as)(const ucTask* t, ucBatch* b, const void* actions,
+                                         int f32, size_t* bad)
 {
+  const double* restrict a64 = actions;
+  const float* restrict a32 = actions;
+#define UCL_T_ACTION(k) (f32 ? (double)a32[k] : a64[k])
   const int nu = b->nu;
   const size_t len = b->n * (size_t)nu;
   /* v * 0 is 0 for finite v and NaN for NaN or inf: blocks of 1024 summed
@@ -289,12 +293,12 @@ ucStatus UCL_FN(task_load)(const ucTask* t, ucBatch* b, const double* restrict a
     size_t k1 = len - k0 < BLOCK ? len : k0 + BLOCK, k = k0;
     double z[NZ] = {0}, zs = 0;
     for (; k + NZ <= k1; k += NZ)
-      for (int l = 0; l < NZ; l++) z[l] += actions[k + l] * 0.0;
-    for (; k < k1; k++) zs += actions[k] * 0.0;
+      for (int l = 0; l < NZ; l++) z[l] += UCL_T_ACTION(k + l) * 0.0;
+    for (; k < k1; k++) zs += UCL_T_ACTION(k) * 0.0;
     for (int l = 0; l < NZ; l++) zs += z[l];
     if (zs == 0) continue;
     for (k = k0; k < k1; k++)
-      if (!isfinite(actions[k])) {
+      if (!isfinite(UCL_T_ACTION(k))) {
         if (bad) *bad = k;
         return UC_ERR_NONFINITE;
       }
@@ -311,16 +315,23 @@ ucStatus UCL_FN(task_load)(const ucTask* t, ucBatch* b, const double* restrict a
   size_t k0 = 0;
   for (; k0 + P <= len; k0 += P)
     for (int j = 0; j < P; j++) {
-      double v = actions[k0 + (size_t)j], h = hi[j];
+      double v = UCL_T_ACTION(k0 + (size_t)j), h = hi[j];
       v = v < -h ? -h : v;
       u[k0 + (size_t)j] = (v > h ? h : v) * sc[j];
     }
   for (int j = 0; k0 + (size_t)j < len; j++) {
-    double v = actions[k0 + (size_t)j], h = hi[j];
+    double v = UCL_T_ACTION(k0 + (size_t)j), h = hi[j];
     v = v < -h ? -h : v;
     u[k0 + (size_t)j] = (v > h ? h : v) * sc[j];
   }
+#undef UCL_T_ACTION
   return UC_OK;
+}
+
+ucStatus UCL_FN(task_load)(const ucTask* t, ucBatch* b, const void* actions, int f32, size_t* bad)
+{
+  return f32 ? UCL_FN(task_load_as)(t, b, actions, 1, bad)
+             : UCL_FN(task_load_as)(t, b, actions, 0, bad);
 }
 
 #if UCL_W == 1

@@ -398,6 +398,9 @@ void uc_task_fallen_all(const ucTask* t, const ucBatch* b, uint8_t* fallen);
  * the next step holds (b->u_last, the one copy): UC_ERR_NONFINITE (*bad = the
  * first non-finite element's flat index, if bad is not NULL) changes nothing. */
 ucStatus uc_task_load(const ucTask* t, ucBatch* b, const double* actions, size_t* bad);
+/* the same of float32 actions (a policy's), widened exactly: the torques of
+ * uc_task_load of the actions cast to float64, without the cast */
+ucStatus uc_task_load_f32(const ucTask* t, ucBatch* b, const float* actions, size_t* bad);
 
 /* One control step of every env: uc_task_load(actions) (actions NULL: the
  * torques loaded before), one uc_batch_step with the reset flags, then per env

@@ -280,6 +280,47 @@ static void test_task_step(void)
   uc_batch_free(&b);
 }
 
+/* uc_task_load and uc_task_load_f32 over blocks: float32 actions give the
+ * torques of their float64 casts; a bad one anywhere (a later check block, the
+ * partial last one) is named and changes no torque */
+static void test_task_load(void)
+{
+  ucParams p = uc_default_params();
+  ucBatch b;
+  enum { N = 300 }; /* 1200 torques: a full check block and a partial one */
+  CHECK(uc_batch_init(&b, N, &p, 1, UC_ACT_PATTERN2, 1e-2, 1, UC_SOLVER_DENSE, 1, NULL) == UC_OK);
+  ucTask t = balance_task();
+  static double a64[N * 4], u64[N * 4], u0[N * 4];
+  static float a32[N * 4];
+  for (int normalized = 0; normalized < 2; normalized++) {
+    t.normalized = normalized;
+    for (int k = 0; k < N * 4; k++) a32[k] = (float)(40.0 * sin(0.37 * k + 1.0)), a64[k] = a32[k];
+    CHECK(uc_task_load(&t, &b, a64, NULL) == UC_OK);
+    memcpy(u64, b.u_last, sizeof u64);
+    memset(b.u_last, 0, sizeof u64);
+    CHECK(uc_task_load_f32(&t, &b, a32, NULL) == UC_OK);
+    CHECK(memcmp(u64, b.u_last, sizeof u64) == 0);
+    for (int k = 0; k < N * 4; k++) {
+      double lim = t.limit[k % 4], v = normalized ? fmax(-1, fmin(1, a64[k])) * lim
+                                                  : fmax(-lim, fmin(lim, a64[k]));
+      CHECK(b.u_last[k] == v);
+    }
+  }
+  memcpy(u0, b.u_last, sizeof u0);
+  const int bad_at[3] = {1100, N * 4 - 1, 5};
+  for (int j = 0; j < 3; j++) {
+    size_t bad = 0;
+    a32[bad_at[j]] = j == 1 ? -INFINITY : NAN;
+    a64[bad_at[j]] = a32[bad_at[j]];
+    CHECK(uc_task_load_f32(&t, &b, a32, &bad) == UC_ERR_NONFINITE && bad == (size_t)bad_at[j]);
+    CHECK(uc_task_load(&t, &b, a64, &bad) == UC_ERR_NONFINITE && bad == (size_t)bad_at[j]);
+    CHECK(memcmp(u0, b.u_last, sizeof u0) == 0);
+    a32[bad_at[j]] = 0, a64[bad_at[j]] = 0;
+  }
+  CHECK(uc_task_load_f32(&t, NULL, a32, NULL) == UC_ERR_ARGUMENT);
+  uc_batch_free(&b);
+}
+
 static void test_batch_assemble(void)
 {
   ucParams p = uc_default_params();
@@ -1031,6 +1072,7 @@ int main(int argc, char** argv)
   run("actuators", test_actuators);
   run("task_check_and_torques", test_task_check_and_torques);
   run("task_step", test_task_step);
+  run("task_load", test_task_load);
   run("batch_assemble", test_batch_assemble);
   run("task_reset", test_task_reset);
   run("batch_step_then", test_batch_step_then);
