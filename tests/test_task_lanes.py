@@ -145,3 +145,36 @@ def test_a_refused_action_past_the_first_block_moves_nothing():
     loaded = sim.check_actions(wild)
     assert np.array_equal(sim.task_kernel.torques,
                           np.minimum(np.maximum(loaded, -sim.torque_limit), sim.torque_limit))
+
+
+@pytest.mark.parametrize("obs_noise", [0.0, 0.01])
+def test_float32_actions_step_as_their_float64_casts(obs_noise):
+    """Task.step reads float32 actions as they are (uc_task_load_f32, no cast): the same
+    torques, observations, rewards and states as the float64 cast, and as float32 actions
+    that are not C-contiguous or not native-endian (converted on the way in)."""
+    n = 37
+    rng = np.random.default_rng(3)
+    acts = [(rng.uniform(-1.5, 1.5, (n, 4)) * [15, 15, 40, 40]).astype(np.float32)
+            for _ in range(6)]
+    results = []
+    for form in (lambda a: a, lambda a: a.astype(np.float64), lambda a: np.asfortranarray(a),
+                 lambda a: a.astype(">f4")):
+        sim = EnvBatch(n, task="ride", obs_noise=obs_noise, threads=2)
+        sim.seed([np.random.default_rng(i) for i in range(n)], np.random.default_rng(99))
+        sim.reset_all()
+        out = []
+        for a in acts:
+            obs, rew, term, trunc = sim.step(form(a))
+            out += [obs.tobytes(), rew.tobytes(), term.tobytes(), trunc.tobytes(),
+                    sim.task_kernel.torques.tobytes(), sim.batch.state.tobytes()]
+        results.append(out)
+    for r in results[1:]:
+        assert r == results[0]
+    bad = acts[0].copy()
+    bad[30, 2] = np.nan
+    sim = EnvBatch(n, threads=2)
+    sim.reset_all()
+    x = sim.batch.state.copy()
+    with pytest.raises(ValueError, match="env 30 element 2 is NaN or inf"):
+        sim.step(bad)
+    assert np.array_equal(sim.batch.state, x)

@@ -25,8 +25,9 @@
  * (cols 0) or (rows, cols) (rows < 0: any), else NULL with TypeError (not real
  * numbers) or ValueError (shape; NaN/inf with UCP_FINITE) naming `name`.
  * UCP_ACTIONS: the envs' convention, bools accepted, every refusal a ValueError.
- * UCP_BOOL, UCP_INDEX: a bool or an int64 array instead (of bools, of integers). */
-enum { UCP_FINITE = 1, UCP_ACTIONS = 2, UCP_BOOL = 4, UCP_INDEX = 8 };
+ * UCP_BOOL, UCP_INDEX: a bool or an int64 array instead (of bools, of integers).
+ * UCP_KEEP32: a float32 array stays float32 (the others become float64). */
+enum { UCP_FINITE = 1, UCP_ACTIONS = 2, UCP_BOOL = 4, UCP_INDEX = 8, UCP_KEEP32 = 16 };
 PyArrayObject* ucp_array(PyObject* obj, npy_intp rows, npy_intp cols, const char* name,
                          int flags);
 /* n doubles of obj (exactly n; flags as ucp_array) copied to out, a float32 or
@@ -56,7 +57,7 @@ int ucp_controller_from_object(PyObject* obj, ucController* c);
  *   't' a finite number   'd' a time step > 0   's' substeps 1..1e6
  *   'n' a count 0..1e8 (steps; the size n)    'i' env indices (None: all; size k)
  *   'm' a reset mask (n bools)    'A' finite, 'R' any, 'L' actions (UCP_ACTIONS; f checks
- *   that they are finite, as the core does anyway)
+ *   that they are finite, as the core does anyway), 'l' the same, float32 kept (f32 set)
  *   float64 arrays of the next shape in fn->shapes (absent: in[i] NULL).
  * Shapes and outputs are space-separated lists of dim letters: q 11, c 6, l 4,
  * z 10, x 22, e 5 (free), p 37, u nu, w 10 + nu, n, N n + 1, k, o nobs, a digit
@@ -85,6 +86,7 @@ typedef struct {
   const npy_bool* mask;
   const ucController* ctl;
   int substeps;
+  int f32; /* the 'l' actions are float32: in[] points at floats */
   void* o[UCP_MAXOUT];
   double x[UC_NX]; /* the large members last: ucp_call zeroes only what precedes them */
   ucModel model;

@@ -11,6 +11,7 @@ PyArrayObject* ucp_array(PyObject* obj, npy_intp rows, npy_intp cols, const char
   PyArrayObject *arr = (PyArrayObject*)obj, *raw;
   PyObject* type_error = flags & UCP_ACTIONS ? PyExc_ValueError : PyExc_TypeError;
   int to = flags & UCP_BOOL ? NPY_BOOL : flags & UCP_INDEX ? NPY_INT64 : NPY_FLOAT64;
+  if (flags & UCP_KEEP32 && PyArray_Check(obj) && PyArray_TYPE(arr) == NPY_FLOAT32) to = NPY_FLOAT32;
   if (PyArray_CheckExact(obj) && PyArray_TYPE(arr) == to && PyArray_ISCARRAY_RO(arr)) {
     Py_INCREF(obj); /* already what the core wants */
   } else if (!(raw = (PyArrayObject*)PyArray_FROM_O(obj))) {
@@ -247,10 +248,14 @@ static int arg(ucpCall* c, const ucpFn* fn, char kind, PyObject* o, const char* 
   case 'A':
   case 'R':
   case 'L':
+  case 'l':
     shape(c, shapes, &type, d);
     if (!o) return 0; /* absent: its shape skipped */
-    return vec(o, d[0], d[1], name, kind == 'R' ? 0 : kind == 'A' ? UCP_FINITE : UCP_ACTIONS,
-               keep, in, NULL);
+    if (vec(o, d[0], d[1], name, kind == 'R' ? 0 : kind == 'A' ? UCP_FINITE
+                                 : UCP_ACTIONS | (kind == 'l' ? UCP_KEEP32 : 0), keep, in, NULL))
+      return -1;
+    if (kind == 'l') c->f32 = PyArray_TYPE(*keep) == NPY_FLOAT32;
+    return 0;
   case 'i': /* indices (unicycle/batch.py makes and checks them) */
     if (!(*keep = ucp_array(o, -1, 0, name, UCP_INDEX))) return -1;
     return c->idx = PyArray_DATA(*keep), c->k = PyArray_DIM(*keep, 0), 0;
@@ -313,7 +318,7 @@ PyObject* ucp_call(PyObject* self, PyObject* const* args, Py_ssize_t nargs, PyOb
     int optional = required >= 0 && i >= required, k = kinds[i];
     int none = a[i] == Py_None && (k == 'c' || k == 'i' || (optional && strchr("ARm", k)));
     PyObject* o = none ? NULL : a[i];
-    if ((o || k == 'A' || k == 'R' || k == 'L') &&
+    if ((o || k == 'A' || k == 'R' || k == 'L' || k == 'l') &&
         arg(&c, fn, kinds[i], o, fn->names[i], &keep[i], &c.t[i], &c.in[i], &shapes))
       goto done;
   }

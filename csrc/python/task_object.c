@@ -105,7 +105,8 @@ static int bind(ucpCall* c, PyObject* self)
 static ucStatus f_load(ucpCall* c)
 {
   size_t bad = 0, nu = (size_t)T->batch->b.nu;
-  ucStatus st = uc_task_load(&T->t, B, c->in[0], &bad);
+  ucStatus st = c->f32 ? uc_task_load_f32(&T->t, B, (const float*)c->in[0], &bad)
+                       : uc_task_load(&T->t, B, c->in[0], &bad);
   if (st == UC_ERR_NONFINITE) {
     snprintf(c->msg, sizeof c->msg, "actions: expected finite values, env %zu element %zu is "
              "NaN or inf", bad / nu, bad % nu);
@@ -134,7 +135,7 @@ static ucStatus f_fallen(ucpCall* c) { return uc_task_fallen_all(&T->t, B, c->o[
 
 /* the methods' full documentation: docs/api.md (unicycle._core.Task) */
 static const ucpFn fns[] = {
-  {"step", "|LmA", {"actions", "reset_mask", "noise"}, "nu no", f_step, "Fno n Bn Bn", 'f', 2,
+  {"step", "|lmA", {"actions", "reset_mask", "noise"}, "nu no", f_step, "Fno n Bn Bn", 'f', 2,
    bind},
   {"load", "L", {"actions"}, "nu", f_load, NULL, 'a', 0, bind},
   {"observe", "|A", {"noise"}, "no", f_observe, "Fno", 'o', 0, bind},
