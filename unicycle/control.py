@@ -3,7 +3,7 @@
 A controller is anything callable as ``controller(t, q, qd) -> u`` returning the motor
 torques of its actuation pattern (`unicycle.model.ACTUATORS`), with an ``actuation``
 attribute ('pattern1', 'pattern2' or 'all'). The classes here are also read by the C
-core (``kind``, ``actuation_code`` and ``gains``, one array), so `simulate` runs them in one C
+core (``kind`` and ``spec``, one array), so `simulate` runs them in one C
 call instead of a Python loop; a user's own callable runs through `Model.step`.
 
 Torques are evaluated at the start of each time step and held over it (zero-order
@@ -47,6 +47,16 @@ class _CController:
     def nu(self) -> int:
         return len(ACTUATORS[self.actuation])
 
+    @property
+    def spec(self) -> np.ndarray:
+        """What the C core copies into its ucController after the kind: the actuation code,
+        then A, w, kp1, ki1, kp2, ki2, u0 (6), K (6 x 22, row-major), xref (22), unused
+        entries 0."""
+        s = np.zeros(1 + 6 + 6 + 6 * 2 * NQ + 2 * NQ)
+        s[0] = self.actuation_code
+        self._fill(s[1:7], s[7:13], s[13:13 + 6 * 2 * NQ], s[13 + 6 * 2 * NQ:])
+        return s
+
     def control(self, model: Model, t: float, q, qd) -> np.ndarray:
         """Motor torques at time `t` for the state (q, qd) of `model` (C, `uc_control`)."""
         return _core.control(model.params.to_array(), self, t, q, qd)
@@ -71,10 +81,8 @@ class _Paper(_CController):
                 raise ValueError(f"{f}: expected a finite number, got {v!r}")
             setattr(self, f, float(v))
 
-    @property
-    def gains(self) -> np.ndarray:
-        """What the C core reads (ucController): A, w, kp1, ki1, kp2, ki2."""
-        return np.array([self.A, self.w, self.kp1, self.ki1, self.kp2, self.ki2])
+    def _fill(self, paper, u0, K, xref):
+        paper[:] = self.A, self.w, self.kp1, self.ki1, self.kp2, self.ki2
 
 
 @dataclasses.dataclass
@@ -134,10 +142,8 @@ class Linear(_CController):
             if not np.all(np.isfinite(getattr(self, name))):
                 raise ValueError(f"{name}: expected finite values")
 
-    @property
-    def gains(self) -> np.ndarray:
-        """What the C core reads (ucController): u0, xref, then K row by row."""
-        return np.concatenate([self.u0, self.xref, self.K.ravel()])
+    def _fill(self, paper, u0, K, xref):
+        u0[:self.nu], K[:self.K.size], xref[:] = self.u0, self.K.ravel(), self.xref
 
     def __repr__(self):
         return f"Linear(actuation={self.actuation!r}, |K|={np.linalg.norm(self.K):.4g})"

@@ -42,8 +42,8 @@ PyObject* ucp_raise(ucStatus st, const char* where);
 
 /* a model from a 37-element parameter array; -1 with ValueError */
 int ucp_model_from_params(PyObject* params, ucModel* m);
-/* a controller from the attributes of unicycle/control.py's classes (kind,
- * actuation_code, gains: one array); -1 with an exception naming the attribute */
+/* a controller from the attributes of unicycle/control.py's classes (kind, and
+ * spec: the actuation and gains, one array); -1 with an exception naming the attribute */
 int ucp_controller_from_object(PyObject* obj, ucController* c);
 
 /* A table-driven function (one ucpFn row per Python function or method): its
@@ -57,7 +57,8 @@ int ucp_controller_from_object(PyObject* obj, ucController* c);
  *   'n' a count 0..1e8 (steps; the size n)    'i' env indices (None: all; size k)
  *   'm' a reset mask (n bools)    'A' finite, 'R' any, 'L' actions (UCP_ACTIONS; f checks
  *   that they are finite, as the core does anyway)
- *   float64 arrays of the next shape in fn->shapes (absent: in[i] NULL).
+ *   float64 arrays of the next shape in fn->shapes (absent: in[i] NULL)
+ *   'G' numpy Generators: their bitgen_t in gen (ngen; the sequence held as a tuple).
  * Shapes and outputs are space-separated lists of dim letters: q 11, c 6, l 4,
  * z 10, x 22, e 5 (free), p 37, u nu, w 10 + nu, n, N n + 1, k, o nobs, a digit
  * itself, * any (the sizes as the arguments before set them);
@@ -66,10 +67,11 @@ int ucp_controller_from_object(PyObject* obj, ucController* c);
  * and *busy set when nogil is 1, or 2 and n > 1: one env steps faster than the
  * GIL is released) and ret says what is returned: 'o' the outputs (one, or a
  * tuple), 'f' the same when f writes every element, 'e' the float e, 'n' None,
- * 'r' (the outputs, int e, count), 'a' the first array argument as converted.
+ * 'r' (the outputs, int e, count), 'a' the first array argument as converted,
+ * 'O' the object f made (res, a new reference).
  * f sets err and why (msg: room for one) to raise an exception of its own for
  * a refused argument. */
-enum { UCP_MAXARGS = 11, UCP_MAXOUT = 7 };
+enum { UCP_MAXARGS = 14, UCP_MAXOUT = 7 };
 typedef struct {
   const ucModel* m;
   ucActuation act;
@@ -84,6 +86,9 @@ typedef struct {
   const int64_t* idx;
   const npy_bool* mask;
   const ucController* ctl;
+  void** gen; /* 'G': the generators' bitgen_t (ngen) */
+  npy_intp ngen;
+  PyObject* res;
   int substeps;
   void* o[UCP_MAXOUT];
   double x[UC_NX]; /* the large members last: ucp_call zeroes only what precedes them */

@@ -120,40 +120,30 @@ int ucp_batch_ready(BatchObject* self)
 int ucp_controller_from_object(PyObject* obj, ucController* c)
 {
   static const char* kinds[] = {"none", "pattern1", "pattern2", "linear"};
-  memset(c, 0, sizeof *c);
-  PyObject* kind = PyObject_GetAttrString(obj, "kind");
-  if (!kind) return -1;
-  const char* k = PyUnicode_Check(kind) ? PyUnicode_AsUTF8(kind) : NULL;
+  /* spec (unicycle/control.py): the actuation code, then ucController's doubles
+   * from A on (A, w, kp1, ki1, kp2, ki2, u0, K, xref), zero-padded */
+  enum { NSPEC = 1 + (sizeof(ucController) - offsetof(ucController, A)) / sizeof(double) };
+  _Static_assert(offsetof(ucController, A) + (NSPEC - 1) * sizeof(double) == sizeof(ucController),
+                 "ucController is doubles from A on");
+  double spec[NSPEC];
+  PyObject *kind = PyObject_GetAttrString(obj, "kind"), *s = NULL;
+  const char* k = kind && PyUnicode_Check(kind) ? PyUnicode_AsUTF8(kind) : NULL;
   int found = -1;
   for (int i = 0; k && i < 4; i++)
     if (!strcmp(k, kinds[i])) found = i;
-  Py_DECREF(kind);
-  if (found < 0)
-    return PyErr_SetString(PyExc_ValueError,
-                  "controller.kind: expected 'none', 'pattern1', 'pattern2' or 'linear'"), -1;
-  c->kind = (ucControlKind)found;
-  PyObject* act = PyObject_GetAttrString(obj, "actuation_code");
-  long a = act ? PyLong_AsLong(act) : -1;
-  Py_XDECREF(act);
-  if (a < 0 || uc_actuation_size((ucActuation)a) == 0) {
-    PyErr_Clear();
-    return PyErr_SetString(PyExc_ValueError, "controller.actuation_code: unknown actuation"), -1;
-  }
-  c->actuation = (ucActuation)a;
-  /* gains: A, w, kp1, ki1, kp2, ki2 (the paper's), or u0, xref, K (linear) */
-  npy_intp nu = uc_actuation_size(c->actuation);
-  npy_intp n = c->kind == UC_CTRL_LINEAR ? nu + UC_NX * (1 + nu) : c->kind == UC_CTRL_NONE ? 0 : 6;
-  double g[6 + UC_NX * 7];
-  PyObject* gains = n ? PyObject_GetAttrString(obj, "gains") : NULL;
-  int bad = n && (!gains || ucp_read(gains, n, "controller.gains", g, UCP_FINITE));
-  Py_XDECREF(gains);
+  Py_XDECREF(kind);
+  if (found < 0 && !PyErr_Occurred())
+    PyErr_SetString(PyExc_ValueError,
+                    "controller.kind: expected 'none', 'pattern1', 'pattern2' or 'linear'");
+  int bad = found < 0 || !(s = PyObject_GetAttrString(obj, "spec")) ||
+            ucp_read(s, NSPEC, "controller.spec", spec, UCP_FINITE);
+  Py_XDECREF(s);
   if (bad) return -1;
-  _Static_assert(offsetof(ucController, ki2) == offsetof(ucController, A) + 5 * sizeof(double),
-                 "the paper's six gains are contiguous");
-  if (c->kind != UC_CTRL_LINEAR) return memcpy(&c->A, g, sizeof(double) * (size_t)n), 0;
-  memcpy(c->u0, g, sizeof(double) * (size_t)nu);
-  memcpy(c->xref, g + nu, sizeof(double) * UC_NX);
-  memcpy(c->K, g + nu + UC_NX, sizeof(double) * (size_t)(nu * UC_NX));
+  if (!(spec[0] >= 0 && spec[0] <= UC_ACT_ALL && spec[0] == (int)spec[0]))
+    return PyErr_SetString(PyExc_ValueError, "controller.spec: [0] is not an actuation code"), -1;
+  c->kind = (ucControlKind)found;
+  c->actuation = (ucActuation)spec[0];
+  memcpy(&c->A, spec + 1, sizeof(double) * (NSPEC - 1));
   return 0;
 }
 
@@ -266,6 +256,22 @@ static int arg(ucpCall* c, const ucpFn* fn, char kind, PyObject* o, const char* 
     return PyErr_Format(PyExc_ValueError, kind == 'd' ? "%s: expected a finite time step > 0, got %R"
                                                       : "%s: expected a finite number, got %R",
                         name, o), -1;
+  case 'G': /* the tuple holds the generators (and their bitgen_t) while f runs */
+    if (!PySequence_Check(o) || !(*keep = (PyArrayObject*)PySequence_Tuple(o)))
+      return PyErr_Format(PyExc_TypeError, "%s: expected a sequence", name), -1;
+    c->ngen = PyTuple_GET_SIZE(*keep);
+    if (!(c->gen = PyMem_Malloc(sizeof(void*) * (size_t)(c->ngen + 1)))) return PyErr_NoMemory(), -1;
+    for (npy_intp j = 0; j < c->ngen; j++) {
+      PyObject* bg = PyObject_GetAttrString(PyTuple_GET_ITEM(*keep, j), "bit_generator");
+      PyObject* cap = bg ? PyObject_GetAttrString(bg, "capsule") : NULL;
+      c->gen[j] = cap ? PyCapsule_GetPointer(cap, "BitGenerator") : NULL;
+      Py_XDECREF(bg);
+      Py_XDECREF(cap);
+      if (!c->gen[j])
+        return PyErr_Clear(), PyErr_Format(PyExc_TypeError, "%s[%zd]: expected a "
+                                           "numpy.random.Generator", name, (Py_ssize_t)j), -1;
+    }
+    return 0;
   case 'a':
     if ((v = PyLong_AsLong(o)) == -1 && PyErr_Occurred()) return -1;
     c->act = (ucActuation)v;
@@ -341,6 +347,7 @@ PyObject* ucp_call(PyObject* self, PyObject* const* args, Py_ssize_t nargs, PyOb
   else if (fn->ret == 'e') res = PyFloat_FromDouble(c.e);
   else if (fn->ret == 'n') res = Py_NewRef(Py_None);
   else if (fn->ret == 'a') res = Py_NewRef((PyObject*)keep[0]);
+  else if (fn->ret == 'O') res = c.res;
   else if (fn->ret == 'o' && nout == 1) res = Py_NewRef(out[0]);
   else if ((res = PyTuple_New(nout))) {
     for (int j = 0; j < nout; j++) PyTuple_SET_ITEM(res, j, Py_NewRef(out[j]));
@@ -349,5 +356,6 @@ PyObject* ucp_call(PyObject* self, PyObject* const* args, Py_ssize_t nargs, PyOb
 done:
   for (int j = 0; j < UCP_MAXOUT; j++) Py_XDECREF(out[j]);
   for (int j = 0; j < UCP_MAXARGS; j++) Py_XDECREF(keep[j]);
+  PyMem_Free(c.gen);
   return res;
 }

@@ -129,6 +129,25 @@ static ucStatus f_reward(ucpCall* c)
   return uc_task_reward_all(&T->t, B, &T->d, c->in[0], c->o[0]), UC_OK;
 }
 static ucStatus f_fallen(ucpCall* c) { return uc_task_fallen_all(&T->t, B, c->o[0]), UC_OK; }
+/* env index[j] (None: j) drawn by uc_task_reset from generators[j], a numpy
+ * Generator whose stream C continues */
+static ucStatus f_reset(ucpCall* c)
+{
+  ucStatus st = UC_OK;
+  if (c->ngen != c->k) {
+    snprintf(c->msg, sizeof c->msg, "generators: expected %zd, one per env", (Py_ssize_t)c->k);
+    c->err = PyExc_ValueError, c->why = c->msg;
+    return UC_ERR_ARGUMENT;
+  }
+  for (npy_intp j = 0; j < c->k && st == UC_OK; j++) {
+    const bitgen_t* g = c->gen[j];
+    int64_t i = c->idx ? c->idx[j] : j;
+    st = uc_task_reset(&T->t, B, &T->d, i < 0 ? SIZE_MAX : (size_t)i,
+                       (ucUniform){g->next_double, g->state}, c->t[2] != 0);
+  }
+  if (st == UC_ERR_ARGUMENT) c->err = PyExc_ValueError, c->why = "reset: an index outside 0 .. n-1";
+  return st;
+}
 #undef T
 #undef B
 
@@ -140,8 +159,9 @@ static const ucpFn fns[] = {
   {"observe", "|A", {"noise"}, "no", f_observe, "Fno", 'o', 0, bind},
   {"reward", "A", {"torques"}, "nu", f_reward, "n", 'o', 0, bind},
   {"fallen", "", {NULL}, NULL, f_fallen, "Bn", 'o', 0, bind},
+  {"reset", "G|it", {"generators", "index", "next_step"}, NULL, f_reset, NULL, 'n', 0, bind},
 };
-UCP_WRAP(0) UCP_WRAP(1) UCP_WRAP(2) UCP_WRAP(3) UCP_WRAP(4)
+UCP_WRAP(0) UCP_WRAP(1) UCP_WRAP(2) UCP_WRAP(3) UCP_WRAP(4) UCP_WRAP(5)
 
 static PyObject* Task_step1(TaskObject* self, PyObject* const* args, Py_ssize_t nargs)
 {
@@ -185,42 +205,6 @@ static PyObject* Task_step1(TaskObject* self, PyObject* const* args, Py_ssize_t 
   return NULL;
 }
 
-/* reset(generators, index=None, next_step=False): env index[j] (None: j) drawn by
- * uc_task_reset from generators[j], a numpy Generator whose stream C continues */
-static PyObject* Task_reset(TaskObject* self, PyObject* args, PyObject* kw)
-{
-  static char* kwlist[] = {"generators", "index", "next_step", NULL};
-  PyObject *ogen, *oidx = Py_None, *seq = NULL, *bg = NULL, *cap = NULL;
-  PyArrayObject* idx = NULL;
-  int next = 0;
-  ucStatus st = UC_OK;
-  if (!PyArg_ParseTupleAndKeywords(args, kw, "O|Op:reset", kwlist, &ogen, &oidx, &next) ||
-      task_ready(self) || !(seq = PySequence_Fast(ogen, "generators: expected a sequence")) ||
-      (oidx != Py_None &&
-       !(idx = (PyArrayObject*)PyArray_FROM_OTF(oidx, NPY_INT64, NPY_ARRAY_IN_ARRAY))))
-    goto done;
-  Py_ssize_t k = idx ? PyArray_SIZE(idx) : (Py_ssize_t)self->d.n;
-  if (PySequence_Fast_GET_SIZE(seq) != k)
-    PyErr_Format(PyExc_ValueError, "generators: expected %zd, one per env", k);
-  for (Py_ssize_t j = 0; j < k && st == UC_OK && !PyErr_Occurred(); j++) {
-    Py_XDECREF(bg), Py_XDECREF(cap), cap = NULL;
-    bg = PyObject_GetAttrString(PySequence_Fast_GET_ITEM(seq, j), "bit_generator");
-    bitgen_t* g = bg && (cap = PyObject_GetAttrString(bg, "capsule"))
-                      ? PyCapsule_GetPointer(cap, "BitGenerator") : NULL;
-    int64_t i = idx ? ((const int64_t*)PyArray_DATA(idx))[j] : j;
-    if (!g)
-      PyErr_Format(PyExc_TypeError, "generators[%zd]: expected a numpy.random.Generator", j);
-    else
-      st = uc_task_reset(&self->t, &self->batch->b, &self->d, i < 0 ? SIZE_MAX : (size_t)i,
-                         (ucUniform){g->next_double, g->state}, next);
-  }
-  if (st != UC_OK)
-    ucp_raise(st, st == UC_ERR_ARGUMENT ? "reset: an index outside 0 .. n-1" : "reset");
-done:
-  Py_XDECREF(seq), Py_XDECREF(idx), Py_XDECREF(bg), Py_XDECREF(cap);
-  return PyErr_Occurred() ? NULL : Py_NewRef(Py_None);
-}
-
 /* the methods' full documentation: docs/api.md (unicycle._core.Task) */
 static PyMethodDef Task_methods[] = {
   UCP_METHOD(0, "step(actions=loaded, reset_mask=None, noise=None) -> (obs, reward, term, trunc)"),
@@ -230,8 +214,7 @@ static PyMethodDef Task_methods[] = {
   UCP_METHOD(2, "observe(noise=None) -> (n, nobs) float32 observations of the current states"),
   UCP_METHOD(3, "reward(torques (n, nu)) -> (n,) rewards"),
   UCP_METHOD(4, "fallen() -> (n,) bool: fell or flagged"),
-  {"reset", (PyCFunction)(void (*)(void))Task_reset, METH_VARARGS | METH_KEYWORDS,
-   "reset(generators, index=None, next_step=False): fresh initial states drawn in C"},
+  UCP_METHOD(5, "reset(generators, index=None, next_step=False): fresh initial states drawn in C"),
   {NULL, NULL, 0, NULL},
 };
 
