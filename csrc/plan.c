@@ -60,13 +60,13 @@ ucStatus uc_plan_init(ucPlan* d, const ucPlanProblem* p)
   if (!d->z || !d->zt || !d->u || !d->ut || !d->lam || !d->dlam || !d->x || !d->f || !d->ft ||
       !d->A || !d->B || !d->hz || !d->gz || !d->hu || !d->gu || !d->dz || !d->du || !d->work) {
     uc_plan_free(d);
-    return UC_ERR_ARGUMENT;
+    return UC_ERR_MEMORY;
   }
   if (p->solver != UC_PLAN_RICCATI) {
     d->kkt = uci_plan_kkt_new(p, d);
-    if (!d->kkt) {
+    if (!d->kkt) { /* an allocation (KLU's analysis included) failed */
       uc_plan_free(d);
-      return UC_ERR_ARGUMENT;
+      return UC_ERR_MEMORY;
     }
   }
   d->iter = -1; /* no iterate yet: the first solve starts from z_k = z_0, u = 0 */

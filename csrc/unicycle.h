@@ -515,7 +515,8 @@ typedef struct ucPlan {
 ucStatus uc_plan_check(const ucPlanProblem* p);
 
 /* allocates d for p (its N, actuation, solver) and does the symbolic
- * analysis of the KKT pattern; d->z, d->u are zero */
+ * analysis of the KKT pattern; d->z, d->u are zero. UC_ERR_ARGUMENT for a p
+ * uc_plan_check refuses or N > 1e6, UC_ERR_MEMORY when an allocation fails */
 ucStatus uc_plan_init(ucPlan* d, const ucPlanProblem* p);
 void uc_plan_free(ucPlan* d);
 

@@ -16,40 +16,6 @@ static void box_free(PyObject* cap)
 }
 
 
-static PyObject* plan_new(PyObject* self, PyObject* args)
-{
-  PyObject *params, *zref, *wz, *wu, *umax, *cap;
-  PlanBox* b = calloc(1, sizeof *b);
-  if (!b) return PyErr_NoMemory();
-  ucPlanProblem* p = &b->p;
-  int act, solver, nu = 0;
-  if (!PyArg_ParseTuple(args, "OiidiOOOdOdddi", &params, &act, &p->N, &p->dt, &p->substeps,
-                        &zref, &wz, &wu, &p->w_terminal, &umax, &p->tilt_max, &p->mu, &p->reg,
-                        &solver))
-    goto fail;
-  p->actuation = (ucActuation)act, p->solver = (ucPlanSolver)solver, p->tol = 1e-6;
-  if (!(nu = uc_actuation_size(p->actuation)))
-    PyErr_Format(PyExc_ValueError, "actuation: unknown code %d", act);
-  else if (ucp_model_from_params(params, &b->m) ||
-           ucp_read(zref, UC_NZ, "zref", p->zref, UCP_FINITE) ||
-           ucp_read(wz, UC_NZ, "wz", p->wz, UCP_FINITE) || ucp_read(wu, nu, "wu", p->wu, UCP_FINITE) ||
-           ucp_read(umax, nu, "u_max", p->u_max, UCP_FINITE))
-    ;
-  else if (uc_plan_check(p) != UC_OK)
-    PyErr_SetString(PyExc_ValueError,
-                    "plan problem: expected N >= 1, dt > 0, substeps >= 1, finite zref, finite "
-                    "weights >= 0 (wu > 0), u_max > 0, 0 < tilt_max < pi/2, mu > 0, reg >= 0");
-  else if (uc_plan_init(&b->d, p) != UC_OK)
-    PyErr_NoMemory();
-  else if ((cap = PyCapsule_New(b, "unicycle.plan", box_free)))
-    return cap;
-  else
-    uc_plan_free(&b->d);
-fail:
-  free(b);
-  return NULL;
-}
-
 /* the capsule's box, its horizon N (the size n) and actuation, when no other thread uses it */
 static int bind(ucpCall* c, PyObject* cap)
 {
@@ -63,6 +29,33 @@ static int bind(ucpCall* c, PyObject* cap)
   return 0;
 }
 #define BOX PlanBox* b = c->obj
+
+/* a capsule owning a copy of the model, the problem (checked by uc_plan_init) and its
+ * workspace; the arguments by position as plan_new's row names them */
+static ucStatus f_new(ucpCall* c)
+{
+  PlanBox* b = calloc(1, sizeof *b);
+  if (!b) return UC_ERR_MEMORY;
+  size_t nu = sizeof(double) * (size_t)uc_actuation_size(c->act);
+  b->m = c->model;
+  b->p = (ucPlanProblem){.actuation = c->act, .N = (int)c->n, .dt = c->dt,
+                         .substeps = c->substeps, .w_terminal = c->t[8], .tilt_max = c->t[10],
+                         .mu = c->t[11], .reg = c->t[12], .tol = 1e-6,
+                         .solver = (ucPlanSolver)c->t[13]};
+  memcpy(b->p.zref, c->in[5], sizeof b->p.zref);
+  memcpy(b->p.wz, c->in[6], sizeof b->p.wz);
+  memcpy(b->p.wu, c->in[7], nu);
+  memcpy(b->p.u_max, c->in[9], nu);
+  ucStatus st = uc_plan_init(&b->d, &b->p);
+  if (st == UC_OK && (c->res = PyCapsule_New(b, "unicycle.plan", box_free))) return UC_OK;
+  uc_plan_free(&b->d);
+  free(b);
+  if (st == UC_ERR_ARGUMENT)
+    c->err = PyExc_ValueError, c->why = "plan problem: expected N in 1..1e6, dt > 0, "
+        "substeps >= 1, finite zref, finite weights >= 0 (wu > 0), u_max > 0, "
+        "0 < tilt_max < pi/2, mu > 0, reg >= 0, a known solver";
+  return st == UC_OK ? UC_ERR_MEMORY : st;
+}
 
 /* zref NULL: the problem's; o: (status, iter, converged, cost, defect, step, alpha) */
 static ucStatus f_solve(ucpCall* c)
@@ -134,12 +127,14 @@ static const ucpFn fns[] = {
   {"plan_shift", "$", {"cap"}, NULL, f_shift, NULL, 'n', 0, bind},
   {"plan_newton", "$tt", {"cap", "solver", "linearize"}, NULL, f_newton, NULL, 'n', 1, bind},
   {"plan_kkt", "$", {"cap"}, NULL, f_kkt, "IN Ik k n", 'o', 0, bind_kkt},
+  {"plan_new", "PandsAAAtAtttt", {"params", "actuation", "N", "dt", "substeps", "zref", "wz", "wu",
+   "w_terminal", "u_max", "tilt_max", "mu", "reg", "solver"}, "z z u u", f_new, NULL, 'O', 0, NULL},
 };
-UCP_WRAP(0) UCP_WRAP(1) UCP_WRAP(2) UCP_WRAP(3) UCP_WRAP(4) UCP_WRAP(5)
+UCP_WRAP(0) UCP_WRAP(1) UCP_WRAP(2) UCP_WRAP(3) UCP_WRAP(4) UCP_WRAP(5) UCP_WRAP(6)
 
 static PyMethodDef plan_methods[] = {
-  {"plan_new", plan_new, METH_VARARGS, "plan_new(params, act, N, dt, substeps, zref, wz, wu, "
-   "w_terminal, u_max, tilt_max, mu, reg, solver) -> capsule"},
+  UCP_METHOD(6, "plan_new(params, actuation, N, dt, substeps, zref, wz, wu, w_terminal, u_max, "
+             "tilt_max, mu, reg, solver) -> capsule"),
   UCP_METHOD(0, "plan_solve(cap, x0, max_iter, line_search, zref=None) -> (status, iter, ...)"),
   UCP_METHOD(1, "plan_arrays(cap) -> (z, u, lam, x, dz, du, dlam): copies of the iterate and step"),
   UCP_METHOD(2, "plan_guess(cap, z, u): the next solve's start (None, None: cold)"),
