@@ -87,18 +87,6 @@ static PyMemberDef Batch_members[] = {
   {NULL, 0, 0, 0, NULL},
 };
 
-/* self's batch, its sizes and busy flag, when no other thread is stepping it */
-static int bind(ucpCall* c, PyObject* self)
-{
-  BatchObject* bo = (BatchObject*)self;
-  if (ucp_batch_ready(bo)) return -1;
-  c->obj = &bo->b;
-  c->n = c->k = (npy_intp)bo->b.n;
-  c->act = bo->b.actuation;
-  c->busy = &bo->busy;
-  return 0;
-}
-
 static ucStatus f_step(ucpCall* c)
 {
   ucBatch* b = c->obj;
@@ -122,10 +110,10 @@ static ucStatus f_jacobians(ucpCall* c)
 }
 
 static const ucpFn fns[] = {
-  {"step", "|Am", {"actions", "reset_mask"}, "nu", f_step, NULL, 'n', 1, bind},
-  {"reset", "|iA", {"index", "state"}, "kx", f_reset, NULL, 'n', 1, bind},
-  {"assemble", "iA", {"index", "free"}, "kz", f_assemble, "kx", 'o', 0, bind},
-  {"step_jacobians", "A", {"u"}, "nu", f_jacobians, "nzz nzu n2w nx In", 'o', 1, bind},
+  {"step", "|Am", {"actions", "reset_mask"}, "nu", f_step, NULL, 'n', 1, ucp_bind_batch},
+  {"reset", "|iA", {"index", "state"}, "kx", f_reset, NULL, 'n', 1, ucp_bind_batch},
+  {"assemble", "iA", {"index", "free"}, "kz", f_assemble, "kx", 'o', 0, ucp_bind_batch},
+  {"step_jacobians", "A", {"u"}, "nu", f_jacobians, "nzz nzu n2w nx In", 'o', 1, ucp_bind_batch},
 };
 UCP_WRAP(0) UCP_WRAP(1) UCP_WRAP(2) UCP_WRAP(3)
 

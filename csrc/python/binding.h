@@ -107,6 +107,8 @@ PyObject* ucp_call(PyObject* self, PyObject* const* args, Py_ssize_t nargs, PyOb
                    const ucpFn* fn);
 /* binds a Model (c->m), else -1 with TypeError */
 int ucp_bind_model(ucpCall* c, PyObject* obj);
+/* binds a ready Batch (ucp_batch_ready): c->obj its ucBatch, its sizes, actuation, busy flag */
+int ucp_bind_batch(ucpCall* c, PyObject* obj);
 /* call<i> and the PyMethodDef of a file's fns[i] */
 #define UCP_WRAP(i) \
   static PyObject* call##i(PyObject* s, PyObject* const* a, Py_ssize_t n, PyObject* k) \

@@ -39,12 +39,11 @@ PyArrayObject* ucp_array(PyObject* obj, npy_intp rows, npy_intp cols, const char
   if (cols ? PyArray_NDIM(arr) != 2 || (rows >= 0 && PyArray_DIM(arr, 0) != rows) ||
                  PyArray_DIM(arr, 1) != cols
            : PyArray_NDIM(arr) != 1 || (rows >= 0 && PyArray_DIM(arr, 0) != rows)) {
-    char want[64] = "(n,)";
-    if (!cols && rows >= 0) snprintf(want, sizeof want, "(%zd,)", (Py_ssize_t)rows);
-    else if (rows >= 0) snprintf(want, sizeof want, "(%zd, %zd)", (Py_ssize_t)rows, (Py_ssize_t)cols);
-    else snprintf(want, sizeof want, "(n, %zd)", (Py_ssize_t)cols);
+    char want[24] = "n", tail[24] = ","; /* (rows, cols) or (rows,); rows < 0: n */
+    if (rows >= 0) snprintf(want, sizeof want, "%zd", (Py_ssize_t)rows);
+    if (cols) snprintf(tail, sizeof tail, ", %zd", (Py_ssize_t)cols);
     PyObject* shape = PyObject_GetAttrString((PyObject*)arr, "shape");
-    PyErr_Format(PyExc_ValueError, "%s: expected shape %s, got %R", name, want, shape);
+    PyErr_Format(PyExc_ValueError, "%s: expected shape (%s%s), got %R", name, want, tail, shape);
     Py_XDECREF(shape);
     Py_DECREF(arr);
     return NULL;
@@ -117,6 +116,17 @@ int ucp_batch_ready(BatchObject* self)
   return 0;
 }
 
+int ucp_bind_batch(ucpCall* c, PyObject* obj)
+{
+  BatchObject* b = (BatchObject*)obj;
+  if (ucp_batch_ready(b)) return -1;
+  c->obj = &b->b;
+  c->n = c->k = (npy_intp)b->b.n;
+  c->act = b->b.actuation;
+  c->busy = &b->busy;
+  return 0;
+}
+
 int ucp_controller_from_object(PyObject* obj, ucController* c)
 {
   static const char* kinds[] = {"none", "pattern1", "pattern2", "linear"};
@@ -172,17 +182,6 @@ static int parse(PyObject* const* args, Py_ssize_t nargs, PyObject* kwnames, con
   return 0;
 }
 
-/* obj as a (rows, cols) or (rows,) array (flags as ucp_array) kept in *keep, its data
- * in *to, copied to `copy` when not NULL */
-static int vec(PyObject* obj, npy_intp rows, npy_intp cols, const char* name, int flags,
-               PyArrayObject** keep, const double** to, double* copy)
-{
-  PyArrayObject* a = *keep = ucp_array(obj, rows, cols, name, flags);
-  if (a && copy) memcpy(copy, PyArray_DATA(a), sizeof(double) * (size_t)PyArray_SIZE(a));
-  if (a && to) *to = PyArray_DATA(a);
-  return a ? 0 : -1;
-}
-
 /* the size a dim letter stands for (binding.h; a digit itself; -1: any) */
 static npy_intp dim(const ucpCall* c, char d)
 {
@@ -232,15 +231,15 @@ static int arg(ucpCall* c, const ucpFn* fn, char kind, PyObject* o, const char* 
   case 'c':
     if (ucp_controller_from_object(o, &c->ctrl)) return -1;
     return c->ctl = &c->ctrl, c->act = c->ctrl.actuation, 0;
-  case 'q': return vec(o, UC_NQ, 0, name, UCP_FINITE, keep, NULL, c->x);
-  case 'v': return vec(o, UC_NQ, 0, name, UCP_FINITE, keep, NULL, c->x + UC_NQ);
+  case 'q': return ucp_read(o, UC_NQ, name, c->x, UCP_FINITE);
+  case 'v': return ucp_read(o, UC_NQ, name, c->x + UC_NQ, UCP_FINITE);
   case 'A':
   case 'R':
   case 'L':
     shape(c, shapes, &type, d);
     if (!o) return 0; /* absent: its shape skipped */
-    return vec(o, d[0], d[1], name, kind == 'R' ? 0 : kind == 'A' ? UCP_FINITE : UCP_ACTIONS,
-               keep, in, NULL);
+    *keep = ucp_array(o, d[0], d[1], name, kind == 'R' ? 0 : kind == 'A' ? UCP_FINITE : UCP_ACTIONS);
+    return *keep ? (*in = PyArray_DATA(*keep), 0) : -1;
   case 'i': /* indices (unicycle/batch.py makes and checks them) */
     if (!(*keep = ucp_array(o, -1, 0, name, UCP_INDEX))) return -1;
     return c->idx = PyArray_DATA(*keep), c->k = PyArray_DIM(*keep, 0), 0;

@@ -30,9 +30,7 @@ static int Task_init(TaskObject* self, PyObject* args, PyObject* kw)
   PyObject *ob, *olim, *ohigh, *orange = NULL;
   int kind;
   long long max_steps = 0;
-  ucTask t;
-  memset(&t, 0, sizeof t);
-  t.effort_weight = 0.05, t.speed_scale = 2.0, t.heading_scale = 1.0;
+  ucTask t = {.effort_weight = 0.05, .speed_scale = 2.0, .heading_scale = 1.0};
   if (!PyArg_ParseTupleAndKeywords(args, kw, "O!iOOdd|dddpLddpO:Task", kwlist, ucp_batch_type,
                                    &ob, &kind, &olim, &ohigh, &t.fall_roll, &t.fall_pitch,
                                    &t.effort_weight, &t.speed_scale, &t.heading_scale,
@@ -44,20 +42,17 @@ static int Task_init(TaskObject* self, PyObject* args, PyObject* kw)
   if (self->batch)
     return PyErr_SetString(PyExc_RuntimeError, "Task: already initialized"), -1;
   if (ucp_batch_ready(b)) return -1;
-  if (kind != UC_TASK_BALANCE && kind != UC_TASK_RIDE)
-    return PyErr_Format(PyExc_ValueError, "kind: expected %d (balance) or %d (ride), got %d",
-               UC_TASK_BALANCE, UC_TASK_RIDE, kind), -1;
-  t.kind = (ucTaskKind)kind;
-  t.nobs = kind == UC_TASK_BALANCE ? UC_TASK_NOBS_BALANCE : UC_TASK_NOBS_RIDE;
+  t.kind = (ucTaskKind)kind; /* uc_task_check refuses a kind other than these two */
+  t.nobs = kind == UC_TASK_RIDE ? UC_TASK_NOBS_RIDE : UC_TASK_NOBS_BALANCE;
   t.max_steps = (int64_t)max_steps;
   if (ucp_read(olim, b->b.nu, "limit", t.limit, UCP_FINITE) ||
       ucp_read(ohigh, t.nobs, "obs_high", t.obs_high, UCP_FINITE))
     return -1;
   if (uc_task_check(&t, b->b.nu) != UC_OK)
     return PyErr_SetString(PyExc_ValueError,
-                  "Task: expected finite torque limits > 0, obs_high > 0, fall_roll and "
-                  "fall_pitch in (0, pi/2) rad, effort_weight >= 0, speed_scale and "
-                  "heading_scale > 0, max_steps >= 0"), -1;
+                  "Task: expected kind 0 (balance) or 1 (ride), finite torque limits > 0, "
+                  "obs_high > 0, fall_roll and fall_pitch in (0, pi/2) rad, effort_weight >= 0, "
+                  "speed_scale and heading_scale > 0, max_steps >= 0"), -1;
   ucStatus st = uc_task_data_init(&self->d, b->b.n, b->b.nu);
   if (st != UC_OK) return ucp_raise(st, "Task"), -1;
   self->t = t;
@@ -89,12 +84,10 @@ static PyObject* Task_view(TaskObject* self, void* which)
 static int bind(ucpCall* c, PyObject* self)
 {
   TaskObject* t = (TaskObject*)self;
-  if (task_ready(t)) return -1;
+  if (!t->batch) return task_ready(t);
+  if (ucp_bind_batch(c, (PyObject*)t->batch)) return -1;
   c->obj = t;
-  c->n = c->k = (npy_intp)t->d.n;
   c->nobs = t->t.nobs;
-  c->act = t->batch->b.actuation;
-  c->busy = &t->batch->busy;
   return 0;
 }
 /* the calls: T the task, B its batch; the step loads actions (NULL: the ones loaded) */
@@ -163,6 +156,14 @@ static const ucpFn fns[] = {
 };
 UCP_WRAP(0) UCP_WRAP(1) UCP_WRAP(2) UCP_WRAP(3) UCP_WRAP(4) UCP_WRAP(5)
 
+/* v into d[key], v's reference taken (NULL: the error it raised); -1 on failure */
+static int put(PyObject* d, PyObject* key, PyObject* v)
+{
+  int r = v ? PyDict_SetItem(d, key, v) : -1;
+  Py_XDECREF(v);
+  return r;
+}
+
 static PyObject* Task_step1(TaskObject* self, PyObject* const* args, Py_ssize_t nargs)
 {
   if (nargs < 1 || nargs > 2)
@@ -173,36 +174,30 @@ static PyObject* Task_step1(TaskObject* self, PyObject* const* args, Py_ssize_t 
     return PyErr_Format(PyExc_ValueError, "step1: the batch has %zu envs, expected 1", b->n);
   double u[6], reward;
   uint8_t term, trunc;
-  if (ucp_read(args[0], b->nu, "action", u, UCP_ACTIONS)) return NULL;
-  PyArrayObject* noise = NULL;
-  if (nargs == 2 && args[1] != Py_None &&
-      !(noise = ucp_array(args[1], self->t.nobs, 0, "noise", UCP_FINITE)))
-    return NULL;
   npy_intp nobs = self->t.nobs;
-  PyObject* obs = PyArray_SimpleNew(1, &nobs, NPY_FLOAT32);
+  PyArrayObject* noise = NULL;
+  if (ucp_read(args[0], b->nu, "action", u, UCP_ACTIONS | UCP_FINITE) ||
+      (nargs == 2 && args[1] != Py_None &&
+       !(noise = ucp_array(args[1], nobs, 0, "noise", UCP_FINITE))))
+    return NULL;
+  PyObject *obs = PyArray_SimpleNew(1, &nobs, NPY_FLOAT32), *info = NULL, *r = NULL, *res = NULL;
   ucStatus st = UC_ERR_MEMORY;
   if (obs && !task_ready(self)) /* converting may have run Python code; one env: 2 us, less */
     st = uc_task_step(&self->t, b, &self->d, u, NULL, /* than releasing the GIL would cost */
                       noise ? PyArray_DATA(noise) : NULL, PyArray_DATA((PyArrayObject*)obs),
                       &reward, &term, &trunc);
   Py_XDECREF(noise);
-  /* the info dict built by hand: Py_BuildValue's "{...}" costs 600 instructions a step */
-  PyObject *info = st == UC_OK ? PyDict_New() : NULL, *status = NULL, *time = NULL;
-  if (info && (status = PyLong_FromLong(b->status[0])) && (time = PyFloat_FromDouble(b->t[0])) &&
-      !PyDict_SetItem(info, key_status, status) && !PyDict_SetItem(info, key_time, time)) {
-    Py_DECREF(status), Py_DECREF(time);
-    PyObject *r = PyFloat_FromDouble(reward), *res = NULL; /* Py_BuildValue: 200 more */
-    if (r) /* Pack takes its own references: Py_True, Py_False borrowed */
-      res = PyTuple_Pack(5, obs, r, term ? Py_True : Py_False, trunc ? Py_True : Py_False, info);
-    Py_XDECREF(r), Py_DECREF(obs), Py_DECREF(info);
-    return res;
-  }
-  Py_XDECREF(info), Py_XDECREF(status), Py_XDECREF(time), Py_XDECREF(obs);
-  if (st == UC_ERR_NONFINITE) /* the action: the state and noise were finite */
-    PyErr_SetString(PyExc_ValueError, "action: expected finite values, got NaN or inf");
-  else if (st != UC_OK && !PyErr_Occurred())
-    ucp_raise(st, "step1");
-  return NULL;
+  if (st != UC_OK && !PyErr_Occurred()) ucp_raise(st, "step1");
+  /* the info dict and tuple built by hand: Py_BuildValue's "(Nd..{...})" costs 800
+   * instructions a step more; PyTuple_Pack takes its own references */
+  if (st == UC_OK && (info = PyDict_New()) && (r = PyFloat_FromDouble(reward)) &&
+      !put(info, key_status, PyLong_FromLong(b->status[0])) &&
+      !put(info, key_time, PyFloat_FromDouble(b->t[0])))
+    res = PyTuple_Pack(5, obs, r, term ? Py_True : Py_False, trunc ? Py_True : Py_False, info);
+  Py_XDECREF(info);
+  Py_XDECREF(r);
+  Py_XDECREF(obs);
+  return res;
 }
 
 /* the methods' full documentation: docs/api.md (unicycle._core.Task) */
