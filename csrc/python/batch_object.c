@@ -35,9 +35,7 @@ static int Batch_init(BatchObject* self, PyObject* args, PyObject* kw)
                      (ucActuation)act, dt, substeps, (ucSolver)solver, threads, &bad);
   Py_END_ALLOW_THREADS
   Py_DECREF(p);
-  if (st == UC_ERR_SOLVE)
-    return PyErr_SetString(PyExc_RuntimeError, "solver: KLU could not set up the KKT"), -1;
-  if (st != UC_OK) {
+  if (st != UC_OK) { /* UC_ERR_SOLVE: KLU could not set up the KKT */
     char where[64];
     int p = st == UC_ERR_PARAM || st == UC_ERR_ASSEMBLY;
     snprintf(where, sizeof where, p ? "params (env %zu)" : "Batch(n=%zu)", p ? bad : (size_t)n);
@@ -70,20 +68,19 @@ static PyObject* Batch_view(BatchObject* self, void* which)
   }
 }
 
-#define MEMBER(name, type, field, doc) \
-  {name, type, offsetof(BatchObject, b) + offsetof(ucBatch, field), READONLY, doc}
+#define MEMBER(name, type, field, flags, doc) \
+  {name, type, offsetof(BatchObject, b) + offsetof(ucBatch, field), flags, doc}
 static PyMemberDef Batch_members[] = {
-  MEMBER("n", T_PYSSIZET, n, "number of environments"),
-  MEMBER("nu", T_INT, nu, "torques per environment"),
-  MEMBER("dt", T_DOUBLE, dt, "step length, s"),
-  MEMBER("substeps", T_INT, substeps, "RKG substeps per step"),
-  MEMBER("max_threads", T_INT, max_threads, "threads the batch was made for"),
+  MEMBER("n", T_PYSSIZET, n, READONLY, "number of environments"),
+  MEMBER("nu", T_INT, nu, READONLY, "torques per environment"),
+  MEMBER("dt", T_DOUBLE, dt, READONLY, "step length, s"),
+  MEMBER("substeps", T_INT, substeps, READONLY, "RKG substeps per step"),
+  MEMBER("max_threads", T_INT, max_threads, READONLY, "threads the batch was made for"),
   /* writable: the core clamps it to 1..max_threads; unicycle/batch.py checks and names it */
-  {"_threads", T_INT, offsetof(BatchObject, b) + offsetof(ucBatch, threads), 0,
-   "worker threads used by step"},
+  MEMBER("_threads", T_INT, threads, 0, "worker threads used by step"),
   /* writable (unicycle/batch.py sets them from tilt_limit): past either, an env falls */
-  {"gamma_max", T_DOUBLE, offsetof(BatchObject, b) + offsetof(ucBatch, gamma_max), 0, "roll, rad"},
-  {"beta_max", T_DOUBLE, offsetof(BatchObject, b) + offsetof(ucBatch, beta_max), 0, "pitch, rad"},
+  MEMBER("gamma_max", T_DOUBLE, gamma_max, 0, "roll, rad"),
+  MEMBER("beta_max", T_DOUBLE, beta_max, 0, "pitch, rad"),
   {NULL, 0, 0, 0, NULL},
 };
 

@@ -58,7 +58,7 @@ int ucp_controller_from_object(PyObject* obj, ucController* c);
  *   'm' a reset mask (n bools)    'A' finite, 'R' any, 'L' actions (UCP_ACTIONS; f checks
  *   that they are finite, as the core does anyway)
  *   float64 arrays of the next shape in fn->shapes (absent: in[i] NULL)
- *   'G' numpy Generators: their bitgen_t in gen (ngen; the sequence held as a tuple).
+ *   'G' a sequence (seq, a tuple).
  * Shapes and outputs are space-separated lists of dim letters: q 11, c 6, l 4,
  * z 10, x 22, e 5 (free), p 37, u nu, w 10 + nu, n, N n + 1, k, o nobs, a digit
  * itself, * any (the sizes as the arguments before set them);
@@ -70,7 +70,7 @@ int ucp_controller_from_object(PyObject* obj, ucController* c);
  * 'r' (the outputs, int e, count), 'a' the first array argument as converted,
  * 'O' the object f made (res, a new reference).
  * f sets err and why (msg: room for one) to raise an exception of its own for
- * a refused argument. */
+ * a refused argument (or raises it, when it holds the GIL). */
 enum { UCP_MAXARGS = 14, UCP_MAXOUT = 7 };
 typedef struct {
   const ucModel* m;
@@ -86,9 +86,7 @@ typedef struct {
   const int64_t* idx;
   const npy_bool* mask;
   const ucController* ctl;
-  void** gen; /* 'G': the generators' bitgen_t (ngen) */
-  npy_intp ngen;
-  PyObject* res;
+  PyObject *seq, *res;
   int substeps;
   void* o[UCP_MAXOUT];
   double x[UC_NX]; /* the large members last: ucp_call zeroes only what precedes them */

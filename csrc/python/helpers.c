@@ -255,22 +255,10 @@ static int arg(ucpCall* c, const ucpFn* fn, char kind, PyObject* o, const char* 
     return PyErr_Format(PyExc_ValueError, kind == 'd' ? "%s: expected a finite time step > 0, got %R"
                                                       : "%s: expected a finite number, got %R",
                         name, o), -1;
-  case 'G': /* the tuple holds the generators (and their bitgen_t) while f runs */
-    if (!PySequence_Check(o) || !(*keep = (PyArrayObject*)PySequence_Tuple(o)))
-      return PyErr_Format(PyExc_TypeError, "%s: expected a sequence", name), -1;
-    c->ngen = PyTuple_GET_SIZE(*keep);
-    if (!(c->gen = PyMem_Malloc(sizeof(void*) * (size_t)(c->ngen + 1)))) return PyErr_NoMemory(), -1;
-    for (npy_intp j = 0; j < c->ngen; j++) {
-      PyObject* bg = PyObject_GetAttrString(PyTuple_GET_ITEM(*keep, j), "bit_generator");
-      PyObject* cap = bg ? PyObject_GetAttrString(bg, "capsule") : NULL;
-      c->gen[j] = cap ? PyCapsule_GetPointer(cap, "BitGenerator") : NULL;
-      Py_XDECREF(bg);
-      Py_XDECREF(cap);
-      if (!c->gen[j])
-        return PyErr_Clear(), PyErr_Format(PyExc_TypeError, "%s[%zd]: expected a "
-                                           "numpy.random.Generator", name, (Py_ssize_t)j), -1;
-    }
-    return 0;
+  case 'G': /* a sequence, held as a tuple while f runs */
+    if (PySequence_Check(o) && (*keep = (PyArrayObject*)PySequence_Tuple(o)))
+      return c->seq = (PyObject*)*keep, 0;
+    return PyErr_Format(PyExc_TypeError, "%s: expected a sequence", name), -1;
   case 'a':
     if ((v = PyLong_AsLong(o)) == -1 && PyErr_Occurred()) return -1;
     c->act = (ucActuation)v;
@@ -341,9 +329,12 @@ PyObject* ucp_call(PyObject* self, PyObject* const* args, Py_ssize_t nargs, PyOb
   ucStatus st = fn->f(&c);
   if (ts) PyEval_RestoreThread(ts);
   if (ts && c.busy) *c.busy = 0;
-  if (st != UC_OK && c.err) PyErr_SetString(c.err, c.why);
-  else if (st != UC_OK) ucp_raise(st, fn->name);
-  else if (fn->ret == 'e') res = PyFloat_FromDouble(c.e);
+  if (st != UC_OK) { /* f's exception, else the status's */
+    if (c.err) PyErr_SetString(c.err, c.why);
+    else if (!PyErr_Occurred()) ucp_raise(st, fn->name);
+    goto done;
+  }
+  if (fn->ret == 'e') res = PyFloat_FromDouble(c.e);
   else if (fn->ret == 'n') res = Py_NewRef(Py_None);
   else if (fn->ret == 'a') res = Py_NewRef((PyObject*)keep[0]);
   else if (fn->ret == 'O') res = c.res;
@@ -355,6 +346,5 @@ PyObject* ucp_call(PyObject* self, PyObject* const* args, Py_ssize_t nargs, PyOb
 done:
   for (int j = 0; j < UCP_MAXOUT; j++) Py_XDECREF(out[j]);
   for (int j = 0; j < UCP_MAXARGS; j++) Py_XDECREF(keep[j]);
-  PyMem_Free(c.gen);
   return res;
 }

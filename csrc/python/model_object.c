@@ -78,10 +78,9 @@ static ucStatus f_default(ucpCall* c)
 /* controller NULL: the torques u (steps, nu) are given; a failed step is data (status) */
 static ucStatus f_rollout(ucpCall* c)
 {
-  double* o[5] = {c->o[0], c->o[1], c->o[2], c->o[3], c->o[4]};
+  ucRecord r = {c->o[0], c->o[1], c->o[2], c->o[3], c->o[4]};
   if (!c->ctl && !c->in[10]) return UC_ERR_ARGUMENT;
-  if (!c->ctl) memcpy(o[2], c->in[10], sizeof(double) * (size_t)(c->n * uc_actuation_size(c->act)));
-  ucRecord r = {o[0], o[1], o[2], o[3], o[4]};
+  if (!c->ctl) memcpy(r.u, c->in[10], sizeof(double) * (size_t)(c->n * uc_actuation_size(c->act)));
   ucStatus st = uc_rollout(c->m, c->ctl, c->act, c->x, (int64_t)c->t[8], c->dt, c->n,
                            c->substeps, c->t[9], &r, &c->count);
   return c->e = st, st == UC_ERR_ARGUMENT ? st : UC_OK;

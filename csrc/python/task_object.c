@@ -123,22 +123,27 @@ static ucStatus f_reward(ucpCall* c)
 }
 static ucStatus f_fallen(ucpCall* c) { return uc_task_fallen_all(&T->t, B, c->o[0]), UC_OK; }
 /* env index[j] (None: j) drawn by uc_task_reset from generators[j], a numpy
- * Generator whose stream C continues */
+ * Generator whose stream C continues (its bitgen_t, read with the GIL held) */
 static ucStatus f_reset(ucpCall* c)
 {
   ucStatus st = UC_OK;
-  if (c->ngen != c->k) {
-    snprintf(c->msg, sizeof c->msg, "generators: expected %zd, one per env", (Py_ssize_t)c->k);
-    c->err = PyExc_ValueError, c->why = c->msg;
-    return UC_ERR_ARGUMENT;
-  }
+  if (PyTuple_GET_SIZE(c->seq) != c->k)
+    return PyErr_Format(PyExc_ValueError, "generators: expected %zd, one per env",
+                        (Py_ssize_t)c->k), UC_ERR_ARGUMENT;
   for (npy_intp j = 0; j < c->k && st == UC_OK; j++) {
-    const bitgen_t* g = c->gen[j];
+    PyObject* bg = PyObject_GetAttrString(PyTuple_GET_ITEM(c->seq, j), "bit_generator");
+    PyObject* cap = bg ? PyObject_GetAttrString(bg, "capsule") : NULL;
+    const bitgen_t* g = cap ? PyCapsule_GetPointer(cap, "BitGenerator") : NULL;
+    Py_XDECREF(bg); /* the tuple holds the Generator, and it its bitgen_t */
+    Py_XDECREF(cap);
+    if (!g)
+      return PyErr_Clear(), PyErr_Format(PyExc_TypeError, "generators[%zd]: expected a "
+                                         "numpy.random.Generator", (Py_ssize_t)j), UC_ERR_ARGUMENT;
     int64_t i = c->idx ? c->idx[j] : j;
     st = uc_task_reset(&T->t, B, &T->d, i < 0 ? SIZE_MAX : (size_t)i,
                        (ucUniform){g->next_double, g->state}, c->t[2] != 0);
   }
-  if (st == UC_ERR_ARGUMENT) c->err = PyExc_ValueError, c->why = "reset: an index outside 0 .. n-1";
+  if (st == UC_ERR_ARGUMENT) PyErr_SetString(PyExc_ValueError, "reset: an index outside 0 .. n-1");
   return st;
 }
 #undef T
