@@ -12,7 +12,8 @@ typedef struct {
   ucTaskData d;
 } TaskObject;
 
-static PyObject *key_status, *key_time; /* the single env's info keys, interned once */
+/* the single env's info keys and a Generator's attributes, interned once */
+static PyObject *key_status, *key_time, *key_bit_generator, *key_capsule;
 
 static void Task_dealloc(TaskObject* self)
 {
@@ -131,8 +132,8 @@ static ucStatus f_reset(ucpCall* c)
     return PyErr_Format(PyExc_ValueError, "generators: expected %zd, one per env",
                         (Py_ssize_t)c->k), UC_ERR_ARGUMENT;
   for (npy_intp j = 0; j < c->k && st == UC_OK; j++) {
-    PyObject* bg = PyObject_GetAttrString(PyTuple_GET_ITEM(c->seq, j), "bit_generator");
-    PyObject* cap = bg ? PyObject_GetAttrString(bg, "capsule") : NULL;
+    PyObject* bg = PyObject_GetAttr(PyTuple_GET_ITEM(c->seq, j), key_bit_generator);
+    PyObject* cap = bg ? PyObject_GetAttr(bg, key_capsule) : NULL;
     const bitgen_t* g = cap ? PyCapsule_GetPointer(cap, "BitGenerator") : NULL;
     Py_XDECREF(bg); /* the tuple holds the Generator, and it its bitgen_t */
     Py_XDECREF(cap);
@@ -164,8 +165,9 @@ UCP_WRAP(0) UCP_WRAP(1) UCP_WRAP(2) UCP_WRAP(3) UCP_WRAP(4) UCP_WRAP(5)
 /* v into d[key], v's reference taken (NULL: the error it raised); -1 on failure */
 static int put(PyObject* d, PyObject* key, PyObject* v)
 {
-  int r = v ? PyDict_SetItem(d, key, v) : -1;
-  Py_XDECREF(v);
+  if (!v) return -1;
+  int r = PyDict_SetItem(d, key, v);
+  Py_DECREF(v);
   return r;
 }
 
@@ -173,7 +175,7 @@ static PyObject* Task_step1(TaskObject* self, PyObject* const* args, Py_ssize_t 
 {
   if (nargs < 1 || nargs > 2)
     return PyErr_Format(PyExc_TypeError, "step1(action, noise=None): expected 1 or 2 arguments");
-  if (task_ready(self)) return NULL;
+  if (!self->batch) return task_ready(self), NULL; /* busy: checked once converted, below */
   ucBatch* b = &self->batch->b;
   if (b->n != 1)
     return PyErr_Format(PyExc_ValueError, "step1: the batch has %zu envs, expected 1", b->n);
@@ -195,9 +197,9 @@ static PyObject* Task_step1(TaskObject* self, PyObject* const* args, Py_ssize_t 
   if (st != UC_OK && !PyErr_Occurred()) ucp_raise(st, "step1");
   /* the info dict and tuple built by hand: Py_BuildValue's "(Nd..{...})" costs 800
    * instructions a step more; PyTuple_Pack takes its own references */
-  if (st == UC_OK && (info = PyDict_New()) && (r = PyFloat_FromDouble(reward)) &&
+  if (st == UC_OK && (info = PyDict_New()) &&
       !put(info, key_status, PyLong_FromLong(b->status[0])) &&
-      !put(info, key_time, PyFloat_FromDouble(b->t[0])))
+      !put(info, key_time, PyFloat_FromDouble(b->t[0])) && (r = PyFloat_FromDouble(reward)))
     res = PyTuple_Pack(5, obs, r, term ? Py_True : Py_False, trunc ? Py_True : Py_False, info);
   Py_XDECREF(info);
   Py_XDECREF(r);
@@ -252,5 +254,8 @@ int ucp_add_task(PyObject* module)
 {
   key_status = PyUnicode_InternFromString("status");
   key_time = PyUnicode_InternFromString("time");
-  return !key_status || !key_time ? -1 : PyModule_AddType(module, &TaskType);
+  key_bit_generator = PyUnicode_InternFromString("bit_generator");
+  key_capsule = PyUnicode_InternFromString("capsule");
+  if (!key_status || !key_time || !key_bit_generator || !key_capsule) return -1;
+  return PyModule_AddType(module, &TaskType);
 }
