@@ -35,7 +35,9 @@ static int Batch_init(BatchObject* self, PyObject* args, PyObject* kw)
                      (ucActuation)act, dt, substeps, (ucSolver)solver, threads, &bad);
   Py_END_ALLOW_THREADS
   Py_DECREF(p);
-  if (st != UC_OK) { /* UC_ERR_SOLVE: KLU could not set up the KKT */
+  if (st == UC_ERR_SOLVE)
+    return PyErr_SetString(PyExc_RuntimeError, "solver: KLU could not set up the KKT"), -1;
+  if (st != UC_OK) {
     char where[64];
     int p = st == UC_ERR_PARAM || st == UC_ERR_ASSEMBLY;
     snprintf(where, sizeof where, p ? "params (env %zu)" : "Batch(n=%zu)", p ? bad : (size_t)n);

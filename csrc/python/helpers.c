@@ -137,10 +137,9 @@ int ucp_controller_from_object(PyObject* obj, ucController* c)
                  "ucController is doubles from A on");
   double spec[NSPEC];
   PyObject *kind = PyObject_GetAttrString(obj, "kind"), *s = NULL;
-  const char* k = kind && PyUnicode_Check(kind) ? PyUnicode_AsUTF8(kind) : NULL;
   int found = -1;
-  for (int i = 0; k && i < 4; i++)
-    if (!strcmp(k, kinds[i])) found = i;
+  for (int i = 0; kind && PyUnicode_Check(kind) && i < 4; i++)
+    if (!PyUnicode_CompareWithASCIIString(kind, kinds[i])) found = i;
   Py_XDECREF(kind);
   if (found < 0 && !PyErr_Occurred())
     PyErr_SetString(PyExc_ValueError,

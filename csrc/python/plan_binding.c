@@ -15,6 +15,11 @@ static void box_free(PyObject* cap)
   if (b) uc_plan_free(&b->d), free(b);
 }
 
+/* a solver code as the core's enum (anything else -1, which the core refuses) */
+static ucPlanSolver solver_of(double v)
+{
+  return (ucPlanSolver)(v >= 0 && v <= UC_PLAN_RICCATI && v == (int)v ? (int)v : -1);
+}
 
 /* the capsule's box, its horizon N (the size n) and actuation, when no other thread uses it */
 static int bind(ucpCall* c, PyObject* cap)
@@ -41,7 +46,7 @@ static ucStatus f_new(ucpCall* c)
   b->p = (ucPlanProblem){.actuation = c->act, .N = (int)c->n, .dt = c->dt,
                          .substeps = c->substeps, .w_terminal = c->t[8], .tilt_max = c->t[10],
                          .mu = c->t[11], .reg = c->t[12], .tol = 1e-6,
-                         .solver = (ucPlanSolver)c->t[13]};
+                         .solver = solver_of(c->t[13])};
   memcpy(b->p.zref, c->in[5], sizeof b->p.zref);
   memcpy(b->p.wz, c->in[6], sizeof b->p.wz);
   memcpy(b->p.wu, c->in[7], nu);
@@ -116,7 +121,7 @@ static ucStatus f_newton(ucpCall* c)
     return UC_ERR_ARGUMENT;
   }
   if (c->t[2] != 0) st = uc_plan_linearize(&b->m, &b->p, &b->d);
-  return st == UC_OK ? uc_plan_newton_step(&b->p, &b->d, (ucPlanSolver)c->t[1]) : st;
+  return st == UC_OK ? uc_plan_newton_step(&b->p, &b->d, solver_of(c->t[1])) : st;
 }
 
 static const ucpFn fns[] = {
