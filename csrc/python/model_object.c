@@ -54,11 +54,7 @@ static ucStatus f_ajac(ucpCall* c)
 }
 static ucStatus f_control(ucpCall* c) { return uc_control(c->m, &c->ctrl, c->t[2], c->x, c->o[0]); }
 static ucStatus f_right(ucpCall* c) { return c->e = uc_pattern1_right(c->m, c->t[1]), UC_OK; }
-static ucStatus f_defaults(ucpCall* c)
-{
-  ucParams p = uc_default_params();
-  return memcpy(c->o[0], &p, sizeof p), UC_OK;
-}
+static ucStatus f_defaults(ucpCall* c) { return *(ucParams*)c->o[0] = uc_default_params(), UC_OK; }
 
 static ucStatus f_check(ucpCall* c)
 {
