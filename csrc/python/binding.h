@@ -88,8 +88,8 @@ typedef struct {
   const ucController* ctl;
   PyObject *seq, *res;
   int substeps;
+  double x[UC_NX]; /* from here on not zeroed: large, or (o) always written before f runs */
   void* o[UCP_MAXOUT];
-  double x[UC_NX]; /* the large members last: ucp_call zeroes only what precedes them */
   ucModel model;
   ucController ctrl;
   char msg[96];

@@ -287,7 +287,7 @@ int ucp_bind_model(ucpCall* c, PyObject* obj)
 PyObject* ucp_call(PyObject* self, PyObject* const* args, Py_ssize_t nargs, PyObject* kwnames,
                    const ucpFn* fn)
 {
-  PyObject *a[UCP_MAXARGS], *res = NULL, *out[UCP_MAXOUT] = {NULL};
+  PyObject *a[UCP_MAXARGS], *res = NULL, *out[UCP_MAXOUT]; /* out: the first nout made */
   PyArrayObject* keep[UCP_MAXARGS] = {NULL};
   char kinds[UCP_MAXARGS + 1];
   int n = 0, required = -1, nout = 0;
@@ -343,7 +343,7 @@ PyObject* ucp_call(PyObject* self, PyObject* const* args, Py_ssize_t nargs, PyOb
     if (fn->ret == 'r') res = Py_BuildValue("(NiL)", res, (int)c.e, (long long)c.count);
   }
 done:
-  for (int j = 0; j < UCP_MAXOUT; j++) Py_XDECREF(out[j]);
-  for (int j = 0; j < UCP_MAXARGS; j++) Py_XDECREF(keep[j]);
+  for (int j = 0; j < nout; j++) Py_DECREF(out[j]); /* out[nout] NULL: it failed */
+  for (int j = 0; j < n; j++) Py_XDECREF(keep[j]);
   return res;
 }
