@@ -303,7 +303,8 @@ PyObject* ucp_call(PyObject* self, PyObject* const* args, Py_ssize_t nargs, PyOb
   const char* shapes = fn->shapes;
   for (int i = 0; i < n; i++) { /* None: no controller, all envs, or an optional array absent */
     int optional = required >= 0 && i >= required, k = kinds[i];
-    int none = a[i] == Py_None && (k == 'c' || k == 'i' || (optional && strchr("ARm", k)));
+    int none = a[i] == Py_None &&
+               (k == 'c' || k == 'i' || (optional && (k == 'A' || k == 'R' || k == 'm')));
     PyObject* o = none ? NULL : a[i];
     if ((o || k == 'A' || k == 'R' || k == 'L') &&
         arg(&c, fn, kinds[i], o, fn->names[i], &keep[i], &c.t[i], &c.in[i], &shapes))
