@@ -254,10 +254,9 @@ static int arg(ucpCall* c, const ucpFn* fn, char kind, PyObject* o, const char* 
     return PyErr_Format(PyExc_ValueError, kind == 'd' ? "%s: expected a finite time step > 0, got %R"
                                                       : "%s: expected a finite number, got %R",
                         name, o), -1;
-  case 'G': /* a sequence, held as a tuple while f runs */
-    if (PySequence_Check(o) && (*keep = (PyArrayObject*)PySequence_Tuple(o)))
-      return c->seq = (PyObject*)*keep, 0;
-    return PyErr_Format(PyExc_TypeError, "%s: expected a sequence", name), -1;
+  case 'G': /* a sequence (any iterable), held as a tuple while f runs */
+    if ((*keep = (PyArrayObject*)PySequence_Tuple(o))) return c->seq = (PyObject*)*keep, 0;
+    return PyErr_Clear(), PyErr_Format(PyExc_TypeError, "%s: expected a sequence", name), -1;
   case 'a':
     if ((v = PyLong_AsLong(o)) == -1 && PyErr_Occurred()) return -1;
     c->act = (ucActuation)v;
