@@ -70,34 +70,21 @@ static PyObject* Batch_view(BatchObject* self, void* which)
   }
 }
 
-#define MEMBER(name, type, field, doc) \
-  {name, type, offsetof(BatchObject, b) + offsetof(ucBatch, field), READONLY, doc}
+#define MEMBER(name, type, field, flags, doc) \
+  {name, type, offsetof(BatchObject, b) + offsetof(ucBatch, field), flags, doc}
 static PyMemberDef Batch_members[] = {
-  MEMBER("n", T_PYSSIZET, n, "number of environments"),
-  MEMBER("nu", T_INT, nu, "torques per environment"),
-  MEMBER("dt", T_DOUBLE, dt, "step length, s"),
-  MEMBER("substeps", T_INT, substeps, "RKG substeps per step"),
-  MEMBER("max_threads", T_INT, max_threads, "threads the batch was made for"),
+  MEMBER("n", T_PYSSIZET, n, READONLY, "number of environments"),
+  MEMBER("nu", T_INT, nu, READONLY, "torques per environment"),
+  MEMBER("dt", T_DOUBLE, dt, READONLY, "step length, s"),
+  MEMBER("substeps", T_INT, substeps, READONLY, "RKG substeps per step"),
+  MEMBER("max_threads", T_INT, max_threads, READONLY, "threads the batch was made for"),
   /* writable: the core clamps it to 1..max_threads; unicycle/batch.py checks and names it */
-  {"_threads", T_INT, offsetof(BatchObject, b) + offsetof(ucBatch, threads), 0,
-   "worker threads used by step"},
+  MEMBER("_threads", T_INT, threads, 0, "worker threads used by step"),
   /* writable (unicycle/batch.py sets them from tilt_limit): past either, an env falls */
-  {"gamma_max", T_DOUBLE, offsetof(BatchObject, b) + offsetof(ucBatch, gamma_max), 0, "roll, rad"},
-  {"beta_max", T_DOUBLE, offsetof(BatchObject, b) + offsetof(ucBatch, beta_max), 0, "pitch, rad"},
+  MEMBER("gamma_max", T_DOUBLE, gamma_max, 0, "roll, rad"),
+  MEMBER("beta_max", T_DOUBLE, beta_max, 0, "pitch, rad"),
   {NULL, 0, 0, 0, NULL},
 };
-
-/* self's batch, its sizes and busy flag, when no other thread is stepping it */
-static int bind(ucpCall* c, PyObject* self)
-{
-  BatchObject* bo = (BatchObject*)self;
-  if (ucp_batch_ready(bo)) return -1;
-  c->obj = &bo->b;
-  c->n = c->k = (npy_intp)bo->b.n;
-  c->act = bo->b.actuation;
-  c->busy = &bo->busy;
-  return 0;
-}
 
 static ucStatus f_step(ucpCall* c)
 {
@@ -122,10 +109,10 @@ static ucStatus f_jacobians(ucpCall* c)
 }
 
 static const ucpFn fns[] = {
-  {"step", "|Am", {"actions", "reset_mask"}, "nu", f_step, NULL, 'n', 1, bind},
-  {"reset", "|iA", {"index", "state"}, "kx", f_reset, NULL, 'n', 1, bind},
-  {"assemble", "iA", {"index", "free"}, "kz", f_assemble, "kx", 'o', 0, bind},
-  {"step_jacobians", "A", {"u"}, "nu", f_jacobians, "nzz nzu n2w nx In", 'o', 1, bind},
+  {"step", "|Am", {"actions", "reset_mask"}, "nu", f_step, NULL, 'n', 1, ucp_bind_batch},
+  {"reset", "|iA", {"index", "state"}, "kx", f_reset, NULL, 'n', 1, ucp_bind_batch},
+  {"assemble", "iA", {"index", "free"}, "kz", f_assemble, "kx", 'o', 0, ucp_bind_batch},
+  {"step_jacobians", "A", {"u"}, "nu", f_jacobians, "nzz nzu n2w nx In", 'o', 1, ucp_bind_batch},
 };
 UCP_WRAP(0) UCP_WRAP(1) UCP_WRAP(2) UCP_WRAP(3)
 

@@ -54,11 +54,7 @@ static ucStatus f_ajac(ucpCall* c)
 }
 static ucStatus f_control(ucpCall* c) { return uc_control(c->m, &c->ctrl, c->t[2], c->x, c->o[0]); }
 static ucStatus f_right(ucpCall* c) { return c->e = uc_pattern1_right(c->m, c->t[1]), UC_OK; }
-static ucStatus f_defaults(ucpCall* c)
-{
-  ucParams p = uc_default_params();
-  return memcpy(c->o[0], &p, sizeof p), UC_OK;
-}
+static ucStatus f_defaults(ucpCall* c) { return *(ucParams*)c->o[0] = uc_default_params(), UC_OK; }
 
 static ucStatus f_check(ucpCall* c)
 {
@@ -78,10 +74,9 @@ static ucStatus f_default(ucpCall* c)
 /* controller NULL: the torques u (steps, nu) are given; a failed step is data (status) */
 static ucStatus f_rollout(ucpCall* c)
 {
-  double* o[5] = {c->o[0], c->o[1], c->o[2], c->o[3], c->o[4]};
+  ucRecord r = {c->o[0], c->o[1], c->o[2], c->o[3], c->o[4]};
   if (!c->ctl && !c->in[10]) return UC_ERR_ARGUMENT;
-  if (!c->ctl) memcpy(o[2], c->in[10], sizeof(double) * (size_t)(c->n * uc_actuation_size(c->act)));
-  ucRecord r = {o[0], o[1], o[2], o[3], o[4]};
+  if (!c->ctl) memcpy(r.u, c->in[10], sizeof(double) * (size_t)(c->n * uc_actuation_size(c->act)));
   ucStatus st = uc_rollout(c->m, c->ctl, c->act, c->x, (int64_t)c->t[8], c->dt, c->n,
                            c->substeps, c->t[9], &r, &c->count);
   return c->e = st, st == UC_ERR_ARGUMENT ? st : UC_OK;

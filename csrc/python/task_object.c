@@ -12,7 +12,8 @@ typedef struct {
   ucTaskData d;
 } TaskObject;
 
-static PyObject *key_status, *key_time; /* the single env's info keys, interned once */
+/* the single env's info keys and a Generator's attributes, interned once */
+static PyObject *key_status, *key_time, *key_bit_generator, *key_capsule;
 
 static void Task_dealloc(TaskObject* self)
 {
@@ -30,9 +31,7 @@ static int Task_init(TaskObject* self, PyObject* args, PyObject* kw)
   PyObject *ob, *olim, *ohigh, *orange = NULL;
   int kind;
   long long max_steps = 0;
-  ucTask t;
-  memset(&t, 0, sizeof t);
-  t.effort_weight = 0.05, t.speed_scale = 2.0, t.heading_scale = 1.0;
+  ucTask t = {.effort_weight = 0.05, .speed_scale = 2.0, .heading_scale = 1.0};
   if (!PyArg_ParseTupleAndKeywords(args, kw, "O!iOOdd|dddpLddpO:Task", kwlist, ucp_batch_type,
                                    &ob, &kind, &olim, &ohigh, &t.fall_roll, &t.fall_pitch,
                                    &t.effort_weight, &t.speed_scale, &t.heading_scale,
@@ -44,20 +43,17 @@ static int Task_init(TaskObject* self, PyObject* args, PyObject* kw)
   if (self->batch)
     return PyErr_SetString(PyExc_RuntimeError, "Task: already initialized"), -1;
   if (ucp_batch_ready(b)) return -1;
-  if (kind != UC_TASK_BALANCE && kind != UC_TASK_RIDE)
-    return PyErr_Format(PyExc_ValueError, "kind: expected %d (balance) or %d (ride), got %d",
-               UC_TASK_BALANCE, UC_TASK_RIDE, kind), -1;
-  t.kind = (ucTaskKind)kind;
-  t.nobs = kind == UC_TASK_BALANCE ? UC_TASK_NOBS_BALANCE : UC_TASK_NOBS_RIDE;
+  t.kind = (ucTaskKind)kind; /* uc_task_check refuses a kind other than these two */
+  t.nobs = kind == UC_TASK_RIDE ? UC_TASK_NOBS_RIDE : UC_TASK_NOBS_BALANCE;
   t.max_steps = (int64_t)max_steps;
   if (ucp_read(olim, b->b.nu, "limit", t.limit, UCP_FINITE) ||
       ucp_read(ohigh, t.nobs, "obs_high", t.obs_high, UCP_FINITE))
     return -1;
   if (uc_task_check(&t, b->b.nu) != UC_OK)
     return PyErr_SetString(PyExc_ValueError,
-                  "Task: expected finite torque limits > 0, obs_high > 0, fall_roll and "
-                  "fall_pitch in (0, pi/2) rad, effort_weight >= 0, speed_scale and "
-                  "heading_scale > 0, max_steps >= 0"), -1;
+                  "Task: expected kind 0 (balance) or 1 (ride), finite torque limits > 0, "
+                  "obs_high > 0, fall_roll and fall_pitch in (0, pi/2) rad, effort_weight >= 0, "
+                  "speed_scale and heading_scale > 0, max_steps >= 0"), -1;
   ucStatus st = uc_task_data_init(&self->d, b->b.n, b->b.nu);
   if (st != UC_OK) return ucp_raise(st, "Task"), -1;
   self->t = t;
@@ -89,12 +85,10 @@ static PyObject* Task_view(TaskObject* self, void* which)
 static int bind(ucpCall* c, PyObject* self)
 {
   TaskObject* t = (TaskObject*)self;
-  if (task_ready(t)) return -1;
+  if (!t->batch) return task_ready(t);
+  if (ucp_bind_batch(c, (PyObject*)t->batch)) return -1;
   c->obj = t;
-  c->n = c->k = (npy_intp)t->d.n;
   c->nobs = t->t.nobs;
-  c->act = t->batch->b.actuation;
-  c->busy = &t->batch->busy;
   return 0;
 }
 /* the calls: T the task, B its batch; the step loads actions (NULL: the ones loaded) */
@@ -129,6 +123,30 @@ static ucStatus f_reward(ucpCall* c)
   return uc_task_reward_all(&T->t, B, &T->d, c->in[0], c->o[0]), UC_OK;
 }
 static ucStatus f_fallen(ucpCall* c) { return uc_task_fallen_all(&T->t, B, c->o[0]), UC_OK; }
+/* env index[j] (None: j) drawn by uc_task_reset from generators[j], a numpy
+ * Generator whose stream C continues (its bitgen_t, read with the GIL held) */
+static ucStatus f_reset(ucpCall* c)
+{
+  ucStatus st = UC_OK;
+  if (PyTuple_GET_SIZE(c->seq) != c->k)
+    return PyErr_Format(PyExc_ValueError, "generators: expected %zd, one per env",
+                        (Py_ssize_t)c->k), UC_ERR_ARGUMENT;
+  for (npy_intp j = 0; j < c->k && st == UC_OK; j++) {
+    PyObject* bg = PyObject_GetAttr(PyTuple_GET_ITEM(c->seq, j), key_bit_generator);
+    PyObject* cap = bg ? PyObject_GetAttr(bg, key_capsule) : NULL;
+    const bitgen_t* g = cap ? PyCapsule_GetPointer(cap, "BitGenerator") : NULL;
+    Py_XDECREF(bg); /* the tuple holds the Generator, and it its bitgen_t */
+    Py_XDECREF(cap);
+    if (!g)
+      return PyErr_Clear(), PyErr_Format(PyExc_TypeError, "generators[%zd]: expected a "
+                                         "numpy.random.Generator", (Py_ssize_t)j), UC_ERR_ARGUMENT;
+    int64_t i = c->idx ? c->idx[j] : j;
+    st = uc_task_reset(&T->t, B, &T->d, i < 0 ? SIZE_MAX : (size_t)i,
+                       (ucUniform){g->next_double, g->state}, c->t[2] != 0);
+  }
+  if (st == UC_ERR_ARGUMENT) PyErr_SetString(PyExc_ValueError, "reset: an index outside 0 .. n-1");
+  return st;
+}
 #undef T
 #undef B
 
@@ -140,85 +158,53 @@ static const ucpFn fns[] = {
   {"observe", "|A", {"noise"}, "no", f_observe, "Fno", 'o', 0, bind},
   {"reward", "A", {"torques"}, "nu", f_reward, "n", 'o', 0, bind},
   {"fallen", "", {NULL}, NULL, f_fallen, "Bn", 'o', 0, bind},
+  {"reset", "G|it", {"generators", "index", "next_step"}, NULL, f_reset, NULL, 'n', 0, bind},
 };
-UCP_WRAP(0) UCP_WRAP(1) UCP_WRAP(2) UCP_WRAP(3) UCP_WRAP(4)
+UCP_WRAP(0) UCP_WRAP(1) UCP_WRAP(2) UCP_WRAP(3) UCP_WRAP(4) UCP_WRAP(5)
+
+/* v into d[key], v's reference taken (NULL: the error it raised); -1 on failure */
+static int put(PyObject* d, PyObject* key, PyObject* v)
+{
+  if (!v) return -1;
+  int r = PyDict_SetItem(d, key, v);
+  Py_DECREF(v);
+  return r;
+}
 
 static PyObject* Task_step1(TaskObject* self, PyObject* const* args, Py_ssize_t nargs)
 {
   if (nargs < 1 || nargs > 2)
     return PyErr_Format(PyExc_TypeError, "step1(action, noise=None): expected 1 or 2 arguments");
-  if (task_ready(self)) return NULL;
+  if (!self->batch) return task_ready(self), NULL; /* busy: checked once converted, below */
   ucBatch* b = &self->batch->b;
   if (b->n != 1)
     return PyErr_Format(PyExc_ValueError, "step1: the batch has %zu envs, expected 1", b->n);
   double u[6], reward;
   uint8_t term, trunc;
-  if (ucp_read(args[0], b->nu, "action", u, UCP_ACTIONS)) return NULL;
-  PyArrayObject* noise = NULL;
-  if (nargs == 2 && args[1] != Py_None &&
-      !(noise = ucp_array(args[1], self->t.nobs, 0, "noise", UCP_FINITE)))
-    return NULL;
   npy_intp nobs = self->t.nobs;
-  PyObject* obs = PyArray_SimpleNew(1, &nobs, NPY_FLOAT32);
+  PyArrayObject* noise = NULL;
+  if (ucp_read(args[0], b->nu, "action", u, UCP_ACTIONS | UCP_FINITE) ||
+      (nargs == 2 && args[1] != Py_None &&
+       !(noise = ucp_array(args[1], nobs, 0, "noise", UCP_FINITE))))
+    return NULL;
+  PyObject *obs = PyArray_SimpleNew(1, &nobs, NPY_FLOAT32), *info = NULL, *r = NULL, *res = NULL;
   ucStatus st = UC_ERR_MEMORY;
   if (obs && !task_ready(self)) /* converting may have run Python code; one env: 2 us, less */
     st = uc_task_step(&self->t, b, &self->d, u, NULL, /* than releasing the GIL would cost */
                       noise ? PyArray_DATA(noise) : NULL, PyArray_DATA((PyArrayObject*)obs),
                       &reward, &term, &trunc);
   Py_XDECREF(noise);
-  /* the info dict built by hand: Py_BuildValue's "{...}" costs 600 instructions a step */
-  PyObject *info = st == UC_OK ? PyDict_New() : NULL, *status = NULL, *time = NULL;
-  if (info && (status = PyLong_FromLong(b->status[0])) && (time = PyFloat_FromDouble(b->t[0])) &&
-      !PyDict_SetItem(info, key_status, status) && !PyDict_SetItem(info, key_time, time)) {
-    Py_DECREF(status), Py_DECREF(time);
-    PyObject *r = PyFloat_FromDouble(reward), *res = NULL; /* Py_BuildValue: 200 more */
-    if (r) /* Pack takes its own references: Py_True, Py_False borrowed */
-      res = PyTuple_Pack(5, obs, r, term ? Py_True : Py_False, trunc ? Py_True : Py_False, info);
-    Py_XDECREF(r), Py_DECREF(obs), Py_DECREF(info);
-    return res;
-  }
-  Py_XDECREF(info), Py_XDECREF(status), Py_XDECREF(time), Py_XDECREF(obs);
-  if (st == UC_ERR_NONFINITE) /* the action: the state and noise were finite */
-    PyErr_SetString(PyExc_ValueError, "action: expected finite values, got NaN or inf");
-  else if (st != UC_OK && !PyErr_Occurred())
-    ucp_raise(st, "step1");
-  return NULL;
-}
-
-/* reset(generators, index=None, next_step=False): env index[j] (None: j) drawn by
- * uc_task_reset from generators[j], a numpy Generator whose stream C continues */
-static PyObject* Task_reset(TaskObject* self, PyObject* args, PyObject* kw)
-{
-  static char* kwlist[] = {"generators", "index", "next_step", NULL};
-  PyObject *ogen, *oidx = Py_None, *seq = NULL, *bg = NULL, *cap = NULL;
-  PyArrayObject* idx = NULL;
-  int next = 0;
-  ucStatus st = UC_OK;
-  if (!PyArg_ParseTupleAndKeywords(args, kw, "O|Op:reset", kwlist, &ogen, &oidx, &next) ||
-      task_ready(self) || !(seq = PySequence_Fast(ogen, "generators: expected a sequence")) ||
-      (oidx != Py_None &&
-       !(idx = (PyArrayObject*)PyArray_FROM_OTF(oidx, NPY_INT64, NPY_ARRAY_IN_ARRAY))))
-    goto done;
-  Py_ssize_t k = idx ? PyArray_SIZE(idx) : (Py_ssize_t)self->d.n;
-  if (PySequence_Fast_GET_SIZE(seq) != k)
-    PyErr_Format(PyExc_ValueError, "generators: expected %zd, one per env", k);
-  for (Py_ssize_t j = 0; j < k && st == UC_OK && !PyErr_Occurred(); j++) {
-    Py_XDECREF(bg), Py_XDECREF(cap), cap = NULL;
-    bg = PyObject_GetAttrString(PySequence_Fast_GET_ITEM(seq, j), "bit_generator");
-    bitgen_t* g = bg && (cap = PyObject_GetAttrString(bg, "capsule"))
-                      ? PyCapsule_GetPointer(cap, "BitGenerator") : NULL;
-    int64_t i = idx ? ((const int64_t*)PyArray_DATA(idx))[j] : j;
-    if (!g)
-      PyErr_Format(PyExc_TypeError, "generators[%zd]: expected a numpy.random.Generator", j);
-    else
-      st = uc_task_reset(&self->t, &self->batch->b, &self->d, i < 0 ? SIZE_MAX : (size_t)i,
-                         (ucUniform){g->next_double, g->state}, next);
-  }
-  if (st != UC_OK)
-    ucp_raise(st, st == UC_ERR_ARGUMENT ? "reset: an index outside 0 .. n-1" : "reset");
-done:
-  Py_XDECREF(seq), Py_XDECREF(idx), Py_XDECREF(bg), Py_XDECREF(cap);
-  return PyErr_Occurred() ? NULL : Py_NewRef(Py_None);
+  if (st != UC_OK && !PyErr_Occurred()) ucp_raise(st, "step1");
+  /* the info dict and tuple built by hand: Py_BuildValue's "(Nd..{...})" costs 800
+   * instructions a step more; PyTuple_Pack takes its own references */
+  if (st == UC_OK && (info = PyDict_New()) &&
+      !put(info, key_status, PyLong_FromLong(b->status[0])) &&
+      !put(info, key_time, PyFloat_FromDouble(b->t[0])) && (r = PyFloat_FromDouble(reward)))
+    res = PyTuple_Pack(5, obs, r, term ? Py_True : Py_False, trunc ? Py_True : Py_False, info);
+  Py_XDECREF(info);
+  Py_XDECREF(r);
+  Py_XDECREF(obs);
+  return res;
 }
 
 /* the methods' full documentation: docs/api.md (unicycle._core.Task) */
@@ -230,8 +216,7 @@ static PyMethodDef Task_methods[] = {
   UCP_METHOD(2, "observe(noise=None) -> (n, nobs) float32 observations of the current states"),
   UCP_METHOD(3, "reward(torques (n, nu)) -> (n,) rewards"),
   UCP_METHOD(4, "fallen() -> (n,) bool: fell or flagged"),
-  {"reset", (PyCFunction)(void (*)(void))Task_reset, METH_VARARGS | METH_KEYWORDS,
-   "reset(generators, index=None, next_step=False): fresh initial states drawn in C"},
+  UCP_METHOD(5, "reset(generators, index=None, next_step=False): fresh initial states drawn in C"),
   {NULL, NULL, 0, NULL},
 };
 
@@ -269,5 +254,8 @@ int ucp_add_task(PyObject* module)
 {
   key_status = PyUnicode_InternFromString("status");
   key_time = PyUnicode_InternFromString("time");
-  return !key_status || !key_time ? -1 : PyModule_AddType(module, &TaskType);
+  key_bit_generator = PyUnicode_InternFromString("bit_generator");
+  key_capsule = PyUnicode_InternFromString("capsule");
+  if (!key_status || !key_time || !key_bit_generator || !key_capsule) return -1;
+  return PyModule_AddType(module, &TaskType);
 }
