@@ -167,7 +167,8 @@ static inline void UCL_FN(task_gather_group)(const uciTaskOut* o, size_t i0, int
     in[UCL_T_ALPHA] = UCL_T_GATHER(x + UC_ALPHA, ix);
     in[UCL_T_C0] = UCL_T_GATHER(c, ic);
     in[UCL_T_C1] = UCL_T_GATHER(c + 1, ic);
-    for (int l = 0; l < UCL_W; l++) UCL_LANE_SET(in[UCL_T_RW], l, uci_model_of(b, i0 + (size_t)l)->p.r_w);
+    for (int l = 0; l < UCL_W; l++)
+      UCL_LANE_SET(in[UCL_T_RW], l, uci_model_of(b, i0 + (size_t)l)->p.r_w);
   }
   const double* ub = b->u_last + i0 * (size_t)nu;
   const UCL_FN(task_ix) iu = UCL_FN(task_index)(nu);
@@ -191,7 +192,8 @@ static inline void UCL_FN(task_store_obs)(float* obs, int nobs, int k, const ucl
   }
 #endif
   for (int l = 0; l < k; l++)
-    for (int j = 0; j < nobs; j++) obs[(size_t)l * (size_t)nobs + (size_t)j] = (float)UCL_LANE(ov[j], l);
+    for (int j = 0; j < nobs; j++)
+      obs[(size_t)l * (size_t)nobs + (size_t)j] = (float)UCL_LANE(ov[j], l);
 }
 
 /* the rewards, steps and end flags of a whole group of consecutive envs i0 ..

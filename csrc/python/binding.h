@@ -43,8 +43,8 @@ PyObject* ucp_raise(ucStatus st, const char* where);
 
 /* a model from a 37-element parameter array; -1 with ValueError */
 int ucp_model_from_params(PyObject* params, ucModel* m);
-/* a controller from the attributes of unicycle/control.py's classes (kind,
- * actuation_code, gains: one array); -1 with an exception naming the attribute */
+/* a controller from the attributes of unicycle/control.py's classes (kind, and
+ * spec: the actuation and gains, one array); -1 with an exception naming the attribute */
 int ucp_controller_from_object(PyObject* obj, ucController* c);
 
 /* A table-driven function (one ucpFn row per Python function or method): its
@@ -58,7 +58,8 @@ int ucp_controller_from_object(PyObject* obj, ucController* c);
  *   'n' a count 0..1e8 (steps; the size n)    'i' env indices (None: all; size k)
  *   'm' a reset mask (n bools)    'A' finite, 'R' any, 'L' actions (UCP_ACTIONS; f checks
  *   that they are finite, as the core does anyway), 'l' the same, float32 kept (f32 set)
- *   float64 arrays of the next shape in fn->shapes (absent: in[i] NULL).
+ *   float64 arrays of the next shape in fn->shapes (absent: in[i] NULL)
+ *   'G' a sequence (seq, a tuple).
  * Shapes and outputs are space-separated lists of dim letters: q 11, c 6, l 4,
  * z 10, x 22, e 5 (free), p 37, u nu, w 10 + nu, n, N n + 1, k, o nobs, a digit
  * itself, * any (the sizes as the arguments before set them);
@@ -67,10 +68,11 @@ int ucp_controller_from_object(PyObject* obj, ucController* c);
  * and *busy set when nogil is 1, or 2 and n > 1: one env steps faster than the
  * GIL is released) and ret says what is returned: 'o' the outputs (one, or a
  * tuple), 'f' the same when f writes every element, 'e' the float e, 'n' None,
- * 'r' (the outputs, int e, count), 'a' the first array argument as converted.
+ * 'r' (the outputs, int e, count), 'a' the first array argument as converted,
+ * 'O' the object f made (res, a new reference).
  * f sets err and why (msg: room for one) to raise an exception of its own for
- * a refused argument. */
-enum { UCP_MAXARGS = 11, UCP_MAXOUT = 7 };
+ * a refused argument (or raises it, when it holds the GIL). */
+enum { UCP_MAXARGS = 14, UCP_MAXOUT = 7 };
 typedef struct {
   const ucModel* m;
   ucActuation act;
@@ -85,10 +87,11 @@ typedef struct {
   const int64_t* idx;
   const npy_bool* mask;
   const ucController* ctl;
+  PyObject *seq, *res;
   int substeps;
   int f32; /* the 'l' actions are float32: in[] points at floats */
+  double x[UC_NX]; /* from here on not zeroed: large, or (o) always written before f runs */
   void* o[UCP_MAXOUT];
-  double x[UC_NX]; /* the large members last: ucp_call zeroes only what precedes them */
   ucModel model;
   ucController ctrl;
   char msg[96];
@@ -104,6 +107,8 @@ PyObject* ucp_call(PyObject* self, PyObject* const* args, Py_ssize_t nargs, PyOb
                    const ucpFn* fn);
 /* binds a Model (c->m), else -1 with TypeError */
 int ucp_bind_model(ucpCall* c, PyObject* obj);
+/* binds a ready Batch (ucp_batch_ready): c->obj its ucBatch, its sizes, actuation, busy flag */
+int ucp_bind_batch(ucpCall* c, PyObject* obj);
 /* call<i> and the PyMethodDef of a file's fns[i] */
 #define UCP_WRAP(i) \
   static PyObject* call##i(PyObject* s, PyObject* const* a, Py_ssize_t n, PyObject* k) \
