@@ -321,6 +321,49 @@ static void test_task_load(void)
   uc_batch_free(&b);
 }
 
+/* the task step's lane groups (full ones and a remainder) give each env the
+ * bits of the one-env observation and reward, Balance and Ride with noise */
+static void test_task_lanes_match_one_env(void)
+{
+  ucParams p = uc_default_params();
+  enum { N = 19 };
+  for (int kind = 0; kind < 2; kind++) {
+    ucBatch b;
+    CHECK(uc_batch_init(&b, N, &p, 1, UC_ACT_PATTERN2, 1e-2, 1, UC_SOLVER_DENSE, 1, NULL) ==
+          UC_OK);
+    ucTask t = balance_task();
+    t.max_steps = 0;
+    if (kind) {
+      t.kind = UC_TASK_RIDE, t.nobs = UC_TASK_NOBS_RIDE;
+      t.obs_high[0] = 1e-3; /* one component clipped */
+    }
+    ucTaskData d;
+    CHECK(uc_task_data_init(&d, N, b.nu) == UC_OK);
+    static double act[N * 4], noise[N * UC_TASK_MAX_OBS];
+    static float obs[N * UC_TASK_MAX_OBS];
+    double rew[N];
+    uint8_t term[N], trunc[N];
+    for (int i = 0; i < N; i++) {
+      d.command[2 * i] = 0.1 * i, d.command[2 * i + 1] = 7.0 - i; /* wrapped headings */
+      b.x[i * UC_NX + UC_ETA] = 3.0 * i - 20.0;                   /* and eta */
+    }
+    for (int k = 0; k < N * 4; k++) act[k] = 2.0 * sin(k);
+    for (int k = 0; k < N * t.nobs; k++) noise[k] = 1e-3 * cos(k);
+    CHECK(uc_task_step(&t, &b, &d, act, NULL, noise, obs, rew, term, trunc) == UC_OK);
+    for (int i = 0; i < N; i++) {
+      float o1[UC_TASK_MAX_OBS];
+      const double* x = b.x + i * UC_NX;
+      uc_task_observe(&t, &b.models[0], x, d.command + 2 * i, noise + i * t.nobs, o1);
+      CHECK(memcmp(o1, obs + i * t.nobs, sizeof(float) * (size_t)t.nobs) == 0);
+      double r = uc_task_reward(&t, &b.models[0], x, b.u_last + 4 * i, 4, d.command + 2 * i);
+      CHECK(memcmp(&r, &rew[i], sizeof r) == 0);
+      CHECK(term[i] == uc_task_fallen(&t, x, b.status[i]) && !trunc[i] && d.steps[i] == 1);
+    }
+    uc_task_data_free(&d);
+    uc_batch_free(&b);
+  }
+}
+
 static void test_batch_assemble(void)
 {
   ucParams p = uc_default_params();
@@ -1073,6 +1116,7 @@ int main(int argc, char** argv)
   run("task_check_and_torques", test_task_check_and_torques);
   run("task_step", test_task_step);
   run("task_load", test_task_load);
+  run("task_lanes_match_one_env", test_task_lanes_match_one_env);
   run("batch_assemble", test_batch_assemble);
   run("task_reset", test_task_reset);
   run("batch_step_then", test_batch_step_then);
