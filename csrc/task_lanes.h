@@ -309,9 +309,10 @@ UCL_INLINE ucStatus UCL_FN(task_load_as)(const ucTask* t, ucBatch* b, const void
    * nu in 1 .. 6), so the clip is one flat loop over the (n, nu) block */
   enum { P = 120 };
   double hi[P], sc[P];
-  for (int j = 0; j < P; j++) {
-    hi[j] = t->normalized ? 1.0 : t->limit[j % nu];
-    sc[j] = t->normalized ? t->limit[j % nu] : 1.0;
+  const int np = len < P ? (int)len : P; /* one env's step: nu entries, not 120 */
+  for (int j = 0, k = 0; j < np; j++, k = k + 1 == nu ? 0 : k + 1) {
+    hi[j] = t->normalized ? 1.0 : t->limit[k];
+    sc[j] = t->normalized ? t->limit[k] : 1.0;
   }
   double* restrict u = b->u_last;
   size_t k0 = 0;
