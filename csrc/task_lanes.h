@@ -288,6 +288,20 @@ UCL_INLINE ucStatus UCL_FN(task_load_as)(const ucTask* t, ucBatch* b, const void
 #define UCL_T_ACTION(k) (f32 ? (double)a32[k] : a64[k])
   const int nu = b->nu;
   const size_t len = b->n * (size_t)nu;
+  double* restrict u = b->u_last;
+  if (len <= 12) { /* a few envs (the single env's step): element by element */
+    for (size_t k = 0; k < len; k++)
+      if (!isfinite(UCL_T_ACTION(k))) {
+        if (bad) *bad = k;
+        return UC_ERR_NONFINITE;
+      }
+    for (size_t k = 0, j = 0; k < len; k++, j = j + 1 == (size_t)nu ? 0 : j + 1) {
+      double v = UCL_T_ACTION(k), h = t->normalized ? 1.0 : t->limit[j];
+      v = v < -h ? -h : v;
+      u[k] = (v > h ? h : v) * (t->normalized ? t->limit[j] : 1.0);
+    }
+    return UC_OK;
+  }
   /* v * 0 is 0 for finite v and NaN for NaN or inf: blocks of 1024 summed
    * in 32 independent sums, the culprit looked for only in a block that fails */
   enum { BLOCK = 1024, NZ = 32 };
@@ -309,12 +323,11 @@ UCL_INLINE ucStatus UCL_FN(task_load_as)(const ucTask* t, ucBatch* b, const void
    * nu in 1 .. 6), so the clip is one flat loop over the (n, nu) block */
   enum { P = 120 };
   double hi[P], sc[P];
-  const int np = len < P ? (int)len : P; /* one env's step: nu entries, not 120 */
+  const int np = len < P ? (int)len : P;
   for (int j = 0, k = 0; j < np; j++, k = k + 1 == nu ? 0 : k + 1) {
     hi[j] = t->normalized ? 1.0 : t->limit[k];
     sc[j] = t->normalized ? t->limit[k] : 1.0;
   }
-  double* restrict u = b->u_last;
   size_t k0 = 0;
   for (; k0 + P <= len; k0 += P)
     for (int j = 0; j < P; j++) {
