@@ -196,8 +196,8 @@ static void run_lanes(const job* j, size_t lo, size_t hi)
         b->status[idx[l]] = st[l];
       }
       k = 0;
-      /* the last few groups' envs (and the skipped ones among them) while they are
-       * in cache, AFTER_ENVS at a time: `after` overlaps one group's latency with the next */
+      /* the last groups' envs (and the skipped ones among them) while they are in
+       * cache, AFTER_ENVS at a time: fewer calls (8, 64 and 512 measured alike) */
       size_t end = i < hi ? i + 1 : hi;
       if (j->after && end - done >= AFTER_ENVS) {
         j->after(j->ctx, done, end);

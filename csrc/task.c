@@ -1,7 +1,9 @@
 /* task.c -- the RL tasks (Balance, Ride) next to the batch step: actions to
  * torques, observations, rewards and falls. The formulas are the ones
- * documented in docs/rl.md; tests/env_reference.py restates them in NumPy
- * and the tests hold the two together. */
+ * documented in docs/rl.md, written once on the lanes' types in
+ * task_lanes.h (W envs at a time in the batch, one lane for one env);
+ * tests/env_reference.py restates them in NumPy and the tests hold the two
+ * together. */
 #include "internal.h"
 
 #include <math.h>
