@@ -204,8 +204,12 @@ static inline void UCL_FN(task_flags)(const uciTaskOut* o, size_t i0, ucl_d r, u
   const ucTask* t = o->t;
   const ucl_i none = (ucl_i){0}, all = none - 1;
   ucl_i keep = all, st = none, steps;
-  if (o->reset)
-    for (int l = 0; l < UCL_W; l++) UCL_LANE_SET(keep, l, o->reset[i0 + (size_t)l] ? 0 : -1);
+  if (o->reset) { /* all ones unless reset; the flags compared as doubles (exact): clang 14
+                   * cannot select the 8-lane integer compare it makes of the bytes */
+    ucl_d r = UCL_SPLAT(0.0);
+    for (int l = 0; l < UCL_W; l++) UCL_LANE_SET(r, l, (double)o->reset[i0 + (size_t)l]);
+    keep = UCL_TRUE(r == 0.0);
+  }
   for (int l = 0; l < UCL_W; l++) UCL_LANE_SET(st, l, o->b->status[i0 + (size_t)l]);
   memcpy(&steps, o->d->steps + i0, sizeof steps);
   steps = UCL_SELI(keep, steps + 1, none);
