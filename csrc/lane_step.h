@@ -43,13 +43,20 @@ static inline ucl_i UCL_FN(finite)(const ucl_d* x, int n)
   return UCL_TRUE(acc == 0);
 }
 
-static inline void UCL_FN(trig)(const ucl_d* q, ucl_d* sc)
+/* the sines and cosines of ANGLES (derive.py) k in [lo, hi): 0..4 are psi,
+ * alpha, gamma, beta, eta, 5..8 the four leg angles */
+static inline void UCL_FN(trig_range)(const ucl_d* q, ucl_d* sc, int lo, int hi)
 {
   const ucl_d a[9] = {
     q[UC_PSI], q[UC_ALPHA], q[UC_GAMMA], q[UC_BETA], q[UC_ETA],
     q[UC_BETA] + q[UC_TH1], q[UC_PSI] + q[UC_TH2], q[UC_BETA] + q[UC_TH3], q[UC_PSI] + q[UC_TH4],
   };
-  for (int k = 0; k < 9; k++) UCL_FN(sincos)(a[k], &sc[2 * k], &sc[2 * k + 1]);
+  for (int k = lo; k < hi; k++) UCL_FN(sincos)(a[k], &sc[2 * k], &sc[2 * k + 1]);
+}
+
+static inline void UCL_FN(trig)(const ucl_d* q, ucl_d* sc)
+{
+  UCL_FN(trig_range)(q, sc, 0, 9);
 }
 
 static inline void UCL_FN(block)(const ucl_d* J, int k, ucl_d* B)
@@ -71,6 +78,14 @@ static inline ucl_i UCL_FN(solve2)(const ucl_d* B, const ucl_d* y, ucl_d* x)
 }
 
 enum { UCL_NU = UC_NU, UCL_NF = UC_NFREE };
+
+/* acc + a[4] b[4] + ... + a[7] b[7], in that order: the legs' terms of a dot
+ * product over the 9 speeds */
+static inline ucl_d UCL_FN(dot_legs)(ucl_d acc, const ucl_d* a, const ucl_d* b)
+{
+  for (int k = 4; k < 8; k++) acc += a[k] * b[k];
+  return acc;
+}
 
 /* a = L L^T in place, 5x5 (linalg.h's ucu_cholesky); the failing lanes */
 static inline ucl_i UCL_FN(cholesky)(ucl_d* a)
@@ -106,7 +121,6 @@ UCL_INLINE void UCL_FN(eliminate)(const UCL_FN(model) * m, const ucl_d* q, const
                                      const ucl_d* Q, UCL_FN(elim) * e, ucl_d* qdd, ucl_i* st)
 {
   enum { NU = UCL_NU, NF = UCL_NF };
-  static const int FREE_ROW[UCL_NF] = {0, 1, 2, 3, 8};
   ucl_d *sc = e->sc, *M9 = e->M9, *h9 = e->h9;
   ucl_d J[UC_NLOOP * UC_NQ] = {0}, bl[UC_NLOOP];
   UCL_FN(trig)(q, sc);
@@ -136,42 +150,46 @@ UCL_INLINE void UCL_FN(eliminate)(const UCL_FN(model) * m, const ucl_d* q, const
   for (int i = 0; i < NU; i++) Q9[i] = Q[i + 2];
   Q9[0] += r * (ca * Q[UC_X0] + sa * Q[UC_Y0]);
 
+  /* MG = M9 G and rhs = Q9 - h9 - M9 a0 over the non-zero products only: gp
+   * is 1 at psi and non-zero at the legs (4..7), gb likewise at beta, a0 at the
+   * legs only; in M9 the leg block is diagonal and the rows of gamma and eta
+   * have no leg entries (derive.py asserts it). A sum that starts at +0 is
+   * never -0, so leaving out its exact +-0 terms (and multiplying by 1)
+   * changes none of its bits: every sum below is the full one's. */
   ucl_d MG[NF][NU], rhs[NU];
   for (int i = 0; i < NU; i++) {
     const ucl_d* Mi = M9 + i * NU;
-    ucl_d mp = {0}, mb = {0}, ma = {0};
-    for (int k = 0; k < NU; k++) {
-      mp += Mi[k] * gp[k];
-      mb += Mi[k] * gb[k];
-    }
-    for (int k = 4; k < 8; k++) ma += Mi[k] * a0[k];
-    MG[0][i] = mp;
+    MG[0][i] = 0.0 + Mi[0];
     MG[1][i] = Mi[1];
     MG[2][i] = Mi[2];
-    MG[3][i] = mb;
+    MG[3][i] = 0.0 + Mi[3];
     MG[4][i] = Mi[8];
-    rhs[i] = Q9[i] - h9[i] - ma;
+    rhs[i] = Q9[i] - h9[i];
   }
+  static const int WITH_LEGS[3] = {0, 1, 3}; /* psi, alpha, beta */
+  for (int r = 0; r < 3; r++) {
+    int i = WITH_LEGS[r];
+    const ucl_d* Mi = M9 + i * NU;
+    rhs[i] -= UCL_FN(dot_legs)(UCL_SPLAT(0.0), Mi, a0);
+    MG[0][i] = UCL_FN(dot_legs)(MG[0][i], Mi, gp);
+    MG[3][i] = UCL_FN(dot_legs)(MG[3][i], Mi, gb);
+  }
+  for (int i = 4; i < 8; i++) { /* the legs: M9's diagonal */
+    ucl_d mii = M9[i * NU + i];
+    rhs[i] -= 0.0 + mii * a0[i];
+    MG[0][i] += mii * gp[i];
+    MG[3][i] += mii * gb[i];
+  }
+  /* R = G^T M9 G (lower triangle) and f = G^T rhs; G's columns psi and beta
+   * are gp and gb (their unit entry first, then the legs), the others unit */
   ucl_d *R = e->R, f[NF];
   const ucl_d* g[NF] = {gp, NULL, NULL, gb, NULL};
+  static const int UNIT[NF] = {0, 1, 2, 3, 8};
   for (int i = 0; i < NF; i++) {
-    for (int j = 0; j <= i; j++) {
-      ucl_d t;
-      if (g[i]) {
-        t = UCL_SPLAT(0.0);
-        for (int k = 0; k < NU; k++) t += g[i][k] * MG[j][k];
-      } else {
-        t = MG[j][FREE_ROW[i]];
-      }
-      R[i * NF + j] = t;
-    }
-    if (g[i]) {
-      ucl_d t = {0};
-      for (int k = 0; k < NU; k++) t += g[i][k] * rhs[k];
-      f[i] = t;
-    } else {
-      f[i] = rhs[FREE_ROW[i]];
-    }
+    const int u = UNIT[i];
+    for (int j = 0; j <= i; j++)
+      R[i * NF + j] = g[i] ? UCL_FN(dot_legs)(0.0 + MG[j][u], g[i], MG[j]) : MG[j][u];
+    f[i] = g[i] ? UCL_FN(dot_legs)(0.0 + rhs[u], g[i], rhs) : rhs[u];
   }
   UCL_FAIL(UCL_FN(cholesky)(R), UC_ERR_SOLVE);
   for (int i = 0; i < NF; i++) { /* forward: b <- L^-1 b */
@@ -186,9 +204,12 @@ UCL_INLINE void UCL_FN(eliminate)(const UCL_FN(model) * m, const ucl_d* q, const
   }
 
   ucl_d* u1 = e->u1;
-  for (int i = 0; i < NU; i++) u1[i] = a0[i] + gp[i] * f[0] + gb[i] * f[3];
+  /* u1 = a0 + G f, the zero products left out as above */
+  u1[0] = 0.0 + f[0];
   u1[1] = f[1];
   u1[2] = f[2];
+  u1[3] = 0.0 + f[3];
+  for (int i = 4; i < 8; i++) u1[i] = a0[i] + gp[i] * f[0] + gb[i] * f[3];
   u1[8] = f[4];
   for (int i = 0; i < NU; i++) qdd[2 + i] = u1[i];
   ucl_d w = r * qd[UC_PSI] * qd[UC_ALPHA];
@@ -236,8 +257,12 @@ UCL_INLINE void UCL_FN(project)(const UCL_FN(model) * m, ucl_d* x, ucl_i* st)
   ucl_d c[UC_NLOOP], J[UC_NLOOP * UC_NQ] = {0}, B[4], sc[UC_NTRIG];
   UCL_FAIL(~UCL_FN(finite)(x, UC_NX), UC_ERR_NONFINITE);
   ucl_i active = UCL_TRUE(*st == 0);
+  /* the loops and complete_velocity read the trigonometry of psi, alpha, beta
+   * and the legs, and Newton moves the legs only */
+  UCL_FN(trig_range)(q, sc, 0, 2);
+  UCL_FN(sincos)(q[UC_BETA], &sc[6], &sc[7]);
   for (double it = 0;; it++) {
-    UCL_FN(trig)(q, sc);
+    UCL_FN(trig_range)(q, sc, 5, 9);
     UCL_FN(loop)(m->p, sc, c);
     ucl_d err = {0};
     for (int i = 0; i < UC_NLOOP; i++) {

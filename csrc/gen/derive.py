@@ -279,6 +279,10 @@ def generate():
                     "and h = Coriolis + centrifugal + gravity, no friction")
     parts.append(body)
     M9, h9, _ = derive(rolling=True)
+    # lane_step.h's eliminate leaves out the products with these structural zeros:
+    # M9's leg block (speeds 4..7) is diagonal, the rows of gamma (2) and eta (8) have no legs
+    assert all(M9[i, k] == 0 for i in range(4, 8) for k in range(4, 8) if i != k)
+    assert all(M9[i, k] == 0 for i in (2, 8) for k in range(4, 8))
     body, n0 = emit("ucg_mass_bias9", sig_qqd + ", double* M, double* h",
                     mass_bias_outputs(M9, h9, full=True),
                     "rolling form, speeds psi'..eta' (qd[2..10]): M9 (row-major 9x9, "
