@@ -54,7 +54,7 @@ def elimination_solve():
 
 def per_env_step():
     """(flops, sin/cos values) of one Runge-Kutta-Gill step with projection."""
-    mb, _ = generated("ucg_mass_bias9")
+    mb = generated("ucg_mass9")[0] + generated("ucg_bias9")[0]
     jac, _ = generated("ucg_loop_jacobian")
     bias, _ = generated("ucg_loop_bias")
     loop, _ = generated("ucg_loop")

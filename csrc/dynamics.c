@@ -24,7 +24,8 @@ void uc_mass_bias(const ucModel* m, const double* q, const double* qd, double* M
 
 void uci_mass_bias9(const ucModel* m, const double* sc, const double* qd, double* M9, double* h9)
 {
-  ucg_mass_bias9(&m->p, sc, qd, M9, h9);
+  ucg_mass9(&m->p, sc, M9);
+  ucg_bias9(&m->p, sc, qd, h9);
   for (int i = 0; i < UC_NU; i++) h9[i] += m->friction[i + 2] * qd[i + 2];
 }
 

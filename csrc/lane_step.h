@@ -87,8 +87,9 @@ static inline ucl_d UCL_FN(dot_legs)(ucl_d acc, const ucl_d* a, const ucl_d* b)
   return acc;
 }
 
-/* a = L L^T in place, 5x5 (linalg.h's ucu_cholesky); the failing lanes */
-static inline ucl_i UCL_FN(cholesky)(ucl_d* a)
+/* a = L L^T in place, 5x5 (linalg.h's ucu_cholesky), inv[j] = 1 / L[j][j];
+ * the failing lanes */
+static inline ucl_i UCL_FN(cholesky)(ucl_d* a, ucl_d* invd)
 {
   const int n = UCL_NF;
   ucl_i bad = {0};
@@ -99,6 +100,7 @@ static inline ucl_i UCL_FN(cholesky)(ucl_d* a)
     d = UCL_SQRT(d);
     a[j * n + j] = d;
     ucl_d inv = 1.0 / d;
+    invd[j] = inv;
     for (int i = j + 1; i < n; i++) {
       ucl_d s = a[i * n + j];
       for (int k = 0; k < j; k++) s -= a[i * n + k] * a[j * n + k];
@@ -109,54 +111,55 @@ static inline ucl_i UCL_FN(cholesky)(ucl_d* a)
 }
 
 /* what an evaluation's elimination leaves for the multipliers and the
- * tangent solves (jacobian_lanes.h): solve.c's Elim */
+ * tangent solves (jacobian_lanes.h): solve.c's Elim; bad: the lanes whose
+ * loop blocks or reduced matrix are singular */
 typedef struct {
   ucl_d sc[UC_NTRIG], M9[UCL_NU * UCL_NU], h9[UCL_NU], B[2][4], gp[UCL_NU], gb[UCL_NU];
-  ucl_d Q9[UCL_NU], R[UCL_NF * UCL_NF], u1[UCL_NU];
+  ucl_d Q9[UCL_NU], R[UCL_NF * UCL_NF], Rinv[UCL_NF], u1[UCL_NU];
+  ucl_i bad;
 } UCL_FN(elim);
 
-/* uc_accelerations without the multipliers (solve.c has the derivation),
- * its intermediates in e */
-UCL_INLINE void UCL_FN(eliminate)(const UCL_FN(model) * m, const ucl_d* q, const ucl_d* qd,
-                                     const ucl_d* Q, UCL_FN(elim) * e, ucl_d* qdd, ucl_i* st)
+/* The elimination in two halves. What depends on the position only (the
+ * trigonometry, M9, the null-space basis G, the reduced matrix G^T M9 G and
+ * its Cholesky factor) is the first; the rates, forces and the solves are
+ * the second. A Runge-Kutta stage's position is known one stage before its
+ * rates, so rkg runs the first half of stage s + 1 before the second half
+ * of stage s: the same operations on the same values (the same bits), but
+ * two independent chains of dependent operations for the CPU to overlap.
+ *
+ * Products with structural zeros are left out: gp is 1 at psi and non-zero
+ * at the legs (4..7), gb likewise at beta, a0 at the legs only; in M9 the
+ * leg block is diagonal and the rows of gamma and eta have no leg entries
+ * (derive.py asserts it). A sum that starts at +0 is never -0, so leaving
+ * out its exact +-0 terms (and multiplying by 1) changes none of its bits:
+ * every sum below is the full one's. */
+UCL_INLINE void UCL_FN(elim_position)(const UCL_FN(model) * m, const ucl_d* q,
+                                         UCL_FN(elim) * e)
 {
   enum { NU = UCL_NU, NF = UCL_NF };
-  ucl_d *sc = e->sc, *M9 = e->M9, *h9 = e->h9;
-  ucl_d J[UC_NLOOP * UC_NQ] = {0}, bl[UC_NLOOP];
+  ucl_d *sc = e->sc, *M9 = e->M9;
+  ucl_d J[UC_NLOOP * UC_NQ] = {0};
   UCL_FN(trig)(q, sc);
-  UCL_FN(mass_bias9)(m->p, sc, qd, M9, h9);
-  for (int i = 0; i < NU; i++) h9[i] += m->friction[i + 2] * qd[i + 2];
+  UCL_FN(mass9)(m->p, sc, M9);
   UCL_FN(loop_jacobian)(m->p, sc, J);
-  UCL_FN(loop_bias)(m->p, sc, qd, bl);
 
-  ucl_d *gp = e->gp, *gb = e->gb, a0[NU] = {0}, (*B)[4] = e->B;
+  ucl_d *gp = e->gp, *gb = e->gb, (*B)[4] = e->B;
+  ucl_i bad = {0};
   for (int i = 0; i < NU; i++) gp[i] = gb[i] = UCL_SPLAT(0.0);
   for (int k = 0; k < 2; k++) {
     const ucl_d* r0 = J + 2 * k * UC_NQ;
     const ucl_d* r1 = r0 + UC_NQ;
     ucl_d ypsi[2] = {-r0[UC_PSI], -r1[UC_PSI]}, ybeta[2] = {-r0[UC_BETA], -r1[UC_BETA]};
-    ucl_d yb[2] = {-bl[2 * k], -bl[2 * k + 1]};
     int d = 4 + 2 * k;
     UCL_FN(block)(J, k, B[k]);
-    UCL_FAIL(UCL_FN(solve2)(B[k], ypsi, gp + d), UC_ERR_SOLVE);
+    bad |= UCL_FN(solve2)(B[k], ypsi, gp + d);
     UCL_FN(solve2)(B[k], ybeta, gb + d);
-    UCL_FN(solve2)(B[k], yb, a0 + d);
   }
   gp[0] = UCL_SPLAT(1.0);
   gb[3] = UCL_SPLAT(1.0);
 
-  ucl_d r = m->p[11] /* r_w */, sa = sc[2], ca = sc[3];
-  ucl_d* Q9 = e->Q9;
-  for (int i = 0; i < NU; i++) Q9[i] = Q[i + 2];
-  Q9[0] += r * (ca * Q[UC_X0] + sa * Q[UC_Y0]);
-
-  /* MG = M9 G and rhs = Q9 - h9 - M9 a0 over the non-zero products only: gp
-   * is 1 at psi and non-zero at the legs (4..7), gb likewise at beta, a0 at the
-   * legs only; in M9 the leg block is diagonal and the rows of gamma and eta
-   * have no leg entries (derive.py asserts it). A sum that starts at +0 is
-   * never -0, so leaving out its exact +-0 terms (and multiplying by 1)
-   * changes none of its bits: every sum below is the full one's. */
-  ucl_d MG[NF][NU], rhs[NU];
+  /* MG = M9 G: the unit columns pick columns of M9, psi's and beta's dot */
+  ucl_d MG[NF][NU];
   for (int i = 0; i < NU; i++) {
     const ucl_d* Mi = M9 + i * NU;
     MG[0][i] = 0.0 + Mi[0];
@@ -164,47 +167,77 @@ UCL_INLINE void UCL_FN(eliminate)(const UCL_FN(model) * m, const ucl_d* q, const
     MG[2][i] = Mi[2];
     MG[3][i] = 0.0 + Mi[3];
     MG[4][i] = Mi[8];
-    rhs[i] = Q9[i] - h9[i];
   }
   static const int WITH_LEGS[3] = {0, 1, 3}; /* psi, alpha, beta */
   for (int r = 0; r < 3; r++) {
     int i = WITH_LEGS[r];
-    const ucl_d* Mi = M9 + i * NU;
-    rhs[i] -= UCL_FN(dot_legs)(UCL_SPLAT(0.0), Mi, a0);
-    MG[0][i] = UCL_FN(dot_legs)(MG[0][i], Mi, gp);
-    MG[3][i] = UCL_FN(dot_legs)(MG[3][i], Mi, gb);
+    MG[0][i] = UCL_FN(dot_legs)(MG[0][i], M9 + i * NU, gp);
+    MG[3][i] = UCL_FN(dot_legs)(MG[3][i], M9 + i * NU, gb);
   }
   for (int i = 4; i < 8; i++) { /* the legs: M9's diagonal */
-    ucl_d mii = M9[i * NU + i];
-    rhs[i] -= 0.0 + mii * a0[i];
-    MG[0][i] += mii * gp[i];
-    MG[3][i] += mii * gb[i];
+    MG[0][i] += M9[i * NU + i] * gp[i];
+    MG[3][i] += M9[i * NU + i] * gb[i];
   }
-  /* R = G^T M9 G (lower triangle) and f = G^T rhs; G's columns psi and beta
-   * are gp and gb (their unit entry first, then the legs), the others unit */
-  ucl_d *R = e->R, f[NF];
+  /* R = G^T M9 G (lower triangle); G's columns psi and beta are gp and gb
+   * (their unit entry first, then the legs), the others unit */
+  ucl_d* R = e->R;
   const ucl_d* g[NF] = {gp, NULL, NULL, gb, NULL};
   static const int UNIT[NF] = {0, 1, 2, 3, 8};
-  for (int i = 0; i < NF; i++) {
-    const int u = UNIT[i];
+  for (int i = 0; i < NF; i++)
     for (int j = 0; j <= i; j++)
-      R[i * NF + j] = g[i] ? UCL_FN(dot_legs)(0.0 + MG[j][u], g[i], MG[j]) : MG[j][u];
-    f[i] = g[i] ? UCL_FN(dot_legs)(0.0 + rhs[u], g[i], rhs) : rhs[u];
-  }
-  UCL_FAIL(UCL_FN(cholesky)(R), UC_ERR_SOLVE);
-  for (int i = 0; i < NF; i++) { /* forward: b <- L^-1 b */
-    ucl_d s = f[i];
-    for (int k = 0; k < i; k++) s -= R[i * NF + k] * f[k];
-    f[i] = s / R[i * NF + i];
-  }
-  for (int i = NF - 1; i >= 0; i--) { /* backward: b <- L^-T b */
-    ucl_d s = f[i];
-    for (int k = i + 1; k < NF; k++) s -= R[k * NF + i] * f[k];
-    f[i] = s / R[i * NF + i];
+      R[i * NF + j] = g[i] ? UCL_FN(dot_legs)(0.0 + MG[j][UNIT[i]], g[i], MG[j]) : MG[j][UNIT[i]];
+  e->bad = bad | UCL_FN(cholesky)(R, e->Rinv);
+}
+
+/* the second half: a0 = the loops' -B^-1 (Adot qd), f from
+ * (G^T M9 G) f = G^T (Q9 - h9 - M9 a0), u1 = a0 + G f; qdd (11) */
+UCL_INLINE void UCL_FN(elim_rate)(const UCL_FN(model) * m, const ucl_d* qd, const ucl_d* Q,
+                                     UCL_FN(elim) * e, ucl_d* qdd, ucl_i* st)
+{
+  enum { NU = UCL_NU, NF = UCL_NF };
+  const ucl_d *sc = e->sc, *M9 = e->M9, *gp = e->gp, *gb = e->gb, *R = e->R;
+  ucl_d* h9 = e->h9;
+  UCL_FAIL(e->bad, UC_ERR_SOLVE);
+  UCL_FN(bias9)(m->p, sc, qd, h9);
+  for (int i = 0; i < NU; i++) h9[i] += m->friction[i + 2] * qd[i + 2];
+  ucl_d bl[UC_NLOOP], a0[NU] = {0};
+  UCL_FN(loop_bias)(m->p, sc, qd, bl);
+  for (int k = 0; k < 2; k++) {
+    ucl_d yb[2] = {-bl[2 * k], -bl[2 * k + 1]};
+    UCL_FN(solve2)(e->B[k], yb, a0 + 4 + 2 * k);
   }
 
-  ucl_d* u1 = e->u1;
+  ucl_d r = m->p[11] /* r_w */, sa = sc[2], ca = sc[3];
+  ucl_d* Q9 = e->Q9;
+  for (int i = 0; i < NU; i++) Q9[i] = Q[i + 2];
+  Q9[0] += r * (ca * Q[UC_X0] + sa * Q[UC_Y0]);
+
+  /* rhs = Q9 - h9 - M9 a0, f = G^T rhs */
+  ucl_d rhs[NU], f[NF];
+  for (int i = 0; i < NU; i++) rhs[i] = Q9[i] - h9[i];
+  rhs[0] -= UCL_FN(dot_legs)(UCL_SPLAT(0.0), M9, a0);
+  rhs[1] -= UCL_FN(dot_legs)(UCL_SPLAT(0.0), M9 + NU, a0);
+  rhs[3] -= UCL_FN(dot_legs)(UCL_SPLAT(0.0), M9 + 3 * NU, a0);
+  for (int i = 4; i < 8; i++) rhs[i] -= 0.0 + M9[i * NU + i] * a0[i];
+  f[0] = UCL_FN(dot_legs)(0.0 + rhs[0], gp, rhs);
+  f[1] = rhs[1];
+  f[2] = rhs[2];
+  f[3] = UCL_FN(dot_legs)(0.0 + rhs[3], gb, rhs);
+  f[4] = rhs[8];
+  /* f <- (L L^T)^-1 f, linalg.h's ucu_llt_solve_inv */
+  for (int i = 0; i < NF; i++) {
+    ucl_d s = f[i];
+    for (int k = 0; k < i; k++) s -= R[i * NF + k] * f[k];
+    f[i] = s * e->Rinv[i];
+  }
+  for (int i = NF - 1; i >= 0; i--) {
+    ucl_d s = f[i];
+    for (int k = i + 1; k < NF; k++) s -= R[k * NF + i] * f[k];
+    f[i] = s * e->Rinv[i];
+  }
+
   /* u1 = a0 + G f, the zero products left out as above */
+  ucl_d* u1 = e->u1;
   u1[0] = 0.0 + f[0];
   u1[1] = f[1];
   u1[2] = f[2];
@@ -218,11 +251,13 @@ UCL_INLINE void UCL_FN(eliminate)(const UCL_FN(model) * m, const ucl_d* q, const
   UCL_FAIL(~UCL_FN(finite)(qdd, UC_NQ), UC_ERR_NONFINITE);
 }
 
-static inline void UCL_FN(accel)(const UCL_FN(model) * m, const ucl_d* q, const ucl_d* qd,
-                                 const ucl_d* Q, ucl_d* qdd, ucl_i* st)
+/* uc_accelerations without the multipliers (solve.c has the derivation),
+ * its intermediates in e */
+UCL_INLINE void UCL_FN(eliminate)(const UCL_FN(model) * m, const ucl_d* q, const ucl_d* qd,
+                                     const ucl_d* Q, UCL_FN(elim) * e, ucl_d* qdd, ucl_i* st)
 {
-  UCL_FN(elim) e;
-  UCL_FN(eliminate)(m, q, qd, Q, &e, qdd, st);
+  UCL_FN(elim_position)(m, q, e);
+  UCL_FN(elim_rate)(m, qd, Q, e, qdd, st);
 }
 
 /* the dependent rates at q whose sines and cosines sc are known
@@ -303,19 +338,37 @@ static const double UCL_FN(RKG_B)[4] = {
   1.0 / 6, (2 - 2 * UCL_SQRT1_2) / 6, (2 + 2 * UCL_SQRT1_2) / 6, 1.0 / 6,
 };
 
+/* one RKG step. Stage s's positions are x + h sum_j a_sj k_j over the
+ * positions, whose k_j are stage j's rates, known one stage before stage s's
+ * own rates (x + h sum_j a_sj k_j over the rates, k_j = stage j's
+ * accelerations): the position half of stage s + 1's elimination runs
+ * before the rate half of stage s (elim_position) */
 static inline void UCL_FN(rkg)(const UCL_FN(model) * m, ucl_d* x, const ucl_d* Q, double h,
                                ucl_i* st)
 {
-  ucl_d k[4][UC_NX], y[UC_NX];
+  enum { NQ = UC_NQ };
+  ucl_d k[4][UC_NX], y[4][UC_NX];
+  UCL_FN(elim) e[2];
+  for (int i = 0; i < UC_NX; i++) y[0][i] = x[i];
+  for (int i = 0; i < NQ; i++) k[0][i] = y[0][NQ + i];
+  UCL_FN(elim_position)(m, y[0], &e[0]);
   for (int s = 0; s < 4; s++) {
-    for (int i = 0; i < UC_NX; i++) y[i] = x[i];
-    for (int j = 0; j < s; j++) {
-      double a = h * UCL_FN(RKG_A)[s][j];
-      if (a != 0)
-        for (int i = 0; i < UC_NX; i++) y[i] += a * k[j][i];
+    const double* a = UCL_FN(RKG_A)[s + 1 < 4 ? s + 1 : 0];
+    if (s + 1 < 4) { /* stage s + 1's positions, then the first half of its elimination */
+      for (int i = 0; i < NQ; i++) y[s + 1][i] = x[i];
+      for (int j = 0; j <= s; j++)
+        if (h * a[j] != 0)
+          for (int i = 0; i < NQ; i++) y[s + 1][i] += h * a[j] * k[j][i];
+      UCL_FN(elim_position)(m, y[s + 1], &e[(s + 1) & 1]);
     }
-    for (int i = 0; i < UC_NQ; i++) k[s][i] = y[UC_NQ + i];
-    UCL_FN(accel)(m, y, y + UC_NQ, Q, k[s] + UC_NQ, st);
+    UCL_FN(elim_rate)(m, y[s] + NQ, Q, &e[s & 1], k[s] + NQ, st);
+    if (s + 1 < 4) { /* stage s + 1's rates */
+      for (int i = NQ; i < UC_NX; i++) y[s + 1][i] = x[i];
+      for (int j = 0; j <= s; j++)
+        if (h * a[j] != 0)
+          for (int i = NQ; i < UC_NX; i++) y[s + 1][i] += h * a[j] * k[j][i];
+      for (int i = 0; i < NQ; i++) k[s + 1][i] = y[s + 1][NQ + i];
+    }
   }
   const double* b = UCL_FN(RKG_B);
   for (int i = 0; i < UC_NX; i++)

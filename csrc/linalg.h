@@ -47,6 +47,24 @@ static inline void ucu_backward(const double* L, int n, double* b)
   }
 }
 
+/* b <- (L L^T)^-1 b with inv[i] = 1 / L[i][i] (ucu_cholesky's own
+ * reciprocals): products instead of divisions, so that no division stands in
+ * the chain of dependent operations (solve.c's reduced system, which
+ * lane_step.h solves the same way) */
+static inline void ucu_llt_solve_inv(const double* L, const double* inv, int n, double* b)
+{
+  for (int i = 0; i < n; i++) {
+    double s = b[i];
+    for (int k = 0; k < i; k++) s -= L[i * n + k] * b[k];
+    b[i] = s * inv[i];
+  }
+  for (int i = n - 1; i >= 0; i--) {
+    double s = b[i];
+    for (int k = i + 1; k < n; k++) s -= L[k * n + i] * b[k];
+    b[i] = s * inv[i];
+  }
+}
+
 /* 1 when no element is NaN or infinite */
 static inline int ucu_all_finite(const double* x, int n)
 {

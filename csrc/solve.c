@@ -115,8 +115,9 @@ static ucStatus eliminate(const ucModel* m, const double* q, const double* qd, c
     }
   }
   if (ucu_cholesky(R, NF)) return UC_ERR_SOLVE;
-  ucu_forward(R, NF, f);
-  ucu_backward(R, NF, f);
+  double inv[NF];
+  for (int i = 0; i < NF; i++) inv[i] = 1.0 / R[i * NF + i];
+  ucu_llt_solve_inv(R, inv, NF, f);
 
   double* u1 = e->u1;
   for (int i = 0; i < NU; i++) u1[i] = a0[i] + gp[i] * f[0] + gb[i] * f[3];

@@ -160,6 +160,60 @@ def loop_constraints():
     return c
 
 
+# ------------------------------------------------------- factoring the sums
+
+def _factors(term):
+    """A product as (numeric coefficient, its factors with repetition: x**3 is x, x, x)."""
+    coeff, rest = term.as_coeff_Mul()
+    fs = []
+    for a in sp.Mul.make_args(rest):
+        if a.is_Pow and a.exp.is_Integer and a.exp > 0:
+            fs += [a.base] * int(a.exp)
+        else:
+            fs.append(a)
+    return coeff, fs
+
+
+def _factor_terms(terms):
+    """Greedy factoring of a sum of (coefficient, factors): the factor common to the most
+    terms (at least two) is pulled out of them, recursively inside and outside, until no two
+    terms share one; ties go to sympy's default order, so the result is reproducible."""
+    while True:
+        count = {}
+        for _, fs in terms:
+            for f in set(fs):
+                count[f] = count.get(f, 0) + 1
+        shared = [f for f, n in count.items() if n >= 2]
+        if not shared:
+            return sp.Add(*[c * sp.Mul(*fs) for c, fs in terms])
+        f = min(shared, key=lambda f: (-count[f], sp.default_sort_key(f)))
+        inside, outside = [], []
+        for c, fs in terms:
+            if f in fs:
+                fs = list(fs)
+                fs.remove(f)
+                inside.append((c, fs))
+            else:
+                outside.append((c, fs))
+        q = _factor_terms(inside)
+        c, fs = (sp.S.One, [q]) if q.is_Add else _factors(q)
+        if not outside:
+            return c * sp.Mul(f, *fs)
+        terms = outside + [(c, [f] + fs)]
+
+
+def factor_sums(expr):
+    """expr with every sum factored greedily (_factor_terms), innermost first: fewer
+    operations to evaluate than the expanded sums the derivation leaves, and what
+    sympy's cse then shares across the outputs of a kernel."""
+    if expr.is_Atom:
+        return expr
+    args = [factor_sums(a) for a in expr.args]
+    if expr.is_Add:
+        return _factor_terms([_factors(a) for a in args])
+    return expr.func(*args)
+
+
 # ---------------------------------------------------------------- C printing
 
 def c_name(sym):
@@ -178,7 +232,7 @@ def c_name(sym):
 
 def emit(fname, signature, outputs, doc):
     """outputs: list of (c lvalue, expr). Common subexpressions are shared."""
-    exprs = [e.xreplace(TRIG) for _, e in outputs]
+    exprs = [factor_sums(e.xreplace(TRIG)) for _, e in outputs]
     left = [a for e in exprs for a in e.atoms(sp.sin, sp.cos)]
     assert not left, f"trigonometry outside ANGLES: {left}"
     repl, reduced = sp.cse(exprs, symbols=sp.numbered_symbols("t"), optimizations="basic")
@@ -224,7 +278,7 @@ class LanePrinter(C99CodePrinter):
 def emit_lanes(fname, args, outputs, doc):
     """A kernel on lane.h's ucl_d (UCL_W lanes, or a double): every input, output and
     temporary of the scalar kernel one ucl_d; same expressions, same order of operations."""
-    exprs = [e.xreplace(TRIG) for _, e in outputs]
+    exprs = [factor_sums(e.xreplace(TRIG)) for _, e in outputs]
     repl, reduced = sp.cse(exprs, symbols=sp.numbered_symbols("t"), optimizations="basic")
     subs = {s: sp.Symbol(c_name(s)) for e in exprs for s in e.free_symbols}
     pr = LanePrinter()
@@ -283,10 +337,16 @@ def generate():
     # M9's leg block (speeds 4..7) is diagonal, the rows of gamma (2) and eta (8) have no legs
     assert all(M9[i, k] == 0 for i in range(4, 8) for k in range(4, 8) if i != k)
     assert all(M9[i, k] == 0 for i in (2, 8) for k in range(4, 8))
-    body, n0 = emit("ucg_mass_bias9", sig_qqd + ", double* M, double* h",
-                    mass_bias_outputs(M9, h9, full=True),
+    # two kernels: M9 depends on the position only, so a stage's mass matrix and
+    # its factorisation need not wait for the previous stage's accelerations
+    outs9 = mass_bias_outputs(M9, h9, full=True)
+    m9_outs, h9_outs = outs9[:81], outs9[81:]
+    body, n0 = emit("ucg_mass9", "const ucParams* p, const double* sc, double* M", m9_outs,
                     "rolling form, speeds psi'..eta' (qd[2..10]): M9 (row-major 9x9, "
-                    "every entry) and h9, no friction")
+                    "every entry)")
+    parts.append(body)
+    body, n0b = emit("ucg_bias9", sig_qqd + ", double* h", h9_outs,
+                     "rolling form: h9, no friction")
     parts.append(body)
     body, n2 = emit("ucg_potential", "const ucParams* p, const double* sc, double* V",
                     [("V[0]", V)], "potential energy")
@@ -311,9 +371,9 @@ def generate():
                     "d/dt(dc/dq) qd, the loop rows of Adot qd")
     parts.append(body)
     lanes = [
-        emit_lanes("mass_bias9", (["p", "sc", "qd"], ["M", "h"]),
-                   mass_bias_outputs(M9, h9, full=True),
-                   "rolling form: M9 (row-major 9x9, every entry) and h9, no friction"),
+        emit_lanes("mass9", (["p", "sc"], ["M"]), m9_outs,
+                   "rolling form: M9 (row-major 9x9, every entry)"),
+        emit_lanes("bias9", (["p", "sc", "qd"], ["h"]), h9_outs, "rolling form: h9, no friction"),
         emit_lanes("loop", (["p", "sc"], ["c"]), [(f"c[{i}]", c[i]) for i in loops],
                    "loop-closure residuals c1..c4"),
         emit_lanes("loop_jacobian", (["p", "sc"], ["J"]),
@@ -322,7 +382,8 @@ def generate():
                    "d/dt(dc/dq) qd, the loop rows of Adot qd"),
     ]
     lane_text = LANE_HEADER + "\n".join(lanes)
-    stats = dict(mass_bias=n1, mass_bias9=n0, potential=n2, loop=n3, loop_jacobian=n4, loop_bias=n5)
+    stats = dict(mass_bias=n1, mass9=n0, bias9=n0b, potential=n2, loop=n3, loop_jacobian=n4,
+                 loop_bias=n5)
     text = HEADER + "\n".join(parts)
     return text, stats, lane_text
 
