@@ -2,6 +2,13 @@
  * path) and the sines and cosines every scalar function uses (uci_trig),
  * the same arithmetic as every lane of the vector builds; and the step
  * Jacobians (jacobian_lanes.h) at one lane. */
+/* GCC's SLP vectorizer packs pairs of the one-lane step's independent
+ * operations into SSE2 registers and pays more in shuffles than it saves:
+ * without it the scalar step is 2.7 % faster (step_cost). It changes no
+ * value (it never reassociates), only the instructions. */
+#if defined(__GNUC__) && !defined(__clang__)
+#pragma GCC optimize("no-tree-slp-vectorize")
+#endif
 #define UCL_W 1
 #define UCL_FN(name) ucl1_##name
 #include "lane_step.h"
