@@ -31,6 +31,16 @@
 #define UCL_INLINE static inline
 #endif
 
+/* before a loop of the lane step (all have compile-time trip counts): unroll
+ * it completely. GCC keeps some of the step's small nested loops (the 5x5
+ * Cholesky, the triangular solves, the dot products) rolled by default, and
+ * the counters and branches cost 5-10 % of the step's instructions. */
+#if defined(__GNUC__) && !defined(__clang__)
+#define UCL_UNROLL _Pragma("GCC unroll 16")
+#else
+#define UCL_UNROLL
+#endif
+
 #if UCL_W == 1
 typedef double ucl_d;
 typedef int64_t ucl_i;
