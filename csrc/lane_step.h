@@ -51,7 +51,7 @@ static inline void UCL_FN(trig_range)(const ucl_d* q, ucl_d* sc, int lo, int hi)
     q[UC_PSI], q[UC_ALPHA], q[UC_GAMMA], q[UC_BETA], q[UC_ETA],
     q[UC_BETA] + q[UC_TH1], q[UC_PSI] + q[UC_TH2], q[UC_BETA] + q[UC_TH3], q[UC_PSI] + q[UC_TH4],
   };
-  UCL_UNROLL for (int k = lo; k < hi; k++) UCL_FN(sincos)(a[k], &sc[2 * k], &sc[2 * k + 1]);
+  for (int k = lo; k < hi; k++) UCL_FN(sincos)(a[k], &sc[2 * k], &sc[2 * k + 1]);
 }
 
 static inline void UCL_FN(trig)(const ucl_d* q, ucl_d* sc)
@@ -145,8 +145,8 @@ UCL_INLINE void UCL_FN(elim_position)(const UCL_FN(model) * m, const ucl_d* q,
 
   ucl_d *gp = e->gp, *gb = e->gb, (*B)[4] = e->B;
   ucl_i bad = {0};
-  UCL_UNROLL for (int i = 0; i < NU; i++) gp[i] = gb[i] = UCL_SPLAT(0.0);
-  UCL_UNROLL for (int k = 0; k < 2; k++) {
+  for (int i = 0; i < NU; i++) gp[i] = gb[i] = UCL_SPLAT(0.0);
+  for (int k = 0; k < 2; k++) {
     const ucl_d* r0 = J + 2 * k * UC_NQ;
     const ucl_d* r1 = r0 + UC_NQ;
     ucl_d ypsi[2] = {-r0[UC_PSI], -r1[UC_PSI]}, ybeta[2] = {-r0[UC_BETA], -r1[UC_BETA]};
@@ -160,7 +160,7 @@ UCL_INLINE void UCL_FN(elim_position)(const UCL_FN(model) * m, const ucl_d* q,
 
   /* MG = M9 G: the unit columns pick columns of M9, psi's and beta's dot */
   ucl_d MG[NF][NU];
-  UCL_UNROLL for (int i = 0; i < NU; i++) {
+  for (int i = 0; i < NU; i++) {
     const ucl_d* Mi = M9 + i * NU;
     MG[0][i] = 0.0 + Mi[0];
     MG[1][i] = Mi[1];
@@ -169,12 +169,12 @@ UCL_INLINE void UCL_FN(elim_position)(const UCL_FN(model) * m, const ucl_d* q,
     MG[4][i] = Mi[8];
   }
   static const int WITH_LEGS[3] = {0, 1, 3}; /* psi, alpha, beta */
-  UCL_UNROLL for (int r = 0; r < 3; r++) {
+  for (int r = 0; r < 3; r++) {
     int i = WITH_LEGS[r];
     MG[0][i] = UCL_FN(dot_legs)(MG[0][i], M9 + i * NU, gp);
     MG[3][i] = UCL_FN(dot_legs)(MG[3][i], M9 + i * NU, gb);
   }
-  UCL_UNROLL for (int i = 4; i < 8; i++) { /* the legs: M9's diagonal */
+  for (int i = 4; i < 8; i++) { /* the legs: M9's diagonal */
     MG[0][i] += M9[i * NU + i] * gp[i];
     MG[3][i] += M9[i * NU + i] * gb[i];
   }
@@ -199,26 +199,26 @@ UCL_INLINE void UCL_FN(elim_rate)(const UCL_FN(model) * m, const ucl_d* qd, cons
   ucl_d* h9 = e->h9;
   UCL_FAIL(e->bad, UC_ERR_SOLVE);
   UCL_FN(bias9)(m->p, sc, qd, h9);
-  UCL_UNROLL for (int i = 0; i < NU; i++) h9[i] += m->friction[i + 2] * qd[i + 2];
+  for (int i = 0; i < NU; i++) h9[i] += m->friction[i + 2] * qd[i + 2];
   ucl_d bl[UC_NLOOP], a0[NU] = {0};
   UCL_FN(loop_bias)(m->p, sc, qd, bl);
-  UCL_UNROLL for (int k = 0; k < 2; k++) {
+  for (int k = 0; k < 2; k++) {
     ucl_d yb[2] = {-bl[2 * k], -bl[2 * k + 1]};
     UCL_FN(solve2)(e->B[k], yb, a0 + 4 + 2 * k);
   }
 
   ucl_d r = m->p[11] /* r_w */, sa = sc[2], ca = sc[3];
   ucl_d* Q9 = e->Q9;
-  UCL_UNROLL for (int i = 0; i < NU; i++) Q9[i] = Q[i + 2];
+  for (int i = 0; i < NU; i++) Q9[i] = Q[i + 2];
   Q9[0] += r * (ca * Q[UC_X0] + sa * Q[UC_Y0]);
 
   /* rhs = Q9 - h9 - M9 a0, f = G^T rhs */
   ucl_d rhs[NU], f[NF];
-  UCL_UNROLL for (int i = 0; i < NU; i++) rhs[i] = Q9[i] - h9[i];
+  for (int i = 0; i < NU; i++) rhs[i] = Q9[i] - h9[i];
   rhs[0] -= UCL_FN(dot_legs)(UCL_SPLAT(0.0), M9, a0);
   rhs[1] -= UCL_FN(dot_legs)(UCL_SPLAT(0.0), M9 + NU, a0);
   rhs[3] -= UCL_FN(dot_legs)(UCL_SPLAT(0.0), M9 + 3 * NU, a0);
-  UCL_UNROLL for (int i = 4; i < 8; i++) rhs[i] -= 0.0 + M9[i * NU + i] * a0[i];
+  for (int i = 4; i < 8; i++) rhs[i] -= 0.0 + M9[i * NU + i] * a0[i];
   f[0] = UCL_FN(dot_legs)(0.0 + rhs[0], gp, rhs);
   f[1] = rhs[1];
   f[2] = rhs[2];
@@ -242,9 +242,9 @@ UCL_INLINE void UCL_FN(elim_rate)(const UCL_FN(model) * m, const ucl_d* qd, cons
   u1[1] = f[1];
   u1[2] = f[2];
   u1[3] = 0.0 + f[3];
-  UCL_UNROLL for (int i = 4; i < 8; i++) u1[i] = a0[i] + gp[i] * f[0] + gb[i] * f[3];
+  for (int i = 4; i < 8; i++) u1[i] = a0[i] + gp[i] * f[0] + gb[i] * f[3];
   u1[8] = f[4];
-  UCL_UNROLL for (int i = 0; i < NU; i++) qdd[2 + i] = u1[i];
+  for (int i = 0; i < NU; i++) qdd[2 + i] = u1[i];
   ucl_d w = r * qd[UC_PSI] * qd[UC_ALPHA];
   qdd[UC_X0] = r * ca * u1[0] - w * sa;
   qdd[UC_Y0] = r * sa * u1[0] + w * ca;
@@ -270,10 +270,10 @@ static inline void UCL_FN(complete_velocity)(const UCL_FN(model) * m, const ucl_
   ucl_d r = m->p[11];
   qd[UC_X0] = r * qd[UC_PSI] * sc[3];
   qd[UC_Y0] = r * qd[UC_PSI] * sc[2];
-  UCL_UNROLL for (int k = 0; k < 2; k++) {
+  for (int k = 0; k < 2; k++) {
     int a = k ? UC_TH3 : UC_TH1, b = k ? UC_TH4 : UC_TH2;
     ucl_d y[2], x[2];
-    UCL_UNROLL for (int i = 0; i < 2; i++) {
+    for (int i = 0; i < 2; i++) {
       const ucl_d* row = J + (2 * k + i) * UC_NQ;
       y[i] = -(row[UC_PSI] * qd[UC_PSI] + row[UC_BETA] * qd[UC_BETA]);
     }
@@ -300,7 +300,7 @@ UCL_INLINE void UCL_FN(project)(const UCL_FN(model) * m, ucl_d* x, ucl_i* st)
     UCL_FN(trig_range)(q, sc, 5, 9);
     UCL_FN(loop)(m->p, sc, c);
     ucl_d err = {0};
-    UCL_UNROLL for (int i = 0; i < UC_NLOOP; i++) {
+    for (int i = 0; i < UC_NLOOP; i++) {
       ucl_d a = UCL_FABS(c[i]);
       err = UCL_SEL(UCL_TRUE(a > err), a, err); /* fmax: a NaN residual is passed over */
     }
@@ -313,7 +313,7 @@ UCL_INLINE void UCL_FN(project)(const UCL_FN(model) * m, ucl_d* x, ucl_i* st)
     if (!UCL_ANY(active)) break;
     UCL_FN(loop_jacobian)(m->p, sc, J);
     ucl_i moving = active;
-    UCL_UNROLL for (int k = 0; k < 2; k++) {
+    for (int k = 0; k < 2; k++) {
       ucl_d dx[2];
       UCL_FN(block)(J, k, B);
       ucl_i bad = active & UCL_FN(solve2)(B, c + 2 * k, dx);
@@ -349,29 +349,28 @@ static inline void UCL_FN(rkg)(const UCL_FN(model) * m, ucl_d* x, const ucl_d* Q
   enum { NQ = UC_NQ };
   ucl_d k[4][UC_NX], y[4][UC_NX];
   UCL_FN(elim) e[2];
-  UCL_UNROLL for (int i = 0; i < UC_NX; i++) y[0][i] = x[i];
-  UCL_UNROLL for (int i = 0; i < NQ; i++) k[0][i] = y[0][NQ + i];
-  UCL_FN(elim_position)(m, y[0], &e[0]);
-  UCL_UNROLL for (int s = 0; s < 4; s++) {
-    const double* a = UCL_FN(RKG_A)[s + 1 < 4 ? s + 1 : 0];
-    if (s + 1 < 4) { /* stage s + 1's positions, then the first half of its elimination */
-      UCL_UNROLL for (int i = 0; i < NQ; i++) y[s + 1][i] = x[i];
-      UCL_UNROLL for (int j = 0; j <= s; j++)
+  /* round t: stage t's positions and the position half of its elimination,
+   * then the rate half of stage t - 1 and stage t's rates */
+  for (int t = 0; t <= 4; t++) {
+    const double* a = UCL_FN(RKG_A)[t < 4 ? t : 0];
+    if (t < 4) {
+      for (int i = 0; i < NQ; i++) y[t][i] = x[i];
+      for (int j = 0; j < t; j++)
         if (h * a[j] != 0)
-          UCL_UNROLL for (int i = 0; i < NQ; i++) y[s + 1][i] += h * a[j] * k[j][i];
-      UCL_FN(elim_position)(m, y[s + 1], &e[(s + 1) & 1]);
+          for (int i = 0; i < NQ; i++) y[t][i] += h * a[j] * k[j][i];
+      UCL_FN(elim_position)(m, y[t], &e[t & 1]);
     }
-    UCL_FN(elim_rate)(m, y[s] + NQ, Q, &e[s & 1], k[s] + NQ, st);
-    if (s + 1 < 4) { /* stage s + 1's rates */
-      UCL_UNROLL for (int i = NQ; i < UC_NX; i++) y[s + 1][i] = x[i];
-      UCL_UNROLL for (int j = 0; j <= s; j++)
+    if (t > 0) UCL_FN(elim_rate)(m, y[t - 1] + NQ, Q, &e[(t - 1) & 1], k[t - 1] + NQ, st);
+    if (t < 4) {
+      for (int i = NQ; i < UC_NX; i++) y[t][i] = x[i];
+      for (int j = 0; j < t; j++)
         if (h * a[j] != 0)
-          UCL_UNROLL for (int i = NQ; i < UC_NX; i++) y[s + 1][i] += h * a[j] * k[j][i];
-      UCL_UNROLL for (int i = 0; i < NQ; i++) k[s + 1][i] = y[s + 1][NQ + i];
+          for (int i = NQ; i < UC_NX; i++) y[t][i] += h * a[j] * k[j][i];
+      for (int i = 0; i < NQ; i++) k[t][i] = y[t][NQ + i];
     }
   }
   const double* b = UCL_FN(RKG_B);
-  UCL_UNROLL for (int i = 0; i < UC_NX; i++)
+  for (int i = 0; i < UC_NX; i++)
     x[i] += h * (b[0] * k[0][i] + b[1] * k[1][i] + b[2] * k[2][i] + b[3] * k[3][i]);
 }
 
@@ -379,14 +378,14 @@ static inline void UCL_FN(rkg)(const UCL_FN(model) * m, ucl_d* x, const ucl_d* Q
 static inline void UCL_FN(load)(const ucModel* const* ms, const double* const* xs,
                                 const double* const* Qs, UCL_FN(model) * m, ucl_d* x, ucl_d* Q)
 {
-  UCL_UNROLL for (int l = 0; l < UCL_W; l++) {
+  for (int l = 0; l < UCL_W; l++) {
     const double* pv = (const double*)&ms[l]->p;
-    UCL_UNROLL for (int i = 0; i < UC_NPARAM; i++) UCL_LANE_SET(m->p[i], l, pv[i]);
-    UCL_UNROLL for (int i = 0; i < UC_NQ; i++) UCL_LANE_SET(m->friction[i], l, ms[l]->friction[i]);
+    for (int i = 0; i < UC_NPARAM; i++) UCL_LANE_SET(m->p[i], l, pv[i]);
+    for (int i = 0; i < UC_NQ; i++) UCL_LANE_SET(m->friction[i], l, ms[l]->friction[i]);
     UCL_LANE_SET(m->proj_tol, l, ms[l]->proj_tol);
     UCL_LANE_SET(m->proj_iter, l, (double)ms[l]->proj_iter);
-    UCL_UNROLL for (int i = 0; i < UC_NX; i++) UCL_LANE_SET(x[i], l, xs[l][i]);
-    UCL_UNROLL for (int i = 0; i < UC_NQ; i++) UCL_LANE_SET(Q[i], l, Qs[l][i]);
+    for (int i = 0; i < UC_NX; i++) UCL_LANE_SET(x[i], l, xs[l][i]);
+    for (int i = 0; i < UC_NQ; i++) UCL_LANE_SET(Q[i], l, Qs[l][i]);
   }
 }
 
@@ -408,10 +407,10 @@ void UCL_FN(step_group)(const ucModel* const* ms, double* const* xs, const doubl
     UCL_FN(project)(&m, x, st);
     UCL_FAIL(~UCL_FN(finite)(x, UC_NX), UC_ERR_NONFINITE);
   }
-  UCL_UNROLL for (int l = 0; l < UCL_W; l++) {
+  for (int l = 0; l < UCL_W; l++) {
     int32_t code = (int32_t)UCL_LANE(stv, l);
     status[l] = code;
     if (code == UC_OK)
-      UCL_UNROLL for (int i = 0; i < UC_NX; i++) xs[l][i] = UCL_LANE(x[i], l);
+      for (int i = 0; i < UC_NX; i++) xs[l][i] = UCL_LANE(x[i], l);
   }
 }
