@@ -16,7 +16,7 @@ int main(void){
   for (int r = -1; r < 5; r++) {
     double t = now();
     for (int i = 0; i < N; i++) {
-      for (int l = 0; l < W; l++) ucg_mass_bias9(&p, sc[l], qd[l], M[l], h[l]);
+      for (int l = 0; l < W; l++) ucg_mass9(&p, sc[l], M[l]), ucg_bias9(&p, sc[l], qd[l], h[l]);
       __asm__ volatile("" ::: "memory");
     }
     t = now() - t;
