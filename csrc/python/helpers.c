@@ -39,12 +39,11 @@ PyArrayObject* ucp_array(PyObject* obj, npy_intp rows, npy_intp cols, const char
   if (cols ? PyArray_NDIM(arr) != 2 || (rows >= 0 && PyArray_DIM(arr, 0) != rows) ||
                  PyArray_DIM(arr, 1) != cols
            : PyArray_NDIM(arr) != 1 || (rows >= 0 && PyArray_DIM(arr, 0) != rows)) {
-    char want[64] = "(n,)";
-    if (!cols && rows >= 0) snprintf(want, sizeof want, "(%zd,)", (Py_ssize_t)rows);
-    else if (rows >= 0) snprintf(want, sizeof want, "(%zd, %zd)", (Py_ssize_t)rows, (Py_ssize_t)cols);
-    else snprintf(want, sizeof want, "(n, %zd)", (Py_ssize_t)cols);
+    char want[24] = "n", tail[24] = ","; /* (rows, cols) or (rows,); rows < 0: n */
+    if (rows >= 0) snprintf(want, sizeof want, "%zd", (Py_ssize_t)rows);
+    if (cols) snprintf(tail, sizeof tail, ", %zd", (Py_ssize_t)cols);
     PyObject* shape = PyObject_GetAttrString((PyObject*)arr, "shape");
-    PyErr_Format(PyExc_ValueError, "%s: expected shape %s, got %R", name, want, shape);
+    PyErr_Format(PyExc_ValueError, "%s: expected shape (%s%s), got %R", name, want, tail, shape);
     Py_XDECREF(shape);
     Py_DECREF(arr);
     return NULL;
@@ -117,43 +116,43 @@ int ucp_batch_ready(BatchObject* self)
   return 0;
 }
 
+int ucp_bind_batch(ucpCall* c, PyObject* obj)
+{
+  BatchObject* b = (BatchObject*)obj;
+  if (ucp_batch_ready(b)) return -1;
+  c->obj = &b->b;
+  c->n = c->k = (npy_intp)b->b.n;
+  c->act = b->b.actuation;
+  c->busy = &b->busy;
+  return 0;
+}
+
 int ucp_controller_from_object(PyObject* obj, ucController* c)
 {
   static const char* kinds[] = {"none", "pattern1", "pattern2", "linear"};
-  memset(c, 0, sizeof *c);
-  PyObject* kind = PyObject_GetAttrString(obj, "kind");
-  if (!kind) return -1;
-  const char* k = PyUnicode_Check(kind) ? PyUnicode_AsUTF8(kind) : NULL;
+  /* spec (unicycle/control.py): the actuation code, then ucController's doubles
+   * from A on (A, w, kp1, ki1, kp2, ki2, u0, K, xref), zero-padded */
+  enum { NSPEC = 1 + (sizeof(ucController) - offsetof(ucController, A)) / sizeof(double) };
+  _Static_assert(offsetof(ucController, A) + (NSPEC - 1) * sizeof(double) == sizeof(ucController),
+                 "ucController is doubles from A on");
+  double spec[NSPEC];
+  PyObject *kind = PyObject_GetAttrString(obj, "kind"), *s = NULL;
   int found = -1;
-  for (int i = 0; k && i < 4; i++)
-    if (!strcmp(k, kinds[i])) found = i;
-  Py_DECREF(kind);
-  if (found < 0)
-    return PyErr_SetString(PyExc_ValueError,
-                  "controller.kind: expected 'none', 'pattern1', 'pattern2' or 'linear'"), -1;
-  c->kind = (ucControlKind)found;
-  PyObject* act = PyObject_GetAttrString(obj, "actuation_code");
-  long a = act ? PyLong_AsLong(act) : -1;
-  Py_XDECREF(act);
-  if (a < 0 || uc_actuation_size((ucActuation)a) == 0) {
-    PyErr_Clear();
-    return PyErr_SetString(PyExc_ValueError, "controller.actuation_code: unknown actuation"), -1;
-  }
-  c->actuation = (ucActuation)a;
-  /* gains: A, w, kp1, ki1, kp2, ki2 (the paper's), or u0, xref, K (linear) */
-  npy_intp nu = uc_actuation_size(c->actuation);
-  npy_intp n = c->kind == UC_CTRL_LINEAR ? nu + UC_NX * (1 + nu) : c->kind == UC_CTRL_NONE ? 0 : 6;
-  double g[6 + UC_NX * 7];
-  PyObject* gains = n ? PyObject_GetAttrString(obj, "gains") : NULL;
-  int bad = n && (!gains || ucp_read(gains, n, "controller.gains", g, UCP_FINITE));
-  Py_XDECREF(gains);
+  for (int i = 0; kind && PyUnicode_Check(kind) && i < 4; i++)
+    if (!PyUnicode_CompareWithASCIIString(kind, kinds[i])) found = i;
+  Py_XDECREF(kind);
+  if (found < 0 && !PyErr_Occurred())
+    PyErr_SetString(PyExc_ValueError,
+                    "controller.kind: expected 'none', 'pattern1', 'pattern2' or 'linear'");
+  int bad = found < 0 || !(s = PyObject_GetAttrString(obj, "spec")) ||
+            ucp_read(s, NSPEC, "controller.spec", spec, UCP_FINITE);
+  Py_XDECREF(s);
   if (bad) return -1;
-  _Static_assert(offsetof(ucController, ki2) == offsetof(ucController, A) + 5 * sizeof(double),
-                 "the paper's six gains are contiguous");
-  if (c->kind != UC_CTRL_LINEAR) return memcpy(&c->A, g, sizeof(double) * (size_t)n), 0;
-  memcpy(c->u0, g, sizeof(double) * (size_t)nu);
-  memcpy(c->xref, g + nu, sizeof(double) * UC_NX);
-  memcpy(c->K, g + nu + UC_NX, sizeof(double) * (size_t)(nu * UC_NX));
+  if (!(spec[0] >= 0 && spec[0] <= UC_ACT_ALL && spec[0] == (int)spec[0]))
+    return PyErr_SetString(PyExc_ValueError, "controller.spec: [0] is not an actuation code"), -1;
+  c->kind = (ucControlKind)found;
+  c->actuation = (ucActuation)spec[0];
+  memcpy(&c->A, spec + 1, sizeof(double) * (NSPEC - 1));
   return 0;
 }
 
@@ -180,17 +179,6 @@ static int parse(PyObject* const* args, Py_ssize_t nargs, PyObject* kwnames, con
     if (!out[i])
       return PyErr_Format(PyExc_TypeError, "%s() missing required argument '%s'", fn, names[i]), -1;
   return 0;
-}
-
-/* obj as a (rows, cols) or (rows,) array (flags as ucp_array) kept in *keep, its data
- * in *to, copied to `copy` when not NULL */
-static int vec(PyObject* obj, npy_intp rows, npy_intp cols, const char* name, int flags,
-               PyArrayObject** keep, const double** to, double* copy)
-{
-  PyArrayObject* a = *keep = ucp_array(obj, rows, cols, name, flags);
-  if (a && copy) memcpy(copy, PyArray_DATA(a), sizeof(double) * (size_t)PyArray_SIZE(a));
-  if (a && to) *to = PyArray_DATA(a);
-  return a ? 0 : -1;
 }
 
 /* the size a dim letter stands for (binding.h; a digit itself; -1: any) */
@@ -242,15 +230,15 @@ static int arg(ucpCall* c, const ucpFn* fn, char kind, PyObject* o, const char* 
   case 'c':
     if (ucp_controller_from_object(o, &c->ctrl)) return -1;
     return c->ctl = &c->ctrl, c->act = c->ctrl.actuation, 0;
-  case 'q': return vec(o, UC_NQ, 0, name, UCP_FINITE, keep, NULL, c->x);
-  case 'v': return vec(o, UC_NQ, 0, name, UCP_FINITE, keep, NULL, c->x + UC_NQ);
+  case 'q': return ucp_read(o, UC_NQ, name, c->x, UCP_FINITE);
+  case 'v': return ucp_read(o, UC_NQ, name, c->x + UC_NQ, UCP_FINITE);
   case 'A':
   case 'R':
   case 'L':
     shape(c, shapes, &type, d);
     if (!o) return 0; /* absent: its shape skipped */
-    return vec(o, d[0], d[1], name, kind == 'R' ? 0 : kind == 'A' ? UCP_FINITE : UCP_ACTIONS,
-               keep, in, NULL);
+    *keep = ucp_array(o, d[0], d[1], name, kind == 'R' ? 0 : kind == 'A' ? UCP_FINITE : UCP_ACTIONS);
+    return *keep ? (*in = PyArray_DATA(*keep), 0) : -1;
   case 'i': /* indices (unicycle/batch.py makes and checks them) */
     if (!(*keep = ucp_array(o, -1, 0, name, UCP_INDEX))) return -1;
     return c->idx = PyArray_DATA(*keep), c->k = PyArray_DIM(*keep, 0), 0;
@@ -266,6 +254,9 @@ static int arg(ucpCall* c, const ucpFn* fn, char kind, PyObject* o, const char* 
     return PyErr_Format(PyExc_ValueError, kind == 'd' ? "%s: expected a finite time step > 0, got %R"
                                                       : "%s: expected a finite number, got %R",
                         name, o), -1;
+  case 'G': /* a sequence (any iterable), held as a tuple while f runs */
+    if ((*keep = (PyArrayObject*)PySequence_Tuple(o))) return c->seq = (PyObject*)*keep, 0;
+    return PyErr_Clear(), PyErr_Format(PyExc_TypeError, "%s: expected a sequence", name), -1;
   case 'a':
     if ((v = PyLong_AsLong(o)) == -1 && PyErr_Occurred()) return -1;
     c->act = (ucActuation)v;
@@ -295,7 +286,7 @@ int ucp_bind_model(ucpCall* c, PyObject* obj)
 PyObject* ucp_call(PyObject* self, PyObject* const* args, Py_ssize_t nargs, PyObject* kwnames,
                    const ucpFn* fn)
 {
-  PyObject *a[UCP_MAXARGS], *res = NULL, *out[UCP_MAXOUT] = {NULL};
+  PyObject *a[UCP_MAXARGS], *res = NULL, *out[UCP_MAXOUT]; /* out: the first nout made */
   PyArrayObject* keep[UCP_MAXARGS] = {NULL};
   char kinds[UCP_MAXARGS + 1];
   int n = 0, required = -1, nout = 0;
@@ -311,7 +302,8 @@ PyObject* ucp_call(PyObject* self, PyObject* const* args, Py_ssize_t nargs, PyOb
   const char* shapes = fn->shapes;
   for (int i = 0; i < n; i++) { /* None: no controller, all envs, or an optional array absent */
     int optional = required >= 0 && i >= required, k = kinds[i];
-    int none = a[i] == Py_None && (k == 'c' || k == 'i' || (optional && strchr("ARm", k)));
+    int none = a[i] == Py_None &&
+               (k == 'c' || k == 'i' || (optional && (k == 'A' || k == 'R' || k == 'm')));
     PyObject* o = none ? NULL : a[i];
     if ((o || k == 'A' || k == 'R' || k == 'L') &&
         arg(&c, fn, kinds[i], o, fn->names[i], &keep[i], &c.t[i], &c.in[i], &shapes))
@@ -336,18 +328,22 @@ PyObject* ucp_call(PyObject* self, PyObject* const* args, Py_ssize_t nargs, PyOb
   ucStatus st = fn->f(&c);
   if (ts) PyEval_RestoreThread(ts);
   if (ts && c.busy) *c.busy = 0;
-  if (st != UC_OK && c.err) PyErr_SetString(c.err, c.why);
-  else if (st != UC_OK) ucp_raise(st, fn->name);
-  else if (fn->ret == 'e') res = PyFloat_FromDouble(c.e);
+  if (st != UC_OK) { /* f's exception, else the status's */
+    if (c.err) PyErr_SetString(c.err, c.why);
+    else if (!PyErr_Occurred()) ucp_raise(st, fn->name);
+    goto done;
+  }
+  if (fn->ret == 'e') res = PyFloat_FromDouble(c.e);
   else if (fn->ret == 'n') res = Py_NewRef(Py_None);
   else if (fn->ret == 'a') res = Py_NewRef((PyObject*)keep[0]);
+  else if (fn->ret == 'O') res = c.res;
   else if (fn->ret == 'o' && nout == 1) res = Py_NewRef(out[0]);
   else if ((res = PyTuple_New(nout))) {
     for (int j = 0; j < nout; j++) PyTuple_SET_ITEM(res, j, Py_NewRef(out[j]));
     if (fn->ret == 'r') res = Py_BuildValue("(NiL)", res, (int)c.e, (long long)c.count);
   }
 done:
-  for (int j = 0; j < UCP_MAXOUT; j++) Py_XDECREF(out[j]);
-  for (int j = 0; j < UCP_MAXARGS; j++) Py_XDECREF(keep[j]);
+  for (int j = 0; j < nout; j++) Py_DECREF(out[j]); /* out[nout] NULL: it failed */
+  for (int j = 0; j < n; j++) Py_XDECREF(keep[j]);
   return res;
 }
