@@ -2,7 +2,7 @@
 
 Generated kernels (csrc/gen/dynamics_gen.c): binary + - * / in every statement, pow(x, k)
 as k - 1 multiplies; sines and cosines are counted apart (libm evaluates each in ~20-40
-flops). The elimination solve (csrc/solve.c) is counted from its loop bounds. Projection
+flops). The elimination (csrc/lane_step.h) is counted from its loop bounds. Projection
 and the RKG combination are counted from their loops with one Newton iteration.
 """
 
@@ -42,14 +42,19 @@ SOLVE2 = 3 + 2 * 4 + 2  # det, two numerators, two divisions
 
 
 def elimination_solve():
-    """csrc/solve.c: null-space basis, M9 G, the 5x5 reduced system, back to qdd."""
-    basis = 6 * SOLVE2
+    """csrc/lane_step.h's elimination (solve.c's at one lane): null-space basis, M9 G, the 5x5
+    reduced system, back to qdd, with the products by structural zeros left out as the code
+    leaves them out (gp and gb non-zero at psi or beta and the four legs, M9's leg block
+    diagonal)."""
+    basis = 6 * SOLVE2                             # gp, gb (position), a0 (rates): 2 blocks each
     forces = 4
-    mg = NU * (2 * 2 * NU + 2 * 4 + 2)          # psi and beta columns, M9 a0, rhs
-    reduced = 2 * NF * 2 * NU + 2 * 2 * NU         # psi/beta rows of R and f
+    dot_legs = 2 * 4                               # acc + a[k] b[k], k = 4..7
+    mg = 9 * 2 + 3 * 2 * dot_legs + 4 * 2 * 2      # 0.0 + M, psi/alpha/beta rows, leg diagonal
+    reduced = 5 * (1 + dot_legs)                   # the gp and gb rows of R
+    rhs = NU + 3 * (dot_legs + 1) + 4 * 3 + 2 * (1 + dot_legs)  # Q9 - h9 - M9 a0, then G^T
     chol = _cholesky(NF) + 2 * sum(2 * i + 1 for i in range(NF))
-    back = NU * 4 + 8
-    return basis + forces + mg + reduced + chol + back
+    back = 2 + 4 * 4 + 8                           # u1 = a0 + G f, then x0'', y0''
+    return basis + forces + mg + reduced + rhs + chol + back
 
 
 def per_env_step():
@@ -64,5 +69,7 @@ def per_env_step():
     # one Newton iteration: residual, Jacobian, two 2x2 solves, residual again; then rates
     project = 2 * (trig_call + loop) + jac + 2 * SOLVE2 + 4 + jac + 2 * (4 + SOLVE2) + 4
     flops = 4 * accel + rkg + project
-    trig = 18 * (4 + 2)  # uci_trig: per evaluation and per projection residual
+    # sin and cos of 9 angles per evaluation; the projection's two residuals need psi, alpha and
+    # beta once and the four leg angles each time (lane_step.h's project)
+    trig = 2 * (9 * 4 + 3 + 4 * 2)
     return flops, trig
