@@ -4,7 +4,6 @@ Each ISA this machine has is forced in a subprocess (UNICYCLE_ISA); the runs ste
 batch (per-env parameters, n not a multiple of any lane width, resets, a NaN env, an env
 that fails its solve) and print the bytes of states, statuses and times."""
 
-import json
 import os
 import platform
 import subprocess
@@ -12,11 +11,10 @@ import sys
 
 import numpy as np
 import pytest
+from isa_support import ISAS, run_per_isa
 
 import unicycle
 from unicycle import Model
-
-ISAS = unicycle.build_info()["available"]
 
 SCRIPT = r"""
 import hashlib, json, sys
@@ -64,16 +62,9 @@ print(json.dumps(out))
 """
 
 
-def run_isa(isa):
-    env = dict(os.environ, UNICYCLE_ISA=isa)
-    res = subprocess.run([sys.executable, "-c", SCRIPT], env=env, capture_output=True, text=True,
-                         check=True)
-    return json.loads(res.stdout)
-
-
 @pytest.fixture(scope="module")
 def runs():
-    return {isa: run_isa(isa) for isa in ISAS}
+    return run_per_isa(SCRIPT)
 
 
 def test_build_info_names_the_path_in_use():

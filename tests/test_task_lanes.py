@@ -4,18 +4,11 @@ scalar one (which is also the single env's), and a NaN env changes nothing in th
 
 Each ISA this machine has is forced in a subprocess (UNICYCLE_ISA), as in test_lanes.py."""
 
-import json
-import os
-import subprocess
-import sys
-
 import numpy as np
 import pytest
+from isa_support import run_per_isa
 
-import unicycle
 from unicycle.envs import EnvBatch, UnicycleEnv, UnicycleVectorEnv
-
-ISAS = unicycle.build_info()["available"]
 
 SCRIPT = r"""
 import hashlib, json
@@ -59,16 +52,9 @@ print(json.dumps(out))
 """
 
 
-def run_isa(isa):
-    env = dict(os.environ, UNICYCLE_ISA=isa)
-    res = subprocess.run([sys.executable, "-c", SCRIPT], env=env, capture_output=True, text=True,
-                         check=True)
-    return json.loads(res.stdout)
-
-
 @pytest.fixture(scope="module")
 def runs():
-    return {isa: run_isa(isa) for isa in ISAS}
+    return run_per_isa(SCRIPT)
 
 
 def test_every_isa_gives_the_same_env_outputs(runs):
