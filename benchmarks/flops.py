@@ -1,8 +1,8 @@
 """Floating-point operations per env-step, counted from the code rather than guessed.
 
-Generated kernels (csrc/gen/dynamics_gen.c): binary + - * / in every statement, pow(x, k)
-as k - 1 multiplies; sines and cosines are counted apart (libm evaluates each in ~20-40
-flops). The elimination (csrc/lane_step.h) is counted from its loop bounds. Projection
+Generated kernels (csrc/gen/lanes_gen.h, the one copy): binary + - * / in every statement
+(x*x for a square); sines and cosines are counted apart (lane.h's sincos evaluates each in
+~30 flops). The elimination (csrc/lane_step.h) is counted from its loop bounds. Projection
 and the RKG combination are counted from their loops with one Newton iteration.
 """
 
@@ -10,24 +10,23 @@ from __future__ import annotations
 
 import re
 
-from .numpy_peer import GEN
+from .numpy_peer import LANES
 
 
 def _body(source, name):
-    return re.search(r"void " + name + r"\([^)]*\)\n\{\n(.*?)\n\}", source, re.DOTALL).group(1)
+    return re.search(r"UCL_FN\(" + name + r"\)\([^)]*\)\n\{\n(.*?)\n\}", source,
+                     re.DOTALL).group(1)
 
 
 def generated(name):
-    """(flops, trig calls) of one call of a generated function."""
-    body = _body(GEN.read_text(), name)
+    """(flops, trig calls) of one call of a generated lane kernel."""
+    body = _body(LANES.read_text(), name)
     flops = trig = 0
     for stmt in body.splitlines():
         if "=" not in stmt:
             continue
         rhs = stmt.split("=", 1)[1]
         trig += len(re.findall(r"\b(sin|cos)\(", rhs))
-        flops += sum(int(k) - 1 for k in re.findall(r"pow\([^,]+,\s*(\d+)\)", rhs))
-        rhs = re.sub(r"pow\(", "(", rhs)
         flops += len(re.findall(r"[*/+]", rhs))
         flops += len(re.findall(r"[\w)\]]\s*-", rhs))  # binary minus only
     return flops, trig
@@ -59,10 +58,10 @@ def elimination_solve():
 
 def per_env_step():
     """(flops, sin/cos values) of one Runge-Kutta-Gill step with projection."""
-    mb = generated("ucg_mass9")[0] + generated("ucg_bias9")[0]
-    jac, _ = generated("ucg_loop_jacobian")
-    bias, _ = generated("ucg_loop_bias")
-    loop, _ = generated("ucg_loop")
+    mb = generated("mass9")[0] + generated("bias9")[0]
+    jac, _ = generated("loop_jacobian")
+    bias, _ = generated("loop_bias")
+    loop, _ = generated("loop")
     trig_call = 9 + 4  # nine angles, four of them sums
     accel = trig_call + mb + 2 * NU + jac + bias + elimination_solve()
     rkg = 2 * 22 * (1 + 2 + 2) + 22 * 8

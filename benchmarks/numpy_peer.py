@@ -1,6 +1,7 @@
 """The peer a user would write first: the same model, vectorized with NumPy.
 
-The equations are the generated ones (csrc/gen/dynamics_gen.c, produced by csrc/gen/derive.py),
+The equations are the generated ones (csrc/gen/dynamics_gen.c's full form and csrc/gen/lanes_gen.h's
+loop kernels at one lane, produced by csrc/gen/derive.py),
 translated line by line into NumPy statements over a leading batch axis; the KKT system is
 solved with batched ``np.linalg.solve`` on the full 17x17 matrix, Runge-Kutta-Gill and the
 knee projection are the C core's algorithms written with arrays. One source of truth for the
@@ -18,6 +19,7 @@ import numpy as np
 from unicycle.params import FIELDS, Params
 
 GEN = pathlib.Path(__file__).resolve().parents[1] / "csrc" / "gen" / "dynamics_gen.c"
+LANES = GEN.with_name("lanes_gen.h")
 NQ, NC, NX = 11, 6, 22
 X0, Y0, PSI, ALPHA, GAMMA, BETA, TH1, TH2, TH3, TH4, ETA = range(11)
 FRICTION = {PSI: "f_psi", ALPHA: "f_alpha", BETA: "f_beta", TH1: "f_th1", TH2: "f_th2",
@@ -28,19 +30,24 @@ RKG_B = (1 / 6, (2 - 2 * S) / 6, (2 + 2 * S) / 6, 1 / 6)
 
 
 def _translate(source: str, name: str) -> str:
-    """The body of the generated C function `name` as a NumPy function."""
-    m = re.search(r"void " + name + r"\(([^)]*)\)\n\{\n(.*?)\n\}", source, re.DOTALL)
+    """The body of the generated C function `name` (dynamics_gen.c's ucg_..., or a lane
+    kernel UCL_FN(name) of lanes_gen.h, p[k] the k-th double of ucParams) as a NumPy
+    function."""
+    m = re.search(r"(?:void " + name + r"|UCL_FN\(" + name + r"\))\(([^)]*)\)\n\{\n(.*?)\n\}",
+                  source, re.DOTALL)
     if not m:
-        raise RuntimeError(f"{name} not found in {GEN}")
+        raise RuntimeError(f"{name} not found in {GEN.parent}")
     args = [a.split("*")[-1].strip() for a in m.group(1).split(",")]
     lines = [f"def {name}({', '.join(args)}):"]
     for stmt in m.group(2).splitlines():
         stmt = stmt.strip().rstrip(";")
         if not stmt or stmt.startswith("/*"):
             continue
-        stmt = stmt.replace("const double ", "")
+        stmt = re.sub(r"const (double|ucl_d) ", "", stmt)
+        stmt = re.sub(r"UCL_SPLAT\((.*)\)$", r"\1", stmt)
         stmt = re.sub(r"p->(\w+)(\[\d\])?", lambda g: f'p["{g.group(1)}{g.group(2) or ""}"]',
                       stmt)
+        stmt = re.sub(r"\bp\[(\d+)\]", lambda g: f'p["{FIELDS[int(g.group(1))]}"]', stmt)
         stmt = re.sub(r"\b(q|qd|sc)\[(\d+)\]", r"\1[:, \2]", stmt)
         stmt = re.sub(r"^(\w+)\[(\d+)\] =", r"\1[:, \2] =", stmt)
         stmt = re.sub(r"\b(pow|cos|sin|sqrt)\(", r"_\1(", stmt)
@@ -49,11 +56,11 @@ def _translate(source: str, name: str) -> str:
 
 
 def _load():
-    source = GEN.read_text()
     ns = {"_pow": np.power, "_cos": np.cos, "_sin": np.sin, "_sqrt": np.sqrt}
-    for name in ("ucg_mass_bias", "ucg_loop", "ucg_loop_jacobian", "ucg_loop_bias"):
+    for path, name in ((GEN, "ucg_mass_bias"), (LANES, "loop"), (LANES, "loop_jacobian"),
+                       (LANES, "loop_bias")):
         exec(compile(  # noqa: S102 -- our own generated code
-            _translate(source, name), f"<numpy peer: {name}>", "exec"), ns)
+            _translate(path.read_text(), name), f"<numpy peer: {name}>", "exec"), ns)
     return ns
 
 
@@ -95,7 +102,7 @@ class NumpyBatch:
     def constraint_jacobian(self, q):
         n = len(q)
         J = np.zeros((n, 4 * NQ))
-        _GEN["ucg_loop_jacobian"](self.p, _trig(q), J)
+        _GEN["loop_jacobian"](self.p, _trig(q), J)
         A = np.zeros((n, NC, NQ))
         A[:, :4] = J.reshape(n, 4, NQ)
         r = self.p["r_w"]
@@ -107,7 +114,7 @@ class NumpyBatch:
 
     def constraint_bias(self, q, qd):
         b = np.zeros((len(q), NC))
-        _GEN["ucg_loop_bias"](self.p, _trig(q), qd, b)
+        _GEN["loop_bias"](self.p, _trig(q), qd, b)
         w = self.p["r_w"] * qd[:, PSI] * qd[:, ALPHA]
         b[:, 4] = w * np.sin(q[:, ALPHA])
         b[:, 5] = -w * np.cos(q[:, ALPHA])
@@ -129,7 +136,7 @@ class NumpyBatch:
     # ------------------------------------------------------------- projection
     def _loop_blocks(self, q):
         J = np.zeros((len(q), 4 * NQ))
-        _GEN["ucg_loop_jacobian"](self.p, _trig(q), J)
+        _GEN["loop_jacobian"](self.p, _trig(q), J)
         return J.reshape(len(q), 4, NQ)
 
     @staticmethod
@@ -143,7 +150,7 @@ class NumpyBatch:
         q, qd = x[:, :NQ], x[:, NQ:]
         for _ in range(self.proj_iter + 1):
             c = np.zeros((len(q), 4))
-            _GEN["ucg_loop"](self.p, _trig(q), c)
+            _GEN["loop"](self.p, _trig(q), c)
             todo = np.max(np.abs(c), axis=1) > self.proj_tol
             if not todo.any():
                 break

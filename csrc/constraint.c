@@ -1,23 +1,29 @@
 /* constraint.c -- loop closure and rolling: residuals, Jacobian, assembly,
  * and the projection that puts a state back on the constraint manifold. */
-#include "internal.h"
+#define UCL_W 1
+#define UCL_FN(name) ucl1_##name
+#define UCL_STAGES_ONLY
+#include "lane_step.h" /* the kernels and the projection, at one lane */
 
 #include <math.h>
 #include <string.h>
 
+/* ucParams as the lane kernels' packed doubles */
+#define P(m) ((const double*)&(m)->p)
+
 void uc_loop_residual(const ucModel* m, const double* q, double* c)
 {
   double sc[UC_NTRIG];
-  uci_trig(q, sc);
-  ucg_loop(&m->p, sc, c);
+  ucl1_trig(q, sc);
+  ucl1_loop(P(m), sc, c);
 }
 
 void uc_constraint_jacobian(const ucModel* m, const double* q, double* A)
 {
   double sc[UC_NTRIG];
-  uci_trig(q, sc);
+  ucl1_trig(q, sc);
   memset(A, 0, sizeof(double) * UC_NC * UC_NQ);
-  ucg_loop_jacobian(&m->p, sc, A);
+  ucl1_loop_jacobian(P(m), sc, A);
   /* rolling: x0' - r psi' cos(alpha) = 0, y0' - r psi' sin(alpha) = 0 */
   double r = m->p.r_w, ca = sc[3], sa = sc[2];
   A[4 * UC_NQ + UC_X0] = 1;
@@ -29,8 +35,8 @@ void uc_constraint_jacobian(const ucModel* m, const double* q, double* A)
 void uc_constraint_bias(const ucModel* m, const double* q, const double* qd, double* b)
 {
   double sc[UC_NTRIG];
-  uci_trig(q, sc);
-  ucg_loop_bias(&m->p, sc, qd, b);
+  ucl1_trig(q, sc);
+  ucl1_loop_bias(P(m), sc, qd, b);
   double r = m->p.r_w, ca = sc[3], sa = sc[2];
   double w = r * qd[UC_PSI] * qd[UC_ALPHA];
   b[4] = w * sa;
@@ -85,82 +91,27 @@ ucStatus uc_assemble(const ucModel* m, double psi, double beta, double alpha, do
   return UC_OK;
 }
 
-void uci_loop_block(const double* J, int k, double* B)
-{
-  int r = 2 * k, a = k ? UC_TH3 : UC_TH1, b = k ? UC_TH4 : UC_TH2;
-  B[0] = J[r * UC_NQ + a];
-  B[1] = J[r * UC_NQ + b];
-  B[2] = J[(r + 1) * UC_NQ + a];
-  B[3] = J[(r + 1) * UC_NQ + b];
-}
-
-int uci_solve2(const double* B, const double* y, double* x)
-{
-  double det = B[0] * B[3] - B[1] * B[2];
-  if (!(fabs(det) > 0)) return 1;
-  x[0] = (B[3] * y[0] - B[1] * y[1]) / det;
-  x[1] = (B[0] * y[1] - B[2] * y[0]) / det;
-  return 0;
-}
-
-/* the dependent rates at q, whose sines and cosines sc are known */
-static ucStatus complete_velocity(const ucModel* m, const double* sc, double* qd)
-{
-  double J[UC_NLOOP * UC_NQ] = {0}, B[4];
-  ucg_loop_jacobian(&m->p, sc, J);
-  double r = m->p.r_w;
-  qd[UC_X0] = r * qd[UC_PSI] * sc[3]; /* cos alpha */
-  qd[UC_Y0] = r * qd[UC_PSI] * sc[2];
-  for (int k = 0; k < 2; k++) {
-    int a = k ? UC_TH3 : UC_TH1, b = k ? UC_TH4 : UC_TH2;
-    double y[2], x[2];
-    /* loops involve psi, beta and their own thigh and shank only */
-    for (int i = 0; i < 2; i++) {
-      const double* row = J + (2 * k + i) * UC_NQ;
-      y[i] = -(row[UC_PSI] * qd[UC_PSI] + row[UC_BETA] * qd[UC_BETA]);
-    }
-    uci_loop_block(J, k, B);
-    if (uci_solve2(B, y, x)) return UC_ERR_PROJECTION;
-    qd[a] = x[0];
-    qd[b] = x[1];
-  }
-  return ucu_all_finite(qd, UC_NQ) ? UC_OK : UC_ERR_NONFINITE;
-}
-
 ucStatus uc_complete_velocity(const ucModel* m, const double* q, double* qd)
 {
+  ucl1_model lm;
   double sc[UC_NTRIG];
-  uci_trig(q, sc);
-  return complete_velocity(m, sc, qd);
+  ucl_i st = UC_OK;
+  ucl1_load_model(&m, &lm);
+  ucl1_trig(q, sc);
+  ucl1_complete_velocity(&lm, sc, qd, &st);
+  return (ucStatus)st;
 }
 
+/* Newton on each loop's (thigh, shank) with psi, beta held: a
+ * coordinate-partitioned projection. It converges quadratically from the
+ * O(dt^5) drift a step leaves, since the knee is never straight. */
 ucStatus uc_project(const ucModel* m, double* x)
 {
-  double* q = x;
-  double c[UC_NLOOP], J[UC_NLOOP * UC_NQ] = {0}, B[4], sc[UC_NTRIG];
-  /* the loops see only psi, beta, th1..th4: without this a NaN elsewhere
-   * (x0, gamma, eta, their rates) would pass as projected */
+  /* a non-finite state is refused before the projection touches it */
   if (!ucu_all_finite(x, UC_NX)) return UC_ERR_NONFINITE;
-  /* Newton on each loop's (thigh, shank) with psi, beta held: a
-   * coordinate-partitioned projection. It converges quadratically from
-   * the O(dt^5) drift a step leaves, since the knee is never straight. */
-  int it = 0;
-  for (;; it++) {
-    uci_trig(q, sc);
-    ucg_loop(&m->p, sc, c);
-    double err = 0;
-    for (int i = 0; i < UC_NLOOP; i++) err = fmax(err, fabs(c[i]));
-    if (!(err == err)) return UC_ERR_NONFINITE;
-    if (err <= m->proj_tol) break;
-    if (it == m->proj_iter) return UC_ERR_PROJECTION;
-    ucg_loop_jacobian(&m->p, sc, J);
-    for (int k = 0; k < 2; k++) {
-      double dx[2];
-      uci_loop_block(J, k, B);
-      if (uci_solve2(B, c + 2 * k, dx)) return UC_ERR_PROJECTION;
-      q[k ? UC_TH3 : UC_TH1] -= dx[0];
-      q[k ? UC_TH4 : UC_TH2] -= dx[1];
-    }
-  }
-  return complete_velocity(m, sc, x + UC_NQ);
+  ucl1_model lm;
+  ucl_i st = UC_OK;
+  ucl1_load_model(&m, &lm);
+  ucl1_project(&lm, x, &st);
+  return (ucStatus)st;
 }

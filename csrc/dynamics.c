@@ -22,13 +22,6 @@ void uc_mass_bias(const ucModel* m, const double* q, const double* qd, double* M
   for (int i = 0; i < UC_NQ; i++) h[i] += m->friction[i] * qd[i];
 }
 
-void uci_mass_bias9(const ucModel* m, const double* sc, const double* qd, double* M9, double* h9)
-{
-  ucg_mass9(&m->p, sc, M9);
-  ucg_bias9(&m->p, sc, qd, h9);
-  for (int i = 0; i < UC_NU; i++) h9[i] += m->friction[i + 2] * qd[i + 2];
-}
-
 void uc_mass_matrix(const ucModel* m, const double* q, double* M)
 {
   double zero[UC_NQ] = {0}, h[UC_NQ];

@@ -1,20 +1,11 @@
-/* integrate.c -- Runge-Kutta-Gill, 4th order, from one coefficient table. */
-#include "internal.h"
+/* integrate.c -- Runge-Kutta-Gill, 4th order, from lane_step.h's one
+ * coefficient table: the dense step and the step with a pluggable solve. */
+#define UCL_W 1
+#define UCL_FN(name) ucl1_##name
+#define UCL_STAGES_ONLY
+#include "lane_step.h" /* the table, the stage points and the projection, at one lane */
 
 #include <string.h>
-
-/* Gill's method in Butcher form (DESIGN.md sect. 2); the time nodes are
- * unused because Q is held over the step. */
-#define UC_SQRT1_2 0.70710678118654752440
-static const double RKG_A[4][3] = {
-  {0, 0, 0},
-  {0.5, 0, 0},
-  {-0.5 + UC_SQRT1_2, 1 - UC_SQRT1_2, 0},
-  {0, -UC_SQRT1_2, 1 + UC_SQRT1_2},
-};
-static const double RKG_B[4] = {
-  1.0 / 6, (2 - 2 * UC_SQRT1_2) / 6, (2 + 2 * UC_SQRT1_2) / 6, 1.0 / 6,
-};
 
 ucStatus uc_derivative(const ucModel* m, const double* x, const double* Q, double* xdot)
 {
@@ -26,24 +17,19 @@ ucStatus uc_derivative(const ucModel* m, const double* x, const double* Q, doubl
   return st;
 }
 
-/* one RKG step of x, each stage's accelerations from accel */
+/* one RKG step of x (lane_step.h's table and stage points), each stage's
+ * accelerations from accel */
 static ucStatus rkg_step(const ucModel* m, double* x, const double* Q, double h,
                          uci_accel_fn accel, void* ctx)
 {
   double k[4][UC_NX], y[UC_NX];
   for (int s = 0; s < 4; s++) {
-    memcpy(y, x, sizeof y);
-    for (int j = 0; j < s; j++) {
-      double a = h * RKG_A[s][j];
-      if (a != 0)
-        for (int i = 0; i < UC_NX; i++) y[i] += a * k[j][i];
-    }
+    ucl1_rkg_point(x, k, s, h, y, 0, UC_NX);
     memcpy(k[s], y + UC_NQ, sizeof(double) * UC_NQ);
     ucStatus st = accel(m, ctx, y, y + UC_NQ, Q, k[s] + UC_NQ);
     if (st != UC_OK) return st;
   }
-  for (int i = 0; i < UC_NX; i++)
-    x[i] += h * (RKG_B[0] * k[0][i] + RKG_B[1] * k[1][i] + RKG_B[2] * k[2][i] + RKG_B[3] * k[3][i]);
+  ucl1_rkg_sum(x, k, h);
   return UC_OK;
 }
 
@@ -67,9 +53,15 @@ ucStatus uci_step(const ucModel* m, double* x, const double* Q, double dt, int s
   double work[UC_NX];
   memcpy(work, x, sizeof work);
   double h = dt / substeps;
+  ucl1_model lm;
+  ucl1_load_model(&m, &lm);
   for (int s = 0; s < substeps; s++) {
+    ucl_i pst = UC_OK;
     ucStatus st = rkg_step(m, work, Q, h, accel, ctx);
-    if (st == UC_OK) st = uc_project(m, work);
+    if (st == UC_OK) {
+      ucl1_project(&lm, work, &pst);
+      st = (ucStatus)pst;
+    }
     if (st == UC_OK && !ucu_all_finite(work, UC_NX)) st = UC_ERR_NONFINITE;
     if (st != UC_OK) return st;
   }

@@ -1,11 +1,15 @@
-/* lane_step.h -- the dense step of UCL_W environments in lock step.
+/* lane_step.h -- the dense step of UCL_W environments in lock step, and the
+ * one copy of its stages' arithmetic.
  *
  * One Runge-Kutta-Gill step per substep, each followed by the projection,
- * exactly as integrate.c, solve.c and constraint.c describe it for one env,
- * written once on lane.h's types: the scalar uc_step is this code at
- * UCL_W = 1 (lanes_scalar.c), the batch runs it at 4 (AVX2) or 8 (AVX-512)
- * lanes (lanes_avx2.c, lanes_avx512.c), on aarch64 at 2 (NEON,
- * lanes_neon.c). Data inside a group are structure
+ * as integrate.c, solve.c and constraint.c describe it for one env, written
+ * once on lane.h's types. At UCL_W = 1 it is all the scalar arithmetic: the
+ * scalar uc_step (lanes_scalar.c), and uc_accelerations, uc_project,
+ * uc_complete_velocity, the loop kernels and the KLU path's RKG, which
+ * solve.c, constraint.c and integrate.c take from here (they define
+ * UCL_STAGES_ONLY: the stages without the group step). The batch runs it at
+ * 4 (AVX2) or 8 (AVX-512) lanes (lanes_avx2.c, lanes_avx512.c), on aarch64
+ * at 2 (NEON, lanes_neon.c). Data inside a group are structure
  * of arrays (x[i] holds coordinate i of every lane). Control flow that
  * differs between envs is masks: every lane runs every operation, a lane's
  * status keeps its first failure, and its state is written back only when
@@ -14,7 +18,7 @@
  * a lane stops moving when it has converged, so the sines and cosines of its
  * last evaluation are those of its converged q, as in the scalar loop.
  *
- * The includer defines UCL_W and UCL_FN and includes lane.h first. */
+ * The includer defines UCL_W and UCL_FN (lane.h). */
 #include "internal.h"
 #include "lane.h"
 
@@ -110,8 +114,8 @@ static inline ucl_i UCL_FN(cholesky)(ucl_d* a, ucl_d* invd)
   return bad;
 }
 
-/* what an evaluation's elimination leaves for the multipliers and the
- * tangent solves (jacobian_lanes.h): solve.c's Elim; bad: the lanes whose
+/* what an evaluation's elimination leaves for the multipliers (solve.c) and
+ * the tangent solves (jacobian_lanes.h); bad: the lanes whose
  * loop blocks or reduced matrix are singular */
 typedef struct {
   ucl_d sc[UC_NTRIG], M9[UCL_NU * UCL_NU], h9[UCL_NU], B[2][4], gp[UCL_NU], gb[UCL_NU];
@@ -224,7 +228,8 @@ UCL_INLINE void UCL_FN(elim_rate)(const UCL_FN(model) * m, const ucl_d* qd, cons
   f[2] = rhs[2];
   f[3] = UCL_FN(dot_legs)(0.0 + rhs[3], gb, rhs);
   f[4] = rhs[8];
-  /* f <- (L L^T)^-1 f, linalg.h's ucu_llt_solve_inv */
+  /* f <- (L L^T)^-1 f with the factor's reciprocals: products, not
+   * divisions, so no division stands in the chain of dependent operations */
   UCL_UNROLL for (int i = 0; i < NF; i++) {
     ucl_d s = f[i];
     UCL_UNROLL for (int k = 0; k < i; k++) s -= R[i * NF + k] * f[k];
@@ -251,8 +256,8 @@ UCL_INLINE void UCL_FN(elim_rate)(const UCL_FN(model) * m, const ucl_d* qd, cons
   UCL_FAIL(~UCL_FN(finite)(qdd, UC_NQ), UC_ERR_NONFINITE);
 }
 
-/* uc_accelerations without the multipliers (solve.c has the derivation),
- * its intermediates in e */
+/* uc_accelerations without the multipliers (solve.c has the derivation and
+ * calls this at one lane), its intermediates in e */
 UCL_INLINE void UCL_FN(eliminate)(const UCL_FN(model) * m, const ucl_d* q, const ucl_d* qd,
                                      const ucl_d* Q, UCL_FN(elim) * e, ucl_d* qdd, ucl_i* st)
 {
@@ -260,8 +265,24 @@ UCL_INLINE void UCL_FN(eliminate)(const UCL_FN(model) * m, const ucl_d* q, const
   UCL_FN(elim_rate)(m, qd, Q, e, qdd, st);
 }
 
+/* the loop multipliers (4) of an elimination: loop k's are the only ones in
+ * its thigh and shank rows, B_k^T lam_k = (M9 u1 + h9 - Q9) there */
+static inline void UCL_FN(loop_multipliers)(const UCL_FN(elim) * e, ucl_d* lam)
+{
+  for (int k = 0; k < 2; k++) {
+    ucl_d y[2], Bt[4] = {e->B[k][0], e->B[k][2], e->B[k][1], e->B[k][3]};
+    for (int d = 0; d < 2; d++) {
+      int i = 4 + 2 * k + d;
+      ucl_d s = e->h9[i] - e->Q9[i];
+      for (int j = 0; j < UCL_NU; j++) s += e->M9[i * UCL_NU + j] * e->u1[j];
+      y[d] = s;
+    }
+    UCL_FN(solve2)(Bt, y, lam + 2 * k);
+  }
+}
+
 /* the dependent rates at q whose sines and cosines sc are known
- * (constraint.c's complete_velocity) */
+ * (uc_complete_velocity at one lane, constraint.c) */
 static inline void UCL_FN(complete_velocity)(const UCL_FN(model) * m, const ucl_d* sc, ucl_d* qd,
                                              ucl_i* st)
 {
@@ -285,7 +306,8 @@ static inline void UCL_FN(complete_velocity)(const UCL_FN(model) * m, const ucl_
   UCL_FAIL(~UCL_FN(finite)(qd, UC_NQ), UC_ERR_NONFINITE);
 }
 
-/* uc_project: Newton on each loop's (thigh, shank), masks per lane */
+/* uc_project (constraint.c, at one lane): Newton on each loop's (thigh,
+ * shank), masks per lane */
 UCL_INLINE void UCL_FN(project)(const UCL_FN(model) * m, ucl_d* x, ucl_i* st)
 {
   ucl_d* q = x;
@@ -327,6 +349,8 @@ UCL_INLINE void UCL_FN(project)(const UCL_FN(model) * m, ucl_d* x, ucl_i* st)
   UCL_FN(complete_velocity)(m, sc, x + UC_NQ, st);
 }
 
+/* Gill's method in Butcher form (DESIGN.md sect. 2); the time nodes are
+ * unused because Q is held over the step */
 #define UCL_SQRT1_2 0.70710678118654752440
 static const double UCL_FN(RKG_A)[4][3] = {
   {0, 0, 0},
@@ -337,6 +361,25 @@ static const double UCL_FN(RKG_A)[4][3] = {
 static const double UCL_FN(RKG_B)[4] = {
   1.0 / 6, (2 - 2 * UCL_SQRT1_2) / 6, (2 + 2 * UCL_SQRT1_2) / 6, 1.0 / 6,
 };
+
+/* stage t's point over the components [lo, hi): y = x + h sum_{j<t} a_tj k_j */
+static inline void UCL_FN(rkg_point)(const ucl_d* x, ucl_d (*k)[UC_NX], int t, double h, ucl_d* y,
+                                     int lo, int hi)
+{
+  const double* a = UCL_FN(RKG_A)[t];
+  for (int i = lo; i < hi; i++) y[i] = x[i];
+  for (int j = 0; j < t; j++)
+    if (h * a[j] != 0)
+      for (int i = lo; i < hi; i++) y[i] += h * a[j] * k[j][i];
+}
+
+/* the step from the four stages' derivatives k: x += h sum_s b_s k_s */
+static inline void UCL_FN(rkg_sum)(ucl_d* x, ucl_d (*k)[UC_NX], double h)
+{
+  const double* b = UCL_FN(RKG_B);
+  for (int i = 0; i < UC_NX; i++)
+    x[i] += h * (b[0] * k[0][i] + b[1] * k[1][i] + b[2] * k[2][i] + b[3] * k[3][i]);
+}
 
 /* one RKG step. Stage s's positions are x + h sum_j a_sj k_j over the
  * positions, whose k_j are stage j's rates, known one stage before stage s's
@@ -352,31 +395,21 @@ static inline void UCL_FN(rkg)(const UCL_FN(model) * m, ucl_d* x, const ucl_d* Q
   /* round t: stage t's positions and the position half of its elimination,
    * then the rate half of stage t - 1 and stage t's rates */
   for (int t = 0; t <= 4; t++) {
-    const double* a = UCL_FN(RKG_A)[t < 4 ? t : 0];
     if (t < 4) {
-      for (int i = 0; i < NQ; i++) y[t][i] = x[i];
-      for (int j = 0; j < t; j++)
-        if (h * a[j] != 0)
-          for (int i = 0; i < NQ; i++) y[t][i] += h * a[j] * k[j][i];
+      UCL_FN(rkg_point)(x, k, t, h, y[t], 0, NQ);
       UCL_FN(elim_position)(m, y[t], &e[t & 1]);
     }
     if (t > 0) UCL_FN(elim_rate)(m, y[t - 1] + NQ, Q, &e[(t - 1) & 1], k[t - 1] + NQ, st);
     if (t < 4) {
-      for (int i = NQ; i < UC_NX; i++) y[t][i] = x[i];
-      for (int j = 0; j < t; j++)
-        if (h * a[j] != 0)
-          for (int i = NQ; i < UC_NX; i++) y[t][i] += h * a[j] * k[j][i];
+      UCL_FN(rkg_point)(x, k, t, h, y[t], NQ, UC_NX);
       for (int i = 0; i < NQ; i++) k[t][i] = y[t][NQ + i];
     }
   }
-  const double* b = UCL_FN(RKG_B);
-  for (int i = 0; i < UC_NX; i++)
-    x[i] += h * (b[0] * k[0][i] + b[1] * k[1][i] + b[2] * k[2][i] + b[3] * k[3][i]);
+  UCL_FN(rkg_sum)(x, k, h);
 }
 
-/* the lanes of W envs: model ms[l], state xs[l] (22), forces Qs[l] (11) */
-static inline void UCL_FN(load)(const ucModel* const* ms, const double* const* xs,
-                                const double* const* Qs, UCL_FN(model) * m, ucl_d* x, ucl_d* Q)
+/* the models of W envs: ms[l] into lane l */
+static inline void UCL_FN(load_model)(const ucModel* const* ms, UCL_FN(model) * m)
 {
   for (int l = 0; l < UCL_W; l++) {
     const double* pv = (const double*)&ms[l]->p;
@@ -384,11 +417,21 @@ static inline void UCL_FN(load)(const ucModel* const* ms, const double* const* x
     for (int i = 0; i < UC_NQ; i++) UCL_LANE_SET(m->friction[i], l, ms[l]->friction[i]);
     UCL_LANE_SET(m->proj_tol, l, ms[l]->proj_tol);
     UCL_LANE_SET(m->proj_iter, l, (double)ms[l]->proj_iter);
+  }
+}
+
+/* the lanes of W envs: model ms[l], state xs[l] (22), forces Qs[l] (11) */
+static inline void UCL_FN(load)(const ucModel* const* ms, const double* const* xs,
+                                const double* const* Qs, UCL_FN(model) * m, ucl_d* x, ucl_d* Q)
+{
+  UCL_FN(load_model)(ms, m);
+  for (int l = 0; l < UCL_W; l++) {
     for (int i = 0; i < UC_NX; i++) UCL_LANE_SET(x[i], l, xs[l][i]);
     for (int i = 0; i < UC_NQ; i++) UCL_LANE_SET(Q[i], l, Qs[l][i]);
   }
 }
 
+#ifndef UCL_STAGES_ONLY /* the scalar stage files take the stages, not the group step */
 /* W envs, one step of dt in `substeps` RKG steps with Q held: env l's model
  * ms[l], state xs[l] (22; written only when status[l] comes back UC_OK),
  * forces Qs[l] (11). dt > 0 and substeps >= 1 are the caller's to check.
@@ -414,3 +457,4 @@ void UCL_FN(step_group)(const ucModel* const* ms, double* const* xs, const doubl
       for (int i = 0; i < UC_NX; i++) xs[l][i] = UCL_LANE(x[i], l);
   }
 }
+#endif

@@ -1,6 +1,6 @@
-/* linalg.h -- dense Cholesky and triangular solves for the small systems,
- * row-major, no allocation. Inline so that each call site's constant size
- * unrolls (the 5x5 reduced mass matrix is on every evaluation's path). */
+/* linalg.h -- dense Cholesky and triangular solves for the small systems of
+ * the planner's Riccati recursion (plan_kkt.c), row-major, no allocation;
+ * the step's 5x5 reduced system has its lane form in lane_step.h. */
 #ifndef UNICYCLE_LINALG_H
 #define UNICYCLE_LINALG_H
 
@@ -44,24 +44,6 @@ static inline void ucu_backward(const double* L, int n, double* b)
     double s = b[i];
     for (int k = i + 1; k < n; k++) s -= L[k * n + i] * b[k];
     b[i] = s / L[i * n + i];
-  }
-}
-
-/* b <- (L L^T)^-1 b with inv[i] = 1 / L[i][i] (ucu_cholesky's own
- * reciprocals): products instead of divisions, so that no division stands in
- * the chain of dependent operations (solve.c's reduced system, which
- * lane_step.h solves the same way) */
-static inline void ucu_llt_solve_inv(const double* L, const double* inv, int n, double* b)
-{
-  for (int i = 0; i < n; i++) {
-    double s = b[i];
-    for (int k = 0; k < i; k++) s -= L[i * n + k] * b[k];
-    b[i] = s * inv[i];
-  }
-  for (int i = n - 1; i >= 0; i--) {
-    double s = b[i];
-    for (int k = i + 1; k < n; k++) s -= L[k * n + i] * b[k];
-    b[i] = s * inv[i];
   }
 }
 

@@ -3,9 +3,9 @@
  * to regenerate. tests/test_generated.py checks this file is current.
  *
  * The kernels of lane_step.h on lane.h's type ucl_d: UCL_W environments per
- * value (or one double). p holds ucParams' doubles in order (one ucl_d each),
- * sc and qd as in dynamics_gen.c. The expressions are dynamics_gen.c's with
- * pow(x, 2) written x*x, so every lane equals the scalar instance bit for bit. */
+ * value (or one double: the scalar API's instance, the only scalar copy).
+ * p holds ucParams' doubles in order (one ucl_d each), sc and qd as in
+ * dynamics_gen.c. pow(x, 2) is written x*x, one IEEE product in every lane. */
 
 /* rolling form: M9 (row-major 9x9, every entry) */
 static inline void UCL_FN(mass9)(const ucl_d* p, const ucl_d* sc, ucl_d* M)

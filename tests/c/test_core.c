@@ -1070,10 +1070,11 @@ static ucStatus dense_accel(const ucModel* m, void* ctx, const double* q, const 
   return uc_accelerations(m, q, qd, Q, qdd, NULL);
 }
 
-/* uc_step (lane_step.h at one lane, the generated lanes_gen.h kernels) is
- * the scalar pipeline (integrate.c's RKG over solve.c's uc_accelerations
- * with dynamics_gen.c's kernels, constraint.c's uc_project) bit for bit */
-static void test_lane_step_is_the_scalar_pipeline(void)
+/* uc_step (lane_step.h's rkg: each stage's position half of the elimination
+ * run before the previous stage's rate half) is the plain pipeline (the
+ * pluggable RKG of integrate.c, one whole uc_accelerations per stage, then
+ * the projection) bit for bit: the interleaving reorders nothing */
+static void test_fused_step_is_the_plain_pipeline(void)
 {
   ucModel m = default_model();
   unsigned seed = 12345;
@@ -1123,7 +1124,7 @@ int main(int argc, char** argv)
   run("lane_groups", test_lane_groups);
   run("isa_dispatch", test_isa_dispatch);
   run("batch_lanes_are_single_envs", test_batch_lanes_are_single_envs);
-  run("lane_step_is_the_scalar_pipeline", test_lane_step_is_the_scalar_pipeline);
+  run("fused_step_is_the_plain_pipeline", test_fused_step_is_the_plain_pipeline);
   run("sincos", test_sincos);
   run("env_step", test_env_step);
   run("rollout", test_rollout);
