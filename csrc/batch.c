@@ -111,29 +111,9 @@ static ucStepSpec step_spec(const ucBatch* b)
   return s;
 }
 
-/* env i: reset, skipped when frozen, or one uc_env_step with the torques of
- * u (copied to u_last) or of the controller (written to u_last) */
-static void step_env(const ucBatch* b, const ucStepSpec* s, size_t i, int worker,
-                     const double* u, const uint8_t* reset)
-{
-  double* x = b->x + i * UC_NX;
-  if (reset && reset[i]) {
-    memcpy(x, b->x_reset + i * UC_NX, sizeof(double) * UC_NX);
-    b->t[i] = 0;
-    b->status[i] = UC_OK;
-    return;
-  }
-  if (b->status[i] != UC_OK) return;
-  double* ui = b->u_last + i * (size_t)b->nu;
-  if (u && u != b->u_last) memcpy(ui, u + i * (size_t)b->nu, sizeof(double) * (size_t)b->nu);
-  ucStatus st = uc_env_step(uci_model_of(b, i), s, u ? NULL : b->controller, worker, b->t[i], x,
-                            ui);
-  if (st == UC_OK || st == UC_ERR_FALL) b->t[i] += b->dt;
-  b->status[i] = st;
-}
-
-/* the same as step_env up to the integration: 1 when env i is to step, its
- * torques in u_last (the controller's computed here, a failure frozen) */
+/* env i before its step: a reset (its x_reset row, time 0, status 0) or a
+ * frozen env is not stepped (0); else 1, with its torques in u_last (u's,
+ * or the controller's computed here, a failure frozen) */
 static int prepare_env(const ucBatch* b, size_t i, const double* u, const uint8_t* reset)
 {
   double* x = b->x + i * UC_NX;
@@ -154,6 +134,13 @@ static int prepare_env(const ucBatch* b, size_t i, const double* u, const uint8_
     }
   }
   return 1;
+}
+
+/* env i after its step of status st: stepped (its time advanced) unless it failed */
+static void finish_env(const ucBatch* b, size_t i, int32_t st)
+{
+  if (st == UC_OK || st == UC_ERR_FALL) b->t[i] += b->dt;
+  b->status[i] = st;
 }
 
 typedef struct {
@@ -191,10 +178,7 @@ static void run_lanes(const job* j, size_t lo, size_t hi)
     }
     if (k == W || (i == hi && k > 0)) {
       uci_env_step_lanes(j->lanes, j->spec, k, ms, xs, us, st);
-      for (int l = 0; l < k; l++) {
-        if (st[l] == UC_OK || st[l] == UC_ERR_FALL) b->t[idx[l]] += b->dt;
-        b->status[idx[l]] = st[l];
-      }
+      for (int l = 0; l < k; l++) finish_env(b, idx[l], st[l]);
       k = 0;
       /* the last groups' envs (and the skipped ones among them) while they are in
        * cache, AFTER_ENVS at a time: fewer calls (8, 64 and 512 measured alike) */
@@ -215,8 +199,11 @@ static void run_chunk(void* arg, int w)
   size_t n = j->b->n, lo = n * (size_t)w / (size_t)j->chunks;
   size_t hi = n * (size_t)(w + 1) / (size_t)j->chunks;
   if (j->spec->sparse) {
+    const ucBatch* b = j->b;
     for (size_t i = lo; i < hi; i++) {
-      step_env(j->b, j->spec, i, w, j->u, j->reset);
+      if (prepare_env(b, i, j->u, j->reset))
+        finish_env(b, i, uc_env_step(uci_model_of(b, i), j->spec, NULL, w, b->t[i],
+                                     b->x + i * UC_NX, b->u_last + i * (size_t)b->nu));
       if (j->after) j->after(j->ctx, i, i + 1);
     }
   } else {
@@ -333,15 +320,7 @@ ucStatus uc_batch_assemble(const ucBatch* b, const int64_t* idx, size_t k, const
     if (idx && (idx[j] < 0 || (size_t)idx[j] >= b->n)) return UC_ERR_ARGUMENT;
   for (size_t j = 0; j < k; j++) {
     const ucModel* m = uci_model_of(b, idx ? (size_t)idx[j] : j);
-    const double* fj = f + 10 * j;
-    double* xj = x + UC_NX * j;
-    memset(xj, 0, sizeof(double) * UC_NX);
-    ucStatus st = uc_assemble(m, fj[0], fj[3], fj[1], fj[2], fj[4], 0, 0, xj);
-    if (st == UC_OK) {
-      static const int free_idx[UC_NFREE] = {UC_PSI, UC_ALPHA, UC_GAMMA, UC_BETA, UC_ETA};
-      for (int r = 0; r < UC_NFREE; r++) xj[UC_NQ + free_idx[r]] = fj[5 + r];
-      st = uc_complete_velocity(m, xj, xj + UC_NQ);
-    }
+    ucStatus st = uc_full_state(m, f + UC_NZ * j, x + UC_NX * j);
     if (st != UC_OK) {
       if (bad) *bad = j;
       return st;

@@ -91,6 +91,16 @@ ucStatus uc_assemble(const ucModel* m, double psi, double beta, double alpha, do
   return UC_OK;
 }
 
+ucStatus uc_full_state(const ucModel* m, const double* z, double* x)
+{
+  static const int FREE[UC_NFREE] = {UC_PSI, UC_ALPHA, UC_GAMMA, UC_BETA, UC_ETA};
+  memset(x, 0, sizeof(double) * UC_NX);
+  ucStatus st = uc_assemble(m, z[0], z[3], z[1], z[2], z[4], 0, 0, x);
+  if (st != UC_OK) return st;
+  for (int r = 0; r < UC_NFREE; r++) x[UC_NQ + FREE[r]] = z[5 + r];
+  return uc_complete_velocity(m, x, x + UC_NQ);
+}
+
 ucStatus uc_complete_velocity(const ucModel* m, const double* q, double* qd)
 {
   ucl1_model lm;

@@ -101,16 +101,6 @@ static void reduce(const double* x, double* z)
   }
 }
 
-static ucStatus full_state(const ucModel* m, const double* z, double* x)
-{
-  ucStatus st = uc_assemble(m, z[0], z[3], z[1], z[2], z[4], 0, 0, x);
-  if (st != UC_OK) return st;
-  double* qd = x + UC_NQ;
-  memset(qd, 0, sizeof(double) * UC_NQ);
-  for (int i = 0; i < 5; i++) qd[FREE_IDX[i]] = z[5 + i];
-  return uc_complete_velocity(m, x, qd);
-}
-
 /* -mu (log(b - v) + log(b + v)): value, gradient, curvature; inf outside */
 static double barrier(double mu, double b, double v, double* g, double* h)
 {
@@ -153,7 +143,7 @@ static ucStatus evaluate(const ucModel* m, const ucPlanProblem* p, int nu, const
   double s1 = 0, smax = 0, Q[UC_NQ], xn[UC_NX];
   for (int k = 0; k < p->N; k++) {
     ucStatus st = UC_OK;
-    if (k > 0) st = full_state(m, z + k * UC_NZ, x + k * UC_NX);
+    if (k > 0) st = uc_full_state(m, z + k * UC_NZ, x + k * UC_NX);
     if (st != UC_OK) return st;
     memcpy(xn, x + k * UC_NX, sizeof xn);
     uc_actuate(p->actuation, u + k * nu, Q);
@@ -166,7 +156,7 @@ static ucStatus evaluate(const ucModel* m, const ucPlanProblem* p, int nu, const
       smax = e > smax ? e : smax;
     }
   }
-  ucStatus st = full_state(m, z + p->N * UC_NZ, x + p->N * UC_NX);
+  ucStatus st = uc_full_state(m, z + p->N * UC_NZ, x + p->N * UC_NX);
   if (st != UC_OK) return st;
   *l1 = s1, *linf = smax;
   return UC_OK;

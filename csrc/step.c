@@ -1,7 +1,9 @@
 /* step.c -- one env step, the one path from state to next state: controller
  * or given torques -> actuation -> RKG substeps with projection -> fall test.
  * The batch (batch.c), the task kernel (task.c, through the batch) and the
- * rollout (rollout.c) all step an env here. */
+ * rollout (rollout.c) all step an env here: uc_env_step one env (dense: the
+ * lane step at one lane, or KLU), uci_env_step_lanes W dense envs at once,
+ * the same bits; one fall test (tilt_status) for both. */
 #include "internal.h"
 
 #include <math.h>
@@ -10,6 +12,13 @@
 int uc_tilted(const double* x, double gamma_max, double beta_max)
 {
   return fabs(x[UC_GAMMA]) > gamma_max || fabs(x[UC_BETA]) > beta_max;
+}
+
+/* a stepped env's status: UC_ERR_FALL past the tilt limits (a successful
+ * step leaves x finite, so the test sees numbers) */
+static int32_t tilt_status(const ucStepSpec* s, const double* x, int32_t st)
+{
+  return st == UC_OK && uc_tilted(x, s->gamma_max, s->beta_max) ? UC_ERR_FALL : st;
 }
 
 ucStatus uc_env_step(const ucModel* m, const ucStepSpec* s, const ucController* c, int w,
@@ -22,12 +31,11 @@ ucStatus uc_env_step(const ucModel* m, const ucStepSpec* s, const ucController* 
   }
   double Q[UC_NQ];
   uc_actuate(s->actuation, u, Q);
-  /* integration and projection; x is written only on success */
+  /* integration and projection (the dense step: the batch's lane step at one
+   * lane); x is written only on success */
   ucStatus st = s->sparse ? uc_step_klu(m, s->sparse, w, x, Q, s->dt, s->substeps)
                           : uc_step(m, x, Q, s->dt, s->substeps);
-  if (st != UC_OK) return st;
-  /* a successful step leaves x finite, so the test sees numbers */
-  return uc_tilted(x, s->gamma_max, s->beta_max) ? UC_ERR_FALL : UC_OK;
+  return (ucStatus)tilt_status(s, x, st);
 }
 
 void uci_env_step_lanes(const uciLanes* lanes, const ucStepSpec* s, int k, const ucModel* const* ms,
@@ -52,8 +60,10 @@ void uci_env_step_lanes(const uciLanes* lanes, const ucStepSpec* s, int k, const
     xp[l] = pad;
     Qp[l] = Q[0];
   }
+  if (!(s->dt > 0) || s->substeps < 1) {
+    for (int l = 0; l < k; l++) st[l] = UC_ERR_ARGUMENT;
+    return;
+  }
   lanes->step(mp, xp, Qp, s->dt, s->substeps, stl);
-  for (int l = 0; l < k; l++)
-    st[l] = stl[l] != UC_OK ? stl[l] : uc_tilted(xs[l], s->gamma_max, s->beta_max) ? UC_ERR_FALL
-                                                                                    : UC_OK;
+  for (int l = 0; l < k; l++) st[l] = tilt_status(s, xs[l], stl[l]);
 }

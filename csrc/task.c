@@ -160,6 +160,9 @@ ucStatus uc_task_step(const ucTask* t, ucBatch* b, ucTaskData* d, const double* 
     ucStatus st = uc_task_load(t, b, actions, NULL);
     if (st != UC_OK) return st;
   }
+  /* the one fall test is the step's (step.c): with the task's limits */
+  b->gamma_max = t->fall_roll;
+  b->beta_max = t->fall_pitch;
   /* the torques are stepped in place (u_last is the one copy); each worker
    * finishes its own envs right after stepping them */
   uciTaskOut o = {t, b, d, reset, noise, obs, reward, terminated, truncated};
@@ -178,10 +181,12 @@ ucStatus uc_task_reset(const ucTask* t, ucBatch* b, ucTaskData* d, size_t i, ucU
   if (!t || !b || !b->x || !d || d->n != b->n || i >= b->n || !g.next) return UC_ERR_ARGUMENT;
   /* the draws in their order: beta, gamma, alpha; the five free rates; psi;
    * the command (each product as NumPy's, so the same bits) */
-  double beta = t->init_noise * symmetric(g), gamma = t->init_noise * symmetric(g);
-  double alpha = t->init_noise * symmetric(g), rate[UC_NFREE];
-  for (int r = 0; r < UC_NFREE; r++) rate[r] = t->init_rate_noise * symmetric(g);
-  double psi = t->random_crank ? UC_TWO_PI * g.next(g.state) : 0.0;
+  double z[UC_NZ] = {0}; /* psi, alpha, gamma, beta, eta = 0, their rates */
+  z[3] = t->init_noise * symmetric(g);
+  z[2] = t->init_noise * symmetric(g);
+  z[1] = t->init_noise * symmetric(g);
+  for (int r = 0; r < UC_NFREE; r++) z[5 + r] = t->init_rate_noise * symmetric(g);
+  z[0] = t->random_crank ? UC_TWO_PI * g.next(g.state) : 0.0;
   double* command = d->command + i * UC_TASK_NCMD;
   if (t->kind == UC_TASK_RIDE) {
     const double* c = t->command_range;
@@ -191,12 +196,9 @@ ucStatus uc_task_reset(const ucTask* t, ucBatch* b, ucTaskData* d, size_t i, ucU
   }
   /* the loops closed at the drawn coordinates, the dependent rates completed */
   const ucModel* m = uci_model_of(b, i);
-  double x[UC_NX] = {0};
-  ucStatus st = uc_assemble(m, psi, beta, alpha, gamma, 0.0, 0, 0, x);
+  double x[UC_NX];
+  ucStatus st = uc_full_state(m, z, x);
   if (st != UC_OK) return st;
-  static const int free_idx[UC_NFREE] = {UC_PSI, UC_ALPHA, UC_GAMMA, UC_BETA, UC_ETA};
-  for (int r = 0; r < UC_NFREE; r++) x[UC_NQ + free_idx[r]] = rate[r];
-  if ((st = uc_complete_velocity(m, x, x + UC_NQ)) != UC_OK) return st;
   if (next_step) {
     memcpy(b->x_reset + i * UC_NX, x, sizeof x);
     return UC_OK;

@@ -197,9 +197,10 @@ static inline void UCL_FN(task_store_obs)(float* obs, int nobs, int k, const ucl
 }
 
 /* the rewards, steps and end flags of a whole group of consecutive envs i0 ..
- * i0 + UCL_W - 1 (the per-env loop below, as vectors): r the rewards, g and
- * b gamma and beta */
-static inline void UCL_FN(task_flags)(const uciTaskOut* o, size_t i0, ucl_d r, ucl_d g, ucl_d b)
+ * i0 + UCL_W - 1 (the per-env loop below, as vectors): r the rewards. A fall
+ * is a nonzero status: the batch's step tested the tilt (step.c), with the
+ * task's limits (uc_task_step sets them) */
+static inline void UCL_FN(task_flags)(const uciTaskOut* o, size_t i0, ucl_d r)
 {
   const ucTask* t = o->t;
   const ucl_i none = (ucl_i){0}, all = none - 1;
@@ -216,9 +217,7 @@ static inline void UCL_FN(task_flags)(const uciTaskOut* o, size_t i0, ucl_d r, u
   memcpy(o->d->steps + i0, &steps, sizeof steps);
   r = UCL_SEL(keep, r, UCL_SPLAT(0.0));
   memcpy(o->reward + i0, &r, sizeof r);
-  ucl_i fall = UCL_TRUE(st != UC_OK) | UCL_TRUE(UCL_FABS(g) > t->fall_roll) |
-               UCL_TRUE(UCL_FABS(b) > t->fall_pitch);
-  ucl_i term = keep & fall;
+  ucl_i term = keep & UCL_TRUE(st != UC_OK);
   ucl_i trunc = keep & (t->max_steps > 0 ? UCL_TRUE(steps >= t->max_steps) : none);
   for (int l = 0; l < UCL_W; l++) {
     o->terminated[i0 + (size_t)l] = (uint8_t)(UCL_LANE(term, l) & 1);
@@ -260,20 +259,18 @@ void UCL_FN(task_finish)(const uciTaskOut* o, size_t lo, size_t hi)
     UCL_FN(task_finish_obs)(t, ov, o->noise ? nz : NULL);
     UCL_FN(task_store_obs)(o->obs + i0 * (size_t)nobs, nobs, k, ov);
     /* a reset env: steps 0, reward 0, neither flag; else a fall is a nonzero
-     * status or |gamma|, |beta| beyond the limits (uc_tilted) */
+     * status (task_flags) */
     if (k == UCL_W) {
-      UCL_FN(task_flags)(o, i0, r, in[UCL_T_GAMMA], in[UCL_T_BETA]);
+      UCL_FN(task_flags)(o, i0, r);
       continue;
     }
     for (int l = 0; l < k; l++) {
       size_t i = i0 + (size_t)l;
       int keep = !(o->reset && o->reset[i]);
       int64_t steps = keep ? o->d->steps[i] + 1 : 0;
-      int fall = (b->status[i] != UC_OK) | (fabs(UCL_LANE(in[UCL_T_GAMMA], l)) > t->fall_roll) |
-                 (fabs(UCL_LANE(in[UCL_T_BETA], l)) > t->fall_pitch);
       o->d->steps[i] = steps;
       o->reward[i] = keep ? UCL_LANE(r, l) : 0.0;
-      o->terminated[i] = (uint8_t)(keep & fall);
+      o->terminated[i] = (uint8_t)(keep & (b->status[i] != UC_OK));
       o->truncated[i] = (uint8_t)(keep & (t->max_steps > 0) & (steps >= t->max_steps));
     }
   }

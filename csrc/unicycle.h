@@ -25,6 +25,7 @@ enum {
   UC_NC = 6,       /* constraint rows: 4 loops, then x- and y-rolling */
   UC_NX = 22,      /* state vector: q then qd */
   UC_NFREE = 5,    /* velocity degrees of freedom: psi, alpha, gamma, beta, eta */
+  UC_NZ = 10,      /* independent states: psi, alpha, gamma, beta, eta, then their rates */
   UC_NPARAM = 37   /* doubles in ucParams */
 };
 
@@ -118,6 +119,12 @@ ucStatus uc_assemble(const ucModel* m, double psi, double beta, double alpha, do
  * independent ones psi', alpha', gamma', beta', eta' so that A(q) qd = 0 */
 ucStatus uc_complete_velocity(const ucModel* m, const double* q, double* qd);
 
+/* the consistent 22-state x of the independent state z (UC_NZ: psi, alpha,
+ * gamma, beta, eta, then their rates): the loops closed (uc_assemble, x0 = y0
+ * = 0), the dependent rates completed. The one builder of a state from free
+ * coordinates: batch and task resets, the planner, unicycle.linearize. */
+ucStatus uc_full_state(const ucModel* m, const double* z, double* x);
+
 /* restores c(q) = 0 by Newton on th1..th4 and then A(q) qd = 0; x is the
  * 22-state, changed in place */
 ucStatus uc_project(const ucModel* m, double* x);
@@ -154,7 +161,6 @@ void uc_actuate(ucActuation act, const double* u, double* Q);
 
 /* ---- exact Jacobians (jacobian.c) ---- */
 
-enum { UC_NZ = 10 }; /* independent states: psi, alpha, gamma, beta, eta, then their rates */
 
 /* One control step z+ = F(z, u): torques u (uc_actuation_size(act)) held, uc_step(m, x, Q(u),
  * dt, substeps) from the consistent 22-state x. x_next (22, may be NULL) receives exactly what
@@ -404,7 +410,9 @@ ucStatus uc_task_load_f32(const ucTask* t, ucBatch* b, const float* actions, siz
 
 /* One control step of every env: uc_task_load(actions) (actions NULL: the
  * torques loaded before), one uc_batch_step with the reset flags, then per env
- * obs (n x nobs), reward, terminated (a fall) and truncated (max_steps). An env
+ * obs (n x nobs), reward, terminated (a fall: a nonzero status, the step's tilt
+ * test run with the task's limits, which this sets as the batch's gamma_max,
+ * beta_max) and truncated (max_steps). An env
  * whose reset flag is set returns its reset observation, reward 0 and neither
  * flag. Nothing is stepped when an action is not finite: UC_ERR_NONFINITE, the
  * only status besides UC_ERR_ARGUMENT. */

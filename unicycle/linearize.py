@@ -30,12 +30,9 @@ STATES = tuple(FREE) + tuple(f"{n}_dot" for n in FREE)
 
 
 def full_state(model: Model, z) -> np.ndarray:
-    """The 22-state (q, qd) of the 10 independent states z (x0 = y0 = 0)."""
-    z = np.asarray(z, dtype=np.float64)
-    psi, alpha, gamma, beta, eta = z[:5]
-    q = model.assemble(psi=psi, beta=beta, alpha=alpha, gamma=gamma, eta=eta)
-    qd = model.consistent_velocity(q, *z[5:])
-    return np.concatenate([q, qd])
+    """The 22-state (q, qd) of the 10 independent states z (x0 = y0 = 0): the core's
+    uc_full_state, the one builder the batch, the tasks and the planner use."""
+    return model.full_state(z)
 
 
 def reduced_state(x) -> np.ndarray:

@@ -42,6 +42,7 @@ static ucStatus f_complete(ucpCall* c)
   return st;
 }
 static ucStatus f_project(ucpCall* c) { return state(c, uc_project(c->m, c->x)); }
+static ucStatus f_full(ucpCall* c) { return uc_full_state(c->m, c->in[0], c->o[0]); }
 static ucStatus f_actuate(ucpCall* c) { return uc_actuate(c->act, c->in[1], c->o[0]), UC_OK; }
 static ucStatus f_sjac(ucpCall* c)
 {
@@ -108,11 +109,12 @@ static const ucpFn fns[] = {
   {"rollout", "Pacqvdnstt|A", {"params", "actuation", "controller", "q", "qd", "dt", "steps",
    "substeps", "k0", "tilt_limit", "u"}, "nu", f_rollout, "N Nx nu N2 N", 'r', 1, NULL},
   {"default_controller", "t", {"kind"}, NULL, f_default, "7", 'o', 0, NULL},
+  {"full_state", "A", {"z"}, "z", f_full, "x", 'o', 0, M},
 };
 #undef M
 UCP_WRAP(0) UCP_WRAP(1) UCP_WRAP(2) UCP_WRAP(3) UCP_WRAP(4) UCP_WRAP(5) UCP_WRAP(6) UCP_WRAP(7)
 UCP_WRAP(8) UCP_WRAP(9) UCP_WRAP(10) UCP_WRAP(11) UCP_WRAP(12) UCP_WRAP(13) UCP_WRAP(14)
-UCP_WRAP(15) UCP_WRAP(16) UCP_WRAP(17) UCP_WRAP(18) UCP_WRAP(19)
+UCP_WRAP(15) UCP_WRAP(16) UCP_WRAP(17) UCP_WRAP(18) UCP_WRAP(19) UCP_WRAP(20)
 
 /* the full documentation: unicycle/model.py and docs/api.md */
 static PyMethodDef Model_methods[] = {
@@ -127,6 +129,7 @@ static PyMethodDef Model_methods[] = {
   UCP_METHOD(8, "assemble(psi=0, beta=0, alpha=0, gamma=0, eta=0, x0=0, y0=0) -> q, loops closed"),
   UCP_METHOD(9, "complete_velocity(q, qd) -> qd with x0', y0', th1'..th4' solved"),
   UCP_METHOD(10, "project(q, qd) -> (q, qd) back on c(q) = 0 and A(q) qd = 0"),
+  UCP_METHOD(20, "full_state(z (10)) -> x (22): loops closed, dependent rates completed"),
   {NULL, NULL, 0, NULL},
 };
 

@@ -116,8 +116,7 @@ class EnvBatch:
     def _build(self, rows):
         self.params_rows = rows
         self.batch = self._Batch(self.n, params=rows, dt=self.control_dt, substeps=self.frame_skip,
-                                 actuation=self.actuation, threads=self.threads,
-                                 tilt_limit=(self.fall_roll, self.fall_pitch))
+                                 actuation=self.actuation, threads=self.threads)
         t = self.task_config
         old, self.task_kernel = self.task_kernel, _core.Task(
             self.batch, t.code, self.torque_limit, self.obs_high.astype(np.float64),
