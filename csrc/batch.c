@@ -27,14 +27,25 @@ static ucStatus assemble_rest(const ucModel* m, double* x)
   return uc_assemble(m, 0, 0, 0, 0, 0, 0, 0, x);
 }
 
-ucStatus uc_batch_init(ucBatch* b, size_t n, const ucParams* params, size_t nparams,
-                       ucActuation act, double dt, int substeps, ucSolver solver, int threads,
-                       size_t* bad)
+ucBatchDef uc_default_batch_def(void)
+{
+  ucBatchDef d = {1, NULL, 1, UC_ACT_PATTERN2, 1e-3, 1, 1.0, 1.0, UC_SOLVER_DENSE, 0};
+  return d;
+}
+
+ucStatus uc_batch_init(ucBatch* b, const ucBatchDef* def, size_t* bad)
 {
   memset(b, 0, sizeof *b);
-  if (n == 0 || !params || !(nparams == 1 || nparams == n) || !(dt > 0) || !isfinite(dt) ||
-      substeps < 1 || uc_actuation_size(act) == 0 ||
-      !(solver == UC_SOLVER_DENSE || solver == UC_SOLVER_KLU) || threads > UC_BATCH_MAX_THREADS)
+  if (!def) return UC_ERR_ARGUMENT;
+  size_t n = def->n, nparams = def->nparams;
+  ucParams table1 = uc_default_params();
+  const ucParams* params = def->params ? def->params : &table1;
+  int threads = def->threads;
+  if (n == 0 || !(nparams == 1 || (def->params && nparams == n)) || !(def->dt > 0) ||
+      !isfinite(def->dt) || def->substeps < 1 || uc_actuation_size(def->actuation) == 0 ||
+      !(def->gamma_max > 0) || !(def->beta_max > 0) ||
+      !(def->solver == UC_SOLVER_DENSE || def->solver == UC_SOLVER_KLU) ||
+      threads > UC_BATCH_MAX_THREADS)
     return UC_ERR_ARGUMENT;
   if (threads <= 0) {
     long c = sysconf(_SC_NPROCESSORS_ONLN);
@@ -42,12 +53,10 @@ ucStatus uc_batch_init(ucBatch* b, size_t n, const ucParams* params, size_t npar
   }
   b->n = n;
   b->nmodels = nparams;
-  b->actuation = act;
-  b->nu = uc_actuation_size(act);
-  b->dt = dt;
-  b->substeps = substeps;
-  b->gamma_max = b->beta_max = 1.0;
-  b->solver = solver;
+  b->spec = (ucStepSpec){def->actuation, def->dt, def->substeps, def->gamma_max, def->beta_max,
+                         NULL};
+  b->nu = uc_actuation_size(def->actuation);
+  b->solver = def->solver;
   b->threads = b->max_threads = threads;
   b->models = alloc_zero(nparams, 1, sizeof(ucModel));
   b->x = alloc_zero(n, UC_NX, sizeof(double));
@@ -75,11 +84,11 @@ ucStatus uc_batch_init(ucBatch* b, size_t n, const ucParams* params, size_t npar
     }
   }
   memcpy(b->x, b->x_reset, sizeof(double) * n * UC_NX);
-  if (solver == UC_SOLVER_KLU) {
+  if (b->solver == UC_SOLVER_KLU) {
     /* one symbolic analysis for the batch: every env's KKT has the pattern
      * of env 0's (structural, parameter-independent) */
-    b->sparse = uc_sparse_new(&b->models[0], threads);
-    if (!b->sparse) {
+    b->spec.sparse = uc_sparse_new(&b->models[0], threads);
+    if (!b->spec.sparse) {
       st = UC_ERR_SOLVE;
       goto fail;
     }
@@ -93,7 +102,7 @@ fail:
 void uc_batch_free(ucBatch* b)
 {
   uci_pool_free(b->pool);
-  uc_sparse_free(b->sparse);
+  uc_sparse_free(b->spec.sparse);
   free(b->models);
   free(b->x);
   free(b->t);
@@ -101,14 +110,6 @@ void uc_batch_free(ucBatch* b)
   free(b->x_reset);
   free(b->u_last);
   memset(b, 0, sizeof *b);
-}
-
-/* what every env's step in this batch holds constant */
-static ucStepSpec step_spec(const ucBatch* b)
-{
-  ucStepSpec s = {b->actuation, b->dt,         b->substeps,
-                  b->gamma_max, b->beta_max, b->solver == UC_SOLVER_KLU ? b->sparse : NULL};
-  return s;
 }
 
 /* env i before its step: a reset (its x_reset row, time 0, status 0) or a
@@ -139,7 +140,7 @@ static int prepare_env(const ucBatch* b, size_t i, const double* u, const uint8_
 /* env i after its step of status st: stepped (its time advanced) unless it failed */
 static void finish_env(const ucBatch* b, size_t i, int32_t st)
 {
-  if (st == UC_OK || st == UC_ERR_FALL) b->t[i] += b->dt;
+  if (st == UC_OK || st == UC_ERR_FALL) b->t[i] += b->spec.dt;
   b->status[i] = st;
 }
 
@@ -234,9 +235,8 @@ ucStatus uci_batch_step_then(ucBatch* b, const double* u, const uint8_t* reset,
 {
   if (!b || !b->x) return UC_ERR_ARGUMENT;
   if (!u && !b->controller) return UC_ERR_ARGUMENT;
-  ucStepSpec spec = step_spec(b);
-  job j = {b, &spec, u, reset, 0, uci_lanes(), after, ctx};
-  size_t per = spec.sparse ? 1 : (size_t)j.lanes->width; /* a lane group costs about one step */
+  job j = {b, &b->spec, u, reset, 0, uci_lanes(), after, ctx};
+  size_t per = b->spec.sparse ? 1 : (size_t)j.lanes->width; /* a lane group costs about one step */
   run_workers(b, UC_BATCH_MIN_CHUNK * per, run_chunk, &j, &j.chunks);
   return UC_OK;
 }
@@ -276,7 +276,7 @@ static void run_jacobians(void* arg, int w)
       out[l] = (uciJacOut){j->x_next ? j->x_next + i * UC_NX : NULL, j->A + i * UC_NZ * UC_NZ,
                            j->B + i * UC_NZ * nu, j->P ? j->P + i * 2 * (UC_NZ + nu) : NULL};
     }
-    uci_step_jacobians_lanes(k, b->actuation, ms, xs, us, b->dt, b->substeps, out,
+    uci_step_jacobians_lanes(k, b->spec.actuation, ms, xs, us, b->spec.dt, b->spec.substeps, out,
                              j->status + i0);
   }
 }

@@ -28,6 +28,17 @@ void uci_pool_free(ucPool* p);
 
 #include "linalg.h"
 
+/* the KLU workspaces (solve_sparse.c; ucStepSpec's sparse): one per worker,
+ * the same pivot sequence for every worker */
+ucSparse* uc_sparse_new(const ucModel* m, int workers);
+void uc_sparse_free(ucSparse* s);
+/* uc_step with the KKT solved by KLU through worker w's workspace */
+ucStatus uc_step_klu(const ucModel* m, ucSparse* s, int w, double* x, const double* Q, double dt,
+                     int substeps);
+/* KLU accelerations of one env, through worker w's workspace */
+ucStatus uc_accelerations_klu(const ucModel* m, ucSparse* s, int w, const double* q,
+                              const double* qd, const double* Q, double* qdd, double* lam);
+
 /* the step of a group of lanes (lane_step.h): env l's model ms[l], state
  * xs[l] (22, written only when status[l] comes back UC_OK), forces Qs[l]
  * (11); dt > 0 and substeps >= 1 checked by the caller */

@@ -161,8 +161,8 @@ ucStatus uc_task_step(const ucTask* t, ucBatch* b, ucTaskData* d, const double* 
     if (st != UC_OK) return st;
   }
   /* the one fall test is the step's (step.c): with the task's limits */
-  b->gamma_max = t->fall_roll;
-  b->beta_max = t->fall_pitch;
+  b->spec.gamma_max = t->fall_roll;
+  b->spec.beta_max = t->fall_pitch;
   /* the torques are stepped in place (u_last is the one copy); each worker
    * finishes its own envs right after stepping them */
   uciTaskOut o = {t, b, d, reset, noise, obs, reward, terminated, truncated};

@@ -268,15 +268,30 @@ enum { UC_BATCH_MAX_THREADS = 256 };
 
 typedef struct ucPool ucPool;     /* persistent worker threads (pool.c) */
 
+/* What a batch is made of, with documented defaults (uc_default_batch_def): set the
+ * fields that differ and pass it to uc_batch_init, which copies what it needs. */
+typedef struct ucBatchDef {
+  size_t n;                   /* environments (>= 1); default 1 */
+  const ucParams* params;     /* nparams parameter sets; default NULL: Table 1 for all */
+  size_t nparams;             /* 1 (shared) or n (per env); default 1 */
+  ucActuation actuation;      /* default UC_ACT_PATTERN2 */
+  double dt;                  /* step length, s; default 1e-3 */
+  int substeps;               /* RKG substeps per step; default 1 */
+  double gamma_max, beta_max; /* tilt limits, rad: past either an env falls; default 1.0 */
+  ucSolver solver;            /* default UC_SOLVER_DENSE */
+  int threads;                /* worker threads, <= UC_BATCH_MAX_THREADS; default 0: the
+                               * online CPU count */
+} ucBatchDef;
+
+ucBatchDef uc_default_batch_def(void);
+
 typedef struct ucBatch {
   size_t n;             /* environments */
   size_t nmodels;       /* 1 (shared) or n (per-env parameters) */
   ucModel* models;      /* nmodels constant models */
-  ucActuation actuation;
-  int nu;               /* torques per env: uc_actuation_size(actuation) */
-  double dt;            /* step length, s */
-  int substeps;         /* RKG substeps per step */
-  double gamma_max, beta_max; /* tilt limit, rad: past it an env gets UC_ERR_FALL */
+  ucStepSpec spec;      /* what every env's step holds constant: actuation, dt, substeps,
+                         * tilt limits (writable between steps), KLU workspaces (NULL: dense) */
+  int nu;               /* torques per env: uc_actuation_size(spec.actuation) */
   ucSolver solver;
   int threads;          /* workers used by uc_batch_step (1..max_threads) */
   int max_threads;      /* workers the solver workspaces were made for */
@@ -286,18 +301,15 @@ typedef struct ucBatch {
   double* x_reset;      /* the states a reset mask puts envs back to (n x 22) */
   double* u_last;       /* the torques applied by the last step (n x nu) */
   const ucController* controller; /* NULL, or computes u when step gets none */
-  ucSparse* sparse;     /* KLU workspaces, NULL for the dense solver */
   ucPool* pool;         /* worker threads, made by the first threaded step */
 } ucBatch;
 
-/* Allocates a batch of n envs. params holds nparams = 1 (shared) or n
- * parameter sets; on UC_ERR_PARAM / UC_ERR_ASSEMBLY *bad (if not NULL) is
- * the first offending index. States start at, and x_reset is, each env
- * assembled upright at rest. threads <= 0 means the online CPU count.
- * UC_ERR_MEMORY when an allocation fails. */
-ucStatus uc_batch_init(ucBatch* b, size_t n, const ucParams* params, size_t nparams,
-                       ucActuation act, double dt, int substeps, ucSolver solver, int threads,
-                       size_t* bad);
+/* Allocates the batch def describes. On UC_ERR_PARAM / UC_ERR_ASSEMBLY *bad (if
+ * not NULL) is the first offending parameter set's index. States start at, and
+ * x_reset is, each env assembled upright at rest. UC_ERR_ARGUMENT for a def out
+ * of range, UC_ERR_MEMORY when an allocation fails, UC_ERR_SOLVE when KLU cannot
+ * set up the KKT. */
+ucStatus uc_batch_init(ucBatch* b, const ucBatchDef* def, size_t* bad);
 
 /* frees what uc_batch_init allocated; b may be zero-filled */
 void uc_batch_free(ucBatch* b);
@@ -450,16 +462,6 @@ ucStatus uc_batch_assemble(const ucBatch* b, const int64_t* idx, size_t k, const
  * (x_next is uc_step's, also for a KLU batch). Nothing in the batch changes. UC_ERR_ARGUMENT for missing arrays, else UC_OK. */
 ucStatus uc_batch_step_jacobians(ucBatch* b, const double* u, double* x_next, double* A,
                                  double* B, double* P, int32_t* status);
-
-/* uc_step with the KKT solved by KLU (solve_sparse.c): worker `w`'s
- * workspace, the same pivot sequence for every worker */
-ucStatus uc_step_klu(const ucModel* m, ucSparse* s, int w, double* x, const double* Q, double dt,
-                     int substeps);
-/* KLU accelerations of one env, through worker w's workspace */
-ucStatus uc_accelerations_klu(const ucModel* m, ucSparse* s, int w, const double* q,
-                              const double* qd, const double* Q, double* qdd, double* lam);
-ucSparse* uc_sparse_new(const ucModel* m, int workers);
-void uc_sparse_free(ucSparse* s);
 
 /* ---- trajectory optimization (plan.c, plan_kkt.c) ----
  * Over N control steps of the exact step map, multiple shooting on the

@@ -51,8 +51,11 @@ int main(int argc, char** argv)
   enum { NZ = UC_NZ, NU = 4, ND = 2 * (NZ + NU) };
   ucParams p = uc_default_params();
   ucBatch bj, bf;
-  if (uc_batch_init(&bj, n, &p, 1, UC_ACT_PATTERN2, dt, 1, UC_SOLVER_DENSE, 1, NULL)) return 1;
-  if (uc_batch_init(&bf, ND * n, &p, 1, UC_ACT_PATTERN2, dt, 1, UC_SOLVER_DENSE, 1, NULL)) return 1;
+  ucBatchDef def = uc_default_batch_def(); /* PATTERN2, one substep, dense */
+  def.params = &p, def.dt = dt, def.threads = 1, def.n = n;
+  if (uc_batch_init(&bj, &def, NULL)) return 1;
+  def.n = ND * n;
+  if (uc_batch_init(&bf, &def, NULL)) return 1;
   double *f = malloc(sizeof(double) * ND * n * NZ), *u = malloc(sizeof(double) * n * NU);
   double *uf = malloc(sizeof(double) * ND * n * NU), *xf = malloc(sizeof(double) * ND * n * UC_NX);
   double *A = malloc(sizeof(double) * n * NZ * NZ), *B = malloc(sizeof(double) * n * NZ * NU);

@@ -28,7 +28,9 @@ int main(int argc, char** argv)
   ucParams p = uc_default_params();
   p.g = -9.81;
   ucBatch b;
-  if (uc_batch_init(&b, n, &p, 1, UC_ACT_PATTERN2, 1e-3, 1, UC_SOLVER_DENSE, 1, NULL)) return 1;
+  ucBatchDef def = uc_default_batch_def(); /* PATTERN2, dt 1e-3, one substep, dense */
+  def.n = n, def.params = &p, def.threads = 1;
+  if (uc_batch_init(&b, &def, NULL)) return 1;
   double* u = malloc(sizeof(double) * n * 4);
   srand(1);
   for (size_t i = 0; i < n * 4; i++) u[i] = 0.2 * (2.0 * rand() / RAND_MAX - 1);

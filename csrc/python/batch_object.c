@@ -15,10 +15,10 @@ static int Batch_init(BatchObject* self, PyObject* args, PyObject* kw)
                            "controller", NULL};
   Py_ssize_t n;
   PyObject *oparams, *octrl = Py_None;
-  double dt = 1e-3;
-  int substeps = 1, act = UC_ACT_PATTERN2, threads = 0, solver = UC_SOLVER_DENSE;
-  if (!PyArg_ParseTupleAndKeywords(args, kw, "nO|diiiiO:Batch", kwlist, &n, &oparams, &dt,
-                                   &substeps, &act, &threads, &solver, &octrl))
+  ucBatchDef def = uc_default_batch_def();
+  int act = (int)def.actuation, solver = (int)def.solver;
+  if (!PyArg_ParseTupleAndKeywords(args, kw, "nO|diiiiO:Batch", kwlist, &n, &oparams, &def.dt,
+                                   &def.substeps, &act, &def.threads, &solver, &octrl))
     return -1;
   if (self->b.x) return PyErr_SetString(PyExc_RuntimeError, "Batch: already initialized"), -1;
   if (octrl != Py_None && (ucp_controller_from_object(octrl, &self->controller) ||
@@ -31,8 +31,9 @@ static int Batch_init(BatchObject* self, PyObject* args, PyObject* kw)
   size_t bad = 0;
   ucStatus st;
   Py_BEGIN_ALLOW_THREADS
-  st = uc_batch_init(&self->b, (size_t)n, (const ucParams*)PyArray_DATA(p), one ? 1 : (size_t)n,
-                     (ucActuation)act, dt, substeps, (ucSolver)solver, threads, &bad);
+  def.n = (size_t)n, def.params = PyArray_DATA(p), def.nparams = one ? 1 : (size_t)n;
+  def.actuation = (ucActuation)act, def.solver = (ucSolver)solver;
+  st = uc_batch_init(&self->b, &def, &bad);
   Py_END_ALLOW_THREADS
   Py_DECREF(p);
   if (st == UC_ERR_SOLVE)
@@ -75,14 +76,14 @@ static PyObject* Batch_view(BatchObject* self, void* which)
 static PyMemberDef Batch_members[] = {
   MEMBER("n", T_PYSSIZET, n, READONLY, "number of environments"),
   MEMBER("nu", T_INT, nu, READONLY, "torques per environment"),
-  MEMBER("dt", T_DOUBLE, dt, READONLY, "step length, s"),
-  MEMBER("substeps", T_INT, substeps, READONLY, "RKG substeps per step"),
+  MEMBER("dt", T_DOUBLE, spec.dt, READONLY, "step length, s"),
+  MEMBER("substeps", T_INT, spec.substeps, READONLY, "RKG substeps per step"),
   MEMBER("max_threads", T_INT, max_threads, READONLY, "threads the batch was made for"),
   /* writable: the core clamps it to 1..max_threads; unicycle/batch.py checks and names it */
   MEMBER("_threads", T_INT, threads, 0, "worker threads used by step"),
   /* writable (unicycle/batch.py sets them from tilt_limit): past either, an env falls */
-  MEMBER("gamma_max", T_DOUBLE, gamma_max, 0, "roll, rad"),
-  MEMBER("beta_max", T_DOUBLE, beta_max, 0, "pitch, rad"),
+  MEMBER("gamma_max", T_DOUBLE, spec.gamma_max, 0, "roll, rad"),
+  MEMBER("beta_max", T_DOUBLE, spec.beta_max, 0, "pitch, rad"),
   {NULL, 0, 0, 0, NULL},
 };
 

@@ -124,7 +124,7 @@ int ucp_bind_batch(ucpCall* c, PyObject* obj)
   if (ucp_batch_ready(b)) return -1;
   c->obj = &b->b;
   c->n = c->k = (npy_intp)b->b.n;
-  c->act = b->b.actuation;
+  c->act = b->b.spec.actuation;
   c->busy = &b->busy;
   return 0;
 }

@@ -8,6 +8,17 @@
 #include <stdlib.h>
 #include <string.h>
 
+
+/* uc_batch_init of the def with these fields (the rest uc_default_batch_def's) */
+static ucStatus batch_init(ucBatch* b, size_t n, const ucParams* p, size_t np, ucActuation act,
+                           double dt, int substeps, ucSolver solver, int threads, size_t* bad)
+{
+  ucBatchDef d = uc_default_batch_def();
+  d.n = n, d.params = p, d.nparams = np, d.actuation = act, d.dt = dt;
+  d.substeps = substeps, d.solver = solver, d.threads = threads;
+  return uc_batch_init(b, &d, bad);
+}
+
 static int failures, checks;
 static const char* filter;
 
@@ -53,6 +64,23 @@ static void test_defaults(void)
   ucModel m = default_model();
   CHECK_NEAR(m.rho0, acos(-1.0) / 3, 1e-15); /* acos(e1 / (4 e4)) with Table 1 */
   CHECK(m.friction[UC_X0] == 0 && m.friction[UC_GAMMA] == 0 && m.friction[UC_PSI] == 0.25);
+  /* the batch def's documented defaults, and a batch made of them alone */
+  ucBatchDef d = uc_default_batch_def();
+  CHECK(d.n == 1 && !d.params && d.nparams == 1 && d.actuation == UC_ACT_PATTERN2);
+  CHECK(d.dt == 1e-3 && d.substeps == 1 && d.gamma_max == 1.0 && d.beta_max == 1.0);
+  CHECK(d.solver == UC_SOLVER_DENSE && d.threads == 0);
+  ucBatch b;
+  CHECK(uc_batch_init(&b, &d, NULL) == UC_OK);
+  CHECK(b.n == 1 && b.nu == 4 && b.spec.dt == 1e-3 && b.spec.gamma_max == 1.0 && !b.spec.sparse);
+  ucParams p = uc_default_params();
+  CHECK(memcmp(&b.models[0].p, &p, sizeof p) == 0); /* NULL params: Table 1 */
+  uc_batch_free(&b);
+  d.beta_max = 0; /* a limit must be > 0 */
+  CHECK(uc_batch_init(&b, &d, NULL) == UC_ERR_ARGUMENT);
+  d = uc_default_batch_def();
+  d.n = 3, d.nparams = 3; /* per-env parameters need the table */
+  CHECK(uc_batch_init(&b, &d, NULL) == UC_ERR_ARGUMENT);
+  CHECK(uc_batch_init(&b, NULL, NULL) == UC_ERR_ARGUMENT);
 }
 
 static void test_param_validation(void)
@@ -249,7 +277,7 @@ static void test_task_step(void)
 {
   ucParams p = uc_default_params();
   ucBatch b;
-  CHECK(uc_batch_init(&b, 2, &p, 1, UC_ACT_PATTERN2, 1e-2, 1, UC_SOLVER_DENSE, 1, NULL) == UC_OK);
+  CHECK(batch_init(&b, 2, &p, 1, UC_ACT_PATTERN2, 1e-2, 1, UC_SOLVER_DENSE, 1, NULL) == UC_OK);
   ucTask t = balance_task();
   ucTaskData d;
   CHECK(uc_task_data_init(&d, 2, b.nu) == UC_OK);
@@ -288,7 +316,7 @@ static void test_task_load(void)
   ucParams p = uc_default_params();
   ucBatch b;
   enum { N = 300 }; /* 1200 torques: a full check block and a partial one */
-  CHECK(uc_batch_init(&b, N, &p, 1, UC_ACT_PATTERN2, 1e-2, 1, UC_SOLVER_DENSE, 1, NULL) == UC_OK);
+  CHECK(batch_init(&b, N, &p, 1, UC_ACT_PATTERN2, 1e-2, 1, UC_SOLVER_DENSE, 1, NULL) == UC_OK);
   ucTask t = balance_task();
   static double a64[N * 4], u64[N * 4], u0[N * 4];
   static float a32[N * 4];
@@ -329,7 +357,7 @@ static void test_task_lanes_match_one_env(void)
   enum { N = 19 };
   for (int kind = 0; kind < 2; kind++) {
     ucBatch b;
-    CHECK(uc_batch_init(&b, N, &p, 1, UC_ACT_PATTERN2, 1e-2, 1, UC_SOLVER_DENSE, 1, NULL) ==
+    CHECK(batch_init(&b, N, &p, 1, UC_ACT_PATTERN2, 1e-2, 1, UC_SOLVER_DENSE, 1, NULL) ==
           UC_OK);
     ucTask t = balance_task();
     t.max_steps = 0;
@@ -368,7 +396,7 @@ static void test_batch_assemble(void)
 {
   ucParams p = uc_default_params();
   ucBatch b;
-  CHECK(uc_batch_init(&b, 3, &p, 1, UC_ACT_PATTERN2, 1e-2, 1, UC_SOLVER_DENSE, 1, NULL) == UC_OK);
+  CHECK(batch_init(&b, 3, &p, 1, UC_ACT_PATTERN2, 1e-2, 1, UC_SOLVER_DENSE, 1, NULL) == UC_OK);
   double f[20] = {0.7, 0.2, -0.1, 0.3, 1.0, 2.0, -0.5, 0.4, -0.3, 0.6,
                   -2.0, 0.0, 0.05, -0.2, -3.0, 0.0, 0.1, 0.0, 0.0, 0.0};
   int64_t idx[2] = {2, 0};
@@ -413,7 +441,7 @@ static void test_task_reset(void)
 {
   ucParams p = uc_default_params();
   ucBatch b;
-  CHECK(uc_batch_init(&b, 3, &p, 1, UC_ACT_PATTERN2, 1e-2, 1, UC_SOLVER_DENSE, 1, NULL) == UC_OK);
+  CHECK(batch_init(&b, 3, &p, 1, UC_ACT_PATTERN2, 1e-2, 1, UC_SOLVER_DENSE, 1, NULL) == UC_OK);
   ucTask t = balance_task();
   t.kind = UC_TASK_RIDE, t.nobs = UC_TASK_NOBS_RIDE;
   t.init_noise = 0.2, t.init_rate_noise = 0.5, t.random_crank = 1;
@@ -462,7 +490,7 @@ static void test_batch_step_then(void)
   for (int run = 0; run < 4; run++) {
     ucBatch b;
     const size_t n = 613; /* two workers at 8 lanes, a remainder group; KLU env by env */
-    CHECK(uc_batch_init(&b, n, &p, 1, UC_ACT_PATTERN2, 1e-3, 1,
+    CHECK(batch_init(&b, n, &p, 1, UC_ACT_PATTERN2, 1e-3, 1,
                         run < 2 ? UC_SOLVER_DENSE : UC_SOLVER_KLU, 1 + run % 2, NULL) == UC_OK);
     static uint8_t seen[613], reset[613];
     static double u[613 * 4];
@@ -733,7 +761,7 @@ static void test_batch_lanes_are_single_envs(void)
     size_t bad = 0;
     double *xr = xs + run * N * UC_NX, *tr = ts + run * N;
     int32_t* sr = sts + run * N;
-    CHECK(uc_batch_init(&b, N, ps, N, UC_ACT_PATTERN2, 1e-3, 2, UC_SOLVER_DENSE, 2, &bad) == UC_OK);
+    CHECK(batch_init(&b, N, ps, N, UC_ACT_PATTERN2, 1e-3, 2, UC_SOLVER_DENSE, 2, &bad) == UC_OK);
     b.threads = run ? 2 : 1;
     CHECK(uc_batch_assemble(&b, NULL, N, f, b.x, &bad) == UC_OK);
     memcpy(x0, b.x, N * UC_NX * sizeof *x0);
@@ -749,7 +777,7 @@ static void test_batch_lanes_are_single_envs(void)
     memcpy(tr, b.t, N * sizeof *tr);
     memcpy(sr, b.status, N * sizeof *sr);
     if (run == 0) { /* the reference: each env alone through uc_env_step (the scalar lanes) */
-      ucStepSpec spec = {UC_ACT_PATTERN2, b.dt, b.substeps, b.gamma_max, b.beta_max, NULL};
+      ucStepSpec spec = b.spec;
       int same = 1;
       for (int e = 0; e < N; e++) {
         double x[UC_NX], t = 0;
@@ -757,7 +785,7 @@ static void test_batch_lanes_are_single_envs(void)
         memcpy(x, x0 + e * UC_NX, sizeof x);
         for (int s = 0; s < STEPS && st == UC_OK; s++) {
           st = uc_env_step(&b.models[e], &spec, NULL, 0, t, x, u + s * N * 4 + 4 * e);
-          if (st == UC_OK || st == UC_ERR_FALL) t += b.dt;
+          if (st == UC_OK || st == UC_ERR_FALL) t += b.spec.dt;
         }
         same &= st == UC_OK && (int32_t)st == sr[e] && t == tr[e];
         same &= memcmp(x, xr + e * UC_NX, sizeof x) == 0;
@@ -924,10 +952,10 @@ static void test_memory(void)
   ucParams p = uc_default_params();
   ucBatch b;
   size_t huge = (size_t)1 << 44; /* 2^44 envs: 3 PB of states */
-  CHECK(uc_batch_init(&b, huge, &p, 1, UC_ACT_PATTERN2, 1e-2, 1, UC_SOLVER_DENSE, 1, NULL) ==
+  CHECK(batch_init(&b, huge, &p, 1, UC_ACT_PATTERN2, 1e-2, 1, UC_SOLVER_DENSE, 1, NULL) ==
         UC_ERR_MEMORY);
   CHECK(b.x == NULL && b.models == NULL);
-  CHECK(uc_batch_init(&b, SIZE_MAX / 8, &p, 1, UC_ACT_PATTERN2, 1e-2, 1, UC_SOLVER_DENSE, 1,
+  CHECK(batch_init(&b, SIZE_MAX / 8, &p, 1, UC_ACT_PATTERN2, 1e-2, 1, UC_SOLVER_DENSE, 1,
                       NULL) == UC_ERR_MEMORY); /* n x 22 overflows size_t */
   ucTaskData d;
   CHECK(uc_task_data_init(&d, huge, 4) == UC_ERR_MEMORY && d.command == NULL);
@@ -1033,7 +1061,7 @@ static void test_batch_step_jacobians(void)
   ucBatch b;
   ucParams p = uc_default_params();
   memset(&b, 0, sizeof b);
-  CHECK(uc_batch_init(&b, N, &p, 1, UC_ACT_PATTERN2, 1e-2, 2, UC_SOLVER_DENSE, 2, NULL) == UC_OK);
+  CHECK(batch_init(&b, N, &p, 1, UC_ACT_PATTERN2, 1e-2, 2, UC_SOLVER_DENSE, 2, NULL) == UC_OK);
   double z[UC_NZ] = {0.4, -0.3, 0.1, 0.05, 0.2, 1.5, 0.2, -0.1, 0.3, -0.7};
   for (int i = 0; i < N; i++) {
     z[0] += 0.3;
