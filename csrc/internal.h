@@ -15,7 +15,7 @@ void ucg_potential(const ucParams* p, const double* sc, double* V);
 
 /* sc[2k], sc[2k+1] = sin, cos of psi, alpha, gamma, beta, eta, beta + th1,
  * psi + th2, beta + th3, psi + th4 (the generator's ANGLES) */
-enum { UC_NTRIG = 18, UC_NU = 9 /* speeds of the rolling form: psi' .. eta' */ };
+enum { UC_NTRIG = 18, UC_NSPEED = 9 /* speeds of the rolling form: psi' .. eta' */ };
 void uci_trig(const double* q, double* sc);
 
 /* persistent worker threads (pool.c): uci_pool_run calls fn(arg, id) for
@@ -175,5 +175,18 @@ void ucl8_jacobian_group(const ucModel* const* ms, const double* const* xs,
 void uci_step_jacobians_lanes(int k, ucActuation act, const ucModel* const* ms,
                               const double* const* xs, const double* const* us, double dt,
                               int substeps, const uciJacOut* out, int32_t* st);
+
+/* ---- the planner (plan.c, plan_kkt.c) ---- */
+/* the sparse KKT workspace of p's pattern (plan_kkt.c), NULL when it cannot be had */
+ucPlanKKT* uci_plan_kkt_new(const ucPlanProblem* p, ucPlan* d);
+void uci_plan_kkt_free(ucPlanKKT* s);
+/* a stage's dF/dz block (UC_NZ x UC_NZ, d->A) and the Riccati recursion's share of d->work:
+ * P ((N+1) x UCI_NZZ) and p ((N+1) x UC_NZ), the gains K (N x nu x UC_NZ) and k (N x nu);
+ * the line search's 22-state follows it */
+enum { UCI_NZZ = UC_NZ * UC_NZ };
+static inline size_t uci_riccati_size(int N, int nu)
+{
+  return (size_t)(N + 1) * (UCI_NZZ + UC_NZ) + (size_t)N * (size_t)nu * (UC_NZ + 1);
+}
 
 #endif

@@ -97,7 +97,7 @@ static inline void UCL_FN(accel_tangent)(const UCL_FN(model) * m, const ucl_d* x
                                          const ucl_d (*dx)[UCL_ND], const double* dQ, int nd,
                                          ucl_d* qdd, ucl_d (*dqdd)[UCL_ND], ucl_i* st)
 {
-  enum { ND = UCL_ND, NU = UCL_NU, NF = UCL_NF };
+  enum { ND = UCL_ND, NS = UCL_NSPEED, NF = UCL_NF };
   const ucl_d *q = x, *qd = x + UC_NQ;
   UCL_FN(elim) e;
   UCL_FN(eliminate)(m, q, qd, Q, &e, qdd, st);
@@ -110,14 +110,14 @@ static inline void UCL_FN(accel_tangent)(const UCL_FN(model) * m, const ucl_d* x
     for (int d = 0; d < 2; d++) {
       int i = DEP_ROW[k][d];
       ucl_d s = e.h9[i] - e.Q9[i];
-      for (int j = 0; j < NU; j++) s += e.M9[i * NU + j] * e.u1[j];
+      for (int j = 0; j < NS; j++) s += e.M9[i * NS + j] * e.u1[j];
       y[d] = s;
     }
     UCL_FN(solve2)(Bt, y, lam + 2 * k);
   }
   ucl_d D[UCL_KKT_NNZ];
   UCL_FN(kkt_partials)(m->p, e.sc, qd, e.u1, lam, D);
-  for (int i = 0; i < NU; i++) D[UCL_FN(KKT_DIAG)[i]] += m->friction[i + 2];
+  for (int i = 0; i < NS; i++) D[UCL_FN(KKT_DIAG)[i]] += m->friction[i + 2];
 
   /* differentiating M9 a + h9 = Q9 + Al^T lam, Al a = -bl along a direction
    * leaves the same constrained solve with the force dQ9 - dPhi and the loop
@@ -133,8 +133,8 @@ static inline void UCL_FN(accel_tangent)(const UCL_FN(model) * m, const ucl_d* x
   ucl_d r = m->p[11], sa = e.sc[2], ca = e.sc[3];
   const ucl_d* dal = dx[UC_ALPHA];
   ucl_d qa = r * (-sa * Q[UC_X0] + ca * Q[UC_Y0]);
-  ucl_d du[NU][ND], rhs[NU][ND];
-  for (int i = 0; i < NU; i++)
+  ucl_d du[NS][ND], rhs[NS][ND];
+  for (int i = 0; i < NS; i++)
     for (int c = 0; c < nd; c++) rhs[i][c] = dQ[(i + 2) * ND + c] - G[i][c];
   for (int c = 0; c < nd; c++) {
     rhs[0][c] += qa * dal[c];
@@ -150,8 +150,8 @@ static inline void UCL_FN(accel_tangent)(const UCL_FN(model) * m, const ucl_d* x
       du[5 + 2 * k][c] = (Bk[0] * y1 - Bk[2] * y0) * inv;
     }
   }
-  for (int i = 0; i < NU; i++) {
-    const ucl_d* Mi = e.M9 + i * NU;
+  for (int i = 0; i < NS; i++) {
+    const ucl_d* Mi = e.M9 + i * NS;
     ucl_d m4 = Mi[4], m5 = Mi[5], m6 = Mi[6], m7 = Mi[7];
     for (int c = 0; c < nd; c++)
       rhs[i][c] -= m4 * du[4][c] + m5 * du[5][c] + m6 * du[6][c] + m7 * du[7][c];
@@ -191,7 +191,7 @@ static inline void UCL_FN(accel_tangent)(const UCL_FN(model) * m, const ucl_d* x
     UCL_FN(row_axpy)(du[i], gp[i], f[0], nd);
     UCL_FN(row_axpy)(du[i], gb[i], f[3], nd);
   }
-  for (int i = 0; i < NU; i++)
+  for (int i = 0; i < NS; i++)
     for (int c = 0; c < nd; c++) dqdd[2 + i][c] = du[i][c];
 
   /* x0'' = r ca u0' - w sa, y0'' = r sa u0' + w ca, w = r psi' alpha' */

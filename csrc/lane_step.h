@@ -81,7 +81,7 @@ static inline ucl_i UCL_FN(solve2)(const ucl_d* B, const ucl_d* y, ucl_d* x)
   return ~UCL_TRUE(UCL_FABS(det) > 0);
 }
 
-enum { UCL_NU = UC_NU, UCL_NF = UC_NFREE };
+enum { UCL_NSPEED = UC_NSPEED, UCL_NF = UC_NFREE };
 
 /* acc + a[4] b[4] + ... + a[7] b[7], in that order: the legs' terms of a dot
  * product over the 9 speeds */
@@ -118,8 +118,9 @@ static inline ucl_i UCL_FN(cholesky)(ucl_d* a, ucl_d* invd)
  * the tangent solves (jacobian_lanes.h); bad: the lanes whose
  * loop blocks or reduced matrix are singular */
 typedef struct {
-  ucl_d sc[UC_NTRIG], M9[UCL_NU * UCL_NU], h9[UCL_NU], B[2][4], gp[UCL_NU], gb[UCL_NU];
-  ucl_d Q9[UCL_NU], R[UCL_NF * UCL_NF], Rinv[UCL_NF], u1[UCL_NU];
+  ucl_d sc[UC_NTRIG], M9[UCL_NSPEED * UCL_NSPEED], h9[UCL_NSPEED], B[2][4];
+  ucl_d gp[UCL_NSPEED], gb[UCL_NSPEED], Q9[UCL_NSPEED], R[UCL_NF * UCL_NF], Rinv[UCL_NF];
+  ucl_d u1[UCL_NSPEED];
   ucl_i bad;
 } UCL_FN(elim);
 
@@ -140,7 +141,7 @@ typedef struct {
 UCL_INLINE void UCL_FN(elim_position)(const UCL_FN(model) * m, const ucl_d* q,
                                          UCL_FN(elim) * e)
 {
-  enum { NU = UCL_NU, NF = UCL_NF };
+  enum { NS = UCL_NSPEED, NF = UCL_NF };
   ucl_d *sc = e->sc, *M9 = e->M9;
   ucl_d J[UC_NLOOP * UC_NQ] = {0};
   UCL_FN(trig)(q, sc);
@@ -149,7 +150,7 @@ UCL_INLINE void UCL_FN(elim_position)(const UCL_FN(model) * m, const ucl_d* q,
 
   ucl_d *gp = e->gp, *gb = e->gb, (*B)[4] = e->B;
   ucl_i bad = {0};
-  for (int i = 0; i < NU; i++) gp[i] = gb[i] = UCL_SPLAT(0.0);
+  for (int i = 0; i < NS; i++) gp[i] = gb[i] = UCL_SPLAT(0.0);
   for (int k = 0; k < 2; k++) {
     const ucl_d* r0 = J + 2 * k * UC_NQ;
     const ucl_d* r1 = r0 + UC_NQ;
@@ -163,9 +164,9 @@ UCL_INLINE void UCL_FN(elim_position)(const UCL_FN(model) * m, const ucl_d* q,
   gb[3] = UCL_SPLAT(1.0);
 
   /* MG = M9 G: the unit columns pick columns of M9, psi's and beta's dot */
-  ucl_d MG[NF][NU];
-  for (int i = 0; i < NU; i++) {
-    const ucl_d* Mi = M9 + i * NU;
+  ucl_d MG[NF][NS];
+  for (int i = 0; i < NS; i++) {
+    const ucl_d* Mi = M9 + i * NS;
     MG[0][i] = 0.0 + Mi[0];
     MG[1][i] = Mi[1];
     MG[2][i] = Mi[2];
@@ -175,12 +176,12 @@ UCL_INLINE void UCL_FN(elim_position)(const UCL_FN(model) * m, const ucl_d* q,
   static const int WITH_LEGS[3] = {0, 1, 3}; /* psi, alpha, beta */
   for (int r = 0; r < 3; r++) {
     int i = WITH_LEGS[r];
-    MG[0][i] = UCL_FN(dot_legs)(MG[0][i], M9 + i * NU, gp);
-    MG[3][i] = UCL_FN(dot_legs)(MG[3][i], M9 + i * NU, gb);
+    MG[0][i] = UCL_FN(dot_legs)(MG[0][i], M9 + i * NS, gp);
+    MG[3][i] = UCL_FN(dot_legs)(MG[3][i], M9 + i * NS, gb);
   }
   for (int i = 4; i < 8; i++) { /* the legs: M9's diagonal */
-    MG[0][i] += M9[i * NU + i] * gp[i];
-    MG[3][i] += M9[i * NU + i] * gb[i];
+    MG[0][i] += M9[i * NS + i] * gp[i];
+    MG[3][i] += M9[i * NS + i] * gb[i];
   }
   /* R = G^T M9 G (lower triangle); G's columns psi and beta are gp and gb
    * (their unit entry first, then the legs), the others unit */
@@ -198,13 +199,13 @@ UCL_INLINE void UCL_FN(elim_position)(const UCL_FN(model) * m, const ucl_d* q,
 UCL_INLINE void UCL_FN(elim_rate)(const UCL_FN(model) * m, const ucl_d* qd, const ucl_d* Q,
                                      UCL_FN(elim) * e, ucl_d* qdd, ucl_i* st)
 {
-  enum { NU = UCL_NU, NF = UCL_NF };
+  enum { NS = UCL_NSPEED, NF = UCL_NF };
   const ucl_d *sc = e->sc, *M9 = e->M9, *gp = e->gp, *gb = e->gb, *R = e->R;
   ucl_d* h9 = e->h9;
   UCL_FAIL(e->bad, UC_ERR_SOLVE);
   UCL_FN(bias9)(m->p, sc, qd, h9);
-  for (int i = 0; i < NU; i++) h9[i] += m->friction[i + 2] * qd[i + 2];
-  ucl_d bl[UC_NLOOP], a0[NU] = {0};
+  for (int i = 0; i < NS; i++) h9[i] += m->friction[i + 2] * qd[i + 2];
+  ucl_d bl[UC_NLOOP], a0[NS] = {0};
   UCL_FN(loop_bias)(m->p, sc, qd, bl);
   for (int k = 0; k < 2; k++) {
     ucl_d yb[2] = {-bl[2 * k], -bl[2 * k + 1]};
@@ -213,16 +214,16 @@ UCL_INLINE void UCL_FN(elim_rate)(const UCL_FN(model) * m, const ucl_d* qd, cons
 
   ucl_d r = m->p[11] /* r_w */, sa = sc[2], ca = sc[3];
   ucl_d* Q9 = e->Q9;
-  for (int i = 0; i < NU; i++) Q9[i] = Q[i + 2];
+  for (int i = 0; i < NS; i++) Q9[i] = Q[i + 2];
   Q9[0] += r * (ca * Q[UC_X0] + sa * Q[UC_Y0]);
 
   /* rhs = Q9 - h9 - M9 a0, f = G^T rhs */
-  ucl_d rhs[NU], f[NF];
-  for (int i = 0; i < NU; i++) rhs[i] = Q9[i] - h9[i];
+  ucl_d rhs[NS], f[NF];
+  for (int i = 0; i < NS; i++) rhs[i] = Q9[i] - h9[i];
   rhs[0] -= UCL_FN(dot_legs)(UCL_SPLAT(0.0), M9, a0);
-  rhs[1] -= UCL_FN(dot_legs)(UCL_SPLAT(0.0), M9 + NU, a0);
-  rhs[3] -= UCL_FN(dot_legs)(UCL_SPLAT(0.0), M9 + 3 * NU, a0);
-  for (int i = 4; i < 8; i++) rhs[i] -= 0.0 + M9[i * NU + i] * a0[i];
+  rhs[1] -= UCL_FN(dot_legs)(UCL_SPLAT(0.0), M9 + NS, a0);
+  rhs[3] -= UCL_FN(dot_legs)(UCL_SPLAT(0.0), M9 + 3 * NS, a0);
+  for (int i = 4; i < 8; i++) rhs[i] -= 0.0 + M9[i * NS + i] * a0[i];
   f[0] = UCL_FN(dot_legs)(0.0 + rhs[0], gp, rhs);
   f[1] = rhs[1];
   f[2] = rhs[2];
@@ -249,7 +250,7 @@ UCL_INLINE void UCL_FN(elim_rate)(const UCL_FN(model) * m, const ucl_d* qd, cons
   u1[3] = 0.0 + f[3];
   for (int i = 4; i < 8; i++) u1[i] = a0[i] + gp[i] * f[0] + gb[i] * f[3];
   u1[8] = f[4];
-  for (int i = 0; i < NU; i++) qdd[2 + i] = u1[i];
+  for (int i = 0; i < NS; i++) qdd[2 + i] = u1[i];
   ucl_d w = r * qd[UC_PSI] * qd[UC_ALPHA];
   qdd[UC_X0] = r * ca * u1[0] - w * sa;
   qdd[UC_Y0] = r * sa * u1[0] + w * ca;
@@ -274,7 +275,7 @@ static inline void UCL_FN(loop_multipliers)(const UCL_FN(elim) * e, ucl_d* lam)
     for (int d = 0; d < 2; d++) {
       int i = 4 + 2 * k + d;
       ucl_d s = e->h9[i] - e->Q9[i];
-      for (int j = 0; j < UCL_NU; j++) s += e->M9[i * UCL_NU + j] * e->u1[j];
+      for (int j = 0; j < UCL_NSPEED; j++) s += e->M9[i * UCL_NSPEED + j] * e->u1[j];
       y[d] = s;
     }
     UCL_FN(solve2)(Bt, y, lam + 2 * k);

@@ -7,9 +7,6 @@
 #include <stdlib.h>
 #include <string.h>
 
-ucPlanKKT* uci_plan_kkt_new(const ucPlanProblem* p, ucPlan* d);
-void uci_plan_kkt_free(ucPlanKKT* s);
-
 static const int FREE_IDX[5] = {UC_PSI, UC_ALPHA, UC_GAMMA, UC_BETA, UC_ETA};
 enum { IZ_GAMMA = 2, IZ_BETA = 3 }; /* the bounded states in z */
 #define FRACTION_TO_BOUNDARY 0.995
@@ -51,12 +48,12 @@ ucStatus uc_plan_init(ucPlan* d, const ucPlanProblem* p)
   d->lam = zalloc(N * UC_NZ), d->dlam = zalloc(N * UC_NZ);
   d->x = zalloc((N + 1) * UC_NX);
   d->f = zalloc(N * UC_NZ), d->ft = zalloc(N * UC_NZ);
-  d->A = zalloc(N * 100), d->B = zalloc(N * UC_NZ * nu);
+  d->A = zalloc(N * UCI_NZZ), d->B = zalloc(N * UC_NZ * nu);
   d->hz = zalloc((N + 1) * UC_NZ), d->gz = zalloc((N + 1) * UC_NZ);
   d->hu = zalloc(N * nu), d->gu = zalloc(N * nu);
   d->dz = zalloc((N + 1) * UC_NZ), d->du = zalloc(N * nu);
   /* Riccati P, p, K, k, then the trial's 22-states */
-  d->work = zalloc((N + 1) * 110 + N * nu * 11 + (N + 1) * UC_NX);
+  d->work = zalloc(uci_riccati_size(N, nu) + (N + 1) * UC_NX);
   if (!d->z || !d->zt || !d->u || !d->ut || !d->lam || !d->dlam || !d->x || !d->f || !d->ft ||
       !d->A || !d->B || !d->hz || !d->gz || !d->hu || !d->gu || !d->dz || !d->du || !d->work) {
     uc_plan_free(d);
@@ -179,7 +176,7 @@ ucStatus uc_plan_linearize(const ucModel* m, const ucPlanProblem* p, ucPlan* d)
       ms[l] = m;
       xs[l] = d->x + k * UC_NX;
       us[l] = d->u + k * nu;
-      out[l] = (uciJacOut){NULL, d->A + (size_t)k * 100, d->B + (size_t)k * UC_NZ * nu, NULL};
+      out[l] = (uciJacOut){NULL, d->A + (size_t)k * UCI_NZZ, d->B + (size_t)k * UC_NZ * nu, NULL};
     }
     uci_step_jacobians_lanes(n, p->actuation, ms, xs, us, p->dt, p->substeps, out, st);
     for (int l = 0; l < n; l++)
@@ -276,7 +273,7 @@ ucStatus uc_plan_solve(const ucModel* m, const ucPlanProblem* p, ucPlan* d, cons
   double l1, linf;
   st = evaluate(m, p, nu, d->z, d->u, d->x, d->f, &l1, &linf);
   if (st != UC_OK) return st;
-  double* xt = d->work + (size_t)(N + 1) * 110 + (size_t)N * nu * 11;
+  double* xt = d->work + uci_riccati_size(N, nu);
   memcpy(xt, d->x, sizeof(double) * UC_NX);
   double nu_merit = 1;
   d->iter = 0, d->converged = 0, d->alpha = 0, d->step = INFINITY;

@@ -47,7 +47,7 @@ int uc_plan_kkt_export(const ucPlanProblem* p, ucPlan* d, int* Ap, int* Ai, doub
   } while (0)
   for (int k = 0; k < N; k++) {
     const int b = block(nu, k), bl = b + nu + UC_NZ;
-    const double *A = d->A + (size_t)k * 100, *B = d->B + (size_t)k * UC_NZ * nu;
+    const double *A = d->A + (size_t)k * UCI_NZZ, *B = d->B + (size_t)k * UC_NZ * nu;
     /* du_k */
     for (int j = 0; j < nu; j++, col++) {
       if (Ap) Ap[col] = nz;
@@ -61,7 +61,7 @@ int uc_plan_kkt_export(const ucPlanProblem* p, ucPlan* d, int* Ap, int* Ai, doub
       ENTRY(b + nu + j, d->hz[(k + 1) * UC_NZ + j]);
       ENTRY(bl + j, 1.0);
       if (k + 1 < N) {
-        const double* A1 = d->A + (size_t)(k + 1) * 100;
+        const double* A1 = d->A + (size_t)(k + 1) * UCI_NZZ;
         for (int i = 0; i < UC_NZ; i++) ENTRY(block(nu, k + 1) + nu + UC_NZ + i, -A1[i * 10 + j]);
       }
       if (rhs) rhs[b + nu + j] = -d->gz[(k + 1) * UC_NZ + j];
@@ -144,8 +144,6 @@ static ucPlanKKT* kkt_new(const ucPlanProblem* p, ucPlan* d)
   return s;
 }
 
-ucPlanKKT* uci_plan_kkt_new(const ucPlanProblem* p, ucPlan* d);
-void uci_plan_kkt_free(ucPlanKKT* s);
 ucPlanKKT* uci_plan_kkt_new(const ucPlanProblem* p, ucPlan* d) { return kkt_new(p, d); }
 void uci_plan_kkt_free(ucPlanKKT* s) { kkt_free(s); }
 
@@ -207,18 +205,18 @@ static ucStatus solve_klu(const ucPlanProblem* p, ucPlan* d)
 static ucStatus solve_riccati(ucPlan* d)
 {
   const int N = d->N, nu = d->nu;
-  double* P = d->work;                      /* (N+1) x 100 */
-  double* pv = P + (size_t)(N + 1) * 100;   /* (N+1) x 10 */
-  double* K = pv + (size_t)(N + 1) * 10;    /* N x nu x 10 */
-  double* kf = K + (size_t)N * nu * 10;     /* N x nu */
-  double* PN = P + (size_t)N * 100;
-  memset(PN, 0, sizeof(double) * 100);
-  for (int i = 0; i < UC_NZ; i++) PN[i * 11] = d->hz[N * UC_NZ + i];
+  double* P = d->work;                        /* (N+1) x UCI_NZZ (uci_riccati_size) */
+  double* pv = P + (size_t)(N + 1) * UCI_NZZ; /* (N+1) x UC_NZ */
+  double* K = pv + (size_t)(N + 1) * UC_NZ;   /* N x nu x UC_NZ */
+  double* kf = K + (size_t)N * nu * UC_NZ;    /* N x nu */
+  double* PN = P + (size_t)N * UCI_NZZ;
+  memset(PN, 0, sizeof(double) * UCI_NZZ);
+  for (int i = 0; i < UC_NZ; i++) PN[i * (UC_NZ + 1)] = d->hz[N * UC_NZ + i];
   memcpy(pv + N * 10, d->gz + N * UC_NZ, sizeof(double) * UC_NZ);
   for (int k = N - 1; k >= 0; k--) {
-    const double *A = d->A + (size_t)k * 100, *B = d->B + (size_t)k * UC_NZ * nu;
-    const double *Pn = P + (size_t)(k + 1) * 100, *pn = pv + (k + 1) * 10;
-    double PA[100], PB[60], s[10], Quu[36], Qux[60], qu[6];
+    const double *A = d->A + (size_t)k * UCI_NZZ, *B = d->B + (size_t)k * UC_NZ * nu;
+    const double *Pn = P + (size_t)(k + 1) * UCI_NZZ, *pn = pv + (k + 1) * 10;
+    double PA[UCI_NZZ], PB[UC_NZ * 6], s[UC_NZ], Quu[36], Qux[6 * UC_NZ], qu[6];
     /* s = p + P d, the value gradient at the defect */
     for (int i = 0; i < 10; i++) {
       double acc = pn[i];
@@ -266,7 +264,7 @@ static ucStatus solve_riccati(ucPlan* d)
     ucu_forward(Quu, nu, col), ucu_backward(Quu, nu, col);
     memcpy(kf + k * nu, col, sizeof(double) * (size_t)nu);
     /* P_k = hz + A'PA + Qux' K, p_k = gz + A's + Qux' kf (z_0's are unused) */
-    double* Pk = P + (size_t)k * 100;
+    double* Pk = P + (size_t)k * UCI_NZZ;
     double* pk = pv + k * 10;
     for (int i = 0; i < 10; i++) {
       for (int j = 0; j < 10; j++) {
@@ -288,7 +286,7 @@ static ucStatus solve_riccati(ucPlan* d)
   /* forward: dz_0 = 0 */
   memset(d->dz, 0, sizeof(double) * UC_NZ);
   for (int k = 0; k < N; k++) {
-    const double *A = d->A + (size_t)k * 100, *B = d->B + (size_t)k * UC_NZ * nu;
+    const double *A = d->A + (size_t)k * UCI_NZZ, *B = d->B + (size_t)k * UC_NZ * nu;
     const double *Kk = K + (size_t)k * nu * 10, *dz = d->dz + k * 10;
     double* du = d->du + k * nu;
     for (int a = 0; a < nu; a++) {
@@ -304,7 +302,7 @@ static ucStatus solve_riccati(ucPlan* d)
       dn[i] = acc;
     }
     /* lam_k = -(P_{k+1} dz_{k+1} + p_{k+1}) */
-    const double *Pn = P + (size_t)(k + 1) * 100, *pn = pv + (k + 1) * 10;
+    const double *Pn = P + (size_t)(k + 1) * UCI_NZZ, *pn = pv + (k + 1) * 10;
     for (int i = 0; i < 10; i++) {
       double acc = pn[i];
       for (int j = 0; j < 10; j++) acc += Pn[i * 10 + j] * dn[j];

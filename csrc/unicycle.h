@@ -506,7 +506,7 @@ typedef struct ucPlan {
   double* lam;           /* dynamics multipliers (N x UC_NZ) */
   double* x;             /* the consistent 22-states of z ((N+1) x UC_NX), x0 = y0 = 0 */
   double* f;             /* F(z_k, u_k) (N x UC_NZ) */
-  double* A;             /* dF/dz (N x 100) */
+  double* A;             /* dF/dz (N x UC_NZ x UC_NZ) */
   double* B;             /* dF/du (N x UC_NZ nu) */
   double* hz, *gz;       /* Hessian diagonal and gradient in z ((N+1) x UC_NZ) */
   double* hu, *gu;       /* the same in u (N x nu) */
@@ -548,9 +548,13 @@ ucStatus uc_plan_solve(const ucModel* m, const ucPlanProblem* p, ucPlan* d, cons
  * solve): z_k <- z_{k+1}, u_k <- u_{k+1}; the last stage is repeated */
 void uc_plan_shift(ucPlan* d);
 
-/* The Newton step of the linearization stored in d (after uc_plan_linearize)
- * by the problem's solver into d->dz, d->du, d->dlam. */
+/* The linearization at the iterate in d (its consistent states d->x): the
+ * step Jacobians d->A, d->B of every stage (uc_step_jacobians' bits), the
+ * Hessian diagonals d->hz, d->hu and gradients d->gz, d->gu of the cost with
+ * the barrier; the first failing step's status. */
 ucStatus uc_plan_linearize(const ucModel* m, const ucPlanProblem* p, ucPlan* d);
+/* The Newton step of the linearization stored in d (after uc_plan_linearize)
+ * by `solver` into d->dz, d->du, d->dlam. */
 ucStatus uc_plan_newton_step(const ucPlanProblem* p, ucPlan* d, ucPlanSolver solver);
 
 /* The KKT matrix of the stored linearization in compressed columns (both

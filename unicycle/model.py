@@ -160,6 +160,34 @@ ACTUATORS = {
 }
 
 
+#: default torque limits, N m: about twice the peaks of the paper's controllers in its
+#: experiments (reproduced with `Model.step`, 10 s from 0.01 rad: PATTERN 1 hips 84 N m,
+#: PATTERN 2 ankles 15 N m, wheel A = 10 N m, turntable 12 N m), hips 1.2x (docs/rl.md).
+#: The envs, the planner and the tracking controller read them here.
+TORQUE_LIMITS = {"tau_psi": 20.0, "tau_th1": 100.0, "tau_th2": 30.0, "tau_th3": 100.0,
+                 "tau_th4": 30.0, "tau_eta": 20.0}
+
+
+def torque_limits(torque_limit, actuation) -> np.ndarray:
+    """The limits (N m) of `actuation`'s torques: TORQUE_LIMITS for None, a dict's entries
+    over them, or one number or sequence for all; finite and > 0."""
+    names = ACTUATORS[actuation]
+    if torque_limit is None:
+        lim = [TORQUE_LIMITS[a] for a in names]
+    elif isinstance(torque_limit, dict):
+        unknown = set(torque_limit) - set(names)
+        if unknown:
+            raise ValueError(f"torque_limit: {sorted(unknown)} are not actuators of {actuation!r} "
+                             f"({names})")
+        lim = [float(torque_limit.get(a, TORQUE_LIMITS[a])) for a in names]
+    else:
+        lim = np.broadcast_to(np.asarray(torque_limit, dtype=np.float64), (len(names),))
+    lim = np.array(lim, dtype=np.float64)
+    if not np.all(np.isfinite(lim) & (lim > 0)):
+        raise ValueError(f"torque_limit: expected finite limits > 0, got {lim}")
+    return lim
+
+
 def actuation_code(actuation) -> int:
     if actuation not in ACTUATIONS:
         raise ValueError(f"actuation: expected one of {sorted(ACTUATIONS)}, got {actuation!r}")

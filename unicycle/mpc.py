@@ -68,7 +68,7 @@ class MPC:
             self._started = True
         self.solve_times.append(time.perf_counter() - t0)
         self.solve_cpu_times.append(time.thread_time() - c0)
-        return np.clip(u, -self.planner.u_max, self.planner.u_max)
+        return u  # strictly inside the torque bounds: the planner's barrier keeps its iterate there
 
     def policy(self, env):
         """A function ``obs -> action`` for a `unicycle/Ride-v0` or `Balance-v0` env (a

@@ -18,6 +18,7 @@ import numpy as np
 from . import _core
 from .batch import STATUS
 from .model import ACTUATORS, NQ, Model, actuation_code
+from .model import torque_limits as _limits
 from .params import Params
 from .trajectory import Trajectory
 
@@ -37,11 +38,6 @@ class PlanError(RuntimeError):
         super().__init__(message)
         self.status = status
 
-
-
-def _torque_limits(actuation):
-    from .envs.env_batch import TORQUE_LIMITS
-    return np.array([TORQUE_LIMITS[n] for n in ACTUATORS[actuation]])
 
 
 class Planner:
@@ -69,7 +65,7 @@ class Planner:
         self.wz = 1.0 / np.square(scale)
         nu = len(ACTUATORS[actuation])
         self.wu = np.full(nu, 1.0 / torque_scale**2)
-        self.u_max = (_torque_limits(actuation) if torque_limits is None
+        self.u_max = (_limits(None, actuation) if torque_limits is None
                       else np.broadcast_to(np.asarray(torque_limits, np.float64), (nu,)).copy())
         self.tilt_max = float(tilt_max)
         self.solver = solver
@@ -119,8 +115,8 @@ class Planner:
     def solve(self, q, qd, iterations: int = 20, line_search: bool = True) -> np.ndarray:
         """SQP iterations from (q, qd); returns the plan's first torque (nu,)."""
         x0 = np.concatenate([np.asarray(q, np.float64), np.asarray(qd, np.float64)])
-        st, it, conv, cost, defect, step, alpha = _core.plan_solve(
-            self._cap, x0, int(iterations), bool(line_search), self.zref).tolist()
+        info, u0 = _core.plan_solve(self._cap, x0, int(iterations), bool(line_search), self.zref)
+        st, it, conv, cost, defect, step, alpha = info.tolist()
         st = int(st)
         self.info = {"status": st, "iterations": int(it), "converged": bool(conv), "cost": cost,
                      "defect": defect, "step": step, "alpha": alpha}
@@ -129,7 +125,7 @@ class Planner:
             why = {"argument": "bad input or an infeasible start (tilt outside tilt_max)",
                    "nonfinite": "the iterate became non-finite"}.get(name, "an iterate diverged")
             raise PlanError(f"plan: {why} (status {name!r})", name)
-        return self.arrays()["u"][0]
+        return u0
 
     def arrays(self) -> dict:
         """Copies of the iterate: z (N+1, 10), u (N, nu), lam (N, 10), x (N+1, 22)."""

@@ -25,7 +25,7 @@ from __future__ import annotations
 import numpy as np
 
 from .linearize import equilibrium, linearize
-from .model import Model
+from .model import Model, torque_limits
 
 #: indices into the 10 independent states z (linearize): alpha, gamma, beta, psi', alpha',
 #: gamma', beta', eta'
@@ -72,8 +72,6 @@ class RideLQR:
     actuation = "pattern2"
 
     def __init__(self, model=None, dt=0.01, torque_limit=None):
-        from .envs.env_batch import _torque_limits
-
         model = model or Model()
         self.r_w = model.params.r_w
         parts = [_design(model, p, dt) for p in GRID]
@@ -81,7 +79,7 @@ class RideLQR:
         self.w = np.array([p[1] for p in parts])           # (g, 8), w[-1] = 1
         self.u0 = np.array([p[2] for p in parts])          # (g, 4)
         self.beta0 = np.array([p[3] for p in parts])       # (g,)
-        self.torque_limit = _torque_limits(torque_limit, "pattern2")
+        self.torque_limit = torque_limits(torque_limit, "pattern2")
 
     def act(self, obs):
         obs = np.atleast_2d(np.asarray(obs, dtype=np.float64))

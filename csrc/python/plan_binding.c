@@ -71,6 +71,7 @@ static ucStatus f_solve(ucpCall* c)
   if (c->in[4]) memcpy(b->p.zref, c->in[4], sizeof b->p.zref);
   o[0] = uc_plan_solve(&b->m, &b->p, &b->d, c->in[1], (int)c->t[2], c->t[3] != 0);
   double info[] = {d->iter, d->converged, d->cost, d->defect, d->step, d->alpha};
+  memcpy(c->o[1], d->u, sizeof(double) * (size_t)d->nu); /* the torque an MPC applies */
   return memcpy(o + 1, info, sizeof info), UC_OK;
 }
 /* the iterate z, u, lam, x and the last Newton step dz, du, dlam */
@@ -125,7 +126,7 @@ static ucStatus f_newton(ucpCall* c)
 }
 
 static const ucpFn fns[] = {
-  {"plan_solve", "$Att|A", {"cap", "x0", "max_iter", "line_search", "zref"}, "x z", f_solve, "7",
+  {"plan_solve", "$Att|A", {"cap", "x0", "max_iter", "line_search", "zref"}, "x z", f_solve, "7 u",
    'o', 1, bind},
   {"plan_arrays", "$", {"cap"}, NULL, f_arrays, "Nz nu nz Nx Nz nu nz", 'o', 0, bind},
   {"plan_guess", "$|RR", {"cap", "z", "u"}, "Nz nu", f_guess, NULL, 'n', 0, bind},
@@ -140,7 +141,7 @@ UCP_WRAP(0) UCP_WRAP(1) UCP_WRAP(2) UCP_WRAP(3) UCP_WRAP(4) UCP_WRAP(5) UCP_WRAP
 static PyMethodDef plan_methods[] = {
   UCP_METHOD(6, "plan_new(params, actuation, N, dt, substeps, zref, wz, wu, w_terminal, u_max, "
              "tilt_max, mu, reg, solver) -> capsule"),
-  UCP_METHOD(0, "plan_solve(cap, x0, max_iter, line_search, zref=None) -> (status, iter, ...)"),
+  UCP_METHOD(0, "plan_solve(cap, x0, max_iter, line_search, zref=None) -> ((status, iter, ...), u0)"),
   UCP_METHOD(1, "plan_arrays(cap) -> (z, u, lam, x, dz, du, dlam): copies of the iterate and step"),
   UCP_METHOD(2, "plan_guess(cap, z, u): the next solve's start (None, None: cold)"),
   UCP_METHOD(3, "plan_shift(cap): the iterate one step earlier"),

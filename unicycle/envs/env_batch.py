@@ -12,17 +12,11 @@ import numpy as np
 
 from .. import _core
 from .. import model as _model
-from ..model import ACTUATORS, NQ
+from ..model import NQ, TORQUE_LIMITS, torque_limits  # noqa: F401  (TORQUE_LIMITS re-exported)
 from ..params import Params, columns
 from .tasks import TASKS
 
 NX = 2 * NQ
-
-#: default torque limits, N m: about twice the peaks of the paper's controllers in its
-#: experiments (reproduced with `Model.step`, 10 s from 0.01 rad: PATTERN 1 hips 84 N m,
-#: PATTERN 2 ankles 15 N m, wheel A = 10 N m, turntable 12 N m), hips 1.2x (docs/rl.md)
-TORQUE_LIMITS = {"tau_psi": 20.0, "tau_th1": 100.0, "tau_th2": 30.0, "tau_th3": 100.0,
-                 "tau_th4": 30.0, "tau_eta": 20.0}
 
 #: the Params fields a float `randomize` scales (each env, one factor per field)
 RANDOMIZED = ("m_w", "m_b", "m_1", "m_2", "m_t", "e5", "e6", "r_w", "I_w", "I_b", "I_1", "I_2",
@@ -36,30 +30,14 @@ def _columns(name):
         raise ValueError(f"randomize: unknown Params field {name!r}") from None
 
 
-def _torque_limits(torque_limit, actuation):
-    names = ACTUATORS[actuation]
-    if torque_limit is None:
-        lim = [TORQUE_LIMITS[a] for a in names]
-    elif isinstance(torque_limit, dict):
-        unknown = set(torque_limit) - set(names)
-        if unknown:
-            raise ValueError(f"torque_limit: {sorted(unknown)} are not actuators of {actuation!r} "
-                             f"({names})")
-        lim = [float(torque_limit.get(a, TORQUE_LIMITS[a])) for a in names]
-    else:
-        lim = np.broadcast_to(np.asarray(torque_limit, dtype=np.float64), (len(names),))
-    lim = np.array(lim, dtype=np.float64)
-    if not np.all(np.isfinite(lim) & (lim > 0)):
-        raise ValueError(f"torque_limit: expected finite limits > 0, got {lim}")
-    return lim
-
-
 class EnvBatch:
     """`n` unicycles on one task. Construction options are documented in `docs/rl.md`.
 
-    What it holds: `batch` (the `unicycle.Batch`), `kernel` (the C task kernel over it,
-    a `unicycle._core.Task`: one call per step), `task` (the task's Python configuration,
-    a `tasks.Balance` or `tasks.Ride`: observation names, bounds, command draws)."""
+    What it holds: `batch` (the `unicycle.Batch`), `task_kernel` (the C task kernel over it,
+    a `unicycle._core.Task`: one call per step, the resets' draws in another; it sets the
+    batch's tilt limits to `fall_roll`, `fall_pitch`), `task_config` (the task's Python
+    configuration, a `tasks.Balance` or `tasks.Ride`: observation names and bounds, weights,
+    command ranges)."""
 
     def __init__(self, n, task="balance", actuation="pattern2", dt=0.01, frame_skip=1,
                  torque_limit=None, init_noise=0.05, init_rate_noise=0.1, random_crank=True,
@@ -79,7 +57,7 @@ class EnvBatch:
         if self.frame_skip < 1:
             raise ValueError(f"frame_skip: expected an int >= 1, got {frame_skip}")
         self.control_dt = self.dt * self.frame_skip
-        self.torque_limit = _torque_limits(torque_limit, actuation)
+        self.torque_limit = torque_limits(torque_limit, actuation)
         self.nu = len(self.torque_limit)
         self.init_noise, self.init_rate_noise = float(init_noise), float(init_rate_noise)
         self.random_crank = bool(random_crank)

@@ -48,10 +48,6 @@ class Balance:
     def obs_high(self):
         return _BASE_HIGH
 
-    def commands(self, u):
-        """The commands from `ncommand` uniform [0, 1) numbers per env: none."""
-        return np.zeros((len(u), 2))
-
 
 class Ride:
     """Ride at a commanded forward speed `v_cmd` (m/s, along the wheel's heading) and heading
@@ -83,12 +79,6 @@ class Ride:
     def obs_high(self):
         vmax = max(abs(v) for v in self.speed_range)
         return np.concatenate([_BASE_HIGH, [vmax, vmax + 20.0, np.pi]])
-
-    def commands(self, u):
-        """(k, 2) commands from two uniform [0, 1) numbers per env, as `rng.uniform(lo, hi)`
-        maps them: `lo + (hi - lo) u`."""
-        (v0, v1), (h0, h1) = self.speed_range, self.heading_range
-        return np.column_stack([v0 + (v1 - v0) * u[:, 0], h0 + (h1 - h0) * u[:, 1]])
 
 
 TASKS = {"balance": Balance, "ride": Ride}
