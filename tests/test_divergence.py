@@ -125,11 +125,8 @@ def test_fall_is_flagged_with_the_state_kept():
 
 def _vector_env(num_envs):
     gym = pytest.importorskip("gymnasium")
-    try:
-        import unicycle.envs  # noqa: F401 - registers the ids
-        return gym.make_vec("unicycle/Balance-v0", num_envs=num_envs)
-    except (gym.error.Error, ImportError, AttributeError) as e:
-        pytest.skip(f"the gymnasium envs (issue 4) are not merged yet: {e}")
+    import unicycle.envs  # noqa: F401 - registers the ids
+    return gym.make_vec("unicycle/Balance-v1", num_envs=num_envs)
 
 
 def _flagged(info, i):
@@ -141,30 +138,28 @@ def _flagged(info, i):
     return max(int(c) for c in codes)
 
 
-def test_vector_env_reports_divergence_in_info_without_nan():
+def test_vector_env_refuses_nan_and_flags_each_fall_in_info():
+    """A NaN action is refused by name before anything steps; saturating torques tip env 1
+    over, and every env flagged in info (status != 0) ends its episode there, with the
+    observations and rewards finite throughout."""
     env = _vector_env(4)
     try:
         obs, info = env.reset(seed=0)
         assert "status" in info, f"info has no per-env status: {sorted(info)}"
         act = np.zeros(env.action_space.shape, dtype=np.float64)
-        act[2] = np.nan  # a NaN torque on env 2: refused, or flagged on env 2 alone
-        try:
-            obs, reward, terminated, truncated, info = env.step(act)
-        except ValueError as e:
-            assert "action" in str(e), e
-        else:
-            assert np.all(np.isfinite(obs)), "NaN in an observation"
-            assert np.all(np.isfinite(reward))
-            assert _flagged(info, 2) != 0, "a NaN torque went unflagged"
-            assert terminated[2] or truncated[2]
-            assert all(_flagged(info, i) == 0 for i in (0, 1, 3))
+        act[2] = np.nan
+        with pytest.raises(ValueError, match="env 2"):
+            env.step(act)
         act[2] = 0
+        falls = 0
         for _ in range(200):
             act[1] = env.single_action_space.high  # saturating torques on env 1
             obs, reward, terminated, truncated, info = env.step(act)
-            assert np.all(np.isfinite(obs)), "NaN in an observation"
+            assert np.all(np.isfinite(obs)) and np.all(np.isfinite(reward))
             for i in range(4):
                 if _flagged(info, i):
                     assert terminated[i] or truncated[i]
+            falls += _flagged(info, 1) == FALL
+        assert falls > 0, "saturating torques never tipped env 1 over"
     finally:
         env.close()

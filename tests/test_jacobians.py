@@ -4,12 +4,10 @@ independent complex NumPy step (tests/step_reference.py), against central differ
 
 import numpy as np
 import pytest
+from step_reference import StepReference, complex_step_jacobians
 
 import unicycle
 from unicycle.linearize import full_state, reduced_state
-
-pytest.importorskip("sympy")
-from step_reference import StepReference, complex_step_jacobians  # noqa: E402
 
 M = unicycle.Model()
 NU = {"pattern1": 3, "pattern2": 4, "all": 6}
@@ -17,6 +15,9 @@ NU = {"pattern1": 3, "pattern2": 4, "all": 6}
 
 @pytest.fixture(scope="module")
 def ref():
+    """The complex-step reference: its equations are the sympy derivation's, so the tests
+    that use it (and only those) need sympy."""
+    pytest.importorskip("sympy")
     return StepReference(M.params)
 
 

@@ -1,5 +1,6 @@
-"""Every public stepping path reproduces, bit for bit, the trajectories recorded before the
-issue-10 refactor (scripts/record_trajectories.py wrote tests/data/trajectories.json)."""
+"""Every public stepping path reproduces, bit for bit, the recorded trajectories
+(scripts/record_trajectories.py wrote tests/data/trajectories.json; last re-recorded with the
+leaner step's reordered sums, commit f64da7c, and unchanged since)."""
 
 import importlib.util
 import json

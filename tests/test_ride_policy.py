@@ -48,8 +48,13 @@ def test_ride_lqr_reads_only_the_observation():
 
 
 def test_pattern2_expert_runs_through_the_same_interface():
+    """The paper's PATTERN 2 gains (tuned for its 1 kHz loop) through the evaluation at
+    Balance-v1's 10 ms step: seeds 0 and 1 stay up for the 1000 steps, seed 2 falls (the
+    steps are bit-identical on every ISA, so this is exact); the counts agree."""
     r = ev.evaluate("unicycle/Balance-v1", ev.EXPERTS["pattern2"](), [0, 1, 2])
-    assert r["episodes"] == 3 and 0 <= r["falls"] <= 3 and "v_err" not in r
+    assert r["episodes"] == 3 and "v_err" not in r
+    assert r["falls"] == 1 and r["fallen_seeds"] == [2]
+    assert 1000 * 2 / 3 < r["mean_length"] < 1000  # two full episodes and one cut short
     assert r["seeds"] == [0, 1, 2] and r["policy_us_per_env_step"] > 0
 
 
