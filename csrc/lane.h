@@ -106,7 +106,7 @@ static inline ucl_d ucl_sqrt(ucl_d x)
  * without the tail correction. |x| >= UCL_TRIG_BIG (never in a sane run:
  * the wheel angle of a unicycle at 5 m/s reaches it after 11 hours) goes to
  * libm lane by lane, the same call in every path. Error against mpmath:
- * docs/performance.md (tests/test_lanes.py checks it against libm). */
+ * docs/performance_history.md (tests/test_lanes.py checks it against libm). */
 #define UCL_TRIG_BIG 1.0e6
 
 static inline void UCL_FN(sincos)(ucl_d x, ucl_d* s, ucl_d* c)
