@@ -74,3 +74,26 @@ def test_lqr_closed_loop_is_stable_and_recovers_where_pattern2_does_not():
     lqr = simulate(ctrl, q0=q0)
     assert lqr.upright
     assert abs(lqr.rate("psi")[-1] - L.RIDE_SPEED) < 0.5
+
+
+def test_full_state_is_the_one_builder():
+    """Model.full_state (uc_full_state) is assemble + consistent_velocity bit for bit, and
+    what Batch.assemble builds; it refuses a wrong shape or a non-finite z by name."""
+    m = unicycle.Model()
+    rng = np.random.default_rng(5)
+    z = np.concatenate([rng.uniform(-0.3, 0.3, (4, 5)), rng.uniform(-1, 1, (4, 5))], axis=1)
+    z[:, 0] = rng.uniform(0, 2 * np.pi, 4)  # any crank angle
+    b = unicycle.Batch(4)
+    xb = b.assemble(np.arange(4), z)
+    for zi, xi in zip(z, xb):
+        psi, alpha, gamma, beta, eta = zi[:5]
+        q = m.assemble(psi=psi, beta=beta, alpha=alpha, gamma=gamma, eta=eta)
+        x = np.concatenate([q, m.consistent_velocity(q, *zi[5:])])
+        np.testing.assert_array_equal(m.full_state(zi), x)
+        np.testing.assert_array_equal(xi, x)
+        assert np.abs(m.loop_residual(x[:11])).max() < 1e-12
+        np.testing.assert_allclose(m.constraint_jacobian(x[:11]) @ x[11:], 0, atol=1e-12)
+    with pytest.raises(ValueError, match="z"):
+        m.full_state(np.zeros(9))
+    with pytest.raises(ValueError, match="z"):
+        m.full_state(np.full(10, np.nan))

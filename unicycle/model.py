@@ -41,7 +41,8 @@ class Model(_core.Model):
     qd)``, ``mass_matrix(q)``, ``bias(q, qd)``, ``constraint_jacobian(q)``,
     ``constraint_bias(q, qd)``, ``loop_residual(q)``, ``assemble(psi=0, beta=0,
     alpha=0, gamma=0, eta=0, x0=0, y0=0)``, ``complete_velocity(q, qd)``,
-    ``project(q, qd)``; exact derivatives: ``step_jacobians``, ``acceleration_jacobians``.
+    ``project(q, qd)``, ``full_state(z) -> x`` (22); exact derivatives: ``step_jacobians``,
+    ``acceleration_jacobians``.
     """
 
     def __init__(self, params: Params | None = None):
