@@ -7,7 +7,9 @@ import numpy as np
 import pytest
 
 import unicycle
-from unicycle import Batch
+from unicycle import Batch, _core
+from unicycle.batch import STATUS
+from unicycle.params import FIELDS
 
 OK, NONFINITE, SOLVE, PROJECTION, FALL = 0, 1, 2, 3, 4
 
@@ -48,6 +50,56 @@ def test_model_step_raises_with_reason_and_leaves_inputs(case):
     with pytest.raises(FloatingPointError, match=text):
         m.step(q, qd, Q, dt)
     assert np.array_equal(q, q0) and np.array_equal(qd, qd0)
+
+
+def test_core_errors_carry_their_status():
+    """Each exception raised from a C status carries the status's name as `e.status` (the
+    core's table, `unicycle.batch.STATUS`): the three step failures, and the parameter and
+    assembly refusals of a core Model built from a bad parameter array."""
+    m = unicycle.Model()
+    for case, (make, code, _) in CASES.items():
+        with pytest.raises(FloatingPointError) as e:
+            m.step(*make(m))
+        assert e.value.status == case == STATUS[code]
+    for field, value, status in [("m_w", -1.0, "param"), ("e3", 0.45, "assembly")]:
+        p = unicycle.Params().to_array()
+        p[FIELDS.index(field)] = value
+        with pytest.raises(ValueError) as e:
+            _core.Model(p)
+        assert e.value.status == status
+
+
+class _Raises(_core.Model):
+    """A core Model whose step raises a FloatingPointError of a chosen text and status."""
+
+    def step(self, *args, **kwargs):
+        e = FloatingPointError(self.text)
+        if self.status is not None:
+            e.status = self.status
+        raise e
+
+
+class _Probe(unicycle.Model, _Raises):
+    """unicycle.Model over _Raises: its step's super().step is _Raises.step."""
+
+
+@pytest.mark.parametrize("status, text, explained", [
+    ("projection", "step: words that name nothing", True),
+    ("solve", "step: loop closure could not be restored after a step", False),
+    (None, "step: loop closure could not be restored after a step", False),
+])
+def test_model_step_explains_by_status_not_text(status, text, explained):
+    """Model.step adds its why (open loops or too large a dt) to the projection failure
+    chosen by the status alone: a projection status with unrelated text is explained, the
+    projection's text under another status (or none) passes through untouched."""
+    m = _Probe()
+    m.status, m.text = status, text
+    q = m.assemble()
+    with pytest.raises(FloatingPointError) as e:
+        m.step(q, np.zeros(11), np.zeros(11), 1e-2)
+    assert str(e.value).startswith(text) and getattr(e.value, "status", None) == status
+    assert ("use a smaller dt" in str(e.value)) == explained
+    assert explained or str(e.value) == text
 
 
 def batch_with_failures(n=8, **kw):

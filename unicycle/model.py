@@ -42,7 +42,8 @@ class Model(_core.Model):
     ``constraint_bias(q, qd)``, ``loop_residual(q)``, ``assemble(psi=0, beta=0,
     alpha=0, gamma=0, eta=0, x0=0, y0=0)``, ``complete_velocity(q, qd)``,
     ``project(q, qd)``, ``full_state(z) -> x`` (22); exact derivatives: ``step_jacobians``,
-    ``acceleration_jacobians``.
+    ``acceleration_jacobians``. An exception raised from a core status carries its name as
+    ``e.status`` (``unicycle.batch.STATUS``: ``"nonfinite"``, ``"solve"``, ``"projection"``...).
     """
 
     def __init__(self, params: Params | None = None):
@@ -72,7 +73,7 @@ class Model(_core.Model):
         try:
             return super().step(*args, **kwargs)
         except FloatingPointError as e:
-            if "loop closure" not in str(e):
+            if getattr(e, "status", None) != "projection":  # the C status, never the text
                 raise
             names = ("q", "qd", "Q", "dt", "substeps")
             a = dict(zip(names, args)) | kwargs
@@ -83,7 +84,9 @@ class Model(_core.Model):
                    f"dt = {dt:g} s with {substeps} substep(s) moved the state too far from the "
                    f"constraints for the projection to bring it back: use a smaller dt (the "
                    f"defaults are 1e-3 s for simulate, 0.01 s for the envs) or more substeps")
-            raise FloatingPointError(f"{e}: {why}") from None
+            err = FloatingPointError(f"{e}: {why}")
+            err.status = e.status
+            raise err from None
 
     def project(self, q, qd):
         """(q, qd) moved onto c(q) = 0 and A(q) qd = 0; warns (`ProjectionWarning`) when

@@ -37,8 +37,8 @@ int ucp_read(PyObject* obj, npy_intp n, const char* name, double* out, int flags
 PyObject* ucp_view(PyObject* owner, int nd, npy_intp* dims, npy_intp* strides, int type,
                    void* data, int writable);
 
-/* the exception of a status (ValueError, FloatingPointError, MemoryError) with
- * `where` and the status's meaning (uc_status_meaning); returns NULL */
+/* the exception of a status (ValueError, FloatingPointError, MemoryError): "where: meaning"
+ * (uc_status_meaning), e.status the status's name (uc_status_name); returns NULL */
 PyObject* ucp_raise(ucStatus st, const char* where);
 
 /* a model from a 37-element parameter array; -1 with ValueError */

@@ -89,7 +89,12 @@ PyObject* ucp_raise(ucStatus st, const char* where)
   else if (st == UC_ERR_MEMORY)
     type = PyExc_MemoryError;
   const char* what = uc_status_meaning(st);
-  return PyErr_Format(type, "%s: %s", where, what ? what : "unknown status");
+  /* e.status, the status's name (None outside the table): what callers tell failures apart by */
+  PyObject* e = PyObject_CallFunction(type, "N", PyUnicode_FromFormat("%s: %s", where,
+                                                                      what ? what : "unknown status"));
+  PyObject* name = Py_BuildValue("s", uc_status_name(st));
+  if (e && name && !PyObject_SetAttrString(e, "status", name)) PyErr_SetObject(type, e);
+  return Py_XDECREF(e), Py_XDECREF(name), NULL;
 }
 
 int ucp_model_from_params(PyObject* params, ucModel* m)
