@@ -31,20 +31,20 @@ int main(int argc, char** argv)
   for (int i = 0; i < 4; i++) p.wu[i] = 0.01, p.u_max[i] = umax[i];
   p.w_terminal = 10, p.tilt_max = 0.5, p.mu = 1e-3, p.reg = 1e-8, p.tol = 1e-6;
   p.solver = UC_PLAN_LDL;
-  ucPlan d;
-  if (uc_plan_init(&d, &p) != UC_OK) return 1;
+  ucPlan* d = uc_plan_new(&p, NULL);
+  if (!d) return 1;
   double x0[UC_NX];
   uc_assemble(&m, 0, 0.01, 0.01, 0.01, 0, 0, 0, x0);
   memset(x0 + UC_NQ, 0, sizeof(double) * UC_NQ);
-  if (uc_plan_solve(&m, &p, &d, x0, 1, 0) != UC_OK || uc_plan_linearize(&m, &p, &d) != UC_OK)
+  if (uc_plan_solve(&m, &p, d, x0, 1, 0) != UC_OK || uc_plan_linearize(&m, &p, d) != UC_OK)
     return 1;
   struct timespec t0, t1;
   clock_gettime(CLOCK_MONOTONIC, &t0);
   for (int r = 0; r < reps; r++)
-    if (uc_plan_newton_step(&p, &d, (ucPlanSolver)solver) != UC_OK) return 1;
+    if (uc_plan_newton_step(&p, d, (ucPlanSolver)solver) != UC_OK) return 1;
   clock_gettime(CLOCK_MONOTONIC, &t1);
   printf("N=%d solver=%d %.3f ms per step\n", N, solver,
          1e3 * ((t1.tv_sec - t0.tv_sec) + 1e-9 * (t1.tv_nsec - t0.tv_nsec)) / reps);
-  uc_plan_free(&d);
+  uc_plan_delete(d);
   return 0;
 }

@@ -176,7 +176,41 @@ void uci_step_jacobians_lanes(int k, ucActuation act, const ucModel* const* ms,
                               const double* const* xs, const double* const* us, double dt,
                               int substeps, const uciJacOut* out, int32_t* st);
 
-/* ---- the planner (plan.c, plan_kkt.c) ---- */
+/* ---- the planner (plan.c, plan_kkt.c; plan_data.c holds the public face) ---- */
+typedef struct ucPlanKKT ucPlanKKT; /* sparse factorization workspace (plan_kkt.c) */
+
+/* ucPlan in full (unicycle.h declares it opaque; uc_plan_view shows a caller its part) */
+struct ucPlan {
+  int N, nu;
+  int nkkt;              /* KKT dimension N (nu + 2 UC_NZ) */
+  double* z;             /* iterate states ((N+1) x UC_NZ); z[0] is the initial state */
+  double* u;             /* iterate torques (N x nu) */
+  double* lam;           /* dynamics multipliers (N x UC_NZ) */
+  double* x;             /* the consistent 22-states of z ((N+1) x UC_NX), x0 = y0 = 0 */
+  double* f;             /* F(z_k, u_k) (N x UC_NZ) */
+  double* A;             /* dF/dz (N x UC_NZ x UC_NZ) */
+  double* B;             /* dF/du (N x UC_NZ nu) */
+  double* hz, *gz;       /* Hessian diagonal and gradient in z ((N+1) x UC_NZ) */
+  double* hu, *gu;       /* the same in u (N x nu) */
+  double* dz, *du, *dlam;/* the Newton step */
+  double* zt, *ut, *ft;  /* line-search trial */
+  double* work;          /* Riccati: P, p, K, k */
+  ucPlanKKT* kkt;        /* NULL unless a SuiteSparse solver was asked for */
+  int iter;              /* iterations done by the last uc_plan_solve (-1: no iterate yet) */
+  int converged;         /* 1 when the last solve met tol */
+  double cost;           /* cost with barrier at the iterate */
+  double defect;         /* max |F(z_k, u_k) - z_{k+1}| */
+  double step;           /* max |Newton step| of the last iteration (before its line search) */
+  double alpha;          /* step length of the last iteration */
+};
+
+/* allocates d for p (its N, actuation, solver) and does the symbolic
+ * analysis of the KKT pattern; d->z, d->u are zero, d->iter -1. UC_ERR_ARGUMENT for a p
+ * uc_plan_check refuses or N > 1e6, UC_ERR_MEMORY when an allocation fails
+ * (uc_plan_new is it on the heap) */
+ucStatus uc_plan_init(ucPlan* d, const ucPlanProblem* p);
+/* frees d's arrays (d itself stays); safe on a failed init */
+void uc_plan_free(ucPlan* d);
 /* the sparse KKT workspace of p's pattern (plan_kkt.c), NULL when it cannot be had */
 ucPlanKKT* uci_plan_kkt_new(const ucPlanProblem* p, ucPlan* d);
 void uci_plan_kkt_free(ucPlanKKT* s);

@@ -496,48 +496,50 @@ typedef struct ucPlanProblem {
   ucPlanSolver solver;
 } ucPlanProblem;
 
-typedef struct ucPlanKKT ucPlanKKT; /* sparse factorization workspace (plan_kkt.c) */
-
-typedef struct ucPlan {
-  int N, nu;
-  int nkkt;              /* KKT dimension N (nu + 2 UC_NZ) */
-  double* z;             /* iterate states ((N+1) x UC_NZ); z[0] is the initial state */
-  double* u;             /* iterate torques (N x nu) */
-  double* lam;           /* dynamics multipliers (N x UC_NZ) */
-  double* x;             /* the consistent 22-states of z ((N+1) x UC_NX), x0 = y0 = 0 */
-  double* f;             /* F(z_k, u_k) (N x UC_NZ) */
-  double* A;             /* dF/dz (N x UC_NZ x UC_NZ) */
-  double* B;             /* dF/du (N x UC_NZ nu) */
-  double* hz, *gz;       /* Hessian diagonal and gradient in z ((N+1) x UC_NZ) */
-  double* hu, *gu;       /* the same in u (N x nu) */
-  double* dz, *du, *dlam;/* the Newton step */
-  double* zt, *ut, *ft;  /* line-search trial */
-  double* work;          /* Riccati: P, p, K, k */
-  ucPlanKKT* kkt;        /* NULL unless a SuiteSparse solver was asked for */
-  int iter;              /* iterations done by the last uc_plan_solve */
-  int converged;         /* 1 when the last solve met tol */
-  double cost;           /* cost with barrier at the iterate */
-  double defect;         /* max |F(z_k, u_k) - z_{k+1}| */
-  double step;           /* max |Newton step| of the last iteration (before its line search) */
-  double alpha;          /* step length of the last iteration */
-} ucPlan;
+/* the planner's data (opaque; internal.h): the iterate, the linearization and the solvers'
+ * workspaces of one problem's horizon */
+typedef struct ucPlan ucPlan;
 
 /* UC_ERR_ARGUMENT unless p is well formed: N >= 1, dt > 0, substeps >= 1,
  * finite zref, finite weights >= 0 (wu > 0), bounds > 0, tilt_max < pi/2,
  * mu > 0, tol > 0, a known actuation and solver */
 ucStatus uc_plan_check(const ucPlanProblem* p);
 
-/* allocates d for p (its N, actuation, solver) and does the symbolic
- * analysis of the KKT pattern; d->z, d->u are zero. UC_ERR_ARGUMENT for a p
- * uc_plan_check refuses or N > 1e6, UC_ERR_MEMORY when an allocation fails */
-ucStatus uc_plan_init(ucPlan* d, const ucPlanProblem* p);
-void uc_plan_free(ucPlan* d);
+/* a new ucPlan for p (its N, actuation, solver), the KKT pattern's symbolic
+ * analysis done, no iterate yet (the first solve starts cold); NULL with *status
+ * (status may be NULL) UC_ERR_ARGUMENT for a p uc_plan_check refuses or N > 1e6,
+ * UC_ERR_MEMORY when an allocation fails. uc_plan_delete frees it (NULL is fine). */
+ucPlan* uc_plan_new(const ucPlanProblem* p, ucStatus* status);
+void uc_plan_delete(ucPlan* d);
+
+/* what a caller reads of d: the sizes, the iterate z ((N+1) x UC_NZ; z[0] the initial
+ * state), u (N x nu), lam (the dynamics multipliers, N x UC_NZ), x (the consistent
+ * 22-states of z, (N+1) x UC_NX, x0 = y0 = 0), the last Newton step dz, du, dlam (the
+ * same sizes as z, u, lam), all pointing into d until uc_plan_delete, and the last
+ * uc_plan_solve's report */
+typedef struct ucPlanView {
+  int N, nu;
+  int nkkt;                /* KKT dimension N (nu + 2 UC_NZ) */
+  const double *z, *u, *lam, *x, *dz, *du, *dlam;
+  int iter;                /* iterations done (-1: no iterate yet) */
+  int converged;           /* 1 when the last solve met tol */
+  double cost;             /* cost with barrier at the iterate */
+  double defect;           /* max |F(z_k, u_k) - z_{k+1}| */
+  double step;             /* max |Newton step| of the last iteration (before its line search) */
+  double alpha;            /* step length of the last iteration */
+} ucPlanView;
+ucPlanView uc_plan_view(const ucPlan* d);
+
+/* the next solve's start: z ((N+1) x UC_NZ) and u (N x nu) copied into d's iterate
+ * (the multipliers kept), or with both NULL a cold start (z_k = z_0, u = 0, lam = 0).
+ * UC_ERR_ARGUMENT when only one of them is given. */
+ucStatus uc_plan_guess(ucPlan* d, const double* z, const double* u);
 
 /* Runs up to max_iter SQP iterations from the iterate in d, with z_0 set
  * from the consistent 22-state x0. The iterate is first made strictly
  * feasible (torques clipped inside their bounds; UC_ERR_ARGUMENT if x0's
  * tilt is outside tilt_max, an infeasible start). Returns UC_OK (converged
- * or not: see d->converged), UC_ERR_NONFINITE or a step failure when an
+ * or not: uc_plan_view's converged), UC_ERR_NONFINITE or a step failure when an
  * iterate diverges (d keeps the last good iterate), UC_ERR_SOLVE when the
  * KKT factorization fails. max_iter = 1 with line_search = 0 is the
  * real-time iteration of MPC. */
@@ -548,13 +550,13 @@ ucStatus uc_plan_solve(const ucModel* m, const ucPlanProblem* p, ucPlan* d, cons
  * solve): z_k <- z_{k+1}, u_k <- u_{k+1}; the last stage is repeated */
 void uc_plan_shift(ucPlan* d);
 
-/* The linearization at the iterate in d (its consistent states d->x): the
- * step Jacobians d->A, d->B of every stage (uc_step_jacobians' bits), the
- * Hessian diagonals d->hz, d->hu and gradients d->gz, d->gu of the cost with
- * the barrier; the first failing step's status. */
+/* The linearization at the iterate in d (its consistent states x) into d: the
+ * step Jacobians of every stage (uc_step_jacobians' bits), the Hessian
+ * diagonals and gradients of the cost with the barrier; the first failing
+ * step's status. */
 ucStatus uc_plan_linearize(const ucModel* m, const ucPlanProblem* p, ucPlan* d);
 /* The Newton step of the linearization stored in d (after uc_plan_linearize)
- * by `solver` into d->dz, d->du, d->dlam. */
+ * by `solver` into d's dz, du, dlam (uc_plan_view). */
 ucStatus uc_plan_newton_step(const ucPlanProblem* p, ucPlan* d, ucPlanSolver solver);
 
 /* The KKT matrix of the stored linearization in compressed columns (both

@@ -5,14 +5,14 @@
 typedef struct {
   ucModel m;
   ucPlanProblem p;
-  ucPlan d;
+  ucPlan* d;
   int busy;
 } PlanBox;
 
 static void box_free(PyObject* cap)
 {
   PlanBox* b = PyCapsule_GetPointer(cap, "unicycle.plan");
-  if (b) uc_plan_free(&b->d), free(b);
+  if (b) uc_plan_delete(b->d), free(b);
 }
 
 /* a solver code as the core's enum (anything else -1, which the core refuses) */
@@ -28,7 +28,7 @@ static int bind(ucpCall* c, PyObject* cap)
   if (b && b->busy) PyErr_SetString(PyExc_RuntimeError, "plan: in use by another thread");
   if (!b || b->busy) return -1;
   c->obj = b;
-  c->n = b->d.N;
+  c->n = uc_plan_view(b->d).N;
   c->act = b->p.actuation;
   c->busy = &b->busy;
   return 0;
@@ -51,9 +51,10 @@ static ucStatus f_new(ucpCall* c)
   memcpy(b->p.wz, c->in[6], sizeof b->p.wz);
   memcpy(b->p.wu, c->in[7], nu);
   memcpy(b->p.u_max, c->in[9], nu);
-  ucStatus st = uc_plan_init(&b->d, &b->p);
-  if (st == UC_OK && (c->res = PyCapsule_New(b, "unicycle.plan", box_free))) return UC_OK;
-  uc_plan_free(&b->d);
+  ucStatus st;
+  if ((b->d = uc_plan_new(&b->p, &st)) && (c->res = PyCapsule_New(b, "unicycle.plan", box_free)))
+    return UC_OK;
+  uc_plan_delete(b->d);
   free(b);
   if (st == UC_ERR_ARGUMENT)
     c->err = PyExc_ValueError, c->why = "plan problem: expected N in 1..1e6, dt > 0, "
@@ -67,21 +68,21 @@ static ucStatus f_solve(ucpCall* c)
 {
   BOX;
   double* o = c->o[0];
-  const ucPlan* d = &b->d;
   if (c->in[4]) memcpy(b->p.zref, c->in[4], sizeof b->p.zref);
-  o[0] = uc_plan_solve(&b->m, &b->p, &b->d, c->in[1], (int)c->t[2], c->t[3] != 0);
-  double info[] = {d->iter, d->converged, d->cost, d->defect, d->step, d->alpha};
-  memcpy(c->o[1], d->u, sizeof(double) * (size_t)d->nu); /* the torque an MPC applies */
+  o[0] = uc_plan_solve(&b->m, &b->p, b->d, c->in[1], (int)c->t[2], c->t[3] != 0);
+  ucPlanView d = uc_plan_view(b->d);
+  double info[] = {d.iter, d.converged, d.cost, d.defect, d.step, d.alpha};
+  memcpy(c->o[1], d.u, sizeof(double) * (size_t)d.nu); /* the torque an MPC applies */
   return memcpy(o + 1, info, sizeof info), UC_OK;
 }
 /* the iterate z, u, lam, x and the last Newton step dz, du, dlam */
 static ucStatus f_arrays(ucpCall* c)
 {
   BOX;
-  const ucPlan* d = &b->d;
-  const double* from[] = {d->z, d->u, d->lam, d->x, d->dz, d->du, d->dlam};
-  size_t nz = (size_t)(d->N + 1) * UC_NZ, nu = (size_t)(d->N * d->nu), nl = (size_t)d->N * UC_NZ;
-  size_t size[] = {nz, nu, nl, (size_t)(d->N + 1) * UC_NX, nz, nu, nl};
+  ucPlanView d = uc_plan_view(b->d);
+  const double* from[] = {d.z, d.u, d.lam, d.x, d.dz, d.du, d.dlam};
+  size_t nz = (size_t)(d.N + 1) * UC_NZ, nu = (size_t)(d.N * d.nu), nl = (size_t)d.N * UC_NZ;
+  size_t size[] = {nz, nu, nl, (size_t)(d.N + 1) * UC_NX, nz, nu, nl};
   for (int i = 0; i < 7; i++) memcpy(c->o[i], from[i], sizeof(double) * size[i]);
   return UC_OK;
 }
@@ -90,39 +91,30 @@ static int bind_kkt(ucpCall* c, PyObject* cap)
 {
   if (bind(c, cap)) return -1;
   BOX;
-  c->n = b->d.nkkt;
-  c->k = uc_plan_kkt_export(&b->p, &b->d, NULL, NULL, NULL, NULL);
+  c->n = uc_plan_view(b->d).nkkt;
+  c->k = uc_plan_kkt_export(&b->p, b->d, NULL, NULL, NULL, NULL);
   return 0;
 }
 static ucStatus f_kkt(ucpCall* c)
 {
   BOX;
-  return uc_plan_kkt_export(&b->p, &b->d, c->o[0], c->o[1], c->o[2], c->o[3]), UC_OK;
+  return uc_plan_kkt_export(&b->p, b->d, c->o[0], c->o[1], c->o[2], c->o[3]), UC_OK;
 }
 /* z, u None: the next solve starts from the constant state again */
-static ucStatus f_guess(ucpCall* c)
-{
-  BOX;
-  ucPlan* d = &b->d;
-  if (!c->in[1] != !c->in[2]) return UC_ERR_ARGUMENT;
-  if (c->in[1]) memcpy(d->z, c->in[1], sizeof(double) * (size_t)(d->N + 1) * UC_NZ);
-  if (c->in[2]) memcpy(d->u, c->in[2], sizeof(double) * (size_t)(d->N * d->nu));
-  d->iter = c->in[1] ? 0 : -1;
-  return UC_OK;
-}
-static ucStatus f_shift(ucpCall* c) { return uc_plan_shift(&((PlanBox*)c->obj)->d), UC_OK; }
+static ucStatus f_guess(ucpCall* c) { return uc_plan_guess(((PlanBox*)c->obj)->d, c->in[1], c->in[2]); }
+static ucStatus f_shift(ucpCall* c) { return uc_plan_shift(((PlanBox*)c->obj)->d), UC_OK; }
 /* the Newton step alone (for timing), after a solve */
 static ucStatus f_newton(ucpCall* c)
 {
   BOX;
   ucStatus st = UC_OK;
-  if (b->d.iter < 0) {
+  if (uc_plan_view(b->d).iter < 0) {
     c->err = PyExc_RuntimeError;
     c->why = "plan_newton: solve first";
     return UC_ERR_ARGUMENT;
   }
-  if (c->t[2] != 0) st = uc_plan_linearize(&b->m, &b->p, &b->d);
-  return st == UC_OK ? uc_plan_newton_step(&b->p, &b->d, solver_of(c->t[1])) : st;
+  if (c->t[2] != 0) st = uc_plan_linearize(&b->m, &b->p, b->d);
+  return st == UC_OK ? uc_plan_newton_step(&b->p, b->d, solver_of(c->t[1])) : st;
 }
 
 static const ucpFn fns[] = {

@@ -532,47 +532,50 @@ static void test_plan_solvers_agree(void)
   ucParams par = uc_default_params();
   CHECK(uc_model_init(&m, &par) == UC_OK);
   ucPlanProblem p = plan_problem(30, UC_PLAN_LDL);
-  ucPlan d;
-  CHECK(uc_plan_init(&d, &p) == UC_OK);
+  ucStatus st;
+  ucPlan* d = uc_plan_new(&p, &st);
+  CHECK(d && st == UC_OK);
+  if (!d) return;
   double x0[UC_NX];
   paper_state(&m, x0);
-  CHECK(uc_plan_solve(&m, &p, &d, x0, 2, 1) == UC_OK && d.iter == 2);
-  CHECK(uc_plan_linearize(&m, &p, &d) == UC_OK);
+  CHECK(uc_plan_solve(&m, &p, d, x0, 2, 1) == UC_OK && uc_plan_view(d).iter == 2);
+  CHECK(uc_plan_linearize(&m, &p, d) == UC_OK);
   int n = 30 * 4, nz = (30 + 1) * UC_NZ;
   double ref_u[120], ref_z[310], ref_l[300];
-  CHECK(uc_plan_newton_step(&p, &d, UC_PLAN_LDL) == UC_OK);
-  memcpy(ref_u, d.du, sizeof ref_u), memcpy(ref_z, d.dz, sizeof ref_z);
-  memcpy(ref_l, d.dlam, sizeof ref_l);
+  CHECK(uc_plan_newton_step(&p, d, UC_PLAN_LDL) == UC_OK);
+  ucPlanView v = uc_plan_view(d); /* its pointers stay valid while d lives */
+  memcpy(ref_u, v.du, sizeof ref_u), memcpy(ref_z, v.dz, sizeof ref_z);
+  memcpy(ref_l, v.dlam, sizeof ref_l);
   double scale = max_abs(ref_l, 300) + max_abs(ref_u, n) + max_abs(ref_z, nz);
   for (int s = UC_PLAN_KLU; s <= UC_PLAN_RICCATI; s++) {
-    CHECK(uc_plan_newton_step(&p, &d, (ucPlanSolver)s) == UC_OK);
+    CHECK(uc_plan_newton_step(&p, d, (ucPlanSolver)s) == UC_OK);
     double e = 0;
-    for (int i = 0; i < n; i++) e = fmax(e, fabs(d.du[i] - ref_u[i]));
-    for (int i = 0; i < nz; i++) e = fmax(e, fabs(d.dz[i] - ref_z[i]));
-    for (int i = 0; i < 300; i++) e = fmax(e, fabs(d.dlam[i] - ref_l[i]));
+    for (int i = 0; i < n; i++) e = fmax(e, fabs(v.du[i] - ref_u[i]));
+    for (int i = 0; i < nz; i++) e = fmax(e, fabs(v.dz[i] - ref_z[i]));
+    for (int i = 0; i < 300; i++) e = fmax(e, fabs(v.dlam[i] - ref_l[i]));
     CHECK(e <= 1e-9 * scale);
   }
   /* the exported KKT times the LDL step is its right-hand side */
-  int nnz = uc_plan_kkt_export(&p, &d, NULL, NULL, NULL, NULL);
-  int* ap = malloc(sizeof(int) * (size_t)(d.nkkt + 1));
+  int nnz = uc_plan_kkt_export(&p, d, NULL, NULL, NULL, NULL);
+  int* ap = malloc(sizeof(int) * (size_t)(v.nkkt + 1));
   int* ai = malloc(sizeof(int) * (size_t)nnz);
   double* ax = malloc(sizeof(double) * (size_t)nnz);
-  double* rhs = malloc(sizeof(double) * (size_t)d.nkkt);
-  double* w = calloc((size_t)d.nkkt, sizeof(double));
-  double* r = calloc((size_t)d.nkkt, sizeof(double));
-  uc_plan_kkt_export(&p, &d, ap, ai, ax, rhs);
+  double* rhs = malloc(sizeof(double) * (size_t)v.nkkt);
+  double* w = calloc((size_t)v.nkkt, sizeof(double));
+  double* r = calloc((size_t)v.nkkt, sizeof(double));
+  uc_plan_kkt_export(&p, d, ap, ai, ax, rhs);
   for (int k = 0; k < 30; k++) {
     memcpy(w + k * 24, ref_u + k * 4, 4 * sizeof(double));
     memcpy(w + k * 24 + 4, ref_z + (k + 1) * UC_NZ, UC_NZ * sizeof(double));
     memcpy(w + k * 24 + 14, ref_l + k * UC_NZ, UC_NZ * sizeof(double));
   }
-  for (int j = 0; j < d.nkkt; j++)
+  for (int j = 0; j < v.nkkt; j++)
     for (int q = ap[j]; q < ap[j + 1]; q++) r[ai[q]] += ax[q] * w[j];
   double e = 0;
-  for (int i = 0; i < d.nkkt; i++) e = fmax(e, fabs(r[i] - rhs[i]));
-  CHECK(e <= 1e-9 * (1 + max_abs(rhs, d.nkkt)));
+  for (int i = 0; i < v.nkkt; i++) e = fmax(e, fabs(r[i] - rhs[i]));
+  CHECK(e <= 1e-9 * (1 + max_abs(rhs, v.nkkt)));
   free(ap), free(ai), free(ax), free(rhs), free(w), free(r);
-  uc_plan_free(&d);
+  uc_plan_delete(d);
 }
 
 static void test_plan_converges(void)
@@ -582,17 +585,19 @@ static void test_plan_converges(void)
   CHECK(uc_model_init(&m, &par) == UC_OK);
   ucPlanProblem p = plan_problem(50, UC_PLAN_RICCATI);
   p.zref[1] = 0; /* ride straight: reachable in 0.5 s */
-  ucPlan d;
-  CHECK(uc_plan_init(&d, &p) == UC_OK && d.kkt == NULL);
+  ucPlan* d = uc_plan_new(&p, NULL);
+  CHECK(d && d->kkt == NULL); /* internal.h's layout: Riccati needs no sparse workspace */
+  if (!d) return;
   double x0[UC_NX];
   paper_state(&m, x0);
-  CHECK(uc_plan_solve(&m, &p, &d, x0, 40, 1) == UC_OK);
-  CHECK(d.converged && d.defect < 1e-8);
+  CHECK(uc_plan_solve(&m, &p, d, x0, 40, 1) == UC_OK);
+  ucPlanView v = uc_plan_view(d);
+  CHECK(v.converged && v.defect < 1e-8 && v.N == 50 && v.nu == 4);
   for (int k = 0; k < 50; k++)
-    for (int i = 0; i < 4; i++) CHECK(fabs(d.u[k * 4 + i]) < p.u_max[i]);
+    for (int i = 0; i < 4; i++) CHECK(fabs(v.u[k * 4 + i]) < p.u_max[i]);
   for (int k = 0; k <= 50; k++)
-    CHECK(fabs(d.z[k * UC_NZ + 2]) < 0.5 && fabs(d.z[k * UC_NZ + 3]) < 0.5);
-  uc_plan_free(&d);
+    CHECK(fabs(v.z[k * UC_NZ + 2]) < 0.5 && fabs(v.z[k * UC_NZ + 3]) < 0.5);
+  uc_plan_delete(d);
 }
 
 static void test_plan_bad_input(void)
@@ -604,9 +609,9 @@ static void test_plan_bad_input(void)
   CHECK(uc_plan_check(&p) == UC_OK);
   bad = p, bad.N = 0;
   CHECK(uc_plan_check(&bad) == UC_ERR_ARGUMENT);
-  ucPlan d;
-  CHECK(uc_plan_init(&d, &bad) == UC_ERR_ARGUMENT && d.z == NULL);
-  uc_plan_free(&d); /* safe on a failed init */
+  ucStatus st = UC_OK;
+  CHECK(uc_plan_new(&bad, &st) == NULL && st == UC_ERR_ARGUMENT);
+  uc_plan_delete(NULL); /* safe, as free */
   bad = p, bad.zref[1] = NAN;
   CHECK(uc_plan_check(&bad) == UC_ERR_ARGUMENT);
   bad = p, bad.u_max[2] = 0;
@@ -615,22 +620,33 @@ static void test_plan_bad_input(void)
   CHECK(uc_plan_check(&bad) == UC_ERR_ARGUMENT);
   bad = p, bad.solver = (ucPlanSolver)7;
   CHECK(uc_plan_check(&bad) == UC_ERR_ARGUMENT);
-  CHECK(uc_plan_init(&d, &p) == UC_OK);
+  ucPlan* d = uc_plan_new(&p, &st);
+  CHECK(d && st == UC_OK && uc_plan_view(d).iter == -1);
+  if (!d) return;
   double x0[UC_NX];
   paper_state(&m, x0);
   bad = p, bad.N = 11; /* not the problem d was made for */
-  CHECK(uc_plan_solve(&m, &bad, &d, x0, 1, 1) == UC_ERR_ARGUMENT);
+  CHECK(uc_plan_solve(&m, &bad, d, x0, 1, 1) == UC_ERR_ARGUMENT);
   x0[UC_NQ + UC_PSI] = NAN;
-  CHECK(uc_plan_solve(&m, &p, &d, x0, 1, 1) == UC_ERR_NONFINITE);
+  CHECK(uc_plan_solve(&m, &p, d, x0, 1, 1) == UC_ERR_NONFINITE);
   paper_state(&m, x0);
   x0[UC_GAMMA] = 0.7; /* outside the tilt bound: no interior to start from */
-  CHECK(uc_plan_solve(&m, &p, &d, x0, 1, 1) == UC_ERR_ARGUMENT);
+  CHECK(uc_plan_solve(&m, &p, d, x0, 1, 1) == UC_ERR_ARGUMENT);
   paper_state(&m, x0);
-  CHECK(uc_plan_solve(&m, &p, &d, x0, 1, 1) == UC_OK);
-  d.z[5 * UC_NZ + 5] = INFINITY; /* a diverged iterate */
-  CHECK(uc_plan_solve(&m, &p, &d, x0, 1, 1) == UC_ERR_NONFINITE);
-  CHECK(uc_plan_solve(&m, &p, &d, x0, 1, 1) == UC_OK); /* and a cold start again */
-  uc_plan_free(&d);
+  CHECK(uc_plan_solve(&m, &p, d, x0, 1, 1) == UC_OK);
+  ucPlanView v = uc_plan_view(d);
+  double z[11 * UC_NZ], u[10 * 4];
+  memcpy(z, v.z, sizeof z), memcpy(u, v.u, sizeof u);
+  CHECK(uc_plan_guess(d, z, NULL) == UC_ERR_ARGUMENT);
+  CHECK(uc_plan_guess(d, NULL, u) == UC_ERR_ARGUMENT);
+  z[5 * UC_NZ + 5] = INFINITY; /* a diverged iterate as the warm start */
+  CHECK(uc_plan_guess(d, z, u) == UC_OK && uc_plan_view(d).iter == 0);
+  CHECK(v.z[5 * UC_NZ + 5] == INFINITY); /* copied into the iterate v points at */
+  CHECK(uc_plan_solve(&m, &p, d, x0, 1, 1) == UC_ERR_NONFINITE);
+  CHECK(uc_plan_view(d).iter == -1); /* refused: the next solve starts cold */
+  CHECK(uc_plan_solve(&m, &p, d, x0, 1, 1) == UC_OK);
+  CHECK(uc_plan_guess(d, NULL, NULL) == UC_OK && uc_plan_view(d).iter == -1);
+  uc_plan_delete(d);
 }
 
 /* the lane groups (lane_step.h) against the one-lane step, env by env, bit for

@@ -423,24 +423,26 @@ static void check_plan(Reader* r, const ucModel* m, const double* x)
   p.solver = (ucPlanSolver)(rd_u8(r) % 4);
   ucStatus st = uc_plan_check(&p);
   REQUIRE(st == UC_OK || st == UC_ERR_ARGUMENT);
-  ucPlan d;
-  if (uc_plan_init(&d, &p) != UC_OK) {
-    REQUIRE(st != UC_OK || p.N > 1000000);
+  ucStatus made;
+  ucPlan* d = uc_plan_new(&p, &made);
+  if (!d) {
+    REQUIRE(made != UC_OK && (st != UC_OK || p.N > 1000000));
     return;
   }
+  ucPlanView v = uc_plan_view(d);
   int iters = rd_u8(r) % 4, ls = rd_u8(r) & 1;
   for (int call = 0; call < 2; call++) {
-    st = uc_plan_solve(m, &p, &d, x, iters, ls);
+    st = uc_plan_solve(m, &p, d, x, iters, ls);
     REQUIRE(valid_status(st));
     if (st != UC_OK) break;
-    REQUIRE(finite(d.z, (p.N + 1) * UC_NZ) && finite(d.u, p.N * nu));
+    REQUIRE(finite(v.z, (p.N + 1) * UC_NZ) && finite(v.u, p.N * nu));
     for (int k = 0; k < p.N; k++)
-      for (int i = 0; i < nu; i++) REQUIRE(fabs(d.u[k * nu + i]) < p.u_max[i]);
+      for (int i = 0; i < nu; i++) REQUIRE(fabs(v.u[k * nu + i]) < p.u_max[i]);
     for (int k = 1; k <= p.N; k++)
-      REQUIRE(fabs(d.z[k * UC_NZ + 2]) < p.tilt_max && fabs(d.z[k * UC_NZ + 3]) < p.tilt_max);
-    uc_plan_shift(&d);
+      REQUIRE(fabs(v.z[k * UC_NZ + 2]) < p.tilt_max && fabs(v.z[k * UC_NZ + 3]) < p.tilt_max);
+    uc_plan_shift(d);
   }
-  uc_plan_free(&d);
+  uc_plan_delete(d);
 }
 
 int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size);
