@@ -6,6 +6,9 @@ beta', eta')``. A state z maps to a full, consistent (q, qd) through `Model.asse
 (both loops closed, knees in front) and `Model.consistent_velocity`; the Jacobians are
 the C core's exact derivatives of the constrained accelerations through that map
 (`Model.acceleration_jacobians`; central differences with `linearize(..., h=...)`).
+`reduced_state` / `full_state` convert between z and the 22-state; `diff_state` /
+`full_state_diff` do the same for the 12-state (x0, y0, z) that `unicycle.torch.step` and
+`unicycle.jax.step` differentiate (docs/gradients.md).
 
 The equilibrium: with beta = 0 the unicycle is not balanced (the legs' centre of mass,
 knees in front, sits ahead of the axle), and at rest the crank angle psi matters
@@ -41,6 +44,44 @@ def full_state(model: Model, z) -> np.ndarray:
 def reduced_state(x) -> np.ndarray:
     x = np.asarray(x, dtype=np.float64)
     return np.concatenate([x[FREE_IDX], x[NQ + np.array(FREE_IDX)]])
+
+
+#: the differentiable state of `unicycle.torch.step` / `unicycle.jax.step`: the contact
+#: point (x0, y0) then z. It determines the 22-state (the knees by assembly, the dependent
+#: rates by the velocity constraints); the step's Jacobian in it is
+#: [[I2, P_z], [0, A]] (and [[P_u], [B]] for the torques) of `Model.step_jacobians`.
+DIFF_STATES = ("x0", "y0") + STATES
+#: where each of the 12 sits in the 22-state
+DIFF_IDX = np.array([IDX["x0"], IDX["y0"]] + FREE_IDX + [NQ + i for i in FREE_IDX])
+
+
+def diff_state(x) -> np.ndarray:
+    """The 12-state (x0, y0, z) of 22-states x (..., 22): a selection, no arithmetic."""
+    x = np.asarray(x, dtype=np.float64)
+    if x.shape[-1:] != (2 * NQ,):
+        raise ValueError(f"x: expected shape (..., {2 * NQ}), got {x.shape}")
+    return x[..., DIFF_IDX]
+
+
+def full_state_diff(model, s) -> np.ndarray:
+    """The 22-states of 12-states s (12,) or (n, 12), loops closed (knees in front) and the
+    dependent rates completed: `full_state` of s[2:] with (x0, y0) = s[:2]. `model` is a
+    `Model` (one parameter set) or a `Batch` of n envs (each env's own parameters, in C:
+    `Batch.assemble`)."""
+    s = np.asarray(s, dtype=np.float64)
+    if s.shape[-1:] != (12,) or s.ndim not in (1, 2):
+        raise ValueError(f"s: expected shape (12,) or (n, 12), got {s.shape}")
+    if s.ndim == 1:
+        x = full_state(model, s[2:]) if isinstance(model, Model) else \
+            model.assemble([0], s[None, 2:])[0]
+        x[:2] = s[:2]
+        return x
+    if isinstance(model, Model):
+        x = np.stack([full_state(model, r[2:]) for r in s])
+    else:
+        x = model.assemble(None, np.ascontiguousarray(s[:, 2:]))
+    x[:, :2] = s[:, :2]
+    return x
 
 
 def dynamics(model: Model, z, u, actuation: str) -> np.ndarray:

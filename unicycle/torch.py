@@ -1,0 +1,64 @@
+"""PyTorch face of the differentiable step (docs/gradients.md): `step(x, u)` on (n, 12)
+float64 tensors of the 12-state (x0, y0, psi, alpha, gamma, beta, eta, then the five rates;
+`unicycle.linearize.DIFF_STATES`) and (n, nu) torques (N m), with an exact backward.
+
+Needs the extra ``unicycle[torch]``; `import unicycle` never imports this module.
+"""
+
+from __future__ import annotations
+
+try:
+    import torch as _torch
+except ImportError as e:  # pragma: no cover - exercised by the packaging test
+    raise ImportError("unicycle.torch needs PyTorch: pip install 'unicycle[torch]'") from e
+
+from . import _diffstep
+
+__all__ = ["step"]
+
+
+def _numpy(t, name):
+    """The float64 CPU tensor t as a NumPy array sharing its memory (a copy only when t is
+    not contiguous)."""
+    if not isinstance(t, _torch.Tensor):
+        raise TypeError(f"{name}: expected a torch.Tensor, got {type(t).__name__}")
+    if t.dtype != _torch.float64:
+        raise TypeError(f"{name}: expected a float64 tensor, got {t.dtype}")
+    if t.device.type != "cpu":
+        raise ValueError(f"{name}: expected a CPU tensor, got device {t.device}")
+    return t.detach().contiguous().numpy()
+
+
+class _Step(_torch.autograd.Function):
+    @staticmethod
+    def forward(ctx, x, u, dt, actuation, substeps, params):
+        s, status, x22, u0 = _diffstep.step(_numpy(x, "x"), _numpy(u, "u"), dt, actuation,
+                                            substeps, params)
+        ctx.opts = (dt, actuation, substeps, params)
+        ctx.x22, ctx.u0, ctx.status = x22, u0, status
+        st = _torch.from_numpy(status)
+        ctx.mark_non_differentiable(st)
+        return _torch.from_numpy(s), st
+
+    @staticmethod
+    def backward(ctx, g, _gstatus):
+        dt, actuation, substeps, params = ctx.opts
+        gs, gu = _diffstep.vjp_jacobians(ctx.x22, ctx.u0, _numpy(g, "grad"), dt, actuation,
+                                         substeps, params, ctx.status)
+        return _torch.from_numpy(gs), _torch.from_numpy(gu), None, None, None, None
+
+
+def step(x, u, *, dt=0.01, actuation="pattern2", substeps=1, params=None,
+         return_status=False):
+    """One control step of n unicycles: x (n, 12) float64, u (n, nu) float64 (N m, the
+    order of `unicycle.ACTUATORS[actuation]`) -> x' (n, 12), differentiable in x and u
+    (the exact transpose of the step's Jacobian, not differences).
+
+    `dt` (s), `substeps` and `params` (None, a `Params`, a dict of per-env fields or an
+    (n, 37) table, as `Batch` takes) as `Batch`. With ``return_status=True`` returns
+    (x', status), status an (n,) int32 tensor: 0, or the env's `unicycle.batch.STATUS`
+    code (its row of x' is NaN and its gradient rows are zero; the other envs are
+    unaffected). The torques are held over the step (zero-order hold)."""
+    dt, substeps, _ = _diffstep.check_options(dt, actuation, substeps)
+    out, status = _Step.apply(x, u, dt, actuation, substeps, params)
+    return (out, status) if return_status else out
