@@ -305,6 +305,51 @@ ucStatus uc_batch_step_jacobians(ucBatch* b, const double* u, double* x_next, do
   return UC_OK;
 }
 
+typedef struct {
+  const ucBatch* b;
+  const double *u, *g;
+  double *x_next, *gs, *gu;
+  int32_t* status;
+  int chunks;
+} vjp_job;
+
+/* worker w's share of uc_batch_step_vjp, as run_jacobians (vjp.c) */
+static void run_vjp(void* arg, int w)
+{
+  enum { BLOCK = 64 };
+  const vjp_job* j = arg;
+  const ucBatch* b = j->b;
+  size_t n = b->n, lo = n * (size_t)w / (size_t)j->chunks;
+  size_t hi = n * (size_t)(w + 1) / (size_t)j->chunks, nu = (size_t)b->nu;
+  const ucModel* ms[BLOCK];
+  const double *xs[BLOCK], *us[BLOCK], *gs[BLOCK];
+  uciVjpOut out[BLOCK];
+  for (size_t i0 = lo; i0 < hi; i0 += BLOCK) {
+    int k = hi - i0 < BLOCK ? (int)(hi - i0) : BLOCK;
+    for (int l = 0; l < k; l++) {
+      size_t i = i0 + (size_t)l;
+      ms[l] = uci_model_of(b, i);
+      xs[l] = b->x + i * UC_NX;
+      us[l] = j->u + i * nu;
+      gs[l] = j->g + i * UC_NS;
+      out[l] = (uciVjpOut){j->x_next ? j->x_next + i * UC_NX : NULL, j->gs + i * UC_NS,
+                           j->gu + i * nu};
+    }
+    uci_step_vjp_lanes(k, b->actuation, ms, xs, us, gs, b->dt, b->substeps, out, j->status + i0);
+  }
+}
+
+ucStatus uc_batch_step_vjp(ucBatch* b, const double* u, const double* g, double* x_next,
+                           double* gs, double* gu, int32_t* status)
+{
+  if (!b || !b->x || !u || !g || !gs || !gu || !status) return UC_ERR_ARGUMENT;
+  vjp_job j = {b, u, g, x_next, gs, gu, status, 0};
+  /* a VJP costs a few steps: a lane group is worth a thread, as for the Jacobians */
+  size_t group = (size_t)uci_lanes()->width;
+  run_workers(b, group > 4 ? group : 4, run_vjp, &j, &j.chunks);
+  return UC_OK;
+}
+
 ucStatus uc_batch_reset(ucBatch* b, const int64_t* idx, size_t k, const double* x, size_t nx)
 {
   if (!b || !b->x || (x && !(nx == 1 || nx == k))) return UC_ERR_ARGUMENT;

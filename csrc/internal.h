@@ -178,4 +178,31 @@ void uci_step_jacobians_lanes(int k, ucActuation act, const ucModel* const* ms,
                               const double* const* xs, const double* const* us, double dt,
                               int substeps, const uciJacOut* out, int32_t* st);
 
+/* the VJP of a group of lanes (vjp_lanes.h): env l's outputs, as
+ * uc_step_vjp names them (x_next may be NULL) */
+typedef struct {
+  double *x_next, *gx, *gu;
+} uciVjpOut;
+typedef void (*uci_vjp_group_fn)(const ucModel* const* ms, const double* const* xs,
+                                 const double* const* Qs, const double* const* gs,
+                                 const double* Qu, int nu, double dt, int substeps,
+                                 const uciVjpOut* out, int32_t* status);
+void ucl1_vjp_group(const ucModel* const* ms, const double* const* xs, const double* const* Qs,
+                    const double* const* gs, const double* Qu, int nu, double dt, int substeps,
+                    const uciVjpOut* out, int32_t* status);
+void ucl2_vjp_group(const ucModel* const* ms, const double* const* xs, const double* const* Qs,
+                    const double* const* gs, const double* Qu, int nu, double dt, int substeps,
+                    const uciVjpOut* out, int32_t* status);
+void ucl4_vjp_group(const ucModel* const* ms, const double* const* xs, const double* const* Qs,
+                    const double* const* gs, const double* Qu, int nu, double dt, int substeps,
+                    const uciVjpOut* out, int32_t* status);
+void ucl8_vjp_group(const ucModel* const* ms, const double* const* xs, const double* const* Qs,
+                    const double* const* gs, const double* Qu, int nu, double dt, int substeps,
+                    const uciVjpOut* out, int32_t* status);
+/* uc_step_vjp of k envs, W at a time on the widest path at or below the
+ * step's, as uci_step_jacobians_lanes (vjp.c) */
+void uci_step_vjp_lanes(int k, ucActuation act, const ucModel* const* ms, const double* const* xs,
+                        const double* const* us, const double* const* gs, double dt,
+                        int substeps, const uciVjpOut* out, int32_t* st);
+
 #endif

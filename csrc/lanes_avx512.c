@@ -10,6 +10,7 @@
 #define UCL_FN(name) ucl8_##name
 #include "lane_step.h"
 #include "jacobian_lanes.h"
+#include "vjp_lanes.h"
 #include "task_lanes.h"
 #ifdef __clang__
 #pragma clang attribute pop

@@ -7,6 +7,7 @@
 #define UCL_FN(name) ucl2_##name
 #include "lane_step.h"
 #include "jacobian_lanes.h"
+#include "vjp_lanes.h"
 #include "task_lanes.h"
 #else
 typedef int uci_no_neon; /* ISO C: a translation unit is not empty */

@@ -13,6 +13,7 @@
 #define UCL_FN(name) ucl1_##name
 #include "lane_step.h"
 #include "jacobian_lanes.h"
+#include "vjp_lanes.h"
 #include "task_lanes.h"
 
 void uci_trig(const double* q, double* sc)

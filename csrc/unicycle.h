@@ -166,6 +166,16 @@ ucStatus uc_step_jacobians(const ucModel* m, ucActuation act, const double* x, c
                            double dt, int substeps, double* x_next, double* A, double* B,
                            double* P);
 
+/* Reverse mode of the same step (vjp.c, vjp_lanes.h; docs/gradients.md): with s = (x0, y0, z)
+ * the 12-state, g (12) a cotangent of s+, writes gs (12) = (ds+/ds)^T g and gu (nu) =
+ * (ds+/du)^T g, exactly ((A, B, P) of uc_step_jacobians transposed, without forming them;
+ * ds+/d(x0, y0) = [I2; 0]). x is the consistent 22-state before the step; x_next (22, may be
+ * NULL) receives uc_step's bits. Outputs are written only on UC_OK. */
+enum { UC_NS = 12 }; /* the differentiable state: x0, y0, then z */
+ucStatus uc_step_vjp(const ucModel* m, ucActuation act, const double* x, const double* u,
+                     double dt, int substeps, const double* g, double* x_next, double* gs,
+                     double* gu);
+
 /* The constrained accelerations' Jacobians in the same coordinates: at the consistent 22-state
  * x under torques u, Az (5x10) = d(psi'', alpha'', gamma'', beta'', eta'')/dz and Bu (5 x nu)
  * = d(...)/du; qdd (11, may be NULL) = uc_accelerations' result. Exact (forward mode through
@@ -442,6 +452,14 @@ ucStatus uc_batch_assemble(const ucBatch* b, const int64_t* idx, size_t k, const
  * (x_next is uc_step's, also for a KLU batch). Nothing in the batch changes. UC_ERR_ARGUMENT for missing arrays, else UC_OK. */
 ucStatus uc_batch_step_jacobians(ucBatch* b, const double* u, double* x_next, double* A,
                                  double* B, double* P, int32_t* status);
+
+/* uc_step_vjp of every env at its current state with torques u (n x nu) and cotangents g
+ * (n x 12), the batch's dt and substeps, through its worker threads: gs (n x 12), gu (n x nu),
+ * x_next (n x 22, may be NULL); status (n) each env's result (its rows unspecified where
+ * nonzero; the other envs unaffected). Nothing in the batch changes. UC_ERR_ARGUMENT for
+ * missing arrays, else UC_OK. */
+ucStatus uc_batch_step_vjp(ucBatch* b, const double* u, const double* g, double* x_next,
+                           double* gs, double* gu, int32_t* status);
 
 /* uc_step with the KKT solved by KLU (solve_sparse.c): worker `w`'s
  * workspace, the same pivot sequence for every worker */

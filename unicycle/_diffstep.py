@@ -130,6 +130,25 @@ def step(s, u, dt=0.01, actuation="pattern2", substeps=1, params=None):
     return out, status, x, u
 
 
+def vjp(x, u, g, dt, actuation, substeps, params, status):
+    """(gs (n, 12), gu (n, nu)): J^T g for the step from the 22-states x under u, by the
+    C core's reverse mode (Batch.step_vjp). Envs whose forward step failed get zero rows."""
+    n = u.shape[0]
+    b, lock = batch_for(n, dt, actuation, substeps, params)
+    g = np.ascontiguousarray(g, dtype=np.float64)
+    with lock:
+        b.reset(None, x)
+        gs, gu, st = b.step_vjp(u, g)
+    # an env that failed forward has no derivative: zero rows; one that fails only here
+    # (a non-finite cotangent) gets NaN, as the arithmetic would
+    failed = status != 0
+    gs[(st != 0) & ~failed] = np.nan
+    gu[(st != 0) & ~failed] = np.nan
+    gs[failed] = 0.0
+    gu[failed] = 0.0
+    return gs, gu
+
+
 def vjp_jacobians(x, u, g, dt, actuation, substeps, params, status):
     """(gs (n, 12), gu (n, nu)): J^T g for the step from the 22-states x under u, by the
     forward-mode step Jacobians (Batch.step_jacobians): J = [[I2, P_z], [0, A]] for s and

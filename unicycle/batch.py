@@ -189,6 +189,16 @@ class Batch(_core.Batch):
         A, B, P, xn, status = super().step_jacobians(u)
         return (A, B, P, xn, status) if full else (A, B, status)
 
+    def step_vjp(self, u, g, full=False):
+        """Reverse mode of `step_jacobians`: (gs (n, 12), gu (n, nu), status (n,)), env i's
+        gs = (ds+/ds)^T g[i] and gu = (ds+/du)^T g[i] at its current state under torques
+        u (n, nu), s the 12-state (x0, y0, z) (`unicycle.linearize.DIFF_STATES`), g (n, 12)
+        cotangents of s+ (docs/gradients.md), threads, the GIL released. status as in
+        `step_jacobians` (a failed env's rows are meaningless; others unaffected). With
+        ``full=True``: (gs, gu, x_next (n, 22), status). The batch is not changed."""
+        gs, gu, xn, status = super().step_vjp(u, g)
+        return (gs, gu, xn, status) if full else (gs, gu, status)
+
     def params_of(self, i: int) -> Params:
         """The parameters of env `i` (for a per-env `Model`)."""
         table = self.params_array

@@ -128,6 +128,14 @@ class Model(_core.Model):
                                            substeps)
         return (A, B, P, xn[:NQ], xn[NQ:]) if full else (A, B)
 
+    def step_vjp(self, q, qd, u, g, dt, actuation="pattern2", substeps=1):
+        """Reverse mode of `step_jacobians`: (gs (12), gu (nu), x_next (22)) with gs =
+        (ds+/ds)^T g and gu = (ds+/du)^T g for the 12-state s = (x0, y0, z)
+        (`unicycle.linearize.DIFF_STATES`) and a cotangent g (12) of s+; exact (the
+        adjoint of the forward mode in C, docs/gradients.md), the Jacobians never formed.
+        x_next is `step`'s, bit for bit."""
+        return _core.step_vjp(self, actuation_code(actuation), q, qd, u, g, dt, substeps)
+
     def acceleration_jacobians(self, q, qd, u, actuation="pattern2"):
         """(Az, Bu): exact d(psi'', alpha'', gamma'', beta'', eta'')/dz (5, 10) and /du
         (5, nu) at the consistent state (q, qd) under torques u, z as in `step_jacobians`."""

@@ -43,7 +43,7 @@ class _Step(_torch.autograd.Function):
     @staticmethod
     def backward(ctx, g, _gstatus):
         dt, actuation, substeps, params = ctx.opts
-        gs, gu = _diffstep.vjp_jacobians(ctx.x22, ctx.u0, _numpy(g, "grad"), dt, actuation,
+        gs, gu = _diffstep.vjp(ctx.x22, ctx.u0, _numpy(g, "grad"), dt, actuation,
                                          substeps, params, ctx.status)
         return _torch.from_numpy(gs), _torch.from_numpy(gu), None, None, None, None
 

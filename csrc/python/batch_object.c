@@ -108,13 +108,19 @@ static ucStatus f_jacobians(ucpCall* c)
   return uc_batch_step_jacobians(c->obj, c->in[0], c->o[3], c->o[0], c->o[1], c->o[2], c->o[4]);
 }
 
+static ucStatus f_vjp(ucpCall* c)
+{
+  return uc_batch_step_vjp(c->obj, c->in[0], c->in[1], c->o[2], c->o[0], c->o[1], c->o[3]);
+}
+
 static const ucpFn fns[] = {
   {"step", "|Am", {"actions", "reset_mask"}, "nu", f_step, NULL, 'n', 1, ucp_bind_batch},
   {"reset", "|iA", {"index", "state"}, "kx", f_reset, NULL, 'n', 1, ucp_bind_batch},
   {"assemble", "iA", {"index", "free"}, "kz", f_assemble, "kx", 'o', 0, ucp_bind_batch},
   {"step_jacobians", "A", {"u"}, "nu", f_jacobians, "nzz nzu n2w nx In", 'o', 1, ucp_bind_batch},
+  {"step_vjp", "AR", {"u", "g"}, "nu ny", f_vjp, "ny nu nx In", 'o', 1, ucp_bind_batch},
 };
-UCP_WRAP(0) UCP_WRAP(1) UCP_WRAP(2) UCP_WRAP(3)
+UCP_WRAP(0) UCP_WRAP(1) UCP_WRAP(2) UCP_WRAP(3) UCP_WRAP(4)
 
 /* the methods' full documentation: unicycle/batch.py and docs/api.md */
 static PyMethodDef Batch_methods[] = {
@@ -122,6 +128,7 @@ static PyMethodDef Batch_methods[] = {
   UCP_METHOD(1, "reset(index=None, state=None (k, 22)): to state or upright; time, status 0"),
   UCP_METHOD(2, "assemble(index, free (k, 10)) -> (k, 22) consistent states; changes nothing"),
   UCP_METHOD(3, "step_jacobians(u (n, nu)) -> (A, B, P, x_next, status): the batch unchanged"),
+  UCP_METHOD(4, "step_vjp(u (n, nu), g (n, 12)) -> (gs, gu, x_next, status): the batch unchanged"),
   {NULL, NULL, 0, NULL},
 };
 

@@ -61,7 +61,8 @@ int ucp_controller_from_object(PyObject* obj, ucController* c);
  *   float64 arrays of the next shape in fn->shapes (absent: in[i] NULL)
  *   'G' a sequence (seq, a tuple).
  * Shapes and outputs are space-separated lists of dim letters: q 11, c 6, l 4,
- * z 10, x 22, e 5 (free), p 37, u nu, w 10 + nu, n, N n + 1, k, o nobs, a digit
+ * z 10, x 22, e 5 (free), p 37, u nu, w 10 + nu, y 12 (x0, y0, z), n, N n + 1, k,
+ * o nobs, a digit
  * itself, * any (the sizes as the arguments before set them);
  * an output may start with its dtype (I int32, B bool, F float32; else float64).
  * The outputs are zeroed (not for ret 'f'), f is called (with the GIL released

@@ -196,6 +196,7 @@ static npy_intp dim(const ucpCall* c, char d)
   case 'p': return UC_NPARAM;
   case 'u': return uc_actuation_size(c->act);
   case 'w': return UC_NZ + uc_actuation_size(c->act);
+  case 'y': return UC_NS;
   case 'n': return c->n;
   case 'N': return c->n + 1;
   case 'k': return c->k;

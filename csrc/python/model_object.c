@@ -48,6 +48,11 @@ static ucStatus f_sjac(ucpCall* c)
   return uc_step_jacobians(c->m, c->act, c->x, c->in[4], c->dt, c->substeps, c->o[3], c->o[0],
                            c->o[1], c->o[2]);
 }
+static ucStatus f_svjp(ucpCall* c)
+{
+  return uc_step_vjp(c->m, c->act, c->x, c->in[4], c->dt, c->substeps, c->in[5], c->o[2],
+                     c->o[0], c->o[1]);
+}
 static ucStatus f_ajac(ucpCall* c)
 {
   return uc_acceleration_jacobians(c->m, c->act, c->x, c->in[4], c->o[2], c->o[0], c->o[1]);
@@ -108,11 +113,13 @@ static const ucpFn fns[] = {
   {"rollout", "Pacqvdnstt|A", {"params", "actuation", "controller", "q", "qd", "dt", "steps",
    "substeps", "k0", "tilt_limit", "u"}, "nu", f_rollout, "N Nx nu N2 N", 'r', 1, NULL},
   {"default_controller", "t", {"kind"}, NULL, f_default, "7", 'o', 0, NULL},
+  {"step_vjp", "MaqvARds", {"model", "actuation", "q", "qd", "u", "g", "dt", "substeps"},
+   "u y", f_svjp, "y u x", 'o', 1, NULL},
 };
 #undef M
 UCP_WRAP(0) UCP_WRAP(1) UCP_WRAP(2) UCP_WRAP(3) UCP_WRAP(4) UCP_WRAP(5) UCP_WRAP(6) UCP_WRAP(7)
 UCP_WRAP(8) UCP_WRAP(9) UCP_WRAP(10) UCP_WRAP(11) UCP_WRAP(12) UCP_WRAP(13) UCP_WRAP(14)
-UCP_WRAP(15) UCP_WRAP(16) UCP_WRAP(17) UCP_WRAP(18) UCP_WRAP(19)
+UCP_WRAP(15) UCP_WRAP(16) UCP_WRAP(17) UCP_WRAP(18) UCP_WRAP(19) UCP_WRAP(20)
 
 /* the full documentation: unicycle/model.py and docs/api.md */
 static PyMethodDef Model_methods[] = {
@@ -153,6 +160,7 @@ static PyMethodDef model_functions[] = {
   UCP_METHOD(17, "check_params(params) -> int32 (status, slot) of the first failed check, or 0"),
   UCP_METHOD(11, "actuate(actuation, u) -> Q (11): generalized forces of motor torques"),
   UCP_METHOD(12, "step_jacobians(model, actuation, q, qd, u, dt, substeps) -> (A, B, P, x_next)"),
+  UCP_METHOD(20, "step_vjp(model, actuation, q, qd, u, g (12), dt, substeps) -> (gs, gu, x_next)"),
   UCP_METHOD(13, "acceleration_jacobians(model, actuation, q, qd, u) -> (Az, Bu, qdd)"),
   UCP_METHOD(14, "control(params, controller, t, q, qd) -> u: the controller's torques (uc_control)"),
   UCP_METHOD(15, "pattern1_right(params, psi) -> 1.0 when eq. (20) drives link 1 (right thigh)"),
