@@ -1101,6 +1101,78 @@ static void test_lane_step_is_the_scalar_pipeline(void)
   CHECK(compared > 200);
 }
 
+/* uc_step_vjp is the transposed step Jacobian: gs = J_s^T g, gu = J_u^T g for
+ * J = [[I2, P_z], [0, A]] and [[P_u], [B]] to 1e-12 of |J^T g| (1, 3 and 20
+ * substeps: 20 runs the checkpointed recomputation), with uc_step's end state;
+ * the batch's (two workers) is it env by env, bit for bit; a NaN cotangent
+ * fails its env only */
+static void test_step_vjp(void)
+{
+  ucModel m = default_model();
+  const double z0[UC_NZ] = {0.7, 0.2, 0.35, -0.3, 0.3, 25.0, -0.4, 0.3, 0.5, 1.1};
+  const double u[4] = {1.5, -0.8, 0.4, 0.6};
+  const int substeps[3] = {1, 3, 20};
+  double x[UC_NX], xn[UC_NX], xv[UC_NX], A[UC_NZ * UC_NZ], B[UC_NZ * 4], P[2 * 14];
+  double g[UC_NS], gs[UC_NS], gu[4];
+  for (int i = 0; i < UC_NS; i++) g[i] = 0.3 + 0.1 * i * (i % 2 ? -1 : 1);
+  CHECK(state_of(&m, z0, x) == UC_OK);
+  x[UC_X0] = 1.5;
+  x[UC_Y0] = -2.0;
+  for (int t = 0; t < 3; t++) {
+    double dt = 1e-2;
+    CHECK(uc_step_jacobians(&m, UC_ACT_PATTERN2, x, u, dt, substeps[t], xn, A, B, P) == UC_OK);
+    CHECK(uc_step_vjp(&m, UC_ACT_PATTERN2, x, u, dt, substeps[t], g, xv, gs, gu) == UC_OK);
+    CHECK(memcmp(xn, xv, sizeof xn) == 0);
+    double want[UC_NS + 4] = {g[0], g[1]}, err = 0, scale = 0;
+    for (int j = 0; j < UC_NZ + 4; j++) {
+      double s = g[0] * P[j] + g[1] * P[14 + j];
+      for (int i = 0; i < UC_NZ; i++)
+        s += g[2 + i] * (j < UC_NZ ? A[i * UC_NZ + j] : B[i * 4 + j - UC_NZ]);
+      want[2 + j] = s;
+    }
+    for (int j = 0; j < UC_NS + 4; j++) {
+      double got = j < UC_NS ? gs[j] : gu[j - UC_NS];
+      err = fmax(err, fabs(got - want[j]));
+      scale = fmax(scale, fabs(want[j]));
+    }
+    printf("  substeps %d: |VJP - J^T g| = %.2e of %.2e\n", substeps[t], err, scale);
+    CHECK(err <= 1e-12 * scale);
+  }
+  CHECK(uc_step_vjp(&m, UC_ACT_PATTERN2, x, u, 0, 1, g, NULL, gs, gu) == UC_ERR_ARGUMENT);
+  CHECK(uc_step_vjp(&m, (ucActuation)9, x, u, 1e-2, 1, g, NULL, gs, gu) == UC_ERR_ARGUMENT);
+  double gbad[UC_NS];
+  memcpy(gbad, g, sizeof g);
+  gbad[4] = NAN;
+  CHECK(uc_step_vjp(&m, UC_ACT_PATTERN2, x, u, 1e-2, 1, gbad, NULL, gs, gu) == UC_ERR_NONFINITE);
+
+  enum { N = 13 };
+  ucBatch b;
+  ucParams p = uc_default_params();
+  CHECK(uc_batch_init(&b, N, &p, 1, UC_ACT_PATTERN2, 1e-2, 2, UC_SOLVER_DENSE, 2, NULL) == UC_OK);
+  double ub[N * 4], gb[N * UC_NS], gsb[N * UC_NS], gub[N * 4], xb[N * UC_NX];
+  int32_t st[N];
+  for (int i = 0; i < N; i++) {
+    double zi[UC_NZ];
+    for (int k = 0; k < UC_NZ; k++) zi[k] = z0[k] * (1 - 0.05 * i);
+    CHECK(state_of(&m, zi, b.x + i * UC_NX) == UC_OK);
+    for (int k = 0; k < 4; k++) ub[i * 4 + k] = u[k] * (1 + 0.1 * i);
+    for (int k = 0; k < UC_NS; k++) gb[i * UC_NS + k] = g[k] - 0.01 * i;
+  }
+  gb[5 * UC_NS + 3] = NAN;
+  CHECK(uc_batch_step_vjp(&b, ub, gb, xb, gsb, gub, st) == UC_OK);
+  for (int i = 0; i < N; i++) {
+    double gsi[UC_NS], gui[4], xi[UC_NX];
+    ucStatus si = uc_step_vjp(&m, UC_ACT_PATTERN2, b.x + i * UC_NX, ub + i * 4, 1e-2, 2,
+                              gb + i * UC_NS, xi, gsi, gui);
+    CHECK(st[i] == (int32_t)si && (si == UC_OK) == (i != 5));
+    if (si != UC_OK) continue;
+    CHECK(memcmp(gsi, gsb + i * UC_NS, sizeof gsi) == 0);
+    CHECK(memcmp(gui, gub + i * 4, sizeof gui) == 0);
+    CHECK(memcmp(xi, xb + i * UC_NX, sizeof xi) == 0);
+  }
+  uc_batch_free(&b);
+}
+
 int main(int argc, char** argv)
 {
   filter = argc > 1 ? argv[1] : NULL;
@@ -1131,6 +1203,7 @@ int main(int argc, char** argv)
   run("memory", test_memory);
   run("step_jacobians", test_step_jacobians);
   run("batch_step_jacobians", test_batch_step_jacobians);
+  run("step_vjp", test_step_vjp);
   run("plan_solvers_agree", test_plan_solvers_agree);
   run("plan_converges", test_plan_converges);
   run("plan_bad_input", test_plan_bad_input);

@@ -26,6 +26,11 @@
  *    Jacobian lanes (as dispatched) give the fuzzed env those bits in every
  *    lane position and clean envs beside it their own;
  *    uc_acceleration_jacobians gives uc_accelerations' qdd to the bit;
+ *  - uc_step_vjp fails where uc_step does (and on bad arguments, or a
+ *    non-finite cotangent), else gives finite gs, gu, uc_step's end state to
+ *    the bit and, where the Jacobians exist, (A, B, P)^T g to 1e-6 of
+ *    sum |J| |g|; its lanes (as dispatched) give the fuzzed env those bits in
+ *    every lane position and clean envs beside it their own;
  *  - the task kernel (task.c), for any task uc_task_check accepts: torques
  *    are refused exactly when an action is not finite, and are within the
  *    limits; observations are within +-obs_high and, like the reward (<= 1),
@@ -230,6 +235,82 @@ static void check_jacobian_lanes(const ucModel* m, const double* x0, ucActuation
   }
 }
 
+/* the VJP lanes at the chosen width with the fuzzed env in every lane
+ * position beside clean envs, as check_jacobian_lanes */
+static void check_vjp_lanes(const ucModel* m, const double* x0, ucActuation act, const double* u,
+                            const double* g, double dt, int substeps, ucStatus sv,
+                            const double* xv, const double* gs, const double* gu)
+{
+  int w = uci_lanes()->width, nu = uc_actuation_size(act);
+  double clean[UC_NX] = {0}, u0[6] = {0}, g0[UC_NS], cx[UC_NX], cs[UC_NS], cu[6];
+  for (int i = 0; i < UC_NS; i++) g0[i] = 1.0 - 0.1 * i;
+  REQUIRE(uc_assemble(m, 0.3, 0.02, 0, 0.01, 0, 0, 0, clean) == UC_OK);
+  ucStatus sc = uc_step_vjp(m, act, clean, u0, dt, substeps, g0, cx, cs, cu);
+  for (int pos = 0; pos < w; pos++) {
+    const ucModel* ms[UCI_MAX_LANES];
+    const double *xs[UCI_MAX_LANES], *us[UCI_MAX_LANES], *gp[UCI_MAX_LANES];
+    uciVjpOut out[UCI_MAX_LANES];
+    double ox[UCI_MAX_LANES][UC_NX], os[UCI_MAX_LANES][UC_NS], ou[UCI_MAX_LANES][6];
+    int32_t st[UCI_MAX_LANES];
+    for (int l = 0; l < w; l++) {
+      ms[l] = m;
+      xs[l] = l == pos ? x0 : clean;
+      us[l] = l == pos ? u : u0;
+      gp[l] = l == pos ? g : g0;
+      out[l] = (uciVjpOut){ox[l], os[l], ou[l]};
+    }
+    uci_step_vjp_lanes(w, act, ms, xs, us, gp, dt, substeps, out, st);
+    for (int l = 0; l < w; l++) {
+      int f = l == pos;
+      REQUIRE(st[l] == (int32_t)(f ? sv : sc));
+      if (st[l] != UC_OK) continue;
+      REQUIRE(memcmp(ox[l], f ? xv : cx, sizeof ox[l]) == 0);
+      REQUIRE(memcmp(os[l], f ? gs : cs, sizeof os[l]) == 0);
+      REQUIRE(memcmp(ou[l], f ? gu : cu, sizeof(double) * nu) == 0);
+    }
+  }
+}
+
+/* reverse mode: fails where uc_step fails (or on bad arguments), else finite
+ * cotangents, uc_step's end state, and the transposed Jacobians' product */
+static void check_vjp(const ucModel* m, const double* x0, ucActuation act, const double* u,
+                      double dt, int substeps, ucStatus ss, const double* xs, ucStatus sj,
+                      const double* A, const double* B, const double* P)
+{
+  int nu = uc_actuation_size(act);
+  double g[UC_NS], gs[UC_NS], gu[6], xv[UC_NX];
+  for (int i = 0; i < UC_NS; i++) g[i] = (i % 3 ? 1.0 : -0.5) * (1 + 0.25 * i);
+  ucStatus sv = uc_step_vjp(m, act, x0, u, dt, substeps, g, xv, gs, gu);
+  REQUIRE(valid_status(sv));
+  if (!(dt > 0) || substeps < 1 || nu == 0) REQUIRE(sv == UC_ERR_ARGUMENT);
+  if (ss != UC_OK) REQUIRE(sv != UC_OK);
+  if (sv == UC_OK) {
+    REQUIRE(memcmp(xs, xv, sizeof xv) == 0);
+    REQUIRE(finite(gs, UC_NS) && finite(gu, nu));
+  }
+  if (sv == UC_OK && sj == UC_OK) {
+    int nd = UC_NZ + nu;
+    for (int j = 0; j < UC_NS + nu; j++) {
+      double want = j < 2 ? g[j] : 0, bound = j < 2 ? fabs(g[j]) : 0;
+      if (j >= 2) {
+        int c = j - 2;
+        for (int i = 0; i < 2; i++) {
+          want += g[i] * P[i * nd + c];
+          bound += fabs(g[i] * P[i * nd + c]);
+        }
+        for (int i = 0; i < UC_NZ; i++) {
+          double Jic = c < UC_NZ ? A[i * UC_NZ + c] : B[i * nu + c - UC_NZ];
+          want += g[2 + i] * Jic;
+          bound += fabs(g[2 + i] * Jic);
+        }
+      }
+      double got = j < UC_NS ? gs[j] : gu[j - UC_NS];
+      REQUIRE(fabs(got - want) <= 1e-6 * bound + 1e-300);
+    }
+  }
+  if (nu > 0) check_vjp_lanes(m, x0, act, u, g, dt, substeps, sv, xv, gs, gu);
+}
+
 /* the exact Jacobians: a failure exactly where uc_step fails (or on bad
  * arguments, or a tangent that overflows), else finite outputs and the
  * end state of uc_step to the bit; the accelerations' qdd likewise */
@@ -250,6 +331,7 @@ static void check_jacobians(const ucModel* m, const double* x0, ucActuation act,
     REQUIRE(finite(A, UC_NZ * UC_NZ) && finite(B, UC_NZ * nu) && finite(P, 2 * (UC_NZ + nu)));
   }
   if (nu > 0) check_jacobian_lanes(m, x0, act, u, dt, substeps, sj, xn, A, B, P);
+  check_vjp(m, x0, act, u, dt, substeps, ss, xs, sj, A, B, P);
   double qdd[UC_NQ], qdd1[UC_NQ], Az[UC_NFREE * UC_NZ], Bu[UC_NFREE * 6];
   sj = uc_acceleration_jacobians(m, act, x0, u, qdd, Az, Bu);
   REQUIRE(valid_status(sj));
