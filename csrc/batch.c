@@ -242,6 +242,11 @@ static void run_workers(ucBatch* b, size_t chunk, void (*fn)(void*, int), void* 
   }
 }
 
+void uci_batch_run(ucBatch* b, size_t chunk, void (*fn)(void*, int), void* arg, int* chunks)
+{
+  run_workers(b, chunk, fn, arg, chunks);
+}
+
 ucStatus uci_batch_step_then(ucBatch* b, const double* u, const uint8_t* reset,
                              uci_after_fn after, void* ctx)
 {

@@ -461,6 +461,19 @@ ucStatus uc_batch_step_jacobians(ucBatch* b, const double* u, double* x_next, do
 ucStatus uc_batch_step_vjp(ucBatch* b, const double* u, const double* g, double* x_next,
                            double* gs, double* gu, int32_t* status);
 
+/* The differentiable step on the 12-states s (n x 12: x0, y0, z) of the batch's envs
+ * (diffstep.c): each env's 22-state assembled from s (uc_batch_assemble, knees in front, the
+ * dependent rates completed; x0, y0 set), then uc_batch_step under u (n x nu): s_next (n x 12)
+ * the stepped 12-states (NaN rows where status != 0), or with _vjp the cotangents gs (n x 12),
+ * gu (n x nu) of uc_batch_step_vjp for the cotangents g (n x 12) of s_next. status (n): 0 or
+ * the env's failure (assembly, non-finite input, solve, projection); other envs unaffected.
+ * The batch is the workspace: its states, times and statuses are overwritten (the tilt limits
+ * still apply: set them to infinity for a step that never falls). Threads as the batch's. */
+ucStatus uc_batch_step_diff(ucBatch* b, const double* s, const double* u, double* s_next,
+                            int32_t* status);
+ucStatus uc_batch_step_diff_vjp(ucBatch* b, const double* s, const double* u, const double* g,
+                                double* gs, double* gu, int32_t* status);
+
 /* uc_step with the KKT solved by KLU (solve_sparse.c): worker `w`'s
  * workspace, the same pivot sequence for every worker */
 ucStatus uc_step_klu(const ucModel* m, ucSparse* s, int w, double* x, const double* Q, double dt,

@@ -32,19 +32,21 @@ def _numpy(t, name):
 class _Step(_torch.autograd.Function):
     @staticmethod
     def forward(ctx, x, u, dt, actuation, substeps, params):
-        s, status, x22, u0 = _diffstep.step(_numpy(x, "x"), _numpy(u, "u"), dt, actuation,
-                                            substeps, params)
+        s, un = _numpy(x, "x"), _numpy(u, "u")
+        out, status = _diffstep.step(s, un, dt, actuation, substeps, params)
         ctx.opts = (dt, actuation, substeps, params)
-        ctx.x22, ctx.u0, ctx.status = x22, u0, status
+        ctx.status = status
+        ctx.save_for_backward(x, u)  # torch refuses the backward if they change in place
         st = _torch.from_numpy(status)
         ctx.mark_non_differentiable(st)
-        return _torch.from_numpy(s), st
+        return _torch.from_numpy(out), st
 
     @staticmethod
     def backward(ctx, g, _gstatus):
         dt, actuation, substeps, params = ctx.opts
-        gs, gu = _diffstep.vjp(ctx.x22, ctx.u0, _numpy(g, "grad"), dt, actuation,
-                                         substeps, params, ctx.status)
+        x, u = ctx.saved_tensors
+        gs, gu = _diffstep.vjp(_numpy(x, "x"), _numpy(u, "u"), _numpy(g, "grad"), dt,
+                               actuation, substeps, params, ctx.status)
         return _torch.from_numpy(gs), _torch.from_numpy(gu), None, None, None, None
 
 

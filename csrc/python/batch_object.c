@@ -113,14 +113,26 @@ static ucStatus f_vjp(ucpCall* c)
   return uc_batch_step_vjp(c->obj, c->in[0], c->in[1], c->o[2], c->o[0], c->o[1], c->o[3]);
 }
 
+static ucStatus f_diff(ucpCall* c)
+{
+  return uc_batch_step_diff(c->obj, c->in[0], c->in[1], c->o[0], c->o[1]);
+}
+static ucStatus f_diff_vjp(ucpCall* c)
+{
+  return uc_batch_step_diff_vjp(c->obj, c->in[0], c->in[1], c->in[2], c->o[0], c->o[1], c->o[2]);
+}
+
 static const ucpFn fns[] = {
   {"step", "|Am", {"actions", "reset_mask"}, "nu", f_step, NULL, 'n', 1, ucp_bind_batch},
   {"reset", "|iA", {"index", "state"}, "kx", f_reset, NULL, 'n', 1, ucp_bind_batch},
   {"assemble", "iA", {"index", "free"}, "kz", f_assemble, "kx", 'o', 0, ucp_bind_batch},
   {"step_jacobians", "A", {"u"}, "nu", f_jacobians, "nzz nzu n2w nx In", 'o', 1, ucp_bind_batch},
   {"step_vjp", "AR", {"u", "g"}, "nu ny", f_vjp, "ny nu nx In", 'o', 1, ucp_bind_batch},
+  {"_step_diff", "RR", {"s", "u"}, "ny nu", f_diff, "ny In", 'f', 1, ucp_bind_batch},
+  {"_step_diff_vjp", "RRR", {"s", "u", "g"}, "ny nu ny", f_diff_vjp, "ny nu In", 'o', 1,
+   ucp_bind_batch},
 };
-UCP_WRAP(0) UCP_WRAP(1) UCP_WRAP(2) UCP_WRAP(3) UCP_WRAP(4)
+UCP_WRAP(0) UCP_WRAP(1) UCP_WRAP(2) UCP_WRAP(3) UCP_WRAP(4) UCP_WRAP(5) UCP_WRAP(6)
 
 /* the methods' full documentation: unicycle/batch.py and docs/api.md */
 static PyMethodDef Batch_methods[] = {
@@ -129,6 +141,10 @@ static PyMethodDef Batch_methods[] = {
   UCP_METHOD(2, "assemble(index, free (k, 10)) -> (k, 22) consistent states; changes nothing"),
   UCP_METHOD(3, "step_jacobians(u (n, nu)) -> (A, B, P, x_next, status): the batch unchanged"),
   UCP_METHOD(4, "step_vjp(u (n, nu), g (n, 12)) -> (gs, gu, x_next, status): the batch unchanged"),
+  UCP_METHOD(5, "_step_diff(s (n, 12), u) -> (s_next, status): assembled from s, stepped; "
+             "the batch is the workspace"),
+  UCP_METHOD(6, "_step_diff_vjp(s (n, 12), u, g (n, 12)) -> (gs, gu, status): assembled from "
+             "s, reverse mode; the batch is the workspace"),
   {NULL, NULL, 0, NULL},
 };
 

@@ -1,0 +1,117 @@
+"""Benchmark of the differentiable step (not a test): reverse mode against the forward step,
+all in one run, interleaved rounds (the machine's load hits every row alike), medians.
+
+    python -m benchmarks.bench_gradients [--n 4096] [--threads 2] [--rounds 15] [--json F]
+
+Rows, per env (us = call time / n), PATTERN 2, dt = 0.01, 1 substep, n envs at random
+moderate states:
+- step: `Batch.step` (the forward batch step, the reference of every ratio);
+- vjp: `Batch.step_vjp` (the C reverse mode: gs, gu of one cotangent per env);
+- jacobians: `Batch.step_jacobians` (forward mode, the 10 + nu tangents; for comparison);
+- torch forward: `unicycle.torch.step` (the 12-state in, the 12-state out: the assembly, the
+  batch step, the selection); torch forward + backward: the same and `.backward` (C VJP);
+- jax forward, jax grad: `unicycle.jax.step` jitted, and `jax.grad` of sum(step) jitted
+  (skipped without jax);
+- rollout: a 100-step open-loop rollout and its gradient on (n_roll envs): jax jitted
+  lax.scan against the same loop step by step from Python with torch.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import statistics
+import time
+
+import numpy as np
+
+import unicycle
+
+
+def timer(fn, setup=None):
+    def once():
+        if setup is not None:
+            setup()
+        t = time.perf_counter()
+        fn()
+        return time.perf_counter() - t
+    return once
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--n", type=int, default=4096)
+    ap.add_argument("--threads", type=int, default=2)
+    ap.add_argument("--rounds", type=int, default=15)
+    ap.add_argument("--rollout-envs", type=int, default=64)
+    ap.add_argument("--json")
+    a = ap.parse_args(argv)
+    n = a.n
+    rng = np.random.default_rng(0)
+    b = unicycle.Batch(n, dt=0.01, threads=a.threads, tilt_limit=(np.inf, np.inf))
+    f = rng.normal(0, 1, (n, 10)) * [1, 0.3, 0.05, 0.05, 1, 2, 0.5, 0.5, 0.5, 1]
+    x0 = b.assemble(None, f)
+    u = rng.normal(0, 1, (n, 4))
+    g = rng.normal(0, 1, (n, 12))
+    b.reset(None, x0)
+
+    def reset():
+        b.reset(None, x0)
+
+    rows = {
+        "step": timer(lambda: b.step(u), reset),
+        "vjp": timer(lambda: b.step_vjp(u, g), reset),
+        "jacobians": timer(lambda: b.step_jacobians(u), reset),
+    }
+    try:
+        import torch
+
+        import unicycle.torch as ut
+        from unicycle import _diffstep
+        _diffstep.batch_for(n, 0.01, "pattern2", 1, None)[0].threads = a.threads
+        s = torch.from_numpy(unicycle.linearize.diff_state(x0))
+        ut_ = torch.from_numpy(u)
+        gt = torch.from_numpy(g)
+        rows["torch forward"] = timer(lambda: ut.step(s, ut_))
+
+        def fb():
+            st = s.clone().requires_grad_(True)
+            ut.step(st, ut_).backward(gt)
+        rows["torch forward+backward"] = timer(fb)
+    except ImportError:
+        pass
+    try:
+        import jax
+        import jax.numpy as jnp
+
+        import unicycle.jax as uj
+        jax.config.update("jax_enable_x64", True)
+        sj, uj_ = jnp.asarray(unicycle.linearize.diff_state(x0)), jnp.asarray(u)
+        fwd = jax.jit(lambda s, u: uj.step(s, u, threads=a.threads))
+        grd = jax.jit(jax.grad(lambda s, u: jnp.sum(uj.step(s, u, threads=a.threads)
+                                                    * jnp.asarray(g)), argnums=(0, 1)))
+        fwd(sj, uj_).block_until_ready()
+        jax.block_until_ready(grd(sj, uj_))
+        rows["jax forward"] = timer(lambda: fwd(sj, uj_).block_until_ready())
+        rows["jax forward+backward"] = timer(lambda: jax.block_until_ready(grd(sj, uj_)))
+    except ImportError:
+        pass
+    times = {k: [] for k in rows}
+    for _ in range(a.rounds):
+        for k, fn in rows.items():
+            times[k].append(fn())
+    med = {k: statistics.median(v) for k, v in times.items()}
+    out = {"n": n, "threads": a.threads, "rounds": a.rounds,
+           "us_per_env": {k: 1e6 * v / n for k, v in med.items()},
+           "ratio_to_step": {k: v / med["step"] for k, v in med.items()}}
+    print(f"n = {n}, {a.threads} threads, medians of {a.rounds} interleaved rounds")
+    for k in rows:
+        print(f"  {k:24s} {out['us_per_env'][k]:8.3f} us/env   {out['ratio_to_step'][k]:6.2f} x step")
+    if a.json:
+        with open(a.json, "w") as fh:
+            json.dump(out, fh, indent=1)
+    return out
+
+
+if __name__ == "__main__":
+    main()
