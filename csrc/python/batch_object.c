@@ -148,6 +148,13 @@ static PyMethodDef Batch_methods[] = {
   {NULL, NULL, 0, NULL},
 };
 
+/* the ucBatch's address: the workspace an XLA FFI call names (jax_ffi.c, unicycle/jax.py) */
+static PyObject* Batch_address(BatchObject* self, void* unused)
+{
+  (void)unused;
+  return PyLong_FromVoidPtr(&self->b);
+}
+
 #define VIEW(name, which, doc) {name, (getter)Batch_view, NULL, doc, (void*)(intptr_t)(which)}
 static PyGetSetDef Batch_getset[] = {
   VIEW("state", V_STATE, "(n, 22) float64 view: q then qd"),
@@ -156,6 +163,7 @@ static PyGetSetDef Batch_getset[] = {
   VIEW("status", V_STATUS, "(n,) int32 view: ucStatus per env, 0 = healthy (_core.STATUS)"),
   VIEW("last_action", V_LAST, "(n, nu) read-only view: the torques of the last step"),
   VIEW("params_array", V_PARAMS, "(n, 37), or (37,) shared: read-only view of the parameters"),
+  {"_address", (getter)Batch_address, NULL, "the ucBatch's address (unicycle.jax)", NULL},
   {NULL, NULL, NULL, NULL, NULL},
 };
 

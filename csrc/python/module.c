@@ -41,6 +41,8 @@ static PyObject* build_info(PyObject* self, PyObject* noargs)
 static PyMethodDef functions[] = {
   {"build_info", build_info, METH_NOARGS,
    "build_info() -> {'isa', 'lanes', 'available'}: the batch's SIMD path (UNICYCLE_ISA forces one)"},
+  {"jax_handlers", ucp_jax_handlers, METH_NOARGS,
+   "jax_handlers() -> {name: PyCapsule}: the XLA FFI handlers of unicycle.jax (jax_ffi.c)"},
   {NULL, NULL, 0, NULL},
 };
 
