@@ -87,15 +87,50 @@ def main(argv=None):
         import unicycle.jax as uj
         jax.config.update("jax_enable_x64", True)
         sj, uj_ = jnp.asarray(unicycle.linearize.diff_state(x0)), jnp.asarray(u)
-        fwd = jax.jit(lambda s, u: uj.step(s, u, threads=a.threads))
-        grd = jax.jit(jax.grad(lambda s, u: jnp.sum(uj.step(s, u, threads=a.threads)
-                                                    * jnp.asarray(g)), argnums=(0, 1)))
+        uj._batch(n, 0.01, "pattern2", 1, None).threads = a.threads
+        fwd = jax.jit(uj.step)
+        gj = jnp.asarray(g)
+        grd = jax.jit(jax.grad(lambda s, u: jnp.sum(uj.step(s, u) * gj), argnums=(0, 1)))
         fwd(sj, uj_).block_until_ready()
         jax.block_until_ready(grd(sj, uj_))
         rows["jax forward"] = timer(lambda: fwd(sj, uj_).block_until_ready())
         rows["jax forward+backward"] = timer(lambda: jax.block_until_ready(grd(sj, uj_)))
+        # a 100-step open-loop rollout and its gradient on a few envs: jitted lax.scan
+        # against the same loop stepped from Python with torch
+        nr, T = a.rollout_envs, 100
+        s_r = unicycle.linearize.diff_state(x0[:nr])
+        us = rng.normal(0, 0.3, (T, nr, 4))
+
+        def cost(s, us):
+            def body(x, u):
+                x = uj.step(x, u)
+                return x, jnp.sum(x[:, 4] ** 2)
+            xT, c = jax.lax.scan(body, s, us)
+            return jnp.sum(c) + jnp.sum(xT[:, 3] ** 2)
+        vg = jax.jit(jax.value_and_grad(cost, argnums=1))
+        jax.block_until_ready(vg(s_r, us))
+        rollout_rows = {"rollout+grad jax (jit, scan)": timer(
+            lambda: jax.block_until_ready(vg(s_r, us)))}
+        try:
+            import torch
+
+            import unicycle.torch as ut
+
+            def torch_rollout():
+                u_t = torch.tensor(us, requires_grad=True)
+                x = torch.from_numpy(s_r)
+                c = 0
+                for k in range(T):
+                    x = ut.step(x, u_t[k])
+                    c = c + (x[:, 4] ** 2).sum()
+                (c + (x[:, 3] ** 2).sum()).backward()
+            rollout_rows["rollout+grad torch (Python loop)"] = timer(torch_rollout)
+        except ImportError:
+            pass
     except ImportError:
         pass
+    rollout_rows = locals().get("rollout_rows", {})
+    rows.update(rollout_rows)
     times = {k: [] for k in rows}
     for _ in range(a.rounds):
         for k, fn in rows.items():
@@ -106,7 +141,14 @@ def main(argv=None):
            "ratio_to_step": {k: v / med["step"] for k, v in med.items()}}
     print(f"n = {n}, {a.threads} threads, medians of {a.rounds} interleaved rounds")
     for k in rows:
+        if k in rollout_rows:
+            continue
         print(f"  {k:24s} {out['us_per_env'][k]:8.3f} us/env   {out['ratio_to_step'][k]:6.2f} x step")
+    if rollout_rows:
+        out["rollout_ms"] = {k: 1e3 * med[k] for k in rollout_rows}
+        print(f"100-step rollout + gradient, {a.rollout_envs} envs:")
+        for k in rollout_rows:
+            print(f"  {k:34s} {out['rollout_ms'][k]:8.2f} ms")
     if a.json:
         with open(a.json, "w") as fh:
             json.dump(out, fh, indent=1)

@@ -1,91 +1,157 @@
 /* diffstep.c -- the differentiable step on the 12-state s = (x0, y0, z) of n
  * envs, for the PyTorch and JAX faces (unicycle/_diffstep.py, the FFI
  * handlers): each env's 22-state assembled from s (uc_batch_assemble: the
- * knees closed in front, the dependent rates completed), then the batch step
- * or the batch VJP, all on the batch's worker threads. The batch is the
- * workspace: its states, times and statuses are overwritten. */
+ * knees closed in front, the dependent rates completed), then the step
+ * (uci_env_step_lanes, the batch step's own lanes) or the VJP
+ * (uci_step_vjp_lanes), a block of envs at a time on each of the batch's
+ * workers, so one wake-up of the pool does it all (a second one costs a
+ * scheduling slice on a busy machine). The batch is the workspace: its
+ * states, times and statuses are overwritten. */
 #include "internal.h"
 
 #include <math.h>
 #include <string.h>
 
+enum { BLOCK = 64 };
+
 typedef struct {
   ucBatch* b;
-  const double* s;
+  const double *s, *u, *g;
+  double *s_next, *gs, *gu;
   int32_t* status;
   int chunks;
-} asm_job;
+} diff_job;
 
-/* worker w's share: envs lo..hi assembled into b->x, a block at a time
- * through uc_batch_assemble; an env that cannot be (a non-finite number, a
- * loop that does not close) gets its status and a zero state, frozen */
-static void run_assemble(void* arg, int w)
+/* envs i0 .. i0 + k - 1 assembled into b->x through uc_batch_assemble; an
+ * env that cannot be (a non-finite number, a loop that does not close) gets
+ * its status and a zero state */
+static void assemble_block(const diff_job* j, size_t i0, size_t k)
 {
-  enum { BLOCK = 64 };
-  const asm_job* j = arg;
   ucBatch* b = j->b;
-  size_t n = b->n, lo = n * (size_t)w / (size_t)j->chunks;
-  size_t hi = n * (size_t)(w + 1) / (size_t)j->chunks;
   int64_t idx[BLOCK];
   double f[BLOCK * 10];
-  for (size_t i0 = lo; i0 < hi; i0 += BLOCK) {
-    size_t k = hi - i0 < BLOCK ? hi - i0 : BLOCK, done = 0;
-    for (size_t l = 0; l < k; l++) {
-      idx[l] = (int64_t)(i0 + l);
-      memcpy(f + 10 * l, j->s + (i0 + l) * UC_NS + 2, sizeof(double) * 10);
-    }
-    while (done < k) {
-      size_t bad = 0;
-      double* x = b->x + (i0 + done) * UC_NX;
-      ucStatus st = uc_batch_assemble(b, idx + done, k - done, f + 10 * done, x, &bad);
-      size_t end = st == UC_OK ? k : done + bad;
-      for (size_t l = done; l < end; l++) {
-        size_t i = i0 + l;
-        double* xi = b->x + i * UC_NX;
-        xi[UC_X0] = j->s[i * UC_NS];
-        xi[UC_Y0] = j->s[i * UC_NS + 1];
-        b->status[i] = ucu_all_finite(xi, UC_NX) ? UC_OK : UC_ERR_NONFINITE;
-        b->t[i] = 0;
-      }
-      if (st == UC_OK) break;
-      size_t i = i0 + end; /* the env that failed */
-      memset(b->x + i * UC_NX, 0, sizeof(double) * UC_NX);
-      b->status[i] = st == UC_ERR_ARGUMENT ? UC_ERR_ASSEMBLY : st;
+  size_t done = 0;
+  for (size_t l = 0; l < k; l++) {
+    idx[l] = (int64_t)(i0 + l);
+    memcpy(f + 10 * l, j->s + (i0 + l) * UC_NS + 2, sizeof(double) * 10);
+  }
+  while (done < k) {
+    size_t bad = 0;
+    ucStatus st = uc_batch_assemble(b, idx + done, k - done, f + 10 * done,
+                                    b->x + (i0 + done) * UC_NX, &bad);
+    size_t end = st == UC_OK ? k : done + bad;
+    for (size_t l = done; l < end; l++) {
+      size_t i = i0 + l;
+      double* xi = b->x + i * UC_NX;
+      xi[UC_X0] = j->s[i * UC_NS];
+      xi[UC_Y0] = j->s[i * UC_NS + 1];
+      b->status[i] = ucu_all_finite(xi, UC_NX) ? UC_OK : UC_ERR_NONFINITE;
       b->t[i] = 0;
-      done = end + 1;
     }
-    for (size_t l = 0; l < k; l++) j->status[i0 + l] = b->status[i0 + l];
+    if (st == UC_OK) break;
+    size_t i = i0 + end; /* the env that failed */
+    memset(b->x + i * UC_NX, 0, sizeof(double) * UC_NX);
+    b->status[i] = st == UC_ERR_ARGUMENT ? UC_ERR_ASSEMBLY : st;
+    b->t[i] = 0;
+    done = end + 1;
   }
 }
 
-static ucStatus assemble_all(ucBatch* b, const double* s, int32_t* status)
+static void share(const diff_job* j, int w, size_t* lo, size_t* hi)
 {
-  asm_job j = {b, s, status, 0};
-  uci_batch_run(b, 256, run_assemble, &j, &j.chunks);
-  return UC_OK;
+  size_t n = j->b->n;
+  *lo = n * (size_t)w / (size_t)j->chunks;
+  *hi = n * (size_t)(w + 1) / (size_t)j->chunks;
 }
 
-/* the 12-state of the stepped envs lo..hi (uci_batch_step_then's after) */
-typedef struct {
-  const ucBatch* b;
-  double* s_next;
-} sel_ctx;
+static const int ROW[UC_NS] = {
+  UC_X0,          UC_Y0,           UC_PSI,          UC_ALPHA,         UC_GAMMA, UC_BETA,
+  UC_ETA,         UC_NQ + UC_PSI,  UC_NQ + UC_ALPHA, UC_NQ + UC_GAMMA, UC_NQ + UC_BETA,
+  UC_NQ + UC_ETA,
+};
 
-static void select_after(void* arg, size_t lo, size_t hi)
+/* worker w's share of the step: assemble a block, step its healthy envs W at
+ * a time, select their 12-states (NaN rows for the failed) */
+static void run_step(void* arg, int w)
 {
-  static const int ROW[UC_NS] = {
-    UC_X0,          UC_Y0,           UC_PSI,          UC_ALPHA,         UC_GAMMA, UC_BETA,
-    UC_ETA,         UC_NQ + UC_PSI,  UC_NQ + UC_ALPHA, UC_NQ + UC_GAMMA, UC_NQ + UC_BETA,
-    UC_NQ + UC_ETA,
-  };
-  const sel_ctx* c = arg;
-  for (size_t i = lo; i < hi; i++) {
-    const double* x = c->b->x + i * UC_NX;
-    double* o = c->s_next + i * UC_NS;
-    if (c->b->status[i] == UC_OK)
-      for (int r = 0; r < UC_NS; r++) o[r] = x[ROW[r]];
-    else
-      for (int r = 0; r < UC_NS; r++) o[r] = NAN;
+  const diff_job* j = arg;
+  ucBatch* b = j->b;
+  const uciLanes* lanes = uci_lanes();
+  const ucStepSpec spec = {b->actuation, b->dt, b->substeps, b->gamma_max, b->beta_max, NULL};
+  const size_t nu = (size_t)b->nu;
+  size_t lo, hi;
+  share(j, w, &lo, &hi);
+  for (size_t i0 = lo; i0 < hi; i0 += BLOCK) {
+    size_t k = hi - i0 < BLOCK ? hi - i0 : BLOCK;
+    assemble_block(j, i0, k);
+    const ucModel* ms[UCI_MAX_LANES];
+    double* xs[UCI_MAX_LANES];
+    const double* us[UCI_MAX_LANES];
+    size_t idx[UCI_MAX_LANES];
+    int32_t st[UCI_MAX_LANES];
+    int g = 0;
+    for (size_t l = 0; l <= k; l++) {
+      size_t i = i0 + l;
+      if (l < k && b->status[i] == UC_OK) {
+        idx[g] = i;
+        ms[g] = uci_model_of(b, i);
+        xs[g] = b->x + i * UC_NX;
+        us[g] = j->u + i * nu;
+        memcpy(b->u_last + i * nu, us[g], sizeof(double) * nu);
+        g++;
+      }
+      if (g == lanes->width || (l == k && g > 0)) {
+        uci_env_step_lanes(lanes, &spec, g, ms, xs, us, st);
+        for (int q = 0; q < g; q++) {
+          b->status[idx[q]] = st[q];
+          if (st[q] == UC_OK || st[q] == UC_ERR_FALL) b->t[idx[q]] += b->dt;
+        }
+        g = 0;
+      }
+    }
+    for (size_t i = i0; i < i0 + k; i++) {
+      const double* x = b->x + i * UC_NX;
+      double* o = j->s_next + i * UC_NS;
+      j->status[i] = b->status[i];
+      for (int r = 0; r < UC_NS; r++) o[r] = b->status[i] == UC_OK ? x[ROW[r]] : NAN;
+    }
+  }
+}
+
+/* worker w's share of the VJP: assemble a block, then uci_step_vjp_lanes on
+ * its healthy envs (zero cotangents for the failed) */
+static void run_vjp(void* arg, int w)
+{
+  const diff_job* j = arg;
+  ucBatch* b = j->b;
+  const size_t nu = (size_t)b->nu;
+  size_t lo, hi;
+  share(j, w, &lo, &hi);
+  for (size_t i0 = lo; i0 < hi; i0 += BLOCK) {
+    size_t k = hi - i0 < BLOCK ? hi - i0 : BLOCK;
+    assemble_block(j, i0, k);
+    const ucModel* ms[BLOCK];
+    const double *xs[BLOCK], *us[BLOCK], *gp[BLOCK];
+    uciVjpOut out[BLOCK];
+    size_t idx[BLOCK];
+    int32_t st[BLOCK];
+    int g = 0;
+    for (size_t l = 0; l < k; l++) {
+      size_t i = i0 + l;
+      memset(j->gs + i * UC_NS, 0, sizeof(double) * UC_NS);
+      memset(j->gu + i * nu, 0, sizeof(double) * nu);
+      j->status[i] = b->status[i];
+      if (b->status[i] != UC_OK) continue;
+      idx[g] = i;
+      ms[g] = uci_model_of(b, i);
+      xs[g] = b->x + i * UC_NX;
+      us[g] = j->u + i * nu;
+      gp[g] = j->g + i * UC_NS;
+      out[g] = (uciVjpOut){NULL, j->gs + i * UC_NS, j->gu + i * nu};
+      g++;
+    }
+    uci_step_vjp_lanes(g, b->actuation, ms, xs, us, gp, b->dt, b->substeps, out, st);
+    for (int q = 0; q < g; q++) j->status[idx[q]] = st[q];
   }
 }
 
@@ -93,11 +159,9 @@ ucStatus uc_batch_step_diff(ucBatch* b, const double* s, const double* u, double
                             int32_t* status)
 {
   if (!b || !b->x || !s || !u || !s_next || !status) return UC_ERR_ARGUMENT;
-  assemble_all(b, s, status);
-  sel_ctx c = {b, s_next};
-  ucStatus st = uci_batch_step_then(b, u, NULL, select_after, &c);
-  if (st != UC_OK) return st;
-  for (size_t i = 0; i < b->n; i++) status[i] = b->status[i];
+  diff_job j = {b, s, u, NULL, s_next, NULL, NULL, status, 0};
+  /* the batch step's chunking (batch.c: 32 lane groups at least per worker) */
+  uci_batch_run(b, 32 * (size_t)uci_lanes()->width, run_step, &j, &j.chunks);
   return UC_OK;
 }
 
@@ -105,11 +169,8 @@ ucStatus uc_batch_step_diff_vjp(ucBatch* b, const double* s, const double* u, co
                                 double* gs, double* gu, int32_t* status)
 {
   if (!b || !b->x || !s || !u || !g || !gs || !gu || !status) return UC_ERR_ARGUMENT;
-  assemble_all(b, s, status);
-  int32_t* sv = b->status; /* the assembly's statuses are in status: the VJP's go here */
-  ucStatus st = uc_batch_step_vjp(b, u, g, NULL, gs, gu, sv);
-  if (st != UC_OK) return st;
-  for (size_t i = 0; i < b->n; i++)
-    if (status[i] == UC_OK) status[i] = sv[i];
+  diff_job j = {b, s, u, g, NULL, gs, gu, status, 0};
+  size_t group = (size_t)uci_lanes()->width;
+  uci_batch_run(b, group > 4 ? group : 4, run_vjp, &j, &j.chunks);
   return UC_OK;
 }

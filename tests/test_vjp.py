@@ -125,6 +125,15 @@ for n in (1, 21):
         out[f"{n}/{threads}"] = digest(run(n, threads))
 out["all"] = digest(run(21, 1, actuation="all", nu=6))
 out["sub20"] = digest(run(9, 2, substeps=20))
+# the 12-state entry points of unicycle.torch / unicycle.jax (csrc/diffstep.c)
+for threads in (1, 2):
+    rng = np.random.default_rng(5)
+    b = unicycle.Batch(21, dt=1e-2, threads=threads, tilt_limit=(np.inf, np.inf))
+    s = np.hstack([rng.normal(0, 1, (21, 2)), rng.normal(0, 1, (21, 10)) * 0.2])
+    s[7, 4] = np.nan
+    u = rng.normal(0, 2, (21, 4))
+    g = rng.normal(0, 1, (21, 12))
+    out[f"diff/{threads}"] = digest(b._step_diff(s, u) + b._step_diff_vjp(s, u, g))
 clean = run(21, 1)
 poisoned = {}
 for p in (0, 5, 12, 20):
@@ -154,6 +163,7 @@ def test_every_isa_and_thread_count_gives_the_same_vjp_bits(isa_runs):
             if key not in ("isa", "poison"):
                 assert r[key] == ref[key], f"{isa} differs from scalar in {key}"
         assert r["21/1"] == r["21/2"], isa
+        assert r["diff/1"] == r["diff/2"], isa
 
 
 def test_a_failing_env_leaves_the_other_lanes_vjp_bit_identical(isa_runs):
