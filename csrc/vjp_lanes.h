@@ -42,21 +42,12 @@ static inline void UCL_FN(stage_primal)(const UCL_FN(model) * m, const ucl_d* x,
                                         UCL_FN(vstage) * t, ucl_d* qdd, ucl_i* st)
 {
   enum { NU = UCL_NU };
+  /* accel_tangent's primal: the elimination, the loop multipliers, the partials */
   const ucl_d *q = x, *qd = x + UC_NQ;
   UCL_FN(elim)* e = &t->e;
   UCL_FN(eliminate)(m, q, qd, Q, e, qdd, st);
   ucl_d lam[UC_NLOOP];
-  for (int k = 0; k < 2; k++) {
-    static const int DEP_ROW[2][2] = {{4, 5}, {6, 7}};
-    ucl_d y[2], Bt[4] = {e->B[k][0], e->B[k][2], e->B[k][1], e->B[k][3]};
-    for (int d = 0; d < 2; d++) {
-      int i = DEP_ROW[k][d];
-      ucl_d s = e->h9[i] - e->Q9[i];
-      for (int j = 0; j < NU; j++) s += e->M9[i * NU + j] * e->u1[j];
-      y[d] = s;
-    }
-    UCL_FN(solve2)(Bt, y, lam + 2 * k);
-  }
+  UCL_FN(loop_multipliers)(e, lam);
   UCL_FN(kkt_partials)(m->p, e->sc, qd, e->u1, lam, t->D);
   for (int i = 0; i < NU; i++) t->D[UCL_FN(KKT_DIAG)[i]] += m->friction[i + 2];
   ucl_d r = m->p[11], sa = e->sc[2], ca = e->sc[3];
@@ -200,18 +191,11 @@ static inline void UCL_FN(rkg_tape)(const UCL_FN(model) * m, ucl_d* x, const ucl
 {
   ucl_d k[4][UC_NX], y[UC_NX];
   for (int s = 0; s < 4; s++) {
-    for (int i = 0; i < UC_NX; i++) y[i] = x[i];
-    for (int j = 0; j < s; j++) {
-      double a = h * UCL_FN(RKG_A)[s][j];
-      if (a != 0)
-        for (int i = 0; i < UC_NX; i++) y[i] += a * k[j][i];
-    }
+    UCL_FN(rkg_point)(x, k, s, h, y, 0, UC_NX);
     for (int i = 0; i < UC_NQ; i++) k[s][i] = y[UC_NQ + i];
     UCL_FN(stage_primal)(m, y, Q, &tape[s], k[s] + UC_NQ, st);
   }
-  const double* b = UCL_FN(RKG_B);
-  for (int i = 0; i < UC_NX; i++)
-    x[i] += h * (b[0] * k[0][i] + b[1] * k[1][i] + b[2] * k[2][i] + b[3] * k[3][i]);
+  UCL_FN(rkg_sum)(x, k, h);
 }
 
 /* rkg_tangent transposed: X' = X + h sum_s b_s K_s, K_s = (Y_s's rates,
