@@ -76,6 +76,11 @@ build/jacobian_cost: $(CORE_SRC) benchmarks/simd/jacobian_cost.c $(wildcard csrc
 	@mkdir -p build
 	$(CC) $(CFLAGS_CORE) -O3 -fno-math-errno -o $@ $(CORE_SRC) benchmarks/simd/jacobian_cost.c $(LIBS_CORE)
 
+# CPU time of the reverse mode (uc_batch_step_vjp, the 12-state entry points) against the step
+build/vjp_cost: $(CORE_SRC) benchmarks/simd/vjp_cost.c $(wildcard csrc/*.h csrc/gen/*.h)
+	@mkdir -p build
+	$(CC) $(CFLAGS_CORE) -O3 -fno-math-errno -o $@ $(CORE_SRC) benchmarks/simd/vjp_cost.c $(LIBS_CORE)
+
 ctest: build/test_core
 	./build/test_core
 

@@ -68,6 +68,9 @@ def main(argv=None):
 
         import unicycle.torch as ut
         from unicycle import _diffstep
+        # torch's intra-op threads spin after each op and take the cores from the
+        # simulator's workers (docs/gradients.md): the simulator's work is in its threads
+        torch.set_num_threads(1)
         _diffstep.batch_for(n, 0.01, "pattern2", 1, None)[0].threads = a.threads
         s = torch.from_numpy(unicycle.linearize.diff_state(x0))
         ut_ = torch.from_numpy(u)

@@ -1,0 +1,81 @@
+/* vjp_cost.c -- CPU time of the reverse mode against the forward step, per env, one thread.
+ *
+ *   make build/vjp_cost   (the core's C files with the wheel's flags, -O3)
+ *   UNICYCLE_ISA=avx2 build/vjp_cost [n] [repeats]
+ *
+ * PATTERN 2, dt = 0.01, 1 substep, n envs at random moderate 12-states. Rows:
+ * uc_batch_step; uc_batch_step_diff (the 12-state in: the assembly, the step, the
+ * selection: what unicycle.torch.step and unicycle.jax.step run); uc_batch_step_vjp (the
+ * VJP at the batch's states); uc_batch_step_diff_vjp (the assembly and the VJP: their
+ * backward). CPU time of the thread (CLOCK_THREAD_CPUTIME_ID: a busy machine's preemption
+ * is not counted), the least of the repeats, and each row's ratio to the step. */
+#define _POSIX_C_SOURCE 200809L
+#include "unicycle.h"
+
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <time.h>
+
+static double cpu(void)
+{
+  struct timespec t;
+  clock_gettime(CLOCK_THREAD_CPUTIME_ID, &t);
+  return (double)t.tv_sec + 1e-9 * (double)t.tv_nsec;
+}
+
+int main(int argc, char** argv)
+{
+  size_t n = argc > 1 ? (size_t)atol(argv[1]) : 4096;
+  int repeats = argc > 2 ? atoi(argv[2]) : 20;
+  ucBatch b;
+  ucParams p = uc_default_params();
+  if (uc_batch_init(&b, n, &p, 1, UC_ACT_PATTERN2, 1e-2, 1, UC_SOLVER_DENSE, 1, NULL) != UC_OK)
+    return 1;
+  b.gamma_max = b.beta_max = INFINITY;
+  double *s = calloc(n * UC_NS, sizeof(double)), *u = calloc(n * 4, sizeof(double));
+  double *sn = calloc(n * UC_NS, sizeof(double)), *x0 = calloc(n * UC_NX, sizeof(double));
+  double *g = calloc(n * UC_NS, sizeof(double)), *gs = calloc(n * UC_NS, sizeof(double));
+  double* gu = calloc(n * 4, sizeof(double));
+  int32_t* st = calloc(n, sizeof(int32_t));
+  if (!s || !u || !sn || !x0 || !g || !gs || !gu || !st) return 1;
+  srand(1);
+  for (size_t i = 0; i < n; i++) {
+    for (int k = 2; k < UC_NS; k++) s[i * UC_NS + k] = 0.1 * (rand() / (double)RAND_MAX - 0.5);
+    for (int k = 0; k < 4; k++) u[i * 4 + k] = 2 * (rand() / (double)RAND_MAX - 0.5);
+    for (int k = 0; k < UC_NS; k++) g[i * UC_NS + k] = rand() / (double)RAND_MAX - 0.5;
+  }
+  uc_batch_step_diff(&b, s, u, sn, st); /* the start states, and warm */
+  uc_batch_step_diff_vjp(&b, s, u, g, gs, gu, st);
+  memcpy(x0, b.x, sizeof(double) * n * UC_NX);
+  const char* names[4] = {"step", "step_diff (12-state in and out)", "step_vjp",
+                          "step_diff_vjp (12-state in)"};
+  double best[4] = {INFINITY, INFINITY, INFINITY, INFINITY};
+  for (int r = 0; r < repeats; r++) {
+    double t[5];
+    memcpy(b.x, x0, sizeof(double) * n * UC_NX);
+    memset(b.status, 0, sizeof(int32_t) * n);
+    t[0] = cpu();
+    uc_batch_step(&b, u, NULL);
+    t[1] = cpu();
+    uc_batch_step_diff(&b, s, u, sn, st);
+    t[2] = cpu();
+    memcpy(b.x, x0, sizeof(double) * n * UC_NX);
+    memset(b.status, 0, sizeof(int32_t) * n);
+    double t2b = cpu();
+    uc_batch_step_vjp(&b, u, g, NULL, gs, gu, st);
+    t[3] = cpu();
+    uc_batch_step_diff_vjp(&b, s, u, g, gs, gu, st);
+    t[4] = cpu();
+    double d[4] = {t[1] - t[0], t[2] - t[1], t[3] - t2b, t[4] - t[3]};
+    for (int k = 0; k < 4; k++)
+      if (d[k] < best[k]) best[k] = d[k];
+  }
+  printf("%s lanes, n = %zu, one thread, least CPU time of %d\n", uc_isa(), n, repeats);
+  for (int k = 0; k < 4; k++)
+    printf("  %-34s %8.3f us/env  %5.2f x step\n", names[k], 1e6 * best[k] / (double)n,
+           best[k] / best[0]);
+  uc_batch_free(&b);
+  return 0;
+}
