@@ -146,7 +146,8 @@ def main(argv=None):
     for k in rows:
         if k in rollout_rows:
             continue
-        print(f"  {k:24s} {out['us_per_env'][k]:8.3f} us/env   {out['ratio_to_step'][k]:6.2f} x step")
+        print(f"  {k:24s} {out['us_per_env'][k]:8.3f} us/env   "
+              f"{out['ratio_to_step'][k]:6.2f} x step")
     if rollout_rows:
         out["rollout_ms"] = {k: 1e3 * med[k] for k in rollout_rows}
         print(f"100-step rollout + gradient, {a.rollout_envs} envs:")

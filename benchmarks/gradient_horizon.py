@@ -60,7 +60,7 @@ def main(argv=None):
         row = {"T": T, "seconds": T * dt, "dxT_du": float(jnp.linalg.norm(sens))}
         for name, kw in (("open", {}), ("truncated", {"cut": window}),
                          ("closed", {"closed": True})):
-            g = jax.jit(jax.grad(lambda d: rollout(s0, d, **kw)[1]))(du)
+            g = jax.jit(jax.grad(lambda d, kw=kw: rollout(s0, d, **kw)[1]))(du)
             row[f"dJ_du_{name}"] = float(jnp.linalg.norm(g))
         rows.append(row)
     out = {"largest_eigenvalue": lam, "dt": dt, "window": window, "rows": rows}

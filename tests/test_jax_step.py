@@ -79,7 +79,7 @@ def test_grad_of_a_100_step_rollout_matches_richardson_differences():
         vx, vu = rng.normal(0, 1, x0.shape), rng.normal(0, 1, us.shape)
         exact = float(np.sum(gx * vx) + np.sum(gu * vu))
 
-        def d(h):
+        def d(h, vx=vx, vu=vu):
             return (float(f(x0 + h * vx, us + h * vu)) - float(f(x0 - h * vx, us - h * vu))) \
                 / (2 * h)
         h = 1e-3

@@ -54,8 +54,9 @@ def test_gradcheck_and_exact_transpose_of_the_step_jacobians():
     xt = torch.tensor(s, requires_grad=True)
     ut_ = torch.tensor(u, requires_grad=True)
     for sub in (1, 2):
-        assert torch.autograd.gradcheck(lambda a, b: ut.step(a, b, substeps=sub), (xt, ut_),
-                                        eps=1e-6, atol=1e-6, rtol=1e-5)
+        def f(a, b, sub=sub):
+            return ut.step(a, b, substeps=sub)
+        assert torch.autograd.gradcheck(f, (xt, ut_), eps=1e-6, atol=1e-6, rtol=1e-5)
     # the backward is (A, B, P)^T g of Model.step_jacobians
     model = unicycle.Model()
     g = rng.normal(0, 1, (4, 12))

@@ -62,7 +62,8 @@ def test_vjp_is_the_transposed_step_jacobian(actuation, substeps, wild):
     got = np.hstack([gs, gu])[ok]
     rel = np.max(np.abs(got - want), axis=1) / np.max(np.abs(want), axis=1)
     assert rel.max() <= 1e-12, rel.max()
-    print(f"{actuation} substeps={substeps} wild={wild}: {ok.sum()}/{n} envs, max rel {rel.max():.2e}")
+    print(f"{actuation} substeps={substeps} wild={wild}: {ok.sum()}/{n} envs, "
+          f"max rel {rel.max():.2e}")
     assert np.array_equal(xv[ok], xn[ok])
     b.step(u)
     assert np.array_equal(b.state[ok], xn[ok])
