@@ -37,16 +37,19 @@ _batches: dict = {}
 _lock = threading.Lock()
 
 
-def _batch(n, dt, actuation, substeps, params):
+def _batch_key(n, dt, actuation, substeps, params):
+    """The key of the workspace Batch for these options (made on first use)."""
     table = params_table(n, params)
     key = (n, dt, actuation, substeps, table.shape, table.tobytes())
     with _lock:
-        b = _batches.get(key)
-        if b is None:
-            b = Batch(n, params=table, dt=dt, substeps=substeps, actuation=actuation,
-                      tilt_limit=(np.inf, np.inf))
-            _batches[key] = b
-    return b
+        if key not in _batches:
+            _batches[key] = Batch(n, params=table, dt=dt, substeps=substeps,
+                                  actuation=actuation, tilt_limit=(np.inf, np.inf))
+    return key
+
+
+def _batch(n, dt, actuation, substeps, params):
+    return _batches[_batch_key(n, dt, actuation, substeps, params)]
 
 
 def _check(x, u, nu):
@@ -109,7 +112,6 @@ def step(x, u, *, dt=0.01, actuation="pattern2", substeps=1, params=None,
     dt, substeps, nu = _diffstep.check_options(dt, actuation, substeps)
     x, u = _jnp.asarray(x), _jnp.asarray(u)
     _check(x, u, nu)
-    b = _batch(x.shape[0], dt, actuation, substeps, params)
-    key = next(k for k, v in _batches.items() if v is b)
+    key = _batch_key(x.shape[0], dt, actuation, substeps, params)
     out, status = _step(x, u, key)
     return (out, status) if return_status else out
