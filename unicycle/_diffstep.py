@@ -49,8 +49,10 @@ def batch_for(n, dt, actuation, substeps, params):
     """(batch, lock): the cached Batch of n envs for these options (no tilt limit: the
     differentiable step never 'falls', it only fails on non-finite numbers, a singular
     KKT system or a loop that cannot be re-closed)."""
-    table = params_table(n, params)
-    key = (n, dt, actuation, substeps, table.shape, table.tobytes())
+    # Table 1 (params None) keyed without building its table: the common case, per call
+    table = None if params is None else params_table(n, params)
+    key = (n, dt, actuation, substeps) + (() if table is None else (table.shape,
+                                                                   table.tobytes()))
     with _cache_lock:
         hit = _cache.get(key)
         if hit is not None:
