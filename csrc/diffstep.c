@@ -77,7 +77,8 @@ static void run_step(void* arg, int w)
   const diff_job* j = arg;
   ucBatch* b = j->b;
   const uciLanes* lanes = uci_lanes();
-  const ucStepSpec spec = {b->actuation, b->dt, b->substeps, b->gamma_max, b->beta_max, NULL};
+  ucStepSpec spec = b->spec;
+  spec.sparse = NULL; /* the lanes: the dense solve */
   const size_t nu = (size_t)b->nu;
   size_t lo, hi;
   share(j, w, &lo, &hi);
@@ -104,7 +105,7 @@ static void run_step(void* arg, int w)
         uci_env_step_lanes(lanes, &spec, g, ms, xs, us, st);
         for (int q = 0; q < g; q++) {
           b->status[idx[q]] = st[q];
-          if (st[q] == UC_OK || st[q] == UC_ERR_FALL) b->t[idx[q]] += b->dt;
+          if (st[q] == UC_OK || st[q] == UC_ERR_FALL) b->t[idx[q]] += b->spec.dt;
         }
         g = 0;
       }
@@ -150,7 +151,7 @@ static void run_vjp(void* arg, int w)
       out[g] = (uciVjpOut){NULL, j->gs + i * UC_NS, j->gu + i * nu};
       g++;
     }
-    uci_step_vjp_lanes(g, b->actuation, ms, xs, us, gp, b->dt, b->substeps, out, st);
+    uci_step_vjp_lanes(g, b->spec.actuation, ms, xs, us, gp, b->spec.dt, b->spec.substeps, out, st);
     for (int q = 0; q < g; q++) j->status[idx[q]] = st[q];
   }
 }

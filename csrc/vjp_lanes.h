@@ -41,7 +41,7 @@ typedef struct {
 static inline void UCL_FN(stage_primal)(const UCL_FN(model) * m, const ucl_d* x, const ucl_d* Q,
                                         UCL_FN(vstage) * t, ucl_d* qdd, ucl_i* st)
 {
-  enum { NU = UCL_NU };
+  enum { NU = UCL_NSPEED };
   /* accel_tangent's primal: the elimination, the loop multipliers, the partials */
   const ucl_d *q = x, *qd = x + UC_NQ;
   UCL_FN(elim)* e = &t->e;
@@ -62,7 +62,7 @@ static inline void UCL_FN(stage_primal)(const UCL_FN(model) * m, const ucl_d* x,
 static inline void UCL_FN(accel_adjoint)(const UCL_FN(model) * m, const UCL_FN(vstage) * t,
                                          const ucl_d* bq, ucl_d* bx, ucl_d* bQ)
 {
-  enum { NU = UCL_NU, NF = UCL_NF };
+  enum { NU = UCL_NSPEED, NF = UCL_NF };
   const UCL_FN(elim)* e = &t->e;
   const ucl_d *gp = e->gp, *gb = e->gb, *L = e->R;
   ucl_d r = m->p[11], sa = e->sc[2], ca = e->sc[3], u0 = e->u1[0];

@@ -30,10 +30,9 @@ int main(int argc, char** argv)
   size_t n = argc > 1 ? (size_t)atol(argv[1]) : 4096;
   int repeats = argc > 2 ? atoi(argv[2]) : 20;
   ucBatch b;
-  ucParams p = uc_default_params();
-  if (uc_batch_init(&b, n, &p, 1, UC_ACT_PATTERN2, 1e-2, 1, UC_SOLVER_DENSE, 1, NULL) != UC_OK)
-    return 1;
-  b.gamma_max = b.beta_max = INFINITY;
+  ucBatchDef def = uc_default_batch_def();
+  def.n = n, def.dt = 1e-2, def.threads = 1, def.gamma_max = def.beta_max = INFINITY;
+  if (uc_batch_init(&b, &def, NULL) != UC_OK) return 1;
   double *s = calloc(n * UC_NS, sizeof(double)), *u = calloc(n * 4, sizeof(double));
   double *sn = calloc(n * UC_NS, sizeof(double)), *x0 = calloc(n * UC_NX, sizeof(double));
   double *g = calloc(n * UC_NS, sizeof(double)), *gs = calloc(n * UC_NS, sizeof(double));
