@@ -1,0 +1,135 @@
+"""The NumPy engine behind `unicycle.torch.step` (and the checks `unicycle.jax` shares):
+one control step of n envs on the 12-state s = (x0, y0, z) (`linearize.DIFF_STATES`) and
+the exact vector-Jacobian product of that step. No torch or jax here.
+
+A step assembles each env's 22-state from s (the batch's `uc_batch_assemble`: the knees
+closed in front; the dependent rates from the velocity constraints), sets (x0, y0), runs
+the batch step (the same bits as `Model.step`) and selects s' from the result, all in C on
+the batch's threads (csrc/diffstep.c); the VJP assembles again and runs the C reverse mode
+(csrc/vjp_lanes.h), so nothing but s and u is kept between the two. The
+batches are cached per (n, dt, substeps, actuation, parameters), with a lock each, so a
+training loop pays their set-up once.
+"""
+
+from __future__ import annotations
+
+import threading
+from collections import OrderedDict
+
+import numpy as np
+
+from .batch import Batch, params_table
+from .linearize import full_state_diff
+from .model import ACTUATORS
+
+NS = 12
+_CACHE_SIZE = 8
+_cache: OrderedDict = OrderedDict()
+_cache_lock = threading.Lock()
+
+
+def check_options(dt, actuation, substeps):
+    """(dt, substeps, nu) checked, the messages naming the argument."""
+    if actuation not in ACTUATORS:
+        raise ValueError(f"actuation: expected one of {sorted(ACTUATORS)}, got {actuation!r}")
+    if isinstance(substeps, bool) or not isinstance(substeps, (int, np.integer)):
+        raise TypeError(f"substeps: expected an int, got {substeps!r}")
+    if not 1 <= substeps <= 1_000_000:
+        raise ValueError(f"substeps: expected 1 <= substeps <= 1000000, got {substeps}")
+    try:
+        dt = float(dt)
+    except (TypeError, ValueError):
+        raise TypeError(f"dt: expected a number, got {dt!r}") from None
+    if not (dt > 0 and np.isfinite(dt)):
+        raise ValueError(f"dt: expected a finite time step > 0, got {dt!r}")
+    return dt, int(substeps), len(ACTUATORS[actuation])
+
+
+def batch_for(n, dt, actuation, substeps, params):
+    """(batch, lock): the cached Batch of n envs for these options (no tilt limit: the
+    differentiable step never 'falls', it only fails on non-finite numbers, a singular
+    KKT system or a loop that cannot be re-closed)."""
+    # Table 1 (params None) keyed without building its table: the common case, per call
+    table = None if params is None else params_table(n, params)
+    key = (n, dt, actuation, substeps) + (() if table is None else (table.shape,
+                                                                   table.tobytes()))
+    with _cache_lock:
+        hit = _cache.get(key)
+        if hit is not None:
+            _cache.move_to_end(key)
+            return hit
+    b = Batch(n, params=table, dt=dt, substeps=substeps, actuation=actuation,
+              tilt_limit=(np.inf, np.inf))
+    hit = (b, threading.Lock())
+    with _cache_lock:
+        _cache[key] = hit
+        while len(_cache) > _CACHE_SIZE:
+            _cache.popitem(last=False)
+    return hit
+
+
+def check_arrays(s, u, nu):
+    """s (n, 12), u (n, nu) as C-contiguous float64 NumPy arrays (no copy if they are)."""
+    s = np.ascontiguousarray(s, dtype=np.float64)
+    u = np.ascontiguousarray(u, dtype=np.float64)
+    if s.ndim != 2 or s.shape[1] != NS or s.shape[0] < 1:
+        raise ValueError(f"x: expected shape (n, {NS}) with n >= 1, got {s.shape}")
+    if u.shape != (s.shape[0], nu):
+        raise ValueError(f"u: expected shape ({s.shape[0]}, {nu}) for n = {s.shape[0]} and "
+                         f"{nu} torques, got {u.shape}")
+    return s, u
+
+
+def step(s, u, dt=0.01, actuation="pattern2", substeps=1, params=None):
+    """(s' (n, 12), status (n,) int32): one control step of the 12-states s under torques u,
+    in C on the cached batch's threads (`_core.Batch._step_diff`: the assembly, the step,
+    the selection). A failed env (status != 0) has NaN in its row of s'; the others are
+    unaffected."""
+    dt, substeps, nu = check_options(dt, actuation, substeps)
+    s, u = check_arrays(s, u, nu)
+    b, lock = batch_for(s.shape[0], dt, actuation, substeps, params)
+    with lock:
+        return b._step_diff(s, u)
+
+
+def vjp(s, u, g, dt=0.01, actuation="pattern2", substeps=1, params=None, status=None):
+    """(gs (n, 12), gu (n, nu)): J^T g for the step from the 12-states s under u, by the C
+    core's reverse mode (`_core.Batch._step_diff_vjp`). Envs whose step fails (status, if
+    given, is the forward's) get zero rows; one that fails only here (a non-finite
+    cotangent) gets NaN, as the arithmetic would."""
+    dt, substeps, nu = check_options(dt, actuation, substeps)
+    s, u = check_arrays(s, u, nu)
+    g = np.ascontiguousarray(g, dtype=np.float64)
+    if g.shape != s.shape:
+        raise ValueError(f"g: expected shape {s.shape}, got {g.shape}")
+    b, lock = batch_for(s.shape[0], dt, actuation, substeps, params)
+    with lock:
+        gs, gu, st = b._step_diff_vjp(s, u, g)
+    if st.any():
+        failed = st != 0 if status is None else status != 0
+        late = (st != 0) & ~failed
+        gs[late] = np.nan
+        gu[late] = np.nan
+    return gs, gu
+
+
+def vjp_jacobians(s, u, g, dt=0.01, actuation="pattern2", substeps=1, params=None):
+    """`vjp` by the forward-mode step Jacobians instead (Batch.step_jacobians, formed and
+    transposed: J = [[I2, P_z], [0, A]] for s and [[P_u], [B]] for u): the reference the
+    tests hold the reverse mode to. Failed envs get zero rows."""
+    dt, substeps, nu = check_options(dt, actuation, substeps)
+    s, u = check_arrays(s, u, nu)
+    n = s.shape[0]
+    b, lock = batch_for(n, dt, actuation, substeps, params)
+    with lock:
+        b.reset(None, full_state_diff(b, s))
+        A, B, P, _, st = b.step_jacobians(u, full=True)
+    g = np.ascontiguousarray(g, dtype=np.float64)
+    gxy, gz = g[:, :2], g[:, 2:]
+    gs = np.empty((n, NS))
+    gs[:, :2] = gxy
+    gs[:, 2:] = np.einsum("nij,ni->nj", A, gz) + np.einsum("nij,ni->nj", P[:, :, :10], gxy)
+    gu = np.einsum("nij,ni->nj", B, gz) + np.einsum("nij,ni->nj", P[:, :, 10:], gxy)
+    gs[st != 0] = 0.0
+    gu[st != 0] = 0.0
+    return gs, gu
