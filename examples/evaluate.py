@@ -59,6 +59,18 @@ class SB3Policy:
             obs_rms, clip = vn.obs_rms, vn.clip_obs
         return cls(model, obs_rms, clip or 10.0)
 
+    def check(self, env_id, env):
+        """A ValueError naming both sides when the policy was trained on other spaces (e.g.
+        a Balance policy, 10 observations, on a Ride id, 13), instead of NumPy's broadcast
+        error from the first step."""
+        for what, mine, theirs in (("observation", self.model.observation_space,
+                                    env.single_observation_space),
+                                   ("action", self.model.action_space, env.single_action_space)):
+            if mine.shape != theirs.shape:
+                raise ValueError(f"policy: trained on {what}s of shape {mine.shape}, but {env_id} "
+                                 f"(with its options) has {theirs.shape}: evaluate it on the id "
+                                 f"it was trained on (its actuation and task)")
+
     def __call__(self, obs, env=None):
         if self.obs_rms is not None:
             obs = np.clip((obs - self.obs_rms.mean) / np.sqrt(self.obs_rms.var + 1e-8),
@@ -152,6 +164,8 @@ def evaluate(env_id, policy, seeds, **env_kwargs):
     n, steps = len(seeds), spec.max_episode_steps
     env = UnicycleVectorEnv(num_envs=n, autoreset_mode=AutoresetMode.DISABLED,
                             max_episode_steps=steps, **opts)
+    if hasattr(policy, "check"):
+        policy.check(env_id, env)
     obs, _ = env.reset(seed=[int(s) for s in seeds])
     ride = env.sim.task_config.ncommand > 0
     alive = np.ones(n, dtype=bool)
@@ -250,7 +264,10 @@ def main(argv=None):
     torch.set_num_threads(1)
     policy = load_policy(args.policy, args.algo, args.vecnormalize)
     seeds = list(range(args.first_seed, args.first_seed + args.episodes))
-    r = evaluate(args.env, policy, seeds)
+    try:
+        r = evaluate(args.env, policy, seeds)
+    except ValueError as e:
+        raise SystemExit(f"evaluate.py: {e}") from None
     r["policy"] = args.policy
     if not isinstance(policy, StateExpert):  # a StateExpert makes its controllers per episode
         r["policy_us_single_obs"] = single_obs_time(policy, args.env)

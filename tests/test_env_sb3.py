@@ -88,3 +88,34 @@ def test_subproc_vec_env_builds_envs_by_id():
         assert rew.shape == (2,) and "status" in infos[0]
     finally:
         venv.close()
+
+
+def test_render_tiles_the_frames_and_vec_video_recorder_records(tmp_path):
+    pytest.importorskip("moviepy")
+    from stable_baselines3.common.vec_env import VecVideoRecorder
+
+    venv = make_vec_env("unicycle/Ride-v1", num_envs=3, seed=0, render_mode="rgb_array")
+    venv.reset()
+    frames = venv.get_images()
+    assert len(frames) == 3 and all(f.shape == (400, 400, 3) and f.dtype == np.uint8
+                                    for f in frames)
+    big = venv.render()  # SB3 tiles the 3 frames into a 2 x 2 grid
+    assert big.shape == (800, 800, 3) and big.dtype == np.uint8
+    assert (big[:400, :400] == frames[0]).all() and (big[400:, :400] == frames[2]).all()
+    assert (big[400:, 400:] == 0).all()  # the empty fourth tile
+    assert frames[0].std() > 5  # a drawing, not a blank canvas
+    venv.close()
+
+    venv = make_vec_env("unicycle/Ride-v1", num_envs=2, seed=0, render_mode="rgb_array",
+                        render_envs=[0])
+    rec = VecVideoRecorder(venv, str(tmp_path), record_video_trigger=lambda step: step == 0,
+                           video_length=20, name_prefix="ride")
+    rec.reset()
+    for _ in range(25):
+        rec.step(np.zeros((2, 4), np.float32))
+    rec.close()
+    (video,) = tmp_path.glob("ride*.mp4")
+    assert video.stat().st_size > 1000
+    import imageio.v3 as iio
+
+    assert iio.improps(video).shape[0] >= 20  # the frames it was asked to record

@@ -236,11 +236,16 @@ def test_ride_reward_at_a_known_state():
 
 
 def test_unknown_option_names_the_env_and_lists_the_options():
-    with pytest.raises(TypeError, match=r"UnicycleEnv: unknown option 'foo'; the options are "
+    # Python's own wording (libraries such as torchrl match it), then the options
+    with pytest.raises(TypeError, match=r"UnicycleEnv.__init__\(\) got an unexpected keyword "
+                                        r"argument 'foo'; the options are "
                                         r"task, .*actuation, dt, frame_skip"):
         gym.make("unicycle/Balance-v0", foo=1)
-    with pytest.raises(TypeError, match=r"UnicycleVectorEnv: unknown option 'foo'.*render_envs"):
+    with pytest.raises(TypeError, match=r"UnicycleVectorEnv.__init__\(\) got an unexpected "
+                                        r"keyword argument 'foo'.*render_envs"):
         gym.make_vec("unicycle/Balance-v0", num_envs=2, foo=1)
+    with pytest.raises(TypeError, match=r"argument 'zz' \(and 'aa'\); the options"):
+        UnicycleEnv(zz=1, aa=2)
 
 
 def test_rendering_without_matplotlib_raises_dependency_not_installed(monkeypatch):

@@ -75,6 +75,18 @@ def test_committed_policies(name, env_id):
         assert r["v_err"] <= 0.05 and r["heading_err"] <= 0.02
 
 
+def test_a_policy_on_the_wrong_env_is_a_clear_error():
+    pytest.importorskip("stable_baselines3")
+    path = os.path.join(POLICIES, "balance_v1_ppo.zip")  # 10 observations; Ride has 13
+    with pytest.raises(SystemExit, match=r"trained on observations of shape \(10,\), but "
+                                         r"unicycle/Ride-v1 .* has \(13,\)"):
+        ev.main([path, "--env", "unicycle/Ride-v1", "--episodes", "2"])
+    policy = ev.SB3Policy.load(path)
+    with pytest.raises(ValueError, match=r"actions of shape \(4,\), but unicycle/Balance-v1 "
+                                         r".* has \(3,\)"):
+        ev.evaluate("unicycle/Balance-v1", policy, [0], actuation="pattern1")
+
+
 def _example(name):
     import sys
 

@@ -58,7 +58,12 @@ class UnicycleVecEnv(VecEnv):
         self.venv.close()
 
     def get_images(self):
-        return [self.venv.render()] if self.venv.render_mode == "rgb_array" else []
+        """One (H, W, 3) frame per env of the native env's `render_envs` (default every env;
+        `make_vec_env(..., render_envs=[0])` draws only the first, a few ms less per frame),
+        which SB3's `render()` tiles and `VecVideoRecorder` records."""
+        if self.venv.render_mode != "rgb_array":
+            return [None] * self.num_envs
+        return list(self.venv.render())
 
     # attribute access: the native env is one object for all envs
     def _targets(self, indices):

@@ -20,6 +20,14 @@ from .vector import UnicycleVectorEnv  # noqa: E402
 #: control steps per episode: 10 s at the default control period dt * frame_skip = 0.01 s
 MAX_EPISODE_STEPS = 1000
 
+#: `spec.reward_threshold`, the return of an episode that does the task: Balance, a full
+#: 1000-step episode at a mean per-step cost (tilt + effort) under 0.05 (a fall before step 950
+#: cannot reach it; the committed PPO policy: 998.6); Ride, a full episode tracking the
+#: command about as well as issue 13's bar (|v_err|, |heading_err| about 0.1 m/s, 0.1 rad):
+#: RideLQR and its DAgger student reach 961, the Balance-recipe PPO policy (heading error
+#: 0.41 rad, worse than never turning) 869 does not (docs/rl.md)
+REWARD_THRESHOLDS = {"Balance": 950.0, "Ride": 900.0}
+
 #: what each version changes in the defaults: v1 normalizes the actions (a changed action
 #: space is a new version in gymnasium's convention; v0 keeps its N m Box)
 VERSIONS = {"v0": {}, "v1": {"normalized_actions": True}}
@@ -33,8 +41,9 @@ for _task in ("Balance", "Ride"):
                 entry_point="unicycle.envs.single:UnicycleEnv",
                 vector_entry_point="unicycle.envs.vector:UnicycleVectorEnv",
                 max_episode_steps=MAX_EPISODE_STEPS,
+                reward_threshold=REWARD_THRESHOLDS[_task],
                 kwargs={"task": _task.lower(), **_defaults},
             )
 
-__all__ = ["MAX_EPISODE_STEPS", "TORQUE_LIMITS", "VERSIONS", "EnvBatch", "UnicycleEnv",
+__all__ = ["MAX_EPISODE_STEPS", "REWARD_THRESHOLDS", "TORQUE_LIMITS", "VERSIONS", "EnvBatch", "UnicycleEnv",
            "UnicycleVectorEnv"]

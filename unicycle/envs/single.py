@@ -13,15 +13,18 @@ from .spaces import action_space, observation_space
 
 
 def check_options(env, options, extra="task, render_mode, max_episode_steps"):
-    """A TypeError naming the env and listing its options for an unknown keyword (before
-    `EnvBatch`, an internal class, would name itself)."""
+    """A TypeError for an unknown keyword, worded as Python words it ("UnicycleEnv.__init__()
+    got an unexpected keyword argument 'foo'") and then listing the env's options. The wording
+    matters beyond the reader: libraries probe constructors by it (torchrl's `GymEnv` passes
+    `frameskip=` and drops it only on that message). Checked before `EnvBatch`, an internal
+    class, would name itself."""
     known = [k for k in inspect.signature(EnvBatch).parameters
              if k not in ("n", "task", "max_steps")]
-    unknown = sorted(set(options) - set(known))
+    unknown = [k for k in options if k not in known]  # in the caller's order, as Python does
     if unknown:
-        raise TypeError(f"{env}: unknown option{'s' if len(unknown) > 1 else ''} "
-                        f"{', '.join(map(repr, unknown))}; the options are {extra}, "
-                        f"{', '.join(known)} (docs/rl.md)")
+        more = (f" (and {', '.join(map(repr, unknown[1:]))})" if len(unknown) > 1 else "")
+        raise TypeError(f"{env}.__init__() got an unexpected keyword argument {unknown[0]!r}"
+                        f"{more}; the options are {extra}, {', '.join(known)} (docs/rl.md)")
 
 
 class UnicycleEnv(gym.Env):
@@ -67,11 +70,24 @@ class UnicycleEnv(gym.Env):
             raise ValueError(f"render_mode: expected one of {self.metadata['render_modes']} or "
                              f"None, got {render_mode!r}")
         self.render_mode = render_mode
-        self.max_episode_steps = max_episode_steps
+        self._max_episode_steps = max_episode_steps
         self.observation_space = observation_space(self.sim)
         self.action_space = action_space(self.sim)
         self._render = Env0Renderer(self.sim, self.render_mode)
         self._bind_step()
+
+    @property
+    def max_episode_steps(self):
+        """The episode length: the constructor's `max_episode_steps` (this env truncates),
+        else the registered one of the id `gym.make` built it from (1000, what gymnasium's
+        `TimeLimit` truncates at), else None; so `env.get_wrapper_attr("max_episode_steps")`
+        is 1000 on a registered id, as on the vector env. gymnasium does not tell the env a
+        `gym.make(id, max_episode_steps=n)` override, which only `env.spec.max_episode_steps`
+        (the outer wrapper's spec) shows."""
+        if self._max_episode_steps is not None or self.spec is None:
+            return self._max_episode_steps
+        registered = gym.registry.get(self.spec.id)
+        return None if registered is None else registered.max_episode_steps
 
     def _bind_step(self):
         """`step` as the C call itself (`_core.Task.step1`, no Python frame around it) when
@@ -132,12 +148,13 @@ class UnicycleEnv(gym.Env):
 
     # pickling: rebuild from the constructor's kwargs, then restore the state and generators
     def __getstate__(self):
-        return {"kwargs": self._kwargs, "sim": self.sim.snapshot(),
+        return {"kwargs": self._kwargs, "sim": self.sim.snapshot(), "spec": self.spec,
                 "np_random": None if self._np_random is None
                 else self._np_random.bit_generator.state}
 
     def __setstate__(self, s):
         self.__init__(**s["kwargs"])
+        self.spec = s.get("spec")
         if s["np_random"] is not None:
             self._np_random = np.random.Generator(np.random.PCG64())
             self._np_random.bit_generator.state = s["np_random"]

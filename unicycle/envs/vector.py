@@ -14,6 +14,7 @@ with its `_`-mask (all True: every env reports them).
 
 from __future__ import annotations
 
+import dataclasses
 from typing import ClassVar
 
 import numpy as np
@@ -83,6 +84,20 @@ class UnicycleVectorEnv(VectorEnv):
                 raise ValueError(f"render_envs: expected None or env indices in "
                                  f"[0, {self.num_envs}), got {render_envs!r}")
         self._render = Env0Renderer(self.sim, self.render_mode)
+
+    @property
+    def spec(self):
+        """The `EnvSpec` `gym.make_vec` set, with an `AutoresetMode` argument stored as its
+        string value (which the constructor takes too), so `spec.to_json()` works and
+        `gym.make_vec(spec)` builds the same env."""
+        return self.__dict__.get("_spec")
+
+    @spec.setter
+    def spec(self, spec):
+        mode = None if spec is None else spec.kwargs.get("autoreset_mode")
+        if isinstance(mode, AutoresetMode):
+            spec = dataclasses.replace(spec, kwargs={**spec.kwargs, "autoreset_mode": mode.value})
+        self.__dict__["_spec"] = spec
 
     @property
     def autoreset_mode(self):
