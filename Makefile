@@ -42,10 +42,11 @@ $(VENV)/.ready: $(VENV)/.base
 	  || echo "make: $(TORCH_CPU) not found (set TORCH_INDEX): no torch, the SB3 tests are skipped"
 	touch $@
 
-# the package editable with what the tests need (+ the RL extra, SB3, when torch is there)
+# the package editable with what the tests need (+ the RL extras, SB3, torchrl, rl-zoo3, when
+# torch is there: without it they would pull PyPI's CUDA torch)
 build: $(VENV)/.ready
 	UNICYCLE_STRICT=1 $(PY) -m pip install -q --no-build-isolation -e \
-	  ".[$$($(PY) -c 'import torch' 2>/dev/null && echo test,rl || echo test)]"
+	  ".[$$($(PY) -c 'import torch' 2>/dev/null && echo test,rl,rl-clients || echo test)]"
 
 # the main job needs NumPy and matplotlib only: the package with its `plot` extra
 demo: $(VENV)/.base

@@ -45,5 +45,11 @@ for _task in ("Balance", "Ride"):
                 kwargs={"task": _task.lower(), **_defaults},
             )
 
+# rl_zoo3.train --gym-packages unicycle: its tuned hyperparameters (unicycle/zoo.py; nothing
+# is imported here unless rl-zoo3 already is)
+from .. import zoo as _zoo  # noqa: E402
+
+_zoo.install()
+
 __all__ = ["MAX_EPISODE_STEPS", "REWARD_THRESHOLDS", "TORQUE_LIMITS", "VERSIONS", "EnvBatch", "UnicycleEnv",
            "UnicycleVectorEnv"]
