@@ -10,10 +10,34 @@ IndexError in EnvRunnerGroup.get_spaces). RLlib passes `env_config` as keyword a
 `gymnasium.make_vec(id, ...)`, hence to the env's constructor; `--vectorize-mode
 vector_entry_point` gives each runner the native `UnicycleVectorEnv` instead of a
 SyncVectorEnv of single envs.
+
+Run from anywhere, the checkout's root included: Ray puts the driver's working directory at
+the front of every worker's `sys.path`, so from a checkout whose `unicycle/` is the unbuilt
+source tree (the package itself pip-installed) the workers would import that tree and fail
+(`ImportError ... _core`, reported by the driver as an IndexError). `ray_runtime_env` sees
+that case and gives the workers an empty `working_dir` instead (Ray then adds neither the
+working directory nor the script's), so they import the same unicycle as the driver.
 """
 
 import argparse
+import os
+import tempfile
 import time
+
+
+def ray_runtime_env():
+    """The `runtime_env` for `ray.init`: an empty `working_dir` when the working directory
+    holds a `unicycle/` package other than the one this process imports (see above), else
+    nothing. Returns (runtime_env, reason or None)."""
+    import unicycle
+
+    cwd = os.path.realpath(os.getcwd())
+    used = os.path.realpath(os.path.dirname(os.path.dirname(unicycle.__file__)))
+    if cwd != used and os.path.isfile(os.path.join(cwd, "unicycle", "__init__.py")):
+        empty = tempfile.mkdtemp(prefix="unicycle-rllib-")
+        return {"working_dir": empty}, (f"{cwd}/unicycle shadows the unicycle in {used} on "
+                                        f"Ray's workers: they start in {empty}")
+    return {}, None
 
 
 def probe(runner):
@@ -45,7 +69,10 @@ def main(argv=None):
     # iterations instead of 1.5 s were measured under other load)
     torch.set_num_threads(1)
     t0 = time.perf_counter()
-    ray.init(num_cpus=2, include_dashboard=False)
+    runtime_env, reason = ray_runtime_env()
+    if reason:
+        print(reason)
+    ray.init(num_cpus=2, include_dashboard=False, runtime_env=runtime_env)
     config = (
         PPOConfig()
         .environment(args.env_id, env_config={"actuation": args.actuation})  # -v1: +-1 actions
@@ -54,7 +81,11 @@ def main(argv=None):
         .training(train_batch_size_per_learner=4000, minibatch_size=500, num_epochs=10,
                   lr=3e-4, gamma=0.99)
     )
-    algo = config.build_algo()
+    try:
+        algo = config.build_algo()
+    except IndexError as e:  # what RLlib's driver shows when no EnvRunner could build the env
+        raise SystemExit(f"train_rllib.py: RLlib's env runners failed to create {args.env_id!r} "
+                         f"(their traceback is printed above; RLlib reports it as {e!r})") from e
     for info in algo.env_runner_group.foreach_env_runner(probe, local_env_runner=False):
         print("runner env:", info)
     print(f"setup {time.perf_counter() - t0:.1f} s")

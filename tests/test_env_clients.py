@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 from gymnasium.vector import AutoresetMode
 
-import unicycle
+import unicycle  # noqa: F401  (registers the ids)
 from unicycle.envs import MAX_EPISODE_STEPS, REWARD_THRESHOLDS, UnicycleEnv
 
 IDS = ["unicycle/Balance-v1", "unicycle/Ride-v1", "unicycle/Balance-v0", "unicycle/Ride-v0"]
@@ -24,7 +24,8 @@ def test_spec_reward_threshold_and_max_episode_steps(env_id):
     assert env.spec.reward_threshold == REWARD_THRESHOLDS[task]
     # below the best return of an episode (1 per step) and above what a fall at mid-episode gets
     assert MAX_EPISODE_STEPS / 2 < env.spec.reward_threshold < MAX_EPISODE_STEPS
-    assert env.get_wrapper_attr("max_episode_steps") == MAX_EPISODE_STEPS == env.spec.max_episode_steps
+    assert env.get_wrapper_attr("max_episode_steps") == MAX_EPISODE_STEPS
+    assert env.spec.max_episode_steps == MAX_EPISODE_STEPS
     vec = gym.make_vec(env_id, num_envs=2, vectorization_mode="vector_entry_point")
     assert vec.get_attr("max_episode_steps") == (MAX_EPISODE_STEPS,) * 2
     assert UnicycleEnv(max_episode_steps=7).max_episode_steps == 7

@@ -5,7 +5,21 @@
 >>> q = m.assemble(beta=0.01, gamma=0.01, alpha=0.01)
 """
 
-from . import linearize  # noqa: F401  (unicycle.linearize.lqr_controller after import unicycle)
+try:
+    from . import _core  # noqa: F401  (the C extension: first, so a missing build says so)
+except ImportError as _e:
+    import os as _os
+
+    _here = _os.path.dirname(_os.path.abspath(__file__))
+    if any(f.startswith("_core.") for f in _os.listdir(_here)):
+        raise
+    raise ImportError(
+        f"unicycle's C extension (_core) is not built in {_here}: this is an unbuilt source "
+        f"tree, imported because it comes first on sys.path (e.g. the working directory). "
+        f"Build it in place (python setup.py build_ext --inplace), or run from another "
+        f"directory to use the installed unicycle") from _e
+
+from . import linearize  # noqa: F401,E402  (unicycle.linearize.lqr_controller after import unicycle)
 from ._core import build_info
 from .batch import Batch
 from .control import Callback, Linear, Pattern1, Pattern2

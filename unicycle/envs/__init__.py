@@ -51,5 +51,5 @@ from .. import zoo as _zoo  # noqa: E402
 
 _zoo.install()
 
-__all__ = ["MAX_EPISODE_STEPS", "REWARD_THRESHOLDS", "TORQUE_LIMITS", "VERSIONS", "EnvBatch", "UnicycleEnv",
-           "UnicycleVectorEnv"]
+__all__ = ["MAX_EPISODE_STEPS", "REWARD_THRESHOLDS", "TORQUE_LIMITS", "VERSIONS", "EnvBatch",
+           "UnicycleEnv", "UnicycleVectorEnv"]
