@@ -142,6 +142,20 @@ class Trajectory:
 
         return plot_phase(self, path=path)
 
+    def show(self, *others, **kw):
+        """The interactive 3-D view inline in Jupyter, this ride and any `others` side by side
+        (`unicycle.view.figure`'s options; needs `pip install "unicycle[view]"`)."""
+        from .view import show
+
+        return show(self, *others, **kw)
+
+    def to_html(self, path, *others, **kw):
+        """The same view as one self-contained HTML file at `path` (plotly.js inside: opens
+        offline). Returns the plotly figure (`unicycle.view.to_html`)."""
+        from .view import to_html
+
+        return to_html(path, self, *others, **kw)
+
     def to_npz(self, path) -> None:
         np.savez_compressed(path, t=self.t, q=self.q, qd=self.qd, u=self.u,
                             residual=self.residual, energy=self.energy,
