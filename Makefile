@@ -12,7 +12,8 @@ CFLAGS_CORE := -std=c11 -O2 -g -ffp-contract=off -Wall -Wextra -pedantic -Wmissi
 LIBS_CORE := -lklu -lldl -lamd -lcolamd -lbtf -lsuitesparseconfig -lpthread -lm
 CORE_SRC := $(wildcard csrc/*.c) $(wildcard csrc/gen/*.c)
 
-.PHONY: demo test build wheel ctest bench sanitize valgrind fuzz clean system-deps
+.PHONY: demo test build wheel ctest bench sanitize valgrind fuzz clean system-deps view-deps \
+        rllib-check
 
 system-deps:
 	@if [ ! -f /usr/include/suitesparse/klu.h ] && ! pkg-config --exists KLU 2>/dev/null; then \
@@ -80,8 +81,24 @@ build/jacobian_cost: $(CORE_SRC) benchmarks/simd/jacobian_cost.c $(wildcard csrc
 ctest: build/test_core
 	./build/test_core
 
-test: build ctest
+# headless Chromium for the 3-D view's browser test (tests/test_view.py): Debian's package
+# (about 80 s and 130 packages from nothing; the test is skipped by name without it)
+view-deps:
+	@if ! command -v chromium >/dev/null && ! command -v chromium-browser >/dev/null; then \
+	  echo "installing chromium (the 3-D view's browser test)"; \
+	  SUDO=$$( [ "$$(id -u)" = 0 ] || echo sudo ); \
+	  $$SUDO apt-get update && $$SUDO apt-get install -y chromium || \
+	    echo "make: chromium could not be installed: the browser test is skipped"; \
+	fi
+
+test: build ctest view-deps
 	$(PY) -m pytest tests -q
+
+# Ray RLlib in its own virtual environment (Ray pins its own gymnasium): examples/train_rllib.py
+# from a checkout root with the package installed (tests/test_rllib_venv.py; about 2 min here,
+# 1 of them installing Ray)
+rllib-check: build
+	UNICYCLE_RLLIB=1 $(PY) -m pytest tests/test_rllib_venv.py -q -rs
 
 bench: build
 	$(PY) -m pip install -q mujoco

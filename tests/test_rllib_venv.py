@@ -60,7 +60,10 @@ def ray_venv(tmp_path_factory):
         f.write(f"import site; site.addsitedir({parent!r})\n")
     times["venv"] = time.perf_counter() - t
     t = time.perf_counter()
-    run(py, "-m", "pip", "install", "-q", RAY, whl, env=bare_env(), timeout=1800)
+    run(py, "-m", "pip", "install", "-q", RAY, env=bare_env(), timeout=1800)
+    # into the venv itself even where the shared site-packages has unicycle (make build's
+    # editable install): pip leaves that one alone ("outside environment")
+    run(py, "-m", "pip", "install", "-q", "--no-deps", "--force-reinstall", whl, env=bare_env())
     times["pip install"] = time.perf_counter() - t
     versions = run(py, "-c", "import ray, gymnasium, torch, unicycle; print(ray.__version__, "
                    "gymnasium.__version__, torch.__version__, unicycle.__file__)",

@@ -7,12 +7,12 @@ Chromium: Debian's `chromium` package (`make view-deps` installs it; the test is
 name where it is missing). plotly: the `view` extra."""
 
 import os
-import shutil
 import subprocess
 import sys
 
 import numpy as np
 import pytest
+from conftest import ROOT
 
 import unicycle
 from unicycle.render import Renderer, geometry
@@ -89,28 +89,24 @@ def test_to_html_is_self_contained(ride, tmp_path):
 
 # ---- in a real browser -----------------------------------------------------------------------
 
-CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
+def _screenshot_module():
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location(
+        "view_screenshot", os.path.join(ROOT, "scripts", "view_screenshot.py"))
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+shots = _screenshot_module()  # the script that makes docs/figures/view_pattern2.png
+CHROMIUM = shots.chromium()
 MAGENTA, CYAN, GREEN = (255, 0, 255), (0, 255, 255), (0x1e, 0x84, 0x49)  # body: Renderer.STYLE
 
 
-def _no_network_prefix():
-    """`unshare -n`: a process in a new network namespace has no network at all (root)."""
-    ok = shutil.which("unshare") and subprocess.run(
-        ["unshare", "-n", "true"], capture_output=True).returncode == 0
-    return ["unshare", "-n"] if ok else []
-
-
-def screenshot(html, png, frame, size=(900, 700)):
-    prefix = _no_network_prefix()
-    cmd = prefix + [CHROMIUM, "--headless", "--no-sandbox", "--disable-gpu",
-                    "--use-angle=swiftshader", "--enable-unsafe-swiftshader",
-                    "--hide-scrollbars", "--no-first-run", "--disable-extensions",
-                    # and, belt and braces, every request to a dead proxy
-                    "--proxy-server=http://127.0.0.1:9", "--proxy-bypass-list=<-loopback>",
-                    f"--window-size={size[0]},{size[1]}", "--virtual-time-budget=20000",
-                    f"--screenshot={png}", f"file://{html}#frame={frame}"]
-    res = subprocess.run(cmd, capture_output=True, text=True, timeout=180)
-    assert res.returncode == 0 and os.path.exists(png), res.stderr[-2000:]
+def screenshot(html, png, frame):
+    assert shots.no_network_prefix(), "unshare -n is not allowed here: the page would be online"
+    shots.screenshot(html, png, frame=frame, size=(900, 700))
     import matplotlib.image
 
     return (matplotlib.image.imread(png)[..., :3] * 255).round().astype(int)
@@ -145,14 +141,14 @@ def test_exported_html_offline_in_chromium_puts_the_robot_where_geometry_does(ri
     b = np.array([xr[1] - 0.1 * (xr[1] - xr[0]), ym, zr[1] - 0.15 * (zr[1] - zr[0])])
     for p, rgb in ((a, MAGENTA), (b, CYAN)):
         fig.add_trace(go.Scatter3d(x=[p[0]], y=[p[1]], z=[p[2]], mode="markers",
-                                   marker={"size": 9, "color": "rgb(%d,%d,%d)" % rgb,
+                                   marker={"size": 9, "color": "rgb({},{},{})".format(*rgb),
                                            "symbol": "square", "line": {"width": 0}},
                                    showlegend=False))
     fig.update_layout(showlegend=False)
     html = tmp_path / "ride.html"
     fig.write_html(str(html), include_plotlyjs=True, post_script=view._POST_SCRIPT)
     times = view.frame_times([ride], 10)
-    shots = {}
+    seen = {}
     for k in (0, len(times) - 1):
         img = screenshot(html, tmp_path / f"f{k}.png", k)
         pa, _ = centroid(img, MAGENTA, 40)
@@ -168,8 +164,8 @@ def test_exported_html_offline_in_chromium_puts_the_robot_where_geometry_does(ri
         assert count > 0.3 * height_px * 5  # most of the body line is visible (>= 5 px wide)
         np.testing.assert_allclose(got, expected, atol=0.05 * height_px,
                                    err_msg=f"frame {k}: the body is not where geometry puts it")
-        shots[k] = (got, expected)
+        seen[k] = (got, expected)
     # the frame change moved it, by what geometry says (PATTERN 2 rides forward in 1 s)
-    (g0, e0), (g1, e1) = shots.values()
+    (g0, e0), (g1, e1) = seen.values()
     assert e1[0] - e0[0] > 40  # px
     assert abs((g1[0] - g0[0]) - (e1[0] - e0[0])) < 0.05 * abs(e1[0] - e0[0]) + 3

@@ -172,12 +172,12 @@ def figure(*trajs, paths=None, titles=None, fps=25.0, max_frames=300, follow=Tru
         else:
             lay.update(fixed[0])
             lay["aspectratio"] = fixed[1]
-        lay["camera"] = camera or {"eye": {"x": 1.25, "y": -1.25, "z": 0.6}}
+        lay["camera"] = camera or {"eye": {"x": 1.45, "y": -1.45, "z": 0.7}}
         scene_layout[scene] = lay
     fig.update_layout(**scene_layout)
 
     frames = []
-    for k, t in enumerate(times):
+    for k in range(len(times)):
         data = [tr for i in range(n) for tr in _body_traces(go, geoms[i][k], scenes[i])]
         layout = ({scenes[i]: _follow_ranges(geoms[i][k]["contact"]) for i in range(n)}
                   if follow else None)
