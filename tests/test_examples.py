@@ -31,6 +31,7 @@ def test_pattern2_notebook_executes(tmp_path, monkeypatch):
     assert "peak |torque| [10.   15.   15.   12.19] N m" in text, text
     kinds = {k for o in outputs for k in o.get("data", {})}
     assert {"image/png", "text/html"} <= kinds  # the plot and the inline animation
+    _no_object_reprs(outputs)
 
 
 def test_rllib_example_trains_on_the_env_made_by_id():
@@ -60,3 +61,15 @@ def test_motion_turn_notebook_plans_and_rides_the_turn(tmp_path, monkeypatch):
     assert v <= 0.05 and a <= 0.05
     kinds = [k for o in outputs for k in o.get("data", {})]
     assert kinds.count("image/png") >= 3 and "text/html" in kinds
+    # the 3-D view of the executed ride with the planned path (plotly's notebook output)
+    assert any(k in kinds for k in ("application/vnd.plotly.v1+json",)) or \
+        any("Plotly.newPlot" in o.get("data", {}).get("text/html", "") for o in outputs)
+    assert "solves over 10 ms" in text and text.count("steps [") <= 1  # no list of hundreds
+    _no_object_reprs(outputs)
+
+
+def _no_object_reprs(outputs):
+    """No cell prints a matplotlib object's repr (a Legend, a Text) as its value."""
+    plain = [o["data"].get("text/plain", "") for o in outputs if "data" in o]
+    bad = [p for p in plain if "<matplotlib." in p or p.startswith(("Text(", "[<matplotlib"))]
+    assert not bad, bad

@@ -122,13 +122,20 @@ class LinearModel:
         return int(np.sum(s > rtol * s[0]))
 
     def uncontrollable_modes(self, rtol: float = 1e-9) -> list:
-        """Eigenvalues lam with rank [A - lam I, B] < 10 (Popov-Belevitch-Hautus)."""
-        out = []
-        for lam in self.eigenvalues:
+        """The uncontrollable modes' eigenvalues (Popov-Belevitch-Hautus): each distinct
+        eigenvalue lam once per unit of rank that [A - lam I, B] lacks of 10. A repeated
+        eigenvalue is tested once, so a double eigenvalue 0 with one uncontrollable direction
+        gives [0], not [0, 0]: the list's length is 10 minus the controllability rank."""
+        ev = self.eigenvalues
+        scale = max(1.0, float(np.abs(ev).max()))
+        out, seen = [], []
+        for lam in ev:
+            if any(abs(lam - m) <= 1e-6 * scale for m in seen):
+                continue
+            seen.append(lam)
             M = np.hstack([self.A - lam * np.eye(10), self.B])
             s = np.linalg.svd(M, compute_uv=False)
-            if s[-1] < rtol * s[0]:
-                out.append(lam)
+            out += [lam] * int(np.sum(s < rtol * s[0]))
         return out
 
     def unstable_controllable(self, tol: float = 1e-8) -> bool:

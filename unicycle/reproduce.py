@@ -190,8 +190,12 @@ def linear_report(echo=print):
             echo(f"{key}: beta* = {z0[3]:.5f} rad, u0 = {np.round(lin.u0, 4).tolist()} N m")
             echo("  eigenvalues: " + ", ".join(f"{e.real:.4g}" + (f"{e.imag:+.4g}j" if e.imag
                                                                  else "") for e in ev))
-            unc = ", ".join(f"{e.real:.2g}" for e in lin.uncontrollable_modes())
-            echo(f"  controllability rank {out[key]['ctrb_rank']} of 10; uncontrollable "
-                 f"eigenvalues (PBH): [{unc}]; every unstable mode controllable: "
-                 f"{out[key]['unstable_controllable']}")
+            unc = [complex(round(e.real, 9) + 0.0, round(e.imag, 9) + 0.0)  # no "-1e-17"
+                   for e in lin.uncontrollable_modes()]
+            where = ", ".join(f"{e.real:.2g}" + (f"{e.imag:+.2g}j" if e.imag else "")
+                              for e in unc)
+            modes = (f"{len(unc)} uncontrollable mode{'s' if len(unc) != 1 else ''}"
+                     + (f", eigenvalue {where} (PBH)" if unc else ""))
+            echo(f"  controllability rank {out[key]['ctrb_rank']} of 10: {modes}; every "
+                 f"unstable mode controllable: {out[key]['unstable_controllable']}")
     return out

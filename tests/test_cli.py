@@ -1,0 +1,45 @@
+"""The command line's polish: bad --t-final is a usage error, the usage text names the way it
+was run, and `linearize` counts uncontrollable modes once (PBH on distinct eigenvalues)."""
+
+import subprocess
+import sys
+
+import pytest
+from conftest import ROOT
+
+from unicycle.__main__ import program_name
+
+
+@pytest.mark.parametrize("cmd", ["reproduce", "fall", "compare"])
+@pytest.mark.parametrize("bad", ["-1", "0", "nan", "inf", "ten"])
+def test_bad_t_final_is_a_usage_error_not_a_traceback(cmd, bad, tmp_path):
+    res = subprocess.run([sys.executable, "-m", "unicycle", cmd, "--t-final", bad],
+                         capture_output=True, text=True, cwd=tmp_path,
+                         env={"PYTHONPATH": str(ROOT), "PATH": "/usr/bin:/bin"})
+    assert res.returncode == 2 and "Traceback" not in res.stderr, res.stderr
+    assert (f"python -m unicycle {cmd}: error: argument --t-final: expected a positive number "
+            f"of seconds, got {bad!r}") in res.stderr
+    assert not (tmp_path / "out").exists()
+
+
+def test_usage_text_names_the_console_script_or_python_m():
+    assert program_name("/venv/bin/unicycle") == "unicycle"
+    assert program_name("/src/unicycle/__main__.py") == "python -m unicycle"
+
+
+def test_linearize_reports_one_uncontrollable_mode_at_zero():
+    import unicycle
+    from unicycle.linearize import equilibrium, linearize
+    from unicycle.reproduce import linear_report
+
+    m = unicycle.Model()
+    z0, u0 = equilibrium(m, "pattern2", psid=0.0)
+    lin = linearize(m, "pattern2", z0, u0)
+    assert sum(abs(e) < 1e-9 for e in lin.eigenvalues) == 2  # 0 is a double eigenvalue
+    unc = lin.uncontrollable_modes()
+    assert len(unc) == 10 - lin.controllability_rank() == 1 and abs(unc[0]) < 1e-9
+    lines = []
+    out = linear_report(echo=lines.append)
+    ranks = [ln for ln in lines if "controllability rank" in ln]
+    assert len(ranks) == len(out) == 6  # three actuations, at rest and riding
+    assert all("rank 9 of 10: 1 uncontrollable mode, eigenvalue 0 (PBH)" in ln for ln in ranks)
