@@ -106,6 +106,13 @@ def test_torchrl_frame_skip_collector_serial_env_and_native_vector_env():
     assert [b.numel() for b in batches] == [300, 300]
     assert all(torch.isfinite(b["next", "reward"]).all() for b in batches)
 
+    # from_pixels: torchrl makes the env with render_mode="rgb_array" and reads render()
+    px = GymEnv("unicycle/Balance-v1", from_pixels=True, pixels_only=False)
+    td = px.rollout(3)
+    assert td["pixels"].shape == (3, 400, 400, 3) and td["pixels"].dtype == torch.uint8
+    assert td["pixels"][0].float().std() > 5  # a drawing, not a blank canvas
+    px.close()
+
     s = SerialEnv(2, lambda: GymEnv("unicycle/Balance-v1"))
     check_env_specs(s)
     s.close()
