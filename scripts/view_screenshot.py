@@ -39,7 +39,10 @@ def screenshot(html, png, frame=None, size=(900, 600), budget_ms=20000):
         "--disable-extensions", "--proxy-server=http://127.0.0.1:9",
         "--proxy-bypass-list=<-loopback>", f"--window-size={size[0]},{size[1]}",
         f"--virtual-time-budget={budget_ms}", f"--screenshot={os.path.abspath(png)}", url]
-    res = subprocess.run(cmd, capture_output=True, text=True, timeout=180)
+    # the browser is not the code under test: no sanitizer runtime preloaded into it
+    # (make sanitize runs the suite with LD_PRELOAD=libasan)
+    env = {k: v for k, v in os.environ.items() if k not in ("LD_PRELOAD", "PYTHONMALLOC")}
+    res = subprocess.run(cmd, capture_output=True, text=True, timeout=180, env=env)
     if res.returncode != 0 or not os.path.exists(png):
         raise RuntimeError(f"chromium failed ({res.returncode}): {res.stderr[-2000:]}")
     return res.stderr
