@@ -17,7 +17,7 @@ from conftest import ROOT
 import unicycle
 from unicycle.render import Renderer, geometry
 
-go = pytest.importorskip("plotly.graph_objects", reason="view tests: plotly is not installed")
+pytest.importorskip("plotly", reason="view tests: plotly is not installed")
 from unicycle import view  # noqa: E402
 
 
@@ -134,19 +134,19 @@ def test_exported_html_offline_in_chromium_puts_the_robot_where_geometry_does(ri
     # markers at known points calibrate the map and the body must be where geometry says
     cam = {"eye": {"x": 0, "y": -2.5, "z": 0}, "up": {"x": 0, "y": 0, "z": 1},
            "center": {"x": 0, "y": 0, "z": 0}, "projection": {"type": "orthographic"}}
-    fig = view.figure(ride, fps=10, follow=False, camera=cam)
-    (xr, yr, zr) = (fig.layout.scene[a].range for a in ("xaxis", "yaxis", "zaxis"))
+    fig = view.figure_dict(ride, fps=10, follow=False, camera=cam)  # what to_html writes
+    (xr, yr, zr) = (fig["layout"]["scene"][a]["range"] for a in ("xaxis", "yaxis", "zaxis"))
     ym = 0.5 * (yr[0] + yr[1])
     a = np.array([xr[0] + 0.1 * (xr[1] - xr[0]), ym, zr[0] + 0.15 * (zr[1] - zr[0])])
     b = np.array([xr[1] - 0.1 * (xr[1] - xr[0]), ym, zr[1] - 0.15 * (zr[1] - zr[0])])
     for p, rgb in ((a, MAGENTA), (b, CYAN)):
-        fig.add_trace(go.Scatter3d(x=[p[0]], y=[p[1]], z=[p[2]], mode="markers",
-                                   marker={"size": 9, "color": "rgb({},{},{})".format(*rgb),
-                                           "symbol": "square", "line": {"width": 0}},
-                                   showlegend=False))
-    fig.update_layout(showlegend=False)
+        fig["data"].append({"type": "scatter3d", "x": [p[0]], "y": [p[1]], "z": [p[2]],
+                            "mode": "markers", "showlegend": False,
+                            "marker": {"size": 9, "color": "rgb({},{},{})".format(*rgb),
+                                       "symbol": "square", "line": {"width": 0}}})
+    fig["layout"]["showlegend"] = False
     html = tmp_path / "ride.html"
-    fig.write_html(str(html), include_plotlyjs=True, post_script=view._POST_SCRIPT)
+    view.write_html(fig, html)
     times = view.frame_times([ride], 10)
     seen = {}
     for k in (0, len(times) - 1):

@@ -151,10 +151,10 @@ class Trajectory:
 
     def to_html(self, path, *others, **kw):
         """The same view as one self-contained HTML file at `path` (plotly.js inside: opens
-        offline). Returns the plotly figure (`unicycle.view.to_html`)."""
+        offline; `unicycle.view.to_html`)."""
         from .view import to_html
 
-        return to_html(path, self, *others, **kw)
+        to_html(path, self, *others, **kw)
 
     def to_npz(self, path) -> None:
         np.savez_compressed(path, t=self.t, q=self.q, qd=self.qd, u=self.u,

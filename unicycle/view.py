@@ -76,19 +76,21 @@ def state_at(traj, t):
     return np.concatenate([traj.q[k], traj.qd[k]])
 
 
-def _body_traces(go, g, scene):
-    """One line per body (hover names it; the legend keeps to the track and path)."""
+def _body_traces(g, scene):
+    """One line per body as a plain trace dict (hover names it; the legend keeps to the track
+    and path). Plain dicts: plotly's per-property validation of ~2000 trace objects would
+    take most of the time of a 10-s ride's figure."""
     out = []
     for name in BODIES:
         color, width = Renderer.STYLE[name]
         p = np.round(g[name], 4)  # 0.1 mm: a third of the file of full doubles
-        out.append(go.Scatter3d(x=p[:, 0], y=p[:, 1], z=p[:, 2], mode="lines", name=name,
-                                line={"color": color, "width": 2.5 * width}, scene=scene,
-                                showlegend=False, hoverinfo="name"))
+        out.append({"type": "scatter3d", "x": p[:, 0], "y": p[:, 1], "z": p[:, 2],
+                    "mode": "lines", "name": name, "scene": scene, "showlegend": False,
+                    "line": {"color": color, "width": 2.5 * width}, "hoverinfo": "name"})
     c = np.round(g["contact"], 4)
-    out.append(go.Scatter3d(x=[c[0]], y=[c[1]], z=[c[2]], mode="markers", name="contact",
-                            marker={"color": "#000000", "size": 3}, scene=scene,
-                            showlegend=False, hoverinfo="name"))
+    out.append({"type": "scatter3d", "x": [c[0]], "y": [c[1]], "z": [c[2]], "mode": "markers",
+                "name": "contact", "scene": scene, "showlegend": False,
+                "marker": {"color": "#000000", "size": 3}, "hoverinfo": "name"})
     return out
 
 
@@ -114,16 +116,11 @@ def _fixed_ranges(trajs_geoms, paths):
     return ranges, ratio
 
 
-def figure(*trajs, paths=None, titles=None, fps=25.0, max_frames=300, follow=True,
-           camera=None, height=560):
-    """A plotly `Figure` of one or more `Trajectory`s side by side, one 3-D scene each, with
-    play/pause buttons and a time slider over `frame_times(trajs, fps, max_frames)`.
-
-    paths: None, or one entry per trajectory (None or an (m, 2+) array of ground points in m,
-    e.g. a planned path or a commanded route), drawn dashed on the floor. titles: one string
-    per trajectory (default its label and status). follow: the scene follows each wheel (True)
-    or shows the whole ride (False). camera: a plotly scene camera dict for every scene."""
-    go, make_subplots = _plotly()
+def figure_dict(*trajs, paths=None, titles=None, fps=25.0, max_frames=300, follow=True,
+                camera=None, height=560):
+    """`figure`'s content as a plain dict (data, layout, frames), unvalidated: what `to_html`
+    and `show` hand to plotly directly. Same arguments as `figure`."""
+    _, make_subplots = _plotly()
     if not trajs:
         raise ValueError("figure: expected at least one Trajectory")
     n = len(trajs)
@@ -140,55 +137,55 @@ def figure(*trajs, paths=None, titles=None, fps=25.0, max_frames=300, follow=Tru
     times = frame_times(trajs, fps, max_frames)
     geoms = [[geometry(tr.params, state_at(tr, t)) for t in times] for tr in trajs]
 
-    fig = make_subplots(rows=1, cols=n, specs=[[{"type": "scene"}] * n],
-                        subplot_titles=list(titles), horizontal_spacing=0.02)
+    # the scenes' domains and titles from plotly's own subplot layout (no data: cheap)
+    layout = make_subplots(rows=1, cols=n, specs=[[{"type": "scene"}] * n],
+                           subplot_titles=list(titles),
+                           horizontal_spacing=0.02).to_dict()["layout"]
     scenes = ["scene" if i == 0 else f"scene{i + 1}" for i in range(n)]
-    moving = []  # indices of the traces the frames replace
+    data, moving = [], []  # moving: indices of the traces the frames replace
     for i, (tr, scene) in enumerate(zip(trajs, scenes)):
-        track = tr.q[:, :2]
-        fig.add_trace(go.Scatter3d(x=track[:, 0], y=track[:, 1], z=np.zeros(len(track)),
-                                   mode="lines", name="ground track", scene=scene,
-                                   line={"color": TRACK_COLOR, "width": 3},
-                                   legendgroup="track", showlegend=i == 0, hoverinfo="name"))
+        track = np.round(tr.q[:, :2], 4)
+        data.append({"type": "scatter3d", "x": track[:, 0], "y": track[:, 1],
+                     "z": np.zeros(len(track)), "mode": "lines", "name": "ground track",
+                     "scene": scene, "line": {"color": TRACK_COLOR, "width": 3},
+                     "legendgroup": "track", "showlegend": i == 0, "hoverinfo": "name"})
         if paths[i] is not None:
             p = paths[i]
-            fig.add_trace(go.Scatter3d(x=p[:, 0], y=p[:, 1], z=np.zeros(len(p)), mode="lines",
-                                       name="path", scene=scene, legendgroup="path",
-                                       line={"color": PATH_COLOR, "width": 4, "dash": "dash"},
-                                       showlegend=True, hoverinfo="name"))
-        start = len(fig.data)
-        for trace in _body_traces(go, geoms[i][0], scene):
-            fig.add_trace(trace)
-        moving += list(range(start, len(fig.data)))
+            data.append({"type": "scatter3d", "x": p[:, 0], "y": p[:, 1],
+                         "z": np.zeros(len(p)), "mode": "lines", "name": "path",
+                         "scene": scene, "legendgroup": "path", "showlegend": True,
+                         "line": {"color": PATH_COLOR, "width": 4, "dash": "dash"},
+                         "hoverinfo": "name"})
+        start = len(data)
+        data += _body_traces(geoms[i][0], scene)
+        moving += list(range(start, len(data)))
 
     fixed = None if follow else _fixed_ranges([g for gs in geoms for g in gs], paths)
-    scene_layout = {}
     for i, scene in enumerate(scenes):
-        lay = {"aspectmode": "manual", "xaxis_title": "x (m)", "yaxis_title": "y (m)",
-               "zaxis_title": "z (m)"}
         if follow:
-            lay.update(_follow_ranges(geoms[i][0]["contact"]))
-            lay["aspectratio"] = {"x": 1, "y": 1, "z": FOLLOW_HEIGHT / (2 * FOLLOW_HALF)}
+            ranges = _follow_ranges(geoms[i][0]["contact"])
+            ratio = {"x": 1, "y": 1, "z": FOLLOW_HEIGHT / (2 * FOLLOW_HALF)}
         else:
-            lay.update(fixed[0])
-            lay["aspectratio"] = fixed[1]
-        lay["camera"] = camera or {"eye": {"x": 1.45, "y": -1.45, "z": 0.7}}
-        scene_layout[scene] = lay
-    fig.update_layout(**scene_layout)
+            ranges, ratio = fixed
+        lay = layout.setdefault(scene, {})
+        for ax, label in (("xaxis", "x (m)"), ("yaxis", "y (m)"), ("zaxis", "z (m)")):
+            lay[ax] = {"title": {"text": label}, **ranges[ax]}
+        lay.update(aspectmode="manual", aspectratio=ratio,
+                   camera=camera or {"eye": {"x": 1.45, "y": -1.45, "z": 0.7}})
 
     frames = []
     for k in range(len(times)):
-        data = [tr for i in range(n) for tr in _body_traces(go, geoms[i][k], scenes[i])]
-        layout = ({scenes[i]: _follow_ranges(geoms[i][k]["contact"]) for i in range(n)}
-                  if follow else None)
-        frames.append(go.Frame(name=str(k), data=data, traces=moving, layout=layout))
-    fig.frames = frames
+        fr = {"name": str(k), "traces": moving,
+              "data": [tr for i in range(n) for tr in _body_traces(geoms[i][k], scenes[i])]}
+        if follow:
+            fr["layout"] = {scenes[i]: _follow_ranges(geoms[i][k]["contact"]) for i in range(n)}
+        frames.append(fr)
 
     play = {"frame": {"duration": 1000.0 / fps, "redraw": True}, "fromcurrent": True,
             "transition": {"duration": 0}, "mode": "immediate"}
     still = {"frame": {"duration": 0, "redraw": True}, "transition": {"duration": 0},
              "mode": "immediate"}
-    fig.update_layout(
+    layout.update(
         height=height, margin={"l": 0, "r": 0, "t": 60, "b": 70},
         legend={"orientation": "h", "y": 1.0, "x": 0.0, "yanchor": "bottom"},
         updatemenus=[{"type": "buttons", "direction": "left", "x": 0.0, "y": 0.0,
@@ -203,19 +200,44 @@ def figure(*trajs, paths=None, titles=None, fps=25.0, max_frames=300, follow=Tru
                   "steps": [{"label": f"{t:.2f}", "method": "animate",
                              "args": [[str(k)], still]} for k, t in enumerate(times)]}],
     )
-    return fig
+    return {"data": data, "layout": layout, "frames": frames}
+
+
+def figure(*trajs, **kw):
+    """A plotly `Figure` of one or more `Trajectory`s side by side, one 3-D scene each, with
+    play/pause buttons and a time slider over `frame_times(trajs, fps, max_frames)`.
+
+    Options: paths (None, or one entry per trajectory: None or an (m, 2+) array of ground
+    points in m, e.g. a planned path or a commanded route, drawn dashed on the floor), titles
+    (one string per trajectory; default its label and status), fps (25) and max_frames (300),
+    follow (True: the scene follows each wheel; False: the whole ride), camera (a plotly scene
+    camera dict for every scene), height (px). The Figure is validated by plotly, which takes a
+    few seconds for a long ride; `to_html` and `show` skip that."""
+    go, _ = _plotly()
+    return go.Figure(figure_dict(*trajs, **kw))
 
 
 def to_html(path, *trajs, **kw):
-    """Writes `figure(*trajs, **kw)` to `path` as one self-contained HTML file: plotly.js is
-    inside (no CDN, no network), and `#frame=K` in the URL opens it at frame K."""
-    fig = figure(*trajs, **kw)
-    fig.write_html(str(path), include_plotlyjs=True, full_html=True, auto_play=False,
-                   post_script=_POST_SCRIPT)
-    return fig
+    """Writes the view of `trajs` (`figure`'s options) to `path` as one self-contained HTML
+    file: plotly.js is inside (no CDN, no network), and `#frame=K` in the URL opens it at
+    frame K."""
+    write_html(figure_dict(*trajs, **kw), path)
+
+
+def write_html(fig, path):
+    """Writes a `figure` or `figure_dict` (e.g. with traces of your own added) as `to_html`
+    does: one file with plotly.js inside and the `#frame=K` handler."""
+    import plotly.io as pio
+
+    _plotly()
+    pio.write_html(fig, str(path), validate=not isinstance(fig, dict), include_plotlyjs=True,
+                   full_html=True, auto_play=False, post_script=_POST_SCRIPT)
 
 
 def show(*trajs, renderer=None, **kw):
-    """Displays `figure(*trajs, **kw)` (inline in Jupyter; plotly's `renderer` otherwise).
-    Returns None, so a notebook cell does not show the figure twice; `figure()` returns it."""
-    figure(*trajs, **kw).show(renderer=renderer)
+    """Displays the view of `trajs` (inline in Jupyter; plotly's `renderer` otherwise).
+    Returns None, so a notebook cell does not show it twice; `figure()` returns the Figure."""
+    import plotly.io as pio
+
+    _plotly()
+    pio.show(figure_dict(*trajs, **kw), renderer=renderer, validate=False)
