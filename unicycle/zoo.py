@@ -12,7 +12,8 @@ registration, only when rl-zoo3 is already imported: `import unicycle` never imp
 makes that read take this package's `hyperparams/<algo>.yml` for the `unicycle/...` ids it
 holds, when the zoo's own file is the one in use and does not name the id. An explicit
 `--conf-file` is left alone, and so are all other ids. The same file also works the zoo's
-plain way: `--conf-file <path of hyperparams/ppo.yml>` (`config_path("ppo")`).
+plain way: `--conf-file <path of hyperparams/ppo.yml>` (`config_path("ppo")`). Code that
+imports unicycle before rl-zoo3 and drives `ExperimentManager` itself calls `install()`.
 """
 
 from __future__ import annotations
