@@ -50,6 +50,29 @@ def test_rllib_example_trains_on_the_env_made_by_id():
     assert "iter 2:" in res.stdout
 
 
+def test_rllib_example_keeps_ray_workers_off_an_unbuilt_tree(tmp_path, monkeypatch):
+    """train_rllib.ray_runtime_env (no Ray needed): an empty working_dir for Ray's workers
+    exactly when the working directory holds a unicycle/ other than the imported one (the
+    full run, in Ray's own venv: tests/test_rllib_venv.py)."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("train_rllib",
+                                                  ROOT / "examples" / "train_rllib.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    monkeypatch.chdir(tmp_path)
+    assert mod.ray_runtime_env() == ({}, None)  # nothing to shadow here
+    (tmp_path / "unicycle").mkdir()
+    (tmp_path / "unicycle" / "__init__.py").write_text("")
+    env, reason = mod.ray_runtime_env()
+    assert set(env) == {"working_dir"} and os.listdir(env["working_dir"]) == []
+    assert "shadows the unicycle" in reason
+    import unicycle
+
+    monkeypatch.chdir(os.path.dirname(os.path.dirname(unicycle.__file__)))
+    assert mod.ray_runtime_env() == ({}, None)  # the imported package is the one here
+
+
 def test_motion_turn_notebook_plans_and_rides_the_turn(tmp_path, monkeypatch):
     """examples/motion_turn.ipynb: a plan, the MPC in closed loop, planned vs executed."""
     import re
