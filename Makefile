@@ -96,8 +96,9 @@ test: build ctest view-deps
 
 # Ray RLlib in its own virtual environment (Ray pins its own gymnasium): examples/train_rllib.py
 # from a checkout root with the package installed (tests/test_rllib_venv.py; about 2 min here,
-# 1 of them installing Ray)
-rllib-check: build
+# 1 of them installing Ray). Runs after `make build` (.ci/run: after make test), which it does
+# not repeat: a second editable install would rebuild the extension for nothing
+rllib-check: $(VENV)/.ready
 	UNICYCLE_RLLIB=1 $(PY) -m pytest tests/test_rllib_venv.py -q -rs
 
 bench: build
