@@ -95,7 +95,7 @@ test: build ctest view-deps
 	$(PY) -m pytest tests -q
 
 # Ray RLlib in its own virtual environment (Ray pins its own gymnasium): examples/train_rllib.py
-# from a checkout root with the package installed (tests/test_rllib_venv.py; about 2 min here,
+# from a checkout root with the package installed (tests/test_rllib_venv.py; 2-3 min here,
 # 1 of them installing Ray). Runs after `make build` (.ci/run: after make test), which it does
 # not repeat: a second editable install would rebuild the extension for nothing
 rllib-check: $(VENV)/.ready
