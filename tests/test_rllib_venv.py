@@ -5,8 +5,8 @@ so it gets its own virtual environment, like the gymnasium 0.29 test of test_whe
 
 Cost: Ray is big. The venv shares the test interpreter's site-packages through a .pth line
 (torch's CPU build, NumPy, SciPy, pandas... are not installed again; pip installs only what is
-missing or pinned differently: ray, gymnasium 1.2.2, pyarrow and a few more), and pip's cache
-makes a second run cheaper. Opt-in: runs with UNICYCLE_RLLIB=1 (`make rllib-check`, which
+missing or pinned differently: ray, gymnasium 1.2.2, pyarrow and a few more): about 65 s of
+pip here, the whole test 2-3 min. Opt-in: runs with UNICYCLE_RLLIB=1 (`make rllib-check`, which
 .ci/run calls), otherwise skipped by name."""
 
 import os
