@@ -1,6 +1,7 @@
 """The command line's polish: bad --t-final is a usage error, the usage text names the way it
 was run, and `linearize` counts uncontrollable modes once (PBH on distinct eigenvalues)."""
 
+import os
 import subprocess
 import sys
 
@@ -15,7 +16,7 @@ from unicycle.__main__ import program_name
 def test_bad_t_final_is_a_usage_error_not_a_traceback(cmd, bad, tmp_path):
     res = subprocess.run([sys.executable, "-m", "unicycle", cmd, "--t-final", bad],
                          capture_output=True, text=True, cwd=tmp_path,
-                         env={"PYTHONPATH": str(ROOT), "PATH": "/usr/bin:/bin"})
+                         env=dict(os.environ, PYTHONPATH=str(ROOT)))
     assert res.returncode == 2 and "Traceback" not in res.stderr, res.stderr
     assert (f"python -m unicycle {cmd}: error: argument --t-final: expected a positive number "
             f"of seconds, got {bad!r}") in res.stderr
