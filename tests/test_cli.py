@@ -8,19 +8,29 @@ import sys
 import pytest
 from conftest import ROOT
 
-from unicycle.__main__ import program_name
+from unicycle.__main__ import main, program_name
+
+
+def test_bad_t_final_is_a_usage_error_not_a_traceback(tmp_path):
+    """The issue's command, as a user runs it."""
+    res = subprocess.run([sys.executable, "-m", "unicycle", "reproduce", "--t-final", "-1"],
+                         capture_output=True, text=True, cwd=tmp_path,
+                         env=dict(os.environ, PYTHONPATH=str(ROOT)))
+    assert res.returncode == 2 and "Traceback" not in res.stderr, res.stderr
+    assert ("python -m unicycle reproduce: error: argument --t-final: expected a positive "
+            "number of seconds, got '-1'") in res.stderr
+    assert not (tmp_path / "out").exists()
 
 
 @pytest.mark.parametrize("cmd", ["reproduce", "fall", "compare"])
 @pytest.mark.parametrize("bad", ["-1", "0", "nan", "inf", "ten"])
-def test_bad_t_final_is_a_usage_error_not_a_traceback(cmd, bad, tmp_path):
-    res = subprocess.run([sys.executable, "-m", "unicycle", cmd, "--t-final", bad],
-                         capture_output=True, text=True, cwd=tmp_path,
-                         env=dict(os.environ, PYTHONPATH=str(ROOT)))
-    assert res.returncode == 2 and "Traceback" not in res.stderr, res.stderr
+def test_every_t_final_is_checked(cmd, bad, capsys, monkeypatch):
+    monkeypatch.setattr(sys, "argv", ["/src/unicycle/__main__.py"])
+    with pytest.raises(SystemExit) as e:
+        main([cmd, "--t-final", bad])
+    assert e.value.code == 2
     assert (f"python -m unicycle {cmd}: error: argument --t-final: expected a positive number "
-            f"of seconds, got {bad!r}") in res.stderr
-    assert not (tmp_path / "out").exists()
+            f"of seconds, got {bad!r}") in capsys.readouterr().err
 
 
 def test_usage_text_names_the_console_script_or_python_m():
