@@ -27,14 +27,25 @@ static ucStatus assemble_rest(const ucModel* m, double* x)
   return uc_assemble(m, 0, 0, 0, 0, 0, 0, 0, x);
 }
 
-ucStatus uc_batch_init(ucBatch* b, size_t n, const ucParams* params, size_t nparams,
-                       ucActuation act, double dt, int substeps, ucSolver solver, int threads,
-                       size_t* bad)
+ucBatchDef uc_default_batch_def(void)
+{
+  ucBatchDef d = {1, NULL, 1, UC_ACT_PATTERN2, 1e-3, 1, 1.0, 1.0, UC_SOLVER_DENSE, 0};
+  return d;
+}
+
+ucStatus uc_batch_init(ucBatch* b, const ucBatchDef* def, size_t* bad)
 {
   memset(b, 0, sizeof *b);
-  if (n == 0 || !params || !(nparams == 1 || nparams == n) || !(dt > 0) || !isfinite(dt) ||
-      substeps < 1 || uc_actuation_size(act) == 0 ||
-      !(solver == UC_SOLVER_DENSE || solver == UC_SOLVER_KLU) || threads > UC_BATCH_MAX_THREADS)
+  if (!def) return UC_ERR_ARGUMENT;
+  size_t n = def->n, nparams = def->nparams;
+  ucParams table1 = uc_default_params();
+  const ucParams* params = def->params ? def->params : &table1;
+  int threads = def->threads;
+  if (n == 0 || !(nparams == 1 || (def->params && nparams == n)) || !(def->dt > 0) ||
+      !isfinite(def->dt) || def->substeps < 1 || uc_actuation_size(def->actuation) == 0 ||
+      !(def->gamma_max > 0) || !(def->beta_max > 0) ||
+      !(def->solver == UC_SOLVER_DENSE || def->solver == UC_SOLVER_KLU) ||
+      threads > UC_BATCH_MAX_THREADS)
     return UC_ERR_ARGUMENT;
   if (threads <= 0) {
     long c = sysconf(_SC_NPROCESSORS_ONLN);
@@ -42,12 +53,10 @@ ucStatus uc_batch_init(ucBatch* b, size_t n, const ucParams* params, size_t npar
   }
   b->n = n;
   b->nmodels = nparams;
-  b->actuation = act;
-  b->nu = uc_actuation_size(act);
-  b->dt = dt;
-  b->substeps = substeps;
-  b->gamma_max = b->beta_max = 1.0;
-  b->solver = solver;
+  b->spec = (ucStepSpec){def->actuation, def->dt, def->substeps, def->gamma_max, def->beta_max,
+                         NULL};
+  b->nu = uc_actuation_size(def->actuation);
+  b->solver = def->solver;
   b->threads = b->max_threads = threads;
   b->models = alloc_zero(nparams, 1, sizeof(ucModel));
   b->x = alloc_zero(n, UC_NX, sizeof(double));
@@ -75,11 +84,11 @@ ucStatus uc_batch_init(ucBatch* b, size_t n, const ucParams* params, size_t npar
     }
   }
   memcpy(b->x, b->x_reset, sizeof(double) * n * UC_NX);
-  if (solver == UC_SOLVER_KLU) {
+  if (b->solver == UC_SOLVER_KLU) {
     /* one symbolic analysis for the batch: every env's KKT has the pattern
      * of env 0's (structural, parameter-independent) */
-    b->sparse = uc_sparse_new(&b->models[0], threads);
-    if (!b->sparse) {
+    b->spec.sparse = uc_sparse_new(&b->models[0], threads);
+    if (!b->spec.sparse) {
       st = UC_ERR_SOLVE;
       goto fail;
     }
@@ -93,7 +102,7 @@ fail:
 void uc_batch_free(ucBatch* b)
 {
   uci_pool_free(b->pool);
-  uc_sparse_free(b->sparse);
+  uc_sparse_free(b->spec.sparse);
   free(b->models);
   free(b->x);
   free(b->t);
@@ -103,37 +112,9 @@ void uc_batch_free(ucBatch* b)
   memset(b, 0, sizeof *b);
 }
 
-/* what every env's step in this batch holds constant */
-static ucStepSpec step_spec(const ucBatch* b)
-{
-  ucStepSpec s = {b->actuation, b->dt,         b->substeps,
-                  b->gamma_max, b->beta_max, b->solver == UC_SOLVER_KLU ? b->sparse : NULL};
-  return s;
-}
-
-/* env i: reset, skipped when frozen, or one uc_env_step with the torques of
- * u (copied to u_last) or of the controller (written to u_last) */
-static void step_env(const ucBatch* b, const ucStepSpec* s, size_t i, int worker,
-                     const double* u, const uint8_t* reset)
-{
-  double* x = b->x + i * UC_NX;
-  if (reset && reset[i]) {
-    memcpy(x, b->x_reset + i * UC_NX, sizeof(double) * UC_NX);
-    b->t[i] = 0;
-    b->status[i] = UC_OK;
-    return;
-  }
-  if (b->status[i] != UC_OK) return;
-  double* ui = b->u_last + i * (size_t)b->nu;
-  if (u && u != b->u_last) memcpy(ui, u + i * (size_t)b->nu, sizeof(double) * (size_t)b->nu);
-  ucStatus st = uc_env_step(uci_model_of(b, i), s, u ? NULL : b->controller, worker, b->t[i], x,
-                            ui);
-  if (st == UC_OK || st == UC_ERR_FALL) b->t[i] += b->dt;
-  b->status[i] = st;
-}
-
-/* the same as step_env up to the integration: 1 when env i is to step, its
- * torques in u_last (the controller's computed here, a failure frozen) */
+/* env i before its step: a reset (its x_reset row, time 0, status 0) or a
+ * frozen env is not stepped (0); else 1, with its torques in u_last (u's,
+ * or the controller's computed here, a failure frozen) */
 static int prepare_env(const ucBatch* b, size_t i, const double* u, const uint8_t* reset)
 {
   double* x = b->x + i * UC_NX;
@@ -154,6 +135,13 @@ static int prepare_env(const ucBatch* b, size_t i, const double* u, const uint8_
     }
   }
   return 1;
+}
+
+/* env i after its step of status st: stepped (its time advanced) unless it failed */
+static void finish_env(const ucBatch* b, size_t i, int32_t st)
+{
+  if (st == UC_OK || st == UC_ERR_FALL) b->t[i] += b->spec.dt;
+  b->status[i] = st;
 }
 
 typedef struct {
@@ -191,10 +179,7 @@ static void run_lanes(const job* j, size_t lo, size_t hi)
     }
     if (k == W || (i == hi && k > 0)) {
       uci_env_step_lanes(j->lanes, j->spec, k, ms, xs, us, st);
-      for (int l = 0; l < k; l++) {
-        if (st[l] == UC_OK || st[l] == UC_ERR_FALL) b->t[idx[l]] += b->dt;
-        b->status[idx[l]] = st[l];
-      }
+      for (int l = 0; l < k; l++) finish_env(b, idx[l], st[l]);
       k = 0;
       /* the last groups' envs (and the skipped ones among them) while they are in
        * cache, AFTER_ENVS at a time: fewer calls (8, 64 and 512 measured alike) */
@@ -215,8 +200,11 @@ static void run_chunk(void* arg, int w)
   size_t n = j->b->n, lo = n * (size_t)w / (size_t)j->chunks;
   size_t hi = n * (size_t)(w + 1) / (size_t)j->chunks;
   if (j->spec->sparse) {
+    const ucBatch* b = j->b;
     for (size_t i = lo; i < hi; i++) {
-      step_env(j->b, j->spec, i, w, j->u, j->reset);
+      if (prepare_env(b, i, j->u, j->reset))
+        finish_env(b, i, uc_env_step(uci_model_of(b, i), j->spec, NULL, w, b->t[i],
+                                     b->x + i * UC_NX, b->u_last + i * (size_t)b->nu));
       if (j->after) j->after(j->ctx, i, i + 1);
     }
   } else {
@@ -247,9 +235,8 @@ ucStatus uci_batch_step_then(ucBatch* b, const double* u, const uint8_t* reset,
 {
   if (!b || !b->x) return UC_ERR_ARGUMENT;
   if (!u && !b->controller) return UC_ERR_ARGUMENT;
-  ucStepSpec spec = step_spec(b);
-  job j = {b, &spec, u, reset, 0, uci_lanes(), after, ctx};
-  size_t per = spec.sparse ? 1 : (size_t)j.lanes->width; /* a lane group costs about one step */
+  job j = {b, &b->spec, u, reset, 0, uci_lanes(), after, ctx};
+  size_t per = b->spec.sparse ? 1 : (size_t)j.lanes->width; /* a lane group costs about one step */
   run_workers(b, UC_BATCH_MIN_CHUNK * per, run_chunk, &j, &j.chunks);
   return UC_OK;
 }
@@ -289,7 +276,7 @@ static void run_jacobians(void* arg, int w)
       out[l] = (uciJacOut){j->x_next ? j->x_next + i * UC_NX : NULL, j->A + i * UC_NZ * UC_NZ,
                            j->B + i * UC_NZ * nu, j->P ? j->P + i * 2 * (UC_NZ + nu) : NULL};
     }
-    uci_step_jacobians_lanes(k, b->actuation, ms, xs, us, b->dt, b->substeps, out,
+    uci_step_jacobians_lanes(k, b->spec.actuation, ms, xs, us, b->spec.dt, b->spec.substeps, out,
                              j->status + i0);
   }
 }
@@ -333,15 +320,7 @@ ucStatus uc_batch_assemble(const ucBatch* b, const int64_t* idx, size_t k, const
     if (idx && (idx[j] < 0 || (size_t)idx[j] >= b->n)) return UC_ERR_ARGUMENT;
   for (size_t j = 0; j < k; j++) {
     const ucModel* m = uci_model_of(b, idx ? (size_t)idx[j] : j);
-    const double* fj = f + 10 * j;
-    double* xj = x + UC_NX * j;
-    memset(xj, 0, sizeof(double) * UC_NX);
-    ucStatus st = uc_assemble(m, fj[0], fj[3], fj[1], fj[2], fj[4], 0, 0, xj);
-    if (st == UC_OK) {
-      static const int free_idx[UC_NFREE] = {UC_PSI, UC_ALPHA, UC_GAMMA, UC_BETA, UC_ETA};
-      for (int r = 0; r < UC_NFREE; r++) xj[UC_NQ + free_idx[r]] = fj[5 + r];
-      st = uc_complete_velocity(m, xj, xj + UC_NQ);
-    }
+    ucStatus st = uc_full_state(m, f + UC_NZ * j, x + UC_NX * j);
     if (st != UC_OK) {
       if (bad) *bad = j;
       return st;
