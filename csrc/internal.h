@@ -109,6 +109,9 @@ void uci_env_step_lanes(const uciLanes* lanes, const ucStepSpec* s, int k, const
  * once they are stepped (reset, frozen or not), on that worker, while their
  * states are in cache: every env exactly once, ranges disjoint, so `after`
  * may write per-env outputs without locks (task.c's observations, rewards) */
+/* fn(arg, w) for the batch's workers w = 0 .. *chunks - 1 (as many as n envs
+ * in chunks of at least `chunk` allow) on its pool (batch.c) */
+void uci_batch_run(ucBatch* b, size_t chunk, void (*fn)(void*, int), void* arg, int* chunks);
 typedef void (*uci_after_fn)(void* ctx, size_t lo, size_t hi);
 ucStatus uci_batch_step_then(ucBatch* b, const double* u, const uint8_t* reset,
                              uci_after_fn after, void* ctx);
@@ -175,6 +178,33 @@ void ucl8_jacobian_group(const ucModel* const* ms, const double* const* xs,
 void uci_step_jacobians_lanes(int k, ucActuation act, const ucModel* const* ms,
                               const double* const* xs, const double* const* us, double dt,
                               int substeps, const uciJacOut* out, int32_t* st);
+
+/* the VJP of a group of lanes (vjp_lanes.h): env l's outputs, as
+ * uc_step_vjp names them (x_next may be NULL) */
+typedef struct {
+  double *x_next, *gx, *gu;
+} uciVjpOut;
+typedef void (*uci_vjp_group_fn)(const ucModel* const* ms, const double* const* xs,
+                                 const double* const* Qs, const double* const* gs,
+                                 const double* Qu, int nu, double dt, int substeps,
+                                 const uciVjpOut* out, int32_t* status);
+void ucl1_vjp_group(const ucModel* const* ms, const double* const* xs, const double* const* Qs,
+                    const double* const* gs, const double* Qu, int nu, double dt, int substeps,
+                    const uciVjpOut* out, int32_t* status);
+void ucl2_vjp_group(const ucModel* const* ms, const double* const* xs, const double* const* Qs,
+                    const double* const* gs, const double* Qu, int nu, double dt, int substeps,
+                    const uciVjpOut* out, int32_t* status);
+void ucl4_vjp_group(const ucModel* const* ms, const double* const* xs, const double* const* Qs,
+                    const double* const* gs, const double* Qu, int nu, double dt, int substeps,
+                    const uciVjpOut* out, int32_t* status);
+void ucl8_vjp_group(const ucModel* const* ms, const double* const* xs, const double* const* Qs,
+                    const double* const* gs, const double* Qu, int nu, double dt, int substeps,
+                    const uciVjpOut* out, int32_t* status);
+/* uc_step_vjp of k envs, W at a time on the widest path at or below the
+ * step's, as uci_step_jacobians_lanes (vjp.c) */
+void uci_step_vjp_lanes(int k, ucActuation act, const ucModel* const* ms, const double* const* xs,
+                        const double* const* us, const double* const* gs, double dt,
+                        int substeps, const uciVjpOut* out, int32_t* st);
 
 /* ---- the planner (plan.c, plan_kkt.c) ---- */
 /* the sparse KKT workspace of p's pattern (plan_kkt.c), NULL when it cannot be had */
