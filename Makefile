@@ -12,7 +12,8 @@ CFLAGS_CORE := -std=c11 -O2 -g -ffp-contract=off -Wall -Wextra -pedantic -Wmissi
 LIBS_CORE := -lklu -lldl -lamd -lcolamd -lbtf -lsuitesparseconfig -lpthread -lm
 CORE_SRC := $(wildcard csrc/*.c) $(wildcard csrc/gen/*.c)
 
-.PHONY: demo test build wheel ctest bench sanitize valgrind fuzz clean system-deps
+.PHONY: demo test build wheel ctest bench sanitize valgrind fuzz clean system-deps view-deps \
+        rllib-check
 
 system-deps:
 	@if [ ! -f /usr/include/suitesparse/klu.h ] && ! pkg-config --exists KLU 2>/dev/null; then \
@@ -42,10 +43,11 @@ $(VENV)/.ready: $(VENV)/.base
 	  || echo "make: $(TORCH_CPU) not found (set TORCH_INDEX): no torch, the SB3 tests are skipped"
 	touch $@
 
-# the package editable with what the tests need (+ the RL extra, SB3, when torch is there)
+# the package editable with what the tests need (+ the RL extras, SB3, torchrl, rl-zoo3, when
+# torch is there: without it they would pull PyPI's CUDA torch)
 build: $(VENV)/.ready
 	UNICYCLE_STRICT=1 $(PY) -m pip install -q --no-build-isolation -e \
-	  ".[$$($(PY) -c 'import torch' 2>/dev/null && echo test,rl || echo test)]"
+	  ".[$$($(PY) -c 'import torch' 2>/dev/null && echo test,rl,rl-clients || echo test)]"
 
 # the main job needs NumPy and matplotlib only: the package with its `plot` extra
 demo: $(VENV)/.base
@@ -84,8 +86,25 @@ build/vjp_cost: $(CORE_SRC) benchmarks/simd/vjp_cost.c $(wildcard csrc/*.h csrc/
 ctest: build/test_core
 	./build/test_core
 
-test: build ctest
+# headless Chromium for the 3-D view's browser test (tests/test_view.py): Debian's package
+# (about 80 s and 130 packages from nothing; the test is skipped by name without it)
+view-deps:
+	@if ! command -v chromium >/dev/null && ! command -v chromium-browser >/dev/null; then \
+	  echo "installing chromium (the 3-D view's browser test)"; \
+	  SUDO=$$( [ "$$(id -u)" = 0 ] || echo sudo ); \
+	  $$SUDO apt-get update && $$SUDO apt-get install -y chromium || \
+	    echo "make: chromium could not be installed: the browser test is skipped"; \
+	fi
+
+test: build ctest view-deps
 	$(PY) -m pytest tests -q
+
+# Ray RLlib in its own virtual environment (Ray pins its own gymnasium): examples/train_rllib.py
+# from a checkout root with the package installed (tests/test_rllib_venv.py; 2-3 min here,
+# 1 of them installing Ray). Runs after `make build` (.ci/run: after make test), which it does
+# not repeat: a second editable install would rebuild the extension for nothing
+rllib-check: $(VENV)/.ready
+	UNICYCLE_RLLIB=1 $(PY) -m pytest tests/test_rllib_venv.py -q -rs
 
 bench: build
 	$(PY) -m pip install -q mujoco
