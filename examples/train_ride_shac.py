@@ -1,0 +1,110 @@
+"""Train Balance-v1 or Ride-v1 from scratch with SHAC through the exact step gradients.
+
+    python examples/train_ride_shac.py --env unicycle/Ride-v1 --out runs/ride_shac \
+        --figure docs/figures/rl_ride_shac_curve.png
+    python examples/train_ride_shac.py --env unicycle/Balance-v1 --out runs/balance_shac
+
+No expert, no imitation data: the learner (`unicycle.learn.shac.SHAC`) reads the env's own
+observation and outputs the env's normalized actions; the reward it differentiates is the
+env's (`unicycle.learn.task`, equal to the C reward to rounding). Every --eval-every seconds of
+training the current policy is scored on 20 held-out seeded episodes (seeds 1000..1019, not
+counted as training time); training stops at --max-seconds or --iters. At the end it is scored
+on seeds 0..99 (examples/evaluate.py's) and written as <out>/model.zip + vecnormalize.pkl
+(stable_baselines3.PPO.load), <out>/curve.csv and <out>/result.json.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import os
+import time
+
+import numpy as np
+from evaluate import evaluate  # examples/evaluate.py, beside this file
+
+CURVE_SEEDS = list(range(1000, 1020))
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--env", default="unicycle/Ride-v1")
+    ap.add_argument("--envs", type=int, default=64, help="envs in the batch")
+    ap.add_argument("--horizon", type=int, default=32)
+    ap.add_argument("--iters", type=int, default=2000)
+    ap.add_argument("--max-seconds", type=float, default=540.0)
+    ap.add_argument("--eval-every", type=float, default=30.0, help="seconds of training")
+    ap.add_argument("--actor-lr", type=float, default=2e-3)
+    ap.add_argument("--critic-lr", type=float, default=2e-3)
+    ap.add_argument("--gamma", type=float, default=0.99)
+    ap.add_argument("--net", type=int, nargs="+", default=[64, 64])
+    ap.add_argument("--noise", type=float, default=0.0, help="action noise while training")
+    ap.add_argument("--grad-clip", type=float, default=1.0)
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--stop-at", type=float, default=None,
+                    help="stop when a held-out evaluation has no fall and, for Ride, both "
+                         "errors at most this")
+    ap.add_argument("--out", default="runs/ride_shac")
+    ap.add_argument("--figure", default=None)
+    args = ap.parse_args(argv)
+
+    import torch
+
+    from unicycle.learn.shac import SHAC, SHACConfig, export_sb3
+    from unicycle.learn.sim import DiffEnv
+
+    torch.set_num_threads(1)
+    os.makedirs(args.out, exist_ok=True)
+    task = "ride" if "Ride" in args.env else "balance"
+    env = DiffEnv(args.envs, task=task, seed=args.seed)
+    cfg = SHACConfig(horizon=args.horizon, gamma=args.gamma, actor_lr=args.actor_lr,
+                     critic_lr=args.critic_lr, net=tuple(args.net), action_noise=args.noise,
+                     grad_clip=args.grad_clip, seed=args.seed)
+    learner = SHAC(env, cfg, total_iters=args.iters)
+    rows, train_s = [], 0.0
+    next_eval = 0.0
+
+    def score():
+        r = evaluate(args.env, learner.policy(), CURVE_SEEDS)
+        row = (learner.iters, learner.env_steps, round(train_s, 2), r["falls"],
+               r.get("v_err", float("nan")), r.get("heading_err", float("nan")),
+               r["mean_return"])
+        rows.append(row)
+        print(f"iter {row[0]:5d} steps {row[1]:9d} wall {row[2]:7.1f} s  held-out falls "
+              f"{row[3]:2d}  |v_err| {row[4]:.4f}  |heading_err| {row[5]:.4f}  return "
+              f"{row[6]:.1f}", flush=True)
+        return r
+
+    r = score()
+    while learner.iters < args.iters and train_s < args.max_seconds:
+        t0 = time.perf_counter()
+        stats = learner.iteration()
+        train_s += time.perf_counter() - t0
+        if learner.iters % 50 == 0:
+            print(f"  iter {learner.iters} {stats}", flush=True)
+        if train_s >= next_eval + args.eval_every:
+            next_eval = train_s
+            r = score()
+            if args.stop_at is not None and r["falls"] == 0 and (
+                    task == "balance" or max(r["v_err"], r["heading_err"]) <= args.stop_at):
+                break
+    if rows[-1][0] != learner.iters:
+        score()
+    path, vn = export_sb3(learner, args.env, os.path.join(args.out, "model.zip"),
+                          os.path.join(args.out, "vecnormalize.pkl"))
+    with open(os.path.join(args.out, "curve.csv"), "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(["iteration", "env_steps", "wall_s", "eval_falls", "eval_v_err",
+                    "eval_heading_err", "eval_return"])
+        w.writerows(rows)
+    result = evaluate(args.env, learner.policy(), list(range(100)))
+    result.update(train_wall_s=train_s, iterations=learner.iters, env_steps=learner.env_steps,
+                  args=vars(args))
+    with open(os.path.join(args.out, "result.json"), "w") as f:
+        json.dump(result, f, indent=1)
+    print(json.dumps({k: v for k, v in result.items() if k != "seeds"}, indent=1))
+
+
+if __name__ == "__main__":
+    main()
