@@ -30,6 +30,43 @@ import torch
 from torch import nn
 
 
+class Adam:
+    """Adam (Kingma & Ba) on a list of parameters: the textbook update, written out because
+    `torch.optim.Adam` imports torch._dynamo on construction (seconds on a loaded machine, in
+    every test that makes a learner). `lr` may be changed between steps."""
+
+    def __init__(self, params, lr, betas=(0.9, 0.999), eps=1e-8):
+        self.params = [p for p in params]
+        self.lr, (self.b1, self.b2), self.eps, self.t = lr, betas, eps, 0
+        self.m = [torch.zeros_like(p) for p in self.params]
+        self.v = [torch.zeros_like(p) for p in self.params]
+
+    def zero_grad(self):
+        for p in self.params:
+            p.grad = None
+
+    @torch.no_grad()
+    def step(self):
+        self.t += 1
+        c1, c2 = 1 - self.b1 ** self.t, 1 - self.b2 ** self.t
+        for p, m, v in zip(self.params, self.m, self.v):
+            if p.grad is None:
+                continue
+            m.mul_(self.b1).add_(p.grad, alpha=1 - self.b1)
+            v.mul_(self.b2).addcmul_(p.grad, p.grad, value=1 - self.b2)
+            p.addcdiv_(m / c1, (v / c2).sqrt_().add_(self.eps), value=-self.lr)
+
+
+def clip_grad_norm(params, max_norm):
+    """Scale the gradients to a total 2-norm of at most max_norm; returns the norm before."""
+    grads = [p.grad for p in params if p.grad is not None]
+    norm = torch.sqrt(sum((g * g).sum() for g in grads))
+    if torch.isfinite(norm) and norm > max_norm:
+        for g in grads:
+            g.mul_(max_norm / norm)
+    return norm
+
+
 class Normalizer:
     """Running mean and variance of the observations (float64), applied as SB3's VecNormalize
     does: ``clip((obs - mean) / sqrt(var + eps), -clip, clip)``."""
@@ -117,9 +154,8 @@ class SHAC:
         self.actor = Actor(nobs, nu, c.net).double()
         self.critic = Critic(nobs, c.net).double()
         self.target = copy.deepcopy(self.critic).requires_grad_(False)
-        self.actor_opt = torch.optim.Adam(self.actor.parameters(), lr=c.actor_lr, betas=(0.7, 0.95))
-        self.critic_opt = torch.optim.Adam(self.critic.parameters(), lr=c.critic_lr,
-                                           betas=(0.7, 0.95))
+        self.actor_opt = Adam(self.actor.parameters(), lr=c.actor_lr, betas=(0.7, 0.95))
+        self.critic_opt = Adam(self.critic.parameters(), lr=c.critic_lr, betas=(0.7, 0.95))
         self.norm = Normalizer(nobs)
         self.norm.update(env.observe(env.z))
         self.total_iters, self.iters, self.env_steps = total_iters, 0, 0
@@ -134,8 +170,7 @@ class SHAC:
         frac = min(1.0, self.iters / max(1, self.total_iters))
         k = 1.0 - (1.0 - self.cfg.lr_final) * frac
         for opt, lr in ((self.actor_opt, self.cfg.actor_lr), (self.critic_opt, self.cfg.critic_lr)):
-            for g in opt.param_groups:
-                g["lr"] = lr * k
+            opt.lr = lr * k
 
     def iteration(self):
         c, env = self.cfg, self.env
@@ -184,7 +219,7 @@ class SHAC:
         loss = -total.sum() / (n * h)
         self.actor_opt.zero_grad()
         loss.backward()
-        gnorm = float(nn.utils.clip_grad_norm_(self.actor.parameters(), c.grad_clip))
+        gnorm = float(clip_grad_norm(list(self.actor.parameters()), c.grad_clip))
         if np.isfinite(gnorm):
             self.actor_opt.step()
         # critic: TD(lambda) targets of the window under V'
@@ -208,7 +243,7 @@ class SHAC:
         self.norm.update(torch.cat(raw_obs))
         self.iters += 1
         self.env_steps += n * h
-        return {"actor_loss": float(loss), "critic_loss": closs, "grad_norm": gnorm,
+        return {"actor_loss": float(loss.detach()), "critic_loss": closs, "grad_norm": gnorm,
                 "falls": falls, "mean_reward": float(torch.stack(rew_buf).mean())}
 
     def _fit_critic(self, X, Y):
@@ -223,7 +258,7 @@ class SHAC:
                 self.critic_opt.zero_grad()
                 loss.backward()
                 self.critic_opt.step()
-        return float(loss)
+        return float(loss.detach())
 
     def train(self, iters, callback=None):
         """Run `iters` iterations; `callback(self, stats)` after each (return True to stop)."""
