@@ -21,7 +21,6 @@ import json
 import os
 import time
 
-import numpy as np
 from evaluate import evaluate  # examples/evaluate.py, beside this file
 
 CURVE_SEEDS = list(range(1000, 1020))
@@ -41,6 +40,9 @@ def main(argv=None):
     ap.add_argument("--net", type=int, nargs="+", default=[64, 64])
     ap.add_argument("--noise", type=float, default=0.0, help="action noise while training")
     ap.add_argument("--grad-clip", type=float, default=1.0)
+    ap.add_argument("--critic-epochs", type=int, default=8)
+    ap.add_argument("--zero-past-caps", action="store_true",
+                    help="Ride's capped terms without slope past the caps (the plain gradient)")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--stop-at", type=float, default=None,
                     help="stop when a held-out evaluation has no fall and, for Ride, both "
@@ -60,7 +62,9 @@ def main(argv=None):
     env = DiffEnv(args.envs, task=task, seed=args.seed)
     cfg = SHACConfig(horizon=args.horizon, gamma=args.gamma, actor_lr=args.actor_lr,
                      critic_lr=args.critic_lr, net=tuple(args.net), action_noise=args.noise,
-                     grad_clip=args.grad_clip, seed=args.seed)
+                     grad_clip=args.grad_clip, critic_epochs=args.critic_epochs,
+                     through_caps=not args.zero_past_caps,
+                     seed=args.seed)
     learner = SHAC(env, cfg, total_iters=args.iters)
     rows, train_s = [], 0.0
     next_eval = 0.0

@@ -85,8 +85,9 @@ def test_task_gradients_are_the_formula_slopes():
     assert g[T.DPSI].item() == pytest.approx(0.25 * 0.2 / 2.0)  # v_err = 0.5 - 0.2 psi' > 0
 
 
-def test_step_backward_matches_central_differences():
-    env = DiffEnv(2, task="ride", seed=5)
+@pytest.mark.parametrize("backend", ["torch", "jacobians"])
+def test_step_backward_matches_central_differences(backend):
+    env = DiffEnv(2, task="ride", seed=5, backend=backend)
     x0 = env.batch.state.copy()
     rng = np.random.default_rng(0)
     a = torch.tensor(rng.uniform(-0.5, 0.5, size=(2, 4)), requires_grad=True)
@@ -96,8 +97,7 @@ def test_step_backward_matches_central_differences():
     (w * z1).sum().backward()
 
     def f(x, aa):
-        env.batch.state[:] = x
-        zz, *_ = env.step(torch.from_numpy(x[:, Z_COLS]), torch.from_numpy(aa))
+        zz, *_ = env.step(env.set_state(x), torch.from_numpy(aa))
         return float((w * zz).sum())
 
     h = 1e-6
@@ -167,3 +167,19 @@ def test_committed_shac_policies_score(name, env_id):
         assert r["v_err"] <= 0.05 and r["heading_err"] <= 0.05
     else:
         assert r["mean_return"] > 950
+
+
+def test_through_caps_keeps_the_value_and_the_slope_past_the_cap():
+    z = torch.zeros(2, 10, dtype=torch.float64)
+    z[:, T.ALPHA] = torch.tensor([1.5, -0.3])  # a heading error past the 1-rad cap, one inside
+    z.requires_grad_(True)
+    kw = dict(command=torch.zeros(2, 2, dtype=torch.float64),
+              r_w=torch.tensor([0.2, 0.2], dtype=torch.float64))
+    limit, u = torch.ones(4, dtype=torch.float64), torch.zeros(2, 4, dtype=torch.float64)
+    plain = T.reward(z, u, limit, **kw)
+    through = T.reward(z, u, limit, through_caps=True, **kw)
+    assert torch.equal(plain, through)
+    (g_plain,) = torch.autograd.grad(plain.sum(), z)
+    (g_through,) = torch.autograd.grad(through.sum(), z)
+    assert g_plain[0, T.ALPHA] == 0 and g_through[0, T.ALPHA] == pytest.approx(-0.25)
+    assert g_plain[1, T.ALPHA] == g_through[1, T.ALPHA] == pytest.approx(0.25)

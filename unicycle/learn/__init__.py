@@ -1,4 +1,4 @@
-"""Learning through the simulator's exact gradients (needs PyTorch: ``pip install unicycle[torch]``).
+"""Learning through the simulator's exact gradients (needs PyTorch: `unicycle[torch]`).
 
 `import unicycle` does not import this package (nor torch). Pieces, each importable alone:
 

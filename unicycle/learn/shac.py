@@ -23,7 +23,6 @@ from __future__ import annotations
 
 import copy
 import dataclasses
-import time
 
 import numpy as np
 import torch
@@ -132,12 +131,13 @@ class SHACConfig:
     actor_lr: float = 2e-3
     critic_lr: float = 2e-3
     lr_final: float = 0.1       # both learning rates decay linearly to this fraction
-    critic_epochs: int = 16
+    critic_epochs: int = 8
     critic_minibatches: int = 4
     target_tau: float = 0.2     # V' <- tau V' + (1 - tau) V after each iteration
     grad_clip: float = 1.0      # the actor gradient's norm
     net: tuple = (64, 64)
     action_noise: float = 0.0   # Gaussian noise on the executed actions (normalized units)
+    through_caps: bool = True  # Ride's capped terms keep their slope past the caps
     seed: int = 0
 
 
@@ -191,7 +191,7 @@ class SHAC:
             if c.action_noise > 0:
                 a = a + c.action_noise * torch.randn(a.shape, generator=self.noise_gen,
                                                      dtype=a.dtype)
-            z1, r, fell, timed_out = env.step(z, a)
+            z1, r, fell, timed_out = env.step(z, a, c.through_caps)
             total = total + disc * r
             done = fell | timed_out
             last = t == h - 1
@@ -278,7 +278,8 @@ class SHAC:
 
         def act(obs, env=None):
             with torch.no_grad():
-                x = torch.clamp((torch.as_tensor(obs, dtype=torch.float32) - mean) / std, -clip, clip)
+                x = torch.as_tensor(obs, dtype=torch.float32)
+                x = torch.clamp((x - mean) / std, -clip, clip)
                 return np.clip(actor(x).numpy(), -1.0, 1.0)
         return act
 

@@ -4,10 +4,13 @@
 batch, the same seeded initial-state draws in C) and steps it with a `torch.autograd.Function`
 whose forward is the C step and whose backward is exact:
 
+- ``backend="torch"`` (the default): `unicycle.torch.step` on the 12-state (x0, y0, z),
+  whose backward is the core's reverse mode (`Batch.step_vjp`). Each step re-assembles the
+  22-state from the 12-state (the loops closed by Newton), so its trajectories equal the
+  env's to rounding, not to the bit.
 - ``backend="jacobians"``: the core's forward-mode step Jacobians, `Batch.step_jacobians(u,
-  full=True)`, which also returns the step's end state bit for bit; the backward is
-  ``(A^T g, B^T g)``. About 4-8x a plain step per env.
-- ``backend="torch"``: `unicycle.torch.step` (issue 20's reverse mode in C), when installed.
+  full=True)`, which also returns the step's end state bit for bit (the env's own
+  trajectory); the backward is ``(A^T g, B^T g)``. About 4-8x a plain step per env.
 
 The state it carries is the 10-state z of `unicycle.linearize` (psi, alpha, gamma, beta, eta
 and their rates): Balance and Ride read nothing else (the contact point x0, y0 stays in the C
@@ -56,7 +59,7 @@ class DiffEnv:
     `SeedSequence(seed).spawn(n)[i]` (disjoint from examples/evaluate.py's, which seeds 0..99
     as single envs). Other keyword arguments go to `EnvBatch` (e.g. `randomize`)."""
 
-    def __init__(self, n, task="ride", seed=0, threads=1, max_steps=1000, backend="jacobians",
+    def __init__(self, n, task="ride", seed=0, threads=1, max_steps=1000, backend="torch",
                  **kwargs):
         kwargs.setdefault("normalized_actions", True)
         self.sim = EnvBatch(n, task=task, threads=threads, **kwargs)
@@ -81,6 +84,14 @@ class DiffEnv:
         self.t = np.zeros(n, dtype=np.int64)
         self.status = np.zeros(n, dtype=np.int32)
         self.z = self._z_now()
+        self.xy = self.batch.state[:, :2].copy()  # the contact point (the torch backend's)
+
+    def set_state(self, x):
+        """Put every env at the 22-states x (n, 22); returns their z."""
+        self.batch.state[:] = x
+        self.xy = np.array(x[:, :2])
+        self.z = self._z_now()
+        return self.z
 
     # the per-env quantities the task formulas read
     @property
@@ -102,36 +113,36 @@ class DiffEnv:
     def torques(self, a):
         return T.torques(a, self.limit)
 
-    def reward(self, z, u):
+    def reward(self, z, u, through_caps=False):
         kw = dict(self.reward_kw)
         if self.task == "ride":
-            kw.update(command=self.command, r_w=self.r_w)
+            kw.update(command=self.command, r_w=self.r_w, through_caps=through_caps)
         return T.reward(z, u, self.limit, **kw)
 
-    def step(self, z, a):
+    def step(self, z, a, through_caps=False):
         """One control step from z (the batch's state, with its autograd history) under
         normalized actions a (n, nu): returns (z_next, reward, fell, timed_out); z_next and
         reward carry the gradient."""
         u = self.torques(a)
         if self.backend == "jacobians":
             z1 = _JacobianStep.apply(z, u, self.sim)
-        else:  # pragma: no cover - needs issue 20's unicycle.torch
+        else:
             z1 = self._torch_step(z, u)
-        r = self.reward(z1, u)
+        r = self.reward(z1, u, through_caps)
         self.t += 1
         fell = T.fallen(z1, self.fall_roll, self.fall_pitch).numpy() | (self.status != 0)
         timed_out = (self.t >= self.max_steps) & ~fell
         return z1, r, fell, timed_out
 
     def _torch_step(self, z, u):
-        import unicycle.torch as ut
-        x12 = torch.cat([torch.from_numpy(self.batch.state[:, :2].copy()), z], dim=1)
+        from .. import torch as ut
+
+        x12 = torch.cat([torch.from_numpy(self.xy), z], dim=1)
         x1, status = ut.step(x12, u, dt=self.sim.control_dt, substeps=self.sim.frame_skip,
-                             actuation=self.sim.actuation, return_status=True)
-        self.status = np.asarray(status)
-        x22 = ut.to_full(x1.detach()) if hasattr(ut, "to_full") else None
-        if x22 is not None:
-            self.batch.state[:] = x22.numpy()
+                             actuation=self.sim.actuation, params=self.sim.params_rows,
+                             return_status=True)
+        self.status = status.numpy().copy()
+        self.xy = x1[:, :2].detach().numpy().copy()
         return x1[:, 2:]
 
     def reset(self, mask, z):
@@ -142,5 +153,6 @@ class DiffEnv:
         self.sim.reset_now(mask)
         self.t[mask] = 0
         self.status[mask] = 0
+        self.xy[mask] = self.batch.state[mask, :2]
         m = torch.from_numpy(mask)[:, None]
         return torch.where(m, self._z_now(), z)

@@ -80,21 +80,27 @@ def effort_cost(u, limit):
     return s / u.shape[1]
 
 
-def _capped(err, scale):
-    return torch.clamp(torch.abs(err) / scale, max=1.0)
+def _capped(err, scale, through=False):
+    f = torch.abs(err) / scale
+    c = torch.clamp(f, max=1.0)
+    if through:  # the capped value, the linear term's slope (straight-through)
+        return f - (f - c).detach()
+    return c
 
 
 def reward(x, u, limit, command=None, r_w=None, fall_roll=0.5, fall_pitch=0.5,
-           effort_weight=0.05, speed_scale=2.0, heading_scale=1.0):
+           effort_weight=0.05, speed_scale=2.0, heading_scale=1.0, through_caps=False):
     """The reward (n,) after a step to states x under torques u (N m): Balance without a
-    command, Ride with one."""
+    command, Ride with one. With ``through_caps=True`` the value is the same but Ride's
+    capped tracking terms pass the slope of their linear part past the caps (a heading error
+    beyond 1 rad otherwise has no gradient back toward the command)."""
     tilt = tilt_cost(x, fall_roll, fall_pitch)
     effort = effort_cost(u, limit)
     if command is None:
         return 1.0 - tilt - effort_weight * effort
     v_err, h_err = errors(x, command, r_w)
-    return (1.0 - 0.5 * tilt - 0.25 * _capped(v_err, speed_scale)
-            - 0.25 * _capped(h_err, heading_scale) - effort_weight * effort)
+    return (1.0 - 0.5 * tilt - 0.25 * _capped(v_err, speed_scale, through_caps)
+            - 0.25 * _capped(h_err, heading_scale, through_caps) - effort_weight * effort)
 
 
 def fallen(x, fall_roll=0.5, fall_pitch=0.5):
