@@ -39,7 +39,7 @@ def main(argv=None):
 
     s, p = read(args.shac), read(args.ppo)
     ride = np.isfinite(s["v"]).any()
-    fig, ax = plt.subplots(1, 2 if ride else 1, figsize=(10 if ride else 5.5, 3.6), squeeze=False)
+    fig, ax = plt.subplots(1, 2 if ride else 1, figsize=(12 if ride else 5.5, 3.6), squeeze=False)
     ax = ax[0]
     ax[0].plot(s["wall"], s["falls"], "o-", ms=3, color="C3", label="SHAC (exact gradients)")
     ax[0].plot(p["wall"], p["falls"], "s--", ms=3, color="C0", label="PPO (SB3)")
@@ -55,7 +55,7 @@ def main(argv=None):
         ax[1].axhline(0.05, color="gray", lw=0.8, ls=":", label="issue 21's bar (0.05)")
         ax[1].set(xlabel="training wall-clock (s)", yscale="log",
                   ylabel="mean over the last 5 s\n(20 held-out episodes)")
-        ax[1].legend(fontsize=7, ncol=2)
+        ax[1].legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.02, 1.0))
     fig.tight_layout()
     fig.savefig(args.out, dpi=110)
 
