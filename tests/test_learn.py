@@ -161,7 +161,12 @@ def test_committed_shac_policies_score(name, env_id):
     pytest.importorskip("stable_baselines3")
     ev = _evaluate_module()
     path = os.path.join(POLICIES, name)
-    r = ev.evaluate(env_id, ev.SB3Policy.load(path), list(range(8)))
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)  # a 64-wide MLP: two threads only contend (10x slower when loaded)
+    try:
+        r = ev.evaluate(env_id, ev.SB3Policy.load(path), list(range(8)))
+    finally:
+        torch.set_num_threads(threads)
     assert r["falls"] == 0
     if "Ride" in env_id:  # measured on these seeds: 0.096 m/s, 0.070 rad (docs/rl.md); PPO
         # leaves 0.22 m/s, 0.41 rad and never turning 0.25 rad (issue 21's 0.05 bars: not met)
