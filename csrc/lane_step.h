@@ -1,11 +1,15 @@
-/* lane_step.h -- the dense step of UCL_W environments in lock step.
+/* lane_step.h -- the dense step of UCL_W environments in lock step, and the
+ * one copy of its stages' arithmetic.
  *
  * One Runge-Kutta-Gill step per substep, each followed by the projection,
- * exactly as integrate.c, solve.c and constraint.c describe it for one env,
- * written once on lane.h's types: the scalar uc_step is this code at
- * UCL_W = 1 (lanes_scalar.c), the batch runs it at 4 (AVX2) or 8 (AVX-512)
- * lanes (lanes_avx2.c, lanes_avx512.c), on aarch64 at 2 (NEON,
- * lanes_neon.c). Data inside a group are structure
+ * as integrate.c, solve.c and constraint.c describe it for one env, written
+ * once on lane.h's types. At UCL_W = 1 it is all the scalar arithmetic: the
+ * scalar uc_step (lanes_scalar.c), and uc_accelerations, uc_project,
+ * uc_complete_velocity, the loop kernels and the KLU path's RKG, which
+ * solve.c, constraint.c and integrate.c take from here (they define
+ * UCL_STAGES_ONLY: the stages without the group step). The batch runs it at
+ * 4 (AVX2) or 8 (AVX-512) lanes (lanes_avx2.c, lanes_avx512.c), on aarch64
+ * at 2 (NEON, lanes_neon.c). Data inside a group are structure
  * of arrays (x[i] holds coordinate i of every lane). Control flow that
  * differs between envs is masks: every lane runs every operation, a lane's
  * status keeps its first failure, and its state is written back only when
@@ -14,7 +18,7 @@
  * a lane stops moving when it has converged, so the sines and cosines of its
  * last evaluation are those of its converged q, as in the scalar loop.
  *
- * The includer defines UCL_W and UCL_FN and includes lane.h first. */
+ * The includer defines UCL_W and UCL_FN (lane.h). */
 #include "internal.h"
 #include "lane.h"
 
@@ -77,7 +81,7 @@ static inline ucl_i UCL_FN(solve2)(const ucl_d* B, const ucl_d* y, ucl_d* x)
   return ~UCL_TRUE(UCL_FABS(det) > 0);
 }
 
-enum { UCL_NU = UC_NU, UCL_NF = UC_NFREE };
+enum { UCL_NSPEED = UC_NSPEED, UCL_NF = UC_NFREE };
 
 /* acc + a[4] b[4] + ... + a[7] b[7], in that order: the legs' terms of a dot
  * product over the 9 speeds */
@@ -110,12 +114,13 @@ static inline ucl_i UCL_FN(cholesky)(ucl_d* a, ucl_d* invd)
   return bad;
 }
 
-/* what an evaluation's elimination leaves for the multipliers and the
- * tangent solves (jacobian_lanes.h): solve.c's Elim; bad: the lanes whose
+/* what an evaluation's elimination leaves for the multipliers (solve.c) and
+ * the tangent solves (jacobian_lanes.h); bad: the lanes whose
  * loop blocks or reduced matrix are singular */
 typedef struct {
-  ucl_d sc[UC_NTRIG], M9[UCL_NU * UCL_NU], h9[UCL_NU], B[2][4], gp[UCL_NU], gb[UCL_NU];
-  ucl_d Q9[UCL_NU], R[UCL_NF * UCL_NF], Rinv[UCL_NF], u1[UCL_NU];
+  ucl_d sc[UC_NTRIG], M9[UCL_NSPEED * UCL_NSPEED], h9[UCL_NSPEED], B[2][4];
+  ucl_d gp[UCL_NSPEED], gb[UCL_NSPEED], Q9[UCL_NSPEED], R[UCL_NF * UCL_NF], Rinv[UCL_NF];
+  ucl_d u1[UCL_NSPEED];
   ucl_i bad;
 } UCL_FN(elim);
 
@@ -136,7 +141,7 @@ typedef struct {
 UCL_INLINE void UCL_FN(elim_position)(const UCL_FN(model) * m, const ucl_d* q,
                                          UCL_FN(elim) * e)
 {
-  enum { NU = UCL_NU, NF = UCL_NF };
+  enum { NS = UCL_NSPEED, NF = UCL_NF };
   ucl_d *sc = e->sc, *M9 = e->M9;
   ucl_d J[UC_NLOOP * UC_NQ] = {0};
   UCL_FN(trig)(q, sc);
@@ -145,7 +150,7 @@ UCL_INLINE void UCL_FN(elim_position)(const UCL_FN(model) * m, const ucl_d* q,
 
   ucl_d *gp = e->gp, *gb = e->gb, (*B)[4] = e->B;
   ucl_i bad = {0};
-  for (int i = 0; i < NU; i++) gp[i] = gb[i] = UCL_SPLAT(0.0);
+  for (int i = 0; i < NS; i++) gp[i] = gb[i] = UCL_SPLAT(0.0);
   for (int k = 0; k < 2; k++) {
     const ucl_d* r0 = J + 2 * k * UC_NQ;
     const ucl_d* r1 = r0 + UC_NQ;
@@ -159,9 +164,9 @@ UCL_INLINE void UCL_FN(elim_position)(const UCL_FN(model) * m, const ucl_d* q,
   gb[3] = UCL_SPLAT(1.0);
 
   /* MG = M9 G: the unit columns pick columns of M9, psi's and beta's dot */
-  ucl_d MG[NF][NU];
-  for (int i = 0; i < NU; i++) {
-    const ucl_d* Mi = M9 + i * NU;
+  ucl_d MG[NF][NS];
+  for (int i = 0; i < NS; i++) {
+    const ucl_d* Mi = M9 + i * NS;
     MG[0][i] = 0.0 + Mi[0];
     MG[1][i] = Mi[1];
     MG[2][i] = Mi[2];
@@ -171,12 +176,12 @@ UCL_INLINE void UCL_FN(elim_position)(const UCL_FN(model) * m, const ucl_d* q,
   static const int WITH_LEGS[3] = {0, 1, 3}; /* psi, alpha, beta */
   for (int r = 0; r < 3; r++) {
     int i = WITH_LEGS[r];
-    MG[0][i] = UCL_FN(dot_legs)(MG[0][i], M9 + i * NU, gp);
-    MG[3][i] = UCL_FN(dot_legs)(MG[3][i], M9 + i * NU, gb);
+    MG[0][i] = UCL_FN(dot_legs)(MG[0][i], M9 + i * NS, gp);
+    MG[3][i] = UCL_FN(dot_legs)(MG[3][i], M9 + i * NS, gb);
   }
   for (int i = 4; i < 8; i++) { /* the legs: M9's diagonal */
-    MG[0][i] += M9[i * NU + i] * gp[i];
-    MG[3][i] += M9[i * NU + i] * gb[i];
+    MG[0][i] += M9[i * NS + i] * gp[i];
+    MG[3][i] += M9[i * NS + i] * gb[i];
   }
   /* R = G^T M9 G (lower triangle); G's columns psi and beta are gp and gb
    * (their unit entry first, then the legs), the others unit */
@@ -194,13 +199,13 @@ UCL_INLINE void UCL_FN(elim_position)(const UCL_FN(model) * m, const ucl_d* q,
 UCL_INLINE void UCL_FN(elim_rate)(const UCL_FN(model) * m, const ucl_d* qd, const ucl_d* Q,
                                      UCL_FN(elim) * e, ucl_d* qdd, ucl_i* st)
 {
-  enum { NU = UCL_NU, NF = UCL_NF };
+  enum { NS = UCL_NSPEED, NF = UCL_NF };
   const ucl_d *sc = e->sc, *M9 = e->M9, *gp = e->gp, *gb = e->gb, *R = e->R;
   ucl_d* h9 = e->h9;
   UCL_FAIL(e->bad, UC_ERR_SOLVE);
   UCL_FN(bias9)(m->p, sc, qd, h9);
-  for (int i = 0; i < NU; i++) h9[i] += m->friction[i + 2] * qd[i + 2];
-  ucl_d bl[UC_NLOOP], a0[NU] = {0};
+  for (int i = 0; i < NS; i++) h9[i] += m->friction[i + 2] * qd[i + 2];
+  ucl_d bl[UC_NLOOP], a0[NS] = {0};
   UCL_FN(loop_bias)(m->p, sc, qd, bl);
   for (int k = 0; k < 2; k++) {
     ucl_d yb[2] = {-bl[2 * k], -bl[2 * k + 1]};
@@ -209,22 +214,23 @@ UCL_INLINE void UCL_FN(elim_rate)(const UCL_FN(model) * m, const ucl_d* qd, cons
 
   ucl_d r = m->p[11] /* r_w */, sa = sc[2], ca = sc[3];
   ucl_d* Q9 = e->Q9;
-  for (int i = 0; i < NU; i++) Q9[i] = Q[i + 2];
+  for (int i = 0; i < NS; i++) Q9[i] = Q[i + 2];
   Q9[0] += r * (ca * Q[UC_X0] + sa * Q[UC_Y0]);
 
   /* rhs = Q9 - h9 - M9 a0, f = G^T rhs */
-  ucl_d rhs[NU], f[NF];
-  for (int i = 0; i < NU; i++) rhs[i] = Q9[i] - h9[i];
+  ucl_d rhs[NS], f[NF];
+  for (int i = 0; i < NS; i++) rhs[i] = Q9[i] - h9[i];
   rhs[0] -= UCL_FN(dot_legs)(UCL_SPLAT(0.0), M9, a0);
-  rhs[1] -= UCL_FN(dot_legs)(UCL_SPLAT(0.0), M9 + NU, a0);
-  rhs[3] -= UCL_FN(dot_legs)(UCL_SPLAT(0.0), M9 + 3 * NU, a0);
-  for (int i = 4; i < 8; i++) rhs[i] -= 0.0 + M9[i * NU + i] * a0[i];
+  rhs[1] -= UCL_FN(dot_legs)(UCL_SPLAT(0.0), M9 + NS, a0);
+  rhs[3] -= UCL_FN(dot_legs)(UCL_SPLAT(0.0), M9 + 3 * NS, a0);
+  for (int i = 4; i < 8; i++) rhs[i] -= 0.0 + M9[i * NS + i] * a0[i];
   f[0] = UCL_FN(dot_legs)(0.0 + rhs[0], gp, rhs);
   f[1] = rhs[1];
   f[2] = rhs[2];
   f[3] = UCL_FN(dot_legs)(0.0 + rhs[3], gb, rhs);
   f[4] = rhs[8];
-  /* f <- (L L^T)^-1 f, linalg.h's ucu_llt_solve_inv */
+  /* f <- (L L^T)^-1 f with the factor's reciprocals: products, not
+   * divisions, so no division stands in the chain of dependent operations */
   UCL_UNROLL for (int i = 0; i < NF; i++) {
     ucl_d s = f[i];
     UCL_UNROLL for (int k = 0; k < i; k++) s -= R[i * NF + k] * f[k];
@@ -244,15 +250,15 @@ UCL_INLINE void UCL_FN(elim_rate)(const UCL_FN(model) * m, const ucl_d* qd, cons
   u1[3] = 0.0 + f[3];
   for (int i = 4; i < 8; i++) u1[i] = a0[i] + gp[i] * f[0] + gb[i] * f[3];
   u1[8] = f[4];
-  for (int i = 0; i < NU; i++) qdd[2 + i] = u1[i];
+  for (int i = 0; i < NS; i++) qdd[2 + i] = u1[i];
   ucl_d w = r * qd[UC_PSI] * qd[UC_ALPHA];
   qdd[UC_X0] = r * ca * u1[0] - w * sa;
   qdd[UC_Y0] = r * sa * u1[0] + w * ca;
   UCL_FAIL(~UCL_FN(finite)(qdd, UC_NQ), UC_ERR_NONFINITE);
 }
 
-/* uc_accelerations without the multipliers (solve.c has the derivation),
- * its intermediates in e */
+/* uc_accelerations without the multipliers (solve.c has the derivation and
+ * calls this at one lane), its intermediates in e */
 UCL_INLINE void UCL_FN(eliminate)(const UCL_FN(model) * m, const ucl_d* q, const ucl_d* qd,
                                      const ucl_d* Q, UCL_FN(elim) * e, ucl_d* qdd, ucl_i* st)
 {
@@ -260,8 +266,24 @@ UCL_INLINE void UCL_FN(eliminate)(const UCL_FN(model) * m, const ucl_d* q, const
   UCL_FN(elim_rate)(m, qd, Q, e, qdd, st);
 }
 
+/* the loop multipliers (4) of an elimination: loop k's are the only ones in
+ * its thigh and shank rows, B_k^T lam_k = (M9 u1 + h9 - Q9) there */
+static inline void UCL_FN(loop_multipliers)(const UCL_FN(elim) * e, ucl_d* lam)
+{
+  for (int k = 0; k < 2; k++) {
+    ucl_d y[2], Bt[4] = {e->B[k][0], e->B[k][2], e->B[k][1], e->B[k][3]};
+    for (int d = 0; d < 2; d++) {
+      int i = 4 + 2 * k + d;
+      ucl_d s = e->h9[i] - e->Q9[i];
+      for (int j = 0; j < UCL_NSPEED; j++) s += e->M9[i * UCL_NSPEED + j] * e->u1[j];
+      y[d] = s;
+    }
+    UCL_FN(solve2)(Bt, y, lam + 2 * k);
+  }
+}
+
 /* the dependent rates at q whose sines and cosines sc are known
- * (constraint.c's complete_velocity) */
+ * (uc_complete_velocity at one lane, constraint.c) */
 static inline void UCL_FN(complete_velocity)(const UCL_FN(model) * m, const ucl_d* sc, ucl_d* qd,
                                              ucl_i* st)
 {
@@ -285,7 +307,8 @@ static inline void UCL_FN(complete_velocity)(const UCL_FN(model) * m, const ucl_
   UCL_FAIL(~UCL_FN(finite)(qd, UC_NQ), UC_ERR_NONFINITE);
 }
 
-/* uc_project: Newton on each loop's (thigh, shank), masks per lane */
+/* uc_project (constraint.c, at one lane): Newton on each loop's (thigh,
+ * shank), masks per lane */
 UCL_INLINE void UCL_FN(project)(const UCL_FN(model) * m, ucl_d* x, ucl_i* st)
 {
   ucl_d* q = x;
@@ -327,6 +350,8 @@ UCL_INLINE void UCL_FN(project)(const UCL_FN(model) * m, ucl_d* x, ucl_i* st)
   UCL_FN(complete_velocity)(m, sc, x + UC_NQ, st);
 }
 
+/* Gill's method in Butcher form (DESIGN.md sect. 2); the time nodes are
+ * unused because Q is held over the step */
 #define UCL_SQRT1_2 0.70710678118654752440
 static const double UCL_FN(RKG_A)[4][3] = {
   {0, 0, 0},
@@ -337,6 +362,25 @@ static const double UCL_FN(RKG_A)[4][3] = {
 static const double UCL_FN(RKG_B)[4] = {
   1.0 / 6, (2 - 2 * UCL_SQRT1_2) / 6, (2 + 2 * UCL_SQRT1_2) / 6, 1.0 / 6,
 };
+
+/* stage t's point over the components [lo, hi): y = x + h sum_{j<t} a_tj k_j */
+static inline void UCL_FN(rkg_point)(const ucl_d* x, ucl_d (*k)[UC_NX], int t, double h, ucl_d* y,
+                                     int lo, int hi)
+{
+  const double* a = UCL_FN(RKG_A)[t];
+  for (int i = lo; i < hi; i++) y[i] = x[i];
+  for (int j = 0; j < t; j++)
+    if (h * a[j] != 0)
+      for (int i = lo; i < hi; i++) y[i] += h * a[j] * k[j][i];
+}
+
+/* the step from the four stages' derivatives k: x += h sum_s b_s k_s */
+static inline void UCL_FN(rkg_sum)(ucl_d* x, ucl_d (*k)[UC_NX], double h)
+{
+  const double* b = UCL_FN(RKG_B);
+  for (int i = 0; i < UC_NX; i++)
+    x[i] += h * (b[0] * k[0][i] + b[1] * k[1][i] + b[2] * k[2][i] + b[3] * k[3][i]);
+}
 
 /* one RKG step. Stage s's positions are x + h sum_j a_sj k_j over the
  * positions, whose k_j are stage j's rates, known one stage before stage s's
@@ -352,31 +396,21 @@ static inline void UCL_FN(rkg)(const UCL_FN(model) * m, ucl_d* x, const ucl_d* Q
   /* round t: stage t's positions and the position half of its elimination,
    * then the rate half of stage t - 1 and stage t's rates */
   for (int t = 0; t <= 4; t++) {
-    const double* a = UCL_FN(RKG_A)[t < 4 ? t : 0];
     if (t < 4) {
-      for (int i = 0; i < NQ; i++) y[t][i] = x[i];
-      for (int j = 0; j < t; j++)
-        if (h * a[j] != 0)
-          for (int i = 0; i < NQ; i++) y[t][i] += h * a[j] * k[j][i];
+      UCL_FN(rkg_point)(x, k, t, h, y[t], 0, NQ);
       UCL_FN(elim_position)(m, y[t], &e[t & 1]);
     }
     if (t > 0) UCL_FN(elim_rate)(m, y[t - 1] + NQ, Q, &e[(t - 1) & 1], k[t - 1] + NQ, st);
     if (t < 4) {
-      for (int i = NQ; i < UC_NX; i++) y[t][i] = x[i];
-      for (int j = 0; j < t; j++)
-        if (h * a[j] != 0)
-          for (int i = NQ; i < UC_NX; i++) y[t][i] += h * a[j] * k[j][i];
+      UCL_FN(rkg_point)(x, k, t, h, y[t], NQ, UC_NX);
       for (int i = 0; i < NQ; i++) k[t][i] = y[t][NQ + i];
     }
   }
-  const double* b = UCL_FN(RKG_B);
-  for (int i = 0; i < UC_NX; i++)
-    x[i] += h * (b[0] * k[0][i] + b[1] * k[1][i] + b[2] * k[2][i] + b[3] * k[3][i]);
+  UCL_FN(rkg_sum)(x, k, h);
 }
 
-/* the lanes of W envs: model ms[l], state xs[l] (22), forces Qs[l] (11) */
-static inline void UCL_FN(load)(const ucModel* const* ms, const double* const* xs,
-                                const double* const* Qs, UCL_FN(model) * m, ucl_d* x, ucl_d* Q)
+/* the models of W envs: ms[l] into lane l */
+static inline void UCL_FN(load_model)(const ucModel* const* ms, UCL_FN(model) * m)
 {
   for (int l = 0; l < UCL_W; l++) {
     const double* pv = (const double*)&ms[l]->p;
@@ -384,11 +418,21 @@ static inline void UCL_FN(load)(const ucModel* const* ms, const double* const* x
     for (int i = 0; i < UC_NQ; i++) UCL_LANE_SET(m->friction[i], l, ms[l]->friction[i]);
     UCL_LANE_SET(m->proj_tol, l, ms[l]->proj_tol);
     UCL_LANE_SET(m->proj_iter, l, (double)ms[l]->proj_iter);
+  }
+}
+
+/* the lanes of W envs: model ms[l], state xs[l] (22), forces Qs[l] (11) */
+static inline void UCL_FN(load)(const ucModel* const* ms, const double* const* xs,
+                                const double* const* Qs, UCL_FN(model) * m, ucl_d* x, ucl_d* Q)
+{
+  UCL_FN(load_model)(ms, m);
+  for (int l = 0; l < UCL_W; l++) {
     for (int i = 0; i < UC_NX; i++) UCL_LANE_SET(x[i], l, xs[l][i]);
     for (int i = 0; i < UC_NQ; i++) UCL_LANE_SET(Q[i], l, Qs[l][i]);
   }
 }
 
+#ifndef UCL_STAGES_ONLY /* the scalar stage files take the stages, not the group step */
 /* W envs, one step of dt in `substeps` RKG steps with Q held: env l's model
  * ms[l], state xs[l] (22; written only when status[l] comes back UC_OK),
  * forces Qs[l] (11). dt > 0 and substeps >= 1 are the caller's to check.
@@ -414,3 +458,4 @@ void UCL_FN(step_group)(const ucModel* const* ms, double* const* xs, const doubl
       for (int i = 0; i < UC_NX; i++) xs[l][i] = UCL_LANE(x[i], l);
   }
 }
+#endif
