@@ -109,6 +109,9 @@ void uci_env_step_lanes(const uciLanes* lanes, const ucStepSpec* s, int k, const
  * once they are stepped (reset, frozen or not), on that worker, while their
  * states are in cache: every env exactly once, ranges disjoint, so `after`
  * may write per-env outputs without locks (task.c's observations, rewards) */
+/* fn(arg, w) for the batch's workers w = 0 .. *chunks - 1 (as many as n envs
+ * in chunks of at least `chunk` allow) on its pool (batch.c) */
+void uci_batch_run(ucBatch* b, size_t chunk, void (*fn)(void*, int), void* arg, int* chunks);
 typedef void (*uci_after_fn)(void* ctx, size_t lo, size_t hi);
 ucStatus uci_batch_step_then(ucBatch* b, const double* u, const uint8_t* reset,
                              uci_after_fn after, void* ctx);
@@ -202,6 +205,7 @@ void ucl8_vjp_group(const ucModel* const* ms, const double* const* xs, const dou
 void uci_step_vjp_lanes(int k, ucActuation act, const ucModel* const* ms, const double* const* xs,
                         const double* const* us, const double* const* gs, double dt,
                         int substeps, const uciVjpOut* out, int32_t* st);
+
 /* ---- the planner (plan.c, plan_kkt.c) ---- */
 /* the sparse KKT workspace of p's pattern (plan_kkt.c), NULL when it cannot be had */
 ucPlanKKT* uci_plan_kkt_new(const ucPlanProblem* p, ucPlan* d);

@@ -114,9 +114,9 @@ static const ucpFn fns[] = {
   {"rollout", "Pacqvdnstt|A", {"params", "actuation", "controller", "q", "qd", "dt", "steps",
    "substeps", "k0", "tilt_limit", "u"}, "nu", f_rollout, "N Nx nu N2 N", 'r', 1, NULL},
   {"default_controller", "t", {"kind"}, NULL, f_default, "7", 'o', 0, NULL},
+  {"full_state", "A", {"z"}, "z", f_full, "x", 'o', 0, M},
   {"step_vjp", "MaqvARds", {"model", "actuation", "q", "qd", "u", "g", "dt", "substeps"},
    "u y", f_svjp, "y u x", 'o', 1, NULL},
-  {"full_state", "A", {"z"}, "z", f_full, "x", 'o', 0, M},
 };
 #undef M
 UCP_WRAP(0) UCP_WRAP(1) UCP_WRAP(2) UCP_WRAP(3) UCP_WRAP(4) UCP_WRAP(5) UCP_WRAP(6) UCP_WRAP(7)
@@ -137,7 +137,7 @@ static PyMethodDef Model_methods[] = {
   UCP_METHOD(8, "assemble(psi=0, beta=0, alpha=0, gamma=0, eta=0, x0=0, y0=0) -> q, loops closed"),
   UCP_METHOD(9, "complete_velocity(q, qd) -> qd with x0', y0', th1'..th4' solved"),
   UCP_METHOD(10, "project(q, qd) -> (q, qd) back on c(q) = 0 and A(q) qd = 0"),
-  UCP_METHOD(21, "full_state(z (10)) -> x (22): loops closed, dependent rates completed"),
+  UCP_METHOD(20, "full_state(z (10)) -> x (22): loops closed, dependent rates completed"),
   {NULL, NULL, 0, NULL},
 };
 
@@ -164,7 +164,7 @@ static PyMethodDef model_functions[] = {
   UCP_METHOD(17, "check_params(params) -> int32 (status, slot) of the first failed check, or 0"),
   UCP_METHOD(11, "actuate(actuation, u) -> Q (11): generalized forces of motor torques"),
   UCP_METHOD(12, "step_jacobians(model, actuation, q, qd, u, dt, substeps) -> (A, B, P, x_next)"),
-  UCP_METHOD(20, "step_vjp(model, actuation, q, qd, u, g (12), dt, substeps) -> (gs, gu, x_next)"),
+  UCP_METHOD(21, "step_vjp(model, actuation, q, qd, u, g (12), dt, substeps) -> (gs, gu, x_next)"),
   UCP_METHOD(13, "acceleration_jacobians(model, actuation, q, qd, u) -> (Az, Bu, qdd)"),
   UCP_METHOD(14, "control(params, controller, t, q, qd) -> u: the controller's torques (uc_control)"),
   UCP_METHOD(15, "pattern1_right(params, psi) -> 1.0 when eq. (20) drives link 1 (right thigh)"),
