@@ -12,7 +12,7 @@ CFLAGS_CORE := -std=c11 -O2 -g -ffp-contract=off -Wall -Wextra -pedantic -Wmissi
 LIBS_CORE := -lklu -lldl -lamd -lcolamd -lbtf -lsuitesparseconfig -lpthread -lm
 CORE_SRC := $(wildcard csrc/*.c) $(wildcard csrc/gen/*.c)
 
-.PHONY: demo test build wheel ctest bench sanitize valgrind fuzz clean system-deps view-deps \
+.PHONY: demo test test-packaging build wheel ctest bench sanitize valgrind fuzz clean system-deps view-deps \
         rllib-check
 
 system-deps:
@@ -96,8 +96,14 @@ view-deps:
 	    echo "make: chromium could not be installed: the browser test is skipped"; \
 	fi
 
+# the suite on both cores (pytest-xdist, a test file per worker), less the packaging checks:
+# those build an sdist and a wheel in fresh venvs (3 min), `make test-packaging`, run by CI
+PYTEST_JOBS ?= 2
 test: build ctest view-deps
-	$(PY) -m pytest tests -q
+	$(PY) -m pytest tests -q -n $(PYTEST_JOBS) --dist loadfile -m "not packaging"
+
+test-packaging: build
+	$(PY) -m pytest tests -q -m packaging
 
 # Ray RLlib in its own virtual environment (Ray pins its own gymnasium): examples/train_rllib.py
 # from a checkout root with the package installed (tests/test_rllib_venv.py; 2-3 min here,

@@ -48,7 +48,7 @@ cd "$SRC"
 # the import must resolve to the sanitized copy, not an installed unicycle
 LD_PRELOAD="$ASAN_LIB" PYTHONMALLOC=malloc "$PYTHON" -c \
   "import unicycle, sys; f = unicycle._core.__file__; print(f); sys.exit(not f.startswith('$SRC'))"
-if [ $# -eq 0 ]; then set -- tests -q -m "not packaging and not slow" -p no:cacheprovider; fi
+if [ $# -eq 0 ]; then set -- tests -q -n "${PYTEST_JOBS:-2}" --dist loadfile -m "not packaging and not slow" -p no:cacheprovider; fi
 start=$(date +%s)
 LD_PRELOAD="$ASAN_LIB" PYTHONMALLOC=malloc "$PYTHON" -m pytest "$@"
 echo "sanitize: pytest under ASan+UBSan took $(( $(date +%s) - start )) s, no reports"
