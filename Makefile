@@ -34,7 +34,7 @@ TORCH_INDEX ?=
 $(VENV)/.base: pyproject.toml setup.py | system-deps
 	$(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install -q --upgrade pip
-	$(PY) -m pip install -q "setuptools>=68" wheel "numpy>=2.0"
+	$(PY) -m pip install -q "setuptools>=77" wheel "numpy>=2.0"
 	touch $@
 
 # + torch's CPU build when it can be had (see TORCH_CPU)
