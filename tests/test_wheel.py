@@ -4,7 +4,8 @@ solver and the SuiteSparse libraries mapped into the process are the wheel's own
 (`unicycle.libs/`), not the system's; their licence texts are installed with them. The same
 bare environment then shows the main job's one-line hint without matplotlib, and, with
 gymnasium 0.29.1 added, that `import unicycle` works and warns once.
-Slow (a build, a venv, one PyPI download): marked `packaging`, run by `make test-packaging` and CI."""
+Slow (a build, a venv, one PyPI download): marked `packaging`, run by `make test-packaging`
+and CI."""
 
 import json
 import os
