@@ -48,7 +48,7 @@ def _median_time(fn, repeats):
 
 
 def row(N, repeats=5):
-    p = Planner(0.5, 0.5, horizon=N)
+    p = Planner(0.5, 0.5, horizon=N * 0.01)
     q0, qd0 = paper_initial_state(p.model)
     p.solve(q0, qd0, iterations=2)
     cap = p._cap
@@ -69,7 +69,7 @@ def row(N, repeats=5):
             D[ai, cols] = ax
             return np.linalg.solve(D, rhs)
         r["dense_ms"] = 1e3 * _median_time(dense, 3)
-    p2 = Planner(0.5, 0.5, horizon=N)
+    p2 = Planner(0.5, 0.5, horizon=N * 0.01)
     p2.solve(q0, qd0, iterations=2)
 
     def rti():

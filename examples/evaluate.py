@@ -82,9 +82,19 @@ class StateExpert:
         sim = env.sim
         if self.controllers is None:
             self.controllers = [self.make(*sim.command[i]) for i in range(sim.n)]
+            self.done = np.zeros(sim.n, dtype=bool)
         x, t = sim.batch.state, sim.batch.time
         nq = x.shape[1] // 2
-        u = np.array([c(t[i], x[i, :nq], x[i, nq:]) for i, c in enumerate(self.controllers)])
+        # an env that fell stays frozen (autoreset off) and its torques are ignored: the
+        # controller is not asked again (the MPC refuses a start past its tilt bound)
+        self.done |= np.asarray(sim.fallen(), dtype=bool)
+        u = np.zeros((sim.n, len(sim.torque_limit)))
+        for i, c in enumerate(self.controllers):
+            if self.done[i]:
+                continue
+            if hasattr(c, "set_command"):     # commands that change during the episode
+                c.set_command(*(float(v) for v in sim.command[i]))
+            u[i] = c(t[i], x[i, :nq], x[i, nq:])
         return u / sim.torque_limit if sim.normalized_actions else u
 
 

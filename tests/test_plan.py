@@ -30,7 +30,7 @@ def stacked(step, N, nu):
 @pytest.fixture(scope="module")
 def turned_planner():
     """a planner a few iterations into the paper-start turn: defects, active barrier terms"""
-    p = Planner(0.5, 0.5, horizon=60)
+    p = Planner(0.5, 0.5, horizon=0.6)
     q0, qd0 = paper_initial_state(p.model)
     p.solve(q0, qd0, iterations=3)
     return p
@@ -38,7 +38,7 @@ def turned_planner():
 
 def test_kkt_sparse_ldl_klu_riccati_agree_with_dense(turned_planner):
     p = turned_planner
-    N, nu = p.horizon, 4
+    N, nu = p.steps, 4
     K, rhs, _ = p.kkt("ldl")
     D = dense_kkt(K)
     assert np.array_equal(D, D.T)
@@ -76,11 +76,11 @@ def test_plan_converges_and_its_torques_replay_the_planned_states():
 
 @pytest.mark.parametrize("solver", ["ldl", "klu", "riccati"])
 def test_solvers_reach_the_same_plan(solver):
-    p = Planner(0.3, 0.2, horizon=40, solver=solver)
+    p = Planner(0.3, 0.2, horizon=0.4, solver=solver)
     q0, qd0 = paper_initial_state(p.model)
     p.solve(q0, qd0, iterations=40)
     assert p.info["converged"]
-    ref = Planner(0.3, 0.2, horizon=40, solver="ldl")
+    ref = Planner(0.3, 0.2, horizon=0.4, solver="ldl")
     ref.solve(q0, qd0, iterations=40)
     assert np.max(np.abs(p.arrays()["u"] - ref.arrays()["u"])) < 1e-4
 
@@ -100,7 +100,7 @@ def test_bad_input_is_refused_by_name():
         Planner(0.0, 0.0, torque_limits=0.0)            # infeasible bounds
     with pytest.raises(ValueError, match="solver"):
         Planner(0.0, 0.0, solver="cholesky")
-    p = Planner(0.0, 0.0, horizon=10)
+    p = Planner(0.0, 0.0, horizon=0.1)
     q = p.model.assemble(gamma=0.6)
     with pytest.raises(PlanError, match="infeasible") as e:
         p.solve(q, np.zeros(NQ))                        # starts outside |gamma| < 0.5
@@ -110,7 +110,7 @@ def test_bad_input_is_refused_by_name():
 
 
 def test_a_diverging_iterate_is_a_plan_error_not_a_plan():
-    p = Planner(0.0, 0.0, horizon=10)
+    p = Planner(0.0, 0.0, horizon=0.1)
     q0, qd0 = paper_initial_state(p.model)
     z = np.zeros((11, 10))
     z[:, 5] = 1e300                                      # a wheel speed that overflows a step

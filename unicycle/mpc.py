@@ -16,50 +16,87 @@ import time
 import numpy as np
 
 from .model import IDX, NQ
-from .plan import Planner
+from .plan import TILT_MAX, Planner
+
+
+def wrap(angle: float) -> float:
+    """The angle in [-pi, pi)."""
+    return (angle + math.pi) % (2 * math.pi) - math.pi
 
 
 class MPC:
     """A controller for `simulate(controller, t_final, dt=0.01)`: a callable
     ``(t, q, qd) -> u`` with an `actuation` attribute.
 
-    speed: commanded forward speed r_w psi' (m/s); heading: commanded yaw alpha (rad).
-    horizon: steps of `dt` planned ahead (default 100 = 1 s); iterations: SQP iterations
-    per control step; first_iterations: on the first call (a cold start). Other keyword
-    options go to `Planner` (weights, torque limits, tilt bound, solver).
+    speed: commanded forward speed r_w psi' (m/s); heading: commanded yaw alpha (rad), any
+    angle: the robot takes the shorter way round from its yaw when the command is given
+    (choosing once, and holding that target, unwrapped, until the next command).
+    horizon: seconds planned ahead (default 1 s = 100 steps of `dt`); dt: the control step,
+    which `simulate` takes from the controller; iterations: SQP iterations per control step;
+    first_iterations: on the first call (a cold start). tilt_limit: the tilt bound of the
+    plans (rad, the envs' fall limit 0.5 by default), also the fall limit `simulate` uses
+    for this controller. Other keyword options go to `Planner` (weights, torque limits,
+    solver).
     `solve_times` collects the wall time of every call's solve (s), `solve_cpu_times` the
     CPU time of the calling thread (what the solve costs when a shared machine preempts it).
+    An MPC pickles (to send it to a subprocess): its planner's C workspace is made again.
     """
 
-    def __init__(self, speed: float, heading: float, actuation: str = "pattern2",
-                 horizon: int = 100, dt: float = 0.01, iterations: int = 1,
-                 first_iterations: int = 10, **options):
-        self.planner = Planner(speed, heading, actuation, horizon=horizon, dt=dt, **options)
+    def __init__(self, speed: float = 0.0, heading: float = 0.0, actuation: str = "pattern2",
+                 horizon: float = 1.0, dt: float = 0.01, iterations: int = 1,
+                 first_iterations: int = 10, tilt_limit: float = TILT_MAX, **options):
+        if "tilt_max" in options:
+            raise ValueError("tilt_max: MPC takes tilt_limit (rad), the plans' bound and the "
+                             "fall limit of simulate")
+        for name, v in (("iterations", iterations), ("first_iterations", first_iterations)):
+            if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1:
+                raise ValueError(f"{name}: expected an int >= 1, got {v!r}")
+        self.planner = Planner(speed, heading, actuation, horizon=horizon, dt=dt,
+                               tilt_max=tilt_limit, **options)
         self.actuation = actuation
-        self.dt = dt
+        self.dt = self.planner.dt
+        self.tilt_limit = self.planner.tilt_max
         self.iterations, self.first_iterations = int(iterations), int(first_iterations)
         self.solve_times: list[float] = []
         self.solve_cpu_times: list[float] = []
         self._started = False
+        self._target = None      # the unwrapped heading the robot turns to (chosen at a call)
 
     @property
     def command(self) -> tuple[float, float]:
+        """The current command (speed in m/s, heading in rad as given to `set_command`)."""
         return self.planner.speed, self.planner.heading
 
+    @property
+    def target_heading(self) -> float | None:
+        """The unwrapped yaw the robot is turning to (None before the first call after a
+        new heading command): the command plus the multiple of 2 pi nearest the yaw at
+        that call."""
+        return self._target
+
     def set_command(self, speed: float, heading: float) -> None:
+        """Change the command: forward speed (m/s) and heading (rad, any angle). A new
+        heading is taken the shorter way round from the yaw at the next call; the same
+        heading again keeps the turn already chosen (so a policy may set it every step)."""
+        new_heading = float(heading) != self.planner.heading
         self.planner.set_command(speed, heading)
+        if new_heading:
+            self._target = None
 
     def reset(self) -> None:
-        """Forget the warm start (a new episode)."""
+        """Forget the warm start and the chosen turn (a new episode)."""
         self.planner.reset()
         self._started = False
+        self._target = None
 
     def __call__(self, t, q, qd) -> np.ndarray:
         t0, c0 = time.perf_counter(), time.thread_time()
-        # the commanded heading nearest the current yaw (the env wraps heading_err likewise)
+        # the commanded heading nearest the yaw when it was commanded, then held: choosing
+        # anew at every call flips the target when the turn passes half a circle
         alpha = float(q[IDX["alpha"]])
-        err = (self.planner.heading - alpha + math.pi) % (2 * math.pi) - math.pi
-        self.planner.zref[1] = alpha + err
+        if self._target is None:
+            self._target = alpha + wrap(self.planner.heading - alpha)
+        self.planner.zref[1] = self._target
         if self._started:
             self.planner.shift()
             u = self.planner.solve(q, qd, self.iterations, line_search=False)

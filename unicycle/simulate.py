@@ -59,11 +59,19 @@ def _progress_bar(total, progress, steps):
     return tqdm(total=total, unit="step", desc="simulate", leave=False)
 
 
-def simulate(controller, t_final: float = 10.0, dt: float = 1e-3, q0=None, qd0=None,
+#: the step and fall limit of controllers that do not state their own
+DEFAULT_DT, DEFAULT_TILT_LIMIT = 1e-3, 1.0
+
+
+def simulate(controller, t_final: float = 10.0, dt: float | None = None, q0=None, qd0=None,
              params: Params | None = None, substeps: int = 1, progress: bool | None = None,
-             tilt_limit: float = 1.0, actuation: str | None = None,
+             tilt_limit: float | None = None, actuation: str | None = None,
              label: str | None = None) -> Trajectory:
     """Runs `controller` from (q0, qd0) for `t_final` seconds.
+
+    dt: the control step (s). A controller with a `dt` attribute (`unicycle.MPC`: the step
+        its plans are made for) sets it: None takes it, another value raises ValueError.
+        Otherwise the default is 1 ms.
 
     controller: a `unicycle.control` controller, or any callable ``(t, q, qd) -> u``
         (its ``actuation`` attribute, or the `actuation` argument, names the motors u
@@ -71,10 +79,28 @@ def simulate(controller, t_final: float = 10.0, dt: float = 1e-3, q0=None, qd0=N
     q0, qd0: initial state (default: the paper's, `paper_initial_state`); projected
         onto the constraints first.
     progress: a tqdm bar; None shows one for runs of `PROGRESS_STEPS` steps or more.
-    tilt_limit: |gamma| or |beta| (rad) beyond which the run stops as a fall.
+    tilt_limit: |gamma| or |beta| (rad) beyond which the run stops as a fall; None takes
+        the controller's `tilt_limit` attribute (`MPC`: 0.5, the envs' fall limit), else 1.
+
+    When a Python controller raises, the exception propagates with the run up to that
+    step attached as ``exc.trajectory`` (status 'controller_error'): in Jupyter,
+    ``sys.last_value.trajectory.plot()`` shows what led there.
     """
     params = params or Params()
     model = Model(params)
+    own_dt = getattr(controller, "dt", None) if not isinstance(controller, type) else None
+    if isinstance(own_dt, (int, float)) and not isinstance(own_dt, bool):
+        if dt is None:
+            dt = float(own_dt)
+        elif not (isinstance(dt, (int, float)) and abs(dt - own_dt) <= 1e-12 * own_dt):
+            raise ValueError(f"dt: the controller plans with dt = {own_dt:g} s, got dt = {dt!r}; "
+                             f"leave dt out (simulate takes the controller's)")
+    elif dt is None:
+        dt = DEFAULT_DT
+    if tilt_limit is None:
+        own = getattr(controller, "tilt_limit", None) if not isinstance(controller, type) else None
+        tilt_limit = (float(own) if isinstance(own, (int, float)) and not isinstance(own, bool)
+                      else DEFAULT_TILT_LIMIT)
     if not (isinstance(t_final, (int, float)) and math.isfinite(t_final) and t_final >= 0):
         raise ValueError(f"t_final: expected a finite time >= 0, got {t_final!r}")
     if not (isinstance(dt, (int, float)) and math.isfinite(dt) and dt > 0):
@@ -104,8 +130,23 @@ def simulate(controller, t_final: float = 10.0, dt: float = 1e-3, q0=None, qd0=N
         parts, status = _run_c(model, controller, q0, qd0, dt, steps, substeps, tilt_limit,
                                progress)
     else:
-        parts, status = _run_python(model, controller, q0, qd0, dt, steps, substeps, tilt_limit,
-                                    progress)
+        try:
+            parts, status = _run_python(model, controller, q0, qd0, dt, steps, substeps,
+                                        tilt_limit, progress)
+        except (Exception, KeyboardInterrupt) as e:
+            parts = getattr(e, "_unicycle_partial", None)
+            if parts is None:
+                raise
+            del e._unicycle_partial
+            e.trajectory = _trajectory(parts, "controller_error", controller, steps, dt,
+                                       tilt_limit, label, params)
+            e.add_note(f"simulate: the run up to t = {e.trajectory.t[-1]:g} s is in this "
+                       f"exception's .trajectory (sys.last_value.trajectory in Jupyter)")
+            raise
+    return _trajectory(parts, status, controller, steps, dt, tilt_limit, label, params)
+
+
+def _trajectory(parts, status, controller, steps, dt, tilt_limit, label, params):
     t, x, u, res, energy = parts
     return Trajectory(t=t, q=x[:, :NQ].copy(), qd=x[:, NQ:].copy(), u=u, residual=res,
                       energy=energy, actuation=controller.actuation, status=status,
@@ -183,7 +224,13 @@ def _run_python(model, controller, q, qd, dt, steps, substeps, tilt_limit, progr
     try:
         for k in range(steps):
             tk = k * dt
-            uk = np.asarray(controller(tk, q.copy(), qd.copy()), dtype=np.float64)
+            try:
+                uk = np.asarray(controller(tk, q.copy(), qd.copy()), dtype=np.float64)
+            except (Exception, KeyboardInterrupt) as e:
+                # the run so far (states to t_k, torques of the steps taken)
+                e._unicycle_partial = (t[:k + 1], x[:k + 1], u[:k], res[:k + 1],
+                                       energy[:k + 1])
+                raise
             if uk.shape != (nu,):
                 raise ValueError(f"controller returned shape {uk.shape}; actuation "
                                  f"{controller.actuation!r} expects ({nu},)")

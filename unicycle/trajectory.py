@@ -30,7 +30,9 @@ class Trajectory:
     torques held over step k (from t[k] to t[k+1]) in `ACTUATORS[actuation]` order,
     `residual` (n+1, 2): max |c(q)| (m) and max |A(q) qd| (m/s) after each step,
     `energy` (n+1,): kinetic plus potential (J). `status` is 'ok', 'fell' (|gamma| or
-    |beta| passed `tilt_limit`, the run stopped there) or the name of a core error.
+    |beta| passed `tilt_limit`, the run stopped there), 'controller_error' (the partial
+    run attached to a controller's exception by `simulate`), 'unconverged' (a `plan` kept
+    with ``require_converged=False``) or the name of a core error.
     """
 
     t: np.ndarray
@@ -48,13 +50,21 @@ class Trajectory:
 
     # ---------------------------------------------------------------- access
     def __len__(self):
+        """The number of recorded times (steps + 1)."""
         return len(self.t)
 
     def coord(self, name: str) -> np.ndarray:
+        """One coordinate over the recorded times (n+1,), by its `COORDS` name: 'x0', 'y0'
+        (m), 'psi', 'alpha', 'gamma', 'beta', 'th1'..'th4', 'eta' (rad)."""
         return self.q[:, IDX[name]]
 
     def rate(self, name: str) -> np.ndarray:
+        """One coordinate's rate over the recorded times (n+1,), e.g. rate('psi') (rad/s)."""
         return self.qd[:, IDX[name]]
+
+    def speed(self) -> np.ndarray:
+        """The forward (rolling) speed r_w psi' (m/s) over the recorded times."""
+        return self.params.r_w * self.rate("psi")
 
     def torque(self, name: str) -> np.ndarray:
         """One actuator's torque over the steps (n,), e.g. 'tau_th1'."""
@@ -65,10 +75,12 @@ class Trajectory:
 
     @property
     def upright(self) -> bool:
-        return self.status == "ok" and self.t[-1] >= self.t_final - 1e-9
+        """True when the run went to `t_final` without a fall or an error (a Python bool)."""
+        return bool(self.status == "ok" and self.t[-1] >= self.t_final - 1e-9)
 
     @property
     def fall_time(self) -> float | None:
+        """When the run stopped on a fall (s), None if it did not fall."""
         return float(self.t[-1]) if self.status == "fell" else None
 
     # ---------------------------------------------------------------- numbers
@@ -143,6 +155,7 @@ class Trajectory:
         return plot_phase(self, path=path)
 
     def to_npz(self, path) -> None:
+        """Every field to a compressed .npz file (`from_npz` reads it back)."""
         np.savez_compressed(path, t=self.t, q=self.q, qd=self.qd, u=self.u,
                             residual=self.residual, energy=self.energy,
                             actuation=self.actuation, status=self.status, label=self.label,
@@ -151,6 +164,7 @@ class Trajectory:
 
     @classmethod
     def from_npz(cls, path) -> Trajectory:
+        """The Trajectory that `to_npz` wrote to `path`."""
         d = np.load(path)
         return cls(t=d["t"], q=d["q"], qd=d["qd"], u=d["u"], residual=d["residual"],
                    energy=d["energy"], actuation=str(d["actuation"]), status=str(d["status"]),

@@ -1,0 +1,92 @@
+"""Riding anywhere (issue 22): the API of the planner and the MPC, headings over the full
+circle, paths. Closed-loop runs here are short (seconds); the command grid and the laps of
+docs/motion.md are scripts/motion_grid.py's."""
+
+import json
+import math
+import pickle
+
+import numpy as np
+import pytest
+
+import unicycle
+from unicycle import MPC, PlanError, Planner, simulate
+
+
+def test_horizons_are_seconds_everywhere():
+    assert MPC(0.5, 0.0, horizon=0.5).planner.steps == 50
+    assert Planner(0.5, 0.0, horizon=0.3).steps == 30
+    assert MPC(0.5, 0.0).planner.horizon == pytest.approx(1.0)
+    # a number of steps passed as seconds is refused, naming the unit
+    for make in (lambda: unicycle.plan(0.5, 0.5, horizon=100), lambda: MPC(0.5, 0.0, horizon=100),
+                 lambda: Planner(0.5, 0.0, horizon=60)):
+        with pytest.raises(ValueError, match="horizon: it is in seconds"):
+            make()
+    with pytest.raises(ValueError, match="whole number"):
+        Planner(0.5, 0.0, horizon=0.105)
+    with pytest.raises(ValueError, match="horizon"):
+        MPC(0.5, 0.0, horizon=True)
+
+
+def test_simulate_takes_the_mpc_dt_and_fall_limit():
+    m = MPC(0.5, 0.0)
+    tr = simulate(m, t_final=0.05)
+    assert tr.t[1] == pytest.approx(0.01) and len(tr) == 6
+    assert tr.tilt_limit == 0.5 == m.tilt_limit
+    assert isinstance(tr.upright, bool) and json.dumps(tr.upright) == "true"
+    with pytest.raises(ValueError, match="dt = 0.01 s"):
+        simulate(MPC(0.5, 0.0), t_final=0.05, dt=1e-3)
+    assert simulate(MPC(0.5, 0.0), t_final=0.02, dt=0.01).t[-1] == pytest.approx(0.02)
+
+
+def test_unconverged_plans_say_so_and_hint():
+    with pytest.raises(PlanError, match="iterations=") as e:
+        unicycle.plan(0.5, 3.0, horizon=1.0, iterations=2)
+    assert e.value.status == "converge" and "horizon=3.0" in str(e.value)
+    tr = unicycle.plan(0.5, 3.0, horizon=1.0, iterations=2, require_converged=False)
+    assert tr.status == "unconverged" and not tr.info["converged"] and not tr.upright
+
+
+def test_mpc_and_planner_pickle_with_their_warm_start():
+    m = MPC(0.5, 0.5)
+    tr = simulate(m, t_final=0.1)
+    q, qd = tr.q[-1], tr.qd[-1]
+    m2 = pickle.loads(pickle.dumps(m))
+    assert m2.planner.steps == m.planner.steps and m2.command == m.command
+    np.testing.assert_allclose(m2(0.1, q, qd), m(0.1, q, qd), rtol=0, atol=1e-9)
+    p = pickle.loads(pickle.dumps(Planner(0.2, 0.1, horizon=0.2)))   # never solved: cold
+    assert p.solve(q, qd, 3).shape == (4,)
+
+
+def test_a_raising_controller_leaves_its_partial_run_on_the_exception():
+    def ctrl(t, q, qd):
+        if t > 0.0045:
+            raise RuntimeError("boom")
+        return np.zeros(4)
+    ctrl.actuation = "pattern2"
+    with pytest.raises(RuntimeError, match="boom") as e:
+        simulate(ctrl, t_final=1.0)
+    tr = e.value.trajectory
+    assert tr.status == "controller_error" and len(tr) == 6 and len(tr.u) == 5
+    assert tr.t[-1] == pytest.approx(0.005) and not tr.upright
+    assert any(".trajectory" in n for n in e.value.__notes__)
+
+
+def test_u_turn_takes_one_way_round_and_holds_it():
+    """MPC(0.5, pi) used to fall at 1.15 s: the counter-yaw crossed the wrap and the target
+    jumped to the other side"""
+    m = MPC(0.5, math.pi)
+    tr = simulate(m, t_final=2.5)
+    assert tr.upright
+    assert m.target_heading in (math.pi, -math.pi)
+    alpha = tr.coord("alpha")
+    # it turns towards the target it chose, through the whole run
+    assert np.sign(alpha[-1]) == np.sign(m.target_heading) and abs(alpha[-1]) > 1.0
+    m.set_command(0.5, math.pi)                      # the same command: the same turn
+    assert m.target_heading is not None
+    m.set_command(0.5, -3 * math.pi / 2)             # a new one: chosen at the next call
+    assert m.target_heading is None
+    m(2.5, tr.q[-1], tr.qd[-1])
+    turn = m.target_heading - alpha[-1]
+    assert abs(turn) <= math.pi and abs(math.remainder(m.target_heading + 1.5 * math.pi,
+                                                       2 * math.pi)) < 1e-12
