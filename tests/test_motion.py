@@ -90,3 +90,27 @@ def test_u_turn_takes_one_way_round_and_holds_it():
     turn = m.target_heading - alpha[-1]
     assert abs(turn) <= math.pi and abs(math.remainder(m.target_heading + 1.5 * math.pi,
                                                        2 * math.pi)) < 1e-12
+
+
+def test_a_held_heading_settles_on_the_momentum_the_robot_carries():
+    """a large turn at speed: the turntable rate reference from the conserved vertical
+    momentum (MPC.conserved_row) leaves no steady heading offset (it was 0.03-0.24 rad)"""
+    m = MPC(1.5, 2.0)
+    tr = simulate(m, t_final=6.0)
+    assert tr.upright
+    last = tr.t >= 5.0
+    assert np.max(np.abs(tr.coord("alpha")[last] - 2.0)) < 0.02
+    assert np.max(np.abs(tr.speed()[last] - 1.5)) < 0.01
+
+
+@pytest.mark.parametrize("rate", ["gamma", "beta"])
+def test_a_push_of_2_rad_per_s_is_recovered(rate):
+    from unicycle.model import FREE, IDX
+    m = MPC(0.5, 0.0)
+    tr0 = simulate(m, t_final=1.0)
+    q, qd = tr0.q[-1], tr0.qd[-1]
+    rates = [qd[IDX[n]] + (-2.0 if n == rate else 0.0) for n in FREE]
+    tr = simulate(m, t_final=3.0, q0=q, qd0=m.planner.model.consistent_velocity(q, *rates))
+    assert tr.upright and abs(tr.coord("gamma")[-1]) < 0.05
+    assert max(m.iteration_counts[100:110]) == m.max_iterations  # it re-planned harder
+    assert np.median(m.iteration_counts[-100:]) == 1            # and then rode on one

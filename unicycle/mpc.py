@@ -18,6 +18,28 @@ import numpy as np
 from .model import IDX, NQ
 from .plan import TILT_MAX, Planner
 
+_FREE = [IDX[n] for n in ("psi", "alpha", "gamma", "beta", "eta")]
+#: what counts as a miss of the predicted state (z units: rad, rad/s); psi and eta free
+_MISS_SCALE = np.array([np.inf, 0.02, 0.02, 0.02, np.inf, 1.0, 0.2, 0.2, 0.2, 1.0])
+
+
+def conserved_row(model, actuation: str, psid: float) -> np.ndarray:
+    """The row v (10,) with v . z conserved by the linearization about the riding
+    equilibrium at wheel rate `psid`: the left null vector of [A B] (scaled to v[9] = 1),
+    the vertical angular momentum plus f_alpha times the heading, which no motor torque
+    changes (internal torques; only the yaw friction does, through alpha). A reference
+    state must lie on its current value, or the tracking cost fights physics: that sets
+    the turntable rate eta' a held heading needs."""
+    from .linearize import equilibrium, linearize
+
+    z0, u0 = equilibrium(model, actuation, psid=psid)
+    lin = linearize(model, actuation, z0, u0)
+    _, s, vt = np.linalg.svd(np.hstack([lin.A, lin.B]).T)
+    v = vt[-1]
+    if not s[-1] < 1e-9 * s[0]:
+        raise RuntimeError(f"MPC: no conserved direction at psi' = {psid}")
+    return v / v[9]
+
 
 def wrap(angle: float) -> float:
     """The angle in [-pi, pi)."""
@@ -33,7 +55,10 @@ class MPC:
     (choosing once, and holding that target, unwrapped, until the next command).
     horizon: seconds planned ahead (default 1 s = 100 steps of `dt`); dt: the control step,
     which `simulate` takes from the controller; iterations: SQP iterations per control step;
-    first_iterations: on the first call (a cold start). tilt_limit: the tilt bound of the
+    first_iterations: on the first call (a cold start); max_iterations: what a call takes
+    when the measured state misses the last plan's prediction of it by more than
+    `miss_tol` times `_MISS_SCALE` (0.02 rad on the angles, 0.2 rad/s on the rates: a push),
+    within the 10 ms real-time budget at N = 100. tilt_limit: the tilt bound of the
     plans (rad, the envs' fall limit 0.5 by default), also the fall limit `simulate` uses
     for this controller. Other keyword options go to `Planner` (weights, torque limits,
     solver).
@@ -44,11 +69,13 @@ class MPC:
 
     def __init__(self, speed: float = 0.0, heading: float = 0.0, actuation: str = "pattern2",
                  horizon: float = 1.0, dt: float = 0.01, iterations: int = 1,
-                 first_iterations: int = 10, tilt_limit: float = TILT_MAX, **options):
+                 first_iterations: int = 10, tilt_limit: float = TILT_MAX,
+                 max_iterations: int = 5, miss_tol: float = 1.0, **options):
         if "tilt_max" in options:
             raise ValueError("tilt_max: MPC takes tilt_limit (rad), the plans' bound and the "
                              "fall limit of simulate")
-        for name, v in (("iterations", iterations), ("first_iterations", first_iterations)):
+        for name, v in (("iterations", iterations), ("first_iterations", first_iterations),
+                        ("max_iterations", max_iterations)):
             if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1:
                 raise ValueError(f"{name}: expected an int >= 1, got {v!r}")
         self.planner = Planner(speed, heading, actuation, horizon=horizon, dt=dt,
@@ -57,10 +84,17 @@ class MPC:
         self.dt = self.planner.dt
         self.tilt_limit = self.planner.tilt_max
         self.iterations, self.first_iterations = int(iterations), int(first_iterations)
+        self.max_iterations = max(int(max_iterations), self.iterations)
+        if not (isinstance(miss_tol, (int, float)) and miss_tol > 0):
+            raise ValueError(f"miss_tol: expected a number > 0, got {miss_tol!r}")
+        self.miss_tol = float(miss_tol)
+        #: SQP iterations of each call (more than `iterations` after a push)
+        self.iteration_counts: list[int] = []
         self.solve_times: list[float] = []
         self.solve_cpu_times: list[float] = []
         self._started = False
         self._target = None      # the unwrapped heading the robot turns to (chosen at a call)
+        self._rows: dict = {}    # conserved_row per commanded wheel rate
 
     @property
     def command(self) -> tuple[float, float]:
@@ -96,13 +130,31 @@ class MPC:
         alpha = float(q[IDX["alpha"]])
         if self._target is None:
             self._target = alpha + wrap(self.planner.heading - alpha)
-        self.planner.zref[1] = self._target
+        zref = self.planner.zref
+        zref[1] = self._target
+        # the turntable rate consistent with the conserved momentum at the reference
+        # (docs/motion.md: a held heading keeps the turntable turning)
+        key = round(float(zref[5]), 6)
+        if key not in self._rows:
+            self._rows[key] = conserved_row(self.planner.model, self.actuation, key)
+        v = self._rows[key]
+        z = np.concatenate([q[_FREE], qd[_FREE]])
+        zref[9] = 0.0
+        zref[9] = float(v @ z - v @ zref)
         if self._started:
             self.planner.shift()
-            u = self.planner.solve(q, qd, self.iterations, line_search=False)
+            # a push (or a model error) shows as the measured state leaving the plan's
+            # prediction of it: then take more iterations, all in one C call, to
+            # re-plan from there (each ~1.5 ms at N = 100)
+            miss = float(np.max(np.abs(z - self._predicted) / _MISS_SCALE))
+            n = self.max_iterations if miss > self.miss_tol else self.iterations
+            u = self.planner.solve(q, qd, n, line_search=False)
+            self.iteration_counts.append(n)
         else:
             u = self.planner.solve(q, qd, self.first_iterations, line_search=True)
+            self.iteration_counts.append(self.planner.info["iterations"])
             self._started = True
+        self._predicted = self.planner.arrays()["z"][1]
         self.solve_times.append(time.perf_counter() - t0)
         self.solve_cpu_times.append(time.thread_time() - c0)
         return np.clip(u, -self.planner.u_max, self.planner.u_max)
