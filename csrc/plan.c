@@ -25,6 +25,8 @@ ucStatus uc_plan_check(const ucPlanProblem* p)
     return UC_ERR_ARGUMENT;
   for (int i = 0; i < UC_NZ; i++)
     if (!isfinite(p->zref[i]) || !(p->wz[i] >= 0) || !isfinite(p->wz[i])) return UC_ERR_ARGUMENT;
+  if (p->zref_stages && !ucu_all_finite(p->zref_stages, (p->N + 1) * UC_NZ))
+    return UC_ERR_ARGUMENT;
   for (int i = 0; i < nu; i++)
     if (!(p->wu[i] > 0) || !isfinite(p->wu[i]) || !(p->u_max[i] > 0) || !isfinite(p->u_max[i]))
       return UC_ERR_ARGUMENT;
@@ -123,15 +125,21 @@ static double barrier(double mu, double b, double v, double* g, double* h)
 
 static double stage_weight(const ucPlanProblem* p, int k) { return k == p->N ? p->w_terminal : 1; }
 
+/* the reference of stage k: the problem's one zref, or its row of zref_stages */
+static const double* stage_ref(const ucPlanProblem* p, int k)
+{
+  return p->zref_stages ? p->zref_stages + (size_t)k * UC_NZ : p->zref;
+}
+
 /* cost plus barrier of (z, u); inf when a bound is violated */
 static double objective(const ucPlanProblem* p, int nu, const double* z, const double* u)
 {
   double J = 0;
   for (int k = 1; k <= p->N; k++) {
-    const double* zk = z + k * UC_NZ;
+    const double *zk = z + k * UC_NZ, *zr = stage_ref(p, k);
     double w = stage_weight(p, k);
     for (int i = 0; i < UC_NZ; i++) {
-      double e = zk[i] - p->zref[i];
+      double e = zk[i] - zr[i];
       J += 0.5 * w * p->wz[i] * e * e;
     }
     J += barrier(p->mu, p->tilt_max, zk[IZ_GAMMA], NULL, NULL);
@@ -196,11 +204,11 @@ ucStatus uc_plan_linearize(const ucModel* m, const ucPlanProblem* p, ucPlan* d)
       if (st[l] != UC_OK) return (ucStatus)st[l];
   }
   for (int k = 0; k <= N; k++) {
-    const double* zk = d->z + k * UC_NZ;
+    const double *zk = d->z + k * UC_NZ, *zr = stage_ref(p, k);
     double w = stage_weight(p, k);
     for (int i = 0; i < UC_NZ; i++) {
       d->hz[k * UC_NZ + i] = w * p->wz[i] + p->reg;
-      d->gz[k * UC_NZ + i] = w * p->wz[i] * (zk[i] - p->zref[i]);
+      d->gz[k * UC_NZ + i] = w * p->wz[i] * (zk[i] - zr[i]);
     }
     const int bi[2] = {IZ_GAMMA, IZ_BETA};
     for (int j = 0; j < 2; j++) {

@@ -475,6 +475,9 @@ typedef struct ucPlanProblem {
   double dt;             /* step length, s */
   int substeps;          /* RKG substeps per step */
   double zref[UC_NZ];    /* reference z (psi and eta usually unweighted) */
+  const double* zref_stages; /* NULL, or a reference per stage ((N+1) x UC_NZ, row k for
+                              * z_k) instead of zref: a path's headings, yaw rates and
+                              * leans along the horizon (the caller owns it) */
   double wz[UC_NZ];      /* diagonal state weight (>= 0) */
   double wu[6];          /* diagonal torque weight (> 0) */
   double w_terminal;     /* the last state's weight is w_terminal * wz */

@@ -20,6 +20,8 @@ from .plan import TILT_MAX, Planner
 
 _FREE = [IDX[n] for n in ("psi", "alpha", "gamma", "beta", "eta")]
 #: what counts as a miss of the predicted state (z units: rad, rad/s); psi and eta free
+#: the time constant (s) of the speed the path reference assumes, from the robot's to the command
+SPEED_LAG = 0.5
 _MISS_SCALE = np.array([np.inf, 0.02, 0.02, 0.02, np.inf, 1.0, 0.2, 0.2, 0.2, 1.0])
 
 
@@ -58,7 +60,9 @@ class MPC:
     first_iterations: on the first call (a cold start); max_iterations: what a call takes
     when the measured state misses the last plan's prediction of it by more than
     `miss_tol` times `_MISS_SCALE` (0.02 rad on the angles, 0.2 rad/s on the rates: a push),
-    within the 10 ms real-time budget at N = 100. tilt_limit: the tilt bound of the
+    within the 10 ms real-time budget at N = 100. filter_gain: None (the state is read as
+    given), or the gain in (0, 1] of a fixed-gain observer on the measured state (predicted
+    by the last plan; docs/motion.md's noise figures). tilt_limit: the tilt bound of the
     plans (rad, the envs' fall limit 0.5 by default), also the fall limit `simulate` uses
     for this controller. Other keyword options go to `Planner` (weights, torque limits,
     solver).
@@ -70,7 +74,8 @@ class MPC:
     def __init__(self, speed: float = 0.0, heading: float = 0.0, actuation: str = "pattern2",
                  horizon: float = 1.0, dt: float = 0.01, iterations: int = 1,
                  first_iterations: int = 10, tilt_limit: float = TILT_MAX,
-                 max_iterations: int = 5, miss_tol: float = 1.0, **options):
+                 max_iterations: int = 5, miss_tol: float = 1.0, path=None,
+                 converge_time: float = 1.0, filter_gain: float | None = None, **options):
         if "tilt_max" in options:
             raise ValueError("tilt_max: MPC takes tilt_limit (rad), the plans' bound and the "
                              "fall limit of simulate")
@@ -78,6 +83,23 @@ class MPC:
                         ("max_iterations", max_iterations)):
             if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1:
                 raise ValueError(f"{name}: expected an int >= 1, got {v!r}")
+        if path is not None:
+            from .paths import Path
+            if not isinstance(path, Path):
+                raise ValueError(f"path: expected a unicycle.paths path (Line(), Circle(r), "
+                                 f"FigureEight(r), Waypoints(points)), got {path!r}")
+            if heading != 0.0:
+                raise ValueError("heading: a path MPC takes its headings from the path")
+        if not (isinstance(converge_time, (int, float)) and converge_time > 0):
+            raise ValueError(f"converge_time: expected a time > 0 s, got {converge_time!r}")
+        self.path, self.converge_time = path, float(converge_time)
+        if filter_gain is not None and not (isinstance(filter_gain, (int, float))
+                                            and 0 < filter_gain <= 1):
+            raise ValueError(f"filter_gain: expected None or a number in (0, 1], got "
+                             f"{filter_gain!r}")
+        self.filter_gain = filter_gain
+        self._s = None           # the arc length of the closest path point (path following)
+        self._lap = 0.0          # the multiple of 2 pi between the robot's yaw and the path's
         self.planner = Planner(speed, heading, actuation, horizon=horizon, dt=dt,
                                tilt_max=tilt_limit, **options)
         self.actuation = actuation
@@ -108,10 +130,13 @@ class MPC:
         that call."""
         return self._target
 
-    def set_command(self, speed: float, heading: float) -> None:
+    def set_command(self, speed: float, heading: float = 0.0) -> None:
         """Change the command: forward speed (m/s) and heading (rad, any angle). A new
         heading is taken the shorter way round from the yaw at the next call; the same
-        heading again keeps the turn already chosen (so a policy may set it every step)."""
+        heading again keeps the turn already chosen (so a policy may set it every step).
+        A path MPC takes the speed only (its headings are the path's)."""
+        if self.path is not None and heading != 0.0:
+            raise ValueError("heading: a path MPC takes its headings from the path")
         new_heading = float(heading) != self.planner.heading
         self.planner.set_command(speed, heading)
         if new_heading:
@@ -122,9 +147,12 @@ class MPC:
         self.planner.reset()
         self._started = False
         self._target = None
+        self._s = None
 
     def __call__(self, t, q, qd) -> np.ndarray:
         t0, c0 = time.perf_counter(), time.thread_time()
+        if self.filter_gain is not None and self._started:
+            q, qd = self._filtered(q, qd)
         # the commanded heading nearest the yaw when it was commanded, then held: choosing
         # anew at every call flips the target when the turn passes half a circle
         alpha = float(q[IDX["alpha"]])
@@ -139,8 +167,11 @@ class MPC:
             self._rows[key] = conserved_row(self.planner.model, self.actuation, key)
         v = self._rows[key]
         z = np.concatenate([q[_FREE], qd[_FREE]])
-        zref[9] = 0.0
-        zref[9] = float(v @ z - v @ zref)
+        if self.path is not None:
+            self.planner.set_reference(self._path_reference(q, z, v))
+        else:
+            zref[9] = 0.0
+            zref[9] = float(v @ z - v @ zref)
         if self._started:
             self.planner.shift()
             # a push (or a model error) shows as the measured state leaving the plan's
@@ -158,6 +189,51 @@ class MPC:
         self.solve_times.append(time.perf_counter() - t0)
         self.solve_cpu_times.append(time.thread_time() - c0)
         return np.clip(u, -self.planner.u_max, self.planner.u_max)
+
+    def _filtered(self, q, qd):
+        """The state estimate of a noisy measurement: the last plan's prediction of this
+        state (one exact step of the model under the torque applied) corrected by
+        `filter_gain` times the measured innovation (a fixed-gain observer), made a
+        consistent state again."""
+        z = np.concatenate([q[_FREE], qd[_FREE]])
+        zh = self._predicted + self.filter_gain * (z - self._predicted)
+        model = self.planner.model
+        qh = model.assemble(psi=zh[0], alpha=zh[1], gamma=zh[2], beta=zh[3], eta=zh[4])
+        qh[IDX["x0"]], qh[IDX["y0"]] = q[IDX["x0"]], q[IDX["y0"]]
+        return qh, model.consistent_velocity(qh, *zh[5:])
+
+    def _path_reference(self, q, z, v):
+        """The stage references of path following: along the horizon the path's heading
+        and yaw rate at the arc length the commanded speed reaches, the lean of a steady
+        turn there, and a heading offset that closes the lateral error e as
+        e exp(-t / converge_time); the turntable rate on the conserved momentum."""
+        p, N, dt = self.planner, self.planner.steps, self.planner.dt
+        xy = np.array([q[IDX["x0"]], q[IDX["y0"]]])
+        s0, e, h0 = self.path.errors(xy, self._s)
+        if self._s is None:      # the path's heading nearest the robot's yaw, held
+            self._lap = 2 * math.pi * round((float(q[IDX["alpha"]]) - h0) / (2 * math.pi))
+        self._s = s0
+        speed = p.speed
+        t = np.arange(N + 1) * dt
+        # the arc the robot covers: from its speed now towards the command (time constant
+        # SPEED_LAG), so that a start from rest does not leave the reference ahead of it
+        v_now = p.params.r_w * float(z[5])
+        s = s0 + speed * t + (v_now - speed) * SPEED_LAG * (1 - np.exp(-t / SPEED_LAG))
+        vt = speed + (v_now - speed) * np.exp(-t / SPEED_LAG)
+        heading = self.path.heading(s) + self._lap
+        kappa = self.path.curvature(s)
+        tau = self.converge_time
+        vmin = max(abs(speed), 0.1)
+        ez = e * np.exp(-t / tau)
+        correct = np.arcsin(np.clip(-ez / (tau * vmin), -0.8, 0.8))   # de/dt = v sin(offset)
+        Z = np.tile(p.zref, (N + 1, 1))
+        Z[:, 1] = heading + correct
+        Z[:, 6] = vt * kappa
+        # leaning into the turn (gamma > 0 leans right): centripetal balance
+        Z[:, 2] = -np.arctan(vt**2 * kappa / p.params.g)
+        Z[:, 9] = 0.0
+        Z[:, 9] = v @ z - Z @ v
+        return Z
 
     def policy(self, env):
         """A function ``obs -> action`` for a `unicycle/Ride-v0` or `Balance-v0` env (a

@@ -110,6 +110,7 @@ class Planner:
         self._make()
         self.info: dict = {}
         self._warm = False
+        self._stages = None
 
     def _make(self):
         self._cap = _core.plan_new(self.params.to_array(), self.code, self.steps, self.dt,
@@ -129,6 +130,8 @@ class Planner:
         iterate = state.pop("_iterate", None)
         self.__dict__.update(state)
         self._make()
+        if state.get("_stages") is not None:
+            _core.plan_reference(self._cap, state["_stages"])
         if iterate is not None:
             self.guess(*iterate)
 
@@ -155,6 +158,14 @@ class Planner:
             except RuntimeError:
                 cache[key] = 0.0
         return cache[key]
+
+    def set_reference(self, zref=None) -> None:
+        """A reference per stage, (N+1, 10) (row k for z_k: a path's headings, yaw rates and
+        leans along the horizon), or None: the command's one reference again."""
+        if zref is not None:
+            zref = np.asarray(zref, dtype=np.float64)
+        _core.plan_reference(self._cap, zref)
+        self._stages = None if zref is None else zref.copy()
 
     def reset(self) -> None:
         """Forget the iterate: the next solve starts from the constant current state."""

@@ -6,13 +6,14 @@ typedef struct {
   ucModel m;
   ucPlanProblem p;
   ucPlan d;
+  double* zs; /* the per-stage reference p.zref_stages points at, when set */
   int busy;
 } PlanBox;
 
 static void box_free(PyObject* cap)
 {
   PlanBox* b = PyCapsule_GetPointer(cap, "unicycle.plan");
-  if (b) uc_plan_free(&b->d), free(b);
+  if (b) uc_plan_free(&b->d), free(b->zs), free(b);
 }
 
 /* a solver code as the core's enum (anything else -1, which the core refuses) */
@@ -72,6 +73,20 @@ static ucStatus f_solve(ucpCall* c)
   o[0] = uc_plan_solve(&b->m, &b->p, &b->d, c->in[1], (int)c->t[2], c->t[3] != 0);
   double info[] = {d->iter, d->converged, d->cost, d->defect, d->step, d->alpha};
   return memcpy(o + 1, info, sizeof info), UC_OK;
+}
+/* a reference per stage ((N+1) x 10), or None: the problem's one zref again */
+static ucStatus f_reference(ucpCall* c)
+{
+  BOX;
+  if (!c->in[1]) {
+    b->p.zref_stages = NULL;
+    return UC_OK;
+  }
+  size_t n = sizeof(double) * (size_t)(b->d.N + 1) * UC_NZ;
+  if (!b->zs && !(b->zs = malloc(n))) return UC_ERR_MEMORY;
+  memcpy(b->zs, c->in[1], n);
+  b->p.zref_stages = b->zs;
+  return UC_OK;
 }
 /* the iterate z, u, lam, x and the last Newton step dz, du, dlam */
 static ucStatus f_arrays(ucpCall* c)
@@ -134,8 +149,10 @@ static const ucpFn fns[] = {
   {"plan_kkt", "$", {"cap"}, NULL, f_kkt, "IN Ik k n", 'o', 0, bind_kkt},
   {"plan_new", "PandsAAAtAtttt", {"params", "actuation", "N", "dt", "substeps", "zref", "wz", "wu",
    "w_terminal", "u_max", "tilt_max", "mu", "reg", "solver"}, "z z u u", f_new, NULL, 'O', 0, NULL},
+  {"plan_reference", "$|A", {"cap", "zref"}, "Nz", f_reference, NULL, 'n', 0, bind},
 };
 UCP_WRAP(0) UCP_WRAP(1) UCP_WRAP(2) UCP_WRAP(3) UCP_WRAP(4) UCP_WRAP(5) UCP_WRAP(6)
+UCP_WRAP(7)
 
 static PyMethodDef plan_methods[] = {
   UCP_METHOD(6, "plan_new(params, actuation, N, dt, substeps, zref, wz, wu, w_terminal, u_max, "
@@ -146,6 +163,7 @@ static PyMethodDef plan_methods[] = {
   UCP_METHOD(3, "plan_shift(cap): the iterate one step earlier"),
   UCP_METHOD(5, "plan_kkt(cap) -> (indptr, indices, data, rhs): plan_newton's KKT"),
   UCP_METHOD(4, "plan_newton(cap, solver, linearize): linearize (if asked), then the Newton step"),
+  UCP_METHOD(7, "plan_reference(cap, zref=None): a reference per stage ((N+1, 10)), or None"),
   {NULL, NULL, 0, NULL},
 };
 

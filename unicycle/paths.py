@@ -1,0 +1,280 @@
+"""Paths on the ground for the MPC to follow: `Line`, `Circle`, `FigureEight`, `Waypoints`.
+
+Every path is parametrized by its arc length s (m) and, by default, starts at the origin
+tangent to +x, where `simulate` starts the robot (its paper initial state: x0 = y0 = 0,
+heading 0.01 rad). A path gives, at any s (arrays broadcast):
+
+- `point(s)` (..., 2), `tangent(s)` (..., 2), `heading(s)`: the tangent's angle, continuous
+  (unwrapped) along s — a circle's grows by 2 pi per lap;
+- `curvature(s)`: signed, 1/m, positive when the path turns left (counter-clockwise);
+- `closest(xy, s_hint=None)`: the arc length of the closest point (near `s_hint` when given,
+  which is how a follower keeps to its branch where a figure-eight crosses itself), and
+  `errors(xy, s_hint)`: (s, signed lateral error (m, positive left of the path), heading);
+- `length` (m, inf for a `Line`) and `closed`. A closed path repeats: s beyond `length` is
+  the next lap. An open one continues straight along its end tangents.
+
+`cross_track(traj, path)` is the distance (m) of a `Trajectory`'s wheel contact point
+(x0, y0) to the path at every sample. `unicycle.MPC(path=..., speed=...)` follows a path
+(docs/motion.md).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+#: the local search of `closest`: +- this many metres of arc around the hint, in 1 cm samples
+WINDOW = 1.0
+
+
+class Path:
+    """The arc-length parametrized curve every path is; subclasses give `_local(s)` on
+    [0, length): (point (..., 2), heading, curvature)."""
+
+    length: float = math.inf
+    closed: bool = False
+    lap_turn: float = 0.0      # heading gained over one lap (closed paths)
+
+    # ---------------------------------------------------------------- geometry
+    def _eval(self, s):
+        s = np.asarray(s, dtype=np.float64)
+        if self.closed:
+            laps = np.floor(s / self.length)
+            p, h, k = self._local(s - laps * self.length)
+            return p, h + laps * self.lap_turn, k
+        if math.isinf(self.length):
+            return self._local(s)
+        # open and finite: straight on beyond both ends
+        sc = np.clip(s, 0.0, self.length)
+        p, h, k = self._local(sc)
+        over = (s - sc)[..., None]
+        t = np.stack([np.cos(h), np.sin(h)], axis=-1)
+        return p + over * t, h, np.where(s == sc, k, 0.0)
+
+    def point(self, s) -> np.ndarray:
+        """The point (..., 2) at arc length s (m)."""
+        return self._eval(s)[0]
+
+    def heading(self, s) -> np.ndarray:
+        """The tangent's angle (rad), continuous along s."""
+        return self._eval(s)[1]
+
+    def tangent(self, s) -> np.ndarray:
+        """The unit tangent (..., 2)."""
+        h = self.heading(s)
+        return np.stack([np.cos(h), np.sin(h)], axis=-1)
+
+    def curvature(self, s) -> np.ndarray:
+        """Signed curvature (1/m), positive turning left."""
+        return self._eval(s)[2]
+
+    # ---------------------------------------------------------------- projection
+    def closest(self, xy, s_hint: float | None = None, window: float = WINDOW) -> float:
+        """The arc length of the path's point closest to `xy` (2,); with `s_hint`, the
+        closest within +- `window` m of arc of it (a follower's branch)."""
+        xy = np.asarray(xy, dtype=np.float64).reshape(2)
+        if not np.all(np.isfinite(xy)):
+            raise ValueError(f"xy: expected a finite point, got {xy}")
+        if s_hint is None:
+            span = self.length if math.isfinite(self.length) else None
+            if span is None:
+                return self._refine(xy, 0.0)
+            lo, hi, n = (0.0, span, max(201, int(span / 0.01)))
+        else:
+            lo, hi, n = s_hint - window, s_hint + window, int(2 * window / 0.01) + 1
+            if not (self.closed or math.isinf(self.length)):
+                lo, hi = max(lo, -window), min(hi, self.length + window)
+        s = np.linspace(lo, hi, n)
+        d = np.sum((self.point(s) - xy) ** 2, axis=-1)
+        return self._refine(xy, float(s[np.argmin(d)]))
+
+    def _refine(self, xy, s):
+        # Newton on (p(s) - xy) . t(s) = 0: its derivative is 1 - kappa (xy - p) . n
+        for _ in range(4):
+            p, h, k = self._eval(s)
+            t = np.array([math.cos(h), math.sin(h)])
+            n = np.array([-t[1], t[0]])
+            r = xy - p
+            den = 1.0 - float(k) * float(r @ n)
+            s = s + float(r @ t) / (den if den > 0.2 else 1.0)
+        return float(s)
+
+    def errors(self, xy, s_hint: float | None = None):
+        """(s, lateral error, heading): the closest point's arc length, the signed distance
+        of `xy` from the path (m, positive to the left of its direction) and its heading."""
+        s = self.closest(xy, s_hint)
+        p, h, _ = self._eval(s)
+        r = np.asarray(xy, dtype=np.float64) - p
+        return s, float(-math.sin(h) * r[0] + math.cos(h) * r[1]), float(h)
+
+    def samples(self, ds: float = 0.01, extra: float = 0.0) -> np.ndarray:
+        """Points (n, 2) every `ds` m over one lap (or 0..`extra` m of a Line)."""
+        span = self.length if math.isfinite(self.length) else extra
+        return self.point(np.linspace(0.0, span, max(2, int(span / ds) + 1)))
+
+
+class Line(Path):
+    """The straight line through `start` (default the origin) at `heading` (default 0: +x)."""
+
+    def __init__(self, heading: float = 0.0, start=(0.0, 0.0)):
+        self.h0 = float(heading)
+        self.start = np.asarray(start, dtype=np.float64).reshape(2)
+        if not (math.isfinite(self.h0) and np.all(np.isfinite(self.start))):
+            raise ValueError("Line: expected a finite heading and start")
+
+    def _local(self, s):
+        t = np.array([math.cos(self.h0), math.sin(self.h0)])
+        return self.start + s[..., None] * t, np.full(s.shape, self.h0), np.zeros(s.shape)
+
+    def closest(self, xy, s_hint=None, window=WINDOW):
+        xy = np.asarray(xy, dtype=np.float64).reshape(2)
+        return float((xy - self.start) @ np.array([math.cos(self.h0), math.sin(self.h0)]))
+
+
+def _check_radius(radius):
+    if isinstance(radius, bool) or not isinstance(radius, (int, float)) or not (
+            math.isfinite(radius) and radius > 0):
+        raise ValueError(f"radius: expected a length > 0 m, got {radius!r}")
+    return float(radius)
+
+
+class Circle(Path):
+    """A circle of `radius` m through the origin, tangent to +x there; `direction` +1 turns
+    left (counter-clockwise, centre (0, R)), -1 right."""
+
+    closed = True
+
+    def __init__(self, radius: float = 1.5, direction: int = 1):
+        self.radius = _check_radius(radius)
+        if direction not in (1, -1):
+            raise ValueError(f"direction: expected +1 (left) or -1 (right), got {direction!r}")
+        self.direction = direction
+        self.length = 2 * math.pi * self.radius
+        self.lap_turn = 2 * math.pi * direction
+
+    def _local(self, s):
+        R, d = self.radius, self.direction
+        a = s / R
+        p = np.stack([R * np.sin(a), d * R * (1 - np.cos(a))], axis=-1)
+        return p, d * a, np.full(s.shape, d / R)
+
+
+class FigureEight(Path):
+    """Two lobes of `radius` m that meet at the origin, tangent to +x there: first the left
+    (counter-clockwise) circle around (0, R), then the right one around (0, -R). The
+    curvature steps from +1/R to -1/R where they meet; a lap is 4 pi R long and turns the
+    heading by 0 in all."""
+
+    closed = True
+    lap_turn = 0.0
+
+    def __init__(self, radius: float = 2.0):
+        self.radius = _check_radius(radius)
+        self.length = 4 * math.pi * self.radius
+
+    def _local(self, s):
+        R = self.radius
+        second = s >= 2 * math.pi * R
+        a = np.where(second, s - 2 * math.pi * R, s) / R
+        d = np.where(second, -1.0, 1.0)
+        p = np.stack([R * np.sin(a), d * R * (1 - np.cos(a))], axis=-1)
+        h = np.where(second, 2 * math.pi - a, a)
+        return p, h, d / R
+
+
+class Waypoints(Path):
+    """A smooth path through `points` (k, 2) m, in order: a cubic spline of the chord
+    length, leaving the first point along `start_heading` (default +x); the origin is put
+    first when the points do not start there. Its arc length is integrated numerically
+    (Gauss-Legendre, 5 nodes per 1 cm piece) and inverted by interpolation."""
+
+    def __init__(self, points, start_heading: float = 0.0, through_origin: bool = True):
+        pts = np.asarray(points, dtype=np.float64)
+        if pts.ndim != 2 or pts.shape[1] != 2 or not np.all(np.isfinite(pts)):
+            raise ValueError(f"points: expected a finite (k, 2) array, got shape {pts.shape}")
+        if through_origin and (len(pts) == 0 or np.hypot(*pts[0]) > 1e-9):
+            pts = np.vstack([[0.0, 0.0], pts])
+        chords = np.hypot(*np.diff(pts, axis=0).T)
+        if len(pts) < 2 or np.any(chords < 1e-6):
+            raise ValueError("points: expected at least one point besides the start, and no "
+                             "two consecutive points equal")
+        self.points = pts
+        self.knots = np.concatenate([[0.0], np.cumsum(chords)])
+        t0 = np.array([math.cos(start_heading), math.sin(start_heading)])
+        self._coef = np.stack([_clamped_spline(self.knots, pts[:, j], t0[j]) for j in (0, 1)])
+        # arc length on a fine grid of the spline parameter
+        u = np.linspace(0.0, self.knots[-1], max(2, int(self.knots[-1] / 0.01)) + 1)
+        gx, gw = np.polynomial.legendre.leggauss(5)
+        du = np.diff(u)
+        mid, half = 0.5 * (u[:-1] + u[1:]), 0.5 * du
+        nodes = mid[:, None] + half[:, None] * gx
+        speed = np.hypot(*self._spline(nodes, 1))
+        self._u = u
+        self._s = np.concatenate([[0.0], np.cumsum(np.sum(speed * gw, axis=1) * half)])
+        self.length = float(self._s[-1])
+        d1 = self._spline(u, 1)
+        self._h = np.unwrap(np.arctan2(d1[1], d1[0]))
+
+    def _spline(self, u, der=0):
+        """The spline (2, ...) or its derivative at parameters u."""
+        u = np.asarray(u, dtype=np.float64)
+        i = np.clip(np.searchsorted(self.knots, u, side="right") - 1, 0, len(self.knots) - 2)
+        x = u - self.knots[i]
+        a, b, c, d = (self._coef[:, m, i] for m in range(4))
+        if der == 0:
+            return a + x * (b + x * (c + x * d))
+        if der == 1:
+            return b + x * (2 * c + 3 * x * d)
+        return 2 * c + 6 * x * d
+
+    def _local(self, s):
+        u = np.interp(s, self._s, self._u)
+        p = np.moveaxis(self._spline(u), 0, -1)
+        d1, d2 = self._spline(u, 1), self._spline(u, 2)
+        k = (d1[0] * d2[1] - d1[1] * d2[0]) / np.hypot(d1[0], d1[1]) ** 3
+        # the heading from the unwrapped table, corrected to the exact tangent angle there
+        h_table = np.interp(u, self._u, self._h)
+        h = h_table + (np.arctan2(d1[1], d1[0]) - h_table + math.pi) % (2 * math.pi) - math.pi
+        return p, h, k
+
+
+def _clamped_spline(x, y, slope0):
+    """Cubic pieces (4, k-1) (a, b, c, d: a + b t + c t^2 + d t^3 from each knot) through
+    (x, y) with first derivative slope0 at the start and zero second derivative at the end
+    (scipy's CubicSpline(bc_type=((1, slope0), 'natural')), which the tests compare)."""
+    n = len(x)
+    h = np.diff(x)
+    if n == 2:   # a cubic with the start slope and zero end curvature
+        dy = y[1] - y[0]
+        c = 1.5 * (dy / h[0] - slope0) / h[0]
+        return np.array([[y[0]], [slope0], [c], [-c / (3 * h[0])]])
+    # second derivatives M at the knots: the tridiagonal system, dense (few points)
+    A = np.zeros((n, n))
+    r = np.zeros(n)
+    A[0, 0], A[0, 1] = 2 * h[0], h[0]
+    r[0] = 6 * ((y[1] - y[0]) / h[0] - slope0)
+    for i in range(1, n - 1):
+        A[i, i - 1], A[i, i], A[i, i + 1] = h[i - 1], 2 * (h[i - 1] + h[i]), h[i]
+        r[i] = 6 * ((y[i + 1] - y[i]) / h[i] - (y[i] - y[i - 1]) / h[i - 1])
+    A[-1, -1] = 1.0
+    M = np.linalg.solve(A, r)
+    a = y[:-1]
+    b = (y[1:] - y[:-1]) / h - h * (2 * M[:-1] + M[1:]) / 6
+    return np.array([a, b, M[:-1] / 2, (M[1:] - M[:-1]) / (6 * h)])
+
+
+def cross_track(traj, path: Path) -> np.ndarray:
+    """The distance (m) of the wheel's contact point (x0, y0) to `path` at every sample of
+    `traj` (n+1,), following the path from the closest point to the first sample (so that
+    a figure-eight's crossing is counted on the branch the robot is on)."""
+    xy = np.column_stack([traj.coord("x0"), traj.coord("y0")])
+    out = np.empty(len(xy))
+    s = None
+    for i, r in enumerate(xy):
+        s = path.closest(r, s)
+        out[i] = float(np.hypot(*(path.point(s) - r)))
+    return out
+
+
+__all__ = ["Circle", "FigureEight", "Line", "Path", "Waypoints", "cross_track"]
