@@ -114,3 +114,80 @@ def test_a_push_of_2_rad_per_s_is_recovered(rate):
     assert tr.upright and abs(tr.coord("gamma")[-1]) < 0.05
     assert max(m.iteration_counts[100:110]) == m.max_iterations  # it re-planned harder
     assert np.median(m.iteration_counts[-100:]) == 1            # and then rode on one
+
+
+# ---------------------------------------------------------------- paths
+from unicycle import paths  # noqa: E402
+
+
+@pytest.mark.parametrize("path", [paths.Line(), paths.Circle(1.5), paths.Circle(1.0, -1),
+                                  paths.FigureEight(2.0),
+                                  paths.Waypoints([[1, 0.2], [2, 1], [3, 0.5], [4, 0]])],
+                         ids=["line", "circle", "circle-right", "eight", "waypoints"])
+def test_paths_start_at_the_origin_along_x_and_are_arc_length_parametrized(path):
+    np.testing.assert_allclose(path.point(0.0), [0, 0], atol=1e-12)
+    assert path.heading(0.0) == pytest.approx(0.0, abs=1e-12)
+    s = np.linspace(0.05, min(path.length, 20.0) - 0.05, 200)
+    e = 1e-6
+    # d point / ds is the unit tangent, d heading / ds the curvature (central differences)
+    dp = (path.point(s + e) - path.point(s - e)) / (2 * e)
+    tol = 1e-6
+    np.testing.assert_allclose(dp, path.tangent(s), atol=tol)
+    dh = (path.heading(s + e) - path.heading(s - e)) / (2 * e)
+    far = np.abs(np.remainder(s, 2 * math.pi * 2.0)) > 1e-3   # the eight's curvature step
+    np.testing.assert_allclose(dh[far], path.curvature(s)[far], atol=5 * tol)
+    # closest point: a point pushed off the path by d along the normal comes back to s
+    n = np.stack([-path.tangent(s)[:, 1], path.tangent(s)[:, 0]], axis=-1)
+    for si, ni in list(zip(s, n))[::20]:
+        xy = path.point(si) + 0.05 * ni
+        sc, lat, _ = path.errors(xy, si + 0.1)
+        assert sc == pytest.approx(si, abs=1e-6) and lat == pytest.approx(0.05, abs=1e-6)
+
+
+def test_path_lengths_and_laps():
+    c, f = paths.Circle(1.5), paths.FigureEight(2.0)
+    assert c.length == pytest.approx(2 * math.pi * 1.5) and f.length == pytest.approx(8 * math.pi)
+    assert c.heading(c.length + 1.0) == pytest.approx(2 * math.pi + 1.0 / 1.5)
+    np.testing.assert_allclose(f.point(2 * math.pi * 2.0 + 0.5 * math.pi * 2.0), [2, -2],
+                               atol=1e-12)                       # the right lobe's far side
+    assert f.curvature(1.0) == pytest.approx(0.5) and f.curvature(13.0) == pytest.approx(-0.5)
+    w = paths.Waypoints([[2, 0], [4, 1]])
+    poly = w.samples(1e-4)
+    assert w.length == pytest.approx(np.sum(np.hypot(*np.diff(poly, axis=0).T)), rel=1e-6)
+    with pytest.raises(ValueError, match="radius"):
+        paths.Circle(0.0)
+    with pytest.raises(ValueError, match="points"):
+        paths.Waypoints([[0, 0], [0, 0]])
+
+
+def test_waypoint_spline_is_scipys_clamped_natural_spline():
+    from scipy.interpolate import CubicSpline
+    w = paths.Waypoints([[1, 0.2], [2, 1], [3, 0.5], [4, 0]])
+    u = np.linspace(0, w.knots[-1], 97)
+    for j, slope in ((0, 1.0), (1, 0.0)):
+        ref = CubicSpline(w.knots, w.points[:, j], bc_type=((1, slope), "natural"))
+        np.testing.assert_allclose(w._spline(u)[j], ref(u), atol=1e-12)
+
+
+def test_cross_track_of_a_straight_ride_is_its_lateral_offset():
+    tr = simulate(MPC(0.5, 0.0), t_final=0.5)
+    ct = paths.cross_track(tr, paths.Line())
+    np.testing.assert_allclose(ct, np.abs(tr.coord("y0")), atol=1e-12)
+    ct2 = paths.cross_track(tr, paths.Line(start=(0.0, 0.3)))
+    np.testing.assert_allclose(ct2, np.abs(tr.coord("y0") - 0.3), atol=1e-12)
+
+
+def test_the_mpc_follows_a_circle():
+    """4 s on a 1.5 m circle at 0.8 m/s from rest (scripts/motion_grid.py rides the laps)"""
+    path = paths.Circle(1.5)
+    m = MPC(path=path, speed=0.8)
+    tr = simulate(m, t_final=4.0)
+    assert tr.upright
+    ct = paths.cross_track(tr, path)
+    assert np.max(ct) < 0.25 and np.sqrt(np.mean(ct[tr.t >= 3.5] ** 2)) < 0.05
+    assert m._s == pytest.approx(path.closest([tr.coord("x0")[-2], tr.coord("y0")[-2]]),
+                                 abs=1e-6)
+    with pytest.raises(ValueError, match="heading"):
+        MPC(path=path, speed=0.5, heading=1.0)
+    with pytest.raises(ValueError, match="path"):
+        MPC(path="circle", speed=0.5)

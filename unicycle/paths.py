@@ -187,7 +187,7 @@ class Waypoints(Path):
     """A smooth path through `points` (k, 2) m, in order: a cubic spline of the chord
     length, leaving the first point along `start_heading` (default +x); the origin is put
     first when the points do not start there. Its arc length is integrated numerically
-    (Gauss-Legendre, 5 nodes per 1 cm piece) and inverted by interpolation."""
+    (Gauss-Legendre, 5 nodes per 1 cm piece) and inverted by cubic Hermite interpolation."""
 
     def __init__(self, points, start_heading: float = 0.0, through_origin: bool = True):
         pts = np.asarray(points, dtype=np.float64)
@@ -214,7 +214,18 @@ class Waypoints(Path):
         self._s = np.concatenate([[0.0], np.cumsum(np.sum(speed * gw, axis=1) * half)])
         self.length = float(self._s[-1])
         d1 = self._spline(u, 1)
+        self._dudt = 1.0 / np.hypot(d1[0], d1[1])        # du/ds at the table's nodes
         self._h = np.unwrap(np.arctan2(d1[1], d1[0]))
+
+    def _u_of_s(self, s):
+        """u(s): cubic Hermite on the table (values and slopes du/ds = 1/|p'(u)|), so that
+        p(u(s)) is arc-length parametrized to O(h^4), its derivative included."""
+        i = np.clip(np.searchsorted(self._s, s, side="right") - 1, 0, len(self._s) - 2)
+        h = self._s[i + 1] - self._s[i]
+        t = (s - self._s[i]) / h
+        t2, t3 = t * t, t * t * t
+        return ((2 * t3 - 3 * t2 + 1) * self._u[i] + (t3 - 2 * t2 + t) * h * self._dudt[i]
+                + (-2 * t3 + 3 * t2) * self._u[i + 1] + (t3 - t2) * h * self._dudt[i + 1])
 
     def _spline(self, u, der=0):
         """The spline (2, ...) or its derivative at parameters u."""
@@ -229,7 +240,7 @@ class Waypoints(Path):
         return 2 * c + 6 * x * d
 
     def _local(self, s):
-        u = np.interp(s, self._s, self._u)
+        u = self._u_of_s(s)
         p = np.moveaxis(self._spline(u), 0, -1)
         d1, d2 = self._spline(u, 1), self._spline(u, 2)
         k = (d1[0] * d2[1] - d1[1] * d2[0]) / np.hypot(d1[0], d1[1]) ** 3
