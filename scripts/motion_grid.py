@@ -9,7 +9,9 @@ largest errors over the last 2 s (8..10 s) and the solve's CPU time per call.
 push: at 0.5 m/s, after 3 s, a jump of +-2 rad/s in roll or pitch rate; recovered = no fall
 and |roll| < 0.05 rad 4 s later.
 noise: Gaussian noise of standard deviation sigma on every angle (rad) and rate (rad/s) of the
-state the MPC reads (not the plant's): 5 seeds x 10 s at 0.2 and 0.5 m/s, heading 0.5 rad.
+state the MPC reads (not the plant's): 5 seeds x 10 s at 0.2 and 0.5 m/s, heading 0.5 rad,
+without and with the MPC's observer (filter_gain=0.2).
+laps: `lap_runs` (a circle and a figure-eight, cross-track RMS per lap).
 Single process; about 5 min on a quiet machine.
 """
 
@@ -101,11 +103,11 @@ class Noisy:
 
 def noise_runs(sigmas=(0.002, 0.005, 0.01, 0.02), speeds=(0.2, 0.5), seeds=5):
     out = []
-    for v in speeds:
-        for s in sigmas:
+    for v, s, gain in [(v, s, g) for g in (None, 0.2) for v in speeds for s in sigmas]:
+        if True:
             up, herr, verr = 0, [], []
             for seed in range(seeds):
-                m = MPC(v, 0.5)
+                m = MPC(v, 0.5, filter_gain=gain)
                 try:
                     tr = simulate(Noisy(m, s, seed), t_final=10.0)
                 except unicycle.PlanError as e:
@@ -115,10 +117,38 @@ def noise_runs(sigmas=(0.002, 0.005, 0.01, 0.02), speeds=(0.2, 0.5), seeds=5):
                     last = tr.t >= 5.0
                     herr.append(np.mean(np.abs(tr.coord("alpha")[last] - 0.5)))
                     verr.append(np.mean(np.abs(tr.speed()[last] - v)))
-            out.append({"speed": v, "sigma": s, "upright": up, "runs": seeds,
+            out.append({"speed": v, "sigma": s, "filter_gain": gain, "upright": up, "runs": seeds,
                         "heading_err_mean": float(np.mean(herr)) if herr else None,
                         "speed_err_mean": float(np.mean(verr)) if verr else None})
             print(out[-1], flush=True)
+    return out
+
+
+def lap_runs():
+    """A 1.5 m circle at 0.8 m/s (two laps) and a figure-eight of 2 m lobes at 0.5 m/s (one
+    lap), from the paper's initial state at rest: cross-track RMS per lap (the first lap
+    includes the start), solve-time percentiles."""
+    from unicycle import paths
+
+    out = []
+    for name, path, v, laps in (("circle 1.5 m at 0.8 m/s", paths.Circle(1.5), 0.8, 2),
+                                ("figure-eight 2 m lobes at 0.5 m/s", paths.FigureEight(2.0),
+                                 0.5, 1)):
+        m = MPC(path=path, speed=v)
+        lap_t = path.length / v
+        tr = simulate(m, t_final=laps * lap_t + 0.5)
+        ct = paths.cross_track(tr, path)
+        rms = [float(np.sqrt(np.mean(ct[(tr.t >= i * lap_t) & (tr.t < (i + 1) * lap_t)] ** 2)))
+               for i in range(laps)]
+        cpu = np.array(m.solve_cpu_times[1:]) * 1e3
+        out.append({"path": name, "status": tr.status, "fell": not tr.upright, "lap_s": lap_t,
+                    "rms_cross_track_per_lap": rms, "max_cross_track": float(ct.max()),
+                    "speed_err_last_lap_max": float(np.max(np.abs(
+                        tr.speed()[tr.t >= (laps - 1) * lap_t + 2.0] - v))),
+                    "solve_ms_p50_p90_p99_max": [float(x) for x in np.percentile(
+                        cpu, [50, 90, 99])] + [float(cpu.max())],
+                    "within_10ms": float(np.mean(cpu <= 10.0))})
+        print(out[-1], flush=True)
     return out
 
 
@@ -138,7 +168,7 @@ def table(grid):
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--only", default="grid,push,noise")
+    ap.add_argument("--only", default="grid,push,laps,noise")
     ap.add_argument("--out", default="benchmarks/results/motion_grid.json")
     args = ap.parse_args(argv)
     parts = args.only.split(",")
@@ -163,6 +193,8 @@ def main(argv=None):
     if "push" in parts:
         res["push"] = push_runs()
         print(res["push"])
+    if "laps" in parts:
+        res["laps"] = lap_runs()
     if "noise" in parts:
         res["noise"] = noise_runs()
     with open(args.out, "w") as f:

@@ -191,3 +191,18 @@ def test_the_mpc_follows_a_circle():
         MPC(path=path, speed=0.5, heading=1.0)
     with pytest.raises(ValueError, match="path"):
         MPC(path="circle", speed=0.5)
+
+
+def test_motion_runs_record_their_command_and_plot_it(tmp_path):
+    pytest.importorskip("matplotlib")
+    m = MPC(0.5, 1.0)
+    tr = simulate(m, t_final=0.3)
+    assert tr.command.shape == (len(tr.u), 2) and tr.label == "MPC"
+    np.testing.assert_allclose(tr.command[-1], [0.5, 1.0])
+    fig = tr.plot(tmp_path / "ride.png")
+    assert fig.axes[3].get_ylabel().endswith("(m/s)")
+    assert all(len(ax.child_axes) == 0 for ax in fig.axes)      # no 0.6 s insets on a ride
+    fig = tr.plot_track(paths.Line(), file=tmp_path / "track.png")
+    assert "cross-track RMS" in fig.axes[0].get_title()
+    assert (tmp_path / "track.png").stat().st_size > 1000
+    assert simulate(unicycle.Pattern2(), t_final=0.01).command is None

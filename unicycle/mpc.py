@@ -21,7 +21,7 @@ from .plan import TILT_MAX, Planner
 _FREE = [IDX[n] for n in ("psi", "alpha", "gamma", "beta", "eta")]
 #: what counts as a miss of the predicted state (z units: rad, rad/s); psi and eta free
 #: the time constant (s) of the speed the path reference assumes, from the robot's to the command
-SPEED_LAG = 0.5
+SPEED_LAG = 1.0
 _MISS_SCALE = np.array([np.inf, 0.02, 0.02, 0.02, np.inf, 1.0, 0.2, 0.2, 0.2, 1.0])
 
 
@@ -93,6 +93,7 @@ class MPC:
         if not (isinstance(converge_time, (int, float)) and converge_time > 0):
             raise ValueError(f"converge_time: expected a time > 0 s, got {converge_time!r}")
         self.path, self.converge_time = path, float(converge_time)
+        self.label = "MPC" if path is None else f"MPC on {type(path).__name__}"
         if filter_gain is not None and not (isinstance(filter_gain, (int, float))
                                             and 0 < filter_gain <= 1):
             raise ValueError(f"filter_gain: expected None or a number in (0, 1], got "
@@ -129,6 +130,14 @@ class MPC:
         new heading command): the command plus the multiple of 2 pi nearest the yaw at
         that call."""
         return self._target
+
+    @property
+    def reference(self) -> tuple[float, float]:
+        """What the last call rode to: (speed in m/s, unwrapped heading in rad; a path's
+        heading at the closest point plus the lateral correction). `simulate` records it
+        per step as `Trajectory.command`."""
+        z = self.planner._stages[0] if self.planner._stages is not None else self.planner.zref
+        return self.planner.speed, float(z[1])
 
     def set_command(self, speed: float, heading: float = 0.0) -> None:
         """Change the command: forward speed (m/s) and heading (rad, any angle). A new

@@ -61,17 +61,25 @@ def plot_trajectory(traj, path=None, title: str | None = None, dpi: int = 110):
     axes = fig.subplots(3, 2, sharex=True)
     t = traj.t
     tu = t[:-1]  # torques are held from t[k] to t[k+1]
+    motion = getattr(traj, "command", None) is not None and len(traj.command) > 0
     series = [
         ("(a) pitch", r"$\beta$ (rad)", [(traj.coord("beta"), r"body pitch $\beta$")]),
         ("(b) roll", r"$\gamma$ (rad)", [(traj.coord("gamma"), r"roll $\gamma$")]),
         ("(c) yaw", r"$\alpha$ (rad)", [(traj.coord("alpha"), r"yaw $\alpha$")]),
         ("(d) wheel speed", r"$\dot\psi$ (rad/s)", [(traj.rate("psi"), r"wheel $\dot\psi$")]),
     ]
+    if motion:  # a ride: forward speed in m/s, as it is commanded
+        series[3] = ("(d) forward speed", r"$r_w \dot\psi$ (m/s)",
+                     [(traj.params.r_w * traj.rate("psi"), r"speed $r_w\dot\psi$")])
     for ax, (name, ylabel, lines) in zip(axes.flat[:4], series):
         for y, lab in lines:
             ax.plot(t, y, lw=1.0, label=lab)
         ax.set_title(name)
         ax.set_ylabel(ylabel)
+    if motion:
+        for k, col, lab in ((2, 1, "commanded heading"), (3, 0, "commanded speed")):
+            axes.flat[k].step(tu, traj.command[:, col], where="post", lw=1.0, ls="--",
+                              color="k", label=lab)
     axes.flat[1].axhspan(-1e-3, 1e-3, color="0.85", zorder=0, label=r"$|\gamma| < 10^{-3}$")
     ax = axes.flat[4]
     curves = []  # [torque, names]: a leg torque equal to one drawn already joins its names
@@ -103,12 +111,13 @@ def plot_trajectory(traj, path=None, title: str | None = None, dpi: int = 110):
     zoom = min(ZOOM_S, t[-1])
     for k, (y, tt) in ((1, (traj.coord("gamma"), t)), (2, (traj.coord("alpha"), t)),
                        (5, (traj.torque("tau_eta"), tu))):
-        if t[-1] > 4 * zoom:
+        if t[-1] > 4 * zoom and not motion:  # a ride's transients last seconds: no inset
             _zoom_inset(axes.flat[k], tt, y, zoom, color="tab:red" if k == 5 else "tab:blue",
                         step=k == 5)
     for k, ax in enumerate(axes.flat):
         ax.grid(True, lw=0.3)
-        ax.legend(loc="lower right" if k in (1, 2, 5) and t[-1] > 4 * zoom else "best",
+        ax.legend(loc="lower right" if k in (1, 2, 5) and t[-1] > 4 * zoom and not motion
+                  else "best",
                   fontsize=8)
         if traj.status == "fell":
             ax.axvline(t[-1], color="r", ls=":", lw=1)
@@ -132,6 +141,35 @@ def _finish(fig, path, dpi):
         plt.close(fig)
     return fig
 
+
+def plot_track(traj, route=None, path=None, title: str | None = None, dpi: int = 110):
+    """The ground track of the wheel's contact point (x0, y0), equal axes, start and end
+    marked, over `route` (a `unicycle.paths` path) when given; saved to `path` if given."""
+    fig = _figure(path, size=(7, 6.5))
+    ax = fig.subplots()
+    x, y = traj.coord("x0"), traj.coord("y0")
+    note = ""
+    if route is not None:
+        from .paths import cross_track
+
+        ct = cross_track(traj, route)
+        extra = float(np.max(np.hypot(x, y))) + 1.0
+        pts = route.samples(extra=extra)
+        ax.plot(pts[:, 0], pts[:, 1], color="0.6", lw=2.5, label="path", zorder=1)
+        note = f"; cross-track RMS {np.sqrt(np.mean(ct ** 2)):.3f} m, max {ct.max():.3f} m"
+    ax.plot(x, y, lw=1.2, color="tab:blue", label="wheel contact (x0, y0)", zorder=2)
+    ax.plot(x[0], y[0], "o", color="tab:green", ms=6, label="start", zorder=3)
+    ax.plot(x[-1], y[-1], "s" if traj.upright else "x", color="tab:red", ms=7,
+            label="end" if traj.upright else traj.status, zorder=3)
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.set_xlabel("x0 (m)")
+    ax.set_ylabel("y0 (m)")
+    ax.grid(True, lw=0.3)
+    ax.legend(loc="best", fontsize=8)
+    ax.set_title(title or f"{traj.label}: ground track over {traj.t[-1]:g} s{note}",
+                 fontsize=10)
+    fig.tight_layout()
+    return _finish(fig, path, dpi)
 
 
 def plot_phase(trajs, path=None, dpi: int = 110, tail: float = 1.0, titles=None):

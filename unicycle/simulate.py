@@ -111,6 +111,11 @@ def simulate(controller, t_final: float = 10.0, dt: float | None = None, q0=None
         raise TypeError(f"substeps: expected an int, got {type(substeps).__name__}")
     if not 1 <= substeps <= 1_000_000:
         raise ValueError(f"substeps: expected 1 <= substeps <= 1000000, got {substeps}")
+    own_label = getattr(controller, "label", None) if not isinstance(controller, type) else None
+    label = label or (own_label if isinstance(own_label, str) else None)
+    reference = (controller if controller is not None and not isinstance(controller, type)
+                 and isinstance(getattr(type(controller), "reference", None), property)
+                 else None)
     if controller is None:
         controller = Callback(lambda t, q, qd: np.zeros(4), "pattern2")
     elif not isinstance(controller, _CController):
@@ -130,28 +135,35 @@ def simulate(controller, t_final: float = 10.0, dt: float | None = None, q0=None
         parts, status = _run_c(model, controller, q0, qd0, dt, steps, substeps, tilt_limit,
                                progress)
     else:
+        commands = [] if reference is not None else None
         try:
             parts, status = _run_python(model, controller, q0, qd0, dt, steps, substeps,
-                                        tilt_limit, progress)
+                                        tilt_limit, progress, reference, commands)
         except (Exception, KeyboardInterrupt) as e:
             parts = getattr(e, "_unicycle_partial", None)
             if parts is None:
                 raise
             del e._unicycle_partial
             e.trajectory = _trajectory(parts, "controller_error", controller, steps, dt,
-                                       tilt_limit, label, params)
+                                       tilt_limit, label, params, commands)
             e.add_note(f"simulate: the run up to t = {e.trajectory.t[-1]:g} s is in this "
                        f"exception's .trajectory (sys.last_value.trajectory in Jupyter)")
             raise
+        return _trajectory(parts, status, controller, steps, dt, tilt_limit, label, params,
+                           commands)
     return _trajectory(parts, status, controller, steps, dt, tilt_limit, label, params)
 
 
-def _trajectory(parts, status, controller, steps, dt, tilt_limit, label, params):
+def _trajectory(parts, status, controller, steps, dt, tilt_limit, label, params, commands=None):
     t, x, u, res, energy = parts
+    command = None
+    if commands is not None:
+        command = np.array(commands[:len(u)], dtype=np.float64).reshape(-1, 2)
     return Trajectory(t=t, q=x[:, :NQ].copy(), qd=x[:, NQ:].copy(), u=u, residual=res,
                       energy=energy, actuation=controller.actuation, status=status,
                       t_final=steps * dt, tilt_limit=tilt_limit,
-                      label=label or getattr(controller, "kind", "callable"), params=params)
+                      label=label or getattr(controller, "kind", "callable"), params=params,
+                      command=command)
 
 
 def _check_closed(model, q0):
@@ -208,7 +220,8 @@ def _record(model, q, qd):
     return (np.max(np.abs(c)), np.max(np.abs(v))), model.energy(q, qd)
 
 
-def _run_python(model, controller, q, qd, dt, steps, substeps, tilt_limit, progress):
+def _run_python(model, controller, q, qd, dt, steps, substeps, tilt_limit, progress,
+                reference=None, commands=None):
     nu = len(ACTUATORS[controller.actuation])
     code = actuation_code(controller.actuation)
     p = model.params.to_array()
@@ -231,6 +244,8 @@ def _run_python(model, controller, q, qd, dt, steps, substeps, tilt_limit, progr
                 e._unicycle_partial = (t[:k + 1], x[:k + 1], u[:k], res[:k + 1],
                                        energy[:k + 1])
                 raise
+            if reference is not None:
+                commands.append(reference.reference)
             if uk.shape != (nu,):
                 raise ValueError(f"controller returned shape {uk.shape}; actuation "
                                  f"{controller.actuation!r} expects ({nu},)")

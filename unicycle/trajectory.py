@@ -47,6 +47,9 @@ class Trajectory:
     tilt_limit: float = 1.0
     label: str = ""
     params: Params = dataclasses.field(default_factory=Params)
+    #: (n, 2) for a controller with a `reference` (the MPC): the commanded speed (m/s) and
+    #: heading (rad, unwrapped) of each step; None otherwise
+    command: np.ndarray | None = None
 
     # ---------------------------------------------------------------- access
     def __len__(self):
@@ -143,10 +146,20 @@ class Trajectory:
 
     # ---------------------------------------------------------------- output
     def plot(self, path=None, title: str | None = None):
-        """The six panels of Fig. 7 / Fig. 8; saved to `path` when given. Returns the figure."""
+        """The six panels of Fig. 7 / Fig. 8; saved to `path` when given. Returns the figure.
+        A motion run (`command` recorded: the MPC) draws the commanded heading and speed
+        over the yaw and the forward speed (m/s), without the first-0.6-s insets."""
         from .plot import plot_trajectory
 
         return plot_trajectory(self, path=path, title=title)
+
+    def plot_track(self, path=None, file=None, title: str | None = None):
+        """The ground track (x0, y0 of the wheel's contact point, metres, equal axes) with
+        its start and end, over `path` (a `unicycle.paths` path) when given, with the RMS
+        cross-track error; saved to `file` when given. Returns the figure."""
+        from .plot import plot_track
+
+        return plot_track(self, route=path, path=file, title=title)
 
     def plot_phase(self, path=None):
         """The pitch phase portrait, beta against beta' (`unicycle.plot.plot_phase`)."""
