@@ -20,6 +20,9 @@ from .plan import TILT_MAX, Planner
 
 _FREE = [IDX[n] for n in ("psi", "alpha", "gamma", "beta", "eta")]
 #: what counts as a miss of the predicted state (z units: rad, rad/s); psi and eta free
+#: the wheel-rate grid (rad/s) of the conserved rows (one per commanded speed; a ramp
+#: would otherwise linearize at every step)
+ROW_STEP = 0.05
 #: the time constant (s) of the speed the path reference assumes, from the robot's to the command
 SPEED_LAG = 1.0
 _MISS_SCALE = np.array([np.inf, 0.02, 0.02, 0.02, np.inf, 1.0, 0.2, 0.2, 0.2, 1.0])
@@ -171,7 +174,7 @@ class MPC:
         zref[1] = self._target
         # the turntable rate consistent with the conserved momentum at the reference
         # (docs/motion.md: a held heading keeps the turntable turning)
-        key = round(float(zref[5]), 6)
+        key = round(float(zref[5]) / ROW_STEP) * ROW_STEP   # ramps: a row per 0.05 rad/s
         if key not in self._rows:
             self._rows[key] = conserved_row(self.planner.model, self.actuation, key)
         v = self._rows[key]
@@ -245,7 +248,7 @@ class MPC:
         return Z
 
     def policy(self, env):
-        """A function ``obs -> action`` for a `unicycle/Ride-v0` or `Balance-v0` env (a
+        """A function ``obs -> action`` for a `unicycle/Ride-v0/v1/v2` or `Balance` env (a
         single `UnicycleEnv`, unwrapped or not): it reads the env's full state and command
         (privileged) and returns the action in the env's units (raw N m, or fractions of
         the torque limits when the env's actions are normalized)."""

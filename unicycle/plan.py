@@ -28,6 +28,8 @@ STATE_SCALE = np.array([np.inf, 0.1, 0.02, 0.05, np.inf, 0.1, 1.0, 0.2, 0.5, 1.0
 TORQUE_SCALE = 10.0
 #: the tilt bound of the plans: the envs' fall limit (fall_roll = fall_pitch = 0.5 rad)
 TILT_MAX = 0.5
+#: the wheel-rate grid (rad/s) of the pitch references (interpolated linearly between)
+PITCH_STEP = 0.05
 #: the longest horizon accepted (s): longer ones are nearly always a number of steps passed
 #: as seconds (horizon=100 would be 10 000 steps of 10 ms)
 MAX_HORIZON = 20.0
@@ -148,16 +150,26 @@ class Planner:
 
     def _pitch(self, psid: float) -> float:
         # the pitch at which the unicycle balances at this wheel speed (crank angle 0):
-        # the reference for beta, so that the tilt cost does not fight the speed
+        # the reference for beta, so that the tilt cost does not fight the speed; solved on
+        # a grid of PITCH_STEP rad/s and interpolated linearly between (a speed ramp would
+        # otherwise solve an equilibrium, ~3 ms, at every control step)
+        g = psid / PITCH_STEP
+        lo = math.floor(g)
+        if abs(g - round(g)) < 1e-9:
+            return self._pitch_at(round(g))
+        f = g - lo
+        return (1 - f) * self._pitch_at(lo) + f * self._pitch_at(lo + 1)
+
+    def _pitch_at(self, k: int) -> float:
         from .linearize import equilibrium
-        key = round(psid, 6)
         cache = self.__dict__.setdefault("_pitch_cache", {})
-        if key not in cache:
+        if k not in cache:
             try:
-                cache[key] = float(equilibrium(self.model, self.actuation, psid=key)[0][3])
+                cache[k] = float(equilibrium(self.model, self.actuation,
+                                             psid=k * PITCH_STEP)[0][3])
             except RuntimeError:
-                cache[key] = 0.0
-        return cache[key]
+                cache[k] = 0.0
+        return cache[k]
 
     def set_reference(self, zref=None) -> None:
         """A reference per stage, (N+1, 10) (row k for z_k: a path's headings, yaw rates and

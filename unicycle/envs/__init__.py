@@ -1,6 +1,7 @@
 """Gymnasium environments of the unicycle, registered on `import unicycle`:
 `unicycle/Balance-v1` and `unicycle/Ride-v1` (actions in [-1, 1], scaled by the torque limits),
-and `-v0` of each as it was first registered (actions in N m) (docs/rl.md).
+and `-v0` of each as it was first registered (actions in N m) (docs/rl.md); `unicycle/Ride-v2`:
+Ride-v1 with commands that change during the episode (docs/motion.md).
 
     env = gymnasium.make("unicycle/Balance-v1", actuation="pattern2")
     envs = gymnasium.make_vec("unicycle/Balance-v1", num_envs=64)  # the native vector env
@@ -35,6 +36,16 @@ for _task in ("Balance", "Ride"):
                 max_episode_steps=MAX_EPISODE_STEPS,
                 kwargs={"task": _task.lower(), **_defaults},
             )
+
+#: Ride-v2: commands that change during the episode (tasks.RideChanges; actions as -v1)
+if "unicycle/Ride-v2" not in gymnasium.registry:
+    gymnasium.register(
+        id="unicycle/Ride-v2",
+        entry_point="unicycle.envs.single:UnicycleEnv",
+        vector_entry_point="unicycle.envs.vector:UnicycleVectorEnv",
+        max_episode_steps=MAX_EPISODE_STEPS,
+        kwargs={"task": "ride_changes", "normalized_actions": True},
+    )
 
 __all__ = ["MAX_EPISODE_STEPS", "TORQUE_LIMITS", "VERSIONS", "EnvBatch", "UnicycleEnv",
            "UnicycleVectorEnv"]

@@ -108,6 +108,9 @@ class EnvBatch:
         if self.max_steps < 0:
             raise ValueError(f"max_episode_steps: expected None or an int >= 0, got {max_steps}")
         self.obs_high = self.task_config.obs_high().astype(np.float32)
+        #: commands that change during the episode (RideChanges): per-env schedules
+        self.scheduled = hasattr(self.task_config, "schedule")
+        self._sched = None
         self.task_kernel = None
         self._build(np.tile(self.params.to_array(), (self.n, 1)))
         self.seed([np.random.default_rng(0) for _ in range(self.n)], np.random.default_rng(0))
@@ -175,17 +178,43 @@ class EnvBatch:
         if self.randomize:
             self._build(self._draw_params())
         self.task_kernel.reset(self.rngs)
+        self._draw_schedules(np.arange(self.n))
 
     def prepare_autoreset(self, mask):
         """Draw fresh initial states of the envs in `mask` into the batch's `reset_state`,
         which the next C step puts them back to (NEXT_STEP autoreset)."""
         idx = np.flatnonzero(mask)
         self.task_kernel.reset([self.rngs[i] for i in idx], idx, True)
+        self._draw_schedules(idx)
 
     def reset_now(self, mask):
         """Reset the envs in `mask` immediately (SAME_STEP autoreset)."""
         idx = np.flatnonzero(mask)
         self.task_kernel.reset([self.rngs[i] for i in idx], idx)
+        self._draw_schedules(idx)
+
+    # ---- changing commands (RideChanges), in Python around the C step
+    def _draw_schedules(self, idx):
+        if not self.scheduled or len(idx) == 0:
+            return
+        if self._sched is None:
+            k = self.task_config.SEGMENTS
+            self._sched = tuple(np.zeros((self.n, k)) for _ in range(4))
+        for i in idx:
+            for a, v in zip(self._sched, self.task_config.schedule(self.rngs[i],
+                                                                   self.command[i].copy())):
+                a[i] = v
+
+    def _schedule_commands(self, reset_mask=None):
+        """The commands at the end of the coming step (envs being reset keep their draw)."""
+        if not self.scheduled or self._sched is None:
+            return
+        t = (self.steps + 1) * self.control_dt
+        cmd = self.task_config.command_at(self._sched, t)
+        if reset_mask is not None:
+            keep = np.asarray(reset_mask, dtype=bool)
+            cmd[keep] = self.command[keep]
+        self.command[:] = cmd
 
     # ---- stepping: one call into C for the batch step and all the agent sees
     def noise(self, shape):
@@ -215,6 +244,7 @@ class EnvBatch:
         the action Box (ValueError for a wrong shape or dtype or a NaN/inf, and nothing moves);
         envs in `reset_mask` are put back to their `reset_state` instead (reward 0, not done).
         Returns (obs, reward, terminated, truncated)."""
+        self._schedule_commands(reset_mask)
         if self.obs_noise > 0:
             return self._noisy(lambda z: self.task_kernel.step(actions, reset_mask, z),
                                (self.n, self.task_kernel.nobs))
@@ -222,6 +252,7 @@ class EnvBatch:
 
     def step_loaded(self, reset_mask=None):
         """`step` with the actions `check_actions` loaded."""
+        self._schedule_commands(reset_mask)
         if self.obs_noise > 0:
             return self._noisy(lambda z: self.task_kernel.step(reset_mask=reset_mask, noise=z),
                                (self.n, self.task_kernel.nobs))
@@ -229,6 +260,7 @@ class EnvBatch:
 
     def step1(self, action):
         """`step` of a batch of one, as `gymnasium.Env.step` returns it."""
+        self._schedule_commands()
         if self.obs_noise > 0:
             return self._noisy(lambda z: self.task_kernel.step1(action, z), self.task_kernel.nobs)
         return self.task_kernel.step1(action)
@@ -255,7 +287,8 @@ class EnvBatch:
                 "reset_state": b.reset_state.copy(), "steps": self.steps.copy(),
                 "command": self.command.copy(),
                 "rngs": [r.bit_generator.state for r in self.rngs],
-                "noise_rng": self.noise_rng.bit_generator.state}
+                "noise_rng": self.noise_rng.bit_generator.state,
+                "sched": None if self._sched is None else tuple(a.copy() for a in self._sched)}
 
     def restore(self, s):
         if not np.array_equal(s["params_rows"], self.params_rows):
@@ -268,6 +301,8 @@ class EnvBatch:
         for r, st in zip(self.rngs, s["rngs"]):
             r.bit_generator.state = st
         self.noise_rng.bit_generator.state = s["noise_rng"]
+        sched = s.get("sched")
+        self._sched = None if sched is None else tuple(a.copy() for a in sched)
 
 
 class Env0Renderer:

@@ -91,4 +91,56 @@ class Ride:
         return np.column_stack([v0 + (v1 - v0) * u[:, 0], h0 + (h1 - h0) * u[:, 1]])
 
 
-TASKS = {"balance": Balance, "ride": Ride}
+class RideChanges(Ride):
+    """Ride with commands that change during the episode (`unicycle/Ride-v2`): the first
+    command is Ride's draw (speed in `speed_range`, heading over the full circle by
+    default); then every `segment` seconds (uniform in the range) a new one: a speed from
+    `speed_range`, reached by a step or (probability `ramp_probability`) a linear ramp of
+    `ramp` seconds, and a new heading anywhere in `heading_range` (turns up to pi either
+    way). The schedule is drawn at each reset from the env's own generator, after the
+    reset's draws, and applied in Python before each C step with the time at the step's
+    end (so the reward of the step in which a command changes uses the new command, which
+    the observation shows from then on). Observation and reward are Ride's."""
+
+    name = "RideChanges"
+    #: segments drawn per episode (at >= 2 s each, 60 s of commands)
+    SEGMENTS = 30
+
+    def __init__(self, speed_range=(0.0, 1.0), heading_range=(-np.pi, np.pi),
+                 segment=(2.0, 4.0), ramp=(1.0, 3.0), ramp_probability=0.5, **kwargs):
+        super().__init__(speed_range=speed_range, heading_range=heading_range, **kwargs)
+        self.segment = tuple(float(v) for v in segment)
+        self.ramp = tuple(float(v) for v in ramp)
+        self.ramp_probability = float(ramp_probability)
+        if not (0 < self.segment[0] <= self.segment[1] and 0 <= self.ramp[0] <= self.ramp[1]
+                and 0 <= self.ramp_probability <= 1):
+            raise ValueError("segment, ramp, ramp_probability: expected 0 < segment lo <= hi, "
+                             "0 <= ramp lo <= hi, a probability")
+
+    def schedule(self, rng, first):
+        """(times, speeds, headings, ramps), each (SEGMENTS,): segment j starts at times[j]
+        (s) with the speed ramped from the previous one over ramps[j] s (0: a step)."""
+        k = self.SEGMENTS
+        dur = rng.uniform(*self.segment, size=k - 1)
+        times = np.concatenate([[0.0], np.cumsum(dur)])
+        speeds = np.concatenate([[first[0]], rng.uniform(*self.speed_range, size=k - 1)])
+        headings = np.concatenate([[first[1]], rng.uniform(*self.heading_range, size=k - 1)])
+        ramped = rng.uniform(size=k - 1) < self.ramp_probability
+        ramps = np.concatenate([[0.0], np.where(ramped, rng.uniform(*self.ramp, size=k - 1),
+                                                0.0)])
+        return times, speeds, headings, ramps
+
+    @staticmethod
+    def command_at(sched, t):
+        """The commands (n, 2) of schedules (times, speeds, headings, ramps), each (n, K),
+        at times t (n,)."""
+        times, speeds, headings, ramps = sched
+        j = np.maximum(np.sum(times <= t[:, None], axis=1) - 1, 0)
+        r = np.arange(len(t))
+        prev = speeds[r, np.maximum(j - 1, 0)]
+        frac = np.where(ramps[r, j] > 0, np.clip((t - times[r, j]) / np.where(
+            ramps[r, j] > 0, ramps[r, j], 1.0), 0.0, 1.0), 1.0)
+        return np.column_stack([prev + (speeds[r, j] - prev) * frac, headings[r, j]])
+
+
+TASKS = {"balance": Balance, "ride": Ride, "ride_changes": RideChanges}
