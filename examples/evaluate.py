@@ -80,8 +80,10 @@ class StateExpert:
 
     def __call__(self, obs, env):
         sim = env.sim
+        pathed = getattr(sim, "pathed", False)
         if self.controllers is None:
-            self.controllers = [self.make(*sim.command[i]) for i in range(sim.n)]
+            self.controllers = [self.make(*sim.command[i], **(
+                {"path": sim.paths[i]} if pathed else {})) for i in range(sim.n)]
             self.done = np.zeros(sim.n, dtype=bool)
         x, t = sim.batch.state, sim.batch.time
         nq = x.shape[1] // 2
@@ -93,7 +95,7 @@ class StateExpert:
             if self.done[i]:
                 continue
             if hasattr(c, "set_command"):     # commands that change during the episode
-                c.set_command(*(float(v) for v in sim.command[i]))
+                c.set_command(*(float(v) for v in sim.command[i][:1 if pathed else 2]))
             u[i] = c(t[i], x[i, :nq], x[i, nq:])
         return u / sim.torque_limit if sim.normalized_actions else u
 
@@ -109,7 +111,7 @@ class ObsExpert:
         return u / env.sim.torque_limit if env.sim.normalized_actions else u
 
 
-def _pattern2(v_cmd, alpha_cmd):
+def _pattern2(v_cmd, alpha_cmd, path=None):
     import unicycle
 
     return unicycle.Pattern2()
@@ -118,7 +120,7 @@ def _pattern2(v_cmd, alpha_cmd):
 _LQR = []  # the one lqr_controller (its design takes a while; it ignores the command)
 
 
-def _lqr(v_cmd, alpha_cmd):
+def _lqr(v_cmd, alpha_cmd, path=None):
     if not _LQR:
         from unicycle.linearize import lqr_controller
 
@@ -126,9 +128,11 @@ def _lqr(v_cmd, alpha_cmd):
     return _LQR[0]
 
 
-def _mpc(v_cmd, alpha_cmd):
+def _mpc(v_cmd, alpha_cmd, path=None):
     import unicycle
 
+    if path is not None:     # Path-v1: the episode's path
+        return unicycle.MPC(path=path, speed=float(v_cmd), actuation="pattern2")
     return unicycle.MPC(float(v_cmd), float(alpha_cmd), actuation="pattern2")
 
 
@@ -168,6 +172,7 @@ def evaluate(env_id, policy, seeds, **env_kwargs):
     length = np.zeros(n, dtype=int)
     ret = np.zeros(n)
     err = np.full((steps, n, 2), np.nan)  # |v_err|, |heading_err| after each step, while alive
+    xtrack = np.full((steps, n), np.nan)  # Path: |lateral error| (m)
     t_policy = 0.0
     for k in range(steps):
         t = time.perf_counter()
@@ -178,6 +183,8 @@ def evaluate(env_id, policy, seeds, **env_kwargs):
         length += alive
         if ride:
             err[k, alive] = np.abs(env.sim.task_kernel.observe()[alive, 11:13])  # noiseless
+            if getattr(env.sim, "pathed", False):
+                xtrack[k, alive] = np.abs(env.sim.lateral[alive])
         alive &= ~terminated
     out = {"env": env_id, "episodes": n, "falls": int(n - alive.sum()),
            "mean_return": float(ret.mean()), "mean_length": float(length.mean()),
@@ -191,6 +198,10 @@ def evaluate(env_id, policy, seeds, **env_kwargs):
                    v_err_max=float(last[:, 0].max()), heading_err_max=float(last[:, 1].max()),
                    v_err_upright=float(up[:, 0].mean()),
                    heading_err_upright=float(up[:, 1].mean()))
+    if getattr(env.sim, "pathed", False):
+        ct = np.array([np.nanmean(xtrack[:length[i], i]) for i in range(n)])
+        out.update(cross_track_mean=float(ct.mean()), cross_track_max_episode=float(ct.max()),
+                   cross_track_mean_upright=float(ct[alive].mean()) if alive.any() else None)
     out["fallen_seeds"] = [int(s) for s, a in zip(seeds, alive) if not a]
     out["seeds"] = [int(s) for s in seeds]
     env.close()
@@ -233,6 +244,9 @@ def report(r):
                      f"{r['v_err_max']:.4f}), mean |heading_err| {r['heading_err']:.4f} rad "
                      f"(worst {r['heading_err_max']:.4f}); over the episodes without a fall "
                      f"{r['v_err_upright']:.4f} m/s, {r['heading_err_upright']:.4f} rad")
+    if "cross_track_mean" in r:
+        lines.append(f"mean |cross-track| over each episode {r['cross_track_mean']:.4f} m "
+                     f"(worst episode {r['cross_track_max_episode']:.4f} m)")
     lines.append(f"mean return {r['mean_return']:.2f}, mean length {r['mean_length']:.1f} steps")
     lines.append(f"policy time: {r['policy_us_per_env_step']:.2f} us per env-step "
                  f"({r['policy_ms_per_batched_call']:.3f} ms per call on {r['episodes']} envs)"

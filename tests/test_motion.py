@@ -257,3 +257,48 @@ def test_the_mpc_rides_a_ride_v2_episode_through_a_command_change():
         if trunc:
             break
     assert len(seen) >= 2                                   # it lived through a change
+
+
+# ---------------------------------------------------------------- Path-v1
+def test_path_v1_observes_path_relative_errors_and_ends_off_the_path():
+    import gymnasium as gym
+    spec = gym.spec("unicycle/Path-v1")
+    assert spec.vector_entry_point and spec.kwargs["task"] == "path"
+    env = gym.make("unicycle/Path-v1")
+    obs, _ = env.reset(seed=4)
+    sim = env.unwrapped.sim
+    assert obs.shape == env.observation_space.shape == (17,)
+    path = sim.paths[0]
+    assert obs[14] == pytest.approx(path.curvature(0.0), abs=1e-6)   # kappa at the start
+    obs, *_ = env.step(np.zeros(4, np.float32))
+    xy = sim.batch.state[0, :2]
+    s, e, h = path.errors(xy, 0.0)
+    assert obs[13] == pytest.approx(e, abs=1e-6) and sim.command[0, 1] == pytest.approx(h)
+    assert obs[15] == pytest.approx(path.curvature(s + 0.5), abs=1e-6)
+    # 1 m off the path ends the episode, with the cross-track penalty in the reward
+    sim.batch.state[0, 1] += 1.5 * np.sign(path.curvature(0.0) or 1.0)
+    _, reward, term, _, _ = env.step(np.zeros(4, np.float32))
+    assert term and abs(sim.lateral[0]) > 1.0
+    # the draws: circles, figure-eights and lane changes
+    kinds = set()
+    for seed in range(12):
+        env.reset(seed=seed)
+        kinds.add(type(sim.paths[0]).__name__)
+    assert kinds == {"Circle", "FigureEight", "Waypoints"}
+    venv = gym.make_vec("unicycle/Path-v1", num_envs=2, vectorization_mode="vector_entry_point")
+    vobs, _ = venv.reset(seed=[4, 5])
+    assert vobs.shape == (2, 17)
+
+
+def test_the_mpc_follows_a_path_v1_episode():
+    import gymnasium as gym
+    env = gym.make("unicycle/Path-v1", max_episode_steps=300)
+    env.reset(seed=1)
+    policy = MPC().policy(env)
+    sim = env.unwrapped.sim
+    for _ in range(300):
+        _, _, term, trunc, _ = env.step(policy(None))
+        assert not term
+        if trunc:
+            break
+    assert policy.mpc.path is sim.paths[0] and abs(sim.lateral[0]) < 0.1

@@ -1,7 +1,8 @@
 """Gymnasium environments of the unicycle, registered on `import unicycle`:
 `unicycle/Balance-v1` and `unicycle/Ride-v1` (actions in [-1, 1], scaled by the torque limits),
 and `-v0` of each as it was first registered (actions in N m) (docs/rl.md); `unicycle/Ride-v2`:
-Ride-v1 with commands that change during the episode (docs/motion.md).
+Ride-v1 with commands that change during the episode, and `unicycle/Path-v1`: follow a random
+path (docs/motion.md).
 
     env = gymnasium.make("unicycle/Balance-v1", actuation="pattern2")
     envs = gymnasium.make_vec("unicycle/Balance-v1", num_envs=64)  # the native vector env
@@ -45,6 +46,15 @@ if "unicycle/Ride-v2" not in gymnasium.registry:
         vector_entry_point="unicycle.envs.vector:UnicycleVectorEnv",
         max_episode_steps=MAX_EPISODE_STEPS,
         kwargs={"task": "ride_changes", "normalized_actions": True},
+    )
+#: Path-v1: follow a random path (tasks.PathFollow, a Python-side task over Ride's kernel)
+if "unicycle/Path-v1" not in gymnasium.registry:
+    gymnasium.register(
+        id="unicycle/Path-v1",
+        entry_point="unicycle.envs.single:UnicycleEnv",
+        vector_entry_point="unicycle.envs.vector:UnicycleVectorEnv",
+        max_episode_steps=MAX_EPISODE_STEPS,
+        kwargs={"task": "path", "normalized_actions": True},
     )
 
 __all__ = ["MAX_EPISODE_STEPS", "TORQUE_LIMITS", "VERSIONS", "EnvBatch", "UnicycleEnv",

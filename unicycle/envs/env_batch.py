@@ -111,6 +111,11 @@ class EnvBatch:
         #: commands that change during the episode (RideChanges): per-env schedules
         self.scheduled = hasattr(self.task_config, "schedule")
         self._sched = None
+        #: the Python-side path task (PathFollow): per-env paths, arc lengths, errors
+        self.pathed = hasattr(self.task_config, "draw_path")
+        self.paths = [None] * self.n
+        self.arc = np.zeros(self.n)
+        self.lateral = np.zeros(self.n)
         self.task_kernel = None
         self._build(np.tile(self.params.to_array(), (self.n, 1)))
         self.seed([np.random.default_rng(0) for _ in range(self.n)], np.random.default_rng(0))
@@ -123,7 +128,8 @@ class EnvBatch:
                                  tilt_limit=(self.fall_roll, self.fall_pitch))
         t = self.task_config
         old, self.task_kernel = self.task_kernel, _core.Task(
-            self.batch, t.code, self.torque_limit, self.obs_high.astype(np.float64),
+            self.batch, t.code, self.torque_limit,
+            self.obs_high[:len(t.obs_high()) - 4 * self.pathed].astype(np.float64),
             self.fall_roll, self.fall_pitch, effort_weight=t.effort_weight,
             speed_scale=t.speed_scale, heading_scale=t.heading_scale,
             normalized=self.normalized_actions, max_steps=self.max_steps,
@@ -195,6 +201,8 @@ class EnvBatch:
 
     # ---- changing commands (RideChanges), in Python around the C step
     def _draw_schedules(self, idx):
+        if self.pathed:
+            self._draw_paths(idx)
         if not self.scheduled or len(idx) == 0:
             return
         if self._sched is None:
@@ -204,6 +212,51 @@ class EnvBatch:
             for a, v in zip(self._sched, self.task_config.schedule(self.rngs[i],
                                                                    self.command[i].copy())):
                 a[i] = v
+
+    # ---- path following (PathFollow), in Python around the C step
+    def _draw_paths(self, idx):
+        t = self.task_config
+        for i in idx:
+            rng = self.rngs[i]
+            self.paths[i] = t.draw_path(rng)
+            self.command[i] = (rng.uniform(*t.speed_range), 0.0)
+            self.arc[i], self.lateral[i] = 0.0, 0.0
+
+    def _track(self, reset_mask=None):
+        """Closest points after a step (or a reset): arc lengths, lateral errors, and the
+        command's heading set to the path's tangent there."""
+        x = self.batch.state
+        for i in range(self.n):
+            fresh = reset_mask is not None and reset_mask[i]
+            s, e, h = self.paths[i].errors(x[i, :2], 0.0 if fresh else self.arc[i])
+            self.arc[i], self.lateral[i] = s, e
+            self.command[i, 1] = h
+
+    def _path_obs(self, obs):
+        t = self.task_config
+        extra = np.column_stack([
+            self.lateral,
+            [p.curvature(s) for p, s in zip(self.paths, self.arc)],
+            [p.curvature(s + t.preview[0]) for p, s in zip(self.paths, self.arc)],
+            [p.curvature(s + t.preview[1]) for p, s in zip(self.paths, self.arc)]])
+        hi = self.obs_high[-4:]
+        return np.concatenate([obs, np.clip(extra, -hi, hi).astype(np.float32)], axis=-1)
+
+    def _path_step(self, out, reset_mask=None):
+        obs, reward, terminated, truncated = out[:4]
+        self._track(reset_mask)
+        obs = self._path_obs(self.task_kernel.observe(self.noise((self.n,
+                                                                  self.task_kernel.nobs))))
+        t = self.task_config
+        off = np.abs(self.lateral) > t.off_path
+        if reset_mask is not None:
+            off &= ~np.asarray(reset_mask, dtype=bool)
+        reward = reward - t.cross_track_weight * np.minimum(1.0, np.abs(self.lateral)
+                                                            / t.off_path)
+        if reset_mask is not None:
+            reward = np.where(reset_mask, 0.0, reward)
+        terminated = terminated | off
+        return (obs, reward, terminated, truncated) + tuple(out[4:])
 
     def _schedule_commands(self, reset_mask=None):
         """The commands at the end of the coming step (envs being reset keep their draw)."""
@@ -246,28 +299,39 @@ class EnvBatch:
         Returns (obs, reward, terminated, truncated)."""
         self._schedule_commands(reset_mask)
         if self.obs_noise > 0:
-            return self._noisy(lambda z: self.task_kernel.step(actions, reset_mask, z),
-                               (self.n, self.task_kernel.nobs))
-        return self.task_kernel.step(actions, reset_mask)
+            out = self._noisy(lambda z: self.task_kernel.step(actions, reset_mask, z),
+                              (self.n, self.task_kernel.nobs))
+        else:
+            out = self.task_kernel.step(actions, reset_mask)
+        return self._path_step(out, reset_mask) if self.pathed else out
 
     def step_loaded(self, reset_mask=None):
         """`step` with the actions `check_actions` loaded."""
         self._schedule_commands(reset_mask)
         if self.obs_noise > 0:
-            return self._noisy(lambda z: self.task_kernel.step(reset_mask=reset_mask, noise=z),
-                               (self.n, self.task_kernel.nobs))
-        return self.task_kernel.step(reset_mask=reset_mask)
+            out = self._noisy(lambda z: self.task_kernel.step(reset_mask=reset_mask, noise=z),
+                              (self.n, self.task_kernel.nobs))
+        else:
+            out = self.task_kernel.step(reset_mask=reset_mask)
+        return self._path_step(out, reset_mask) if self.pathed else out
 
     def step1(self, action):
         """`step` of a batch of one, as `gymnasium.Env.step` returns it."""
         self._schedule_commands()
         if self.obs_noise > 0:
-            return self._noisy(lambda z: self.task_kernel.step1(action, z), self.task_kernel.nobs)
-        return self.task_kernel.step1(action)
+            out = self._noisy(lambda z: self.task_kernel.step1(action, z), self.task_kernel.nobs)
+        else:
+            out = self.task_kernel.step1(action)
+        if not self.pathed:
+            return out
+        obs, reward, terminated, truncated = self._path_step(
+            (out[0][None], np.array([out[1]]), np.array([out[2]]), np.array([out[3]])))
+        return obs[0], float(reward[0]), bool(terminated[0]), bool(truncated[0]), out[4]
 
     # ---- what the agent sees (the same C functions the step uses)
     def observe(self):
-        return self.task_kernel.observe(self.noise((self.n, self.task_kernel.nobs)))
+        obs = self.task_kernel.observe(self.noise((self.n, self.task_kernel.nobs)))
+        return self._path_obs(obs) if self.pathed else obs
 
     def reward(self, u):
         """The reward of the current states under torques u (n, nu), N m."""
@@ -288,7 +352,9 @@ class EnvBatch:
                 "command": self.command.copy(),
                 "rngs": [r.bit_generator.state for r in self.rngs],
                 "noise_rng": self.noise_rng.bit_generator.state,
-                "sched": None if self._sched is None else tuple(a.copy() for a in self._sched)}
+                "sched": None if self._sched is None else tuple(a.copy() for a in self._sched),
+                "paths": list(self.paths), "arc": self.arc.copy(),
+                "lateral": self.lateral.copy()}
 
     def restore(self, s):
         if not np.array_equal(s["params_rows"], self.params_rows):
@@ -301,6 +367,8 @@ class EnvBatch:
         for r, st in zip(self.rngs, s["rngs"]):
             r.bit_generator.state = st
         self.noise_rng.bit_generator.state = s["noise_rng"]
+        if "paths" in s:
+            self.paths, self.arc[:], self.lateral[:] = list(s["paths"]), s["arc"], s["lateral"]
         sched = s.get("sched")
         self._sched = None if sched is None else tuple(a.copy() for a in sched)
 

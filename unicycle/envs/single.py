@@ -79,7 +79,8 @@ class UnicycleEnv(gym.Env):
         subclass's own `step`); called again whenever the kernel is rebuilt."""
         self.__dict__.pop("step", None)
         if (type(self).step is UnicycleEnv.step and self.sim.obs_noise == 0
-                and self.render_mode != "human" and not self.sim.scheduled):
+                and self.render_mode != "human" and not self.sim.scheduled
+                and not self.sim.pathed):
             self.step = self.sim.task_kernel.step1
 
     def _info(self):

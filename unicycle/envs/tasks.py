@@ -143,4 +143,65 @@ class RideChanges(Ride):
         return np.column_stack([prev + (speeds[r, j] - prev) * frac, headings[r, j]])
 
 
-TASKS = {"balance": Balance, "ride": Ride, "ride_changes": RideChanges}
+class PathFollow(Ride):
+    """Follow a random path at a commanded speed (`unicycle/Path-v1`). At each reset a path
+    is drawn from the env's generator (after the reset's draws): with equal probability a
+    circle (radius in `radius_range`, turning left or right), a figure-eight (lobes of a
+    radius in `radius_range`) or a lane change (3 m straight, then a shift of
+    `lane_shift` m to either side over 2-4 m of road, then straight on), each starting at
+    the origin along +x where the robot starts; and a speed in `speed_range`.
+
+    A Python-side task layered on the C kernel of Ride: before each step the command's
+    heading is the path's tangent at the closest point; after it the closest point is found
+    again (searching +-1 m of arc around the last), the observation is made again with that
+    tangent (so heading_err is path-relative) and extended by the signed lateral error
+    (m, positive left of the path) and the path's curvature (1/m) at the closest point and
+    `preview` m ahead. Reward: Ride's (with that heading) minus `cross_track_weight`
+    min(1, |lateral error| / off_path). An episode ends on a fall or when the robot is more
+    than `off_path` m from the path."""
+
+    name = "Path"
+    path_obs = (
+        ("lateral_err", "m", "signed distance to the path, positive left of it"),
+        ("kappa_0", "1/m", "the path's curvature at the closest point"),
+        ("kappa_ahead_1", "1/m", "the curvature preview[0] m ahead"),
+        ("kappa_ahead_2", "1/m", "the curvature preview[1] m ahead"),
+    )
+
+    def __init__(self, speed_range=(0.3, 0.8), radius_range=(1.5, 3.0),
+                 lane_shift=(0.5, 1.0), off_path=1.0, cross_track_weight=0.25,
+                 preview=(0.5, 1.0), **kwargs):
+        super().__init__(speed_range=speed_range, heading_range=(0.0, 0.0), **kwargs)
+        self.radius_range = tuple(float(v) for v in radius_range)
+        self.lane_shift = tuple(float(v) for v in lane_shift)
+        self.off_path, self.cross_track_weight = float(off_path), float(cross_track_weight)
+        self.preview = tuple(float(v) for v in preview)
+        if not (0 < self.radius_range[0] <= self.radius_range[1] and self.off_path > 0
+                and len(self.preview) == 2):
+            raise ValueError("radius_range, off_path, preview: expected 0 < lo <= hi, a "
+                             "distance > 0 and two preview distances")
+        self.obs_names = Ride.obs_names + self.path_obs
+
+    def obs_high(self):
+        return np.concatenate([super().obs_high(), [2.0 * self.off_path, 10.0, 10.0, 10.0]])
+
+    def draw_path(self, rng):
+        """A random path: circle, figure-eight or lane change (see the class)."""
+        from ..paths import Circle, FigureEight, Waypoints
+
+        kind = int(rng.integers(3))
+        r = rng.uniform(*self.radius_range)
+        side = 1 if rng.uniform() < 0.5 else -1
+        if kind == 0:
+            return Circle(r, side)
+        if kind == 1:
+            return FigureEight(r)
+        shift = side * rng.uniform(*self.lane_shift)
+        length = 2.0 + 2.0 * rng.uniform()
+        # knots along both straights keep the spline straight there
+        return Waypoints([[1.0, 0.0], [2.0, 0.0], [3.0, 0.0], [3.0 + length, shift],
+                          [4.0 + length, shift], [5.0 + length, shift], [6.0 + length, shift]]
+                         + [[6.0 + length + 2.0 * k, shift] for k in range(1, 28)])
+
+
+TASKS = {"balance": Balance, "ride": Ride, "ride_changes": RideChanges, "path": PathFollow}
