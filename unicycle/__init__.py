@@ -6,6 +6,7 @@
 """
 
 from . import linearize  # noqa: F401  (unicycle.linearize.lqr_controller after import unicycle)
+from . import paths  # noqa: F401  (unicycle.paths.Circle(...) after import unicycle)
 from ._core import build_info
 from .batch import Batch
 from .control import Callback, Linear, Pattern1, Pattern2
