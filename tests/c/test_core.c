@@ -567,6 +567,34 @@ static void test_plan_converges(void)
   uc_plan_free(&d);
 }
 
+/* a per-stage reference whose rows all equal zref is the same problem, to the bit; a
+ * changed row moves the plan, and a NaN in one is refused */
+static void test_plan_stage_references(void)
+{
+  ucModel m;
+  ucParams par = uc_default_params();
+  CHECK(uc_model_init(&m, &par) == UC_OK);
+  enum { N = 20 };
+  ucPlanProblem p = plan_problem(N, UC_PLAN_LDL), q = p;
+  double zs[(N + 1) * UC_NZ];
+  for (int k = 0; k <= N; k++) memcpy(zs + k * UC_NZ, p.zref, sizeof p.zref);
+  q.zref_stages = zs;
+  CHECK(uc_plan_check(&q) == UC_OK);
+  ucPlan a, b;
+  CHECK(uc_plan_init(&a, &p) == UC_OK && uc_plan_init(&b, &q) == UC_OK);
+  double x0[UC_NX];
+  paper_state(&m, x0);
+  CHECK(uc_plan_solve(&m, &p, &a, x0, 3, 1) == UC_OK);
+  CHECK(uc_plan_solve(&m, &q, &b, x0, 3, 1) == UC_OK);
+  CHECK(memcmp(a.u, b.u, sizeof(double) * N * 4) == 0 && a.cost == b.cost);
+  for (int k = N / 2; k <= N; k++) zs[k * UC_NZ + 1] += 0.3; /* the heading turns later */
+  CHECK(uc_plan_solve(&m, &q, &b, x0, 3, 1) == UC_OK);
+  CHECK(memcmp(a.u, b.u, sizeof(double) * N * 4) != 0);
+  zs[7 * UC_NZ + 4] = NAN;
+  CHECK(uc_plan_check(&q) == UC_ERR_ARGUMENT);
+  uc_plan_free(&a), uc_plan_free(&b);
+}
+
 static void test_plan_bad_input(void)
 {
   ucModel m;
@@ -1135,6 +1163,7 @@ int main(int argc, char** argv)
   run("plan_solvers_agree", test_plan_solvers_agree);
   run("plan_converges", test_plan_converges);
   run("plan_bad_input", test_plan_bad_input);
+  run("plan_stage_references", test_plan_stage_references);
   printf("%d checks, %d failed\n", checks, failures);
   return failures != 0;
 }
