@@ -237,8 +237,10 @@ def load_policy(name, algo="PPO", vecnormalize=None):
 
 
 def report(r):
+    ended = "fall or 1 m off the path" if "cross_track_mean" in r else "fall"
     lines = [f"{r['env']}: {r['episodes'] - r['falls']} of {r['episodes']} episodes without a "
-             f"fall ({r['falls']} falls" + (f": seeds {r['fallen_seeds']})" if r["falls"] else ")")]
+             f"{ended} ({r['falls']} {'ended' if 'cross_track_mean' in r else 'falls'}"
+             + (f": seeds {r['fallen_seeds']})" if r["falls"] else ")")]
     if "v_err" in r:
         lines.append(f"last 5 s: mean |v_err| {r['v_err']:.4f} m/s (worst episode "
                      f"{r['v_err_max']:.4f}), mean |heading_err| {r['heading_err']:.4f} rad "
