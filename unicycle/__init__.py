@@ -5,8 +5,8 @@
 >>> q = m.assemble(beta=0.01, gamma=0.01, alpha=0.01)
 """
 
-from . import linearize  # noqa: F401  (unicycle.linearize.lqr_controller after import unicycle)
-from . import paths  # noqa: F401  (unicycle.paths.Circle(...) after import unicycle)
+# unicycle.linearize.lqr_controller and unicycle.paths.Circle(...) after `import unicycle`
+from . import linearize, paths  # noqa: F401
 from ._core import build_info
 from .batch import Batch
 from .control import Callback, Linear, Pattern1, Pattern2
