@@ -25,6 +25,7 @@ enum {
   UC_NC = 6,       /* constraint rows: 4 loops, then x- and y-rolling */
   UC_NX = 22,      /* state vector: q then qd */
   UC_NFREE = 5,    /* velocity degrees of freedom: psi, alpha, gamma, beta, eta */
+  UC_NZ = 10,      /* independent states: psi, alpha, gamma, beta, eta, then their rates */
   UC_NPARAM = 37   /* doubles in ucParams */
 };
 
@@ -118,6 +119,12 @@ ucStatus uc_assemble(const ucModel* m, double psi, double beta, double alpha, do
  * independent ones psi', alpha', gamma', beta', eta' so that A(q) qd = 0 */
 ucStatus uc_complete_velocity(const ucModel* m, const double* q, double* qd);
 
+/* the consistent 22-state x of the independent state z (UC_NZ: psi, alpha,
+ * gamma, beta, eta, then their rates): the loops closed (uc_assemble, x0 = y0
+ * = 0), the dependent rates completed. The one builder of a state from free
+ * coordinates: batch and task resets, the planner, unicycle.linearize. */
+ucStatus uc_full_state(const ucModel* m, const double* z, double* x);
+
 /* restores c(q) = 0 by Newton on th1..th4 and then A(q) qd = 0; x is the
  * 22-state, changed in place */
 ucStatus uc_project(const ucModel* m, double* x);
@@ -154,7 +161,6 @@ void uc_actuate(ucActuation act, const double* u, double* Q);
 
 /* ---- exact Jacobians (jacobian.c) ---- */
 
-enum { UC_NZ = 10 }; /* independent states: psi, alpha, gamma, beta, eta, then their rates */
 
 /* One control step z+ = F(z, u): torques u (uc_actuation_size(act)) held, uc_step(m, x, Q(u),
  * dt, substeps) from the consistent 22-state x. x_next (22, may be NULL) receives exactly what
@@ -262,15 +268,30 @@ enum { UC_BATCH_MAX_THREADS = 256 };
 
 typedef struct ucPool ucPool;     /* persistent worker threads (pool.c) */
 
+/* What a batch is made of, with documented defaults (uc_default_batch_def): set the
+ * fields that differ and pass it to uc_batch_init, which copies what it needs. */
+typedef struct ucBatchDef {
+  size_t n;                   /* environments (>= 1); default 1 */
+  const ucParams* params;     /* nparams parameter sets; default NULL: Table 1 for all */
+  size_t nparams;             /* 1 (shared) or n (per env); default 1 */
+  ucActuation actuation;      /* default UC_ACT_PATTERN2 */
+  double dt;                  /* step length, s; default 1e-3 */
+  int substeps;               /* RKG substeps per step; default 1 */
+  double gamma_max, beta_max; /* tilt limits, rad: past either an env falls; default 1.0 */
+  ucSolver solver;            /* default UC_SOLVER_DENSE */
+  int threads;                /* worker threads, <= UC_BATCH_MAX_THREADS; default 0: the
+                               * online CPU count */
+} ucBatchDef;
+
+ucBatchDef uc_default_batch_def(void);
+
 typedef struct ucBatch {
   size_t n;             /* environments */
   size_t nmodels;       /* 1 (shared) or n (per-env parameters) */
   ucModel* models;      /* nmodels constant models */
-  ucActuation actuation;
-  int nu;               /* torques per env: uc_actuation_size(actuation) */
-  double dt;            /* step length, s */
-  int substeps;         /* RKG substeps per step */
-  double gamma_max, beta_max; /* tilt limit, rad: past it an env gets UC_ERR_FALL */
+  ucStepSpec spec;      /* what every env's step holds constant: actuation, dt, substeps,
+                         * tilt limits (writable between steps), KLU workspaces (NULL: dense) */
+  int nu;               /* torques per env: uc_actuation_size(spec.actuation) */
   ucSolver solver;
   int threads;          /* workers used by uc_batch_step (1..max_threads) */
   int max_threads;      /* workers the solver workspaces were made for */
@@ -280,18 +301,15 @@ typedef struct ucBatch {
   double* x_reset;      /* the states a reset mask puts envs back to (n x 22) */
   double* u_last;       /* the torques applied by the last step (n x nu) */
   const ucController* controller; /* NULL, or computes u when step gets none */
-  ucSparse* sparse;     /* KLU workspaces, NULL for the dense solver */
   ucPool* pool;         /* worker threads, made by the first threaded step */
 } ucBatch;
 
-/* Allocates a batch of n envs. params holds nparams = 1 (shared) or n
- * parameter sets; on UC_ERR_PARAM / UC_ERR_ASSEMBLY *bad (if not NULL) is
- * the first offending index. States start at, and x_reset is, each env
- * assembled upright at rest. threads <= 0 means the online CPU count.
- * UC_ERR_MEMORY when an allocation fails. */
-ucStatus uc_batch_init(ucBatch* b, size_t n, const ucParams* params, size_t nparams,
-                       ucActuation act, double dt, int substeps, ucSolver solver, int threads,
-                       size_t* bad);
+/* Allocates the batch def describes. On UC_ERR_PARAM / UC_ERR_ASSEMBLY *bad (if
+ * not NULL) is the first offending parameter set's index. States start at, and
+ * x_reset is, each env assembled upright at rest. UC_ERR_ARGUMENT for a def out
+ * of range, UC_ERR_MEMORY when an allocation fails, UC_ERR_SOLVE when KLU cannot
+ * set up the KKT. */
+ucStatus uc_batch_init(ucBatch* b, const ucBatchDef* def, size_t* bad);
 
 /* frees what uc_batch_init allocated; b may be zero-filled */
 void uc_batch_free(ucBatch* b);
@@ -404,7 +422,9 @@ ucStatus uc_task_load_f32(const ucTask* t, ucBatch* b, const float* actions, siz
 
 /* One control step of every env: uc_task_load(actions) (actions NULL: the
  * torques loaded before), one uc_batch_step with the reset flags, then per env
- * obs (n x nobs), reward, terminated (a fall) and truncated (max_steps). An env
+ * obs (n x nobs), reward, terminated (a fall: a nonzero status, the step's tilt
+ * test run with the task's limits, which this sets as the batch's gamma_max,
+ * beta_max) and truncated (max_steps). An env
  * whose reset flag is set returns its reset observation, reward 0 and neither
  * flag. Nothing is stepped when an action is not finite: UC_ERR_NONFINITE, the
  * only status besides UC_ERR_ARGUMENT. */
@@ -442,16 +462,6 @@ ucStatus uc_batch_assemble(const ucBatch* b, const int64_t* idx, size_t k, const
  * (x_next is uc_step's, also for a KLU batch). Nothing in the batch changes. UC_ERR_ARGUMENT for missing arrays, else UC_OK. */
 ucStatus uc_batch_step_jacobians(ucBatch* b, const double* u, double* x_next, double* A,
                                  double* B, double* P, int32_t* status);
-
-/* uc_step with the KKT solved by KLU (solve_sparse.c): worker `w`'s
- * workspace, the same pivot sequence for every worker */
-ucStatus uc_step_klu(const ucModel* m, ucSparse* s, int w, double* x, const double* Q, double dt,
-                     int substeps);
-/* KLU accelerations of one env, through worker w's workspace */
-ucStatus uc_accelerations_klu(const ucModel* m, ucSparse* s, int w, const double* q,
-                              const double* qd, const double* Q, double* qdd, double* lam);
-ucSparse* uc_sparse_new(const ucModel* m, int workers);
-void uc_sparse_free(ucSparse* s);
 
 /* ---- trajectory optimization (plan.c, plan_kkt.c) ----
  * Over N control steps of the exact step map, multiple shooting on the
@@ -499,7 +509,7 @@ typedef struct ucPlan {
   double* lam;           /* dynamics multipliers (N x UC_NZ) */
   double* x;             /* the consistent 22-states of z ((N+1) x UC_NX), x0 = y0 = 0 */
   double* f;             /* F(z_k, u_k) (N x UC_NZ) */
-  double* A;             /* dF/dz (N x 100) */
+  double* A;             /* dF/dz (N x UC_NZ x UC_NZ) */
   double* B;             /* dF/du (N x UC_NZ nu) */
   double* hz, *gz;       /* Hessian diagonal and gradient in z ((N+1) x UC_NZ) */
   double* hu, *gu;       /* the same in u (N x nu) */
@@ -541,9 +551,13 @@ ucStatus uc_plan_solve(const ucModel* m, const ucPlanProblem* p, ucPlan* d, cons
  * solve): z_k <- z_{k+1}, u_k <- u_{k+1}; the last stage is repeated */
 void uc_plan_shift(ucPlan* d);
 
-/* The Newton step of the linearization stored in d (after uc_plan_linearize)
- * by the problem's solver into d->dz, d->du, d->dlam. */
+/* The linearization at the iterate in d (its consistent states d->x): the
+ * step Jacobians d->A, d->B of every stage (uc_step_jacobians' bits), the
+ * Hessian diagonals d->hz, d->hu and gradients d->gz, d->gu of the cost with
+ * the barrier; the first failing step's status. */
 ucStatus uc_plan_linearize(const ucModel* m, const ucPlanProblem* p, ucPlan* d);
+/* The Newton step of the linearization stored in d (after uc_plan_linearize)
+ * by `solver` into d->dz, d->du, d->dlam. */
 ucStatus uc_plan_newton_step(const ucPlanProblem* p, ucPlan* d, ucPlanSolver solver);
 
 /* The KKT matrix of the stored linearization in compressed columns (both

@@ -200,7 +200,7 @@ class MPC:
         self._predicted = self.planner.arrays()["z"][1]
         self.solve_times.append(time.perf_counter() - t0)
         self.solve_cpu_times.append(time.thread_time() - c0)
-        return np.clip(u, -self.planner.u_max, self.planner.u_max)
+        return u  # strictly inside the torque bounds: the planner's barrier keeps its iterate there
 
     def _filtered(self, q, qd):
         """The state estimate of a noisy measurement: the last plan's prediction of this
