@@ -172,6 +172,16 @@ ucStatus uc_step_jacobians(const ucModel* m, ucActuation act, const double* x, c
                            double dt, int substeps, double* x_next, double* A, double* B,
                            double* P);
 
+/* Reverse mode of the same step (vjp.c, vjp_lanes.h; docs/gradients.md): with s = (x0, y0, z)
+ * the 12-state, g (12) a cotangent of s+, writes gs (12) = (ds+/ds)^T g and gu (nu) =
+ * (ds+/du)^T g, exactly ((A, B, P) of uc_step_jacobians transposed, without forming them;
+ * ds+/d(x0, y0) = [I2; 0]). x is the consistent 22-state before the step; x_next (22, may be
+ * NULL) receives uc_step's bits. Outputs are written only on UC_OK. */
+enum { UC_NS = 12 }; /* the differentiable state: x0, y0, then z */
+ucStatus uc_step_vjp(const ucModel* m, ucActuation act, const double* x, const double* u,
+                     double dt, int substeps, const double* g, double* x_next, double* gs,
+                     double* gu);
+
 /* The constrained accelerations' Jacobians in the same coordinates: at the consistent 22-state
  * x under torques u, Az (5x10) = d(psi'', alpha'', gamma'', beta'', eta'')/dz and Bu (5 x nu)
  * = d(...)/du; qdd (11, may be NULL) = uc_accelerations' result. Exact (forward mode through
@@ -462,6 +472,27 @@ ucStatus uc_batch_assemble(const ucBatch* b, const int64_t* idx, size_t k, const
  * (x_next is uc_step's, also for a KLU batch). Nothing in the batch changes. UC_ERR_ARGUMENT for missing arrays, else UC_OK. */
 ucStatus uc_batch_step_jacobians(ucBatch* b, const double* u, double* x_next, double* A,
                                  double* B, double* P, int32_t* status);
+
+/* uc_step_vjp of every env at its current state with torques u (n x nu) and cotangents g
+ * (n x 12), the batch's dt and substeps, through its worker threads: gs (n x 12), gu (n x nu),
+ * x_next (n x 22, may be NULL); status (n) each env's result (its rows unspecified where
+ * nonzero; the other envs unaffected). Nothing in the batch changes. UC_ERR_ARGUMENT for
+ * missing arrays, else UC_OK. */
+ucStatus uc_batch_step_vjp(ucBatch* b, const double* u, const double* g, double* x_next,
+                           double* gs, double* gu, int32_t* status);
+
+/* The differentiable step on the 12-states s (n x 12: x0, y0, z) of the batch's envs
+ * (diffstep.c): each env's 22-state assembled from s (uc_batch_assemble, knees in front, the
+ * dependent rates completed; x0, y0 set), then uc_batch_step under u (n x nu): s_next (n x 12)
+ * the stepped 12-states (NaN rows where status != 0), or with _vjp the cotangents gs (n x 12),
+ * gu (n x nu) of uc_batch_step_vjp for the cotangents g (n x 12) of s_next. status (n): 0 or
+ * the env's failure (assembly, non-finite input, solve, projection); other envs unaffected.
+ * The batch is the workspace: its states, times and statuses are overwritten (the tilt limits
+ * still apply: set them to infinity for a step that never falls). Threads as the batch's. */
+ucStatus uc_batch_step_diff(ucBatch* b, const double* s, const double* u, double* s_next,
+                            int32_t* status);
+ucStatus uc_batch_step_diff_vjp(ucBatch* b, const double* s, const double* u, const double* g,
+                                double* gs, double* gu, int32_t* status);
 
 /* ---- trajectory optimization (plan.c, plan_kkt.c) ----
  * Over N control steps of the exact step map, multiple shooting on the
