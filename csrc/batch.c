@@ -165,6 +165,7 @@ typedef struct {
   const uciLanes* lanes;
   uci_after_fn after; /* may be NULL: run on each worker's envs after they step */
   void* ctx;
+  uciStop* stop;
 } job;
 
 /* the dense path: the envs that step, W at a time through uci_env_step_lanes
@@ -208,25 +209,32 @@ static void run_lanes(const job* j, size_t lo, size_t hi)
   if (j->after && done < hi) j->after(j->ctx, done, hi);
 }
 
-/* worker w's contiguous share; which worker runs an env changes nothing in it */
+/* worker w's contiguous share, UC_BATCH_STOP_BLOCK envs at a time, each block
+ * whole unless the call is interrupted before it; which worker or block runs
+ * an env changes nothing in it */
 static void run_chunk(void* arg, int w)
 {
   const job* j = arg;
   size_t n = j->b->n, lo = n * (size_t)w / (size_t)j->chunks;
   size_t hi = n * (size_t)(w + 1) / (size_t)j->chunks;
-  if (j->spec->sparse) {
-    for (size_t i = lo; i < hi; i++) {
-      step_env(j->b, j->spec, i, w, j->u, j->reset);
-      if (j->after) j->after(j->ctx, i, i + 1);
+  for (size_t b0 = lo; b0 < hi; b0 += UC_BATCH_STOP_BLOCK) {
+    size_t b1 = hi - b0 < UC_BATCH_STOP_BLOCK ? hi : b0 + UC_BATCH_STOP_BLOCK;
+    if (uci_stopped(j->stop)) return;
+    if (j->spec->sparse) {
+      for (size_t i = b0; i < b1; i++) {
+        step_env(j->b, j->spec, i, w, j->u, j->reset);
+        if (j->after) j->after(j->ctx, i, i + 1);
+      }
+    } else {
+      run_lanes(j, b0, b1);
     }
-  } else {
-    run_lanes(j, lo, hi);
   }
 }
 
 /* runs fn(arg, w) for the batch's workers w = 0 .. nw-1 (nw for n envs in
  * chunks of at least `chunk`) on its pool, made on first use */
-static void run_workers(ucBatch* b, size_t chunk, void (*fn)(void*, int), void* arg, int* chunks)
+static void run_workers(ucBatch* b, size_t chunk, void (*fn)(void*, int), void* arg, int* chunks,
+                        uciStop* stop)
 {
   int nw = b->threads < 1 ? 1 : (b->threads > b->max_threads ? b->max_threads : b->threads);
   size_t by_size = (b->n + chunk - 1) / chunk;
@@ -235,7 +243,7 @@ static void run_workers(ucBatch* b, size_t chunk, void (*fn)(void*, int), void* 
   *chunks = nw;
   if (nw > 1 && !uci_pool_usable(b->pool)) b->pool = uci_pool_new(b->max_threads);
   if (nw > 1 && b->pool) {
-    uci_pool_run(b->pool, nw, fn, arg);
+    uci_pool_run(b->pool, nw, fn, arg, stop);
   } else {
     /* one worker, or no threads to be had: every share on this thread */
     for (int w = 0; w < nw; w++) fn(arg, w);
@@ -248,10 +256,11 @@ ucStatus uci_batch_step_then(ucBatch* b, const double* u, const uint8_t* reset,
   if (!b || !b->x) return UC_ERR_ARGUMENT;
   if (!u && !b->controller) return UC_ERR_ARGUMENT;
   ucStepSpec spec = step_spec(b);
-  job j = {b, &spec, u, reset, 0, uci_lanes(), after, ctx};
+  uciStop stop;
+  job j = {b, &spec, u, reset, 0, uci_lanes(), after, ctx, uci_stop_begin(&stop, b->interrupt)};
   size_t per = spec.sparse ? 1 : (size_t)j.lanes->width; /* a lane group costs about one step */
-  run_workers(b, UC_BATCH_MIN_CHUNK * per, run_chunk, &j, &j.chunks);
-  return UC_OK;
+  run_workers(b, UC_BATCH_MIN_CHUNK * per, run_chunk, &j, &j.chunks, &stop);
+  return stop.stop ? UC_ERR_INTERRUPTED : UC_OK;
 }
 
 ucStatus uc_batch_step(ucBatch* b, const double* u, const uint8_t* reset)
@@ -265,6 +274,7 @@ typedef struct {
   double *x_next, *A, *B, *P;
   int32_t* status;
   int chunks;
+  uciStop* stop;
 } jac_job;
 
 /* worker w's share, a block of envs at a time through the Jacobian lanes
@@ -279,8 +289,12 @@ static void run_jacobians(void* arg, int w)
   const ucModel* ms[BLOCK];
   const double *xs[BLOCK], *us[BLOCK];
   uciJacOut out[BLOCK];
-  for (size_t i0 = lo; i0 < hi; i0 += BLOCK) {
-    int k = hi - i0 < BLOCK ? (int)(hi - i0) : BLOCK;
+  /* a lane group at a time when an interrupt is polled: a Jacobian costs ten steps
+   * and more (substeps), too much to wait for a block of 64 */
+  const size_t block = j->stop && j->stop->in ? (size_t)uci_lanes()->width : BLOCK;
+  for (size_t i0 = lo; i0 < hi; i0 += block) {
+    if (uci_stopped(j->stop)) return;
+    int k = hi - i0 < block ? (int)(hi - i0) : (int)block;
     for (int l = 0; l < k; l++) {
       size_t i = i0 + (size_t)l;
       ms[l] = uci_model_of(b, i);
@@ -298,11 +312,12 @@ ucStatus uc_batch_step_jacobians(ucBatch* b, const double* u, double* x_next, do
                                  double* B, double* P, int32_t* status)
 {
   if (!b || !b->x || !u || !A || !B || !status) return UC_ERR_ARGUMENT;
-  jac_job j = {b, u, x_next, A, B, P, status, 0};
+  uciStop stop;
+  jac_job j = {b, u, x_next, A, B, P, status, 0, uci_stop_begin(&stop, b->interrupt)};
   /* a Jacobian costs about ten steps: a lane group is worth a thread */
   size_t group = (size_t)uci_lanes()->width;
-  run_workers(b, group > 4 ? group : 4, run_jacobians, &j, &j.chunks);
-  return UC_OK;
+  run_workers(b, group > 4 ? group : 4, run_jacobians, &j, &j.chunks, &stop);
+  return stop.stop ? UC_ERR_INTERRUPTED : UC_OK;
 }
 
 ucStatus uc_batch_reset(ucBatch* b, const int64_t* idx, size_t k, const double* x, size_t nx)

@@ -27,7 +27,20 @@ void uci_trig(const double* q, double* sc);
  * all are done; NULL from uci_pool_new when threads cannot be had */
 ucPool* uci_pool_new(int workers);
 int uci_pool_usable(const ucPool* p); /* 0 in a process forked after its creation */
-void uci_pool_run(ucPool* p, int active, void (*fn)(void*, int), void* arg);
+/* the interruption of one long call (ucInterrupt): uci_stopped(s) is 1 once the
+ * caller's poll said stop; called on the calling thread it polls first (at most
+ * every UC_INTERRUPT_PERIOD_MS), elsewhere it only reads the flag */
+typedef struct uciStop uciStop;
+uciStop* uci_stop_begin(uciStop* mem, const ucInterrupt* in);
+int uci_stopped(uciStop* s);
+struct uciStop {
+  const ucInterrupt* in;
+  _Atomic int stop;
+  const void* caller;   /* the calling thread: the address of its thread-local marker */
+  long long next_ns;    /* the caller's next poll, CLOCK_MONOTONIC ns */
+};
+/* stop may be NULL; while the caller waits for the helpers it keeps polling */
+void uci_pool_run(ucPool* p, int active, void (*fn)(void*, int), void* arg, uciStop* stop);
 void uci_pool_free(ucPool* p);
 
 /* the 2x2 block of the loop Jacobian J (4x11) for loop k (0 right, 1 left)

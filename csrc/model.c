@@ -102,6 +102,7 @@ static const char* const STATUS_TABLE[UC_NSTATUS][2] = {
                "and e1 + e3 < 2 e2 + 2 e4)"},
   {"argument", "a bad size, time step or count"},
   {"memory", "an allocation failed"},
+  {"interrupted", "the call was stopped early by an interrupt (Ctrl-C) between chunks of work"},
 };
 
 const char* uc_status_name(int st)

@@ -69,6 +69,7 @@ ucStatus uc_plan_init(ucPlan* d, const ucPlanProblem* p)
       return UC_ERR_MEMORY;
     }
   }
+  d->kkt_error = NAN;
   d->iter = -1; /* no iterate yet: the first solve starts from z_k = z_0, u = 0 */
   return UC_OK;
 }
@@ -148,10 +149,12 @@ static double objective(const ucPlanProblem* p, int nu, const double* z, const d
 /* the 22-states x of z and the shooting ends f_k = F(z_k, u_k); *l1 is the
  * defect norm sum |f_k - z_{k+1}|, *linf its max. x[0] is given. */
 static ucStatus evaluate(const ucModel* m, const ucPlanProblem* p, int nu, const double* z,
-                         const double* u, double* x, double* f, double* l1, double* linf)
+                         const double* u, double* x, double* f, double* l1, double* linf,
+                         uciStop* stop)
 {
   double s1 = 0, smax = 0, Q[UC_NQ], xn[UC_NX];
   for (int k = 0; k < p->N; k++) {
+    if (uci_stopped(stop)) return UC_ERR_INTERRUPTED;
     ucStatus st = UC_OK;
     if (k > 0) st = full_state(m, z + k * UC_NZ, x + k * UC_NX);
     if (st != UC_OK) return st;
@@ -178,11 +181,14 @@ ucStatus uc_plan_linearize(const ucModel* m, const ucPlanProblem* p, ucPlan* d)
   /* the horizon's step Jacobians, a block at a time through the lanes
    * (uc_step_jacobians' bits); the first failing step's status */
   enum { BLOCK = 64 };
+  uciStop stop;
+  uci_stop_begin(&stop, d->interrupt);
   const ucModel* ms[BLOCK];
   const double *xs[BLOCK], *us[BLOCK];
   uciJacOut out[BLOCK];
   int32_t st[BLOCK];
   for (int k0 = 0; k0 < N; k0 += BLOCK) {
+    if (uci_stopped(&stop)) return UC_ERR_INTERRUPTED;
     int n = N - k0 < BLOCK ? N - k0 : BLOCK;
     for (int l = 0; l < n; l++) {
       int k = k0 + l;
@@ -253,6 +259,7 @@ ucStatus uc_plan_solve(const ucModel* m, const ucPlanProblem* p, ucPlan* d, cons
       max_iter < 0)
     return UC_ERR_ARGUMENT;
   if ((p->solver != UC_PLAN_RICCATI) && !d->kkt) return UC_ERR_ARGUMENT;
+  d->kkt_error = NAN;
   if (!x0 || !ucu_all_finite(x0, UC_NX)) return UC_ERR_NONFINITE;
   const int N = p->N, nu = d->nu;
   double z0[UC_NZ];
@@ -284,14 +291,17 @@ ucStatus uc_plan_solve(const ucModel* m, const ucPlanProblem* p, ucPlan* d, cons
   memcpy(d->x, x0, sizeof(double) * UC_NX);
   d->x[UC_X0] = d->x[UC_Y0] = 0;
   double l1, linf;
-  st = evaluate(m, p, nu, d->z, d->u, d->x, d->f, &l1, &linf);
+  uciStop stop;
+  uci_stop_begin(&stop, d->interrupt);
+  st = evaluate(m, p, nu, d->z, d->u, d->x, d->f, &l1, &linf, &stop);
   if (st != UC_OK) return st;
   double* xt = d->work + (size_t)(N + 1) * 110 + (size_t)N * nu * 11;
   memcpy(xt, d->x, sizeof(double) * UC_NX);
   double nu_merit = 1;
-  d->iter = 0, d->converged = 0, d->alpha = 0, d->step = INFINITY;
+  d->iter = 0, d->converged = 0, d->alpha = 0, d->step = INFINITY, d->kkt_error = NAN;
   d->defect = linf, d->cost = objective(p, nu, d->z, d->u);
   for (int it = 0; it < max_iter; it++) {
+    d->kkt_error = NAN; /* set by the Newton step: NaN says a failure came before it */
     st = uc_plan_linearize(m, p, d);
     if (st == UC_OK) st = uc_plan_newton_step(p, d, p->solver);
     if (st != UC_OK) return st;
@@ -323,7 +333,9 @@ ucStatus uc_plan_solve(const ucModel* m, const ucPlanProblem* p, ucPlan* d, cons
     for (int ls = 0; ls < 40; ls++, a *= 0.5) {
       for (int i = 0; i < (N + 1) * UC_NZ; i++) d->zt[i] = d->z[i] + a * d->dz[i];
       for (int i = 0; i < N * nu; i++) d->ut[i] = d->u[i] + a * d->du[i];
-      if (evaluate(m, p, nu, d->zt, d->ut, xt, d->ft, &l1t, &linft) != UC_OK) continue;
+      ucStatus se = evaluate(m, p, nu, d->zt, d->ut, xt, d->ft, &l1t, &linft, &stop);
+      if (se == UC_ERR_INTERRUPTED) return se; /* the iterate is the last accepted one */
+      if (se != UC_OK) continue;
       double Jt = objective(p, nu, d->zt, d->ut);
       if (!isfinite(Jt)) continue;
       if (!line_search || Jt + nu_merit * l1t <= phi0 + ARMIJO * a * fmin(slope, 0)) {

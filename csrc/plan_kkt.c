@@ -16,13 +16,27 @@
 
 #include <klu.h>
 #include <ldl.h>
+#include <math.h>
 #include <stdlib.h>
 #include <string.h>
+
+/* the Newton step's accuracy (every solver): a componentwise backward error above
+ * UC_PLAN_REFINE_FROM gets up to UC_PLAN_REFINE_STEPS steps of iterative refinement
+ * (LDL, KLU), and one still above UC_PLAN_KKT_TOL is a failed solve (UC_ERR_SOLVE,
+ * d->kkt_error says by how much). KLU refactors with the old pivots while its
+ * reciprocal condition estimate stays above UC_PLAN_KLU_RCOND, and a fresh
+ * factorization below UC_PLAN_KLU_RCOND_MIN is singular. */
+#define UC_PLAN_KKT_TOL 1e-8
+#define UC_PLAN_REFINE_FROM 1e-13
+#define UC_PLAN_REFINE_STEPS 3
+#define UC_PLAN_KLU_RCOND 1e-13
+#define UC_PLAN_KLU_RCOND_MIN 1e-300
 
 struct ucPlanKKT {
   int n, nnz;
   int *Ap, *Ai;
   double *Ax, *x;
+  double *b, *r, *w; /* the right-hand side, the residual b - K x, |K| |x| + |b| */
   /* LDL */
   int *Lp, *Parent, *Lnz, *Flag, *Pattern, *Li, *P, *Pinv;
   double *Lx, *D, *Y;
@@ -86,7 +100,7 @@ int uc_plan_kkt_export(const ucPlanProblem* p, ucPlan* d, int* Ap, int* Ai, doub
 static void kkt_free(ucPlanKKT* s)
 {
   if (!s) return;
-  free(s->Ap), free(s->Ai), free(s->Ax), free(s->x);
+  free(s->Ap), free(s->Ai), free(s->Ax), free(s->x), free(s->b), free(s->r), free(s->w);
   free(s->Lp), free(s->Parent), free(s->Lnz), free(s->Flag), free(s->Pattern), free(s->Li);
   free(s->P), free(s->Pinv);
   free(s->Lx), free(s->D), free(s->Y);
@@ -106,6 +120,9 @@ static ucPlanKKT* kkt_new(const ucPlanProblem* p, ucPlan* d)
   s->Ai = malloc(sizeof(int) * (size_t)nnz);
   s->Ax = calloc((size_t)nnz, sizeof(double));
   s->x = malloc(sizeof(double) * (size_t)n);
+  s->b = malloc(sizeof(double) * (size_t)n);
+  s->r = malloc(sizeof(double) * (size_t)n);
+  s->w = malloc(sizeof(double) * (size_t)n);
   s->Lp = malloc(sizeof(int) * (size_t)(n + 1));
   s->Parent = malloc(sizeof(int) * (size_t)n);
   s->Lnz = malloc(sizeof(int) * (size_t)n);
@@ -115,7 +132,7 @@ static ucPlanKKT* kkt_new(const ucPlanProblem* p, ucPlan* d)
   s->Pinv = malloc(sizeof(int) * (size_t)n);
   s->D = malloc(sizeof(double) * (size_t)n);
   s->Y = malloc(sizeof(double) * (size_t)n);
-  if (!s->Ap || !s->Ai || !s->Ax || !s->x || !s->Lp || !s->Parent || !s->Lnz || !s->Flag ||
+  if (!s->Ap || !s->Ai || !s->Ax || !s->x || !s->b || !s->r || !s->w || !s->Lp || !s->Parent || !s->Lnz || !s->Flag ||
       !s->Pattern || !s->D || !s->Y || !s->P || !s->Pinv) {
     kkt_free(s);
     return NULL;
@@ -162,50 +179,157 @@ static void scatter(ucPlan* d, const double* x)
   }
 }
 
+/* the componentwise backward error of x as a solution of K x = b (Oettli-Prager):
+ * max_i |b - K x|_i / (|K| |x| + |b|)_i, the smallest relative change of K's
+ * entries and b's that makes x exact; s->r gets b - K x. A row whose
+ * denominator is 0 counts 0 if its residual is, else inf; NaN counts inf. */
+static double backward_error(ucPlanKKT* s, const double* x)
+{
+  const int n = s->n;
+  memcpy(s->r, s->b, sizeof(double) * (size_t)n);
+  for (int i = 0; i < n; i++) s->w[i] = fabs(s->b[i]);
+  for (int j = 0; j < n; j++)
+    for (int p = s->Ap[j]; p < s->Ap[j + 1]; p++) {
+      s->r[s->Ai[p]] -= s->Ax[p] * x[j];
+      s->w[s->Ai[p]] += fabs(s->Ax[p] * x[j]);
+    }
+  double e = 0;
+  for (int i = 0; i < n; i++) {
+    double ri = fabs(s->r[i]), ei = s->w[i] > 0 ? ri / s->w[i] : (ri == 0 ? 0 : INFINITY);
+    if (!(ei <= e)) e = isnan(ei) ? INFINITY : ei;
+  }
+  return e;
+}
+
+/* y <- K^-1 y through the LDL factors (in the elimination order P) */
+static void ldl_apply(ucPlanKKT* s, double* y)
+{
+  const int n = s->n;
+  double* t = s->Y; /* free after ldl_numeric */
+  for (int i = 0; i < n; i++) t[i] = y[s->P[i]];
+  ldl_lsolve(n, t, s->Lp, s->Li, s->Lx);
+  ldl_dsolve(n, t, s->D);
+  ldl_ltsolve(n, t, s->Lp, s->Li, s->Lx);
+  for (int i = 0; i < n; i++) y[s->P[i]] = t[i];
+}
+
+/* s->x (the right-hand side on entry) <- K^-1 x by the factors, checked: the
+ * backward error of the result, after up to UC_PLAN_REFINE_STEPS steps of
+ * iterative refinement when it exceeds UC_PLAN_REFINE_FROM, into d->kkt_error;
+ * UC_ERR_SOLVE when it stays above UC_PLAN_KKT_TOL (or is not finite): a
+ * singular or too ill-conditioned Newton system is a failure, not a step. */
+static ucStatus checked_solve(ucPlanKKT* s, ucPlan* d, int klu)
+{
+  const int n = s->n;
+  memcpy(s->b, s->x, sizeof(double) * (size_t)n);
+  if (klu) {
+    if (!klu_solve(s->sym, s->num, n, 1, s->x, &s->common)) return UC_ERR_SOLVE;
+  } else {
+    ldl_apply(s, s->x);
+  }
+  double e = backward_error(s, s->x);
+  for (int it = 0; it < UC_PLAN_REFINE_STEPS && e > UC_PLAN_REFINE_FROM; it++) {
+    if (klu) {
+      if (!klu_solve(s->sym, s->num, n, 1, s->r, &s->common)) break;
+    } else {
+      ldl_apply(s, s->r);
+    }
+    for (int i = 0; i < n; i++) s->x[i] += s->r[i];
+    e = backward_error(s, s->x);
+  }
+  d->kkt_error = e;
+  if (!(e <= UC_PLAN_KKT_TOL) || !ucu_all_finite(s->x, n)) return UC_ERR_SOLVE;
+  scatter(d, s->x);
+  return UC_OK;
+}
+
 static ucStatus solve_ldl(const ucPlanProblem* p, ucPlan* d)
 {
   ucPlanKKT* s = d->kkt;
   const int n = s->n;
   uc_plan_kkt_export(p, d, NULL, NULL, s->Ax, s->x);
+  d->kkt_error = INFINITY;
   if (ldl_numeric(n, s->Ap, s->Ai, s->Ax, s->Lp, s->Parent, s->Lnz, s->Li, s->Lx, s->D, s->Y,
                   s->Pattern, s->Flag, s->P, s->Pinv) != n)
     return UC_ERR_SOLVE;
-  double* y = s->Y; /* free after ldl_numeric */
-  for (int i = 0; i < n; i++) y[i] = s->x[s->P[i]];
-  ldl_lsolve(n, y, s->Lp, s->Li, s->Lx);
-  ldl_dsolve(n, y, s->D);
-  ldl_ltsolve(n, y, s->Lp, s->Li, s->Lx);
-  for (int i = 0; i < n; i++) s->x[s->P[i]] = y[i];
-  if (!ucu_all_finite(s->x, n)) return UC_ERR_SOLVE;
-  scatter(d, s->x);
-  return UC_OK;
+  return checked_solve(s, d, 0);
 }
 
 static ucStatus solve_klu(const ucPlanProblem* p, ucPlan* d)
 {
   ucPlanKKT* s = d->kkt;
   uc_plan_kkt_export(p, d, NULL, NULL, s->Ax, s->x);
+  d->kkt_error = INFINITY;
   /* the first factorization chooses the pivots, later ones reuse them
-   * unless the reciprocal pivot growth says they went bad */
+   * unless the reciprocal condition estimate says they went bad */
   int ok = 0;
   if (s->num) {
     ok = klu_refactor(s->Ap, s->Ai, s->Ax, s->sym, s->num, &s->common);
-    if (ok) ok = klu_rcond(s->sym, s->num, &s->common) && s->common.rcond > 1e-13;
+    if (ok) ok = klu_rcond(s->sym, s->num, &s->common) && s->common.rcond > UC_PLAN_KLU_RCOND;
   }
   if (!ok) {
     if (s->num) klu_free_numeric(&s->num, &s->common);
     s->num = klu_factor(s->Ap, s->Ai, s->Ax, s->sym, &s->common);
     if (!s->num) return UC_ERR_SOLVE;
+    /* fresh pivots and still no condition to speak of: numerically singular (KLU
+     * factors a singular matrix without complaint, with a zero or tiny pivot) */
+    if (!klu_rcond(s->sym, s->num, &s->common) || !(s->common.rcond > UC_PLAN_KLU_RCOND_MIN))
+      return UC_ERR_SOLVE;
   }
-  if (!klu_solve(s->sym, s->num, s->n, 1, s->x, &s->common)) return UC_ERR_SOLVE;
-  if (!ucu_all_finite(s->x, s->n)) return UC_ERR_SOLVE;
-  scatter(d, s->x);
-  return UC_OK;
+  return checked_solve(s, d, 1);
+}
+
+/* one row of the backward error: |residual| / (|K| |x| + |b|), 0/0 = 0, NaN = inf */
+static double row_error(double r, double w)
+{
+  double e = w > 0 ? fabs(r) / w : (r == 0 ? 0 : INFINITY);
+  return isnan(e) ? INFINITY : e;
+}
+
+/* the backward error of the Riccati step (dz, du, dlam) in the KKT system of the
+ * header comment, row by row as K's stage blocks hold it (the matrix not formed) */
+static double riccati_backward_error(const ucPlan* d)
+{
+  const int N = d->N, nu = d->nu;
+  double e = 0;
+  for (int k = 0; k < N; k++) {
+    const double *A = d->A + (size_t)k * 100, *B = d->B + (size_t)k * UC_NZ * nu;
+    const double *lam = d->dlam + k * UC_NZ, *du = d->du + k * nu;
+    const double *dz0 = d->dz + k * UC_NZ, *dz1 = dz0 + UC_NZ;
+    /* du_k: hu du + gu - B^T lam = 0 */
+    for (int j = 0; j < nu; j++) {
+      double b = -d->gu[k * nu + j], v = d->hu[k * nu + j] * du[j], r = b - v, w = fabs(b) + fabs(v);
+      for (int i = 0; i < UC_NZ; i++) r += B[i * nu + j] * lam[i], w += fabs(B[i * nu + j] * lam[i]);
+      e = fmax(e, row_error(r, w));
+    }
+    /* dz_{k+1}: hz dz + gz + lam_k - A_{k+1}^T lam_{k+1} = 0 */
+    for (int j = 0; j < UC_NZ; j++) {
+      double b = -d->gz[(k + 1) * UC_NZ + j], v = d->hz[(k + 1) * UC_NZ + j] * dz1[j];
+      double r = b - v - lam[j], w = fabs(b) + fabs(v) + fabs(lam[j]);
+      if (k + 1 < N) {
+        const double *A1 = d->A + (size_t)(k + 1) * 100, *lam1 = lam + UC_NZ;
+        for (int i = 0; i < UC_NZ; i++)
+          r += A1[i * 10 + j] * lam1[i], w += fabs(A1[i * 10 + j] * lam1[i]);
+      }
+      e = fmax(e, row_error(r, w));
+    }
+    /* lam_k: dz_{k+1} - A_k dz_k - B_k du_k = f_k - z_{k+1} (dz_0 = 0) */
+    for (int i = 0; i < UC_NZ; i++) {
+      double b = d->f[k * UC_NZ + i] - d->z[(k + 1) * UC_NZ + i], r = b - dz1[i];
+      double w = fabs(b) + fabs(dz1[i]);
+      if (k > 0)
+        for (int j = 0; j < UC_NZ; j++) r += A[i * 10 + j] * dz0[j], w += fabs(A[i * 10 + j] * dz0[j]);
+      for (int j = 0; j < nu; j++) r += B[i * nu + j] * du[j], w += fabs(B[i * nu + j] * du[j]);
+      e = fmax(e, row_error(r, w));
+    }
+  }
+  return e;
 }
 
 /* Riccati: the value function 1/2 dz'P dz + p'dz of dz_k, backwards */
 static ucStatus solve_riccati(ucPlan* d)
 {
+  d->kkt_error = INFINITY;
   const int N = d->N, nu = d->nu;
   double* P = d->work;                      /* (N+1) x 100 */
   double* pv = P + (size_t)(N + 1) * 100;   /* (N+1) x 10 */
@@ -313,7 +437,8 @@ static ucStatus solve_riccati(ucPlan* d)
   }
   if (!ucu_all_finite(d->dz, (N + 1) * UC_NZ) || !ucu_all_finite(d->du, N * nu))
     return UC_ERR_SOLVE;
-  return UC_OK;
+  d->kkt_error = riccati_backward_error(d);
+  return d->kkt_error <= UC_PLAN_KKT_TOL ? UC_OK : UC_ERR_SOLVE;
 }
 
 ucStatus uc_plan_newton_step(const ucPlanProblem* p, ucPlan* d, ucPlanSolver solver)

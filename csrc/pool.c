@@ -7,9 +7,42 @@
 #define _POSIX_C_SOURCE 200809L
 #include "internal.h"
 
+#include <errno.h>
 #include <pthread.h>
 #include <stdlib.h>
+#include <time.h>
 #include <unistd.h>
+
+/* one per thread: its address tells the calling thread of a long call from its workers */
+static _Thread_local char thread_marker;
+
+static long long now_ns(void)
+{
+  struct timespec t;
+  clock_gettime(CLOCK_MONOTONIC, &t);
+  return (long long)t.tv_sec * 1000000000LL + t.tv_nsec;
+}
+
+uciStop* uci_stop_begin(uciStop* mem, const ucInterrupt* in)
+{
+  mem->in = in && in->poll ? in : NULL;
+  mem->stop = 0;
+  mem->caller = &thread_marker;
+  mem->next_ns = now_ns() + UC_INTERRUPT_PERIOD_MS * 1000000LL;
+  return mem;
+}
+
+int uci_stopped(uciStop* s)
+{
+  if (!s || !s->in) return 0;
+  if (s->stop) return 1;
+  if (s->caller != &thread_marker) return 0; /* a worker: the caller polls */
+  long long t = now_ns();
+  if (t < s->next_ns) return 0;
+  s->next_ns = t + UC_INTERRUPT_PERIOD_MS * 1000000LL;
+  if (s->in->poll(s->in->ctx)) s->stop = 1;
+  return s->stop;
+}
 
 typedef struct {
   ucPool* pool;
@@ -97,7 +130,7 @@ int uci_pool_usable(const ucPool* p)
   return p && p->pid == getpid();
 }
 
-void uci_pool_run(ucPool* p, int active, void (*fn)(void*, int), void* arg)
+void uci_pool_run(ucPool* p, int active, void (*fn)(void*, int), void* arg, uciStop* stop)
 {
   if (active > p->helpers + 1) active = p->helpers + 1;
   pthread_mutex_lock(&p->mu);
@@ -110,7 +143,23 @@ void uci_pool_run(ucPool* p, int active, void (*fn)(void*, int), void* arg)
   pthread_mutex_unlock(&p->mu);
   fn(arg, 0);
   pthread_mutex_lock(&p->mu);
-  while (p->pending > 0) pthread_cond_wait(&p->done, &p->mu);
+  if (stop && stop->in) {
+    /* the caller waits in slices, polling, so that an interruption reaches the
+     * helpers (which read the flag between their chunks) while they run */
+    while (p->pending > 0) {
+      struct timespec until;
+      clock_gettime(CLOCK_REALTIME, &until);
+      long long ns = until.tv_nsec + UC_INTERRUPT_PERIOD_MS * 1000000LL;
+      until.tv_sec += (time_t)(ns / 1000000000LL), until.tv_nsec = (long)(ns % 1000000000LL);
+      if (pthread_cond_timedwait(&p->done, &p->mu, &until) == ETIMEDOUT && p->pending > 0) {
+        pthread_mutex_unlock(&p->mu);
+        uci_stopped(stop);
+        pthread_mutex_lock(&p->mu);
+      }
+    }
+  } else {
+    while (p->pending > 0) pthread_cond_wait(&p->done, &p->mu);
+  }
   pthread_mutex_unlock(&p->mu);
 }
 

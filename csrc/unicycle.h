@@ -43,9 +43,23 @@ typedef enum ucStatus {
   UC_ERR_PARAM = 5,       /* parameters out of their physical range */
   UC_ERR_ASSEMBLY = 6,    /* a leg loop cannot close for the given psi, beta */
   UC_ERR_ARGUMENT = 7,    /* bad size, time step or count */
-  UC_ERR_MEMORY = 8       /* an allocation failed (uc_batch_init, uc_task_data_init) */
+  UC_ERR_MEMORY = 8,      /* an allocation failed (uc_batch_init, uc_task_data_init) */
+  UC_ERR_INTERRUPTED = 9  /* a long call stopped early by its ucInterrupt (Ctrl-C) */
 } ucStatus;
-enum { UC_NSTATUS = 9 };
+enum { UC_NSTATUS = 10 };
+
+/* A way to stop a long call early (Ctrl-C): uc_batch_step, uc_task_step and
+ * uc_batch_step_jacobians (ucBatch.interrupt) and uc_plan_solve (ucPlan.interrupt)
+ * call poll(ctx) from the calling thread between chunks of their work, at most
+ * every UC_INTERRUPT_PERIOD_MS milliseconds (and while the caller waits for its
+ * workers); a nonzero return stops every worker at its next chunk boundary and
+ * the call returns UC_ERR_INTERRUPTED. The core knows nothing of what poll
+ * checks (the Python binding: PyErr_CheckSignals). NULL: never interrupted. */
+typedef struct ucInterrupt {
+  int (*poll)(void* ctx);
+  void* ctx;
+} ucInterrupt;
+enum { UC_INTERRUPT_PERIOD_MS = 10 };
 
 /* the one status table: a short name ("ok", "nonfinite", ... "fell", ... "memory") and
  * what it means, for every ucStatus; NULL outside 0..UC_NSTATUS-1 */
@@ -282,7 +296,12 @@ typedef struct ucBatch {
   const ucController* controller; /* NULL, or computes u when step gets none */
   ucSparse* sparse;     /* KLU workspaces, NULL for the dense solver */
   ucPool* pool;         /* worker threads, made by the first threaded step */
+  const ucInterrupt* interrupt; /* NULL, or polled by step, task step and Jacobians: an
+                         * interrupted step leaves every block of UC_BATCH_STOP_BLOCK
+                         * envs (a worker's share cut in blocks) stepped whole or not
+                         * at all, with its time, status and task outputs */
 } ucBatch;
+enum { UC_BATCH_STOP_BLOCK = 256 };
 
 /* Allocates a batch of n envs. params holds nparams = 1 (shared) or n
  * parameter sets; on UC_ERR_PARAM / UC_ERR_ASSEMBLY *bad (if not NULL) is
@@ -303,7 +322,8 @@ void uc_batch_free(ucBatch* b);
  * an env whose step fails keeps its state and gets the failure's status;
  * one that passes the tilt limit keeps the stepped state and gets
  * UC_ERR_FALL. u may be b->u_last itself (torques loaded in place, as
- * uc_task_load does). Returns UC_OK unless the arguments are bad. */
+ * uc_task_load does). Returns UC_OK unless the arguments are bad, or
+ * UC_ERR_INTERRUPTED when b->interrupt stopped it (see ucBatch.interrupt). */
 ucStatus uc_batch_step(ucBatch* b, const double* u, const uint8_t* reset);
 
 /* Resets k envs: idx (k indices, NULL for envs 0..k-1) to states x
@@ -407,7 +427,8 @@ ucStatus uc_task_load_f32(const ucTask* t, ucBatch* b, const float* actions, siz
  * obs (n x nobs), reward, terminated (a fall) and truncated (max_steps). An env
  * whose reset flag is set returns its reset observation, reward 0 and neither
  * flag. Nothing is stepped when an action is not finite: UC_ERR_NONFINITE, the
- * only status besides UC_ERR_ARGUMENT. */
+ * only status besides UC_ERR_ARGUMENT and UC_ERR_INTERRUPTED (b->interrupt: whole
+ * blocks of envs stepped and finished, the others untouched). */
 ucStatus uc_task_step(const ucTask* t, ucBatch* b, ucTaskData* d, const double* actions,
                       const uint8_t* reset, const double* noise, float* obs, double* reward,
                       uint8_t* terminated, uint8_t* truncated);
@@ -510,6 +531,11 @@ typedef struct ucPlan {
   double defect;         /* max |F(z_k, u_k) - z_{k+1}| */
   double step;           /* max |Newton step| of the last iteration (before its line search) */
   double alpha;          /* step length of the last iteration */
+  double kkt_error;      /* componentwise backward error of the last Newton step's KKT
+                          * solve (inf: no factorization); UC_ERR_SOLVE above 1e-8 */
+  const ucInterrupt* interrupt; /* NULL, or polled between steps of the horizon's
+                          * evaluations and blocks of its linearization: an interrupted
+                          * solve keeps the last accepted iterate (z, u, lam) */
 } ucPlan;
 
 /* UC_ERR_ARGUMENT unless p is well formed: N >= 1, dt > 0, substeps >= 1,

@@ -105,7 +105,7 @@ def test_bad_input_is_refused_by_name():
     with pytest.raises(PlanError, match="infeasible") as e:
         p.solve(q, np.zeros(NQ))                        # starts outside |gamma| < 0.5
     assert e.value.status == "argument"
-    with pytest.raises(ValueError, match="x0"):
+    with pytest.raises(ValueError, match="^q: expected finite"):
         p.solve(np.full(NQ, np.nan), np.zeros(NQ))
 
 

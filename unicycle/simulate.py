@@ -136,10 +136,16 @@ def _check_controller(controller):
                         f"callable (t, q, qd) -> u, got {controller!r}")
 
 
+#: the C rollout runs in calls of at most this many steps (about 20 ms each at one substep):
+#: Ctrl-C is seen between calls (a chunked run equals one call, bit for bit)
+ROLLOUT_CHUNK = 4096
+
+
 def _run_c(model, controller, q0, qd0, dt, steps, substeps, tilt_limit, progress):
     p = model.params.to_array()
     bar = _progress_bar(steps, progress, steps)
     chunk = steps if bar is None else max(1000, steps // 100)
+    chunk = max(1, min(chunk, ROLLOUT_CHUNK // substeps))
     pieces, k, q, qd, status = [], 0, q0, qd0, 0
     while True:
         n = min(chunk, steps - k)

@@ -89,7 +89,12 @@ static PyMemberDef Batch_members[] = {
 static ucStatus f_step(ucpCall* c)
 {
   ucBatch* b = c->obj;
-  if (c->in[0] || b->controller) return uc_batch_step(b, c->in[0], c->mask);
+  if (c->in[0] || b->controller) {
+    b->interrupt = ucp_interrupt(c); /* Ctrl-C between blocks of envs */
+    ucStatus st = uc_batch_step(b, c->in[0], c->mask);
+    b->interrupt = NULL;
+    return st;
+  }
   c->err = PyExc_TypeError;
   c->why = "actions: expected an (n, nu) float64 array (this batch has no controller)";
   return UC_ERR_ARGUMENT;
@@ -105,7 +110,11 @@ static ucStatus f_assemble(ucpCall* c)
 }
 static ucStatus f_jacobians(ucpCall* c)
 {
-  return uc_batch_step_jacobians(c->obj, c->in[0], c->o[3], c->o[0], c->o[1], c->o[2], c->o[4]);
+  ucBatch* b = c->obj;
+  b->interrupt = ucp_interrupt(c);
+  ucStatus st = uc_batch_step_jacobians(b, c->in[0], c->o[3], c->o[0], c->o[1], c->o[2], c->o[4]);
+  b->interrupt = NULL;
+  return st;
 }
 
 static const ucpFn fns[] = {

@@ -90,6 +90,8 @@ typedef struct {
   PyObject *seq, *res;
   int substeps;
   int f32; /* the 'l' actions are float32: in[] points at floats */
+  ucInterrupt intr;  /* Ctrl-C for long calls: f hands it to the core (NULL poll: none) */
+  PyThreadState* ts; /* the released thread state while f runs without the GIL */
   double x[UC_NX]; /* from here on not zeroed: large, or (o) always written before f runs */
   void* o[UCP_MAXOUT];
   ucModel model;
@@ -105,6 +107,13 @@ typedef struct ucpFn {
 } ucpFn;
 PyObject* ucp_call(PyObject* self, PyObject* const* args, Py_ssize_t nargs, PyObject* kwnames,
                    const ucpFn* fn);
+/* c->intr for the core (ucBatch.interrupt, ucPlan.interrupt), or NULL: on the main
+ * thread its poll takes the GIL back (when released), runs PyErr_CheckSignals and
+ * releases it again; a signal handler's exception (KeyboardInterrupt) stops the call
+ * and is raised when it returns (UC_ERR_INTERRUPTED). Other threads get no signals. */
+const ucInterrupt* ucp_interrupt(ucpCall* c);
+/* the thread that imported the module: Python's signal handlers run there */
+void ucp_note_main_thread(void);
 /* binds a Model (c->m), else -1 with TypeError */
 int ucp_bind_model(ucpCall* c, PyObject* obj);
 /* binds a ready Batch (ucp_batch_ready): c->obj its ucBatch, its sizes, actuation, busy flag */

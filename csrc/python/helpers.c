@@ -5,6 +5,25 @@
 
 PyTypeObject *ucp_batch_type, *ucp_model_type;
 
+static unsigned long main_thread;
+void ucp_note_main_thread(void) { main_thread = PyThread_get_thread_ident(); }
+
+static int poll_signals(void* ctx)
+{
+  ucpCall* c = ctx;
+  if (c->ts) PyEval_RestoreThread(c->ts);
+  int r = PyErr_CheckSignals();
+  if (c->ts) c->ts = PyEval_SaveThread();
+  return r < 0;
+}
+
+const ucInterrupt* ucp_interrupt(ucpCall* c)
+{
+  if (PyThread_get_thread_ident() != main_thread) return NULL;
+  c->intr = (ucInterrupt){poll_signals, c};
+  return &c->intr;
+}
+
 PyArrayObject* ucp_array(PyObject* obj, npy_intp rows, npy_intp cols, const char* name,
                          int flags)
 {
@@ -88,6 +107,8 @@ PyObject* ucp_raise(ucStatus st, const char* where)
     type = PyExc_FloatingPointError;
   else if (st == UC_ERR_MEMORY)
     type = PyExc_MemoryError;
+  else if (st == UC_ERR_INTERRUPTED)
+    type = PyExc_KeyboardInterrupt;
   const char* what = uc_status_meaning(st);
   return PyErr_Format(type, "%s: %s", where, what ? what : "unknown status");
 }
@@ -325,14 +346,14 @@ PyObject* ucp_call(PyObject* self, PyObject* const* args, Py_ssize_t nargs, PyOb
     c.o[nout] = PyArray_DATA((PyArrayObject*)out[nout]); /* zeroed: cheaper than PyArray_ZEROS */
     if (fn->ret != 'f') memset(c.o[nout], 0, PyArray_NBYTES((PyArrayObject*)out[nout]));
   }
-  PyThreadState* ts = NULL;
+  int released = 0;
   if (fn->nogil == 1 || (fn->nogil == 2 && c.n > 1)) { /* the GIL released, the object busy */
     if (c.busy) *c.busy = 1;
-    ts = PyEval_SaveThread();
+    c.ts = PyEval_SaveThread(), released = 1;
   }
   ucStatus st = fn->f(&c);
-  if (ts) PyEval_RestoreThread(ts);
-  if (ts && c.busy) *c.busy = 0;
+  if (released) PyEval_RestoreThread(c.ts); /* c.ts: poll_signals may have renewed it */
+  if (released && c.busy) *c.busy = 0;
   if (st != UC_OK) { /* f's exception, else the status's */
     if (c.err) PyErr_SetString(c.err, c.why);
     else if (!PyErr_Occurred()) ucp_raise(st, fn->name);

@@ -48,6 +48,7 @@ PyMODINIT_FUNC PyInit__core(void);
 PyMODINIT_FUNC PyInit__core(void)
 {
   import_array();
+  ucp_note_main_thread();
   PyObject* m = PyModule_Create(&moduledef);
   if (!m) return NULL;
   static const struct {

@@ -9,6 +9,9 @@ typedef struct {
   int busy;
 } PlanBox;
 
+/* SQP iterations one solve may be asked for */
+#define UCP_PLAN_MAX_ITER 1000000
+
 static void box_free(PyObject* cap)
 {
   PlanBox* b = PyCapsule_GetPointer(cap, "unicycle.plan");
@@ -62,15 +65,24 @@ static ucStatus f_new(ucpCall* c)
   return st == UC_OK ? UC_ERR_MEMORY : st;
 }
 
-/* zref NULL: the problem's; o: (status, iter, converged, cost, defect, step, alpha) */
+/* zref NULL: the problem's; o: (status, iter, converged, cost, defect, step, alpha,
+ * kkt_error); max_iter an integer in 0..UCP_PLAN_MAX_ITER (unicycle/plan.py names it) */
 static ucStatus f_solve(ucpCall* c)
 {
   BOX;
   double* o = c->o[0];
   const ucPlan* d = &b->d;
+  if (!(c->t[2] >= 0 && c->t[2] <= UCP_PLAN_MAX_ITER && c->t[2] == floor(c->t[2]))) {
+    c->err = PyExc_ValueError;
+    c->why = "max_iter: expected an integer in 0..1000000";
+    return UC_ERR_ARGUMENT;
+  }
   if (c->in[4]) memcpy(b->p.zref, c->in[4], sizeof b->p.zref);
+  b->d.interrupt = ucp_interrupt(c);
   o[0] = uc_plan_solve(&b->m, &b->p, &b->d, c->in[1], (int)c->t[2], c->t[3] != 0);
-  double info[] = {d->iter, d->converged, d->cost, d->defect, d->step, d->alpha};
+  b->d.interrupt = NULL;
+  if (o[0] == UC_ERR_INTERRUPTED) return UC_ERR_INTERRUPTED; /* KeyboardInterrupt raised */
+  double info[] = {d->iter, d->converged, d->cost, d->defect, d->step, d->alpha, d->kkt_error};
   return memcpy(o + 1, info, sizeof info), UC_OK;
 }
 /* the iterate z, u, lam, x and the last Newton step dz, du, dlam */
@@ -125,7 +137,7 @@ static ucStatus f_newton(ucpCall* c)
 }
 
 static const ucpFn fns[] = {
-  {"plan_solve", "$Att|A", {"cap", "x0", "max_iter", "line_search", "zref"}, "x z", f_solve, "7",
+  {"plan_solve", "$Att|A", {"cap", "x0", "max_iter", "line_search", "zref"}, "x z", f_solve, "8",
    'o', 1, bind},
   {"plan_arrays", "$", {"cap"}, NULL, f_arrays, "Nz nu nz Nx Nz nu nz", 'o', 0, bind},
   {"plan_guess", "$|RR", {"cap", "z", "u"}, "Nz nu", f_guess, NULL, 'n', 0, bind},

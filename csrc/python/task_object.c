@@ -112,8 +112,11 @@ static ucStatus f_step(ucpCall* c)
 {
   ucStatus st = c->in[0] ? f_load(c) : UC_OK;
   if (st != UC_OK) return st;
-  return uc_task_step(&T->t, B, &T->d, NULL, c->mask, c->in[2], c->o[0], c->o[1], c->o[2],
-                      c->o[3]);
+  ucBatch* b = B;
+  b->interrupt = ucp_interrupt(c);
+  st = uc_task_step(&T->t, b, &T->d, NULL, c->mask, c->in[2], c->o[0], c->o[1], c->o[2], c->o[3]);
+  b->interrupt = NULL;
+  return st;
 }
 static ucStatus f_observe(ucpCall* c)
 {

@@ -1,0 +1,81 @@
+"""Ctrl-C reaches long C calls (issue 24, docs/reliability.md "Interrupts"): a SIGINT sent
+while `Batch.step`, `Batch.step_jacobians`, `Planner.solve` or `simulate` runs in C raises
+KeyboardInterrupt within 0.2 s (the calling thread polls `PyErr_CheckSignals` between chunks
+and sets a flag the workers read), and an interrupted batch step leaves each block of envs
+stepped whole or not at all. Each call below runs for several seconds uninterrupted; the
+signal comes 0.3 s in."""
+
+import signal
+import threading
+import time
+
+import numpy as np
+import pytest
+
+import unicycle
+from unicycle.plan import Planner
+
+LATENCY = 0.2
+
+
+def interrupted(call, after=0.3):
+    """(seconds from the SIGINT to the KeyboardInterrupt, the call's own result or None)"""
+    sent = []
+
+    def fire():
+        sent.append(time.perf_counter())
+        signal.raise_signal(signal.SIGINT)
+
+    timer = threading.Timer(after, fire)
+    timer.start()
+    try:
+        call()
+    except KeyboardInterrupt:
+        latency = time.perf_counter() - sent[0]
+        print(f"Ctrl-C latency {latency * 1e3:.1f} ms")
+        return latency
+    finally:
+        timer.join()
+    pytest.fail("the call ended before the interrupt: make it longer")
+
+
+def test_batch_step_is_interrupted_at_a_block_boundary():
+    n = 16384
+    b = unicycle.Batch(n, dt=0.01, substeps=100, threads=2)
+    x0 = b.state.copy()
+    u = np.zeros((n, b.nu))
+    latency = interrupted(lambda: b.step(u))
+    assert latency < LATENCY
+    stepped = b.time == b.dt
+    assert np.all(stepped | (b.time == 0))              # every env stepped once or not at all
+    assert 0 < stepped.sum() < n                       # stopped partway
+    assert np.array_equal(b.state[~stepped], x0[~stepped])
+    # whole blocks of 256 envs within each worker's half of the batch
+    for half in (stepped[:n // 2], stepped[n // 2:]):
+        assert np.all(half.reshape(-1, 256).all(1) | ~half.reshape(-1, 256).any(1))
+    one = unicycle.Batch(1, dt=0.01, substeps=100)
+    one.step(np.zeros((1, b.nu)))
+    i = np.flatnonzero(stepped)[0]
+    assert np.array_equal(b.state[i], one.state[0])    # a stepped env is a whole, right step
+
+
+def test_step_jacobians_is_interrupted():
+    b = unicycle.Batch(2048, dt=0.01, substeps=200, threads=2)
+    x0 = b.state.copy()
+    latency = interrupted(lambda: b.step_jacobians(np.zeros((b.n, b.nu))))
+    assert latency < LATENCY
+    assert np.array_equal(b.state, x0) and np.all(b.time == 0)
+
+
+def test_planner_solve_is_interrupted_and_keeps_its_iterate():
+    p = Planner(0.5, 0.0, horizon=3000)
+    q0, qd0 = unicycle.simulate.__globals__["paper_initial_state"](p.model)
+    latency = interrupted(lambda: p.solve(q0, qd0, iterations=1000))
+    assert latency < LATENCY
+    assert all(np.all(np.isfinite(a)) for a in p.arrays().values())
+
+
+def test_simulate_is_interrupted():
+    latency = interrupted(lambda: unicycle.simulate(unicycle.Pattern2(), t_final=400.0,
+                                                    dt=1e-3, progress=False))
+    assert latency < LATENCY
