@@ -31,7 +31,21 @@
  *    limits; observations are within +-obs_high and, like the reward (<= 1),
  *    not NaN for finite inputs below 1e150 in magnitude;
  *  - the trajectory optimizer (plan.c), for any problem uc_plan_check accepts:
- *    UC_OK means a finite iterate strictly inside its torque and tilt bounds.
+ *    UC_OK means a finite iterate strictly inside its torque and tilt bounds;
+ *    horizons of 0..8 steps and, one input in 16, 9..39;
+ *  - every KKT solver (LDL, KLU, Riccati) on the same linearization: UC_OK means
+ *    a step whose componentwise backward error, recomputed here from
+ *    uc_plan_kkt_export's matrix and right-hand side, is <= 1e-8 (the core's
+ *    kkt_error agrees), and a well-formed export (column pointers, rows);
+ *  - uc_batch_step of 1..511 envs over 1..3 worker threads, dense or KLU, the
+ *    fuzzed env among clean, frozen and reset ones: each env bit for bit what
+ *    uc_env_step gives it alone (state, time, status), reset envs at their
+ *    reset state, frozen ones untouched;
+ *  - the task in lanes over that batch: uc_task_load_f32 gives uc_task_load's
+ *    torques of the widened actions to the bit; uc_task_step refuses a non-finite
+ *    action with nothing changed, else gives each env the single-env functions'
+ *    state, observation, reward, flags and step count (uc_env_step,
+ *    uc_task_torques, uc_task_observe, uc_task_reward, uc_task_fallen) bit for bit.
  *
  * Without -DUC_LIBFUZZER the file has a main() that replays the inputs named
  * on the command line (files or directories), so the corpus also runs under
@@ -96,6 +110,12 @@ static double rd_value(Reader* r, double scale)
 static int valid_status(ucStatus st)
 {
   return st >= UC_OK && st <= UC_ERR_ARGUMENT;
+}
+
+/* the same bits, or both NaN (a NaN's payload and sign may differ between paths) */
+static int same(double a, double b)
+{
+  return (isnan(a) && isnan(b)) || memcmp(&a, &b, sizeof a) == 0;
 }
 
 static double max_abs(const double* x, int n)
@@ -404,6 +424,61 @@ static void check_task(Reader* r, const ucModel* m, const double* x)
   REQUIRE(f == (fabs(x[UC_GAMMA]) > t.fall_roll || fabs(x[UC_BETA]) > t.fall_pitch));
 }
 
+/* the componentwise backward error of the step in d (dz, du, dlam) in the KKT
+ * system uc_plan_kkt_export gives, computed here independently of plan_kkt.c;
+ * the export itself checked well formed */
+static double export_backward_error(const ucPlanProblem* p, ucPlan* d)
+{
+  const int n = d->nkkt, nu = d->nu, nb = nu + 2 * UC_NZ;
+  int nnz = uc_plan_kkt_export(p, d, NULL, NULL, NULL, NULL);
+  int *Ap = malloc(sizeof(int) * (size_t)(n + 1)), *Ai = malloc(sizeof(int) * (size_t)nnz);
+  double *Ax = malloc(sizeof(double) * (size_t)nnz), *b = malloc(sizeof(double) * (size_t)n);
+  double *x = malloc(sizeof(double) * (size_t)n), *res = malloc(sizeof(double) * (size_t)n);
+  double* w = malloc(sizeof(double) * (size_t)n);
+  REQUIRE(Ap && Ai && Ax && b && x && res && w);
+  REQUIRE(uc_plan_kkt_export(p, d, Ap, Ai, Ax, b) == nnz);
+  REQUIRE(Ap[0] == 0 && Ap[n] == nnz);
+  for (int j = 0; j < n; j++) {
+    REQUIRE(Ap[j] <= Ap[j + 1]);
+    for (int q = Ap[j]; q < Ap[j + 1]; q++) REQUIRE(Ai[q] >= 0 && Ai[q] < n);
+  }
+  for (int k = 0; k < d->N; k++) {
+    memcpy(x + k * nb, d->du + k * nu, sizeof(double) * (size_t)nu);
+    memcpy(x + k * nb + nu, d->dz + (k + 1) * UC_NZ, sizeof(double) * UC_NZ);
+    memcpy(x + k * nb + nu + UC_NZ, d->dlam + k * UC_NZ, sizeof(double) * UC_NZ);
+  }
+  for (int i = 0; i < n; i++) res[i] = b[i], w[i] = fabs(b[i]);
+  for (int j = 0; j < n; j++)
+    for (int q = Ap[j]; q < Ap[j + 1]; q++) {
+      res[Ai[q]] -= Ax[q] * x[j];
+      w[Ai[q]] += fabs(Ax[q] * x[j]);
+    }
+  double e = 0;
+  for (int i = 0; i < n; i++) {
+    double ei = w[i] > 0 ? fabs(res[i]) / w[i] : (res[i] == 0 ? 0 : INFINITY);
+    e = isnan(ei) ? INFINITY : fmax(e, ei);
+  }
+  free(Ap), free(Ai), free(Ax), free(b), free(x), free(res), free(w);
+  return e;
+}
+
+/* all three KKT solvers on the linearization at d's iterate (d was made for a
+ * sparse solver, so it has the workspace of both): a step any of them returns
+ * solves the exported system to a backward error <= 1e-8 */
+static void check_kkt_solvers(const ucModel* m, const ucPlanProblem* p, ucPlan* d)
+{
+  if (p->solver == UC_PLAN_RICCATI) return; /* no sparse workspace */
+  if (uc_plan_linearize(m, p, d) != UC_OK) return;
+  static const ucPlanSolver solvers[3] = {UC_PLAN_LDL, UC_PLAN_KLU, UC_PLAN_RICCATI};
+  for (int s = 0; s < 3; s++) {
+    ucStatus st = uc_plan_newton_step(p, d, solvers[s]);
+    REQUIRE(st == UC_OK || st == UC_ERR_SOLVE);
+    if (st != UC_OK) continue;
+    REQUIRE(d->kkt_error <= 1e-8);
+    REQUIRE(export_backward_error(p, d) <= 2e-8); /* the same bound, sums in another order */
+  }
+}
+
 /* the trajectory optimizer (plan.c): any problem uc_plan_check accepts,
  * from the decoded state, a few iterations. UC_OK means a finite iterate
  * strictly inside the torque and tilt bounds. */
@@ -412,7 +487,8 @@ static void check_plan(Reader* r, const ucModel* m, const double* x)
   ucPlanProblem p;
   memset(&p, 0, sizeof p);
   p.actuation = (ucActuation)(rd_u8(r) % 3);
-  p.N = rd_u8(r) % 9; /* 0 is refused */
+  uint8_t nb = rd_u8(r);
+  p.N = (nb & 15) == 15 ? 9 + (nb >> 4) * 2 : nb % 9; /* 0 is refused; 9..39 one in 16 */
   p.dt = (rd_u8(r) & 1) ? rd_value(r, 1e-2) : 1e-3 * (1 + rd_u8(r) % 20);
   p.substeps = 1 + rd_u8(r) % 2;
   int nu = uc_actuation_size(p.actuation);
@@ -438,9 +514,185 @@ static void check_plan(Reader* r, const ucModel* m, const double* x)
       for (int i = 0; i < nu; i++) REQUIRE(fabs(d.u[k * nu + i]) < p.u_max[i]);
     for (int k = 1; k <= p.N; k++)
       REQUIRE(fabs(d.z[k * UC_NZ + 2]) < p.tilt_max && fabs(d.z[k * UC_NZ + 3]) < p.tilt_max);
+    if (call == 0 && iters > 0) check_kkt_solvers(m, &p, &d);
     uc_plan_shift(&d);
   }
   uc_plan_free(&d);
+}
+
+/* a clean env's state: the loops closed at small angles that differ by env */
+static void clean_state(const ucModel* m, int i, double* x)
+{
+  memset(x, 0, sizeof(double) * UC_NX);
+  REQUIRE(uc_assemble(m, 0.37 * i, 0.01 * (i % 5) - 0.02, 0.1, 0.005 * (i % 3), 0.2, 0, 0, x) ==
+          UC_OK);
+  x[UC_NQ + UC_PSI] = 0.1 * (i % 7);
+  REQUIRE(uc_complete_velocity(m, x, x + UC_NQ) == UC_OK);
+}
+
+/* the task step of the batch b (as check_batch left it) against the single-env
+ * functions, bit for bit; t decoded from r, the fuzzed env jf's first action too */
+static void check_task_lanes(Reader* r, const ucModel* m, ucBatch* b, const ucStepSpec* spec,
+                             size_t jf, const uint8_t* reset)
+{
+  const size_t n = b->n;
+  const int nu = b->nu;
+  ucTask t;
+  memset(&t, 0, sizeof t);
+  uint8_t tm = rd_u8(r);
+  t.kind = (tm & 1) ? UC_TASK_RIDE : UC_TASK_BALANCE;
+  t.nobs = t.kind == UC_TASK_RIDE ? UC_TASK_NOBS_RIDE : UC_TASK_NOBS_BALANCE;
+  t.normalized = (tm >> 1) & 1;
+  for (int k = 0; k < 6; k++) t.limit[k] = 1 + fabs(rd_value(r, 30.0));
+  for (int k = 0; k < UC_TASK_MAX_OBS; k++) t.obs_high[k] = 0.01 + fabs(rd_value(r, 10.0));
+  t.fall_roll = 0.05 + 1.5 * (rd_u8(r) / 256.0), t.fall_pitch = 0.05 + 1.5 * (rd_u8(r) / 256.0);
+  t.effort_weight = 0.05, t.speed_scale = 2, t.heading_scale = 1, t.max_steps = (tm >> 2) % 4;
+  ucTaskData d;
+  if (uc_task_check(&t, nu) != UC_OK) return;
+  REQUIRE(uc_task_data_init(&d, n, nu) == UC_OK);
+  const size_t na = n * (size_t)nu, no = n * (size_t)t.nobs;
+  double *a = malloc(sizeof(double) * na), *a64 = malloc(sizeof(double) * na);
+  double *noise = malloc(sizeof(double) * no), *reward = malloc(sizeof(double) * n);
+  double *uload = malloc(sizeof(double) * na), *x0 = malloc(sizeof(double) * n * UC_NX);
+  double* t0 = malloc(sizeof(double) * n);
+  float *a32 = malloc(sizeof(float) * na), *obs = malloc(sizeof(float) * no);
+  uint8_t *term = malloc(n), *trunc = malloc(n);
+  int32_t* s0 = malloc(sizeof(int32_t) * n);
+  int64_t* steps0 = malloc(sizeof(int64_t) * n);
+  REQUIRE(a && a64 && noise && reward && uload && x0 && t0 && a32 && obs && term && trunc && s0 &&
+          steps0);
+  for (size_t i = 0; i < n; i++) {
+    d.command[2 * i] = 0.1 * (double)(i % 4), d.command[2 * i + 1] = 0.2 - 0.1 * (double)(i % 3);
+    d.steps[i] = (int64_t)(i % 3);
+  }
+  for (size_t k = 0; k < na; k++) {
+    a[k] = k / (size_t)nu == jf ? rd_value(r, 30.0) : 0.3 * (double)(k % 5) - 0.6;
+    a32[k] = (float)a[k];
+    a64[k] = (double)a32[k];
+  }
+  for (size_t k = 0; k < no; k++) noise[k] = 0.01 * (double)(k % 7) - 0.03;
+  /* float32 actions: the torques of the same actions widened, to the bit */
+  double* ul = b->u_last;
+  int fin32 = 1;
+  for (size_t k = 0; k < na; k++) fin32 &= isfinite(a32[k]) != 0;
+  memcpy(uload, ul, sizeof(double) * na);
+  ucStatus st = uc_task_load_f32(&t, b, a32, NULL);
+  REQUIRE(st == (fin32 ? UC_OK : UC_ERR_NONFINITE));
+  if (st != UC_OK) REQUIRE(memcmp(uload, ul, sizeof(double) * na) == 0);
+  if (st == UC_OK) {
+    memcpy(uload, ul, sizeof(double) * na);
+    REQUIRE(uc_task_load(&t, b, a64, NULL) == UC_OK);
+    REQUIRE(memcmp(uload, ul, sizeof(double) * na) == 0);
+  }
+  /* one fused task step against the single-env functions */
+  memcpy(x0, b->x, sizeof(double) * n * UC_NX);
+  memcpy(t0, b->t, sizeof(double) * n);
+  memcpy(s0, b->status, sizeof(int32_t) * n);
+  memcpy(uload, ul, sizeof(double) * na);
+  memcpy(steps0, d.steps, sizeof(int64_t) * n);
+  const uint8_t* rs = (tm & 64) ? reset : NULL;
+  const double* nz = (tm & 128) ? noise : NULL;
+  st = uc_task_step(&t, b, &d, a, rs, nz, obs, reward, term, trunc);
+  REQUIRE(st == (finite(a, (int)na) ? UC_OK : UC_ERR_NONFINITE));
+  if (st != UC_OK) { /* nothing changed */
+    REQUIRE(memcmp(b->x, x0, sizeof(double) * n * UC_NX) == 0);
+    REQUIRE(memcmp(ul, uload, sizeof(double) * na) == 0);
+    REQUIRE(memcmp(d.steps, steps0, sizeof(int64_t) * n) == 0);
+  }
+  for (size_t i = 0; st == UC_OK && i < n; i++) {
+    const double* cmd = d.command + 2 * i;
+    int keep = !(rs && rs[i]);
+    double xr[UC_NX], ur[6];
+    REQUIRE(uc_task_torques(&t, nu, a + i * (size_t)nu, ur) == UC_OK);
+    REQUIRE(memcmp(ur, ul + i * (size_t)nu, sizeof(double) * (size_t)nu) == 0);
+    int32_t sr = s0[i];
+    memcpy(xr, x0 + i * UC_NX, sizeof xr);
+    if (!keep) {
+      memcpy(xr, b->x_reset + i * UC_NX, sizeof xr), sr = UC_OK;
+    } else if (s0[i] == UC_OK) {
+      sr = (int32_t)uc_env_step(m, spec, NULL, 0, t0[i], xr, ur);
+      if (sr != UC_OK && sr != UC_ERR_FALL) memcpy(xr, x0 + i * UC_NX, sizeof xr);
+    }
+    REQUIRE(b->status[i] == sr && memcmp(b->x + i * UC_NX, xr, sizeof xr) == 0);
+    float ob[UC_TASK_MAX_OBS];
+    uc_task_observe(&t, m, xr, cmd, nz ? nz + i * (size_t)t.nobs : NULL, ob);
+    for (int k = 0; k < t.nobs; k++) REQUIRE(same(obs[i * (size_t)t.nobs + (size_t)k], ob[k]));
+    int64_t steps = keep ? steps0[i] + 1 : 0;
+    REQUIRE(d.steps[i] == steps);
+    REQUIRE(same(reward[i], keep ? uc_task_reward(&t, m, xr, ur, nu, cmd) : 0.0));
+    REQUIRE(term[i] == (keep && uc_task_fallen(&t, xr, sr)));
+    REQUIRE(trunc[i] == (keep && t.max_steps > 0 && steps >= t.max_steps));
+  }
+  free(a), free(a64), free(noise), free(reward), free(uload), free(x0), free(t0), free(a32);
+  free(obs), free(term), free(trunc), free(s0), free(steps0);
+  uc_task_data_free(&d);
+}
+
+/* the threaded batch step (1..40 envs, 1..3 workers, dense or KLU) against
+ * uc_env_step env by env, then the task in lanes over it */
+static void check_batch(Reader* r, const ucModel* m, const double* xf, const double* uf,
+                        double dt, int substeps)
+{
+  uint8_t mode = rd_u8(r), size = rd_u8(r);
+  /* a worker takes at least 32 envs, or lane groups (dense): 1..40 envs mostly, one
+   * input in eight 33..96 (threads on KLU and one-lane paths), one in 64 257..511 */
+  size_t n = (size & 63) == 63 ? 257 + (size_t)rd_u8(r) : (size & 7) == 7 ? 33 + (size >> 2)
+                                                                          : 1 + size % 40;
+  size_t jf = rd_u8(r) % n;
+  int threads = 1 + mode % 3, klu = (mode >> 2) & 1;
+  ucActuation act = (ucActuation)((mode >> 3) % 3);
+  int nu = uc_actuation_size(act);
+  if (!(dt > 0 && isfinite(dt)) || substeps < 1) return;
+  ucBatch b;
+  ucStatus st = uc_batch_init(&b, n, &m->p, 1, act, dt, substeps,
+                              klu ? UC_SOLVER_KLU : UC_SOLVER_DENSE, threads, NULL);
+  REQUIRE(st == UC_OK || st == UC_ERR_SOLVE); /* KLU's fixed pivots may not hold */
+  if (st != UC_OK) return;
+  if (mode & 32) b.gamma_max = fabs(rd_value(r, 1.0)), b.beta_max = fabs(rd_value(r, 1.0));
+  double *u = malloc(sizeof(double) * n * (size_t)nu), *x0 = malloc(sizeof(double) * n * UC_NX);
+  double* t0 = malloc(sizeof(double) * n);
+  int32_t* s0 = malloc(sizeof(int32_t) * n);
+  uint8_t* reset = malloc(n);
+  REQUIRE(u && x0 && t0 && s0 && reset);
+  for (size_t i = 0; i < n; i++) {
+    double* x = b.x + i * UC_NX;
+    if (i == jf) memcpy(x, xf, sizeof(double) * UC_NX);
+    else clean_state(m, (int)i, x);
+    b.status[i] = ucu_all_finite(x, UC_NX) ? UC_OK : UC_ERR_NONFINITE;
+    if (mode & 64 && i % 5 == 4) b.status[i] = UC_ERR_FALL; /* frozen */
+    b.t[i] = 0.01 * (double)i;
+    for (int k = 0; k < nu; k++)
+      u[i * (size_t)nu + (size_t)k] = i == jf ? uf[k] : 0.5 * k - 1;
+    reset[i] = (uint8_t)((rd_u8(r) & 7) == 0);
+  }
+  memcpy(x0, b.x, sizeof(double) * n * UC_NX);
+  memcpy(t0, b.t, sizeof(double) * n);
+  memcpy(s0, b.status, sizeof(int32_t) * n);
+  ucStepSpec spec = {act, dt, substeps, b.gamma_max, b.beta_max, klu ? b.sparse : NULL};
+  const uint8_t* rs = (mode & 128) ? reset : NULL;
+  REQUIRE(uc_batch_step(&b, u, rs) == UC_OK);
+  for (size_t i = 0; i < n; i++) {
+    const double* x = b.x + i * UC_NX;
+    if (rs && rs[i]) {
+      REQUIRE(memcmp(x, b.x_reset + i * UC_NX, sizeof(double) * UC_NX) == 0);
+      REQUIRE(b.t[i] == 0 && b.status[i] == UC_OK);
+      continue;
+    }
+    if (s0[i] != UC_OK) {
+      REQUIRE(memcmp(x, x0 + i * UC_NX, sizeof(double) * UC_NX) == 0 && b.status[i] == s0[i]);
+      continue;
+    }
+    double xr[UC_NX], ui[6];
+    memcpy(xr, x0 + i * UC_NX, sizeof xr);
+    memcpy(ui, u + i * (size_t)nu, sizeof(double) * (size_t)nu);
+    ucStatus sr = uc_env_step(m, &spec, NULL, 0, t0[i], xr, ui);
+    REQUIRE(b.status[i] == (int32_t)sr);
+    REQUIRE(memcmp(x, xr, sizeof xr) == 0);
+    REQUIRE(b.t[i] == ((sr == UC_OK || sr == UC_ERR_FALL) ? t0[i] + dt : t0[i]));
+  }
+  check_task_lanes(r, m, &b, &spec, jf, reset);
+  free(u), free(x0), free(t0), free(s0), free(reset);
+  uc_batch_free(&b);
 }
 
 int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size);
@@ -460,6 +712,7 @@ int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size)
   if (torques) check_jacobians(&m, x, act, u, dt, substeps);
   check_task(&r, &m, x);
   check_plan(&r, &m, x);
+  check_batch(&r, &m, x, u, dt, substeps);
   return 0;
 }
 
