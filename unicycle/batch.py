@@ -63,6 +63,14 @@ def params_table(n: int, params=None) -> np.ndarray:
     return a
 
 
+def _tilt(v, name):
+    if isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)):
+        raise TypeError(f"{name}: expected a number (rad), got {type(v).__name__}")
+    if not float(v) > 0:
+        raise ValueError(f"{name}: expected an angle > 0 rad (inf: no limit), got {v!r}")
+    return float(v)
+
+
 class Batch(_core.Batch):
     """n unicycles with one (n, 22) state array, stepped in place by one C call.
 
@@ -122,6 +130,25 @@ class Batch(_core.Batch):
     def tilt_limit(self) -> tuple[float, float]:
         """(gamma_max, beta_max), rad: the roll and pitch beyond which an env falls."""
         return (self.gamma_max, self.beta_max)
+
+    # the C members, checked: NaN would switch fall detection off without a word
+    @property
+    def gamma_max(self) -> float:
+        """Roll limit, rad (> 0; inf: never falls sideways)."""
+        return _core.Batch.gamma_max.__get__(self)
+
+    @gamma_max.setter
+    def gamma_max(self, v):
+        _core.Batch.gamma_max.__set__(self, _tilt(v, "gamma_max"))
+
+    @property
+    def beta_max(self) -> float:
+        """Pitch limit, rad (> 0; inf: never falls forward)."""
+        return _core.Batch.beta_max.__get__(self)
+
+    @beta_max.setter
+    def beta_max(self, v):
+        _core.Batch.beta_max.__set__(self, _tilt(v, "beta_max"))
 
     @property
     def has_controller(self) -> bool:

@@ -20,6 +20,11 @@ IDX = {name: i for i, name in enumerate(COORDS)}
 LOOP_TOLERANCE = 1e-3
 
 
+#: the most a thigh or shank angle may turn in one `Model.step` (rad): more is a diverged
+#: step (`step` raises FloatingPointError), half a revolution
+MAX_JOINT_STEP = np.pi
+
+
 class ProjectionWarning(UserWarning):
     """A state far off its leg-loop constraints was projected (more than `LOOP_TOLERANCE`)."""
 
@@ -69,7 +74,7 @@ class Model(_core.Model):
         Expects a consistent state (`assemble`, `consistent_velocity`, `project`); it is not
         checked (hot path). The C binding checks the arguments."""
         try:
-            return super().step(*args, **kwargs)
+            q1, qd1 = super().step(*args, **kwargs)
         except FloatingPointError as e:
             if "loop closure" not in str(e):
                 raise
@@ -83,6 +88,28 @@ class Model(_core.Model):
                    f"constraints for the projection to bring it back: use a smaller dt (the "
                    f"defaults are 1e-3 s for simulate, 0.01 s for the envs) or more substeps")
             raise FloatingPointError(f"{e}: {why}") from None
+        # a leg joint turning by more than half a revolution in one step is no motion of
+        # the robot: the integration diverged and the projection closed the loops on a
+        # far branch (dt = 1 s from rest ends with thighs and shanks at +-180 rad)
+        q0 = args[0] if args else kwargs["q"]
+        jump = np.max(np.abs(q1[6:10] - np.asarray(q0, dtype=np.float64)[6:10]))
+        if not jump <= MAX_JOINT_STEP:
+            a = dict(zip(("q", "qd", "Q", "dt", "substeps"), args)) | kwargs
+            raise FloatingPointError(
+                f"step: the step diverged: a thigh or shank angle moved by {jump:.3g} rad in one "
+                f"step of dt = {a['dt']:g} s with {a.get('substeps', 1)} substep(s) (more than "
+                f"MAX_JOINT_STEP = {MAX_JOINT_STEP:g} rad): use a smaller dt or more substeps")
+        return q1, qd1
+
+    def assemble(self, psi=0.0, beta=0.0, alpha=0.0, gamma=0.0, eta=0.0, x0=0.0, y0=0.0):
+        """q (11) with the leg loops closed at the given free coordinates (rad, m); the
+        tilts |beta|, |gamma| must be below pi/2 (the wheel flat on the ground, where the
+        coordinates are singular; beyond, the wheel would be below the ground)."""
+        for v, name in ((beta, "beta"), (gamma, "gamma")):
+            if isinstance(v, (int, float, np.integer, np.floating)) and not abs(v) < np.pi / 2:
+                raise ValueError(f"{name}: expected |{name}| < pi/2 rad (the wheel flat on the "
+                                 f"ground at pi/2), got {v!r}")
+        return super().assemble(psi, beta, alpha, gamma, eta, x0, y0)
 
     def project(self, q, qd):
         """(q, qd) moved onto c(q) = 0 and A(q) qd = 0; warns (`ProjectionWarning`) when

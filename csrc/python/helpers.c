@@ -288,10 +288,16 @@ static int arg(ucpCall* c, const ucpFn* fn, char kind, PyObject* o, const char* 
     c->act = (ucActuation)v;
     if (v >= 0 && uc_actuation_size(c->act) > 0) return 0;
     return PyErr_Format(PyExc_ValueError, "actuation: unknown code %ld", v), -1;
-  default: /* 's' substeps, 'n' a count */
-    if (!PyLong_Check(o))
-      return PyErr_Format(PyExc_TypeError, "%s: expected an int", name), -1;
-    v = PyLong_AsLong(o);
+  default: /* 's' substeps, 'n' a count: an int or a NumPy integer (not a bool) */
+    if (PyBool_Check(o) || !PyIndex_Check(o) || PyFloat_Check(o))
+      return PyErr_Format(PyExc_TypeError, "%s: expected an int, got %s", name,
+                          Py_TYPE(o)->tp_name), -1;
+    {
+      PyObject* i = PyNumber_Index(o);
+      if (!i) return -1;
+      v = PyLong_AsLong(i);
+      Py_DECREF(i);
+    }
     if (kind == 'n' && v >= 0 && v <= 100000000) return c->n = v, 0;
     if (kind == 's' && v >= 1 && v <= 1000000) return c->substeps = (int)v, 0;
     if (!PyErr_Occurred())

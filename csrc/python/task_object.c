@@ -13,7 +13,8 @@ typedef struct {
 } TaskObject;
 
 /* the single env's info keys and a Generator's attributes, interned once */
-static PyObject *key_status, *key_time, *key_bit_generator, *key_capsule;
+static PyObject *key_status, *key_time, *key_bit_generator, *key_capsule, *key_lock, *key_acquire,
+    *key_release;
 
 static void Task_dealloc(TaskObject* self)
 {
@@ -128,7 +129,9 @@ static ucStatus f_reward(ucpCall* c)
 }
 static ucStatus f_fallen(ucpCall* c) { return uc_task_fallen_all(&T->t, B, c->o[0]), UC_OK; }
 /* env index[j] (None: j) drawn by uc_task_reset from generators[j], a numpy
- * Generator whose stream C continues (its bitgen_t, read with the GIL held) */
+ * Generator whose stream C continues: its bitgen_t, read with the GIL held and with
+ * the BitGenerator's `lock` held, as NumPy's own C users do (`with lock, nogil:` in
+ * numpy/random/_examples): Generator methods draw without the GIL under that lock */
 static ucStatus f_reset(ucpCall* c)
 {
   ucStatus st = UC_OK;
@@ -138,15 +141,25 @@ static ucStatus f_reset(ucpCall* c)
   for (npy_intp j = 0; j < c->k && st == UC_OK; j++) {
     PyObject* bg = PyObject_GetAttr(PyTuple_GET_ITEM(c->seq, j), key_bit_generator);
     PyObject* cap = bg ? PyObject_GetAttr(bg, key_capsule) : NULL;
-    const bitgen_t* g = cap ? PyCapsule_GetPointer(cap, "BitGenerator") : NULL;
-    Py_XDECREF(bg); /* the tuple holds the Generator, and it its bitgen_t */
+    PyObject* lock = bg ? PyObject_GetAttr(bg, key_lock) : NULL;
+    const bitgen_t* g = cap && lock ? PyCapsule_GetPointer(cap, "BitGenerator") : NULL;
+    Py_XDECREF(bg); /* the tuple holds the Generator, and it its bitgen_t and lock */
     Py_XDECREF(cap);
-    if (!g)
+    if (!g) {
+      Py_XDECREF(lock);
       return PyErr_Clear(), PyErr_Format(PyExc_TypeError, "generators[%zd]: expected a "
                                          "numpy.random.Generator", (Py_ssize_t)j), UC_ERR_ARGUMENT;
+    }
+    PyObject* got = PyObject_CallMethodNoArgs(lock, key_acquire); /* waits without the GIL */
+    if (!got) return Py_DECREF(lock), UC_ERR_ARGUMENT;
+    Py_DECREF(got);
     int64_t i = c->idx ? c->idx[j] : j;
     st = uc_task_reset(&T->t, B, &T->d, i < 0 ? SIZE_MAX : (size_t)i,
                        (ucUniform){g->next_double, g->state}, c->t[2] != 0);
+    got = PyObject_CallMethodNoArgs(lock, key_release);
+    Py_DECREF(lock);
+    if (!got) return UC_ERR_ARGUMENT;
+    Py_DECREF(got);
   }
   if (st == UC_ERR_ARGUMENT) PyErr_SetString(PyExc_ValueError, "reset: an index outside 0 .. n-1");
   return st;
@@ -175,6 +188,21 @@ static int put(PyObject* d, PyObject* key, PyObject* v)
   return r;
 }
 
+/* gymnasium.error.ResetNeeded (RuntimeError without gymnasium) for a step after the
+ * episode terminated: gymnasium's rule, what its OrderEnforcing wrapper does before a
+ * first reset; NULL */
+static PyObject* reset_needed(void)
+{
+  PyObject* mod = PyImport_ImportModule("gymnasium.error");
+  PyObject* cls = mod ? PyObject_GetAttrString(mod, "ResetNeeded") : NULL;
+  Py_XDECREF(mod);
+  if (!cls) PyErr_Clear(), cls = Py_NewRef(PyExc_RuntimeError);
+  PyErr_SetString(cls, "step: the episode has terminated (the unicycle fell, or its step "
+                       "failed): call reset() before stepping again");
+  Py_DECREF(cls);
+  return NULL;
+}
+
 static PyObject* Task_step1(TaskObject* self, PyObject* const* args, Py_ssize_t nargs)
 {
   if (nargs < 1 || nargs > 2)
@@ -183,6 +211,7 @@ static PyObject* Task_step1(TaskObject* self, PyObject* const* args, Py_ssize_t 
   ucBatch* b = &self->batch->b;
   if (b->n != 1)
     return PyErr_Format(PyExc_ValueError, "step1: the batch has %zu envs, expected 1", b->n);
+  if (uc_task_fallen(&self->t, b->x, b->status[0])) return reset_needed();
   double u[6], reward;
   uint8_t term, trunc;
   npy_intp nobs = self->t.nobs;
@@ -234,7 +263,8 @@ static PyGetSetDef Task_getset[] = {
 static PyMemberDef Task_members[] = {
   {"batch", T_OBJECT, offsetof(TaskObject, batch), READONLY, "the Batch this task steps"},
   {"nobs", T_INT, offsetof(TaskObject, t) + offsetof(ucTask, nobs), READONLY, "observation size"},
-  {"max_steps", T_LONGLONG, offsetof(TaskObject, t) + offsetof(ucTask, max_steps), READONLY,
+  /* writable: unicycle/envs/env_batch.py (set_max_steps) checks it, >= 0 */
+  {"max_steps", T_LONGLONG, offsetof(TaskObject, t) + offsetof(ucTask, max_steps), 0,
    "truncation after this many steps, 0: never"},
   {NULL, 0, 0, 0, NULL},
 };
@@ -260,6 +290,11 @@ int ucp_add_task(PyObject* module)
   key_time = PyUnicode_InternFromString("time");
   key_bit_generator = PyUnicode_InternFromString("bit_generator");
   key_capsule = PyUnicode_InternFromString("capsule");
-  if (!key_status || !key_time || !key_bit_generator || !key_capsule) return -1;
+  key_lock = PyUnicode_InternFromString("lock");
+  key_acquire = PyUnicode_InternFromString("acquire");
+  key_release = PyUnicode_InternFromString("release");
+  if (!key_status || !key_time || !key_bit_generator || !key_capsule || !key_lock ||
+      !key_acquire || !key_release)
+    return -1;
   return PyModule_AddType(module, &TaskType);
 }

@@ -37,7 +37,7 @@
  *    a step whose componentwise backward error, recomputed here from
  *    uc_plan_kkt_export's matrix and right-hand side, is <= 1e-8 (the core's
  *    kkt_error agrees), and a well-formed export (column pointers, rows);
- *  - uc_batch_step of 1..511 envs over 1..3 worker threads, dense or KLU, the
+ *  - uc_batch_step of 1..320 envs over 1..3 worker threads, dense or KLU, the
  *    fuzzed env among clean, frozen and reset ones: each env bit for bit what
  *    uc_env_step gives it alone (state, time, status), reset envs at their
  *    reset state, frozen ones untouched;
@@ -634,12 +634,13 @@ static void check_batch(Reader* r, const ucModel* m, const double* xf, const dou
                         double dt, int substeps)
 {
   uint8_t mode = rd_u8(r), size = rd_u8(r);
-  /* a worker takes at least 32 envs, or lane groups (dense): 1..40 envs mostly, one
-   * input in eight 33..96 (threads on KLU and one-lane paths), one in 64 257..511 */
-  size_t n = (size & 63) == 63 ? 257 + (size_t)rd_u8(r) : (size & 7) == 7 ? 33 + (size >> 2)
-                                                                          : 1 + size % 40;
+  /* a worker takes at least 32 envs (KLU), or 32 lane groups (dense): 1..12 envs
+   * mostly, one input in eight 33..96 (threads on KLU and one lane), one in 64
+   * 257..320 (threads on the dense lanes); KLU one input in four */
+  size_t n = (size & 63) == 63 ? 257 + (size_t)(rd_u8(r) & 63)
+             : (size & 7) == 7 ? (size_t)(33 + (size >> 2)) : (size_t)(1 + size % 12);
   size_t jf = rd_u8(r) % n;
-  int threads = 1 + mode % 3, klu = (mode >> 2) & 1;
+  int threads = 1 + mode % 3, klu = (mode & 12) == 12;
   ucActuation act = (ucActuation)((mode >> 3) % 3);
   int nu = uc_actuation_size(act);
   if (!(dt > 0 && isfinite(dt)) || substeps < 1) return;

@@ -88,6 +88,16 @@ class EnvBatch:
         if not (0 < self.fall_roll < np.pi / 2 and 0 < self.fall_pitch < np.pi / 2):
             raise ValueError("fall_roll, fall_pitch: expected limits in (0, pi/2) rad (the "
                              f"coordinates are singular at pi/2), got {fall_roll}, {fall_pitch}")
+        if not 0 <= self.obs_noise < np.inf:
+            raise ValueError(f"obs_noise: expected a finite standard deviation >= 0, got "
+                             f"{obs_noise!r}")
+        if not 0 <= self.init_noise < min(self.fall_roll, self.fall_pitch):
+            raise ValueError(f"init_noise: expected 0 <= init_noise < min(fall_roll, fall_pitch) "
+                             f"= {min(self.fall_roll, self.fall_pitch):g} rad (wider, episodes "
+                             f"would start fallen), got {init_noise!r}")
+        if not 0 <= self.init_rate_noise < np.inf:
+            raise ValueError(f"init_rate_noise: expected a finite rate >= 0 (rad/s), got "
+                             f"{init_rate_noise!r}")
         self.params = Params() if params is None else params
         if not isinstance(self.params, Params):
             raise TypeError("params: expected unicycle.Params or None, got "
@@ -113,6 +123,11 @@ class EnvBatch:
         self.seed([np.random.default_rng(0) for _ in range(self.n)], np.random.default_rng(0))
 
     # ---- construction and seeding
+    def set_max_steps(self, max_steps):
+        """Truncation after `max_steps` (0: never) from the next step on, in the C kernel."""
+        self.max_steps = int(max_steps)
+        self.task_kernel.max_steps = self.max_steps
+
     def _build(self, rows):
         self.params_rows = rows
         self.batch = self._Batch(self.n, params=rows, dt=self.control_dt, substeps=self.frame_skip,

@@ -77,6 +77,13 @@ class Ride:
                  heading_scale=1.0, effort_weight=0.05):
         self.speed_range = tuple(float(v) for v in speed_range)
         self.heading_range = tuple(float(v) for v in heading_range)
+        for name, r in (("speed_range", self.speed_range), ("heading_range", self.heading_range)):
+            if len(r) != 2 or not (np.isfinite(r[0]) and np.isfinite(r[1]) and r[0] <= r[1]):
+                raise ValueError(f"task_kwargs[{name!r}]: expected (low, high), finite, low <= "
+                                 f"high, got {r}")
+        for name, v in (("speed_scale", speed_scale), ("heading_scale", heading_scale)):
+            if not 0 < float(v) < np.inf:
+                raise ValueError(f"task_kwargs[{name!r}]: expected a finite number > 0, got {v!r}")
         self.speed_scale, self.heading_scale = float(speed_scale), float(heading_scale)
         self.effort_weight = float(effort_weight)
 

@@ -25,6 +25,13 @@ from .single import check_options
 from .spaces import action_space, observation_space
 
 
+#: what `set_attr` refuses: set after construction they would change nothing the C batch
+#: and task kernel step with (make a new env instead)
+FIXED = frozenset({"num_envs", "single_observation_space", "single_action_space",
+                   "observation_space", "action_space", "sim", "metadata", "autoreset_mode",
+                   "render_envs", "render_mode"})
+
+
 class UnicycleVectorEnv(VectorEnv):
     """`num_envs` unicycles on one task, stepped by one call into C (the module docstring
     says how autoreset works).
@@ -56,9 +63,12 @@ class UnicycleVectorEnv(VectorEnv):
         self._kwargs = dict(num_envs=num_envs, task=task, max_episode_steps=max_episode_steps,
                             autoreset_mode=autoreset_mode, render_mode=render_mode,
                             render_envs=render_envs, **options)
+        if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)):
+            raise TypeError(f"num_envs: expected an int >= 1, got {num_envs!r}")
         if int(num_envs) < 1:
             raise ValueError(f"num_envs: expected an int >= 1, got {num_envs}")
-        self.num_envs = int(num_envs)
+        self._num_envs = int(num_envs)
+        self._stepped_ready = False  # reset() called: gymnasium refuses a step before it
         self.sim = EnvBatch(self.num_envs, task=task, max_steps=max_episode_steps, **options)
         mode = AutoresetMode(autoreset_mode)
         self.metadata = dict(self.metadata, autoreset_mode=mode,
@@ -67,7 +77,7 @@ class UnicycleVectorEnv(VectorEnv):
             raise ValueError(f"render_mode: expected one of {self.metadata['render_modes']} or "
                              f"None, got {render_mode!r}")
         self.render_mode = render_mode
-        self.max_episode_steps = None if max_episode_steps is None else int(max_episode_steps)
+        self._max_episode_steps = None if max_episode_steps is None else int(max_episode_steps)
         self.single_observation_space = observation_space(self.sim)
         self.single_action_space = action_space(self.sim)
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
@@ -88,6 +98,30 @@ class UnicycleVectorEnv(VectorEnv):
     def autoreset_mode(self):
         return self.metadata["autoreset_mode"]
 
+    @property
+    def num_envs(self) -> int:
+        """The number of envs, fixed at construction (the C batch is allocated for it)."""
+        return self._num_envs
+
+    @num_envs.setter
+    def num_envs(self, value):
+        raise AttributeError(f"num_envs: fixed at construction ({self._num_envs}); make a new "
+                             f"env with num_envs={value!r}")
+
+    @property
+    def max_episode_steps(self):
+        """Truncation after this many steps since an env's reset (None: never); settable
+        (`set_attr` too), applied by the C task kernel from the next step on."""
+        return self._max_episode_steps
+
+    @max_episode_steps.setter
+    def max_episode_steps(self, value):
+        if value is not None and (isinstance(value, bool) or not isinstance(value, (int, np.integer))
+                                  or value < 0):
+            raise ValueError(f"max_episode_steps: expected None or an int >= 0, got {value!r}")
+        self.sim.set_max_steps(0 if value is None else int(value))
+        self._max_episode_steps = None if value is None else int(value)
+
     def _info(self):
         b, ones = self.sim.batch, self._ones
         return {"status": b.status.copy(), "_status": ones.copy(), "time": b.time.copy(),
@@ -99,6 +133,10 @@ class UnicycleVectorEnv(VectorEnv):
             # per-env seeds: env i's stream is exactly a single env's `reset(seed=seed[i])`
             if len(seed) != n:
                 raise ValueError(f"seed: expected an int, None or {n} ints, got {len(seed)}")
+            for s in seed:
+                if isinstance(s, bool) or not isinstance(s, (int, np.integer)) or s < 0:
+                    raise ValueError(f"seed: expected an int, None or {n} ints >= 0, got "
+                                     f"{s!r} in the sequence")
             rngs = [np.random.Generator(np.random.PCG64(np.random.SeedSequence(int(s))))
                     for s in seed]
             noise = np.random.Generator(np.random.PCG64(
@@ -111,7 +149,9 @@ class UnicycleVectorEnv(VectorEnv):
         self._seeded = True
 
     def reset(self, *, seed=None, options=None):
-        super().reset(seed=seed if isinstance(seed, (int, np.integer)) else None)
+        if isinstance(seed, np.integer):
+            seed = int(seed)  # gymnasium's seeding takes Python ints only
+        super().reset(seed=seed if isinstance(seed, int) else None)
         if seed is not None or not self._seeded:
             self._seed(seed)
         mask = None if options is None else options.get("reset_mask")
@@ -125,9 +165,14 @@ class UnicycleVectorEnv(VectorEnv):
                                  f"({self.num_envs},), got {mask.dtype} {mask.shape}")
             self.sim.reset_now(mask)
             self._done[mask] = False
+        self._stepped_ready = True
         return self.sim.observe(), self._info()
 
     def step(self, actions):
+        if not self._stepped_ready:
+            from gymnasium.error import ResetNeeded
+
+            raise ResetNeeded("step: call reset() before the first step (gymnasium's order)")
         sim, mode, reset = self.sim, self.metadata["autoreset_mode"], self._done
         if mode is AutoresetMode.NEXT_STEP and reset.any():
             sim.check_actions(actions)  # checked and loaded before the resets draw
@@ -189,6 +234,9 @@ class UnicycleVectorEnv(VectorEnv):
                 raise ValueError(f"values: the native vector env holds one {name!r} for all "
                                  f"its envs; got different values per env")
             values = values[0]
+        if name in FIXED:
+            raise AttributeError(f"set_attr: {name!r} is fixed at construction (the C batch and "
+                                 f"task are made for it): make a new env with {name}={values!r}")
         setattr(self, name, values)
 
     def close_extras(self, **kwargs):
@@ -196,7 +244,8 @@ class UnicycleVectorEnv(VectorEnv):
 
     def __getstate__(self):
         return {"kwargs": self._kwargs, "sim": self.sim.snapshot(), "done": self._done.copy(),
-                "seeded": self._seeded}
+                "seeded": self._seeded, "ready": self._stepped_ready,
+                "max_episode_steps": self._max_episode_steps}
 
     def __setstate__(self, s):
         self.__init__(**s["kwargs"])
@@ -204,3 +253,6 @@ class UnicycleVectorEnv(VectorEnv):
             self._seed(0)  # generators of the right type; their states are restored next
         self.sim.restore(s["sim"])
         self._done[:] = s["done"]
+        self._stepped_ready = s.get("ready", True)
+        if "max_episode_steps" in s:
+            self.max_episode_steps = s["max_episode_steps"]
