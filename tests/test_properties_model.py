@@ -253,8 +253,11 @@ def test_assemble(tally, kw):
         q = MODEL.assemble(**kw)
     except (TypeError, ValueError, OverflowError) as e:
         tally.hit("assemble", type(e).__name__)
+        # refused: what is not a finite number, and a tilt past pi/2 (the wheel below
+        # the ground)
         bad = [k for k, v in kw.items()
-               if not isinstance(v, (int, float)) or not math.isfinite(float(v))]
+               if not isinstance(v, (int, float)) or not math.isfinite(float(v))
+               or (k in ("beta", "gamma") and abs(v) > math.pi / 2)]
         assert bad, f"assemble refused {kw}: {e}"
         return
     tally.hit("assemble")

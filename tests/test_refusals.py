@@ -206,7 +206,7 @@ def test_a_diverged_model_step_raises(start):
 
 def test_assemble_refuses_the_wheel_past_flat():
     m = Model()
-    for kw in ({"gamma": 2.0}, {"beta": -1.6}, {"gamma": math.pi / 2}):
+    for kw in ({"gamma": 2.0}, {"beta": -1.6}, {"gamma": math.nan}):
         with pytest.raises(ValueError, match="pi/2"):
             m.assemble(**kw)
 

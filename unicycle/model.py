@@ -103,12 +103,12 @@ class Model(_core.Model):
 
     def assemble(self, psi=0.0, beta=0.0, alpha=0.0, gamma=0.0, eta=0.0, x0=0.0, y0=0.0):
         """q (11) with the leg loops closed at the given free coordinates (rad, m); the
-        tilts |beta|, |gamma| must be below pi/2 (the wheel flat on the ground, where the
+        tilts |beta|, |gamma| must be at most pi/2 (the wheel flat on the ground, where the
         coordinates are singular; beyond, the wheel would be below the ground)."""
         for v, name in ((beta, "beta"), (gamma, "gamma")):
-            if isinstance(v, (int, float, np.integer, np.floating)) and not abs(v) < np.pi / 2:
-                raise ValueError(f"{name}: expected |{name}| < pi/2 rad (the wheel flat on the "
-                                 f"ground at pi/2), got {v!r}")
+            if isinstance(v, (int, float, np.integer, np.floating)) and not abs(v) <= np.pi / 2:
+                raise ValueError(f"{name}: expected |{name}| <= pi/2 rad (the wheel flat on the "
+                                 f"ground at pi/2, below it beyond), got {v!r}")
         return super().assemble(psi, beta, alpha, gamma, eta, x0, y0)
 
     def project(self, q, qd):

@@ -35,7 +35,8 @@ class MPC:
                  horizon: int = 100, dt: float = 0.01, iterations: int = 1,
                  first_iterations: int = 10, **options):
         for v, name in ((iterations, "iterations"), (first_iterations, "first_iterations")):
-            if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or not 0 <= v <= 1_000_000:
+            if isinstance(v, bool) or not isinstance(v, (int, np.integer)) \
+                    or not 0 <= v <= 1_000_000:
                 raise ValueError(f"{name}: expected an int in 0..1000000, got {v!r}")
         self.planner = Planner(speed, heading, actuation, horizon=horizon, dt=dt, **options)
         self.actuation = actuation

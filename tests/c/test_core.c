@@ -567,6 +567,59 @@ static void test_plan_converges(void)
   uc_plan_free(&d);
 }
 
+/* a ucInterrupt that says stop at its first poll (after UC_INTERRUPT_PERIOD_MS) */
+static int poll_stop(void* ctx)
+{
+  ++*(int*)ctx;
+  return 1;
+}
+
+/* an interrupted batch step: UC_ERR_INTERRUPTED, each block of UC_BATCH_STOP_BLOCK envs of
+ * a worker's share stepped whole (time dt) or not at all (state and time untouched); a
+ * planner solve: UC_ERR_INTERRUPTED with the iterate finite */
+static void test_interrupt(void)
+{
+  ucParams par = uc_default_params();
+  ucBatch b;
+  const size_t n = 4096;
+  CHECK(uc_batch_init(&b, n, &par, 1, UC_ACT_PATTERN2, 0.01, 50, UC_SOLVER_DENSE, 2, NULL) ==
+        UC_OK);
+  double* x0 = malloc(sizeof(double) * n * UC_NX);
+  double* u = calloc(n * 4, sizeof(double));
+  memcpy(x0, b.x, sizeof(double) * n * UC_NX);
+  int polls = 0;
+  ucInterrupt in = {poll_stop, &polls};
+  b.interrupt = &in;
+  ucStatus st = uc_batch_step(&b, u, NULL);
+  CHECK(st == UC_ERR_INTERRUPTED && polls >= 1);
+  size_t stepped = 0, half = n / 2;
+  for (size_t i = 0; i < n; i++) {
+    int s = b.t[i] == b.dt;
+    stepped += (size_t)s;
+    CHECK(s || (b.t[i] == 0 && !memcmp(b.x + i * UC_NX, x0 + i * UC_NX, sizeof(double) * UC_NX)));
+    size_t block0 = (i < half ? 0 : half) + (i % half) / UC_BATCH_STOP_BLOCK * UC_BATCH_STOP_BLOCK;
+    CHECK(b.t[i] == b.t[block0]); /* a block whole or not at all */
+  }
+  CHECK(stepped < n);
+  b.interrupt = NULL;
+  CHECK(uc_batch_step(&b, u, NULL) == UC_OK);
+  free(x0), free(u);
+  uc_batch_free(&b);
+
+  ucModel m;
+  CHECK(uc_model_init(&m, &par) == UC_OK);
+  ucPlanProblem p = plan_problem(2000, UC_PLAN_LDL);
+  ucPlan d;
+  CHECK(uc_plan_init(&d, &p) == UC_OK);
+  double xs[UC_NX];
+  paper_state(&m, xs);
+  polls = 0;
+  d.interrupt = &in;
+  CHECK(uc_plan_solve(&m, &p, &d, xs, 1000, 1) == UC_ERR_INTERRUPTED && polls >= 1);
+  CHECK(ucu_all_finite(d.z, (p.N + 1) * UC_NZ) && ucu_all_finite(d.u, p.N * 4));
+  uc_plan_free(&d);
+}
+
 static void test_plan_bad_input(void)
 {
   ucModel m;
@@ -1134,6 +1187,7 @@ int main(int argc, char** argv)
   run("plan_solvers_agree", test_plan_solvers_agree);
   run("plan_converges", test_plan_converges);
   run("plan_bad_input", test_plan_bad_input);
+  run("interrupt", test_interrupt);
   printf("%d checks, %d failed\n", checks, failures);
   return failures != 0;
 }

@@ -18,8 +18,11 @@ OUT=build/fuzz
 mkdir -p "$OUT/corpus"
 command -v "$CLANG" >/dev/null || { echo "fuzz: $CLANG not found (apt-get install clang)"; exit 2; }
 
+# FUZZ_CFLAGS: extra compiler flags, e.g. "-O2 -fno-sanitize-coverage=trace-cmp" for a
+# throughput run (about twice the executions per second on the core's numeric loops,
+# with less guidance through comparisons)
 "$CLANG" -std=c11 -g -O1 -ffp-contract=off -DUC_LIBFUZZER -fsanitize=fuzzer,address,undefined \
-  -fno-sanitize-recover=all -Icsrc -I/usr/include/suitesparse -o "$OUT/fuzz_core" \
+  -fno-sanitize-recover=all ${FUZZ_CFLAGS:-} -Icsrc -I/usr/include/suitesparse -o "$OUT/fuzz_core" \
   tests/fuzz/fuzz_core.c csrc/*.c csrc/gen/*.c -lklu -lldl -lamd -lcolamd -lbtf \
   -lsuitesparseconfig -lpthread -lm
 

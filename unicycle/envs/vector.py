@@ -24,7 +24,6 @@ from .env_batch import Env0Renderer, EnvBatch
 from .single import check_options
 from .spaces import action_space, observation_space
 
-
 #: what `set_attr` refuses: set after construction they would change nothing the C batch
 #: and task kernel step with (make a new env instead)
 FIXED = frozenset({"num_envs", "single_observation_space", "single_action_space",
@@ -116,8 +115,8 @@ class UnicycleVectorEnv(VectorEnv):
 
     @max_episode_steps.setter
     def max_episode_steps(self, value):
-        if value is not None and (isinstance(value, bool) or not isinstance(value, (int, np.integer))
-                                  or value < 0):
+        count = isinstance(value, (int, np.integer)) and not isinstance(value, bool)
+        if value is not None and not (count and value >= 0):
             raise ValueError(f"max_episode_steps: expected None or an int >= 0, got {value!r}")
         self.sim.set_max_steps(0 if value is None else int(value))
         self._max_episode_steps = None if value is None else int(value)
