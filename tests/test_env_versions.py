@@ -53,6 +53,8 @@ def test_v1_step_is_v0_step_with_scaled_actions(task):
         s1 = e1.step(a)
         np.testing.assert_allclose(s0[0], s1[0], rtol=0, atol=1e-6)
         assert s0[1] == pytest.approx(s1[1], abs=1e-9) and s0[2:4] == s1[2:4]
+        if s0[2]:
+            break  # terminated: a further step raises ResetNeeded (gymnasium's rule)
 
 
 @pytest.mark.parametrize("task", TASKS)
