@@ -68,7 +68,7 @@ def test_step_jacobians_is_interrupted():
 
 
 def test_planner_solve_is_interrupted_and_keeps_its_iterate():
-    p = Planner(0.5, 0.0, horizon=3000)
+    p = Planner(0.5, 0.0, horizon=2000)
     q0, qd0 = unicycle.simulate.__globals__["paper_initial_state"](p.model)
     latency = interrupted(lambda: p.solve(q0, qd0, iterations=1000))
     assert latency < LATENCY

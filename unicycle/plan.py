@@ -27,9 +27,10 @@ SOLVERS = {"ldl": 0, "klu": 1, "riccati": 2}
 STATE_SCALE = np.array([np.inf, 0.1, 0.02, 0.05, np.inf, 0.1, 1.0, 0.2, 0.5, 1.0])
 TORQUE_SCALE = 10.0
 TILT_MAX = 0.5
-#: the longest horizon (control steps) a Planner takes: each step holds about 11 kB of
-#: workspace and one SQP iteration costs about 0.4 ms per step (N = 1e5: 1.1 GiB, 37.6 s)
-MAX_HORIZON = 20_000
+#: the longest horizon (control steps) a Planner takes (20 s at dt = 0.01 s): each step holds
+#: about 11 kB of workspace and one SQP iteration costs about 0.4 ms per step (N = 1e5: 1.1 GiB,
+#: 37.6 s); the KKT factorization, the one piece Ctrl-C cannot cut, stays near 0.1-0.2 s here
+MAX_HORIZON = 2_000
 #: SQP iterations one solve may run
 MAX_ITERATIONS = 1_000_000
 #: the componentwise backward error above which a Newton step is a failed solve (plan_kkt.c)
