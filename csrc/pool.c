@@ -28,7 +28,7 @@ uciStop* uci_stop_begin(uciStop* mem, const ucInterrupt* in)
   mem->in = in && in->poll ? in : NULL;
   mem->stop = 0;
   mem->caller = &thread_marker;
-  mem->next_ns = now_ns() + UC_INTERRUPT_PERIOD_MS * 1000000LL;
+  mem->next_ns = mem->in ? now_ns() + UC_INTERRUPT_PERIOD_MS * 1000000LL : 0;
   return mem;
 }
 

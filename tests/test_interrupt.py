@@ -18,8 +18,16 @@ from unicycle.plan import Planner
 LATENCY = 0.2
 
 
+@pytest.fixture(autouse=True)
+def python_sigint_handler():
+    # Python's own handler (raises KeyboardInterrupt), whatever an earlier test installed
+    old = signal.signal(signal.SIGINT, signal.default_int_handler)
+    yield
+    signal.signal(signal.SIGINT, old)
+
+
 def interrupted(call, after=0.3):
-    """(seconds from the SIGINT to the KeyboardInterrupt, the call's own result or None)"""
+    """seconds from the SIGINT to the KeyboardInterrupt (fails if the call ends first)"""
     sent = []
 
     def fire():

@@ -21,7 +21,7 @@ LOOP_TOLERANCE = 1e-3
 
 
 #: the most a thigh or shank angle may turn in one `Model.step` (rad): more is a diverged
-#: step (`step` raises FloatingPointError), half a revolution
+#: step, and `step` raises FloatingPointError (checked in the binding, model_object.c)
 MAX_JOINT_STEP = np.pi
 
 
@@ -74,7 +74,7 @@ class Model(_core.Model):
         Expects a consistent state (`assemble`, `consistent_velocity`, `project`); it is not
         checked (hot path). The C binding checks the arguments."""
         try:
-            q1, qd1 = super().step(*args, **kwargs)
+            return super().step(*args, **kwargs)
         except FloatingPointError as e:
             if "loop closure" not in str(e):
                 raise
@@ -88,18 +88,6 @@ class Model(_core.Model):
                    f"constraints for the projection to bring it back: use a smaller dt (the "
                    f"defaults are 1e-3 s for simulate, 0.01 s for the envs) or more substeps")
             raise FloatingPointError(f"{e}: {why}") from None
-        # a leg joint turning by more than half a revolution in one step is no motion of
-        # the robot: the integration diverged and the projection closed the loops on a
-        # far branch (dt = 1 s from rest ends with thighs and shanks at +-180 rad)
-        q0 = args[0] if args else kwargs["q"]
-        jump = np.max(np.abs(q1[6:10] - np.asarray(q0, dtype=np.float64)[6:10]))
-        if not jump <= MAX_JOINT_STEP:
-            a = dict(zip(("q", "qd", "Q", "dt", "substeps"), args)) | kwargs
-            raise FloatingPointError(
-                f"step: the step diverged: a thigh or shank angle moved by {jump:.3g} rad in one "
-                f"step of dt = {a['dt']:g} s with {a.get('substeps', 1)} substep(s) (more than "
-                f"MAX_JOINT_STEP = {MAX_JOINT_STEP:g} rad): use a smaller dt or more substeps")
-        return q1, qd1
 
     def assemble(self, psi=0.0, beta=0.0, alpha=0.0, gamma=0.0, eta=0.0, x0=0.0, y0=0.0):
         """q (11) with the leg loops closed at the given free coordinates (rad, m); the
