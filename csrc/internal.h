@@ -15,7 +15,7 @@ void ucg_potential(const ucParams* p, const double* sc, double* V);
 
 /* sc[2k], sc[2k+1] = sin, cos of psi, alpha, gamma, beta, eta, beta + th1,
  * psi + th2, beta + th3, psi + th4 (the generator's ANGLES) */
-enum { UC_NTRIG = 18, UC_NU = 9 /* speeds of the rolling form: psi' .. eta' */ };
+enum { UC_NTRIG = 18, UC_NSPEED = 9 /* speeds of the rolling form: psi' .. eta' */ };
 void uci_trig(const double* q, double* sc);
 
 /* persistent worker threads (pool.c): uci_pool_run calls fn(arg, id) for
@@ -40,6 +40,17 @@ void uci_pool_run(ucPool* p, int active, void (*fn)(void*, int), void* arg, uciS
 void uci_pool_free(ucPool* p);
 
 #include "linalg.h"
+
+/* the KLU workspaces (solve_sparse.c; ucStepSpec's sparse): one per worker,
+ * the same pivot sequence for every worker */
+ucSparse* uc_sparse_new(const ucModel* m, int workers);
+void uc_sparse_free(ucSparse* s);
+/* uc_step with the KKT solved by KLU through worker w's workspace */
+ucStatus uc_step_klu(const ucModel* m, ucSparse* s, int w, double* x, const double* Q, double dt,
+                     int substeps);
+/* KLU accelerations of one env, through worker w's workspace */
+ucStatus uc_accelerations_klu(const ucModel* m, ucSparse* s, int w, const double* q,
+                              const double* qd, const double* Q, double* qdd, double* lam);
 
 /* the step of a group of lanes (lane_step.h): env l's model ms[l], state
  * xs[l] (22, written only when status[l] comes back UC_OK), forces Qs[l]
@@ -111,6 +122,9 @@ void uci_env_step_lanes(const uciLanes* lanes, const ucStepSpec* s, int k, const
  * once they are stepped (reset, frozen or not), on that worker, while their
  * states are in cache: every env exactly once, ranges disjoint, so `after`
  * may write per-env outputs without locks (task.c's observations, rewards) */
+/* fn(arg, w) for the batch's workers w = 0 .. *chunks - 1 (as many as n envs
+ * in chunks of at least `chunk` allow) on its pool (batch.c) */
+void uci_batch_run(ucBatch* b, size_t chunk, void (*fn)(void*, int), void* arg, int* chunks);
 typedef void (*uci_after_fn)(void* ctx, size_t lo, size_t hi);
 ucStatus uci_batch_step_then(ucBatch* b, const double* u, const uint8_t* reset,
                              uci_after_fn after, void* ctx);
@@ -177,5 +191,45 @@ void ucl8_jacobian_group(const ucModel* const* ms, const double* const* xs,
 void uci_step_jacobians_lanes(int k, ucActuation act, const ucModel* const* ms,
                               const double* const* xs, const double* const* us, double dt,
                               int substeps, const uciJacOut* out, int32_t* st);
+
+/* the VJP of a group of lanes (vjp_lanes.h): env l's outputs, as
+ * uc_step_vjp names them (x_next may be NULL) */
+typedef struct {
+  double *x_next, *gx, *gu;
+} uciVjpOut;
+typedef void (*uci_vjp_group_fn)(const ucModel* const* ms, const double* const* xs,
+                                 const double* const* Qs, const double* const* gs,
+                                 const double* Qu, int nu, double dt, int substeps,
+                                 const uciVjpOut* out, int32_t* status);
+void ucl1_vjp_group(const ucModel* const* ms, const double* const* xs, const double* const* Qs,
+                    const double* const* gs, const double* Qu, int nu, double dt, int substeps,
+                    const uciVjpOut* out, int32_t* status);
+void ucl2_vjp_group(const ucModel* const* ms, const double* const* xs, const double* const* Qs,
+                    const double* const* gs, const double* Qu, int nu, double dt, int substeps,
+                    const uciVjpOut* out, int32_t* status);
+void ucl4_vjp_group(const ucModel* const* ms, const double* const* xs, const double* const* Qs,
+                    const double* const* gs, const double* Qu, int nu, double dt, int substeps,
+                    const uciVjpOut* out, int32_t* status);
+void ucl8_vjp_group(const ucModel* const* ms, const double* const* xs, const double* const* Qs,
+                    const double* const* gs, const double* Qu, int nu, double dt, int substeps,
+                    const uciVjpOut* out, int32_t* status);
+/* uc_step_vjp of k envs, W at a time on the widest path at or below the
+ * step's, as uci_step_jacobians_lanes (vjp.c) */
+void uci_step_vjp_lanes(int k, ucActuation act, const ucModel* const* ms, const double* const* xs,
+                        const double* const* us, const double* const* gs, double dt,
+                        int substeps, const uciVjpOut* out, int32_t* st);
+
+/* ---- the planner (plan.c, plan_kkt.c) ---- */
+/* the sparse KKT workspace of p's pattern (plan_kkt.c), NULL when it cannot be had */
+ucPlanKKT* uci_plan_kkt_new(const ucPlanProblem* p, ucPlan* d);
+void uci_plan_kkt_free(ucPlanKKT* s);
+/* a stage's dF/dz block (UC_NZ x UC_NZ, d->A) and the Riccati recursion's share of d->work:
+ * P ((N+1) x UCI_NZZ) and p ((N+1) x UC_NZ), the gains K (N x nu x UC_NZ) and k (N x nu);
+ * the line search's 22-state follows it */
+enum { UCI_NZZ = UC_NZ * UC_NZ };
+static inline size_t uci_riccati_size(int N, int nu)
+{
+  return (size_t)(N + 1) * (UCI_NZZ + UC_NZ) + (size_t)N * (size_t)nu * (UC_NZ + 1);
+}
 
 #endif

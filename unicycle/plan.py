@@ -18,6 +18,7 @@ import numpy as np
 from . import _core
 from .batch import MEANINGS, STATUS
 from .model import ACTUATORS, LOOP_TOLERANCE, NQ, Model, _real_vector, actuation_code, loop_gap
+from .model import torque_limits as _limits
 from .params import Params
 from .trajectory import Trajectory
 
@@ -76,11 +77,6 @@ def _horizon_memory(n):
     return 1.1 * 2**30 * n / 1e5, 37.6 * n / 1e5
 
 
-def _torque_limits(actuation):
-    from .envs.env_batch import TORQUE_LIMITS
-    return np.array([TORQUE_LIMITS[n] for n in ACTUATORS[actuation]])
-
-
 class Planner:
     """A constant problem (horizon, weights, bounds) and the workspace of its solves.
 
@@ -119,7 +115,7 @@ class Planner:
         self.wz = 1.0 / np.square(scale)
         nu = len(ACTUATORS[actuation])
         self.wu = np.full(nu, 1.0 / torque_scale**2)
-        self.u_max = (_torque_limits(actuation) if torque_limits is None
+        self.u_max = (_limits(None, actuation) if torque_limits is None
                       else np.broadcast_to(np.asarray(torque_limits, np.float64), (nu,)).copy())
         self.tilt_max = float(tilt_max)
         self.solver = solver
@@ -189,9 +185,9 @@ class Planner:
                              f"unicycle.model.LOOP_TOLERANCE = {LOOP_TOLERANCE:g} m; build it "
                              f"with Model.assemble() (or Model.project())")
         self._evaluated = False
-        res = _core.plan_solve(self._cap, np.concatenate([q, qd]), iterations, bool(line_search),
-                               self.zref).tolist()
-        st, it, conv, cost, defect, step, alpha, kkt_error = res
+        info, u0 = _core.plan_solve(self._cap, np.concatenate([q, qd]), iterations,
+                                    bool(line_search), self.zref)
+        st, it, conv, cost, defect, step, alpha, kkt_error = info.tolist()
         st = int(st)
         self.info = {"status": st, "iterations": int(it), "converged": bool(conv), "cost": cost,
                      "defect": defect, "step": step, "alpha": alpha, "kkt_error": kkt_error}
@@ -210,7 +206,7 @@ class Planner:
                 why = f"an iterate diverged ({MEANINGS.get(st, name)})"
             raise PlanError(f"plan: {why} (status {name!r})", name)
         self._evaluated = True
-        return self.arrays()["u"][0]
+        return u0
 
     def arrays(self) -> dict:
         """Copies of the iterate: z (N+1, 10), u (N, nu), lam (N, 10), x (N+1, 22)."""

@@ -145,7 +145,7 @@ int ucp_bind_batch(ucpCall* c, PyObject* obj)
   if (ucp_batch_ready(b)) return -1;
   c->obj = &b->b;
   c->n = c->k = (npy_intp)b->b.n;
-  c->act = b->b.actuation;
+  c->act = b->b.spec.actuation;
   c->busy = &b->busy;
   return 0;
 }
@@ -217,6 +217,7 @@ static npy_intp dim(const ucpCall* c, char d)
   case 'p': return UC_NPARAM;
   case 'u': return uc_actuation_size(c->act);
   case 'w': return UC_NZ + uc_actuation_size(c->act);
+  case 'y': return UC_NS;
   case 'n': return c->n;
   case 'N': return c->n + 1;
   case 'k': return c->k;
