@@ -31,7 +31,7 @@ def kkt_backward_error(p):
     (ap, ai, ax), rhs, step = p.kkt()
     n = len(rhs)
     x = np.concatenate([np.concatenate([step["du"][k], step["dz"][k + 1], step["dlam"][k]])
-                        for k in range(p.horizon)])
+                        for k in range(p.steps)])
     r, w = rhs.copy(), np.abs(rhs)
     for j in range(n):
         rows, vals = ai[ap[j]:ap[j + 1]], ax[ap[j]:ap[j + 1]]
@@ -47,7 +47,7 @@ def test_an_inaccurate_newton_step_is_a_named_failure(solver, start):
     # state weights spanning 1e-15 .. 1e86 with reg = 0: KLU used to return a step with
     # backward error 1 (|step| 1e43) as success
     scale = np.logspace(7.5, -43, 10)
-    p = Planner(0.5, 0, horizon=20, solver=solver, reg=0.0, state_scale=scale)
+    p = Planner(0.5, 0, horizon=0.2, solver=solver, reg=0.0, state_scale=scale)
     with pytest.raises(PlanError, match="backward error") as e:
         p.solve(*start, 3)
     assert e.value.status == "solve" and not p.info["kkt_error"] <= 1e-8
@@ -55,7 +55,7 @@ def test_an_inaccurate_newton_step_is_a_named_failure(solver, start):
 
 @pytest.mark.parametrize("solver", ["ldl", "klu", "riccati"])
 def test_an_accepted_newton_step_solves_its_kkt(solver, start):
-    p = Planner(0.5, 0.2, horizon=30, solver=solver)
+    p = Planner(0.5, 0.2, horizon=0.3, solver=solver)
     p.solve(*start, 3)
     assert p.info["kkt_error"] <= 1e-12
     assert kkt_backward_error(p) <= 1e-12
@@ -63,7 +63,7 @@ def test_an_accepted_newton_step_solves_its_kkt(solver, start):
 
 # ---- 2. the planner's start is checked like Model's and simulate's
 def test_planner_refuses_an_unassembled_start():
-    p = Planner(0.5, 0, horizon=20)
+    p = Planner(0.5, 0, horizon=0.2)
     with pytest.raises(ValueError, match="^q: its leg loops are open by 0.55"):
         p.solve(np.zeros(11), np.zeros(11), 10)
 
@@ -71,7 +71,7 @@ def test_planner_refuses_an_unassembled_start():
 @pytest.mark.parametrize("bad", [np.zeros(11, "datetime64[s]"), np.array(["0"] * 11),
                                  np.zeros(11, complex)])
 def test_planner_refuses_non_real_states(bad, start):
-    p = Planner(0.5, 0, horizon=5)
+    p = Planner(0.5, 0, horizon=0.05)
     with pytest.raises(TypeError, match="^q: expected real numbers"):
         p.solve(bad, start[1], 1)
     with pytest.raises(TypeError, match="^qd: expected real numbers"):
@@ -80,7 +80,7 @@ def test_planner_refuses_non_real_states(bad, start):
 
 # ---- 5. numbers: named, with their range
 def test_planner_numbers_are_refused_by_name(start):
-    p = Planner(0.5, 0, horizon=5)
+    p = Planner(0.5, 0, horizon=0.05)
     for it in (2**31, -1):
         with pytest.raises(ValueError, match="^iterations: expected an int in 0..1000000"):
             p.solve(*start, it)
@@ -88,11 +88,11 @@ def test_planner_numbers_are_refused_by_name(start):
         p.solve(*start, 2.5)
     with pytest.raises(ValueError, match="^iterations"):
         MPC(0.5, 0, iterations=-1)
-    with pytest.raises(ValueError, match="^dt: expected a finite number > 0"):
+    with pytest.raises(ValueError, match="^dt: expected a finite"):
         unicycle.plan(0.5, 0, dt=0)
-    with pytest.raises(ValueError, match="^horizon: .* MAX_HORIZON .* GiB"):
+    with pytest.raises(ValueError, match="^horizon: .* MAX_STEPS .* GiB"):
         unicycle.plan(0.5, 0, dt=1e-300)
-    with pytest.raises(ValueError, match="^horizon: .* MAX_HORIZON .* GiB"):
+    with pytest.raises(ValueError, match="^horizon: .* MAX_STEPS .* GiB"):
         unicycle.plan(0.5, 0, horizon=10000.0)
     with pytest.raises(ValueError, match="^torque_scale: expected a finite number > 0"):
         Planner(0.5, 0, torque_scale=0)
@@ -107,14 +107,14 @@ def test_planner_numbers_are_refused_by_name(start):
 
 def test_the_binding_refuses_an_out_of_range_iteration_count(start):
     # (int) of a double beyond INT_MAX is undefined in C: refused before the cast
-    p = Planner(0.5, 0, horizon=5)
+    p = Planner(0.5, 0, horizon=0.05)
     x0 = np.concatenate(start)
     with pytest.raises(ValueError, match="max_iter"):
         unicycle._core.plan_solve(p._cap, x0, 2.0**31, True, p.zref)
 
 
 def test_ldl_with_zero_regularization_names_the_kkt_not_the_tilt(start):
-    p = Planner(0.5, 0, horizon=20, solver="ldl", reg=0.0, state_scale=np.full(10, np.inf))
+    p = Planner(0.5, 0, horizon=0.2, solver="ldl", reg=0.0, state_scale=np.full(10, np.inf))
     with pytest.raises(PlanError, match="KKT") as e:
         p.solve(*start, 3)
     assert "pi/2" not in str(e.value)
@@ -129,7 +129,7 @@ def test_mpc_names_the_state_argument_when_given_observations():
 
 # ---- 7. stale planner outputs
 def test_stale_planner_outputs_are_refused(start):
-    p = Planner(0.5, 0, horizon=10)
+    p = Planner(0.5, 0, horizon=0.1)
     with pytest.raises(RuntimeError, match="^trajectory: no evaluated plan"):
         p.trajectory()
     p.guess(np.zeros((11, 10)), np.zeros((10, 4)))

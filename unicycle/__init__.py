@@ -19,7 +19,8 @@ except ImportError as _e:
         f"Build it in place (python setup.py build_ext --inplace), or run from another "
         f"directory to use the installed unicycle") from _e
 
-from . import linearize  # noqa: F401,E402  (unicycle.linearize.lqr_controller after import unicycle)
+# unicycle.linearize.lqr_controller and unicycle.paths.Circle(...) after `import unicycle`
+from . import linearize, paths  # noqa: F401,E402
 from ._core import build_info
 from .batch import Batch
 from .control import Callback, Linear, Pattern1, Pattern2

@@ -17,7 +17,7 @@ import numpy as np
 
 from . import _core
 from .batch import MEANINGS, STATUS
-from .model import ACTUATORS, LOOP_TOLERANCE, NQ, Model, _real_vector, actuation_code, loop_gap
+from .model import ACTUATORS, IDX, LOOP_TOLERANCE, NQ, Model, _real_vector, actuation_code, loop_gap
 from .model import torque_limits as _limits
 from .params import Params
 from .trajectory import Trajectory
@@ -27,15 +27,13 @@ SOLVERS = {"ldl": 0, "klu": 1, "riccati": 2}
 #: beta', eta'); psi (the wheel angle) is free, eta (the turntable) nearly so
 STATE_SCALE = np.array([np.inf, 0.1, 0.02, 0.05, np.inf, 0.1, 1.0, 0.2, 0.5, 1.0])
 TORQUE_SCALE = 10.0
+#: the tilt bound of the plans: the envs' fall limit (fall_roll = fall_pitch = 0.5 rad)
 TILT_MAX = 0.5
-#: the longest horizon (control steps) a Planner takes (20 s at dt = 0.01 s): each step holds
-#: about 11 kB of workspace and one SQP iteration costs about 0.4 ms per step (N = 1e5: 1.1 GiB,
-#: 37.6 s); the KKT factorization, the one piece Ctrl-C cannot cut, stays near 0.1-0.2 s here
-MAX_HORIZON = 2_000
-#: SQP iterations one solve may run
-MAX_ITERATIONS = 1_000_000
-#: the componentwise backward error above which a Newton step is a failed solve (plan_kkt.c)
-KKT_TOL = 1e-8
+#: the wheel-rate grid (rad/s) of the pitch references (interpolated linearly between)
+PITCH_STEP = 0.05
+#: the longest horizon accepted (s): longer ones are nearly always a number of steps passed
+#: as seconds (horizon=100 would be 10 000 steps of 10 ms)
+MAX_HORIZON = 20.0
 
 
 class PlanError(RuntimeError):
@@ -47,19 +45,13 @@ class PlanError(RuntimeError):
         self.status = status
 
 
-
-def _number(v, name, low=None, high=None, positive=False):
-    """v as a float, a TypeError naming `name` for what is not a real number and a
-    ValueError for what is not finite or outside its range."""
-    if isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)):
-        raise TypeError(f"{name}: expected a real number, got {type(v).__name__}")
-    f = float(v)
-    if not math.isfinite(f) or (positive and not f > 0) or (low is not None and f < low) or (
-            high is not None and f > high):
-        rng = ("> 0" if positive else "") + (f" >= {low:g}" if low is not None else "") + (
-            f" <= {high:g}" if high is not None else "")
-        raise ValueError(f"{name}: expected a finite number{' ' + rng if rng else ''}, got {v!r}")
-    return f
+#: SQP iterations one solve may run
+MAX_ITERATIONS = 1_000_000
+#: the most control steps a horizon may have (each holds about 11 kB of workspace and costs
+#: about 0.4 ms per SQP iteration: N = 1e5 took 1.1 GiB and 37.6 s per iteration)
+MAX_STEPS = 20_000
+#: the componentwise backward error above which a Newton step is a failed solve (plan_kkt.c)
+KKT_TOL = 1e-8
 
 
 def _count(v, name, low, high):
@@ -71,44 +63,75 @@ def _count(v, name, low, high):
     return int(v)
 
 
-def _horizon_memory(n):
-    """(bytes, seconds per SQP iteration) a horizon of n steps needs, as measured at
-    N = 1e5 (1.1 GiB, 37.6 s on the 2-core build machine)"""
-    return 1.1 * 2**30 * n / 1e5, 37.6 * n / 1e5
+def _positive(v, name, zero=False):
+    if isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)):
+        raise TypeError(f"{name}: expected a real number, got {type(v).__name__}")
+    if not (math.isfinite(v) and (v >= 0 if zero else v > 0)):
+        raise ValueError(f"{name}: expected a finite number {'>= 0' if zero else '> 0'}, got "
+                         f"{v!r}")
+    return float(v)
+
+
+def horizon_steps(horizon, dt) -> int:
+    """The number of control steps of `horizon` seconds at step `dt`; a clear ValueError
+    for what is not a time (horizons are in seconds everywhere: `plan`, `Planner`, `MPC`)."""
+    if isinstance(horizon, bool) or not isinstance(horizon, (int, float, np.integer,
+                                                             np.floating)):
+        raise ValueError(f"horizon: expected a time in seconds, got {horizon!r}")
+    if not (isinstance(dt, (int, float, np.floating)) and math.isfinite(dt) and dt > 0):
+        raise ValueError(f"dt: expected a finite control step > 0 s, got {dt!r}")
+    horizon = float(horizon)
+    if not (math.isfinite(horizon) and horizon > 0):
+        raise ValueError(f"horizon: expected a time > 0 s, got {horizon!r}")
+    if not horizon / dt <= MAX_STEPS:
+        n = horizon / dt
+        raise ValueError(f"horizon: {horizon:g} s at dt = {dt:g} s is {n:.3g} steps, more than "
+                         f"MAX_STEPS = {MAX_STEPS} (about {1.1 * n / 1e5:.3g} GiB and "
+                         f"{37.6 * n / 1e5:.3g} s per iteration); use a longer dt")
+    steps = round(horizon / dt)
+    if horizon > MAX_HORIZON * (1 + 1e-9):
+        raise ValueError(f"horizon: it is in seconds; {horizon:g} s would be {steps} steps of "
+                         f"{dt:g} s, more than the {MAX_HORIZON:g} s accepted (the default is "
+                         f"1 s: horizon=1.0)")
+    if steps < 1 or abs(steps * dt - horizon) > 1e-6 * max(horizon, dt):
+        raise ValueError(f"horizon: expected a whole number (>= 1) of control steps of dt = "
+                         f"{dt:g} s, got {horizon:g} s")
+    return steps
 
 
 class Planner:
     """A constant problem (horizon, weights, bounds) and the workspace of its solves.
 
-    speed (m/s) and heading (rad) are the command; `solve(q, qd, iterations)` runs
-    SQP iterations from the current iterate (warm start) and returns the first torque.
+    speed (m/s) and heading (rad) are the command; horizon: seconds planned ahead (a whole
+    number `steps` of `dt`); `solve(q, qd, iterations)` runs SQP iterations from the current
+    iterate (warm start) and returns the first torque. A Planner pickles (the C workspace is
+    made again on unpickling, warm start included).
     """
 
     def __init__(self, speed: float = 0.0, heading: float = 0.0, actuation: str = "pattern2",
-                 horizon: int = 100, dt: float = 0.01, substeps: int = 1,
+                 horizon: float = 1.0, dt: float = 0.01, substeps: int = 1,
                  params: Params | None = None, state_scale=None, torque_scale: float = TORQUE_SCALE,
                  terminal: float = 10.0, torque_limits=None, tilt_max: float = TILT_MAX,
                  barrier: float = 1e-3, reg: float = 1e-8, solver: str = "ldl"):
         if solver not in SOLVERS:
             raise ValueError(f"solver: expected one of {sorted(SOLVERS)}, got {solver!r}")
-        if not (isinstance(horizon, (int, np.integer)) and horizon >= 1):
-            raise ValueError(f"horizon: expected an integer number of steps >= 1, got {horizon!r}")
-        if horizon > MAX_HORIZON:
-            mem, sec = _horizon_memory(int(horizon))
-            raise ValueError(f"horizon: expected at most MAX_HORIZON = {MAX_HORIZON} steps, got "
-                             f"{horizon} (about {mem / 2**30:.3g} GiB and {sec:.3g} s per "
-                             f"iteration); use a longer dt or a shorter horizon")
-        dt = _number(dt, "dt", positive=True)
+        steps = horizon_steps(horizon, dt)
         substeps = _count(substeps, "substeps", 1, 1_000_000)
-        torque_scale = _number(torque_scale, "torque_scale", positive=True)
-        terminal = _number(terminal, "terminal", low=0)
-        barrier = _number(barrier, "barrier", positive=True)
-        reg = _number(reg, "reg", low=0)
+        torque_scale = _positive(torque_scale, "torque_scale")
+        terminal = _positive(terminal, "terminal", zero=True)
+        barrier = _positive(barrier, "barrier")
+        reg = _positive(reg, "reg", zero=True)
+        self._init = dict(speed=speed, heading=heading, actuation=actuation, horizon=horizon,
+                          dt=dt, substeps=substeps, params=params, state_scale=state_scale,
+                          torque_scale=torque_scale, terminal=terminal,
+                          torque_limits=torque_limits, tilt_max=tilt_max, barrier=barrier,
+                          reg=reg, solver=solver)
         self.params = params or Params()
         self.model = Model(self.params)
         self.actuation = actuation
         self.code = actuation_code(actuation)
-        self.horizon, self.dt, self.substeps = int(horizon), float(dt), int(substeps)
+        self.steps, self.dt, self.substeps = steps, float(dt), int(substeps)
+        self.horizon = self.steps * self.dt
         scale = STATE_SCALE if state_scale is None else np.asarray(state_scale, dtype=np.float64)
         if scale.shape != (10,) or not np.all(scale > 0):
             raise ValueError(f"state_scale: expected 10 scales > 0 (inf: unweighted), got {scale}")
@@ -119,13 +142,35 @@ class Planner:
                       else np.broadcast_to(np.asarray(torque_limits, np.float64), (nu,)).copy())
         self.tilt_max = float(tilt_max)
         self.solver = solver
+        self.terminal, self.barrier, self.reg = float(terminal), float(barrier), float(reg)
         self.set_command(speed, heading)
-        self._cap = _core.plan_new(self.params.to_array(), self.code, self.horizon, self.dt,
-                                   self.substeps, self.zref, self.wz, self.wu, float(terminal),
-                                   self.u_max, self.tilt_max, float(barrier), float(reg),
-                                   SOLVERS[solver])
+        self._make()
         self.info: dict = {}
-        self._evaluated = False  # the workspace's states and linearization are the iterate's
+        self._warm = False
+        self._stages = None
+
+    def _make(self):
+        self._cap = _core.plan_new(self.params.to_array(), self.code, self.steps, self.dt,
+                                   self.substeps, self.zref, self.wz, self.wu, self.terminal,
+                                   self.u_max, self.tilt_max, self.barrier, self.reg,
+                                   SOLVERS[self.solver])
+
+    def __getstate__(self):
+        # the C workspace (a capsule) does not pickle: keep the problem and the iterate
+        state = {k: v for k, v in self.__dict__.items() if k != "_cap"}
+        if self._warm:
+            a = self.arrays()
+            state["_iterate"] = (a["z"], a["u"])
+        return state
+
+    def __setstate__(self, state):
+        iterate = state.pop("_iterate", None)
+        self.__dict__.update(state)
+        self._make()
+        if state.get("_stages") is not None:
+            _core.plan_reference(self._cap, state["_stages"])
+        if iterate is not None:
+            self.guess(*iterate)
 
     def set_command(self, speed: float, heading: float) -> None:
         """The commanded forward speed r_w psi' (m/s) and heading alpha (rad)."""
@@ -140,31 +185,53 @@ class Planner:
         self.zref[1] = self.heading
         self.zref[5] = self.speed / self.params.r_w
         self.zref[3] = self._pitch(self.zref[5])
+        if not abs(self.zref[3]) < 0.5 * math.pi:
+            raise ValueError(f"speed: no balanced riding pitch found at {self.speed!r} m/s (the "
+                             f"equilibrium of unicycle.linearize); expected a few m/s at most")
 
     def _pitch(self, psid: float) -> float:
         # the pitch at which the unicycle balances at this wheel speed (crank angle 0):
-        # the reference for beta, so that the tilt cost does not fight the speed
+        # the reference for beta, so that the tilt cost does not fight the speed; solved on
+        # a grid of PITCH_STEP rad/s and interpolated linearly between (a speed ramp would
+        # otherwise solve an equilibrium, ~3 ms, at every control step)
+        g = psid / PITCH_STEP
+        lo = math.floor(g)
+        if abs(g - round(g)) < 1e-9:
+            return self._pitch_at(round(g))
+        f = g - lo
+        return (1 - f) * self._pitch_at(lo) + f * self._pitch_at(lo + 1)
+
+    def _pitch_at(self, k: int) -> float:
         from .linearize import equilibrium
-        key = round(psid, 6)
         cache = self.__dict__.setdefault("_pitch_cache", {})
-        if key not in cache:
+        if k not in cache:
             try:
-                cache[key] = float(equilibrium(self.model, self.actuation, psid=key)[0][3])
-            except (RuntimeError, np.linalg.LinAlgError):
-                cache[key] = math.nan
-        if not abs(cache[key]) < 0.5 * math.pi:
-            raise ValueError(f"speed: no balanced riding pitch found at {self.speed!r} m/s (the "
-                             f"equilibrium of unicycle.linearize); expected a few m/s at most")
-        return cache[key]
+                cache[k] = float(equilibrium(self.model, self.actuation,
+                                             psid=k * PITCH_STEP)[0][3])
+            except RuntimeError:
+                cache[k] = 0.0
+            except np.linalg.LinAlgError:
+                cache[k] = math.nan
+        return cache[k]
+
+    def set_reference(self, zref=None) -> None:
+        """A reference per stage, (N+1, 10) (row k for z_k: a path's headings, yaw rates and
+        leans along the horizon), or None: the command's one reference again."""
+        if zref is not None:
+            zref = np.asarray(zref, dtype=np.float64)
+        _core.plan_reference(self._cap, zref)
+        self._stages = None if zref is None else zref.copy()
 
     def reset(self) -> None:
         """Forget the iterate: the next solve starts from the constant current state."""
         _core.plan_guess(self._cap, None, None)
+        self._warm = False
         self._evaluated = False
 
     def guess(self, z, u) -> None:
         """Start the next solve from this iterate: z (N+1, 10), u (N, nu)."""
         _core.plan_guess(self._cap, z, u)
+        self._warm = True
         self._evaluated = False
 
     def shift(self) -> None:
@@ -189,6 +256,7 @@ class Planner:
                                     bool(line_search), self.zref)
         st, it, conv, cost, defect, step, alpha, kkt_error = info.tolist()
         st = int(st)
+        self._warm = st == 0
         self.info = {"status": st, "iterations": int(it), "converged": bool(conv), "cost": cost,
                      "defect": defect, "step": step, "alpha": alpha, "kkt_error": kkt_error}
         if st != 0:
@@ -217,7 +285,7 @@ class Planner:
         (indptr, indices, data)), its right-hand side and the step `solver` solves."""
         if solver is not None and solver not in SOLVERS:
             raise ValueError(f"solver: expected one of {sorted(SOLVERS)} or None, got {solver!r}")
-        if not self._evaluated:
+        if not getattr(self, "_evaluated", False):
             raise RuntimeError("kkt: the iterate has not been evaluated since the last guess(), "
                                "shift(), reset() or failed solve (its states and linearization "
                                "would be stale): call solve(q, qd, iterations) first (0 "
@@ -227,10 +295,10 @@ class Planner:
         dz, du, dlam = _core.plan_arrays(self._cap)[4:]
         return (ap, ai, ax), rhs, {"dz": dz, "du": du, "dlam": dlam}
 
-    def trajectory(self, label: str = "plan") -> Trajectory:
+    def trajectory(self, label: str = "plan", status: str = "ok") -> Trajectory:
         """The current iterate as a `Trajectory` (plots and animates like simulate's); only
         after a successful solve (before, the workspace holds no evaluated plan)."""
-        if not self._evaluated:
+        if not getattr(self, "_evaluated", False):
             raise RuntimeError("trajectory: no evaluated plan (no successful solve since the "
                                "last guess(), shift(), reset() or failed solve): call "
                                "solve(q, qd, iterations) first")
@@ -242,7 +310,7 @@ class Planner:
         energy = np.array([self.model.energy(xi[:NQ], xi[NQ:]) for xi in x])
         return Trajectory(t=np.arange(n) * self.dt, q=x[:, :NQ].copy(), qd=x[:, NQ:].copy(),
                           u=a["u"], residual=res, energy=energy, actuation=self.actuation,
-                          status="ok", t_final=(n - 1) * self.dt, tilt_limit=self.tilt_max,
+                          status=status, t_final=(n - 1) * self.dt, tilt_limit=self.tilt_max,
                           label=label, params=self.params)
 
 
@@ -252,18 +320,11 @@ def plan(speed: float, heading: float, q0=None, qd0=None, horizon: float = 2.0,
     """An open-loop plan over `horizon` seconds from (q0, qd0) (default the paper's
     initial state) to the commanded speed (m/s) and heading (rad), as a `Trajectory`
     with `info` (iterations, convergence, cost). Raises `PlanError` when the optimizer
-    fails or (with `require_converged`) stops before converging."""
+    fails or (with `require_converged`) stops before converging; with
+    ``require_converged=False`` an unconverged plan is returned with status
+    'unconverged' (and ``info["converged"]`` False), never 'ok'."""
     from .simulate import paper_initial_state
-    if not (isinstance(horizon, (int, float)) and math.isfinite(horizon) and horizon > 0):
-        raise ValueError(f"horizon: expected a time > 0 s, got {horizon!r}")
-    dt = _number(dt, "dt", positive=True)
-    steps = horizon / dt
-    if not steps <= MAX_HORIZON:
-        mem, sec = _horizon_memory(steps)
-        raise ValueError(f"horizon: {horizon!r} s at dt = {dt!r} s is {steps:.3g} steps, more "
-                         f"than MAX_HORIZON = {MAX_HORIZON} (about {mem / 2**30:.3g} GiB and "
-                         f"{sec:.3g} s per iteration); use a longer dt or a shorter horizon")
-    p = Planner(speed, heading, actuation, horizon=max(1, round(steps)), dt=dt, **options)
+    p = Planner(speed, heading, actuation, horizon=horizon, dt=dt, **options)
     if q0 is None:
         q0, qd_paper = paper_initial_state(p.model)
         qd0 = qd_paper if qd0 is None else qd0
@@ -271,9 +332,15 @@ def plan(speed: float, heading: float, q0=None, qd0=None, horizon: float = 2.0,
         qd0 = np.zeros(NQ)
     q0, qd0 = p.model.project(q0, qd0)
     p.solve(q0, qd0, iterations=iterations, line_search=True)
-    if require_converged and not p.info["converged"]:
+    converged = p.info["converged"]
+    if require_converged and not converged:
+        turn = abs(heading - float(q0[IDX["alpha"]]))
+        hint = ("; a large heading change over a short horizon converges slowly: give it "
+                "more time (horizon=3.0), " if turn > 1.0 and horizon < 3.0 else "; try ")
         raise PlanError(f"plan: not converged in {p.info['iterations']} iterations (step "
-                        f"{p.info['step']:.3g}, defect {p.info['defect']:.3g})", "converge")
-    traj = p.trajectory()
+                        f"{p.info['step']:.3g}, defect {p.info['defect']:.3g}){hint}more "
+                        f"iterations (iterations={2 * iterations}), or keep the last iterate "
+                        f"with require_converged=False (status 'unconverged')", "converge")
+    traj = p.trajectory(status="ok" if converged else "unconverged")
     traj.info = dict(p.info)
     return traj

@@ -88,4 +88,117 @@ class Ride:
         return np.concatenate([_BASE_HIGH, [vmax, vmax + 20.0, np.pi]])
 
 
-TASKS = {"balance": Balance, "ride": Ride}
+class RideChanges(Ride):
+    """Ride with commands that change during the episode (`unicycle/Ride-v2`): the first
+    command is Ride's draw (speed in `speed_range`, heading over the full circle by
+    default); then every `segment` seconds (uniform in the range) a new one: a speed from
+    `speed_range`, reached by a step or (probability `ramp_probability`) a linear ramp of
+    `ramp` seconds, and a new heading anywhere in `heading_range` (turns up to pi either
+    way). The schedule is drawn at each reset from the env's own generator, after the
+    reset's draws, and applied in Python before each C step with the time at the step's
+    end (so the reward of the step in which a command changes uses the new command, which
+    the observation shows from then on). Observation and reward are Ride's."""
+
+    name = "RideChanges"
+    #: segments drawn per episode (at >= 2 s each, 60 s of commands)
+    SEGMENTS = 30
+
+    def __init__(self, speed_range=(0.0, 1.0), heading_range=(-np.pi, np.pi),
+                 segment=(2.0, 4.0), ramp=(1.0, 3.0), ramp_probability=0.5, **kwargs):
+        super().__init__(speed_range=speed_range, heading_range=heading_range, **kwargs)
+        self.segment = tuple(float(v) for v in segment)
+        self.ramp = tuple(float(v) for v in ramp)
+        self.ramp_probability = float(ramp_probability)
+        if not (0 < self.segment[0] <= self.segment[1] and 0 <= self.ramp[0] <= self.ramp[1]
+                and 0 <= self.ramp_probability <= 1):
+            raise ValueError("segment, ramp, ramp_probability: expected 0 < segment lo <= hi, "
+                             "0 <= ramp lo <= hi, a probability")
+
+    def schedule(self, rng, first):
+        """(times, speeds, headings, ramps), each (SEGMENTS,): segment j starts at times[j]
+        (s) with the speed ramped from the previous one over ramps[j] s (0: a step)."""
+        k = self.SEGMENTS
+        dur = rng.uniform(*self.segment, size=k - 1)
+        times = np.concatenate([[0.0], np.cumsum(dur)])
+        speeds = np.concatenate([[first[0]], rng.uniform(*self.speed_range, size=k - 1)])
+        headings = np.concatenate([[first[1]], rng.uniform(*self.heading_range, size=k - 1)])
+        ramped = rng.uniform(size=k - 1) < self.ramp_probability
+        ramps = np.concatenate([[0.0], np.where(ramped, rng.uniform(*self.ramp, size=k - 1),
+                                                0.0)])
+        return times, speeds, headings, ramps
+
+    @staticmethod
+    def command_at(sched, t):
+        """The commands (n, 2) of schedules (times, speeds, headings, ramps), each (n, K),
+        at times t (n,)."""
+        times, speeds, headings, ramps = sched
+        j = np.maximum(np.sum(times <= t[:, None], axis=1) - 1, 0)
+        r = np.arange(len(t))
+        prev = speeds[r, np.maximum(j - 1, 0)]
+        frac = np.where(ramps[r, j] > 0, np.clip((t - times[r, j]) / np.where(
+            ramps[r, j] > 0, ramps[r, j], 1.0), 0.0, 1.0), 1.0)
+        return np.column_stack([prev + (speeds[r, j] - prev) * frac, headings[r, j]])
+
+
+class PathFollow(Ride):
+    """Follow a random path at a commanded speed (`unicycle/Path-v1`). At each reset a path
+    is drawn from the env's generator (after the reset's draws): with equal probability a
+    circle (radius in `radius_range`, turning left or right), a figure-eight (lobes of a
+    radius in `radius_range`) or a lane change (3 m straight, then a shift of
+    `lane_shift` m to either side over 2-4 m of road, then straight on), each starting at
+    the origin along +x where the robot starts; and a speed in `speed_range`.
+
+    A Python-side task layered on the C kernel of Ride: before each step the command's
+    heading is the path's tangent at the closest point; after it the closest point is found
+    again (searching +-1 m of arc around the last), the observation is made again with that
+    tangent (so heading_err is path-relative) and extended by the signed lateral error
+    (m, positive left of the path) and the path's curvature (1/m) at the closest point and
+    `preview` m ahead. Reward: Ride's (with that heading) minus `cross_track_weight`
+    min(1, |lateral error| / off_path). An episode ends on a fall or when the robot is more
+    than `off_path` m from the path."""
+
+    name = "Path"
+    path_obs = (
+        ("lateral_err", "m", "signed distance to the path, positive left of it"),
+        ("kappa_0", "1/m", "the path's curvature at the closest point"),
+        ("kappa_ahead_1", "1/m", "the curvature preview[0] m ahead"),
+        ("kappa_ahead_2", "1/m", "the curvature preview[1] m ahead"),
+    )
+
+    def __init__(self, speed_range=(0.3, 0.8), radius_range=(1.5, 3.0),
+                 lane_shift=(0.5, 1.0), off_path=1.0, cross_track_weight=0.25,
+                 preview=(0.5, 1.0), **kwargs):
+        super().__init__(speed_range=speed_range, heading_range=(0.0, 0.0), **kwargs)
+        self.radius_range = tuple(float(v) for v in radius_range)
+        self.lane_shift = tuple(float(v) for v in lane_shift)
+        self.off_path, self.cross_track_weight = float(off_path), float(cross_track_weight)
+        self.preview = tuple(float(v) for v in preview)
+        if not (0 < self.radius_range[0] <= self.radius_range[1] and self.off_path > 0
+                and len(self.preview) == 2):
+            raise ValueError("radius_range, off_path, preview: expected 0 < lo <= hi, a "
+                             "distance > 0 and two preview distances")
+        self.obs_names = Ride.obs_names + self.path_obs
+
+    def obs_high(self):
+        return np.concatenate([super().obs_high(), [2.0 * self.off_path, 10.0, 10.0, 10.0]])
+
+    def draw_path(self, rng):
+        """A random path: circle, figure-eight or lane change (see the class)."""
+        from ..paths import Circle, FigureEight, Waypoints
+
+        kind = int(rng.integers(3))
+        r = rng.uniform(*self.radius_range)
+        side = 1 if rng.uniform() < 0.5 else -1
+        if kind == 0:
+            return Circle(r, side)
+        if kind == 1:
+            return FigureEight(r)
+        shift = side * rng.uniform(*self.lane_shift)
+        length = 2.0 + 2.0 * rng.uniform()
+        # knots along both straights keep the spline straight there
+        return Waypoints([[1.0, 0.0], [2.0, 0.0], [3.0, 0.0], [3.0 + length, shift],
+                          [4.0 + length, shift], [5.0 + length, shift], [6.0 + length, shift]]
+                         + [[6.0 + length + 2.0 * k, shift] for k in range(1, 28)])
+
+
+TASKS = {"balance": Balance, "ride": Ride, "ride_changes": RideChanges, "path": PathFollow}
