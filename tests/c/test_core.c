@@ -646,6 +646,8 @@ static void test_interrupt(void)
   CHECK(uc_plan_solve(&m, &p, &d, xs, 1000, 1) == UC_ERR_INTERRUPTED && polls >= 1);
   CHECK(ucu_all_finite(d.z, (p.N + 1) * UC_NZ) && ucu_all_finite(d.u, p.N * 4));
   uc_plan_free(&d);
+}
+
 /* a per-stage reference whose rows all equal zref is the same problem, to the bit; a
  * changed row moves the plan, and a NaN in one is refused */
 static void test_plan_stage_references(void)
