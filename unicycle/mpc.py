@@ -15,7 +15,7 @@ import time
 
 import numpy as np
 
-from .model import IDX, NQ
+from .model import IDX, NQ, _real_vector
 from .plan import TILT_MAX, Planner
 
 _FREE = [IDX[n] for n in ("psi", "alpha", "gamma", "beta", "eta")]
@@ -163,6 +163,7 @@ class MPC:
 
     def __call__(self, t, q, qd) -> np.ndarray:
         t0, c0 = time.perf_counter(), time.thread_time()
+        q, qd = _real_vector(q, "q"), _real_vector(qd, "qd")  # named, before any indexing
         if self.filter_gain is not None and self._started:
             q, qd = self._filtered(q, qd)
         # the commanded heading nearest the yaw when it was commanded, then held: choosing
