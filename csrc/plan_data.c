@@ -26,7 +26,8 @@ ucPlanView uc_plan_view(const ucPlan* d)
   return (ucPlanView){.N = d->N, .nu = d->nu, .nkkt = d->nkkt, .z = d->z, .u = d->u,
                       .lam = d->lam, .x = d->x, .dz = d->dz, .du = d->du, .dlam = d->dlam,
                       .iter = d->iter, .converged = d->converged, .cost = d->cost,
-                      .defect = d->defect, .step = d->step, .alpha = d->alpha};
+                      .defect = d->defect, .step = d->step, .alpha = d->alpha,
+                      .kkt_error = d->kkt_error};
 }
 
 ucStatus uc_plan_guess(ucPlan* d, const double* z, const double* u)
@@ -36,4 +37,9 @@ ucStatus uc_plan_guess(ucPlan* d, const double* z, const double* u)
   if (u) memcpy(d->u, u, sizeof(double) * (size_t)d->N * (size_t)d->nu);
   d->iter = z ? 0 : -1; /* -1: uc_plan_solve fills z, u, lam from its x0 */
   return UC_OK;
+}
+
+void uc_plan_interrupt(ucPlan* d, const ucInterrupt* it)
+{
+  d->interrupt = it;
 }

@@ -20,6 +20,11 @@ IDX = {name: i for i, name in enumerate(COORDS)}
 LOOP_TOLERANCE = 1e-3
 
 
+#: the most a thigh or shank angle may turn in one `Model.step` (rad): more is a diverged
+#: step, and `step` raises FloatingPointError (checked in the binding, model_object.c)
+MAX_JOINT_STEP = np.pi
+
+
 class ProjectionWarning(UserWarning):
     """A state far off its leg-loop constraints was projected (more than `LOOP_TOLERANCE`)."""
 
@@ -87,6 +92,16 @@ class Model(_core.Model):
             err = FloatingPointError(f"{e}: {why}")
             err.status = e.status
             raise err from None
+
+    def assemble(self, psi=0.0, beta=0.0, alpha=0.0, gamma=0.0, eta=0.0, x0=0.0, y0=0.0):
+        """q (11) with the leg loops closed at the given free coordinates (rad, m); the
+        tilts |beta|, |gamma| must be at most pi/2 (the wheel flat on the ground, where the
+        coordinates are singular; beyond, the wheel would be below the ground)."""
+        for v, name in ((beta, "beta"), (gamma, "gamma")):
+            if isinstance(v, (int, float, np.integer, np.floating)) and not abs(v) <= np.pi / 2:
+                raise ValueError(f"{name}: expected |{name}| <= pi/2 rad (the wheel flat on the "
+                                 f"ground at pi/2, below it beyond), got {v!r}")
+        return super().assemble(psi, beta, alpha, gamma, eta, x0, y0)
 
     def project(self, q, qd):
         """(q, qd) moved onto c(q) = 0 and A(q) qd = 0; warns (`ProjectionWarning`) when

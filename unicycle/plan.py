@@ -16,8 +16,8 @@ import math
 import numpy as np
 
 from . import _core
-from .batch import STATUS
-from .model import ACTUATORS, IDX, NQ, Model, actuation_code
+from .batch import MEANINGS, STATUS
+from .model import ACTUATORS, IDX, LOOP_TOLERANCE, NQ, Model, _real_vector, actuation_code, loop_gap
 from .model import torque_limits as _limits
 from .params import Params
 from .trajectory import Trajectory
@@ -45,6 +45,33 @@ class PlanError(RuntimeError):
         self.status = status
 
 
+#: SQP iterations one solve may run
+MAX_ITERATIONS = 1_000_000
+#: the most control steps a horizon may have (each holds about 11 kB of workspace and costs
+#: about 0.4 ms per SQP iteration: N = 1e5 took 1.1 GiB and 37.6 s per iteration)
+MAX_STEPS = 20_000
+#: the componentwise backward error above which a Newton step is a failed solve (plan_kkt.c)
+KKT_TOL = 1e-8
+
+
+def _count(v, name, low, high):
+    """v as an int in [low, high] (NumPy integers too), named in the error."""
+    if isinstance(v, bool) or not isinstance(v, (int, np.integer)):
+        raise TypeError(f"{name}: expected an int, got {type(v).__name__}")
+    if not low <= int(v) <= high:
+        raise ValueError(f"{name}: expected an int in {low}..{high}, got {v!r}")
+    return int(v)
+
+
+def _positive(v, name, zero=False):
+    if isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)):
+        raise TypeError(f"{name}: expected a real number, got {type(v).__name__}")
+    if not (math.isfinite(v) and (v >= 0 if zero else v > 0)):
+        raise ValueError(f"{name}: expected a finite number {'>= 0' if zero else '> 0'}, got "
+                         f"{v!r}")
+    return float(v)
+
+
 def horizon_steps(horizon, dt) -> int:
     """The number of control steps of `horizon` seconds at step `dt`; a clear ValueError
     for what is not a time (horizons are in seconds everywhere: `plan`, `Planner`, `MPC`)."""
@@ -56,6 +83,11 @@ def horizon_steps(horizon, dt) -> int:
     horizon = float(horizon)
     if not (math.isfinite(horizon) and horizon > 0):
         raise ValueError(f"horizon: expected a time > 0 s, got {horizon!r}")
+    if not horizon / dt <= MAX_STEPS:
+        n = horizon / dt
+        raise ValueError(f"horizon: {horizon:g} s at dt = {dt:g} s is {n:.3g} steps, more than "
+                         f"MAX_STEPS = {MAX_STEPS} (about {1.1 * n / 1e5:.3g} GiB and "
+                         f"{37.6 * n / 1e5:.3g} s per iteration); use a longer dt")
     steps = round(horizon / dt)
     if horizon > MAX_HORIZON * (1 + 1e-9):
         raise ValueError(f"horizon: it is in seconds; {horizon:g} s would be {steps} steps of "
@@ -84,6 +116,11 @@ class Planner:
         if solver not in SOLVERS:
             raise ValueError(f"solver: expected one of {sorted(SOLVERS)}, got {solver!r}")
         steps = horizon_steps(horizon, dt)
+        substeps = _count(substeps, "substeps", 1, 1_000_000)
+        torque_scale = _positive(torque_scale, "torque_scale")
+        terminal = _positive(terminal, "terminal", zero=True)
+        barrier = _positive(barrier, "barrier")
+        reg = _positive(reg, "reg", zero=True)
         self._init = dict(speed=speed, heading=heading, actuation=actuation, horizon=horizon,
                           dt=dt, substeps=substeps, params=params, state_scale=state_scale,
                           torque_scale=torque_scale, terminal=terminal,
@@ -96,6 +133,8 @@ class Planner:
         self.steps, self.dt, self.substeps = steps, float(dt), int(substeps)
         self.horizon = self.steps * self.dt
         scale = STATE_SCALE if state_scale is None else np.asarray(state_scale, dtype=np.float64)
+        if scale.shape != (10,) or not np.all(scale > 0):
+            raise ValueError(f"state_scale: expected 10 scales > 0 (inf: unweighted), got {scale}")
         self.wz = 1.0 / np.square(scale)
         nu = len(ACTUATORS[actuation])
         self.wu = np.full(nu, 1.0 / torque_scale**2)
@@ -135,6 +174,9 @@ class Planner:
 
     def set_command(self, speed: float, heading: float) -> None:
         """The commanded forward speed r_w psi' (m/s) and heading alpha (rad)."""
+        for v, name in ((speed, "speed"), (heading, "heading")):
+            if isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)):
+                raise TypeError(f"{name}: expected a number (command), got {type(v).__name__}")
         if not (math.isfinite(speed) and math.isfinite(heading)):
             raise ValueError(f"command: expected finite speed and heading, got {speed!r}, "
                              f"{heading!r}")
@@ -143,6 +185,9 @@ class Planner:
         self.zref[1] = self.heading
         self.zref[5] = self.speed / self.params.r_w
         self.zref[3] = self._pitch(self.zref[5])
+        if not abs(self.zref[3]) < 0.5 * math.pi:
+            raise ValueError(f"speed: no balanced riding pitch found at {self.speed!r} m/s (the "
+                             f"equilibrium of unicycle.linearize); expected a few m/s at most")
 
     def _pitch(self, psid: float) -> float:
         # the pitch at which the unicycle balances at this wheel speed (crank angle 0):
@@ -165,6 +210,8 @@ class Planner:
                                              psid=k * PITCH_STEP)[0][3])
             except RuntimeError:
                 cache[k] = 0.0
+            except np.linalg.LinAlgError:
+                cache[k] = math.nan
         return cache[k]
 
     def set_reference(self, zref=None) -> None:
@@ -179,30 +226,54 @@ class Planner:
         """Forget the iterate: the next solve starts from the constant current state."""
         _core.plan_guess(self._cap, None, None)
         self._warm = False
+        self._evaluated = False
 
     def guess(self, z, u) -> None:
         """Start the next solve from this iterate: z (N+1, 10), u (N, nu)."""
         _core.plan_guess(self._cap, z, u)
         self._warm = True
+        self._evaluated = False
 
     def shift(self) -> None:
         """Move the iterate one step earlier (the warm start of the next control step)."""
         _core.plan_shift(self._cap)
+        self._evaluated = False
 
     def solve(self, q, qd, iterations: int = 20, line_search: bool = True) -> np.ndarray:
-        """SQP iterations from (q, qd); returns the plan's first torque (nu,)."""
-        x0 = np.concatenate([np.asarray(q, np.float64), np.asarray(qd, np.float64)])
-        info, u0 = _core.plan_solve(self._cap, x0, int(iterations), bool(line_search), self.zref)
-        st, it, conv, cost, defect, step, alpha = info.tolist()
+        """SQP iterations from (q, qd); returns the plan's first torque (nu,).
+        q, qd: 11 finite real numbers each, q's leg loops closed within `LOOP_TOLERANCE` (as
+        `simulate` checks its q0) and its tilt inside `tilt_max`; iterations: an int in
+        0..`MAX_ITERATIONS` (0 evaluates the iterate, e.g. a `guess`, without a step)."""
+        q, qd = _real_vector(q, "q"), _real_vector(qd, "qd")
+        iterations = _count(iterations, "iterations", 0, MAX_ITERATIONS)
+        gap = loop_gap(self.model, q)
+        if gap > LOOP_TOLERANCE:
+            raise ValueError(f"q: its leg loops are open by {gap:.3g} m (max |c1..c4|), more than "
+                             f"unicycle.model.LOOP_TOLERANCE = {LOOP_TOLERANCE:g} m; build it "
+                             f"with Model.assemble() (or Model.project())")
+        self._evaluated = False
+        info, u0 = _core.plan_solve(self._cap, np.concatenate([q, qd]), iterations,
+                                    bool(line_search), self.zref)
+        st, it, conv, cost, defect, step, alpha, kkt_error = info.tolist()
         st = int(st)
         self._warm = st == 0
         self.info = {"status": st, "iterations": int(it), "converged": bool(conv), "cost": cost,
-                     "defect": defect, "step": step, "alpha": alpha}
+                     "defect": defect, "step": step, "alpha": alpha, "kkt_error": kkt_error}
         if st != 0:
             name = STATUS.get(st, str(st))
-            why = {"argument": "bad input or an infeasible start (tilt outside tilt_max)",
-                   "nonfinite": "the iterate became non-finite"}.get(name, "an iterate diverged")
+            if name == "argument":
+                why = (f"an infeasible start: |gamma| = {abs(q[4]):.3g}, |beta| = "
+                       f"{abs(q[5]):.3g} rad, the tilt bound tilt_max = {self.tilt_max:g} rad")
+            elif name == "solve" and not math.isnan(kkt_error):
+                why = (f"the Newton step's KKT system ({self.solver}) could not be solved "
+                       f"accurately: backward error {kkt_error:.3g} > {KKT_TOL:g} (singular or "
+                       f"ill-conditioned: weights too extreme, or reg = 0 with zero weights)")
+            elif name == "nonfinite":
+                why = "the iterate became non-finite"
+            else:
+                why = f"an iterate diverged ({MEANINGS.get(st, name)})"
             raise PlanError(f"plan: {why} (status {name!r})", name)
+        self._evaluated = True
         return u0
 
     def arrays(self) -> dict:
@@ -212,13 +283,25 @@ class Planner:
     def kkt(self, solver: str | None = None):
         """(K, rhs, step): the KKT matrix of the current linearization (scipy-free CSC as
         (indptr, indices, data)), its right-hand side and the step `solver` solves."""
+        if solver is not None and solver not in SOLVERS:
+            raise ValueError(f"solver: expected one of {sorted(SOLVERS)} or None, got {solver!r}")
+        if not getattr(self, "_evaluated", False):
+            raise RuntimeError("kkt: the iterate has not been evaluated since the last guess(), "
+                               "shift(), reset() or failed solve (its states and linearization "
+                               "would be stale): call solve(q, qd, iterations) first (0 "
+                               "iterations evaluates a guess)")
         _core.plan_newton(self._cap, SOLVERS[solver or self.solver], True)
         ap, ai, ax, rhs = _core.plan_kkt(self._cap)
         dz, du, dlam = _core.plan_arrays(self._cap)[4:]
         return (ap, ai, ax), rhs, {"dz": dz, "du": du, "dlam": dlam}
 
     def trajectory(self, label: str = "plan", status: str = "ok") -> Trajectory:
-        """The current iterate as a `Trajectory` (plots and animates like simulate's)."""
+        """The current iterate as a `Trajectory` (plots and animates like simulate's); only
+        after a successful solve (before, the workspace holds no evaluated plan)."""
+        if not getattr(self, "_evaluated", False):
+            raise RuntimeError("trajectory: no evaluated plan (no successful solve since the "
+                               "last guess(), shift(), reset() or failed solve): call "
+                               "solve(q, qd, iterations) first")
         a = self.arrays()
         x = a["x"]
         n = len(x)

@@ -1,0 +1,88 @@
+"""The Ctrl-C cases of tests/test_interrupt.py, each run there in its own interpreter: a
+SIGINT that arrived after its call had ended (a loaded or a fast machine) would otherwise
+raise KeyboardInterrupt in the test process and stop the whole pytest run (pytest-xdist
+stops every worker). `python tests/interrupt_cases.py case_name` runs one; it prints the
+latency and exits 0, or raises."""
+
+
+import signal
+import threading
+import time
+
+import numpy as np
+
+import unicycle
+from unicycle.plan import Planner
+
+LATENCY = 0.2
+
+
+def interrupted(call, after=0.3):
+    """seconds from the SIGINT to the KeyboardInterrupt (fails if the call ends first)"""
+    sent = []
+
+    def fire():
+        sent.append(time.perf_counter())
+        signal.raise_signal(signal.SIGINT)
+
+    timer = threading.Timer(after, fire)
+    timer.start()
+    try:
+        call()
+    except KeyboardInterrupt:
+        latency = time.perf_counter() - sent[0]
+        print(f"Ctrl-C latency {latency * 1e3:.1f} ms")
+        return latency
+    finally:
+        timer.join()
+    raise AssertionError("the call ended before the interrupt: make it longer")
+
+
+def case_batch_step_is_interrupted_at_a_block_boundary():
+    n = 65536
+    b = unicycle.Batch(n, dt=0.01, substeps=200, threads=2)
+    x0 = b.state.copy()
+    u = np.zeros((n, b.nu))
+    latency = interrupted(lambda: b.step(u))
+    assert latency < LATENCY
+    stepped = b.time == b.dt
+    assert np.all(stepped | (b.time == 0))              # every env stepped once or not at all
+    assert 0 < stepped.sum() < n                       # stopped partway
+    assert np.array_equal(b.state[~stepped], x0[~stepped])
+    # whole blocks of 256 envs within each worker's half of the batch
+    for half in (stepped[:n // 2], stepped[n // 2:]):
+        assert np.all(half.reshape(-1, 256).all(1) | ~half.reshape(-1, 256).any(1))
+    one = unicycle.Batch(1, dt=0.01, substeps=200)
+    one.step(np.zeros((1, b.nu)))
+    i = np.flatnonzero(stepped)[0]
+    assert np.array_equal(b.state[i], one.state[0])    # a stepped env is a whole, right step
+
+
+def case_step_jacobians_is_interrupted():
+    b = unicycle.Batch(8192, dt=0.01, substeps=200, threads=2)
+    x0 = b.state.copy()
+    latency = interrupted(lambda: b.step_jacobians(np.zeros((b.n, b.nu))))
+    assert latency < LATENCY
+    assert np.array_equal(b.state, x0) and np.all(b.time == 0)
+
+
+def case_planner_solve_is_interrupted_and_keeps_its_iterate():
+    p = Planner(0.5, 0.0, horizon=20.0)
+    q0, qd0 = unicycle.simulate.__globals__["paper_initial_state"](p.model)
+    latency = interrupted(lambda: p.solve(q0, qd0, iterations=1000))
+    assert latency < LATENCY
+    assert all(np.all(np.isfinite(a)) for a in p.arrays().values())
+
+
+def case_simulate_is_interrupted():
+    latency = interrupted(lambda: unicycle.simulate(unicycle.Pattern2(), t_final=400.0,
+                                                    dt=1e-3, progress=False))
+    assert latency < LATENCY
+
+
+if __name__ == "__main__":
+    import sys
+
+    # Python's own handler (raises KeyboardInterrupt), whatever the parent installed
+    signal.signal(signal.SIGINT, signal.default_int_handler)
+    globals()[sys.argv[1]]()
