@@ -55,9 +55,12 @@ def ray_venv(tmp_path_factory):
     py = env_dir / "bin" / "python"
     child = run(py, "-c", "import sysconfig; print(sysconfig.get_paths()['purelib'])").stdout
     parent = sysconfig.get_paths()["purelib"]
-    # after the venv's own site-packages: what the venv installs itself comes first
+    # after the venv's own site-packages: what the venv installs itself comes first. Not the
+    # parent's unicycle: `make build` installs it editable there, and its import finder would
+    # hand an unbuilt checkout the parent's built extension (unicycle._core)
     with open(os.path.join(child.strip(), "_parent_site.pth"), "w") as f:
-        f.write(f"import site; site.addsitedir({parent!r})\n")
+        f.write(f"import site, sys; site.addsitedir({parent!r}); sys.meta_path[:] = "
+                "[f for f in sys.meta_path if '__editable___unicycle' not in repr(f)]\n")
     times["venv"] = time.perf_counter() - t
     t = time.perf_counter()
     run(py, "-m", "pip", "install", "-q", RAY, env=bare_env(), timeout=1800)

@@ -177,3 +177,19 @@ def test_a_failing_env_leaves_the_other_lanes_vjp_bit_identical(isa_runs):
             assert others_equal, (isa, p)
     assert json.dumps(isa_runs["scalar"]["poison"]) == json.dumps(
         isa_runs[unicycle.build_info()["isa"]]["poison"])
+
+
+def test_open_loops_are_refused_by_both_modes():
+    """The derivatives are along the constraint manifold: at a state whose loops are open
+    they would differ between the modes (the fuzz input tests/fuzz/corpus/vjp_open_loops),
+    so both refuse it by name."""
+    m = unicycle.Model()
+    q = np.zeros(11)
+    q[3] = 0.394  # the thighs and shanks at 0: the loops open by 0.55 m
+    qd, u = np.zeros(11), np.zeros(4)
+    with pytest.raises(ValueError, match=r"q: step_jacobians .* open by 0\.55"):
+        m.step_jacobians(q, qd, u, 0.01)
+    with pytest.raises(ValueError, match=r"q: step_vjp .* open by 0\.55"):
+        m.step_vjp(q, qd, u, np.ones(12), 0.01)
+    q = m.assemble(alpha=0.394)
+    m.step_jacobians(q, qd, u, 0.01)

@@ -143,6 +143,7 @@ class Model(_core.Model):
         stepped state, bit for bit what `step` returns. Forward-mode differentiation in C
         (docs/dynamics.md, "Exact derivatives"), not differences.
         """
+        self._closed(q, "step_jacobians")
         A, B, P, xn = _core.step_jacobians(self, actuation_code(actuation), q, qd, u, dt,
                                            substeps)
         return (A, B, P, xn[:NQ], xn[NQ:]) if full else (A, B)
@@ -153,7 +154,17 @@ class Model(_core.Model):
         (`unicycle.linearize.DIFF_STATES`) and a cotangent g (12) of s+; exact (the
         adjoint of the forward mode in C, docs/gradients.md), the Jacobians never formed.
         x_next is `step`'s, bit for bit."""
+        self._closed(q, "step_vjp")
         return _core.step_vjp(self, actuation_code(actuation), q, qd, u, g, dt, substeps)
+
+    def _closed(self, q, what):
+        # derivatives along the constraint manifold mean nothing off it (the forward and
+        # reverse modes then differentiate different extensions: the fuzz harness found it)
+        gap = loop_gap(self, q)
+        if not gap <= LOOP_TOLERANCE:
+            raise ValueError(f"q: {what} needs a consistent state, but its leg loops are open "
+                             f"by {gap:.3g} m (> LOOP_TOLERANCE = {LOOP_TOLERANCE:g} m): build q "
+                             f"with assemble() or project()")
 
     def acceleration_jacobians(self, q, qd, u, actuation="pattern2"):
         """(Az, Bu): exact d(psi'', alpha'', gamma'', beta'', eta'')/dz (5, 10) and /du

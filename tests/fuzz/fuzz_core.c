@@ -291,6 +291,23 @@ static void check_vjp_lanes(const ucModel* m, const double* x0, ucActuation act,
   }
 }
 
+/* x on the constraint manifold to rounding: loops closed, A(q) qd = 0 (scaled by the rates) */
+static int consistent(const ucModel* m, const double* x)
+{
+  double c[4], A[6 * UC_NQ], scale = 1;
+  uc_loop_residual(m, x, c);
+  for (int i = 0; i < 4; i++)
+    if (!(fabs(c[i]) <= 1e-10)) return 0;
+  uc_constraint_jacobian(m, x, A);
+  for (int j = 0; j < UC_NQ; j++) scale = fmax(scale, fabs(x[UC_NQ + j]));
+  for (int i = 0; i < 6; i++) {
+    double r = 0;
+    for (int j = 0; j < UC_NQ; j++) r += A[i * UC_NQ + j] * x[UC_NQ + j];
+    if (!(fabs(r) <= 1e-10 * scale)) return 0;
+  }
+  return 1;
+}
+
 /* reverse mode: fails where uc_step fails (or on bad arguments), else finite
  * cotangents, uc_step's end state, and the transposed Jacobians' product */
 static void check_vjp(const ucModel* m, const double* x0, ucActuation act, const double* u,
@@ -308,7 +325,11 @@ static void check_vjp(const ucModel* m, const double* x0, ucActuation act, const
     REQUIRE(memcmp(xs, xv, sizeof xv) == 0);
     REQUIRE(finite(gs, UC_NS) && finite(gu, nu));
   }
-  if (sv == UC_OK && sj == UC_OK) {
+  /* the derivatives are those of the step along the constraint manifold (the seed's
+   * tangent is the manifold's at x0): they mean something, and agree, only at a consistent
+   * x0. Off it (the loops open, the rates off A qd = 0) each mode differentiates a
+   * different extension, so only the statuses and finiteness above are contracts there */
+  if (sv == UC_OK && sj == UC_OK && consistent(m, x0)) {
     int nd = UC_NZ + nu;
     for (int j = 0; j < UC_NS + nu; j++) {
       double want = j < 2 ? g[j] : 0, bound = j < 2 ? fabs(g[j]) : 0;
