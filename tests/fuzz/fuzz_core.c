@@ -813,7 +813,7 @@ int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size)
   Reader r = {data, size};
   ucModel m;
   if (!decode_model(&r, &m)) return 0;
-  double x[UC_NX], Q[UC_NQ], u[6];
+  double x[UC_NX] = {0}, Q[UC_NQ] = {0}, u[6] = {0}; /* check_batch reads all 6 torques */
   ucActuation act = UC_ACT_ALL;
   decode_state(&r, &m, x);
   int torques = decode_forces(&r, Q, &act, u);
