@@ -18,7 +18,7 @@ from collections import OrderedDict
 
 import numpy as np
 
-from .batch import Batch, params_table
+from .batch import Batch, check_step, params_table
 from .linearize import full_state_diff
 from .model import ACTUATORS
 
@@ -32,17 +32,8 @@ def check_options(dt, actuation, substeps):
     """(dt, substeps, nu) checked, the messages naming the argument."""
     if actuation not in ACTUATORS:
         raise ValueError(f"actuation: expected one of {sorted(ACTUATORS)}, got {actuation!r}")
-    if isinstance(substeps, bool) or not isinstance(substeps, (int, np.integer)):
-        raise TypeError(f"substeps: expected an int, got {substeps!r}")
-    if not 1 <= substeps <= 1_000_000:
-        raise ValueError(f"substeps: expected 1 <= substeps <= 1000000, got {substeps}")
-    try:
-        dt = float(dt)
-    except (TypeError, ValueError):
-        raise TypeError(f"dt: expected a number, got {dt!r}") from None
-    if not (dt > 0 and np.isfinite(dt)):
-        raise ValueError(f"dt: expected a finite time step > 0, got {dt!r}")
-    return dt, int(substeps), len(ACTUATORS[actuation])
+    dt, substeps = check_step(dt, substeps)
+    return dt, substeps, len(ACTUATORS[actuation])
 
 
 def batch_for(n, dt, actuation, substeps, params):

@@ -71,6 +71,22 @@ def _tilt(v, name):
     return float(v)
 
 
+
+def check_step(dt, substeps):
+    """(float dt, int substeps) of a control step, refused by name: substeps an int in
+    1..1e6, dt a finite number > 0 (Batch and the differentiable step share it)."""
+    if isinstance(substeps, bool) or not isinstance(substeps, (int, np.integer)):
+        raise TypeError(f"substeps: expected an int, got {substeps!r}")
+    if not 1 <= substeps <= 1_000_000:
+        raise ValueError(f"substeps: expected 1 <= substeps <= 1000000, got {substeps}")
+    try:
+        dt = float(dt)
+    except (TypeError, ValueError):
+        raise TypeError(f"dt: expected a number, got {dt!r}") from None
+    if not (dt > 0 and np.isfinite(dt)):
+        raise ValueError(f"dt: expected a finite time step > 0, got {dt!r}")
+    return dt, int(substeps)
+
 class Batch(_core.Batch):
     """n unicycles with one (n, 22) state array, stepped in place by one C call.
 
@@ -95,16 +111,7 @@ class Batch(_core.Batch):
                 or not 1 <= threads <= _core.MAX_THREADS:
             raise ValueError(f"threads: expected None or an int in 1..{_core.MAX_THREADS}, got "
                              f"{threads!r}")
-        if isinstance(substeps, bool) or not isinstance(substeps, (int, np.integer)):
-            raise TypeError(f"substeps: expected an int, got {substeps!r}")
-        if not 1 <= substeps <= 1_000_000:
-            raise ValueError(f"substeps: expected 1 <= substeps <= 1000000, got {substeps}")
-        try:
-            dt = float(dt)
-        except (TypeError, ValueError):
-            raise TypeError(f"dt: expected a number, got {dt!r}") from None
-        if not (dt > 0 and np.isfinite(dt)):
-            raise ValueError(f"dt: expected a finite time step > 0, got {dt!r}")
+        dt, substeps = check_step(dt, substeps)
         solver = DEFAULT_SOLVER if solver is None else solver
         if solver not in SOLVERS:
             raise ValueError(f"solver: expected one of {sorted(SOLVERS)} or None, got {solver!r}")
