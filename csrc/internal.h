@@ -247,9 +247,13 @@ struct ucPlan {
   double alpha;          /* step length of the last iteration */
   double kkt_error;      /* componentwise backward error of the last Newton step's KKT
                           * solve (inf: no factorization); UC_ERR_SOLVE above 1e-8 */
+  double* dxy, *dxyt;    /* each step's displacement of x0, y0 (N x 2), of the iterate
+                          * and of the trial: the positions of the final x */
   const ucInterrupt* interrupt; /* NULL, or polled between steps of the horizon's
-                          * evaluations and blocks of its linearization: an interrupted
-                          * solve keeps the last accepted iterate (z, u, lam) */
+                          * evaluations, blocks of its linearization, stages of the
+                          * Riccati recursion and slices of a large factorization's wait
+                          * (on a helper thread, joined by the next entry point): an
+                          * interrupted solve keeps the last accepted iterate (z, u, lam) */
 };
 
 /* allocates d for p (its N, actuation, solver) and does the symbolic
@@ -261,7 +265,17 @@ ucStatus uc_plan_init(ucPlan* d, const ucPlanProblem* p);
 void uc_plan_free(ucPlan* d);
 /* the sparse KKT workspace of p's pattern (plan_kkt.c), NULL when it cannot be had */
 ucPlanKKT* uci_plan_kkt_new(const ucPlanProblem* p, ucPlan* d);
-void uci_plan_kkt_free(ucPlanKKT* s);
+void uci_plan_kkt_free(ucPlanKKT* s); /* joins a background factorization first */
+/* waits for the factorization an interrupted solve left running on a helper thread (if
+ * any; s may be NULL): every entry point that touches the ucPlan calls it first (in a
+ * child forked meanwhile there is no thread: its half-made factors are dropped) */
+void uci_plan_kkt_join(ucPlanKKT* s);
+int uci_plan_kkt_busy(const ucPlanKKT* s); /* 1 from such a thread's start to its join */
+/* uc_plan_newton_step polling the solve's stop: a large LDL/KLU factorization on a helper
+ * thread, the Riccati recursion between stages (plan_kkt.c); UC_ERR_INTERRUPTED when the
+ * poll said stop (the iterate untouched) */
+ucStatus uci_plan_newton_step(const ucPlanProblem* p, ucPlan* d, ucPlanSolver solver,
+                              uciStop* stop);
 /* a stage's dF/dz block (UC_NZ x UC_NZ, d->A) and the Riccati recursion's share of d->work:
  * P ((N+1) x UCI_NZZ) and p ((N+1) x UC_NZ), the gains K (N x nu x UC_NZ) and k (N x nu);
  * the line search's 22-state follows it */

@@ -54,10 +54,11 @@ ucStatus uc_plan_init(ucPlan* d, const ucPlanProblem* p)
   d->hz = zalloc((N + 1) * UC_NZ), d->gz = zalloc((N + 1) * UC_NZ);
   d->hu = zalloc(N * nu), d->gu = zalloc(N * nu);
   d->dz = zalloc((N + 1) * UC_NZ), d->du = zalloc(N * nu);
+  d->dxy = zalloc(N * 2), d->dxyt = zalloc(N * 2);
   /* Riccati P, p, K, k, then the trial's 22-states */
   d->work = zalloc(uci_riccati_size(N, nu) + (N + 1) * UC_NX);
   if (!d->z || !d->zt || !d->u || !d->ut || !d->lam || !d->dlam || !d->x || !d->f || !d->ft ||
-      !d->A || !d->B || !d->hz || !d->gz || !d->hu || !d->gu || !d->dz || !d->du || !d->work) {
+      !d->A || !d->B || !d->hz || !d->gz || !d->hu || !d->gu || !d->dz || !d->du || !d->work || !d->dxy || !d->dxyt) {
     uc_plan_free(d);
     return UC_ERR_MEMORY;
   }
@@ -76,17 +77,19 @@ ucStatus uc_plan_init(ucPlan* d, const ucPlanProblem* p)
 void uc_plan_free(ucPlan* d)
 {
   if (!d) return;
-  double** arrays[] = {&d->z, &d->zt, &d->u, &d->ut, &d->lam, &d->dlam, &d->x, &d->f, &d->ft,
-                       &d->A, &d->B, &d->hz, &d->gz, &d->hu, &d->gu, &d->dz, &d->du, &d->work};
-  for (size_t i = 0; i < sizeof arrays / sizeof arrays[0]; i++) free(*arrays[i]), *arrays[i] = NULL;
-  uci_plan_kkt_free(d->kkt);
+  uci_plan_kkt_free(d->kkt); /* first: it joins a factorization still running */
   d->kkt = NULL;
+  double** arrays[] = {&d->z, &d->zt, &d->u, &d->ut, &d->lam, &d->dlam, &d->x, &d->f, &d->ft,
+                       &d->A, &d->B, &d->hz, &d->gz, &d->hu, &d->gu, &d->dz, &d->du, &d->work,
+                       &d->dxy, &d->dxyt};
+  for (size_t i = 0; i < sizeof arrays / sizeof arrays[0]; i++) free(*arrays[i]), *arrays[i] = NULL;
 }
 
 void uc_plan_shift(ucPlan* d)
 {
   const int N = d->N, nu = d->nu;
   if (N < 1 || !d->z) return;
+  uci_plan_kkt_join(d->kkt);
   memmove(d->z, d->z + UC_NZ, sizeof(double) * (size_t)N * UC_NZ);
   memmove(d->u, d->u + nu, sizeof(double) * (size_t)(N - 1) * nu);
   memmove(d->lam, d->lam + UC_NZ, sizeof(double) * (size_t)(N - 1) * UC_NZ);
@@ -142,10 +145,11 @@ static double objective(const ucPlanProblem* p, int nu, const double* z, const d
 }
 
 /* the 22-states x of z and the shooting ends f_k = F(z_k, u_k); *l1 is the
- * defect norm sum |f_k - z_{k+1}|, *linf its max. x[0] is given. */
+ * defect norm sum |f_k - z_{k+1}|, *linf its max, dxy each step's displacement of
+ * x0, y0 (the final positions: no second pass over the horizon). x[0] is given. */
 static ucStatus evaluate(const ucModel* m, const ucPlanProblem* p, int nu, const double* z,
-                         const double* u, double* x, double* f, double* l1, double* linf,
-                         uciStop* stop)
+                         const double* u, double* x, double* f, double* dxy, double* l1,
+                         double* linf, uciStop* stop)
 {
   double s1 = 0, smax = 0, Q[UC_NQ], xn[UC_NX];
   for (int k = 0; k < p->N; k++) {
@@ -158,6 +162,8 @@ static ucStatus evaluate(const ucModel* m, const ucPlanProblem* p, int nu, const
     st = uc_step(m, xn, Q, p->dt, p->substeps);
     if (st != UC_OK) return st;
     reduce(xn, f + k * UC_NZ);
+    dxy[2 * k] = xn[UC_X0] - x[k * UC_NX + UC_X0];
+    dxy[2 * k + 1] = xn[UC_Y0] - x[k * UC_NX + UC_Y0];
     for (int i = 0; i < UC_NZ; i++) {
       double e = fabs(f[k * UC_NZ + i] - z[(k + 1) * UC_NZ + i]);
       s1 += e;
@@ -170,20 +176,18 @@ static ucStatus evaluate(const ucModel* m, const ucPlanProblem* p, int nu, const
   return UC_OK;
 }
 
-ucStatus uc_plan_linearize(const ucModel* m, const ucPlanProblem* p, ucPlan* d)
+static ucStatus linearize(const ucModel* m, const ucPlanProblem* p, ucPlan* d, uciStop* stop)
 {
   const int N = p->N, nu = d->nu;
   /* the horizon's step Jacobians, a block at a time through the lanes
    * (uc_step_jacobians' bits); the first failing step's status */
   enum { BLOCK = 64 };
-  uciStop stop;
-  uci_stop_begin(&stop, d->interrupt);
   const ucModel* ms[BLOCK];
   const double *xs[BLOCK], *us[BLOCK];
   uciJacOut out[BLOCK];
   int32_t st[BLOCK];
   for (int k0 = 0; k0 < N; k0 += BLOCK) {
-    if (uci_stopped(&stop)) return UC_ERR_INTERRUPTED;
+    if (uci_stopped(stop)) return UC_ERR_INTERRUPTED;
     int n = N - k0 < BLOCK ? N - k0 : BLOCK;
     for (int l = 0; l < n; l++) {
       int k = k0 + l;
@@ -221,6 +225,13 @@ ucStatus uc_plan_linearize(const ucModel* m, const ucPlanProblem* p, ucPlan* d)
   return UC_OK;
 }
 
+ucStatus uc_plan_linearize(const ucModel* m, const ucPlanProblem* p, ucPlan* d)
+{
+  uci_plan_kkt_join(d->kkt);
+  uciStop stop;
+  return linearize(m, p, d, uci_stop_begin(&stop, d->interrupt));
+}
+
 /* the largest step in (0, 1] keeping every bounded variable strictly inside */
 static double max_step(const ucPlanProblem* p, const ucPlan* d)
 {
@@ -254,6 +265,7 @@ ucStatus uc_plan_solve(const ucModel* m, const ucPlanProblem* p, ucPlan* d, cons
       max_iter < 0)
     return UC_ERR_ARGUMENT;
   if ((p->solver != UC_PLAN_RICCATI) && !d->kkt) return UC_ERR_ARGUMENT;
+  uci_plan_kkt_join(d->kkt); /* an interrupted solve's factorization, still running */
   d->kkt_error = NAN;
   if (!x0 || !ucu_all_finite(x0, UC_NX)) return UC_ERR_NONFINITE;
   const int N = p->N, nu = d->nu;
@@ -288,7 +300,7 @@ ucStatus uc_plan_solve(const ucModel* m, const ucPlanProblem* p, ucPlan* d, cons
   double l1, linf;
   uciStop stop;
   uci_stop_begin(&stop, d->interrupt);
-  st = evaluate(m, p, nu, d->z, d->u, d->x, d->f, &l1, &linf, &stop);
+  st = evaluate(m, p, nu, d->z, d->u, d->x, d->f, d->dxy, &l1, &linf, &stop);
   if (st != UC_OK) return st;
   double* xt = d->work + uci_riccati_size(N, nu);
   memcpy(xt, d->x, sizeof(double) * UC_NX);
@@ -297,8 +309,8 @@ ucStatus uc_plan_solve(const ucModel* m, const ucPlanProblem* p, ucPlan* d, cons
   d->defect = linf, d->cost = objective(p, nu, d->z, d->u);
   for (int it = 0; it < max_iter; it++) {
     d->kkt_error = NAN; /* set by the Newton step: NaN says a failure came before it */
-    st = uc_plan_linearize(m, p, d);
-    if (st == UC_OK) st = uc_plan_newton_step(p, d, p->solver);
+    st = linearize(m, p, d, &stop);
+    if (st == UC_OK) st = uci_plan_newton_step(p, d, p->solver, &stop);
     if (st != UC_OK) return st;
     /* the merit's penalty exceeds the multipliers */
     double lmax = 0, smax = 0;
@@ -328,7 +340,7 @@ ucStatus uc_plan_solve(const ucModel* m, const ucPlanProblem* p, ucPlan* d, cons
     for (int ls = 0; ls < 40; ls++, a *= 0.5) {
       for (int i = 0; i < (N + 1) * UC_NZ; i++) d->zt[i] = d->z[i] + a * d->dz[i];
       for (int i = 0; i < N * nu; i++) d->ut[i] = d->u[i] + a * d->du[i];
-      ucStatus se = evaluate(m, p, nu, d->zt, d->ut, xt, d->ft, &l1t, &linft, &stop);
+      ucStatus se = evaluate(m, p, nu, d->zt, d->ut, xt, d->ft, d->dxyt, &l1t, &linft, &stop);
       if (se == UC_ERR_INTERRUPTED) return se; /* the iterate is the last accepted one */
       if (se != UC_OK) continue;
       double Jt = objective(p, nu, d->zt, d->ut);
@@ -345,7 +357,7 @@ ucStatus uc_plan_solve(const ucModel* m, const ucPlanProblem* p, ucPlan* d, cons
       d->alpha = 0;
       return UC_OK;
     }
-    swap(&d->z, &d->zt), swap(&d->u, &d->ut), swap(&d->f, &d->ft);
+    swap(&d->z, &d->zt), swap(&d->u, &d->ut), swap(&d->f, &d->ft), swap(&d->dxy, &d->dxyt);
     /* x: the trial's 22-states become the iterate's */
     double* xs = d->x;
     memcpy(xs, xt, sizeof(double) * (size_t)(N + 1) * UC_NX);
@@ -353,18 +365,12 @@ ucStatus uc_plan_solve(const ucModel* m, const ucPlanProblem* p, ucPlan* d, cons
     l1 = l1t, linf = linft;
     d->alpha = a, d->step = smax, d->defect = linf;
   }
-  /* positions: x0, y0 advanced by each step's displacement */
-  double Q[UC_NQ], xn[UC_NX], px = x0[UC_X0], py = x0[UC_Y0];
+  /* positions: x0, y0 advanced by each step's displacement (the evaluation's) */
+  double px = x0[UC_X0], py = x0[UC_Y0];
   for (int k = 0; k <= N; k++) {
     double* xk = d->x + k * UC_NX;
-    double ox = xk[UC_X0], oy = xk[UC_Y0];
-    if (k < N) {
-      memcpy(xn, xk, sizeof xn);
-      uc_actuate(p->actuation, d->u + k * nu, Q);
-      if (uc_step(m, xn, Q, p->dt, p->substeps) != UC_OK) xn[UC_X0] = ox, xn[UC_Y0] = oy;
-    }
     xk[UC_X0] = px, xk[UC_Y0] = py;
-    if (k < N) px += xn[UC_X0] - ox, py += xn[UC_Y0] - oy;
+    if (k < N) px += d->dxy[2 * k], py += d->dxy[2 * k + 1];
   }
   return UC_OK;
 }

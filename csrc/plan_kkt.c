@@ -12,13 +12,18 @@
  * LDL (no pivoting) factors it in the Riccati order, backwards in time:
  * every pivot is then definite (the primal ones positive, each lam_k's
  * Schur complement negative) and the fill is a band: O(N) work. */
+#define _POSIX_C_SOURCE 200809L
 #include "internal.h"
 
+#include <errno.h>
 #include <klu.h>
 #include <ldl.h>
 #include <math.h>
+#include <pthread.h>
 #include <stdlib.h>
 #include <string.h>
+#include <time.h>
+#include <unistd.h>
 
 /* the Newton step's accuracy (every solver): a componentwise backward error above
  * UC_PLAN_REFINE_FROM gets up to UC_PLAN_REFINE_STEPS steps of iterative refinement
@@ -31,6 +36,13 @@
 #define UC_PLAN_REFINE_STEPS 3
 #define UC_PLAN_KLU_RCOND 1e-13
 #define UC_PLAN_KLU_RCOND_MIN 1e-300
+/* an interruptible solve of at least this many stages factors on a helper thread
+ * (factor_interruptibly): one SuiteSparse call, about 20-35 us a stage (LDL, KLU), would
+ * otherwise hold Ctrl-C for up to a second at MAX_STEPS; below it the factorization takes
+ * milliseconds and a thread's creation (tens of us) is not worth it */
+#define UC_PLAN_BACKGROUND_FROM 1000
+/* the Riccati recursion polls its ucInterrupt every this many stages */
+#define UC_PLAN_RICCATI_POLL 16
 
 struct ucPlanKKT {
   int n, nnz;
@@ -44,12 +56,26 @@ struct ucPlanKKT {
   klu_common common;
   klu_symbolic* sym;
   klu_numeric* num;
+  /* the sparse Newton step running on a helper thread (sparse_step_interruptibly): while
+   * `live` it owns this workspace's values, factors, x, b, r, w (the symbolic analyses
+   * and the pattern it only reads) and reads d's stage blocks; uci_plan_kkt_join ends it */
+  struct {
+    pthread_t tid;
+    pthread_mutex_t mu;
+    pthread_cond_t cv;
+    pid_t pid; /* the process that started it: a forked child has no such thread */
+    const ucPlan* d;
+    int live, done, klu;
+    ucStatus status;
+    double err;
+  } bg;
 };
 
 static int block(int nu, int k) { return k * (nu + 2 * UC_NZ); }
 
-int uc_plan_kkt_export(const ucPlanProblem* p, ucPlan* d, int* Ap, int* Ai, double* Ax,
-                       double* rhs)
+/* uc_plan_kkt_export's work (the helper thread's too: it reads d's stage blocks, which
+ * every writer of them joins it before writing) */
+static int export(const ucPlan* d, int* Ap, int* Ai, double* Ax, double* rhs)
 {
   const int N = d->N, nu = d->nu;
   int nz = 0, col = 0;
@@ -93,13 +119,21 @@ int uc_plan_kkt_export(const ucPlanProblem* p, ucPlan* d, int* Ap, int* Ai, doub
   }
   if (Ap) Ap[col] = nz;
 #undef ENTRY
-  (void)p;
   return nz;
+}
+
+int uc_plan_kkt_export(const ucPlanProblem* p, ucPlan* d, int* Ap, int* Ai, double* Ax,
+                       double* rhs)
+{
+  (void)p;
+  uci_plan_kkt_join(d->kkt); /* as every entry point */
+  return export(d, Ap, Ai, Ax, rhs);
 }
 
 static void kkt_free(ucPlanKKT* s)
 {
   if (!s) return;
+  uci_plan_kkt_join(s);
   free(s->Ap), free(s->Ai), free(s->Ax), free(s->x), free(s->b), free(s->r), free(s->w);
   free(s->Lp), free(s->Parent), free(s->Lnz), free(s->Flag), free(s->Pattern), free(s->Li);
   free(s->P), free(s->Pinv);
@@ -112,9 +146,10 @@ static void kkt_free(ucPlanKKT* s)
 /* the KKT pattern (values do not matter for it) and both symbolic analyses */
 static ucPlanKKT* kkt_new(const ucPlanProblem* p, ucPlan* d)
 {
+  (void)p; /* the pattern is d's (its N and nu) */
   ucPlanKKT* s = calloc(1, sizeof *s);
   if (!s) return NULL;
-  const int n = d->nkkt, nnz = uc_plan_kkt_export(p, d, NULL, NULL, NULL, NULL);
+  const int n = d->nkkt, nnz = export(d, NULL, NULL, NULL, NULL);
   s->n = n, s->nnz = nnz;
   s->Ap = malloc(sizeof(int) * (size_t)(n + 1));
   s->Ai = malloc(sizeof(int) * (size_t)nnz);
@@ -137,7 +172,7 @@ static ucPlanKKT* kkt_new(const ucPlanProblem* p, ucPlan* d)
     kkt_free(s);
     return NULL;
   }
-  uc_plan_kkt_export(p, d, s->Ap, s->Ai, NULL, NULL);
+  export(d, s->Ap, s->Ai, NULL, NULL);
   /* elimination backwards in time, stage by stage dz_{k+1}, lam_k, du_k:
    * the order of the Riccati recursion, whose pivots are the definite
    * blocks of the cost-to-go */
@@ -213,10 +248,10 @@ static void ldl_apply(ucPlanKKT* s, double* y)
 
 /* s->x (the right-hand side on entry) <- K^-1 x by the factors, checked: the
  * backward error of the result, after up to UC_PLAN_REFINE_STEPS steps of
- * iterative refinement when it exceeds UC_PLAN_REFINE_FROM, into d->kkt_error;
+ * iterative refinement when it exceeds UC_PLAN_REFINE_FROM, into *err;
  * UC_ERR_SOLVE when it stays above UC_PLAN_KKT_TOL (or is not finite): a
  * singular or too ill-conditioned Newton system is a failure, not a step. */
-static ucStatus checked_solve(ucPlanKKT* s, ucPlan* d, int klu)
+static ucStatus checked_solve(ucPlanKKT* s, int klu, double* err)
 {
   const int n = s->n;
   memcpy(s->b, s->x, sizeof(double) * (size_t)n);
@@ -235,31 +270,19 @@ static ucStatus checked_solve(ucPlanKKT* s, ucPlan* d, int klu)
     for (int i = 0; i < n; i++) s->x[i] += s->r[i];
     e = backward_error(s, s->x);
   }
-  d->kkt_error = e;
-  if (!(e <= UC_PLAN_KKT_TOL) || !ucu_all_finite(s->x, n)) return UC_ERR_SOLVE;
-  scatter(d, s->x);
-  return UC_OK;
+  *err = e;
+  return e <= UC_PLAN_KKT_TOL && ucu_all_finite(s->x, n) ? UC_OK : UC_ERR_SOLVE;
 }
 
-static ucStatus solve_ldl(const ucPlanProblem* p, ucPlan* d)
+/* the numeric factorization of s->Ax: LDL, or KLU (the first one chooses the pivots,
+ * later ones reuse them unless the reciprocal condition estimate says they went bad) */
+static ucStatus factor(ucPlanKKT* s, int klu)
 {
-  ucPlanKKT* s = d->kkt;
-  const int n = s->n;
-  uc_plan_kkt_export(p, d, NULL, NULL, s->Ax, s->x);
-  d->kkt_error = INFINITY;
-  if (ldl_numeric(n, s->Ap, s->Ai, s->Ax, s->Lp, s->Parent, s->Lnz, s->Li, s->Lx, s->D, s->Y,
-                  s->Pattern, s->Flag, s->P, s->Pinv) != n)
-    return UC_ERR_SOLVE;
-  return checked_solve(s, d, 0);
-}
-
-static ucStatus solve_klu(const ucPlanProblem* p, ucPlan* d)
-{
-  ucPlanKKT* s = d->kkt;
-  uc_plan_kkt_export(p, d, NULL, NULL, s->Ax, s->x);
-  d->kkt_error = INFINITY;
-  /* the first factorization chooses the pivots, later ones reuse them
-   * unless the reciprocal condition estimate says they went bad */
+  if (!klu)
+    return ldl_numeric(s->n, s->Ap, s->Ai, s->Ax, s->Lp, s->Parent, s->Lnz, s->Li, s->Lx, s->D,
+                       s->Y, s->Pattern, s->Flag, s->P, s->Pinv) == s->n
+               ? UC_OK
+               : UC_ERR_SOLVE;
   int ok = 0;
   if (s->num) {
     ok = klu_refactor(s->Ap, s->Ai, s->Ax, s->sym, s->num, &s->common);
@@ -274,7 +297,104 @@ static ucStatus solve_klu(const ucPlanProblem* p, ucPlan* d)
     if (!klu_rcond(s->sym, s->num, &s->common) || !(s->common.rcond > UC_PLAN_KLU_RCOND_MIN))
       return UC_ERR_SOLVE;
   }
-  return checked_solve(s, d, 1);
+  return UC_OK;
+}
+
+/* the sparse Newton step up to its solution s->x: the KKT values of d's linearization,
+ * the factorization, the checked solve (its backward error into *err, inf before).
+ * It touches only s and reads d's stage blocks: the helper thread's share. */
+static ucStatus sparse_step(ucPlanKKT* s, const ucPlan* d, int klu, double* err)
+{
+  *err = INFINITY;
+  export(d, NULL, NULL, s->Ax, s->x);
+  ucStatus st = factor(s, klu);
+  return st == UC_OK ? checked_solve(s, klu, err) : st;
+}
+
+static void* sparse_step_thread(void* arg)
+{
+  ucPlanKKT* s = arg;
+  double err;
+  ucStatus st = sparse_step(s, s->bg.d, s->bg.klu, &err);
+  pthread_mutex_lock(&s->bg.mu);
+  s->bg.status = st, s->bg.err = err, s->bg.done = 1;
+  pthread_cond_signal(&s->bg.cv);
+  pthread_mutex_unlock(&s->bg.mu);
+  return NULL;
+}
+
+int uci_plan_kkt_busy(const ucPlanKKT* s) { return s && s->bg.live; }
+
+void uci_plan_kkt_join(ucPlanKKT* s)
+{
+  if (!s || !s->bg.live) return;
+  s->bg.live = 0;
+  if (s->bg.pid == getpid()) {
+    pthread_join(s->bg.tid, NULL);
+    pthread_cond_destroy(&s->bg.cv);
+    pthread_mutex_destroy(&s->bg.mu);
+  } else {
+    /* a child forked while the parent's thread factored: the thread is not here, its
+     * half-written factors are worthless (LDL rewrites them whole; KLU's numeric object
+     * may be half freed or half built: dropped, not freed, so the next factorization is
+     * a fresh one), its mutex may be held by no one forever: left alone */
+    s->num = NULL;
+  }
+}
+
+/* sparse_step(s, d, klu, err), heard by the ucInterrupt of stop: for a large horizon (N >=
+ * UC_PLAN_BACKGROUND_FROM stages) it runs on a helper thread while this one waits in slices
+ * of UC_INTERRUPT_PERIOD_MS and polls. Interrupted, it returns UC_ERR_INTERRUPTED at once
+ * and leaves the thread running (s->bg.live): every later entry point first joins it
+ * (uci_plan_kkt_join), so nothing reads or frees what the thread still uses, and nothing
+ * writes what it reads. Without a poll, for a small horizon, or when no thread can be had,
+ * it runs here. The same code either way: the same bits. */
+static ucStatus sparse_step_interruptibly(ucPlanKKT* s, const ucPlan* d, int klu, uciStop* stop,
+                                          double* err)
+{
+  if (!stop || !stop->in || d->N < UC_PLAN_BACKGROUND_FROM) return sparse_step(s, d, klu, err);
+  if (pthread_mutex_init(&s->bg.mu, NULL)) return sparse_step(s, d, klu, err);
+  if (pthread_cond_init(&s->bg.cv, NULL)) {
+    pthread_mutex_destroy(&s->bg.mu);
+    return sparse_step(s, d, klu, err);
+  }
+  s->bg.d = d, s->bg.klu = klu, s->bg.done = 0, s->bg.status = UC_ERR_SOLVE;
+  s->bg.err = INFINITY, s->bg.pid = getpid();
+  if (pthread_create(&s->bg.tid, NULL, sparse_step_thread, s)) {
+    pthread_cond_destroy(&s->bg.cv);
+    pthread_mutex_destroy(&s->bg.mu);
+    return sparse_step(s, d, klu, err);
+  }
+  s->bg.live = 1;
+  pthread_mutex_lock(&s->bg.mu);
+  while (!s->bg.done) {
+    struct timespec until;
+    clock_gettime(CLOCK_REALTIME, &until);
+    long long ns = until.tv_nsec + UC_INTERRUPT_PERIOD_MS * 1000000LL;
+    until.tv_sec += (time_t)(ns / 1000000000LL), until.tv_nsec = (long)(ns % 1000000000LL);
+    if (pthread_cond_timedwait(&s->bg.cv, &s->bg.mu, &until) == ETIMEDOUT && !s->bg.done) {
+      pthread_mutex_unlock(&s->bg.mu);
+      if (uci_stopped(stop)) return UC_ERR_INTERRUPTED; /* the thread finishes alone */
+      pthread_mutex_lock(&s->bg.mu);
+    }
+  }
+  pthread_mutex_unlock(&s->bg.mu);
+  uci_plan_kkt_join(s);
+  *err = s->bg.err;
+  return s->bg.status;
+}
+
+/* LDL or KLU: the step into d's dz, du, dlam only when it passed its check (an interrupted
+ * one, still computing, writes nothing of d) */
+static ucStatus solve_sparse(ucPlan* d, int klu, uciStop* stop)
+{
+  d->kkt_error = INFINITY;
+  double err = INFINITY;
+  ucStatus st = sparse_step_interruptibly(d->kkt, d, klu, stop, &err);
+  if (st == UC_ERR_INTERRUPTED) return st;
+  d->kkt_error = err;
+  if (st == UC_OK) scatter(d, d->kkt->x);
+  return st;
 }
 
 /* one row of the backward error: |residual| / (|K| |x| + |b|), 0/0 = 0, NaN = inf */
@@ -325,7 +445,7 @@ static double riccati_backward_error(const ucPlan* d)
 }
 
 /* Riccati: the value function 1/2 dz'P dz + p'dz of dz_k, backwards */
-static ucStatus solve_riccati(ucPlan* d)
+static ucStatus solve_riccati(ucPlan* d, uciStop* stop)
 {
   d->kkt_error = INFINITY;
   const int N = d->N, nu = d->nu;
@@ -338,6 +458,7 @@ static ucStatus solve_riccati(ucPlan* d)
   for (int i = 0; i < UC_NZ; i++) PN[i * (UC_NZ + 1)] = d->hz[N * UC_NZ + i];
   memcpy(pv + N * 10, d->gz + N * UC_NZ, sizeof(double) * UC_NZ);
   for (int k = N - 1; k >= 0; k--) {
+    if (k % UC_PLAN_RICCATI_POLL == 0 && uci_stopped(stop)) return UC_ERR_INTERRUPTED;
     const double *A = d->A + (size_t)k * UCI_NZZ, *B = d->B + (size_t)k * UC_NZ * nu;
     const double *Pn = P + (size_t)(k + 1) * UCI_NZZ, *pn = pv + (k + 1) * 10;
     double PA[UCI_NZZ], PB[UC_NZ * 6], s[UC_NZ], Quu[36], Qux[6 * UC_NZ], qu[6];
@@ -439,15 +560,23 @@ static ucStatus solve_riccati(ucPlan* d)
   return d->kkt_error <= UC_PLAN_KKT_TOL ? UC_OK : UC_ERR_SOLVE;
 }
 
-ucStatus uc_plan_newton_step(const ucPlanProblem* p, ucPlan* d, ucPlanSolver solver)
+ucStatus uci_plan_newton_step(const ucPlanProblem* p, ucPlan* d, ucPlanSolver solver,
+                              uciStop* stop)
 {
+  uci_plan_kkt_join(d->kkt);
   switch (solver) {
   case UC_PLAN_LDL:
-    return d->kkt ? solve_ldl(p, d) : UC_ERR_ARGUMENT;
   case UC_PLAN_KLU:
-    return d->kkt ? solve_klu(p, d) : UC_ERR_ARGUMENT;
+    (void)p;
+    return d->kkt ? solve_sparse(d, solver == UC_PLAN_KLU, stop) : UC_ERR_ARGUMENT;
   case UC_PLAN_RICCATI:
-    return solve_riccati(d);
+    return solve_riccati(d, stop);
   }
   return UC_ERR_ARGUMENT;
+}
+
+ucStatus uc_plan_newton_step(const ucPlanProblem* p, ucPlan* d, ucPlanSolver solver)
+{
+  uciStop stop;
+  return uci_plan_newton_step(p, d, solver, uci_stop_begin(&stop, d->interrupt));
 }

@@ -653,6 +653,67 @@ static void test_interrupt(void)
   uc_plan_free(&d);
 }
 
+/* a ucInterrupt that says stop at its 2nd poll made while the plan's factorization runs on
+ * its helper thread (internal.h: uci_plan_kkt_busy) */
+typedef struct {
+  ucPlan* d;
+  int busy_polls;
+} BusyPoll;
+static int poll_stop_in_factor(void* ctx)
+{
+  BusyPoll* b = ctx;
+  return uci_plan_kkt_busy(b->d->kkt) && ++b->busy_polls >= 2;
+}
+
+/* the hand-off of an interrupted Newton step (plan_kkt.c, sparse_step_interruptibly): at
+ * N >= UC_PLAN_BACKGROUND_FROM (1000) stages an interruptible LDL/KLU solve factors on a
+ * helper thread; stopped there, uc_plan_solve returns UC_ERR_INTERRUPTED at once with the thread
+ * still running and the iterate the last accepted one; the next solve joins it and, from
+ * a cold start, equals a fresh plan's solve bit for bit; deleting a plan right after such
+ * an interruption joins too (run under ASan, TSan and valgrind: make sanitize/valgrind) */
+static void test_plan_interrupt_handoff(void)
+{
+  ucModel m = default_model();
+  double x0[UC_NX];
+  paper_state(&m, x0);
+  const int N = 2000, nz = (N + 1) * UC_NZ, nu = N * 4;
+  for (int s = UC_PLAN_LDL; s <= UC_PLAN_KLU; s++) {
+    ucPlanProblem p = plan_problem(N, (ucPlanSolver)s);
+    p.dt = 0.001;
+    ucPlan* d = uc_plan_new(&p, NULL);
+    ucPlan* fresh = uc_plan_new(&p, NULL);
+    CHECK(d && fresh);
+    if (!d || !fresh) return;
+    BusyPoll bp = {d, 0};
+    ucInterrupt in = {poll_stop_in_factor, &bp};
+    uc_plan_interrupt(d, &in);
+    CHECK(uc_plan_solve(&m, &p, d, x0, 1000, 1) == UC_ERR_INTERRUPTED);
+    CHECK(bp.busy_polls == 2 && uci_plan_kkt_busy(d->kkt)); /* stopped in the factorization */
+    int iter = uc_plan_view(d).iter;
+    CHECK(iter >= 0 && ucu_all_finite(d->z, nz) && ucu_all_finite(d->u, nu));
+    /* again, cold, without the interrupt: joins first, then as a fresh plan */
+    uc_plan_interrupt(d, NULL);
+    CHECK(uc_plan_guess(d, NULL, NULL) == UC_OK && !uci_plan_kkt_busy(d->kkt));
+    CHECK(uc_plan_solve(&m, &p, d, x0, 3, 1) == UC_OK);
+    CHECK(uc_plan_solve(&m, &p, fresh, x0, 3, 1) == UC_OK);
+    ucPlanView a = uc_plan_view(d), b = uc_plan_view(fresh);
+    CHECK(a.iter == 3 && b.iter == 3);
+    CHECK(!memcmp(a.z, b.z, sizeof(double) * (size_t)nz) &&
+          !memcmp(a.u, b.u, sizeof(double) * (size_t)nu) &&
+          !memcmp(a.lam, b.lam, sizeof(double) * (size_t)N * UC_NZ) &&
+          !memcmp(a.x, b.x, sizeof(double) * (size_t)(N + 1) * UC_NX) && a.cost == b.cost &&
+          a.kkt_error == b.kkt_error);
+    /* interrupted with the solve interruptible again, warm: the same hand-off, then
+     * deleted at once (uc_plan_delete joins the thread before freeing its arrays) */
+    bp.busy_polls = 0;
+    uc_plan_interrupt(d, &in);
+    CHECK(uc_plan_solve(&m, &p, d, x0, 1000, 1) == UC_ERR_INTERRUPTED);
+    CHECK(uci_plan_kkt_busy(d->kkt));
+    uc_plan_delete(d);
+    uc_plan_delete(fresh);
+  }
+}
+
 /* a per-stage reference whose rows all equal zref is the same problem, to the bit; a
  * changed row moves the plan, and a NaN in one is refused */
 static void test_plan_stage_references(void)
@@ -1337,6 +1398,7 @@ int main(int argc, char** argv)
   run("plan_converges", test_plan_converges);
   run("plan_bad_input", test_plan_bad_input);
   run("interrupt", test_interrupt);
+  run("plan_interrupt_handoff", test_plan_interrupt_handoff);
   run("plan_stage_references", test_plan_stage_references);
   printf("%d checks, %d failed\n", checks, failures);
   return failures != 0;
