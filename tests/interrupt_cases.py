@@ -5,6 +5,7 @@ stops every worker). `python tests/interrupt_cases.py case_name` runs one; it pr
 latency and exits 0, or raises."""
 
 
+import gc
 import signal
 import threading
 import time
@@ -12,7 +13,8 @@ import time
 import numpy as np
 
 import unicycle
-from unicycle.plan import Planner
+from unicycle import _core
+from unicycle.plan import MAX_STEPS, SOLVERS, Planner
 
 LATENCY = 0.2
 
@@ -72,6 +74,66 @@ def case_planner_solve_is_interrupted_and_keeps_its_iterate():
     latency = interrupted(lambda: p.solve(q0, qd0, iterations=1000))
     assert latency < LATENCY
     assert all(np.all(np.isfinite(a)) for a in p.arrays().values())
+
+
+def _large_solve(solver):
+    """Planner.solve at the step cap (MAX_STEPS = 20,000 steps of 1 ms), the SIGINT aimed at
+    the first Newton step (one SuiteSparse factorization of ~0.5-2 s on the 2-core test
+    machine, which before issue 24's fix held Ctrl-C until it ended); then the same Planner,
+    reset, solves as a fresh one to the bit, and it can be deleted right after an interrupt
+    (its factorization still running on the helper thread is joined first)."""
+    p = Planner(0.5, 0.0, horizon=MAX_STEPS * 1e-3, dt=1e-3, solver=solver)
+    assert p.steps == MAX_STEPS
+    q0, qd0 = unicycle.simulate.__globals__["paper_initial_state"](p.model)
+    u_fresh = p.solve(q0, qd0, iterations=1)            # a fresh Planner's first iteration
+    fresh = p.arrays()
+    # where the first Newton step falls in a solve, on this machine's load now
+    t = time.perf_counter()
+    _core.plan_newton(p._cap, SOLVERS[solver], True)    # linearization + Newton step
+    t_newton = time.perf_counter() - t
+    p.reset()
+    t = time.perf_counter()
+    p.solve(q0, qd0, iterations=0)                      # the evaluation of the start
+    t_eval = time.perf_counter() - t
+    print(f"{solver}: evaluation {t_eval:.3f} s, linearization + Newton step {t_newton:.3f} s")
+    p.reset()
+    latency = interrupted(lambda: p.solve(q0, qd0, iterations=1000),
+                          after=t_eval + 0.5 * t_newton)
+    assert latency < LATENCY
+    a = p.arrays()
+    assert all(np.all(np.isfinite(v)) for v in a.values())
+    # stopped within the first iteration: the iterate is still the cold start
+    assert np.all(a["u"] == 0) and np.all(a["z"] == a["z"][0]), "the signal missed iteration 1"
+    # the same Planner again (joins the helper thread first): a fresh Planner's bits
+    p.reset()
+    assert np.array_equal(p.solve(q0, qd0, iterations=1), u_fresh)
+    for k, v in p.arrays().items():
+        assert np.array_equal(v, fresh[k]), k
+    # deleted right after an interrupt
+    p.reset()
+    interrupted(lambda: p.solve(q0, qd0, iterations=1000), after=t_eval + 0.5 * t_newton)
+    del p
+    gc.collect()
+
+
+def case_planner_solve_large_ldl():
+    _large_solve("ldl")
+
+
+def case_planner_solve_large_klu():
+    _large_solve("klu")
+
+
+def case_planner_solve_large_riccati():
+    _large_solve("riccati")
+
+
+def case_simulate_mpc_large():
+    """simulate with an MPC at the step cap: each control step is a 20,000-step solve"""
+    mpc = unicycle.MPC(0.5, horizon=MAX_STEPS * 1e-3, dt=1e-3)
+    latency = interrupted(lambda: unicycle.simulate(mpc, t_final=1.0, progress=False),
+                          after=1.0)
+    assert latency < LATENCY
 
 
 def case_simulate_is_interrupted():

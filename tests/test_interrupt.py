@@ -18,6 +18,10 @@ CASES = pathlib.Path(__file__).with_name("interrupt_cases.py")
 @pytest.mark.parametrize("case", ["case_batch_step_is_interrupted_at_a_block_boundary",
                                   "case_step_jacobians_is_interrupted",
                                   "case_planner_solve_is_interrupted_and_keeps_its_iterate",
+                                  "case_planner_solve_large_ldl",
+                                  "case_planner_solve_large_klu",
+                                  "case_planner_solve_large_riccati",
+                                  "case_simulate_mpc_large",
                                   "case_simulate_is_interrupted"])
 def test_interrupt(case):
     # a child interpreter per case (interrupt_cases.py says why); the repository root on its

@@ -653,7 +653,7 @@ static void test_interrupt(void)
   uc_plan_free(&d);
 }
 
-/* a ucInterrupt that says stop at its 2nd poll made while the plan's factorization runs on
+/* a ucInterrupt that says stop at its first poll made while the plan's Newton step runs on
  * its helper thread (internal.h: uci_plan_kkt_busy) */
 typedef struct {
   ucPlan* d;
@@ -662,7 +662,7 @@ typedef struct {
 static int poll_stop_in_factor(void* ctx)
 {
   BusyPoll* b = ctx;
-  return uci_plan_kkt_busy(b->d->kkt) && ++b->busy_polls >= 2;
+  return uci_plan_kkt_busy(b->d->kkt) && ++b->busy_polls >= 1;
 }
 
 /* the hand-off of an interrupted Newton step (plan_kkt.c, sparse_step_interruptibly): at
@@ -676,7 +676,7 @@ static void test_plan_interrupt_handoff(void)
   ucModel m = default_model();
   double x0[UC_NX];
   paper_state(&m, x0);
-  const int N = 2000, nz = (N + 1) * UC_NZ, nu = N * 4;
+  const int N = 1000, nz = (N + 1) * UC_NZ, nu = N * 4;
   for (int s = UC_PLAN_LDL; s <= UC_PLAN_KLU; s++) {
     ucPlanProblem p = plan_problem(N, (ucPlanSolver)s);
     p.dt = 0.001;
@@ -688,7 +688,7 @@ static void test_plan_interrupt_handoff(void)
     ucInterrupt in = {poll_stop_in_factor, &bp};
     uc_plan_interrupt(d, &in);
     CHECK(uc_plan_solve(&m, &p, d, x0, 1000, 1) == UC_ERR_INTERRUPTED);
-    CHECK(bp.busy_polls == 2 && uci_plan_kkt_busy(d->kkt)); /* stopped in the factorization */
+    CHECK(bp.busy_polls == 1 && uci_plan_kkt_busy(d->kkt)); /* stopped in the Newton step */
     int iter = uc_plan_view(d).iter;
     CHECK(iter >= 0 && ucu_all_finite(d->z, nz) && ucu_all_finite(d->u, nu));
     /* again, cold, without the interrupt: joins first, then as a fresh plan */
