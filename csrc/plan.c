@@ -58,7 +58,8 @@ ucStatus uc_plan_init(ucPlan* d, const ucPlanProblem* p)
   /* Riccati P, p, K, k, then the trial's 22-states */
   d->work = zalloc(uci_riccati_size(N, nu) + (N + 1) * UC_NX);
   if (!d->z || !d->zt || !d->u || !d->ut || !d->lam || !d->dlam || !d->x || !d->f || !d->ft ||
-      !d->A || !d->B || !d->hz || !d->gz || !d->hu || !d->gu || !d->dz || !d->du || !d->work || !d->dxy || !d->dxyt) {
+      !d->A || !d->B || !d->hz || !d->gz || !d->hu || !d->gu || !d->dz || !d->du || !d->work ||
+      !d->dxy || !d->dxyt) {
     uc_plan_free(d);
     return UC_ERR_MEMORY;
   }

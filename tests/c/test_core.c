@@ -1,4 +1,5 @@
 /* test_core.c -- plain C tests of the core, no Python. Run: ./test_core [name-filter] */
+#define _POSIX_C_SOURCE 200809L /* fork, waitpid: the planner's hand-off in a forked child */
 #include "unicycle.h"
 #include "internal.h" /* the lane groups and ucu_sincos */
 
@@ -7,6 +8,8 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <sys/wait.h>
+#include <unistd.h>
 
 
 /* uc_batch_init of the def with these fields (the rest uc_default_batch_def's) */
@@ -703,11 +706,25 @@ static void test_plan_interrupt_handoff(void)
           !memcmp(a.lam, b.lam, sizeof(double) * (size_t)N * UC_NZ) &&
           !memcmp(a.x, b.x, sizeof(double) * (size_t)(N + 1) * UC_NX) && a.cost == b.cost &&
           a.kkt_error == b.kkt_error);
-    /* interrupted with the solve interruptible again, warm: the same hand-off, then
-     * deleted at once (uc_plan_delete joins the thread before freeing its arrays) */
+    /* interrupted again, warm; a child forked now has no helper thread: its next solve
+     * drops the half-made factors and, cold, still equals the fresh plan's */
     bp.busy_polls = 0;
     uc_plan_interrupt(d, &in);
     CHECK(uc_plan_solve(&m, &p, d, x0, 1000, 1) == UC_ERR_INTERRUPTED);
+    CHECK(uci_plan_kkt_busy(d->kkt));
+    fflush(stdout);
+    pid_t child = fork();
+    if (child == 0) {
+      uc_plan_interrupt(d, NULL);
+      int same = uc_plan_guess(d, NULL, NULL) == UC_OK &&
+                 uc_plan_solve(&m, &p, d, x0, 3, 1) == UC_OK &&
+                 !memcmp(uc_plan_view(d).u, b.u, sizeof(double) * (size_t)nu) &&
+                 !memcmp(uc_plan_view(d).z, b.z, sizeof(double) * (size_t)nz);
+      _exit(same ? 0 : 1);
+    }
+    int wst = -1;
+    CHECK(child > 0 && waitpid(child, &wst, 0) == child && WIFEXITED(wst) && WEXITSTATUS(wst) == 0);
+    /* and deleted at once (uc_plan_delete joins the thread before freeing its arrays) */
     CHECK(uci_plan_kkt_busy(d->kkt));
     uc_plan_delete(d);
     uc_plan_delete(fresh);
