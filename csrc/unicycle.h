@@ -587,9 +587,15 @@ typedef struct ucPlanView {
 } ucPlanView;
 ucPlanView uc_plan_view(const ucPlan* d);
 
-/* it (NULL: none) is polled by the next solves between steps of the horizon's evaluations
- * and blocks of its linearization: an interrupted solve keeps the last accepted iterate
- * (z, u, lam) and returns UC_ERR_INTERRUPTED. it must outlive those solves. */
+/* it (NULL: none) is polled by the next solves (and Newton steps) between steps of the
+ * horizon's evaluations, blocks of its linearization and stages of the Riccati recursion;
+ * with N >= 1000 the LDL/KLU Newton step (one SuiteSparse factorization, up to seconds)
+ * runs on a helper thread while the caller polls every UC_INTERRUPT_PERIOD_MS. An
+ * interrupted solve returns UC_ERR_INTERRUPTED at once and keeps the last accepted iterate
+ * (z, u, lam); a Newton step it left running finishes in the background, touching only
+ * d's KKT workspace, and the next call on d (solve, linearize, Newton step, guess, shift,
+ * KKT export, delete; not uc_plan_view, which it never races) waits for it first. it must
+ * outlive those solves. */
 void uc_plan_interrupt(ucPlan* d, const ucInterrupt* it);
 
 /* the next solve's start: z ((N+1) x UC_NZ) and u (N x nu) copied into d's iterate

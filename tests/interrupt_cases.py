@@ -85,7 +85,8 @@ def _large_solve(solver):
     p = Planner(0.5, 0.0, horizon=MAX_STEPS * 1e-3, dt=1e-3, solver=solver)
     assert p.steps == MAX_STEPS
     q0, qd0 = unicycle.simulate.__globals__["paper_initial_state"](p.model)
-    u_fresh = p.solve(q0, qd0, iterations=1)            # a fresh Planner's first iteration
+    # a fresh Planner's first iteration (no line search: one trial evaluation)
+    u_fresh = p.solve(q0, qd0, iterations=1, line_search=False)
     fresh = p.arrays()
     # where the first Newton step falls in a solve, on this machine's load now
     t = time.perf_counter()
@@ -106,7 +107,7 @@ def _large_solve(solver):
     assert np.all(a["u"] == 0) and np.all(a["z"] == a["z"][0]), "the signal missed iteration 1"
     # the same Planner again (joins the helper thread first): a fresh Planner's bits
     p.reset()
-    assert np.array_equal(p.solve(q0, qd0, iterations=1), u_fresh)
+    assert np.array_equal(p.solve(q0, qd0, iterations=1, line_search=False), u_fresh)
     for k, v in p.arrays().items():
         assert np.array_equal(v, fresh[k]), k
     # deleted right after an interrupt

@@ -130,7 +130,7 @@ static ucStatus f_kkt(ucpCall* c)
 /* z, u None: the next solve starts from the constant state again */
 static ucStatus f_guess(ucpCall* c) { return uc_plan_guess(((PlanBox*)c->obj)->d, c->in[1], c->in[2]); }
 static ucStatus f_shift(ucpCall* c) { return uc_plan_shift(((PlanBox*)c->obj)->d), UC_OK; }
-/* the Newton step alone (for timing), after a solve */
+/* the Newton step alone (for timing; Planner.kkt), after a solve; interruptible */
 static ucStatus f_newton(ucpCall* c)
 {
   BOX;
@@ -140,8 +140,11 @@ static ucStatus f_newton(ucpCall* c)
     c->why = "plan_newton: solve first";
     return UC_ERR_ARGUMENT;
   }
+  uc_plan_interrupt(b->d, ucp_interrupt(c)); /* Ctrl-C: KeyboardInterrupt, as in a solve */
   if (c->t[2] != 0) st = uc_plan_linearize(&b->m, &b->p, b->d);
-  return st == UC_OK ? uc_plan_newton_step(&b->p, b->d, solver_of(c->t[1])) : st;
+  if (st == UC_OK) st = uc_plan_newton_step(&b->p, b->d, solver_of(c->t[1]));
+  uc_plan_interrupt(b->d, NULL);
+  return st;
 }
 
 static const ucpFn fns[] = {
