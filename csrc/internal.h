@@ -271,6 +271,9 @@ void uci_plan_kkt_free(ucPlanKKT* s); /* joins a background factorization first 
  * child forked meanwhile there is no thread: its half-made factors are dropped) */
 void uci_plan_kkt_join(ucPlanKKT* s);
 int uci_plan_kkt_busy(const ucPlanKKT* s); /* 1 from such a thread's start to its join */
+/* joins, then drops KLU's numeric factors: the next KLU step chooses its pivots afresh, as a
+ * new plan's first does (a cold start is then a new plan's to the bit, whatever ran before) */
+void uci_plan_kkt_forget(ucPlanKKT* s);
 /* uc_plan_newton_step polling the solve's stop: a large LDL/KLU factorization on a helper
  * thread, the Riccati recursion between stages (plan_kkt.c); UC_ERR_INTERRUPTED when the
  * poll said stop (the iterate untouched) */

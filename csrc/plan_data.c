@@ -33,7 +33,8 @@ ucPlanView uc_plan_view(const ucPlan* d)
 ucStatus uc_plan_guess(ucPlan* d, const double* z, const double* u)
 {
   if (!d || !d->z || !z != !u) return UC_ERR_ARGUMENT;
-  uci_plan_kkt_join(d->kkt);
+  if (z) uci_plan_kkt_join(d->kkt);
+  else uci_plan_kkt_forget(d->kkt); /* cold: KLU's pivots too, as a new plan's */
   if (z) memcpy(d->z, z, sizeof(double) * (size_t)(d->N + 1) * UC_NZ);
   if (u) memcpy(d->u, u, sizeof(double) * (size_t)d->N * (size_t)d->nu);
   d->iter = z ? 0 : -1; /* -1: uc_plan_solve fills z, u, lam from its x0 */

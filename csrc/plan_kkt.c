@@ -63,7 +63,7 @@ struct ucPlanKKT {
     pthread_t tid;
     pthread_mutex_t mu;
     pthread_cond_t cv;
-    pid_t pid; /* the process that started it: a forked child has no such thread */
+    pid_t pid; /* the process that started it: a child forked since has no such thread */
     const ucPlan* d;
     int live, done, klu;
     ucStatus status;
@@ -311,6 +311,22 @@ static ucStatus sparse_step(ucPlanKKT* s, const ucPlan* d, int klu, double* err)
   return st == UC_OK ? checked_solve(s, klu, err) : st;
 }
 
+/* The helper threads of all plans, counted: fork() waits until none runs (pthread_atfork),
+ * so a child never holds a half-made step -- a child has none of its parent's threads, and
+ * a KLU numeric object half built by one could be neither used nor freed. The wait is at
+ * most the rest of one Newton step. */
+static pthread_mutex_t bg_mu = PTHREAD_MUTEX_INITIALIZER;
+static pthread_cond_t bg_idle = PTHREAD_COND_INITIALIZER;
+static int bg_running;
+static pthread_once_t bg_once = PTHREAD_ONCE_INIT;
+static void bg_prepare(void)
+{
+  pthread_mutex_lock(&bg_mu);
+  while (bg_running > 0) pthread_cond_wait(&bg_idle, &bg_mu);
+}
+static void bg_release(void) { pthread_mutex_unlock(&bg_mu); }
+static void bg_register(void) { pthread_atfork(bg_prepare, bg_release, bg_release); }
+
 static void* sparse_step_thread(void* arg)
 {
   ucPlanKKT* s = arg;
@@ -320,26 +336,31 @@ static void* sparse_step_thread(void* arg)
   s->bg.status = st, s->bg.err = err, s->bg.done = 1;
   pthread_cond_signal(&s->bg.cv);
   pthread_mutex_unlock(&s->bg.mu);
+  /* last: from here on the thread touches nothing of s, and a fork may proceed */
+  pthread_mutex_lock(&bg_mu);
+  if (--bg_running == 0) pthread_cond_broadcast(&bg_idle);
+  pthread_mutex_unlock(&bg_mu);
   return NULL;
 }
 
 int uci_plan_kkt_busy(const ucPlanKKT* s) { return s && s->bg.live; }
 
+void uci_plan_kkt_forget(ucPlanKKT* s)
+{
+  if (!s) return;
+  uci_plan_kkt_join(s);
+  if (s->num) klu_free_numeric(&s->num, &s->common);
+}
+
 void uci_plan_kkt_join(ucPlanKKT* s)
 {
   if (!s || !s->bg.live) return;
   s->bg.live = 0;
-  if (s->bg.pid == getpid()) {
-    pthread_join(s->bg.tid, NULL);
-    pthread_cond_destroy(&s->bg.cv);
-    pthread_mutex_destroy(&s->bg.mu);
-  } else {
-    /* a child forked while the parent's thread factored: the thread is not here, its
-     * half-written factors are worthless (LDL rewrites them whole; KLU's numeric object
-     * may be half freed or half built: dropped, not freed, so the next factorization is
-     * a fresh one), its mutex may be held by no one forever: left alone */
-    s->num = NULL;
-  }
+  /* in a child forked since, the thread is not there to join, but it had finished (the fork
+   * waited for it, bg_prepare): its step is whole, its mutex free */
+  if (s->bg.pid == getpid()) pthread_join(s->bg.tid, NULL);
+  pthread_cond_destroy(&s->bg.cv);
+  pthread_mutex_destroy(&s->bg.mu);
 }
 
 /* sparse_step(s, d, klu, err), heard by the ucInterrupt of stop: for a large horizon (N >=
@@ -360,7 +381,12 @@ static ucStatus sparse_step_interruptibly(ucPlanKKT* s, const ucPlan* d, int klu
   }
   s->bg.d = d, s->bg.klu = klu, s->bg.done = 0, s->bg.status = UC_ERR_SOLVE;
   s->bg.err = INFINITY, s->bg.pid = getpid();
-  if (pthread_create(&s->bg.tid, NULL, sparse_step_thread, s)) {
+  pthread_once(&bg_once, bg_register);
+  pthread_mutex_lock(&bg_mu); /* not while a fork is under way (bg_prepare holds it) */
+  int failed = pthread_create(&s->bg.tid, NULL, sparse_step_thread, s);
+  if (!failed) bg_running++;
+  pthread_mutex_unlock(&bg_mu);
+  if (failed) {
     pthread_cond_destroy(&s->bg.cv);
     pthread_mutex_destroy(&s->bg.mu);
     return sparse_step(s, d, klu, err);

@@ -599,7 +599,8 @@ ucPlanView uc_plan_view(const ucPlan* d);
 void uc_plan_interrupt(ucPlan* d, const ucInterrupt* it);
 
 /* the next solve's start: z ((N+1) x UC_NZ) and u (N x nu) copied into d's iterate
- * (the multipliers kept), or with both NULL a cold start (z_k = z_0, u = 0, lam = 0).
+ * (the multipliers kept), or with both NULL a cold start (z_k = z_0, u = 0, lam = 0; KLU's
+ * pivots forgotten too: the next solve is a new plan's, to the bit).
  * UC_ERR_ARGUMENT when only one of them is given. */
 ucStatus uc_plan_guess(ucPlan* d, const double* z, const double* u);
 

@@ -706,10 +706,12 @@ static void test_plan_interrupt_handoff(void)
           !memcmp(a.lam, b.lam, sizeof(double) * (size_t)N * UC_NZ) &&
           !memcmp(a.x, b.x, sizeof(double) * (size_t)(N + 1) * UC_NX) && a.cost == b.cost &&
           a.kkt_error == b.kkt_error);
-    /* interrupted again, warm; a child forked now has no helper thread: its next solve
-     * drops the half-made factors and, cold, still equals the fresh plan's */
+    /* interrupted again (cold: a warm start may converge before its first such poll); fork()
+     * waits for the helper thread to finish its step (a child has no thread to join): the
+     * child's next solve, cold, equals the fresh plan's */
     bp.busy_polls = 0;
     uc_plan_interrupt(d, &in);
+    CHECK(uc_plan_guess(d, NULL, NULL) == UC_OK);
     CHECK(uc_plan_solve(&m, &p, d, x0, 1000, 1) == UC_ERR_INTERRUPTED);
     CHECK(uci_plan_kkt_busy(d->kkt));
     fflush(stdout);
@@ -720,6 +722,7 @@ static void test_plan_interrupt_handoff(void)
                  uc_plan_solve(&m, &p, d, x0, 3, 1) == UC_OK &&
                  !memcmp(uc_plan_view(d).u, b.u, sizeof(double) * (size_t)nu) &&
                  !memcmp(uc_plan_view(d).z, b.z, sizeof(double) * (size_t)nz);
+      uc_plan_delete(d), uc_plan_delete(fresh); /* leak-free under valgrind too */
       _exit(same ? 0 : 1);
     }
     int wst = -1;
