@@ -714,6 +714,7 @@ static void test_plan_interrupt_handoff(void)
     CHECK(uc_plan_guess(d, NULL, NULL) == UC_OK);
     CHECK(uc_plan_solve(&m, &p, d, x0, 1000, 1) == UC_ERR_INTERRUPTED);
     CHECK(uci_plan_kkt_busy(d->kkt));
+#ifndef __SANITIZE_THREAD__ /* TSan counts the parent's helper, unjoinable here, a leak */
     fflush(stdout);
     pid_t child = fork();
     if (child == 0) {
@@ -727,6 +728,7 @@ static void test_plan_interrupt_handoff(void)
     }
     int wst = -1;
     CHECK(child > 0 && waitpid(child, &wst, 0) == child && WIFEXITED(wst) && WEXITSTATUS(wst) == 0);
+#endif
     /* and deleted at once (uc_plan_delete joins the thread before freeing its arrays) */
     CHECK(uci_plan_kkt_busy(d->kkt));
     uc_plan_delete(d);
