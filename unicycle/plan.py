@@ -223,7 +223,8 @@ class Planner:
         self._stages = None if zref is None else zref.copy()
 
     def reset(self) -> None:
-        """Forget the iterate: the next solve starts from the constant current state."""
+        """Forget the iterate (and KLU's pivots): the next solve starts from the constant
+        current state, as a new Planner's does, to the bit."""
         _core.plan_guess(self._cap, None, None)
         self._warm = False
         self._evaluated = False
