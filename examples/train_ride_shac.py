@@ -16,6 +16,7 @@ on seeds 0..99 (examples/evaluate.py's) and written as <out>/model.zip + vecnorm
 from __future__ import annotations
 
 import argparse
+import copy
 import csv
 import json
 import os
@@ -24,6 +25,9 @@ import time
 from evaluate import evaluate  # examples/evaluate.py, beside this file
 
 CURVE_SEEDS = list(range(1000, 1020))
+#: held-out seeds of the checkpoint choice (--select): disjoint from seeds 0..99 and from the
+#: 1000 seeds 1000..1999 that docs/rl.md scores on, so nothing is chosen on a test seed
+SELECT_SEEDS = list(range(20000, 20032))
 
 
 def main(argv=None):
@@ -34,6 +38,14 @@ def main(argv=None):
     ap.add_argument("--iters", type=int, default=2000)
     ap.add_argument("--max-seconds", type=float, default=540.0)
     ap.add_argument("--eval-every", type=float, default=30.0, help="seconds of training")
+    ap.add_argument("--eval-every-iters", type=int, default=None,
+                    help="evaluate every this many iterations instead (deterministic points)")
+    ap.add_argument("--late-horizon", type=int, default=None,
+                    help="the window length from --late-from iterations on")
+    ap.add_argument("--late-from", type=int, default=0)
+    ap.add_argument("--select", action="store_true",
+                    help="keep the policy of the evaluation point that scores best on the "
+                         "held-out SELECT_SEEDS (falls, then |v_err| + |heading_err|)")
     ap.add_argument("--actor-lr", type=float, default=2e-3)
     ap.add_argument("--critic-lr", type=float, default=2e-3)
     ap.add_argument("--gamma", type=float, default=0.99)
@@ -64,6 +76,7 @@ def main(argv=None):
                      critic_lr=args.critic_lr, net=tuple(args.net), action_noise=args.noise,
                      grad_clip=args.grad_clip, critic_epochs=args.critic_epochs,
                      through_caps=not args.zero_past_caps,
+                     late_horizon=args.late_horizon or 0, late_from=args.late_from,
                      seed=args.seed)
     learner = SHAC(env, cfg, total_iters=args.iters)
     rows, train_s = [], 0.0
@@ -80,6 +93,22 @@ def main(argv=None):
               f"{row[6]:.1f}", flush=True)
         return r
 
+    best = {"key": None}
+
+    def select():
+        """Score the current policy on SELECT_SEEDS; keep it if it is the best so far."""
+        if not args.select:
+            return
+        r = evaluate(args.env, learner.policy(), SELECT_SEEDS)
+        key = (r["falls"], r.get("v_err", 0.0) + r.get("heading_err", 0.0), -r["mean_return"])
+        print(f"    select: falls {r['falls']} score {key[1]:.4f}", flush=True)
+        if best["key"] is None or key < best["key"]:
+            best.update(key=key, iters=learner.iters, wall_s=train_s,
+                        state=copy.deepcopy((learner.actor.state_dict(),
+                                             learner.critic.state_dict(),
+                                             learner.norm.mean, learner.norm.var,
+                                             learner.norm.count)))
+
     r = score()
     while learner.iters < args.iters and train_s < args.max_seconds:
         t0 = time.perf_counter()
@@ -87,14 +116,24 @@ def main(argv=None):
         train_s += time.perf_counter() - t0
         if learner.iters % 50 == 0:
             print(f"  iter {learner.iters} {stats}", flush=True)
-        if train_s >= next_eval + args.eval_every:
+        due = (learner.iters % args.eval_every_iters == 0 if args.eval_every_iters
+               else train_s >= next_eval + args.eval_every)
+        if due:
             next_eval = train_s
             r = score()
+            select()
             if args.stop_at is not None and r["falls"] == 0 and (
                     task == "balance" or max(r["v_err"], r["heading_err"]) <= args.stop_at):
                 break
     if rows[-1][0] != learner.iters:
         score()
+        select()
+    if args.select:
+        actor, critic, mean, var, count = best["state"]
+        learner.actor.load_state_dict(actor)
+        learner.critic.load_state_dict(critic)
+        learner.norm.mean, learner.norm.var, learner.norm.count = mean, var, count
+        print(f"selected the policy of iteration {best['iters']} ({best['wall_s']:.1f} s)")
     path, vn = export_sb3(learner, args.env, os.path.join(args.out, "model.zip"),
                           os.path.join(args.out, "vecnormalize.pkl"))
     with open(os.path.join(args.out, "curve.csv"), "w", newline="") as f:
@@ -105,6 +144,9 @@ def main(argv=None):
     result = evaluate(args.env, learner.policy(), list(range(100)))
     result.update(train_wall_s=train_s, iterations=learner.iters, env_steps=learner.env_steps,
                   args=vars(args))
+    if args.select:
+        result.update(selected_iteration=best["iters"], selected_wall_s=best["wall_s"],
+                      selected_score=list(best["key"]))
     with open(os.path.join(args.out, "result.json"), "w") as f:
         json.dump(result, f, indent=1)
     print(json.dumps({k: v for k, v in result.items() if k != "seeds"}, indent=1))

@@ -144,6 +144,18 @@ def test_shac_smoke_deterministic_finite_and_learning_signal():
     assert l1.env_steps == 3 * 8 * 8
 
 
+def test_shac_window_lengthens_at_late_from():
+    from unicycle.learn.shac import SHAC, SHACConfig
+
+    env = DiffEnv(4, task="ride", seed=1)
+    learner = SHAC(env, SHACConfig(horizon=3, late_horizon=5, late_from=2), total_iters=10)
+    steps = []
+    for _ in range(3):
+        learner.iteration()
+        steps.append(learner.env_steps)
+    assert steps == [4 * 3, 4 * 6, 4 * 11]  # windows of 3, 3, then 5 control steps
+
+
 def _evaluate_module():
     spec = importlib.util.spec_from_file_location(
         "evaluate", os.path.join(ROOT, "examples", "evaluate.py"))
@@ -168,9 +180,10 @@ def test_committed_shac_policies_score(name, env_id):
     finally:
         torch.set_num_threads(threads)
     assert r["falls"] == 0
-    if "Ride" in env_id:  # measured on these seeds: 0.096 m/s, 0.070 rad (docs/rl.md); PPO
-        # leaves 0.22 m/s, 0.41 rad and never turning 0.25 rad (issue 21's 0.05 bars: not met)
-        assert r["v_err"] <= 0.15 and r["heading_err"] <= 0.12
+    if "Ride" in env_id:  # measured on these seeds: 0.0175 m/s, 0.0021 rad; PPO leaves
+        # 0.22 m/s, 0.41 rad, never turning 0.25 rad, the policy before long windows 0.096 m/s,
+        # 0.070 rad; issue 21's bars are 0.05 / 0.05 (on seeds 0..99: docs/rl.md)
+        assert r["v_err"] <= 0.03 and r["heading_err"] <= 0.01
     else:
         assert r["mean_return"] > 950
 

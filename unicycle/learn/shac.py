@@ -126,6 +126,8 @@ class Critic(nn.Module):
 @dataclasses.dataclass
 class SHACConfig:
     horizon: int = 32           # h: control steps per window through the simulator
+    late_horizon: int = 0       # if > 0: the window from iteration late_from on (see below)
+    late_from: int = 0
     gamma: float = 0.99
     lam: float = 0.95           # TD(lambda) of the critic targets
     actor_lr: float = 2e-3
@@ -172,9 +174,18 @@ class SHAC:
         for opt, lr in ((self.actor_opt, self.cfg.actor_lr), (self.critic_opt, self.cfg.critic_lr)):
             opt.lr = lr * k
 
+    def window(self):
+        """The window length of the next iteration: `horizon`, then `late_horizon` from
+        iteration `late_from` on. Short windows learn to balance cheaply; tracking the speed
+        needs long ones: slowing an inverted pendulum down starts by speeding the wheel up
+        (the body must first lean back), so within 0.32 s every way to slow down looks like a
+        loss and only the critic's tail can say otherwise (docs/rl.md)."""
+        c = self.cfg
+        return c.late_horizon if c.late_horizon > 0 and self.iters >= c.late_from else c.horizon
+
     def iteration(self):
         c, env = self.cfg, self.env
-        n, h = env.n, c.horizon
+        n, h = env.n, self.window()
         self._decay()
         z = env.z.detach()
         obs_buf, rew_buf, next_v, cut = [], [], [], []
