@@ -31,6 +31,9 @@ def main(argv=None):
     ap.add_argument("--ppo", required=True)
     ap.add_argument("--title", default="unicycle/Ride-v1, from scratch")
     ap.add_argument("--out", required=True)
+    ap.add_argument("--mark", type=float, default=None,
+                    help="SHAC's training second where its window lengthens (a vertical line)")
+    ap.add_argument("--mark-label", default="SHAC: h 32 -> 128")
     args = ap.parse_args(argv)
     import matplotlib
 
@@ -56,6 +59,10 @@ def main(argv=None):
         ax[1].set(xlabel="training wall-clock (s)", yscale="log",
                   ylabel="mean over the last 5 s\n(20 held-out episodes)")
         ax[1].legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.02, 1.0))
+    if args.mark is not None:
+        for a in ax:
+            a.axvline(args.mark, color="C3", lw=0.8, ls="-.", label=args.mark_label)
+        ax[-1].legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.02, 1.0) if ride else None)
     fig.tight_layout()
     fig.savefig(args.out, dpi=110)
 

@@ -1,14 +1,18 @@
 """Train Balance-v1 or Ride-v1 from scratch with SHAC through the exact step gradients.
 
-    python examples/train_ride_shac.py --env unicycle/Ride-v1 --out runs/ride_shac \
-        --figure docs/figures/rl_ride_shac_curve.png
+    python examples/train_ride_shac.py --env unicycle/Ride-v1 --actor-lr 5e-3 --gamma 0.995 \
+        --iters 900 --late-horizon 128 --late-from 700 --eval-every-iters 50 --select \
+        --max-seconds 590 --out runs/ride_shac
     python examples/train_ride_shac.py --env unicycle/Balance-v1 --out runs/balance_shac
 
 No expert, no imitation data: the learner (`unicycle.learn.shac.SHAC`) reads the env's own
 observation and outputs the env's normalized actions; the reward it differentiates is the
 env's (`unicycle.learn.task`, equal to the C reward to rounding). Every --eval-every seconds of
-training the current policy is scored on 20 held-out seeded episodes (seeds 1000..1019, not
-counted as training time); training stops at --max-seconds or --iters. At the end it is scored
+training (or every --eval-every-iters iterations) the current policy is scored on 20 held-out
+seeded episodes (seeds 1000..1019: the learning curve; not counted as training time); training
+stops at --max-seconds or --iters, or with --stop-at at the first evaluation on 32 other
+held-out seeds (20000..20031, disjoint from every test seed) that meets it; --select keeps the
+policy that scored best on those seeds. At the end it is scored
 on seeds 0..99 (examples/evaluate.py's) and written as <out>/model.zip + vecnormalize.pkl
 (stable_baselines3.PPO.load), <out>/curve.csv and <out>/result.json.
 """
@@ -36,6 +40,8 @@ def main(argv=None):
     ap.add_argument("--envs", type=int, default=64, help="envs in the batch")
     ap.add_argument("--horizon", type=int, default=32)
     ap.add_argument("--iters", type=int, default=2000)
+    ap.add_argument("--decay-iters", type=int, default=None,
+                    help="iterations over which the learning rates decay (default: --iters)")
     ap.add_argument("--max-seconds", type=float, default=540.0)
     ap.add_argument("--eval-every", type=float, default=30.0, help="seconds of training")
     ap.add_argument("--eval-every-iters", type=int, default=None,
@@ -57,10 +63,9 @@ def main(argv=None):
                     help="Ride's capped terms without slope past the caps (the plain gradient)")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--stop-at", type=float, default=None,
-                    help="stop when a held-out evaluation has no fall and, for Ride, both "
-                         "errors at most this")
+                    help="stop when the evaluation on SELECT_SEEDS has no fall and, for Ride, "
+                         "both errors at most this")
     ap.add_argument("--out", default="runs/ride_shac")
-    ap.add_argument("--figure", default=None)
     args = ap.parse_args(argv)
 
     import torch
@@ -78,7 +83,7 @@ def main(argv=None):
                      through_caps=not args.zero_past_caps,
                      late_horizon=args.late_horizon or 0, late_from=args.late_from,
                      seed=args.seed)
-    learner = SHAC(env, cfg, total_iters=args.iters)
+    learner = SHAC(env, cfg, total_iters=args.decay_iters or args.iters)
     rows, train_s = [], 0.0
     next_eval = 0.0
 
@@ -96,9 +101,10 @@ def main(argv=None):
     best = {"key": None}
 
     def select():
-        """Score the current policy on SELECT_SEEDS; keep it if it is the best so far."""
-        if not args.select:
-            return
+        """Score the current policy on SELECT_SEEDS; keep it if it is the best so far (with
+        --select); returns that evaluation (None without --select or --stop-at)."""
+        if not args.select and args.stop_at is None:
+            return None
         r = evaluate(args.env, learner.policy(), SELECT_SEEDS)
         key = (r["falls"], r.get("v_err", 0.0) + r.get("heading_err", 0.0), -r["mean_return"])
         print(f"    select: falls {r['falls']} score {key[1]:.4f}", flush=True)
@@ -108,8 +114,9 @@ def main(argv=None):
                                              learner.critic.state_dict(),
                                              learner.norm.mean, learner.norm.var,
                                              learner.norm.count)))
+        return r
 
-    r = score()
+    score()
     while learner.iters < args.iters and train_s < args.max_seconds:
         t0 = time.perf_counter()
         stats = learner.iteration()
@@ -120,10 +127,10 @@ def main(argv=None):
                else train_s >= next_eval + args.eval_every)
         if due:
             next_eval = train_s
-            r = score()
-            select()
-            if args.stop_at is not None and r["falls"] == 0 and (
-                    task == "balance" or max(r["v_err"], r["heading_err"]) <= args.stop_at):
+            score()
+            rs = select()
+            if args.stop_at is not None and rs["falls"] == 0 and (
+                    task == "balance" or max(rs["v_err"], rs["heading_err"]) <= args.stop_at):
                 break
     if rows[-1][0] != learner.iters:
         score()
