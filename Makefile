@@ -96,14 +96,19 @@ view-deps:
 	    echo "make: chromium could not be installed: the browser test is skipped"; \
 	fi
 
-# the suite on both cores (pytest-xdist, a test file per worker), less the packaging checks:
-# those build an sdist and a wheel in fresh venvs (3 min), `make test-packaging`, run by CI
+# the suite on both cores (pytest-xdist; worksteal: test_generated's sympy derivations are
+# 2 of its longest tests, so a test file per worker leaves one core idle for a minute), less
+# the packaging checks: those build an sdist and a wheel in fresh venvs (3 min), `make
+# test-packaging`, run by CI. UNICYCLE_CTEST_DONE: the C tests just ran (ctest), so
+# test_generated does not build and run them a second time
 PYTEST_JOBS ?= 2
 test: build ctest view-deps
-	$(PY) -m pytest tests -q -n $(PYTEST_JOBS) --dist loadfile -m "not packaging"
+	UNICYCLE_CTEST_DONE=1 $(PY) -m pytest tests -q -n $(PYTEST_JOBS) --dist worksteal -m "not packaging"
 
+# the sdist, the wheel (and with UNICYCLE_RLLIB=1 the RLlib venv, as CI does): each test is
+# mostly one process building or installing, so they share the two cores
 test-packaging: build
-	$(PY) -m pytest tests -q -m packaging
+	$(PY) -m pytest tests -q -m packaging -n $(PYTEST_JOBS) --dist load -rs
 
 # Ray RLlib in its own virtual environment (Ray pins its own gymnasium): examples/train_rllib.py
 # from a checkout root with the package installed (tests/test_rllib_venv.py; 2-3 min here,

@@ -1,5 +1,6 @@
 #!/usr/bin/env bash
-# AddressSanitizer + UndefinedBehaviorSanitizer run of the whole project.
+# AddressSanitizer + UndefinedBehaviorSanitizer run of the C core, the binding and the tests
+# that drive them.
 #
 # Copies the tree to build/asan/src (so the normal in-place build is left
 # alone), builds the core and the extension there with UNICYCLE_SANITIZE=1,
@@ -8,7 +9,7 @@
 # interpreter. Any report stops the run with a non-zero status: ASan errors
 # abort, UBSan is made fatal (-fno-sanitize-recover, halt_on_error).
 #
-#   scripts/sanitize.sh [pytest args...]    (default: the whole suite but packaging)
+#   scripts/sanitize.sh [pytest args...]    (default: the suite's C-driving tests; PY_ONLY below)
 # Environment: PYTHON (default python3), CC (default gcc).
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -48,7 +49,19 @@ cd "$SRC"
 # the import must resolve to the sanitized copy, not an installed unicycle
 LD_PRELOAD="$ASAN_LIB" PYTHONMALLOC=malloc "$PYTHON" -c \
   "import unicycle, sys; f = unicycle._core.__file__; print(f); sys.exit(not f.startswith('$SRC'))"
-if [ $# -eq 0 ]; then set -- tests -q -n "${PYTEST_JOBS:-2}" --dist loadfile -m "not packaging and not slow" -p no:cacheprovider; fi
+# default: the tests that drive the C core and the binding. Left out are those whose C calls
+# the kept ones already make and whose time goes to Python: sympy's derivations (their C
+# build is the C-test run above), the docs' and examples' code blocks, notebooks, figures,
+# the browser, the CLI, video, and the RL clients (rl-zoo3, torchrl, SB3 policies); about a
+# third of the suite's time, and ASan slows Python's own allocations most
+PY_ONLY="test_generated test_docs test_examples test_jupyter test_reproduce test_view test_cli
+  test_lint test_env_video test_env_clients test_env_sb3 test_rl_zoo test_ride_policy
+  test_reference_selfcheck"
+if [ $# -eq 0 ]; then
+  set -- tests -q -n "${PYTEST_JOBS:-2}" --dist worksteal -m "not packaging and not slow" \
+    -p no:cacheprovider
+  for t in $PY_ONLY; do set -- "$@" --ignore="tests/$t.py"; done
+fi
 start=$(date +%s)
 LD_PRELOAD="$ASAN_LIB" PYTHONMALLOC=malloc "$PYTHON" -m pytest "$@"
 echo "sanitize: pytest under ASan+UBSan took $(( $(date +%s) - start )) s, no reports"

@@ -31,6 +31,8 @@ def test_generated_jacobian_code_is_current(tmp_path):
 
 def test_c_core_tests_pass(tmp_path):
     """The plain-C test binary (tests/c/test_core.c), built strict, without Python."""
+    if os.environ.get("UNICYCLE_CTEST_DONE") == "1":
+        pytest.skip("make test ran the C tests just before (make ctest)")
     cc = os.environ.get("CC", "cc")
     if not shutil.which(cc):
         pytest.skip("no C compiler")
