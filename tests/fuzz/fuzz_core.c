@@ -308,6 +308,40 @@ static int consistent(const ucModel* m, const double* x)
   return 1;
 }
 
+/* the spectral condition number of the mass matrix at q (cyclic Jacobi on the symmetric
+ * 11 x 11): the rounding of two algorithms for one derivative differs in proportion to it */
+static double mass_condition(const ucModel* m, const double* q)
+{
+  enum { N = UC_NQ };
+  double M[N * N];
+  uc_mass_matrix(m, q, M);
+  for (int sweep = 0; sweep < 60; sweep++) {
+    double off = 0, diag = 0;
+    for (int i = 0; i < N; i++)
+      for (int j = 0; j < N; j++) *(i == j ? &diag : &off) += M[i * N + j] * M[i * N + j];
+    if (!(off > 1e-30 * diag)) break;
+    for (int p = 0; p < N; p++)
+      for (int r = p + 1; r < N; r++) {
+        double apr = M[p * N + r];
+        if (apr == 0) continue;
+        double th = (M[r * N + r] - M[p * N + p]) / (2 * apr);
+        double t = (th >= 0 ? 1 : -1) / (fabs(th) + sqrt(th * th + 1));
+        double c = 1 / sqrt(t * t + 1), s = t * c;
+        for (int k = 0; k < N; k++) { /* columns p, r */
+          double a = M[k * N + p], b = M[k * N + r];
+          M[k * N + p] = c * a - s * b, M[k * N + r] = s * a + c * b;
+        }
+        for (int k = 0; k < N; k++) { /* rows p, r */
+          double a = M[p * N + k], b = M[r * N + k];
+          M[p * N + k] = c * a - s * b, M[r * N + k] = s * a + c * b;
+        }
+      }
+  }
+  double lo = INFINITY, hi = 0;
+  for (int i = 0; i < N; i++) lo = fmin(lo, fabs(M[i * N + i])), hi = fmax(hi, fabs(M[i * N + i]));
+  return lo > 0 ? hi / lo : INFINITY;
+}
+
 /* reverse mode: fails where uc_step fails (or on bad arguments), else finite
  * cotangents, uc_step's end state, and the transposed Jacobians' product */
 static void check_vjp(const ucModel* m, const double* x0, ucActuation act, const double* u,
@@ -330,6 +364,10 @@ static void check_vjp(const ucModel* m, const double* x0, ucActuation act, const
    * x0. Off it (the loops open, the rates off A qd = 0) each mode differentiates a
    * different extension, so only the statuses and finiteness above are contracts there */
   if (sv == UC_OK && sj == UC_OK && consistent(m, x0)) {
+    /* and both round: by about 1e-16 kappa (measured: <= 0.13 u kappa at kappa ~ 1e3,
+     * 1.4e-5 at kappa = 1e15, the fuzzed turntable inertia of 8.9e12 kg m^2 beside zero
+     * link inertias, corpus/vjp_ill_conditioned) */
+    double tol = 1e-6 + 1e-14 * mass_condition(m, x0);
     int nd = UC_NZ + nu;
     for (int j = 0; j < UC_NS + nu; j++) {
       double want = j < 2 ? g[j] : 0, bound = j < 2 ? fabs(g[j]) : 0;
@@ -346,7 +384,7 @@ static void check_vjp(const ucModel* m, const double* x0, ucActuation act, const
         }
       }
       double got = j < UC_NS ? gs[j] : gu[j - UC_NS];
-      REQUIRE(fabs(got - want) <= 1e-6 * bound + 1e-300);
+      REQUIRE(fabs(got - want) <= tol * bound + 1e-300);
     }
   }
   if (nu > 0) check_vjp_lanes(m, x0, act, u, g, dt, substeps, sv, xv, gs, gu);
