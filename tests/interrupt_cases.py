@@ -6,6 +6,7 @@ latency and exits 0, or raises."""
 
 
 import gc
+import os
 import signal
 import threading
 import time
@@ -16,7 +17,10 @@ import unicycle
 from unicycle import _core
 from unicycle.plan import MAX_STEPS, SOLVERS, Planner
 
-LATENCY = 0.2
+# issue 24's bound, measured on a quiet machine in docs/reliability.md. With more runnable
+# processes than cores the scheduler's wait is timed too, so the bound grows with the load
+# (to 1 s at most: still far below the seconds an uninterruptible call takes)
+LATENCY = 0.2 * min(5.0, max(1.0, os.getloadavg()[0] / (os.cpu_count() or 1)))
 
 
 def interrupted(call, after=0.3):

@@ -18,8 +18,13 @@ CASES = pathlib.Path(__file__).with_name("interrupt_cases.py")
 @pytest.mark.parametrize("case", ["case_batch_step_is_interrupted_at_a_block_boundary",
                                   "case_step_jacobians_is_interrupted",
                                   "case_planner_solve_is_interrupted_and_keeps_its_iterate",
-                                  "case_planner_solve_large_ldl",
-                                  "case_planner_solve_large_klu",
+                                  # the reference solves take 8-13 s, several times that
+                                  # under ASan, which tests/c's plan_interrupt_handoff
+                                  # covers: slow, left out of make sanitize
+                                  pytest.param("case_planner_solve_large_ldl",
+                                               marks=pytest.mark.slow),
+                                  pytest.param("case_planner_solve_large_klu",
+                                               marks=pytest.mark.slow),
                                   "case_planner_solve_large_riccati",
                                   "case_simulate_mpc_large",
                                   "case_simulate_is_interrupted"])
