@@ -378,19 +378,61 @@ ucStatus uc_batch_reset(ucBatch* b, const int64_t* idx, size_t k, const double* 
   return UC_OK;
 }
 
+void uci_assemble_lanes(const uciLanes* lanes, size_t k, const ucModel* const* ms,
+                        const double* const* ss, double* const* xs, int32_t* st)
+{
+  for (size_t i0 = 0; i0 < k; i0 += (size_t)lanes->width) {
+    size_t g = k - i0;
+    const uciLanes* path = lanes;
+    const ucModel* mp[UCI_MAX_LANES];
+    const double* sp[UCI_MAX_LANES];
+    double* xp[UCI_MAX_LANES];
+    double pad[UC_NX];
+    int32_t stl[UCI_MAX_LANES];
+    if (g < (size_t)lanes->width) path = uci_lanes_for(lanes, (int)g);
+    else g = (size_t)lanes->width;
+    /* a partial group: copies of its first env, whose results go to scratch */
+    for (int l = 0; l < path->width; l++) {
+      size_t i = (size_t)l < g ? i0 + (size_t)l : i0;
+      mp[l] = ms[i];
+      sp[l] = ss[i];
+      xp[l] = (size_t)l < g ? xs[i] : pad;
+    }
+    path->assemble(mp, sp, xp, stl);
+    for (size_t l = 0; l < g; l++) st[i0 + l] = stl[l];
+  }
+}
+
 ucStatus uc_batch_assemble(const ucBatch* b, const int64_t* idx, size_t k, const double* f,
                            double* x, size_t* bad)
 {
   if (!b || !b->x || (k && (!f || !x))) return UC_ERR_ARGUMENT;
   for (size_t j = 0; j < k; j++)
     if (idx && (idx[j] < 0 || (size_t)idx[j] >= b->n)) return UC_ERR_ARGUMENT;
-  for (size_t j = 0; j < k; j++) {
-    const ucModel* m = uci_model_of(b, idx ? (size_t)idx[j] : j);
-    ucStatus st = uc_full_state(m, f + UC_NZ * j, x + UC_NX * j);
-    if (st != UC_OK) {
-      if (bad) *bad = j;
-      return st;
+  /* assemble_lanes.h's, the batch's lane width at a time, in blocks */
+  enum { BLOCK = 64 };
+  const uciLanes* lanes = uci_lanes();
+  for (size_t j0 = 0; j0 < k; j0 += BLOCK) {
+    size_t g = k - j0 < BLOCK ? k - j0 : BLOCK;
+    const ucModel* ms[BLOCK];
+    const double* ss[BLOCK];
+    double* xs[BLOCK];
+    double s[BLOCK][UC_NS];
+    int32_t st[BLOCK];
+    for (size_t l = 0; l < g; l++) {
+      size_t j = j0 + l;
+      ms[l] = uci_model_of(b, idx ? (size_t)idx[j] : j);
+      s[l][0] = s[l][1] = 0;
+      memcpy(s[l] + 2, f + UC_NZ * j, sizeof(double) * UC_NZ);
+      ss[l] = s[l];
+      xs[l] = x + UC_NX * j;
     }
+    uci_assemble_lanes(lanes, g, ms, ss, xs, st);
+    for (size_t l = 0; l < g; l++)
+      if (st[l] != UC_OK) {
+        if (bad) *bad = j0 + l;
+        return (ucStatus)st[l];
+      }
   }
   return UC_OK;
 }

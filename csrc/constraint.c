@@ -4,6 +4,7 @@
 #define UCL_FN(name) ucl1_##name
 #define UCL_STAGES_ONLY
 #include "lane_step.h" /* the kernels and the projection, at one lane */
+#include "assemble_lanes.h" /* the assembly, at one lane */
 
 #include <math.h>
 #include <string.h>
@@ -43,62 +44,29 @@ void uc_constraint_bias(const ucModel* m, const double* q, const double* qd, dou
   b[5] = -w * ca;
 }
 
-/* knee by circle-circle intersection in the pitch plane (x forward, z up):
- * hip (hx, hz), pedal (px, pz), thigh 2 e2, shank 2 e4; the knee in front */
-static int knee(double hx, double hz, double px, double pz, double a, double b,
-                double* kx, double* kz)
-{
-  double dx = px - hx, dz = pz - hz, d2 = dx * dx + dz * dz, d = sqrt(d2);
-  if (!(d > fabs(a - b) && d < a + b)) return 1;
-  double l = (a * a - b * b + d2) / (2 * d);  /* hip to the chord, along d */
-  double h = sqrt(a * a - l * l);            /* half chord */
-  double ux = dx / d, uz = dz / d;
-  /* (-uz, ux) is d turned so that a downward d points forward (+x) */
-  *kx = hx + l * ux - h * uz;
-  *kz = hz + l * uz + h * ux;
-  return 0;
-}
-
+/* the assembly is assemble_lanes.h's at one lane: the batch's lanes run the
+ * same source, so Model.full_state, Batch.assemble and the differentiable
+ * step give the same bits */
 ucStatus uc_assemble(const ucModel* m, double psi, double beta, double alpha, double gamma,
                      double eta, double x0, double y0, double* q)
 {
-  const ucParams* p = &m->p;
-  double in[7] = {psi, beta, alpha, gamma, eta, x0, y0};
-  if (!ucu_all_finite(in, 7)) return UC_ERR_NONFINITE;
-  /* plane coordinates relative to the wheel centre; the frames' Ry(t)
-   * sends (a, 0, b) to (a cos t + b sin t, 0, -a sin t + b cos t) */
-  double hx = p->e1 * sin(beta), hz = p->e1 * cos(beta);
-  double prx = p->e3 * cos(psi), prz = -p->e3 * sin(psi);
-  double kx, kz;
-  memset(q, 0, sizeof(double) * UC_NQ);
-  q[UC_X0] = x0;
-  q[UC_Y0] = y0;
-  q[UC_PSI] = psi;
-  q[UC_ALPHA] = alpha;
-  q[UC_GAMMA] = gamma;
-  q[UC_BETA] = beta;
-  q[UC_ETA] = eta;
-  for (int side = 0; side < 2; side++) {
-    double px = side ? -prx : prx, pz = side ? -prz : prz;
-    if (knee(hx, hz, px, pz, 2 * p->e2, 2 * p->e4, &kx, &kz)) return UC_ERR_ASSEMBLY;
-    /* thigh: knee - hip = 2 e2 (cos(beta + th), -sin(beta + th));
-     * shank: knee - pedal = 2 e4 (sin(psi + th), cos(psi + th)) */
-    double th_thigh = atan2(-(kz - hz), kx - hx) - beta;
-    double th_shank = atan2(kx - px, kz - pz) - psi;
-    q[side ? UC_TH3 : UC_TH1] = remainder(th_thigh, UC_TWO_PI);
-    q[side ? UC_TH4 : UC_TH2] = remainder(th_shank, UC_TWO_PI);
-  }
-  return UC_OK;
+  double ql[UC_NQ];
+  ucl_i st = UC_OK;
+  ucl1_assemble_q(P(m), psi, beta, alpha, gamma, eta, x0, y0, ql, &st);
+  if (st == UC_OK) memcpy(q, ql, sizeof ql);
+  return (ucStatus)st;
 }
 
 ucStatus uc_full_state(const ucModel* m, const double* z, double* x)
 {
-  static const int FREE[UC_NFREE] = {UC_PSI, UC_ALPHA, UC_GAMMA, UC_BETA, UC_ETA};
-  memset(x, 0, sizeof(double) * UC_NX);
-  ucStatus st = uc_assemble(m, z[0], z[3], z[1], z[2], z[4], 0, 0, x);
-  if (st != UC_OK) return st;
-  for (int r = 0; r < UC_NFREE; r++) x[UC_NQ + FREE[r]] = z[5 + r];
-  return uc_complete_velocity(m, x, x + UC_NQ);
+  ucl1_model lm;
+  double s[UC_NS] = {0, 0};
+  ucl_i st = UC_OK;
+  ucl1_load_model(&m, &lm);
+  memcpy(s + 2, z, sizeof(double) * UC_NZ);
+  ucl1_full_state(&lm, s, x, &st);
+  if (st != UC_OK) memset(x, 0, sizeof(double) * UC_NX);
+  return (ucStatus)st;
 }
 
 ucStatus uc_complete_velocity(const ucModel* m, const double* q, double* qd)

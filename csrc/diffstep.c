@@ -1,7 +1,7 @@
 /* diffstep.c -- the differentiable step on the 12-state s = (x0, y0, z) of n
  * envs, for the PyTorch and JAX faces (unicycle/_diffstep.py, the FFI
- * handlers): each env's 22-state assembled from s (uc_batch_assemble: the
- * knees closed in front, the dependent rates completed), then the step
+ * handlers): each env's 22-state assembled from s (assemble_lanes.h, in
+ * lanes: the knees closed in front, the dependent rates completed), then the step
  * (uci_env_step_lanes, the batch step's own lanes) or the VJP
  * (uci_step_vjp_lanes), a block of envs at a time on each of the batch's
  * workers, so one wake-up of the pool does it all (a second one costs a
@@ -22,39 +22,24 @@ typedef struct {
   int chunks;
 } diff_job;
 
-/* envs i0 .. i0 + k - 1 assembled into b->x through uc_batch_assemble; an
- * env that cannot be (a non-finite number, a loop that does not close) gets
- * its status and a zero state */
-static void assemble_block(const diff_job* j, size_t i0, size_t k)
+/* envs i0 .. i0 + k - 1 assembled into b->x from their 12-states, the
+ * path's width at a time (assemble_lanes.h, the bits of uc_full_state with
+ * x0, y0 set); an env that cannot be (a non-finite number, a loop that does
+ * not close) gets its status and a zero state */
+static void assemble_block(const diff_job* j, const uciLanes* lanes, size_t i0, size_t k)
 {
   ucBatch* b = j->b;
-  int64_t idx[BLOCK];
-  double f[BLOCK * 10];
-  size_t done = 0;
+  const ucModel* ms[BLOCK];
+  const double* ss[BLOCK];
+  double* xs[BLOCK];
   for (size_t l = 0; l < k; l++) {
-    idx[l] = (int64_t)(i0 + l);
-    memcpy(f + 10 * l, j->s + (i0 + l) * UC_NS + 2, sizeof(double) * 10);
-  }
-  while (done < k) {
-    size_t bad = 0;
-    ucStatus st = uc_batch_assemble(b, idx + done, k - done, f + 10 * done,
-                                    b->x + (i0 + done) * UC_NX, &bad);
-    size_t end = st == UC_OK ? k : done + bad;
-    for (size_t l = done; l < end; l++) {
-      size_t i = i0 + l;
-      double* xi = b->x + i * UC_NX;
-      xi[UC_X0] = j->s[i * UC_NS];
-      xi[UC_Y0] = j->s[i * UC_NS + 1];
-      b->status[i] = ucu_all_finite(xi, UC_NX) ? UC_OK : UC_ERR_NONFINITE;
-      b->t[i] = 0;
-    }
-    if (st == UC_OK) break;
-    size_t i = i0 + end; /* the env that failed */
-    memset(b->x + i * UC_NX, 0, sizeof(double) * UC_NX);
-    b->status[i] = st == UC_ERR_ARGUMENT ? UC_ERR_ASSEMBLY : st;
+    size_t i = i0 + l;
+    ms[l] = uci_model_of(b, i);
+    ss[l] = j->s + i * UC_NS;
+    xs[l] = b->x + i * UC_NX;
     b->t[i] = 0;
-    done = end + 1;
   }
+  uci_assemble_lanes(lanes, k, ms, ss, xs, b->status + i0);
 }
 
 static void share(const diff_job* j, int w, size_t* lo, size_t* hi)
@@ -84,7 +69,7 @@ static void run_step(void* arg, int w)
   share(j, w, &lo, &hi);
   for (size_t i0 = lo; i0 < hi; i0 += BLOCK) {
     size_t k = hi - i0 < BLOCK ? hi - i0 : BLOCK;
-    assemble_block(j, i0, k);
+    assemble_block(j, lanes, i0, k);
     const ucModel* ms[UCI_MAX_LANES];
     double* xs[UCI_MAX_LANES];
     const double* us[UCI_MAX_LANES];
@@ -125,12 +110,13 @@ static void run_vjp(void* arg, int w)
 {
   const diff_job* j = arg;
   ucBatch* b = j->b;
+  const uciLanes* lanes = uci_lanes();
   const size_t nu = (size_t)b->nu;
   size_t lo, hi;
   share(j, w, &lo, &hi);
   for (size_t i0 = lo; i0 < hi; i0 += BLOCK) {
     size_t k = hi - i0 < BLOCK ? hi - i0 : BLOCK;
-    assemble_block(j, i0, k);
+    assemble_block(j, lanes, i0, k);
     const ucModel* ms[BLOCK];
     const double *xs[BLOCK], *us[BLOCK], *gp[BLOCK];
     uciVjpOut out[BLOCK];

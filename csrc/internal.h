@@ -98,6 +98,20 @@ ucStatus ucl8_task_load(const ucTask* t, ucBatch* b, const void* actions, int f3
 void uci_task_env(const ucTask* t, const ucModel* m, const double* x, const double* command,
                   const double* noise, float* obs, const double* u, int nu, double* reward);
 
+/* the 22-states of a group of lanes from their 12-states (assemble_lanes.h):
+ * env l's model ms[l], 12-state ss[l], 22-state into xs[l] (zeros where
+ * status[l] != UC_OK); pointers may repeat */
+typedef void (*uci_assemble_fn)(const ucModel* const* ms, const double* const* ss,
+                                double* const* xs, int32_t* status);
+void ucl1_assemble_group(const ucModel* const* ms, const double* const* ss, double* const* xs,
+                         int32_t* status);
+void ucl2_assemble_group(const ucModel* const* ms, const double* const* ss, double* const* xs,
+                         int32_t* status);
+void ucl4_assemble_group(const ucModel* const* ms, const double* const* ss, double* const* xs,
+                         int32_t* status);
+void ucl8_assemble_group(const ucModel* const* ms, const double* const* ss, double* const* xs,
+                         int32_t* status);
+
 typedef struct uciLanes {
   const char* name; /* scalar, avx2, avx512 (x86-64), neon (aarch64) */
   int width;        /* lanes per group */
@@ -105,11 +119,18 @@ typedef struct uciLanes {
   uci_task_fn task; /* the task's outputs of a range of envs, width at a time */
   uci_load_fn load; /* the actions checked and clipped */
   const struct uciLanes* narrower; /* the next narrower path, NULL for one lane */
+  uci_assemble_fn assemble;        /* 22-states from 12-states */
 } uciLanes;
 const uciLanes* uci_lanes(void); /* lanes.c: the path chosen for this process */
 /* the path for a last group of k envs: the narrowest of lanes and the paths
  * below it that still holds all k in one group (1 env: the scalar step) */
 const uciLanes* uci_lanes_for(const uciLanes* lanes, int k);
+
+/* the 22-states of k envs from their 12-states, lanes->width at a time (a
+ * last partial group padded): env l's model ms[l], 12-state ss[l], xs[l]
+ * (zeros where st[l] != UC_OK); st[l] UC_OK or the env's failure (batch.c) */
+void uci_assemble_lanes(const uciLanes* lanes, size_t k, const ucModel* const* ms,
+                        const double* const* ss, double* const* xs, int32_t* st);
 
 /* uc_env_step of k <= lanes->width envs at once, dense, torques given:
  * env l's model ms[l], state xs[l] (written only on success, as uc_step),

@@ -9,6 +9,7 @@
 #define UCL_W 4
 #define UCL_FN(name) ucl4_##name
 #include "lane_step.h"
+#include "assemble_lanes.h"
 #include "jacobian_lanes.h"
 #include "vjp_lanes.h"
 #include "task_lanes.h"

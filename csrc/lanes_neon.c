@@ -6,6 +6,7 @@
 #define UCL_W 2
 #define UCL_FN(name) ucl2_##name
 #include "lane_step.h"
+#include "assemble_lanes.h"
 #include "jacobian_lanes.h"
 #include "vjp_lanes.h"
 #include "task_lanes.h"

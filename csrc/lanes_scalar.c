@@ -12,6 +12,7 @@
 #define UCL_W 1
 #define UCL_FN(name) ucl1_##name
 #include "lane_step.h"
+#include "assemble_lanes.h"
 #include "jacobian_lanes.h"
 #include "vjp_lanes.h"
 #include "task_lanes.h"
