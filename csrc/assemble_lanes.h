@@ -20,18 +20,7 @@
  *
  * Included after lane_step.h (UCL_W, UCL_FN as there). */
 
-/* f(a, b) of libm, lane by lane */
-static inline ucl_d UCL_FN(libm_atan2)(ucl_d y, ucl_d x)
-{
-#if UCL_W == 1
-  return atan2(y, x);
-#else
-  ucl_d r;
-  for (int l = 0; l < UCL_W; l++) r[l] = atan2(y[l], x[l]);
-  return r;
-#endif
-}
-
+/* sin and cos of libm, lane by lane */
 static inline void UCL_FN(libm_sin_cos)(ucl_d x, ucl_d* s, ucl_d* c)
 {
 #if UCL_W == 1
@@ -110,8 +99,8 @@ static inline void UCL_FN(assemble_q)(const ucl_d* p, ucl_d psi, ucl_d beta, ucl
     UCL_FAIL(UCL_FN(knee)(hx, hz, px, pz, 2 * e2, 2 * e4, &kx, &kz), UC_ERR_ASSEMBLY);
     /* thigh: knee - hip = 2 e2 (cos(beta + th), -sin(beta + th));
      * shank: knee - pedal = 2 e4 (sin(psi + th), cos(psi + th)) */
-    ucl_d th_thigh = UCL_FN(libm_atan2)(-(kz - hz), kx - hx) - beta;
-    ucl_d th_shank = UCL_FN(libm_atan2)(kx - px, kz - pz) - psi;
+    ucl_d th_thigh = UCL_FN(atan2)(-(kz - hz), kx - hx) - beta;
+    ucl_d th_shank = UCL_FN(atan2)(kx - px, kz - pz) - psi;
     q[side ? UC_TH3 : UC_TH1] = UCL_FN(wrap)(th_thigh);
     q[side ? UC_TH4 : UC_TH2] = UCL_FN(wrap)(th_shank);
   }
@@ -131,7 +120,11 @@ static inline void UCL_FN(full_state)(const UCL_FN(model) * m, const ucl_d* s, u
   UCL_FN(assemble_q)(m->p, z[0], z[3], z[1], z[2], z[4], zero, zero, x, st);
   for (int i = 0; i < UC_NQ; i++) x[UC_NQ + i] = zero;
   for (int r = 0; r < UC_NFREE; r++) x[UC_NQ + FREE[r]] = z[5 + r];
-  UCL_FN(trig)(x, sc);
+  /* complete_velocity reads the trigonometry of psi, alpha, beta and the
+   * legs (as in project) */
+  UCL_FN(trig_range)(x, sc, 0, 2);
+  UCL_FN(sincos)(x[UC_BETA], &sc[6], &sc[7]);
+  UCL_FN(trig_range)(x, sc, 5, 9);
   UCL_FN(complete_velocity)(m, sc, x + UC_NQ, st);
   x[UC_X0] = s[0];
   x[UC_Y0] = s[1];
@@ -145,17 +138,27 @@ static inline void UCL_FN(full_state)(const UCL_FN(model) * m, const ucl_d* s, u
 void UCL_FN(assemble_group)(const ucModel* const* ms, const double* const* ss, double* const* xs,
                             int32_t* status)
 {
-  UCL_FN(model) m;
-  ucl_d s[UC_NS], x[UC_NX];
+  UCL_FN(model) m; /* the assembly reads its parameters only */
+  ucl_d *p = m.p, s[UC_NS], x[UC_NX];
   ucl_i stv = {0}, *st = &stv;
-  UCL_FN(load_model)(ms, &m);
+  int shared = 1; /* one model for the group (a batch of Table 1): a splat, not W loads */
+  for (int l = 1; l < UCL_W; l++) shared &= ms[l] == ms[0];
+  const double* p0 = (const double*)&ms[0]->p;
+  if (shared)
+    for (int i = 0; i < UC_NPARAM; i++) p[i] = UCL_SPLAT(p0[i]);
+  else
+    for (int l = 0; l < UCL_W; l++)
+      for (int i = 0; i < UC_NPARAM; i++) UCL_LANE_SET(p[i], l, ((const double*)&ms[l]->p)[i]);
   for (int l = 0; l < UCL_W; l++)
     for (int i = 0; i < UC_NS; i++) UCL_LANE_SET(s[i], l, ss[l][i]);
   UCL_FN(full_state)(&m, s, x, st);
   for (int l = 0; l < UCL_W; l++) {
     int32_t code = (int32_t)UCL_LANE(stv, l);
     status[l] = code;
-    for (int i = 0; i < UC_NX; i++) xs[l][i] = code == UC_OK ? UCL_LANE(x[i], l) : 0.0;
+    if (code == UC_OK)
+      for (int i = 0; i < UC_NX; i++) xs[l][i] = UCL_LANE(x[i], l);
+    else
+      memset(xs[l], 0, sizeof(double) * UC_NX);
   }
 }
 #endif

@@ -99,7 +99,10 @@ static void run_step(void* arg, int w)
       const double* x = b->x + i * UC_NX;
       double* o = j->s_next + i * UC_NS;
       j->status[i] = b->status[i];
-      for (int r = 0; r < UC_NS; r++) o[r] = b->status[i] == UC_OK ? x[ROW[r]] : NAN;
+      if (b->status[i] == UC_OK)
+        for (int r = 0; r < UC_NS; r++) o[r] = x[ROW[r]];
+      else
+        for (int r = 0; r < UC_NS; r++) o[r] = NAN;
     }
   }
 }

@@ -152,6 +152,8 @@ ucStatus uci_batch_step_then(ucBatch* b, const double* u, const uint8_t* reset,
 
 /* sin and cos of x, the arithmetic of every lane (lane.h) */
 void ucu_sincos(double x, double* s, double* c);
+/* atan2 as every lane computes it (lane.h): libm's bits, mostly without libm */
+double ucu_atan2(double y, double x);
 
 /* env i's model: its own, or the one all envs share */
 static inline const ucModel* uci_model_of(const ucBatch* b, size_t i)

@@ -51,6 +51,7 @@ typedef int64_t ucl_i;
 #define UCL_SQRT(x) sqrt(x)
 #define UCL_FABS(x) fabs(x)
 #define UCL_BITS(x) ucl_bits1(x)
+#define UCL_FROM_BITS(i) ucl_from_bits1(i)
 #define UCL_LANE(v, l) (v)
 #define UCL_LANE_SET(v, l, s) ((v) = (s))
 #define UCL_SPLAT(s) ((double)(s))
@@ -58,6 +59,11 @@ static inline int64_t ucl_bits1(double x)
 {
   union { double d; int64_t i; } u = {x};
   return u.i;
+}
+static inline double ucl_from_bits1(int64_t i)
+{
+  union { int64_t i; double d; } u = {i};
+  return u.d;
 }
 #else
 typedef double ucl_d __attribute__((vector_size(8 * UCL_W)));
@@ -67,6 +73,7 @@ typedef int64_t ucl_i __attribute__((vector_size(8 * UCL_W)));
 #define UCL_SELI(m, a, b) (((a) & (m)) | ((b) & ~(m)))
 #define UCL_FABS(x) ((ucl_d)((ucl_i)(x) & (int64_t)0x7fffffffffffffffLL))
 #define UCL_BITS(x) ((ucl_i)(x))
+#define UCL_FROM_BITS(i) ((ucl_d)(i))
 #define UCL_LANE(v, l) ((v)[l])
 #define UCL_LANE_SET(v, l, s) ((v)[l] = (s))
 #define UCL_SPLAT(s) ((s) - (ucl_d){0}) /* s - (+0) is s, -0 too */
@@ -153,6 +160,131 @@ static inline void UCL_FN(sincos)(ucl_d x, ucl_d* s, ucl_d* c)
   }
   *s = so;
   *c = co;
+}
+
+/* ---- atan2 with libm's bits, mostly without libm ----
+ * The exact value to about 2^-60 relative in double-double: with num, den
+ * the smaller and the larger of |y|, |x|, the table point c = k/8 nearest
+ * num/den, atan(num/den) = atan c + atan u with u = (num - c den) / (den +
+ * c num) in double-double (Dekker's exact product, Knuth's exact sum, no
+ * FMA; |u| <= 1/16: Taylor to u^17), then the quadrant (pi/2, pi as hi +
+ * lo). Rounded to double it is the correctly rounded atan2, except
+ * where the exact value lies within UCL_ATAN2_TIE ulp of a midpoint
+ * between two doubles: there (about 2 * UCL_ATAN2_TIE of the arguments)
+ * and for zeros, non-finite numbers and magnitudes beyond 2^+-400, libm is
+ * called lane by lane. So the result is libm's whenever libm is within
+ * 1/2 + UCL_ATAN2_TIE - 0.003 ulp of the exact value: glibc's atan2 was
+ * measured within 0.5 + 4e-6 ulp of this one over 1e8 arguments
+ * (benchmarks/simd/atan2_error.py; its error against mpmath there too), so
+ * on glibc the bits are those the scalar core had with libm's atan2, and on
+ * any libm every lane width gives the same bits. */
+#define UCL_ATAN2_TIE 0.05
+
+/* s + e = a + b exactly (Knuth) */
+static inline void UCL_FN(two_sum)(ucl_d a, ucl_d b, ucl_d* s, ucl_d* e)
+{
+  ucl_d x = a + b, bv = x - a, av = x - bv;
+  *s = x;
+  *e = (a - av) + (b - bv);
+}
+
+/* p + e = a b exactly (Dekker: Veltkamp's split, |a|, |b| < 2^996) */
+static inline void UCL_FN(two_prod)(ucl_d a, ucl_d b, ucl_d* p, ucl_d* e)
+{
+  const double split = 134217729.0; /* 2^27 + 1 */
+  ucl_d ca = split * a, cb = split * b;
+  ucl_d ah = ca - (ca - a), bh = cb - (cb - b), al = a - ah, bl = b - bh;
+  ucl_d x = a * b;
+  *p = x;
+  *e = ((ah * bh - x) + ah * bl + al * bh) + al * bl;
+}
+
+/* h + e, |e| <= ulp(h) / 2: atan2(y, x) in double-double, and the lanes
+ * whose rounding h is not safe (or whose arguments are out of range) */
+static inline ucl_d UCL_FN(atan2_dd)(ucl_d y, ucl_d x, ucl_d* e_out, ucl_i* slow_out)
+{
+  static const double AH[9] = {
+    0.0, 0.12435499454676144, 0.24497866312686414, 0.35877067027057225, 0.4636476090008061,
+    0.5585993153435624, 0.6435011087932844, 0.7188299996216245, 0.7853981633974483,
+  };
+  static const double AL[9] = {
+    0.0, -3.1253241424539383e-18, 1.0698755618734451e-17, -2.4623815582638635e-17,
+    2.2698777452961687e-17, -5.4556305485916264e-18, 1.5834785051444286e-17,
+    -2.1478388444456983e-17, 3.061616997868383e-17,
+  };
+  const double pio2_h = 1.5707963267948966, pio2_l = 6.123233995736766e-17;
+  const double pi_h = 3.141592653589793, pi_l = 1.2246467991473532e-16;
+  const double shift = 6755399441055744.0; /* 1.5 * 2^52: rounds to an integer */
+  ucl_d ax = UCL_FABS(x), ay = UCL_FABS(y);
+  ucl_i swap = UCL_TRUE(ay > ax);
+  ucl_d num = UCL_SEL(swap, ax, ay), den = UCL_SEL(swap, ay, ax);
+  ucl_i slow = ~(UCL_TRUE(num >= 0x1p-400) & UCL_TRUE(den <= 0x1p400));
+  num = UCL_SEL(slow, UCL_SPLAT(0.5), num); /* harmless numbers in the lanes libm does */
+  den = UCL_SEL(slow, UCL_SPLAT(1.0), den);
+  /* c = k / 8 nearest t = num / den; atan(num / den) = atan c + atan u with
+   * u = (num - c den) / (den + c num), numerator and denominator as hi + lo
+   * (num - c den cancels: computed exactly) */
+  ucl_d t = num / den;
+  ucl_d kf = (8.0 * t + shift) - shift, c = 0.125 * kf;
+  ucl_d p, pe, n1, n1e, Nh, Nl, m, me, Mh, Ml;
+  UCL_FN(two_prod)(c, den, &p, &pe);
+  UCL_FN(two_sum)(num, -p, &n1, &n1e);
+  UCL_FN(two_sum)(n1, n1e - pe, &Nh, &Nl);
+  UCL_FN(two_prod)(c, num, &m, &me);
+  UCL_FN(two_sum)(den, m, &Mh, &Ml);
+  Ml = Ml + me;
+  /* u = uh + ul: uh need not be correctly rounded, ul takes its error */
+  ucl_d rM = 1.0 / Mh, uh = Nh * rM, q, qe;
+  UCL_FN(two_prod)(uh, Mh, &q, &qe);
+  ucl_d ul = ((((Nh - q) - qe) + Nl) - uh * Ml) * rM;
+  /* atan(uh + ul) = uh + ul / (1 + uh^2) + uh z P(z), z = uh^2 */
+  ucl_d z = uh * uh;
+  ucl_d P = -1.0 / 3 + z * (1.0 / 5 + z * (-1.0 / 7 + z * (1.0 / 9 + z * (-1.0 / 11 + z * (
+            1.0 / 13 + z * (-1.0 / 15 + z * (1.0 / 17)))))));
+  ucl_d lo = (ul - ul * z) + uh * (z * P);
+  ucl_d ah = UCL_SPLAT(0.0), al = ah; /* atan c as hi + lo: selects, not a gather */
+  for (int k = 1; k < 9; k++) {
+    ucl_i at = UCL_TRUE(kf == (double)k);
+    ah = UCL_SEL(at, UCL_SPLAT(AH[k]), ah);
+    al = UCL_SEL(at, UCL_SPLAT(AL[k]), al);
+  }
+  ucl_d s, se;
+  UCL_FN(two_sum)(ah, uh, &s, &se);
+  lo = se + (al + lo); /* atan t = s + lo */
+  /* the quadrant: C + sg atan t, (C, sg) = (0, +), (pi/2, -) when swapped,
+   * (pi, -) for x < 0, (pi/2, +) for both */
+  ucl_i xneg = UCL_TRUE(x < 0);
+  ucl_i neg = swap ^ xneg;
+  ucl_d zero = UCL_SPLAT(0.0);
+  ucl_d ch = UCL_SEL(swap, UCL_SPLAT(pio2_h), UCL_SEL(xneg, UCL_SPLAT(pi_h), zero));
+  ucl_d cl = UCL_SEL(swap, UCL_SPLAT(pio2_l), UCL_SEL(xneg, UCL_SPLAT(pi_l), zero));
+  s = UCL_SEL(neg, -s, s);
+  lo = UCL_SEL(neg, -lo, lo);
+  ucl_d r, re;
+  UCL_FN(two_sum)(ch, s, &r, &re);
+  re = re + (cl + lo);
+  ucl_d h = r + re, e = re - (h - r); /* |r| >= |re| */
+  /* the rounding is safe unless h + e is within UCL_ATAN2_TIE ulp of a
+   * midpoint, or h a power of two (the spacing below it halves) */
+  ucl_i hb = UCL_BITS(h);
+  ucl_d ulp = UCL_FROM_BITS(hb & 0x7ff0000000000000LL) * 0x1p-52;
+  slow |= ~UCL_TRUE(UCL_FABS(e) < (0.5 - UCL_ATAN2_TIE) * ulp);
+  slow |= UCL_TRUE((hb & 0x000fffffffffffffLL) == 0);
+  ucl_i yneg = UCL_TRUE(y < 0);
+  *e_out = UCL_SEL(yneg, -e, e);
+  *slow_out = slow;
+  return UCL_SEL(yneg, -h, h);
+}
+
+static inline ucl_d UCL_FN(atan2)(ucl_d y, ucl_d x)
+{
+  ucl_d e;
+  ucl_i slow;
+  ucl_d h = UCL_FN(atan2_dd)(y, x, &e, &slow);
+  if (UCL_ANY(slow))
+    for (int l = 0; l < UCL_W; l++)
+      if (UCL_LANE(slow, l)) UCL_LANE_SET(h, l, atan2(UCL_LANE(y, l), UCL_LANE(x, l)));
+  return h;
 }
 
 #endif

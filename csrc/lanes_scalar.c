@@ -27,6 +27,11 @@ void ucu_sincos(double x, double* s, double* c)
   ucl1_sincos(x, s, c);
 }
 
+double ucu_atan2(double y, double x)
+{
+  return ucl1_atan2(y, x);
+}
+
 /* uc_acceleration_jacobians' tangents (jacobian.c): jacobian_lanes.h's at
  * one lane, so the accelerations' derivatives are the step Jacobians' own
  * arithmetic */
