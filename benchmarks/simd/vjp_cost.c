@@ -1,14 +1,15 @@
 /* vjp_cost.c -- CPU time of the reverse mode against the forward step, per env, one thread.
  *
  *   make build/vjp_cost   (the core's C files with the wheel's flags, -O3)
- *   UNICYCLE_ISA=avx2 build/vjp_cost [n] [repeats]
+ *   UNICYCLE_ISA=avx2 build/vjp_cost [n] [repeats] [threads]
  *
  * PATTERN 2, dt = 0.01, 1 substep, n envs at random moderate 12-states. Rows:
  * uc_batch_step; uc_batch_step_diff (the 12-state in: the assembly, the step, the
  * selection: what unicycle.torch.step and unicycle.jax.step run); uc_batch_step_vjp (the
  * VJP at the batch's states); uc_batch_step_diff_vjp (the assembly and the VJP: their
- * backward). CPU time of the thread (CLOCK_THREAD_CPUTIME_ID: a busy machine's preemption
- * is not counted), the least of the repeats, and each row's ratio to the step. */
+ * backward). CPU time (CLOCK_PROCESS_CPUTIME_ID: a busy machine's preemption is not
+ * counted; with threads > 1, every worker's), the least of the repeats, and each row's
+ * ratio to the step; with threads > 1 also the wall time's least. */
 #define _POSIX_C_SOURCE 200809L
 #include "unicycle.h"
 
@@ -18,10 +19,12 @@
 #include <string.h>
 #include <time.h>
 
+static int wall; /* measure the wall clock instead */
+
 static double cpu(void)
 {
   struct timespec t;
-  clock_gettime(CLOCK_THREAD_CPUTIME_ID, &t);
+  clock_gettime(wall ? CLOCK_MONOTONIC : CLOCK_PROCESS_CPUTIME_ID, &t);
   return (double)t.tv_sec + 1e-9 * (double)t.tv_nsec;
 }
 
@@ -29,9 +32,10 @@ int main(int argc, char** argv)
 {
   size_t n = argc > 1 ? (size_t)atol(argv[1]) : 4096;
   int repeats = argc > 2 ? atoi(argv[2]) : 20;
+  int threads = argc > 3 ? atoi(argv[3]) : 1;
   ucBatch b;
   ucBatchDef def = uc_default_batch_def();
-  def.n = n, def.dt = 1e-2, def.threads = 1, def.gamma_max = def.beta_max = INFINITY;
+  def.n = n, def.dt = 1e-2, def.threads = threads, def.gamma_max = def.beta_max = INFINITY;
   if (uc_batch_init(&b, &def, NULL) != UC_OK) return 1;
   double *s = calloc(n * UC_NS, sizeof(double)), *u = calloc(n * 4, sizeof(double));
   double *sn = calloc(n * UC_NS, sizeof(double)), *x0 = calloc(n * UC_NX, sizeof(double));
@@ -50,31 +54,34 @@ int main(int argc, char** argv)
   memcpy(x0, b.x, sizeof(double) * n * UC_NX);
   const char* names[4] = {"step", "step_diff (12-state in and out)", "step_vjp",
                           "step_diff_vjp (12-state in)"};
-  double best[4] = {INFINITY, INFINITY, INFINITY, INFINITY};
-  for (int r = 0; r < repeats; r++) {
-    double t[5];
-    memcpy(b.x, x0, sizeof(double) * n * UC_NX);
-    memset(b.status, 0, sizeof(int32_t) * n);
-    t[0] = cpu();
-    uc_batch_step(&b, u, NULL);
-    t[1] = cpu();
-    uc_batch_step_diff(&b, s, u, sn, st);
-    t[2] = cpu();
-    memcpy(b.x, x0, sizeof(double) * n * UC_NX);
-    memset(b.status, 0, sizeof(int32_t) * n);
-    double t2b = cpu();
-    uc_batch_step_vjp(&b, u, g, NULL, gs, gu, st);
-    t[3] = cpu();
-    uc_batch_step_diff_vjp(&b, s, u, g, gs, gu, st);
-    t[4] = cpu();
-    double d[4] = {t[1] - t[0], t[2] - t[1], t[3] - t2b, t[4] - t[3]};
+  for (wall = 0; wall <= (threads > 1); wall++) {
+    double best[4] = {INFINITY, INFINITY, INFINITY, INFINITY};
+    for (int r = 0; r < repeats; r++) {
+      double t[5];
+      memcpy(b.x, x0, sizeof(double) * n * UC_NX);
+      memset(b.status, 0, sizeof(int32_t) * n);
+      t[0] = cpu();
+      uc_batch_step(&b, u, NULL);
+      t[1] = cpu();
+      uc_batch_step_diff(&b, s, u, sn, st);
+      t[2] = cpu();
+      memcpy(b.x, x0, sizeof(double) * n * UC_NX);
+      memset(b.status, 0, sizeof(int32_t) * n);
+      double t2b = cpu();
+      uc_batch_step_vjp(&b, u, g, NULL, gs, gu, st);
+      t[3] = cpu();
+      uc_batch_step_diff_vjp(&b, s, u, g, gs, gu, st);
+      t[4] = cpu();
+      double d[4] = {t[1] - t[0], t[2] - t[1], t[3] - t2b, t[4] - t[3]};
+      for (int k = 0; k < 4; k++)
+        if (d[k] < best[k]) best[k] = d[k];
+    }
+    printf("%s lanes, n = %zu, %d thread%s, least %s of %d\n", uc_isa(), n, threads,
+           threads > 1 ? "s" : "", wall ? "wall time" : "CPU time", repeats);
     for (int k = 0; k < 4; k++)
-      if (d[k] < best[k]) best[k] = d[k];
+      printf("  %-34s %8.3f us/env  %5.2f x step\n", names[k], 1e6 * best[k] / (double)n,
+             best[k] / best[0]);
   }
-  printf("%s lanes, n = %zu, one thread, least CPU time of %d\n", uc_isa(), n, repeats);
-  for (int k = 0; k < 4; k++)
-    printf("  %-34s %8.3f us/env  %5.2f x step\n", names[k], 1e6 * best[k] / (double)n,
-           best[k] / best[0]);
   uc_batch_free(&b);
   return 0;
 }
