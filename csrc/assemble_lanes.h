@@ -94,16 +94,23 @@ static inline void UCL_FN(assemble_q)(const ucl_d* p, ucl_d psi, ucl_d beta, ucl
   q[UC_GAMMA] = gamma;
   q[UC_BETA] = beta;
   q[UC_ETA] = eta;
+  /* both knees, then their four angles together (their atan2s overlap):
+   * thigh: knee - hip = 2 e2 (cos(beta + th), -sin(beta + th));
+   * shank: knee - pedal = 2 e4 (sin(psi + th), cos(psi + th)) */
+  ucl_d ay[4], ax[4], th[4];
   for (int side = 0; side < 2; side++) {
     ucl_d px = side ? -prx : prx, pz = side ? -prz : prz, kx, kz;
     UCL_FAIL(UCL_FN(knee)(hx, hz, px, pz, 2 * e2, 2 * e4, &kx, &kz), UC_ERR_ASSEMBLY);
-    /* thigh: knee - hip = 2 e2 (cos(beta + th), -sin(beta + th));
-     * shank: knee - pedal = 2 e4 (sin(psi + th), cos(psi + th)) */
-    ucl_d th_thigh = UCL_FN(atan2)(-(kz - hz), kx - hx) - beta;
-    ucl_d th_shank = UCL_FN(atan2)(kx - px, kz - pz) - psi;
-    q[side ? UC_TH3 : UC_TH1] = UCL_FN(wrap)(th_thigh);
-    q[side ? UC_TH4 : UC_TH2] = UCL_FN(wrap)(th_shank);
+    ay[2 * side] = -(kz - hz);
+    ax[2 * side] = kx - hx;
+    ay[2 * side + 1] = kx - px;
+    ax[2 * side + 1] = kz - pz;
   }
+  UCL_FN(atan2_n)(4, ay, ax, th);
+  q[UC_TH1] = UCL_FN(wrap)(th[0] - beta);
+  q[UC_TH2] = UCL_FN(wrap)(th[1] - psi);
+  q[UC_TH3] = UCL_FN(wrap)(th[2] - beta);
+  q[UC_TH4] = UCL_FN(wrap)(th[3] - psi);
 }
 
 /* x (22) from the 12-state s = (x0, y0, z) (uc_full_state at x0 = y0 = 0):

@@ -199,9 +199,13 @@ static inline void UCL_FN(two_prod)(ucl_d a, ucl_d b, ucl_d* p, ucl_d* e)
   *e = ((ah * bh - x) + ah * bl + al * bh) + al * bl;
 }
 
-/* h + e, |e| <= ulp(h) / 2: atan2(y, x) in double-double, and the lanes
- * whose rounding h is not safe (or whose arguments are out of range) */
-static inline ucl_d UCL_FN(atan2_dd)(ucl_d y, ucl_d x, ucl_d* e_out, ucl_i* slow_out)
+/* h[j] + e[j], |e| <= ulp(h) / 2: atan2(y[j], x[j]) in double-double for j < n
+ * (n <= 4, a constant: the n evaluations' statements interleaved, so their
+ * chains of dependent operations overlap), and the lanes whose rounding h is
+ * not safe (or whose arguments are out of range) */
+enum { UCL_ATAN2_MAXN = 4 };
+UCL_INLINE void UCL_FN(atan2_dd)(int n, const ucl_d* y, const ucl_d* x, ucl_d* h, ucl_d* e,
+                                   ucl_i* slow)
 {
   static const double AH[9] = {
     0.0, 0.12435499454676144, 0.24497866312686414, 0.35877067027057225, 0.4636476090008061,
@@ -215,76 +219,103 @@ static inline ucl_d UCL_FN(atan2_dd)(ucl_d y, ucl_d x, ucl_d* e_out, ucl_i* slow
   const double pio2_h = 1.5707963267948966, pio2_l = 6.123233995736766e-17;
   const double pi_h = 3.141592653589793, pi_l = 1.2246467991473532e-16;
   const double shift = 6755399441055744.0; /* 1.5 * 2^52: rounds to an integer */
-  ucl_d ax = UCL_FABS(x), ay = UCL_FABS(y);
-  ucl_i swap = UCL_TRUE(ay > ax);
-  ucl_d num = UCL_SEL(swap, ax, ay), den = UCL_SEL(swap, ay, ax);
-  ucl_i slow = ~(UCL_TRUE(num >= 0x1p-400) & UCL_TRUE(den <= 0x1p400));
-  num = UCL_SEL(slow, UCL_SPLAT(0.5), num); /* harmless numbers in the lanes libm does */
-  den = UCL_SEL(slow, UCL_SPLAT(1.0), den);
-  /* c = k / 8 nearest t = num / den; atan(num / den) = atan c + atan u with
+  enum { N = UCL_ATAN2_MAXN };
+  ucl_i swap[N], sl[N];
+  ucl_d num[N], den[N], kf[N], c[N], Nh[N], Nl[N], Mh[N], Ml[N], uh[N], lo[N];
+  UCL_UNROLL for (int j = 0; j < n; j++) {
+    ucl_d ax = UCL_FABS(x[j]), ay = UCL_FABS(y[j]);
+    swap[j] = UCL_TRUE(ay > ax);
+    num[j] = UCL_SEL(swap[j], ax, ay);
+    den[j] = UCL_SEL(swap[j], ay, ax);
+    sl[j] = ~(UCL_TRUE(num[j] >= 0x1p-400) & UCL_TRUE(den[j] <= 0x1p400));
+    num[j] = UCL_SEL(sl[j], UCL_SPLAT(0.5), num[j]); /* harmless numbers where libm does it */
+    den[j] = UCL_SEL(sl[j], UCL_SPLAT(1.0), den[j]);
+  }
+  /* c = k / 8 nearest num / den; atan(num / den) = atan c + atan u with
    * u = (num - c den) / (den + c num), numerator and denominator as hi + lo
    * (num - c den cancels: computed exactly) */
-  ucl_d t = num / den;
-  ucl_d kf = (8.0 * t + shift) - shift, c = 0.125 * kf;
-  ucl_d p, pe, n1, n1e, Nh, Nl, m, me, Mh, Ml;
-  UCL_FN(two_prod)(c, den, &p, &pe);
-  UCL_FN(two_sum)(num, -p, &n1, &n1e);
-  UCL_FN(two_sum)(n1, n1e - pe, &Nh, &Nl);
-  UCL_FN(two_prod)(c, num, &m, &me);
-  UCL_FN(two_sum)(den, m, &Mh, &Ml);
-  Ml = Ml + me;
-  /* u = uh + ul: uh need not be correctly rounded, ul takes its error */
-  ucl_d rM = 1.0 / Mh, uh = Nh * rM, q, qe;
-  UCL_FN(two_prod)(uh, Mh, &q, &qe);
-  ucl_d ul = ((((Nh - q) - qe) + Nl) - uh * Ml) * rM;
-  /* atan(uh + ul) = uh + ul / (1 + uh^2) + uh z P(z), z = uh^2 */
-  ucl_d z = uh * uh;
-  ucl_d P = -1.0 / 3 + z * (1.0 / 5 + z * (-1.0 / 7 + z * (1.0 / 9 + z * (-1.0 / 11 + z * (
-            1.0 / 13 + z * (-1.0 / 15 + z * (1.0 / 17)))))));
-  ucl_d lo = (ul - ul * z) + uh * (z * P);
-  ucl_d ah = UCL_SPLAT(0.0), al = ah; /* atan c as hi + lo: selects, not a gather */
-  for (int k = 1; k < 9; k++) {
-    ucl_i at = UCL_TRUE(kf == (double)k);
-    ah = UCL_SEL(at, UCL_SPLAT(AH[k]), ah);
-    al = UCL_SEL(at, UCL_SPLAT(AL[k]), al);
+  UCL_UNROLL for (int j = 0; j < n; j++) {
+    ucl_d t = num[j] / den[j];
+    kf[j] = (8.0 * t + shift) - shift;
+    c[j] = 0.125 * kf[j];
   }
-  ucl_d s, se;
-  UCL_FN(two_sum)(ah, uh, &s, &se);
-  lo = se + (al + lo); /* atan t = s + lo */
-  /* the quadrant: C + sg atan t, (C, sg) = (0, +), (pi/2, -) when swapped,
-   * (pi, -) for x < 0, (pi/2, +) for both */
-  ucl_i xneg = UCL_TRUE(x < 0);
-  ucl_i neg = swap ^ xneg;
-  ucl_d zero = UCL_SPLAT(0.0);
-  ucl_d ch = UCL_SEL(swap, UCL_SPLAT(pio2_h), UCL_SEL(xneg, UCL_SPLAT(pi_h), zero));
-  ucl_d cl = UCL_SEL(swap, UCL_SPLAT(pio2_l), UCL_SEL(xneg, UCL_SPLAT(pi_l), zero));
-  s = UCL_SEL(neg, -s, s);
-  lo = UCL_SEL(neg, -lo, lo);
-  ucl_d r, re;
-  UCL_FN(two_sum)(ch, s, &r, &re);
-  re = re + (cl + lo);
-  ucl_d h = r + re, e = re - (h - r); /* |r| >= |re| */
-  /* the rounding is safe unless h + e is within UCL_ATAN2_TIE ulp of a
-   * midpoint, or h a power of two (the spacing below it halves) */
-  ucl_i hb = UCL_BITS(h);
-  ucl_d ulp = UCL_FROM_BITS(hb & 0x7ff0000000000000LL) * 0x1p-52;
-  slow |= ~UCL_TRUE(UCL_FABS(e) < (0.5 - UCL_ATAN2_TIE) * ulp);
-  slow |= UCL_TRUE((hb & 0x000fffffffffffffLL) == 0);
-  ucl_i yneg = UCL_TRUE(y < 0);
-  *e_out = UCL_SEL(yneg, -e, e);
-  *slow_out = slow;
-  return UCL_SEL(yneg, -h, h);
+  UCL_UNROLL for (int j = 0; j < n; j++) {
+    ucl_d p, pe, n1, n1e, m, me;
+    UCL_FN(two_prod)(c[j], den[j], &p, &pe);
+    UCL_FN(two_sum)(num[j], -p, &n1, &n1e);
+    UCL_FN(two_sum)(n1, n1e - pe, &Nh[j], &Nl[j]);
+    UCL_FN(two_prod)(c[j], num[j], &m, &me);
+    UCL_FN(two_sum)(den[j], m, &Mh[j], &Ml[j]);
+    Ml[j] = Ml[j] + me;
+  }
+  /* u = uh + ul: uh need not be correctly rounded, ul takes its error;
+   * atan(uh + ul) = uh + ul / (1 + uh^2) + uh z P(z), z = uh^2 (|u| <= 1/16:
+   * the series to u^15 leaves 2^-64 / 17 of u) */
+  UCL_UNROLL for (int j = 0; j < n; j++) {
+    ucl_d rM = 1.0 / Mh[j], q, qe;
+    uh[j] = Nh[j] * rM;
+    UCL_FN(two_prod)(uh[j], Mh[j], &q, &qe);
+    ucl_d ul = ((((Nh[j] - q) - qe) + Nl[j]) - uh[j] * Ml[j]) * rM;
+    ucl_d z = uh[j] * uh[j];
+    ucl_d P = -1.0 / 3 + z * (1.0 / 5 + z * (-1.0 / 7 + z * (1.0 / 9 + z * (-1.0 / 11 + z * (
+              1.0 / 13 + z * (-1.0 / 15))))));
+    lo[j] = (ul - ul * z) + uh[j] * (z * P);
+  }
+  UCL_UNROLL for (int j = 0; j < n; j++) {
+    ucl_d ah = UCL_SPLAT(0.0), al = ah; /* atan c as hi + lo: selects, not a gather */
+    for (int k = 1; k < 9; k++) {
+      ucl_i at = UCL_TRUE(kf[j] == (double)k);
+      ah = UCL_SEL(at, UCL_SPLAT(AH[k]), ah);
+      al = UCL_SEL(at, UCL_SPLAT(AL[k]), al);
+    }
+    ucl_d s, se;
+    UCL_FN(two_sum)(ah, uh[j], &s, &se);
+    ucl_d l = se + (al + lo[j]); /* atan(num / den) = s + l */
+    /* the quadrant: C + sg atan t, (C, sg) = (0, +), (pi/2, -) when swapped,
+     * (pi, -) for x < 0, (pi/2, +) for both */
+    ucl_i xneg = UCL_TRUE(x[j] < 0);
+    ucl_i neg = swap[j] ^ xneg;
+    ucl_d zero = UCL_SPLAT(0.0);
+    ucl_d ch = UCL_SEL(swap[j], UCL_SPLAT(pio2_h), UCL_SEL(xneg, UCL_SPLAT(pi_h), zero));
+    ucl_d cl = UCL_SEL(swap[j], UCL_SPLAT(pio2_l), UCL_SEL(xneg, UCL_SPLAT(pi_l), zero));
+    s = UCL_SEL(neg, -s, s);
+    l = UCL_SEL(neg, -l, l);
+    ucl_d r, re;
+    UCL_FN(two_sum)(ch, s, &r, &re);
+    re = re + (cl + l);
+    ucl_d hj = r + re, ej = re - (hj - r); /* |r| >= |re| */
+    /* the rounding is safe unless hj + ej is within UCL_ATAN2_TIE ulp of a
+     * midpoint, or hj a power of two (the spacing below it halves) */
+    ucl_i hb = UCL_BITS(hj);
+    ucl_d ulp = UCL_FROM_BITS(hb & 0x7ff0000000000000LL) * 0x1p-52;
+    sl[j] |= ~UCL_TRUE(UCL_FABS(ej) < (0.5 - UCL_ATAN2_TIE) * ulp);
+    sl[j] |= UCL_TRUE((hb & 0x000fffffffffffffLL) == 0);
+    ucl_i yneg = UCL_TRUE(y[j] < 0);
+    h[j] = UCL_SEL(yneg, -hj, hj);
+    e[j] = UCL_SEL(yneg, -ej, ej);
+    slow[j] = sl[j];
+  }
+}
+
+/* out[j] = atan2(y[j], x[j]) for j < n (n <= 4, a constant) */
+UCL_INLINE void UCL_FN(atan2_n)(int n, const ucl_d* y, const ucl_d* x, ucl_d* out)
+{
+  ucl_d e[UCL_ATAN2_MAXN];
+  ucl_i slow[UCL_ATAN2_MAXN], any = {0};
+  UCL_FN(atan2_dd)(n, y, x, out, e, slow);
+  for (int j = 0; j < n; j++) any |= slow[j];
+  if (UCL_ANY(any))
+    for (int j = 0; j < n; j++)
+      for (int l = 0; l < UCL_W; l++)
+        if (UCL_LANE(slow[j], l))
+          UCL_LANE_SET(out[j], l, atan2(UCL_LANE(y[j], l), UCL_LANE(x[j], l)));
 }
 
 static inline ucl_d UCL_FN(atan2)(ucl_d y, ucl_d x)
 {
-  ucl_d e;
-  ucl_i slow;
-  ucl_d h = UCL_FN(atan2_dd)(y, x, &e, &slow);
-  if (UCL_ANY(slow))
-    for (int l = 0; l < UCL_W; l++)
-      if (UCL_LANE(slow, l)) UCL_LANE_SET(h, l, atan2(UCL_LANE(y, l), UCL_LANE(x, l)));
-  return h;
+  ucl_d out;
+  UCL_FN(atan2_n)(1, &y, &x, &out);
+  return out;
 }
 
 #endif

@@ -51,7 +51,8 @@ void compare(long n, uint64_t seed, double* out)
     }
     double e;
     int64_t s;
-    double h = ucl1_atan2_dd(y, x, &e, &s), g = atan2(y, x);
+    double h, g = atan2(y, x);
+    ucl1_atan2_dd(1, &y, &x, &h, &e, &s);
     slow += s != 0;
     mis += ucl1_atan2(y, x) != g;
     if (h != 0 && isfinite(h)) {
