@@ -1,19 +1,21 @@
 /* assemble_lanes.h -- the consistent 22-state of W envs from their free
  * coordinates, on lane.h's types: the one assembly of the core. At one lane
- * (lanes_scalar.c) it is uc_assemble and uc_full_state (constraint.c); the
- * batch's uc_batch_assemble and the differentiable step (diffstep.c) run it
- * W envs at a time on the batch's path (uciLanes.assemble).
+ * (constraint.c) it is uc_assemble and uc_full_state (Model.assemble,
+ * Model.full_state, the task resets, the planner); the batch's
+ * uc_batch_assemble and the differentiable step (diffstep.c) run it W envs
+ * at a time on the batch's path (uciLanes.assemble, lanes_*.c).
  *
  * Each loop is closed on the knee-in-front branch by a circle-circle
  * intersection in the pitch plane, its thigh and shank angles read off by
- * atan2 and wrapped by remainder(., 2 pi); then the dependent rates are
- * completed (lane_step.h's complete_velocity). The four sines and cosines of
- * psi and beta and the four atan2 are libm's, called lane by lane: the same
- * calls at every width, so every path gives the bits of the scalar one, and
- * the bits the core had before it assembled in lanes (the recorded
- * trajectories start from them). They are the cost that is left: about 70 ns
- * of libm per env against the step's 370 ns (AVX-512, vjp_cost), where the
- * scalar assembly cost 330 ns. The wrap is exact arithmetic (remainder's).
+ * atan2 (lane.h's: libm's bits, libm called only near a rounding tie) and
+ * wrapped by an exact remainder(., 2 pi); then the dependent rates are
+ * completed (lane_step.h's complete_velocity). The sines and cosines of psi
+ * and beta are libm's, lane by lane (the same calls at every width). So
+ * every path gives the bits of the scalar one, and those the core had when
+ * it assembled one env at a time with libm (the recorded trajectories start
+ * from them). Cost (vjp_cost, AVX-512): 80 ns per env against the step's
+ * 370 ns, where the scalar assembly cost 310 ns; of the 80, libm's sincos
+ * about 10 and atan2's tie cases about 9.
  *
  * Per-lane status as in the step: a non-finite input, a loop that cannot
  * close (UC_ERR_ASSEMBLY) or a singular velocity block fails its lane only.

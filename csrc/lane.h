@@ -167,17 +167,18 @@ static inline void UCL_FN(sincos)(ucl_d x, ucl_d* s, ucl_d* c)
  * the smaller and the larger of |y|, |x|, the table point c = k/8 nearest
  * num/den, atan(num/den) = atan c + atan u with u = (num - c den) / (den +
  * c num) in double-double (Dekker's exact product, Knuth's exact sum, no
- * FMA; |u| <= 1/16: Taylor to u^17), then the quadrant (pi/2, pi as hi +
- * lo). Rounded to double it is the correctly rounded atan2, except
+ * FMA; |u| <= 1/16: the series to u^15), then the quadrant (pi/2, pi as
+ * hi + lo). Rounded to double it is the correctly rounded atan2, except
  * where the exact value lies within UCL_ATAN2_TIE ulp of a midpoint
- * between two doubles: there (about 2 * UCL_ATAN2_TIE of the arguments)
- * and for zeros, non-finite numbers and magnitudes beyond 2^+-400, libm is
- * called lane by lane. So the result is libm's whenever libm is within
- * 1/2 + UCL_ATAN2_TIE - 0.003 ulp of the exact value: glibc's atan2 was
- * measured within 0.5 + 4e-6 ulp of this one over 1e8 arguments
- * (benchmarks/simd/atan2_error.py; its error against mpmath there too), so
- * on glibc the bits are those the scalar core had with libm's atan2, and on
- * any libm every lane width gives the same bits. */
+ * between two doubles: there (10 % of the arguments) and for zeros,
+ * non-finite numbers and magnitudes beyond 2^+-400, libm is called lane by
+ * lane. So the result is libm's wherever libm is within 1/2 + UCL_ATAN2_TIE
+ * of the exact value, less this value's own error: glibc 2.36's atan2 was
+ * measured at most 0.5227 ulp from it over 10^8 arguments, and gave the
+ * same bits for all of them (benchmarks/simd/atan2_error.py, which also
+ * puts both within 0.51 ulp of mpmath's value). On glibc the assembly thus
+ * keeps the bits it had with libm's atan2 (the recorded trajectories start
+ * from them); on any libm every lane width gives the same bits. */
 #define UCL_ATAN2_TIE 0.05
 
 /* s + e = a + b exactly (Knuth) */
