@@ -42,11 +42,19 @@ static void assemble_block(const diff_job* j, const uciLanes* lanes, size_t i0, 
   uci_assemble_lanes(lanes, k, ms, ss, xs, b->status + i0);
 }
 
-static void share(const diff_job* j, int w, size_t* lo, size_t* hi)
+/* worker w's share of the envs, a block at a time: assembled, then fn on
+ * the block (the forward's step or the VJP) */
+typedef void (*block_fn)(const diff_job* j, const uciLanes* lanes, size_t i0, size_t k);
+static void each_block(const diff_job* j, int w, block_fn fn)
 {
+  const uciLanes* lanes = uci_lanes();
   size_t n = j->b->n;
-  *lo = n * (size_t)w / (size_t)j->chunks;
-  *hi = n * (size_t)(w + 1) / (size_t)j->chunks;
+  size_t lo = n * (size_t)w / (size_t)j->chunks, hi = n * (size_t)(w + 1) / (size_t)j->chunks;
+  for (size_t i0 = lo; i0 < hi; i0 += BLOCK) {
+    size_t k = hi - i0 < BLOCK ? hi - i0 : BLOCK;
+    assemble_block(j, lanes, i0, k);
+    fn(j, lanes, i0, k);
+  }
 }
 
 static const int ROW[UC_NS] = {
@@ -55,94 +63,91 @@ static const int ROW[UC_NS] = {
   UC_NQ + UC_ETA,
 };
 
-/* worker w's share of the step: assemble a block, step its healthy envs W at
- * a time, select their 12-states (NaN rows for the failed) */
-static void run_step(void* arg, int w)
+/* an assembled block's step: its healthy envs W at a time, then their
+ * 12-states selected (NaN rows for the failed) */
+static void step_block(const diff_job* j, const uciLanes* lanes, size_t i0, size_t k)
 {
-  const diff_job* j = arg;
   ucBatch* b = j->b;
-  const uciLanes* lanes = uci_lanes();
   ucStepSpec spec = b->spec;
   spec.sparse = NULL; /* the lanes: the dense solve */
   const size_t nu = (size_t)b->nu;
-  size_t lo, hi;
-  share(j, w, &lo, &hi);
-  for (size_t i0 = lo; i0 < hi; i0 += BLOCK) {
-    size_t k = hi - i0 < BLOCK ? hi - i0 : BLOCK;
-    assemble_block(j, lanes, i0, k);
-    const ucModel* ms[UCI_MAX_LANES];
-    double* xs[UCI_MAX_LANES];
-    const double* us[UCI_MAX_LANES];
-    size_t idx[UCI_MAX_LANES];
-    int32_t st[UCI_MAX_LANES];
-    int g = 0;
-    for (size_t l = 0; l <= k; l++) {
-      size_t i = i0 + l;
-      if (l < k && b->status[i] == UC_OK) {
-        idx[g] = i;
-        ms[g] = uci_model_of(b, i);
-        xs[g] = b->x + i * UC_NX;
-        us[g] = j->u + i * nu;
-        memcpy(b->u_last + i * nu, us[g], sizeof(double) * nu);
-        g++;
-      }
-      if (g == lanes->width || (l == k && g > 0)) {
-        uci_env_step_lanes(lanes, &spec, g, ms, xs, us, st);
-        for (int q = 0; q < g; q++) {
-          b->status[idx[q]] = st[q];
-          if (st[q] == UC_OK || st[q] == UC_ERR_FALL) b->t[idx[q]] += b->spec.dt;
-        }
-        g = 0;
-      }
-    }
-    for (size_t i = i0; i < i0 + k; i++) {
-      const double* x = b->x + i * UC_NX;
-      double* o = j->s_next + i * UC_NS;
-      j->status[i] = b->status[i];
-      if (b->status[i] == UC_OK)
-        for (int r = 0; r < UC_NS; r++) o[r] = x[ROW[r]];
-      else
-        for (int r = 0; r < UC_NS; r++) o[r] = NAN;
-    }
-  }
-}
-
-/* worker w's share of the VJP: assemble a block, then uci_step_vjp_lanes on
- * its healthy envs (zero cotangents for the failed) */
-static void run_vjp(void* arg, int w)
-{
-  const diff_job* j = arg;
-  ucBatch* b = j->b;
-  const uciLanes* lanes = uci_lanes();
-  const size_t nu = (size_t)b->nu;
-  size_t lo, hi;
-  share(j, w, &lo, &hi);
-  for (size_t i0 = lo; i0 < hi; i0 += BLOCK) {
-    size_t k = hi - i0 < BLOCK ? hi - i0 : BLOCK;
-    assemble_block(j, lanes, i0, k);
-    const ucModel* ms[BLOCK];
-    const double *xs[BLOCK], *us[BLOCK], *gp[BLOCK];
-    uciVjpOut out[BLOCK];
-    size_t idx[BLOCK];
-    int32_t st[BLOCK];
-    int g = 0;
-    for (size_t l = 0; l < k; l++) {
-      size_t i = i0 + l;
-      memset(j->gs + i * UC_NS, 0, sizeof(double) * UC_NS);
-      memset(j->gu + i * nu, 0, sizeof(double) * nu);
-      j->status[i] = b->status[i];
-      if (b->status[i] != UC_OK) continue;
+  const ucModel* ms[UCI_MAX_LANES];
+  double* xs[UCI_MAX_LANES];
+  const double* us[UCI_MAX_LANES];
+  size_t idx[UCI_MAX_LANES];
+  int32_t st[UCI_MAX_LANES];
+  int g = 0;
+  for (size_t l = 0; l <= k; l++) {
+    size_t i = i0 + l;
+    if (l < k && b->status[i] == UC_OK) {
       idx[g] = i;
       ms[g] = uci_model_of(b, i);
       xs[g] = b->x + i * UC_NX;
       us[g] = j->u + i * nu;
-      gp[g] = j->g + i * UC_NS;
-      out[g] = (uciVjpOut){NULL, j->gs + i * UC_NS, j->gu + i * nu};
+      memcpy(b->u_last + i * nu, us[g], sizeof(double) * nu);
       g++;
     }
-    uci_step_vjp_lanes(g, b->spec.actuation, ms, xs, us, gp, b->spec.dt, b->spec.substeps, out, st);
-    for (int q = 0; q < g; q++) j->status[idx[q]] = st[q];
+    if (g == lanes->width || (l == k && g > 0)) {
+      uci_env_step_lanes(lanes, &spec, g, ms, xs, us, st);
+      for (int q = 0; q < g; q++) {
+        b->status[idx[q]] = st[q];
+        if (st[q] == UC_OK || st[q] == UC_ERR_FALL) b->t[idx[q]] += b->spec.dt;
+      }
+      g = 0;
+    }
   }
+  for (size_t i = i0; i < i0 + k; i++) {
+    const double* x = b->x + i * UC_NX;
+    double* o = j->s_next + i * UC_NS;
+    j->status[i] = b->status[i];
+    if (b->status[i] == UC_OK)
+      for (int r = 0; r < UC_NS; r++) o[r] = x[ROW[r]];
+    else
+      for (int r = 0; r < UC_NS; r++) o[r] = NAN;
+  }
+}
+
+/* an assembled block's VJP: uci_step_vjp_lanes on its healthy envs (zero
+ * cotangents for the failed) */
+static void vjp_block(const diff_job* j, const uciLanes* lanes, size_t i0, size_t k)
+{
+  (void)lanes; /* uci_step_vjp_lanes picks its own groups */
+  ucBatch* b = j->b;
+  const size_t nu = (size_t)b->nu;
+  const ucModel* ms[BLOCK];
+  const double *xs[BLOCK], *us[BLOCK], *gp[BLOCK];
+  uciVjpOut out[BLOCK];
+  size_t idx[BLOCK];
+  int32_t st[BLOCK];
+  int g = 0;
+  for (size_t l = 0; l < k; l++) {
+    size_t i = i0 + l;
+    memset(j->gs + i * UC_NS, 0, sizeof(double) * UC_NS);
+    memset(j->gu + i * nu, 0, sizeof(double) * nu);
+    j->status[i] = b->status[i];
+    if (b->status[i] != UC_OK) continue;
+    idx[g] = i;
+    ms[g] = uci_model_of(b, i);
+    xs[g] = b->x + i * UC_NX;
+    us[g] = j->u + i * nu;
+    gp[g] = j->g + i * UC_NS;
+    out[g] = (uciVjpOut){NULL, j->gs + i * UC_NS, j->gu + i * nu};
+    g++;
+  }
+  if (g > 0)
+    uci_step_vjp_lanes(g, b->spec.actuation, ms, xs, us, gp, b->spec.dt, b->spec.substeps, out,
+                       st);
+  for (int q = 0; q < g; q++) j->status[idx[q]] = st[q];
+}
+
+static void run_step(void* arg, int w)
+{
+  each_block(arg, w, step_block);
+}
+
+static void run_vjp(void* arg, int w)
+{
+  each_block(arg, w, vjp_block);
 }
 
 ucStatus uc_batch_step_diff(ucBatch* b, const double* s, const double* u, double* s_next,

@@ -112,15 +112,7 @@ void ucl4_assemble_group(const ucModel* const* ms, const double* const* ss, doub
 void ucl8_assemble_group(const ucModel* const* ms, const double* const* ss, double* const* xs,
                          int32_t* status);
 
-typedef struct uciLanes {
-  const char* name; /* scalar, avx2, avx512 (x86-64), neon (aarch64) */
-  int width;        /* lanes per group */
-  uci_group_fn step;
-  uci_task_fn task; /* the task's outputs of a range of envs, width at a time */
-  uci_load_fn load; /* the actions checked and clipped */
-  const struct uciLanes* narrower; /* the next narrower path, NULL for one lane */
-  uci_assemble_fn assemble;        /* 22-states from 12-states */
-} uciLanes;
+typedef struct uciLanes uciLanes; /* a SIMD path: its width and group functions (below) */
 const uciLanes* uci_lanes(void); /* lanes.c: the path chosen for this process */
 /* the path for a last group of k envs: the narrowest of lanes and the paths
  * below it that still holds all k in one group (1 env: the scalar step) */
@@ -236,6 +228,19 @@ void ucl4_vjp_group(const ucModel* const* ms, const double* const* xs, const dou
 void ucl8_vjp_group(const ucModel* const* ms, const double* const* xs, const double* const* Qs,
                     const double* const* gs, const double* Qu, int nu, double dt, int substeps,
                     const uciVjpOut* out, int32_t* status);
+/* the SIMD paths (lanes.c): the same arithmetic at every width */
+struct uciLanes {
+  const char* name; /* scalar, avx2, avx512 (x86-64), neon (aarch64) */
+  int width;        /* lanes per group */
+  uci_group_fn step;
+  uci_task_fn task; /* the task's outputs of a range of envs, width at a time */
+  uci_load_fn load; /* the actions checked and clipped */
+  const struct uciLanes* narrower; /* the next narrower path, NULL for one lane */
+  uci_assemble_fn assemble;        /* 22-states from 12-states */
+  uci_jac_group_fn jacobian;       /* the step Jacobians (jacobian.c dispatches) */
+  uci_vjp_group_fn vjp;            /* the reverse mode (vjp.c dispatches) */
+};
+
 /* uc_step_vjp of k envs, W at a time on the widest path at or below the
  * step's, as uci_step_jacobians_lanes (vjp.c) */
 void uci_step_vjp_lanes(int k, ucActuation act, const ucModel* const* ms, const double* const* xs,

@@ -74,30 +74,6 @@ ucStatus uc_acceleration_jacobians(const ucModel* m, ucActuation act, const doub
 }
 
 /* the Jacobian paths, one per lane width of lanes.c, the step's */
-typedef struct {
-  const char* name;
-  int width;
-  uci_jac_group_fn group;
-} JacPath;
-static const JacPath PATHS[] = {
-  {"scalar", 1, ucl1_jacobian_group},
-#if defined(__x86_64__) && (defined(__GNUC__) || defined(__clang__))
-  {"avx2", 4, ucl4_jacobian_group},
-  {"avx512", 8, ucl8_jacobian_group},
-#elif defined(__aarch64__) && (defined(__GNUC__) || defined(__clang__))
-  {"neon", 2, ucl2_jacobian_group},
-#endif
-};
-enum { NPATHS = sizeof PATHS / sizeof PATHS[0] };
-
-/* the path of the step's lanes (scalar for a width without a Jacobian path) */
-static int chosen_path(void)
-{
-  const char* name = uci_lanes()->name;
-  for (int k = 0; k < NPATHS; k++)
-    if (!strcmp(name, PATHS[k].name)) return k;
-  return 0;
-}
 
 ucStatus uc_step_jacobians(const ucModel* m, ucActuation act, const double* x, const double* u,
                            double dt, int substeps, double* x_next, double* A, double* B,
@@ -120,7 +96,8 @@ void uci_step_jacobians_lanes(int k, ucActuation act, const ucModel* const* ms,
   }
   double dQ[UC_NQ * ND];
   torque_directions(act, nu, dQ);
-  const int top = k == 1 ? 0 : chosen_path();
+  /* the step's path (uci_lanes): the same group functions at every width */
+  const uciLanes* top = uci_lanes();
   const ucModel* mp[UCI_MAX_LANES];
   const double* xp[UCI_MAX_LANES];
   const double* Qp[UCI_MAX_LANES];
@@ -142,18 +119,17 @@ void uci_step_jacobians_lanes(int k, ucActuation act, const ucModel* const* ms,
         g++;
       }
     }
-    if (g == PATHS[top].width || (i == k && g > 0)) {
+    if (g == top->width || (i == k && g > 0)) {
       /* a partial group: the narrowest path that holds it, padded with
        * copies of its first env whose results go to scratch */
-      int p = top;
-      while (p > 0 && g <= PATHS[p - 1].width) p--;
-      for (int l = g; l < PATHS[p].width; l++) {
+      const uciLanes* p = uci_lanes_for(top, g);
+      for (int l = g; l < p->width; l++) {
         mp[l] = mp[0];
         xp[l] = xp[0];
         Qp[l] = Qp[0];
         op[l] = (uciJacOut){NULL, pad_A, pad_B, NULL};
       }
-      PATHS[p].group(mp, xp, Qp, dQ, nu, dt, substeps, op, stl);
+      p->jacobian(mp, xp, Qp, dQ, nu, dt, substeps, op, stl);
       for (int l = 0; l < g; l++) st[idx[l]] = stl[l];
       g = 0;
     }

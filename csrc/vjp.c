@@ -21,29 +21,6 @@ static void torque_map(ucActuation act, int nu, double* Qu)
   }
 }
 
-typedef struct {
-  const char* name;
-  int width;
-  uci_vjp_group_fn group;
-} VjpPath;
-static const VjpPath PATHS[] = {
-  {"scalar", 1, ucl1_vjp_group},
-#if defined(__x86_64__) && (defined(__GNUC__) || defined(__clang__))
-  {"avx2", 4, ucl4_vjp_group},
-  {"avx512", 8, ucl8_vjp_group},
-#elif defined(__aarch64__) && (defined(__GNUC__) || defined(__clang__))
-  {"neon", 2, ucl2_vjp_group},
-#endif
-};
-enum { NPATHS = sizeof PATHS / sizeof PATHS[0] };
-
-static int chosen_path(void)
-{
-  const char* name = uci_lanes()->name;
-  for (int k = 0; k < NPATHS; k++)
-    if (!strcmp(name, PATHS[k].name)) return k;
-  return 0;
-}
 
 ucStatus uc_step_vjp(const ucModel* m, ucActuation act, const double* x, const double* u,
                      double dt, int substeps, const double* g, double* x_next, double* gs,
@@ -67,7 +44,8 @@ void uci_step_vjp_lanes(int k, ucActuation act, const ucModel* const* ms, const 
   }
   double Qu[UC_NQ * 6];
   torque_map(act, nu, Qu);
-  const int top = k == 1 ? 0 : chosen_path();
+  /* the step's path (uci_lanes): the same group functions at every width */
+  const uciLanes* top = uci_lanes();
   const ucModel* mp[UCI_MAX_LANES];
   const double *xp[UCI_MAX_LANES], *Qp[UCI_MAX_LANES], *gp[UCI_MAX_LANES];
   double Q[UCI_MAX_LANES][UC_NQ], pad_gx[UC_NS], pad_gu[6];
@@ -91,19 +69,18 @@ void uci_step_vjp_lanes(int k, ucActuation act, const ucModel* const* ms, const 
         g++;
       }
     }
-    if (g == PATHS[top].width || (i == k && g > 0)) {
+    if (g == top->width || (i == k && g > 0)) {
       /* a partial group: the narrowest path that holds it, padded with
        * copies of its first env whose results go to scratch */
-      int p = top;
-      while (p > 0 && g <= PATHS[p - 1].width) p--;
-      for (int l = g; l < PATHS[p].width; l++) {
+      const uciLanes* p = uci_lanes_for(top, g);
+      for (int l = g; l < p->width; l++) {
         mp[l] = mp[0];
         xp[l] = xp[0];
         Qp[l] = Qp[0];
         gp[l] = gp[0];
         op[l] = (uciVjpOut){NULL, pad_gx, pad_gu};
       }
-      PATHS[p].group(mp, xp, Qp, gp, Qu, nu, dt, substeps, op, stl);
+      p->vjp(mp, xp, Qp, gp, Qu, nu, dt, substeps, op, stl);
       for (int l = 0; l < g; l++) st[idx[l]] = stl[l];
       g = 0;
     }
