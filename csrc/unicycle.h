@@ -125,7 +125,7 @@ void uc_loop_residual(const ucModel* m, const double* q, double* c);
 void uc_constraint_jacobian(const ucModel* m, const double* q, double* A);
 void uc_constraint_bias(const ucModel* m, const double* q, const double* qd, double* b);
 
-/* closes both loops on the knee-in-front branch; writes q (11) */
+/* closes both loops on the knee-in-front branch; writes q (11), nothing on failure */
 ucStatus uc_assemble(const ucModel* m, double psi, double beta, double alpha, double gamma,
                      double eta, double x0, double y0, double* q);
 
@@ -135,8 +135,8 @@ ucStatus uc_complete_velocity(const ucModel* m, const double* q, double* qd);
 
 /* the consistent 22-state x of the independent state z (UC_NZ: psi, alpha,
  * gamma, beta, eta, then their rates): the loops closed (uc_assemble, x0 = y0
- * = 0), the dependent rates completed. The one builder of a state from free
- * coordinates: batch and task resets, the planner, unicycle.linearize. */
+ * = 0), the dependent rates completed (x zero on failure). The one builder of a state
+ * from free coordinates: batch and task resets, the planner, unicycle.linearize. */
 ucStatus uc_full_state(const ucModel* m, const double* z, double* x);
 
 /* restores c(q) = 0 by Newton on th1..th4 and then A(q) qd = 0; x is the
@@ -482,7 +482,8 @@ ucStatus uc_task_reset(const ucTask* t, ucBatch* b, ucTaskData* d, size_t i, ucU
  * coordinates f[10 j ..] = psi, alpha, gamma, beta, eta, then those five
  * rates, the dependent rates completed (uc_complete_velocity). What resets
  * draw; the batch itself is not changed. UC_ERR_ARGUMENT for an index >= n,
- * else the first failing env's status (*bad = its j; rows after it unset). */
+ * else the first failing env's status (*bad = its j; its row zero, rows after it unspecified).
+ * In SIMD lanes, the same bits as uc_full_state env by env (assemble_lanes.h). */
 ucStatus uc_batch_assemble(const ucBatch* b, const int64_t* idx, size_t k, const double* f,
                            double* x, size_t* bad);
 
