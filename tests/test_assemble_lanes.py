@@ -3,8 +3,8 @@ W envs at a time in the batch and the differentiable step, one env at a time in
 Model.assemble / Model.full_state, one source. Every path gives the same bits, the loops
 close to machine precision, and a poisoned env in any lane position touches no other."""
 
-import math
 import importlib.util
+import math
 import platform
 import shutil
 
@@ -14,7 +14,6 @@ from conftest import ROOT
 from isa_support import run_per_isa
 
 import unicycle
-from unicycle import _diffstep
 
 SCRIPT = r"""
 import hashlib, json
@@ -88,7 +87,8 @@ def test_assembled_states_close_the_loops_to_machine_precision():
     loop, vel = 0.0, 0.0
     for r in x:
         c, cd = m.residuals(r[:11], r[11:])[:2]
-        loop, vel = max(loop, np.abs(c).max()), max(vel, np.abs(cd).max() / (1 + np.abs(r[11:]).max()))
+        loop = max(loop, np.abs(c).max())
+        vel = max(vel, np.abs(cd).max() / (1 + np.abs(r[11:]).max()))
     # lengths ~0.4 m: a few ulp (1 ulp of 0.4 is 5.6e-17); rates relative to their size
     assert loop < 5e-16 and vel < 5e-15, (loop, vel)
     assert np.array_equal(x[:, [2, 3, 4, 5, 10]], f[:, :5])   # psi, alpha, gamma, beta, eta
