@@ -89,8 +89,9 @@ def test_assembled_states_close_the_loops_to_machine_precision():
         c, cd = m.residuals(r[:11], r[11:])[:2]
         loop = max(loop, np.abs(c).max())
         vel = max(vel, np.abs(cd).max() / (1 + np.abs(r[11:]).max()))
-    # lengths ~0.4 m: a few ulp (1 ulp of 0.4 is 5.6e-17); rates relative to their size
-    assert loop < 5e-16 and vel < 5e-15, (loop, vel)
+    # sums of terms of ~0.4 m (1 ulp of 0.4 is 5.6e-17; measured 4.7e-16), rates relative
+    # to their size (measured 1.7e-16)
+    assert loop < 1e-15 and vel < 1e-15, (loop, vel)
     assert np.array_equal(x[:, [2, 3, 4, 5, 10]], f[:, :5])   # psi, alpha, gamma, beta, eta
 
 
