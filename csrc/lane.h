@@ -51,6 +51,7 @@ typedef int64_t ucl_i;
 #define UCL_SQRT(x) sqrt(x)
 #define UCL_FABS(x) fabs(x)
 #define UCL_BITS(x) ucl_bits1(x)
+#define UCL_FROM_BITS(i) ucl_from_bits1(i)
 #define UCL_LANE(v, l) (v)
 #define UCL_LANE_SET(v, l, s) ((v) = (s))
 #define UCL_SPLAT(s) ((double)(s))
@@ -58,6 +59,11 @@ static inline int64_t ucl_bits1(double x)
 {
   union { double d; int64_t i; } u = {x};
   return u.i;
+}
+static inline double ucl_from_bits1(int64_t i)
+{
+  union { int64_t i; double d; } u = {i};
+  return u.d;
 }
 #else
 typedef double ucl_d __attribute__((vector_size(8 * UCL_W)));
@@ -67,6 +73,7 @@ typedef int64_t ucl_i __attribute__((vector_size(8 * UCL_W)));
 #define UCL_SELI(m, a, b) (((a) & (m)) | ((b) & ~(m)))
 #define UCL_FABS(x) ((ucl_d)((ucl_i)(x) & (int64_t)0x7fffffffffffffffLL))
 #define UCL_BITS(x) ((ucl_i)(x))
+#define UCL_FROM_BITS(i) ((ucl_d)(i))
 #define UCL_LANE(v, l) ((v)[l])
 #define UCL_LANE_SET(v, l, s) ((v)[l] = (s))
 #define UCL_SPLAT(s) ((s) - (ucl_d){0}) /* s - (+0) is s, -0 too */
@@ -153,6 +160,163 @@ static inline void UCL_FN(sincos)(ucl_d x, ucl_d* s, ucl_d* c)
   }
   *s = so;
   *c = co;
+}
+
+/* ---- atan2 with libm's bits, mostly without libm ----
+ * The exact value to about 2^-60 relative in double-double: with num, den
+ * the smaller and the larger of |y|, |x|, the table point c = k/8 nearest
+ * num/den, atan(num/den) = atan c + atan u with u = (num - c den) / (den +
+ * c num) in double-double (Dekker's exact product, Knuth's exact sum, no
+ * FMA; |u| <= 1/16: the series to u^15), then the quadrant (pi/2, pi as
+ * hi + lo). Rounded to double it is the correctly rounded atan2, except
+ * where the exact value lies within UCL_ATAN2_TIE ulp of a midpoint
+ * between two doubles: there (10 % of the arguments) and for zeros,
+ * non-finite numbers and magnitudes beyond 2^+-400, libm is called lane by
+ * lane. So the result is libm's wherever libm is within 1/2 + UCL_ATAN2_TIE
+ * of the exact value, less this value's own error: glibc 2.36's atan2 was
+ * measured at most 0.5227 ulp from it over 10^8 arguments, and gave the
+ * same bits for all of them (benchmarks/simd/atan2_error.py, which also
+ * puts both within 0.51 ulp of mpmath's value). On glibc the assembly thus
+ * keeps the bits it had with libm's atan2 (the recorded trajectories start
+ * from them); on any libm every lane width gives the same bits. */
+#define UCL_ATAN2_TIE 0.05
+
+/* s + e = a + b exactly (Knuth) */
+static inline void UCL_FN(two_sum)(ucl_d a, ucl_d b, ucl_d* s, ucl_d* e)
+{
+  ucl_d x = a + b, bv = x - a, av = x - bv;
+  *s = x;
+  *e = (a - av) + (b - bv);
+}
+
+/* p + e = a b exactly (Dekker: Veltkamp's split, |a|, |b| < 2^996) */
+static inline void UCL_FN(two_prod)(ucl_d a, ucl_d b, ucl_d* p, ucl_d* e)
+{
+  const double split = 134217729.0; /* 2^27 + 1 */
+  ucl_d ca = split * a, cb = split * b;
+  ucl_d ah = ca - (ca - a), bh = cb - (cb - b), al = a - ah, bl = b - bh;
+  ucl_d x = a * b;
+  *p = x;
+  *e = ((ah * bh - x) + ah * bl + al * bh) + al * bl;
+}
+
+/* h[j] + e[j], |e| <= ulp(h) / 2: atan2(y[j], x[j]) in double-double for j < n
+ * (n <= 4, a constant: the n evaluations' statements interleaved, so their
+ * chains of dependent operations overlap), and the lanes whose rounding h is
+ * not safe (or whose arguments are out of range) */
+enum { UCL_ATAN2_MAXN = 4 };
+UCL_INLINE void UCL_FN(atan2_dd)(int n, const ucl_d* y, const ucl_d* x, ucl_d* h, ucl_d* e,
+                                   ucl_i* slow)
+{
+  static const double AH[9] = {
+    0.0, 0.12435499454676144, 0.24497866312686414, 0.35877067027057225, 0.4636476090008061,
+    0.5585993153435624, 0.6435011087932844, 0.7188299996216245, 0.7853981633974483,
+  };
+  static const double AL[9] = {
+    0.0, -3.1253241424539383e-18, 1.0698755618734451e-17, -2.4623815582638635e-17,
+    2.2698777452961687e-17, -5.4556305485916264e-18, 1.5834785051444286e-17,
+    -2.1478388444456983e-17, 3.061616997868383e-17,
+  };
+  const double pio2_h = 1.5707963267948966, pio2_l = 6.123233995736766e-17;
+  const double pi_h = 3.141592653589793, pi_l = 1.2246467991473532e-16;
+  const double shift = 6755399441055744.0; /* 1.5 * 2^52: rounds to an integer */
+  enum { N = UCL_ATAN2_MAXN };
+  ucl_i swap[N], sl[N];
+  ucl_d num[N], den[N], kf[N], c[N], Nh[N], Nl[N], Mh[N], Ml[N], uh[N], lo[N];
+  UCL_UNROLL for (int j = 0; j < n; j++) {
+    ucl_d ax = UCL_FABS(x[j]), ay = UCL_FABS(y[j]);
+    swap[j] = UCL_TRUE(ay > ax);
+    num[j] = UCL_SEL(swap[j], ax, ay);
+    den[j] = UCL_SEL(swap[j], ay, ax);
+    sl[j] = ~(UCL_TRUE(num[j] >= 0x1p-400) & UCL_TRUE(den[j] <= 0x1p400));
+    num[j] = UCL_SEL(sl[j], UCL_SPLAT(0.5), num[j]); /* harmless numbers where libm does it */
+    den[j] = UCL_SEL(sl[j], UCL_SPLAT(1.0), den[j]);
+  }
+  /* c = k / 8 nearest num / den; atan(num / den) = atan c + atan u with
+   * u = (num - c den) / (den + c num), numerator and denominator as hi + lo
+   * (num - c den cancels: computed exactly) */
+  UCL_UNROLL for (int j = 0; j < n; j++) {
+    ucl_d t = num[j] / den[j];
+    kf[j] = (8.0 * t + shift) - shift;
+    c[j] = 0.125 * kf[j];
+  }
+  UCL_UNROLL for (int j = 0; j < n; j++) {
+    ucl_d p, pe, n1, n1e, m, me;
+    UCL_FN(two_prod)(c[j], den[j], &p, &pe);
+    UCL_FN(two_sum)(num[j], -p, &n1, &n1e);
+    UCL_FN(two_sum)(n1, n1e - pe, &Nh[j], &Nl[j]);
+    UCL_FN(two_prod)(c[j], num[j], &m, &me);
+    UCL_FN(two_sum)(den[j], m, &Mh[j], &Ml[j]);
+    Ml[j] = Ml[j] + me;
+  }
+  /* u = uh + ul: uh need not be correctly rounded, ul takes its error;
+   * atan(uh + ul) = uh + ul / (1 + uh^2) + uh z P(z), z = uh^2 (|u| <= 1/16:
+   * the series to u^15 leaves 2^-64 / 17 of u) */
+  UCL_UNROLL for (int j = 0; j < n; j++) {
+    ucl_d rM = 1.0 / Mh[j], q, qe;
+    uh[j] = Nh[j] * rM;
+    UCL_FN(two_prod)(uh[j], Mh[j], &q, &qe);
+    ucl_d ul = ((((Nh[j] - q) - qe) + Nl[j]) - uh[j] * Ml[j]) * rM;
+    ucl_d z = uh[j] * uh[j];
+    ucl_d P = -1.0 / 3 + z * (1.0 / 5 + z * (-1.0 / 7 + z * (1.0 / 9 + z * (-1.0 / 11 + z * (
+              1.0 / 13 + z * (-1.0 / 15))))));
+    lo[j] = (ul - ul * z) + uh[j] * (z * P);
+  }
+  UCL_UNROLL for (int j = 0; j < n; j++) {
+    ucl_d ah = UCL_SPLAT(0.0), al = ah; /* atan c as hi + lo: selects, not a gather */
+    for (int k = 1; k < 9; k++) {
+      ucl_i at = UCL_TRUE(kf[j] == (double)k);
+      ah = UCL_SEL(at, UCL_SPLAT(AH[k]), ah);
+      al = UCL_SEL(at, UCL_SPLAT(AL[k]), al);
+    }
+    ucl_d s, se;
+    UCL_FN(two_sum)(ah, uh[j], &s, &se);
+    ucl_d l = se + (al + lo[j]); /* atan(num / den) = s + l */
+    /* the quadrant: C + sg atan t, (C, sg) = (0, +), (pi/2, -) when swapped,
+     * (pi, -) for x < 0, (pi/2, +) for both */
+    ucl_i xneg = UCL_TRUE(x[j] < 0);
+    ucl_i neg = swap[j] ^ xneg;
+    ucl_d zero = UCL_SPLAT(0.0);
+    ucl_d ch = UCL_SEL(swap[j], UCL_SPLAT(pio2_h), UCL_SEL(xneg, UCL_SPLAT(pi_h), zero));
+    ucl_d cl = UCL_SEL(swap[j], UCL_SPLAT(pio2_l), UCL_SEL(xneg, UCL_SPLAT(pi_l), zero));
+    s = UCL_SEL(neg, -s, s);
+    l = UCL_SEL(neg, -l, l);
+    ucl_d r, re;
+    UCL_FN(two_sum)(ch, s, &r, &re);
+    re = re + (cl + l);
+    ucl_d hj = r + re, ej = re - (hj - r); /* |r| >= |re| */
+    /* the rounding is safe unless hj + ej is within UCL_ATAN2_TIE ulp of a
+     * midpoint, or hj a power of two (the spacing below it halves) */
+    ucl_i hb = UCL_BITS(hj);
+    ucl_d ulp = UCL_FROM_BITS(hb & 0x7ff0000000000000LL) * 0x1p-52;
+    sl[j] |= ~UCL_TRUE(UCL_FABS(ej) < (0.5 - UCL_ATAN2_TIE) * ulp);
+    sl[j] |= UCL_TRUE((hb & 0x000fffffffffffffLL) == 0);
+    ucl_i yneg = UCL_TRUE(y[j] < 0);
+    h[j] = UCL_SEL(yneg, -hj, hj);
+    e[j] = UCL_SEL(yneg, -ej, ej);
+    slow[j] = sl[j];
+  }
+}
+
+/* out[j] = atan2(y[j], x[j]) for j < n (n <= 4, a constant) */
+UCL_INLINE void UCL_FN(atan2_n)(int n, const ucl_d* y, const ucl_d* x, ucl_d* out)
+{
+  ucl_d e[UCL_ATAN2_MAXN];
+  ucl_i slow[UCL_ATAN2_MAXN], any = {0};
+  UCL_FN(atan2_dd)(n, y, x, out, e, slow);
+  for (int j = 0; j < n; j++) any |= slow[j];
+  if (UCL_ANY(any))
+    for (int j = 0; j < n; j++)
+      for (int l = 0; l < UCL_W; l++)
+        if (UCL_LANE(slow[j], l))
+          UCL_LANE_SET(out[j], l, atan2(UCL_LANE(y[j], l), UCL_LANE(x[j], l)));
+}
+
+static inline ucl_d UCL_FN(atan2)(ucl_d y, ucl_d x)
+{
+  ucl_d out;
+  UCL_FN(atan2_n)(1, &y, &x, &out);
+  return out;
 }
 
 #endif

@@ -12,6 +12,7 @@
 #define UCL_W 1
 #define UCL_FN(name) ucl1_##name
 #include "lane_step.h"
+#include "assemble_lanes.h"
 #include "jacobian_lanes.h"
 #include "vjp_lanes.h"
 #include "task_lanes.h"
@@ -24,6 +25,11 @@ void uci_trig(const double* q, double* sc)
 void ucu_sincos(double x, double* s, double* c)
 {
   ucl1_sincos(x, s, c);
+}
+
+double ucu_atan2(double y, double x)
+{
+  return ucl1_atan2(y, x);
 }
 
 /* uc_acceleration_jacobians' tangents (jacobian.c): jacobian_lanes.h's at
