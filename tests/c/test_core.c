@@ -668,6 +668,21 @@ static int poll_stop_in_factor(void* ctx)
   return uci_plan_kkt_busy(b->d->kkt) && ++b->busy_polls >= 1;
 }
 
+/* a cold solve of d stopped by its interrupt inside a background Newton step. Whether
+ * the calling thread polls while the helper thread still factors is the scheduler's call
+ * (on a loaded machine the helper may finish a step before the caller runs again, and a
+ * few such steps converge): up to 5 cold tries, each as good as the first */
+static int solve_until_interrupted(const ucModel* m, const ucPlanProblem* p, ucPlan* d,
+                                   const double* x0, BusyPoll* bp)
+{
+  for (int t = 0; t < 5; t++) {
+    bp->busy_polls = 0;
+    if (uc_plan_guess(d, NULL, NULL) != UC_OK) return 0;
+    if (uc_plan_solve(m, p, d, x0, 1000, 1) == UC_ERR_INTERRUPTED) return 1;
+  }
+  return 0;
+}
+
 /* the hand-off of an interrupted Newton step (plan_kkt.c, sparse_step_interruptibly): at
  * N >= UC_PLAN_BACKGROUND_FROM (1000) stages an interruptible LDL/KLU solve factors on a
  * helper thread; stopped there, uc_plan_solve returns UC_ERR_INTERRUPTED at once with the thread
@@ -690,7 +705,7 @@ static void test_plan_interrupt_handoff(void)
     BusyPoll bp = {d, 0};
     ucInterrupt in = {poll_stop_in_factor, &bp};
     uc_plan_interrupt(d, &in);
-    CHECK(uc_plan_solve(&m, &p, d, x0, 1000, 1) == UC_ERR_INTERRUPTED);
+    CHECK(solve_until_interrupted(&m, &p, d, x0, &bp));
     CHECK(bp.busy_polls == 1 && uci_plan_kkt_busy(d->kkt)); /* stopped in the Newton step */
     int iter = uc_plan_view(d).iter;
     CHECK(iter >= 0 && ucu_all_finite(d->z, nz) && ucu_all_finite(d->u, nu));
@@ -709,10 +724,8 @@ static void test_plan_interrupt_handoff(void)
     /* interrupted again (cold: a warm start may converge before its first such poll); fork()
      * waits for the helper thread to finish its step (a child has no thread to join): the
      * child's next solve, cold, equals the fresh plan's */
-    bp.busy_polls = 0;
     uc_plan_interrupt(d, &in);
-    CHECK(uc_plan_guess(d, NULL, NULL) == UC_OK);
-    CHECK(uc_plan_solve(&m, &p, d, x0, 1000, 1) == UC_ERR_INTERRUPTED);
+    CHECK(solve_until_interrupted(&m, &p, d, x0, &bp));
     CHECK(uci_plan_kkt_busy(d->kkt));
 #ifndef __SANITIZE_THREAD__ /* TSan counts the parent's helper, unjoinable here, a leak */
     fflush(stdout);
