@@ -92,6 +92,9 @@ def main(argv=None):
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--out", default="runs/path_dagger")
     ap.add_argument("--figure", default=None, help="PNG path for the learning curve")
+    ap.add_argument("--resume", default=None, help="a run's --out: continue from its model, "
+                    "normalization and data (data.npz, if the run saved it), with "
+                    "student rollouts only")
     args = ap.parse_args(argv)
 
     import torch
@@ -126,8 +129,25 @@ def main(argv=None):
         with torch.no_grad():
             return mean_action(torch.as_tensor(normalize(obs))).numpy()
 
-    X, Y, rows, steps = [], [], [], 0
-    for it in range(args.iters + 1):
+    X, Y, rows, steps, first = [], [], [], 0, 0
+    if args.resume:
+        import pickle
+
+        model.policy.load_state_dict(PPO.load(os.path.join(args.resume, "model.zip"),
+                                              device="cpu").policy.state_dict())
+        with open(os.path.join(args.resume, "vecnormalize.pkl"), "rb") as f:
+            venv.obs_rms = pickle.load(f).obs_rms
+        data = os.path.join(args.resume, "data.npz")
+        if os.path.exists(data):
+            d = np.load(data)
+            X, Y = [d["X"]], [d["Y"]]
+        with open(os.path.join(args.resume, "result.json")) as f:
+            prev = json.load(f)
+        first, steps = prev["iterations"], prev["env_steps"]
+        t0 -= prev["train_wall_s"]
+        with open(os.path.join(args.resume, "curve.csv")) as f:
+            rows = [tuple(float(v) for v in line.split(",")) for line in f.readlines()[1:]]
+    for it in range(first, first + args.iters + 1 - (first > 0)):
         seeds = [20000 + it * args.envs + k for k in range(args.envs)]
         act = (lambda obs, target: target) if it == 0 else student
         x, y, ended = rollout(act, args.envs, seeds, args.noise, rng)
@@ -154,6 +174,7 @@ def main(argv=None):
               f"{r['cross_track_mean']:.4f} m  |v_err| {r['v_err']:.4f}", flush=True)
         model.save(os.path.join(args.out, "model.zip"))   # each iteration: a run cut short
         venv.save(os.path.join(args.out, "vecnormalize.pkl"))  # still leaves a policy
+        np.savez_compressed(os.path.join(args.out, "data.npz"), X=xt.numpy(), Y=yt.numpy())
     wall = rows[-1][2]
     with open(os.path.join(args.out, "curve.csv"), "w", newline="") as f:
         w = csv.writer(f)
@@ -161,8 +182,7 @@ def main(argv=None):
                     "eval_cross_track_mean", "eval_v_err"])
         w.writerows(rows)
     result = evaluate(ENV_ID, SB3Policy(model, venv.obs_rms), list(range(100)))
-    result.update(train_wall_s=wall, iterations=args.iters + 1, env_steps=steps,
-                  args=vars(args))
+    result.update(train_wall_s=wall, iterations=len(rows), env_steps=steps, args=vars(args))
     with open(os.path.join(args.out, "result.json"), "w") as f:
         json.dump(result, f, indent=1)
     print(json.dumps({k: v for k, v in result.items() if k not in ("seeds", "args")}, indent=1))

@@ -18,8 +18,9 @@ falls (|roll| or |pitch| > 0.5 rad) or leaves a path by more than 1 m, and:
 
 - speed: Ride at v m/s, heading 0; mean over the runs of the window's mean |v_err| <= 0.10
   m/s and |heading_err| <= 0.10 rad. Limit: the largest v (bisection).
-- radius: a circle of radius r (turning left) at 0.5 m/s; mean |cross-track| over the runs <=
-  0.20 m. Limit: the smallest r.
+- radius: a circle of radius r (turning left) at 0.5 m/s: no fall and never 1 m off it (the
+  mean |cross-track| is reported, not judged: a tangent follower keeps an offset on any
+  circle). Limit: the smallest r.
 - rate: the same at 0.8 m/s; the limit is the heading rate 0.8 / r_min (rad/s) of the
   tightest circle tolerated.
 - push_pitch, push_roll: Ride at 0.5 m/s, heading 0; at 3 s the pitch (or roll) rate jumps by
@@ -32,9 +33,9 @@ falls (|roll| or |pitch| > 0.5 rad) or leaves a path by more than 1 m, and:
   for the first d steps), d = 0, 1, 2, ... (10 ms each) on the tasks of noise. Limit: the
   largest d tolerated; the sweep gives the figure (falls and errors against d).
 
-The bisections are geometric to 4 % (two significant figures; the MPC on 2 seeds) between a bracket that is
-checked first; a limit outside its bracket is reported as such (e.g. "> 2.0"). Each limit
-found is then re-run on K seeds more (K..2K-1); `confirmed` says whether it held.
+The bisections are geometric to 4 % (two significant figures; K = 10 seeds, the MPC 2)
+between a bracket that is checked first; a limit outside its bracket is reported as such.
+Each limit found is then re-run on K seeds more (K..2K-1); `confirmed` says whether it held.
 Single process, all of it about 40 min on a loaded 2-core machine (the MPC most of it).
 """
 
@@ -214,7 +215,7 @@ def run(name, kind, value, seeds):
     ok = out["falls"] == 0
     if ok and sim.pathed:
         out["cross_track"] = float(np.nanmean(xt))
-        ok = out["cross_track"] <= (0.20 if kind in ("radius", "rate") else 0.10)
+        ok = kind in ("radius", "rate") or out["cross_track"] <= 0.10
     elif ok and kind != "radius" and not kind.startswith("push"):
         out["v_err"], out["heading_err"] = float(w[:, 0].mean()), float(w[:, 1].mean())
         ok = out["v_err"] <= 0.10 and out["heading_err"] <= 0.10
@@ -296,11 +297,12 @@ def plot_delay(results, path):
         pts = res["delay"]["points"]
         d = np.array([p["value"] for p in pts], dtype=float)
         fr = np.array([p["falls"] / p["runs"] for p in pts])
-        ax[0].plot(d * 10, 100 * fr, "o-", ms=4, color=f"C{j}", label=f"{name} ({pts[0]['runs']} runs)")
+        ax[0].plot(d * 10, 100 * fr, "o-", ms=4, color=f"C{j}",
+                   label=f"{name} ({pts[0]['runs']} runs)")
         key = "cross_track" if name == "path_v1_dagger" else "v_err"
         e = np.array([np.nan if p.get(key) is None else p[key] for p in pts])
-        ax[1].plot(d * 10, e, "o-", ms=4, color=f"C{j}",
-                   label=name + (" (cross-track, m)" if key == "cross_track" else " (|v_err|, m/s)"))
+        ax[1].plot(d * 10, e, "o-", ms=4, color=f"C{j}", label=name + (
+            " (cross-track, m)" if key == "cross_track" else " (|v_err|, m/s)"))
     ax[0].set(xlabel="action delay (ms; 10 ms control steps)", ylabel="runs that fell (%)",
               title="falls in 8-s runs")
     ax[1].axhline(0.10, color="gray", lw=0.8, ls="--", label="tolerated (0.10)")
@@ -312,6 +314,58 @@ def plot_delay(results, path):
     fig.savefig(path, dpi=110)
 
 
+def _cell(kind, r):
+    """A table cell: the limit (two significant figures) and what was seen there."""
+    unit = {"speed": " m/s", "radius": " m", "rate": " rad/s", "push_pitch": " rad/s",
+            "push_roll": " rad/s", "noise": "", "delay": ""}[kind]
+    up = BRACKETS.get(kind, (0, 0, True))[2]
+    def conv(v):     # rate: the heading rate of the tightest circle at 0.8 m/s
+        return 0.8 / v if kind == "rate" else v
+
+    if r["limit"] is None:
+        if kind == "delay":
+            return "not even 0"
+        edge = conv(BRACKETS[kind][0 if up else 1])
+        return f"none (fails at {edge:.2g}{unit})"
+    if r.get("beyond"):
+        return f"≥ {conv(r['limit']):.2g}{unit} (the bracket's end)"
+    if kind == "delay":
+        d = r["limit"]
+        text = f"{d} step{'s' if d != 1 else ''} ({10 * d} ms)"
+    else:
+        text = f"{conv(r['limit']):.2g}{unit}"
+        if kind == "noise":
+            text = "σ = " + text
+        if kind == "rate":
+            text += f" (r = {r['limit']:.2g} m)"
+    at = [p for p in r["points"] if p["value"] == r["limit"]]
+    if at and at[0].get("cross_track") is not None and kind in ("radius", "rate"):
+        text += f", cross-track {at[0]['cross_track']:.2f} m"
+    if "confirmed" in r and not r["confirmed"]:
+        text += " (not confirmed on K more seeds)"
+    return text
+
+
+NAMES = {"mpc": "MPC (privileged)", "ride-lqr": "RideLQR", "ride_v1_dagger": "DAgger of "
+         "RideLQR (Ride-v1)", "ride_v1_shac": "SHAC (Ride-v1)", "path_v1_dagger": "DAgger of "
+         "the path MPC (Path-v1)"}
+ROWS = {"speed": "top steady speed", "radius": "smallest circle at 0.5 m/s",
+        "rate": "heading rate, tightest circle at 0.8 m/s", "push_pitch": "pitch-rate push at "
+        "0.5 m/s", "push_roll": "roll-rate push at 0.5 m/s", "noise": "observation noise",
+        "delay": "action delay"}
+
+
+def table(results):
+    """The markdown table of docs/motion.md from the results."""
+    names = [n for n in NAMES if n in results]
+    lines = ["| limit | " + " | ".join(NAMES[n] for n in names) + " |",
+             "|---|" + "---|" * len(names)]
+    for kind in LIMITS:
+        cells = [_cell(kind, results[n][kind]) if kind in results[n] else "—" for n in names]
+        lines.append(f"| {ROWS[kind]} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--controllers", default="ride-lqr,ride_v1_dagger,ride_v1_shac,"
@@ -321,6 +375,7 @@ def main(argv=None):
                                                   "envelope.json"))
     ap.add_argument("--figure", default=None, help="the delay figure (PNG)")
     ap.add_argument("--no-confirm", action="store_true")
+    ap.add_argument("--table", action="store_true", help="print the table of --out and stop")
     args = ap.parse_args(argv)
 
     import torch
@@ -330,6 +385,11 @@ def main(argv=None):
     if os.path.exists(args.out):     # add to (or redo parts of) an earlier run
         with open(args.out) as f:
             results = json.load(f)
+    if args.table:
+        print(table(results))
+        if args.figure:
+            plot_delay(results, args.figure)
+        return
     t_all = time.perf_counter()
     for name in args.controllers.split(","):
         k = SEEDS.get(name, DEFAULT_SEEDS)
@@ -352,6 +412,7 @@ def main(argv=None):
             with open(args.out, "w") as f:
                 json.dump(results, f, indent=1)
     print(f"total {time.perf_counter() - t_all:.0f} s")
+    print(table(results))
     if args.figure:
         plot_delay(results, args.figure)
 
