@@ -205,8 +205,8 @@ def plot_curve(rows, path, result):
     ax[0].set(xlabel="environment steps of data", ylabel="20 held-out episodes",
               yscale="log", title=f"{result['env']}, DAgger of the path MPC")
     ax[0].legend(fontsize=7)
-    ax[1].plot(a[:, 2], a[:, 5], "o-", ms=3, label=f"held-out episodes ended (of "
-               f"{len(CURVE_SEEDS)}; the MPC: 0)")
+    ax[1].plot(a[:, 2], a[:, 5], "o-", ms=3,
+               label=f"held-out episodes ended (of {len(CURVE_SEEDS)})")
     ax[1].plot(a[:, 2], a[:, 3], "s-", ms=3, label="ended in the iteration's rollouts")
     ax[1].set(xlabel="training wall time (s)", ylabel="episodes ended (fall or off the path)")
     ax[1].legend(fontsize=7)
