@@ -35,8 +35,11 @@ falls (|roll| or |pitch| > 0.5 rad) or leaves a path by more than 1 m, and:
 
 The bisections are geometric to 4 % (two significant figures; K = 10 seeds, the MPC 2)
 between a bracket that is checked first; a limit outside its bracket is reported as such.
-Each limit found is then re-run on K seeds more (K..2K-1); `confirmed` says whether it held.
-Single process, all of it about 40 min on a loaded 2-core machine (the MPC most of it).
+Each limit found is then re-run on K seeds more (K..2K-1); `confirmed` says whether it held
+(not for the MPC, whose searches use narrower brackets, 2 seeds and one push per sign).
+Single process; all of it took about 45 min on a loaded 2-core machine (RideLQR and the
+Ride-v1 policies 18 min, the MPC 17, the Path-v1 policy 9). An --out that exists is added
+to (--controllers, --only redo parts of it); --table prints docs/motion.md's table from it.
 """
 
 from __future__ import annotations
@@ -183,6 +186,8 @@ def run(name, kind, value, seeds):
         env = make_env(n, "path", speed=0.5 if kind == "radius" else 0.8,
                        path=Circle(float(value), 1))
     elif kind.startswith("push"):
+        if name == "mpc":    # one run per sign
+            n, seeds = 1, seeds[:1]
         env = make_env(2 * n, "ride", speed=0.5)
         jumps = np.concatenate([np.full(n, value), np.full(n, -value)])
         seeds = list(seeds) + list(seeds)
@@ -237,8 +242,14 @@ BRACKETS = {"speed": (0.5, 4.0, True), "radius": (0.1, 20.0, False), "rate": (0.
             "noise": (0.001, 0.2, True)}
 
 
+#: the MPC's brackets, narrower (each point costs it a solve per env and step)
+MPC_BRACKETS = {"speed": (1.0, 4.0, True), "radius": (0.05, 2.0, False),
+                "rate": (0.2, 2.0, False), "push_pitch": (2.0, 16.0, True),
+                "push_roll": (2.0, 16.0, True), "noise": (0.0005, 0.05, True)}
+
+
 def bisect(name, kind, seeds, log):
-    lo, hi, up = BRACKETS[kind]
+    lo, hi, up = (MPC_BRACKETS if name == "mpc" else BRACKETS)[kind]
     good, bad = (lo, hi) if up else (hi, lo)
     points = []
 
@@ -290,7 +301,7 @@ def plot_delay(results, path):
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, ax = plt.subplots(1, 2, figsize=(10, 3.6))
+    fig, ax = plt.subplots(1, 2, figsize=(10.5, 3.8))
     for j, (name, res) in enumerate(results.items()):
         if "delay" not in res:
             continue
@@ -303,11 +314,12 @@ def plot_delay(results, path):
         e = np.array([np.nan if p.get(key) is None else p[key] for p in pts])
         ax[1].plot(d * 10, e, "o-", ms=4, color=f"C{j}", label=name + (
             " (cross-track, m)" if key == "cross_track" else " (|v_err|, m/s)"))
-    ax[0].set(xlabel="action delay (ms; 10 ms control steps)", ylabel="runs that fell (%)",
-              title="falls in 8-s runs")
+    ax[0].set(xlabel="action delay (ms; 10 ms control steps)",
+              ylabel="runs ended (%): a fall, or 1 m off the path",
+              title="8-s runs ended early")
     ax[1].axhline(0.10, color="gray", lw=0.8, ls="--", label="tolerated (0.10)")
     ax[1].set(xlabel="action delay (ms)", ylabel="tracking error of the runs that stood",
-              yscale="log", title="mean |v_err| over the last 4 s (Path policy: |cross-track|)")
+              yscale="log", title="|v_err|, last 4 s (Path-v1 policy: |cross-track|)")
     ax[0].legend(fontsize=7)
     ax[1].legend(fontsize=7)
     fig.tight_layout()
@@ -401,7 +413,7 @@ def main(argv=None):
             t = time.perf_counter()
             r = delay_sweep(name, seeds, print) if kind == "delay" else bisect(
                 name, kind, seeds, print)
-            if r["limit"] is not None and not args.no_confirm:
+            if r["limit"] is not None and not args.no_confirm and name != "mpc":
                 c = run(name, kind, r["limit"], confirm)
                 r["confirmed"], r["confirm"] = c["ok"], c
                 print(f"  {name:15s} {kind:10s} confirm {r['limit']:.4g} on seeds {confirm[0]}.."
