@@ -19,8 +19,9 @@ episodes of 10 s (seeds 20000 + ..., disjoint from the evaluation seeds) and tra
 --grad-steps Adam steps of the mean-squared action error on all the data. After each
 iteration the student is evaluated on 20 held-out episodes (seeds 1000..1019); at the end on
 100 (seeds 0..99, examples/evaluate.py's). Writes <out>/model.zip, <out>/vecnormalize.pkl,
-<out>/curve.csv and <out>/result.json. Almost all of the time goes to the MPC's solves (one
-per env and step).
+<out>/curve.csv, <out>/result.json and the data set, <out>/data.npz. Almost all of the time
+goes to the MPC's solves (one per env and step). The committed policy: `--iters 5 --envs 20`
+(the defaults), 1744 s on a loaded 2-core machine.
 """
 
 from __future__ import annotations
@@ -83,7 +84,7 @@ def rollout(act, n_envs, seeds, noise, rng):
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--iters", type=int, default=5, help="DAgger iterations after the first")
-    ap.add_argument("--envs", type=int, default=16, help="episodes added per iteration")
+    ap.add_argument("--envs", type=int, default=20, help="episodes added per iteration")
     ap.add_argument("--noise", type=float, default=0.05)
     ap.add_argument("--grad-steps", type=int, default=1500)
     ap.add_argument("--batch", type=int, default=1024)
@@ -92,9 +93,6 @@ def main(argv=None):
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--out", default="runs/path_dagger")
     ap.add_argument("--figure", default=None, help="PNG path for the learning curve")
-    ap.add_argument("--resume", default=None, help="a run's --out: continue from its model, "
-                    "normalization and data (data.npz, if the run saved it), with "
-                    "student rollouts only")
     args = ap.parse_args(argv)
 
     import torch
@@ -129,25 +127,8 @@ def main(argv=None):
         with torch.no_grad():
             return mean_action(torch.as_tensor(normalize(obs))).numpy()
 
-    X, Y, rows, steps, first = [], [], [], 0, 0
-    if args.resume:
-        import pickle
-
-        model.policy.load_state_dict(PPO.load(os.path.join(args.resume, "model.zip"),
-                                              device="cpu").policy.state_dict())
-        with open(os.path.join(args.resume, "vecnormalize.pkl"), "rb") as f:
-            venv.obs_rms = pickle.load(f).obs_rms
-        data = os.path.join(args.resume, "data.npz")
-        if os.path.exists(data):
-            d = np.load(data)
-            X, Y = [d["X"]], [d["Y"]]
-        with open(os.path.join(args.resume, "result.json")) as f:
-            prev = json.load(f)
-        first, steps = prev["iterations"], prev["env_steps"]
-        t0 -= prev["train_wall_s"]
-        with open(os.path.join(args.resume, "curve.csv")) as f:
-            rows = [tuple(float(v) for v in line.split(",")) for line in f.readlines()[1:]]
-    for it in range(first, first + args.iters + 1 - (first > 0)):
+    X, Y, rows, steps = [], [], [], 0
+    for it in range(args.iters + 1):
         seeds = [20000 + it * args.envs + k for k in range(args.envs)]
         act = (lambda obs, target: target) if it == 0 else student
         x, y, ended = rollout(act, args.envs, seeds, args.noise, rng)
