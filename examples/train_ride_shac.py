@@ -1,14 +1,18 @@
 """Train Balance-v1 or Ride-v1 from scratch with SHAC through the exact step gradients.
 
-    python examples/train_ride_shac.py --env unicycle/Ride-v1 --out runs/ride_shac \
-        --figure docs/figures/rl_ride_shac_curve.png
+    python examples/train_ride_shac.py --env unicycle/Ride-v1 --actor-lr 5e-3 --gamma 0.995 \
+        --iters 900 --late-horizon 128 --late-from 700 --eval-every-iters 50 --select \
+        --max-seconds 590 --out runs/ride_shac
     python examples/train_ride_shac.py --env unicycle/Balance-v1 --out runs/balance_shac
 
 No expert, no imitation data: the learner (`unicycle.learn.shac.SHAC`) reads the env's own
 observation and outputs the env's normalized actions; the reward it differentiates is the
 env's (`unicycle.learn.task`, equal to the C reward to rounding). Every --eval-every seconds of
-training the current policy is scored on 20 held-out seeded episodes (seeds 1000..1019, not
-counted as training time); training stops at --max-seconds or --iters. At the end it is scored
+training (or every --eval-every-iters iterations) the current policy is scored on 20 held-out
+seeded episodes (seeds 1000..1019: the learning curve; not counted as training time); training
+stops at --max-seconds or --iters, or with --stop-at at the first evaluation on 32 other
+held-out seeds (20000..20031, disjoint from every test seed) that meets it; --select keeps the
+policy that scored best on those seeds. At the end it is scored
 on seeds 0..99 (examples/evaluate.py's) and written as <out>/model.zip + vecnormalize.pkl
 (stable_baselines3.PPO.load), <out>/curve.csv and <out>/result.json.
 """
@@ -16,6 +20,7 @@ on seeds 0..99 (examples/evaluate.py's) and written as <out>/model.zip + vecnorm
 from __future__ import annotations
 
 import argparse
+import copy
 import csv
 import json
 import os
@@ -24,6 +29,9 @@ import time
 from evaluate import evaluate  # examples/evaluate.py, beside this file
 
 CURVE_SEEDS = list(range(1000, 1020))
+#: held-out seeds of the checkpoint choice (--select): disjoint from seeds 0..99 and from the
+#: 1000 seeds 1000..1999 that docs/rl.md scores on, so nothing is chosen on a test seed
+SELECT_SEEDS = list(range(20000, 20032))
 
 
 def main(argv=None):
@@ -32,8 +40,18 @@ def main(argv=None):
     ap.add_argument("--envs", type=int, default=64, help="envs in the batch")
     ap.add_argument("--horizon", type=int, default=32)
     ap.add_argument("--iters", type=int, default=2000)
+    ap.add_argument("--decay-iters", type=int, default=None,
+                    help="iterations over which the learning rates decay (default: --iters)")
     ap.add_argument("--max-seconds", type=float, default=540.0)
     ap.add_argument("--eval-every", type=float, default=30.0, help="seconds of training")
+    ap.add_argument("--eval-every-iters", type=int, default=None,
+                    help="evaluate every this many iterations instead (deterministic points)")
+    ap.add_argument("--late-horizon", type=int, default=None,
+                    help="the window length from --late-from iterations on")
+    ap.add_argument("--late-from", type=int, default=0)
+    ap.add_argument("--select", action="store_true",
+                    help="keep the policy of the evaluation point that scores best on the "
+                         "held-out SELECT_SEEDS (falls, then |v_err| + |heading_err|)")
     ap.add_argument("--actor-lr", type=float, default=2e-3)
     ap.add_argument("--critic-lr", type=float, default=2e-3)
     ap.add_argument("--gamma", type=float, default=0.99)
@@ -45,10 +63,9 @@ def main(argv=None):
                     help="Ride's capped terms without slope past the caps (the plain gradient)")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--stop-at", type=float, default=None,
-                    help="stop when a held-out evaluation has no fall and, for Ride, both "
-                         "errors at most this")
+                    help="stop when the evaluation on SELECT_SEEDS has no fall and, for Ride, "
+                         "both errors at most this")
     ap.add_argument("--out", default="runs/ride_shac")
-    ap.add_argument("--figure", default=None)
     args = ap.parse_args(argv)
 
     import torch
@@ -64,8 +81,9 @@ def main(argv=None):
                      critic_lr=args.critic_lr, net=tuple(args.net), action_noise=args.noise,
                      grad_clip=args.grad_clip, critic_epochs=args.critic_epochs,
                      through_caps=not args.zero_past_caps,
+                     late_horizon=args.late_horizon or 0, late_from=args.late_from,
                      seed=args.seed)
-    learner = SHAC(env, cfg, total_iters=args.iters)
+    learner = SHAC(env, cfg, total_iters=args.decay_iters or args.iters)
     rows, train_s = [], 0.0
     next_eval = 0.0
 
@@ -80,21 +98,49 @@ def main(argv=None):
               f"{row[6]:.1f}", flush=True)
         return r
 
-    r = score()
+    best = {"key": None}
+
+    def select():
+        """Score the current policy on SELECT_SEEDS; keep it if it is the best so far (with
+        --select); returns that evaluation (None without --select or --stop-at)."""
+        if not args.select and args.stop_at is None:
+            return None
+        r = evaluate(args.env, learner.policy(), SELECT_SEEDS)
+        key = (r["falls"], r.get("v_err", 0.0) + r.get("heading_err", 0.0), -r["mean_return"])
+        print(f"    select: falls {r['falls']} score {key[1]:.4f}", flush=True)
+        if best["key"] is None or key < best["key"]:
+            best.update(key=key, iters=learner.iters, wall_s=train_s,
+                        state=copy.deepcopy((learner.actor.state_dict(),
+                                             learner.critic.state_dict(),
+                                             learner.norm.mean, learner.norm.var,
+                                             learner.norm.count)))
+        return r
+
+    score()
     while learner.iters < args.iters and train_s < args.max_seconds:
         t0 = time.perf_counter()
         stats = learner.iteration()
         train_s += time.perf_counter() - t0
         if learner.iters % 50 == 0:
             print(f"  iter {learner.iters} {stats}", flush=True)
-        if train_s >= next_eval + args.eval_every:
+        due = (learner.iters % args.eval_every_iters == 0 if args.eval_every_iters
+               else train_s >= next_eval + args.eval_every)
+        if due:
             next_eval = train_s
-            r = score()
-            if args.stop_at is not None and r["falls"] == 0 and (
-                    task == "balance" or max(r["v_err"], r["heading_err"]) <= args.stop_at):
+            score()
+            rs = select()
+            if args.stop_at is not None and rs["falls"] == 0 and (
+                    task == "balance" or max(rs["v_err"], rs["heading_err"]) <= args.stop_at):
                 break
     if rows[-1][0] != learner.iters:
         score()
+        select()
+    if args.select:
+        actor, critic, mean, var, count = best["state"]
+        learner.actor.load_state_dict(actor)
+        learner.critic.load_state_dict(critic)
+        learner.norm.mean, learner.norm.var, learner.norm.count = mean, var, count
+        print(f"selected the policy of iteration {best['iters']} ({best['wall_s']:.1f} s)")
     path, vn = export_sb3(learner, args.env, os.path.join(args.out, "model.zip"),
                           os.path.join(args.out, "vecnormalize.pkl"))
     with open(os.path.join(args.out, "curve.csv"), "w", newline="") as f:
@@ -105,6 +151,9 @@ def main(argv=None):
     result = evaluate(args.env, learner.policy(), list(range(100)))
     result.update(train_wall_s=train_s, iterations=learner.iters, env_steps=learner.env_steps,
                   args=vars(args))
+    if args.select:
+        result.update(selected_iteration=best["iters"], selected_wall_s=best["wall_s"],
+                      selected_score=list(best["key"]))
     with open(os.path.join(args.out, "result.json"), "w") as f:
         json.dump(result, f, indent=1)
     print(json.dumps({k: v for k, v in result.items() if k != "seeds"}, indent=1))
