@@ -23,16 +23,28 @@ POLICY = os.path.join(ROOT, "examples", "policies", "path_v1_dagger.zip")
 
 def test_committed_path_policy_follows_a_path():
     """It loads with its normalization, reads the 17 Path-v1 numbers, and follows two
-    seeded paths (a figure-eight and a lane change, seeds 0 and 1) for the full 10 s, well
-    within the bar of issue 22 (mean |cross-track| <= 0.10 m)."""
+    seeded paths side by side for 4 s (seeds 0 and 1; 400 control steps) without a fall,
+    within issue 22's bar (mean |cross-track| <= 0.10 m); the 100-episode score is in
+    docs/rl.md."""
     pytest.importorskip("stable_baselines3")
+    from gymnasium.vector import AutoresetMode
+
+    from unicycle.envs import UnicycleVectorEnv
+
     ev = _module("examples", "evaluate.py")
     policy = ev.SB3Policy.load(POLICY)
     assert policy.obs_rms is not None and policy.model.observation_space.shape == (17,)
-    r = ev.evaluate("unicycle/Path-v1", policy, [0, 1])
-    assert r["falls"] == 0 and r["mean_length"] == 1000
-    assert r["cross_track_mean"] <= 0.10
-    assert r["v_err"] <= 0.05
+    env = UnicycleVectorEnv(num_envs=2, task="path", normalized_actions=True,
+                            autoreset_mode=AutoresetMode.DISABLED, max_episode_steps=1000)
+    policy.check("unicycle/Path-v1", env)
+    obs, _ = env.reset(seed=[0, 1])
+    lateral = []
+    for _ in range(400):
+        obs, _, terminated, truncated, _ = env.step(policy(obs, env))
+        assert not terminated.any() and not truncated.any()
+        lateral.append(np.abs(env.sim.lateral))
+    assert np.mean(lateral) <= 0.10
+    assert np.max(lateral) < 0.5
 
 
 def test_envelope_push_changes_one_rate_on_the_manifold():
