@@ -36,7 +36,8 @@ falls (|roll| or |pitch| > 0.5 rad) or leaves a path by more than 1 m, and:
 The bisections are geometric to 4 % (two significant figures; K = 10 seeds, the MPC 2)
 between a bracket that is checked first; a limit outside its bracket is reported as such.
 Each limit found is then re-run on K seeds more (K..2K-1); `confirmed` says whether it held
-(not for the MPC, whose searches use narrower brackets, 2 seeds and one push per sign).
+(for the MPC, whose searches use narrower brackets, 2 seeds and one push per sign, only with
+--confirm-only, afterwards).
 Single process; all of it took about 45 min on a loaded 2-core machine (RideLQR and the
 Ride-v1 policies 18 min, the MPC 17, the Path-v1 policy 9). An --out that exists is added
 to (--controllers, --only redo parts of it); --table prints docs/motion.md's table from it.
@@ -388,6 +389,8 @@ def main(argv=None):
     ap.add_argument("--figure", default=None, help="the delay figure (PNG)")
     ap.add_argument("--no-confirm", action="store_true")
     ap.add_argument("--table", action="store_true", help="print the table of --out and stop")
+    ap.add_argument("--confirm-only", action="store_true",
+                    help="re-run the limits already in --out on K more seeds (the MPC too)")
     args = ap.parse_args(argv)
 
     import torch
@@ -409,6 +412,15 @@ def main(argv=None):
         res = results.setdefault(name, {})
         for kind in args.only.split(","):
             if kind not in ONLY.get(name, LIMITS):
+                continue
+            if args.confirm_only:
+                r = res.get(kind)
+                if r is not None and r["limit"] is not None:
+                    c = run(name, kind, r["limit"], confirm)
+                    r["confirmed"], r["confirm"] = c["ok"], c
+                    print(f"  {name:15s} {kind:10s} confirm {r['limit']:.4g}: {c}", flush=True)
+                    with open(args.out, "w") as f:
+                        json.dump(results, f, indent=1)
                 continue
             t = time.perf_counter()
             r = delay_sweep(name, seeds, print) if kind == "delay" else bisect(
