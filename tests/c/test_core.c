@@ -1,4 +1,5 @@
 /* test_core.c -- plain C tests of the core, no Python. Run: ./test_core [name-filter] */
+#define _POSIX_C_SOURCE 200809L /* fork, waitpid: the planner's hand-off in a forked child */
 #include "unicycle.h"
 #include "internal.h" /* the lane groups and ucu_sincos */
 
@@ -7,6 +8,8 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <sys/wait.h>
+#include <unistd.h>
 
 
 /* uc_batch_init of the def with these fields (the rest uc_default_batch_def's) */
@@ -651,6 +654,86 @@ static void test_interrupt(void)
   CHECK(uc_plan_solve(&m, &p, &d, xs, 1000, 1) == UC_ERR_INTERRUPTED && polls >= 1);
   CHECK(ucu_all_finite(d.z, (p.N + 1) * UC_NZ) && ucu_all_finite(d.u, p.N * 4));
   uc_plan_free(&d);
+}
+
+/* a ucInterrupt that says stop at its first poll made while the plan's Newton step runs on
+ * its helper thread (internal.h: uci_plan_kkt_busy) */
+typedef struct {
+  ucPlan* d;
+  int busy_polls;
+} BusyPoll;
+static int poll_stop_in_factor(void* ctx)
+{
+  BusyPoll* b = ctx;
+  return uci_plan_kkt_busy(b->d->kkt) && ++b->busy_polls >= 1;
+}
+
+/* the hand-off of an interrupted Newton step (plan_kkt.c, sparse_step_interruptibly): at
+ * N >= UC_PLAN_BACKGROUND_FROM (1000) stages an interruptible LDL/KLU solve factors on a
+ * helper thread; stopped there, uc_plan_solve returns UC_ERR_INTERRUPTED at once with the thread
+ * still running and the iterate the last accepted one; the next solve joins it and, from
+ * a cold start, equals a fresh plan's solve bit for bit; deleting a plan right after such
+ * an interruption joins too (run under ASan, TSan and valgrind: make sanitize/valgrind) */
+static void test_plan_interrupt_handoff(void)
+{
+  ucModel m = default_model();
+  double x0[UC_NX];
+  paper_state(&m, x0);
+  const int N = 1000, nz = (N + 1) * UC_NZ, nu = N * 4;
+  for (int s = UC_PLAN_LDL; s <= UC_PLAN_KLU; s++) {
+    ucPlanProblem p = plan_problem(N, (ucPlanSolver)s);
+    p.dt = 0.001;
+    ucPlan* d = uc_plan_new(&p, NULL);
+    ucPlan* fresh = uc_plan_new(&p, NULL);
+    CHECK(d && fresh);
+    if (!d || !fresh) return;
+    BusyPoll bp = {d, 0};
+    ucInterrupt in = {poll_stop_in_factor, &bp};
+    uc_plan_interrupt(d, &in);
+    CHECK(uc_plan_solve(&m, &p, d, x0, 1000, 1) == UC_ERR_INTERRUPTED);
+    CHECK(bp.busy_polls == 1 && uci_plan_kkt_busy(d->kkt)); /* stopped in the Newton step */
+    int iter = uc_plan_view(d).iter;
+    CHECK(iter >= 0 && ucu_all_finite(d->z, nz) && ucu_all_finite(d->u, nu));
+    /* again, cold, without the interrupt: joins first, then as a fresh plan */
+    uc_plan_interrupt(d, NULL);
+    CHECK(uc_plan_guess(d, NULL, NULL) == UC_OK && !uci_plan_kkt_busy(d->kkt));
+    CHECK(uc_plan_solve(&m, &p, d, x0, 3, 1) == UC_OK);
+    CHECK(uc_plan_solve(&m, &p, fresh, x0, 3, 1) == UC_OK);
+    ucPlanView a = uc_plan_view(d), b = uc_plan_view(fresh);
+    CHECK(a.iter == 3 && b.iter == 3);
+    CHECK(!memcmp(a.z, b.z, sizeof(double) * (size_t)nz) &&
+          !memcmp(a.u, b.u, sizeof(double) * (size_t)nu) &&
+          !memcmp(a.lam, b.lam, sizeof(double) * (size_t)N * UC_NZ) &&
+          !memcmp(a.x, b.x, sizeof(double) * (size_t)(N + 1) * UC_NX) && a.cost == b.cost &&
+          a.kkt_error == b.kkt_error);
+    /* interrupted again (cold: a warm start may converge before its first such poll); fork()
+     * waits for the helper thread to finish its step (a child has no thread to join): the
+     * child's next solve, cold, equals the fresh plan's */
+    bp.busy_polls = 0;
+    uc_plan_interrupt(d, &in);
+    CHECK(uc_plan_guess(d, NULL, NULL) == UC_OK);
+    CHECK(uc_plan_solve(&m, &p, d, x0, 1000, 1) == UC_ERR_INTERRUPTED);
+    CHECK(uci_plan_kkt_busy(d->kkt));
+#ifndef __SANITIZE_THREAD__ /* TSan counts the parent's helper, unjoinable here, a leak */
+    fflush(stdout);
+    pid_t child = fork();
+    if (child == 0) {
+      uc_plan_interrupt(d, NULL);
+      int same = uc_plan_guess(d, NULL, NULL) == UC_OK &&
+                 uc_plan_solve(&m, &p, d, x0, 3, 1) == UC_OK &&
+                 !memcmp(uc_plan_view(d).u, b.u, sizeof(double) * (size_t)nu) &&
+                 !memcmp(uc_plan_view(d).z, b.z, sizeof(double) * (size_t)nz);
+      uc_plan_delete(d), uc_plan_delete(fresh); /* leak-free under valgrind too */
+      _exit(same ? 0 : 1);
+    }
+    int wst = -1;
+    CHECK(child > 0 && waitpid(child, &wst, 0) == child && WIFEXITED(wst) && WEXITSTATUS(wst) == 0);
+#endif
+    /* and deleted at once (uc_plan_delete joins the thread before freeing its arrays) */
+    CHECK(uci_plan_kkt_busy(d->kkt));
+    uc_plan_delete(d);
+    uc_plan_delete(fresh);
+  }
 }
 
 /* a per-stage reference whose rows all equal zref is the same problem, to the bit; a
@@ -1337,6 +1420,7 @@ int main(int argc, char** argv)
   run("plan_converges", test_plan_converges);
   run("plan_bad_input", test_plan_bad_input);
   run("interrupt", test_interrupt);
+  run("plan_interrupt_handoff", test_plan_interrupt_handoff);
   run("plan_stage_references", test_plan_stage_references);
   printf("%d checks, %d failed\n", checks, failures);
   return failures != 0;
