@@ -5,6 +5,7 @@ stops every worker). `python tests/interrupt_cases.py case_name` runs one; it pr
 latency and exits 0, or raises."""
 
 
+import functools
 import gc
 import os
 import signal
@@ -102,7 +103,7 @@ def _large_solve(solver):
     t_eval = time.perf_counter() - t
     print(f"{solver}: evaluation {t_eval:.3f} s, linearization + Newton step {t_newton:.3f} s")
     p.reset()
-    latency = interrupted(lambda: p.solve(q0, qd0, iterations=1000),
+    latency = interrupted(functools.partial(p.solve, q0, qd0, iterations=1000),
                           after=t_eval + 0.5 * t_newton)
     assert latency < LATENCY
     a = p.arrays()
@@ -116,7 +117,8 @@ def _large_solve(solver):
         assert np.array_equal(v, fresh[k]), k
     # deleted right after an interrupt
     p.reset()
-    interrupted(lambda: p.solve(q0, qd0, iterations=1000), after=t_eval + 0.5 * t_newton)
+    interrupted(functools.partial(p.solve, q0, qd0, iterations=1000),
+                after=t_eval + 0.5 * t_newton)
     del p
     gc.collect()
 
