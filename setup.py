@@ -10,6 +10,7 @@ import os
 import shutil
 import subprocess
 import sysconfig
+from concurrent.futures import ThreadPoolExecutor
 
 import numpy
 from setuptools import Extension, setup
@@ -105,12 +106,32 @@ ext = Extension(
 
 
 class build_clib_always(build_clib):
-    """setuptools' build_clib does not notice edited headers or sources of a
-    library that exists; the core compiles in about a second, so rebuild it."""
+    """setuptools' build_clib compiles a library's sources only when one is newer than its
+    object (it ignores `force` and headers), so an edited header left stale objects in an
+    up-to-date-looking library: every source is compiled, each build, on every core (the
+    lane files' generated code takes most of it: 27 s on one core here, or 60 s under
+    ASan). UNICYCLE_BUILD_JOBS sets the number of compilers at once."""
 
-    def finalize_options(self):
-        super().finalize_options()
-        self.force = True
+    def build_libraries(self, libraries):
+        for name, info in libraries:
+            # the largest first, so that the two cores end together
+            sources = sorted(info["sources"], key=os.path.getsize, reverse=True)
+            objects = self.compiler.object_filenames(sources, output_dir=self.build_temp)
+            for d in {os.path.dirname(o) for o in objects}:
+                os.makedirs(d, exist_ok=True)
+
+            def compile_one(src, info=info):
+                return self.compiler.compile([src], output_dir=self.build_temp,
+                                             macros=info.get("macros"),
+                                             include_dirs=info.get("include_dirs"),
+                                             extra_postargs=info.get("cflags"),
+                                             debug=self.debug)
+
+            jobs = int(os.environ.get("UNICYCLE_BUILD_JOBS") or 0) or os.cpu_count() or 1
+            with ThreadPoolExecutor(max_workers=jobs) as pool:
+                list(pool.map(compile_one, sources))  # re-raises a compiler's error
+            self.compiler.create_static_lib(objects, name, output_dir=self.build_clib,
+                                            debug=self.debug)
 
 
 setup(libraries=[core], ext_modules=[ext], cmdclass={"build_clib": build_clib_always})

@@ -28,18 +28,22 @@ SAN="-fsanitize=address,undefined -fno-sanitize-recover=all -fno-omit-frame-poin
 export ASAN_OPTIONS=detect_leaks=0:abort_on_error=1:strict_string_checks=1:detect_stack_use_after_return=1
 export UBSAN_OPTIONS=halt_on_error=1:print_stacktrace=1
 
-echo "== C tests under ASan+UBSan (leak checking on)"
-"$CC" -std=c11 -O1 -ffp-contract=off $SAN -Wall -Wextra -pedantic -Werror -I"$SRC/csrc" \
-  -I/usr/include/suitesparse -o "$OUT/test_core" "$SRC"/csrc/*.c "$SRC"/csrc/gen/*.c \
-  "$SRC"/tests/c/test_*.c -lklu -lldl -lamd -lcolamd -lbtf -lsuitesparseconfig -lpthread -lm
-ASAN_OPTIONS=detect_leaks=1:abort_on_error=1:allocator_may_return_null=1 "$OUT/test_core"
-
 echo "== sanitized extension"
 (cd "$SRC" && CC="$CC" UNICYCLE_SANITIZE=1 UNICYCLE_STRICT=1 CFLAGS="-fno-sanitize-recover=all" \
   "$PYTHON" setup.py -q build_clib build_ext --inplace >"$OUT/build.log" 2>&1) \
   || { cat "$OUT/build.log"; exit 1; }
 EXT=$(ls "$SRC"/unicycle/_core*.so)
 ldd "$EXT" | grep libasan >/dev/null || { echo "sanitize: $EXT is not linked against libasan"; exit 1; }
+
+echo "== C tests under ASan+UBSan (leak checking on)"
+# linked against the sanitized core the extension was just built with (setup.py's flags and
+# -fsanitize=address,undefined): the same objects, compiled once
+LIB=$(ls "$SRC"/build/temp*/libunicycle_core.a)
+"$CC" -std=c11 -O1 -ffp-contract=off $SAN -Wall -Wextra -pedantic -Werror -I"$SRC/csrc" \
+  -I/usr/include/suitesparse -o "$OUT/test_core" "$SRC"/tests/c/test_*.c "$LIB" \
+  -lklu -lldl -lamd -lcolamd -lbtf -lsuitesparseconfig -lpthread -lm
+nm "$LIB" | grep __asan_report >/dev/null || { echo "sanitize: $LIB is not instrumented"; exit 1; }
+ASAN_OPTIONS=detect_leaks=1:abort_on_error=1:allocator_may_return_null=1 "$OUT/test_core"
 
 echo "== pytest against the sanitized extension"
 # libstdc++ preloaded too: ASan's __cxa_throw interceptor needs it resolved at start-up,
