@@ -21,9 +21,15 @@ command -v "$CLANG" >/dev/null || { echo "fuzz: $CLANG not found (apt-get instal
 # FUZZ_CFLAGS: extra compiler flags, e.g. "-O2 -fno-sanitize-coverage=trace-cmp" for a
 # throughput run (about twice the executions per second on the core's numeric loops,
 # with less guidance through comparisons)
-"$CLANG" -std=c11 -g -O1 -ffp-contract=off -DUC_LIBFUZZER -fsanitize=fuzzer,address,undefined \
-  -fno-sanitize-recover=all ${FUZZ_CFLAGS:-} -Icsrc -I/usr/include/suitesparse -o "$OUT/fuzz_core" \
-  tests/fuzz/fuzz_core.c csrc/*.c csrc/gen/*.c -lklu -lldl -lamd -lcolamd -lbtf \
+# (each file compiled on its own, on every core -- the instrumented lane files take most of
+# a minute each -- then linked)
+FLAGS="-std=c11 -g -O1 -ffp-contract=off -DUC_LIBFUZZER -fsanitize=fuzzer,address,undefined
+  -fno-sanitize-recover=all ${FUZZ_CFLAGS:-} -Icsrc -I/usr/include/suitesparse"
+rm -rf "$OUT/obj" && mkdir -p "$OUT/obj"
+ls -S tests/fuzz/fuzz_core.c csrc/*.c csrc/gen/*.c |
+  xargs -P "$(nproc)" -I{} sh -c '"$0" $1 -c "$2" -o "$3/$(echo "$2" | tr / _).o"' \
+    "$CLANG" "$FLAGS" {} "$OUT/obj"
+"$CLANG" $FLAGS -o "$OUT/fuzz_core" "$OUT"/obj/*.o -lklu -lldl -lamd -lcolamd -lbtf \
   -lsuitesparseconfig -lpthread -lm
 
 export UBSAN_OPTIONS=halt_on_error=1:print_stacktrace=1
