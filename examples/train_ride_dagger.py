@@ -22,13 +22,14 @@ Writes <out>/model.zip, <out>/vecnormalize.pkl, <out>/curve.csv and <out>/result
 
 from __future__ import annotations
 
-import argparse
 import csv
+import functools
 import json
 import os
 import time
 
 import numpy as np
+from dagger import Student, arguments, iterations  # examples/dagger.py, beside this file
 from evaluate import SB3Policy, evaluate  # examples/evaluate.py, beside this file
 
 ENV_ID = "unicycle/Ride-v1"
@@ -60,25 +61,10 @@ def rollout(expert, act, n_envs, seeds, noise, rng):
 
 
 def main(argv=None):
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--iters", type=int, default=8, help="DAgger iterations after the first")
-    ap.add_argument("--envs", type=int, default=32, help="episodes added per iteration")
-    ap.add_argument("--noise", type=float, default=0.05)
-    ap.add_argument("--grad-steps", type=int, default=1500)
-    ap.add_argument("--batch", type=int, default=1024)
-    ap.add_argument("--lr", type=float, default=1e-3)
-    ap.add_argument("--net", type=int, nargs="+", default=[128, 128])
-    ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--out", default="runs/ride_dagger")
-    ap.add_argument("--figure", default=None, help="PNG path for the learning curve")
-    args = ap.parse_args(argv)
+    args = arguments(__doc__, iters=8, envs=32, out="runs/ride_dagger").parse_args(argv)
 
     import torch
-    from stable_baselines3 import PPO
-    from stable_baselines3.common.running_mean_std import RunningMeanStd
-    from stable_baselines3.common.vec_env import VecNormalize
 
-    from unicycle.sb3 import make_vec_env
     from unicycle.tracking import RideLQR
 
     torch.set_num_threads(1)
@@ -87,51 +73,16 @@ def main(argv=None):
     os.makedirs(args.out, exist_ok=True)
     t0 = time.perf_counter()
     expert = RideLQR()
-    venv = VecNormalize(make_vec_env(ENV_ID, num_envs=8, seed=args.seed), norm_obs=True,
-                        norm_reward=True, gamma=0.99, training=False)
-    model = PPO("MlpPolicy", venv, policy_kwargs={"net_arch": args.net, "log_std_init": -2.0},
-                seed=args.seed, device="cpu", verbose=0)
-    policy = model.policy
-    opt = torch.optim.Adam(policy.parameters(), lr=args.lr)
-
-    def mean_action(x):
-        features = policy.extract_features(x, policy.pi_features_extractor)
-        latent_pi, _ = policy.mlp_extractor(features)
-        return policy.action_net(latent_pi)
-
-    def normalize(obs):
-        rms = venv.obs_rms
-        return np.clip((obs - rms.mean) / np.sqrt(rms.var + 1e-8), -10, 10).astype(np.float32)
-
-    def student(obs, target):
-        with torch.no_grad():
-            return mean_action(torch.as_tensor(normalize(obs))).numpy()
-
-    X, Y, rows, steps = [], [], [], 0
-    for it in range(args.iters + 1):
-        seeds = [10000 + it * args.envs + k for k in range(args.envs)]
-        act = (lambda obs, target: target) if it == 0 else student
-        x, y, falls = rollout(expert, act, args.envs, seeds, args.noise, rng)
-        steps += len(x)
-        if it == 0:  # fixed observation normalization, from the expert's data
-            venv.obs_rms = RunningMeanStd(shape=x.shape[1:])
-            venv.obs_rms.mean, venv.obs_rms.var = x.mean(axis=0), x.var(axis=0) + 1e-6
-        X.append(normalize(x))
-        Y.append(y.astype(np.float32))
-        xt, yt = torch.as_tensor(np.concatenate(X)), torch.as_tensor(np.concatenate(Y))
-        for _ in range(args.grad_steps):
-            b = torch.randint(0, len(xt), (args.batch,))
-            loss = torch.mean((mean_action(xt[b]) - yt[b]) ** 2)
-            opt.zero_grad()
-            loss.backward()
-            opt.step()
-        wall = time.perf_counter() - t0
-        r = evaluate(ENV_ID, SB3Policy(model, venv.obs_rms), CURVE_SEEDS)
-        t0 += time.perf_counter() - t0 - wall  # the curve's evaluations are not training time
-        rows.append((it, steps, wall, falls, loss.item(), r["falls"], r["v_err_upright"],
+    student = Student(ENV_ID, args, num_envs=8)
+    model, venv = student.model, student.venv
+    rows = []
+    for it, xt, _, steps, wall, falls, loss, r in iterations(
+            args, student, functools.partial(rollout, expert), 10000, rng,
+            lambda: evaluate(ENV_ID, SB3Policy(model, venv.obs_rms), CURVE_SEEDS), t0):
+        rows.append((it, steps, wall, falls, loss, r["falls"], r["v_err_upright"],
                      r["heading_err_upright"]))
         print(f"iter {it}: data {len(xt):7d}  wall {wall:6.1f} s  rollout falls {falls:3d}  "
-              f"loss {loss.item():.2e}  held-out falls {r['falls']}  without a fall: |v_err| "
+              f"loss {loss:.2e}  held-out falls {r['falls']}  without a fall: |v_err| "
               f"{r['v_err_upright']:.4f}  |heading_err| {r['heading_err_upright']:.4f}", flush=True)
     wall = rows[-1][2]
     model.save(os.path.join(args.out, "model.zip"))
