@@ -47,7 +47,9 @@ def c_jacobians(X, U, dt, actuation="pattern2", substeps=1):
     return [np.stack(v) for v in zip(*out)]
 
 
-@pytest.mark.parametrize("dt", [1e-3, 1e-2])
+# dt = 1e-3: ten times the NumPy reference's complex-step substeps (45 s here, several
+# times that under ASan, for the same C calls as dt = 1e-2): slow, left out of make sanitize
+@pytest.mark.parametrize("dt", [pytest.param(1e-3, marks=pytest.mark.slow), 1e-2])
 def test_step_jacobians_match_complex_step(ref, dt):
     """200 random consistent states, PATTERN 2: <= 1e-9 relative to complex step."""
     X, rng = random_states(200, seed=int(dt * 1e4))
