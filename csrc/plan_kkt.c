@@ -392,6 +392,10 @@ static ucStatus sparse_step_interruptibly(ucPlanKKT* s, const ucPlan* d, int klu
     return sparse_step(s, d, klu, err);
   }
   s->bg.live = 1;
+  /* one poll at once, whatever the period (a Ctrl-C during the linearization is seen before
+   * the wait), so that a step shorter than one period is interruptible inside too */
+  stop->next_ns = 0;
+  if (uci_stopped(stop)) return UC_ERR_INTERRUPTED; /* the thread finishes alone */
   pthread_mutex_lock(&s->bg.mu);
   while (!s->bg.done) {
     struct timespec until;

@@ -668,19 +668,15 @@ static int poll_stop_in_factor(void* ctx)
   return uci_plan_kkt_busy(b->d->kkt) && ++b->busy_polls >= 1;
 }
 
-/* a cold solve of d stopped by its interrupt inside a background Newton step. Whether
- * the calling thread polls while the helper thread still factors is the scheduler's call
- * (on a loaded machine the helper may finish a step before the caller runs again, and a
- * few such steps converge): up to 5 cold tries, each as good as the first */
+/* a cold solve of d stopped by its interrupt inside a background Newton step: the step
+ * polls once as it starts, so the first poll that sees the helper thread busy is there,
+ * however short the step is on this machine (a quiet one factors N = 1000 in < 10 ms) */
 static int solve_until_interrupted(const ucModel* m, const ucPlanProblem* p, ucPlan* d,
                                    const double* x0, BusyPoll* bp)
 {
-  for (int t = 0; t < 5; t++) {
-    bp->busy_polls = 0;
-    if (uc_plan_guess(d, NULL, NULL) != UC_OK) return 0;
-    if (uc_plan_solve(m, p, d, x0, 1000, 1) == UC_ERR_INTERRUPTED) return 1;
-  }
-  return 0;
+  bp->busy_polls = 0;
+  return uc_plan_guess(d, NULL, NULL) == UC_OK &&
+         uc_plan_solve(m, p, d, x0, 1000, 1) == UC_ERR_INTERRUPTED;
 }
 
 /* the hand-off of an interrupted Newton step (plan_kkt.c, sparse_step_interruptibly): at
