@@ -11,10 +11,12 @@ moderate states:
 - vjp: `Batch.step_vjp` (the C reverse mode: gs, gu of one cotangent per env);
 - jacobians: `Batch.step_jacobians` (forward mode, the 10 + nu tangents; for comparison);
 - torch forward: `unicycle.torch.step` (the 12-state in, the 12-state out: the assembly, the
-  batch step, the selection); torch forward + backward: the same and `.backward` (C VJP);
+  batch step, the selection), on inputs that need no gradient (no graph recorded); torch
+  forward, graph: the same with x requiring a gradient (the autograd node recorded, no
+  backward); torch forward + backward: the same and `.backward` (C VJP);
 - jax forward, jax grad: `unicycle.jax.step` jitted, and `jax.grad` of sum(step) jitted
   (skipped without jax);
-  --forward times only these three forward rows (step, torch forward, jax forward);
+  --forward times only the forward rows (step, the two torch forwards, jax forward);
   --torch-threads K sets torch.set_num_threads(K) (default 1, see docs/gradients.md; 0 leaves
   torch's own default, one intra-op thread per core);
 - rollout: a 100-step open-loop rollout and its gradient on (n_roll envs): jax jitted
@@ -121,6 +123,8 @@ def main(argv=None):
         ut_ = torch.from_numpy(u)
         gt = torch.from_numpy(g)
         rows["torch forward"] = timer(lambda: ut.step(s, ut_))
+        s_grad = s.clone().requires_grad_(True)
+        rows["torch forward, graph"] = timer(lambda: ut.step(s_grad, ut_))
 
         def fb():
             st = s.clone().requires_grad_(True)

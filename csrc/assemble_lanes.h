@@ -170,4 +170,39 @@ void UCL_FN(assemble_group)(const ucModel* const* ms, const double* const* ss, d
       memset(xs[l], 0, sizeof(double) * UC_NX);
   }
 }
+
+/* the 12-state's rows of the 22-state (linearize.DIFF_IDX) */
+static const int UCL_FN(DIFF_ROW)[UC_NS] = {
+  UC_X0,          UC_Y0,           UC_PSI,          UC_ALPHA,         UC_GAMMA, UC_BETA,
+  UC_ETA,         UC_NQ + UC_PSI,  UC_NQ + UC_ALPHA, UC_NQ + UC_GAMMA, UC_NQ + UC_BETA,
+  UC_NQ + UC_ETA,
+};
+
+/* assemble_group then step_group without the round trip of the 22-states
+ * through memory, the model loaded once: the differentiable forward's group
+ * (diffstep.c). A lane the assembly fails steps from zeros (its results
+ * discarded: no garbage reaches a slow path) and keeps the assembly's code. */
+void UCL_FN(diff_step_group)(const ucModel* const* ms, const double* const* ss,
+                             const double* const* Qs, double dt, int substeps,
+                             double* const* outs, int32_t* status)
+{
+  UCL_FN(model) m;
+  ucl_d s[UC_NS], x[UC_NX], Q[UC_NQ];
+  ucl_i stv = {0}, *st = &stv;
+  UCL_FN(load_model)(ms, &m);
+  for (int l = 0; l < UCL_W; l++) {
+    for (int i = 0; i < UC_NS; i++) UCL_LANE_SET(s[i], l, ss[l][i]);
+    for (int i = 0; i < UC_NQ; i++) UCL_LANE_SET(Q[i], l, Qs[l][i]);
+  }
+  UCL_FN(full_state)(&m, s, x, st);
+  ucl_i ok = UCL_TRUE(stv == 0);
+  for (int i = 0; i < UC_NX; i++) x[i] = UCL_SEL(ok, x[i], UCL_SPLAT(0.0));
+  UCL_FN(advance)(&m, x, Q, dt, substeps, st);
+  for (int l = 0; l < UCL_W; l++) {
+    int32_t code = (int32_t)UCL_LANE(stv, l);
+    status[l] = code;
+    for (int r = 0; r < UC_NS; r++)
+      outs[l][r] = code == UC_OK ? UCL_LANE(x[UCL_FN(DIFF_ROW)[r]], l) : NAN;
+  }
+}
 #endif

@@ -2,11 +2,12 @@
  * envs, for the PyTorch and JAX faces (unicycle/_diffstep.py, the FFI
  * handlers): each env's 22-state assembled from s (assemble_lanes.h, in
  * lanes: the knees closed in front, the dependent rates completed), then the step
- * (uci_env_step_lanes, the batch step's own lanes) or the VJP
- * (uci_step_vjp_lanes), a block of envs at a time on each of the batch's
- * workers, so one wake-up of the pool does it all (a second one costs a
- * scheduling slice on a busy machine). The batch is the workspace: its
- * states, times and statuses are overwritten. */
+ * (the batch step's lanes, fused with the assembly: diff_step_group) or the
+ * VJP (uci_step_vjp_lanes, from states assembled into the batch), a block of
+ * envs at a time on each of the batch's workers, so one wake-up of the pool
+ * does it all (a second one costs a scheduling slice on a busy machine). The
+ * VJP's workspace is the batch: its states, times and statuses are
+ * overwritten; the forward touches none of them. */
 #include "internal.h"
 
 #include <math.h>
@@ -29,9 +30,9 @@ typedef struct {
 static void assemble_block(const diff_job* j, const uciLanes* lanes, size_t i0, size_t k)
 {
   ucBatch* b = j->b;
-  const ucModel* ms[BLOCK];
-  const double* ss[BLOCK];
-  double* xs[BLOCK];
+  const ucModel* ms[BLOCK] = {0}; /* k >= 1, which GCC cannot see through vjp_block */
+  const double* ss[BLOCK] = {0};
+  double* xs[BLOCK] = {0};
   for (size_t l = 0; l < k; l++) {
     size_t i = i0 + l;
     ms[l] = uci_model_of(b, i);
@@ -42,68 +43,52 @@ static void assemble_block(const diff_job* j, const uciLanes* lanes, size_t i0, 
   uci_assemble_lanes(lanes, k, ms, ss, xs, b->status + i0);
 }
 
-/* worker w's share of the envs, a block at a time: assembled, then fn on
- * the block (the forward's step or the VJP) */
+/* worker w's share of the envs, a block at a time */
 typedef void (*block_fn)(const diff_job* j, const uciLanes* lanes, size_t i0, size_t k);
 static void each_block(const diff_job* j, int w, block_fn fn)
 {
   const uciLanes* lanes = uci_lanes();
   size_t n = j->b->n;
   size_t lo = n * (size_t)w / (size_t)j->chunks, hi = n * (size_t)(w + 1) / (size_t)j->chunks;
-  for (size_t i0 = lo; i0 < hi; i0 += BLOCK) {
-    size_t k = hi - i0 < BLOCK ? hi - i0 : BLOCK;
-    assemble_block(j, lanes, i0, k);
-    fn(j, lanes, i0, k);
-  }
+  for (size_t i0 = lo; i0 < hi; i0 += BLOCK) fn(j, lanes, i0, hi - i0 < BLOCK ? hi - i0 : BLOCK);
 }
 
-static const int ROW[UC_NS] = {
-  UC_X0,          UC_Y0,           UC_PSI,          UC_ALPHA,         UC_GAMMA, UC_BETA,
-  UC_ETA,         UC_NQ + UC_PSI,  UC_NQ + UC_ALPHA, UC_NQ + UC_GAMMA, UC_NQ + UC_BETA,
-  UC_NQ + UC_ETA,
-};
-
-/* an assembled block's step: its healthy envs W at a time, then their
- * 12-states selected (NaN rows for the failed) */
+/* a block's step, W envs at a time, each group assembled and stepped in
+ * its lanes (diff_step_group: the 22-states never reach the batch), a last
+ * partial group on the narrowest path that holds it, padded with copies of
+ * its first env (results to scratch); then the batch step's fall test (step.c) */
 static void step_block(const diff_job* j, const uciLanes* lanes, size_t i0, size_t k)
 {
-  ucBatch* b = j->b;
-  ucStepSpec spec = b->spec;
-  spec.sparse = NULL; /* the lanes: the dense solve */
+  const ucBatch* b = j->b;
+  const ucStepSpec* spec = &b->spec;
   const size_t nu = (size_t)b->nu;
   const ucModel* ms[UCI_MAX_LANES];
-  double* xs[UCI_MAX_LANES];
-  const double* us[UCI_MAX_LANES];
-  size_t idx[UCI_MAX_LANES];
+  const double *ss[UCI_MAX_LANES], *Qs[UCI_MAX_LANES];
+  double Q[UCI_MAX_LANES][UC_NQ], pad[UC_NS], *outs[UCI_MAX_LANES];
   int32_t st[UCI_MAX_LANES];
-  int g = 0;
-  for (size_t l = 0; l <= k; l++) {
-    size_t i = i0 + l;
-    if (l < k && b->status[i] == UC_OK) {
-      idx[g] = i;
-      ms[g] = uci_model_of(b, i);
-      xs[g] = b->x + i * UC_NX;
-      us[g] = j->u + i * nu;
-      memcpy(b->u_last + i * nu, us[g], sizeof(double) * nu);
-      g++;
+  for (size_t g0 = i0; g0 < i0 + k; g0 += (size_t)lanes->width) {
+    int kk = (int)(i0 + k - g0 < (size_t)lanes->width ? i0 + k - g0 : (size_t)lanes->width);
+    const uciLanes* path = uci_lanes_for(lanes, kk);
+    for (int l = 0; l < path->width; l++) {
+      size_t i = g0 + (size_t)(l < kk ? l : 0);
+      uc_actuate(spec->actuation, j->u + i * nu, Q[l]);
+      ms[l] = uci_model_of(b, i);
+      ss[l] = j->s + i * UC_NS;
+      Qs[l] = Q[l];
+      outs[l] = l < kk ? j->s_next + i * UC_NS : pad;
     }
-    if (g == lanes->width || (l == k && g > 0)) {
-      uci_env_step_lanes(lanes, &spec, g, ms, xs, us, st);
-      for (int q = 0; q < g; q++) {
-        b->status[idx[q]] = st[q];
-        if (st[q] == UC_OK || st[q] == UC_ERR_FALL) b->t[idx[q]] += b->spec.dt;
-      }
-      g = 0;
-    }
-  }
-  for (size_t i = i0; i < i0 + k; i++) {
-    const double* x = b->x + i * UC_NX;
-    double* o = j->s_next + i * UC_NS;
-    j->status[i] = b->status[i];
-    if (b->status[i] == UC_OK)
-      for (int r = 0; r < UC_NS; r++) o[r] = x[ROW[r]];
+    if (spec->dt > 0 && spec->substeps >= 1)
+      path->diff_step(ms, ss, Qs, spec->dt, spec->substeps, outs, st);
     else
-      for (int r = 0; r < UC_NS; r++) o[r] = NAN;
+      for (int l = 0; l < kk; l++) st[l] = UC_ERR_ARGUMENT;
+    for (int l = 0; l < kk; l++) {
+      double* o = outs[l]; /* its first 7 rows are the 22-state's: uc_tilted reads gamma, beta */
+      int32_t code = st[l] == UC_OK && uc_tilted(o, spec->gamma_max, spec->beta_max)
+                       ? UC_ERR_FALL : st[l];
+      if (code != st[l] || code == UC_ERR_ARGUMENT)
+        for (int r = 0; r < UC_NS; r++) o[r] = NAN;
+      j->status[g0 + (size_t)l] = code;
+    }
   }
 }
 
@@ -111,8 +96,8 @@ static void step_block(const diff_job* j, const uciLanes* lanes, size_t i0, size
  * cotangents for the failed) */
 static void vjp_block(const diff_job* j, const uciLanes* lanes, size_t i0, size_t k)
 {
-  (void)lanes; /* uci_step_vjp_lanes picks its own groups */
   ucBatch* b = j->b;
+  assemble_block(j, lanes, i0, k); /* uci_step_vjp_lanes picks its own groups */
   const size_t nu = (size_t)b->nu;
   const ucModel* ms[BLOCK];
   const double *xs[BLOCK], *us[BLOCK], *gp[BLOCK];

@@ -111,6 +111,22 @@ void ucl4_assemble_group(const ucModel* const* ms, const double* const* ss, doub
                          int32_t* status);
 void ucl8_assemble_group(const ucModel* const* ms, const double* const* ss, double* const* xs,
                          int32_t* status);
+/* the differentiable step of a group (assemble_lanes.h): env l's 22-state
+ * assembled from its 12-state ss[l] and stepped under forces Qs[l] (11)
+ * without leaving the lanes; its 12-state after the step into outs[l] (NaN
+ * where status[l] != UC_OK), the bits of assemble_group then step_group; no
+ * fall test (the caller's); pointers may repeat */
+typedef void (*uci_diff_group_fn)(const ucModel* const* ms, const double* const* ss,
+                                  const double* const* Qs, double dt, int substeps,
+                                  double* const* outs, int32_t* status);
+#define UCI_DIFF_GROUP(w)                                                                     \
+  void ucl##w##_diff_step_group(const ucModel* const* ms, const double* const* ss,            \
+                                const double* const* Qs, double dt, int substeps,             \
+                                double* const* outs, int32_t* status)
+UCI_DIFF_GROUP(1);
+UCI_DIFF_GROUP(2);
+UCI_DIFF_GROUP(4);
+UCI_DIFF_GROUP(8);
 
 typedef struct uciLanes uciLanes; /* a SIMD path: its width and group functions (below) */
 const uciLanes* uci_lanes(void); /* lanes.c: the path chosen for this process */
@@ -239,6 +255,7 @@ struct uciLanes {
   uci_assemble_fn assemble;        /* 22-states from 12-states */
   uci_jac_group_fn jacobian;       /* the step Jacobians (jacobian.c dispatches) */
   uci_vjp_group_fn vjp;            /* the reverse mode (vjp.c dispatches) */
+  uci_diff_group_fn diff_step;     /* the assembly and the step, fused (diffstep.c) */
 };
 
 /* uc_step_vjp of k envs, W at a time on the widest path at or below the

@@ -409,9 +409,20 @@ static inline void UCL_FN(rkg)(const UCL_FN(model) * m, ucl_d* x, const ucl_d* Q
   UCL_FN(rkg_sum)(x, k, h);
 }
 
-/* the models of W envs: ms[l] into lane l */
+/* the models of W envs: ms[l] into lane l; one model for the group (a batch
+ * of Table 1) a splat each, not W lane inserts */
 static inline void UCL_FN(load_model)(const ucModel* const* ms, UCL_FN(model) * m)
 {
+  int shared = 1;
+  for (int l = 1; l < UCL_W; l++) shared &= ms[l] == ms[0];
+  if (shared) {
+    const double* pv = (const double*)&ms[0]->p;
+    for (int i = 0; i < UC_NPARAM; i++) m->p[i] = UCL_SPLAT(pv[i]);
+    for (int i = 0; i < UC_NQ; i++) m->friction[i] = UCL_SPLAT(ms[0]->friction[i]);
+    m->proj_tol = UCL_SPLAT(ms[0]->proj_tol);
+    m->proj_iter = UCL_SPLAT((double)ms[0]->proj_iter);
+    return;
+  }
   for (int l = 0; l < UCL_W; l++) {
     const double* pv = (const double*)&ms[l]->p;
     for (int i = 0; i < UC_NPARAM; i++) UCL_LANE_SET(m->p[i], l, pv[i]);
@@ -432,6 +443,21 @@ static inline void UCL_FN(load)(const ucModel* const* ms, const double* const* x
   }
 }
 
+/* the lanes' control step from x under Q held, in place: the checks, then
+ * `substeps` RKG steps of dt / substeps, each projected (step_group and
+ * assemble_lanes.h's diff_step_group) */
+static inline void UCL_FN(advance)(const UCL_FN(model) * m, ucl_d* x, const ucl_d* Q, double dt,
+                                   int substeps, ucl_i* st)
+{
+  UCL_FAIL(~UCL_FN(finite)(x, UC_NX) | ~UCL_FN(finite)(Q, UC_NQ), UC_ERR_NONFINITE);
+  double h = dt / substeps;
+  for (int s = 0; s < substeps; s++) {
+    UCL_FN(rkg)(m, x, Q, h, st);
+    UCL_FN(project)(m, x, st);
+    UCL_FAIL(~UCL_FN(finite)(x, UC_NX), UC_ERR_NONFINITE);
+  }
+}
+
 #ifndef UCL_STAGES_ONLY /* the scalar stage files take the stages, not the group step */
 /* W envs, one step of dt in `substeps` RKG steps with Q held: env l's model
  * ms[l], state xs[l] (22; written only when status[l] comes back UC_OK),
@@ -443,14 +469,8 @@ void UCL_FN(step_group)(const ucModel* const* ms, double* const* xs, const doubl
   UCL_FN(model) m;
   ucl_d x[UC_NX], Q[UC_NQ];
   UCL_FN(load)(ms, (const double* const*)xs, Qs, &m, x, Q);
-  ucl_i stv = {0}, *st = &stv;
-  UCL_FAIL(~UCL_FN(finite)(x, UC_NX) | ~UCL_FN(finite)(Q, UC_NQ), UC_ERR_NONFINITE);
-  double h = dt / substeps;
-  for (int s = 0; s < substeps; s++) {
-    UCL_FN(rkg)(&m, x, Q, h, st);
-    UCL_FN(project)(&m, x, st);
-    UCL_FAIL(~UCL_FN(finite)(x, UC_NX), UC_ERR_NONFINITE);
-  }
+  ucl_i stv = {0};
+  UCL_FN(advance)(&m, x, Q, dt, substeps, &stv);
   for (int l = 0; l < UCL_W; l++) {
     int32_t code = (int32_t)UCL_LANE(stv, l);
     status[l] = code;

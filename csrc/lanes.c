@@ -11,15 +11,15 @@
 
 static const uciLanes LANES[] = {
   {"scalar", 1, ucl1_step_group, ucl1_task_finish, ucl1_task_load, NULL, ucl1_assemble_group,
-   ucl1_jacobian_group, ucl1_vjp_group},
+   ucl1_jacobian_group, ucl1_vjp_group, ucl1_diff_step_group},
 #if defined(__x86_64__) && (defined(__GNUC__) || defined(__clang__))
   {"avx2", 4, ucl4_step_group, ucl4_task_finish, ucl4_task_load, &LANES[0], ucl4_assemble_group,
-   ucl4_jacobian_group, ucl4_vjp_group},
+   ucl4_jacobian_group, ucl4_vjp_group, ucl4_diff_step_group},
   {"avx512", 8, ucl8_step_group, ucl8_task_finish, ucl8_task_load, &LANES[1], ucl8_assemble_group,
-   ucl8_jacobian_group, ucl8_vjp_group},
+   ucl8_jacobian_group, ucl8_vjp_group, ucl8_diff_step_group},
 #elif defined(__aarch64__) && (defined(__GNUC__) || defined(__clang__))
   {"neon", 2, ucl2_step_group, ucl2_task_finish, ucl2_task_load, &LANES[0], ucl2_assemble_group,
-   ucl2_jacobian_group, ucl2_vjp_group},
+   ucl2_jacobian_group, ucl2_vjp_group, ucl2_diff_step_group},
 #endif
 };
 enum { NLANES = sizeof LANES / sizeof LANES[0] };

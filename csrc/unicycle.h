@@ -509,8 +509,9 @@ ucStatus uc_batch_step_vjp(ucBatch* b, const double* u, const double* g, double*
  * the stepped 12-states (NaN rows where status != 0), or with _vjp the cotangents gs (n x 12),
  * gu (n x nu) of uc_batch_step_vjp for the cotangents g (n x 12) of s_next. status (n): 0 or
  * the env's failure (assembly, non-finite input, solve, projection); other envs unaffected.
- * The batch is the workspace: its states, times and statuses are overwritten (the tilt limits
- * still apply: set them to infinity for a step that never falls). Threads as the batch's. */
+ * The batch is the workspace of the _vjp form: its states, times and statuses are overwritten;
+ * the step leaves them as they were. The tilt limits still apply (set them to infinity for a
+ * step that never falls). Threads as the batch's. */
 ucStatus uc_batch_step_diff(ucBatch* b, const double* s, const double* u, double* s_next,
                             int32_t* status);
 ucStatus uc_batch_step_diff_vjp(ucBatch* b, const double* s, const double* u, const double* g,

@@ -276,7 +276,7 @@ void UCL_FN(vjp_group)(const ucModel* const* ms, const double* const* xs, const 
     UCL_FN(rkg_adjoint)(&m, tape, h, b, bQ);
   }
   UCL_FN(manifold_adjoint)(&m, x, b, st); /* the seed on the manifold */
-  ucl_d gu[6];
+  ucl_d gu[6] = {0}; /* nu >= 1, which GCC -O2 does not always see */
   for (int j = 0; j < nu; j++) {
     ucl_d s = UCL_SPLAT(0.0);
     for (int i = 0; i < UC_NQ; i++) s += Qu[i * 6 + j] * bQ[i];

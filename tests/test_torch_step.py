@@ -73,6 +73,25 @@ def test_gradcheck_and_exact_transpose_of_the_step_jacobians():
         assert np.allclose(got, want, rtol=1e-12, atol=1e-12 * np.abs(want).max())
 
 
+def test_no_graph_when_no_gradient_is_wanted_and_the_same_bits_either_way():
+    rng = np.random.default_rng(5)
+    s, u = states(rng, 9), rng.normal(0, 1, (9, 4))
+    plain = ut.step(torch.from_numpy(s), torch.from_numpy(u))
+    assert plain.grad_fn is None and not plain.requires_grad
+    xt = torch.tensor(s, requires_grad=True)
+    graph = ut.step(xt, torch.from_numpy(u))
+    assert graph.grad_fn is not None
+    with torch.no_grad():
+        off = ut.step(xt, torch.from_numpy(u))
+    assert off.grad_fn is None
+    assert torch.equal(plain, graph.detach()) and torch.equal(plain, off)
+    # a strided view (every other env) goes in as its contiguous copy
+    st, ust = torch.from_numpy(states(rng, 18)), torch.from_numpy(rng.normal(0, 1, (18, 4)))
+    assert torch.equal(ut.step(st[::2], ust[::2]), ut.step(st[::2].clone(), ust[::2].clone()))
+    # diff_state is C-ordered: from_numpy of it goes in without a copy
+    assert diff_state(full_state_diff(unicycle.Batch(9), s)).flags.c_contiguous
+
+
 def test_nan_env_is_isolated_and_reported():
     rng = np.random.default_rng(3)
     s, u = states(rng, 5), rng.normal(0, 1, (5, 4))

@@ -2,17 +2,19 @@
 one control step of n envs on the 12-state s = (x0, y0, z) (`linearize.DIFF_STATES`) and
 the exact vector-Jacobian product of that step. No torch or jax here.
 
-A step assembles each env's 22-state from s (the batch's `uc_batch_assemble`: the knees
+A step assembles each env's 22-state from s (the bits of `uc_batch_assemble`: the knees
 closed in front; the dependent rates from the velocity constraints), sets (x0, y0), runs
-the batch step (the same bits as `Model.step`) and selects s' from the result, all in C on
-the batch's threads (csrc/diffstep.c); the VJP assembles again and runs the C reverse mode
-(csrc/vjp_lanes.h), so nothing but s and u is kept between the two. The
-batches are cached per (n, dt, substeps, actuation, parameters), with a lock each, so a
-training loop pays their set-up once.
+the batch step (the same bits as `Model.step`) and selects s', all in C on the batch's
+threads and inside the SIMD lanes (csrc/diffstep.c, assemble_lanes.h's diff_step_group:
+the 22-states never reach memory); the VJP assembles again and runs the C reverse mode
+(csrc/vjp_lanes.h), so nothing but s and u is kept between the two. The batches are cached
+per (n, dt, substeps, actuation, parameters), with a lock each, so a training loop pays
+their set-up once, and so are the checked options of Table 1 (`options`).
 """
 
 from __future__ import annotations
 
+import functools
 import threading
 from collections import OrderedDict
 
@@ -71,37 +73,73 @@ def check_arrays(s, u, nu):
     return s, u
 
 
+class Options:
+    """One call's checked options (dt, actuation, substeps, params), the faces' handle on the
+    C step and VJP: checked once where a forward and its backward share them."""
+
+    __slots__ = ("dt", "actuation", "substeps", "nu", "params")
+
+    def __init__(self, dt=0.01, actuation="pattern2", substeps=1, params=None):
+        self.dt, self.substeps, self.nu = check_options(dt, actuation, substeps)
+        self.actuation, self.params = actuation, params
+
+    def batch(self, n):
+        return batch_for(n, self.dt, self.actuation, self.substeps, self.params)
+
+    def step(self, s, u):
+        """(s' (n, 12), status (n,) int32): one control step of the 12-states s under
+        torques u, in C on the cached batch's threads (`_core.Batch._step_diff`: the
+        assembly, the step, the selection). A failed env (status != 0) has NaN in its row
+        of s'; the others are unaffected."""
+        s, u = check_arrays(s, u, self.nu)
+        b, lock = self.batch(s.shape[0])
+        with lock:
+            return b._step_diff(s, u)
+
+    def vjp(self, s, u, g, status=None):
+        """(gs (n, 12), gu (n, nu)): J^T g for the step from the 12-states s under u, by
+        the C core's reverse mode (`_core.Batch._step_diff_vjp`). Envs whose step fails
+        (status, if given, is the forward's) get zero rows; one that fails only here (a
+        non-finite cotangent) gets NaN, as the arithmetic would."""
+        s, u = check_arrays(s, u, self.nu)
+        g = np.ascontiguousarray(g, dtype=np.float64)
+        if g.shape != s.shape:
+            raise ValueError(f"g: expected shape {s.shape}, got {g.shape}")
+        b, lock = self.batch(s.shape[0])
+        with lock:
+            gs, gu, st = b._step_diff_vjp(s, u, g)
+        if st.any():
+            failed = st != 0 if status is None else status != 0
+            late = (st != 0) & ~failed
+            gs[late] = np.nan
+            gu[late] = np.nan
+        return gs, gu
+
+
+@functools.lru_cache(maxsize=32)
+def _table1_options(dt, actuation, substeps):
+    return Options(dt, actuation, substeps)
+
+
+def options(dt=0.01, actuation="pattern2", substeps=1, params=None):
+    """The checked `Options` of a call: of Table 1 (params None) one object per (dt,
+    actuation, substeps), checked once (a training loop's every call asks for the same)."""
+    if params is None:
+        try:
+            return _table1_options(dt, actuation, substeps)
+        except TypeError:  # an unhashable argument: Options names it
+            pass
+    return Options(dt, actuation, substeps, params)
+
+
 def step(s, u, dt=0.01, actuation="pattern2", substeps=1, params=None):
-    """(s' (n, 12), status (n,) int32): one control step of the 12-states s under torques u,
-    in C on the cached batch's threads (`_core.Batch._step_diff`: the assembly, the step,
-    the selection). A failed env (status != 0) has NaN in its row of s'; the others are
-    unaffected."""
-    dt, substeps, nu = check_options(dt, actuation, substeps)
-    s, u = check_arrays(s, u, nu)
-    b, lock = batch_for(s.shape[0], dt, actuation, substeps, params)
-    with lock:
-        return b._step_diff(s, u)
+    """`Options.step` of these options."""
+    return Options(dt, actuation, substeps, params).step(s, u)
 
 
 def vjp(s, u, g, dt=0.01, actuation="pattern2", substeps=1, params=None, status=None):
-    """(gs (n, 12), gu (n, nu)): J^T g for the step from the 12-states s under u, by the C
-    core's reverse mode (`_core.Batch._step_diff_vjp`). Envs whose step fails (status, if
-    given, is the forward's) get zero rows; one that fails only here (a non-finite
-    cotangent) gets NaN, as the arithmetic would."""
-    dt, substeps, nu = check_options(dt, actuation, substeps)
-    s, u = check_arrays(s, u, nu)
-    g = np.ascontiguousarray(g, dtype=np.float64)
-    if g.shape != s.shape:
-        raise ValueError(f"g: expected shape {s.shape}, got {g.shape}")
-    b, lock = batch_for(s.shape[0], dt, actuation, substeps, params)
-    with lock:
-        gs, gu, st = b._step_diff_vjp(s, u, g)
-    if st.any():
-        failed = st != 0 if status is None else status != 0
-        late = (st != 0) & ~failed
-        gs[late] = np.nan
-        gu[late] = np.nan
-    return gs, gu
+    """`Options.vjp` of these options."""
+    return Options(dt, actuation, substeps, params).vjp(s, u, g, status)
 
 
 def vjp_jacobians(s, u, g, dt=0.01, actuation="pattern2", substeps=1, params=None):

@@ -53,11 +53,12 @@ DIFF_IDX = np.array([IDX["x0"], IDX["y0"]] + FREE_IDX + [NQ + i for i in FREE_ID
 
 
 def diff_state(x) -> np.ndarray:
-    """The 12-state (x0, y0, z) of 22-states x (..., 22): a selection, no arithmetic."""
+    """The 12-state (x0, y0, z) of 22-states x (..., 22): a selection, no arithmetic, C-ordered
+    (so `torch.from_numpy` of it goes to `unicycle.torch.step` without a copy)."""
     x = np.asarray(x, dtype=np.float64)
     if x.shape[-1:] != (2 * NQ,):
         raise ValueError(f"x: expected shape (..., {2 * NQ}), got {x.shape}")
-    return x[..., DIFF_IDX]
+    return np.take(x, DIFF_IDX, axis=-1)
 
 
 def full_state_diff(model, s) -> np.ndarray:

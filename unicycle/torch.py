@@ -18,24 +18,23 @@ __all__ = ["step"]
 
 
 def _numpy(t, name):
-    """The float64 CPU tensor t as a NumPy array sharing its memory (a copy only when t is
-    not contiguous)."""
+    """The float64 CPU tensor t as a NumPy array sharing its memory."""
     if not isinstance(t, _torch.Tensor):
         raise TypeError(f"{name}: expected a torch.Tensor, got {type(t).__name__}")
     if t.dtype != _torch.float64:
         raise TypeError(f"{name}: expected a float64 tensor, got {t.dtype}")
-    if t.device.type != "cpu":
+    if not t.is_cpu:
         raise ValueError(f"{name}: expected a CPU tensor, got device {t.device}")
-    return t.detach().contiguous().numpy()
+    # no copy here: a non-contiguous view is made contiguous once, by _diffstep
+    return (t.detach() if t.requires_grad else t).numpy()
 
 
 class _Step(_torch.autograd.Function):
+    # s, un: x, u as NumPy arrays (made once, in step); opts: the checked _diffstep.Options
     @staticmethod
-    def forward(ctx, x, u, dt, actuation, substeps, params):
-        s, un = _numpy(x, "x"), _numpy(u, "u")
-        out, status = _diffstep.step(s, un, dt, actuation, substeps, params)
-        ctx.opts = (dt, actuation, substeps, params)
-        ctx.status = status
+    def forward(ctx, x, u, s, un, opts):
+        out, status = opts.step(s, un)
+        ctx.opts, ctx.status = opts, status
         ctx.save_for_backward(x, u)  # torch refuses the backward if they change in place
         st = _torch.from_numpy(status)
         ctx.mark_non_differentiable(st)
@@ -43,11 +42,9 @@ class _Step(_torch.autograd.Function):
 
     @staticmethod
     def backward(ctx, g, _gstatus):
-        dt, actuation, substeps, params = ctx.opts
         x, u = ctx.saved_tensors
-        gs, gu = _diffstep.vjp(_numpy(x, "x"), _numpy(u, "u"), _numpy(g, "grad"), dt,
-                               actuation, substeps, params, ctx.status)
-        return _torch.from_numpy(gs), _torch.from_numpy(gu), None, None, None, None
+        gs, gu = ctx.opts.vjp(_numpy(x, "x"), _numpy(u, "u"), _numpy(g, "grad"), ctx.status)
+        return _torch.from_numpy(gs), _torch.from_numpy(gu), None, None, None
 
 
 def step(x, u, *, dt=0.01, actuation="pattern2", substeps=1, params=None,
@@ -60,7 +57,13 @@ def step(x, u, *, dt=0.01, actuation="pattern2", substeps=1, params=None,
     (n, 37) table, as `Batch` takes) as `Batch`. With ``return_status=True`` returns
     (x', status), status an (n,) int32 tensor: 0, or the env's `unicycle.batch.STATUS`
     code (its row of x' is NaN and its gradient rows are zero; the other envs are
-    unaffected). The torques are held over the step (zero-order hold)."""
-    dt, substeps, _ = _diffstep.check_options(dt, actuation, substeps)
-    out, status = _Step.apply(x, u, dt, actuation, substeps, params)
-    return (out, status) if return_status else out
+    unaffected). The torques are held over the step (zero-order hold). When no gradient
+    is wanted (neither x nor u requires one, or under `torch.no_grad`) no graph is
+    recorded: the call is the C step and two zero-copy wraps."""
+    opts = _diffstep.options(dt, actuation, substeps, params)
+    s, un = _numpy(x, "x"), _numpy(u, "u")
+    if _torch.is_grad_enabled() and (x.requires_grad or u.requires_grad):
+        out, status = _Step.apply(x, u, s, un, opts)
+        return (out, status) if return_status else out
+    o, st = opts.step(s, un)
+    return (_torch.from_numpy(o), _torch.from_numpy(st)) if return_status else _torch.from_numpy(o)

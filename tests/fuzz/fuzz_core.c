@@ -50,7 +50,11 @@
  *    torques of the widened actions to the bit; uc_task_step refuses a non-finite
  *    action with nothing changed, else gives each env the single-env functions'
  *    state, observation, reward, flags and step count (uc_env_step,
- *    uc_task_torques, uc_task_observe, uc_task_reward, uc_task_fallen) bit for bit.
+ *    uc_task_torques, uc_task_observe, uc_task_reward, uc_task_fallen) bit for bit;
+ *  - the differentiable step over that batch (uc_batch_step_diff, the assembly
+ *    fused with the step in lanes) on the 12-states of its states: each env's
+ *    status and 12-state bit for bit uc_full_state then the dense uc_env_step
+ *    (NaN rows where it fails), the batch's states untouched.
  *
  * Without -DUC_LIBFUZZER the file has a main() that replays the inputs named
  * on the command line (files or directories), so the corpus also runs under
@@ -774,6 +778,44 @@ static void check_task_lanes(Reader* r, const ucModel* m, ucBatch* b, const ucSt
   uc_task_data_free(&d);
 }
 
+/* the differentiable step (uc_batch_step_diff: the assembly and the step fused
+ * in lanes) of the 12-states of b's states, as check_batch left them (env jf's
+ * fuzzed), against uc_full_state and the dense uc_env_step env by env, bit for
+ * bit; it leaves the batch's states as they were */
+static void check_diff(ucBatch* b, const ucModel* m, const double* u)
+{
+  static const int ROW[UC_NS] = {
+    UC_X0,          UC_Y0,           UC_PSI,          UC_ALPHA,         UC_GAMMA, UC_BETA,
+    UC_ETA,         UC_NQ + UC_PSI,  UC_NQ + UC_ALPHA, UC_NQ + UC_GAMMA, UC_NQ + UC_BETA,
+    UC_NQ + UC_ETA,
+  };
+  const size_t n = b->n, nu = (size_t)b->nu;
+  double *s = malloc(sizeof(double) * n * UC_NS), *sn = malloc(sizeof(double) * n * UC_NS);
+  double* x0 = malloc(sizeof(double) * n * UC_NX);
+  int32_t* st = malloc(sizeof(int32_t) * n);
+  REQUIRE(s && sn && x0 && st);
+  for (size_t i = 0; i < n; i++)
+    for (int r = 0; r < UC_NS; r++) s[i * UC_NS + (size_t)r] = b->x[i * UC_NX + (size_t)ROW[r]];
+  memcpy(x0, b->x, sizeof(double) * n * UC_NX);
+  REQUIRE(uc_batch_step_diff(b, s, u, sn, st) == UC_OK);
+  REQUIRE(memcmp(b->x, x0, sizeof(double) * n * UC_NX) == 0);
+  ucStepSpec dense = b->spec; /* the tilt limits the task left (task.c sets its own) */
+  dense.sparse = NULL;        /* the differentiable step is the dense lanes' on any batch */
+  for (size_t i = 0; i < n; i++) {
+    const double* si = s + i * UC_NS;
+    double xr[UC_NX], ui[6];
+    ucStatus sr = uc_full_state(m, si + 2, xr);
+    xr[UC_X0] = si[0], xr[UC_Y0] = si[1];
+    if (sr == UC_OK && !finite(si, 2)) sr = UC_ERR_NONFINITE;
+    memcpy(ui, u + i * nu, sizeof(double) * nu);
+    if (sr == UC_OK) sr = uc_env_step(m, &dense, NULL, 0, 0, xr, ui);
+    REQUIRE(st[i] == (int32_t)sr);
+    for (int r = 0; r < UC_NS; r++)
+      REQUIRE(same(sn[i * UC_NS + (size_t)r], sr == UC_OK ? xr[ROW[r]] : NAN));
+  }
+  free(s), free(sn), free(x0), free(st);
+}
+
 /* the threaded batch step (1..40 envs, 1..3 workers, dense or KLU) against
  * uc_env_step env by env, then the task in lanes over it */
 static void check_batch(Reader* r, const ucModel* m, const double* xf, const double* uf,
@@ -841,6 +883,7 @@ static void check_batch(Reader* r, const ucModel* m, const double* xf, const dou
     REQUIRE(b.t[i] == ((sr == UC_OK || sr == UC_ERR_FALL) ? t0[i] + dt : t0[i]));
   }
   check_task_lanes(r, m, &b, &spec, jf, reset);
+  check_diff(&b, m, u);
   free(u), free(x0), free(t0), free(s0), free(reset);
   uc_batch_free(&b);
 }
