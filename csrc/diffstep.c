@@ -14,6 +14,9 @@
 #include <string.h>
 
 enum { BLOCK = 64 };
+_Static_assert(UC_X0 == 0 && UC_Y0 == 1 && UC_PSI == 2 && UC_ALPHA == 3 && UC_GAMMA == 4 &&
+                 UC_BETA == 5,
+               "the 12-state begins with the 22-state's first 6 rows");
 
 typedef struct {
   ucBatch* b;
@@ -82,7 +85,7 @@ static void step_block(const diff_job* j, const uciLanes* lanes, size_t i0, size
     else
       for (int l = 0; l < kk; l++) st[l] = UC_ERR_ARGUMENT;
     for (int l = 0; l < kk; l++) {
-      double* o = outs[l]; /* its first 7 rows are the 22-state's: uc_tilted reads gamma, beta */
+      double* o = outs[l]; /* the 12-state's first 6 rows are the 22-state's (uc_tilted) */
       int32_t code = st[l] == UC_OK && uc_tilted(o, spec->gamma_max, spec->beta_max)
                        ? UC_ERR_FALL : st[l];
       if (code != st[l] || code == UC_ERR_ARGUMENT)

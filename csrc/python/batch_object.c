@@ -152,7 +152,7 @@ static PyMethodDef Batch_methods[] = {
   UCP_METHOD(3, "step_jacobians(u (n, nu)) -> (A, B, P, x_next, status): the batch unchanged"),
   UCP_METHOD(4, "step_vjp(u (n, nu), g (n, 12)) -> (gs, gu, x_next, status): the batch unchanged"),
   UCP_METHOD(5, "_step_diff(s (n, 12), u) -> (s_next, status): assembled from s, stepped; "
-             "the batch is the workspace"),
+             "the batch unchanged"),
   UCP_METHOD(6, "_step_diff_vjp(s (n, 12), u, g (n, 12)) -> (gs, gu, status): assembled from "
              "s, reverse mode; the batch is the workspace"),
   {NULL, NULL, 0, NULL},
