@@ -59,7 +59,7 @@ def step(x, u, *, dt=0.01, actuation="pattern2", substeps=1, params=None,
     code (its row of x' is NaN and its gradient rows are zero; the other envs are
     unaffected). The torques are held over the step (zero-order hold). When no gradient
     is wanted (neither x nor u requires one, or under `torch.no_grad`) no graph is
-    recorded: the call is the C step and two zero-copy wraps."""
+    recorded: the call is the C step and zero-copy wraps of its results."""
     opts = _diffstep.options(dt, actuation, substeps, params)
     s, un = _numpy(x, "x"), _numpy(u, "u")
     if _torch.is_grad_enabled() and (x.requires_grad or u.requires_grad):
