@@ -171,11 +171,11 @@ void UCL_FN(assemble_group)(const ucModel* const* ms, const double* const* ss, d
   }
 }
 
-/* the 12-state's rows of the 22-state (linearize.DIFF_IDX) */
-static const int UCL_FN(DIFF_ROW)[UC_NS] = {
-  UC_X0,          UC_Y0,           UC_PSI,          UC_ALPHA,         UC_GAMMA, UC_BETA,
-  UC_ETA,         UC_NQ + UC_PSI,  UC_NQ + UC_ALPHA, UC_NQ + UC_GAMMA, UC_NQ + UC_BETA,
-  UC_NQ + UC_ETA,
+/* the rows of the 22-state that make up z (the 12-state is x0, y0, then z;
+ * jacobian_lanes.h and vjp_lanes.h read it too) */
+static const int UCL_FN(Z_ROW)[UC_NZ] = {
+  UC_PSI, UC_ALPHA, UC_GAMMA, UC_BETA, UC_ETA,
+  UC_NQ + UC_PSI, UC_NQ + UC_ALPHA, UC_NQ + UC_GAMMA, UC_NQ + UC_BETA, UC_NQ + UC_ETA,
 };
 
 /* assemble_group then step_group without the round trip of the 22-states
@@ -201,8 +201,13 @@ void UCL_FN(diff_step_group)(const ucModel* const* ms, const double* const* ss,
   for (int l = 0; l < UCL_W; l++) {
     int32_t code = (int32_t)UCL_LANE(stv, l);
     status[l] = code;
-    for (int r = 0; r < UC_NS; r++)
-      outs[l][r] = code == UC_OK ? UCL_LANE(x[UCL_FN(DIFF_ROW)[r]], l) : NAN;
+    double* o = outs[l];
+    if (code != UC_OK) {
+      for (int r = 0; r < UC_NS; r++) o[r] = NAN;
+      continue;
+    }
+    o[0] = UCL_LANE(x[UC_X0], l), o[1] = UCL_LANE(x[UC_Y0], l);
+    for (int i = 0; i < UC_NZ; i++) o[2 + i] = UCL_LANE(x[UCL_FN(Z_ROW)[i]], l);
   }
 }
 #endif

@@ -24,12 +24,6 @@
 
 enum { UCL_ND = UCI_ND };
 
-/* the rows of the 22-state that make up z */
-static const int UCL_FN(Z_ROW)[UC_NZ] = {
-  UC_PSI, UC_ALPHA, UC_GAMMA, UC_BETA, UC_ETA,
-  UC_NQ + UC_PSI, UC_NQ + UC_ALPHA, UC_NQ + UC_GAMMA, UC_NQ + UC_BETA, UC_NQ + UC_ETA,
-};
-
 /* y += a x over the nd directions of a tangent row */
 static inline void UCL_FN(row_axpy)(ucl_d* restrict y, ucl_d a, const ucl_d* restrict x, int nd)
 {

@@ -134,12 +134,12 @@ def options(dt=0.01, actuation="pattern2", substeps=1, params=None):
 
 def step(s, u, dt=0.01, actuation="pattern2", substeps=1, params=None):
     """`Options.step` of these options."""
-    return Options(dt, actuation, substeps, params).step(s, u)
+    return options(dt, actuation, substeps, params).step(s, u)
 
 
 def vjp(s, u, g, dt=0.01, actuation="pattern2", substeps=1, params=None, status=None):
     """`Options.vjp` of these options."""
-    return Options(dt, actuation, substeps, params).vjp(s, u, g, status)
+    return options(dt, actuation, substeps, params).vjp(s, u, g, status)
 
 
 def vjp_jacobians(s, u, g, dt=0.01, actuation="pattern2", substeps=1, params=None):
