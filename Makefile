@@ -127,7 +127,7 @@ valgrind: build/test_core
 clean:
 	rm -rf build dist wheelhouse *.egg-info unicycle/*.so
 
-# ---- hardening (issue 5; docs/reliability.md): sanitizers, valgrind, fuzzing, soak --------
+# ---- hardening (docs/reliability.md): sanitizers, valgrind, fuzzing, soak --------
 FUZZ_SECONDS ?= 60
 SOAK_STEPS   ?= 100000000
 

@@ -7,7 +7,7 @@ Rows:
   RKG step), called directly and through `gymnasium.make` (its TimeLimit, OrderEnforcing and
   PassiveEnvChecker wrappers), against the raw `Batch(1).step` it wraps: the difference is
   the env layer's cost (action checks and clipping, observation, reward, fall, info), which
-  is one call into C (`_core.Task.step1`, which is the env's `step` itself). Target:
+  is one call into C (`_core.Task.step_single_env`, which is the env's `step` itself). Target:
   env.step <= 2 us through `gymnasium.make`.
 - `reset()` of the single env (no seed: a new episode's reset, drawn and assembled in C by
   `_core.Task.reset`), directly and through `gymnasium.make`, and `reset(seed=...)`, which

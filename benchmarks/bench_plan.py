@@ -1,4 +1,4 @@
-"""Cost per optimizer iteration against the horizon N (issue 11).
+"""Cost per optimizer iteration against the horizon N (docs/motion.md).
 
     python -m benchmarks.bench_plan [--quick] [--json F]    (or python -m benchmarks --only plan)
 
@@ -27,8 +27,8 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 import numpy as np  # noqa: E402
 
 from unicycle import _core  # noqa: E402
-from unicycle.plan import SOLVERS, Planner  # noqa: E402
-from unicycle.simulate import paper_initial_state  # noqa: E402
+from unicycle.planning import SOLVERS, Planner  # noqa: E402
+from unicycle.simulation import paper_initial_state  # noqa: E402
 
 FULL_N = [50, 100, 200, 500, 1000, 2000]
 QUICK_N = [50, 200, 1000]

@@ -1,4 +1,4 @@
-"""Scenario B of issue 11: the MPC as a privileged-expert policy on `unicycle/Ride-v0`.
+"""The MPC as a privileged-expert policy on `unicycle/Ride-v0` (docs/motion.md).
 
     python examples/evaluate_mpc.py [--episodes 100] [--out docs/figures/mpc_ride_result.json]
     # or in parts on several cores, then merged:

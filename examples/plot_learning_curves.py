@@ -55,7 +55,7 @@ def main(argv=None):
                        label=f"{name} |v_err| (m/s)")
             ax[1].plot(d["wall"], d["h"], marker=m, ls=ls, ms=3, color="C1",
                        label=f"{name} |heading_err| (rad)")
-        ax[1].axhline(0.05, color="gray", lw=0.8, ls=":", label="issue 21's bar (0.05)")
+        ax[1].axhline(0.05, color="gray", lw=0.8, ls=":", label="target (0.05)")
         ax[1].set(xlabel="training wall-clock (s)", yscale="log",
                   ylabel="mean over the last 5 s\n(20 held-out episodes)")
         ax[1].legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.02, 1.0))

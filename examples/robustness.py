@@ -16,7 +16,8 @@ import argparse
 import json
 
 import numpy as np
-from evaluate import EXPERTS, SB3Policy, evaluate  # examples/evaluate.py, beside this file
+
+from unicycle.learn.evaluate import EXPERTS, SB3Policy, evaluate
 
 
 class Delayed:

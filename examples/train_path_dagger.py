@@ -32,8 +32,9 @@ import os
 import time
 
 import numpy as np
-from dagger import Student, arguments, iterations  # examples/dagger.py, beside this file
-from evaluate import SB3Policy, evaluate  # examples/evaluate.py, beside this file
+
+from unicycle.learn.dagger import Student, arguments, iterations
+from unicycle.learn.evaluate import SB3Policy, evaluate
 
 ENV_ID = "unicycle/Path-v1"
 CURVE_SEEDS = list(range(1000, 1020))
@@ -48,7 +49,7 @@ def rollout(act, n_envs, seeds, noise, rng):
 
     import unicycle
     from unicycle.envs import UnicycleVectorEnv
-    from unicycle.plan import PlanError
+    from unicycle.planning import PlanError
 
     spec = gymnasium.spec(ENV_ID)
     env = UnicycleVectorEnv(num_envs=n_envs, autoreset_mode=AutoresetMode.DISABLED,
@@ -130,7 +131,7 @@ def plot_curve(rows, path, result):
     fig, ax = plt.subplots(1, 2, figsize=(9.5, 3.4))
     ax[0].plot(a[:, 1], a[:, 6], "o-", ms=3, color="C0", label="mean |cross-track| (m)")
     ax[0].plot(a[:, 1], a[:, 7], "s-", ms=3, color="C1", label="|v_err| last 5 s (m/s)")
-    ax[0].axhline(0.10, color="gray", lw=0.8, ls="--", label="issue 22's bar (0.10 m)")
+    ax[0].axhline(0.10, color="gray", lw=0.8, ls="--", label="target (0.10 m)")
     ax[0].axhline(0.025, color="C0", lw=0.8, ls=":", label="the MPC's cross-track (0.025 m)")
     ax[0].set(xlabel="environment steps of data", ylabel="20 held-out episodes",
               yscale="log", title=f"{result['env']}, DAgger of the path MPC")

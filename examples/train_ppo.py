@@ -22,7 +22,8 @@ import os
 import time
 
 import numpy as np
-from evaluate import SB3Policy, evaluate  # examples/evaluate.py, beside this file
+
+from unicycle.learn.evaluate import SB3Policy, evaluate
 
 #: held-out seeds of the learning curve's periodic evaluation (the final one uses 0..99)
 CURVE_SEEDS = list(range(1000, 1020))
@@ -142,7 +143,7 @@ def plot_curve(rows, path, result):
     else:
         ax[1].plot(ev[:, 0], ev[:, 5], "o-", ms=3, label="|v_err| (m/s)")
         ax[1].plot(ev[:, 0], ev[:, 6], "s-", ms=3, label="|heading_err| (rad)")
-        ax[1].axhline(0.10, color="gray", lw=0.8, ls="--", label="issue 13's bar (0.10)")
+        ax[1].axhline(0.10, color="gray", lw=0.8, ls="--", label="target (0.10)")
         ax[1].axhline(0.25, color="C1", lw=0.8, ls=":", label="never turning (0.25 rad)")
         ax[1].set(xlabel="environment steps", ylabel="mean over the last 5 s\n"
                   f"({len(CURVE_SEEDS)} held-out episodes)", yscale="log")

@@ -29,8 +29,9 @@ import os
 import time
 
 import numpy as np
-from dagger import Student, arguments, iterations  # examples/dagger.py, beside this file
-from evaluate import SB3Policy, evaluate  # examples/evaluate.py, beside this file
+
+from unicycle.learn.dagger import Student, arguments, iterations
+from unicycle.learn.evaluate import SB3Policy, evaluate
 
 ENV_ID = "unicycle/Ride-v1"
 CURVE_SEEDS = list(range(1000, 1020))
@@ -119,7 +120,7 @@ def plot_curve(rows, path, result):
     ax[0].axhline(ref["v_err_upright"], color="C0", lw=0.8, ls=":", label="expert's |v_err|")
     ax[0].axhline(ref["heading_err_upright"], color="C1", lw=0.8, ls=":",
                   label="expert's |heading_err|")
-    ax[0].axhline(0.10, color="gray", lw=0.8, ls="--", label="issue 13's bar (0.10)")
+    ax[0].axhline(0.10, color="gray", lw=0.8, ls="--", label="target (0.10)")
     ax[0].set(xlabel="environment steps of data",
               ylabel="mean over the last 5 s\n(held-out episodes without a fall)",
               yscale="log", title=f"{result['env']}, DAgger of RideLQR")

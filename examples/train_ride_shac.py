@@ -26,7 +26,7 @@ import json
 import os
 import time
 
-from evaluate import evaluate  # examples/evaluate.py, beside this file
+from unicycle.learn.evaluate import evaluate
 
 CURVE_SEEDS = list(range(1000, 1020))
 #: held-out seeds of the checkpoint choice (--select): disjoint from seeds 0..99 and from the

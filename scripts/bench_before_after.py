@@ -1,4 +1,4 @@
-"""Before/after rows of issue 10 (docs/performance.md): one JSON line with the batch rows,
+"""Before/after rows of a refactor (docs/performance_history.md): one JSON line with the batch rows,
 Model.step and the env rows of `benchmarks/`. Run it once per build, alternating, e.g.
 
     PYTHONPATH=/tmp/old-build UC_BENCHMARKS=$PWD python scripts/bench_before_after.py >> old.jsonl

@@ -1,4 +1,4 @@
-"""The envelope, searched: where each controller stops riding (issue 22; docs/motion.md).
+"""The envelope, searched: where each controller stops riding (docs/motion.md).
 
     python scripts/envelope.py [--controllers mpc,ride-lqr,...] [--only speed,radius,...] \
         [--out benchmarks/results/envelope.json] [--figure docs/figures/motion_delay.png]
@@ -49,13 +49,11 @@ import argparse
 import json
 import math
 import os
-import sys
 import time
 
 import numpy as np
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-sys.path.insert(0, os.path.join(ROOT, "examples"))
 
 T_STEPS, WINDOW = 800, 400
 POLICIES = os.path.join(ROOT, "examples", "policies")
@@ -82,7 +80,7 @@ class Controller:
             from unicycle.tracking import RideLQR
             self.lqr = RideLQR()
         elif name in LEARNED:
-            from evaluate import SB3Policy
+            from unicycle.learn.evaluate import SB3Policy
             self.policy = SB3Policy.load(os.path.join(POLICIES, LEARNED[name]))
             self.nobs = self.policy.model.observation_space.shape[0]
 

@@ -1,4 +1,4 @@
-"""The MPC's command grid, pushes and noise (issue 22; docs/motion.md's tables).
+"""The MPC's command grid, pushes and noise (docs/motion.md's tables).
 
     python scripts/motion_grid.py [--only grid,push,noise] [--out benchmarks/results/motion_grid.json]
 

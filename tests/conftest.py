@@ -1,5 +1,7 @@
 import importlib.util
+import os
 import pathlib
+import re
 
 import numpy as np
 import pytest
@@ -7,6 +9,59 @@ import pytest
 import unicycle
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
+
+#: The skips a CI machine meets by design (each test says why it cannot run there). Under CI
+#: (`CI` set, or `UNICYCLE_STRICT=1` as .ci/run exports it) any other skip is a failure: CI's
+#: set-up (`make test`) installs every optional dependency the tests import, so a skip there
+#: means a dependency went missing or an import broke, and must not pass quietly.
+ALLOWED_SKIPS = (
+    r"^(README\.md|docs/[\w.]+\.md):\d+: ",  # a docs block marked `<!-- doctest: skip (why) -->`
+    r"^RLlib venv test: set UNICYCLE_RLLIB=1",  # runs in its own step (make rllib-check)
+    r"^make test ran the C tests just before",  # UNICYCLE_CTEST_DONE: make ctest ran them
+    r"^AddressSanitizer reserves its shadow memory",  # make sanitize
+    r"^only part of the module was selected",  # a -k or node-id selection
+    r"^(RLIMIT_AS and /proc: Linux|auditwheel repairs Linux wheels)$",  # not Linux
+)
+
+
+def strict_skips(environ=os.environ):
+    """True when a skip outside ALLOWED_SKIPS fails the test (CI, or UNICYCLE_STRICT=1)."""
+    return (environ.get("CI", "").lower() not in ("", "0", "false")
+            or environ.get("UNICYCLE_STRICT") == "1")
+
+
+def disallowed_skip(report):
+    """The reason of a skip that strict mode refuses, or None (not a skip, or allowed)."""
+    if not report.skipped or hasattr(report, "wasxfail"):
+        return None
+    longrepr = report.longrepr
+    reason = str(longrepr[2] if isinstance(longrepr, tuple) else longrepr)
+    reason = reason.removeprefix("Skipped: ")
+    return None if any(re.search(p, reason) for p in ALLOWED_SKIPS) else reason
+
+
+def _refuse_skip(report):
+    reason = disallowed_skip(report)
+    if reason is not None:
+        report.outcome = "failed"
+        report.longrepr = (f"skipped under CI (CI or UNICYCLE_STRICT=1), and the reason is not "
+                           f"in tests/conftest.py's ALLOWED_SKIPS: {reason}")
+
+
+@pytest.hookimpl(wrapper=True)
+def pytest_runtest_makereport(item, call):
+    report = yield
+    if strict_skips():
+        _refuse_skip(report)
+    return report
+
+
+@pytest.hookimpl(wrapper=True)
+def pytest_make_collect_report(collector):
+    report = yield  # a module-level importorskip skips the whole file here
+    if strict_skips():
+        _refuse_skip(report)
+    return report
 
 
 def pytest_configure(config):

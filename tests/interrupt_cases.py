@@ -16,9 +16,9 @@ import numpy as np
 
 import unicycle
 from unicycle import _core
-from unicycle.plan import MAX_STEPS, SOLVERS, Planner
+from unicycle.planning import MAX_STEPS, SOLVERS, Planner
 
-# issue 24's bound, measured on a quiet machine in docs/reliability.md. With more runnable
+# the bound, measured on a quiet machine in docs/reliability.md. With more runnable
 # processes than cores the scheduler's wait is timed too, so the bound grows with the load
 # (to 1 s at most: still far below the seconds an uninterruptible call takes)
 LATENCY = 0.2 * min(5.0, max(1.0, os.getloadavg()[0] / (os.cpu_count() or 1)))
@@ -84,7 +84,7 @@ def case_planner_solve_is_interrupted_and_keeps_its_iterate():
 def _large_solve(solver):
     """Planner.solve at the step cap (MAX_STEPS = 20,000 steps of 1 ms), the SIGINT aimed at
     the first Newton step (one SuiteSparse factorization of ~0.5-2 s on the 2-core test
-    machine, which before issue 24's fix held Ctrl-C until it ended); then the same Planner,
+    machine, which once held Ctrl-C until it ended); then the same Planner,
     reset, solves as a fresh one to the bit, and it can be deleted right after an interrupt
     (its factorization still running on the helper thread is joined first)."""
     p = Planner(0.5, 0.0, horizon=MAX_STEPS * 1e-3, dt=1e-3, solver=solver)

@@ -151,7 +151,7 @@ def test_task_arguments_are_checked():
         _core.Task(object(), 0, np.ones(b.nu), high, 0.5, 0.5)
     t = _core.Task(b, 0, np.ones(b.nu), high, 0.5, 0.5)
     with pytest.raises(ValueError, match="2 envs, expected 1"):
-        t.step1(np.zeros(b.nu))
+        t.step_single_env(np.zeros(b.nu))
 
 
 def _trajectory(dt, frame_skip, seconds=0.5):

@@ -259,7 +259,7 @@ def test_rendering_without_matplotlib_raises_dependency_not_installed(monkeypatc
 
 
 def test_reset_from_a_given_state():
-    from unicycle.simulate import paper_initial_state
+    from unicycle.simulation import paper_initial_state
 
     m = unicycle.Model()
     q, qd = paper_initial_state(m)
@@ -274,9 +274,9 @@ def test_reset_from_a_given_state():
 
 
 def test_step_is_the_kernels_after_every_rebuild_and_a_subclass_keeps_its_own():
-    """`step` is bound straight to the C kernel's `step1`; a reset that draws new parameters
-    (`randomize`) builds a new kernel, and `step` follows it; unpickling too. A subclass's
-    own `step` is never shadowed, and observation noise keeps the Python step."""
+    """`step` is bound straight to the C kernel's `step_single_env`; a reset that draws new
+    parameters (`randomize`) builds a new kernel, and `step` follows it; unpickling too. A
+    subclass's own `step` is never shadowed, and observation noise keeps the Python step."""
     import pickle
 
     from unicycle.envs import UnicycleEnv

@@ -2,7 +2,6 @@
 backward held to differences, the SHAC learner's determinism, and the committed SHAC policies
 scored."""
 
-import importlib.util
 import os
 
 import numpy as np
@@ -13,6 +12,7 @@ torch = pytest.importorskip("torch")
 
 import unicycle  # noqa: E402
 from unicycle.envs import EnvBatch  # noqa: E402
+from unicycle.learn import evaluate as ev  # noqa: E402
 from unicycle.learn import task as T  # noqa: E402
 from unicycle.learn.sim import Z_COLS, DiffEnv  # noqa: E402
 from unicycle.params import FIELDS  # noqa: E402
@@ -156,14 +156,6 @@ def test_shac_window_lengthens_at_late_from():
     assert steps == [4 * 3, 4 * 6, 4 * 11]  # windows of 3, 3, then 5 control steps
 
 
-def _evaluate_module():
-    spec = importlib.util.spec_from_file_location(
-        "evaluate", os.path.join(ROOT, "examples", "evaluate.py"))
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
-
-
 POLICIES = os.path.join(ROOT, "examples", "policies")
 
 
@@ -171,7 +163,6 @@ POLICIES = os.path.join(ROOT, "examples", "policies")
                                           ("ride_v1_shac.zip", "unicycle/Ride-v1")])
 def test_committed_shac_policies_score(name, env_id):
     pytest.importorskip("stable_baselines3")
-    ev = _evaluate_module()
     path = os.path.join(POLICIES, name)
     threads = torch.get_num_threads()
     torch.set_num_threads(1)  # a 64-wide MLP: two threads only contend (10x slower when loaded)
@@ -182,7 +173,7 @@ def test_committed_shac_policies_score(name, env_id):
     assert r["falls"] == 0
     if "Ride" in env_id:  # measured on these seeds: 0.0175 m/s, 0.0021 rad; PPO leaves
         # 0.22 m/s, 0.41 rad, never turning 0.25 rad, the policy before long windows 0.096 m/s,
-        # 0.070 rad; issue 21's bars are 0.05 / 0.05 (on seeds 0..99: docs/rl.md)
+        # 0.070 rad; the targets are 0.05 / 0.05 (on seeds 0..99: docs/rl.md)
         assert r["v_err"] <= 0.03 and r["heading_err"] <= 0.01
     else:
         assert r["mean_return"] > 950

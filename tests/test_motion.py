@@ -1,4 +1,4 @@
-"""Riding anywhere (issue 22): the API of the planner and the MPC, headings over the full
+"""Riding anywhere (docs/motion.md): the API of the planner and the MPC, headings over the full
 circle, paths. Closed-loop runs here are short (seconds); the command grid and the laps of
 docs/motion.md are scripts/motion_grid.py's."""
 

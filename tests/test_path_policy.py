@@ -24,14 +24,14 @@ POLICY = os.path.join(ROOT, "examples", "policies", "path_v1_dagger.zip")
 def test_committed_path_policy_follows_a_path():
     """It loads with its normalization, reads the 17 Path-v1 numbers, and follows two
     seeded paths side by side for 4 s (seeds 0 and 1; 400 control steps) without a fall,
-    within issue 22's bar (mean |cross-track| <= 0.10 m); the 100-episode score is in
+    within the target (mean |cross-track| <= 0.10 m); the 100-episode score is in
     docs/rl.md."""
     pytest.importorskip("stable_baselines3")
     from gymnasium.vector import AutoresetMode
 
     from unicycle.envs import UnicycleVectorEnv
+    from unicycle.learn import evaluate as ev
 
-    ev = _module("examples", "evaluate.py")
     policy = ev.SB3Policy.load(POLICY)
     assert policy.obs_rms is not None and policy.model.observation_space.shape == (17,)
     env = UnicycleVectorEnv(num_envs=2, task="path", normalized_actions=True,

@@ -1,4 +1,4 @@
-"""The trajectory optimizer (csrc/plan.c) and the MPC built on it (issue 11)."""
+"""The trajectory optimizer (csrc/plan.c) and the MPC built on it (docs/motion.md)."""
 
 import math
 
@@ -9,7 +9,7 @@ import unicycle
 from unicycle import MPC, PlanError, Planner, simulate
 from unicycle.envs import TORQUE_LIMITS
 from unicycle.model import ACTUATORS, NQ
-from unicycle.simulate import paper_initial_state
+from unicycle.simulation import paper_initial_state
 
 
 def dense_kkt(K):

@@ -64,14 +64,14 @@ def test_single_env_actions(tally, action):
     x0, steps0 = sim.batch.state.copy(), sim.steps.copy()
     u = expected_torques(action, (NU,), sim.torque_limit)
     try:
-        obs, reward, term, trunc, info = sim.step1(action)
+        obs, reward, term, trunc, info = sim.step_single_env(action)
     except ValueError as e:
-        tally.hit("step1", "ValueError")
+        tally.hit("step_single_env", "ValueError")
         assert u is None, f"refused an acceptable action: {e}"
         assert str(e).startswith("action:"), e
         assert np.array_equal(sim.batch.state, x0) and np.array_equal(sim.steps, steps0)
         return
-    tally.hit("step1")
+    tally.hit("step_single_env")
     assert u is not None, f"accepted {action!r}"
     assert np.array_equal(sim.task_kernel.torques[0], u)
     check_result(sim, obs, x0)
@@ -106,7 +106,7 @@ def test_vector_actions_and_noise(tally, actions, noise):
 
 def test_enough_inputs_were_tried(tally):
     """Runs last in this module: each property ran, accepted some inputs and refused some."""
-    for name in ("step1", "step"):
+    for name in ("step_single_env", "step"):
         assert tally.counts[name] >= 100, tally.counts
         assert tally.outcomes[name]["ok"] >= 10, tally.outcomes[name]
         assert sum(v for k, v in tally.outcomes[name].items() if k != "ok") >= 10

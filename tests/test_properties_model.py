@@ -1,7 +1,7 @@
 """Property-based tests of the single-unicycle API: Model, Params and the raw _core functions.
 
 Every public function gets arrays of random shape, dtype, byte order and layout (strided,
-Fortran, read-only), NaN/inf/huge values and wrong types. The contract (README, DESIGN.md):
+Fortran, read-only), NaN/inf/huge values and wrong types. The contract (README, docs/api.md):
 bad input raises TypeError or ValueError naming the argument; a numerical failure raises
 FloatingPointError; nothing else comes out, and what does come out is finite and on the
 constraints. Counts of inputs tried are printed at the end of the module.

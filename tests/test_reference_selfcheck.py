@@ -57,8 +57,8 @@ def test_params_object_and_dict_agree():
 
 # ------------------------------------------------------------------------------- hand values
 def test_kinematics_and_inertia_hand_values():
-    """Centres of mass from the DESIGN.md table worked out by hand at simple configurations,
-    and three mass-matrix entries at q = 0 computed by hand."""
+    """Centres of mass from docs/dynamics.md's frame table worked out by hand at simple
+    configurations, and three mass-matrix entries at q = 0 computed by hand."""
     p = ref.default_params()
     r, e1, e2, e3, e4, e5, e6 = p.r_w, p.e1, p.e2, p.e3, p.e4, p.e5, p.e6
     q = np.zeros(11)
@@ -176,7 +176,7 @@ def test_mass_matrix_derivative_step_independence():
 # ------------------------------------------------------------------------------- constraints
 def test_loop_equations_match_the_frame_table():
     """R^T (knee via thigh - knee via shank) = (c1, 0, c2) and (c3, 0, c4) at arbitrary q:
-    the DESIGN.md loop equations follow from the body frames."""
+    docs/dynamics.md's loop equations follow from the body frames."""
     rng = np.random.default_rng(4)
     p = ref.default_params()
     for _ in range(20):

@@ -1,8 +1,8 @@
-"""Nothing silent (issue 24): the planner's KKT solves check what they return, the planner
-checks its start as `simulate` does, numeric arguments are refused by name with their range,
-options that would do nothing are refused or applied, stale planner outputs are refused, a
-fallen env follows gymnasium's rules, and `Task.reset` takes its Generator's lock. Each case
-failed (silently accepted, or with a misleading error) before the fix."""
+"""Nothing silent (docs/reliability.md, section 9): the planner's KKT solves check what they
+return, the planner checks its start as `simulate` does, numeric arguments are refused by name
+with their range, options that would do nothing are refused or applied, stale planner outputs
+are refused, a fallen env follows gymnasium's rules, and `Task.reset` takes its Generator's
+lock. Each case failed (silently accepted, or with a misleading error) before the fix."""
 
 import math
 import threading

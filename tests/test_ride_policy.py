@@ -1,26 +1,22 @@
-"""Ride-v1 solved: the RideLQR expert, the committed policies and examples/evaluate.py."""
+"""Ride-v1 solved: the RideLQR expert, the committed policies and `unicycle.learn.evaluate`
+(examples/evaluate.py's command line)."""
 
 import importlib.util
 import json
 import os
+import subprocess
+import sys
 
 import numpy as np
 import pytest
 from conftest import ROOT
 
-import unicycle  # noqa: F401  (registers the ids)
-from unicycle.tracking import RideLQR
+pytest.importorskip("torch", reason="unicycle.learn: torch (CPU build) is not installed")
 
+import unicycle  # noqa: E402,F401  (registers the ids)
+from unicycle.learn import evaluate as ev  # noqa: E402
+from unicycle.tracking import RideLQR  # noqa: E402
 
-def _evaluate_module():
-    spec = importlib.util.spec_from_file_location(
-        "evaluate", os.path.join(ROOT, "examples", "evaluate.py"))
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
-
-
-ev = _evaluate_module()
 SEEDS = list(range(20))
 POLICIES = os.path.join(ROOT, "examples", "policies")
 
@@ -93,17 +89,23 @@ def test_a_policy_on_the_wrong_env_is_a_clear_error():
 
 
 def _example(name):
-    import sys
+    spec = importlib.util.spec_from_file_location(
+        name, os.path.join(ROOT, "examples", f"{name}.py"))
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
 
-    sys.path.insert(0, os.path.join(ROOT, "examples"))  # the scripts import evaluate.py
-    try:
-        spec = importlib.util.spec_from_file_location(
-            name, os.path.join(ROOT, "examples", f"{name}.py"))
-        mod = importlib.util.module_from_spec(spec)
-        spec.loader.exec_module(mod)
-        return mod
-    finally:
-        sys.path.remove(os.path.join(ROOT, "examples"))
+
+def test_the_example_command_line_is_the_modules():
+    """examples/evaluate.py, run as a script from another directory, prints what
+    `unicycle.learn.evaluate.main` prints for the same arguments (the same seeds, falls)."""
+    res = subprocess.run([sys.executable, os.path.join(ROOT, "examples", "evaluate.py"),
+                          "pattern2", "--env", "unicycle/Balance-v1", "--episodes", "3"],
+                         capture_output=True, text=True, cwd=os.path.dirname(ROOT),
+                         env={**os.environ, "PYTHONPATH": str(ROOT)}, timeout=300)
+    assert res.returncode == 0, res.stderr
+    assert "2 of 3 episodes without a fall (1 falls: seeds [2])" in res.stdout
+    assert "seeds: 0..2" in res.stdout
 
 
 def test_training_scripts_run_and_write_their_outputs(tmp_path):

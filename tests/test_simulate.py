@@ -110,7 +110,29 @@ def test_plot_writes_six_panels(tmp_path):
     assert all(a.get_ylabel() for a in axes) and all(a.get_legend() for a in axes)
 
 
-# ---- errors that name what was wrong (issue 14) ----
+def test_no_function_of_the_package_shadows_one_of_its_modules():
+    """`unicycle.plan` and `unicycle.simulate` are functions; their modules are
+    `unicycle.planning` and `unicycle.simulation`, each importable and holding what the docs
+    name (docs/api.md), and no package attribute hides a submodule of the same name."""
+    import importlib
+    import pkgutil
+    import types
+
+    planning = importlib.import_module("unicycle.planning")
+    simulation = importlib.import_module("unicycle.simulation")
+    assert unicycle.plan is planning.plan and unicycle.simulate is simulation.simulate
+    assert planning.MAX_HORIZON == 20.0 and set(planning.SOLVERS) == {"ldl", "klu", "riccati"}
+    q0, qd0 = simulation.paper_initial_state(unicycle.Model())
+    assert q0[unicycle.IDX["beta"]] == q0[unicycle.IDX["gamma"]] == simulation.PAPER_TILT
+    assert not qd0.any()
+    modules = {info.name for info in pkgutil.iter_modules(unicycle.__path__)}
+    assert {"planning", "simulation"} <= modules and not {"plan", "simulate"} & modules
+    for name in modules:
+        if hasattr(unicycle, name):
+            assert isinstance(getattr(unicycle, name), types.ModuleType), name
+
+
+# ---- errors that name what was wrong ----
 
 def test_simulate_refuses_what_is_not_a_controller_naming_controller():
     with pytest.raises(TypeError, match=r"got the class Pattern2.*simulate\(Pattern2\(\)"):

@@ -1,6 +1,8 @@
 """Thread safety: objects stepped from several Python threads at once give the states they
 give alone, and the GIL is released during C work (another Python thread makes progress)."""
 
+import math
+import sys
 import threading
 import time
 
@@ -45,9 +47,29 @@ def in_threads(*jobs):
     return results
 
 
-def progress_during(work, min_seconds=0.15):
-    """How many times a pure-Python loop in another thread ran while `work()` ran in C,
-    and how long `work()` took. A held GIL lets the loop run only between C calls."""
+#: The C call lasts this many of the interpreter's switch intervals (5 ms by default). A call
+#: that held the GIL would let the spinning thread run about one interval, at its end (measured:
+#: 1.1 % of the reference for a 0.64 s `sum(range(...))`, 0.8 % for 1.6 s); a released GIL lets
+#: it run about half of the reference on a loaded 2-core machine (measured: 48 %). The bound,
+#: 8 intervals' worth of the reference (10 % at this length), is 5 times from both.
+SWITCHES = 80
+
+
+def sized(work, size):
+    """`work(n)` with n scaled from a timed `work(size)` so that it lasts SWITCHES switch
+    intervals on this machine, as loaded as it is now."""
+    t0 = time.perf_counter()
+    work(size)
+    took = time.perf_counter() - t0
+    n = math.ceil(size * SWITCHES * sys.getswitchinterval() / max(took, 1e-6))
+    return lambda: work(max(n, size))
+
+
+def progress_during(work):
+    """How many times a pure-Python loop in another thread ran while `work()` ran in C, how
+    many times it ran in an equally long `time.sleep` right after (the GIL released: the
+    reference, under the same load), and how long `work()` took. A held GIL lets the loop
+    run only between C calls."""
     count = [0]
     stop = threading.Event()
     started = threading.Event()
@@ -66,19 +88,20 @@ def progress_during(work, min_seconds=0.15):
     work()
     elapsed = time.perf_counter() - t0
     c1 = count[0]
+    time.sleep(elapsed)
+    c2 = count[0]
     stop.set()
     t.join()
-    assert elapsed >= min_seconds, f"the C call took only {elapsed:.3f} s: make it longer"
-    return c1 - c0, elapsed
+    # shorter than a few switch intervals, the window could not tell a held GIL from a free one
+    assert elapsed >= SWITCHES / 4 * sys.getswitchinterval(), f"the C call took {elapsed:.4f} s"
+    return c1 - c0, c2 - c1, elapsed
 
 
-def spin_rate():
-    """Loop iterations per second of the spinning thread alone (GIL free)."""
-    count = 0
-    t0 = time.perf_counter()
-    while time.perf_counter() - t0 < 0.05:
-        count += 1
-    return count / 0.05
+def assert_released(work, what):
+    n, ref, elapsed = progress_during(work)
+    bound = ref * 8 * sys.getswitchinterval() / elapsed
+    assert n > bound, (f"only {n} iterations ran during {what} ({ref} in a sleep as long, "
+                       f"{elapsed:.3f} s; the bound {bound:.0f})")
 
 
 def test_model_step_releases_the_gil():
@@ -86,9 +109,8 @@ def test_model_step_releases_the_gil():
     q = m.assemble(beta=0.05)
     qd = m.consistent_velocity(q, 1.0, 0.0, 0.1, 0.2, 0.0)
     # one call of many substeps: long C work inside a single Python call
-    n, _ = progress_during(lambda: m.step(q, qd, np.zeros(11), 0.2, substeps=200_000))
-    # with the GIL held, the spinning thread would get at most a switch interval or two
-    assert n > 0.01 * spin_rate() * 0.15, f"only {n} iterations ran during the C call"
+    work = sized(lambda n: m.step(q, qd, np.zeros(11), 0.2, substeps=n), 20_000)
+    assert_released(work, "the C call")
 
 
 def test_rollout_releases_the_gil():
@@ -96,10 +118,9 @@ def test_rollout_releases_the_gil():
     p = unicycle.Params().to_array()
     m = unicycle.Model()
     q = m.assemble(alpha=0.01, beta=0.01, gamma=0.01)
-    n, _ = progress_during(
-        lambda: unicycle._core.rollout(p, ctrl.actuation_code, ctrl, q, np.zeros(11), 1e-3,
-                                       120_000, 1, 0, 1.0, None))
-    assert n > 0.01 * spin_rate() * 0.15, f"only {n} iterations ran during the rollout"
+    work = sized(lambda n: unicycle._core.rollout(p, ctrl.actuation_code, ctrl, q, np.zeros(11),
+                                                  1e-3, n, 1, 0, 1.0, None), 12_000)
+    assert_released(work, "the rollout")
 
 
 def test_models_in_threads_match_alone():
@@ -153,11 +174,15 @@ def test_two_batches_in_two_threads_match_alone(workers):
 
 
 def test_batch_step_releases_the_gil():
-    # one long call (long enough for the AVX-512 lanes too): between calls the spinner runs anyway
-    b = Batch(400, dt=5e-2, substeps=2000, threads=1)
-    n, _ = progress_during(lambda: b.step(np.zeros((400, 4))))
-    assert (b.status == 0).all()
-    assert n > 0.01 * spin_rate() * 0.15, f"only {n} iterations ran during Batch.step"
+    # one long call (sized on the fastest lanes too): between calls the spinner runs anyway
+    batches = []
+
+    def work(substeps):
+        batches.append(Batch(400, dt=5e-2, substeps=substeps, threads=1))
+        batches[-1].step(np.zeros((400, 4)))
+
+    assert_released(sized(work, 200), "Batch.step")
+    assert all((b.status == 0).all() for b in batches)
 
 
 def test_one_batch_from_two_threads_is_refused_not_corrupted():

@@ -11,7 +11,7 @@ import unicycle
 from unicycle.linearize import DIFF_STATES, diff_state, full_state_diff
 
 torch = pytest.importorskip("torch")
-ut = pytest.importorskip("unicycle.torch")
+import unicycle.torch as ut  # noqa: E402  (plainly: a broken import fails, not skips)
 
 
 def states(rng, n, tilt=0.3, rate=1.0):

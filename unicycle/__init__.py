@@ -27,8 +27,8 @@ from .control import Callback, Linear, Pattern1, Pattern2
 from .model import ACTUATORS, COORDS, FREE, IDX, Model
 from .mpc import MPC
 from .params import Params
-from .plan import PlanError, Planner, plan
-from .simulate import simulate
+from .planning import PlanError, Planner, plan
+from .simulation import simulate
 from .trajectory import Trajectory
 
 __all__ = ["ACTUATORS", "Batch", "COORDS", "FREE", "IDX", "Callback", "Linear", "MPC",

@@ -2,7 +2,7 @@
 heading by re-planning over a receding horizon at every control step.
 
 Each call shifts the last plan one step (warm start), puts the measured state at its
-start and runs `iterations` SQP iterations of `unicycle.plan.Planner` on the C model
+start and runs `iterations` SQP iterations of `unicycle.planning.Planner` on the C model
 (real-time iteration: one by default, no line search), then applies the first torque.
 The controller reads the full state: on the gymnasium envs it is a privileged expert
 (`MPC.policy(env)`).
@@ -16,7 +16,7 @@ import time
 import numpy as np
 
 from .model import IDX, NQ, _real_vector
-from .plan import TILT_MAX, Planner
+from .planning import TILT_MAX, Planner
 
 _FREE = [IDX[n] for n in ("psi", "alpha", "gamma", "beta", "eta")]
 #: what counts as a miss of the predicted state (z units: rad, rad/s); psi and eta free

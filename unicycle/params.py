@@ -44,10 +44,10 @@ class _ParamsMethods:
 
     Defaults are Table 1 of Sheng & Yamafuji (1995) as the C core holds it
     (`uc_default_params`), except I_2: a shank lies along its own z axis, so it has no
-    inertia about z (DESIGN.md). The ranges are checked by the core (`uc_params_check`).
+    inertia about z (docs/api.md). The ranges are checked by the core (`uc_params_check`).
 
     Masses: m_w wheel, m_b body, m_1 one thigh (links 1, 3), m_2 one shank (links 2, 4),
-    m_t turntable. Lengths (frames and figures: DESIGN.md, docs/dynamics.md):
+    m_t turntable. Lengths (frames: docs/dynamics.md):
     e1 wheel axle to hip, along the body; e2 half a thigh (hip to the thigh's centre of mass;
     the thigh is 2 e2 long); e3 crank radius (axle to pedal); e4 half a shank (pedal to the
     shank's centre of mass; the shank is 2 e4 long); e5 axle to the body's centre of mass;

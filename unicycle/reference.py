@@ -1,17 +1,19 @@
 """Independent, deliberately slow reference model of the Sheng & Yamafuji (1995) robot unicycle.
 
-This module is a *second formulation* of the constrained dynamics fixed in ``DESIGN.md`` (sections
-1 and 4).  The C core uses Kane / Newton-Euler with symbolic Jacobians; this file shares none of
-that code or of those derivations, so that the test suite can check one against the other (qdd to
-~1e-9 relative) without the two sharing an error.  It depends on NumPy only and imports nothing
+This module is a *second formulation* of the constrained dynamics whose conventions
+docs/dynamics.md fixes (coordinates, frames, constraints, friction).  The C core uses Kane /
+Newton-Euler with symbolic Jacobians; this file shares none of that code or of those
+derivations, so that the test suite can check one against the other (qdd to ~1e-9 relative)
+without the two sharing an error.  It depends on NumPy only and imports nothing
 from the ``unicycle`` package, so it can be loaded on its own by file path.
 
 Method
 ------
-* Forward kinematics is written straight from the DESIGN.md table: for each of the seven bodies
-  (wheel, body, link 1, link 2, link 3, link 4, turntable, in that order) the world position of its
-  centre of mass and its world rotation matrix, with ``R = Rz(alpha) Rx(gamma)`` and right-handed
-  elementary rotations.  Everything is vectorised over leading axes and works for complex ``q``.
+* Forward kinematics is written straight from docs/dynamics.md's frame table: for each of the
+  seven bodies (wheel, body, link 1, link 2, link 3, link 4, turntable, in that order) the world
+  position of its centre of mass and its world rotation matrix, with ``R = Rz(alpha) Rx(gamma)``
+  and right-handed elementary rotations.  Everything is vectorised over leading axes and works
+  for complex ``q``.
 * Linear velocity Jacobians ``Jv_b = dp_b/dq`` by complex-step differentiation (step 1e-30 i,
   exact to rounding).  Angular velocity Jacobians (world frame): column ``j`` is
   ``vee((dR_b/dq_j) R_b^T)`` with ``dR_b/dq_j`` by complex step.
@@ -24,8 +26,9 @@ Method
   th1..th4, eta.  ``dM/dq_j`` cannot be a nested complex step, so it is an 8th-order central
   difference of the (complex-step exact) ``M`` with step 5e-3 (error ~1e-13 relative to max|M|;
   the self-check tests measure it).  ``dV/dq`` comes from the complex-step Jacobians.
-* Constraints: the four loop equations c1..c4 of DESIGN.md, their Jacobian rows by complex step,
-  then the two rolling rows ``x0' - r_w psi' cos(alpha)``, ``y0' - r_w psi' sin(alpha)``.
+* Constraints: the four loop equations c1..c4 of docs/dynamics.md, their Jacobian rows by
+  complex step, then the two rolling rows ``x0' - r_w psi' cos(alpha)``,
+  ``y0' - r_w psi' sin(alpha)``.
   ``Adot qd`` for the loop rows is ``d/de [A(q + e qd) qd]`` at ``e = 0``, where the inner
   directional derivative is a complex step of ``c`` and the outer one an 8th-order central
   difference; the rolling rows are analytic.
@@ -36,8 +39,8 @@ Every call re-does all of this numerically (about a thousand kinematics evaluati
 it is slow - a few milliseconds per call - and is meant for tests, not for simulation.
 
 Coordinates: ``q = (x0, y0, psi, alpha, gamma, beta, th1, th2, th3, th4, eta)``.
-Parameters: any object with the DESIGN.md section 4 attribute names, or a dict with those keys
-(``default_params()`` / ``make_params(**overrides)`` build one).
+Parameters: any object with the attribute names of ``unicycle.Params`` (docs/api.md), or a dict
+with those keys (``default_params()`` / ``make_params(**overrides)`` build one).
 """
 
 from __future__ import annotations
@@ -83,7 +86,7 @@ _FD8_W = np.array([4.0 / 5.0, -1.0 / 5.0, 4.0 / 105.0, -1.0 / 280.0])
 # parameters
 # --------------------------------------------------------------------------------------------
 def default_params() -> types.SimpleNamespace:
-    """Table 1 of the paper, as fixed by DESIGN.md section 1 (SI units)."""
+    """Table 1 of the paper, with a shank's inertia about its own axis 0 (SI units; docs/api.md)."""
     return types.SimpleNamespace(
         m_w=1.0, m_b=3.5, m_1=0.5, m_2=0.5, m_t=2.0,
         e1=0.43, e2=0.215, e3=0.12, e4=0.215, e5=0.33, e6=0.66, r_w=0.20, r_t=0.4,
@@ -109,7 +112,7 @@ def make_params(**overrides) -> types.SimpleNamespace:
 
 
 class _P:
-    """Plain float view of a parameter object / dict (all DESIGN.md names are required)."""
+    """Plain float view of a parameter object / dict (all ``Params`` names are required)."""
 
     def __init__(self, p):
         if p is None:
@@ -146,7 +149,7 @@ def _pp(p) -> _P:
 
 
 # --------------------------------------------------------------------------------------------
-# kinematics (straight from the DESIGN.md table; vectorised over leading axes; complex-safe)
+# kinematics (from docs/dynamics.md's frame table; vectorised over leading axes; complex-safe)
 # --------------------------------------------------------------------------------------------
 def _rot(a, axis):
     a = np.asarray(a)
@@ -337,7 +340,7 @@ def energy(q, qd, p=None):
 # constraints
 # --------------------------------------------------------------------------------------------
 def constraints(q, p=None):
-    """The loop-closure residuals c1..c4 of DESIGN.md (vectorised, complex-safe), shape (..., 4)."""
+    """The loop residuals c1..c4 of docs/dynamics.md (vectorised, complex-safe), (..., 4)."""
     P = _pp(p)
     q = np.asarray(q)
     psi, beta = q[..., IDX["psi"]], q[..., IDX["beta"]]

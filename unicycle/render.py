@@ -1,6 +1,6 @@
 """Drawing the unicycle: its 3-D geometry from a state, projected orthographically to 2-D.
 
-`geometry(params, x)` gives the bodies as 3-D polylines (frames of DESIGN.md);
+`geometry(params, x)` gives the bodies as 3-D polylines (frames of docs/dynamics.md);
 `Renderer` draws them with matplotlib, to an RGB array (Agg, no window) or to a window /
 Jupyter output ("human").
 """

@@ -10,7 +10,7 @@ import numpy as np
 
 from .control import Pattern1, Pattern2
 from .model import Model
-from .simulate import PAPER_TILT, simulate
+from .simulation import PAPER_TILT, simulate
 
 #: the keys of summary.json, in table order (SI units, radians)
 SUMMARY_KEYS = ("pattern", "upright", "beta_min", "beta_max", "roll_settle_s", "alpha_final",

@@ -203,14 +203,16 @@ static PyObject* reset_needed(void)
   return NULL;
 }
 
-static PyObject* Task_step1(TaskObject* self, PyObject* const* args, Py_ssize_t nargs)
+static PyObject* Task_step_single_env(TaskObject* self, PyObject* const* args, Py_ssize_t nargs)
 {
   if (nargs < 1 || nargs > 2)
-    return PyErr_Format(PyExc_TypeError, "step1(action, noise=None): expected 1 or 2 arguments");
+    return PyErr_Format(PyExc_TypeError,
+                        "step_single_env(action, noise=None): expected 1 or 2 arguments");
   if (!self->batch) return task_ready(self), NULL; /* busy: checked once converted, below */
   ucBatch* b = &self->batch->b;
   if (b->n != 1)
-    return PyErr_Format(PyExc_ValueError, "step1: the batch has %zu envs, expected 1", b->n);
+    return PyErr_Format(PyExc_ValueError, "step_single_env: the batch has %zu envs, expected 1",
+                        b->n);
   if (uc_task_fallen(&self->t, b->x, b->status[0])) return reset_needed();
   double u[6], reward;
   uint8_t term, trunc;
@@ -227,7 +229,7 @@ static PyObject* Task_step1(TaskObject* self, PyObject* const* args, Py_ssize_t 
                       noise ? PyArray_DATA(noise) : NULL, PyArray_DATA((PyArrayObject*)obs),
                       &reward, &term, &trunc);
   Py_XDECREF(noise);
-  if (st != UC_OK && !PyErr_Occurred()) ucp_raise(st, "step1");
+  if (st != UC_OK && !PyErr_Occurred()) ucp_raise(st, "step_single_env");
   /* the info dict and tuple built by hand: Py_BuildValue's "(Nd..{...})" costs 800
    * instructions a step more; PyTuple_Pack takes its own references */
   if (st == UC_OK && (info = PyDict_New()) &&
@@ -243,8 +245,8 @@ static PyObject* Task_step1(TaskObject* self, PyObject* const* args, Py_ssize_t 
 /* the methods' full documentation: docs/api.md (unicycle._core.Task) */
 static PyMethodDef Task_methods[] = {
   UCP_METHOD(0, "step(actions=loaded, reset_mask=None, noise=None) -> (obs, reward, term, trunc)"),
-  {"step1", (PyCFunction)(void (*)(void))Task_step1, METH_FASTCALL,
-   "step1(action, noise=None) -> (obs, reward, terminated, truncated, info): n = 1"},
+  {"step_single_env", (PyCFunction)(void (*)(void))Task_step_single_env, METH_FASTCALL,
+   "step_single_env(action, noise=None) -> (obs, reward, terminated, truncated, info): n = 1"},
   UCP_METHOD(1, "load(actions) -> (n, nu) float64 as step reads them (clipped: torques)"),
   UCP_METHOD(2, "observe(noise=None) -> (n, nobs) float32 observations of the current states"),
   UCP_METHOD(3, "reward(torques (n, nu)) -> (n,) rewards"),

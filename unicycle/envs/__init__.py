@@ -25,7 +25,7 @@ MAX_EPISODE_STEPS = 1000
 #: `spec.reward_threshold`, the return of an episode that does the task: Balance, a full
 #: 1000-step episode at a mean per-step cost (tilt + effort) under 0.05 (a fall before step 950
 #: cannot reach it; the committed PPO policy: 998.6); Ride, a full episode tracking the
-#: command about as well as issue 13's bar (|v_err|, |heading_err| about 0.1 m/s, 0.1 rad):
+#: command about as well as the Ride target (|v_err|, |heading_err| about 0.1 m/s, 0.1 rad):
 #: RideLQR and its DAgger student reach 961, the Balance-recipe PPO policy (heading error
 #: 0.41 rad, worse than never turning) 869 does not (docs/rl.md)
 REWARD_THRESHOLDS = {"Balance": 950.0, "Ride": 900.0}

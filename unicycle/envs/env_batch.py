@@ -307,13 +307,14 @@ class EnvBatch:
             out = self.task_kernel.step(reset_mask=reset_mask)
         return self._path_step(out, reset_mask) if self.pathed else out
 
-    def step1(self, action):
+    def step_single_env(self, action):
         """`step` of a batch of one, as `gymnasium.Env.step` returns it."""
         self._schedule_commands()
         if self.obs_noise > 0:
-            out = self._noisy(lambda z: self.task_kernel.step1(action, z), self.task_kernel.nobs)
+            out = self._noisy(lambda z: self.task_kernel.step_single_env(action, z),
+                              self.task_kernel.nobs)
         else:
-            out = self.task_kernel.step1(action)
+            out = self.task_kernel.step_single_env(action)
         if not self.pathed:
             return out
         obs, reward, terminated, truncated = self._path_step(

@@ -34,8 +34,9 @@ class UnicycleEnv(gym.Env):
     in m/s). Action: float32 `Box` of motor torques in N m, the pattern's `ACTUATORS` order,
     bounded by `torque_limit` (or [-1, 1] times the limits when `normalized_actions`); an
     action outside the Box is clipped to it, a wrong shape or a NaN/inf raises ValueError.
-    A step is one control period `dt * frame_skip` and one call into C (`EnvBatch.step1`: the
-    batch step, observation, reward, fall and time-out together).
+    A step is one control period `dt * frame_skip` and one call into C
+    (`EnvBatch.step_single_env`: the batch step, observation, reward, fall and time-out
+    together).
     Terminated on a fall (`EnvBatch.fallen`); truncation after `max_episode_steps` if given (the
     registered ids leave it to gymnasium's `TimeLimit`). `info`: `status` (the batch's code,
     0 healthy, 4 fell past the tilt limit), `time` (s).
@@ -90,21 +91,21 @@ class UnicycleEnv(gym.Env):
         return None if registered is None else registered.max_episode_steps
 
     def _bind_step(self):
-        """`step` as the C call itself (`_core.Task.step1`, no Python frame around it) when
-        nothing is to be done around it (no observation noise, no human rendering, no
+        """`step` as the C call itself (`_core.Task.step_single_env`, no Python frame around it)
+        when nothing is to be done around it (no observation noise, no human rendering, no
         subclass's own `step`); called again whenever the kernel is rebuilt."""
         self.__dict__.pop("step", None)
         if (type(self).step is UnicycleEnv.step and self.sim.obs_noise == 0
                 and self.render_mode != "human" and not self.sim.scheduled
                 and not self.sim.pathed):
-            self.step = self.sim.task_kernel.step1
+            self.step = self.sim.task_kernel.step_single_env
 
     def _info(self):
         return {"status": int(self.sim.batch.status[0]), "time": float(self.sim.batch.time[0])}
 
     def reset(self, *, seed=None, options=None):
         """gymnasium's reset; `options={"state": x}` starts from the 22-state x = (q, qd)
-        instead of a random one (e.g. the paper's, `unicycle.simulate.paper_initial_state`):
+        instead of a random one (e.g. the paper's, `unicycle.simulation.paper_initial_state`):
         its loops must be closed within `unicycle.model.LOOP_TOLERANCE`; it is projected."""
         super().reset(seed=seed)
         sim = self.sim
@@ -135,8 +136,8 @@ class UnicycleEnv(gym.Env):
         self.sim.batch.reset(index=[0], state=np.concatenate([q, qd]))
 
     def step(self, action):
-        """gymnasium's step (one call into C: `EnvBatch.step1`)."""
-        out = self.sim.step1(action)
+        """gymnasium's step (one call into C: `EnvBatch.step_single_env`)."""
+        out = self.sim.step_single_env(action)
         if self.render_mode == "human":
             self.render()
         return out

@@ -9,7 +9,12 @@
   `torch.autograd.Function` (exact backward through the step: `unicycle.torch.step`'s VJP when
   it exists, else the core's forward-mode step Jacobians `Batch.step_jacobians`);
 - `unicycle.learn.shac`: SHAC (Xu et al., ICLR 2022), short-horizon actor-critic through that
-  step, and `export_sb3`, which writes the actor as a Stable-Baselines3 PPO zip.
+  step, and `export_sb3`, which writes the actor as a Stable-Baselines3 PPO zip;
+- `unicycle.learn.evaluate`: a policy (an SB3 zip or a built-in expert) scored on seeded
+  episodes of a registered id, the numbers docs/rl.md reports (`examples/evaluate.py` is its
+  command line);
+- `unicycle.learn.dagger`: the DAgger loop of the imitation examples
+  (`examples/train_ride_dagger.py`, `examples/train_path_dagger.py`).
 """
 
 try:

@@ -1,5 +1,5 @@
-"""The DAgger loop of the imitation examples (train_ride_dagger.py: RideLQR on Ride-v1;
-train_path_dagger.py: the path MPC on Path-v1; Ross et al. 2011).
+"""The DAgger loop of the imitation examples (examples/train_ride_dagger.py: RideLQR on
+Ride-v1; examples/train_path_dagger.py: the path MPC on Path-v1; Ross et al. 2011).
 
 The student is a Stable-Baselines3 `PPO("MlpPolicy")` whose actor's mean action is fitted, by
 Adam on the mean-squared action error, to the expert's labels of the states the student

@@ -324,7 +324,7 @@ def plan(speed: float, heading: float, q0=None, qd0=None, horizon: float = 2.0,
     fails or (with `require_converged`) stops before converging; with
     ``require_converged=False`` an unconverged plan is returned with status
     'unconverged' (and ``info["converged"]`` False), never 'ok'."""
-    from .simulate import paper_initial_state
+    from .simulation import paper_initial_state
     p = Planner(speed, heading, actuation, horizon=horizon, dt=dt, **options)
     if q0 is None:
         q0, qd_paper = paper_initial_state(p.model)
