@@ -26,7 +26,8 @@ system-deps:
 # of GPU libraries), so ask for the "+cpu" local version, which only an index that holds CPU
 # builds has (TORCH_INDEX=https://download.pytorch.org/whl/cpu; on the project's machine a local
 # wheel directory provides it). When it cannot be had, torch and SB3 are not installed and the
-# SB3 tests are skipped by name (tests/test_env_sb3.py).
+# SB3 tests are skipped by name (tests/test_env_sb3.py; under CI or UNICYCLE_STRICT=1 that
+# fails the run: tests/conftest.py).
 TORCH_CPU   ?= torch==2.13.0+cpu
 TORCH_INDEX ?=
 
@@ -87,7 +88,8 @@ ctest: build/test_core
 	./build/test_core
 
 # headless Chromium for the 3-D view's browser test (tests/test_view.py): Debian's package
-# (about 80 s and 130 packages from nothing; the test is skipped by name without it)
+# (about 80 s and 130 packages from nothing; the test is skipped by name without it, which
+# fails the run under CI or UNICYCLE_STRICT=1: tests/conftest.py)
 view-deps:
 	@if ! command -v chromium >/dev/null && ! command -v chromium-browser >/dev/null; then \
 	  echo "installing chromium (the 3-D view's browser test)"; \

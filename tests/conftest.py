@@ -17,6 +17,7 @@ ROOT = pathlib.Path(__file__).resolve().parents[1]
 ALLOWED_SKIPS = (
     r"^(README\.md|docs/[\w.]+\.md):\d+: ",  # a docs block marked `<!-- doctest: skip (why) -->`
     r"^RLlib venv test: set UNICYCLE_RLLIB=1",  # runs in its own step (make rllib-check)
+    r"^Ray RLlib is not installed here",  # Ray pins its own gymnasium: only in its own venv
     r"^make test ran the C tests just before",  # UNICYCLE_CTEST_DONE: make ctest ran them
     r"^AddressSanitizer reserves its shadow memory",  # make sanitize
     r"^only part of the module was selected",  # a -k or node-id selection

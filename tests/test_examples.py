@@ -38,7 +38,8 @@ def test_rllib_example_trains_on_the_env_made_by_id():
     """examples/train_rllib.py: RLlib's env runners build the env from its id and kwargs and
     PPO iterates. Ray is an optional, heavy dependency that pins its own gymnasium, so this runs
     only where it is installed (docs/rl.md records a run)."""
-    pytest.importorskip("ray.rllib")
+    pytest.importorskip("ray.rllib", reason="Ray RLlib is not installed here: it runs in its own "
+                        "venv (tests/test_rllib_venv.py, make rllib-check)")
     import subprocess
     import sys
 
