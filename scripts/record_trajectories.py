@@ -8,7 +8,7 @@ parameters, a reset mask); simulate with each controller kind (Pattern1, Pattern
 none, a Python callable, and a run that falls); the single and the vector gymnasium env
 (Balance and Ride, fixed seeds, observation noise, randomized parameters, both autoreset
 modes). tests/test_recorded.py asserts today's build reproduces the file bit for bit: it was
-written before the issue-10 refactor (one env step in the core) and must hold after it.
+written before the refactor that made one env step in the core, and must hold after it.
 """
 
 from __future__ import annotations

@@ -12,7 +12,7 @@ from unicycle.__main__ import main, program_name
 
 
 def test_bad_t_final_is_a_usage_error_not_a_traceback(tmp_path):
-    """The issue's command, as a user runs it."""
+    """A negative --t-final, as a user types it."""
     res = subprocess.run([sys.executable, "-m", "unicycle", "reproduce", "--t-final", "-1"],
                          capture_output=True, text=True, cwd=tmp_path,
                          env=dict(os.environ, PYTHONPATH=str(ROOT)))
