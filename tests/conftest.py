@@ -2,6 +2,7 @@ import importlib.util
 import os
 import pathlib
 import re
+import sys
 
 import numpy as np
 import pytest
@@ -71,12 +72,15 @@ def pytest_configure(config):
 
 
 def load_reference():
-    """The independent NumPy formulation, loaded by path so it shares nothing with the core."""
-    path = ROOT / "unicycle" / "reference.py"
-    spec = importlib.util.spec_from_file_location("uc_reference", path)
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+    """The independent NumPy formulation (unicycle/reference.py), loaded by path so it shares
+    nothing with the core (not even `unicycle/__init__`); one module object per session."""
+    name = "uc_reference"
+    if name not in sys.modules:
+        spec = importlib.util.spec_from_file_location(name, ROOT / "unicycle" / "reference.py")
+        mod = importlib.util.module_from_spec(spec)
+        sys.modules[name] = mod
+        spec.loader.exec_module(mod)
+    return sys.modules[name]
 
 
 FRICTIONLESS = dict(f_psi=0.0, f_alpha=0.0, f_beta=0.0, f_th1=0.0, f_th2=0.0, f_th3=0.0,

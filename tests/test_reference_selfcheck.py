@@ -1,35 +1,16 @@
 """Physical self-checks of the independent NumPy reference model (unicycle/reference.py).
 
-The reference is loaded by file path, so these tests run whether or not the C extension (and hence
-``import unicycle``) is available.  They check the reference against physics and against itself,
-never against the C core.
+The reference is loaded by file path (tests/conftest.py's `load_reference`, as
+tests/test_dynamics_reference.py loads it), so it shares nothing with the C core.  These tests
+check the reference against physics and against itself, never against the C core.
 """
-
-import importlib.util
-import pathlib
-import sys
 
 import numpy as np
 import pytest
+from conftest import FRICTIONLESS, load_reference
 
-_REF_PATH = pathlib.Path(__file__).resolve().parents[1] / "unicycle" / "reference.py"
-
-
-def _load_reference():
-    name = "unicycle_reference_standalone"
-    if name in sys.modules:
-        return sys.modules[name]
-    spec = importlib.util.spec_from_file_location(name, _REF_PATH)
-    mod = importlib.util.module_from_spec(spec)
-    sys.modules[name] = mod
-    spec.loader.exec_module(mod)
-    return mod
-
-
-ref = _load_reference()
+ref = load_reference()
 I = ref.IDX
-FRICTIONLESS = dict(f_psi=0.0, f_alpha=0.0, f_beta=0.0, f_th1=0.0, f_th2=0.0, f_th3=0.0,
-                    f_th4=0.0, f_eta=0.0)
 
 
 def _random_assembled(rng, p, n):
