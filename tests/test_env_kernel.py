@@ -150,7 +150,7 @@ def test_task_arguments_are_checked():
     with pytest.raises(TypeError):
         _core.Task(object(), 0, np.ones(b.nu), high, 0.5, 0.5)
     t = _core.Task(b, 0, np.ones(b.nu), high, 0.5, 0.5)
-    with pytest.raises(ValueError, match="2 envs, expected 1"):
+    with pytest.raises(ValueError, match="2 envs, not 1"):
         t.step_single_env(np.zeros(b.nu))
 
 

@@ -206,13 +206,11 @@ static PyObject* reset_needed(void)
 static PyObject* Task_step_single_env(TaskObject* self, PyObject* const* args, Py_ssize_t nargs)
 {
   if (nargs < 1 || nargs > 2)
-    return PyErr_Format(PyExc_TypeError,
-                        "step_single_env(action, noise=None): expected 1 or 2 arguments");
+    return PyErr_Format(PyExc_TypeError, "step_single_env(action, noise=None): 1 or 2 arguments");
   if (!self->batch) return task_ready(self), NULL; /* busy: checked once converted, below */
   ucBatch* b = &self->batch->b;
   if (b->n != 1)
-    return PyErr_Format(PyExc_ValueError, "step_single_env: the batch has %zu envs, expected 1",
-                        b->n);
+    return PyErr_Format(PyExc_ValueError, "step_single_env: the batch has %zu envs, not 1", b->n);
   if (uc_task_fallen(&self->t, b->x, b->status[0])) return reset_needed();
   double u[6], reward;
   uint8_t term, trunc;
