@@ -41,7 +41,7 @@ class Student:
         from stable_baselines3 import PPO
         from stable_baselines3.common.vec_env import VecNormalize
 
-        from unicycle.sb3 import make_vec_env
+        from ..sb3 import make_vec_env
 
         self.torch = torch
         self.venv = VecNormalize(make_vec_env(env_id, num_envs=num_envs, seed=args.seed),

@@ -32,6 +32,8 @@ import time
 
 import numpy as np
 
+from .. import MPC, Pattern2
+
 #: the tracking window: the last 5 s = 500 control steps of 10 ms
 LAST_STEPS = 500
 
@@ -126,9 +128,7 @@ class ObsExpert:
 
 
 def _pattern2(v_cmd, alpha_cmd, path=None):
-    import unicycle
-
-    return unicycle.Pattern2()
+    return Pattern2()
 
 
 _LQR = []  # the one lqr_controller (its design takes a while; it ignores the command)
@@ -136,22 +136,20 @@ _LQR = []  # the one lqr_controller (its design takes a while; it ignores the co
 
 def _lqr(v_cmd, alpha_cmd, path=None):
     if not _LQR:
-        from unicycle.linearize import lqr_controller
+        from ..linearize import lqr_controller
 
         _LQR.append(lqr_controller()[0])
     return _LQR[0]
 
 
 def _mpc(v_cmd, alpha_cmd, path=None):
-    import unicycle
-
     if path is not None:     # Path-v1: the episode's path
-        return unicycle.MPC(path=path, speed=float(v_cmd), actuation="pattern2")
-    return unicycle.MPC(float(v_cmd), float(alpha_cmd), actuation="pattern2")
+        return MPC(path=path, speed=float(v_cmd), actuation="pattern2")
+    return MPC(float(v_cmd), float(alpha_cmd), actuation="pattern2")
 
 
 def _ride_lqr():
-    from unicycle.tracking import RideLQR
+    from ..tracking import RideLQR
 
     return ObsExpert(RideLQR())
 
@@ -171,8 +169,7 @@ def evaluate(env_id, policy, seeds, **env_kwargs):
     import gymnasium
     from gymnasium.vector import AutoresetMode
 
-    import unicycle  # noqa: F401  (registers the ids)
-    from unicycle.envs import UnicycleVectorEnv
+    from ..envs import UnicycleVectorEnv  # (and the ids registered)
 
     spec = gymnasium.spec(env_id)
     opts = dict(spec.kwargs)
@@ -229,7 +226,7 @@ def single_obs_time(policy, env_id, repeats=300, **env_kwargs):
     import gymnasium
     from gymnasium.vector import AutoresetMode
 
-    from unicycle.envs import UnicycleVectorEnv
+    from ..envs import UnicycleVectorEnv
 
     spec = gymnasium.spec(env_id)
     opts = dict(spec.kwargs)
