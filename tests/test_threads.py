@@ -1,6 +1,7 @@
 """Thread safety: objects stepped from several Python threads at once give the states they
 give alone, and the GIL is released during C work (another Python thread makes progress)."""
 
+import functools
 import math
 import sys
 import threading
@@ -47,22 +48,13 @@ def in_threads(*jobs):
     return results
 
 
-#: The C call lasts this many of the interpreter's switch intervals (5 ms by default). A call
-#: that held the GIL would let the spinning thread run about one interval, at its end (measured:
-#: 1.1 % of the reference for a 0.64 s `sum(range(...))`, 0.8 % for 1.6 s); a released GIL lets
-#: it run about half of the reference on a loaded 2-core machine (measured: 48 %). The bound,
-#: 8 intervals' worth of the reference (10 % at this length), is 5 times from both.
-SWITCHES = 80
-
-
-def sized(work, size):
-    """`work(n)` with n scaled from a timed `work(size)` so that it lasts SWITCHES switch
-    intervals on this machine, as loaded as it is now."""
-    t0 = time.perf_counter()
-    work(size)
-    took = time.perf_counter() - t0
-    n = math.ceil(size * SWITCHES * sys.getswitchinterval() / max(took, 1e-6))
-    return lambda: work(max(n, size))
+#: The C call lasts about this many of the interpreter's switch intervals (5 ms by default:
+#: 0.6 s), at least 100. A call that held the GIL lets the spinning thread run only around its
+#: start and end, a fixed 10-60 ms here: 2.8-7.8 % of the reference for 0.6-1.4 s of
+#: `sum(range(n))`, against 43-85 % for `Model.step` releasing it (loaded 2-core machine, load
+#: average 6.5). The bound, 20 % of the reference, is 2 times from both.
+SWITCHES = 120
+RELEASED = 0.2
 
 
 def progress_during(work):
@@ -92,14 +84,21 @@ def progress_during(work):
     c2 = count[0]
     stop.set()
     t.join()
-    # shorter than a few switch intervals, the window could not tell a held GIL from a free one
-    assert elapsed >= SWITCHES / 4 * sys.getswitchinterval(), f"the C call took {elapsed:.4f} s"
     return c1 - c0, c2 - c1, elapsed
 
 
-def assert_released(work, what):
-    n, ref, elapsed = progress_during(work)
-    bound = ref * 8 * sys.getswitchinterval() / elapsed
+def assert_released(work, size, what):
+    """`work(size)`, with `size` scaled by its own timings (on this machine, as loaded as it
+    is now) until one call lasts at least 100 switch intervals, released the GIL."""
+    shortest = 100 * sys.getswitchinterval()
+    for _ in range(4):
+        n, ref, elapsed = progress_during(functools.partial(work, size))
+        if elapsed >= shortest:
+            break
+        size = math.ceil(size * SWITCHES * sys.getswitchinterval() / max(elapsed, 1e-6))
+    else:
+        raise AssertionError(f"{what} could not be made to last {shortest} s")
+    bound = RELEASED * ref
     assert n > bound, (f"only {n} iterations ran during {what} ({ref} in a sleep as long, "
                        f"{elapsed:.3f} s; the bound {bound:.0f})")
 
@@ -109,8 +108,7 @@ def test_model_step_releases_the_gil():
     q = m.assemble(beta=0.05)
     qd = m.consistent_velocity(q, 1.0, 0.0, 0.1, 0.2, 0.0)
     # one call of many substeps: long C work inside a single Python call
-    work = sized(lambda n: m.step(q, qd, np.zeros(11), 0.2, substeps=n), 20_000)
-    assert_released(work, "the C call")
+    assert_released(lambda n: m.step(q, qd, np.zeros(11), 0.2, substeps=n), 20_000, "the C call")
 
 
 def test_rollout_releases_the_gil():
@@ -118,9 +116,9 @@ def test_rollout_releases_the_gil():
     p = unicycle.Params().to_array()
     m = unicycle.Model()
     q = m.assemble(alpha=0.01, beta=0.01, gamma=0.01)
-    work = sized(lambda n: unicycle._core.rollout(p, ctrl.actuation_code, ctrl, q, np.zeros(11),
-                                                  1e-3, n, 1, 0, 1.0, None), 12_000)
-    assert_released(work, "the rollout")
+    assert_released(lambda n: unicycle._core.rollout(p, ctrl.actuation_code, ctrl, q,
+                                                     np.zeros(11), 1e-3, n, 1, 0, 1.0, None),
+                    12_000, "the rollout")
 
 
 def test_models_in_threads_match_alone():
@@ -181,7 +179,7 @@ def test_batch_step_releases_the_gil():
         batches.append(Batch(400, dt=5e-2, substeps=substeps, threads=1))
         batches[-1].step(np.zeros((400, 4)))
 
-    assert_released(sized(work, 200), "Batch.step")
+    assert_released(work, 200, "Batch.step")
     assert all((b.status == 0).all() for b in batches)
 
 
