@@ -1,6 +1,9 @@
 """Thread safety: objects stepped from several Python threads at once give the states they
 give alone, and the GIL is released during C work (another Python thread makes progress)."""
 
+import functools
+import math
+import sys
 import threading
 import time
 
@@ -45,9 +48,20 @@ def in_threads(*jobs):
     return results
 
 
-def progress_during(work, min_seconds=0.15):
-    """How many times a pure-Python loop in another thread ran while `work()` ran in C,
-    and how long `work()` took. A held GIL lets the loop run only between C calls."""
+#: The C call lasts about this many of the interpreter's switch intervals (5 ms by default:
+#: 0.6 s), at least 100. A call that held the GIL lets the spinning thread run only around its
+#: start and end, a fixed 10-60 ms here: 2.8-7.8 % of the reference for 0.6-1.4 s of
+#: `sum(range(n))`, against 43-85 % for `Model.step` releasing it (loaded 2-core machine, load
+#: average 6.5). The bound, 20 % of the reference, is 2 times from both.
+SWITCHES = 120
+RELEASED = 0.2
+
+
+def progress_during(work):
+    """How many times a pure-Python loop in another thread ran while `work()` ran in C, how
+    many times it ran in an equally long `time.sleep` right after (the GIL released: the
+    reference, under the same load), and how long `work()` took. A held GIL lets the loop
+    run only between C calls."""
     count = [0]
     stop = threading.Event()
     started = threading.Event()
@@ -66,19 +80,27 @@ def progress_during(work, min_seconds=0.15):
     work()
     elapsed = time.perf_counter() - t0
     c1 = count[0]
+    time.sleep(elapsed)
+    c2 = count[0]
     stop.set()
     t.join()
-    assert elapsed >= min_seconds, f"the C call took only {elapsed:.3f} s: make it longer"
-    return c1 - c0, elapsed
+    return c1 - c0, c2 - c1, elapsed
 
 
-def spin_rate():
-    """Loop iterations per second of the spinning thread alone (GIL free)."""
-    count = 0
-    t0 = time.perf_counter()
-    while time.perf_counter() - t0 < 0.05:
-        count += 1
-    return count / 0.05
+def assert_released(work, size, what):
+    """`work(size)`, with `size` scaled by its own timings (on this machine, as loaded as it
+    is now) until one call lasts at least 100 switch intervals, released the GIL."""
+    shortest = 100 * sys.getswitchinterval()
+    for _ in range(4):
+        n, ref, elapsed = progress_during(functools.partial(work, size))
+        if elapsed >= shortest:
+            break
+        size = math.ceil(size * SWITCHES * sys.getswitchinterval() / max(elapsed, 1e-6))
+    else:
+        raise AssertionError(f"{what} could not be made to last {shortest} s")
+    bound = RELEASED * ref
+    assert n > bound, (f"only {n} iterations ran during {what} ({ref} in a sleep as long, "
+                       f"{elapsed:.3f} s; the bound {bound:.0f})")
 
 
 def test_model_step_releases_the_gil():
@@ -86,9 +108,7 @@ def test_model_step_releases_the_gil():
     q = m.assemble(beta=0.05)
     qd = m.consistent_velocity(q, 1.0, 0.0, 0.1, 0.2, 0.0)
     # one call of many substeps: long C work inside a single Python call
-    n, _ = progress_during(lambda: m.step(q, qd, np.zeros(11), 0.2, substeps=200_000))
-    # with the GIL held, the spinning thread would get at most a switch interval or two
-    assert n > 0.01 * spin_rate() * 0.15, f"only {n} iterations ran during the C call"
+    assert_released(lambda n: m.step(q, qd, np.zeros(11), 0.2, substeps=n), 20_000, "the C call")
 
 
 def test_rollout_releases_the_gil():
@@ -96,10 +116,9 @@ def test_rollout_releases_the_gil():
     p = unicycle.Params().to_array()
     m = unicycle.Model()
     q = m.assemble(alpha=0.01, beta=0.01, gamma=0.01)
-    n, _ = progress_during(
-        lambda: unicycle._core.rollout(p, ctrl.actuation_code, ctrl, q, np.zeros(11), 1e-3,
-                                       120_000, 1, 0, 1.0, None))
-    assert n > 0.01 * spin_rate() * 0.15, f"only {n} iterations ran during the rollout"
+    assert_released(lambda n: unicycle._core.rollout(p, ctrl.actuation_code, ctrl, q,
+                                                     np.zeros(11), 1e-3, n, 1, 0, 1.0, None),
+                    12_000, "the rollout")
 
 
 def test_models_in_threads_match_alone():
@@ -153,11 +172,15 @@ def test_two_batches_in_two_threads_match_alone(workers):
 
 
 def test_batch_step_releases_the_gil():
-    # one long call (long enough for the AVX-512 lanes too): between calls the spinner runs anyway
-    b = Batch(400, dt=5e-2, substeps=2000, threads=1)
-    n, _ = progress_during(lambda: b.step(np.zeros((400, 4))))
-    assert (b.status == 0).all()
-    assert n > 0.01 * spin_rate() * 0.15, f"only {n} iterations ran during Batch.step"
+    # one long call (sized on the fastest lanes too): between calls the spinner runs anyway
+    batches = []
+
+    def work(substeps):
+        batches.append(Batch(400, dt=5e-2, substeps=substeps, threads=1))
+        batches[-1].step(np.zeros((400, 4)))
+
+    assert_released(work, 200, "Batch.step")
+    assert all((b.status == 0).all() for b in batches)
 
 
 def test_one_batch_from_two_threads_is_refused_not_corrupted():

@@ -1,5 +1,5 @@
-"""The DAgger loop of the imitation examples (train_ride_dagger.py: RideLQR on Ride-v1;
-train_path_dagger.py: the path MPC on Path-v1; Ross et al. 2011).
+"""The DAgger loop of the imitation examples (examples/train_ride_dagger.py: RideLQR on
+Ride-v1; examples/train_path_dagger.py: the path MPC on Path-v1; Ross et al. 2011).
 
 The student is a Stable-Baselines3 `PPO("MlpPolicy")` whose actor's mean action is fitted, by
 Adam on the mean-squared action error, to the expert's labels of the states the student
@@ -41,7 +41,7 @@ class Student:
         from stable_baselines3 import PPO
         from stable_baselines3.common.vec_env import VecNormalize
 
-        from unicycle.sb3 import make_vec_env
+        from ..sb3 import make_vec_env
 
         self.torch = torch
         self.venv = VecNormalize(make_vec_env(env_id, num_envs=num_envs, seed=args.seed),
