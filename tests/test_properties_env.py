@@ -9,13 +9,22 @@ import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
-from property_support import FLOATS, Tally, anything, real_arrays
+from hypothesis.extra import numpy as hnp
+from property_support import FLOATS, MODERATE, Tally, anything, layouts, real_arrays
 
 from unicycle.envs import EnvBatch
 
 PROP = settings(max_examples=150, deadline=None,
                 suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
 NU = 4  # pattern2
+
+
+def well_formed(shape):
+    """Finite float64 arrays of the expected shape in any layout: what the step must accept.
+    Drawn as often as the near misses, so the floors of test_enough_inputs_were_tried hold
+    with room to spare (the near-miss strategies alone accept about 1 input in 10, and a
+    floor of 10 accepted out of 150 then fails a few runs in a hundred)."""
+    return hnp.arrays(np.float64, shape, elements=MODERATE).flatmap(layouts)
 
 
 @pytest.fixture(scope="module")
@@ -57,7 +66,8 @@ def check_result(sim, obs, x_before):
     assert not np.array_equal(sim.batch.state, x_before)
 
 
-@given(st.one_of(anything(NU), real_arrays((NU,)), real_arrays((1, NU))))
+@given(st.one_of(well_formed((NU,)), st.one_of(anything(NU), real_arrays((NU,)),
+                                                real_arrays((1, NU)))))
 @PROP
 def test_single_env_actions(tally, action):
     sim = fresh(1)
@@ -79,10 +89,13 @@ def test_single_env_actions(tally, action):
     assert isinstance(term, bool) and isinstance(trunc, bool) and set(info) == {"status", "time"}
 
 
-@given(st.one_of(real_arrays((3, NU)), real_arrays((NU,)), real_arrays((3, NU + 1)),
-                 st.lists(st.lists(FLOATS, min_size=NU, max_size=NU), min_size=3, max_size=3),
-                 anything(NU)),
-       st.one_of(st.none(), real_arrays((3, 10)), real_arrays((3, 9)), st.text(max_size=2)))
+@given(st.one_of(well_formed((3, NU)),
+                 st.one_of(real_arrays((3, NU)), real_arrays((NU,)), real_arrays((3, NU + 1)),
+                           st.lists(st.lists(FLOATS, min_size=NU, max_size=NU), min_size=3,
+                                    max_size=3),
+                           anything(NU))),
+       st.one_of(st.none(), well_formed((3, 10)),
+                 st.one_of(real_arrays((3, 10)), real_arrays((3, 9)), st.text(max_size=2))))
 @PROP
 def test_vector_actions_and_noise(tally, actions, noise):
     sim = fresh(3)
