@@ -238,9 +238,15 @@ static void run_workers(ucBatch* b, size_t chunk, void (*fn)(void*, int), void* 
   }
 }
 
-void uci_batch_run(ucBatch* b, size_t chunk, void (*fn)(void*, int), void* arg, int* chunks)
+void uci_batch_run(ucBatch* b, size_t chunk, void (*fn)(void*, int), void* arg, int* chunks,
+                   uciStop* stop)
 {
-  run_workers(b, chunk, fn, arg, chunks, NULL);
+  run_workers(b, chunk, fn, arg, chunks, stop);
+}
+
+size_t uci_stop_block(const uciStop* stop, size_t block)
+{
+  return stop && stop->in ? (size_t)uci_lanes()->width : block;
 }
 
 ucStatus uci_batch_step_then(ucBatch* b, const double* u, const uint8_t* reset,
@@ -281,9 +287,7 @@ static void run_jacobians(void* arg, int w)
   const ucModel* ms[BLOCK];
   const double *xs[BLOCK], *us[BLOCK];
   uciJacOut out[BLOCK];
-  /* a lane group at a time when an interrupt is polled: a Jacobian costs ten steps
-   * and more (substeps), too much to wait for a block of 64 */
-  const size_t block = j->stop && j->stop->in ? (size_t)uci_lanes()->width : BLOCK;
+  const size_t block = uci_stop_block(j->stop, BLOCK);
   for (size_t i0 = lo; i0 < hi; i0 += block) {
     if (uci_stopped(j->stop)) return;
     int k = hi - i0 < block ? (int)(hi - i0) : (int)block;
@@ -318,6 +322,7 @@ typedef struct {
   double *x_next, *gs, *gu;
   int32_t* status;
   int chunks;
+  uciStop* stop;
 } vjp_job;
 
 /* worker w's share of uc_batch_step_vjp, as run_jacobians (vjp.c) */
@@ -331,8 +336,10 @@ static void run_vjp(void* arg, int w)
   const ucModel* ms[BLOCK];
   const double *xs[BLOCK], *us[BLOCK], *gs[BLOCK];
   uciVjpOut out[BLOCK];
-  for (size_t i0 = lo; i0 < hi; i0 += BLOCK) {
-    int k = hi - i0 < BLOCK ? (int)(hi - i0) : BLOCK;
+  const size_t block = uci_stop_block(j->stop, BLOCK);
+  for (size_t i0 = lo; i0 < hi; i0 += block) {
+    if (uci_stopped(j->stop)) return;
+    int k = hi - i0 < block ? (int)(hi - i0) : (int)block;
     for (int l = 0; l < k; l++) {
       size_t i = i0 + (size_t)l;
       ms[l] = uci_model_of(b, i);
@@ -351,11 +358,12 @@ ucStatus uc_batch_step_vjp(ucBatch* b, const double* u, const double* g, double*
                            double* gs, double* gu, int32_t* status)
 {
   if (!b || !b->x || !u || !g || !gs || !gu || !status) return UC_ERR_ARGUMENT;
-  vjp_job j = {b, u, g, x_next, gs, gu, status, 0};
+  uciStop stop;
+  vjp_job j = {b, u, g, x_next, gs, gu, status, 0, uci_stop_begin(&stop, b->interrupt)};
   /* a VJP costs a few steps: a lane group is worth a thread, as for the Jacobians */
   size_t group = (size_t)uci_lanes()->width;
-  run_workers(b, group > 4 ? group : 4, run_vjp, &j, &j.chunks, NULL);
-  return UC_OK;
+  run_workers(b, group > 4 ? group : 4, run_vjp, &j, &j.chunks, &stop);
+  return stop.stop ? UC_ERR_INTERRUPTED : UC_OK;
 }
 
 ucStatus uc_batch_reset(ucBatch* b, const int64_t* idx, size_t k, const double* x, size_t nx)

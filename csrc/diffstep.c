@@ -24,6 +24,7 @@ typedef struct {
   double *s_next, *gs, *gu;
   int32_t* status;
   int chunks;
+  uciStop* stop; /* ucBatch.interrupt's, looked at between blocks */
 } diff_job;
 
 /* envs i0 .. i0 + k - 1 assembled into b->x from their 12-states, the
@@ -46,14 +47,15 @@ static void assemble_block(const diff_job* j, const uciLanes* lanes, size_t i0, 
   uci_assemble_lanes(lanes, k, ms, ss, xs, b->status + i0);
 }
 
-/* worker w's share of the envs, a block at a time */
+/* worker w's share of the envs, a block at a time (stopped between blocks) */
 typedef void (*block_fn)(const diff_job* j, const uciLanes* lanes, size_t i0, size_t k);
 static void each_block(const diff_job* j, int w, block_fn fn)
 {
   const uciLanes* lanes = uci_lanes();
-  size_t n = j->b->n;
+  size_t n = j->b->n, block = uci_stop_block(j->stop, BLOCK);
   size_t lo = n * (size_t)w / (size_t)j->chunks, hi = n * (size_t)(w + 1) / (size_t)j->chunks;
-  for (size_t i0 = lo; i0 < hi; i0 += BLOCK) fn(j, lanes, i0, hi - i0 < BLOCK ? hi - i0 : BLOCK);
+  for (size_t i0 = lo; i0 < hi && !uci_stopped(j->stop); i0 += block)
+    fn(j, lanes, i0, hi - i0 < block ? hi - i0 : block);
 }
 
 /* a block's step, W envs at a time, each group assembled and stepped in
@@ -142,18 +144,20 @@ ucStatus uc_batch_step_diff(ucBatch* b, const double* s, const double* u, double
                             int32_t* status)
 {
   if (!b || !b->x || !s || !u || !s_next || !status) return UC_ERR_ARGUMENT;
-  diff_job j = {b, s, u, NULL, s_next, NULL, NULL, status, 0};
+  uciStop stop;
+  diff_job j = {b, s, u, NULL, s_next, NULL, NULL, status, 0, uci_stop_begin(&stop, b->interrupt)};
   /* the batch step's chunking (batch.c: 32 lane groups at least per worker) */
-  uci_batch_run(b, 32 * (size_t)uci_lanes()->width, run_step, &j, &j.chunks);
-  return UC_OK;
+  uci_batch_run(b, 32 * (size_t)uci_lanes()->width, run_step, &j, &j.chunks, &stop);
+  return stop.stop ? UC_ERR_INTERRUPTED : UC_OK;
 }
 
 ucStatus uc_batch_step_diff_vjp(ucBatch* b, const double* s, const double* u, const double* g,
                                 double* gs, double* gu, int32_t* status)
 {
   if (!b || !b->x || !s || !u || !g || !gs || !gu || !status) return UC_ERR_ARGUMENT;
-  diff_job j = {b, s, u, g, NULL, gs, gu, status, 0};
+  uciStop stop;
+  diff_job j = {b, s, u, g, NULL, gs, gu, status, 0, uci_stop_begin(&stop, b->interrupt)};
   size_t group = (size_t)uci_lanes()->width;
-  uci_batch_run(b, group > 4 ? group : 4, run_vjp, &j, &j.chunks);
-  return UC_OK;
+  uci_batch_run(b, group > 4 ? group : 4, run_vjp, &j, &j.chunks, &stop);
+  return stop.stop ? UC_ERR_INTERRUPTED : UC_OK;
 }

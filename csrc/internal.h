@@ -152,8 +152,14 @@ void uci_env_step_lanes(const uciLanes* lanes, const ucStepSpec* s, int k, const
  * states are in cache: every env exactly once, ranges disjoint, so `after`
  * may write per-env outputs without locks (task.c's observations, rewards) */
 /* fn(arg, w) for the batch's workers w = 0 .. *chunks - 1 (as many as n envs
- * in chunks of at least `chunk` allow) on its pool (batch.c) */
-void uci_batch_run(ucBatch* b, size_t chunk, void (*fn)(void*, int), void* arg, int* chunks);
+ * in chunks of at least `chunk` allow) on its pool (batch.c); the caller keeps
+ * polling stop (may be NULL) while it waits for the helpers */
+void uci_batch_run(ucBatch* b, size_t chunk, void (*fn)(void*, int), void* arg, int* chunks,
+                   uciStop* stop);
+/* the envs a worker does between two looks at stop: a lane group when an
+ * interrupt is polled (a VJP or a Jacobian costs several steps per substep,
+ * too much to wait for a block of 64), else `block` */
+size_t uci_stop_block(const uciStop* stop, size_t block);
 typedef void (*uci_after_fn)(void* ctx, size_t lo, size_t hi);
 ucStatus uci_batch_step_then(ucBatch* b, const double* u, const uint8_t* reset,
                              uci_after_fn after, void* ctx);

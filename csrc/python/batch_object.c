@@ -109,27 +109,39 @@ static ucStatus f_assemble(ucpCall* c)
   size_t bad = 0;
   return uc_batch_assemble(c->obj, c->idx, (size_t)c->k, c->in[1], c->o[0], &bad);
 }
-static ucStatus f_jacobians(ucpCall* c)
+/* the long calls poll Ctrl-C between blocks of envs through ucBatch.interrupt, which
+ * names this call's ucpCall (on the stack): set for the call only */
+static ucBatch* interruptible(ucpCall* c)
 {
   ucBatch* b = c->obj;
   b->interrupt = ucp_interrupt(c);
-  ucStatus st = uc_batch_step_jacobians(b, c->in[0], c->o[3], c->o[0], c->o[1], c->o[2], c->o[4]);
+  return b;
+}
+static ucStatus ended(ucBatch* b, ucStatus st)
+{
   b->interrupt = NULL;
   return st;
 }
 
+static ucStatus f_jacobians(ucpCall* c)
+{
+  ucBatch* b = interruptible(c);
+  return ended(b, uc_batch_step_jacobians(b, c->in[0], c->o[3], c->o[0], c->o[1], c->o[2], c->o[4]));
+}
 static ucStatus f_vjp(ucpCall* c)
 {
-  return uc_batch_step_vjp(c->obj, c->in[0], c->in[1], c->o[2], c->o[0], c->o[1], c->o[3]);
+  ucBatch* b = interruptible(c);
+  return ended(b, uc_batch_step_vjp(b, c->in[0], c->in[1], c->o[2], c->o[0], c->o[1], c->o[3]));
 }
-
 static ucStatus f_diff(ucpCall* c)
 {
-  return uc_batch_step_diff(c->obj, c->in[0], c->in[1], c->o[0], c->o[1]);
+  ucBatch* b = interruptible(c);
+  return ended(b, uc_batch_step_diff(b, c->in[0], c->in[1], c->o[0], c->o[1]));
 }
 static ucStatus f_diff_vjp(ucpCall* c)
 {
-  return uc_batch_step_diff_vjp(c->obj, c->in[0], c->in[1], c->in[2], c->o[0], c->o[1], c->o[2]);
+  ucBatch* b = interruptible(c);
+  return ended(b, uc_batch_step_diff_vjp(b, c->in[0], c->in[1], c->in[2], c->o[0], c->o[1], c->o[2]));
 }
 
 static const ucpFn fns[] = {
