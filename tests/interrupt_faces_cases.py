@@ -42,7 +42,6 @@ def _torch_inputs(n):
 
 
 def _torch_case(n, graph, backward):
-    import torch
 
     import unicycle.torch as ut
 

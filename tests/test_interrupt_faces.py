@@ -24,7 +24,8 @@ def test_interrupt_faces(case):
     root = str(CASES.parents[1])
     res = subprocess.run([sys.executable, str(CASES), case], cwd=root, capture_output=True,
                          text=True, timeout=180, check=False,
-                         env={**os.environ, "PYTHONPATH": os.pathsep.join([root, str(CASES.parent)])})
+                         env={**os.environ,
+                              "PYTHONPATH": os.pathsep.join([root, str(CASES.parent)])})
     print(res.stdout)
     assert res.returncode == 0, res.stdout + res.stderr
     assert "Ctrl-C latency" in res.stdout

@@ -8,8 +8,10 @@ the batch step (the same bits as `Model.step`) and selects s', all in C on the b
 threads and inside the SIMD lanes (csrc/diffstep.c, assemble_lanes.h's diff_step_group:
 the 22-states never reach memory); the VJP assembles again and runs the C reverse mode
 (csrc/vjp_lanes.h), so nothing but s and u is kept between the two. The batches are cached
-per (n, dt, substeps, actuation, parameters), with a lock each, so a training loop pays
-their set-up once, and so are the checked options of Table 1 (`options`).
+per (n, dt, substeps, actuation, parameters), with a lock each, the 8 most recently used
+(`Workspaces`, the one policy of both faces), so a training loop pays their set-up once,
+and so are the checked options of Table 1 (`options`); `check_options` and `check_shapes`
+are the faces' shared refusals.
 """
 
 from __future__ import annotations
@@ -25,51 +27,85 @@ from .linearize import full_state_diff
 from .model import ACTUATORS
 
 NS = 12
-_CACHE_SIZE = 8
-_cache: OrderedDict = OrderedDict()
-_cache_lock = threading.Lock()
+WORKSPACES_KEPT = 8  # a training loop uses one or two sizes; each Batch is ~1 kB per env
 
 
 def check_options(dt, actuation, substeps):
     """(dt, substeps, nu) checked, the messages naming the argument."""
-    if actuation not in ACTUATORS:
+    if not isinstance(actuation, str) or actuation not in ACTUATORS:
         raise ValueError(f"actuation: expected one of {sorted(ACTUATORS)}, got {actuation!r}")
     dt, substeps = check_step(dt, substeps)
     return dt, substeps, len(ACTUATORS[actuation])
 
 
+def check_shapes(x_shape, u_shape, nu):
+    """n, from the shapes of x (n, 12) and u (n, nu), refused by name (x first: u's expected
+    shape follows from x's n). The faces call it on their arrays' shapes (abstract ones too)."""
+    x_shape, u_shape = tuple(x_shape), tuple(u_shape)
+    if len(x_shape) != 2 or x_shape[1] != NS or x_shape[0] < 1:
+        raise ValueError(f"x: expected shape (n, {NS}) with n >= 1, got {x_shape}")
+    n = x_shape[0]
+    if u_shape != (n, nu):
+        raise ValueError(f"u: expected shape ({n}, {nu}) for n = {n} and {nu} torques, got "
+                         f"{u_shape}")
+    return n
+
+
+class Workspaces:
+    """The differentiable faces' one workspace policy: the Batches their C calls run on, one
+    per (n, dt, actuation, substeps, parameters), each with a lock, the `size` most recently
+    used kept (a training loop pays their set-up once; a loop over fresh parameters or sizes
+    does not grow the process). `get` makes one on a miss (no tilt limit: the differentiable
+    step never 'falls', it only fails on non-finite numbers, a singular KKT system or a loop
+    that cannot be re-closed). Dropping one from the cache frees it only when no caller holds
+    it any more: a face whose compiled code names a Batch by address keeps a reference to it
+    for as long as that code lives."""
+
+    def __init__(self, size=WORKSPACES_KEPT):
+        if isinstance(size, bool) or not isinstance(size, int) or size < 1:
+            raise ValueError(f"size: expected an int >= 1, got {size!r}")
+        self.size = size
+        self._cache: OrderedDict = OrderedDict()
+        self._lock = threading.Lock()
+
+    def __len__(self):
+        return len(self._cache)
+
+    def get(self, n, dt, actuation, substeps, params):
+        """(batch, lock) for these options; params None, a `Params`, a dict or a table."""
+        # Table 1 (params None) keyed without building its table: the common case, per call
+        table = None if params is None else params_table(n, params)
+        key = (n, dt, actuation, substeps) + (() if table is None else (table.shape,
+                                                                       table.tobytes()))
+        with self._lock:
+            hit = self._cache.get(key)
+            if hit is not None:
+                self._cache.move_to_end(key)
+                return hit
+        b = Batch(n, params=table, dt=dt, substeps=substeps, actuation=actuation,
+                  tilt_limit=(np.inf, np.inf))
+        hit = (b, threading.Lock())
+        with self._lock:
+            hit = self._cache.setdefault(key, hit)  # another thread's, made meanwhile, wins
+            self._cache.move_to_end(key)
+            while len(self._cache) > self.size:
+                self._cache.popitem(last=False)
+        return hit
+
+
+WORKSPACES = Workspaces()
+
+
 def batch_for(n, dt, actuation, substeps, params):
-    """(batch, lock): the cached Batch of n envs for these options (no tilt limit: the
-    differentiable step never 'falls', it only fails on non-finite numbers, a singular
-    KKT system or a loop that cannot be re-closed)."""
-    # Table 1 (params None) keyed without building its table: the common case, per call
-    table = None if params is None else params_table(n, params)
-    key = (n, dt, actuation, substeps) + (() if table is None else (table.shape,
-                                                                   table.tobytes()))
-    with _cache_lock:
-        hit = _cache.get(key)
-        if hit is not None:
-            _cache.move_to_end(key)
-            return hit
-    b = Batch(n, params=table, dt=dt, substeps=substeps, actuation=actuation,
-              tilt_limit=(np.inf, np.inf))
-    hit = (b, threading.Lock())
-    with _cache_lock:
-        _cache[key] = hit
-        while len(_cache) > _CACHE_SIZE:
-            _cache.popitem(last=False)
-    return hit
+    """(batch, lock): `WORKSPACES.get`, the torch face's (and `Options`') workspaces."""
+    return WORKSPACES.get(n, dt, actuation, substeps, params)
 
 
 def check_arrays(s, u, nu):
     """s (n, 12), u (n, nu) as C-contiguous float64 NumPy arrays (no copy if they are)."""
     s = np.ascontiguousarray(s, dtype=np.float64)
     u = np.ascontiguousarray(u, dtype=np.float64)
-    if s.ndim != 2 or s.shape[1] != NS or s.shape[0] < 1:
-        raise ValueError(f"x: expected shape (n, {NS}) with n >= 1, got {s.shape}")
-    if u.shape != (s.shape[0], nu):
-        raise ValueError(f"u: expected shape ({s.shape[0]}, {nu}) for n = {s.shape[0]} and "
-                         f"{nu} torques, got {u.shape}")
+    check_shapes(s.shape, u.shape, nu)
     return s, u
 
 
@@ -123,12 +159,11 @@ def _table1_options(dt, actuation, substeps):
 
 def options(dt=0.01, actuation="pattern2", substeps=1, params=None):
     """The checked `Options` of a call: of Table 1 (params None) one object per (dt,
-    actuation, substeps), checked once (a training loop's every call asks for the same)."""
-    if params is None:
-        try:
-            return _table1_options(dt, actuation, substeps)
-        except TypeError:  # an unhashable argument: Options names it
-            pass
+    actuation, substeps), checked once (a training loop's every call asks for the same).
+    Only a float dt, an int substeps and a str actuation are cached: the cache's keys
+    compare True == 1 == 1.0, so any other type is checked afresh, every call."""
+    if params is None and type(dt) is float and type(substeps) is int and type(actuation) is str:
+        return _table1_options(dt, actuation, substeps)
     return Options(dt, actuation, substeps, params)
 
 

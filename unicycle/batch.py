@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from . import _core
@@ -56,7 +58,13 @@ def params_table(n: int, params=None) -> np.ndarray:
             k, width = LAYOUT[name]
             table[:, k:k + width] = a.reshape(n, width)
         return table
-    a = np.asarray(params, dtype=np.float64)
+    if isinstance(params, (str, bytes)):
+        raise TypeError(f"params: expected None, Params, a dict or an array, got {params!r}")
+    try:
+        a = np.asarray(params, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise TypeError(f"params: expected None, Params, a dict or an array of numbers, got "
+                        f"{type(params).__name__}") from None
     if a.shape not in ((NPARAM,), (n, NPARAM)):
         raise ValueError(f"params: expected None, Params, a dict, or an array of shape "
                          f"({NPARAM},) or ({n}, {NPARAM}); got shape {a.shape}")
@@ -79,11 +87,14 @@ def check_step(dt, substeps):
         raise TypeError(f"substeps: expected an int, got {substeps!r}")
     if not 1 <= substeps <= 1_000_000:
         raise ValueError(f"substeps: expected 1 <= substeps <= 1000000, got {substeps}")
+    # a bool is an int to Python and a str converts: neither is a time step
+    if isinstance(dt, (bool, np.bool_, str, bytes)):
+        raise TypeError(f"dt: expected a number (s), got {dt!r}")
     try:
         dt = float(dt)
     except (TypeError, ValueError):
         raise TypeError(f"dt: expected a number, got {dt!r}") from None
-    if not (dt > 0 and np.isfinite(dt)):
+    if not (dt > 0 and math.isfinite(dt)):
         raise ValueError(f"dt: expected a finite time step > 0, got {dt!r}")
     return dt, int(substeps)
 

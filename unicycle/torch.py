@@ -2,6 +2,12 @@
 float64 tensors of the 12-state (x0, y0, psi, alpha, gamma, beta, eta, then the five rates;
 `unicycle.linearize.DIFF_STATES`) and (n, nu) torques (N m), with an exact backward.
 
+The step and its VJP are PyTorch custom operators (``torch.ops.unicycle.step`` and
+``torch.ops.unicycle.step_vjp``, `torch.library.custom_op`) with a registered backward, fake
+(shape) functions and vmap rules, so autograd, `torch.func` (`grad`, `vmap`, `jacrev`, `vjp`)
+and `torch.compile` (no graph break at the step) all run the same C calls. Second-order and
+forward-mode derivatives are refused with a RuntimeError (docs/gradients.md).
+
 Needs the extra ``unicycle[torch]``; `import unicycle` never imports this module.
 """
 
@@ -12,39 +18,234 @@ try:
 except ImportError as e:  # pragma: no cover - exercised by the packaging test
     raise ImportError("unicycle.torch needs PyTorch: pip install 'unicycle[torch]'") from e
 
+import numpy as np
+import torch.autograd.forward_ad as _fwad
+from torch.compiler import is_compiling as _compiling
+
 from . import _diffstep
+from .batch import params_table
 
 __all__ = ["step"]
 
+SECOND_ORDER = ("unicycle.torch.step: second-order derivatives (a Hessian, gradgradcheck, the "
+                "gradient of a gradient) are not implemented; the first-order gradient is exact "
+                "(docs/gradients.md)")
+FORWARD_MODE = ("unicycle.torch.step: forward-mode AD (torch.autograd.forward_ad, torch.func.jvp, "
+                "jacfwd) is not implemented; use reverse mode (backward, torch.func.vjp, jacrev) "
+                "or Batch.step_jacobians, the C forward mode (docs/gradients.md)")
 
-def _numpy(t, name):
-    """The float64 CPU tensor t as a NumPy array sharing its memory."""
+
+def _check_tensor(t, name):
     if not isinstance(t, _torch.Tensor):
         raise TypeError(f"{name}: expected a torch.Tensor, got {type(t).__name__}")
     if t.dtype != _torch.float64:
         raise TypeError(f"{name}: expected a float64 tensor, got {t.dtype}")
-    if not t.is_cpu:
+    if t.device.type != "cpu":
         raise ValueError(f"{name}: expected a CPU tensor, got device {t.device}")
-    # no copy here: a non-contiguous view is made contiguous once, by _diffstep
-    return (t.detach() if t.requires_grad else t).numpy()
+
+
+def _options(dt, actuation, substeps, params):
+    return _diffstep.options(dt, actuation, substeps, None if params is None else params.numpy())
+
+
+_wrapped = _torch._C._functorch.is_functorch_wrapped_tensor
+_legacy_batched = _torch._C._functorch.is_legacy_batchedtensor
+
+
+def _direct(*tensors):
+    """True when the ops' bodies may be called directly, skipping the dispatcher (a call of
+    ~10 us at n = 1): no torch.compile tracing, no torch.func transform or batched tensor
+    (autograd.functional's vectorize), no forward-AD level; under any of these the custom
+    ops must be seen, for their fake, vmap and autograd rules."""
+    if _compiling() or _torch._C._are_functorch_transforms_active() or _fwad._current_level >= 0:
+        return False
+    return not any(_wrapped(t) or _legacy_batched(t) for t in tensors if t is not None)
+
+
+def _step_impl(x, u, dt, actuation, substeps, params):
+    out, status = _options(dt, actuation, substeps, params).step(x.numpy(), u.numpy())
+    return _torch.from_numpy(out), _torch.from_numpy(status)
+
+
+def _vjp_impl(x, u, g, status, dt, actuation, substeps, params):
+    gs, gu = _options(dt, actuation, substeps, params).vjp(x.numpy(), u.numpy(), g.numpy(),
+                                                           status.numpy())
+    return _torch.from_numpy(gs), _torch.from_numpy(gu)
+
+
+# the ops' bodies see plain CPU tensors (below autograd and the functorch transforms): NumPy
+# views of their memory, no copy unless one is not C-contiguous (then _diffstep copies once)
+@_torch.library.custom_op("unicycle::step", mutates_args=(), device_types="cpu")
+def _step_op(x: _torch.Tensor, u: _torch.Tensor, dt: float, actuation: str, substeps: int,
+             params: _torch.Tensor | None) -> tuple[_torch.Tensor, _torch.Tensor]:
+    return _step_impl(x, u, dt, actuation, substeps, params)
+
+
+@_torch.library.custom_op("unicycle::step_vjp", mutates_args=(), device_types="cpu")
+def _vjp_op(x: _torch.Tensor, u: _torch.Tensor, g: _torch.Tensor, status: _torch.Tensor,
+            dt: float, actuation: str, substeps: int,
+            params: _torch.Tensor | None) -> tuple[_torch.Tensor, _torch.Tensor]:
+    return _vjp_impl(x, u, g, status, dt, actuation, substeps, params)
+
+
+@_step_op.register_fake
+def _step_fake(x, u, dt, actuation, substeps, params):
+    return _torch.empty_like(x, memory_format=_torch.contiguous_format), \
+        x.new_empty((x.shape[0],), dtype=_torch.int32)
+
+
+@_vjp_op.register_fake
+def _vjp_fake(x, u, g, status, dt, actuation, substeps, params):
+    return (_torch.empty_like(x, memory_format=_torch.contiguous_format),
+            _torch.empty_like(u, memory_format=_torch.contiguous_format))
 
 
 class _Step(_torch.autograd.Function):
-    # s, un: x, u as NumPy arrays (made once, in step); opts: the checked _diffstep.Options
+    """autograd's and torch.func's view of the op: forward and backward are the two custom
+    ops (their vmap rules batch the C calls: generate_vmap_rule), setup_context saves what
+    the backward's C VJP reassembles from (the op's own register_autograd does not compose
+    with torch.func in this PyTorch: its generated Function has no setup_context)."""
+
+    generate_vmap_rule = True
+
     @staticmethod
-    def forward(ctx, x, u, s, un, opts):
-        out, status = opts.step(s, un)
-        ctx.opts, ctx.status = opts, status
+    def forward(x, u, dt, actuation, substeps, params):
+        return (_step_impl if _direct(x, u) else _step_op)(x, u, dt, actuation, substeps, params)
+
+    @staticmethod
+    def setup_context(ctx, inputs, output):
+        x, u, dt, actuation, substeps, params = inputs
+        ctx.save_for_backward(x, u, output[1])  # torch refuses the backward if x, u change
+        ctx.options = (dt, actuation, substeps, params)
+        ctx.mark_non_differentiable(output[1])
+
+    @staticmethod
+    def backward(ctx, g, _gstatus):
+        return _backward(ctx, g)
+
+    @staticmethod
+    def jvp(ctx, *tangents):
+        raise RuntimeError(FORWARD_MODE)
+
+
+def _backward(ctx, g):
+    x, u, status = ctx.saved_tensors
+    gs, gu = _Vjp.apply(x, u, g, status, *ctx.options)
+    return gs, gu, None, None, None, None
+
+
+def _numpy(t):
+    return (t.detach() if t.requires_grad else t).numpy()
+
+
+class _EagerStep(_torch.autograd.Function):
+    """_Step for plain eager autograd, on the checked `_diffstep.Options` (the same C calls
+    without the setup_context form, whose apply binds the arguments through
+    inspect.signature on every call, ~100 us at n = 1)"""
+
+    @staticmethod
+    def forward(ctx, x, u, opts):
+        out, status = opts.step(_numpy(x), _numpy(u))
+        ctx.opts = opts
         ctx.save_for_backward(x, u)  # torch refuses the backward if they change in place
         st = _torch.from_numpy(status)
+        ctx.status = st
         ctx.mark_non_differentiable(st)
         return _torch.from_numpy(out), st
 
     @staticmethod
     def backward(ctx, g, _gstatus):
         x, u = ctx.saved_tensors
-        gs, gu = ctx.opts.vjp(_numpy(x, "x"), _numpy(u, "u"), _numpy(g, "grad"), ctx.status)
-        return _torch.from_numpy(gs), _torch.from_numpy(gu), None, None, None
+        o = ctx.opts
+        if _torch.is_grad_enabled() or not _direct(x, u, g):  # create_graph, or a transform
+            table = None if o.params is None else _torch.from_numpy(
+                np.ascontiguousarray(params_table(x.shape[0], o.params)))
+            gs, gu = _Vjp.apply(x, u, g, ctx.status, o.dt, o.actuation, o.substeps, table)
+        else:
+            gs, gu = map(_torch.from_numpy, o.vjp(_numpy(x), _numpy(u), g.numpy(),
+                                                  ctx.status.numpy()))
+        return gs, gu, None
+
+
+class _Vjp(_torch.autograd.Function):
+    """the backward's op, whose own derivative is refused by name"""
+
+    generate_vmap_rule = True
+
+    @staticmethod
+    def forward(x, u, g, status, dt, actuation, substeps, params):
+        call = _vjp_impl if _direct(x, u, g) else _vjp_op
+        return call(x, u, g, status, dt, actuation, substeps, params)
+
+    @staticmethod
+    def setup_context(ctx, inputs, output):
+        pass
+
+    @staticmethod
+    def backward(ctx, *grads):
+        raise RuntimeError(SECOND_ORDER)
+
+    @staticmethod
+    def jvp(ctx, *tangents):
+        raise RuntimeError(SECOND_ORDER)
+
+
+# under torch.compile the step is the op itself, with its own backward (Dynamo does not trace
+# an autograd.Function with a jvp): AOTAutograd records both ops, no graph break
+def _op_setup(ctx, inputs, output):
+    x, u, dt, actuation, substeps, params = inputs
+    ctx.save_for_backward(x, u, output[1])
+    ctx.options = (dt, actuation, substeps, params)
+
+
+def _op_backward(ctx, g, _gstatus):
+    x, u, status = ctx.saved_tensors
+    return (*_vjp_op(x, u, g, status, *ctx.options), None, None, None, None)
+
+
+def _refuse_second_order(ctx, *grads):
+    raise RuntimeError(SECOND_ORDER)
+
+
+_step_op.register_autograd(_op_backward, setup_context=_op_setup)
+_vjp_op.register_autograd(_refuse_second_order, setup_context=lambda ctx, inputs, output: None)
+
+
+def _rows(t, d, size):
+    """t with its vmapped dimension d (None: not mapped, broadcast) first and merged into its
+    rows: a (size, n, ...) batch of calls becomes one call of size * n envs"""
+    t = t.expand(size, *t.shape) if d is None else t.movedim(d, 0)
+    return t.reshape(size * t.shape[1], *t.shape[2:])
+
+
+def _params_rows(params, d, size, n):
+    if d is not None:
+        raise ValueError("params: vmap over the parameters is not supported; pass an "
+                         "(n, 37) table of per-env parameters instead")
+    if params is None or params.ndim == 1:
+        return params
+    return params.repeat(size, 1)  # (n, 37) per env: the same table for every mapped call
+
+
+def _unrows(t, size):
+    return t.reshape(size, t.shape[0] // size, *t.shape[1:])
+
+
+@_step_op.register_vmap
+def _step_vmap(info, in_dims, x, u, dt, actuation, substeps, params):
+    B, n = info.batch_size, x.shape[-2]
+    out, status = _step_op(_rows(x, in_dims[0], B), _rows(u, in_dims[1], B), dt, actuation,
+                           substeps, _params_rows(params, in_dims[5], B, n))
+    return (_unrows(out, B), _unrows(status, B)), (0, 0)
+
+
+@_vjp_op.register_vmap
+def _vjp_vmap(info, in_dims, x, u, g, status, dt, actuation, substeps, params):
+    B, n = info.batch_size, x.shape[-2]
+    gs, gu = _vjp_op(_rows(x, in_dims[0], B), _rows(u, in_dims[1], B), _rows(g, in_dims[2], B),
+                     _rows(status, in_dims[3], B), dt, actuation, substeps,
+                     _params_rows(params, in_dims[7], B, n))
+    return (_unrows(gs, B), _unrows(gu, B)), (0, 0)
 
 
 def step(x, u, *, dt=0.01, actuation="pattern2", substeps=1, params=None,
@@ -57,13 +258,25 @@ def step(x, u, *, dt=0.01, actuation="pattern2", substeps=1, params=None,
     (n, 37) table, as `Batch` takes) as `Batch`. With ``return_status=True`` returns
     (x', status), status an (n,) int32 tensor: 0, or the env's `unicycle.batch.STATUS`
     code (its row of x' is NaN and its gradient rows are zero; the other envs are
-    unaffected). The torques are held over the step (zero-order hold). When no gradient
-    is wanted (neither x nor u requires one, or under `torch.no_grad`) no graph is
-    recorded: the call is the C step and zero-copy wraps of its results."""
-    opts = _diffstep.options(dt, actuation, substeps, params)
-    s, un = _numpy(x, "x"), _numpy(u, "u")
-    if _torch.is_grad_enabled() and (x.requires_grad or u.requires_grad):
-        out, status = _Step.apply(x, u, s, un, opts)
-        return (out, status) if return_status else out
-    o, st = opts.step(s, un)
-    return (_torch.from_numpy(o), _torch.from_numpy(st)) if return_status else _torch.from_numpy(o)
+    unaffected). The torques are held over the step (zero-order hold). Works under
+    autograd, `torch.func` (`grad`, `vmap`, `jacrev`) and `torch.compile`; a second-order
+    or forward-mode derivative raises RuntimeError."""
+    if not isinstance(return_status, (bool, np.bool_)):
+        raise TypeError(f"return_status: expected a bool, got {return_status!r}")
+    _check_tensor(x, "x")
+    _check_tensor(u, "u")
+    if _compiling() or not _direct(x, u):  # the ops, which the tracer or transform sees
+        dt, substeps, nu = _diffstep.check_options(dt, actuation, substeps)
+        n = _diffstep.check_shapes(x.shape, u.shape, nu)
+        table = None if params is None else _torch.from_numpy(
+            np.ascontiguousarray(params_table(n, params)))
+        call = _step_op if _compiling() else _Step.apply
+        out, status = call(x, u, dt, actuation, substeps, table)
+    else:
+        opts = _diffstep.options(dt, actuation, substeps, params)
+        _diffstep.check_shapes(x.shape, u.shape, opts.nu)
+        if _torch.is_grad_enabled() and (x.requires_grad or u.requires_grad):
+            out, status = _EagerStep.apply(x, u, opts)
+        else:  # no graph to record: the C step and zero-copy wraps of its results
+            out, status = map(_torch.from_numpy, opts.step(x.numpy(), u.numpy()))
+    return (out, status) if return_status else out
