@@ -23,10 +23,23 @@ def _env():
     return dict(os.environ, PYTHONPATH=path, OMP_NUM_THREADS="1")
 
 
-def test_the_shipped_file_is_rl_zoo3_yaml_for_the_v1_ids():
+def test_the_shipped_file_is_rl_zoo3_yaml_for_every_registered_id():
+    import gymnasium
+
+    import unicycle.envs  # noqa: F401 - registers the ids
+
     with open(HYPER) as f:
         table = yaml.safe_load(f)
-    assert set(table) == {"unicycle/Balance-v1", "unicycle/Ride-v1"}
+    assert set(table) == {k for k in gymnasium.registry if k.startswith("unicycle/")}
+    for env_id, hp in table.items():
+        # the -v0 ids' N m actions reach the policy as a +-1 Box, as -v1's do
+        assert ("env_wrapper" in hp) == env_id.endswith("-v0"), env_id
+        if "env_wrapper" in hp:
+            env = gymnasium.make(env_id)
+            (name, kw), = hp["env_wrapper"][0].items()
+            assert name == "gymnasium.wrappers.RescaleAction"
+            wrapped = gymnasium.wrappers.RescaleAction(env, **kw)
+            assert wrapped.action_space == gymnasium.make(env_id[:-1] + "1").action_space
     for hp in table.values():
         assert hp["n_envs"] == 16 and hp["n_steps"] * hp["n_envs"] % hp["batch_size"] == 0
         assert eval(hp["policy_kwargs"]) == {"net_arch": [64, 64], "log_std_init": -0.5}

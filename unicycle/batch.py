@@ -7,7 +7,8 @@ import math
 import numpy as np
 
 from . import _core
-from .model import actuation_code
+from .control import _CController
+from .model import actuation_code, check_substeps
 from .params import LAYOUT, NPARAM, Params
 
 SOLVERS = {"dense": _core.SOLVER_DENSE, "klu": _core.SOLVER_KLU}
@@ -83,10 +84,7 @@ def _tilt(v, name):
 def check_step(dt, substeps):
     """(float dt, int substeps) of a control step, refused by name: substeps an int in
     1..1e6, dt a finite number > 0 (Batch and the differentiable step share it)."""
-    if isinstance(substeps, bool) or not isinstance(substeps, (int, np.integer)):
-        raise TypeError(f"substeps: expected an int, got {substeps!r}")
-    if not 1 <= substeps <= 1_000_000:
-        raise ValueError(f"substeps: expected 1 <= substeps <= 1000000, got {substeps}")
+    substeps = check_substeps(substeps)
     # a bool is an int to Python and a str converts: neither is a time step
     if isinstance(dt, (bool, np.bool_, str, bytes)):
         raise TypeError(f"dt: expected a number (s), got {dt!r}")
@@ -133,6 +131,10 @@ class Batch(_core.Batch):
                 from None
         if not (gmax > 0 and bmax > 0):
             raise ValueError(f"tilt_limit: expected two angles > 0 (rad), got {tilt_limit!r}")
+        if controller is not None and not isinstance(controller, _CController):
+            raise TypeError(f"controller: expected None or a controller that runs in C "
+                            f"(unicycle.Pattern1, Pattern2, Linear), got "
+                            f"{type(controller).__name__}")
         super().__init__(n, params_table(n, params), dt, int(substeps),
                          actuation_code(actuation), int(threads), SOLVERS[solver], controller)
         self.gamma_max, self.beta_max = gmax, bmax

@@ -7,6 +7,17 @@ import numpy as np
 from . import _core
 from .params import Params
 
+MAX_SUBSTEPS = 1_000_000
+
+
+def check_substeps(substeps):
+    """substeps as an int in 1..MAX_SUBSTEPS, refused by name (a bool or a float is no count)"""
+    if isinstance(substeps, bool) or not isinstance(substeps, (int, np.integer)):
+        raise TypeError(f"substeps: expected an int, got {substeps!r}")
+    if not 1 <= substeps <= MAX_SUBSTEPS:
+        raise ValueError(f"substeps: expected 1 <= substeps <= {MAX_SUBSTEPS}, got {substeps}")
+    return int(substeps)
+
 #: generalized coordinates, the order of every q / qd array
 COORDS = ("x0", "y0", "psi", "alpha", "gamma", "beta", "th1", "th2", "th3", "th4", "eta")
 #: the five velocity degrees of freedom (the rest follow from the constraints)
@@ -144,6 +155,7 @@ class Model(_core.Model):
         (docs/dynamics.md, "Exact derivatives"), not differences.
         """
         self._closed(q, "step_jacobians")
+        substeps = check_substeps(substeps)
         A, B, P, xn = _core.step_jacobians(self, actuation_code(actuation), q, qd, u, dt,
                                            substeps)
         return (A, B, P, xn[:NQ], xn[NQ:]) if full else (A, B)
@@ -155,7 +167,8 @@ class Model(_core.Model):
         adjoint of the forward mode in C, docs/gradients.md), the Jacobians never formed.
         x_next is `step`'s, bit for bit."""
         self._closed(q, "step_vjp")
-        return _core.step_vjp(self, actuation_code(actuation), q, qd, u, g, dt, substeps)
+        return _core.step_vjp(self, actuation_code(actuation), q, qd, u, g, dt,
+                              check_substeps(substeps))
 
     def _closed(self, q, what):
         # derivatives along the constraint manifold mean nothing off it (the forward and

@@ -26,6 +26,48 @@ import numpy as np
 
 #: the local search of `closest`: +- this many metres of arc around the hint, in 1 cm samples
 WINDOW = 1.0
+#: the samples of one pass of `closest`'s search over a whole lap: a long lap is searched
+#: coarse to fine (each pass +- 2 samples of the last around its best) down to 1 cm
+CLOSEST_SAMPLES = 20001
+#: the largest radius (m) of a `Circle` or `FigureEight` and the most `Waypoints` points:
+#: beyond them a path's tables and searches would cost more than any follower needs
+MAX_RADIUS = 1e6
+MAX_WAYPOINTS = 100_000
+#: the most pieces of a `Waypoints` arc-length table (1 cm each, longer on a long path)
+MAX_TABLE = 200_000
+
+
+def _finite(v, name, what="a finite number"):
+    """v as a float, refused by name unless a finite real number"""
+    if isinstance(v, (bool, np.bool_, str, bytes)):
+        raise TypeError(f"{name}: expected {what}, got {v!r}")
+    try:
+        f = float(v)
+    except (TypeError, ValueError):
+        raise TypeError(f"{name}: expected {what}, got {v!r}") from None
+    if not math.isfinite(f):
+        raise ValueError(f"{name}: expected {what}, got {v!r}")
+    return f
+
+
+def _reals(v, name):
+    """v as a float64 array, a TypeError naming `name` for what is not real numbers"""
+    if isinstance(v, (str, bytes)):
+        raise TypeError(f"{name}: expected real numbers, got {v!r}")
+    try:
+        return np.asarray(v, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise TypeError(f"{name}: expected real numbers, got {type(v).__name__}") from None
+
+
+def _point(xy):
+    xy = _reals(xy, "xy")
+    if xy.shape not in ((2,), (1, 2), (2, 1)):
+        raise ValueError(f"xy: expected a point (x, y), got shape {xy.shape}")
+    xy = xy.reshape(2)
+    if not np.all(np.isfinite(xy)):
+        raise ValueError(f"xy: expected a finite point, got {xy}")
+    return xy
 
 
 class Path:
@@ -38,7 +80,9 @@ class Path:
 
     # ---------------------------------------------------------------- geometry
     def _eval(self, s):
-        s = np.asarray(s, dtype=np.float64)
+        s = _reals(s, "s")
+        if not np.all(np.isfinite(s)):
+            raise ValueError("s: expected finite arc lengths (m), got NaN or inf")
         if self.closed:
             laps = np.floor(s / self.length)
             p, h, k = self._local(s - laps * self.length)
@@ -73,21 +117,28 @@ class Path:
     def closest(self, xy, s_hint: float | None = None, window: float = WINDOW) -> float:
         """The arc length of the path's point closest to `xy` (2,); with `s_hint`, the
         closest within +- `window` m of arc of it (a follower's branch)."""
-        xy = np.asarray(xy, dtype=np.float64).reshape(2)
-        if not np.all(np.isfinite(xy)):
-            raise ValueError(f"xy: expected a finite point, got {xy}")
+        xy = _point(xy)
+        window = _finite(window, "window", "a finite window > 0 m")
+        if not window > 0:
+            raise ValueError(f"window: expected a finite window > 0 m, got {window!r}")
         if s_hint is None:
             span = self.length if math.isfinite(self.length) else None
             if span is None:
                 return self._refine(xy, 0.0)
-            lo, hi, n = (0.0, span, max(201, int(span / 0.01)))
+            lo, hi = 0.0, span
         else:
-            lo, hi, n = s_hint - window, s_hint + window, int(2 * window / 0.01) + 1
+            s_hint = _finite(s_hint, "s_hint", "a finite arc length (m) or None")
+            lo, hi = s_hint - window, s_hint + window
             if not (self.closed or math.isinf(self.length)):
                 lo, hi = max(lo, -window), min(hi, self.length + window)
-        s = np.linspace(lo, hi, n)
-        d = np.sum((self.point(s) - xy) ** 2, axis=-1)
-        return self._refine(xy, float(s[np.argmin(d)]))
+        while True:  # 1 cm samples, or coarse to fine over a long span
+            n = max(201, min(CLOSEST_SAMPLES, int((hi - lo) / 0.01) + 1))
+            s = np.linspace(lo, hi, n)
+            best = float(s[np.argmin(np.sum((self.point(s) - xy) ** 2, axis=-1))])
+            step = (hi - lo) / (n - 1)
+            if step <= 0.01:
+                return self._refine(xy, best)
+            lo, hi = best - 2 * step, best + 2 * step
 
     def _refine(self, xy, s):
         # Newton on (p(s) - xy) . t(s) = 0: its derivative is 1 - kappa (xy - p) . n
@@ -128,14 +179,17 @@ class Line(Path):
         return self.start + s[..., None] * t, np.full(s.shape, self.h0), np.zeros(s.shape)
 
     def closest(self, xy, s_hint=None, window=WINDOW):
-        xy = np.asarray(xy, dtype=np.float64).reshape(2)
+        xy = _point(xy)
+        if s_hint is not None:
+            _finite(s_hint, "s_hint", "a finite arc length (m) or None")
         return float((xy - self.start) @ np.array([math.cos(self.h0), math.sin(self.h0)]))
 
 
 def _check_radius(radius):
     if isinstance(radius, bool) or not isinstance(radius, (int, float)) or not (
-            math.isfinite(radius) and radius > 0):
-        raise ValueError(f"radius: expected a length > 0 m, got {radius!r}")
+            math.isfinite(radius) and 0 < radius <= MAX_RADIUS):
+        raise ValueError(f"radius: expected a length 0 < radius <= {MAX_RADIUS:g} m, got "
+                         f"{radius!r}")
     return float(radius)
 
 
@@ -193,6 +247,9 @@ class Waypoints(Path):
         pts = np.asarray(points, dtype=np.float64)
         if pts.ndim != 2 or pts.shape[1] != 2 or not np.all(np.isfinite(pts)):
             raise ValueError(f"points: expected a finite (k, 2) array, got shape {pts.shape}")
+        if len(pts) > MAX_WAYPOINTS:
+            raise ValueError(f"points: expected at most {MAX_WAYPOINTS} points, got {len(pts)}")
+        start_heading = _finite(start_heading, "start_heading", "a finite angle (rad)")
         if through_origin and (len(pts) == 0 or np.hypot(*pts[0]) > 1e-9):
             pts = np.vstack([[0.0, 0.0], pts])
         chords = np.hypot(*np.diff(pts, axis=0).T)
@@ -203,8 +260,10 @@ class Waypoints(Path):
         self.knots = np.concatenate([[0.0], np.cumsum(chords)])
         t0 = np.array([math.cos(start_heading), math.sin(start_heading)])
         self._coef = np.stack([_clamped_spline(self.knots, pts[:, j], t0[j]) for j in (0, 1)])
-        # arc length on a fine grid of the spline parameter
-        u = np.linspace(0.0, self.knots[-1], max(2, int(self.knots[-1] / 0.01)) + 1)
+        # arc length on a fine grid of the spline parameter: 1 cm pieces, at most MAX_TABLE
+        # (and no fewer than two per spline piece) on a long path
+        pieces = min(int(self.knots[-1] / 0.01), max(MAX_TABLE, 2 * len(chords)))
+        u = np.linspace(0.0, self.knots[-1], max(2, pieces) + 1)
         gx, gw = np.polynomial.legendre.leggauss(5)
         du = np.diff(u)
         mid, half = 0.5 * (u[:-1] + u[1:]), 0.5 * du
@@ -260,19 +319,31 @@ def _clamped_spline(x, y, slope0):
         dy = y[1] - y[0]
         c = 1.5 * (dy / h[0] - slope0) / h[0]
         return np.array([[y[0]], [slope0], [c], [-c / (3 * h[0])]])
-    # second derivatives M at the knots: the tridiagonal system, dense (few points)
-    A = np.zeros((n, n))
-    r = np.zeros(n)
-    A[0, 0], A[0, 1] = 2 * h[0], h[0]
-    r[0] = 6 * ((y[1] - y[0]) / h[0] - slope0)
-    for i in range(1, n - 1):
-        A[i, i - 1], A[i, i], A[i, i + 1] = h[i - 1], 2 * (h[i - 1] + h[i]), h[i]
-        r[i] = 6 * ((y[i + 1] - y[i]) / h[i] - (y[i] - y[i - 1]) / h[i - 1])
-    A[-1, -1] = 1.0
-    M = np.linalg.solve(A, r)
+    # second derivatives M at the knots: the tridiagonal system (sub, diag, sup), O(n)
+    slope = np.diff(y) / h
+    sub = np.concatenate([h[:-1], [0.0]])                       # row i + 1's, i = 0..n-2
+    diag = np.concatenate([[2 * h[0]], 2 * (h[:-1] + h[1:]), [1.0]])
+    sup = np.concatenate([[h[0]], h[1:]])                       # row i's, i = 0..n-2
+    r = np.concatenate([[6 * (slope[0] - slope0)], 6 * np.diff(slope), [0.0]])
+    M = _tridiagonal(sub, diag, sup, r)
     a = y[:-1]
     b = (y[1:] - y[:-1]) / h - h * (2 * M[:-1] + M[1:]) / 6
     return np.array([a, b, M[:-1] / 2, (M[1:] - M[:-1]) / (6 * h)])
+
+
+def _tridiagonal(sub, diag, sup, r):
+    """x of the tridiagonal system (Thomas' algorithm; the spline's is diagonally dominant)"""
+    n = len(diag)
+    c, d = np.empty(n - 1), np.empty(n)
+    c[0], d[0] = sup[0] / diag[0], r[0] / diag[0]
+    for i in range(1, n):
+        den = diag[i] - sub[i - 1] * c[i - 1]
+        if i < n - 1:
+            c[i] = sup[i] / den
+        d[i] = (r[i] - sub[i - 1] * d[i - 1]) / den
+    for i in range(n - 2, -1, -1):
+        d[i] -= c[i] * d[i + 1]
+    return d
 
 
 def cross_track(traj, path: Path) -> np.ndarray:

@@ -50,6 +50,8 @@ MAX_ITERATIONS = 1_000_000
 #: the most control steps a horizon may have (each holds about 11 kB of workspace and costs
 #: about 0.4 ms per SQP iteration: N = 1e5 took 1.1 GiB and 37.6 s per iteration)
 MAX_STEPS = 20_000
+#: torque_scale's range: its weight 1 / torque_scale^2 stays a normal float
+TORQUE_SCALE_RANGE = (1e-150, 1e150)
 #: the componentwise backward error above which a Newton step is a failed solve (plan_kkt.c)
 KKT_TOL = 1e-8
 
@@ -70,6 +72,11 @@ def _positive(v, name, zero=False):
         raise ValueError(f"{name}: expected a finite number {'>= 0' if zero else '> 0'}, got "
                          f"{v!r}")
     return float(v)
+
+
+def _kkt_failure(solver, how="its factorization failed"):
+    return (f"the Newton step's KKT system ({solver}) could not be solved accurately: {how} "
+            f"(singular or ill-conditioned: weights too extreme, or reg = 0 with zero weights)")
 
 
 def horizon_steps(horizon, dt) -> int:
@@ -118,6 +125,10 @@ class Planner:
         steps = horizon_steps(horizon, dt)
         substeps = _count(substeps, "substeps", 1, 1_000_000)
         torque_scale = _positive(torque_scale, "torque_scale")
+        if not TORQUE_SCALE_RANGE[0] <= torque_scale <= TORQUE_SCALE_RANGE[1]:
+            raise ValueError(f"torque_scale: expected {TORQUE_SCALE_RANGE[0]:g} <= torque_scale "
+                             f"<= {TORQUE_SCALE_RANGE[1]:g} N m (its weight 1 / torque_scale^2 a "
+                             f"finite number > 0), got {torque_scale!r}")
         terminal = _positive(terminal, "terminal", zero=True)
         barrier = _positive(barrier, "barrier")
         reg = _positive(reg, "reg", zero=True)
@@ -266,9 +277,7 @@ class Planner:
                 why = (f"an infeasible start: |gamma| = {abs(q[4]):.3g}, |beta| = "
                        f"{abs(q[5]):.3g} rad, the tilt bound tilt_max = {self.tilt_max:g} rad")
             elif name == "solve" and not math.isnan(kkt_error):
-                why = (f"the Newton step's KKT system ({self.solver}) could not be solved "
-                       f"accurately: backward error {kkt_error:.3g} > {KKT_TOL:g} (singular or "
-                       f"ill-conditioned: weights too extreme, or reg = 0 with zero weights)")
+                why = _kkt_failure(self.solver, f"backward error {kkt_error:.3g} > {KKT_TOL:g}")
             elif name == "nonfinite":
                 why = "the iterate became non-finite"
             else:
@@ -291,7 +300,14 @@ class Planner:
                                "shift(), reset() or failed solve (its states and linearization "
                                "would be stale): call solve(q, qd, iterations) first (0 "
                                "iterations evaluates a guess)")
-        _core.plan_newton(self._cap, SOLVERS[solver or self.solver], True)
+        try:
+            _core.plan_newton(self._cap, SOLVERS[solver or self.solver], True)
+        except FloatingPointError as e:
+            if getattr(e, "status", None) != "solve":
+                raise
+            # the status's own meaning names the tilt's coordinate singularity, a step's cause
+            raise PlanError(f"kkt: {_kkt_failure(solver or self.solver)} (status 'solve')",
+                            "solve") from None
         ap, ai, ax, rhs = _core.plan_kkt(self._cap)
         dz, du, dlam = _core.plan_arrays(self._cap)[4:]
         return (ap, ai, ax), rhs, {"dz": dz, "du": du, "dlam": dlam}

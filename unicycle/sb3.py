@@ -6,7 +6,7 @@ step and reports the last observation as `info["terminal_observation"]`, with
 in gymnasium's SAME_STEP autoreset mode and translates. Needs `pip install unicycle[rl]`.
 
     from unicycle.sb3 import make_vec_env
-    venv = make_vec_env("unicycle/Balance-v0", num_envs=16, seed=0)
+    venv = make_vec_env("unicycle/Balance-v1", num_envs=16, seed=0)
     model = stable_baselines3.PPO("MlpPolicy", venv)
 """
 
@@ -28,6 +28,11 @@ class UnicycleVecEnv(VecEnv):
         self.render_mode = self.venv.render_mode
         super().__init__(num_envs, self.venv.single_observation_space,
                          self.venv.single_action_space)
+        # the native env's render modes and frame rate (1 / control dt): VecVideoRecorder
+        # writes its videos at metadata["render_fps"], 30 when missing
+        self.metadata = {**getattr(self, "metadata", {}),
+                         "render_modes": list(self.venv.metadata["render_modes"]),
+                         "render_fps": self.venv.metadata["render_fps"]}
         self._actions = None
 
     def reset(self):
@@ -85,7 +90,7 @@ class UnicycleVecEnv(VecEnv):
         return [False for _ in self._targets(indices)]
 
 
-def make_vec_env(env_id="unicycle/Balance-v0", num_envs=16, seed=None, **kwargs):
+def make_vec_env(env_id="unicycle/Balance-v1", num_envs=16, seed=None, **kwargs):
     """An SB3 `VecEnv` of a registered unicycle id (its spec's kwargs and episode length)."""
     import gymnasium
 

@@ -51,6 +51,24 @@ class Trajectory:
     #: heading (rad, unwrapped) of each step; None otherwise
     command: np.ndarray | None = None
 
+    def __repr__(self):
+        """one line (the dataclass's own would print every array)"""
+        n = len(self.t)
+        span = f", t = {self.t[0]:g} .. {self.t[-1]:g} s" if n else ""
+        name = self.label or self.actuation
+        return f"Trajectory({name!r}, {n} samples{span}, status {self.status!r})"
+
+    def _repr_mimebundle_(self, include=None, exclude=None):
+        """Jupyter's rich display of a cell's value: the 3-D view (`unicycle.view.mimebundle`:
+        plotly's JSON and an HTML fallback that nbconvert keeps), or only the text where the
+        view cannot be drawn (plotly missing, no samples)."""
+        try:
+            from .view import mimebundle
+
+            return mimebundle(self)
+        except (ImportError, ValueError):
+            return {"text/plain": repr(self)}
+
     # ---------------------------------------------------------------- access
     def __len__(self):
         """The number of recorded times (steps + 1)."""

@@ -23,6 +23,9 @@ K (and a changed fragment moves it there), which the browser test uses.
 
 from __future__ import annotations
 
+import json
+import sys
+
 import numpy as np
 
 from .render import Renderer, geometry
@@ -123,6 +126,14 @@ def figure_dict(*trajs, paths=None, titles=None, fps=25.0, max_frames=300, follo
     _, make_subplots = _plotly()
     if not trajs:
         raise ValueError("figure: expected at least one Trajectory")
+    from .trajectory import Trajectory
+
+    for i, tr in enumerate(trajs):
+        if not isinstance(tr, Trajectory):
+            raise TypeError(f"trajs[{i}]: expected a Trajectory, got {type(tr).__name__}")
+        if len(tr.t) == 0:
+            raise ValueError(f"trajs[{i}]: expected a Trajectory with at least one sample, got "
+                             "an empty one")
     n = len(trajs)
     paths = [None] * n if paths is None else list(paths)
     if len(paths) != n:
@@ -234,10 +245,36 @@ def write_html(fig, path):
                    full_html=True, auto_play=False, post_script=_POST_SCRIPT)
 
 
-def show(*trajs, renderer=None, **kw):
-    """Displays the view of `trajs` (inline in Jupyter; plotly's `renderer` otherwise).
-    Returns None, so a notebook cell does not show it twice; `figure()` returns the Figure."""
+def mimebundle(*trajs, **kw):
+    """The view of `trajs` as a Jupyter display bundle: plotly's own JSON (JupyterLab, VS
+    Code) and a self-contained HTML fallback (plotly.js inside: classic Jupyter and
+    nbconvert's HTML, which cannot draw plotly's JSON), with a one-line text/plain."""
     import plotly.io as pio
 
     _plotly()
+    fig = figure_dict(*trajs, **kw)
+    html = pio.to_html(fig, validate=False, include_plotlyjs=True, full_html=False,
+                       auto_play=False)
+    return {"application/vnd.plotly.v1+json": json.loads(pio.to_json(fig, validate=False)),
+            "text/html": html, "text/plain": ", ".join(repr(tr) for tr in trajs)}
+
+
+def show(*trajs, renderer=None, **kw):
+    """Displays the view of `trajs`: under a Jupyter kernel (renderer None) `mimebundle`'s
+    bundle, which nbconvert's HTML keeps; elsewhere plotly's `renderer`. Returns None, so a
+    notebook cell does not show it twice; `figure()` returns the Figure."""
+    import plotly.io as pio
+
+    _plotly()
+    if renderer is None and _in_kernel():
+        from IPython.display import display
+
+        display(mimebundle(*trajs, **kw), raw=True)
+        return
     pio.show(figure_dict(*trajs, **kw), renderer=renderer, validate=False)
+
+
+def _in_kernel():
+    ip = sys.modules.get("IPython")
+    shell = ip.get_ipython() if ip is not None else None
+    return shell is not None and getattr(shell, "kernel", None) is not None

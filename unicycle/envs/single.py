@@ -12,6 +12,12 @@ from .env_batch import Env0Renderer, EnvBatch
 from .spaces import action_space, observation_space
 
 
+def check_reset_options(options):
+    """gymnasium's reset options: None or a dict, refused by name before anything is reset"""
+    if options is not None and not isinstance(options, dict):
+        raise TypeError(f"options: expected a dict or None, got {type(options).__name__}")
+
+
 def check_options(env, options, extra="task, render_mode, max_episode_steps"):
     """A TypeError for an unknown keyword, worded as Python words it ("UnicycleEnv.__init__()
     got an unexpected keyword argument 'foo'") and then listing the env's options. The wording
@@ -106,6 +112,7 @@ class UnicycleEnv(gym.Env):
         """gymnasium's reset; `options={"state": x}` starts from the 22-state x = (q, qd)
         instead of a random one (e.g. the paper's, `unicycle.simulate.paper_initial_state`):
         its loops must be closed within `unicycle.model.LOOP_TOLERANCE`; it is projected."""
+        check_reset_options(options)
         super().reset(seed=seed)
         sim = self.sim
         sim.seed([self.np_random], self.np_random)

@@ -7,6 +7,8 @@ them in NumPy and the tests hold the two together.
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from .. import _core
@@ -26,6 +28,32 @@ BASE_OBS = (
 )
 #: Box bounds; observations are clipped to them (rates beyond are far outside any balance)
 _BASE_HIGH = np.array([np.pi, np.pi, 50.0, 50.0, 50.0, 100.0, np.pi, 100.0, 1.0, 1.0])
+
+
+def option_pair(v, name, low=0.0, strict=True, ordered=True):
+    """A (lo, hi) option as two floats, refused by name unless two finite numbers above
+    `low` (strictly, or not), lo <= hi when `ordered`"""
+    try:
+        a = tuple(float(x) for x in v)
+    except (TypeError, ValueError):
+        raise TypeError(f"{name}: expected two numbers, got {v!r}") from None
+    above = all(x > low if strict else x >= low for x in a)
+    if len(a) != 2 or not all(map(math.isfinite, a)) or not above or (ordered and a[0] > a[1]):
+        op = "<" if strict else "<="
+        want = f"{low:g} {op} lo <= hi" if ordered else f"each {'>' if strict else '>='} {low:g}"
+        raise ValueError(f"{name}: expected two finite numbers, {want}, got {v!r}")
+    return a
+
+
+def option_number(v, name, low=0.0):
+    """A number option as a float, refused by name unless finite and >= low"""
+    try:
+        f = float(v)
+    except (TypeError, ValueError):
+        raise TypeError(f"{name}: expected a number, got {v!r}") from None
+    if not (math.isfinite(f) and f >= low):
+        raise ValueError(f"{name}: expected a finite number >= {low:g}, got {v!r}")
+    return f
 
 
 class Balance:
@@ -106,7 +134,7 @@ class RideChanges(Ride):
     def __init__(self, speed_range=(0.0, 1.0), heading_range=(-np.pi, np.pi),
                  segment=(2.0, 4.0), ramp=(1.0, 3.0), ramp_probability=0.5, **kwargs):
         super().__init__(speed_range=speed_range, heading_range=heading_range, **kwargs)
-        self.segment = tuple(float(v) for v in segment)
+        self.segment = option_pair(segment, "segment")
         self.ramp = tuple(float(v) for v in ramp)
         self.ramp_probability = float(ramp_probability)
         if not (0 < self.segment[0] <= self.segment[1] and 0 <= self.ramp[0] <= self.ramp[1]
@@ -171,8 +199,9 @@ class PathFollow(Ride):
         super().__init__(speed_range=speed_range, heading_range=(0.0, 0.0), **kwargs)
         self.radius_range = tuple(float(v) for v in radius_range)
         self.lane_shift = tuple(float(v) for v in lane_shift)
-        self.off_path, self.cross_track_weight = float(off_path), float(cross_track_weight)
-        self.preview = tuple(float(v) for v in preview)
+        self.off_path = float(off_path)
+        self.cross_track_weight = option_number(cross_track_weight, "cross_track_weight")
+        self.preview = option_pair(preview, "preview", strict=False, ordered=False)
         if not (0 < self.radius_range[0] <= self.radius_range[1] and self.off_path > 0
                 and len(self.preview) == 2):
             raise ValueError("radius_range, off_path, preview: expected 0 < lo <= hi, a "

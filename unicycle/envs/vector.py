@@ -22,7 +22,7 @@ from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
 from .env_batch import Env0Renderer, EnvBatch
-from .single import check_options
+from .single import check_options, check_reset_options
 from .spaces import action_space, observation_space
 
 #: what `set_attr` refuses: set after construction they would change nothing the C batch
@@ -68,6 +68,12 @@ class UnicycleVectorEnv(VectorEnv):
         if int(num_envs) < 1:
             raise ValueError(f"num_envs: expected an int >= 1, got {num_envs}")
         self._num_envs = int(num_envs)
+        # as gymnasium's TimeLimit refuses it for the single env (None: no truncation)
+        if max_episode_steps is not None and (
+                isinstance(max_episode_steps, bool)
+                or not isinstance(max_episode_steps, (int, np.integer)) or max_episode_steps < 1):
+            raise ValueError(f"max_episode_steps: expected None or an int >= 1, got "
+                             f"{max_episode_steps!r}")
         self._stepped_ready = False  # reset() called: gymnasium refuses a step before it
         self.sim = EnvBatch(self.num_envs, task=task, max_steps=max_episode_steps, **options)
         mode = AutoresetMode(autoreset_mode)
@@ -163,6 +169,7 @@ class UnicycleVectorEnv(VectorEnv):
         self._seeded = True
 
     def reset(self, *, seed=None, options=None):
+        check_reset_options(options)
         if isinstance(seed, np.integer):
             seed = int(seed)  # gymnasium's seeding takes Python ints only
         super().reset(seed=seed if isinstance(seed, int) else None)
