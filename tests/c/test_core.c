@@ -656,6 +656,42 @@ static void test_interrupt(void)
   uc_plan_free(&d);
 }
 
+/* the differentiable calls poll ucBatch.interrupt too: uc_batch_step_vjp, uc_batch_step_diff
+ * and uc_batch_step_diff_vjp return UC_ERR_INTERRUPTED (step_vjp leaves the batch as it
+ * was), and UC_OK once the interrupt is gone */
+static void test_interrupt_differentiable(void)
+{
+  ucParams par = uc_default_params();
+  ucBatch b;
+  const size_t n = 4096;
+  CHECK(batch_init(&b, n, &par, 1, UC_ACT_PATTERN2, 0.01, 50, UC_SOLVER_DENSE, 2, NULL) ==
+        UC_OK);
+  double* x0 = malloc(sizeof(double) * n * UC_NX);
+  double *s = calloc(n * UC_NS, sizeof(double)), *g = malloc(sizeof(double) * n * UC_NS);
+  double *gs = malloc(sizeof(double) * n * UC_NS), *gu = malloc(sizeof(double) * n * 4);
+  double *s_next = malloc(sizeof(double) * n * UC_NS), *u = calloc(n * 4, sizeof(double));
+  int32_t* st = malloc(sizeof(int32_t) * n);
+  for (size_t i = 0; i < n * UC_NS; i++) g[i] = 1.0;
+  for (size_t i = 0; i < n; i++) s[i * UC_NS + 4] = 0.01; /* gamma */
+  int polls = 0;
+  ucInterrupt in = {poll_stop, &polls};
+  for (int on = 1; on >= 0; on--) {
+    memcpy(x0, b.x, sizeof(double) * n * UC_NX); /* the last diff_vjp's workspace */
+    b.interrupt = on ? &in : NULL;
+    ucStatus want = on ? UC_ERR_INTERRUPTED : UC_OK;
+    polls = 0;
+    CHECK(uc_batch_step_vjp(&b, u, g, NULL, gs, gu, st) == want && (polls >= 1) == on);
+    CHECK(!memcmp(b.x, x0, sizeof(double) * n * UC_NX));
+    polls = 0;
+    CHECK(uc_batch_step_diff(&b, s, u, s_next, st) == want && (polls >= 1) == on);
+    polls = 0;
+    CHECK(uc_batch_step_diff_vjp(&b, s, u, g, gs, gu, st) == want && (polls >= 1) == on);
+  }
+  CHECK(st[0] == UC_OK && st[n - 1] == UC_OK && ucu_all_finite(gs, n * UC_NS));
+  free(x0), free(s), free(g), free(gs), free(gu), free(s_next), free(u), free(st);
+  uc_batch_free(&b);
+}
+
 /* a ucInterrupt that says stop at its first poll made while the plan's Newton step runs on
  * its helper thread (internal.h: uci_plan_kkt_busy) */
 typedef struct {
@@ -1425,6 +1461,7 @@ int main(int argc, char** argv)
   run("step_jacobians", test_step_jacobians);
   run("batch_step_jacobians", test_batch_step_jacobians);
   run("step_vjp", test_step_vjp);
+  run("interrupt_differentiable", test_interrupt_differentiable);
   run("plan_solvers_agree", test_plan_solvers_agree);
   run("plan_converges", test_plan_converges);
   run("plan_bad_input", test_plan_bad_input);
