@@ -94,6 +94,29 @@ def test_compiled_rollout_has_no_graph_break_and_eager_bits(xu):
     assert torch.equal(xc.grad, xe.grad)
 
 
+def test_per_env_parameters_under_func_and_compile(xu):
+    from unicycle.batch import params_table
+
+    x, u, _ = xu
+    P = {"m_w": np.array([1.0, 1.2, 1.4])}
+    want = ut.step(x, u, params=P)
+    assert not torch.equal(want, ut.step(x, u))                  # the parameters matter
+    X = torch.stack([x, x + 1e-3])
+    V = torch.func.vmap(lambda a: ut.step(a, u, params=P))(X)
+    assert torch.equal(V[0], want) and torch.equal(V[1], ut.step(X[1], u, params=P))
+    g = torch.func.grad(lambda a: ut.step(a, u, params=P).sum())(x)
+    xx = x.clone().requires_grad_()
+    ut.step(xx, u, params=P).sum().backward()
+    assert torch.equal(g, xx.grad)
+    # a table tensor is traced whole; a dict is built outside the graph (one break)
+    T = torch.from_numpy(params_table(3, P))
+    assert torch.equal(ut.step(x, u, params=T), want)
+    compiled = torch.compile(lambda a: ut.step(a, u, params=T), fullgraph=True, backend="eager")
+    assert torch.equal(compiled(x), want)
+    with pytest.raises(ValueError, match=r"params: expected a table of shape \(37,\) or \(3, 37\)"):
+        torch.compile(lambda a: ut.step(a, u, params=T[:2]), backend="eager")(x)
+
+
 def test_second_order_is_refused_by_name(xu):
     x, u, _ = xu
     with pytest.raises(RuntimeError, match="second-order derivatives .* not implemented"):

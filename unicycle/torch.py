@@ -24,6 +24,7 @@ from torch.compiler import is_compiling as _compiling
 
 from . import _diffstep
 from .batch import params_table
+from .params import NPARAM
 
 __all__ = ["step"]
 
@@ -248,6 +249,24 @@ def _vjp_vmap(info, in_dims, x, u, g, status, dt, actuation, substeps, params):
     return (_unrows(gs, B), _unrows(gu, B)), (0, 0)
 
 
+def _table(n, params):
+    """params' (37,) or (n, 37) float64 table as a tensor. A tensor is taken as it is (the
+    C core checks its rows when it makes the workspace), so that torch.compile traces it;
+    None, a Params or a dict is built by `params_table`, outside a compiled graph."""
+    if isinstance(params, _torch.Tensor):
+        _check_tensor(params, "params")
+        if tuple(params.shape) not in ((NPARAM,), (n, NPARAM)):
+            raise ValueError(f"params: expected a table of shape ({NPARAM},) or ({n}, "
+                             f"{NPARAM}), got {tuple(params.shape)}")
+        return params.contiguous()
+    return _built_table(n, params)
+
+
+@_torch.compiler.disable
+def _built_table(n, params):
+    return _torch.from_numpy(np.ascontiguousarray(params_table(n, params)))
+
+
 def step(x, u, *, dt=0.01, actuation="pattern2", substeps=1, params=None,
          return_status=False):
     """One control step of n unicycles: x (n, 12) float64, u (n, nu) float64 (N m, the
@@ -268,8 +287,7 @@ def step(x, u, *, dt=0.01, actuation="pattern2", substeps=1, params=None,
     if _compiling() or not _direct(x, u):  # the ops, which the tracer or transform sees
         dt, substeps, nu = _diffstep.check_options(dt, actuation, substeps)
         n = _diffstep.check_shapes(x.shape, u.shape, nu)
-        table = None if params is None else _torch.from_numpy(
-            np.ascontiguousarray(params_table(n, params)))
+        table = None if params is None else _table(n, params)
         call = _step_op if _compiling() else _Step.apply
         out, status = call(x, u, dt, actuation, substeps, table)
     else:
