@@ -1,9 +1,10 @@
 """unicycle.torch.step under torch.func, torch.compile and the derivatives it refuses
 (docs/gradients.md, "PyTorch"): `grad`, `vjp`, `vmap`, `jacrev` and autograd.functional's
-vectorized Jacobian give autograd's bits; a compiled rollout has no graph break at the step
-and gives the eager bits, forward and backward; a Hessian, gradgradcheck and forward-mode AD
-raise RuntimeError naming what is not implemented (before, the Hessian was silently zero and
-a dual tensor's tangent silently dropped); and the options are refused by name whatever the
+vectorized Jacobian give autograd's bits; forward mode (dual tensors, `jvp`, `jacfwd`) is the
+C forward mode; a compiled rollout has no graph break at the step and gives the eager bits,
+forward and backward; a Hessian and gradgradcheck raise RuntimeError naming what is not
+implemented (before, the Hessian was silently zero and a dual tensor's tangent silently
+dropped); and the options are refused by name whatever the
 calls before them."""
 
 import numpy as np
@@ -124,9 +125,11 @@ def test_second_order_is_refused_by_name(xu):
     xx = x.clone().requires_grad_()
     with pytest.raises(RuntimeError, match="second-order"):
         torch.autograd.gradgradcheck(lambda a: ut.step(a, u), (xx,))
-    # torch.func.hessian is jacfwd of jacrev: the forward mode refuses first
-    with pytest.raises(RuntimeError, match="forward-mode AD .* not implemented"):
+    # torch.func.hessian is jacfwd of jacrev: the forward mode of the backward refuses
+    with pytest.raises(RuntimeError, match="second-order"):
         torch.func.hessian(lambda a: ut.step(a, u).square().sum())(x)
+    with pytest.raises(RuntimeError, match="second-order"):
+        torch.func.jacrev(torch.func.jacfwd(lambda a: ut.step(a, u).square().sum()))(x)
     with pytest.raises(RuntimeError, match="second-order"):
         torch.func.jacrev(torch.func.jacrev(lambda a: ut.step(a, u).square().sum()))(x)
     # first order with create_graph=True is still exact, the refusal only on its use
@@ -134,16 +137,30 @@ def test_second_order_is_refused_by_name(xu):
     assert torch.equal(g, torch.func.grad(lambda a: ut.step(a, u).sum())(x))
 
 
-def test_forward_mode_is_refused_by_name(xu):
-    x, u, _ = xu
+def test_forward_mode_is_the_c_forward_mode(xu):
+    """dual tensors, torch.func.jvp and jacfwd run the C step Jacobians (Batch.step_jacobians):
+    the transpose of the reverse mode to rounding (before, a dual tensor's tangent was
+    silently dropped), a failed env's tangent rows NaN and the others unaffected"""
     import torch.autograd.forward_ad as fwAD
-    with pytest.raises(RuntimeError, match="forward-mode AD .* not implemented"):
-        with fwAD.dual_level():
-            ut.step(fwAD.make_dual(x, torch.ones_like(x)), u)
-    with pytest.raises(RuntimeError, match="forward-mode"):
-        torch.func.jvp(lambda a: ut.step(a, u), (x,), (torch.ones_like(x),))
-    with pytest.raises(RuntimeError, match="forward-mode"):
-        torch.func.jacfwd(lambda a: ut.step(a, u))(x)
+
+    x, u, w = xu
+    Jr = torch.func.jacrev(lambda a, b: ut.step(a, b), argnums=(0, 1))(x, u)
+    Jf = torch.func.jacfwd(lambda a, b: ut.step(a, b), argnums=(0, 1))(x, u)
+    for r, f in zip(Jr, Jf, strict=True):
+        assert (r - f).abs().max() <= 1e-12 * r.abs().max()
+    with fwAD.dual_level():
+        out = ut.step(fwAD.make_dual(x, w), u)
+        primal, tangent = fwAD.unpack_dual(out)
+    assert torch.equal(primal, ut.step(x, u))
+    want = torch.einsum("nimj,mj->ni", Jr[0], w)
+    assert (tangent - want).abs().max() <= 1e-12 * want.abs().max()
+    out2, tangent2 = torch.func.jvp(lambda a: ut.step(a, u), (x,), (w,))
+    assert torch.equal(out2, primal) and torch.equal(tangent2, tangent)
+    bad = x.clone()
+    bad[1, 4] = float("nan")
+    with fwAD.dual_level():
+        t = fwAD.unpack_dual(ut.step(fwAD.make_dual(bad, w), u)).tangent
+    assert torch.isnan(t[1]).all() and torch.equal(t[[0, 2]], tangent[[0, 2]])
 
 
 def test_options_are_checked_whatever_the_calls_before(xu):

@@ -152,6 +152,48 @@ class Options:
         return gs, gu
 
 
+    def jvp(self, s, u, ts, tu):
+        """ts' (n, 12): the step's Jacobian times the tangents (ts (n, 12), tu (n, nu)), by
+        the C forward mode (`Batch.step_jacobians` at the assembled states: J = [[I2, P_z],
+        [0, A]] for s, [[P_u], [B]] for u). Envs whose step fails (a non-finite state, a loop
+        that cannot close, a failed solve) get NaN rows, as their row of s' is NaN."""
+        s, u = check_arrays(s, u, self.nu)
+        n = s.shape[0]
+        ts = np.ascontiguousarray(ts, dtype=np.float64)
+        tu = np.ascontiguousarray(tu, dtype=np.float64)
+        if ts.shape != s.shape or tu.shape != u.shape:
+            raise ValueError(f"tangents: expected shapes {s.shape} and {u.shape}, got "
+                             f"{ts.shape} and {tu.shape}")
+        b, lock = self.batch(n)
+        ok = np.all(np.isfinite(s), axis=1) & np.all(np.isfinite(u), axis=1)
+        with lock:
+            b.reset()                       # every env a valid start; the failed stay so
+            x = np.zeros((n, 22))
+
+            def assembled(idx):             # each env its own parameters (Batch.assemble)
+                xi = b.assemble(idx, np.ascontiguousarray(s[idx, 2:]))
+                xi[:, :2] = s[idx, :2]
+                return xi
+
+            try:
+                x[ok] = assembled(np.flatnonzero(ok))
+            except ValueError:              # a loop that cannot close: which, env by env
+                for i in np.flatnonzero(ok):
+                    try:
+                        x[i] = assembled(np.array([i]))[0]
+                    except ValueError:
+                        ok[i] = False
+            b.reset(np.flatnonzero(ok), x[ok])
+            A, B, P, _, st = b.step_jacobians(np.where(ok[:, None], u, 0.0), full=True)
+        tz = ts[:, 2:]
+        out = np.empty((n, NS))
+        out[:, :2] = (ts[:, :2] + np.einsum("nij,nj->ni", P[:, :, :10], tz)
+                      + np.einsum("nij,nj->ni", P[:, :, 10:], tu))
+        out[:, 2:] = np.einsum("nij,nj->ni", A, tz) + np.einsum("nij,nj->ni", B, tu)
+        out[~ok | (st != 0)] = np.nan
+        return out
+
+
 @functools.lru_cache(maxsize=32)
 def _table1_options(dt, actuation, substeps):
     return Options(dt, actuation, substeps)

@@ -4,9 +4,10 @@ float64 tensors of the 12-state (x0, y0, psi, alpha, gamma, beta, eta, then the 
 
 The step and its VJP are PyTorch custom operators (``torch.ops.unicycle.step`` and
 ``torch.ops.unicycle.step_vjp``, `torch.library.custom_op`) with a registered backward, fake
-(shape) functions and vmap rules, so autograd, `torch.func` (`grad`, `vmap`, `jacrev`, `vjp`)
-and `torch.compile` (no graph break at the step) all run the same C calls. Second-order and
-forward-mode derivatives are refused with a RuntimeError (docs/gradients.md).
+(shape) functions and vmap rules, so autograd, `torch.func` (`grad`, `vmap`, `jacrev`, `vjp`,
+`jvp`, `jacfwd`) and `torch.compile` (no graph break at the step) all run the same C calls;
+forward mode (dual tensors, `jvp`, `jacfwd`) is the C forward mode (`Batch.step_jacobians`).
+Second-order derivatives are refused with a RuntimeError (docs/gradients.md).
 
 Needs the extra ``unicycle[torch]``; `import unicycle` never imports this module.
 """
@@ -31,10 +32,6 @@ __all__ = ["step"]
 SECOND_ORDER = ("unicycle.torch.step: second-order derivatives (a Hessian, gradgradcheck, the "
                 "gradient of a gradient) are not implemented; the first-order gradient is exact "
                 "(docs/gradients.md)")
-FORWARD_MODE = ("unicycle.torch.step: forward-mode AD (torch.autograd.forward_ad, torch.func.jvp, "
-                "jacfwd) is not implemented; use reverse mode (backward, torch.func.vjp, jacrev) "
-                "or Batch.step_jacobians, the C forward mode (docs/gradients.md)")
-
 
 def _check_tensor(t, name):
     if not isinstance(t, _torch.Tensor):
@@ -89,6 +86,19 @@ def _vjp_op(x: _torch.Tensor, u: _torch.Tensor, g: _torch.Tensor, status: _torch
     return _vjp_impl(x, u, g, status, dt, actuation, substeps, params)
 
 
+@_torch.library.custom_op("unicycle::step_jvp", mutates_args=(), device_types="cpu")
+def _jvp_op(x: _torch.Tensor, u: _torch.Tensor, tx: _torch.Tensor, tu: _torch.Tensor,
+            dt: float, actuation: str, substeps: int,
+            params: _torch.Tensor | None) -> _torch.Tensor:
+    return _torch.from_numpy(_options(dt, actuation, substeps, params).jvp(
+        x.numpy(), u.numpy(), tx.numpy(), tu.numpy()))
+
+
+@_jvp_op.register_fake
+def _jvp_fake(x, u, tx, tu, dt, actuation, substeps, params):
+    return _torch.empty_like(x, memory_format=_torch.contiguous_format)
+
+
 @_step_op.register_fake
 def _step_fake(x, u, dt, actuation, substeps, params):
     return _torch.empty_like(x, memory_format=_torch.contiguous_format), \
@@ -117,6 +127,7 @@ class _Step(_torch.autograd.Function):
     def setup_context(ctx, inputs, output):
         x, u, dt, actuation, substeps, params = inputs
         ctx.save_for_backward(x, u, output[1])  # torch refuses the backward if x, u change
+        ctx.save_for_forward(x, u)
         ctx.options = (dt, actuation, substeps, params)
         ctx.mark_non_differentiable(output[1])
 
@@ -125,8 +136,11 @@ class _Step(_torch.autograd.Function):
         return _backward(ctx, g)
 
     @staticmethod
-    def jvp(ctx, *tangents):
-        raise RuntimeError(FORWARD_MODE)
+    def jvp(ctx, tx, tu, *_):
+        x, u = ctx.saved_tensors
+        tx = _torch.zeros_like(x) if tx is None else tx
+        tu = _torch.zeros_like(u) if tu is None else tu
+        return _Jvp.apply(x, u, tx, tu, *ctx.options), None
 
 
 def _backward(ctx, g):
@@ -166,6 +180,29 @@ class _EagerStep(_torch.autograd.Function):
             gs, gu = map(_torch.from_numpy, o.vjp(_numpy(x), _numpy(u), g.numpy(),
                                                   ctx.status.numpy()))
         return gs, gu, None
+
+
+class _Jvp(_torch.autograd.Function):
+    """the forward mode's op (the C step Jacobians times the tangents), whose own derivative
+    is refused by name"""
+
+    generate_vmap_rule = True
+
+    @staticmethod
+    def forward(x, u, tx, tu, dt, actuation, substeps, params):
+        return _jvp_op(x, u, tx, tu, dt, actuation, substeps, params)
+
+    @staticmethod
+    def setup_context(ctx, inputs, output):
+        pass
+
+    @staticmethod
+    def backward(ctx, *grads):
+        raise RuntimeError(SECOND_ORDER)
+
+    @staticmethod
+    def jvp(ctx, *tangents):
+        raise RuntimeError(SECOND_ORDER)
 
 
 class _Vjp(_torch.autograd.Function):
@@ -240,6 +277,15 @@ def _step_vmap(info, in_dims, x, u, dt, actuation, substeps, params):
     return (_unrows(out, B), _unrows(status, B)), (0, 0)
 
 
+@_jvp_op.register_vmap
+def _jvp_vmap(info, in_dims, x, u, tx, tu, dt, actuation, substeps, params):
+    B, n = info.batch_size, x.shape[-2]
+    t = _jvp_op(_rows(x, in_dims[0], B), _rows(u, in_dims[1], B), _rows(tx, in_dims[2], B),
+                _rows(tu, in_dims[3], B), dt, actuation, substeps,
+                _params_rows(params, in_dims[7], B, n))
+    return _unrows(t, B), 0
+
+
 @_vjp_op.register_vmap
 def _vjp_vmap(info, in_dims, x, u, g, status, dt, actuation, substeps, params):
     B, n = info.batch_size, x.shape[-2]
@@ -278,8 +324,8 @@ def step(x, u, *, dt=0.01, actuation="pattern2", substeps=1, params=None,
     (x', status), status an (n,) int32 tensor: 0, or the env's `unicycle.batch.STATUS`
     code (its row of x' is NaN and its gradient rows are zero; the other envs are
     unaffected). The torques are held over the step (zero-order hold). Works under
-    autograd, `torch.func` (`grad`, `vmap`, `jacrev`) and `torch.compile`; a second-order
-    or forward-mode derivative raises RuntimeError."""
+    autograd, forward-mode AD (the C forward mode), `torch.func` (`grad`, `vmap`, `jacrev`,
+    `jvp`, `jacfwd`) and `torch.compile`; a second-order derivative raises RuntimeError."""
     if not isinstance(return_status, (bool, np.bool_)):
         raise TypeError(f"return_status: expected a bool, got {return_status!r}")
     _check_tensor(x, "x")
