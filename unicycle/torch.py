@@ -182,50 +182,39 @@ class _EagerStep(_torch.autograd.Function):
         return gs, gu, None
 
 
-class _Jvp(_torch.autograd.Function):
-    """the forward mode's op (the C step Jacobians times the tangents), whose own derivative
-    is refused by name"""
+class _Derivative(_torch.autograd.Function):
+    """a derivative's op (forward in the subclass), whose own derivative is refused by name"""
 
     generate_vmap_rule = True
+
+    @staticmethod
+    def setup_context(ctx, inputs, output):
+        pass
+
+    @staticmethod
+    def backward(ctx, *grads):
+        raise RuntimeError(SECOND_ORDER)
+
+    @staticmethod
+    def jvp(ctx, *tangents):
+        raise RuntimeError(SECOND_ORDER)
+
+
+class _Jvp(_Derivative):
+    """the forward mode: the C step Jacobians times the tangents"""
 
     @staticmethod
     def forward(x, u, tx, tu, dt, actuation, substeps, params):
         return _jvp_op(x, u, tx, tu, dt, actuation, substeps, params)
 
-    @staticmethod
-    def setup_context(ctx, inputs, output):
-        pass
 
-    @staticmethod
-    def backward(ctx, *grads):
-        raise RuntimeError(SECOND_ORDER)
-
-    @staticmethod
-    def jvp(ctx, *tangents):
-        raise RuntimeError(SECOND_ORDER)
-
-
-class _Vjp(_torch.autograd.Function):
-    """the backward's op, whose own derivative is refused by name"""
-
-    generate_vmap_rule = True
+class _Vjp(_Derivative):
+    """the backward: the C reverse mode"""
 
     @staticmethod
     def forward(x, u, g, status, dt, actuation, substeps, params):
         call = _vjp_impl if _direct(x, u, g) else _vjp_op
         return call(x, u, g, status, dt, actuation, substeps, params)
-
-    @staticmethod
-    def setup_context(ctx, inputs, output):
-        pass
-
-    @staticmethod
-    def backward(ctx, *grads):
-        raise RuntimeError(SECOND_ORDER)
-
-    @staticmethod
-    def jvp(ctx, *tangents):
-        raise RuntimeError(SECOND_ORDER)
 
 
 # under torch.compile the step is the op itself, with its own backward (Dynamo does not trace
