@@ -636,6 +636,34 @@ ucStatus uc_plan_newton_step(const ucPlanProblem* p, ucPlan* d, ucPlanSolver sol
 int uc_plan_kkt_export(const ucPlanProblem* p, ucPlan* d, int* colptr, int* rowidx,
                        double* values, double* rhs);
 
+/* ---- operands per call (batch_params.c): what lets one batch serve calls that bring
+ * their own parameters, and cut a long call into pieces ---- */
+
+/* Env i's model set from p[i] (n parameter sets) unless it already has exactly those
+ * (then nothing is derived again); status[i] = UC_OK, or uc_model_init's refusal
+ * (UC_ERR_PARAM, UC_ERR_ASSEMBLY), that env's model then unchanged. UC_ERR_ARGUMENT
+ * unless b has per-env models (nparams = n) and the dense solve. */
+ucStatus uc_batch_set_params(ucBatch* b, const ucParams* p, int32_t* status);
+
+/* *view = the envs lo .. hi-1 of b as a batch of hi - lo envs: b's states, times,
+ * statuses, reset states, torques and models (when per env) in place, b's solver, threads
+ * and worker pool (made now if b has none). Steps through it change b's rows; it is not
+ * freed, and lives no longer than b. UC_ERR_ARGUMENT unless lo < hi <= n. */
+ucStatus uc_batch_view(ucBatch* b, size_t lo, size_t hi, ucBatch* view);
+
+/* ---- the reverse mode of the RL task (task_grad.c) ----
+ * For the cotangents g_obs (nobs, may be NULL) of uc_task_observe's observation (no
+ * noise) and g_reward of uc_task_reward's reward at the state x (22) under torques u (nu)
+ * and the command: gx (22) and gu (nu). Where a formula is not differentiable (a clip or
+ * cap at its bound, |err| at 0) the slope is that of the branch the forward takes. */
+void uc_task_vjp(const ucTask* t, const ucModel* m, const double* x, const double* u, int nu,
+                 const double* command, const double* g_obs, double g_reward, double* gx,
+                 double* gu);
+/* the cotangent ga (nu) of the actions for that gu (nu) of uc_task_torques' torques (0 for
+ * a non-finite action, which has no torque) */
+void uc_task_torques_vjp(const ucTask* t, int nu, const double* action, const double* gu,
+                         double* ga);
+
 #ifdef __cplusplus
 }
 #endif

@@ -1,21 +1,73 @@
-/* jax_ffi.c -- the XLA FFI handlers behind unicycle.jax (docs/gradients.md):
- * "unicycle_step" and "unicycle_step_vjp", typed-FFI handlers in plain C on
- * the vendored C API header (vendor/xla/LICENSE, vendor/xla/README.md), so
- * the extension carries them whether or not jax is installed; unicycle/jax.py
- * registers them (jax.ffi.register_ffi_target of _core.jax_handlers()'s
- * capsules). XLA calls them on its own threads, without the GIL: they touch
- * no Python object. Each call names its workspace, a unicycle.Batch that
- * unicycle/jax.py keeps alive for the life of the process, by its address
- * (the u64 attribute "batch"); one lock serializes the calls, as two on one
- * batch would race. */
+/* jax_ffi.c -- the XLA FFI handlers behind unicycle.jax (docs/gradients.md, docs/rl.md):
+ * typed-FFI handlers in plain C on the vendored C API header (vendor/xla/LICENSE,
+ * vendor/xla/README.md), so the extension carries them whether or not jax is installed;
+ * unicycle/jax.py registers them (jax.ffi.register_ffi_target of _core.jax_handlers()'s
+ * capsules). XLA calls them on its own threads, without the GIL: they touch no Python
+ * object.
+ *
+ *   unicycle_step, unicycle_step_vjp    the differentiable step and its reverse mode
+ *   unicycle_task, unicycle_task_vjp    the RL task's observation, reward and fall
+ *   unicycle_torques, unicycle_torques_vjp   the task's actions to torques
+ *
+ * Every operand is (..., k): the envs are all its leading dimensions (what jax.vmap's
+ * broadcast_all batching makes of a call: one call for the whole batch). The step's
+ * workspace is a ucBatch per (n, actuation, dt, substeps), the few last used kept (the
+ * parameters are an operand, set per call: uc_batch_set_params), one lock serializing
+ * the calls, as two on one batch would race. A long step or VJP runs in slices of about
+ * UC_INTERRUPT_PERIOD_MS (uc_batch_view) and stops between two when a SIGINT arrived
+ * since the call began: a handler chained in front of the process's own (Python's,
+ * which still raises KeyboardInterrupt) counts them. */
 #include "binding.h"
 
 #include <pthread.h>
+#include <signal.h>
+#include <stdatomic.h>
 #include <string.h>
+#include <time.h>
 
 #include "vendor/xla/ffi/api/c_api.h"
 
 static pthread_mutex_t ffi_lock = PTHREAD_MUTEX_INITIALIZER;
+
+/* ---- Ctrl-C ---- */
+
+static atomic_ulong sigints;
+static struct sigaction chained; /* the handler ours runs after counting */
+
+static void on_sigint(int sig, siginfo_t* info, void* ctx)
+{
+  atomic_fetch_add(&sigints, 1);
+  if (chained.sa_flags & SA_SIGINFO) {
+    if (chained.sa_sigaction) chained.sa_sigaction(sig, info, ctx);
+  } else if (chained.sa_handler == SIG_DFL) { /* the default action: end the process */
+    signal(sig, SIG_DFL);
+    raise(sig);
+  } else if (chained.sa_handler != SIG_IGN) {
+    chained.sa_handler(sig);
+  }
+}
+
+/* ours in front of whatever handles SIGINT now (Python installs its handler again on
+ * every signal.signal: checked per call, under ffi_lock); nothing when it is ignored */
+static void watch_sigint(void)
+{
+  struct sigaction cur;
+  if (sigaction(SIGINT, NULL, &cur)) return;
+  if ((cur.sa_flags & SA_SIGINFO) && cur.sa_sigaction == on_sigint) return;
+  if (!(cur.sa_flags & SA_SIGINFO) && cur.sa_handler == SIG_IGN) return;
+  chained = cur;
+  struct sigaction ours = cur;
+  ours.sa_sigaction = on_sigint;
+  ours.sa_flags = cur.sa_flags | SA_SIGINFO;
+  sigaction(SIGINT, &ours, NULL);
+}
+
+static int sigint_since(void* mark)
+{
+  return atomic_load(&sigints) != *(const unsigned long*)mark;
+}
+
+/* ---- the call frame ---- */
 
 static int all_finite(const double* x, int n)
 {
@@ -52,109 +104,444 @@ static XLA_FFI_Error* metadata(XLA_FFI_CallFrame* f)
   return NULL;
 }
 
-/* a float64 buffer of shape (n, cols) */
-static const double* buffer(void* p, int64_t n, int64_t cols, XLA_FFI_DataType dt)
-{
-  const XLA_FFI_Buffer* b = p;
-  if (b->dtype != dt || b->rank != (cols ? 2 : 1) || b->dims[0] != n || (cols && b->dims[1] != cols))
-    return NULL;
-  return b->data;
-}
-
-/* the checks common to both: the call frame, the stage, the batch attribute;
- * NULL and *err set on failure, NULL and *err NULL for the metadata query */
-static ucBatch* prologue(XLA_FFI_CallFrame* f, int nargs, int nrets, XLA_FFI_Error** err)
+/* the checks every handler makes: the call frame, the stage, the operand counts and
+ * kinds; 1 and *err set (NULL for the metadata query) when the call is not to run */
+static int prologue(XLA_FFI_CallFrame* f, int nargs, int nrets, XLA_FFI_Error** err)
 {
   *err = NULL;
   if (f->extension_start && f->extension_start->type == XLA_FFI_Extension_Metadata)
-    return *err = metadata(f), NULL;
+    return *err = metadata(f), 1;
   const char* why = NULL;
   if (f->struct_size < XLA_FFI_CallFrame_STRUCT_SIZE) why = "unicycle: an older XLA call frame";
   else if (f->stage != XLA_FFI_ExecutionStage_EXECUTE) why = "unicycle: not the execute stage";
   else if (f->args.size != nargs || f->rets.size != nrets) why = "unicycle: wrong argument count";
-  ucBatch* b = NULL;
-  for (int64_t i = 0; !why && i < f->attrs.size; i++) {
-    const XLA_FFI_ByteSpan* name = f->attrs.names[i];
-    if (name->len == 5 && !memcmp(name->ptr, "batch", 5) &&
-        f->attrs.types[i] == XLA_FFI_AttrType_SCALAR) {
-      const XLA_FFI_Scalar* s = f->attrs.attrs[i];
-      if (s->dtype == XLA_FFI_DataType_U64) b = (ucBatch*)(uintptr_t)(*(const uint64_t*)s->value);
-    }
-  }
-  if (!why && (!b || !b->x)) why = "unicycle: no batch attribute";
   for (int i = 0; !why && i < nargs; i++)
     if (f->args.types[i] != XLA_FFI_ArgType_BUFFER) why = "unicycle: an argument is not a buffer";
   for (int i = 0; !why && i < nrets; i++)
     if (f->rets.types[i] != XLA_FFI_RetType_BUFFER) why = "unicycle: a result is not a buffer";
   if (why) *err = ffi_error(f->api, XLA_FFI_Error_Code_INVALID_ARGUMENT, why);
-  return why ? NULL : b;
+  return why != NULL;
 }
 
-static XLA_FFI_Error* wrong_shapes(XLA_FFI_CallFrame* f)
+/* the attribute `name` of kind `type`, NULL if the call has none */
+static const void* attr(const XLA_FFI_CallFrame* f, const char* name, XLA_FFI_AttrType type)
 {
-  return ffi_error(f->api, XLA_FFI_Error_Code_INVALID_ARGUMENT,
-                   "unicycle: expected float64 s (n, 12), u (n, nu) for the batch's n and nu");
+  size_t len = strlen(name);
+  for (int64_t i = 0; i < f->attrs.size; i++) {
+    const XLA_FFI_ByteSpan* s = f->attrs.names[i];
+    if (s->len == len && !memcmp(s->ptr, name, len) && f->attrs.types[i] == type)
+      return f->attrs.attrs[i];
+  }
+  return NULL;
 }
 
-/* (s (n, 12), u (n, nu)) -> (s_next (n, 12), status (n,) int32) */
+static int attr_int(const XLA_FFI_CallFrame* f, const char* name, int* out)
+{
+  const XLA_FFI_Scalar* s = attr(f, name, XLA_FFI_AttrType_SCALAR);
+  if (!s || s->dtype != XLA_FFI_DataType_S32) return -1;
+  *out = *(const int32_t*)s->value;
+  return 0;
+}
+
+static int attr_double(const XLA_FFI_CallFrame* f, const char* name, double* out)
+{
+  const XLA_FFI_Scalar* s = attr(f, name, XLA_FFI_AttrType_SCALAR);
+  if (!s || s->dtype != XLA_FFI_DataType_F64) return -1;
+  *out = *(const double*)s->value;
+  return 0;
+}
+
+/* the data of buffer p, (..., cols) of dtype dt for n envs (the product of its leading
+ * dimensions); cols 0: (...), one element per env; NULL if it is not that */
+static void* rows(void* p, int64_t n, int64_t cols, XLA_FFI_DataType dt)
+{
+  const XLA_FFI_Buffer* b = p;
+  if (b->dtype != dt || (cols && (b->rank < 1 || b->dims[b->rank - 1] != cols))) return NULL;
+  int64_t m = 1;
+  for (int64_t k = 0; k < b->rank - (cols ? 1 : 0); k++) m *= b->dims[k];
+  return m == n ? b->data : NULL;
+}
+
+/* the envs of a call: those of its first operand, (..., cols) */
+static int64_t envs_of(XLA_FFI_CallFrame* f, int64_t cols)
+{
+  const XLA_FFI_Buffer* b = f->args.args[0];
+  if (b->rank < 1 || b->dims[b->rank - 1] != cols) return -1;
+  int64_t m = 1;
+  for (int64_t k = 0; k < b->rank - 1; k++) m *= b->dims[k];
+  return m;
+}
+
+static XLA_FFI_Error* wrong_shapes(XLA_FFI_CallFrame* f, const char* what)
+{
+  return ffi_error(f->api, XLA_FFI_Error_Code_INVALID_ARGUMENT, what);
+}
+
+/* ---- the step's workspaces ---- */
+
+enum { NWORK = 4 };
+typedef struct {
+  ucBatch b; /* b.x NULL: a free seat */
+  int32_t* param_status;
+  unsigned long long used;
+} workspace;
+static workspace works[NWORK];
+static unsigned long long clock_ticks;
+
+/* the workspace of (n, act, dt, substeps), made (the least recently used one freed) if
+ * none is; NULL with *st on failure. Under ffi_lock. */
+static workspace* workspace_for(size_t n, int act, double dt, int substeps, ucStatus* st)
+{
+  workspace *w = NULL, *old = &works[0];
+  for (int k = 0; k < NWORK && !w; k++) {
+    ucBatch* b = &works[k].b;
+    if (b->x && b->n == n && (int)b->spec.actuation == act && b->spec.dt == dt &&
+        b->spec.substeps == substeps)
+      w = &works[k];
+    else if (!b->x || (old->b.x && works[k].used < old->used))
+      old = &works[k];
+  }
+  if (!w) {
+    w = old;
+    if (w->b.x) uc_batch_free(&w->b);
+    free(w->param_status);
+    memset(w, 0, sizeof *w);
+    ucParams* p = malloc(sizeof(ucParams) * n);
+    w->param_status = malloc(sizeof(int32_t) * n);
+    *st = p && w->param_status ? UC_OK : UC_ERR_MEMORY;
+    if (*st == UC_OK) {
+      for (size_t i = 0; i < n; i++) p[i] = uc_default_params();
+      ucBatchDef d = uc_default_batch_def();
+      d.n = n, d.params = p, d.nparams = n, d.actuation = (ucActuation)act;
+      d.dt = dt, d.substeps = substeps;
+      d.gamma_max = d.beta_max = INFINITY; /* the differentiable step never falls */
+      *st = uc_batch_init(&w->b, &d, NULL);
+    }
+    free(p);
+    if (*st != UC_OK) {
+      uc_batch_free(&w->b);
+      free(w->param_status);
+      memset(w, 0, sizeof *w);
+      return NULL;
+    }
+  }
+  w->used = ++clock_ticks;
+  return w;
+}
+
+/* one slice of a call: envs lo .. lo + v->n - 1 through the view v */
+typedef ucStatus (*slice_fn)(ucBatch* v, size_t lo, void* arg);
+
+static long long now_ns(void)
+{
+  struct timespec t;
+  clock_gettime(CLOCK_MONOTONIC, &t);
+  return t.tv_sec * 1000000000LL + t.tv_nsec;
+}
+
+/* every env of b in slices, the first of `first` envs, each next sized by the last to
+ * take about UC_INTERRUPT_PERIOD_MS; UC_ERR_INTERRUPTED after the slice in which a SIGINT
+ * arrived (the view's interrupt polls the same count, for a core that polls inside) */
+static ucStatus sliced(ucBatch* b, size_t first, slice_fn fn, void* arg, unsigned long mark)
+{
+  enum { MIN_SLICE = 64 };
+  ucInterrupt in = {sigint_since, &mark};
+  size_t lo = 0, k = first < MIN_SLICE ? MIN_SLICE : first;
+  while (lo < b->n) {
+    size_t hi = b->n - lo <= k ? b->n : lo + k;
+    ucBatch v;
+    ucStatus st = uc_batch_view(b, lo, hi, &v);
+    if (st != UC_OK) return st;
+    v.interrupt = &in;
+    long long t0 = now_ns();
+    st = fn(&v, lo, arg);
+    if (st != UC_OK) return st;
+    if (sigint_since(&mark)) return UC_ERR_INTERRUPTED;
+    double took = (double)(now_ns() - t0), want = UC_INTERRUPT_PERIOD_MS * 1e6;
+    double next = took > 0 ? (double)(hi - lo) * want / took : 4.0 * (double)k;
+    k = next > 4.0 * (double)k ? 4 * k : (next < MIN_SLICE ? MIN_SLICE : (size_t)next);
+    lo = hi;
+  }
+  return UC_OK;
+}
+
+typedef struct {
+  const double *s, *u, *g;
+  double *out, *gu;
+  int32_t* status;
+  int nu;
+} step_args;
+
+static ucStatus slice_step(ucBatch* v, size_t lo, void* arg)
+{
+  const step_args* a = arg;
+  return uc_batch_step_diff(v, a->s + lo * UC_NS, a->u + lo * (size_t)a->nu,
+                            a->out + lo * UC_NS, a->status + lo);
+}
+
+static ucStatus slice_vjp(ucBatch* v, size_t lo, void* arg)
+{
+  const step_args* a = arg;
+  size_t nu = (size_t)a->nu;
+  return uc_batch_step_diff_vjp(v, a->s + lo * UC_NS, a->u + lo * nu, a->g + lo * UC_NS,
+                                a->out + lo * UC_NS, a->gu + lo * nu, a->status + lo);
+}
+
+static XLA_FFI_Error* status_error(XLA_FFI_CallFrame* f, ucStatus st)
+{
+  if (st == UC_ERR_INTERRUPTED)
+    return ffi_error(f->api, XLA_FFI_Error_Code_CANCELLED, "unicycle: interrupted (Ctrl-C)");
+  if (st == UC_ERR_MEMORY)
+    return ffi_error(f->api, XLA_FFI_Error_Code_RESOURCE_EXHAUSTED,
+                     "unicycle: an allocation failed (the step's workspace)");
+  return ffi_error(f->api, XLA_FFI_Error_Code_INTERNAL, "unicycle: the step failed");
+}
+
+/* the step (vjp 0) or its VJP (vjp 1): (s, u, params) -> (s_next, status), or
+ * (s, u, params, g) -> (gs, gu). An env whose parameters are refused gets their status
+ * and a NaN row (the step) or zero rows (the VJP); so does, in the VJP, an env whose step
+ * fails, with NaN rows when its cotangent is not finite (unicycle/_diffstep.py) */
+static XLA_FFI_Error* diff_call(XLA_FFI_CallFrame* f, int vjp)
+{
+  XLA_FFI_Error* err;
+  if (prologue(f, vjp ? 4 : 3, 2, &err)) return err;
+  int act, substeps, threads;
+  double dt;
+  if (attr_int(f, "actuation", &act) || attr_int(f, "substeps", &substeps) ||
+      attr_int(f, "threads", &threads) || attr_double(f, "dt", &dt) ||
+      !uc_actuation_size((ucActuation)act))
+    return wrong_shapes(f, "unicycle: expected the attributes actuation, dt, substeps, threads");
+  const int nu = uc_actuation_size((ucActuation)act);
+  const int64_t n = envs_of(f, UC_NS);
+  const char* shapes = "unicycle: expected float64 s (..., 12), u (..., nu), params (..., 37)"
+                       " and g (..., 12) with the same envs";
+  if (n < 0) return wrong_shapes(f, shapes);
+  step_args a = {rows(f->args.args[0], n, UC_NS, XLA_FFI_DataType_F64),
+                 rows(f->args.args[1], n, nu, XLA_FFI_DataType_F64),
+                 vjp ? rows(f->args.args[3], n, UC_NS, XLA_FFI_DataType_F64) : NULL,
+                 rows(f->rets.rets[0], n, UC_NS, XLA_FFI_DataType_F64),
+                 vjp ? rows(f->rets.rets[1], n, nu, XLA_FFI_DataType_F64) : NULL,
+                 vjp ? NULL : rows(f->rets.rets[1], n, 0, XLA_FFI_DataType_S32), nu};
+  const ucParams* p = rows(f->args.args[2], n, UC_NPARAM, XLA_FFI_DataType_F64);
+  if (!a.s || !a.u || !p || !a.out || (vjp ? !a.g || !a.gu : !a.status))
+    return wrong_shapes(f, shapes);
+  if (n == 0) return NULL;
+  int32_t* vjp_status = vjp ? malloc(sizeof(int32_t) * (size_t)n) : NULL;
+  if (vjp && !vjp_status) return status_error(f, UC_ERR_MEMORY);
+  if (vjp) a.status = vjp_status;
+  pthread_mutex_lock(&ffi_lock);
+  watch_sigint();
+  unsigned long mark = atomic_load(&sigints);
+  ucStatus st;
+  workspace* w = workspace_for((size_t)n, act, dt, substeps, &st);
+  if (w) {
+    /* 0: every worker the workspace has (the CPU count) */
+    w->b.threads = threads > 0 && threads < w->b.max_threads ? threads : w->b.max_threads;
+    uc_batch_set_params(&w->b, p, w->param_status);
+    /* a first slice of about a millisecond at a microsecond per env-substep (the VJP
+     * about four times the step), the next ones sized by it */
+    size_t first = (size_t)((vjp ? 2048 : 8192) / (substeps > 0 ? substeps : 1));
+    st = sliced(&w->b, first, vjp ? slice_vjp : slice_step, &a, mark);
+  }
+  for (int64_t i = 0; st == UC_OK && i < n; i++) {
+    int32_t ps = w->param_status[i];
+    if (!vjp) {
+      if (ps != UC_OK) {
+        a.status[i] = ps;
+        for (int k = 0; k < UC_NS; k++) a.out[i * UC_NS + k] = NAN;
+      }
+      continue;
+    }
+    if (ps == UC_OK && a.status[i] == UC_OK) continue;
+    double fill = ps == UC_OK && !all_finite(a.g + i * UC_NS, UC_NS) ? NAN : 0.0;
+    for (int k = 0; k < UC_NS; k++) a.out[i * UC_NS + k] = fill;
+    for (int k = 0; k < nu; k++) a.gu[i * nu + k] = fill;
+  }
+  pthread_mutex_unlock(&ffi_lock);
+  free(vjp_status);
+  return st == UC_OK ? NULL : status_error(f, st);
+}
+
 static XLA_FFI_Error* step_handler(XLA_FFI_CallFrame* f)
 {
-  XLA_FFI_Error* err;
-  ucBatch* b = prologue(f, 2, 2, &err);
-  if (!b) return err;
-  int64_t n = (int64_t)b->n;
-  const double* s = buffer(f->args.args[0], n, UC_NS, XLA_FFI_DataType_F64);
-  const double* u = buffer(f->args.args[1], n, b->nu, XLA_FFI_DataType_F64);
-  double* sn = (double*)buffer(f->rets.rets[0], n, UC_NS, XLA_FFI_DataType_F64);
-  int32_t* st = (int32_t*)buffer(f->rets.rets[1], n, 0, XLA_FFI_DataType_S32);
-  if (!s || !u || !sn || !st) return wrong_shapes(f);
-  pthread_mutex_lock(&ffi_lock);
-  ucStatus r = uc_batch_step_diff(b, s, u, sn, st);
-  pthread_mutex_unlock(&ffi_lock);
-  return r == UC_OK ? NULL
-                    : ffi_error(f->api, XLA_FFI_Error_Code_INTERNAL, "unicycle: the step failed");
+  return diff_call(f, 0);
 }
 
-/* (s, u, g (n, 12)) -> (gs (n, 12), gu (n, nu)); an env whose step fails gets
- * zero rows, NaN ones when its cotangent is not finite (unicycle/_diffstep.py) */
 static XLA_FFI_Error* vjp_handler(XLA_FFI_CallFrame* f)
 {
+  return diff_call(f, 1);
+}
+
+/* ---- the task ---- */
+
+/* The task of the attribute "task", the float64 array unicycle/jax.py makes of an env's
+ * options: kind, normalized, limit (6), obs_high (13), fall_roll, fall_pitch,
+ * effort_weight, speed_scale, heading_scale; -1 unless it is one uc_task_check passes */
+enum { TASK_ATTR = 26 };
+static int task_of(const XLA_FFI_CallFrame* f, int nu, ucTask* t)
+{
+  const XLA_FFI_Array* a = attr(f, "task", XLA_FFI_AttrType_ARRAY);
+  if (!a || a->dtype != XLA_FFI_DataType_F64 || a->size != TASK_ATTR) return -1;
+  const double* v = a->data;
+  memset(t, 0, sizeof *t);
+  t->kind = v[0] == 1 ? UC_TASK_RIDE : UC_TASK_BALANCE;
+  t->nobs = t->kind == UC_TASK_RIDE ? UC_TASK_NOBS_RIDE : UC_TASK_NOBS_BALANCE;
+  t->normalized = v[1] != 0;
+  memcpy(t->limit, v + 2, sizeof t->limit);
+  memcpy(t->obs_high, v + 8, sizeof t->obs_high);
+  t->fall_roll = v[21], t->fall_pitch = v[22], t->effort_weight = v[23];
+  t->speed_scale = v[24], t->heading_scale = v[25];
+  return (v[0] == 0 || v[0] == 1) && uc_task_check(t, nu) == UC_OK ? 0 : -1;
+}
+
+/* the 22-state the task reads of a 12-state: the coordinates and rates it observes (the
+ * legs' angles, which it does not read, zero) */
+static void task_state(const double* s, double* x)
+{
+  memset(x, 0, sizeof(double) * UC_NX);
+  double* qd = x + UC_NQ;
+  for (int k = 0; k < 6; k++) x[k] = s[k]; /* x0, y0, psi, alpha, gamma, beta */
+  x[UC_ETA] = s[6];
+  qd[UC_PSI] = s[7], qd[UC_ALPHA] = s[8], qd[UC_GAMMA] = s[9], qd[UC_BETA] = s[10];
+  qd[UC_ETA] = s[11];
+}
+
+/* the model the task reads: the parameters (the wheel radius) */
+static ucModel task_model(const double* params)
+{
+  ucModel m;
+  memset(&m, 0, sizeof m);
+  memcpy(&m.p, params, sizeof m.p);
+  return m;
+}
+
+/* (s, u, command, params, status) -> (obs float32, reward, fallen int32): the C task
+ * kernel's (uc_task_observe without noise, uc_task_reward, uc_task_fallen) of each env */
+static XLA_FFI_Error* task_handler(XLA_FFI_CallFrame* f)
+{
   XLA_FFI_Error* err;
-  ucBatch* b = prologue(f, 3, 2, &err);
-  if (!b) return err;
-  int64_t n = (int64_t)b->n, nu = b->nu;
-  const double* s = buffer(f->args.args[0], n, UC_NS, XLA_FFI_DataType_F64);
-  const double* u = buffer(f->args.args[1], n, nu, XLA_FFI_DataType_F64);
-  const double* g = buffer(f->args.args[2], n, UC_NS, XLA_FFI_DataType_F64);
-  double* gs = (double*)buffer(f->rets.rets[0], n, UC_NS, XLA_FFI_DataType_F64);
-  double* gu = (double*)buffer(f->rets.rets[1], n, nu, XLA_FFI_DataType_F64);
-  if (!s || !u || !g || !gs || !gu) return wrong_shapes(f);
-  int32_t* st = malloc(sizeof(int32_t) * (size_t)n);
-  if (!st) return ffi_error(f->api, XLA_FFI_Error_Code_RESOURCE_EXHAUSTED, "unicycle: memory");
-  pthread_mutex_lock(&ffi_lock);
-  ucStatus r = uc_batch_step_diff_vjp(b, s, u, g, gs, gu, st);
-  pthread_mutex_unlock(&ffi_lock);
-  for (int64_t i = 0; r == UC_OK && i < n; i++) {
-    if (st[i] == UC_OK) continue;
-    double fill = all_finite(g + i * UC_NS, UC_NS) ? 0.0 : NAN;
-    for (int k = 0; k < UC_NS; k++) gs[i * UC_NS + k] = fill;
-    for (int k = 0; k < nu; k++) gu[i * nu + k] = fill;
+  if (prologue(f, 5, 3, &err)) return err;
+  const int64_t n = envs_of(f, UC_NS);
+  const XLA_FFI_Buffer* ub = f->args.args[1];
+  const int nu = ub->rank >= 1 ? (int)ub->dims[ub->rank - 1] : 0;
+  ucTask t;
+  if (n < 0 || task_of(f, nu, &t))
+    return wrong_shapes(f, "unicycle: expected s (..., 12) and the task attribute");
+  const double* s = rows(f->args.args[0], n, UC_NS, XLA_FFI_DataType_F64);
+  const double* u = rows(f->args.args[1], n, nu, XLA_FFI_DataType_F64);
+  const double* c = rows(f->args.args[2], n, UC_TASK_NCMD, XLA_FFI_DataType_F64);
+  const double* p = rows(f->args.args[3], n, UC_NPARAM, XLA_FFI_DataType_F64);
+  const int32_t* st = rows(f->args.args[4], n, 0, XLA_FFI_DataType_S32);
+  float* obs = rows(f->rets.rets[0], n, t.nobs, XLA_FFI_DataType_F32);
+  double* r = rows(f->rets.rets[1], n, 0, XLA_FFI_DataType_F64);
+  int32_t* fallen = rows(f->rets.rets[2], n, 0, XLA_FFI_DataType_S32);
+  if (!s || !u || !c || !p || !st || !obs || !r || !fallen)
+    return wrong_shapes(f, "unicycle: expected s (..., 12), u (..., nu), command (..., 2), "
+                           "params (..., 37), status (...) with the same envs");
+  for (int64_t i = 0; i < n; i++) {
+    double x[UC_NX];
+    task_state(s + i * UC_NS, x);
+    ucModel m = task_model(p + i * UC_NPARAM);
+    const double* ci = c + i * UC_TASK_NCMD;
+    uc_task_observe(&t, &m, x, ci, NULL, obs + i * t.nobs);
+    r[i] = uc_task_reward(&t, &m, x, u + i * nu, nu, ci);
+    fallen[i] = uc_task_fallen(&t, x, st[i]);
   }
-  free(st);
-  return r == UC_OK ? NULL
-                    : ffi_error(f->api, XLA_FFI_Error_Code_INTERNAL, "unicycle: the VJP failed");
+  return NULL;
+}
+
+/* (s, u, command, params, g_obs float32, g_reward) -> (gs, gu): uc_task_vjp of each env */
+static XLA_FFI_Error* task_vjp_handler(XLA_FFI_CallFrame* f)
+{
+  XLA_FFI_Error* err;
+  if (prologue(f, 6, 2, &err)) return err;
+  const int64_t n = envs_of(f, UC_NS);
+  const XLA_FFI_Buffer* ub = f->args.args[1];
+  const int nu = ub->rank >= 1 ? (int)ub->dims[ub->rank - 1] : 0;
+  ucTask t;
+  if (n < 0 || task_of(f, nu, &t))
+    return wrong_shapes(f, "unicycle: expected s (..., 12) and the task attribute");
+  const double* s = rows(f->args.args[0], n, UC_NS, XLA_FFI_DataType_F64);
+  const double* u = rows(f->args.args[1], n, nu, XLA_FFI_DataType_F64);
+  const double* c = rows(f->args.args[2], n, UC_TASK_NCMD, XLA_FFI_DataType_F64);
+  const double* p = rows(f->args.args[3], n, UC_NPARAM, XLA_FFI_DataType_F64);
+  const float* go = rows(f->args.args[4], n, t.nobs, XLA_FFI_DataType_F32);
+  const double* gr = rows(f->args.args[5], n, 0, XLA_FFI_DataType_F64);
+  double* gs = rows(f->rets.rets[0], n, UC_NS, XLA_FFI_DataType_F64);
+  double* gu = rows(f->rets.rets[1], n, nu, XLA_FFI_DataType_F64);
+  if (!s || !u || !c || !p || !go || !gr || !gs || !gu)
+    return wrong_shapes(f, "unicycle: expected s (..., 12), u (..., nu), command (..., 2), "
+                           "params (..., 37), g_obs (..., nobs), g_reward (...)");
+  for (int64_t i = 0; i < n; i++) {
+    double x[UC_NX], gx[UC_NX], g_obs[UC_TASK_MAX_OBS];
+    task_state(s + i * UC_NS, x);
+    ucModel m = task_model(p + i * UC_NPARAM);
+    for (int k = 0; k < t.nobs; k++) g_obs[k] = go[i * t.nobs + k];
+    uc_task_vjp(&t, &m, x, u + i * nu, nu, c + i * UC_TASK_NCMD, g_obs, gr[i], gx,
+                gu + i * nu);
+    const double* gqd = gx + UC_NQ;
+    double* o = gs + i * UC_NS;
+    for (int k = 0; k < 6; k++) o[k] = gx[k];
+    o[6] = gx[UC_ETA];
+    o[7] = gqd[UC_PSI], o[8] = gqd[UC_ALPHA], o[9] = gqd[UC_GAMMA], o[10] = gqd[UC_BETA];
+    o[11] = gqd[UC_ETA];
+  }
+  return NULL;
+}
+
+/* action (..., nu) -> torques (..., nu): uc_task_torques of each env, NaN for an env
+ * whose action is not finite (its step then fails alone, status "nonfinite") */
+static XLA_FFI_Error* torques_handler(XLA_FFI_CallFrame* f)
+{
+  XLA_FFI_Error* err;
+  if (prologue(f, 1, 1, &err)) return err;
+  const XLA_FFI_Buffer* ab = f->args.args[0];
+  const int nu = ab->rank >= 1 ? (int)ab->dims[ab->rank - 1] : 0;
+  ucTask t;
+  const int64_t n = envs_of(f, nu);
+  const double* a = n >= 0 ? rows(f->args.args[0], n, nu, XLA_FFI_DataType_F64) : NULL;
+  double* u = n >= 0 ? rows(f->rets.rets[0], n, nu, XLA_FFI_DataType_F64) : NULL;
+  if (!a || !u || task_of(f, nu, &t))
+    return wrong_shapes(f, "unicycle: expected float64 actions (..., nu) and the task");
+  for (int64_t i = 0; i < n; i++)
+    if (uc_task_torques(&t, nu, a + i * nu, u + i * nu) != UC_OK)
+      for (int k = 0; k < nu; k++) u[i * nu + k] = NAN;
+  return NULL;
+}
+
+/* (action, gu) -> ga: uc_task_torques_vjp of each env */
+static XLA_FFI_Error* torques_vjp_handler(XLA_FFI_CallFrame* f)
+{
+  XLA_FFI_Error* err;
+  if (prologue(f, 2, 1, &err)) return err;
+  const XLA_FFI_Buffer* ab = f->args.args[0];
+  const int nu = ab->rank >= 1 ? (int)ab->dims[ab->rank - 1] : 0;
+  ucTask t;
+  const int64_t n = envs_of(f, nu);
+  const double* a = n >= 0 ? rows(f->args.args[0], n, nu, XLA_FFI_DataType_F64) : NULL;
+  const double* gu = n >= 0 ? rows(f->args.args[1], n, nu, XLA_FFI_DataType_F64) : NULL;
+  double* ga = n >= 0 ? rows(f->rets.rets[0], n, nu, XLA_FFI_DataType_F64) : NULL;
+  if (!a || !gu || !ga || task_of(f, nu, &t))
+    return wrong_shapes(f, "unicycle: expected float64 actions and cotangents (..., nu)");
+  for (int64_t i = 0; i < n; i++) uc_task_torques_vjp(&t, nu, a + i * nu, gu + i * nu, ga + i * nu);
+  return NULL;
 }
 
 PyObject* ucp_jax_handlers(PyObject* self, PyObject* args)
 {
   (void)self;
   (void)args;
-  PyObject* step = PyCapsule_New((void*)(uintptr_t)step_handler, NULL, NULL);
-  PyObject* vjp = PyCapsule_New((void*)(uintptr_t)vjp_handler, NULL, NULL);
-  PyObject* d = step && vjp ? Py_BuildValue("{sOsO}", "unicycle_step", step, "unicycle_step_vjp",
-                                            vjp)
-                            : NULL;
-  Py_XDECREF(step);
-  Py_XDECREF(vjp);
+  static const struct {
+    const char* name;
+    XLA_FFI_Error* (*fn)(XLA_FFI_CallFrame*);
+  } table[] = {{"unicycle_step", step_handler},         {"unicycle_step_vjp", vjp_handler},
+               {"unicycle_task", task_handler},         {"unicycle_task_vjp", task_vjp_handler},
+               {"unicycle_torques", torques_handler},   {"unicycle_torques_vjp", torques_vjp_handler}};
+  PyObject* d = PyDict_New();
+  for (size_t k = 0; d && k < sizeof table / sizeof table[0]; k++) {
+    PyObject* c = PyCapsule_New((void*)(uintptr_t)table[k].fn, NULL, NULL);
+    if (!c || PyDict_SetItemString(d, table[k].name, c)) Py_CLEAR(d);
+    Py_XDECREF(c);
+  }
   return d;
 }

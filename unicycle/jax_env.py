@@ -1,0 +1,217 @@
+"""The functional JAX env of `unicycle/Balance-v1` and `unicycle/Ride-v1` (docs/rl.md, "The
+functional JAX env"), in Brax's convention: ``env.reset(key) -> State`` and
+``env.step(state, action) -> State``, pure functions of one env that `jax.jit`, `jax.vmap`,
+`jax.grad` and `lax.scan` take; under `vmap` the physics is one C call for the whole batch.
+
+The numbers are the gymnasium env's: the actions' mapping to torques, the step (the C
+batch step's bits, `unicycle.jax.step`), the observation, reward and fall come from the C
+task kernel through XLA's FFI (unicycle/jax.py), and their gradients from its reverse mode
+(csrc/task_grad.c), so no formula is restated here. The resets draw the gymnasium env's
+distribution (`EnvBatch.reset_all`) from a JAX key. The physical parameters are per env,
+in the state (`State.pipeline_state.params`, settable at `reset(key, params)`), an operand
+of the compiled step: domain randomization compiles nothing again.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import gymnasium
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from . import jax as uj
+from .envs.env_batch import EnvBatch
+from .envs.single import check_options
+
+__all__ = ["AutoReset", "Env", "Physics", "State"]
+
+#: the tasks whose formulas are in C (csrc/task_lanes.h) and so in this env
+TASKS = ("balance", "ride")
+
+
+def _pytree(cls):
+    """a frozen dataclass as a JAX pytree, with Brax's `replace`"""
+    cls = dataclasses.dataclass(frozen=True)(cls)
+    names = [f.name for f in dataclasses.fields(cls)]
+    jax.tree_util.register_pytree_node(
+        cls, lambda o: ([getattr(o, k) for k in names], None),
+        lambda _, leaves: cls(*leaves))
+    cls.replace = lambda self, **kw: dataclasses.replace(self, **kw)
+    return cls
+
+
+@_pytree
+class Physics:
+    """One env's physical state: `x` the 12-state (x0, y0, psi, alpha, gamma, beta, eta and
+    the five rates, `unicycle.linearize.DIFF_STATES`), `command` (v_cmd m/s, alpha_cmd rad;
+    zeros for Balance), `params` the (37,) parameters (`unicycle.Params` order), `time` (s),
+    `status` the last step's code (0, or the `unicycle.batch.STATUS` of a failed step)."""
+
+    x: jax.Array
+    command: jax.Array
+    params: jax.Array
+    time: jax.Array
+    status: jax.Array
+
+
+@_pytree
+class State:
+    """Brax's `State`: `pipeline_state` (a `Physics`), `obs` (float32), `reward`, `done`
+    (1.0 on a fall, as the gymnasium env's `terminated`), `metrics` and `info` dicts."""
+
+    pipeline_state: Physics
+    obs: jax.Array
+    reward: jax.Array
+    done: jax.Array
+    metrics: dict = dataclasses.field(default_factory=dict)
+    info: dict = dataclasses.field(default_factory=dict)
+
+
+class Env:
+    """The functional env of a gymnasium id, built with the id's registered defaults and
+    `options` (the gymnasium env's, docs/rl.md) as `gymnasium.make` takes them; not
+    `obs_noise` (the observation is the kernel's noiseless one) or `randomize` (the
+    parameters are an input instead: `reset(key, params)`). `threads`: the C step's worker
+    threads (None: the CPU count). Brax's `Env` interface: `observation_size`,
+    `action_size`, `backend`, `unwrapped`."""
+
+    def __init__(self, env_id, **options):
+        try:
+            spec = gymnasium.spec(env_id)
+        except gymnasium.error.Error as e:
+            raise ValueError(f"env_id: expected a registered unicycle id, got {env_id!r}") from e
+        kwargs = {**spec.kwargs, **options}
+        if kwargs.get("task") not in TASKS:
+            raise ValueError(f"env_id: expected an id of the tasks {TASKS} (unicycle/Balance-v1, "
+                             f"unicycle/Ride-v1, their -v0), got {env_id!r}")
+        for name in ("obs_noise", "randomize"):
+            if kwargs.get(name):
+                raise ValueError(f"{name}: not an option of the functional env (the "
+                                 "observation is noiseless; the parameters are an input: "
+                                 "reset(key, params))")
+        check_options(type(self).__name__, {k: v for k, v in kwargs.items() if k != "task"})
+        self.env_id, self.episode_length = env_id, spec.max_episode_steps
+        self.threads = kwargs.pop("threads", None)
+        # the gymnasium env's own checks and configuration (one env, never stepped)
+        sim = EnvBatch(1, **kwargs)
+        self.task, self.task_config = kwargs["task"], sim.task_config
+        self.actuation, self.dt, self.substeps = sim.actuation, sim.control_dt, sim.frame_skip
+        self.nu, self.nobs = sim.nu, len(sim.task_config.obs_high())
+        self.init_noise, self.init_rate_noise = sim.init_noise, sim.init_rate_noise
+        self.random_crank = sim.random_crank
+        self.command_range = (getattr(sim.task_config, "speed_range", (0.0, 0.0)) +
+                              getattr(sim.task_config, "heading_range", (0.0, 0.0)))
+        self.params = jnp.asarray(sim.params.to_array())
+        t = sim.task_config
+        limit = np.zeros(6)
+        limit[:self.nu] = sim.torque_limit
+        high = np.zeros(13)
+        high[:self.nobs] = sim.obs_high
+        #: the C kernel's task (csrc/python/jax_ffi.c's "task" attribute)
+        self.task_attr = tuple(float(v) for v in np.concatenate([
+            [t.code, float(sim.normalized_actions)], limit, high,
+            [sim.fall_roll, sim.fall_pitch, t.effort_weight, t.speed_scale, t.heading_scale]]))
+        self._step_opts, _ = uj._step_options(self.dt, self.actuation, self.substeps,
+                                              self.threads)
+
+    # ---- Brax's Env interface
+    @property
+    def observation_size(self):
+        return self.nobs
+
+    @property
+    def action_size(self):
+        return self.nu
+
+    @property
+    def backend(self):
+        return "unicycle"
+
+    @property
+    def unwrapped(self):
+        return self
+
+    # ---- the functions
+    def reset(self, key, params=None):
+        """A fresh episode from `key`: the gymnasium env's initial distribution (beta,
+        gamma, alpha uniform in +-init_noise, the five free rates in +-init_rate_noise, psi
+        uniform in [0, 2 pi) with random_crank; Ride's command uniform in its ranges), with
+        `params` ((37,), default the env's) for this env."""
+        p = self.params if params is None else jnp.asarray(params, jnp.float64)
+        if p.shape != self.params.shape:
+            raise ValueError(f"params: expected shape {self.params.shape}, got {p.shape}")
+        k_tilt, k_rate, k_psi, k_cmd = jax.random.split(key, 4)
+        tilt = self.init_noise * jax.random.uniform(k_tilt, (3,), jnp.float64, -1.0, 1.0)
+        rates = self.init_rate_noise * jax.random.uniform(k_rate, (5,), jnp.float64, -1.0, 1.0)
+        psi = (jax.random.uniform(k_psi, (), jnp.float64, 0.0, 2 * np.pi) if self.random_crank
+               else jnp.zeros((), jnp.float64))
+        lo = jnp.asarray(self.command_range[0::2])
+        hi = jnp.asarray(self.command_range[1::2])
+        command = lo + (hi - lo) * jax.random.uniform(k_cmd, (2,), jnp.float64)
+        # (x0, y0, psi, alpha, gamma, beta, eta), rates: tilt is (beta, gamma, alpha)
+        x = jnp.concatenate([jnp.zeros(2), psi[None], tilt[::-1], jnp.zeros(1), rates])
+        status = jnp.zeros((), jnp.int32)
+        obs, _, _ = self._task(x, jnp.zeros(self.nu), command, p, status)
+        phys = Physics(x, command, p, jnp.zeros(()), status)
+        return State(phys, obs, jnp.zeros(()), jnp.zeros(()), {}, {})
+
+    def step(self, state, action):
+        """One control step: the action (nu,) mapped to torques as the gymnasium env maps it,
+        the C step, then the C task kernel's observation, reward and fall (`done` 1.0)."""
+        a = jnp.asarray(action, jnp.float64)
+        if a.shape != (self.nu,):
+            raise ValueError(f"action: expected shape ({self.nu},), got {a.shape}")
+        ph = state.pipeline_state
+        u = uj.torques(a, self.task_attr)
+        x, status = uj._step(ph.x[None], u[None], jax.lax.stop_gradient(ph.params)[None],
+                             self._step_opts)
+        x, status = x[0], status[0]
+        obs, reward, fallen = self._task(x, u, ph.command, ph.params, status)
+        phys = Physics(x, ph.command, ph.params, ph.time + self.dt, status)
+        return state.replace(pipeline_state=phys, obs=obs, reward=reward,
+                             done=fallen.astype(reward.dtype))
+
+    def _task(self, x, u, command, params, status):
+        obs, reward, fallen = uj.task_outputs(x, u, command, jax.lax.stop_gradient(params),
+                                              status, self.task_attr, self.nobs)
+        return obs, reward, fallen
+
+
+class AutoReset:
+    """`env` with episodes that end and start again inside `step`: a fall (`done`) or
+    `episode_length` steps (default the id's 1000: `info["truncation"]` 1.0) gives that
+    step's reward and `done` 1.0, and the state of a fresh `reset` drawn from the env's own
+    key in `info["key"]` (the parameters kept). `info["steps"]` counts the episode's steps.
+    Pure like the env; `jax.vmap` batches it."""
+
+    def __init__(self, env, episode_length=None):
+        self.env = env
+        self.episode_length = int(episode_length or env.episode_length)
+        if self.episode_length < 1:
+            raise ValueError(f"episode_length: expected an int >= 1, got {episode_length!r}")
+
+    def __getattr__(self, name):
+        return getattr(self.env, name)
+
+    def reset(self, key, params=None):
+        key, first = jax.random.split(key)
+        s = self.env.reset(first, params)
+        info = dict(s.info, key=key, steps=jnp.zeros((), jnp.int32),
+                    truncation=jnp.zeros(()))
+        return s.replace(info=info)
+
+    def step(self, state, action):
+        s = self.env.step(state, action)
+        steps = state.info["steps"] + 1
+        truncation = jnp.where((steps >= self.episode_length) & (s.done == 0), 1.0, 0.0)
+        done = jnp.maximum(s.done, truncation)
+        key, k = jax.random.split(state.info["key"])
+        fresh = self.env.reset(k, s.pipeline_state.params)
+        end = done > 0
+        pick = lambda a, b: jnp.where(end, a, b)  # noqa: E731
+        info = dict(s.info, key=key, steps=jnp.where(end, 0, steps), truncation=truncation)
+        return s.replace(pipeline_state=jax.tree.map(pick, fresh.pipeline_state,
+                                                     s.pipeline_state),
+                         obs=pick(fresh.obs, s.obs), done=done, info=info)
