@@ -140,10 +140,10 @@ def main(argv=None):
         import unicycle.jax as uj
         jax.config.update("jax_enable_x64", True)
         sj, uj_ = jnp.asarray(unicycle.linearize.diff_state(x0)), jnp.asarray(u)
-        uj._batch(n, 0.01, "pattern2", 1, None).threads = a.threads
-        fwd = jax.jit(uj.step)
+        fwd = jax.jit(lambda s, u: uj.step(s, u, threads=a.threads))
         gj = jnp.asarray(g)
-        grd = jax.jit(jax.grad(lambda s, u: jnp.sum(uj.step(s, u) * gj), argnums=(0, 1)))
+        grd = jax.jit(jax.grad(lambda s, u: jnp.sum(uj.step(s, u, threads=a.threads) * gj),
+                               argnums=(0, 1)))
         fwd(sj, uj_).block_until_ready()
         rows["jax forward"] = timer(lambda: fwd(sj, uj_).block_until_ready())
         if not a.forward:

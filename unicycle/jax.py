@@ -186,8 +186,8 @@ def _torques_fwd(action, task):
 
 
 def _torques_bwd(task, action, gu):
-    return (_ffi("unicycle_torques_vjp", _sds(action.shape, _F64))(
-        action, gu, task=np.asarray(task)),)
+    return tuple(_ffi("unicycle_torques_vjp", _sds(action.shape, _F64))(
+        action, gu, task=np.asarray(task)))
 
 
 torques.defvjp(_torques_fwd, _torques_bwd)

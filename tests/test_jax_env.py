@@ -1,0 +1,319 @@
+"""unicycle.jax.make: the functional env (docs/rl.md, "The functional JAX env") against the
+gymnasium ids' C task kernel, its gradients against central differences, its batching
+(one C call per vmapped batch), per-env parameters as an input, the auto-reset wrapper,
+determinism, the refusals; the workspace bound of the FFI step.
+
+JAX runs in subprocesses (tests/test_jax_step.py says why); the scripts print JSON."""
+
+import importlib.util
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+from conftest import ROOT
+
+pytestmark = pytest.mark.skipif(importlib.util.find_spec("jax") is None, reason="needs jax")
+
+PRELUDE = r"""
+import json
+import numpy as np
+import jax
+jax.config.update("jax_enable_x64", True)
+import jax.numpy as jnp
+import unicycle
+import unicycle.jax as uj
+from unicycle import _diffstep
+out = {}
+"""
+
+SCRIPT = PRELUDE + r"""
+from unicycle.envs.env_batch import EnvBatch
+from unicycle.linearize import diff_state, full_state_diff
+
+# the gymnasium kernel (EnvBatch.step, the C task step) from the same states, 20 steps
+for env_id, task in (("unicycle/Balance-v1", "balance"), ("unicycle/Ride-v1", "ride")):
+    env, n = uj.make(env_id), 64
+    s = jax.jit(jax.vmap(env.reset))(jax.random.split(jax.random.PRNGKey(0), n))
+    eb = EnvBatch(n, task=task, normalized_actions=True)
+    step = jax.jit(jax.vmap(env.step))
+    rng = np.random.default_rng(0)
+    r = {"obs": 0.0, "reward": 0.0, "done_equal": True, "state_bits": True, "compared": 0}
+    for k in range(20):
+        a = rng.uniform(-1.5, 1.5, (n, env.action_size))   # beyond the Box: clipped
+        x = np.asarray(s.pipeline_state.x)
+        eb.batch.reset(None, full_state_diff(eb.batch, x))
+        eb.command[:] = np.asarray(s.pipeline_state.command)
+        obs, rew, term, _ = eb.step(a)
+        s = step(s, a)
+        ok = np.isfinite(np.asarray(s.pipeline_state.x)).all(1) & (eb.batch.status != 1)
+        o = np.asarray(s.obs)
+        r["obs"] = max(r["obs"], float(np.max(np.abs(o[ok] - obs[ok]) /
+                                              np.maximum(np.abs(obs[ok]), 1e-30))))
+        r["reward"] = max(r["reward"], float(np.max(np.abs(np.asarray(s.reward)[ok] - rew[ok]))))
+        r["done_equal"] &= bool(np.array_equal(np.asarray(s.done)[ok] == 1, term[ok]))
+        r["state_bits"] &= bool(np.array_equal(np.asarray(s.pipeline_state.x)[ok],
+                                               diff_state(eb.batch.state[ok])))
+        r["compared"] += int(ok.sum())
+    r["obs_dtype"] = str(s.obs.dtype)
+    r["sizes"] = [env.observation_size, env.action_size]
+    out[task] = r
+
+# the reset distribution: the gymnasium env's bounds (init_noise 0.05, rates 0.1)
+env = uj.make("unicycle/Ride-v1")
+s = jax.vmap(env.reset)(jax.random.split(jax.random.PRNGKey(1), 4000))
+x, c = np.asarray(s.pipeline_state.x), np.asarray(s.pipeline_state.command)
+span = lambda v: [float(v.min()), float(v.max())]  # noqa: E731
+out["reset"] = {"tilt_max": float(np.abs(x[:, 3:6]).max()),
+                "tilt_min": float(np.abs(x[:, 3:6]).min()),
+                "rates_max": float(np.abs(x[:, 7:]).max()), "psi": span(x[:, 2]),
+                "v_cmd": span(c[:, 0]), "heading": span(c[:, 1]),
+                "rest": bool((x[:, [0, 1, 6]] == 0).all()),
+                "done0": bool((np.asarray(s.done) == 0).all())}
+
+# under vmap, one C call per FFI target for the whole batch (no loop), forward and backward
+s8 = jax.vmap(env.reset)(jax.random.split(jax.random.PRNGKey(2), 8))
+a8 = jnp.zeros((8, env.action_size))
+hlo = jax.jit(jax.vmap(env.step)).lower(s8, a8).as_text()
+ret = lambda a: jnp.sum(jax.vmap(env.step)(s8, a).reward)  # noqa: E731
+hlo_grad = jax.jit(jax.grad(ret)).lower(a8).as_text()
+out["hlo"] = {"calls": hlo.count("stablehlo.custom_call"), "loop": "while" in hlo,
+              "grad_calls": hlo_grad.count("stablehlo.custom_call"),
+              "grad_loop": "while" in hlo_grad}
+
+# jax.grad of a 15-step return (Ride-v1, 3 envs, open-loop actions inside the Box) against
+# Richardson-extrapolated central differences along random directions
+s3 = jax.vmap(env.reset)(jax.random.split(jax.random.PRNGKey(3), 3))
+def ret(acts):
+    def body(s, a):
+        s = jax.vmap(env.step)(s, a)
+        return s, jnp.sum(s.reward)
+    return jnp.sum(jax.lax.scan(body, s3, acts)[1])
+rng = np.random.default_rng(5)
+acts = rng.uniform(-0.5, 0.5, (15, 3, env.action_size))
+f, g = jax.jit(ret), jax.jit(jax.grad(ret))(acts)
+rel = []
+for _ in range(3):
+    v = rng.normal(0, 1, acts.shape)
+    d = lambda h: (float(f(acts + h * v)) - float(f(acts - h * v))) / (2 * h)  # noqa: E731
+    rich = (4 * d(5e-4) - d(1e-3)) / 3
+    rel.append(abs(float(np.sum(g * v)) - rich) / abs(rich))
+out["return_grad_rel"] = rel
+
+# the task's reverse mode (csrc/task_grad.c) alone: the reward (float64) and the observation
+# (float32: differences of h = 1e-2, Richardson) at random states, in x and u
+task = uj.make("unicycle/Ride-v1")
+def outputs(x, u, w):
+    o, r, _ = uj.task_outputs(x, u, jnp.asarray([[0.6, 0.2]] * 5), jnp.tile(task.params, (5, 1)),
+                              jnp.zeros(5, jnp.int32), task.task_attr, task.nobs)
+    return jnp.sum(r), jnp.sum(o.astype(jnp.float64) * w)
+x = rng.normal(0, 0.2, (5, 12))
+u = rng.normal(0, 1.0, (5, 4))
+w = rng.normal(0, 1, (5, task.nobs))
+gr = jax.grad(lambda x, u: outputs(x, u, w)[0], argnums=(0, 1))(x, u)
+go = jax.grad(lambda x, u: outputs(x, u, w)[1], argnums=(0, 1))(x, u)
+task_err = {"reward": 0.0, "obs": 0.0}
+for _ in range(4):
+    vx, vu = rng.normal(0, 1, x.shape), rng.normal(0, 1, u.shape)
+    for key, k, h0 in (("reward", 0, 1e-4), ("obs", 1, 1e-2)):
+        gg = gr if k == 0 else go
+        d = lambda h: (float(outputs(x + h * vx, u + h * vu, w)[k]) -  # noqa: E731
+                       float(outputs(x - h * vx, u - h * vu, w)[k])) / (2 * h)
+        rich = (4 * d(h0 / 2) - d(h0)) / 3
+        exact = float(np.sum(gg[0] * vx) + np.sum(gg[1] * vu))
+        task_err[key] = max(task_err[key], abs(exact - rich) / max(abs(rich), 1.0))
+out["task_grad"] = task_err
+
+# determinism: the same key, the same bits; another key, another rollout
+auto = uj.AutoReset(env)
+def rollout(key):
+    s = jax.vmap(auto.reset)(jax.random.split(key, 16))
+    def body(s, _):
+        s = jax.vmap(auto.step)(s, jnp.tanh(s.obs.astype(jnp.float64)[:, :4]))
+        return s, s.reward
+    return jax.lax.scan(body, s, None, length=50)
+r1, r2 = jax.jit(rollout)(jax.random.PRNGKey(7)), jax.jit(rollout)(jax.random.PRNGKey(7))
+r3 = jax.jit(rollout)(jax.random.PRNGKey(8))
+out["deterministic"] = all(bool(np.array_equal(a, b)) for a, b in
+                           zip(jax.tree.leaves(r1), jax.tree.leaves(r2)))
+out["other_key_differs"] = not np.array_equal(np.asarray(r1[1]), np.asarray(r3[1]))
+
+# the auto-reset wrapper: truncation after episode_length, a fall's reset
+short = uj.AutoReset(env, episode_length=5)
+s = short.reset(jax.random.PRNGKey(9))
+first = s
+for _ in range(5):
+    s = jax.jit(short.step)(s, jnp.zeros(4))
+out["truncated"] = [float(s.done), float(s.info["truncation"]), int(s.info["steps"]),
+                    float(s.pipeline_state.time)]
+out["truncated_fresh"] = bool(np.abs(np.asarray(s.pipeline_state.x)[3:6]).max() <= 0.05 and
+                              not np.array_equal(np.asarray(s.pipeline_state.x),
+                                                 np.asarray(first.pipeline_state.x)))
+tilted = first.replace(pipeline_state=first.pipeline_state.replace(
+    x=first.pipeline_state.x.at[4].set(0.6)))                      # gamma past fall_roll
+s = jax.jit(short.step)(tilted, jnp.zeros(4))
+out["fell"] = [float(s.done), float(s.info["truncation"]), int(s.info["steps"]),
+               float(np.abs(np.asarray(s.pipeline_state.x)[4]))]
+
+# per-env parameters as an input: one compilation for fresh tables, each env's own physics
+traces = []
+def stepped(x, u, p):
+    traces.append(1)
+    return uj.step(x, u, params=p, return_status=True)
+jstep = jax.jit(stepped)
+x = np.zeros((6, 12))
+x[:, 5] = 0.1
+x[:, 7] = 1.0
+u = rng.normal(0, 0.5, (6, 4))
+base = unicycle.Params().to_array()
+bits = True
+for k in range(3):
+    table = np.tile(base, (6, 1))
+    table[:, 11] *= 1 + 0.1 * rng.uniform(-1, 1, 6)             # r_w per env
+    got, st = jstep(x, u, jnp.asarray(table))
+    want, _ = _diffstep.step(x, u, params=table)
+    bits &= bool(np.array_equal(np.asarray(got), want)) and not np.asarray(st).any()
+out["params_bits"], out["params_traces"] = bits, len(traces)
+table[2, 0] = -1.0                                                 # m_w < 0: env 2 alone fails
+got, st = jstep(x, u, jnp.asarray(table))
+ok = [0, 1, 3, 4, 5]
+want, _ = _diffstep.step(x[ok], u[ok], params=table[ok])
+out["bad_params"] = {"status": np.asarray(st).tolist(),
+                     "nan_row": bool(np.isnan(np.asarray(got)[2]).all()),
+                     "others_bits": bool(np.array_equal(np.asarray(got)[ok], want))}
+
+# the refusals, each naming its argument
+errors = {}
+for name, call in (
+        ("n0", lambda: uj.step(np.zeros((0, 12)), np.zeros((0, 4)))),
+        ("id", lambda: uj.make("unicycle/Ride-v2")),
+        ("noise", lambda: uj.make("unicycle/Balance-v1", obs_noise=0.1)),
+        ("option", lambda: uj.make("unicycle/Balance-v1", frameskip=2)),
+        ("action", lambda: env.step(env.reset(jax.random.PRNGKey(0)), jnp.zeros(3))),
+        ("params_shape", lambda: uj.step(x, u, params=jnp.zeros((5, 37)))),
+        ("params_grad", lambda: jax.grad(lambda p: jnp.sum(uj.step(x, u, params=p)))(
+            jnp.asarray(base)))):
+    try:
+        call()
+        errors[name] = "no error"
+    except (TypeError, ValueError) as e:
+        errors[name] = f"{type(e).__name__}: {e}"
+out["errors"] = errors
+print(json.dumps(out))
+"""
+
+# the FFI step's workspaces do not grow with fresh parameters: RSS after 100 calls with a
+# new table each (jitted, a JAX table; eager, a NumPy one) at n = 2048
+LEAK = PRELUDE + r"""
+import resource
+def rss():
+    with open("/proc/self/statm") as f:
+        return int(f.read().split()[1]) * resource.getpagesize() / 2**20
+n = 2048
+x, u = np.zeros((n, 12)), np.zeros((n, 4))
+base = unicycle.Params().to_array()
+jstep = jax.jit(lambda x, u, p: uj.step(x, u, params=p))
+rng = np.random.default_rng(0)
+def fresh():
+    t = np.tile(base, (n, 1))
+    t[:, 11] *= 1 + 0.05 * rng.uniform(-1, 1, n)
+    return t
+for k in range(10):                                   # warm-up: compilation, the workspace
+    jstep(x, u, jnp.asarray(fresh())).block_until_ready()
+    uj.step(x, u, params=fresh()).block_until_ready()
+before = rss()
+for k in range(100):
+    jstep(x, u, jnp.asarray(fresh())).block_until_ready()
+    uj.step(x, u, params=fresh()).block_until_ready()
+out["growth_mib"] = rss() - before
+print(json.dumps(out))
+"""
+
+
+def _run(script):
+    res = subprocess.run([sys.executable, "-c", script], capture_output=True, text=True,
+                         cwd=ROOT, timeout=600)
+    assert res.returncode == 0, res.stderr[-3000:]
+    return json.loads(res.stdout.strip().splitlines()[-1])
+
+
+@pytest.fixture(scope="module")
+def env_runs():
+    return _run(SCRIPT)
+
+
+@pytest.mark.parametrize("task", ["balance", "ride"])
+def test_obs_reward_done_and_state_are_the_gymnasium_kernels(env_runs, task):
+    r = env_runs[task]
+    assert r["compared"] >= 20 * 60                  # nearly every env of every step
+    assert r["obs"] <= np.finfo(np.float32).eps      # float32 rounding of the same doubles
+    assert r["reward"] <= 1e-12
+    assert r["done_equal"] and r["state_bits"]
+    assert r["obs_dtype"] == "float32"
+    assert r["sizes"] == ([10, 4] if task == "balance" else [13, 4])
+
+
+def test_reset_draws_the_gymnasium_distribution(env_runs):
+    r = env_runs["reset"]
+    assert 0.049 < r["tilt_max"] <= 0.05 and r["tilt_min"] < 1e-4
+    assert 0.099 < r["rates_max"] <= 0.1
+    assert r["psi"][0] < 0.01 and r["psi"][1] > 2 * np.pi - 0.01
+    assert 0.2 <= r["v_cmd"][0] < 0.21 and 0.99 < r["v_cmd"][1] < 1.0
+    assert -0.5 <= r["heading"][0] < -0.49 and 0.49 < r["heading"][1] < 0.5
+    assert r["rest"] and r["done0"]
+
+
+def test_vmap_makes_one_c_call_per_target_for_the_whole_batch(env_runs):
+    """torques, step, task: three FFI calls, no loop (vmap_method broadcast_all, not
+    sequential); the gradient of the rewards: the torques and the step forward (the task's
+    values are not needed, XLA drops that call) and the three reverse-mode calls"""
+    h = env_runs["hlo"]
+    assert h["calls"] == 3 and not h["loop"]
+    assert h["grad_calls"] == 5 and not h["grad_loop"]
+
+
+def test_grad_of_a_short_return_matches_central_differences(env_runs):
+    assert max(env_runs["return_grad_rel"]) <= 1e-7, env_runs["return_grad_rel"]
+
+
+def test_the_task_reverse_mode_matches_central_differences(env_runs):
+    """the reward in float64 to 1e-8; the observation through its float32 rounding"""
+    assert env_runs["task_grad"]["reward"] <= 1e-8, env_runs["task_grad"]
+    assert env_runs["task_grad"]["obs"] <= 1e-4, env_runs["task_grad"]
+
+
+def test_rollouts_are_deterministic_per_key(env_runs):
+    assert env_runs["deterministic"] and env_runs["other_key_differs"]
+
+
+def test_auto_reset_truncates_and_resets_after_a_fall(env_runs):
+    done, trunc, steps, t = env_runs["truncated"]
+    assert (done, trunc, steps) == (1.0, 1.0, 0) and t == 0.0
+    assert env_runs["truncated_fresh"]
+    done, trunc, steps, gamma = env_runs["fell"]
+    assert (done, trunc, steps) == (1.0, 0.0, 0) and gamma <= 0.05
+
+
+def test_params_are_an_input_per_env(env_runs):
+    assert env_runs["params_bits"] and env_runs["params_traces"] == 1
+    b = env_runs["bad_params"]
+    assert b["status"] == [0, 0, 5, 0, 0, 0] and b["nan_row"] and b["others_bits"]
+
+
+def test_refusals_name_the_argument(env_runs):
+    e = env_runs["errors"]
+    assert e["n0"] == "ValueError: x: expected shape (n, 12) with n >= 1, got (0, 12)"
+    assert e["id"].startswith("ValueError: env_id: expected an id of the tasks")
+    assert e["noise"].startswith("ValueError: obs_noise: not an option")
+    assert e["option"].startswith("TypeError: Env.__init__() got an unexpected keyword "
+                                  "argument 'frameskip'")
+    assert e["action"] == "ValueError: action: expected shape (4,), got (3,)"
+    assert e["params_shape"] == "ValueError: params: expected shape (37,) or (6, 37), got (5, 37)"
+    assert e["params_grad"].startswith("ValueError: params: the step is not differentiated")
+
+
+def test_fresh_params_do_not_grow_the_workspaces():
+    """before params were an operand, each fresh table kept a workspace for the life of the
+    process: +3.8 MiB per call at n = 2048 (+380 MiB here)"""
+    assert _run(LEAK)["growth_mib"] < 16
