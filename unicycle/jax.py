@@ -33,7 +33,7 @@ from .batch import params_table
 from .model import actuation_code
 from .params import Params
 
-__all__ = ["AutoReset", "Env", "State", "make", "step"]
+__all__ = ["make", "step"]
 
 for _name, _capsule in _core.jax_handlers().items():
     _jax.ffi.register_ffi_target(_name, _capsule, platform="cpu")
@@ -222,9 +222,17 @@ task_outputs.defvjp(_task_fwd, _task_bwd)
 def make(env_id, **options):
     """The functional env of a gymnasium id (`unicycle/Balance-v1`, `unicycle/Ride-v1`;
     their -v0), with the id's defaults and `options` as `gymnasium.make` takes them: a
-    `unicycle.jax_env.Env` (docs/rl.md); `AutoReset(make(id))` ends and restarts episodes."""
+    `unicycle.jax_env.Env` (docs/rl.md); `AutoReset(make(id))` ends and restarts episodes,
+    `Cast(env, jnp.float64)` is what Brax's trainers take. Needs gymnasium (`unicycle[rl]`)."""
+    from .jax_env import Env
+
     return Env(env_id, **options)
 
 
-# the env on the functions above (it imports this module, which is complete by now)
-from .jax_env import AutoReset, Env, State  # noqa: E402
+def __getattr__(name):
+    # the env's classes (unicycle/jax_env.py, which needs gymnasium) on first use
+    if name in ("AutoReset", "Cast", "Env", "State"):
+        from . import jax_env
+
+        return getattr(jax_env, name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -25,7 +25,7 @@ from . import jax as uj
 from .envs.env_batch import EnvBatch
 from .envs.single import check_options
 
-__all__ = ["AutoReset", "Env", "Physics", "State"]
+__all__ = ["AutoReset", "Cast", "Env", "Physics", "State"]
 
 #: the tasks whose formulas are in C (csrc/task_lanes.h) and so in this env
 TASKS = ("balance", "ride")
@@ -215,3 +215,31 @@ class AutoReset:
         return s.replace(pipeline_state=jax.tree.map(pick, fresh.pipeline_state,
                                                      s.pipeline_state),
                          obs=pick(fresh.obs, s.obs), done=done, info=info)
+
+
+class Cast:
+    """`env` with its observation, reward and `done` in one `dtype`. Brax's trainers
+    (`brax.training.agents.ppo`, `apg`) need it: with x64 on (which the env needs) their
+    wrappers make float64 counters and their networks compute in the observation's dtype,
+    so `Cast(env, jnp.float64)` keeps every `lax.scan` carry one dtype (the observation
+    stays the kernel's float32 values, exactly). Gradients pass the cast."""
+
+    def __init__(self, env, dtype):
+        self.env, self.dtype = env, jnp.dtype(dtype)
+
+    def __getattr__(self, name):
+        return getattr(self.env, name)
+
+    @property
+    def unwrapped(self):
+        return self.env.unwrapped
+
+    def _cast(self, s):
+        return s.replace(obs=s.obs.astype(self.dtype), reward=s.reward.astype(self.dtype),
+                         done=s.done.astype(self.dtype))
+
+    def reset(self, key, params=None):
+        return self._cast(self.env.reset(key, params))
+
+    def step(self, state, action):
+        return self._cast(self.env.step(state, action))
