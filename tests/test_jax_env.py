@@ -313,6 +313,18 @@ def test_refusals_name_the_argument(env_runs):
     assert e["params_grad"].startswith("ValueError: params: the step is not differentiated")
 
 
+def test_the_docs_example_runs():
+    """docs/rl.md's functional-env block (skipped by tests/test_docs.py, which keeps JAX out
+    of its process), run here as written"""
+    text = (ROOT / "docs" / "rl.md").read_text()
+    start = text.index("```python", text.index("tests/test_jax_env.py runs this block"))
+    code = text[start + len("```python"):text.index("```", start + 3)]
+    res = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=ROOT,
+                         timeout=600)
+    assert res.returncode == 0, res.stderr[-3000:]
+    assert res.stdout.startswith("mean 50-step return ")
+
+
 def test_fresh_params_do_not_grow_the_workspaces():
     """before params were an operand, each fresh table kept a workspace for the life of the
     process: +3.8 MiB per call at n = 2048 (+380 MiB here)"""

@@ -415,18 +415,31 @@ static ucModel task_model(const double* params)
   return m;
 }
 
+/* the opening of a task call: the frame checked, the envs n (of its first operand, of
+ * UC_NS columns, or of nu when it is the actions), the torques nu (the last dimension of
+ * operand nu_arg) and the task; 1 with *err when the call is not to run */
+static int task_call(XLA_FFI_CallFrame* f, int nargs, int nrets, int nu_arg, int64_t* n,
+                     int* nu, ucTask* t, XLA_FFI_Error** err)
+{
+  if (prologue(f, nargs, nrets, err)) return 1;
+  const XLA_FFI_Buffer* ub = f->args.args[nu_arg];
+  *nu = ub->rank >= 1 ? (int)ub->dims[ub->rank - 1] : 0;
+  *n = envs_of(f, nu_arg ? UC_NS : *nu);
+  if (*n >= 0 && !task_of(f, *nu, t)) return 0;
+  *err = wrong_shapes(f, "unicycle: expected operands (..., k) of the same envs and the task "
+                         "attribute");
+  return 1;
+}
+
 /* (s, u, command, params, status) -> (obs float32, reward, fallen int32): the C task
  * kernel's (uc_task_observe without noise, uc_task_reward, uc_task_fallen) of each env */
 static XLA_FFI_Error* task_handler(XLA_FFI_CallFrame* f)
 {
   XLA_FFI_Error* err;
-  if (prologue(f, 5, 3, &err)) return err;
-  const int64_t n = envs_of(f, UC_NS);
-  const XLA_FFI_Buffer* ub = f->args.args[1];
-  const int nu = ub->rank >= 1 ? (int)ub->dims[ub->rank - 1] : 0;
+  int64_t n;
+  int nu;
   ucTask t;
-  if (n < 0 || task_of(f, nu, &t))
-    return wrong_shapes(f, "unicycle: expected s (..., 12) and the task attribute");
+  if (task_call(f, 5, 3, 1, &n, &nu, &t, &err)) return err;
   const double* s = rows(f->args.args[0], n, UC_NS, XLA_FFI_DataType_F64);
   const double* u = rows(f->args.args[1], n, nu, XLA_FFI_DataType_F64);
   const double* c = rows(f->args.args[2], n, UC_TASK_NCMD, XLA_FFI_DataType_F64);
@@ -454,13 +467,10 @@ static XLA_FFI_Error* task_handler(XLA_FFI_CallFrame* f)
 static XLA_FFI_Error* task_vjp_handler(XLA_FFI_CallFrame* f)
 {
   XLA_FFI_Error* err;
-  if (prologue(f, 6, 2, &err)) return err;
-  const int64_t n = envs_of(f, UC_NS);
-  const XLA_FFI_Buffer* ub = f->args.args[1];
-  const int nu = ub->rank >= 1 ? (int)ub->dims[ub->rank - 1] : 0;
+  int64_t n;
+  int nu;
   ucTask t;
-  if (n < 0 || task_of(f, nu, &t))
-    return wrong_shapes(f, "unicycle: expected s (..., 12) and the task attribute");
+  if (task_call(f, 6, 2, 1, &n, &nu, &t, &err)) return err;
   const double* s = rows(f->args.args[0], n, UC_NS, XLA_FFI_DataType_F64);
   const double* u = rows(f->args.args[1], n, nu, XLA_FFI_DataType_F64);
   const double* c = rows(f->args.args[2], n, UC_TASK_NCMD, XLA_FFI_DataType_F64);
@@ -490,41 +500,37 @@ static XLA_FFI_Error* task_vjp_handler(XLA_FFI_CallFrame* f)
 }
 
 /* action (..., nu) -> torques (..., nu): uc_task_torques of each env, NaN for an env
- * whose action is not finite (its step then fails alone, status "nonfinite") */
-static XLA_FFI_Error* torques_handler(XLA_FFI_CallFrame* f)
+ * whose action is not finite (its step then fails alone, status "nonfinite"); with vjp,
+ * (action, gu) -> ga: uc_task_torques_vjp of each env */
+static XLA_FFI_Error* torques_call(XLA_FFI_CallFrame* f, int vjp)
 {
   XLA_FFI_Error* err;
-  if (prologue(f, 1, 1, &err)) return err;
-  const XLA_FFI_Buffer* ab = f->args.args[0];
-  const int nu = ab->rank >= 1 ? (int)ab->dims[ab->rank - 1] : 0;
+  int64_t n;
+  int nu;
   ucTask t;
-  const int64_t n = envs_of(f, nu);
-  const double* a = n >= 0 ? rows(f->args.args[0], n, nu, XLA_FFI_DataType_F64) : NULL;
-  double* u = n >= 0 ? rows(f->rets.rets[0], n, nu, XLA_FFI_DataType_F64) : NULL;
-  if (!a || !u || task_of(f, nu, &t))
-    return wrong_shapes(f, "unicycle: expected float64 actions (..., nu) and the task");
-  for (int64_t i = 0; i < n; i++)
-    if (uc_task_torques(&t, nu, a + i * nu, u + i * nu) != UC_OK)
-      for (int k = 0; k < nu; k++) u[i * nu + k] = NAN;
+  if (task_call(f, vjp ? 2 : 1, 1, 0, &n, &nu, &t, &err)) return err;
+  const double* a = rows(f->args.args[0], n, nu, XLA_FFI_DataType_F64);
+  const double* gu = vjp ? rows(f->args.args[1], n, nu, XLA_FFI_DataType_F64) : NULL;
+  double* out = rows(f->rets.rets[0], n, nu, XLA_FFI_DataType_F64);
+  if (!a || !out || (vjp && !gu))
+    return wrong_shapes(f, "unicycle: expected float64 actions (and cotangents) (..., nu)");
+  for (int64_t i = 0; i < n; i++) {
+    if (vjp)
+      uc_task_torques_vjp(&t, nu, a + i * nu, gu + i * nu, out + i * nu);
+    else if (uc_task_torques(&t, nu, a + i * nu, out + i * nu) != UC_OK)
+      for (int k = 0; k < nu; k++) out[i * nu + k] = NAN;
+  }
   return NULL;
 }
 
-/* (action, gu) -> ga: uc_task_torques_vjp of each env */
+static XLA_FFI_Error* torques_handler(XLA_FFI_CallFrame* f)
+{
+  return torques_call(f, 0);
+}
+
 static XLA_FFI_Error* torques_vjp_handler(XLA_FFI_CallFrame* f)
 {
-  XLA_FFI_Error* err;
-  if (prologue(f, 2, 1, &err)) return err;
-  const XLA_FFI_Buffer* ab = f->args.args[0];
-  const int nu = ab->rank >= 1 ? (int)ab->dims[ab->rank - 1] : 0;
-  ucTask t;
-  const int64_t n = envs_of(f, nu);
-  const double* a = n >= 0 ? rows(f->args.args[0], n, nu, XLA_FFI_DataType_F64) : NULL;
-  const double* gu = n >= 0 ? rows(f->args.args[1], n, nu, XLA_FFI_DataType_F64) : NULL;
-  double* ga = n >= 0 ? rows(f->rets.rets[0], n, nu, XLA_FFI_DataType_F64) : NULL;
-  if (!a || !gu || !ga || task_of(f, nu, &t))
-    return wrong_shapes(f, "unicycle: expected float64 actions and cotangents (..., nu)");
-  for (int64_t i = 0; i < n; i++) uc_task_torques_vjp(&t, nu, a + i * nu, gu + i * nu, ga + i * nu);
-  return NULL;
+  return torques_call(f, 1);
 }
 
 PyObject* ucp_jax_handlers(PyObject* self, PyObject* args)
