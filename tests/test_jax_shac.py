@@ -1,0 +1,69 @@
+"""unicycle.learn.jax_shac: SHAC in JAX on the functional env, one jitted iteration (window
+rollout through the C step and task reverse modes, actor update, critic TD(lambda) fit,
+target update): deterministic per seed, and a short Balance run that learns to stay up.
+The full time-to-solve runs belong in benchmarks, not here. In a subprocess, as
+tests/test_jax_step.py explains."""
+
+import importlib.util
+import json
+import subprocess
+import sys
+
+import pytest
+from conftest import ROOT
+
+pytestmark = pytest.mark.skipif(
+    any(importlib.util.find_spec(m) is None for m in ("jax", "optax", "torch")),
+    reason="needs jax, optax (and torch: unicycle.learn's package)")
+
+SCRIPT = r"""
+import json
+import numpy as np
+import jax
+jax.config.update("jax_enable_x64", True)
+from unicycle.learn.jax_shac import JaxSHAC
+from unicycle.learn.shac import SHACConfig
+
+out = {}
+L = JaxSHAC("unicycle/Balance-v1", n=32, config=SHACConfig(seed=3), total_iters=80)
+def run(seed, iters):
+    ts = L.init(seed)
+    for _ in range(iters):
+        ts, stats = L.iteration(ts)
+    return ts, stats
+a, _ = run(3, 3)
+b, _ = run(3, 3)
+c, _ = run(4, 3)
+same = lambda x, y: all(bool(np.array_equal(p, q)) for p, q in
+                        zip(jax.tree.leaves(x), jax.tree.leaves(y)))
+out["same_seed_bits"] = same(a, b)
+out["other_seed_differs"] = not same(a.actor, c.actor)
+out["before"] = L.evaluate(L.init(3), jax.random.PRNGKey(11), n=50, steps=300)
+ts, stats = run(3, 80)
+out["after"] = L.evaluate(ts, jax.random.PRNGKey(11), n=50, steps=300)
+out["finite"] = all(bool(np.isfinite(v)) for v in stats.values())
+print(json.dumps(out))
+"""
+
+
+@pytest.fixture(scope="module")
+def runs():
+    res = subprocess.run([sys.executable, "-c", SCRIPT], capture_output=True, text=True,
+                         cwd=ROOT, timeout=900)
+    assert res.returncode == 0, res.stderr[-3000:]
+    return json.loads(res.stdout.strip().splitlines()[-1])
+
+
+def test_runs_are_deterministic_per_seed(runs):
+    assert runs["same_seed_bits"] and runs["other_seed_differs"]
+
+
+def test_a_short_run_learns_to_balance(runs):
+    """80 iterations of 32 envs x 32 steps (82k env-steps): from an untrained actor whose
+    50 evaluation episodes all fall within 3 s to all 50 upright for 3 s, a return near the
+    300 of a perfect balance (1 per step)"""
+    ret0, alive0 = runs["before"]
+    ret, alive = runs["after"]
+    assert alive0 < 0.5 and ret0 < 200
+    assert alive == 1.0 and ret > 290, runs["after"]
+    assert runs["finite"]

@@ -1,0 +1,239 @@
+"""SHAC (Xu et al., ICLR 2022) in JAX on the functional env (`unicycle.jax.make`): one
+iteration, the window's rollout through the simulator (`lax.scan` of the vmapped env step,
+the C step's and the task's reverse modes), the actor's update (optax Adam, the gradient's
+norm clipped), the critic's TD(lambda) fit and the target critic's soft update, is ONE
+jitted function, `JaxSHAC.iteration`, of a pytree `TrainState`; runs are deterministic per
+seed. The algorithm is `unicycle.learn.shac.SHAC`'s (docs/rl.md, "Learning from the
+gradients"), its hyperparameters `SHACConfig`'s; the formulas of the task are the C
+kernel's, with their C gradients (no restatement here).
+
+Needs jax, optax and gymnasium; `import unicycle.learn` needs torch (its package)."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optax
+
+from .. import jax as uj
+from .shac import SHACConfig
+
+__all__ = ["JaxSHAC", "TrainState"]
+
+
+def _mlp_init(key, sizes, last_scale=1.0):
+    """tanh MLP layers [(W, b)] of `sizes`, Glorot-uniform, the last layer scaled"""
+    layers = []
+    keys = jax.random.split(key, len(sizes) - 1)
+    for k, (a, b) in zip(keys, zip(sizes[:-1], sizes[1:])):
+        lim = np.sqrt(6.0 / (a + b))
+        layers.append((jax.random.uniform(k, (a, b), jnp.float64, -lim, lim), jnp.zeros(b)))
+    w, b = layers[-1]
+    layers[-1] = (w * last_scale, b)
+    return layers
+
+
+def _mlp(layers, x):
+    for w, b in layers[:-1]:
+        x = jnp.tanh(x @ w + b)
+    w, b = layers[-1]
+    return x @ w + b
+
+
+@dataclasses.dataclass(frozen=True)
+class TrainState:
+    """Everything an iteration reads and writes: the envs' states (`unicycle.jax.State`,
+    vmapped), their episode step counts, the actor, critic and target critic parameters,
+    the two optimizers' states, the observation normalizer (count, mean, M2), the key."""
+
+    env: object
+    steps: jax.Array
+    actor: list
+    critic: list
+    target: list
+    actor_opt: object
+    critic_opt: object
+    norm: tuple
+    key: jax.Array
+
+
+jax.tree_util.register_pytree_node(
+    TrainState, lambda s: ([getattr(s, f.name) for f in dataclasses.fields(s)], None),
+    lambda _, leaves: TrainState(*leaves))
+
+
+class JaxSHAC:
+    """SHAC over `n` envs of `env_id` (`unicycle/Balance-v1`, `unicycle/Ride-v1`; `options`
+    as `unicycle.jax.make` takes them), `config` a `SHACConfig` (its `horizon`, `gamma`,
+    `lam`, learning rates, critic epochs and minibatches, `target_tau`, `grad_clip`, `net`,
+    `seed`; the late window, action noise and `through_caps` are the torch learner's only),
+    the learning rates decayed linearly to `lr_final` over `total_iters`."""
+
+    def __init__(self, env_id="unicycle/Balance-v1", n=64, config=None, total_iters=1000,
+                 **options):
+        self.cfg = c = config or SHACConfig()
+        self.env = uj.make(env_id, **options)
+        self.n, self.total_iters = int(n), int(total_iters)
+        if self.n < c.critic_minibatches or (self.n * c.horizon) % c.critic_minibatches:
+            raise ValueError(f"n: expected n * horizon divisible by critic_minibatches "
+                             f"({c.critic_minibatches}), got n = {n}")
+
+        def adam(lr):
+            sched = optax.linear_schedule(lr, lr * c.lr_final, self.total_iters)
+            return optax.chain(optax.clip_by_global_norm(c.grad_clip),
+                               optax.adam(sched, b1=0.7, b2=0.95))
+
+        self.actor_tx = adam(c.actor_lr)
+        self.critic_tx = optax.adam(optax.linear_schedule(
+            c.critic_lr, c.critic_lr * c.lr_final,
+            self.total_iters * c.critic_epochs * c.critic_minibatches), b1=0.7, b2=0.95)
+        self.iteration = jax.jit(self._iteration)
+
+    # ---- the state
+    def init(self, seed=None):
+        """The first `TrainState` of a run (seed: the config's by default)."""
+        c, env = self.cfg, self.env
+        key = jax.random.PRNGKey(c.seed if seed is None else seed)
+        key, ka, kc, ke = jax.random.split(key, 4)
+        nobs, nu = env.observation_size, env.action_size
+        actor = _mlp_init(ka, (nobs, *c.net, nu), last_scale=0.01)
+        critic = _mlp_init(kc, (nobs, *c.net, 1))
+        es = jax.vmap(env.reset)(jax.random.split(ke, self.n))
+        obs = es.obs.astype(jnp.float64)
+        norm = (jnp.asarray(float(self.n)), obs.mean(0), obs.var(0) * self.n)
+        return TrainState(es, jnp.zeros(self.n, jnp.int32), actor, critic, critic,
+                          self.actor_tx.init(actor), self.critic_tx.init(critic), norm, key)
+
+    @staticmethod
+    def normalize(norm, obs):
+        count, mean, m2 = norm
+        return jnp.clip((obs - mean) / jnp.sqrt(m2 / count + 1e-8), -10.0, 10.0)
+
+    def act(self, ts, obs):
+        """Deterministic actions (..., nu) in [-1, 1] for raw observations (..., nobs)."""
+        return jnp.tanh(_mlp(ts.actor, self.normalize(ts.norm, obs.astype(jnp.float64))))
+
+    # ---- one iteration
+    def _rollout(self, actor, ts):
+        """the window from ts's envs under `actor`: the actor's loss (minus the mean
+        discounted window return with the target critic's tail) and what the critic fits"""
+        c, env, h = self.cfg, self.env, self.cfg.horizon
+        value = lambda obs: _mlp(ts.target, self.normalize(ts.norm, obs))[..., 0]  # noqa: E731
+        keys = jax.random.split(ts.key, h + 1)
+
+        def body(carry, key):
+            es, steps, disc, total = carry
+            obs = es.obs.astype(jnp.float64)
+            a = jnp.tanh(_mlp(actor, self.normalize(ts.norm, obs)))
+            nxt = jax.vmap(env.step)(es, a)
+            steps = steps + 1
+            fell = nxt.done > 0
+            timed_out = (steps >= env.episode_length) & ~fell
+            r = nxt.reward
+            total = total + disc * r
+            v_next = value(nxt.obs.astype(jnp.float64))
+            total = total + jnp.where(timed_out, disc * c.gamma * v_next, 0.0)
+            done = fell | timed_out
+            fresh = jax.vmap(env.reset)(jax.random.split(key, self.n),
+                                        nxt.pipeline_state.params)
+            pick = lambda f, s: jnp.where(  # noqa: E731
+                done.reshape(done.shape + (1,) * (s.ndim - 1)), f, s)
+            es = jax.tree.map(pick, fresh, nxt)
+            out = (jax.lax.stop_gradient(obs), jax.lax.stop_gradient(r),
+                   jax.lax.stop_gradient(jnp.where(fell, 0.0, v_next)), done, fell)
+            return (es, jnp.where(done, 0, steps), jnp.where(done, 1.0, disc * c.gamma),
+                    total), out
+
+        init = (ts.env, ts.steps, jnp.ones(self.n), jnp.zeros(self.n))
+        (es, steps, disc, total), (obs, rew, v_next, done, fell) = jax.lax.scan(
+            body, init, keys[:h])
+        # the window's tail: the target critic at the last state, for envs still running
+        total = total + disc * value(es.obs.astype(jnp.float64))
+        loss = -jnp.sum(total) / (self.n * h)
+        return loss, (es, steps, obs, rew, v_next, done, fell, keys[h])
+
+    def _targets(self, rew, v_next, done):
+        """TD(lambda) targets of the window (h, n), cut where an episode ends"""
+        c = self.cfg
+
+        def back(nxt, x):
+            r, v, cut = x
+            g = jnp.where(cut, r + c.gamma * v, r + c.gamma * ((1 - c.lam) * v + c.lam * nxt))
+            return g, g
+
+        last = rew[-1] + c.gamma * v_next[-1]
+        _, g = jax.lax.scan(back, last, (rew[:-1], v_next[:-1], done[:-1]), reverse=True)
+        return jnp.concatenate([g, last[None]])
+
+    def _fit_critic(self, ts, key, X, Y):
+        c = self.cfg
+        m = X.shape[0] // c.critic_minibatches
+
+        def loss(p, x, y):
+            return jnp.mean((_mlp(p, x)[..., 0] - y) ** 2)
+
+        def epoch(carry, k):
+            p, opt = carry
+            idx = jax.random.permutation(k, X.shape[0]).reshape(c.critic_minibatches, m)
+
+            def mb(carry, i):
+                p, opt = carry
+                val, g = jax.value_and_grad(loss)(p, X[i], Y[i])
+                upd, opt = self.critic_tx.update(g, opt, p)
+                return (optax.apply_updates(p, upd), opt), val
+            (p, opt), vals = jax.lax.scan(mb, (p, opt), idx)
+            return (p, opt), jnp.mean(vals)
+
+        (p, opt), losses = jax.lax.scan(epoch, (ts.critic, ts.critic_opt),
+                                        jax.random.split(key, c.critic_epochs))
+        return p, opt, losses[-1]
+
+    def _iteration(self, ts):
+        c = self.cfg
+        (loss, aux), g = jax.value_and_grad(self._rollout, has_aux=True)(ts.actor, ts)
+        es, steps, obs, rew, v_next, done, fell, key = aux
+        gnorm = optax.global_norm(g)
+        upd, actor_opt = self.actor_tx.update(g, ts.actor_opt, ts.actor)
+        finite = jnp.isfinite(gnorm)
+        actor = jax.tree.map(lambda p, u: jnp.where(finite, p + u, p), ts.actor, upd)
+        actor_opt = jax.tree.map(lambda new, old: jnp.where(finite, new, old), actor_opt,
+                                 ts.actor_opt)
+        Y = self._targets(rew, v_next, done).reshape(-1)
+        X = self.normalize(ts.norm, obs.reshape(-1, obs.shape[-1]))
+        key, kc = jax.random.split(key)
+        critic, critic_opt, closs = self._fit_critic(ts, kc, X, Y)
+        target = jax.tree.map(lambda t, p: c.target_tau * t + (1 - c.target_tau) * p,
+                              ts.target, critic)
+        # the normalizer: the window's raw observations merged in (Chan et al.)
+        count, mean, m2 = ts.norm
+        raw = obs.reshape(-1, obs.shape[-1])
+        k = raw.shape[0]
+        bmean, bm2 = raw.mean(0), raw.var(0) * k
+        delta, total = bmean - mean, count + k
+        norm = (total, mean + delta * k / total, m2 + bm2 + delta ** 2 * count * k / total)
+        ts = TrainState(es, steps, actor, critic, target, actor_opt, critic_opt, norm, key)
+        stats = {"actor_loss": loss, "critic_loss": closs, "grad_norm": gnorm,
+                 "falls": jnp.sum(fell), "mean_reward": jnp.mean(rew)}
+        return ts, stats
+
+    def evaluate(self, ts, key, n=100, steps=None):
+        """(the mean return, the fraction without a fall) of n fresh episodes of `steps`
+        control steps (default the id's length) under the deterministic actor"""
+        env, T = self.env, int(steps or self.env.episode_length)
+
+        def run(key):
+            es = jax.vmap(env.reset)(jax.random.split(key, n))
+
+            def body(carry, _):
+                es, alive, ret = carry
+                es = jax.vmap(env.step)(es, self.act(ts, es.obs))
+                ret = ret + jnp.where(alive, es.reward, 0.0)
+                return (es, alive & (es.done == 0), ret), None
+            (es, alive, ret), _ = jax.lax.scan(body, (es, jnp.ones(n, bool), jnp.zeros(n)),
+                                               None, length=T)
+            return jnp.mean(ret), jnp.mean(alive)
+        ret, alive = jax.jit(run)(key)
+        return float(ret), float(alive)
