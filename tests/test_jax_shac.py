@@ -42,6 +42,21 @@ out["before"] = L.evaluate(L.init(3), jax.random.PRNGKey(11), n=50, steps=300)
 ts, stats = run(3, 80)
 out["after"] = L.evaluate(ts, jax.random.PRNGKey(11), n=50, steps=300)
 out["finite"] = all(bool(np.isfinite(v)) for v in stats.values())
+
+# the exported SB3 zip acts as the learner does (float32 policy, VecNormalize's statistics)
+import tempfile, os
+from stable_baselines3 import PPO
+from stable_baselines3.common.vec_env import VecNormalize
+from unicycle.learn.jax_shac import export_sb3
+from unicycle.sb3 import make_vec_env
+with tempfile.TemporaryDirectory() as d:
+    path, vn = export_sb3(L, ts, "unicycle/Balance-v1", os.path.join(d, "policy.zip"))
+    model = PPO.load(path, device="cpu")
+    venv = VecNormalize.load(vn, make_vec_env("unicycle/Balance-v1", num_envs=1, seed=0))
+obs = np.asarray(jax.vmap(L.env.reset)(jax.random.split(jax.random.PRNGKey(5), 16)).obs)
+mine = np.asarray(L.act(ts, obs))
+sb3, _ = model.predict(venv.normalize_obs(obs), deterministic=True)
+out["export_err"] = float(np.max(np.abs(np.clip(mine, -1, 1) - sb3)))
 print(json.dumps(out))
 """
 
@@ -67,3 +82,8 @@ def test_a_short_run_learns_to_balance(runs):
     assert alive0 < 0.5 and ret0 < 200
     assert alive == 1.0 and ret > 290, runs["after"]
     assert runs["finite"]
+
+
+def test_the_exported_sb3_policy_acts_as_the_learner(runs):
+    """PPO.load of the zip and its VecNormalize give the learner's actions to float32"""
+    assert runs["export_err"] <= 1e-5, runs["export_err"]

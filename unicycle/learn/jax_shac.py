@@ -73,8 +73,10 @@ class JaxSHAC:
     the learning rates decayed linearly to `lr_final` over `total_iters`."""
 
     def __init__(self, env_id="unicycle/Balance-v1", n=64, config=None, total_iters=1000,
-                 **options):
+                 critic=True, **options):
         self.cfg = c = config or SHACConfig()
+        #: False: APG (analytic policy gradients), the window's return alone, no critic
+        self.use_critic = bool(critic)
         self.env = uj.make(env_id, **options)
         self.n, self.total_iters = int(n), int(total_iters)
         if self.n < c.critic_minibatches or (self.n * c.horizon) % c.critic_minibatches:
@@ -91,6 +93,7 @@ class JaxSHAC:
             c.critic_lr, c.critic_lr * c.lr_final,
             self.total_iters * c.critic_epochs * c.critic_minibatches), b1=0.7, b2=0.95)
         self.iteration = jax.jit(self._iteration)
+        self._evals = {}  # the compiled evaluations, per (episodes, steps)
 
     # ---- the state
     def init(self, seed=None):
@@ -109,25 +112,31 @@ class JaxSHAC:
 
     @staticmethod
     def normalize(norm, obs):
+        """SB3's VecNormalize of the running (count, mean, M2): clip((obs - mean) /
+        sqrt(var + 1e-8), -10, 10)"""
         count, mean, m2 = norm
         return jnp.clip((obs - mean) / jnp.sqrt(m2 / count + 1e-8), -10.0, 10.0)
 
     def act(self, ts, obs):
-        """Deterministic actions (..., nu) in [-1, 1] for raw observations (..., nobs)."""
-        return jnp.tanh(_mlp(ts.actor, self.normalize(ts.norm, obs.astype(jnp.float64))))
+        """Deterministic actions (..., nu) for raw observations (..., nobs): SB3 MlpPolicy's
+        mean action (`unicycle.learn.shac.Actor`'s), which the env clips to [-1, 1]"""
+        return _mlp(ts.actor, self.normalize(ts.norm, obs.astype(jnp.float64)))
 
     # ---- one iteration
     def _rollout(self, actor, ts):
         """the window from ts's envs under `actor`: the actor's loss (minus the mean
         discounted window return with the target critic's tail) and what the critic fits"""
         c, env, h = self.cfg, self.env, self.cfg.horizon
-        value = lambda obs: _mlp(ts.target, self.normalize(ts.norm, obs))[..., 0]  # noqa: E731
+        def value(obs):
+            if not self.use_critic:
+                return jnp.zeros(obs.shape[:-1])
+            return _mlp(ts.target, self.normalize(ts.norm, obs))[..., 0]
         keys = jax.random.split(ts.key, h + 1)
 
         def body(carry, key):
             es, steps, disc, total = carry
             obs = es.obs.astype(jnp.float64)
-            a = jnp.tanh(_mlp(actor, self.normalize(ts.norm, obs)))
+            a = _mlp(actor, self.normalize(ts.norm, obs))
             nxt = jax.vmap(env.step)(es, a)
             steps = steps + 1
             fell = nxt.done > 0
@@ -204,7 +213,10 @@ class JaxSHAC:
         Y = self._targets(rew, v_next, done).reshape(-1)
         X = self.normalize(ts.norm, obs.reshape(-1, obs.shape[-1]))
         key, kc = jax.random.split(key)
-        critic, critic_opt, closs = self._fit_critic(ts, kc, X, Y)
+        if self.use_critic:
+            critic, critic_opt, closs = self._fit_critic(ts, kc, X, Y)
+        else:
+            critic, critic_opt, closs = ts.critic, ts.critic_opt, jnp.zeros(())
         target = jax.tree.map(lambda t, p: c.target_tau * t + (1 - c.target_tau) * p,
                               ts.target, critic)
         # the normalizer: the window's raw observations merged in (Chan et al.)
@@ -223,8 +235,11 @@ class JaxSHAC:
         """(the mean return, the fraction without a fall) of n fresh episodes of `steps`
         control steps (default the id's length) under the deterministic actor"""
         env, T = self.env, int(steps or self.env.episode_length)
+        if (n, T) in self._evals:
+            ret, alive = self._evals[n, T](ts, key)
+            return float(ret), float(alive)
 
-        def run(key):
+        def run(ts, key):
             es = jax.vmap(env.reset)(jax.random.split(key, n))
 
             def body(carry, _):
@@ -235,5 +250,35 @@ class JaxSHAC:
             (es, alive, ret), _ = jax.lax.scan(body, (es, jnp.ones(n, bool), jnp.zeros(n)),
                                                None, length=T)
             return jnp.mean(ret), jnp.mean(alive)
-        ret, alive = jax.jit(run)(key)
-        return float(ret), float(alive)
+        self._evals[n, T] = jax.jit(run)
+        return self.evaluate(ts, key, n, T)
+
+
+def export_sb3(learner, ts, env_id, path, vecnormalize_path=None):
+    """`unicycle.learn.shac.export_sb3` of a `JaxSHAC` run's `TrainState`: the actor (and
+    critic) as a Stable-Baselines3 PPO zip at `path` with its `VecNormalize` pickle, through
+    the torch learner's modules (the same layers: tanh MLPs, a linear action head)."""
+    import types
+
+    import torch
+
+    from . import shac
+
+    nobs, nu = learner.env.observation_size, learner.env.action_size
+    actor, critic = shac.Actor(nobs, nu, learner.cfg.net), shac.Critic(nobs, learner.cfg.net)
+
+    def load(mlp_layers, seq, head):
+        linears = [m for m in seq if isinstance(m, torch.nn.Linear)] + [head]
+        with torch.no_grad():
+            for lin, (w, b) in zip(linears, mlp_layers):
+                lin.weight.copy_(torch.from_numpy(np.asarray(w).T.copy()))
+                lin.bias.copy_(torch.from_numpy(np.asarray(b).copy()))
+
+    load(ts.actor, actor.policy_net, actor.action_net)
+    load(ts.critic, critic.value_net_body, critic.value_net)
+    count, mean, m2 = (np.asarray(v) for v in ts.norm)
+    norm = shac.Normalizer(nobs, clip=10.0, eps=1e-8)
+    norm.mean, norm.var = torch.from_numpy(mean.copy()), torch.from_numpy(m2 / count)
+    norm.count = float(count)
+    like = types.SimpleNamespace(cfg=learner.cfg, actor=actor, critic=critic, norm=norm)
+    return shac.export_sb3(like, env_id, path, vecnormalize_path)

@@ -1,0 +1,59 @@
+"""python -m unicycle.learn train (unicycle/learn/__main__.py): a short schedule writes the
+policy zip, its VecNormalize pickle, the curve and the result; the --max-seconds guard stops
+a run before its schedule, says so on stderr and in result.json, and exits 3 unless
+--allow-partial. In subprocesses (JAX, as tests/test_jax_step.py explains)."""
+
+import csv
+import importlib.util
+import json
+import subprocess
+import sys
+
+import pytest
+from conftest import ROOT
+
+pytestmark = pytest.mark.skipif(
+    any(importlib.util.find_spec(m) is None for m in ("jax", "optax", "torch",
+                                                      "stable_baselines3")),
+    reason="needs jax, optax, torch and stable-baselines3")
+
+SHORT = ["--env", "unicycle/Balance-v1", "--seed", "1", "--iterations", "4", "--envs", "8",
+         "--horizon", "8", "--eval-every", "2", "--eval-episodes", "4", "--no-progress"]
+
+
+def _train(out, *extra):
+    return subprocess.run([sys.executable, "-m", "unicycle.learn", "train", "--out", str(out),
+                           *SHORT, *extra], capture_output=True, text=True, cwd=ROOT,
+                          timeout=600)
+
+
+def test_a_short_schedule_writes_the_policy_curve_and_result(tmp_path):
+    res = _train(tmp_path, "--algo", "shac")
+    assert res.returncode == 0, res.stderr[-3000:]
+    r = json.loads((tmp_path / "result.json").read_text())
+    assert r["iterations"] == r["iterations_planned"] == 4 and not r["partial"]
+    assert r["env_steps"] == 4 * 8 * 8 and r["stopped_by"] is None
+    assert 0 <= r["eval_no_fall"] <= 1 and r["eval_return"] > 0
+    rows = list(csv.DictReader((tmp_path / "curve.csv").open()))
+    assert [int(x["iteration"]) for x in rows] == [1, 2, 3, 4]
+    check = ("from stable_baselines3 import PPO; import sys; "
+             "m = PPO.load(sys.argv[1], device='cpu'); print(m.policy.action_space.shape)")
+    load = subprocess.run([sys.executable, "-c", check, str(tmp_path / "policy.zip")],
+                          capture_output=True, text=True, cwd=ROOT, timeout=300)
+    assert load.returncode == 0 and load.stdout.strip() == "(4,)", load.stderr[-2000:]
+    assert (tmp_path / "policy.vecnormalize.pkl").stat().st_size > 0
+
+
+def test_the_time_guard_stops_says_so_and_fails_unless_allowed(tmp_path):
+    res = _train(tmp_path / "a", "--algo", "apg", "--max-seconds", "0")
+    assert res.returncode == 3
+    assert "--max-seconds 0 stopped the run at iteration 0 of 4" in res.stderr
+    r = json.loads((tmp_path / "a" / "result.json").read_text())
+    assert r["partial"] and r["stopped_by"] == "max-seconds" and r["iterations"] == 0
+    res = _train(tmp_path / "b", "--algo", "apg", "--max-seconds", "0", "--allow-partial")
+    assert res.returncode == 0 and "stopped the run" in res.stderr
+
+
+def test_ppo_is_refused_by_name(tmp_path):
+    res = _train(tmp_path, "--algo", "ppo")
+    assert res.returncode == 2 and "--algo ppo is not available yet" in res.stderr

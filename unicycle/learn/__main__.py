@@ -1,0 +1,121 @@
+"""python -m unicycle.learn train --env ID --algo shac|apg --seed K --max-seconds S --out DIR
+
+Trains a policy on the functional JAX env (unicycle.learn.jax_shac: SHAC, or APG without its
+critic) for a schedule of `--iterations` (each `--envs` envs x the window's steps), and
+writes DIR/policy.zip with DIR/policy.vecnormalize.pkl beside it (Stable-Baselines3's
+`PPO.load`, scored by examples/evaluate.py), DIR/curve.csv and DIR/result.json. A progress
+bar shows the iteration, env-steps/s and the held-out score (`--eval-every` iterations: the
+mean return and the fraction of `--eval-episodes` fresh episodes without a fall, from keys
+the training never draws). `--max-seconds` is only a guard: when it stops a run before its
+schedule ends, the run says so on stderr and in result.json ("partial": true) and exits 3,
+unless `--allow-partial` (then 0). `--algo ppo` is not available yet (exit 2).
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import os
+import sys
+import time
+
+ALGOS = ("shac", "apg", "ppo")
+
+
+def _parser():
+    ap = argparse.ArgumentParser(prog="python -m unicycle.learn", description=__doc__)
+    sub = ap.add_subparsers(dest="command", required=True)
+    t = sub.add_parser("train", help="train a policy (see the module's help)")
+    t.add_argument("--env", default="unicycle/Balance-v1")
+    t.add_argument("--algo", choices=ALGOS, default="shac")
+    t.add_argument("--seed", type=int, default=0)
+    t.add_argument("--max-seconds", type=float, default=None,
+                   help="a guard on wall time; the schedule is --iterations")
+    t.add_argument("--out", required=True)
+    t.add_argument("--iterations", type=int, default=200)
+    t.add_argument("--envs", type=int, default=64)
+    t.add_argument("--horizon", type=int, default=32)
+    t.add_argument("--eval-every", type=int, default=20)
+    t.add_argument("--eval-episodes", type=int, default=100)
+    t.add_argument("--allow-partial", action="store_true")
+    t.add_argument("--no-progress", action="store_true")
+    return ap
+
+
+def train(a):
+    if a.algo == "ppo":
+        print("train: --algo ppo is not available yet (shac, apg)", file=sys.stderr)
+        return 2
+    for name in ("iterations", "envs", "horizon", "eval_every", "eval_episodes"):
+        if getattr(a, name) < 1:
+            print(f"train: --{name.replace('_', '-')}: expected an int >= 1, got "
+                  f"{getattr(a, name)}", file=sys.stderr)
+            return 2
+    import jax
+
+    jax.config.update("jax_enable_x64", True)
+    from .jax_shac import JaxSHAC, export_sb3
+    from .shac import SHACConfig
+
+    os.makedirs(a.out, exist_ok=True)
+    t0 = time.perf_counter()
+    learner = JaxSHAC(a.env, n=a.envs, config=SHACConfig(seed=a.seed, horizon=a.horizon),
+                      total_iters=a.iterations, critic=a.algo == "shac")
+    ts = learner.init(a.seed)
+    held_out = jax.random.fold_in(jax.random.PRNGKey(a.seed), 0x5EED)  # never a training key
+    try:
+        from tqdm import tqdm
+        bar = None if a.no_progress else tqdm(total=a.iterations, unit="it", file=sys.stderr)
+    except ImportError:
+        bar = None
+    rows, score, stopped, it = [], (float("nan"), float("nan")), False, 0
+    per_iter = a.envs * a.horizon
+    for it in range(1, a.iterations + 1):
+        if a.max_seconds is not None and time.perf_counter() - t0 > a.max_seconds:
+            stopped, it = True, it - 1
+            break
+        ts, stats = learner.iteration(ts)
+        if it % a.eval_every == 0 or it == a.iterations:
+            score = learner.evaluate(ts, held_out, n=a.eval_episodes)
+        seconds = time.perf_counter() - t0
+        rows.append({"iteration": it, "env_steps": it * per_iter, "seconds": round(seconds, 3),
+                     "mean_reward": float(stats["mean_reward"]), "falls": int(stats["falls"]),
+                     "eval_return": score[0], "eval_no_fall": score[1]})
+        if bar is not None:
+            bar.update(1)
+            bar.set_postfix({"env-steps/s": f"{it * per_iter / seconds:,.0f}",
+                             "held-out": f"{score[0]:.1f} ({score[1]:.0%} up)"})
+    if bar is not None:
+        bar.close()
+    if not rows or rows[-1]["iteration"] % a.eval_every:
+        score = learner.evaluate(ts, held_out, n=a.eval_episodes)
+    policy, vecnorm = export_sb3(learner, ts, a.env, os.path.join(a.out, "policy.zip"))
+    with open(os.path.join(a.out, "curve.csv"), "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=list(rows[0]) if rows else ["iteration"])
+        w.writeheader()
+        w.writerows(rows)
+    seconds = time.perf_counter() - t0
+    result = {"env": a.env, "algo": a.algo, "seed": a.seed, "iterations": it,
+              "iterations_planned": a.iterations, "envs": a.envs, "horizon": a.horizon,
+              "env_steps": it * per_iter, "seconds": round(seconds, 3),
+              "partial": stopped, "stopped_by": "max-seconds" if stopped else None,
+              "eval_return": score[0], "eval_no_fall": score[1],
+              "eval_episodes": a.eval_episodes, "policy": policy, "vecnormalize": vecnorm}
+    with open(os.path.join(a.out, "result.json"), "w") as f:
+        json.dump(result, f, indent=1)
+    if stopped:
+        print(f"train: --max-seconds {a.max_seconds:g} stopped the run at iteration {it} of "
+              f"{a.iterations} (a partial policy was written; result.json says partial)",
+              file=sys.stderr)
+        return 0 if a.allow_partial else 3
+    return 0
+
+
+def main(argv=None):
+    a = _parser().parse_args(argv)
+    return train(a)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
