@@ -78,6 +78,9 @@ class Env:
     `action_size`, `backend`, `unwrapped`."""
 
     def __init__(self, env_id, **options):
+        if not jax.config.jax_enable_x64:
+            raise RuntimeError("unicycle.jax.make: the env is float64: "
+                               "jax.config.update('jax_enable_x64', True) first")
         try:
             spec = gymnasium.spec(env_id)
         except gymnasium.error.Error as e:

@@ -337,11 +337,11 @@ static XLA_FFI_Error* diff_call(XLA_FFI_CallFrame* f, int vjp)
   if (w) {
     /* 0: every worker the workspace has (the CPU count) */
     w->b.threads = threads > 0 && threads < w->b.max_threads ? threads : w->b.max_threads;
-    uc_batch_set_params(&w->b, p, w->param_status);
+    st = uc_batch_set_params(&w->b, p, w->param_status);
     /* a first slice of about a millisecond at a microsecond per env-substep (the VJP
      * about four times the step), the next ones sized by it */
     size_t first = (size_t)((vjp ? 2048 : 8192) / (substeps > 0 ? substeps : 1));
-    st = sliced(&w->b, first, vjp ? slice_vjp : slice_step, &a, mark);
+    if (st == UC_OK) st = sliced(&w->b, first, vjp ? slice_vjp : slice_step, &a, mark);
   }
   for (int64_t i = 0; st == UC_OK && i < n; i++) {
     int32_t ps = w->param_status[i];
