@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 torch = pytest.importorskip("torch")
-ut = pytest.importorskip("unicycle.torch")
+import unicycle.torch as ut  # noqa: E402  (after torch: a broken import fails, not skips)
 
 
 @pytest.fixture(scope="module")
