@@ -83,7 +83,7 @@ static inline void UCL_FN(assemble_q)(const ucl_d* p, ucl_d psi, ucl_d beta, ucl
   UCL_FAIL(~UCL_FN(finite)(in, 7), UC_ERR_NONFINITE);
   /* plane coordinates relative to the wheel centre; the frames' Ry(t)
    * sends (a, 0, b) to (a cos t + b sin t, 0, -a sin t + b cos t) */
-  const ucl_d e1 = p[5], e2 = p[6], e3 = p[7], e4 = p[8];
+  const ucl_d e1 = p[UCI_P_E1], e2 = p[UCI_P_E2], e3 = p[UCI_P_E3], e4 = p[UCI_P_E4];
   ucl_d sb, cb, sp, cp;
   UCL_FN(libm_sin_cos)(beta, &sb, &cb);
   UCL_FN(libm_sin_cos)(psi, &sp, &cp);

@@ -59,10 +59,9 @@ ucStatus uci_step(const ucModel* m, double* x, const double* Q, double dt, int s
     ucl_i pst = UC_OK;
     ucStatus st = rkg_step(m, work, Q, h, accel, ctx);
     if (st == UC_OK) {
-      ucl1_project(&lm, work, &pst);
+      ucl1_settle(&lm, work, &pst); /* the lane step's projection and finite test */
       st = (ucStatus)pst;
     }
-    if (st == UC_OK && !ucu_all_finite(work, UC_NX)) st = UC_ERR_NONFINITE;
     if (st != UC_OK) return st;
   }
   memcpy(x, work, sizeof work);

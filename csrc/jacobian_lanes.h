@@ -72,7 +72,7 @@ static inline void UCL_FN(manifold_tangent)(const UCL_FN(model) * m, const ucl_d
     }
   }
   /* rolling: x0' = r psi' cos(alpha), y0' = r psi' sin(alpha) */
-  ucl_d r = m->p[11], sa = sc[2], ca = sc[3], w = r * qd[UC_PSI];
+  ucl_d r = m->p[UCI_P_R_W], sa = sc[2], ca = sc[3], w = r * qd[UC_PSI];
   for (int c = 0; c < nd; c++) {
     ucl_d dpsid = Xv[UC_PSI][c], dal = Xq[UC_ALPHA][c];
     Xv[UC_X0][c] = r * ca * dpsid - w * sa * dal;
@@ -84,35 +84,44 @@ static inline void UCL_FN(manifold_tangent)(const UCL_FN(model) * m, const ucl_d
   UCL_FAIL(~UCL_TRUE(acc == 0), UC_ERR_NONFINITE);
 }
 
-/* uci_accel_tangent: qdd (11) at x = (q, qd) with the bits of lane_step.h's
- * accel, and dqdd (11 x nd) along the directions dx (22 x nd) of x and dQ
- * (11 x UCL_ND, the same for every lane) of Q */
-static inline void UCL_FN(accel_tangent)(const UCL_FN(model) * m, const ucl_d* x, const ucl_d* Q,
-                                         const ucl_d (*dx)[UCL_ND], const double* dQ, int nd,
-                                         ucl_d* qdd, ucl_d (*dqdd)[UCL_ND], ucl_i* st)
-{
-  enum { ND = UCL_ND, NS = UCL_NSPEED, NF = UCL_NF };
-  const ucl_d *q = x, *qd = x + UC_NQ;
+/* one RKG stage's primal as both modes need it: the elimination (M9, the
+ * loop blocks, the null-space basis, the Cholesky factor, u1), the packed
+ * partials of (Phi, Psi) and the stage's rates psi', alpha' and force qa */
+typedef struct {
   UCL_FN(elim) e;
-  UCL_FN(eliminate)(m, q, qd, Q, &e, qdd, st);
+  ucl_d D[UCL_KKT_NNZ];
+  ucl_d qdpsi, qdal, qa;
+} UCL_FN(stage);
 
+/* a stage's primal: qdd (11) with lane_step.h's bits, and the stage's data
+ * for its tangent (stage_tangent) and its adjoint (vjp_lanes.h) */
+static inline void UCL_FN(stage_primal)(const UCL_FN(model) * m, const ucl_d* x, const ucl_d* Q,
+                                        UCL_FN(stage) * t, ucl_d* qdd, ucl_i* st)
+{
+  const ucl_d *q = x, *qd = x + UC_NQ;
+  UCL_FN(elim)* e = &t->e;
+  UCL_FN(eliminate)(m, q, qd, Q, e, qdd, st);
   /* the loop multipliers: B_k^T lam_k = the loop rows of M9 a + h9 - Q9 */
   ucl_d lam[UC_NLOOP];
-  for (int k = 0; k < 2; k++) {
-    static const int DEP_ROW[2][2] = {{4, 5}, {6, 7}};
-    ucl_d y[2], Bt[4] = {e.B[k][0], e.B[k][2], e.B[k][1], e.B[k][3]};
-    for (int d = 0; d < 2; d++) {
-      int i = DEP_ROW[k][d];
-      ucl_d s = e.h9[i] - e.Q9[i];
-      for (int j = 0; j < NS; j++) s += e.M9[i * NS + j] * e.u1[j];
-      y[d] = s;
-    }
-    UCL_FN(solve2)(Bt, y, lam + 2 * k);
-  }
-  ucl_d D[UCL_KKT_NNZ];
-  UCL_FN(kkt_partials)(m->p, e.sc, qd, e.u1, lam, D);
-  for (int i = 0; i < NS; i++) D[UCL_FN(KKT_DIAG)[i]] += m->friction[i + 2];
+  UCL_FN(loop_multipliers)(e, lam);
+  UCL_FN(kkt_partials)(m->p, e->sc, qd, e->u1, lam, t->D);
+  for (int i = 0; i < UCL_NSPEED; i++) t->D[UCL_FN(KKT_DIAG)[i]] += m->friction[i + 2];
+  ucl_d r = m->p[UCI_P_R_W], sa = e->sc[2], ca = e->sc[3];
+  t->qdpsi = qd[UC_PSI];
+  t->qdal = qd[UC_ALPHA];
+  t->qa = r * (-sa * Q[UC_X0] + ca * Q[UC_Y0]);
+}
 
+/* the derivative of a stage's accelerations: dqdd (11 x nd) along the
+ * directions dx (22 x nd) of its point and dQ (11 x UCL_ND, the same for
+ * every lane) of Q, from the stage's primal t */
+static inline void UCL_FN(stage_tangent)(const UCL_FN(model) * m, const UCL_FN(stage) * t,
+                                         const ucl_d (*dx)[UCL_ND], const double* dQ, int nd,
+                                         ucl_d (*dqdd)[UCL_ND], ucl_i* st)
+{
+  enum { ND = UCL_ND, NS = UCL_NSPEED, NF = UCL_NF };
+  const UCL_FN(elim)* e = &t->e;
+  const ucl_d* D = t->D;
   /* differentiating M9 a + h9 = Q9 + Al^T lam, Al a = -bl along a direction
    * leaves the same constrained solve with the force dQ9 - dPhi and the loop
    * bias dPsi: G = (dPhi, dPsi) = D dx over D's non-zeros */
@@ -124,9 +133,9 @@ static inline void UCL_FN(accel_tangent)(const UCL_FN(model) * m, const ucl_d* x
     const ucl_d* src = dx[col < 9 ? 2 + col : UC_NQ + 2 + (col - 9)];
     UCL_FN(row_axpy)(G[UCL_FN(KKT_NZ)[k][0]], D[UCL_FN(KKT_NZ)[k][2]], src, nd);
   }
-  ucl_d r = m->p[11], sa = e.sc[2], ca = e.sc[3];
+  ucl_d r = m->p[UCI_P_R_W], sa = e->sc[2], ca = e->sc[3];
   const ucl_d* dal = dx[UC_ALPHA];
-  ucl_d qa = r * (-sa * Q[UC_X0] + ca * Q[UC_Y0]);
+  ucl_d qa = t->qa;
   ucl_d du[NS][ND], rhs[NS][ND];
   for (int i = 0; i < NS; i++)
     for (int c = 0; c < nd; c++) rhs[i][c] = dQ[(i + 2) * ND + c] - G[i][c];
@@ -136,7 +145,7 @@ static inline void UCL_FN(accel_tangent)(const UCL_FN(model) * m, const ucl_d* x
   }
   /* the loops' dependent accelerations, B_k^-1 (-dPsi_k) */
   for (int k = 0; k < 2; k++) {
-    const ucl_d* Bk = e.B[k];
+    const ucl_d* Bk = e->B[k];
     ucl_d inv = 1 / (Bk[0] * Bk[3] - Bk[1] * Bk[2]);
     for (int c = 0; c < nd; c++) {
       ucl_d y0 = -G[9 + 2 * k][c], y1 = -G[10 + 2 * k][c];
@@ -145,14 +154,14 @@ static inline void UCL_FN(accel_tangent)(const UCL_FN(model) * m, const ucl_d* x
     }
   }
   for (int i = 0; i < NS; i++) {
-    const ucl_d* Mi = e.M9 + i * NS;
+    const ucl_d* Mi = e->M9 + i * NS;
     ucl_d m4 = Mi[4], m5 = Mi[5], m6 = Mi[6], m7 = Mi[7];
     for (int c = 0; c < nd; c++)
       rhs[i][c] -= m4 * du[4][c] + m5 * du[5][c] + m6 * du[6][c] + m7 * du[7][c];
   }
   /* f = G^T rhs, then the stage's Cholesky factor R = L L^T for every direction */
   ucl_d f[NF][ND];
-  const ucl_d *gp = e.gp, *gb = e.gb;
+  const ucl_d *gp = e->gp, *gb = e->gb;
   for (int c = 0; c < nd; c++) {
     f[0][c] = rhs[0][c] + gp[4] * rhs[4][c] + gp[5] * rhs[5][c] + gp[6] * rhs[6][c] +
               gp[7] * rhs[7][c];
@@ -162,7 +171,7 @@ static inline void UCL_FN(accel_tangent)(const UCL_FN(model) * m, const ucl_d* x
               gb[7] * rhs[7][c];
     f[4][c] = rhs[8][c];
   }
-  const ucl_d* L = e.R;
+  const ucl_d* L = e->R;
   for (int i = 0; i < NF; i++) {
     ucl_d inv = 1 / L[i * NF + i];
     for (int k = 0; k < i; k++) UCL_FN(row_axpy)(f[i], -L[i * NF + k], f[k], nd);
@@ -190,10 +199,10 @@ static inline void UCL_FN(accel_tangent)(const UCL_FN(model) * m, const ucl_d* x
 
   /* x0'' = r ca u0' - w sa, y0'' = r sa u0' + w ca, w = r psi' alpha' */
   const ucl_d *dpsid = dx[UC_NQ + UC_PSI], *dald = dx[UC_NQ + UC_ALPHA];
-  ucl_d u0 = e.u1[0], w = r * qd[UC_PSI] * qd[UC_ALPHA];
+  ucl_d u0 = e->u1[0], w = r * t->qdpsi * t->qdal;
   ucl_d acc = UCL_SPLAT(0.0);
   for (int c = 0; c < nd; c++) {
-    ucl_d dw = r * (dpsid[c] * qd[UC_ALPHA] + qd[UC_PSI] * dald[c]);
+    ucl_d dw = r * (dpsid[c] * t->qdal + t->qdpsi * dald[c]);
     dqdd[UC_X0][c] = r * ca * du[0][c] - r * sa * u0 * dal[c] - dw * sa - w * ca * dal[c];
     dqdd[UC_Y0][c] = r * sa * du[0][c] + r * ca * u0 * dal[c] + dw * ca - w * sa * dal[c];
   }
@@ -202,38 +211,47 @@ static inline void UCL_FN(accel_tangent)(const UCL_FN(model) * m, const ucl_d* x
   UCL_FAIL(~UCL_TRUE(acc == 0), UC_ERR_NONFINITE);
 }
 
+/* uci_accel_tangent: qdd (11) at x = (q, qd) with the bits of lane_step.h's
+ * accel, and dqdd (11 x nd) along the directions dx (22 x nd) of x and dQ
+ * (11 x UCL_ND) of Q */
+static inline void UCL_FN(accel_tangent)(const UCL_FN(model) * m, const ucl_d* x, const ucl_d* Q,
+                                         const ucl_d (*dx)[UCL_ND], const double* dQ, int nd,
+                                         ucl_d* qdd, ucl_d (*dqdd)[UCL_ND], ucl_i* st)
+{
+  UCL_FN(stage) t;
+  UCL_FN(stage_primal)(m, x, Q, &t, qdd, st);
+  UCL_FN(stage_tangent)(m, &t, dx, dQ, nd, dqdd, st);
+}
+
+/* stage s of an RKG step of x by h as both modes run it: its point y, its
+ * rates into k[s] and its primal into t */
+static inline void UCL_FN(rkg_stage)(const UCL_FN(model) * m, const ucl_d* x, ucl_d (*k)[UC_NX],
+                                     int s, double h, const ucl_d* Q, ucl_d* y, UCL_FN(stage) * t,
+                                     ucl_i* st)
+{
+  UCL_FN(rkg_point)(x, k, s, h, y, 0, UC_NX);
+  for (int i = 0; i < UC_NQ; i++) k[s][i] = y[UC_NQ + i];
+  UCL_FN(stage_primal)(m, y, Q, t, k[s] + UC_NQ, st);
+}
+
 /* lane_step.h's rkg with the tangent X riding along: each stage's
  * accelerations differentiated along the stage's tangent */
 static inline void UCL_FN(rkg_tangent)(const UCL_FN(model) * m, ucl_d* x, const ucl_d* Q, double h,
                                        ucl_d (*X)[UCL_ND], const double* dQ, int nd, ucl_i* st)
 {
+  enum { KS = UC_NX * UCL_ND }; /* from one stage's tangent to the next's */
   ucl_d k[4][UC_NX], y[UC_NX];
   ucl_d K[4][UC_NX][UCL_ND], Y[UC_NX][UCL_ND];
+  UCL_FN(stage) t;
   for (int s = 0; s < 4; s++) {
-    for (int i = 0; i < UC_NX; i++) y[i] = x[i];
-    for (int i = 0; i < UC_NX; i++)
-      for (int c = 0; c < nd; c++) Y[i][c] = X[i][c];
-    for (int j = 0; j < s; j++) {
-      double a = h * UCL_FN(RKG_A)[s][j];
-      if (a != 0) {
-        for (int i = 0; i < UC_NX; i++) y[i] += a * k[j][i];
-        for (int i = 0; i < UC_NX; i++)
-          for (int c = 0; c < nd; c++) Y[i][c] += a * K[j][i][c];
-      }
-    }
-    for (int i = 0; i < UC_NQ; i++) k[s][i] = y[UC_NQ + i];
+    UCL_FN(rkg_stage)(m, x, k, s, h, Q, y, &t, st);
+    for (int i = 0; i < UC_NX; i++) UCL_FN(rkg_point_n)(X[i], K[0][i], KS, s, h, Y[i], nd);
     for (int i = 0; i < UC_NQ; i++)
       for (int c = 0; c < nd; c++) K[s][i][c] = Y[UC_NQ + i][c];
-    UCL_FN(accel_tangent)(m, y, Q, (const ucl_d(*)[UCL_ND])Y, dQ, nd, k[s] + UC_NQ,
-                          K[s] + UC_NQ, st);
+    UCL_FN(stage_tangent)(m, &t, (const ucl_d(*)[UCL_ND])Y, dQ, nd, K[s] + UC_NQ, st);
   }
-  const double* b = UCL_FN(RKG_B);
-  for (int i = 0; i < UC_NX; i++)
-    x[i] += h * (b[0] * k[0][i] + b[1] * k[1][i] + b[2] * k[2][i] + b[3] * k[3][i]);
-  for (int i = 0; i < UC_NX; i++)
-    for (int c = 0; c < nd; c++)
-      X[i][c] += h * (b[0] * K[0][i][c] + b[1] * K[1][i][c] + b[2] * K[2][i][c] +
-                      b[3] * K[3][i][c]);
+  UCL_FN(rkg_sum)(x, k, h);
+  for (int i = 0; i < UC_NX; i++) UCL_FN(rkg_sum_n)(X[i], K[0][i], KS, h, nd);
 }
 
 /* W envs' step and its Jacobians: env l's model ms[l], start state xs[l]
@@ -261,8 +279,7 @@ void UCL_FN(jacobian_group)(const ucModel* const* ms, const double* const* xs,
   double h = dt / substeps;
   for (int s = 0; s < substeps; s++) {
     UCL_FN(rkg_tangent)(&m, x, Q, h, X, dQ, nd, st);
-    UCL_FN(project)(&m, x, st);
-    UCL_FAIL(~UCL_FN(finite)(x, UC_NX), UC_ERR_NONFINITE);
+    UCL_FN(settle)(&m, x, st);
     /* the projection holds psi, beta and moves the knees: its derivative is
      * the implicit function theorem's, the tangent put on the manifold */
     UCL_FN(manifold_tangent)(&m, x, X, nd, st);

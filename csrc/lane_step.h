@@ -212,7 +212,7 @@ UCL_INLINE void UCL_FN(elim_rate)(const UCL_FN(model) * m, const ucl_d* qd, cons
     UCL_FN(solve2)(e->B[k], yb, a0 + 4 + 2 * k);
   }
 
-  ucl_d r = m->p[11] /* r_w */, sa = sc[2], ca = sc[3];
+  ucl_d r = m->p[UCI_P_R_W], sa = sc[2], ca = sc[3];
   ucl_d* Q9 = e->Q9;
   for (int i = 0; i < NS; i++) Q9[i] = Q[i + 2];
   Q9[0] += r * (ca * Q[UC_X0] + sa * Q[UC_Y0]);
@@ -289,7 +289,7 @@ static inline void UCL_FN(complete_velocity)(const UCL_FN(model) * m, const ucl_
 {
   ucl_d J[UC_NLOOP * UC_NQ] = {0}, B[4];
   UCL_FN(loop_jacobian)(m->p, sc, J);
-  ucl_d r = m->p[11];
+  ucl_d r = m->p[UCI_P_R_W];
   qd[UC_X0] = r * qd[UC_PSI] * sc[3];
   qd[UC_Y0] = r * qd[UC_PSI] * sc[2];
   for (int k = 0; k < 2; k++) {
@@ -363,23 +363,39 @@ static const double UCL_FN(RKG_B)[4] = {
   1.0 / 6, (2 - 2 * UCL_SQRT1_2) / 6, (2 + 2 * UCL_SQRT1_2) / 6, 1.0 / 6,
 };
 
-/* stage t's point over the components [lo, hi): y = x + h sum_{j<t} a_tj k_j */
+/* stage t's point of n values whose stage derivatives stand ks apart from
+ * k (k[j * ks + i], j < t): y[i] = x[i] + h sum_{j<t} a_tj k_j[i]. The state
+ * (rkg_point) and the step Jacobians' tangent rows (jacobian_lanes.h) */
+static inline void UCL_FN(rkg_point_n)(const ucl_d* x, const ucl_d* k, int ks, int t, double h,
+                                       ucl_d* y, int n)
+{
+  const double* a = UCL_FN(RKG_A)[t];
+  for (int i = 0; i < n; i++) y[i] = x[i];
+  for (int j = 0; j < t; j++)
+    if (h * a[j] != 0)
+      for (int i = 0; i < n; i++) y[i] += h * a[j] * k[j * ks + i];
+}
+
+/* stage t's point over the state's components [lo, hi) */
 static inline void UCL_FN(rkg_point)(const ucl_d* x, ucl_d (*k)[UC_NX], int t, double h, ucl_d* y,
                                      int lo, int hi)
 {
-  const double* a = UCL_FN(RKG_A)[t];
-  for (int i = lo; i < hi; i++) y[i] = x[i];
-  for (int j = 0; j < t; j++)
-    if (h * a[j] != 0)
-      for (int i = lo; i < hi; i++) y[i] += h * a[j] * k[j][i];
+  UCL_FN(rkg_point_n)(x + lo, k[0] + lo, UC_NX, t, h, y + lo, hi - lo);
 }
 
-/* the step from the four stages' derivatives k: x += h sum_s b_s k_s */
-static inline void UCL_FN(rkg_sum)(ucl_d* x, ucl_d (*k)[UC_NX], double h)
+/* the step of n values from their four stage derivatives, ks apart from k:
+ * x[i] += h sum_s b_s k_s[i] */
+static inline void UCL_FN(rkg_sum_n)(ucl_d* x, const ucl_d* k, int ks, double h, int n)
 {
   const double* b = UCL_FN(RKG_B);
-  for (int i = 0; i < UC_NX; i++)
-    x[i] += h * (b[0] * k[0][i] + b[1] * k[1][i] + b[2] * k[2][i] + b[3] * k[3][i]);
+  for (int i = 0; i < n; i++)
+    x[i] += h * (b[0] * k[i] + b[1] * k[ks + i] + b[2] * k[2 * ks + i] + b[3] * k[3 * ks + i]);
+}
+
+/* the state's step from the four stages' derivatives k */
+static inline void UCL_FN(rkg_sum)(ucl_d* x, ucl_d (*k)[UC_NX], double h)
+{
+  UCL_FN(rkg_sum_n)(x, k[0], UC_NX, h, UC_NX);
 }
 
 /* one RKG step. Stage s's positions are x + h sum_j a_sj k_j over the
@@ -443,19 +459,32 @@ static inline void UCL_FN(load)(const ucModel* const* ms, const double* const* x
   }
 }
 
+/* what follows every RKG step of every path (the step, its Jacobians, its
+ * VJP, integrate.c's pluggable solve): the projection, then the test that
+ * the state is finite */
+static inline void UCL_FN(settle)(const UCL_FN(model) * m, ucl_d* x, ucl_i* st)
+{
+  UCL_FN(project)(m, x, st);
+  UCL_FAIL(~UCL_FN(finite)(x, UC_NX), UC_ERR_NONFINITE);
+}
+
+/* one substep of the primal: an RKG step of h with Q held, settled */
+static inline void UCL_FN(substep)(const UCL_FN(model) * m, ucl_d* x, const ucl_d* Q, double h,
+                                   ucl_i* st)
+{
+  UCL_FN(rkg)(m, x, Q, h, st);
+  UCL_FN(settle)(m, x, st);
+}
+
 /* the lanes' control step from x under Q held, in place: the checks, then
- * `substeps` RKG steps of dt / substeps, each projected (step_group and
- * assemble_lanes.h's diff_step_group) */
+ * `substeps` substeps of dt / substeps (step_group and assemble_lanes.h's
+ * diff_step_group) */
 static inline void UCL_FN(advance)(const UCL_FN(model) * m, ucl_d* x, const ucl_d* Q, double dt,
                                    int substeps, ucl_i* st)
 {
   UCL_FAIL(~UCL_FN(finite)(x, UC_NX) | ~UCL_FN(finite)(Q, UC_NQ), UC_ERR_NONFINITE);
   double h = dt / substeps;
-  for (int s = 0; s < substeps; s++) {
-    UCL_FN(rkg)(m, x, Q, h, st);
-    UCL_FN(project)(m, x, st);
-    UCL_FAIL(~UCL_FN(finite)(x, UC_NX), UC_ERR_NONFINITE);
-  }
+  for (int s = 0; s < substeps; s++) UCL_FN(substep)(m, x, Q, h, st);
 }
 
 #ifndef UCL_STAGES_ONLY /* the scalar stage files take the stages, not the group step */

@@ -48,7 +48,7 @@ void uci_step_vjp_lanes(int k, ucActuation act, const ucModel* const* ms, const 
   const uciLanes* top = uci_lanes();
   const ucModel* mp[UCI_MAX_LANES];
   const double *xp[UCI_MAX_LANES], *Qp[UCI_MAX_LANES], *gp[UCI_MAX_LANES];
-  double Q[UCI_MAX_LANES][UC_NQ], pad_gx[UC_NS], pad_gu[6];
+  double Q[UCI_MAX_LANES][UC_NQ], pad_gs[UC_NS], pad_gu[6];
   uciVjpOut op[UCI_MAX_LANES];
   int idx[UCI_MAX_LANES], g = 0;
   int32_t stl[UCI_MAX_LANES];
@@ -78,7 +78,7 @@ void uci_step_vjp_lanes(int k, ucActuation act, const ucModel* const* ms, const 
         xp[l] = xp[0];
         Qp[l] = Qp[0];
         gp[l] = gp[0];
-        op[l] = (uciVjpOut){NULL, pad_gx, pad_gu};
+        op[l] = (uciVjpOut){NULL, pad_gs, pad_gu};
       }
       p->vjp(mp, xp, Qp, gp, Qu, nu, dt, substeps, op, stl);
       for (int l = 0; l < g; l++) st[idx[l]] = stl[l];

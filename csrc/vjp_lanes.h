@@ -27,45 +27,16 @@
 
 enum { UCL_VJP_CKPT = 16 };
 
-/* one RKG stage as the reverse sweep needs it: the elimination (M9, the
- * loop blocks, the null-space basis, the Cholesky factor, u1), the packed
- * partials of (Phi, Psi) and the stage's rates psi', alpha' and force qa */
-typedef struct {
-  UCL_FN(elim) e;
-  ucl_d D[UCL_KKT_NNZ];
-  ucl_d qdpsi, qdal, qa;
-} UCL_FN(vstage);
-
-/* the primal of accel_tangent: qdd (11) with lane_step.h's bits and the
- * stage's data for accel_adjoint */
-static inline void UCL_FN(stage_primal)(const UCL_FN(model) * m, const ucl_d* x, const ucl_d* Q,
-                                        UCL_FN(vstage) * t, ucl_d* qdd, ucl_i* st)
-{
-  enum { NU = UCL_NSPEED };
-  /* accel_tangent's primal: the elimination, the loop multipliers, the partials */
-  const ucl_d *q = x, *qd = x + UC_NQ;
-  UCL_FN(elim)* e = &t->e;
-  UCL_FN(eliminate)(m, q, qd, Q, e, qdd, st);
-  ucl_d lam[UC_NLOOP];
-  UCL_FN(loop_multipliers)(e, lam);
-  UCL_FN(kkt_partials)(m->p, e->sc, qd, e->u1, lam, t->D);
-  for (int i = 0; i < NU; i++) t->D[UCL_FN(KKT_DIAG)[i]] += m->friction[i + 2];
-  ucl_d r = m->p[11], sa = e->sc[2], ca = e->sc[3];
-  t->qdpsi = qd[UC_PSI];
-  t->qdal = qd[UC_ALPHA];
-  t->qa = r * (-sa * Q[UC_X0] + ca * Q[UC_Y0]);
-}
-
 /* accel_tangent transposed: bq (11) the cotangent of dqdd; adds the
  * cotangents of dx to bx (22) and of dQ to bQ (11). The forward's steps in
  * reverse, each named by the forward line it undoes. */
-static inline void UCL_FN(accel_adjoint)(const UCL_FN(model) * m, const UCL_FN(vstage) * t,
+static inline void UCL_FN(accel_adjoint)(const UCL_FN(model) * m, const UCL_FN(stage) * t,
                                          const ucl_d* bq, ucl_d* bx, ucl_d* bQ)
 {
   enum { NU = UCL_NSPEED, NF = UCL_NF };
   const UCL_FN(elim)* e = &t->e;
   const ucl_d *gp = e->gp, *gb = e->gb, *L = e->R;
-  ucl_d r = m->p[11], sa = e->sc[2], ca = e->sc[3], u0 = e->u1[0];
+  ucl_d r = m->p[UCI_P_R_W], sa = e->sc[2], ca = e->sc[3], u0 = e->u1[0];
   ucl_d w = r * t->qdpsi * t->qdal;
   ucl_d bdu[NU], bf[NF], brhs[NU], bG[13];
   /* dqdd[2 + i] = du[i] */
@@ -151,7 +122,7 @@ static inline void UCL_FN(manifold_adjoint)(const UCL_FN(model) * m, const ucl_d
   UCL_FN(loop_jacobian_dq)(m->p, sc, qd, Dv);
   ucl_d *bq = b, *bv = b + UC_NQ;
   /* rolling: x0' = r ca psi' - w sa alpha, y0' = r sa psi' + w ca alpha */
-  ucl_d r = m->p[11], sa = sc[2], ca = sc[3], w = r * qd[UC_PSI];
+  ucl_d r = m->p[UCI_P_R_W], sa = sc[2], ca = sc[3], w = r * qd[UC_PSI];
   bv[UC_PSI] += r * ca * bv[UC_X0] + r * sa * bv[UC_Y0];
   bq[UC_ALPHA] += -w * sa * bv[UC_X0] + w * ca * bv[UC_Y0];
   bv[UC_X0] = bv[UC_Y0] = UCL_SPLAT(0.0);
@@ -187,21 +158,17 @@ static inline void UCL_FN(manifold_adjoint)(const UCL_FN(model) * m, const ucl_d
 /* rkg_tangent's primal with the stages taped: x advanced by one RKG step
  * (lane_step.h's rkg bits: the same operations on the same values) */
 static inline void UCL_FN(rkg_tape)(const UCL_FN(model) * m, ucl_d* x, const ucl_d* Q, double h,
-                                    UCL_FN(vstage) * tape, ucl_i* st)
+                                    UCL_FN(stage) * tape, ucl_i* st)
 {
   ucl_d k[4][UC_NX], y[UC_NX];
-  for (int s = 0; s < 4; s++) {
-    UCL_FN(rkg_point)(x, k, s, h, y, 0, UC_NX);
-    for (int i = 0; i < UC_NQ; i++) k[s][i] = y[UC_NQ + i];
-    UCL_FN(stage_primal)(m, y, Q, &tape[s], k[s] + UC_NQ, st);
-  }
+  for (int s = 0; s < 4; s++) UCL_FN(rkg_stage)(m, x, k, s, h, Q, y, &tape[s], st);
   UCL_FN(rkg_sum)(x, k, h);
 }
 
 /* rkg_tangent transposed: X' = X + h sum_s b_s K_s, K_s = (Y_s's rates,
  * accel_tangent(Y_s)), Y_s = X + sum_{j<s} h a_sj K_j; bx (22) the cotangent
  * of X', rewritten to X's; the forces' cotangent added to bQ (11) */
-static inline void UCL_FN(rkg_adjoint)(const UCL_FN(model) * m, const UCL_FN(vstage) * tape,
+static inline void UCL_FN(rkg_adjoint)(const UCL_FN(model) * m, const UCL_FN(stage) * tape,
                                        double h, ucl_d* bx, ucl_d* bQ)
 {
   const double* b = UCL_FN(RKG_B);
@@ -221,19 +188,10 @@ static inline void UCL_FN(rkg_adjoint)(const UCL_FN(model) * m, const UCL_FN(vst
   }
 }
 
-/* one substep of the primal: lane_step.h's step_group body */
-static inline void UCL_FN(vjp_substep)(const UCL_FN(model) * m, ucl_d* x, const ucl_d* Q,
-                                       double h, ucl_i* st)
-{
-  UCL_FN(rkg)(m, x, Q, h, st);
-  UCL_FN(project)(m, x, st);
-  UCL_FAIL(~UCL_FN(finite)(x, UC_NX), UC_ERR_NONFINITE);
-}
-
 /* W envs' step and its VJP: env l's model ms[l], consistent start state
  * xs[l] (22), forces Qs[l] (11), cotangent gs[l] (12: of x0, y0, z after
  * the step); Qu (11 x 6, row-major) the torques' generalized forces (shared);
- * outputs out[l] (vjp.c: x_next (may be NULL), gx (12), gu (nu)), written
+ * outputs out[l] (vjp.c: x_next (may be NULL), gs (12), gu (nu)), written
  * only when status[l] comes back UC_OK. dt > 0, substeps >= 1 and
  * 1 <= nu <= 6 are the caller's to check. Pointers may repeat. */
 void UCL_FN(vjp_group)(const ucModel* const* ms, const double* const* xs, const double* const* Qs,
@@ -243,7 +201,7 @@ void UCL_FN(vjp_group)(const ucModel* const* ms, const double* const* xs, const 
   UCL_FN(model) m;
   ucl_d x[UC_NX], Q[UC_NQ], b[UC_NX], bQ[UC_NQ], y[UC_NX], xn[UC_NX];
   ucl_d ck[UCL_VJP_CKPT][UC_NX];
-  UCL_FN(vstage) tape[4];
+  UCL_FN(stage) tape[4];
   UCL_FN(load)(ms, xs, Qs, &m, x, Q);
   ucl_i stv = {0}, *st = &stv;
   for (int i = 0; i < UC_NX; i++) b[i] = UCL_SPLAT(0.0);
@@ -260,16 +218,15 @@ void UCL_FN(vjp_group)(const ucModel* const* ms, const double* const* xs, const 
   int seg = (substeps + UCL_VJP_CKPT - 1) / UCL_VJP_CKPT;
   for (int i = 0; i < UC_NX; i++) ck[0][i] = y[i] = x[i];
   for (int s = 0; s + 1 < substeps; s++) {
-    UCL_FN(vjp_substep)(&m, y, Q, h, st);
+    UCL_FN(substep)(&m, y, Q, h, st);
     if ((s + 1) % seg == 0)
       for (int i = 0; i < UC_NX; i++) ck[(s + 1) / seg][i] = y[i];
   }
   for (int s = substeps - 1; s >= 0; s--) {
     for (int i = 0; i < UC_NX; i++) y[i] = ck[s / seg][i];
-    for (int r = s / seg * seg; r < s; r++) UCL_FN(vjp_substep)(&m, y, Q, h, st);
+    for (int r = s / seg * seg; r < s; r++) UCL_FN(substep)(&m, y, Q, h, st);
     UCL_FN(rkg_tape)(&m, y, Q, h, tape, st);
-    UCL_FN(project)(&m, y, st);
-    UCL_FAIL(~UCL_FN(finite)(y, UC_NX), UC_ERR_NONFINITE);
+    UCL_FN(settle)(&m, y, st);
     if (s == substeps - 1)
       for (int i = 0; i < UC_NX; i++) xn[i] = y[i];
     UCL_FN(manifold_adjoint)(&m, y, b, st); /* the projection */
@@ -290,9 +247,9 @@ void UCL_FN(vjp_group)(const ucModel* const* ms, const double* const* xs, const 
     const uciVjpOut* o = out + l;
     if (o->x_next)
       for (int i = 0; i < UC_NX; i++) o->x_next[i] = UCL_LANE(xn[i], l);
-    o->gx[0] = UCL_LANE(b[UC_X0], l);
-    o->gx[1] = UCL_LANE(b[UC_Y0], l);
-    for (int i = 0; i < UC_NZ; i++) o->gx[2 + i] = UCL_LANE(b[UCL_FN(Z_ROW)[i]], l);
+    o->gs[0] = UCL_LANE(b[UC_X0], l);
+    o->gs[1] = UCL_LANE(b[UC_Y0], l);
+    for (int i = 0; i < UC_NZ; i++) o->gs[2 + i] = UCL_LANE(b[UCL_FN(Z_ROW)[i]], l);
     for (int j = 0; j < nu; j++) o->gu[j] = UCL_LANE(gu[j], l);
   }
 }
