@@ -42,3 +42,14 @@ void uc_actuate(ucActuation act, const double* u, double* Q)
   Q[UC_PSI] += tau_psi;
   Q[UC_BETA] -= tau_psi;
 }
+
+void uci_torque_columns(ucActuation act, int nu, double* T, int ld, int c0)
+{
+  memset(T, 0, sizeof(double) * UC_NQ * (size_t)ld);
+  for (int j = 0; j < nu; j++) {
+    double e[6] = {0}, Qj[UC_NQ];
+    e[j] = 1;
+    uc_actuate(act, e, Qj);
+    for (int i = 0; i < UC_NQ; i++) T[i * ld + c0 + j] = Qj[i];
+  }
+}

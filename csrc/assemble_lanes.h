@@ -171,13 +171,6 @@ void UCL_FN(assemble_group)(const ucModel* const* ms, const double* const* ss, d
   }
 }
 
-/* the rows of the 22-state that make up z (the 12-state is x0, y0, then z;
- * jacobian_lanes.h and vjp_lanes.h read it too) */
-static const int UCL_FN(Z_ROW)[UC_NZ] = {
-  UC_PSI, UC_ALPHA, UC_GAMMA, UC_BETA, UC_ETA,
-  UC_NQ + UC_PSI, UC_NQ + UC_ALPHA, UC_NQ + UC_GAMMA, UC_NQ + UC_BETA, UC_NQ + UC_ETA,
-};
-
 /* assemble_group then step_group without the round trip of the 22-states
  * through memory, the model loaded once: the differentiable forward's group
  * (diffstep.c). A lane the assembly fails steps from zeros (its results
@@ -207,7 +200,7 @@ void UCL_FN(diff_step_group)(const ucModel* const* ms, const double* const* ss,
       continue;
     }
     o[0] = UCL_LANE(x[UC_X0], l), o[1] = UCL_LANE(x[UC_Y0], l);
-    for (int i = 0; i < UC_NZ; i++) o[2 + i] = UCL_LANE(x[UCL_FN(Z_ROW)[i]], l);
+    for (int i = 0; i < UC_NZ; i++) o[2 + i] = UCL_LANE(x[uci_z_row[i]], l);
   }
 }
 #endif

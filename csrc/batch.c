@@ -1,7 +1,7 @@
 /* batch.c -- the batch loop: many envs stepped together, split over threads,
  * each env with its own status so one failure never touches another. */
 #define _POSIX_C_SOURCE 200809L
-#include "internal.h"
+#include "groups.h"
 
 #include <math.h>
 #include <stdint.h>
@@ -9,9 +9,26 @@
 #include <string.h>
 #include <unistd.h>
 
-/* below this many envs (lane groups on the dense path) per worker a thread
- * costs more than it saves: waking a worker costs about 32 steps here */
+/* below this many steps' work per worker a thread costs more than it saves:
+ * waking a worker costs about 32 steps here (a lane group costs about one) */
 enum { UC_BATCH_MIN_CHUNK = 32 };
+
+size_t uci_batch_min_chunk(const ucBatch* b, int gradient)
+{
+  size_t group = b->spec.sparse ? 1 : (size_t)uci_lanes()->width;
+  /* a gradient (a Jacobian, a VJP) costs four to ten steps and more: a lane
+   * group of them, 4 envs at least, is worth a thread */
+  if (gradient) return group > 4 ? group : 4;
+  return UC_BATCH_MIN_CHUNK * group;
+}
+
+size_t uc_batch_stop_block(const ucBatch* b)
+{
+  size_t group = b->spec.sparse ? 1 : (size_t)uci_lanes()->width;
+  size_t envs = UC_BATCH_STOP_WORK / (size_t)(b->spec.substeps < 1 ? 1 : b->spec.substeps);
+  if (envs < 1) envs = 1;
+  return (envs + group - 1) / group * group;
+}
 
 /* count x per zeroed elements of `size` bytes, NULL when they cannot be had */
 static void* alloc_zero(size_t count, size_t per, size_t size)
@@ -194,16 +211,16 @@ static void run_lanes(const job* j, size_t lo, size_t hi)
   if (j->after && done < hi) j->after(j->ctx, done, hi);
 }
 
-/* worker w's contiguous share, UC_BATCH_STOP_BLOCK envs at a time, each block
- * whole unless the call is interrupted before it; which worker or block runs
- * an env changes nothing in it */
+/* worker w's contiguous share, uc_batch_stop_block envs at a time, each
+ * block whole unless the call is interrupted before it; which worker or
+ * block runs an env changes nothing in it */
 static void run_chunk(void* arg, int w)
 {
   const job* j = arg;
-  size_t n = j->b->n, lo = n * (size_t)w / (size_t)j->chunks;
-  size_t hi = n * (size_t)(w + 1) / (size_t)j->chunks;
-  for (size_t b0 = lo; b0 < hi; b0 += UC_BATCH_STOP_BLOCK) {
-    size_t b1 = hi - b0 < UC_BATCH_STOP_BLOCK ? hi : b0 + UC_BATCH_STOP_BLOCK;
+  size_t lo, hi, block = uc_batch_stop_block(j->b);
+  uci_share(j->b->n, w, j->chunks, &lo, &hi);
+  for (size_t b0 = lo; b0 < hi; b0 += block) {
+    size_t b1 = hi - b0 < block ? hi : b0 + block;
     if (uci_stopped(j->stop)) return;
     if (j->spec->sparse) {
       const ucBatch* b = j->b;
@@ -250,8 +267,7 @@ ucStatus uci_batch_step_then(ucBatch* b, const double* u, const uint8_t* reset,
   if (!u && !b->controller) return UC_ERR_ARGUMENT;
   uciStop stop;
   job j = {b, &b->spec, u, reset, 0, uci_lanes(), after, ctx, uci_stop_begin(&stop, b->interrupt)};
-  size_t per = b->spec.sparse ? 1 : (size_t)j.lanes->width; /* a lane group costs about one step */
-  run_workers(b, UC_BATCH_MIN_CHUNK * per, run_chunk, &j, &j.chunks, &stop);
+  run_workers(b, uci_batch_min_chunk(b, 0), run_chunk, &j, &j.chunks, &stop);
   return stop.stop ? UC_ERR_INTERRUPTED : UC_OK;
 }
 
@@ -260,27 +276,30 @@ ucStatus uc_batch_step(ucBatch* b, const double* u, const uint8_t* reset)
   return uci_batch_step_then(b, u, reset, NULL, NULL);
 }
 
+/* uc_batch_step_jacobians (A != NULL) or uc_batch_step_vjp: one loop */
 typedef struct {
   const ucBatch* b;
-  const double* u;
-  double *x_next, *A, *B, *P;
+  const double *u, *g;
+  double *x_next, *A, *B, *P, *gs, *gu;
   int32_t* status;
   int chunks;
   uciStop* stop;
-} jac_job;
+} grad_job;
 
-/* worker w's share, a block of envs at a time through the Jacobian lanes
- * (jacobian.c); which worker, block or lane an env lands in changes nothing */
-static void run_jacobians(void* arg, int w)
+/* worker w's share, a block of envs at a time through the Jacobian or the
+ * VJP lanes (jacobian.c, vjp.c); which worker, block or lane an env lands in
+ * changes nothing */
+static void run_gradients(void* arg, int w)
 {
   enum { BLOCK = 64 };
-  const jac_job* j = arg;
+  const grad_job* j = arg;
   const ucBatch* b = j->b;
-  size_t n = b->n, lo = n * (size_t)w / (size_t)j->chunks;
-  size_t hi = n * (size_t)(w + 1) / (size_t)j->chunks, nu = (size_t)b->nu;
+  size_t lo, hi, nu = (size_t)b->nu;
+  uci_share(b->n, w, j->chunks, &lo, &hi);
   const ucModel* ms[BLOCK];
-  const double *xs[BLOCK], *us[BLOCK];
-  uciJacOut out[BLOCK];
+  const double *xs[BLOCK], *us[BLOCK], *gs[BLOCK];
+  uciJacOut jac[BLOCK];
+  uciVjpOut vjp[BLOCK];
   /* a lane group at a time when an interrupt is polled: a Jacobian costs ten steps
    * and more (substeps), too much to wait for a block of 64 */
   const size_t block = j->stop && j->stop->in ? (size_t)uci_lanes()->width : BLOCK;
@@ -289,14 +308,24 @@ static void run_jacobians(void* arg, int w)
     int k = hi - i0 < block ? (int)(hi - i0) : (int)block;
     for (int l = 0; l < k; l++) {
       size_t i = i0 + (size_t)l;
+      double* x_next = j->x_next ? j->x_next + i * UC_NX : NULL;
       ms[l] = uci_model_of(b, i);
       xs[l] = b->x + i * UC_NX;
       us[l] = j->u + i * nu;
-      out[l] = (uciJacOut){j->x_next ? j->x_next + i * UC_NX : NULL, j->A + i * UC_NZ * UC_NZ,
-                           j->B + i * UC_NZ * nu, j->P ? j->P + i * 2 * (UC_NZ + nu) : NULL};
+      if (j->A) {
+        jac[l] = (uciJacOut){x_next, j->A + i * UC_NZ * UC_NZ, j->B + i * UC_NZ * nu,
+                             j->P ? j->P + i * 2 * (UC_NZ + nu) : NULL};
+      } else {
+        gs[l] = j->g + i * UC_NS;
+        vjp[l] = (uciVjpOut){x_next, j->gs + i * UC_NS, j->gu + i * nu};
+      }
     }
-    uci_step_jacobians_lanes(k, b->spec.actuation, ms, xs, us, b->spec.dt, b->spec.substeps, out,
-                             j->status + i0);
+    if (j->A)
+      uci_step_jacobians_lanes(k, b->spec.actuation, ms, xs, us, b->spec.dt, b->spec.substeps,
+                               jac, j->status + i0);
+    else
+      uci_step_vjp_lanes(k, b->spec.actuation, ms, xs, us, gs, b->spec.dt, b->spec.substeps, vjp,
+                         j->status + i0);
   }
 }
 
@@ -305,56 +334,18 @@ ucStatus uc_batch_step_jacobians(ucBatch* b, const double* u, double* x_next, do
 {
   if (!b || !b->x || !u || !A || !B || !status) return UC_ERR_ARGUMENT;
   uciStop stop;
-  jac_job j = {b, u, x_next, A, B, P, status, 0, uci_stop_begin(&stop, b->interrupt)};
-  /* a Jacobian costs about ten steps: a lane group is worth a thread */
-  size_t group = (size_t)uci_lanes()->width;
-  run_workers(b, group > 4 ? group : 4, run_jacobians, &j, &j.chunks, &stop);
+  grad_job j = {b, u, NULL, x_next, A, B, P, NULL, NULL, status, 0,
+                uci_stop_begin(&stop, b->interrupt)};
+  run_workers(b, uci_batch_min_chunk(b, 1), run_gradients, &j, &j.chunks, &stop);
   return stop.stop ? UC_ERR_INTERRUPTED : UC_OK;
-}
-
-typedef struct {
-  const ucBatch* b;
-  const double *u, *g;
-  double *x_next, *gs, *gu;
-  int32_t* status;
-  int chunks;
-} vjp_job;
-
-/* worker w's share of uc_batch_step_vjp, as run_jacobians (vjp.c) */
-static void run_vjp(void* arg, int w)
-{
-  enum { BLOCK = 64 };
-  const vjp_job* j = arg;
-  const ucBatch* b = j->b;
-  size_t n = b->n, lo = n * (size_t)w / (size_t)j->chunks;
-  size_t hi = n * (size_t)(w + 1) / (size_t)j->chunks, nu = (size_t)b->nu;
-  const ucModel* ms[BLOCK];
-  const double *xs[BLOCK], *us[BLOCK], *gs[BLOCK];
-  uciVjpOut out[BLOCK];
-  for (size_t i0 = lo; i0 < hi; i0 += BLOCK) {
-    int k = hi - i0 < BLOCK ? (int)(hi - i0) : BLOCK;
-    for (int l = 0; l < k; l++) {
-      size_t i = i0 + (size_t)l;
-      ms[l] = uci_model_of(b, i);
-      xs[l] = b->x + i * UC_NX;
-      us[l] = j->u + i * nu;
-      gs[l] = j->g + i * UC_NS;
-      out[l] = (uciVjpOut){j->x_next ? j->x_next + i * UC_NX : NULL, j->gs + i * UC_NS,
-                           j->gu + i * nu};
-    }
-    uci_step_vjp_lanes(k, b->spec.actuation, ms, xs, us, gs, b->spec.dt, b->spec.substeps, out,
-                       j->status + i0);
-  }
 }
 
 ucStatus uc_batch_step_vjp(ucBatch* b, const double* u, const double* g, double* x_next,
                            double* gs, double* gu, int32_t* status)
 {
   if (!b || !b->x || !u || !g || !gs || !gu || !status) return UC_ERR_ARGUMENT;
-  vjp_job j = {b, u, g, x_next, gs, gu, status, 0};
-  /* a VJP costs a few steps: a lane group is worth a thread, as for the Jacobians */
-  size_t group = (size_t)uci_lanes()->width;
-  run_workers(b, group > 4 ? group : 4, run_vjp, &j, &j.chunks, NULL);
+  grad_job j = {b, u, g, x_next, NULL, NULL, NULL, gs, gu, status, 0, NULL};
+  run_workers(b, uci_batch_min_chunk(b, 1), run_gradients, &j, &j.chunks, NULL);
   return UC_OK;
 }
 
@@ -378,29 +369,38 @@ ucStatus uc_batch_reset(ucBatch* b, const int64_t* idx, size_t k, const double* 
   return UC_OK;
 }
 
+/* the envs of uci_assemble_lanes and the group being packed */
+typedef struct {
+  const ucModel* const* ms;
+  const double* const* ss;
+  double* const* xs;
+  const ucModel* mp[UCI_MAX_LANES];
+  const double* sp[UCI_MAX_LANES];
+  double* xp[UCI_MAX_LANES];
+  double pad[UC_NX];
+} assemble_groups;
+
+static int32_t assemble_pack(void* ctx, size_t i, int l, int pad)
+{
+  assemble_groups* c = ctx;
+  c->mp[l] = c->ms[i];
+  c->sp[l] = c->ss[i];
+  c->xp[l] = pad ? c->pad : c->xs[i];
+  return UC_OK;
+}
+
+static void assemble_run(void* ctx, const uciLanes* p, int32_t* st)
+{
+  assemble_groups* c = ctx;
+  p->assemble(c->mp, c->sp, c->xp, st);
+}
+
 void uci_assemble_lanes(const uciLanes* lanes, size_t k, const ucModel* const* ms,
                         const double* const* ss, double* const* xs, int32_t* st)
 {
-  for (size_t i0 = 0; i0 < k; i0 += (size_t)lanes->width) {
-    size_t g = k - i0;
-    const uciLanes* path = lanes;
-    const ucModel* mp[UCI_MAX_LANES];
-    const double* sp[UCI_MAX_LANES];
-    double* xp[UCI_MAX_LANES];
-    double pad[UC_NX];
-    int32_t stl[UCI_MAX_LANES];
-    if (g < (size_t)lanes->width) path = uci_lanes_for(lanes, (int)g);
-    else g = (size_t)lanes->width;
-    /* a partial group: copies of its first env, whose results go to scratch */
-    for (int l = 0; l < path->width; l++) {
-      size_t i = (size_t)l < g ? i0 + (size_t)l : i0;
-      mp[l] = ms[i];
-      sp[l] = ss[i];
-      xp[l] = (size_t)l < g ? xs[i] : pad;
-    }
-    path->assemble(mp, sp, xp, stl);
-    for (size_t l = 0; l < g; l++) st[i0 + l] = stl[l];
-  }
+  assemble_groups c; /* the lane arrays are the packer's to fill */
+  c.ms = ms, c.ss = ss, c.xs = xs;
+  uci_groups(lanes, k, assemble_pack, assemble_run, &c, st);
 }
 
 ucStatus uc_batch_assemble(const ucBatch* b, const int64_t* idx, size_t k, const double* f,

@@ -8,7 +8,7 @@
  * does it all (a second one costs a scheduling slice on a busy machine). The
  * VJP's workspace is the batch: its states, times and statuses are
  * overwritten; the forward touches none of them. */
-#include "internal.h"
+#include "groups.h"
 
 #include <math.h>
 #include <string.h>
@@ -51,52 +51,67 @@ typedef void (*block_fn)(const diff_job* j, const uciLanes* lanes, size_t i0, si
 static void each_block(const diff_job* j, int w, block_fn fn)
 {
   const uciLanes* lanes = uci_lanes();
-  size_t n = j->b->n;
-  size_t lo = n * (size_t)w / (size_t)j->chunks, hi = n * (size_t)(w + 1) / (size_t)j->chunks;
+  size_t lo, hi;
+  uci_share(j->b->n, w, j->chunks, &lo, &hi);
   for (size_t i0 = lo; i0 < hi; i0 += BLOCK) fn(j, lanes, i0, hi - i0 < BLOCK ? hi - i0 : BLOCK);
 }
 
-/* a block's step, W envs at a time, each group assembled and stepped in
- * its lanes (diff_step_group: the 22-states never reach the batch), a last
- * partial group on the narrowest path that holds it, padded with copies of
- * its first env (results to scratch); then the batch step's fall test (step.c) */
+/* a block's envs and the group being packed (step_block) */
+typedef struct {
+  const diff_job* j;
+  size_t i0;
+  const ucModel* mp[UCI_MAX_LANES];
+  const double *sp[UCI_MAX_LANES], *Qp[UCI_MAX_LANES];
+  double Q[UCI_MAX_LANES][UC_NQ], pad[UC_NS], *op[UCI_MAX_LANES];
+} step_groups;
+
+static int32_t step_pack(void* ctx, size_t l0, int l, int pad)
+{
+  step_groups* c = ctx;
+  const ucBatch* b = c->j->b;
+  size_t i = c->i0 + l0;
+  uc_actuate(b->spec.actuation, c->j->u + i * (size_t)b->nu, c->Q[l]);
+  c->mp[l] = uci_model_of(b, i);
+  c->sp[l] = c->j->s + i * UC_NS;
+  c->Qp[l] = c->Q[l];
+  c->op[l] = pad ? c->pad : c->j->s_next + i * UC_NS;
+  return UC_OK;
+}
+
+static void step_run(void* ctx, const uciLanes* p, int32_t* st)
+{
+  step_groups* c = ctx;
+  const ucStepSpec* spec = &c->j->b->spec;
+  p->diff_step(c->mp, c->sp, c->Qp, spec->dt, spec->substeps, c->op, st);
+}
+
+/* a block's step, each group assembled and stepped in its lanes
+ * (diff_step_group: the 22-states never reach the batch); then the batch
+ * step's fall test (step.c), a failed env's row NaN */
 static void step_block(const diff_job* j, const uciLanes* lanes, size_t i0, size_t k)
 {
-  const ucBatch* b = j->b;
-  const ucStepSpec* spec = &b->spec;
-  const size_t nu = (size_t)b->nu;
-  const ucModel* ms[UCI_MAX_LANES];
-  const double *ss[UCI_MAX_LANES], *Qs[UCI_MAX_LANES];
-  double Q[UCI_MAX_LANES][UC_NQ], pad[UC_NS], *outs[UCI_MAX_LANES];
-  int32_t st[UCI_MAX_LANES];
-  for (size_t g0 = i0; g0 < i0 + k; g0 += (size_t)lanes->width) {
-    int kk = (int)(i0 + k - g0 < (size_t)lanes->width ? i0 + k - g0 : (size_t)lanes->width);
-    const uciLanes* path = uci_lanes_for(lanes, kk);
-    for (int l = 0; l < path->width; l++) {
-      size_t i = g0 + (size_t)(l < kk ? l : 0);
-      uc_actuate(spec->actuation, j->u + i * nu, Q[l]);
-      ms[l] = uci_model_of(b, i);
-      ss[l] = j->s + i * UC_NS;
-      Qs[l] = Q[l];
-      outs[l] = l < kk ? j->s_next + i * UC_NS : pad;
-    }
-    if (spec->dt > 0 && spec->substeps >= 1)
-      path->diff_step(ms, ss, Qs, spec->dt, spec->substeps, outs, st);
-    else
-      for (int l = 0; l < kk; l++) st[l] = UC_ERR_ARGUMENT;
-    for (int l = 0; l < kk; l++) {
-      double* o = outs[l]; /* the 12-state's first 6 rows are the 22-state's (uc_tilted) */
-      int32_t code = st[l] == UC_OK && uc_tilted(o, spec->gamma_max, spec->beta_max)
-                       ? UC_ERR_FALL : st[l];
-      if (code != st[l] || code == UC_ERR_ARGUMENT)
-        for (int r = 0; r < UC_NS; r++) o[r] = NAN;
-      j->status[g0 + (size_t)l] = code;
-    }
+  const ucStepSpec* spec = &j->b->spec;
+  int32_t* st = j->status + i0;
+  if (spec->dt > 0 && spec->substeps >= 1) {
+    step_groups c; /* the lane arrays are the packer's to fill */
+    c.j = j, c.i0 = i0;
+    uci_groups(lanes, k, step_pack, step_run, &c, st);
+  } else {
+    for (size_t l = 0; l < k; l++) st[l] = UC_ERR_ARGUMENT;
+  }
+  for (size_t l = 0; l < k; l++) {
+    double* o = j->s_next + (i0 + l) * UC_NS; /* the 12-state's first 6 rows are the 22-state's */
+    int32_t code = uci_fall_status(spec, o, st[l]);
+    if (code != st[l] || code == UC_ERR_ARGUMENT)
+      for (int r = 0; r < UC_NS; r++) o[r] = NAN;
+    st[l] = code;
   }
 }
 
-/* an assembled block's VJP: uci_step_vjp_lanes on its healthy envs (zero
- * cotangents for the failed) */
+/* an assembled block's VJP: uci_step_vjp_lanes on the envs the assembly
+ * left healthy, then the forward's fall test on their end states, so that an
+ * env's status is the forward's (or the VJP's own: a non-finite cotangent);
+ * a failed env's rows by uci_vjp_failed_rows */
 static void vjp_block(const diff_job* j, const uciLanes* lanes, size_t i0, size_t k)
 {
   ucBatch* b = j->b;
@@ -104,14 +119,13 @@ static void vjp_block(const diff_job* j, const uciLanes* lanes, size_t i0, size_
   const size_t nu = (size_t)b->nu;
   const ucModel* ms[BLOCK];
   const double *xs[BLOCK], *us[BLOCK], *gp[BLOCK];
+  double xn[BLOCK][UC_NX];
   uciVjpOut out[BLOCK];
   size_t idx[BLOCK];
   int32_t st[BLOCK];
   int g = 0;
   for (size_t l = 0; l < k; l++) {
     size_t i = i0 + l;
-    memset(j->gs + i * UC_NS, 0, sizeof(double) * UC_NS);
-    memset(j->gu + i * nu, 0, sizeof(double) * nu);
     j->status[i] = b->status[i];
     if (b->status[i] != UC_OK) continue;
     idx[g] = i;
@@ -119,13 +133,18 @@ static void vjp_block(const diff_job* j, const uciLanes* lanes, size_t i0, size_
     xs[g] = b->x + i * UC_NX;
     us[g] = j->u + i * nu;
     gp[g] = j->g + i * UC_NS;
-    out[g] = (uciVjpOut){NULL, j->gs + i * UC_NS, j->gu + i * nu};
+    out[g] = (uciVjpOut){xn[g], j->gs + i * UC_NS, j->gu + i * nu};
     g++;
   }
   if (g > 0)
     uci_step_vjp_lanes(g, b->spec.actuation, ms, xs, us, gp, b->spec.dt, b->spec.substeps, out,
                        st);
-  for (int q = 0; q < g; q++) j->status[idx[q]] = st[q];
+  for (int q = 0; q < g; q++) j->status[idx[q]] = uci_fall_status(&b->spec, xn[q], st[q]);
+  for (size_t l = 0; l < k; l++) {
+    size_t i = i0 + l;
+    if (j->status[i] != UC_OK)
+      uci_vjp_failed_rows(j->g + i * UC_NS, (int)nu, j->gs + i * UC_NS, j->gu + i * nu);
+  }
 }
 
 static void run_step(void* arg, int w)
@@ -143,8 +162,7 @@ ucStatus uc_batch_step_diff(ucBatch* b, const double* s, const double* u, double
 {
   if (!b || !b->x || !s || !u || !s_next || !status) return UC_ERR_ARGUMENT;
   diff_job j = {b, s, u, NULL, s_next, NULL, NULL, status, 0};
-  /* the batch step's chunking (batch.c: 32 lane groups at least per worker) */
-  uci_batch_run(b, 32 * (size_t)uci_lanes()->width, run_step, &j, &j.chunks);
+  uci_batch_run(b, uci_batch_min_chunk(b, 0), run_step, &j, &j.chunks);
   return UC_OK;
 }
 
@@ -153,7 +171,6 @@ ucStatus uc_batch_step_diff_vjp(ucBatch* b, const double* s, const double* u, co
 {
   if (!b || !b->x || !s || !u || !g || !gs || !gu || !status) return UC_ERR_ARGUMENT;
   diff_job j = {b, s, u, g, NULL, gs, gu, status, 0};
-  size_t group = (size_t)uci_lanes()->width;
-  uci_batch_run(b, group > 4 ? group : 4, run_vjp, &j, &j.chunks);
+  uci_batch_run(b, uci_batch_min_chunk(b, 1), run_vjp, &j, &j.chunks);
   return UC_OK;
 }

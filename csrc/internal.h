@@ -150,6 +150,9 @@ const uciLanes* uci_lanes_for(const uciLanes* lanes, int k);
 void uci_assemble_lanes(const uciLanes* lanes, size_t k, const ucModel* const* ms,
                         const double* const* ss, double* const* xs, int32_t* st);
 
+/* a stepped env's status st, UC_ERR_FALL past s's tilt limits (step.c) */
+int32_t uci_fall_status(const ucStepSpec* s, const double* x, int32_t st);
+
 /* uc_env_step of k <= lanes->width envs at once, dense, torques given:
  * env l's model ms[l], state xs[l] (written only on success, as uc_step),
  * torques us[l]; st[l] what uc_env_step would return, and the same bits.
@@ -164,9 +167,28 @@ void uci_env_step_lanes(const uciLanes* lanes, const ucStepSpec* s, int k, const
 /* fn(arg, w) for the batch's workers w = 0 .. *chunks - 1 (as many as n envs
  * in chunks of at least `chunk` allow) on its pool (batch.c) */
 void uci_batch_run(ucBatch* b, size_t chunk, void (*fn)(void*, int), void* arg, int* chunks);
+/* the fewest envs worth a worker (uci_batch_run's chunk) of the batch's
+ * steps (gradient 0) or of its Jacobians and VJPs (gradient 1) (batch.c) */
+size_t uci_batch_min_chunk(const ucBatch* b, int gradient);
+/* worker w's contiguous share [lo, hi) of n envs cut in `chunks` shares: the
+ * one splitter of every batch call */
+static inline void uci_share(size_t n, int w, int chunks, size_t* lo, size_t* hi)
+{
+  *lo = n * (size_t)w / (size_t)chunks;
+  *hi = n * (size_t)(w + 1) / (size_t)chunks;
+}
 typedef void (*uci_after_fn)(void* ctx, size_t lo, size_t hi);
 ucStatus uci_batch_step_then(ucBatch* b, const double* u, const uint8_t* reset,
                              uci_after_fn after, void* ctx);
+
+/* the rows of the 22-state that make up z (the 12-state is x0, y0, then z;
+ * jacobian.c) */
+extern const int uci_z_row[UC_NZ];
+
+/* the torques' generalized forces as columns of T (11 x ld, row-major,
+ * zeroed first): column c0 + j is uc_actuate of the unit torque j < nu (the
+ * Jacobians' dQ, the VJP's Qu) */
+void uci_torque_columns(ucActuation act, int nu, double* T, int ld, int c0);
 
 /* sin and cos of x, the arithmetic of every lane (lane.h) */
 void ucu_sincos(double x, double* s, double* c);
@@ -268,8 +290,13 @@ struct uciLanes {
   uci_diff_group_fn diff_step;     /* the assembly and the step, fused (diffstep.c) */
 };
 
+/* a failed env's gradient rows (the rule of unicycle.h's uc_step_vjp): gs
+ * (12) and gu (nu) zero, NaN when its cotangent g (12) is not finite (vjp.c) */
+void uci_vjp_failed_rows(const double* g, int nu, double* gs, double* gu);
+
 /* uc_step_vjp of k envs, W at a time on the widest path at or below the
- * step's, as uci_step_jacobians_lanes (vjp.c) */
+ * step's, as uci_step_jacobians_lanes, a failed env's rows by
+ * uci_vjp_failed_rows (vjp.c) */
 void uci_step_vjp_lanes(int k, ucActuation act, const ucModel* const* ms, const double* const* xs,
                         const double* const* us, const double* const* gs, double dt,
                         int substeps, const uciVjpOut* out, int32_t* st);

@@ -9,29 +9,16 @@
  * projection by the implicit function theorem. docs/dynamics.md derives it.
  * The step Jacobians are jacobian_lanes.h's, at one lane for one env and at
  * the step's lane width (lanes.c) for many; the accelerations' too, at one lane. */
-#include "internal.h"
+#include "groups.h"
 
 #include <string.h>
 
-/* rows of the 22-state that make up z */
-static const int Z_ROW[UC_NZ] = {
+const int uci_z_row[UC_NZ] = {
   UC_PSI, UC_ALPHA, UC_GAMMA, UC_BETA, UC_ETA,
   UC_NQ + UC_PSI, UC_NQ + UC_ALPHA, UC_NQ + UC_GAMMA, UC_NQ + UC_BETA, UC_NQ + UC_ETA,
 };
 
 enum { ND = UCI_ND };
-
-/* the torques' generalized forces: dQ (11 x ND), column 10 + j for torque j */
-static void torque_directions(ucActuation act, int nu, double* dQ)
-{
-  memset(dQ, 0, sizeof(double) * UC_NQ * ND);
-  for (int j = 0; j < nu; j++) {
-    double e[6] = {0}, Qj[UC_NQ];
-    e[j] = 1;
-    uc_actuate(act, e, Qj);
-    for (int i = 0; i < UC_NQ; i++) dQ[i * ND + UC_NZ + j] = Qj[i];
-  }
-}
 
 /* the seed: X (22 x ND) with column j < 10 along z_j on the manifold at x,
  * columns 10 .. 10 + nu zero in x; dQ (11 x ND) the torques' generalized
@@ -40,8 +27,8 @@ static ucStatus seed(const ucModel* m, ucActuation act, const double* x, int nu,
                      double* dQ)
 {
   memset(X, 0, sizeof(double) * UC_NX * ND);
-  for (int j = 0; j < UC_NZ; j++) X[Z_ROW[j] * ND + j] = 1;
-  torque_directions(act, nu, dQ);
+  for (int j = 0; j < UC_NZ; j++) X[uci_z_row[j] * ND + j] = 1;
+  uci_torque_columns(act, nu, dQ, ND, UC_NZ);
   return uci_manifold_tangent(m, x, X);
 }
 
@@ -66,7 +53,7 @@ ucStatus uc_acceleration_jacobians(const ucModel* m, ucActuation act, const doub
   if (st != UC_OK) return st;
   if (qdd) memcpy(qdd, a, sizeof a);
   for (int i = 0; i < UC_NFREE; i++) {
-    const double* row = D + Z_ROW[i] * ND; /* psi..eta rows of qdd */
+    const double* row = D + uci_z_row[i] * ND; /* psi..eta rows of qdd */
     for (int j = 0; j < UC_NZ; j++) Az[i * UC_NZ + j] = row[j];
     for (int j = 0; j < nu; j++) Bu[i * nu + j] = row[UC_NZ + j];
   }
@@ -85,6 +72,43 @@ ucStatus uc_step_jacobians(const ucModel* m, ucActuation act, const double* x, c
   return (ucStatus)st;
 }
 
+/* the envs of uci_step_jacobians_lanes and the group being packed */
+typedef struct {
+  ucActuation act;
+  const ucModel* const* ms;
+  const double *const *xs, *const *us;
+  const uciJacOut* out;
+  const double* dQ;
+  int nu, substeps;
+  double dt;
+  const ucModel* mp[UCI_MAX_LANES];
+  const double *xp[UCI_MAX_LANES], *Qp[UCI_MAX_LANES];
+  double Q[UCI_MAX_LANES][UC_NQ], pad_A[UC_NZ * UC_NZ], pad_B[UC_NZ * (ND - UC_NZ)];
+  uciJacOut op[UCI_MAX_LANES];
+} jac_groups;
+
+static int32_t jac_pack(void* ctx, size_t i, int l, int pad)
+{
+  jac_groups* c = ctx;
+  int nu;
+  if (!pad) {
+    ucStatus st = check(c->act, c->xs[i], c->us[i], &nu);
+    if (st != UC_OK) return st;
+  }
+  c->mp[l] = c->ms[i];
+  c->xp[l] = c->xs[i];
+  uc_actuate(c->act, c->us[i], c->Q[l]);
+  c->Qp[l] = c->Q[l];
+  c->op[l] = pad ? (uciJacOut){NULL, c->pad_A, c->pad_B, NULL} : c->out[i];
+  return UC_OK;
+}
+
+static void jac_run(void* ctx, const uciLanes* p, int32_t* st)
+{
+  jac_groups* c = ctx;
+  p->jacobian(c->mp, c->xp, c->Qp, c->dQ, c->nu, c->dt, c->substeps, c->op, st);
+}
+
 void uci_step_jacobians_lanes(int k, ucActuation act, const ucModel* const* ms,
                               const double* const* xs, const double* const* us, double dt,
                               int substeps, const uciJacOut* out, int32_t* st)
@@ -95,43 +119,9 @@ void uci_step_jacobians_lanes(int k, ucActuation act, const ucModel* const* ms,
     return;
   }
   double dQ[UC_NQ * ND];
-  torque_directions(act, nu, dQ);
-  /* the step's path (uci_lanes): the same group functions at every width */
-  const uciLanes* top = uci_lanes();
-  const ucModel* mp[UCI_MAX_LANES];
-  const double* xp[UCI_MAX_LANES];
-  const double* Qp[UCI_MAX_LANES];
-  double Q[UCI_MAX_LANES][UC_NQ], pad_A[UC_NZ * UC_NZ], pad_B[UC_NZ * (ND - UC_NZ)];
-  uciJacOut op[UCI_MAX_LANES];
-  int idx[UCI_MAX_LANES], g = 0;
-  int32_t stl[UCI_MAX_LANES];
-  for (int i = 0; i <= k; i++) {
-    if (i < k) {
-      int nu_ok;
-      st[i] = check(act, xs[i], us[i], &nu_ok);
-      if (st[i] == UC_OK) {
-        idx[g] = i;
-        mp[g] = ms[i];
-        xp[g] = xs[i];
-        uc_actuate(act, us[i], Q[g]);
-        Qp[g] = Q[g];
-        op[g] = out[i];
-        g++;
-      }
-    }
-    if (g == top->width || (i == k && g > 0)) {
-      /* a partial group: the narrowest path that holds it, padded with
-       * copies of its first env whose results go to scratch */
-      const uciLanes* p = uci_lanes_for(top, g);
-      for (int l = g; l < p->width; l++) {
-        mp[l] = mp[0];
-        xp[l] = xp[0];
-        Qp[l] = Qp[0];
-        op[l] = (uciJacOut){NULL, pad_A, pad_B, NULL};
-      }
-      p->jacobian(mp, xp, Qp, dQ, nu, dt, substeps, op, stl);
-      for (int l = 0; l < g; l++) st[idx[l]] = stl[l];
-      g = 0;
-    }
-  }
+  uci_torque_columns(act, nu, dQ, ND, UC_NZ);
+  jac_groups c; /* the lane arrays are the packer's to fill */
+  c.act = act, c.ms = ms, c.xs = xs, c.us = us, c.out = out, c.dQ = dQ;
+  c.nu = nu, c.substeps = substeps, c.dt = dt;
+  uci_groups(uci_lanes(), (size_t)(k < 0 ? 0 : k), jac_pack, jac_run, &c, st);
 }

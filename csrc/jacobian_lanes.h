@@ -274,7 +274,7 @@ void UCL_FN(jacobian_group)(const ucModel* const* ms, const double* const* xs,
   /* the seed: direction j < 10 along z_j on the manifold, the torques' zero in x */
   for (int i = 0; i < UC_NX; i++)
     for (int c = 0; c < nd; c++) X[i][c] = UCL_SPLAT(0.0);
-  for (int j = 0; j < UC_NZ; j++) X[UCL_FN(Z_ROW)[j]][j] = UCL_SPLAT(1.0);
+  for (int j = 0; j < UC_NZ; j++) X[uci_z_row[j]][j] = UCL_SPLAT(1.0);
   UCL_FN(manifold_tangent)(&m, x, X, nd, st);
   double h = dt / substeps;
   for (int s = 0; s < substeps; s++) {
@@ -292,7 +292,7 @@ void UCL_FN(jacobian_group)(const ucModel* const* ms, const double* const* xs,
     if (o->x_next)
       for (int i = 0; i < UC_NX; i++) o->x_next[i] = UCL_LANE(x[i], l);
     for (int i = 0; i < UC_NZ; i++) {
-      const ucl_d* row = X[UCL_FN(Z_ROW)[i]];
+      const ucl_d* row = X[uci_z_row[i]];
       for (int c = 0; c < UC_NZ; c++) o->A[i * UC_NZ + c] = UCL_LANE(row[c], l);
       for (int c = 0; c < nu; c++) o->B[i * nu + c] = UCL_LANE(row[UC_NZ + c], l);
     }

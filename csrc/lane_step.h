@@ -462,14 +462,14 @@ static inline void UCL_FN(load)(const ucModel* const* ms, const double* const* x
 /* what follows every RKG step of every path (the step, its Jacobians, its
  * VJP, integrate.c's pluggable solve): the projection, then the test that
  * the state is finite */
-static inline void UCL_FN(settle)(const UCL_FN(model) * m, ucl_d* x, ucl_i* st)
+UCL_INLINE void UCL_FN(settle)(const UCL_FN(model) * m, ucl_d* x, ucl_i* st)
 {
   UCL_FN(project)(m, x, st);
   UCL_FAIL(~UCL_FN(finite)(x, UC_NX), UC_ERR_NONFINITE);
 }
 
 /* one substep of the primal: an RKG step of h with Q held, settled */
-static inline void UCL_FN(substep)(const UCL_FN(model) * m, ucl_d* x, const ucl_d* Q, double h,
+UCL_INLINE void UCL_FN(substep)(const UCL_FN(model) * m, ucl_d* x, const ucl_d* Q, double h,
                                    ucl_i* st)
 {
   UCL_FN(rkg)(m, x, Q, h, st);

@@ -1,10 +1,13 @@
-/* step.c -- one env step, the one path from state to next state: controller
- * or given torques -> actuation -> RKG substeps with projection -> fall test.
- * The batch (batch.c), the task kernel (task.c, through the batch) and the
- * rollout (rollout.c) all step an env here: uc_env_step one env (dense: the
- * lane step at one lane, or KLU), uci_env_step_lanes W dense envs at once,
- * the same bits; one fall test (tilt_status) for both. */
-#include "internal.h"
+/* step.c -- the env step: torques (a controller's, held over the step, or
+ * given) -> uc_actuate -> lane_step.h's advance (substeps of RKG, each
+ * settled by the projection) -> the fall test. uci_env_step_lanes runs it for
+ * a group of envs in a SIMD path's lanes: the batch's dense envs (batch.c,
+ * and the task kernel through it) and, at one lane, uc_env_step's dense env
+ * (the rollout's). The KLU branch of uc_env_step has the same stages with
+ * its own solve (integrate.c's uci_step); the differentiable forward
+ * (diffstep.c) fuses the assembly into the lanes and ends with the same
+ * fall test (uci_fall_status). */
+#include "groups.h"
 
 #include <math.h>
 #include <string.h>
@@ -14,10 +17,9 @@ int uc_tilted(const double* x, double gamma_max, double beta_max)
   return fabs(x[UC_GAMMA]) > gamma_max || fabs(x[UC_BETA]) > beta_max;
 }
 
-/* a stepped env's status: UC_ERR_FALL past the tilt limits (a successful
- * step leaves x finite, so the test sees numbers) */
-static int32_t tilt_status(const ucStepSpec* s, const double* x, int32_t st)
+int32_t uci_fall_status(const ucStepSpec* s, const double* x, int32_t st)
 {
+  /* a successful step leaves x finite, so the test sees numbers */
   return st == UC_OK && uc_tilted(x, s->gamma_max, s->beta_max) ? UC_ERR_FALL : st;
 }
 
@@ -29,41 +31,59 @@ ucStatus uc_env_step(const ucModel* m, const ucStepSpec* s, const ucController* 
     ucStatus st = uc_control(m, c, t, x, u);
     if (st != UC_OK) return st;
   }
+  if (!s->sparse) { /* the dense step: the batch's group step at one lane */
+    int32_t st;
+    const double* up = u;
+    uci_env_step_lanes(uci_lanes_for(uci_lanes(), 1), s, 1, &m, &x, &up, &st);
+    return (ucStatus)st;
+  }
   double Q[UC_NQ];
   uc_actuate(s->actuation, u, Q);
-  /* integration and projection (the dense step: the batch's lane step at one
-   * lane); x is written only on success */
-  ucStatus st = s->sparse ? uc_step_klu(m, s->sparse, w, x, Q, s->dt, s->substeps)
-                          : uc_step(m, x, Q, s->dt, s->substeps);
-  return (ucStatus)tilt_status(s, x, st);
+  /* x is written only on success */
+  return (ucStatus)uci_fall_status(s, x, uc_step_klu(m, s->sparse, w, x, Q, s->dt, s->substeps));
+}
+
+/* the envs of uci_env_step_lanes and the group being packed */
+typedef struct {
+  const ucStepSpec* s;
+  const ucModel* const* ms;
+  double* const* xs;
+  const double* const* us;
+  const ucModel* mp[UCI_MAX_LANES];
+  double* xp[UCI_MAX_LANES];
+  const double* Qp[UCI_MAX_LANES];
+  double Q[UCI_MAX_LANES][UC_NQ], pad[UC_NX];
+} step_groups;
+
+static int32_t step_pack(void* ctx, size_t i, int l, int pad)
+{
+  step_groups* c = ctx;
+  uc_actuate(c->s->actuation, c->us[i], c->Q[l]);
+  c->mp[l] = c->ms[i];
+  c->Qp[l] = c->Q[l];
+  c->xp[l] = c->xs[i];
+  if (pad) { /* the step writes x in place: a copy, whose result is scratch */
+    memcpy(c->pad, c->xs[i], sizeof c->pad);
+    c->xp[l] = c->pad;
+  }
+  return UC_OK;
+}
+
+static void step_run(void* ctx, const uciLanes* p, int32_t* st)
+{
+  step_groups* c = ctx;
+  p->step(c->mp, c->xp, c->Qp, c->s->dt, c->s->substeps, st);
+  for (int l = 0; l < p->width; l++) st[l] = uci_fall_status(c->s, c->xp[l], st[l]);
 }
 
 void uci_env_step_lanes(const uciLanes* lanes, const ucStepSpec* s, int k, const ucModel* const* ms,
                         double* const* xs, const double* const* us, int32_t* st)
 {
-  const ucModel* mp[UCI_MAX_LANES];
-  double* xp[UCI_MAX_LANES];
-  const double* Qp[UCI_MAX_LANES];
-  double Q[UCI_MAX_LANES][UC_NQ], pad[UC_NX];
-  int32_t stl[UCI_MAX_LANES];
-  if (k < lanes->width) lanes = uci_lanes_for(lanes, k);
-  for (int l = 0; l < k; l++) {
-    uc_actuate(s->actuation, us[l], Q[l]);
-    mp[l] = ms[l];
-    xp[l] = xs[l];
-    Qp[l] = Q[l];
-  }
-  /* a partial group: copies of its first env, whose results go to scratch */
-  if (k < lanes->width) memcpy(pad, xs[0], sizeof pad);
-  for (int l = k; l < lanes->width; l++) {
-    mp[l] = ms[0];
-    xp[l] = pad;
-    Qp[l] = Q[0];
-  }
   if (!(s->dt > 0) || s->substeps < 1) {
     for (int l = 0; l < k; l++) st[l] = UC_ERR_ARGUMENT;
     return;
   }
-  lanes->step(mp, xp, Qp, s->dt, s->substeps, stl);
-  for (int l = 0; l < k; l++) st[l] = tilt_status(s, xs[l], stl[l]);
+  step_groups c; /* the lane arrays are the packer's to fill */
+  c.s = s, c.ms = ms, c.xs = xs, c.us = us;
+  uci_groups(lanes, (size_t)(k < 0 ? 0 : k), step_pack, step_run, &c, st);
 }

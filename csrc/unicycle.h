@@ -190,7 +190,8 @@ ucStatus uc_step_jacobians(const ucModel* m, ucActuation act, const double* x, c
  * the 12-state, g (12) a cotangent of s+, writes gs (12) = (ds+/ds)^T g and gu (nu) =
  * (ds+/du)^T g, exactly ((A, B, P) of uc_step_jacobians transposed, without forming them;
  * ds+/d(x0, y0) = [I2; 0]). x is the consistent 22-state before the step; x_next (22, may be
- * NULL) receives uc_step's bits. Outputs are written only on UC_OK. */
+ * NULL) receives uc_step's bits, on UC_OK only. A failure writes the rows every gradient
+ * entry gives a failed env: gs and gu zero, NaN when g is not finite. */
 enum { UC_NS = 12 }; /* the differentiable state: x0, y0, then z */
 ucStatus uc_step_vjp(const ucModel* m, ucActuation act, const double* x, const double* u,
                      double dt, int substeps, const double* g, double* x_next, double* gs,
@@ -327,11 +328,17 @@ typedef struct ucBatch {
   const ucController* controller; /* NULL, or computes u when step gets none */
   ucPool* pool;         /* worker threads, made by the first threaded step */
   const ucInterrupt* interrupt; /* NULL, or polled by step, task step and Jacobians: an
-                         * interrupted step leaves every block of UC_BATCH_STOP_BLOCK
+                         * interrupted step leaves every block of uc_batch_stop_block
                          * envs (a worker's share cut in blocks) stepped whole or not
                          * at all, with its time, status and task outputs */
 } ucBatch;
-enum { UC_BATCH_STOP_BLOCK = 256 };
+/* a step's interrupt block holds at most this many env-substeps' work (or one
+ * lane group), so that a poll is never more than a few milliseconds of work
+ * away, whatever the substeps */
+enum { UC_BATCH_STOP_WORK = 256 };
+/* the envs of a block of b's step: UC_BATCH_STOP_WORK / substeps (at least
+ * 1) rounded up to a whole lane group of b's path (1 env on the KLU path) */
+size_t uc_batch_stop_block(const ucBatch* b);
 
 /* Allocates the batch def describes. On UC_ERR_PARAM / UC_ERR_ASSEMBLY *bad (if
  * not NULL) is the first offending parameter set's index. States start at, and
@@ -497,9 +504,10 @@ ucStatus uc_batch_step_jacobians(ucBatch* b, const double* u, double* x_next, do
 
 /* uc_step_vjp of every env at its current state with torques u (n x nu) and cotangents g
  * (n x 12), the batch's dt and substeps, through its worker threads: gs (n x 12), gu (n x nu),
- * x_next (n x 22, may be NULL); status (n) each env's result (its rows unspecified where
- * nonzero; the other envs unaffected). Nothing in the batch changes. UC_ERR_ARGUMENT for
- * missing arrays, else UC_OK. */
+ * x_next (n x 22, may be NULL); status (n) each env's result (the other envs unaffected).
+ * A failed env (status != 0) gets zero rows of gs and gu, NaN rows when its cotangent g is
+ * not finite (as uc_step_vjp; its x_next row is unspecified). Nothing in the batch changes.
+ * UC_ERR_ARGUMENT for missing arrays, else UC_OK. */
 ucStatus uc_batch_step_vjp(ucBatch* b, const double* u, const double* g, double* x_next,
                            double* gs, double* gu, int32_t* status);
 
@@ -508,7 +516,10 @@ ucStatus uc_batch_step_vjp(ucBatch* b, const double* u, const double* g, double*
  * dependent rates completed; x0, y0 set), then uc_batch_step under u (n x nu): s_next (n x 12)
  * the stepped 12-states (NaN rows where status != 0), or with _vjp the cotangents gs (n x 12),
  * gu (n x nu) of uc_batch_step_vjp for the cotangents g (n x 12) of s_next. status (n): 0 or
- * the env's failure (assembly, non-finite input, solve, projection); other envs unaffected.
+ * the env's failure (assembly, non-finite input, solve, projection, the fall test: the _vjp
+ * form's statuses are the step's, and UC_ERR_NONFINITE for a non-finite cotangent); other
+ * envs unaffected. The gradient of a failed env, in one place for every face: zero rows of gs
+ * and gu, NaN rows when its cotangent is not finite.
  * The batch is the workspace of the _vjp form: its states, times and statuses are overwritten;
  * the step leaves them as they were. The tilt limits still apply (set them to infinity for a
  * step that never falls). Threads as the batch's. */

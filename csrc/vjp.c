@@ -4,23 +4,19 @@
  * uc_batch_step_vjp). The adjoint itself is vjp_lanes.h's, built with the
  * step in each lanes_*.c; this file checks, pads and dispatches, as
  * jacobian.c does for the forward mode. docs/gradients.md derives it. */
-#include "internal.h"
+#include "groups.h"
 
+#include <math.h>
 #include <string.h>
 
-/* the torques' generalized forces, Qu (11 x 6, row-major): column j is
- * uc_actuate of the unit torque j */
-static void torque_map(ucActuation act, int nu, double* Qu)
+void uci_vjp_failed_rows(const double* g, int nu, double* gs, double* gu)
 {
-  memset(Qu, 0, sizeof(double) * UC_NQ * 6);
-  for (int j = 0; j < nu; j++) {
-    double e[6] = {0}, Qj[UC_NQ];
-    e[j] = 1;
-    uc_actuate(act, e, Qj);
-    for (int i = 0; i < UC_NQ; i++) Qu[i * 6 + j] = Qj[i];
-  }
+  /* the cotangent's NaN propagates as the arithmetic would; a finite one
+   * meets no step to go through */
+  double fill = ucu_all_finite(g, UC_NS) ? 0.0 : NAN;
+  for (int r = 0; r < UC_NS; r++) gs[r] = fill;
+  for (int j = 0; j < nu; j++) gu[j] = fill;
 }
-
 
 ucStatus uc_step_vjp(const ucModel* m, ucActuation act, const double* x, const double* u,
                      double dt, int substeps, const double* g, double* x_next, double* gs,
@@ -33,6 +29,42 @@ ucStatus uc_step_vjp(const ucModel* m, ucActuation act, const double* x, const d
   return (ucStatus)st;
 }
 
+/* the envs of uci_step_vjp_lanes and the group being packed */
+typedef struct {
+  ucActuation act;
+  const ucModel* const* ms;
+  const double *const *xs, *const *us, *const *gs;
+  const uciVjpOut* out;
+  const double* Qu;
+  int nu, substeps;
+  double dt;
+  const ucModel* mp[UCI_MAX_LANES];
+  const double *xp[UCI_MAX_LANES], *Qp[UCI_MAX_LANES], *gp[UCI_MAX_LANES];
+  double Q[UCI_MAX_LANES][UC_NQ], pad_gs[UC_NS], pad_gu[6];
+  uciVjpOut op[UCI_MAX_LANES];
+} vjp_groups;
+
+static int32_t vjp_pack(void* ctx, size_t i, int l, int pad)
+{
+  vjp_groups* c = ctx;
+  if (!pad && !(ucu_all_finite(c->xs[i], UC_NX) && ucu_all_finite(c->us[i], c->nu) &&
+                ucu_all_finite(c->gs[i], UC_NS)))
+    return UC_ERR_NONFINITE;
+  c->mp[l] = c->ms[i];
+  c->xp[l] = c->xs[i];
+  c->gp[l] = c->gs[i];
+  uc_actuate(c->act, c->us[i], c->Q[l]);
+  c->Qp[l] = c->Q[l];
+  c->op[l] = pad ? (uciVjpOut){NULL, c->pad_gs, c->pad_gu} : c->out[i];
+  return UC_OK;
+}
+
+static void vjp_run(void* ctx, const uciLanes* p, int32_t* st)
+{
+  vjp_groups* c = ctx;
+  p->vjp(c->mp, c->xp, c->Qp, c->gp, c->Qu, c->nu, c->dt, c->substeps, c->op, st);
+}
+
 void uci_step_vjp_lanes(int k, ucActuation act, const ucModel* const* ms, const double* const* xs,
                         const double* const* us, const double* const* gs, double dt,
                         int substeps, const uciVjpOut* out, int32_t* st)
@@ -40,49 +72,16 @@ void uci_step_vjp_lanes(int k, ucActuation act, const ucModel* const* ms, const 
   int nu = uc_actuation_size(act);
   if (!(dt > 0) || substeps < 1 || nu == 0 || nu > 6) {
     for (int l = 0; l < k; l++) st[l] = UC_ERR_ARGUMENT;
+    for (int l = 0; nu > 0 && nu <= 6 && l < k; l++)
+      uci_vjp_failed_rows(gs[l], nu, out[l].gs, out[l].gu);
     return;
   }
   double Qu[UC_NQ * 6];
-  torque_map(act, nu, Qu);
-  /* the step's path (uci_lanes): the same group functions at every width */
-  const uciLanes* top = uci_lanes();
-  const ucModel* mp[UCI_MAX_LANES];
-  const double *xp[UCI_MAX_LANES], *Qp[UCI_MAX_LANES], *gp[UCI_MAX_LANES];
-  double Q[UCI_MAX_LANES][UC_NQ], pad_gs[UC_NS], pad_gu[6];
-  uciVjpOut op[UCI_MAX_LANES];
-  int idx[UCI_MAX_LANES], g = 0;
-  int32_t stl[UCI_MAX_LANES];
-  for (int i = 0; i <= k; i++) {
-    if (i < k) {
-      st[i] = ucu_all_finite(xs[i], UC_NX) && ucu_all_finite(us[i], nu) &&
-                      ucu_all_finite(gs[i], UC_NS)
-                  ? UC_OK
-                  : UC_ERR_NONFINITE;
-      if (st[i] == UC_OK) {
-        idx[g] = i;
-        mp[g] = ms[i];
-        xp[g] = xs[i];
-        gp[g] = gs[i];
-        uc_actuate(act, us[i], Q[g]);
-        Qp[g] = Q[g];
-        op[g] = out[i];
-        g++;
-      }
-    }
-    if (g == top->width || (i == k && g > 0)) {
-      /* a partial group: the narrowest path that holds it, padded with
-       * copies of its first env whose results go to scratch */
-      const uciLanes* p = uci_lanes_for(top, g);
-      for (int l = g; l < p->width; l++) {
-        mp[l] = mp[0];
-        xp[l] = xp[0];
-        Qp[l] = Qp[0];
-        gp[l] = gp[0];
-        op[l] = (uciVjpOut){NULL, pad_gs, pad_gu};
-      }
-      p->vjp(mp, xp, Qp, gp, Qu, nu, dt, substeps, op, stl);
-      for (int l = 0; l < g; l++) st[idx[l]] = stl[l];
-      g = 0;
-    }
-  }
+  uci_torque_columns(act, nu, Qu, 6, 0);
+  vjp_groups c; /* the lane arrays are the packer's to fill */
+  c.act = act, c.ms = ms, c.xs = xs, c.us = us, c.gs = gs, c.out = out, c.Qu = Qu;
+  c.nu = nu, c.substeps = substeps, c.dt = dt;
+  uci_groups(uci_lanes(), (size_t)(k < 0 ? 0 : k), vjp_pack, vjp_run, &c, st);
+  for (int i = 0; i < k; i++)
+    if (st[i] != UC_OK) uci_vjp_failed_rows(gs[i], nu, out[i].gs, out[i].gu);
 }

@@ -209,7 +209,7 @@ void UCL_FN(vjp_group)(const ucModel* const* ms, const double* const* xs, const 
   for (int l = 0; l < UCL_W; l++) {
     UCL_LANE_SET(b[UC_X0], l, gs[l][0]);
     UCL_LANE_SET(b[UC_Y0], l, gs[l][1]);
-    for (int i = 0; i < UC_NZ; i++) UCL_LANE_SET(b[UCL_FN(Z_ROW)[i]], l, gs[l][2 + i]);
+    for (int i = 0; i < UC_NZ; i++) UCL_LANE_SET(b[uci_z_row[i]], l, gs[l][2 + i]);
   }
   UCL_FAIL(~UCL_FN(finite)(x, UC_NX) | ~UCL_FN(finite)(Q, UC_NQ) | ~UCL_FN(finite)(b, UC_NX),
            UC_ERR_NONFINITE);
@@ -249,7 +249,7 @@ void UCL_FN(vjp_group)(const ucModel* const* ms, const double* const* xs, const 
       for (int i = 0; i < UC_NX; i++) o->x_next[i] = UCL_LANE(xn[i], l);
     o->gs[0] = UCL_LANE(b[UC_X0], l);
     o->gs[1] = UCL_LANE(b[UC_Y0], l);
-    for (int i = 0; i < UC_NZ; i++) o->gs[2 + i] = UCL_LANE(b[UCL_FN(Z_ROW)[i]], l);
+    for (int i = 0; i < UC_NZ; i++) o->gs[2 + i] = UCL_LANE(b[uci_z_row[i]], l);
     for (int j = 0; j < nu; j++) o->gu[j] = UCL_LANE(gu[j], l);
   }
 }

@@ -18,7 +18,7 @@ import unicycle
 from unicycle import _core
 from unicycle.plan import MAX_STEPS, SOLVERS, Planner
 
-# issue 24's bound, measured on a quiet machine in docs/reliability.md. With more runnable
+# the documented bound (docs/reliability.md), measured on a quiet machine. With more runnable
 # processes than cores the scheduler's wait is timed too, so the bound grows with the load
 # (to 1 s at most: still far below the seconds an uninterruptible call takes)
 LATENCY = 0.2 * min(5.0, max(1.0, os.getloadavg()[0] / (os.cpu_count() or 1)))
@@ -45,21 +45,46 @@ def interrupted(call, after=0.3):
     raise AssertionError("the call ended before the interrupt: make it longer")
 
 
+def stop_block(substeps):
+    """envs in a block of Batch.step's interrupt: at most UC_BATCH_STOP_WORK = 256
+    env-substeps of work (unicycle.h), rounded up to a whole lane group (docs/reliability.md)"""
+    lanes = _core.build_info()["lanes"]
+    envs = max(1, 256 // substeps)
+    return -(-envs // lanes) * lanes
+
+
 def case_batch_step_is_interrupted_at_a_block_boundary():
-    n = 65536
-    b = unicycle.Batch(n, dt=0.01, substeps=200, threads=2)
+    n, substeps = 65536, 200
+    b = unicycle.Batch(n, dt=0.01, substeps=substeps, threads=2)
+    block = stop_block(substeps)
+    # the bound, sized here: a block's work timed on this machine under its load now (the
+    # median of 5 steps of one block's envs on one thread), a few of them on top of the
+    # poll period and the scheduler's wait (LATENCY): the call polls between blocks, so its
+    # latency is a poll period and about a block, whatever the substeps
+    one = unicycle.Batch(block, dt=0.01, substeps=substeps, threads=1)
+    u1 = np.zeros((block, one.nu))
+    times = []
+    for _ in range(5):
+        one.reset()
+        t = time.perf_counter()
+        one.step(u1)
+        times.append(time.perf_counter() - t)
+    t_block = float(np.median(times))
+    bound = LATENCY + 4 * t_block
+    print(f"a block: {block} envs x {substeps} substeps, {t_block * 1e3:.2f} ms; "
+          f"bound {bound * 1e3:.0f} ms")
     x0 = b.state.copy()
     u = np.zeros((n, b.nu))
     latency = interrupted(lambda: b.step(u))
-    assert latency < LATENCY
+    assert latency < bound
     stepped = b.time == b.dt
     assert np.all(stepped | (b.time == 0))              # every env stepped once or not at all
     assert 0 < stepped.sum() < n                       # stopped partway
     assert np.array_equal(b.state[~stepped], x0[~stepped])
-    # whole blocks of 256 envs within each worker's half of the batch
+    # whole blocks within each worker's half of the batch
     for half in (stepped[:n // 2], stepped[n // 2:]):
-        assert np.all(half.reshape(-1, 256).all(1) | ~half.reshape(-1, 256).any(1))
-    one = unicycle.Batch(1, dt=0.01, substeps=200)
+        assert np.all(half.reshape(-1, block).all(1) | ~half.reshape(-1, block).any(1))
+    one = unicycle.Batch(1, dt=0.01, substeps=substeps)
     one.step(np.zeros((1, b.nu)))
     i = np.flatnonzero(stepped)[0]
     assert np.array_equal(b.state[i], one.state[0])    # a stepped env is a whole, right step
@@ -84,7 +109,7 @@ def case_planner_solve_is_interrupted_and_keeps_its_iterate():
 def _large_solve(solver):
     """Planner.solve at the step cap (MAX_STEPS = 20,000 steps of 1 ms), the SIGINT aimed at
     the first Newton step (one SuiteSparse factorization of ~0.5-2 s on the 2-core test
-    machine, which before issue 24's fix held Ctrl-C until it ended); then the same Planner,
+    machine, which the call must not hold Ctrl-C over till it ends); then the same Planner,
     reset, solves as a fresh one to the bit, and it can be deleted right after an interrupt
     (its factorization still running on the helper thread is joined first)."""
     p = Planner(0.5, 0.0, horizon=MAX_STEPS * 1e-3, dt=1e-3, solver=solver)

@@ -1,4 +1,4 @@
-"""Ctrl-C reaches long C calls (issue 24, docs/reliability.md "Interrupts"): a SIGINT sent
+"""Ctrl-C reaches long C calls (docs/reliability.md "Interrupts"): a SIGINT sent
 while `Batch.step`, `Batch.step_jacobians`, `Planner.solve` or `simulate` runs in C raises
 KeyboardInterrupt within 0.2 s (the calling thread polls `PyErr_CheckSignals` between chunks
 and sets a flag the workers read), and an interrupted batch step leaves each block of envs

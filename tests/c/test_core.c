@@ -610,7 +610,7 @@ static int poll_stop(void* ctx)
   return 1;
 }
 
-/* an interrupted batch step: UC_ERR_INTERRUPTED, each block of UC_BATCH_STOP_BLOCK envs of
+/* an interrupted batch step: UC_ERR_INTERRUPTED, each block of uc_batch_stop_block envs of
  * a worker's share stepped whole (time dt) or not at all (state and time untouched); a
  * planner solve: UC_ERR_INTERRUPTED with the iterate finite */
 static void test_interrupt(void)
@@ -633,7 +633,8 @@ static void test_interrupt(void)
     int s = b.t[i] == b.spec.dt;
     stepped += (size_t)s;
     CHECK(s || (b.t[i] == 0 && !memcmp(b.x + i * UC_NX, x0 + i * UC_NX, sizeof(double) * UC_NX)));
-    size_t block0 = (i < half ? 0 : half) + (i % half) / UC_BATCH_STOP_BLOCK * UC_BATCH_STOP_BLOCK;
+    size_t blk = uc_batch_stop_block(&b);
+    size_t block0 = (i < half ? 0 : half) + (i % half) / blk * blk;
     CHECK(b.t[i] == b.t[block0]); /* a block whole or not at all */
   }
   CHECK(stepped < n);
