@@ -64,6 +64,9 @@ ucStatus uci_step(const ucModel* m, double* x, const double* Q, double dt, int s
     }
     if (st != UC_OK) return st;
   }
+  ucl_i pst = UC_OK;
+  ucl1_turn_check(x + UC_TH1, work, &pst); /* the lane step's end */
+  if (pst != UC_OK) return (ucStatus)pst;
   memcpy(x, work, sizeof work);
   return UC_OK;
 }

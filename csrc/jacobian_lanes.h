@@ -276,6 +276,8 @@ void UCL_FN(jacobian_group)(const ucModel* const* ms, const double* const* xs,
     for (int c = 0; c < nd; c++) X[i][c] = UCL_SPLAT(0.0);
   for (int j = 0; j < UC_NZ; j++) X[uci_z_row[j]][j] = UCL_SPLAT(1.0);
   UCL_FN(manifold_tangent)(&m, x, X, nd, st);
+  ucl_d th0[4];
+  for (int i = 0; i < 4; i++) th0[i] = x[UC_TH1 + i];
   double h = dt / substeps;
   for (int s = 0; s < substeps; s++) {
     UCL_FN(rkg_tangent)(&m, x, Q, h, X, dQ, nd, st);
@@ -284,6 +286,7 @@ void UCL_FN(jacobian_group)(const ucModel* const* ms, const double* const* xs,
      * the implicit function theorem's, the tangent put on the manifold */
     UCL_FN(manifold_tangent)(&m, x, X, nd, st);
   }
+  UCL_FN(turn_check)(th0, x, st);
   for (int l = 0; l < UCL_W; l++) {
     int32_t code = (int32_t)UCL_LANE(stv, l);
     status[l] = code;

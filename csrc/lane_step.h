@@ -476,15 +476,30 @@ UCL_INLINE void UCL_FN(substep)(const UCL_FN(model) * m, ucl_d* x, const ucl_d* 
   UCL_FN(settle)(m, x, st);
 }
 
+/* the end of every path's control step from the thighs' and shanks' angles
+ * th0 (4) at its start to x: a thigh or shank turning by more than half a
+ * revolution in one step is no motion of the robot but an integration that
+ * diverged, its projection closing the loops on a far branch (dt = 1 s from
+ * rest ends at +-180 rad): UC_ERR_PROJECTION */
+UCL_INLINE void UCL_FN(turn_check)(const ucl_d* th0, const ucl_d* x, ucl_i* st)
+{
+  ucl_i far = {0};
+  for (int i = 0; i < 4; i++) far |= ~UCL_TRUE(UCL_FABS(x[UC_TH1 + i] - th0[i]) <= UC_PI);
+  UCL_FAIL(far, UC_ERR_PROJECTION);
+}
+
 /* the lanes' control step from x under Q held, in place: the checks, then
- * `substeps` substeps of dt / substeps (step_group and assemble_lanes.h's
- * diff_step_group) */
+ * `substeps` substeps of dt / substeps, then the turn check (step_group and
+ * assemble_lanes.h's diff_step_group) */
 static inline void UCL_FN(advance)(const UCL_FN(model) * m, ucl_d* x, const ucl_d* Q, double dt,
                                    int substeps, ucl_i* st)
 {
   UCL_FAIL(~UCL_FN(finite)(x, UC_NX) | ~UCL_FN(finite)(Q, UC_NQ), UC_ERR_NONFINITE);
+  ucl_d th0[4];
+  for (int i = 0; i < 4; i++) th0[i] = x[UC_TH1 + i];
   double h = dt / substeps;
   for (int s = 0; s < substeps; s++) UCL_FN(substep)(m, x, Q, h, st);
+  UCL_FN(turn_check)(th0, x, st);
 }
 
 #ifndef UCL_STAGES_ONLY /* the scalar stage files take the stages, not the group step */

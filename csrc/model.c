@@ -94,7 +94,8 @@ static const char* const STATUS_TABLE[UC_NSTATUS][2] = {
   {"nonfinite", "a state, torque or result became non-finite (NaN or inf)"},
   {"solve", "the mass matrix or constraint Schur complement is not positive definite (the "
             "coordinates are singular at |gamma| = pi/2)"},
-  {"projection", "loop closure could not be restored after a step"},
+  {"projection", "loop closure could not be restored after a step, or the step diverged (a "
+                 "thigh or shank turned by more than pi in it)"},
   {"fell", "|gamma| or |beta| passed the tilt limit"},
   {"param", "params out of range (masses and lengths > 0; inertias and friction >= 0; all "
             "finite)"},

@@ -39,7 +39,8 @@ typedef enum ucStatus {
   UC_OK = 0,
   UC_ERR_NONFINITE = 1,   /* a state, force or result is NaN or infinite */
   UC_ERR_SOLVE = 2,       /* the KKT system is not positive definite (singular M) */
-  UC_ERR_PROJECTION = 3,  /* loop closure could not be restored after a step */
+  UC_ERR_PROJECTION = 3,  /* loop closure could not be restored after a step, or a thigh
+                          * or shank turned by more than pi in it (the step diverged) */
   UC_ERR_FALL = 4,        /* |gamma| or |beta| passed the configured limit */
   UC_ERR_PARAM = 5,       /* parameters out of their physical range */
   UC_ERR_ASSEMBLY = 6,    /* a leg loop cannot close for the given psi, beta */

@@ -232,6 +232,7 @@ void UCL_FN(vjp_group)(const ucModel* const* ms, const double* const* xs, const 
     UCL_FN(manifold_adjoint)(&m, y, b, st); /* the projection */
     UCL_FN(rkg_adjoint)(&m, tape, h, b, bQ);
   }
+  UCL_FN(turn_check)(x + UC_TH1, xn, st);
   UCL_FN(manifold_adjoint)(&m, x, b, st); /* the seed on the manifold */
   ucl_d gu[6] = {0}; /* nu >= 1, which GCC -O2 does not always see */
   for (int j = 0; j < nu; j++) {

@@ -215,3 +215,21 @@ def test_vector_env_refuses_nan_and_flags_each_fall_in_info():
         assert falls > 0, "saturating torques never tipped env 1 over"
     finally:
         env.close()
+
+
+def test_a_diverged_step_is_the_same_status_on_every_path():
+    """dt = 1 s from rest: a thigh or shank turns by more than pi, the projection closes the
+    loops on a far branch. The core's step returns UC_ERR_PROJECTION for it on every path
+    (lane_step.h's turn check), so Model.step raises where the batch, dense and KLU, flags
+    the env with the same status and keeps its last state."""
+    m = unicycle.Model()
+    q = m.assemble()
+    with pytest.raises(FloatingPointError, match="diverged") as e:
+        m.step(q, np.zeros(11), np.zeros(11), 1.0)
+    assert e.value.status == "projection"
+    for solver in ("dense", "klu"):
+        b = Batch(3, dt=1.0, threads=1, solver=solver, tilt_limit=(1.6, 1.6))
+        x0 = b.state.copy()
+        b.step(np.zeros((3, 4)))
+        np.testing.assert_array_equal(b.status, [PROJECTION] * 3)
+        assert np.array_equal(b.state, x0)

@@ -13,7 +13,6 @@ static int Model_init(ModelObject* self, PyObject* args, PyObject* kw)
 }
 
 /* the calls: c->x = (q, qd), c->o the outputs of the table's shapes */
-#define UCP_MAX_JOINT_STEP 3.14159265358979323846 /* rad: unicycle.model.MAX_JOINT_STEP */
 #define Q_ c->x
 #define QD_ c->x + UC_NQ
 static ucStatus f_acc(ucpCall* c) { return uc_accelerations(c->m, Q_, QD_, c->in[2], c->o[0], c->o[1]); }
@@ -24,21 +23,11 @@ static ucStatus state(ucpCall* c, ucStatus st)
   memcpy(c->o[1], QD_, sizeof(double) * UC_NQ);
   return st;
 }
-/* a thigh or shank turning by more than half a revolution in one step is no motion of the
- * robot: the integration diverged and the projection closed the loops on a far branch (dt =
- * 1 s from rest ends at +-180 rad); FloatingPointError, as for the core's failures */
+/* the core's step: a diverged one (a thigh or shank turned by more than pi) is its
+ * UC_ERR_PROJECTION, as in every batch path (lane_step.h's turn_check) */
 static ucStatus f_step(ucpCall* c)
 {
-  double th[4];
-  memcpy(th, c->x + UC_TH1, sizeof th);
-  ucStatus st = uc_step(c->m, c->x, c->in[2], c->dt, c->substeps);
-  for (int i = 0; st == UC_OK && i < 4; i++)
-    if (!(fabs(c->x[UC_TH1 + i] - th[i]) <= UCP_MAX_JOINT_STEP)) {
-      snprintf(c->msg, sizeof c->msg, "step: the step diverged: a thigh or shank moved %.3g rad "
-               "(> pi): use a smaller dt", fabs(c->x[UC_TH1 + i] - th[i]));
-      c->err = PyExc_FloatingPointError, c->why = c->msg, st = UC_ERR_PROJECTION;
-    }
-  return state(c, st);
+  return state(c, uc_step(c->m, c->x, c->in[2], c->dt, c->substeps));
 }
 static ucStatus f_energy(ucpCall* c) { return c->e = uc_energy(c->m, Q_, QD_), UC_OK; }
 static ucStatus f_mass(ucpCall* c) { return uc_mass_matrix(c->m, Q_, c->o[0]), UC_OK; }
