@@ -95,7 +95,7 @@ typedef struct {
 
 /* a stage's primal: qdd (11) with lane_step.h's bits, and the stage's data
  * for its tangent (stage_tangent) and its adjoint (vjp_lanes.h) */
-static inline void UCL_FN(stage_primal)(const UCL_FN(model) * m, const ucl_d* x, const ucl_d* Q,
+UCL_INLINE void UCL_FN(stage_primal)(const UCL_FN(model) * m, const ucl_d* x, const ucl_d* Q,
                                         UCL_FN(stage) * t, ucl_d* qdd, ucl_i* st)
 {
   const ucl_d *q = x, *qd = x + UC_NQ;
@@ -245,13 +245,13 @@ static inline void UCL_FN(rkg_tangent)(const UCL_FN(model) * m, ucl_d* x, const 
   UCL_FN(stage) t;
   for (int s = 0; s < 4; s++) {
     UCL_FN(rkg_stage)(m, x, k, s, h, Q, y, &t, st);
-    for (int i = 0; i < UC_NX; i++) UCL_FN(rkg_point_n)(X[i], K[0][i], KS, s, h, Y[i], nd);
+    UCL_FN(rkg_point_rows)(X[0], K[0][0], KS, s, h, Y[0], UC_NX, nd, UCL_ND);
     for (int i = 0; i < UC_NQ; i++)
       for (int c = 0; c < nd; c++) K[s][i][c] = Y[UC_NQ + i][c];
     UCL_FN(stage_tangent)(m, &t, (const ucl_d(*)[UCL_ND])Y, dQ, nd, K[s] + UC_NQ, st);
   }
   UCL_FN(rkg_sum)(x, k, h);
-  for (int i = 0; i < UC_NX; i++) UCL_FN(rkg_sum_n)(X[i], K[0][i], KS, h, nd);
+  UCL_FN(rkg_sum_rows)(X[0], K[0][0], KS, h, UC_NX, nd, UCL_ND);
 }
 
 /* W envs' step and its Jacobians: env l's model ms[l], start state xs[l]

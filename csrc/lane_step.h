@@ -363,39 +363,54 @@ static const double UCL_FN(RKG_B)[4] = {
   1.0 / 6, (2 - 2 * UCL_SQRT1_2) / 6, (2 + 2 * UCL_SQRT1_2) / 6, 1.0 / 6,
 };
 
-/* stage t's point of n values whose stage derivatives stand ks apart from
- * k (k[j * ks + i], j < t): y[i] = x[i] + h sum_{j<t} a_tj k_j[i]. The state
- * (rkg_point) and the step Jacobians' tangent rows (jacobian_lanes.h) */
-static inline void UCL_FN(rkg_point_n)(const ucl_d* x, const ucl_d* k, int ks, int t, double h,
-                                       ucl_d* y, int n)
+/* stage t's point of `rows` rows of `cols` values, rs apart, whose stage
+ * derivatives stand ks apart from k: y = x + h sum_{j<t} a_tj k_j. The
+ * state (rkg_point: one value a row) and the step Jacobians' tangent rows
+ * (jacobian_lanes.h: a value per direction) */
+static inline void UCL_FN(rkg_point_rows)(const ucl_d* x, const ucl_d* k, int ks, int t, double h,
+                                          ucl_d* y, int rows, int cols, int rs)
 {
   const double* a = UCL_FN(RKG_A)[t];
-  for (int i = 0; i < n; i++) y[i] = x[i];
+  for (int i = 0; i < rows; i++)
+    for (int c = 0; c < cols; c++) y[i * rs + c] = x[i * rs + c];
   for (int j = 0; j < t; j++)
     if (h * a[j] != 0)
-      for (int i = 0; i < n; i++) y[i] += h * a[j] * k[j * ks + i];
+      for (int i = 0; i < rows; i++)
+        for (int c = 0; c < cols; c++) y[i * rs + c] += h * a[j] * k[j * ks + i * rs + c];
 }
 
-/* stage t's point over the state's components [lo, hi) */
+/* stage t's point over the state's components [lo, hi): rkg_point_rows at
+ * one value a row, written out for the step's hot loop */
 static inline void UCL_FN(rkg_point)(const ucl_d* x, ucl_d (*k)[UC_NX], int t, double h, ucl_d* y,
                                      int lo, int hi)
 {
-  UCL_FN(rkg_point_n)(x + lo, k[0] + lo, UC_NX, t, h, y + lo, hi - lo);
+  const double* a = UCL_FN(RKG_A)[t];
+  for (int i = lo; i < hi; i++) y[i] = x[i];
+  for (int j = 0; j < t; j++)
+    if (h * a[j] != 0)
+      for (int i = lo; i < hi; i++) y[i] += h * a[j] * k[j][i];
 }
 
-/* the step of n values from their four stage derivatives, ks apart from k:
- * x[i] += h sum_s b_s k_s[i] */
-static inline void UCL_FN(rkg_sum_n)(ucl_d* x, const ucl_d* k, int ks, double h, int n)
+/* the step of `rows` rows of `cols` values, rs apart, from their four stage
+ * derivatives, ks apart from k: x += h sum_s b_s k_s */
+static inline void UCL_FN(rkg_sum_rows)(ucl_d* x, const ucl_d* k, int ks, double h, int rows,
+                                        int cols, int rs)
 {
   const double* b = UCL_FN(RKG_B);
-  for (int i = 0; i < n; i++)
-    x[i] += h * (b[0] * k[i] + b[1] * k[ks + i] + b[2] * k[2 * ks + i] + b[3] * k[3 * ks + i]);
+  for (int i = 0; i < rows; i++)
+    for (int c = 0; c < cols; c++) {
+      int o = i * rs + c;
+      x[o] += h * (b[0] * k[o] + b[1] * k[ks + o] + b[2] * k[2 * ks + o] + b[3] * k[3 * ks + o]);
+    }
 }
 
-/* the state's step from the four stages' derivatives k */
+/* the state's step from the four stages' derivatives k: rkg_sum_rows at one
+ * value a row, written out for the step's hot loop */
 static inline void UCL_FN(rkg_sum)(ucl_d* x, ucl_d (*k)[UC_NX], double h)
 {
-  UCL_FN(rkg_sum_n)(x, k[0], UC_NX, h, UC_NX);
+  const double* b = UCL_FN(RKG_B);
+  for (int i = 0; i < UC_NX; i++)
+    x[i] += h * (b[0] * k[0][i] + b[1] * k[1][i] + b[2] * k[2][i] + b[3] * k[3][i]);
 }
 
 /* one RKG step. Stage s's positions are x + h sum_j a_sj k_j over the
