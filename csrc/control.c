@@ -11,24 +11,24 @@ ucController uc_default_controller(ucControlKind kind)
   ucController c;
   memset(&c, 0, sizeof c);
   c.kind = kind;
+  if (kind == UC_CTRL_PATTERN1 || kind == UC_CTRL_PATTERN2) {
+    /* the paper's patterns share the command's amplitude and frequency and the
+     * second loop's gains; the first loop's differ */
+    c.A = 10.0;
+    c.w = 1.0;
+    c.kp2 = 1600.0;
+    c.ki2 = 50.0;
+  }
   switch (kind) {
   case UC_CTRL_PATTERN1:
     c.actuation = UC_ACT_PATTERN1;
-    c.A = 10.0;
-    c.w = 1.0;
     c.kp1 = 3000.0;
     c.ki1 = 60.0;
-    c.kp2 = 1600.0;
-    c.ki2 = 50.0;
     break;
   case UC_CTRL_PATTERN2:
     c.actuation = UC_ACT_PATTERN2;
-    c.A = 10.0;
-    c.w = 1.0;
     c.kp1 = 1500.0;
     c.ki1 = 30.0;
-    c.kp2 = 1600.0;
-    c.ki2 = 50.0;
     break;
   case UC_CTRL_LINEAR:
     c.actuation = UC_ACT_ALL;

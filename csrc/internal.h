@@ -65,16 +65,9 @@ ucStatus uc_accelerations_klu(const ucModel* m, ucSparse* s, int w, const double
 /* the step of a group of lanes (lane_step.h): env l's model ms[l], state
  * xs[l] (22, written only when status[l] comes back UC_OK), forces Qs[l]
  * (11); dt > 0 and substeps >= 1 checked by the caller */
-typedef void (*uci_group_fn)(const ucModel* const* ms, double* const* xs, const double* const* Qs,
+typedef void uci_group_t(const ucModel* const* ms, double* const* xs, const double* const* Qs,
                              double dt, int substeps, int32_t* status);
-void ucl1_step_group(const ucModel* const* ms, double* const* xs, const double* const* Qs,
-                     double dt, int substeps, int32_t* status);
-void ucl2_step_group(const ucModel* const* ms, double* const* xs, const double* const* Qs,
-                     double dt, int substeps, int32_t* status);
-void ucl4_step_group(const ucModel* const* ms, double* const* xs, const double* const* Qs,
-                     double dt, int substeps, int32_t* status);
-void ucl8_step_group(const ucModel* const* ms, double* const* xs, const double* const* Qs,
-                     double dt, int substeps, int32_t* status);
+typedef uci_group_t* uci_group_fn;
 enum { UCI_MAX_LANES = 8 };
 /* what a fused task step writes per env (task.c; uci_batch_step_then's ctx) */
 typedef struct {
@@ -89,19 +82,13 @@ typedef struct {
 } uciTaskOut;
 /* the task's observation, reward, fall and time-out of envs [lo, hi) just
  * stepped, W at a time (task_lanes.h) */
-typedef void (*uci_task_fn)(const uciTaskOut* o, size_t lo, size_t hi);
-void ucl1_task_finish(const uciTaskOut* o, size_t lo, size_t hi);
-void ucl2_task_finish(const uciTaskOut* o, size_t lo, size_t hi);
-void ucl4_task_finish(const uciTaskOut* o, size_t lo, size_t hi);
-void ucl8_task_finish(const uciTaskOut* o, size_t lo, size_t hi);
+typedef void uci_task_t(const uciTaskOut* o, size_t lo, size_t hi);
+typedef uci_task_t* uci_task_fn;
 /* uc_task_load (its checks done) at a path's vector width, of float64 or
  * (f32) float32 actions (task_lanes.h) */
-typedef ucStatus (*uci_load_fn)(const ucTask* t, ucBatch* b, const void* actions, int f32,
+typedef ucStatus uci_load_t(const ucTask* t, ucBatch* b, const void* actions, int f32,
                                 size_t* bad);
-ucStatus ucl1_task_load(const ucTask* t, ucBatch* b, const void* actions, int f32, size_t* bad);
-ucStatus ucl2_task_load(const ucTask* t, ucBatch* b, const void* actions, int f32, size_t* bad);
-ucStatus ucl4_task_load(const ucTask* t, ucBatch* b, const void* actions, int f32, size_t* bad);
-ucStatus ucl8_task_load(const ucTask* t, ucBatch* b, const void* actions, int f32, size_t* bad);
+typedef uci_load_t* uci_load_fn;
 /* one env's observation (obs, nobs; noise may be NULL) and reward under
  * torques u (nu) into *reward, each skipped when NULL (task_lanes.h at one
  * lane: uc_task_observe and uc_task_reward) */
@@ -111,32 +98,18 @@ void uci_task_env(const ucTask* t, const ucModel* m, const double* x, const doub
 /* the 22-states of a group of lanes from their 12-states (assemble_lanes.h):
  * env l's model ms[l], 12-state ss[l], 22-state into xs[l] (zeros where
  * status[l] != UC_OK); pointers may repeat */
-typedef void (*uci_assemble_fn)(const ucModel* const* ms, const double* const* ss,
+typedef void uci_assemble_t(const ucModel* const* ms, const double* const* ss,
                                 double* const* xs, int32_t* status);
-void ucl1_assemble_group(const ucModel* const* ms, const double* const* ss, double* const* xs,
-                         int32_t* status);
-void ucl2_assemble_group(const ucModel* const* ms, const double* const* ss, double* const* xs,
-                         int32_t* status);
-void ucl4_assemble_group(const ucModel* const* ms, const double* const* ss, double* const* xs,
-                         int32_t* status);
-void ucl8_assemble_group(const ucModel* const* ms, const double* const* ss, double* const* xs,
-                         int32_t* status);
+typedef uci_assemble_t* uci_assemble_fn;
 /* the differentiable step of a group (assemble_lanes.h): env l's 22-state
  * assembled from its 12-state ss[l] and stepped under forces Qs[l] (11)
  * without leaving the lanes; its 12-state after the step into outs[l] (NaN
  * where status[l] != UC_OK), the bits of assemble_group then step_group; no
  * fall test (the caller's); pointers may repeat */
-typedef void (*uci_diff_group_fn)(const ucModel* const* ms, const double* const* ss,
+typedef void uci_diff_group_t(const ucModel* const* ms, const double* const* ss,
                                   const double* const* Qs, double dt, int substeps,
                                   double* const* outs, int32_t* status);
-#define UCI_DIFF_GROUP(w)                                                                     \
-  void ucl##w##_diff_step_group(const ucModel* const* ms, const double* const* ss,            \
-                                const double* const* Qs, double dt, int substeps,             \
-                                double* const* outs, int32_t* status)
-UCI_DIFF_GROUP(1);
-UCI_DIFF_GROUP(2);
-UCI_DIFF_GROUP(4);
-UCI_DIFF_GROUP(8);
+typedef uci_diff_group_t* uci_diff_group_fn;
 
 typedef struct uciLanes uciLanes; /* a SIMD path: its width and group functions (below) */
 const uciLanes* uci_lanes(void); /* lanes.c: the path chosen for this process */
@@ -177,7 +150,8 @@ static inline void uci_share(size_t n, int w, int chunks, size_t* lo, size_t* hi
   *lo = n * (size_t)w / (size_t)chunks;
   *hi = n * (size_t)(w + 1) / (size_t)chunks;
 }
-typedef void (*uci_after_fn)(void* ctx, size_t lo, size_t hi);
+typedef void uci_after_t(void* ctx, size_t lo, size_t hi);
+typedef uci_after_t* uci_after_fn;
 ucStatus uci_batch_step_then(ucBatch* b, const double* u, const uint8_t* reset,
                              uci_after_fn after, void* ctx);
 
@@ -203,8 +177,9 @@ static inline const ucModel* uci_model_of(const ucBatch* b, size_t i)
 
 /* the integrator with a pluggable KKT solve (integrate.c): uc_step is
  * uci_step with the dense solve; the batch's KLU path passes its own */
-typedef ucStatus (*uci_accel_fn)(const ucModel* m, void* ctx, const double* q, const double* qd,
+typedef ucStatus uci_accel_t(const ucModel* m, void* ctx, const double* q, const double* qd,
                                  const double* Q, double* qdd);
+typedef uci_accel_t* uci_accel_fn;
 ucStatus uci_step(const ucModel* m, double* x, const double* Q, double dt, int substeps,
                   uci_accel_fn accel, void* ctx);
 
@@ -230,21 +205,10 @@ ucStatus uci_manifold_tangent(const ucModel* m, const double* x, double* X);
 typedef struct {
   double *x_next, *A, *B, *P;
 } uciJacOut;
-typedef void (*uci_jac_group_fn)(const ucModel* const* ms, const double* const* xs,
+typedef void uci_jac_group_t(const ucModel* const* ms, const double* const* xs,
                                  const double* const* Qs, const double* dQ, int nu, double dt,
                                  int substeps, const uciJacOut* out, int32_t* status);
-void ucl1_jacobian_group(const ucModel* const* ms, const double* const* xs,
-                         const double* const* Qs, const double* dQ, int nu, double dt,
-                         int substeps, const uciJacOut* out, int32_t* status);
-void ucl2_jacobian_group(const ucModel* const* ms, const double* const* xs,
-                         const double* const* Qs, const double* dQ, int nu, double dt,
-                         int substeps, const uciJacOut* out, int32_t* status);
-void ucl4_jacobian_group(const ucModel* const* ms, const double* const* xs,
-                         const double* const* Qs, const double* dQ, int nu, double dt,
-                         int substeps, const uciJacOut* out, int32_t* status);
-void ucl8_jacobian_group(const ucModel* const* ms, const double* const* xs,
-                         const double* const* Qs, const double* dQ, int nu, double dt,
-                         int substeps, const uciJacOut* out, int32_t* status);
+typedef uci_jac_group_t* uci_jac_group_fn;
 
 /* uc_step_jacobians of k envs at once, W at a time on the widest Jacobian
  * path at or below the step's (uci_lanes), a last partial group on the
@@ -260,22 +224,26 @@ void uci_step_jacobians_lanes(int k, ucActuation act, const ucModel* const* ms,
 typedef struct {
   double *x_next, *gs, *gu; /* gs, gu: the API's (uc_step_vjp) */
 } uciVjpOut;
-typedef void (*uci_vjp_group_fn)(const ucModel* const* ms, const double* const* xs,
+typedef void uci_vjp_group_t(const ucModel* const* ms, const double* const* xs,
                                  const double* const* Qs, const double* const* gs,
                                  const double* Qu, int nu, double dt, int substeps,
                                  const uciVjpOut* out, int32_t* status);
-void ucl1_vjp_group(const ucModel* const* ms, const double* const* xs, const double* const* Qs,
-                    const double* const* gs, const double* Qu, int nu, double dt, int substeps,
-                    const uciVjpOut* out, int32_t* status);
-void ucl2_vjp_group(const ucModel* const* ms, const double* const* xs, const double* const* Qs,
-                    const double* const* gs, const double* Qu, int nu, double dt, int substeps,
-                    const uciVjpOut* out, int32_t* status);
-void ucl4_vjp_group(const ucModel* const* ms, const double* const* xs, const double* const* Qs,
-                    const double* const* gs, const double* Qu, int nu, double dt, int substeps,
-                    const uciVjpOut* out, int32_t* status);
-void ucl8_vjp_group(const ucModel* const* ms, const double* const* xs, const double* const* Qs,
-                    const double* const* gs, const double* Qu, int nu, double dt, int substeps,
-                    const uciVjpOut* out, int32_t* status);
+typedef uci_vjp_group_t* uci_vjp_group_fn;
+/* each SIMD path's group functions, one family per lane width, each built
+ * from the lane templates by its lanes_*.c (lanes.c's table lists them) */
+#define UCI_LANE_FAMILY(w)                                                                    \
+  uci_group_t ucl##w##_step_group;                                                          \
+  uci_task_t ucl##w##_task_finish;                                                          \
+  uci_load_t ucl##w##_task_load;                                                            \
+  uci_assemble_t ucl##w##_assemble_group;                                                   \
+  uci_diff_group_t ucl##w##_diff_step_group;                                                \
+  uci_jac_group_t ucl##w##_jacobian_group;                                                  \
+  uci_vjp_group_t ucl##w##_vjp_group;
+UCI_LANE_FAMILY(1)
+UCI_LANE_FAMILY(2)
+UCI_LANE_FAMILY(4)
+UCI_LANE_FAMILY(8)
+
 /* the SIMD paths (lanes.c): the same arithmetic at every width */
 struct uciLanes {
   const char* name; /* scalar, avx2, avx512 (x86-64), neon (aarch64) */

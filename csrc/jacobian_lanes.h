@@ -288,12 +288,8 @@ void UCL_FN(jacobian_group)(const ucModel* const* ms, const double* const* xs,
   }
   UCL_FN(turn_check)(th0, x, st);
   for (int l = 0; l < UCL_W; l++) {
-    int32_t code = (int32_t)UCL_LANE(stv, l);
-    status[l] = code;
-    if (code != UC_OK) continue;
     const uciJacOut* o = out + l;
-    if (o->x_next)
-      for (int i = 0; i < UC_NX; i++) o->x_next[i] = UCL_LANE(x[i], l);
+    if (!UCL_FN(store_lane)(stv, l, status + l, x, o->x_next)) continue;
     for (int i = 0; i < UC_NZ; i++) {
       const ucl_d* row = X[uci_z_row[i]];
       for (int c = 0; c < UC_NZ; c++) o->A[i * UC_NZ + c] = UCL_LANE(row[c], l);

@@ -517,6 +517,20 @@ static inline void UCL_FN(advance)(const UCL_FN(model) * m, ucl_d* x, const ucl_
   UCL_FN(turn_check)(th0, x, st);
 }
 
+/* lane l's status out of stv into *status, and its 22-state x into xo when
+ * it is UC_OK and xo is not NULL: whether lane l's outputs are to be written
+ * (every group function's write-back: a failed lane writes nothing) */
+static inline int UCL_FN(store_lane)(ucl_i stv, int l, int32_t* status, const ucl_d* x, double* xo)
+{
+  (void)l; /* one lane: UCL_LANE reads no index */
+  int32_t code = (int32_t)UCL_LANE(stv, l);
+  *status = code;
+  if (code != UC_OK) return 0;
+  if (xo)
+    for (int i = 0; i < UC_NX; i++) xo[i] = UCL_LANE(x[i], l);
+  return 1;
+}
+
 #ifndef UCL_STAGES_ONLY /* the scalar stage files take the stages, not the group step */
 /* W envs, one step of dt in `substeps` RKG steps with Q held: env l's model
  * ms[l], state xs[l] (22; written only when status[l] comes back UC_OK),
@@ -530,11 +544,6 @@ void UCL_FN(step_group)(const ucModel* const* ms, double* const* xs, const doubl
   UCL_FN(load)(ms, (const double* const*)xs, Qs, &m, x, Q);
   ucl_i stv = {0};
   UCL_FN(advance)(&m, x, Q, dt, substeps, &stv);
-  for (int l = 0; l < UCL_W; l++) {
-    int32_t code = (int32_t)UCL_LANE(stv, l);
-    status[l] = code;
-    if (code == UC_OK)
-      for (int i = 0; i < UC_NX; i++) xs[l][i] = UCL_LANE(x[i], l);
-  }
+  for (int l = 0; l < UCL_W; l++) UCL_FN(store_lane)(stv, l, status + l, x, xs[l]);
 }
 #endif

@@ -9,31 +9,38 @@
 #include <stdlib.h>
 #include <string.h>
 
+/* a path of width w: its name, the next narrower path and UCI_LANE_FAMILY(w) */
+#define UCI_PATH(name, w, narrower)                                                           \
+  {name, w, ucl##w##_step_group, ucl##w##_task_finish, ucl##w##_task_load, narrower,          \
+   ucl##w##_assemble_group, ucl##w##_jacobian_group, ucl##w##_vjp_group,                      \
+   ucl##w##_diff_step_group}
+
+/* this build's paths, narrowest first (the order uci_lanes_for walks down) */
 static const uciLanes LANES[] = {
-  {"scalar", 1, ucl1_step_group, ucl1_task_finish, ucl1_task_load, NULL, ucl1_assemble_group,
-   ucl1_jacobian_group, ucl1_vjp_group, ucl1_diff_step_group},
+  UCI_PATH("scalar", 1, NULL),
 #if defined(__x86_64__) && (defined(__GNUC__) || defined(__clang__))
-  {"avx2", 4, ucl4_step_group, ucl4_task_finish, ucl4_task_load, &LANES[0], ucl4_assemble_group,
-   ucl4_jacobian_group, ucl4_vjp_group, ucl4_diff_step_group},
-  {"avx512", 8, ucl8_step_group, ucl8_task_finish, ucl8_task_load, &LANES[1], ucl8_assemble_group,
-   ucl8_jacobian_group, ucl8_vjp_group, ucl8_diff_step_group},
+  UCI_PATH("avx2", 4, &LANES[0]),
+  UCI_PATH("avx512", 8, &LANES[1]),
 #elif defined(__aarch64__) && (defined(__GNUC__) || defined(__clang__))
-  {"neon", 2, ucl2_step_group, ucl2_task_finish, ucl2_task_load, &LANES[0], ucl2_assemble_group,
-   ucl2_jacobian_group, ucl2_vjp_group, ucl2_diff_step_group},
+  UCI_PATH("neon", 2, &LANES[0]),
 #endif
 };
 enum { NLANES = sizeof LANES / sizeof LANES[0] };
 
-static int supported(int k)
+/* whether this CPU runs the path named `name` (by name: the table's order says
+ * nothing about it) */
+static int supported(const char* name)
 {
+  if (!strcmp(name, "scalar")) return 1;
 #if defined(__x86_64__) && (defined(__GNUC__) || defined(__clang__))
   __builtin_cpu_init();
-  if (k == 1) return __builtin_cpu_supports("avx2");
-  if (k == 2) return __builtin_cpu_supports("avx512f") && __builtin_cpu_supports("avx512dq");
+  if (!strcmp(name, "avx2")) return __builtin_cpu_supports("avx2");
+  if (!strcmp(name, "avx512"))
+    return __builtin_cpu_supports("avx512f") && __builtin_cpu_supports("avx512dq");
 #elif defined(__aarch64__) && (defined(__GNUC__) || defined(__clang__))
-  if (k == 1) return 1; /* Advanced SIMD: every AArch64 CPU has it */
+  if (!strcmp(name, "neon")) return 1; /* Advanced SIMD: every AArch64 CPU has it */
 #endif
-  return k == 0;
+  return 0;
 }
 
 static const uciLanes* chosen;
@@ -41,15 +48,15 @@ static pthread_once_t once = PTHREAD_ONCE_INIT;
 
 static void choose(void)
 {
-  int best = 0;
+  int best = 0; /* the widest this CPU runs */
   for (int k = 0; k < NLANES; k++)
-    if (supported(k)) best = k;
+    if (supported(LANES[k].name) && LANES[k].width > LANES[best].width) best = k;
   /* a forced path this build or CPU lacks falls back to the best it has,
    * and says so once: a run meant for another path is not silently this one */
   const char* want = getenv("UNICYCLE_ISA");
   if (want && *want) {
     int k = 0;
-    while (k < NLANES && !(strcmp(want, LANES[k].name) == 0 && supported(k))) k++;
+    while (k < NLANES && !(strcmp(want, LANES[k].name) == 0 && supported(want))) k++;
     if (k < NLANES)
       best = k;
     else
@@ -84,6 +91,6 @@ int uc_isa_lanes(void)
 int uc_isa_supported(const char* name)
 {
   for (int k = 0; k < NLANES; k++)
-    if (!strcmp(name, LANES[k].name)) return supported(k);
+    if (!strcmp(name, LANES[k].name)) return supported(name);
   return 0;
 }

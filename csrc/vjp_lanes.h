@@ -242,12 +242,8 @@ void UCL_FN(vjp_group)(const ucModel* const* ms, const double* const* xs, const 
   }
   UCL_FAIL(~UCL_FN(finite)(gu, nu), UC_ERR_NONFINITE);
   for (int l = 0; l < UCL_W; l++) {
-    int32_t code = (int32_t)UCL_LANE(stv, l);
-    status[l] = code;
-    if (code != UC_OK) continue;
     const uciVjpOut* o = out + l;
-    if (o->x_next)
-      for (int i = 0; i < UC_NX; i++) o->x_next[i] = UCL_LANE(xn[i], l);
+    if (!UCL_FN(store_lane)(stv, l, status + l, xn, o->x_next)) continue;
     o->gs[0] = UCL_LANE(b[UC_X0], l);
     o->gs[1] = UCL_LANE(b[UC_Y0], l);
     for (int i = 0; i < UC_NZ; i++) o->gs[2 + i] = UCL_LANE(b[uci_z_row[i]], l);
