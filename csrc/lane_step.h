@@ -350,8 +350,9 @@ UCL_INLINE void UCL_FN(project)(const UCL_FN(model) * m, ucl_d* x, ucl_i* st)
   UCL_FN(complete_velocity)(m, sc, x + UC_NQ, st);
 }
 
-/* Gill's method in Butcher form (DESIGN.md sect. 2); the time nodes are
- * unused because Q is held over the step */
+/* Gill's method in Butcher form: a = the stage weights, b = the step's
+ * (docs/dynamics.md, "Numerics"); the time nodes are unused because Q is
+ * held over the step */
 #define UCL_SQRT1_2 0.70710678118654752440
 static const double UCL_FN(RKG_A)[4][3] = {
   {0, 0, 0},

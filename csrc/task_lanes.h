@@ -16,7 +16,7 @@
 /* a group's inputs, one vector each (lane l: env l) */
 enum {
   UCL_T_GAMMA, UCL_T_BETA, UCL_T_DGAMMA, UCL_T_DBETA, UCL_T_DALPHA, UCL_T_DPSI, UCL_T_ETA,
-  UCL_T_DETA, UCL_T_PSI, UCL_T_ALPHA, UCL_T_C0, UCL_T_C1, UCL_T_RW, UCL_T_N,
+  UCL_T_DETA, UCL_T_PSI, UCL_T_ALPHA, UCL_T_V_CMD, UCL_T_ALPHA_CMD, UCL_T_RW, UCL_T_N,
   UCL_T_BALANCE_N = UCL_T_ALPHA /* what Balance reads: the state up to psi */
 };
 
@@ -37,8 +37,8 @@ static inline void UCL_FN(task_gather)(ucl_d* in, int l, int ride, const double*
   UCL_LANE_SET(in[UCL_T_PSI], l, x[UC_PSI]);
   if (ride) {
     UCL_LANE_SET(in[UCL_T_ALPHA], l, x[UC_ALPHA]);
-    UCL_LANE_SET(in[UCL_T_C0], l, command[0]);
-    UCL_LANE_SET(in[UCL_T_C1], l, command[1]);
+    UCL_LANE_SET(in[UCL_T_V_CMD], l, command[0]);
+    UCL_LANE_SET(in[UCL_T_ALPHA_CMD], l, command[1]);
     UCL_LANE_SET(in[UCL_T_RW], l, r_w);
   }
 }
@@ -73,9 +73,9 @@ static inline void UCL_FN(task_obs)(const ucTask* t, const ucl_d* in, ucl_d* o, 
   o[6] = UCL_FN(task_wrap)(in[UCL_T_ETA]), o[7] = in[UCL_T_DETA];
   UCL_FN(sincos)(in[UCL_T_PSI], &o[8], &o[9]);
   if (t->kind == UC_TASK_RIDE) {
-    *v_err = in[UCL_T_C0] - in[UCL_T_RW] * in[UCL_T_DPSI];
-    *h_err = UCL_FN(task_wrap)(in[UCL_T_C1] - in[UCL_T_ALPHA]);
-    o[10] = in[UCL_T_C0], o[11] = *v_err, o[12] = *h_err;
+    *v_err = in[UCL_T_V_CMD] - in[UCL_T_RW] * in[UCL_T_DPSI];
+    *h_err = UCL_FN(task_wrap)(in[UCL_T_ALPHA_CMD] - in[UCL_T_ALPHA]);
+    o[10] = in[UCL_T_V_CMD], o[11] = *v_err, o[12] = *h_err;
   }
 }
 
@@ -165,8 +165,8 @@ static inline void UCL_FN(task_gather_group)(const uciTaskOut* o, size_t i0, int
     const double* c = o->d->command + i0 * UC_TASK_NCMD;
     const UCL_FN(task_ix) ic = UCL_FN(task_index)(UC_TASK_NCMD);
     in[UCL_T_ALPHA] = UCL_T_GATHER(x + UC_ALPHA, ix);
-    in[UCL_T_C0] = UCL_T_GATHER(c, ic);
-    in[UCL_T_C1] = UCL_T_GATHER(c + 1, ic);
+    in[UCL_T_V_CMD] = UCL_T_GATHER(c, ic);
+    in[UCL_T_ALPHA_CMD] = UCL_T_GATHER(c + 1, ic);
     for (int l = 0; l < UCL_W; l++)
       UCL_LANE_SET(in[UCL_T_RW], l, uci_model_of(b, i0 + (size_t)l)->p.r_w);
   }

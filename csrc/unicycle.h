@@ -1,8 +1,9 @@
 /* unicycle.h -- the one public header of the unicycle C core.
  *
  * Sheng & Yamafuji's robot unicycle (JSME Int. J. C, 1995): wheel, body, two
- * five-bar leg loops and a turntable, rolling without slip. Conventions are
- * those of DESIGN.md; docs/dynamics.md derives the equations.
+ * five-bar leg loops and a turntable, rolling without slip. docs/dynamics.md
+ * states the coordinates and frames ("Coordinates and frames") and derives
+ * the equations.
  *
  * Plain C11, no allocation after model setup, no globals: every function
  * takes a const ucModel* and caller-owned arrays, so threads may share a
@@ -86,7 +87,7 @@ typedef struct ucModel {
   double proj_tol;        /* loop residual accepted after projection, m */
 } ucModel;
 
-/* Table 1 of the paper (DESIGN.md sect. 1) */
+/* Table 1 of the paper (the parameters of Sheng & Yamafuji's robot, SI) */
 ucParams uc_default_params(void);
 
 /* the layout of ucParams as UC_NPARAM doubles: slot k's name ("m_w", ... "I_w[0]", ...
