@@ -83,7 +83,7 @@ static inline void UCL_FN(assemble_q)(const ucl_d* p, ucl_d psi, ucl_d beta, ucl
   UCL_FAIL(~UCL_FN(finite)(in, 7), UC_ERR_NONFINITE);
   /* plane coordinates relative to the wheel centre; the frames' Ry(t)
    * sends (a, 0, b) to (a cos t + b sin t, 0, -a sin t + b cos t) */
-  const ucl_d e1 = p[5], e2 = p[6], e3 = p[7], e4 = p[8];
+  const ucl_d e1 = p[UCI_P_E1], e2 = p[UCI_P_E2], e3 = p[UCI_P_E3], e4 = p[UCI_P_E4];
   ucl_d sb, cb, sp, cp;
   UCL_FN(libm_sin_cos)(beta, &sb, &cb);
   UCL_FN(libm_sin_cos)(psi, &sp, &cp);
@@ -171,13 +171,6 @@ void UCL_FN(assemble_group)(const ucModel* const* ms, const double* const* ss, d
   }
 }
 
-/* the rows of the 22-state that make up z (the 12-state is x0, y0, then z;
- * jacobian_lanes.h and vjp_lanes.h read it too) */
-static const int UCL_FN(Z_ROW)[UC_NZ] = {
-  UC_PSI, UC_ALPHA, UC_GAMMA, UC_BETA, UC_ETA,
-  UC_NQ + UC_PSI, UC_NQ + UC_ALPHA, UC_NQ + UC_GAMMA, UC_NQ + UC_BETA, UC_NQ + UC_ETA,
-};
-
 /* assemble_group then step_group without the round trip of the 22-states
  * through memory, the model loaded once: the differentiable forward's group
  * (diffstep.c). A lane the assembly fails steps from zeros (its results
@@ -207,7 +200,7 @@ void UCL_FN(diff_step_group)(const ucModel* const* ms, const double* const* ss,
       continue;
     }
     o[0] = UCL_LANE(x[UC_X0], l), o[1] = UCL_LANE(x[UC_Y0], l);
-    for (int i = 0; i < UC_NZ; i++) o[2 + i] = UCL_LANE(x[UCL_FN(Z_ROW)[i]], l);
+    for (int i = 0; i < UC_NZ; i++) o[2 + i] = UCL_LANE(x[uci_z_row[i]], l);
   }
 }
 #endif

@@ -212,7 +212,7 @@ UCL_INLINE void UCL_FN(elim_rate)(const UCL_FN(model) * m, const ucl_d* qd, cons
     UCL_FN(solve2)(e->B[k], yb, a0 + 4 + 2 * k);
   }
 
-  ucl_d r = m->p[11] /* r_w */, sa = sc[2], ca = sc[3];
+  ucl_d r = m->p[UCI_P_R_W], sa = sc[2], ca = sc[3];
   ucl_d* Q9 = e->Q9;
   for (int i = 0; i < NS; i++) Q9[i] = Q[i + 2];
   Q9[0] += r * (ca * Q[UC_X0] + sa * Q[UC_Y0]);
@@ -289,7 +289,7 @@ static inline void UCL_FN(complete_velocity)(const UCL_FN(model) * m, const ucl_
 {
   ucl_d J[UC_NLOOP * UC_NQ] = {0}, B[4];
   UCL_FN(loop_jacobian)(m->p, sc, J);
-  ucl_d r = m->p[11];
+  ucl_d r = m->p[UCI_P_R_W];
   qd[UC_X0] = r * qd[UC_PSI] * sc[3];
   qd[UC_Y0] = r * qd[UC_PSI] * sc[2];
   for (int k = 0; k < 2; k++) {
@@ -350,8 +350,9 @@ UCL_INLINE void UCL_FN(project)(const UCL_FN(model) * m, ucl_d* x, ucl_i* st)
   UCL_FN(complete_velocity)(m, sc, x + UC_NQ, st);
 }
 
-/* Gill's method in Butcher form (DESIGN.md sect. 2); the time nodes are
- * unused because Q is held over the step */
+/* Gill's method in Butcher form: a = the stage weights, b = the step's
+ * (docs/dynamics.md, "Numerics"); the time nodes are unused because Q is
+ * held over the step */
 #define UCL_SQRT1_2 0.70710678118654752440
 static const double UCL_FN(RKG_A)[4][3] = {
   {0, 0, 0},
@@ -363,7 +364,24 @@ static const double UCL_FN(RKG_B)[4] = {
   1.0 / 6, (2 - 2 * UCL_SQRT1_2) / 6, (2 + 2 * UCL_SQRT1_2) / 6, 1.0 / 6,
 };
 
-/* stage t's point over the components [lo, hi): y = x + h sum_{j<t} a_tj k_j */
+/* stage t's point of `rows` rows of `cols` values, rs apart, whose stage
+ * derivatives stand ks apart from k: y = x + h sum_{j<t} a_tj k_j. The
+ * state (rkg_point: one value a row) and the step Jacobians' tangent rows
+ * (jacobian_lanes.h: a value per direction) */
+static inline void UCL_FN(rkg_point_rows)(const ucl_d* x, const ucl_d* k, int ks, int t, double h,
+                                          ucl_d* y, int rows, int cols, int rs)
+{
+  const double* a = UCL_FN(RKG_A)[t];
+  for (int i = 0; i < rows; i++)
+    for (int c = 0; c < cols; c++) y[i * rs + c] = x[i * rs + c];
+  for (int j = 0; j < t; j++)
+    if (h * a[j] != 0)
+      for (int i = 0; i < rows; i++)
+        for (int c = 0; c < cols; c++) y[i * rs + c] += h * a[j] * k[j * ks + i * rs + c];
+}
+
+/* stage t's point over the state's components [lo, hi): rkg_point_rows at
+ * one value a row, written out for the step's hot loop */
 static inline void UCL_FN(rkg_point)(const ucl_d* x, ucl_d (*k)[UC_NX], int t, double h, ucl_d* y,
                                      int lo, int hi)
 {
@@ -374,7 +392,21 @@ static inline void UCL_FN(rkg_point)(const ucl_d* x, ucl_d (*k)[UC_NX], int t, d
       for (int i = lo; i < hi; i++) y[i] += h * a[j] * k[j][i];
 }
 
-/* the step from the four stages' derivatives k: x += h sum_s b_s k_s */
+/* the step of `rows` rows of `cols` values, rs apart, from their four stage
+ * derivatives, ks apart from k: x += h sum_s b_s k_s */
+static inline void UCL_FN(rkg_sum_rows)(ucl_d* x, const ucl_d* k, int ks, double h, int rows,
+                                        int cols, int rs)
+{
+  const double* b = UCL_FN(RKG_B);
+  for (int i = 0; i < rows; i++)
+    for (int c = 0; c < cols; c++) {
+      int o = i * rs + c;
+      x[o] += h * (b[0] * k[o] + b[1] * k[ks + o] + b[2] * k[2 * ks + o] + b[3] * k[3 * ks + o]);
+    }
+}
+
+/* the state's step from the four stages' derivatives k: rkg_sum_rows at one
+ * value a row, written out for the step's hot loop */
 static inline void UCL_FN(rkg_sum)(ucl_d* x, ucl_d (*k)[UC_NX], double h)
 {
   const double* b = UCL_FN(RKG_B);
@@ -443,19 +475,61 @@ static inline void UCL_FN(load)(const ucModel* const* ms, const double* const* x
   }
 }
 
+/* what follows every RKG step of every path (the step, its Jacobians, its
+ * VJP, integrate.c's pluggable solve): the projection, then the test that
+ * the state is finite */
+UCL_INLINE void UCL_FN(settle)(const UCL_FN(model) * m, ucl_d* x, ucl_i* st)
+{
+  UCL_FN(project)(m, x, st);
+  UCL_FAIL(~UCL_FN(finite)(x, UC_NX), UC_ERR_NONFINITE);
+}
+
+/* one substep of the primal: an RKG step of h with Q held, settled */
+UCL_INLINE void UCL_FN(substep)(const UCL_FN(model) * m, ucl_d* x, const ucl_d* Q, double h,
+                                   ucl_i* st)
+{
+  UCL_FN(rkg)(m, x, Q, h, st);
+  UCL_FN(settle)(m, x, st);
+}
+
+/* the end of every path's control step from the thighs' and shanks' angles
+ * th0 (4) at its start to x: a thigh or shank turning by more than half a
+ * revolution in one step is no motion of the robot but an integration that
+ * diverged, its projection closing the loops on a far branch (dt = 1 s from
+ * rest ends at +-180 rad): UC_ERR_PROJECTION */
+UCL_INLINE void UCL_FN(turn_check)(const ucl_d* th0, const ucl_d* x, ucl_i* st)
+{
+  ucl_i far = {0};
+  for (int i = 0; i < 4; i++) far |= ~UCL_TRUE(UCL_FABS(x[UC_TH1 + i] - th0[i]) <= UC_PI);
+  UCL_FAIL(far, UC_ERR_PROJECTION);
+}
+
 /* the lanes' control step from x under Q held, in place: the checks, then
- * `substeps` RKG steps of dt / substeps, each projected (step_group and
+ * `substeps` substeps of dt / substeps, then the turn check (step_group and
  * assemble_lanes.h's diff_step_group) */
 static inline void UCL_FN(advance)(const UCL_FN(model) * m, ucl_d* x, const ucl_d* Q, double dt,
                                    int substeps, ucl_i* st)
 {
   UCL_FAIL(~UCL_FN(finite)(x, UC_NX) | ~UCL_FN(finite)(Q, UC_NQ), UC_ERR_NONFINITE);
+  ucl_d th0[4];
+  for (int i = 0; i < 4; i++) th0[i] = x[UC_TH1 + i];
   double h = dt / substeps;
-  for (int s = 0; s < substeps; s++) {
-    UCL_FN(rkg)(m, x, Q, h, st);
-    UCL_FN(project)(m, x, st);
-    UCL_FAIL(~UCL_FN(finite)(x, UC_NX), UC_ERR_NONFINITE);
-  }
+  for (int s = 0; s < substeps; s++) UCL_FN(substep)(m, x, Q, h, st);
+  UCL_FN(turn_check)(th0, x, st);
+}
+
+/* lane l's status out of stv into *status, and its 22-state x into xo when
+ * it is UC_OK and xo is not NULL: whether lane l's outputs are to be written
+ * (every group function's write-back: a failed lane writes nothing) */
+static inline int UCL_FN(store_lane)(ucl_i stv, int l, int32_t* status, const ucl_d* x, double* xo)
+{
+  (void)l; /* one lane: UCL_LANE reads no index */
+  int32_t code = (int32_t)UCL_LANE(stv, l);
+  *status = code;
+  if (code != UC_OK) return 0;
+  if (xo)
+    for (int i = 0; i < UC_NX; i++) xo[i] = UCL_LANE(x[i], l);
+  return 1;
 }
 
 #ifndef UCL_STAGES_ONLY /* the scalar stage files take the stages, not the group step */
@@ -471,11 +545,6 @@ void UCL_FN(step_group)(const ucModel* const* ms, double* const* xs, const doubl
   UCL_FN(load)(ms, (const double* const*)xs, Qs, &m, x, Q);
   ucl_i stv = {0};
   UCL_FN(advance)(&m, x, Q, dt, substeps, &stv);
-  for (int l = 0; l < UCL_W; l++) {
-    int32_t code = (int32_t)UCL_LANE(stv, l);
-    status[l] = code;
-    if (code == UC_OK)
-      for (int i = 0; i < UC_NX; i++) xs[l][i] = UCL_LANE(x[i], l);
-  }
+  for (int l = 0; l < UCL_W; l++) UCL_FN(store_lane)(stv, l, status + l, x, xs[l]);
 }
 #endif

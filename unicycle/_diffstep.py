@@ -132,23 +132,18 @@ class Options:
         with lock:
             return b._step_diff(s, u)
 
-    def vjp(self, s, u, g, status=None):
+    def vjp(self, s, u, g):
         """(gs (n, 12), gu (n, nu)): J^T g for the step from the 12-states s under u, by
-        the C core's reverse mode (`_core.Batch._step_diff_vjp`). Envs whose step fails
-        (status, if given, is the forward's) get zero rows; one that fails only here (a
-        non-finite cotangent) gets NaN, as the arithmetic would."""
+        the C core's reverse mode (`_core.Batch._step_diff_vjp`). An env whose step fails
+        gets zero rows, NaN rows when its cotangent is not finite (the core's rule,
+        `uc_batch_step_diff_vjp` in csrc/unicycle.h, the same for every face)."""
         s, u = check_arrays(s, u, self.nu)
         g = np.ascontiguousarray(g, dtype=np.float64)
         if g.shape != s.shape:
             raise ValueError(f"g: expected shape {s.shape}, got {g.shape}")
         b, lock = self.batch(s.shape[0])
         with lock:
-            gs, gu, st = b._step_diff_vjp(s, u, g)
-        if st.any():
-            failed = st != 0 if status is None else status != 0
-            late = (st != 0) & ~failed
-            gs[late] = np.nan
-            gu[late] = np.nan
+            gs, gu, _ = b._step_diff_vjp(s, u, g)
         return gs, gu
 
 
@@ -214,9 +209,9 @@ def step(s, u, dt=0.01, actuation="pattern2", substeps=1, params=None):
     return options(dt, actuation, substeps, params).step(s, u)
 
 
-def vjp(s, u, g, dt=0.01, actuation="pattern2", substeps=1, params=None, status=None):
+def vjp(s, u, g, dt=0.01, actuation="pattern2", substeps=1, params=None):
     """`Options.vjp` of these options."""
-    return options(dt, actuation, substeps, params).vjp(s, u, g, status)
+    return options(dt, actuation, substeps, params).vjp(s, u, g)
 
 
 def vjp_jacobians(s, u, g, dt=0.01, actuation="pattern2", substeps=1, params=None):

@@ -65,9 +65,8 @@ def _step_impl(x, u, dt, actuation, substeps, params):
     return _torch.from_numpy(out), _torch.from_numpy(status)
 
 
-def _vjp_impl(x, u, g, status, dt, actuation, substeps, params):
-    gs, gu = _options(dt, actuation, substeps, params).vjp(x.numpy(), u.numpy(), g.numpy(),
-                                                           status.numpy())
+def _vjp_impl(x, u, g, dt, actuation, substeps, params):
+    gs, gu = _options(dt, actuation, substeps, params).vjp(x.numpy(), u.numpy(), g.numpy())
     return _torch.from_numpy(gs), _torch.from_numpy(gu)
 
 
@@ -80,10 +79,9 @@ def _step_op(x: _torch.Tensor, u: _torch.Tensor, dt: float, actuation: str, subs
 
 
 @_torch.library.custom_op("unicycle::step_vjp", mutates_args=(), device_types="cpu")
-def _vjp_op(x: _torch.Tensor, u: _torch.Tensor, g: _torch.Tensor, status: _torch.Tensor,
-            dt: float, actuation: str, substeps: int,
-            params: _torch.Tensor | None) -> tuple[_torch.Tensor, _torch.Tensor]:
-    return _vjp_impl(x, u, g, status, dt, actuation, substeps, params)
+def _vjp_op(x: _torch.Tensor, u: _torch.Tensor, g: _torch.Tensor, dt: float, actuation: str,
+            substeps: int, params: _torch.Tensor | None) -> tuple[_torch.Tensor, _torch.Tensor]:
+    return _vjp_impl(x, u, g, dt, actuation, substeps, params)
 
 
 @_torch.library.custom_op("unicycle::step_jvp", mutates_args=(), device_types="cpu")
@@ -106,7 +104,7 @@ def _step_fake(x, u, dt, actuation, substeps, params):
 
 
 @_vjp_op.register_fake
-def _vjp_fake(x, u, g, status, dt, actuation, substeps, params):
+def _vjp_fake(x, u, g, dt, actuation, substeps, params):
     return (_torch.empty_like(x, memory_format=_torch.contiguous_format),
             _torch.empty_like(u, memory_format=_torch.contiguous_format))
 
@@ -126,7 +124,7 @@ class _Step(_torch.autograd.Function):
     @staticmethod
     def setup_context(ctx, inputs, output):
         x, u, dt, actuation, substeps, params = inputs
-        ctx.save_for_backward(x, u, output[1])  # torch refuses the backward if x, u change
+        ctx.save_for_backward(x, u)  # torch refuses the backward if x, u change
         ctx.save_for_forward(x, u)
         ctx.options = (dt, actuation, substeps, params)
         ctx.mark_non_differentiable(output[1])
@@ -144,8 +142,8 @@ class _Step(_torch.autograd.Function):
 
 
 def _backward(ctx, g):
-    x, u, status = ctx.saved_tensors
-    gs, gu = _Vjp.apply(x, u, g, status, *ctx.options)
+    x, u = ctx.saved_tensors
+    gs, gu = _Vjp.apply(x, u, g, *ctx.options)
     return gs, gu, None, None, None, None
 
 
@@ -164,7 +162,6 @@ class _EagerStep(_torch.autograd.Function):
         ctx.opts = opts
         ctx.save_for_backward(x, u)  # torch refuses the backward if they change in place
         st = _torch.from_numpy(status)
-        ctx.status = st
         ctx.mark_non_differentiable(st)
         return _torch.from_numpy(out), st
 
@@ -175,10 +172,9 @@ class _EagerStep(_torch.autograd.Function):
         if _torch.is_grad_enabled() or not _direct(x, u, g):  # create_graph, or a transform
             table = None if o.params is None else _torch.from_numpy(
                 np.ascontiguousarray(params_table(x.shape[0], o.params)))
-            gs, gu = _Vjp.apply(x, u, g, ctx.status, o.dt, o.actuation, o.substeps, table)
+            gs, gu = _Vjp.apply(x, u, g, o.dt, o.actuation, o.substeps, table)
         else:
-            gs, gu = map(_torch.from_numpy, o.vjp(_numpy(x), _numpy(u), g.numpy(),
-                                                  ctx.status.numpy()))
+            gs, gu = map(_torch.from_numpy, o.vjp(_numpy(x), _numpy(u), g.numpy()))
         return gs, gu, None
 
 
@@ -212,22 +208,22 @@ class _Vjp(_Derivative):
     """the backward: the C reverse mode"""
 
     @staticmethod
-    def forward(x, u, g, status, dt, actuation, substeps, params):
+    def forward(x, u, g, dt, actuation, substeps, params):
         call = _vjp_impl if _direct(x, u, g) else _vjp_op
-        return call(x, u, g, status, dt, actuation, substeps, params)
+        return call(x, u, g, dt, actuation, substeps, params)
 
 
 # under torch.compile the step is the op itself, with its own backward (Dynamo does not trace
 # an autograd.Function with a jvp): AOTAutograd records both ops, no graph break
 def _op_setup(ctx, inputs, output):
     x, u, dt, actuation, substeps, params = inputs
-    ctx.save_for_backward(x, u, output[1])
+    ctx.save_for_backward(x, u)
     ctx.options = (dt, actuation, substeps, params)
 
 
 def _op_backward(ctx, g, _gstatus):
-    x, u, status = ctx.saved_tensors
-    return (*_vjp_op(x, u, g, status, *ctx.options), None, None, None, None)
+    x, u = ctx.saved_tensors
+    return (*_vjp_op(x, u, g, *ctx.options), None, None, None, None)
 
 
 def _refuse_second_order(ctx, *grads):
@@ -276,11 +272,10 @@ def _jvp_vmap(info, in_dims, x, u, tx, tu, dt, actuation, substeps, params):
 
 
 @_vjp_op.register_vmap
-def _vjp_vmap(info, in_dims, x, u, g, status, dt, actuation, substeps, params):
+def _vjp_vmap(info, in_dims, x, u, g, dt, actuation, substeps, params):
     B, n = info.batch_size, x.shape[-2]
     gs, gu = _vjp_op(_rows(x, in_dims[0], B), _rows(u, in_dims[1], B), _rows(g, in_dims[2], B),
-                     _rows(status, in_dims[3], B), dt, actuation, substeps,
-                     _params_rows(params, in_dims[7], B, n))
+                     dt, actuation, substeps, _params_rows(params, in_dims[6], B, n))
     return (_unrows(gs, B), _unrows(gu, B)), (0, 0)
 
 

@@ -13,17 +13,16 @@
  * broadcast_all batching makes of a call: one call for the whole batch). The step's
  * workspace is a ucBatch per (n, actuation, dt, substeps), the few last used kept (the
  * parameters are an operand, set per call: uc_batch_set_params), one lock serializing
- * the calls, as two on one batch would race. A long step or VJP runs in slices of about
- * UC_INTERRUPT_PERIOD_MS (uc_batch_view) and stops between two when a SIGINT arrived
- * since the call began: a handler chained in front of the process's own (Python's,
- * which still raises KeyboardInterrupt) counts them. */
+ * the calls, as two on one batch would race. A long step or VJP stops (the core's
+ * ucInterrupt, polled between lane groups) when a SIGINT arrived since the call began: a
+ * handler chained in front of the process's own (Python's, which still raises
+ * KeyboardInterrupt) counts them. */
 #include "binding.h"
 
 #include <pthread.h>
 #include <signal.h>
 #include <stdatomic.h>
 #include <string.h>
-#include <time.h>
 
 #include "vendor/xla/ffi/api/c_api.h"
 
@@ -68,13 +67,6 @@ static int sigint_since(void* mark)
 }
 
 /* ---- the call frame ---- */
-
-static int all_finite(const double* x, int n)
-{
-  for (int i = 0; i < n; i++)
-    if (!isfinite(x[i])) return 0;
-  return 1;
-}
 
 static XLA_FFI_Error* ffi_error(const XLA_FFI_Api* api, XLA_FFI_Error_Code code, const char* msg)
 {
@@ -229,63 +221,12 @@ static workspace* workspace_for(size_t n, int act, double dt, int substeps, ucSt
   return w;
 }
 
-/* one slice of a call: envs lo .. lo + v->n - 1 through the view v */
-typedef ucStatus (*slice_fn)(ucBatch* v, size_t lo, void* arg);
-
-static long long now_ns(void)
-{
-  struct timespec t;
-  clock_gettime(CLOCK_MONOTONIC, &t);
-  return t.tv_sec * 1000000000LL + t.tv_nsec;
-}
-
-/* every env of b in slices, the first of `first` envs, each next sized by the last to
- * take about UC_INTERRUPT_PERIOD_MS; UC_ERR_INTERRUPTED after the slice in which a SIGINT
- * arrived (the view's interrupt polls the same count, for a core that polls inside) */
-static ucStatus sliced(ucBatch* b, size_t first, slice_fn fn, void* arg, unsigned long mark)
-{
-  enum { MIN_SLICE = 64 };
-  ucInterrupt in = {sigint_since, &mark};
-  size_t lo = 0, k = first < MIN_SLICE ? MIN_SLICE : first;
-  while (lo < b->n) {
-    size_t hi = b->n - lo <= k ? b->n : lo + k;
-    ucBatch v;
-    ucStatus st = uc_batch_view(b, lo, hi, &v);
-    if (st != UC_OK) return st;
-    v.interrupt = &in;
-    long long t0 = now_ns();
-    st = fn(&v, lo, arg);
-    if (st != UC_OK) return st;
-    if (sigint_since(&mark)) return UC_ERR_INTERRUPTED;
-    double took = (double)(now_ns() - t0), want = UC_INTERRUPT_PERIOD_MS * 1e6;
-    double next = took > 0 ? (double)(hi - lo) * want / took : 4.0 * (double)k;
-    k = next > 4.0 * (double)k ? 4 * k : (next < MIN_SLICE ? MIN_SLICE : (size_t)next);
-    lo = hi;
-  }
-  return UC_OK;
-}
-
 typedef struct {
   const double *s, *u, *g;
   double *out, *gu;
   int32_t* status;
   int nu;
 } step_args;
-
-static ucStatus slice_step(ucBatch* v, size_t lo, void* arg)
-{
-  const step_args* a = arg;
-  return uc_batch_step_diff(v, a->s + lo * UC_NS, a->u + lo * (size_t)a->nu,
-                            a->out + lo * UC_NS, a->status + lo);
-}
-
-static ucStatus slice_vjp(ucBatch* v, size_t lo, void* arg)
-{
-  const step_args* a = arg;
-  size_t nu = (size_t)a->nu;
-  return uc_batch_step_diff_vjp(v, a->s + lo * UC_NS, a->u + lo * nu, a->g + lo * UC_NS,
-                                a->out + lo * UC_NS, a->gu + lo * nu, a->status + lo);
-}
 
 static XLA_FFI_Error* status_error(XLA_FFI_CallFrame* f, ucStatus st)
 {
@@ -299,8 +240,7 @@ static XLA_FFI_Error* status_error(XLA_FFI_CallFrame* f, ucStatus st)
 
 /* the step (vjp 0) or its VJP (vjp 1): (s, u, params) -> (s_next, status), or
  * (s, u, params, g) -> (gs, gu). An env whose parameters are refused gets their status
- * and a NaN row (the step) or zero rows (the VJP); so does, in the VJP, an env whose step
- * fails, with NaN rows when its cotangent is not finite (unicycle/_diffstep.py) */
+ * and a NaN row (the step) or zero rows (the VJP) */
 static XLA_FFI_Error* diff_call(XLA_FFI_CallFrame* f, int vjp)
 {
   XLA_FFI_Error* err;
@@ -338,24 +278,22 @@ static XLA_FFI_Error* diff_call(XLA_FFI_CallFrame* f, int vjp)
     /* 0: every worker the workspace has (the CPU count) */
     w->b.threads = threads > 0 && threads < w->b.max_threads ? threads : w->b.max_threads;
     st = uc_batch_set_params(&w->b, p, w->param_status);
-    /* a first slice of about a millisecond at a microsecond per env-substep (the VJP
-     * about four times the step), the next ones sized by it */
-    size_t first = (size_t)((vjp ? 2048 : 8192) / (substeps > 0 ? substeps : 1));
-    if (st == UC_OK) st = sliced(&w->b, first, vjp ? slice_vjp : slice_step, &a, mark);
+    /* the core polls this between lane groups and while it waits for its workers */
+    ucInterrupt in = {sigint_since, &mark};
+    w->b.interrupt = &in;
+    if (st == UC_OK)
+      st = vjp ? uc_batch_step_diff_vjp(&w->b, a.s, a.u, a.g, a.out, a.gu, a.status)
+               : uc_batch_step_diff(&w->b, a.s, a.u, a.out, a.status);
+    w->b.interrupt = NULL;
   }
+  /* a failed step's rows are the core's (unicycle.h, uc_batch_step_diff_vjp); refused
+   * parameters are the handler's: the step's status and a NaN row, or zero gradient rows */
   for (int64_t i = 0; st == UC_OK && i < n; i++) {
     int32_t ps = w->param_status[i];
-    if (!vjp) {
-      if (ps != UC_OK) {
-        a.status[i] = ps;
-        for (int k = 0; k < UC_NS; k++) a.out[i * UC_NS + k] = NAN;
-      }
-      continue;
-    }
-    if (ps == UC_OK && a.status[i] == UC_OK) continue;
-    double fill = ps == UC_OK && !all_finite(a.g + i * UC_NS, UC_NS) ? NAN : 0.0;
-    for (int k = 0; k < UC_NS; k++) a.out[i * UC_NS + k] = fill;
-    for (int k = 0; k < nu; k++) a.gu[i * nu + k] = fill;
+    if (ps == UC_OK) continue;
+    if (!vjp) a.status[i] = ps;
+    for (int k = 0; k < UC_NS; k++) a.out[i * UC_NS + k] = vjp ? 0.0 : NAN;
+    for (int k = 0; vjp && k < nu; k++) a.gu[i * nu + k] = 0.0;
   }
   pthread_mutex_unlock(&ffi_lock);
   free(vjp_status);
