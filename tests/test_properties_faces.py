@@ -51,7 +51,7 @@ def test_path_answers_are_finite_or_refused_by_name(path, a, b, hint):
             continue
         assert np.all(np.isfinite(out))
         if f == path.closest and hint is None:
-            xy = np.array([a, b], dtype=np.float64)
+            xy = np.array([a, b], dtype=np.float64).reshape(2)  # (2, 1) is a point too
             d = np.hypot(*(path.point(float(out)) - xy))
             span = path.length if math.isfinite(path.length) else None
             if span is not None:
