@@ -61,6 +61,7 @@ def test_path_answers_are_finite_or_refused_by_name(path, a, b, hint):
 
 torch = pytest.importorskip("torch")
 import unicycle.torch as ut  # noqa: E402  (after torch: a broken import fails, not skips)
+
 X = torch.zeros(2, 12, dtype=torch.float64)
 X[:, 4] = 0.01
 U = torch.zeros(2, 4, dtype=torch.float64)
