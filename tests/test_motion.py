@@ -193,6 +193,29 @@ def test_the_mpc_follows_a_circle():
         MPC(path="circle", speed=0.5)
 
 
+def test_a_fast_start_on_a_path_is_ramped_and_stays_near_it():
+    """From rest at 1.3 m/s on a line: the reference speed ramps at 0.5 m/s^2 (the whole
+    command at once swerves 0.76 m in the first 2 s, docs/motion.md); the robot keeps within
+    0.15 m of the line and is back within 3 cm (RMS) once at speed"""
+    path = paths.Line()
+    m = MPC(path=path, speed=1.3)
+    tr = simulate(m, t_final=5.0)
+    assert tr.upright
+    ct = paths.cross_track(tr, path)
+    assert np.max(ct) < 0.15, np.max(ct)
+    assert np.sqrt(np.mean(ct[tr.t >= 4.0] ** 2)) < 0.03
+    assert m.command == (1.3, 0.0)                     # the command as given
+    v = m.planner.params.r_w * tr.qd[-1, unicycle.IDX["psi"]]
+    assert m.reference[0] == pytest.approx(1.3) and v == pytest.approx(1.3, abs=0.1)
+    # at or below RAMP_ABOVE the command is taken at once: the same run to the bit
+    a, b = (simulate(MPC(path=paths.Circle(1.5), speed=0.8, speed_ramp=r), t_final=0.3)
+            for r in (0.5, None))
+    np.testing.assert_array_equal(a.q, b.q)
+    for bad in (0.0, -1.0, math.inf, math.nan, True, "0.5"):
+        with pytest.raises(ValueError, match="speed_ramp"):
+            MPC(path=path, speed=1.3, speed_ramp=bad)
+
+
 def test_motion_runs_record_their_command_and_plot_it(tmp_path):
     pytest.importorskip("matplotlib")
     m = MPC(0.5, 1.0)

@@ -25,6 +25,10 @@ _FREE = [IDX[n] for n in ("psi", "alpha", "gamma", "beta", "eta")]
 ROW_STEP = 0.05
 #: the time constant (s) of the speed the path reference assumes, from the robot's to the command
 SPEED_LAG = 1.0
+#: a path MPC commanded faster than this (m/s) raises its reference speed from the robot's at
+#: `speed_ramp` m/s^2 instead of asking for the whole speed at once: from rest at 1.3 m/s the
+#: step swerved 0.76 m off a line in the first 2 s, the ramp 0.08 m (docs/motion.md)
+RAMP_ABOVE = 0.8
 _MISS_SCALE = np.array([np.inf, 0.02, 0.02, 0.02, np.inf, 1.0, 0.2, 0.2, 0.2, 1.0])
 
 
@@ -67,8 +71,10 @@ class MPC:
     given), or the gain in (0, 1] of a fixed-gain observer on the measured state (predicted
     by the last plan; docs/motion.md's noise figures). tilt_limit: the tilt bound of the
     plans (rad, the envs' fall limit 0.5 by default), also the fall limit `simulate` uses
-    for this controller. Other keyword options go to `Planner` (weights, torque limits,
-    solver).
+    for this controller. speed_ramp: a path MPC commanded faster than `RAMP_ABOVE` (0.8 m/s)
+    raises its reference speed from the robot's at this acceleration (m/s^2; None: the whole
+    command at once), which bounds the swerve of a fast start (docs/motion.md). Other keyword
+    options go to `Planner` (weights, torque limits, solver).
     `solve_times` collects the wall time of every call's solve (s), `solve_cpu_times` the
     CPU time of the calling thread (what the solve costs when a shared machine preempts it).
     An MPC pickles (to send it to a subprocess): its planner's C workspace is made again.
@@ -78,7 +84,8 @@ class MPC:
                  horizon: float = 1.0, dt: float = 0.01, iterations: int = 1,
                  first_iterations: int = 10, tilt_limit: float = TILT_MAX,
                  max_iterations: int = 5, miss_tol: float = 1.0, path=None,
-                 converge_time: float = 1.0, filter_gain: float | None = None, **options):
+                 converge_time: float = 1.0, filter_gain: float | None = None,
+                 speed_ramp: float | None = 0.5, **options):
         if "tilt_max" in options:
             raise ValueError("tilt_max: MPC takes tilt_limit (rad), the plans' bound and the "
                              "fall limit of simulate")
@@ -102,6 +109,14 @@ class MPC:
             raise ValueError(f"filter_gain: expected None or a number in (0, 1], got "
                              f"{filter_gain!r}")
         self.filter_gain = filter_gain
+        if speed_ramp is not None and not (isinstance(speed_ramp, (int, float))
+                                           and not isinstance(speed_ramp, bool)
+                                           and 0 < speed_ramp < math.inf):
+            raise ValueError(f"speed_ramp: expected None or an acceleration > 0 m/s^2, got "
+                             f"{speed_ramp!r}")
+        self.speed_ramp = None if speed_ramp is None else float(speed_ramp)
+        self._speed = float(speed)   # the commanded speed (a path MPC may ramp towards it)
+        self._ramp = None        # the ramped reference speed, from the robot's at the start
         self._s = None           # the arc length of the closest path point (path following)
         self._lap = 0.0          # the multiple of 2 pi between the robot's yaw and the path's
         self.planner = Planner(speed, heading, actuation, horizon=horizon, dt=dt,
@@ -125,7 +140,7 @@ class MPC:
     @property
     def command(self) -> tuple[float, float]:
         """The current command (speed in m/s, heading in rad as given to `set_command`)."""
-        return self.planner.speed, self.planner.heading
+        return self._speed, self.planner.heading
 
     @property
     def target_heading(self) -> float | None:
@@ -151,6 +166,7 @@ class MPC:
             raise ValueError("heading: a path MPC takes its headings from the path")
         new_heading = float(heading) != self.planner.heading
         self.planner.set_command(speed, heading)
+        self._speed = float(speed)
         if new_heading:
             self._target = None
 
@@ -160,6 +176,7 @@ class MPC:
         self._started = False
         self._target = None
         self._s = None
+        self._ramp = None
 
     def __call__(self, t, q, qd) -> np.ndarray:
         t0, c0 = time.perf_counter(), time.thread_time()
@@ -168,6 +185,8 @@ class MPC:
             q, qd = self._filtered(q, qd)
         # the commanded heading nearest the yaw when it was commanded, then held: choosing
         # anew at every call flips the target when the turn passes half a circle
+        if self.path is not None and self.speed_ramp is not None:
+            self._ramp_speed(float(qd[IDX["psi"]]))
         alpha = float(q[IDX["alpha"]])
         if self._target is None:
             self._target = alpha + wrap(self.planner.heading - alpha)
@@ -202,6 +221,20 @@ class MPC:
         self.solve_times.append(time.perf_counter() - t0)
         self.solve_cpu_times.append(time.thread_time() - c0)
         return u  # strictly inside the torque bounds: the planner's barrier keeps its iterate there
+
+    def _ramp_speed(self, psid):
+        """A path MPC's reference speed: the command when it is at most `RAMP_ABOVE`; above,
+        from the robot's forward speed at the first call (at least 0) up by `speed_ramp` dt
+        per call to the command (a lower command is taken at once)."""
+        cmd = self._speed
+        if cmd <= RAMP_ABOVE:
+            v = cmd
+        else:
+            start = max(self.planner.params.r_w * psid, 0.0) if self._ramp is None else self._ramp
+            v = min(cmd, start + self.speed_ramp * self.dt)
+        self._ramp = v
+        if v != self.planner.speed:
+            self.planner.set_command(v, self.planner.heading)
 
     def _filtered(self, q, qd):
         """The state estimate of a noisy measurement: the last plan's prediction of this
