@@ -58,6 +58,10 @@ def main(argv=None):
     p.add_argument("--envs-per-runner", type=int, default=8)
     p.add_argument("--actuation", default="pattern2")
     p.add_argument("--env-id", default="unicycle:unicycle/Balance-v1")
+    # RLlib drops a sample that takes longer than this (60 s by default) and returns a result
+    # without the runners' metrics: on a busy 2-core machine the first one can
+    p.add_argument("--sample-timeout", type=float, default=600.0,
+                   help="seconds an env runner may take for one iteration's samples")
     p.add_argument("--vectorize-mode", default="sync", choices=["sync", "vector_entry_point"])
     args = p.parse_args(argv)
 
@@ -77,7 +81,8 @@ def main(argv=None):
         PPOConfig()
         .environment(args.env_id, env_config={"actuation": args.actuation})  # -v1: +-1 actions
         .env_runners(num_env_runners=args.runners, num_envs_per_env_runner=args.envs_per_runner,
-                     gym_env_vectorize_mode=args.vectorize_mode)
+                     gym_env_vectorize_mode=args.vectorize_mode,
+                     sample_timeout_s=args.sample_timeout)
         .training(train_batch_size_per_learner=4000, minibatch_size=500, num_epochs=10,
                   lr=3e-4, gamma=0.99)
     )
@@ -92,7 +97,11 @@ def main(argv=None):
     for i in range(1, args.iters + 1):
         t = time.perf_counter()
         r = algo.train()
-        er = r["env_runners"]
+        er = r.get("env_runners")
+        if not er:
+            raise SystemExit(f"train_rllib.py: iteration {i} returned no samples: the env "
+                             f"runners took longer than --sample-timeout "
+                             f"({args.sample_timeout:g} s); raise it on a busy machine")
         print(f"iter {i}: return_mean {er.get('episode_return_mean', float('nan')):8.2f}  "
               f"len_mean {er.get('episode_len_mean', float('nan')):7.1f}  "
               f"env_steps {er['num_env_steps_sampled']}  "
