@@ -344,4 +344,7 @@ static inline size_t uci_riccati_size(int N, int nu)
   return (size_t)(N + 1) * (UCI_NZZ + UC_NZ) + (size_t)N * (size_t)nu * (UC_NZ + 1);
 }
 
+/* a spline path's point, heading and curvature at s in [0, length] (path_spline.c) */
+void uci_spline_local(const ucPath* p, double s, double* xy, double* h, double* k);
+
 #endif

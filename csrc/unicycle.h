@@ -281,6 +281,93 @@ ucStatus uc_rollout(const ucModel* m, const ucController* c, ucActuation act, co
                     int64_t k0, double dt, int64_t steps, int substeps, double tilt, ucRecord* r,
                     int64_t* taken);
 
+/* ---- paths on the ground (path.c, path_spline.c) ----
+ * A constant curve parametrized by its arc length s (m) for a follower (the MPC, the
+ * path task): built once (allocation only in uc_path_spline), then evaluated by pure,
+ * reentrant functions that allocate nothing, so that threads and envs may share one.
+ * A closed path (circle, figure-eight) repeats: s beyond its length is the next lap, the
+ * heading gaining lap_turn per lap; an open one (a spline) continues straight along its
+ * end tangents beyond both ends; a line is infinite. Headings are continuous along s. */
+typedef enum ucPathKind {
+  UC_PATH_LINE = 0,   /* through start at heading */
+  UC_PATH_CIRCLE = 1, /* radius, direction +1 (left, centre (0, R)) or -1 */
+  UC_PATH_EIGHT = 2,  /* the left lobe around (0, R), then the right one around (0, -R) */
+  UC_PATH_SPLINE = 3  /* a clamped cubic spline of chord length through points */
+} ucPathKind;
+
+#define UC_PATH_MAX_RADIUS 1e6 /* m: the largest circle or figure-eight lobe */
+#define UC_PATH_WINDOW 1.0     /* m: uc_path_closest's usual window around a hint */
+enum {
+  UC_PATH_MAX_POINTS = 100000,   /* spline points given (one more with the origin put first) */
+  UC_PATH_MAX_TABLE = 200000,    /* arc-length table pieces (1 cm each, longer past 2 km) */
+  UC_PATH_CLOSEST_SAMPLES = 20001 /* samples of one pass of a search over a whole lap */
+};
+
+/* A spline's arrays, one allocation (mem): k points and knots (chord lengths), the cubic
+ * pieces a + b x + c x^2 + d x^3 of x and y (coef[(4 j + m) (k - 1) + i]: coordinate j,
+ * power m, piece i), and the arc-length table at pieces + 1 spline parameters: u, s(u),
+ * du/ds and the unwrapped tangent angle. uc_path_bytes is its size: at most
+ * uc_path_bytes(UC_PATH_MAX_POINTS + 1, UC_PATH_MAX_TABLE) = 16.0 MB; a 60 m path of 35
+ * points (Path-v1's lane change) has 6000 pieces, 195 kB. */
+typedef struct ucPath {
+  ucPathKind kind;
+  int closed;             /* 1 for a circle and a figure-eight */
+  double length;          /* of a lap, m (INFINITY for a line) */
+  double lap_turn;        /* heading gained over one lap, rad (closed paths) */
+  double heading, start[2]; /* a line's */
+  double radius;          /* a circle's, a figure-eight's lobes' */
+  int direction;          /* a circle's: +1 or -1 */
+  size_t k, pieces;       /* a spline's points and table pieces (0 otherwise) */
+  double *points, *knots, *coef, *tu, *ts, *tdudt, *th;
+  void* mem;              /* what uc_path_free frees (NULL but for a spline) */
+} ucPath;
+
+/* The constructors: UC_OK with p filled, or p zeroed and UC_ERR_ARGUMENT for a non-finite
+ * number, a radius outside (0, UC_PATH_MAX_RADIUS], a direction other than +-1, more than
+ * UC_PATH_MAX_POINTS points, fewer than two (counting the origin put first), two
+ * consecutive ones closer than 1e-6 m, or a table past UC_PATH_MAX_TABLE; UC_ERR_NONFINITE
+ * when a spline of finite points still overflows (its length or coefficients, points near
+ * 1e308); UC_ERR_MEMORY. *why (why may be NULL) names the argument and what was expected.
+ * uc_path_spline: points (k x 2), the origin put first when through_origin and the first
+ * point is more than 1e-9 m from it; the spline leaves it along start_heading with zero
+ * curvature at the end; its arc length is Gauss-Legendre quadrature (5 nodes) on
+ * min(length / 1 cm, max(UC_PATH_MAX_TABLE, 2 (k - 1))) pieces of u, inverted by cubic
+ * Hermite interpolation of u(s) (slopes du/ds), so s is the arc length to O(h^4). */
+ucStatus uc_path_line(ucPath* p, double heading, double x, double y, const char** why);
+ucStatus uc_path_circle(ucPath* p, double radius, int direction, const char** why);
+ucStatus uc_path_eight(ucPath* p, double radius, const char** why);
+ucStatus uc_path_spline(ucPath* p, const double* points, size_t k, double start_heading,
+                        int through_origin, const char** why);
+void uc_path_free(ucPath* p); /* p may be zero-filled */
+/* the bytes a spline of k points (the origin included) and that many pieces owns */
+size_t uc_path_bytes(size_t k, size_t pieces);
+
+/* At arc length s (finite): the point xy (2), the heading h (rad, continuous) and the
+ * signed curvature kappa (1/m, > 0 turning left); any output may be NULL. */
+void uc_path_eval(const ucPath* p, double s, double* xy, double* h, double* kappa);
+/* the same at n arc lengths (outputs n x 2, n, n; any may be NULL); UC_ERR_NONFINITE
+ * (*bad = the first one's index, if bad is not NULL; outputs unspecified) for a
+ * non-finite s */
+ucStatus uc_path_eval_n(const ucPath* p, size_t n, const double* s, double* xy, double* h,
+                        double* kappa, size_t* bad);
+/* the spline itself at parameter u (der 0, 1, 2: its value or derivative), xy (2);
+ * UC_ERR_ARGUMENT for a path that is not a spline or der outside 0..2 */
+ucStatus uc_path_spline_at(const ucPath* p, double u, int der, double* xy);
+
+/* The arc length *s of the path's point closest to xy (2): with s_hint (NULL: none), among
+ * samples every 1 cm of [s_hint - window, s_hint + window] (an open path's span cut to
+ * [-window, length + window]); without, over a whole lap, coarse to fine (passes of at most
+ * UC_PATH_CLOSEST_SAMPLES, each +- 2 samples of the last's best) down to 1 cm; then 4 Newton
+ * steps on (p(s) - xy) . t(s) = 0. A line's is its projection. *evaluated (may be NULL):
+ * the path evaluations made, what bounds its cost. UC_ERR_ARGUMENT for a non-finite xy or
+ * hint, a window not finite and > 0, or a span whose ends overflow. */
+ucStatus uc_path_closest(const ucPath* p, const double* xy, const double* s_hint,
+                         double window, double* s, int64_t* evaluated);
+/* uc_path_closest, then out (3): s, the signed lateral error of xy (m, > 0 left of the
+ * path) and the path's heading there */
+ucStatus uc_path_errors(const ucPath* p, const double* xy, const double* s_hint,
+                        double window, double* out, int64_t* evaluated);
+
 /* ---- the batch engine (batch.c) ---- */
 /* The batch owns n states and steps them together. Each env has its own
  * model (or all share one), time and status; a failed env is frozen and

@@ -146,6 +146,7 @@ int ucp_add_model(PyObject* module); /* model_object.c: Model, actuate, Jacobian
 int ucp_add_batch(PyObject* module); /* batch_object.c: Batch */
 int ucp_add_task(PyObject* module);  /* task_object.c: Task */
 int ucp_add_plan(PyObject* module);  /* plan_binding.c: the trajectory optimizer */
+int ucp_add_path(PyObject* module);  /* path_object.c: Path */
 /* jax_ffi.c: {"unicycle_step": capsule, "unicycle_step_vjp": capsule}, the XLA FFI handlers */
 PyObject* ucp_jax_handlers(PyObject* self, PyObject* args);
 

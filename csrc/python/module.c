@@ -67,7 +67,7 @@ PyMODINIT_FUNC PyInit__core(void)
     if (PyModule_AddIntConstant(m, constants[i].name, constants[i].value) < 0) goto fail;
   if (add_table(m, "STATUS", UC_NSTATUS, uc_status_name, uc_status_meaning) ||
       add_table(m, "PARAMS", UC_NPARAM, uc_param_name, uc_param_rule) || ucp_add_model(m) ||
-      ucp_add_batch(m) || ucp_add_task(m) || ucp_add_plan(m) ||
+      ucp_add_batch(m) || ucp_add_task(m) || ucp_add_plan(m) || ucp_add_path(m) ||
       PyModule_AddFunctions(m, functions))
     goto fail;
   return m;

@@ -1,0 +1,202 @@
+/* path.c -- paths on the ground: the line, circle and figure-eight, the lap and
+ * end rules every kind shares, and the closest-point search (unicycle.h, "paths").
+ * The spline's construction and local evaluation are path_spline.c's. */
+#include "internal.h"
+
+#include <math.h>
+#include <string.h>
+
+static ucStatus refuse(ucPath* p, ucStatus st, const char** why, const char* msg)
+{
+  memset(p, 0, sizeof *p);
+  if (why) *why = msg;
+  return st;
+}
+
+ucStatus uc_path_line(ucPath* p, double heading, double x, double y, const char** why)
+{
+  if (!(isfinite(heading) && isfinite(x) && isfinite(y)))
+    return refuse(p, UC_ERR_ARGUMENT, why, "Line: expected a finite heading and start");
+  memset(p, 0, sizeof *p);
+  p->kind = UC_PATH_LINE;
+  p->length = INFINITY;
+  p->heading = heading, p->start[0] = x, p->start[1] = y;
+  return UC_OK;
+}
+
+static int radius_ok(double r) { return isfinite(r) && r > 0 && r <= UC_PATH_MAX_RADIUS; }
+static const char* const RADIUS = "radius: expected a length 0 < radius <= 1e+06 m";
+
+ucStatus uc_path_circle(ucPath* p, double radius, int direction, const char** why)
+{
+  if (!radius_ok(radius)) return refuse(p, UC_ERR_ARGUMENT, why, RADIUS);
+  if (direction != 1 && direction != -1)
+    return refuse(p, UC_ERR_ARGUMENT, why, "direction: expected +1 (left) or -1 (right)");
+  memset(p, 0, sizeof *p);
+  p->kind = UC_PATH_CIRCLE;
+  p->closed = 1;
+  p->radius = radius, p->direction = direction;
+  p->length = 2 * UC_PI * radius;
+  p->lap_turn = 2 * UC_PI * direction;
+  return UC_OK;
+}
+
+ucStatus uc_path_eight(ucPath* p, double radius, const char** why)
+{
+  if (!radius_ok(radius)) return refuse(p, UC_ERR_ARGUMENT, why, RADIUS);
+  memset(p, 0, sizeof *p);
+  p->kind = UC_PATH_EIGHT;
+  p->closed = 1;
+  p->radius = radius;
+  p->length = 4 * UC_PI * radius;
+  return UC_OK;
+}
+
+/* a circle's arc from the origin tangent to +x, turning d (+-1), at arc length s */
+static void arc(double R, double d, double s, double* xy, double* h, double* k)
+{
+  double a = s / R;
+  xy[0] = R * sin(a), xy[1] = d * R * (1 - cos(a));
+  *h = d * a, *k = d / R;
+}
+
+/* on the first lap [0, length) (a line: anywhere); h and k may be NULL for a spline */
+static void local(const ucPath* p, double s, double* xy, double* h, double* k)
+{
+  double hh, kk;
+  switch (p->kind) {
+  case UC_PATH_SPLINE:
+    uci_spline_local(p, s, xy, h, k);
+    return;
+  case UC_PATH_LINE:
+    xy[0] = p->start[0] + s * cos(p->heading), xy[1] = p->start[1] + s * sin(p->heading);
+    hh = p->heading, kk = 0;
+    break;
+  case UC_PATH_CIRCLE:
+    arc(p->radius, p->direction, s, xy, &hh, &kk);
+    break;
+  default: /* the figure-eight: the right lobe turns back from 2 pi, a lap's net turn 0 */
+    if (s < 2 * UC_PI * p->radius) {
+      arc(p->radius, 1.0, s, xy, &hh, &kk);
+    } else {
+      arc(p->radius, -1.0, s - 2 * UC_PI * p->radius, xy, &hh, &kk);
+      hh = 2 * UC_PI + hh;
+    }
+  }
+  if (h) *h = hh;
+  if (k) *k = kk;
+}
+
+void uc_path_eval(const ucPath* p, double s, double* xy, double* h, double* kappa)
+{
+  double pt[2], hh = 0, kk = 0;
+  if (p->closed) {
+    double laps = floor(s / p->length);
+    local(p, s - laps * p->length, pt, &hh, kappa ? &kk : NULL);
+    hh += laps * p->lap_turn;
+  } else if (isinf(p->length)) {
+    local(p, s, pt, &hh, &kk);
+  } else { /* open and finite: straight on beyond both ends */
+    double sc = s < 0 ? 0 : s > p->length ? p->length : s, over = s - sc;
+    local(p, sc, pt, h || over != 0 ? &hh : NULL, kappa ? &kk : NULL);
+    if (over != 0) pt[0] += over * cos(hh), pt[1] += over * sin(hh);
+    if (s != sc) kk = 0;
+  }
+  if (xy) xy[0] = pt[0], xy[1] = pt[1];
+  if (h) *h = hh;
+  if (kappa) *kappa = kk;
+}
+
+ucStatus uc_path_eval_n(const ucPath* p, size_t n, const double* s, double* xy, double* h,
+                        double* kappa, size_t* bad)
+{
+  for (size_t i = 0; i < n; i++) {
+    if (!isfinite(s[i])) {
+      if (bad) *bad = i;
+      return UC_ERR_NONFINITE;
+    }
+    uc_path_eval(p, s[i], xy ? xy + 2 * i : NULL, h ? h + i : NULL, kappa ? kappa + i : NULL);
+  }
+  return UC_OK;
+}
+
+static double dist2(const ucPath* p, double s, const double* xy)
+{
+  double q[2];
+  uc_path_eval(p, s, q, NULL, NULL);
+  double dx = q[0] - xy[0], dy = q[1] - xy[1];
+  return dx * dx + dy * dy;
+}
+
+/* Newton on (p(s) - xy) . t(s) = 0, whose derivative is 1 - kappa (xy - p) . n: where that
+ * is small (xy near a centre of curvature) a plain step instead */
+static double refine(const ucPath* p, const double* xy, double s)
+{
+  for (int it = 0; it < 4; it++) {
+    double q[2], h, k;
+    uc_path_eval(p, s, q, &h, &k);
+    double c = cos(h), sn = sin(h), r0 = xy[0] - q[0], r1 = xy[1] - q[1];
+    double den = 1.0 - k * (r0 * -sn + r1 * c);
+    s = s + (r0 * c + r1 * sn) / (den > 0.2 ? den : 1.0);
+  }
+  return s;
+}
+
+/* the samples lo + i (hi - lo) / (n - 1), i < n, as numpy.linspace spaces them (the last
+ * one exactly hi): the first closest */
+static double best_sample(const ucPath* p, const double* xy, double lo, double hi, long n)
+{
+  double step = (hi - lo) / (double)(n - 1), best = lo, dmin = INFINITY;
+  for (long i = 0; i < n; i++) {
+    double s = i == n - 1 ? hi : step == 0 ? (double)i / (double)(n - 1) * (hi - lo) + lo
+                                           : (double)i * step + lo;
+    double d = dist2(p, s, xy);
+    if (d < dmin) dmin = d, best = s;
+  }
+  return best;
+}
+
+ucStatus uc_path_closest(const ucPath* p, const double* xy, const double* s_hint,
+                         double window, double* s, int64_t* evaluated)
+{
+  int64_t evals = 0;
+  if (evaluated) *evaluated = 0;
+  if (!(isfinite(xy[0]) && isfinite(xy[1])) || (s_hint && !isfinite(*s_hint)) ||
+      !(isfinite(window) && window > 0))
+    return UC_ERR_ARGUMENT;
+  if (p->kind == UC_PATH_LINE) {
+    *s = (xy[0] - p->start[0]) * cos(p->heading) + (xy[1] - p->start[1]) * sin(p->heading);
+    return UC_OK;
+  }
+  double lo = 0, hi = p->length;
+  if (s_hint) {
+    lo = *s_hint - window, hi = *s_hint + window;
+    if (!p->closed) lo = fmax(lo, -window), hi = fmin(hi, p->length + window);
+  }
+  if (!(isfinite(lo) && isfinite(hi) && isfinite(hi - lo))) return UC_ERR_ARGUMENT;
+  for (;;) { /* 1 cm samples, or coarse to fine over a long span */
+    double cm = (hi - lo) / 0.01;
+    long n = cm >= UC_PATH_CLOSEST_SAMPLES ? UC_PATH_CLOSEST_SAMPLES : cm < 200 ? 201
+                                                                      : (long)cm + 1;
+    double best = best_sample(p, xy, lo, hi, n), step = (hi - lo) / (double)(n - 1);
+    evals += n;
+    if (step <= 0.01) {
+      *s = refine(p, xy, best);
+      if (evaluated) *evaluated = evals + 4;
+      return UC_OK;
+    }
+    lo = best - 2 * step, hi = best + 2 * step;
+  }
+}
+
+ucStatus uc_path_errors(const ucPath* p, const double* xy, const double* s_hint,
+                        double window, double* out, int64_t* evaluated)
+{
+  double s, q[2], h;
+  ucStatus st = uc_path_closest(p, xy, s_hint, window, &s, evaluated);
+  if (st != UC_OK) return st;
+  uc_path_eval(p, s, q, &h, NULL);
+  double r0 = xy[0] - q[0], r1 = xy[1] - q[1];
+  out[0] = s, out[1] = -sin(h) * r0 + cos(h) * r1, out[2] = h;
+  return UC_OK;
+}

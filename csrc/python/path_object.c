@@ -1,0 +1,385 @@
+/* path_object.c -- unicycle._core.Path: one constant ucPath (path.c, path_spline.c), built
+ * by its four constructors, evaluated over float64 arrays of any shape (the GIL released
+ * for large ones), its closest point and errors; unicycle/paths.py is the face. Argument
+ * errors name the argument as paths.py's do. */
+#include "binding.h"
+
+typedef struct {
+  PyObject_HEAD
+  ucPath p;
+  long long evaluations; /* path evaluations of this object's searches: their cost */
+} PathObject;
+
+/* arrays at least this long are evaluated with the GIL released */
+enum { UCP_PATH_NOGIL = 4096 };
+
+static void Path_dealloc(PathObject* self)
+{
+  uc_path_free(&self->p);
+  Py_TYPE(self)->tp_free((PyObject*)self);
+}
+
+static PyObject* new_path(PyTypeObject* type, ucStatus st, const ucPath* p, const char* why)
+{
+  if (st != UC_OK) {
+    if (st == UC_ERR_MEMORY) return PyErr_NoMemory();
+    return PyErr_SetString(PyExc_ValueError, why ? why : "path: refused"), NULL;
+  }
+  PathObject* self = (PathObject*)type->tp_alloc(type, 0);
+  if (!self) {
+    ucPath q = *p;
+    uc_path_free(&q);
+    return NULL;
+  }
+  self->p = *p;
+  return (PyObject*)self;
+}
+
+/* v as float64 (numpy.asarray(v, float64)), a TypeError naming `name` when it is not real
+ * numbers; a new reference */
+static PyArrayObject* reals(PyObject* v, const char* name)
+{
+  if (PyUnicode_Check(v) || PyBytes_Check(v))
+    return PyErr_Format(PyExc_TypeError, "%s: expected real numbers, got %R", name, v), NULL;
+  PyArrayObject* a = (PyArrayObject*)PyArray_FROM_OTF(v, NPY_FLOAT64,
+                                                      NPY_ARRAY_IN_ARRAY | NPY_ARRAY_FORCECAST);
+  if (!a && (PyErr_ExceptionMatches(PyExc_TypeError) || PyErr_ExceptionMatches(PyExc_ValueError))) {
+    PyErr_Clear();
+    PyErr_Format(PyExc_TypeError, "%s: expected real numbers, got %s", name, Py_TYPE(v)->tp_name);
+  }
+  return a;
+}
+
+/* a finite float (Python's float(v), bools and strings refused), else -1 with the error */
+static int finite_number(PyObject* v, const char* name, const char* what, double* out)
+{
+  if (PyBool_Check(v) || PyArray_IsScalar(v, Bool) || PyUnicode_Check(v) || PyBytes_Check(v))
+    return PyErr_Format(PyExc_TypeError, "%s: expected %s, got %R", name, what, v), -1;
+  double d = PyFloat_AsDouble(v);
+  if (d == -1.0 && PyErr_Occurred()) {
+    if (!PyErr_ExceptionMatches(PyExc_TypeError) && !PyErr_ExceptionMatches(PyExc_ValueError))
+      return -1;
+    PyErr_Clear();
+    return PyErr_Format(PyExc_TypeError, "%s: expected %s, got %R", name, what, v), -1;
+  }
+  if (!isfinite(d)) return PyErr_Format(PyExc_ValueError, "%s: expected %s, got %R", name, what, v), -1;
+  return *out = d, 0;
+}
+
+/* ---- constructors ---- */
+static PyObject* Path_line(PyObject* cls, PyObject* args)
+{
+  double h, x, y;
+  if (!PyArg_ParseTuple(args, "ddd:line", &h, &x, &y)) return NULL;
+  ucPath p;
+  const char* why = NULL;
+  ucStatus st = uc_path_line(&p, h, x, y, &why);
+  return new_path((PyTypeObject*)cls, st, &p, why);
+}
+
+static PyObject* Path_circle(PyObject* cls, PyObject* args)
+{
+  double r;
+  int d;
+  if (!PyArg_ParseTuple(args, "di:circle", &r, &d)) return NULL;
+  ucPath p;
+  const char* why = NULL;
+  ucStatus st = uc_path_circle(&p, r, d, &why);
+  return new_path((PyTypeObject*)cls, st, &p, why);
+}
+
+static PyObject* Path_eight(PyObject* cls, PyObject* args)
+{
+  double r;
+  if (!PyArg_ParseTuple(args, "d:eight", &r)) return NULL;
+  ucPath p;
+  const char* why = NULL;
+  ucStatus st = uc_path_eight(&p, r, &why);
+  return new_path((PyTypeObject*)cls, st, &p, why);
+}
+
+static PyObject* Path_spline(PyObject* cls, PyObject* args)
+{
+  PyObject* obj;
+  double h;
+  int through;
+  if (!PyArg_ParseTuple(args, "Odp:spline", &obj, &h, &through)) return NULL;
+  PyArrayObject* a = ucp_array(obj, -1, 2, "points", 0);
+  if (!a) return NULL;
+  ucPath p;
+  const char* why = NULL;
+  ucStatus st;
+  size_t k = (size_t)PyArray_DIM(a, 0);
+  const double* pts = PyArray_DATA(a);
+  Py_BEGIN_ALLOW_THREADS /* a long path's table: milliseconds */
+  st = uc_path_spline(&p, pts, k, h, through, &why);
+  Py_END_ALLOW_THREADS
+  Py_DECREF(a);
+  return new_path((PyTypeObject*)cls, st, &p, why);
+}
+
+/* ---- evaluation ---- */
+enum { WANT_XY = 1, WANT_H = 2, WANT_K = 4 };
+
+/* the wanted outputs at the arc lengths s (any shape): a point adds a last axis of 2; a
+ * 0-d s gives numpy scalars (a (2,) point); one output alone, else the tuple */
+static PyObject* evaluate(PathObject* self, PyObject* arg, int want)
+{
+  PyArrayObject* s = reals(arg, "s");
+  if (!s) return NULL;
+  int nd = PyArray_NDIM(s);
+  npy_intp dims[NPY_MAXDIMS + 1], n = PyArray_SIZE(s);
+  memcpy(dims, PyArray_DIMS(s), sizeof(npy_intp) * (size_t)nd);
+  dims[nd] = 2;
+  PyArrayObject* out[3] = {NULL, NULL, NULL};
+  for (int j = 0; j < 3; j++)
+    if (want & (1 << j) && !(out[j] = (PyArrayObject*)PyArray_SimpleNew(nd + (j == 0), dims,
+                                                                          NPY_FLOAT64)))
+      goto fail;
+  double* o[3];
+  for (int j = 0; j < 3; j++) o[j] = out[j] ? PyArray_DATA(out[j]) : NULL;
+  const double* sd = PyArray_DATA(s);
+  ucStatus st;
+  if (n >= UCP_PATH_NOGIL) {
+    Py_BEGIN_ALLOW_THREADS
+    st = uc_path_eval_n(&self->p, (size_t)n, sd, o[0], o[1], o[2], NULL);
+    Py_END_ALLOW_THREADS
+  } else {
+    st = uc_path_eval_n(&self->p, (size_t)n, sd, o[0], o[1], o[2], NULL);
+  }
+  if (st != UC_OK) {
+    PyErr_SetString(PyExc_ValueError, "s: expected finite arc lengths (m), got NaN or inf");
+    goto fail;
+  }
+  Py_DECREF(s);
+  PyObject* r[3];
+  int m = 0;
+  for (int j = 0; j < 3; j++)
+    if (out[j]) r[m++] = PyArray_Return(out[j]);
+  if (m == 1) return r[0];
+  PyObject* t = PyTuple_New(m);
+  for (int j = 0; j < m; j++) {
+    if (t) PyTuple_SET_ITEM(t, j, r[j]);
+    else Py_XDECREF(r[j]);
+  }
+  return t;
+fail:
+  Py_DECREF(s);
+  for (int j = 0; j < 3; j++) Py_XDECREF(out[j]);
+  return NULL;
+}
+
+static PyObject* Path_eval(PathObject* self, PyObject* s) { return evaluate(self, s, 7); }
+static PyObject* Path_point(PathObject* self, PyObject* s) { return evaluate(self, s, WANT_XY); }
+static PyObject* Path_heading(PathObject* self, PyObject* s) { return evaluate(self, s, WANT_H); }
+static PyObject* Path_curvature(PathObject* self, PyObject* s) { return evaluate(self, s, WANT_K); }
+
+/* spline_at(u, der=0) -> (2, ...) the spline or its derivative at parameters u */
+static PyObject* Path_spline_at(PathObject* self, PyObject* args)
+{
+  PyObject* obj;
+  int der = 0;
+  if (!PyArg_ParseTuple(args, "O|i:spline_at", &obj, &der)) return NULL;
+  if (self->p.kind != UC_PATH_SPLINE || der < 0 || der > 2)
+    return PyErr_SetString(PyExc_ValueError, "der: expected 0, 1 or 2 on a spline path"), NULL;
+  PyArrayObject* u = reals(obj, "u");
+  if (!u) return NULL;
+  int nd = PyArray_NDIM(u);
+  npy_intp dims[NPY_MAXDIMS + 1], n = PyArray_SIZE(u);
+  dims[0] = 2;
+  memcpy(dims + 1, PyArray_DIMS(u), sizeof(npy_intp) * (size_t)nd);
+  PyArrayObject* out = (PyArrayObject*)PyArray_SimpleNew(nd + 1, dims, NPY_FLOAT64);
+  if (out) {
+    const double* ud = PyArray_DATA(u);
+    double* o = PyArray_DATA(out);
+    for (npy_intp i = 0; i < n; i++) {
+      double xy[2];
+      uc_path_spline_at(&self->p, ud[i], der, xy);
+      o[i] = xy[0], o[n + i] = xy[1];
+    }
+  }
+  Py_DECREF(u);
+  return (PyObject*)out;
+}
+
+/* ---- projection ---- */
+/* xy as paths.py's _point takes it: (2,), (1, 2) or (2, 1), finite */
+static int point_of(PyObject* obj, double* xy)
+{
+  PyArrayObject* a = reals(obj, "xy");
+  if (!a) return -1;
+  int nd = PyArray_NDIM(a);
+  const npy_intp* d = PyArray_DIMS(a);
+  if (!((nd == 1 && d[0] == 2) || (nd == 2 && ((d[0] == 1 && d[1] == 2) || (d[0] == 2 && d[1] == 1))))) {
+    PyObject* shape = PyObject_GetAttrString((PyObject*)a, "shape");
+    PyErr_Format(PyExc_ValueError, "xy: expected a point (x, y), got shape %R", shape);
+    Py_XDECREF(shape);
+    Py_DECREF(a);
+    return -1;
+  }
+  memcpy(xy, PyArray_DATA(a), 2 * sizeof(double));
+  Py_DECREF(a);
+  if (isfinite(xy[0]) && isfinite(xy[1])) return 0;
+  PyObject* got = Py_BuildValue("(dd)", xy[0], xy[1]);
+  if (got) PyErr_Format(PyExc_ValueError, "xy: expected a finite point, got %R", got);
+  Py_XDECREF(got);
+  return -1;
+}
+
+/* (xy, s_hint=None, window=1.0) parsed; -1 with the error */
+static int projection_args(PyObject* args, PyObject* kw, double* xy, int* hinted, double* hint,
+                           double* window)
+{
+  static char* kwlist[] = {"xy", "s_hint", "window", NULL};
+  PyObject *o = NULL, *h = Py_None, *w = NULL;
+  if (!PyArg_ParseTupleAndKeywords(args, kw, "O|OO", kwlist, &o, &h, &w)) return -1;
+  if (point_of(o, xy)) return -1;
+  *hinted = h != Py_None;
+  if (*hinted && finite_number(h, "s_hint", "a finite arc length (m) or None", hint)) return -1;
+  *window = UC_PATH_WINDOW;
+  if (w && finite_number(w, "window", "a finite window > 0 m", window)) return -1;
+  if (!(*window > 0))
+    return PyErr_Format(PyExc_ValueError, "window: expected a finite window > 0 m, got %R", w), -1;
+  return 0;
+}
+
+static ucStatus project(PathObject* self, const double* xy, int hinted, double hint,
+                        double window, double* out)
+{
+  int64_t evals = 0;
+  ucStatus st = uc_path_errors(&self->p, xy, hinted ? &hint : NULL, window, out, &evals);
+  self->evaluations += evals;
+  if (st != UC_OK)
+    PyErr_SetString(PyExc_ValueError, "window: expected a search span s_hint +- window of finite "
+                    "ends (m)");
+  return st;
+}
+
+static PyObject* Path_closest(PathObject* self, PyObject* args, PyObject* kw)
+{
+  double xy[2], hint = 0, window, out[3];
+  int hinted;
+  if (projection_args(args, kw, xy, &hinted, &hint, &window) ||
+      project(self, xy, hinted, hint, window, out))
+    return NULL;
+  return PyFloat_FromDouble(out[0]);
+}
+
+static PyObject* Path_errors(PathObject* self, PyObject* args, PyObject* kw)
+{
+  double xy[2], hint = 0, window, out[3];
+  int hinted;
+  if (projection_args(args, kw, xy, &hinted, &hint, &window) ||
+      project(self, xy, hinted, hint, window, out))
+    return NULL;
+  return Py_BuildValue("(ddd)", out[0], out[1], out[2]);
+}
+
+/* ---- the spline's arrays (read-only views kept alive by the path) ---- */
+static PyObject* spline_view(PathObject* self, int nd, npy_intp* dims, double* data)
+{
+  if (self->p.kind != UC_PATH_SPLINE) Py_RETURN_NONE;
+  return ucp_view((PyObject*)self, nd, dims, NULL, NPY_FLOAT64, data, 0);
+}
+static PyObject* get_points(PathObject* self, void* c)
+{
+  npy_intp d[] = {(npy_intp)self->p.k, 2};
+  return spline_view(self, 2, d, self->p.points);
+}
+static PyObject* get_knots(PathObject* self, void* c)
+{
+  npy_intp d[] = {(npy_intp)self->p.k};
+  return spline_view(self, 1, d, self->p.knots);
+}
+static PyObject* get_coef(PathObject* self, void* c)
+{
+  npy_intp d[] = {2, 4, (npy_intp)self->p.k - 1};
+  return spline_view(self, 3, d, self->p.coef);
+}
+static PyObject* get_table(PathObject* self, void* c)
+{
+  npy_intp d[] = {4, (npy_intp)self->p.pieces + 1};
+  return spline_view(self, 2, d, self->p.tu);
+}
+static PyObject* get_nbytes(PathObject* self, void* c)
+{
+  size_t b = self->p.kind == UC_PATH_SPLINE ? uc_path_bytes(self->p.k, self->p.pieces) : 0;
+  return PyLong_FromSize_t(sizeof(ucPath) + b);
+}
+
+static PyGetSetDef Path_getset[] = {
+  {"points", (getter)get_points, NULL, "a spline's points (k, 2), the origin first if put there", NULL},
+  {"knots", (getter)get_knots, NULL, "a spline's knots (k,): cumulative chord lengths, m", NULL},
+  {"coef", (getter)get_coef, NULL, "a spline's pieces (2, 4, k-1): x and y, powers 0..3", NULL},
+  {"table", (getter)get_table, NULL, "a spline's arc-length table (4, pieces+1): u, s, du/ds, "
+   "unwrapped heading", NULL},
+  {"nbytes", (getter)get_nbytes, NULL, "the memory the path holds (ucPath and its arrays), bytes", NULL},
+  {NULL, NULL, NULL, NULL, NULL},
+};
+
+#define MEMBER(name, type, field, doc) \
+  {name, type, offsetof(PathObject, p) + offsetof(ucPath, field), READONLY, doc}
+static PyMemberDef Path_members[] = {
+  MEMBER("kind", T_INT, kind, "0 line, 1 circle, 2 figure-eight, 3 spline"),
+  MEMBER("length", T_DOUBLE, length, "of a lap, m (inf for a line)"),
+  MEMBER("closed", T_INT, closed, "1 for a circle or figure-eight: s beyond length is the next lap"),
+  MEMBER("lap_turn", T_DOUBLE, lap_turn, "heading gained over one lap, rad"),
+  MEMBER("pieces", T_PYSSIZET, pieces, "a spline's arc-length table pieces"),
+  {"evaluations", T_LONGLONG, offsetof(PathObject, evaluations), READONLY,
+   "path evaluations made by this object's closest and errors searches so far"},
+  {NULL, 0, 0, 0, NULL},
+};
+
+static PyMethodDef Path_methods[] = {
+  {"line", (PyCFunction)Path_line, METH_VARARGS | METH_CLASS,
+   "line(heading, x, y) -> Path: the line through (x, y) at heading"},
+  {"circle", (PyCFunction)Path_circle, METH_VARARGS | METH_CLASS,
+   "circle(radius, direction) -> Path through the origin tangent to +x (+1 left, -1 right)"},
+  {"eight", (PyCFunction)Path_eight, METH_VARARGS | METH_CLASS,
+   "eight(radius) -> Path: the figure-eight of two lobes meeting at the origin"},
+  {"spline", (PyCFunction)Path_spline, METH_VARARGS | METH_CLASS,
+   "spline(points (k, 2), start_heading, through_origin) -> Path: the waypoint spline"},
+  {"eval", (PyCFunction)Path_eval, METH_O, "eval(s) -> (point (..., 2), heading, curvature)"},
+  {"point", (PyCFunction)Path_point, METH_O, "point(s) -> (..., 2)"},
+  {"heading", (PyCFunction)Path_heading, METH_O, "heading(s) -> the tangent's angle, continuous"},
+  {"curvature", (PyCFunction)Path_curvature, METH_O, "curvature(s) -> signed, 1/m"},
+  {"spline_at", (PyCFunction)Path_spline_at, METH_VARARGS,
+   "spline_at(u, der=0) -> (2, ...): a spline at its parameters u (or a derivative)"},
+  {"closest", (PyCFunction)(void (*)(void))Path_closest, METH_VARARGS | METH_KEYWORDS,
+   "closest(xy, s_hint=None, window=1.0) -> s of the closest point (uc_path_closest)"},
+  {"errors", (PyCFunction)(void (*)(void))Path_errors, METH_VARARGS | METH_KEYWORDS,
+   "errors(xy, s_hint=None, window=1.0) -> (s, lateral error, heading) (uc_path_errors)"},
+  {NULL, NULL, 0, NULL},
+};
+
+static PyTypeObject PathType = {
+  PyVarObject_HEAD_INIT(NULL, 0)
+  .tp_name = "unicycle._core.Path",
+  .tp_basicsize = sizeof(PathObject),
+  .tp_flags = Py_TPFLAGS_DEFAULT,
+  .tp_doc = "Path: a constant path of the C core (Path.line, .circle, .eight, .spline); "
+            "unicycle.paths is its face.",
+  .tp_dealloc = (destructor)Path_dealloc,
+  .tp_methods = Path_methods,
+  .tp_members = Path_members,
+  .tp_getset = Path_getset,
+};
+
+/* a float constant of the module; -1 with the error */
+static int add_float(PyObject* module, const char* name, double v)
+{
+  PyObject* f = PyFloat_FromDouble(v);
+  int r = f ? PyModule_AddObjectRef(module, name, f) : -1;
+  Py_XDECREF(f);
+  return r;
+}
+
+int ucp_add_path(PyObject* module)
+{
+  return PyModule_AddType(module, &PathType) ||
+         PyModule_AddIntConstant(module, "PATH_MAX_POINTS", UC_PATH_MAX_POINTS) ||
+         PyModule_AddIntConstant(module, "PATH_MAX_TABLE", UC_PATH_MAX_TABLE) ||
+         PyModule_AddIntConstant(module, "PATH_CLOSEST_SAMPLES", UC_PATH_CLOSEST_SAMPLES) ||
+         add_float(module, "PATH_MAX_RADIUS", UC_PATH_MAX_RADIUS) ||
+         add_float(module, "PATH_WINDOW", UC_PATH_WINDOW);
+}
