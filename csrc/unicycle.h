@@ -306,9 +306,10 @@ enum {
 /* A spline's arrays, one allocation (mem): k points and knots (chord lengths), the cubic
  * pieces a + b x + c x^2 + d x^3 of x and y (coef[(4 j + m) (k - 1) + i]: coordinate j,
  * power m, piece i), and the arc-length table at pieces + 1 spline parameters: u, s(u),
- * du/ds and the unwrapped tangent angle. uc_path_bytes is its size: at most
- * uc_path_bytes(UC_PATH_MAX_POINTS + 1, UC_PATH_MAX_TABLE) = 16.0 MB; a 60 m path of 35
- * points (Path-v1's lane change) has 6000 pieces, 195 kB. */
+ * du/ds and the unwrapped tangent angle. uc_path_bytes is its size, 88 bytes a point and
+ * 32 a piece: at most uc_path_bytes(UC_PATH_MAX_POINTS + 1, UC_PATH_MAX_TABLE) = 15.2 MB;
+ * Path-v1's lane change (35 points, 62-65 m) has 6200-6500 pieces, 200-210 kB, built in
+ * about 1.2 ms (benchmarks/bench_paths.py). The other kinds own nothing. */
 typedef struct ucPath {
   ucPathKind kind;
   int closed;             /* 1 for a circle and a figure-eight */

@@ -49,22 +49,13 @@ def test_waypoints_and_radius_arguments_by_name():
         Waypoints(np.zeros((paths.MAX_WAYPOINTS + 1, 2)) + 1.0)
 
 
-class Counted(FigureEight):
-    """a figure-eight that counts the arc lengths its search evaluates"""
-
-    evaluated = 0
-
-    def point(self, s):
-        Counted.evaluated += np.size(s)
-        return super().point(s)
-
-
 def test_cost_is_bounded_and_the_answer_still_exact():
-    # a 1e4 m figure-eight: the first closest-point search was 1.26e7 samples
-    f = Counted(1e4)
+    # a 1e4 m figure-eight: the first closest-point search was 1.26e7 samples; the C
+    # search counts the path evaluations it makes (_core.Path.evaluations)
+    f = FigureEight(1e4)
     xy = np.array([3.0, 1.0])
     s = f.closest(xy)
-    assert Counted.evaluated < 10 * paths.CLOSEST_SAMPLES
+    assert 20_001 < f._c.evaluations < 10 * paths.CLOSEST_SAMPLES   # more than one pass
     near = np.linspace(s - 1.0, s + 1.0, 20_001)                # 0.1 mm around the answer
     assert np.min(np.hypot(*(f.point(near) - xy).T)) >= np.hypot(*(f.point(s) - xy)) - 1e-9
     assert abs(s - 3.0) < 0.01                                  # by the origin, heading +x
@@ -94,11 +85,12 @@ def test_many_waypoints_spline_is_banded_and_scipy_s():
 
 
 def test_mpc_on_a_large_figure_eight_starts_quickly():
-    mpc = unicycle.MPC(0.5, horizon=0.2, path=Counted(1e4))
-    Counted.evaluated = 0
+    path = FigureEight(1e4)
+    mpc = unicycle.MPC(0.5, horizon=0.2, path=path)
+    before = path._c.evaluations
     q, qd = unicycle.simulate.__globals__["paper_initial_state"](mpc.planner.model)
     mpc(0.0, q, qd)
-    assert Counted.evaluated < 10 * paths.CLOSEST_SAMPLES
+    assert 0 < path._c.evaluations - before < 10 * paths.CLOSEST_SAMPLES
 
 
 # ---- env options

@@ -19,7 +19,7 @@ heading 0.01 rad). A path gives, at any s (arrays broadcast):
 
 The geometry is the C core's (`csrc/path.c`, `csrc/path_spline.c`; docs/motion.md, "Paths"):
 each path holds one constant `unicycle._core.Path`, built once by its constructor (a
-`Waypoints` spline's coefficients and arc-length table, at most 16 MB, 195 kB for
+`Waypoints` spline's coefficients and arc-length table, at most 15.2 MB, about 207 kB for
 `unicycle/Path-v1`'s lane change), which every method evaluates without allocating; these
 classes check the arguments and shape the answers. A path pickles as its constructor's
 arguments (env snapshots pickle paths) and is rebuilt from them.
