@@ -1431,6 +1431,134 @@ static void test_step_vjp(void)
   uc_batch_free(&b);
 }
 
+/* ---- paths (path.c, path_spline.c) ---- */
+
+/* a circle's closest point is on the ray from its centre (0, R d) through xy: the analytic
+ * arc length, lateral error (the radius less the distance, positive inside a left turn)
+ * and heading, from a hint, without one, and over several laps */
+static void test_path_circle_closest(void)
+{
+  ucPath c;
+  CHECK(uc_path_circle(&c, 1.5, 1, NULL) == UC_OK && c.closed && !c.mem);
+  CHECK_NEAR(c.length, 3 * acos(-1.0), 1e-15);
+  for (int i = 0; i < 40; i++) {
+    double a = 0.05 + 0.15 * i, rho = 0.7 + 0.04 * i; /* angle round the centre, distance */
+    double xy[2] = {rho * sin(a), 1.5 - rho * cos(a)}, s, out[3], hint = 1.5 * a + 0.3;
+    CHECK(uc_path_closest(&c, xy, NULL, UC_PATH_WINDOW, &s, NULL) == UC_OK);
+    CHECK_NEAR(s, 1.5 * a, 1e-9);
+    CHECK(uc_path_errors(&c, xy, &hint, UC_PATH_WINDOW, out, NULL) == UC_OK);
+    CHECK_NEAR(out[0], 1.5 * a, 1e-9);
+    CHECK_NEAR(out[1], 1.5 - rho, 1e-9);
+    CHECK_NEAR(out[2], a, 1e-9);
+    hint += 3 * c.length; /* the third lap on: the same point, the heading 6 pi on */
+    CHECK(uc_path_errors(&c, xy, &hint, UC_PATH_WINDOW, out, NULL) == UC_OK);
+    CHECK_NEAR(out[0], 1.5 * a + 3 * c.length, 1e-9);
+    CHECK_NEAR(out[2], a + 6 * acos(-1.0), 1e-9);
+  }
+  /* a right-turning circle: the same geometry mirrored in y */
+  ucPath r;
+  CHECK(uc_path_circle(&r, 2.0, -1, NULL) == UC_OK);
+  double xy[2] = {2.5 * sin(1.0), -2.0 + 2.5 * cos(1.0)}, out[3];
+  CHECK(uc_path_errors(&r, xy, NULL, UC_PATH_WINDOW, out, NULL) == UC_OK);
+  CHECK_NEAR(out[0], 2.0, 1e-9);
+  CHECK_NEAR(out[1], 0.5, 1e-9); /* outside a right turn is left of the path */
+  CHECK_NEAR(out[2], -1.0, 1e-9);
+  uc_path_free(&c), uc_path_free(&r);
+}
+
+/* the spline's end conditions: through the origin along start_heading, through every point, zero curvature at the end, straight on beyond it;
+ * and its table within the stated size */
+static void test_path_spline_ends(void)
+{
+  const double pts[] = {1, 0.2, 2, 1, 3, 0.5, 4, 0};
+  double h0 = 0.3, d[2], xy[2], h, k;
+  ucPath w;
+  CHECK(uc_path_spline(&w, pts, 4, h0, 1, NULL) == UC_OK);
+  CHECK(w.k == 5 && w.points[0] == 0 && w.points[1] == 0 && w.points[2] == 1);
+  CHECK(uc_path_spline_at(&w, 0.0, 1, d) == UC_OK);
+  CHECK_NEAR(d[0], cos(h0), 1e-12);
+  CHECK_NEAR(d[1], sin(h0), 1e-12);
+  CHECK(uc_path_spline_at(&w, w.knots[4], 2, d) == UC_OK);
+  CHECK_NEAR(d[0], 0, 1e-12);
+  CHECK_NEAR(d[1], 0, 1e-12);
+  uc_path_eval(&w, 0.0, xy, &h, &k);
+  CHECK_NEAR(xy[0], 0, 1e-15);
+  CHECK_NEAR(h, h0, 1e-12);
+  uc_path_eval(&w, w.length, xy, &h, &k);
+  CHECK_NEAR(xy[0], 4, 1e-9);
+  CHECK_NEAR(xy[1], 0, 1e-9);
+  CHECK_NEAR(k, 0, 1e-9);
+  double end = h, far[2];
+  uc_path_eval(&w, w.length + 2.0, far, &h, &k);
+  CHECK_NEAR(far[0], xy[0] + 2 * cos(end), 1e-12);
+  CHECK_NEAR(far[1], xy[1] + 2 * sin(end), 1e-12);
+  CHECK(h == end && k == 0);
+  for (int i = 1; i < 4; i++) { /* every point is on the path */
+    double out[3];
+    CHECK(uc_path_errors(&w, pts + 2 * i, NULL, UC_PATH_WINDOW, out, NULL) == UC_OK);
+    CHECK_NEAR(out[1], 0, 1e-9);
+  }
+  CHECK(w.pieces == (size_t)(w.knots[4] / 0.01));
+  CHECK(uc_path_bytes(w.k, w.pieces) == 8 * (3 * 5 + 8 * 4 + 4 * (w.pieces + 1)));
+  CHECK(uc_path_bytes(UC_PATH_MAX_POINTS + 1, UC_PATH_MAX_TABLE) < 15300000);
+  /* a point in a list of n: eval_n is eval at each */
+  double s[3] = {-1.0, 1.0, 9.0}, xs[6], hs[3], ks[3];
+  CHECK(uc_path_eval_n(&w, 3, s, xs, hs, ks, NULL) == UC_OK);
+  uc_path_eval(&w, 1.0, xy, &h, &k);
+  CHECK(xs[2] == xy[0] && xs[3] == xy[1] && hs[1] == h && ks[1] == k);
+  uc_path_free(&w);
+  CHECK(!w.mem && w.k == 0);
+}
+
+/* every refusal with its status and a reason naming the argument */
+static void test_path_refusals(void)
+{
+  ucPath p;
+  const char* why = NULL;
+  double bad_r[] = {0.0, -1.0, NAN, INFINITY, 1.5e6};
+  for (int i = 0; i < 5; i++) {
+    CHECK(uc_path_circle(&p, bad_r[i], 1, &why) == UC_ERR_ARGUMENT && !strncmp(why, "radius", 6));
+    CHECK(uc_path_eight(&p, bad_r[i], &why) == UC_ERR_ARGUMENT && p.length == 0);
+  }
+  CHECK(uc_path_circle(&p, 1.0, 0, &why) == UC_ERR_ARGUMENT && !strncmp(why, "direction", 9));
+  CHECK(uc_path_line(&p, NAN, 0, 0, &why) == UC_ERR_ARGUMENT);
+  double same[] = {1, 0, 1, 0}, nan_pt[] = {1, NAN}, huge[] = {1e308, 0, -1e308, 0};
+  CHECK(uc_path_spline(&p, same, 2, 0, 1, &why) == UC_ERR_ARGUMENT && strstr(why, "equal"));
+  CHECK(uc_path_spline(&p, same, 1, 0, 0, &why) == UC_ERR_ARGUMENT); /* one point alone */
+  CHECK(uc_path_spline(&p, same, 0, 0, 1, &why) == UC_ERR_ARGUMENT); /* the origin alone */
+  CHECK(uc_path_spline(&p, nan_pt, 1, 0, 1, &why) == UC_ERR_ARGUMENT && !strncmp(why, "points", 6));
+  CHECK(uc_path_spline(&p, same, 1, INFINITY, 1, &why) == UC_ERR_ARGUMENT &&
+        !strncmp(why, "start_heading", 13));
+  CHECK(uc_path_spline(&p, huge, 2, 0, 1, &why) == UC_ERR_NONFINITE && !p.mem);
+  size_t n = UC_PATH_MAX_POINTS + 1;
+  double* many = calloc(2 * n, sizeof(double));
+  for (size_t i = 0; many && i < n; i++) many[2 * i] = 1.0 + (double)i;
+  CHECK(many && uc_path_spline(&p, many, n, 0, 1, &why) == UC_ERR_ARGUMENT && strstr(why, "100000"));
+  CHECK(many && uc_path_spline(&p, many, n - 1, 0, 1, &why) == UC_OK &&
+        p.pieces == UC_PATH_MAX_TABLE);
+  uc_path_free(&p);
+  free(many);
+  /* eval_n names the first non-finite arc length; closest refuses bad points, hints,
+   * windows and a span whose ends overflow, counting nothing */
+  CHECK(uc_path_eight(&p, 2.0, NULL) == UC_OK);
+  double s[3] = {0.0, NAN, INFINITY}, xy[6], out[3], nan_xy[2] = {NAN, 0}, ok_xy[2] = {0, 1};
+  size_t at = 99;
+  CHECK(uc_path_eval_n(&p, 3, s, xy, NULL, NULL, &at) == UC_ERR_NONFINITE && at == 1);
+  int64_t evals = -1;
+  double big = 1e308, nan_hint = NAN;
+  CHECK(uc_path_errors(&p, nan_xy, NULL, 1.0, out, &evals) == UC_ERR_ARGUMENT && evals == 0);
+  CHECK(uc_path_errors(&p, ok_xy, &nan_hint, 1.0, out, NULL) == UC_ERR_ARGUMENT);
+  CHECK(uc_path_errors(&p, ok_xy, NULL, 0.0, out, NULL) == UC_ERR_ARGUMENT);
+  CHECK(uc_path_errors(&p, ok_xy, NULL, NAN, out, NULL) == UC_ERR_ARGUMENT);
+  CHECK(uc_path_errors(&p, ok_xy, &big, big, out, NULL) == UC_ERR_ARGUMENT);
+  CHECK(uc_path_spline_at(&p, 0.0, 0, out) == UC_ERR_ARGUMENT);
+  /* the bounded searches: one 1 cm pass over the window, or whole-lap passes */
+  CHECK(uc_path_errors(&p, ok_xy, &s[0], 1.0, out, &evals) == UC_OK && evals == 201 + 4);
+  CHECK(uc_path_errors(&p, ok_xy, NULL, 1.0, out, &evals) == UC_OK &&
+        evals <= 2 * UC_PATH_CLOSEST_SAMPLES + 4);
+  uc_path_free(&p);
+}
+
 int main(int argc, char** argv)
 {
   filter = argc > 1 ? argv[1] : NULL;
@@ -1469,6 +1597,9 @@ int main(int argc, char** argv)
   run("interrupt", test_interrupt);
   run("plan_interrupt_handoff", test_plan_interrupt_handoff);
   run("plan_stage_references", test_plan_stage_references);
+  run("path_circle_closest", test_path_circle_closest);
+  run("path_spline_ends", test_path_spline_ends);
+  run("path_refusals", test_path_refusals);
   printf("%d checks, %d failed\n", checks, failures);
   return failures != 0;
 }
