@@ -54,7 +54,15 @@
  *  - the differentiable step over that batch (uc_batch_step_diff, the assembly
  *    fused with the step in lanes) on the 12-states of its states: each env's
  *    status and 12-state bit for bit uc_full_state then the dense uc_env_step
- *    (NaN rows where it fails), the batch's states untouched.
+ *    (NaN rows where it fails), the batch's states untouched;
+ *  - the paths (path.c, path_spline.c), on the input's bytes read again as a path (a
+ *    line, circle, figure-eight or spline of up to 48 points, any numbers, repeated
+ *    points): a constructor accepts exactly the finite, in-range input (a spline's
+ *    accepted points have no two consecutive closer than 1e-6 m and a table within
+ *    UC_PATH_MAX_TABLE) and refuses with a reason naming the argument, leaving nothing
+ *    allocated; uc_path_eval_n refuses exactly a non-finite arc length; uc_path_errors
+ *    refuses bad points, hints and windows without evaluating, else stays within its
+ *    stated evaluations; moderate paths and inputs give finite answers.
  *
  * Without -DUC_LIBFUZZER the file has a main() that replays the inputs named
  * on the command line (files or directories), so the corpus also runs under
@@ -904,10 +912,86 @@ static void check_batch(Reader* r, const ucModel* m, const double* xf, const dou
   uc_batch_free(&b);
 }
 
+/* the paths (path.c, path_spline.c) on a path decoded from the input's own reading of its
+ * bytes: kind, its numbers (any, NaN and inf included), for a spline up to 48 points, some
+ * repeated (equal consecutive points); then arc lengths, points and hints */
+static int path_argument(const char* why)
+{
+  static const char* const names[] = {"points:", "start_heading:", "radius:", "direction:",
+                                      "Line:"};
+  for (int i = 0; why && i < 5; i++)
+    if (!strncmp(why, names[i], strlen(names[i]))) return 1;
+  return 0;
+}
+
+static void check_path(Reader* r)
+{
+  ucPath p;
+  const char* why = NULL;
+  double pts[96], a = rd_value(r, 3), b = rd_value(r, 5), c = rd_value(r, 5);
+  int kind = rd_u8(r) % 4, dir = (int)(rd_u8(r) % 4) - 1, k = 0, through = 0;
+  ucStatus st;
+  if (kind == UC_PATH_LINE) {
+    st = uc_path_line(&p, a, b, c, &why);
+    REQUIRE((st == UC_OK) == (isfinite(a) && isfinite(b) && isfinite(c)));
+  } else if (kind == UC_PATH_CIRCLE || kind == UC_PATH_EIGHT) {
+    int ok = isfinite(b) && b > 0 && b <= UC_PATH_MAX_RADIUS;
+    st = kind == UC_PATH_CIRCLE ? uc_path_circle(&p, b, dir, &why) : uc_path_eight(&p, b, &why);
+    REQUIRE((st == UC_OK) == (ok && (kind == UC_PATH_EIGHT || dir == 1 || dir == -1)));
+  } else {
+    k = rd_u8(r) % 49, through = rd_u8(r) & 1;
+    for (int i = 0; i < k; i++) {
+      uint8_t how = rd_u8(r);
+      pts[2 * i] = (how & 3) == 0 && i ? pts[2 * i - 2] : rd_value(r, 5);
+      pts[2 * i + 1] = (how & 3) == 0 && i ? pts[2 * i - 1] : rd_value(r, 5);
+    }
+    st = uc_path_spline(&p, pts, (size_t)k, a, through, &why);
+    REQUIRE(st == UC_OK || st == UC_ERR_ARGUMENT || st == UC_ERR_NONFINITE);
+    if (st == UC_OK) {
+      REQUIRE(finite(pts, 2 * k) && isfinite(a) && p.k >= 2 && p.pieces >= 2 &&
+              p.pieces <= UC_PATH_MAX_TABLE && p.length > 0 && isfinite(p.length));
+      for (size_t i = 0; i + 1 < p.k; i++)
+        REQUIRE(hypot(p.points[2 * i + 2] - p.points[2 * i],
+                      p.points[2 * i + 3] - p.points[2 * i + 1]) >= 1e-6);
+    }
+  }
+  if (st != UC_OK) {
+    REQUIRE(path_argument(why) && !p.mem && p.length == 0);
+    return;
+  }
+  /* a moderate path answers in finite numbers at moderate arc lengths and points */
+  int calm = kind == UC_PATH_SPLINE ? moderate(pts, 2 * k) && fabs(a) < 1e6 : 1;
+  for (int j = 0; j < 6; j++) {
+    double s = rd_value(r, isfinite(p.length) ? p.length : 10), xy[2], h, kap;
+    size_t bad = 7;
+    st = uc_path_eval_n(&p, 1, &s, xy, &h, &kap, &bad);
+    REQUIRE(st == (isfinite(s) ? UC_OK : UC_ERR_NONFINITE) && (st == UC_OK || bad == 0));
+    if (st == UC_OK && calm && fabs(s) < 1e12) REQUIRE(finite(xy, 2) && isfinite(h));
+    double q[2] = {rd_value(r, 5), rd_value(r, 5)}, hint = rd_value(r, 20), out[3];
+    double window = (rd_u8(r) & 1) ? rd_value(r, 1) : UC_PATH_WINDOW;
+    int hinted = rd_u8(r) & 1;
+    int64_t evals = -1;
+    st = uc_path_errors(&p, q, hinted ? &hint : NULL, window, out, &evals);
+    int args = finite(q, 2) && (!hinted || isfinite(hint)) && isfinite(window) && window > 0;
+    REQUIRE(st == UC_OK || (st == UC_ERR_ARGUMENT && evals == 0));
+    if (!args) REQUIRE(st == UC_ERR_ARGUMENT);
+    if (st != UC_OK) continue;
+    /* each pass at most UC_PATH_CLOSEST_SAMPLES, each 1/5000 of the last's span or less */
+    double span = hinted ? 2 * window : isfinite(p.length) ? p.length : 0;
+    double passes = 2 + ceil(log(fmax(span, 1.0) / 0.01) / log(5000.0));
+    REQUIRE(evals >= 0 && evals <= 4 + (int64_t)passes * UC_PATH_CLOSEST_SAMPLES);
+    if (calm && moderate(q, 2) && fabs(q[0]) + fabs(q[1]) < 1e9 && (!hinted || fabs(hint) < 1e9))
+      REQUIRE(finite(out, 3));
+  }
+  uc_path_free(&p);
+  REQUIRE(!p.mem);
+}
+
 int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size);
 int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size)
 {
-  Reader r = {data, size};
+  Reader r = {data, size}, rp = {data, size};
+  check_path(&rp); /* the same bytes read as a path */
   ucModel m;
   if (!decode_model(&r, &m)) return 0;
   double x[UC_NX] = {0}, Q[UC_NQ] = {0}, u[6] = {0}; /* check_batch reads all 6 torques */

@@ -1,7 +1,9 @@
 """Writes the seed corpus of tests/fuzz/fuzz_core.c: one file per situation worth starting from.
 
 The byte layout is the harness's decoder (see fuzz_core.c): model changes, state, forces, dt,
-substeps. Run from the repository root: python tests/fuzz/make_corpus.py
+substeps; and, read again from the first byte, a path (check_path: heading, two numbers, kind,
+direction, a spline's points) and six queries of it. Run from the repository root:
+python tests/fuzz/make_corpus.py
 """
 
 import math
@@ -88,6 +90,57 @@ SEEDS = {
     "hanging": params([(36, (-9.81,))]) + assembled(0.1, 3.0) + torques(1, [0]) + timing(1e-2, 3),
     "zero_dt": params() + assembled() + torques(1, [0]) + bytes([1]) + zero() + bytes([0, 255, 2]),
 }
+
+
+def num(x):
+    """a path number: moderate on a scale of 1 when it fits in 16 bits, else raw"""
+    return moderate(x) if math.isfinite(x) and abs(x) < 1 else raw(x)
+
+
+def path(kind, heading=0.0, b=0.0, c=0.0, direction=1, points=(), through=1, repeat=()):
+    """check_path's bytes: kind 0 line (heading, x = b, y = c), 1 circle, 2 figure-eight
+    (radius b), 3 spline (points, start heading; the indices in `repeat` copy the point
+    before them)"""
+    out = num(heading) + num(b) + num(c) + bytes([kind, direction + 1])
+    if kind == 3:
+        out += bytes([len(points), through])
+        for i, (x, y) in enumerate(points):
+            out += bytes([0]) if i in repeat else bytes([1]) + num(x) + num(y)
+    return out
+
+
+def queries(*rows):
+    """(s, x, y, hint or None, window or None) for each of the six queries"""
+    out = b""
+    for s, x, y, hint, window in rows:
+        out += num(s) + num(x) + num(y) + num(0.0 if hint is None else hint)
+        out += bytes([1]) + num(window) if window is not None else bytes([0])
+        out += bytes([hint is not None])
+    return out
+
+
+LANE = [(1, 0), (2, 0), (3, 0), (6, 0.5), (7, 0.5), (8, 0.5), (9, 0.5)] + [
+    (9 + 2 * k, 0.5) for k in range(1, 28)]
+SEEDS.update({
+    "path_lane_change": path(3, points=LANE) + queries(
+        (10.0, 5.0, 0.3, 4.9, None), (-3.0, 62.0, 0.4, None, None), (70.0, 0.0, 0.0, 0.0, 2.0),
+        (30.0, 30.0, -1.0, 29.0, 0.5), (0.0, 1.0, 1.0, None, None), (64.0, 70.0, 0.5, 80.0, None)),
+    "path_repeated_points": path(3, 0.4, points=[(1, 0), (2, 1), (2, 1), (3, 0)], repeat=(2,))
+    + queries((1.0, 1.0, 0.0, None, None)),
+    "path_hostile_spline": path(3, math.pi, points=[(1e308, 0), (-1e308, 5), (math.nan, 0)])
+    + queries((1.0, 0.5, 0.5, None, None)),
+    "path_overflow": path(3, points=[(1e308, 0), (-1e308, 0)]) + queries((0.0, 0.0, 0.0, None, None)),
+    "path_huge_points": path(3, 0.0, points=[(1e300, 1e300), (3e300, -1e300), (1e300, 2e-300)],
+                             through=0) + queries((1e300, 1e300, 1e300, 1e300, 1e300)),
+    "path_circle_hostile_queries": path(1, b=1.5) + queries(
+        (math.nan, 0.0, 1.0, 0.0, None), (math.inf, 0.0, 1.0, math.inf, None),
+        (1e300, 0.3, 0.1, 1e308, 1e308), (-7.0, math.nan, 0.0, None, None),
+        (2.0, 0.3, 0.1, 0.0, 0.0), (3.0, 0.0, 1.5, 1e300, None)),
+    "path_eight_huge": path(2, b=1e6) + queries(
+        (1e12, 3.0, 1.0, None, None), (-1e12, 0.0, 0.0, 1e12, 1e6), (1.0, 1e6, -1e6, None, None)),
+    "path_bad_radius": path(1, b=-1.0, direction=0) + queries((0.0, 0.0, 0.0, None, None)),
+    "path_line_nan": path(0, math.nan, 1.0, 2.0) + queries((0.0, 0.0, 0.0, None, None)),
+})
 
 
 def main():
