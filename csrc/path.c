@@ -92,8 +92,11 @@ void uc_path_eval(const ucPath* p, double s, double* xy, double* h, double* kapp
   double pt[2], hh = 0, kk = 0;
   if (p->closed) {
     double laps = floor(s / p->length);
-    local(p, s - laps * p->length, pt, &hh, kappa ? &kk : NULL);
-    hh += laps * p->lap_turn;
+    /* more laps than a double counts (a tiny radius): the point still on the path */
+    double r = isfinite(laps) ? s - laps * p->length : fmod(s, p->length);
+    if (!isfinite(laps) && r < 0) r += p->length;
+    local(p, r, pt, &hh, kappa ? &kk : NULL);
+    if (p->lap_turn != 0) hh += laps * p->lap_turn;
   } else if (isinf(p->length)) {
     local(p, s, pt, &hh, &kk);
   } else { /* open and finite: straight on beyond both ends */

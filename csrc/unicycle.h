@@ -309,7 +309,7 @@ enum {
  * du/ds and the unwrapped tangent angle. uc_path_bytes is its size, 88 bytes a point and
  * 32 a piece: at most uc_path_bytes(UC_PATH_MAX_POINTS + 1, UC_PATH_MAX_TABLE) = 15.2 MB;
  * Path-v1's lane change (35 points, 62-65 m) has 6200-6500 pieces, 200-210 kB, built in
- * about 1.2 ms (benchmarks/bench_paths.py). The other kinds own nothing. */
+ * 1.2-1.8 ms (benchmarks/bench_paths.py). The other kinds own nothing. */
 typedef struct ucPath {
   ucPathKind kind;
   int closed;             /* 1 for a circle and a figure-eight */

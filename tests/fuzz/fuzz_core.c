@@ -62,7 +62,9 @@
  *    UC_PATH_MAX_TABLE) and refuses with a reason naming the argument, leaving nothing
  *    allocated; uc_path_eval_n refuses exactly a non-finite arc length; uc_path_errors
  *    refuses bad points, hints and windows without evaluating, else stays within its
- *    stated evaluations; moderate paths and inputs give finite answers.
+ *    stated evaluations; a circle's or figure-eight's point at any finite arc length is
+ *    finite (laps beyond a double's count too); moderate paths (radius >= 1 um, spline
+ *    points below 1e150 m) and inputs give finite answers.
  *
  * Without -DUC_LIBFUZZER the file has a main() that replays the inputs named
  * on the command line (files or directories), so the corpus also runs under
@@ -959,13 +961,17 @@ static void check_path(Reader* r)
     REQUIRE(path_argument(why) && !p.mem && p.length == 0);
     return;
   }
-  /* a moderate path answers in finite numbers at moderate arc lengths and points */
-  int calm = kind == UC_PATH_SPLINE ? moderate(pts, 2 * k) && fabs(a) < 1e6 : 1;
+  /* a moderate path (a radius >= 1 um, spline points below 1e150 m) answers in finite
+   * numbers at moderate arc lengths and points; any path's point at a finite s is finite */
+  int calm = kind == UC_PATH_SPLINE ? moderate(pts, 2 * k) && fabs(a) < 1e6
+                                    : kind == UC_PATH_LINE || p.radius >= 1e-6;
   for (int j = 0; j < 6; j++) {
     double s = rd_value(r, isfinite(p.length) ? p.length : 10), xy[2], h, kap;
     size_t bad = 7;
     st = uc_path_eval_n(&p, 1, &s, xy, &h, &kap, &bad);
     REQUIRE(st == (isfinite(s) ? UC_OK : UC_ERR_NONFINITE) && (st == UC_OK || bad == 0));
+    if (st == UC_OK && kind != UC_PATH_LINE && (kind != UC_PATH_SPLINE || calm))
+      REQUIRE(finite(xy, 2) || (kind == UC_PATH_SPLINE && fabs(s) > 1e150));
     if (st == UC_OK && calm && fabs(s) < 1e12) REQUIRE(finite(xy, 2) && isfinite(h));
     double q[2] = {rd_value(r, 5), rd_value(r, 5)}, hint = rd_value(r, 20), out[3];
     double window = (rd_u8(r) & 1) ? rd_value(r, 1) : UC_PATH_WINDOW;

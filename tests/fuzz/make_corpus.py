@@ -129,7 +129,8 @@ SEEDS.update({
     + queries((1.0, 1.0, 0.0, None, None)),
     "path_hostile_spline": path(3, math.pi, points=[(1e308, 0), (-1e308, 5), (math.nan, 0)])
     + queries((1.0, 0.5, 0.5, None, None)),
-    "path_overflow": path(3, points=[(1e308, 0), (-1e308, 0)]) + queries((0.0, 0.0, 0.0, None, None)),
+    "path_overflow": path(3, points=[(1e308, 0), (-1e308, 0)])
+    + queries((0.0, 0.0, 0.0, None, None)),
     "path_huge_points": path(3, 0.0, points=[(1e300, 1e300), (3e300, -1e300), (1e300, 2e-300)],
                              through=0) + queries((1e300, 1e300, 1e300, 1e300, 1e300)),
     "path_circle_hostile_queries": path(1, b=1.5) + queries(
