@@ -10,7 +10,11 @@ points, 64 m, 6400 table pieces):
 - `closest(xy, s_hint)`: the search of +-1 m of arc in 1 cm samples and 4 Newton steps;
 - `errors(xy, s_hint)`: the same and the lateral error and heading (what Path-v1 calls per
   env per step);
-- `curvature(s)` of one arc length (Path-v1 reads three per env per step).
+- `curvature(s)` of one arc length (Path-v1 reads three per env per step);
+- the `unicycle/Path-v1` vector env's step of 64 envs (zero actions), per env-step, with its
+  paths drawn as the C classes or as the reference's (unicycle.paths' classes swapped for
+  the run): the path task still runs in Python, one `errors` and three `curvature` calls per
+  env per step.
 Each row: the median (and minimum) of `repeats` timings of a loop long enough to take
 about 20 ms, per call, and the ratio NumPy / C of the medians.
 """
@@ -18,6 +22,7 @@ about 20 ms, per call, and the ratio NumPy / C of the medians.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import importlib.util
 import json
 import os
@@ -72,6 +77,35 @@ def per_call(fn, repeats, budget=0.02):
     return float(np.median(ts)), float(np.min(ts))
 
 
+@contextlib.contextmanager
+def drawn_as(module):
+    """unicycle.paths' path classes swapped for `module`'s (None: kept) while inside: what
+    the env draws at its resets, autoresets included"""
+    kinds = ("Circle", "FigureEight", "Waypoints")
+    saved = {k: getattr(paths, k) for k in kinds}
+    try:
+        for k in kinds:
+            setattr(paths, k, getattr(module, k) if module else saved[k])
+        yield
+    finally:
+        for k in kinds:
+            setattr(paths, k, saved[k])
+
+
+def vector_step(module, repeats, n=64):
+    """(median, min) seconds per env-step of a Path-v1 vector env of n envs"""
+    import gymnasium as gym
+
+    import unicycle.envs  # noqa: F401 - registers the ids
+
+    with drawn_as(module):
+        env = gym.make_vec("unicycle/Path-v1", num_envs=n, vectorization_mode="vector_entry_point")
+        env.reset(seed=0)
+        a = np.zeros(env.action_space.shape, np.float32)
+        med, low = per_call(lambda: env.step(a), repeats)
+    return med / n, low / n
+
+
 def run(repeats):
     ref = reference()
     lane = PathFollow().draw_path(np.random.default_rng(0))
@@ -89,8 +123,11 @@ def run(repeats):
                                 for k, p in impls.items()}),
         ("curvature(s)", {k: (lambda p=p: p.curvature(s0)) for k, p in impls.items()}),
     ]
-    for name, fns in cases:
-        (tn, tn_min), (tc, tc_min) = per_call(fns["numpy"], repeats), per_call(fns["c"], repeats)
+    timings = [(name, per_call(fns["numpy"], repeats), per_call(fns["c"], repeats))
+               for name, fns in cases]
+    timings.append(("Path-v1 step, per env", vector_step(ref, repeats),
+                    vector_step(None, repeats)))
+    for name, (tn, tn_min), (tc, tc_min) in timings:
         rows.append({"row": name, "numpy_us": tn * 1e6, "numpy_min_us": tn_min * 1e6,
                      "c_us": tc * 1e6, "c_min_us": tc_min * 1e6, "ratio": tn / tc})
     return {"machine": machine(), "repeats": repeats,
