@@ -130,6 +130,7 @@ class Line(Path):
         self.start = np.asarray(start, dtype=np.float64).reshape(2)
         if not (math.isfinite(self.h0) and np.all(np.isfinite(self.start))):
             raise ValueError("Line: expected a finite heading and start")
+        self.start.flags.writeable = False          # the C path holds its own copy
         self._c = _core.Path.line(self.h0, *self.start)
         self._args = (self.h0, tuple(float(v) for v in self.start))
 

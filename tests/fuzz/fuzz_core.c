@@ -985,7 +985,7 @@ static void check_path(Reader* r)
     /* each pass at most UC_PATH_CLOSEST_SAMPLES, each 1/5000 of the last's span or less */
     double span = hinted ? 2 * window : isfinite(p.length) ? p.length : 0;
     double passes = 2 + ceil(log(fmax(span, 1.0) / 0.01) / log(5000.0));
-    REQUIRE(evals >= 0 && evals <= 4 + (int64_t)passes * UC_PATH_CLOSEST_SAMPLES);
+    REQUIRE(evals >= 0 && (double)evals <= 4 + passes * UC_PATH_CLOSEST_SAMPLES);
     if (calm && moderate(q, 2) && fabs(q[0]) + fabs(q[1]) < 1e9 && (!hinted || fabs(hint) < 1e9))
       REQUIRE(finite(out, 3));
   }
