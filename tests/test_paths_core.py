@@ -216,3 +216,17 @@ def test_search_costs_are_the_bounds():
     line = paths.Line(0.5)
     assert line.closest([1.0, 1.0]) == pytest.approx(math.cos(0.5) + math.sin(0.5), abs=1e-15)
     assert line._c.evaluations == 0
+
+
+def test_one_path_shared_by_threads_gives_the_serial_answers():
+    # the C evaluation is reentrant: threads evaluating one path at once (the GIL released
+    # for large arrays) get the bits of one thread alone
+    from concurrent.futures import ThreadPoolExecutor
+
+    s = [np.random.default_rng(i).uniform(-10.0, 80.0, 50_000) for i in range(8)]
+    serial = [LANE._eval(si) for si in s]
+    with ThreadPoolExecutor(4) as pool:
+        threaded = list(pool.map(LANE._eval, s))
+    for a, b in zip(serial, threaded):
+        for x, y in zip(a, b):
+            np.testing.assert_array_equal(x, y)
