@@ -998,6 +998,9 @@ int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size)
 {
   Reader r = {data, size}, rp = {data, size};
   check_path(&rp); /* the same bytes read as a path */
+#ifdef UC_FUZZ_PATHS_ONLY /* a run on the paths alone: FUZZ_CFLAGS=-DUC_FUZZ_PATHS_ONLY */
+  return 0;
+#endif
   ucModel m;
   if (!decode_model(&r, &m)) return 0;
   double x[UC_NX] = {0}, Q[UC_NQ] = {0}, u[6] = {0}; /* check_batch reads all 6 torques */
