@@ -12,7 +12,7 @@ CFLAGS_CORE := -std=c11 -O2 -g -ffp-contract=off -Wall -Wextra -pedantic -Wmissi
 LIBS_CORE := -lklu -lldl -lamd -lcolamd -lbtf -lsuitesparseconfig -lpthread -lm
 CORE_SRC := $(wildcard csrc/*.c) $(wildcard csrc/gen/*.c)
 
-.PHONY: demo test test-packaging build wheel ctest bench sanitize valgrind fuzz clean system-deps view-deps \
+.PHONY: demo test test-packaging test-training build wheel ctest bench sanitize valgrind fuzz clean system-deps view-deps \
         rllib-check
 
 system-deps:
@@ -105,7 +105,14 @@ view-deps:
 # test_generated does not build and run them a second time
 PYTEST_JOBS ?= 2
 test: build ctest view-deps
-	UNICYCLE_CTEST_DONE=1 $(PY) -m pytest tests -q -n $(PYTEST_JOBS) --dist worksteal -m "not packaging"
+	UNICYCLE_CTEST_DONE=1 $(PY) -m pytest tests -q -n $(PYTEST_JOBS) --dist worksteal \
+	  -m "not packaging and not training"
+
+# the learners trained end to end (Brax's PPO and APG on the functional env, the JAX SHAC,
+# `python -m unicycle.learn train`): a few updates each, their time XLA's compiles (4-5 min
+# of CPU), so CI runs them next to the packaging checks, whose time is mostly pip's
+test-training: build
+	$(PY) -m pytest tests -q -m training -p no:cacheprovider -rs
 
 # the sdist, the wheel (and with UNICYCLE_RLLIB=1 the RLlib venv, as CI does): each test is
 # mostly one process building or installing, so they share the two cores

@@ -69,6 +69,9 @@ def pytest_make_collect_report(collector):
 def pytest_configure(config):
     config.addinivalue_line("markers", "slow: long-running, not in the default suite")
     config.addinivalue_line("markers", "packaging: builds the sdist/wheel in a fresh venv")
+    config.addinivalue_line("markers", "training: trains a learner end to end (Brax's PPO and "
+                            "APG, the JAX SHAC, the train command): minutes of XLA compiles, "
+                            "run by `make test-training` and CI, not by `make test`")
 
 
 def load_reference():

@@ -14,8 +14,9 @@ import sys
 import pytest
 from conftest import ROOT
 
-pytestmark = pytest.mark.skipif(importlib.util.find_spec("brax") is None,
-                                reason="needs brax (the extra unicycle[brax])")
+pytestmark = [pytest.mark.skipif(importlib.util.find_spec("brax") is None,
+                                 reason="needs brax (the extra unicycle[brax])"),
+              pytest.mark.training]
 
 SCRIPT = r"""
 import json, sys

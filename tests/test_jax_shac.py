@@ -12,9 +12,9 @@ import sys
 import pytest
 from conftest import ROOT
 
-pytestmark = pytest.mark.skipif(
+pytestmark = [pytest.mark.skipif(
     any(importlib.util.find_spec(m) is None for m in ("jax", "optax", "torch")),
-    reason="needs jax, optax (and torch: unicycle.learn's package)")
+    reason="needs jax, optax (and torch: unicycle.learn's package)"), pytest.mark.training]
 
 SCRIPT = r"""
 import json

@@ -27,6 +27,7 @@ def _train(out, *extra):
                           timeout=600)
 
 
+@pytest.mark.training
 def test_a_short_schedule_writes_the_policy_curve_and_result(tmp_path):
     res = _train(tmp_path, "--algo", "shac")
     assert res.returncode == 0, res.stderr[-3000:]
@@ -44,6 +45,7 @@ def test_a_short_schedule_writes_the_policy_curve_and_result(tmp_path):
     assert (tmp_path / "policy.vecnormalize.pkl").stat().st_size > 0
 
 
+@pytest.mark.training
 def test_the_time_guard_stops_says_so_and_fails_unless_allowed(tmp_path):
     res = _train(tmp_path / "a", "--algo", "apg", "--max-seconds", "0")
     assert res.returncode == 3
