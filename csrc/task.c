@@ -1,4 +1,4 @@
-/* task.c -- the RL tasks (Balance, Ride) next to the batch step: actions to
+/* task.c -- the RL tasks (Balance, Ride, RideCommands) next to the batch step: actions to
  * torques, observations, rewards and falls. The formulas are the ones
  * documented in docs/rl.md, written once on the lanes' types in
  * task_lanes.h (W envs at a time in the batch, one lane for one env);
@@ -23,11 +23,22 @@ static int positive(double v)
   return v > 0 && isfinite(v);
 }
 
+/* RideCommands' schedule draws: every segment drawn is finite and the 29 lengths sum to a
+ * finite time, so the schedule's times increase */
+static int schedule_ok(const ucTask* t)
+{
+  const double *s = t->segment, *r = t->ramp, *c = t->command_range;
+  return s[0] > 0 && s[0] <= s[1] && s[1] <= UC_TASK_MAX_SEGMENT && r[0] >= 0 && r[0] <= r[1] &&
+         isfinite(r[1]) && t->ramp_probability >= 0 && t->ramp_probability <= 1 &&
+         c[0] <= c[1] && c[2] <= c[3];
+}
+
 ucStatus uc_task_check(const ucTask* t, int nu)
 {
   if (!t || nu < 1 || nu > 6) return UC_ERR_ARGUMENT;
   if (!((t->kind == UC_TASK_BALANCE && t->nobs == UC_TASK_NOBS_BALANCE) ||
-        (t->kind == UC_TASK_RIDE && t->nobs == UC_TASK_NOBS_RIDE)))
+        (t->kind == UC_TASK_RIDE && t->nobs == UC_TASK_NOBS_RIDE) ||
+        (t->kind == UC_TASK_RIDE_COMMANDS && t->nobs == UC_TASK_NOBS_RIDE)))
     return UC_ERR_ARGUMENT;
   for (int k = 0; k < nu; k++)
     if (!positive(t->limit[k])) return UC_ERR_ARGUMENT;
@@ -43,16 +54,19 @@ ucStatus uc_task_check(const ucTask* t, int nu)
     return UC_ERR_ARGUMENT;
   for (int k = 0; k < 4; k++)
     if (!isfinite(t->command_range[k])) return UC_ERR_ARGUMENT;
+  if (t->kind == UC_TASK_RIDE_COMMANDS && !schedule_ok(t)) return UC_ERR_ARGUMENT;
   return UC_OK;
 }
 
-ucStatus uc_task_data_init(ucTaskData* d, size_t n, int nu)
+ucStatus uc_task_data_init(ucTaskData* d, const ucTask* t, size_t n, int nu)
 {
   memset(d, 0, sizeof *d);
-  if (n == 0 || nu < 1 || nu > 6) return UC_ERR_ARGUMENT;
+  if (!t || n == 0 || nu < 1 || nu > 6) return UC_ERR_ARGUMENT;
+  const int scheduled = t->kind == UC_TASK_RIDE_COMMANDS;
   d->command = calloc(n, UC_TASK_NCMD * sizeof(double));
   d->steps = calloc(n, sizeof(int64_t));
-  if (!d->command || !d->steps) {
+  if (scheduled) d->schedule = calloc(n, UC_TASK_SCHEDULE * sizeof(double));
+  if (!d->command || !d->steps || (scheduled && !d->schedule)) {
     uc_task_data_free(d);
     return UC_ERR_MEMORY;
   }
@@ -64,6 +78,7 @@ void uc_task_data_free(ucTaskData* d)
 {
   free(d->command);
   free(d->steps);
+  free(d->schedule);
   memset(d, 0, sizeof *d);
 }
 
@@ -150,16 +165,42 @@ static void finish(void* arg, size_t lo, size_t hi)
   if (full < hi) uci_lanes_for(lanes, (int)(hi - full))->task(arg, full, hi);
 }
 
+void uc_task_command_at(const double* schedule, double t, double* command)
+{
+  const double *times = schedule, *speeds = times + UC_TASK_SEGMENTS,
+               *headings = speeds + UC_TASK_SEGMENTS, *ramps = headings + UC_TASK_SEGMENTS;
+  int j = 0; /* the times never decrease: the last one <= t */
+  while (j + 1 < UC_TASK_SEGMENTS && times[j + 1] <= t) j++;
+  double prev = speeds[j > 0 ? j - 1 : 0], frac = 1.0;
+  if (ramps[j] > 0) frac = clip((t - times[j]) / ramps[j], 0.0, 1.0);
+  /* prev + (s - prev) 1 even for a step: NumPy's expression, its bits */
+  command[0] = prev + (speeds[j] - prev) * frac;
+  command[1] = headings[j];
+}
+
+/* RideCommands: the commands at the end of the coming step, envs being reset kept */
+static void follow_schedules(const ucBatch* b, ucTaskData* d, const uint8_t* reset)
+{
+  const double dt = b->spec.dt;
+  for (size_t i = 0; i < b->n; i++)
+    if (!(reset && reset[i]))
+      uc_task_command_at(d->schedule + i * UC_TASK_SCHEDULE, (double)(d->steps[i] + 1) * dt,
+                         d->command + i * UC_TASK_NCMD);
+}
+
 ucStatus uc_task_step(const ucTask* t, ucBatch* b, ucTaskData* d, const double* actions,
                       const uint8_t* reset, const double* noise, float* obs, double* reward,
                       uint8_t* terminated, uint8_t* truncated)
 {
-  if (!t || !b || !b->x || !d || d->n != b->n || !obs || !reward || !terminated || !truncated)
+  const int scheduled = t && t->kind == UC_TASK_RIDE_COMMANDS;
+  if (!t || !b || !b->x || !d || d->n != b->n || !obs || !reward || !terminated || !truncated ||
+      (scheduled && !d->schedule))
     return UC_ERR_ARGUMENT;
   if (actions) {
     ucStatus st = uc_task_load(t, b, actions, NULL);
     if (st != UC_OK) return st;
   }
+  if (scheduled) follow_schedules(b, d, reset);
   /* the one fall test is the step's (step.c): with the task's limits */
   b->spec.gamma_max = t->fall_roll;
   b->spec.beta_max = t->fall_pitch;
@@ -175,10 +216,39 @@ static double symmetric(ucUniform g)
   return -1.0 + 2.0 * g.next(g.state);
 }
 
+/* a + (b - a) u for n draws u, as NumPy's Generator.uniform(a, b, n) */
+static void uniforms(ucUniform g, const double* ab, int n, double* out)
+{
+  const double a = ab[0], w = ab[1] - ab[0];
+  for (int k = 0; k < n; k++) out[k] = a + w * g.next(g.state);
+}
+
+/* RideCommands' schedule s (UC_TASK_SCHEDULE) after the first command: the draws of
+ * uc_task_reset's documentation, in that order */
+static void draw_schedule(const ucTask* t, const double* first, ucUniform g, double* s)
+{
+  enum { K = UC_TASK_SEGMENTS, M = UC_TASK_SEGMENTS - 1 };
+  double *times = s, *speeds = s + K, *headings = s + 2 * K, *ramps = s + 3 * K, ramped[M];
+  const double one[2] = {0.0, 1.0};
+  uniforms(g, t->segment, M, times + 1); /* the lengths, summed in place below */
+  uniforms(g, t->command_range, M, speeds + 1);
+  uniforms(g, t->command_range + 2, M, headings + 1);
+  uniforms(g, one, M, ramped);
+  uniforms(g, t->ramp, M, ramps + 1);
+  times[0] = 0.0, speeds[0] = first[0], headings[0] = first[1], ramps[0] = 0.0;
+  for (int k = 1; k < K; k++) {
+    times[k] += times[k - 1]; /* np.cumsum: left to right */
+    if (!(ramped[k - 1] < t->ramp_probability)) ramps[k] = 0.0;
+  }
+}
+
 ucStatus uc_task_reset(const ucTask* t, ucBatch* b, ucTaskData* d, size_t i, ucUniform g,
                        int next_step)
 {
-  if (!t || !b || !b->x || !d || d->n != b->n || i >= b->n || !g.next) return UC_ERR_ARGUMENT;
+  const int scheduled = t && t->kind == UC_TASK_RIDE_COMMANDS;
+  if (!t || !b || !b->x || !d || d->n != b->n || i >= b->n || !g.next ||
+      (scheduled && !d->schedule))
+    return UC_ERR_ARGUMENT;
   /* the draws in their order: beta, gamma, alpha; the five free rates; psi;
    * the command (each product as NumPy's, so the same bits) */
   double z[UC_NZ] = {0}; /* psi, alpha, gamma, beta, eta = 0, their rates */
@@ -188,12 +258,13 @@ ucStatus uc_task_reset(const ucTask* t, ucBatch* b, ucTaskData* d, size_t i, ucU
   for (int r = 0; r < UC_NFREE; r++) z[5 + r] = t->init_rate_noise * symmetric(g);
   z[0] = t->random_crank ? UC_TWO_PI * g.next(g.state) : 0.0;
   double* command = d->command + i * UC_TASK_NCMD;
-  if (t->kind == UC_TASK_RIDE) {
+  if (t->kind != UC_TASK_BALANCE) {
     const double* c = t->command_range;
     double v = g.next(g.state), h = g.next(g.state);
     command[0] = c[0] + (c[1] - c[0]) * v;
     command[1] = c[2] + (c[3] - c[2]) * h;
   }
+  if (scheduled) draw_schedule(t, command, g, d->schedule + i * UC_TASK_SCHEDULE);
   /* the loops closed at the drawn coordinates, the dependent rates completed */
   const ucModel* m = uci_model_of(b, i);
   double x[UC_NX];

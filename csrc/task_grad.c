@@ -48,7 +48,7 @@ void uc_task_vjp(const ucTask* t, const ucModel* m, const double* x, const doubl
   for (int k = 0; k < UC_NX; k++) gx[k] = 0.0;
   /* the observation: o_k of its state coordinate, each through its clip */
   double v_err = 0, h_err = 0;
-  const int ride = t->kind == UC_TASK_RIDE;
+  const int ride = t->kind != UC_TASK_BALANCE;
   if (ride) {
     v_err = command[0] - m->p.r_w * qd[UC_PSI];
     h_err = wrap(command[1] - x[UC_ALPHA]);

@@ -72,7 +72,7 @@ static inline void UCL_FN(task_obs)(const ucTask* t, const ucl_d* in, ucl_d* o, 
   o[3] = in[UCL_T_DBETA], o[4] = in[UCL_T_DALPHA], o[5] = in[UCL_T_DPSI];
   o[6] = UCL_FN(task_wrap)(in[UCL_T_ETA]), o[7] = in[UCL_T_DETA];
   UCL_FN(sincos)(in[UCL_T_PSI], &o[8], &o[9]);
-  if (t->kind == UC_TASK_RIDE) {
+  if (t->kind != UC_TASK_BALANCE) {
     *v_err = in[UCL_T_V_CMD] - in[UCL_T_RW] * in[UCL_T_DPSI];
     *h_err = UCL_FN(task_wrap)(in[UCL_T_ALPHA_CMD] - in[UCL_T_ALPHA]);
     o[10] = in[UCL_T_V_CMD], o[11] = *v_err, o[12] = *h_err;
@@ -233,7 +233,7 @@ void UCL_FN(task_finish)(const uciTaskOut* o, size_t lo, size_t hi)
 {
   const ucTask* t = o->t;
   const ucBatch* b = o->b;
-  const int nu = b->nu, nobs = t->nobs, ride = t->kind == UC_TASK_RIDE;
+  const int nu = b->nu, nobs = t->nobs, ride = t->kind != UC_TASK_BALANCE;
   for (size_t i0 = lo; i0 < hi; i0 += UCL_W) {
     const int k = hi - i0 < UCL_W ? (int)(hi - i0) : UCL_W;
     ucl_d in[UCL_T_N], u[6], nz[UC_TASK_MAX_OBS], ov[UC_TASK_MAX_OBS];
@@ -356,7 +356,7 @@ void uci_task_env(const ucTask* t, const ucModel* m, const double* x, const doub
                   const double* noise, float* obs, const double* u, int nu, double* reward)
 {
   ucl_d in[UCL_T_N], ov[UC_TASK_MAX_OBS], v_err = 0.0, h_err = 0.0;
-  UCL_FN(task_gather)(in, 0, t->kind == UC_TASK_RIDE, x, command, m->p.r_w);
+  UCL_FN(task_gather)(in, 0, t->kind != UC_TASK_BALANCE, x, command, m->p.r_w);
   UCL_FN(task_obs)(t, in, ov, &v_err, &h_err);
   if (obs) {
     UCL_FN(task_finish_obs)(t, ov, noise);

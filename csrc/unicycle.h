@@ -386,15 +386,21 @@ int uc_isa_supported(const char* name); /* 1 if this build and CPU can run that 
 
 typedef enum ucTaskKind {
   UC_TASK_BALANCE = 0, /* stay upright */
-  UC_TASK_RIDE = 1     /* and track a commanded forward speed and heading */
+  UC_TASK_RIDE = 1,    /* and track a commanded forward speed and heading */
+  UC_TASK_RIDE_COMMANDS = 2 /* Ride whose command follows a schedule drawn at each reset */
 } ucTaskKind;
 
 enum {
   UC_TASK_NOBS_BALANCE = 10, /* gamma beta gamma' beta' alpha' psi' eta eta' sin(psi) cos(psi) */
   UC_TASK_NOBS_RIDE = 13,    /* the same, then v_cmd, v_err, heading_err */
   UC_TASK_MAX_OBS = 13,
-  UC_TASK_NCMD = 2           /* command per env: v_cmd (m/s), alpha_cmd (rad) */
+  UC_TASK_NCMD = 2,          /* command per env: v_cmd (m/s), alpha_cmd (rad) */
+  UC_TASK_SEGMENTS = 30,     /* RideCommands: command segments per episode */
+  UC_TASK_SCHEDULE = 4 * UC_TASK_SEGMENTS /* per env: start times, speeds, headings, ramps */
 };
+
+/* RideCommands' bound on a segment's length (s): 29 of them sum to a finite time */
+#define UC_TASK_MAX_SEGMENT 1e6
 
 typedef struct ucTask {
   ucTaskKind kind;
@@ -411,6 +417,10 @@ typedef struct ucTask {
   double init_rate_noise;    /* the five free rates uniform in +-init_rate_noise, rad/s */
   int random_crank;          /* psi uniform in [0, 2 pi), else 0 */
   double command_range[4];   /* Ride: v_cmd uniform in [c0, c1) m/s, alpha_cmd in [c2, c3) rad */
+  /* RideCommands' schedule (uc_task_reset draws it, uc_task_step follows it) */
+  double segment[2];         /* segment lengths uniform in [lo, hi) s */
+  double ramp[2];            /* ramp durations uniform in [lo, hi) s */
+  double ramp_probability;   /* a new speed is ramped to with this probability, else stepped */
 } ucTask;
 
 /* a source of uniform doubles in [0, 1): next(state) (NumPy's bitgen_t
@@ -424,14 +434,19 @@ typedef struct ucTaskData {
   size_t n;
   double* command; /* n x UC_TASK_NCMD */
   int64_t* steps;  /* steps since the env's reset */
+  double* schedule; /* RideCommands: n x UC_TASK_SCHEDULE (times, speeds, headings, ramps of
+                     * UC_TASK_SEGMENTS each); NULL for the other kinds */
 } ucTaskData;    /* the torques live in the batch's u_last, stored once */
 
 /* UC_ERR_ARGUMENT unless t is consistent for nu torques: kind and nobs,
  * finite limits > 0, obs_high > 0, fall limits in (0, pi/2), a finite
- * effort_weight >= 0, finite scales > 0, max_steps >= 0 */
+ * effort_weight >= 0, finite scales > 0, max_steps >= 0; RideCommands also
+ * 0 < segment lo <= hi <= UC_TASK_MAX_SEGMENT, 0 <= ramp lo <= hi finite,
+ * ramp_probability in [0, 1], command ranges lo <= hi */
 ucStatus uc_task_check(const ucTask* t, int nu);
-/* UC_ERR_ARGUMENT for n = 0 or nu outside 1..6, UC_ERR_MEMORY when allocation fails */
-ucStatus uc_task_data_init(ucTaskData* d, size_t n, int nu);
+/* The per-env state of task t (its kind: RideCommands holds a schedule) for n envs:
+ * UC_ERR_ARGUMENT for n = 0 or nu outside 1..6, UC_ERR_MEMORY when allocation fails */
+ucStatus uc_task_data_init(ucTaskData* d, const ucTask* t, size_t n, int nu);
 void uc_task_data_free(ucTaskData* d);
 
 /* One env: torques u (nu) from an action (UC_ERR_NONFINITE for NaN/inf);
@@ -466,7 +481,9 @@ ucStatus uc_task_load_f32(const ucTask* t, ucBatch* b, const float* actions, siz
  * test run with the task's limits, which this sets as the batch's gamma_max,
  * beta_max) and truncated (max_steps). An env
  * whose reset flag is set returns its reset observation, reward 0 and neither
- * flag. Nothing is stepped when an action is not finite: UC_ERR_NONFINITE, the
+ * flag. RideCommands: before the step, each env not being reset takes the command of
+ * its schedule at the step's end, (steps + 1) dt (uc_task_command_at); a reset env
+ * keeps its drawn one. Nothing is stepped when an action is not finite: UC_ERR_NONFINITE, the
  * only status besides UC_ERR_ARGUMENT and UC_ERR_INTERRUPTED (b->interrupt: whole
  * blocks of envs stepped and finished, the others untouched). */
 ucStatus uc_task_step(const ucTask* t, ucBatch* b, ucTaskData* d, const double* actions,
@@ -478,7 +495,12 @@ ucStatus uc_task_step(const ucTask* t, ucBatch* b, ucTaskData* d, const double* 
  * alpha = init_noise (-1 + 2 u); the five free rates (psi, alpha, gamma,
  * beta, eta) = init_rate_noise (-1 + 2 u); psi = 2 pi u with random_crank
  * (else 0); Ride's command (c0 + (c1 - c0) u, c2 + (c3 - c2) u, written to
- * d->command). The loops closed at those coordinates (x0 = y0 = eta = 0), the
+ * d->command); RideCommands' schedule right after it, for the UC_TASK_SEGMENTS - 1 =
+ * 29 segments after the first (which is the command): their lengths in segment,
+ * speeds in command_range[0..1], headings in command_range[2..3], u < ramp_probability
+ * (ramped or stepped), ramp durations in ramp (drawn for all 29; 0 where stepped), 29
+ * draws each in that order, each a + (b - a) u; start times 0 and the running sums of
+ * the lengths. The loops closed at those coordinates (x0 = y0 = eta = 0), the
  * dependent rates completed (uc_batch_assemble's). Written to the env's
  * reset state (next_step: what the next step's reset flag puts back) or as
  * its state now (time 0, status UC_OK when finite, steps 0). UC_ERR_ARGUMENT
@@ -486,6 +508,12 @@ ucStatus uc_task_step(const ucTask* t, ucBatch* b, ucTaskData* d, const double* 
  * the command). */
 ucStatus uc_task_reset(const ucTask* t, ucBatch* b, ucTaskData* d, size_t i, ucUniform g,
                        int next_step);
+
+/* The command (v_cmd, alpha_cmd) of one env's schedule (UC_TASK_SCHEDULE, as
+ * uc_task_reset draws it) at time t >= 0: segment j the last whose start time is
+ * <= t; its heading; its speed, or with a ramp r > 0 the previous segment's speed
+ * p + (s - p) min(1, (t - t_j) / r) */
+void uc_task_command_at(const double* schedule, double t, double* command);
 
 /* Assembles k states x (k x 22), each with its env's model: env idx[j]
  * (NULL: j) with the loops closed (uc_assemble, x0 = y0 = 0) at the free

@@ -56,7 +56,7 @@ def rollout(act, n_envs, seeds, noise, rng):
                             max_episode_steps=spec.max_episode_steps, **spec.kwargs)
     obs, _ = env.reset(seed=seeds)
     sim = env.sim
-    experts = [unicycle.MPC(path=sim.paths[i], speed=float(sim.command[i, 0]),
+    experts = [unicycle.MPC(path=sim.task_config.paths[i], speed=float(sim.command[i, 0]),
                             actuation=sim.actuation) for i in range(n_envs)]
     alive = np.ones(n_envs, dtype=bool)
     xs, ys = [], []

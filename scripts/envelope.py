@@ -96,10 +96,11 @@ class Controller:
         import unicycle
         from unicycle.model import FREE, IDX
 
-        n = sim.n
+        n, pathed = sim.n, sim.task_config.name == "Path"
         if self.experts is None:
-            self.experts = [unicycle.MPC(path=sim.paths[i], speed=float(sim.command[i, 0]))
-                            if sim.pathed else unicycle.MPC(*(float(c) for c in sim.command[i]))
+            self.experts = [unicycle.MPC(path=sim.task_config.paths[i],
+                                         speed=float(sim.command[i, 0]))
+                            if pathed else unicycle.MPC(*(float(c) for c in sim.command[i]))
                             for i in range(n)]
             self.done = np.zeros(n, dtype=bool)
         self.done |= np.asarray(sim.fallen(), dtype=bool)
@@ -118,7 +119,7 @@ class Controller:
             if self.done[i]:
                 continue
             q, qd = x[i, :nq].copy(), x[i, nq:].copy()
-            if not sim.pathed:
+            if not pathed:
                 m.set_command(*(float(c) for c in sim.command[i]))
             try:
                 u[i] = m(0.0, q, qd)
@@ -206,8 +207,8 @@ def run(name, kind, value, seeds):
             obs = sim.observe()
         obs, _, term, _, _ = env.step(ctl(obs, env).astype(np.float32))
         err[k, alive] = np.abs(sim.task_kernel.observe()[alive, 11:13])
-        if sim.pathed:
-            xt[k, alive] = np.abs(sim.lateral[alive])
+        if sim.task_config.name == "Path":
+            xt[k, alive] = np.abs(sim.task_config.lateral[alive])
         alive &= ~term
         if not alive.any():
             break
@@ -217,14 +218,14 @@ def run(name, kind, value, seeds):
     # falls: runs that ended (a fall, or 1 m off a path); of them `fell` fell
     out = {"falls": int(m - alive.sum()), "fell": fell, "runs": m}
     ok = out["falls"] == 0
-    if ok and sim.pathed:
+    if ok and sim.task_config.name == "Path":
         out["cross_track"] = float(np.nanmean(xt))
         ok = kind in ("radius", "rate") or out["cross_track"] <= 0.10
     elif ok and kind != "radius" and not kind.startswith("push"):
         out["v_err"], out["heading_err"] = float(w[:, 0].mean()), float(w[:, 1].mean())
         ok = out["v_err"] <= 0.10 and out["heading_err"] <= 0.10
     if not alive.all():   # the errors of the runs that did not fall, for the delay figure
-        if sim.pathed:
+        if sim.task_config.name == "Path":
             out["cross_track"] = float(np.nanmean(xt[:, alive])) if alive.any() else None
         elif alive.any():
             w = np.nanmean(err[T_STEPS - WINDOW:, alive], axis=0)

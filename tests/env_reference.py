@@ -76,3 +76,84 @@ def initial_state(model, rng, init_noise, init_rate_noise, random_crank, task=No
     if task is not None and task.ncommand:
         cmd = np.array([rng.uniform(*task.speed_range), rng.uniform(*task.heading_range)])
     return np.concatenate([q, qd]), cmd
+
+
+# ---- RideCommands: the schedule and the command it gives, as the env layer drew and applied
+# them in NumPy before the kernel did (the kernel must give the same bits)
+SEGMENTS = 30
+
+
+def schedule(rng, first, segment, speed_range, heading_range, ramp, ramp_probability):
+    """(times, speeds, headings, ramps), each (SEGMENTS,): segment j starts at times[j] (s)
+    with the speed ramped from the previous one over ramps[j] s (0: a step); the first
+    segment is `first` (the reset's command), the others drawn from rng in this order."""
+    k = SEGMENTS
+    dur = rng.uniform(*segment, size=k - 1)
+    times = np.concatenate([[0.0], np.cumsum(dur)])
+    speeds = np.concatenate([[first[0]], rng.uniform(*speed_range, size=k - 1)])
+    headings = np.concatenate([[first[1]], rng.uniform(*heading_range, size=k - 1)])
+    ramped = rng.uniform(size=k - 1) < ramp_probability
+    ramps = np.concatenate([[0.0], np.where(ramped, rng.uniform(*ramp, size=k - 1), 0.0)])
+    return times, speeds, headings, ramps
+
+
+def command_at(sched, t):
+    """The commands (n, 2) of schedules (times, speeds, headings, ramps), each (n, K), at
+    times t (n,)."""
+    times, speeds, headings, ramps = sched
+    j = np.maximum(np.sum(times <= t[:, None], axis=1) - 1, 0)
+    r = np.arange(len(t))
+    prev = speeds[r, np.maximum(j - 1, 0)]
+    frac = np.where(ramps[r, j] > 0, np.clip((t - times[r, j]) / np.where(
+        ramps[r, j] > 0, ramps[r, j], 1.0), 0.0, 1.0), 1.0)
+    return np.column_stack([prev + (speeds[r, j] - prev) * frac, headings[r, j]])
+
+
+def schedule_in_numpy(sim, segment=(2.0, 4.0), ramp=(1.0, 3.0), ramp_probability=0.5):
+    """Turn `sim`, an `EnvBatch` of the plain Ride task, into RideCommands done the NumPy
+    way: a schedule drawn after each reset's draws from the env's generator, and before
+    each step the commands at the step's end (envs being reset keep their draw)."""
+    t = sim.task_config
+    sim.__class__ = type("NumPyScheduled", (_NumPyScheduled, type(sim)), {})
+    sim.ref_config = (segment, t.speed_range, t.heading_range, ramp, ramp_probability)
+    sim.ref_sched = tuple(np.zeros((sim.n, SEGMENTS)) for _ in range(4))
+    return sim
+
+
+class _NumPyScheduled:
+    def _ref_draw(self, idx):
+        for i in idx:
+            for a, v in zip(self.ref_sched, schedule(self.rngs[i], self.command[i].copy(),
+                                                     *self.ref_config)):
+                a[i] = v
+
+    def _ref_commands(self, reset_mask=None):
+        cmd = command_at(self.ref_sched, (self.steps + 1) * self.control_dt)
+        if reset_mask is not None:
+            keep = np.asarray(reset_mask, dtype=bool)
+            cmd[keep] = self.command[keep]
+        self.command[:] = cmd
+
+    def reset_all(self):
+        super().reset_all()
+        self._ref_draw(range(self.n))
+
+    def prepare_autoreset(self, mask):
+        super().prepare_autoreset(mask)
+        self._ref_draw(np.flatnonzero(mask))
+
+    def reset_now(self, mask):
+        super().reset_now(mask)
+        self._ref_draw(np.flatnonzero(mask))
+
+    def step(self, actions, reset_mask=None):
+        self._ref_commands(reset_mask)
+        return super().step(actions, reset_mask)
+
+    def step_loaded(self, reset_mask=None):
+        self._ref_commands(reset_mask)
+        return super().step_loaded(reset_mask)
+
+    def step_single_env(self, action):
+        self._ref_commands()
+        return super().step_single_env(action)

@@ -268,7 +268,7 @@ def test_path_v1_observes_path_relative_errors_and_ends_off_the_path():
     obs, _ = env.reset(seed=4)
     sim = env.unwrapped.sim
     assert obs.shape == env.observation_space.shape == (17,)
-    path = sim.paths[0]
+    path = sim.task_config.paths[0]
     assert obs[14] == pytest.approx(path.curvature(0.0), abs=1e-6)   # kappa at the start
     obs, *_ = env.step(np.zeros(4, np.float32))
     xy = sim.batch.state[0, :2]
@@ -278,12 +278,12 @@ def test_path_v1_observes_path_relative_errors_and_ends_off_the_path():
     # 1 m off the path ends the episode, with the cross-track penalty in the reward
     sim.batch.state[0, 1] += 1.5 * np.sign(path.curvature(0.0) or 1.0)
     _, reward, term, _, _ = env.step(np.zeros(4, np.float32))
-    assert term and abs(sim.lateral[0]) > 1.0
+    assert term and abs(sim.task_config.lateral[0]) > 1.0
     # the draws: circles, figure-eights and lane changes
     kinds = set()
     for seed in range(12):
         env.reset(seed=seed)
-        kinds.add(type(sim.paths[0]).__name__)
+        kinds.add(type(sim.task_config.paths[0]).__name__)
     assert kinds == {"Circle", "FigureEight", "Waypoints"}
     venv = gym.make_vec("unicycle/Path-v1", num_envs=2, vectorization_mode="vector_entry_point")
     vobs, _ = venv.reset(seed=[4, 5])
@@ -301,4 +301,4 @@ def test_the_mpc_follows_a_path_v1_episode():
         assert not term
         if trunc:
             break
-    assert policy.mpc.path is sim.paths[0] and abs(sim.lateral[0]) < 0.1
+    assert policy.mpc.path is sim.task_config.paths[0] and abs(sim.task_config.lateral[0]) < 0.1

@@ -42,7 +42,7 @@ def test_committed_path_policy_follows_a_path():
     for _ in range(400):
         obs, _, terminated, truncated, _ = env.step(policy(obs, env))
         assert not terminated.any() and not truncated.any()
-        lateral.append(np.abs(env.sim.lateral))
+        lateral.append(np.abs(env.sim.task_config.lateral))
     assert np.mean(lateral) <= 0.10
     assert np.max(lateral) < 0.5
 

@@ -273,12 +273,12 @@ class _EnvPolicy:
     def __call__(self, obs=None):
         sim = self.sim
         x = np.asarray(sim.batch.state[0], dtype=np.float64)
-        pathed = getattr(sim, "pathed", False)
+        pathed = sim.task_config.name == "Path"
         steps = int(sim.steps[0])
         if self._steps is None or steps <= self._steps - 1 or steps == 0:
             self.mpc.reset()                 # a new episode: no warm start across it
             if pathed:                       # Path-v1: this episode's path
-                self.mpc.path = sim.paths[0]
+                self.mpc.path = sim.task_config.paths[0]
         if pathed:
             self.mpc.set_command(float(sim.command[0, 0]))
         else:

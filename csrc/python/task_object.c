@@ -28,34 +28,40 @@ static int Task_init(TaskObject* self, PyObject* args, PyObject* kw)
   static char* kwlist[] = {"batch", "kind", "limit", "obs_high", "fall_roll", "fall_pitch",
                            "effort_weight", "speed_scale", "heading_scale", "normalized",
                            "max_steps", "init_noise", "init_rate_noise", "random_crank",
-                           "command_range", NULL};
-  PyObject *ob, *olim, *ohigh, *orange = NULL;
+                           "command_range", "segment", "ramp", "ramp_probability", NULL};
+  PyObject *ob, *olim, *ohigh, *orange = NULL, *oseg = NULL, *oramp = NULL;
   int kind;
   long long max_steps = 0;
-  ucTask t = {.effort_weight = 0.05, .speed_scale = 2.0, .heading_scale = 1.0};
-  if (!PyArg_ParseTupleAndKeywords(args, kw, "O!iOOdd|dddpLddpO:Task", kwlist, ucp_batch_type,
-                                   &ob, &kind, &olim, &ohigh, &t.fall_roll, &t.fall_pitch,
-                                   &t.effort_weight, &t.speed_scale, &t.heading_scale,
-                                   &t.normalized, &max_steps, &t.init_noise, &t.init_rate_noise,
-                                   &t.random_crank, &orange) ||
-      (orange && ucp_read(orange, 4, "command_range", t.command_range, UCP_FINITE)))
+  ucTask t = {.effort_weight = 0.05, .speed_scale = 2.0, .heading_scale = 1.0,
+              .segment = {2.0, 4.0}, .ramp = {1.0, 3.0}, .ramp_probability = 0.5};
+  if (!PyArg_ParseTupleAndKeywords(args, kw, "O!iOOdd|dddpLddpOOOd:Task", kwlist,
+                                   ucp_batch_type, &ob, &kind, &olim, &ohigh, &t.fall_roll,
+                                   &t.fall_pitch, &t.effort_weight, &t.speed_scale,
+                                   &t.heading_scale, &t.normalized, &max_steps, &t.init_noise,
+                                   &t.init_rate_noise, &t.random_crank, &orange, &oseg, &oramp,
+                                   &t.ramp_probability) ||
+      (orange && ucp_read(orange, 4, "command_range", t.command_range, UCP_FINITE)) ||
+      (oseg && ucp_read(oseg, 2, "segment", t.segment, UCP_FINITE)) ||
+      (oramp && ucp_read(oramp, 2, "ramp", t.ramp, UCP_FINITE)))
     return -1;
   BatchObject* b = (BatchObject*)ob;
   if (self->batch)
     return PyErr_SetString(PyExc_RuntimeError, "Task: already initialized"), -1;
   if (ucp_batch_ready(b)) return -1;
-  t.kind = (ucTaskKind)kind; /* uc_task_check refuses a kind other than these two */
-  t.nobs = kind == UC_TASK_RIDE ? UC_TASK_NOBS_RIDE : UC_TASK_NOBS_BALANCE;
+  t.kind = (ucTaskKind)kind; /* uc_task_check refuses a kind other than these three */
+  t.nobs = kind == UC_TASK_BALANCE ? UC_TASK_NOBS_BALANCE : UC_TASK_NOBS_RIDE;
   t.max_steps = (int64_t)max_steps;
   if (ucp_read(olim, b->b.nu, "limit", t.limit, UCP_FINITE) ||
       ucp_read(ohigh, t.nobs, "obs_high", t.obs_high, UCP_FINITE))
     return -1;
   if (uc_task_check(&t, b->b.nu) != UC_OK)
     return PyErr_SetString(PyExc_ValueError,
-                  "Task: expected kind 0 (balance) or 1 (ride), finite torque limits > 0, "
-                  "obs_high > 0, fall_roll and fall_pitch in (0, pi/2) rad, effort_weight >= 0, "
-                  "speed_scale and heading_scale > 0, max_steps >= 0"), -1;
-  ucStatus st = uc_task_data_init(&self->d, b->b.n, b->b.nu);
+                  "Task: expected kind 0 (balance), 1 (ride) or 2 (ride_commands), finite "
+                  "torque limits > 0, obs_high > 0, fall_roll and fall_pitch in (0, pi/2) rad, "
+                  "effort_weight >= 0, speed_scale and heading_scale > 0, max_steps >= 0; "
+                  "ride_commands: 0 < segment lo <= hi <= 1e6 s, 0 <= ramp lo <= hi, "
+                  "ramp_probability in [0, 1], command_range lo <= hi"), -1;
+  ucStatus st = uc_task_data_init(&self->d, &t, b->b.n, b->b.nu);
   if (st != UC_OK) return ucp_raise(st, "Task"), -1;
   self->t = t;
   self->batch = (BatchObject*)Py_NewRef(ob);
@@ -69,15 +75,20 @@ static int task_ready(TaskObject* self)
   return -1;
 }
 
-/* the views: command (n, 2), steps (n,), torques (n, nu) = the batch's u_last, the one copy */
+/* the views: command (n, 2), steps (n,), torques (n, nu) = the batch's u_last, the one copy,
+ * schedule (n, 4, UC_TASK_SEGMENTS) or None */
 static PyObject* Task_view(TaskObject* self, void* which)
 {
   if (task_ready(self)) return NULL;
-  npy_intp n = (npy_intp)self->d.n, d[2] = {n, UC_TASK_NCMD}, du[2] = {n, self->batch->b.nu};
+  npy_intp n = (npy_intp)self->d.n, d[2] = {n, UC_TASK_NCMD}, du[2] = {n, self->batch->b.nu},
+           ds[3] = {n, 4, UC_TASK_SEGMENTS};
   PyObject* o = (PyObject*)self;
   switch ((int)(intptr_t)which) {
   case 0: return ucp_view(o, 2, d, NULL, NPY_FLOAT64, self->d.command, 1);
   case 1: return ucp_view(o, 1, &n, NULL, NPY_INT64, self->d.steps, 1);
+  case 3:
+    if (!self->d.schedule) Py_RETURN_NONE;
+    return ucp_view(o, 3, ds, NULL, NPY_FLOAT64, self->d.schedule, 1);
   default: return ucp_view(o, 2, du, NULL, NPY_FLOAT64, self->batch->b.u_last, 0);
   }
 }
@@ -257,6 +268,8 @@ static PyGetSetDef Task_getset[] = {
   {"command", (getter)Task_view, NULL, "(n, 2) view: Ride's v_cmd (m/s), alpha_cmd", (void*)0},
   {"steps", (getter)Task_view, NULL, "(n,) int64 view: steps since each env's reset", (void*)1},
   {"torques", (getter)Task_view, NULL, "(n, nu) read-only view: Batch.last_action", (void*)2},
+  {"schedule", (getter)Task_view, NULL, "(n, 4, 30) view: RideCommands' segment start times "
+   "(s), speeds (m/s), headings (rad), ramps (s); None for the other kinds", (void*)3},
   {NULL, NULL, NULL, NULL, NULL},
 };
 
@@ -275,7 +288,9 @@ static PyTypeObject TaskType = {
   .tp_basicsize = sizeof(TaskObject),
   .tp_flags = Py_TPFLAGS_DEFAULT,
   .tp_doc = "Task(batch, kind, limit, obs_high, fall_roll, fall_pitch, effort_weight=0.05,\n"
-            "speed_scale=2, heading_scale=1, normalized=False, max_steps=0) (docs/api.md)",
+            "speed_scale=2, heading_scale=1, normalized=False, max_steps=0, init_noise=0,\n"
+            "init_rate_noise=0, random_crank=False, command_range=None, segment=(2, 4),\n"
+            "ramp=(1, 3), ramp_probability=0.5) (docs/api.md)",
   .tp_new = PyType_GenericNew,
   .tp_init = (initproc)Task_init,
   .tp_dealloc = (destructor)Task_dealloc,

@@ -283,7 +283,7 @@ static void test_task_step(void)
   CHECK(batch_init(&b, 2, &p, 1, UC_ACT_PATTERN2, 1e-2, 1, UC_SOLVER_DENSE, 1, NULL) == UC_OK);
   ucTask t = balance_task();
   ucTaskData d;
-  CHECK(uc_task_data_init(&d, 2, b.nu) == UC_OK);
+  CHECK(uc_task_data_init(&d, &t, 2, b.nu) == UC_OK);
   double act[8] = {1, 2, 3, 4, 0, 0, 0, NAN}, x0[2 * UC_NX];
   float obs[2 * UC_TASK_NOBS_BALANCE];
   double rew[2];
@@ -369,7 +369,7 @@ static void test_task_lanes_match_one_env(void)
       t.obs_high[0] = 1e-3; /* one component clipped */
     }
     ucTaskData d;
-    CHECK(uc_task_data_init(&d, N, b.nu) == UC_OK);
+    CHECK(uc_task_data_init(&d, &t, N, b.nu) == UC_OK);
     static double act[N * 4], noise[N * UC_TASK_MAX_OBS];
     static float obs[N * UC_TASK_MAX_OBS];
     double rew[N];
@@ -452,7 +452,7 @@ static void test_task_reset(void)
   memcpy(t.command_range, range, sizeof range);
   CHECK(uc_task_check(&t, b.nu) == UC_OK);
   ucTaskData d;
-  CHECK(uc_task_data_init(&d, 3, b.nu) == UC_OK);
+  CHECK(uc_task_data_init(&d, &t, 3, b.nu) == UC_OK);
   const double u[11] = {0.1, 0.9, 0.35, 0.0, 0.5, 0.25, 0.75, 0.999, 0.6, 0.3, 0.8};
   table_draws g = {u, 0};
   d.steps[2] = 7, b.status[2] = UC_ERR_FALL, b.t[2] = 3.0;
@@ -1187,7 +1187,9 @@ static void test_memory(void)
   CHECK(batch_init(&b, SIZE_MAX / 8, &p, 1, UC_ACT_PATTERN2, 1e-2, 1, UC_SOLVER_DENSE, 1,
                       NULL) == UC_ERR_MEMORY); /* n x 22 overflows size_t */
   ucTaskData d;
-  CHECK(uc_task_data_init(&d, huge, 4) == UC_ERR_MEMORY && d.command == NULL);
+  ucTask t = {.kind = UC_TASK_RIDE_COMMANDS};
+  CHECK(uc_task_data_init(&d, &t, huge, 4) == UC_ERR_MEMORY && d.command == NULL &&
+        d.schedule == NULL);
 }
 
 /* the consistent state of the independent states z (x0 = y0 = 0) */

@@ -712,7 +712,7 @@ static void check_task_lanes(Reader* r, const ucModel* m, ucBatch* b, const ucSt
   t.effort_weight = 0.05, t.speed_scale = 2, t.heading_scale = 1, t.max_steps = (tm >> 2) % 4;
   ucTaskData d;
   if (uc_task_check(&t, nu) != UC_OK) return;
-  REQUIRE(uc_task_data_init(&d, n, nu) == UC_OK);
+  REQUIRE(uc_task_data_init(&d, &t, n, nu) == UC_OK);
   const size_t na = n * (size_t)nu, no = n * (size_t)t.nobs;
   double *a = malloc(sizeof(double) * na), *a64 = malloc(sizeof(double) * na);
   double *noise = malloc(sizeof(double) * no), *reward = malloc(sizeof(double) * n);

@@ -1,8 +1,8 @@
 """Gymnasium environments of the unicycle, registered on `import unicycle`:
 `unicycle/Balance-v1` and `unicycle/Ride-v1` (actions in [-1, 1], scaled by the torque limits),
-and `-v0` of each as it was first registered (actions in N m) (docs/rl.md); `unicycle/Ride-v2`:
-Ride-v1 with commands that change during the episode, and `unicycle/Path-v1`: follow a random
-path (docs/motion.md).
+and `-v0` of each as it was first registered (actions in N m) (docs/rl.md);
+`unicycle/RideCommands-v1`: Ride-v1 with commands that change during the episode, and
+`unicycle/Path-v1`: follow a random path (docs/motion.md).
 
     env = gymnasium.make("unicycle/Balance-v1", actuation="pattern2")
     envs = gymnasium.make_vec("unicycle/Balance-v1", num_envs=64)  # the native vector env
@@ -47,14 +47,16 @@ for _task in ("Balance", "Ride"):
                 kwargs={"task": _task.lower(), **_defaults},
             )
 
-#: Ride-v2: commands that change during the episode (tasks.RideChanges; actions as -v1)
-if "unicycle/Ride-v2" not in gymnasium.registry:
+#: RideCommands-v1: commands that change during the episode (tasks.RideCommands; actions as
+#: Ride-v1). Its own name, not a Ride-v2: a different task is not a newer Ride, and gymnasium
+#: would call Ride-v1 out of date (docs/changelog.md)
+if "unicycle/RideCommands-v1" not in gymnasium.registry:
     gymnasium.register(
-        id="unicycle/Ride-v2",
+        id="unicycle/RideCommands-v1",
         entry_point="unicycle.envs.single:UnicycleEnv",
         vector_entry_point="unicycle.envs.vector:UnicycleVectorEnv",
         max_episode_steps=MAX_EPISODE_STEPS,
-        kwargs={"task": "ride_changes", "normalized_actions": True},
+        kwargs={"task": "ride_commands", "normalized_actions": True},
     )
 #: Path-v1: follow a random path (tasks.PathFollow, a Python-side task over Ride's kernel)
 if "unicycle/Path-v1" not in gymnasium.registry:

@@ -96,14 +96,7 @@ class EnvBatch:
         if self.max_steps < 0:
             raise ValueError(f"max_episode_steps: expected None or an int >= 0, got {max_steps}")
         self.obs_high = self.task_config.obs_high().astype(np.float32)
-        #: commands that change during the episode (RideChanges): per-env schedules
-        self.scheduled = hasattr(self.task_config, "schedule")
-        self._sched = None
-        #: the Python-side path task (PathFollow): per-env paths, arc lengths, errors
-        self.pathed = hasattr(self.task_config, "draw_path")
-        self.paths = [None] * self.n
-        self.arc = np.zeros(self.n)
-        self.lateral = np.zeros(self.n)
+        self.task_config.attach(self.n)  # the task's own per-env state, if any
         self.task_kernel = None
         self._build(np.tile(self.params.to_array(), (self.n, 1)))
         self.seed([np.random.default_rng(0) for _ in range(self.n)], np.random.default_rng(0))
@@ -119,17 +112,17 @@ class EnvBatch:
         self.batch = self._Batch(self.n, params=rows, dt=self.control_dt, substeps=self.frame_skip,
                                  actuation=self.actuation, threads=self.threads)
         t = self.task_config
+        # the kernel clips to the float32 bounds of the observation space
+        high = np.asarray(t.kernel_obs_high(), dtype=np.float32).astype(np.float64)
         old, self.task_kernel = self.task_kernel, _core.Task(
-            self.batch, t.code, self.torque_limit,
-            self.obs_high[:len(t.obs_high()) - 4 * self.pathed].astype(np.float64),
-            self.fall_roll, self.fall_pitch, effort_weight=t.effort_weight,
-            speed_scale=t.speed_scale, heading_scale=t.heading_scale,
+            self.batch, t.code, self.torque_limit, high, self.fall_roll, self.fall_pitch,
             normalized=self.normalized_actions, max_steps=self.max_steps,
             init_noise=self.init_noise, init_rate_noise=self.init_rate_noise,
-            random_crank=self.random_crank,
-            command_range=getattr(t, "speed_range", (0, 0)) + getattr(t, "heading_range", (0, 0)))
-        if old is not None:  # commands and step counts outlive a rebuild of the batch
+            random_crank=self.random_crank, **t.kernel_options())
+        if old is not None:  # commands, schedules and step counts outlive a rebuild
             self.task_kernel.command[:], self.task_kernel.steps[:] = old.command, old.steps
+            if old.schedule is not None:
+                self.task_kernel.schedule[:] = old.schedule
         self._models = {}
 
     @property
@@ -176,90 +169,26 @@ class EnvBatch:
         if self.randomize:
             self._build(self._draw_params())
         self.task_kernel.reset(self.rngs)
-        self._draw_schedules(np.arange(self.n))
+        self.task_config.after_reset(self, range(self.n))
 
     def prepare_autoreset(self, mask):
         """Draw fresh initial states of the envs in `mask` into the batch's `reset_state`,
         which the next C step puts them back to (NEXT_STEP autoreset)."""
         idx = np.flatnonzero(mask)
         self.task_kernel.reset([self.rngs[i] for i in idx], idx, True)
-        self._draw_schedules(idx)
+        self.task_config.after_reset(self, idx)
 
     def reset_now(self, mask):
         """Reset the envs in `mask` immediately (SAME_STEP autoreset)."""
         idx = np.flatnonzero(mask)
         self.task_kernel.reset([self.rngs[i] for i in idx], idx)
-        self._draw_schedules(idx)
+        self.task_config.after_reset(self, idx)
 
-    # ---- changing commands (RideChanges), in Python around the C step
-    def _draw_schedules(self, idx):
-        if self.pathed:
-            self._draw_paths(idx)
-        if not self.scheduled or len(idx) == 0:
-            return
-        if self._sched is None:
-            k = self.task_config.SEGMENTS
-            self._sched = tuple(np.zeros((self.n, k)) for _ in range(4))
-        for i in idx:
-            for a, v in zip(self._sched, self.task_config.schedule(self.rngs[i],
-                                                                   self.command[i].copy())):
-                a[i] = v
-
-    # ---- path following (PathFollow), in Python around the C step
-    def _draw_paths(self, idx):
-        t = self.task_config
-        for i in idx:
-            rng = self.rngs[i]
-            self.paths[i] = t.draw_path(rng)
-            self.command[i] = (rng.uniform(*t.speed_range), 0.0)
-            self.arc[i], self.lateral[i] = 0.0, 0.0
-
-    def _track(self, reset_mask=None):
-        """Closest points after a step (or a reset): arc lengths, lateral errors, and the
-        command's heading set to the path's tangent there."""
-        x = self.batch.state
-        for i in range(self.n):
-            fresh = reset_mask is not None and reset_mask[i]
-            s, e, h = self.paths[i].errors(x[i, :2], 0.0 if fresh else self.arc[i])
-            self.arc[i], self.lateral[i] = s, e
-            self.command[i, 1] = h
-
-    def _path_obs(self, obs):
-        t = self.task_config
-        extra = np.column_stack([
-            self.lateral,
-            [p.curvature(s) for p, s in zip(self.paths, self.arc)],
-            [p.curvature(s + t.preview[0]) for p, s in zip(self.paths, self.arc)],
-            [p.curvature(s + t.preview[1]) for p, s in zip(self.paths, self.arc)]])
-        hi = self.obs_high[-4:]
-        return np.concatenate([obs, np.clip(extra, -hi, hi).astype(np.float32)], axis=-1)
-
-    def _path_step(self, out, reset_mask=None):
-        obs, reward, terminated, truncated = out[:4]
-        self._track(reset_mask)
-        obs = self._path_obs(self.task_kernel.observe(self.noise((self.n,
-                                                                  self.task_kernel.nobs))))
-        t = self.task_config
-        off = np.abs(self.lateral) > t.off_path
-        if reset_mask is not None:
-            off &= ~np.asarray(reset_mask, dtype=bool)
-        reward = reward - t.cross_track_weight * np.minimum(1.0, np.abs(self.lateral)
-                                                            / t.off_path)
-        if reset_mask is not None:
-            reward = np.where(reset_mask, 0.0, reward)
-        terminated = terminated | off
-        return (obs, reward, terminated, truncated) + tuple(out[4:])
-
-    def _schedule_commands(self, reset_mask=None):
-        """The commands at the end of the coming step (envs being reset keep their draw)."""
-        if not self.scheduled or self._sched is None:
-            return
-        t = (self.steps + 1) * self.control_dt
-        cmd = self.task_config.command_at(self._sched, t)
-        if reset_mask is not None:
-            keep = np.asarray(reset_mask, dtype=bool)
-            cmd[keep] = self.command[keep]
-        self.command[:] = cmd
+    @property
+    def schedule(self):
+        """(n, 4, SEGMENTS) view of RideCommands' schedules in the kernel (segment start
+        times s, speeds m/s, headings rad, ramp durations s), None for the other tasks."""
+        return self.task_kernel.schedule
 
     # ---- stepping: one call into C for the batch step and all the agent sees
     def noise(self, shape):
@@ -289,42 +218,35 @@ class EnvBatch:
         the action Box (ValueError for a wrong shape or dtype or a NaN/inf, and nothing moves);
         envs in `reset_mask` are put back to their `reset_state` instead (reward 0, not done).
         Returns (obs, reward, terminated, truncated)."""
-        self._schedule_commands(reset_mask)
         if self.obs_noise > 0:
             out = self._noisy(lambda z: self.task_kernel.step(actions, reset_mask, z),
                               (self.n, self.task_kernel.nobs))
         else:
             out = self.task_kernel.step(actions, reset_mask)
-        return self._path_step(out, reset_mask) if self.pathed else out
+        return self.task_config.after_step(self, out, reset_mask)
 
     def step_loaded(self, reset_mask=None):
         """`step` with the actions `check_actions` loaded."""
-        self._schedule_commands(reset_mask)
         if self.obs_noise > 0:
             out = self._noisy(lambda z: self.task_kernel.step(reset_mask=reset_mask, noise=z),
                               (self.n, self.task_kernel.nobs))
         else:
             out = self.task_kernel.step(reset_mask=reset_mask)
-        return self._path_step(out, reset_mask) if self.pathed else out
+        return self.task_config.after_step(self, out, reset_mask)
 
     def step_single_env(self, action):
         """`step` of a batch of one, as `gymnasium.Env.step` returns it."""
-        self._schedule_commands()
         if self.obs_noise > 0:
             out = self._noisy(lambda z: self.task_kernel.step_single_env(action, z),
                               self.task_kernel.nobs)
         else:
             out = self.task_kernel.step_single_env(action)
-        if not self.pathed:
-            return out
-        obs, reward, terminated, truncated = self._path_step(
-            (out[0][None], np.array([out[1]]), np.array([out[2]]), np.array([out[3]])))
-        return obs[0], float(reward[0]), bool(terminated[0]), bool(truncated[0]), out[4]
+        return self.task_config.after_step_single(self, out)
 
     # ---- what the agent sees (the same C functions the step uses)
     def observe(self):
         obs = self.task_kernel.observe(self.noise((self.n, self.task_kernel.nobs)))
-        return self._path_obs(obs) if self.pathed else obs
+        return self.task_config.observe(self, obs)
 
     def reward(self, u):
         """The reward of the current states under torques u (n, nu), N m."""
@@ -345,9 +267,8 @@ class EnvBatch:
                 "command": self.command.copy(),
                 "rngs": [r.bit_generator.state for r in self.rngs],
                 "noise_rng": self.noise_rng.bit_generator.state,
-                "sched": None if self._sched is None else tuple(a.copy() for a in self._sched),
-                "paths": list(self.paths), "arc": self.arc.copy(),
-                "lateral": self.lateral.copy()}
+                "schedule": None if self.schedule is None else self.schedule.copy(),
+                "task": self.task_config.snapshot()}
 
     def restore(self, s):
         if not np.array_equal(s["params_rows"], self.params_rows):
@@ -360,10 +281,9 @@ class EnvBatch:
         for r, st in zip(self.rngs, s["rngs"]):
             r.bit_generator.state = st
         self.noise_rng.bit_generator.state = s["noise_rng"]
-        if "paths" in s:
-            self.paths, self.arc[:], self.lateral[:] = list(s["paths"]), s["arc"], s["lateral"]
-        sched = s.get("sched")
-        self._sched = None if sched is None else tuple(a.copy() for a in sched)
+        if s["schedule"] is not None:
+            self.schedule[:] = s["schedule"]
+        self.task_config.restore(s["task"])
 
 
 class Env0Renderer:

@@ -102,8 +102,7 @@ class UnicycleEnv(gym.Env):
         subclass's own `step`); called again whenever the kernel is rebuilt."""
         self.__dict__.pop("step", None)
         if (type(self).step is UnicycleEnv.step and self.sim.obs_noise == 0
-                and self.render_mode != "human" and not self.sim.scheduled
-                and not self.sim.pathed):
+                and self.render_mode != "human" and self.sim.task_config.kernel_only):
             self.step = self.sim.task_kernel.step_single_env
 
     def _info(self):

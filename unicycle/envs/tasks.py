@@ -1,4 +1,5 @@
-"""What the agent is asked to do: the observations, commands and rewards of Balance and Ride.
+"""What the agent is asked to do: the observations, commands and rewards of Balance, Ride,
+RideCommands and Path, each a task object with its kernel configuration and its hooks.
 
 The formulas run in C (`csrc/task.c`, one step shared by the single and the vector env); this
 module holds what configures them and what documents them. `tests/env_reference.py` restates
@@ -30,33 +31,92 @@ BASE_OBS = (
 _BASE_HIGH = np.array([np.pi, np.pi, 50.0, 50.0, 50.0, 100.0, np.pi, 100.0, 1.0, 1.0])
 
 
-def option_pair(v, name, low=0.0, strict=True, ordered=True):
+def option_pair(v, name, low=0.0, strict=True, ordered=True, high=math.inf):
     """A (lo, hi) option as two floats, refused by name unless two finite numbers above
-    `low` (strictly, or not), lo <= hi when `ordered`"""
+    `low` (strictly, or not) and at most `high`, lo <= hi when `ordered`"""
+    if isinstance(v, (str, bytes)):
+        raise TypeError(f"{name}: expected two numbers, got {v!r}")
     try:
         a = tuple(float(x) for x in v)
     except (TypeError, ValueError):
         raise TypeError(f"{name}: expected two numbers, got {v!r}") from None
     above = all(x > low if strict else x >= low for x in a)
-    if len(a) != 2 or not all(map(math.isfinite, a)) or not above or (ordered and a[0] > a[1]):
+    if (len(a) != 2 or not all(map(math.isfinite, a)) or not above or max(a) > high
+            or (ordered and a[0] > a[1])):
         op = "<" if strict else "<="
-        want = f"{low:g} {op} lo <= hi" if ordered else f"each {'>' if strict else '>='} {low:g}"
+        if ordered:
+            want = f"{low:g} {op} lo <= hi"
+        else:
+            want = f"each {'>' if strict else '>='} {low:g}"
+        if high < math.inf:
+            want += f" <= {high:g}" if ordered else f" and <= {high:g}"
         raise ValueError(f"{name}: expected two finite numbers, {want}, got {v!r}")
     return a
 
 
-def option_number(v, name, low=0.0):
-    """A number option as a float, refused by name unless finite and >= low"""
+def option_number(v, name, low=0.0, high=math.inf, strict=False):
+    """A number option as a float, refused by name unless finite, >= low (> low when
+    `strict`) and <= high"""
+    if isinstance(v, (str, bytes)):
+        raise TypeError(f"{name}: expected a number, got {v!r}")
     try:
         f = float(v)
     except (TypeError, ValueError):
         raise TypeError(f"{name}: expected a number, got {v!r}") from None
-    if not (math.isfinite(f) and f >= low):
-        raise ValueError(f"{name}: expected a finite number >= {low:g}, got {v!r}")
+    if not (math.isfinite(f) and (f > low if strict else f >= low) and f <= high):
+        want = f"{'>' if strict else '>='} {low:g}" + (f" and <= {high:g}" if high < math.inf
+                                                       else "")
+        raise ValueError(f"{name}: expected a finite number {want}, got {v!r}")
     return f
 
 
-class Balance:
+#: the largest |speed| (m/s) and |heading| (rad) a command range may reach: far beyond a ride
+#: (the wheel-rate bound is 100 rad/s), and small enough for the float32 observation bounds
+MAX_SPEED, MAX_HEADING = 100.0, 1e3
+
+
+class Task:
+    """What every task object has: the C kernel's configuration (`code`, `kernel_options`,
+    `kernel_obs_high`) and the hooks `EnvBatch` calls around the kernel: `attach` (per-env
+    state for n envs), `after_reset` (envs `idx` just drawn), `after_step` (the kernel's
+    step outputs), `observe` (the kernel's observation), `snapshot`/`restore` (the per-env
+    state). A task done wholly in C keeps the defaults; `kernel_only` says so, and the
+    single env then binds its step to the C call itself."""
+
+    kernel_only = True
+    ncommand = 0
+
+    def kernel_options(self):
+        """The task's keyword arguments of `_core.Task`."""
+        return {"effort_weight": self.effort_weight}
+
+    def kernel_obs_high(self):
+        """The bounds of the observation the kernel computes."""
+        return self.obs_high()
+
+    def attach(self, n):
+        pass
+
+    def after_reset(self, sim, idx):
+        pass
+
+    def after_step(self, sim, out, reset_mask=None):
+        return out
+
+    def after_step_single(self, sim, out):
+        return out
+
+    def observe(self, sim, obs):
+        return obs
+
+    def snapshot(self):
+        return {}
+
+    def restore(self, s):
+        pass
+
+
+class Balance(Task):
     """Stay upright. Reward per control step, in [-effort_weight, 1]:
     ``1 - tilt_cost - effort_weight * effort_cost``, where
     ``tilt_cost = 0.5 (gamma / fall_roll)^2 + 0.5 (beta / fall_pitch)^2`` (0 upright, 1 at
@@ -70,14 +130,13 @@ class Balance:
     ncommand = 0
 
     def __init__(self, effort_weight=0.05):
-        self.effort_weight = float(effort_weight)
-        self.speed_scale, self.heading_scale = 1.0, 1.0  # unused by Balance
+        self.effort_weight = option_number(effort_weight, "effort_weight")
 
     def obs_high(self):
         return _BASE_HIGH
 
 
-class Ride:
+class Ride(Task):
     """Ride at a commanded forward speed `v_cmd` (m/s, along the wheel's heading) and heading
     `alpha_cmd` (rad, world yaw), drawn per episode uniformly from `speed_range` and
     `heading_range`. Reward per control step, in [-effort_weight, 1]:
@@ -86,7 +145,11 @@ class Ride:
     with ``v_err = v_cmd - r_w psi'`` (rolling) and ``heading_err = alpha_cmd - alpha`` wrapped
     to [-pi, pi). The tracking terms are linear up to wide caps (2 m/s, 1 rad): a quadratic
     term capped at 0.5 m/s left PPO without a gradient once it rode 2.5 m/s too fast, and it
-    stayed there."""
+    stayed there.
+
+    Accepted options: `speed_range` (lo <= hi, each in [-100, 100] m/s), `heading_range`
+    (lo <= hi, each in [-1000, 1000] rad), `speed_scale` and `heading_scale` (finite, > 0),
+    `effort_weight` (finite, >= 0)."""
 
     name = "Ride"
     code = _core.TASK_RIDE
@@ -99,73 +162,56 @@ class Ride:
 
     def __init__(self, speed_range=(0.2, 1.0), heading_range=(-0.5, 0.5), speed_scale=2.0,
                  heading_scale=1.0, effort_weight=0.05):
-        self.speed_range = tuple(float(v) for v in speed_range)
-        self.heading_range = tuple(float(v) for v in heading_range)
-        for name, r in (("speed_range", self.speed_range), ("heading_range", self.heading_range)):
-            if len(r) != 2 or not (np.isfinite(r[0]) and np.isfinite(r[1]) and r[0] <= r[1]):
-                raise ValueError(f"task_kwargs[{name!r}]: expected (low, high), finite, low <= "
-                                 f"high, got {r}")
-        for name, v in (("speed_scale", speed_scale), ("heading_scale", heading_scale)):
-            if not 0 < float(v) < np.inf:
-                raise ValueError(f"task_kwargs[{name!r}]: expected a finite number > 0, got {v!r}")
-        self.speed_scale, self.heading_scale = float(speed_scale), float(heading_scale)
-        self.effort_weight = float(effort_weight)
+        self.speed_range = option_pair(speed_range, "speed_range", low=-MAX_SPEED,
+                                       strict=False, high=MAX_SPEED)
+        self.heading_range = option_pair(heading_range, "heading_range", low=-MAX_HEADING,
+                                         strict=False, high=MAX_HEADING)
+        self.speed_scale = option_number(speed_scale, "speed_scale", strict=True)
+        self.heading_scale = option_number(heading_scale, "heading_scale", strict=True)
+        self.effort_weight = option_number(effort_weight, "effort_weight")
+
+    def kernel_options(self):
+        return {"effort_weight": self.effort_weight, "speed_scale": self.speed_scale,
+                "heading_scale": self.heading_scale,
+                "command_range": self.speed_range + self.heading_range}
 
     def obs_high(self):
         vmax = max(abs(v) for v in self.speed_range)
         return np.concatenate([_BASE_HIGH, [vmax, vmax + 20.0, np.pi]])
 
 
-class RideChanges(Ride):
-    """Ride with commands that change during the episode (`unicycle/Ride-v2`): the first
-    command is Ride's draw (speed in `speed_range`, heading over the full circle by
+class RideCommands(Ride):
+    """Ride with commands that change during the episode (`unicycle/RideCommands-v1`): the
+    first command is Ride's draw (speed in `speed_range`, heading over the full circle by
     default); then every `segment` seconds (uniform in the range) a new one: a speed from
     `speed_range`, reached by a step or (probability `ramp_probability`) a linear ramp of
     `ramp` seconds, and a new heading anywhere in `heading_range` (turns up to pi either
-    way). The schedule is drawn at each reset from the env's own generator, after the
-    reset's draws, and applied in Python before each C step with the time at the step's
-    end (so the reward of the step in which a command changes uses the new command, which
-    the observation shows from then on). Observation and reward are Ride's."""
+    way). Observation and reward are Ride's.
 
-    name = "RideChanges"
+    All of it runs in the C task kernel (`csrc/task.c`): the schedule of `SEGMENTS`
+    segments is drawn at each reset from the env's own generator right after the command
+    (`Task.schedule` holds it per env), and before each step every env's command is set to
+    the schedule's at the step's end (so the reward of the step in which a command changes
+    uses the new command, which the observation shows from then on).
+
+    Accepted options, besides Ride's: `segment` (0 < lo <= hi <= 1e6 s), `ramp`
+    (0 <= lo <= hi <= 1e6 s), `ramp_probability` (in [0, 1])."""
+
+    name = "RideCommands"
+    code = _core.TASK_RIDE_COMMANDS
     #: segments drawn per episode (at >= 2 s each, 60 s of commands)
-    SEGMENTS = 30
+    SEGMENTS = _core.TASK_SEGMENTS
 
     def __init__(self, speed_range=(0.0, 1.0), heading_range=(-np.pi, np.pi),
                  segment=(2.0, 4.0), ramp=(1.0, 3.0), ramp_probability=0.5, **kwargs):
         super().__init__(speed_range=speed_range, heading_range=heading_range, **kwargs)
-        self.segment = option_pair(segment, "segment")
-        self.ramp = tuple(float(v) for v in ramp)
-        self.ramp_probability = float(ramp_probability)
-        if not (0 < self.segment[0] <= self.segment[1] and 0 <= self.ramp[0] <= self.ramp[1]
-                and 0 <= self.ramp_probability <= 1):
-            raise ValueError("segment, ramp, ramp_probability: expected 0 < segment lo <= hi, "
-                             "0 <= ramp lo <= hi, a probability")
+        self.segment = option_pair(segment, "segment", high=1e6)
+        self.ramp = option_pair(ramp, "ramp", strict=False, high=1e6)
+        self.ramp_probability = option_number(ramp_probability, "ramp_probability", high=1.0)
 
-    def schedule(self, rng, first):
-        """(times, speeds, headings, ramps), each (SEGMENTS,): segment j starts at times[j]
-        (s) with the speed ramped from the previous one over ramps[j] s (0: a step)."""
-        k = self.SEGMENTS
-        dur = rng.uniform(*self.segment, size=k - 1)
-        times = np.concatenate([[0.0], np.cumsum(dur)])
-        speeds = np.concatenate([[first[0]], rng.uniform(*self.speed_range, size=k - 1)])
-        headings = np.concatenate([[first[1]], rng.uniform(*self.heading_range, size=k - 1)])
-        ramped = rng.uniform(size=k - 1) < self.ramp_probability
-        ramps = np.concatenate([[0.0], np.where(ramped, rng.uniform(*self.ramp, size=k - 1),
-                                                0.0)])
-        return times, speeds, headings, ramps
-
-    @staticmethod
-    def command_at(sched, t):
-        """The commands (n, 2) of schedules (times, speeds, headings, ramps), each (n, K),
-        at times t (n,)."""
-        times, speeds, headings, ramps = sched
-        j = np.maximum(np.sum(times <= t[:, None], axis=1) - 1, 0)
-        r = np.arange(len(t))
-        prev = speeds[r, np.maximum(j - 1, 0)]
-        frac = np.where(ramps[r, j] > 0, np.clip((t - times[r, j]) / np.where(
-            ramps[r, j] > 0, ramps[r, j], 1.0), 0.0, 1.0), 1.0)
-        return np.column_stack([prev + (speeds[r, j] - prev) * frac, headings[r, j]])
+    def kernel_options(self):
+        return dict(super().kernel_options(), segment=self.segment, ramp=self.ramp,
+                    ramp_probability=self.ramp_probability)
 
 
 class PathFollow(Ride):
@@ -183,7 +229,17 @@ class PathFollow(Ride):
     (m, positive left of the path) and the path's curvature (1/m) at the closest point and
     `preview` m ahead. Reward: Ride's (with that heading) minus `cross_track_weight`
     min(1, |lateral error| / off_path). An episode ends on a fall or when the robot is more
-    than `off_path` m from the path."""
+    than `off_path` m from the path.
+
+    The per-step Python work is this object's hooks (`after_reset`, `after_step`,
+    `observe`), which `EnvBatch` calls around Ride's C kernel; the per-env paths, arc
+    lengths and lateral errors are its `paths`, `arc` and `lateral`.
+
+    Accepted options, besides Ride's `speed_range`, `speed_scale`, `heading_scale` and
+    `effort_weight`: `radius_range` (0 < lo <= hi <= 1000 m), `lane_shift` (0 <= lo <= hi
+    <= 10 m: a wider shift lengthens the lane change's spline and its arc-length table),
+    `off_path` (0 < off_path <= 100 m), `cross_track_weight` (finite, >= 0), `preview`
+    (two distances, each in [0, 100] m)."""
 
     name = "Path"
     path_obs = (
@@ -193,23 +249,94 @@ class PathFollow(Ride):
         ("kappa_ahead_2", "1/m", "the curvature preview[1] m ahead"),
     )
 
+    kernel_only = False
+    #: the accepted ranges of the path options (see the class)
+    MAX_RADIUS, MAX_LANE_SHIFT, MAX_OFF_PATH, MAX_PREVIEW = 1000.0, 10.0, 100.0, 100.0
+
     def __init__(self, speed_range=(0.3, 0.8), radius_range=(1.5, 3.0),
                  lane_shift=(0.5, 1.0), off_path=1.0, cross_track_weight=0.25,
                  preview=(0.5, 1.0), **kwargs):
         super().__init__(speed_range=speed_range, heading_range=(0.0, 0.0), **kwargs)
-        self.radius_range = tuple(float(v) for v in radius_range)
-        self.lane_shift = tuple(float(v) for v in lane_shift)
-        self.off_path = float(off_path)
+        self.radius_range = option_pair(radius_range, "radius_range", high=self.MAX_RADIUS)
+        self.lane_shift = option_pair(lane_shift, "lane_shift", strict=False,
+                                      high=self.MAX_LANE_SHIFT)
+        self.off_path = option_number(off_path, "off_path", strict=True, high=self.MAX_OFF_PATH)
         self.cross_track_weight = option_number(cross_track_weight, "cross_track_weight")
-        self.preview = option_pair(preview, "preview", strict=False, ordered=False)
-        if not (0 < self.radius_range[0] <= self.radius_range[1] and self.off_path > 0
-                and len(self.preview) == 2):
-            raise ValueError("radius_range, off_path, preview: expected 0 < lo <= hi, a "
-                             "distance > 0 and two preview distances")
+        self.preview = option_pair(preview, "preview", strict=False, ordered=False,
+                                   high=self.MAX_PREVIEW)
         self.obs_names = Ride.obs_names + self.path_obs
+        self.attach(0)
 
     def obs_high(self):
         return np.concatenate([super().obs_high(), [2.0 * self.off_path, 10.0, 10.0, 10.0]])
+
+    def kernel_obs_high(self):
+        return super().obs_high()
+
+    # ---- the hooks around Ride's C kernel
+    def attach(self, n):
+        self.paths = [None] * n
+        self.arc = np.zeros(n)
+        self.lateral = np.zeros(n)
+
+    def after_reset(self, sim, idx):
+        """A path and a speed per env just reset, drawn from its generator after the reset's
+        draws; the closest point at the path's start."""
+        for i in idx:
+            rng = sim.rngs[i]
+            self.paths[i] = self.draw_path(rng)
+            sim.command[i] = (rng.uniform(*self.speed_range), 0.0)
+            self.arc[i], self.lateral[i] = 0.0, 0.0
+
+    def _track(self, sim, reset_mask=None):
+        """Closest points after a step (or a reset): arc lengths, lateral errors, and the
+        command's heading set to the path's tangent there."""
+        x = sim.batch.state
+        for i in range(sim.n):
+            fresh = reset_mask is not None and reset_mask[i]
+            s, e, h = self.paths[i].errors(x[i, :2], 0.0 if fresh else self.arc[i])
+            self.arc[i], self.lateral[i] = s, e
+            sim.command[i, 1] = h
+
+    def observe(self, sim, obs):
+        """The kernel's observation extended by the lateral error and the curvatures."""
+        extra = np.column_stack([
+            self.lateral,
+            [p.curvature(s) for p, s in zip(self.paths, self.arc)],
+            [p.curvature(s + self.preview[0]) for p, s in zip(self.paths, self.arc)],
+            [p.curvature(s + self.preview[1]) for p, s in zip(self.paths, self.arc)]])
+        hi = sim.obs_high[-4:]
+        return np.concatenate([obs, np.clip(extra, -hi, hi).astype(np.float32)], axis=-1)
+
+    def after_step(self, sim, out, reset_mask=None):
+        """The step's outputs with the path's: the closest points found again, the
+        observation made again with the path's tangent, the cross-track penalty and the
+        off-path end."""
+        obs, reward, terminated, truncated = out[:4]
+        self._track(sim, reset_mask)
+        kernel = sim.task_kernel
+        obs = self.observe(sim, kernel.observe(sim.noise((sim.n, kernel.nobs))))
+        off = np.abs(self.lateral) > self.off_path
+        if reset_mask is not None:
+            off &= ~np.asarray(reset_mask, dtype=bool)
+        reward = reward - self.cross_track_weight * np.minimum(1.0, np.abs(self.lateral)
+                                                               / self.off_path)
+        if reset_mask is not None:
+            reward = np.where(reset_mask, 0.0, reward)
+        terminated = terminated | off
+        return (obs, reward, terminated, truncated) + tuple(out[4:])
+
+    def after_step_single(self, sim, out):
+        obs, reward, terminated, truncated = self.after_step(
+            sim, (out[0][None], np.array([out[1]]), np.array([out[2]]), np.array([out[3]])))
+        return obs[0], float(reward[0]), bool(terminated[0]), bool(truncated[0]), out[4]
+
+    def snapshot(self):
+        return {"paths": list(self.paths), "arc": self.arc.copy(),
+                "lateral": self.lateral.copy()}
+
+    def restore(self, s):
+        self.paths, self.arc[:], self.lateral[:] = list(s["paths"]), s["arc"], s["lateral"]
 
     def draw_path(self, rng):
         """A random path: circle, figure-eight or lane change (see the class)."""
@@ -230,4 +357,4 @@ class PathFollow(Ride):
                          + [[6.0 + length + 2.0 * k, shift] for k in range(1, 28)])
 
 
-TASKS = {"balance": Balance, "ride": Ride, "ride_changes": RideChanges, "path": PathFollow}
+TASKS = {"balance": Balance, "ride": Ride, "ride_commands": RideCommands, "path": PathFollow}

@@ -96,10 +96,10 @@ class StateExpert:
 
     def __call__(self, obs, env):
         sim = env.sim
-        pathed = getattr(sim, "pathed", False)
+        pathed = sim.task_config.name == "Path"
         if self.controllers is None:
             self.controllers = [self.make(*sim.command[i], **(
-                {"path": sim.paths[i]} if pathed else {})) for i in range(sim.n)]
+                {"path": sim.task_config.paths[i]} if pathed else {})) for i in range(sim.n)]
             self.done = np.zeros(sim.n, dtype=bool)
         x, t = sim.batch.state, sim.batch.time
         nq = x.shape[1] // 2
@@ -196,8 +196,8 @@ def evaluate(env_id, policy, seeds, **env_kwargs):
         length += alive
         if ride:
             err[k, alive] = np.abs(env.sim.task_kernel.observe()[alive, 11:13])  # noiseless
-            if getattr(env.sim, "pathed", False):
-                xtrack[k, alive] = np.abs(env.sim.lateral[alive])
+            if env.sim.task_config.name == "Path":
+                xtrack[k, alive] = np.abs(env.sim.task_config.lateral[alive])
         alive &= ~terminated
     out = {"env": env_id, "episodes": n, "falls": int(n - alive.sum()),
            "mean_return": float(ret.mean()), "mean_length": float(length.mean()),
@@ -211,7 +211,7 @@ def evaluate(env_id, policy, seeds, **env_kwargs):
                    v_err_max=float(last[:, 0].max()), heading_err_max=float(last[:, 1].max()),
                    v_err_upright=float(up[:, 0].mean()),
                    heading_err_upright=float(up[:, 1].mean()))
-    if getattr(env.sim, "pathed", False):
+    if env.sim.task_config.name == "Path":
         ct = np.array([np.nanmean(xtrack[:length[i], i]) for i in range(n)])
         out.update(cross_track_mean=float(ct.mean()), cross_track_max_episode=float(ct.max()),
                    cross_track_mean_upright=float(ct[alive].mean()) if alive.any() else None)
