@@ -152,9 +152,11 @@ def test_ids_ride_v1_is_current_and_ride_v2_is_gone():
     assert spec.kwargs == {"task": "ride_commands", "normalized_actions": True}
     assert spec.vector_entry_point and spec.max_episode_steps == 1000
     with warnings.catch_warnings():
-        warnings.simplefilter("error")   # gymnasium's "is out of date" is a UserWarning
+        warnings.simplefilter("error")   # gymnasium's "is out of date" note included
         gym.make("unicycle/Ride-v1").close()
         gym.make("unicycle/RideCommands-v1").close()
+    with pytest.warns(DeprecationWarning, match="out of date"):   # what it would have been
+        gym.make("unicycle/Ride-v0").close()
     assert _core.TASK_SEGMENTS == ref.SEGMENTS
 
 

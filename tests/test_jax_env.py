@@ -187,7 +187,7 @@ out["bad_params"] = {"status": np.asarray(st).tolist(),
 errors = {}
 for name, call in (
         ("n0", lambda: uj.step(np.zeros((0, 12)), np.zeros((0, 4)))),
-        ("id", lambda: uj.make("unicycle/Ride-v2")),
+        ("id", lambda: uj.make("unicycle/RideCommands-v1")),
         ("noise", lambda: uj.make("unicycle/Balance-v1", obs_noise=0.1)),
         ("option", lambda: uj.make("unicycle/Balance-v1", frameskip=2)),
         ("action", lambda: env.step(env.reset(jax.random.PRNGKey(0)), jnp.zeros(3))),

@@ -208,12 +208,13 @@ def test_motion_runs_record_their_command_and_plot_it(tmp_path):
     assert simulate(unicycle.Pattern2(), t_final=0.01).command is None
 
 
-# ---------------------------------------------------------------- Ride-v2
-def test_ride_v2_commands_change_during_the_episode_and_single_and_vector_agree():
+# ---------------------------------------------------------------- RideCommands-v1
+def test_ride_commands_change_during_the_episode_and_single_and_vector_agree():
+    import env_reference as ref
     import gymnasium as gym
-    spec = gym.spec("unicycle/Ride-v2")
-    assert spec.vector_entry_point and spec.kwargs["task"] == "ride_changes"
-    env = gym.make("unicycle/Ride-v2")
+    spec = gym.spec("unicycle/RideCommands-v1")
+    assert spec.vector_entry_point and spec.kwargs["task"] == "ride_commands"
+    env = gym.make("unicycle/RideCommands-v1")
     env.reset(seed=7)
     sim = env.unwrapped.sim
     cmds = [sim.command[0].copy()]
@@ -224,28 +225,28 @@ def test_ride_v2_commands_change_during_the_episode_and_single_and_vector_agree(
             break
     # the schedule is a function of the episode time; check it directly over 60 s
     t = np.arange(0, 6000) * 0.01
-    sched = tuple(a[[0] * len(t)] for a in sim._sched)
-    c = sim.task_config.command_at(sched, t)
+    sched = tuple(sim.schedule[[0] * len(t), j] for j in range(4))
+    c = ref.command_at(sched, t)
     assert len(np.unique(c[:, 1])) >= 10                   # headings change, over the circle
     assert np.ptp(c[:, 1]) > 4.0 and np.all(np.abs(c[:, 1]) <= math.pi)
     assert np.all((c[:, 0] >= 0) & (c[:, 0] <= 1.0))
     np.testing.assert_allclose(c[0], cmds[0])
     np.testing.assert_allclose(cmds[1:], c[1:len(cmds)], atol=1e-12)
     # the same seed gives the same schedule in the native vector env
-    venv = gym.make_vec("unicycle/Ride-v2", num_envs=2, vectorization_mode="vector_entry_point")
+    venv = gym.make_vec("unicycle/RideCommands-v1", num_envs=2,
+                        vectorization_mode="vector_entry_point")
     venv.reset(seed=[7, 8])
     vsim = venv.unwrapped.sim if hasattr(venv, "unwrapped") else venv.sim
-    for a, b in zip(vsim._sched, sim._sched):
-        np.testing.assert_array_equal(a[0], b[0])
+    np.testing.assert_array_equal(vsim.schedule[0], sim.schedule[0])
     for _ in range(5):
         venv.step(np.zeros((2, 4), np.float32))
-    np.testing.assert_allclose(vsim.command[0], sim.task_config.command_at(
-        tuple(a[[0]] for a in sim._sched), np.array([0.05]))[0])
+    np.testing.assert_allclose(vsim.command[0], ref.command_at(
+        tuple(sim.schedule[[0], j] for j in range(4)), np.array([0.05]))[0])
 
 
-def test_the_mpc_rides_a_ride_v2_episode_through_a_command_change():
+def test_the_mpc_rides_a_ride_commands_episode_through_a_command_change():
     import gymnasium as gym
-    env = gym.make("unicycle/Ride-v2", max_episode_steps=400)
+    env = gym.make("unicycle/RideCommands-v1", max_episode_steps=400)
     env.reset(seed=0)
     policy = MPC().policy(env)
     sim = env.unwrapped.sim

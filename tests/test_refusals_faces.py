@@ -12,7 +12,7 @@ import pytest
 
 import unicycle
 import unicycle.envs  # noqa: F401 - registers the ids
-from unicycle import paths
+from unicycle import _core, paths
 from unicycle.paths import Circle, FigureEight, Line, Waypoints
 
 
@@ -117,19 +117,88 @@ def test_path_v1_options_by_name(kw, match):
 @pytest.mark.parametrize("segment, err", [((math.inf, math.inf), ValueError),
                                           ((1.0,), ValueError), ((3.0, 2.0), ValueError),
                                           ((0.0, 1.0), ValueError), ("ab", TypeError)])
-def test_ride_v2_segment_by_name(segment, err):
+def test_ride_commands_segment_by_name(segment, err):
     with pytest.raises(err, match="segment: expected two"):
-        gym.make("unicycle/Ride-v2", task_kwargs={"segment": segment})
+        gym.make("unicycle/RideCommands-v1", task_kwargs={"segment": segment})
+
+
+NAN, INF = math.nan, math.inf
+
+
+@pytest.mark.parametrize("env_id, kw, err, match", [
+    # Balance
+    ("unicycle/Balance-v1", {"effort_weight": NAN}, ValueError, "effort_weight: expected a finite"),
+    ("unicycle/Balance-v1", {"effort_weight": -1.0}, ValueError, "effort_weight: .* >= 0"),
+    ("unicycle/Balance-v1", {"effort_weight": "a"}, TypeError, "effort_weight: expected a number"),
+    # Ride
+    ("unicycle/Ride-v1", {"effort_weight": INF}, ValueError, "effort_weight: expected a finite"),
+    ("unicycle/Ride-v1", {"speed_range": (NAN, 1.0)}, ValueError, "speed_range: expected two"),
+    ("unicycle/Ride-v1", {"speed_range": (1.0, 0.0)}, ValueError, "speed_range: .*lo <= hi"),
+    ("unicycle/Ride-v1", {"speed_range": (0.0, 1e3)}, ValueError, "speed_range: .*<= 100"),
+    ("unicycle/Ride-v1", {"speed_range": (0.5,)}, ValueError, "speed_range: expected two"),
+    ("unicycle/Ride-v1", {"speed_range": 3.0}, TypeError, "speed_range: expected two numbers"),
+    ("unicycle/Ride-v1", {"heading_range": (-INF, INF)}, ValueError, "heading_range: expected"),
+    ("unicycle/Ride-v1", {"heading_range": (1.0, -1.0)}, ValueError, "heading_range: .*lo <= hi"),
+    ("unicycle/Ride-v1", {"speed_scale": 0.0}, ValueError, "speed_scale: expected a finite .* > 0"),
+    ("unicycle/Ride-v1", {"heading_scale": NAN}, ValueError, "heading_scale: expected a finite"),
+    # RideCommands
+    ("unicycle/RideCommands-v1", {"segment": (1e7, 1e7)}, ValueError, "segment: .*<= 1e\\+06"),
+    ("unicycle/RideCommands-v1", {"ramp": (NAN, 1.0)}, ValueError, "ramp: expected two"),
+    ("unicycle/RideCommands-v1", {"ramp": (2.0, 1.0)}, ValueError, "ramp: .*lo <= hi"),
+    ("unicycle/RideCommands-v1", {"ramp": (-1.0, 1.0)}, ValueError, "ramp: .*0 <= lo"),
+    ("unicycle/RideCommands-v1", {"ramp": (1.0, INF)}, ValueError, "ramp: expected two"),
+    ("unicycle/RideCommands-v1", {"ramp_probability": NAN}, ValueError, "ramp_probability: "),
+    ("unicycle/RideCommands-v1", {"ramp_probability": 1.5}, ValueError, "ramp_probability: .*<= 1"),
+    ("unicycle/RideCommands-v1", {"ramp_probability": -0.1}, ValueError, "ramp_probability: "),
+    ("unicycle/RideCommands-v1", {"ramp_probability": None}, TypeError, "ramp_probability: "),
+    ("unicycle/RideCommands-v1", {"speed_range": (2.0, 1.0)}, ValueError, "speed_range: "),
+    ("unicycle/RideCommands-v1", {"heading_range": (0.0, NAN)}, ValueError, "heading_range: "),
+    # Path
+    ("unicycle/Path-v1", {"radius_range": (INF, INF)}, ValueError, "radius_range: expected two"),
+    ("unicycle/Path-v1", {"radius_range": (0.0, 1.0)}, ValueError, "radius_range: .*0 < lo"),
+    ("unicycle/Path-v1", {"radius_range": (3.0, 2.0)}, ValueError, "radius_range: .*lo <= hi"),
+    ("unicycle/Path-v1", {"radius_range": (1.0, 1e4)}, ValueError, "radius_range: .*<= 1000"),
+    ("unicycle/Path-v1", {"lane_shift": (1e5, 1e5)}, ValueError, "lane_shift: .*<= 10"),
+    ("unicycle/Path-v1", {"lane_shift": (1e300,) * 2}, ValueError, "lane_shift: .*<= 10"),
+    ("unicycle/Path-v1", {"lane_shift": (NAN, 1.0)}, ValueError, "lane_shift: expected two"),
+    ("unicycle/Path-v1", {"lane_shift": (1.0,)}, ValueError, "lane_shift: expected two"),
+    ("unicycle/Path-v1", {"off_path": NAN}, ValueError, "off_path: expected a finite"),
+    ("unicycle/Path-v1", {"off_path": 0.0}, ValueError, "off_path: .* > 0"),
+    ("unicycle/Path-v1", {"off_path": 1e300}, ValueError, "off_path: .*<= 100"),
+    ("unicycle/Path-v1", {"preview": (1.0, 1e9)}, ValueError, "preview: .*<= 100"),
+    ("unicycle/Path-v1", {"preview": (-1.0, 1.0)}, ValueError, "preview: .*>= 0"),
+    ("unicycle/Path-v1", {"speed_range": (0.5, INF)}, ValueError, "speed_range: expected two"),
+])
+def test_task_options_by_name(env_id, kw, err, match):
+    with pytest.raises(err, match=match):
+        gym.make(env_id, task_kwargs=kw)
+
+
+def test_kernel_refuses_a_bad_schedule_config():
+    b = unicycle.Batch(1, dt=0.01)
+    high = np.full(13, 10.0)
+    args = (b, _core.TASK_RIDE_COMMANDS, np.ones(b.nu), high, 0.5, 0.5)
+    _core.Task(*args, command_range=(0, 1, -1, 1))
+    for kw in ({"segment": (0.0, 1.0)}, {"segment": (2.0, 1.0)}, {"segment": (1.0, 2e6)},
+               {"ramp": (-1.0, 1.0)}, {"ramp": (2.0, 1.0)}, {"ramp_probability": 1.5},
+               {"ramp_probability": math.nan}, {"command_range": (1, 0, -1, 1)},
+               {"command_range": (0, 1, 1, -1)}):
+        with pytest.raises(ValueError, match="ride_commands: 0 < segment"):
+            _core.Task(*args, **{"command_range": (0, 1, -1, 1), **kw})
+    for kw, name in (({"segment": (math.inf, math.inf)}, "segment"),
+                     ({"ramp": (math.nan, 1.0)}, "ramp"), ({"segment": (1.0,)}, "segment")):
+        with pytest.raises(ValueError, match=f"^{name}"):
+            _core.Task(*args, **kw)
 
 
 def test_reset_options_and_vector_episode_length_by_name():
-    env = gym.make("unicycle/Ride-v2")
+    env = gym.make("unicycle/RideCommands-v1")
     with pytest.raises(TypeError, match="options: expected a dict or None, got str"):
         env.reset(options="x")
     venv = gym.make_vec("unicycle/Path-v1", num_envs=2)
     with pytest.raises(TypeError, match="options: expected a dict or None"):
         venv.reset(options=["reset_mask"])
-    for env_id in ("unicycle/Balance-v1", "unicycle/Path-v1", "unicycle/Ride-v2"):
+    for env_id in ("unicycle/Balance-v1", "unicycle/Path-v1", "unicycle/RideCommands-v1"):
         with pytest.raises(ValueError, match="max_episode_steps: expected None or an int >= 1"):
             gym.make_vec(env_id, num_envs=2, max_episode_steps=0)
     assert gym.make_vec("unicycle/Path-v1", num_envs=2, max_episode_steps=5).max_episode_steps == 5

@@ -49,7 +49,8 @@ static int Task_init(TaskObject* self, PyObject* args, PyObject* kw)
     return PyErr_SetString(PyExc_RuntimeError, "Task: already initialized"), -1;
   if (ucp_batch_ready(b)) return -1;
   t.kind = (ucTaskKind)kind; /* uc_task_check refuses a kind other than these three */
-  t.nobs = kind == UC_TASK_BALANCE ? UC_TASK_NOBS_BALANCE : UC_TASK_NOBS_RIDE;
+  t.nobs = kind == UC_TASK_RIDE || kind == UC_TASK_RIDE_COMMANDS ? UC_TASK_NOBS_RIDE
+                                                                 : UC_TASK_NOBS_BALANCE;
   t.max_steps = (int64_t)max_steps;
   if (ucp_read(olim, b->b.nu, "limit", t.limit, UCP_FINITE) ||
       ucp_read(ohigh, t.nobs, "obs_high", t.obs_high, UCP_FINITE))

@@ -479,6 +479,160 @@ static void test_task_reset(void)
   uc_batch_free(&b);
 }
 
+static ucTask ride_commands_task(void)
+{
+  ucTask t = balance_task();
+  t.kind = UC_TASK_RIDE_COMMANDS, t.nobs = UC_TASK_NOBS_RIDE, t.max_steps = 0;
+  const double range[4] = {0.0, 1.0, -UC_PI, UC_PI};
+  memcpy(t.command_range, range, sizeof range);
+  t.segment[0] = 0.05, t.segment[1] = 0.4, t.ramp[0] = 0.0, t.ramp[1] = 0.3;
+  t.ramp_probability = 0.5;
+  return t;
+}
+
+/* RideCommands: the schedule is drawn right after the command, 29 draws each of lengths,
+ * speeds, headings, ramp flags, ramps, with NumPy's arithmetic; the command of a time is
+ * the schedule's (a step, or a ramp from the previous speed); bad configs are refused */
+static void test_task_schedule(void)
+{
+  enum { K = UC_TASK_SEGMENTS, M = K - 1, DRAWS = 11 + 5 * M };
+  ucParams p = uc_default_params();
+  ucBatch b;
+  CHECK(batch_init(&b, 2, &p, 1, UC_ACT_PATTERN2, 1e-2, 1, UC_SOLVER_DENSE, 1, NULL) == UC_OK);
+  ucTask t = ride_commands_task();
+  t.random_crank = 1;
+  CHECK(uc_task_check(&t, b.nu) == UC_OK);
+  ucTaskData d;
+  CHECK(uc_task_data_init(&d, &t, 2, b.nu) == UC_OK && d.schedule != NULL);
+  double u[DRAWS];
+  for (int k = 0; k < DRAWS; k++) u[k] = fmod(0.1 + 0.6180339887 * k, 1.0);
+  table_draws g = {u, 0};
+  CHECK(uc_task_reset(&t, &b, &d, 1, (ucUniform){table_next, &g}, 0) == UC_OK);
+  CHECK(g.next == DRAWS);
+  const double* s = d.schedule + UC_TASK_SCHEDULE;
+  const double *times = s, *speeds = s + K, *headings = s + 2 * K, *ramps = s + 3 * K;
+  CHECK(speeds[0] == d.command[2] && headings[0] == d.command[3] && times[0] == 0 &&
+        ramps[0] == 0);
+  CHECK(d.command[2] == 0.0 + 1.0 * u[9] && d.command[3] == -UC_PI + UC_TWO_PI * u[10]);
+  double sum = 0;
+  int ramped = 0, stepped = 0;
+  for (int k = 1; k < K; k++) {
+    sum += 0.05 + (0.4 - 0.05) * u[11 + k - 1];
+    CHECK(times[k] == sum);
+    CHECK(speeds[k] == 0.0 + 1.0 * u[11 + M + k - 1]);
+    CHECK(headings[k] == -UC_PI + (UC_PI - -UC_PI) * u[11 + 2 * M + k - 1]);
+    const int r = u[11 + 3 * M + k - 1] < 0.5;
+    CHECK(ramps[k] == (r ? 0.0 + 0.3 * u[11 + 4 * M + k - 1] : 0.0));
+    ramped += r, stepped += !r;
+  }
+  CHECK(ramped > 3 && stepped > 3);
+  /* the command at times: in the first segment, at a start, in a ramp and past it */
+  double c[2];
+  uc_task_command_at(s, 0.0, c);
+  CHECK(c[0] == speeds[0] + (speeds[0] - speeds[0]) * 1.0 && c[1] == headings[0]);
+  int jr = 1;
+  while (!(ramps[jr] > 0.01)) jr++;
+  double tr = times[jr] + 0.5 * ramps[jr];
+  uc_task_command_at(s, tr, c);
+  double frac = (tr - times[jr]) / ramps[jr];
+  CHECK(c[0] == speeds[jr - 1] + (speeds[jr] - speeds[jr - 1]) * frac && c[1] == headings[jr]);
+  CHECK(fabs(c[0] - 0.5 * (speeds[jr - 1] + speeds[jr])) < 1e-12);
+  uc_task_command_at(s, times[jr], c);
+  CHECK(c[0] == speeds[jr - 1] && c[1] == headings[jr]); /* a ramp starts at the old speed */
+  if (times[jr] + 1.01 * ramps[jr] < times[jr + 1]) { /* past the ramp: the new speed */
+    uc_task_command_at(s, times[jr] + 1.01 * ramps[jr], c);
+    CHECK(c[0] == speeds[jr - 1] + (speeds[jr] - speeds[jr - 1]) * 1.0);
+  }
+  int js = 1;
+  while (ramps[js] > 0) js++;
+  uc_task_command_at(s, times[js], c); /* a step: the new speed at once */
+  CHECK(c[0] == speeds[js - 1] + (speeds[js] - speeds[js - 1]) * 1.0 && c[1] == headings[js]);
+  uc_task_command_at(s, 1e9, c);
+  CHECK(c[1] == headings[K - 1]);
+  /* the step: envs not reset take the command at (steps + 1) dt, a reset env keeps its own */
+  d.steps[1] = (int64_t)(times[js] / 1e-2 + 0.5) - 1;
+  double at[2], act[8] = {0};
+  uc_task_command_at(s, (double)(d.steps[1] + 1) * 1e-2, at);
+  float obs[2 * UC_TASK_NOBS_RIDE];
+  double rew[2];
+  uint8_t term[2], trunc[2], reset[2] = {0, 0};
+  d.command[0] = 7.0, d.command[1] = 8.0, reset[0] = 1;
+  CHECK(uc_task_step(&t, &b, &d, act, reset, NULL, obs, rew, term, trunc) == UC_OK);
+  CHECK(d.command[0] == 7.0 && d.command[1] == 8.0);
+  CHECK(d.command[2] == at[0] && d.command[3] == at[1] && obs[UC_TASK_NOBS_RIDE + 10] ==
+        (float)at[0]);
+  /* refused: the schedule config, and data without a schedule */
+  const double bad[][5] = {{0.0, 1.0, 0.0, 1.0, 0.5}, {2.0, 1.0, 0.0, 1.0, 0.5},
+                           {1.0, 2e6, 0.0, 1.0, 0.5}, {NAN, 1.0, 0.0, 1.0, 0.5},
+                           {1.0, INFINITY, 0.0, 1.0, 0.5}, {1.0, 2.0, -1.0, 1.0, 0.5},
+                           {1.0, 2.0, 2.0, 1.0, 0.5}, {1.0, 2.0, 0.0, INFINITY, 0.5},
+                           {1.0, 2.0, 0.0, NAN, 0.5}, {1.0, 2.0, 0.0, 1.0, 1.5},
+                           {1.0, 2.0, 0.0, 1.0, NAN}, {1.0, 2.0, 0.0, 1.0, -0.1}};
+  for (size_t k = 0; k < sizeof bad / sizeof bad[0]; k++) {
+    ucTask tb = ride_commands_task();
+    tb.segment[0] = bad[k][0], tb.segment[1] = bad[k][1];
+    tb.ramp[0] = bad[k][2], tb.ramp[1] = bad[k][3], tb.ramp_probability = bad[k][4];
+    CHECK(uc_task_check(&tb, b.nu) == UC_ERR_ARGUMENT);
+  }
+  ucTask tb = ride_commands_task();
+  tb.command_range[0] = 2.0; /* reversed speeds */
+  CHECK(uc_task_check(&tb, b.nu) == UC_ERR_ARGUMENT);
+  tb = ride_commands_task();
+  tb.kind = UC_TASK_RIDE; /* Ride itself does not read the schedule's fields */
+  tb.segment[0] = NAN;
+  CHECK(uc_task_check(&tb, b.nu) == UC_OK);
+  ucTaskData plain;
+  CHECK(uc_task_data_init(&plain, &tb, 2, b.nu) == UC_OK && plain.schedule == NULL);
+  CHECK(uc_task_step(&t, &b, &plain, act, NULL, NULL, obs, rew, term, trunc) ==
+        UC_ERR_ARGUMENT);
+  CHECK(uc_task_reset(&t, &b, &plain, 0, (ucUniform){table_next, &g}, 0) == UC_ERR_ARGUMENT);
+  uc_task_data_free(&plain);
+  uc_task_data_free(&d);
+  uc_batch_free(&b);
+}
+
+/* RideCommands: a NaN state in one env of a batch leaves the others' commands and rewards
+ * bit for bit as without it, and its own command still follows its schedule */
+static void test_task_schedule_nan_isolated(void)
+{
+  enum { N = 11, STEPS = 40 };
+  ucParams p = uc_default_params();
+  ucTask t = ride_commands_task();
+  t.init_noise = 0.02;
+  double cmd[2][N * 2], rew[2][N], r[N];
+  float obs[N * UC_TASK_NOBS_RIDE];
+  uint8_t term[N], trunc[N];
+  for (int run = 0; run < 2; run++) {
+    ucBatch b;
+    CHECK(batch_init(&b, N, &p, 1, UC_ACT_PATTERN2, 1e-2, 1, UC_SOLVER_DENSE, 1, NULL) ==
+          UC_OK);
+    ucTaskData d;
+    CHECK(uc_task_data_init(&d, &t, N, b.nu) == UC_OK);
+    static double u[N * 200];
+    for (int k = 0; k < N * 200; k++) u[k] = fmod(0.3 + 0.7548776662 * k, 1.0);
+    table_draws g = {u, 0};
+    for (size_t i = 0; i < N; i++)
+      CHECK(uc_task_reset(&t, &b, &d, i, (ucUniform){table_next, &g}, 0) == UC_OK);
+    if (run == 1) b.x[4 * UC_NX + UC_GAMMA] = NAN;
+    double act[N * 4] = {0};
+    for (int k = 0; k < STEPS; k++)
+      CHECK(uc_task_step(&t, &b, &d, act, NULL, NULL, obs, r, term, trunc) == UC_OK);
+    memcpy(cmd[run], d.command, sizeof cmd[run]);
+    memcpy(rew[run], r, sizeof r);
+    double at[2];
+    uc_task_command_at(d.schedule + 4 * UC_TASK_SCHEDULE, STEPS * 1e-2, at);
+    CHECK(d.command[8] == at[0] && d.command[9] == at[1]);
+    uc_task_data_free(&d);
+    uc_batch_free(&b);
+  }
+  for (int i = 0; i < N; i++) {
+    if (i == 4) continue;
+    CHECK(memcmp(&cmd[0][2 * i], &cmd[1][2 * i], 2 * sizeof(double)) == 0);
+    CHECK(memcmp(&rew[0][i], &rew[1][i], sizeof(double)) == 0);
+  }
+  CHECK(rew[1][4] == 0.0 || isnan(rew[1][4])); /* fallen: frozen, its reward not the others' */
+}
+
 /* uci_batch_step_then hands every env to `after` exactly once, in disjoint ranges, after it
  * stepped (frozen and resetting envs too), for any thread count and remainder */
 static void count_after(void* ctx, size_t lo, size_t hi)
@@ -1451,6 +1605,8 @@ int main(int argc, char** argv)
   run("task_lanes_match_one_env", test_task_lanes_match_one_env);
   run("batch_assemble", test_batch_assemble);
   run("task_reset", test_task_reset);
+  run("task_schedule", test_task_schedule);
+  run("task_schedule_nan_isolated", test_task_schedule_nan_isolated);
   run("batch_step_then", test_batch_step_then);
   run("lane_groups", test_lane_groups);
   run("isa_dispatch", test_isa_dispatch);
