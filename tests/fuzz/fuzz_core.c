@@ -141,6 +141,9 @@ static int finite(const double* x, int n)
   return 1;
 }
 
+/* an input whose first byte is this is a RideCommands schedule section (check_task_schedule) */
+#define UC_FUZZ_SCHEDULE 0xC5
+
 #define REQUIRE(cond)                                                              \
   do {                                                                             \
     if (!(cond)) {                                                                 \
@@ -904,10 +907,97 @@ static void check_batch(Reader* r, const ucModel* m, const double* xf, const dou
   uc_batch_free(&b);
 }
 
+/* a ucUniform of the input's bytes: 16-bit fractions in [0, 1) */
+static double reader_next(void* state)
+{
+  Reader* r = state;
+  unsigned lo = rd_u8(r), hi = rd_u8(r);
+  return (double)(lo | (hi << 8)) / 65536.0;
+}
+
+static int within(double v, double lo, double hi)
+{
+  double eps = 1e-12 * (1 + fabs(lo) + fabs(hi)); /* a + (b - a) u may round past b */
+  return isfinite(v) && v >= lo - eps && v <= hi + eps;
+}
+
+/* RideCommands under hostile configs (NaN, inf, huge, reversed segment, ramp, probability,
+ * command ranges): uc_task_check accepts exactly the documented ones; then the schedules
+ * drawn from the input are ordered and in their ranges, and each step gives every env not
+ * being reset its schedule's command at the step's end, finite, and leaves the others' */
+static void check_task_schedule(Reader* r)
+{
+  enum { K = UC_TASK_SEGMENTS };
+  ucTask t;
+  memset(&t, 0, sizeof t);
+  t.kind = UC_TASK_RIDE_COMMANDS, t.nobs = UC_TASK_NOBS_RIDE;
+  for (int k = 0; k < 6; k++) t.limit[k] = 10.0;
+  for (int k = 0; k < UC_TASK_MAX_OBS; k++) t.obs_high[k] = 50.0;
+  t.fall_roll = t.fall_pitch = 0.5, t.speed_scale = 2.0, t.heading_scale = 1.0;
+  t.init_noise = 0.01;
+  t.segment[0] = rd_value(r, 2.0), t.segment[1] = rd_value(r, 4.0);
+  t.ramp[0] = rd_value(r, 1.0), t.ramp[1] = rd_value(r, 3.0);
+  t.ramp_probability = rd_value(r, 1.0);
+  for (int k = 0; k < 4; k++) t.command_range[k] = rd_value(r, 2.0);
+  const double *sg = t.segment, *rp = t.ramp, *c = t.command_range;
+  int ok = sg[0] > 0 && sg[0] <= sg[1] && sg[1] <= UC_TASK_MAX_SEGMENT && rp[0] >= 0 &&
+           rp[0] <= rp[1] && isfinite(rp[1]) && t.ramp_probability >= 0 &&
+           t.ramp_probability <= 1 && finite(c, 4) && c[0] <= c[1] && c[2] <= c[3];
+  REQUIRE((uc_task_check(&t, 4) == UC_OK) == ok);
+  if (!ok) return;
+  const size_t n = 1 + rd_u8(r) % 9;
+  ucBatch b;
+  ucBatchDef def = uc_default_batch_def();
+  def.n = n, def.dt = 1e-2, def.threads = 1;
+  REQUIRE(uc_batch_init(&b, &def, NULL) == UC_OK);
+  ucTaskData d;
+  REQUIRE(uc_task_data_init(&d, &t, n, b.nu) == UC_OK);
+  for (size_t i = 0; i < n; i++) {
+    REQUIRE(uc_task_reset(&t, &b, &d, i, (ucUniform){reader_next, r}, 0) == UC_OK);
+    const double* s = d.schedule + i * UC_TASK_SCHEDULE;
+    REQUIRE(s[0] == 0 && s[3 * K] == 0);
+    for (int k = 1; k < K; k++) {
+      REQUIRE(isfinite(s[k]) && s[k] >= s[k - 1]);
+      REQUIRE(within(s[K + k], c[0], c[1]) && within(s[2 * K + k], c[2], c[3]));
+      REQUIRE(s[3 * K + k] == 0 || within(s[3 * K + k], rp[0], rp[1]));
+    }
+  }
+  double cmd[2], tt = rd_value(r, 100.0); /* any time, NaN and inf too: a finite command */
+  uc_task_command_at(d.schedule, tt, cmd);
+  REQUIRE(finite(cmd, 2));
+  double act[9 * 4] = {0}, before[9 * 2], rew[9];
+  float obs[9 * UC_TASK_NOBS_RIDE];
+  uint8_t reset[9], term[9], trunc[9];
+  int64_t steps[9];
+  for (int k = 0, nsteps = 1 + rd_u8(r) % 4; k < nsteps; k++) {
+    uint8_t mask = rd_u8(r);
+    for (size_t i = 0; i < n; i++) reset[i] = (uint8_t)((mask >> i) & 1);
+    for (size_t i = 0; i < n; i++) d.steps[i] += (int64_t)rd_u8(r) * 20; /* later segments */
+    memcpy(before, d.command, sizeof(double) * 2 * n);
+    memcpy(steps, d.steps, sizeof(int64_t) * n);
+    REQUIRE(uc_task_step(&t, &b, &d, act, reset, NULL, obs, rew, term, trunc) == UC_OK);
+    for (size_t i = 0; i < n; i++) {
+      if (reset[i]) {
+        REQUIRE(memcmp(before + 2 * i, d.command + 2 * i, 2 * sizeof(double)) == 0);
+        continue;
+      }
+      uc_task_command_at(d.schedule + i * UC_TASK_SCHEDULE, (double)(steps[i] + 1) * 1e-2, cmd);
+      REQUIRE(memcmp(cmd, d.command + 2 * i, sizeof cmd) == 0 && finite(cmd, 2));
+    }
+  }
+  uc_task_data_free(&d);
+  uc_batch_free(&b);
+}
+
 int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size);
 int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size)
 {
   Reader r = {data, size};
+  if (size > 0 && data[0] == UC_FUZZ_SCHEDULE) { /* the RideCommands section alone */
+    r.p++, r.n--;
+    check_task_schedule(&r);
+    return 0;
+  }
   ucModel m;
   if (!decode_model(&r, &m)) return 0;
   double x[UC_NX] = {0}, Q[UC_NQ] = {0}, u[6] = {0}; /* check_batch reads all 6 torques */

@@ -1,7 +1,7 @@
 """Writes the seed corpus of tests/fuzz/fuzz_core.c: one file per situation worth starting from.
 
 The byte layout is the harness's decoder (see fuzz_core.c): model changes, state, forces, dt,
-substeps. Run from the repository root: python tests/fuzz/make_corpus.py
+substeps; or, after a first byte 0xC5, a RideCommands schedule section. Run from the repository root: python tests/fuzz/make_corpus.py
 """
 
 import math
@@ -88,6 +88,32 @@ SEEDS = {
     "hanging": params([(36, (-9.81,))]) + assembled(0.1, 3.0) + torques(1, [0]) + timing(1e-2, 3),
     "zero_dt": params() + assembled() + torques(1, [0]) + bytes([1]) + zero() + bytes([0, 255, 2]),
 }
+
+
+def schedule(segment, ramp, probability, command_range=(0.0, 1.0, -math.pi, math.pi), n=3,
+             steps=4):
+    """A RideCommands section (first byte 0xC5): the schedule config as raw doubles, n envs,
+    their reset draws (bytes of a fixed pattern), a time, then steps (a reset mask and
+    step-count jumps each)."""
+    head = bytes([0xC5]) + b"".join(raw(v) for v in (*segment, *ramp, probability,
+                                                      *command_range))
+    draws = bytes((97 * k + 13) % 256 for k in range(n * 2 * (11 + 5 * 29)))
+    tail = raw(7.5) + bytes([steps - 1])
+    for k in range(steps):
+        tail += bytes([0b101 if k == 1 else 0]) + bytes([k * 3 % 7] * n)
+    return head + bytes([n - 1]) + draws + tail
+
+
+SEEDS.update({
+    "schedule_ok": schedule((0.05, 0.4), (0.0, 0.3), 0.5),
+    "schedule_steps_only": schedule((2.0, 4.0), (1.0, 3.0), 0.0, n=9),
+    "schedule_nan_segment": schedule((math.nan, math.nan), (1.0, 3.0), 0.5),
+    "schedule_inf_segment": schedule((math.inf, math.inf), (1.0, 3.0), 0.5),
+    "schedule_huge_segment": schedule((1e300, 1e300), (1.0, 3.0), 0.5),
+    "schedule_reversed": schedule((3.0, 2.0), (2.0, 1.0), 1.5),
+    "schedule_nan_ramp": schedule((2.0, 4.0), (math.nan, 1.0), math.nan),
+    "schedule_reversed_speeds": schedule((2.0, 4.0), (1.0, 3.0), 0.5, (1.0, 0.0, 0.0, 1.0)),
+})
 
 
 def main():
