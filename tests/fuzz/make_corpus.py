@@ -1,7 +1,8 @@
 """Writes the seed corpus of tests/fuzz/fuzz_core.c: one file per situation worth starting from.
 
 The byte layout is the harness's decoder (see fuzz_core.c): model changes, state, forces, dt,
-substeps; or, after a first byte 0xC5, a RideCommands schedule section. Run from the repository root: python tests/fuzz/make_corpus.py
+substeps; or, after a first byte 0xC5, a RideCommands schedule section. Run from the
+repository root: python tests/fuzz/make_corpus.py
 """
 
 import math

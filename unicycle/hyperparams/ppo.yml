@@ -6,7 +6,7 @@
 # a 64-64 MLP with initial log-std -0.5. Every registered id has an entry (rl-zoo3 would
 # otherwise train an id it does not know on 1 env without normalization, silently). The -v0
 # ids (actions in N m) get gymnasium's RescaleAction to a +-1 Box, which PPO's Gaussian policy
-# assumes: the same env as -v1 to the policy. Ride-v2 and Path-v1 take Ride-v1's budget
+# assumes: the same env as -v1 to the policy. RideCommands-v1 and Path-v1 take Ride-v1's budget
 # (commands that change, a path to follow: no tuned runs of their own yet).
 unicycle/Balance-v1: &unicycle-ppo
   n_envs: 16
@@ -27,7 +27,7 @@ unicycle/Ride-v1:
   <<: *unicycle-ppo
   n_timesteps: !!float 4e6
 
-unicycle/Ride-v2:
+unicycle/RideCommands-v1:
   <<: *unicycle-ppo
   n_timesteps: !!float 4e6
 
