@@ -36,8 +36,9 @@ class EnvBatch:
     What it holds: `batch` (the `unicycle.Batch`), `task_kernel` (the C task kernel over it,
     a `unicycle._core.Task`: one call per step, the resets' draws in another; it sets the
     batch's tilt limits to `fall_roll`, `fall_pitch`), `task_config` (the task's Python
-    configuration, a `tasks.Balance` or `tasks.Ride`: observation names and bounds, weights,
-    command ranges)."""
+    configuration, a `tasks.Task`: observation names and bounds, weights, command ranges,
+    and the hooks this calls around the kernel, which hold any per-env state the task keeps
+    in Python)."""
 
     def __init__(self, n, task="balance", actuation="pattern2", dt=0.01, frame_skip=1,
                  torque_limit=None, init_noise=0.05, init_rate_noise=0.1, random_crank=True,
@@ -164,8 +165,10 @@ class EnvBatch:
         own generator in this order: `init_noise * rng.uniform(-1, 1, 3)` (beta, gamma,
         alpha), `init_rate_noise * rng.uniform(-1, 1, 5)` (the five free rates),
         `rng.uniform(0, 2 pi)` (psi, with `random_crank`), then the task's command (Ride:
-        `rng.uniform(*speed_range)`, `rng.uniform(*heading_range)`), the same numbers to the
-        bit; the loops closed in C. With `randomize`, each env's parameters are drawn first."""
+        `rng.uniform(*speed_range)`, `rng.uniform(*heading_range)`; RideCommands: its schedule
+        next, `tasks.RideCommands`), the same numbers to the bit; the loops closed in C. Then
+        the task's `after_reset` hook (Path: the path). With `randomize`, each env's
+        parameters are drawn first."""
         if self.randomize:
             self._build(self._draw_params())
         self.task_kernel.reset(self.rngs)
