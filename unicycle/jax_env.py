@@ -104,10 +104,10 @@ class Env:
         self.nu, self.nobs = sim.nu, len(sim.task_config.obs_high())
         self.init_noise, self.init_rate_noise = sim.init_noise, sim.init_rate_noise
         self.random_crank = sim.random_crank
-        self.command_range = (getattr(sim.task_config, "speed_range", (0.0, 0.0)) +
-                              getattr(sim.task_config, "heading_range", (0.0, 0.0)))
-        self.params = jnp.asarray(sim.params.to_array())
         t = sim.task_config
+        k = t.kernel_options()   # Balance has no command and no tracking scales (unread)
+        self.command_range = tuple(k.get("command_range", (0.0, 0.0, 0.0, 0.0)))
+        self.params = jnp.asarray(sim.params.to_array())
         limit = np.zeros(6)
         limit[:self.nu] = sim.torque_limit
         high = np.zeros(13)
@@ -115,7 +115,8 @@ class Env:
         #: the C kernel's task (csrc/python/jax_ffi.c's "task" attribute)
         self.task_attr = tuple(float(v) for v in np.concatenate([
             [t.code, float(sim.normalized_actions)], limit, high,
-            [sim.fall_roll, sim.fall_pitch, t.effort_weight, t.speed_scale, t.heading_scale]]))
+            [sim.fall_roll, sim.fall_pitch, t.effort_weight, k.get("speed_scale", 1.0),
+             k.get("heading_scale", 1.0)]]))
         self._step_opts, _ = uj._step_options(self.dt, self.actuation, self.substeps,
                                               self.threads)
 
