@@ -187,6 +187,12 @@ def main(argv=None):
         print("gymnasium env layer (medians):")
         for r in rows:
             print("  " + bench_envs.describe(r))
+        from . import bench_tasks  # alone: python -m benchmarks.bench_tasks
+
+        res["tasks"] = bench_tasks.rows(quick)
+        print("tasks against Ride-v1 (medians of per-round ratios):")
+        for r in res["tasks"]:
+            print("  " + bench_tasks.describe(r))
     from . import bench_jacobians  # alone: python -m benchmarks.bench_jacobians
     res["jacobians"] = bench_jacobians.rows(quick)
     print(bench_jacobians.describe(res["jacobians"]))
