@@ -95,6 +95,14 @@ typedef uci_load_t* uci_load_fn;
 void uci_task_env(const ucTask* t, const ucModel* m, const double* x, const double* command,
                   const double* noise, float* obs, const double* u, int nu, double* reward);
 
+/* RideCommands' schedule (task_schedule.c): its config is one uc_task_check accepts (1/0);
+ * the schedule s (UC_TASK_SCHEDULE) after the command `first`, drawn from g as
+ * uc_task_reset documents; every env not being reset set to its schedule's command at the
+ * end of the coming step */
+int uci_task_schedule_ok(const ucTask* t);
+void uci_task_draw_schedule(const ucTask* t, const double* first, ucUniform g, double* s);
+void uci_task_follow_schedules(const ucBatch* b, ucTaskData* d, const uint8_t* reset);
+
 /* the 22-states of a group of lanes from their 12-states (assemble_lanes.h):
  * env l's model ms[l], 12-state ss[l], 22-state into xs[l] (zeros where
  * status[l] != UC_OK); pointers may repeat */

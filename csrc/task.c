@@ -3,7 +3,7 @@
  * documented in docs/rl.md, written once on the lanes' types in
  * task_lanes.h (W envs at a time in the batch, one lane for one env);
  * tests/env_reference.py restates them in NumPy and the tests hold the two
- * together. */
+ * together. RideCommands' schedule is task_schedule.c's. */
 #include "internal.h"
 
 #include <math.h>
@@ -21,16 +21,6 @@ static double clip(double v, double lo, double hi)
 static int positive(double v)
 {
   return v > 0 && isfinite(v);
-}
-
-/* RideCommands' schedule draws: every segment drawn is finite and the 29 lengths sum to a
- * finite time, so the schedule's times increase */
-static int schedule_ok(const ucTask* t)
-{
-  const double *s = t->segment, *r = t->ramp, *c = t->command_range;
-  return s[0] > 0 && s[0] <= s[1] && s[1] <= UC_TASK_MAX_SEGMENT && r[0] >= 0 && r[0] <= r[1] &&
-         isfinite(r[1]) && t->ramp_probability >= 0 && t->ramp_probability <= 1 &&
-         c[0] <= c[1] && c[2] <= c[3];
 }
 
 ucStatus uc_task_check(const ucTask* t, int nu)
@@ -54,7 +44,7 @@ ucStatus uc_task_check(const ucTask* t, int nu)
     return UC_ERR_ARGUMENT;
   for (int k = 0; k < 4; k++)
     if (!isfinite(t->command_range[k])) return UC_ERR_ARGUMENT;
-  if (t->kind == UC_TASK_RIDE_COMMANDS && !schedule_ok(t)) return UC_ERR_ARGUMENT;
+  if (t->kind == UC_TASK_RIDE_COMMANDS && !uci_task_schedule_ok(t)) return UC_ERR_ARGUMENT;
   return UC_OK;
 }
 
@@ -165,29 +155,6 @@ static void finish(void* arg, size_t lo, size_t hi)
   if (full < hi) uci_lanes_for(lanes, (int)(hi - full))->task(arg, full, hi);
 }
 
-void uc_task_command_at(const double* schedule, double t, double* command)
-{
-  const double *times = schedule, *speeds = times + UC_TASK_SEGMENTS,
-               *headings = speeds + UC_TASK_SEGMENTS, *ramps = headings + UC_TASK_SEGMENTS;
-  int j = 0; /* the times never decrease: the last one <= t */
-  while (j + 1 < UC_TASK_SEGMENTS && times[j + 1] <= t) j++;
-  double prev = speeds[j > 0 ? j - 1 : 0], frac = 1.0;
-  if (ramps[j] > 0) frac = clip((t - times[j]) / ramps[j], 0.0, 1.0);
-  /* prev + (s - prev) 1 even for a step: NumPy's expression, its bits */
-  command[0] = prev + (speeds[j] - prev) * frac;
-  command[1] = headings[j];
-}
-
-/* RideCommands: the commands at the end of the coming step, envs being reset kept */
-static void follow_schedules(const ucBatch* b, ucTaskData* d, const uint8_t* reset)
-{
-  const double dt = b->spec.dt;
-  for (size_t i = 0; i < b->n; i++)
-    if (!(reset && reset[i]))
-      uc_task_command_at(d->schedule + i * UC_TASK_SCHEDULE, (double)(d->steps[i] + 1) * dt,
-                         d->command + i * UC_TASK_NCMD);
-}
-
 ucStatus uc_task_step(const ucTask* t, ucBatch* b, ucTaskData* d, const double* actions,
                       const uint8_t* reset, const double* noise, float* obs, double* reward,
                       uint8_t* terminated, uint8_t* truncated)
@@ -200,7 +167,7 @@ ucStatus uc_task_step(const ucTask* t, ucBatch* b, ucTaskData* d, const double* 
     ucStatus st = uc_task_load(t, b, actions, NULL);
     if (st != UC_OK) return st;
   }
-  if (scheduled) follow_schedules(b, d, reset);
+  if (scheduled) uci_task_follow_schedules(b, d, reset);
   /* the one fall test is the step's (step.c): with the task's limits */
   b->spec.gamma_max = t->fall_roll;
   b->spec.beta_max = t->fall_pitch;
@@ -214,32 +181,6 @@ ucStatus uc_task_step(const ucTask* t, ucBatch* b, ucTaskData* d, const double* 
 static double symmetric(ucUniform g)
 {
   return -1.0 + 2.0 * g.next(g.state);
-}
-
-/* a + (b - a) u for n draws u, as NumPy's Generator.uniform(a, b, n) */
-static void uniforms(ucUniform g, const double* ab, int n, double* out)
-{
-  const double a = ab[0], w = ab[1] - ab[0];
-  for (int k = 0; k < n; k++) out[k] = a + w * g.next(g.state);
-}
-
-/* RideCommands' schedule s (UC_TASK_SCHEDULE) after the first command: the draws of
- * uc_task_reset's documentation, in that order */
-static void draw_schedule(const ucTask* t, const double* first, ucUniform g, double* s)
-{
-  enum { K = UC_TASK_SEGMENTS, M = UC_TASK_SEGMENTS - 1 };
-  double *times = s, *speeds = s + K, *headings = s + 2 * K, *ramps = s + 3 * K, ramped[M];
-  const double one[2] = {0.0, 1.0};
-  uniforms(g, t->segment, M, times + 1); /* the lengths, summed in place below */
-  uniforms(g, t->command_range, M, speeds + 1);
-  uniforms(g, t->command_range + 2, M, headings + 1);
-  uniforms(g, one, M, ramped);
-  uniforms(g, t->ramp, M, ramps + 1);
-  times[0] = 0.0, speeds[0] = first[0], headings[0] = first[1], ramps[0] = 0.0;
-  for (int k = 1; k < K; k++) {
-    times[k] += times[k - 1]; /* np.cumsum: left to right */
-    if (!(ramped[k - 1] < t->ramp_probability)) ramps[k] = 0.0;
-  }
 }
 
 ucStatus uc_task_reset(const ucTask* t, ucBatch* b, ucTaskData* d, size_t i, ucUniform g,
@@ -264,7 +205,7 @@ ucStatus uc_task_reset(const ucTask* t, ucBatch* b, ucTaskData* d, size_t i, ucU
     command[0] = c[0] + (c[1] - c[0]) * v;
     command[1] = c[2] + (c[3] - c[2]) * h;
   }
-  if (scheduled) draw_schedule(t, command, g, d->schedule + i * UC_TASK_SCHEDULE);
+  if (scheduled) uci_task_draw_schedule(t, command, g, d->schedule + i * UC_TASK_SCHEDULE);
   /* the loops closed at the drawn coordinates, the dependent rates completed */
   const ucModel* m = uci_model_of(b, i);
   double x[UC_NX];
