@@ -101,15 +101,14 @@ def test_the_kernel_schedule_is_the_numpy_draw():
         assert same_bits(sim.schedule[i], np.array(want))
         assert same_bits(rng.bit_generator.state["state"]["state"],
                          sim.rngs[i].bit_generator.state["state"]["state"])
-    t = np.array([0.0, 0.37, 2.5])
-    got = np.zeros((3, 2))
-    for i in range(3):    # the kernel's command at those times, one step from each
-        sim.steps[i] = int(round(t[i] / sim.control_dt)) - 1
+    # the kernel's command after a step from steps k: the schedule's at (k + 1) dt, for a
+    # time in the first segment, one within SHORT's segments and one past the last start
+    sim.steps[:] = [0, 36, 100_000]
     sim.step(np.zeros((3, 4)))
     want = ref.command_at(tuple(sim.schedule[:, j] for j in range(4)),
-                          (sim.steps) * sim.control_dt)
-    got[:] = sim.command
-    assert same_bits(got, want)
+                          np.array([1, 37, 100_001]) * sim.control_dt)
+    assert same_bits(sim.command, want)
+    assert sim.command[2, 1] == sim.schedule[2, 2, -1]    # the last segment's heading
 
 
 @pytest.mark.parametrize("vector", [False, True])
