@@ -151,6 +151,7 @@ NAN, INF = math.nan, math.inf
     ("unicycle/RideCommands-v1", {"ramp_probability": 1.5}, ValueError, "ramp_probability: .*<= 1"),
     ("unicycle/RideCommands-v1", {"ramp_probability": -0.1}, ValueError, "ramp_probability: "),
     ("unicycle/RideCommands-v1", {"ramp_probability": None}, TypeError, "ramp_probability: "),
+    ("unicycle/RideCommands-v1", {"ramp_probability": True}, TypeError, "ramp_probability: "),
     ("unicycle/RideCommands-v1", {"speed_range": (2.0, 1.0)}, ValueError, "speed_range: "),
     ("unicycle/RideCommands-v1", {"heading_range": (0.0, NAN)}, ValueError, "heading_range: "),
     # Path

@@ -57,7 +57,7 @@ def option_pair(v, name, low=0.0, strict=True, ordered=True, high=math.inf):
 def option_number(v, name, low=0.0, high=math.inf, strict=False):
     """A number option as a float, refused by name unless finite, >= low (> low when
     `strict`) and <= high"""
-    if isinstance(v, (str, bytes)):
+    if isinstance(v, (str, bytes, bool, np.bool_)):
         raise TypeError(f"{name}: expected a number, got {v!r}")
     try:
         f = float(v)
@@ -122,7 +122,9 @@ class Balance(Task):
     ``tilt_cost = 0.5 (gamma / fall_roll)^2 + 0.5 (beta / fall_pitch)^2`` (0 upright, 1 at
     the fall limits) and ``effort_cost`` is the mean of the squared torques as fractions of
     their limits (0 .. 1). Alive is worth more than dying, so there is no incentive to end an
-    episode."""
+    episode.
+
+    Accepted options: `effort_weight` (finite, >= 0)."""
 
     name = "Balance"
     code = _core.TASK_BALANCE
