@@ -483,7 +483,8 @@ ucStatus uc_task_load_f32(const ucTask* t, ucBatch* b, const float* actions, siz
  * whose reset flag is set returns its reset observation, reward 0 and neither
  * flag. RideCommands: before the step, each env not being reset takes the command of
  * its schedule at the step's end, (steps + 1) dt (uc_task_command_at); a reset env
- * keeps its drawn one. Nothing is stepped when an action is not finite: UC_ERR_NONFINITE, the
+ * keeps its drawn one (a function of steps alone: an interrupted step's envs left
+ * unstepped get the same command again from the next step). Nothing is stepped when an action is not finite: UC_ERR_NONFINITE, the
  * only status besides UC_ERR_ARGUMENT and UC_ERR_INTERRUPTED (b->interrupt: whole
  * blocks of envs stepped and finished, the others untouched). */
 ucStatus uc_task_step(const ucTask* t, ucBatch* b, ucTaskData* d, const double* actions,
