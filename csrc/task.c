@@ -1,9 +1,9 @@
-/* task.c -- the RL tasks (Balance, Ride) next to the batch step: actions to
+/* task.c -- the RL tasks (Balance, Ride, RideCommands) next to the batch step: actions to
  * torques, observations, rewards and falls. The formulas are the ones
  * documented in docs/rl.md, written once on the lanes' types in
  * task_lanes.h (W envs at a time in the batch, one lane for one env);
  * tests/env_reference.py restates them in NumPy and the tests hold the two
- * together. */
+ * together. RideCommands' schedule is task_schedule.c's. */
 #include "internal.h"
 
 #include <math.h>
@@ -27,7 +27,8 @@ ucStatus uc_task_check(const ucTask* t, int nu)
 {
   if (!t || nu < 1 || nu > 6) return UC_ERR_ARGUMENT;
   if (!((t->kind == UC_TASK_BALANCE && t->nobs == UC_TASK_NOBS_BALANCE) ||
-        (t->kind == UC_TASK_RIDE && t->nobs == UC_TASK_NOBS_RIDE)))
+        (t->kind == UC_TASK_RIDE && t->nobs == UC_TASK_NOBS_RIDE) ||
+        (t->kind == UC_TASK_RIDE_COMMANDS && t->nobs == UC_TASK_NOBS_RIDE)))
     return UC_ERR_ARGUMENT;
   for (int k = 0; k < nu; k++)
     if (!positive(t->limit[k])) return UC_ERR_ARGUMENT;
@@ -43,16 +44,19 @@ ucStatus uc_task_check(const ucTask* t, int nu)
     return UC_ERR_ARGUMENT;
   for (int k = 0; k < 4; k++)
     if (!isfinite(t->command_range[k])) return UC_ERR_ARGUMENT;
+  if (t->kind == UC_TASK_RIDE_COMMANDS && !uci_task_schedule_ok(t)) return UC_ERR_ARGUMENT;
   return UC_OK;
 }
 
-ucStatus uc_task_data_init(ucTaskData* d, size_t n, int nu)
+ucStatus uc_task_data_init(ucTaskData* d, const ucTask* t, size_t n, int nu)
 {
   memset(d, 0, sizeof *d);
-  if (n == 0 || nu < 1 || nu > 6) return UC_ERR_ARGUMENT;
+  if (!t || n == 0 || nu < 1 || nu > 6) return UC_ERR_ARGUMENT;
+  const int scheduled = t->kind == UC_TASK_RIDE_COMMANDS;
   d->command = calloc(n, UC_TASK_NCMD * sizeof(double));
   d->steps = calloc(n, sizeof(int64_t));
-  if (!d->command || !d->steps) {
+  if (scheduled) d->schedule = calloc(n, UC_TASK_SCHEDULE * sizeof(double));
+  if (!d->command || !d->steps || (scheduled && !d->schedule)) {
     uc_task_data_free(d);
     return UC_ERR_MEMORY;
   }
@@ -64,6 +68,7 @@ void uc_task_data_free(ucTaskData* d)
 {
   free(d->command);
   free(d->steps);
+  free(d->schedule);
   memset(d, 0, sizeof *d);
 }
 
@@ -154,12 +159,15 @@ ucStatus uc_task_step(const ucTask* t, ucBatch* b, ucTaskData* d, const double* 
                       const uint8_t* reset, const double* noise, float* obs, double* reward,
                       uint8_t* terminated, uint8_t* truncated)
 {
-  if (!t || !b || !b->x || !d || d->n != b->n || !obs || !reward || !terminated || !truncated)
+  const int scheduled = t && t->kind == UC_TASK_RIDE_COMMANDS;
+  if (!t || !b || !b->x || !d || d->n != b->n || !obs || !reward || !terminated || !truncated ||
+      (scheduled && !d->schedule))
     return UC_ERR_ARGUMENT;
   if (actions) {
     ucStatus st = uc_task_load(t, b, actions, NULL);
     if (st != UC_OK) return st;
   }
+  if (scheduled) uci_task_follow_schedules(b, d, reset);
   /* the one fall test is the step's (step.c): with the task's limits */
   b->spec.gamma_max = t->fall_roll;
   b->spec.beta_max = t->fall_pitch;
@@ -178,7 +186,10 @@ static double symmetric(ucUniform g)
 ucStatus uc_task_reset(const ucTask* t, ucBatch* b, ucTaskData* d, size_t i, ucUniform g,
                        int next_step)
 {
-  if (!t || !b || !b->x || !d || d->n != b->n || i >= b->n || !g.next) return UC_ERR_ARGUMENT;
+  const int scheduled = t && t->kind == UC_TASK_RIDE_COMMANDS;
+  if (!t || !b || !b->x || !d || d->n != b->n || i >= b->n || !g.next ||
+      (scheduled && !d->schedule))
+    return UC_ERR_ARGUMENT;
   /* the draws in their order: beta, gamma, alpha; the five free rates; psi;
    * the command (each product as NumPy's, so the same bits) */
   double z[UC_NZ] = {0}; /* psi, alpha, gamma, beta, eta = 0, their rates */
@@ -188,12 +199,13 @@ ucStatus uc_task_reset(const ucTask* t, ucBatch* b, ucTaskData* d, size_t i, ucU
   for (int r = 0; r < UC_NFREE; r++) z[5 + r] = t->init_rate_noise * symmetric(g);
   z[0] = t->random_crank ? UC_TWO_PI * g.next(g.state) : 0.0;
   double* command = d->command + i * UC_TASK_NCMD;
-  if (t->kind == UC_TASK_RIDE) {
+  if (t->kind != UC_TASK_BALANCE) {
     const double* c = t->command_range;
     double v = g.next(g.state), h = g.next(g.state);
     command[0] = c[0] + (c[1] - c[0]) * v;
     command[1] = c[2] + (c[3] - c[2]) * h;
   }
+  if (scheduled) uci_task_draw_schedule(t, command, g, d->schedule + i * UC_TASK_SCHEDULE);
   /* the loops closed at the drawn coordinates, the dependent rates completed */
   const ucModel* m = uci_model_of(b, i);
   double x[UC_NX];
