@@ -303,14 +303,7 @@ struct ucPlan {
   double* zt, *ut, *ft;  /* line-search trial */
   double* work;          /* Riccati: P, p, K, k */
   ucPlanKKT* kkt;        /* NULL unless a SuiteSparse solver was asked for */
-  int iter;              /* iterations done by the last uc_plan_solve (-1: no iterate yet) */
-  int converged;         /* 1 when the last solve met tol */
-  double cost;           /* cost with barrier at the iterate */
-  double defect;         /* max |F(z_k, u_k) - z_{k+1}| */
-  double step;           /* max |Newton step| of the last iteration (before its line search) */
-  double alpha;          /* step length of the last iteration */
-  double kkt_error;      /* componentwise backward error of the last Newton step's KKT
-                          * solve (inf: no factorization); UC_ERR_SOLVE above 1e-8 */
+  ucPlanReport report;   /* the last uc_plan_solve's (report.iter -1: no iterate yet) */
   double* dxy, *dxyt;    /* each step's displacement of x0, y0 (N x 2), of the iterate
                           * and of the trial: the positions of the final x */
   const ucInterrupt* interrupt; /* NULL, or polled between steps of the horizon's

@@ -70,8 +70,8 @@ ucStatus uc_plan_init(ucPlan* d, const ucPlanProblem* p)
       return UC_ERR_MEMORY;
     }
   }
-  d->kkt_error = NAN;
-  d->iter = -1; /* no iterate yet: the first solve starts from z_k = z_0, u = 0 */
+  d->report.kkt_error = NAN;
+  d->report.iter = -1; /* no iterate yet: the first solve starts from z_k = z_0, u = 0 */
   return UC_OK;
 }
 
@@ -267,7 +267,7 @@ ucStatus uc_plan_solve(const ucModel* m, const ucPlanProblem* p, ucPlan* d, cons
     return UC_ERR_ARGUMENT;
   if ((p->solver != UC_PLAN_RICCATI) && !d->kkt) return UC_ERR_ARGUMENT;
   uci_plan_kkt_join(d->kkt); /* an interrupted solve's factorization, still running */
-  d->kkt_error = NAN;
+  d->report.kkt_error = NAN;
   if (!x0 || !ucu_all_finite(x0, UC_NX)) return UC_ERR_NONFINITE;
   const int N = p->N, nu = d->nu;
   double z0[UC_NZ];
@@ -275,13 +275,13 @@ ucStatus uc_plan_solve(const ucModel* m, const ucPlanProblem* p, ucPlan* d, cons
   /* an infeasible start: the barrier has no interior there */
   if (!(fabs(z0[IZ_GAMMA]) < p->tilt_max && fabs(z0[IZ_BETA]) < p->tilt_max))
     return UC_ERR_ARGUMENT;
-  if (d->iter < 0) {
+  if (d->report.iter < 0) {
     for (int k = 0; k <= N; k++) memcpy(d->z + k * UC_NZ, z0, sizeof z0);
     memset(d->u, 0, sizeof(double) * (size_t)N * nu);
     memset(d->lam, 0, sizeof(double) * (size_t)N * UC_NZ);
   }
   if (!ucu_all_finite(d->z, (N + 1) * UC_NZ) || !ucu_all_finite(d->u, N * nu)) {
-    d->iter = -1;
+    d->report.iter = -1;
     return UC_ERR_NONFINITE;
   }
   memcpy(d->z, z0, sizeof z0);
@@ -306,10 +306,10 @@ ucStatus uc_plan_solve(const ucModel* m, const ucPlanProblem* p, ucPlan* d, cons
   double* xt = d->work + uci_riccati_size(N, nu);
   memcpy(xt, d->x, sizeof(double) * UC_NX);
   double nu_merit = 1;
-  d->iter = 0, d->converged = 0, d->alpha = 0, d->step = INFINITY, d->kkt_error = NAN;
-  d->defect = linf, d->cost = objective(p, nu, d->z, d->u);
+  d->report.iter = 0, d->report.converged = 0, d->report.alpha = 0, d->report.step = INFINITY, d->report.kkt_error = NAN;
+  d->report.defect = linf, d->report.cost = objective(p, nu, d->z, d->u);
   for (int it = 0; it < max_iter; it++) {
-    d->kkt_error = NAN; /* set by the Newton step: NaN says a failure came before it */
+    d->report.kkt_error = NAN; /* set by the Newton step: NaN says a failure came before it */
     st = linearize(m, p, d, &stop);
     if (st == UC_OK) st = uci_plan_newton_step(p, d, p->solver, &stop);
     if (st != UC_OK) return st;
@@ -330,11 +330,11 @@ ucStatus uc_plan_solve(const ucModel* m, const ucPlanProblem* p, ucPlan* d, cons
     double slope = gdw - nu_merit * l1;
     /* converged: feasible, and the Newton step, or the decrease it predicts
      * (the Newton decrement), is negligible */
-    if (linf < p->tol && (smax < p->tol || fabs(gdw) < 1e-10 * (1 + fabs(d->cost)))) {
-      d->step = smax, d->converged = 1;
+    if (linf < p->tol && (smax < p->tol || fabs(gdw) < 1e-10 * (1 + fabs(d->report.cost)))) {
+      d->report.step = smax, d->report.converged = 1;
       break;
     }
-    double phi0 = d->cost + nu_merit * l1;
+    double phi0 = d->report.cost + nu_merit * l1;
     double a = max_step(p, d);
     int accepted = 0;
     double l1t = 0, linft = 0;
@@ -348,14 +348,14 @@ ucStatus uc_plan_solve(const ucModel* m, const ucPlanProblem* p, ucPlan* d, cons
       if (!isfinite(Jt)) continue;
       if (!line_search || Jt + nu_merit * l1t <= phi0 + ARMIJO * a * fmin(slope, 0)) {
         accepted = 1;
-        d->cost = Jt;
+        d->report.cost = Jt;
         break;
       }
     }
-    d->iter = it + 1;
+    d->report.iter = it + 1;
     if (!accepted) {
       /* no acceptable step: the iterate stays; a stall, not a plan */
-      d->alpha = 0;
+      d->report.alpha = 0;
       return UC_OK;
     }
     swap(&d->z, &d->zt), swap(&d->u, &d->ut), swap(&d->f, &d->ft), swap(&d->dxy, &d->dxyt);
@@ -364,7 +364,7 @@ ucStatus uc_plan_solve(const ucModel* m, const ucPlanProblem* p, ucPlan* d, cons
     memcpy(xs, xt, sizeof(double) * (size_t)(N + 1) * UC_NX);
     for (int i = 0; i < N * UC_NZ; i++) d->lam[i] += a * (d->dlam[i] - d->lam[i]);
     l1 = l1t, linf = linft;
-    d->alpha = a, d->step = smax, d->defect = linf;
+    d->report.alpha = a, d->report.step = smax, d->report.defect = linf;
   }
   /* positions: x0, y0 advanced by each step's displacement (the evaluation's) */
   double px = x0[UC_X0], py = x0[UC_Y0];

@@ -25,9 +25,7 @@ ucPlanView uc_plan_view(const ucPlan* d)
 {
   return (ucPlanView){.N = d->N, .nu = d->nu, .nkkt = d->nkkt, .z = d->z, .u = d->u,
                       .lam = d->lam, .x = d->x, .dz = d->dz, .du = d->du, .dlam = d->dlam,
-                      .iter = d->iter, .converged = d->converged, .cost = d->cost,
-                      .defect = d->defect, .step = d->step, .alpha = d->alpha,
-                      .kkt_error = d->kkt_error};
+                      .report = d->report};
 }
 
 ucStatus uc_plan_guess(ucPlan* d, const double* z, const double* u)
@@ -37,7 +35,7 @@ ucStatus uc_plan_guess(ucPlan* d, const double* z, const double* u)
   else uci_plan_kkt_forget(d->kkt); /* cold: KLU's pivots too, as a new plan's */
   if (z) memcpy(d->z, z, sizeof(double) * (size_t)(d->N + 1) * UC_NZ);
   if (u) memcpy(d->u, u, sizeof(double) * (size_t)d->N * (size_t)d->nu);
-  d->iter = z ? 0 : -1; /* -1: uc_plan_solve fills z, u, lam from its x0 */
+  d->report.iter = z ? 0 : -1; /* -1: uc_plan_solve fills z, u, lam from its x0 */
   return UC_OK;
 }
 

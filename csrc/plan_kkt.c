@@ -28,7 +28,7 @@
 /* the Newton step's accuracy (every solver): a componentwise backward error above
  * UC_PLAN_REFINE_FROM gets up to UC_PLAN_REFINE_STEPS steps of iterative refinement
  * (LDL, KLU), and one still above UC_PLAN_KKT_TOL is a failed solve (UC_ERR_SOLVE,
- * d->kkt_error says by how much). KLU refactors with the old pivots while its
+ * d->report.kkt_error says by how much). KLU refactors with the old pivots while its
  * reciprocal condition estimate stays above UC_PLAN_KLU_RCOND, and a fresh
  * factorization below UC_PLAN_KLU_RCOND_MIN is singular. */
 #define UC_PLAN_KKT_TOL 1e-8
@@ -418,11 +418,11 @@ static ucStatus sparse_step_interruptibly(ucPlanKKT* s, const ucPlan* d, int klu
  * one, still computing, writes nothing of d) */
 static ucStatus solve_sparse(ucPlan* d, int klu, uciStop* stop)
 {
-  d->kkt_error = INFINITY;
+  d->report.kkt_error = INFINITY;
   double err = INFINITY;
   ucStatus st = sparse_step_interruptibly(d->kkt, d, klu, stop, &err);
   if (st == UC_ERR_INTERRUPTED) return st;
-  d->kkt_error = err;
+  d->report.kkt_error = err;
   if (st == UC_OK) scatter(d, d->kkt->x);
   return st;
 }
@@ -477,7 +477,7 @@ static double riccati_backward_error(const ucPlan* d)
 /* Riccati: the value function 1/2 dz'P dz + p'dz of dz_k, backwards */
 static ucStatus solve_riccati(ucPlan* d, uciStop* stop)
 {
-  d->kkt_error = INFINITY;
+  d->report.kkt_error = INFINITY;
   const int N = d->N, nu = d->nu;
   double* P = d->work;                        /* (N+1) x UCI_NZZ (uci_riccati_size) */
   double* pv = P + (size_t)(N + 1) * UCI_NZZ; /* (N+1) x UC_NZ */
@@ -586,8 +586,8 @@ static ucStatus solve_riccati(ucPlan* d, uciStop* stop)
   }
   if (!ucu_all_finite(d->dz, (N + 1) * UC_NZ) || !ucu_all_finite(d->du, N * nu))
     return UC_ERR_SOLVE;
-  d->kkt_error = riccati_backward_error(d);
-  return d->kkt_error <= UC_PLAN_KKT_TOL ? UC_OK : UC_ERR_SOLVE;
+  d->report.kkt_error = riccati_backward_error(d);
+  return d->report.kkt_error <= UC_PLAN_KKT_TOL ? UC_OK : UC_ERR_SOLVE;
 }
 
 ucStatus uci_plan_newton_step(const ucPlanProblem* p, ucPlan* d, ucPlanSolver solver,

@@ -705,10 +705,8 @@ void uc_plan_delete(ucPlan* d);
  * 22-states of z, (N+1) x UC_NX, x0 = y0 = 0), the last Newton step dz, du, dlam (the
  * same sizes as z, u, lam), all pointing into d until uc_plan_delete, and the last
  * uc_plan_solve's report */
-typedef struct ucPlanView {
-  int N, nu;
-  int nkkt;                /* KKT dimension N (nu + 2 UC_NZ) */
-  const double *z, *u, *lam, *x, *dz, *du, *dlam;
+/* what the last solve reports (ucPlan keeps one; uc_plan_view shows it) */
+typedef struct ucPlanReport {
   int iter;                /* iterations done (-1: no iterate yet) */
   int converged;           /* 1 when the last solve met tol */
   double cost;             /* cost with barrier at the iterate */
@@ -717,6 +715,13 @@ typedef struct ucPlanView {
   double alpha;            /* step length of the last iteration */
   double kkt_error;        /* componentwise backward error of the last Newton step's KKT
                             * solve (inf: no factorization); UC_ERR_SOLVE above 1e-8 */
+} ucPlanReport;
+
+typedef struct ucPlanView {
+  int N, nu;
+  int nkkt;                /* KKT dimension N (nu + 2 UC_NZ) */
+  const double *z, *u, *lam, *x, *dz, *du, *dlam;
+  ucPlanReport report;
 } ucPlanView;
 ucPlanView uc_plan_view(const ucPlan* d);
 

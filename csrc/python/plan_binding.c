@@ -84,7 +84,8 @@ static ucStatus f_solve(ucpCall* c)
   uc_plan_interrupt(b->d, NULL);
   if (o[0] == UC_ERR_INTERRUPTED) return UC_ERR_INTERRUPTED; /* KeyboardInterrupt raised */
   ucPlanView d = uc_plan_view(b->d);
-  double info[] = {d.iter, d.converged, d.cost, d.defect, d.step, d.alpha, d.kkt_error};
+  const ucPlanReport* r = &d.report;
+  double info[] = {r->iter, r->converged, r->cost, r->defect, r->step, r->alpha, r->kkt_error};
   memcpy(c->o[1], d.u, sizeof(double) * (size_t)d.nu); /* the torque an MPC applies */
   return memcpy(o + 1, info, sizeof info), UC_OK;
 }
@@ -135,7 +136,7 @@ static ucStatus f_newton(ucpCall* c)
 {
   BOX;
   ucStatus st = UC_OK;
-  if (uc_plan_view(b->d).iter < 0) {
+  if (uc_plan_view(b->d).report.iter < 0) {
     c->err = PyExc_RuntimeError;
     c->why = "plan_newton: solve first";
     return UC_ERR_ARGUMENT;

@@ -695,7 +695,7 @@ static void test_plan_solvers_agree(void)
   if (!d) return;
   double x0[UC_NX];
   paper_state(&m, x0);
-  CHECK(uc_plan_solve(&m, &p, d, x0, 2, 1) == UC_OK && uc_plan_view(d).iter == 2);
+  CHECK(uc_plan_solve(&m, &p, d, x0, 2, 1) == UC_OK && uc_plan_view(d).report.iter == 2);
   CHECK(uc_plan_linearize(&m, &p, d) == UC_OK);
   int n = 30 * 4, nz = (30 + 1) * UC_NZ;
   double ref_u[120], ref_z[310], ref_l[300];
@@ -749,7 +749,7 @@ static void test_plan_converges(void)
   paper_state(&m, x0);
   CHECK(uc_plan_solve(&m, &p, d, x0, 40, 1) == UC_OK);
   ucPlanView v = uc_plan_view(d);
-  CHECK(v.converged && v.defect < 1e-8 && v.N == 50 && v.nu == 4);
+  CHECK(v.report.converged && v.report.defect < 1e-8 && v.N == 50 && v.nu == 4);
   for (int k = 0; k < 50; k++)
     for (int i = 0; i < 4; i++) CHECK(fabs(v.u[k * 4 + i]) < p.u_max[i]);
   for (int k = 0; k <= 50; k++)
@@ -894,7 +894,7 @@ static void test_plan_interrupt_handoff(void)
     uc_plan_interrupt(d, &in);
     CHECK(solve_until_interrupted(&m, &p, d, x0, &bp));
     CHECK(bp.busy_polls == 1 && uci_plan_kkt_busy(d->kkt)); /* stopped in the Newton step */
-    int iter = uc_plan_view(d).iter;
+    int iter = uc_plan_view(d).report.iter;
     CHECK(iter >= 0 && ucu_all_finite(d->z, nz) && ucu_all_finite(d->u, nu));
     /* again, cold, without the interrupt: joins first, then as a fresh plan */
     uc_plan_interrupt(d, NULL);
@@ -902,12 +902,12 @@ static void test_plan_interrupt_handoff(void)
     CHECK(uc_plan_solve(&m, &p, d, x0, 3, 1) == UC_OK);
     CHECK(uc_plan_solve(&m, &p, fresh, x0, 3, 1) == UC_OK);
     ucPlanView a = uc_plan_view(d), b = uc_plan_view(fresh);
-    CHECK(a.iter == 3 && b.iter == 3);
+    CHECK(a.report.iter == 3 && b.report.iter == 3);
     CHECK(!memcmp(a.z, b.z, sizeof(double) * (size_t)nz) &&
           !memcmp(a.u, b.u, sizeof(double) * (size_t)nu) &&
           !memcmp(a.lam, b.lam, sizeof(double) * (size_t)N * UC_NZ) &&
-          !memcmp(a.x, b.x, sizeof(double) * (size_t)(N + 1) * UC_NX) && a.cost == b.cost &&
-          a.kkt_error == b.kkt_error);
+          !memcmp(a.x, b.x, sizeof(double) * (size_t)(N + 1) * UC_NX) && a.report.cost == b.report.cost &&
+          a.report.kkt_error == b.report.kkt_error);
     /* interrupted again (cold: a warm start may converge before its first such poll); fork()
      * waits for the helper thread to finish its step (a child has no thread to join): the
      * child's next solve, cold, equals the fresh plan's */
@@ -958,7 +958,7 @@ static void test_plan_stage_references(void)
   CHECK(uc_plan_solve(&m, &p, a, x0, 3, 1) == UC_OK);
   CHECK(uc_plan_solve(&m, &q, b, x0, 3, 1) == UC_OK);
   CHECK(memcmp(va.u, vb.u, sizeof(double) * N * 4) == 0 &&
-        uc_plan_view(a).cost == uc_plan_view(b).cost);
+        uc_plan_view(a).report.cost == uc_plan_view(b).report.cost);
   for (int k = N / 2; k <= N; k++) zs[k * UC_NZ + 1] += 0.3; /* the heading turns later */
   CHECK(uc_plan_solve(&m, &q, b, x0, 3, 1) == UC_OK);
   CHECK(memcmp(va.u, vb.u, sizeof(double) * N * 4) != 0);
@@ -988,7 +988,7 @@ static void test_plan_bad_input(void)
   bad = p, bad.solver = (ucPlanSolver)7;
   CHECK(uc_plan_check(&bad) == UC_ERR_ARGUMENT);
   ucPlan* d = uc_plan_new(&p, &st);
-  CHECK(d && st == UC_OK && uc_plan_view(d).iter == -1);
+  CHECK(d && st == UC_OK && uc_plan_view(d).report.iter == -1);
   if (!d) return;
   double x0[UC_NX];
   paper_state(&m, x0);
@@ -1007,12 +1007,12 @@ static void test_plan_bad_input(void)
   CHECK(uc_plan_guess(d, z, NULL) == UC_ERR_ARGUMENT);
   CHECK(uc_plan_guess(d, NULL, u) == UC_ERR_ARGUMENT);
   z[5 * UC_NZ + 5] = INFINITY; /* a diverged iterate as the warm start */
-  CHECK(uc_plan_guess(d, z, u) == UC_OK && uc_plan_view(d).iter == 0);
+  CHECK(uc_plan_guess(d, z, u) == UC_OK && uc_plan_view(d).report.iter == 0);
   CHECK(v.z[5 * UC_NZ + 5] == INFINITY); /* copied into the iterate v points at */
   CHECK(uc_plan_solve(&m, &p, d, x0, 1, 1) == UC_ERR_NONFINITE);
-  CHECK(uc_plan_view(d).iter == -1); /* refused: the next solve starts cold */
+  CHECK(uc_plan_view(d).report.iter == -1); /* refused: the next solve starts cold */
   CHECK(uc_plan_solve(&m, &p, d, x0, 1, 1) == UC_OK);
-  CHECK(uc_plan_guess(d, NULL, NULL) == UC_OK && uc_plan_view(d).iter == -1);
+  CHECK(uc_plan_guess(d, NULL, NULL) == UC_OK && uc_plan_view(d).report.iter == -1);
   uc_plan_delete(d);
 }
 

@@ -648,7 +648,7 @@ static void check_kkt_solvers(const ucModel* m, const ucPlanProblem* p, ucPlan* 
     ucStatus st = uc_plan_newton_step(p, d, solvers[s]);
     REQUIRE(st == UC_OK || st == UC_ERR_SOLVE);
     if (st != UC_OK) continue;
-    REQUIRE(uc_plan_view(d).kkt_error <= 1e-8);
+    REQUIRE(uc_plan_view(d).report.kkt_error <= 1e-8);
     REQUIRE(export_backward_error(p, d) <= 2e-8); /* the same bound, sums in another order */
   }
 }
