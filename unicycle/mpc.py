@@ -115,12 +115,12 @@ class MPC:
             raise ValueError(f"speed_ramp: expected None or an acceleration > 0 m/s^2, got "
                              f"{speed_ramp!r}")
         self.speed_ramp = None if speed_ramp is None else float(speed_ramp)
-        self._speed = float(speed)   # the commanded speed (a path MPC may ramp towards it)
         self._ramp = None        # the ramped reference speed, from the robot's at the start
         self._s = None           # the arc length of the closest path point (path following)
         self._lap = 0.0          # the multiple of 2 pi between the robot's yaw and the path's
         self.planner = Planner(speed, heading, actuation, horizon=horizon, dt=dt,
                                tilt_max=tilt_limit, **options)
+        self._speed = self.planner.speed   # the command (a path MPC may ramp towards it)
         self.actuation = actuation
         self.dt = self.planner.dt
         self.tilt_limit = self.planner.tilt_max
