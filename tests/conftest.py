@@ -74,6 +74,26 @@ def pytest_configure(config):
                             "run by `make test-training` and CI, not by `make test`")
 
 
+def computed_once(tmp_path_factory, worker_id, name, compute):
+    """compute() (JSON) once per session even when pytest-xdist spreads a module's tests over
+    workers (each would build a module fixture of its own): the first worker to get here
+    computes it under a file lock in the session's shared temporary directory, the others
+    read what it wrote (pytest-xdist's documented pattern)"""
+    import json
+
+    if worker_id == "master":
+        return compute()
+    from filelock import FileLock
+
+    path = tmp_path_factory.getbasetemp().parent / f"{name}.json"
+    with FileLock(str(path) + ".lock"):
+        if path.is_file():
+            return json.loads(path.read_text())
+        data = compute()
+        path.write_text(json.dumps(data))
+        return data
+
+
 def load_reference():
     """The independent NumPy formulation (unicycle/reference.py), loaded by path so it shares
     nothing with the core (not even `unicycle/__init__`); one module object per session."""

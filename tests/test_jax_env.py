@@ -12,7 +12,7 @@ import sys
 
 import numpy as np
 import pytest
-from conftest import ROOT
+from conftest import ROOT, computed_once
 
 pytestmark = pytest.mark.skipif(importlib.util.find_spec("jax") is None, reason="needs jax")
 
@@ -239,8 +239,9 @@ def _run(script):
 
 
 @pytest.fixture(scope="module")
-def env_runs():
-    return _run(SCRIPT)
+def env_runs(tmp_path_factory, worker_id):
+    # a minute of XLA compiles: once per session, not once per xdist worker
+    return computed_once(tmp_path_factory, worker_id, "jax_env_runs", lambda: _run(SCRIPT))
 
 
 @pytest.mark.parametrize("task", ["balance", "ride"])
