@@ -33,6 +33,7 @@ import time
 import numpy as np
 
 import unicycle
+from benchmarks.bench_envs import median_time
 from unicycle import paths
 from unicycle.envs.tasks import PathFollow
 
@@ -67,14 +68,7 @@ def per_call(fn, repeats, budget=0.02):
     fn()
     t = time.perf_counter()
     fn()
-    inner = max(1, int(budget / max(time.perf_counter() - t, 1e-7)))
-    ts = []
-    for _ in range(repeats):
-        t = time.perf_counter()
-        for _ in range(inner):
-            fn()
-        ts.append((time.perf_counter() - t) / inner)
-    return float(np.median(ts)), float(np.min(ts))
+    return median_time(fn, repeats, max(1, int(budget / max(time.perf_counter() - t, 1e-7))))
 
 
 @contextlib.contextmanager
