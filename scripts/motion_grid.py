@@ -85,20 +85,28 @@ def push_runs():
 
 
 class Noisy:
-    """The MPC reading a noisy state (sigma on the free angles and rates)."""
+    """The MPC reading a noisy measurement: sigma on the free angles (not psi) and the five
+    free rates, as the sensors give them, and the state the MPC reads rebuilt from them (the
+    leg loops closed at the noisy angles, the dependent rates completed), as a robot's
+    estimator would: noise added to every coordinate would open the loops, which the planner
+    refuses."""
 
     def __init__(self, mpc, sigma, seed):
         self.mpc, self.sigma = mpc, sigma
         self.rng = np.random.default_rng(seed)
         self.actuation, self.dt, self.tilt_limit = mpc.actuation, mpc.dt, mpc.tilt_limit
         self.idx = [IDX[n] for n in FREE if n != "psi"]
+        self.model = mpc.planner.model
 
     def __call__(self, t, q, qd):
         q, qd = q.copy(), qd.copy()
         q[self.idx] += self.sigma * self.rng.standard_normal(len(self.idx))
         qd[self.idx] += self.sigma * self.rng.standard_normal(len(self.idx))
         qd[IDX["psi"]] += self.sigma * self.rng.standard_normal()
-        return self.mpc(t, q, qd)
+        qm = self.model.assemble(**{n: float(q[IDX[n]]) for n in FREE},
+                                 x0=float(q[IDX["x0"]]), y0=float(q[IDX["y0"]]))
+        qdm = self.model.consistent_velocity(qm, *(float(qd[IDX[n]]) for n in FREE))
+        return self.mpc(t, qm, qdm)
 
 
 def noise_runs(sigmas=(0.002, 0.005, 0.01, 0.02), speeds=(0.2, 0.5), seeds=5):
