@@ -184,6 +184,15 @@ void ucu_sincos(double x, double* s, double* c);
 double ucu_atan2(double y, double x);
 
 /* env i's model: its own, or the one all envs share */
+/* an action to a torque, the one formula of the task kernel's loads: a clipped to [-h, h]
+ * (NaN passes, as np.clip; these two selects are maxsd and minsd), times s; (h, s) are
+ * (limit, 1), or (1, limit) for normalized actions */
+static inline double uci_torque(double a, double h, double s)
+{
+  a = a < -h ? -h : a;
+  return (a > h ? h : a) * s;
+}
+
 static inline const ucModel* uci_model_of(const ucBatch* b, size_t i)
 {
   return b->models + (b->nmodels == 1 ? 0 : i);

@@ -10,14 +10,6 @@
 #include <stdlib.h>
 #include <string.h>
 
-/* clip that lets NaN through, as np.minimum(np.maximum(v, lo), hi) does (lo <
- * hi; in this order the two selects are maxsd and minsd) */
-static double clip(double v, double lo, double hi)
-{
-  v = v < lo ? lo : v;
-  return v > hi ? hi : v;
-}
-
 static int positive(double v)
 {
   return v > 0 && isfinite(v);
@@ -75,11 +67,9 @@ void uc_task_data_free(ucTaskData* d)
 /* finite actions to torques: clipped to the limits (or fractions of them) */
 static void clip_torques(const ucTask* t, int nu, const double* action, double* u)
 {
-  if (t->normalized) {
-    for (int k = 0; k < nu; k++) u[k] = clip(action[k], -1.0, 1.0) * t->limit[k];
-  } else {
-    for (int k = 0; k < nu; k++) u[k] = clip(action[k], -t->limit[k], t->limit[k]);
-  }
+  for (int k = 0; k < nu; k++)
+    u[k] = t->normalized ? uci_torque(action[k], 1.0, t->limit[k])
+                         : uci_torque(action[k], t->limit[k], 1.0);
 }
 
 ucStatus uc_task_torques(const ucTask* t, int nu, const double* action, double* u)

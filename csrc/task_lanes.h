@@ -290,35 +290,30 @@ UCL_INLINE ucStatus UCL_FN(task_load_as)(const ucTask* t, ucBatch* b, const void
   const int nu = b->nu;
   const size_t len = b->n * (size_t)nu;
   double* restrict u = b->u_last;
-  if (len <= 12) { /* a few envs (the single env's step): element by element */
+  if (len <= 12) { /* a few envs (the single env's step): checked element by element */
     for (size_t k = 0; k < len; k++)
       if (!isfinite(UCL_T_ACTION(k))) {
         if (bad) *bad = k;
         return UC_ERR_NONFINITE;
       }
-    for (size_t k = 0, j = 0; k < len; k++, j = j + 1 == (size_t)nu ? 0 : j + 1) {
-      double v = UCL_T_ACTION(k), h = t->normalized ? 1.0 : t->limit[j];
-      v = v < -h ? -h : v;
-      u[k] = (v > h ? h : v) * (t->normalized ? t->limit[j] : 1.0);
+  } else {
+    /* v * 0 is 0 for finite v and NaN for NaN or inf: blocks of 1024 summed
+     * in 32 independent sums, the culprit looked for only in a block that fails */
+    enum { BLOCK = 1024, NZ = 32 };
+    for (size_t k0 = 0; k0 < len; k0 += BLOCK) {
+      size_t k1 = len - k0 < BLOCK ? len : k0 + BLOCK, k = k0;
+      double z[NZ] = {0}, zs = 0;
+      for (; k + NZ <= k1; k += NZ)
+        for (int l = 0; l < NZ; l++) z[l] += UCL_T_ACTION(k + l) * 0.0;
+      for (; k < k1; k++) zs += UCL_T_ACTION(k) * 0.0;
+      for (int l = 0; l < NZ; l++) zs += z[l];
+      if (zs == 0) continue;
+      for (k = k0; k < k1; k++)
+        if (!isfinite(UCL_T_ACTION(k))) {
+          if (bad) *bad = k;
+          return UC_ERR_NONFINITE;
+        }
     }
-    return UC_OK;
-  }
-  /* v * 0 is 0 for finite v and NaN for NaN or inf: blocks of 1024 summed
-   * in 32 independent sums, the culprit looked for only in a block that fails */
-  enum { BLOCK = 1024, NZ = 32 };
-  for (size_t k0 = 0; k0 < len; k0 += BLOCK) {
-    size_t k1 = len - k0 < BLOCK ? len : k0 + BLOCK, k = k0;
-    double z[NZ] = {0}, zs = 0;
-    for (; k + NZ <= k1; k += NZ)
-      for (int l = 0; l < NZ; l++) z[l] += UCL_T_ACTION(k + l) * 0.0;
-    for (; k < k1; k++) zs += UCL_T_ACTION(k) * 0.0;
-    for (int l = 0; l < NZ; l++) zs += z[l];
-    if (zs == 0) continue;
-    for (k = k0; k < k1; k++)
-      if (!isfinite(UCL_T_ACTION(k))) {
-        if (bad) *bad = k;
-        return UC_ERR_NONFINITE;
-      }
   }
   /* the bounds laid out for a period of 120 elements (a multiple of every
    * nu in 1 .. 6), so the clip is one flat loop over the (n, nu) block */
@@ -331,16 +326,10 @@ UCL_INLINE ucStatus UCL_FN(task_load_as)(const ucTask* t, ucBatch* b, const void
   }
   size_t k0 = 0;
   for (; k0 + P <= len; k0 += P)
-    for (int j = 0; j < P; j++) {
-      double v = UCL_T_ACTION(k0 + (size_t)j), h = hi[j];
-      v = v < -h ? -h : v;
-      u[k0 + (size_t)j] = (v > h ? h : v) * sc[j];
-    }
-  for (int j = 0; k0 + (size_t)j < len; j++) {
-    double v = UCL_T_ACTION(k0 + (size_t)j), h = hi[j];
-    v = v < -h ? -h : v;
-    u[k0 + (size_t)j] = (v > h ? h : v) * sc[j];
-  }
+    for (int j = 0; j < P; j++)
+      u[k0 + (size_t)j] = uci_torque(UCL_T_ACTION(k0 + (size_t)j), hi[j], sc[j]);
+  for (int j = 0; k0 + (size_t)j < len; j++) /* the last part period (all of a few envs) */
+    u[k0 + (size_t)j] = uci_torque(UCL_T_ACTION(k0 + (size_t)j), hi[j], sc[j]);
 #undef UCL_T_ACTION
   return UC_OK;
 }
