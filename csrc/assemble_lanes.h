@@ -147,17 +147,10 @@ static inline void UCL_FN(full_state)(const UCL_FN(model) * m, const ucl_d* s, u
 void UCL_FN(assemble_group)(const ucModel* const* ms, const double* const* ss, double* const* xs,
                             int32_t* status)
 {
-  UCL_FN(model) m; /* the assembly reads its parameters only */
-  ucl_d *p = m.p, s[UC_NS], x[UC_NX];
+  UCL_FN(model) m;
+  ucl_d s[UC_NS], x[UC_NX];
   ucl_i stv = {0}, *st = &stv;
-  int shared = 1; /* one model for the group (a batch of Table 1): a splat, not W loads */
-  for (int l = 1; l < UCL_W; l++) shared &= ms[l] == ms[0];
-  const double* p0 = (const double*)&ms[0]->p;
-  if (shared)
-    for (int i = 0; i < UC_NPARAM; i++) p[i] = UCL_SPLAT(p0[i]);
-  else
-    for (int l = 0; l < UCL_W; l++)
-      for (int i = 0; i < UC_NPARAM; i++) UCL_LANE_SET(p[i], l, ((const double*)&ms[l]->p)[i]);
+  UCL_FN(load_model)(ms, &m); /* the step's load (the assembly reads the parameters only) */
   for (int l = 0; l < UCL_W; l++)
     for (int i = 0; i < UC_NS; i++) UCL_LANE_SET(s[i], l, ss[l][i]);
   UCL_FN(full_state)(&m, s, x, st);
