@@ -12,7 +12,7 @@ CFLAGS_CORE := -std=c11 -O2 -g -ffp-contract=off -Wall -Wextra -pedantic -Wmissi
 LIBS_CORE := -lklu -lldl -lamd -lcolamd -lbtf -lsuitesparseconfig -lpthread -lm
 CORE_SRC := $(wildcard csrc/*.c) $(wildcard csrc/gen/*.c)
 
-.PHONY: demo test test-packaging test-training build wheel ctest bench sanitize valgrind fuzz clean system-deps view-deps \
+.PHONY: demo test test-packaging test-training training-check build wheel ctest bench sanitize valgrind fuzz clean system-deps view-deps \
         rllib-check
 
 system-deps:
@@ -111,8 +111,14 @@ test: build ctest view-deps
 # the learners trained end to end (Brax's PPO and APG on the functional env, the JAX SHAC,
 # `python -m unicycle.learn train`): a few updates each, their time XLA's compiles (4-5 min
 # of CPU), so CI runs them next to the packaging checks, whose time is mostly pip's
+TRAINING_TESTS = $(PY) -m pytest tests -q -m training -p no:cacheprovider -rs
 test-training: build
-	$(PY) -m pytest tests -q -m training -p no:cacheprovider -rs
+	$(TRAINING_TESTS)
+
+# the same after `make build` (.ci/run: after make test, next to test-packaging, whose own
+# `build` a second pip install in the same venv at once would race)
+training-check: $(VENV)/.ready
+	$(TRAINING_TESTS)
 
 # the sdist, the wheel (and with UNICYCLE_RLLIB=1 the RLlib venv, as CI does): each test is
 # mostly one process building or installing, so they share the two cores
