@@ -103,6 +103,16 @@ int uci_task_schedule_ok(const ucTask* t);
 void uci_task_draw_schedule(const ucTask* t, const double* first, ucUniform g, double* s);
 void uci_task_follow_schedules(const ucBatch* b, ucTaskData* d, const uint8_t* reset);
 
+/* the path task (task_path.c): its options are ones uc_task_check accepts (1/0); env i's
+ * path, speed and command drawn from g (uc_task_reset's order, after Ride's command); the
+ * path outputs of envs [lo, hi) after the lanes' Ride outputs (o->noise: n x
+ * UC_TASK_NOBS_RIDE); env i's four path observations (lateral, three curvatures, clipped,
+ * as float32) into obs */
+int uci_task_path_ok(const ucTask* t);
+ucStatus uci_task_draw_path(const ucTask* t, ucTaskData* d, size_t i, ucUniform g);
+void uci_task_path_finish(const uciTaskOut* o, size_t lo, size_t hi);
+void uci_task_path_obs(const ucTask* t, const ucTaskData* d, size_t i, float* obs);
+
 /* the 22-states of a group of lanes from their 12-states (assemble_lanes.h):
  * env l's model ms[l], 12-state ss[l], 22-state into xs[l] (zeros where
  * status[l] != UC_OK); pointers may repeat */

@@ -28,7 +28,8 @@ ucStatus uc_task_check(const ucTask* t, int nu)
   if (!t || nu < 1 || nu > 6) return UC_ERR_ARGUMENT;
   if (!((t->kind == UC_TASK_BALANCE && t->nobs == UC_TASK_NOBS_BALANCE) ||
         (t->kind == UC_TASK_RIDE && t->nobs == UC_TASK_NOBS_RIDE) ||
-        (t->kind == UC_TASK_RIDE_COMMANDS && t->nobs == UC_TASK_NOBS_RIDE)))
+        (t->kind == UC_TASK_RIDE_COMMANDS && t->nobs == UC_TASK_NOBS_RIDE) ||
+        (t->kind == UC_TASK_PATH && t->nobs == UC_TASK_NOBS_PATH)))
     return UC_ERR_ARGUMENT;
   for (int k = 0; k < nu; k++)
     if (!positive(t->limit[k])) return UC_ERR_ARGUMENT;
@@ -45,6 +46,7 @@ ucStatus uc_task_check(const ucTask* t, int nu)
   for (int k = 0; k < 4; k++)
     if (!isfinite(t->command_range[k])) return UC_ERR_ARGUMENT;
   if (t->kind == UC_TASK_RIDE_COMMANDS && !uci_task_schedule_ok(t)) return UC_ERR_ARGUMENT;
+  if (t->kind == UC_TASK_PATH && !uci_task_path_ok(t)) return UC_ERR_ARGUMENT;
   return UC_OK;
 }
 
@@ -61,6 +63,21 @@ ucStatus uc_task_data_init(ucTaskData* d, const ucTask* t, size_t n, int nu)
     return UC_ERR_MEMORY;
   }
   d->n = n;
+  if (t->kind == UC_TASK_PATH) {
+    d->paths = calloc(n, sizeof *d->paths);
+    d->path_params = calloc(n, UC_TASK_PATH_PARAMS * sizeof(double));
+    d->arc = calloc(n, sizeof(double));
+    d->lateral = calloc(n, sizeof(double));
+    if (!d->paths || !d->path_params || !d->arc || !d->lateral) {
+      uc_task_data_free(d);
+      return UC_ERR_MEMORY;
+    }
+    /* until its first reset, an env follows the line along +x (it owns nothing) */
+    for (size_t i = 0; i < n; i++) {
+      d->path_params[i * UC_TASK_PATH_PARAMS] = -1.0;
+      uc_task_set_path(t, d, i);
+    }
+  }
   return UC_OK;
 }
 
@@ -69,6 +86,12 @@ void uc_task_data_free(ucTaskData* d)
   free(d->command);
   free(d->steps);
   free(d->schedule);
+  if (d->paths)
+    for (size_t i = 0; i < d->n; i++) uc_path_free(d->paths + i);
+  free(d->paths);
+  free(d->path_params);
+  free(d->arc);
+  free(d->lateral);
   memset(d, 0, sizeof *d);
 }
 
@@ -112,9 +135,14 @@ int uc_task_fallen(const ucTask* t, const double* x, int32_t status)
 void uc_task_observe_all(const ucTask* t, const ucBatch* b, const ucTaskData* d,
                          const double* noise, float* obs)
 {
-  for (size_t i = 0; i < b->n; i++)
+  const int path = t->kind == UC_TASK_PATH && d->paths;
+  const size_t nz = path ? UC_TASK_NOBS_RIDE : (size_t)t->nobs; /* no noise on the path's */
+  for (size_t i = 0; i < b->n; i++) {
+    float* o = obs + i * (size_t)t->nobs;
     uc_task_observe(t, uci_model_of(b, i), b->x + i * UC_NX, d->command + i * UC_TASK_NCMD,
-                    noise ? noise + i * (size_t)t->nobs : NULL, obs + i * (size_t)t->nobs);
+                    noise ? noise + i * nz : NULL, o);
+    if (path) uci_task_path_obs(t, d, i, o + UC_TASK_NOBS_RIDE);
+  }
 }
 
 void uc_task_reward_all(const ucTask* t, const ucBatch* b, const ucTaskData* d, const double* u,
@@ -153,6 +181,8 @@ static void finish(void* arg, size_t lo, size_t hi)
   size_t w = (size_t)lanes->width, full = lo + (hi - lo) / w * w;
   if (full > lo) lanes->task(arg, lo, full);
   if (full < hi) uci_lanes_for(lanes, (int)(hi - full))->task(arg, full, hi);
+  const uciTaskOut* o = arg;
+  if (o->t->kind == UC_TASK_PATH) uci_task_path_finish(o, lo, hi);
 }
 
 ucStatus uc_task_step(const ucTask* t, ucBatch* b, ucTaskData* d, const double* actions,
@@ -161,7 +191,7 @@ ucStatus uc_task_step(const ucTask* t, ucBatch* b, ucTaskData* d, const double* 
 {
   const int scheduled = t && t->kind == UC_TASK_RIDE_COMMANDS;
   if (!t || !b || !b->x || !d || d->n != b->n || !obs || !reward || !terminated || !truncated ||
-      (scheduled && !d->schedule))
+      (scheduled && !d->schedule) || (t->kind == UC_TASK_PATH && !d->paths))
     return UC_ERR_ARGUMENT;
   if (actions) {
     ucStatus st = uc_task_load(t, b, actions, NULL);
@@ -188,7 +218,7 @@ ucStatus uc_task_reset(const ucTask* t, ucBatch* b, ucTaskData* d, size_t i, ucU
 {
   const int scheduled = t && t->kind == UC_TASK_RIDE_COMMANDS;
   if (!t || !b || !b->x || !d || d->n != b->n || i >= b->n || !g.next ||
-      (scheduled && !d->schedule))
+      (scheduled && !d->schedule) || (t->kind == UC_TASK_PATH && (!d->paths || !g.next32)))
     return UC_ERR_ARGUMENT;
   /* the draws in their order: beta, gamma, alpha; the five free rates; psi;
    * the command (each product as NumPy's, so the same bits) */
@@ -206,6 +236,10 @@ ucStatus uc_task_reset(const ucTask* t, ucBatch* b, ucTaskData* d, size_t i, ucU
     command[1] = c[2] + (c[3] - c[2]) * h;
   }
   if (scheduled) uci_task_draw_schedule(t, command, g, d->schedule + i * UC_TASK_SCHEDULE);
+  if (t->kind == UC_TASK_PATH) { /* after Ride's command, which it replaces */
+    ucStatus st = uci_task_draw_path(t, d, i, g);
+    if (st != UC_OK) return st;
+  }
   /* the loops closed at the drawn coordinates, the dependent rates completed */
   const ucModel* m = uci_model_of(b, i);
   double x[UC_NX];

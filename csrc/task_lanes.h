@@ -106,10 +106,16 @@ static inline ucl_d UCL_FN(task_reward)(const ucTask* t, const ucl_d* in, const 
          0.25 * UCL_FN(task_capped)(h_err, t->heading_scale) - t->effort_weight * effort;
 }
 
+/* the observations these formulas make: the path task's four others are task_path.c's */
+static inline int UCL_FN(task_nbase)(const ucTask* t)
+{
+  return t->nobs > UC_TASK_NOBS_RIDE ? UC_TASK_NOBS_RIDE : t->nobs;
+}
+
 /* the observation o with noise (nobs, or none) added, clipped to +-obs_high */
 static inline void UCL_FN(task_finish_obs)(const ucTask* t, ucl_d* o, const ucl_d* nz)
 {
-  for (int k = 0; k < t->nobs; k++) {
+  for (int k = 0; k < UCL_FN(task_nbase)(t); k++) {
     ucl_d v = o[k];
     if (nz) v += nz[k];
     o[k] = UCL_FN(task_clip)(v, -t->obs_high[k], t->obs_high[k]);
@@ -173,7 +179,7 @@ static inline void UCL_FN(task_gather_group)(const uciTaskOut* o, size_t i0, int
   const double* ub = b->u_last + i0 * (size_t)nu;
   const UCL_FN(task_ix) iu = UCL_FN(task_index)(nu);
   for (int j = 0; j < nu; j++) u[j] = UCL_T_GATHER(ub + j, iu);
-  if (o->noise) {
+  if (o->noise && o->t->kind != UC_TASK_PATH) {
     const double* nb = o->noise + i0 * (size_t)nobs;
     const UCL_FN(task_ix) in_ = UCL_FN(task_index)(nobs);
     for (int j = 0; j < nobs; j++) nz[j] = UCL_T_GATHER(nb + j, in_);
@@ -234,6 +240,8 @@ void UCL_FN(task_finish)(const uciTaskOut* o, size_t lo, size_t hi)
   const ucTask* t = o->t;
   const ucBatch* b = o->b;
   const int nu = b->nu, nobs = t->nobs, ride = t->kind != UC_TASK_BALANCE;
+  /* the path task observes after its closest points (task_path.c), with its own noise */
+  const int observe = t->kind != UC_TASK_PATH;
   for (size_t i0 = lo; i0 < hi; i0 += UCL_W) {
     const int k = hi - i0 < UCL_W ? (int)(hi - i0) : UCL_W;
     ucl_d in[UCL_T_N], u[6], nz[UC_TASK_MAX_OBS], ov[UC_TASK_MAX_OBS];
@@ -248,7 +256,7 @@ void UCL_FN(task_finish)(const uciTaskOut* o, size_t lo, size_t hi)
         UCL_FN(task_gather)(in, l, ride, b->x + i * UC_NX, o->d->command + i * UC_TASK_NCMD,
                             ride ? uci_model_of(b, i)->p.r_w : 0.0);
         for (int j = 0; j < nu; j++) UCL_LANE_SET(u[j], l, ui[j]);
-        if (o->noise)
+        if (o->noise && observe)
           for (int j = 0; j < nobs; j++)
             UCL_LANE_SET(nz[j], l, o->noise[i * (size_t)nobs + (size_t)j]);
       }
@@ -256,8 +264,10 @@ void UCL_FN(task_finish)(const uciTaskOut* o, size_t lo, size_t hi)
     ucl_d v_err = UCL_SPLAT(0.0), h_err = v_err;
     UCL_FN(task_obs)(t, in, ov, &v_err, &h_err);
     ucl_d r = UCL_FN(task_reward)(t, in, u, nu, v_err, h_err);
-    UCL_FN(task_finish_obs)(t, ov, o->noise ? nz : NULL);
-    UCL_FN(task_store_obs)(o->obs + i0 * (size_t)nobs, nobs, k, ov);
+    if (observe) {
+      UCL_FN(task_finish_obs)(t, ov, o->noise ? nz : NULL);
+      UCL_FN(task_store_obs)(o->obs + i0 * (size_t)nobs, nobs, k, ov);
+    }
     /* a reset env: steps 0, reward 0, neither flag; else a fall is a nonzero
      * status (task_flags) */
     if (k == UCL_W) {
@@ -360,7 +370,7 @@ void uci_task_env(const ucTask* t, const ucModel* m, const double* x, const doub
   UCL_FN(task_obs)(t, in, ov, &v_err, &h_err);
   if (obs) {
     UCL_FN(task_finish_obs)(t, ov, noise);
-    for (int j = 0; j < t->nobs; j++) obs[j] = (float)ov[j];
+    for (int j = 0; j < UCL_FN(task_nbase)(t); j++) obs[j] = (float)ov[j];
   }
   if (reward) *reward = UCL_FN(task_reward)(t, in, u, nu, v_err, h_err);
 }

@@ -475,13 +475,17 @@ int uc_isa_supported(const char* name); /* 1 if this build and CPU can run that 
 typedef enum ucTaskKind {
   UC_TASK_BALANCE = 0, /* stay upright */
   UC_TASK_RIDE = 1,    /* and track a commanded forward speed and heading */
-  UC_TASK_RIDE_COMMANDS = 2 /* Ride whose command follows a schedule drawn at each reset */
+  UC_TASK_RIDE_COMMANDS = 2, /* Ride whose command follows a schedule drawn at each reset */
+  UC_TASK_PATH = 3 /* Ride along a path drawn at each reset (task_path.c) */
 } ucTaskKind;
 
 enum {
   UC_TASK_NOBS_BALANCE = 10, /* gamma beta gamma' beta' alpha' psi' eta eta' sin(psi) cos(psi) */
   UC_TASK_NOBS_RIDE = 13,    /* the same, then v_cmd, v_err, heading_err */
-  UC_TASK_MAX_OBS = 13,
+  UC_TASK_NOBS_PATH = 17,    /* Ride's (heading along the path), lateral error, 3 curvatures */
+  UC_TASK_MAX_OBS = 17,
+  UC_TASK_PATH_PARAMS = 5,   /* per env: kind (0 circle, 1 eight, 2 lane change; -1 none yet),
+                              * radius, side (+-1), lane shift (signed), lane change length */
   UC_TASK_NCMD = 2,          /* command per env: v_cmd (m/s), alpha_cmd (rad) */
   UC_TASK_SEGMENTS = 30,     /* RideCommands: command segments per episode */
   UC_TASK_SCHEDULE = 4 * UC_TASK_SEGMENTS /* per env: start times, speeds, headings, ramps */
@@ -509,13 +513,22 @@ typedef struct ucTask {
   double segment[2];         /* segment lengths uniform in [lo, hi) s */
   double ramp[2];            /* ramp durations uniform in [lo, hi) s */
   double ramp_probability;   /* a new speed is ramped to with this probability, else stepped */
+  /* the path task's (task_path.c) */
+  double radius_range[2];    /* circle and figure-eight radii uniform in [lo, hi) m */
+  double lane_shift[2];      /* the lane change's shift uniform in [lo, hi) m, either side */
+  double off_path;           /* the episode ends past this lateral error, m */
+  double cross_track_weight; /* reward lost at a lateral error of off_path and beyond */
+  double preview[2];         /* the curvatures observed this far ahead, m */
 } ucTask;
 
 /* a source of uniform doubles in [0, 1): next(state) (NumPy's bitgen_t
- * next_double and its state fit, so draws continue a numpy Generator) */
+ * next_double and its state fit, so draws continue a numpy Generator), and of raw
+ * 32-bit draws next32 (bitgen_t's next_uint32; the path task's kind, may be NULL for
+ * the other tasks) */
 typedef struct ucUniform {
   double (*next)(void* state);
   void* state;
+  uint32_t (*next32)(void* state);
 } ucUniform;
 
 typedef struct ucTaskData {
@@ -524,6 +537,11 @@ typedef struct ucTaskData {
   int64_t* steps;  /* steps since the env's reset */
   double* schedule; /* RideCommands: n x UC_TASK_SCHEDULE (times, speeds, headings, ramps of
                      * UC_TASK_SEGMENTS each); NULL for the other kinds */
+  /* the path task's (NULL for the other kinds): each env's path (a line along +x until
+   * its first reset), its parameters (n x UC_TASK_PATH_PARAMS), the arc length of the
+   * closest point and the signed lateral error there (m) */
+  ucPath* paths;
+  double *path_params, *arc, *lateral;
 } ucTaskData;    /* the torques live in the batch's u_last, stored once */
 
 /* UC_ERR_ARGUMENT unless t is consistent for nu torques: kind and nobs,
@@ -603,6 +621,27 @@ ucStatus uc_task_reset(const ucTask* t, ucBatch* b, ucTaskData* d, size_t i, ucU
  * <= t; its heading; its speed, or with a ramp r > 0 the previous segment's speed
  * p + (s - p) min(1, (t - t_j) / r) */
 void uc_task_command_at(const double* schedule, double t, double* command);
+
+/* The path task (UC_TASK_PATH, task_path.c). uc_task_reset draws, after Ride's command (which
+ * it then replaces), env i's path from g in NumPy's order and bits: its kind as
+ * Generator.integers(3) (Lemire's bounded draw on next32), a radius in radius_range, a side
+ * (u < 0.5: +1, left), for the lane change (kind 2) a shift side * lane_shift-uniform and a
+ * length 2 + 2 u; then a speed in command_range[0..1]. The command is (speed, 0), arc and
+ * lateral 0, and the path is built (a lane change's spline: one allocation of about 210 kB,
+ * freed and made again at each reset that draws one; a circle or a figure-eight owns
+ * nothing). uc_task_step, after the batch step, for each env: Ride's reward under the
+ * command it stepped with; the closest point within UC_PATH_WINDOW of arc of the last (of
+ * 0 for an env being reset); the command's heading set to the path's heading there; the
+ * observation Ride's with that command (noise, n x UC_TASK_NOBS_RIDE, on those 13), then
+ * the lateral error and the curvatures at the closest point and preview[0], preview[1]
+ * ahead, each clipped to obs_high; the reward less cross_track_weight min(1, |lateral| /
+ * off_path) and terminated also when |lateral| > off_path (neither for an env being reset).
+ * A closest point that cannot be found (a non-finite position) leaves arc and the heading
+ * and makes lateral NaN. uc_task_set_path builds env i's path again from its
+ * path_params (a restore): UC_ERR_ARGUMENT for parameters no draw makes (the kind, a
+ * radius outside (0, UC_PATH_MAX_RADIUS], a side not +-1, a non-finite shift or length),
+ * UC_ERR_MEMORY. */
+ucStatus uc_task_set_path(const ucTask* t, ucTaskData* d, size_t i);
 
 /* Assembles k states x (k x 22), each with its env's model: env idx[j]
  * (NULL: j) with the loops closed (uc_assemble, x0 = y0 = 0) at the free

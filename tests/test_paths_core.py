@@ -13,9 +13,9 @@ import path_reference as ref
 import pytest
 
 from unicycle import _core, paths
-from unicycle.envs.tasks import PathFollow
+from path_task_reference import draw_path
 
-LANE = PathFollow().draw_path(np.random.default_rng(0))   # seed 0 draws a lane change
+LANE = draw_path(np.random.default_rng(0))   # seed 0 draws a lane change
 assert isinstance(LANE, paths.Waypoints)
 WAYPOINTS = [[1, 0.2], [2, 1], [3, 0.5], [4, 0]]
 

@@ -62,7 +62,7 @@ int ucp_controller_from_object(PyObject* obj, ucController* c);
  *   'G' a sequence (seq, a tuple).
  * Shapes and outputs are space-separated lists of dim letters: q 11, c 6, l 4,
  * z 10, x 22, e 5 (free), p 37, u nu, w 10 + nu, y 12 (x0, y0, z), n, N n + 1, k,
- * o nobs, a digit
+ * o nobs, j nnoise (the task's noise width), a digit
  * itself, * any (the sizes as the arguments before set them);
  * an output may start with its dtype (I int32, B bool, F float32; else float64).
  * The outputs are zeroed (not for ret 'f'), f is called (with the GIL released
@@ -81,7 +81,7 @@ typedef struct {
   int* busy;            /* its flag: set while f runs without the GIL */
   PyObject* err;        /* f's exception for an argument (with `why`), else from the status */
   const char* why;
-  npy_intp n, k, nobs;  /* the sizes n (envs, steps, horizon), k (indices), o */
+  npy_intp n, k, nobs, nnoise; /* the sizes n (envs, steps, horizon), k (indices), o, j */
   int64_t count;        /* 'r': a count f returns (steps taken) */
   double t[UCP_MAXARGS], dt, e; /* t: the 't' arguments by position (absent: 0) */
   const double* in[UCP_MAXARGS]; /* the arrays by position */

@@ -227,6 +227,7 @@ static npy_intp dim(const ucpCall* c, char d)
   case 'N': return c->n + 1;
   case 'k': return c->k;
   case 'o': return c->nobs;
+  case 'j': return c->nnoise;
   default: return d >= '1' && d <= '9' ? d - '0' : -1;
   }
 }

@@ -10,6 +10,7 @@ typedef struct {
   BatchObject* batch; /* strong reference: the task steps it */
   ucTask t;
   ucTaskData d;
+  int nnoise; /* the noise one observation adds: the path task's four carry none */
 } TaskObject;
 
 /* the single env's info keys and a Generator's attributes, interned once */
@@ -28,43 +29,55 @@ static int Task_init(TaskObject* self, PyObject* args, PyObject* kw)
   static char* kwlist[] = {"batch", "kind", "limit", "obs_high", "fall_roll", "fall_pitch",
                            "effort_weight", "speed_scale", "heading_scale", "normalized",
                            "max_steps", "init_noise", "init_rate_noise", "random_crank",
-                           "command_range", "segment", "ramp", "ramp_probability", NULL};
-  PyObject *ob, *olim, *ohigh, *orange = NULL, *oseg = NULL, *oramp = NULL;
+                           "command_range", "segment", "ramp", "ramp_probability", "radius_range",
+                           "lane_shift", "off_path", "cross_track_weight", "preview", NULL};
+  PyObject *ob, *olim, *ohigh, *orange = NULL, *oseg = NULL, *oramp = NULL, *orad = NULL,
+           *oshift = NULL, *oprev = NULL;
   int kind;
   long long max_steps = 0;
   ucTask t = {.effort_weight = 0.05, .speed_scale = 2.0, .heading_scale = 1.0,
-              .segment = {2.0, 4.0}, .ramp = {1.0, 3.0}, .ramp_probability = 0.5};
-  if (!PyArg_ParseTupleAndKeywords(args, kw, "O!iOOdd|dddpLddpOOOd:Task", kwlist,
+              .segment = {2.0, 4.0}, .ramp = {1.0, 3.0}, .ramp_probability = 0.5,
+              .radius_range = {1.5, 3.0}, .lane_shift = {0.5, 1.0}, .off_path = 1.0,
+              .cross_track_weight = 0.25, .preview = {0.5, 1.0}};
+  if (!PyArg_ParseTupleAndKeywords(args, kw, "O!iOOdd|dddpLddpOOOdOOddO:Task", kwlist,
                                    ucp_batch_type, &ob, &kind, &olim, &ohigh, &t.fall_roll,
                                    &t.fall_pitch, &t.effort_weight, &t.speed_scale,
                                    &t.heading_scale, &t.normalized, &max_steps, &t.init_noise,
                                    &t.init_rate_noise, &t.random_crank, &orange, &oseg, &oramp,
-                                   &t.ramp_probability) ||
+                                   &t.ramp_probability, &orad, &oshift, &t.off_path,
+                                   &t.cross_track_weight, &oprev) ||
       (orange && ucp_read(orange, 4, "command_range", t.command_range, UCP_FINITE)) ||
       (oseg && ucp_read(oseg, 2, "segment", t.segment, UCP_FINITE)) ||
-      (oramp && ucp_read(oramp, 2, "ramp", t.ramp, UCP_FINITE)))
+      (oramp && ucp_read(oramp, 2, "ramp", t.ramp, UCP_FINITE)) ||
+      (orad && ucp_read(orad, 2, "radius_range", t.radius_range, UCP_FINITE)) ||
+      (oshift && ucp_read(oshift, 2, "lane_shift", t.lane_shift, UCP_FINITE)) ||
+      (oprev && ucp_read(oprev, 2, "preview", t.preview, UCP_FINITE)))
     return -1;
   BatchObject* b = (BatchObject*)ob;
   if (self->batch)
     return PyErr_SetString(PyExc_RuntimeError, "Task: already initialized"), -1;
   if (ucp_batch_ready(b)) return -1;
-  t.kind = (ucTaskKind)kind; /* uc_task_check refuses a kind other than these three */
-  t.nobs = kind == UC_TASK_RIDE || kind == UC_TASK_RIDE_COMMANDS ? UC_TASK_NOBS_RIDE
-                                                                 : UC_TASK_NOBS_BALANCE;
+  t.kind = (ucTaskKind)kind; /* uc_task_check refuses a kind other than these four */
+  t.nobs = kind == UC_TASK_PATH ? UC_TASK_NOBS_PATH
+           : kind == UC_TASK_RIDE || kind == UC_TASK_RIDE_COMMANDS ? UC_TASK_NOBS_RIDE
+                                                                   : UC_TASK_NOBS_BALANCE;
   t.max_steps = (int64_t)max_steps;
   if (ucp_read(olim, b->b.nu, "limit", t.limit, UCP_FINITE) ||
       ucp_read(ohigh, t.nobs, "obs_high", t.obs_high, UCP_FINITE))
     return -1;
   if (uc_task_check(&t, b->b.nu) != UC_OK)
     return PyErr_SetString(PyExc_ValueError,
-                  "Task: expected kind 0 (balance), 1 (ride) or 2 (ride_commands), finite "
+                  "Task: expected kind 0 (balance), 1 (ride), 2 (ride_commands) or 3 (path), finite "
                   "torque limits > 0, obs_high > 0, fall_roll and fall_pitch in (0, pi/2) rad, "
                   "effort_weight >= 0, speed_scale and heading_scale > 0, max_steps >= 0; "
                   "ride_commands: 0 < segment lo <= hi <= 1e6 s, 0 <= ramp lo <= hi, "
-                  "ramp_probability in [0, 1], command_range lo <= hi"), -1;
+                  "ramp_probability in [0, 1], command_range lo <= hi; path: 0 < radius_range lo "
+                  "<= hi <= 1000 m, 0 <= lane_shift lo <= hi <= 10 m, 0 < off_path <= 100 m, "
+                  "cross_track_weight >= 0, preview each in [0, 100] m"), -1;
   ucStatus st = uc_task_data_init(&self->d, &t, b->b.n, b->b.nu);
   if (st != UC_OK) return ucp_raise(st, "Task"), -1;
   self->t = t;
+  self->nnoise = kind == UC_TASK_PATH ? UC_TASK_NOBS_RIDE : t.nobs;
   self->batch = (BatchObject*)Py_NewRef(ob);
   return 0;
 }
@@ -82,7 +95,7 @@ static PyObject* Task_view(TaskObject* self, void* which)
 {
   if (task_ready(self)) return NULL;
   npy_intp n = (npy_intp)self->d.n, d[2] = {n, UC_TASK_NCMD}, du[2] = {n, self->batch->b.nu},
-           ds[3] = {n, 4, UC_TASK_SEGMENTS};
+           ds[3] = {n, 4, UC_TASK_SEGMENTS}, dp[2] = {n, UC_TASK_PATH_PARAMS};
   PyObject* o = (PyObject*)self;
   switch ((int)(intptr_t)which) {
   case 0: return ucp_view(o, 2, d, NULL, NPY_FLOAT64, self->d.command, 1);
@@ -90,6 +103,12 @@ static PyObject* Task_view(TaskObject* self, void* which)
   case 3:
     if (!self->d.schedule) Py_RETURN_NONE;
     return ucp_view(o, 3, ds, NULL, NPY_FLOAT64, self->d.schedule, 1);
+  case 4: case 5: case 6: {
+    if (!self->d.paths) Py_RETURN_NONE;
+    int w = (int)(intptr_t)which;
+    if (w == 4) return ucp_view(o, 2, dp, NULL, NPY_FLOAT64, self->d.path_params, 0);
+    return ucp_view(o, 1, &n, NULL, NPY_FLOAT64, w == 5 ? self->d.arc : self->d.lateral, 1);
+  }
   default: return ucp_view(o, 2, du, NULL, NPY_FLOAT64, self->batch->b.u_last, 0);
   }
 }
@@ -102,6 +121,7 @@ static int bind(ucpCall* c, PyObject* self)
   if (ucp_bind_batch(c, (PyObject*)t->batch)) return -1;
   c->obj = t;
   c->nobs = t->t.nobs;
+  c->nnoise = t->nnoise;
   return 0;
 }
 /* the calls: T the task, B its batch; the step loads actions (NULL: the ones loaded) */
@@ -167,7 +187,7 @@ static ucStatus f_reset(ucpCall* c)
     Py_DECREF(got);
     int64_t i = c->idx ? c->idx[j] : j;
     st = uc_task_reset(&T->t, B, &T->d, i < 0 ? SIZE_MAX : (size_t)i,
-                       (ucUniform){g->next_double, g->state}, c->t[2] != 0);
+                       (ucUniform){g->next_double, g->state, g->next_uint32}, c->t[2] != 0);
     got = PyObject_CallMethodNoArgs(lock, key_release);
     Py_DECREF(lock);
     if (!got) return UC_ERR_ARGUMENT;
@@ -176,20 +196,36 @@ static ucStatus f_reset(ucpCall* c)
   if (st == UC_ERR_ARGUMENT) PyErr_SetString(PyExc_ValueError, "reset: an index outside 0 .. n-1");
   return st;
 }
+/* every env's path built again from its path_params (a restore); a refused one named */
+static ucStatus f_build_paths(ucpCall* c)
+{
+  if (!T->d.paths)
+    return PyErr_SetString(PyExc_ValueError, "build_paths: not a path task"), UC_ERR_ARGUMENT;
+  for (size_t i = 0; i < T->d.n; i++) {
+    ucStatus st = uc_task_set_path(&T->t, &T->d, i);
+    if (st == UC_ERR_ARGUMENT)
+      return PyErr_Format(PyExc_ValueError, "path_params[%zu]: expected a kind -1, 0, 1 or 2, "
+                          "a radius in (0, %g] m, a side +-1 and a finite shift and length",
+                          i, UC_PATH_MAX_RADIUS), st;
+    if (st != UC_OK) return ucp_raise(st, "build_paths"), st;
+  }
+  return UC_OK;
+}
 #undef T
 #undef B
 
 /* the methods' full documentation: docs/api.md (unicycle._core.Task) */
 static const ucpFn fns[] = {
-  {"step", "|lmA", {"actions", "reset_mask", "noise"}, "nu no", f_step, "Fno n Bn Bn", 'f', 2,
+  {"step", "|lmA", {"actions", "reset_mask", "noise"}, "nu nj", f_step, "Fno n Bn Bn", 'f', 2,
    bind},
   {"load", "L", {"actions"}, "nu", f_load, NULL, 'a', 0, bind},
-  {"observe", "|A", {"noise"}, "no", f_observe, "Fno", 'o', 0, bind},
+  {"observe", "|A", {"noise"}, "nj", f_observe, "Fno", 'o', 0, bind},
   {"reward", "A", {"torques"}, "nu", f_reward, "n", 'o', 0, bind},
   {"fallen", "", {NULL}, NULL, f_fallen, "Bn", 'o', 0, bind},
   {"reset", "G|it", {"generators", "index", "next_step"}, NULL, f_reset, NULL, 'n', 0, bind},
+  {"build_paths", "", {NULL}, NULL, f_build_paths, NULL, 'n', 0, bind},
 };
-UCP_WRAP(0) UCP_WRAP(1) UCP_WRAP(2) UCP_WRAP(3) UCP_WRAP(4) UCP_WRAP(5)
+UCP_WRAP(0) UCP_WRAP(1) UCP_WRAP(2) UCP_WRAP(3) UCP_WRAP(4) UCP_WRAP(5) UCP_WRAP(6)
 
 /* v into d[key], v's reference taken (NULL: the error it raised); -1 on failure */
 static int put(PyObject* d, PyObject* key, PyObject* v)
@@ -230,7 +266,7 @@ static PyObject* Task_step_single_env(TaskObject* self, PyObject* const* args, P
   PyArrayObject* noise = NULL;
   if (ucp_read(args[0], b->nu, "action", u, UCP_ACTIONS | UCP_FINITE) ||
       (nargs == 2 && args[1] != Py_None &&
-       !(noise = ucp_array(args[1], nobs, 0, "noise", UCP_FINITE))))
+       !(noise = ucp_array(args[1], self->nnoise, 0, "noise", UCP_FINITE))))
     return NULL;
   PyObject *obs = PyArray_SimpleNew(1, &nobs, NPY_FLOAT32), *info = NULL, *r = NULL, *res = NULL;
   ucStatus st = UC_ERR_MEMORY;
@@ -262,6 +298,7 @@ static PyMethodDef Task_methods[] = {
   UCP_METHOD(3, "reward(torques (n, nu)) -> (n,) rewards"),
   UCP_METHOD(4, "fallen() -> (n,) bool: fell or flagged"),
   UCP_METHOD(5, "reset(generators, index=None, next_step=False): fresh initial states drawn in C"),
+  UCP_METHOD(6, "build_paths(): the path task's paths built again from path_params"),
   {NULL, NULL, 0, NULL},
 };
 
@@ -271,12 +308,18 @@ static PyGetSetDef Task_getset[] = {
   {"torques", (getter)Task_view, NULL, "(n, nu) read-only view: Batch.last_action", (void*)2},
   {"schedule", (getter)Task_view, NULL, "(n, 4, 30) view: RideCommands' segment start times "
    "(s), speeds (m/s), headings (rad), ramps (s); None for the other kinds", (void*)3},
+  {"path_params", (getter)Task_view, NULL, "(n, 5) view: the path task's kind, "
+   "radius, side, shift, length per env (build_paths after writing them); None", (void*)4},
+  {"arc", (getter)Task_view, NULL, "(n,) view: the path task's closest arc lengths", (void*)5},
+  {"lateral", (getter)Task_view, NULL, "(n,) view: the path task's lateral errors", (void*)6},
   {NULL, NULL, NULL, NULL, NULL},
 };
 
 static PyMemberDef Task_members[] = {
   {"batch", T_OBJECT, offsetof(TaskObject, batch), READONLY, "the Batch this task steps"},
   {"nobs", T_INT, offsetof(TaskObject, t) + offsetof(ucTask, nobs), READONLY, "observation size"},
+  {"nnoise", T_INT, offsetof(TaskObject, nnoise), READONLY,
+   "the noise an observation adds (n x nnoise): nobs, the path task's first 13"},
   /* writable: unicycle/envs/env_batch.py (set_max_steps) checks it, >= 0 */
   {"max_steps", T_LONGLONG, offsetof(TaskObject, t) + offsetof(ucTask, max_steps), 0,
    "truncation after this many steps, 0: never"},

@@ -124,6 +124,7 @@ class EnvBatch:
             self.task_kernel.command[:], self.task_kernel.steps[:] = old.command, old.steps
             if old.schedule is not None:
                 self.task_kernel.schedule[:] = old.schedule
+        t.bind_kernel(self.task_kernel, old)
         self._models = {}
 
     @property
@@ -207,11 +208,17 @@ class EnvBatch:
         callers that must validate before drawing resets."""
         return self.task_kernel.load(actions)
 
+    def _step_noise(self, shape):
+        """A step's observation noise, after the task's discarded draws (Path-v1's stream)."""
+        for _ in range(self.task_config.discarded_noise):
+            self.noise_rng.standard_normal(shape)
+        return self.noise(shape)
+
     def _noisy(self, call, shape):
         """call(noise); a refused action leaves the noise stream where it was, too."""
         state = self.noise_rng.bit_generator.state
         try:
-            return call(self.noise(shape))
+            return call(self._step_noise(shape))
         except ValueError:
             self.noise_rng.bit_generator.state = state
             raise
@@ -223,7 +230,7 @@ class EnvBatch:
         Returns (obs, reward, terminated, truncated)."""
         if self.obs_noise > 0:
             out = self._noisy(lambda z: self.task_kernel.step(actions, reset_mask, z),
-                              (self.n, self.task_kernel.nobs))
+                              (self.n, self.task_kernel.nnoise))
         else:
             out = self.task_kernel.step(actions, reset_mask)
         return self.task_config.after_step(self, out, reset_mask)
@@ -232,7 +239,7 @@ class EnvBatch:
         """`step` with the actions `check_actions` loaded."""
         if self.obs_noise > 0:
             out = self._noisy(lambda z: self.task_kernel.step(reset_mask=reset_mask, noise=z),
-                              (self.n, self.task_kernel.nobs))
+                              (self.n, self.task_kernel.nnoise))
         else:
             out = self.task_kernel.step(reset_mask=reset_mask)
         return self.task_config.after_step(self, out, reset_mask)
@@ -241,14 +248,14 @@ class EnvBatch:
         """`step` of a batch of one, as `gymnasium.Env.step` returns it."""
         if self.obs_noise > 0:
             out = self._noisy(lambda z: self.task_kernel.step_single_env(action, z),
-                              self.task_kernel.nobs)
+                              self.task_kernel.nnoise)
         else:
             out = self.task_kernel.step_single_env(action)
         return self.task_config.after_step_single(self, out)
 
     # ---- what the agent sees (the same C functions the step uses)
     def observe(self):
-        obs = self.task_kernel.observe(self.noise((self.n, self.task_kernel.nobs)))
+        obs = self.task_kernel.observe(self.noise((self.n, self.task_kernel.nnoise)))
         return self.task_config.observe(self, obs)
 
     def reward(self, u):

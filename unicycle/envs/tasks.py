@@ -85,6 +85,8 @@ class Task:
 
     kernel_only = True
     ncommand = 0
+    #: observations' noise drawn and discarded before each step's (0: none)
+    discarded_noise = 0
 
     def kernel_options(self):
         """The task's keyword arguments of `_core.Task`."""
@@ -96,6 +98,9 @@ class Task:
 
     def attach(self, n):
         pass
+
+    def bind_kernel(self, kernel, old=None):
+        """The kernel just built (`old`: the one it replaces, whose state it takes)."""
 
     def after_reset(self, sim, idx):
         pass
@@ -216,6 +221,45 @@ class RideCommands(Ride):
                     ramp_probability=self.ramp_probability)
 
 
+def path_of(params):
+    """The `unicycle.paths` object of one env's path parameters (a row of the kernel's
+    `path_params`: kind, radius, side, shift, length), the geometry the kernel built."""
+    from ..paths import Circle, FigureEight, Line, Waypoints
+
+    kind, r, side, shift, length = (float(v) for v in params)
+    if kind == -1:
+        return Line()
+    if kind == 0:
+        return Circle(r, int(side))
+    if kind == 1:
+        return FigureEight(r)
+    # knots along both straights keep the spline straight there (task_path.c's points)
+    return Waypoints([[1.0, 0.0], [2.0, 0.0], [3.0, 0.0], [3.0 + length, shift],
+                      [4.0 + length, shift], [5.0 + length, shift], [6.0 + length, shift]]
+                     + [[6.0 + length + 2.0 * k, shift] for k in range(1, 28)])
+
+
+class _KernelPaths:
+    """`PathFollow.paths`: env i's path as a `unicycle.paths` object, made from the kernel's
+    parameters when first asked for (and again once they change)."""
+
+    def __init__(self, task):
+        self._task, self._made = task, {}
+
+    def __len__(self):
+        return len(self._task.kernel.path_params)
+
+    def __getitem__(self, i):
+        q = tuple(self._task.kernel.path_params[i].tolist())
+        hit = self._made.get(i)
+        if hit is None or hit[0] != q:
+            hit = self._made[i] = (q, path_of(q))
+        return hit[1]
+
+    def __iter__(self):
+        return (self[i] for i in range(len(self)))
+
+
 class PathFollow(Ride):
     """Follow a random path at a commanded speed (`unicycle/Path-v1`). At each reset a path
     is drawn from the env's generator (after the reset's draws): with equal probability a
@@ -224,18 +268,21 @@ class PathFollow(Ride):
     `lane_shift` m to either side over 2-4 m of road, then straight on), each starting at
     the origin along +x where the robot starts; and a speed in `speed_range`.
 
-    A Python-side task layered on the C kernel of Ride: before each step the command's
-    heading is the path's tangent at the closest point; after it the closest point is found
-    again (searching +-1 m of arc around the last), the observation is made again with that
-    tangent (so heading_err is path-relative) and extended by the signed lateral error
-    (m, positive left of the path) and the path's curvature (1/m) at the closest point and
-    `preview` m ahead. Reward: Ride's (with that heading) minus `cross_track_weight`
-    min(1, |lateral error| / off_path). An episode ends on a fall or when the robot is more
-    than `off_path` m from the path.
+    After each step the closest point is found again (searching +-1 m of arc around the
+    last), the command's heading becomes the path's tangent there, and the observation is
+    Ride's with that heading (so heading_err is path-relative) extended by the signed
+    lateral error (m, positive left of the path) and the path's curvature (1/m) at the
+    closest point and `preview` m ahead. Reward: Ride's (under the heading the step was
+    taken with) minus `cross_track_weight` min(1, |lateral error| / off_path). An episode
+    ends on a fall or when the robot is more than `off_path` m from the path.
 
-    The per-step Python work is this object's hooks (`after_reset`, `after_step`,
-    `observe`), which `EnvBatch` calls around Ride's C kernel; the per-env paths, arc
-    lengths and lateral errors are its `paths`, `arc` and `lateral`.
+    All of it runs in the C task kernel (`csrc/task_path.c`): the path's draws (the same
+    bits as NumPy's `rng.integers(3)`, `rng.uniform` in the order above), its geometry
+    (`ucPath`) and the per-step work. `paths[i]` is env i's path as a `unicycle.paths`
+    object (made from the kernel's `path_params` when asked for); `arc` and `lateral` are
+    views of the kernel's closest arc lengths and lateral errors. Observation noise: the
+    stream advances by two observations' draws per step, the first discarded, as when the
+    step observed twice.
 
     Accepted options, besides Ride's `speed_range`, `speed_scale`, `heading_scale` and
     `effort_weight`: `radius_range` (0 < lo <= hi <= 1000 m), `lane_shift` (0 <= lo <= hi
@@ -244,14 +291,15 @@ class PathFollow(Ride):
     (two distances, each in [0, 100] m)."""
 
     name = "Path"
+    code = _core.TASK_PATH
     path_obs = (
         ("lateral_err", "m", "signed distance to the path, positive left of it"),
         ("kappa_0", "1/m", "the path's curvature at the closest point"),
         ("kappa_ahead_1", "1/m", "the curvature preview[0] m ahead"),
         ("kappa_ahead_2", "1/m", "the curvature preview[1] m ahead"),
     )
-
-    kernel_only = False
+    #: observations' noise drawn and discarded before each step's (Path-v1's stream)
+    discarded_noise = 1
     #: the accepted ranges of the path options (see the class)
     MAX_RADIUS, MAX_LANE_SHIFT, MAX_OFF_PATH, MAX_PREVIEW = 1000.0, 10.0, 100.0, 100.0
 
@@ -267,96 +315,43 @@ class PathFollow(Ride):
         self.preview = option_pair(preview, "preview", strict=False, ordered=False,
                                    high=self.MAX_PREVIEW)
         self.obs_names = Ride.obs_names + self.path_obs
-        self.attach(0)
+        self.kernel = None
+        self.paths = _KernelPaths(self)
+
+    def kernel_options(self):
+        return dict(super().kernel_options(), radius_range=self.radius_range,
+                    lane_shift=self.lane_shift, off_path=self.off_path,
+                    cross_track_weight=self.cross_track_weight, preview=self.preview)
 
     def obs_high(self):
         return np.concatenate([super().obs_high(), [2.0 * self.off_path, 10.0, 10.0, 10.0]])
 
-    def kernel_obs_high(self):
-        return super().obs_high()
+    def bind_kernel(self, kernel, old=None):
+        self.kernel = kernel
+        if old is not None:  # the paths outlive a rebuild (randomized parameters)
+            kernel.path_params[:], kernel.arc[:], kernel.lateral[:] = (
+                old.path_params, old.arc, old.lateral)
+            kernel.build_paths()
 
-    # ---- the hooks around Ride's C kernel
-    def attach(self, n):
-        self.paths = [None] * n
-        self.arc = np.zeros(n)
-        self.lateral = np.zeros(n)
+    @property
+    def arc(self):
+        """(n,) view: each env's arc length (m) of its closest point."""
+        return self.kernel.arc
 
-    def after_reset(self, sim, idx):
-        """A path and a speed per env just reset, drawn from its generator after the reset's
-        draws; the closest point at the path's start."""
-        for i in idx:
-            rng = sim.rngs[i]
-            self.paths[i] = self.draw_path(rng)
-            sim.command[i] = (rng.uniform(*self.speed_range), 0.0)
-            self.arc[i], self.lateral[i] = 0.0, 0.0
-
-    def _track(self, sim, reset_mask=None):
-        """Closest points after a step (or a reset): arc lengths, lateral errors, and the
-        command's heading set to the path's tangent there."""
-        x = sim.batch.state
-        for i in range(sim.n):
-            fresh = reset_mask is not None and reset_mask[i]
-            s, e, h = self.paths[i].errors(x[i, :2], 0.0 if fresh else self.arc[i])
-            self.arc[i], self.lateral[i] = s, e
-            sim.command[i, 1] = h
-
-    def observe(self, sim, obs):
-        """The kernel's observation extended by the lateral error and the curvatures."""
-        extra = np.column_stack([
-            self.lateral,
-            [p.curvature(s) for p, s in zip(self.paths, self.arc)],
-            [p.curvature(s + self.preview[0]) for p, s in zip(self.paths, self.arc)],
-            [p.curvature(s + self.preview[1]) for p, s in zip(self.paths, self.arc)]])
-        hi = sim.obs_high[-4:]
-        return np.concatenate([obs, np.clip(extra, -hi, hi).astype(np.float32)], axis=-1)
-
-    def after_step(self, sim, out, reset_mask=None):
-        """The step's outputs with the path's: the closest points found again, the
-        observation made again with the path's tangent, the cross-track penalty and the
-        off-path end."""
-        obs, reward, terminated, truncated = out[:4]
-        self._track(sim, reset_mask)
-        kernel = sim.task_kernel
-        obs = self.observe(sim, kernel.observe(sim.noise((sim.n, kernel.nobs))))
-        off = np.abs(self.lateral) > self.off_path
-        if reset_mask is not None:
-            off &= ~np.asarray(reset_mask, dtype=bool)
-        reward = reward - self.cross_track_weight * np.minimum(1.0, np.abs(self.lateral)
-                                                               / self.off_path)
-        if reset_mask is not None:
-            reward = np.where(reset_mask, 0.0, reward)
-        terminated = terminated | off
-        return (obs, reward, terminated, truncated) + tuple(out[4:])
-
-    def after_step_single(self, sim, out):
-        obs, reward, terminated, truncated = self.after_step(
-            sim, (out[0][None], np.array([out[1]]), np.array([out[2]]), np.array([out[3]])))
-        return obs[0], float(reward[0]), bool(terminated[0]), bool(truncated[0]), out[4]
+    @property
+    def lateral(self):
+        """(n,) view: each env's signed lateral error (m, positive left of its path)."""
+        return self.kernel.lateral
 
     def snapshot(self):
-        return {"paths": list(self.paths), "arc": self.arc.copy(),
-                "lateral": self.lateral.copy()}
+        k = self.kernel
+        return {"path_params": k.path_params.copy(), "arc": k.arc.copy(),
+                "lateral": k.lateral.copy()}
 
     def restore(self, s):
-        self.paths, self.arc[:], self.lateral[:] = list(s["paths"]), s["arc"], s["lateral"]
-
-    def draw_path(self, rng):
-        """A random path: circle, figure-eight or lane change (see the class)."""
-        from ..paths import Circle, FigureEight, Waypoints
-
-        kind = int(rng.integers(3))
-        r = rng.uniform(*self.radius_range)
-        side = 1 if rng.uniform() < 0.5 else -1
-        if kind == 0:
-            return Circle(r, side)
-        if kind == 1:
-            return FigureEight(r)
-        shift = side * rng.uniform(*self.lane_shift)
-        length = 2.0 + 2.0 * rng.uniform()
-        # knots along both straights keep the spline straight there
-        return Waypoints([[1.0, 0.0], [2.0, 0.0], [3.0, 0.0], [3.0 + length, shift],
-                          [4.0 + length, shift], [5.0 + length, shift], [6.0 + length, shift]]
-                         + [[6.0 + length + 2.0 * k, shift] for k in range(1, 28)])
+        k = self.kernel
+        k.path_params[:], k.arc[:], k.lateral[:] = s["path_params"], s["arc"], s["lateral"]
+        k.build_paths()
 
 
 TASKS = {"balance": Balance, "ride": Ride, "ride_commands": RideCommands, "path": PathFollow}
