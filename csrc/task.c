@@ -73,10 +73,8 @@ ucStatus uc_task_data_init(ucTaskData* d, const ucTask* t, size_t n, int nu)
       return UC_ERR_MEMORY;
     }
     /* until its first reset, an env follows the line along +x (it owns nothing) */
-    for (size_t i = 0; i < n; i++) {
-      d->path_params[i * UC_TASK_PATH_PARAMS] = -1.0;
-      uc_task_set_path(t, d, i);
-    }
+    const double line[UC_TASK_PATH_PARAMS] = {-1.0, 0.0, 0.0, 0.0, 0.0};
+    for (size_t i = 0; i < n; i++) uc_task_set_path(t, d, i, line);
   }
   return UC_OK;
 }

@@ -43,10 +43,9 @@ static double uniform(ucUniform g, const double* ab)
   return ab[0] + (ab[1] - ab[0]) * g.next(g.state);
 }
 
-ucStatus uc_task_set_path(const ucTask* t, ucTaskData* d, size_t i)
+ucStatus uc_task_set_path(const ucTask* t, ucTaskData* d, size_t i, const double* q)
 {
-  if (!t || !d || !d->paths || i >= d->n) return UC_ERR_ARGUMENT;
-  const double* q = d->path_params + i * UC_TASK_PATH_PARAMS;
+  if (!t || !d || !d->paths || i >= d->n || !q) return UC_ERR_ARGUMENT;
   ucPath* p = d->paths + i;
   ucPath fresh;
   ucStatus st = UC_ERR_ARGUMENT;
@@ -71,13 +70,14 @@ ucStatus uc_task_set_path(const ucTask* t, ucTaskData* d, size_t i)
   if (st != UC_OK) return st;
   uc_path_free(p);
   *p = fresh;
+  memmove(d->path_params + i * UC_TASK_PATH_PARAMS, q, UC_TASK_PATH_PARAMS * sizeof *q);
   return UC_OK;
 }
 
 ucStatus uci_task_draw_path(const ucTask* t, ucTaskData* d, size_t i, ucUniform g)
 {
   if (!g.next32) return UC_ERR_ARGUMENT;
-  double* q = d->path_params + i * UC_TASK_PATH_PARAMS;
+  double q[UC_TASK_PATH_PARAMS];
   const double one[2] = {0.0, 1.0};
   const uint32_t kind = bounded(g, 2);
   q[0] = (double)kind;
@@ -92,7 +92,7 @@ ucStatus uci_task_draw_path(const ucTask* t, ucTaskData* d, size_t i, ucUniform 
   command[0] = uniform(g, t->command_range);
   command[1] = 0.0;
   d->arc[i] = d->lateral[i] = 0.0;
-  return uc_task_set_path(t, d, i);
+  return uc_task_set_path(t, d, i, q);
 }
 
 /* np.clip(v, -hi, hi), NaN passing */

@@ -637,11 +637,11 @@ void uc_task_command_at(const double* schedule, double t, double* command);
  * ahead, each clipped to obs_high; the reward less cross_track_weight min(1, |lateral| /
  * off_path) and terminated also when |lateral| > off_path (neither for an env being reset).
  * A closest point that cannot be found (a non-finite position) leaves arc and the heading
- * and makes lateral NaN. uc_task_set_path builds env i's path again from its
- * path_params (a restore): UC_ERR_ARGUMENT for parameters no draw makes (the kind, a
- * radius outside (0, UC_PATH_MAX_RADIUS], a side not +-1, a non-finite shift or length),
- * UC_ERR_MEMORY. */
-ucStatus uc_task_set_path(const ucTask* t, ucTaskData* d, size_t i);
+ * and makes lateral NaN. uc_task_set_path gives env i the path of params
+ * (UC_TASK_PATH_PARAMS, as path_params holds them; a restore): UC_ERR_ARGUMENT for
+ * parameters no draw makes (the kind, a radius outside (0, UC_PATH_MAX_RADIUS], a side not
+ * +-1, a non-finite shift or length) and UC_ERR_MEMORY leave the env's path as it was. */
+ucStatus uc_task_set_path(const ucTask* t, ucTaskData* d, size_t i, const double* params);
 
 /* Assembles k states x (k x 22), each with its env's model: env idx[j]
  * (NULL: j) with the loops closed (uc_assemble, x0 = y0 = 0) at the free

@@ -196,18 +196,19 @@ static ucStatus f_reset(ucpCall* c)
   if (st == UC_ERR_ARGUMENT) PyErr_SetString(PyExc_ValueError, "reset: an index outside 0 .. n-1");
   return st;
 }
-/* every env's path built again from its path_params (a restore); a refused one named */
-static ucStatus f_build_paths(ucpCall* c)
+/* every env's path made from its row of params (a restore), in order; a refused row named
+ * (it and the rows after it left as they were) */
+static ucStatus f_set_paths(ucpCall* c)
 {
   if (!T->d.paths)
-    return PyErr_SetString(PyExc_ValueError, "build_paths: not a path task"), UC_ERR_ARGUMENT;
+    return PyErr_SetString(PyExc_ValueError, "set_paths: not a path task"), UC_ERR_ARGUMENT;
   for (size_t i = 0; i < T->d.n; i++) {
-    ucStatus st = uc_task_set_path(&T->t, &T->d, i);
+    ucStatus st = uc_task_set_path(&T->t, &T->d, i, c->in[0] + i * UC_TASK_PATH_PARAMS);
     if (st == UC_ERR_ARGUMENT)
-      return PyErr_Format(PyExc_ValueError, "path_params[%zu]: expected a kind -1, 0, 1 or 2, "
-                          "a radius in (0, %g] m, a side +-1 and a finite shift and length",
+      return PyErr_Format(PyExc_ValueError, "params[%zu]: expected a kind -1, 0, 1 or 2, a "
+                          "radius in (0, %g] m, a side +-1 and a finite shift and length",
                           i, UC_PATH_MAX_RADIUS), st;
-    if (st != UC_OK) return ucp_raise(st, "build_paths"), st;
+    if (st != UC_OK) return ucp_raise(st, "set_paths"), st;
   }
   return UC_OK;
 }
@@ -223,7 +224,7 @@ static const ucpFn fns[] = {
   {"reward", "A", {"torques"}, "nu", f_reward, "n", 'o', 0, bind},
   {"fallen", "", {NULL}, NULL, f_fallen, "Bn", 'o', 0, bind},
   {"reset", "G|it", {"generators", "index", "next_step"}, NULL, f_reset, NULL, 'n', 0, bind},
-  {"build_paths", "", {NULL}, NULL, f_build_paths, NULL, 'n', 0, bind},
+  {"set_paths", "R", {"params"}, "n5", f_set_paths, NULL, 'n', 0, bind},
 };
 UCP_WRAP(0) UCP_WRAP(1) UCP_WRAP(2) UCP_WRAP(3) UCP_WRAP(4) UCP_WRAP(5) UCP_WRAP(6)
 
@@ -298,7 +299,7 @@ static PyMethodDef Task_methods[] = {
   UCP_METHOD(3, "reward(torques (n, nu)) -> (n,) rewards"),
   UCP_METHOD(4, "fallen() -> (n,) bool: fell or flagged"),
   UCP_METHOD(5, "reset(generators, index=None, next_step=False): fresh initial states drawn in C"),
-  UCP_METHOD(6, "build_paths(): the path task's paths built again from path_params"),
+  UCP_METHOD(6, "set_paths(params (n, 5)): the path task's paths made from these path_params"),
   {NULL, NULL, 0, NULL},
 };
 
@@ -308,8 +309,8 @@ static PyGetSetDef Task_getset[] = {
   {"torques", (getter)Task_view, NULL, "(n, nu) read-only view: Batch.last_action", (void*)2},
   {"schedule", (getter)Task_view, NULL, "(n, 4, 30) view: RideCommands' segment start times "
    "(s), speeds (m/s), headings (rad), ramps (s); None for the other kinds", (void*)3},
-  {"path_params", (getter)Task_view, NULL, "(n, 5) view: the path task's kind, "
-   "radius, side, shift, length per env (build_paths after writing them); None", (void*)4},
+  {"path_params", (getter)Task_view, NULL, "(n, 5) read-only view: the path task's kind, "
+   "radius, side, shift, length per env (set_paths sets them); None", (void*)4},
   {"arc", (getter)Task_view, NULL, "(n,) view: the path task's closest arc lengths", (void*)5},
   {"lateral", (getter)Task_view, NULL, "(n,) view: the path task's lateral errors", (void*)6},
   {NULL, NULL, NULL, NULL, NULL},

@@ -58,7 +58,7 @@ if "unicycle/RideCommands-v1" not in gymnasium.registry:
         max_episode_steps=MAX_EPISODE_STEPS,
         kwargs={"task": "ride_commands", "normalized_actions": True},
     )
-#: Path-v1: follow a random path (tasks.PathFollow, a Python-side task over Ride's kernel)
+#: Path-v1: follow a random path (tasks.PathFollow, in the C task kernel: csrc/task_path.c)
 if "unicycle/Path-v1" not in gymnasium.registry:
     gymnasium.register(
         id="unicycle/Path-v1",

@@ -329,9 +329,8 @@ class PathFollow(Ride):
     def bind_kernel(self, kernel, old=None):
         self.kernel = kernel
         if old is not None:  # the paths outlive a rebuild (randomized parameters)
-            kernel.path_params[:], kernel.arc[:], kernel.lateral[:] = (
-                old.path_params, old.arc, old.lateral)
-            kernel.build_paths()
+            kernel.set_paths(old.path_params)
+            kernel.arc[:], kernel.lateral[:] = old.arc, old.lateral
 
     @property
     def arc(self):
@@ -350,8 +349,8 @@ class PathFollow(Ride):
 
     def restore(self, s):
         k = self.kernel
-        k.path_params[:], k.arc[:], k.lateral[:] = s["path_params"], s["arc"], s["lateral"]
-        k.build_paths()
+        k.set_paths(s["path_params"])
+        k.arc[:], k.lateral[:] = s["arc"], s["lateral"]
 
 
 TASKS = {"balance": Balance, "ride": Ride, "ride_commands": RideCommands, "path": PathFollow}
