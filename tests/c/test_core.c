@@ -456,7 +456,7 @@ static void test_task_reset(void)
   const double u[11] = {0.1, 0.9, 0.35, 0.0, 0.5, 0.25, 0.75, 0.999, 0.6, 0.3, 0.8};
   table_draws g = {u, 0};
   d.steps[2] = 7, b.status[2] = UC_ERR_FALL, b.t[2] = 3.0;
-  CHECK(uc_task_reset(&t, &b, &d, 2, (ucUniform){table_next, &g}, 0) == UC_OK);
+  CHECK(uc_task_reset(&t, &b, &d, 2, (ucUniform){table_next, &g, NULL}, 0) == UC_OK);
   CHECK(g.next == 11 && d.steps[2] == 0 && b.status[2] == UC_OK && b.t[2] == 0);
   double f[10] = {UC_TWO_PI * u[8], 0.2 * (-1.0 + 2.0 * u[2]), 0.2 * (-1.0 + 2.0 * u[1]),
                   0.2 * (-1.0 + 2.0 * u[0]), 0};
@@ -470,13 +470,137 @@ static void test_task_reset(void)
   t.random_crank = 0, g.next = 0;
   double x1[UC_NX];
   memcpy(x1, b.x + UC_NX, sizeof x1);
-  CHECK(uc_task_reset(&t, &b, &d, 1, (ucUniform){table_next, &g}, 1) == UC_OK);
+  CHECK(uc_task_reset(&t, &b, &d, 1, (ucUniform){table_next, &g, NULL}, 1) == UC_OK);
   CHECK(g.next == 10 && memcmp(x1, b.x + UC_NX, sizeof x1) == 0);
   CHECK(b.x_reset[UC_NX + UC_PSI] == 0 && d.command[2] == 0.2 + (1.0 - 0.2) * u[8]);
-  CHECK(uc_task_reset(&t, &b, &d, 3, (ucUniform){table_next, &g}, 0) == UC_ERR_ARGUMENT);
-  CHECK(uc_task_reset(&t, &b, &d, 0, (ucUniform){NULL, &g}, 0) == UC_ERR_ARGUMENT);
+  CHECK(uc_task_reset(&t, &b, &d, 3, (ucUniform){table_next, &g, NULL}, 0) == UC_ERR_ARGUMENT);
+  CHECK(uc_task_reset(&t, &b, &d, 0, (ucUniform){NULL, &g, NULL}, 0) == UC_ERR_ARGUMENT);
   uc_task_data_free(&d);
   uc_batch_free(&b);
+}
+
+/* a ucUniform's raw 32-bit draws for the tests: a table's, in turn */
+typedef struct {
+  const double* u;
+  int next;
+  const uint32_t* w;
+  int next32;
+} table_draws32;
+
+static double table32_next(void* state)
+{
+  table_draws32* t = state;
+  return t->u[t->next++];
+}
+
+static uint32_t table32_raw(void* state)
+{
+  table_draws32* t = state;
+  return t->w[t->next32++];
+}
+
+static ucTask path_task(void)
+{
+  ucTask t = balance_task();
+  t.kind = UC_TASK_PATH, t.nobs = UC_TASK_NOBS_PATH, t.max_steps = 0, t.random_crank = 1;
+  const double range[4] = {0.3, 0.8, 0.0, 0.0};
+  memcpy(t.command_range, range, sizeof range);
+  t.radius_range[0] = t.radius_range[1] = 2.0;
+  t.lane_shift[0] = 0.5, t.lane_shift[1] = 1.0;
+  t.off_path = 1.0, t.cross_track_weight = 0.25, t.preview[0] = 0.5, t.preview[1] = 1.0;
+  t.obs_high[13] = 2.0, t.obs_high[14] = t.obs_high[15] = t.obs_high[16] = 10.0;
+  return t;
+}
+
+/* the path task: its draws (integers(3) by Lemire's rejection on 32-bit draws, then the
+ * radius, side, lane change, speed with NumPy's arithmetic), a circle's errors after a step
+ * as the geometry gives them, and a NaN env that leaves its neighbours' outputs alone */
+static void test_task_path(void)
+{
+  enum { N = 3, NO = UC_TASK_NOBS_PATH };
+  ucParams p = uc_default_params();
+  ucTask t = path_task();
+  CHECK(uc_task_check(&t, 4) == UC_OK);
+  t.radius_range[0] = 0.0;
+  CHECK(uc_task_check(&t, 4) == UC_ERR_ARGUMENT);
+  t = path_task(), t.nobs = UC_TASK_NOBS_RIDE;
+  CHECK(uc_task_check(&t, 4) == UC_ERR_ARGUMENT);
+  t = path_task(), t.off_path = 0.0;
+  CHECK(uc_task_check(&t, 4) == UC_ERR_ARGUMENT);
+  t = path_task();
+  ucBatch b[2];
+  ucTaskData d[2];
+  /* a raw 0 is rejected (its low half below (2^32 - 3) mod 3 = 1), 2^28 draws 0: a circle;
+   * 3 2^30 draws 2: a lane change */
+  const uint32_t circle[2] = {0, 1u << 28}, lane[1] = {3u << 30};
+  const double u[16] = {0.1, 0.9, 0.35, 0.0, 0.5, 0.25, 0.75, 0.999, 0.6, 0.3, 0.8,
+                        0.5, 0.3, 0.7, 0.25, 0.6};
+  for (int k = 0; k < 2; k++) {
+    CHECK(batch_init(&b[k], N, &p, 1, UC_ACT_PATTERN2, 1e-2, 1, UC_SOLVER_DENSE, 1, NULL) ==
+          UC_OK);
+    CHECK(uc_task_data_init(&d[k], &t, N, b[k].nu) == UC_OK);
+    CHECK(d[k].paths[0].kind == UC_PATH_LINE && d[k].path_params[0] == -1.0);
+    for (size_t i = 0; i < N; i++) {
+      table_draws32 g = {u, 0, circle, 0};
+      CHECK(uc_task_reset(&t, &b[k], &d[k], i, (ucUniform){table32_next, &g, table32_raw}, 0) ==
+            UC_OK);
+      CHECK(g.next == 14 && g.next32 == 2);
+    }
+  }
+  const double* q = d[0].path_params + UC_TASK_PATH_PARAMS;
+  CHECK(q[0] == 0.0 && q[1] == 2.0 && q[2] == 1.0 && d[0].paths[1].kind == UC_PATH_CIRCLE);
+  CHECK(d[0].command[2] == 0.3 + (0.8 - 0.3) * u[13] && d[0].command[3] == 0.0);
+  table_draws32 g = {u, 0, lane, 0};
+  ucTaskData dl;
+  CHECK(uc_task_data_init(&dl, &t, N, b[0].nu) == UC_OK);
+  CHECK(uc_task_reset(&t, &b[0], &dl, 2, (ucUniform){table32_next, &g, table32_raw}, 1) == UC_OK);
+  q = dl.path_params + 2 * UC_TASK_PATH_PARAMS;
+  CHECK(g.next == 16 && g.next32 == 1 && q[0] == 2.0 && q[2] == 1.0);
+  CHECK(q[3] == 1.0 * (0.5 + 0.5 * u[13]) && q[4] == 2.0 + 2.0 * u[14]);
+  CHECK(dl.paths[2].kind == UC_PATH_SPLINE && dl.command[4] == 0.3 + 0.5 * u[15]);
+  CHECK(uc_task_reset(&t, &b[0], &dl, 0, (ucUniform){table32_next, &g, NULL}, 0) ==
+        UC_ERR_ARGUMENT);
+  uc_task_data_free(&dl);
+  /* env 1 0.2 m inside its left circle of radius 2 at 0.3 rad; env 0 NaN in batch 1 */
+  const double R = 2.0, th = 0.3;
+  for (int k = 0; k < 2; k++) {
+    b[k].x[UC_NX + 0] = (R - 0.2) * sin(th), b[k].x[UC_NX + 1] = R - (R - 0.2) * cos(th);
+    d[k].arc[1] = R * th - 0.3;
+  }
+  b[1].x[UC_BETA] = NAN;
+  float obs[2][N * NO];
+  double rew[2][N], act[4 * N] = {0};
+  uint8_t term[2][N], trunc[2][N];
+  for (int k = 0; k < 2; k++)
+    CHECK(uc_task_step(&t, &b[k], &d[k], act, NULL, NULL, obs[k], rew[k], term[k], trunc[k]) ==
+          UC_OK);
+  const double *x = b[0].x + UC_NX, ang = atan2(x[0], R - x[1]);
+  CHECK_NEAR(d[0].arc[1], R * ang, 1e-9);
+  CHECK_NEAR(d[0].lateral[1], R - hypot(x[0], x[1] - R), 1e-9);
+  CHECK_NEAR(d[0].lateral[1], 0.2, 0.01);
+  CHECK_NEAR(d[0].command[3], ang, 1e-9);
+  CHECK(obs[0][NO + 13] == (float)d[0].lateral[1] && obs[0][NO + 14] == 0.5f &&
+        obs[0][NO + 16] == 0.5f);
+  CHECK(!term[0][1] && rew[0][1] < 1.0 - 0.25 * 0.2 / 1.0 + 1e-3);
+  /* the NaN env ends, its neighbours' outputs are the same bits */
+  CHECK(term[1][0] && !term[0][0]);
+  for (int i = 1; i < N; i++) {
+    CHECK(memcmp(obs[0] + i * NO, obs[1] + i * NO, NO * sizeof(float)) == 0);
+    CHECK(rew[0][i] == rew[1][i] && term[0][i] == term[1][i]);
+    CHECK(d[0].arc[i] == d[1].arc[i] && d[0].lateral[i] == d[1].lateral[i]);
+  }
+  /* off the path: 1.5 m out ends the episode, the penalty saturated */
+  b[0].x[UC_NX + 1] -= 1.5;
+  CHECK(uc_task_step(&t, &b[0], &d[0], act, NULL, NULL, obs[0], rew[0], term[0], trunc[0]) ==
+        UC_OK);
+  CHECK(term[0][1] && fabs(d[0].lateral[1]) > 1.0 && obs[0][NO + 13] == (float)d[0].lateral[1]);
+  const double bad[UC_TASK_PATH_PARAMS] = {0.0, 2.0, 0.5, 0.0, 0.0};
+  CHECK(uc_task_set_path(&t, &d[0], 1, bad) == UC_ERR_ARGUMENT && d[0].path_params[5] == 0.0 &&
+        d[0].paths[1].kind == UC_PATH_CIRCLE);
+  for (int k = 0; k < 2; k++) {
+    uc_task_data_free(&d[k]);
+    uc_batch_free(&b[k]);
+  }
 }
 
 static ucTask ride_commands_task(void)
@@ -507,7 +631,7 @@ static void test_task_schedule(void)
   double u[DRAWS];
   for (int k = 0; k < DRAWS; k++) u[k] = fmod(0.1 + 0.6180339887 * k, 1.0);
   table_draws g = {u, 0};
-  CHECK(uc_task_reset(&t, &b, &d, 1, (ucUniform){table_next, &g}, 0) == UC_OK);
+  CHECK(uc_task_reset(&t, &b, &d, 1, (ucUniform){table_next, &g, NULL}, 0) == UC_OK);
   CHECK(g.next == DRAWS);
   const double* s = d.schedule + UC_TASK_SCHEDULE;
   const double *times = s, *speeds = s + K, *headings = s + 2 * K, *ramps = s + 3 * K;
@@ -585,7 +709,7 @@ static void test_task_schedule(void)
   CHECK(uc_task_data_init(&plain, &tb, 2, b.nu) == UC_OK && plain.schedule == NULL);
   CHECK(uc_task_step(&t, &b, &plain, act, NULL, NULL, obs, rew, term, trunc) ==
         UC_ERR_ARGUMENT);
-  CHECK(uc_task_reset(&t, &b, &plain, 0, (ucUniform){table_next, &g}, 0) == UC_ERR_ARGUMENT);
+  CHECK(uc_task_reset(&t, &b, &plain, 0, (ucUniform){table_next, &g, NULL}, 0) == UC_ERR_ARGUMENT);
   uc_task_data_free(&plain);
   uc_task_data_free(&d);
   uc_batch_free(&b);
@@ -612,7 +736,7 @@ static void test_task_schedule_nan_isolated(void)
     for (int k = 0; k < N * 200; k++) u[k] = fmod(0.3 + 0.7548776662 * k, 1.0);
     table_draws g = {u, 0};
     for (size_t i = 0; i < N; i++)
-      CHECK(uc_task_reset(&t, &b, &d, i, (ucUniform){table_next, &g}, 0) == UC_OK);
+      CHECK(uc_task_reset(&t, &b, &d, i, (ucUniform){table_next, &g, NULL}, 0) == UC_OK);
     if (run == 1) b.x[4 * UC_NX + UC_GAMMA] = NAN;
     double act[N * 4] = {0};
     for (int k = 0; k < STEPS; k++)
@@ -1733,6 +1857,7 @@ int main(int argc, char** argv)
   run("task_lanes_match_one_env", test_task_lanes_match_one_env);
   run("batch_assemble", test_batch_assemble);
   run("task_reset", test_task_reset);
+  run("task_path", test_task_path);
   run("task_schedule", test_task_schedule);
   run("task_schedule_nan_isolated", test_task_schedule_nan_isolated);
   run("batch_step_then", test_batch_step_then);

@@ -1042,7 +1042,7 @@ static void check_task_schedule(Reader* r)
   ucTaskData d;
   REQUIRE(uc_task_data_init(&d, &t, n, b.nu) == UC_OK);
   for (size_t i = 0; i < n; i++) {
-    REQUIRE(uc_task_reset(&t, &b, &d, i, (ucUniform){reader_next, r}, 0) == UC_OK);
+    REQUIRE(uc_task_reset(&t, &b, &d, i, (ucUniform){reader_next, r, NULL}, 0) == UC_OK);
     const double* s = d.schedule + i * UC_TASK_SCHEDULE;
     REQUIRE(s[0] == 0 && s[3 * K] == 0);
     for (int k = 1; k < K; k++) {
