@@ -153,6 +153,8 @@ static int finite(const double* x, int n)
 
 /* an input whose first byte is this is a RideCommands schedule section (check_task_schedule) */
 #define UC_FUZZ_SCHEDULE 0xC5
+/* and this, a path task section (check_task_path) */
+#define UC_FUZZ_PATH_TASK 0xC6
 
 #define REQUIRE(cond)                                                              \
   do {                                                                             \
@@ -1078,6 +1080,102 @@ static void check_task_schedule(Reader* r)
   uc_batch_free(&b);
 }
 
+/* raw 32-bit draws of the input's bytes (the path task's kind) */
+static uint32_t reader_raw32(void* state)
+{
+  Reader* r = state;
+  uint32_t v = 0;
+  for (int k = 0; k < 4; k++) v |= (uint32_t)rd_u8(r) << (8 * k);
+  return v;
+}
+
+/* the path task under hostile options (NaN, inf, huge, reversed radius, shift, preview,
+ * off_path, weight, speed ranges): uc_task_check accepts exactly the documented ones; the
+ * paths drawn from the input are ones its ranges make; then hostile positions and closest
+ * points (NaN, inf, 1e308) and resets: every observation in its bounds or NaN, the off-path
+ * end where the lateral error is past off_path; a hostile set_path refused exactly when its
+ * parameters are no draw's, the env's path left as it was */
+static void check_task_path(Reader* r)
+{
+  ucTask t;
+  memset(&t, 0, sizeof t);
+  t.kind = UC_TASK_PATH, t.nobs = UC_TASK_NOBS_PATH;
+  for (int k = 0; k < 6; k++) t.limit[k] = 10.0;
+  for (int k = 0; k < UC_TASK_MAX_OBS; k++) t.obs_high[k] = 50.0;
+  t.fall_roll = t.fall_pitch = 0.5, t.speed_scale = 2.0, t.heading_scale = 1.0;
+  t.init_noise = 0.01;
+  t.radius_range[0] = rd_value(r, 1.5), t.radius_range[1] = rd_value(r, 3.0);
+  t.lane_shift[0] = rd_value(r, 0.5), t.lane_shift[1] = rd_value(r, 1.0);
+  t.off_path = rd_value(r, 1.0), t.cross_track_weight = rd_value(r, 0.25);
+  t.preview[0] = rd_value(r, 0.5), t.preview[1] = rd_value(r, 1.0);
+  t.command_range[0] = rd_value(r, 0.3), t.command_range[1] = rd_value(r, 0.8);
+  const double *rr = t.radius_range, *ls = t.lane_shift, *pv = t.preview, *c = t.command_range;
+  int ok = rr[0] > 0 && rr[0] <= rr[1] && rr[1] <= 1000 && ls[0] >= 0 && ls[0] <= ls[1] &&
+           ls[1] <= 10 && t.off_path > 0 && t.off_path <= 100 &&
+           isfinite(t.cross_track_weight) && t.cross_track_weight >= 0 && pv[0] >= 0 &&
+           pv[0] <= 100 && pv[1] >= 0 && pv[1] <= 100 && isfinite(c[0]) && isfinite(c[1]) &&
+           c[0] <= c[1];
+  REQUIRE((uc_task_check(&t, 4) == UC_OK) == ok);
+  if (!ok) return;
+  const size_t n = 1 + rd_u8(r) % 9;
+  ucBatch b;
+  ucBatchDef def = uc_default_batch_def();
+  def.n = n, def.dt = 1e-2, def.threads = 1;
+  REQUIRE(uc_batch_init(&b, &def, NULL) == UC_OK);
+  ucTaskData d;
+  REQUIRE(uc_task_data_init(&d, &t, n, b.nu) == UC_OK);
+  for (size_t i = 0; i < n; i++) {
+    REQUIRE(uc_task_reset(&t, &b, &d, i, (ucUniform){reader_next, r, reader_raw32}, 0) == UC_OK);
+    const double* q = d.path_params + i * UC_TASK_PATH_PARAMS;
+    REQUIRE(q[0] == 0 || q[0] == 1 || q[0] == 2);
+    REQUIRE(within(q[1], rr[0], rr[1]) && (q[2] == 1 || q[2] == -1));
+    if (q[0] == 2)
+      REQUIRE(within(q[2] * q[3], ls[0], ls[1]) && within(q[4], 2.0, 4.0) &&
+              d.paths[i].kind == UC_PATH_SPLINE);
+    else
+      REQUIRE(q[3] == 0 && q[4] == 0);
+    REQUIRE(within(d.command[2 * i], c[0], c[1]) && d.command[2 * i + 1] == 0);
+    REQUIRE(d.arc[i] == 0 && d.lateral[i] == 0);
+  }
+  double act[9 * 4] = {0}, rew[9];
+  float obs[9 * UC_TASK_NOBS_PATH];
+  uint8_t reset[9], term[9], trunc[9];
+  for (int k = 0, nsteps = 1 + rd_u8(r) % 4; k < nsteps; k++) {
+    uint8_t mask = rd_u8(r);
+    for (size_t i = 0; i < n; i++) {
+      reset[i] = (uint8_t)((mask >> i) & 1);
+      if (rd_u8(r) & 1) { /* a hostile position and closest point */
+        b.x[i * UC_NX + 0] = rd_value(r, 1.0), b.x[i * UC_NX + 1] = rd_value(r, 1.0);
+        d.arc[i] = rd_value(r, 10.0);
+      }
+    }
+    REQUIRE(uc_task_step(&t, &b, &d, act, reset, NULL, obs, rew, term, trunc) == UC_OK);
+    for (size_t i = 0; i < n; i++) {
+      for (int j = 0; j < UC_TASK_NOBS_PATH; j++) {
+        float v = obs[i * UC_TASK_NOBS_PATH + (size_t)j];
+        REQUIRE(isnan(v) || fabsf(v) <= (float)t.obs_high[j]);
+      }
+      if (!reset[i] && fabs(d.lateral[i]) > t.off_path) REQUIRE(term[i]);
+      if (reset[i]) REQUIRE(rew[i] == 0 && !term[i]);
+    }
+  }
+  double q[UC_TASK_PATH_PARAMS];
+  for (int k = 0; k < UC_TASK_PATH_PARAMS; k++) q[k] = rd_value(r, 2.0);
+  q[0] = (double)(rd_u8(r) % 5) - 1.0; /* -1 .. 3: the kinds and one past them */
+  const int side = q[2] == 1 || q[2] == -1;
+  const int good = q[0] == -1 || (side && (q[0] == 0 || q[0] == 1) && q[1] > 0 &&
+                                  q[1] <= UC_PATH_MAX_RADIUS) ||
+                   (side && q[0] == 2 && isfinite(q[3]) && isfinite(q[4]) &&
+                    fabs(q[3]) < 1e3 && fabs(q[4]) < 1e3);
+  ucPath before = d.paths[0];
+  ucStatus st = uc_task_set_path(&t, &d, 0, q);
+  REQUIRE(valid_status(st));
+  if (good) REQUIRE(st == UC_OK);
+  if (st != UC_OK) REQUIRE(memcmp(&before, &d.paths[0], sizeof before) == 0);
+  uc_task_data_free(&d);
+  uc_batch_free(&b);
+}
+
 int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size);
 int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size)
 {
@@ -1089,6 +1187,11 @@ int LLVMFuzzerTestOneInput(const uint8_t* data, size_t size)
   if (size > 0 && data[0] == UC_FUZZ_SCHEDULE) { /* the RideCommands section alone */
     r.p++, r.n--;
     check_task_schedule(&r);
+    return 0;
+  }
+  if (size > 0 && data[0] == UC_FUZZ_PATH_TASK) { /* the path task section alone */
+    r.p++, r.n--;
+    check_task_path(&r);
     return 0;
   }
   ucModel m;

@@ -3,7 +3,7 @@
 The byte layout is the harness's decoder (see fuzz_core.c): model changes, state, forces, dt,
 substeps; and, read again from the first byte, a path (check_path: heading, two numbers, kind,
 direction, a spline's points) and six queries of it; or, after a first byte 0xC5, a
-RideCommands schedule section. Run from the repository root:
+RideCommands schedule section; or, after 0xC6, a path task section. Run from the repository root:
 python tests/fuzz/make_corpus.py
 """
 
@@ -168,6 +168,51 @@ SEEDS.update({
     "schedule_reversed": schedule((3.0, 2.0), (2.0, 1.0), 1.5),
     "schedule_nan_ramp": schedule((2.0, 4.0), (math.nan, 1.0), math.nan),
     "schedule_reversed_speeds": schedule((2.0, 4.0), (1.0, 3.0), 0.5, (1.0, 0.0, 0.0, 1.0)),
+})
+
+
+def path_task(radius=(1.5, 3.0), shift=(0.5, 1.0), off_path=1.0, weight=0.25,
+              preview=(0.5, 1.0), speed=(0.3, 0.8), n=4, steps=3, hostile=(), params=None):
+    """A path task section (first byte 0xC6): its options as raw doubles, n envs, their
+    reset draws (bytes of a fixed pattern: doubles and the kind's 32-bit draws), then steps
+    (a reset mask, and per env a flag and, when set, a position and closest point from
+    `hostile`), then a set_path's parameters."""
+    head = bytes([0xC6]) + b"".join(raw(v) for v in (*radius, *shift, off_path, weight,
+                                                      *preview, *speed))
+    draws = b""
+    for i in range(n):   # 11 reset draws, the kind's 32 bits (kind i % 3), 3 or 5 draws
+        kind = i % 3
+        word = ((kind << 32) + (1 << 31)) // 3 + 1      # (word * 3) >> 32 == kind
+        more = 5 if kind == 2 else 3
+        draws += bytes((89 * (i * 16 + k) + 7) % 256 for k in range(22))
+        draws += struct.pack("<I", word)
+        draws += bytes((53 * (i * 8 + k) + 11) % 256 for k in range(2 * more))
+    tail = bytes([steps - 1])
+    for k in range(steps):
+        tail += bytes([0b10 if k == 1 else 0])
+        for i in range(n):
+            if hostile and (i + k) % 2 == 0:
+                x, y, s = hostile[(i + k) % len(hostile)]
+                tail += bytes([1]) + raw(x) + raw(y) + raw(s)
+            else:
+                tail += bytes([0])
+    q = params or (2.0, 2.0, 1.0, 0.7, 3.0)
+    tail += b"".join(raw(v) for v in q) + bytes([int(q[0]) + 1])
+    return head + bytes([n - 1]) + draws + tail
+
+
+SEEDS.update({
+    "path_task_ok": path_task(),
+    "path_task_hostile_positions": path_task(n=9, steps=4, hostile=(
+        (math.nan, 0.0, 0.0), (1e308, -1e308, 1.0), (0.5, 3.0, 1e308), (0.2, 0.1, math.inf),
+        (-5.0, 2.0, -1e6))),
+    "path_task_wide_shift": path_task(shift=(10.0, 10.0), radius=(1000.0, 1000.0),
+                                      preview=(100.0, 0.0), off_path=100.0),
+    "path_task_nan_radius": path_task(radius=(math.nan, 3.0)),
+    "path_task_reversed": path_task(radius=(3.0, 1.5), shift=(1.0, 0.5)),
+    "path_task_inf_weight": path_task(weight=math.inf, off_path=0.0),
+    "path_task_bad_set_path": path_task(params=(1.0, 1e300, 1.0, 0.0, 0.0)),
+    "path_task_nan_set_path": path_task(params=(2.0, 2.0, -1.0, math.nan, 3.0)),
 })
 
 
