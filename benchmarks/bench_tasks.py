@@ -2,13 +2,15 @@
 
     python -m benchmarks.bench_tasks [--quick] [--json out.json]
 
-RideCommands-v1 (the command schedule in the C task kernel) against Ride-v1, in the single
-env (its `step`, the C call itself) and in a 256-env vector env, interleaved round by round so
-a drift of the machine cancels in the ratio: the median over rounds of (Ride-v1's time /
-RideCommands-v1's time), the throughput of RideCommands-v1 as a fraction of Ride-v1's.
-Gravity is off
-(g = 0): the same work every step, nothing falls while being timed. Targets: RideCommands-v1
->= 0.5x Ride-v1 in the single env, >= 0.3x in the 256-env vector env.
+RideCommands-v1 (the command schedule in the C task kernel) and Path-v1 (the path task in
+the C task kernel: closest point, path observations and penalty after each step) against
+Ride-v1, in the single env (its `step`, the C call itself) and in a 256-env vector env,
+interleaved round by round so a drift of the machine cancels in the ratio: the median over
+rounds of (Ride-v1's time / the task's time), the throughput of the task as a fraction of
+Ride-v1's. Gravity is off (g = 0): the same work every step, nothing falls while being timed
+(Path-v1's robots stay at their paths' start: the closest-point search is its usual +-1 m
+window; seed 0's single env follows a lane change, the 256 envs all three kinds). Targets:
+>= 0.5x Ride-v1 in the single env, >= 0.3x in the 256-env vector env, for each task.
 """
 
 from __future__ import annotations
@@ -25,9 +27,10 @@ import unicycle
 
 FLOATING = unicycle.Params(g=0.0)
 QUIET = dict(params=FLOATING, init_noise=0.0, init_rate_noise=0.0, max_episode_steps=None)
-IDS = ("unicycle/Ride-v1", "unicycle/RideCommands-v1")
+IDS = ("unicycle/Ride-v1", "unicycle/RideCommands-v1", "unicycle/Path-v1")
 TARGETS = {("single", "unicycle/RideCommands-v1"): 0.5,
-           ("vector", "unicycle/RideCommands-v1"): 0.3}
+           ("vector", "unicycle/RideCommands-v1"): 0.3,
+           ("single", "unicycle/Path-v1"): 0.5, ("vector", "unicycle/Path-v1"): 0.3}
 
 
 def timed(fn, inner):

@@ -145,42 +145,62 @@ static double refine(const ucPath* p, const double* xy, double s)
   return s;
 }
 
-/* the samples lo + i (hi - lo) / (n - 1), i < n, as numpy.linspace spaces them (the last
- * one exactly hi): the first closest */
+/* sample i < n of lo + i (hi - lo) / (n - 1), as numpy.linspace spaces them (the last one
+ * exactly hi) */
+static double sample(long i, long n, double lo, double hi, double step)
+{
+  return i == n - 1 ? hi : step == 0 ? (double)i / (double)(n - 1) * (hi - lo) + lo
+                                     : (double)i * step + lo;
+}
+
+/* the samples' first closest */
 static double best_sample(const ucPath* p, const double* xy, double lo, double hi, long n)
 {
   double step = (hi - lo) / (double)(n - 1), best = lo, dmin = INFINITY;
   for (long i = 0; i < n; i++) {
-    double s = i == n - 1 ? hi : step == 0 ? (double)i / (double)(n - 1) * (hi - lo) + lo
-                                           : (double)i * step + lo;
+    double s = sample(i, n, lo, hi, step);
     double d = dist2(p, s, xy);
     if (d < dmin) dmin = d, best = s;
   }
   return best;
 }
 
+/* the samples of a span: 1 cm apart, at least 201, at most UC_PATH_CLOSEST_SAMPLES */
+static long samples(double lo, double hi)
+{
+  double cm = (hi - lo) / 0.01;
+  return cm >= UC_PATH_CLOSEST_SAMPLES ? UC_PATH_CLOSEST_SAMPLES : cm < 200 ? 201
+                                                                 : (long)cm + 1;
+}
+
+/* the arguments' checks and the span searched; 0 when refused */
+static int span(const ucPath* p, const double* xy, const double* s_hint, double window,
+                double* lo, double* hi)
+{
+  if (!(isfinite(xy[0]) && isfinite(xy[1])) || (s_hint && !isfinite(*s_hint)) ||
+      !(isfinite(window) && window > 0))
+    return 0;
+  *lo = 0, *hi = p->length;
+  if (s_hint && p->kind != UC_PATH_LINE) {
+    *lo = *s_hint - window, *hi = *s_hint + window;
+    if (!p->closed) *lo = fmax(*lo, -window), *hi = fmin(*hi, p->length + window);
+  }
+  return p->kind == UC_PATH_LINE || (isfinite(*lo) && isfinite(*hi) && isfinite(*hi - *lo));
+}
+
 ucStatus uc_path_closest(const ucPath* p, const double* xy, const double* s_hint,
                          double window, double* s, int64_t* evaluated)
 {
   int64_t evals = 0;
+  double lo, hi;
   if (evaluated) *evaluated = 0;
-  if (!(isfinite(xy[0]) && isfinite(xy[1])) || (s_hint && !isfinite(*s_hint)) ||
-      !(isfinite(window) && window > 0))
-    return UC_ERR_ARGUMENT;
+  if (!span(p, xy, s_hint, window, &lo, &hi)) return UC_ERR_ARGUMENT;
   if (p->kind == UC_PATH_LINE) {
     *s = (xy[0] - p->start[0]) * cos(p->heading) + (xy[1] - p->start[1]) * sin(p->heading);
     return UC_OK;
   }
-  double lo = 0, hi = p->length;
-  if (s_hint) {
-    lo = *s_hint - window, hi = *s_hint + window;
-    if (!p->closed) lo = fmax(lo, -window), hi = fmin(hi, p->length + window);
-  }
-  if (!(isfinite(lo) && isfinite(hi) && isfinite(hi - lo))) return UC_ERR_ARGUMENT;
   for (;;) { /* 1 cm samples, or coarse to fine over a long span */
-    double cm = (hi - lo) / 0.01;
-    long n = cm >= UC_PATH_CLOSEST_SAMPLES ? UC_PATH_CLOSEST_SAMPLES : cm < 200 ? 201
-                                                                      : (long)cm + 1;
+    long n = samples(lo, hi);
     double best = best_sample(p, xy, lo, hi, n), step = (hi - lo) / (double)(n - 1);
     evals += n;
     if (step <= 0.01) {
@@ -192,14 +212,74 @@ ucStatus uc_path_closest(const ucPath* p, const double* xy, const double* s_hint
   }
 }
 
-ucStatus uc_path_errors(const ucPath* p, const double* xy, const double* s_hint,
-                        double window, double* out, int64_t* evaluated)
+/* the walk of uc_path_near: from the sample nearest the hint downhill to the first of the
+ * lowest samples; UC_ERR_ARGUMENT when the convexity bound does not hold (nothing found) */
+static ucStatus walk(const ucPath* p, const double* xy, double hint, double lo, double hi,
+                     double kmax, double* s, int64_t* evals)
 {
-  double s, q[2], h;
-  ucStatus st = uc_path_closest(p, xy, s_hint, window, &s, evaluated);
-  if (st != UC_OK) return st;
+  const long n = samples(lo, hi);
+  const double step = (hi - lo) / (double)(n - 1);
+  if (!(step <= 0.01) || !(kmax >= 0)) return UC_ERR_ARGUMENT;
+  double f = floor((hint - lo) / step + 0.5);
+  long i = f < 0 ? 0 : f > (double)(n - 1) ? n - 1 : (long)f;
+  double si = sample(i, n, lo, hi, step), di = dist2(p, si, xy);
+  *evals = 1;
+  /* |xy - p(s)| <= d_i + |s - s_i| (s is arc length), so |f''| of |xy - p|^2 / 2 is at
+   * least 1 - kmax (d_i + |s - s_i|) over the span: with 0.9, a margin for the spline's
+   * arc length being the table's and for kmax's sampling (task_path.c) */
+  if (!(kmax * (sqrt(di) + fmax(si - lo, hi - si)) < 0.9)) return UC_ERR_ARGUMENT;
+  double dl = i > 0 ? dist2(p, sample(i - 1, n, lo, hi, step), xy) : INFINITY;
+  ++*evals;
+  if (dl <= di) { /* downhill to the left; a tie's first, as the scan's strict < keeps */
+    do {
+      i--, di = dl;
+      dl = i > 0 ? dist2(p, sample(i - 1, n, lo, hi, step), xy) : INFINITY;
+      ++*evals;
+    } while (dl <= di);
+  } else {
+    for (;;) {
+      double dr = i < n - 1 ? dist2(p, sample(i + 1, n, lo, hi, step), xy) : INFINITY;
+      ++*evals;
+      if (!(dr < di)) break;
+      i++, di = dr;
+    }
+  }
+  *s = sample(i, n, lo, hi, step);
+  return UC_OK;
+}
+
+/* s, the signed lateral error of xy and the heading at s */
+static void errors_at(const ucPath* p, const double* xy, double s, double* out)
+{
+  double q[2], h;
   uc_path_eval(p, s, q, &h, NULL);
   double r0 = xy[0] - q[0], r1 = xy[1] - q[1];
   out[0] = s, out[1] = -sin(h) * r0 + cos(h) * r1, out[2] = h;
+}
+
+ucStatus uc_path_near(const ucPath* p, const double* xy, double s_hint, double window,
+                      double kmax, double* out, int64_t* evaluated)
+{
+  double lo, hi, s;
+  int64_t evals = 0;
+  if (evaluated) *evaluated = 0;
+  if (p->kind == UC_PATH_LINE || !span(p, xy, &s_hint, window, &lo, &hi) ||
+      walk(p, xy, s_hint, lo, hi, kmax, &s, &evals) != UC_OK) {
+    ucStatus st = uc_path_errors(p, xy, &s_hint, window, out, evaluated);
+    if (evaluated) *evaluated += evals;
+    return st;
+  }
+  errors_at(p, xy, refine(p, xy, s), out);
+  if (evaluated) *evaluated = evals + 4;
+  return UC_OK;
+}
+
+ucStatus uc_path_errors(const ucPath* p, const double* xy, const double* s_hint,
+                        double window, double* out, int64_t* evaluated)
+{
+  double s;
+  ucStatus st = uc_path_closest(p, xy, s_hint, window, &s, evaluated);
+  if (st != UC_OK) return st;
+  errors_at(p, xy, s, out);
   return UC_OK;
 }

@@ -68,7 +68,8 @@ ucStatus uc_task_data_init(ucTaskData* d, const ucTask* t, size_t n, int nu)
     d->path_params = calloc(n, UC_TASK_PATH_PARAMS * sizeof(double));
     d->arc = calloc(n, sizeof(double));
     d->lateral = calloc(n, sizeof(double));
-    if (!d->paths || !d->path_params || !d->arc || !d->lateral) {
+    d->kmax = calloc(n, sizeof(double));
+    if (!d->paths || !d->path_params || !d->arc || !d->lateral || !d->kmax) {
       uc_task_data_free(d);
       return UC_ERR_MEMORY;
     }
@@ -90,6 +91,7 @@ void uc_task_data_free(ucTaskData* d)
   free(d->path_params);
   free(d->arc);
   free(d->lateral);
+  free(d->kmax);
   memset(d, 0, sizeof *d);
 }
 

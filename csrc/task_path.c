@@ -43,6 +43,25 @@ static double uniform(ucUniform g, const double* ab)
   return ab[0] + (ab[1] - ab[0]) * g.next(g.state);
 }
 
+/* a bound on |kappa| for uc_path_near: a circle's and a figure-eight's 1 / R; a spline's
+ * 1.25 times the largest at its table's points and midpoints, 1 cm or less apart on a lane
+ * change whose curvature changes over tens of cm */
+static double curvature_bound(const ucPath* p)
+{
+  if (p->kind == UC_PATH_LINE) return 0.0;
+  if (p->kind != UC_PATH_SPLINE) return 1.0 / p->radius;
+  double kmax = 0.0, k;
+  for (size_t j = 0; j <= p->pieces; j++) {
+    uc_path_eval(p, p->ts[j], NULL, NULL, &k);
+    kmax = fmax(kmax, fabs(k));
+    if (j < p->pieces) {
+      uc_path_eval(p, 0.5 * (p->ts[j] + p->ts[j + 1]), NULL, NULL, &k);
+      kmax = fmax(kmax, fabs(k));
+    }
+  }
+  return 1.25 * kmax;
+}
+
 ucStatus uc_task_set_path(const ucTask* t, ucTaskData* d, size_t i, const double* q)
 {
   if (!t || !d || !d->paths || i >= d->n || !q) return UC_ERR_ARGUMENT;
@@ -70,6 +89,7 @@ ucStatus uc_task_set_path(const ucTask* t, ucTaskData* d, size_t i, const double
   if (st != UC_OK) return st;
   uc_path_free(p);
   *p = fresh;
+  d->kmax[i] = curvature_bound(p);
   memmove(d->path_params + i * UC_TASK_PATH_PARAMS, q, UC_TASK_PATH_PARAMS * sizeof *q);
   return UC_OK;
 }
@@ -124,7 +144,7 @@ void uci_task_path_finish(const uciTaskOut* o, size_t lo, size_t hi)
     const double* x = b->x + i * UC_NX;
     double* command = d->command + i * UC_TASK_NCMD;
     double hint = fresh ? 0.0 : d->arc[i], e[3];
-    if (uc_path_errors(d->paths + i, x, &hint, UC_PATH_WINDOW, e, NULL) == UC_OK) {
+    if (uc_path_near(d->paths + i, x, hint, UC_PATH_WINDOW, d->kmax[i], e, NULL) == UC_OK) {
       d->arc[i] = e[0], d->lateral[i] = e[1], command[1] = e[2];
     } else {
       d->lateral[i] = NAN;

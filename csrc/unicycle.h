@@ -369,6 +369,16 @@ ucStatus uc_path_closest(const ucPath* p, const double* xy, const double* s_hint
 ucStatus uc_path_errors(const ucPath* p, const double* xy, const double* s_hint,
                         double window, double* out, int64_t* evaluated);
 
+/* uc_path_errors with s_hint's window, found by walking: from the sample nearest the hint
+ * downhill along the same 1 cm samples to the first lowest one (a few evaluations for a
+ * follower, whose closest point moves little between calls), then the same refinement:
+ * the same bits as uc_path_errors wherever the squared distance is certainly convex over
+ * the window, which kmax (a bound on |kappa| over the path) shows: kmax (d + r) < 0.9, d
+ * the distance at the start sample and r its farthest span end; elsewhere (and for a line)
+ * uc_path_errors itself. */
+ucStatus uc_path_near(const ucPath* p, const double* xy, double s_hint, double window,
+                      double kmax, double* out, int64_t* evaluated);
+
 /* ---- the batch engine (batch.c) ---- */
 /* The batch owns n states and steps them together. Each env has its own
  * model (or all share one), time and status; a failed env is frozen and
@@ -542,6 +552,7 @@ typedef struct ucTaskData {
    * closest point and the signed lateral error there (m) */
   ucPath* paths;
   double *path_params, *arc, *lateral;
+  double* kmax; /* a bound on each path's |curvature| (uc_path_near's) */
 } ucTaskData;    /* the torques live in the batch's u_last, stored once */
 
 /* UC_ERR_ARGUMENT unless t is consistent for nu torques: kind and nobs,
@@ -631,7 +642,8 @@ void uc_task_command_at(const double* schedule, double t, double* command);
  * freed and made again at each reset that draws one; a circle or a figure-eight owns
  * nothing). uc_task_step, after the batch step, for each env: Ride's reward under the
  * command it stepped with; the closest point within UC_PATH_WINDOW of arc of the last (of
- * 0 for an env being reset); the command's heading set to the path's heading there; the
+ * 0 for an env being reset; uc_path_near with a bound on the path's curvature kept per env
+ * in kmax: uc_path_errors' bits in a few evaluations); the command's heading set to the path's heading there; the
  * observation Ride's with that command (noise, n x UC_TASK_NOBS_RIDE, on those 13), then
  * the lateral error and the curvatures at the closest point and preview[0], preview[1]
  * ahead, each clipped to obs_high; the reward less cross_track_weight min(1, |lateral| /

@@ -603,6 +603,48 @@ static void test_task_path(void)
   }
 }
 
+/* uc_path_near: the bits of uc_path_errors over followers' points (near the path, the hint
+ * a step behind) on a circle, a figure-eight and the lane change, in a few evaluations
+ * where its convexity bound holds; uc_path_errors' own search where it does not */
+static void test_path_near(void)
+{
+  ucTask t = path_task();
+  ucTaskData d;
+  CHECK(uc_task_data_init(&d, &t, 3, 4) == UC_OK);
+  const double q[3][UC_TASK_PATH_PARAMS] = {
+      {0.0, 1.5, -1.0, 0.0, 0.0}, {1.0, 2.0, 1.0, 0.0, 0.0}, {2.0, 2.0, 1.0, -1.0, 2.5}};
+  unsigned seed = 12345;
+  int64_t walked = 0, calls = 0;
+  for (int k = 0; k < 3; k++) {
+    CHECK(uc_task_set_path(&t, &d, (size_t)k, q[k]) == UC_OK);
+    const ucPath* p = d.paths + k;
+    CHECK(d.kmax[k] > 0 && (k < 2 ? d.kmax[k] == 1.0 / q[k][1] : d.kmax[k] < 1.0));
+    for (int j = 0; j < 400; j++) {
+      double r[3];
+      for (int m = 0; m < 3; m++) {
+        seed = seed * 1103515245u + 12345u;
+        r[m] = (double)(seed >> 8) / 16777216.0;
+      }
+      /* a follower within 0.3 m, one in four up to 1.2 m off */
+      double s0 = -2.0 + 40.0 * r[0], e = (j % 4 ? 0.3 : 1.2) * (2.0 * r[1] - 1.0),
+             hint = s0 - 0.05 + 0.1 * r[2];
+      double xy[2], h, a[3], b[3];
+      uc_path_eval(p, s0, xy, &h, NULL);
+      xy[0] -= e * sin(h), xy[1] += e * cos(h);
+      int64_t ea = 0, eb = 0;
+      CHECK(uc_path_errors(p, xy, &hint, UC_PATH_WINDOW, a, &ea) == UC_OK);
+      CHECK(uc_path_near(p, xy, hint, UC_PATH_WINDOW, d.kmax[k], b, &eb) == UC_OK);
+      CHECK(memcmp(a, b, sizeof a) == 0);
+      calls++;
+      walked += eb < 40;
+    }
+  }
+  CHECK(walked > calls * 2 / 3); /* most of them walked */
+  double xy[2] = {NAN, 0.0}, out[3];
+  CHECK(uc_path_near(d.paths, xy, 0.0, UC_PATH_WINDOW, d.kmax[0], out, NULL) == UC_ERR_ARGUMENT);
+  uc_task_data_free(&d);
+}
+
 static ucTask ride_commands_task(void)
 {
   ucTask t = balance_task();
@@ -1858,6 +1900,7 @@ int main(int argc, char** argv)
   run("batch_assemble", test_batch_assemble);
   run("task_reset", test_task_reset);
   run("task_path", test_task_path);
+  run("path_near", test_path_near);
   run("task_schedule", test_task_schedule);
   run("task_schedule_nan_isolated", test_task_schedule_nan_isolated);
   run("batch_step_then", test_batch_step_then);

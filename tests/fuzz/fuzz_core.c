@@ -993,6 +993,11 @@ static void check_path(Reader* r)
     REQUIRE(evals >= 0 && (double)evals <= 4 + passes * UC_PATH_CLOSEST_SAMPLES);
     if (calm && moderate(q, 2) && fabs(q[0]) + fabs(q[1]) < 1e9 && (!hinted || fabs(hint) < 1e9))
       REQUIRE(finite(out, 3));
+    if (hinted) { /* the walk (a true curvature bound: 1 / R; a spline's none) gives its bits */
+      double near[3], kmax = kind == UC_PATH_SPLINE ? INFINITY : 1.0 / p.radius;
+      REQUIRE(uc_path_near(&p, q, hint, window, kmax, near, NULL) == UC_OK);
+      for (int m = 0; m < 3; m++) REQUIRE(same(near[m], out[m]));
+    }
   }
   uc_path_free(&p);
   REQUIRE(!p.mem);
