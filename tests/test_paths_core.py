@@ -11,9 +11,9 @@ import pickle
 import numpy as np
 import path_reference as ref
 import pytest
+from path_task_reference import draw_path
 
 from unicycle import _core, paths
-from path_task_reference import draw_path
 
 LANE = draw_path(np.random.default_rng(0))   # seed 0 draws a lane change
 assert isinstance(LANE, paths.Waypoints)
