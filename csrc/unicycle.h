@@ -633,26 +633,29 @@ ucStatus uc_task_reset(const ucTask* t, ucBatch* b, ucTaskData* d, size_t i, ucU
  * p + (s - p) min(1, (t - t_j) / r) */
 void uc_task_command_at(const double* schedule, double t, double* command);
 
-/* The path task (UC_TASK_PATH, task_path.c). uc_task_reset draws, after Ride's command (which
- * it then replaces), env i's path from g in NumPy's order and bits: its kind as
+/* The path task (UC_TASK_PATH, task_path.c). uc_task_reset draws, after Ride's command
+ * (which it then replaces), env i's path from g in NumPy's order and bits: its kind as
  * Generator.integers(3) (Lemire's bounded draw on next32), a radius in radius_range, a side
  * (u < 0.5: +1, left), for the lane change (kind 2) a shift side * lane_shift-uniform and a
  * length 2 + 2 u; then a speed in command_range[0..1]. The command is (speed, 0), arc and
- * lateral 0, and the path is built (a lane change's spline: one allocation of about 210 kB,
- * freed and made again at each reset that draws one; a circle or a figure-eight owns
- * nothing). uc_task_step, after the batch step, for each env: Ride's reward under the
- * command it stepped with; the closest point within UC_PATH_WINDOW of arc of the last (of
- * 0 for an env being reset; uc_path_near with a bound on the path's curvature kept per env
- * in kmax: uc_path_errors' bits in a few evaluations); the command's heading set to the path's heading there; the
- * observation Ride's with that command (noise, n x UC_TASK_NOBS_RIDE, on those 13), then
- * the lateral error and the curvatures at the closest point and preview[0], preview[1]
- * ahead, each clipped to obs_high; the reward less cross_track_weight min(1, |lateral| /
- * off_path) and terminated also when |lateral| > off_path (neither for an env being reset).
- * A closest point that cannot be found (a non-finite position) leaves arc and the heading
- * and makes lateral NaN. uc_task_set_path gives env i the path of params
- * (UC_TASK_PATH_PARAMS, as path_params holds them; a restore): UC_ERR_ARGUMENT for
- * parameters no draw makes (the kind, a radius outside (0, UC_PATH_MAX_RADIUS], a side not
- * +-1, a non-finite shift or length) and UC_ERR_MEMORY leave the env's path as it was. */
+ * lateral 0, and the path is built (a lane change's spline: one allocation, 200-230 kB for
+ * lane shifts up to the task's 10 m, 6200-7100 table pieces, freed and made again at each
+ * reset that draws one: an env holds one, two while a reset replaces it; a circle or a
+ * figure-eight owns nothing).
+ * uc_task_step, after the batch step, for each env: Ride's reward under the command it
+ * stepped with; the closest point within UC_PATH_WINDOW of arc of the last (of 0 for an env
+ * being reset; uc_path_near with the bound on the path's curvature kept in kmax:
+ * uc_path_errors' bits in a few evaluations); the command's heading set to the path's
+ * heading there; the observation Ride's with that command (noise, n x UC_TASK_NOBS_RIDE, on
+ * those 13), then the lateral error and the curvatures at the closest point and preview[0],
+ * preview[1] ahead, each clipped to obs_high; the reward less cross_track_weight min(1,
+ * |lateral| / off_path) and terminated also when |lateral| > off_path (neither for an env
+ * being reset). A closest point that cannot be found (a non-finite position) leaves arc and
+ * the heading and makes lateral NaN.
+ * uc_task_set_path gives env i the path of params (UC_TASK_PATH_PARAMS, as path_params holds
+ * them; a restore): UC_ERR_ARGUMENT for parameters no draw makes (the kind, a radius outside
+ * (0, UC_PATH_MAX_RADIUS], a side not +-1, a non-finite shift or length) and UC_ERR_MEMORY
+ * leave the env's path as it was. */
 ucStatus uc_task_set_path(const ucTask* t, ucTaskData* d, size_t i, const double* params);
 
 /* Assembles k states x (k x 22), each with its env's model: env idx[j]

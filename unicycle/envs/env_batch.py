@@ -168,7 +168,8 @@ class EnvBatch:
         `rng.uniform(0, 2 pi)` (psi, with `random_crank`), then the task's command (Ride:
         `rng.uniform(*speed_range)`, `rng.uniform(*heading_range)`; RideCommands: its schedule
         next, `tasks.RideCommands`), the same numbers to the bit; the loops closed in C. Then
-        the task's `after_reset` hook (Path: the path). With `randomize`, each env's
+        the task's `after_reset` hook (Path's path is the kernel's, drawn after the
+        command: `tasks.PathFollow`). With `randomize`, each env's
         parameters are drawn first."""
         if self.randomize:
             self._build(self._draw_params())
