@@ -68,8 +68,8 @@ static int Task_init(TaskObject* self, PyObject* args, PyObject* kw)
   if (uc_task_check(&t, b->b.nu) != UC_OK)
     return PyErr_SetString(PyExc_ValueError,
                   "Task: expected kind 0 (balance), 1 (ride), 2 (ride_commands) or 3 (path), "
-                  "finite torque limits > 0, obs_high > 0, fall_roll and fall_pitch in (0, pi/2) rad, "
-                  "effort_weight >= 0, speed_scale and heading_scale > 0, max_steps >= 0; "
+                  "finite torque limits > 0, obs_high > 0, fall_roll and fall_pitch in (0, pi/2) "
+                  "rad, effort_weight >= 0, speed_scale and heading_scale > 0, max_steps >= 0; "
                   "ride_commands: 0 < segment lo <= hi <= 1e6 s, 0 <= ramp lo <= hi, "
                   "ramp_probability in [0, 1], command_range lo <= hi; path: 0 < radius_range lo "
                   "<= hi <= 1000 m, 0 <= lane_shift lo <= hi <= 10 m, 0 < off_path <= 100 m, "
