@@ -219,12 +219,12 @@ static ucStatus walk(const ucPath* p, const double* xy, double hint, double lo, 
 {
   const long n = samples(lo, hi);
   const double step = (hi - lo) / (double)(n - 1);
-  if (!(step <= 0.01) || !(kmax >= 0)) return UC_ERR_ARGUMENT;
+  if (!(step > 0 && step <= 0.01) || !(kmax >= 0)) return UC_ERR_ARGUMENT; /* a span of 0 */
   double f = floor((hint - lo) / step + 0.5);
-  long i = f < 0 ? 0 : f > (double)(n - 1) ? n - 1 : (long)f;
+  long i = !(f > 0) ? 0 : f > (double)(n - 1) ? n - 1 : (long)f;
   double si = sample(i, n, lo, hi, step), di = dist2(p, si, xy);
   *evals = 1;
-  /* |xy - p(s)| <= d_i + |s - s_i| (s is arc length), so |f''| of |xy - p|^2 / 2 is at
+  /* |xy - p(s)| <= d_i + |s - s_i| (s is arc length), so f'' of |xy - p|^2 / 2 is at
    * least 1 - kmax (d_i + |s - s_i|) over the span: with 0.9, a margin for the spline's
    * arc length being the table's and for kmax's sampling (task_path.c) */
   if (!(kmax * (sqrt(di) + fmax(si - lo, hi - si)) < 0.9)) return UC_ERR_ARGUMENT;

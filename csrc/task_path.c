@@ -22,7 +22,10 @@ int uci_task_path_ok(const ucTask* t)
 }
 
 /* Generator.integers(3): NumPy's Lemire draw of [0, rng] on 32 bits (random_bounded_uint64
- * for a range below 2^32, buffered_bounded_lemire_uint32), so the same stream position */
+ * for a range below 2^32, buffered_bounded_lemire_uint32), so the same stream position. A
+ * draw is rejected with probability below 2^-31 (for 3: only a low half of 0); after 64 in a
+ * row the source is broken (all zeros), not unlucky, and the last one is kept rather than
+ * looping for ever */
 static uint32_t bounded(ucUniform g, uint32_t rng)
 {
   const uint32_t excl = rng + 1;
@@ -30,7 +33,7 @@ static uint32_t bounded(ucUniform g, uint32_t rng)
   uint32_t left = (uint32_t)m;
   if (left < excl) {
     const uint32_t threshold = (UINT32_MAX - rng) % excl;
-    while (left < threshold) {
+    for (int tries = 0; left < threshold && tries < 64; tries++) {
       m = (uint64_t)g.next32(g.state) * excl;
       left = (uint32_t)m;
     }

@@ -635,7 +635,8 @@ void uc_task_command_at(const double* schedule, double t, double* command);
 
 /* The path task (UC_TASK_PATH, task_path.c). uc_task_reset draws, after Ride's command
  * (which it then replaces), env i's path from g in NumPy's order and bits: its kind as
- * Generator.integers(3) (Lemire's bounded draw on next32), a radius in radius_range, a side
+ * Generator.integers(3) (Lemire's bounded draw on next32; a 65th rejection in a row, which
+ * only a broken source makes, is kept), a radius in radius_range, a side
  * (u < 0.5: +1, left), for the lane change (kind 2) a shift side * lane_shift-uniform and a
  * length 2 + 2 u; then a speed in command_range[0..1]. The command is (speed, 0), arc and
  * lateral 0, and the path is built (a lane change's spline: one allocation, 200-230 kB for
