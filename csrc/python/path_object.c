@@ -129,7 +129,7 @@ static PyObject* evaluate(PathObject* self, PyObject* arg, int want)
   if (!s) return NULL;
   int nd = PyArray_NDIM(s);
   npy_intp dims[NPY_MAXDIMS + 1], n = PyArray_SIZE(s);
-  memcpy(dims, PyArray_DIMS(s), sizeof(npy_intp) * (size_t)nd);
+  if (nd) memcpy(dims, PyArray_DIMS(s), sizeof(npy_intp) * (size_t)nd); /* a 0-d s: no dims */
   dims[nd] = 2;
   PyArrayObject* out[3] = {NULL, NULL, NULL};
   for (int j = 0; j < 3; j++)
@@ -187,7 +187,7 @@ static PyObject* Path_spline_at(PathObject* self, PyObject* args)
   int nd = PyArray_NDIM(u);
   npy_intp dims[NPY_MAXDIMS + 1], n = PyArray_SIZE(u);
   dims[0] = 2;
-  memcpy(dims + 1, PyArray_DIMS(u), sizeof(npy_intp) * (size_t)nd);
+  if (nd) memcpy(dims + 1, PyArray_DIMS(u), sizeof(npy_intp) * (size_t)nd);
   PyArrayObject* out = (PyArrayObject*)PyArray_SimpleNew(nd + 1, dims, NPY_FLOAT64);
   if (out) {
     const double* ud = PyArray_DATA(u);
