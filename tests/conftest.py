@@ -21,6 +21,7 @@ ALLOWED_SKIPS = (
     r"^Ray RLlib is not installed here",  # Ray pins its own gymnasium: only in its own venv
     r"^make test ran the C tests just before",  # UNICYCLE_CTEST_DONE: make ctest ran them
     r"^AddressSanitizer reserves its shadow memory",  # make sanitize
+    r"^AddressSanitizer keeps freed memory in its quarantine",  # make sanitize: RSS bounds
     r"^only part of the module was selected",  # -k, a node id, or xdist splitting the file
     r"^(RLIMIT_AS and /proc: Linux|auditwheel repairs Linux wheels)$",  # not Linux
 )

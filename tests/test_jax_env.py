@@ -7,6 +7,7 @@ JAX runs in subprocesses (tests/test_jax_step.py says why); the scripts print JS
 
 import importlib.util
 import json
+import os
 import subprocess
 import sys
 
@@ -326,6 +327,9 @@ def test_the_docs_example_runs():
     assert res.stdout.startswith("mean 50-step return ")
 
 
+@pytest.mark.skipif("asan" in os.environ.get("LD_PRELOAD", ""),
+                    reason="AddressSanitizer keeps freed memory in its quarantine (256 MB): RSS "
+                    "measures no leak under it (its leak checker does)")
 def test_fresh_params_do_not_grow_the_workspaces():
     """before params were an operand, each fresh table kept a workspace for the life of the
     process: +3.8 MiB per call at n = 2048 (+380 MiB here)"""
