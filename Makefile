@@ -60,7 +60,7 @@ wheel: $(VENV)/.base
 	$(PY) -m pip install -q build auditwheel patchelf
 	PYTHON=$(abspath $(PY)) scripts/build_wheel.sh wheelhouse
 
-build/test_core: $(CORE_SRC) tests/c/test_core.c $(wildcard csrc/*.h csrc/gen/*.h)
+build/test_core: $(CORE_SRC) tests/c/test_core.c $(wildcard csrc/*.h csrc/lanes/*.inl csrc/gen/*.h)
 	@mkdir -p build
 	$(CC) $(CFLAGS_CORE) -o $@ $(CORE_SRC) tests/c/test_core.c $(LIBS_CORE)
 
@@ -70,17 +70,17 @@ build/bench_plan_kkt: $(CORE_SRC) benchmarks/bench_plan_kkt.c csrc/unicycle.h
 	$(CC) $(CFLAGS_CORE) -o $@ $(CORE_SRC) benchmarks/bench_plan_kkt.c $(LIBS_CORE)
 
 # CPU time per env-step of the batch on one core, per SIMD path (docs/performance.md)
-build/step_cost: $(CORE_SRC) benchmarks/simd/step_cost.c $(wildcard csrc/*.h csrc/gen/*.h)
+build/step_cost: $(CORE_SRC) benchmarks/simd/step_cost.c $(wildcard csrc/*.h csrc/lanes/*.inl csrc/gen/*.h)
 	@mkdir -p build
 	$(CC) $(CFLAGS_CORE) -O3 -fno-math-errno -o $@ $(CORE_SRC) benchmarks/simd/step_cost.c $(LIBS_CORE)
 
 # CPU time of one exact step Jacobian against its 28 central-FD env-steps, per SIMD path
-build/jacobian_cost: $(CORE_SRC) benchmarks/simd/jacobian_cost.c $(wildcard csrc/*.h csrc/gen/*.h)
+build/jacobian_cost: $(CORE_SRC) benchmarks/simd/jacobian_cost.c $(wildcard csrc/*.h csrc/lanes/*.inl csrc/gen/*.h)
 	@mkdir -p build
 	$(CC) $(CFLAGS_CORE) -O3 -fno-math-errno -o $@ $(CORE_SRC) benchmarks/simd/jacobian_cost.c $(LIBS_CORE)
 
 # CPU time of the reverse mode (uc_batch_step_vjp, the 12-state entry points) against the step
-build/vjp_cost: $(CORE_SRC) benchmarks/simd/vjp_cost.c $(wildcard csrc/*.h csrc/gen/*.h)
+build/vjp_cost: $(CORE_SRC) benchmarks/simd/vjp_cost.c $(wildcard csrc/*.h csrc/lanes/*.inl csrc/gen/*.h)
 	@mkdir -p build
 	$(CC) $(CFLAGS_CORE) -O3 -fno-math-errno -o $@ $(CORE_SRC) benchmarks/simd/vjp_cost.c $(LIBS_CORE)
 
@@ -152,7 +152,7 @@ sanitize: build
 	PYTHON=$(abspath $(PY)) CC=$(CC) scripts/sanitize.sh
 
 # the fuzz corpus replayed by a gcc build under valgrind (the C tests: `valgrind` above)
-build/fuzz/replay: tests/fuzz/fuzz_core.c $(CORE_SRC) $(wildcard csrc/*.h csrc/gen/*.h)
+build/fuzz/replay: tests/fuzz/fuzz_core.c $(CORE_SRC) $(wildcard csrc/*.h csrc/lanes/*.inl csrc/gen/*.h)
 	@mkdir -p build/fuzz
 	$(CC) $(CFLAGS_CORE) -O1 -o $@ tests/fuzz/fuzz_core.c $(CORE_SRC) $(LIBS_CORE)
 
@@ -198,7 +198,7 @@ aarch64-deps:
 	fi
 
 # the core as the aarch64 wheel builds it: setup.py's sources for that target and its flags
-build/aarch64/libunicycle_core.a: $(CORE_SRC) setup.py $(wildcard csrc/*.h csrc/gen/*.h) \
+build/aarch64/libunicycle_core.a: $(CORE_SRC) setup.py $(wildcard csrc/*.h csrc/lanes/*.inl csrc/gen/*.h) \
                                   | aarch64-deps $(VENV)/.base
 	UNICYCLE_STRICT=1 _PYTHON_HOST_PLATFORM=linux-aarch64 CC=$(AARCH64_CC) AR=$(AARCH64_AR) \
 	  $(PY) setup.py -q build_clib --build-temp build/aarch64/obj --build-clib build/aarch64

@@ -99,7 +99,8 @@ ext = Extension(
     extra_link_args=link,
     # build_ext does not look at the static core library: without these an edited
     # csrc/*.c leaves the old core linked into an up-to-date-looking extension
-    depends=[*core[1]["sources"], *glob.glob("csrc/*.h"), *glob.glob("csrc/python/*.h")],
+    depends=[*core[1]["sources"], *glob.glob("csrc/*.h"), *glob.glob("csrc/lanes/*.inl"),
+             *glob.glob("csrc/gen/*.h"), *glob.glob("csrc/python/*.h")],
     define_macros=[("NPY_TARGET_VERSION", "NPY_1_22_API_VERSION")],
 )
 

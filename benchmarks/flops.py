@@ -2,7 +2,7 @@
 
 Generated kernels (csrc/gen/lanes_gen.h, the one copy): binary + - * / in every statement
 (x*x for a square); sines and cosines are counted apart (lane.h's sincos evaluates each in
-~30 flops). The elimination (csrc/lane_step.h) is counted from its loop bounds. Projection
+~30 flops). The elimination (csrc/lanes/step.inl) is counted from its loop bounds. Projection
 and the RKG combination are counted from their loops with one Newton iteration.
 """
 
@@ -41,7 +41,7 @@ SOLVE2 = 3 + 2 * 4 + 2  # det, two numerators, two divisions
 
 
 def elimination_solve():
-    """csrc/lane_step.h's elimination (solve.c's at one lane): null-space basis, M9 G, the 5x5
+    """csrc/lanes/step.inl's elimination (solve.c's at one lane): null-space basis, M9 G, the 5x5
     reduced system, back to qdd, with the products by structural zeros left out as the code
     leaves them out (gp and gb non-zero at psi or beta and the four legs, M9's leg block
     diagonal)."""
@@ -69,6 +69,6 @@ def per_env_step():
     project = 2 * (trig_call + loop) + jac + 2 * SOLVE2 + 4 + jac + 2 * (4 + SOLVE2) + 4
     flops = 4 * accel + rkg + project
     # sin and cos of 9 angles per evaluation; the projection's two residuals need psi, alpha and
-    # beta once and the four leg angles each time (lane_step.h's project)
+    # beta once and the four leg angles each time (lanes/step.inl's project)
     trig = 2 * (9 * 4 + 3 + 4 * 2)
     return flops, trig

@@ -415,7 +415,7 @@ ucStatus uc_batch_assemble(const ucBatch* b, const int64_t* idx, size_t k, const
   if (!b || !b->x || (k && (!f || !x))) return UC_ERR_ARGUMENT;
   for (size_t j = 0; j < k; j++)
     if (idx && (idx[j] < 0 || (size_t)idx[j] >= b->n)) return UC_ERR_ARGUMENT;
-  /* assemble_lanes.h's, the batch's lane width at a time, in blocks */
+  /* lanes/assemble.inl's, the batch's lane width at a time, in blocks */
   enum { BLOCK = 64 };
   const uciLanes* lanes = uci_lanes();
   for (size_t j0 = 0; j0 < k; j0 += BLOCK) {

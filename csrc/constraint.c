@@ -3,8 +3,8 @@
 #define UCL_W 1
 #define UCL_FN(name) ucl1_##name
 #define UCL_STAGES_ONLY
-#include "lane_step.h" /* the kernels and the projection, at one lane */
-#include "assemble_lanes.h" /* the assembly, at one lane */
+#include "lanes/step.inl" /* the kernels and the projection, at one lane */
+#include "lanes/assemble.inl" /* the assembly, at one lane */
 
 #include <math.h>
 #include <string.h>
@@ -44,7 +44,7 @@ void uc_constraint_bias(const ucModel* m, const double* q, const double* qd, dou
   b[5] = -w * ca;
 }
 
-/* the assembly is assemble_lanes.h's at one lane: the batch's lanes run the
+/* the assembly is lanes/assemble.inl's at one lane: the batch's lanes run the
  * same source, so Model.full_state, Batch.assemble and the differentiable
  * step give the same bits */
 ucStatus uc_assemble(const ucModel* m, double psi, double beta, double alpha, double gamma,

@@ -1,6 +1,6 @@
 /* diffstep.c -- the differentiable step on the 12-state s = (x0, y0, z) of n
  * envs, for the PyTorch and JAX faces (unicycle/_diffstep.py, the FFI
- * handlers): each env's 22-state assembled from s (assemble_lanes.h, in
+ * handlers): each env's 22-state assembled from s (lanes/assemble.inl, in
  * lanes: the knees closed in front, the dependent rates completed), then the step
  * (the batch step's lanes, fused with the assembly: diff_step_group) or the
  * VJP (uci_step_vjp_lanes, from states assembled into the batch), a block of
@@ -28,7 +28,7 @@ typedef struct {
 } diff_job;
 
 /* envs i0 .. i0 + k - 1 assembled into b->x from their 12-states, the
- * path's width at a time (assemble_lanes.h, the bits of uc_full_state with
+ * path's width at a time (lanes/assemble.inl, the bits of uc_full_state with
  * x0, y0 set); an env that cannot be (a non-finite number, a loop that does
  * not close) gets its status and a zero state */
 static void assemble_block(const diff_job* j, const uciLanes* lanes, size_t i0, size_t k)

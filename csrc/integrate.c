@@ -1,9 +1,9 @@
-/* integrate.c -- Runge-Kutta-Gill, 4th order, from lane_step.h's one
+/* integrate.c -- Runge-Kutta-Gill, 4th order, from lanes/step.inl's one
  * coefficient table: the dense step and the step with a pluggable solve. */
 #define UCL_W 1
 #define UCL_FN(name) ucl1_##name
 #define UCL_STAGES_ONLY
-#include "lane_step.h" /* the table, the stage points and the projection, at one lane */
+#include "lanes/step.inl" /* the table, the stage points and the projection, at one lane */
 
 #include <string.h>
 
@@ -17,7 +17,7 @@ ucStatus uc_derivative(const ucModel* m, const double* x, const double* Q, doubl
   return st;
 }
 
-/* one RKG step of x (lane_step.h's table and stage points), each stage's
+/* one RKG step of x (lanes/step.inl's table and stage points), each stage's
  * accelerations from accel */
 static ucStatus rkg_step(const ucModel* m, double* x, const double* Q, double h,
                          uci_accel_fn accel, void* ctx)
@@ -33,7 +33,7 @@ static ucStatus rkg_step(const ucModel* m, double* x, const double* Q, double h,
   return UC_OK;
 }
 
-/* the dense step is lane_step.h at one lane (lanes_scalar.c): the same
+/* the dense step is lanes/step.inl at one lane (lanes_scalar.c): the same
  * arithmetic as every lane of the batch's vector paths */
 ucStatus uc_step(const ucModel* m, double* x, const double* Q, double dt, int substeps)
 {
@@ -44,7 +44,7 @@ ucStatus uc_step(const ucModel* m, double* x, const double* Q, double dt, int su
 }
 
 /* substeps of RKG + projection with Q held, the KKT solve pluggable (the
- * step Jacobians carry their tangents in jacobian_lanes.h) */
+ * step Jacobians carry their tangents in lanes/jacobian.inl) */
 ucStatus uci_step(const ucModel* m, double* x, const double* Q, double dt, int substeps,
                   uci_accel_fn accel, void* ctx)
 {

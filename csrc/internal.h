@@ -9,7 +9,7 @@
 #define UC_PI 3.14159265358979323846
 
 /* a ucParams field's slot among its UC_NPARAM packed doubles (the lane
- * model's p[], lane_step.h), by name rather than by number */
+ * model's p[], lanes/step.inl), by name rather than by number */
 #define UCI_SLOT(field) (offsetof(ucParams, field) / sizeof(double))
 enum {
   UCI_P_E1 = UCI_SLOT(e1), UCI_P_E2 = UCI_SLOT(e2), UCI_P_E3 = UCI_SLOT(e3),
@@ -62,7 +62,7 @@ ucStatus uc_step_klu(const ucModel* m, ucSparse* s, int w, double* x, const doub
 ucStatus uc_accelerations_klu(const ucModel* m, ucSparse* s, int w, const double* q,
                               const double* qd, const double* Q, double* qdd, double* lam);
 
-/* the step of a group of lanes (lane_step.h): env l's model ms[l], state
+/* the step of a group of lanes (lanes/step.inl): env l's model ms[l], state
  * xs[l] (22, written only when status[l] comes back UC_OK), forces Qs[l]
  * (11); dt > 0 and substeps >= 1 checked by the caller */
 typedef void uci_group_t(const ucModel* const* ms, double* const* xs, const double* const* Qs,
@@ -81,16 +81,16 @@ typedef struct {
   uint8_t *terminated, *truncated;
 } uciTaskOut;
 /* the task's observation, reward, fall and time-out of envs [lo, hi) just
- * stepped, W at a time (task_lanes.h) */
+ * stepped, W at a time (lanes/task.inl) */
 typedef void uci_task_t(const uciTaskOut* o, size_t lo, size_t hi);
 typedef uci_task_t* uci_task_fn;
 /* uc_task_load (its checks done) at a path's vector width, of float64 or
- * (f32) float32 actions (task_lanes.h) */
+ * (f32) float32 actions (lanes/task.inl) */
 typedef ucStatus uci_load_t(const ucTask* t, ucBatch* b, const void* actions, int f32,
                                 size_t* bad);
 typedef uci_load_t* uci_load_fn;
 /* one env's observation (obs, nobs; noise may be NULL) and reward under
- * torques u (nu) into *reward, each skipped when NULL (task_lanes.h at one
+ * torques u (nu) into *reward, each skipped when NULL (lanes/task.inl at one
  * lane: uc_task_observe and uc_task_reward) */
 void uci_task_env(const ucTask* t, const ucModel* m, const double* x, const double* command,
                   const double* noise, float* obs, const double* u, int nu, double* reward);
@@ -113,13 +113,13 @@ ucStatus uci_task_draw_path(const ucTask* t, ucTaskData* d, size_t i, ucUniform 
 void uci_task_path_finish(const uciTaskOut* o, size_t lo, size_t hi);
 void uci_task_path_obs(const ucTask* t, const ucTaskData* d, size_t i, float* obs);
 
-/* the 22-states of a group of lanes from their 12-states (assemble_lanes.h):
+/* the 22-states of a group of lanes from their 12-states (lanes/assemble.inl):
  * env l's model ms[l], 12-state ss[l], 22-state into xs[l] (zeros where
  * status[l] != UC_OK); pointers may repeat */
 typedef void uci_assemble_t(const ucModel* const* ms, const double* const* ss,
                                 double* const* xs, int32_t* status);
 typedef uci_assemble_t* uci_assemble_fn;
-/* the differentiable step of a group (assemble_lanes.h): env l's 22-state
+/* the differentiable step of a group (lanes/assemble.inl): env l's 22-state
  * assembled from its 12-state ss[l] and stepped under forces Qs[l] (11)
  * without leaving the lanes; its 12-state after the step into outs[l] (NaN
  * where status[l] != UC_OK), the bits of assemble_group then step_group; no
@@ -223,17 +223,17 @@ enum { UCI_ND = 16 /* UC_NZ + the most torques */ };
 
 /* qdd (11) bit for bit as uc_accelerations at x = (q, qd), and dqdd
  * (11 x ND) = its derivative along the directions dx (22 x ND) of x and
- * dQ (11 x ND) of Q (jacobian_lanes.h's at one lane, lanes_scalar.c) */
+ * dQ (11 x ND) of Q (lanes/jacobian.inl's at one lane, lanes_scalar.c) */
 ucStatus uci_accel_tangent(const ucModel* m, const double* x, const double* Q, const double* dx,
                            const double* dQ, double* qdd, double* dqdd);
 
 /* rewrites the dependent rows of X (22 x ND) at the consistent state x --
  * th1..th4, x0', y0', th1'..th4' -- from its other rows, so that X is
- * tangent to the manifold c(q) = 0, A(q) qd = 0 (jacobian_lanes.h's at one
+ * tangent to the manifold c(q) = 0, A(q) qd = 0 (lanes/jacobian.inl's at one
  * lane, lanes_scalar.c) */
 ucStatus uci_manifold_tangent(const ucModel* m, const double* x, double* X);
 
-/* the step Jacobians of a group of lanes (jacobian_lanes.h): env l's
+/* the step Jacobians of a group of lanes (lanes/jacobian.inl): env l's
  * outputs, as uc_step_jacobians names them (x_next and P may be NULL) */
 typedef struct {
   double *x_next, *A, *B, *P;
@@ -252,7 +252,7 @@ void uci_step_jacobians_lanes(int k, ucActuation act, const ucModel* const* ms,
                               const double* const* xs, const double* const* us, double dt,
                               int substeps, const uciJacOut* out, int32_t* st);
 
-/* the VJP of a group of lanes (vjp_lanes.h): env l's outputs, as
+/* the VJP of a group of lanes (lanes/vjp.inl): env l's outputs, as
  * uc_step_vjp names them (x_next may be NULL) */
 typedef struct {
   double *x_next, *gs, *gu; /* gs, gu: the API's (uc_step_vjp) */

@@ -7,7 +7,7 @@
  * derivative of the constrained accelerations (uci_accel_tangent, from the
  * generated partials of csrc/gen/jacobian_lanes_gen.h) and through each
  * projection by the implicit function theorem. docs/dynamics.md derives it.
- * The step Jacobians are jacobian_lanes.h's, at one lane for one env and at
+ * The step Jacobians are lanes/jacobian.inl's, at one lane for one env and at
  * the step's lane width (lanes.c) for many; the accelerations' too, at one lane. */
 #include "groups.h"
 

@@ -1,4 +1,4 @@
-/* lanes_avx2.c -- lane_step.h and jacobian_lanes.h at 4 lanes of AVX2 (chosen at run time by
+/* lanes_avx2.c -- lanes/step.inl and lanes/jacobian.inl at 4 lanes of AVX2 (chosen at run time by
  * lanes.c; the rest of the core stays x86-64 baseline). */
 #if defined(__x86_64__) && (defined(__GNUC__) || defined(__clang__))
 #ifdef __clang__
@@ -8,11 +8,7 @@
 #endif
 #define UCL_W 4
 #define UCL_FN(name) ucl4_##name
-#include "lane_step.h"
-#include "assemble_lanes.h"
-#include "jacobian_lanes.h"
-#include "vjp_lanes.h"
-#include "task_lanes.h"
+#include "lanes/all.inl"
 #ifdef __clang__
 #pragma clang attribute pop
 #endif

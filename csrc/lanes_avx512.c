@@ -1,4 +1,4 @@
-/* lanes_avx512.c -- lane_step.h and jacobian_lanes.h at 8 lanes of AVX-512F (chosen at run time
+/* lanes_avx512.c -- lanes/step.inl and lanes/jacobian.inl at 8 lanes of AVX-512F (chosen at run time
  * by lanes.c; the rest of the core stays x86-64 baseline). */
 #if defined(__x86_64__) && (defined(__GNUC__) || defined(__clang__))
 #ifdef __clang__
@@ -8,11 +8,7 @@
 #endif
 #define UCL_W 8
 #define UCL_FN(name) ucl8_##name
-#include "lane_step.h"
-#include "assemble_lanes.h"
-#include "jacobian_lanes.h"
-#include "vjp_lanes.h"
-#include "task_lanes.h"
+#include "lanes/all.inl"
 #ifdef __clang__
 #pragma clang attribute pop
 #endif

@@ -1,15 +1,11 @@
-/* lanes_neon.c -- lane_step.h and jacobian_lanes.h at 2 lanes of NEON: one
+/* lanes_neon.c -- lanes/step.inl and lanes/jacobian.inl at 2 lanes of NEON: one
  * 128-bit register of two doubles, the width of the unit. Advanced SIMD is
  * part of every AArch64 CPU, so no target pragma and no run-time test:
  * lanes.c makes it the default there. */
 #if defined(__aarch64__) && (defined(__GNUC__) || defined(__clang__))
 #define UCL_W 2
 #define UCL_FN(name) ucl2_##name
-#include "lane_step.h"
-#include "assemble_lanes.h"
-#include "jacobian_lanes.h"
-#include "vjp_lanes.h"
-#include "task_lanes.h"
+#include "lanes/all.inl"
 #else
 typedef int uci_no_neon; /* ISO C: a translation unit is not empty */
 #endif

@@ -1,7 +1,7 @@
-/* lanes_scalar.c -- lane_step.h at one lane: the scalar step (uc_step's dense
+/* lanes_scalar.c -- lanes/step.inl at one lane: the scalar step (uc_step's dense
  * path) and the sines and cosines every scalar function uses (uci_trig),
  * the same arithmetic as every lane of the vector builds; and the step
- * Jacobians (jacobian_lanes.h) at one lane. */
+ * Jacobians (lanes/jacobian.inl) at one lane. */
 /* GCC's SLP vectorizer packs pairs of the one-lane step's independent
  * operations into SSE2 registers and pays more in shuffles than it saves:
  * without it the scalar step is 2.7 % faster (step_cost). It changes no
@@ -11,11 +11,7 @@
 #endif
 #define UCL_W 1
 #define UCL_FN(name) ucl1_##name
-#include "lane_step.h"
-#include "assemble_lanes.h"
-#include "jacobian_lanes.h"
-#include "vjp_lanes.h"
-#include "task_lanes.h"
+#include "lanes/all.inl"
 
 void uci_trig(const double* q, double* sc)
 {
@@ -32,7 +28,7 @@ double ucu_atan2(double y, double x)
   return ucl1_atan2(y, x);
 }
 
-/* uc_acceleration_jacobians' tangents (jacobian.c): jacobian_lanes.h's at
+/* uc_acceleration_jacobians' tangents (jacobian.c): lanes/jacobian.inl's at
  * one lane, so the accelerations' derivatives are the step Jacobians' own
  * arithmetic */
 ucStatus uci_manifold_tangent(const ucModel* m, const double* x, double* X)

@@ -1,6 +1,6 @@
 /* linalg.h -- dense Cholesky and triangular solves for the small systems of
  * the planner's Riccati recursion (plan_kkt.c), row-major, no allocation;
- * the step's 5x5 reduced system has its lane form in lane_step.h. */
+ * the step's 5x5 reduced system has its lane form in lanes/step.inl. */
 #ifndef UNICYCLE_LINALG_H
 #define UNICYCLE_LINALG_H
 

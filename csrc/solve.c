@@ -13,12 +13,12 @@
  *    symmetric positive definite away from |gamma| = pi/2: Cholesky.
  * This is the same solution as the KKT solve (tests check it against the
  * full 17x17 system factored by KLU and against an independent NumPy
- * formulation) at a tenth of the work. The arithmetic is lane_step.h's
+ * formulation) at a tenth of the work. The arithmetic is lanes/step.inl's
  * eliminate at one lane, the one copy every step path runs. */
 #define UCL_W 1
 #define UCL_FN(name) ucl1_##name
 #define UCL_STAGES_ONLY
-#include "lane_step.h"
+#include "lanes/step.inl"
 
 ucStatus uc_accelerations(const ucModel* m, const double* q, const double* qd,
                           const double* Q, double* qdd, double* lam)

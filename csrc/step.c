@@ -1,5 +1,5 @@
 /* step.c -- the env step: torques (a controller's, held over the step, or
- * given) -> uc_actuate -> lane_step.h's advance (substeps of RKG, each
+ * given) -> uc_actuate -> lanes/step.inl's advance (substeps of RKG, each
  * settled by the projection) -> the fall test. uci_env_step_lanes runs it for
  * a group of envs in a SIMD path's lanes: the batch's dense envs (batch.c,
  * and the task kernel through it) and, at one lane, uc_env_step's dense env

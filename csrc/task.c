@@ -1,7 +1,7 @@
 /* task.c -- the RL tasks (Balance, Ride, RideCommands) next to the batch step: actions to
  * torques, observations, rewards and falls. The formulas are the ones
  * documented in docs/rl.md, written once on the lanes' types in
- * task_lanes.h (W envs at a time in the batch, one lane for one env);
+ * lanes/task.inl (W envs at a time in the batch, one lane for one env);
  * tests/env_reference.py restates them in NumPy and the tests hold the two
  * together. RideCommands' schedule is task_schedule.c's. */
 #include "internal.h"
@@ -152,7 +152,7 @@ void uc_task_fallen_all(const ucTask* t, const ucBatch* b, uint8_t* fallen)
 ucStatus uc_task_load(const ucTask* t, ucBatch* b, const double* actions, size_t* bad)
 {
   if (!t || !b || !b->x || !actions) return UC_ERR_ARGUMENT;
-  /* the path's vector width: one pass to check, one to clip (task_lanes.h) */
+  /* the path's vector width: one pass to check, one to clip (lanes/task.inl) */
   return uci_lanes()->load(t, b, actions, 0, bad);
 }
 
@@ -164,7 +164,7 @@ ucStatus uc_task_load_f32(const ucTask* t, ucBatch* b, const float* actions, siz
 
 /* envs [lo, hi) just stepped: observation, reward, fall, time-out, whole
  * groups of the batch's lanes at a time, the rest on the narrowest path that
- * holds it (task_lanes.h: the same bits on every path) */
+ * holds it (lanes/task.inl: the same bits on every path) */
 static void finish(void* arg, size_t lo, size_t hi)
 {
   const uciLanes* lanes = uci_lanes();

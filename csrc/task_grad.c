@@ -1,4 +1,4 @@
-/* task_grad.c -- the reverse mode of the RL task's formulas (task_lanes.h,
+/* task_grad.c -- the reverse mode of the RL task's formulas (lanes/task.inl,
  * docs/rl.md): the cotangents of the state, torques and actions given those
  * of the observation and the reward, derived here from the one statement of
  * the formulas, next to which they live, so that the differentiable faces

@@ -189,7 +189,7 @@ ucStatus uc_step_jacobians(const ucModel* m, ucActuation act, const double* x, c
                            double dt, int substeps, double* x_next, double* A, double* B,
                            double* P);
 
-/* Reverse mode of the same step (vjp.c, vjp_lanes.h; docs/gradients.md): with s = (x0, y0, z)
+/* Reverse mode of the same step (vjp.c, lanes/vjp.inl; docs/gradients.md): with s = (x0, y0, z)
  * the 12-state, g (12) a cotangent of s+, writes gs (12) = (ds+/ds)^T g and gu (nu) =
  * (ds+/du)^T g, exactly ((A, B, P) of uc_step_jacobians transposed, without forming them;
  * ds+/d(x0, y0) = [I2; 0]). x is the consistent 22-state before the step; x_next (22, may be
@@ -665,7 +665,7 @@ ucStatus uc_task_set_path(const ucTask* t, ucTaskData* d, size_t i, const double
  * rates, the dependent rates completed (uc_complete_velocity). What resets
  * draw; the batch itself is not changed. UC_ERR_ARGUMENT for an index >= n,
  * else the first failing env's status (*bad = its j; its row zero, rows after it unspecified).
- * In SIMD lanes, the same bits as uc_full_state env by env (assemble_lanes.h). */
+ * In SIMD lanes, the same bits as uc_full_state env by env (lanes/assemble.inl). */
 ucStatus uc_batch_assemble(const ucBatch* b, const int64_t* idx, size_t k, const double* f,
                            double* x, size_t* bad);
 

@@ -1,7 +1,7 @@
 /* vjp.c -- reverse mode of one control step: the exact vector-Jacobian
  * product in the differentiable state s = (x0, y0, z) (UC_NS = 12), for one
  * env (uc_step_vjp) and for many at the step's lane width (the batch's
- * uc_batch_step_vjp). The adjoint itself is vjp_lanes.h's, built with the
+ * uc_batch_step_vjp). The adjoint itself is lanes/vjp.inl's, built with the
  * step in each lanes_*.c; this file checks, pads and dispatches, as
  * jacobian.c does for the forward mode. docs/gradients.md derives it. */
 #include "groups.h"

@@ -1,4 +1,4 @@
-"""The assembly in SIMD lanes (csrc/assemble_lanes.h): the 22-state from free coordinates,
+"""The assembly in SIMD lanes (csrc/lanes/assemble.inl): the 22-state from free coordinates,
 W envs at a time in the batch and the differentiable step, one env at a time in
 Model.assemble / Model.full_state, one source. Every path gives the same bits, the loops
 close to machine precision, and a poisoned env in any lane position touches no other."""

@@ -220,7 +220,7 @@ def test_vector_env_refuses_nan_and_flags_each_fall_in_info():
 def test_a_diverged_step_is_the_same_status_on_every_path():
     """dt = 1 s from rest: a thigh or shank turns by more than pi, the projection closes the
     loops on a far branch. The core's step returns UC_ERR_PROJECTION for it on every path
-    (lane_step.h's turn check), so Model.step raises where the batch, dense and KLU, flags
+    (lanes/step.inl's turn check), so Model.step raises where the batch, dense and KLU, flags
     the env with the same status and keeps its last state."""
     m = unicycle.Model()
     q = m.assemble()

@@ -262,7 +262,7 @@ def isa_runs():
 
 
 def test_every_isa_gives_the_same_jacobian_bits(isa_runs):
-    """The Jacobian lanes (csrc/jacobian_lanes.h at 1, 4 and 8 lanes): A, B, P, x_next and
+    """The Jacobian lanes (csrc/lanes/jacobian.inl at 1, 4 and 8 lanes): A, B, P, x_next and
     status of n = 1 and 21 envs with per-env parameters, 1 and 2 threads, PATTERN 2 and all
     six torques, one set of bits for every path; each env's Jacobians and end state are
     Model.step_jacobians' and Model.step's bit for bit."""

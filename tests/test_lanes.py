@@ -1,4 +1,4 @@
-"""The batch's SIMD lanes (csrc/lane_step.h): every path gives the bits of Model.step.
+"""The batch's SIMD lanes (csrc/lanes/step.inl): every path gives the bits of Model.step.
 
 Each ISA this machine has is forced in a subprocess (UNICYCLE_ISA); the runs step the same
 batch (per-env parameters, n not a multiple of any lane width, resets, a NaN env, an env

@@ -30,8 +30,9 @@ def test_sdist_and_wheel_build_and_install(tmp_path):
     assert len(sdists) == 1 and len(wheels) == 1
     with tarfile.open(sdists[0]) as tar:
         names = tar.getnames()
-    for needed in ("csrc/unicycle.h", "csrc/internal.h", "csrc/gen/dynamics_gen.c",
-                   "csrc/gen/derive.py", "csrc/python/binding.h", "tests/conftest.py"):
+    for needed in ("csrc/unicycle.h", "csrc/internal.h", "csrc/lanes/all.inl",
+                   "csrc/gen/dynamics_gen.c", "csrc/gen/derive.py", "csrc/python/binding.h",
+                   "tests/conftest.py"):
         assert any(n.endswith(needed) for n in names), needed
 
     env_dir = tmp_path / "venv"

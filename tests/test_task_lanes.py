@@ -1,4 +1,4 @@
-"""The task's lanes (csrc/task_lanes.h): the vector env's observations, rewards and end
+"""The task's lanes (csrc/lanes/task.inl): the vector env's observations, rewards and end
 flags are computed W envs at a time on the batch's path; every path gives the bits of the
 scalar one (which is also the single env's), and a NaN env changes nothing in the others.
 

@@ -1,4 +1,4 @@
-"""Reverse mode of the control step (csrc/vjp_lanes.h, vjp.c; docs/gradients.md): the C
+"""Reverse mode of the control step (csrc/lanes/vjp.inl, vjp.c; docs/gradients.md): the C
 VJP equals the transposed forward-mode step Jacobians, its end state is the step's, every
 SIMD path and thread count gives the same bits, and a failing env touches no other."""
 

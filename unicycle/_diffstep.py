@@ -5,9 +5,9 @@ the exact vector-Jacobian product of that step. No torch or jax here.
 A step assembles each env's 22-state from s (the bits of `uc_batch_assemble`: the knees
 closed in front; the dependent rates from the velocity constraints), sets (x0, y0), runs
 the batch step (the same bits as `Model.step`) and selects s', all in C on the batch's
-threads and inside the SIMD lanes (csrc/diffstep.c, assemble_lanes.h's diff_step_group:
+threads and inside the SIMD lanes (csrc/diffstep.c, lanes/assemble.inl's diff_step_group:
 the 22-states never reach memory); the VJP assembles again and runs the C reverse mode
-(csrc/vjp_lanes.h), so nothing but s and u is kept between the two. The batches are cached
+(csrc/lanes/vjp.inl), so nothing but s and u is kept between the two. The batches are cached
 per (n, dt, substeps, actuation, parameters), with a lock each, the 8 most recently used
 (`Workspaces`, the one policy of both faces), so a training loop pays their set-up once,
 and so are the checked options of Table 1 (`options`); `check_options` and `check_shapes`

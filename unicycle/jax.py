@@ -170,7 +170,7 @@ def step(x, u, *, dt=0.01, actuation="pattern2", substeps=1, params=None, thread
     return (out, status) if return_status else out
 
 
-# ---- the task kernel's formulas (csrc/task_lanes.h, their reverse mode csrc/task_grad.c),
+# ---- the task kernel's formulas (csrc/lanes/task.inl, their reverse mode csrc/task_grad.c),
 # for the functional env (jax_env.py): each env's values and gradients from C
 
 @functools.partial(_jax.custom_vjp, nondiff_argnums=(1,))

@@ -27,7 +27,7 @@ from .envs.single import check_options
 
 __all__ = ["AutoReset", "Cast", "Env", "Physics", "State"]
 
-#: the tasks whose formulas are in C (csrc/task_lanes.h) and so in this env
+#: the tasks whose formulas are in C (csrc/lanes/task.inl) and so in this env
 TASKS = ("balance", "ride")
 
 

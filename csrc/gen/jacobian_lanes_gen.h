@@ -2,8 +2,8 @@
  *   python csrc/gen/derive_jacobian.py
  * to regenerate. tests/test_generated.py checks this file is current.
  *
- * The kernels of jacobian_lanes.h on lane.h's type ucl_d (UCL_W environments
- * per value, or one double), as lanes_gen.h is for lane_step.h: p holds
+ * The kernels of lanes/jacobian.inl on lane.h's type ucl_d (UCL_W environments
+ * per value, or one double), as lanes_gen.h is for lanes/step.inl: p holds
  * ucParams' doubles in order, sc (uci_trig's), qd, a, lam, pow(x, 2)
  * written x*x. kkt_partials writes only the structural non-zeros, packed:
  * slot k of D is row UCL_KKT_NZ[k][0], column UCL_KKT_NZ[k][1] of the 13x18

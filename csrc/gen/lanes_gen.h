@@ -2,7 +2,7 @@
  *   python csrc/gen/derive.py
  * to regenerate. tests/test_generated.py checks this file is current.
  *
- * The kernels of lane_step.h on lane.h's type ucl_d: UCL_W environments per
+ * The kernels of lanes/step.inl on lane.h's type ucl_d: UCL_W environments per
  * value (or one double: the scalar API's instance, the only scalar copy).
  * p holds ucParams' doubles in order (one ucl_d each), sc and qd as in
  * dynamics_gen.c. pow(x, 2) is written x*x, one IEEE product in every lane. */

@@ -24,7 +24,7 @@ static ucStatus state(ucpCall* c, ucStatus st)
   return st;
 }
 /* the core's step: a diverged one (a thigh or shank turned by more than pi) is its
- * UC_ERR_PROJECTION, as in every batch path (lane_step.h's turn_check) */
+ * UC_ERR_PROJECTION, as in every batch path (lanes/step.inl's turn_check) */
 static ucStatus f_step(ucpCall* c)
 {
   return state(c, uc_step(c->m, c->x, c->in[2], c->dt, c->substeps));

@@ -1182,7 +1182,7 @@ static void test_plan_bad_input(void)
   uc_plan_delete(d);
 }
 
-/* the lane groups (lane_step.h) against the one-lane step, env by env, bit for
+/* the lane groups (lanes/step.inl) against the one-lane step, env by env, bit for
  * bit: 8 different envs (own parameters, states, torques) in every lane
  * position of every group width this build has (AVX2 and AVX-512 on x86-64,
  * NEON on aarch64), a NaN env and a singular env leaving the others untouched */
@@ -1649,7 +1649,7 @@ static ucStatus dense_accel(const ucModel* m, void* ctx, const double* q, const 
   return uc_accelerations(m, q, qd, Q, qdd, NULL);
 }
 
-/* uc_step (lane_step.h's rkg: each stage's position half of the elimination
+/* uc_step (lanes/step.inl's rkg: each stage's position half of the elimination
  * run before the previous stage's rate half) is the plain pipeline (the
  * pluggable RKG of integrate.c, one whole uc_accelerations per stage, then
  * the projection) bit for bit: the interleaving reorders nothing */

@@ -234,7 +234,7 @@ static int decode_forces(Reader* r, double* Q, ucActuation* act, double* u)
   return 1;
 }
 
-/* the Jacobian lanes at the chosen width (jacobian_lanes.h: AVX-512, AVX2 or
+/* the Jacobian lanes at the chosen width (lanes/jacobian.inl: AVX-512, AVX2 or
  * one lane) with the fuzzed env in every lane position beside clean envs:
  * the fuzzed lane gives uc_step_jacobians' status and bits (sj, xn, A, B,
  * P), the clean lanes their own, whatever the fuzzed one does */

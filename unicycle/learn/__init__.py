@@ -3,7 +3,7 @@
 `import unicycle` does not import this package (nor torch). Pieces, each importable alone:
 
 - `unicycle.learn.task`: the Balance/Ride observation, reward, torque mapping and fall test of
-  `csrc/task_lanes.h`, restated in torch so they can be differentiated (tested against the C
+  `csrc/lanes/task.inl`, restated in torch so they can be differentiated (tested against the C
   kernel to rounding: tests/test_learn.py);
 - `unicycle.learn.sim`: `DiffEnv`, many envs in one `EnvBatch` whose step is a
   `torch.autograd.Function` (exact backward through the step: `unicycle.torch.step`'s VJP when

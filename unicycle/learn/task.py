@@ -1,4 +1,4 @@
-"""The Balance/Ride task formulas of `csrc/task_lanes.h` in torch, differentiable.
+"""The Balance/Ride task formulas of `csrc/lanes/task.inl` in torch, differentiable.
 
 States here are the 10 independent states of `unicycle.linearize`,
 ``z = (psi, alpha, gamma, beta, eta, psi', alpha', gamma', beta', eta')`` (a 12-state with

@@ -1,8 +1,8 @@
-/* vjp_lanes.h -- reverse mode: the exact vector-Jacobian product of one
+/* lanes/vjp.inl -- reverse mode: the exact vector-Jacobian product of one
  * control step of UCL_W environments in lock step, on lane.h's types
  * (vjp.c dispatches it; docs/gradients.md derives it).
  *
- * The step's tangent map (jacobian_lanes.h) is a product of linear maps:
+ * The step's tangent map (lanes/jacobian.inl) is a product of linear maps:
  * the seed on the constraint manifold (manifold_tangent at the start
  * state), per substep the RKG stages (accel_tangent of each stage) and the
  * projection (manifold_tangent at the projected state, the implicit
@@ -14,7 +14,7 @@
  * the forward mode's own (gen/jacobian_lanes_gen.h: the 13x18 Jacobian of
  * (Phi, Psi), packed); only their product is transposed.
  *
- * The primal goes through lane_step.h's eliminate, rkg and project, so the
+ * The primal goes through lanes/step.inl's eliminate, rkg and project, so the
  * end state has the bits of uc_step. The reverse sweep needs each stage's
  * elimination: a substep is recomputed with its stages taped just before it
  * is reversed, from a checkpoint of the state at the start of each of at
@@ -22,8 +22,8 @@
  * UCL_VJP_CKPT: the VJP then costs one forward pass more than the step when
  * substeps > 1, none more when substeps = 1).
  *
- * Failures are masks as in lane_step.h; nothing in a lane reads another.
- * Included once by each lanes_*.c after jacobian_lanes.h. */
+ * Failures are masks as in lanes/step.inl; nothing in a lane reads another.
+ * Included once by each lanes_*.c after lanes/jacobian.inl. */
 
 enum { UCL_VJP_CKPT = 16 };
 
@@ -156,7 +156,7 @@ static inline void UCL_FN(manifold_adjoint)(const UCL_FN(model) * m, const ucl_d
 }
 
 /* rkg_tangent's primal with the stages taped: x advanced by one RKG step
- * (lane_step.h's rkg bits: the same operations on the same values) */
+ * (lanes/step.inl's rkg bits: the same operations on the same values) */
 static inline void UCL_FN(rkg_tape)(const UCL_FN(model) * m, ucl_d* x, const ucl_d* Q, double h,
                                     UCL_FN(stage) * tape, ucl_i* st)
 {

@@ -1,4 +1,4 @@
-/* task_lanes.h -- the RL task's observation, reward and end flags of UCL_W
+/* lanes/task.inl -- the RL task's observation, reward and end flags of UCL_W
  * envs at once, on lane.h's types: the formulas of task.c's documentation
  * (docs/rl.md), the same IEEE operations in the same order at every width,
  * so a lane gives the bits of one env at UCL_W = 1 (lanes_scalar.c, which

@@ -1,4 +1,4 @@
-/* jacobian_lanes.h -- the exact step Jacobians of UCL_W environments in lock
+/* lanes/jacobian.inl -- the exact step Jacobians of UCL_W environments in lock
  * step, on lane.h's types (jacobian.c derives the method; docs/dynamics.md).
  *
  * Forward mode: the tangent X (22 x nd, nd = 10 + nu directions: the ten
@@ -7,16 +7,16 @@
  * constrained accelerations (the generated partials of
  * gen/jacobian_lanes_gen.h, then the stage's own elimination reused for
  * every direction) and put back on the manifold after each projection. The
- * state itself goes through lane_step.h's own eliminate and project, so the
+ * state itself goes through lanes/step.inl's own eliminate and project, so the
  * end state has the bits of uc_step. The scalar Jacobian (uc_step_jacobians)
  * is this code at UCL_W = 1 and the batch runs it at 4 or 8 lanes: the same
  * IEEE operations in the same order, the same bits in every path.
  * Structure of arrays: a tangent row T[c] holds direction c of every lane.
- * Failures are masks as in lane_step.h: a lane's status keeps its first
+ * Failures are masks as in lanes/step.inl: a lane's status keeps its first
  * failure, its results are written only when it is UC_OK, and nothing in a
  * lane reads another.
  *
- * Included once by each lanes_*.c right after lane_step.h, whose kernels
+ * Included once by each lanes_*.c right after lanes/step.inl, whose kernels
  * it uses: the step and its Jacobians are built for the same paths under
  * the same target. */
 
@@ -93,8 +93,8 @@ typedef struct {
   ucl_d qdpsi, qdal, qa;
 } UCL_FN(stage);
 
-/* a stage's primal: qdd (11) with lane_step.h's bits, and the stage's data
- * for its tangent (stage_tangent) and its adjoint (vjp_lanes.h) */
+/* a stage's primal: qdd (11) with lanes/step.inl's bits, and the stage's data
+ * for its tangent (stage_tangent) and its adjoint (lanes/vjp.inl) */
 UCL_INLINE void UCL_FN(stage_primal)(const UCL_FN(model) * m, const ucl_d* x, const ucl_d* Q,
                                         UCL_FN(stage) * t, ucl_d* qdd, ucl_i* st)
 {
@@ -211,7 +211,7 @@ static inline void UCL_FN(stage_tangent)(const UCL_FN(model) * m, const UCL_FN(s
   UCL_FAIL(~UCL_TRUE(acc == 0), UC_ERR_NONFINITE);
 }
 
-/* uci_accel_tangent: qdd (11) at x = (q, qd) with the bits of lane_step.h's
+/* uci_accel_tangent: qdd (11) at x = (q, qd) with the bits of lanes/step.inl's
  * accel, and dqdd (11 x nd) along the directions dx (22 x nd) of x and dQ
  * (11 x UCL_ND) of Q */
 static inline void UCL_FN(accel_tangent)(const UCL_FN(model) * m, const ucl_d* x, const ucl_d* Q,
@@ -234,7 +234,7 @@ static inline void UCL_FN(rkg_stage)(const UCL_FN(model) * m, const ucl_d* x, uc
   UCL_FN(stage_primal)(m, y, Q, t, k[s] + UC_NQ, st);
 }
 
-/* lane_step.h's rkg with the tangent X riding along: each stage's
+/* lanes/step.inl's rkg with the tangent X riding along: each stage's
  * accelerations differentiated along the stage's tangent */
 static inline void UCL_FN(rkg_tangent)(const UCL_FN(model) * m, ucl_d* x, const ucl_d* Q, double h,
                                        ucl_d (*X)[UCL_ND], const double* dQ, int nd, ucl_i* st)

@@ -1,4 +1,4 @@
-/* lane_step.h -- the dense step of UCL_W environments in lock step, and the
+/* lanes/step.inl -- the dense step of UCL_W environments in lock step, and the
  * one copy of its stages' arithmetic.
  *
  * One Runge-Kutta-Gill step per substep, each followed by the projection,
@@ -115,7 +115,7 @@ static inline ucl_i UCL_FN(cholesky)(ucl_d* a, ucl_d* invd)
 }
 
 /* what an evaluation's elimination leaves for the multipliers (solve.c) and
- * the tangent solves (jacobian_lanes.h); bad: the lanes whose
+ * the tangent solves (lanes/jacobian.inl); bad: the lanes whose
  * loop blocks or reduced matrix are singular */
 typedef struct {
   ucl_d sc[UC_NTRIG], M9[UCL_NSPEED * UCL_NSPEED], h9[UCL_NSPEED], B[2][4];
@@ -367,7 +367,7 @@ static const double UCL_FN(RKG_B)[4] = {
 /* stage t's point of `rows` rows of `cols` values, rs apart, whose stage
  * derivatives stand ks apart from k: y = x + h sum_{j<t} a_tj k_j. The
  * state (rkg_point: one value a row) and the step Jacobians' tangent rows
- * (jacobian_lanes.h: a value per direction) */
+ * (lanes/jacobian.inl: a value per direction) */
 static inline void UCL_FN(rkg_point_rows)(const ucl_d* x, const ucl_d* k, int ks, int t, double h,
                                           ucl_d* y, int rows, int cols, int rs)
 {
@@ -506,7 +506,7 @@ UCL_INLINE void UCL_FN(turn_check)(const ucl_d* th0, const ucl_d* x, ucl_i* st)
 
 /* the lanes' control step from x under Q held, in place: the checks, then
  * `substeps` substeps of dt / substeps, then the turn check (step_group and
- * assemble_lanes.h's diff_step_group) */
+ * lanes/assemble.inl's diff_step_group) */
 static inline void UCL_FN(advance)(const UCL_FN(model) * m, ucl_d* x, const ucl_d* Q, double dt,
                                    int substeps, ucl_i* st)
 {

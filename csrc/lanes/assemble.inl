@@ -1,4 +1,4 @@
-/* assemble_lanes.h -- the consistent 22-state of W envs from their free
+/* lanes/assemble.inl -- the consistent 22-state of W envs from their free
  * coordinates, on lane.h's types: the one assembly of the core. At one lane
  * (constraint.c) it is uc_assemble and uc_full_state (Model.assemble,
  * Model.full_state, the task resets, the planner); the batch's
@@ -9,7 +9,7 @@
  * intersection in the pitch plane, its thigh and shank angles read off by
  * atan2 (lane.h's: libm's bits, libm called only near a rounding tie) and
  * wrapped by an exact remainder(., 2 pi); then the dependent rates are
- * completed (lane_step.h's complete_velocity). The sines and cosines of psi
+ * completed (lanes/step.inl's complete_velocity). The sines and cosines of psi
  * and beta are libm's, lane by lane (the same calls at every width). So
  * every path gives the bits of the scalar one, and those the core had when
  * it assembled one env at a time with libm (the recorded trajectories start
@@ -20,7 +20,7 @@
  * Per-lane status as in the step: a non-finite input, a loop that cannot
  * close (UC_ERR_ASSEMBLY) or a singular velocity block fails its lane only.
  *
- * Included after lane_step.h (UCL_W, UCL_FN as there). */
+ * Included after lanes/step.inl (UCL_W, UCL_FN as there). */
 
 /* sin and cos of libm, lane by lane */
 static inline void UCL_FN(libm_sin_cos)(ucl_d x, ucl_d* s, ucl_d* c)
