@@ -9,8 +9,8 @@
 #      contracts a*b+c to FMA on aarch64 unless told not to: -ffp-contract=off,
 #      or ISO C mode)
 #   2. the NEON group step is vector code (.2d instructions)
-#   3. the C tests on the default path (NEON), forced scalar, and a path
-#      aarch64 lacks (avx512: NEON used, a line on stderr)
+#   3. the C tests (less the interrupt tests) on the default path (NEON), forced scalar,
+#      and a path aarch64 lacks (avx512: NEON used, a line on stderr)
 #   4. the lane states against the x86-64 build (build/test_core): the same
 #      bits? Not part of the contract (the assembly calls libm's sin, cos and
 #      atan2, which may differ between libms), so reported, not failed.
@@ -44,6 +44,10 @@ echo "   $nvec instructions on v.2d registers in ucl2_* (the 2-lane functions)"
 [ "$nvec" -gt 1000 ]
 
 echo "== 3. the C tests under $QEMU"
+# less the interrupt tests: they step 4096-env batches and plan solves to and past a poll
+# (pool.c, batch.c, plan_kkt.c: no lane code); a run under qemu takes 7.6 min with them, 7 s
+# without
+export UC_TEST_SKIP=interrupt
 for isa in "" scalar; do
   out=$(UNICYCLE_ISA=$isa "$QEMU" "$BIN")
   grep -E "FAIL|batch path|checks" <<<"$out" | sed 's/^/   /'

@@ -38,9 +38,30 @@ static const char* filter;
 
 typedef void (*test_fn)(void);
 
+/* UC_TEST_SKIP: comma-separated parts of names to leave out (scripts/neon_check.sh: the
+ * interrupt tests, whose work is timed and not lane code, under qemu's 100x slowdown) */
+static int skipped(const char* name)
+{
+  const char* list = getenv("UC_TEST_SKIP");
+  char part[64];
+  while (list && *list) {
+    size_t len = strcspn(list, ",");
+    if (len > 0 && len < sizeof part) {
+      memcpy(part, list, len), part[len] = 0;
+      if (strstr(name, part)) return 1;
+    }
+    list += len + (list[len] == ',');
+  }
+  return 0;
+}
+
 static void run(const char* name, test_fn f)
 {
   if (filter && !strstr(name, filter)) return;
+  if (skipped(name)) {
+    printf("skip %s\n", name);
+    return;
+  }
   int before = failures;
   f();
   printf("%s %s\n", failures == before ? "ok  " : "FAIL", name);
