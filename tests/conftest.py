@@ -2,6 +2,7 @@ import importlib.util
 import os
 import pathlib
 import re
+import subprocess
 import sys
 
 import numpy as np
@@ -93,6 +94,23 @@ def computed_once(tmp_path_factory, worker_id, name, compute):
         data = compute()
         path.write_text(json.dumps(data))
         return data
+
+
+def built_dists(tmp_path_factory, worker_id):
+    """{"sdist": path, "wheel": path}: `python -m build` of this checkout, once per session.
+    The wheel is built from the sdist in an isolated environment, as pip installs an sdist,
+    so the packaging tests share one compile of the core (about 80 s of CPU) instead of each
+    building its own."""
+    def compute():
+        base = tmp_path_factory.getbasetemp()
+        out = (base if worker_id == "master" else base.parent) / "dists"
+        res = subprocess.run([sys.executable, "-m", "build", "--outdir", str(out), str(ROOT)],
+                             capture_output=True, text=True)
+        assert res.returncode == 0, f"python -m build\n{res.stdout[-3000:]}\n{res.stderr[-3000:]}"
+        (sdist,), (wheel,) = out.glob("unicycle-*.tar.gz"), out.glob("unicycle-*.whl")
+        return {"sdist": str(sdist), "wheel": str(wheel)}
+
+    return computed_once(tmp_path_factory, worker_id, "dists", compute)
 
 
 def load_reference():

@@ -1,13 +1,13 @@
-"""`python -m build` makes an sdist and a wheel; the sdist installs in a fresh virtual
-environment and its tests pass there. Slow (a venv and a build): marked `packaging`."""
+"""`python -m build` makes an sdist and, from it, a wheel; the wheel installs in a fresh
+virtual environment and the sdist's tests pass there. Slow (a venv and a build): marked
+`packaging`."""
 
 import subprocess
-import sys
 import tarfile
 import venv
 
 import pytest
-from conftest import ROOT
+from conftest import built_dists
 
 pytestmark = pytest.mark.packaging
 
@@ -21,14 +21,10 @@ def run(*cmd, **kw):
     return res
 
 
-def test_sdist_and_wheel_build_and_install(tmp_path):
+def test_sdist_and_wheel_build_and_install(tmp_path, tmp_path_factory, worker_id):
     pytest.importorskip("build")
-    dist = tmp_path / "dist"
-    # the wheel is built from the sdist, so a file missing from the sdist fails here
-    run(sys.executable, "-m", "build", "--outdir", dist, ROOT)
-    sdists, wheels = list(dist.glob("*.tar.gz")), list(dist.glob("*.whl"))
-    assert len(sdists) == 1 and len(wheels) == 1
-    with tarfile.open(sdists[0]) as tar:
+    dists = built_dists(tmp_path_factory, worker_id)  # the wheel is built from the sdist
+    with tarfile.open(dists["sdist"]) as tar:
         names = tar.getnames()
     for needed in ("csrc/unicycle.h", "csrc/internal.h", "csrc/lanes/all.inl",
                    "csrc/gen/dynamics_gen.c", "csrc/gen/derive.py", "csrc/python/binding.h",
@@ -38,8 +34,8 @@ def test_sdist_and_wheel_build_and_install(tmp_path):
     env_dir = tmp_path / "venv"
     venv.create(env_dir, with_pip=True)
     py = env_dir / "bin" / "python"
-    run(py, "-m", "pip", "install", "-q", sdists[0], "pytest")
-    with tarfile.open(sdists[0]) as tar:
+    run(py, "-m", "pip", "install", "-q", dists["wheel"], "pytest")
+    with tarfile.open(dists["sdist"]) as tar:
         tar.extractall(tmp_path / "src", filter="data")
     src = next((tmp_path / "src").iterdir())
     # from outside the source tree, so `import unicycle` is the installed package

@@ -12,13 +12,12 @@ pip here, the whole test 2-3 min. Opt-in: runs with UNICYCLE_RLLIB=1 (`make rlli
 import os
 import shutil
 import subprocess
-import sys
 import sysconfig
 import time
 import venv
 
 import pytest
-from conftest import ROOT
+from conftest import ROOT, built_dists
 
 pytestmark = [
     pytest.mark.packaging,
@@ -40,14 +39,13 @@ def bare_env():
 
 
 @pytest.fixture(scope="module")
-def ray_venv(tmp_path_factory):
+def ray_venv(tmp_path_factory, worker_id):
     pytest.importorskip("torch", reason="RLlib venv test: torch (CPU build) is not installed")
+    pytest.importorskip("build")
     tmp = tmp_path_factory.mktemp("rllib")
     times = {}
     t = time.perf_counter()
-    run(sys.executable, "-m", "pip", "wheel", "-q", "--no-deps", "--no-build-isolation",
-        "-w", tmp / "wheel", ROOT, env=dict(os.environ, UNICYCLE_STRICT="1"))
-    (whl,) = (tmp / "wheel").glob("unicycle-*.whl")
+    whl = built_dists(tmp_path_factory, worker_id)["wheel"]  # the session's wheel
     times["wheel"] = time.perf_counter() - t
     t = time.perf_counter()
     env_dir = tmp / "venv"

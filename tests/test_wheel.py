@@ -1,4 +1,5 @@
-"""The binary wheel (`make wheel` = scripts/build_wheel.sh): built and repaired by auditwheel,
+"""The binary wheel (`make wheel` = scripts/build_wheel.sh): built and repaired by auditwheel
+(here the session's wheel, `conftest.built_dists`, is the one repaired),
 installed in a fresh virtual environment (no extras), it steps a `Batch` with SuiteSparse's KLU
 solver and the SuiteSparse libraries mapped into the process are the wheel's own copies
 (`unicycle.libs/`), not the system's; their licence texts are installed with them. The same
@@ -15,7 +16,7 @@ import venv
 import zipfile
 
 import pytest
-from conftest import ROOT
+from conftest import ROOT, built_dists
 
 pytestmark = [pytest.mark.packaging,
               pytest.mark.skipif(not sys.platform.startswith("linux"),
@@ -41,14 +42,16 @@ def run(*cmd, **kw):
 
 
 @pytest.fixture(scope="module")
-def wheel_venv(tmp_path_factory):
-    """(wheel, its repair output, a fresh venv's python with only the wheel installed)."""
+def wheel_venv(tmp_path_factory, worker_id):
+    """(wheel, its repair output, a fresh venv's python with only the wheel installed): the
+    session's wheel (conftest.built_dists) repaired by scripts/build_wheel.sh."""
     pytest.importorskip("auditwheel")
     pytest.importorskip("build")
+    dists = built_dists(tmp_path_factory, worker_id)
     tmp_path = tmp_path_factory.mktemp("wheel")
     house = tmp_path / "wheelhouse"
     out = run("bash", ROOT / "scripts" / "build_wheel.sh", house, cwd=ROOT,
-              env=dict(os.environ, PYTHON=sys.executable)).stdout
+              env=dict(os.environ, PYTHON=sys.executable, WHEEL=dists["wheel"])).stdout
     (whl,) = house.glob("unicycle-*.whl")
     env_dir = tmp_path / "venv"
     venv.create(env_dir, with_pip=True)
