@@ -8,9 +8,16 @@ import sys
 import numpy as np
 import pytest
 
-import unicycle
-
 ROOT = pathlib.Path(__file__).resolve().parents[1]
+
+# XLA's compiled programs kept on disk for every process of the suite (the xdist workers, the
+# training tests' subprocesses, later runs in this checkout): the train command's runs, the
+# SHAC fixture and the jax tests compile many of the same programs, and a train run whose
+# programs are cached spends half the CPU time. Set before anything imports jax.
+os.environ.setdefault("JAX_COMPILATION_CACHE_DIR", str(ROOT / "build" / "jax-cache"))
+os.environ.setdefault("JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS", "0")
+
+import unicycle  # noqa: E402
 
 #: The skips a CI machine meets by design (each test says why it cannot run there). Under CI
 #: (`CI` set, or `UNICYCLE_STRICT=1` as .ci/run exports it) any other skip is a failure: CI's
