@@ -290,6 +290,7 @@ typedef struct {
   int32_t* status;
   int chunks;
   uciStop* stop;
+  double *S, *gp; /* the parameters' outputs, NULL when not wanted */
 } grad_job;
 
 /* worker w's share, a block of envs at a time through the Jacobian or the
@@ -318,10 +319,12 @@ static void run_gradients(void* arg, int w)
       us[l] = j->u + i * nu;
       if (j->A) {
         jac[l] = (uciJacOut){x_next, j->A + i * UC_NZ * UC_NZ, j->B + i * UC_NZ * nu,
-                             j->P ? j->P + i * 2 * (UC_NZ + nu) : NULL};
+                             j->P ? j->P + i * 2 * (UC_NZ + nu) : NULL,
+                             j->S ? j->S + i * UC_NS * UC_NPARAM : NULL};
       } else {
         gs[l] = j->g + i * UC_NS;
-        vjp[l] = (uciVjpOut){x_next, j->gs + i * UC_NS, j->gu + i * nu};
+        vjp[l] = (uciVjpOut){x_next, j->gs + i * UC_NS, j->gu + i * nu,
+                             j->gp ? j->gp + i * UC_NPARAM : NULL};
       }
     }
     if (j->A)
@@ -336,10 +339,16 @@ static void run_gradients(void* arg, int w)
 ucStatus uc_batch_step_jacobians(ucBatch* b, const double* u, double* x_next, double* A,
                                  double* B, double* P, int32_t* status)
 {
+  return uc_batch_step_jacobians_params(b, u, x_next, A, B, P, NULL, status);
+}
+
+ucStatus uc_batch_step_jacobians_params(ucBatch* b, const double* u, double* x_next, double* A,
+                                        double* B, double* P, double* S, int32_t* status)
+{
   if (!b || !b->x || !u || !A || !B || !status) return UC_ERR_ARGUMENT;
   uciStop stop;
   grad_job j = {b, u, NULL, x_next, A, B, P, NULL, NULL, status, 0,
-                uci_stop_begin(&stop, b->interrupt)};
+                uci_stop_begin(&stop, b->interrupt), S, NULL};
   run_workers(b, uci_batch_min_chunk(b, 1), run_gradients, &j, &j.chunks, &stop);
   return stop.stop ? UC_ERR_INTERRUPTED : UC_OK;
 }
@@ -347,10 +356,16 @@ ucStatus uc_batch_step_jacobians(ucBatch* b, const double* u, double* x_next, do
 ucStatus uc_batch_step_vjp(ucBatch* b, const double* u, const double* g, double* x_next,
                            double* gs, double* gu, int32_t* status)
 {
+  return uc_batch_step_vjp_params(b, u, g, x_next, gs, gu, NULL, status);
+}
+
+ucStatus uc_batch_step_vjp_params(ucBatch* b, const double* u, const double* g, double* x_next,
+                                  double* gs, double* gu, double* gp, int32_t* status)
+{
   if (!b || !b->x || !u || !g || !gs || !gu || !status) return UC_ERR_ARGUMENT;
   uciStop stop;
   grad_job j = {b, u, g, x_next, NULL, NULL, NULL, gs, gu, status, 0,
-                uci_stop_begin(&stop, b->interrupt)};
+                uci_stop_begin(&stop, b->interrupt), NULL, gp};
   run_workers(b, uci_batch_min_chunk(b, 1), run_gradients, &j, &j.chunks, &stop);
   return stop.stop ? UC_ERR_INTERRUPTED : UC_OK;
 }

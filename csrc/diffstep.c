@@ -23,6 +23,7 @@ typedef struct {
   const double *s, *u, *g;
   double *s_next, *gs, *gu;
   int32_t* status;
+  double* gp; /* the parameters' cotangents, NULL when not wanted */
   int chunks;
   uciStop* stop; /* ucBatch.interrupt's, looked at between blocks */
 } diff_job;
@@ -135,7 +136,8 @@ static void vjp_block(const diff_job* j, const uciLanes* lanes, size_t i0, size_
     xs[g] = b->x + i * UC_NX;
     us[g] = j->u + i * nu;
     gp[g] = j->g + i * UC_NS;
-    out[g] = (uciVjpOut){xn[g], j->gs + i * UC_NS, j->gu + i * nu};
+    out[g] = (uciVjpOut){xn[g], j->gs + i * UC_NS, j->gu + i * nu,
+                         j->gp ? j->gp + i * UC_NPARAM : NULL};
     g++;
   }
   if (g > 0)
@@ -145,7 +147,8 @@ static void vjp_block(const diff_job* j, const uciLanes* lanes, size_t i0, size_
   for (size_t l = 0; l < k; l++) {
     size_t i = i0 + l;
     if (j->status[i] != UC_OK)
-      uci_vjp_failed_rows(j->g + i * UC_NS, (int)nu, j->gs + i * UC_NS, j->gu + i * nu);
+      uci_vjp_failed_rows(j->g + i * UC_NS, (int)nu, j->gs + i * UC_NS, j->gu + i * nu,
+                          j->gp ? j->gp + i * UC_NPARAM : NULL);
   }
 }
 
@@ -164,7 +167,8 @@ ucStatus uc_batch_step_diff(ucBatch* b, const double* s, const double* u, double
 {
   if (!b || !b->x || !s || !u || !s_next || !status) return UC_ERR_ARGUMENT;
   uciStop stop;
-  diff_job j = {b, s, u, NULL, s_next, NULL, NULL, status, 0, uci_stop_begin(&stop, b->interrupt)};
+  diff_job j = {b, s, u, NULL, s_next, NULL, NULL, status, NULL, 0,
+                uci_stop_begin(&stop, b->interrupt)};
   uci_batch_run(b, uci_batch_min_chunk(b, 0), run_step, &j, &j.chunks, &stop);
   return stop.stop ? UC_ERR_INTERRUPTED : UC_OK;
 }
@@ -172,9 +176,16 @@ ucStatus uc_batch_step_diff(ucBatch* b, const double* s, const double* u, double
 ucStatus uc_batch_step_diff_vjp(ucBatch* b, const double* s, const double* u, const double* g,
                                 double* gs, double* gu, int32_t* status)
 {
+  return uc_batch_step_diff_vjp_params(b, s, u, g, gs, gu, NULL, status);
+}
+
+ucStatus uc_batch_step_diff_vjp_params(ucBatch* b, const double* s, const double* u,
+                                       const double* g, double* gs, double* gu, double* gp,
+                                       int32_t* status)
+{
   if (!b || !b->x || !s || !u || !g || !gs || !gu || !status) return UC_ERR_ARGUMENT;
   uciStop stop;
-  diff_job j = {b, s, u, g, NULL, gs, gu, status, 0, uci_stop_begin(&stop, b->interrupt)};
+  diff_job j = {b, s, u, g, NULL, gs, gu, status, gp, 0, uci_stop_begin(&stop, b->interrupt)};
   uci_batch_run(b, uci_batch_min_chunk(b, 1), run_vjp, &j, &j.chunks, &stop);
   return stop.stop ? UC_ERR_INTERRUPTED : UC_OK;
 }

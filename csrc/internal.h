@@ -234,9 +234,12 @@ ucStatus uci_accel_tangent(const ucModel* m, const double* x, const double* Q, c
 ucStatus uci_manifold_tangent(const ucModel* m, const double* x, double* X);
 
 /* the step Jacobians of a group of lanes (lanes/jacobian.inl): env l's
- * outputs, as uc_step_jacobians names them (x_next and P may be NULL) */
+ * outputs, as uc_step_jacobians names them (x_next and P may be NULL), and S
+ * (UC_NS x UC_NPARAM) = ds+/dp, uc_step_param_jacobian's, by its own group
+ * function; uci_step_jacobians_lanes reads A and S of out[0] for what a call
+ * wants (A NULL: no A, B, P; S NULL: no S), the same for every env */
 typedef struct {
-  double *x_next, *A, *B, *P;
+  double *x_next, *A, *B, *P, *S;
 } uciJacOut;
 typedef void uci_jac_group_t(const ucModel* const* ms, const double* const* xs,
                                  const double* const* Qs, const double* dQ, int nu, double dt,
@@ -256,6 +259,7 @@ void uci_step_jacobians_lanes(int k, ucActuation act, const ucModel* const* ms,
  * uc_step_vjp names them (x_next may be NULL) */
 typedef struct {
   double *x_next, *gs, *gu; /* gs, gu: the API's (uc_step_vjp) */
+  double* gp; /* UC_NPARAM, uc_step_vjp_params'; NULL: not wanted (out[0]'s decides for a call) */
 } uciVjpOut;
 typedef void uci_vjp_group_t(const ucModel* const* ms, const double* const* xs,
                                  const double* const* Qs, const double* const* gs,
@@ -271,7 +275,9 @@ typedef uci_vjp_group_t* uci_vjp_group_fn;
   uci_assemble_t ucl##w##_assemble_group;                                                   \
   uci_diff_group_t ucl##w##_diff_step_group;                                                \
   uci_jac_group_t ucl##w##_jacobian_group;                                                  \
-  uci_vjp_group_t ucl##w##_vjp_group;
+  uci_jac_group_t ucl##w##_param_jacobian_group;                                            \
+  uci_vjp_group_t ucl##w##_vjp_group;                                                       \
+  uci_vjp_group_t ucl##w##_vjp_params_group;
 UCI_LANE_FAMILY(1)
 UCI_LANE_FAMILY(2)
 UCI_LANE_FAMILY(4)
@@ -289,11 +295,14 @@ struct uciLanes {
   uci_jac_group_fn jacobian;       /* the step Jacobians (jacobian.c dispatches) */
   uci_vjp_group_fn vjp;            /* the reverse mode (vjp.c dispatches) */
   uci_diff_group_fn diff_step;     /* the assembly and the step, fused (diffstep.c) */
+  uci_jac_group_fn param_jacobian; /* ds+/dp, forward (jacobian.c dispatches) */
+  uci_vjp_group_fn vjp_params;     /* the reverse mode with the parameters' cotangent */
 };
 
 /* a failed env's gradient rows (the rule of unicycle.h's uc_step_vjp): gs
- * (12) and gu (nu) zero, NaN when its cotangent g (12) is not finite (vjp.c) */
-void uci_vjp_failed_rows(const double* g, int nu, double* gs, double* gu);
+ * (12), gu (nu) and gp (UC_NPARAM, may be NULL) zero, NaN when its cotangent
+ * g (12) is not finite (vjp.c) */
+void uci_vjp_failed_rows(const double* g, int nu, double* gs, double* gu, double* gp);
 
 /* uc_step_vjp of k envs, W at a time on the widest path at or below the
  * step's, as uci_step_jacobians_lanes, a failed env's rows by

@@ -67,7 +67,19 @@ ucStatus uc_step_jacobians(const ucModel* m, ucActuation act, const double* x, c
                            double* P)
 {
   int32_t st;
-  uciJacOut out = {x_next, A, B, P};
+  if (!A || !B) return UC_ERR_ARGUMENT;
+  uciJacOut out = {x_next, A, B, P, NULL};
+  uci_step_jacobians_lanes(1, act, &m, &x, &u, dt, substeps, &out, &st);
+  return (ucStatus)st;
+}
+
+ucStatus uc_step_param_jacobian(const ucModel* m, ucActuation act, const double* x,
+                                const double* u, double dt, int substeps, double* x_next,
+                                double* S)
+{
+  int32_t st;
+  if (!m || !x || !u || !S) return UC_ERR_ARGUMENT;
+  uciJacOut out = {x_next, NULL, NULL, NULL, S};
   uci_step_jacobians_lanes(1, act, &m, &x, &u, dt, substeps, &out, &st);
   return (ucStatus)st;
 }
@@ -79,11 +91,12 @@ typedef struct {
   const double *const *xs, *const *us;
   const uciJacOut* out;
   const double* dQ;
-  int nu, substeps;
+  int nu, substeps, want_ab, want_s;
   double dt;
   const ucModel* mp[UCI_MAX_LANES];
   const double *xp[UCI_MAX_LANES], *Qp[UCI_MAX_LANES];
   double Q[UCI_MAX_LANES][UC_NQ], pad_A[UC_NZ * UC_NZ], pad_B[UC_NZ * (ND - UC_NZ)];
+  double pad_S[UC_NS * UC_NPARAM];
   uciJacOut op[UCI_MAX_LANES];
 } jac_groups;
 
@@ -99,14 +112,22 @@ static int32_t jac_pack(void* ctx, size_t i, int l, int pad)
   c->xp[l] = c->xs[i];
   uc_actuate(c->act, c->us[i], c->Q[l]);
   c->Qp[l] = c->Q[l];
-  c->op[l] = pad ? (uciJacOut){NULL, c->pad_A, c->pad_B, NULL} : c->out[i];
+  c->op[l] = pad ? (uciJacOut){NULL, c->pad_A, c->pad_B, NULL, c->pad_S} : c->out[i];
   return UC_OK;
 }
 
 static void jac_run(void* ctx, const uciLanes* p, int32_t* st)
 {
   jac_groups* c = ctx;
-  p->jacobian(c->mp, c->xp, c->Qp, c->dQ, c->nu, c->dt, c->substeps, c->op, st);
+  if (c->want_ab) p->jacobian(c->mp, c->xp, c->Qp, c->dQ, c->nu, c->dt, c->substeps, c->op, st);
+  if (!c->want_s) return;
+  /* the parameters' columns in a pass of their own: the state's Jacobians keep
+   * their bits and their cost when S is not wanted */
+  int32_t sts[UCI_MAX_LANES];
+  p->param_jacobian(c->mp, c->xp, c->Qp, c->dQ, c->nu, c->dt, c->substeps, c->op,
+                    c->want_ab ? sts : st);
+  for (int l = 0; c->want_ab && l < p->width; l++)
+    if (st[l] == UC_OK) st[l] = sts[l];
 }
 
 void uci_step_jacobians_lanes(int k, ucActuation act, const ucModel* const* ms,
@@ -123,5 +144,6 @@ void uci_step_jacobians_lanes(int k, ucActuation act, const ucModel* const* ms,
   jac_groups c; /* the lane arrays are the packer's to fill */
   c.act = act, c.ms = ms, c.xs = xs, c.us = us, c.out = out, c.dQ = dQ;
   c.nu = nu, c.substeps = substeps, c.dt = dt;
+  c.want_ab = k > 0 && out[0].A != NULL, c.want_s = k > 0 && out[0].S != NULL;
   uci_groups(uci_lanes(), (size_t)(k < 0 ? 0 : k), jac_pack, jac_run, &c, st);
 }

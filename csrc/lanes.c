@@ -13,7 +13,7 @@
 #define UCI_PATH(name, w, narrower)                                                           \
   {name, w, ucl##w##_step_group, ucl##w##_task_finish, ucl##w##_task_load, narrower,          \
    ucl##w##_assemble_group, ucl##w##_jacobian_group, ucl##w##_vjp_group,                      \
-   ucl##w##_diff_step_group}
+   ucl##w##_diff_step_group, ucl##w##_param_jacobian_group, ucl##w##_vjp_params_group}
 
 /* this build's paths, narrowest first (the order uci_lanes_for walks down) */
 static const uciLanes LANES[] = {

@@ -38,7 +38,7 @@ ucStatus uci_manifold_tangent(const ucModel* m, const double* x, double* X)
   const double* Qp = Q;
   ucl_i st = 0;
   ucl1_load(&m, &x, &Qp, &lm, xl, Q);
-  ucl1_manifold_tangent(&lm, xl, (double(*)[UCI_ND])X, UCI_ND, &st);
+  ucl1_manifold_tangent(&lm, xl, (double(*)[UCI_ND])X, UCI_ND, -1, &st);
   return (ucStatus)st;
 }
 

@@ -195,7 +195,8 @@ static ucStatus linearize(const ucModel* m, const ucPlanProblem* p, ucPlan* d, u
       ms[l] = m;
       xs[l] = d->x + k * UC_NX;
       us[l] = d->u + k * nu;
-      out[l] = (uciJacOut){NULL, d->A + (size_t)k * UCI_NZZ, d->B + (size_t)k * UC_NZ * nu, NULL};
+      out[l] = (uciJacOut){NULL, d->A + (size_t)k * UCI_NZZ, d->B + (size_t)k * UC_NZ * nu, NULL,
+                           NULL};
     }
     uci_step_jacobians_lanes(n, p->actuation, ms, xs, us, p->dt, p->substeps, out, st);
     for (int l = 0; l < n; l++)

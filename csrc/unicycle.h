@@ -53,7 +53,7 @@ enum { UC_NSTATUS = 10 };
 
 /* A way to stop a long call early (Ctrl-C): uc_batch_step, uc_task_step,
  * uc_batch_step_jacobians, uc_batch_step_vjp, uc_batch_step_diff and
- * uc_batch_step_diff_vjp (ucBatch.interrupt) and uc_plan_solve (ucPlan.interrupt)
+ * uc_batch_step_diff_vjp, and their _params forms (ucBatch.interrupt) and uc_plan_solve (ucPlan.interrupt)
  * call poll(ctx) from the calling thread between chunks of their work, at most
  * every UC_INTERRUPT_PERIOD_MS milliseconds (and while the caller waits for its
  * workers); a nonzero return stops every worker at its next chunk boundary and
@@ -199,6 +199,29 @@ enum { UC_NS = 12 }; /* the differentiable state: x0, y0, then z */
 ucStatus uc_step_vjp(const ucModel* m, ucActuation act, const double* x, const double* u,
                      double dt, int substeps, const double* g, double* x_next, double* gs,
                      double* gu);
+
+/* Gradients with respect to the UC_NPARAM parameter slots of m->p (docs/gradients.md,
+ * "Parameter gradients"). The step is s+ = F(s, u, p) from the 12-state s: the start state
+ * x is taken to move with p as the assembly from s moves it (th1..th4 closing the loops
+ * c(q, p) = 0, the dependent rates completing A(q, p) qd = 0; s, the torques and the
+ * other independent coordinates held), then every RKG stage (M9, h9, the loops, friction,
+ * gravity, r_w's rolling rows) and every projection are differentiated in p. Exact, like
+ * the state's: what the C computes, differentiated, not differences.
+ * uc_step_vjp_params: uc_step_vjp, plus gp (UC_NPARAM, NULL: not wanted, uc_step_vjp's
+ * work and bits exactly) = (ds+/dp)^T g; gs, gu, x_next are uc_step_vjp's bits. A failed
+ * step writes gp like gs (zero, NaN for a non-finite g). Reverse mode, the generated
+ * sweep of the stage residuals' parameter gradient (lanes/vjp.inl).
+ * uc_step_param_jacobian: S (UC_NS x UC_NPARAM, row-major) = ds+/dp; x_next (22, may be
+ * NULL) uc_step's bits. Forward mode, one tangent column per slot through the forward
+ * Jacobian's stages (lanes/jacobian.inl), independent of the reverse mode's kernel; the
+ * two agree to rounding (tests/test_param_gradients.py). A slot no equation reads (r_t)
+ * gets exact zeros in both. */
+ucStatus uc_step_vjp_params(const ucModel* m, ucActuation act, const double* x, const double* u,
+                            double dt, int substeps, const double* g, double* x_next, double* gs,
+                            double* gu, double* gp);
+ucStatus uc_step_param_jacobian(const ucModel* m, ucActuation act, const double* x,
+                                const double* u, double dt, int substeps, double* x_next,
+                                double* S);
 
 /* The constrained accelerations' Jacobians in the same coordinates: at the consistent 22-state
  * x under torques u, Az (5x10) = d(psi'', alpha'', gamma'', beta'', eta'')/dz and Bu (5 x nu)
@@ -676,6 +699,10 @@ ucStatus uc_batch_assemble(const ucBatch* b, const int64_t* idx, size_t k, const
  * (x_next is uc_step's, also for a KLU batch). Nothing in the batch changes. UC_ERR_ARGUMENT for missing arrays, else UC_OK. */
 ucStatus uc_batch_step_jacobians(ucBatch* b, const double* u, double* x_next, double* A,
                                  double* B, double* P, int32_t* status);
+/* the same with S (n x UC_NS x UC_NPARAM, NULL: not wanted) = ds+/dp of each env in its own
+ * parameters (uc_step_param_jacobian's bits) */
+ucStatus uc_batch_step_jacobians_params(ucBatch* b, const double* u, double* x_next, double* A,
+                                        double* B, double* P, double* S, int32_t* status);
 
 /* uc_step_vjp of every env at its current state with torques u (n x nu) and cotangents g
  * (n x 12), the batch's dt and substeps, through its worker threads: gs (n x 12), gu (n x nu),
@@ -685,6 +712,10 @@ ucStatus uc_batch_step_jacobians(ucBatch* b, const double* u, double* x_next, do
  * UC_ERR_ARGUMENT for missing arrays, else UC_OK. */
 ucStatus uc_batch_step_vjp(ucBatch* b, const double* u, const double* g, double* x_next,
                            double* gs, double* gu, int32_t* status);
+/* the same with gp (n x UC_NPARAM, NULL: not wanted) = (ds+/dp)^T g of each env in its own
+ * parameters (uc_step_vjp_params' bits); a failed env's gp row as its gs row */
+ucStatus uc_batch_step_vjp_params(ucBatch* b, const double* u, const double* g, double* x_next,
+                                  double* gs, double* gu, double* gp, int32_t* status);
 
 /* The differentiable step on the 12-states s (n x 12: x0, y0, z) of the batch's envs
  * (diffstep.c): each env's 22-state assembled from s (uc_batch_assemble, knees in front, the
@@ -702,6 +733,12 @@ ucStatus uc_batch_step_diff(ucBatch* b, const double* s, const double* u, double
                             int32_t* status);
 ucStatus uc_batch_step_diff_vjp(ucBatch* b, const double* s, const double* u, const double* g,
                                 double* gs, double* gu, int32_t* status);
+/* uc_batch_step_diff_vjp with gp (n x UC_NPARAM, NULL: not wanted) = (ds+/dp)^T g, each env
+ * in its own parameters, the re-assembly from s included; a failed env's gp row as its gs
+ * row (zero, NaN for a non-finite cotangent) */
+ucStatus uc_batch_step_diff_vjp_params(ucBatch* b, const double* s, const double* u,
+                                       const double* g, double* gs, double* gu, double* gp,
+                                       int32_t* status);
 
 /* ---- trajectory optimization (plan.c, plan_kkt.c) ----
  * Over N control steps of the exact step map, multiple shooting on the

@@ -9,13 +9,14 @@
 #include <math.h>
 #include <string.h>
 
-void uci_vjp_failed_rows(const double* g, int nu, double* gs, double* gu)
+void uci_vjp_failed_rows(const double* g, int nu, double* gs, double* gu, double* gp)
 {
   /* the cotangent's NaN propagates as the arithmetic would; a finite one
    * meets no step to go through */
   double fill = ucu_all_finite(g, UC_NS) ? 0.0 : NAN;
   for (int r = 0; r < UC_NS; r++) gs[r] = fill;
   for (int j = 0; j < nu; j++) gu[j] = fill;
+  for (int k = 0; gp && k < UC_NPARAM; k++) gp[k] = fill;
 }
 
 ucStatus uc_step_vjp(const ucModel* m, ucActuation act, const double* x, const double* u,
@@ -24,7 +25,18 @@ ucStatus uc_step_vjp(const ucModel* m, ucActuation act, const double* x, const d
 {
   if (!m || !x || !u || !g || !gs || !gu) return UC_ERR_ARGUMENT;
   int32_t st;
-  uciVjpOut out = {x_next, gs, gu};
+  uciVjpOut out = {x_next, gs, gu, NULL};
+  uci_step_vjp_lanes(1, act, &m, &x, &u, &g, dt, substeps, &out, &st);
+  return (ucStatus)st;
+}
+
+ucStatus uc_step_vjp_params(const ucModel* m, ucActuation act, const double* x, const double* u,
+                            double dt, int substeps, const double* g, double* x_next, double* gs,
+                            double* gu, double* gp)
+{
+  if (!m || !x || !u || !g || !gs || !gu) return UC_ERR_ARGUMENT;
+  int32_t st;
+  uciVjpOut out = {x_next, gs, gu, gp};
   uci_step_vjp_lanes(1, act, &m, &x, &u, &g, dt, substeps, &out, &st);
   return (ucStatus)st;
 }
@@ -36,11 +48,11 @@ typedef struct {
   const double *const *xs, *const *us, *const *gs;
   const uciVjpOut* out;
   const double* Qu;
-  int nu, substeps;
+  int nu, substeps, wrt_p;
   double dt;
   const ucModel* mp[UCI_MAX_LANES];
   const double *xp[UCI_MAX_LANES], *Qp[UCI_MAX_LANES], *gp[UCI_MAX_LANES];
-  double Q[UCI_MAX_LANES][UC_NQ], pad_gs[UC_NS], pad_gu[6];
+  double Q[UCI_MAX_LANES][UC_NQ], pad_gs[UC_NS], pad_gu[6], pad_gp[UC_NPARAM];
   uciVjpOut op[UCI_MAX_LANES];
 } vjp_groups;
 
@@ -55,14 +67,15 @@ static int32_t vjp_pack(void* ctx, size_t i, int l, int pad)
   c->gp[l] = c->gs[i];
   uc_actuate(c->act, c->us[i], c->Q[l]);
   c->Qp[l] = c->Q[l];
-  c->op[l] = pad ? (uciVjpOut){NULL, c->pad_gs, c->pad_gu} : c->out[i];
+  c->op[l] = pad ? (uciVjpOut){NULL, c->pad_gs, c->pad_gu, c->pad_gp} : c->out[i];
   return UC_OK;
 }
 
 static void vjp_run(void* ctx, const uciLanes* p, int32_t* st)
 {
   vjp_groups* c = ctx;
-  p->vjp(c->mp, c->xp, c->Qp, c->gp, c->Qu, c->nu, c->dt, c->substeps, c->op, st);
+  (c->wrt_p ? p->vjp_params : p->vjp)(c->mp, c->xp, c->Qp, c->gp, c->Qu, c->nu, c->dt,
+                                      c->substeps, c->op, st);
 }
 
 void uci_step_vjp_lanes(int k, ucActuation act, const ucModel* const* ms, const double* const* xs,
@@ -73,15 +86,15 @@ void uci_step_vjp_lanes(int k, ucActuation act, const ucModel* const* ms, const 
   if (!(dt > 0) || substeps < 1 || nu == 0 || nu > 6) {
     for (int l = 0; l < k; l++) st[l] = UC_ERR_ARGUMENT;
     for (int l = 0; nu > 0 && nu <= 6 && l < k; l++)
-      uci_vjp_failed_rows(gs[l], nu, out[l].gs, out[l].gu);
+      uci_vjp_failed_rows(gs[l], nu, out[l].gs, out[l].gu, out[l].gp);
     return;
   }
   double Qu[UC_NQ * 6];
   uci_torque_columns(act, nu, Qu, 6, 0);
   vjp_groups c; /* the lane arrays are the packer's to fill */
   c.act = act, c.ms = ms, c.xs = xs, c.us = us, c.gs = gs, c.out = out, c.Qu = Qu;
-  c.nu = nu, c.substeps = substeps, c.dt = dt;
+  c.nu = nu, c.substeps = substeps, c.dt = dt, c.wrt_p = k > 0 && out[0].gp != NULL;
   uci_groups(uci_lanes(), (size_t)(k < 0 ? 0 : k), vjp_pack, vjp_run, &c, st);
   for (int i = 0; i < k; i++)
-    if (st[i] != UC_OK) uci_vjp_failed_rows(gs[i], nu, out[i].gs, out[i].gu);
+    if (st[i] != UC_OK) uci_vjp_failed_rows(gs[i], nu, out[i].gs, out[i].gu, out[i].gp);
 }

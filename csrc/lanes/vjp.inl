@@ -28,10 +28,12 @@
 enum { UCL_VJP_CKPT = 16 };
 
 /* accel_tangent transposed: bq (11) the cotangent of dqdd; adds the
- * cotangents of dx to bx (22) and of dQ to bQ (11). The forward's steps in
- * reverse, each named by the forward line it undoes. */
+ * cotangents of dx to bx (22) and of dQ to bQ (11), and with gpar (not NULL)
+ * of the parameters to gpar (UC_NPARAM; ps the stage's pstage). The forward's steps
+ * in reverse, each named by the forward line it undoes. */
 static inline void UCL_FN(accel_adjoint)(const UCL_FN(model) * m, const UCL_FN(stage) * t,
-                                         const ucl_d* bq, ucl_d* bx, ucl_d* bQ)
+                                         const ucl_d* bq, ucl_d* bx, ucl_d* bQ,
+                                         const UCL_FN(pstage) * ps, ucl_d* gpar)
 {
   enum { NU = UCL_NSPEED, NF = UCL_NF };
   const UCL_FN(elim)* e = &t->e;
@@ -106,23 +108,39 @@ static inline void UCL_FN(accel_adjoint)(const UCL_FN(model) * m, const UCL_FN(s
     int row = col < 9 ? 2 + col : UC_NQ + 2 + (col - 9);
     bx[row] += t->D[UCL_FN(KKT_NZ)[k][2]] * bG[UCL_FN(KKT_NZ)[k][0]];
   }
+  if (gpar) {
+    /* G's parameter part, (dPhi, dPsi)/dp dp: the generated reverse sweep of
+     * bG . (Phi, Psi), not the packed forward partials (one pass for all the
+     * slots; and the forward Jacobian's independent check) */
+    UCL_FN(kkt_param_adjoint)(m->p, e->sc, ps->qd, e->u1, ps->lam, bG, gpar);
+    for (int i = 0; i < NU; i++)
+      if (UCL_FN(FRICTION_SLOT)[i] >= 0) gpar[UCL_FN(FRICTION_SLOT)[i]] += ps->qd[2 + i] * bG[i];
+    /* r_w's own terms: Q9[0]'s r (ca Q_x0 + sa Q_y0), x0'' and y0''s r */
+    ucl_d v = t->qdpsi * t->qdal;
+    gpar[UCI_P_R_W] += ps->qr * brhs[0] + (ca * u0 - v * sa) * bx0 + (sa * u0 + v * ca) * by0;
+  }
 }
 
 /* manifold_tangent transposed at the consistent state x: b (22) the
  * cotangent after it, rewritten to the cotangent before it (its dependent
- * rows, which manifold_tangent overwrites, come back zero). Loops and rows
- * in the reverse order of the forward. */
+ * rows, which manifold_tangent overwrites, come back zero); with gp (not
+ * NULL) the parameters' cotangent added to it, the transpose of
+ * manifold_tangent's parameter columns. Loops and rows in the reverse order
+ * of the forward. */
 static inline void UCL_FN(manifold_adjoint)(const UCL_FN(model) * m, const ucl_d* x, ucl_d* b,
-                                            ucl_i* st)
+                                            ucl_d* gp, ucl_i* st)
 {
   const ucl_d *q = x, *qd = x + UC_NQ;
   ucl_d sc[UC_NTRIG], J[UC_NLOOP * UC_NQ] = {0}, Dv[UC_NLOOP * UC_NQ] = {0};
+  ucl_d Lp[8 * 4] = {0};
   UCL_FN(trig)(q, sc);
   UCL_FN(loop_jacobian)(m->p, sc, J);
   UCL_FN(loop_jacobian_dq)(m->p, sc, qd, Dv);
+  if (gp) UCL_FN(loop_param_partials)(sc, qd, Lp);
   ucl_d *bq = b, *bv = b + UC_NQ;
   /* rolling: x0' = r ca psi' - w sa alpha, y0' = r sa psi' + w ca alpha */
   ucl_d r = m->p[UCI_P_R_W], sa = sc[2], ca = sc[3], w = r * qd[UC_PSI];
+  if (gp) gp[UCI_P_R_W] += qd[UC_PSI] * (ca * bv[UC_X0] + sa * bv[UC_Y0]);
   bv[UC_PSI] += r * ca * bv[UC_X0] + r * sa * bv[UC_Y0];
   bq[UC_ALPHA] += -w * sa * bv[UC_X0] + w * ca * bv[UC_Y0];
   bv[UC_X0] = bv[UC_Y0] = UCL_SPLAT(0.0);
@@ -143,6 +161,8 @@ static inline void UCL_FN(manifold_adjoint)(const UCL_FN(model) * m, const ucl_d
       bv[UC_PSI] += row[UC_PSI] * t;
       bv[UC_BETA] += row[UC_BETA] * t;
       for (int j = 0; j < UC_NQ; j++) bq[j] += dv[j] * t;
+      if (gp)
+        for (int e = 0; e < 4; e++) gp[UCI_P_E1 + e] += Lp[(4 + 2 * k + i) * 4 + e] * t;
     }
     /* positions: B dth = -(dc/dpsi dpsi + dc/dbeta dbeta) */
     s[0] = bq[a], s[1] = bq[bb];
@@ -150,6 +170,9 @@ static inline void UCL_FN(manifold_adjoint)(const UCL_FN(model) * m, const ucl_d
     bq[a] = bq[bb] = UCL_SPLAT(0.0);
     bq[UC_PSI] -= r0[UC_PSI] * y[0] + r1[UC_PSI] * y[1];
     bq[UC_BETA] -= r0[UC_BETA] * y[0] + r1[UC_BETA] * y[1];
+    if (gp)
+      for (int e = 0; e < 4; e++)
+        gp[UCI_P_E1 + e] -= Lp[(2 * k) * 4 + e] * y[0] + Lp[(2 * k + 1) * 4 + e] * y[1];
   }
   UCL_FAIL(bad, UC_ERR_PROJECTION);
   UCL_FAIL(~UCL_FN(finite)(b, UC_NX), UC_ERR_NONFINITE);
@@ -158,10 +181,11 @@ static inline void UCL_FN(manifold_adjoint)(const UCL_FN(model) * m, const ucl_d
 /* rkg_tangent's primal with the stages taped: x advanced by one RKG step
  * (lanes/step.inl's rkg bits: the same operations on the same values) */
 static inline void UCL_FN(rkg_tape)(const UCL_FN(model) * m, ucl_d* x, const ucl_d* Q, double h,
-                                    UCL_FN(stage) * tape, ucl_i* st)
+                                    UCL_FN(stage) * tape, UCL_FN(pstage) * ptape, ucl_i* st)
 {
   ucl_d k[4][UC_NX], y[UC_NX];
-  for (int s = 0; s < 4; s++) UCL_FN(rkg_stage)(m, x, k, s, h, Q, y, &tape[s], st);
+  for (int s = 0; s < 4; s++)
+    UCL_FN(rkg_stage)(m, x, k, s, h, Q, y, &tape[s], st, ptape ? &ptape[s] : NULL);
   UCL_FN(rkg_sum)(x, k, h);
 }
 
@@ -169,7 +193,8 @@ static inline void UCL_FN(rkg_tape)(const UCL_FN(model) * m, ucl_d* x, const ucl
  * accel_tangent(Y_s)), Y_s = X + sum_{j<s} h a_sj K_j; bx (22) the cotangent
  * of X', rewritten to X's; the forces' cotangent added to bQ (11) */
 static inline void UCL_FN(rkg_adjoint)(const UCL_FN(model) * m, const UCL_FN(stage) * tape,
-                                       double h, ucl_d* bx, ucl_d* bQ)
+                                       const UCL_FN(pstage) * ptape, double h, ucl_d* bx,
+                                       ucl_d* bQ, ucl_d* gp)
 {
   const double* b = UCL_FN(RKG_B);
   ucl_d bK[4][UC_NX], bY[UC_NX];
@@ -178,7 +203,7 @@ static inline void UCL_FN(rkg_adjoint)(const UCL_FN(model) * m, const UCL_FN(sta
   for (int s = 3; s >= 0; s--) {
     for (int i = 0; i < UC_NQ; i++) bY[i] = UCL_SPLAT(0.0);
     for (int i = 0; i < UC_NQ; i++) bY[UC_NQ + i] = bK[s][i];
-    UCL_FN(accel_adjoint)(m, &tape[s], bK[s] + UC_NQ, bY, bQ);
+    UCL_FN(accel_adjoint)(m, &tape[s], bK[s] + UC_NQ, bY, bQ, ptape ? &ptape[s] : NULL, gp);
     for (int i = 0; i < UC_NX; i++) bx[i] += bY[i];
     for (int j = 0; j < s; j++) {
       double a = h * UCL_FN(RKG_A)[s][j];
@@ -188,20 +213,25 @@ static inline void UCL_FN(rkg_adjoint)(const UCL_FN(model) * m, const UCL_FN(sta
   }
 }
 
-/* W envs' step and its VJP: env l's model ms[l], consistent start state
+/* W envs' step and its VJP (wrt_p: and the parameters'): env l's model ms[l], consistent start state
  * xs[l] (22), forces Qs[l] (11), cotangent gs[l] (12: of x0, y0, z after
  * the step); Qu (11 x 6, row-major) the torques' generalized forces (shared);
  * outputs out[l] (vjp.c: x_next (may be NULL), gs (12), gu (nu)), written
  * only when status[l] comes back UC_OK. dt > 0, substeps >= 1 and
  * 1 <= nu <= 6 are the caller's to check. Pointers may repeat. */
-void UCL_FN(vjp_group)(const ucModel* const* ms, const double* const* xs, const double* const* Qs,
-                       const double* const* gs, const double* Qu, int nu, double dt,
-                       int substeps, const uciVjpOut* out, int32_t* status)
+UCL_INLINE void UCL_FN(vjp_lanes)(const ucModel* const* ms, const double* const* xs,
+                                  const double* const* Qs, const double* const* gs,
+                                  const double* Qu, int nu, double dt, int substeps,
+                                  const uciVjpOut* out, int32_t* status, int wrt_p)
 {
   UCL_FN(model) m;
   ucl_d x[UC_NX], Q[UC_NQ], b[UC_NX], bQ[UC_NQ], y[UC_NX], xn[UC_NX];
   ucl_d ck[UCL_VJP_CKPT][UC_NX];
   UCL_FN(stage) tape[4];
+  UCL_FN(pstage) ptape[4];
+  ucl_d gpv[UC_NPARAM];
+  ucl_d* gp = wrt_p ? gpv : NULL;
+  for (int i = 0; wrt_p && i < UC_NPARAM; i++) gpv[i] = UCL_SPLAT(0.0);
   UCL_FN(load)(ms, xs, Qs, &m, x, Q);
   ucl_i stv = {0}, *st = &stv;
   for (int i = 0; i < UC_NX; i++) b[i] = UCL_SPLAT(0.0);
@@ -225,15 +255,15 @@ void UCL_FN(vjp_group)(const ucModel* const* ms, const double* const* xs, const 
   for (int s = substeps - 1; s >= 0; s--) {
     for (int i = 0; i < UC_NX; i++) y[i] = ck[s / seg][i];
     for (int r = s / seg * seg; r < s; r++) UCL_FN(substep)(&m, y, Q, h, st);
-    UCL_FN(rkg_tape)(&m, y, Q, h, tape, st);
+    UCL_FN(rkg_tape)(&m, y, Q, h, tape, wrt_p ? ptape : NULL, st);
     UCL_FN(settle)(&m, y, st);
     if (s == substeps - 1)
       for (int i = 0; i < UC_NX; i++) xn[i] = y[i];
-    UCL_FN(manifold_adjoint)(&m, y, b, st); /* the projection */
-    UCL_FN(rkg_adjoint)(&m, tape, h, b, bQ);
+    UCL_FN(manifold_adjoint)(&m, y, b, gp, st); /* the projection */
+    UCL_FN(rkg_adjoint)(&m, tape, wrt_p ? ptape : NULL, h, b, bQ, gp);
   }
   UCL_FN(turn_check)(x + UC_TH1, xn, st);
-  UCL_FN(manifold_adjoint)(&m, x, b, st); /* the seed on the manifold */
+  UCL_FN(manifold_adjoint)(&m, x, b, gp, st); /* the seed on the manifold */
   ucl_d gu[6] = {0}; /* nu >= 1, which GCC -O2 does not always see */
   for (int j = 0; j < nu; j++) {
     ucl_d s = UCL_SPLAT(0.0);
@@ -241,6 +271,7 @@ void UCL_FN(vjp_group)(const ucModel* const* ms, const double* const* xs, const 
     gu[j] = s;
   }
   UCL_FAIL(~UCL_FN(finite)(gu, nu), UC_ERR_NONFINITE);
+  if (wrt_p) UCL_FAIL(~UCL_FN(finite)(gpv, UC_NPARAM), UC_ERR_NONFINITE);
   for (int l = 0; l < UCL_W; l++) {
     const uciVjpOut* o = out + l;
     if (!UCL_FN(store_lane)(stv, l, status + l, xn, o->x_next)) continue;
@@ -248,5 +279,24 @@ void UCL_FN(vjp_group)(const ucModel* const* ms, const double* const* xs, const 
     o->gs[1] = UCL_LANE(b[UC_Y0], l);
     for (int i = 0; i < UC_NZ; i++) o->gs[2 + i] = UCL_LANE(b[uci_z_row[i]], l);
     for (int j = 0; j < nu; j++) o->gu[j] = UCL_LANE(gu[j], l);
+    for (int k = 0; wrt_p && k < UC_NPARAM; k++) o->gp[k] = UCL_LANE(gpv[k], l);
   }
+}
+
+/* the state's VJP alone, and with the parameters' cotangent gp (UC_NPARAM,
+ * out[l].gp): one sweep, its wrt_p a constant in each, so the state's keeps
+ * its instructions */
+void UCL_FN(vjp_group)(const ucModel* const* ms, const double* const* xs, const double* const* Qs,
+                       const double* const* gs, const double* Qu, int nu, double dt,
+                       int substeps, const uciVjpOut* out, int32_t* status)
+{
+  UCL_FN(vjp_lanes)(ms, xs, Qs, gs, Qu, nu, dt, substeps, out, status, 0);
+}
+
+void UCL_FN(vjp_params_group)(const ucModel* const* ms, const double* const* xs,
+                              const double* const* Qs, const double* const* gs, const double* Qu,
+                              int nu, double dt, int substeps, const uciVjpOut* out,
+                              int32_t* status)
+{
+  UCL_FN(vjp_lanes)(ms, xs, Qs, gs, Qu, nu, dt, substeps, out, status, 1);
 }

@@ -1753,6 +1753,123 @@ static void test_step_vjp(void)
   uc_batch_free(&b);
 }
 
+/* s+ (12) of one step from the 12-state (x0, y0, z) under parameters p: the
+ * start state assembled again in p (what ds+/dp differentiates) */
+static ucStatus step12(const ucParams* p, double x0, double y0, const double* z, const double* u,
+                       double dt, int substeps, double* sn)
+{
+  ucModel m;
+  double x[UC_NX], Q[UC_NQ];
+  ucStatus st = uc_model_init(&m, p);
+  if (st == UC_OK) st = state_of(&m, z, x);
+  if (st != UC_OK) return st;
+  x[UC_X0] = x0, x[UC_Y0] = y0;
+  uc_actuate(UC_ACT_PATTERN2, u, Q);
+  st = uc_step(&m, x, Q, dt, substeps);
+  sn[0] = x[UC_X0], sn[1] = x[UC_Y0];
+  reduce(x, sn + 2);
+  return st;
+}
+
+/* the parameters' reverse mode (uc_step_vjp_params) is the transpose of their
+ * forward Jacobian (uc_step_param_jacobian, another kernel and another code
+ * path) to rounding, and both are central differences of the re-assembled step;
+ * gs, gu and x_next keep uc_step_vjp's bits; r_t, which no equation reads, gets
+ * exact zeros; the batch forms have the single env's bits */
+static void test_step_vjp_params(void)
+{
+  ucModel m = default_model();
+  const double z0[UC_NZ] = {0.7, 0.2, 0.35, -0.3, 0.3, 25.0, -0.4, 0.3, 0.5, 1.1};
+  const double u[4] = {1.5, -0.8, 0.4, 0.6};
+  const int substeps[3] = {1, 3, 20};
+  double x[UC_NX], xs[UC_NX], xv[UC_NX], S[UC_NS * UC_NPARAM];
+  double g[UC_NS], gs[UC_NS], gu[4], gs0[UC_NS], gu0[4], gp[UC_NPARAM];
+  for (int i = 0; i < UC_NS; i++) g[i] = 0.3 + 0.1 * i * (i % 2 ? -1 : 1);
+  CHECK(state_of(&m, z0, x) == UC_OK);
+  x[UC_X0] = 1.5;
+  x[UC_Y0] = -2.0;
+  for (int t = 0; t < 3; t++) {
+    double dt = 1e-2;
+    CHECK(uc_step_param_jacobian(&m, UC_ACT_PATTERN2, x, u, dt, substeps[t], xs, S) == UC_OK);
+    CHECK(uc_step_vjp(&m, UC_ACT_PATTERN2, x, u, dt, substeps[t], g, NULL, gs0, gu0) == UC_OK);
+    CHECK(uc_step_vjp_params(&m, UC_ACT_PATTERN2, x, u, dt, substeps[t], g, xv, gs, gu, gp) ==
+          UC_OK);
+    CHECK(memcmp(xs, xv, sizeof xs) == 0);
+    CHECK(memcmp(gs, gs0, sizeof gs) == 0 && memcmp(gu, gu0, sizeof gu) == 0);
+    double err = 0, scale = 0, fd_err = 0, fd_scale = 0;
+    for (int k = 0; k < UC_NPARAM; k++) {
+      double want = 0;
+      for (int i = 0; i < UC_NS; i++) want += g[i] * S[i * UC_NPARAM + k];
+      err = fmax(err, fabs(gp[k] - want));
+      scale = fmax(scale, fabs(want));
+    }
+    CHECK(gp[UCI_SLOT(r_t)] == 0);
+    for (int i = 0; i < UC_NS; i++) CHECK(S[i * UC_NPARAM + UCI_SLOT(r_t)] == 0);
+    /* central differences, step 1e-6 of each slot's size */
+    const ucParams p0 = uc_default_params();
+    for (int k = 0; k < UC_NPARAM; k++) {
+      ucParams pp = p0, pm = p0;
+      double* vp = (double*)&pp;
+      double* vm = (double*)&pm;
+      double size = fmax(fabs(vp[k]), 1e-2), hk = 1e-6 * size;
+      /* a slot at its lower bound 0 (I_1[0], I_2[2]): one-sided, second order */
+      int one_sided = vp[k] - hk < 0;
+      vp[k] += hk, vm[k] = one_sided ? vm[k] + 2 * hk : vm[k] - hk;
+      double sp[UC_NS], sm[UC_NS], s0[UC_NS];
+      CHECK(step12(&pp, 1.5, -2.0, z0, u, dt, substeps[t], sp) == UC_OK);
+      CHECK(step12(&pm, 1.5, -2.0, z0, u, dt, substeps[t], sm) == UC_OK);
+      CHECK(step12(&p0, 1.5, -2.0, z0, u, dt, substeps[t], s0) == UC_OK);
+      for (int i = 0; i < UC_NS; i++) {
+        double d = one_sided ? (4 * sp[i] - 3 * s0[i] - sm[i]) / (2 * hk)
+                             : (sp[i] - sm[i]) / (2 * hk);
+        d *= size;
+        double an = S[i * UC_NPARAM + k] * size;
+        fd_err = fmax(fd_err, fabs(d - an));
+        fd_scale = fmax(fd_scale, fabs(an));
+      }
+    }
+    printf("  substeps %d: |gp - S^T g| = %.2e of %.2e; |S - differences| = %.2e of %.2e\n",
+           substeps[t], err, scale, fd_err, fd_scale);
+    CHECK(err <= 1e-12 * scale);
+    CHECK(fd_err <= 1e-6 * fd_scale);
+  }
+  double gbad[UC_NS];
+  memcpy(gbad, g, sizeof g);
+  gbad[4] = NAN;
+  CHECK(uc_step_vjp_params(&m, UC_ACT_PATTERN2, x, u, 1e-2, 1, gbad, NULL, gs, gu, gp) ==
+        UC_ERR_NONFINITE);
+  CHECK(isnan(gp[0]) && isnan(gp[UC_NPARAM - 1]));
+
+  enum { N = 13 };
+  ucBatch b;
+  ucParams p = uc_default_params();
+  CHECK(batch_init(&b, N, &p, 1, UC_ACT_PATTERN2, 1e-2, 2, UC_SOLVER_DENSE, 2, NULL) == UC_OK);
+  double ub[N * 4], gb[N * UC_NS], gsb[N * UC_NS], gub[N * 4], gpb[N * UC_NPARAM];
+  double Ab[N * UC_NZ * UC_NZ], Bb[N * UC_NZ * 4], Sb[N * UC_NS * UC_NPARAM];
+  int32_t st[N], stj[N];
+  for (int i = 0; i < N; i++) {
+    double zi[UC_NZ];
+    for (int k = 0; k < UC_NZ; k++) zi[k] = z0[k] * (1 - 0.05 * i);
+    CHECK(state_of(&m, zi, b.x + i * UC_NX) == UC_OK);
+    for (int k = 0; k < 4; k++) ub[i * 4 + k] = u[k] * (1 + 0.1 * i);
+    for (int k = 0; k < UC_NS; k++) gb[i * UC_NS + k] = g[k] - 0.01 * i;
+  }
+  gb[5 * UC_NS + 3] = NAN;
+  CHECK(uc_batch_step_vjp_params(&b, ub, gb, NULL, gsb, gub, gpb, st) == UC_OK);
+  CHECK(uc_batch_step_jacobians_params(&b, ub, NULL, Ab, Bb, NULL, Sb, stj) == UC_OK);
+  for (int i = 0; i < N; i++) {
+    double gsi[UC_NS], gui[4], gpi[UC_NPARAM], Si[UC_NS * UC_NPARAM];
+    ucStatus si = uc_step_vjp_params(&m, UC_ACT_PATTERN2, b.x + i * UC_NX, ub + i * 4, 1e-2, 2,
+                                     gb + i * UC_NS, NULL, gsi, gui, gpi);
+    CHECK(st[i] == (int32_t)si && (si == UC_OK) == (i != 5));
+    CHECK(memcmp(gpi, gpb + i * UC_NPARAM, sizeof gpi) == 0); /* NaN rows too: the same bits */
+    CHECK(uc_step_param_jacobian(&m, UC_ACT_PATTERN2, b.x + i * UC_NX, ub + i * 4, 1e-2, 2, NULL,
+                                 Si) == UC_OK && stj[i] == UC_OK);
+    CHECK(memcmp(Si, Sb + i * UC_NS * UC_NPARAM, sizeof Si) == 0);
+  }
+  uc_batch_free(&b);
+}
+
 /* ---- paths (path.c, path_spline.c) ---- */
 
 /* a circle's closest point is on the ray from its centre (0, R d) through xy: the analytic
@@ -1916,6 +2033,7 @@ int main(int argc, char** argv)
   run("step_jacobians", test_step_jacobians);
   run("batch_step_jacobians", test_batch_step_jacobians);
   run("step_vjp", test_step_vjp);
+  run("step_vjp_params", test_step_vjp_params);
   run("interrupt_differentiable", test_interrupt_differentiable);
   run("plan_solvers_agree", test_plan_solvers_agree);
   run("plan_converges", test_plan_converges);
