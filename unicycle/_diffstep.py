@@ -132,19 +132,23 @@ class Options:
         with lock:
             return b._step_diff(s, u)
 
-    def vjp(self, s, u, g):
+    def vjp(self, s, u, g, wrt_params=False):
         """(gs (n, 12), gu (n, nu)): J^T g for the step from the 12-states s under u, by
         the C core's reverse mode (`_core.Batch._step_diff_vjp`). An env whose step fails
         gets zero rows, NaN rows when its cotangent is not finite (the core's rule,
-        `uc_batch_step_diff_vjp` in csrc/unicycle.h, the same for every face)."""
+        `uc_batch_step_diff_vjp` in csrc/unicycle.h, the same for every face). With
+        ``wrt_params=True``: (gs, gu, gp (n, 37)), gp = (ds+/dp)^T g of each env in the
+        options' parameters (env i's row of the table for per-env ones), the start state
+        re-assembled in p from s (`uc_batch_step_diff_vjp_params`); a failed env's gp row
+        as its gs row."""
         s, u = check_arrays(s, u, self.nu)
         g = np.ascontiguousarray(g, dtype=np.float64)
         if g.shape != s.shape:
             raise ValueError(f"g: expected shape {s.shape}, got {g.shape}")
         b, lock = self.batch(s.shape[0])
         with lock:
-            gs, gu, _ = b._step_diff_vjp(s, u, g)
-        return gs, gu
+            gs, gu, _, gp = b._step_diff_vjp(s, u, g, bool(wrt_params))
+        return (gs, gu, gp) if wrt_params else (gs, gu)
 
 
     def jvp(self, s, u, ts, tu):
@@ -209,9 +213,9 @@ def step(s, u, dt=0.01, actuation="pattern2", substeps=1, params=None):
     return options(dt, actuation, substeps, params).step(s, u)
 
 
-def vjp(s, u, g, dt=0.01, actuation="pattern2", substeps=1, params=None):
+def vjp(s, u, g, dt=0.01, actuation="pattern2", substeps=1, params=None, wrt_params=False):
     """`Options.vjp` of these options."""
-    return options(dt, actuation, substeps, params).vjp(s, u, g)
+    return options(dt, actuation, substeps, params).vjp(s, u, g, wrt_params)
 
 
 def vjp_jacobians(s, u, g, dt=0.01, actuation="pattern2", substeps=1, params=None):

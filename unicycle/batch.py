@@ -226,24 +226,34 @@ class Batch(_core.Batch):
         rates (x0 = y0 = 0), dependent rates completed. Changes nothing."""
         return super().assemble(self._index(index), free)
 
-    def step_jacobians(self, u, full=False):
+    def step_jacobians(self, u, full=False, wrt_params=False):
         """Exact step Jacobians of every env at its current state under torques u (n, nu),
         with the batch's dt and substeps: (A (n, 10, 10), B (n, 10, nu), status (n,)), as
         `Model.step_jacobians` env by env, split over `threads` with the GIL released.
         status is 0 where the Jacobian was computed, else the failure's `STATUS` code (that
         env's rows are then meaningless; others are unaffected). With ``full=True``:
-        (A, B, P (n, 2, 10 + nu), x_next (n, 22), status). The batch is not changed."""
-        A, B, P, xn, status = super().step_jacobians(u)
+        (A, B, P (n, 2, 10 + nu), x_next (n, 22), status). The batch is not changed.
+        With ``wrt_params=True`` S (n, 12, 37) = ds+/dp of each env in its own parameters
+        (`Model.step_jacobians(..., wrt_params=True)`) follows B (and P when full):
+        (A, B, S, status) or (A, B, P, S, x_next, status)."""
+        A, B, P, xn, status, S = super().step_jacobians(u, bool(wrt_params))
+        if wrt_params:
+            return (A, B, P, S, xn, status) if full else (A, B, S, status)
         return (A, B, P, xn, status) if full else (A, B, status)
 
-    def step_vjp(self, u, g, full=False):
+    def step_vjp(self, u, g, full=False, wrt_params=False):
         """Reverse mode of `step_jacobians`: (gs (n, 12), gu (n, nu), status (n,)), env i's
         gs = (ds+/ds)^T g[i] and gu = (ds+/du)^T g[i] at its current state under torques
         u (n, nu), s the 12-state (x0, y0, z) (`unicycle.linearize.DIFF_STATES`), g (n, 12)
         cotangents of s+ (docs/gradients.md), threads, the GIL released. status as in
         `step_jacobians` (a failed env's rows are meaningless; others unaffected). With
-        ``full=True``: (gs, gu, x_next (n, 22), status). The batch is not changed."""
-        gs, gu, xn, status = super().step_vjp(u, g)
+        ``full=True``: (gs, gu, x_next (n, 22), status). The batch is not changed.
+        With ``wrt_params=True`` gp (n, 37) = (ds+/dp)^T g[i] of each env in its own
+        parameters (docs/gradients.md, "Parameter gradients") follows gu: (gs, gu, gp,
+        status) or (gs, gu, gp, x_next, status); a failed env's gp row is as its gs row."""
+        gs, gu, xn, status, gp = super().step_vjp(u, g, bool(wrt_params))
+        if wrt_params:
+            return (gs, gu, gp, xn, status) if full else (gs, gu, gp, status)
         return (gs, gu, xn, status) if full else (gs, gu, status)
 
     def params_of(self, i: int) -> Params:

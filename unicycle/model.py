@@ -143,7 +143,8 @@ class Model(_core.Model):
         """Generalized forces Q (11) from motor torques `u` of an actuation pattern."""
         return _core.actuate(actuation_code(actuation), u)
 
-    def step_jacobians(self, q, qd, u, dt, actuation="pattern2", substeps=1, full=False):
+    def step_jacobians(self, q, qd, u, dt, actuation="pattern2", substeps=1, full=False,
+                       wrt_params=False):
         """Exact derivatives of one control step (`step` with Q = actuate(u) held).
 
         Returns (A, B): A (10, 10) = dz+/dz and B (10, nu) = dz+/du in the independent
@@ -153,22 +154,32 @@ class Model(_core.Model):
         returns (A, B, P, q_next, qd_next): P (2, 10 + nu) = d(x0+, y0+)/d(z, u) and the
         stepped state, bit for bit what `step` returns. Forward-mode differentiation in C
         (docs/dynamics.md, "Exact derivatives"), not differences.
+
+        With ``wrt_params=True`` also S (12, 37) = ds+/dp, the 12-state s+ = (x0, y0, z)+
+        differentiated in the 37 parameter slots (`unicycle.params.FIELDS`), the start state
+        re-assembled in p from its 12-state (docs/gradients.md, "Parameter gradients"):
+        (A, B, S), or with ``full=True`` (A, B, P, S, q_next, qd_next).
         """
         self._closed(q, "step_jacobians")
         substeps = check_substeps(substeps)
-        A, B, P, xn = _core.step_jacobians(self, actuation_code(actuation), q, qd, u, dt,
-                                           substeps)
+        A, B, P, xn, S = _core.step_jacobians(self, actuation_code(actuation), q, qd, u, dt,
+                                              substeps, bool(wrt_params))
+        if wrt_params:
+            return (A, B, P, S, xn[:NQ], xn[NQ:]) if full else (A, B, S)
         return (A, B, P, xn[:NQ], xn[NQ:]) if full else (A, B)
 
-    def step_vjp(self, q, qd, u, g, dt, actuation="pattern2", substeps=1):
+    def step_vjp(self, q, qd, u, g, dt, actuation="pattern2", substeps=1, wrt_params=False):
         """Reverse mode of `step_jacobians`: (gs (12), gu (nu), x_next (22)) with gs =
         (ds+/ds)^T g and gu = (ds+/du)^T g for the 12-state s = (x0, y0, z)
         (`unicycle.linearize.DIFF_STATES`) and a cotangent g (12) of s+; exact (the
         adjoint of the forward mode in C, docs/gradients.md), the Jacobians never formed.
-        x_next is `step`'s, bit for bit."""
+        x_next is `step`'s, bit for bit. With ``wrt_params=True``: (gs, gu, gp (37),
+        x_next), gp = (ds+/dp)^T g = S^T g of ``step_jacobians(..., wrt_params=True)``, by
+        the reverse mode (gs, gu, x_next keep their bits)."""
         self._closed(q, "step_vjp")
-        return _core.step_vjp(self, actuation_code(actuation), q, qd, u, g, dt,
-                              check_substeps(substeps))
+        gs, gu, xn, gp = _core.step_vjp(self, actuation_code(actuation), q, qd, u, g, dt,
+                                        check_substeps(substeps), bool(wrt_params))
+        return (gs, gu, gp, xn) if wrt_params else (gs, gu, xn)
 
     def _closed(self, q, what):
         # derivatives along the constraint manifold mean nothing off it (the forward and

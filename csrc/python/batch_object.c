@@ -126,12 +126,14 @@ static ucStatus ended(ucBatch* b, ucStatus st)
 static ucStatus f_jacobians(ucpCall* c)
 {
   ucBatch* b = interruptible(c);
-  return ended(b, uc_batch_step_jacobians(b, c->in[0], c->o[3], c->o[0], c->o[1], c->o[2], c->o[4]));
+  return ended(b, uc_batch_step_jacobians_params(b, c->in[0], c->o[3], c->o[0], c->o[1], c->o[2],
+                                                 c->flag ? c->o[5] : NULL, c->o[4]));
 }
 static ucStatus f_vjp(ucpCall* c)
 {
   ucBatch* b = interruptible(c);
-  return ended(b, uc_batch_step_vjp(b, c->in[0], c->in[1], c->o[2], c->o[0], c->o[1], c->o[3]));
+  return ended(b, uc_batch_step_vjp_params(b, c->in[0], c->in[1], c->o[2], c->o[0], c->o[1],
+                                           c->flag ? c->o[4] : NULL, c->o[3]));
 }
 static ucStatus f_diff(ucpCall* c)
 {
@@ -141,18 +143,21 @@ static ucStatus f_diff(ucpCall* c)
 static ucStatus f_diff_vjp(ucpCall* c)
 {
   ucBatch* b = interruptible(c);
-  return ended(b, uc_batch_step_diff_vjp(b, c->in[0], c->in[1], c->in[2], c->o[0], c->o[1], c->o[2]));
+  return ended(b, uc_batch_step_diff_vjp_params(b, c->in[0], c->in[1], c->in[2], c->o[0], c->o[1],
+                                                c->flag ? c->o[3] : NULL, c->o[2]));
 }
 
 static const ucpFn fns[] = {
   {"step", "|Am", {"actions", "reset_mask"}, "nu", f_step, NULL, 'n', 1, ucp_bind_batch},
   {"reset", "|iA", {"index", "state"}, "kx", f_reset, NULL, 'n', 1, ucp_bind_batch},
   {"assemble", "iA", {"index", "free"}, "kz", f_assemble, "kx", 'o', 0, ucp_bind_batch},
-  {"step_jacobians", "A", {"u"}, "nu", f_jacobians, "nzz nzu n2w nx In", 'o', 1, ucp_bind_batch},
-  {"step_vjp", "AR", {"u", "g"}, "nu ny", f_vjp, "ny nu nx In", 'o', 1, ucp_bind_batch},
-  {"_step_diff", "RR", {"s", "u"}, "ny nu", f_diff, "ny In", 'f', 1, ucp_bind_batch},
-  {"_step_diff_vjp", "RRR", {"s", "u", "g"}, "ny nu ny", f_diff_vjp, "ny nu In", 'o', 1,
+  {"step_jacobians", "A|b", {"u", "wrt_params"}, "nu", f_jacobians, "nzz nzu n2w nx In nyP", 'o',
+   1, ucp_bind_batch},
+  {"step_vjp", "AR|b", {"u", "g", "wrt_params"}, "nu ny", f_vjp, "ny nu nx In nP", 'o', 1,
    ucp_bind_batch},
+  {"_step_diff", "RR", {"s", "u"}, "ny nu", f_diff, "ny In", 'f', 1, ucp_bind_batch},
+  {"_step_diff_vjp", "RRR|b", {"s", "u", "g", "wrt_params"}, "ny nu ny", f_diff_vjp,
+   "ny nu In nP", 'o', 1, ucp_bind_batch},
 };
 UCP_WRAP(0) UCP_WRAP(1) UCP_WRAP(2) UCP_WRAP(3) UCP_WRAP(4) UCP_WRAP(5) UCP_WRAP(6)
 
@@ -161,12 +166,17 @@ static PyMethodDef Batch_methods[] = {
   UCP_METHOD(0, "step(actions=None, reset_mask=None): one dt for every healthy env, in place"),
   UCP_METHOD(1, "reset(index=None, state=None (k, 22)): to state or upright; time, status 0"),
   UCP_METHOD(2, "assemble(index, free (k, 10)) -> (k, 22) consistent states; changes nothing"),
-  UCP_METHOD(3, "step_jacobians(u (n, nu)) -> (A, B, P, x_next, status): the batch unchanged"),
-  UCP_METHOD(4, "step_vjp(u (n, nu), g (n, 12)) -> (gs, gu, x_next, status): the batch unchanged"),
+  UCP_METHOD(3, "step_jacobians(u (n, nu), wrt_params=False) -> (A, B, P, x_next, status, S): "
+             "S (n, 12, 37) = ds+/dp, (n, 12, 0) unless wrt_params; the batch unchanged"),
+  UCP_METHOD(4, "step_vjp(u (n, nu), g (n, 12), wrt_params=False) -> (gs, gu, x_next, status, "
+             "gp): gp (n, 37) = (ds+/dp)^T g, (n, 0) unless wrt_params; the batch unchanged"),
   UCP_METHOD(5, "_step_diff(s (n, 12), u) -> (s_next, status): assembled from s, stepped; "
              "the batch unchanged"),
-  UCP_METHOD(6, "_step_diff_vjp(s (n, 12), u, g (n, 12)) -> (gs, gu, status): assembled from "
-             "s, reverse mode; the batch is the workspace"),
+  UCP_METHOD(6, "_step_diff_vjp(s (n, 12), u (n, nu), g (n, 12), wrt_params=False) -> (gs, gu, "
+             "status, gp): assembled from s in each env's parameters, reverse mode "
+             "(uc_batch_step_diff_vjp_params); gp (n, 37) = (ds+/dp)^T g, the re-assembly "
+             "included, (n, 0) unless wrt_params; a failed env's gp row as its gs row; the "
+             "batch is the workspace"),
   {NULL, NULL, 0, NULL},
 };
 

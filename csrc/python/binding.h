@@ -59,9 +59,10 @@ int ucp_controller_from_object(PyObject* obj, ucController* c);
  *   'm' a reset mask (n bools)    'A' finite, 'R' any, 'L' actions (UCP_ACTIONS; f checks
  *   that they are finite, as the core does anyway), 'l' the same, float32 kept (f32 set)
  *   float64 arrays of the next shape in fn->shapes (absent: in[i] NULL)
- *   'G' a sequence (seq, a tuple).
+ *   'G' a sequence (seq, a tuple)   'b' a flag (its truth into `flag`; absent: 0).
  * Shapes and outputs are space-separated lists of dim letters: q 11, c 6, l 4,
- * z 10, x 22, e 5 (free), p 37, u nu, w 10 + nu, y 12 (x0, y0, z), n, N n + 1, k,
+ * z 10, x 22, e 5 (free), p 37, P 37 with the flag set else 0 (an output asked for by the
+ * flag: f passes NULL for its empty array), u nu, w 10 + nu, y 12 (x0, y0, z), n, N n + 1, k,
  * o nobs, j nnoise (the task's noise width), a digit
  * itself, * any (the sizes as the arguments before set them);
  * an output may start with its dtype (I int32, B bool, F float32; else float64).
@@ -91,6 +92,7 @@ typedef struct {
   PyObject *seq, *res;
   int substeps;
   int f32; /* the 'l' actions are float32: in[] points at floats */
+  int flag; /* the 'b' argument */
   ucInterrupt intr;  /* Ctrl-C for long calls: f hands it to the core (NULL poll: none) */
   PyThreadState* ts; /* the released thread state while f runs without the GIL */
   double x[UC_NX]; /* from here on not zeroed: large, or (o) always written before f runs */

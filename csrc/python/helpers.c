@@ -220,6 +220,7 @@ static npy_intp dim(const ucpCall* c, char d)
   case 'x': return UC_NX;
   case 'e': return UC_NFREE;
   case 'p': return UC_NPARAM;
+  case 'P': return c->flag ? UC_NPARAM : 0;
   case 'u': return uc_actuation_size(c->act);
   case 'w': return UC_NZ + uc_actuation_size(c->act);
   case 'y': return UC_NS;
@@ -287,6 +288,7 @@ static int arg(ucpCall* c, const ucpFn* fn, char kind, PyObject* o, const char* 
     return PyErr_Format(PyExc_ValueError, kind == 'd' ? "%s: expected a finite time step > 0, got %R"
                                                       : "%s: expected a finite number, got %R",
                         name, o), -1;
+  case 'b': return (c->flag = PyObject_IsTrue(o)) < 0 ? -1 : 0;
   case 'G': /* a sequence (any iterable), held as a tuple while f runs */
     if ((*keep = (PyArrayObject*)PySequence_Tuple(o))) return c->seq = (PyObject*)*keep, 0;
     return PyErr_Clear(), PyErr_Format(PyExc_TypeError, "%s: expected a sequence", name), -1;

@@ -51,13 +51,15 @@ static ucStatus f_full(ucpCall* c) { return uc_full_state(c->m, c->in[0], c->o[0
 static ucStatus f_actuate(ucpCall* c) { return uc_actuate(c->act, c->in[1], c->o[0]), UC_OK; }
 static ucStatus f_sjac(ucpCall* c)
 {
-  return uc_step_jacobians(c->m, c->act, c->x, c->in[4], c->dt, c->substeps, c->o[3], c->o[0],
-                           c->o[1], c->o[2]);
+  ucStatus st = uc_step_jacobians(c->m, c->act, c->x, c->in[4], c->dt, c->substeps, c->o[3],
+                                  c->o[0], c->o[1], c->o[2]);
+  if (st != UC_OK || !c->flag) return st;
+  return uc_step_param_jacobian(c->m, c->act, c->x, c->in[4], c->dt, c->substeps, NULL, c->o[4]);
 }
 static ucStatus f_svjp(ucpCall* c)
 {
-  return uc_step_vjp(c->m, c->act, c->x, c->in[4], c->dt, c->substeps, c->in[5], c->o[2],
-                     c->o[0], c->o[1]);
+  return uc_step_vjp_params(c->m, c->act, c->x, c->in[4], c->dt, c->substeps, c->in[5], c->o[2],
+                            c->o[0], c->o[1], c->flag ? c->o[3] : NULL);
 }
 static ucStatus f_ajac(ucpCall* c)
 {
@@ -108,8 +110,8 @@ static const ucpFn fns[] = {
   {"complete_velocity", "qv", {"q", "qd"}, NULL, f_complete, "q", 'o', 0, M},
   {"project", "qv", {"q", "qd"}, NULL, f_project, "q q", 'o', 0, M},
   {"actuate", "aA", {"actuation", "u"}, "u", f_actuate, "q", 'o', 0, NULL},
-  {"step_jacobians", "MaqvAds", {"model", "actuation", "q", "qd", "u", "dt", "substeps"}, "u",
-   f_sjac, "zz zu 2w x", 'o', 1, NULL},
+  {"step_jacobians", "MaqvAds|b", {"model", "actuation", "q", "qd", "u", "dt", "substeps",
+   "wrt_params"}, "u", f_sjac, "zz zu 2w x yP", 'o', 1, NULL},
   {"acceleration_jacobians", "MaqvA", {"model", "actuation", "q", "qd", "u"}, "u", f_ajac,
    "ez eu q", 'o', 0, NULL},
   {"control", "Pctqv", {"params", "controller", "t", "q", "qd"}, NULL, f_control, "u", 'o', 0, NULL},
@@ -120,8 +122,8 @@ static const ucpFn fns[] = {
    "substeps", "k0", "tilt_limit", "u"}, "nu", f_rollout, "N Nx nu N2 N", 'r', 1, NULL},
   {"default_controller", "t", {"kind"}, NULL, f_default, "7", 'o', 0, NULL},
   {"full_state", "A", {"z"}, "z", f_full, "x", 'o', 0, M},
-  {"step_vjp", "MaqvARds", {"model", "actuation", "q", "qd", "u", "g", "dt", "substeps"},
-   "u y", f_svjp, "y u x", 'o', 1, NULL},
+  {"step_vjp", "MaqvARds|b", {"model", "actuation", "q", "qd", "u", "g", "dt", "substeps",
+   "wrt_params"}, "u y", f_svjp, "y u x P", 'o', 1, NULL},
 };
 #undef M
 UCP_WRAP(0) UCP_WRAP(1) UCP_WRAP(2) UCP_WRAP(3) UCP_WRAP(4) UCP_WRAP(5) UCP_WRAP(6) UCP_WRAP(7)
@@ -168,8 +170,10 @@ static PyMethodDef model_functions[] = {
   UCP_METHOD(16, "default_params() -> Table 1 as 37 float64 (ucParams)"),
   UCP_METHOD(17, "check_params(params) -> int32 (status, slot) of the first failed check, or 0"),
   UCP_METHOD(11, "actuate(actuation, u) -> Q (11): generalized forces of motor torques"),
-  UCP_METHOD(12, "step_jacobians(model, actuation, q, qd, u, dt, substeps) -> (A, B, P, x_next)"),
-  UCP_METHOD(21, "step_vjp(model, actuation, q, qd, u, g (12), dt, substeps) -> (gs, gu, x_next)"),
+  UCP_METHOD(12, "step_jacobians(model, actuation, q, qd, u, dt, substeps, wrt_params=False) -> "
+             "(A, B, P, x_next, S): S (12, 37) = ds+/dp, (12, 0) unless wrt_params"),
+  UCP_METHOD(21, "step_vjp(model, actuation, q, qd, u, g (12), dt, substeps, wrt_params=False) "
+             "-> (gs, gu, x_next, gp): gp (37) = (ds+/dp)^T g, (0,) unless wrt_params"),
   UCP_METHOD(13, "acceleration_jacobians(model, actuation, q, qd, u) -> (Az, Bu, qdd)"),
   UCP_METHOD(14, "control(params, controller, t, q, qd) -> u: the controller's torques (uc_control)"),
   UCP_METHOD(15, "pattern1_right(params, psi) -> 1.0 when eq. (20) drives link 1 (right thigh)"),
