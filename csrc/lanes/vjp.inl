@@ -27,13 +27,15 @@
 
 enum { UCL_VJP_CKPT = 16 };
 
-/* accel_tangent transposed: bq (11) the cotangent of dqdd; adds the
+/* accel_tangent transposed (always inline, as rkg_adjoint: each of vjp_group and
+ * vjp_params_group gets its own copy, so the state's VJP runs no test of gpar);
+ * bq (11) the cotangent of dqdd; adds the
  * cotangents of dx to bx (22) and of dQ to bQ (11), and with gpar (not NULL)
  * of the parameters to gpar (UC_NPARAM; ps the stage's pstage). The forward's steps
  * in reverse, each named by the forward line it undoes. */
-static inline void UCL_FN(accel_adjoint)(const UCL_FN(model) * m, const UCL_FN(stage) * t,
-                                         const ucl_d* bq, ucl_d* bx, ucl_d* bQ,
-                                         const UCL_FN(pstage) * ps, ucl_d* gpar)
+UCL_INLINE void UCL_FN(accel_adjoint)(const UCL_FN(model) * m, const UCL_FN(stage) * t,
+                                      const ucl_d* bq, ucl_d* bx, ucl_d* bQ,
+                                      const UCL_FN(pstage) * ps, ucl_d* gpar)
 {
   enum { NU = UCL_NSPEED, NF = UCL_NF };
   const UCL_FN(elim)* e = &t->e;
@@ -192,9 +194,9 @@ static inline void UCL_FN(rkg_tape)(const UCL_FN(model) * m, ucl_d* x, const ucl
 /* rkg_tangent transposed: X' = X + h sum_s b_s K_s, K_s = (Y_s's rates,
  * accel_tangent(Y_s)), Y_s = X + sum_{j<s} h a_sj K_j; bx (22) the cotangent
  * of X', rewritten to X's; the forces' cotangent added to bQ (11) */
-static inline void UCL_FN(rkg_adjoint)(const UCL_FN(model) * m, const UCL_FN(stage) * tape,
-                                       const UCL_FN(pstage) * ptape, double h, ucl_d* bx,
-                                       ucl_d* bQ, ucl_d* gp)
+UCL_INLINE void UCL_FN(rkg_adjoint)(const UCL_FN(model) * m, const UCL_FN(stage) * tape,
+                                    const UCL_FN(pstage) * ptape, double h, ucl_d* bx, ucl_d* bQ,
+                                    ucl_d* gp)
 {
   const double* b = UCL_FN(RKG_B);
   ucl_d bK[4][UC_NX], bY[UC_NX];

@@ -259,7 +259,7 @@ static void check_jacobian_lanes(const ucModel* m, const double* x0, ucActuation
       ms[l] = m;
       xs[l] = l == pos ? x0 : clean;
       us[l] = l == pos ? u : u0;
-      out[l] = (uciJacOut){ox[l], oA[l], oB[l], oP[l]};
+      out[l] = (uciJacOut){ox[l], oA[l], oB[l], oP[l], NULL};
     }
     uci_step_jacobians_lanes(w, act, ms, xs, us, dt, substeps, out, st);
     for (int l = 0; l < w; l++) {
@@ -296,7 +296,7 @@ static void check_vjp_lanes(const ucModel* m, const double* x0, ucActuation act,
       xs[l] = l == pos ? x0 : clean;
       us[l] = l == pos ? u : u0;
       gp[l] = l == pos ? g : g0;
-      out[l] = (uciVjpOut){ox[l], os[l], ou[l]};
+      out[l] = (uciVjpOut){ox[l], os[l], ou[l], NULL};
     }
     uci_step_vjp_lanes(w, act, ms, xs, us, gp, dt, substeps, out, st);
     for (int l = 0; l < w; l++) {
@@ -425,6 +425,82 @@ static void check_vjp(const ucModel* m, const double* x0, ucActuation act, const
   if (nu > 0) check_vjp_lanes(m, x0, act, u, g, dt, substeps, sv, xv, gs, gu);
 }
 
+/* the parameters' reverse mode (uc_step_vjp_params) against their forward Jacobian
+ * (uc_step_param_jacobian: another generated kernel, another code path): each fails
+ * where the step fails, the state's outputs keep uc_step_vjp's bits, gp and S are
+ * finite with r_t's exact zeros, gp = S^T g to the state VJP's tolerance at a consistent
+ * start state, and the param VJP lanes give the fuzzed env its bits in every lane
+ * position beside clean envs */
+static void check_vjp_params(const ucModel* m, const double* x0, ucActuation act,
+                             const double* u, double dt, int substeps, ucStatus ss)
+{
+  int nu = uc_actuation_size(act);
+  double g[UC_NS], gs[UC_NS], gu[6], gp[UC_NPARAM], xv[UC_NX], gs0[UC_NS], gu0[6], xv0[UC_NX];
+  double S[UC_NS * UC_NPARAM], xj[UC_NX];
+  for (int i = 0; i < UC_NS; i++) g[i] = (i % 3 ? 1.0 : -0.5) * (1 + 0.25 * i);
+  ucStatus s0 = uc_step_vjp(m, act, x0, u, dt, substeps, g, xv0, gs0, gu0);
+  ucStatus sv = uc_step_vjp_params(m, act, x0, u, dt, substeps, g, xv, gs, gu, gp);
+  ucStatus sj = uc_step_param_jacobian(m, act, x0, u, dt, substeps, xj, S);
+  REQUIRE(valid_status(sv) && valid_status(sj));
+  if (!(dt > 0) || substeps < 1 || nu == 0) REQUIRE(sv == UC_ERR_ARGUMENT && sj == UC_ERR_ARGUMENT);
+  if (ss != UC_OK) REQUIRE(sv != UC_OK && sj != UC_OK);
+  if (s0 != UC_OK) REQUIRE(sv != UC_OK);
+  if (sv == UC_OK) {
+    REQUIRE(s0 == UC_OK && memcmp(xv, xv0, sizeof xv) == 0);
+    REQUIRE(memcmp(gs, gs0, sizeof gs) == 0 && memcmp(gu, gu0, sizeof(double) * nu) == 0);
+    REQUIRE(finite(gp, UC_NPARAM) && gp[UCI_SLOT(r_t)] == 0);
+  }
+  if (sj == UC_OK) {
+    REQUIRE(ss == UC_OK && finite(S, UC_NS * UC_NPARAM));
+    for (int i = 0; i < UC_NS; i++) REQUIRE(S[i * UC_NPARAM + UCI_SLOT(r_t)] == 0);
+  }
+  if (sv == UC_OK && sj == UC_OK && consistent(m, x0)) {
+    double st = 1 + stiffness(m, x0, dt / substeps);
+    double tol = 1e-6 + 1e-14 * mass_condition(m, x0) + 1e-15 * st * st;
+    /* norm-wise over the slots: a slot whose effect is itself rounding noise is held
+     * to the scale of the others (I_t[2] in corpus/path_bad_radius: 7e-45 from the
+     * forward mode, 0 from the reverse, the other slots' products of order 1) */
+    double err = 0, bound = 0;
+    for (int k = 0; k < UC_NPARAM; k++) {
+      double want = 0, b = 0;
+      for (int i = 0; i < UC_NS; i++) {
+        want += g[i] * S[i * UC_NPARAM + k];
+        b += fabs(g[i] * S[i * UC_NPARAM + k]);
+      }
+      err = fmax(err, fabs(gp[k] - want));
+      bound = fmax(bound, b);
+    }
+    REQUIRE(err <= tol * bound + 1e-300);
+  }
+  if (nu == 0) return;
+  int w = uci_lanes()->width;
+  double clean[UC_NX] = {0}, u0[6] = {0}, g0[UC_NS], cp[UC_NPARAM], cs[UC_NS], cu[6];
+  for (int i = 0; i < UC_NS; i++) g0[i] = 1.0 - 0.1 * i;
+  REQUIRE(uc_assemble(m, 0.3, 0.02, 0, 0.01, 0, 0, 0, clean) == UC_OK);
+  ucStatus sc = uc_step_vjp_params(m, act, clean, u0, dt, substeps, g0, NULL, cs, cu, cp);
+  for (int pos = 0; pos < w; pos++) {
+    const ucModel* ms[UCI_MAX_LANES];
+    const double *xs[UCI_MAX_LANES], *us[UCI_MAX_LANES], *gl[UCI_MAX_LANES];
+    uciVjpOut out[UCI_MAX_LANES];
+    double os[UCI_MAX_LANES][UC_NS], ou[UCI_MAX_LANES][6], op[UCI_MAX_LANES][UC_NPARAM];
+    int32_t stl[UCI_MAX_LANES];
+    for (int l = 0; l < w; l++) {
+      ms[l] = m;
+      xs[l] = l == pos ? x0 : clean;
+      us[l] = l == pos ? u : u0;
+      gl[l] = l == pos ? g : g0;
+      out[l] = (uciVjpOut){NULL, os[l], ou[l], op[l]};
+    }
+    uci_step_vjp_lanes(w, act, ms, xs, us, gl, dt, substeps, out, stl);
+    for (int l = 0; l < w; l++) {
+      int f = l == pos;
+      REQUIRE(stl[l] == (int32_t)(f ? sv : sc));
+      if (stl[l] != UC_OK) continue;
+      REQUIRE(memcmp(op[l], f ? gp : cp, sizeof op[l]) == 0);
+    }
+  }
+}
+
 /* the exact Jacobians: a failure exactly where uc_step fails (or on bad
  * arguments, or a tangent that overflows), else finite outputs and the
  * end state of uc_step to the bit; the accelerations' qdd likewise */
@@ -446,6 +522,7 @@ static void check_jacobians(const ucModel* m, const double* x0, ucActuation act,
   }
   if (nu > 0) check_jacobian_lanes(m, x0, act, u, dt, substeps, sj, xn, A, B, P);
   check_vjp(m, x0, act, u, dt, substeps, ss, xs, sj, A, B, P);
+  check_vjp_params(m, x0, act, u, dt, substeps, ss);
   double qdd[UC_NQ], qdd1[UC_NQ], Az[UC_NFREE * UC_NZ], Bu[UC_NFREE * 6];
   sj = uc_acceleration_jacobians(m, act, x0, u, qdd, Az, Bu);
   REQUIRE(valid_status(sj));
