@@ -98,6 +98,18 @@ def case_step_jacobians_is_interrupted():
     assert np.array_equal(b.state, x0) and np.all(b.time == 0)
 
 
+def case_param_gradients_are_interrupted():
+    """the parameters' reverse and forward modes poll as the state's do (the same driver)"""
+    b = unicycle.Batch(8192, dt=0.01, substeps=200, threads=2)
+    x0 = b.state.copy()
+    u, g = np.zeros((b.n, b.nu)), np.ones((b.n, 12))
+    for call in (lambda: b.step_vjp(u, g, wrt_params=True),
+                 lambda: b.step_jacobians(u, wrt_params=True)):
+        latency = interrupted(call)
+        assert latency < LATENCY
+    assert np.array_equal(b.state, x0) and np.all(b.time == 0)
+
+
 def case_planner_solve_is_interrupted_and_keeps_its_iterate():
     p = Planner(0.5, 0.0, horizon=20.0)
     q0, qd0 = unicycle.simulate.__globals__["paper_initial_state"](p.model)

@@ -17,6 +17,7 @@ CASES = pathlib.Path(__file__).with_name("interrupt_cases.py")
 
 @pytest.mark.parametrize("case", ["case_batch_step_is_interrupted_at_a_block_boundary",
                                   "case_step_jacobians_is_interrupted",
+                                  "case_param_gradients_are_interrupted",
                                   "case_planner_solve_is_interrupted_and_keeps_its_iterate",
                                   # the reference solves take 8-13 s, several times that
                                   # under ASan, which tests/c's plan_interrupt_handoff
