@@ -27,12 +27,13 @@
 
 enum { UCL_VJP_CKPT = 16 };
 
-/* accel_tangent transposed (always inline, as rkg_adjoint: each of vjp_group and
- * vjp_params_group gets its own copy, so the state's VJP runs no test of gpar);
- * bq (11) the cotangent of dqdd; adds the
+/* accel_tangent transposed: bq (11) the cotangent of dqdd; adds the
  * cotangents of dx to bx (22) and of dQ to bQ (11), and with gpar (not NULL)
- * of the parameters to gpar (UC_NPARAM; ps the stage's pstage). The forward's steps
- * in reverse, each named by the forward line it undoes. */
+ * of the parameters to gpar (UC_NPARAM; ps the stage's pstage). The forward's
+ * steps in reverse, each named by the forward line it undoes. Always inline,
+ * as rkg_adjoint: vjp_group and vjp_params_group each get their own copy, so
+ * the state's VJP tests no gpar (GCC otherwise keeps one shared copy, 0.5 %
+ * more instructions for the state's VJP on AVX2). */
 UCL_INLINE void UCL_FN(accel_adjoint)(const UCL_FN(model) * m, const UCL_FN(stage) * t,
                                       const ucl_d* bq, ucl_d* bx, ucl_d* bQ,
                                       const UCL_FN(pstage) * ps, ucl_d* gpar)
@@ -215,10 +216,11 @@ UCL_INLINE void UCL_FN(rkg_adjoint)(const UCL_FN(model) * m, const UCL_FN(stage)
   }
 }
 
-/* W envs' step and its VJP (wrt_p: and the parameters'): env l's model ms[l], consistent start state
- * xs[l] (22), forces Qs[l] (11), cotangent gs[l] (12: of x0, y0, z after
- * the step); Qu (11 x 6, row-major) the torques' generalized forces (shared);
- * outputs out[l] (vjp.c: x_next (may be NULL), gs (12), gu (nu)), written
+/* W envs' step and its VJP (with wrt_p, also the parameters' cotangent into
+ * out[l].gp): env l's model ms[l], consistent start state xs[l] (22), forces
+ * Qs[l] (11), cotangent gs[l] (12: of x0, y0, z after the step); Qu (11 x 6,
+ * row-major) the torques' generalized forces (shared); outputs out[l]
+ * (vjp.c: x_next (may be NULL), gs (12), gu (nu), gp (UC_NPARAM)), written
  * only when status[l] comes back UC_OK. dt > 0, substeps >= 1 and
  * 1 <= nu <= 6 are the caller's to check. Pointers may repeat. */
 UCL_INLINE void UCL_FN(vjp_lanes)(const ucModel* const* ms, const double* const* xs,
