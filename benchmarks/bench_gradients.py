@@ -118,7 +118,7 @@ def main(argv=None):
         # simulator's workers (docs/gradients.md): the simulator's work is in its threads
         if a.torch_threads > 0:
             torch.set_num_threads(a.torch_threads)
-        _diffstep.batch_for(n, 0.01, "pattern2", 1, None)[0].threads = a.threads
+        _diffstep.batch_for(n, 0.01, "pattern2", 1).threads = a.threads
         s = torch.from_numpy(unicycle.linearize.diff_state(x0))
         ut_ = torch.from_numpy(u)
         gt = torch.from_numpy(g)

@@ -189,17 +189,34 @@ def test_options_are_checked_whatever_the_calls_before(xu):
                           equal_nan=True)
 
 
-def test_workspaces_are_bounded():
+def test_workspaces_are_bounded_and_independent_of_the_parameters():
+    import unicycle
     from unicycle import _diffstep
+    from unicycle.linearize import diff_state, full_state_diff
     w = _diffstep.Workspaces(2)
-    seen = [w.get(n, 0.01, "pattern2", 1, None) for n in (1, 2, 3)]
+    seen = [w.get(n, 0.01, "pattern2", 1) for n in (1, 2, 3)]
     assert len(w) == 2
-    assert w.get(3, 0.01, "pattern2", 1, None) is seen[2]       # kept: the same Batch
-    assert w.get(1, 0.01, "pattern2", 1, None) is not seen[0]   # dropped, made again
+    assert w.get(3, 0.01, "pattern2", 1) is seen[2]       # kept: the same Batch
+    assert w.get(1, 0.01, "pattern2", 1) is not seen[0]   # dropped, made again
     with pytest.raises(ValueError, match="size: expected an int >= 1"):
         _diffstep.Workspaces(0)
-    # fresh parameters every call do not grow the torch face's cache
+    # fresh parameters every call reuse one workspace, each call its own parameters
     x, u = torch.zeros(2, 12, dtype=torch.float64), torch.zeros(2, 4, dtype=torch.float64)
+    x[:, 5] = 0.1
+    ut.step(x, u)
+    before = _diffstep.WORKSPACES.get(2, 0.01, "pattern2", 1)
     for k in range(3 * _diffstep.WORKSPACES_KEPT):
-        ut.step(x, u, params={"m_w": 1.0 + 0.01 * k})
+        p = unicycle.Params(m_w=1.0 + 0.01 * k)
+        got = ut.step(x, u, params={"m_w": p.m_w})
+        b = unicycle.Batch(2, params=p, dt=0.01, tilt_limit=(np.inf, np.inf))
+        b.reset(None, full_state_diff(b, x.numpy()))
+        b.step(u.numpy())
+        assert np.array_equal(got.numpy(), diff_state(b.state))
+    assert _diffstep.WORKSPACES.get(2, 0.01, "pattern2", 1) is before
     assert len(_diffstep.WORKSPACES) <= _diffstep.WORKSPACES_KEPT
+    # Table 1 again after other parameters: set back, the same bits as before
+    assert torch.equal(ut.step(x, u), ut.step(x, u, params=unicycle.Params()))
+    with pytest.raises(ValueError, match=r"params \(env 1\): "):
+        ut.step(x, u, params={"m_w": np.array([1.0, -1.0])})
+    assert torch.equal(ut.step(x, u, params={"m_w": np.array([1.0, 1.0])})[0],
+                       ut.step(x[:1], u[:1], params={"m_w": 1.0})[0])

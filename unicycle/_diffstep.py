@@ -8,8 +8,9 @@ the batch step (the same bits as `Model.step`) and selects s', all in C on the b
 threads and inside the SIMD lanes (csrc/diffstep.c, lanes/assemble.inl's diff_step_group:
 the 22-states never reach memory); the VJP assembles again and runs the C reverse mode
 (csrc/lanes/vjp.inl), so nothing but s and u is kept between the two. The batches are cached
-per (n, dt, substeps, actuation, parameters), with a lock each, the 8 most recently used
-(`Workspaces`, the one policy of both faces), so a training loop pays their set-up once,
+per (n, dt, substeps, actuation), with a lock each, the 4 most recently used, the
+parameters set into them per call (`Workspaces`, the one policy of both faces), so a
+training loop pays their set-up once and fresh parameters allocate nothing,
 and so are the checked options of Table 1 (`options`); `check_options` and `check_shapes`
 are the faces' shared refusals.
 """
@@ -22,12 +23,15 @@ from collections import OrderedDict
 
 import numpy as np
 
+from . import _core
 from .batch import Batch, check_step, params_table
 from .linearize import full_state_diff
 from .model import ACTUATORS
+from .params import NPARAM, Params
 
 NS = 12
-WORKSPACES_KEPT = 8  # a training loop uses one or two sizes; each Batch is ~1 kB per env
+WORKSPACES_KEPT = 4  # a training loop uses one or two sizes; each Batch is ~1 kB per env
+_TABLE1 = Params().to_array()
 
 
 def check_options(dt, actuation, substeps):
@@ -51,15 +55,45 @@ def check_shapes(x_shape, u_shape, nu):
     return n
 
 
+class Workspace:
+    """One Batch the faces' C calls run on, its lock, and which parameters its models hold
+    now (`load` sets them per call, under the lock)."""
+
+    __slots__ = ("batch", "lock", "_table1")
+
+    def __init__(self, batch):
+        self.batch, self.lock, self._table1 = batch, threading.Lock(), True
+
+    def load(self, params):
+        """Each env's model from `params` (None: Table 1, a `Params`, a dict or a table), by
+        `uc_batch_set_params`: an env whose parameters did not change is not derived again,
+        so a rollout's every call with the same table costs a comparison. Under the lock."""
+        if params is None:
+            if self._table1:  # the common case, per call: nothing to build or compare
+                return
+            table = _TABLE1
+        else:
+            table = params_table(self.batch.n, params)
+        n = self.batch.n
+        rows = np.ascontiguousarray(np.broadcast_to(table, (n, NPARAM)), dtype=np.float64)
+        self._table1 = False  # a refused row leaves that env as it was: unknown from here
+        status = self.batch._set_params(rows)
+        bad = np.flatnonzero(status)
+        if bad.size:
+            i = int(bad[0])
+            raise ValueError(f"params (env {i}): {_core.STATUS[status[i]][1]}")
+        self._table1 = params is None
+
+
 class Workspaces:
-    """The differentiable faces' one workspace policy: the Batches their C calls run on, one
-    per (n, dt, actuation, substeps, parameters), each with a lock, the `size` most recently
-    used kept (a training loop pays their set-up once; a loop over fresh parameters or sizes
-    does not grow the process). `get` makes one on a miss (no tilt limit: the differentiable
-    step never 'falls', it only fails on non-finite numbers, a singular KKT system or a loop
-    that cannot be re-closed). Dropping one from the cache frees it only when no caller holds
-    it any more: a face whose compiled code names a Batch by address keeps a reference to it
-    for as long as that code lives."""
+    """The differentiable faces' one workspace policy: a Batch per (n, dt, actuation,
+    substeps), the `size` most recently used kept, whatever the parameters (set per call:
+    `Workspace.load`), so a loop over fresh (domain-randomized) parameters allocates
+    nothing. The JAX handlers keep theirs in C on the same policy (csrc/python/jax_ffi.c,
+    NWORK = `WORKSPACES_KEPT`). `get` makes one on a miss (no tilt limit: the
+    differentiable step never 'falls', it only fails on non-finite numbers, a singular KKT
+    system or a loop that cannot be re-closed). Dropping one from the cache frees it only
+    when no caller holds it any more."""
 
     def __init__(self, size=WORKSPACES_KEPT):
         if isinstance(size, bool) or not isinstance(size, int) or size < 1:
@@ -71,20 +105,17 @@ class Workspaces:
     def __len__(self):
         return len(self._cache)
 
-    def get(self, n, dt, actuation, substeps, params):
-        """(batch, lock) for these options; params None, a `Params`, a dict or a table."""
-        # Table 1 (params None) keyed without building its table: the common case, per call
-        table = None if params is None else params_table(n, params)
-        key = (n, dt, actuation, substeps) + (() if table is None else (table.shape,
-                                                                       table.tobytes()))
+    def get(self, n, dt, actuation, substeps):
+        """The `Workspace` of these options."""
+        key = (n, dt, actuation, substeps)
         with self._lock:
             hit = self._cache.get(key)
             if hit is not None:
                 self._cache.move_to_end(key)
                 return hit
-        b = Batch(n, params=table, dt=dt, substeps=substeps, actuation=actuation,
-                  tilt_limit=(np.inf, np.inf))
-        hit = (b, threading.Lock())
+        # per-env models (an (n, 37) table), so that each env's parameters can be set alone
+        hit = Workspace(Batch(n, params=np.tile(_TABLE1, (n, 1)), dt=dt, substeps=substeps,
+                              actuation=actuation, tilt_limit=(np.inf, np.inf)))
         with self._lock:
             hit = self._cache.setdefault(key, hit)  # another thread's, made meanwhile, wins
             self._cache.move_to_end(key)
@@ -96,9 +127,9 @@ class Workspaces:
 WORKSPACES = Workspaces()
 
 
-def batch_for(n, dt, actuation, substeps, params):
-    """(batch, lock): `WORKSPACES.get`, the torch face's (and `Options`') workspaces."""
-    return WORKSPACES.get(n, dt, actuation, substeps, params)
+def batch_for(n, dt, actuation, substeps):
+    """The Batch of these options' workspace (`WORKSPACES.get`), to set its threads."""
+    return WORKSPACES.get(n, dt, actuation, substeps).batch
 
 
 def check_arrays(s, u, nu):
@@ -119,8 +150,8 @@ class Options:
         self.dt, self.substeps, self.nu = check_options(dt, actuation, substeps)
         self.actuation, self.params = actuation, params
 
-    def batch(self, n):
-        return batch_for(n, self.dt, self.actuation, self.substeps, self.params)
+    def workspace(self, n):
+        return WORKSPACES.get(n, self.dt, self.actuation, self.substeps)
 
     def step(self, s, u):
         """(s' (n, 12), status (n,) int32): one control step of the 12-states s under
@@ -128,9 +159,10 @@ class Options:
         assembly, the step, the selection). A failed env (status != 0) has NaN in its row
         of s'; the others are unaffected."""
         s, u = check_arrays(s, u, self.nu)
-        b, lock = self.batch(s.shape[0])
-        with lock:
-            return b._step_diff(s, u)
+        w = self.workspace(s.shape[0])
+        with w.lock:
+            w.load(self.params)
+            return w.batch._step_diff(s, u)
 
     def vjp(self, s, u, g):
         """(gs (n, 12), gu (n, nu)): J^T g for the step from the 12-states s under u, by
@@ -141,9 +173,10 @@ class Options:
         g = np.ascontiguousarray(g, dtype=np.float64)
         if g.shape != s.shape:
             raise ValueError(f"g: expected shape {s.shape}, got {g.shape}")
-        b, lock = self.batch(s.shape[0])
-        with lock:
-            gs, gu, _ = b._step_diff_vjp(s, u, g)
+        w = self.workspace(s.shape[0])
+        with w.lock:
+            w.load(self.params)
+            gs, gu, _ = w.batch._step_diff_vjp(s, u, g)
         return gs, gu
 
 
@@ -159,9 +192,11 @@ class Options:
         if ts.shape != s.shape or tu.shape != u.shape:
             raise ValueError(f"tangents: expected shapes {s.shape} and {u.shape}, got "
                              f"{ts.shape} and {tu.shape}")
-        b, lock = self.batch(n)
+        w = self.workspace(n)
+        b = w.batch
         ok = np.all(np.isfinite(s), axis=1) & np.all(np.isfinite(u), axis=1)
-        with lock:
+        with w.lock:
+            w.load(self.params)
             b.reset()                       # every env a valid start; the failed stay so
             x = np.zeros((n, 22))
 
@@ -221,8 +256,10 @@ def vjp_jacobians(s, u, g, dt=0.01, actuation="pattern2", substeps=1, params=Non
     dt, substeps, nu = check_options(dt, actuation, substeps)
     s, u = check_arrays(s, u, nu)
     n = s.shape[0]
-    b, lock = batch_for(n, dt, actuation, substeps, params)
-    with lock:
+    w = WORKSPACES.get(n, dt, actuation, substeps)
+    b = w.batch
+    with w.lock:
+        w.load(params)
         b.reset(None, full_state_diff(b, s))
         A, B, P, _, st = b.step_jacobians(u, full=True)
     g = np.ascontiguousarray(g, dtype=np.float64)

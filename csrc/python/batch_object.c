@@ -143,6 +143,10 @@ static ucStatus f_diff_vjp(ucpCall* c)
   ucBatch* b = interruptible(c);
   return ended(b, uc_batch_step_diff_vjp(b, c->in[0], c->in[1], c->in[2], c->o[0], c->o[1], c->o[2]));
 }
+static ucStatus f_set_params(ucpCall* c)
+{
+  return uc_batch_set_params(c->obj, (const ucParams*)c->in[0], c->o[0]);
+}
 
 static const ucpFn fns[] = {
   {"step", "|Am", {"actions", "reset_mask"}, "nu", f_step, NULL, 'n', 1, ucp_bind_batch},
@@ -153,8 +157,9 @@ static const ucpFn fns[] = {
   {"_step_diff", "RR", {"s", "u"}, "ny nu", f_diff, "ny In", 'f', 1, ucp_bind_batch},
   {"_step_diff_vjp", "RRR", {"s", "u", "g"}, "ny nu ny", f_diff_vjp, "ny nu In", 'o', 1,
    ucp_bind_batch},
+  {"_set_params", "R", {"params"}, "np", f_set_params, "In", 'o', 0, ucp_bind_batch},
 };
-UCP_WRAP(0) UCP_WRAP(1) UCP_WRAP(2) UCP_WRAP(3) UCP_WRAP(4) UCP_WRAP(5) UCP_WRAP(6)
+UCP_WRAP(0) UCP_WRAP(1) UCP_WRAP(2) UCP_WRAP(3) UCP_WRAP(4) UCP_WRAP(5) UCP_WRAP(6) UCP_WRAP(7)
 
 /* the methods' full documentation: unicycle/batch.py and docs/api.md */
 static PyMethodDef Batch_methods[] = {
@@ -167,6 +172,7 @@ static PyMethodDef Batch_methods[] = {
              "the batch unchanged"),
   UCP_METHOD(6, "_step_diff_vjp(s (n, 12), u, g (n, 12)) -> (gs, gu, status): assembled from "
              "s, reverse mode; the batch is the workspace"),
+  UCP_METHOD(7, "_set_params(params (n, 37)) -> status (n,): each env's model, per call"),
   {NULL, NULL, 0, NULL},
 };
 
