@@ -164,11 +164,12 @@ class Options:
             w.load(self.params)
             return w.batch._step_diff(s, u)
 
-    def vjp(self, s, u, g):
+    def vjp(self, s, u, g, wrt_params=False):
         """(gs (n, 12), gu (n, nu)): J^T g for the step from the 12-states s under u, by
-        the C core's reverse mode (`_core.Batch._step_diff_vjp`). An env whose step fails
-        gets zero rows, NaN rows when its cotangent is not finite (the core's rule,
-        `uc_batch_step_diff_vjp` in csrc/unicycle.h, the same for every face)."""
+        the C core's reverse mode (`_core.Batch._step_diff_vjp`); with ``wrt_params=True``
+        (gs, gu, gp (n, 37)), gp = (ds+/dp)^T g of each env's parameter table. An env whose
+        step fails gets zero rows, NaN rows when its cotangent is not finite (the core's
+        rule, `uc_batch_step_diff_vjp` in csrc/unicycle.h, the same for every face)."""
         s, u = check_arrays(s, u, self.nu)
         g = np.ascontiguousarray(g, dtype=np.float64)
         if g.shape != s.shape:
@@ -176,15 +177,19 @@ class Options:
         w = self.workspace(s.shape[0])
         with w.lock:
             w.load(self.params)
+            if wrt_params:
+                gs, gu, gp, _ = w.batch._step_diff_vjp(s, u, g, wrt_params=True)
+                return gs, gu, gp
             gs, gu, _ = w.batch._step_diff_vjp(s, u, g)
         return gs, gu
 
-
-    def jvp(self, s, u, ts, tu):
-        """ts' (n, 12): the step's Jacobian times the tangents (ts (n, 12), tu (n, nu)), by
-        the C forward mode (`Batch.step_jacobians` at the assembled states: J = [[I2, P_z],
-        [0, A]] for s, [[P_u], [B]] for u). Envs whose step fails (a non-finite state, a loop
-        that cannot close, a failed solve) get NaN rows, as their row of s' is NaN."""
+    def jvp(self, s, u, ts, tu, tp=None):
+        """ts' (n, 12): the step's Jacobian times the tangents (ts (n, 12), tu (n, nu), and
+        tp (n, 37) of the parameter tables when not None), by the C forward mode
+        (`Batch.step_jacobians` at the assembled states: J = [[I2, P_z], [0, A]] for s,
+        [[P_u], [B]] for u, S = ds+/dp for the parameters). Envs whose step fails (a
+        non-finite state, a loop that cannot close, a failed solve) get NaN rows, as their
+        row of s' is NaN."""
         s, u = check_arrays(s, u, self.nu)
         n = s.shape[0]
         ts = np.ascontiguousarray(ts, dtype=np.float64)
@@ -214,12 +219,18 @@ class Options:
                     except ValueError:
                         ok[i] = False
             b.reset(np.flatnonzero(ok), x[ok])
-            A, B, P, _, st = b.step_jacobians(np.where(ok[:, None], u, 0.0), full=True)
+            uu = np.where(ok[:, None], u, 0.0)
+            if tp is None:
+                A, B, P, _, st = b.step_jacobians(uu, full=True)
+            else:
+                A, B, P, S, _, st = b.step_jacobians(uu, full=True, wrt_params=True)
         tz = ts[:, 2:]
         out = np.empty((n, NS))
         out[:, :2] = (ts[:, :2] + np.einsum("nij,nj->ni", P[:, :, :10], tz)
                       + np.einsum("nij,nj->ni", P[:, :, 10:], tu))
         out[:, 2:] = np.einsum("nij,nj->ni", A, tz) + np.einsum("nij,nj->ni", B, tu)
+        if tp is not None:
+            out += np.einsum("nij,nj->ni", S, np.broadcast_to(tp, (n, NPARAM)))
         out[~ok | (st != 0)] = np.nan
         return out
 
@@ -244,9 +255,9 @@ def step(s, u, dt=0.01, actuation="pattern2", substeps=1, params=None):
     return options(dt, actuation, substeps, params).step(s, u)
 
 
-def vjp(s, u, g, dt=0.01, actuation="pattern2", substeps=1, params=None):
+def vjp(s, u, g, dt=0.01, actuation="pattern2", substeps=1, params=None, wrt_params=False):
     """`Options.vjp` of these options."""
-    return options(dt, actuation, substeps, params).vjp(s, u, g)
+    return options(dt, actuation, substeps, params).vjp(s, u, g, wrt_params)
 
 
 def vjp_jacobians(s, u, g, dt=0.01, actuation="pattern2", substeps=1, params=None):

@@ -6,8 +6,9 @@ C handlers compiled into unicycle's extension (csrc/python/jax_ffi.c) run the st
 a `jax.custom_vjp`, the C reverse mode. No Python runs per step under `jax.jit`;
 `jax.vmap` batches the call into one C call over the whole batch (the FFI's
 ``broadcast_all`` batching); `jax.grad` and `lax.scan` rollouts work. The physical
-parameters are an operand (traced like x and u), so a rollout may randomize them per env
-without compiling again; a call with fresh parameters reuses its workspace.
+parameters are an operand (traced like x and u, and differentiated: `jax.grad` with
+respect to them is the C reverse mode's parameter cotangent), so a rollout may randomize
+them per env without compiling again; a call with fresh parameters reuses its workspace.
 
 `make(env_id)` (unicycle/jax_env.py) is the functional env on top: `reset(key)`,
 `step(state, action)`, Brax's convention.
@@ -125,24 +126,32 @@ def _call_vjp(x, u, p, g, opts):
         x, u, p, g, **_attrs(opts))
 
 
+def _call_vjp_params(x, u, p, g, opts):
+    return _ffi("unicycle_step_vjp_params", _sds(x.shape, _F64), _sds(u.shape, _F64),
+                _sds(p.shape, _F64))(x, u, p, g, **_attrs(opts))
+
+
 @functools.partial(_jax.custom_vjp, nondiff_argnums=(3,))
 def _step(x, u, p, opts):
     return _call_step(x, u, p, opts)
 
 
 def _step_fwd(x, u, p, opts):
-    if p.perturbed:
-        raise ValueError("params: the step is not differentiated with respect to params "
-                         "(only x and u); pass them through jax.lax.stop_gradient")
+    # the parameters' cotangent only when they are differentiated: the other VJP handler
+    # runs the C reverse mode without its parameter columns (the residuals' structure,
+    # static, says which)
+    wrt = (p.value,) if p.perturbed else ()
     x, u, p = x.value, u.value, p.value
-    return _step(x, u, p, opts), (x, u, p)
+    return _step(x, u, p, opts), (x, u, p) + wrt
 
 
 def _step_bwd(opts, res, cot):
-    x, u, p = res
+    x, u, p = res[:3]
     g = cot[0]
     if isinstance(g, _jax.custom_derivatives.SymbolicZero):
         return _jnp.zeros_like(x), _jnp.zeros_like(u), None
+    if len(res) == 4:
+        return tuple(_eager(tuple(_call_vjp_params(x, u, p, g, opts))))
     return tuple(_eager(tuple(_call_vjp(x, u, p, g, opts)))) + (None,)
 
 
@@ -157,7 +166,8 @@ def step(x, u, *, dt=0.01, actuation="pattern2", substeps=1, params=None, thread
 
     `dt` (s), `substeps` (static: part of the compiled call) as `Batch`; `params` an
     operand (`params_operand`: None, a `Params`, a dict of per-env fields, an (n, 37) or
-    (37,) table, NumPy or JAX; not differentiated); `threads` the C step's worker threads
+    (37,) table, NumPy or JAX; differentiable: a JAX table's cotangent is (ds+/dp)^T g,
+    summed over the envs for a (37,) one); `threads` the C step's worker threads
     (None: the CPU count). With ``return_status=True`` returns (x', status), status an (n,)
     int32 array: 0, or the env's `unicycle.batch.STATUS` code (its row of x' is NaN and
     its gradient rows zero; the other envs are unaffected). A SIGINT stops a long call

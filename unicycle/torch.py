@@ -43,7 +43,8 @@ def _check_tensor(t, name):
 
 
 def _options(dt, actuation, substeps, params):
-    return _diffstep.options(dt, actuation, substeps, None if params is None else params.numpy())
+    return _diffstep.options(dt, actuation, substeps,
+                             None if params is None else params.detach().numpy())
 
 
 _wrapped = _torch._C._functorch.is_functorch_wrapped_tensor
@@ -70,6 +71,11 @@ def _vjp_impl(x, u, g, dt, actuation, substeps, params):
     return _torch.from_numpy(gs), _torch.from_numpy(gu)
 
 
+def _vjp_params_impl(x, u, g, dt, actuation, substeps, params):
+    out = _options(dt, actuation, substeps, params).vjp(x.numpy(), u.numpy(), g.numpy(), True)
+    return tuple(map(_torch.from_numpy, out))
+
+
 # the ops' bodies see plain CPU tensors (below autograd and the functorch transforms): NumPy
 # views of their memory, no copy unless one is not C-contiguous (then _diffstep copies once)
 @_torch.library.custom_op("unicycle::step", mutates_args=(), device_types="cpu")
@@ -84,17 +90,33 @@ def _vjp_op(x: _torch.Tensor, u: _torch.Tensor, g: _torch.Tensor, dt: float, act
     return _vjp_impl(x, u, g, dt, actuation, substeps, params)
 
 
+# the params cotangent is a third op, not an output of step_vjp: a table that does not
+# require grad costs nothing (the C reverse mode without its parameter columns)
+@_torch.library.custom_op("unicycle::step_vjp_params", mutates_args=(), device_types="cpu")
+def _vjp_params_op(x: _torch.Tensor, u: _torch.Tensor, g: _torch.Tensor, dt: float,
+                   actuation: str, substeps: int, params: _torch.Tensor | None
+                   ) -> tuple[_torch.Tensor, _torch.Tensor, _torch.Tensor]:
+    return _vjp_params_impl(x, u, g, dt, actuation, substeps, params)
+
+
 @_torch.library.custom_op("unicycle::step_jvp", mutates_args=(), device_types="cpu")
 def _jvp_op(x: _torch.Tensor, u: _torch.Tensor, tx: _torch.Tensor, tu: _torch.Tensor,
-            dt: float, actuation: str, substeps: int,
-            params: _torch.Tensor | None) -> _torch.Tensor:
+            dt: float, actuation: str, substeps: int, params: _torch.Tensor | None,
+            tp: _torch.Tensor | None) -> _torch.Tensor:
     return _torch.from_numpy(_options(dt, actuation, substeps, params).jvp(
-        x.numpy(), u.numpy(), tx.numpy(), tu.numpy()))
+        x.numpy(), u.numpy(), tx.numpy(), tu.numpy(), None if tp is None else tp.numpy()))
 
 
 @_jvp_op.register_fake
-def _jvp_fake(x, u, tx, tu, dt, actuation, substeps, params):
+def _jvp_fake(x, u, tx, tu, dt, actuation, substeps, params, tp):
     return _torch.empty_like(x, memory_format=_torch.contiguous_format)
+
+
+@_vjp_params_op.register_fake
+def _vjp_params_fake(x, u, g, dt, actuation, substeps, params):
+    return (_torch.empty_like(x, memory_format=_torch.contiguous_format),
+            _torch.empty_like(u, memory_format=_torch.contiguous_format),
+            x.new_empty((x.shape[0], NPARAM)))
 
 
 @_step_op.register_fake
@@ -134,15 +156,25 @@ class _Step(_torch.autograd.Function):
         return _backward(ctx, g)
 
     @staticmethod
-    def jvp(ctx, tx, tu, *_):
+    def jvp(ctx, tx, tu, _dt, _actuation, _substeps, tp):
         x, u = ctx.saved_tensors
         tx = _torch.zeros_like(x) if tx is None else tx
         tu = _torch.zeros_like(u) if tu is None else tu
-        return _Jvp.apply(x, u, tx, tu, *ctx.options), None
+        return _Jvp.apply(x, u, tx, tu, *ctx.options, tp), None
+
+
+def _params_grad(gp, params):
+    """the cotangent of params' own shape: a (37,) table broadcast to every env gets the
+    sum of the envs' rows"""
+    return gp.sum(-2) if params.dim() == 1 else gp
 
 
 def _backward(ctx, g):
     x, u = ctx.saved_tensors
+    params = ctx.options[3]
+    if ctx.needs_input_grad[5]:
+        gs, gu, gp = _VjpParams.apply(x, u, g, *ctx.options)
+        return gs, gu, None, None, None, _params_grad(gp, params)
     gs, gu = _Vjp.apply(x, u, g, *ctx.options)
     return gs, gu, None, None, None, None
 
@@ -157,9 +189,9 @@ class _EagerStep(_torch.autograd.Function):
     inspect.signature on every call, ~100 us at n = 1)"""
 
     @staticmethod
-    def forward(ctx, x, u, opts):
+    def forward(ctx, x, u, p, opts):
         out, status = opts.step(_numpy(x), _numpy(u))
-        ctx.opts = opts
+        ctx.opts, ctx.p = opts, p
         ctx.save_for_backward(x, u)  # torch refuses the backward if they change in place
         st = _torch.from_numpy(status)
         ctx.mark_non_differentiable(st)
@@ -168,14 +200,20 @@ class _EagerStep(_torch.autograd.Function):
     @staticmethod
     def backward(ctx, g, _gstatus):
         x, u = ctx.saved_tensors
-        o = ctx.opts
+        o, p = ctx.opts, ctx.p
+        wrt_params = ctx.needs_input_grad[2]
         if _torch.is_grad_enabled() or not _direct(x, u, g):  # create_graph, or a transform
             table = None if o.params is None else _torch.from_numpy(
                 np.ascontiguousarray(params_table(x.shape[0], o.params)))
-            gs, gu = _Vjp.apply(x, u, g, o.dt, o.actuation, o.substeps, table)
+            if wrt_params:
+                gs, gu, gp = _VjpParams.apply(x, u, g, o.dt, o.actuation, o.substeps, table)
+            else:
+                gs, gu = _Vjp.apply(x, u, g, o.dt, o.actuation, o.substeps, table)
         else:
-            gs, gu = map(_torch.from_numpy, o.vjp(_numpy(x), _numpy(u), g.numpy()))
-        return gs, gu, None
+            out = map(_torch.from_numpy, o.vjp(_numpy(x), _numpy(u), g.numpy(), wrt_params))
+            gs, gu, *gp = out
+            gp = gp[0] if gp else None
+        return gs, gu, _params_grad(gp, p) if wrt_params else None, None
 
 
 class _Derivative(_torch.autograd.Function):
@@ -200,8 +238,8 @@ class _Jvp(_Derivative):
     """the forward mode: the C step Jacobians times the tangents"""
 
     @staticmethod
-    def forward(x, u, tx, tu, dt, actuation, substeps, params):
-        return _jvp_op(x, u, tx, tu, dt, actuation, substeps, params)
+    def forward(x, u, tx, tu, dt, actuation, substeps, params, tp):
+        return _jvp_op(x, u, tx, tu, dt, actuation, substeps, params, tp)
 
 
 class _Vjp(_Derivative):
@@ -210,6 +248,15 @@ class _Vjp(_Derivative):
     @staticmethod
     def forward(x, u, g, dt, actuation, substeps, params):
         call = _vjp_impl if _direct(x, u, g) else _vjp_op
+        return call(x, u, g, dt, actuation, substeps, params)
+
+
+class _VjpParams(_Derivative):
+    """the backward with the parameters' cotangent: the C reverse mode, wrt_params"""
+
+    @staticmethod
+    def forward(x, u, g, dt, actuation, substeps, params):
+        call = _vjp_params_impl if _direct(x, u, g, params) else _vjp_params_op
         return call(x, u, g, dt, actuation, substeps, params)
 
 
@@ -223,6 +270,9 @@ def _op_setup(ctx, inputs, output):
 
 def _op_backward(ctx, g, _gstatus):
     x, u = ctx.saved_tensors
+    if ctx.needs_input_grad[5]:
+        gs, gu, gp = _vjp_params_op(x, u, g, *ctx.options)
+        return gs, gu, None, None, None, _params_grad(gp, ctx.options[3])
     return (*_vjp_op(x, u, g, *ctx.options), None, None, None, None)
 
 
@@ -232,6 +282,8 @@ def _refuse_second_order(ctx, *grads):
 
 _step_op.register_autograd(_op_backward, setup_context=_op_setup)
 _vjp_op.register_autograd(_refuse_second_order, setup_context=lambda ctx, inputs, output: None)
+_vjp_params_op.register_autograd(_refuse_second_order,
+                                 setup_context=lambda ctx, inputs, output: None)
 
 
 def _rows(t, d, size):
@@ -242,12 +294,12 @@ def _rows(t, d, size):
 
 
 def _params_rows(params, d, size, n):
-    if d is not None:
-        raise ValueError("params: vmap over the parameters is not supported; pass an "
-                         "(n, 37) table of per-env parameters instead")
-    if params is None or params.ndim == 1:
+    if params is None or (d is None and params.ndim == 1):
         return params
-    return params.repeat(size, 1)  # (n, 37) per env: the same table for every mapped call
+    if d is None:
+        return params.repeat(size, 1)  # (n, 37) per env: the same table for every mapped call
+    p = params.movedim(d, 0)  # a table per mapped call: (size, 37) or (size, n, 37)
+    return (p[:, None] if p.ndim == 2 else p).expand(size, n, NPARAM).reshape(size * n, NPARAM)
 
 
 def _unrows(t, size):
@@ -263,11 +315,11 @@ def _step_vmap(info, in_dims, x, u, dt, actuation, substeps, params):
 
 
 @_jvp_op.register_vmap
-def _jvp_vmap(info, in_dims, x, u, tx, tu, dt, actuation, substeps, params):
+def _jvp_vmap(info, in_dims, x, u, tx, tu, dt, actuation, substeps, params, tp):
     B, n = info.batch_size, x.shape[-2]
     t = _jvp_op(_rows(x, in_dims[0], B), _rows(u, in_dims[1], B), _rows(tx, in_dims[2], B),
                 _rows(tu, in_dims[3], B), dt, actuation, substeps,
-                _params_rows(params, in_dims[7], B, n))
+                _params_rows(params, in_dims[7], B, n), _params_rows(tp, in_dims[8], B, n))
     return _unrows(t, B), 0
 
 
@@ -277,6 +329,15 @@ def _vjp_vmap(info, in_dims, x, u, g, dt, actuation, substeps, params):
     gs, gu = _vjp_op(_rows(x, in_dims[0], B), _rows(u, in_dims[1], B), _rows(g, in_dims[2], B),
                      dt, actuation, substeps, _params_rows(params, in_dims[6], B, n))
     return (_unrows(gs, B), _unrows(gu, B)), (0, 0)
+
+
+@_vjp_params_op.register_vmap
+def _vjp_params_vmap(info, in_dims, x, u, g, dt, actuation, substeps, params):
+    B, n = info.batch_size, x.shape[-2]
+    out = _vjp_params_op(_rows(x, in_dims[0], B), _rows(u, in_dims[1], B),
+                         _rows(g, in_dims[2], B), dt, actuation, substeps,
+                         _params_rows(params, in_dims[6], B, n))
+    return tuple(_unrows(t, B) for t in out), (0, 0, 0)
 
 
 def _table(n, params):
@@ -314,17 +375,26 @@ def step(x, u, *, dt=0.01, actuation="pattern2", substeps=1, params=None,
         raise TypeError(f"return_status: expected a bool, got {return_status!r}")
     _check_tensor(x, "x")
     _check_tensor(u, "u")
-    if _compiling() or not _direct(x, u):  # the ops, which the tracer or transform sees
+    tensor_params = isinstance(params, _torch.Tensor)
+    if _compiling() or not _direct(x, u, params if tensor_params else None):
+        # the ops, which the tracer or transform sees
         dt, substeps, nu = _diffstep.check_options(dt, actuation, substeps)
         n = _diffstep.check_shapes(x.shape, u.shape, nu)
         table = None if params is None else _table(n, params)
         call = _step_op if _compiling() else _Step.apply
         out, status = call(x, u, dt, actuation, substeps, table)
     else:
+        p = None
+        if tensor_params:
+            n = _diffstep.check_shapes(x.shape, u.shape, _diffstep.check_options(
+                dt, actuation, substeps)[2])
+            p = _table(n, params)
+            params = p.detach().numpy()
         opts = _diffstep.options(dt, actuation, substeps, params)
         _diffstep.check_shapes(x.shape, u.shape, opts.nu)
-        if _torch.is_grad_enabled() and (x.requires_grad or u.requires_grad):
-            out, status = _EagerStep.apply(x, u, opts)
+        p = p if p is not None and p.requires_grad else None
+        if _torch.is_grad_enabled() and (x.requires_grad or u.requires_grad or p is not None):
+            out, status = _EagerStep.apply(x, u, p, opts)
         else:  # no graph to record: the C step and zero-copy wraps of its results
             out, status = map(_torch.from_numpy, opts.step(x.numpy(), u.numpy()))
     return (out, status) if return_status else out
