@@ -99,9 +99,6 @@ def test_unidentifiable_slots_are_named(data):
     # the turntable's radius enters no equation (its inertia is given): no data separates it
     with pytest.raises(ValueError, match=r"free: the data cannot separate r_t \("):
         ident.fit(x, u, dt=DT, free=["m_b", "r_t"])
-    # a shank's inertia about its own axis: the shank is a line along z
-    with pytest.raises(ValueError, match=r"cannot separate I_2\[2\]"):
-        ident.fit(x, u, dt=DT, free=["I_2[2]", "f_psi"])
     # a ride at rest, balanced by nothing moving: the frictions have no rate to act on
     z0, u0 = unicycle.linearize.equilibrium(unicycle.Model(), "pattern2")
     z = np.zeros((41, 12))

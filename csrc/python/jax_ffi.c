@@ -6,6 +6,7 @@
  * object.
  *
  *   unicycle_step, unicycle_step_vjp    the differentiable step and its reverse mode
+ *   unicycle_step_vjp_params            the reverse mode with the parameters' cotangent
  *   unicycle_task, unicycle_task_vjp    the RL task's observation, reward and fall
  *   unicycle_torques, unicycle_torques_vjp   the task's actions to torques
  *
@@ -223,7 +224,7 @@ static workspace* workspace_for(size_t n, int act, double dt, int substeps, ucSt
 
 typedef struct {
   const double *s, *u, *g;
-  double *out, *gu;
+  double *out, *gu, *gp;
   int32_t* status;
   int nu;
 } step_args;
@@ -238,13 +239,13 @@ static XLA_FFI_Error* status_error(XLA_FFI_CallFrame* f, ucStatus st)
   return ffi_error(f->api, XLA_FFI_Error_Code_INTERNAL, "unicycle: the step failed");
 }
 
-/* the step (vjp 0) or its VJP (vjp 1): (s, u, params) -> (s_next, status), or
- * (s, u, params, g) -> (gs, gu). An env whose parameters are refused gets their status
- * and a NaN row (the step) or zero rows (the VJP) */
+/* the step (vjp 0) or its VJP (vjp 1; 2: with gp): (s, u, params) -> (s_next, status), or
+ * (s, u, params, g) -> (gs, gu[, gp]). An env whose parameters are refused gets their
+ * status and a NaN row (the step) or zero rows (the VJP) */
 static XLA_FFI_Error* diff_call(XLA_FFI_CallFrame* f, int vjp)
 {
   XLA_FFI_Error* err;
-  if (prologue(f, vjp ? 4 : 3, 2, &err)) return err;
+  if (prologue(f, vjp ? 4 : 3, vjp == 2 ? 3 : 2, &err)) return err;
   int act, substeps, threads;
   double dt;
   if (attr_int(f, "actuation", &act) || attr_int(f, "substeps", &substeps) ||
@@ -261,9 +262,10 @@ static XLA_FFI_Error* diff_call(XLA_FFI_CallFrame* f, int vjp)
                  vjp ? rows(f->args.args[3], n, UC_NS, XLA_FFI_DataType_F64) : NULL,
                  rows(f->rets.rets[0], n, UC_NS, XLA_FFI_DataType_F64),
                  vjp ? rows(f->rets.rets[1], n, nu, XLA_FFI_DataType_F64) : NULL,
+                 vjp == 2 ? rows(f->rets.rets[2], n, UC_NPARAM, XLA_FFI_DataType_F64) : NULL,
                  vjp ? NULL : rows(f->rets.rets[1], n, 0, XLA_FFI_DataType_S32), nu};
   const ucParams* p = rows(f->args.args[2], n, UC_NPARAM, XLA_FFI_DataType_F64);
-  if (!a.s || !a.u || !p || !a.out || (vjp ? !a.g || !a.gu : !a.status))
+  if (!a.s || !a.u || !p || !a.out || (vjp ? !a.g || !a.gu : !a.status) || (vjp == 2 && !a.gp))
     return wrong_shapes(f, shapes);
   if (n == 0) return NULL;
   int32_t* vjp_status = vjp ? malloc(sizeof(int32_t) * (size_t)n) : NULL;
@@ -282,7 +284,7 @@ static XLA_FFI_Error* diff_call(XLA_FFI_CallFrame* f, int vjp)
     ucInterrupt in = {sigint_since, &mark};
     w->b.interrupt = &in;
     if (st == UC_OK)
-      st = vjp ? uc_batch_step_diff_vjp(&w->b, a.s, a.u, a.g, a.out, a.gu, a.status)
+      st = vjp ? uc_batch_step_diff_vjp_params(&w->b, a.s, a.u, a.g, a.out, a.gu, a.gp, a.status)
                : uc_batch_step_diff(&w->b, a.s, a.u, a.out, a.status);
     w->b.interrupt = NULL;
   }
@@ -294,6 +296,7 @@ static XLA_FFI_Error* diff_call(XLA_FFI_CallFrame* f, int vjp)
     if (!vjp) a.status[i] = ps;
     for (int k = 0; k < UC_NS; k++) a.out[i * UC_NS + k] = vjp ? 0.0 : NAN;
     for (int k = 0; vjp && k < nu; k++) a.gu[i * nu + k] = 0.0;
+    for (int k = 0; a.gp && k < UC_NPARAM; k++) a.gp[i * UC_NPARAM + k] = 0.0;
   }
   pthread_mutex_unlock(&ffi_lock);
   free(vjp_status);
@@ -308,6 +311,11 @@ static XLA_FFI_Error* step_handler(XLA_FFI_CallFrame* f)
 static XLA_FFI_Error* vjp_handler(XLA_FFI_CallFrame* f)
 {
   return diff_call(f, 1);
+}
+
+static XLA_FFI_Error* vjp_params_handler(XLA_FFI_CallFrame* f)
+{
+  return diff_call(f, 2);
 }
 
 /* ---- the task ---- */
@@ -480,7 +488,8 @@ PyObject* ucp_jax_handlers(PyObject* self, PyObject* args)
     XLA_FFI_Error* (*fn)(XLA_FFI_CallFrame*);
   } table[] = {{"unicycle_step", step_handler},         {"unicycle_step_vjp", vjp_handler},
                {"unicycle_task", task_handler},         {"unicycle_task_vjp", task_vjp_handler},
-               {"unicycle_torques", torques_handler},   {"unicycle_torques_vjp", torques_vjp_handler}};
+               {"unicycle_torques", torques_handler},   {"unicycle_torques_vjp", torques_vjp_handler},
+               {"unicycle_step_vjp_params", vjp_params_handler}};
   PyObject* d = PyDict_New();
   for (size_t k = 0; d && k < sizeof table / sizeof table[0]; k++) {
     PyObject* c = PyCapsule_New((void*)(uintptr_t)table[k].fn, NULL, NULL);
