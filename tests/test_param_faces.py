@@ -90,11 +90,14 @@ def test_torch_params_grad_against_the_differences_and_gradcheck():
     (ut.step(x, uu, params=P1) * w).sum().backward()
     want1, _ = reference(s, u, np.tile(table[0], (N, 1)), g)
     assert np.allclose(P1.grad.numpy(), want1.sum(0), rtol=1e-6, atol=1e-6 * np.abs(want1).max())
-    # torch's own differences of the whole function (x, u and P at once)
+    # torch's own differences of the whole function (x, u and P at once), the parameters as
+    # relative changes (a slot at 0, I_1[0], may not go negative)
+    t2 = torch.from_numpy(table[:2].copy())
     assert torch.autograd.gradcheck(
-        lambda a, b, p: ut.step(a, b, params=p),
+        lambda a, b, d: ut.step(a, b, params=t2 * (1 + d)),
         (x[:2].clone().requires_grad_(), uu[:2].clone().requires_grad_(),
-         torch.from_numpy(table[:2].copy()).requires_grad_()), eps=1e-7, atol=1e-5, rtol=1e-4)
+         torch.zeros(2, 37, dtype=torch.float64, requires_grad=True)), eps=1e-7, atol=1e-5,
+        rtol=1e-4)
 
 
 @torch_only

@@ -166,10 +166,13 @@ class Options:
 
     def vjp(self, s, u, g, wrt_params=False):
         """(gs (n, 12), gu (n, nu)): J^T g for the step from the 12-states s under u, by
-        the C core's reverse mode (`_core.Batch._step_diff_vjp`); with ``wrt_params=True``
-        (gs, gu, gp (n, 37)), gp = (ds+/dp)^T g of each env's parameter table. An env whose
-        step fails gets zero rows, NaN rows when its cotangent is not finite (the core's
-        rule, `uc_batch_step_diff_vjp` in csrc/unicycle.h, the same for every face)."""
+        the C core's reverse mode (`_core.Batch._step_diff_vjp`). An env whose step fails
+        gets zero rows, NaN rows when its cotangent is not finite (the core's rule,
+        `uc_batch_step_diff_vjp` in csrc/unicycle.h, the same for every face). With
+        ``wrt_params=True``: (gs, gu, gp (n, 37)), gp = (ds+/dp)^T g of each env in the
+        options' parameters (env i's row of the table for per-env ones), the start state
+        re-assembled in p from s (`uc_batch_step_diff_vjp_params`); a failed env's gp row
+        as its gs row."""
         s, u = check_arrays(s, u, self.nu)
         g = np.ascontiguousarray(g, dtype=np.float64)
         if g.shape != s.shape:
@@ -177,11 +180,8 @@ class Options:
         w = self.workspace(s.shape[0])
         with w.lock:
             w.load(self.params)
-            if wrt_params:
-                gs, gu, gp, _ = w.batch._step_diff_vjp(s, u, g, wrt_params=True)
-                return gs, gu, gp
-            gs, gu, _ = w.batch._step_diff_vjp(s, u, g)
-        return gs, gu
+            gs, gu, _, gp = w.batch._step_diff_vjp(s, u, g, bool(wrt_params))
+        return (gs, gu, gp) if wrt_params else (gs, gu)
 
     def jvp(self, s, u, ts, tu, tp=None):
         """ts' (n, 12): the step's Jacobian times the tangents (ts (n, 12), tu (n, nu), and
