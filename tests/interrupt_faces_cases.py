@@ -61,9 +61,9 @@ def _torch_case(n, graph, backward):
     # refuses a reset with RuntimeError)
     from unicycle import _diffstep
 
-    b, lock = _diffstep.options(substeps=SUBSTEPS).batch(n)
-    assert not lock.locked()
-    b.reset()
+    w = _diffstep.options(substeps=SUBSTEPS).workspace(n)
+    assert not w.lock.locked()
+    w.batch.reset()
 
 
 def case_torch_forward_is_interrupted():

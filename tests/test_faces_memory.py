@@ -55,3 +55,13 @@ def test_fresh_params_do_not_grow_the_torch_workspaces():
                          cwd=ROOT, timeout=600)
     assert res.returncode == 0, res.stderr[-3000:]
     assert json.loads(res.stdout.strip().splitlines()[-1])["growth_mib"] < 3
+
+
+def test_the_torch_and_jax_faces_keep_the_same_number_of_workspaces():
+    """one policy: the JAX handlers keep theirs in C (no Python runs per call under jit), as
+    many as _diffstep.Workspaces keeps, keyed by the same options"""
+    import re
+
+    from unicycle import _diffstep
+    text = (ROOT / "csrc" / "python" / "jax_ffi.c").read_text()
+    assert int(re.search(r"enum \{ NWORK = (\d+) \};", text).group(1)) == _diffstep.WORKSPACES_KEPT

@@ -312,7 +312,8 @@ def test_refusals_name_the_argument(env_runs):
                                   "argument 'frameskip'")
     assert e["action"] == "ValueError: action: expected shape (4,), got (3,)"
     assert e["params_shape"] == "ValueError: params: expected shape (37,) or (6, 37), got (5, 37)"
-    assert e["params_grad"].startswith("ValueError: params: the step is not differentiated")
+    # the parameters are differentiated now (their values: tests/test_param_faces.py)
+    assert e["params_grad"] == "no error"
 
 
 def test_the_docs_example_runs():

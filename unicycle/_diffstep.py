@@ -75,7 +75,11 @@ class Workspace:
         else:
             table = params_table(self.batch.n, params)
         n = self.batch.n
-        rows = np.ascontiguousarray(np.broadcast_to(table, (n, NPARAM)), dtype=np.float64)
+        if table.ndim == 1:  # one table for every env (np.broadcast_to costs more at n = 1)
+            rows = np.empty((n, NPARAM))
+            rows[:] = table
+        else:
+            rows = np.ascontiguousarray(table, dtype=np.float64)
         self._table1 = False  # a refused row leaves that env as it was: unknown from here
         status = self.batch._set_params(rows)
         bad = np.flatnonzero(status)
@@ -152,6 +156,14 @@ class Options:
 
     def workspace(self, n):
         return WORKSPACES.get(n, self.dt, self.actuation, self.substeps)
+
+    def with_params(self, params):
+        """These checked options with other parameters (not checked here: `Workspace.load`
+        refuses a bad row), for a call whose table changes every time"""
+        o = Options.__new__(Options)
+        o.dt, o.actuation, o.substeps, o.nu, o.params = (self.dt, self.actuation,
+                                                          self.substeps, self.nu, params)
+        return o
 
     def step(self, s, u):
         """(s' (n, 12), status (n,) int32): one control step of the 12-states s under

@@ -234,6 +234,8 @@ def _segments(T, L):
 
 
 def _shooting(model, x, u, w, L, continuity):
+    from scipy.sparse import csr_matrix
+
     T, k = u.shape[0], len(model.cols)
     starts, lengths = _segments(T, L)
     M = len(starts)
@@ -241,13 +243,16 @@ def _shooting(model, x, u, w, L, continuity):
     rows = T + 1 + (M - 1)  # every sample once, and M - 1 continuity defects
 
     def evaluate(v):
+        """(r, J): J sparse (CSR), each 12-row block touching theta, its own segment's
+        start and (a defect) the next one's: the solver's trust-region steps by LSMR
+        instead of a dense SVD of (T + M) 12 rows by k + 12 M columns"""
         theta, zeta = v[:k], v[k:].reshape(M, NS)
         r = np.zeros((rows, NS))
-        J = np.zeros((rows, NS, nv))
+        blocks = []  # (first row of the 12, first column, (12, width) values)
         row = 0
         for j in range(M):  # the starts, measured
             r[row] = w * (zeta[j] - x[starts[j]])
-            J[row, :, k + j * NS:k + (j + 1) * NS] = np.diag(w)
+            blocks.append((row, k + j * NS, np.diag(w)))
             row += 1
         s = zeta.copy()
         phi = np.tile(np.eye(NS), (M, 1, 1))
@@ -266,15 +271,19 @@ def _shooting(model, x, u, w, L, continuity):
                 if last and j + 1 < M:  # the defect to the next segment's start
                     c = continuity * w
                     r[row] = c * (s[j] - zeta[j + 1])
-                    J[row, :, k + (j + 1) * NS:k + (j + 2) * NS] = -np.diag(c)
+                    blocks.append((row, k + (j + 1) * NS, -np.diag(c)))
                 else:
                     c = w
                     r[row] = c * (s[j] - x[starts[j] + i + 1])
-                J[row, :, :k] = c[:, None] * psi[j]
-                J[row, :, k + j * NS:k + (j + 1) * NS] = c[:, None] * phi[j]
+                blocks.append((row, 0, c[:, None] * psi[j]))
+                blocks.append((row, k + j * NS, c[:, None] * phi[j]))
                 row += 1
         assert row == rows
-        return r.ravel(), J.reshape(rows * NS, nv)
+        ri = np.concatenate([np.repeat(NS * r0 + np.arange(NS), b.shape[1])
+                             for r0, _, b in blocks])
+        ci = np.concatenate([np.tile(c0 + np.arange(b.shape[1]), NS) for _, c0, b in blocks])
+        vals = np.concatenate([b.ravel() for _, _, b in blocks])
+        return r.ravel(), csr_matrix((vals, (ri, ci)), shape=(rows * NS, nv))
 
     return evaluate, M
 
@@ -373,8 +382,9 @@ def fit(x, u, *, dt, actuation="pattern2", free, params0=None, substeps=1, weigh
     m, nv = r.size, res.x.size
     sigma2 = float(r @ r) / max(m - nv, 1)
     # the covariance in relative units first: columns of very different magnitudes
-    Jr = J * scale
-    cov_r = np.linalg.pinv(Jr.T @ Jr) * sigma2
+    JtJ = J.T @ J
+    JtJ = (JtJ.toarray() if hasattr(JtJ, "toarray") else JtJ) * np.outer(scale, scale)
+    cov_r = np.linalg.pinv(JtJ) * sigma2
     cov = (cov_r * np.outer(scale, scale))[:k, :k]
     theta = res.x[:k]
     params = Params.from_array(one.table(theta))

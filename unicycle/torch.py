@@ -385,13 +385,11 @@ def step(x, u, *, dt=0.01, actuation="pattern2", substeps=1, params=None,
         out, status = call(x, u, dt, actuation, substeps, table)
     else:
         p = None
-        if tensor_params:
-            n = _diffstep.check_shapes(x.shape, u.shape, _diffstep.check_options(
-                dt, actuation, substeps)[2])
+        opts = _diffstep.options(dt, actuation, substeps, None if tensor_params else params)
+        n = _diffstep.check_shapes(x.shape, u.shape, opts.nu)
+        if tensor_params:  # a table per call (domain randomization): checked once, in C
             p = _table(n, params)
-            params = p.detach().numpy()
-        opts = _diffstep.options(dt, actuation, substeps, params)
-        _diffstep.check_shapes(x.shape, u.shape, opts.nu)
+            opts = opts.with_params(p.detach().numpy())
         p = p if p is not None and p.requires_grad else None
         if _torch.is_grad_enabled() and (x.requires_grad or u.requires_grad or p is not None):
             out, status = _EagerStep.apply(x, u, p, opts)
