@@ -44,7 +44,7 @@ print(json.dumps({"growth_mib": rss() - before}))
 """
 
 
-@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="/proc/self/statm: Linux")
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="RLIMIT_AS and /proc: Linux")
 @pytest.mark.skipif("asan" in os.environ.get("LD_PRELOAD", ""),
                     reason="AddressSanitizer keeps freed memory in its quarantine (256 MB): RSS "
                     "measures no leak under it (its leak checker does)")
