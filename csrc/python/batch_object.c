@@ -146,6 +146,10 @@ static ucStatus f_diff_vjp(ucpCall* c)
   return ended(b, uc_batch_step_diff_vjp_params(b, c->in[0], c->in[1], c->in[2], c->o[0], c->o[1],
                                                 c->flag ? c->o[3] : NULL, c->o[2]));
 }
+static ucStatus f_set_params(ucpCall* c)
+{
+  return uc_batch_set_params(c->obj, (const ucParams*)c->in[0], c->o[0]);
+}
 
 static const ucpFn fns[] = {
   {"step", "|Am", {"actions", "reset_mask"}, "nu", f_step, NULL, 'n', 1, ucp_bind_batch},
@@ -158,8 +162,9 @@ static const ucpFn fns[] = {
   {"_step_diff", "RR", {"s", "u"}, "ny nu", f_diff, "ny In", 'f', 1, ucp_bind_batch},
   {"_step_diff_vjp", "RRR|b", {"s", "u", "g", "wrt_params"}, "ny nu ny", f_diff_vjp,
    "ny nu In nP", 'o', 1, ucp_bind_batch},
+  {"_set_params", "R", {"params"}, "np", f_set_params, "In", 'o', 0, ucp_bind_batch},
 };
-UCP_WRAP(0) UCP_WRAP(1) UCP_WRAP(2) UCP_WRAP(3) UCP_WRAP(4) UCP_WRAP(5) UCP_WRAP(6)
+UCP_WRAP(0) UCP_WRAP(1) UCP_WRAP(2) UCP_WRAP(3) UCP_WRAP(4) UCP_WRAP(5) UCP_WRAP(6) UCP_WRAP(7)
 
 /* the methods' full documentation: unicycle/batch.py and docs/api.md */
 static PyMethodDef Batch_methods[] = {
@@ -177,6 +182,7 @@ static PyMethodDef Batch_methods[] = {
              "(uc_batch_step_diff_vjp_params); gp (n, 37) = (ds+/dp)^T g, the re-assembly "
              "included, (n, 0) unless wrt_params; a failed env's gp row as its gs row; the "
              "batch is the workspace"),
+  UCP_METHOD(7, "_set_params(params (n, 37)) -> status (n,): each env's model, per call"),
   {NULL, NULL, 0, NULL},
 };
 
