@@ -136,8 +136,13 @@ bench: build
 	$(PY) -m pip install -q mujoco
 	$(PY) -m benchmarks
 
+# less the two interrupt tests that step 4096-env batches to and past a poll: 250 s of CPU
+# under valgrind for the one, its lane code checked by the rest and the batch driver's
+# stop path by `make sanitize` (ASan with leak checking); the planner's interrupted
+# hand-off (threads, fork) stays in
 valgrind: build/test_core
-	valgrind --error-exitcode=1 --leak-check=full -q ./build/test_core
+	UC_TEST_SKIP=interrupt,interrupt_differentiable \
+	  valgrind --error-exitcode=1 --leak-check=full -q ./build/test_core
 
 clean:
 	rm -rf build dist wheelhouse *.egg-info unicycle/*.so

@@ -47,7 +47,7 @@ echo "== 3. the C tests under $QEMU"
 # less the interrupt tests: they step 4096-env batches and plan solves to and past a poll
 # (pool.c, batch.c, plan_kkt.c: no lane code); a run under qemu takes 7.6 min with them, 7 s
 # without
-export UC_TEST_SKIP=interrupt
+export UC_TEST_SKIP=interrupt,interrupt_differentiable,plan_interrupt_handoff
 for isa in "" scalar; do
   out=$(UNICYCLE_ISA=$isa "$QEMU" "$BIN")
   grep -E "FAIL|batch path|checks" <<<"$out" | sed 's/^/   /'

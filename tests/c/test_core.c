@@ -38,18 +38,16 @@ static const char* filter;
 
 typedef void (*test_fn)(void);
 
-/* UC_TEST_SKIP: comma-separated parts of names to leave out (scripts/neon_check.sh: the
- * interrupt tests, whose work is timed and not lane code, under qemu's 100x slowdown) */
+/* UC_TEST_SKIP: comma-separated names of tests to leave out (scripts/neon_check.sh and
+ * `make valgrind`: the interrupt tests, which step 4096-env batches to and past a poll, under
+ * qemu's and valgrind's slowdowns) */
 static int skipped(const char* name)
 {
   const char* list = getenv("UC_TEST_SKIP");
-  char part[64];
+  size_t n = strlen(name);
   while (list && *list) {
     size_t len = strcspn(list, ",");
-    if (len > 0 && len < sizeof part) {
-      memcpy(part, list, len), part[len] = 0;
-      if (strstr(name, part)) return 1;
-    }
+    if (len == n && !strncmp(list, name, n)) return 1;
     list += len + (list[len] == ',');
   }
   return 0;
