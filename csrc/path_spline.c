@@ -45,6 +45,17 @@ ucStatus uc_path_spline_at(const ucPath* p, double u, int der, double* xy)
   return UC_OK;
 }
 
+ucStatus uc_path_spline_at_n(const ucPath* p, size_t n, const double* u, int der, double* out)
+{
+  if (p->kind != UC_PATH_SPLINE || der < 0 || der > 2) return UC_ERR_ARGUMENT;
+  for (size_t i = 0; i < n; i++) {
+    double xy[2];
+    spline(p, u[i], der, xy);
+    out[i] = xy[0], out[n + i] = xy[1];
+  }
+  return UC_OK;
+}
+
 /* u(s): cubic Hermite on the table (values u and slopes du/ds = 1/|p'(u)|), so that p(u(s))
  * is arc-length parametrized to O(h^4), its derivative included */
 static double u_of_s(const ucPath* p, double s)

@@ -97,6 +97,17 @@ ucStatus uc_task_set_path(const ucTask* t, ucTaskData* d, size_t i, const double
   return UC_OK;
 }
 
+ucStatus uc_task_set_paths(const ucTask* t, ucTaskData* d, const double* params, size_t* bad)
+{
+  *bad = 0;
+  if (!t || !d || !d->paths || !params) return UC_ERR_ARGUMENT;
+  for (size_t i = 0; i < d->n; i++) {
+    ucStatus st = uc_task_set_path(t, d, i, params + i * UC_TASK_PATH_PARAMS);
+    if (st != UC_OK) return *bad = i, st;
+  }
+  return UC_OK;
+}
+
 ucStatus uci_task_draw_path(const ucTask* t, ucTaskData* d, size_t i, ucUniform g)
 {
   if (!g.next32) return UC_ERR_ARGUMENT;

@@ -354,6 +354,8 @@ ucStatus uc_path_eval_n(const ucPath* p, size_t n, const double* s, double* xy, 
 /* the spline itself at parameter u (der 0, 1, 2: its value or derivative), xy (2);
  * UC_ERR_ARGUMENT for a path that is not a spline or der outside 0..2 */
 ucStatus uc_path_spline_at(const ucPath* p, double u, int der, double* xy);
+/* the same at n parameters u: out (2 x n) the x row, then the y row */
+ucStatus uc_path_spline_at_n(const ucPath* p, size_t n, const double* u, int der, double* out);
 
 /* The arc length *s of the path's point closest to xy (2): with s_hint (NULL: none), among
  * samples every 1 cm of [s_hint - window, s_hint + window] (an open path's span cut to
@@ -658,6 +660,36 @@ void uc_task_command_at(const double* schedule, double t, double* command);
  * (0, UC_PATH_MAX_RADIUS], a side not +-1, a non-finite shift or length) and UC_ERR_MEMORY
  * leave the env's path as it was. */
 ucStatus uc_task_set_path(const ucTask* t, ucTaskData* d, size_t i, const double* params);
+/* every env's path from its row of params (n x UC_TASK_PATH_PARAMS), in order: the first
+ * refusal of uc_task_set_path returned (*bad = its row; it and the rows after it left as
+ * they were); UC_ERR_ARGUMENT (*bad = 0) when t is not the path task */
+ucStatus uc_task_set_paths(const ucTask* t, ucTaskData* d, const double* params, size_t* bad);
+
+/* ---- the task of n differentiable states, without a batch (task_states.c) ----
+ * The envs' states are s (n x UC_NS), their parameters params (n x UC_NPARAM): what the
+ * functional faces (unicycle.jax's env) compute, env by env with the one-env entries above
+ * (the legs' angles, which the task does not read, taken as zero). */
+enum { UC_TASK_VECTOR = 26 };
+/* The task of its UC_TASK_VECTOR numbers (unicycle/jax_env.py's task_attr): kind (0
+ * balance, 1 ride), normalized, limit (6), obs_high (13), fall_roll, fall_pitch,
+ * effort_weight, speed_scale, heading_scale; UC_ERR_ARGUMENT for another kind or one
+ * uc_task_check refuses for nu torques. */
+ucStatus uc_task_from_vector(ucTask* t, const double* v, int nu);
+/* per env: the observation without noise (obs n x nobs), the reward under torques u
+ * (n x nu) and the command (n x UC_TASK_NCMD), the fall (a nonzero status counts) */
+void uc_task_states(const ucTask* t, size_t n, const double* s, const double* u, int nu,
+                    const double* command, const double* params, const int32_t* status,
+                    float* obs, double* reward, int32_t* fallen);
+/* per env: uc_task_vjp's cotangents of the state (gs, n x UC_NS) and torques (gu, n x nu)
+ * for g_obs (n x nobs) and g_reward (n) */
+void uc_task_states_vjp(const ucTask* t, size_t n, const double* s, const double* u, int nu,
+                        const double* command, const double* params, const float* g_obs,
+                        const double* g_reward, double* gs, double* gu);
+/* per env: uc_task_torques of its action (n x nu), a row of NaN for an action that is not
+ * finite (its step then fails alone); and uc_task_torques_vjp of each row */
+void uc_task_torques_n(const ucTask* t, size_t n, int nu, const double* action, double* u);
+void uc_task_torques_vjp_n(const ucTask* t, size_t n, int nu, const double* action,
+                           const double* gu, double* ga);
 
 /* Assembles k states x (k x 22), each with its env's model: env idx[j]
  * (NULL: j) with the loops closed (uc_assemble, x0 = y0 = 0) at the free

@@ -312,45 +312,13 @@ static XLA_FFI_Error* vjp_handler(XLA_FFI_CallFrame* f)
 
 /* ---- the task ---- */
 
-/* The task of the attribute "task", the float64 array unicycle/jax.py makes of an env's
- * options: kind, normalized, limit (6), obs_high (13), fall_roll, fall_pitch,
- * effort_weight, speed_scale, heading_scale; -1 unless it is one uc_task_check passes */
-enum { TASK_ATTR = 26 };
+/* the task of the attribute "task", the float64 array of UC_TASK_VECTOR numbers
+ * unicycle/jax.py makes of an env's options (uc_task_from_vector); -1 unless it is one */
 static int task_of(const XLA_FFI_CallFrame* f, int nu, ucTask* t)
 {
   const XLA_FFI_Array* a = attr(f, "task", XLA_FFI_AttrType_ARRAY);
-  if (!a || a->dtype != XLA_FFI_DataType_F64 || a->size != TASK_ATTR) return -1;
-  const double* v = a->data;
-  memset(t, 0, sizeof *t);
-  t->kind = v[0] == 1 ? UC_TASK_RIDE : UC_TASK_BALANCE;
-  t->nobs = t->kind == UC_TASK_RIDE ? UC_TASK_NOBS_RIDE : UC_TASK_NOBS_BALANCE;
-  t->normalized = v[1] != 0;
-  memcpy(t->limit, v + 2, sizeof t->limit);
-  memcpy(t->obs_high, v + 8, sizeof t->obs_high);
-  t->fall_roll = v[21], t->fall_pitch = v[22], t->effort_weight = v[23];
-  t->speed_scale = v[24], t->heading_scale = v[25];
-  return (v[0] == 0 || v[0] == 1) && uc_task_check(t, nu) == UC_OK ? 0 : -1;
-}
-
-/* the 22-state the task reads of a 12-state: the coordinates and rates it observes (the
- * legs' angles, which it does not read, zero) */
-static void task_state(const double* s, double* x)
-{
-  memset(x, 0, sizeof(double) * UC_NX);
-  double* qd = x + UC_NQ;
-  for (int k = 0; k < 6; k++) x[k] = s[k]; /* x0, y0, psi, alpha, gamma, beta */
-  x[UC_ETA] = s[6];
-  qd[UC_PSI] = s[7], qd[UC_ALPHA] = s[8], qd[UC_GAMMA] = s[9], qd[UC_BETA] = s[10];
-  qd[UC_ETA] = s[11];
-}
-
-/* the model the task reads: the parameters (the wheel radius) */
-static ucModel task_model(const double* params)
-{
-  ucModel m;
-  memset(&m, 0, sizeof m);
-  memcpy(&m.p, params, sizeof m.p);
-  return m;
+  if (!a || a->dtype != XLA_FFI_DataType_F64 || a->size != UC_TASK_VECTOR) return -1;
+  return uc_task_from_vector(t, a->data, nu) == UC_OK ? 0 : -1;
 }
 
 /* the opening of a task call: the frame checked, the envs n (of its first operand, of
@@ -369,77 +337,44 @@ static int task_call(XLA_FFI_CallFrame* f, int nargs, int nrets, int nu_arg, int
   return 1;
 }
 
-/* (s, u, command, params, status) -> (obs float32, reward, fallen int32): the C task
- * kernel's (uc_task_observe without noise, uc_task_reward, uc_task_fallen) of each env */
-static XLA_FFI_Error* task_handler(XLA_FFI_CallFrame* f)
+/* (s, u, command, params, status) -> (obs float32, reward, fallen int32): uc_task_states;
+ * with vjp, (s, u, command, params, g_obs float32, g_reward) -> (gs, gu):
+ * uc_task_states_vjp */
+static XLA_FFI_Error* task_states_call(XLA_FFI_CallFrame* f, int vjp)
 {
   XLA_FFI_Error* err;
   int64_t n;
   int nu;
   ucTask t;
-  if (task_call(f, 5, 3, 1, &n, &nu, &t, &err)) return err;
-  const double* s = rows(f->args.args[0], n, UC_NS, XLA_FFI_DataType_F64);
-  const double* u = rows(f->args.args[1], n, nu, XLA_FFI_DataType_F64);
-  const double* c = rows(f->args.args[2], n, UC_TASK_NCMD, XLA_FFI_DataType_F64);
-  const double* p = rows(f->args.args[3], n, UC_NPARAM, XLA_FFI_DataType_F64);
-  const int32_t* st = rows(f->args.args[4], n, 0, XLA_FFI_DataType_S32);
-  float* obs = rows(f->rets.rets[0], n, t.nobs, XLA_FFI_DataType_F32);
-  double* r = rows(f->rets.rets[1], n, 0, XLA_FFI_DataType_F64);
-  int32_t* fallen = rows(f->rets.rets[2], n, 0, XLA_FFI_DataType_S32);
-  if (!s || !u || !c || !p || !st || !obs || !r || !fallen)
-    return wrong_shapes(f, "unicycle: expected s (..., 12), u (..., nu), command (..., 2), "
-                           "params (..., 37), status (...) with the same envs");
-  for (int64_t i = 0; i < n; i++) {
-    double x[UC_NX];
-    task_state(s + i * UC_NS, x);
-    ucModel m = task_model(p + i * UC_NPARAM);
-    const double* ci = c + i * UC_TASK_NCMD;
-    uc_task_observe(&t, &m, x, ci, NULL, obs + i * t.nobs);
-    r[i] = uc_task_reward(&t, &m, x, u + i * nu, nu, ci);
-    fallen[i] = uc_task_fallen(&t, x, st[i]);
-  }
-  return NULL;
-}
-
-/* (s, u, command, params, g_obs float32, g_reward) -> (gs, gu): uc_task_vjp of each env */
-static XLA_FFI_Error* task_vjp_handler(XLA_FFI_CallFrame* f)
-{
-  XLA_FFI_Error* err;
-  int64_t n;
-  int nu;
-  ucTask t;
-  if (task_call(f, 6, 2, 1, &n, &nu, &t, &err)) return err;
-  const double* s = rows(f->args.args[0], n, UC_NS, XLA_FFI_DataType_F64);
-  const double* u = rows(f->args.args[1], n, nu, XLA_FFI_DataType_F64);
-  const double* c = rows(f->args.args[2], n, UC_TASK_NCMD, XLA_FFI_DataType_F64);
-  const double* p = rows(f->args.args[3], n, UC_NPARAM, XLA_FFI_DataType_F64);
-  const float* go = rows(f->args.args[4], n, t.nobs, XLA_FFI_DataType_F32);
-  const double* gr = rows(f->args.args[5], n, 0, XLA_FFI_DataType_F64);
-  double* gs = rows(f->rets.rets[0], n, UC_NS, XLA_FFI_DataType_F64);
-  double* gu = rows(f->rets.rets[1], n, nu, XLA_FFI_DataType_F64);
-  if (!s || !u || !c || !p || !go || !gr || !gs || !gu)
+  if (task_call(f, vjp ? 6 : 5, vjp ? 2 : 3, 1, &n, &nu, &t, &err)) return err;
+  void **in = f->args.args, **out = f->rets.rets;
+  const XLA_FFI_DataType F64 = XLA_FFI_DataType_F64, F32 = XLA_FFI_DataType_F32;
+  const double* s = rows(in[0], n, UC_NS, F64);
+  const double* u = rows(in[1], n, nu, F64);
+  const double* c = rows(in[2], n, UC_TASK_NCMD, F64);
+  const double* p = rows(in[3], n, UC_NPARAM, F64);
+  int ok = s && u && c && p;
+  if (vjp) {
+    const float* go = rows(in[4], n, t.nobs, F32);
+    const double* gr = rows(in[5], n, 0, F64);
+    double *gs = rows(out[0], n, UC_NS, F64), *gu = rows(out[1], n, nu, F64);
+    if (ok && go && gr && gs && gu)
+      return uc_task_states_vjp(&t, (size_t)n, s, u, nu, c, p, go, gr, gs, gu), NULL;
     return wrong_shapes(f, "unicycle: expected s (..., 12), u (..., nu), command (..., 2), "
                            "params (..., 37), g_obs (..., nobs), g_reward (...)");
-  for (int64_t i = 0; i < n; i++) {
-    double x[UC_NX], gx[UC_NX], g_obs[UC_TASK_MAX_OBS];
-    task_state(s + i * UC_NS, x);
-    ucModel m = task_model(p + i * UC_NPARAM);
-    for (int k = 0; k < t.nobs; k++) g_obs[k] = go[i * t.nobs + k];
-    uc_task_vjp(&t, &m, x, u + i * nu, nu, c + i * UC_TASK_NCMD, g_obs, gr[i], gx,
-                gu + i * nu);
-    const double* gqd = gx + UC_NQ;
-    double* o = gs + i * UC_NS;
-    for (int k = 0; k < 6; k++) o[k] = gx[k];
-    o[6] = gx[UC_ETA];
-    o[7] = gqd[UC_PSI], o[8] = gqd[UC_ALPHA], o[9] = gqd[UC_GAMMA], o[10] = gqd[UC_BETA];
-    o[11] = gqd[UC_ETA];
   }
-  return NULL;
+  const int32_t* st = rows(in[4], n, 0, XLA_FFI_DataType_S32);
+  float* obs = rows(out[0], n, t.nobs, F32);
+  double* r = rows(out[1], n, 0, F64);
+  int32_t* fallen = rows(out[2], n, 0, XLA_FFI_DataType_S32);
+  if (ok && st && obs && r && fallen)
+    return uc_task_states(&t, (size_t)n, s, u, nu, c, p, st, obs, r, fallen), NULL;
+  return wrong_shapes(f, "unicycle: expected s (..., 12), u (..., nu), command (..., 2), "
+                         "params (..., 37), status (...) with the same envs");
 }
 
-/* action (..., nu) -> torques (..., nu): uc_task_torques of each env, NaN for an env
- * whose action is not finite (its step then fails alone, status "nonfinite"); with vjp,
- * (action, gu) -> ga: uc_task_torques_vjp of each env */
+/* action (..., nu) -> torques (..., nu): uc_task_torques_n (NaN rows for actions that are
+ * not finite); with vjp, (action, gu) -> ga: uc_task_torques_vjp_n */
 static XLA_FFI_Error* torques_call(XLA_FFI_CallFrame* f, int vjp)
 {
   XLA_FFI_Error* err;
@@ -452,24 +387,16 @@ static XLA_FFI_Error* torques_call(XLA_FFI_CallFrame* f, int vjp)
   double* out = rows(f->rets.rets[0], n, nu, XLA_FFI_DataType_F64);
   if (!a || !out || (vjp && !gu))
     return wrong_shapes(f, "unicycle: expected float64 actions (and cotangents) (..., nu)");
-  for (int64_t i = 0; i < n; i++) {
-    if (vjp)
-      uc_task_torques_vjp(&t, nu, a + i * nu, gu + i * nu, out + i * nu);
-    else if (uc_task_torques(&t, nu, a + i * nu, out + i * nu) != UC_OK)
-      for (int k = 0; k < nu; k++) out[i * nu + k] = NAN;
-  }
+  if (vjp) uc_task_torques_vjp_n(&t, (size_t)n, nu, a, gu, out);
+  else uc_task_torques_n(&t, (size_t)n, nu, a, out);
   return NULL;
 }
 
-static XLA_FFI_Error* torques_handler(XLA_FFI_CallFrame* f)
-{
-  return torques_call(f, 0);
-}
-
-static XLA_FFI_Error* torques_vjp_handler(XLA_FFI_CallFrame* f)
-{
-  return torques_call(f, 1);
-}
+/* the handlers XLA calls: a plain function of the frame each */
+static XLA_FFI_Error* task_handler(XLA_FFI_CallFrame* f) { return task_states_call(f, 0); }
+static XLA_FFI_Error* task_vjp_handler(XLA_FFI_CallFrame* f) { return task_states_call(f, 1); }
+static XLA_FFI_Error* torques_handler(XLA_FFI_CallFrame* f) { return torques_call(f, 0); }
+static XLA_FFI_Error* torques_vjp_handler(XLA_FFI_CallFrame* f) { return torques_call(f, 1); }
 
 PyObject* ucp_jax_handlers(PyObject* self, PyObject* args)
 {

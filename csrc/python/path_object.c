@@ -67,56 +67,43 @@ static int finite_number(PyObject* v, const char* name, const char* what, double
 }
 
 /* ---- constructors ---- */
-static PyObject* Path_line(PyObject* cls, PyObject* args)
-{
-  double h, x, y;
-  if (!PyArg_ParseTuple(args, "ddd:line", &h, &x, &y)) return NULL;
-  ucPath p;
-  const char* why = NULL;
-  ucStatus st = uc_path_line(&p, h, x, y, &why);
-  return new_path((PyTypeObject*)cls, st, &p, why);
-}
+enum { LINE, CIRCLE, EIGHT, SPLINE };
 
-static PyObject* Path_circle(PyObject* cls, PyObject* args)
+/* Path.line(heading, x, y), .circle(radius, direction), .eight(radius), .spline(points,
+ * start_heading, through_origin): the core's refusal (why) a ValueError */
+static PyObject* construct(PyObject* cls, PyObject* args, int kind)
 {
-  double r;
-  int d;
-  if (!PyArg_ParseTuple(args, "di:circle", &r, &d)) return NULL;
-  ucPath p;
-  const char* why = NULL;
-  ucStatus st = uc_path_circle(&p, r, d, &why);
-  return new_path((PyTypeObject*)cls, st, &p, why);
-}
-
-static PyObject* Path_eight(PyObject* cls, PyObject* args)
-{
-  double r;
-  if (!PyArg_ParseTuple(args, "d:eight", &r)) return NULL;
-  ucPath p;
-  const char* why = NULL;
-  ucStatus st = uc_path_eight(&p, r, &why);
-  return new_path((PyTypeObject*)cls, st, &p, why);
-}
-
-static PyObject* Path_spline(PyObject* cls, PyObject* args)
-{
-  PyObject* obj;
-  double h;
-  int through;
-  if (!PyArg_ParseTuple(args, "Odp:spline", &obj, &h, &through)) return NULL;
-  PyArrayObject* a = ucp_array(obj, -1, 2, "points", 0);
-  if (!a) return NULL;
+  double v[3];
+  int i = 0;
+  PyObject* obj = NULL;
+  PyArrayObject* a = NULL;
+  if (!(kind == LINE ? PyArg_ParseTuple(args, "ddd:line", v, v + 1, v + 2)
+        : kind == CIRCLE ? PyArg_ParseTuple(args, "di:circle", v, &i)
+        : kind == EIGHT ? PyArg_ParseTuple(args, "d:eight", v)
+        : PyArg_ParseTuple(args, "Odp:spline", &obj, v, &i) &&
+              (a = ucp_array(obj, -1, 2, "points", 0))))
+    return NULL;
   ucPath p;
   const char* why = NULL;
   ucStatus st;
-  size_t k = (size_t)PyArray_DIM(a, 0);
-  const double* pts = PyArray_DATA(a);
-  Py_BEGIN_ALLOW_THREADS /* a long path's table: milliseconds */
-  st = uc_path_spline(&p, pts, k, h, through, &why);
-  Py_END_ALLOW_THREADS
-  Py_DECREF(a);
+  if (kind == SPLINE) {
+    size_t k = (size_t)PyArray_DIM(a, 0);
+    const double* pts = PyArray_DATA(a);
+    Py_BEGIN_ALLOW_THREADS /* a long path's table: milliseconds */
+    st = uc_path_spline(&p, pts, k, v[0], i, &why);
+    Py_END_ALLOW_THREADS
+    Py_DECREF(a);
+  } else {
+    st = kind == LINE ? uc_path_line(&p, v[0], v[1], v[2], &why)
+         : kind == CIRCLE ? uc_path_circle(&p, v[0], i, &why) : uc_path_eight(&p, v[0], &why);
+  }
   return new_path((PyTypeObject*)cls, st, &p, why);
 }
+
+static PyObject* Path_line(PyObject* cls, PyObject* args) { return construct(cls, args, LINE); }
+static PyObject* Path_circle(PyObject* cls, PyObject* args) { return construct(cls, args, CIRCLE); }
+static PyObject* Path_eight(PyObject* cls, PyObject* args) { return construct(cls, args, EIGHT); }
+static PyObject* Path_spline(PyObject* cls, PyObject* args) { return construct(cls, args, SPLINE); }
 
 /* ---- evaluation ---- */
 enum { WANT_XY = 1, WANT_H = 2, WANT_K = 4 };
@@ -138,15 +125,10 @@ static PyObject* evaluate(PathObject* self, PyObject* arg, int want)
       goto fail;
   double* o[3];
   for (int j = 0; j < 3; j++) o[j] = out[j] ? PyArray_DATA(out[j]) : NULL;
-  const double* sd = PyArray_DATA(s);
-  ucStatus st;
-  if (n >= UCP_PATH_NOGIL) {
-    Py_BEGIN_ALLOW_THREADS
-    st = uc_path_eval_n(&self->p, (size_t)n, sd, o[0], o[1], o[2], NULL);
-    Py_END_ALLOW_THREADS
-  } else {
-    st = uc_path_eval_n(&self->p, (size_t)n, sd, o[0], o[1], o[2], NULL);
-  }
+  /* a long array's evaluation without the GIL: milliseconds */
+  PyThreadState* ts = n >= UCP_PATH_NOGIL ? PyEval_SaveThread() : NULL;
+  ucStatus st = uc_path_eval_n(&self->p, (size_t)n, PyArray_DATA(s), o[0], o[1], o[2], NULL);
+  if (ts) PyEval_RestoreThread(ts);
   if (st != UC_OK) {
     PyErr_SetString(PyExc_ValueError, "s: expected finite arc lengths (m), got NaN or inf");
     goto fail;
@@ -180,8 +162,6 @@ static PyObject* Path_spline_at(PathObject* self, PyObject* args)
   PyObject* obj;
   int der = 0;
   if (!PyArg_ParseTuple(args, "O|i:spline_at", &obj, &der)) return NULL;
-  if (self->p.kind != UC_PATH_SPLINE || der < 0 || der > 2)
-    return PyErr_SetString(PyExc_ValueError, "der: expected 0, 1 or 2 on a spline path"), NULL;
   PyArrayObject* u = reals(obj, "u");
   if (!u) return NULL;
   int nd = PyArray_NDIM(u);
@@ -189,14 +169,9 @@ static PyObject* Path_spline_at(PathObject* self, PyObject* args)
   dims[0] = 2;
   if (nd) memcpy(dims + 1, PyArray_DIMS(u), sizeof(npy_intp) * (size_t)nd);
   PyArrayObject* out = (PyArrayObject*)PyArray_SimpleNew(nd + 1, dims, NPY_FLOAT64);
-  if (out) {
-    const double* ud = PyArray_DATA(u);
-    double* o = PyArray_DATA(out);
-    for (npy_intp i = 0; i < n; i++) {
-      double xy[2];
-      uc_path_spline_at(&self->p, ud[i], der, xy);
-      o[i] = xy[0], o[n + i] = xy[1];
-    }
+  if (out && uc_path_spline_at_n(&self->p, (size_t)n, PyArray_DATA(u), der, PyArray_DATA(out))) {
+    PyErr_SetString(PyExc_ValueError, "der: expected 0, 1 or 2 on a spline path");
+    Py_CLEAR(out);
   }
   Py_DECREF(u);
   return (PyObject*)out;
@@ -243,36 +218,30 @@ static int projection_args(PyObject* args, PyObject* kw, double* xy, int* hinted
   return 0;
 }
 
-static ucStatus project(PathObject* self, const double* xy, int hinted, double hint,
-                        double window, double* out)
+/* closest (all 0: s) or errors (all 1: (s, lateral error, heading)) of (xy, s_hint=None,
+ * window=1.0); self->evaluations counts the search's cost */
+static PyObject* project(PathObject* self, PyObject* args, PyObject* kw, int all)
 {
+  double xy[2], hint = 0, window, out[3];
+  int hinted;
+  if (projection_args(args, kw, xy, &hinted, &hint, &window)) return NULL;
   int64_t evals = 0;
   ucStatus st = uc_path_errors(&self->p, xy, hinted ? &hint : NULL, window, out, &evals);
   self->evaluations += evals;
   if (st != UC_OK)
-    PyErr_SetString(PyExc_ValueError, "window: expected a search span s_hint +- window of finite "
-                    "ends (m)");
-  return st;
+    return PyErr_SetString(PyExc_ValueError, "window: expected a search span s_hint +- window "
+                           "of finite ends (m)"), NULL;
+  return all ? Py_BuildValue("(ddd)", out[0], out[1], out[2]) : PyFloat_FromDouble(out[0]);
 }
 
 static PyObject* Path_closest(PathObject* self, PyObject* args, PyObject* kw)
 {
-  double xy[2], hint = 0, window, out[3];
-  int hinted;
-  if (projection_args(args, kw, xy, &hinted, &hint, &window) ||
-      project(self, xy, hinted, hint, window, out))
-    return NULL;
-  return PyFloat_FromDouble(out[0]);
+  return project(self, args, kw, 0);
 }
 
 static PyObject* Path_errors(PathObject* self, PyObject* args, PyObject* kw)
 {
-  double xy[2], hint = 0, window, out[3];
-  int hinted;
-  if (projection_args(args, kw, xy, &hinted, &hint, &window) ||
-      project(self, xy, hinted, hint, window, out))
-    return NULL;
-  return Py_BuildValue("(ddd)", out[0], out[1], out[2]);
+  return project(self, args, kw, 1);
 }
 
 /* ---- the spline's arrays (read-only views kept alive by the path) ---- */

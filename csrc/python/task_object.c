@@ -200,17 +200,16 @@ static ucStatus f_reset(ucpCall* c)
  * (it and the rows after it left as they were) */
 static ucStatus f_set_paths(ucpCall* c)
 {
-  if (!T->d.paths)
-    return PyErr_SetString(PyExc_ValueError, "set_paths: not a path task"), UC_ERR_ARGUMENT;
-  for (size_t i = 0; i < T->d.n; i++) {
-    ucStatus st = uc_task_set_path(&T->t, &T->d, i, c->in[0] + i * UC_TASK_PATH_PARAMS);
-    if (st == UC_ERR_ARGUMENT)
-      return PyErr_Format(PyExc_ValueError, "params[%zu]: expected a kind -1, 0, 1 or 2, a "
-                          "radius in (0, %g] m, a side +-1 and a finite shift and length",
-                          i, UC_PATH_MAX_RADIUS), st;
-    if (st != UC_OK) return ucp_raise(st, "set_paths"), st;
-  }
-  return UC_OK;
+  size_t bad;
+  ucStatus st = uc_task_set_paths(&T->t, &T->d, c->in[0], &bad);
+  if (st == UC_ERR_ARGUMENT && !T->d.paths)
+    PyErr_SetString(PyExc_ValueError, "set_paths: not a path task");
+  else if (st == UC_ERR_ARGUMENT)
+    PyErr_Format(PyExc_ValueError, "params[%zu]: expected a kind -1, 0, 1 or 2, a radius in "
+                 "(0, %g] m, a side +-1 and a finite shift and length", bad, UC_PATH_MAX_RADIUS);
+  else if (st != UC_OK)
+    ucp_raise(st, "set_paths");
+  return st;
 }
 #undef T
 #undef B
