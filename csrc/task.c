@@ -56,15 +56,16 @@ ucStatus uc_task_data_init(ucTaskData* d, const ucTask* t, size_t n, int nu)
   }
   d->n = n;
   if (t->kind == UC_TASK_PATH) {
+    /* one block for the per-env numbers: path_params, then arc, lateral and kmax */
     d->paths = calloc(n, sizeof *d->paths);
-    d->path_params = calloc(n, UC_TASK_PATH_PARAMS * sizeof(double));
-    d->arc = calloc(n, sizeof(double));
-    d->lateral = calloc(n, sizeof(double));
-    d->kmax = calloc(n, sizeof(double));
-    if (!d->paths || !d->path_params || !d->arc || !d->lateral || !d->kmax) {
+    d->path_params = calloc(n, (UC_TASK_PATH_PARAMS + 3) * sizeof(double));
+    if (!d->paths || !d->path_params) {
       uc_task_data_free(d);
       return UC_ERR_MEMORY;
     }
+    d->arc = d->path_params + n * UC_TASK_PATH_PARAMS;
+    d->lateral = d->arc + n;
+    d->kmax = d->lateral + n;
     /* until its first reset, an env follows the line along +x (it owns nothing) */
     const double line[UC_TASK_PATH_PARAMS] = {-1.0, 0.0, 0.0, 0.0, 0.0};
     for (size_t i = 0; i < n; i++) uc_task_set_path(t, d, i, line);
@@ -80,10 +81,7 @@ void uc_task_data_free(ucTaskData* d)
   if (d->paths)
     for (size_t i = 0; i < d->n; i++) uc_path_free(d->paths + i);
   free(d->paths);
-  free(d->path_params);
-  free(d->arc);
-  free(d->lateral);
-  free(d->kmax);
+  free(d->path_params); /* and arc, lateral, kmax: one block */
   memset(d, 0, sizeof *d);
 }
 

@@ -551,7 +551,8 @@ typedef struct ucTaskData {
                      * UC_TASK_SEGMENTS each); NULL for the other kinds */
   /* the path task's (NULL for the other kinds): each env's path (a line along +x until
    * its first reset), its parameters (n x UC_TASK_PATH_PARAMS), the arc length of the
-   * closest point and the signed lateral error there (m) */
+   * closest point and the signed lateral error there (m); arc, lateral and kmax live in
+ * path_params' allocation, after its rows */
   ucPath* paths;
   double *path_params, *arc, *lateral;
   double* kmax; /* a bound on each path's |curvature| (uc_path_near's) */

@@ -202,30 +202,40 @@ static inline void UCL_FN(task_store_obs)(float* obs, int nobs, int k, const ucl
       obs[(size_t)l * (size_t)nobs + (size_t)j] = (float)UCL_LANE(ov[j], l);
 }
 
-/* the rewards, steps and end flags of a whole group of consecutive envs i0 ..
- * i0 + UCL_W - 1 (the per-env loop below, as vectors): r the rewards. A fall
- * is a nonzero status: the batch's step tested the tilt (step.c), with the
- * task's limits (uc_task_step sets them) */
-static inline void UCL_FN(task_flags)(const uciTaskOut* o, size_t i0, ucl_d r)
+/* the rewards, steps and end flags of lanes 0 .. k-1, envs i0 .. i0 + k - 1: r the
+ * rewards. A reset env: steps 0, reward 0, neither flag; else a fall is a nonzero status
+ * (the batch's step tested the tilt, step.c, with the task's limits: uc_task_step sets
+ * them) and a time-out steps >= max_steps. A whole group loads and stores its steps and
+ * rewards at once; the lanes of a partial one beyond k are neither read nor written */
+static inline void UCL_FN(task_flags)(const uciTaskOut* o, size_t i0, int k, ucl_d r)
 {
   const ucTask* t = o->t;
   const ucl_i none = (ucl_i){0}, all = none - 1;
-  ucl_i keep = all, st = none, steps;
+  ucl_i keep = all, st = none, steps = none;
   if (o->reset) { /* all ones unless reset; the flags compared as doubles (exact): clang 14
                    * cannot select the 8-lane integer compare it makes of the bytes */
-    ucl_d r = UCL_SPLAT(0.0);
-    for (int l = 0; l < UCL_W; l++) UCL_LANE_SET(r, l, (double)o->reset[i0 + (size_t)l]);
-    keep = UCL_TRUE(r == 0.0);
+    ucl_d z = UCL_SPLAT(0.0);
+    for (int l = 0; l < k; l++) UCL_LANE_SET(z, l, (double)o->reset[i0 + (size_t)l]);
+    keep = UCL_TRUE(z == 0.0);
   }
-  for (int l = 0; l < UCL_W; l++) UCL_LANE_SET(st, l, o->b->status[i0 + (size_t)l]);
-  memcpy(&steps, o->d->steps + i0, sizeof steps);
+  for (int l = 0; l < k; l++) UCL_LANE_SET(st, l, o->b->status[i0 + (size_t)l]);
+  if (k == UCL_W) memcpy(&steps, o->d->steps + i0, sizeof steps);
+  else
+    for (int l = 0; l < k; l++) UCL_LANE_SET(steps, l, o->d->steps[i0 + (size_t)l]);
   steps = UCL_SELI(keep, steps + 1, none);
-  memcpy(o->d->steps + i0, &steps, sizeof steps);
   r = UCL_SEL(keep, r, UCL_SPLAT(0.0));
-  memcpy(o->reward + i0, &r, sizeof r);
+  if (k == UCL_W) {
+    memcpy(o->d->steps + i0, &steps, sizeof steps);
+    memcpy(o->reward + i0, &r, sizeof r);
+  } else {
+    for (int l = 0; l < k; l++) {
+      o->d->steps[i0 + (size_t)l] = UCL_LANE(steps, l);
+      o->reward[i0 + (size_t)l] = UCL_LANE(r, l);
+    }
+  }
   ucl_i term = keep & UCL_TRUE(st != UC_OK);
   ucl_i trunc = keep & (t->max_steps > 0 ? UCL_TRUE(steps >= t->max_steps) : none);
-  for (int l = 0; l < UCL_W; l++) {
+  for (int l = 0; l < k; l++) {
     o->terminated[i0 + (size_t)l] = (uint8_t)(UCL_LANE(term, l) & 1);
     o->truncated[i0 + (size_t)l] = (uint8_t)(UCL_LANE(trunc, l) & 1);
   }
@@ -268,21 +278,7 @@ void UCL_FN(task_finish)(const uciTaskOut* o, size_t lo, size_t hi)
       UCL_FN(task_finish_obs)(t, ov, o->noise ? nz : NULL);
       UCL_FN(task_store_obs)(o->obs + i0 * (size_t)nobs, nobs, k, ov);
     }
-    /* a reset env: steps 0, reward 0, neither flag; else a fall is a nonzero
-     * status (task_flags) */
-    if (k == UCL_W) {
-      UCL_FN(task_flags)(o, i0, r);
-      continue;
-    }
-    for (int l = 0; l < k; l++) {
-      size_t i = i0 + (size_t)l;
-      int keep = !(o->reset && o->reset[i]);
-      int64_t steps = keep ? o->d->steps[i] + 1 : 0;
-      o->d->steps[i] = steps;
-      o->reward[i] = keep ? UCL_LANE(r, l) : 0.0;
-      o->terminated[i] = (uint8_t)(keep & (b->status[i] != UC_OK));
-      o->truncated[i] = (uint8_t)(keep & (t->max_steps > 0) & (steps >= t->max_steps));
-    }
+    UCL_FN(task_flags)(o, i0, k, r);
   }
 }
 

@@ -1017,6 +1017,34 @@ static int within(double v, double lo, double hi)
   return isfinite(v) && v >= lo - eps && v <= hi + eps;
 }
 
+/* the options both task sections hold fixed: torque limits of 10 N m, wide observation
+ * bounds, falls at 0.5 rad, Ride's scales, a little initial noise */
+static ucTask task_base(ucTaskKind kind, int nobs)
+{
+  ucTask t;
+  memset(&t, 0, sizeof t);
+  t.kind = kind, t.nobs = nobs;
+  for (int k = 0; k < 6; k++) t.limit[k] = 10.0;
+  for (int k = 0; k < UC_TASK_MAX_OBS; k++) t.obs_high[k] = 50.0;
+  t.fall_roll = t.fall_pitch = 0.5, t.speed_scale = 2.0, t.heading_scale = 1.0;
+  t.init_noise = 0.01;
+  return t;
+}
+
+/* uc_task_check accepts t exactly when ok; then 1..9 envs (the input's next byte): a
+ * one-thread batch at dt 1e-2 and t's data for it (0, nothing made, when not ok) */
+static size_t task_envs(Reader* r, const ucTask* t, int ok, ucBatch* b, ucTaskData* d)
+{
+  REQUIRE((uc_task_check(t, 4) == UC_OK) == ok);
+  if (!ok) return 0;
+  const size_t n = 1 + rd_u8(r) % 9;
+  ucBatchDef def = uc_default_batch_def();
+  def.n = n, def.dt = 1e-2, def.threads = 1;
+  REQUIRE(uc_batch_init(b, &def, NULL) == UC_OK);
+  REQUIRE(uc_task_data_init(d, t, n, b->nu) == UC_OK);
+  return n;
+}
+
 /* RideCommands under hostile configs (NaN, inf, huge, reversed segment, ramp, probability,
  * command ranges): uc_task_check accepts exactly the documented ones; then the schedules
  * drawn from the input are ordered and in their ranges, and each step gives every env not
@@ -1024,13 +1052,7 @@ static int within(double v, double lo, double hi)
 static void check_task_schedule(Reader* r)
 {
   enum { K = UC_TASK_SEGMENTS };
-  ucTask t;
-  memset(&t, 0, sizeof t);
-  t.kind = UC_TASK_RIDE_COMMANDS, t.nobs = UC_TASK_NOBS_RIDE;
-  for (int k = 0; k < 6; k++) t.limit[k] = 10.0;
-  for (int k = 0; k < UC_TASK_MAX_OBS; k++) t.obs_high[k] = 50.0;
-  t.fall_roll = t.fall_pitch = 0.5, t.speed_scale = 2.0, t.heading_scale = 1.0;
-  t.init_noise = 0.01;
+  ucTask t = task_base(UC_TASK_RIDE_COMMANDS, UC_TASK_NOBS_RIDE);
   t.segment[0] = rd_value(r, 2.0), t.segment[1] = rd_value(r, 4.0);
   t.ramp[0] = rd_value(r, 1.0), t.ramp[1] = rd_value(r, 3.0);
   t.ramp_probability = rd_value(r, 1.0);
@@ -1039,15 +1061,10 @@ static void check_task_schedule(Reader* r)
   int ok = sg[0] > 0 && sg[0] <= sg[1] && sg[1] <= UC_TASK_MAX_SEGMENT && rp[0] >= 0 &&
            rp[0] <= rp[1] && isfinite(rp[1]) && t.ramp_probability >= 0 &&
            t.ramp_probability <= 1 && finite(c, 4) && c[0] <= c[1] && c[2] <= c[3];
-  REQUIRE((uc_task_check(&t, 4) == UC_OK) == ok);
-  if (!ok) return;
-  const size_t n = 1 + rd_u8(r) % 9;
   ucBatch b;
-  ucBatchDef def = uc_default_batch_def();
-  def.n = n, def.dt = 1e-2, def.threads = 1;
-  REQUIRE(uc_batch_init(&b, &def, NULL) == UC_OK);
   ucTaskData d;
-  REQUIRE(uc_task_data_init(&d, &t, n, b.nu) == UC_OK);
+  const size_t n = task_envs(r, &t, ok, &b, &d);
+  if (!n) return;
   for (size_t i = 0; i < n; i++) {
     REQUIRE(uc_task_reset(&t, &b, &d, i, (ucUniform){reader_next, r, NULL}, 0) == UC_OK);
     const double* s = d.schedule + i * UC_TASK_SCHEDULE;
@@ -1102,13 +1119,7 @@ static uint32_t reader_raw32(void* state)
  * parameters are no draw's, the env's path left as it was */
 static void check_task_path(Reader* r)
 {
-  ucTask t;
-  memset(&t, 0, sizeof t);
-  t.kind = UC_TASK_PATH, t.nobs = UC_TASK_NOBS_PATH;
-  for (int k = 0; k < 6; k++) t.limit[k] = 10.0;
-  for (int k = 0; k < UC_TASK_MAX_OBS; k++) t.obs_high[k] = 50.0;
-  t.fall_roll = t.fall_pitch = 0.5, t.speed_scale = 2.0, t.heading_scale = 1.0;
-  t.init_noise = 0.01;
+  ucTask t = task_base(UC_TASK_PATH, UC_TASK_NOBS_PATH);
   t.radius_range[0] = rd_value(r, 1.5), t.radius_range[1] = rd_value(r, 3.0);
   t.lane_shift[0] = rd_value(r, 0.5), t.lane_shift[1] = rd_value(r, 1.0);
   t.off_path = rd_value(r, 1.0), t.cross_track_weight = rd_value(r, 0.25);
@@ -1120,15 +1131,10 @@ static void check_task_path(Reader* r)
            isfinite(t.cross_track_weight) && t.cross_track_weight >= 0 && pv[0] >= 0 &&
            pv[0] <= 100 && pv[1] >= 0 && pv[1] <= 100 && isfinite(c[0]) && isfinite(c[1]) &&
            c[0] <= c[1];
-  REQUIRE((uc_task_check(&t, 4) == UC_OK) == ok);
-  if (!ok) return;
-  const size_t n = 1 + rd_u8(r) % 9;
   ucBatch b;
-  ucBatchDef def = uc_default_batch_def();
-  def.n = n, def.dt = 1e-2, def.threads = 1;
-  REQUIRE(uc_batch_init(&b, &def, NULL) == UC_OK);
   ucTaskData d;
-  REQUIRE(uc_task_data_init(&d, &t, n, b.nu) == UC_OK);
+  const size_t n = task_envs(r, &t, ok, &b, &d);
+  if (!n) return;
   for (size_t i = 0; i < n; i++) {
     REQUIRE(uc_task_reset(&t, &b, &d, i, (ucUniform){reader_next, r, reader_raw32}, 0) == UC_OK);
     const double* q = d.path_params + i * UC_TASK_PATH_PARAMS;
