@@ -42,6 +42,23 @@ ucStatus uc_task_check(const ucTask* t, int nu)
   return UC_OK;
 }
 
+ucTask uc_task_default(ucTaskKind kind)
+{
+  ucTask t = {.kind = kind, .effort_weight = 0.05, .speed_scale = 2.0, .heading_scale = 1.0,
+              .segment = {2.0, 4.0}, .ramp = {1.0, 3.0}, .ramp_probability = 0.5,
+              .radius_range = {1.5, 3.0}, .lane_shift = {0.5, 1.0}, .off_path = 1.0,
+              .cross_track_weight = 0.25, .preview = {0.5, 1.0}};
+  t.nobs = kind == UC_TASK_BALANCE ? UC_TASK_NOBS_BALANCE
+           : kind == UC_TASK_RIDE || kind == UC_TASK_RIDE_COMMANDS ? UC_TASK_NOBS_RIDE
+           : kind == UC_TASK_PATH ? UC_TASK_NOBS_PATH : 0;
+  return t;
+}
+
+int uc_task_noise_size(const ucTask* t)
+{
+  return t->kind == UC_TASK_PATH ? UC_TASK_NOBS_RIDE : t->nobs;
+}
+
 ucStatus uc_task_data_init(ucTaskData* d, const ucTask* t, size_t n, int nu)
 {
   memset(d, 0, sizeof *d);
@@ -124,7 +141,7 @@ void uc_task_observe_all(const ucTask* t, const ucBatch* b, const ucTaskData* d,
                          const double* noise, float* obs)
 {
   const int path = t->kind == UC_TASK_PATH && d->paths;
-  const size_t nz = path ? UC_TASK_NOBS_RIDE : (size_t)t->nobs; /* no noise on the path's */
+  const size_t nz = (size_t)uc_task_noise_size(t);
   for (size_t i = 0; i < b->n; i++) {
     float* o = obs + i * (size_t)t->nobs;
     uc_task_observe(t, uci_model_of(b, i), b->x + i * UC_NX, d->command + i * UC_TASK_NCMD,

@@ -564,6 +564,14 @@ typedef struct ucTaskData {
  * 0 < segment lo <= hi <= UC_TASK_MAX_SEGMENT, 0 <= ramp lo <= hi finite,
  * ramp_probability in [0, 1], command ranges lo <= hi */
 ucStatus uc_task_check(const ucTask* t, int nu);
+/* The options a Task(...) leaves out (docs/api.md): effort_weight 0.05, speed_scale 2,
+ * heading_scale 1, segment (2, 4) s, ramp (1, 3) s, ramp_probability 0.5, radius_range
+ * (1.5, 3) m, lane_shift (0.5, 1) m, off_path 1 m, cross_track_weight 0.25, preview (0.5, 1)
+ * m; of kind `kind` with its nobs (0 for a kind that is none of the four); the rest 0 */
+ucTask uc_task_default(ucTaskKind kind);
+/* the noise one observation adds (n x this in uc_task_step and uc_task_observe_all): nobs,
+ * the path task's first UC_TASK_NOBS_RIDE (its four of the path carry none) */
+int uc_task_noise_size(const ucTask* t);
 /* The per-env state of task t (its kind: RideCommands holds a schedule) for n envs:
  * UC_ERR_ARGUMENT for n = 0 or nu outside 1..6, UC_ERR_MEMORY when allocation fails */
 ucStatus uc_task_data_init(ucTaskData* d, const ucTask* t, size_t n, int nu);

@@ -26,8 +26,11 @@
  * numbers) or ValueError (shape; NaN/inf with UCP_FINITE) naming `name`.
  * UCP_ACTIONS: the envs' convention, bools accepted, every refusal a ValueError.
  * UCP_BOOL, UCP_INDEX: a bool or an int64 array instead (of bools, of integers).
- * UCP_KEEP32: a float32 array stays float32 (the others become float64). */
-enum { UCP_FINITE = 1, UCP_ACTIONS = 2, UCP_BOOL = 4, UCP_INDEX = 8, UCP_KEEP32 = 16 };
+ * UCP_KEEP32: a float32 array stays float32 (the others become float64).
+ * UCP_ANYSHAPE: any shape (rows and cols unread), bools taken as 0 and 1 (numpy.asarray(obj,
+ * float64)): the paths' arguments */
+enum { UCP_FINITE = 1, UCP_ACTIONS = 2, UCP_BOOL = 4, UCP_INDEX = 8, UCP_KEEP32 = 16,
+       UCP_ANYSHAPE = 32 };
 PyArrayObject* ucp_array(PyObject* obj, npy_intp rows, npy_intp cols, const char* name,
                          int flags);
 /* n doubles of obj (exactly n; flags as ucp_array) copied to out, a float32 or

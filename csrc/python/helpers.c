@@ -41,7 +41,8 @@ PyArrayObject* ucp_array(PyObject* obj, npy_intp rows, npy_intp cols, const char
   } else {
     int t = PyArray_TYPE(raw);
     int real = (PyTypeNum_ISINTEGER(t) || PyTypeNum_ISFLOAT(t) ||
-                (flags & UCP_ACTIONS && PyTypeNum_ISBOOL(t))) && !PyTypeNum_ISCOMPLEX(t);
+                (flags & (UCP_ACTIONS | UCP_ANYSHAPE) && PyTypeNum_ISBOOL(t))) &&
+               !PyTypeNum_ISCOMPLEX(t);
     if (to == NPY_BOOL ? !PyTypeNum_ISBOOL(t) : to == NPY_INT64 ? !PyTypeNum_ISINTEGER(t) : !real) {
       PyErr_Format(type_error, "%s: expected %s, got dtype %s", name,
                    to == NPY_BOOL ? "a bool array" : to == NPY_INT64 ? "integer indices"
@@ -57,9 +58,10 @@ PyArrayObject* ucp_array(PyObject* obj, npy_intp rows, npy_intp cols, const char
     Py_DECREF(raw);
     if (!arr) return NULL;
   }
-  if (cols ? PyArray_NDIM(arr) != 2 || (rows >= 0 && PyArray_DIM(arr, 0) != rows) ||
-                 PyArray_DIM(arr, 1) != cols
-           : PyArray_NDIM(arr) != 1 || (rows >= 0 && PyArray_DIM(arr, 0) != rows)) {
+  if (!(flags & UCP_ANYSHAPE) &&
+      (cols ? PyArray_NDIM(arr) != 2 || (rows >= 0 && PyArray_DIM(arr, 0) != rows) ||
+                  PyArray_DIM(arr, 1) != cols
+            : PyArray_NDIM(arr) != 1 || (rows >= 0 && PyArray_DIM(arr, 0) != rows))) {
     char want[24] = "n", tail[24] = ","; /* (rows, cols) or (rows,); rows < 0: n */
     if (rows >= 0) snprintf(want, sizeof want, "%zd", (Py_ssize_t)rows);
     if (cols) snprintf(tail, sizeof tail, ", %zd", (Py_ssize_t)cols);

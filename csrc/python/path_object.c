@@ -35,21 +35,6 @@ static PyObject* new_path(PyTypeObject* type, ucStatus st, const ucPath* p, cons
   return (PyObject*)self;
 }
 
-/* v as float64 (numpy.asarray(v, float64)), a TypeError naming `name` when it is not real
- * numbers; a new reference */
-static PyArrayObject* reals(PyObject* v, const char* name)
-{
-  if (PyUnicode_Check(v) || PyBytes_Check(v))
-    return PyErr_Format(PyExc_TypeError, "%s: expected real numbers, got %R", name, v), NULL;
-  PyArrayObject* a = (PyArrayObject*)PyArray_FROM_OTF(v, NPY_FLOAT64,
-                                                      NPY_ARRAY_IN_ARRAY | NPY_ARRAY_FORCECAST);
-  if (!a && (PyErr_ExceptionMatches(PyExc_TypeError) || PyErr_ExceptionMatches(PyExc_ValueError))) {
-    PyErr_Clear();
-    PyErr_Format(PyExc_TypeError, "%s: expected real numbers, got %s", name, Py_TYPE(v)->tp_name);
-  }
-  return a;
-}
-
 /* a finite float (Python's float(v), bools and strings refused), else -1 with the error */
 static int finite_number(PyObject* v, const char* name, const char* what, double* out)
 {
@@ -106,13 +91,13 @@ static PyObject* Path_eight(PyObject* cls, PyObject* args) { return construct(cl
 static PyObject* Path_spline(PyObject* cls, PyObject* args) { return construct(cls, args, SPLINE); }
 
 /* ---- evaluation ---- */
-enum { WANT_XY = 1, WANT_H = 2, WANT_K = 4 };
+enum { WANT_XY = 1, WANT_H = 2, WANT_K = 4, WANT_ALL = 7 };
 
 /* the wanted outputs at the arc lengths s (any shape): a point adds a last axis of 2; a
  * 0-d s gives numpy scalars (a (2,) point); one output alone, else the tuple */
 static PyObject* evaluate(PathObject* self, PyObject* arg, int want)
 {
-  PyArrayObject* s = reals(arg, "s");
+  PyArrayObject* s = ucp_array(arg, 0, 0, "s", UCP_ANYSHAPE);
   if (!s) return NULL;
   int nd = PyArray_NDIM(s);
   npy_intp dims[NPY_MAXDIMS + 1], n = PyArray_SIZE(s);
@@ -134,24 +119,16 @@ static PyObject* evaluate(PathObject* self, PyObject* arg, int want)
     goto fail;
   }
   Py_DECREF(s);
-  PyObject* r[3];
-  int m = 0;
-  for (int j = 0; j < 3; j++)
-    if (out[j]) r[m++] = PyArray_Return(out[j]);
-  if (m == 1) return r[0];
-  PyObject* t = PyTuple_New(m);
-  for (int j = 0; j < m; j++) {
-    if (t) PyTuple_SET_ITEM(t, j, r[j]);
-    else Py_XDECREF(r[j]);
-  }
-  return t;
+  if (want != WANT_ALL) return PyArray_Return(out[want == WANT_XY ? 0 : want == WANT_H ? 1 : 2]);
+  return Py_BuildValue("(NNN)", PyArray_Return(out[0]), PyArray_Return(out[1]),
+                       PyArray_Return(out[2]));
 fail:
   Py_DECREF(s);
   for (int j = 0; j < 3; j++) Py_XDECREF(out[j]);
   return NULL;
 }
 
-static PyObject* Path_eval(PathObject* self, PyObject* s) { return evaluate(self, s, 7); }
+static PyObject* Path_eval(PathObject* self, PyObject* s) { return evaluate(self, s, WANT_ALL); }
 static PyObject* Path_point(PathObject* self, PyObject* s) { return evaluate(self, s, WANT_XY); }
 static PyObject* Path_heading(PathObject* self, PyObject* s) { return evaluate(self, s, WANT_H); }
 static PyObject* Path_curvature(PathObject* self, PyObject* s) { return evaluate(self, s, WANT_K); }
@@ -162,7 +139,7 @@ static PyObject* Path_spline_at(PathObject* self, PyObject* args)
   PyObject* obj;
   int der = 0;
   if (!PyArg_ParseTuple(args, "O|i:spline_at", &obj, &der)) return NULL;
-  PyArrayObject* u = reals(obj, "u");
+  PyArrayObject* u = ucp_array(obj, 0, 0, "u", UCP_ANYSHAPE);
   if (!u) return NULL;
   int nd = PyArray_NDIM(u);
   npy_intp dims[NPY_MAXDIMS + 1], n = PyArray_SIZE(u);
@@ -181,7 +158,7 @@ static PyObject* Path_spline_at(PathObject* self, PyObject* args)
 /* xy as paths.py's _point takes it: (2,), (1, 2) or (2, 1), finite */
 static int point_of(PyObject* obj, double* xy)
 {
-  PyArrayObject* a = reals(obj, "xy");
+  PyArrayObject* a = ucp_array(obj, 0, 0, "xy", UCP_ANYSHAPE);
   if (!a) return -1;
   int nd = PyArray_NDIM(a);
   const npy_intp* d = PyArray_DIMS(a);

@@ -35,10 +35,7 @@ static int Task_init(TaskObject* self, PyObject* args, PyObject* kw)
            *oshift = NULL, *oprev = NULL;
   int kind;
   long long max_steps = 0;
-  ucTask t = {.effort_weight = 0.05, .speed_scale = 2.0, .heading_scale = 1.0,
-              .segment = {2.0, 4.0}, .ramp = {1.0, 3.0}, .ramp_probability = 0.5,
-              .radius_range = {1.5, 3.0}, .lane_shift = {0.5, 1.0}, .off_path = 1.0,
-              .cross_track_weight = 0.25, .preview = {0.5, 1.0}};
+  ucTask t = uc_task_default(UC_TASK_BALANCE); /* its kind and nobs set once parsed */
   if (!PyArg_ParseTupleAndKeywords(args, kw, "O!iOOdd|dddpLddpOOOdOOddO:Task", kwlist,
                                    ucp_batch_type, &ob, &kind, &olim, &ohigh, &t.fall_roll,
                                    &t.fall_pitch, &t.effort_weight, &t.speed_scale,
@@ -57,15 +54,13 @@ static int Task_init(TaskObject* self, PyObject* args, PyObject* kw)
   if (self->batch)
     return PyErr_SetString(PyExc_RuntimeError, "Task: already initialized"), -1;
   if (ucp_batch_ready(b)) return -1;
-  t.kind = (ucTaskKind)kind; /* uc_task_check refuses a kind other than these four */
-  t.nobs = kind == UC_TASK_PATH ? UC_TASK_NOBS_PATH
-           : kind == UC_TASK_RIDE || kind == UC_TASK_RIDE_COMMANDS ? UC_TASK_NOBS_RIDE
-                                                                   : UC_TASK_NOBS_BALANCE;
+  t.kind = (ucTaskKind)kind;
+  t.nobs = uc_task_default(t.kind).nobs; /* 0: none of the four kinds, refused below */
   t.max_steps = (int64_t)max_steps;
-  if (ucp_read(olim, b->b.nu, "limit", t.limit, UCP_FINITE) ||
-      ucp_read(ohigh, t.nobs, "obs_high", t.obs_high, UCP_FINITE))
+  if (t.nobs && (ucp_read(olim, b->b.nu, "limit", t.limit, UCP_FINITE) ||
+                 ucp_read(ohigh, t.nobs, "obs_high", t.obs_high, UCP_FINITE)))
     return -1;
-  if (uc_task_check(&t, b->b.nu) != UC_OK)
+  if (!t.nobs || uc_task_check(&t, b->b.nu) != UC_OK)
     return PyErr_SetString(PyExc_ValueError,
                   "Task: expected kind 0 (balance), 1 (ride), 2 (ride_commands) or 3 (path), "
                   "finite torque limits > 0, obs_high > 0, fall_roll and fall_pitch in (0, pi/2) "
@@ -77,7 +72,7 @@ static int Task_init(TaskObject* self, PyObject* args, PyObject* kw)
   ucStatus st = uc_task_data_init(&self->d, &t, b->b.n, b->b.nu);
   if (st != UC_OK) return ucp_raise(st, "Task"), -1;
   self->t = t;
-  self->nnoise = kind == UC_TASK_PATH ? UC_TASK_NOBS_RIDE : t.nobs;
+  self->nnoise = uc_task_noise_size(&t);
   self->batch = (BatchObject*)Py_NewRef(ob);
   return 0;
 }
