@@ -603,6 +603,83 @@ static void test_task_path(void)
   }
 }
 
+/* the task of n 12-states (task_states.c, unicycle.jax's env): env by env the one-env
+ * entries' bits on the 22-state with those coordinates and rates; the vector's task; NaN
+ * torque rows for a non-finite action; uc_task_set_paths naming the first refused row;
+ * uc_path_spline_at_n uc_path_spline_at's bits */
+static void test_task_faces(void)
+{
+  double v[UC_TASK_VECTOR] = {1, 0, 10, 20, 30, 40, 50, 60};
+  for (int k = 0; k < UC_TASK_NOBS_RIDE; k++) v[8 + k] = 50.0;
+  v[21] = v[22] = 0.5, v[23] = 0.05, v[24] = v[25] = 1.0;
+  ucTask t;
+  CHECK(uc_task_from_vector(&t, v, 4) == UC_OK && t.kind == UC_TASK_RIDE &&
+        t.nobs == UC_TASK_NOBS_RIDE && t.limit[3] == 40 && t.fall_pitch == 0.5);
+  v[0] = 2;
+  CHECK(uc_task_from_vector(&t, v, 4) == UC_ERR_ARGUMENT);
+  v[0] = 1;
+  CHECK(uc_task_from_vector(&t, v, 4) == UC_OK);
+  enum { N = 3 };
+  double s[N * UC_NS], u[N * 4], c[N * UC_TASK_NCMD], p[N * UC_NPARAM], r[N];
+  int32_t st[N] = {0, UC_ERR_FALL, 0}, fallen[N];
+  float obs[N * UC_TASK_NOBS_RIDE];
+  ucParams dp = uc_default_params();
+  for (int i = 0; i < N; i++) {
+    for (int k = 0; k < UC_NS; k++) s[i * UC_NS + k] = 0.01 * (i + 1) * (k + 1);
+    for (int k = 0; k < 4; k++) u[i * 4 + k] = 0.5 * k - i;
+    c[2 * i] = 0.4 * i, c[2 * i + 1] = -0.2 * i;
+    memcpy(p + i * UC_NPARAM, &dp, sizeof dp);
+  }
+  uc_task_states(&t, N, s, u, 4, c, p, st, obs, r, fallen);
+  for (int i = 0; i < N; i++) {
+    const double* si = s + i * UC_NS;
+    double x[UC_NX] = {0};
+    for (int k = 0; k < 6; k++) x[k] = si[k];
+    x[UC_ETA] = si[6], x[UC_NQ + UC_PSI] = si[7], x[UC_NQ + UC_ALPHA] = si[8];
+    x[UC_NQ + UC_GAMMA] = si[9], x[UC_NQ + UC_BETA] = si[10], x[UC_NQ + UC_ETA] = si[11];
+    ucModel m;
+    memset(&m, 0, sizeof m);
+    m.p = dp;
+    float o[UC_TASK_NOBS_RIDE];
+    uc_task_observe(&t, &m, x, c + 2 * i, NULL, o);
+    CHECK(memcmp(o, obs + i * UC_TASK_NOBS_RIDE, sizeof o) == 0);
+    CHECK(r[i] == uc_task_reward(&t, &m, x, u + i * 4, 4, c + 2 * i));
+    CHECK(fallen[i] == uc_task_fallen(&t, x, st[i]) && fallen[i] == (i == 1));
+  }
+  double a[2 * 4] = {1, 100, -100, 0, 1, NAN, 0, 0}, tq[2 * 4];
+  uc_task_torques_n(&t, 2, 4, a, tq);
+  CHECK(tq[0] == 1 && tq[1] == 20 && tq[2] == -30 && tq[3] == 0);
+  for (int k = 4; k < 8; k++) CHECK(isnan(tq[k]));
+  CHECK(uc_task_default(UC_TASK_PATH).nobs == UC_TASK_NOBS_PATH &&
+        uc_task_default((ucTaskKind)7).nobs == 0);
+  ucTask pt = path_task();
+  CHECK(uc_task_noise_size(&pt) == UC_TASK_NOBS_RIDE && uc_task_noise_size(&t) == t.nobs);
+  ucTaskData d;
+  size_t bad = 9;
+  CHECK(uc_task_data_init(&d, &pt, 3, 4) == UC_OK);
+  double q[3 * UC_TASK_PATH_PARAMS] = {0, 2, 1, 0, 0, 1, 3, -1, 0, 0, 0, 2, 0.5, 0, 0};
+  CHECK(uc_task_set_paths(&pt, &d, q, &bad) == UC_ERR_ARGUMENT && bad == 2);
+  CHECK(d.paths[0].kind == UC_PATH_CIRCLE && d.paths[1].kind == UC_PATH_EIGHT &&
+        d.paths[2].kind == UC_PATH_LINE);
+  uc_task_data_free(&d);
+  CHECK(uc_task_data_init(&d, &t, 3, 4) == UC_OK);
+  CHECK(uc_task_set_paths(&t, &d, q, &bad) == UC_ERR_ARGUMENT && bad == 0);
+  uc_task_data_free(&d);
+  const double pts[6] = {1, 0, 2, 1, 3, 0}, us[3] = {0.0, 0.7, 2.5};
+  ucPath w;
+  CHECK(uc_path_spline(&w, pts, 3, 0.0, 1, NULL) == UC_OK);
+  double out[2 * 3], xy[2];
+  for (int der = 0; der < 3; der++) {
+    CHECK(uc_path_spline_at_n(&w, 3, us, der, out) == UC_OK);
+    for (int i = 0; i < 3; i++) {
+      uc_path_spline_at(&w, us[i], der, xy);
+      CHECK(out[i] == xy[0] && out[3 + i] == xy[1]);
+    }
+  }
+  CHECK(uc_path_spline_at_n(&w, 3, us, 3, out) == UC_ERR_ARGUMENT);
+  uc_path_free(&w);
+}
+
 /* uc_path_near: the bits of uc_path_errors over followers' points (near the path, the hint
  * a step behind) on a circle, a figure-eight and the lane change, in a few evaluations
  * where its convexity bound holds; uc_path_errors' own search where it does not */
@@ -1900,6 +1977,7 @@ int main(int argc, char** argv)
   run("batch_assemble", test_batch_assemble);
   run("task_reset", test_task_reset);
   run("task_path", test_task_path);
+  run("task_faces", test_task_faces);
   run("path_near", test_path_near);
   run("task_schedule", test_task_schedule);
   run("task_schedule_nan_isolated", test_task_schedule_nan_isolated);
