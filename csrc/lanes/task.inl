@@ -202,42 +202,62 @@ static inline void UCL_FN(task_store_obs)(float* obs, int nobs, int k, const ucl
       obs[(size_t)l * (size_t)nobs + (size_t)j] = (float)UCL_LANE(ov[j], l);
 }
 
-/* the rewards, steps and end flags of lanes 0 .. k-1, envs i0 .. i0 + k - 1: r the
- * rewards. A reset env: steps 0, reward 0, neither flag; else a fall is a nonzero status
- * (the batch's step tested the tilt, step.c, with the task's limits: uc_task_step sets
- * them) and a time-out steps >= max_steps. A whole group loads and stores its steps and
- * rewards at once; the lanes of a partial one beyond k are neither read nor written */
-static inline void UCL_FN(task_flags)(const uciTaskOut* o, size_t i0, int k, ucl_d r)
+/* the rewards, steps and end flags of UCL_W lanes, env l's at [l] of each array: reset
+ * (NULL: none), the batch's status, steps (in place) and r the rewards in; reward,
+ * terminated, truncated out. A reset env: steps 0, reward 0, neither flag; else a fall is
+ * a nonzero status (the batch's step tested the tilt, step.c, with the task's limits:
+ * uc_task_step sets them) and a time-out steps >= max_steps */
+static inline void UCL_FN(task_flags)(const ucTask* t, const uint8_t* reset, const int32_t* status,
+                                      int64_t* steps_io, ucl_d r, double* reward,
+                                      uint8_t* terminated, uint8_t* truncated)
 {
-  const ucTask* t = o->t;
   const ucl_i none = (ucl_i){0}, all = none - 1;
-  ucl_i keep = all, st = none, steps = none;
-  if (o->reset) { /* all ones unless reset; the flags compared as doubles (exact): clang 14
-                   * cannot select the 8-lane integer compare it makes of the bytes */
+  ucl_i keep = all, st = none, steps;
+  if (reset) { /* all ones unless reset; the flags compared as doubles (exact): clang 14
+                * cannot select the 8-lane integer compare it makes of the bytes */
     ucl_d z = UCL_SPLAT(0.0);
-    for (int l = 0; l < k; l++) UCL_LANE_SET(z, l, (double)o->reset[i0 + (size_t)l]);
+    for (int l = 0; l < UCL_W; l++) UCL_LANE_SET(z, l, (double)reset[l]);
     keep = UCL_TRUE(z == 0.0);
   }
-  for (int l = 0; l < k; l++) UCL_LANE_SET(st, l, o->b->status[i0 + (size_t)l]);
-  if (k == UCL_W) memcpy(&steps, o->d->steps + i0, sizeof steps);
-  else
-    for (int l = 0; l < k; l++) UCL_LANE_SET(steps, l, o->d->steps[i0 + (size_t)l]);
+  for (int l = 0; l < UCL_W; l++) UCL_LANE_SET(st, l, status[l]);
+  memcpy(&steps, steps_io, sizeof steps);
   steps = UCL_SELI(keep, steps + 1, none);
+  memcpy(steps_io, &steps, sizeof steps);
   r = UCL_SEL(keep, r, UCL_SPLAT(0.0));
-  if (k == UCL_W) {
-    memcpy(o->d->steps + i0, &steps, sizeof steps);
-    memcpy(o->reward + i0, &r, sizeof r);
-  } else {
-    for (int l = 0; l < k; l++) {
-      o->d->steps[i0 + (size_t)l] = UCL_LANE(steps, l);
-      o->reward[i0 + (size_t)l] = UCL_LANE(r, l);
-    }
-  }
+  memcpy(reward, &r, sizeof r);
   ucl_i term = keep & UCL_TRUE(st != UC_OK);
   ucl_i trunc = keep & (t->max_steps > 0 ? UCL_TRUE(steps >= t->max_steps) : none);
+  for (int l = 0; l < UCL_W; l++) {
+    terminated[l] = (uint8_t)(UCL_LANE(term, l) & 1);
+    truncated[l] = (uint8_t)(UCL_LANE(trunc, l) & 1);
+  }
+}
+
+/* task_flags of envs i0 .. i0 + k - 1: a whole group in place, a partial one (k < UCL_W)
+ * through copies (its lanes beyond k zero, their outputs dropped), so that the rule is
+ * written once: a dozen instructions more than a scalar loop of its own, once a step */
+static inline void UCL_FN(task_group_flags)(const uciTaskOut* o, size_t i0, int k, ucl_d r)
+{
+  const uint8_t* reset = o->reset ? o->reset + i0 : NULL;
+  const int32_t* status = o->b->status + i0;
+  if (UCL_W == 1 || k == UCL_W) {
+    UCL_FN(task_flags)(o->t, reset, status, o->d->steps + i0, r, o->reward + i0,
+                       o->terminated + i0, o->truncated + i0);
+    return;
+  }
+  uint8_t rs[UCL_W] = {0}, te[UCL_W], tr[UCL_W];
+  int32_t st[UCL_W] = {0};
+  int64_t steps[UCL_W] = {0};
+  double rw[UCL_W];
   for (int l = 0; l < k; l++) {
-    o->terminated[i0 + (size_t)l] = (uint8_t)(UCL_LANE(term, l) & 1);
-    o->truncated[i0 + (size_t)l] = (uint8_t)(UCL_LANE(trunc, l) & 1);
+    if (reset) rs[l] = reset[l];
+    st[l] = status[l], steps[l] = o->d->steps[i0 + (size_t)l];
+  }
+  UCL_FN(task_flags)(o->t, reset ? rs : NULL, st, steps, r, rw, te, tr);
+  for (int l = 0; l < k; l++) {
+    size_t i = i0 + (size_t)l;
+    o->d->steps[i] = steps[l], o->reward[i] = rw[l];
+    o->terminated[i] = te[l], o->truncated[i] = tr[l];
   }
 }
 
@@ -278,7 +298,7 @@ void UCL_FN(task_finish)(const uciTaskOut* o, size_t lo, size_t hi)
       UCL_FN(task_finish_obs)(t, ov, o->noise ? nz : NULL);
       UCL_FN(task_store_obs)(o->obs + i0 * (size_t)nobs, nobs, k, ov);
     }
-    UCL_FN(task_flags)(o, i0, k, r);
+    UCL_FN(task_group_flags)(o, i0, k, r);
   }
 }
 
