@@ -48,10 +48,15 @@ ucTask uc_task_default(ucTaskKind kind)
               .segment = {2.0, 4.0}, .ramp = {1.0, 3.0}, .ramp_probability = 0.5,
               .radius_range = {1.5, 3.0}, .lane_shift = {0.5, 1.0}, .off_path = 1.0,
               .cross_track_weight = 0.25, .preview = {0.5, 1.0}};
-  t.nobs = kind == UC_TASK_BALANCE ? UC_TASK_NOBS_BALANCE
-           : kind == UC_TASK_RIDE || kind == UC_TASK_RIDE_COMMANDS ? UC_TASK_NOBS_RIDE
-           : kind == UC_TASK_PATH ? UC_TASK_NOBS_PATH : 0;
+  t.nobs = uc_task_nobs(kind);
   return t;
+}
+
+int uc_task_nobs(ucTaskKind kind)
+{
+  return kind == UC_TASK_BALANCE ? UC_TASK_NOBS_BALANCE
+         : kind == UC_TASK_RIDE || kind == UC_TASK_RIDE_COMMANDS ? UC_TASK_NOBS_RIDE
+         : kind == UC_TASK_PATH ? UC_TASK_NOBS_PATH : 0;
 }
 
 int uc_task_noise_size(const ucTask* t)

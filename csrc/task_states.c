@@ -12,7 +12,7 @@ ucStatus uc_task_from_vector(ucTask* t, const double* v, int nu)
   memset(t, 0, sizeof *t);
   if (!(v[0] == 0 || v[0] == 1)) return UC_ERR_ARGUMENT;
   t->kind = v[0] == 1 ? UC_TASK_RIDE : UC_TASK_BALANCE;
-  t->nobs = t->kind == UC_TASK_RIDE ? UC_TASK_NOBS_RIDE : UC_TASK_NOBS_BALANCE;
+  t->nobs = uc_task_nobs(t->kind);
   t->normalized = v[1] != 0;
   memcpy(t->limit, v + 2, sizeof t->limit);
   memcpy(t->obs_high, v + 8, sizeof t->obs_high);

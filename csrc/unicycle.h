@@ -567,8 +567,10 @@ ucStatus uc_task_check(const ucTask* t, int nu);
 /* The options a Task(...) leaves out (docs/api.md): effort_weight 0.05, speed_scale 2,
  * heading_scale 1, segment (2, 4) s, ramp (1, 3) s, ramp_probability 0.5, radius_range
  * (1.5, 3) m, lane_shift (0.5, 1) m, off_path 1 m, cross_track_weight 0.25, preview (0.5, 1)
- * m; of kind `kind` with its nobs (0 for a kind that is none of the four); the rest 0 */
+ * m; of kind `kind` with its nobs; the rest 0 */
 ucTask uc_task_default(ucTaskKind kind);
+/* the observation size of a kind (UC_TASK_NOBS_*), 0 for a kind that is none of the four */
+int uc_task_nobs(ucTaskKind kind);
 /* the noise one observation adds (n x this in uc_task_step and uc_task_observe_all): nobs,
  * the path task's first UC_TASK_NOBS_RIDE (its four of the path carry none) */
 int uc_task_noise_size(const ucTask* t);

@@ -35,7 +35,7 @@ static int Task_init(TaskObject* self, PyObject* args, PyObject* kw)
            *oshift = NULL, *oprev = NULL;
   int kind;
   long long max_steps = 0;
-  ucTask t = uc_task_default(UC_TASK_BALANCE); /* its kind and nobs set once parsed */
+  ucTask t = uc_task_default(UC_TASK_BALANCE); /* the kind parsed below */
   if (!PyArg_ParseTupleAndKeywords(args, kw, "O!iOOdd|dddpLddpOOOdOOddO:Task", kwlist,
                                    ucp_batch_type, &ob, &kind, &olim, &ohigh, &t.fall_roll,
                                    &t.fall_pitch, &t.effort_weight, &t.speed_scale,
@@ -55,7 +55,7 @@ static int Task_init(TaskObject* self, PyObject* args, PyObject* kw)
     return PyErr_SetString(PyExc_RuntimeError, "Task: already initialized"), -1;
   if (ucp_batch_ready(b)) return -1;
   t.kind = (ucTaskKind)kind;
-  t.nobs = uc_task_default(t.kind).nobs; /* 0: none of the four kinds, refused below */
+  t.nobs = uc_task_nobs(t.kind); /* 0: none of the four kinds, refused below */
   t.max_steps = (int64_t)max_steps;
   if (t.nobs && (ucp_read(olim, b->b.nu, "limit", t.limit, UCP_FINITE) ||
                  ucp_read(ohigh, t.nobs, "obs_high", t.obs_high, UCP_FINITE)))

@@ -651,7 +651,7 @@ static void test_task_faces(void)
   CHECK(tq[0] == 1 && tq[1] == 20 && tq[2] == -30 && tq[3] == 0);
   for (int k = 4; k < 8; k++) CHECK(isnan(tq[k]));
   CHECK(uc_task_default(UC_TASK_PATH).nobs == UC_TASK_NOBS_PATH &&
-        uc_task_default((ucTaskKind)7).nobs == 0);
+        uc_task_default(UC_TASK_PATH).off_path == 1.0 && uc_task_nobs((ucTaskKind)7) == 0);
   ucTask pt = path_task();
   CHECK(uc_task_noise_size(&pt) == UC_TASK_NOBS_RIDE && uc_task_noise_size(&t) == t.nobs);
   ucTaskData d;
