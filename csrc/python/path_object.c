@@ -62,25 +62,32 @@ static PyObject* construct(PyObject* cls, PyObject* args, int kind)
   int i = 0;
   PyObject* obj = NULL;
   PyArrayObject* a = NULL;
-  if (!(kind == LINE ? PyArg_ParseTuple(args, "ddd:line", v, v + 1, v + 2)
-        : kind == CIRCLE ? PyArg_ParseTuple(args, "di:circle", v, &i)
-        : kind == EIGHT ? PyArg_ParseTuple(args, "d:eight", v)
-        : PyArg_ParseTuple(args, "Odp:spline", &obj, v, &i) &&
-              (a = ucp_array(obj, -1, 2, "points", 0))))
-    return NULL;
   ucPath p;
   const char* why = NULL;
   ucStatus st;
-  if (kind == SPLINE) {
+  switch (kind) {
+  case LINE:
+    if (!PyArg_ParseTuple(args, "ddd:line", v, v + 1, v + 2)) return NULL;
+    st = uc_path_line(&p, v[0], v[1], v[2], &why);
+    break;
+  case CIRCLE:
+    if (!PyArg_ParseTuple(args, "di:circle", v, &i)) return NULL;
+    st = uc_path_circle(&p, v[0], i, &why);
+    break;
+  case EIGHT:
+    if (!PyArg_ParseTuple(args, "d:eight", v)) return NULL;
+    st = uc_path_eight(&p, v[0], &why);
+    break;
+  default:
+    if (!PyArg_ParseTuple(args, "Odp:spline", &obj, v, &i) ||
+        !(a = ucp_array(obj, -1, 2, "points", 0)))
+      return NULL;
     size_t k = (size_t)PyArray_DIM(a, 0);
     const double* pts = PyArray_DATA(a);
     Py_BEGIN_ALLOW_THREADS /* a long path's table: milliseconds */
     st = uc_path_spline(&p, pts, k, v[0], i, &why);
     Py_END_ALLOW_THREADS
     Py_DECREF(a);
-  } else {
-    st = kind == LINE ? uc_path_line(&p, v[0], v[1], v[2], &why)
-         : kind == CIRCLE ? uc_path_circle(&p, v[0], i, &why) : uc_path_eight(&p, v[0], &why);
   }
   return new_path((PyTypeObject*)cls, st, &p, why);
 }
