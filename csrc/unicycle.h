@@ -377,6 +377,8 @@ ucStatus uc_path_eval_n(const ucPath* p, size_t n, const double* s, double* xy, 
 /* the spline itself at parameter u (der 0, 1, 2: its value or derivative), xy (2);
  * UC_ERR_ARGUMENT for a path that is not a spline or der outside 0..2 */
 ucStatus uc_path_spline_at(const ucPath* p, double u, int der, double* xy);
+/* the same at n parameters u: out (2 x n) the x row, then the y row */
+ucStatus uc_path_spline_at_n(const ucPath* p, size_t n, const double* u, int der, double* out);
 
 /* The arc length *s of the path's point closest to xy (2): with s_hint (NULL: none), among
  * samples every 1 cm of [s_hint - window, s_hint + window] (an open path's span cut to
@@ -572,7 +574,8 @@ typedef struct ucTaskData {
                      * UC_TASK_SEGMENTS each); NULL for the other kinds */
   /* the path task's (NULL for the other kinds): each env's path (a line along +x until
    * its first reset), its parameters (n x UC_TASK_PATH_PARAMS), the arc length of the
-   * closest point and the signed lateral error there (m) */
+   * closest point and the signed lateral error there (m); arc, lateral and kmax live in
+ * path_params' allocation, after its rows */
   ucPath* paths;
   double *path_params, *arc, *lateral;
   double* kmax; /* a bound on each path's |curvature| (uc_path_near's) */
@@ -584,6 +587,16 @@ typedef struct ucTaskData {
  * 0 < segment lo <= hi <= UC_TASK_MAX_SEGMENT, 0 <= ramp lo <= hi finite,
  * ramp_probability in [0, 1], command ranges lo <= hi */
 ucStatus uc_task_check(const ucTask* t, int nu);
+/* The options a Task(...) leaves out (docs/api.md): effort_weight 0.05, speed_scale 2,
+ * heading_scale 1, segment (2, 4) s, ramp (1, 3) s, ramp_probability 0.5, radius_range
+ * (1.5, 3) m, lane_shift (0.5, 1) m, off_path 1 m, cross_track_weight 0.25, preview (0.5, 1)
+ * m; of kind `kind` with its nobs; the rest 0 */
+ucTask uc_task_default(ucTaskKind kind);
+/* the observation size of a kind (UC_TASK_NOBS_*), 0 for a kind that is none of the four */
+int uc_task_nobs(ucTaskKind kind);
+/* the noise one observation adds (n x this in uc_task_step and uc_task_observe_all): nobs,
+ * the path task's first UC_TASK_NOBS_RIDE (its four of the path carry none) */
+int uc_task_noise_size(const ucTask* t);
 /* The per-env state of task t (its kind: RideCommands holds a schedule) for n envs:
  * UC_ERR_ARGUMENT for n = 0 or nu outside 1..6, UC_ERR_MEMORY when allocation fails */
 ucStatus uc_task_data_init(ucTaskData* d, const ucTask* t, size_t n, int nu);
@@ -681,6 +694,36 @@ void uc_task_command_at(const double* schedule, double t, double* command);
  * (0, UC_PATH_MAX_RADIUS], a side not +-1, a non-finite shift or length) and UC_ERR_MEMORY
  * leave the env's path as it was. */
 ucStatus uc_task_set_path(const ucTask* t, ucTaskData* d, size_t i, const double* params);
+/* every env's path from its row of params (n x UC_TASK_PATH_PARAMS), in order: the first
+ * refusal of uc_task_set_path returned (*bad = its row; it and the rows after it left as
+ * they were); UC_ERR_ARGUMENT (*bad = 0) when t is not the path task */
+ucStatus uc_task_set_paths(const ucTask* t, ucTaskData* d, const double* params, size_t* bad);
+
+/* ---- the task of n differentiable states, without a batch (task_states.c) ----
+ * The envs' states are s (n x UC_NS), their parameters params (n x UC_NPARAM): what the
+ * functional faces (unicycle.jax's env) compute, env by env with the one-env entries above
+ * (the legs' angles, which the task does not read, taken as zero). */
+enum { UC_TASK_VECTOR = 26 };
+/* The task of its UC_TASK_VECTOR numbers (unicycle/jax_env.py's task_attr): kind (0
+ * balance, 1 ride), normalized, limit (6), obs_high (13), fall_roll, fall_pitch,
+ * effort_weight, speed_scale, heading_scale; UC_ERR_ARGUMENT for another kind or one
+ * uc_task_check refuses for nu torques. */
+ucStatus uc_task_from_vector(ucTask* t, const double* v, int nu);
+/* per env: the observation without noise (obs n x nobs), the reward under torques u
+ * (n x nu) and the command (n x UC_TASK_NCMD), the fall (a nonzero status counts) */
+void uc_task_states(const ucTask* t, size_t n, const double* s, const double* u, int nu,
+                    const double* command, const double* params, const int32_t* status,
+                    float* obs, double* reward, int32_t* fallen);
+/* per env: uc_task_vjp's cotangents of the state (gs, n x UC_NS) and torques (gu, n x nu)
+ * for g_obs (n x nobs) and g_reward (n) */
+void uc_task_states_vjp(const ucTask* t, size_t n, const double* s, const double* u, int nu,
+                        const double* command, const double* params, const float* g_obs,
+                        const double* g_reward, double* gs, double* gu);
+/* per env: uc_task_torques of its action (n x nu), a row of NaN for an action that is not
+ * finite (its step then fails alone); and uc_task_torques_vjp of each row */
+void uc_task_torques_n(const ucTask* t, size_t n, int nu, const double* action, double* u);
+void uc_task_torques_vjp_n(const ucTask* t, size_t n, int nu, const double* action,
+                           const double* gu, double* ga);
 
 /* Assembles k states x (k x 22), each with its env's model: env idx[j]
  * (NULL: j) with the loops closed (uc_assemble, x0 = y0 = 0) at the free
