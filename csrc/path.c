@@ -118,7 +118,17 @@ ucStatus uc_path_eval_n(const ucPath* p, size_t n, const double* s, double* xy, 
       if (bad) *bad = i;
       return UC_ERR_NONFINITE;
     }
-    uc_path_eval(p, s[i], xy ? xy + 2 * i : NULL, h ? h + i : NULL, kappa ? kappa + i : NULL);
+    double q[2], hh, kk;
+    uc_path_eval(p, s[i], q, &hh, &kk);
+    /* a finite s past what the path's numbers hold (a circle's heading s / r at |s| near
+     * DBL_MAX, a spline's point far beyond its ends) is refused, not answered with inf */
+    if (!(isfinite(q[0]) && isfinite(q[1]) && isfinite(hh) && isfinite(kk))) {
+      if (bad) *bad = i;
+      return UC_ERR_NONFINITE;
+    }
+    if (xy) xy[2 * i] = q[0], xy[2 * i + 1] = q[1];
+    if (h) h[i] = hh;
+    if (kappa) kappa[i] = kk;
   }
   return UC_OK;
 }
@@ -129,6 +139,13 @@ static double dist2(const ucPath* p, double s, const double* xy)
   uc_path_eval(p, s, q, NULL, NULL);
   double dx = q[0] - xy[0], dy = q[1] - xy[1];
   return dx * dx + dy * dy;
+}
+
+static double dist(const ucPath* p, double s, const double* xy)
+{
+  double q[2];
+  uc_path_eval(p, s, q, NULL, NULL);
+  return hypot(q[0] - xy[0], q[1] - xy[1]);
 }
 
 /* Newton on (p(s) - xy) . t(s) = 0, whose derivative is 1 - kappa (xy - p) . n: where that
@@ -204,8 +221,14 @@ ucStatus uc_path_closest(const ucPath* p, const double* xy, const double* s_hint
     double best = best_sample(p, xy, lo, hi, n), step = (hi - lo) / (double)(n - 1);
     evals += n;
     if (step <= 0.01) {
-      *s = refine(p, xy, best);
-      if (evaluated) *evaluated = evals + 4;
+      /* Newton from the best sample lands closer wherever the samples resolve the distance
+       * (off an open path's end, on its straight continuation); where they do not (a point
+       * 1e16 m and more from a metre-sized path: a step changes dist2 by less than its
+       * rounding, every sample ties) it can run off along that continuation: the sample
+       * then. hypot: no overflow where dist2 is inf */
+      double r = refine(p, xy, best);
+      *s = dist(p, r, xy) <= dist(p, best, xy) ? r : best;
+      if (evaluated) *evaluated = evals + 6;
       return UC_OK;
     }
     lo = best - 2 * step, hi = best + 2 * step;

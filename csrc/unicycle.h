@@ -371,7 +371,8 @@ size_t uc_path_bytes(size_t k, size_t pieces);
 void uc_path_eval(const ucPath* p, double s, double* xy, double* h, double* kappa);
 /* the same at n arc lengths (outputs n x 2, n, n; any may be NULL); UC_ERR_NONFINITE
  * (*bad = the first one's index, if bad is not NULL; outputs unspecified) for a
- * non-finite s */
+ * non-finite s, or one whose point, heading or curvature is not finite (an arc length
+ * past what the path's numbers hold: a circle's heading s / r overflowing) */
 ucStatus uc_path_eval_n(const ucPath* p, size_t n, const double* s, double* xy, double* h,
                         double* kappa, size_t* bad);
 /* the spline itself at parameter u (der 0, 1, 2: its value or derivative), xy (2);
@@ -384,7 +385,9 @@ ucStatus uc_path_spline_at_n(const ucPath* p, size_t n, const double* u, int der
  * samples every 1 cm of [s_hint - window, s_hint + window] (an open path's span cut to
  * [-window, length + window]); without, over a whole lap, coarse to fine (passes of at most
  * UC_PATH_CLOSEST_SAMPLES, each +- 2 samples of the last's best) down to 1 cm; then 4 Newton
- * steps on (p(s) - xy) . t(s) = 0. A line's is its projection. *evaluated (may be NULL):
+ * steps on (p(s) - xy) . t(s) = 0, kept where they end closer than the best sample (far
+ * points, where the samples' distances all round alike, keep the sample). A line's is its
+ * projection. *evaluated (may be NULL):
  * the path evaluations made, what bounds its cost. UC_ERR_ARGUMENT for a non-finite xy or
  * hint, a window not finite and > 0, or a span whose ends overflow. */
 ucStatus uc_path_closest(const ucPath* p, const double* xy, const double* s_hint,

@@ -124,8 +124,10 @@ class Path:
             s = np.linspace(lo, hi, n)
             best = float(s[np.argmin(np.sum((self.point(s) - xy) ** 2, axis=-1))])
             step = (hi - lo) / (n - 1)
-            if step <= 0.01:
-                return self._refine(xy, best)
+            if step <= 0.01:  # Newton's answer where it is closer than the sample
+                r = self._refine(xy, best)
+                dist = [float(np.hypot(*(self.point(v) - xy))) for v in (r, best)]
+                return r if dist[0] <= dist[1] else best
             lo, hi = best - 2 * step, best + 2 * step
 
     def _refine(self, xy, s):

@@ -201,16 +201,17 @@ def test_the_core_refuses_by_argument_name():
 
 
 def test_search_costs_are_the_bounds():
-    # with a hint: one pass of 1 cm samples over the window, then 4 Newton steps
+    # with a hint: one pass of 1 cm samples over the window, then 4 Newton steps and the
+    # two distances that keep Newton's answer only where it is closer than the sample
     c = paths.FigureEight(2.0)
     c.closest([0.3, 0.1], 0.2)
-    assert c._c.evaluations == 201 + 4
+    assert c._c.evaluations == 201 + 6
     c.closest([0.3, 0.1], 0.2, 3.0)
-    assert c._c.evaluations - 205 == 601 + 4
+    assert c._c.evaluations - 207 == 601 + 6
     # without: a whole lap in passes of at most CLOSEST_SAMPLES, coarse to fine
     big = paths.FigureEight(1e5)
     big.closest([1.0, 2.0])
-    passes = big._c.evaluations - 4
+    passes = big._c.evaluations - 6
     assert paths.CLOSEST_SAMPLES < passes <= 3 * paths.CLOSEST_SAMPLES
     # a line's is its projection, no search
     line = paths.Line(0.5)

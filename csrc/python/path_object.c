@@ -122,7 +122,8 @@ static PyObject* evaluate(PathObject* self, PyObject* arg, int want)
   ucStatus st = uc_path_eval_n(&self->p, (size_t)n, PyArray_DATA(s), o[0], o[1], o[2], NULL);
   if (ts) PyEval_RestoreThread(ts);
   if (st != UC_OK) {
-    PyErr_SetString(PyExc_ValueError, "s: expected finite arc lengths (m), got NaN or inf");
+    PyErr_SetString(PyExc_ValueError, "s: expected finite arc lengths (m) at which the "
+                    "path is finite, got NaN, inf or one whose heading or point overflows");
     goto fail;
   }
   Py_DECREF(s);

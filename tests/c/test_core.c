@@ -2087,10 +2087,11 @@ static void test_path_refusals(void)
   CHECK(uc_path_errors(&p, ok_xy, NULL, NAN, out, NULL) == UC_ERR_ARGUMENT);
   CHECK(uc_path_errors(&p, ok_xy, &big, big, out, NULL) == UC_ERR_ARGUMENT);
   CHECK(uc_path_spline_at(&p, 0.0, 0, out) == UC_ERR_ARGUMENT);
-  /* the bounded searches: one 1 cm pass over the window, or whole-lap passes */
-  CHECK(uc_path_errors(&p, ok_xy, &s[0], 1.0, out, &evals) == UC_OK && evals == 201 + 4);
+  /* the bounded searches: one 1 cm pass over the window, or whole-lap passes, then 4
+   * Newton steps and the two distances that keep Newton's answer where it is closer */
+  CHECK(uc_path_errors(&p, ok_xy, &s[0], 1.0, out, &evals) == UC_OK && evals == 201 + 6);
   CHECK(uc_path_errors(&p, ok_xy, NULL, 1.0, out, &evals) == UC_OK &&
-        evals <= 2 * UC_PATH_CLOSEST_SAMPLES + 4);
+        evals <= 2 * UC_PATH_CLOSEST_SAMPLES + 6);
   uc_path_free(&p);
 }
 

@@ -60,7 +60,7 @@
  *    points): a constructor accepts exactly the finite, in-range input (a spline's
  *    accepted points have no two consecutive closer than 1e-6 m and a table within
  *    UC_PATH_MAX_TABLE) and refuses with a reason naming the argument, leaving nothing
- *    allocated; uc_path_eval_n refuses exactly a non-finite arc length; uc_path_errors
+ *    allocated; uc_path_eval_n refuses exactly a non-finite arc length or answer; uc_path_errors
  *    refuses bad points, hints and windows without evaluating, else stays within its
  *    stated evaluations; a circle's or figure-eight's point at any finite arc length is
  *    finite (laps beyond a double's count too); moderate paths (radius >= 1 um, spline
@@ -1051,10 +1051,11 @@ static void check_path(Reader* r)
     double s = rd_value(r, isfinite(p.length) ? p.length : 10), xy[2], h, kap;
     size_t bad = 7;
     st = uc_path_eval_n(&p, 1, &s, xy, &h, &kap, &bad);
-    REQUIRE(st == (isfinite(s) ? UC_OK : UC_ERR_NONFINITE) && (st == UC_OK || bad == 0));
-    if (st == UC_OK && kind != UC_PATH_LINE && (kind != UC_PATH_SPLINE || calm))
-      REQUIRE(finite(xy, 2) || (kind == UC_PATH_SPLINE && fabs(s) > 1e150));
-    if (st == UC_OK && calm && fabs(s) < 1e12) REQUIRE(finite(xy, 2) && isfinite(h));
+    /* refused: exactly a non-finite s or non-finite answers at a finite one */
+    REQUIRE((st == UC_OK || st == UC_ERR_NONFINITE) && (st == UC_OK || bad == 0));
+    if (!isfinite(s)) REQUIRE(st == UC_ERR_NONFINITE);
+    if (st == UC_OK) REQUIRE(finite(xy, 2) && isfinite(h) && isfinite(kap));
+    if (calm && fabs(s) < 1e12) REQUIRE(st == UC_OK);
     double q[2] = {rd_value(r, 5), rd_value(r, 5)}, hint = rd_value(r, 20), out[3];
     double window = (rd_u8(r) & 1) ? rd_value(r, 1) : UC_PATH_WINDOW;
     int hinted = rd_u8(r) & 1;
