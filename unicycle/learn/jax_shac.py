@@ -24,23 +24,28 @@ from .shac import SHACConfig
 __all__ = ["JaxSHAC", "TrainState"]
 
 
-def _mlp_init(key, sizes, last_scale=1.0):
-    """tanh MLP layers [(W, b)] of `sizes`, Glorot-uniform, the last layer scaled"""
+def _mlp_init(key, sizes, last_scale=1.0, dtype=jnp.float32):
+    """tanh MLP layers [(W, b)] of `sizes` in `dtype`, Glorot-uniform (drawn in float64,
+    then cast), the last layer scaled"""
     layers = []
     keys = jax.random.split(key, len(sizes) - 1)
     for k, (a, b) in zip(keys, zip(sizes[:-1], sizes[1:])):
         lim = np.sqrt(6.0 / (a + b))
-        layers.append((jax.random.uniform(k, (a, b), jnp.float64, -lim, lim), jnp.zeros(b)))
+        layers.append((jax.random.uniform(k, (a, b), jnp.float64, -lim, lim).astype(dtype),
+                       jnp.zeros(b, dtype)))
     w, b = layers[-1]
-    layers[-1] = (w * last_scale, b)
+    layers[-1] = (w * jnp.asarray(last_scale, dtype), b)
     return layers
 
 
 def _mlp(layers, x):
+    """the MLP in its layers' dtype (x cast to it on the way in, float64 on the way out:
+    the physics and the returns stay float64; gradients pass both casts)"""
+    x = x.astype(layers[0][0].dtype)
     for w, b in layers[:-1]:
         x = jnp.tanh(x @ w + b)
     w, b = layers[-1]
-    return x @ w + b
+    return (x @ w + b).astype(jnp.float64)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -73,15 +78,28 @@ class JaxSHAC:
     the learning rates decayed linearly to `lr_final` over `total_iters`."""
 
     def __init__(self, env_id="unicycle/Balance-v1", n=64, config=None, total_iters=1000,
-                 critic=True, **options):
+                 critic=True, dtype=jnp.float32, critic_batch=None, **options):
         self.cfg = c = config or SHACConfig()
+        #: the networks' dtype (float32: twice float64's speed on the CPU); the physics,
+        #: the returns and the normalizer stay float64
+        self.dtype = jnp.dtype(dtype)
         #: False: APG (analytic policy gradients), the window's return alone, no critic
         self.use_critic = bool(critic)
         self.env = uj.make(env_id, **options)
         self.n, self.total_iters = int(n), int(total_iters)
-        if self.n < c.critic_minibatches or (self.n * c.horizon) % c.critic_minibatches:
-            raise ValueError(f"n: expected n * horizon divisible by critic_minibatches "
-                             f"({c.critic_minibatches}), got n = {n}")
+        #: None: each epoch of the critic's fit is the window's samples in
+        #: `critic_minibatches` minibatches (SHACConfig's, the torch learner's); an int: each
+        #: epoch's minibatches are `critic_batch` samples each, drawn without replacement,
+        #: so the fit's cost stays the same however many envs the window has
+        self.critic_batch = None if critic_batch is None else int(critic_batch)
+        samples = self.n * c.horizon
+        if self.critic_batch is None:
+            if self.n < c.critic_minibatches or samples % c.critic_minibatches:
+                raise ValueError(f"n: expected n * horizon divisible by critic_minibatches "
+                                 f"({c.critic_minibatches}), got n = {n}")
+        elif not 1 <= self.critic_batch * c.critic_minibatches <= samples:
+            raise ValueError(f"critic_batch: expected critic_batch * critic_minibatches <= "
+                             f"n * horizon ({samples}), got {critic_batch}")
 
         def adam(lr):
             sched = optax.linear_schedule(lr, lr * c.lr_final, self.total_iters)
@@ -102,8 +120,8 @@ class JaxSHAC:
         key = jax.random.PRNGKey(c.seed if seed is None else seed)
         key, ka, kc, ke = jax.random.split(key, 4)
         nobs, nu = env.observation_size, env.action_size
-        actor = _mlp_init(ka, (nobs, *c.net, nu), last_scale=0.01)
-        critic = _mlp_init(kc, (nobs, *c.net, 1))
+        actor = _mlp_init(ka, (nobs, *c.net, nu), last_scale=0.01, dtype=self.dtype)
+        critic = _mlp_init(kc, (nobs, *c.net, 1), dtype=self.dtype)
         es = jax.vmap(env.reset)(jax.random.split(ke, self.n))
         obs = es.obs.astype(jnp.float64)
         norm = (jnp.asarray(float(self.n)), obs.mean(0), obs.var(0) * self.n)
@@ -125,17 +143,29 @@ class JaxSHAC:
     # ---- one iteration
     def _rollout(self, actor, ts):
         """the window from ts's envs under `actor`: the actor's loss (minus the mean
-        discounted window return with the target critic's tail) and what the critic fits"""
+        discounted window return with the target critic's tail) and what the critic fits.
+
+        What makes it cheap (the values are the straightforward window's, bit for bit in the
+        returns' formulas): the target critic enters the actor's loss only at time-outs and
+        at the window's end, so inside the scan it runs (with its reverse mode) only in the
+        steps where some env times out (`lax.cond`); the critic's targets read it once
+        after the scan, on all the window's next observations in one batch, outside the
+        gradient. The envs that end in the window restart from one batch of fresh resets
+        drawn at the window's start (`env.reset` once per window, not per step): an env
+        that ends twice in one window starts both episodes from the same draw."""
         c, env, h = self.cfg, self.env, self.cfg.horizon
         def value(obs):
             if not self.use_critic:
                 return jnp.zeros(obs.shape[:-1])
             return _mlp(ts.target, self.normalize(ts.norm, obs))[..., 0]
-        keys = jax.random.split(ts.key, h + 1)
+        key, kreset = jax.random.split(ts.key)
+        fresh = jax.vmap(env.reset)(jax.random.split(kreset, self.n),
+                                    ts.env.pipeline_state.params)
+        zero = jnp.zeros(self.n)
 
-        def body(carry, key):
+        def body(carry, _):
             es, steps, disc, total = carry
-            obs = es.obs.astype(jnp.float64)
+            obs = es.obs
             a = _mlp(actor, self.normalize(ts.norm, obs))
             nxt = jax.vmap(env.step)(es, a)
             steps = steps + 1
@@ -143,26 +173,29 @@ class JaxSHAC:
             timed_out = (steps >= env.episode_length) & ~fell
             r = nxt.reward
             total = total + disc * r
-            v_next = value(nxt.obs.astype(jnp.float64))
-            total = total + jnp.where(timed_out, disc * c.gamma * v_next, 0.0)
+            if self.use_critic:
+                total = total + jax.lax.cond(
+                    jnp.any(timed_out),
+                    lambda o, d: jnp.where(timed_out, d * c.gamma * value(o), 0.0),
+                    lambda o, d: zero, nxt.obs, disc)
             done = fell | timed_out
-            fresh = jax.vmap(env.reset)(jax.random.split(key, self.n),
-                                        nxt.pipeline_state.params)
             pick = lambda f, s: jnp.where(  # noqa: E731
                 done.reshape(done.shape + (1,) * (s.ndim - 1)), f, s)
             es = jax.tree.map(pick, fresh, nxt)
             out = (jax.lax.stop_gradient(obs), jax.lax.stop_gradient(r),
-                   jax.lax.stop_gradient(jnp.where(fell, 0.0, v_next)), done, fell)
+                   jax.lax.stop_gradient(nxt.obs), done, fell)
             return (es, jnp.where(done, 0, steps), jnp.where(done, 1.0, disc * c.gamma),
                     total), out
 
-        init = (ts.env, ts.steps, jnp.ones(self.n), jnp.zeros(self.n))
-        (es, steps, disc, total), (obs, rew, v_next, done, fell) = jax.lax.scan(
-            body, init, keys[:h])
+        init = (ts.env, ts.steps, jnp.ones(self.n), zero)
+        (es, steps, disc, total), (obs, rew, obs_next, done, fell) = jax.lax.scan(
+            body, init, None, length=h)
         # the window's tail: the target critic at the last state, for envs still running
-        total = total + disc * value(es.obs.astype(jnp.float64))
+        total = total + disc * value(es.obs)
         loss = -jnp.sum(total) / (self.n * h)
-        return loss, (es, steps, obs, rew, v_next, done, fell, keys[h])
+        # V'(s_{t+1}) of every step at once (0 after a fall), for the TD(lambda) targets
+        v_next = jnp.where(fell, 0.0, jax.lax.stop_gradient(value(obs_next)))
+        return loss, (es, steps, obs, rew, v_next, done, fell, key)
 
     def _targets(self, rew, v_next, done):
         """TD(lambda) targets of the window (h, n), cut where an episode ends"""
@@ -179,14 +212,15 @@ class JaxSHAC:
 
     def _fit_critic(self, ts, key, X, Y):
         c = self.cfg
-        m = X.shape[0] // c.critic_minibatches
+        m = self.critic_batch or X.shape[0] // c.critic_minibatches
 
         def loss(p, x, y):
             return jnp.mean((_mlp(p, x)[..., 0] - y) ** 2)
 
         def epoch(carry, k):
             p, opt = carry
-            idx = jax.random.permutation(k, X.shape[0]).reshape(c.critic_minibatches, m)
+            idx = jax.random.permutation(k, X.shape[0])[:c.critic_minibatches * m].reshape(
+                c.critic_minibatches, m)
 
             def mb(carry, i):
                 p, opt = carry
@@ -211,7 +245,7 @@ class JaxSHAC:
         actor_opt = jax.tree.map(lambda new, old: jnp.where(finite, new, old), actor_opt,
                                  ts.actor_opt)
         Y = self._targets(rew, v_next, done).reshape(-1)
-        X = self.normalize(ts.norm, obs.reshape(-1, obs.shape[-1]))
+        X = self.normalize(ts.norm, obs.reshape(-1, obs.shape[-1])).astype(self.dtype)
         key, kc = jax.random.split(key)
         if self.use_critic:
             critic, critic_opt, closs = self._fit_critic(ts, kc, X, Y)
@@ -221,7 +255,7 @@ class JaxSHAC:
                               ts.target, critic)
         # the normalizer: the window's raw observations merged in (Chan et al.)
         count, mean, m2 = ts.norm
-        raw = obs.reshape(-1, obs.shape[-1])
+        raw = obs.reshape(-1, obs.shape[-1]).astype(jnp.float64)
         k = raw.shape[0]
         bmean, bm2 = raw.mean(0), raw.var(0) * k
         delta, total = bmean - mean, count + k
