@@ -56,6 +56,19 @@ def test_the_time_guard_stops_says_so_and_fails_unless_allowed(tmp_path):
     assert res.returncode == 0 and "stopped the run" in res.stderr
 
 
-def test_ppo_is_refused_by_name(tmp_path):
+@pytest.mark.training
+def test_ppo_writes_an_sb3_policy_with_its_log_std(tmp_path):
+    """--algo ppo (unicycle.learn.jax_ppo, one jitted iteration) writes the same files; the
+    zip's Gaussian has the learned log_std"""
     res = _train(tmp_path, "--algo", "ppo")
-    assert res.returncode == 2 and "--algo ppo is not available yet" in res.stderr
+    assert res.returncode == 0, res.stderr[-3000:]
+    r = json.loads((tmp_path / "result.json").read_text())
+    assert r["algo"] == "ppo" and r["iterations"] == 4 and r["env_steps"] == 4 * 8 * 8
+    assert 0 <= r["eval_no_fall"] <= 1 and r["eval_return"] > 0
+    check = ("from stable_baselines3 import PPO; import sys; "
+             "m = PPO.load(sys.argv[1], device='cpu'); "
+             "print(m.policy.action_space.shape, float(m.policy.log_std.mean()) > -2.5)")
+    load = subprocess.run([sys.executable, "-c", check, str(tmp_path / "policy.zip")],
+                          capture_output=True, text=True, cwd=ROOT, timeout=300)
+    assert load.returncode == 0 and load.stdout.strip() == "(4,) True", load.stderr[-2000:]
+    assert (tmp_path / "policy.vecnormalize.pkl").stat().st_size > 0

@@ -1,14 +1,15 @@
-"""python -m unicycle.learn train --env ID --algo shac|apg --seed K --max-seconds S --out DIR
+"""python -m unicycle.learn train --env ID --algo shac|apg|ppo --seed K --max-seconds S --out DIR
 
 Trains a policy on the functional JAX env (unicycle.learn.jax_shac: SHAC, or APG without its
-critic) for a schedule of `--iterations` (each `--envs` envs x the window's steps), and
+critic; unicycle.learn.jax_ppo: PPO) for a schedule of `--iterations` (each `--envs` envs x
+the window's steps: `--horizon`, SHAC's and APG's `--late-horizon` from `--late-from` on), and
 writes DIR/policy.zip with DIR/policy.vecnormalize.pkl beside it (Stable-Baselines3's
 `PPO.load`, scored by examples/evaluate.py), DIR/curve.csv and DIR/result.json. A progress
 bar shows the iteration, env-steps/s and the held-out score (`--eval-every` iterations: the
 mean return and the fraction of `--eval-episodes` fresh episodes without a fall, from keys
 the training never draws). `--max-seconds` is only a guard: when it stops a run before its
 schedule ends, the run says so on stderr and in result.json ("partial": true) and exits 3,
-unless `--allow-partial` (then 0). `--algo ppo` is not available yet (exit 2).
+unless `--allow-partial` (then 0).
 """
 
 from __future__ import annotations
@@ -36,6 +37,21 @@ def _parser():
     t.add_argument("--iterations", type=int, default=200)
     t.add_argument("--envs", type=int, default=64)
     t.add_argument("--horizon", type=int, default=32)
+    t.add_argument("--late-horizon", type=int, default=0,
+                   help="SHAC/APG: this window from iteration --late-from on (0: none)")
+    t.add_argument("--late-from", type=int, default=0)
+    t.add_argument("--actor-lr", type=float, default=None, help="default SHACConfig's")
+    t.add_argument("--critic-lr", type=float, default=None, help="default SHACConfig's")
+    t.add_argument("--gamma", type=float, default=None, help="default SHACConfig's")
+    t.add_argument("--critic-epochs", type=int, default=None, help="default SHACConfig's")
+    t.add_argument("--critic-minibatches", type=int, default=None,
+                   help="default SHACConfig's")
+    t.add_argument("--lr", type=float, default=None, help="PPO: default PPOConfig's")
+    t.add_argument("--epochs", type=int, default=None, help="PPO: default PPOConfig's")
+    t.add_argument("--minibatches", type=int, default=None, help="PPO: default PPOConfig's")
+    t.add_argument("--critic-batch", type=int, default=None,
+                   help="SHAC: samples per critic minibatch (default: the window's samples "
+                        "over --critic-minibatches)")
     t.add_argument("--eval-every", type=int, default=20)
     t.add_argument("--eval-episodes", type=int, default=100)
     t.add_argument("--allow-partial", action="store_true")
@@ -44,9 +60,6 @@ def _parser():
 
 
 def train(a):
-    if a.algo == "ppo":
-        print("train: --algo ppo is not available yet (shac, apg)", file=sys.stderr)
-        return 2
     for name in ("iterations", "envs", "horizon", "eval_every", "eval_episodes"):
         if getattr(a, name) < 1:
             print(f"train: --{name.replace('_', '-')}: expected an int >= 1, got "
@@ -55,13 +68,24 @@ def train(a):
     import jax
 
     jax.config.update("jax_enable_x64", True)
-    from .jax_shac import JaxSHAC, export_sb3
-    from .shac import SHACConfig
-
     os.makedirs(a.out, exist_ok=True)
     t0 = time.perf_counter()
-    learner = JaxSHAC(a.env, n=a.envs, config=SHACConfig(seed=a.seed, horizon=a.horizon),
-                      total_iters=a.iterations, critic=a.algo == "shac")
+    if a.algo == "ppo":
+        from .jax_ppo import JaxPPO, PPOConfig, export_sb3
+        over = {k: getattr(a, k) for k in ("gamma", "lr", "epochs", "minibatches")
+                if getattr(a, k) is not None}
+        learner = JaxPPO(a.env, n=a.envs, config=PPOConfig(seed=a.seed, horizon=a.horizon,
+                                                           **over),
+                         total_iters=a.iterations)
+    else:
+        from .jax_shac import JaxSHAC, export_sb3
+        from .shac import SHACConfig
+        over = {k: getattr(a, k) for k in ("actor_lr", "critic_lr", "gamma", "critic_epochs",
+                                           "critic_minibatches") if getattr(a, k) is not None}
+        cfg = SHACConfig(seed=a.seed, horizon=a.horizon, late_horizon=a.late_horizon,
+                         late_from=a.late_from, **over)
+        learner = JaxSHAC(a.env, n=a.envs, config=cfg, total_iters=a.iterations,
+                          critic=a.algo == "shac", critic_batch=a.critic_batch)
     ts = learner.init(a.seed)
     held_out = jax.random.fold_in(jax.random.PRNGKey(a.seed), 0x5EED)  # never a training key
     try:
@@ -69,22 +93,23 @@ def train(a):
         bar = None if a.no_progress else tqdm(total=a.iterations, unit="it", file=sys.stderr)
     except ImportError:
         bar = None
-    rows, score, stopped, it = [], (float("nan"), float("nan")), False, 0
-    per_iter = a.envs * a.horizon
+    rows, score, stopped, it, env_steps = [], (float("nan"), float("nan")), False, 0, 0
     for it in range(1, a.iterations + 1):
         if a.max_seconds is not None and time.perf_counter() - t0 > a.max_seconds:
             stopped, it = True, it - 1
             break
-        ts, stats = learner.iteration(ts)
+        h = learner.window(it)
+        ts, stats = learner.iteration_for(h)(ts)
+        env_steps += a.envs * h
         if it % a.eval_every == 0 or it == a.iterations:
             score = learner.evaluate(ts, held_out, n=a.eval_episodes)
         seconds = time.perf_counter() - t0
-        rows.append({"iteration": it, "env_steps": it * per_iter, "seconds": round(seconds, 3),
+        rows.append({"iteration": it, "env_steps": env_steps, "seconds": round(seconds, 3),
                      "mean_reward": float(stats["mean_reward"]), "falls": int(stats["falls"]),
                      "eval_return": score[0], "eval_no_fall": score[1]})
         if bar is not None:
             bar.update(1)
-            bar.set_postfix({"env-steps/s": f"{it * per_iter / seconds:,.0f}",
+            bar.set_postfix({"env-steps/s": f"{env_steps / seconds:,.0f}",
                              "held-out": f"{score[0]:.1f} ({score[1]:.0%} up)"})
     if bar is not None:
         bar.close()
@@ -98,7 +123,8 @@ def train(a):
     seconds = time.perf_counter() - t0
     result = {"env": a.env, "algo": a.algo, "seed": a.seed, "iterations": it,
               "iterations_planned": a.iterations, "envs": a.envs, "horizon": a.horizon,
-              "env_steps": it * per_iter, "seconds": round(seconds, 3),
+              "late_horizon": a.late_horizon, "late_from": a.late_from,
+              "env_steps": env_steps, "seconds": round(seconds, 3),
               "partial": stopped, "stopped_by": "max-seconds" if stopped else None,
               "eval_return": score[0], "eval_no_fall": score[1],
               "eval_episodes": a.eval_episodes, "policy": policy, "vecnormalize": vecnorm}

@@ -21,7 +21,7 @@ import optax
 from .. import jax as uj
 from .shac import SHACConfig
 
-__all__ = ["JaxSHAC", "TrainState"]
+__all__ = ["JaxSHAC", "TrainState", "export_sb3", "merge_norm"]
 
 
 def _mlp_init(key, sizes, last_scale=1.0, dtype=jnp.float32):
@@ -46,6 +46,17 @@ def _mlp(layers, x):
         x = jnp.tanh(x @ w + b)
     w, b = layers[-1]
     return (x @ w + b).astype(jnp.float64)
+
+
+def merge_norm(norm, obs):
+    """the normalizer's (count, mean, M2) with the raw observations obs (..., nobs) merged
+    in (Chan et al.), in float64"""
+    count, mean, m2 = norm
+    raw = obs.reshape(-1, obs.shape[-1]).astype(jnp.float64)
+    k = raw.shape[0]
+    bmean, bm2 = raw.mean(0), raw.var(0) * k
+    delta, total = bmean - mean, count + k
+    return total, mean + delta * k / total, m2 + bm2 + delta ** 2 * count * k / total
 
 
 @dataclasses.dataclass(frozen=True)
@@ -74,7 +85,8 @@ class JaxSHAC:
     """SHAC over `n` envs of `env_id` (`unicycle/Balance-v1`, `unicycle/Ride-v1`; `options`
     as `unicycle.jax.make` takes them), `config` a `SHACConfig` (its `horizon`, `gamma`,
     `lam`, learning rates, critic epochs and minibatches, `target_tau`, `grad_clip`, `net`,
-    `seed`; the late window, action noise and `through_caps` are the torch learner's only),
+    `seed`, the late window by `window(it)` and `iteration_for(h)`; action noise and
+    `through_caps` are the torch learner's only: the C task's capped terms are flat),
     the learning rates decayed linearly to `lr_final` over `total_iters`."""
 
     def __init__(self, env_id="unicycle/Balance-v1", n=64, config=None, total_iters=1000,
@@ -110,7 +122,9 @@ class JaxSHAC:
         self.critic_tx = optax.adam(optax.linear_schedule(
             c.critic_lr, c.critic_lr * c.lr_final,
             self.total_iters * c.critic_epochs * c.critic_minibatches), b1=0.7, b2=0.95)
-        self.iteration = jax.jit(self._iteration)
+        self._jitted = {}  # the compiled iterations, per window length
+        #: one iteration with the config's `horizon` (`iteration_for(h)`: another window)
+        self.iteration = self.iteration_for(c.horizon)
         self._evals = {}  # the compiled evaluations, per (episodes, steps)
 
     # ---- the state
@@ -140,8 +154,29 @@ class JaxSHAC:
         mean action (`unicycle.learn.shac.Actor`'s), which the env clips to [-1, 1]"""
         return _mlp(ts.actor, self.normalize(ts.norm, obs.astype(jnp.float64)))
 
+    def iteration_for(self, h):
+        """the jitted iteration `ts -> (ts, stats)` of an `h`-step window (SHAC's late
+        window: `SHACConfig.late_horizon` from iteration `late_from` on; compiled once per
+        h, the same `TrainState`)"""
+        h = int(h)
+        if h < 1:
+            raise ValueError(f"h: expected an int >= 1, got {h}")
+        if self.critic_batch is not None and self.critic_batch * self.cfg.critic_minibatches \
+                > self.n * h:
+            raise ValueError(f"critic_batch: expected critic_batch * critic_minibatches <= "
+                             f"n * h ({self.n * h})")
+        if h not in self._jitted:
+            self._jitted[h] = jax.jit(lambda ts: self._iteration(ts, h))
+        return self._jitted[h]
+
+    def window(self, it):
+        """the window length of iteration `it` (1-based): `horizon`, then `late_horizon`
+        from iteration `late_from` on (as `unicycle.learn.shac.SHAC.window`)"""
+        c = self.cfg
+        return c.late_horizon if c.late_horizon > 0 and it > c.late_from else c.horizon
+
     # ---- one iteration
-    def _rollout(self, actor, ts):
+    def _rollout(self, actor, ts, h=None):
         """the window from ts's envs under `actor`: the actor's loss (minus the mean
         discounted window return with the target critic's tail) and what the critic fits.
 
@@ -153,7 +188,7 @@ class JaxSHAC:
         gradient. The envs that end in the window restart from one batch of fresh resets
         drawn at the window's start (`env.reset` once per window, not per step): an env
         that ends twice in one window starts both episodes from the same draw."""
-        c, env, h = self.cfg, self.env, self.cfg.horizon
+        c, env, h = self.cfg, self.env, h or self.cfg.horizon
         def value(obs):
             if not self.use_critic:
                 return jnp.zeros(obs.shape[:-1])
@@ -234,9 +269,9 @@ class JaxSHAC:
                                         jax.random.split(key, c.critic_epochs))
         return p, opt, losses[-1]
 
-    def _iteration(self, ts):
+    def _iteration(self, ts, h=None):
         c = self.cfg
-        (loss, aux), g = jax.value_and_grad(self._rollout, has_aux=True)(ts.actor, ts)
+        (loss, aux), g = jax.value_and_grad(self._rollout, has_aux=True)(ts.actor, ts, h)
         es, steps, obs, rew, v_next, done, fell, key = aux
         gnorm = optax.global_norm(g)
         upd, actor_opt = self.actor_tx.update(g, ts.actor_opt, ts.actor)
@@ -253,13 +288,7 @@ class JaxSHAC:
             critic, critic_opt, closs = ts.critic, ts.critic_opt, jnp.zeros(())
         target = jax.tree.map(lambda t, p: c.target_tau * t + (1 - c.target_tau) * p,
                               ts.target, critic)
-        # the normalizer: the window's raw observations merged in (Chan et al.)
-        count, mean, m2 = ts.norm
-        raw = obs.reshape(-1, obs.shape[-1]).astype(jnp.float64)
-        k = raw.shape[0]
-        bmean, bm2 = raw.mean(0), raw.var(0) * k
-        delta, total = bmean - mean, count + k
-        norm = (total, mean + delta * k / total, m2 + bm2 + delta ** 2 * count * k / total)
+        norm = merge_norm(ts.norm, obs)
         ts = TrainState(es, steps, actor, critic, target, actor_opt, critic_opt, norm, key)
         stats = {"actor_loss": loss, "critic_loss": closs, "grad_norm": gnorm,
                  "falls": jnp.sum(fell), "mean_reward": jnp.mean(rew)}
@@ -288,7 +317,7 @@ class JaxSHAC:
         return self.evaluate(ts, key, n, T)
 
 
-def export_sb3(learner, ts, env_id, path, vecnormalize_path=None):
+def export_sb3(learner, ts, env_id, path, vecnormalize_path=None, log_std=None):
     """`unicycle.learn.shac.export_sb3` of a `JaxSHAC` run's `TrainState`: the actor (and
     critic) as a Stable-Baselines3 PPO zip at `path` with its `VecNormalize` pickle, through
     the torch learner's modules (the same layers: tanh MLPs, a linear action head)."""
@@ -315,4 +344,4 @@ def export_sb3(learner, ts, env_id, path, vecnormalize_path=None):
     norm.mean, norm.var = torch.from_numpy(mean.copy()), torch.from_numpy(m2 / count)
     norm.count = float(count)
     like = types.SimpleNamespace(cfg=learner.cfg, actor=actor, critic=critic, norm=norm)
-    return shac.export_sb3(like, env_id, path, vecnormalize_path)
+    return shac.export_sb3(like, env_id, path, vecnormalize_path, log_std=log_std)

@@ -295,10 +295,12 @@ class SHAC:
         return act
 
 
-def export_sb3(learner, env_id, path, vecnormalize_path=None):
+def export_sb3(learner, env_id, path, vecnormalize_path=None, log_std=None):
     """Write the actor (and critic) as a Stable-Baselines3 PPO zip at `path`, loadable by
     `stable_baselines3.PPO.load`, and the observation normalization as a `VecNormalize` pickle
-    (default: `<path without .zip>.vecnormalize.pkl`), the convention of examples/policies."""
+    (default: `<path without .zip>.vecnormalize.pkl`), the convention of examples/policies.
+    `log_std` (nu,): the Gaussian's log standard deviations (default -3 for every action;
+    the deterministic policy reads only the mean)."""
     from stable_baselines3 import PPO
     from stable_baselines3.common.running_mean_std import RunningMeanStd
     from stable_baselines3.common.vec_env import VecNormalize
@@ -319,6 +321,8 @@ def export_sb3(learner, env_id, path, vecnormalize_path=None):
                          (p.mlp_extractor.value_net, learner.critic.value_net_body),
                          (p.value_net, learner.critic.value_net)):
             dst.load_state_dict({k: v.float() for k, v in src.state_dict().items()})
+        if log_std is not None:
+            p.log_std.copy_(torch.as_tensor(np.asarray(log_std, np.float32)))
     rms = RunningMeanStd(shape=learner.norm.mean.shape)
     rms.mean, rms.var = learner.norm.mean.numpy().copy(), learner.norm.var.numpy().copy()
     rms.count = learner.norm.count
