@@ -180,14 +180,16 @@ class JaxSHAC:
         """the window from ts's envs under `actor`: the actor's loss (minus the mean
         discounted window return with the target critic's tail) and what the critic fits.
 
-        What makes it cheap (the values are the straightforward window's, bit for bit in the
-        returns' formulas): the target critic enters the actor's loss only at time-outs and
-        at the window's end, so inside the scan it runs (with its reverse mode) only in the
-        steps where some env times out (`lax.cond`); the critic's targets read it once
-        after the scan, on all the window's next observations in one batch, outside the
-        gradient. The envs that end in the window restart from one batch of fresh resets
-        drawn at the window's start (`env.reset` once per window, not per step): an env
-        that ends twice in one window starts both episodes from the same draw."""
+        What makes it cheap (the same loss as summing each time-out's tail in its step):
+        the target critic enters the actor's loss only at time-outs and at the window's end,
+        and an env times out at most once in a window (h <= the episode's length), so the
+        scan returns the next observations and discounts and the tails of the time-outs
+        are one batch of n after it (each env's time-out step gathered, its gradient
+        scattered back into the scan's outputs); the critic's targets read the target
+        critic once on all the window's next observations, outside the gradient. The envs
+        that end in the window restart from one batch of fresh resets drawn at the window's
+        start (`env.reset` once per window, not per step): an env that ends twice in one
+        window starts both episodes from the same draw."""
         c, env, h = self.cfg, self.env, h or self.cfg.horizon
         def value(obs):
             if not self.use_critic:
@@ -197,6 +199,8 @@ class JaxSHAC:
         fresh = jax.vmap(env.reset)(jax.random.split(kreset, self.n),
                                     ts.env.pipeline_state.params)
         zero = jnp.zeros(self.n)
+        if h > env.episode_length:
+            raise ValueError(f"h: expected at most the episode's {env.episode_length} steps")
 
         def body(carry, _):
             es, steps, disc, total = carry
@@ -208,28 +212,29 @@ class JaxSHAC:
             timed_out = (steps >= env.episode_length) & ~fell
             r = nxt.reward
             total = total + disc * r
-            if self.use_critic:
-                total = total + jax.lax.cond(
-                    jnp.any(timed_out),
-                    lambda o, d: jnp.where(timed_out, d * c.gamma * value(o), 0.0),
-                    lambda o, d: zero, nxt.obs, disc)
             done = fell | timed_out
             pick = lambda f, s: jnp.where(  # noqa: E731
                 done.reshape(done.shape + (1,) * (s.ndim - 1)), f, s)
             es = jax.tree.map(pick, fresh, nxt)
-            out = (jax.lax.stop_gradient(obs), jax.lax.stop_gradient(r),
-                   jax.lax.stop_gradient(nxt.obs), done, fell)
+            out = (jax.lax.stop_gradient(obs), jax.lax.stop_gradient(r), nxt.obs, disc,
+                   timed_out, done, fell)
             return (es, jnp.where(done, 0, steps), jnp.where(done, 1.0, disc * c.gamma),
                     total), out
 
         init = (ts.env, ts.steps, jnp.ones(self.n), zero)
-        (es, steps, disc, total), (obs, rew, obs_next, done, fell) = jax.lax.scan(
-            body, init, None, length=h)
+        (es, steps, disc, total), (obs, rew, obs_next, discs, timed_out, done, fell) = \
+            jax.lax.scan(body, init, None, length=h)
+        # the time-outs' tails (at most one per env in the window), with their gradients
+        if self.use_critic:
+            at = jnp.argmax(timed_out, axis=0)
+            envs = jnp.arange(self.n)
+            tail = discs[at, envs] * c.gamma * value(obs_next[at, envs])
+            total = total + jnp.where(timed_out.any(0), tail, 0.0)
         # the window's tail: the target critic at the last state, for envs still running
         total = total + disc * value(es.obs)
         loss = -jnp.sum(total) / (self.n * h)
         # V'(s_{t+1}) of every step at once (0 after a fall), for the TD(lambda) targets
-        v_next = jnp.where(fell, 0.0, jax.lax.stop_gradient(value(obs_next)))
+        v_next = jnp.where(fell, 0.0, value(jax.lax.stop_gradient(obs_next)))
         return loss, (es, steps, obs, rew, v_next, done, fell, key)
 
     def _targets(self, rew, v_next, done):
