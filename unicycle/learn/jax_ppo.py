@@ -115,9 +115,14 @@ class JaxPPO:
         return self.iteration
 
     def init(self, seed=None):
-        """The first `PPOState` of a run (seed: the config's by default)."""
+        """The first `PPOState` of a run (seed: the config's by default): one jitted
+        function of the key (eager, its many small ops would each compile)"""
+        if not hasattr(self, "_init_jit"):
+            self._init_jit = jax.jit(self._init)
+        return self._init_jit(jax.random.PRNGKey(self.cfg.seed if seed is None else seed))
+
+    def _init(self, key):
         c, env = self.cfg, self.env
-        key = jax.random.PRNGKey(c.seed if seed is None else seed)
         key, ka, kc, ke = jax.random.split(key, 4)
         nobs, nu = env.observation_size, env.action_size
         actor = _mlp_init(ka, (nobs, *c.net, nu), last_scale=0.01, dtype=self.dtype)
@@ -188,7 +193,8 @@ class JaxPPO:
 
         def epoch(carry, k):
             params, opt = carry
-            idx = jax.random.permutation(k, m).reshape(c.minibatches, -1)
+            # a shuffle by one sort of random keys (jax.random.permutation sorts twice)
+            idx = jnp.argsort(jax.random.bits(k, (m,), jnp.uint32)).reshape(c.minibatches, -1)
 
             def mb(carry, i):
                 params, opt = carry

@@ -101,8 +101,9 @@ class JaxSHAC:
         self.n, self.total_iters = int(n), int(total_iters)
         #: None: each epoch of the critic's fit is the window's samples in
         #: `critic_minibatches` minibatches (SHACConfig's, the torch learner's); an int: each
-        #: epoch's minibatches are `critic_batch` samples each, drawn without replacement,
-        #: so the fit's cost stays the same however many envs the window has
+        #: epoch's minibatches are `critic_batch` samples each, drawn uniformly from the
+        #: window's (with replacement), so the fit's cost stays the same however many envs
+        #: the window has
         self.critic_batch = None if critic_batch is None else int(critic_batch)
         samples = self.n * c.horizon
         if self.critic_batch is None:
@@ -129,9 +130,14 @@ class JaxSHAC:
 
     # ---- the state
     def init(self, seed=None):
-        """The first `TrainState` of a run (seed: the config's by default)."""
+        """The first `TrainState` of a run (seed: the config's by default): one jitted
+        function of the key (eager, its many small ops would each compile)"""
+        if not hasattr(self, "_init_jit"):
+            self._init_jit = jax.jit(self._init)
+        return self._init_jit(jax.random.PRNGKey(self.cfg.seed if seed is None else seed))
+
+    def _init(self, key):
         c, env = self.cfg, self.env
-        key = jax.random.PRNGKey(c.seed if seed is None else seed)
         key, ka, kc, ke = jax.random.split(key, 4)
         nobs, nu = env.observation_size, env.action_size
         actor = _mlp_init(ka, (nobs, *c.net, nu), last_scale=0.01, dtype=self.dtype)
@@ -259,8 +265,10 @@ class JaxSHAC:
 
         def epoch(carry, k):
             p, opt = carry
-            idx = jax.random.permutation(k, X.shape[0])[:c.critic_minibatches * m].reshape(
-                c.critic_minibatches, m)
+            if self.critic_batch is None:   # the window's samples, shuffled
+                idx = jax.random.permutation(k, X.shape[0]).reshape(c.critic_minibatches, m)
+            else:   # uniform draws (a shuffle of the window sorts it: most of the fit's cost)
+                idx = jax.random.randint(k, (c.critic_minibatches, m), 0, X.shape[0])
 
             def mb(carry, i):
                 p, opt = carry
