@@ -57,6 +57,15 @@ obs = np.asarray(jax.vmap(L.env.reset)(jax.random.split(jax.random.PRNGKey(5), 1
 mine = np.asarray(L.act(ts, obs))
 sb3, _ = model.predict(venv.normalize_obs(obs), deterministic=True)
 out["export_err"] = float(np.max(np.abs(np.clip(mine, -1, 1) - sb3)))
+
+# Ride's straight-through caps: nothing in value, the linear slope past the cap only
+import jax.numpy as jnp
+R = JaxSHAC("unicycle/Ride-v1", n=4, config=SHACConfig(seed=0), total_iters=1)
+o = jnp.zeros((2, R.env.nobs), jnp.float32).at[:, -1].set(jnp.array([0.5, 2.0]))
+out["st_on"] = R.through_caps
+out["st_value"] = float(jnp.max(jnp.abs(R._straight_through(o))))
+g = jax.grad(lambda o: R._straight_through(o).sum())(o)
+out["st_slope"] = [float(g[0, -1]), float(g[1, -1]), float(jnp.abs(g[:, :-1]).max())]
 print(json.dumps(out))
 """
 
@@ -87,3 +96,10 @@ def test_a_short_run_learns_to_balance(runs):
 def test_the_exported_sb3_policy_acts_as_the_learner(runs):
     """PPO.load of the zip and its VecNormalize give the learner's actions to float32"""
     assert runs["export_err"] <= 1e-5, runs["export_err"]
+
+
+def test_ride_through_caps_is_value_neutral_with_the_linear_slope_past_the_cap(runs):
+    """SHACConfig.through_caps on Ride: the added term is 0; its gradient is 0 below the
+    heading cap (|err| = 0.5 rad) and the linear term's -0.25 / scale past it (2 rad)"""
+    assert runs["st_on"] and runs["st_value"] == 0.0
+    assert runs["st_slope"] == [0.0, -0.25, 0.0], runs["st_slope"]

@@ -54,6 +54,9 @@ def _parser():
                         "over --critic-minibatches)")
     t.add_argument("--eval-every", type=int, default=20)
     t.add_argument("--eval-episodes", type=int, default=100)
+    t.add_argument("--compile-cache", default=None, metavar="DIR",
+                   help="JAX's persistent compilation cache here: a run that compiled the "
+                        "same functions before skips their compilation")
     t.add_argument("--allow-partial", action="store_true")
     t.add_argument("--no-progress", action="store_true")
     return ap
@@ -68,6 +71,9 @@ def train(a):
     import jax
 
     jax.config.update("jax_enable_x64", True)
+    if a.compile_cache:
+        jax.config.update("jax_compilation_cache_dir", a.compile_cache)
+        jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
     os.makedirs(a.out, exist_ok=True)
     t0 = time.perf_counter()
     if a.algo == "ppo":

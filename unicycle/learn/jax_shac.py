@@ -85,12 +85,13 @@ class JaxSHAC:
     """SHAC over `n` envs of `env_id` (`unicycle/Balance-v1`, `unicycle/Ride-v1`; `options`
     as `unicycle.jax.make` takes them), `config` a `SHACConfig` (its `horizon`, `gamma`,
     `lam`, learning rates, critic epochs and minibatches, `target_tau`, `grad_clip`, `net`,
-    `seed`, the late window by `window(it)` and `iteration_for(h)`; action noise and
-    `through_caps` are the torch learner's only: the C task's capped terms are flat),
+    `seed`, the late window by `window(it)` and `iteration_for(h)`, `through_caps` for
+    Ride; the action noise is the torch learner's only),
     the learning rates decayed linearly to `lr_final` over `total_iters`."""
 
     def __init__(self, env_id="unicycle/Balance-v1", n=64, config=None, total_iters=1000,
-                 critic=True, dtype=jnp.float32, critic_batch=None, **options):
+                 critic=True, dtype=jnp.float32, critic_batch=None, through_caps=None,
+                 **options):
         self.cfg = c = config or SHACConfig()
         #: the networks' dtype (float32: twice float64's speed on the CPU); the physics,
         #: the returns and the normalizer stay float64
@@ -98,6 +99,10 @@ class JaxSHAC:
         #: False: APG (analytic policy gradients), the window's return alone, no critic
         self.use_critic = bool(critic)
         self.env = uj.make(env_id, **options)
+        #: Ride: the capped tracking terms' slope past their caps in the actor's gradient
+        #: (the reward's value unchanged; SHACConfig.through_caps by default)
+        self.through_caps = bool(c.through_caps if through_caps is None else through_caps) \
+            and self.env.task == "ride"
         self.n, self.total_iters = int(n), int(total_iters)
         #: None: each epoch of the critic's fit is the window's samples in
         #: `critic_minibatches` minibatches (SHACConfig's, the torch learner's); an int: each
@@ -217,6 +222,8 @@ class JaxSHAC:
             fell = nxt.done > 0
             timed_out = (steps >= env.episode_length) & ~fell
             r = nxt.reward
+            if self.through_caps:
+                r = r + self._straight_through(nxt.obs)
             total = total + disc * r
             done = fell | timed_out
             pick = lambda f, s: jnp.where(  # noqa: E731
@@ -242,6 +249,20 @@ class JaxSHAC:
         # V'(s_{t+1}) of every step at once (0 after a fall), for the TD(lambda) targets
         v_next = jnp.where(fell, 0.0, value(jax.lax.stop_gradient(obs_next)))
         return loss, (es, steps, obs, rew, v_next, done, fell, key)
+
+    def _straight_through(self, obs):
+        """0 in value; in the gradient, Ride's capped terms -0.25 min(1, |err| / scale) of
+        v_err and heading_err (the observation's last two, with the C task's reverse mode)
+        get their linear part's slope past the caps, as `unicycle.learn.task.reward` with
+        `through_caps` (a heading error past 1 rad otherwise has no gradient back)"""
+        sg = jax.lax.stop_gradient
+        speed_scale, heading_scale = self.env.task_attr[24], self.env.task_attr[25]
+        out = 0.0
+        for err, scale in ((obs[..., -2], speed_scale), (obs[..., -1], heading_scale)):
+            f = jnp.abs(err.astype(jnp.float64)) / scale
+            past = f - jnp.minimum(f, 1.0)      # 0 below the cap, its value has slope 0
+            out = out - 0.25 * (past - sg(past))
+        return out
 
     def _targets(self, rew, v_next, done):
         """TD(lambda) targets of the window (h, n), cut where an episode ends"""
