@@ -10,6 +10,8 @@
   it exists, else the core's forward-mode step Jacobians `Batch.step_jacobians`);
 - `unicycle.learn.shac`: SHAC (Xu et al., ICLR 2022), short-horizon actor-critic through that
   step, and `export_sb3`, which writes the actor as a Stable-Baselines3 PPO zip;
+- `unicycle.learn.jax_shac`, `unicycle.learn.jax_ppo`: SHAC (APG) and PPO in JAX on the
+  functional env, one jitted iteration each (`python -m unicycle.learn train`);
 - `unicycle.learn.evaluate`: a policy (an SB3 zip or a built-in expert) scored on seeded
   episodes of a registered id, the numbers docs/rl.md reports (`examples/evaluate.py` is its
   command line);
