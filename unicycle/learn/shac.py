@@ -322,7 +322,7 @@ def export_sb3(learner, env_id, path, vecnormalize_path=None, log_std=None):
                          (p.value_net, learner.critic.value_net)):
             dst.load_state_dict({k: v.float() for k, v in src.state_dict().items()})
         if log_std is not None:
-            p.log_std.copy_(torch.as_tensor(np.asarray(log_std, np.float32)))
+            p.log_std.copy_(torch.from_numpy(np.array(log_std, np.float32)))
     rms = RunningMeanStd(shape=learner.norm.mean.shape)
     rms.mean, rms.var = learner.norm.mean.numpy().copy(), learner.norm.var.numpy().copy()
     rms.count = learner.norm.count
