@@ -21,26 +21,42 @@ import optax
 from .. import jax as uj
 from .shac import SHACConfig
 
-__all__ = ["JaxSHAC", "TrainState"]
+__all__ = ["JaxSHAC", "TrainState", "export_sb3", "merge_norm"]
 
 
-def _mlp_init(key, sizes, last_scale=1.0):
-    """tanh MLP layers [(W, b)] of `sizes`, Glorot-uniform, the last layer scaled"""
+def _mlp_init(key, sizes, last_scale=1.0, dtype=jnp.float32):
+    """tanh MLP layers [(W, b)] of `sizes` in `dtype`, Glorot-uniform (drawn in float64,
+    then cast), the last layer scaled"""
     layers = []
     keys = jax.random.split(key, len(sizes) - 1)
     for k, (a, b) in zip(keys, zip(sizes[:-1], sizes[1:])):
         lim = np.sqrt(6.0 / (a + b))
-        layers.append((jax.random.uniform(k, (a, b), jnp.float64, -lim, lim), jnp.zeros(b)))
+        layers.append((jax.random.uniform(k, (a, b), jnp.float64, -lim, lim).astype(dtype),
+                       jnp.zeros(b, dtype)))
     w, b = layers[-1]
-    layers[-1] = (w * last_scale, b)
+    layers[-1] = (w * jnp.asarray(last_scale, dtype), b)
     return layers
 
 
 def _mlp(layers, x):
+    """the MLP in its layers' dtype (x cast to it on the way in, float64 on the way out:
+    the physics and the returns stay float64; gradients pass both casts)"""
+    x = x.astype(layers[0][0].dtype)
     for w, b in layers[:-1]:
         x = jnp.tanh(x @ w + b)
     w, b = layers[-1]
-    return x @ w + b
+    return (x @ w + b).astype(jnp.float64)
+
+
+def merge_norm(norm, obs):
+    """the normalizer's (count, mean, M2) with the raw observations obs (..., nobs) merged
+    in (Chan et al.), in float64"""
+    count, mean, m2 = norm
+    raw = obs.reshape(-1, obs.shape[-1]).astype(jnp.float64)
+    k = raw.shape[0]
+    bmean, bm2 = raw.mean(0), raw.var(0) * k
+    delta, total = bmean - mean, count + k
+    return total, mean + delta * k / total, m2 + bm2 + delta ** 2 * count * k / total
 
 
 @dataclasses.dataclass(frozen=True)
@@ -69,19 +85,39 @@ class JaxSHAC:
     """SHAC over `n` envs of `env_id` (`unicycle/Balance-v1`, `unicycle/Ride-v1`; `options`
     as `unicycle.jax.make` takes them), `config` a `SHACConfig` (its `horizon`, `gamma`,
     `lam`, learning rates, critic epochs and minibatches, `target_tau`, `grad_clip`, `net`,
-    `seed`; the late window, action noise and `through_caps` are the torch learner's only),
+    `seed`, the late window by `window(it)` and `iteration_for(h)`, `through_caps` for
+    Ride; the action noise is the torch learner's only),
     the learning rates decayed linearly to `lr_final` over `total_iters`."""
 
     def __init__(self, env_id="unicycle/Balance-v1", n=64, config=None, total_iters=1000,
-                 critic=True, **options):
+                 critic=True, dtype=jnp.float32, critic_batch=None, through_caps=None,
+                 **options):
         self.cfg = c = config or SHACConfig()
+        #: the networks' dtype (float32: twice float64's speed on the CPU); the physics,
+        #: the returns and the normalizer stay float64
+        self.dtype = jnp.dtype(dtype)
         #: False: APG (analytic policy gradients), the window's return alone, no critic
         self.use_critic = bool(critic)
         self.env = uj.make(env_id, **options)
+        #: Ride: the capped tracking terms' slope past their caps in the actor's gradient
+        #: (the reward's value unchanged; SHACConfig.through_caps by default)
+        self.through_caps = bool(c.through_caps if through_caps is None else through_caps) \
+            and self.env.task == "ride"
         self.n, self.total_iters = int(n), int(total_iters)
-        if self.n < c.critic_minibatches or (self.n * c.horizon) % c.critic_minibatches:
-            raise ValueError(f"n: expected n * horizon divisible by critic_minibatches "
-                             f"({c.critic_minibatches}), got n = {n}")
+        #: None: each epoch of the critic's fit is the window's samples in
+        #: `critic_minibatches` minibatches (SHACConfig's, the torch learner's); an int: each
+        #: epoch's minibatches are `critic_batch` samples each, drawn uniformly from the
+        #: window's (with replacement), so the fit's cost stays the same however many envs
+        #: the window has
+        self.critic_batch = None if critic_batch is None else int(critic_batch)
+        samples = self.n * c.horizon
+        if self.critic_batch is None:
+            if self.n < c.critic_minibatches or samples % c.critic_minibatches:
+                raise ValueError(f"n: expected n * horizon divisible by critic_minibatches "
+                                 f"({c.critic_minibatches}), got n = {n}")
+        elif not 1 <= self.critic_batch * c.critic_minibatches <= samples:
+            raise ValueError(f"critic_batch: expected critic_batch * critic_minibatches <= "
+                             f"n * horizon ({samples}), got {critic_batch}")
 
         def adam(lr):
             sched = optax.linear_schedule(lr, lr * c.lr_final, self.total_iters)
@@ -92,18 +128,25 @@ class JaxSHAC:
         self.critic_tx = optax.adam(optax.linear_schedule(
             c.critic_lr, c.critic_lr * c.lr_final,
             self.total_iters * c.critic_epochs * c.critic_minibatches), b1=0.7, b2=0.95)
-        self.iteration = jax.jit(self._iteration)
+        self._jitted = {}  # the compiled iterations, per window length
+        #: one iteration with the config's `horizon` (`iteration_for(h)`: another window)
+        self.iteration = self.iteration_for(c.horizon)
         self._evals = {}  # the compiled evaluations, per (episodes, steps)
 
     # ---- the state
     def init(self, seed=None):
-        """The first `TrainState` of a run (seed: the config's by default)."""
+        """The first `TrainState` of a run (seed: the config's by default): one jitted
+        function of the key (eager, its many small ops would each compile)"""
+        if not hasattr(self, "_init_jit"):
+            self._init_jit = jax.jit(self._init)
+        return self._init_jit(jax.random.PRNGKey(self.cfg.seed if seed is None else seed))
+
+    def _init(self, key):
         c, env = self.cfg, self.env
-        key = jax.random.PRNGKey(c.seed if seed is None else seed)
         key, ka, kc, ke = jax.random.split(key, 4)
         nobs, nu = env.observation_size, env.action_size
-        actor = _mlp_init(ka, (nobs, *c.net, nu), last_scale=0.01)
-        critic = _mlp_init(kc, (nobs, *c.net, 1))
+        actor = _mlp_init(ka, (nobs, *c.net, nu), last_scale=0.01, dtype=self.dtype)
+        critic = _mlp_init(kc, (nobs, *c.net, 1), dtype=self.dtype)
         es = jax.vmap(env.reset)(jax.random.split(ke, self.n))
         obs = es.obs.astype(jnp.float64)
         norm = (jnp.asarray(float(self.n)), obs.mean(0), obs.var(0) * self.n)
@@ -122,47 +165,104 @@ class JaxSHAC:
         mean action (`unicycle.learn.shac.Actor`'s), which the env clips to [-1, 1]"""
         return _mlp(ts.actor, self.normalize(ts.norm, obs.astype(jnp.float64)))
 
+    def iteration_for(self, h):
+        """the jitted iteration `ts -> (ts, stats)` of an `h`-step window (SHAC's late
+        window: `SHACConfig.late_horizon` from iteration `late_from` on; compiled once per
+        h, the same `TrainState`)"""
+        h = int(h)
+        if h < 1:
+            raise ValueError(f"h: expected an int >= 1, got {h}")
+        if self.critic_batch is not None and self.critic_batch * self.cfg.critic_minibatches \
+                > self.n * h:
+            raise ValueError(f"critic_batch: expected critic_batch * critic_minibatches <= "
+                             f"n * h ({self.n * h})")
+        if h not in self._jitted:
+            self._jitted[h] = jax.jit(lambda ts: self._iteration(ts, h))
+        return self._jitted[h]
+
+    def window(self, it):
+        """the window length of iteration `it` (1-based): `horizon`, then `late_horizon`
+        from iteration `late_from` on (as `unicycle.learn.shac.SHAC.window`)"""
+        c = self.cfg
+        return c.late_horizon if c.late_horizon > 0 and it > c.late_from else c.horizon
+
     # ---- one iteration
-    def _rollout(self, actor, ts):
+    def _rollout(self, actor, ts, h=None):
         """the window from ts's envs under `actor`: the actor's loss (minus the mean
-        discounted window return with the target critic's tail) and what the critic fits"""
-        c, env, h = self.cfg, self.env, self.cfg.horizon
+        discounted window return with the target critic's tail) and what the critic fits.
+
+        What makes it cheap (the same loss as summing each time-out's tail in its step):
+        the target critic enters the actor's loss only at time-outs and at the window's end,
+        and an env times out at most once in a window (h <= the episode's length), so the
+        scan returns the next observations and discounts and the tails of the time-outs
+        are one batch of n after it (each env's time-out step gathered, its gradient
+        scattered back into the scan's outputs); the critic's targets read the target
+        critic once on all the window's next observations, outside the gradient. The envs
+        that end in the window restart from one batch of fresh resets drawn at the window's
+        start (`env.reset` once per window, not per step): an env that ends twice in one
+        window starts both episodes from the same draw."""
+        c, env, h = self.cfg, self.env, h or self.cfg.horizon
         def value(obs):
             if not self.use_critic:
                 return jnp.zeros(obs.shape[:-1])
             return _mlp(ts.target, self.normalize(ts.norm, obs))[..., 0]
-        keys = jax.random.split(ts.key, h + 1)
+        key, kreset = jax.random.split(ts.key)
+        fresh = jax.vmap(env.reset)(jax.random.split(kreset, self.n),
+                                    ts.env.pipeline_state.params)
+        zero = jnp.zeros(self.n)
+        if h > env.episode_length:
+            raise ValueError(f"h: expected at most the episode's {env.episode_length} steps")
 
-        def body(carry, key):
+        def body(carry, _):
             es, steps, disc, total = carry
-            obs = es.obs.astype(jnp.float64)
+            obs = es.obs
             a = _mlp(actor, self.normalize(ts.norm, obs))
             nxt = jax.vmap(env.step)(es, a)
             steps = steps + 1
             fell = nxt.done > 0
             timed_out = (steps >= env.episode_length) & ~fell
             r = nxt.reward
+            if self.through_caps:
+                r = r + self._straight_through(nxt.obs)
             total = total + disc * r
-            v_next = value(nxt.obs.astype(jnp.float64))
-            total = total + jnp.where(timed_out, disc * c.gamma * v_next, 0.0)
             done = fell | timed_out
-            fresh = jax.vmap(env.reset)(jax.random.split(key, self.n),
-                                        nxt.pipeline_state.params)
             pick = lambda f, s: jnp.where(  # noqa: E731
                 done.reshape(done.shape + (1,) * (s.ndim - 1)), f, s)
             es = jax.tree.map(pick, fresh, nxt)
-            out = (jax.lax.stop_gradient(obs), jax.lax.stop_gradient(r),
-                   jax.lax.stop_gradient(jnp.where(fell, 0.0, v_next)), done, fell)
+            out = (jax.lax.stop_gradient(obs), jax.lax.stop_gradient(r), nxt.obs, disc,
+                   timed_out, done, fell)
             return (es, jnp.where(done, 0, steps), jnp.where(done, 1.0, disc * c.gamma),
                     total), out
 
-        init = (ts.env, ts.steps, jnp.ones(self.n), jnp.zeros(self.n))
-        (es, steps, disc, total), (obs, rew, v_next, done, fell) = jax.lax.scan(
-            body, init, keys[:h])
+        init = (ts.env, ts.steps, jnp.ones(self.n), zero)
+        (es, steps, disc, total), (obs, rew, obs_next, discs, timed_out, done, fell) = \
+            jax.lax.scan(body, init, None, length=h)
+        # the time-outs' tails (at most one per env in the window), with their gradients
+        if self.use_critic:
+            at = jnp.argmax(timed_out, axis=0)
+            envs = jnp.arange(self.n)
+            tail = discs[at, envs] * c.gamma * value(obs_next[at, envs])
+            total = total + jnp.where(timed_out.any(0), tail, 0.0)
         # the window's tail: the target critic at the last state, for envs still running
-        total = total + disc * value(es.obs.astype(jnp.float64))
+        total = total + disc * value(es.obs)
         loss = -jnp.sum(total) / (self.n * h)
-        return loss, (es, steps, obs, rew, v_next, done, fell, keys[h])
+        # V'(s_{t+1}) of every step at once (0 after a fall), for the TD(lambda) targets
+        v_next = jnp.where(fell, 0.0, value(jax.lax.stop_gradient(obs_next)))
+        return loss, (es, steps, obs, rew, v_next, done, fell, key)
+
+    def _straight_through(self, obs):
+        """0 in value; in the gradient, Ride's capped terms -0.25 min(1, |err| / scale) of
+        v_err and heading_err (the observation's last two, with the C task's reverse mode)
+        get their linear part's slope past the caps, as `unicycle.learn.task.reward` with
+        `through_caps` (a heading error past 1 rad otherwise has no gradient back)"""
+        sg = jax.lax.stop_gradient
+        speed_scale, heading_scale = self.env.task_attr[24], self.env.task_attr[25]
+        out = 0.0
+        for err, scale in ((obs[..., -2], speed_scale), (obs[..., -1], heading_scale)):
+            f = jnp.abs(err.astype(jnp.float64)) / scale
+            past = f - jnp.minimum(f, 1.0)      # 0 below the cap, its value has slope 0
+            out = out - 0.25 * (past - sg(past))
+        return out
 
     def _targets(self, rew, v_next, done):
         """TD(lambda) targets of the window (h, n), cut where an episode ends"""
@@ -179,14 +279,17 @@ class JaxSHAC:
 
     def _fit_critic(self, ts, key, X, Y):
         c = self.cfg
-        m = X.shape[0] // c.critic_minibatches
+        m = self.critic_batch or X.shape[0] // c.critic_minibatches
 
         def loss(p, x, y):
             return jnp.mean((_mlp(p, x)[..., 0] - y) ** 2)
 
         def epoch(carry, k):
             p, opt = carry
-            idx = jax.random.permutation(k, X.shape[0]).reshape(c.critic_minibatches, m)
+            if self.critic_batch is None:   # the window's samples, shuffled
+                idx = jax.random.permutation(k, X.shape[0]).reshape(c.critic_minibatches, m)
+            else:   # uniform draws (a shuffle of the window sorts it: most of the fit's cost)
+                idx = jax.random.randint(k, (c.critic_minibatches, m), 0, X.shape[0])
 
             def mb(carry, i):
                 p, opt = carry
@@ -200,9 +303,9 @@ class JaxSHAC:
                                         jax.random.split(key, c.critic_epochs))
         return p, opt, losses[-1]
 
-    def _iteration(self, ts):
+    def _iteration(self, ts, h=None):
         c = self.cfg
-        (loss, aux), g = jax.value_and_grad(self._rollout, has_aux=True)(ts.actor, ts)
+        (loss, aux), g = jax.value_and_grad(self._rollout, has_aux=True)(ts.actor, ts, h)
         es, steps, obs, rew, v_next, done, fell, key = aux
         gnorm = optax.global_norm(g)
         upd, actor_opt = self.actor_tx.update(g, ts.actor_opt, ts.actor)
@@ -211,7 +314,7 @@ class JaxSHAC:
         actor_opt = jax.tree.map(lambda new, old: jnp.where(finite, new, old), actor_opt,
                                  ts.actor_opt)
         Y = self._targets(rew, v_next, done).reshape(-1)
-        X = self.normalize(ts.norm, obs.reshape(-1, obs.shape[-1]))
+        X = self.normalize(ts.norm, obs.reshape(-1, obs.shape[-1])).astype(self.dtype)
         key, kc = jax.random.split(key)
         if self.use_critic:
             critic, critic_opt, closs = self._fit_critic(ts, kc, X, Y)
@@ -219,13 +322,7 @@ class JaxSHAC:
             critic, critic_opt, closs = ts.critic, ts.critic_opt, jnp.zeros(())
         target = jax.tree.map(lambda t, p: c.target_tau * t + (1 - c.target_tau) * p,
                               ts.target, critic)
-        # the normalizer: the window's raw observations merged in (Chan et al.)
-        count, mean, m2 = ts.norm
-        raw = obs.reshape(-1, obs.shape[-1])
-        k = raw.shape[0]
-        bmean, bm2 = raw.mean(0), raw.var(0) * k
-        delta, total = bmean - mean, count + k
-        norm = (total, mean + delta * k / total, m2 + bm2 + delta ** 2 * count * k / total)
+        norm = merge_norm(ts.norm, obs)
         ts = TrainState(es, steps, actor, critic, target, actor_opt, critic_opt, norm, key)
         stats = {"actor_loss": loss, "critic_loss": closs, "grad_norm": gnorm,
                  "falls": jnp.sum(fell), "mean_reward": jnp.mean(rew)}
@@ -254,7 +351,7 @@ class JaxSHAC:
         return self.evaluate(ts, key, n, T)
 
 
-def export_sb3(learner, ts, env_id, path, vecnormalize_path=None):
+def export_sb3(learner, ts, env_id, path, vecnormalize_path=None, log_std=None):
     """`unicycle.learn.shac.export_sb3` of a `JaxSHAC` run's `TrainState`: the actor (and
     critic) as a Stable-Baselines3 PPO zip at `path` with its `VecNormalize` pickle, through
     the torch learner's modules (the same layers: tanh MLPs, a linear action head)."""
@@ -281,4 +378,4 @@ def export_sb3(learner, ts, env_id, path, vecnormalize_path=None):
     norm.mean, norm.var = torch.from_numpy(mean.copy()), torch.from_numpy(m2 / count)
     norm.count = float(count)
     like = types.SimpleNamespace(cfg=learner.cfg, actor=actor, critic=critic, norm=norm)
-    return shac.export_sb3(like, env_id, path, vecnormalize_path)
+    return shac.export_sb3(like, env_id, path, vecnormalize_path, log_std=log_std)
