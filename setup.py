@@ -63,9 +63,16 @@ common = ["-std=c11", "-O3", "-fno-math-errno", "-ffp-contract=off", "-fPIC", *w
 link = []
 if os.environ.get("UNICYCLE_NATIVE"):
     common.append("-march=native")
+# the lane sources' extra flags (source -> list): under the sanitizers, UBSan's alignment
+# check on the generated kernels' every array access takes half of each lane file's compile
+# (118 s -> 64 s for lanes_scalar.c here): those are stack arrays and lane vectors of their
+# own types, which a misaligned vector access would fault on anyway; the rest of the core
+# keeps it
+lane_cflags = []
 if os.environ.get("UNICYCLE_SANITIZE"):
     common += ["-fsanitize=address,undefined", "-fno-omit-frame-pointer", "-g"]
     link += ["-fsanitize=address,undefined"]
+    lane_cflags = ["-fno-sanitize=alignment"]
 
 # The lane sources of an instruction set (csrc/*_avx2.c, *_avx512.c on x86-64, *_neon.c on
 # aarch64) are compiled only for a target that has it; lanes.c dispatches among those of its
@@ -87,6 +94,7 @@ core = ("unicycle_core", {
                 if for_target(f)],
     "include_dirs": ["csrc", *inc],
     "cflags": [*common, "-pedantic"],
+    "source_cflags": {f: lane_cflags for f in glob.glob("csrc/lanes_*.c")},
 })
 
 ext = Extension(
@@ -110,8 +118,8 @@ class build_clib_always(build_clib):
     """setuptools' build_clib compiles a library's sources only when one is newer than its
     object (it ignores `force` and headers), so an edited header left stale objects in an
     up-to-date-looking library: every source is compiled, each build, on every core (the
-    lane files' generated code takes most of it: 27 s on one core here, or 60 s under
-    ASan). UNICYCLE_BUILD_JOBS sets the number of compilers at once."""
+    lane files' generated code takes most of it: 27 s on one core here, minutes under
+    ASan and UBSan). UNICYCLE_BUILD_JOBS sets the number of compilers at once."""
 
     def build_libraries(self, libraries):
         for name, info in libraries:
@@ -125,7 +133,8 @@ class build_clib_always(build_clib):
                 return self.compiler.compile([src], output_dir=self.build_temp,
                                              macros=info.get("macros"),
                                              include_dirs=info.get("include_dirs"),
-                                             extra_postargs=info.get("cflags"),
+                                             extra_postargs=[*info.get("cflags", []),
+                                                             *info["source_cflags"].get(src, [])],
                                              debug=self.debug)
 
             jobs = int(os.environ.get("UNICYCLE_BUILD_JOBS") or 0) or os.cpu_count() or 1

@@ -1,6 +1,7 @@
 """The MPC's command grid, pushes and noise (docs/motion.md's tables).
 
-    python scripts/motion_grid.py [--only grid,push,noise] [--out benchmarks/results/motion_grid.json]
+    python scripts/motion_grid.py [--only grid,push,noise]
+                                  [--out benchmarks/results/motion_grid.json]
 
 grid: speeds 0, 0.2, 0.5, 0.8, 1.0, 1.5 m/s x heading changes 0, +-0.5, +-1, +-2, pi rad from
 the paper's initial state, `simulate(MPC(v, h), t_final=10)`: fall or not, the settling time
@@ -51,10 +52,12 @@ def grid_run(v, h, t_final=10.0):
                                              else None)
     last = tr.t >= t_final - 2.0
     cpu = np.array(m.solve_cpu_times[1:]) * 1e3
-    return {"speed": v, "heading": h, "status": tr.status, "fell": not tr.upright,
-            "settle_s": settled, "heading_err_last2s": float(he[last].max()) if tr.upright else None,
-            "speed_err_last2s": float(ve[last].max()) if tr.upright else None,
-            "solve_ms_median": float(np.median(cpu)), "solve_ms_p99": float(np.percentile(cpu, 99)),
+    up = tr.upright
+    return {"speed": v, "heading": h, "status": tr.status, "fell": not up,
+            "settle_s": settled, "heading_err_last2s": float(he[last].max()) if up else None,
+            "speed_err_last2s": float(ve[last].max()) if up else None,
+            "solve_ms_median": float(np.median(cpu)),
+            "solve_ms_p99": float(np.percentile(cpu, 99)),
             "solve_ms_max": float(cpu.max()), "cold_start_ms": 1e3 * m.solve_cpu_times[0],
             "wall_s": wall}
 

@@ -15,7 +15,7 @@ def test_ruff_clean():
     ruff = shutil.which("ruff", path=os.path.dirname(sys.executable)) or shutil.which("ruff")
     if not ruff:
         pytest.skip("ruff is not installed (pip install ruff)")
-    paths = [p for p in ("benchmarks", "unicycle", "tests", "csrc/gen", "examples")
+    paths = [p for p in ("benchmarks", "unicycle", "tests", "csrc/gen", "examples", "scripts")
              if (ROOT / p).exists()]
     res = subprocess.run([ruff, "check", "--output-format", "concise", *paths], cwd=ROOT,
                          capture_output=True, text=True, check=False)

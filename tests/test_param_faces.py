@@ -5,6 +5,7 @@ and against each other (JAX in a subprocess: tests/test_jax_step.py says why).""
 
 import importlib.util
 import json
+import os
 import subprocess
 import sys
 
@@ -225,7 +226,9 @@ def test_jax_params_grad_against_the_differences_and_the_torch_face():
     V = np.array(out["vmap_grad"])
     assert np.array_equal(V[0], gp) and np.array_equal(V[1], np.array(out["vmap_grad_second"]))
     assert out["vmap_vjp_calls"] == 1
-    assert out["rss_growth_mib"] < 16
+    # (not under AddressSanitizer, whose quarantine keeps 256 MB of freed memory: its leak
+    # checker covers that run)
+    assert out["rss_growth_mib"] < 16 or "asan" in os.environ.get("LD_PRELOAD", "")
     if importlib.util.find_spec("torch") is not None:
         import torch
 
