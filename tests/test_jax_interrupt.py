@@ -104,8 +104,7 @@ def case_jitted_rollout():
             return uj.step(x, u, substeps=substeps, dt=0.01), None
         return jax.lax.scan(body, x, None, length=steps)[0]
 
-    f = jax.jit(rollout)
-    f.lower(x).compile()
+    f = jax.jit(rollout).lower(x).compile()  # no tracing or compiling once the timer runs
     stopped = []
 
     def call():

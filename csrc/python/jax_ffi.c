@@ -24,6 +24,7 @@
 #include <signal.h>
 #include <stdatomic.h>
 #include <string.h>
+#include <time.h>
 
 #include "vendor/xla/ffi/api/c_api.h"
 
@@ -31,11 +32,20 @@ static pthread_mutex_t ffi_lock = PTHREAD_MUTEX_INITIALIZER;
 
 /* ---- Ctrl-C ---- */
 
-static atomic_ulong sigints;
-static struct sigaction chained; /* the handler ours runs after counting */
+static atomic_ulong sigints, stopped_for; /* SIGINTs seen; the count a call last stopped for */
+static atomic_llong last_sigint_ns;        /* CLOCK_MONOTONIC */
+static struct sigaction chained;           /* the handler ours runs after counting */
+
+static long long monotonic_ns(void)
+{
+  struct timespec t;
+  clock_gettime(CLOCK_MONOTONIC, &t); /* async-signal-safe */
+  return (long long)t.tv_sec * 1000000000LL + t.tv_nsec;
+}
 
 static void on_sigint(int sig, siginfo_t* info, void* ctx)
 {
+  atomic_store(&last_sigint_ns, monotonic_ns());
   atomic_fetch_add(&sigints, 1);
   if (chained.sa_flags & SA_SIGINFO) {
     if (chained.sa_sigaction) chained.sa_sigaction(sig, info, ctx);
@@ -65,6 +75,18 @@ static void watch_sigint(void)
 static int sigint_since(void* mark)
 {
   return atomic_load(&sigints) != *(const unsigned long*)mark;
+}
+
+/* what a call compares the count with: its value now, less one when a SIGINT came in the
+ * last second and no call has stopped for it. A jitted scan is many calls, and a SIGINT
+ * between two of them (or while the first was being dispatched) arrives before the next
+ * call takes its mark: counted from that mark alone it would stop nothing, and the scan
+ * would run to its end. */
+static unsigned long sigint_mark(void)
+{
+  unsigned long now = atomic_load(&sigints);
+  int recent = monotonic_ns() - atomic_load(&last_sigint_ns) < 1000000000LL;
+  return now != atomic_load(&stopped_for) && recent ? now - 1 : now;
 }
 
 /* ---- the call frame ---- */
@@ -273,7 +295,7 @@ static XLA_FFI_Error* diff_call(XLA_FFI_CallFrame* f, int vjp)
   if (vjp) a.status = vjp_status;
   pthread_mutex_lock(&ffi_lock);
   watch_sigint();
-  unsigned long mark = atomic_load(&sigints);
+  unsigned long mark = sigint_mark();
   ucStatus st;
   workspace* w = workspace_for((size_t)n, act, dt, substeps, &st);
   if (w) {
@@ -287,6 +309,7 @@ static XLA_FFI_Error* diff_call(XLA_FFI_CallFrame* f, int vjp)
       st = vjp ? uc_batch_step_diff_vjp_params(&w->b, a.s, a.u, a.g, a.out, a.gu, a.gp, a.status)
                : uc_batch_step_diff(&w->b, a.s, a.u, a.out, a.status);
     w->b.interrupt = NULL;
+    if (st == UC_ERR_INTERRUPTED) atomic_store(&stopped_for, atomic_load(&sigints));
   }
   /* a failed step's rows are the core's (unicycle.h, uc_batch_step_diff_vjp); refused
    * parameters are the handler's: the step's status and a NaN row, or zero gradient rows */
