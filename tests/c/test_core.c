@@ -1782,6 +1782,26 @@ static void test_fused_step_is_the_plain_pipeline(void)
  * substeps: 20 runs the checkpointed recomputation), with uc_step's end state;
  * the batch's (two workers) is it env by env, bit for bit; a NaN cotangent
  * fails its env only */
+/* the batches of the VJP tests: VJP_ENVS envs (two lane groups and a remainder on every
+ * path), each its own state near z0, torques near u and cotangents near g; env 5's
+ * cotangent has a NaN */
+enum { VJP_ENVS = 13 };
+static void vjp_batch(ucBatch* b, const ucModel* m, const double* z0, const double* u,
+                      const double* g, double* ub, double* gb)
+{
+  ucParams p = uc_default_params();
+  CHECK(batch_init(b, VJP_ENVS, &p, 1, UC_ACT_PATTERN2, 1e-2, 2, UC_SOLVER_DENSE, 2, NULL) ==
+        UC_OK);
+  for (int i = 0; i < VJP_ENVS; i++) {
+    double zi[UC_NZ];
+    for (int k = 0; k < UC_NZ; k++) zi[k] = z0[k] * (1 - 0.05 * i);
+    CHECK(state_of(m, zi, b->x + i * UC_NX) == UC_OK);
+    for (int k = 0; k < 4; k++) ub[i * 4 + k] = u[k] * (1 + 0.1 * i);
+    for (int k = 0; k < UC_NS; k++) gb[i * UC_NS + k] = g[k] - 0.01 * i;
+  }
+  gb[5 * UC_NS + 3] = NAN;
+}
+
 static void test_step_vjp(void)
 {
   ucModel m = default_model();
@@ -1821,20 +1841,11 @@ static void test_step_vjp(void)
   gbad[4] = NAN;
   CHECK(uc_step_vjp(&m, UC_ACT_PATTERN2, x, u, 1e-2, 1, gbad, NULL, gs, gu) == UC_ERR_NONFINITE);
 
-  enum { N = 13 };
+  enum { N = VJP_ENVS };
   ucBatch b;
-  ucParams p = uc_default_params();
-  CHECK(batch_init(&b, N, &p, 1, UC_ACT_PATTERN2, 1e-2, 2, UC_SOLVER_DENSE, 2, NULL) == UC_OK);
   double ub[N * 4], gb[N * UC_NS], gsb[N * UC_NS], gub[N * 4], xb[N * UC_NX];
   int32_t st[N];
-  for (int i = 0; i < N; i++) {
-    double zi[UC_NZ];
-    for (int k = 0; k < UC_NZ; k++) zi[k] = z0[k] * (1 - 0.05 * i);
-    CHECK(state_of(&m, zi, b.x + i * UC_NX) == UC_OK);
-    for (int k = 0; k < 4; k++) ub[i * 4 + k] = u[k] * (1 + 0.1 * i);
-    for (int k = 0; k < UC_NS; k++) gb[i * UC_NS + k] = g[k] - 0.01 * i;
-  }
-  gb[5 * UC_NS + 3] = NAN;
+  vjp_batch(&b, &m, z0, u, g, ub, gb);
   CHECK(uc_batch_step_vjp(&b, ub, gb, xb, gsb, gub, st) == UC_OK);
   for (int i = 0; i < N; i++) {
     double gsi[UC_NS], gui[4], xi[UC_NX];
@@ -1936,21 +1947,12 @@ static void test_step_vjp_params(void)
         UC_ERR_NONFINITE);
   CHECK(isnan(gp[0]) && isnan(gp[UC_NPARAM - 1]));
 
-  enum { N = 13 };
+  enum { N = VJP_ENVS };
   ucBatch b;
-  ucParams p = uc_default_params();
-  CHECK(batch_init(&b, N, &p, 1, UC_ACT_PATTERN2, 1e-2, 2, UC_SOLVER_DENSE, 2, NULL) == UC_OK);
   double ub[N * 4], gb[N * UC_NS], gsb[N * UC_NS], gub[N * 4], gpb[N * UC_NPARAM];
   double Ab[N * UC_NZ * UC_NZ], Bb[N * UC_NZ * 4], Sb[N * UC_NS * UC_NPARAM];
   int32_t st[N], stj[N];
-  for (int i = 0; i < N; i++) {
-    double zi[UC_NZ];
-    for (int k = 0; k < UC_NZ; k++) zi[k] = z0[k] * (1 - 0.05 * i);
-    CHECK(state_of(&m, zi, b.x + i * UC_NX) == UC_OK);
-    for (int k = 0; k < 4; k++) ub[i * 4 + k] = u[k] * (1 + 0.1 * i);
-    for (int k = 0; k < UC_NS; k++) gb[i * UC_NS + k] = g[k] - 0.01 * i;
-  }
-  gb[5 * UC_NS + 3] = NAN;
+  vjp_batch(&b, &m, z0, u, g, ub, gb);
   CHECK(uc_batch_step_vjp_params(&b, ub, gb, NULL, gsb, gub, gpb, st) == UC_OK);
   CHECK(uc_batch_step_jacobians_params(&b, ub, NULL, Ab, Bb, NULL, Sb, stj) == UC_OK);
   for (int i = 0; i < N; i++) {

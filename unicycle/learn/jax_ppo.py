@@ -24,7 +24,7 @@ import numpy as np
 import optax
 
 from .. import jax as uj
-from .jax_shac import JaxSHAC, _mlp, _mlp_init, merge_norm
+from .jax_shac import JaxSHAC, _mlp, first_draw, init_jitted, merge_norm
 
 __all__ = ["JaxPPO", "PPOConfig", "PPOState"]
 
@@ -115,22 +115,12 @@ class JaxPPO:
         return self.iteration
 
     def init(self, seed=None):
-        """The first `PPOState` of a run (seed: the config's by default): one jitted
-        function of the key (eager, its many small ops would each compile)"""
-        if not hasattr(self, "_init_jit"):
-            self._init_jit = jax.jit(self._init)
-        return self._init_jit(jax.random.PRNGKey(self.cfg.seed if seed is None else seed))
+        """The first `PPOState` of a run (seed: the config's by default)"""
+        return init_jitted(self, seed)
 
     def _init(self, key):
-        c, env = self.cfg, self.env
-        key, ka, kc, ke = jax.random.split(key, 4)
-        nobs, nu = env.observation_size, env.action_size
-        actor = _mlp_init(ka, (nobs, *c.net, nu), last_scale=0.01, dtype=self.dtype)
-        critic = _mlp_init(kc, (nobs, *c.net, 1), dtype=self.dtype)
-        log_std = jnp.full(nu, c.log_std_init, self.dtype)
-        es = jax.vmap(env.reset)(jax.random.split(ke, self.n))
-        obs = es.obs.astype(jnp.float64)
-        norm = (jnp.asarray(float(self.n)), obs.mean(0), obs.var(0) * self.n)
+        key, actor, critic, es, norm = first_draw(self, key)
+        log_std = jnp.full(self.env.action_size, self.cfg.log_std_init, self.dtype)
         return PPOState(es, jnp.zeros(self.n, jnp.int32), actor, log_std, critic,
                         self.tx.init((actor, log_std, critic)), norm, key)
 

@@ -81,6 +81,29 @@ jax.tree_util.register_pytree_node(
     lambda _, leaves: TrainState(*leaves))
 
 
+def first_draw(learner, key):
+    """What a run's first state is made of, JaxSHAC's and JaxPPO's alike: (key, actor,
+    critic, env states, normalizer): the networks drawn from `key`, `learner.n` resets, and
+    VecNormalize's running statistics (count, mean, M2) of their observations"""
+    c, env = learner.cfg, learner.env
+    key, ka, kc, ke = jax.random.split(key, 4)
+    nobs, nu = env.observation_size, env.action_size
+    actor = _mlp_init(ka, (nobs, *c.net, nu), last_scale=0.01, dtype=learner.dtype)
+    critic = _mlp_init(kc, (nobs, *c.net, 1), dtype=learner.dtype)
+    es = jax.vmap(env.reset)(jax.random.split(ke, learner.n))
+    obs = es.obs.astype(jnp.float64)
+    norm = (jnp.asarray(float(learner.n)), obs.mean(0), obs.var(0) * learner.n)
+    return key, actor, critic, es, norm
+
+
+def init_jitted(learner, seed=None):
+    """`learner._init` of the seed's key (the config's seed by default), one jitted function
+    of the key: eagerly, its many small ops would each compile"""
+    if not hasattr(learner, "_init_jit"):
+        learner._init_jit = jax.jit(learner._init)
+    return learner._init_jit(jax.random.PRNGKey(learner.cfg.seed if seed is None else seed))
+
+
 class JaxSHAC:
     """SHAC over `n` envs of `env_id` (`unicycle/Balance-v1`, `unicycle/Ride-v1`; `options`
     as `unicycle.jax.make` takes them), `config` a `SHACConfig` (its `horizon`, `gamma`,
@@ -135,21 +158,11 @@ class JaxSHAC:
 
     # ---- the state
     def init(self, seed=None):
-        """The first `TrainState` of a run (seed: the config's by default): one jitted
-        function of the key (eager, its many small ops would each compile)"""
-        if not hasattr(self, "_init_jit"):
-            self._init_jit = jax.jit(self._init)
-        return self._init_jit(jax.random.PRNGKey(self.cfg.seed if seed is None else seed))
+        """The first `TrainState` of a run (seed: the config's by default)"""
+        return init_jitted(self, seed)
 
     def _init(self, key):
-        c, env = self.cfg, self.env
-        key, ka, kc, ke = jax.random.split(key, 4)
-        nobs, nu = env.observation_size, env.action_size
-        actor = _mlp_init(ka, (nobs, *c.net, nu), last_scale=0.01, dtype=self.dtype)
-        critic = _mlp_init(kc, (nobs, *c.net, 1), dtype=self.dtype)
-        es = jax.vmap(env.reset)(jax.random.split(ke, self.n))
-        obs = es.obs.astype(jnp.float64)
-        norm = (jnp.asarray(float(self.n)), obs.mean(0), obs.var(0) * self.n)
+        key, actor, critic, es, norm = first_draw(self, key)
         return TrainState(es, jnp.zeros(self.n, jnp.int32), actor, critic, critic,
                           self.actor_tx.init(actor), self.critic_tx.init(critic), norm, key)
 
