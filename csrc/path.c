@@ -162,6 +162,19 @@ static double refine(const ucPath* p, const double* xy, double s)
   return s;
 }
 
+/* Newton from the best sample lands closer wherever the samples resolve the distance (off
+ * an open path's end, on its straight continuation); where they do not (a point 1e16 m and
+ * more from a metre-sized path: a step changes dist2 by less than its rounding, every
+ * sample ties) it can run off along that continuation: the sample then. hypot: no
+ * overflow where dist2 is inf. The scan and the walk both end here, so they agree bit for
+ * bit whenever they find the same sample */
+enum { POLISH_EVALS = 6 }; /* refine's 4 evaluations and the two distances */
+static double polish(const ucPath* p, const double* xy, double best)
+{
+  double r = refine(p, xy, best);
+  return dist(p, r, xy) <= dist(p, best, xy) ? r : best;
+}
+
 /* sample i < n of lo + i (hi - lo) / (n - 1), as numpy.linspace spaces them (the last one
  * exactly hi) */
 static double sample(long i, long n, double lo, double hi, double step)
@@ -221,14 +234,8 @@ ucStatus uc_path_closest(const ucPath* p, const double* xy, const double* s_hint
     double best = best_sample(p, xy, lo, hi, n), step = (hi - lo) / (double)(n - 1);
     evals += n;
     if (step <= 0.01) {
-      /* Newton from the best sample lands closer wherever the samples resolve the distance
-       * (off an open path's end, on its straight continuation); where they do not (a point
-       * 1e16 m and more from a metre-sized path: a step changes dist2 by less than its
-       * rounding, every sample ties) it can run off along that continuation: the sample
-       * then. hypot: no overflow where dist2 is inf */
-      double r = refine(p, xy, best);
-      *s = dist(p, r, xy) <= dist(p, best, xy) ? r : best;
-      if (evaluated) *evaluated = evals + 6;
+      *s = polish(p, xy, best);
+      if (evaluated) *evaluated = evals + POLISH_EVALS;
       return UC_OK;
     }
     lo = best - 2 * step, hi = best + 2 * step;
@@ -292,8 +299,8 @@ ucStatus uc_path_near(const ucPath* p, const double* xy, double s_hint, double w
     if (evaluated) *evaluated += evals;
     return st;
   }
-  errors_at(p, xy, refine(p, xy, s), out);
-  if (evaluated) *evaluated = evals + 4;
+  errors_at(p, xy, polish(p, xy, s), out);
+  if (evaluated) *evaluated = evals + POLISH_EVALS;
   return UC_OK;
 }
 

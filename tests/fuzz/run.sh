@@ -43,6 +43,11 @@ grep -E "^#[0-9]+ +(INITED|DONE)|ERROR|SUMMARY|contract broken|runtime error|Tes
 execs=$(awk '/^stat::number_of_executed_units/ {print $2}' "$OUT/last.log")
 if [ "$status" -ne 0 ]; then
   echo "fuzz: FAILED (status $status) after ${execs:-?} executions; see $OUT/last.log"
+  # the offending inputs, so a run on another machine (CI's) can be replayed here:
+  # base64 -d > crash && build/fuzz/fuzz_core crash
+  for f in "$OUT"/crash-* "$OUT"/leak-* "$OUT"/timeout-* "$OUT"/oom-*; do
+    [ -f "$f" ] && echo "fuzz: $(basename "$f") (base64): $(base64 -w0 "$f")"
+  done
   exit 1
 fi
 echo "fuzz: ${execs:-?} executions in ${SECONDS_TO_RUN} s, 0 crashes," \
