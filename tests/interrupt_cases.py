@@ -90,11 +90,30 @@ def case_batch_step_is_interrupted_at_a_block_boundary():
     assert np.array_equal(b.state[i], one.state[0])    # a stepped env is a whole, right step
 
 
+def gradient_bound(call):
+    """the latency bound of a gradient call(batch, u, g): the gradients poll between lane
+    groups, so a poll period and the scheduler's wait (LATENCY) and a few groups' work, that
+    work timed here (the median of 3 calls on one group's envs, one thread) under this
+    machine's load and build (a sanitized one's is several times slower)"""
+    lanes = _core.build_info()["lanes"]
+    one = unicycle.Batch(lanes, dt=0.01, substeps=200, threads=1)
+    u, g = np.zeros((lanes, one.nu)), np.ones((lanes, 12))
+    times = []
+    for _ in range(3):
+        t = time.perf_counter()
+        call(one, u, g)
+        times.append(time.perf_counter() - t)
+    t_group = float(np.median(times))
+    print(f"a group: {lanes} envs x 200 substeps, {t_group * 1e3:.2f} ms")
+    return LATENCY + 4 * t_group
+
+
 def case_step_jacobians_is_interrupted():
     b = unicycle.Batch(8192, dt=0.01, substeps=200, threads=2)
     x0 = b.state.copy()
+    bound = gradient_bound(lambda one, u, g: one.step_jacobians(u))
     latency = interrupted(lambda: b.step_jacobians(np.zeros((b.n, b.nu))))
-    assert latency < LATENCY
+    assert latency < bound
     assert np.array_equal(b.state, x0) and np.all(b.time == 0)
 
 
@@ -103,10 +122,11 @@ def case_param_gradients_are_interrupted():
     b = unicycle.Batch(8192, dt=0.01, substeps=200, threads=2)
     x0 = b.state.copy()
     u, g = np.zeros((b.n, b.nu)), np.ones((b.n, 12))
-    for call in (lambda: b.step_vjp(u, g, wrt_params=True),
-                 lambda: b.step_jacobians(u, wrt_params=True)):
-        latency = interrupted(call)
-        assert latency < LATENCY
+    for call in (lambda bb, u, g: bb.step_vjp(u, g, wrt_params=True),
+                 lambda bb, u, g: bb.step_jacobians(u, wrt_params=True)):
+        bound = gradient_bound(call)
+        latency = interrupted(lambda call=call: call(b, u, g))
+        assert latency < bound, (latency, bound)
     assert np.array_equal(b.state, x0) and np.all(b.time == 0)
 
 

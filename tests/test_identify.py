@@ -5,7 +5,6 @@ parameters perturbed (body mass, turntable spin inertia, wheel and turntable fri
 12-states given gaussian noise of 1e-5; fit starts from Table 1."""
 
 import sys
-import time
 
 import numpy as np
 import pytest
@@ -46,10 +45,8 @@ def errors(res):
 @pytest.mark.parametrize("method", ident.METHODS)
 def test_fit_recovers_four_parameters_of_a_noisy_pattern2_ride(data, method):
     x, u = data
-    t0 = time.perf_counter()
     res = ident.fit(x, u, dt=DT, actuation="pattern2", free=FREE, params0=unicycle.Params(),
                     method=method)
-    took = time.perf_counter() - t0
     err = errors(res)
     t = TRUE.to_array()
     assert res.success, res.message
@@ -65,10 +62,12 @@ def test_fit_recovers_four_parameters_of_a_noisy_pattern2_ride(data, method):
     assert np.array_equal(p[others], d[others])
     # the residual is the noise's: one-step residuals mix two samples' noise
     assert NOISE * 0.5 < res.residual_rms < NOISE * 3
-    assert took < 60, took
+    # the cost as work, not seconds (a loaded or sanitized machine's seconds say nothing):
+    # exact Jacobians converge in few iterations (measured: 4 one-step, 16 multiple shooting)
+    assert res.iterations <= (8 if method == "one-step" else 30), res.iterations
     if method == "multiple-shooting":
         assert res.start_states.shape == (-(-len(u) // 25), 12)
-    print(f"{method}: {took:.2f} s, {res}, relative errors "
+    print(f"{method}: {res}, relative errors "
           + ", ".join(f"{k} {v:+.1e}" for k, v in err.items()))
 
 
