@@ -694,7 +694,8 @@ void uc_task_command_at(const double* schedule, double t, double* command);
  * the heading and makes lateral NaN.
  * uc_task_set_path gives env i the path of params (UC_TASK_PATH_PARAMS, as path_params holds
  * them; a restore): UC_ERR_ARGUMENT for parameters no draw makes (the kind, a radius outside
- * (0, UC_PATH_MAX_RADIUS], a side not +-1, a non-finite shift or length) and UC_ERR_MEMORY
+ * (0, UC_PATH_MAX_RADIUS], a side not +-1, a non-finite shift or length, a shift and length
+ * both within 1e-6 m of 0, which puts two of the lane change's points on one) and UC_ERR_MEMORY
  * leave the env's path as it was. */
 ucStatus uc_task_set_path(const ucTask* t, ucTaskData* d, size_t i, const double* params);
 /* every env's path from its row of params (n x UC_TASK_PATH_PARAMS), in order: the first

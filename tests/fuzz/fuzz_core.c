@@ -327,6 +327,14 @@ static int consistent(const ucModel* m, const double* x)
   return 1;
 }
 
+/* whether the two modes' roundings can agree: only where their intermediates are normal
+ * numbers. A substep h below 1e-150 s (the fuzzer's subnormal dt, 7.6e-321 s with rates of
+ * 1e20 in corpus/regress_vjp_subnormal_dt) makes h times a parameter's effect or a torque's
+ * subnormal, whose rounding is absolute (4.9e-324), not relative: the forward and reverse
+ * sweeps, which multiply in different orders, then differ by far more than 1e-6 of their
+ * products, and the tolerance means nothing. Such a step moves nothing in any case */
+static int normal_step(double dt, int substeps) { return dt / substeps >= 1e-150; }
+
 /* the spectral condition number of the mass matrix at q (cyclic Jacobi on the symmetric
  * 11 x 11): the rounding of two algorithms for one derivative differs in proportion to it */
 static double mass_condition(const ucModel* m, const double* q)
@@ -397,7 +405,7 @@ static void check_vjp(const ucModel* m, const double* x0, ucActuation act, const
    * tangent is the manifold's at x0): they mean something, and agree, only at a consistent
    * x0. Off it (the loops open, the rates off A qd = 0) each mode differentiates a
    * different extension, so only the statuses and finiteness above are contracts there */
-  if (sv == UC_OK && sj == UC_OK && consistent(m, x0)) {
+  if (sv == UC_OK && sj == UC_OK && consistent(m, x0) && normal_step(dt, substeps)) {
     /* and both round: by about 1e-16 kappa (measured: <= 0.13 u kappa at kappa ~ 1e3,
      * 1.4e-5 at kappa = 1e15, corpus/vjp_ill_conditioned), and by about 1e-16 (1 + s)^2
      * on a step outside RKG's stability region (stiffness above) */
@@ -454,7 +462,7 @@ static void check_vjp_params(const ucModel* m, const double* x0, ucActuation act
     REQUIRE(ss == UC_OK && finite(S, UC_NS * UC_NPARAM));
     for (int i = 0; i < UC_NS; i++) REQUIRE(S[i * UC_NPARAM + UCI_SLOT(r_t)] == 0);
   }
-  if (sv == UC_OK && sj == UC_OK && consistent(m, x0)) {
+  if (sv == UC_OK && sj == UC_OK && consistent(m, x0) && normal_step(dt, substeps)) {
     double st = 1 + stiffness(m, x0, dt / substeps);
     double tol = 1e-6 + 1e-14 * mass_condition(m, x0) + 1e-15 * st * st;
     /* norm-wise over the slots: a slot whose effect is itself rounding noise is held
@@ -1252,10 +1260,13 @@ static void check_task_path(Reader* r)
   for (int k = 0; k < UC_TASK_PATH_PARAMS; k++) q[k] = rd_value(r, 2.0);
   q[0] = (double)(rd_u8(r) % 5) - 1.0; /* -1 .. 3: the kinds and one past them */
   const int side = q[2] == 1 || q[2] == -1;
+  /* a lane change of shift and length both near 0 puts two of its points on one
+   * (3 + length, shift against 3, 0: corpus/regress_lane_change_repeated_point), which the
+   * spline refuses */
   const int good = q[0] == -1 || (side && (q[0] == 0 || q[0] == 1) && q[1] > 0 &&
                                   q[1] <= UC_PATH_MAX_RADIUS) ||
                    (side && q[0] == 2 && isfinite(q[3]) && isfinite(q[4]) &&
-                    fabs(q[3]) < 1e3 && fabs(q[4]) < 1e3);
+                    fabs(q[3]) < 1e3 && fabs(q[4]) < 1e3 && hypot(q[3], q[4]) >= 1e-6);
   ucPath before = d.paths[0];
   ucStatus st = uc_task_set_path(&t, &d, 0, q);
   REQUIRE(valid_status(st));
