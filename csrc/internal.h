@@ -112,6 +112,38 @@ int uci_task_path_ok(const ucTask* t);
 ucStatus uci_task_draw_path(const ucTask* t, ucTaskData* d, size_t i, ucUniform g);
 void uci_task_path_finish(const uciTaskOut* o, size_t lo, size_t hi);
 void uci_task_path_obs(const ucTask* t, const ucTaskData* d, size_t i, float* obs);
+/* the pieces of those, one env at a time (what task_path_states.c calls too): the path of
+ * parameters q (uc_task_set_path's), a spline's table built up to arc length stop
+ * (uci_path_spline_upto; INFINITY: the whole); its curvature bound for uc_path_near; the
+ * draw of q and the speed from g (uc_task_reset's order); the four path observations at arc
+ * s; after a step, from the arc hint: the closest point (arc, lateral, command's heading)
+ * and the observation (noise: UC_TASK_NOBS_RIDE, or NULL); the cross-track penalty */
+ucStatus uci_task_path_build(const double* q, double stop, ucPath* fresh);
+double uci_task_path_kmax(const ucPath* p);
+void uci_task_path_draw(const ucTask* t, ucUniform g, double* q, double* speed);
+void uci_task_path_observe(const ucTask* t, const ucPath* p, double s, double lateral,
+                           float* obs);
+void uci_task_path_follow(const ucTask* t, const ucPath* p, double kmax, const ucModel* m,
+                          const double* x, double hint, const double* noise, double* command,
+                          double* arc, double* lateral, float* obs);
+double uci_task_cross_track(const ucTask* t, double lateral);
+/* the path options of uc_task_default (and the bounds of its four observations) */
+void uci_task_path_defaults(ucTask* t);
+/* task_states.c's 22-state of a differentiable 12-state s, and its transpose */
+void uci_task_state_of(const double* s, double* x);
+void uci_task_state_vjp(const double* gx, double* gs);
+/* env's path outputs' reverse mode (task_path_grad.c): uc_task_path_states_vjp's, one env
+ * (x its 22-state; g_obs nobs) */
+void uci_task_path_vjp(const ucTask* t, const ucPath* p, double kmax, const ucModel* m,
+                       const double* x, const double* u, int nu, const double* command,
+                       const double* path, const double* g_obs, double g_reward,
+                       const double* g_command, double g_arc, double* gx, double* gu,
+                       double* gc);
+/* the command's cotangent (gc, UC_TASK_NCMD) of Ride's observation (g_obs, may be NULL) and
+ * reward (g_reward) at state x under that command (task_grad.c, beside uc_task_vjp) */
+void uci_task_vjp_command(const ucTask* t, const ucModel* m, const double* x,
+                          const double* command, const double* g_obs, double g_reward,
+                          double* gc);
 
 /* the 22-states of a group of lanes from their 12-states (lanes/assemble.inl):
  * env l's model ms[l], 12-state ss[l], 22-state into xs[l] (zeros where
@@ -375,5 +407,17 @@ static inline size_t uci_riccati_size(int N, int nu)
 
 /* a spline path's point, heading and curvature at s in [0, length] (path_spline.c) */
 void uci_spline_local(const ucPath* p, double s, double* xy, double* h, double* k);
+/* at arc length s inside [0, length] of a spline: |dP/ds| of the point uci_spline_local
+ * evaluates (1 up to the arc-length table's error) and the slope of its curvature, d kappa /
+ * ds, both through the table's own u(s) */
+void uci_spline_slopes(const ucPath* p, double s, double* speed, double* dkappa);
+/* uc_path_spline with its arc-length table built only up to its first entry past arc
+ * length stop (INFINITY: the whole): the same numbers there, p->pieces and p->length those
+ * of the part built; evaluations at s <= stop are uc_path_spline's bits */
+ucStatus uci_path_spline_upto(ucPath* p, const double* points, size_t k, double start_heading,
+                              int through_origin, double stop);
+/* the slopes above on any path at any s, its end rules applied: 1 and 0 off a spline or
+ * beyond an open path's ends (straight there) */
+void uci_path_slopes(const ucPath* p, double s, double* speed, double* dkappa);
 
 #endif

@@ -306,3 +306,11 @@ ucStatus uc_path_errors(const ucPath* p, const double* xy, const double* s_hint,
   errors_at(p, xy, s, out);
   return UC_OK;
 }
+
+void uci_path_slopes(const ucPath* p, double s, double* speed, double* dkappa)
+{
+  /* the line, the circle and the figure-eight are parametrized by arc length, their
+   * curvature piecewise constant; an open path is straight beyond its ends */
+  *speed = 1.0, *dkappa = 0.0;
+  if (p->kind == UC_PATH_SPLINE && s >= 0 && s <= p->length) uci_spline_slopes(p, s, speed, dkappa);
+}

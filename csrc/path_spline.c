@@ -25,7 +25,7 @@ static size_t interval(const double* a, size_t n, double x)
   return lo == 0 ? 0 : lo - 1 > n - 2 ? n - 2 : lo - 1;
 }
 
-/* the spline or its der-th derivative at u, xy (2) */
+/* the spline or its der-th derivative (0..3) at u, xy (2) */
 static void spline(const ucPath* p, double u, int der, double* xy)
 {
   size_t m = p->k - 1, i = interval(p->knots, p->k, u);
@@ -34,7 +34,7 @@ static void spline(const ucPath* p, double u, int der, double* xy)
     const double* c = p->coef + 4 * (size_t)j * m + i;
     double a = c[0], b = c[m], cc = c[2 * m], d = c[3 * m];
     xy[j] = der == 0 ? a + x * (b + x * (cc + x * d))
-          : der == 1 ? b + x * (2 * cc + 3 * x * d) : 2 * cc + 6 * x * d;
+          : der == 1 ? b + x * (2 * cc + 3 * x * d) : der == 2 ? 2 * cc + 6 * x * d : 6 * d;
   }
 }
 
@@ -92,6 +92,29 @@ void uci_spline_local(const ucPath* p, double s, double* xy, double* h, double* 
     if (r < 0) r += UC_TWO_PI;
     *h = ht + r - UC_PI;
   }
+}
+
+/* u'(s) of u_of_s: the Hermite's own derivative, so that the slopes below are those of
+ * what uci_spline_local evaluates */
+static double du_of_s(const ucPath* p, double s)
+{
+  size_t i = interval(p->ts, p->pieces + 1, s);
+  double h = p->ts[i + 1] - p->ts[i], t = (s - p->ts[i]) / h, t2 = t * t;
+  return ((6 * t2 - 6 * t) * p->tu[i] + (3 * t2 - 4 * t + 1) * h * p->tdudt[i] +
+          (6 * t - 6 * t2) * p->tu[i + 1] + (3 * t2 - 2 * t) * h * p->tdudt[i + 1]) / h;
+}
+
+void uci_spline_slopes(const ucPath* p, double s, double* speed, double* dkappa)
+{
+  double u = u_of_s(p, s), dudt = du_of_s(p, s), d1[2], d2[2], d3[2];
+  spline(p, u, 1, d1);
+  spline(p, u, 2, d2);
+  spline(p, u, 3, d3);
+  double v = hypot(d1[0], d1[1]), v3 = v * v * v;
+  double cross = d1[0] * d2[1] - d1[1] * d2[0], dcross = d1[0] * d3[1] - d1[1] * d3[0];
+  double dk_du = dcross / v3 - 3 * cross * (d1[0] * d2[0] + d1[1] * d2[1]) / (v3 * v * v);
+  *speed = v * dudt;
+  *dkappa = dk_du * dudt;
 }
 
 /* x of the tridiagonal system (Thomas' algorithm; the spline's is diagonally dominant):
@@ -171,8 +194,10 @@ static void gauss5(double* x, double* w)
 }
 
 /* the arc-length table at pieces + 1 parameters u over [0, knots[k-1]]: s(u) by the
- * quadrature per piece, du/ds, and the tangent angle unwrapped (numpy.unwrap's rule) */
-static void table(ucPath* p)
+ * quadrature per piece, du/ds, and the tangent angle unwrapped (numpy.unwrap's rule); with
+ * a finite stop only its pieces up to the first past arc length stop (the same numbers:
+ * each entry follows from the ones before it), p->pieces and p->length theirs */
+static void table(ucPath* p, double stop)
 {
   size_t P = p->pieces;
   double U = p->knots[p->k - 1], step = U / (double)P, gx[5], gw[5], d1[2];
@@ -188,6 +213,10 @@ static void table(ucPath* p)
       sum += hypot(d1[0], d1[1]) * gw[g];
     }
     p->ts[i + 1] = p->ts[i] + sum * half;
+    if (p->ts[i + 1] > stop) {
+      P = p->pieces = i + 1;
+      break;
+    }
   }
   p->length = p->ts[P];
   double turn = 0, prev = 0;
@@ -207,8 +236,8 @@ static void table(ucPath* p)
   }
 }
 
-ucStatus uc_path_spline(ucPath* p, const double* points, size_t k, double start_heading,
-                        int through_origin, const char** why)
+static ucStatus build(ucPath* p, const double* points, size_t k, double start_heading,
+                      int through_origin, double stop, const char** why)
 {
   static const char* const few = "points: expected at least one point besides the start, "
                                  "and no two consecutive points equal";
@@ -260,10 +289,24 @@ ucStatus uc_path_spline(ucPath* p, const double* points, size_t k, double start_
   free(w);
   if (!finite_all(p->coef, 8 * (n - 1)))
     return refuse(p, UC_ERR_NONFINITE, why, "points: the spline through them overflows");
-  table(p);
-  if (!(finite_all(p->tu, 4 * (pieces + 1)) && p->length > 0))
+  table(p, stop);
+  const size_t m = p->pieces + 1;
+  if (!(finite_all(p->tu, m) && finite_all(p->ts, m) && finite_all(p->tdudt, m) &&
+        finite_all(p->th, m) && p->length > 0))
     return refuse(p, UC_ERR_NONFINITE, why, "points: the spline's arc length overflows");
   return UC_OK;
+}
+
+ucStatus uc_path_spline(ucPath* p, const double* points, size_t k, double start_heading,
+                        int through_origin, const char** why)
+{
+  return build(p, points, k, start_heading, through_origin, INFINITY, why);
+}
+
+ucStatus uci_path_spline_upto(ucPath* p, const double* points, size_t k, double start_heading,
+                              int through_origin, double stop)
+{
+  return build(p, points, k, start_heading, through_origin, stop, NULL);
 }
 
 void uc_path_free(ucPath* p)

@@ -78,3 +78,22 @@ void uc_task_vjp(const ucTask* t, const ucModel* m, const double* x, const doubl
   for (int k = 0; k < nu; k++)
     gu[k] = -g_reward * t->effort_weight * 2.0 * u[k] / (t->limit[k] * t->limit[k] * nu);
 }
+
+void uci_task_vjp_command(const ucTask* t, const ucModel* m, const double* x,
+                          const double* command, const double* g_obs, double g_reward,
+                          double* gc)
+{
+  gc[0] = gc[1] = 0.0;
+  if (t->kind == UC_TASK_BALANCE) return;
+  /* o_10 = v_cmd, o_11 = v_err, o_12 = h_err and the tracking penalties: v_err and h_err
+   * rise with the command as they fall with r_w psi' and alpha */
+  const double v_err = command[0] - m->p.r_w * x[UC_NQ + UC_PSI];
+  const double h_err = wrap(command[1] - x[UC_ALPHA]);
+  if (g_obs) {
+    gc[0] += g_obs[10] * passes(command[0], t->obs_high[10]) +
+             g_obs[11] * passes(v_err, t->obs_high[11]);
+    gc[1] += g_obs[12] * passes(h_err, t->obs_high[12]);
+  }
+  gc[0] -= g_reward * 0.25 * capped_slope(v_err, t->speed_scale);
+  gc[1] -= g_reward * 0.25 * capped_slope(h_err, t->heading_scale);
+}

@@ -65,19 +65,16 @@ static double curvature_bound(const ucPath* p)
   return 1.25 * kmax;
 }
 
-ucStatus uc_task_set_path(const ucTask* t, ucTaskData* d, size_t i, const double* q)
+ucStatus uci_task_path_build(const double* q, double stop, ucPath* fresh)
 {
-  if (!t || !d || !d->paths || i >= d->n || !q) return UC_ERR_ARGUMENT;
-  ucPath* p = d->paths + i;
-  ucPath fresh;
   ucStatus st = UC_ERR_ARGUMENT;
   const int side = q[2] == 1.0 ? 1 : q[2] == -1.0 ? -1 : 0;
   if (q[0] == -1.0) {
-    st = uc_path_line(&fresh, 0.0, 0.0, 0.0, NULL);
+    st = uc_path_line(fresh, 0.0, 0.0, 0.0, NULL);
   } else if (side && q[0] == 0.0) {
-    st = uc_path_circle(&fresh, q[1], side, NULL);
+    st = uc_path_circle(fresh, q[1], side, NULL);
   } else if (side && q[0] == 1.0) {
-    st = uc_path_eight(&fresh, q[1], NULL);
+    st = uc_path_eight(fresh, q[1], NULL);
   } else if (side && q[0] == 2.0 && isfinite(q[3]) && isfinite(q[4])) {
     /* Python's expressions, left to right: the same points */
     const double shift = q[3], len = q[4];
@@ -87,8 +84,22 @@ ucStatus uc_task_set_path(const ucTask* t, ucTaskData* d, size_t i, const double
       pts[2 * (6 + k)] = 6.0 + len + 2.0 * k;
       pts[2 * (6 + k) + 1] = shift;
     }
-    st = uc_path_spline(&fresh, pts, LANE_POINTS, 0.0, 1, NULL);
+    st = uci_path_spline_upto(fresh, pts, LANE_POINTS, 0.0, 1, stop);
   }
+  return st;
+}
+
+double uci_task_path_kmax(const ucPath* p)
+{
+  return curvature_bound(p);
+}
+
+ucStatus uc_task_set_path(const ucTask* t, ucTaskData* d, size_t i, const double* q)
+{
+  if (!t || !d || !d->paths || i >= d->n || !q) return UC_ERR_ARGUMENT;
+  ucPath* p = d->paths + i;
+  ucPath fresh;
+  ucStatus st = uci_task_path_build(q, INFINITY, &fresh);
   if (st != UC_OK) return st;
   uc_path_free(p);
   *p = fresh;
@@ -108,10 +119,8 @@ ucStatus uc_task_set_paths(const ucTask* t, ucTaskData* d, const double* params,
   return UC_OK;
 }
 
-ucStatus uci_task_draw_path(const ucTask* t, ucTaskData* d, size_t i, ucUniform g)
+void uci_task_path_draw(const ucTask* t, ucUniform g, double* q, double* speed)
 {
-  if (!g.next32) return UC_ERR_ARGUMENT;
-  double q[UC_TASK_PATH_PARAMS];
   const double one[2] = {0.0, 1.0};
   const uint32_t kind = bounded(g, 2);
   q[0] = (double)kind;
@@ -122,8 +131,15 @@ ucStatus uci_task_draw_path(const ucTask* t, ucTaskData* d, size_t i, ucUniform 
     q[3] = q[2] * uniform(g, t->lane_shift);
     q[4] = 2.0 + 2.0 * uniform(g, one);
   }
+  *speed = uniform(g, t->command_range);
+}
+
+ucStatus uci_task_draw_path(const ucTask* t, ucTaskData* d, size_t i, ucUniform g)
+{
+  if (!g.next32) return UC_ERR_ARGUMENT;
+  double q[UC_TASK_PATH_PARAMS];
   double* command = d->command + i * UC_TASK_NCMD;
-  command[0] = uniform(g, t->command_range);
+  uci_task_path_draw(t, g, q, &command[0]);
   command[1] = 0.0;
   d->arc[i] = d->lateral[i] = 0.0;
   return uc_task_set_path(t, d, i, q);
@@ -136,16 +152,43 @@ static double clip(double v, double hi)
   return v > hi ? hi : v;
 }
 
-void uci_task_path_obs(const ucTask* t, const ucTaskData* d, size_t i, float* obs)
+void uci_task_path_observe(const ucTask* t, const ucPath* p, double s, double lateral,
+                           float* obs)
 {
-  const ucPath* p = d->paths + i;
-  const double s = d->arc[i], *hi = t->obs_high + UC_TASK_NOBS_RIDE;
+  const double* hi = t->obs_high + UC_TASK_NOBS_RIDE;
   double k[3];
   uc_path_eval(p, s, NULL, NULL, &k[0]);
   uc_path_eval(p, s + t->preview[0], NULL, NULL, &k[1]);
   uc_path_eval(p, s + t->preview[1], NULL, NULL, &k[2]);
-  obs[0] = (float)clip(d->lateral[i], hi[0]);
+  obs[0] = (float)clip(lateral, hi[0]);
   for (int j = 0; j < 3; j++) obs[1 + j] = (float)clip(k[j], hi[1 + j]);
+}
+
+void uci_task_path_obs(const ucTask* t, const ucTaskData* d, size_t i, float* obs)
+{
+  uci_task_path_observe(t, d->paths + i, d->arc[i], d->lateral[i], obs);
+}
+
+void uci_task_path_follow(const ucTask* t, const ucPath* p, double kmax, const ucModel* m,
+                          const double* x, double hint, const double* noise, double* command,
+                          double* arc, double* lateral, float* obs)
+{
+  double e[3];
+  if (uc_path_near(p, x, hint, UC_PATH_WINDOW, kmax, e, NULL) == UC_OK) {
+    *arc = e[0], *lateral = e[1], command[1] = e[2];
+  } else {
+    *lateral = NAN;
+  }
+  uc_task_observe(t, m, x, command, noise, obs);
+  uci_task_path_observe(t, p, *arc, *lateral, obs + UC_TASK_NOBS_RIDE);
+}
+
+double uci_task_cross_track(const ucTask* t, double lateral)
+{
+  /* min(1, |e| / off_path), NaN staying NaN as np.minimum's */
+  double f = fabs(lateral) / t->off_path;
+  f = f > 1.0 ? 1.0 : f;
+  return t->cross_track_weight * f;
 }
 
 void uci_task_path_finish(const uciTaskOut* o, size_t lo, size_t hi)
@@ -155,23 +198,13 @@ void uci_task_path_finish(const uciTaskOut* o, size_t lo, size_t hi)
   ucTaskData* d = o->d;
   for (size_t i = lo; i < hi; i++) {
     const int fresh = o->reset && o->reset[i];
-    const double* x = b->x + i * UC_NX;
-    double* command = d->command + i * UC_TASK_NCMD;
-    double hint = fresh ? 0.0 : d->arc[i], e[3];
-    if (uc_path_near(d->paths + i, x, hint, UC_PATH_WINDOW, d->kmax[i], e, NULL) == UC_OK) {
-      d->arc[i] = e[0], d->lateral[i] = e[1], command[1] = e[2];
-    } else {
-      d->lateral[i] = NAN;
-    }
-    float* obs = o->obs + i * (size_t)UC_TASK_NOBS_PATH;
-    uc_task_observe(t, uci_model_of(b, i), x, command,
-                    o->noise ? o->noise + i * (size_t)UC_TASK_NOBS_RIDE : NULL, obs);
-    uci_task_path_obs(t, d, i, obs + UC_TASK_NOBS_RIDE);
+    uci_task_path_follow(t, d->paths + i, d->kmax[i], uci_model_of(b, i), b->x + i * UC_NX,
+                         fresh ? 0.0 : d->arc[i],
+                         o->noise ? o->noise + i * (size_t)UC_TASK_NOBS_RIDE : NULL,
+                         d->command + i * UC_TASK_NCMD, &d->arc[i], &d->lateral[i],
+                         o->obs + i * (size_t)UC_TASK_NOBS_PATH);
     if (fresh) continue;
-    /* min(1, |e| / off_path), NaN staying NaN as np.minimum's */
-    double f = fabs(d->lateral[i]) / t->off_path;
-    f = f > 1.0 ? 1.0 : f;
-    o->reward[i] -= t->cross_track_weight * f;
+    o->reward[i] -= uci_task_cross_track(t, d->lateral[i]);
     if (fabs(d->lateral[i]) > t->off_path) o->terminated[i] = 1;
   }
 }

@@ -10,14 +10,15 @@
 ucStatus uc_task_from_vector(ucTask* t, const double* v, int nu)
 {
   memset(t, 0, sizeof *t);
-  if (!(v[0] == 0 || v[0] == 1)) return UC_ERR_ARGUMENT;
-  t->kind = v[0] == 1 ? UC_TASK_RIDE : UC_TASK_BALANCE;
+  if (!(v[0] == 0 || v[0] == 1 || v[0] == 3)) return UC_ERR_ARGUMENT;
+  t->kind = v[0] == 3 ? UC_TASK_PATH : v[0] == 1 ? UC_TASK_RIDE : UC_TASK_BALANCE;
   t->nobs = uc_task_nobs(t->kind);
   t->normalized = v[1] != 0;
   memcpy(t->limit, v + 2, sizeof t->limit);
   memcpy(t->obs_high, v + 8, sizeof t->obs_high);
   t->fall_roll = v[21], t->fall_pitch = v[22], t->effort_weight = v[23];
   t->speed_scale = v[24], t->heading_scale = v[25];
+  if (t->kind == UC_TASK_PATH) uci_task_path_defaults(t);
   return uc_task_check(t, nu);
 }
 
@@ -97,4 +98,15 @@ void uc_task_torques_vjp_n(const ucTask* t, size_t n, int nu, const double* acti
 {
   for (size_t i = 0; i < n; i++)
     uc_task_torques_vjp(t, nu, action + i * (size_t)nu, gu + i * (size_t)nu, ga + i * (size_t)nu);
+}
+
+/* the path task's states (task_path_states.c) are these states too */
+void uci_task_state_of(const double* s, double* x)
+{
+  state_of(s, x);
+}
+
+void uci_task_state_vjp(const double* gx, double* gs)
+{
+  state_vjp(gx, gs);
 }

@@ -708,7 +708,8 @@ ucStatus uc_task_set_paths(const ucTask* t, ucTaskData* d, const double* params,
  * (the legs' angles, which the task does not read, taken as zero). */
 enum { UC_TASK_VECTOR = 26 };
 /* The task of its UC_TASK_VECTOR numbers (unicycle/jax_env.py's task_attr): kind (0
- * balance, 1 ride), normalized, limit (6), obs_high (13), fall_roll, fall_pitch,
+ * balance, 1 ride, 3 path: its path options uc_task_default's until uc_task_path_options
+ * sets them), normalized, limit (6), obs_high (13), fall_roll, fall_pitch,
  * effort_weight, speed_scale, heading_scale; UC_ERR_ARGUMENT for another kind or one
  * uc_task_check refuses for nu torques. */
 ucStatus uc_task_from_vector(ucTask* t, const double* v, int nu);
@@ -727,6 +728,60 @@ void uc_task_states_vjp(const ucTask* t, size_t n, const double* s, const double
 void uc_task_torques_n(const ucTask* t, size_t n, int nu, const double* action, double* u);
 void uc_task_torques_vjp_n(const ucTask* t, size_t n, int nu, const double* action,
                            const double* gu, double* ga);
+
+/* ---- the path task of n differentiable states (task_path_states.c, task_path_grad.c) ----
+ * unicycle.jax's Path env. Every call is a function of its operands: an env's path is its
+ * UC_TASK_PATH_STATE numbers `path` (its UC_TASK_PATH_PARAMS parameters, then the arc length
+ * of its last closest point), which the caller carries from step to step, and the ucPath
+ * they make (uc_task_path_build), which the caller may keep between calls (a lane change's
+ * spline takes 1-2 ms to build, a step of the env a few us). */
+enum {
+  UC_TASK_PATH_STATE = UC_TASK_PATH_PARAMS + 1,
+  UC_TASK_PATH_VECTOR = 14, /* uc_task_path_options' numbers */
+  UC_TASK_PATH_DRAWS = 5,   /* uc_task_path_start's uniforms per env */
+  UC_TASK_PATH_BITS = 2     /* and its 32-bit draws (the kind's, and one for a rejection) */
+};
+/* The path options of a path task (kind 3 of uc_task_from_vector) from UC_TASK_PATH_VECTOR
+ * numbers: obs_high of the four path observations, the speed range (command_range[0..1]),
+ * radius_range, lane_shift, off_path, cross_track_weight, preview; then uc_task_check's
+ * verdict for nu torques (UC_ERR_ARGUMENT for a task not of the path kind). */
+ucStatus uc_task_path_options(ucTask* t, const double* v, int nu);
+/* *p the path of parameters q (as uc_task_set_path makes it; uc_path_free frees it) and
+ * *kmax its curvature bound (uc_path_near's); uc_task_set_path's refusals */
+ucStatus uc_task_path_build(const double* q, ucPath* p, double* kmax);
+/* per env, a reset: uc_task_reset's path and speed draws (uc_task_path_draw's order) made of
+ * the env's uniforms (n x UC_TASK_PATH_DRAWS, in [0, 1)) and 32-bit draws (n x
+ * UC_TASK_PATH_BITS) instead of a stream; command (n x UC_TASK_NCMD) (speed, 0), path (n x
+ * UC_TASK_PATH_STATE) (parameters, arc 0), and the observation (obs n x UC_TASK_NOBS_PATH)
+ * of state s (n x UC_NS) as uc_task_observe_all's after that reset: lateral 0 and the
+ * curvatures at 0 and preview ahead (a lane change's table built only that far: the same
+ * numbers at a fraction of the cost). UC_ERR_MEMORY, or UC_OK. */
+ucStatus uc_task_path_start(const ucTask* t, size_t n, const double* s, const double* params,
+                            const double* uniforms, const uint32_t* bits, float* obs,
+                            double* command, double* path);
+/* per env, after a step to state s under torques u with the command it stepped with, on
+ * the path paths[i] (uc_task_path_build's of path's parameters, curvature bound kmax[i]):
+ * uc_task_step's path outputs (Ride's reward under that command; the closest point within
+ * UC_PATH_WINDOW of path's arc; the heading, the observation, the cross-track penalty;
+ * fallen also off the path), the new command (n x UC_TASK_NCMD) and path (n x
+ * UC_TASK_PATH_STATE: the parameters, the new arc) */
+void uc_task_path_states(const ucTask* t, size_t n, const ucPath* const* paths,
+                         const double* kmax, const double* s, const double* u, int nu,
+                         const double* command, const double* params, const int32_t* status,
+                         const double* path, float* obs, double* reward, int32_t* fallen,
+                         double* command_out, double* path_out);
+/* its reverse mode: for the cotangents g_obs (n x nobs), g_reward (n), g_command (n x
+ * UC_TASK_NCMD, of command_out) and g_path (n x UC_TASK_PATH_STATE, of path_out: its arc's
+ * alone counts, the parameters have none), those of s (gs), u (gu) and the command stepped
+ * with (gc). The closest point moves with the position, and the observation and reward with
+ * it: d lateral / d xy is the path's normal n, d s / d xy = t / (|dP/ds| (1 - kappa lateral)),
+ * t the tangent; a closest point not found (lateral NaN) passes nothing through the path. */
+void uc_task_path_states_vjp(const ucTask* t, size_t n, const ucPath* const* paths,
+                             const double* kmax, const double* s, const double* u, int nu,
+                             const double* command, const double* params, const double* path,
+                             const float* g_obs, const double* g_reward,
+                             const double* g_command, const double* g_path, double* gs,
+                             double* gu, double* gc);
 
 /* Assembles k states x (k x 22), each with its env's model: env idx[j]
  * (NULL: j) with the loops closed (uc_assemble, x0 = y0 = 0) at the free

@@ -229,9 +229,53 @@ def _task_bwd(task, nobs, res, cot):
 task_outputs.defvjp(_task_fwd, _task_bwd)
 
 
+# ---- the path task (csrc/task_path_states.c, its reverse mode csrc/task_path_grad.c): the
+# env's path is its parameters and last closest arc, (..., 6) in the state; C keeps the
+# splines it builds of them (csrc/python/path_cache.c)
+
+def path_start(x, p, uniforms, bits, task, path):
+    """(obs (..., 17) float32, command (..., 2), path (..., 6)) of a Path reset: the path and
+    speed the C draw makes of `uniforms` (..., 5) in [0, 1) and `bits` (..., 2) uint32, the
+    observation at the 12-states x (..., 12) with parameters p (..., 37). `task`, `path`:
+    the env's attributes (jax_env.Env.task_attr, path_attr)"""
+    lead = x.shape[:-1]
+    return _ffi("unicycle_path_start", _sds(lead + (17,), _jnp.float32), _sds(lead + (2,), _F64),
+                _sds(lead + (6,), _F64))(x, p, uniforms, bits, task=np.asarray(task),
+                                         path=np.asarray(path))
+
+
+@functools.partial(_jax.custom_vjp, nondiff_argnums=(6, 7))
+def path_outputs(x, u, command, p, status, path, task, path_attr):
+    """(obs (..., 17) float32, reward, fallen int32, command (..., 2), path (..., 6)) after a
+    step to x under torques u with the command and path state it was taken with: the C path
+    task's, differentiable in x, u and the command (the closest point moving with the
+    position: csrc/task_path_grad.c)"""
+    lead = x.shape[:-1]
+    return _ffi("unicycle_path_task", _sds(lead + (17,), _jnp.float32), _sds(lead, _F64),
+                _sds(lead, _I32), _sds(lead + (2,), _F64), _sds(lead + (6,), _F64))(
+        x, u, command, p, status, path, task=np.asarray(task), path=np.asarray(path_attr))
+
+
+def _path_fwd(x, u, command, p, status, path, task, path_attr):
+    return path_outputs(x, u, command, p, status, path, task, path_attr), (x, u, command, p, path)
+
+
+def _path_bwd(task, path_attr, res, cot):
+    x, u, command, p, path = res
+    g_obs, g_reward, _, g_command, g_path = cot
+    gs, gu, gc = _ffi("unicycle_path_task_vjp", _sds(x.shape, _F64), _sds(u.shape, _F64),
+                      _sds(command.shape, _F64))(
+        x, u, command, p, path, g_obs.astype(_jnp.float32), g_reward, g_command, g_path,
+        task=np.asarray(task), path=np.asarray(path_attr))
+    return gs, gu, gc, None, None, None
+
+
+path_outputs.defvjp(_path_fwd, _path_bwd)
+
+
 def make(env_id, **options):
-    """The functional env of a gymnasium id (`unicycle/Balance-v1`, `unicycle/Ride-v1`;
-    their -v0), with the id's defaults and `options` as `gymnasium.make` takes them: a
+    """The functional env of a gymnasium id (`unicycle/Balance-v1`, `unicycle/Ride-v1`,
+    `unicycle/Path-v1`; their -v0), with the id's defaults and `options` as `gymnasium.make` takes them: a
     `unicycle.jax_env.Env` (docs/rl.md); `AutoReset(make(id))` ends and restarts episodes,
     `Cast(env, jnp.float64)` is what Brax's trainers take. Needs gymnasium (`unicycle[rl]`)."""
     from .jax_env import Env

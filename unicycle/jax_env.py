@@ -27,8 +27,8 @@ from .envs.single import check_options
 
 __all__ = ["AutoReset", "Cast", "Env", "Physics", "State"]
 
-#: the tasks whose formulas are in C (csrc/lanes/task.inl) and so in this env
-TASKS = ("balance", "ride")
+#: the tasks whose formulas are in C (csrc/lanes/task.inl, csrc/task_path.c) and so in this env
+TASKS = ("balance", "ride", "path")
 
 
 def _pytree(cls):
@@ -47,13 +47,18 @@ class Physics:
     """One env's physical state: `x` the 12-state (x0, y0, psi, alpha, gamma, beta, eta and
     the five rates, `unicycle.linearize.DIFF_STATES`), `command` (v_cmd m/s, alpha_cmd rad;
     zeros for Balance), `params` the (37,) parameters (`unicycle.Params` order), `time` (s),
-    `status` the last step's code (0, or the `unicycle.batch.STATUS` of a failed step)."""
+    `status` the last step's code (0, or the `unicycle.batch.STATUS` of a failed step);
+    `path` (Path only, else None) the (6,) path state: the path's parameters (kind 0 circle,
+    1 figure-eight, 2 lane change; radius, side, lane shift, lane change length: the
+    gymnasium env's `path_params`) and the arc length (m) of the last closest point. The
+    command's heading is the path's there."""
 
     x: jax.Array
     command: jax.Array
     params: jax.Array
     time: jax.Array
     status: jax.Array
+    path: jax.Array | None = None
 
 
 @_pytree
@@ -88,7 +93,7 @@ class Env:
         kwargs = {**spec.kwargs, **options}
         if kwargs.get("task") not in TASKS:
             raise ValueError(f"env_id: expected an id of the tasks {TASKS} (unicycle/Balance-v1, "
-                             f"unicycle/Ride-v1, their -v0), got {env_id!r}")
+                             f"unicycle/Ride-v1, their -v0, unicycle/Path-v1), got {env_id!r}")
         for name in ("obs_noise", "randomize"):
             if kwargs.get(name):
                 raise ValueError(f"{name}: not an option of the functional env (the "
@@ -111,12 +116,20 @@ class Env:
         limit = np.zeros(6)
         limit[:self.nu] = sim.torque_limit
         high = np.zeros(13)
-        high[:self.nobs] = sim.obs_high
+        high[:min(self.nobs, 13)] = sim.obs_high[:13]
         #: the C kernel's task (csrc/python/jax_ffi.c's "task" attribute)
         self.task_attr = tuple(float(v) for v in np.concatenate([
             [t.code, float(sim.normalized_actions)], limit, high,
             [sim.fall_roll, sim.fall_pitch, t.effort_weight, k.get("speed_scale", 1.0),
              k.get("heading_scale", 1.0)]]))
+        #: Path: the C path task's options (uc_task_path_options: the bounds of the four path
+        #: observations, the speed range, radius_range, lane_shift, off_path,
+        #: cross_track_weight, preview); None for the other tasks
+        self.path_attr = None
+        if self.task == "path":
+            self.path_attr = tuple(float(v) for v in np.concatenate([
+                sim.obs_high[13:], k["command_range"][:2], k["radius_range"], k["lane_shift"],
+                [k["off_path"], k["cross_track_weight"]], k["preview"]]))
         self._step_opts, _ = uj._step_options(self.dt, self.actuation, self.substeps,
                                               self.threads)
 
@@ -141,12 +154,13 @@ class Env:
     def reset(self, key, params=None):
         """A fresh episode from `key`: the gymnasium env's initial distribution (beta,
         gamma, alpha uniform in +-init_noise, the five free rates in +-init_rate_noise, psi
-        uniform in [0, 2 pi) with random_crank; Ride's command uniform in its ranges), with
-        `params` ((37,), default the env's) for this env."""
+        uniform in [0, 2 pi) with random_crank; Ride's command uniform in its ranges; Path's
+        path and speed as its C draw makes them of uniforms drawn here), with `params`
+        ((37,), default the env's) for this env."""
         p = self.params if params is None else jnp.asarray(params, jnp.float64)
         if p.shape != self.params.shape:
             raise ValueError(f"params: expected shape {self.params.shape}, got {p.shape}")
-        k_tilt, k_rate, k_psi, k_cmd = jax.random.split(key, 4)
+        k_tilt, k_rate, k_psi, k_cmd, k_path = jax.random.split(key, 5)
         tilt = self.init_noise * jax.random.uniform(k_tilt, (3,), jnp.float64, -1.0, 1.0)
         rates = self.init_rate_noise * jax.random.uniform(k_rate, (5,), jnp.float64, -1.0, 1.0)
         psi = (jax.random.uniform(k_psi, (), jnp.float64, 0.0, 2 * np.pi) if self.random_crank
@@ -157,13 +171,22 @@ class Env:
         # (x0, y0, psi, alpha, gamma, beta, eta), rates: tilt is (beta, gamma, alpha)
         x = jnp.concatenate([jnp.zeros(2), psi[None], tilt[::-1], jnp.zeros(1), rates])
         status = jnp.zeros((), jnp.int32)
-        obs, _, _ = self._task(x, jnp.zeros(self.nu), command, p, status)
-        phys = Physics(x, command, p, jnp.zeros(()), status)
+        path = None
+        if self.task == "path":
+            ku, kb = jax.random.split(k_path)
+            obs, command, path = uj.path_start(
+                x, jax.lax.stop_gradient(p), jax.random.uniform(ku, (5,), jnp.float64),
+                jax.random.bits(kb, (2,), jnp.uint32), self.task_attr, self.path_attr)
+        else:
+            obs, _, _ = self._task(x, jnp.zeros(self.nu), command, p, status)
+        phys = Physics(x, command, p, jnp.zeros(()), status, path)
         return State(phys, obs, jnp.zeros(()), jnp.zeros(()), {}, {})
 
     def step(self, state, action):
         """One control step: the action (nu,) mapped to torques as the gymnasium env maps it,
-        the C step, then the C task kernel's observation, reward and fall (`done` 1.0)."""
+        the C step, then the C task kernel's observation, reward and fall (`done` 1.0; Path:
+        also past `off_path` from the path, after the closest point, the command's heading
+        and the path state are updated)."""
         a = jnp.asarray(action, jnp.float64)
         if a.shape != (self.nu,):
             raise ValueError(f"action: expected shape ({self.nu},), got {a.shape}")
@@ -172,8 +195,14 @@ class Env:
         x, status = uj._step(ph.x[None], u[None], jax.lax.stop_gradient(ph.params)[None],
                              self._step_opts)
         x, status = x[0], status[0]
-        obs, reward, fallen = self._task(x, u, ph.command, ph.params, status)
-        phys = Physics(x, ph.command, ph.params, ph.time + self.dt, status)
+        command, path = ph.command, ph.path
+        if self.task == "path":
+            obs, reward, fallen, command, path = uj.path_outputs(
+                x, u, ph.command, jax.lax.stop_gradient(ph.params), status, ph.path,
+                self.task_attr, self.path_attr)
+        else:
+            obs, reward, fallen = self._task(x, u, ph.command, ph.params, status)
+        phys = Physics(x, command, ph.params, ph.time + self.dt, status, path)
         return state.replace(pipeline_state=phys, obs=obs, reward=reward,
                              done=fallen.astype(reward.dtype))
 

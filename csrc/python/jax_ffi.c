@@ -9,6 +9,8 @@
  *   unicycle_step_vjp_params            the reverse mode with the parameters' cotangent
  *   unicycle_task, unicycle_task_vjp    the RL task's observation, reward and fall
  *   unicycle_torques, unicycle_torques_vjp   the task's actions to torques
+ *   unicycle_path_start, unicycle_path_task, unicycle_path_task_vjp   the path task's reset
+ *                                       draws, its outputs after a step and their VJP
  *
  * Every operand is (..., k): the envs are all its leading dimensions (what jax.vmap's
  * broadcast_all batching makes of a call: one call for the whole batch). The step's
@@ -423,6 +425,106 @@ static XLA_FFI_Error* torques_call(XLA_FFI_CallFrame* f, int vjp)
   return NULL;
 }
 
+/* ---- the path task (uc_task_path_start, uc_task_path_states and its VJP) ---- */
+
+static pthread_mutex_t path_lock = PTHREAD_MUTEX_INITIALIZER; /* path_cache.c's */
+
+/* the task of the attributes "task" (kind 3) and "path" (uc_task_path_options); -1 unless */
+static int path_task_of(const XLA_FFI_CallFrame* f, int nu, ucTask* t)
+{
+  const XLA_FFI_Array* a = attr(f, "path", XLA_FFI_AttrType_ARRAY);
+  if (task_of(f, nu, t) || !a || a->dtype != XLA_FFI_DataType_F64 ||
+      a->size != UC_TASK_PATH_VECTOR)
+    return -1;
+  return uc_task_path_options(t, a->data, nu) == UC_OK ? 0 : -1;
+}
+
+/* (s, params, uniforms, bits uint32) -> (obs float32, command, path): a reset's draws */
+static XLA_FFI_Error* path_start_handler(XLA_FFI_CallFrame* f)
+{
+  XLA_FFI_Error* err;
+  if (prologue(f, 4, 3, &err)) return err;
+  ucTask t;
+  const int64_t n = envs_of(f, UC_NS);
+  void **in = f->args.args, **out = f->rets.rets;
+  const XLA_FFI_DataType F64 = XLA_FFI_DataType_F64;
+  const double* s = n >= 0 ? rows(in[0], n, UC_NS, F64) : NULL;
+  const double* p = rows(in[1], n, UC_NPARAM, F64);
+  const double* uni = rows(in[2], n, UC_TASK_PATH_DRAWS, F64);
+  const uint32_t* bits = rows(in[3], n, UC_TASK_PATH_BITS, XLA_FFI_DataType_U32);
+  float* obs = rows(out[0], n, UC_TASK_NOBS_PATH, XLA_FFI_DataType_F32);
+  double *c = rows(out[1], n, UC_TASK_NCMD, F64), *q = rows(out[2], n, UC_TASK_PATH_STATE, F64);
+  if (!s || !p || !uni || !bits || !obs || !c || !q || path_task_of(f, 1, &t))
+    return wrong_shapes(f, "unicycle: expected s (..., 12), params (..., 37), uniforms (..., 5),"
+                           " bits uint32 (..., 2) and the task and path attributes");
+  ucStatus st = uc_task_path_start(&t, (size_t)n, s, p, uni, bits, obs, c, q);
+  return st == UC_OK ? NULL : status_error(f, st);
+}
+
+/* (s, u, command, params, status, path) -> (obs, reward, fallen, command', path'):
+ * uc_task_path_states; with vjp, (s, u, command, params, path, g_obs, g_reward, g_command,
+ * g_path) -> (gs, gu, gc): uc_task_path_states_vjp */
+static XLA_FFI_Error* path_states_call(XLA_FFI_CallFrame* f, int vjp)
+{
+  XLA_FFI_Error* err;
+  if (prologue(f, vjp ? 9 : 6, vjp ? 3 : 5, &err)) return err;
+  void **in = f->args.args, **out = f->rets.rets;
+  const XLA_FFI_Buffer* ub = in[1];
+  const int nu = ub->rank >= 1 ? (int)ub->dims[ub->rank - 1] : 0;
+  const int64_t n = envs_of(f, UC_NS);
+  ucTask t;
+  const XLA_FFI_DataType F64 = XLA_FFI_DataType_F64, F32 = XLA_FFI_DataType_F32;
+  const char* shapes = "unicycle: expected s (..., 12), u (..., nu), command (..., 2), params "
+                       "(..., 37), status (...) or the cotangents, path (..., 6) with the same "
+                       "envs, and the task and path attributes";
+  if (n < 0 || path_task_of(f, nu, &t)) return wrong_shapes(f, shapes);
+  const double* s = rows(in[0], n, UC_NS, F64);
+  const double* u = rows(in[1], n, nu, F64);
+  const double* c = rows(in[2], n, UC_TASK_NCMD, F64);
+  const double* p = rows(in[3], n, UC_NPARAM, F64);
+  const double* q = rows(in[vjp ? 4 : 5], n, UC_TASK_PATH_STATE, F64);
+  const int32_t* st = vjp ? NULL : rows(in[4], n, 0, XLA_FFI_DataType_S32);
+  const float* go = vjp ? rows(in[5], n, t.nobs, F32) : NULL;
+  const double* gr = vjp ? rows(in[6], n, 0, F64) : NULL;
+  const double* gc = vjp ? rows(in[7], n, UC_TASK_NCMD, F64) : NULL;
+  const double* gq = vjp ? rows(in[8], n, UC_TASK_PATH_STATE, F64) : NULL;
+  if (!s || !u || !c || !p || !q || (vjp ? !go || !gr || !gc || !gq : !st))
+    return wrong_shapes(f, shapes);
+  void* r0 = rows(out[0], n, vjp ? UC_NS : t.nobs, vjp ? F64 : F32);
+  double* r1 = rows(out[1], n, vjp ? nu : 0, F64);
+  void* r2 = rows(out[2], n, vjp ? UC_TASK_NCMD : 0, vjp ? F64 : XLA_FFI_DataType_S32);
+  double* r3 = vjp ? NULL : rows(out[3], n, UC_TASK_NCMD, F64);
+  double* r4 = vjp ? NULL : rows(out[4], n, UC_TASK_PATH_STATE, F64);
+  if (!r0 || !r1 || !r2 || (!vjp && (!r3 || !r4))) return wrong_shapes(f, shapes);
+  if (n == 0) return NULL;
+  const ucPath** paths = malloc(sizeof *paths * (size_t)n);
+  double* kmax = malloc(sizeof *kmax * (size_t)n);
+  ucPath* own = malloc(sizeof *own * (size_t)n);
+  int64_t* at = malloc(sizeof *at * (size_t)n);
+  ucStatus status = paths && kmax && own && at ? UC_OK : UC_ERR_MEMORY;
+  size_t bad = 0;
+  pthread_mutex_lock(&path_lock);
+  if (status == UC_OK) status = ucp_paths_of((size_t)n, q, paths, kmax, own, at, &bad);
+  if (status == UC_OK && vjp)
+    uc_task_path_states_vjp(&t, (size_t)n, paths, kmax, s, u, nu, c, p, q, go, gr, gc, gq, r0,
+                            r1, r2);
+  else if (status == UC_OK)
+    uc_task_path_states(&t, (size_t)n, paths, kmax, s, u, nu, c, p, st, q, r0, r1, r2, r3, r4);
+  pthread_mutex_unlock(&path_lock);
+  free(paths), free(kmax), free(own), free(at); /* own's circles and eights own nothing */
+  if (status == UC_ERR_ARGUMENT)
+    return ffi_error(f->api, XLA_FFI_Error_Code_INVALID_ARGUMENT,
+                     "unicycle: path: expected each env's path parameters to be ones a reset "
+                     "draws (kind 0, 1 or 2, a radius in (0, 1e6] m, a side of +-1)");
+  return status == UC_OK ? NULL : status_error(f, status);
+}
+
+static XLA_FFI_Error* path_task_handler(XLA_FFI_CallFrame* f) { return path_states_call(f, 0); }
+static XLA_FFI_Error* path_task_vjp_handler(XLA_FFI_CallFrame* f)
+{
+  return path_states_call(f, 1);
+}
+
 /* the handlers XLA calls: a plain function of the frame each */
 static XLA_FFI_Error* task_handler(XLA_FFI_CallFrame* f) { return task_states_call(f, 0); }
 static XLA_FFI_Error* task_vjp_handler(XLA_FFI_CallFrame* f) { return task_states_call(f, 1); }
@@ -439,7 +541,10 @@ PyObject* ucp_jax_handlers(PyObject* self, PyObject* args)
   } table[] = {{"unicycle_step", step_handler},         {"unicycle_step_vjp", vjp_handler},
                {"unicycle_task", task_handler},         {"unicycle_task_vjp", task_vjp_handler},
                {"unicycle_torques", torques_handler},   {"unicycle_torques_vjp", torques_vjp_handler},
-               {"unicycle_step_vjp_params", vjp_params_handler}};
+               {"unicycle_step_vjp_params", vjp_params_handler},
+               {"unicycle_path_start", path_start_handler},
+               {"unicycle_path_task", path_task_handler},
+               {"unicycle_path_task_vjp", path_task_vjp_handler}};
   PyObject* d = PyDict_New();
   for (size_t k = 0; d && k < sizeof table / sizeof table[0]; k++) {
     PyObject* c = PyCapsule_New((void*)(uintptr_t)table[k].fn, NULL, NULL);
