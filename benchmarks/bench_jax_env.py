@@ -3,8 +3,9 @@
 kernel's `EnvBatch.step` (the C task step), per env-step, interleaved rounds (the machine's
 load hits every row alike), medians, ratios to `Batch.step` of the same run.
 
-    python -m benchmarks.bench_jax_env [--id unicycle/Ride-v1] [--n 4096] [--threads 2]
-                                       [--steps 100] [--rounds 9] [--json F]
+    python -m benchmarks.bench_jax_env [--id unicycle/Ride-v1 [unicycle/Path-v1 ...]]
+                                       [--n 4096] [--threads 2] [--steps 100] [--rounds 9]
+                                       [--json F]
 
 Rows (us per env-step; the same control step: dt = 0.01, one substep, PATTERN 2):
 - Batch.step: the batch step alone, zero torques, healthy envs (the engine's forward);
@@ -15,6 +16,8 @@ Rows (us per env-step; the same control step: dt = 0.01, one substep, PATTERN 2)
 - jax env scan + auto-reset: the same through `unicycle.jax.AutoReset`;
 - jax env scan grad: `jax.grad` of the rollout's return with respect to the feedback gain
   (every step's C VJP, the task's reverse mode), one call.
+With several ids, each id's rows (Batch.step once, the ids' rows "ID: row"), all in the same
+interleaved rounds, so the ids compare within one run.
 """
 
 from __future__ import annotations
@@ -29,7 +32,7 @@ import numpy as np
 
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--id", default="unicycle/Ride-v1")
+    ap.add_argument("--id", nargs="+", default=["unicycle/Ride-v1"])
     ap.add_argument("--n", type=int, default=4096)
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--steps", type=int, default=100)
@@ -48,38 +51,10 @@ def main(argv=None):
     from unicycle.envs.env_batch import EnvBatch
 
     n, T = a.n, a.steps
-    env = uj.make(a.id, threads=a.threads)
-    auto = uj.AutoReset(env)
-    b = unicycle.Batch(n, dt=env.dt, substeps=env.substeps, actuation=env.actuation,
+    first = uj.make(a.id[0])
+    b = unicycle.Batch(n, dt=first.dt, substeps=first.substeps, actuation=first.actuation,
                        threads=a.threads)
     u0 = np.zeros((n, b.nu))
-    eb = EnvBatch(n, task=env.task, normalized_actions=True, threads=a.threads)
-    eb.reset_all()
-    act0 = np.zeros((n, env.action_size))
-    # a fixed feedback on the observation, small
-    K = 0.05 * np.random.default_rng(0).standard_normal((env.action_size, env.nobs))
-
-    def rollout(e):
-        def run(state, K):
-            def body(s, _):
-                a_ = jnp.tanh(s.obs.astype(jnp.float64) @ K.T)
-                s = jax.vmap(e.step)(s, a_)
-                return s, s.reward
-            s, r = jax.lax.scan(body, state, None, length=T)
-            return s, jnp.sum(r)
-        return run
-
-    keys = jax.random.split(jax.random.PRNGKey(0), n)
-    s0 = jax.jit(jax.vmap(env.reset))(keys)
-    sa = jax.jit(jax.vmap(auto.reset))(keys)
-    Kj = jnp.asarray(K)
-    scan = jax.jit(rollout(env))
-    scan_auto = jax.jit(rollout(auto))
-    grad = jax.jit(jax.grad(lambda K: rollout(env)(s0, K)[1]))
-    jax.block_until_ready(scan(s0, Kj))
-    jax.block_until_ready(scan_auto(sa, Kj))
-    if not a.no_grad:
-        jax.block_until_ready(grad(Kj))
 
     def per_step(fn, steps):
         def once():
@@ -93,30 +68,67 @@ def main(argv=None):
             b.step(u0)
         b.reset()
 
-    def env_steps():
-        for _ in range(10):
-            eb.step(act0)
+    rows, scans = {"Batch.step": per_step(batch_steps, 10)}, {}
+    for env_id in a.id:
+        env = uj.make(env_id, threads=a.threads)
+        auto = uj.AutoReset(env)
+        eb = EnvBatch(n, task=env.task, normalized_actions=True, threads=a.threads)
         eb.reset_all()
+        act0 = np.zeros((n, env.action_size))
+        # a fixed feedback on the observation, small
+        gain = 0.05 * np.random.default_rng(0).standard_normal((env.action_size, env.nobs))
 
-    rows = {"Batch.step": per_step(batch_steps, 10),
-            "EnvBatch.step": per_step(env_steps, 10),
-            "jax env scan": per_step(lambda: jax.block_until_ready(scan(s0, Kj)), T),
-            "jax env scan + auto-reset": per_step(
-                lambda: jax.block_until_ready(scan_auto(sa, Kj)), T)}
-    if not a.no_grad:
-        rows["jax env scan grad"] = per_step(lambda: jax.block_until_ready(grad(Kj)), T)
+        def rollout(e, T=T):
+            def run(state, K):
+                def body(s, _):
+                    a_ = jnp.tanh(s.obs.astype(jnp.float64) @ K.T)
+                    s = jax.vmap(e.step)(s, a_)
+                    return s, s.reward
+                s, r = jax.lax.scan(body, state, None, length=T)
+                return s, jnp.sum(r)
+            return run
+
+        keys = jax.random.split(jax.random.PRNGKey(0), n)
+        s0 = jax.jit(jax.vmap(env.reset))(keys)
+        sa = jax.jit(jax.vmap(auto.reset))(keys)
+        Kj = jnp.asarray(gain)
+        scan = jax.jit(rollout(env))
+        scan_auto = jax.jit(rollout(auto))
+        grad = jax.jit(jax.grad(lambda K, s0=s0, env=env: rollout(env)(s0, K)[1]))
+        jax.block_until_ready(scan(s0, Kj))
+        jax.block_until_ready(scan_auto(sa, Kj))
+        if not a.no_grad:
+            jax.block_until_ready(grad(Kj))
+
+        def env_steps(eb=eb, act0=act0):
+            for _ in range(10):
+                eb.step(act0)
+            eb.reset_all()
+
+        pre = f"{env_id}: " if len(a.id) > 1 else ""
+        rows[pre + "EnvBatch.step"] = per_step(env_steps, 10)
+        rows[pre + "jax env scan"] = per_step(
+            lambda scan=scan, s0=s0, Kj=Kj: jax.block_until_ready(scan(s0, Kj)), T)
+        rows[pre + "jax env scan + auto-reset"] = per_step(
+            lambda f=scan_auto, sa=sa, Kj=Kj: jax.block_until_ready(f(sa, Kj)), T)
+        if not a.no_grad:
+            rows[pre + "jax env scan grad"] = per_step(
+                lambda g=grad, Kj=Kj: jax.block_until_ready(g(Kj)), T)
+        scans[env_id] = (scan, s0, Kj)
     times = {k: [] for k in rows}
     for _ in range(a.rounds):
         for k, fn in rows.items():
             times[k].append(fn())
     med = {k: statistics.median(v) for k, v in times.items()}
     ref = med["Batch.step"]
-    print(f"{a.id}, n = {n}, threads = {a.threads}, {T}-step scans, {a.rounds} rounds "
-          f"(medians, us per env-step; ratio to Batch.step)")
+    print(f"{', '.join(a.id)}, n = {n}, threads = {a.threads}, {T}-step scans, {a.rounds} "
+          f"rounds (medians, us per env-step; ratio to Batch.step)")
     for k, v in med.items():
-        print(f"  {k:28s} {v:8.3f} us  {v / ref:6.2f}x")
-    s, _ = scan(s0, Kj)
-    print(f"  (the scan's envs upright at its end: {int((np.asarray(s.done) == 0).sum())}/{n})")
+        print(f"  {k:48s} {v:8.3f} us  {v / ref:6.2f}x")
+    for env_id, (scan, s0, Kj) in scans.items():
+        s, _ = scan(s0, Kj)
+        print(f"  ({env_id}: the scan's envs not done at its end: "
+              f"{int((np.asarray(s.done) == 0).sum())}/{n})")
     if a.json:
         with open(a.json, "w") as f:
             json.dump({"id": a.id, "n": n, "threads": a.threads, "steps": T,

@@ -34,18 +34,34 @@ from unicycle.envs.env_batch import EnvBatch
 from unicycle.linearize import diff_state, full_state_diff
 
 # the gymnasium kernel (EnvBatch.step, the C task step) from the same states, 20 steps
-for env_id, task in (("unicycle/Balance-v1", "balance"), ("unicycle/Ride-v1", "ride")):
+# (Path: 40, from the same paths and closest arcs, so that some envs leave their path)
+for env_id, task in (("unicycle/Balance-v1", "balance"), ("unicycle/Ride-v1", "ride"),
+                     ("unicycle/Path-v1", "path")):
     env, n = uj.make(env_id), 64
     s = jax.jit(jax.vmap(env.reset))(jax.random.split(jax.random.PRNGKey(0), n))
     eb = EnvBatch(n, task=task, normalized_actions=True)
     step = jax.jit(jax.vmap(env.step))
     rng = np.random.default_rng(0)
-    r = {"obs": 0.0, "reward": 0.0, "done_equal": True, "state_bits": True, "compared": 0}
-    for k in range(20):
-        a = rng.uniform(-1.5, 1.5, (n, env.action_size))   # beyond the Box: clipped
-        x = np.asarray(s.pipeline_state.x)
-        eb.batch.reset(None, full_state_diff(eb.batch, x))
+    r = {"obs": 0.0, "reward": 0.0, "done_equal": True, "state_bits": True, "compared": 0,
+         "command": 0.0, "arc": 0.0, "done": 0}
+
+    def load(s):
+        eb.batch.reset(None, full_state_diff(eb.batch, np.asarray(s.pipeline_state.x)))
         eb.command[:] = np.asarray(s.pipeline_state.command)
+        if task == "path":
+            path = np.asarray(s.pipeline_state.path)
+            eb.task_kernel.set_paths(path[:, :5])
+            eb.task_kernel.arc[:] = path[:, 5]
+            eb.task_kernel.lateral[:] = 0.0
+    load(s)
+    r["reset_obs_bits"] = bool(np.array_equal(np.asarray(s.obs), eb.observe()))
+    if task == "path":   # 16 envs start 0.99 m left or right of the path: some leave it
+        ps = s.pipeline_state
+        side = np.where(np.arange(16) % 2 == 0, 0.99, -0.99)
+        s = s.replace(pipeline_state=ps.replace(x=ps.x.at[:16, 1].set(side)))
+    for k in range(40 if task == "path" else 20):
+        a = rng.uniform(-1.5, 1.5, (n, env.action_size))   # beyond the Box: clipped
+        load(s)
         obs, rew, term, _ = eb.step(a)
         s = step(s, a)
         ok = np.isfinite(np.asarray(s.pipeline_state.x)).all(1) & (eb.batch.status != 1)
@@ -56,10 +72,35 @@ for env_id, task in (("unicycle/Balance-v1", "balance"), ("unicycle/Ride-v1", "r
         r["done_equal"] &= bool(np.array_equal(np.asarray(s.done)[ok] == 1, term[ok]))
         r["state_bits"] &= bool(np.array_equal(np.asarray(s.pipeline_state.x)[ok],
                                                diff_state(eb.batch.state[ok])))
+        r["command"] = max(r["command"], float(np.max(np.abs(
+            np.asarray(s.pipeline_state.command)[ok] - eb.command[ok]))))
+        if task == "path":
+            r["arc"] = max(r["arc"], float(np.max(np.abs(
+                np.asarray(s.pipeline_state.path)[ok, 5] - eb.task_kernel.arc[ok]))))
+            # off the path: the path's own end
+            r["off_path"] = r.get("off_path", 0) + int(np.sum(
+                term[ok] & (np.abs(eb.task_kernel.lateral[ok]) > 1.0)))
         r["compared"] += int(ok.sum())
+        r["done"] += int(np.sum(term[ok]))
     r["obs_dtype"] = str(s.obs.dtype)
     r["sizes"] = [env.observation_size, env.action_size]
     out[task] = r
+
+# Path's reset: the gymnasium env's path distribution, drawn by the C draw from JAX uniforms
+penv = uj.make("unicycle/Path-v1")
+s = jax.jit(jax.vmap(penv.reset))(jax.random.split(jax.random.PRNGKey(1), 3000))
+q, c = np.asarray(s.pipeline_state.path), np.asarray(s.pipeline_state.command)
+lane = q[:, 0] == 2
+out["path_reset"] = {"kinds": np.bincount(q[:, 0].astype(int), minlength=3).tolist(),
+                     "radius": [float(q[:, 1].min()), float(q[:, 1].max())],
+                     "sides": sorted(set(q[:, 2].tolist())),
+                     "shift": [float(np.abs(q[lane, 3]).min()), float(np.abs(q[lane, 3]).max())],
+                     "shift_side": bool(np.all(np.sign(q[lane, 3]) == q[lane, 2])),
+                     "length": [float(q[lane, 4].min()), float(q[lane, 4].max())],
+                     "others_zero": bool((q[~lane, 3:5] == 0).all()),
+                     "arc0": bool((q[:, 5] == 0).all()), "heading0": bool((c[:, 1] == 0).all()),
+                     "speed": [float(c[:, 0].min()), float(c[:, 0].max())],
+                     "lateral_obs0": bool((np.asarray(s.obs)[:, 13] == 0).all())}
 
 # the reset distribution: the gymnasium env's bounds (init_noise 0.05, rates 0.1)
 env = uj.make("unicycle/Ride-v1")
@@ -125,6 +166,102 @@ for _ in range(4):
         exact = float(np.sum(gg[0] * vx) + np.sum(gg[1] * vu))
         task_err[key] = max(task_err[key], abs(exact - rich) / max(abs(rich), 1.0))
 out["task_grad"] = task_err
+
+# Path-v1: the return's gradient through the closest point (6 envs, all three kinds), and the
+# path task's reverse mode alone at positions off the paths (reward float64, observation
+# float32), in x, u and the command stepped with
+s6 = jax.vmap(penv.reset)(jax.random.split(jax.random.PRNGKey(3), 6))
+out["path_kinds_in_grad"] = sorted(set(np.asarray(s6.pipeline_state.path)[:, 0].tolist()))
+# 0.25 m off the path and 0.2 rad off its heading: no |lateral| or |heading_err| crosses its
+# kink at 0 in the 15 steps (a difference across it is no derivative)
+ps = s6.pipeline_state
+s6 = s6.replace(pipeline_state=ps.replace(
+    x=ps.x.at[:, 1].set(jnp.asarray([0.25, -0.25] * 3)).at[:, 3].add(0.2)))
+def pret(acts):
+    def body(s, a):
+        s = jax.vmap(penv.step)(s, a)
+        return s, jnp.sum(s.reward)
+    return jnp.sum(jax.lax.scan(body, s6, acts)[1])
+acts = rng.uniform(-0.5, 0.5, (15, 6, penv.action_size))
+f, g = jax.jit(pret), jax.jit(jax.grad(pret))(acts)
+rel = []
+for _ in range(3):   # steps of 1e-5: the turntable may yet turn a heading_err through 0
+    v = rng.normal(0, 1, acts.shape)
+    d = lambda h: (float(f(acts + h * v)) - float(f(acts - h * v))) / (2 * h)  # noqa: E731
+    rich = (4 * d(1e-5) - d(2e-5)) / 3
+    rel.append(abs(float(np.sum(g * v)) - rich) / abs(rich))
+out["path_return_grad_rel"] = rel
+
+from unicycle.envs.tasks import path_of
+m = 12
+s12 = jax.vmap(penv.reset)(jax.random.split(jax.random.PRNGKey(4), m))
+paths = np.asarray(s12.pipeline_state.path).copy()
+# the last closest arcs; a lane change's in its shift, where its curvature changes, the three
+# observed points 0.1 m or more from a knot of the spline (its curvature's slope jumps there)
+lane = paths[:, 0] == 2
+paths[:, 5] = np.where(lane, rng.uniform(3.2, 3.8, m), rng.uniform(0.5, 6.0, m))
+out["path_lanes_in_task_grad"] = int(lane.sum())
+x = rng.normal(0, 0.2, (m, 12))
+for i in range(m):                                             # 0.15 m or so off the path
+    x[i, :2] = np.asarray(path_of(paths[i, :5]).point(paths[i, 5])) + rng.normal(0, 0.15, 2)
+cmd = np.stack([rng.uniform(0.3, 0.8, m), rng.uniform(-3, 3, m)], 1)
+u = rng.normal(0, 1.0, (m, 4))
+pp = jnp.tile(penv.params, (m, 1))
+w, wc, wq = rng.normal(0, 1, (m, 17)), rng.normal(0, 1, (m, 2)), rng.normal(0, 1, (m, 6))
+def pouts(x, u, c):
+    o, r, _, c2, q2 = uj.path_outputs(x, u, c, pp, jnp.zeros(m, jnp.int32), jnp.asarray(paths),
+                                      penv.task_attr, penv.path_attr)
+    return jnp.sum(r), (jnp.sum(o.astype(jnp.float64) * w) + jnp.sum(c2 * wc) +
+                        jnp.sum(q2 * wq))
+gr = jax.grad(lambda *a: pouts(*a)[0], argnums=(0, 1, 2))(x, u, cmd)
+go = jax.grad(lambda *a: pouts(*a)[1], argnums=(0, 1, 2))(x, u, cmd)
+task_err = {"reward": 0.0, "obs": 0.0}
+for _ in range(4):
+    vs = [rng.normal(0, 1, a.shape) for a in (x, u, cmd)]
+    for key, k, h0 in (("reward", 0, 1e-4), ("obs", 1, 1e-2)):
+        gg = gr if k == 0 else go
+        d = lambda h: (float(pouts(*[a + h * v for a, v in zip((x, u, cmd), vs)])[k]) -  # noqa
+                       float(pouts(*[a - h * v for a, v in zip((x, u, cmd), vs)])[k])) / (2 * h)
+        rich = (4 * d(h0 / 2) - d(h0)) / 3
+        exact = float(sum(np.sum(a * v) for a, v in zip(gg, vs)))
+        task_err[key] = max(task_err[key], abs(exact - rich) / max(abs(rich), 1.0))
+out["path_task_grad"] = task_err
+
+# Path under vmap: one C call per target, forward and backward
+s8 = jax.vmap(penv.reset)(jax.random.split(jax.random.PRNGKey(2), 8))
+hlo = jax.jit(jax.vmap(penv.step)).lower(s8, a8).as_text()
+pr = lambda a: jnp.sum(jax.vmap(penv.step)(s8, a).reward)  # noqa: E731
+hlo_grad = jax.jit(jax.grad(pr)).lower(a8).as_text()
+out["path_hlo"] = {"calls": hlo.count("stablehlo.custom_call"), "loop": "while" in hlo,
+                   "grad_calls": hlo_grad.count("stablehlo.custom_call"),
+                   "grad_loop": "while" in hlo_grad}
+
+# Path's auto-reset: a time-out and leaving the path each redraw the path
+pshort = uj.AutoReset(penv, episode_length=5)
+s = pshort.reset(jax.random.PRNGKey(11))
+first = s
+for _ in range(5):
+    s = jax.jit(pshort.step)(s, jnp.zeros(4))
+out["path_truncated"] = [float(s.done), float(s.info["truncation"]),
+                         bool(not np.array_equal(np.asarray(s.pipeline_state.path),
+                                                 np.asarray(first.pipeline_state.path))),
+                         float(np.asarray(s.pipeline_state.path)[5])]
+away = first.replace(pipeline_state=first.pipeline_state.replace(
+    x=first.pipeline_state.x.at[1].set(-1.3)))                     # 1.3 m right of the start
+s = jax.jit(pshort.step)(away, jnp.zeros(4))
+plain = jax.jit(penv.step)(away, jnp.zeros(4))
+out["path_off"] = [float(plain.done), float(plain.obs[13]), float(s.done),
+                   float(s.info["truncation"]),
+                   bool(not np.array_equal(np.asarray(s.pipeline_state.path),
+                                           np.asarray(first.pipeline_state.path))),
+                   float(np.abs(np.asarray(s.pipeline_state.x)[:2]).max())]
+try:
+    bad = first.replace(pipeline_state=first.pipeline_state.replace(
+        path=first.pipeline_state.path.at[0].set(5.0)))
+    jax.block_until_ready(jax.jit(penv.step)(bad, jnp.zeros(4)))
+    out["path_bad"] = "no error"
+except Exception as e:  # XLA's JaxRuntimeError, the handler's message in it
+    out["path_bad"] = f"{type(e).__name__}: {e}"
 
 # determinism: the same key, the same bits; another key, another rollout
 auto = uj.AutoReset(env)
@@ -245,15 +382,54 @@ def env_runs(tmp_path_factory, worker_id):
     return computed_once(tmp_path_factory, worker_id, "jax_env_runs", lambda: _run(SCRIPT))
 
 
-@pytest.mark.parametrize("task", ["balance", "ride"])
+@pytest.mark.parametrize("task", ["balance", "ride", "path"])
 def test_obs_reward_done_and_state_are_the_gymnasium_kernels(env_runs, task):
     r = env_runs[task]
     assert r["compared"] >= 20 * 60                  # nearly every env of every step
     assert r["obs"] <= np.finfo(np.float32).eps      # float32 rounding of the same doubles
     assert r["reward"] <= 1e-12
     assert r["done_equal"] and r["state_bits"]
+    assert r["command"] == 0.0                       # Path: the heading at the closest point
+    assert r["reset_obs_bits"]
     assert r["obs_dtype"] == "float32"
-    assert r["sizes"] == ([10, 4] if task == "balance" else [13, 4])
+    assert r["sizes"] == {"balance": [10, 4], "ride": [13, 4], "path": [17, 4]}[task]
+    if task == "path":
+        assert r["arc"] == 0.0                       # the same closest points
+        assert r["off_path"] >= 5 and r["done"] >= 20   # episodes ended off the path too
+
+
+def test_path_reset_draws_the_gymnasium_distribution(env_runs):
+    r = env_runs["path_reset"]
+    assert all(900 < k < 1100 for k in r["kinds"]), r["kinds"]   # 3000 draws, a third each
+    assert 1.5 <= r["radius"][0] < 1.51 and 2.99 < r["radius"][1] < 3.0
+    assert r["sides"] == [-1.0, 1.0] and r["shift_side"] and r["others_zero"]
+    assert 0.5 <= r["shift"][0] < 0.51 and 0.99 < r["shift"][1] < 1.0
+    assert 2.0 <= r["length"][0] < 2.01 and 3.99 < r["length"][1] < 4.0
+    assert 0.3 <= r["speed"][0] < 0.31 and 0.79 < r["speed"][1] < 0.8
+    assert r["arc0"] and r["heading0"] and r["lateral_obs0"]
+
+
+def test_path_gradients_match_central_differences(env_runs):
+    """through the closest point: the 15-step return to 1e-7 (the three kinds among the
+    envs), the path task's reverse mode alone as Ride's (the reward to 1e-8, the float32
+    observation, the new command and path state to 1e-4)"""
+    assert env_runs["path_kinds_in_grad"] == [0.0, 1.0, 2.0]
+    assert env_runs["path_lanes_in_task_grad"] >= 2
+    assert max(env_runs["path_return_grad_rel"]) <= 1e-7, env_runs["path_return_grad_rel"]
+    assert env_runs["path_task_grad"]["reward"] <= 1e-8, env_runs["path_task_grad"]
+    assert env_runs["path_task_grad"]["obs"] <= 1e-4, env_runs["path_task_grad"]
+
+
+def test_path_auto_reset_redraws_the_path(env_runs):
+    done, trunc, redrawn, arc = env_runs["path_truncated"]
+    assert (done, trunc, redrawn, arc) == (1.0, 1.0, True, 0.0)
+    plain_done, lateral, done, trunc, redrawn, xy = env_runs["path_off"]
+    assert plain_done == 1.0 and lateral < -1.0      # 1.3 m right of the path: ended
+    assert (done, trunc, redrawn, xy) == (1.0, 0.0, True, 0.0)
+
+
+def test_path_refuses_parameters_no_draw_makes(env_runs):
+    assert "unicycle: path: expected each env's path parameters" in env_runs["path_bad"]
 
 
 def test_reset_draws_the_gymnasium_distribution(env_runs):
@@ -271,6 +447,9 @@ def test_vmap_makes_one_c_call_per_target_for_the_whole_batch(env_runs):
     sequential); the gradient of the rewards: the torques and the step forward (the task's
     values are not needed, XLA drops that call) and the three reverse-mode calls"""
     h = env_runs["hlo"]
+    assert h["calls"] == 3 and not h["loop"]
+    assert h["grad_calls"] == 5 and not h["grad_loop"]
+    h = env_runs["path_hlo"]                         # Path: its task call in place of Ride's
     assert h["calls"] == 3 and not h["loop"]
     assert h["grad_calls"] == 5 and not h["grad_loop"]
 

@@ -274,9 +274,9 @@ path_outputs.defvjp(_path_fwd, _path_bwd)
 
 
 def make(env_id, **options):
-    """The functional env of a gymnasium id (`unicycle/Balance-v1`, `unicycle/Ride-v1`,
-    `unicycle/Path-v1`; their -v0), with the id's defaults and `options` as `gymnasium.make` takes them: a
-    `unicycle.jax_env.Env` (docs/rl.md); `AutoReset(make(id))` ends and restarts episodes,
+    """The functional env of a gymnasium id (`unicycle/Balance-v1`, `unicycle/Ride-v1`, their
+    -v0; `unicycle/Path-v1`), with the id's defaults and `options` as `gymnasium.make` takes
+    them: a `unicycle.jax_env.Env` (docs/rl.md); `AutoReset(make(id))` ends and restarts episodes,
     `Cast(env, jnp.float64)` is what Brax's trainers take. Needs gymnasium (`unicycle[rl]`)."""
     from .jax_env import Env
 

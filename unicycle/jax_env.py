@@ -1,5 +1,5 @@
-"""The functional JAX env of `unicycle/Balance-v1` and `unicycle/Ride-v1` (docs/rl.md, "The
-functional JAX env"), in Brax's convention: ``env.reset(key) -> State`` and
+"""The functional JAX env of `unicycle/Balance-v1`, `unicycle/Ride-v1` and `unicycle/Path-v1`
+(docs/rl.md, "The functional JAX env"), in Brax's convention: ``env.reset(key) -> State`` and
 ``env.step(state, action) -> State``, pure functions of one env that `jax.jit`, `jax.vmap`,
 `jax.grad` and `lax.scan` take; under `vmap` the physics is one C call for the whole batch.
 
@@ -10,6 +10,13 @@ task kernel through XLA's FFI (unicycle/jax.py), and their gradients from its re
 distribution (`EnvBatch.reset_all`) from a JAX key. The physical parameters are per env,
 in the state (`State.pipeline_state.params`, settable at `reset(key, params)`), an operand
 of the compiled step: domain randomization compiles nothing again.
+
+Path-v1 carries its path in the state (`Physics.path`: the path's parameters and the arc
+length of the last closest point), so the C calls stay functions of their operands: the
+reset's path and speed are the C draw's (`uc_task_path_start`) of uniforms drawn here from
+the key, and each step's closest point, observation, reward and off-path end, and their
+reverse mode through the closest point, are the C path task's (`uc_task_path_states`,
+csrc/task_path_grad.c); the extension keeps the lane-change splines it builds.
 """
 
 from __future__ import annotations

@@ -20,7 +20,8 @@ Prints: episodes without a fall; mean |v_err| (m/s) and mean |heading_err| (rad)
 5 s of each episode (Ride; the noiseless values, from the state; an episode that fell counts
 with the last 5 s before its fall), averaged over the episodes, and the same over the episodes
 that did not fall; mean return; the policy's time
-per step; the seed list. --json writes the same numbers.
+per step; the seed list; Path: the mean |cross-track| over each episode and over its last
+5 s, averaged over the episodes. --json writes the same numbers.
 """
 
 from __future__ import annotations
@@ -213,8 +214,11 @@ def evaluate(env_id, policy, seeds, **env_kwargs):
                    heading_err_upright=float(up[:, 1].mean()))
     if env.sim.task_config.name == "Path":
         ct = np.array([np.nanmean(xtrack[:length[i], i]) for i in range(n)])
+        ct5 = np.array([np.nanmean(xtrack[max(0, length[i] - LAST_STEPS):length[i], i])
+                        for i in range(n)])
         out.update(cross_track_mean=float(ct.mean()), cross_track_max_episode=float(ct.max()),
-                   cross_track_mean_upright=float(ct[alive].mean()) if alive.any() else None)
+                   cross_track_mean_upright=float(ct[alive].mean()) if alive.any() else None,
+                   cross_track_last5=float(ct5.mean()), cross_track_last5_max=float(ct5.max()))
     out["fallen_seeds"] = [int(s) for s, a in zip(seeds, alive) if not a]
     out["seeds"] = [int(s) for s in seeds]
     env.close()
@@ -261,7 +265,8 @@ def report(r):
                      f"{r['v_err_upright']:.4f} m/s, {r['heading_err_upright']:.4f} rad")
     if "cross_track_mean" in r:
         lines.append(f"mean |cross-track| over each episode {r['cross_track_mean']:.4f} m "
-                     f"(worst episode {r['cross_track_max_episode']:.4f} m)")
+                     f"(worst episode {r['cross_track_max_episode']:.4f} m), over its last 5 s "
+                     f"{r['cross_track_last5']:.4f} m (worst {r['cross_track_last5_max']:.4f})")
     lines.append(f"mean return {r['mean_return']:.2f}, mean length {r['mean_length']:.1f} steps")
     lines.append(f"policy time: {r['policy_us_per_env_step']:.2f} us per env-step "
                  f"({r['policy_ms_per_batched_call']:.3f} ms per call on {r['episodes']} envs)"

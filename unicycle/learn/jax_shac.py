@@ -125,7 +125,7 @@ class JaxSHAC:
         #: Ride: the capped tracking terms' slope past their caps in the actor's gradient
         #: (the reward's value unchanged; SHACConfig.through_caps by default)
         self.through_caps = bool(c.through_caps if through_caps is None else through_caps) \
-            and self.env.task == "ride"
+            and self.env.task in ("ride", "path")
         self.n, self.total_iters = int(n), int(total_iters)
         #: None: each epoch of the critic's fit is the window's samples in
         #: `critic_minibatches` minibatches (SHACConfig's, the torch learner's); an int: each
@@ -265,13 +265,13 @@ class JaxSHAC:
 
     def _straight_through(self, obs):
         """0 in value; in the gradient, Ride's capped terms -0.25 min(1, |err| / scale) of
-        v_err and heading_err (the observation's last two, with the C task's reverse mode)
+        v_err and heading_err (observations 11 and 12, with the C task's reverse mode)
         get their linear part's slope past the caps, as `unicycle.learn.task.reward` with
         `through_caps` (a heading error past 1 rad otherwise has no gradient back)"""
         sg = jax.lax.stop_gradient
         speed_scale, heading_scale = self.env.task_attr[24], self.env.task_attr[25]
         out = 0.0
-        for err, scale in ((obs[..., -2], speed_scale), (obs[..., -1], heading_scale)):
+        for err, scale in ((obs[..., 11], speed_scale), (obs[..., 12], heading_scale)):
             f = jnp.abs(err.astype(jnp.float64)) / scale
             past = f - jnp.minimum(f, 1.0)      # 0 below the cap, its value has slope 0
             out = out - 0.25 * (past - sg(past))
