@@ -7,7 +7,8 @@ randomization and a one-step action delay (each alone), on seeds 0..99.
 Conditions: nominal; ``obs_noise=0.01`` (N(0, 0.01^2) on every observation component, in
 its unit); ``randomize=0.05`` (masses, inertias, geometry, radius and frictions scaled by
 U(0.95, 1.05) per env); a one-step delay (the action computed from the observation of step k
-is applied at step k + 1; zero torque at the first step).
+is applied at step k + 1; zero torque at the first step). Path-v1 adds the mean |cross-track|
+(m) over the last 5 s of each episode and over the whole episode.
 """
 
 from __future__ import annotations
@@ -58,11 +59,15 @@ def main(argv=None):
                 r = evaluate(args.env, Delayed(pol), seeds)
             else:
                 r = evaluate(args.env, pol, seeds, **kw)
-            keep = {k: r[k] for k in ("falls", "mean_return", "v_err", "heading_err") if k in r}
+            keep = {k: r[k] for k in ("falls", "mean_return", "v_err", "heading_err",
+                                      "cross_track_mean", "cross_track_last5") if k in r}
             out[name][cond] = keep
             msg = f"{name:45s} {cond:15s} falls {r['falls']:3d}/{len(seeds)}"
             if "v_err" in r:
                 msg += f"  |v_err| {r['v_err']:.4f}  |heading_err| {r['heading_err']:.4f}"
+            if "cross_track_last5" in r:   # Path: |lateral error| (m), last 5 s and episode
+                msg += (f"  |cross-track| last 5 s {r['cross_track_last5']:.4f} "
+                        f"(episode {r['cross_track_mean']:.4f})")
             print(msg + f"  return {r['mean_return']:.1f}", flush=True)
     if args.json:
         with open(args.json, "w") as f:

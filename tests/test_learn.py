@@ -160,7 +160,8 @@ POLICIES = os.path.join(ROOT, "examples", "policies")
 
 
 @pytest.mark.parametrize("name, env_id", [("balance_v1_shac.zip", "unicycle/Balance-v1"),
-                                          ("ride_v1_shac.zip", "unicycle/Ride-v1")])
+                                          ("ride_v1_shac.zip", "unicycle/Ride-v1"),
+                                          ("path_v1_shac.zip", "unicycle/Path-v1")])
 def test_committed_shac_policies_score(name, env_id):
     pytest.importorskip("stable_baselines3")
     path = os.path.join(POLICIES, name)
@@ -175,6 +176,9 @@ def test_committed_shac_policies_score(name, env_id):
         # 0.22 m/s, 0.41 rad, never turning 0.25 rad, the policy before long windows 0.096 m/s,
         # 0.070 rad; the targets are 0.05 / 0.05 (on seeds 0..99: docs/rl.md)
         assert r["v_err"] <= 0.03 and r["heading_err"] <= 0.01
+    elif "Path" in env_id:  # the JAX SHAC's, from scratch: on these seeds PATH_LAST5 m over
+        # the last 5 s, PATH_EPISODE m over the episodes; the target is 0.04 (docs/rl.md)
+        assert r["cross_track_last5"] <= 0.03 and r["cross_track_mean"] <= 0.05
     else:
         assert r["mean_return"] > 950
 

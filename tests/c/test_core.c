@@ -2047,6 +2047,85 @@ static void test_path_spline_ends(void)
   CHECK(!w.mem && w.k == 0);
 }
 
+/* the path task of n 12-states (task_path_states.c): a reset's draws from given numbers
+ * are uc_task_reset's, a step's outputs uc_task_step's bits, a table built part way the
+ * whole one's numbers there */
+static void test_task_path_states(void)
+{
+  ucParams p = uc_default_params();
+  ucTask t = path_task();
+  ucBatch b;
+  ucTaskData d;
+  CHECK(batch_init(&b, 1, &p, 1, UC_ACT_PATTERN2, 1e-2, 1, UC_SOLVER_DENSE, 1, NULL) == UC_OK);
+  CHECK(uc_task_data_init(&d, &t, 1, b.nu) == UC_OK);
+  /* the reset: 14 draws of the state and Ride's command, then the path's (a lane change) */
+  const uint32_t lane[UC_TASK_PATH_BITS] = {3u << 30, 0};
+  const double u[16] = {0.1, 0.9, 0.35, 0.0, 0.5, 0.25, 0.75, 0.999, 0.6, 0.3, 0.8,
+                        0.5, 0.3, 0.7, 0.25, 0.6};
+  table_draws32 g = {u, 0, lane, 0};
+  CHECK(uc_task_reset(&t, &b, &d, 0, (ucUniform){table32_next, &g, table32_raw}, 0) == UC_OK);
+  double s[UC_NS], c[UC_TASK_NCMD], q[UC_TASK_PATH_STATE];
+  const double* x = b.x, *qd = b.x + UC_NQ;
+  for (int k = 0; k < 6; k++) s[k] = x[k];
+  s[6] = x[UC_ETA], s[7] = qd[UC_PSI], s[8] = qd[UC_ALPHA], s[9] = qd[UC_GAMMA];
+  s[10] = qd[UC_BETA], s[11] = qd[UC_ETA];
+  float obs[UC_TASK_NOBS_PATH], want[UC_TASK_NOBS_PATH];
+  const double draws[UC_TASK_PATH_DRAWS] = {u[11], u[12], u[13], u[14], u[15]};
+  CHECK(uc_task_path_start(&t, 1, s, (const double*)&p, draws, lane, obs, c, q) == UC_OK);
+  uc_task_observe_all(&t, &b, &d, NULL, want);
+  CHECK(memcmp(q, d.path_params, UC_TASK_PATH_PARAMS * sizeof(double)) == 0 && q[5] == 0.0);
+  CHECK(c[0] == d.command[0] && c[1] == 0.0 && q[0] == 2.0);
+  CHECK(memcmp(obs, want, sizeof obs) == 0);
+  /* a table built to 1.05 m: fewer pieces, the same points, headings, curvatures there */
+  ucPath full, part;
+  double kmax;
+  CHECK(uc_task_path_build(q, &full, &kmax) == UC_OK && kmax > 0);
+  CHECK(uci_task_path_build(q, 1.05, &part) == UC_OK);
+  CHECK(part.pieces < full.pieces / 20 && part.length > 1.05 && part.length < 1.07);
+  for (double sa = -0.5; sa <= 1.05; sa += 0.01) {
+    double a[4], e[4];
+    uc_path_eval(&full, sa, a, a + 2, a + 3);
+    uc_path_eval(&part, sa, e, e + 2, e + 3);
+    CHECK(memcmp(a, e, sizeof a) == 0);
+  }
+  uc_path_free(&part);
+  /* a step 0.3 m off the path, 2 m along: the batch's outputs and the states' are the bits */
+  b.x[0] = 2.0, b.x[1] = 0.3;
+  d.arc[0] = 1.9;
+  const double before[UC_TASK_NCMD] = {d.command[0], d.command[1]}, arc = d.arc[0];
+  double act[4] = {0.2, -0.1, 0.1, 0.3}, rew;
+  float o[UC_TASK_NOBS_PATH];
+  uint8_t term, trunc;
+  CHECK(uc_task_step(&t, &b, &d, act, NULL, NULL, o, &rew, &term, &trunc) == UC_OK);
+  for (int k = 0; k < 6; k++) s[k] = x[k];
+  s[6] = x[UC_ETA], s[7] = qd[UC_PSI], s[8] = qd[UC_ALPHA], s[9] = qd[UC_GAMMA];
+  s[10] = qd[UC_BETA], s[11] = qd[UC_ETA];
+  q[UC_TASK_PATH_PARAMS] = arc;
+  const ucPath* paths[1] = {&full};
+  double r, c2[UC_TASK_NCMD], q2[UC_TASK_PATH_STATE];
+  int32_t fallen, st = b.status[0];
+  uc_task_path_states(&t, 1, paths, &kmax, s, b.u_last, b.nu, before, (const double*)&p, &st, q,
+                      obs, &r, &fallen, c2, q2);
+  CHECK(memcmp(obs, o, sizeof o) == 0 && r == rew && fallen == term && !term);
+  CHECK(c2[0] == d.command[0] && c2[1] == d.command[1] && q2[5] == d.arc[0]);
+  CHECK_NEAR(obs[13], 0.3, 0.05);
+  /* kind 3 of the task vector, the path options only on a path task */
+  double v[UC_TASK_VECTOR] = {3, 1, 20, 20, 20, 20, 0, 0};
+  for (int k = 0; k < 13; k++) v[8 + k] = 1.0;
+  v[21] = v[22] = 0.5, v[23] = 0.05, v[24] = 2.0, v[25] = 1.0;
+  ucTask tv;
+  CHECK(uc_task_from_vector(&tv, v, 4) == UC_OK && tv.kind == UC_TASK_PATH &&
+        tv.nobs == UC_TASK_NOBS_PATH && tv.off_path == 1.0 && tv.obs_high[13] == 2.0);
+  const double pv[UC_TASK_PATH_VECTOR] = {2, 10, 10, 10, 0.3, 0.8, 1.5, 3, 0.5, 1, 1, 0.25,
+                                          0.5, 1};
+  CHECK(uc_task_path_options(&tv, pv, 4) == UC_OK && tv.command_range[1] == 0.8);
+  tv.kind = UC_TASK_RIDE;
+  CHECK(uc_task_path_options(&tv, pv, 4) == UC_ERR_ARGUMENT);
+  uc_path_free(&full);
+  uc_task_data_free(&d);
+  uc_batch_free(&b);
+}
+
 /* every refusal with its status and a reason naming the argument */
 static void test_path_refusals(void)
 {
@@ -2118,6 +2197,7 @@ int main(int argc, char** argv)
   run("task_path", test_task_path);
   run("task_faces", test_task_faces);
   run("path_near", test_path_near);
+  run("task_path_states", test_task_path_states);
   run("task_schedule", test_task_schedule);
   run("task_schedule_nan_isolated", test_task_schedule_nan_isolated);
   run("batch_step_then", test_batch_step_then);
