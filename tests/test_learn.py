@@ -176,9 +176,11 @@ def test_committed_shac_policies_score(name, env_id):
         # 0.22 m/s, 0.41 rad, never turning 0.25 rad, the policy before long windows 0.096 m/s,
         # 0.070 rad; the targets are 0.05 / 0.05 (on seeds 0..99: docs/rl.md)
         assert r["v_err"] <= 0.03 and r["heading_err"] <= 0.01
-    elif "Path" in env_id:  # the JAX SHAC's, from scratch: on these seeds PATH_LAST5 m over
-        # the last 5 s, PATH_EPISODE m over the episodes; the target is 0.04 (docs/rl.md)
-        assert r["cross_track_last5"] <= 0.03 and r["cross_track_mean"] <= 0.05
+    elif "Path" in env_id:  # the JAX SHAC's, from scratch: on these seeds 0.0229 m of
+        # cross-track over the last 5 s, 0.0311 m over the episodes; the target is 0.04 over
+        # the last 5 s on seeds 0..99 (docs/rl.md: 0.0139 there); the path MPC's DAgger policy
+        # ends 2 of those 100
+        assert r["cross_track_last5"] <= 0.03 and r["cross_track_mean"] <= 0.04
     else:
         assert r["mean_return"] > 950
 
