@@ -202,10 +202,10 @@ static void table(ucPath* p, double stop)
   size_t P = p->pieces;
   double U = p->knots[p->k - 1], step = U / (double)P, gx[5], gw[5], d1[2];
   gauss5(gx, gw);
-  for (size_t i = 0; i < P; i++) p->tu[i] = (double)i * step;
-  p->tu[P] = U;
+  p->tu[0] = 0;
   p->ts[0] = 0;
   for (size_t i = 0; i < P; i++) {
+    p->tu[i + 1] = i + 1 < P ? (double)(i + 1) * step : U; /* as far as the table goes */
     double mid = 0.5 * (p->tu[i] + p->tu[i + 1]), half = 0.5 * (p->tu[i + 1] - p->tu[i]);
     double sum = 0;
     for (int g = 0; g < 5; g++) {

@@ -3,10 +3,10 @@
  * 1-2 ms to build from them, hundreds of the env's steps, so each one built is kept, keyed
  * by its parameters' bits, and found again by the next calls (what it returns is what a
  * fresh build would be: the handlers stay functions of their operands). A circle or a
- * figure-eight owns nothing and is made on the spot. The cache keeps the most recently used
- * splines, at least twice the largest batch seen (a window's forward and reverse passes
- * revisit a batch's paths): past twice that, the older half is freed at the start of a call,
- * never during one. All of it under the caller's lock. */
+ * figure-eight owns nothing and is made on the spot. Past 4 n splines (n the largest batch
+ * seen) the 2 n most recently used are kept and the others freed, at the start of a call,
+ * never during one (a window's forward and reverse passes revisit a batch's paths, those of
+ * the envs reset in it included). All of it under the caller's lock. */
 #include "binding.h"
 
 #include <stdint.h>
