@@ -412,8 +412,10 @@ void uci_spline_local(const ucPath* p, double s, double* xy, double* h, double* 
  * ds, both through the table's own u(s) */
 void uci_spline_slopes(const ucPath* p, double s, double* speed, double* dkappa);
 /* uc_path_spline with its arc-length table built only up to its first entry past arc
- * length stop (INFINITY: the whole): the same numbers there, p->pieces and p->length those
- * of the part built; evaluations at s <= stop are uc_path_spline's bits */
+ * length stop (INFINITY: the whole), in an allocation of that part: the same numbers there,
+ * p->pieces and p->length those of the part built; evaluations at s <= stop are
+ * uc_path_spline's bits (if p->length > stop: a table of 2 stop / step + 16 pieces that does
+ * not reach it ends short) */
 ucStatus uci_path_spline_upto(ucPath* p, const double* points, size_t k, double start_heading,
                               int through_origin, double stop);
 /* the slopes above on any path at any s, its end rules applied: 1 and 0 off a spline or

@@ -195,9 +195,10 @@ static void gauss5(double* x, double* w)
 
 /* the arc-length table at pieces + 1 parameters u over [0, knots[k-1]]: s(u) by the
  * quadrature per piece, du/ds, and the tangent angle unwrapped (numpy.unwrap's rule); with
- * a finite stop only its pieces up to the first past arc length stop (the same numbers:
- * each entry follows from the ones before it), p->pieces and p->length theirs */
-static void table(ucPath* p, double stop)
+ * a finite stop only its pieces up to the first past arc length stop, or its first rows
+ * (the same numbers: each entry follows from the ones before it), p->pieces and p->length
+ * theirs */
+static void table(ucPath* p, double stop, size_t rows)
 {
   size_t P = p->pieces;
   double U = p->knots[p->k - 1], step = U / (double)P, gx[5], gw[5], d1[2];
@@ -213,7 +214,7 @@ static void table(ucPath* p, double stop)
       sum += hypot(d1[0], d1[1]) * gw[g];
     }
     p->ts[i + 1] = p->ts[i] + sum * half;
-    if (p->ts[i + 1] > stop) {
+    if (p->ts[i + 1] > stop || i + 1 == rows) {
       P = p->pieces = i + 1;
       break;
     }
@@ -267,7 +268,12 @@ static ucStatus build(ucPath* p, const double* points, size_t k, double start_he
   if (pieces < 2) pieces = 2;
   if (pieces > UC_PATH_MAX_TABLE)
     return refuse(p, UC_ERR_ARGUMENT, why, "points: expected a table of at most 200000 pieces");
-  double* mem = malloc(uc_path_bytes(n, pieces));
+  /* a table built part way holds at most rows pieces: past arc length stop within about
+   * stop / step of them (|p'(u)| is about 1 in the chord length's u), twice that and 16 more
+   * allotted (the caller sees a length short of stop if that did not do) */
+  const double most = 2.0 * stop / (U / (double)pieces) + 16.0;
+  const size_t rows = most < (double)pieces ? (size_t)most : pieces;
+  double* mem = malloc(uc_path_bytes(n, rows));
   double* w = malloc(sizeof(double) * 5 * n);
   if (!mem || !w) {
     free(mem), free(w);
@@ -276,8 +282,8 @@ static ucStatus build(ucPath* p, const double* points, size_t k, double start_he
   p->kind = UC_PATH_SPLINE;
   p->k = n, p->pieces = pieces, p->mem = mem;
   p->points = mem, p->knots = mem + 2 * n, p->coef = p->knots + n;
-  p->tu = p->coef + 8 * (n - 1), p->ts = p->tu + pieces + 1;
-  p->tdudt = p->ts + pieces + 1, p->th = p->tdudt + pieces + 1;
+  p->tu = p->coef + 8 * (n - 1), p->ts = p->tu + rows + 1;
+  p->tdudt = p->ts + rows + 1, p->th = p->tdudt + rows + 1;
   p->points[0] = p->points[1] = 0;
   memcpy(p->points + 2 * lead, points, sizeof(double) * 2 * k);
   p->knots[0] = 0;
@@ -289,7 +295,7 @@ static ucStatus build(ucPath* p, const double* points, size_t k, double start_he
   free(w);
   if (!finite_all(p->coef, 8 * (n - 1)))
     return refuse(p, UC_ERR_NONFINITE, why, "points: the spline through them overflows");
-  table(p, stop);
+  table(p, stop, rows);
   const size_t m = p->pieces + 1;
   if (!(finite_all(p->tu, m) && finite_all(p->ts, m) && finite_all(p->tdudt, m) &&
         finite_all(p->th, m) && p->length > 0))

@@ -87,6 +87,11 @@ ucStatus uc_task_path_start(const ucTask* t, size_t n, const double* s, const do
     uc_task_observe(t, &m, x, c, NULL, o);
     ucPath p;
     ucStatus st = uci_task_path_build(q, stop, &p);
+    /* a table that came short of the stop (uci_path_spline_upto's rows): the whole one */
+    if (st == UC_OK && p.kind == UC_PATH_SPLINE && !(p.length > stop)) {
+      uc_path_free(&p);
+      st = uci_task_path_build(q, INFINITY, &p);
+    }
     if (st != UC_OK) return st;
     uci_task_path_observe(t, &p, 0.0, 0.0, o + UC_TASK_NOBS_RIDE);
     uc_path_free(&p);
