@@ -13,21 +13,35 @@
  * waking a worker costs about 32 steps here (a lane group costs about one) */
 enum { UC_BATCH_MIN_CHUNK = 32 };
 
-size_t uci_batch_min_chunk(const ucBatch* b, int gradient)
+/* the envs one step of the batch runs together on `lanes`: a group, or one (KLU) */
+static size_t group_of(const ucBatch* b, const uciLanes* lanes)
 {
-  size_t group = b->spec.sparse ? 1 : (size_t)uci_lanes()->width;
+  return b->spec.sparse ? 1 : (size_t)lanes->width;
+}
+
+static size_t min_chunk(size_t group, int gradient)
+{
   /* a gradient (a Jacobian, a VJP) costs four to ten steps and more: a lane
    * group of them, 4 envs at least, is worth a thread */
   if (gradient) return group > 4 ? group : 4;
   return UC_BATCH_MIN_CHUNK * group;
 }
 
-size_t uc_batch_stop_block(const ucBatch* b)
+size_t uci_batch_min_chunk(const ucBatch* b, int gradient)
 {
-  size_t group = b->spec.sparse ? 1 : (size_t)uci_lanes()->width;
+  return min_chunk(group_of(b, uci_lanes()), gradient);
+}
+
+static size_t stop_block(const ucBatch* b, size_t group)
+{
   size_t envs = UC_BATCH_STOP_WORK / (size_t)(b->spec.substeps < 1 ? 1 : b->spec.substeps);
   if (envs < 1) envs = 1;
   return (envs + group - 1) / group * group;
+}
+
+size_t uc_batch_stop_block(const ucBatch* b)
+{
+  return stop_block(b, group_of(b, uci_lanes()));
 }
 
 /* count x per zeroed elements of `size` bytes, NULL when they cannot be had */
@@ -168,47 +182,68 @@ typedef struct {
   const uint8_t* reset;
   int chunks;
   const uciLanes* lanes;
+  size_t block; /* uc_batch_stop_block: the envs between two polls of the interrupt, 0: none */
   uci_after_fn after; /* may be NULL: run on each worker's envs after they step */
   void* ctx;
   uciStop* stop;
 } job;
 
-/* the dense path: the envs that step, W at a time through uci_env_step_lanes
- * (step.c); which path, group or lane an env lands in changes nothing in it */
+/* the dense path: the group step of uc_env_step (step.c: torques -> uc_actuate ->
+ * the lanes' advance -> the fall test) for the envs that step, through the group
+ * driver (groups.h); which path, group or lane an env lands in changes nothing in it */
 enum { AFTER_ENVS = 64 }; /* 64 states: 11 kB, in L1 */
+enum { NOT_STEPPED = -1 }; /* pack's mark of an env reset or frozen (no ucStatus) */
+typedef struct {
+  const job* j;
+  size_t lo; /* env lo + i is the driver's env i */
+  const ucModel* mp[UCI_MAX_LANES];
+  double* xp[UCI_MAX_LANES];
+  const double* Qp[UCI_MAX_LANES];
+  double Q[UCI_MAX_LANES][UC_NQ], pad[UC_NX];
+} step_groups;
+
+static int32_t step_pack(void* ctx, size_t i, int l, int pad)
+{
+  step_groups* c = ctx;
+  const ucBatch* b = c->j->b;
+  size_t e = c->lo + i;
+  if (!pad && !prepare_env(b, e, c->j->u, c->j->reset)) return NOT_STEPPED;
+  uc_actuate(b->spec.actuation, b->u_last + e * (size_t)b->nu, c->Q[l]);
+  c->mp[l] = uci_model_of(b, e);
+  c->Qp[l] = c->Q[l];
+  c->xp[l] = b->x + e * UC_NX;
+  if (pad) { /* the step writes x in place: a copy, whose result is scratch */
+    memcpy(c->pad, c->xp[l], sizeof c->pad);
+    c->xp[l] = c->pad;
+  }
+  return UC_OK;
+}
+
+static void step_run(void* ctx, const uciLanes* p, int32_t* st)
+{
+  step_groups* c = ctx;
+  const ucStepSpec* s = c->j->spec;
+  if (!(s->dt > 0) || s->substeps < 1) {
+    for (int l = 0; l < p->width; l++) st[l] = UC_ERR_ARGUMENT;
+    return;
+  }
+  p->step(c->mp, c->xp, c->Qp, s->dt, s->substeps, st);
+  for (int l = 0; l < p->width; l++) st[l] = uci_fall_status(s, c->xp[l], st[l]);
+}
+
 static void run_lanes(const job* j, size_t lo, size_t hi)
 {
-  const ucBatch* b = j->b;
-  const int W = j->lanes->width;
-  const ucModel* ms[UCI_MAX_LANES];
-  double* xs[UCI_MAX_LANES];
-  const double* us[UCI_MAX_LANES];
-  size_t idx[UCI_MAX_LANES];
-  int32_t st[UCI_MAX_LANES];
-  int k = 0;
-  size_t done = lo; /* envs before this one are stepped and handed to `after` */
-  for (size_t i = lo; i <= hi; i++) {
-    if (i < hi && prepare_env(b, i, j->u, j->reset)) {
-      idx[k] = i;
-      ms[k] = uci_model_of(b, i);
-      xs[k] = b->x + i * UC_NX;
-      us[k] = b->u_last + i * (size_t)b->nu;
-      k++;
-    }
-    if (k == W || (i == hi && k > 0)) {
-      uci_env_step_lanes(j->lanes, j->spec, k, ms, xs, us, st);
-      for (int l = 0; l < k; l++) finish_env(b, idx[l], st[l]);
-      k = 0;
-      /* the last groups' envs (and the skipped ones among them) while they are in
-       * cache, AFTER_ENVS at a time: fewer calls (8, 64 and 512 measured alike) */
-      size_t end = i < hi ? i + 1 : hi;
-      if (j->after && end - done >= AFTER_ENVS) {
-        j->after(j->ctx, done, end);
-        done = end;
-      }
-    }
+  step_groups c; /* the lane arrays are the packer's to fill */
+  int32_t st[AFTER_ENVS];
+  c.j = j;
+  /* AFTER_ENVS at a time, handed to `after` while in cache (8, 64 and 512 measured alike) */
+  for (c.lo = lo; c.lo < hi; c.lo += AFTER_ENVS) {
+    size_t k = hi - c.lo < AFTER_ENVS ? hi - c.lo : AFTER_ENVS;
+    uci_groups(j->lanes, k, step_pack, step_run, &c, st);
+    for (size_t i = 0; i < k; i++)
+      if (st[i] != NOT_STEPPED) finish_env(j->b, c.lo + i, st[i]);
+    if (j->after) j->after(j->ctx, c.lo, c.lo + k);
   }
-  if (j->after && done < hi) j->after(j->ctx, done, hi);
 }
 
 /* worker w's contiguous share, uc_batch_stop_block envs at a time, each
@@ -217,8 +252,9 @@ static void run_lanes(const job* j, size_t lo, size_t hi)
 static void run_chunk(void* arg, int w)
 {
   const job* j = arg;
-  size_t lo, hi, block = uc_batch_stop_block(j->b);
+  size_t lo, hi;
   uci_share(j->b->n, w, j->chunks, &lo, &hi);
+  size_t block = j->block ? j->block : hi - lo; /* hi = lo: no block */
   for (size_t b0 = lo; b0 < hi; b0 += block) {
     size_t b1 = hi - b0 < block ? hi : b0 + block;
     if (uci_stopped(j->stop)) return;
@@ -272,8 +308,12 @@ ucStatus uci_batch_step_then(ucBatch* b, const double* u, const uint8_t* reset,
   if (!b || !b->x) return UC_ERR_ARGUMENT;
   if (!u && !b->controller) return UC_ERR_ARGUMENT;
   uciStop stop;
-  job j = {b, &b->spec, u, reset, 0, uci_lanes(), after, ctx, uci_stop_begin(&stop, b->interrupt)};
-  run_workers(b, uci_batch_min_chunk(b, 0), run_chunk, &j, &j.chunks, &stop);
+  /* the path and sizes once per call (uci_lanes' pthread_once: 20 instructions) */
+  const uciLanes* lanes = uci_lanes();
+  size_t group = group_of(b, lanes);
+  job j = {b, &b->spec, u, reset, 0, lanes, 0, after, ctx, uci_stop_begin(&stop, b->interrupt)};
+  if (j.stop->in) j.block = stop_block(b, group); /* else no poll: each share one block (0) */
+  run_workers(b, min_chunk(group, 0), run_chunk, &j, &j.chunks, &stop);
   return stop.stop ? UC_ERR_INTERRUPTED : UC_OK;
 }
 

@@ -141,15 +141,19 @@ const uciLanes* uci_lanes_for(const uciLanes* lanes, int k);
 void uci_assemble_lanes(const uciLanes* lanes, size_t k, const ucModel* const* ms,
                         const double* const* ss, double* const* xs, int32_t* st);
 
-/* a stepped env's status st, UC_ERR_FALL past s's tilt limits (step.c) */
-int32_t uci_fall_status(const ucStepSpec* s, const double* x, int32_t st);
+/* the fall test (uc_tilted is it): |gamma| > gamma_max or |beta| > beta_max */
+static inline int uci_tilted(const double* x, double gamma_max, double beta_max)
+{
+  return fabs(x[UC_GAMMA]) > gamma_max || fabs(x[UC_BETA]) > beta_max;
+}
+/* a stepped env's status st, UC_ERR_FALL past s's tilt limits; inline: the
+ * batch's step calls it for every env (a call was 16 instructions of ~4,500) */
+static inline int32_t uci_fall_status(const ucStepSpec* s, const double* x, int32_t st)
+{
+  /* a successful step leaves x finite, so the test sees numbers */
+  return st == UC_OK && uci_tilted(x, s->gamma_max, s->beta_max) ? UC_ERR_FALL : st;
+}
 
-/* uc_env_step of k <= lanes->width envs at once, dense, torques given:
- * env l's model ms[l], state xs[l] (written only on success, as uc_step),
- * torques us[l]; st[l] what uc_env_step would return, and the same bits.
- * A partial group runs on the narrowest path that holds it, padded. */
-void uci_env_step_lanes(const uciLanes* lanes, const ucStepSpec* s, int k, const ucModel* const* ms,
-                        double* const* xs, const double* const* us, int32_t* st);
 
 /* uc_batch_step that hands each worker's envs [lo, hi) to after(ctx, lo, hi)
  * once they are stepped (reset, frozen or not), on that worker, while their
