@@ -87,15 +87,12 @@ static PyMemberDef Batch_members[] = {
   {NULL, 0, 0, 0, NULL},
 };
 
+/* the long calls poll Ctrl-C between blocks of envs (their rows' UCP_POLL: ucp_call
+ * sets ucBatch.interrupt for the call) */
 static ucStatus f_step(ucpCall* c)
 {
   ucBatch* b = c->obj;
-  if (c->in[0] || b->controller) {
-    b->interrupt = ucp_interrupt(c); /* Ctrl-C between blocks of envs */
-    ucStatus st = uc_batch_step(b, c->in[0], c->mask);
-    b->interrupt = NULL;
-    return st;
-  }
+  if (c->in[0] || b->controller) return uc_batch_step(b, c->in[0], c->mask);
   c->err = PyExc_TypeError;
   c->why = "actions: expected an (n, nu) float64 array (this batch has no controller)";
   return UC_ERR_ARGUMENT;
@@ -109,42 +106,24 @@ static ucStatus f_assemble(ucpCall* c)
   size_t bad = 0;
   return uc_batch_assemble(c->obj, c->idx, (size_t)c->k, c->in[1], c->o[0], &bad);
 }
-/* the long calls poll Ctrl-C between blocks of envs through ucBatch.interrupt, which
- * names this call's ucpCall (on the stack): set for the call only */
-static ucBatch* interruptible(ucpCall* c)
-{
-  ucBatch* b = c->obj;
-  b->interrupt = ucp_interrupt(c);
-  return b;
-}
-static ucStatus ended(ucBatch* b, ucStatus st)
-{
-  b->interrupt = NULL;
-  return st;
-}
-
 static ucStatus f_jacobians(ucpCall* c)
 {
-  ucBatch* b = interruptible(c);
-  return ended(b, uc_batch_step_jacobians_params(b, c->in[0], c->o[3], c->o[0], c->o[1], c->o[2],
-                                                 c->flag ? c->o[5] : NULL, c->o[4]));
+  return uc_batch_step_jacobians_params(c->obj, c->in[0], c->o[3], c->o[0], c->o[1], c->o[2],
+                                        c->flag ? c->o[5] : NULL, c->o[4]);
 }
 static ucStatus f_vjp(ucpCall* c)
 {
-  ucBatch* b = interruptible(c);
-  return ended(b, uc_batch_step_vjp_params(b, c->in[0], c->in[1], c->o[2], c->o[0], c->o[1],
-                                           c->flag ? c->o[4] : NULL, c->o[3]));
+  return uc_batch_step_vjp_params(c->obj, c->in[0], c->in[1], c->o[2], c->o[0], c->o[1],
+                                  c->flag ? c->o[4] : NULL, c->o[3]);
 }
 static ucStatus f_diff(ucpCall* c)
 {
-  ucBatch* b = interruptible(c);
-  return ended(b, uc_batch_step_diff(b, c->in[0], c->in[1], c->o[0], c->o[1]));
+  return uc_batch_step_diff(c->obj, c->in[0], c->in[1], c->o[0], c->o[1]);
 }
 static ucStatus f_diff_vjp(ucpCall* c)
 {
-  ucBatch* b = interruptible(c);
-  return ended(b, uc_batch_step_diff_vjp_params(b, c->in[0], c->in[1], c->in[2], c->o[0], c->o[1],
-                                                c->flag ? c->o[3] : NULL, c->o[2]));
+  return uc_batch_step_diff_vjp_params(c->obj, c->in[0], c->in[1], c->in[2], c->o[0], c->o[1],
+                                       c->flag ? c->o[3] : NULL, c->o[2]);
 }
 static ucStatus f_set_params(ucpCall* c)
 {
@@ -152,16 +131,16 @@ static ucStatus f_set_params(ucpCall* c)
 }
 
 static const ucpFn fns[] = {
-  {"step", "|Am", {"actions", "reset_mask"}, "nu", f_step, NULL, 'n', 1, ucp_bind_batch},
+  {"step", "|Am", {"actions", "reset_mask"}, "nu", f_step, NULL, 'n', 1 | UCP_POLL, ucp_bind_batch},
   {"reset", "|iA", {"index", "state"}, "kx", f_reset, NULL, 'n', 1, ucp_bind_batch},
   {"assemble", "iA", {"index", "free"}, "kz", f_assemble, "kx", 'o', 0, ucp_bind_batch},
   {"step_jacobians", "A|b", {"u", "wrt_params"}, "nu", f_jacobians, "nzz nzu n2w nx In nyP", 'o',
-   1, ucp_bind_batch},
-  {"step_vjp", "AR|b", {"u", "g", "wrt_params"}, "nu ny", f_vjp, "ny nu nx In nP", 'o', 1,
-   ucp_bind_batch},
-  {"_step_diff", "RR", {"s", "u"}, "ny nu", f_diff, "ny In", 'f', 1, ucp_bind_batch},
+   1 | UCP_POLL, ucp_bind_batch},
+  {"step_vjp", "AR|b", {"u", "g", "wrt_params"}, "nu ny", f_vjp, "ny nu nx In nP", 'o',
+   1 | UCP_POLL, ucp_bind_batch},
+  {"_step_diff", "RR", {"s", "u"}, "ny nu", f_diff, "ny In", 'f', 1 | UCP_POLL, ucp_bind_batch},
   {"_step_diff_vjp", "RRR|b", {"s", "u", "g", "wrt_params"}, "ny nu ny", f_diff_vjp,
-   "ny nu In nP", 'o', 1, ucp_bind_batch},
+   "ny nu In nP", 'o', 1 | UCP_POLL, ucp_bind_batch},
   {"_set_params", "R", {"params"}, "np", f_set_params, "In", 'o', 0, ucp_bind_batch},
 };
 UCP_WRAP(0) UCP_WRAP(1) UCP_WRAP(2) UCP_WRAP(3) UCP_WRAP(4) UCP_WRAP(5) UCP_WRAP(6) UCP_WRAP(7)

@@ -71,18 +71,21 @@ int ucp_controller_from_object(PyObject* obj, ucController* c);
  * an output may start with its dtype (I int32, B bool, F float32; else float64).
  * The outputs are zeroed (not for ret 'f'), f is called (with the GIL released
  * and *busy set when nogil is 1, or 2 and n > 1: one env steps faster than the
- * GIL is released) and ret says what is returned: 'o' the outputs (one, or a
+ * GIL is released; nogil | UCP_POLL: Ctrl-C polled between blocks of envs
+ * through the bound batch's interrupt, set for the call only) and ret says
+ * what is returned: 'o' the outputs (one, or a
  * tuple), 'f' the same when f writes every element, 'e' the float e, 'n' None,
  * 'r' (the outputs, int e, count), 'a' the first array argument as converted,
  * 'O' the object f made (res, a new reference).
  * f sets err and why (msg: room for one) to raise an exception of its own for
  * a refused argument (or raises it, when it holds the GIL). */
-enum { UCP_MAXARGS = 14, UCP_MAXOUT = 7 };
+enum { UCP_MAXARGS = 14, UCP_MAXOUT = 7, UCP_POLL = 4 };
 typedef struct {
   const ucModel* m;
   ucActuation act;
   void* obj;            /* what fn->bind bound (a ucBatch, a Task, a plan) */
   int* busy;            /* its flag: set while f runs without the GIL */
+  const ucInterrupt** poll; /* the bound batch's interrupt (ucBatch.interrupt), else NULL */
   PyObject* err;        /* f's exception for an argument (with `why`), else from the status */
   const char* why;
   npy_intp n, k, nobs, nnoise; /* the sizes n (envs, steps, horizon), k (indices), o, j */
@@ -122,7 +125,8 @@ const ucInterrupt* ucp_interrupt(ucpCall* c);
 void ucp_note_main_thread(void);
 /* binds a Model (c->m), else -1 with TypeError */
 int ucp_bind_model(ucpCall* c, PyObject* obj);
-/* binds a ready Batch (ucp_batch_ready): c->obj its ucBatch, its sizes, actuation, busy flag */
+/* binds a ready Batch (ucp_batch_ready): c->obj its ucBatch, its sizes, actuation, busy
+ * flag and interrupt */
 int ucp_bind_batch(ucpCall* c, PyObject* obj);
 /* call<i> and the PyMethodDef of a file's fns[i] */
 #define UCP_WRAP(i) \

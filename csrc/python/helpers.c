@@ -154,6 +154,7 @@ int ucp_bind_batch(ucpCall* c, PyObject* obj)
   c->n = c->k = (npy_intp)b->b.n;
   c->act = b->b.spec.actuation;
   c->busy = &b->busy;
+  c->poll = &b->b.interrupt;
   return 0;
 }
 
@@ -363,12 +364,15 @@ PyObject* ucp_call(PyObject* self, PyObject* const* args, Py_ssize_t nargs, PyOb
     c.o[nout] = PyArray_DATA((PyArrayObject*)out[nout]); /* zeroed: cheaper than PyArray_ZEROS */
     if (fn->ret != 'f') memset(c.o[nout], 0, PyArray_NBYTES((PyArrayObject*)out[nout]));
   }
-  int released = 0;
-  if (fn->nogil == 1 || (fn->nogil == 2 && c.n > 1)) { /* the GIL released, the object busy */
+  int released = 0, nogil = fn->nogil & ~UCP_POLL;
+  if (nogil == 1 || (nogil == 2 && c.n > 1)) { /* the GIL released, the object busy */
     if (c.busy) *c.busy = 1;
     c.ts = PyEval_SaveThread(), released = 1;
   }
+  const ucInterrupt** poll = fn->nogil & UCP_POLL ? c.poll : NULL;
+  if (poll) *poll = ucp_interrupt(&c);
   ucStatus st = fn->f(&c);
+  if (poll) *poll = NULL;
   if (released) PyEval_RestoreThread(c.ts); /* c.ts: poll_signals may have renewed it */
   if (released && c.busy) *c.busy = 0;
   if (st != UC_OK) { /* f's exception, else the status's */

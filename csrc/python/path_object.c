@@ -229,31 +229,17 @@ static PyObject* Path_errors(PathObject* self, PyObject* args, PyObject* kw)
   return project(self, args, kw, 1);
 }
 
-/* ---- the spline's arrays (read-only views kept alive by the path) ---- */
-static PyObject* spline_view(PathObject* self, int nd, npy_intp* dims, double* data)
+/* ---- the spline's arrays (read-only views kept alive by the path; None for the others) ---- */
+enum { POINTS, KNOTS, COEF, TABLE };
+static PyObject* get_array(PathObject* self, void* which)
 {
-  if (self->p.kind != UC_PATH_SPLINE) Py_RETURN_NONE;
-  return ucp_view((PyObject*)self, nd, dims, NULL, NPY_FLOAT64, data, 0);
-}
-static PyObject* get_points(PathObject* self, void* c)
-{
-  npy_intp d[] = {(npy_intp)self->p.k, 2};
-  return spline_view(self, 2, d, self->p.points);
-}
-static PyObject* get_knots(PathObject* self, void* c)
-{
-  npy_intp d[] = {(npy_intp)self->p.k};
-  return spline_view(self, 1, d, self->p.knots);
-}
-static PyObject* get_coef(PathObject* self, void* c)
-{
-  npy_intp d[] = {2, 4, (npy_intp)self->p.k - 1};
-  return spline_view(self, 3, d, self->p.coef);
-}
-static PyObject* get_table(PathObject* self, void* c)
-{
-  npy_intp d[] = {4, (npy_intp)self->p.pieces + 1};
-  return spline_view(self, 2, d, self->p.tu);
+  const ucPath* p = &self->p;
+  npy_intp k = (npy_intp)p->k, d[][3] = {{k, 2}, {k}, {2, 4, k - 1}, {4, (npy_intp)p->pieces + 1}};
+  static const int nd[] = {2, 1, 3, 2};
+  double* data[] = {p->points, p->knots, p->coef, p->tu};
+  int w = (int)(intptr_t)which;
+  if (p->kind != UC_PATH_SPLINE) Py_RETURN_NONE;
+  return ucp_view((PyObject*)self, nd[w], d[w], NULL, NPY_FLOAT64, data[w], 0);
 }
 static PyObject* get_nbytes(PathObject* self, void* c)
 {
@@ -261,12 +247,12 @@ static PyObject* get_nbytes(PathObject* self, void* c)
   return PyLong_FromSize_t(sizeof(ucPath) + b);
 }
 
+#define ARRAY(name, which, doc) {name, (getter)get_array, NULL, doc, (void*)(intptr_t)(which)}
 static PyGetSetDef Path_getset[] = {
-  {"points", (getter)get_points, NULL, "a spline's points (k, 2), the origin first if put there", NULL},
-  {"knots", (getter)get_knots, NULL, "a spline's knots (k,): cumulative chord lengths, m", NULL},
-  {"coef", (getter)get_coef, NULL, "a spline's pieces (2, 4, k-1): x and y, powers 0..3", NULL},
-  {"table", (getter)get_table, NULL, "a spline's arc-length table (4, pieces+1): u, s, du/ds, "
-   "unwrapped heading", NULL},
+  ARRAY("points", POINTS, "a spline's points (k, 2), the origin first if put there"),
+  ARRAY("knots", KNOTS, "a spline's knots (k,): cumulative chord lengths, m"),
+  ARRAY("coef", COEF, "a spline's pieces (2, 4, k-1): x and y, powers 0..3"),
+  ARRAY("table", TABLE, "a spline's arc-length table (4, pieces+1): u, s, du/ds, unwrapped heading"),
   {"nbytes", (getter)get_nbytes, NULL, "the memory the path holds (ucPath and its arrays), bytes", NULL},
   {NULL, NULL, NULL, NULL, NULL},
 };

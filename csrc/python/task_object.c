@@ -140,11 +140,7 @@ static ucStatus f_step(ucpCall* c)
 {
   ucStatus st = c->in[0] ? f_load(c) : UC_OK;
   if (st != UC_OK) return st;
-  ucBatch* b = B;
-  b->interrupt = ucp_interrupt(c);
-  st = uc_task_step(&T->t, b, &T->d, NULL, c->mask, c->in[2], c->o[0], c->o[1], c->o[2], c->o[3]);
-  b->interrupt = NULL;
-  return st;
+  return uc_task_step(&T->t, B, &T->d, NULL, c->mask, c->in[2], c->o[0], c->o[1], c->o[2], c->o[3]);
 }
 static ucStatus f_observe(ucpCall* c)
 {
@@ -211,8 +207,8 @@ static ucStatus f_set_paths(ucpCall* c)
 
 /* the methods' full documentation: docs/api.md (unicycle._core.Task) */
 static const ucpFn fns[] = {
-  {"step", "|lmA", {"actions", "reset_mask", "noise"}, "nu nj", f_step, "Fno n Bn Bn", 'f', 2,
-   bind},
+  {"step", "|lmA", {"actions", "reset_mask", "noise"}, "nu nj", f_step, "Fno n Bn Bn", 'f',
+   2 | UCP_POLL, bind},
   {"load", "L", {"actions"}, "nu", f_load, NULL, 'a', 0, bind},
   {"observe", "|A", {"noise"}, "nj", f_observe, "Fno", 'o', 0, bind},
   {"reward", "A", {"torques"}, "nu", f_reward, "n", 'o', 0, bind},
