@@ -74,6 +74,11 @@ build/step_cost: $(CORE_SRC) benchmarks/simd/step_cost.c $(wildcard csrc/*.h csr
 	@mkdir -p build
 	$(CC) $(CFLAGS_CORE) -O3 -fno-math-errno -o $@ $(CORE_SRC) benchmarks/simd/step_cost.c $(LIBS_CORE)
 
+# fixed inputs for callgrind's instructions per env-step (benchmarks/simd/step_ir.c)
+build/step_ir: $(CORE_SRC) benchmarks/simd/step_ir.c $(wildcard csrc/*.h csrc/lanes/*.inl csrc/gen/*.h)
+	@mkdir -p build
+	$(CC) $(CFLAGS_CORE) -O3 -fno-math-errno -o $@ $(CORE_SRC) benchmarks/simd/step_ir.c $(LIBS_CORE)
+
 # CPU time of one exact step Jacobian against its 28 central-FD env-steps, per SIMD path
 build/jacobian_cost: $(CORE_SRC) benchmarks/simd/jacobian_cost.c $(wildcard csrc/*.h csrc/lanes/*.inl csrc/gen/*.h)
 	@mkdir -p build
