@@ -2,10 +2,12 @@
  * right after Ride's command, followed before every step. The draws and the command of a
  * time are NumPy's expressions in NumPy's order (tests/env_reference.py restates them), so
  * the schedule and the commands are the bits the env layer computed when it did this in
- * Python. */
+ * Python. The functional env (unicycle.jax's, through csrc/python/jax_ffi.c) draws its
+ * uniforms from a JAX key and maps them here with the same draw: uc_task_schedules_of. */
 #include "internal.h"
 
 #include <math.h>
+#include <string.h>
 
 int uci_task_schedule_ok(const ucTask* t)
 {
@@ -65,4 +67,45 @@ void uci_task_follow_schedules(const ucBatch* b, ucTaskData* d, const uint8_t* r
     if (!(reset && reset[i]))
       uc_task_command_at(d->schedule + i * UC_TASK_SCHEDULE, (double)(d->steps[i] + 1) * dt,
                          d->command + i * UC_TASK_NCMD);
+}
+
+/* a ucUniform of given draws, in their order */
+typedef struct {
+  const double* u;
+  int k;
+} given_draws;
+
+static double next_given(void* s)
+{
+  given_draws* g = s;
+  return g->u[g->k++];
+}
+
+ucStatus uc_task_schedules_of(const double* options, size_t n, const double* first,
+                              const double* draws, double* schedule)
+{
+  ucTask t = uc_task_default(UC_TASK_RIDE_COMMANDS);
+  memcpy(t.command_range, options, sizeof t.command_range);
+  t.segment[0] = options[4], t.segment[1] = options[5];
+  t.ramp[0] = options[6], t.ramp[1] = options[7], t.ramp_probability = options[8];
+  if (!uci_task_schedule_ok(&t)) return UC_ERR_ARGUMENT;
+  for (size_t i = 0; i < n; i++) {
+    const double* u = draws + i * UC_TASK_SCHEDULE_DRAWS;
+    double* s = schedule + i * UC_TASK_SCHEDULE;
+    int in_range = 1;
+    for (int k = 0; k < UC_TASK_SCHEDULE_DRAWS; k++) in_range &= u[k] >= 0.0 && u[k] < 1.0;
+    if (!in_range) { /* lengths out of their range could make the start times decrease */
+      for (int k = 0; k < UC_TASK_SCHEDULE; k++) s[k] = NAN;
+      continue;
+    }
+    given_draws g = {u, 0};
+    uci_task_draw_schedule(&t, first + i * UC_TASK_NCMD, (ucUniform){next_given, &g, NULL}, s);
+  }
+  return UC_OK;
+}
+
+void uc_task_commands_at(size_t n, const double* schedule, const double* time, double* command)
+{
+  for (size_t i = 0; i < n; i++)
+    uc_task_command_at(schedule + i * UC_TASK_SCHEDULE, time[i], command + i * UC_TASK_NCMD);
 }

@@ -9,10 +9,8 @@
 
 ucStatus uc_task_from_vector(ucTask* t, const double* v, int nu)
 {
-  memset(t, 0, sizeof *t);
-  if (!(v[0] == 0 || v[0] == 1)) return UC_ERR_ARGUMENT;
-  t->kind = v[0] == 1 ? UC_TASK_RIDE : UC_TASK_BALANCE;
-  t->nobs = uc_task_nobs(t->kind);
+  if (!(v[0] == 0 || v[0] == 1 || v[0] == 2)) return UC_ERR_ARGUMENT;
+  *t = uc_task_default((ucTaskKind)v[0]); /* RideCommands' schedule options: valid, unread */
   t->normalized = v[1] != 0;
   memcpy(t->limit, v + 2, sizeof t->limit);
   memcpy(t->obs_high, v + 8, sizeof t->obs_high);

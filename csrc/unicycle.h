@@ -708,10 +708,23 @@ ucStatus uc_task_set_paths(const ucTask* t, ucTaskData* d, const double* params,
  * (the legs' angles, which the task does not read, taken as zero). */
 enum { UC_TASK_VECTOR = 26 };
 /* The task of its UC_TASK_VECTOR numbers (unicycle/jax_env.py's task_attr): kind (0
- * balance, 1 ride), normalized, limit (6), obs_high (13), fall_roll, fall_pitch,
- * effort_weight, speed_scale, heading_scale; UC_ERR_ARGUMENT for another kind or one
- * uc_task_check refuses for nu torques. */
+ * balance, 1 ride, 2 ride_commands), normalized, limit (6), obs_high (13), fall_roll,
+ * fall_pitch, effort_weight, speed_scale, heading_scale; UC_ERR_ARGUMENT for another kind or
+ * one uc_task_check refuses for nu torques. RideCommands' schedule options are not in it
+ * (uc_task_default's stand in: its observation and reward are Ride's and read none of them;
+ * uc_task_schedules_of takes the env's). */
 ucStatus uc_task_from_vector(ucTask* t, const double* v, int nu);
+enum { UC_TASK_SCHEDULE_OPTIONS = 9, UC_TASK_SCHEDULE_DRAWS = 5 * (UC_TASK_SEGMENTS - 1) };
+/* RideCommands' schedules of n envs (n x UC_TASK_SCHEDULE), uc_task_reset's draw of each from
+ * the env's first command (n x UC_TASK_NCMD) and its UC_TASK_SCHEDULE_DRAWS uniforms in [0, 1)
+ * (n x that; in uc_task_reset's order: the 29 lengths, speeds, headings, ramp flags, ramps).
+ * `options`: the UC_TASK_SCHEDULE_OPTIONS numbers command_range (4), segment (2), ramp (2),
+ * ramp_probability; UC_ERR_ARGUMENT (nothing written) for ones uc_task_check refuses. An env
+ * with a draw outside [0, 1) gets a schedule of NaN. */
+ucStatus uc_task_schedules_of(const double* options, size_t n, const double* first,
+                              const double* draws, double* schedule);
+/* n envs' commands (n x UC_TASK_NCMD) at their times (n): uc_task_command_at of each */
+void uc_task_commands_at(size_t n, const double* schedule, const double* time, double* command);
 /* per env: the observation without noise (obs n x nobs), the reward under torques u
  * (n x nu) and the command (n x UC_TASK_NCMD), the fall (a nonzero status counts) */
 void uc_task_states(const ucTask* t, size_t n, const double* s, const double* u, int nu,

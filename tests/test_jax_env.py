@@ -33,6 +33,8 @@ SCRIPT = PRELUDE + r"""
 from unicycle.envs.env_batch import EnvBatch
 from unicycle.linearize import diff_state, full_state_diff
 
+span = lambda v: [float(v.min()), float(v.max())]  # noqa: E731
+
 # the gymnasium kernel (EnvBatch.step, the C task step) from the same states, 20 steps
 for env_id, task in (("unicycle/Balance-v1", "balance"), ("unicycle/Ride-v1", "ride")):
     env, n = uj.make(env_id), 64
@@ -61,11 +63,77 @@ for env_id, task in (("unicycle/Balance-v1", "balance"), ("unicycle/Ride-v1", "r
     r["sizes"] = [env.observation_size, env.action_size]
     out[task] = r
 
+# RideCommands-v1: the same from states mid-episode (steps 150..600: segment starts and
+# ramps inside the 40 steps), the kernel's schedule and step count set to the JAX env's
+env, n = uj.make("unicycle/RideCommands-v1"), 64
+s = jax.jit(jax.vmap(env.reset))(jax.random.split(jax.random.PRNGKey(4), n))
+rng = np.random.default_rng(1)
+k0 = rng.integers(150, 600, n)
+s = s.replace(pipeline_state=s.pipeline_state.replace(time=jnp.asarray(k0 * env.dt)))
+eb = EnvBatch(n, task="ride_commands", normalized_actions=True)
+eb.schedule[:] = np.asarray(s.pipeline_state.schedule).reshape(n, 4, -1)
+step = jax.jit(jax.vmap(env.step))
+r = {"obs": 0.0, "reward": 0.0, "done_equal": True, "state_bits": True, "compared": 0,
+     "command_bits": True, "speed_changes": 0, "heading_changes": 0}
+for k in range(40):
+    a = rng.uniform(-1.5, 1.5, (n, env.action_size))
+    eb.batch.reset(None, full_state_diff(eb.batch, np.asarray(s.pipeline_state.x)))
+    eb.task_kernel.steps[:] = k0 + k
+    eb.command[:] = np.asarray(s.pipeline_state.command)
+    obs, rew, term, _ = eb.step(a)
+    before = np.asarray(s.pipeline_state.command)
+    s = step(s, a)
+    ok = np.isfinite(np.asarray(s.pipeline_state.x)).all(1) & (eb.batch.status != 1)
+    o, c = np.asarray(s.obs), np.asarray(s.pipeline_state.command)
+    r["obs"] = max(r["obs"], float(np.max(np.abs(o[ok] - obs[ok]) /
+                                          np.maximum(np.abs(obs[ok]), 1e-30))))
+    r["reward"] = max(r["reward"], float(np.max(np.abs(np.asarray(s.reward)[ok] - rew[ok]))))
+    r["done_equal"] &= bool(np.array_equal(np.asarray(s.done)[ok] == 1, term[ok]))
+    r["state_bits"] &= bool(np.array_equal(np.asarray(s.pipeline_state.x)[ok],
+                                           diff_state(eb.batch.state[ok])))
+    r["command_bits"] &= bool(np.array_equal(c, eb.command))
+    r["speed_changes"] += int((c[:, 0] != before[:, 0]).sum())
+    r["heading_changes"] += int((c[:, 1] != before[:, 1]).sum())
+    r["compared"] += int(ok.sum())
+r["obs_dtype"] = str(s.obs.dtype)
+r["sizes"] = [env.observation_size, env.action_size]
+out["ride_commands"] = r
+
+# RideCommands' schedule: the C draw of the uniforms the gymnasium env's generator gives
+# (the same bits as EnvBatch.reset_all's); a row of draws outside [0, 1) is NaN
+import copy
+eb = EnvBatch(32, task="ride_commands", normalized_actions=True)
+eb.seed([np.random.default_rng(100 + i) for i in range(32)], np.random.default_rng(0))
+gens = [copy.deepcopy(g) for g in eb.rngs]
+eb.reset_all()
+draws = []
+for g in gens:
+    g.random(3 + 5 + 1 + 2)              # tilt, rates, psi (random_crank), the command
+    draws.append(g.random(uj.SCHEDULE_DRAWS))
+got = uj.schedules(jnp.asarray(eb.command.copy()), jnp.asarray(np.array(draws)),
+                   env.schedule_options)
+bad = uj.schedules(jnp.zeros((2, 2)), jnp.full((2, uj.SCHEDULE_DRAWS), 0.5).at[1, 7].set(1.0),
+                   env.schedule_options)
+out["schedule_draw"] = {"bits": bool(np.array_equal(np.asarray(got).reshape(32, 4, -1),
+                                                    eb.schedule)),
+                        "nan_row": bool(np.isnan(np.asarray(bad[1])).all()),
+                        "finite_row": bool(np.isfinite(np.asarray(bad[0])).all())}
+
+# its reset distribution from JAX keys: the schedule's ranges, the first segment the command
+s = jax.jit(jax.vmap(env.reset))(jax.random.split(jax.random.PRNGKey(5), 2000))
+sch = np.asarray(s.pipeline_state.schedule).reshape(2000, 4, -1)
+lengths, ramps = np.diff(sch[:, 0], axis=1), sch[:, 3, 1:]
+out["schedule_reset"] = {
+    "first": bool(sch[:, 0, 0].max() == 0 and np.array_equal(
+        sch[:, 1:3, 0], np.asarray(s.pipeline_state.command))),
+    "lengths": span(lengths), "speeds": span(sch[:, 1, 1:]), "headings": span(sch[:, 2, 1:]),
+    "ramped_fraction": float((ramps > 0).mean()), "ramps": span(ramps[ramps > 0]),
+    "ramp0": bool((sch[:, 3, 0] == 0).all())}
+
 # the reset distribution: the gymnasium env's bounds (init_noise 0.05, rates 0.1)
 env = uj.make("unicycle/Ride-v1")
 s = jax.vmap(env.reset)(jax.random.split(jax.random.PRNGKey(1), 4000))
 x, c = np.asarray(s.pipeline_state.x), np.asarray(s.pipeline_state.command)
-span = lambda v: [float(v.min()), float(v.max())]  # noqa: E731
 out["reset"] = {"tilt_max": float(np.abs(x[:, 3:6]).max()),
                 "tilt_min": float(np.abs(x[:, 3:6]).min()),
                 "rates_max": float(np.abs(x[:, 7:]).max()), "psi": span(x[:, 2]),
@@ -82,25 +150,49 @@ hlo_grad = jax.jit(jax.grad(ret)).lower(a8).as_text()
 out["hlo"] = {"calls": hlo.count("stablehlo.custom_call"), "loop": "while" in hlo,
               "grad_calls": hlo_grad.count("stablehlo.custom_call"),
               "grad_loop": "while" in hlo_grad}
+cmds = uj.make("unicycle/RideCommands-v1")
+keys8 = jax.random.split(jax.random.PRNGKey(2), 8)
+hlo = jax.jit(jax.vmap(cmds.step)).lower(jax.vmap(cmds.reset)(keys8), a8).as_text()
+hlo_reset = jax.jit(jax.vmap(cmds.reset)).lower(keys8).as_text()
+# (the reset's threefry draws are loops of their own: its calls' operands are the batch's)
+calls = [ln for ln in hlo_reset.splitlines() if "stablehlo.custom_call" in ln]
+out["hlo_commands"] = {"calls": hlo.count("stablehlo.custom_call"), "loop": "while" in hlo,
+                       "reset_calls": len(calls),
+                       "reset_batched": all("tensor<8x" in ln for ln in calls)}
 
 # jax.grad of a 15-step return (Ride-v1, 3 envs, open-loop actions inside the Box) against
-# Richardson-extrapolated central differences along random directions
-s3 = jax.vmap(env.reset)(jax.random.split(jax.random.PRNGKey(3), 3))
-def ret(acts):
-    def body(s, a):
-        s = jax.vmap(env.step)(s, a)
-        return s, jnp.sum(s.reward)
-    return jnp.sum(jax.lax.scan(body, s3, acts)[1])
-rng = np.random.default_rng(5)
-acts = rng.uniform(-0.5, 0.5, (15, 3, env.action_size))
-f, g = jax.jit(ret), jax.jit(jax.grad(ret))(acts)
-rel = []
-for _ in range(3):
-    v = rng.normal(0, 1, acts.shape)
-    d = lambda h: (float(f(acts + h * v)) - float(f(acts - h * v))) / (2 * h)  # noqa: E731
-    rich = (4 * d(5e-4) - d(1e-3)) / 3
-    rel.append(abs(float(np.sum(g * v)) - rich) / abs(rich))
-out["return_grad_rel"] = rel
+# Richardson-extrapolated central differences along random directions; RideCommands-v1's
+# from states whose schedule changes the command within the 15 steps
+def return_grad_rel(env, s3):
+    def ret(acts):
+        def body(s, a):
+            s = jax.vmap(env.step)(s, a)
+            return s, jnp.sum(s.reward)
+        return jnp.sum(jax.lax.scan(body, s3, acts)[1])
+    rng = np.random.default_rng(5)
+    acts = rng.uniform(-0.5, 0.5, (15, 3, env.action_size))
+    f, g = jax.jit(ret), jax.jit(jax.grad(ret))(acts)
+    rel = []
+    for _ in range(3):
+        v = rng.normal(0, 1, acts.shape)
+        d = lambda h: (float(f(acts + h * v)) - float(f(acts - h * v))) / (2 * h)  # noqa: E731
+        rich = (4 * d(5e-4) - d(1e-3)) / 3
+        rel.append(abs(float(np.sum(g * v)) - rich) / abs(rich))
+    return rel
+out["return_grad_rel"] = return_grad_rel(env, jax.vmap(env.reset)(
+    jax.random.split(jax.random.PRNGKey(3), 3)))
+cmds = uj.make("unicycle/RideCommands-v1")
+s3 = jax.vmap(cmds.reset)(jax.random.split(jax.random.PRNGKey(3), 3))
+starts = np.asarray(s3.pipeline_state.schedule)[:, 1]          # each env's second segment
+k = np.ceil(starts / cmds.dt) - 8                               # 8 steps before it starts
+s3 = s3.replace(pipeline_state=s3.pipeline_state.replace(time=jnp.asarray(k * cmds.dt)))
+after = jax.vmap(cmds.step)(s3, jnp.zeros((3, 4)))
+for _ in range(14):
+    after = jax.vmap(cmds.step)(after, jnp.zeros((3, 4)))
+out["commands_grad"] = {
+    "rel": return_grad_rel(cmds, s3),
+    "changed": bool((np.asarray(after.pipeline_state.command)[:, 1] !=
+                     np.asarray(s3.pipeline_state.command)[:, 1]).all())}
 
 # the task's reverse mode (csrc/task_grad.c) alone: the reward (float64) and the observation
 # (float32: differences of h = 1e-2, Richardson) at random states, in x and u
@@ -156,6 +248,16 @@ tilted = first.replace(pipeline_state=first.pipeline_state.replace(
 s = jax.jit(short.step)(tilted, jnp.zeros(4))
 out["fell"] = [float(s.done), float(s.info["truncation"]), int(s.info["steps"]),
                float(np.abs(np.asarray(s.pipeline_state.x)[4]))]
+# RideCommands: the auto-reset draws a new schedule, whose first command is the state's
+short = uj.AutoReset(uj.make("unicycle/RideCommands-v1"), episode_length=5)
+s = first = short.reset(jax.random.PRNGKey(9))
+for _ in range(5):
+    s = jax.jit(short.step)(s, jnp.zeros(4))
+sch, sch0 = np.asarray(s.pipeline_state.schedule), np.asarray(first.pipeline_state.schedule)
+out["commands_reset"] = {
+    "done": float(s.done), "time": float(s.pipeline_state.time),
+    "redrawn": bool((sch[1:30] != sch0[1:30]).all()),
+    "first_is_command": bool(np.array_equal(sch[[30, 60]], np.asarray(s.pipeline_state.command)))}
 
 # per-env parameters as an input: one compilation for fresh tables, each env's own physics
 traces = []
@@ -188,7 +290,7 @@ out["bad_params"] = {"status": np.asarray(st).tolist(),
 errors = {}
 for name, call in (
         ("n0", lambda: uj.step(np.zeros((0, 12)), np.zeros((0, 4)))),
-        ("id", lambda: uj.make("unicycle/RideCommands-v1")),
+        ("id", lambda: uj.make("CartPole-v1")),
         ("noise", lambda: uj.make("unicycle/Balance-v1", obs_noise=0.1)),
         ("option", lambda: uj.make("unicycle/Balance-v1", frameskip=2)),
         ("action", lambda: env.step(env.reset(jax.random.PRNGKey(0)), jnp.zeros(3))),
@@ -245,15 +347,44 @@ def env_runs(tmp_path_factory, worker_id):
     return computed_once(tmp_path_factory, worker_id, "jax_env_runs", lambda: _run(SCRIPT))
 
 
-@pytest.mark.parametrize("task", ["balance", "ride"])
+@pytest.mark.parametrize("task", ["balance", "ride", "ride_commands"])
 def test_obs_reward_done_and_state_are_the_gymnasium_kernels(env_runs, task):
     r = env_runs[task]
-    assert r["compared"] >= 20 * 60                  # nearly every env of every step
+    assert r["compared"] >= (40 if task == "ride_commands" else 20) * 60  # nearly every env
     assert r["obs"] <= np.finfo(np.float32).eps      # float32 rounding of the same doubles
     assert r["reward"] <= 1e-12
     assert r["done_equal"] and r["state_bits"]
     assert r["obs_dtype"] == "float32"
     assert r["sizes"] == ([10, 4] if task == "balance" else [13, 4])
+
+
+def test_ride_commands_follows_the_kernels_schedule(env_runs):
+    """the command of every step is the C kernel's (uc_task_step's, at (steps + 1) dt), and
+    the 40 steps from mid-episode saw new segments (a new heading) and ramps"""
+    r = env_runs["ride_commands"]
+    assert r["command_bits"]
+    assert r["heading_changes"] >= 5 and r["speed_changes"] > r["heading_changes"]
+
+
+def test_ride_commands_schedule_is_the_gymnasium_draw(env_runs):
+    """the C draw of NumPy's uniforms gives EnvBatch.reset_all's schedules to the bit; from
+    JAX keys, the env's ranges (segments 2-4 s, speeds 0-1 m/s, headings +-pi, half the
+    speeds ramped over 1-3 s), the first segment the reset's command"""
+    d = env_runs["schedule_draw"]
+    assert d["bits"] and d["nan_row"] and d["finite_row"]
+    r = env_runs["schedule_reset"]
+    assert r["first"] and r["ramp0"]
+    assert 2.0 <= r["lengths"][0] < 2.01 and 3.99 < r["lengths"][1] < 4.0
+    assert 0.0 <= r["speeds"][0] < 0.01 and 0.99 < r["speeds"][1] < 1.0
+    assert -np.pi <= r["headings"][0] < -np.pi + 0.01 and np.pi - 0.01 < r["headings"][1] < np.pi
+    assert abs(r["ramped_fraction"] - 0.5) < 0.02     # 58,000 draws: 4 standard deviations
+    assert 1.0 <= r["ramps"][0] < 1.01 and 2.99 < r["ramps"][1] < 3.0
+
+
+def test_ride_commands_auto_reset_draws_a_new_schedule(env_runs):
+    r = env_runs["commands_reset"]
+    assert r["done"] == 1.0 and r["time"] == 0.0
+    assert r["redrawn"] and r["first_is_command"]
 
 
 def test_reset_draws_the_gymnasium_distribution(env_runs):
@@ -273,10 +404,18 @@ def test_vmap_makes_one_c_call_per_target_for_the_whole_batch(env_runs):
     h = env_runs["hlo"]
     assert h["calls"] == 3 and not h["loop"]
     assert h["grad_calls"] == 5 and not h["grad_loop"]
+    # RideCommands: and the command of the schedule; its reset the schedule's draw and the
+    # observation
+    h = env_runs["hlo_commands"]
+    assert h["calls"] == 4 and not h["loop"]
+    assert h["reset_calls"] == 2 and h["reset_batched"]
 
 
 def test_grad_of_a_short_return_matches_central_differences(env_runs):
     assert max(env_runs["return_grad_rel"]) <= 1e-7, env_runs["return_grad_rel"]
+    # RideCommands-v1, across a change of command (a new heading in every env)
+    r = env_runs["commands_grad"]
+    assert r["changed"] and max(r["rel"]) <= 1e-7, r
 
 
 def test_the_task_reverse_mode_matches_central_differences(env_runs):

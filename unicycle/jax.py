@@ -229,9 +229,32 @@ def _task_bwd(task, nobs, res, cot):
 task_outputs.defvjp(_task_fwd, _task_bwd)
 
 
+#: RideCommands' uniforms per schedule (csrc/task_schedule.c's draw)
+SCHEDULE_DRAWS = _core.TASK_SCHEDULE_DRAWS
+SCHEDULE_SIZE = 4 * _core.TASK_SEGMENTS
+
+
+def schedules(first, draws, options):
+    """RideCommands' schedules (..., 120) (segment start times, speeds, headings, ramps,
+    `unicycle.envs.tasks.RideCommands.SEGMENTS` each) of first commands (..., 2) and
+    `SCHEDULE_DRAWS` uniforms in [0, 1) each (..., 145): the gymnasium env's draw
+    (`uc_task_schedules_of`) of the uniforms its generator would give; NaN for a row of draws
+    outside [0, 1). `options`: the task's (command_range (4), segment (2), ramp (2),
+    ramp_probability). Not differentiable (the commands are a function of time)."""
+    lead = first.shape[:-1]
+    return _ffi("unicycle_schedule", _sds(lead + (SCHEDULE_SIZE,), _F64))(
+        first, draws, schedule=np.asarray(options, np.float64))[0]
+
+
+def commands_at(schedule, time):
+    """the commands (..., 2) of schedules (..., 120) at times (...) s: `uc_task_command_at`,
+    what the gymnasium env's step sets before it steps (at the step's end)"""
+    return _ffi("unicycle_command", _sds(time.shape + (2,), _F64))(schedule, time)[0]
+
+
 def make(env_id, **options):
-    """The functional env of a gymnasium id (`unicycle/Balance-v1`, `unicycle/Ride-v1`;
-    their -v0), with the id's defaults and `options` as `gymnasium.make` takes them: a
+    """The functional env of a gymnasium id (`unicycle/Balance-v1`, `unicycle/Ride-v1`,
+    their -v0; `unicycle/RideCommands-v1`), with the id's defaults and `options` as `gymnasium.make` takes them: a
     `unicycle.jax_env.Env` (docs/rl.md); `AutoReset(make(id))` ends and restarts episodes,
     `Cast(env, jnp.float64)` is what Brax's trainers take. Needs gymnasium (`unicycle[rl]`)."""
     from .jax_env import Env

@@ -1,5 +1,5 @@
-"""The functional JAX env of `unicycle/Balance-v1` and `unicycle/Ride-v1` (docs/rl.md, "The
-functional JAX env"), in Brax's convention: ``env.reset(key) -> State`` and
+"""The functional JAX env of `unicycle/Balance-v1`, `unicycle/Ride-v1` and
+`unicycle/RideCommands-v1` (docs/rl.md, "The functional JAX env"), in Brax's convention: ``env.reset(key) -> State`` and
 ``env.step(state, action) -> State``, pure functions of one env that `jax.jit`, `jax.vmap`,
 `jax.grad` and `lax.scan` take; under `vmap` the physics is one C call for the whole batch.
 
@@ -7,7 +7,9 @@ The numbers are the gymnasium env's: the actions' mapping to torques, the step (
 batch step's bits, `unicycle.jax.step`), the observation, reward and fall come from the C
 task kernel through XLA's FFI (unicycle/jax.py), and their gradients from its reverse mode
 (csrc/task_grad.c), so no formula is restated here. The resets draw the gymnasium env's
-distribution (`EnvBatch.reset_all`) from a JAX key. The physical parameters are per env,
+distribution (`EnvBatch.reset_all`) from a JAX key; RideCommands' schedule is the C draw
+(csrc/task_schedule.c) of uniforms drawn from the key, and each step's command the C
+schedule's at the step's end, as the gymnasium env's. The physical parameters are per env,
 in the state (`State.pipeline_state.params`, settable at `reset(key, params)`), an operand
 of the compiled step: domain randomization compiles nothing again.
 """
@@ -28,7 +30,7 @@ from .envs.single import check_options
 __all__ = ["AutoReset", "Cast", "Env", "Physics", "State"]
 
 #: the tasks whose formulas are in C (csrc/lanes/task.inl) and so in this env
-TASKS = ("balance", "ride")
+TASKS = ("balance", "ride", "ride_commands")
 
 
 def _pytree(cls):
@@ -47,13 +49,17 @@ class Physics:
     """One env's physical state: `x` the 12-state (x0, y0, psi, alpha, gamma, beta, eta and
     the five rates, `unicycle.linearize.DIFF_STATES`), `command` (v_cmd m/s, alpha_cmd rad;
     zeros for Balance), `params` the (37,) parameters (`unicycle.Params` order), `time` (s),
-    `status` the last step's code (0, or the `unicycle.batch.STATUS` of a failed step)."""
+    `status` the last step's code (0, or the `unicycle.batch.STATUS` of a failed step),
+    `schedule` RideCommands' (120,) command schedule drawn at the reset (segment start
+    times, speeds, headings, ramp durations, 30 each; `EnvBatch.schedule`'s rows flattened),
+    None for the other tasks."""
 
     x: jax.Array
     command: jax.Array
     params: jax.Array
     time: jax.Array
     status: jax.Array
+    schedule: jax.Array | None = None
 
 
 @_pytree
@@ -88,7 +94,8 @@ class Env:
         kwargs = {**spec.kwargs, **options}
         if kwargs.get("task") not in TASKS:
             raise ValueError(f"env_id: expected an id of the tasks {TASKS} (unicycle/Balance-v1, "
-                             f"unicycle/Ride-v1, their -v0), got {env_id!r}")
+                             f"unicycle/Ride-v1, their -v0, unicycle/RideCommands-v1), got "
+                             f"{env_id!r}")
         for name in ("obs_noise", "randomize"):
             if kwargs.get(name):
                 raise ValueError(f"{name}: not an option of the functional env (the "
@@ -107,6 +114,11 @@ class Env:
         t = sim.task_config
         k = t.kernel_options()   # Balance has no command and no tracking scales (unread)
         self.command_range = tuple(k.get("command_range", (0.0, 0.0, 0.0, 0.0)))
+        #: RideCommands: its schedule's options as the C draw takes them (command_range,
+        #: segment, ramp, ramp_probability); None for the other tasks
+        self.schedule_options = None if self.task != "ride_commands" else tuple(
+            float(v) for v in (*self.command_range, *k["segment"], *k["ramp"],
+                               k["ramp_probability"]))
         self.params = jnp.asarray(sim.params.to_array())
         limit = np.zeros(6)
         limit[:self.nu] = sim.torque_limit
@@ -141,8 +153,9 @@ class Env:
     def reset(self, key, params=None):
         """A fresh episode from `key`: the gymnasium env's initial distribution (beta,
         gamma, alpha uniform in +-init_noise, the five free rates in +-init_rate_noise, psi
-        uniform in [0, 2 pi) with random_crank; Ride's command uniform in its ranges), with
-        `params` ((37,), default the env's) for this env."""
+        uniform in [0, 2 pi) with random_crank; Ride's command uniform in its ranges;
+        RideCommands' schedule after it, the C draw of uniforms from the key), with `params`
+        ((37,), default the env's) for this env."""
         p = self.params if params is None else jnp.asarray(params, jnp.float64)
         if p.shape != self.params.shape:
             raise ValueError(f"params: expected shape {self.params.shape}, got {p.shape}")
@@ -157,13 +170,20 @@ class Env:
         # (x0, y0, psi, alpha, gamma, beta, eta), rates: tilt is (beta, gamma, alpha)
         x = jnp.concatenate([jnp.zeros(2), psi[None], tilt[::-1], jnp.zeros(1), rates])
         status = jnp.zeros((), jnp.int32)
+        schedule = None
+        if self.schedule_options is not None:  # its own key: Ride's draws stay as they were
+            draws = jax.random.uniform(jax.random.fold_in(k_cmd, 1), (uj.SCHEDULE_DRAWS,),
+                                       jnp.float64)
+            schedule = uj.schedules(command, draws, self.schedule_options)
         obs, _, _ = self._task(x, jnp.zeros(self.nu), command, p, status)
-        phys = Physics(x, command, p, jnp.zeros(()), status)
+        phys = Physics(x, command, p, jnp.zeros(()), status, schedule)
         return State(phys, obs, jnp.zeros(()), jnp.zeros(()), {}, {})
 
     def step(self, state, action):
         """One control step: the action (nu,) mapped to torques as the gymnasium env maps it,
-        the C step, then the C task kernel's observation, reward and fall (`done` 1.0)."""
+        the C step, then the C task kernel's observation, reward and fall (`done` 1.0);
+        RideCommands' under the command of its schedule at the step's end, which the state
+        keeps (the gymnasium env's, `uc_task_step`)."""
         a = jnp.asarray(action, jnp.float64)
         if a.shape != (self.nu,):
             raise ValueError(f"action: expected shape ({self.nu},), got {a.shape}")
@@ -172,8 +192,15 @@ class Env:
         x, status = uj._step(ph.x[None], u[None], jax.lax.stop_gradient(ph.params)[None],
                              self._step_opts)
         x, status = x[0], status[0]
-        obs, reward, fallen = self._task(x, u, ph.command, ph.params, status)
-        phys = Physics(x, ph.command, ph.params, ph.time + self.dt, status)
+        command = ph.command
+        if ph.schedule is not None:
+            # at (steps + 1) dt, as the C kernel's step computes it: the step count of the
+            # summed time, so the product's bits are the kernel's
+            end = (jnp.round(ph.time / self.dt) + 1.0) * self.dt
+            command = uj.commands_at(jax.lax.stop_gradient(ph.schedule),
+                                     jax.lax.stop_gradient(end))
+        obs, reward, fallen = self._task(x, u, command, ph.params, status)
+        phys = Physics(x, command, ph.params, ph.time + self.dt, status, ph.schedule)
         return state.replace(pipeline_state=phys, obs=obs, reward=reward,
                              done=fallen.astype(reward.dtype))
 

@@ -9,6 +9,8 @@
  *   unicycle_step_vjp_params            the reverse mode with the parameters' cotangent
  *   unicycle_task, unicycle_task_vjp    the RL task's observation, reward and fall
  *   unicycle_torques, unicycle_torques_vjp   the task's actions to torques
+ *   unicycle_schedule, unicycle_command      RideCommands' schedule of given uniforms, the
+ *                                            command of a schedule at a time
  *
  * Every operand is (..., k): the envs are all its leading dimensions (what jax.vmap's
  * broadcast_all batching makes of a call: one call for the whole batch). The step's
@@ -423,6 +425,44 @@ static XLA_FFI_Error* torques_call(XLA_FFI_CallFrame* f, int vjp)
   return NULL;
 }
 
+/* ---- RideCommands' schedule ---- */
+
+/* (first (..., 2), draws (..., UC_TASK_SCHEDULE_DRAWS)) -> schedule (..., UC_TASK_SCHEDULE):
+ * uc_task_schedules_of with the attribute "schedule", the UC_TASK_SCHEDULE_OPTIONS numbers */
+static XLA_FFI_Error* schedule_handler(XLA_FFI_CallFrame* f)
+{
+  XLA_FFI_Error* err;
+  if (prologue(f, 2, 1, &err)) return err;
+  const XLA_FFI_Array* o = attr(f, "schedule", XLA_FFI_AttrType_ARRAY);
+  const int64_t n = envs_of(f, UC_TASK_NCMD);
+  const XLA_FFI_DataType F64 = XLA_FFI_DataType_F64;
+  const double* first = rows(f->args.args[0], n, UC_TASK_NCMD, F64);
+  const double* u = rows(f->args.args[1], n, UC_TASK_SCHEDULE_DRAWS, F64);
+  double* s = rows(f->rets.rets[0], n, UC_TASK_SCHEDULE, F64);
+  if (n < 0 || !first || !u || !s || !o || o->dtype != F64 || o->size != UC_TASK_SCHEDULE_OPTIONS)
+    return wrong_shapes(f, "unicycle: expected float64 first commands (..., 2), draws (..., 145) "
+                           "and the schedule attribute");
+  if (uc_task_schedules_of(o->data, (size_t)n, first, u, s) != UC_OK)
+    return wrong_shapes(f, "unicycle: the schedule attribute's options are out of range");
+  return NULL;
+}
+
+/* (schedule (..., UC_TASK_SCHEDULE), time (...)) -> command (..., 2): uc_task_commands_at */
+static XLA_FFI_Error* command_handler(XLA_FFI_CallFrame* f)
+{
+  XLA_FFI_Error* err;
+  if (prologue(f, 2, 1, &err)) return err;
+  const int64_t n = envs_of(f, UC_TASK_SCHEDULE);
+  const XLA_FFI_DataType F64 = XLA_FFI_DataType_F64;
+  const double* s = rows(f->args.args[0], n, UC_TASK_SCHEDULE, F64);
+  const double* t = rows(f->args.args[1], n, 0, F64);
+  double* c = rows(f->rets.rets[0], n, UC_TASK_NCMD, F64);
+  if (n < 0 || !s || !t || !c)
+    return wrong_shapes(f, "unicycle: expected float64 schedules (..., 120) and times (...)");
+  uc_task_commands_at((size_t)n, s, t, c);
+  return NULL;
+}
+
 /* the handlers XLA calls: a plain function of the frame each */
 static XLA_FFI_Error* task_handler(XLA_FFI_CallFrame* f) { return task_states_call(f, 0); }
 static XLA_FFI_Error* task_vjp_handler(XLA_FFI_CallFrame* f) { return task_states_call(f, 1); }
@@ -439,7 +479,8 @@ PyObject* ucp_jax_handlers(PyObject* self, PyObject* args)
   } table[] = {{"unicycle_step", step_handler},         {"unicycle_step_vjp", vjp_handler},
                {"unicycle_task", task_handler},         {"unicycle_task_vjp", task_vjp_handler},
                {"unicycle_torques", torques_handler},   {"unicycle_torques_vjp", torques_vjp_handler},
-               {"unicycle_step_vjp_params", vjp_params_handler}};
+               {"unicycle_step_vjp_params", vjp_params_handler},
+               {"unicycle_schedule", schedule_handler}, {"unicycle_command", command_handler}};
   PyObject* d = PyDict_New();
   for (size_t k = 0; d && k < sizeof table / sizeof table[0]; k++) {
     PyObject* c = PyCapsule_New((void*)(uintptr_t)table[k].fn, NULL, NULL);

@@ -63,6 +63,7 @@ PyMODINIT_FUNC PyInit__core(void)
     {"MAX_THREADS", UC_BATCH_MAX_THREADS}, {"TASK_BALANCE", UC_TASK_BALANCE},
     {"TASK_RIDE", UC_TASK_RIDE}, {"TASK_RIDE_COMMANDS", UC_TASK_RIDE_COMMANDS},
     {"TASK_SEGMENTS", UC_TASK_SEGMENTS}, {"TASK_PATH", UC_TASK_PATH},
+    {"TASK_SCHEDULE_DRAWS", UC_TASK_SCHEDULE_DRAWS},
   };
   for (size_t i = 0; i < sizeof constants / sizeof constants[0]; i++)
     if (PyModule_AddIntConstant(m, constants[i].name, constants[i].value) < 0) goto fail;

@@ -634,7 +634,10 @@ static void test_task_faces(void)
   ucTask t;
   CHECK(uc_task_from_vector(&t, v, 4) == UC_OK && t.kind == UC_TASK_RIDE &&
         t.nobs == UC_TASK_NOBS_RIDE && t.limit[3] == 40 && t.fall_pitch == 0.5);
-  v[0] = 2;
+  v[0] = 2; /* RideCommands: Ride's observation, with valid (unread) schedule options */
+  CHECK(uc_task_from_vector(&t, v, 4) == UC_OK && t.kind == UC_TASK_RIDE_COMMANDS &&
+        t.nobs == UC_TASK_NOBS_RIDE && t.segment[0] == 2.0 && t.speed_scale == 1.0);
+  v[0] = 7;
   CHECK(uc_task_from_vector(&t, v, 4) == UC_ERR_ARGUMENT);
   v[0] = 1;
   CHECK(uc_task_from_vector(&t, v, 4) == UC_OK);
@@ -788,6 +791,28 @@ static void test_task_schedule(void)
     ramped += r, stepped += !r;
   }
   CHECK(ramped > 3 && stepped > 3);
+  /* the functional env's draw: the same schedule of the same uniforms; NaN for a draw out of
+   * [0, 1); options uc_task_check refuses write nothing */
+  double opts[UC_TASK_SCHEDULE_OPTIONS] = {0.0, 1.0, -UC_PI, UC_PI, 0.05, 0.4, 0.0, 0.3, 0.5};
+  double two[2 * UC_TASK_SCHEDULE], draws[2 * UC_TASK_SCHEDULE_DRAWS], c2[4];
+  memcpy(draws, u + 11, sizeof(double) * UC_TASK_SCHEDULE_DRAWS);
+  memcpy(draws + UC_TASK_SCHEDULE_DRAWS, u + 11, sizeof(double) * UC_TASK_SCHEDULE_DRAWS);
+  draws[UC_TASK_SCHEDULE_DRAWS + 40] = 1.0;
+  memcpy(c2, d.command + 2, 2 * sizeof(double)); /* env 1's, twice */
+  memcpy(c2 + 2, d.command + 2, 2 * sizeof(double));
+  CHECK(uc_task_schedules_of(opts, 2, c2, draws, two) == UC_OK);
+  CHECK(memcmp(two, s, sizeof(double) * UC_TASK_SCHEDULE) == 0);
+  for (int k = 0; k < UC_TASK_SCHEDULE; k++) CHECK(isnan(two[UC_TASK_SCHEDULE + k]));
+  opts[4] = 0.0, two[0] = 5.0;
+  CHECK(uc_task_schedules_of(opts, 2, c2, draws, two) == UC_ERR_ARGUMENT && two[0] == 5.0);
+  const double ts[3] = {0.0, times[2], 1e9};
+  double sched3[3 * UC_TASK_SCHEDULE], c3[6], one[2];
+  for (int i = 0; i < 3; i++) memcpy(sched3 + i * UC_TASK_SCHEDULE, s, sizeof(double) * UC_TASK_SCHEDULE);
+  uc_task_commands_at(3, sched3, ts, c3);
+  for (int i = 0; i < 3; i++) {
+    uc_task_command_at(s, ts[i], one);
+    CHECK(c3[2 * i] == one[0] && c3[2 * i + 1] == one[1]);
+  }
   /* the command at times: in the first segment, at a start, in a ramp and past it */
   double c[2];
   uc_task_command_at(s, 0.0, c);
