@@ -254,9 +254,10 @@ def commands_at(schedule, time):
 
 def make(env_id, **options):
     """The functional env of a gymnasium id (`unicycle/Balance-v1`, `unicycle/Ride-v1`,
-    their -v0; `unicycle/RideCommands-v1`), with the id's defaults and `options` as `gymnasium.make` takes them: a
-    `unicycle.jax_env.Env` (docs/rl.md); `AutoReset(make(id))` ends and restarts episodes,
-    `Cast(env, jnp.float64)` is what Brax's trainers take. Needs gymnasium (`unicycle[rl]`)."""
+    their -v0; `unicycle/RideCommands-v1`), with the id's defaults and `options` as
+    `gymnasium.make` takes them: a `unicycle.jax_env.Env` (docs/rl.md); `AutoReset(make(id))`
+    ends and restarts episodes, `Cast(env, jnp.float64)` is what Brax's trainers take. Needs
+    gymnasium (`unicycle[rl]`)."""
     from .jax_env import Env
 
     return Env(env_id, **options)

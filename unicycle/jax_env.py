@@ -1,7 +1,8 @@
 """The functional JAX env of `unicycle/Balance-v1`, `unicycle/Ride-v1` and
-`unicycle/RideCommands-v1` (docs/rl.md, "The functional JAX env"), in Brax's convention: ``env.reset(key) -> State`` and
-``env.step(state, action) -> State``, pure functions of one env that `jax.jit`, `jax.vmap`,
-`jax.grad` and `lax.scan` take; under `vmap` the physics is one C call for the whole batch.
+`unicycle/RideCommands-v1` (docs/rl.md, "The functional JAX env"), in Brax's convention:
+``env.reset(key) -> State`` and ``env.step(state, action) -> State``, pure functions of one
+env that `jax.jit`, `jax.vmap`, `jax.grad` and `lax.scan` take; under `vmap` the physics
+is one C call for the whole batch.
 
 The numbers are the gymnasium env's: the actions' mapping to torques, the step (the C
 batch step's bits, `unicycle.jax.step`), the observation, reward and fall come from the C
