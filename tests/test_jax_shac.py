@@ -63,6 +63,8 @@ import jax.numpy as jnp
 R = JaxSHAC("unicycle/Ride-v1", n=4, config=SHACConfig(seed=0), total_iters=1)
 o = jnp.zeros((2, R.env.nobs), jnp.float32).at[:, -1].set(jnp.array([0.5, 2.0]))
 out["st_on"] = R.through_caps
+out["st_commands"] = JaxSHAC("unicycle/RideCommands-v1", n=4, config=SHACConfig(seed=0),
+                             total_iters=1).through_caps
 out["st_value"] = float(jnp.max(jnp.abs(R._straight_through(o))))
 g = jax.grad(lambda o: R._straight_through(o).sum())(o)
 out["st_slope"] = [float(g[0, -1]), float(g[1, -1]), float(jnp.abs(g[:, :-1]).max())]
@@ -102,4 +104,5 @@ def test_ride_through_caps_is_value_neutral_with_the_linear_slope_past_the_cap(r
     """SHACConfig.through_caps on Ride: the added term is 0; its gradient is 0 below the
     heading cap (|err| = 0.5 rad) and the linear term's -0.25 / scale past it (2 rad)"""
     assert runs["st_on"] and runs["st_value"] == 0.0
+    assert runs["st_commands"]      # RideCommands-v1: Ride's reward, the same capped terms
     assert runs["st_slope"] == [0.0, -0.25, 0.0], runs["st_slope"]
