@@ -104,5 +104,6 @@ def test_ride_through_caps_is_value_neutral_with_the_linear_slope_past_the_cap(r
     """SHACConfig.through_caps on Ride: the added term is 0; its gradient is 0 below the
     heading cap (|err| = 0.5 rad) and the linear term's -0.25 / scale past it (2 rad)"""
     assert runs["st_on"] and runs["st_value"] == 0.0
-    assert runs["st_commands"]      # RideCommands-v1: Ride's reward, the same capped terms
+    # not on RideCommands-v1: measured worse with it there (docs/rl.md)
+    assert not runs["st_commands"]
     assert runs["st_slope"] == [0.0, -0.25, 0.0], runs["st_slope"]

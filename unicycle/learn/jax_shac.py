@@ -125,7 +125,7 @@ class JaxSHAC:
         #: Ride: the capped tracking terms' slope past their caps in the actor's gradient
         #: (the reward's value unchanged; SHACConfig.through_caps by default)
         self.through_caps = bool(c.through_caps if through_caps is None else through_caps) \
-            and self.env.task in ("ride", "ride_commands")
+            and self.env.task == "ride"
         self.n, self.total_iters = int(n), int(total_iters)
         #: None: each epoch of the critic's fit is the window's samples in
         #: `critic_minibatches` minibatches (SHACConfig's, the torch learner's); an int: each
