@@ -9,10 +9,10 @@
 
 ucStatus uc_task_from_vector(ucTask* t, const double* v, int nu)
 {
-  memset(t, 0, sizeof *t);
-  if (!(v[0] == 0 || v[0] == 1 || v[0] == 3)) return UC_ERR_ARGUMENT;
-  t->kind = v[0] == 3 ? UC_TASK_PATH : v[0] == 1 ? UC_TASK_RIDE : UC_TASK_BALANCE;
-  t->nobs = uc_task_nobs(t->kind);
+  if (!(v[0] == 0 || v[0] == 1 || v[0] == 2 || v[0] == 3)) return UC_ERR_ARGUMENT;
+  /* RideCommands' schedule options and Path's path options: valid, and unread until
+   * uc_task_path_options sets Path's (the schedule's are uc_task_schedules_of's input) */
+  *t = uc_task_default((ucTaskKind)v[0]);
   t->normalized = v[1] != 0;
   memcpy(t->limit, v + 2, sizeof t->limit);
   memcpy(t->obs_high, v + 8, sizeof t->obs_high);
