@@ -7,15 +7,20 @@ writes DIR/policy.zip with DIR/policy.vecnormalize.pkl beside it (Stable-Baselin
 `PPO.load`, scored by examples/evaluate.py), DIR/curve.csv and DIR/result.json. A progress
 bar shows the iteration, env-steps/s and the held-out score (`--eval-every` iterations: the
 mean return and the fraction of `--eval-episodes` fresh episodes without a fall, from keys
-the training never draws). `--max-seconds` is only a guard: when it stops a run before its
-schedule ends, the run says so on stderr and in result.json ("partial": true) and exits 3,
-unless `--allow-partial` (then 0).
+the training never draws, under the training's conditions). Robust training, inside the
+compiled rollout (unicycle.learn.robust): `--delay D` (each episode's action delay drawn in
+0..D control steps), `--obs-noise SIGMA`, `--randomize F` (the parameters scaled by
+U(1-F, 1+F) per env at each reset), `--push-prob P --push-scale S` (roll and pitch rate
+kicks of N(0, S^2) rad/s with probability P per step). `--max-seconds` is only a guard:
+when it stops a run before its schedule ends, the run says so on stderr and in result.json
+("partial": true) and exits 3, unless `--allow-partial` (then 0).
 """
 
 from __future__ import annotations
 
 import argparse
 import csv
+import dataclasses
 import json
 import os
 import sys
@@ -52,6 +57,16 @@ def _parser():
     t.add_argument("--critic-batch", type=int, default=None,
                    help="SHAC: samples per critic minibatch (default: the window's samples "
                         "over --critic-minibatches)")
+    t.add_argument("--delay", type=int, default=0,
+                   help="robust: each episode's action delay drawn uniformly in 0..D steps")
+    t.add_argument("--obs-noise", type=float, default=0.0,
+                   help="robust: N(0, SIGMA^2) on every observation component")
+    t.add_argument("--randomize", type=float, default=0.0,
+                   help="robust: parameters scaled by U(1-F, 1+F) per env at each reset")
+    t.add_argument("--push-prob", type=float, default=0.0,
+                   help="robust: probability per env and step of a push")
+    t.add_argument("--push-scale", type=float, default=0.0,
+                   help="robust: a push's std on the roll and pitch rates, rad/s")
     t.add_argument("--eval-every", type=int, default=20)
     t.add_argument("--eval-episodes", type=int, default=100)
     t.add_argument("--compile-cache", default=None, metavar="DIR",
@@ -68,6 +83,14 @@ def train(a):
             print(f"train: --{name.replace('_', '-')}: expected an int >= 1, got "
                   f"{getattr(a, name)}", file=sys.stderr)
             return 2
+    from .robust import RobustOptions
+    try:
+        robust = RobustOptions(delay=a.delay, obs_noise=a.obs_noise, randomize=a.randomize,
+                               push_prob=a.push_prob, push_scale=a.push_scale)
+    except ValueError as e:
+        name, rest = str(e).split(":", 1)
+        print(f"train: --{name.replace('_', '-')}:{rest}", file=sys.stderr)
+        return 2
     import jax
 
     jax.config.update("jax_enable_x64", True)
@@ -82,7 +105,7 @@ def train(a):
                 if getattr(a, k) is not None}
         learner = JaxPPO(a.env, n=a.envs, config=PPOConfig(seed=a.seed, horizon=a.horizon,
                                                            **over),
-                         total_iters=a.iterations)
+                         total_iters=a.iterations, robust=robust)
     else:
         from .jax_shac import JaxSHAC, export_sb3
         from .shac import SHACConfig
@@ -91,7 +114,8 @@ def train(a):
         cfg = SHACConfig(seed=a.seed, horizon=a.horizon, late_horizon=a.late_horizon,
                          late_from=a.late_from, **over)
         learner = JaxSHAC(a.env, n=a.envs, config=cfg, total_iters=a.iterations,
-                          critic=a.algo == "shac", critic_batch=a.critic_batch)
+                          critic=a.algo == "shac", critic_batch=a.critic_batch,
+                          robust=robust)
     ts = learner.init(a.seed)
     held_out = jax.random.fold_in(jax.random.PRNGKey(a.seed), 0x5EED)  # never a training key
     try:
@@ -130,6 +154,7 @@ def train(a):
     result = {"env": a.env, "algo": a.algo, "seed": a.seed, "iterations": it,
               "iterations_planned": a.iterations, "envs": a.envs, "horizon": a.horizon,
               "late_horizon": a.late_horizon, "late_from": a.late_from,
+              "robust": dataclasses.asdict(robust),
               "env_steps": env_steps, "seconds": round(seconds, 3),
               "partial": stopped, "stopped_by": "max-seconds" if stopped else None,
               "eval_return": score[0], "eval_no_fall": score[1],

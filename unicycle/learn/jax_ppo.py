@@ -23,8 +23,7 @@ import jax.numpy as jnp
 import numpy as np
 import optax
 
-from .. import jax as uj
-from .jax_shac import JaxSHAC, _mlp, first_draw, init_jitted, merge_norm
+from .jax_shac import JaxSHAC, _mlp, first_draw, fresh_resets, init_jitted, make_env, merge_norm
 
 __all__ = ["JaxPPO", "PPOConfig", "PPOState"]
 
@@ -76,17 +75,18 @@ def _gaussian_logp(mean, log_std, a):
 
 class JaxPPO:
     """PPO over `n` envs of `env_id` (`options` as `unicycle.jax.make` takes them),
-    `config` a `PPOConfig`, the learning rate decayed linearly over `total_iters`."""
+    `config` a `PPOConfig`, the learning rate decayed linearly over `total_iters`;
+    `robust` a `unicycle.learn.robust.RobustOptions`, as `JaxSHAC` takes it."""
 
     normalize = staticmethod(JaxSHAC.normalize)
     act = JaxSHAC.act
     evaluate = JaxSHAC.evaluate
 
     def __init__(self, env_id="unicycle/Balance-v1", n=64, config=None, total_iters=1000,
-                 dtype=jnp.float32, **options):
+                 dtype=jnp.float32, robust=None, **options):
         self.cfg = c = config or PPOConfig()
         self.dtype = jnp.dtype(dtype)
-        self.env = uj.make(env_id, **options)
+        self.env = make_env(env_id, robust, options)
         self.n, self.total_iters = int(n), int(total_iters)
         samples = self.n * c.horizon
         if c.minibatches < 1 or samples % c.minibatches:
@@ -129,7 +129,7 @@ class JaxPPO:
         key, kreset, kact, kperm = jax.random.split(ts.key, 4)
         # envs that end restart from one batch of fresh resets drawn per iteration (as
         # JaxSHAC's window does)
-        fresh = jax.vmap(env.reset)(jax.random.split(kreset, n), ts.env.pipeline_state.params)
+        fresh = fresh_resets(self, kreset, ts.env)
         std = jnp.exp(ts.log_std).astype(jnp.float64)
 
         def body(carry, k):

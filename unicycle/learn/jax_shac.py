@@ -21,7 +21,7 @@ import optax
 from .. import jax as uj
 from .shac import SHACConfig
 
-__all__ = ["JaxSHAC", "TrainState", "export_sb3", "merge_norm"]
+__all__ = ["JaxSHAC", "TrainState", "export_sb3", "make_env", "merge_norm"]
 
 
 def _mlp_init(key, sizes, last_scale=1.0, dtype=jnp.float32):
@@ -96,6 +96,28 @@ def first_draw(learner, key):
     return key, actor, critic, es, norm
 
 
+def make_env(env_id, robust, options):
+    """the learners' env: `unicycle.jax.make(env_id, **options)`, inside
+    `unicycle.learn.robust.Robust` when `robust` (a `RobustOptions`) has anything on"""
+    from .robust import Robust, RobustOptions
+
+    if robust is not None and not isinstance(robust, RobustOptions):
+        raise ValueError(f"robust: expected a RobustOptions or None, got "
+                         f"{type(robust).__name__}")
+    env = uj.make(env_id, **options)
+    return Robust(env, robust) if robust is not None and robust.active else env
+
+
+def fresh_resets(learner, key, es):
+    """one batch of `learner.n` fresh resets from `key` for the envs that end, with the
+    parameters of the states `es` (a randomizing `Robust` env: drawn anew from the nominal
+    parameters at each reset)"""
+    keys = jax.random.split(key, learner.n)
+    if getattr(learner.env, "options", None) is not None and learner.env.options.randomize:
+        return jax.vmap(learner.env.reset)(keys)
+    return jax.vmap(learner.env.reset)(keys, es.pipeline_state.params)
+
+
 def init_jitted(learner, seed=None):
     """`learner._init` of the seed's key (the config's seed by default), one jitted function
     of the key: eagerly, its many small ops would each compile"""
@@ -110,18 +132,20 @@ class JaxSHAC:
     `lam`, learning rates, critic epochs and minibatches, `target_tau`, `grad_clip`, `net`,
     `seed`, the late window by `window(it)` and `iteration_for(h)`, `through_caps` for
     Ride; the action noise is the torch learner's only),
-    the learning rates decayed linearly to `lr_final` over `total_iters`."""
+    the learning rates decayed linearly to `lr_final` over `total_iters`. `robust`: a
+    `unicycle.learn.robust.RobustOptions` (action delay, observation noise, parameter
+    randomization, pushes inside the rollout; None or all off: the env as it is)."""
 
     def __init__(self, env_id="unicycle/Balance-v1", n=64, config=None, total_iters=1000,
                  critic=True, dtype=jnp.float32, critic_batch=None, through_caps=None,
-                 **options):
+                 robust=None, **options):
         self.cfg = c = config or SHACConfig()
         #: the networks' dtype (float32: twice float64's speed on the CPU); the physics,
         #: the returns and the normalizer stay float64
         self.dtype = jnp.dtype(dtype)
         #: False: APG (analytic policy gradients), the window's return alone, no critic
         self.use_critic = bool(critic)
-        self.env = uj.make(env_id, **options)
+        self.env = make_env(env_id, robust, options)
         #: Ride: the capped tracking terms' slope past their caps in the actor's gradient
         #: (the reward's value unchanged; SHACConfig.through_caps by default)
         self.through_caps = bool(c.through_caps if through_caps is None else through_caps) \
@@ -220,8 +244,7 @@ class JaxSHAC:
                 return jnp.zeros(obs.shape[:-1])
             return _mlp(ts.target, self.normalize(ts.norm, obs))[..., 0]
         key, kreset = jax.random.split(ts.key)
-        fresh = jax.vmap(env.reset)(jax.random.split(kreset, self.n),
-                                    ts.env.pipeline_state.params)
+        fresh = fresh_resets(self, kreset, ts.env)
         zero = jnp.zeros(self.n)
         if h > env.episode_length:
             raise ValueError(f"h: expected at most the episode's {env.episode_length} steps")
