@@ -284,3 +284,73 @@ def test_bad_options_raise_naming_the_option(wrapper):
     assert e["{'push_prob': 0.1}"].startswith("push_scale: a push needs both")
     assert e["{'push_scale': -1.0}"].startswith("push_scale:")
     assert wrapper["action_error"].startswith("action: expected shape (4,)")
+
+
+LEARNERS = r"""
+import json
+import numpy as np
+import jax
+jax.config.update("jax_enable_x64", True)
+import unicycle.jax_env as je
+from unicycle.learn.jax_ppo import JaxPPO
+from unicycle.learn.jax_shac import JaxSHAC, fresh_resets
+from unicycle.learn.robust import Robust, RobustOptions
+from unicycle.learn.shac import SHACConfig
+
+out = {}
+bits = lambda a, b: all(bool(np.array_equal(x, y)) for x, y in
+                        zip(jax.tree.leaves(a), jax.tree.leaves(b)))
+opts = RobustOptions(delay=2, obs_noise=0.01, randomize=0.05, push_prob=0.1, push_scale=0.2)
+def run(L, iters=2):
+    ts = L.init(1)
+    for _ in range(iters):
+        ts, stats = L.iteration(ts)
+    return ts, stats
+def shac(robust):
+    return JaxSHAC("unicycle/Ride-v1", n=16, config=SHACConfig(seed=1, horizon=16),
+                   total_iters=10, critic_batch=64, robust=robust)
+# options off: the env unwrapped, the learner's bits those of robust=None
+a, _ = run(shac(None))
+b, _ = run(shac(RobustOptions()))
+out["off_unwrapped"] = isinstance(shac(RobustOptions()).env, je.Env)
+out["off_bits"] = bits(a, b)
+# on: wrapped, deterministic per seed, finite, and another seed differs
+L = shac(opts)
+c, st = run(L)
+d, _ = run(L)
+out["on_wrapped"] = isinstance(L.env, Robust)
+out["on_bits"] = bits(c, d)
+out["on_differs_from_off"] = not bits(a.actor, c.actor)
+out["on_finite"] = all(bool(np.isfinite(v)) for v in st.values())
+out["delays"] = sorted(set(np.asarray(c.env.info["delay"]).tolist()))
+# the learner's fresh resets draw new parameters from the nominal ones (not the state's)
+fresh = jax.jit(lambda k, es: fresh_resets(L, k, es))(jax.random.PRNGKey(3), c.env)
+p_old, p_new = np.asarray(c.env.pipeline_state.params), np.asarray(fresh.pipeline_state.params)
+nominal = np.asarray(L.env.params)
+out["fresh_params_new"] = bool(np.all(p_old[:, 0] != p_new[:, 0]))
+out["fresh_params_band"] = float(np.max(np.abs(p_new[:, 0] / nominal[0] - 1)))
+ppo = lambda r: JaxPPO("unicycle/Ride-v1", n=16, total_iters=10, robust=r)
+P = ppo(opts)
+e, st = run(P)
+f, _ = run(P)
+out["ppo_bits"] = bits(e, f)
+out["ppo_finite"] = all(bool(np.isfinite(v)) for v in st.values())
+out["ppo_off_bits"] = bits(run(ppo(None))[0], run(ppo(RobustOptions()))[0])
+try:
+    shac({"delay": 1})
+    out["robust_error"] = None
+except ValueError as ex:
+    out["robust_error"] = str(ex)
+print("JSON" + json.dumps(out))
+"""
+
+
+@pytest.mark.training
+def test_the_learners_train_through_it_deterministically_and_unchanged_when_off():
+    r = _run(LEARNERS, timeout=900)
+    assert r["off_unwrapped"] and r["off_bits"] and r["ppo_off_bits"]
+    assert r["on_wrapped"] and r["on_bits"] and r["on_differs_from_off"] and r["on_finite"]
+    assert r["delays"] == [0, 1, 2]
+    assert r["fresh_params_new"] and r["fresh_params_band"] <= 0.05
+    assert r["ppo_bits"] and r["ppo_finite"]
+    assert r["robust_error"].startswith("robust: expected a RobustOptions or None")

@@ -1,7 +1,8 @@
 """python -m unicycle.learn train (unicycle/learn/__main__.py): a short schedule writes the
 policy zip, its VecNormalize pickle, the curve and the result; the --max-seconds guard stops
 a run before its schedule, says so on stderr and in result.json, and exits 3 unless
---allow-partial. In subprocesses (JAX, as tests/test_jax_step.py explains)."""
+--allow-partial; the robust options reach the learner and the result, and bad ones name
+their flag. In subprocesses (JAX, as tests/test_jax_step.py explains)."""
 
 import csv
 import importlib.util
@@ -34,6 +35,8 @@ def test_a_short_schedule_writes_the_policy_curve_and_result(tmp_path):
     r = json.loads((tmp_path / "result.json").read_text())
     assert r["iterations"] == r["iterations_planned"] == 4 and not r["partial"]
     assert r["env_steps"] == 4 * 8 * 8 and r["stopped_by"] is None
+    assert r["robust"] == {"delay": 0, "obs_noise": 0.0, "randomize": 0.0, "push_prob": 0.0,
+                           "push_scale": 0.0}
     assert 0 <= r["eval_no_fall"] <= 1 and r["eval_return"] > 0
     rows = list(csv.DictReader((tmp_path / "curve.csv").open()))
     assert [int(x["iteration"]) for x in rows] == [1, 2, 3, 4]
@@ -72,3 +75,26 @@ def test_ppo_writes_an_sb3_policy_with_its_log_std(tmp_path):
                           capture_output=True, text=True, cwd=ROOT, timeout=300)
     assert load.returncode == 0 and load.stdout.strip() == "(4,) True", load.stderr[-2000:]
     assert (tmp_path / "policy.vecnormalize.pkl").stat().st_size > 0
+
+
+def test_bad_robust_options_name_the_flag(tmp_path):
+    for flags, msg in ((["--delay", "3"], "train: --delay: expected an int in 0..2"),
+                       (["--obs-noise", "-0.1"], "train: --obs-noise: expected a finite number"),
+                       (["--randomize", "1"], "train: --randomize: expected a finite number in "
+                                              "[0.0, 1.0)"),
+                       (["--push-prob", "0.1"], "train: --push-scale: a push needs both")):
+        res = _train(tmp_path, *flags)
+        assert res.returncode == 2 and msg in res.stderr, (flags, res.stderr[-2000:])
+        assert not (tmp_path / "result.json").exists()
+
+
+@pytest.mark.training
+def test_the_robust_options_reach_the_learner_and_the_result(tmp_path):
+    res = _train(tmp_path, "--algo", "ppo", "--max-seconds", "0", "--allow-partial",
+                 "--delay", "2", "--obs-noise", "0.01", "--randomize", "0.05",
+                 "--push-prob", "0.1", "--push-scale", "0.2")
+    assert res.returncode == 0, res.stderr[-3000:]
+    r = json.loads((tmp_path / "result.json").read_text())
+    assert r["robust"] == {"delay": 2, "obs_noise": 0.01, "randomize": 0.05,
+                           "push_prob": 0.1, "push_scale": 0.2}
+    assert 0 <= r["eval_no_fall"] <= 1
