@@ -2,6 +2,7 @@
 backward held to differences, the SHAC learner's determinism, and the committed SHAC policies
 scored."""
 
+import importlib.util
 import os
 
 import numpy as np
@@ -177,6 +178,31 @@ def test_committed_shac_policies_score(name, env_id):
         assert r["v_err"] <= 0.03 and r["heading_err"] <= 0.01
     else:
         assert r["mean_return"] > 950
+
+
+def test_the_robust_shac_policy_rides_a_one_step_delay_as_without_it():
+    """examples/policies/ride_v1_shac_robust.zip, trained under a 0..1-step delay: on seeds
+    0..7 with examples/robustness.py's delay it rides as it does without (measured: 0 falls,
+    0.0915 m/s, 0.0058 rad both ways; the non-robust ride_v1_shac.zip falls in 18 of 100
+    with the delay)"""
+    pytest.importorskip("stable_baselines3")
+    spec = importlib.util.spec_from_file_location(
+        "robustness", os.path.join(ROOT, "examples", "robustness.py"))
+    rob = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(rob)
+    path = os.path.join(POLICIES, "ride_v1_shac_robust.zip")
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        seeds = list(range(8))
+        nominal = ev.evaluate("unicycle/Ride-v1", ev.SB3Policy.load(path), seeds)
+        delayed = ev.evaluate("unicycle/Ride-v1", rob.Delayed(ev.SB3Policy.load(path)), seeds)
+    finally:
+        torch.set_num_threads(threads)
+    assert nominal["falls"] == delayed["falls"] == 0
+    assert delayed["v_err"] <= 0.12 and delayed["heading_err"] <= 0.01
+    assert abs(delayed["v_err"] - nominal["v_err"]) <= 0.005
+    assert abs(delayed["heading_err"] - nominal["heading_err"]) <= 0.002
 
 
 def test_through_caps_keeps_the_value_and_the_slope_past_the_cap():
