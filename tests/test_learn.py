@@ -183,8 +183,8 @@ def test_committed_shac_policies_score(name, env_id):
 def test_the_robust_shac_policy_rides_a_one_step_delay_as_without_it():
     """examples/policies/ride_v1_shac_robust.zip, trained under a 0..1-step delay: on seeds
     0..7 with examples/robustness.py's delay it rides as it does without (measured: 0 falls,
-    0.0915 m/s, 0.0058 rad both ways; the non-robust ride_v1_shac.zip falls in 18 of 100
-    with the delay)"""
+    0.0603 m/s, 0.0119 rad nominal, 0.0604, 0.0118 delayed; the non-robust ride_v1_shac.zip
+    falls in 18 of 100 with the delay)"""
     pytest.importorskip("stable_baselines3")
     spec = importlib.util.spec_from_file_location(
         "robustness", os.path.join(ROOT, "examples", "robustness.py"))
@@ -200,7 +200,7 @@ def test_the_robust_shac_policy_rides_a_one_step_delay_as_without_it():
     finally:
         torch.set_num_threads(threads)
     assert nominal["falls"] == delayed["falls"] == 0
-    assert delayed["v_err"] <= 0.12 and delayed["heading_err"] <= 0.01
+    assert delayed["v_err"] <= 0.08 and delayed["heading_err"] <= 0.02
     assert abs(delayed["v_err"] - nominal["v_err"]) <= 0.005
     assert abs(delayed["heading_err"] - nominal["heading_err"]) <= 0.002
 
