@@ -490,10 +490,12 @@ def test_obs_reward_done_and_state_are_the_gymnasium_kernels(env_runs, task):
     assert r["obs"] <= np.finfo(np.float32).eps      # float32 rounding of the same doubles
     assert r["reward"] <= 1e-12
     assert r["done_equal"] and r["state_bits"]
-    assert r["command"] == 0.0                       # Path: the heading at the closest point
-    assert r["reset_obs_bits"]
     assert r["obs_dtype"] == "float32"
-    assert r["sizes"] == {"balance": [10, 4], "ride": [13, 4], "path": [17, 4]}[task]
+    assert r["sizes"] == {"balance": [10, 4], "ride": [13, 4], "ride_commands": [13, 4],
+                          "path": [17, 4]}[task]
+    if task != "ride_commands":   # its commands: test_ride_commands_follows_the_kernels_schedule
+        assert r["command"] == 0.0                   # Path: the heading at the closest point
+        assert r["reset_obs_bits"]
     if task == "path":
         assert r["arc"] == 0.0                       # the same closest points
         assert r["off_path"] >= 5 and r["done"] >= 20   # episodes ended off the path too
