@@ -5,9 +5,10 @@
 
 Controllers: mpc (`unicycle.MPC`, privileged full state; on the circles `MPC(path=Circle(r),
 speed=v)`), ride-lqr (`unicycle.tracking.RideLQR`, the Ride observation), the committed
-policies examples/policies/ride_v1_dagger.zip, ride_v1_shac.zip (Ride observation) and
-path_v1_dagger.zip (the Path-v1 observation: only the circle, noise and delay limits, on
-Path-v1's own tasks). A Ride controller on a circle reads the first 13 numbers of the Path-v1
+policies examples/policies/ride_v1_dagger.zip, ride_v1_shac.zip (trained under delay, noise
+and parameter errors), ride_v1_shac_torch.zip (the torch SHAC's, nominal training; Ride
+observation), path_v1_dagger.zip and path_v1_shac.zip (the Path-v1 observation: only the
+circle, noise and delay limits, on Path-v1's own tasks). A Ride controller on a circle reads the first 13 numbers of the Path-v1
 observation, whose heading error is to the path's tangent at the closest point: it follows
 the tangent, with no lateral feedback.
 
@@ -58,10 +59,12 @@ ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 T_STEPS, WINDOW = 800, 400
 POLICIES = os.path.join(ROOT, "examples", "policies")
 LEARNED = {"ride_v1_dagger": "ride_v1_dagger.zip", "ride_v1_shac": "ride_v1_shac.zip",
-           "path_v1_dagger": "path_v1_dagger.zip"}
+           "ride_v1_shac_torch": "ride_v1_shac_torch.zip", "path_v1_dagger": "path_v1_dagger.zip",
+           "path_v1_shac": "path_v1_shac.zip"}
 #: which limits each controller is searched for (the Path-v1 policy reads the path observation)
 LIMITS = ("speed", "radius", "rate", "push_pitch", "push_roll", "noise", "delay")
-ONLY = {"path_v1_dagger": ("radius", "rate", "noise", "delay")}
+ONLY = {"path_v1_dagger": ("radius", "rate", "noise", "delay"),
+        "path_v1_shac": ("radius", "rate", "noise", "delay")}
 #: seeds per point (the MPC costs a solve per env and step)
 SEEDS = {"mpc": 2}
 DEFAULT_SEEDS = 10
@@ -150,9 +153,19 @@ def make_env(n, task, speed=None, path=None, obs_noise=0.0):
     env = UnicycleVectorEnv(num_envs=n, task=task, normalized_actions=True,
                             autoreset_mode=AutoresetMode.DISABLED, max_episode_steps=T_STEPS,
                             obs_noise=obs_noise, task_kwargs=kw)
-    if path is not None:
-        env.sim.task_config.draw_path = lambda rng: path
+    env.circle = path
     return env
+
+
+def set_circle(env):
+    """every env's path the circle of `make_env(path=Circle(r, direction))`, set in the C task
+    kernel after the reset (whose draw picks among the task's kinds); the closest points at
+    the start (arc 0, no lateral error), and the observation of the state on it"""
+    c = env.circle
+    k = env.sim.task_config.kernel
+    k.set_paths(np.tile([0.0, c.radius, float(c.direction), 0.0, 0.0], (env.sim.n, 1)))
+    k.arc[:], k.lateral[:] = 0.0, 0.0
+    return env.sim.observe()
 
 
 def push(sim, rate, jumps):
@@ -174,7 +187,7 @@ def push(sim, rate, jumps):
 
 def run(name, kind, value, seeds):
     """Run the condition on `seeds`; a dict with `ok` and what it was judged by."""
-    pathed_policy = name == "path_v1_dagger"
+    pathed_policy = name in ("path_v1_dagger", "path_v1_shac")
     sigma = value if kind == "noise" else 0.0
     delay = int(value) if kind == "delay" else 0
     n = len(seeds)
@@ -196,6 +209,8 @@ def run(name, kind, value, seeds):
                        obs_noise=sigma if name != "mpc" else 0.0)
     ctl = Controller(name, sigma=sigma if name == "mpc" else 0.0, delay=delay, seed=seeds[0])
     obs, _ = env.reset(seed=[int(s) for s in seeds])
+    if env.circle is not None:
+        obs = set_circle(env)
     sim = env.sim
     m = sim.n
     alive = np.ones(m, dtype=bool)
@@ -310,7 +325,7 @@ def plot_delay(results, path):
         fr = np.array([p["falls"] / p["runs"] for p in pts])
         ax[0].plot(d * 10, 100 * fr, "o-", ms=4, color=f"C{j}",
                    label=f"{name} ({pts[0]['runs']} runs)")
-        key = "cross_track" if name == "path_v1_dagger" else "v_err"
+        key = "cross_track" if name in ("path_v1_dagger", "path_v1_shac") else "v_err"
         e = np.array([np.nan if p.get(key) is None else p[key] for p in pts])
         ax[1].plot(d * 10, e, "o-", ms=4, color=f"C{j}", label=name + (
             " (cross-track, m)" if key == "cross_track" else " (|v_err|, m/s)"))
@@ -359,8 +374,9 @@ def _cell(kind, r):
 
 
 NAMES = {"mpc": "MPC (privileged)", "ride-lqr": "RideLQR", "ride_v1_dagger": "DAgger of "
-         "RideLQR (Ride-v1)", "ride_v1_shac": "SHAC (Ride-v1)", "path_v1_dagger": "DAgger of "
-         "the path MPC (Path-v1)"}
+         "RideLQR (Ride-v1)", "ride_v1_shac": "SHAC trained robust (Ride-v1)", "ride_v1_shac_torch":
+         "SHAC, torch, nominal training (Ride-v1)", "path_v1_dagger": "DAgger of the path MPC "
+         "(Path-v1)", "path_v1_shac": "SHAC (Path-v1)"}
 ROWS = {"speed": "top steady speed", "radius": "smallest circle at 0.5 m/s",
         "rate": "heading rate, tightest circle at 0.8 m/s", "push_pitch": "pitch-rate push at "
         "0.5 m/s", "push_roll": "roll-rate push at 0.5 m/s", "noise": "observation noise",

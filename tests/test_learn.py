@@ -173,10 +173,11 @@ def test_committed_shac_policies_score(name, env_id):
     finally:
         torch.set_num_threads(threads)
     assert r["falls"] == 0
-    if "Ride" in env_id:  # measured on these seeds: 0.0175 m/s, 0.0021 rad; PPO leaves
-        # 0.22 m/s, 0.41 rad, never turning 0.25 rad, the policy before long windows 0.096 m/s,
-        # 0.070 rad; the targets are 0.05 / 0.05 (on seeds 0..99: docs/rl.md)
-        assert r["v_err"] <= 0.03 and r["heading_err"] <= 0.01
+    if "Ride" in env_id:  # the JAX SHAC's trained under delay, noise and parameter errors:
+        # measured on these seeds 0.0338 m/s, 0.0173 rad; PPO leaves 0.22 m/s, 0.41 rad, never
+        # turning 0.25 rad, the policy before long windows 0.096 m/s, 0.070 rad; the targets
+        # are 0.05 / 0.05 (on seeds 0..99: docs/rl.md)
+        assert r["v_err"] <= 0.045 and r["heading_err"] <= 0.025
     elif "Path" in env_id:  # the JAX SHAC's, from scratch: on these seeds 0.0229 m of
         # cross-track over the last 5 s, 0.0311 m over the episodes; the target is 0.04 over
         # the last 5 s on seeds 0..99 (docs/rl.md: 0.0139 there); the path MPC's DAgger policy
@@ -187,16 +188,16 @@ def test_committed_shac_policies_score(name, env_id):
 
 
 def test_the_robust_shac_policy_rides_a_one_step_delay_as_without_it():
-    """examples/policies/ride_v1_shac_robust.zip, trained under a 0..1-step delay: on seeds
-    0..7 with examples/robustness.py's delay it rides as it does without (measured: 0 falls,
-    0.0603 m/s, 0.0119 rad nominal, 0.0604, 0.0118 delayed; the non-robust ride_v1_shac.zip
-    falls in 18 of 100 with the delay)"""
+    """examples/policies/ride_v1_shac.zip, trained under a 0..1-step delay: on seeds 0..7
+    with examples/robustness.py's delay it rides as it does without (measured: 0 falls,
+    0.0338 m/s, 0.0173 rad nominal, 0.0331, 0.0165 delayed; ride_v1_shac_torch.zip, trained
+    without, falls in 18 of 100 with the delay)"""
     pytest.importorskip("stable_baselines3")
     spec = importlib.util.spec_from_file_location(
         "robustness", os.path.join(ROOT, "examples", "robustness.py"))
     rob = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(rob)
-    path = os.path.join(POLICIES, "ride_v1_shac_robust.zip")
+    path = os.path.join(POLICIES, "ride_v1_shac.zip")
     threads = torch.get_num_threads()
     torch.set_num_threads(1)
     try:
@@ -206,7 +207,7 @@ def test_the_robust_shac_policy_rides_a_one_step_delay_as_without_it():
     finally:
         torch.set_num_threads(threads)
     assert nominal["falls"] == delayed["falls"] == 0
-    assert delayed["v_err"] <= 0.08 and delayed["heading_err"] <= 0.02
+    assert delayed["v_err"] <= 0.045 and delayed["heading_err"] <= 0.025
     assert abs(delayed["v_err"] - nominal["v_err"]) <= 0.005
     assert abs(delayed["heading_err"] - nominal["heading_err"]) <= 0.002
 
