@@ -8,9 +8,9 @@ speed=v)`), ride-lqr (`unicycle.tracking.RideLQR`, the Ride observation), the co
 policies examples/policies/ride_v1_dagger.zip, ride_v1_shac.zip (trained under delay, noise
 and parameter errors), ride_v1_shac_torch.zip (the torch SHAC's, nominal training; Ride
 observation), path_v1_dagger.zip and path_v1_shac.zip (the Path-v1 observation: only the
-circle, noise and delay limits, on Path-v1's own tasks). A Ride controller on a circle reads the first 13 numbers of the Path-v1
-observation, whose heading error is to the path's tangent at the closest point: it follows
-the tangent, with no lateral feedback.
+circle, noise and delay limits, on Path-v1's own tasks). A Ride controller on a circle
+reads the first 13 numbers of the Path-v1 observation, whose heading error is to the path's
+tangent at the closest point: it follows the tangent, with no lateral feedback.
 
 Every run is an episode of the vector env (`UnicycleVectorEnv`, K envs side by side, seeds
 0..K-1; their random starts: tilt up to 0.05 rad, rates up to 0.1 rad/s, crank phase) of
