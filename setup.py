@@ -67,14 +67,14 @@ if os.environ.get("UNICYCLE_NATIVE"):
 # check on the generated kernels' every array access takes half of each lane file's compile
 # (118 s -> 64 s for lanes_scalar.c here): those are stack arrays and lane vectors of their
 # own types, which a misaligned vector access would fault on anyway; the rest of the core
-# keeps it. And -O1 (ASan's usual level), not -O3: the same checks, and GCC's -O3 on the
-# instrumented kernels is most of the sanitized build (lanes_avx2.c: 197 s -> 58 s on a
-# loaded 2-core machine)
+# keeps it. (-O1 for them, ASan's usual level, cut lanes_avx2.c's compile from 197 s to 58 s
+# on a loaded machine, but CI's whole sanitized build gained only 40 s, and its pytest, which
+# runs the kernels, took 543 s against 178 s before, new JAX tests included: -O3 stays)
 lane_cflags = []
 if os.environ.get("UNICYCLE_SANITIZE"):
     common += ["-fsanitize=address,undefined", "-fno-omit-frame-pointer", "-g"]
     link += ["-fsanitize=address,undefined"]
-    lane_cflags = ["-fno-sanitize=alignment", "-O1"]
+    lane_cflags = ["-fno-sanitize=alignment"]
 
 # The lane sources of an instruction set (csrc/*_avx2.c, *_avx512.c on x86-64, *_neon.c on
 # aarch64) are compiled only for a target that has it; lanes.c dispatches among those of its
