@@ -58,11 +58,6 @@ static uint32_t replay_next32(void* state)
   return r->b[r->ib < UC_TASK_PATH_BITS - 1 ? r->ib++ : r->ib];
 }
 
-static void model_of(ucModel* m, const double* params, size_t i)
-{
-  memcpy(&m->p, params + i * UC_NPARAM, sizeof m->p);
-}
-
 ucStatus uc_task_path_start(const ucTask* t, size_t n, const double* s, const double* params,
                             const double* uniforms, const uint32_t* bits, float* obs,
                             double* command, double* path)
@@ -81,8 +76,7 @@ ucStatus uc_task_path_start(const ucTask* t, size_t n, const double* s, const do
     c[1] = 0.0;
     q[UC_TASK_PATH_PARAMS] = 0.0;
     double x[UC_NX];
-    uci_task_state_of(s + i * UC_NS, x);
-    model_of(&m, params, i);
+    uci_task_env_of(s, params, i, &m, x);
     float* o = obs + i * (size_t)UC_TASK_NOBS_PATH;
     uc_task_observe(t, &m, x, c, NULL, o);
     ucPath p;
@@ -109,8 +103,7 @@ void uc_task_path_states(const ucTask* t, size_t n, const ucPath* const* paths,
   memset(&m, 0, sizeof m);
   for (size_t i = 0; i < n; i++) {
     double x[UC_NX], lateral;
-    uci_task_state_of(s + i * UC_NS, x);
-    model_of(&m, params, i);
+    uci_task_env_of(s, params, i, &m, x);
     const double* q = path + i * UC_TASK_PATH_STATE;
     double* c = command_out + i * UC_TASK_NCMD;
     double* qo = path_out + i * UC_TASK_PATH_STATE;
@@ -136,9 +129,7 @@ void uc_task_path_states_vjp(const ucTask* t, size_t n, const ucPath* const* pat
   memset(&m, 0, sizeof m);
   for (size_t i = 0; i < n; i++) {
     double x[UC_NX], gx[UC_NX], go[UC_TASK_MAX_OBS];
-    uci_task_state_of(s + i * UC_NS, x);
-    model_of(&m, params, i);
-    for (int k = 0; k < t->nobs; k++) go[k] = g_obs[i * (size_t)t->nobs + (size_t)k];
+    uci_task_vjp_inputs(t, s, params, g_obs, i, &m, x, go);
     uci_task_path_vjp(t, paths[i], kmax[i], &m, x, u + i * (size_t)nu, nu,
                       command + i * UC_TASK_NCMD, path + i * UC_TASK_PATH_STATE, go,
                       g_reward[i], g_command + i * UC_TASK_NCMD,

@@ -44,12 +44,6 @@ static void state_vjp(const double* gx, double* gs)
   gs[11] = gqd[UC_ETA];
 }
 
-/* a model that holds env i's parameters, all the task reads of it (the wheel radius) */
-static void model_of(ucModel* m, const double* params, size_t i)
-{
-  memcpy(&m->p, params + i * UC_NPARAM, sizeof m->p);
-}
-
 void uc_task_states(const ucTask* t, size_t n, const double* s, const double* u, int nu,
                     const double* command, const double* params, const int32_t* status,
                     float* obs, double* reward, int32_t* fallen)
@@ -58,8 +52,7 @@ void uc_task_states(const ucTask* t, size_t n, const double* s, const double* u,
   memset(&m, 0, sizeof m);
   for (size_t i = 0; i < n; i++) {
     double x[UC_NX];
-    state_of(s + i * UC_NS, x);
-    model_of(&m, params, i);
+    uci_task_env_of(s, params, i, &m, x);
     const double* ci = command + i * UC_TASK_NCMD;
     uc_task_observe(t, &m, x, ci, NULL, obs + i * (size_t)t->nobs);
     reward[i] = uc_task_reward(t, &m, x, u + i * (size_t)nu, nu, ci);
@@ -75,12 +68,10 @@ void uc_task_states_vjp(const ucTask* t, size_t n, const double* s, const double
   memset(&m, 0, sizeof m);
   for (size_t i = 0; i < n; i++) {
     double x[UC_NX], gx[UC_NX], go[UC_TASK_MAX_OBS];
-    state_of(s + i * UC_NS, x);
-    model_of(&m, params, i);
-    for (int k = 0; k < t->nobs; k++) go[k] = g_obs[i * (size_t)t->nobs + (size_t)k];
+    uci_task_vjp_inputs(t, s, params, g_obs, i, &m, x, go);
     uc_task_vjp(t, &m, x, u + i * (size_t)nu, nu, command + i * UC_TASK_NCMD, go, g_reward[i],
                 gx, gu + i * (size_t)nu);
-    state_vjp(gx, gs + i * UC_NS);
+    uci_task_state_vjp(gx, gs + i * UC_NS);
   }
 }
 
@@ -101,9 +92,17 @@ void uc_task_torques_vjp_n(const ucTask* t, size_t n, int nu, const double* acti
 }
 
 /* the path task's states (task_path_states.c) are these states too */
-void uci_task_state_of(const double* s, double* x)
+void uci_task_env_of(const double* s, const double* params, size_t i, ucModel* m, double* x)
 {
-  state_of(s, x);
+  state_of(s + i * UC_NS, x);
+  memcpy(&m->p, params + i * UC_NPARAM, sizeof m->p); /* all the task reads of a model */
+}
+
+void uci_task_vjp_inputs(const ucTask* t, const double* s, const double* params,
+                         const float* g_obs, size_t i, ucModel* m, double* x, double* go)
+{
+  uci_task_env_of(s, params, i, m, x);
+  for (int k = 0; k < t->nobs; k++) go[k] = g_obs[i * (size_t)t->nobs + (size_t)k];
 }
 
 void uci_task_state_vjp(const double* gx, double* gs)
