@@ -161,6 +161,10 @@ SOAK_STEPS   ?= 100000000
 sanitize: build
 	PYTHON=$(abspath $(PY)) CC=$(CC) scripts/sanitize.sh
 
+# the same after `make build` (.ci/run: beside test-packaging, whose own `build` would race)
+sanitize-check: $(VENV)/.ready
+	PYTHON=$(abspath $(PY)) CC=$(CC) scripts/sanitize.sh
+
 # the fuzz corpus replayed by a gcc build under valgrind (the C tests: `valgrind` above)
 build/fuzz/replay: tests/fuzz/fuzz_core.c $(CORE_SRC) $(wildcard csrc/*.h csrc/lanes/*.inl csrc/gen/*.h)
 	@mkdir -p build/fuzz
@@ -189,7 +193,7 @@ properties: build
 soak: build
 	$(PY) scripts/soak.py --steps $(SOAK_STEPS)
 
-.PHONY: valgrind-fuzz clang-deps properties soak
+.PHONY: valgrind-fuzz clang-deps properties soak sanitize-check
 
 # ---- the NEON lanes (aarch64) from this x86-64 machine: a cross build under qemu-user --------
 # (docs/performance.md "NEON"); Debian: the cross compiler, qemu and arm64 SuiteSparse (multiarch)
