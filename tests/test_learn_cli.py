@@ -1,8 +1,8 @@
 """python -m unicycle.learn train (unicycle/learn/__main__.py): a short schedule writes the
 policy zip, its VecNormalize pickle, the curve and the result; the --max-seconds guard stops
 a run before its schedule, says so on stderr and in result.json, and exits 3 unless
---allow-partial; the robust options reach the learner and the result, and bad ones name
-their flag. In subprocesses (JAX, as tests/test_jax_step.py explains)."""
+--allow-partial; the robust options and --env-kwargs reach the learner and the result, and
+bad ones name their flag. In subprocesses (JAX, as tests/test_jax_step.py explains)."""
 
 import csv
 import importlib.util
@@ -34,7 +34,7 @@ def test_a_short_schedule_writes_the_policy_curve_and_result(tmp_path):
     assert res.returncode == 0, res.stderr[-3000:]
     r = json.loads((tmp_path / "result.json").read_text())
     assert r["iterations"] == r["iterations_planned"] == 4 and not r["partial"]
-    assert r["env_steps"] == 4 * 8 * 8 and r["stopped_by"] is None
+    assert r["env_steps"] == 4 * 8 * 8 and r["stopped_by"] is None and r["env_kwargs"] == {}
     assert r["robust"] == {"delay": 0, "obs_noise": 0.0, "randomize": 0.0, "push_prob": 0.0,
                            "push_scale": 0.0}
     assert 0 <= r["eval_no_fall"] <= 1 and r["eval_return"] > 0
@@ -92,9 +92,47 @@ def test_bad_robust_options_name_the_flag(tmp_path):
 def test_the_robust_options_reach_the_learner_and_the_result(tmp_path):
     res = _train(tmp_path, "--algo", "ppo", "--max-seconds", "0", "--allow-partial",
                  "--delay", "2", "--obs-noise", "0.01", "--randomize", "0.05",
-                 "--push-prob", "0.1", "--push-scale", "0.2")
+                 "--push-prob", "0.1", "--push-scale", "0.2",
+                 "--env-kwargs", '{"task_kwargs": {"effort_weight": 0.1}}')
     assert res.returncode == 0, res.stderr[-3000:]
     r = json.loads((tmp_path / "result.json").read_text())
+    assert r["env_kwargs"] == {"task_kwargs": {"effort_weight": 0.1}}
     assert r["robust"] == {"delay": 2, "obs_noise": 0.01, "randomize": 0.05,
                            "push_prob": 0.1, "push_scale": 0.2}
     assert 0 <= r["eval_no_fall"] <= 1
+
+
+def test_env_kwargs_parse_reach_the_env_and_bad_ones_name_the_flag(tmp_path, capsys):
+    """--env-kwargs: a JSON object passed to the functional env as options (here the
+    tracking scales, which the C task reads from the env's task attribute); a value that is
+    not JSON, or not an object, is argparse's error naming the flag; an option the env
+    refuses names the flag too. No training: the learners are built, never stepped."""
+    from unicycle.learn.__main__ import _parser
+
+    a = _parser().parse_args(["train", "--out", "x", "--env-kwargs",
+                              '{"task_kwargs": {"speed_scale": 0.5}}'])
+    assert a.env_kwargs == {"task_kwargs": {"speed_scale": 0.5}}
+    assert _parser().parse_args(["train", "--out", "x"]).env_kwargs == {}
+    for bad in ("{speed_scale: 0.5}", "[1, 2]", "0.5"):
+        with pytest.raises(SystemExit) as e:
+            _parser().parse_args(["train", "--out", "x", "--env-kwargs", bad])
+        err = capsys.readouterr().err
+        assert e.value.code == 2 and "argument --env-kwargs: expected a JSON object" in err, err
+    res = _train(tmp_path, "--env-kwargs", '{"task_kwargs": {"speed_scale": -1}}')
+    assert res.returncode == 2 and "train: --env-kwargs:" in res.stderr, res.stderr[-2000:]
+    assert "speed_scale" in res.stderr and not (tmp_path / "result.json").exists()
+    build = ("import jax; jax.config.update('jax_enable_x64', True)\n"
+             "from unicycle.learn.__main__ import _parser, build_learner\n"
+             "from unicycle.learn.robust import RobustOptions\n"
+             "for algo in ('shac', 'ppo'):\n"
+             "    for kw in ('{\"task_kwargs\": {\"speed_scale\": 0.5, \"heading_scale\": 2}}',"
+             " '{}'):\n"
+             "        a = _parser().parse_args(['train', '--out', 'x', '--algo', algo, '--env',"
+             " 'unicycle/RideCommands-v1', '--env-kwargs', kw])\n"
+             "        learner, _ = build_learner(a, RobustOptions())\n"
+             "        print(algo, learner.env.task_attr[-2:])\n")
+    res = subprocess.run([sys.executable, "-c", build], capture_output=True, text=True,
+                         cwd=ROOT, timeout=300)
+    assert res.returncode == 0, res.stderr[-2000:]
+    assert res.stdout.split("\n")[:4] == ["shac (0.5, 2.0)", "shac (2.0, 1.0)",
+                                         "ppo (0.5, 2.0)", "ppo (2.0, 1.0)"], res.stdout

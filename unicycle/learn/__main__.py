@@ -11,7 +11,12 @@ the training never draws, under the training's conditions). Robust training, ins
 compiled rollout (unicycle.learn.robust): `--delay D` (each episode's action delay drawn in
 0..D control steps), `--obs-noise SIGMA`, `--randomize F` (the parameters scaled by
 U(1-F, 1+F) per env at each reset), `--push-prob P --push-scale S` (roll and pitch rate
-kicks of N(0, S^2) rad/s with probability P per step). `--max-seconds` is only a guard:
+kicks of N(0, S^2) rad/s with probability P per step). `--env-kwargs JSON`: a JSON object
+of the env's options, passed to the functional env (`unicycle.jax.make(env_id, **options)`,
+as `gymnasium.make` takes them) for the training and its held-out evaluation, and recorded
+in result.json; e.g. `--env-kwargs '{"task_kwargs": {"speed_scale": 0.5}}'` trains on a
+reward whose speed term saturates at 0.5 m/s (the policy is still scored by
+examples/evaluate.py on the env as registered). `--max-seconds` is only a guard:
 when it stops a run before its schedule ends, the run says so on stderr and in result.json
 ("partial": true) and exits 3, unless `--allow-partial` (then 0).
 """
@@ -29,11 +34,27 @@ import time
 ALGOS = ("shac", "apg", "ppo")
 
 
+def _json_object(text):
+    """--env-kwargs: a JSON object (argparse names the flag in its error)"""
+    try:
+        value = json.loads(text)
+    except ValueError as e:
+        raise argparse.ArgumentTypeError(f"expected a JSON object, got {text!r} ({e})") from None
+    if not isinstance(value, dict):
+        raise argparse.ArgumentTypeError(f"expected a JSON object, got "
+                                         f"{type(value).__name__} {text!r}")
+    return value
+
+
 def _parser():
     ap = argparse.ArgumentParser(prog="python -m unicycle.learn", description=__doc__)
     sub = ap.add_subparsers(dest="command", required=True)
     t = sub.add_parser("train", help="train a policy (see the module's help)")
     t.add_argument("--env", default="unicycle/Balance-v1")
+    t.add_argument("--env-kwargs", type=_json_object, default={}, metavar="JSON",
+                   help="a JSON object of the env's options (unicycle.jax.make's, e.g. "
+                        "'{\"task_kwargs\": {\"speed_scale\": 0.5}}'), for the training "
+                        "and its held-out evaluation")
     t.add_argument("--algo", choices=ALGOS, default="shac")
     t.add_argument("--seed", type=int, default=0)
     t.add_argument("--max-seconds", type=float, default=None,
@@ -77,6 +98,29 @@ def _parser():
     return ap
 
 
+def build_learner(a, robust):
+    """the learner of the parsed train arguments `a` (JaxSHAC or JaxPPO, on `a.env` with the
+    options `a.env_kwargs`) and its module's export_sb3"""
+    if a.algo == "ppo":
+        from .jax_ppo import JaxPPO, PPOConfig, export_sb3
+        over = {k: getattr(a, k) for k in ("gamma", "lr", "epochs", "minibatches")
+                if getattr(a, k) is not None}
+        learner = JaxPPO(a.env, n=a.envs, config=PPOConfig(seed=a.seed, horizon=a.horizon,
+                                                           **over),
+                         total_iters=a.iterations, robust=robust, **a.env_kwargs)
+    else:
+        from .jax_shac import JaxSHAC, export_sb3
+        from .shac import SHACConfig
+        over = {k: getattr(a, k) for k in ("actor_lr", "critic_lr", "gamma", "critic_epochs",
+                                           "critic_minibatches") if getattr(a, k) is not None}
+        cfg = SHACConfig(seed=a.seed, horizon=a.horizon, late_horizon=a.late_horizon,
+                         late_from=a.late_from, **over)
+        learner = JaxSHAC(a.env, n=a.envs, config=cfg, total_iters=a.iterations,
+                          critic=a.algo == "shac", critic_batch=a.critic_batch,
+                          robust=robust, **a.env_kwargs)
+    return learner, export_sb3
+
+
 def train(a):
     for name in ("iterations", "envs", "horizon", "eval_every", "eval_episodes"):
         if getattr(a, name) < 1:
@@ -97,25 +141,17 @@ def train(a):
     if a.compile_cache:
         jax.config.update("jax_compilation_cache_dir", a.compile_cache)
         jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.0)
+    if a.env_kwargs:
+        from .. import jax as uj
+        for flag, kwargs in (("--env", {}), ("--env-kwargs", a.env_kwargs)):
+            try:
+                uj.make(a.env, **kwargs)
+            except (TypeError, ValueError) as e:
+                print(f"train: {flag}: {e}", file=sys.stderr)
+                return 2
     os.makedirs(a.out, exist_ok=True)
     t0 = time.perf_counter()
-    if a.algo == "ppo":
-        from .jax_ppo import JaxPPO, PPOConfig, export_sb3
-        over = {k: getattr(a, k) for k in ("gamma", "lr", "epochs", "minibatches")
-                if getattr(a, k) is not None}
-        learner = JaxPPO(a.env, n=a.envs, config=PPOConfig(seed=a.seed, horizon=a.horizon,
-                                                           **over),
-                         total_iters=a.iterations, robust=robust)
-    else:
-        from .jax_shac import JaxSHAC, export_sb3
-        from .shac import SHACConfig
-        over = {k: getattr(a, k) for k in ("actor_lr", "critic_lr", "gamma", "critic_epochs",
-                                           "critic_minibatches") if getattr(a, k) is not None}
-        cfg = SHACConfig(seed=a.seed, horizon=a.horizon, late_horizon=a.late_horizon,
-                         late_from=a.late_from, **over)
-        learner = JaxSHAC(a.env, n=a.envs, config=cfg, total_iters=a.iterations,
-                          critic=a.algo == "shac", critic_batch=a.critic_batch,
-                          robust=robust)
+    learner, export_sb3 = build_learner(a, robust)
     ts = learner.init(a.seed)
     held_out = jax.random.fold_in(jax.random.PRNGKey(a.seed), 0x5EED)  # never a training key
     try:
@@ -151,7 +187,8 @@ def train(a):
         w.writeheader()
         w.writerows(rows)
     seconds = time.perf_counter() - t0
-    result = {"env": a.env, "algo": a.algo, "seed": a.seed, "iterations": it,
+    result = {"env": a.env, "env_kwargs": a.env_kwargs, "algo": a.algo, "seed": a.seed,
+              "iterations": it,
               "iterations_planned": a.iterations, "envs": a.envs, "horizon": a.horizon,
               "late_horizon": a.late_horizon, "late_from": a.late_from,
               "robust": dataclasses.asdict(robust),
