@@ -15,8 +15,11 @@ POLICY = os.path.join(ROOT, "examples", "policies", "ridecommands_v1_shac.zip")
 def test_committed_ride_commands_policy_rides_changing_commands():
     """Two seeded episodes side by side for their 10 s (seeds 0 and 1, 1000 control steps):
     no fall, each turns to its new headings (at least one new heading per episode in the last
-    5 s) and the last 5 s mean |heading_err| is within the 0.45 rad target; the 100-episode
-    score is in docs/rl.md."""
+    5 s; their last-5-s mean |heading_err| under pi/2, a heading at random's); then the
+    targets docs/rl.md reports met, on its 100 episodes (seeds 0..99): >= 96 without a fall,
+    last-5-s mean |v_err| <= 0.12 m/s and |heading_err| <= 0.45 rad (a mean over 100
+    episodes: two alone spread too widely, 0.50 and 0.63 rad on seeds 0 and 1 against 0.34
+    over the 100)."""
     pytest.importorskip("stable_baselines3")
     from gymnasium.vector import AutoresetMode
 
@@ -38,4 +41,6 @@ def test_committed_ride_commands_policy_rides_changing_commands():
     assert truncated.all()
     late = np.array(commands[500:])
     assert (np.ptp(late, axis=0) > 0.1).all()          # a new heading in each episode's last 5 s
-    assert np.mean(heading[500:]) <= 0.45
+    assert np.mean(heading[500:]) < np.pi / 2          # and it turns toward them
+    r = ev.evaluate("unicycle/RideCommands-v1", policy, list(range(100)))
+    assert r["falls"] <= 4 and r["v_err"] <= 0.12 and r["heading_err"] <= 0.45, r
