@@ -56,7 +56,8 @@ LD_PRELOAD="$ASAN_LIB" PYTHONMALLOC=malloc "$PYTHON" -c \
 # default: the tests that drive the C core and the binding. Left out are those whose C calls
 # the kept ones already make and whose time goes to Python: sympy's derivations (their C
 # build is the C-test run above), the docs' and examples' code blocks, notebooks, figures,
-# the browser, the CLI, video, the RL clients (rl-zoo3, torchrl, SB3 policies), and the
+# the browser, the CLI, video, the RL clients (rl-zoo3, torchrl, SB3 policies: a committed
+# policy's 100 scored episodes are its MLP's time, their steps test_env_commands'), and the
 # trainers on the functional JAX env (Brax's, the JAX SHAC, the train command, the robust
 # training wrapper: their C calls are test_jax_env's FFI handlers, their time XLA's compiles); about a third of the suite's
 # time, and ASan slows Python's own allocations most. Also left out: the faces' interrupt
@@ -66,7 +67,7 @@ LD_PRELOAD="$ASAN_LIB" PYTHONMALLOC=malloc "$PYTHON" -c \
 PY_ONLY="test_generated test_docs test_examples test_jupyter test_reproduce test_view test_cli
   test_lint test_env_video test_env_clients test_env_sb3 test_rl_zoo test_ride_policy
   test_reference_selfcheck test_jax_brax test_jax_shac test_learn_cli test_view_notebook
-  test_ci_skips test_interrupt_faces test_jax_interrupt test_jax_robust"
+  test_ci_skips test_interrupt_faces test_jax_interrupt test_jax_robust test_ride_commands_policy"
 if [ $# -eq 0 ]; then
   set -- tests -q -n "${PYTEST_JOBS:-2}" --dist worksteal -m "not packaging and not slow and not training" \
     -p no:cacheprovider --deselect tests/test_jax_env.py::test_the_docs_example_runs
