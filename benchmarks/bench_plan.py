@@ -35,15 +35,18 @@ QUICK_N = [50, 200, 1000]
 DENSE_MAX_N = 200
 
 
-def _median_time(fn, repeats):
-    """CPU time of one call (the thread's: the work runs on it with the GIL released), the
-    median of `repeats`: a shared machine's preemption does not count, its cache traffic does"""
+def _median_time(fn, repeats, clock=time.thread_time):
+    """CPU time of one call, the median of `repeats`: a shared machine's preemption does not
+    count, its cache traffic does. The calling thread's clock, where the work runs on it with
+    the GIL released; `time.process_time` for the sparse solvers and the real-time iteration,
+    whose polled sparse step of a long horizon runs on a helper thread while the caller waits
+    (csrc/plan_kkt.c, sparse_step_interruptibly): the caller's clock would leave it out"""
     fn()
     out = []
     for _ in range(repeats):
-        t = time.thread_time()
+        t = clock()
         fn()
-        out.append(time.thread_time() - t)
+        out.append(clock() - t)
     return statistics.median(out)
 
 
@@ -55,8 +58,9 @@ def row(N, repeats=5):
     r = {"N": N, "kkt_dim": N * (4 + 20)}
     r["linearize_ms"] = 1e3 * _median_time(lambda: _core.plan_newton(cap, 2, True), repeats)
     for name, code in SOLVERS.items():
+        clock = time.thread_time if name == "riccati" else time.process_time
         r[f"{name}_ms"] = 1e3 * _median_time(lambda c=code: _core.plan_newton(cap, c, False),
-                                             max(repeats, 7))
+                                             max(repeats, 7), clock)
     # the linearize time without any solve: linearize+riccati minus riccati
     r["linearize_ms"] -= r["riccati_ms"]
     if N <= DENSE_MAX_N:
@@ -75,7 +79,7 @@ def row(N, repeats=5):
     def rti():
         p2.shift()
         p2.solve(q0, qd0, iterations=1, line_search=False)
-    r["rti_ms"] = 1e3 * _median_time(rti, repeats)
+    r["rti_ms"] = 1e3 * _median_time(rti, repeats, time.process_time)
     return r
 
 
