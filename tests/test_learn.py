@@ -178,9 +178,10 @@ def test_committed_shac_policies_score(name, env_id):
         # turning 0.25 rad, the policy before long windows 0.096 m/s, 0.070 rad; the targets
         # are 0.05 / 0.05 (on seeds 0..99: docs/rl.md)
         assert r["v_err"] <= 0.045 and r["heading_err"] <= 0.025
-    elif "Path" in env_id:  # the JAX SHAC's, from scratch: on these seeds 0.0229 m of
-        # cross-track over the last 5 s, 0.0311 m over the episodes; the target is 0.04 over
-        # the last 5 s on seeds 0..99 (docs/rl.md: 0.0139 there); the path MPC's DAgger policy
+    elif "Path" in env_id:  # the JAX SHAC's, from scratch: on these seeds 0.0279 m of
+        # cross-track over the last 5 s, 0.0388 m over the episodes (the previous file, trained
+        # before the Path reset's draws changed: 0.0229, 0.0311); the target is 0.04 over the
+        # last 5 s on seeds 0..99 (docs/rl.md: 0.0227 there); the path MPC's DAgger policy
         # ends 2 of those 100
         assert r["cross_track_last5"] <= 0.03 and r["cross_track_mean"] <= 0.04
     else:
