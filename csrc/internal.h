@@ -129,9 +129,9 @@ void uci_task_path_follow(const ucTask* t, const ucPath* p, double kmax, const u
 double uci_task_cross_track(const ucTask* t, double lateral);
 /* the path options of uc_task_default (and the bounds of its four observations) */
 void uci_task_path_defaults(ucTask* t);
-/* task_states.c: env i of n differentiable states s (UC_NS each) with parameters params (UC_NPARAM each):
- * the 22-state the task reads and a model holding its parameters; with the reverse mode's
- * observation cotangent of env i (float, nobs each) widened into go */
+/* task_states.c: env i of n differentiable states s (UC_NS each) with parameters params
+ * (UC_NPARAM each): the 22-state the task reads and a model holding its parameters; with
+ * the reverse mode's observation cotangent of env i (float, nobs each) widened into go */
 void uci_task_env_of(const double* s, const double* params, size_t i, ucModel* m, double* x);
 void uci_task_vjp_inputs(const ucTask* t, const double* s, const double* params,
                          const float* g_obs, size_t i, ucModel* m, double* x, double* go);
