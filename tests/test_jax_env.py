@@ -35,6 +35,21 @@ from unicycle.linearize import diff_state, full_state_diff
 
 span = lambda v: [float(v.min()), float(v.max())]  # noqa: E731
 
+
+# one step's differences between the JAX state s and the kernel's outputs, folded into r;
+# the envs compared (returned): those finite in both and not failed in the kernel
+def compare(r, s, eb, obs, rew, term):
+    ok = np.isfinite(np.asarray(s.pipeline_state.x)).all(1) & (eb.batch.status != 1)
+    o = np.asarray(s.obs)
+    r["obs"] = max(r["obs"], float(np.max(np.abs(o[ok] - obs[ok]) /
+                                          np.maximum(np.abs(obs[ok]), 1e-30))))
+    r["reward"] = max(r["reward"], float(np.max(np.abs(np.asarray(s.reward)[ok] - rew[ok]))))
+    r["done_equal"] &= bool(np.array_equal(np.asarray(s.done)[ok] == 1, term[ok]))
+    r["state_bits"] &= bool(np.array_equal(np.asarray(s.pipeline_state.x)[ok],
+                                           diff_state(eb.batch.state[ok])))
+    r["compared"] += int(ok.sum())
+    return ok
+
 # the gymnasium kernel (EnvBatch.step, the C task step) from the same states, 20 steps
 # (Path: 40, from the same paths and closest arcs, so that some envs leave their path)
 for env_id, task in (("unicycle/Balance-v1", "balance"), ("unicycle/Ride-v1", "ride"),
@@ -66,14 +81,7 @@ for env_id, task in (("unicycle/Balance-v1", "balance"), ("unicycle/Ride-v1", "r
         load(s)
         obs, rew, term, _ = eb.step(a)
         s = step(s, a)
-        ok = np.isfinite(np.asarray(s.pipeline_state.x)).all(1) & (eb.batch.status != 1)
-        o = np.asarray(s.obs)
-        r["obs"] = max(r["obs"], float(np.max(np.abs(o[ok] - obs[ok]) /
-                                              np.maximum(np.abs(obs[ok]), 1e-30))))
-        r["reward"] = max(r["reward"], float(np.max(np.abs(np.asarray(s.reward)[ok] - rew[ok]))))
-        r["done_equal"] &= bool(np.array_equal(np.asarray(s.done)[ok] == 1, term[ok]))
-        r["state_bits"] &= bool(np.array_equal(np.asarray(s.pipeline_state.x)[ok],
-                                               diff_state(eb.batch.state[ok])))
+        ok = compare(r, s, eb, obs, rew, term)
         r["command"] = max(r["command"], float(np.max(np.abs(
             np.asarray(s.pipeline_state.command)[ok] - eb.command[ok]))))
         if task == "path":
@@ -82,7 +90,6 @@ for env_id, task in (("unicycle/Balance-v1", "balance"), ("unicycle/Ride-v1", "r
             # off the path: the path's own end
             r["off_path"] = r.get("off_path", 0) + int(np.sum(
                 term[ok] & (np.abs(eb.task_kernel.lateral[ok]) > 1.0)))
-        r["compared"] += int(ok.sum())
         r["done"] += int(np.sum(term[ok]))
     r["obs_dtype"] = str(s.obs.dtype)
     r["sizes"] = [env.observation_size, env.action_size]
@@ -123,18 +130,11 @@ for k in range(40):
     obs, rew, term, _ = eb.step(a)
     before = np.asarray(s.pipeline_state.command)
     s = step(s, a)
-    ok = np.isfinite(np.asarray(s.pipeline_state.x)).all(1) & (eb.batch.status != 1)
-    o, c = np.asarray(s.obs), np.asarray(s.pipeline_state.command)
-    r["obs"] = max(r["obs"], float(np.max(np.abs(o[ok] - obs[ok]) /
-                                          np.maximum(np.abs(obs[ok]), 1e-30))))
-    r["reward"] = max(r["reward"], float(np.max(np.abs(np.asarray(s.reward)[ok] - rew[ok]))))
-    r["done_equal"] &= bool(np.array_equal(np.asarray(s.done)[ok] == 1, term[ok]))
-    r["state_bits"] &= bool(np.array_equal(np.asarray(s.pipeline_state.x)[ok],
-                                           diff_state(eb.batch.state[ok])))
+    compare(r, s, eb, obs, rew, term)
+    c = np.asarray(s.pipeline_state.command)
     r["command_bits"] &= bool(np.array_equal(c, eb.command))
     r["speed_changes"] += int((c[:, 0] != before[:, 0]).sum())
     r["heading_changes"] += int((c[:, 1] != before[:, 1]).sum())
-    r["compared"] += int(ok.sum())
 r["obs_dtype"] = str(s.obs.dtype)
 r["sizes"] = [env.observation_size, env.action_size]
 out["ride_commands"] = r
