@@ -127,6 +127,7 @@ def train(a):
             print(f"train: --{name.replace('_', '-')}: expected an int >= 1, got "
                   f"{getattr(a, name)}", file=sys.stderr)
             return 2
+    from .precompile import precompile
     from .robust import RobustOptions
     try:
         robust = RobustOptions(delay=a.delay, obs_noise=a.obs_noise, randomize=a.randomize,
@@ -152,8 +153,10 @@ def train(a):
     os.makedirs(a.out, exist_ok=True)
     t0 = time.perf_counter()
     learner, export_sb3 = build_learner(a, robust)
-    ts = learner.init(a.seed)
     held_out = jax.random.fold_in(jax.random.PRNGKey(a.seed), 0x5EED)  # never a training key
+    precompile(learner, a.seed, {learner.window(it) for it in range(1, a.iterations + 1)},
+               held_out, a.eval_episodes)
+    ts = learner.init(a.seed)
     try:
         from tqdm import tqdm
         bar = None if a.no_progress else tqdm(total=a.iterations, unit="it", file=sys.stderr)

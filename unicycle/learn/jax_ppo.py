@@ -81,6 +81,7 @@ class JaxPPO:
     normalize = staticmethod(JaxSHAC.normalize)
     act = JaxSHAC.act
     evaluate = JaxSHAC.evaluate
+    evaluation_for = JaxSHAC.evaluation_for
 
     def __init__(self, env_id="unicycle/Balance-v1", n=64, config=None, total_iters=1000,
                  dtype=jnp.float32, robust=None, **options):

@@ -367,10 +367,16 @@ class JaxSHAC:
     def evaluate(self, ts, key, n=100, steps=None):
         """(the mean return, the fraction without a fall) of n fresh episodes of `steps`
         control steps (default the id's length) under the deterministic actor"""
+        ret, alive = self.evaluation_for(n, steps)(ts, key)
+        return float(ret), float(alive)
+
+    def evaluation_for(self, n=100, steps=None):
+        """the jitted evaluation `(ts, key) -> (mean return, fraction without a fall)` of n
+        episodes of `steps` control steps (default the id's length), compiled once per (n,
+        steps)"""
         env, T = self.env, int(steps or self.env.episode_length)
         if (n, T) in self._evals:
-            ret, alive = self._evals[n, T](ts, key)
-            return float(ret), float(alive)
+            return self._evals[n, T]
 
         def run(ts, key):
             es = jax.vmap(env.reset)(jax.random.split(key, n))
@@ -384,7 +390,7 @@ class JaxSHAC:
                                                None, length=T)
             return jnp.mean(ret), jnp.mean(alive)
         self._evals[n, T] = jax.jit(run)
-        return self.evaluate(ts, key, n, T)
+        return self._evals[n, T]
 
 
 def export_sb3(learner, ts, env_id, path, vecnormalize_path=None, log_std=None):
