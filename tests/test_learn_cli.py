@@ -7,6 +7,7 @@ bad ones name their flag. In subprocesses (JAX, as tests/test_jax_step.py explai
 import csv
 import importlib.util
 import json
+import os
 import subprocess
 import sys
 
@@ -30,7 +31,7 @@ def _train(out, *extra):
 
 @pytest.mark.training
 def test_a_short_schedule_writes_the_policy_curve_and_result(tmp_path):
-    res = _train(tmp_path, "--algo", "shac")
+    res = _train(tmp_path, "--algo", "shac", "--snapshot-every", "2")
     assert res.returncode == 0, res.stderr[-3000:]
     r = json.loads((tmp_path / "result.json").read_text())
     assert r["iterations"] == r["iterations_planned"] == 4 and not r["partial"]
@@ -46,6 +47,21 @@ def test_a_short_schedule_writes_the_policy_curve_and_result(tmp_path):
                           capture_output=True, text=True, cwd=ROOT, timeout=300)
     assert load.returncode == 0 and load.stdout.strip() == "(4,)", load.stderr[-2000:]
     assert (tmp_path / "policy.vecnormalize.pkl").stat().st_size > 0
+    # --snapshot-every 2: the policies of iterations 2 and 4, on the run's clock, the last
+    # one the policy written at the end
+    snaps = list(csv.DictReader((tmp_path / "snapshots.csv").open()))
+    assert [int(x["iteration"]) for x in snaps] == [2, 4]
+    assert [int(x["env_steps"]) for x in snaps] == [2 * 64, 4 * 64]
+    assert 0 < float(snaps[0]["seconds"]) <= float(snaps[1]["seconds"]) <= r["seconds"]
+    for x in snaps:
+        assert x["policy"].endswith(f"iteration_{int(x['iteration']):05d}.zip")
+        assert os.path.getsize(x["policy"]) > 0
+        assert os.path.getsize(x["policy"][:-4] + ".vecnormalize.pkl") > 0
+    same = ("import sys, zipfile; a, b = (zipfile.ZipFile(p).read('policy.pth') for p in "
+            "sys.argv[1:]); print(a == b)")
+    last = subprocess.run([sys.executable, "-c", same, snaps[1]["policy"],
+                           str(tmp_path / "policy.zip")], capture_output=True, text=True)
+    assert last.stdout.strip() == "True", last.stderr[-2000:]
 
 
 @pytest.mark.training
@@ -82,7 +98,9 @@ def test_bad_robust_options_name_the_flag(tmp_path):
                        (["--obs-noise", "-0.1"], "train: --obs-noise: expected a finite number"),
                        (["--randomize", "1"], "train: --randomize: expected a finite number in "
                                               "[0.0, 1.0)"),
-                       (["--push-prob", "0.1"], "train: --push-scale: a push needs both")):
+                       (["--push-prob", "0.1"], "train: --push-scale: a push needs both"),
+                       (["--snapshot-every", "-1"], "train: --snapshot-every: expected an "
+                                                    "int >= 0, got -1")):
         res = _train(tmp_path, *flags)
         assert res.returncode == 2 and msg in res.stderr, (flags, res.stderr[-2000:])
         assert not (tmp_path / "result.json").exists()

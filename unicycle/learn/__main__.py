@@ -16,7 +16,10 @@ of the env's options, passed to the functional env (`unicycle.jax.make(env_id, *
 as `gymnasium.make` takes them) for the training and its held-out evaluation, and recorded
 in result.json; e.g. `--env-kwargs '{"task_kwargs": {"speed_scale": 0.5}}'` trains on a
 reward whose speed term saturates at 0.5 m/s (the policy is still scored by
-examples/evaluate.py on the env as registered). `--max-seconds` is only a guard:
+examples/evaluate.py on the env as registered). `--snapshot-every K` writes the policy every
+K iterations (DIR/snapshots/, listed in DIR/snapshots.csv with the run's seconds then, the
+snapshots' own writing not counted, nor in the guard or result.json): what
+benchmarks/time_to_solve.py scores. `--max-seconds` is only a guard:
 when it stops a run before its schedule ends, the run says so on stderr and in result.json
 ("partial": true) and exits 3, unless `--allow-partial` (then 0).
 """
@@ -89,6 +92,11 @@ def _parser():
     t.add_argument("--push-scale", type=float, default=0.0,
                    help="robust: a push's std on the roll and pitch rates, rad/s")
     t.add_argument("--eval-every", type=int, default=20)
+    t.add_argument("--snapshot-every", type=int, default=0, metavar="K",
+                   help="every K iterations the policy as it is, DIR/snapshots/"
+                        "iteration_NNNNN.zip (+ .vecnormalize.pkl), listed in "
+                        "DIR/snapshots.csv with the run's seconds without the snapshots' "
+                        "own (0: none)")
     t.add_argument("--eval-episodes", type=int, default=100)
     t.add_argument("--compile-cache", default=None, metavar="DIR",
                    help="JAX's persistent compilation cache here: a run that compiled the "
@@ -127,6 +135,10 @@ def train(a):
             print(f"train: --{name.replace('_', '-')}: expected an int >= 1, got "
                   f"{getattr(a, name)}", file=sys.stderr)
             return 2
+    if a.snapshot_every < 0:
+        print(f"train: --snapshot-every: expected an int >= 0, got {a.snapshot_every}",
+              file=sys.stderr)
+        return 2
     from .precompile import precompile
     from .robust import RobustOptions
     try:
@@ -163,8 +175,9 @@ def train(a):
     except ImportError:
         bar = None
     rows, score, stopped, it, env_steps = [], (float("nan"), float("nan")), False, 0, 0
+    snapshots, paused = [], 0.0  # paused: the seconds spent writing snapshots, not counted
     for it in range(1, a.iterations + 1):
-        if a.max_seconds is not None and time.perf_counter() - t0 > a.max_seconds:
+        if a.max_seconds is not None and time.perf_counter() - t0 - paused > a.max_seconds:
             stopped, it = True, it - 1
             break
         h = learner.window(it)
@@ -172,7 +185,16 @@ def train(a):
         env_steps += a.envs * h
         if it % a.eval_every == 0 or it == a.iterations:
             score = learner.evaluate(ts, held_out, n=a.eval_episodes)
-        seconds = time.perf_counter() - t0
+        seconds = time.perf_counter() - t0 - paused
+        if a.snapshot_every and it % a.snapshot_every == 0:
+            jax.block_until_ready(ts)
+            seconds, start = time.perf_counter() - t0 - paused, time.perf_counter()
+            path = os.path.join(a.out, "snapshots", f"iteration_{it:05d}.zip")
+            os.makedirs(os.path.dirname(path), exist_ok=True)
+            export_sb3(learner, ts, a.env, path)
+            snapshots.append({"iteration": it, "env_steps": env_steps,
+                              "seconds": round(seconds, 3), "policy": path})
+            paused += time.perf_counter() - start
         rows.append({"iteration": it, "env_steps": env_steps, "seconds": round(seconds, 3),
                      "mean_reward": float(stats["mean_reward"]), "falls": int(stats["falls"]),
                      "eval_return": score[0], "eval_no_fall": score[1]})
@@ -189,7 +211,12 @@ def train(a):
         w = csv.DictWriter(f, fieldnames=list(rows[0]) if rows else ["iteration"])
         w.writeheader()
         w.writerows(rows)
-    seconds = time.perf_counter() - t0
+    if snapshots:
+        with open(os.path.join(a.out, "snapshots.csv"), "w", newline="") as f:
+            w = csv.DictWriter(f, fieldnames=list(snapshots[0]))
+            w.writeheader()
+            w.writerows(snapshots)
+    seconds = time.perf_counter() - t0 - paused
     result = {"env": a.env, "env_kwargs": a.env_kwargs, "algo": a.algo, "seed": a.seed,
               "iterations": it,
               "iterations_planned": a.iterations, "envs": a.envs, "horizon": a.horizon,
