@@ -45,8 +45,7 @@ def main(argv=None):
     import unicycle
     from unicycle import jax as uj
     from unicycle.learn.jax_ppo import JaxPPO
-    from unicycle.learn.jax_shac import JaxSHAC
-    from unicycle.learn.shac import SHACConfig
+    from unicycle.learn.jax_shac import JaxSHAC, SHACConfig
 
     b = unicycle.Batch(4096, dt=0.01, threads=a.threads)
     u0 = np.zeros((4096, b.nu))

@@ -1,12 +1,18 @@
-"""Learning curves against training wall-clock seconds: SHAC (examples/train_ride_shac.py)
-and PPO (examples/train_ppo.py), from their curve.csv files, on the same axes.
+"""Learning curves against training wall-clock seconds: the recorded SHAC and PPO curves of
+docs/figures, from their curve.csv files, on the same axes.
 
-    python examples/plot_learning_curves.py --shac runs/ride_shac/curve.csv \
-        --ppo runs/ride_ppo_b2b/curve.csv --out docs/figures/rl_ride_shac_vs_ppo.png
+    python examples/plot_learning_curves.py --shac docs/figures/rl_ride_shac_curve.csv \
+        --ppo docs/figures/rl_ride_ppo_b2b_curve.csv --mark 218.81 \
+        --out docs/figures/rl_ride_shac_vs_ppo.png
+    python examples/plot_learning_curves.py --shac docs/figures/rl_balance_shac_curve.csv \
+        --ppo docs/figures/rl_balance_ppo_b2b_curve.csv \
+        --title "unicycle/Balance-v1, from scratch" --out docs/figures/rl_balance_shac_vs_ppo.png
 
-Both scripts score 20 held-out episodes (seeds 1000..1019) along the way, not counted as
-training time: falls, and for Ride the mean |v_err| and |heading_err| over each episode's last
-5 s (a fallen episode with its last 5 s before the fall).
+The SHAC curves are the torch SHAC learner's, recorded before it was retired (docs/rl.md,
+"Learning from the gradients"); the PPO curves are examples/train_ppo.py's (its curve.csv).
+Both scored 20 held-out episodes (seeds 1000..1019) along the way, not counted as training
+time: falls, and for Ride the mean |v_err| and |heading_err| over each episode's last 5 s (a
+fallen episode with its last 5 s before the fall).
 """
 
 from __future__ import annotations
@@ -29,6 +35,8 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--shac", required=True)
     ap.add_argument("--ppo", required=True)
+    ap.add_argument("--shac-name", default="SHAC (torch)",
+                    help="the SHAC curve's name in the legends")
     ap.add_argument("--title", default="unicycle/Ride-v1, from scratch")
     ap.add_argument("--out", required=True)
     ap.add_argument("--mark", type=float, default=None,
@@ -44,13 +52,14 @@ def main(argv=None):
     ride = np.isfinite(s["v"]).any()
     fig, ax = plt.subplots(1, 2 if ride else 1, figsize=(12 if ride else 5.5, 3.6), squeeze=False)
     ax = ax[0]
-    ax[0].plot(s["wall"], s["falls"], "o-", ms=3, color="C3", label="SHAC (exact gradients)")
+    ax[0].plot(s["wall"], s["falls"], "o-", ms=3, color="C3",
+               label=f"{args.shac_name}, exact gradients")
     ax[0].plot(p["wall"], p["falls"], "s--", ms=3, color="C0", label="PPO (SB3)")
     ax[0].set(xlabel="training wall-clock (s)", ylabel="held-out episodes that fell (of 20)",
               title=args.title)
     ax[0].legend(fontsize=8)
     if ride:
-        for d, name, m, ls in ((s, "SHAC", "o", "-"), (p, "PPO", "s", "--")):
+        for d, name, m, ls in ((s, args.shac_name, "o", "-"), (p, "PPO", "s", "--")):
             ax[1].plot(d["wall"], d["v"], marker=m, ls=ls, ms=3, color="C0",
                        label=f"{name} |v_err| (m/s)")
             ax[1].plot(d["wall"], d["h"], marker=m, ls=ls, ms=3, color="C1",

@@ -293,9 +293,8 @@ import jax
 jax.config.update("jax_enable_x64", True)
 import unicycle.jax_env as je
 from unicycle.learn.jax_ppo import JaxPPO
-from unicycle.learn.jax_shac import JaxSHAC, fresh_resets
+from unicycle.learn.jax_shac import JaxSHAC, SHACConfig, fresh_resets
 from unicycle.learn.robust import Robust, RobustOptions
-from unicycle.learn.shac import SHACConfig
 
 out = {}
 bits = lambda a, b: all(bool(np.array_equal(x, y)) for x, y in

@@ -21,8 +21,7 @@ import json
 import numpy as np
 import jax
 jax.config.update("jax_enable_x64", True)
-from unicycle.learn.jax_shac import JaxSHAC
-from unicycle.learn.shac import SHACConfig
+from unicycle.learn.jax_shac import JaxSHAC, SHACConfig
 
 out = {}
 L = JaxSHAC("unicycle/Balance-v1", n=32, config=SHACConfig(seed=3), total_iters=80)

@@ -1,17 +1,16 @@
-"""Learning through the simulator's exact gradients (needs PyTorch: `unicycle[torch]`).
+"""Learning through the simulator's exact gradients, and the policies' SB3 export (needs
+PyTorch: `unicycle[torch]`).
 
 `import unicycle` does not import this package (nor torch). Pieces, each importable alone:
 
-- `unicycle.learn.task`: the Balance/Ride observation, reward, torque mapping and fall test of
-  `csrc/lanes/task.inl`, restated in torch so they can be differentiated (tested against the C
-  kernel to rounding: tests/test_learn.py);
-- `unicycle.learn.sim`: `DiffEnv`, many envs in one `EnvBatch` whose step is a
-  `torch.autograd.Function` (exact backward through the step: `unicycle.torch.step`'s VJP when
-  it exists, else the core's forward-mode step Jacobians `Batch.step_jacobians`);
-- `unicycle.learn.shac`: SHAC (Xu et al., ICLR 2022), short-horizon actor-critic through that
-  step, and `export_sb3`, which writes the actor as a Stable-Baselines3 PPO zip;
-- `unicycle.learn.jax_shac`, `unicycle.learn.jax_ppo`: SHAC (APG) and PPO in JAX on the
-  functional env, one jitted iteration each (`python -m unicycle.learn train`);
+- `unicycle.learn.jax_shac`, `unicycle.learn.jax_ppo`: SHAC (Xu et al., ICLR 2022; APG
+  without its critic) and PPO in JAX on the functional env, one jitted iteration each
+  (`python -m unicycle.learn train`); `SHACConfig`, SHAC's hyperparameters;
+- `unicycle.learn.robust`: the training conditions inside their rollouts (action delay,
+  observation noise, parameter randomization, pushes);
+- `unicycle.learn.export`: `export_sb3`, which writes a policy as a Stable-Baselines3 PPO zip
+  and its VecNormalize pickle, through SB3's MlpPolicy layers (`Actor`, `Critic`,
+  `Normalizer`);
 - `unicycle.learn.evaluate`: a policy (an SB3 zip or a built-in expert) scored on seeded
   episodes of a registered id, the numbers docs/rl.md reports (`examples/evaluate.py` is its
   command line);

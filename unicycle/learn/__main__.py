@@ -117,8 +117,7 @@ def build_learner(a, robust):
                                                            **over),
                          total_iters=a.iterations, robust=robust, **a.env_kwargs)
     else:
-        from .jax_shac import JaxSHAC, export_sb3
-        from .shac import SHACConfig
+        from .jax_shac import JaxSHAC, SHACConfig, export_sb3
         over = {k: getattr(a, k) for k in ("actor_lr", "critic_lr", "gamma", "critic_epochs",
                                            "critic_minibatches") if getattr(a, k) is not None}
         cfg = SHACConfig(seed=a.seed, horizon=a.horizon, late_horizon=a.late_horizon,

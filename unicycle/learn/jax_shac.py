@@ -3,9 +3,9 @@ iteration, the window's rollout through the simulator (`lax.scan` of the vmapped
 the C step's and the task's reverse modes), the actor's update (optax Adam, the gradient's
 norm clipped), the critic's TD(lambda) fit and the target critic's soft update, is ONE
 jitted function, `JaxSHAC.iteration`, of a pytree `TrainState`; runs are deterministic per
-seed. The algorithm is `unicycle.learn.shac.SHAC`'s (docs/rl.md, "Learning from the
-gradients"), its hyperparameters `SHACConfig`'s; the formulas of the task are the C
-kernel's, with their C gradients (no restatement here).
+seed. Its hyperparameters are `SHACConfig`'s (docs/rl.md, "SHAC, APG and PPO in JAX");
+the formulas of the task are the C kernel's, with their C gradients (no restatement here).
+`export_sb3` writes a run's policy as an SB3 PPO zip (`unicycle.learn.export`).
 
 Needs jax, optax and gymnasium; `import unicycle.learn` needs torch (its package)."""
 
@@ -19,9 +19,29 @@ import numpy as np
 import optax
 
 from .. import jax as uj
-from .shac import SHACConfig
 
-__all__ = ["JaxSHAC", "TrainState", "export_sb3", "make_env", "merge_norm"]
+__all__ = ["JaxSHAC", "SHACConfig", "TrainState", "export_sb3", "make_env", "merge_norm"]
+
+
+@dataclasses.dataclass
+class SHACConfig:
+    """SHAC's hyperparameters (`JaxSHAC`'s; the command's flags set some of them)."""
+
+    horizon: int = 32           # h: control steps per window through the simulator
+    late_horizon: int = 0       # if > 0: the window from iteration late_from on
+    late_from: int = 0
+    gamma: float = 0.99
+    lam: float = 0.95           # TD(lambda) of the critic targets
+    actor_lr: float = 2e-3
+    critic_lr: float = 2e-3
+    lr_final: float = 0.1       # both learning rates decay linearly to this fraction
+    critic_epochs: int = 8
+    critic_minibatches: int = 4
+    target_tau: float = 0.2     # V' <- tau V' + (1 - tau) V after each iteration
+    grad_clip: float = 1.0      # the actor gradient's norm
+    net: tuple = (64, 64)
+    through_caps: bool = True   # Ride's capped terms keep their slope past the caps
+    seed: int = 0
 
 
 def _mlp_init(key, sizes, last_scale=1.0, dtype=jnp.float32):
@@ -131,7 +151,7 @@ class JaxSHAC:
     as `unicycle.jax.make` takes them), `config` a `SHACConfig` (its `horizon`, `gamma`,
     `lam`, learning rates, critic epochs and minibatches, `target_tau`, `grad_clip`, `net`,
     `seed`, the late window by `window(it)` and `iteration_for(h)`, `through_caps` for
-    Ride; the action noise is the torch learner's only),
+    Ride),
     the learning rates decayed linearly to `lr_final` over `total_iters`. `robust`: a
     `unicycle.learn.robust.RobustOptions` (action delay, observation noise, parameter
     randomization, pushes inside the rollout; None or all off: the env as it is)."""
@@ -152,7 +172,7 @@ class JaxSHAC:
             and self.env.task in ("ride", "path")
         self.n, self.total_iters = int(n), int(total_iters)
         #: None: each epoch of the critic's fit is the window's samples in
-        #: `critic_minibatches` minibatches (SHACConfig's, the torch learner's); an int: each
+        #: `critic_minibatches` minibatches (SHACConfig's); an int: each
         #: epoch's minibatches are `critic_batch` samples each, drawn uniformly from the
         #: window's (with replacement), so the fit's cost stays the same however many envs
         #: the window has
@@ -199,7 +219,7 @@ class JaxSHAC:
 
     def act(self, ts, obs):
         """Deterministic actions (..., nu) for raw observations (..., nobs): SB3 MlpPolicy's
-        mean action (`unicycle.learn.shac.Actor`'s), which the env clips to [-1, 1]"""
+        mean action (`unicycle.learn.export.Actor`'s), which the env clips to [-1, 1]"""
         return _mlp(ts.actor, self.normalize(ts.norm, obs.astype(jnp.float64)))
 
     def iteration_for(self, h):
@@ -219,7 +239,10 @@ class JaxSHAC:
 
     def window(self, it):
         """the window length of iteration `it` (1-based): `horizon`, then `late_horizon`
-        from iteration `late_from` on (as `unicycle.learn.shac.SHAC.window`)"""
+        from iteration `late_from` on. Short windows learn to balance cheaply; tracking the
+        speed needs long ones: slowing an inverted pendulum down starts by speeding the wheel
+        up (the body must first lean back), so within 0.32 s every way to slow down looks like
+        a loss and only the critic's tail can say otherwise (docs/rl.md)."""
         c = self.cfg
         return c.late_horizon if c.late_horizon > 0 and it > c.late_from else c.horizon
 
@@ -289,8 +312,8 @@ class JaxSHAC:
     def _straight_through(self, obs):
         """0 in value; in the gradient, Ride's capped terms -0.25 min(1, |err| / scale) of
         v_err and heading_err (observations 11 and 12, with the C task's reverse mode)
-        get their linear part's slope past the caps, as `unicycle.learn.task.reward` with
-        `through_caps` (a heading error past 1 rad otherwise has no gradient back)"""
+        get their linear part's slope past the caps (straight-through: a heading error past
+        1 rad otherwise has no gradient back)"""
         sg = jax.lax.stop_gradient
         speed_scale, heading_scale = self.env.task_attr[24], self.env.task_attr[25]
         out = 0.0
@@ -394,17 +417,18 @@ class JaxSHAC:
 
 
 def export_sb3(learner, ts, env_id, path, vecnormalize_path=None, log_std=None):
-    """`unicycle.learn.shac.export_sb3` of a `JaxSHAC` run's `TrainState`: the actor (and
+    """`unicycle.learn.export.export_sb3` of a `JaxSHAC` run's `TrainState`: the actor (and
     critic) as a Stable-Baselines3 PPO zip at `path` with its `VecNormalize` pickle, through
-    the torch learner's modules (the same layers: tanh MLPs, a linear action head)."""
+    SB3's MlpPolicy layers in torch (`export.Actor`, `export.Critic`: tanh MLPs, a linear
+    head)."""
     import types
 
     import torch
 
-    from . import shac
+    from . import export
 
     nobs, nu = learner.env.observation_size, learner.env.action_size
-    actor, critic = shac.Actor(nobs, nu, learner.cfg.net), shac.Critic(nobs, learner.cfg.net)
+    actor, critic = export.Actor(nobs, nu, learner.cfg.net), export.Critic(nobs, learner.cfg.net)
 
     def load(mlp_layers, seq, head):
         linears = [m for m in seq if isinstance(m, torch.nn.Linear)] + [head]
@@ -416,8 +440,8 @@ def export_sb3(learner, ts, env_id, path, vecnormalize_path=None, log_std=None):
     load(ts.actor, actor.policy_net, actor.action_net)
     load(ts.critic, critic.value_net_body, critic.value_net)
     count, mean, m2 = (np.asarray(v) for v in ts.norm)
-    norm = shac.Normalizer(nobs, clip=10.0, eps=1e-8)
+    norm = export.Normalizer(nobs, clip=10.0, eps=1e-8)
     norm.mean, norm.var = torch.from_numpy(mean.copy()), torch.from_numpy(m2 / count)
     norm.count = float(count)
     like = types.SimpleNamespace(cfg=learner.cfg, actor=actor, critic=critic, norm=norm)
-    return shac.export_sb3(like, env_id, path, vecnormalize_path, log_std=log_std)
+    return export.export_sb3(like, env_id, path, vecnormalize_path, log_std=log_std)
