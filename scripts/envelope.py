@@ -6,12 +6,12 @@
 Controllers: mpc (`unicycle.MPC`, privileged full state; on the circles `MPC(path=Circle(r),
 speed=v)`), ride-lqr (`unicycle.tracking.RideLQR`, the Ride observation), the committed
 policies examples/policies/ride_v1_dagger.zip, ride_v1_shac.zip (trained under delay, noise
-and parameter errors), ride_v1_shac_torch.zip (the torch SHAC's, nominal training; Ride
-observation), ridecommands_v1_shac.zip (SHAC on RideCommands-v1, the Ride observation),
-path_v1_dagger.zip and path_v1_shac.zip (the Path-v1 observation: only the
-circle, noise and delay limits, on Path-v1's own tasks). A Ride controller on a circle
-reads the first 13 numbers of the Path-v1 observation, whose heading error is to the path's
-tangent at the closest point: it follows the tangent, with no lateral feedback.
+and parameter errors; the Ride observation), ridecommands_v1_shac.zip (SHAC on
+RideCommands-v1, the Ride observation), path_v1_dagger.zip and path_v1_shac.zip (the
+Path-v1 observation: only the circle, noise and delay limits, on Path-v1's own tasks). A Ride
+controller on a circle reads the first 13 numbers of the Path-v1 observation, whose heading
+error is to the path's tangent at the closest point: it follows the tangent, with no lateral
+feedback.
 
 Every run is an episode of the vector env (`UnicycleVectorEnv`, K envs side by side, seeds
 0..K-1; their random starts: tilt up to 0.05 rad, rates up to 0.1 rad/s, crank phase) of
@@ -60,8 +60,8 @@ ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 T_STEPS, WINDOW = 800, 400
 POLICIES = os.path.join(ROOT, "examples", "policies")
 LEARNED = {"ride_v1_dagger": "ride_v1_dagger.zip", "ride_v1_shac": "ride_v1_shac.zip",
-           "ride_v1_shac_torch": "ride_v1_shac_torch.zip", "path_v1_dagger": "path_v1_dagger.zip",
-           "path_v1_shac": "path_v1_shac.zip", "ridecommands_v1_shac": "ridecommands_v1_shac.zip"}
+           "path_v1_dagger": "path_v1_dagger.zip", "path_v1_shac": "path_v1_shac.zip",
+           "ridecommands_v1_shac": "ridecommands_v1_shac.zip"}
 #: which limits each controller is searched for (the Path-v1 policy reads the path observation)
 LIMITS = ("speed", "radius", "rate", "push_pitch", "push_roll", "noise", "delay")
 ONLY = {"path_v1_dagger": ("radius", "rate", "noise", "delay"),
@@ -375,8 +375,8 @@ def _cell(kind, r):
 
 
 NAMES = {"mpc": "MPC (privileged)", "ride-lqr": "RideLQR", "ride_v1_dagger": "DAgger of "
-         "RideLQR (Ride-v1)", "ride_v1_shac": "SHAC trained robust (Ride-v1)", "ride_v1_shac_torch":
-         "SHAC, torch, nominal training (Ride-v1)", "path_v1_dagger": "DAgger of the path MPC "
+         "RideLQR (Ride-v1)", "ride_v1_shac": "SHAC trained robust (Ride-v1)",
+         "path_v1_dagger": "DAgger of the path MPC "
          "(Path-v1)", "path_v1_shac": "SHAC (Path-v1)", "ridecommands_v1_shac": "SHAC "
          "(RideCommands-v1)"}
 ROWS = {"speed": "top steady speed", "radius": "smallest circle at 0.5 m/s",
