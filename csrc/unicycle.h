@@ -796,6 +796,31 @@ void uc_task_path_states_vjp(const ucTask* t, size_t n, const ucPath* const* pat
                              const double* g_command, const double* g_path, double* gs,
                              double* gu, double* gc);
 
+/* A cache of the paths uc_task_path_build makes (path_cache.c), for a caller that carries
+ * its envs' paths as parameters: a lane change's spline is built once and found again by
+ * its parameters' bits; a circle or a figure-eight owns nothing and is made on the spot.
+ * The caller owns it: zero-filled (or uc_path_cache_init's) it is empty; uc_path_cache_free
+ * frees its splines. Not thread-safe: one call at a time. Past 4 n splines (n the largest
+ * batch asked for, at least 32) the 2 n most recently used are kept, the others freed, at
+ * the start of a call, never during one. */
+typedef struct ucPathCache {
+  struct ucPathCached* ents; /* count of room */
+  size_t count, room;
+  int64_t* slots;            /* open addressing into ents, -1 empty; nslots a power of 2 */
+  size_t nslots;
+  unsigned long long tick;   /* the calls so far: an entry's `used` is the last that asked */
+  size_t keep;               /* the splines kept at an eviction */
+} ucPathCache;
+void uc_path_cache_init(ucPathCache* c);
+void uc_path_cache_free(ucPathCache* c);
+/* the paths (n pointers, valid until the next call) and curvature bounds kmax (n) of n envs'
+ * path states (n x UC_TASK_PATH_STATE): a lane change's from the cache, the others made in
+ * own (n, owning nothing); at (n) is workspace. UC_ERR_ARGUMENT (*bad: the env) for
+ * parameters uc_task_path_build refuses, UC_ERR_MEMORY. */
+ucStatus uc_path_cache_paths(ucPathCache* c, size_t n, const double* path, const ucPath** paths,
+                             double* kmax, ucPath* own, int64_t* at, size_t* bad);
+size_t uc_path_cache_count(const ucPathCache* c); /* the splines kept now */
+
 /* Assembles k states x (k x 22), each with its env's model: env idx[j]
  * (NULL: j) with the loops closed (uc_assemble, x0 = y0 = 0) at the free
  * coordinates f[10 j ..] = psi, alpha, gamma, beta, eta, then those five

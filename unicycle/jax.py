@@ -231,7 +231,7 @@ task_outputs.defvjp(_task_fwd, _task_bwd)
 
 # ---- the path task (csrc/task_path_states.c, its reverse mode csrc/task_path_grad.c): the
 # env's path is its parameters and last closest arc, (..., 6) in the state; C keeps the
-# splines it builds of them (csrc/python/path_cache.c)
+# splines it builds of them (csrc/path_cache.c's ucPathCache)
 
 def path_start(x, p, uniforms, bits, task, path):
     """(obs (..., 17) float32, command (..., 2), path (..., 6)) of a Path reset: the path and

@@ -158,12 +158,5 @@ int ucp_add_plan(PyObject* module);  /* plan_binding.c: the trajectory optimizer
 int ucp_add_path(PyObject* module);  /* path_object.c: Path */
 /* jax_ffi.c: {"unicycle_step": capsule, "unicycle_step_vjp": capsule}, the XLA FFI handlers */
 PyObject* ucp_jax_handlers(PyObject* self, PyObject* args);
-/* path_cache.c: the paths (n pointers, valid until the next call) and curvature bounds of n
- * envs' path states (n x UC_TASK_PATH_STATE): a lane change's spline kept from the call
- * that built it, the others made in own (n); at (n) is workspace. UC_ERR_ARGUMENT (*bad:
- * the env) for parameters no draw makes, UC_ERR_MEMORY. Not thread-safe: under a lock. */
-ucStatus ucp_paths_of(size_t n, const double* path, const ucPath** paths, double* kmax,
-                      ucPath* own, int64_t* at, size_t* bad);
-size_t ucp_paths_cached(void); /* the splines kept now */
 
 #endif

@@ -429,7 +429,9 @@ static XLA_FFI_Error* torques_call(XLA_FFI_CallFrame* f, int vjp)
 
 /* ---- the path task (uc_task_path_start, uc_task_path_states and its VJP) ---- */
 
-static pthread_mutex_t path_lock = PTHREAD_MUTEX_INITIALIZER; /* path_cache.c's */
+/* the splines of the envs' path parameters, kept across calls (zero-filled: empty) */
+static ucPathCache path_cache;
+static pthread_mutex_t path_lock = PTHREAD_MUTEX_INITIALIZER; /* path_cache's */
 
 /* the task of the attributes "task" (kind 3) and "path" (uc_task_path_options); -1 unless */
 static int path_task_of(const XLA_FFI_CallFrame* f, int nu, ucTask* t)
@@ -506,7 +508,8 @@ static XLA_FFI_Error* path_states_call(XLA_FFI_CallFrame* f, int vjp)
   ucStatus status = paths && kmax && own && at ? UC_OK : UC_ERR_MEMORY;
   size_t bad = 0;
   pthread_mutex_lock(&path_lock);
-  if (status == UC_OK) status = ucp_paths_of((size_t)n, q, paths, kmax, own, at, &bad);
+  if (status == UC_OK)
+    status = uc_path_cache_paths(&path_cache, (size_t)n, q, paths, kmax, own, at, &bad);
   if (status == UC_OK && vjp)
     uc_task_path_states_vjp(&t, (size_t)n, paths, kmax, s, u, nu, c, p, q, go, gr, gc, gq, r0,
                             r1, r2);

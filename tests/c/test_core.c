@@ -2201,6 +2201,86 @@ static void test_path_refusals(void)
   uc_path_free(&p);
 }
 
+/* the path state of a lane change whose shift is number k (each k a spline of its own) */
+static void lane_change(double* q, int k)
+{
+  const double v[UC_TASK_PATH_STATE] = {2.0, 2.0, 1.0, 0.5 + 0.001 * k, 8.0, 0.0};
+  memcpy(q, v, sizeof v);
+}
+
+/* the calls' paths are a fresh build's; a hit is the spline kept (no build); past 4 n
+ * splines the 2 n most recently used stay, used counting over inserted; refusals name
+ * the env */
+static void test_path_cache(void)
+{
+  enum { N = 32 };
+  ucPathCache c;
+  uc_path_cache_init(&c);
+  double q[N * UC_TASK_PATH_STATE], kmax[N];
+  const ucPath* paths[N];
+  ucPath own[N];
+  int64_t at[N];
+  size_t bad = 99;
+  void* mem[4][N]; /* the splines of the first four calls */
+  for (int call = 0; call < 4; call++) {
+    for (int i = 0; i < N; i++) lane_change(q + i * UC_TASK_PATH_STATE, call * N + i);
+    CHECK(uc_path_cache_paths(&c, N, q, paths, kmax, own, at, &bad) == UC_OK);
+    for (int i = 0; i < N; i++) mem[call][i] = paths[i]->mem;
+  }
+  CHECK(uc_path_cache_count(&c) == 4 * N);
+  ucPath fresh;
+  double kfresh;
+  CHECK(uc_task_path_build(q + 5 * UC_TASK_PATH_STATE, &fresh, &kfresh) == UC_OK);
+  CHECK(kmax[5] == kfresh && paths[5]->pieces == fresh.pieces && paths[5]->length == fresh.length);
+  for (double s = 0.0; s < fresh.length; s += 0.37) {
+    double a[4], e[4];
+    uc_path_eval(paths[5], s, a, a + 2, a + 3);
+    uc_path_eval(&fresh, s, e, e + 2, e + 3);
+    CHECK(memcmp(a, e, sizeof a) == 0);
+  }
+  uc_path_free(&fresh);
+  /* the fifth: one new spline, and the first call's but its last again (one at another
+   * arc: the same key) */
+  lane_change(q, 4 * N);
+  for (int i = 1; i < N; i++) lane_change(q + i * UC_TASK_PATH_STATE, i - 1);
+  q[1 * UC_TASK_PATH_STATE + UC_TASK_PATH_PARAMS] = 3.5;
+  CHECK(uc_path_cache_paths(&c, N, q, paths, kmax, own, at, &bad) == UC_OK);
+  CHECK(uc_path_cache_count(&c) == 4 * N + 1);
+  int hits = 1;
+  for (int i = 1; i < N; i++) hits &= paths[i]->mem == mem[0][i - 1];
+  CHECK(hits);
+  /* 129 > 4 n: the next call keeps the 64 last used, the fifth call's and the fourth's */
+  lane_change(q, 2 * N); /* the third call's first: evicted, built again */
+  CHECK(uc_path_cache_paths(&c, 1, q, paths, kmax, own, at, &bad) == UC_OK);
+  CHECK(uc_path_cache_count(&c) == 2 * N + 1);
+  const double circle[UC_TASK_PATH_STATE] = {0.0, 2.0, -1.0, 0.0, 0.0, 1.0};
+  lane_change(q, 3 * N + 7);              /* the fourth call's */
+  lane_change(q + UC_TASK_PATH_STATE, 4); /* the first call's, used again by the fifth */
+  memcpy(q + 2 * UC_TASK_PATH_STATE, circle, sizeof circle);
+  CHECK(uc_path_cache_paths(&c, 3, q, paths, kmax, own, at, &bad) == UC_OK);
+  CHECK(uc_path_cache_count(&c) == 2 * N + 1);
+  CHECK(paths[0]->mem == mem[3][7] && paths[1]->mem == mem[0][4]);
+  CHECK(paths[2] == own + 2 && own[2].kind == UC_PATH_CIRCLE && !own[2].mem);
+  lane_change(q, N - 1); /* the first call's last, not used by the fifth: evicted */
+  CHECK(uc_path_cache_paths(&c, 1, q, paths, kmax, own, at, &bad) == UC_OK);
+  CHECK(uc_path_cache_count(&c) == 2 * N + 2);
+  /* refused parameters: UC_ERR_ARGUMENT and the env, whatever the kind */
+  const double refused[3][UC_TASK_PATH_PARAMS] = {{2.0, 2.0, 0.0, 0.5, 8.0},
+                                                  {2.0, 2.0, 1.0, NAN, 8.0},
+                                                  {0.0, -1.0, 1.0, 0.0, 0.0}};
+  for (int r = 0; r < 3; r++) {
+    memcpy(q, circle, sizeof circle);
+    lane_change(q + UC_TASK_PATH_STATE, 1);
+    memcpy(q + 2 * UC_TASK_PATH_STATE, refused[r], sizeof refused[r]);
+    bad = 99;
+    CHECK(uc_path_cache_paths(&c, 3, q, paths, kmax, own, at, &bad) == UC_ERR_ARGUMENT &&
+          bad == 2);
+  }
+  CHECK(uc_path_cache_count(&c) == 2 * N + 2);
+  uc_path_cache_free(&c);
+  CHECK(uc_path_cache_count(&c) == 0 && !c.ents && !c.slots);
+}
+
 int main(int argc, char** argv)
 {
   filter = argc > 1 ? argv[1] : NULL;
@@ -2249,6 +2329,7 @@ int main(int argc, char** argv)
   run("path_circle_closest", test_path_circle_closest);
   run("path_spline_ends", test_path_spline_ends);
   run("path_refusals", test_path_refusals);
+  run("path_cache", test_path_cache);
   printf("%d checks, %d failed\n", checks, failures);
   return failures != 0;
 }
