@@ -254,6 +254,20 @@ static void test_actuators(void)
   uc_actuate(UC_ACT_PATTERN1, u1, Q);
   CHECK(Q[UC_TH1] == 5 && Q[UC_TH3] == 6 && Q[UC_ETA] == 7 && Q[UC_PSI] == 0 && Q[UC_BETA] == 0);
   CHECK(uc_actuation_size(UC_ACT_ALL) == 6 && uc_actuation_size((ucActuation)9) == 0);
+  uc_actuate((ucActuation)9, u1, Q);
+  CHECK(max_abs(Q, UC_NQ) == 0);
+  /* the torque columns are uc_actuate of the unit torques */
+  for (int act = UC_ACT_PATTERN1; act <= UC_ACT_ALL; act++) {
+    const int nu = uc_actuation_size((ucActuation)act), ld = 8, c0 = 1;
+    double T[UC_NQ * 8], e[6] = {0};
+    uci_torque_columns((ucActuation)act, nu, T, ld, c0);
+    for (int j = 0; j < nu; j++) {
+      e[j] = 1;
+      uc_actuate((ucActuation)act, e, Q);
+      e[j] = 0;
+      for (int i = 0; i < UC_NQ; i++) CHECK(T[i * ld + c0 + j] == Q[i]);
+    }
+  }
 }
 
 static ucTask balance_task(void)
