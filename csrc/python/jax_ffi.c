@@ -123,13 +123,39 @@ static XLA_FFI_Error* metadata(XLA_FFI_CallFrame* f)
   return NULL;
 }
 
+/* an operand's dtype and last dimension: a number, NU (the call's torques), NOBS (its task's
+ * observation) or ONE (none: one element per env) */
+enum { ONE = 0, NU = -1, NOBS = -2, MAXOPS = 12 };
+typedef struct {
+  XLA_FFI_DataType dt;
+  int cols;
+} operand;
+#define F64(cols) {XLA_FFI_DataType_F64, cols}
+#define F32(cols) {XLA_FFI_DataType_F32, cols}
+#define S32(cols) {XLA_FFI_DataType_S32, cols}
+#define U32(cols) {XLA_FFI_DataType_U32, cols}
+/* a handler's operands: its nargs arguments, then its nrets results */
+typedef struct {
+  int nargs, nrets;
+  operand op[MAXOPS];
+  const char* shapes; /* the error for operands that are not these */
+} signature;
+/* a call's operands */
+typedef struct {
+  int64_t n;       /* the envs: those of its first operand */
+  int nu, nobs;    /* what NU and NOBS stand for */
+  void* o[MAXOPS]; /* the data: the arguments, then the results */
+  XLA_FFI_Error* err;
+} call;
+
 /* the checks every handler makes: the call frame, the stage, the operand counts and
  * kinds; 1 and *err set (NULL for the metadata query) when the call is not to run */
-static int prologue(XLA_FFI_CallFrame* f, int nargs, int nrets, XLA_FFI_Error** err)
+static int prologue(XLA_FFI_CallFrame* f, const signature* sig, call* c)
 {
-  *err = NULL;
+  c->err = NULL;
   if (f->extension_start && f->extension_start->type == XLA_FFI_Extension_Metadata)
-    return *err = metadata(f), 1;
+    return c->err = metadata(f), 1;
+  const int nargs = sig->nargs, nrets = sig->nrets;
   const char* why = NULL;
   if (f->struct_size < XLA_FFI_CallFrame_STRUCT_SIZE) why = "unicycle: an older XLA call frame";
   else if (f->stage != XLA_FFI_ExecutionStage_EXECUTE) why = "unicycle: not the execute stage";
@@ -138,7 +164,7 @@ static int prologue(XLA_FFI_CallFrame* f, int nargs, int nrets, XLA_FFI_Error** 
     if (f->args.types[i] != XLA_FFI_ArgType_BUFFER) why = "unicycle: an argument is not a buffer";
   for (int i = 0; !why && i < nrets; i++)
     if (f->rets.types[i] != XLA_FFI_RetType_BUFFER) why = "unicycle: a result is not a buffer";
-  if (why) *err = ffi_error(f->api, XLA_FFI_Error_Code_INVALID_ARGUMENT, why);
+  if (why) c->err = ffi_error(f->api, XLA_FFI_Error_Code_INVALID_ARGUMENT, why);
   return why != NULL;
 }
 
@@ -170,30 +196,42 @@ static int attr_double(const XLA_FFI_CallFrame* f, const char* name, double* out
   return 0;
 }
 
-/* the data of buffer p, (..., cols) of dtype dt for n envs (the product of its leading
- * dimensions); cols 0: (...), one element per env; NULL if it is not that */
-static void* rows(void* p, int64_t n, int64_t cols, XLA_FFI_DataType dt)
+/* the envs of buffer p as (..., cols), the product of its leading dimensions (cols 0: of
+ * all, one element per env); -1 if its last dimension is not cols */
+static int64_t envs(const void* p, int64_t cols)
 {
   const XLA_FFI_Buffer* b = p;
-  if (b->dtype != dt || (cols && (b->rank < 1 || b->dims[b->rank - 1] != cols))) return NULL;
+  if (cols && (b->rank < 1 || b->dims[b->rank - 1] != cols)) return -1;
   int64_t m = 1;
   for (int64_t k = 0; k < b->rank - (cols ? 1 : 0); k++) m *= b->dims[k];
-  return m == n ? b->data : NULL;
+  return m;
 }
 
-/* the envs of a call: those of its first operand, (..., cols) */
-static int64_t envs_of(XLA_FFI_CallFrame* f, int64_t cols)
+/* the last dimension of buffer p (0 for a scalar): a task call's torques */
+static int last_dim(const void* p)
 {
-  const XLA_FFI_Buffer* b = f->args.args[0];
-  if (b->rank < 1 || b->dims[b->rank - 1] != cols) return -1;
-  int64_t m = 1;
-  for (int64_t k = 0; k < b->rank - 1; k++) m *= b->dims[k];
-  return m;
+  const XLA_FFI_Buffer* b = p;
+  return b->rank >= 1 ? (int)b->dims[b->rank - 1] : 0;
 }
 
 static XLA_FFI_Error* wrong_shapes(XLA_FFI_CallFrame* f, const char* what)
 {
   return ffi_error(f->api, XLA_FFI_Error_Code_INVALID_ARGUMENT, what);
+}
+
+/* c's envs and the data of its operands, each of sig's dtype and last dimension for those
+ * envs; 1 with c->err (sig's shapes) unless */
+static int operands(XLA_FFI_CallFrame* f, const signature* sig, call* c)
+{
+  for (int i = 0; i < sig->nargs + sig->nrets; i++) {
+    const XLA_FFI_Buffer* b = i < sig->nargs ? f->args.args[i] : f->rets.rets[i - sig->nargs];
+    const int k = sig->op[i].cols, cols = k == NU ? c->nu : k == NOBS ? c->nobs : k;
+    if (i == 0) c->n = envs(b, cols);
+    if (c->n < 0 || b->dtype != sig->op[i].dt || envs(b, cols) != c->n || !b->data)
+      return c->err = wrong_shapes(f, sig->shapes), 1;
+    c->o[i] = b->data;
+  }
+  return 0;
 }
 
 /* ---- the step's workspaces ---- */
@@ -248,13 +286,6 @@ static workspace* workspace_for(size_t n, int act, double dt, int substeps, ucSt
   return w;
 }
 
-typedef struct {
-  const double *s, *u, *g;
-  double *out, *gu, *gp;
-  int32_t* status;
-  int nu;
-} step_args;
-
 static XLA_FFI_Error* status_error(XLA_FFI_CallFrame* f, ucStatus st)
 {
   if (st == UC_ERR_INTERRUPTED)
@@ -270,33 +301,32 @@ static XLA_FFI_Error* status_error(XLA_FFI_CallFrame* f, ucStatus st)
  * status and a NaN row (the step) or zero rows (the VJP) */
 static XLA_FFI_Error* diff_call(XLA_FFI_CallFrame* f, int vjp)
 {
-  XLA_FFI_Error* err;
-  if (prologue(f, vjp ? 4 : 3, vjp == 2 ? 3 : 2, &err)) return err;
+#define DIFF_SHAPES "unicycle: expected float64 s (..., 12), u (..., nu), params (..., 37) and g " \
+                    "(..., 12) with the same envs"
+  static const signature sigs[3] = {
+      {3, 2, {F64(UC_NS), F64(NU), F64(UC_NPARAM), F64(UC_NS), S32(ONE)}, DIFF_SHAPES},
+      {4, 2, {F64(UC_NS), F64(NU), F64(UC_NPARAM), F64(UC_NS), F64(UC_NS), F64(NU)}, DIFF_SHAPES},
+      {4, 3, {F64(UC_NS), F64(NU), F64(UC_NPARAM), F64(UC_NS), F64(UC_NS), F64(NU),
+              F64(UC_NPARAM)}, DIFF_SHAPES}};
+  call c = {0};
+  if (prologue(f, &sigs[vjp], &c)) return c.err;
   int act, substeps, threads;
   double dt;
   if (attr_int(f, "actuation", &act) || attr_int(f, "substeps", &substeps) ||
       attr_int(f, "threads", &threads) || attr_double(f, "dt", &dt) ||
       !uc_actuation_size((ucActuation)act))
     return wrong_shapes(f, "unicycle: expected the attributes actuation, dt, substeps, threads");
-  const int nu = uc_actuation_size((ucActuation)act);
-  const int64_t n = envs_of(f, UC_NS);
-  const char* shapes = "unicycle: expected float64 s (..., 12), u (..., nu), params (..., 37)"
-                       " and g (..., 12) with the same envs";
-  if (n < 0) return wrong_shapes(f, shapes);
-  step_args a = {rows(f->args.args[0], n, UC_NS, XLA_FFI_DataType_F64),
-                 rows(f->args.args[1], n, nu, XLA_FFI_DataType_F64),
-                 vjp ? rows(f->args.args[3], n, UC_NS, XLA_FFI_DataType_F64) : NULL,
-                 rows(f->rets.rets[0], n, UC_NS, XLA_FFI_DataType_F64),
-                 vjp ? rows(f->rets.rets[1], n, nu, XLA_FFI_DataType_F64) : NULL,
-                 vjp == 2 ? rows(f->rets.rets[2], n, UC_NPARAM, XLA_FFI_DataType_F64) : NULL,
-                 vjp ? NULL : rows(f->rets.rets[1], n, 0, XLA_FFI_DataType_S32), nu};
-  const ucParams* p = rows(f->args.args[2], n, UC_NPARAM, XLA_FFI_DataType_F64);
-  if (!a.s || !a.u || !p || !a.out || (vjp ? !a.g || !a.gu : !a.status) || (vjp == 2 && !a.gp))
-    return wrong_shapes(f, shapes);
+  const int nu = c.nu = uc_actuation_size((ucActuation)act);
+  if (operands(f, &sigs[vjp], &c)) return c.err;
+  const int64_t n = c.n;
+  const double *s = c.o[0], *u = c.o[1], *g = vjp ? c.o[3] : NULL;
+  const ucParams* p = c.o[2];
+  double *out = c.o[vjp ? 4 : 3], *gu = vjp ? c.o[5] : NULL, *gp = vjp == 2 ? c.o[6] : NULL;
+  int32_t* status = vjp ? NULL : c.o[4];
   if (n == 0) return NULL;
   int32_t* vjp_status = vjp ? malloc(sizeof(int32_t) * (size_t)n) : NULL;
   if (vjp && !vjp_status) return status_error(f, UC_ERR_MEMORY);
-  if (vjp) a.status = vjp_status;
+  if (vjp) status = vjp_status;
   pthread_mutex_lock(&ffi_lock);
   watch_sigint();
   unsigned long mark = sigint_mark();
@@ -310,8 +340,8 @@ static XLA_FFI_Error* diff_call(XLA_FFI_CallFrame* f, int vjp)
     ucInterrupt in = {sigint_since, &mark};
     w->b.interrupt = &in;
     if (st == UC_OK)
-      st = vjp ? uc_batch_step_diff_vjp_params(&w->b, a.s, a.u, a.g, a.out, a.gu, a.gp, a.status)
-               : uc_batch_step_diff(&w->b, a.s, a.u, a.out, a.status);
+      st = vjp ? uc_batch_step_diff_vjp_params(&w->b, s, u, g, out, gu, gp, status)
+               : uc_batch_step_diff(&w->b, s, u, out, status);
     w->b.interrupt = NULL;
     if (st == UC_ERR_INTERRUPTED) atomic_store(&stopped_for, atomic_load(&sigints));
   }
@@ -320,29 +350,14 @@ static XLA_FFI_Error* diff_call(XLA_FFI_CallFrame* f, int vjp)
   for (int64_t i = 0; st == UC_OK && i < n; i++) {
     int32_t ps = w->param_status[i];
     if (ps == UC_OK) continue;
-    if (!vjp) a.status[i] = ps;
-    for (int k = 0; k < UC_NS; k++) a.out[i * UC_NS + k] = vjp ? 0.0 : NAN;
-    for (int k = 0; vjp && k < nu; k++) a.gu[i * nu + k] = 0.0;
-    for (int k = 0; a.gp && k < UC_NPARAM; k++) a.gp[i * UC_NPARAM + k] = 0.0;
+    if (!vjp) status[i] = ps;
+    for (int k = 0; k < UC_NS; k++) out[i * UC_NS + k] = vjp ? 0.0 : NAN;
+    for (int k = 0; vjp && k < nu; k++) gu[i * nu + k] = 0.0;
+    for (int k = 0; gp && k < UC_NPARAM; k++) gp[i * UC_NPARAM + k] = 0.0;
   }
   pthread_mutex_unlock(&ffi_lock);
   free(vjp_status);
   return st == UC_OK ? NULL : status_error(f, st);
-}
-
-static XLA_FFI_Error* step_handler(XLA_FFI_CallFrame* f)
-{
-  return diff_call(f, 0);
-}
-
-static XLA_FFI_Error* vjp_handler(XLA_FFI_CallFrame* f)
-{
-  return diff_call(f, 1);
-}
-
-static XLA_FFI_Error* vjp_params_handler(XLA_FFI_CallFrame* f)
-{
-  return diff_call(f, 2);
 }
 
 /* ---- the task ---- */
@@ -356,20 +371,18 @@ static int task_of(const XLA_FFI_CallFrame* f, int nu, ucTask* t)
   return uc_task_from_vector(t, a->data, nu) == UC_OK ? 0 : -1;
 }
 
-/* the opening of a task call: the frame checked, the envs n (of its first operand, of
- * UC_NS columns, or of nu when it is the actions), the torques nu (the last dimension of
- * operand nu_arg) and the task; 1 with *err when the call is not to run */
-static int task_call(XLA_FFI_CallFrame* f, int nargs, int nrets, int nu_arg, int64_t* n,
-                     int* nu, ucTask* t, XLA_FFI_Error** err)
+/* the opening of a task call: the frame checked, the torques c->nu (the last dimension of
+ * operand nu_arg), the task and the operands (NOBS the task's); 1 with c->err when the
+ * call is not to run */
+static int task_call(XLA_FFI_CallFrame* f, const signature* sig, int nu_arg, ucTask* t, call* c)
 {
-  if (prologue(f, nargs, nrets, err)) return 1;
-  const XLA_FFI_Buffer* ub = f->args.args[nu_arg];
-  *nu = ub->rank >= 1 ? (int)ub->dims[ub->rank - 1] : 0;
-  *n = envs_of(f, nu_arg ? UC_NS : *nu);
-  if (*n >= 0 && !task_of(f, *nu, t)) return 0;
-  *err = wrong_shapes(f, "unicycle: expected operands (..., k) of the same envs and the task "
-                         "attribute");
-  return 1;
+  if (prologue(f, sig, c)) return 1;
+  c->nu = last_dim(f->args.args[nu_arg]);
+  if (task_of(f, c->nu, t))
+    return c->err = wrong_shapes(f, "unicycle: expected operands (..., k) of the same envs and "
+                                    "the task attribute"), 1;
+  c->nobs = t->nobs;
+  return operands(f, sig, c);
 }
 
 /* (s, u, command, params, status) -> (obs float32, reward, fallen int32): uc_task_states;
@@ -377,53 +390,37 @@ static int task_call(XLA_FFI_CallFrame* f, int nargs, int nrets, int nu_arg, int
  * uc_task_states_vjp */
 static XLA_FFI_Error* task_states_call(XLA_FFI_CallFrame* f, int vjp)
 {
-  XLA_FFI_Error* err;
-  int64_t n;
-  int nu;
+  static const signature sigs[2] = {
+      {5, 3, {F64(UC_NS), F64(NU), F64(UC_TASK_NCMD), F64(UC_NPARAM), S32(ONE), F32(NOBS),
+              F64(ONE), S32(ONE)},
+       "unicycle: expected s (..., 12), u (..., nu), command (..., 2), params (..., 37), "
+       "status (...) with the same envs"},
+      {6, 2, {F64(UC_NS), F64(NU), F64(UC_TASK_NCMD), F64(UC_NPARAM), F32(NOBS), F64(ONE),
+              F64(UC_NS), F64(NU)},
+       "unicycle: expected s (..., 12), u (..., nu), command (..., 2), params (..., 37), "
+       "g_obs (..., nobs), g_reward (...)"}};
+  call c = {0};
   ucTask t;
-  if (task_call(f, vjp ? 6 : 5, vjp ? 2 : 3, 1, &n, &nu, &t, &err)) return err;
-  void **in = f->args.args, **out = f->rets.rets;
-  const XLA_FFI_DataType F64 = XLA_FFI_DataType_F64, F32 = XLA_FFI_DataType_F32;
-  const double* s = rows(in[0], n, UC_NS, F64);
-  const double* u = rows(in[1], n, nu, F64);
-  const double* c = rows(in[2], n, UC_TASK_NCMD, F64);
-  const double* p = rows(in[3], n, UC_NPARAM, F64);
-  int ok = s && u && c && p;
-  if (vjp) {
-    const float* go = rows(in[4], n, t.nobs, F32);
-    const double* gr = rows(in[5], n, 0, F64);
-    double *gs = rows(out[0], n, UC_NS, F64), *gu = rows(out[1], n, nu, F64);
-    if (ok && go && gr && gs && gu)
-      return uc_task_states_vjp(&t, (size_t)n, s, u, nu, c, p, go, gr, gs, gu), NULL;
-    return wrong_shapes(f, "unicycle: expected s (..., 12), u (..., nu), command (..., 2), "
-                           "params (..., 37), g_obs (..., nobs), g_reward (...)");
-  }
-  const int32_t* st = rows(in[4], n, 0, XLA_FFI_DataType_S32);
-  float* obs = rows(out[0], n, t.nobs, F32);
-  double* r = rows(out[1], n, 0, F64);
-  int32_t* fallen = rows(out[2], n, 0, XLA_FFI_DataType_S32);
-  if (ok && st && obs && r && fallen)
-    return uc_task_states(&t, (size_t)n, s, u, nu, c, p, st, obs, r, fallen), NULL;
-  return wrong_shapes(f, "unicycle: expected s (..., 12), u (..., nu), command (..., 2), "
-                         "params (..., 37), status (...) with the same envs");
+  if (task_call(f, &sigs[vjp], 1, &t, &c)) return c.err;
+  void** o = c.o;
+  const size_t n = (size_t)c.n;
+  if (vjp) uc_task_states_vjp(&t, n, o[0], o[1], c.nu, o[2], o[3], o[4], o[5], o[6], o[7]);
+  else uc_task_states(&t, n, o[0], o[1], c.nu, o[2], o[3], o[4], o[5], o[6], o[7]);
+  return NULL;
 }
 
 /* action (..., nu) -> torques (..., nu): uc_task_torques_n (NaN rows for actions that are
  * not finite); with vjp, (action, gu) -> ga: uc_task_torques_vjp_n */
 static XLA_FFI_Error* torques_call(XLA_FFI_CallFrame* f, int vjp)
 {
-  XLA_FFI_Error* err;
-  int64_t n;
-  int nu;
+#define TORQUE_SHAPES "unicycle: expected float64 actions (and cotangents) (..., nu)"
+  static const signature sigs[2] = {{1, 1, {F64(NU), F64(NU)}, TORQUE_SHAPES},
+                                    {2, 1, {F64(NU), F64(NU), F64(NU)}, TORQUE_SHAPES}};
+  call c = {0};
   ucTask t;
-  if (task_call(f, vjp ? 2 : 1, 1, 0, &n, &nu, &t, &err)) return err;
-  const double* a = rows(f->args.args[0], n, nu, XLA_FFI_DataType_F64);
-  const double* gu = vjp ? rows(f->args.args[1], n, nu, XLA_FFI_DataType_F64) : NULL;
-  double* out = rows(f->rets.rets[0], n, nu, XLA_FFI_DataType_F64);
-  if (!a || !out || (vjp && !gu))
-    return wrong_shapes(f, "unicycle: expected float64 actions (and cotangents) (..., nu)");
-  if (vjp) uc_task_torques_vjp_n(&t, (size_t)n, nu, a, gu, out);
-  else uc_task_torques_n(&t, (size_t)n, nu, a, out);
+  if (task_call(f, &sigs[vjp], 0, &t, &c)) return c.err;
+  if (vjp) uc_task_torques_vjp_n(&t, (size_t)c.n, c.nu, c.o[0], c.o[1], c.o[2]);
+  else uc_task_torques_n(&t, (size_t)c.n, c.nu, c.o[0], c.o[1]);
   return NULL;
 }
 
@@ -446,60 +443,45 @@ static int path_task_of(const XLA_FFI_CallFrame* f, int nu, ucTask* t)
 /* (s, params, uniforms, bits uint32) -> (obs float32, command, path): a reset's draws */
 static XLA_FFI_Error* path_start_handler(XLA_FFI_CallFrame* f)
 {
-  XLA_FFI_Error* err;
-  if (prologue(f, 4, 3, &err)) return err;
+  static const signature sig = {
+      4, 3, {F64(UC_NS), F64(UC_NPARAM), F64(UC_TASK_PATH_DRAWS), U32(UC_TASK_PATH_BITS),
+             F32(UC_TASK_NOBS_PATH), F64(UC_TASK_NCMD), F64(UC_TASK_PATH_STATE)},
+      "unicycle: expected s (..., 12), params (..., 37), uniforms (..., 5), bits uint32 "
+      "(..., 2) and the task and path attributes"};
+  call c = {0};
   ucTask t;
-  const int64_t n = envs_of(f, UC_NS);
-  void **in = f->args.args, **out = f->rets.rets;
-  const XLA_FFI_DataType F64 = XLA_FFI_DataType_F64;
-  const double* s = n >= 0 ? rows(in[0], n, UC_NS, F64) : NULL;
-  const double* p = rows(in[1], n, UC_NPARAM, F64);
-  const double* uni = rows(in[2], n, UC_TASK_PATH_DRAWS, F64);
-  const uint32_t* bits = rows(in[3], n, UC_TASK_PATH_BITS, XLA_FFI_DataType_U32);
-  float* obs = rows(out[0], n, UC_TASK_NOBS_PATH, XLA_FFI_DataType_F32);
-  double *c = rows(out[1], n, UC_TASK_NCMD, F64), *q = rows(out[2], n, UC_TASK_PATH_STATE, F64);
-  if (!s || !p || !uni || !bits || !obs || !c || !q || path_task_of(f, 1, &t))
-    return wrong_shapes(f, "unicycle: expected s (..., 12), params (..., 37), uniforms (..., 5),"
-                           " bits uint32 (..., 2) and the task and path attributes");
-  ucStatus st = uc_task_path_start(&t, (size_t)n, s, p, uni, bits, obs, c, q);
+  if (prologue(f, &sig, &c) || operands(f, &sig, &c)) return c.err;
+  if (path_task_of(f, 1, &t)) return wrong_shapes(f, sig.shapes);
+  void** o = c.o;
+  ucStatus st = uc_task_path_start(&t, (size_t)c.n, o[0], o[1], o[2], o[3], o[4], o[5], o[6]);
   return st == UC_OK ? NULL : status_error(f, st);
 }
 
 /* (s, u, command, params, status, path) -> (obs, reward, fallen, command', path'):
  * uc_task_path_states; with vjp, (s, u, command, params, path, g_obs, g_reward, g_command,
  * g_path) -> (gs, gu, gc): uc_task_path_states_vjp */
-static XLA_FFI_Error* path_states_call(XLA_FFI_CallFrame* f, int vjp)
+static XLA_FFI_Error* path_call(XLA_FFI_CallFrame* f, int vjp)
 {
-  XLA_FFI_Error* err;
-  if (prologue(f, vjp ? 9 : 6, vjp ? 3 : 5, &err)) return err;
-  void **in = f->args.args, **out = f->rets.rets;
-  const XLA_FFI_Buffer* ub = in[1];
-  const int nu = ub->rank >= 1 ? (int)ub->dims[ub->rank - 1] : 0;
-  const int64_t n = envs_of(f, UC_NS);
+#define PATH_SHAPES "unicycle: expected s (..., 12), u (..., nu), command (..., 2), params " \
+                    "(..., 37), status (...) or the cotangents, path (..., 6) with the same " \
+                    "envs, and the task and path attributes"
+  static const signature sigs[2] = {
+      {6, 5, {F64(UC_NS), F64(NU), F64(UC_TASK_NCMD), F64(UC_NPARAM), S32(ONE),
+              F64(UC_TASK_PATH_STATE), F32(NOBS), F64(ONE), S32(ONE), F64(UC_TASK_NCMD),
+              F64(UC_TASK_PATH_STATE)}, PATH_SHAPES},
+      {9, 3, {F64(UC_NS), F64(NU), F64(UC_TASK_NCMD), F64(UC_NPARAM), F64(UC_TASK_PATH_STATE),
+              F32(NOBS), F64(ONE), F64(UC_TASK_NCMD), F64(UC_TASK_PATH_STATE), F64(UC_NS),
+              F64(NU), F64(UC_TASK_NCMD)}, PATH_SHAPES}};
+  call c = {0};
   ucTask t;
-  const XLA_FFI_DataType F64 = XLA_FFI_DataType_F64, F32 = XLA_FFI_DataType_F32;
-  const char* shapes = "unicycle: expected s (..., 12), u (..., nu), command (..., 2), params "
-                       "(..., 37), status (...) or the cotangents, path (..., 6) with the same "
-                       "envs, and the task and path attributes";
-  if (n < 0 || path_task_of(f, nu, &t)) return wrong_shapes(f, shapes);
-  const double* s = rows(in[0], n, UC_NS, F64);
-  const double* u = rows(in[1], n, nu, F64);
-  const double* c = rows(in[2], n, UC_TASK_NCMD, F64);
-  const double* p = rows(in[3], n, UC_NPARAM, F64);
-  const double* q = rows(in[vjp ? 4 : 5], n, UC_TASK_PATH_STATE, F64);
-  const int32_t* st = vjp ? NULL : rows(in[4], n, 0, XLA_FFI_DataType_S32);
-  const float* go = vjp ? rows(in[5], n, t.nobs, F32) : NULL;
-  const double* gr = vjp ? rows(in[6], n, 0, F64) : NULL;
-  const double* gc = vjp ? rows(in[7], n, UC_TASK_NCMD, F64) : NULL;
-  const double* gq = vjp ? rows(in[8], n, UC_TASK_PATH_STATE, F64) : NULL;
-  if (!s || !u || !c || !p || !q || (vjp ? !go || !gr || !gc || !gq : !st))
-    return wrong_shapes(f, shapes);
-  void* r0 = rows(out[0], n, vjp ? UC_NS : t.nobs, vjp ? F64 : F32);
-  double* r1 = rows(out[1], n, vjp ? nu : 0, F64);
-  void* r2 = rows(out[2], n, vjp ? UC_TASK_NCMD : 0, vjp ? F64 : XLA_FFI_DataType_S32);
-  double* r3 = vjp ? NULL : rows(out[3], n, UC_TASK_NCMD, F64);
-  double* r4 = vjp ? NULL : rows(out[4], n, UC_TASK_PATH_STATE, F64);
-  if (!r0 || !r1 || !r2 || (!vjp && (!r3 || !r4))) return wrong_shapes(f, shapes);
+  if (prologue(f, &sigs[vjp], &c)) return c.err;
+  c.nu = last_dim(f->args.args[1]);
+  if (path_task_of(f, c.nu, &t)) return wrong_shapes(f, sigs[vjp].shapes);
+  c.nobs = t.nobs;
+  if (operands(f, &sigs[vjp], &c)) return c.err;
+  const int64_t n = c.n;
+  void** o = c.o;
+  const double* q = o[vjp ? 4 : 5];
   if (n == 0) return NULL;
   const ucPath** paths = malloc(sizeof *paths * (size_t)n);
   double* kmax = malloc(sizeof *kmax * (size_t)n);
@@ -511,10 +493,11 @@ static XLA_FFI_Error* path_states_call(XLA_FFI_CallFrame* f, int vjp)
   if (status == UC_OK)
     status = uc_path_cache_paths(&path_cache, (size_t)n, q, paths, kmax, own, at, &bad);
   if (status == UC_OK && vjp)
-    uc_task_path_states_vjp(&t, (size_t)n, paths, kmax, s, u, nu, c, p, q, go, gr, gc, gq, r0,
-                            r1, r2);
+    uc_task_path_states_vjp(&t, (size_t)n, paths, kmax, o[0], o[1], c.nu, o[2], o[3], q, o[5],
+                            o[6], o[7], o[8], o[9], o[10], o[11]);
   else if (status == UC_OK)
-    uc_task_path_states(&t, (size_t)n, paths, kmax, s, u, nu, c, p, st, q, r0, r1, r2, r3, r4);
+    uc_task_path_states(&t, (size_t)n, paths, kmax, o[0], o[1], c.nu, o[2], o[3], o[4], q, o[6],
+                        o[7], o[8], o[9], o[10]);
   pthread_mutex_unlock(&path_lock);
   free(paths), free(kmax), free(own), free(at); /* own's circles and eights own nothing */
   if (status == UC_ERR_ARGUMENT)
@@ -524,30 +507,22 @@ static XLA_FFI_Error* path_states_call(XLA_FFI_CallFrame* f, int vjp)
   return status == UC_OK ? NULL : status_error(f, status);
 }
 
-static XLA_FFI_Error* path_task_handler(XLA_FFI_CallFrame* f) { return path_states_call(f, 0); }
-static XLA_FFI_Error* path_task_vjp_handler(XLA_FFI_CallFrame* f)
-{
-  return path_states_call(f, 1);
-}
-
 /* ---- RideCommands' schedule ---- */
 
 /* (first (..., 2), draws (..., UC_TASK_SCHEDULE_DRAWS)) -> schedule (..., UC_TASK_SCHEDULE):
  * uc_task_schedules_of with the attribute "schedule", the UC_TASK_SCHEDULE_OPTIONS numbers */
 static XLA_FFI_Error* schedule_handler(XLA_FFI_CallFrame* f)
 {
-  XLA_FFI_Error* err;
-  if (prologue(f, 2, 1, &err)) return err;
-  const XLA_FFI_Array* o = attr(f, "schedule", XLA_FFI_AttrType_ARRAY);
-  const int64_t n = envs_of(f, UC_TASK_NCMD);
-  const XLA_FFI_DataType F64 = XLA_FFI_DataType_F64;
-  const double* first = rows(f->args.args[0], n, UC_TASK_NCMD, F64);
-  const double* u = rows(f->args.args[1], n, UC_TASK_SCHEDULE_DRAWS, F64);
-  double* s = rows(f->rets.rets[0], n, UC_TASK_SCHEDULE, F64);
-  if (n < 0 || !first || !u || !s || !o || o->dtype != F64 || o->size != UC_TASK_SCHEDULE_OPTIONS)
-    return wrong_shapes(f, "unicycle: expected float64 first commands (..., 2), draws (..., 145) "
-                           "and the schedule attribute");
-  if (uc_task_schedules_of(o->data, (size_t)n, first, u, s) != UC_OK)
+  static const signature sig = {
+      2, 1, {F64(UC_TASK_NCMD), F64(UC_TASK_SCHEDULE_DRAWS), F64(UC_TASK_SCHEDULE)},
+      "unicycle: expected float64 first commands (..., 2), draws (..., 145) and the schedule "
+      "attribute"};
+  call c = {0};
+  if (prologue(f, &sig, &c) || operands(f, &sig, &c)) return c.err;
+  const XLA_FFI_Array* a = attr(f, "schedule", XLA_FFI_AttrType_ARRAY);
+  if (!a || a->dtype != XLA_FFI_DataType_F64 || a->size != UC_TASK_SCHEDULE_OPTIONS)
+    return wrong_shapes(f, sig.shapes);
+  if (uc_task_schedules_of(a->data, (size_t)c.n, c.o[0], c.o[1], c.o[2]) != UC_OK)
     return wrong_shapes(f, "unicycle: the schedule attribute's options are out of range");
   return NULL;
 }
@@ -555,24 +530,24 @@ static XLA_FFI_Error* schedule_handler(XLA_FFI_CallFrame* f)
 /* (schedule (..., UC_TASK_SCHEDULE), time (...)) -> command (..., 2): uc_task_commands_at */
 static XLA_FFI_Error* command_handler(XLA_FFI_CallFrame* f)
 {
-  XLA_FFI_Error* err;
-  if (prologue(f, 2, 1, &err)) return err;
-  const int64_t n = envs_of(f, UC_TASK_SCHEDULE);
-  const XLA_FFI_DataType F64 = XLA_FFI_DataType_F64;
-  const double* s = rows(f->args.args[0], n, UC_TASK_SCHEDULE, F64);
-  const double* t = rows(f->args.args[1], n, 0, F64);
-  double* c = rows(f->rets.rets[0], n, UC_TASK_NCMD, F64);
-  if (n < 0 || !s || !t || !c)
-    return wrong_shapes(f, "unicycle: expected float64 schedules (..., 120) and times (...)");
-  uc_task_commands_at((size_t)n, s, t, c);
+  static const signature sig = {2, 1, {F64(UC_TASK_SCHEDULE), F64(ONE), F64(UC_TASK_NCMD)},
+                                "unicycle: expected float64 schedules (..., 120) and times (...)"};
+  call c = {0};
+  if (prologue(f, &sig, &c) || operands(f, &sig, &c)) return c.err;
+  uc_task_commands_at((size_t)c.n, c.o[0], c.o[1], c.o[2]);
   return NULL;
 }
 
 /* the handlers XLA calls: a plain function of the frame each */
+static XLA_FFI_Error* step_handler(XLA_FFI_CallFrame* f) { return diff_call(f, 0); }
+static XLA_FFI_Error* vjp_handler(XLA_FFI_CallFrame* f) { return diff_call(f, 1); }
+static XLA_FFI_Error* vjp_params_handler(XLA_FFI_CallFrame* f) { return diff_call(f, 2); }
 static XLA_FFI_Error* task_handler(XLA_FFI_CallFrame* f) { return task_states_call(f, 0); }
 static XLA_FFI_Error* task_vjp_handler(XLA_FFI_CallFrame* f) { return task_states_call(f, 1); }
 static XLA_FFI_Error* torques_handler(XLA_FFI_CallFrame* f) { return torques_call(f, 0); }
 static XLA_FFI_Error* torques_vjp_handler(XLA_FFI_CallFrame* f) { return torques_call(f, 1); }
+static XLA_FFI_Error* path_task_handler(XLA_FFI_CallFrame* f) { return path_call(f, 0); }
+static XLA_FFI_Error* path_task_vjp_handler(XLA_FFI_CallFrame* f) { return path_call(f, 1); }
 
 PyObject* ucp_jax_handlers(PyObject* self, PyObject* args)
 {
