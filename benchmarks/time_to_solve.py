@@ -4,6 +4,7 @@ engine's own units.
 
     python -m benchmarks.time_to_solve [--seeds 0 1 2] [--snapshot-every 25]
                                        [--out runs/time-to-solve] [--json PATH]
+                                       [--train-args '--late-from 300']
 
 First the engine: `Batch(4096, threads=2).step`'s env-steps per second (medians of rounds of
 10 steps), and from it the budget, the time this machine's engine takes for 2.5e8
@@ -98,6 +99,9 @@ def main(argv=None):
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--out", default="runs/time-to-solve")
     ap.add_argument("--json", default=None, help="write the results here")
+    ap.add_argument("--train-args", default="", metavar="ARGS",
+                    help="flags after the command's, which override them (e.g. "
+                         "'--late-from 300')")
     a = ap.parse_args(argv)
     from .__main__ import machine
 
@@ -112,7 +116,7 @@ def main(argv=None):
         out = os.path.join(a.out, f"seed{seed}")
         cmd = [sys.executable, "-m", "unicycle.learn", "train", *COMMAND, "--seed", str(seed),
                "--eval-every", "600", "--snapshot-every", str(a.snapshot_every),
-               "--no-progress", "--out", out]
+               "--no-progress", "--out", out, *a.train_args.split()]
         load = os.getloadavg()[0]
         t = time.perf_counter()
         subprocess.run(cmd, check=True)
@@ -149,7 +153,8 @@ def main(argv=None):
     if a.json:
         with open(a.json, "w") as f:
             json.dump({"machine": info, "engine_env_steps_per_s": rate,
-                       "budget_seconds": budget, "targets": TARGETS, "command": COMMAND,
+                       "budget_seconds": budget, "targets": TARGETS,
+                       "command": COMMAND + a.train_args.split(),
                        "snapshot_every": a.snapshot_every, "runs": runs}, f, indent=1)
 
 
