@@ -19,6 +19,9 @@ CC=${CC:-gcc}
 OUT=$ROOT/build/asan
 SRC=$OUT/src
 
+# each phase's wall and CPU seconds (its processes' user + sys) at its end: where the run's time goes
+TIMEFORMAT="sanitize: %0R s wall, %0U s user + %0S s sys: %P%% of one core"
+
 rm -rf "$SRC"
 mkdir -p "$SRC"
 # tracked and new files, not build products
@@ -29,7 +32,7 @@ export ASAN_OPTIONS=detect_leaks=0:abort_on_error=1:strict_string_checks=1:detec
 export UBSAN_OPTIONS=halt_on_error=1:print_stacktrace=1
 
 echo "== sanitized extension"
-(cd "$SRC" && CC="$CC" UNICYCLE_SANITIZE=1 UNICYCLE_STRICT=1 CFLAGS="-fno-sanitize-recover=all" \
+time (cd "$SRC" && CC="$CC" UNICYCLE_SANITIZE=1 UNICYCLE_STRICT=1 CFLAGS="-fno-sanitize-recover=all" \
   "$PYTHON" setup.py -q build_clib build_ext --inplace >"$OUT/build.log" 2>&1) \
   || { cat "$OUT/build.log"; exit 1; }
 EXT=$(ls "$SRC"/unicycle/_core*.so)
@@ -39,11 +42,11 @@ echo "== C tests under ASan+UBSan (leak checking on)"
 # linked against the sanitized core the extension was just built with (setup.py's flags and
 # -fsanitize=address,undefined): the same objects, compiled once
 LIB=$(ls "$SRC"/build/temp*/libunicycle_core.a)
-"$CC" -std=c11 -O1 -ffp-contract=off $SAN -Wall -Wextra -pedantic -Werror -I"$SRC/csrc" \
+time "$CC" -std=c11 -O1 -ffp-contract=off $SAN -Wall -Wextra -pedantic -Werror -I"$SRC/csrc" \
   -I/usr/include/suitesparse -o "$OUT/test_core" "$SRC"/tests/c/test_*.c "$LIB" \
   -lklu -lldl -lamd -lcolamd -lbtf -lsuitesparseconfig -lpthread -lm
 nm "$LIB" | grep __asan_report >/dev/null || { echo "sanitize: $LIB is not instrumented"; exit 1; }
-ASAN_OPTIONS=detect_leaks=1:abort_on_error=1:allocator_may_return_null=1 "$OUT/test_core"
+time ASAN_OPTIONS=detect_leaks=1:abort_on_error=1:allocator_may_return_null=1 "$OUT/test_core"
 
 echo "== pytest against the sanitized extension"
 # libstdc++ preloaded too: ASan's __cxa_throw interceptor needs it resolved at start-up,
@@ -74,5 +77,5 @@ if [ $# -eq 0 ]; then
   for t in $PY_ONLY; do set -- "$@" --ignore="tests/$t.py"; done
 fi
 start=$(date +%s)
-LD_PRELOAD="$ASAN_LIB" PYTHONMALLOC=malloc "$PYTHON" -m pytest "$@"
+time LD_PRELOAD="$ASAN_LIB" PYTHONMALLOC=malloc "$PYTHON" -m pytest "$@"
 echo "sanitize: pytest under ASan+UBSan took $(( $(date +%s) - start )) s, no reports"
