@@ -125,8 +125,11 @@ class build_clib_always(build_clib):
 
     def build_libraries(self, libraries):
         for name, info in libraries:
-            # the largest first, so that the two cores end together
-            sources = sorted(info["sources"], key=os.path.getsize, reverse=True)
+            # the largest first, so that the two cores end together; a lane file is a few
+            # lines that include lanes/*.inl (and their generated headers) and is the longest
+            # compile of all: those first, or the last core compiles them alone at the end
+            sources = sorted(info["sources"], reverse=True,
+                             key=lambda f: (f in info["source_cflags"], os.path.getsize(f)))
             objects = self.compiler.object_filenames(sources, output_dir=self.build_temp)
             for d in {os.path.dirname(o) for o in objects}:
                 os.makedirs(d, exist_ok=True)
