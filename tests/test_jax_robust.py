@@ -11,7 +11,7 @@ import subprocess
 import sys
 
 import pytest
-from conftest import ROOT
+from conftest import ROOT, computed_once
 
 pytestmark = pytest.mark.skipif(
     any(importlib.util.find_spec(m) is None for m in ("jax", "optax", "torch")),
@@ -210,8 +210,11 @@ def _run(script, timeout=300):
 
 
 @pytest.fixture(scope="module")
-def wrapper():
-    return _run(WRAPPER)
+def wrapper(tmp_path_factory, worker_id):
+    # half a minute of XLA compiles: once per session, not once per xdist worker (worksteal
+    # hands the module's tail to the other worker while this one builds the fixture)
+    return computed_once(tmp_path_factory, worker_id, "jax_robust_wrapper",
+                         lambda: _run(WRAPPER))
 
 
 def test_zero_action_is_zero_torque_and_all_off_is_the_env(wrapper):

@@ -11,7 +11,7 @@ import sys
 
 import numpy as np
 import pytest
-from conftest import ROOT
+from conftest import ROOT, computed_once
 
 # found, not imported: this process stays free of JAX's threads
 pytestmark = pytest.mark.skipif(importlib.util.find_spec("jax") is None, reason="needs jax")
@@ -143,12 +143,17 @@ print(json.dumps(out))
 """
 
 
-@pytest.fixture(scope="module")
-def jax_runs():
+def _jax_runs():
     res = subprocess.run([sys.executable, "-c", SCRIPT], capture_output=True, text=True,
                          cwd=ROOT)
     assert res.returncode == 0, res.stderr[-3000:]
     return json.loads(res.stdout.strip().splitlines()[-1])
+
+
+@pytest.fixture(scope="module")
+def jax_runs(tmp_path_factory, worker_id):
+    # XLA's compiles: once per session, not once per xdist worker
+    return computed_once(tmp_path_factory, worker_id, "jax_step_runs", _jax_runs)
 
 
 def test_import_unicycle_does_not_import_jax_and_missing_jax_names_the_extra():
