@@ -69,12 +69,14 @@ if os.environ.get("UNICYCLE_NATIVE"):
 # own types, which a misaligned vector access would fault on anyway; the rest of the core
 # keeps it. (-O1 for them, ASan's usual level, cut lanes_avx2.c's compile from 197 s to 58 s
 # on a loaded machine, but CI's whole sanitized build gained only 40 s, and its pytest, which
-# runs the kernels, took 543 s against 178 s before, new JAX tests included: -O3 stays)
+# runs the kernels, took 543 s against 178 s before, new JAX tests included.) -O2: the same
+# sanitizer checks at half -O3's compile (lanes_avx2.c: 113 s -> 52 s of CPU on a loaded
+# machine, -O1 35 s), the kernels still inlined (-O2's small-function inlining)
 lane_cflags = []
 if os.environ.get("UNICYCLE_SANITIZE"):
     common += ["-fsanitize=address,undefined", "-fno-omit-frame-pointer", "-g"]
     link += ["-fsanitize=address,undefined"]
-    lane_cflags = ["-fno-sanitize=alignment"]
+    lane_cflags = ["-fno-sanitize=alignment", "-O2"]
 
 # The lane sources of an instruction set (csrc/*_avx2.c, *_avx512.c on x86-64, *_neon.c on
 # aarch64) are compiled only for a target that has it; lanes.c dispatches among those of its
