@@ -66,7 +66,16 @@ LD_PRELOAD="$ASAN_LIB" PYTHONMALLOC=malloc "$PYTHON" -c \
 # time, and ASan slows Python's own allocations most. Also left out: the faces' interrupt
 # latencies (torch, jax, Batch.step_vjp on 8192 x 200 substeps), whose C stop paths are
 # test_interrupt.py's and the C tests' interrupt tests, run here; and the functional env's
-# docs example (test_docs' kind), 3 of the run's 10 slowest minutes under ASan
+# docs example (test_docs' kind), 3 of the run's 10 slowest minutes under ASan. And
+# test_jacobians' comparisons with the complex-step reference (its module fixture builds the
+# sympy derivation's equations, 155 s of a loaded run here, then NumPy's complex steps):
+# their C calls, Model.step_jacobians and acceleration_jacobians, stay in through the same
+# file's other tests (central differences, the end state bit for bit, the step limit, the
+# refusals), the other actuations (PATTERN 1, all six torques) through Batch.step_jacobians
+# in test_vjp and the ISA runs (the same C step Jacobian), and the Jacobians against
+# differences through the C tests above
+REFERENCE_TESTS="test_step_jacobians_match_complex_step test_patterns_and_substeps_match_complex_step
+  test_acceleration_jacobians_match_complex_step"
 PY_ONLY="test_generated test_docs test_examples test_jupyter test_reproduce test_view test_cli
   test_lint test_env_video test_env_clients test_env_sb3 test_rl_zoo test_ride_policy
   test_reference_selfcheck test_jax_brax test_jax_shac test_learn_cli test_view_notebook
@@ -75,6 +84,7 @@ if [ $# -eq 0 ]; then
   set -- tests -q -n "${PYTEST_JOBS:-2}" --dist worksteal -m "not packaging and not slow and not training" \
     -p no:cacheprovider --deselect tests/test_jax_env.py::test_the_docs_example_runs
   for t in $PY_ONLY; do set -- "$@" --ignore="tests/$t.py"; done
+  for t in $REFERENCE_TESTS; do set -- "$@" --deselect "tests/test_jacobians.py::$t"; done
 fi
 start=$(date +%s)
 time LD_PRELOAD="$ASAN_LIB" PYTHONMALLOC=malloc "$PYTHON" -m pytest "$@"
