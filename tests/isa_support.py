@@ -20,3 +20,12 @@ def run_per_isa(script):
                              text=True, check=True)
         out[isa] = json.loads(res.stdout)
     return out
+
+
+def run_per_isa_once(tmp_path_factory, worker_id, name, script):
+    """run_per_isa(script) once per session, also when pytest-xdist gives a module's tests to
+    both workers (worksteal hands a module's tail to the other worker while the first runs
+    the module's fixture): conftest.computed_once; the output is JSON already"""
+    from conftest import computed_once
+
+    return computed_once(tmp_path_factory, worker_id, name, lambda: run_per_isa(script))

@@ -11,7 +11,7 @@ import shutil
 import numpy as np
 import pytest
 from conftest import ROOT
-from isa_support import run_per_isa
+from isa_support import run_per_isa_once
 
 import unicycle
 
@@ -56,8 +56,8 @@ print(json.dumps(out))
 
 
 @pytest.fixture(scope="module")
-def runs():
-    return run_per_isa(SCRIPT)
+def runs(tmp_path_factory, worker_id):
+    return run_per_isa_once(tmp_path_factory, worker_id, "assemble_lanes_runs", SCRIPT)
 
 
 def test_every_path_assembles_the_same_bits_as_model_full_state(runs):

@@ -11,7 +11,7 @@ import sys
 
 import numpy as np
 import pytest
-from isa_support import ISAS, run_per_isa
+from isa_support import ISAS, run_per_isa_once
 
 import unicycle
 from unicycle import Model
@@ -63,8 +63,8 @@ print(json.dumps(out))
 
 
 @pytest.fixture(scope="module")
-def runs():
-    return run_per_isa(SCRIPT)
+def runs(tmp_path_factory, worker_id):
+    return run_per_isa_once(tmp_path_factory, worker_id, "lanes_runs", SCRIPT)
 
 
 def test_build_info_names_the_path_in_use():

@@ -6,7 +6,7 @@ Each ISA this machine has is forced in a subprocess (UNICYCLE_ISA), as in test_l
 
 import numpy as np
 import pytest
-from isa_support import run_per_isa
+from isa_support import run_per_isa_once
 
 from unicycle.envs import EnvBatch, UnicycleEnv, UnicycleVectorEnv
 
@@ -53,8 +53,8 @@ print(json.dumps(out))
 
 
 @pytest.fixture(scope="module")
-def runs():
-    return run_per_isa(SCRIPT)
+def runs(tmp_path_factory, worker_id):
+    return run_per_isa_once(tmp_path_factory, worker_id, "task_lanes_runs", SCRIPT)
 
 
 def test_every_isa_gives_the_same_env_outputs(runs):

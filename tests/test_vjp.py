@@ -7,7 +7,7 @@ import zlib
 
 import numpy as np
 import pytest
-from isa_support import run_per_isa
+from isa_support import run_per_isa_once
 
 import unicycle
 from unicycle.linearize import DIFF_STATES, diff_state
@@ -150,8 +150,8 @@ print(json.dumps(out))
 
 
 @pytest.fixture(scope="module")
-def isa_runs():
-    return run_per_isa(ISA_SCRIPT)
+def isa_runs(tmp_path_factory, worker_id):
+    return run_per_isa_once(tmp_path_factory, worker_id, "vjp_isa_runs", ISA_SCRIPT)
 
 
 def test_every_isa_and_thread_count_gives_the_same_vjp_bits(isa_runs):
