@@ -10,7 +10,7 @@
 # abort, UBSan is made fatal (-fno-sanitize-recover, halt_on_error).
 #
 #   scripts/sanitize.sh [pytest args...]    (default: the suite's C-driving tests; PY_ONLY below)
-# Environment: PYTHON (default python3), CC (default gcc).
+# Environment: PYTHON (default python3), CC (default gcc), UNICYCLE_PROPERTY_SHARE (default 0.5).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 ROOT=$PWD
@@ -19,7 +19,7 @@ CC=${CC:-gcc}
 OUT=$ROOT/build/asan
 SRC=$OUT/src
 
-# each phase's wall and CPU seconds (its processes' user + sys) at its end: where the run's time goes
+# each phase's wall and CPU seconds (its processes' user + sys) when it ends
 TIMEFORMAT="sanitize: %0R s wall, %0U s user + %0S s sys: %P%% of one core"
 
 rm -rf "$SRC"
@@ -86,6 +86,10 @@ if [ $# -eq 0 ]; then
   for t in $PY_ONLY; do set -- "$@" --ignore="tests/$t.py"; done
   for t in $REFERENCE_TESTS; do set -- "$@" --deselect "tests/test_jacobians.py::$t"; done
 fi
+# half of each property's hypothesis inputs (tests/property_support.py): its drawing and
+# shrinking are Python, every allocation through ASan's malloc; every property and every kind
+# of input still runs here, the full counts in make test
+export UNICYCLE_PROPERTY_SHARE=${UNICYCLE_PROPERTY_SHARE:-0.5}
 start=$(date +%s)
 time LD_PRELOAD="$ASAN_LIB" PYTHONMALLOC=malloc "$PYTHON" -m pytest "$@"
 echo "sanitize: pytest under ASan+UBSan took $(( $(date +%s) - start )) s, no reports"

@@ -13,11 +13,25 @@ and each test asserts a floor, so a strategy that filters everything out fails.
 from __future__ import annotations
 
 import collections
+import math
+import os
 import warnings
 
 import numpy as np
 from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
+
+#: The share of each property's inputs that runs: 1 unless UNICYCLE_PROPERTY_SHARE says
+#: otherwise. scripts/sanitize.sh runs half under ASan + UBSan, where hypothesis' drawing and
+#: shrinking (Python, every allocation through ASan's malloc) is most of a property's time:
+#: every property and every kind of input still runs there, the full counts in `make test`.
+SHARE = float(os.environ.get("UNICYCLE_PROPERTY_SHARE") or 1)
+
+
+def examples(n):
+    """n inputs times SHARE: a property's max_examples, and the floor its tally must reach."""
+    return max(1, math.ceil(n * SHARE))
+
 
 FLOATS = st.floats(allow_nan=True, allow_infinity=True, width=64)
 # values a physical state can take, and the ones that break numerics

@@ -6,11 +6,11 @@ import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
-from property_support import FLOATS, NASTY, Tally, real_arrays
+from property_support import FLOATS, NASTY, Tally, examples, real_arrays
 
 from unicycle import Batch
 
-PROP = settings(max_examples=120, deadline=None,
+PROP = settings(max_examples=examples(120), deadline=None,
                 suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
 
 

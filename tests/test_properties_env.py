@@ -10,11 +10,11 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
-from property_support import FLOATS, MODERATE, Tally, anything, layouts, real_arrays
+from property_support import FLOATS, MODERATE, Tally, anything, examples, layouts, real_arrays
 
 from unicycle.envs import EnvBatch
 
-PROP = settings(max_examples=150, deadline=None,
+PROP = settings(max_examples=examples(150), deadline=None,
                 suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
 NU = 4  # pattern2
 
@@ -120,6 +120,6 @@ def test_vector_actions_and_noise(tally, actions, noise):
 def test_enough_inputs_were_tried(tally):
     """Runs last in this module: each property ran, accepted some inputs and refused some."""
     for name in ("step_single_env", "step"):
-        assert tally.counts[name] >= 100, tally.counts
-        assert tally.outcomes[name]["ok"] >= 10, tally.outcomes[name]
-        assert sum(v for k, v in tally.outcomes[name].items() if k != "ok") >= 10
+        assert tally.counts[name] >= examples(100), tally.counts
+        assert tally.outcomes[name]["ok"] >= examples(10), tally.outcomes[name]
+        assert sum(v for k, v in tally.outcomes[name].items() if k != "ok") >= examples(10)

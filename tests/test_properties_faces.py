@@ -12,11 +12,13 @@ import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
+from property_support import examples
 
 from unicycle import _diffstep
 from unicycle.paths import Circle, FigureEight, Line, Waypoints
 
-PROP = settings(max_examples=120, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+PROP = settings(max_examples=examples(120), deadline=None,
+                suppress_health_check=[HealthCheck.too_slow])
 NUMBERS = st.one_of(st.floats(-50, 50), st.sampled_from([math.nan, math.inf, -math.inf, 1e300,
                                                          -0.0]), st.integers(-5, 5))
 ODD = st.one_of(st.none(), st.booleans(), st.text(max_size=3), st.lists(st.floats(), max_size=2))

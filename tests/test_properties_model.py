@@ -14,15 +14,24 @@ import numpy as np
 import pytest
 from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
-from property_support import FLOATS, MODERATE, NASTY, Tally, acceptable, anything, real_arrays
+from property_support import (
+    FLOATS,
+    MODERATE,
+    NASTY,
+    Tally,
+    acceptable,
+    anything,
+    examples,
+    real_arrays,
+)
 
 import unicycle
 from unicycle import _core
 from unicycle.params import FIELDS, NPARAM
 
 SLOW_OK = [HealthCheck.too_slow, HealthCheck.data_too_large]
-PROP = settings(max_examples=150, deadline=None, suppress_health_check=SLOW_OK)
-FEW = settings(max_examples=40, deadline=None, suppress_health_check=SLOW_OK)
+PROP = settings(max_examples=examples(150), deadline=None, suppress_health_check=SLOW_OK)
+FEW = settings(max_examples=examples(40), deadline=None, suppress_health_check=SLOW_OK)
 MODEL = unicycle.Model()
 DOCUMENTED = (TypeError, ValueError, FloatingPointError)
 
@@ -105,7 +114,7 @@ def test_vector_arguments(tally, name):
                 assert np.all(np.isfinite(o)), f"{name} returned non-finite {o}"
 
     prop()
-    assert tally.counts[name] >= 100
+    assert tally.counts[name] >= examples(100)
 
 
 def assembled_states():
@@ -172,7 +181,7 @@ def param_arrays(draw):
 
 
 @given(param_arrays())
-@settings(max_examples=300, deadline=None)
+@settings(max_examples=examples(300), deadline=None)
 def test_params_python_and_c_validation_agree(tally, a):
     """The C core refuses a parameter array exactly when Params does."""
     try:
@@ -324,9 +333,10 @@ def test_raw_core_model_with_any_real_arrays(tally, q, qd):
     np.testing.assert_array_equal(MODEL.mass_matrix(q), MODEL.mass_matrix(fq))
 
 
-FLOORS = {"accelerations_kkt": 100, "step_on_constraints": 100, "params_python_vs_c": 200,
-          "params_fields": 100, "valid_params_step": 30, "assemble": 100, "actuate": 100,
-          "step_scalars": 100, "fast_and_slow_paths": 20}
+FLOORS = {k: examples(v) for k, v in {
+    "accelerations_kkt": 100, "step_on_constraints": 100, "params_python_vs_c": 200,
+    "params_fields": 100, "valid_params_step": 30, "assemble": 100, "actuate": 100,
+    "step_scalars": 100, "fast_and_slow_paths": 20}.items()}
 
 
 def test_every_property_ran_its_inputs(tally):
