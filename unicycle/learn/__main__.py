@@ -138,7 +138,6 @@ def train(a):
         print(f"train: --snapshot-every: expected an int >= 0, got {a.snapshot_every}",
               file=sys.stderr)
         return 2
-    from .precompile import precompile
     from .robust import RobustOptions
     try:
         robust = RobustOptions(delay=a.delay, obs_noise=a.obs_noise, randomize=a.randomize,
@@ -165,8 +164,6 @@ def train(a):
     t0 = time.perf_counter()
     learner, export_sb3 = build_learner(a, robust)
     held_out = jax.random.fold_in(jax.random.PRNGKey(a.seed), 0x5EED)  # never a training key
-    precompile(learner, a.seed, {learner.window(it) for it in range(1, a.iterations + 1)},
-               held_out, a.eval_episodes)
     ts = learner.init(a.seed)
     try:
         from tqdm import tqdm
