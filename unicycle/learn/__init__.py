@@ -9,8 +9,7 @@ PyTorch: `unicycle[torch]`).
 - `unicycle.learn.robust`: the training conditions inside their rollouts (action delay,
   observation noise, parameter randomization, pushes);
 - `unicycle.learn.export`: `export_sb3`, which writes a policy as a Stable-Baselines3 PPO zip
-  and its VecNormalize pickle, through SB3's MlpPolicy layers (`Actor`, `Critic`,
-  `Normalizer`);
+  and its VecNormalize pickle, the JAX layers loaded into SB3's MlpPolicy;
 - `unicycle.learn.evaluate`: a policy (an SB3 zip or a built-in expert) scored on seeded
   episodes of a registered id, the numbers docs/rl.md reports (`examples/evaluate.py` is its
   command line);

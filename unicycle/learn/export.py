@@ -1,11 +1,11 @@
 """The learners' policies as Stable-Baselines3 zips (needs torch and stable-baselines3).
 
-`Actor` and `Critic` have the layout of SB3's ``MlpPolicy`` (a tanh MLP ``policy_net`` then a
-linear ``action_net``; the critic's ``value_net`` likewise), `Normalizer` holds the running
-observation statistics as SB3's ``VecNormalize`` applies them, and `export_sb3` writes them
-as a PPO zip that `stable_baselines3.PPO.load` reads, with a ``VecNormalize`` pickle beside
-it (the convention of examples/policies). `unicycle.learn.jax_shac.export_sb3` and
-`unicycle.learn.jax_ppo.export_sb3` fill these modules from a JAX run's state and call it.
+`export_sb3` writes a JAX run's actor and critic, tanh MLPs as ``[(W (in, out), b), ...]``,
+into SB3's ``MlpPolicy`` (its ``policy_net`` and ``action_net``, its ``value_net`` body and
+head) as a PPO zip that `stable_baselines3.PPO.load` reads, and the observation statistics
+as the ``VecNormalize`` pickle beside it (the convention of examples/policies).
+`unicycle.learn.jax_shac.export_sb3` and `unicycle.learn.jax_ppo.export_sb3` call it with a
+run's state.
 """
 
 from __future__ import annotations
@@ -14,67 +14,28 @@ import numpy as np
 import torch
 from torch import nn
 
-__all__ = ["Actor", "Critic", "Normalizer", "export_sb3"]
+__all__ = ["export_sb3"]
+
+#: VecNormalize's clip and epsilon, as the learners normalize (JaxSHAC.normalize)
+CLIP_OBS, EPSILON = 10.0, 1e-8
 
 
-class Normalizer:
-    """Running mean and variance of the observations (float64) and their count, applied as
-    SB3's VecNormalize does: ``clip((obs - mean) / sqrt(var + eps), -clip, clip)``."""
-
-    def __init__(self, size, clip=10.0, eps=1e-8):
-        self.mean = torch.zeros(size, dtype=torch.float64)
-        self.var = torch.ones(size, dtype=torch.float64)
-        self.count = 1e-4
-        self.clip, self.eps = clip, eps
-
-    def __call__(self, x):
-        return torch.clamp((x - self.mean) / torch.sqrt(self.var + self.eps), -self.clip,
-                           self.clip)
+def _load(layers, body, head):
+    """the MLP layers [(W (in, out), b)] into SB3's Linear modules of `body` then `head`
+    (float32, as SB3's policy holds them)"""
+    linears = [m for m in body if isinstance(m, nn.Linear)] + [head]
+    for lin, (w, b) in zip(linears, layers, strict=True):
+        lin.weight.copy_(torch.from_numpy(np.asarray(w, np.float32).T.copy()))
+        lin.bias.copy_(torch.from_numpy(np.asarray(b, np.float32).copy()))
 
 
-def _mlp(n_in, net):
-    layers, k = [], n_in
-    for h in net:
-        layers += [nn.Linear(k, h), nn.Tanh()]
-        k = h
-    return nn.Sequential(*layers), k
-
-
-class Actor(nn.Module):
-    """SB3 MlpPolicy's actor: ``action_net(policy_net(obs))``, a mean action (clipped to
-    [-1, 1] by the env)."""
-
-    def __init__(self, nobs, nu, net=(64, 64)):
-        super().__init__()
-        self.policy_net, k = _mlp(nobs, net)
-        self.action_net = nn.Linear(k, nu)
-        with torch.no_grad():  # small first actions, as SB3 initializes its action_net
-            self.action_net.weight.mul_(0.01)
-            self.action_net.bias.zero_()
-
-    def forward(self, obs):
-        return self.action_net(self.policy_net(obs))
-
-
-class Critic(nn.Module):
-    """SB3 MlpPolicy's critic: ``value_net(value_net_body(obs))``, one value per row."""
-
-    def __init__(self, nobs, net=(64, 64)):
-        super().__init__()
-        self.value_net_body, k = _mlp(nobs, net)
-        self.value_net = nn.Linear(k, 1)
-
-    def forward(self, obs):
-        return self.value_net(self.value_net_body(obs)).squeeze(-1)
-
-
-def export_sb3(learner, env_id, path, vecnormalize_path=None, log_std=None):
-    """Write `learner.actor` (an `Actor`) and `learner.critic` (a `Critic`) as a
-    Stable-Baselines3 PPO zip at `path`, loadable by `stable_baselines3.PPO.load`, and
-    `learner.norm` (a `Normalizer`) as a `VecNormalize` pickle (default: `<path without
-    .zip>.vecnormalize.pkl`); `learner.cfg.net` is the hidden layers' widths and
-    `learner.cfg.seed` seeds the PPO object. `log_std` (nu,): the Gaussian's log standard
-    deviations (default -3 for every action; the deterministic policy reads only the mean)."""
+def export_sb3(actor, critic, norm, net, seed, env_id, path, vecnormalize_path=None,
+               log_std=None):
+    """Write the `actor` and `critic` layers (`net`: the hidden widths) as a Stable-Baselines3
+    PPO zip at `path` (its object seeded with `seed`), and `norm`, the observations' (count,
+    mean, var), as a `VecNormalize` pickle (default: `<path without .zip>.vecnormalize.pkl`).
+    `log_std` (nu,): the Gaussian's log standard deviations (default -3 for every action;
+    the deterministic policy reads only the mean). Returns (path, vecnormalize_path)."""
     from stable_baselines3 import PPO
     from stable_baselines3.common.running_mean_std import RunningMeanStd
     from stable_baselines3.common.vec_env import VecNormalize
@@ -82,24 +43,20 @@ def export_sb3(learner, env_id, path, vecnormalize_path=None, log_std=None):
     from ..sb3 import make_vec_env
 
     venv = VecNormalize(make_vec_env(env_id, num_envs=1, seed=0), norm_obs=True,
-                        norm_reward=False, training=False, clip_obs=learner.norm.clip,
-                        epsilon=learner.norm.eps)
-    net = list(learner.cfg.net)
-    model = PPO("MlpPolicy", venv, policy_kwargs={"net_arch": net, "activation_fn": nn.Tanh,
+                        norm_reward=False, training=False, clip_obs=CLIP_OBS, epsilon=EPSILON)
+    model = PPO("MlpPolicy", venv, policy_kwargs={"net_arch": list(net), "activation_fn": nn.Tanh,
                                                   "log_std_init": -3.0},
-                seed=learner.cfg.seed, device="cpu", verbose=0)
+                seed=seed, device="cpu", verbose=0)
     p = model.policy
     with torch.no_grad():
-        for dst, src in ((p.mlp_extractor.policy_net, learner.actor.policy_net),
-                         (p.action_net, learner.actor.action_net),
-                         (p.mlp_extractor.value_net, learner.critic.value_net_body),
-                         (p.value_net, learner.critic.value_net)):
-            dst.load_state_dict({k: v.float() for k, v in src.state_dict().items()})
+        _load(actor, p.mlp_extractor.policy_net, p.action_net)
+        _load(critic, p.mlp_extractor.value_net, p.value_net)
         if log_std is not None:
             p.log_std.copy_(torch.from_numpy(np.array(log_std, np.float32)))
-    rms = RunningMeanStd(shape=learner.norm.mean.shape)
-    rms.mean, rms.var = learner.norm.mean.numpy().copy(), learner.norm.var.numpy().copy()
-    rms.count = learner.norm.count
+    count, mean, var = norm
+    rms = RunningMeanStd(shape=np.shape(mean))
+    rms.mean, rms.var = np.array(mean, np.float64), np.array(var, np.float64)
+    rms.count = float(count)
     venv.obs_rms = rms
     model.save(path)
     if vecnormalize_path is None:

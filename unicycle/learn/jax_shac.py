@@ -219,7 +219,7 @@ class JaxSHAC:
 
     def act(self, ts, obs):
         """Deterministic actions (..., nu) for raw observations (..., nobs): SB3 MlpPolicy's
-        mean action (`unicycle.learn.export.Actor`'s), which the env clips to [-1, 1]"""
+        mean action (what `export_sb3` writes), which the env clips to [-1, 1]"""
         return _mlp(ts.actor, self.normalize(ts.norm, obs.astype(jnp.float64)))
 
     def iteration_for(self, h):
@@ -418,30 +418,10 @@ class JaxSHAC:
 
 def export_sb3(learner, ts, env_id, path, vecnormalize_path=None, log_std=None):
     """`unicycle.learn.export.export_sb3` of a `JaxSHAC` run's `TrainState`: the actor (and
-    critic) as a Stable-Baselines3 PPO zip at `path` with its `VecNormalize` pickle, through
-    SB3's MlpPolicy layers in torch (`export.Actor`, `export.Critic`: tanh MLPs, a linear
-    head)."""
-    import types
+    critic) as a Stable-Baselines3 PPO zip at `path` with its `VecNormalize` pickle (the
+    normalizer's count, mean and M2 / count)."""
+    from .export import export_sb3 as export
 
-    import torch
-
-    from . import export
-
-    nobs, nu = learner.env.observation_size, learner.env.action_size
-    actor, critic = export.Actor(nobs, nu, learner.cfg.net), export.Critic(nobs, learner.cfg.net)
-
-    def load(mlp_layers, seq, head):
-        linears = [m for m in seq if isinstance(m, torch.nn.Linear)] + [head]
-        with torch.no_grad():
-            for lin, (w, b) in zip(linears, mlp_layers):
-                lin.weight.copy_(torch.from_numpy(np.asarray(w).T.copy()))
-                lin.bias.copy_(torch.from_numpy(np.asarray(b).copy()))
-
-    load(ts.actor, actor.policy_net, actor.action_net)
-    load(ts.critic, critic.value_net_body, critic.value_net)
     count, mean, m2 = (np.asarray(v) for v in ts.norm)
-    norm = export.Normalizer(nobs, clip=10.0, eps=1e-8)
-    norm.mean, norm.var = torch.from_numpy(mean.copy()), torch.from_numpy(m2 / count)
-    norm.count = float(count)
-    like = types.SimpleNamespace(cfg=learner.cfg, actor=actor, critic=critic, norm=norm)
-    return export.export_sb3(like, env_id, path, vecnormalize_path, log_std=log_std)
+    return export(ts.actor, ts.critic, (count, mean, m2 / count), learner.cfg.net,
+                  learner.cfg.seed, env_id, path, vecnormalize_path, log_std=log_std)
